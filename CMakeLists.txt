@@ -1,0 +1,66 @@
+cmake_minimum_required(VERSION 3.16)
+project(bboxpred VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Header-only PV-LSTM pedestrian 3D bounding box prediction and metrics")
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+set(BBOXPRED_TOP_LEVEL OFF)
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(BBOXPRED_TOP_LEVEL ON)
+endif()
+
+option(BBOXPRED_BUILD_TESTS "Build the unit and parity tests" ${BBOXPRED_TOP_LEVEL})
+option(BBOXPRED_BUILD_EXAMPLES "Build the bboxpred command-line program" ${BBOXPRED_TOP_LEVEL})
+option(BBOXPRED_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${BBOXPRED_TOP_LEVEL})
+option(BBOXPRED_NATIVE "Compile this project's own programs with -march=native" ${BBOXPRED_TOP_LEVEL})
+option(BBOXPRED_INSTALL "Generate the install target" ${BBOXPRED_TOP_LEVEL})
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+
+add_library(bboxpred INTERFACE)
+add_library(bboxpred::bboxpred ALIAS bboxpred)
+target_compile_features(bboxpred INTERFACE cxx_std_17)
+target_include_directories(bboxpred INTERFACE
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(bboxpred INTERFACE Eigen3::Eigen nlohmann_json::nlohmann_json)
+
+# Flags for the programs of this repository only; the interface target imposes none.
+add_library(bboxpred_programs INTERFACE)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+target_compile_options(bboxpred_programs INTERFACE -Wall -Wextra -Wpedantic)
+if(BBOXPRED_NATIVE)
+  target_compile_options(bboxpred_programs INTERFACE -march=native)
+endif()
+find_package(Threads REQUIRED)
+target_link_libraries(bboxpred_programs INTERFACE bboxpred::bboxpred Threads::Threads)
+
+if(BBOXPRED_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(BBOXPRED_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(BBOXPRED_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
+
+if(BBOXPRED_INSTALL)
+  install(TARGETS bboxpred EXPORT bboxpredTargets)
+  install(DIRECTORY include/bboxpred DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(EXPORT bboxpredTargets NAMESPACE bboxpred::
+          DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/bboxpred)
+  configure_package_config_file(cmake/bboxpredConfig.cmake.in
+    ${PROJECT_BINARY_DIR}/bboxpredConfig.cmake
+    INSTALL_DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/bboxpred)
+  write_basic_package_version_file(${PROJECT_BINARY_DIR}/bboxpredConfigVersion.cmake
+    COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+  install(FILES ${PROJECT_BINARY_DIR}/bboxpredConfig.cmake
+                ${PROJECT_BINARY_DIR}/bboxpredConfigVersion.cmake
+          DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/bboxpred)
+endif()
