@@ -1,0 +1,200 @@
+// bboxpred — LSTM cell with PyTorch semantics over a batch of sequences.
+#pragma once
+
+#include <bboxpred/detail/lstm_kernel.hpp>
+#include <bboxpred/error.hpp>
+
+#include <Eigen/Core>
+
+#include <string>
+
+namespace bboxpred {
+
+/// The recurrent state of an LSTM for up to `capacity()` sequences, one column each.
+/// z holds [x_t; h] per column (the cell's input and its hidden state, padded with
+/// zero units to a multiple of the SIMD width) and is double-buffered because a step
+/// reads every h_{t-1} while it writes h_t; c holds the cell state.
+template <typename Scalar>
+struct LSTMState {
+  using MatrixX = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  MatrixX z[2];
+  MatrixX c;
+  int current = 0;
+  Eigen::Index inputSize = 0;
+  Eigen::Index hiddenSize = 0;
+
+  Eigen::Index capacity() const { return c.cols(); }
+  /// x_t of the first n sequences: write the next input here before a step.
+  auto input(Eigen::Index n) { return z[current].topLeftCorner(inputSize, n); }
+  /// h of the first n sequences (hiddenSize rows, padding excluded).
+  auto hidden(Eigen::Index n) { return z[current].block(inputSize, 0, hiddenSize, n); }
+  auto hidden(Eigen::Index n) const { return z[current].block(inputSize, 0, hiddenSize, n); }
+  auto cell(Eigen::Index n) { return c.topLeftCorner(hiddenSize, n); }
+  auto cell(Eigen::Index n) const { return c.topLeftCorner(hiddenSize, n); }
+  /// h and c including the zero padding units, for whole-state arithmetic.
+  auto paddedHidden(Eigen::Index n) { return z[current].bottomLeftCorner(c.rows(), n); }
+  auto paddedHidden(Eigen::Index n) const { return z[current].bottomLeftCorner(c.rows(), n); }
+  auto paddedCell(Eigen::Index n) { return c.leftCols(n); }
+  auto paddedCell(Eigen::Index n) const { return c.leftCols(n); }
+};
+
+/// One LSTM cell, `torch.nn.LSTMCell` semantics: gates stacked i, f, g, o;
+/// c' = f * c + i * g, h' = o * tanh(c'). InputSize and HiddenSize are compile-time
+/// sizes or Eigen::Dynamic, with the same interface either way; the weights live on
+/// the heap in both forms, so any size is safe for the stack.
+///
+/// The weights are packed at construction for the kernel: blocks of U hidden units
+/// (U = SIMD width), each holding, for every input row k of [x; h], the 4 x U weights
+/// of its gates; the two PyTorch biases are folded into one.
+template <typename Scalar_, int InputSize = Eigen::Dynamic, int HiddenSize = Eigen::Dynamic>
+class LSTMCell {
+ public:
+  using Scalar = Scalar_;
+  using MatrixX = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  using VectorX = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
+  using State = LSTMState<Scalar>;
+  static constexpr int U = detail::Simd<Scalar>::size;
+  static constexpr int PaddedHiddenAtCompileTime =
+      HiddenSize == Eigen::Dynamic ? Eigen::Dynamic : int(detail::roundUp(HiddenSize, U));
+
+  LSTMCell() = default;
+
+  /// From PyTorch's tensors (any scalar type): weight_ih 4H x In, weight_hh 4H x H,
+  /// bias_ih and bias_hh of 4H.
+  template <typename Wih, typename Whh, typename Bih, typename Bhh>
+  LSTMCell(const Eigen::MatrixBase<Wih>& weightIH, const Eigen::MatrixBase<Whh>& weightHH,
+           const Eigen::MatrixBase<Bih>& biasIH, const Eigen::MatrixBase<Bhh>& biasHH) {
+    const Eigen::Index h = weightHH.cols();
+    const Eigen::Index in = weightIH.cols();
+    if (weightHH.rows() != 4 * h || weightIH.rows() != 4 * h || biasIH.size() != 4 * h ||
+        biasHH.size() != 4 * h)
+      throw Error("LSTMCell: inconsistent shapes: weight_ih " + shape(weightIH) + ", weight_hh " +
+                  shape(weightHH) + ", biases " + std::to_string(biasIH.size()) + " and " +
+                  std::to_string(biasHH.size()));
+    if ((HiddenSize != Eigen::Dynamic && h != HiddenSize) ||
+        (InputSize != Eigen::Dynamic && in != InputSize))
+      throw Error("LSTMCell: compiled for input " + std::to_string(InputSize) + " and hidden " +
+                  std::to_string(HiddenSize) + ", weights have input " + std::to_string(in) +
+                  " and hidden " + std::to_string(h));
+    in_ = in;
+    hidden_ = h;
+    hp_ = detail::roundUp(h, U);
+    const Eigen::Index kp = in_ + hp_, blocks = hp_ / U;
+    packed_.setZero(kp * 4 * U * blocks);
+    bias_.setZero(4 * hp_);
+    for (Eigen::Index b = 0; b < blocks; ++b)
+      for (int g = 0; g < 4; ++g)
+        for (int u = 0; u < U; ++u) {
+          const Eigen::Index unit = b * U + u;
+          if (unit >= h) continue;
+          const Eigen::Index row = g * h + unit;
+          Scalar* dst = packed_.data() + b * kp * 4 * U + g * U + u;
+          for (Eigen::Index k = 0; k < in_; ++k) dst[k * 4 * U] = Scalar(weightIH(row, k));
+          for (Eigen::Index k = 0; k < h; ++k) dst[(in_ + k) * 4 * U] = Scalar(weightHH(row, k));
+          bias_(b * 4 * U + g * U + u) = Scalar(biasIH(row)) + Scalar(biasHH(row));
+        }
+  }
+
+  Eigen::Index inputSize() const { return InputSize == Eigen::Dynamic ? in_ : InputSize; }
+  Eigen::Index hiddenSize() const { return HiddenSize == Eigen::Dynamic ? hidden_ : HiddenSize; }
+  /// Hidden size rounded up to the SIMD width: the rows of the state's c.
+  Eigen::Index paddedHiddenSize() const {
+    return PaddedHiddenAtCompileTime == Eigen::Dynamic ? hp_ : PaddedHiddenAtCompileTime;
+  }
+  /// Rows of a z buffer: [x; padded h].
+  Eigen::Index stateRows() const { return inputSize() + paddedHiddenSize(); }
+
+  /// A zero state for up to `capacity` sequences (allocates; do it once).
+  State makeState(Eigen::Index capacity) const {
+    State s;
+    s.inputSize = inputSize();
+    s.hiddenSize = hiddenSize();
+    for (auto& z : s.z) z.setZero(stateRows(), capacity);
+    s.c.setZero(paddedHiddenSize(), capacity);
+    return s;
+  }
+
+  /// One step for the first n sequences: reads x_t = s.input(n) and h, c; leaves h_t,
+  /// c_t in `s`. `fromZero` = the previous state is zero (h and c ignored), which skips
+  /// the recurrent product of an encoder's first step.
+  void step(State& s, Eigen::Index n, bool fromZero = false) const {
+    run(s, n, bias_.data(), 0, 0, fromZero ? inputSize() : stateRows(), fromZero);
+  }
+
+  /// pre = W_ih x + b for the inputs s.input(n): for a decoder whose input is the
+  /// same at every step, so that its input product is computed once. `pre` is
+  /// 4 * paddedHiddenSize() x (>= n), in the packed gate order.
+  void projectInput(const State& s, Eigen::Index n, MatrixX& pre) const {
+    eigen_assert(pre.rows() == 4 * paddedHiddenSize() && pre.cols() >= n);
+    const Eigen::Index ldz = s.z[0].rows(), kp = stateRows();
+    const Scalar* z = s.z[s.current].data();
+    alignas(64) Scalar tile[detail::Simd<Scalar>::tile * 4 * U];
+    for (Eigen::Index b = 0; b < paddedHiddenSize() / U; ++b)
+      for (Eigen::Index n0 = 0; n0 < n; n0 += detail::Simd<Scalar>::tile) {
+        const Eigen::Index nb = std::min<Eigen::Index>(detail::Simd<Scalar>::tile, n - n0);
+        tileDispatch(nb, packed_.data() + b * kp * 4 * U, bias_.data() + b * 4 * U, 0,
+                     z + n0 * ldz, ldz, 0, inputSize(), tile);
+        for (Eigen::Index j = 0; j < nb; ++j)
+          std::copy(tile + j * 4 * U, tile + (j + 1) * 4 * U, pre.data() + (n0 + j) * pre.rows() + b * 4 * U);
+      }
+  }
+
+  /// One step whose input product was computed by projectInput(); s.input() is ignored.
+  void step(State& s, Eigen::Index n, const MatrixX& pre) const {
+    eigen_assert(pre.rows() == 4 * paddedHiddenSize() && pre.cols() >= n);
+    run(s, n, pre.data(), pre.rows(), inputSize(), stateRows(), false);
+  }
+
+ private:
+  template <typename D>
+  static std::string shape(const Eigen::MatrixBase<D>& m) {
+    return std::to_string(m.rows()) + " x " + std::to_string(m.cols());
+  }
+
+  static void tileDispatch(Eigen::Index nb, const Scalar* w, const Scalar* init, Eigen::Index initStride,
+                           const Scalar* z, Eigen::Index ldz, Eigen::Index k0, Eigen::Index k1, Scalar* out) {
+    using detail::gateTile;
+    switch (nb) {
+      case 1: gateTile<Scalar, 1>(w, init, initStride, z, ldz, k0, k1, out); break;
+      case 2: gateTile<Scalar, 2>(w, init, initStride, z, ldz, k0, k1, out); break;
+      case 3: gateTile<Scalar, 3>(w, init, initStride, z, ldz, k0, k1, out); break;
+      case 4: if constexpr (detail::Simd<Scalar>::tile >= 4) { gateTile<Scalar, 4>(w, init, initStride, z, ldz, k0, k1, out); break; } [[fallthrough]];
+      case 5: if constexpr (detail::Simd<Scalar>::tile >= 5) { gateTile<Scalar, 5>(w, init, initStride, z, ldz, k0, k1, out); break; } [[fallthrough]];
+      default: if constexpr (detail::Simd<Scalar>::tile >= 6) { gateTile<Scalar, 6>(w, init, initStride, z, ldz, k0, k1, out); break; }
+        eigen_assert(false && "tile larger than the kernel's");
+    }
+  }
+
+  // Gate products over rows [k0, k1) of [x; h], starting from `init` (the shared
+  // bias, or per-sequence projected inputs when initStride > 0), then the cell update.
+  void run(State& s, Eigen::Index n, const Scalar* init, Eigen::Index initStride, Eigen::Index k0,
+           Eigen::Index k1, bool fromZero) const {
+    eigen_assert(n <= s.capacity() && s.z[0].rows() == stateRows());
+    constexpr int NB = detail::Simd<Scalar>::tile;
+    const Eigen::Index ldz = s.z[0].rows(), ldc = s.c.rows(), kp = stateRows(), in = inputSize();
+    const Scalar* z = s.z[s.current].data();
+    Scalar* zNext = s.z[1 - s.current].data();
+    Scalar* c = s.c.data();
+    alignas(64) Scalar tile[NB * 4 * U];
+    for (Eigen::Index b = 0; b < paddedHiddenSize() / U; ++b) {
+      const Scalar* w = packed_.data() + b * kp * 4 * U;
+      const Scalar* bInit = init + b * 4 * U;
+      for (Eigen::Index n0 = 0; n0 < n; n0 += NB) {
+        const Eigen::Index nb = std::min<Eigen::Index>(NB, n - n0);
+        tileDispatch(nb, w, bInit + n0 * initStride, initStride, z + n0 * ldz, ldz, k0, k1, tile);
+        for (Eigen::Index j = 0; j < nb; ++j)
+          detail::cellUpdate(tile + j * 4 * U, c + (n0 + j) * ldc + b * U,
+                             zNext + (n0 + j) * ldz + in + b * U, fromZero);
+      }
+    }
+    s.current = 1 - s.current;
+  }
+
+  VectorX packed_;
+  VectorX bias_;
+  Eigen::Index in_ = InputSize == Eigen::Dynamic ? 0 : InputSize;
+  Eigen::Index hidden_ = HiddenSize == Eigen::Dynamic ? 0 : HiddenSize;
+  Eigen::Index hp_ = PaddedHiddenAtCompileTime == Eigen::Dynamic ? 0 : PaddedHiddenAtCompileTime;
+};
+
+}  // namespace bboxpred

@@ -1,0 +1,434 @@
+// bboxpred — the PV-LSTM network (3D task), loaded from exported PyTorch weights.
+#pragma once
+
+#include <bboxpred/error.hpp>
+#include <bboxpred/lstm.hpp>
+#include <bboxpred/prediction.hpp>
+#include <bboxpred/safetensors.hpp>
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <optional>
+#include <string>
+
+namespace bboxpred {
+
+/// What the network predicts. The task cannot be read from the tensors (every head
+/// is in a checkpoint), so it comes from the file's metadata or the caller.
+enum class Task { Box3D, Box3DAttribute };
+
+/// How the speed decoder is fed. LastVelocity is the public code's 3D branch (the last
+/// observed velocity at every step) and the default, since trained checkpoints expect
+/// it; Feedback is the paper's text (each predicted velocity is fed back).
+enum class DecoderMode { LastVelocity, Feedback };
+
+inline const char* taskName(Task t) {
+  return t == Task::Box3D ? "3D_bounding_box" : "3D_bounding_box-attribute";
+}
+inline Task parseTask(const std::string& s, const std::string& where) {
+  if (s == "3D_bounding_box") return Task::Box3D;
+  if (s == "3D_bounding_box-attribute") return Task::Box3DAttribute;
+  if (s.rfind("2D_bounding_box", 0) == 0)
+    throw Error(where + ": task '" + s + "': the 2D task is not supported yet (3D_bounding_box, 3D_bounding_box-attribute are)");
+  throw Error(where + ": unknown task '" + s + "' (3D_bounding_box, 3D_bounding_box-attribute)");
+}
+inline const char* decoderName(DecoderMode d) { return d == DecoderMode::LastVelocity ? "last_velocity" : "feedback"; }
+inline DecoderMode parseDecoder(const std::string& s, const std::string& where) {
+  if (s == "last_velocity") return DecoderMode::LastVelocity;
+  if (s == "feedback") return DecoderMode::Feedback;
+  throw Error(where + ": unknown decoder mode '" + s + "' (last_velocity, feedback)");
+}
+
+/// The configuration of a loaded model.
+struct ModelConfig {
+  Task task = Task::Box3D;
+  Eigen::Index hiddenSize = 0;
+  Eigen::Index observe = 0;  ///< T_obs of training, 0 when the file does not say; any T_obs >= 2 runs
+  Eigen::Index horizon = 0;  ///< default T_pred
+  DecoderMode decoder = DecoderMode::LastVelocity;
+  bool clamp = true;            ///< x, y of predicted positions clamped to [-100, 100] m, as the public code
+  bool positionEncoder = true;  ///< false: P-LSTM, the velocity encoder alone
+  bool attribute() const { return task == Task::Box3DAttribute; }
+};
+
+/// Overrides of the file's metadata; needed for a plain save_file(state_dict) file.
+struct LoadOptions {
+  std::optional<Task> task;
+  std::optional<Eigen::Index> horizon;
+  std::optional<DecoderMode> decoder;
+  std::optional<bool> clamp;
+  bool verifySelfTest = true;  ///< run the file's self-test at load and throw on mismatch
+};
+
+/// The self-test a file may carry: an input and PyTorch's float64 output for it.
+struct SelfTest {
+  Eigen::Index observe = 0, horizon = 0, count = 0;
+  TrackBatch<double> observed;    ///< 6 x (count * observe)
+  TrackBatch<double> predicted;   ///< 6 x (count * horizon)
+  TrackBatch<double> attributes;  ///< 3 x (count * horizon), or empty
+  double f32Error = 0, f32AttrError = 0;  ///< PyTorch float32 vs float64 max abs error
+};
+
+/// Max abs differences of this build's output against a file's self-test.
+struct SelfTestResult {
+  double boxError = 0, attributeError = 0;
+  double boxTolerance = 0, attributeTolerance = 0;
+  bool passed() const { return boxError <= boxTolerance && attributeError <= attributeTolerance; }
+};
+
+/// PV-LSTM for the 3D task: a speed encoder over the T_obs - 1 velocities and a
+/// position encoder over the T_obs boxes (both from zero state), their states summed
+/// into a speed decoder (a linear head gives velocities, integrated from the last
+/// observed box) and, for the attribute task, an attribute decoder giving
+/// softmax(relu(.)) probabilities of standing / moving / sitting_lying_down.
+/// Boxes are (x, y, z, w, h, d), camera frame, metres; the batch layout is
+/// prediction.hpp's. Hidden is a compile-time hidden size or Eigen::Dynamic.
+///
+/// A loaded model is immutable: predict() is const and keeps all scratch memory in
+/// the caller's Workspace, so threads may share one model, each with its workspace.
+template <typename Scalar_, int Hidden = Eigen::Dynamic>
+class PVLSTM {
+ public:
+  using Scalar = Scalar_;
+  using Cell = LSTMCell<Scalar, 6, Hidden>;
+  using MatrixX = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  using RowMatrixX = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  using VectorX = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
+
+  /// Scratch memory for up to capacity() pedestrians at a time; larger batches are
+  /// processed in chunks. Sized once by makeWorkspace(); predict() never allocates.
+  class Workspace {
+   public:
+    Workspace() = default;
+    Eigen::Index capacity() const { return speed_.capacity(); }
+
+   private:
+    friend class PVLSTM;
+    typename Cell::State speed_, pos_;
+    MatrixX pre_;
+    Eigen::Matrix<Scalar, 6, Eigen::Dynamic> velocity_, position_;
+    Eigen::Matrix<Scalar, 3, Eigen::Dynamic> logits_;
+  };
+
+  /// Loads a weights file (docs/weights-format.md): validates every tensor it needs,
+  /// applies `options` over the metadata, and checks the self-test if there is one.
+  static PVLSTM load(const std::string& path, const LoadOptions& options = {}) {
+    return PVLSTM(SafetensorsFile(path), options);
+  }
+
+  PVLSTM(const SafetensorsFile& file, const LoadOptions& options = {}) {
+    const std::string& p = file.path();
+    const auto& hh = file.entry("speed_encoder.weight_hh_l0");
+    if (hh.shape.size() != 2 || hh.shape[0] != 4 * hh.shape[1] || hh.shape[1] <= 0)
+      throw Error(p + ": tensor 'speed_encoder.weight_hh_l0' has shape " +
+                  SafetensorsFile::shapeString(hh.shape) + ", expected [4H, H]");
+    const Eigen::Index h = hh.shape[1];
+    const auto& ih = file.entry("speed_encoder.weight_ih_l0");
+    if (ih.shape.size() == 2 && ih.shape[1] == 4)
+      throw Error(p + ": box dimension 4 (the 2D task) is not supported yet");
+    if (Hidden != Eigen::Dynamic && h != Hidden)
+      throw Error(p + ": hidden size " + std::to_string(h) + ", this PVLSTM is compiled for " +
+                  std::to_string(Hidden) + " (use Eigen::Dynamic for any size)");
+    config_.hiddenSize = h;
+    checkMeta(file, "hidden_size", h);
+    checkMeta(file, "box_dim", 6);
+
+    const auto metaIndex = [&](const char* key) -> Eigen::Index {
+      const std::string v = file.meta(key);
+      if (v.empty()) return 0;
+      try {
+        std::size_t used = 0;
+        const long long x = std::stoll(v, &used);
+        if (used != v.size() || x <= 0) throw std::invalid_argument(key);
+        return static_cast<Eigen::Index>(x);
+      } catch (const std::exception&) {
+        throw Error(p + ": metadata '" + std::string(key) + "' = '" + v + "' is not a positive integer");
+      }
+    };
+    config_.observe = metaIndex("observe");
+    config_.horizon = metaIndex("predict");
+    if (!file.meta("task").empty()) config_.task = parseTask(file.meta("task"), p + ": metadata");
+    else if (!options.task) throw Error(p + ": no 'task' in the metadata: give the task (--task)");
+    if (!file.meta("decoder").empty()) config_.decoder = parseDecoder(file.meta("decoder"), p + ": metadata");
+    const std::string clamp = file.meta("clamp", "reference");
+    if (clamp != "reference" && clamp != "none")
+      throw Error(p + ": metadata 'clamp' = '" + clamp + "' (reference, none)");
+    config_.clamp = clamp == "reference";
+
+    const bool hasPos = file.contains("pos_encoder.weight_ih_l0") || file.contains("pos_encoder.weight_hh_l0");
+    config_.positionEncoder = hasPos;
+    speedEncoder_ = lstm(file, "speed_encoder.", "_l0");
+    if (hasPos) posEncoder_ = lstm(file, "pos_encoder.", "_l0");
+    speedDecoder_ = lstm(file, "speed_decoder.", "");
+    fcSpeedW_ = linear(file, "fc_speed.", 6);
+    fcSpeedB_ = file.matrix<Scalar>("fc_speed.bias", 6);
+
+    if (config_.attribute() || (options.task && *options.task == Task::Box3DAttribute)) {
+      attribDecoder_ = lstm(file, "attrib_decoder.", "");
+      fcAttribW_ = linear(file, "fc_attrib.0.", 3);
+      fcAttribB_ = file.matrix<Scalar>("fc_attrib.0.bias", 3);
+      posEmbW_ = linear(file, "pos_embedding.0.", 6);
+      posEmbB_ = file.matrix<Scalar>("pos_embedding.0.bias", 6);
+    }
+    fileConfig_ = config_;
+    if (!file.meta("selftest").empty()) {
+      if (config_.horizon == 0) throw Error(p + ": a self-test but no 'predict' in the metadata");
+      selfTest_ = parseSelfTest(file.meta("selftest"), p);
+      if (options.verifySelfTest) {
+        const SelfTestResult r = checkSelfTest();
+        if (!r.passed())
+          throw Error(p + ": self-test FAILED: this build's boxes differ from PyTorch's by " +
+                      std::to_string(r.boxError) + " (tolerance " + std::to_string(r.boxTolerance) +
+                      "), attributes by " + std::to_string(r.attributeError) + " (tolerance " +
+                      std::to_string(r.attributeTolerance) + ")");
+      }
+    }
+
+    if (options.task) {
+      if (*options.task == Task::Box3DAttribute && !file.meta("task").empty() && !config_.attribute())
+        throw Error(p + ": task 3D_bounding_box-attribute asked, but the file says '" + file.meta("task") +
+                    "': its attribute head is untrained");
+      config_.task = *options.task;
+    }
+    if (options.horizon) {
+      if (*options.horizon <= 0) throw Error(p + ": horizon must be positive");
+      config_.horizon = *options.horizon;
+    }
+    if (config_.horizon == 0) throw Error(p + ": no 'predict' in the metadata: give the horizon (--horizon)");
+    if (options.decoder) config_.decoder = *options.decoder;
+    if (options.clamp) config_.clamp = *options.clamp;
+  }
+
+  const ModelConfig& config() const { return config_; }
+  const std::optional<SelfTest>& selfTest() const { return selfTest_; }
+
+  /// A workspace for `capacity` pedestrians at a time (allocates; make one per thread).
+  Workspace makeWorkspace(Eigen::Index capacity = 64) const {
+    eigen_assert(capacity > 0);
+    Workspace ws;
+    ws.speed_ = speedEncoder_.makeState(capacity);
+    ws.pos_ = speedEncoder_.makeState(capacity);
+    ws.pre_.setZero(4 * speedEncoder_.paddedHiddenSize(), capacity);
+    ws.velocity_.setZero(6, capacity);
+    ws.position_.setZero(6, capacity);
+    ws.logits_.setZero(3, capacity);
+    return ws;
+  }
+
+  /// Predicts `horizon` future boxes (-1: config().horizon) for N pedestrians.
+  /// `observed` is 6 x (N * observe), pedestrian-major, observe >= 2. `out` is resized
+  /// only when its shape differs, so a reused Prediction makes the call
+  /// allocation-free. Throws Error on a non-finite input, naming pedestrian and step.
+  void predict(const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
+               Eigen::Index horizon, Workspace& ws, Prediction<Scalar>& out) const {
+    run(config_, observed, observe, horizon < 0 ? config_.horizon : horizon, ws, out);
+  }
+
+  /// Convenience form: allocates its workspace and result.
+  Prediction<Scalar> predict(const TrackBatch<Scalar>& observed, Eigen::Index observe,
+                             Eigen::Index horizon = -1) const {
+    Workspace ws = makeWorkspace(std::max<Eigen::Index>(1, std::min<Eigen::Index>(64, observed.cols() / std::max<Eigen::Index>(observe, 1))));
+    Prediction<Scalar> out;
+    predict(observed, observe, horizon, ws, out);
+    return out;
+  }
+
+  /// Runs the file's self-test in Scalar. Tolerances: 1e-9 (relative, floored at 1e-9
+  /// absolute) in double; twice PyTorch's own float32 error, floored at 1e-5, otherwise.
+  SelfTestResult checkSelfTest() const {
+    if (!selfTest_) throw Error("checkSelfTest: the model file has no self-test");
+    const SelfTest& st = *selfTest_;
+    // The self-test is defined with the file's own task and horizon.
+    ModelConfig cfg = fileConfig_;
+    if (!st.attributes.size()) cfg.task = Task::Box3D;
+    Workspace ws = makeWorkspace(st.count);
+    Prediction<Scalar> out;
+    run(cfg, st.observed.template cast<Scalar>(), st.observe, st.horizon, ws, out);
+    SelfTestResult r;
+    const bool isDouble = sizeof(Scalar) >= sizeof(double);
+    r.boxError = (out.boxes.template cast<double>() - st.predicted).cwiseAbs().maxCoeff();
+    r.boxTolerance = isDouble ? 1e-9 * std::max(1.0, st.predicted.cwiseAbs().maxCoeff())
+                              : std::max(2 * st.f32Error, 1e-5);
+    if (st.attributes.size()) {
+      r.attributeError = (out.attributes.template cast<double>() - st.attributes).cwiseAbs().maxCoeff();
+      r.attributeTolerance = isDouble ? 1e-9 : std::max(2 * st.f32AttrError, 1e-5);
+    }
+    return r;
+  }
+
+ private:
+  static void checkMeta(const SafetensorsFile& f, const char* key, Eigen::Index value) {
+    const std::string v = f.meta(key);
+    if (!v.empty() && v != std::to_string(value))
+      throw Error(f.path() + ": metadata '" + key + "' = " + v + " but the tensors say " + std::to_string(value));
+  }
+
+  Cell lstm(const SafetensorsFile& f, const std::string& prefix, const std::string& suffix) const {
+    const Eigen::Index h = config_.hiddenSize;
+    return Cell(f.matrix<Scalar>(prefix + "weight_ih" + suffix, 4 * h, 6),
+                f.matrix<Scalar>(prefix + "weight_hh" + suffix, 4 * h, h),
+                f.matrix<Scalar>(prefix + "bias_ih" + suffix, 4 * h),
+                f.matrix<Scalar>(prefix + "bias_hh" + suffix, 4 * h));
+  }
+
+  // A Linear(H -> rows) weight, zero-padded to the cell's padded hidden size so that
+  // it applies to the whole state column.
+  RowMatrixX linear(const SafetensorsFile& f, const std::string& prefix, Eigen::Index rows) const {
+    RowMatrixX w = RowMatrixX::Zero(rows, speedEncoder_.paddedHiddenSize());
+    w.leftCols(config_.hiddenSize) = f.matrix<Scalar>(prefix + "weight", rows, config_.hiddenSize);
+    return w;
+  }
+
+  static SelfTest parseSelfTest(const std::string& text, const std::string& p) {
+    const std::string where = p + ": metadata 'selftest'";
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(text);
+    } catch (const nlohmann::json::exception& e) {
+      throw Error(where + ": bad JSON: " + e.what());
+    }
+    SelfTest st;
+    const auto tracks = [&](const char* key, Eigen::Index dim, Eigen::Index& steps, bool required) {
+      TrackBatch<double> m;
+      if (!j.contains(key)) {
+        if (required) throw Error(where + ": no '" + key + "'");
+        return m;
+      }
+      const auto& a = j[key];
+      if (!a.is_array() || a.empty() || !a[0].is_array()) throw Error(where + ": '" + key + "' is not [N][T][" + std::to_string(dim) + "]");
+      const Eigen::Index n = static_cast<Eigen::Index>(a.size());
+      steps = static_cast<Eigen::Index>(a[0].size());
+      m.resize(dim, n * steps);
+      for (Eigen::Index i = 0; i < n; ++i) {
+        if (!a[i].is_array() || static_cast<Eigen::Index>(a[i].size()) != steps)
+          throw Error(where + ": '" + key + "' track " + std::to_string(i) + " has a different length");
+        for (Eigen::Index t = 0; t < steps; ++t) {
+          const auto& b = a[i][t];
+          if (!b.is_array() || static_cast<Eigen::Index>(b.size()) != dim)
+            throw Error(where + ": '" + key + "' track " + std::to_string(i) + " step " + std::to_string(t) + " is not " + std::to_string(dim) + " numbers");
+          for (Eigen::Index d = 0; d < dim; ++d) {
+            if (!b[d].is_number()) throw Error(where + ": '" + key + "' holds a non-number");
+            m(d, i * steps + t) = b[d].get<double>();
+          }
+        }
+      }
+      if (st.count && st.count != n) throw Error(where + ": '" + key + "' has " + std::to_string(n) + " tracks, not " + std::to_string(st.count));
+      st.count = n;
+      return m;
+    };
+    st.observed = tracks("observed", 6, st.observe, true);
+    st.predicted = tracks("predicted", 6, st.horizon, true);
+    Eigen::Index attrSteps = 0;
+    st.attributes = tracks("attributes", 3, attrSteps, false);
+    if (st.attributes.size() && attrSteps != st.horizon) throw Error(where + ": 'attributes' and 'predicted' lengths differ");
+    st.f32Error = j.value("f32_error", 0.0);
+    st.f32AttrError = j.value("f32_attr_error", 0.0);
+    if (st.observe < 2) throw Error(where + ": observed tracks need at least 2 boxes");
+    return st;
+  }
+
+  void check(const Eigen::Ref<const TrackBatch<Scalar>>& obs, Eigen::Index observe, Eigen::Index horizon,
+             const Workspace& ws) const {
+    if (observe < 2) throw Error("PVLSTM::predict: observe = " + std::to_string(observe) + ": a track needs at least 2 boxes");
+    if (horizon <= 0) throw Error("PVLSTM::predict: horizon must be positive");
+    if (obs.rows() != 6) throw Error("PVLSTM::predict: observed has " + std::to_string(obs.rows()) + " rows, 6 expected");
+    if (obs.cols() % observe) throw Error("PVLSTM::predict: " + std::to_string(obs.cols()) + " columns is not a multiple of observe = " + std::to_string(observe));
+    if (ws.capacity() == 0 || ws.speed_.z[0].rows() != speedEncoder_.stateRows())
+      throw Error("PVLSTM::predict: workspace not made by this model's makeWorkspace()");
+    for (Eigen::Index c = 0; c < obs.cols(); ++c)
+      if (!obs.col(c).allFinite())
+        throw Error("PVLSTM::predict: non-finite box for pedestrian " + std::to_string(c / observe) + ", step " + std::to_string(c % observe));
+  }
+
+  void run(const ModelConfig& cfg, const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
+           Eigen::Index horizon, Workspace& ws, Prediction<Scalar>& out) const {
+    check(observed, observe, horizon, ws);
+    const Eigen::Index n = observed.cols() / observe;
+    if (out.boxes.rows() != 6 || out.boxes.cols() != n * horizon) out.boxes.resize(6, n * horizon);
+    const Eigen::Index attrCols = cfg.attribute() ? n * horizon : 0;
+    if (out.attributes.rows() != 3 || out.attributes.cols() != attrCols) out.attributes.resize(3, attrCols);
+    for (Eigen::Index n0 = 0; n0 < n; n0 += ws.capacity())
+      forward(cfg, observed, observe, horizon, n0, std::min(ws.capacity(), n - n0), ws, out);
+  }
+
+  void forward(const ModelConfig& cfg, const Eigen::Ref<const TrackBatch<Scalar>>& obs, Eigen::Index T,
+               Eigen::Index horizon, Eigen::Index n0, Eigen::Index nc, Workspace& ws,
+               Prediction<Scalar>& out) const {
+    auto& S = ws.speed_;
+    auto& P = ws.pos_;
+    const auto box = [&](Eigen::Index j, Eigen::Index t) { return obs.col((n0 + j) * T + t); };
+
+    for (Eigen::Index t = 1; t < T; ++t) {
+      auto x = S.input(nc);
+      for (Eigen::Index j = 0; j < nc; ++j) x.col(j) = box(j, t) - box(j, t - 1);
+      speedEncoder_.step(S, nc, t == 1);
+    }
+    if (cfg.positionEncoder) {
+      for (Eigen::Index t = 0; t < T; ++t) {
+        auto x = P.input(nc);
+        for (Eigen::Index j = 0; j < nc; ++j) x.col(j) = box(j, t);
+        posEncoder_.step(P, nc, t == 0);
+      }
+      S.paddedHidden(nc) += P.paddedHidden(nc);
+      S.paddedCell(nc) += P.paddedCell(nc);
+    }
+    const bool attribute = cfg.attribute();
+    if (attribute) {  // the attribute decoder starts from the same summed state
+      P.paddedHidden(nc) = S.paddedHidden(nc);
+      P.paddedCell(nc) = S.paddedCell(nc);
+    }
+
+    auto v = ws.velocity_.leftCols(nc);
+    auto pos = ws.position_.leftCols(nc);
+    for (Eigen::Index j = 0; j < nc; ++j) {
+      v.col(j) = box(j, T - 1) - box(j, T - 2);
+      pos.col(j) = box(j, T - 1);
+    }
+    S.input(nc) = v;
+    const bool feedback = cfg.decoder == DecoderMode::Feedback;
+    if (!feedback) speedDecoder_.projectInput(S, nc, ws.pre_);
+    for (Eigen::Index s = 0; s < horizon; ++s) {
+      if (feedback) speedDecoder_.step(S, nc);
+      else speedDecoder_.step(S, nc, ws.pre_);
+      v.noalias() = fcSpeedW_.lazyProduct(S.paddedHidden(nc));
+      v.colwise() += fcSpeedB_;
+      pos += v;
+      for (Eigen::Index j = 0; j < nc; ++j) {
+        auto b = out.boxes.col((n0 + j) * horizon + s);
+        b = pos.col(j);
+        if (cfg.clamp) b.template head<2>() = b.template head<2>().cwiseMax(Scalar(-100)).cwiseMin(Scalar(100));
+      }
+      if (feedback) S.input(nc) = v;
+    }
+
+    if (!attribute) return;
+    auto logits = ws.logits_.leftCols(nc);
+    for (Eigen::Index j = 0; j < nc; ++j) P.input(nc).col(j) = box(j, T - 1);
+    for (Eigen::Index s = 0; s < horizon; ++s) {
+      attribDecoder_.step(P, nc);
+      logits.noalias() = fcAttribW_.lazyProduct(P.paddedHidden(nc));
+      logits.colwise() += fcAttribB_;
+      logits = logits.cwiseMax(Scalar(0));
+      for (Eigen::Index j = 0; j < nc; ++j) {
+        const auto l = logits.col(j).array();
+        const auto e = (l - l.maxCoeff()).exp();
+        out.attributes.col((n0 + j) * horizon + s) = (e / e.sum()).matrix();
+      }
+      auto x = P.input(nc);
+      x.noalias() = posEmbW_.lazyProduct(P.paddedHidden(nc));
+      x.colwise() += posEmbB_;
+      x = x.cwiseMax(Scalar(0));
+    }
+  }
+
+  ModelConfig config_, fileConfig_;
+  Cell speedEncoder_, posEncoder_, speedDecoder_, attribDecoder_;
+  RowMatrixX fcSpeedW_, fcAttribW_, posEmbW_;
+  VectorX fcSpeedB_, fcAttribB_, posEmbB_;
+  std::optional<SelfTest> selfTest_;
+};
+
+}  // namespace bboxpred

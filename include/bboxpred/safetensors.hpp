@@ -1,0 +1,247 @@
+// bboxpred — a validating reader of safetensors files.
+#pragma once
+
+#include <bboxpred/error.hpp>
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace bboxpred {
+
+/// Element types of a safetensors file that convert to floating point.
+enum class DType { F32, F64, F16, BF16 };
+
+namespace detail {
+
+inline float halfToFloat(std::uint16_t h) {
+  const std::uint32_t sign = std::uint32_t(h & 0x8000u) << 16;
+  std::uint32_t exp = (h >> 10) & 0x1fu, mant = h & 0x3ffu, bits;
+  if (exp == 0x1f) {
+    bits = sign | 0x7f800000u | (mant << 13);
+  } else if (exp == 0) {
+    if (mant == 0) {
+      bits = sign;
+    } else {  // subnormal: normalise
+      int e = -1;
+      do {
+        ++e;
+        mant <<= 1;
+      } while (!(mant & 0x400u));
+      bits = sign | std::uint32_t(127 - 15 - e) << 23 | (mant & 0x3ffu) << 13;
+    }
+  } else {
+    bits = sign | (exp + 127 - 15) << 23 | mant << 13;
+  }
+  float f;
+  std::memcpy(&f, &bits, 4);
+  return f;
+}
+
+inline float bf16ToFloat(std::uint16_t b) {
+  const std::uint32_t bits = std::uint32_t(b) << 16;
+  float f;
+  std::memcpy(&f, &bits, 4);
+  return f;
+}
+
+inline bool littleEndianHost() {
+  const std::uint32_t one = 1;
+  unsigned char c;
+  std::memcpy(&c, &one, 1);
+  return c == 1;
+}
+
+}  // namespace detail
+
+/// A safetensors file read whole and validated: the 8-byte little-endian header
+/// length, the JSON header (every entry's dtype, shape and data_offsets), offsets
+/// inside the data area, no overlap and no gap between tensors. Every error names the
+/// file, and the tensor when there is one.
+class SafetensorsFile {
+ public:
+  struct Entry {
+    DType dtype;
+    std::vector<std::int64_t> shape;
+    std::size_t begin = 0, end = 0;  ///< byte range in the data area
+  };
+
+  explicit SafetensorsFile(std::string path) : path_(std::move(path)) {
+    if (!detail::littleEndianHost()) throw Error(path_ + ": big-endian hosts are not supported");
+    std::ifstream in(path_, std::ios::binary | std::ios::ate);
+    if (!in) throw Error(path_ + ": cannot open for reading");
+    const auto size = static_cast<std::size_t>(in.tellg());
+    in.seekg(0);
+    bytes_.resize(size);
+    if (size && !in.read(bytes_.data(), static_cast<std::streamsize>(size)))
+      throw Error(path_ + ": read error");
+    parse();
+  }
+
+  const std::string& path() const { return path_; }
+  const std::map<std::string, Entry>& entries() const { return entries_; }
+  const std::map<std::string, std::string>& metadata() const { return metadata_; }
+  bool contains(const std::string& name) const { return entries_.count(name) != 0; }
+
+  /// Metadata value or `fallback` when the key is absent.
+  std::string meta(const std::string& key, const std::string& fallback = "") const {
+    const auto it = metadata_.find(key);
+    return it == metadata_.end() ? fallback : it->second;
+  }
+
+  /// Tensor `name` converted to Scalar, checked for the given shape (a 1-D tensor is a
+  /// column vector, 2-D is rows x cols) and for finite values.
+  template <typename Scalar>
+  Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> matrix(const std::string& name, std::int64_t rows,
+                                                               std::int64_t cols = -1) const {
+    const Entry& e = entry(name);
+    const std::vector<std::int64_t> want =
+        cols < 0 ? std::vector<std::int64_t>{rows} : std::vector<std::int64_t>{rows, cols};
+    if (e.shape != want)
+      throw Error(path_ + ": tensor '" + name + "' has shape " + shapeString(e.shape) + ", expected " +
+                  shapeString(want));
+    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> m(rows, cols < 0 ? 1 : cols);
+    const char* src = bytes_.data() + dataStart_ + e.begin;
+    const Eigen::Index count = m.size();
+    for (Eigen::Index i = 0; i < count; ++i) {
+      double v = 0;
+      switch (e.dtype) {
+        case DType::F32: {
+          float f;
+          std::memcpy(&f, src + 4 * i, 4);
+          v = f;
+          break;
+        }
+        case DType::F64: std::memcpy(&v, src + 8 * i, 8); break;
+        case DType::F16: {
+          std::uint16_t h;
+          std::memcpy(&h, src + 2 * i, 2);
+          v = detail::halfToFloat(h);
+          break;
+        }
+        case DType::BF16: {
+          std::uint16_t h;
+          std::memcpy(&h, src + 2 * i, 2);
+          v = detail::bf16ToFloat(h);
+          break;
+        }
+      }
+      if (!std::isfinite(v))
+        throw Error(path_ + ": tensor '" + name + "' holds a non-finite value at flat index " +
+                    std::to_string(i));
+      m.data()[i] = static_cast<Scalar>(v);
+    }
+    return m;
+  }
+
+  const Entry& entry(const std::string& name) const {
+    const auto it = entries_.find(name);
+    if (it == entries_.end()) throw Error(path_ + ": missing tensor '" + name + "'");
+    return it->second;
+  }
+
+  static std::string shapeString(const std::vector<std::int64_t>& s) {
+    std::string out = "[";
+    for (std::size_t i = 0; i < s.size(); ++i) out += (i ? ", " : "") + std::to_string(s[i]);
+    return out + "]";
+  }
+
+ private:
+  static std::size_t dtypeSize(DType d) {
+    return d == DType::F64 ? 8 : d == DType::F32 ? 4 : 2;
+  }
+
+  void parse() {
+    if (bytes_.size() < 8) throw Error(path_ + ": " + std::to_string(bytes_.size()) + " bytes, too short for a safetensors header");
+    std::uint64_t n = 0;
+    std::memcpy(&n, bytes_.data(), 8);
+    if (n > bytes_.size() - 8)
+      throw Error(path_ + ": header length " + std::to_string(n) + " runs past the end of the file (" +
+                  std::to_string(bytes_.size()) + " bytes): truncated or not a safetensors file");
+    dataStart_ = 8 + static_cast<std::size_t>(n);
+    const std::size_t dataSize = bytes_.size() - dataStart_;
+    nlohmann::json header;
+    try {
+      header = nlohmann::json::parse(bytes_.begin() + 8, bytes_.begin() + static_cast<std::ptrdiff_t>(dataStart_));
+    } catch (const nlohmann::json::exception& ex) {
+      throw Error(path_ + ": bad JSON header: " + ex.what());
+    }
+    if (!header.is_object()) throw Error(path_ + ": the JSON header is not an object");
+    for (const auto& [name, value] : header.items()) {
+      if (name == "__metadata__") {
+        if (!value.is_object()) throw Error(path_ + ": __metadata__ is not an object");
+        for (const auto& [k, v] : value.items()) {
+          if (!v.is_string()) throw Error(path_ + ": metadata '" + k + "' is not a string");
+          metadata_[k] = v.get<std::string>();
+        }
+        continue;
+      }
+      const std::string where = path_ + ": tensor '" + name + "'";
+      if (!value.is_object() || !value.contains("dtype") || !value.contains("shape") ||
+          !value.contains("data_offsets"))
+        throw Error(where + ": header entry needs dtype, shape and data_offsets");
+      const auto& dt = value["dtype"];
+      if (!dt.is_string()) throw Error(where + ": dtype is not a string");
+      const std::string d = dt.get<std::string>();
+      Entry e;
+      if (d == "F32") e.dtype = DType::F32;
+      else if (d == "F64") e.dtype = DType::F64;
+      else if (d == "F16") e.dtype = DType::F16;
+      else if (d == "BF16") e.dtype = DType::BF16;
+      else throw Error(where + ": unsupported dtype " + d + " (F32, F64, F16, BF16 are read)");
+      const auto& sh = value["shape"];
+      if (!sh.is_array()) throw Error(where + ": shape is not an array");
+      std::uint64_t count = 1;
+      for (const auto& s : sh) {
+        if (!s.is_number_integer() || s.get<std::int64_t>() < 0) throw Error(where + ": bad shape entry");
+        const auto dim = s.get<std::uint64_t>();
+        if (dim && count > (std::uint64_t(1) << 48) / dim) throw Error(where + ": shape too large");
+        count *= dim;
+        e.shape.push_back(s.get<std::int64_t>());
+      }
+      const auto& off = value["data_offsets"];
+      if (!off.is_array() || off.size() != 2 || !off[0].is_number_unsigned() || !off[1].is_number_unsigned())
+        throw Error(where + ": data_offsets must be two non-negative integers");
+      const auto b = off[0].get<std::uint64_t>(), en = off[1].get<std::uint64_t>();
+      if (b > en || en > dataSize)
+        throw Error(where + ": data_offsets [" + std::to_string(b) + ", " + std::to_string(en) +
+                    "] out of range of the " + std::to_string(dataSize) + "-byte data area");
+      if (en - b != count * dtypeSize(e.dtype))
+        throw Error(where + ": " + std::to_string(en - b) + " bytes for shape " + shapeString(e.shape) +
+                    " of " + d + " (" + std::to_string(count * dtypeSize(e.dtype)) + " expected)");
+      e.begin = static_cast<std::size_t>(b);
+      e.end = static_cast<std::size_t>(en);
+      entries_.emplace(name, std::move(e));
+    }
+    std::vector<std::pair<std::size_t, const std::string*>> order;
+    for (const auto& [name, e] : entries_) order.emplace_back(e.begin, &name);
+    std::sort(order.begin(), order.end(), [&](const auto& a, const auto& b) {
+      return a.first != b.first ? a.first < b.first : entries_.at(*a.second).end < entries_.at(*b.second).end;
+    });
+    std::size_t pos = 0;
+    for (const auto& [begin, name] : order) {
+      const Entry& e = entries_.at(*name);
+      if (begin < pos) throw Error(path_ + ": tensor '" + *name + "' overlaps the tensor before it");
+      if (begin > pos) throw Error(path_ + ": gap of " + std::to_string(begin - pos) + " bytes before tensor '" + *name + "'");
+      pos = e.end;
+    }
+    if (pos != dataSize)
+      throw Error(path_ + ": " + std::to_string(dataSize - pos) + " trailing bytes after the last tensor");
+  }
+
+  std::string path_;
+  std::vector<char> bytes_;
+  std::size_t dataStart_ = 0;
+  std::map<std::string, Entry> entries_;
+  std::map<std::string, std::string> metadata_;
+};
+
+}  // namespace bboxpred

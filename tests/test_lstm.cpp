@@ -1,0 +1,94 @@
+#define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
+#include <bboxpred/lstm.hpp>
+
+#include <doctest/doctest.h>
+
+#include <random>
+
+using namespace bboxpred;
+
+namespace {
+
+// Textbook torch.nn.LSTMCell in plain Eigen, one sequence at a time.
+struct NaiveCell {
+  Eigen::MatrixXd wih, whh;
+  Eigen::VectorXd bih, bhh;
+  void step(const Eigen::VectorXd& x, Eigen::VectorXd& h, Eigen::VectorXd& c) const {
+    const Eigen::Index H = h.size();
+    const Eigen::VectorXd g = wih * x + bih + whh * h + bhh;
+    const auto sig = [](const Eigen::VectorXd& v) { return (1.0 / (1.0 + (-v.array()).exp())).matrix().eval(); };
+    const Eigen::VectorXd i = sig(g.segment(0, H)), f = sig(g.segment(H, H)), o = sig(g.segment(3 * H, H));
+    const Eigen::VectorXd gg = g.segment(2 * H, H).array().tanh().matrix();
+    c = (f.array() * c.array() + i.array() * gg.array()).matrix();
+    h = (o.array() * c.array().tanh()).matrix();
+  }
+};
+
+NaiveCell randomCell(Eigen::Index in, Eigen::Index h, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0 / std::sqrt(double(h)), 1.0 / std::sqrt(double(h)));
+  const auto fill = [&](Eigen::Index r, Eigen::Index c) {
+    Eigen::MatrixXd m(r, c);
+    for (Eigen::Index k = 0; k < m.size(); ++k) m.data()[k] = u(rng);
+    return m;
+  };
+  return {fill(4 * h, in), fill(4 * h, h), fill(4 * h, 1), fill(4 * h, 1)};
+}
+
+template <typename Cell>
+double maxErrorAgainstNaive(Eigen::Index in, Eigen::Index h, Eigen::Index n, int steps, bool projected) {
+  using Scalar = typename Cell::Scalar;
+  const NaiveCell ref = randomCell(in, h, 7u + unsigned(h));
+  const Cell cell(ref.wih, ref.whh, ref.bih, ref.bhh);
+  auto state = cell.makeState(n + 3);
+  std::mt19937 rng(11);
+  std::normal_distribution<double> nd;
+  Eigen::MatrixXd xs(in, n * steps);
+  for (Eigen::Index k = 0; k < xs.size(); ++k) xs.data()[k] = nd(rng);
+  std::vector<Eigen::VectorXd> hs(n, Eigen::VectorXd::Zero(h)), cs(n, Eigen::VectorXd::Zero(h));
+  typename Cell::MatrixX pre(4 * cell.paddedHiddenSize(), n + 3);
+  double err = 0;
+  for (int t = 0; t < steps; ++t) {
+    const int col = projected ? 0 : t;  // projected: the same input every step
+    for (Eigen::Index j = 0; j < n; ++j) {
+      state.input(n).col(j) = xs.col(j * steps + col).template cast<Scalar>();
+      ref.step(xs.col(j * steps + col), hs[j], cs[j]);
+    }
+    if (projected) {
+      if (t == 0) cell.projectInput(state, n, pre);
+      cell.step(state, n, pre);
+    } else {
+      cell.step(state, n, t == 0);
+    }
+    for (Eigen::Index j = 0; j < n; ++j) {
+      err = std::max(err, (state.hidden(n).col(j).template cast<double>() - hs[j]).cwiseAbs().maxCoeff());
+      err = std::max(err, (state.cell(n).col(j).template cast<double>() - cs[j]).cwiseAbs().maxCoeff());
+    }
+  }
+  return err;
+}
+
+}  // namespace
+
+TEST_CASE("run-time sized cell matches a textbook LSTM cell in double") {
+  for (Eigen::Index h : {1, 7, 16, 96, 100})
+    for (Eigen::Index n : {1, 2, 5, 6, 7, 13}) {
+      CAPTURE(h);
+      CAPTURE(n);
+      CHECK(maxErrorAgainstNaive<LSTMCell<double>>(6, h, n, 4, false) < 1e-12);
+      CHECK(maxErrorAgainstNaive<LSTMCell<double>>(6, h, n, 4, true) < 1e-12);
+    }
+}
+
+TEST_CASE("compile-time sized cell matches, including H = 512") {
+  CHECK(maxErrorAgainstNaive<LSTMCell<double, 6, 100>>(6, 100, 9, 3, false) < 1e-12);
+  CHECK(maxErrorAgainstNaive<LSTMCell<double, 6, 512>>(6, 512, 3, 2, false) < 1e-12);
+  CHECK(maxErrorAgainstNaive<LSTMCell<float, 6, 512>>(6, 512, 3, 2, true) < 1e-5);
+  CHECK(maxErrorAgainstNaive<LSTMCell<float, 6, 96>>(6, 96, 17, 5, false) < 1e-5);
+}
+
+TEST_CASE("a compile-time cell refuses weights of another size") {
+  const NaiveCell ref = randomCell(6, 8, 1);
+  CHECK_THROWS_AS((LSTMCell<float, 6, 16>(ref.wih, ref.whh, ref.bih, ref.bhh)), Error);
+  CHECK_THROWS_AS((LSTMCell<float>(ref.wih, ref.whh.topRows(8), ref.bih, ref.bhh)), Error);
+}
