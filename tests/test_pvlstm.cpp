@@ -1,0 +1,157 @@
+#define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
+#include <bboxpred/pvlstm.hpp>
+
+#include <doctest/doctest.h>
+
+#include <filesystem>
+#include <thread>
+#include <vector>
+
+using namespace bboxpred;
+namespace fs = std::filesystem;
+
+namespace {
+
+// Committed fixtures, plus those the test script regenerates live from PyTorch.
+std::vector<std::string> fixtures() {
+  std::vector<std::string> out;
+  for (const char* dir : {BBOXPRED_FIXTURE_DIR, BBOXPRED_LIVE_FIXTURE_DIR}) {
+    if (!fs::is_directory(dir)) continue;
+    for (const auto& e : fs::directory_iterator(dir))
+      if (e.path().extension() == ".safetensors") out.push_back(e.path().string());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+LoadOptions noVerify() {
+  LoadOptions o;
+  o.verifySelfTest = false;
+  return o;
+}
+
+template <typename Scalar, int H = Eigen::Dynamic>
+SelfTestResult parity(const std::string& path) {
+  return PVLSTM<Scalar, H>::load(path, noVerify()).checkSelfTest();
+}
+
+}  // namespace
+
+TEST_CASE("double matches PyTorch float64 to 1e-9 on every fixture") {
+  const auto files = fixtures();
+  REQUIRE(files.size() >= 8);
+  for (const auto& f : files) {
+    CAPTURE(f);
+    const auto model = PVLSTM<double>::load(f, noVerify());
+    REQUIRE(model.selfTest());
+    const SelfTestResult r = model.checkSelfTest();
+    const double scale = std::max(1.0, model.selfTest()->predicted.cwiseAbs().maxCoeff());
+    CHECK(r.boxError <= 1e-9 * scale);
+    CHECK(r.attributeError <= 1e-9);
+    MESSAGE(fs::path(f).filename().string() << ": double box error " << r.boxError << ", attribute error " << r.attributeError);
+  }
+}
+
+TEST_CASE("float stays within 2x PyTorch's own float32 error") {
+  for (const auto& f : fixtures()) {
+    CAPTURE(f);
+    const auto model = PVLSTM<float>::load(f, noVerify());
+    const SelfTestResult r = model.checkSelfTest();
+    const SelfTest& st = *model.selfTest();
+    CHECK(r.boxError <= 2 * st.f32Error);
+    if (st.attributes.size()) CHECK(r.attributeError <= std::max(2 * st.f32AttrError, 1e-6));
+    MESSAGE(fs::path(f).filename().string() << ": float box error " << r.boxError << " (PyTorch float32: "
+                                            << st.f32Error << "), attribute " << r.attributeError);
+  }
+}
+
+TEST_CASE("compile-time hidden sizes give the run-time results") {
+  for (const auto& f : fixtures()) {
+    const auto h = PVLSTM<double>::load(f, noVerify()).config().hiddenSize;
+    const auto dyn = parity<double>(f).boxError;
+    CAPTURE(f);
+    if (h == 96) CHECK(parity<double, 96>(f).boxError == doctest::Approx(dyn).epsilon(1e-3));
+    if (h == 100) CHECK(parity<float, 100>(f).passed());
+    if (h == 512) CHECK(parity<float, 512>(f).passed());
+    if (h != 96) CHECK_THROWS_AS((PVLSTM<double, 96>::load(f, noVerify())), Error);
+  }
+}
+
+TEST_CASE("loading verifies the self-test and reads the configuration") {
+  const std::string f = std::string(BBOXPRED_FIXTURE_DIR) + "/h100_o4p4_attr_feedback_plstm_used.safetensors";
+  const auto model = PVLSTM<float>::load(f);  // verifies
+  CHECK(model.config().hiddenSize == 100);
+  CHECK(model.config().attribute());
+  CHECK(!model.config().positionEncoder);
+  CHECK(model.config().decoder == DecoderMode::Feedback);
+  CHECK(model.config().horizon == 4);
+  CHECK(model.config().observe == 4);
+}
+
+TEST_CASE("predict: horizon, chunking and the batch layout") {
+  const std::string f = std::string(BBOXPRED_FIXTURE_DIR) + "/h96_o4p4_attr_last.safetensors";
+  const auto model = PVLSTM<double>::load(f);
+  const SelfTest& st = *model.selfTest();
+  // A workspace smaller than the batch processes it in chunks with the same result.
+  auto ws = model.makeWorkspace(2);
+  Prediction<double> out;
+  model.predict(st.observed, st.observe, -1, ws, out);
+  CHECK((out.boxes - st.predicted).cwiseAbs().maxCoeff() < 1e-9);
+  CHECK((out.attributes - st.attributes).cwiseAbs().maxCoeff() < 1e-9);
+  // Each pedestrian alone gives its columns of the batch.
+  for (Eigen::Index n = 0; n < st.count; ++n) {
+    const TrackBatch<double> one = st.observed.middleCols(n * st.observe, st.observe);
+    const auto p = model.predict(one, st.observe);
+    CHECK((p.boxes - st.predicted.middleCols(n * st.horizon, st.horizon)).cwiseAbs().maxCoeff() < 1e-9);
+  }
+  // A longer horizon starts with the default one (the decoder is causal).
+  const auto longer = model.predict(st.observed, st.observe, 9);
+  REQUIRE(longer.boxes.cols() == 9 * st.count);
+  CHECK((longer.boxes.middleCols(0, 4) - st.predicted.middleCols(0, 4)).cwiseAbs().maxCoeff() < 1e-9);
+  // Attribute probabilities sum to one.
+  CHECK((out.attributes.colwise().sum().array() - 1).abs().maxCoeff() < 1e-12);
+}
+
+TEST_CASE("predict rejects bad input with a message") {
+  const auto model = PVLSTM<float>::load(std::string(BBOXPRED_FIXTURE_DIR) + "/h96_o4p4_attr_last.safetensors");
+  TrackBatch<float> obs = TrackBatch<float>::Ones(6, 8);
+  CHECK_THROWS_WITH_AS(model.predict(obs, 1), doctest::Contains("at least 2 boxes"), Error);
+  CHECK_THROWS_WITH_AS(model.predict(obs, 3), doctest::Contains("not a multiple"), Error);
+  CHECK_THROWS_AS(model.predict(TrackBatch<float>::Ones(4, 8), 4), Error);
+  obs(2, 6) = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_WITH_AS(model.predict(obs, 4), doctest::Contains("pedestrian 1, step 2"), Error);
+}
+
+TEST_CASE("options: plain files need task and horizon; overrides apply") {
+  const std::string f = std::string(BBOXPRED_FIXTURE_DIR) + "/h96_o4p4_last_minimal.safetensors";
+  LoadOptions o;
+  o.horizon = 7;
+  o.clamp = false;
+  const auto m = PVLSTM<float>::load(f, o);
+  CHECK(m.config().horizon == 7);
+  CHECK(!m.config().clamp);
+  CHECK(m.checkSelfTest().passed());  // the self-test keeps the file's own settings
+  LoadOptions attr;
+  attr.task = Task::Box3DAttribute;
+  CHECK_THROWS_WITH_AS(PVLSTM<float>::load(f, attr), doctest::Contains("attrib"), Error);
+}
+
+TEST_CASE("one model shared by threads gives identical results") {
+  const auto model = PVLSTM<float>::load(std::string(BBOXPRED_FIXTURE_DIR) + "/h96_o15p60_attr_last_bf16.safetensors");
+  const SelfTest& st = *model.selfTest();
+  TrackBatch<float> obs(6, st.observe * 40);
+  for (int r = 0; r < 8; ++r) obs.middleCols(r * 5 * st.observe, 5 * st.observe) = st.observed.cast<float>();
+  const Prediction<float> expected = model.predict(obs, st.observe);
+  std::vector<Prediction<float>> results(4);
+  std::vector<std::thread> threads;
+  for (auto& r : results)
+    threads.emplace_back([&] {
+      auto ws = model.makeWorkspace(7);
+      for (int rep = 0; rep < 5; ++rep) model.predict(obs, st.observe, -1, ws, r);
+    });
+  for (auto& t : threads) t.join();
+  for (const auto& r : results) {
+    CHECK(r.boxes == expected.boxes);
+    CHECK(r.attributes == expected.attributes);
+  }
+}

@@ -1,0 +1,182 @@
+#define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
+#include <bboxpred/pvlstm.hpp>
+#include <bboxpred/safetensors.hpp>
+
+#include <doctest/doctest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+using namespace bboxpred;
+using nlohmann::json;
+
+namespace {
+
+const std::string kFixture = std::string(BBOXPRED_FIXTURE_DIR) + "/h96_o4p4_attr_last.safetensors";
+
+std::string readBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// A fixture split into its header and data, to be edited and written back.
+struct RawFile {
+  json header;
+  std::string data;
+
+  static RawFile read(const std::string& path) {
+    const std::string b = readBytes(path);
+    std::uint64_t n;
+    std::memcpy(&n, b.data(), 8);
+    return {json::parse(b.substr(8, n)), b.substr(8 + n)};
+  }
+  std::string bytes() const {
+    std::string h = header.dump();
+    while (h.size() % 8) h += ' ';
+    std::string out(8, '\0');
+    const std::uint64_t n = h.size();
+    std::memcpy(out.data(), &n, 8);
+    return out + h + data;
+  }
+  // Removes a tensor and its bytes, shifting the offsets after it.
+  void erase(const std::string& name) {
+    const auto b = header[name]["data_offsets"][0].get<std::size_t>();
+    const auto e = header[name]["data_offsets"][1].get<std::size_t>();
+    data.erase(b, e - b);
+    header.erase(name);
+    for (auto& [k, v] : header.items())
+      if (k != "__metadata__" && v["data_offsets"][0].get<std::size_t>() >= e) {
+        v["data_offsets"][0] = v["data_offsets"][0].get<std::size_t>() - (e - b);
+        v["data_offsets"][1] = v["data_offsets"][1].get<std::size_t>() - (e - b);
+      }
+  }
+  float* f32(const std::string& name) {
+    return reinterpret_cast<float*>(data.data() + header[name]["data_offsets"][0].get<std::size_t>());
+  }
+};
+
+struct TempFile {
+  std::string path;
+  explicit TempFile(const std::string& bytes) {
+    static int counter = 0;
+    path = (std::filesystem::temp_directory_path() /
+            ("bboxpred_test_" + std::to_string(::getpid()) + "_" + std::to_string(counter++) + ".safetensors"))
+               .string();
+    std::ofstream(path, std::ios::binary) << bytes;
+  }
+  ~TempFile() { std::remove(path.c_str()); }
+};
+
+std::string loadError(const std::string& bytes) {
+  TempFile t(bytes);
+  try {
+    PVLSTM<float>::load(t.path);
+  } catch (const Error& e) {
+    const std::string msg = e.what();
+    CHECK(msg.find(t.path) != std::string::npos);  // every message names the file
+    return msg;
+  }
+  return "no error";
+}
+
+}  // namespace
+
+TEST_CASE("the fixture loads as written") {
+  CHECK(loadError(RawFile::read(kFixture).bytes()) == "no error");
+}
+
+TEST_CASE("structural errors name the file and the problem") {
+  const std::string good = readBytes(kFixture);
+  CHECK(loadError(good.substr(0, 5)).find("too short") != std::string::npos);
+  std::string longHeader = good;
+  const std::uint64_t huge = good.size();
+  std::memcpy(longHeader.data(), &huge, 8);
+  CHECK(loadError(longHeader).find("runs past the end") != std::string::npos);
+  std::string badJson = good;
+  badJson[8] = 'x';
+  CHECK(loadError(badJson).find("bad JSON") != std::string::npos);
+  const std::string truncated = good.substr(0, good.size() - 100);
+  CHECK(loadError(truncated).find("out of range") != std::string::npos);
+}
+
+TEST_CASE("tensor errors name the tensor") {
+  {
+    RawFile f = RawFile::read(kFixture);
+    f.erase("fc_speed.weight");
+    CHECK(loadError(f.bytes()).find("missing tensor 'fc_speed.weight'") != std::string::npos);
+  }
+  {
+    RawFile f = RawFile::read(kFixture);
+    f.header["fc_speed.bias"]["shape"] = {3, 2};
+    CHECK(loadError(f.bytes()).find("'fc_speed.bias' has shape [3, 2], expected [6]") != std::string::npos);
+  }
+  {
+    RawFile f = RawFile::read(kFixture);
+    f.header["fc_speed.bias"]["dtype"] = "I32";
+    CHECK(loadError(f.bytes()).find("'fc_speed.bias': unsupported dtype I32") != std::string::npos);
+  }
+  {
+    RawFile f = RawFile::read(kFixture);
+    f.header["fc_speed.bias"]["dtype"] = "F64";
+    CHECK(loadError(f.bytes()).find("'fc_speed.bias': 24 bytes for shape [6] of F64") != std::string::npos);
+  }
+  {
+    RawFile f = RawFile::read(kFixture);
+    auto& off = f.header["fc_speed.bias"]["data_offsets"];
+    off[0] = off[0].get<std::size_t>() - 4;
+    off[1] = off[1].get<std::size_t>() - 4;
+    CHECK(loadError(f.bytes()).find("overlaps") != std::string::npos);
+  }
+  {
+    RawFile f = RawFile::read(kFixture);
+    f.f32("speed_decoder.weight_hh")[17] = std::numeric_limits<float>::infinity();
+    CHECK(loadError(f.bytes()).find("'speed_decoder.weight_hh' holds a non-finite value at flat index 17") !=
+          std::string::npos);
+  }
+}
+
+TEST_CASE("metadata and self-test are enforced") {
+  {
+    RawFile f = RawFile::read(kFixture);
+    f.header["__metadata__"]["hidden_size"] = "128";
+    CHECK(loadError(f.bytes()).find("'hidden_size' = 128 but the tensors say 96") != std::string::npos);
+  }
+  {
+    RawFile f = RawFile::read(kFixture);
+    f.header["__metadata__"]["task"] = "2D_bounding_box-intention";
+    CHECK(loadError(f.bytes()).find("2D task is not supported yet") != std::string::npos);
+  }
+  {
+    RawFile f = RawFile::read(kFixture);
+    f.header["__metadata__"].erase("task");
+    CHECK(loadError(f.bytes()).find("no 'task'") != std::string::npos);
+  }
+  {
+    RawFile f = RawFile::read(kFixture);
+    f.f32("fc_speed.bias")[0] += 1e-3f;  // a small corruption that only the self-test sees
+    CHECK(loadError(f.bytes()).find("self-test FAILED") != std::string::npos);
+    TempFile t(f.bytes());
+    LoadOptions o;
+    o.verifySelfTest = false;
+    CHECK_NOTHROW(PVLSTM<float>::load(t.path, o));
+  }
+  {
+    RawFile f = RawFile::read(kFixture);
+    f.header["__metadata__"]["selftest"] = "{\"observed\": [[[1,2]]]}";
+    CHECK(loadError(f.bytes()).find("'selftest'") != std::string::npos);
+  }
+}
+
+TEST_CASE("F16 and BF16 conversions are exact for representable values") {
+  CHECK(detail::halfToFloat(0x3c00) == 1.0f);
+  CHECK(detail::halfToFloat(0xc000) == -2.0f);
+  CHECK(detail::halfToFloat(0x0001) == std::ldexp(1.0f, -24));  // smallest subnormal
+  CHECK(detail::halfToFloat(0x7bff) == 65504.0f);
+  CHECK(std::isinf(detail::halfToFloat(0x7c00)));
+  CHECK(detail::bf16ToFloat(0x3f80) == 1.0f);
+  CHECK(detail::bf16ToFloat(0xc0a0) == -5.0f);
+}
