@@ -1,0 +1,452 @@
+#!/usr/bin/python3
+"""Tests of the Python tools (tools/*.py). Run: /usr/bin/python3 tests/test_tools.py [name ...]
+
+Plain functions with asserts; prints "N passed, N failed" and exits non-zero on
+failure. The model is checked against a numpy transcription of the equations of
+docs/REFERENCE.md, which shares no code with tools/pvlstm_torch.py.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import subprocess
+import sys
+import tempfile
+import traceback
+
+import numpy as np
+import torch
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TOOLS = os.path.join(ROOT, "tools")
+sys.path.insert(0, TOOLS)
+import export_weights  # noqa: E402
+import pvlstm_torch  # noqa: E402
+import safetensors_io  # noqa: E402
+
+torch.set_num_threads(1)
+
+
+# --- numpy reference of REFERENCE.md -------------------------------------------
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    with np.errstate(over="ignore"):  # exp(-x) = inf still gives the right 0
+        return 1.0 / (1.0 + np.exp(-x))
+
+
+def np_lstm_step(w: dict[str, np.ndarray], prefix: str, suffix: str, x: np.ndarray,
+                 h: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    z = (x @ w[f"{prefix}.weight_ih{suffix}"].T + w[f"{prefix}.bias_ih{suffix}"]
+         + h @ w[f"{prefix}.weight_hh{suffix}"].T + w[f"{prefix}.bias_hh{suffix}"])
+    i, f, g, o = np.split(z, 4, axis=1)
+    c = _sigmoid(f) * c + _sigmoid(i) * np.tanh(g)
+    return _sigmoid(o) * np.tanh(c), c
+
+
+def np_encode(w: dict[str, np.ndarray], prefix: str, seq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    hidden = w[f"{prefix}.weight_hh_l0"].shape[1]
+    h = np.zeros((seq.shape[0], hidden), dtype=seq.dtype)
+    c = np.zeros_like(h)
+    for t in range(seq.shape[1]):
+        h, c = np_lstm_step(w, prefix, "_l0", seq[:, t], h, c)
+    return h, c
+
+
+def np_predict(w: dict[str, np.ndarray], obs: np.ndarray, horizon: int, decoder: str, attribute: bool,
+               clamp: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    vel = obs[:, 1:] - obs[:, :-1]
+    h0, c0 = np_encode(w, "speed_encoder", vel)
+    if "pos_encoder.weight_ih_l0" in w:
+        hp, cp = np_encode(w, "pos_encoder", obs)
+        h0, c0 = h0 + hp, c0 + cp
+    h, c, x = h0, c0, vel[:, -1]
+    box = obs[:, -1]
+    boxes = []
+    for _ in range(horizon):
+        h, c = np_lstm_step(w, "speed_decoder", "", x, h, c)
+        v = h @ w["fc_speed.weight"].T + w["fc_speed.bias"]
+        if decoder == "feedback":
+            x = v
+        box = box + v
+        boxes.append(box)
+    out = np.stack(boxes, axis=1)
+    if clamp:
+        out[..., :2] = np.clip(out[..., :2], -100, 100)
+    if not attribute:
+        return out, None
+    h, c, x = h0, c0, obs[:, -1]
+    probs = []
+    for _ in range(horizon):
+        h, c = np_lstm_step(w, "attrib_decoder", "", x, h, c)
+        logits = np.maximum(h @ w["fc_attrib.0.weight"].T + w["fc_attrib.0.bias"], 0)
+        e = np.exp(logits - logits.max(axis=1, keepdims=True))
+        probs.append(e / e.sum(axis=1, keepdims=True))
+        x = np.maximum(h @ w["pos_embedding.0.weight"].T + w["pos_embedding.0.bias"], 0)
+    return out, np.stack(probs, axis=1)
+
+
+def random_state(hidden: int, seed: int, plstm: bool = False, scale: float = 1.0) -> dict[str, torch.Tensor]:
+    torch.manual_seed(seed)
+    state = pvlstm_torch.PVLSTM(hidden, plstm=plstm).state_dict()
+    return {k: v * scale for k, v in state.items()}
+
+
+def expect_export_error(state: dict, task: str = "3D_bounding_box") -> str:
+    with tempfile.TemporaryDirectory() as d:
+        try:
+            export_weights.export(state, os.path.join(d, "x.safetensors"), task, 4, 4)
+        except export_weights.ExportError as e:
+            assert not os.listdir(d), "a refused export must not leave a file"
+            return str(e)
+    raise AssertionError("export accepted what it should refuse")
+
+
+def run_tool(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=ROOT)
+
+
+# --- safetensors_io -------------------------------------------------------------
+
+def test_safetensors_round_trip_all_dtypes():
+    rng = np.random.default_rng(0)
+    values = {"a.weight": rng.standard_normal((5, 3)) * 10, "b": rng.standard_normal(7),
+              "scalar": np.array(2.5), "empty": np.zeros((0, 4))}
+    exact_in_all = {"k": np.array([0.0, -0.0, 1.0, -2.5, 0.375, 57344.0, np.inf, -np.inf])}
+    with tempfile.TemporaryDirectory() as d:
+        for dtype in safetensors_io.DTYPES:
+            path = os.path.join(d, f"{dtype}.safetensors")
+            safetensors_io.save_file({**values, **exact_in_all}, path, {"k": "v", "é": "ü\n"}, dtype=dtype)
+            loaded, meta = safetensors_io.load_file(path)
+            assert meta == {"k": "v", "é": "ü\n"}
+            assert set(loaded) == set(values) | set(exact_in_all)
+            header, _ = safetensors_io.read_header(path)
+            assert all(info["dtype"] == dtype for info in header.values())
+            for name, v in values.items():
+                assert loaded[name].shape == v.shape, (dtype, name)
+                if dtype == "F64":
+                    expect = v
+                elif dtype == "F32":
+                    expect = v.astype(np.float32)
+                elif dtype == "F16":
+                    expect = v.astype(np.float16)
+                else:  # torch rounds float32 to bfloat16 to nearest even
+                    expect = torch.from_numpy(v.astype(np.float32)).to(torch.bfloat16).float().numpy()
+                assert np.array_equal(loaded[name].astype(np.float64), expect.astype(np.float64)), (dtype, name)
+            assert np.array_equal(loaded["k"].astype(np.float64), exact_in_all["k"]), dtype
+            assert np.signbit(loaded["k"][1]), dtype
+        # Each tensor keeps its own type when no dtype is forced.
+        mixed = {"d": np.ones(3), "f": np.ones(2, np.float32), "h": np.ones(1, np.float16),
+                 "bf": torch.ones(4, dtype=torch.bfloat16)}
+        path = os.path.join(d, "mixed.safetensors")
+        safetensors_io.save_file(mixed, path)
+        header, _ = safetensors_io.read_header(path)
+        assert {k: v["dtype"] for k, v in header.items()} == {"d": "F64", "f": "F32", "h": "F16", "bf": "BF16"}
+        loaded, meta = safetensors_io.load_file(path)
+        assert meta == {} and all(np.all(v == 1) for v in loaded.values())
+
+
+def test_bf16_rounding():
+    rng = np.random.default_rng(1)
+    x32 = (rng.standard_normal(20000) * 10.0 ** rng.integers(-38, 38, 20000)).astype(np.float32)
+    x32 = np.concatenate([x32, np.float32([1 + 2 ** -8, 1 + 3 * 2 ** -8, 3.3895314e38, np.nan])])
+    mine = safetensors_io.decode(safetensors_io.encode(x32, "BF16"), "BF16", x32.shape)
+    ref = torch.from_numpy(x32).to(torch.bfloat16).float().numpy()
+    assert np.array_equal(mine, ref, equal_nan=True)
+    assert mine[-4] == 1.0 and mine[-3] == 1 + 2 ** -6  # ties go to even
+    # From float64, rounding must be direct (no double rounding through float32):
+    # 1 + 2^-8 + 2^-40 is just above the tie, so it rounds up; a float32 detour
+    # would drop the 2^-40 and round the tie down to 1.
+    x64 = np.array([1 + 2 ** -8 + 2 ** -40, -(1 + 2 ** -8 + 2 ** -40), 1 + 2 ** -8])
+    got = safetensors_io.decode(safetensors_io.encode(x64, "BF16"), "BF16", x64.shape)
+    assert list(got) == [1 + 2 ** -7, -(1 + 2 ** -7), 1.0], got
+
+
+def test_safetensors_layout_matches_reference_bytes():
+    # Byte strings produced by the reference implementation (huggingface/safetensors tests).
+    data = np.arange(6, dtype=np.float32)
+    expect = (struct.pack("<Q", 72) + b'{"attn0":{"dtype":"F32","shape":[1,1,2,3],"data_offsets":[0,24]}}'
+              + b" " * 7 + data.tobytes())
+    assert safetensors_io.serialize({"attn0": data.reshape(1, 1, 2, 3)}) == expect
+    expect = struct.pack("<Q", 64) + b'{"test":{"dtype":"F32","shape":[2,2],"data_offsets":[0,16]}}    ' + bytes(16)
+    assert safetensors_io.serialize({"test": torch.zeros(2, 2)}) == expect
+    assert safetensors_io.serialize({}, {"framework": "pt"}) == (
+        struct.pack("<Q", 40) + b'{"__metadata__":{"framework":"pt"}}' + b" " * 5)
+
+
+def test_safetensors_layout_rules():
+    rng = np.random.default_rng(2)
+    tensors = {"z": rng.standard_normal((3, 5)), "a": rng.standard_normal(7).astype(np.float32),
+               "m": rng.standard_normal(9).astype(np.float16), "b": torch.randn(3, dtype=torch.bfloat16),
+               "c": rng.standard_normal(2)}
+    raw = safetensors_io.serialize(tensors, {"x": "y" * 13})
+    assert raw == safetensors_io.serialize(dict(reversed(list(tensors.items()))), {"x": "y" * 13})
+    (n,) = struct.unpack("<Q", raw[:8])
+    assert n % 8 == 0
+    text = raw[8:8 + n].decode()
+    assert text.startswith('{"__metadata__":') and text == text.rstrip() + " " * (len(text) - len(text.rstrip()))
+    header = json.loads(text)
+    del header["__metadata__"]
+    order = list(header)  # JSON order is the data order
+    assert order == ["c", "z", "a", "b", "m"], order  # F64, F32, BF16, F16, then by name
+    position = 0
+    for name in order:
+        begin, end = header[name]["data_offsets"]
+        assert begin == position and end >= begin
+        position = end
+    assert position == len(raw) - 8 - n
+    # The reader refuses gaps, overlaps, and a data area longer than the tensors.
+    gap = raw[:8] + text.replace('"data_offsets":[0,', '"data_offsets":[8,', 1).encode() + raw[8 + n:]
+    for bad in (gap, raw + b"\0" * 8, raw[:-1]):
+        try:
+            safetensors_io.load_bytes(bad)
+        except safetensors_io.SafetensorsError:
+            continue
+        raise AssertionError("a malformed file was accepted")
+
+
+def test_save_file_is_atomic():
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "w.safetensors")
+        safetensors_io.save_file({"a": np.ones(2)}, path)
+        try:
+            safetensors_io.save_file({"a": np.ones(2), "bad": np.ones(2, dtype=np.int64)}, path)
+        except safetensors_io.SafetensorsError:
+            pass
+        else:
+            raise AssertionError("an int64 tensor was accepted")
+        assert os.listdir(d) == ["w.safetensors"]
+        assert np.array_equal(safetensors_io.load_file(path)[0]["a"], np.ones(2))
+
+
+# --- pvlstm_torch ----------------------------------------------------------------
+
+def test_forward_matches_numpy_reference():
+    observed = export_weights.synthetic_tracks(5, 6, seed=3)
+    for plstm in (False, True):
+        # Scaled weights: the default ones leave gates near 0.5 and would hide errors.
+        state = random_state(7, seed=11, plstm=plstm, scale=3.0)
+        w = {k: v.double().numpy() for k, v in state.items()}
+        model = pvlstm_torch.PVLSTM(7, plstm=plstm).double()
+        model.load_state_dict({k: v.double() for k, v in state.items()})
+        for decoder in pvlstm_torch.DECODERS:
+            boxes, attrs = pvlstm_torch.predict_boxes(model, observed, 9, decoder, True, clamp=True)
+            ref_boxes, ref_attrs = np_predict(w, observed, 9, decoder, True, clamp=True)
+            assert np.max(np.abs(boxes.numpy() - ref_boxes)) < 1e-12, (plstm, decoder)
+            assert np.max(np.abs(attrs.numpy() - ref_attrs)) < 1e-12, (plstm, decoder)
+            assert np.allclose(attrs.numpy().sum(axis=2), 1.0)
+            no_attr, none = pvlstm_torch.predict_boxes(model, observed, 9, decoder, False, clamp=True)
+            assert none is None and torch.equal(no_attr, boxes)
+        # The two decoder modes must differ, or the test above proves nothing.
+        a, _ = pvlstm_torch.predict_boxes(model, observed, 9, "last_velocity")
+        b, _ = pvlstm_torch.predict_boxes(model, observed, 9, "feedback")
+        assert torch.max(torch.abs(a - b)) > 1e-3
+
+
+def test_state_dict_keys_and_shapes():
+    model = pvlstm_torch.PVLSTM(7)
+    shapes = pvlstm_torch.required_keys(7)
+    assert {k: tuple(v.shape) for k, v in model.state_dict().items()} == shapes
+    assert "pos_encoder.weight_ih_l0" in shapes and len(shapes) == 28
+    plstm = pvlstm_torch.PVLSTM(7, plstm=True).state_dict()
+    assert set(plstm) == {k for k in shapes if not k.startswith("pos_encoder.")}
+
+
+def test_speed2pos_clamps_x_y_not_z():
+    last = torch.tensor([[99.0, -99.5, 99.0, 0.6, 1.7, 0.7]], dtype=torch.float64)
+    vel = torch.tensor([[[0.75, -0.25, 0.75, 0.0, 0.0, 0.0]] * 3], dtype=torch.float64)
+    clamped = pvlstm_torch.speed2pos(vel, last, clamp=True)[0]
+    free = pvlstm_torch.speed2pos(vel, last, clamp=False)[0]
+    assert free[:, 0].tolist() == [99.75, 100.5, 101.25] and free[:, 1].tolist() == [-99.75, -100.0, -100.25]
+    assert clamped[:, 0].tolist() == [99.75, 100.0, 100.0]
+    assert clamped[:, 1].tolist() == [-99.75, -100.0, -100.0]
+    assert clamped[:, 2].tolist() == [99.75, 100.5, 101.25]  # z is never clamped
+    assert torch.equal(clamped[:, 3:], free[:, 3:])
+    # Positions accumulate step by step from the last box, in the input's precision.
+    v32 = torch.tensor([[[0.1, 0.0, 0.0, 0.0, 0.0, 0.0]] * 10])
+    got = pvlstm_torch.speed2pos(v32, torch.tensor([[40.0, 0, 0, 0, 0, 0]]), clamp=False)[0, :, 0]
+    expect = np.float32(40.0)
+    for t in range(10):
+        expect = np.float32(expect + np.float32(0.1))
+        assert got[t].item() == float(expect)
+
+
+# --- export_weights --------------------------------------------------------------
+
+def test_export_refuses_2d_task():
+    message = expect_export_error(random_state(7, 0), task="2D_bounding_box-intention")
+    assert "2D" in message and "not supported" in message, message
+    # A 2D checkpoint (box size 4) is refused even under a 3D task name.
+    torch.manual_seed(0)
+    state2d = pvlstm_torch.PVLSTM(7, box_dim=4).state_dict()
+    message = expect_export_error(state2d)
+    assert "2D" in message and "not supported" in message, message
+
+
+def test_export_refuses_missing_wrong_and_non_finite_tensors():
+    state = random_state(7, 0)
+    for key in ("speed_decoder.bias_hh", "fc_speed.weight", "speed_encoder.weight_hh_l0",
+                "pos_encoder.bias_ih_l0"):
+        broken = {k: v for k, v in state.items() if k != key}
+        message = expect_export_error(broken)
+        assert key in message and "missing" in message, message
+    # Attribute tensors are needed by the attribute task only.
+    broken = {k: v for k, v in state.items() if not k.startswith("fc_attrib.")}
+    message = expect_export_error(broken, task="3D_bounding_box-attribute")
+    assert "fc_attrib.0." in message, message
+    for key, shape in (("fc_speed.weight", (6, 8)), ("pos_embedding.0.bias", (5,)),
+                       ("speed_encoder.weight_hh_l0", (28, 8)), ("attrib_decoder.weight_ih", (28, 4))):
+        message = expect_export_error({**state, key: torch.zeros(shape)})
+        assert key in message and "shape" in message, message
+    for value in (float("nan"), float("inf")):
+        bad = state["speed_decoder.weight_hh"].clone()
+        bad[3, 2] = value
+        message = expect_export_error({**state, "speed_decoder.weight_hh": bad})
+        assert "speed_decoder.weight_hh" in message and "non-finite" in message, message
+    message = expect_export_error({**state, "module.fc_speed.weight": state["fc_speed.weight"]})
+    assert "module.fc_speed.weight" in message, message
+    # A value beyond the F16 range cannot be stored as F16.
+    big = state["fc_speed.bias"].clone()
+    big[0] = 1e6
+    with tempfile.TemporaryDirectory() as d:
+        try:
+            export_weights.export({**state, "fc_speed.bias": big}, os.path.join(d, "x.safetensors"),
+                                  "3D_bounding_box", 4, 4, dtype="F16")
+        except export_weights.ExportError as e:
+            assert "fc_speed.bias" in str(e) and "F16" in str(e), e
+        else:
+            raise AssertionError("an F16 overflow was accepted")
+
+
+def test_export_selftest_is_computed_from_stored_weights():
+    state = random_state(7, 5, scale=3.0)
+    with tempfile.TemporaryDirectory() as d:
+        for dtype, plstm in (("F32", False), ("F16", False), ("BF16", True), ("F64", False)):
+            src = {k: v for k, v in (random_state(7, 5, plstm=True, scale=3.0) if plstm else state).items()
+                   if not k.startswith("crossing")}
+            path = os.path.join(d, f"{dtype}.safetensors")
+            meta = export_weights.export(src, path, "3D_bounding_box-attribute", 5, 7, "feedback", "reference",
+                                         dtype, 6, seed=9)
+            tensors, stored_meta = safetensors_io.load_file(path)
+            assert stored_meta == meta and set(tensors) == set(src)
+            for key in ("format", "task", "box_dim", "hidden_size", "observe", "predict", "decoder", "clamp"):
+                assert key in meta, key
+            assert (meta["format"], meta["hidden_size"], meta["observe"], meta["predict"]) == (
+                "bboxpred-pvlstm/1", "7", "5", "7")
+            test = json.loads(meta["selftest"])
+            obs = np.array(test["observed"])
+            assert obs.shape == (6, 5, 6) and np.array(test["predicted"]).shape == (6, 7, 6)
+            assert np.array(test["attributes"]).shape == (6, 7, 3)
+            assert np.array_equal(obs.astype(np.float32), obs)  # float32 runs see the same inputs
+            w = {k: v.astype(np.float64) for k, v in tensors.items()}
+            ref_boxes, ref_attrs = np_predict(w, obs, 7, "feedback", True, clamp=True)
+            assert np.max(np.abs(np.array(test["predicted"]) - ref_boxes)) < 1e-12, dtype
+            assert np.max(np.abs(np.array(test["attributes"]) - ref_attrs)) < 1e-12, dtype
+            w32 = {k: v.astype(np.float32) for k, v in tensors.items()}
+            b32, a32 = np_predict(w32, obs.astype(np.float32), 7, "feedback", True, clamp=True)
+            assert 0 < test["f32_error"] < 1e-3 and 0 < test["f32_attr_error"] < 1e-4, test
+            assert np.max(np.abs(b32 - ref_boxes)) < max(10 * test["f32_error"], 1e-5)
+            if dtype in ("F16", "BF16"):
+                # With the unrounded weights the self-test would differ: it was computed as stored.
+                orig = {k: v.double().numpy() for k, v in src.items()}
+                unrounded, _ = np_predict(orig, obs, 7, "feedback", True, clamp=True)
+                assert np.max(np.abs(unrounded - ref_boxes)) > 1e-6, dtype
+
+
+def test_selftest_tracks_exercise_the_clamp():
+    tracks = export_weights.synthetic_tracks(5, 4, seed=0, fps=2.0)
+    assert tracks.shape == (5, 4, 6) and np.all(tracks[:, :, 2] > 0) and np.all(tracks[:, :, 3:] > 0.3)
+    assert 99 < tracks[-1, -1, 0] < 100 and tracks[-1, -1, 0] > tracks[-1, -2, 0]  # near +100, outward
+    assert -100 < tracks[-2, -1, 0] < -99 and tracks[-2, -1, 0] < tracks[-2, -2, 0]
+    step = np.linalg.norm(np.diff(tracks[:3, :, [0, 2]], axis=1), axis=2)
+    assert np.all((step > 0.2) & (step < 1.2)), step  # about 1.3 m/s at 2 fps
+    # A model that keeps the last observed velocity pushes the edge track past 100 m.
+    state = {k: torch.zeros_like(v) for k, v in random_state(7, 0).items()}
+    state["fc_speed.bias"] = torch.tensor([0.65, 0, 0, 0, 0, 0])
+    model = pvlstm_torch.PVLSTM(7)
+    model.load_state_dict(state)
+    boxes, _ = pvlstm_torch.predict_boxes(model.double(), tracks, 4, clamp=True)
+    assert boxes[-1, -1, 0].item() == 100.0
+
+
+def test_command_line_tools():
+    with tempfile.TemporaryDirectory() as d:
+        ckpt = os.path.join(d, "model_0.001_7.pkl")
+        torch.save(random_state(7, 1), ckpt)
+        out = os.path.join(d, "w.safetensors")
+        r = run_tool("tools/export_weights.py", ckpt, "--task", "3D_bounding_box-attribute", "--observe", "4",
+                     "--predict", "5", "--dtype", "BF16", "--selftest-count", "3", "-o", out)
+        assert r.returncode == 0, r.stderr
+        _, meta = safetensors_io.load_file(out)
+        assert meta["source"] == "model_0.001_7.pkl" and len(json.loads(meta["selftest"])["observed"]) == 3
+        r = run_tool("tools/check_selftest.py", out)
+        assert r.returncode == 0 and " ok" in r.stdout, r.stdout + r.stderr
+        # Re-export the bboxpred file itself: its metadata supplies the options.
+        again = os.path.join(d, "again.safetensors")
+        r = run_tool("tools/export_weights.py", out, "-o", again)
+        assert r.returncode == 0, r.stderr
+        assert safetensors_io.load_file(again)[1]["predict"] == "5"
+        # A tampered self-test must be caught.
+        tensors, meta = safetensors_io.load_file(out)
+        test = json.loads(meta["selftest"])
+        test["predicted"][1][2][0] += 1e-7
+        header, _ = safetensors_io.read_header(out)
+        safetensors_io.save_file(tensors, out, {**meta, "selftest": json.dumps(test)}, dtype="BF16")
+        r = run_tool("tools/check_selftest.py", out)
+        assert r.returncode == 1 and "FAIL" in r.stdout, r.stdout + r.stderr
+        r = run_tool("tools/export_weights.py", ckpt, "--task", "2D_bounding_box-intention", "--observe", "4",
+                     "--predict", "4", "-o", os.path.join(d, "2d.safetensors"))
+        assert r.returncode != 0 and "2D" in r.stderr and "not supported" in r.stderr, r.stderr
+        assert not os.path.exists(os.path.join(d, "2d.safetensors"))
+        broken = {k: v for k, v in random_state(7, 1).items() if k != "speed_encoder.bias_hh_l0"}
+        torch.save(broken, ckpt)
+        r = run_tool("tools/export_weights.py", ckpt, "--task", "3D_bounding_box", "--observe", "4",
+                     "--predict", "4", "-o", os.path.join(d, "broken.safetensors"))
+        assert r.returncode == 1 and "speed_encoder.bias_hh_l0" in r.stderr, r.stderr
+        for tool in ("export_weights.py", "check_selftest.py", "make_fixtures.py", "safetensors_io.py",
+                     "pvlstm_torch.py"):
+            r = run_tool(f"tools/{tool}", "--help")
+            assert r.returncode == 0 and "usage" in r.stdout, tool
+
+
+def test_committed_fixtures_are_consistent():
+    fixtures = os.path.join(ROOT, "tests", "fixtures")
+    names = sorted(f for f in os.listdir(fixtures) if f.endswith(".safetensors"))
+    assert names, "no fixtures"
+    total = 0
+    for name in names:
+        path = os.path.join(fixtures, name)
+        total += os.path.getsize(path)
+        tensors, meta = safetensors_io.load_file(path)
+        test = json.loads(meta["selftest"])
+        w = {k: v.astype(np.float64) for k, v in tensors.items()}
+        boxes, attrs = np_predict(w, np.array(test["observed"]), int(meta["predict"]), meta["decoder"],
+                                  meta["task"].endswith("attribute"), meta["clamp"] == "reference")
+        assert np.max(np.abs(boxes - np.array(test["predicted"]))) < 1e-9, name
+        if attrs is not None:
+            assert np.max(np.abs(attrs - np.array(test["attributes"]))) < 1e-9, name
+    assert total < 6_500_000, total
+
+
+def main(argv: list[str]) -> int:
+    tests = [(n, f) for n, f in globals().items() if n.startswith("test_") and callable(f)]
+    if argv:
+        tests = [(n, f) for n, f in tests if any(a in n for a in argv)]
+    passed = failed = 0
+    for name, fn in tests:
+        try:
+            fn()
+        except Exception:
+            failed += 1
+            print(f"FAIL {name}")
+            traceback.print_exc()
+        else:
+            passed += 1
+            print(f"ok   {name}")
+    print(f"{passed} passed, {failed} failed")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,122 @@
+#!/usr/bin/python3
+"""Recompute the self-test of bboxpred weights files and compare it with the stored one.
+
+For each file: read it with safetensors_io, rebuild the model with pvlstm_torch
+from the stored tensors, predict the self-test batch in float64 with the
+file's decoder, clamp and horizon, and print the largest absolute difference
+from the stored boxes (and attribute probabilities). Exit status 1 when any
+difference exceeds --tolerance (default 1e-9), 2 when a file cannot be checked.
+
+It also reruns the forward in float32 and reports its error next to the stored
+f32_error, failing when it exceeds the C++ loader's float tolerance
+(2 x f32_error, floored at 1e-5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import pvlstm_torch  # noqa: E402
+import safetensors_io  # noqa: E402
+
+
+class CheckError(ValueError):
+    pass
+
+
+def _array(test: dict, key: str, shape: tuple[int, ...]) -> np.ndarray:
+    if key not in test:
+        raise CheckError(f"the self-test has no {key!r}")
+    a = np.asarray(test[key], dtype=np.float64)
+    if a.shape != shape:
+        raise CheckError(f"self-test {key!r} has shape {list(a.shape)}, expected {list(shape)}")
+    return a
+
+
+def check(path: str) -> dict[str, float]:
+    """Differences between the stored and the recomputed self-test."""
+    tensors, meta = safetensors_io.load_file(path)
+    if "selftest" not in meta:
+        raise CheckError("no self-test in the metadata")
+    for key in ("task", "predict"):
+        if key not in meta:
+            raise CheckError(f"no {key!r} in the metadata")
+    attribute = meta["task"] == "3D_bounding_box-attribute"
+    decoder = meta.get("decoder", "last_velocity")
+    clamp = meta.get("clamp", "reference")
+    if decoder not in pvlstm_torch.DECODERS or clamp not in ("reference", "none"):
+        raise CheckError(f"unknown decoder {decoder!r} or clamp {clamp!r}")
+    horizon = int(meta["predict"])
+    test = json.loads(meta["selftest"])
+    observed = np.asarray(test["observed"], dtype=np.float64)
+    if observed.ndim != 3 or observed.shape[2] != pvlstm_torch.BOX_DIM:
+        raise CheckError(f"self-test 'observed' has shape {list(observed.shape)}")
+    if "observe" in meta and observed.shape[1] != int(meta["observe"]):
+        raise CheckError(f"self-test observes {observed.shape[1]} frames, metadata says {meta['observe']}")
+    if "hidden_size" in meta and int(meta["hidden_size"]) != tensors["speed_encoder.weight_hh_l0"].shape[1]:
+        raise CheckError(f"metadata hidden_size {meta['hidden_size']} disagrees with the tensors")
+    n = observed.shape[0]
+    predicted = _array(test, "predicted", (n, horizon, pvlstm_torch.BOX_DIM))
+    attributes = _array(test, "attributes", (n, horizon, 3)) if attribute else None
+
+    result: dict[str, float] = {}
+    for dtype, tag in ((torch.float64, "f64"), (torch.float32, "f32")):
+        try:
+            model = pvlstm_torch.model_from_tensors(tensors, dtype, attribute)
+        except KeyError as e:
+            raise CheckError(str(e).strip("\"'")) from None
+        boxes, attrs = pvlstm_torch.predict_boxes(model, observed, horizon, decoder, attribute,
+                                                  clamp == "reference")
+        result[f"{tag}_boxes"] = float(np.max(np.abs(boxes.double().numpy() - predicted)))
+        if attribute:
+            result[f"{tag}_attributes"] = float(np.max(np.abs(attrs.double().numpy() - attributes)))
+    result["stored_f32_error"] = float(test.get("f32_error", float("nan")))
+    if attribute:
+        result["stored_f32_attr_error"] = float(test.get("f32_attr_error", float("nan")))
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("files", nargs="+", help="bboxpred .safetensors files")
+    p.add_argument("--tolerance", type=float, default=1e-9, help="float64 tolerance (default 1e-9)")
+    args = p.parse_args(argv)
+    torch.set_num_threads(1)
+    status = 0
+    for path in args.files:
+        try:
+            r = check(path)
+        except (OSError, ValueError, KeyError) as e:
+            print(f"{path}: cannot check: {e}", file=sys.stderr)
+            status = max(status, 2)
+            continue
+        failures = []
+        if r["f64_boxes"] > args.tolerance:
+            failures.append("boxes")
+        if r.get("f64_attributes", 0.0) > args.tolerance:
+            failures.append("attributes")
+        for key, stored in (("f32_boxes", "stored_f32_error"), ("f32_attributes", "stored_f32_attr_error")):
+            if key in r and not r[key] <= max(2 * r[stored], 1e-5):
+                failures.append(f"{key} beyond 2 x {stored}")
+        line = f"{path}: float64 max abs diff boxes {r['f64_boxes']:.3g}"
+        if "f64_attributes" in r:
+            line += f", attributes {r['f64_attributes']:.3g}"
+        line += f"; float32 error {r['f32_boxes']:.3g} (stored {r['stored_f32_error']:.3g})"
+        if "f32_attributes" in r:
+            line += f", attributes {r['f32_attributes']:.3g} (stored {r['stored_f32_attr_error']:.3g})"
+        line += " FAIL: " + ", ".join(failures) if failures else " ok"
+        print(line)
+        if failures:
+            status = max(status, 1)
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,201 @@
+#!/usr/bin/python3
+"""PyTorch reference of the PV-LSTM 3D box predictor (docs/REFERENCE.md).
+
+The module's submodules, and so its state_dict keys, are those of the public
+PV_LSTM module, so a checkpoint saved by the public training code loads as it
+is. Written from the behaviour described in REFERENCE.md, not from that code.
+
+Run as a script to predict the boxes of a few synthetic tracks with random
+weights (a smoke test of the module).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+DECODERS = ("last_velocity", "feedback")
+BOX_DIM = 6
+# The public code clamps x and y of predicted 3D positions to this range (metres).
+CLAMP_LIMIT = 100.0
+
+
+class PVLSTM(nn.Module):
+    def __init__(self, hidden_size: int, box_dim: int = BOX_DIM, plstm: bool = False) -> None:
+        super().__init__()
+        if hidden_size < 1:
+            raise ValueError(f"hidden_size must be positive, got {hidden_size}")
+        self.hidden_size = hidden_size
+        self.box_dim = box_dim
+        self.plstm = plstm
+        # Registration order matches the public module's, so that a given torch
+        # seed draws the same default initialisation.
+        self.speed_encoder = nn.LSTM(input_size=box_dim, hidden_size=hidden_size)
+        if not plstm:
+            self.pos_encoder = nn.LSTM(input_size=box_dim, hidden_size=hidden_size)
+        self.pos_embedding = nn.Sequential(nn.Linear(hidden_size, box_dim), nn.ReLU())
+        self.speed_decoder = nn.LSTMCell(input_size=box_dim, hidden_size=hidden_size)
+        # Unused by the 3D task, kept so that state_dicts match the public module.
+        self.crossing_decoder = nn.LSTMCell(input_size=box_dim, hidden_size=hidden_size)
+        self.attrib_decoder = nn.LSTMCell(input_size=box_dim, hidden_size=hidden_size)
+        self.fc_speed = nn.Linear(hidden_size, box_dim)
+        self.fc_crossing = nn.Sequential(nn.Linear(hidden_size, 2), nn.ReLU())
+        self.fc_attrib = nn.Sequential(nn.Linear(hidden_size, 3), nn.ReLU())
+
+    def encode(self, speed: torch.Tensor, pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Decoder initial state: the sum of the encoders' final states."""
+        # nn.LSTM without batch_first wants [T, N, D].
+        _, (h, c) = self.speed_encoder(speed.transpose(0, 1))
+        h, c = h[0], c[0]
+        if not self.plstm:
+            _, (hp, cp) = self.pos_encoder(pos.transpose(0, 1))
+            h, c = hp[0] + h, cp[0] + c
+        return h, c
+
+    def forward(self, speed: torch.Tensor, pos: torch.Tensor, horizon: int,
+                decoder: str = "last_velocity",
+                attribute: bool = False) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """speed [N, T_obs-1, D], pos [N, T_obs, D] -> (velocities [N, horizon, D],
+        attribute probabilities [N, horizon, 3] or None)."""
+        if decoder not in DECODERS:
+            raise ValueError(f"decoder must be one of {DECODERS}, got {decoder!r}")
+        if horizon < 1:
+            raise ValueError(f"horizon must be at least 1, got {horizon}")
+        if (speed.dim() != 3 or pos.dim() != 3 or speed.shape[2] != self.box_dim
+                or pos.shape[2] != self.box_dim or speed.shape[0] != pos.shape[0]
+                or speed.shape[1] + 1 != pos.shape[1] or speed.shape[1] < 1):
+            raise ValueError(f"expected speed [N, T-1, {self.box_dim}] and pos [N, T, {self.box_dim}] "
+                             f"with T >= 2, got {list(speed.shape)} and {list(pos.shape)}")
+        h0, c0 = self.encode(speed, pos)
+
+        h, c = h0, c0
+        x = speed[:, -1]
+        velocities = []
+        for _ in range(horizon):
+            h, c = self.speed_decoder(x, (h, c))
+            v = self.fc_speed(h)
+            velocities.append(v)
+            if decoder == "feedback":
+                x = v.detach()
+        out = torch.stack(velocities, dim=1)
+
+        if not attribute:
+            return out, None
+        h, c = h0, c0
+        x = pos[:, -1]
+        probs = []
+        for _ in range(horizon):
+            h, c = self.attrib_decoder(x, (h, c))
+            probs.append(torch.softmax(self.fc_attrib(h), dim=1))
+            x = self.pos_embedding(h).detach()
+        return out, torch.stack(probs, dim=1)
+
+
+def speed2pos(vel: torch.Tensor, last_obs_box: torch.Tensor, clamp: bool) -> torch.Tensor:
+    """Absolute boxes [N, T, D] from predicted velocities [N, T, D] and the last
+    observed box [N, D]; x and y (never z) clamped to +-CLAMP_LIMIT when `clamp`."""
+    # A step-by-step sum, as in the public code: torch.cumsum accumulates float32
+    # in double on the CPU and would round differently.
+    current = last_obs_box
+    steps = []
+    for t in range(vel.shape[1]):
+        current = current + vel[:, t]
+        steps.append(current)
+    boxes = torch.stack(steps, dim=1)
+    if clamp:
+        boxes = torch.cat([boxes[..., :2].clamp(-CLAMP_LIMIT, CLAMP_LIMIT), boxes[..., 2:]], dim=-1)
+    return boxes
+
+
+def boxes_to_inputs(obs_boxes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Observed boxes [N, T_obs, D] -> (velocities [N, T_obs-1, D], positions)."""
+    return obs_boxes[:, 1:] - obs_boxes[:, :-1], obs_boxes
+
+
+def predict_boxes(model: PVLSTM, obs_boxes: Any, horizon: int, decoder: str = "last_velocity",
+                  attribute: bool = False,
+                  clamp: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Absolute future boxes [N, horizon, D] (and attribute probabilities) in the
+    model's floating-point type."""
+    dtype = next(model.parameters()).dtype
+    obs = torch.as_tensor(np.asarray(obs_boxes) if not isinstance(obs_boxes, torch.Tensor)
+                          else obs_boxes).to(dtype)
+    with torch.no_grad():
+        speed, pos = boxes_to_inputs(obs)
+        vel, attrs = model(speed, pos, horizon, decoder=decoder, attribute=attribute)
+        return speed2pos(vel, obs[:, -1], clamp), attrs
+
+
+def required_keys(hidden_size: int, box_dim: int = BOX_DIM) -> dict[str, tuple[int, ...]]:
+    """Every state_dict key of the public module with its shape."""
+    h, d = hidden_size, box_dim
+    shapes: dict[str, tuple[int, ...]] = {}
+    for m in ("speed_encoder", "pos_encoder"):
+        shapes.update({f"{m}.weight_ih_l0": (4 * h, d), f"{m}.weight_hh_l0": (4 * h, h),
+                       f"{m}.bias_ih_l0": (4 * h,), f"{m}.bias_hh_l0": (4 * h,)})
+    shapes.update({"pos_embedding.0.weight": (d, h), "pos_embedding.0.bias": (d,)})
+    for m in ("speed_decoder", "crossing_decoder", "attrib_decoder"):
+        shapes.update({f"{m}.weight_ih": (4 * h, d), f"{m}.weight_hh": (4 * h, h),
+                       f"{m}.bias_ih": (4 * h,), f"{m}.bias_hh": (4 * h,)})
+    shapes.update({"fc_speed.weight": (d, h), "fc_speed.bias": (d,),
+                   "fc_crossing.0.weight": (2, h), "fc_crossing.0.bias": (2,),
+                   "fc_attrib.0.weight": (3, h), "fc_attrib.0.bias": (3,)})
+    return shapes
+
+
+def model_from_tensors(tensors: dict[str, Any], dtype: torch.dtype = torch.float64,
+                       attribute: bool = False) -> PVLSTM:
+    """A model holding `tensors` (a state_dict, possibly without the tensors its
+    task does not use) converted to `dtype`. The hidden size is read from the
+    tensors; a file without pos_encoder tensors is a P-LSTM."""
+    if "speed_encoder.weight_hh_l0" not in tensors:
+        raise KeyError("missing tensor 'speed_encoder.weight_hh_l0'")
+    hidden = int(np.shape(tensors["speed_encoder.weight_hh_l0"])[1])
+    plstm = "pos_encoder.weight_ih_l0" not in tensors
+    # Forking keeps the caller's random stream untouched by the default init.
+    with torch.random.fork_rng(devices=[]):
+        model = PVLSTM(hidden, plstm=plstm)
+    state = {k: v.detach().to(torch.float64) if isinstance(v, torch.Tensor)
+             else torch.as_tensor(np.asarray(v, dtype=np.float64)) for k, v in tensors.items()}
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if unexpected:
+        raise KeyError(f"unexpected tensor {unexpected[0]!r}")
+    optional = ("crossing_decoder.", "fc_crossing.")
+    if not attribute:
+        optional += ("attrib_decoder.", "pos_embedding.", "fc_attrib.")
+    needed = [k for k in missing if not k.startswith(optional)]
+    if needed:
+        raise KeyError(f"missing tensor {needed[0]!r}")
+    return model.to(dtype).eval()
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description="Smoke test: predict synthetic tracks with a randomly "
+                                            "initialised PV-LSTM and print the boxes.")
+    p.add_argument("--hidden-size", type=int, default=16)
+    p.add_argument("--observe", type=int, default=4)
+    p.add_argument("--predict", type=int, default=4)
+    p.add_argument("--decoder", choices=DECODERS, default="last_velocity")
+    p.add_argument("--plstm", action="store_true", help="velocity encoder only")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args(argv)
+    torch.set_num_threads(1)
+    torch.manual_seed(args.seed)
+    model = PVLSTM(args.hidden_size, plstm=args.plstm).double().eval()
+    t = np.arange(args.observe, dtype=np.float64)[None, :, None]
+    start = np.array([[1.0, 1.5, 10.0, 0.6, 1.7, 0.7], [-3.0, 1.0, 20.0, 0.6, 1.7, 0.7]])[:, None]
+    step = np.array([[0.6, 0.0, 0.1, 0, 0, 0], [0.0, 0.0, -0.6, 0, 0, 0]])[:, None]
+    boxes, attrs = predict_boxes(model, start + t * step, args.predict, args.decoder, True)
+    np.set_printoptions(precision=4, suppress=True)
+    print("boxes:\n", boxes.numpy())
+    print("attributes:\n", attrs.numpy())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
