@@ -12,3 +12,27 @@ foreach(src ${BBOXPRED_TEST_SOURCES})
     BBOXPRED_LIVE_FIXTURE_DIR="${PROJECT_BINARY_DIR}/live_fixtures")
   add_test(NAME ${name} COMMAND ${name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
 endforeach()
+
+# Fixtures regenerated live from PyTorch (the full set, H = 512 included) when torch
+# is installed; the parity tests read them beside the committed ones. Exit 77: skipped.
+set(BBOXPRED_PYTHON /usr/bin/python3 CACHE FILEPATH "Debian's python3, with torch and numpy for the tools")
+add_test(NAME live_fixtures
+  COMMAND ${CMAKE_COMMAND} -E env BBOXPRED_PYTHON=${BBOXPRED_PYTHON}
+          sh -c "${BBOXPRED_PYTHON} -c 'import torch' 2>/dev/null || exit 77; exec ${BBOXPRED_PYTHON} tools/make_fixtures.py --set full --out '${PROJECT_BINARY_DIR}/live_fixtures'"
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(live_fixtures PROPERTIES FIXTURES_SETUP live SKIP_RETURN_CODE 77)
+set_tests_properties(test_pvlstm PROPERTIES FIXTURES_REQUIRED live)
+
+add_test(NAME python_tools COMMAND sh -c "${BBOXPRED_PYTHON} -c 'import torch, numpy' 2>/dev/null || exit 77; exec ${BBOXPRED_PYTHON} tests/test_tools.py"
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(python_tools PROPERTIES SKIP_RETURN_CODE 77)
+
+if(TARGET bboxpred_cli)
+  foreach(script cli_predict cli_evaluate)
+    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${script}.sh)
+      add_test(NAME ${script} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${script}.sh $<TARGET_FILE:bboxpred_cli>
+        WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+      set_tests_properties(${script} PROPERTIES ENVIRONMENT "PYTHON=${BBOXPRED_PYTHON}")
+    endif()
+  endforeach()
+endif()

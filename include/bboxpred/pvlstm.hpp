@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <optional>
+#include <random>
 #include <string>
 
 namespace bboxpred {
@@ -202,7 +203,50 @@ class PVLSTM {
     if (options.clamp) config_.clamp = *options.clamp;
   }
 
+  /// A model with PyTorch's default initialisation, U(-1/sqrt(H), 1/sqrt(H)) for every
+  /// weight, seeded: for benchmarks and tests that need no trained weights.
+  static PVLSTM random(const ModelConfig& config, unsigned seed = 0) {
+    if (config.hiddenSize <= 0 || config.horizon <= 0) throw Error("PVLSTM::random: hidden size and horizon must be positive");
+    if (Hidden != Eigen::Dynamic && config.hiddenSize != Hidden) throw Error("PVLSTM::random: hidden size differs from the compiled one");
+    std::mt19937 rng(seed);
+    const Eigen::Index h = config.hiddenSize;
+    std::uniform_real_distribution<double> u(-1 / std::sqrt(double(h)), 1 / std::sqrt(double(h)));
+    const auto m = [&](Eigen::Index r, Eigen::Index c) {
+      Eigen::MatrixXd x(r, c);
+      for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = u(rng);
+      return x;
+    };
+    const auto cell = [&] { return Cell(m(4 * h, 6), m(4 * h, h), m(4 * h, 1), m(4 * h, 1)); };
+    PVLSTM p;
+    p.config_ = p.fileConfig_ = config;
+    p.speedEncoder_ = cell();
+    if (config.positionEncoder) p.posEncoder_ = cell();
+    p.speedDecoder_ = cell();
+    p.attribDecoder_ = cell();
+    const Eigen::Index hp = p.speedEncoder_.paddedHiddenSize();
+    const auto lin = [&](Eigen::Index rows, RowMatrixX& w, VectorX& b) {
+      w = RowMatrixX::Zero(rows, hp);
+      w.leftCols(h) = m(rows, h).template cast<Scalar>();
+      b = m(rows, 1).template cast<Scalar>();
+    };
+    lin(6, p.fcSpeedW_, p.fcSpeedB_);
+    lin(3, p.fcAttribW_, p.fcAttribB_);
+    lin(6, p.posEmbW_, p.posEmbB_);
+    return p;
+  }
+
   const ModelConfig& config() const { return config_; }
+
+  /// Floating-point operations of the LSTM gate products for one pedestrian, the
+  /// bulk of the work: 2 x 4H x (6 + H) per LSTM step, as the paper's network counts
+  /// them (the zero-state and constant-input shortcuts are not subtracted).
+  double flopsPerPedestrian(Eigen::Index observe, Eigen::Index horizon = -1) const {
+    if (horizon < 0) horizon = config_.horizon;
+    const double h = double(config_.hiddenSize);
+    const double steps = double(observe - 1) + (config_.positionEncoder ? double(observe) : 0.0) +
+                         double(horizon) * (config_.attribute() ? 2.0 : 1.0);
+    return steps * 2 * 4 * h * (6 + h);
+  }
   const std::optional<SelfTest>& selfTest() const { return selfTest_; }
 
   /// A workspace for `capacity` pedestrians at a time (allocates; make one per thread).
@@ -423,6 +467,8 @@ class PVLSTM {
       x = x.cwiseMax(Scalar(0));
     }
   }
+
+  PVLSTM() = default;
 
   ModelConfig config_, fileConfig_;
   Cell speedEncoder_, posEncoder_, speedDecoder_, attribDecoder_;

@@ -1,0 +1,49 @@
+// bboxpred: predict, evaluate and benchmark PV-LSTM pedestrian box forecasts.
+#include "cli.hpp"
+
+#include <cstring>
+#include <iostream>
+
+namespace {
+
+const char* kUsage = R"(usage: bboxpred <command> [options]
+
+commands:
+  predict  --weights W.safetensors --input tracks.csv --output out.csv
+           [--task T] [--horizon N] [--batch B] [--threads N] [--double]
+      Future boxes for every row of the public repository's CSV (column
+      bounding_box); writes row, predicted_bounding_box (and, for the attribute
+      task, predicted_attribute) as Python list literals.
+  evaluate --input tracks.csv (--predictions preds.csv | --weights W.safetensors
+           | --baseline zero-velocity|constant-velocity) [--task T] [--horizon N]
+           [--json] [--per-step] [--batch-mean B]
+      ADE, FDE, AIOU, FIOU (and action accuracy) against future_bounding_box.
+  bench    [--weights W.safetensors] [--batch B] [--threads N] [--json]
+      Per-pedestrian latency of the model on this machine.
+
+--task: 3D_bounding_box or 3D_bounding_box-attribute; --task and --horizon are
+needed only when the weights file has no metadata for them.
+)";
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h")) {
+    std::cout << kUsage;
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  try {
+    if (cmd == "predict") return bboxpred::cli::runPredict(argc - 1, argv + 1);
+    if (cmd == "evaluate") return bboxpred::cli::runEvaluate(argc - 1, argv + 1);
+    if (cmd == "bench") return bboxpred::cli::runBench(argc - 1, argv + 1);
+  } catch (const bboxpred::Error& e) {
+    std::cerr << "bboxpred " << cmd << ": error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "bboxpred " << cmd << ": internal error: " << e.what() << "\n";
+    return 3;
+  }
+  std::cerr << "bboxpred: unknown command '" << cmd << "'\n" << kUsage;
+  return 2;
+}

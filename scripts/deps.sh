@@ -1,0 +1,17 @@
+# Sourced by the scripts: installs the Debian 12 packages the project needs, once.
+# Idempotent: only missing packages are installed, and apt is not touched otherwise.
+bboxpred_packages=(build-essential cmake libeigen3-dev nlohmann-json3-dev doctest-dev libbenchmark-dev
+  python3 python3-numpy python3-scipy python3-matplotlib python3-torch)
+
+ensure_deps() {
+  local missing=()
+  for p in "${bboxpred_packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  [ ${#missing[@]} -eq 0 ] && return 0
+  echo "installing: ${missing[*]}"
+  local sudo=""
+  [ "$(id -u)" -eq 0 ] || sudo=sudo
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
+}
