@@ -51,7 +51,7 @@ double secondsPerBatch(const PVLSTM<float>& model, Eigen::Index batch, Eigen::In
 
 int runBench(int argc, char** argv) {
   const Args a(argc, argv, {"--weights", "--batch", "--threads", "--observe", "--horizon", "--hidden", "--seconds", "--task"},
-               {"--json"});
+               {"--json", "--bf16"});
   std::string source;
   const PVLSTM<float> model = [&] {
     if (const auto w = a.get("--weights")) {
@@ -65,6 +65,7 @@ int runBench(int argc, char** argv) {
     c.hiddenSize = a.positive("--hidden", 512);
     c.observe = a.positive("--observe", 4);
     c.horizon = a.positive("--horizon", 4);
+    c.bf16Weights = a.flag("--bf16");
     source = "random weights, H = " + std::to_string(c.hiddenSize);
     return PVLSTM<float>::random(c, 1);
   }();
@@ -79,7 +80,8 @@ int runBench(int argc, char** argv) {
   const double flops = model.flopsPerPedestrian(observe);
   if (!a.flag("--json"))
     std::cout << "model: " << source << ", task " << taskName(model.config().task) << ", observe " << observe
-              << ", horizon " << model.config().horizon << ", " << threads << " thread(s)\n"
+              << ", horizon " << model.config().horizon << ", " << threads << " thread(s)"
+              << (model.config().bf16Weights ? ", BF16 weights" : "") << "\n"
               << "batch  us/pedestrian  pedestrians/s  GFLOP/s\n";
   for (const Eigen::Index b : batches) {
     const double s = secondsPerBatch(model, b, observe, threads, budget);
@@ -95,7 +97,7 @@ int runBench(int argc, char** argv) {
   }
   if (a.flag("--json"))
     std::cout << nlohmann::json{{"model", source}, {"hidden_size", model.config().hiddenSize}, {"observe", observe},
-                                {"horizon", model.config().horizon}, {"task", taskName(model.config().task)},
+                                {"horizon", model.config().horizon}, {"task", taskName(model.config().task)}, {"bf16_weights", model.config().bf16Weights},
                                 {"flops_per_pedestrian", flops}, {"results", results}}
                      .dump(2)
               << "\n";

@@ -66,6 +66,7 @@ inline LoadOptions loadOptions(const Args& a) {
   LoadOptions o;
   if (const auto t = a.get("--task")) o.task = parseTask(*t, "--task");
   if (a.get("--horizon")) o.horizon = a.positive("--horizon", 0);
+  o.bf16Weights = a.flag("--bf16");
   return o;
 }
 

@@ -84,7 +84,7 @@ int predictAs(const Args& a) {
 
 int runPredict(int argc, char** argv) {
   const Args a(argc, argv, {"--weights", "--input", "--output", "--task", "--horizon", "--batch", "--threads"},
-               {"--double"});
+               {"--double", "--bf16"});
   return a.flag("--double") ? predictAs<double>(a) : predictAs<float>(a);
 }
 

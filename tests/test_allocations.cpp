@@ -52,14 +52,14 @@ void free(void* p) { __libc_free(p); }
 using namespace bboxpred;
 
 template <typename Scalar, int H = Eigen::Dynamic>
-long allocationsDuringPredict(const std::string& file, Eigen::Index batch, Eigen::Index capacity) {
+long allocationsDuringPredict(const std::string& file, Eigen::Index batch, Eigen::Index capacity, int threads = 1) {
   const auto model = PVLSTM<Scalar, H>::load(file);
   const SelfTest& st = *model.selfTest();
   TrackBatch<Scalar> obs(6, batch * st.observe);
   for (Eigen::Index n = 0; n < batch; ++n)
     obs.middleCols(n * st.observe, st.observe) =
         st.observed.middleCols((n % st.count) * st.observe, st.observe).template cast<Scalar>();
-  auto ws = model.makeWorkspace(capacity);
+  auto ws = model.makeWorkspace(capacity, threads);
   Prediction<Scalar> out;
   model.predict(obs, st.observe, -1, ws, out);  // sizes `out` once
   const long before = allocations.load();
@@ -81,4 +81,6 @@ TEST_CASE("predict allocates nothing once workspace and result exist" * doctest:
   CHECK(allocationsDuringPredict<double>(dir + "/h100_o4p4_attr_feedback_plstm_used.safetensors", 1, 1) == 0);
   CHECK(allocationsDuringPredict<float, 100>(dir + "/h100_o15p60_last.safetensors", 5, 64) == 0);
   CHECK(allocationsDuringPredict<float>(dir + "/h96_o15p60_attr_feedback_f64_used.safetensors", 20, 6) == 0);
+  CHECK(allocationsDuringPredict<float>(dir + "/h96_o4p4_attr_last.safetensors", 1, 4, 2) == 0);
+  CHECK(allocationsDuringPredict<float>(dir + "/h96_o4p4_attr_last.safetensors", 40, 16, 2) == 0);
 }

@@ -92,3 +92,30 @@ TEST_CASE("a compile-time cell refuses weights of another size") {
   CHECK_THROWS_AS((LSTMCell<float, 6, 16>(ref.wih, ref.whh, ref.bih, ref.bhh)), Error);
   CHECK_THROWS_AS((LSTMCell<float>(ref.wih, ref.whh.topRows(8), ref.bih, ref.bhh)), Error);
 }
+
+TEST_CASE("odd input and hidden sizes (padding rows) match") {
+  CHECK(maxErrorAgainstNaive<LSTMCell<double>>(7, 7, 3, 4, false) < 1e-12);
+  CHECK(maxErrorAgainstNaive<LSTMCell<double>>(7, 7, 3, 4, true) < 1e-12);
+  CHECK(maxErrorAgainstNaive<LSTMCell<double>>(1, 33, 8, 3, true) < 1e-12);
+}
+
+template <int H>
+struct Bf16Cell : LSTMCell<float, 6, H> {
+  template <typename... A>
+  Bf16Cell(const A&... a) : LSTMCell<float, 6, H>(a...) {
+    this->convertWeightsToBf16();
+  }
+};
+
+TEST_CASE("BF16 weights stay close to float") {
+  // BF16 keeps 8 significant bits: weights (and, with AVX512-BF16, the inputs) carry
+  // a relative error of at most 2^-9; over a step's dot products that is ~1e-3.
+  for (Eigen::Index n : {1, 6, 7}) {
+    CAPTURE(n);
+    const double e = maxErrorAgainstNaive<Bf16Cell<Eigen::Dynamic>>(6, 96, n, 5, false);
+    CHECK(e < 1e-2);
+    CHECK(e > 1e-6);  // the weights really are rounded
+    CHECK(maxErrorAgainstNaive<Bf16Cell<Eigen::Dynamic>>(6, 100, n, 5, true) < 1e-2);
+  }
+  CHECK(maxErrorAgainstNaive<Bf16Cell<512>>(6, 512, 3, 3, false) < 1e-2);
+}

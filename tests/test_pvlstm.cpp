@@ -155,3 +155,49 @@ TEST_CASE("one model shared by threads gives identical results") {
     CHECK(r.attributes == expected.attributes);
   }
 }
+
+TEST_CASE("BF16 weights: within the documented bound, and really rounded") {
+  for (const auto& f : fixtures()) {
+    CAPTURE(f);
+    LoadOptions o;
+    o.bf16Weights = true;
+    const auto model = PVLSTM<float>::load(f, o);
+    CHECK(model.config().bf16Weights);
+    const SelfTestResult r = model.checkSelfTest();
+    CHECK(r.passed());
+    CHECK(r.boxError < PVLSTM<float>::kBf16BoxTolerance / 2);
+    CHECK(r.boxError > model.selfTest()->f32Error);
+    MESSAGE(fs::path(f).filename().string() << ": BF16 box error " << r.boxError << ", attribute " << r.attributeError);
+  }
+  CHECK_THROWS_AS(PVLSTM<double>::random([] {
+                    ModelConfig c;
+                    c.hiddenSize = 8;
+                    c.horizon = 2;
+                    c.bf16Weights = true;
+                    return c;
+                  }()),
+                  Error);
+}
+
+TEST_CASE("two-thread workspaces give the one-thread results") {
+  for (const char* name : {"/h96_o4p4_attr_last.safetensors", "/h100_o4p4_attr_feedback_plstm_used.safetensors",
+                           "/h100_o15p60_last.safetensors"}) {
+    const auto model = PVLSTM<float>::load(std::string(BBOXPRED_FIXTURE_DIR) + name);
+    const SelfTest& st = *model.selfTest();
+    for (Eigen::Index n : {1, 5, 40}) {
+      CAPTURE(name);
+      CAPTURE(n);
+      TrackBatch<float> obs(6, n * st.observe);
+      for (Eigen::Index j = 0; j < n; ++j)
+        obs.middleCols(j * st.observe, st.observe) = st.observed.middleCols((j % st.count) * st.observe, st.observe).cast<float>();
+      auto one = model.makeWorkspace(16, 1);
+      auto two = model.makeWorkspace(16, 2);
+      CHECK(two.threads() == 2);
+      Prediction<float> a, b;
+      model.predict(obs, st.observe, -1, one, a);
+      for (int rep = 0; rep < 3; ++rep) model.predict(obs, st.observe, -1, two, b);
+      CHECK(a.boxes == b.boxes);
+      CHECK(a.attributes == b.attributes);
+    }
+  }
+}

@@ -6,7 +6,9 @@
 
 #include <Eigen/Core>
 
+#include <cstdint>
 #include <string>
+#include <type_traits>
 
 namespace bboxpred {
 
@@ -19,21 +21,24 @@ struct LSTMState {
   using MatrixX = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   MatrixX z[2];
   MatrixX c;
+  /// z[current] rounded to BF16 by pairs of rows, for the AVX512-BF16 kernel.
+  Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> pairs;
   int current = 0;
   Eigen::Index inputSize = 0;
+  Eigen::Index hiddenOffset = 0;  ///< first row of h in z: inputSize rounded up to even
   Eigen::Index hiddenSize = 0;
 
   Eigen::Index capacity() const { return c.cols(); }
   /// x_t of the first n sequences: write the next input here before a step.
   auto input(Eigen::Index n) { return z[current].topLeftCorner(inputSize, n); }
   /// h of the first n sequences (hiddenSize rows, padding excluded).
-  auto hidden(Eigen::Index n) { return z[current].block(inputSize, 0, hiddenSize, n); }
-  auto hidden(Eigen::Index n) const { return z[current].block(inputSize, 0, hiddenSize, n); }
+  auto hidden(Eigen::Index n) { return z[current].block(hiddenOffset, 0, hiddenSize, n); }
+  auto hidden(Eigen::Index n) const { return z[current].block(hiddenOffset, 0, hiddenSize, n); }
   auto cell(Eigen::Index n) { return c.topLeftCorner(hiddenSize, n); }
   auto cell(Eigen::Index n) const { return c.topLeftCorner(hiddenSize, n); }
   /// h and c including the zero padding units, for whole-state arithmetic.
-  auto paddedHidden(Eigen::Index n) { return z[current].bottomLeftCorner(c.rows(), n); }
-  auto paddedHidden(Eigen::Index n) const { return z[current].bottomLeftCorner(c.rows(), n); }
+  auto paddedHidden(Eigen::Index n) { return z[current].block(hiddenOffset, 0, c.rows(), n); }
+  auto paddedHidden(Eigen::Index n) const { return z[current].block(hiddenOffset, 0, c.rows(), n); }
   auto paddedCell(Eigen::Index n) { return c.leftCols(n); }
   auto paddedCell(Eigen::Index n) const { return c.leftCols(n); }
 };
@@ -79,7 +84,7 @@ class LSTMCell {
     in_ = in;
     hidden_ = h;
     hp_ = detail::roundUp(h, U);
-    const Eigen::Index kp = in_ + hp_, blocks = hp_ / U;
+    const Eigen::Index kp = stateRows(), blocks = hp_ / U;
     packed_.setZero(kp * 4 * U * blocks);
     bias_.setZero(4 * hp_);
     for (Eigen::Index b = 0; b < blocks; ++b)
@@ -90,7 +95,7 @@ class LSTMCell {
           const Eigen::Index row = g * h + unit;
           Scalar* dst = packed_.data() + b * kp * 4 * U + g * U + u;
           for (Eigen::Index k = 0; k < in_; ++k) dst[k * 4 * U] = Scalar(weightIH(row, k));
-          for (Eigen::Index k = 0; k < h; ++k) dst[(in_ + k) * 4 * U] = Scalar(weightHH(row, k));
+          for (Eigen::Index k = 0; k < h; ++k) dst[(hiddenOffset() + k) * 4 * U] = Scalar(weightHH(row, k));
           bias_(b * 4 * U + g * U + u) = Scalar(biasIH(row)) + Scalar(biasHH(row));
         }
   }
@@ -101,16 +106,40 @@ class LSTMCell {
   Eigen::Index paddedHiddenSize() const {
     return PaddedHiddenAtCompileTime == Eigen::Dynamic ? hp_ : PaddedHiddenAtCompileTime;
   }
-  /// Rows of a z buffer: [x; padded h].
-  Eigen::Index stateRows() const { return inputSize() + paddedHiddenSize(); }
+  /// Rows of a z buffer: [x; padded h], x and h each padded with a zero row to an even
+  /// count when needed (the BF16 kernel takes rows by pairs).
+  Eigen::Index stateRows() const { return hiddenOffset() + detail::roundUp(paddedHiddenSize(), 2); }
+  Eigen::Index hiddenOffset() const { return detail::roundUp(inputSize(), 2); }
+
+  /// Stores the weights as BF16 (round to nearest even), halving the bytes streamed
+  /// per step; products accumulate in float. On CPUs with AVX512-BF16 the inputs and
+  /// hidden state are rounded to BF16 in the products as well. Float cells only.
+  void convertWeightsToBf16() {
+    static_assert(std::is_same<Scalar, float>::value, "BF16 weights are for float cells");
+    if (bf16_) return;
+    const Eigen::Index kp = stateRows(), blocks = paddedHiddenSize() / U;
+    packedBf16_.resize(packed_.size());
+    for (Eigen::Index b = 0; b < blocks; ++b)
+      for (Eigen::Index k = 0; k < kp; ++k)
+        for (int i = 0; i < 4 * U; ++i)  // i = gate * U + unit
+          packedBf16_(b * kp * 4 * U + (k / 2) * 8 * U + 2 * i + (k % 2)) =
+              detail::floatToBf16(float(packed_(b * kp * 4 * U + k * 4 * U + i)));
+    packed_.resize(0);
+    bf16_ = true;
+  }
+  bool bf16Weights() const { return bf16_; }
+  /// A default-constructed cell, without weights.
+  bool empty() const { return bias_.size() == 0; }
 
   /// A zero state for up to `capacity` sequences (allocates; do it once).
   State makeState(Eigen::Index capacity) const {
     State s;
     s.inputSize = inputSize();
+    s.hiddenOffset = hiddenOffset();
     s.hiddenSize = hiddenSize();
     for (auto& z : s.z) z.setZero(stateRows(), capacity);
     s.c.setZero(paddedHiddenSize(), capacity);
+    s.pairs.setZero(stateRows() / 2, capacity);
     return s;
   }
 
@@ -118,31 +147,23 @@ class LSTMCell {
   /// c_t in `s`. `fromZero` = the previous state is zero (h and c ignored), which skips
   /// the recurrent product of an encoder's first step.
   void step(State& s, Eigen::Index n, bool fromZero = false) const {
-    run(s, n, bias_.data(), 0, 0, fromZero ? inputSize() : stateRows(), fromZero);
+    run(s, n, bias_.data(), 0, 0, fromZero ? hiddenOffset() : stateRows(), fromZero);
   }
 
   /// pre = W_ih x + b for the inputs s.input(n): for a decoder whose input is the
   /// same at every step, so that its input product is computed once. `pre` is
   /// 4 * paddedHiddenSize() x (>= n), in the packed gate order.
-  void projectInput(const State& s, Eigen::Index n, MatrixX& pre) const {
+  void projectInput(State& s, Eigen::Index n, MatrixX& pre) const {
     eigen_assert(pre.rows() == 4 * paddedHiddenSize() && pre.cols() >= n);
-    const Eigen::Index ldz = s.z[0].rows(), kp = stateRows();
-    const Scalar* z = s.z[s.current].data();
-    alignas(64) Scalar tile[detail::Simd<Scalar>::tile * 4 * U];
-    for (Eigen::Index b = 0; b < paddedHiddenSize() / U; ++b)
-      for (Eigen::Index n0 = 0; n0 < n; n0 += detail::Simd<Scalar>::tile) {
-        const Eigen::Index nb = std::min<Eigen::Index>(detail::Simd<Scalar>::tile, n - n0);
-        tileDispatch(nb, packed_.data() + b * kp * 4 * U, bias_.data() + b * 4 * U, 0,
-                     z + n0 * ldz, ldz, 0, inputSize(), tile);
-        for (Eigen::Index j = 0; j < nb; ++j)
-          std::copy(tile + j * 4 * U, tile + (j + 1) * 4 * U, pre.data() + (n0 + j) * pre.rows() + b * 4 * U);
-      }
+    gates(s, n, bias_.data(), 0, 0, hiddenOffset(), [&](const Scalar* tile, Eigen::Index b, Eigen::Index j) {
+      std::copy(tile, tile + 4 * U, pre.data() + j * pre.rows() + b * 4 * U);
+    });
   }
 
   /// One step whose input product was computed by projectInput(); s.input() is ignored.
   void step(State& s, Eigen::Index n, const MatrixX& pre) const {
     eigen_assert(pre.rows() == 4 * paddedHiddenSize() && pre.cols() >= n);
-    run(s, n, pre.data(), pre.rows(), inputSize(), stateRows(), false);
+    run(s, n, pre.data(), pre.rows(), hiddenOffset(), stateRows(), false);
   }
 
  private:
@@ -151,46 +172,72 @@ class LSTMCell {
     return std::to_string(m.rows()) + " x " + std::to_string(m.cols());
   }
 
-  static void tileDispatch(Eigen::Index nb, const Scalar* w, const Scalar* init, Eigen::Index initStride,
-                           const Scalar* z, Eigen::Index ldz, Eigen::Index k0, Eigen::Index k1, Scalar* out) {
-    using detail::gateTile;
-    switch (nb) {
-      case 1: gateTile<Scalar, 1>(w, init, initStride, z, ldz, k0, k1, out); break;
-      case 2: gateTile<Scalar, 2>(w, init, initStride, z, ldz, k0, k1, out); break;
-      case 3: gateTile<Scalar, 3>(w, init, initStride, z, ldz, k0, k1, out); break;
-      case 4: if constexpr (detail::Simd<Scalar>::tile >= 4) { gateTile<Scalar, 4>(w, init, initStride, z, ldz, k0, k1, out); break; } [[fallthrough]];
-      case 5: if constexpr (detail::Simd<Scalar>::tile >= 5) { gateTile<Scalar, 5>(w, init, initStride, z, ldz, k0, k1, out); break; } [[fallthrough]];
-      default: if constexpr (detail::Simd<Scalar>::tile >= 6) { gateTile<Scalar, 6>(w, init, initStride, z, ldz, k0, k1, out); break; }
-        eigen_assert(false && "tile larger than the kernel's");
+  template <int NB>
+  void tile(const Scalar* init, Eigen::Index initStride, const State& s, Eigen::Index b, Eigen::Index n0,
+            Eigen::Index k0, Eigen::Index k1, Scalar* out) const {
+    const Eigen::Index ldz = s.z[0].rows(), kp = stateRows();
+    const Scalar* z = s.z[s.current].data() + n0 * ldz;
+    if constexpr (std::is_same<Scalar, float>::value) {
+      if (bf16_) {
+        const Eigen::Index ldp = s.pairs.rows();
+        detail::gateTileBf16<NB>(packedBf16_.data() + b * kp * 4 * U, init, initStride, z, ldz,
+                                 s.pairs.data() + n0 * ldp, ldp, k0 / 2, k1 / 2, out);
+        return;
+      }
     }
+    detail::gateTile<Scalar, NB>(packed_.data() + b * kp * 4 * U, init, initStride, z, ldz, k0, k1, out);
   }
 
-  // Gate products over rows [k0, k1) of [x; h], starting from `init` (the shared
-  // bias, or per-sequence projected inputs when initStride > 0), then the cell update.
-  void run(State& s, Eigen::Index n, const Scalar* init, Eigen::Index initStride, Eigen::Index k0,
-           Eigen::Index k1, bool fromZero) const {
+  // Gate pre-activations over rows [k0, k1) of [x; h] (both even), starting from
+  // `init` (the shared bias, or per-sequence projected inputs when initStride > 0),
+  // handed tile by tile to emit(gates of sequence j for block b, b, j).
+  template <typename Emit>
+  void gates(State& s, Eigen::Index n, const Scalar* init, Eigen::Index initStride, Eigen::Index k0,
+             Eigen::Index k1, Emit&& emit) const {
     eigen_assert(n <= s.capacity() && s.z[0].rows() == stateRows());
     constexpr int NB = detail::Simd<Scalar>::tile;
-    const Eigen::Index ldz = s.z[0].rows(), ldc = s.c.rows(), kp = stateRows(), in = inputSize();
-    const Scalar* z = s.z[s.current].data();
-    Scalar* zNext = s.z[1 - s.current].data();
-    Scalar* c = s.c.data();
-    alignas(64) Scalar tile[NB * 4 * U];
+    if (BBOXPRED_AVX512BF16 && bf16_) {  // this step's inputs, rounded by pairs
+      const Eigen::Index ldz = s.z[0].rows();
+      for (Eigen::Index j = 0; j < n; ++j) {
+        const Scalar* z = s.z[s.current].data() + j * ldz;
+        for (Eigen::Index p = k0 / 2; p < k1 / 2; ++p)
+          s.pairs(p, j) = std::uint32_t(detail::floatToBf16(float(z[2 * p]))) |
+                          std::uint32_t(detail::floatToBf16(float(z[2 * p + 1]))) << 16;
+      }
+    }
+    alignas(64) Scalar out[NB * 4 * U];
     for (Eigen::Index b = 0; b < paddedHiddenSize() / U; ++b) {
-      const Scalar* w = packed_.data() + b * kp * 4 * U;
       const Scalar* bInit = init + b * 4 * U;
       for (Eigen::Index n0 = 0; n0 < n; n0 += NB) {
         const Eigen::Index nb = std::min<Eigen::Index>(NB, n - n0);
-        tileDispatch(nb, w, bInit + n0 * initStride, initStride, z + n0 * ldz, ldz, k0, k1, tile);
-        for (Eigen::Index j = 0; j < nb; ++j)
-          detail::cellUpdate(tile + j * 4 * U, c + (n0 + j) * ldc + b * U,
-                             zNext + (n0 + j) * ldz + in + b * U, fromZero);
+        const Scalar* i0 = bInit + n0 * initStride;
+        switch (nb) {  // register tiles of every width up to NB
+          case 1: tile<1>(i0, initStride, s, b, n0, k0, k1, out); break;
+          case 2: tile<2>(i0, initStride, s, b, n0, k0, k1, out); break;
+          case 3: tile<3>(i0, initStride, s, b, n0, k0, k1, out); break;
+          case 4: if constexpr (NB >= 4) { tile<4>(i0, initStride, s, b, n0, k0, k1, out); break; } [[fallthrough]];
+          case 5: if constexpr (NB >= 5) { tile<5>(i0, initStride, s, b, n0, k0, k1, out); break; } [[fallthrough]];
+          default: if constexpr (NB >= 6) { tile<NB>(i0, initStride, s, b, n0, k0, k1, out); }
+        }
+        for (Eigen::Index j = 0; j < nb; ++j) emit(out + j * 4 * U, b, n0 + j);
       }
     }
+  }
+
+  void run(State& s, Eigen::Index n, const Scalar* init, Eigen::Index initStride, Eigen::Index k0,
+           Eigen::Index k1, bool fromZero) const {
+    const Eigen::Index ldz = s.z[0].rows(), ldc = s.c.rows(), in = hiddenOffset();
+    Scalar* zNext = s.z[1 - s.current].data();
+    Scalar* c = s.c.data();
+    gates(s, n, init, initStride, k0, k1, [&](const Scalar* g, Eigen::Index b, Eigen::Index j) {
+      detail::cellUpdate(g, c + j * ldc + b * U, zNext + j * ldz + in + b * U, fromZero);
+    });
     s.current = 1 - s.current;
   }
 
   VectorX packed_;
+  Eigen::Matrix<std::uint16_t, Eigen::Dynamic, 1> packedBf16_;
+  bool bf16_ = false;
   VectorX bias_;
   Eigen::Index in_ = InputSize == Eigen::Dynamic ? 0 : InputSize;
   Eigen::Index hidden_ = HiddenSize == Eigen::Dynamic ? 0 : HiddenSize;

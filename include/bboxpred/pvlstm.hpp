@@ -1,6 +1,7 @@
 // bboxpred — the PV-LSTM network (3D task), loaded from exported PyTorch weights.
 #pragma once
 
+#include <bboxpred/detail/worker.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/lstm.hpp>
 #include <bboxpred/prediction.hpp>
@@ -10,10 +11,12 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <memory>
 #include <cmath>
 #include <optional>
 #include <random>
 #include <string>
+#include <type_traits>
 
 namespace bboxpred {
 
@@ -52,6 +55,7 @@ struct ModelConfig {
   DecoderMode decoder = DecoderMode::LastVelocity;
   bool clamp = true;            ///< x, y of predicted positions clamped to [-100, 100] m, as the public code
   bool positionEncoder = true;  ///< false: P-LSTM, the velocity encoder alone
+  bool bf16Weights = false;     ///< LSTM weights held in BF16 (LoadOptions::bf16Weights)
   bool attribute() const { return task == Task::Box3DAttribute; }
 };
 
@@ -62,6 +66,10 @@ struct LoadOptions {
   std::optional<DecoderMode> decoder;
   std::optional<bool> clamp;
   bool verifySelfTest = true;  ///< run the file's self-test at load and throw on mismatch
+  /// Keep the LSTM weights in BF16 (float models only): about half the memory traffic
+  /// per step, at an accuracy cost documented in docs/benchmarks.md. The self-test is
+  /// checked before the conversion.
+  bool bf16Weights = false;
 };
 
 /// The self-test a file may carry: an input and PyTorch's float64 output for it.
@@ -101,10 +109,13 @@ class PVLSTM {
 
   /// Scratch memory for up to capacity() pedestrians at a time; larger batches are
   /// processed in chunks. Sized once by makeWorkspace(); predict() never allocates.
+  /// A workspace made for 2 threads owns a helper thread: batches are split between
+  /// the two, and a small batch runs its two encoders, then its two decoders, at once.
   class Workspace {
    public:
     Workspace() = default;
     Eigen::Index capacity() const { return speed_.capacity(); }
+    int threads() const { return worker_ ? 2 : 1; }
 
    private:
     friend class PVLSTM;
@@ -112,6 +123,8 @@ class PVLSTM {
     MatrixX pre_;
     Eigen::Matrix<Scalar, 6, Eigen::Dynamic> velocity_, position_;
     Eigen::Matrix<Scalar, 3, Eigen::Dynamic> logits_;
+    std::unique_ptr<Workspace> second_;  // the helper thread's half of a batch
+    std::unique_ptr<detail::Worker> worker_;
   };
 
   /// Loads a weights file (docs/weights-format.md): validates every tensor it needs,
@@ -201,6 +214,18 @@ class PVLSTM {
     if (config_.horizon == 0) throw Error(p + ": no 'predict' in the metadata: give the horizon (--horizon)");
     if (options.decoder) config_.decoder = *options.decoder;
     if (options.clamp) config_.clamp = *options.clamp;
+    if (options.bf16Weights) convertWeightsToBf16();
+  }
+
+  /// See LoadOptions::bf16Weights.
+  void convertWeightsToBf16() {
+    if constexpr (!std::is_same<Scalar, float>::value) {
+      throw Error("BF16 weights need a float model (PVLSTM<float>)");
+    } else {
+      for (Cell* c : {&speedEncoder_, &posEncoder_, &speedDecoder_, &attribDecoder_})
+        if (!c->empty()) c->convertWeightsToBf16();
+      config_.bf16Weights = true;
+    }
   }
 
   /// A model with PyTorch's default initialisation, U(-1/sqrt(H), 1/sqrt(H)) for every
@@ -232,6 +257,8 @@ class PVLSTM {
     lin(6, p.fcSpeedW_, p.fcSpeedB_);
     lin(3, p.fcAttribW_, p.fcAttribB_);
     lin(6, p.posEmbW_, p.posEmbB_);
+    p.config_.bf16Weights = false;
+    if (config.bf16Weights) p.convertWeightsToBf16();
     return p;
   }
 
@@ -249,9 +276,11 @@ class PVLSTM {
   }
   const std::optional<SelfTest>& selfTest() const { return selfTest_; }
 
-  /// A workspace for `capacity` pedestrians at a time (allocates; make one per thread).
-  Workspace makeWorkspace(Eigen::Index capacity = 64) const {
-    eigen_assert(capacity > 0);
+  /// A workspace for `capacity` pedestrians at a time (allocates; make one per calling
+  /// thread). threads = 2 adds a helper thread (see Workspace).
+  Workspace makeWorkspace(Eigen::Index capacity = 64, int threads = 1) const {
+    if (capacity <= 0) throw Error("PVLSTM::makeWorkspace: capacity must be positive");
+    if (threads != 1 && threads != 2) throw Error("PVLSTM::makeWorkspace: 1 or 2 threads");
     Workspace ws;
     ws.speed_ = speedEncoder_.makeState(capacity);
     ws.pos_ = speedEncoder_.makeState(capacity);
@@ -259,6 +288,10 @@ class PVLSTM {
     ws.velocity_.setZero(6, capacity);
     ws.position_.setZero(6, capacity);
     ws.logits_.setZero(3, capacity);
+    if (threads == 2) {
+      ws.second_ = std::make_unique<Workspace>(makeWorkspace(capacity, 1));
+      ws.worker_ = std::make_unique<detail::Worker>();
+    }
     return ws;
   }
 
@@ -280,8 +313,13 @@ class PVLSTM {
     return out;
   }
 
-  /// Runs the file's self-test in Scalar. Tolerances: 1e-9 (relative, floored at 1e-9
-  /// absolute) in double; twice PyTorch's own float32 error, floored at 1e-5, otherwise.
+  /// Self-test bounds with BF16 weights: metres, and probability. They hold on the
+  /// fixtures (random weights, horizons up to 60) with a margin of two or more.
+  static constexpr double kBf16BoxTolerance = 1e-2, kBf16AttributeTolerance = 1e-3;
+
+  /// Runs the file's self-test in Scalar. Tolerances: 1e-9 x max(1, max |predicted|)
+  /// in double; twice PyTorch's own float32 error, floored at 1e-5, in float; the
+  /// kBf16 bounds with BF16 weights.
   SelfTestResult checkSelfTest() const {
     if (!selfTest_) throw Error("checkSelfTest: the model file has no self-test");
     const SelfTest& st = *selfTest_;
@@ -296,9 +334,11 @@ class PVLSTM {
     r.boxError = (out.boxes.template cast<double>() - st.predicted).cwiseAbs().maxCoeff();
     r.boxTolerance = isDouble ? 1e-9 * std::max(1.0, st.predicted.cwiseAbs().maxCoeff())
                               : std::max(2 * st.f32Error, 1e-5);
+    if (config_.bf16Weights) r.boxTolerance = kBf16BoxTolerance;
     if (st.attributes.size()) {
       r.attributeError = (out.attributes.template cast<double>() - st.attributes).cwiseAbs().maxCoeff();
       r.attributeTolerance = isDouble ? 1e-9 : std::max(2 * st.f32AttrError, 1e-5);
+      if (config_.bf16Weights) r.attributeTolerance = kBf16AttributeTolerance;
     }
     return r;
   }
@@ -394,37 +434,70 @@ class PVLSTM {
     if (out.boxes.rows() != 6 || out.boxes.cols() != n * horizon) out.boxes.resize(6, n * horizon);
     const Eigen::Index attrCols = cfg.attribute() ? n * horizon : 0;
     if (out.attributes.rows() != 3 || out.attributes.cols() != attrCols) out.attributes.resize(3, attrCols);
-    for (Eigen::Index n0 = 0; n0 < n; n0 += ws.capacity())
-      forward(cfg, observed, observe, horizon, n0, std::min(ws.capacity(), n - n0), ws, out);
+    // Two threads share a batch by halves once each half fills a register tile.
+    const Eigen::Index split = ws.worker_ && n >= 2 * detail::Simd<Scalar>::tile ? n / 2 : 0;
+    const auto chunks = [&](Workspace& w, Eigen::Index begin, Eigen::Index end) {
+      for (Eigen::Index n0 = begin; n0 < end; n0 += w.capacity())
+        forward(cfg, observed, observe, horizon, n0, std::min(w.capacity(), end - n0), w, out);
+    };
+    if (split) {
+      auto helper = [&] { chunks(*ws.second_, split, n); };
+      detail::parallelInvoke(*ws.worker_, helper, [&] { chunks(ws, 0, split); });
+    } else {
+      chunks(ws, 0, n);
+    }
   }
 
+  // One chunk of nc <= capacity pedestrians starting at n0. With a helper thread the
+  // encoders run side by side, then the decoders: each pair uses disjoint buffers.
   void forward(const ModelConfig& cfg, const Eigen::Ref<const TrackBatch<Scalar>>& obs, Eigen::Index T,
                Eigen::Index horizon, Eigen::Index n0, Eigen::Index nc, Workspace& ws,
                Prediction<Scalar>& out) const {
+    const auto box = [&](Eigen::Index j, Eigen::Index t) { return obs.col((n0 + j) * T + t); };
     auto& S = ws.speed_;
     auto& P = ws.pos_;
-    const auto box = [&](Eigen::Index j, Eigen::Index t) { return obs.col((n0 + j) * T + t); };
-
-    for (Eigen::Index t = 1; t < T; ++t) {
-      auto x = S.input(nc);
-      for (Eigen::Index j = 0; j < nc; ++j) x.col(j) = box(j, t) - box(j, t - 1);
-      speedEncoder_.step(S, nc, t == 1);
-    }
-    if (cfg.positionEncoder) {
+    const auto speedEncoder = [&] {
+      for (Eigen::Index t = 1; t < T; ++t) {
+        auto x = S.input(nc);
+        for (Eigen::Index j = 0; j < nc; ++j) x.col(j) = box(j, t) - box(j, t - 1);
+        speedEncoder_.step(S, nc, t == 1);
+      }
+    };
+    auto posEncoder = [&] {
       for (Eigen::Index t = 0; t < T; ++t) {
         auto x = P.input(nc);
         for (Eigen::Index j = 0; j < nc; ++j) x.col(j) = box(j, t);
         posEncoder_.step(P, nc, t == 0);
       }
+    };
+    const bool parallel = ws.worker_ != nullptr;
+    if (!cfg.positionEncoder) speedEncoder();
+    else if (parallel) detail::parallelInvoke(*ws.worker_, posEncoder, speedEncoder);
+    else {
+      speedEncoder();
+      posEncoder();
+    }
+    if (cfg.positionEncoder) {
       S.paddedHidden(nc) += P.paddedHidden(nc);
       S.paddedCell(nc) += P.paddedCell(nc);
     }
-    const bool attribute = cfg.attribute();
-    if (attribute) {  // the attribute decoder starts from the same summed state
-      P.paddedHidden(nc) = S.paddedHidden(nc);
-      P.paddedCell(nc) = S.paddedCell(nc);
+    const auto speedDecoder = [&] { decodeSpeed(cfg, box, T, horizon, n0, nc, ws, out); };
+    auto attribDecoder = [&] { decodeAttributes(box, T, horizon, n0, nc, ws, out); };
+    if (!cfg.attribute()) return speedDecoder();
+    // The attribute decoder starts from the same summed state.
+    P.paddedHidden(nc) = S.paddedHidden(nc);
+    P.paddedCell(nc) = S.paddedCell(nc);
+    if (parallel) detail::parallelInvoke(*ws.worker_, attribDecoder, speedDecoder);
+    else {
+      speedDecoder();
+      attribDecoder();
     }
+  }
 
+  template <typename Box>
+  void decodeSpeed(const ModelConfig& cfg, const Box& box, Eigen::Index T, Eigen::Index horizon, Eigen::Index n0,
+                   Eigen::Index nc, Workspace& ws, Prediction<Scalar>& out) const {
+    auto& S = ws.speed_;
     auto v = ws.velocity_.leftCols(nc);
     auto pos = ws.position_.leftCols(nc);
     for (Eigen::Index j = 0; j < nc; ++j) {
@@ -447,8 +520,12 @@ class PVLSTM {
       }
       if (feedback) S.input(nc) = v;
     }
+  }
 
-    if (!attribute) return;
+  template <typename Box>
+  void decodeAttributes(const Box& box, Eigen::Index T, Eigen::Index horizon, Eigen::Index n0, Eigen::Index nc,
+                        Workspace& ws, Prediction<Scalar>& out) const {
+    auto& P = ws.pos_;
     auto logits = ws.logits_.leftCols(nc);
     for (Eigen::Index j = 0; j < nc; ++j) P.input(nc).col(j) = box(j, T - 1);
     for (Eigen::Index s = 0; s < horizon; ++s) {

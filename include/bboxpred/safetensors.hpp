@@ -1,6 +1,7 @@
 // bboxpred — a validating reader of safetensors files.
 #pragma once
 
+#include <bboxpred/detail/float16.hpp>
 #include <bboxpred/error.hpp>
 
 #include <Eigen/Core>
@@ -21,37 +22,6 @@ namespace bboxpred {
 enum class DType { F32, F64, F16, BF16 };
 
 namespace detail {
-
-inline float halfToFloat(std::uint16_t h) {
-  const std::uint32_t sign = std::uint32_t(h & 0x8000u) << 16;
-  std::uint32_t exp = (h >> 10) & 0x1fu, mant = h & 0x3ffu, bits;
-  if (exp == 0x1f) {
-    bits = sign | 0x7f800000u | (mant << 13);
-  } else if (exp == 0) {
-    if (mant == 0) {
-      bits = sign;
-    } else {  // subnormal: normalise
-      int e = -1;
-      do {
-        ++e;
-        mant <<= 1;
-      } while (!(mant & 0x400u));
-      bits = sign | std::uint32_t(127 - 15 - e) << 23 | (mant & 0x3ffu) << 13;
-    }
-  } else {
-    bits = sign | (exp + 127 - 15) << 23 | mant << 13;
-  }
-  float f;
-  std::memcpy(&f, &bits, 4);
-  return f;
-}
-
-inline float bf16ToFloat(std::uint16_t b) {
-  const std::uint32_t bits = std::uint32_t(b) << 16;
-  float f;
-  std::memcpy(&f, &bits, 4);
-  return f;
-}
 
 inline bool littleEndianHost() {
   const std::uint32_t one = 1;

@@ -1,9 +1,21 @@
 // bboxpred — internals of the LSTM cell: packed weights and the fused gate kernel.
 #pragma once
 
+#include <bboxpred/detail/float16.hpp>
+
 #include <Eigen/Core>
 
 #include <algorithm>
+#include <cstdint>
+#include <cstring>
+
+// The AVX512-BF16 dot-product kernel; elsewhere BF16 weights are widened to float.
+#if defined(__AVX512BF16__) && defined(EIGEN_VECTORIZE_AVX512) && !defined(BBOXPRED_NO_AVX512BF16)
+#define BBOXPRED_AVX512BF16 1
+#include <immintrin.h>
+#else
+#define BBOXPRED_AVX512BF16 0
+#endif
 
 namespace bboxpred {
 namespace detail {
@@ -47,6 +59,69 @@ EIGEN_ALWAYS_INLINE void gateTile(const Scalar* w, const Scalar* init, Eigen::In
   }
   for (int n = 0; n < NB; ++n)
     for (int g = 0; g < 4; ++g) pstoreu(out + (n * 4 + g) * P, acc[n][g]);
+}
+
+/// gateTile() with BF16 weights, packed by pairs of input rows: for pair p, gate g and
+/// unit u, the weights of rows 2p and 2p + 1 are adjacent (the operand order of
+/// vdpbf16ps). With AVX512-BF16 the inputs are rounded to BF16 as well (`zPairs`:
+/// sequence n's pair p at zPairs[n * ldp + p]) and every product pair is one
+/// instruction; otherwise the weights are widened and the float inputs `z` are used.
+template <int NB>
+EIGEN_ALWAYS_INLINE void gateTileBf16(const std::uint16_t* w, const float* init, Eigen::Index initStride,
+                                      const float* z, Eigen::Index ldz, const std::uint32_t* zPairs,
+                                      Eigen::Index ldp, Eigen::Index pBegin, Eigen::Index pEnd, float* out) {
+  constexpr int P = Simd<float>::size;
+#if BBOXPRED_AVX512BF16
+  static_assert(P == 16, "the AVX512-BF16 kernel works on 16 floats");
+  (void)z;
+  (void)ldz;
+  __m512 acc[NB][4];
+  for (int n = 0; n < NB; ++n)
+    for (int g = 0; g < 4; ++g) acc[n][g] = _mm512_loadu_ps(init + n * initStride + g * P);
+  for (Eigen::Index p = pBegin; p < pEnd; ++p) {
+    const std::uint16_t* wp = w + p * 8 * P;
+    const __m512bh w0 = (__m512bh)_mm512_loadu_si512(wp), w1 = (__m512bh)_mm512_loadu_si512(wp + 2 * P);
+    const __m512bh w2 = (__m512bh)_mm512_loadu_si512(wp + 4 * P), w3 = (__m512bh)_mm512_loadu_si512(wp + 6 * P);
+    for (int n = 0; n < NB; ++n) {
+      const __m512bh x = (__m512bh)_mm512_set1_epi32(int(zPairs[n * ldp + p]));
+      acc[n][0] = _mm512_dpbf16_ps(acc[n][0], w0, x);
+      acc[n][1] = _mm512_dpbf16_ps(acc[n][1], w1, x);
+      acc[n][2] = _mm512_dpbf16_ps(acc[n][2], w2, x);
+      acc[n][3] = _mm512_dpbf16_ps(acc[n][3], w3, x);
+    }
+  }
+  for (int n = 0; n < NB; ++n)
+    for (int g = 0; g < 4; ++g) _mm512_storeu_ps(out + (n * 4 + g) * P, acc[n][g]);
+#else
+  using namespace Eigen::internal;
+  using Packet = typename Simd<float>::Packet;
+  (void)zPairs;
+  (void)ldp;
+  Packet acc[NB][4];
+  for (int n = 0; n < NB; ++n)
+    for (int g = 0; g < 4; ++g) acc[n][g] = ploadu<Packet>(init + n * initStride + g * P);
+  alignas(64) float wf[2][4 * P];
+  for (Eigen::Index p = pBegin; p < pEnd; ++p) {
+    const std::uint16_t* wp = w + p * 8 * P;
+    for (int i = 0; i < 4 * P; ++i) {
+      wf[0][i] = bf16ToFloat(wp[2 * i]);
+      wf[1][i] = bf16ToFloat(wp[2 * i + 1]);
+    }
+    for (int half = 0; half < 2; ++half) {
+      const Packet w0 = pload<Packet>(wf[half]), w1 = pload<Packet>(wf[half] + P);
+      const Packet w2 = pload<Packet>(wf[half] + 2 * P), w3 = pload<Packet>(wf[half] + 3 * P);
+      for (int n = 0; n < NB; ++n) {
+        const Packet x = pset1<Packet>(z[n * ldz + 2 * p + half]);
+        acc[n][0] = pmadd(w0, x, acc[n][0]);
+        acc[n][1] = pmadd(w1, x, acc[n][1]);
+        acc[n][2] = pmadd(w2, x, acc[n][2]);
+        acc[n][3] = pmadd(w3, x, acc[n][3]);
+      }
+    }
+  }
+  for (int n = 0; n < NB; ++n)
+    for (int g = 0; g < 4; ++g) pstoreu(out + (n * 4 + g) * P, acc[n][g]);
+#endif
 }
 
 /// c' = f * c + i * g, h' = o * tanh(c') on one tile (PyTorch's gate order i, f, g, o).
