@@ -1,0 +1,120 @@
+"""Read and write pedestrian 3D box samples in the public PV-LSTM repository's CSV form.
+
+The public code (vita-epfl/bounding-box-prediction) stores one sample per row, written
+by pandas `to_csv(index=False)`: list-valued cells hold the Python `str()` of the list,
+in double quotes because they contain commas. Python's `csv` module with minimal quoting
+and '\\n' line ends writes exactly that, so the tools here need no pandas, and a file
+written here loads with the public loaders (`ast.literal_eval` on every column).
+
+Columns: ID, scene, frame (all T_obs + T_pred frame numbers), bounding_box (T_obs boxes
+[x, y, z, w, h, d]), future_bounding_box (T_pred boxes), label / future_label (one-hot
+[standing, moving, sitting_lying_down] per frame), attribute / future_attribute (the
+same as strings).
+"""
+from __future__ import annotations
+
+import ast
+import csv
+import json
+import math
+import os
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+# Order of the one-hot vectors: the public nuScenes preprocessor's attribute_mapping.
+ATTRIBUTES: tuple[str, ...] = ("standing", "moving", "sitting_lying_down")
+
+COLUMNS: tuple[str, ...] = (
+    "ID", "scene", "frame", "bounding_box", "future_bounding_box",
+    "label", "future_label", "attribute", "future_attribute",
+)
+
+Box = list[float]
+
+
+@dataclass
+class Sample:
+    """One pedestrian window: T_obs observed then T_pred future frames."""
+
+    ped_id: str
+    scene: str
+    frames: list[int]
+    boxes: list[Box]          # T_obs + T_pred boxes
+    attributes: list[str]     # one per box
+    observe: int
+
+    def row(self) -> list[str]:
+        if not (len(self.frames) == len(self.boxes) == len(self.attributes)):
+            raise ValueError(f"sample {self.ped_id}: frames, boxes and attributes differ in length")
+        t = self.observe
+        # float() so that numpy scalars print as plain Python reprs, which round-trip.
+        boxes = [[float(v) for v in b] for b in self.boxes]
+        labels = [one_hot(a) for a in self.attributes]
+        return [
+            self.ped_id, self.scene, str([int(f) for f in self.frames]),
+            str(boxes[:t]), str(boxes[t:]),
+            str(labels[:t]), str(labels[t:]),
+            str(self.attributes[:t]), str(self.attributes[t:]),
+        ]
+
+
+def one_hot(attribute: str) -> list[int]:
+    if attribute not in ATTRIBUTES:
+        raise ValueError(f"unknown attribute {attribute!r}, expected one of {ATTRIBUTES}")
+    return [int(a == attribute) for a in ATTRIBUTES]
+
+
+def motion_attributes(step_speeds: Sequence[float], threshold: float) -> list[str]:
+    """Per-frame 'moving'/'standing' from the speeds of the len-1 steps between frames.
+
+    Frame t takes the step (t-1 -> t); frame 0 has no previous step, so it takes the
+    step to frame 1.
+    """
+    if not step_speeds:
+        raise ValueError("need at least two frames to label motion")
+    per_frame = [step_speeds[0], *step_speeds]
+    return ["moving" if s > threshold else "standing" for s in per_frame]
+
+
+def write_samples(path: str, samples: Iterable[Sample]) -> int:
+    """Write samples to path (through a temporary name, so readers never see half a file)."""
+    tmp = f"{path}.tmp{os.getpid()}"
+    n = 0
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f, quoting=csv.QUOTE_MINIMAL, lineterminator="\n")
+        w.writerow(COLUMNS)
+        for s in samples:
+            w.writerow(s.row())
+            n += 1
+    os.replace(tmp, path)
+    return n
+
+
+def _parse_list(cell: str) -> object:
+    # Numeric lists printed by Python are JSON except for inf/nan; json is ~10x faster
+    # than literal_eval on large files.
+    try:
+        return json.loads(cell)
+    except ValueError:
+        return ast.literal_eval(cell)
+
+
+def read_columns(path: str, columns: Sequence[str]) -> dict[str, list[object]]:
+    """Read the named columns of a sample CSV; list-valued cells are parsed."""
+    csv.field_size_limit(1 << 30)
+    out: dict[str, list[object]] = {c: [] for c in columns}
+    with open(path, newline="") as f:
+        r = csv.DictReader(f)
+        missing = [c for c in columns if c not in (r.fieldnames or [])]
+        if missing:
+            raise ValueError(f"{path}: missing columns {missing}")
+        for row in r:
+            for c in columns:
+                cell = row[c]
+                out[c].append(_parse_list(cell) if cell[:1] == "[" else cell)
+    return out
+
+
+def step_speeds_xz(boxes: Sequence[Box], dt: float) -> list[float]:
+    """Ground-plane speeds (x, z of the centres, y is vertical) of successive steps."""
+    return [math.hypot(b[0] - a[0], b[2] - a[2]) / dt for a, b in zip(boxes, boxes[1:])]

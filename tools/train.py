@@ -1,0 +1,395 @@
+#!/usr/bin/python3
+"""Train PV-LSTM (or P-LSTM) on PV-LSTM CSV samples and export a bboxpred weights file.
+
+Recipe (the paper's, docs/REFERENCE.md): Adam at --lr 1e-3, ReduceLROnPlateau on the
+validation loss (factor 0.1, patience 10, threshold 1e-8; the public code steps it on
+the last batch's attribute loss instead), loss = MSE on the future
+velocities (target: first future box minus last observed box, then successive
+differences) plus, with --attribute, the binary cross-entropy of the attribute
+decoder's softmax per future step averaged over the steps, H = 512, one-layer LSTMs,
+batch 64 (training batches drop the last partial one, as the public loader does).
+
+Training runs up to --max-epochs and stops early once the validation loss (or the
+--monitor quantity) has not improved for --early-stop epochs, or before an epoch that
+would overrun --max-minutes. The best-validation state is kept (also saved as best.pt
+in --run-dir) and exported, through tools/export_weights.py, with metadata (task,
+lengths, decoder, clamp, the exact command, seed, epochs, final losses) and a self-test. The weights file is
+written under a temporary name in --run-dir and moved into place at the end, so a
+half-written file never appears at --out.
+
+Attribute targets: by default the labels of the FUTURE frames (`future_label`), which
+is what the attribute head predicts at inference. --attr-target observed reproduces
+the public loader instead, which takes `label` (the observed frames) indexed
+0 .. T_pred-1 and so needs T_pred <= T_obs.
+
+Validation metrics, on absolute positions after the clamp, are means over all samples
+(not the public code's mean of per-batch means): ADE, FDE, AIOU, FIOU and, with
+--attribute, the accuracy of the most probable attribute per step. One JSON object per
+epoch goes to <run-dir>/log.jsonl; with --test the best state is also evaluated on it.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import os
+import shlex
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+
+# A pthread BLAS (OpenBLAS) would otherwise start one thread per core on a machine
+# shared with others; it reads this when loaded, i.e. before numpy/torch import.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np
+import torch
+from torch import nn
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from box_csv import read_columns  # noqa: E402
+from export_weights import export  # noqa: E402
+from pvlstm_torch import DECODERS, PVLSTM, boxes_to_inputs, speed2pos  # noqa: E402
+
+EVAL_BATCH = 512
+
+
+@dataclass
+class Split:
+    path: str
+    boxes: torch.Tensor            # [N, T_obs + T_pred, 6]
+    labels: torch.Tensor | None    # [N, T_pred, 3] attribute targets
+
+    def __len__(self) -> int:
+        return self.boxes.shape[0]
+
+
+def load_split(path: str, observe: int, predict: int, attr_target: str | None) -> Split:
+    cols = ["bounding_box", "future_bounding_box"]
+    label_col = {"future": "future_label", "observed": "label", None: None}[attr_target]
+    if label_col:
+        cols.append(label_col)
+    data = read_columns(path, cols)
+    obs = np.asarray(data["bounding_box"], dtype=np.float64)
+    fut = np.asarray(data["future_bounding_box"], dtype=np.float64)
+    if obs.ndim != 3 or obs.shape[1:] != (observe, 6) or fut.shape[1:] != (predict, 6):
+        raise ValueError(f"{path}: boxes {obs.shape[1:]} / {fut.shape[1:]}, expected "
+                         f"({observe}, 6) / ({predict}, 6); check --observe / --predict")
+    labels = None
+    if label_col:
+        lab = np.asarray(data[label_col], dtype=np.float64)
+        if lab.shape[1] < predict:
+            raise ValueError(f"{path}: column {label_col} has {lab.shape[1]} steps, fewer than "
+                             f"--predict {predict} (use --attr-target future)")
+        labels = torch.from_numpy(lab[:, :predict]).float()
+    boxes = torch.from_numpy(np.concatenate([obs, fut], axis=1)).float()
+    return Split(path, boxes, labels)
+
+
+def split_batch(boxes: torch.Tensor, observe: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Window boxes -> (observed velocities, observed boxes, target velocities, future boxes)."""
+    obs, fut = boxes[:, :observe], boxes[:, observe:]
+    speed, pos = boxes_to_inputs(obs)
+    target = torch.cat([fut[:, :1] - obs[:, -1:], fut[:, 1:] - fut[:, :-1]], dim=1)
+    return speed, pos, target, fut
+
+
+def augment(boxes: torch.Tensor, observe: int, max_angle: float, max_shift: float,
+            gen: torch.Generator) -> torch.Tensor:
+    """Rotate each whole track about the vertical axis and shift it on the ground.
+
+    Only the x/z of the centres move; sizes and height stay, so the model and data
+    format are unchanged. The pivot is the last observed centre, which keeps absolute
+    positions (seen by the position encoder, and clamped at +-100 m) where the data is.
+    """
+    n = boxes.shape[0]
+    angle = (torch.rand(n, generator=gen) * 2.0 - 1.0) * max_angle
+    shift = (torch.rand(n, 2, generator=gen) * 2.0 - 1.0) * max_shift
+    c, s = torch.cos(angle)[:, None], torch.sin(angle)[:, None]
+    pivot = boxes[:, observe - 1, [0, 2]]
+    dx = boxes[:, :, 0] - pivot[:, :1]
+    dz = boxes[:, :, 2] - pivot[:, 1:]
+    out = boxes.clone()
+    out[:, :, 0] = pivot[:, :1] + c * dx - s * dz + shift[:, :1]
+    out[:, :, 2] = pivot[:, 1:] + s * dx + c * dz + shift[:, 1:]
+    return out
+
+
+def iou_3d(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Axis-aligned IoU of (centre, size) boxes [..., 6], unguarded like the reference."""
+    lo = torch.maximum(a[..., :3] - a[..., 3:] / 2, b[..., :3] - b[..., 3:] / 2)
+    hi = torch.minimum(a[..., :3] + a[..., 3:] / 2, b[..., :3] + b[..., 3:] / 2)
+    inter = torch.clamp(hi - lo, min=0.0).prod(dim=-1)
+    return inter / (a[..., 3:].prod(dim=-1) + b[..., 3:].prod(dim=-1) - inter)
+
+
+class Trainer:
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.attribute = args.attribute
+        self.model = PVLSTM(args.hidden_size, plstm=args.plstm)
+        self.mse = nn.MSELoss()
+        self.bce = nn.BCELoss()
+
+    def losses(self, boxes: torch.Tensor, labels: torch.Tensor | None,
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        a = self.args
+        speed, pos, target, _ = split_batch(boxes, a.observe)
+        vel, attrs = self.model(speed, pos, a.predict, decoder=a.decoder, attribute=self.attribute)
+        speed_loss = self.mse(vel, target)
+        if attrs is None:
+            return speed_loss, torch.zeros(()), vel, None
+        # The public per-step BCE averaged over steps equals one mean over all steps,
+        # as every step has the same number of elements.
+        return speed_loss, self.bce(attrs, labels), vel, attrs
+
+    def evaluate(self, split: Split) -> dict[str, float]:
+        a = self.args
+        self.model.eval()
+        sums = dict.fromkeys(("speed_loss", "attr_loss", "ade", "fde", "aiou", "fiou", "attr_acc"), 0.0)
+        with torch.no_grad():
+            for i in range(0, len(split), EVAL_BATCH):
+                boxes = split.boxes[i:i + EVAL_BATCH]
+                labels = None if split.labels is None else split.labels[i:i + EVAL_BATCH]
+                n = boxes.shape[0]
+                sl, al, vel, attrs = self.losses(boxes, labels)
+                fut = boxes[:, a.observe:]
+                pred = speed2pos(vel, boxes[:, a.observe - 1], a.clamp == "reference")
+                dist = torch.linalg.norm(pred[..., :3] - fut[..., :3], dim=-1)
+                iou = iou_3d(pred, fut)
+                sums["speed_loss"] += float(sl) * n
+                sums["attr_loss"] += float(al) * n
+                sums["ade"] += float(dist.mean(dim=1).sum())
+                sums["fde"] += float(dist[:, -1].sum())
+                sums["aiou"] += float(iou.mean(dim=1).sum())
+                sums["fiou"] += float(iou[:, -1].sum())
+                if attrs is not None:
+                    hit = (attrs.argmax(-1) == labels.argmax(-1)).float()
+                    sums["attr_acc"] += float(hit.mean(dim=1).sum())
+        out = {k: v / len(split) for k, v in sums.items()}
+        out["loss"] = out["speed_loss"] + out["attr_loss"]
+        if not self.attribute:
+            del out["attr_loss"], out["attr_acc"]
+        return out
+
+    def train_epoch(self, train: Split, opt: torch.optim.Optimizer, gen: torch.Generator) -> dict[str, float]:
+        a = self.args
+        self.model.train()
+        order = torch.randperm(len(train), generator=gen)
+        total = {"loss": 0.0, "speed_loss": 0.0, "attr_loss": 0.0}
+        batches = len(train) // a.batch_size
+        for b in range(batches):
+            idx = order[b * a.batch_size:(b + 1) * a.batch_size]
+            boxes = train.boxes[idx]
+            if a.augment:
+                boxes = augment(boxes, a.observe, math.radians(a.augment_angle_deg), a.augment_shift, gen)
+            labels = None if train.labels is None else train.labels[idx]
+            opt.zero_grad(set_to_none=True)
+            sl, al, _, _ = self.losses(boxes, labels)
+            loss = sl + al
+            loss.backward()
+            if a.grad_clip > 0:
+                nn.utils.clip_grad_norm_(self.model.parameters(), a.grad_clip)
+            opt.step()
+            total["loss"] += float(loss)
+            total["speed_loss"] += float(sl)
+            total["attr_loss"] += float(al)
+        out = {k: v / max(batches, 1) for k, v in total.items()}
+        if not self.attribute:
+            del out["attr_loss"]
+        return out
+
+
+def move_into_place(tmp: str, dest: str) -> None:
+    """Atomic rename; across file systems, copy next to dest first, then rename."""
+    os.makedirs(os.path.dirname(os.path.abspath(dest)), exist_ok=True)
+    try:
+        os.replace(tmp, dest)
+    except OSError:
+        near = os.path.join(os.path.dirname(os.path.abspath(dest)), f".{os.path.basename(dest)}.part{os.getpid()}")
+        shutil.copyfile(tmp, near)
+        os.replace(near, dest)
+        os.remove(tmp)
+
+
+def blas_gflops() -> float:
+    """Speed of one decoder-sized matmul: torch on Debian links the reference BLAS
+    unless an optimised libblas.so.3 is found first, which is ~15x slower; the log
+    should show which one a run had."""
+    a, w = torch.randn(64, 512), torch.randn(2048, 512)
+    a @ w.t()
+    t = time.perf_counter()
+    for _ in range(5):
+        a @ w.t()
+    return 5 * 2 * 64 * 512 * 2048 / (time.perf_counter() - t) / 1e9
+
+
+def log_line(path: str, record: dict) -> None:
+    with open(path, "a") as f:
+        f.write(json.dumps(record) + "\n")
+    print(json.dumps(record), flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    np.random.seed(args.seed)
+    gen = torch.Generator().manual_seed(args.seed)
+    os.makedirs(args.run_dir, exist_ok=True)
+    log_path = os.path.join(args.run_dir, "log.jsonl")
+    if os.path.exists(log_path):
+        os.remove(log_path)  # a log describes one run
+    command = shlex.join([sys.executable, *sys.argv])
+    attr_target = args.attr_target if args.attribute else None
+
+    t_load = time.time()
+    try:
+        train = load_split(args.train, args.observe, args.predict, attr_target)
+        val = load_split(args.val, args.observe, args.predict, attr_target)
+        test = load_split(args.test, args.observe, args.predict, attr_target) if args.test else None
+    except (OSError, ValueError) as e:
+        raise SystemExit(f"train.py: error: {e}") from None
+    if len(train) < args.batch_size:
+        raise SystemExit(f"{args.train}: {len(train)} samples, fewer than one batch of {args.batch_size}")
+    log_line(log_path, {"event": "start", "command": command, "train_samples": len(train),
+                        "val_samples": len(val), "test_samples": len(test) if test else 0,
+                        "load_seconds": round(time.time() - t_load, 2), "blas_gflops": round(blas_gflops(), 1)})
+
+    trainer = Trainer(args)
+    opt = torch.optim.Adam(trainer.model.parameters(), lr=args.lr)
+    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
+        opt, mode="min", factor=args.lr_factor, patience=args.lr_patience, threshold=args.lr_threshold)
+    best_val, best_epoch, best_state = math.inf, -1, None
+    best_record: dict = {}
+    last_record: dict = {}
+    epochs_run, stop_reason = 0, "max_epochs"
+    t0 = time.time()
+    epoch_times: list[float] = []
+    for epoch in range(1, args.max_epochs + 1):
+        if args.max_minutes > 0 and epoch_times:
+            # Stop before an epoch that would overrun the budget (the slowest one so far
+            # is the estimate: the machine is shared and epoch times wander).
+            if time.time() - t0 + max(epoch_times) > args.max_minutes * 60.0:
+                stop_reason = "time_budget"
+                break
+        te = time.time()
+        tr = trainer.train_epoch(train, opt, gen)
+        ev = trainer.evaluate(val)
+        sched.step(ev[args.monitor])
+        epoch_times.append(time.time() - te)
+        epochs_run = epoch
+        record = {"epoch": epoch, **{f"train_{k}": v for k, v in tr.items()},
+                  **{f"val_{k}": v for k, v in ev.items()},
+                  "lr": opt.param_groups[0]["lr"], "seconds": round(epoch_times[-1], 2)}
+        last_record = record
+        if not math.isfinite(tr["loss"]) or not math.isfinite(ev["loss"]):
+            log_line(log_path, record)
+            stop_reason = "non_finite_loss"
+            break
+        if ev[args.monitor] < best_val:
+            best_val, best_epoch, best_record = ev[args.monitor], epoch, record
+            best_state = copy.deepcopy(trainer.model.state_dict())
+            tmp = os.path.join(args.run_dir, "best.pt.tmp")
+            torch.save(best_state, tmp)
+            os.replace(tmp, os.path.join(args.run_dir, "best.pt"))
+        record["best_epoch"] = best_epoch
+        log_line(log_path, record)
+        if epoch - best_epoch >= args.early_stop:
+            stop_reason = "early_stop"
+            break
+    if best_state is None:
+        raise SystemExit("no epoch finished with a finite validation loss; nothing exported")
+
+    trainer.model.load_state_dict(best_state)
+    summary = {
+        "command": command, "seed": args.seed, "epochs": epochs_run, "best_epoch": best_epoch,
+        "stop_reason": stop_reason, "monitor": f"val_{args.monitor}", "max_epochs": args.max_epochs, "early_stop": args.early_stop,
+        "max_minutes": args.max_minutes, "mean_epoch_seconds": round(sum(epoch_times) / len(epoch_times), 2),
+        "train_minutes": round((time.time() - t0) / 60.0, 2),
+        "train": args.train, "val": args.val, "train_samples": len(train), "val_samples": len(val),
+        "batch_size": args.batch_size, "lr": args.lr, "augment": args.augment, "fps": args.fps,
+        "attr_target": attr_target, "model": "P-LSTM" if args.plstm else "PV-LSTM",
+        "environment": {k: os.environ[k] for k in ("LD_LIBRARY_PATH", "OPENBLAS_NUM_THREADS") if k in os.environ},
+        "final": {k: v for k, v in last_record.items() if k.startswith(("train_", "val_"))},
+        "best": {k: v for k, v in best_record.items() if k.startswith(("train_", "val_"))},
+    }
+    if test is not None:
+        summary["test"] = args.test
+        summary["test_metrics"] = {f"test_{k}": v for k, v in trainer.evaluate(test).items()}
+    log_line(log_path, {"event": "done", **summary})
+
+    task = "3D_bounding_box-attribute" if args.attribute else "3D_bounding_box"
+    state = {k: v.detach().cpu() for k, v in best_state.items()}
+    # A temporary name that still ends in .safetensors, in the run directory: the
+    # destination only ever sees the finished file.
+    tmp = os.path.join(args.run_dir, f"partial-{os.getpid()}-{os.path.basename(args.out)}")
+    export(state, tmp, task=task, observe=args.observe, predict=args.predict, decoder=args.decoder,
+           clamp=args.clamp, dtype=args.export_dtype, selftest_count=args.selftest_count, seed=args.seed,
+           fps=args.fps,
+           extra_metadata={"training": json.dumps(summary, sort_keys=True),
+                           "producer": "bboxpred tools/train.py",
+                           "source": f"trained on {os.path.basename(args.train)}"})
+    move_into_place(tmp, args.out)
+    print(f"wrote {args.out} (best epoch {best_epoch} of {epochs_run}, {stop_reason})", flush=True)
+    return 0
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Example: nice -n 10 /usr/bin/python3 tools/train.py "
+               "--train /work/data_out/ethucy/ethucy_train_8_12.csv "
+               "--val /work/data_out/ethucy/ethucy_val_8_12.csv --observe 8 --predict 12 --fps 2.5 --attribute "
+               "--out weights/pvlstm_ethucy_8x12.safetensors --run-dir /work/train_runs/pvlstm_ethucy_8x12")
+    d = " (default %(default)s)"
+    p.add_argument("--train", required=True, help="training CSV")
+    p.add_argument("--val", required=True, help="validation CSV (scheduler, early stop, best state)")
+    p.add_argument("--test", help="optional test CSV, evaluated once with the best state")
+    p.add_argument("--out", required=True, help="weights file to write (.safetensors)")
+    p.add_argument("--run-dir", help="directory for log.jsonl and best.pt (default /work/train_runs/<out name>)")
+    p.add_argument("--observe", type=int, required=True, help="observed steps T_obs of the CSV")
+    p.add_argument("--predict", type=int, required=True, help="predicted steps T_pred of the CSV")
+    p.add_argument("--fps", type=float, required=True,
+                   help="frame rate of the CSV's boxes (2.5 for ETH/UCY, 30 for JTA-like); the self-test tracks use it")
+    p.add_argument("--attribute", action="store_true", help="train the attribute head too (task 3D_bounding_box-attribute)")
+    p.add_argument("--attr-target", choices=("future", "observed"), default="future",
+                   help="attribute labels: future frames, or the public loader's observed ones" + d)
+    p.add_argument("--plstm", action="store_true", help="P-LSTM: velocity encoder only")
+    p.add_argument("--hidden-size", type=int, default=512, help="LSTM hidden size H" + d)
+    p.add_argument("--decoder", choices=DECODERS, default="last_velocity", help="velocity decoder input" + d)
+    p.add_argument("--clamp", choices=("reference", "none"), default="reference",
+                   help="clamp of predicted x, y in metrics and the self-test" + d)
+    p.add_argument("--monitor", choices=("loss", "speed_loss", "ade"), default="loss",
+                   help="validation quantity driving the scheduler, early stop and best state "
+                        "(loss = speed MSE + attribute BCE, the training objective)" + d)
+    p.add_argument("--max-epochs", type=int, default=100, help="epoch limit" + d)
+    p.add_argument("--early-stop", type=int, default=15, help="stop after this many epochs without a better val loss" + d)
+    p.add_argument("--max-minutes", type=float, default=0.0,
+                   help="time budget; stops before an epoch that would exceed it, 0 = none" + d)
+    p.add_argument("--batch-size", type=int, default=64, help=d.strip())
+    p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate" + d)
+    p.add_argument("--lr-factor", type=float, default=0.1, help="ReduceLROnPlateau factor" + d)
+    p.add_argument("--lr-patience", type=int, default=10, help="ReduceLROnPlateau patience" + d)
+    p.add_argument("--lr-threshold", type=float, default=1e-8, help="ReduceLROnPlateau threshold" + d)
+    p.add_argument("--grad-clip", type=float, default=0.0, help="gradient norm clip, 0 = off as in the paper" + d)
+    p.add_argument("--augment", action="store_true", help="random rotation about the vertical axis and ground shift of whole tracks")
+    p.add_argument("--augment-angle-deg", type=float, default=180.0, help="largest rotation" + d)
+    p.add_argument("--augment-shift", type=float, default=2.0, help="largest shift per ground axis, m" + d)
+    p.add_argument("--seed", type=int, default=0, help="torch, numpy and shuffling seed" + d)
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads" + d)
+    p.add_argument("--export-dtype", default="F32", help="tensor dtype of the weights file" + d)
+    p.add_argument("--selftest-count", type=int, default=4, help="self-test samples in the weights file" + d)
+    a = p.parse_args(argv)
+    if a.observe < 2 or a.predict < 1:
+        p.error("need --observe >= 2 and --predict >= 1")
+    if a.max_epochs < 1 or a.early_stop < 1 or a.batch_size < 1:
+        p.error("--max-epochs, --early-stop and --batch-size must be positive")
+    if a.run_dir is None:
+        a.run_dir = os.path.join("/work/train_runs", os.path.splitext(os.path.basename(a.out))[0])
+    return a
+
+
+if __name__ == "__main__":
+    sys.exit(run(parse_args()))
