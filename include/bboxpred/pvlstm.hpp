@@ -6,6 +6,7 @@
 #include <bboxpred/lstm.hpp>
 #include <bboxpred/prediction.hpp>
 #include <bboxpred/safetensors.hpp>
+#include <bboxpred/velocity.hpp>
 
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
@@ -516,7 +517,7 @@ class PVLSTM {
       for (Eigen::Index j = 0; j < nc; ++j) {
         auto b = out.boxes.col((n0 + j) * horizon + s);
         b = pos.col(j);
-        if (cfg.clamp) b.template head<2>() = b.template head<2>().cwiseMax(Scalar(-100)).cwiseMin(Scalar(100));
+        clampPosition(b, cfg.clamp ? PositionClamp::Reference3D : PositionClamp::None);
       }
       if (feedback) S.input(nc) = v;
     }

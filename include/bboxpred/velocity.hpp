@@ -1,0 +1,63 @@
+// bboxpred — box tracks <-> velocities, the representation PV-LSTM works in.
+#pragma once
+
+#include <bboxpred/error.hpp>
+
+#include <Eigen/Core>
+
+namespace bboxpred {
+
+/// The public code's clamp of integrated positions. Reference3D: x and y (not z) to
+/// [-100, 100] m; Image2D: x to [0, 1920], y to [0, 1080] px (its 2D branch).
+enum class PositionClamp { None, Reference3D, Image2D };
+
+/// Clamps the centre of one box vector (3D: 6 rows, 2D: 4 rows) in place.
+template <typename Derived>
+void clampPosition(Eigen::MatrixBase<Derived>&& box, PositionClamp mode) {
+  using S = typename Derived::Scalar;
+  if (mode == PositionClamp::Reference3D) {
+    box.template head<2>() = box.template head<2>().cwiseMax(S(-100)).cwiseMin(S(100));
+  } else if (mode == PositionClamp::Image2D) {
+    box(0) = std::min(std::max(box(0), S(0)), S(1920));
+    box(1) = std::min(std::max(box(1), S(0)), S(1080));
+  }
+}
+template <typename Derived>
+void clampPosition(Eigen::MatrixBase<Derived>& box, PositionClamp mode) {
+  clampPosition(std::move(box), mode);
+}
+
+/// Velocities of a track: D x T boxes -> D x (T - 1), v_t = p_t - p_{t-1} for every
+/// component (sizes too), as the speed encoder sees them.
+template <typename Derived>
+Eigen::Matrix<typename Derived::Scalar, Derived::RowsAtCompileTime, Eigen::Dynamic> velocities(
+    const Eigen::MatrixBase<Derived>& boxes) {
+  if (boxes.cols() < 2) throw Error("velocities: a track needs at least 2 boxes");
+  return boxes.rightCols(boxes.cols() - 1) - boxes.leftCols(boxes.cols() - 1);
+}
+
+/// Boxes from velocities, integrated from the last observed box: p_{t+1} = p_t + v_{t+1},
+/// accumulated unclamped, each result then clamped by `mode` (the public code's order).
+/// `boxes` must have the shape of `vel`.
+template <typename Last, typename Vel, typename Out>
+void integrate(const Eigen::MatrixBase<Last>& last, const Eigen::MatrixBase<Vel>& vel, PositionClamp mode,
+               Eigen::MatrixBase<Out>& boxes) {
+  eigen_assert(boxes.rows() == vel.rows() && boxes.cols() == vel.cols() && last.size() == vel.rows());
+  typename Last::PlainObject p = last;
+  for (Eigen::Index t = 0; t < vel.cols(); ++t) {
+    p += vel.col(t);
+    boxes.col(t) = p;
+    clampPosition(boxes.col(t), mode);
+  }
+}
+
+/// integrate() returning a new matrix.
+template <typename Last, typename Vel>
+Eigen::Matrix<typename Vel::Scalar, Vel::RowsAtCompileTime, Eigen::Dynamic> integrate(
+    const Eigen::MatrixBase<Last>& last, const Eigen::MatrixBase<Vel>& vel, PositionClamp mode = PositionClamp::None) {
+  Eigen::Matrix<typename Vel::Scalar, Vel::RowsAtCompileTime, Eigen::Dynamic> out(vel.rows(), vel.cols());
+  integrate(last, vel, mode, out);
+  return out;
+}
+
+}  // namespace bboxpred
