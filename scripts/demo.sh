@@ -11,7 +11,7 @@ source scripts/deps.sh
 ensure_deps
 py=/usr/bin/python3
 
-cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_EXAMPLES=ON >/dev/null
 cmake --build build -j "$(nproc)" --target bboxpred_cli
 bin=build/examples/bboxpred
 

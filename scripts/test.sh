@@ -10,7 +10,8 @@ source scripts/deps.sh
 ensure_deps
 jobs=${JOBS:-$(nproc)}
 
-cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_TESTS=ON -DBBOXPRED_BUILD_EXAMPLES=ON \
+  -DBBOXPRED_BUILD_BENCHMARKS=ON >/dev/null
 cmake --build build -j "$jobs"
 ctest --test-dir build --output-on-failure
 

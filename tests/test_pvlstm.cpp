@@ -166,6 +166,7 @@ TEST_CASE("BF16 weights: within the documented bound, and really rounded") {
     const SelfTestResult r = model.checkSelfTest();
     CHECK(r.passed());
     CHECK(r.boxError < PVLSTM<float>::kBf16BoxTolerance / 2);
+    CHECK(r.attributeError < PVLSTM<float>::kBf16AttributeTolerance / 2);
     CHECK(r.boxError > model.selfTest()->f32Error);
     MESSAGE(fs::path(f).filename().string() << ": BF16 box error " << r.boxError << ", attribute " << r.attributeError);
   }

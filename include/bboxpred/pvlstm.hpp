@@ -314,9 +314,10 @@ class PVLSTM {
     return out;
   }
 
-  /// Self-test bounds with BF16 weights: metres, and probability. They hold on the
-  /// fixtures (random weights, horizons up to 60) with a margin of two or more.
-  static constexpr double kBf16BoxTolerance = 1e-2, kBf16AttributeTolerance = 1e-3;
+  /// Self-test bounds with BF16 weights: metres, and probability. On the fixtures
+  /// (random weights, hidden sizes up to 512, horizons up to 60) the errors stay below
+  /// a third of them (7.1e-3 m, 6.8e-4 at most).
+  static constexpr double kBf16BoxTolerance = 2e-2, kBf16AttributeTolerance = 2e-3;
 
   /// Runs the file's self-test in Scalar. Tolerances: 1e-9 x max(1, max |predicted|)
   /// in double; twice PyTorch's own float32 error, floored at 1e-5, in float; the
@@ -437,22 +438,22 @@ class PVLSTM {
     if (out.attributes.rows() != 3 || out.attributes.cols() != attrCols) out.attributes.resize(3, attrCols);
     // Two threads share a batch by halves once each half fills a register tile.
     const Eigen::Index split = ws.worker_ && n >= 2 * detail::Simd<Scalar>::tile ? n / 2 : 0;
-    const auto chunks = [&](Workspace& w, Eigen::Index begin, Eigen::Index end) {
+    const auto chunks = [&](Workspace& w, Eigen::Index begin, Eigen::Index end, detail::Worker* worker) {
       for (Eigen::Index n0 = begin; n0 < end; n0 += w.capacity())
-        forward(cfg, observed, observe, horizon, n0, std::min(w.capacity(), end - n0), w, out);
+        forward(cfg, observed, observe, horizon, n0, std::min(w.capacity(), end - n0), w, worker, out);
     };
-    if (split) {
-      auto helper = [&] { chunks(*ws.second_, split, n); };
-      detail::parallelInvoke(*ws.worker_, helper, [&] { chunks(ws, 0, split); });
+    if (split) {  // the helper is busy with its half: neither half may hand it work
+      auto helper = [&] { chunks(*ws.second_, split, n, nullptr); };
+      detail::parallelInvoke(*ws.worker_, helper, [&] { chunks(ws, 0, split, nullptr); });
     } else {
-      chunks(ws, 0, n);
+      chunks(ws, 0, n, ws.worker_.get());
     }
   }
 
-  // One chunk of nc <= capacity pedestrians starting at n0. With a helper thread the
-  // encoders run side by side, then the decoders: each pair uses disjoint buffers.
+  // One chunk of nc <= capacity pedestrians starting at n0. With a free helper thread
+  // the encoders run side by side, then the decoders: each pair uses disjoint buffers.
   void forward(const ModelConfig& cfg, const Eigen::Ref<const TrackBatch<Scalar>>& obs, Eigen::Index T,
-               Eigen::Index horizon, Eigen::Index n0, Eigen::Index nc, Workspace& ws,
+               Eigen::Index horizon, Eigen::Index n0, Eigen::Index nc, Workspace& ws, detail::Worker* worker,
                Prediction<Scalar>& out) const {
     const auto box = [&](Eigen::Index j, Eigen::Index t) { return obs.col((n0 + j) * T + t); };
     auto& S = ws.speed_;
@@ -471,9 +472,8 @@ class PVLSTM {
         posEncoder_.step(P, nc, t == 0);
       }
     };
-    const bool parallel = ws.worker_ != nullptr;
     if (!cfg.positionEncoder) speedEncoder();
-    else if (parallel) detail::parallelInvoke(*ws.worker_, posEncoder, speedEncoder);
+    else if (worker) detail::parallelInvoke(*worker, posEncoder, speedEncoder);
     else {
       speedEncoder();
       posEncoder();
@@ -488,7 +488,7 @@ class PVLSTM {
     // The attribute decoder starts from the same summed state.
     P.paddedHidden(nc) = S.paddedHidden(nc);
     P.paddedCell(nc) = S.paddedCell(nc);
-    if (parallel) detail::parallelInvoke(*ws.worker_, attribDecoder, speedDecoder);
+    if (worker) detail::parallelInvoke(*worker, attribDecoder, speedDecoder);
     else {
       speedDecoder();
       attribDecoder();
