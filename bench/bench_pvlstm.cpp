@@ -1,0 +1,297 @@
+// bboxpred benchmarks: per-pedestrian latency, GFLOP/s and fraction of peak of the
+// PV-LSTM forward pass, plus the FMA-throughput micro-kernel that defines "peak".
+//
+// Environment:
+//   BBOXPRED_BENCH_DATA    directory written by `tools/bench_torch.py make-data`:
+//                          pvlstm_h<H>.safetensors and inputs.safetensors, the same
+//                          weights and tracks tools/bench_torch.py times PyTorch on.
+//                          Unset: PVLSTM::random() weights and generated tracks.
+//   BBOXPRED_PEAK_GFLOPS   one core's float peak in GFLOP/s (the double peak is taken
+//                          as half, packets holding half as many doubles; override it
+//                          with BBOXPRED_PEAK_GFLOPS_F64). Unset: measured once by the
+//                          FMA micro-kernel below.
+//
+// Counters: us_per_ped is wall time divided by the pedestrians processed by all
+// threads; GFLOP/s counts flopsPerPedestrian() (the LSTM gate products) over all
+// threads; pct_peak divides that by threads x the per-core peak. The console shows
+// rate counters with a "/s" suffix and inverted ones with an SI prefix and "s"
+// (us_per_ped=1.25ks is 1250 us); the JSON output holds the plain numbers.
+#include <bboxpred/pvlstm.hpp>
+
+#include <benchmark/benchmark.h>
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <exception>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+namespace {
+
+using bboxpred::Prediction;
+using bboxpred::PVLSTM;
+using bboxpred::TrackBatch;
+using Eigen::Index;
+
+// ---------------------------------------------------------------------------------
+// Peak: a register-blocked loop of independent FMAs on Eigen packets.
+
+// More independent accumulators than FMA latency x FMA ports (4 x 2 on current x86
+// cores), so that the loop is bound by FMA throughput rather than latency.
+constexpr int kFmaChains = 16;
+
+template <typename Scalar>
+constexpr double flopsPerFmaRound() {
+  return 2.0 * kFmaChains * Eigen::internal::packet_traits<Scalar>::size;
+}
+
+// a*x + b with |a| < 1 converges, so the values stay normal (no denormal slowdown,
+// no overflow). The DoNotOptimize inside makes the function impure: otherwise GCC
+// proves it const and hoists the call out of the timing loop.
+template <typename Scalar>
+EIGEN_DONT_INLINE Scalar fmaRounds(std::int64_t rounds) {
+  using namespace Eigen::internal;
+  using Packet = typename packet_traits<Scalar>::type;
+  Packet acc[kFmaChains];
+  for (int i = 0; i < kFmaChains; ++i) acc[i] = pset1<Packet>(Scalar(0.01) * Scalar(i));
+  const Packet a = pset1<Packet>(Scalar(0.999)), b = pset1<Packet>(Scalar(0.001));
+  for (std::int64_t r = 0; r < rounds; ++r)
+    for (int i = 0; i < kFmaChains; ++i) acc[i] = pmadd(acc[i], a, b);
+  for (int i = 1; i < kFmaChains; ++i) acc[0] = padd(acc[0], acc[i]);
+  // Every lane is stored and summed, so none of the work is dead. (Not predux():
+  // GCC 12 warns about its own AVX-512 extract intrinsics there.)
+  alignas(64) Scalar lanes[packet_traits<Scalar>::size];
+  pstore(lanes, acc[0]);
+  Scalar sum = 0;
+  for (const Scalar x : lanes) sum += x;
+  benchmark::DoNotOptimize(sum);
+  return sum;
+}
+
+// Enough rounds for a few milliseconds: long against timer resolution and loop
+// set-up, short enough that a sample rarely straddles a preemption.
+constexpr std::int64_t kPeakRounds = std::int64_t(1) << 18;
+
+template <typename Scalar>
+double measurePeakGflops() {
+  using Clock = std::chrono::steady_clock;
+  double best = 0;
+  const auto end = Clock::now() + std::chrono::milliseconds(300);
+  int samples = 0;
+  // The best sample: interference only ever slows the kernel down.
+  while (Clock::now() < end || samples < 5) {
+    const auto t0 = Clock::now();
+    benchmark::DoNotOptimize(fmaRounds<Scalar>(kPeakRounds));
+    const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+    best = std::max(best, flopsPerFmaRound<Scalar>() * double(kPeakRounds) / s * 1e-9);
+    ++samples;
+  }
+  return best;
+}
+
+double envDouble(const char* name) {
+  const char* v = std::getenv(name);
+  if (!v || !*v) return 0;
+  char* end = nullptr;
+  const double x = std::strtod(v, &end);
+  if (*end || !(x > 0)) throw bboxpred::Error(std::string(name) + " = '" + v + "' is not a positive number");
+  return x;
+}
+
+/// One core's peak GFLOP/s for Scalar: from the environment, else measured once.
+template <typename Scalar>
+double peakGflops() {
+  static const double peak = [] {
+    constexpr bool isDouble = std::is_same_v<Scalar, double>;
+    if (const double p = envDouble(isDouble ? "BBOXPRED_PEAK_GFLOPS_F64" : "BBOXPRED_PEAK_GFLOPS")) return p;
+    if (isDouble)
+      if (const double p = envDouble("BBOXPRED_PEAK_GFLOPS")) return p / 2;
+    return measurePeakGflops<Scalar>();
+  }();
+  return peak;
+}
+
+template <typename Scalar>
+void BM_PeakFma(benchmark::State& state) {
+  for (auto _ : state) benchmark::DoNotOptimize(fmaRounds<Scalar>(kPeakRounds));
+  state.counters["GFLOP/s"] = benchmark::Counter(flopsPerFmaRound<Scalar>() * double(kPeakRounds) * 1e-9,
+                                                 benchmark::Counter::kIsIterationInvariantRate |
+                                                     benchmark::Counter::kAvgThreads);
+}
+
+// ---------------------------------------------------------------------------------
+// Model and inputs.
+
+struct Shape {
+  const char* name;
+  Index observe, horizon;
+  bool attribute;
+};
+// The paper's nuScenes setting (15 LSTM steps) and a long horizon (89 steps).
+constexpr Shape kShapes[] = {{"o4p4_attr", 4, 4, true}, {"o15p60", 15, 60, false}};
+constexpr int kNuScenes = 0, kLong = 1;
+constexpr Index kMaxBatch = 256;
+constexpr unsigned kRandomSeed = 1;
+
+std::string dataDir() {
+  const char* d = std::getenv("BBOXPRED_BENCH_DATA");
+  return d && *d ? std::string(d) : std::string();
+}
+
+template <typename Scalar, int Hidden>
+PVLSTM<Scalar, Hidden> makeModel(const Shape& shape, Index hidden) {
+  const bboxpred::Task task = shape.attribute ? bboxpred::Task::Box3DAttribute : bboxpred::Task::Box3D;
+  const std::string dir = dataDir();
+  if (dir.empty()) {
+    bboxpred::ModelConfig c;
+    c.task = task;
+    c.hiddenSize = hidden;
+    c.observe = shape.observe;
+    c.horizon = shape.horizon;
+    return PVLSTM<Scalar, Hidden>::random(c, kRandomSeed);
+  }
+  // The task and horizon are fixed per model object, so each shape loads its own;
+  // loading also checks the file's self-test, i.e. that this build computes what
+  // PyTorch computes on these weights.
+  bboxpred::LoadOptions o;
+  o.task = task;
+  o.horizon = shape.horizon;
+  return PVLSTM<Scalar, Hidden>::load(dir + "/pvlstm_h" + std::to_string(hidden) + ".safetensors", o);
+}
+
+// Loaded once per (scalar, size, shape) and shared by every batch size and thread:
+// predict() is const, the model is immutable.
+template <typename Scalar, int Hidden, int HSize, int S>
+const PVLSTM<Scalar, Hidden>& model() {
+  static const PVLSTM<Scalar, Hidden> m = makeModel<Scalar, Hidden>(kShapes[S], HSize);
+  return m;
+}
+
+// Plausible walking tracks for when there is no data directory: 1.3 m/s at 2 fps in
+// a per-pedestrian direction, with small deterministic jitter.
+TrackBatch<float> generatedTracks(Index observe) {
+  TrackBatch<float> m(6, kMaxBatch * observe);
+  std::uint32_t state = 12345;
+  const auto jitter = [&] {
+    state = state * 1664525u + 1013904223u;
+    return (float(state >> 8) / float(1u << 24) - 0.5f) * 0.02f;
+  };
+  for (Index n = 0; n < kMaxBatch; ++n) {
+    const float heading = 0.7f * float(n), step = 0.65f;
+    for (Index t = 0; t < observe; ++t)
+      m.col(n * observe + t) << float(n % 16) - 8 + step * std::cos(heading) * float(t) + jitter(),
+          1.0f + jitter(), 10.0f + float(n % 30) + step * std::sin(heading) * float(t) + jitter(), 0.6f, 1.7f, 0.7f;
+  }
+  return m;
+}
+
+// kMaxBatch tracks of `observe` boxes: tensor observed_o<T> of inputs.safetensors
+// ([N * T, 6], pedestrian-major rows, so its transpose is the TrackBatch layout).
+const TrackBatch<float>& allTracks(Index observe) {
+  const auto read = [](Index t) {
+    const std::string dir = dataDir();
+    if (dir.empty()) return generatedTracks(t);
+    const bboxpred::SafetensorsFile f(dir + "/inputs.safetensors");
+    return TrackBatch<float>(f.matrix<float>("observed_o" + std::to_string(t), kMaxBatch * t, 6).transpose());
+  };
+  static const TrackBatch<float> o4 = read(4), o15 = read(15);
+  if (observe == 4) return o4;
+  if (observe == 15) return o15;
+  throw bboxpred::Error("no benchmark tracks of " + std::to_string(observe) + " boxes");
+}
+
+// ---------------------------------------------------------------------------------
+
+template <typename Scalar, int Hidden, int HSize, int S>
+void BM_PVLSTM(benchmark::State& state) {
+  const Shape& shape = kShapes[S];
+  const Index batch = state.range(0);
+  try {
+    const auto& m = model<Scalar, Hidden, HSize, S>();
+    // The first `batch` tracks, so that every batch size and PyTorch see the same ones.
+    const TrackBatch<Scalar> obs = allTracks(shape.observe).leftCols(batch * shape.observe).template cast<Scalar>();
+    const double flops = m.flopsPerPedestrian(shape.observe, shape.horizon);
+    const double peak = peakGflops<Scalar>();
+    auto ws = m.makeWorkspace(batch);
+    Prediction<Scalar> out;
+    m.predict(obs, shape.observe, shape.horizon, ws, out);  // sizes `out`: the loop allocates nothing
+
+    for (auto _ : state) {
+      m.predict(obs, shape.observe, shape.horizon, ws, out);
+      benchmark::DoNotOptimize(out.boxes.data());
+      benchmark::DoNotOptimize(out.attributes.data());
+      benchmark::ClobberMemory();
+    }
+
+    using C = benchmark::Counter;
+    // Each thread reports its own batch; averaging over threads and multiplying by the
+    // iterations of all threads gives totals per second of wall time.
+    const auto perSecond = C::kIsIterationInvariantRate | C::kAvgThreads;
+    const double peds = double(batch);
+    state.counters["us_per_ped"] = C(peds * 1e-6, perSecond | C::kInvert);
+    state.counters["GFLOP/s"] = C(peds * flops * 1e-9, perSecond);
+    state.counters["pct_peak"] = C(100 * peds * flops * 1e-9 / (peak * state.threads()), perSecond);
+    state.counters["peak_GFLOPs"] = C(peak, C::kAvgThreads);  // per core: the reference of pct_peak
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+  }
+}
+
+// ---------------------------------------------------------------------------------
+// Registration.
+
+const std::vector<long> kBatches = {1, 8, 32, 64, 256};
+
+template <typename Scalar>
+const char* scalarName() {
+  return std::is_same_v<Scalar, float> ? "f32" : "f64";
+}
+
+template <typename Scalar, int Hidden, int HSize, int S>
+void add(const std::vector<long>& batches, int threads = 1) {
+  const std::string name = std::string("pvlstm/") + scalarName<Scalar>() + "/H" + std::to_string(HSize) +
+                           (Hidden == Eigen::Dynamic ? "dyn" : "") + "/" + kShapes[S].name;
+  auto* b = benchmark::RegisterBenchmark(name.c_str(), &BM_PVLSTM<Scalar, Hidden, HSize, S>);
+  b->ArgName("batch")->UseRealTime()->Unit(benchmark::kMicrosecond);
+  for (const long n : batches) b->Arg(n);
+  if (threads > 1) b->Threads(threads);
+}
+
+const bool registered = [] {
+  for (const int t : {1, 2})
+    for (auto* p : {benchmark::RegisterBenchmark("peak_fma/f32", &BM_PeakFma<float>),
+                    benchmark::RegisterBenchmark("peak_fma/f64", &BM_PeakFma<double>)}) {
+      p->UseRealTime()->Unit(benchmark::kMicrosecond);
+      if (t > 1) p->Threads(t);
+    }
+  add<float, 64, 64, kNuScenes>(kBatches);
+  add<float, 128, 128, kNuScenes>(kBatches);
+  add<float, 256, 256, kNuScenes>(kBatches);
+  add<float, 512, 512, kNuScenes>(kBatches);
+  add<float, Eigen::Dynamic, 512, kNuScenes>(kBatches);
+  add<double, 512, 512, kNuScenes>({1, 64});
+  add<float, 512, 512, kLong>(kBatches);
+  // Two threads: two independent batches at once, one per core (throughput).
+  add<float, 512, 512, kNuScenes>(kBatches, 2);
+  add<float, 512, 512, kLong>({1, 64}, 2);
+
+  benchmark::AddCustomContext("bboxpred_weights", dataDir().empty()
+                                                      ? "PVLSTM::random(seed " + std::to_string(kRandomSeed) + ")"
+                                                      : dataDir() + "/pvlstm_h<H>.safetensors");
+  benchmark::AddCustomContext("bboxpred_inputs", dataDir().empty() ? std::string("generated in bench_pvlstm.cpp")
+                                                                   : dataDir() + "/inputs.safetensors");
+  const char* peakEnv = std::getenv("BBOXPRED_PEAK_GFLOPS");
+  benchmark::AddCustomContext("bboxpred_peak", peakEnv && *peakEnv ? std::string("BBOXPRED_PEAK_GFLOPS=") + peakEnv
+                                                                   : std::string("measured (peak_fma kernel)"));
+  benchmark::AddCustomContext("bboxpred_simd_floats",
+                              std::to_string(int(flopsPerFmaRound<float>() / (2 * kFmaChains))));
+  return true;
+}();
+
+}  // namespace
