@@ -20,7 +20,7 @@ if [ "${1:-}" != "--no-sanitizers" ]; then
   cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBBOXPRED_BUILD_EXAMPLES=OFF \
     -DBBOXPRED_BUILD_BENCHMARKS=OFF -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" >/dev/null
   cmake --build build-asan -j "$jobs"
-  # The Python and live-fixture tests do not involve the sanitized code.
+  # The Python, live-fixture and packaging tests do not involve the sanitized code.
   ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
-    ctest --test-dir build-asan --output-on-failure -E 'live_fixtures|python_tools' -FS live
+    ctest --test-dir build-asan --output-on-failure -E 'live_fixtures|python_tools|consumer' -FS live
 fi

@@ -36,3 +36,7 @@ if(TARGET bboxpred_cli)
     endif()
   endforeach()
 endif()
+
+# The package as a downstream project sees it: find_package after install, and add_subdirectory.
+add_test(NAME consumer COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_SOURCE_DIR}
+                                    ${PROJECT_BINARY_DIR}/consumer)
