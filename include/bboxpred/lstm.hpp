@@ -198,12 +198,9 @@ class LSTMCell {
     constexpr int NB = detail::Simd<Scalar>::tile;
     if (BBOXPRED_AVX512BF16 && bf16_) {  // this step's inputs, rounded by pairs
       const Eigen::Index ldz = s.z[0].rows();
-      for (Eigen::Index j = 0; j < n; ++j) {
-        const Scalar* z = s.z[s.current].data() + j * ldz;
-        for (Eigen::Index p = k0 / 2; p < k1 / 2; ++p)
-          s.pairs(p, j) = std::uint32_t(detail::floatToBf16(float(z[2 * p]))) |
-                          std::uint32_t(detail::floatToBf16(float(z[2 * p + 1]))) << 16;
-      }
+      if constexpr (std::is_same<Scalar, float>::value)
+        for (Eigen::Index j = 0; j < n; ++j)
+          detail::toBf16Pairs(s.z[s.current].data() + j * ldz, s.pairs.data() + j * s.pairs.rows(), k0 / 2, k1 / 2);
     }
     alignas(64) Scalar out[NB * 4 * U];
     for (Eigen::Index b = 0; b < paddedHiddenSize() / U; ++b) {

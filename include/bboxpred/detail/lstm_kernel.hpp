@@ -61,6 +61,20 @@ EIGEN_ALWAYS_INLINE void gateTile(const Scalar* w, const Scalar* init, Eigen::In
     for (int g = 0; g < 4; ++g) pstoreu(out + (n * 4 + g) * P, acc[n][g]);
 }
 
+/// Rounds z[2p], z[2p + 1] for p in [p0, p1) to BF16 pairs, the low half holding the
+/// even row: the operand the AVX512-BF16 kernel broadcasts.
+inline void toBf16Pairs(const float* z, std::uint32_t* pairs, Eigen::Index p0, Eigen::Index p1) {
+  Eigen::Index p = p0;
+#if BBOXPRED_AVX512BF16
+  for (; p + 16 <= p1; p += 16) {
+    const __m512bh b = _mm512_cvtne2ps_pbh(_mm512_loadu_ps(z + 2 * p + 16), _mm512_loadu_ps(z + 2 * p));
+    _mm512_storeu_si512(pairs + p, (__m512i)b);
+  }
+#endif
+  for (; p < p1; ++p)
+    pairs[p] = std::uint32_t(floatToBf16(z[2 * p])) | std::uint32_t(floatToBf16(z[2 * p + 1])) << 16;
+}
+
 /// gateTile() with BF16 weights, packed by pairs of input rows: for pair p, gate g and
 /// unit u, the weights of rows 2p and 2p + 1 are adjacent (the operand order of
 /// vdpbf16ps). With AVX512-BF16 the inputs are rounded to BF16 as well (`zPairs`:
