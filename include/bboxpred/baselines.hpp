@@ -39,11 +39,24 @@ void clampXY(Eigen::Ref<TrackBatch<Scalar>> boxes, Scalar limit) {
   boxes.template topRows<2>() = boxes.template topRows<2>().cwiseMax(-limit).cwiseMin(limit);
 }
 
+/// The allocating predict() shared by the baselines: the model's convenience form.
+template <typename Derived, typename Scalar>
+struct Baseline {
+  /// The future boxes of every track; no attributes.
+  Prediction<Scalar> predict(const TrackBatch<Scalar>& observed, Eigen::Index observe,
+                             Eigen::Index horizon) const {
+    Prediction<Scalar> p;
+    p.boxes.resize(6, observe > 0 ? observed.cols() / observe * horizon : 0);
+    static_cast<const Derived&>(*this).predict(observed, observe, horizon, p.boxes);
+    return p;
+  }
+};
+
 }  // namespace detail
 
 /// Zero-Vel: every future box equals the last observed box (paper, Sec. 4.3).
 template <typename Scalar_>
-class ZeroVelocity {
+class ZeroVelocity : public detail::Baseline<ZeroVelocity<Scalar_>, Scalar_> {
  public:
   using Scalar = Scalar_;
 
@@ -68,14 +81,7 @@ class ZeroVelocity {
     if (options_.clampXY) detail::clampXY<Scalar>(boxes, options_.clampLimit);
   }
 
-  /// The future boxes of every track; no attributes.
-  Prediction<Scalar> predict(const TrackBatch<Scalar>& observed, Eigen::Index observe,
-                             Eigen::Index horizon) const {
-    Prediction<Scalar> p;
-    p.boxes.resize(6, observe > 0 ? observed.cols() / observe * horizon : 0);
-    predict(observed, observe, horizon, p.boxes);
-    return p;
-  }
+  using detail::Baseline<ZeroVelocity<Scalar_>, Scalar_>::predict;
 
  private:
   Options options_;
@@ -87,7 +93,7 @@ class ZeroVelocity {
 /// which case (w, h, d) are extrapolated too (they can then reach <= 0: the metrics
 /// count such boxes as degenerate).
 template <typename Scalar_>
-class ConstantVelocity {
+class ConstantVelocity : public detail::Baseline<ConstantVelocity<Scalar_>, Scalar_> {
  public:
   using Scalar = Scalar_;
 
@@ -131,13 +137,7 @@ class ConstantVelocity {
     if (options_.clampXY) detail::clampXY<Scalar>(boxes, options_.clampLimit);
   }
 
-  Prediction<Scalar> predict(const TrackBatch<Scalar>& observed, Eigen::Index observe,
-                             Eigen::Index horizon) const {
-    Prediction<Scalar> p;
-    p.boxes.resize(6, observe > 0 ? observed.cols() / observe * horizon : 0);
-    predict(observed, observe, horizon, p.boxes);
-    return p;
-  }
+  using detail::Baseline<ConstantVelocity<Scalar_>, Scalar_>::predict;
 
  private:
   Options options_;
