@@ -1,0 +1,130 @@
+#!/bin/sh
+# Evaluates Zero-Vel, constant velocity, P-LSTM and PV-LSTM on the test sets with
+# `bboxpred evaluate --json --per-step` and writes docs/results.md and
+# docs/results_<set>_per_step.png through tools/results_report.py.
+#
+#   scripts/results.sh [options]
+#
+# Test data (not in the repository; made by tools/ethucy_to_csv.py, tools/synth_jta.py):
+#   --ethucy-test CSV     default /work/data_out/ethucy/ethucy_test_8_12.csv
+#   --synth15-test CSV    default /work/data_out/synth/synth_jta_test_15_15_5.csv
+#   --synth60-test CSV    default /work/data_out/synth/synth_jta_test_15_60_10.csv
+#                         (only read when the 15 x 60 PV-LSTM weights exist)
+# Weights (a missing file gives a "not trained yet" row; the 15 x 60 set is left out
+# without its PV-LSTM):
+#   --pvlstm-ethucy W     default weights/pvlstm_ethucy_8x12.safetensors
+#   --pvlstm-synth15 W    default weights/pvlstm_synthetic_jta_15x15.safetensors
+#   --pvlstm-synth60 W    default weights/pvlstm_synthetic_jta_15x60.safetensors
+#   --plstm-ethucy W      default /work/train_runs/plstm_ethucy_8x12.safetensors
+#   --plstm-synth15 W, --plstm-synth60 W   default none
+# Other:
+#   --bboxpred BIN        default build/examples/bboxpred (not rebuilt here)
+#   --out-dir DIR         evaluate's JSON outputs, default build/results
+#   --md FILE             default docs/results.md (plots go beside it)
+#
+# Environment: PYTHON (default /usr/bin/python3, Debian's, with numpy and matplotlib).
+set -eu
+
+cd "$(dirname "$0")/.."
+COMMAND="scripts/results.sh${*:+ $*}"
+ETHUCY_TEST=/work/data_out/ethucy/ethucy_test_8_12.csv
+SYNTH15_TEST=/work/data_out/synth/synth_jta_test_15_15_5.csv
+SYNTH60_TEST=/work/data_out/synth/synth_jta_test_15_60_10.csv
+PVLSTM_ETHUCY=weights/pvlstm_ethucy_8x12.safetensors
+PVLSTM_SYNTH15=weights/pvlstm_synthetic_jta_15x15.safetensors
+PVLSTM_SYNTH60=weights/pvlstm_synthetic_jta_15x60.safetensors
+PLSTM_ETHUCY=/work/train_runs/plstm_ethucy_8x12.safetensors
+PLSTM_SYNTH15=
+PLSTM_SYNTH60=
+BBOXPRED=build/examples/bboxpred
+OUT=build/results
+MD=docs/results.md
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --ethucy-test) ETHUCY_TEST=${2:?$1 needs a file} ;;
+    --synth15-test) SYNTH15_TEST=${2:?$1 needs a file} ;;
+    --synth60-test) SYNTH60_TEST=${2:?$1 needs a file} ;;
+    --pvlstm-ethucy) PVLSTM_ETHUCY=${2:?$1 needs a file} ;;
+    --pvlstm-synth15) PVLSTM_SYNTH15=${2:?$1 needs a file} ;;
+    --pvlstm-synth60) PVLSTM_SYNTH60=${2:?$1 needs a file} ;;
+    --plstm-ethucy) PLSTM_ETHUCY=${2:?$1 needs a file} ;;
+    --plstm-synth15) PLSTM_SYNTH15=${2:?$1 needs a file} ;;
+    --plstm-synth60) PLSTM_SYNTH60=${2:?$1 needs a file} ;;
+    --bboxpred) BBOXPRED=${2:?$1 needs a file} ;;
+    --out-dir) OUT=${2:?$1 needs a directory} ;;
+    --md) MD=${2:?$1 needs a file} ;;
+    -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
+    *) echo "results.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+  esac
+  shift 2
+done
+PYTHON=${PYTHON:-/usr/bin/python3}
+export LC_ALL=C
+
+if [ ! -x "$BBOXPRED" ]; then
+  echo "results.sh: no bboxpred binary at $BBOXPRED; build it with" >&2
+  echo "  cmake -S . -B build -DCMAKE_BUILD_TYPE=Release && cmake --build build --target bboxpred_cli -j2" >&2
+  exit 1
+fi
+
+# The data is generated outside the repository, so say how to make a missing file
+# rather than fail inside bboxpred with a bare "cannot open".
+need_data() { # file, command that makes it, the names it writes
+  [ -f "$1" ] && return 0
+  echo "results.sh: test data $1 not found (the data is not in the repository)." >&2
+  echo "Make it with (it writes $3 into that directory):" >&2
+  echo "  $2" >&2
+  echo "or pass another path (see scripts/results.sh --help)." >&2
+  exit 1
+}
+ETHUCY_MAKE="/usr/bin/python3 tools/ethucy_to_csv.py --data-dir /work/shared/data/ethucy --out-dir $(dirname "$ETHUCY_TEST") --observe 8 --predict 12"
+SYNTH15_MAKE="/usr/bin/python3 tools/synth_jta.py --out-dir $(dirname "$SYNTH15_TEST") --observe 15 --predict 15 --stride 5 --seed 0"
+SYNTH60_MAKE="/usr/bin/python3 tools/synth_jta.py --out-dir $(dirname "$SYNTH60_TEST") --observe 15 --predict 60 --stride 10 --seed 0"
+need_data "$ETHUCY_TEST" "$ETHUCY_MAKE" "ethucy_{train,val,test}_8_12.csv"
+need_data "$SYNTH15_TEST" "$SYNTH15_MAKE" "synth_jta_{train,val,test}_15_15_5.csv"
+
+STARTED=$(date -u +%Y-%m-%dT%H:%M:%SZ)
+REVISION="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)$( [ -n "$(git status --porcelain 2>/dev/null)" ] && echo ' + uncommitted changes')"
+mkdir -p "$OUT"
+MANIFEST="$OUT/manifest.tsv"
+: >"$MANIFEST"
+
+# One evaluate run; the manifest keeps the command exactly as run (eval), so the
+# report cannot quote a command other than the one that produced the numbers.
+# Attribute target future: our models' attribute heads are trained on future_label.
+evaluate() { # set, model, input, source arguments
+  json="$OUT/$1/$2.json"
+  cmd="$BBOXPRED evaluate --input $3 $4 --json --per-step --attribute-target future"
+  echo "== $1 / $2: $cmd"
+  mkdir -p "$OUT/$1"
+  eval "$cmd" >"$json.tmp"
+  mv "$json.tmp" "$json"
+  printf '%s\t%s\tok\t%s\t%s\n' "$1" "$2" "$json" "$cmd" >>"$MANIFEST"
+}
+model() { # set, model, input, weights (may be empty or missing)
+  if [ -n "$4" ] && [ -f "$4" ]; then
+    evaluate "$1" "$2" "$3" "--weights $4"
+  else
+    echo "== $1 / $2: no weights file${4:+ at $4}, row marked not trained"
+    printf '%s\t%s\tmissing\t%s\t\n' "$1" "$2" "$4" >>"$MANIFEST"
+  fi
+}
+test_set() { # set, input, P-LSTM weights, PV-LSTM weights
+  evaluate "$1" zero-velocity "$2" "--baseline zero-velocity"
+  evaluate "$1" constant-velocity "$2" "--baseline constant-velocity"
+  model "$1" plstm "$2" "$3"
+  model "$1" pvlstm "$2" "$4"
+}
+
+test_set ethucy_8x12 "$ETHUCY_TEST" "$PLSTM_ETHUCY" "$PVLSTM_ETHUCY"
+test_set synth_15x15 "$SYNTH15_TEST" "$PLSTM_SYNTH15" "$PVLSTM_SYNTH15"
+if [ -f "$PVLSTM_SYNTH60" ]; then
+  need_data "$SYNTH60_TEST" "$SYNTH60_MAKE" "synth_jta_{train,val,test}_15_60_10.csv"
+  test_set synth_15x60 "$SYNTH60_TEST" "$PLSTM_SYNTH60" "$PVLSTM_SYNTH60"
+else
+  echo "== synth_15x60: no PV-LSTM weights at $PVLSTM_SYNTH60, set left out"
+  printf '%s\t%s\tskipped\t%s\t\n' synth_15x60 pvlstm "$PVLSTM_SYNTH60" >>"$MANIFEST"
+fi
+
+"$PYTHON" tools/results_report.py --manifest "$MANIFEST" --md "$MD" --command "$COMMAND" \
+  --started "$STARTED" --revision "$REVISION"

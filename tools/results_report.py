@@ -1,0 +1,395 @@
+#!/usr/bin/python3
+"""Write docs/results.md and the per-step plots from the `bboxpred evaluate --json
+--per-step` outputs that scripts/results.sh lists in its manifest.
+
+Manifest (tab-separated, one line per model and test set): set, model, status
+(ok | missing | skipped), JSON file (ok) or weights path (missing / skipped), command.
+Every number in the report comes from those JSON files, the weights files' metadata
+or the test CSV's label columns; only the paper's numbers (PAPER_*) are quoted.
+
+Example:
+  /usr/bin/python3 tools/results_report.py --manifest build/results/manifest.tsv \\
+      --md docs/results.md --command "scripts/results.sh"
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as dt
+import hashlib
+import json
+import os
+import sys
+from dataclasses import dataclass, field
+from typing import Any
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from box_csv import read_columns  # noqa: E402
+from safetensors_io import read_header  # noqa: E402
+
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@dataclass(frozen=True)
+class SetInfo:
+    title: str
+    fps: float
+    about: str
+
+
+SETS: dict[str, SetInfo] = {
+    "ethucy_8x12": SetInfo(
+        "ETH/UCY, observe 8 / predict 12", 2.5,
+        "ETH/UCY ground-plane tracks lifted to 3D boxes of a fixed size (`tools/ethucy_to_csv.py`); "
+        "temporal split inside every scene (test = the end of each file's frame range, "
+        "`tools/ethucy_to_csv.py --holdout`), so the "
+        "test pedestrians walk the scenes seen in training: not the leave-one-scene-out protocol "
+        "of the trajectory-forecasting literature, and not comparable with it. Action labels are "
+        "speed thresholds (moving / standing)."),
+    "synth_15x15": SetInfo(
+        "Synthetic JTA-like, observe 15 / predict 15", 30.0,
+        "Seeded synthetic stick-figure pedestrians seen by a static 30 fps camera, JTA-padded "
+        "joint boxes (`tools/synth_jta.py`), separate scenes per split; the shape of the paper's "
+        "JTA 0.5 s setting, not its data. Action labels: standing / moving / sitting."),
+    "synth_15x60": SetInfo(
+        "Synthetic JTA-like, observe 15 / predict 60", 30.0,
+        "As the 15 x 15 set, windows of 15 + 60 frames (stride 10): the shape of the paper's "
+        "JTA 2 s setting."),
+}
+MODELS: dict[str, str] = {
+    "zero-velocity": "Zero-Vel",
+    "constant-velocity": "Constant velocity",
+    "plstm": "P-LSTM",
+    "pvlstm": "PV-LSTM",
+}
+# (name, True when lower is better)
+METRICS: tuple[tuple[str, bool], ...] = (("ade", True), ("fde", True), ("aiou", False), ("fiou", False))
+
+# The paper's tables (docs: /work/shared/docs/REFERENCE.md and the paper's Tables
+# "JTA" and "NuScenes"), quoted as printed: NOT our numbers, and not reproducible
+# here because JTA and nuScenes are licence-gated.
+PAPER_TABLES: tuple[tuple[str, tuple[tuple[str, str, str, str, str], ...]], ...] = (
+    ("JTA, observe 0.5 s, predict 0.5 s", (
+        ("Zero-Vel", "0.6168", "1.1327", "0.3306", "0.1792"),
+        ("P-LSTM", "0.2436", "0.4440", "0.5762", "0.4063"),
+        ("PV-LSTM", "0.2187", "0.4015", "0.6410", "0.4809"))),
+    ("JTA, observe 0.5 s, predict 2 s", (
+        ("Zero-Vel", "1.8364", "3.5263", "0.2268", "0.1778"),
+        ("P-LSTM", "0.6409", "1.2468", "0.3281", "0.1431"),
+        ("PV-LSTM", "0.5942", "1.1705", "0.3804", "0.1843"))),
+    ("nuScenes, observe 2 s, predict 2 s", (
+        ("Zero-Vel", "4.3645", "6.9420", "0.0843", "0.0652"),
+        ("P-LSTM", "1.0944", "1.9851", "0.2515", "0.1100"),
+        ("PV-LSTM", "0.9945", "1.8116", "0.3059", "0.1588"))),
+)
+PAPER_ACTION: tuple[tuple[str, str], ...] = (("single-task PV-LSTM", "80.8 %"), ("multi-task PV-LSTM", "82.9 %"))
+LICENCE_LINE = ("The paper's own data, JTA and nuScenes, is licence-gated and not available here, "
+                "so its numbers cannot be reproduced; they are quoted below for reference only.")
+
+
+@dataclass
+class Row:
+    model: str
+    status: str
+    path: str                      # JSON (ok) or weights path (missing / skipped)
+    command: str
+    result: dict[str, Any] = field(default_factory=dict)
+
+
+def read_manifest(path: str) -> dict[str, dict[str, Row]]:
+    sets: dict[str, dict[str, Row]] = {}
+    with open(path) as f:
+        for lineno, line in enumerate(f, 1):
+            parts = line.rstrip("\n").split("\t")
+            if len(parts) != 5:
+                raise SystemExit(f"{path}:{lineno}: expected 5 tab-separated fields, got {len(parts)}")
+            key, model, status, p, command = parts
+            if key not in SETS or model not in MODELS or status not in ("ok", "missing", "skipped"):
+                raise SystemExit(f"{path}:{lineno}: unknown set, model or status: {parts[:3]}")
+            row = Row(model, status, p, command)
+            if status == "ok":
+                with open(p) as jf:
+                    row.result = json.load(jf)
+            sets.setdefault(key, {})[model] = row
+    return sets
+
+
+def sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def weights_of(row: Row) -> str | None:
+    r = row.result.get("model")
+    return r if isinstance(r, str) and r.endswith(".safetensors") else None
+
+
+def trained_on(path: str) -> str:
+    training = json.loads(read_header(path)[1].get("training", "{}"))
+    return f"trained on `{os.path.basename(training['train'])}`, " if "train" in training else ""
+
+
+def check_weights(row: Row, key: str) -> list[str]:
+    """Notes on a weights file evaluated on a set; raises when the lengths disagree,
+    because bboxpred runs any observe length and any horizon without complaint."""
+    path = weights_of(row)
+    if path is None:
+        return []
+    _, meta = read_header(path)
+    res = row.result
+    for name, got in (("observe", res["observe"]), ("predict", res["horizon"])):
+        if name in meta and int(meta[name]) != int(got):
+            raise SystemExit(f"{path}: trained with {name} {meta[name]}, evaluated with {got} on "
+                             f"{res['input']}: wrong weights for the {key} set")
+    training = json.loads(meta.get("training", "{}"))
+    notes = []
+    test = training.get("test")
+    if test and os.path.basename(test) != os.path.basename(res["input"]):
+        notes.append(f"{MODELS[row.model]}: trained with test set `{test}`, evaluated here on `{res['input']}`")
+    if not training:
+        notes.append(f"{MODELS[row.model]}: `{path}` has no `training` metadata")
+    return notes
+
+
+def csv_has_column(csv_path: str, column: str) -> bool:
+    with open(csv_path, newline="") as f:
+        return column in next(csv.reader(f), [])
+
+
+def persistence_accuracy(csv_path: str) -> tuple[float, float] | None:
+    """(last step, all steps) accuracy of predicting the last observed action for the
+    whole future, against future_label: the floor an attribute head must beat."""
+    try:
+        cols = read_columns(csv_path, ["label", "future_label"])
+    except ValueError:
+        return None
+    hits_final = hits_all = steps = 0
+    for obs, fut in zip(cols["label"], cols["future_label"]):
+        last = max(range(3), key=lambda c: obs[-1][c])  # type: ignore[index]
+        classes = [max(range(3), key=lambda c: f[c]) for f in fut]  # type: ignore[union-attr]
+        hits_final += classes[-1] == last
+        hits_all += sum(c == last for c in classes)
+        steps += len(classes)
+    n = len(cols["label"])
+    return (hits_final / n, hits_all / steps) if n else None
+
+
+def fmt(v: float, digits: int = 4) -> str:
+    return f"{v:.{digits}f}"
+
+
+def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> str:
+    """The paragraph that says whether PV-LSTM beats the baselines, from the numbers."""
+    pv = rows.get("pvlstm")
+    if pv is None or pv.status != "ok":
+        return "PV-LSTM is not trained yet for this set: no verdict."
+
+    def compare(other: str) -> tuple[list[str], list[str], str]:
+        wins, losses, parts = [], [], []
+        o = rows[other].result
+        for m, lower in METRICS:
+            a, b = pv.result[m], o[m]
+            better = a < b if lower else a > b
+            (wins if better else losses).append(m.upper())
+            rel = (a - b) / b * 100 if b else float("nan")
+            parts.append(f"{m.upper()} {fmt(a)} vs {fmt(b)} ({rel:+.1f} %)")
+        return wins, losses, "; ".join(parts)
+
+    def sentence(name: str, wins: list[str], losses: list[str]) -> str:
+        if not losses:
+            return f"PV-LSTM beats {name} on all four metrics"
+        if not wins:
+            return f"PV-LSTM does not beat {name} on any metric"
+        return f"PV-LSTM beats {name} on {', '.join(wins)} but not on {', '.join(losses)}"
+
+    out = []
+    w, l, detail = compare("constant-velocity")
+    out.append(f"**{sentence('constant velocity', w, l)}** ({detail}).")
+    w, l, detail = compare("zero-velocity")
+    out.append(f"Against Zero-Vel: {sentence('Zero-Vel', w, l)} ({detail}).")
+    pl = rows.get("plstm")
+    if pl is not None and pl.status == "ok":
+        w, l, detail = compare("plstm")
+        claim = "as in the paper's ablation" if not l else "unlike the paper's ablation, where PV-LSTM wins on all four"
+        out.append(f"Against P-LSTM: {sentence('P-LSTM', w, l)}, {claim} ({detail}).")
+    else:
+        out.append("P-LSTM is not trained yet for this set, so the paper's ablation is not checked here.")
+    if persistence is not None and "accuracy" in pv.result:
+        acc, floor = pv.result["accuracy"], persistence[0]
+        beats = "beats" if acc > floor else "does not beat"
+        out.append(f"PV-LSTM's action accuracy at the last step ({100 * acc:.1f} %) {beats} "
+                   f"the last observed action persisting ({100 * floor:.1f} %).")
+    out.append("One training run (seed 0) per model and no confidence intervals: "
+               "differences of a few per cent may not survive another seed.")
+    return " ".join(out)
+
+
+def plot(key: str, rows: dict[str, Row], path: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    info = SETS[key]
+    fig, (ax_d, ax_i) = plt.subplots(1, 2, figsize=(10, 4))
+    for model, label in MODELS.items():
+        row = rows.get(model)
+        if row is None or row.status != "ok":
+            continue
+        ps = row.result["per_step"]
+        t = [(i + 1) / info.fps for i in range(len(ps["displacement"]))]
+        ax_d.plot(t, ps["displacement"], marker=".", label=label)
+        ax_i.plot(t, ps["iou"], marker=".", label=label)
+    ax_d.set_title("centre error per future step (ADE curve)")
+    ax_d.set_ylabel("mean centre distance (m)")
+    ax_i.set_title("3D IoU per future step (AIOU curve)")
+    ax_i.set_ylabel("mean axis-aligned 3D IoU")
+    for ax in (ax_d, ax_i):
+        ax.set_xlabel(f"time after the last observed frame (s, {info.fps:g} fps)")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    n = next(r.result["count"] for r in rows.values() if r.status == "ok")
+    fig.suptitle(f"{info.title} — {n} test samples")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str) -> list[str]:
+    info = SETS[key]
+    ok = [r for r in rows.values() if r.status == "ok"]
+    first = ok[0].result
+    horizon, observe = first["horizon"], first["observe"]
+    # From the CSV, not the results: with only baselines run there is no accuracy to
+    # look at, yet the columns (and the not-trained rows) belong in the table.
+    has_labels = csv_has_column(first["input"], "future_label")
+    pers = persistence_accuracy(first["input"]) if has_labels else None
+    lines = [f"## {info.title} ({observe / info.fps:g} s / {horizon / info.fps:g} s at {info.fps:g} fps)", "",
+             f"Test data `{first['input']}`: **{first['count']} samples**. {info.about}", ""]
+    head = "| model | ADE (m) | FDE (m) | AIOU | FIOU |"
+    rule = "| --- | ---: | ---: | ---: | ---: |"
+    if has_labels:
+        head += " action, last step | action, all steps |"
+        rule += " ---: | ---: |"
+    lines += [head, rule]
+    notes: list[str] = []
+    for model, label in MODELS.items():
+        row = rows.get(model)
+        if row is None:
+            continue
+        if row.status != "ok":
+            where = f"no weights file at `{row.path}`" if row.path else "no weights file given"
+            cells = ["not trained yet"] + [""] * (5 if has_labels else 3)
+            lines.append(f"| {label} ({where}) | " + " | ".join(cells) + " |")
+            continue
+        r = row.result
+        if r["count"] != first["count"] or r["input"] != first["input"]:
+            raise SystemExit(f"{row.path}: {r['count']} samples of {r['input']}, the set has "
+                             f"{first['count']} of {first['input']}")
+        notes += check_weights(row, key)
+        cells = [fmt(r["ade"]), fmt(r["fde"]), fmt(r["aiou"]), fmt(r["fiou"])]
+        if has_labels:
+            if "accuracy" in r:
+                cells += [f"{100 * r['accuracy']:.1f} %", f"{100 * r['accuracy_all_steps']:.1f} %"]
+            else:
+                cells += ["—", "—"]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines.append("")
+    if has_labels:
+        lines.append("Action accuracy against `future_label` (`--attribute-target future`): our attribute "
+                     "heads are trained on the future frames' labels, whereas the public loader scores "
+                     "the observed frames' `label`. \"Last step\" is the paper's measure (the class of "
+                     "the final predicted step), \"all steps\" the mean over the horizon. The baselines "
+                     "predict no action (—).")
+        if pers is not None:
+            lines.append(f"Predicting that the last observed action persists gives {100 * pers[0]:.1f} % "
+                         f"at the last step and {100 * pers[1]:.1f} % over all steps (computed from the "
+                         "CSV's `label` / `future_label` by `tools/results_report.py`).")
+        lines.append("")
+    lines += ["Means pooled over all test samples (not the public code's mean of per-batch means "
+              "with the last partial batch dropped; `--batch-mean 100` gives that).", ""]
+    # The IoU depends on the size as well as the centre: this tells whether a model's
+    # IoU gap comes from the sizes it predicts (the baselines keep the last one).
+    lines += ["Mean absolute size error |Δw|, |Δh|, |Δd| (m): " + "; ".join(
+        f"{MODELS[r.model]} " + " / ".join(fmt(v, 3) for v in r.result["size_error"]) for r in ok) + ".", ""]
+    lines += ["Constant velocity moves the centre on with the last observed velocity and keeps "
+              "the last observed size (`bboxpred evaluate --baseline constant-velocity`, window 1).", ""]
+    weights = [(MODELS[r.model], p) for r in ok if (p := weights_of(r))]
+    if weights:
+        lines.append("Weights: " + "; ".join(
+            f"{label} `{p}` ({trained_on(p)}sha256 `{sha256(p)[:16]}…`)" for label, p in weights)
+            + f"; cards in [weights/README.md]({cards_link}).")
+        lines.append("")
+    for n in notes:
+        lines.append(f"- Note: {n}")
+    if notes:
+        lines.append("")
+    lines += [verdict(rows, pers), "", f"![per-step errors, {info.title}]({plot_name})", "",
+              "Commands:", "", "```sh"]
+    lines += [r.command for r in ok]
+    lines += ["```", ""]
+    return lines
+
+
+def paper_section() -> list[str]:
+    lines = ["## The paper's numbers (not ours)", "", LICENCE_LINE, "",
+             "| paper's setting | model | ADE (m) | FDE (m) | AIOU | FIOU |",
+             "| --- | --- | ---: | ---: | ---: | ---: |"]
+    for setting, rows in PAPER_TABLES:
+        for model, *values in rows:
+            lines.append(f"| {setting} | {model} | " + " | ".join(values) + " |")
+    lines += ["", "Paper, action anticipation on nuScenes (last step): " +
+              ", ".join(f"{m} {v}" for m, v in PAPER_ACTION) + ".", ""]
+    return lines
+
+
+def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str, revision: str) -> list[str]:
+    plot_dir = os.path.dirname(os.path.abspath(md))
+    lines = ["# Results", "",
+             f"Generated by `{command}` on {started} (revision {revision}); regenerate with the same "
+             "command once the missing weights exist. Numbers come from `bboxpred evaluate` "
+             "(`tools/results_report.py` formats them).", "",
+             LICENCE_LINE + " See the last section.", ""]
+    skipped = [(k, r) for k, rows in sets.items() for r in rows.values() if r.status == "skipped"]
+    missing = [(k, r) for k, rows in sets.items() for r in rows.values() if r.status == "missing"]
+    if skipped or missing:
+        lines.append("Not trained yet:")
+        for k, r in missing:
+            lines.append(f"- {SETS[k].title}: {MODELS[r.model]}" + (f" (`{r.path}`)" if r.path else " (no weights given)"))
+        for k, r in skipped:
+            lines.append(f"- {SETS[k].title}: the whole set is left out, no PV-LSTM weights at `{r.path}`")
+        lines.append("")
+    for key, rows in sets.items():
+        if not any(r.status == "ok" for r in rows.values()):
+            continue
+        plot_name = f"results_{key}_per_step.png"
+        plot(key, rows, os.path.join(plot_dir, plot_name))
+        lines += set_section(key, rows, plot_name, os.path.relpath(os.path.join(ROOT, "weights", "README.md"), plot_dir))
+    lines += paper_section()
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--manifest", required=True, help="manifest.tsv written by scripts/results.sh")
+    p.add_argument("--md", default="docs/results.md", help="report to write; plots go beside it (default %(default)s)")
+    p.add_argument("--command", default="scripts/results.sh", help="the command to quote as the generator")
+    p.add_argument("--started", default=dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+                   help="UTC time of the run (default now)")
+    p.add_argument("--revision", default="unknown", help="git revision of the code that ran")
+    a = p.parse_args(argv)
+    sets = read_manifest(a.manifest)
+    lines = report(sets, a.md, a.command, a.started, a.revision)
+    tmp = f"{a.md}.tmp{os.getpid()}"
+    with open(tmp, "w") as f:
+        f.write("\n".join(lines).rstrip("\n") + "\n")
+    os.replace(tmp, a.md)
+    print(f"wrote {a.md}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

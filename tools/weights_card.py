@@ -1,0 +1,268 @@
+#!/usr/bin/python3
+"""Write weights/README.md: one card per shipped weights file, generated from the
+file's metadata (the `training` summary that tools/train.py stores), the run's
+log.jsonl when it is still around, and a `bboxpred evaluate` run on the test set the
+training names. Nothing is typed in, so rerun this whenever a file is (re)trained.
+
+The log is looked up in the training command's --run-dir (train.py's default,
+/work/train_runs/<name>, when the command has none); --log overrides that. A log
+whose command differs from the file's is of another run and is not used.
+
+Example:
+  /usr/bin/python3 tools/weights_card.py                # weights/*.safetensors -> weights/README.md
+  /usr/bin/python3 tools/weights_card.py weights/pvlstm_ethucy_8x12.safetensors \\
+      --log weights/pvlstm_ethucy_8x12.safetensors=/work/train_runs/pvlstm_ethucy_8x12/log.jsonl
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import shlex
+import subprocess
+import sys
+from typing import Any
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from results_report import LICENCE_LINE, ROOT, paper_section, sha256  # noqa: E402
+from safetensors_io import read_header  # noqa: E402
+
+# The files the project means to ship: listed as "not trained yet" until they exist.
+EXPECTED = ("weights/pvlstm_ethucy_8x12.safetensors", "weights/pvlstm_synthetic_jta_15x15.safetensors")
+# Split of each data family, keyed by the CSV name prefix (what the tools' --help says).
+SPLITS: dict[str, str] = {
+    "ethucy_": "temporal split of every ETH/UCY file (`tools/ethucy_to_csv.py --holdout`): the "
+               "end of its frame range is held out, its first half for validation, its second half "
+               "for test; the scenes are shared by all three splits",
+    "synth_jta_": "seeded synthetic JTA-like scenes (`tools/synth_jta.py`), disjoint scenes per split",
+}
+LOSS_KEYS = ("loss", "speed_loss", "attr_loss")
+METRIC_KEYS = ("ade", "fde", "aiou", "fiou", "attr_acc")
+
+
+def read_log(path: str) -> list[dict[str, Any]]:
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def default_log(command: str) -> str | None:
+    """<--run-dir>/log.jsonl of a train.py command, or train.py's default run dir."""
+    try:
+        argv = shlex.split(command)
+    except ValueError:
+        return None
+    run_dir = out = None
+    for i, a in enumerate(argv[:-1]):
+        if a == "--run-dir":
+            run_dir = argv[i + 1]
+        elif a == "--out":
+            out = argv[i + 1]
+    if run_dir is None and out is not None:
+        run_dir = os.path.join("/work/train_runs", os.path.splitext(os.path.basename(out))[0])
+    return os.path.join(run_dir, "log.jsonl") if run_dir else None
+
+
+def stop_text(t: dict[str, Any]) -> str:
+    """Why the training stopped, in words, from train.py's stop_reason."""
+    reason = t.get("stop_reason")
+    epochs = t.get("epochs")
+    if reason == "time_budget":
+        return (f"time budget: stopped before epoch {epochs + 1}, which could have overrun "
+                f"`--max-minutes {t.get('max_minutes'):g}` (slowest epoch as the estimate)")
+    if reason == "early_stop":
+        return (f"early stop: {t.get('monitor')} did not improve for {t.get('early_stop')} epochs "
+                f"after epoch {t.get('best_epoch')}")
+    if reason == "max_epochs":
+        return f"ran all `--max-epochs {t.get('max_epochs')}` epochs"
+    if reason == "non_finite_loss":
+        return f"a non-finite loss at epoch {epochs}"
+    return f"unknown ({reason!r})"
+
+
+def evaluate(bboxpred: str, weights: str, test: str, attr_target: str | None) -> tuple[str, dict[str, Any] | None, str]:
+    """(command, JSON result or None, why not) of bboxpred evaluate on the test CSV."""
+    cmd = [bboxpred, "evaluate", "--input", test, "--weights", weights, "--json"]
+    if attr_target:
+        cmd += ["--attribute-target", attr_target]
+    line = shlex.join(cmd)
+    if not os.path.isfile(test):
+        return line, None, f"test data `{test}` not found"
+    if not os.access(bboxpred, os.X_OK):
+        return line, None, f"no bboxpred binary at `{bboxpred}`"
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        return line, None, f"bboxpred failed: {r.stderr.strip()}"
+    return line, json.loads(r.stdout), ""
+
+
+def f4(v: Any) -> str:
+    return f"{v:.4f}" if isinstance(v, (int, float)) else "—"
+
+
+def pct(v: Any) -> str:
+    return f"{100 * v:.1f} %" if isinstance(v, (int, float)) else "—"
+
+
+def card(path: str, log_override: str | None, bboxpred: str | None) -> list[str]:
+    header, meta = read_header(path)
+    t: dict[str, Any] = json.loads(meta.get("training", "{}"))
+    name = os.path.basename(path)
+    size = os.path.getsize(path)
+    dtypes = sorted({e["dtype"] for e in header.values()})
+    observe, predict = int(meta.get("observe", 0)), int(meta.get("predict", 0))
+    fps = t.get("fps")
+    lines = [f"## `{name}`", ""]
+    rows: list[tuple[str, str]] = []
+    attribute = meta.get("task", "").endswith("-attribute")
+    model = t.get("model", "PV-LSTM") + (" with the attribute head" if attribute else "")
+    rows.append(("model", f"{model}; task `{meta.get('task')}`, H = {meta.get('hidden_size')}, decoder "
+                          f"`{meta.get('decoder')}`, clamp `{meta.get('clamp')}`, {', '.join(dtypes)}"))
+    if not t:
+        rows.append(("training", "no `training` metadata: not made by tools/train.py"))
+    log_path = log_override or default_log(t.get("command", ""))
+    log: list[dict[str, Any]] = []
+    log_note = ""
+    if log_path and os.path.isfile(log_path):
+        log = read_log(log_path)
+        done = next((r for r in log if r.get("event") == "done"), None)
+        if done is None or done.get("command") != t.get("command"):
+            log_note = f"`{log_path}` is of another (or an unfinished) run, not used"
+            log = []
+    elif log_path:
+        log_note = f"`{log_path}` not found (the run directory is not kept with the file)"
+    start = next((r for r in log if r.get("event") == "start"), {})
+    epochs = [r for r in log if "epoch" in r]
+
+    if t:
+        counts = {"train": t.get("train_samples"), "val": t.get("val_samples"),
+                  "test": start.get("test_samples")}
+        data = [f"{k} `{t[k]}`" + (f" ({counts[k]} samples)" if counts.get(k) else "")
+                for k in ("train", "val", "test") if t.get(k)]
+        rows.append(("data", "; ".join(data)))
+        split = next((v for k, v in SPLITS.items() if os.path.basename(t.get("train", "")).startswith(k)),
+                     "unknown data family")
+        timing = f" at {fps:g} fps ({observe / fps:g} s / {predict / fps:g} s)" if fps else ""
+        rows.append(("protocol", f"observe {observe} / predict {predict} frames{timing}; {split}; "
+                                 f"attribute targets `{t.get('attr_target')}`; augmentation "
+                                 f"{'on' if t.get('augment') else 'off'}; batch {t.get('batch_size')}, "
+                                 f"Adam lr {t.get('lr')}, seed {t.get('seed')}"))
+        best = f"best epoch {t.get('best_epoch')} by {t.get('monitor', 'val_loss')} (the exported state)"
+        rows.append(("epochs", f"{t.get('epochs')} run, {best}; {t.get('train_minutes')} min, "
+                               f"{t.get('mean_epoch_seconds')} s per epoch"))
+        rows.append(("stopped", stop_text(t)))
+        if epochs:
+            drops = [str(r["epoch"]) for prev, r in zip(epochs, epochs[1:]) if r["lr"] < prev["lr"]]
+            rows.append(("learning rate", f"{epochs[0]['lr']:g} at the start, reduced on plateau after epoch"
+                                          f"{'s' if len(drops) > 1 else ''} {', '.join(drops)}" if drops
+                         else f"{epochs[0]['lr']:g} throughout (no plateau reduction)"))
+        if start.get("blas_gflops"):
+            rows.append(("BLAS", f"{start['blas_gflops']} GFLOP/s measured at start"))
+    rows.append(("log", f"`{log_path}`" if log else (log_note or "none")))
+    rows.append(("file", f"{size} bytes ({size / 2**20:.1f} MiB)"))
+    rows.append(("sha256", f"`{sha256(path)}`"))
+    lines += ["| | |", "| --- | --- |"] + [f"| {k} | {v} |" for k, v in rows] + [""]
+
+    if t.get("command"):
+        env = " ".join(f"{k}={v}" for k, v in sorted(t.get("environment", {}).items()))
+        lines += ["Training command (from the file's `training` metadata):", "", "```sh",
+                  (env + " " if env else "") + t["command"], "```", ""]
+
+    if t.get("final") or t.get("best"):
+        final, best_r = t.get("final", {}), t.get("best", {})
+        lines += [f"Losses and validation metrics, last epoch ({t.get('epochs')}) and best epoch "
+                  f"({t.get('best_epoch')}):", "",
+                  "| quantity | last epoch | best epoch |", "| --- | ---: | ---: |"]
+        for split in ("train", "val"):
+            for k in LOSS_KEYS + (METRIC_KEYS if split == "val" else ()):
+                key = f"{split}_{k}"
+                if key in final or key in best_r:
+                    fmt = pct if k == "attr_acc" else f4
+                    lines.append(f"| {key} | {fmt(final.get(key))} | {fmt(best_r.get(key))} |")
+        lines.append("")
+
+    test_rows: list[tuple[str, dict[str, Any]]] = []
+    if t.get("test_metrics"):
+        m = {k.removeprefix("test_"): v for k, v in t["test_metrics"].items()}
+        test_rows.append(("PyTorch, `train.py` at export", m))
+    note = cmd = ""
+    if t.get("test") and bboxpred:
+        cmd, res, why = evaluate(bboxpred, path, t["test"], t.get("attr_target"))
+        if res is not None:
+            test_rows.append(("bboxpred evaluate (C++, float)", {
+                "ade": res["ade"], "fde": res["fde"], "aiou": res["aiou"], "fiou": res["fiou"],
+                "attr_acc": res.get("accuracy_all_steps"), "final_acc": res.get("accuracy"), "count": res["count"]}))
+        else:
+            note = f"bboxpred evaluate not run: {why}"
+    if test_rows:
+        lines += [f"Test metrics on `{t.get('test')}` (pooled means over all samples; action accuracy "
+                  f"against the {t.get('attr_target')} labels):", "",
+                  "| computed by | ADE (m) | FDE (m) | AIOU | FIOU | action, all steps | action, last step |",
+                  "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        for who, m in test_rows:
+            lines.append(f"| {who} | {f4(m.get('ade'))} | {f4(m.get('fde'))} | {f4(m.get('aiou'))} | "
+                         f"{f4(m.get('fiou'))} | {pct(m.get('attr_acc'))} | {pct(m.get('final_acc'))} |")
+        lines.append("")
+        if cmd and not note:
+            lines += ["```sh", cmd, "```", ""]
+    if not t.get("test"):
+        note = "The training named no test set (`--test`): see docs/results.md for test metrics"
+    if note:
+        lines += [note + ".", ""]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("weights", nargs="*", help="weights files (default: weights/*.safetensors)")
+    p.add_argument("--log", action="append", default=[], metavar="WEIGHTS=LOG",
+                   help="log.jsonl of the run that made WEIGHTS (default: from its training command)")
+    p.add_argument("--expect", action="append", metavar="PATH",
+                   help="a file meant to be shipped, listed as not trained yet while missing "
+                        f"(default: {', '.join(EXPECTED)})")
+    p.add_argument("--bboxpred", default=os.path.relpath(os.path.join(ROOT, "build", "examples", "bboxpred")),
+                   help="binary for the test-set evaluation (default %(default)s)")
+    p.add_argument("--no-evaluate", action="store_true", help="do not run bboxpred evaluate")
+    p.add_argument("--results", default="docs/results.md", help="the results report to link (default %(default)s)")
+    p.add_argument("-o", "--out", default=os.path.join(ROOT, "weights", "README.md"),
+                   help="card file to write (default %(default)s)")
+    a = p.parse_args(argv)
+    # Relative paths: the cards quote them in commands that should run from the checkout.
+    files = a.weights or sorted(os.path.relpath(f) for f in glob.glob(os.path.join(ROOT, "weights", "*.safetensors")))
+    logs: dict[str, str] = {}
+    for item in a.log:
+        w, sep, log = item.partition("=")
+        if not sep:
+            p.error(f"--log takes WEIGHTS=LOG, got {item!r}")
+        logs[os.path.realpath(w)] = log
+    shipped = {os.path.realpath(f) for f in files}
+    missing = [e for e in (a.expect or EXPECTED)
+               if os.path.realpath(os.path.join(ROOT, e)) not in shipped and not os.path.exists(os.path.join(ROOT, e))]
+
+    out_dir = os.path.dirname(os.path.abspath(a.out))
+    results_link = os.path.relpath(os.path.join(ROOT, a.results), out_dir)
+    lines = ["# Weights", "",
+             "Cards generated by `/usr/bin/python3 tools/weights_card.py` from each file's metadata, "
+             "its training log and `bboxpred evaluate`; rerun it after a (re)training. The format is "
+             "described in [docs/weights-format.md]("
+             + os.path.relpath(os.path.join(ROOT, "docs", "weights-format.md"), out_dir) + "); "
+             f"the comparison with the baselines on every test set is in [docs/results.md]({results_link}) "
+             "(`scripts/results.sh`).", "",
+             LICENCE_LINE + " None of these files is trained on them.", ""]
+    if missing:
+        lines += ["Not trained yet: " + ", ".join(f"`{m}`" for m in missing) + ".", ""]
+    if not files:
+        lines += ["No weights file is shipped yet.", ""]
+    for f in files:
+        lines += card(f, logs.get(os.path.realpath(f)), None if a.no_evaluate else a.bboxpred)
+    lines += paper_section()
+    tmp = f"{a.out}.tmp{os.getpid()}"
+    with open(tmp, "w") as fh:
+        fh.write("\n".join(lines).rstrip("\n") + "\n")
+    os.replace(tmp, a.out)
+    print(f"wrote {a.out} ({len(files)} cards{', missing: ' + ', '.join(missing) if missing else ''})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
