@@ -172,8 +172,11 @@ class LSTMCell {
     return std::to_string(m.rows()) + " x " + std::to_string(m.cols());
   }
 
+  // Kept out of line: inlined into gates(), it shares registers with the hoisted
+  // constants of the cell update's tanh and logistic, and its accumulators spill
+  // (measured 1.5x slower at H = 512, batch 64). One call per 4U x NB tile is free.
   template <int NB>
-  void tile(const Scalar* init, Eigen::Index initStride, const State& s, Eigen::Index b, Eigen::Index n0,
+  EIGEN_DONT_INLINE void tile(const Scalar* init, Eigen::Index initStride, const State& s, Eigen::Index b, Eigen::Index n0,
             Eigen::Index k0, Eigen::Index k1, Scalar* out) const {
     const Eigen::Index ldz = s.z[0].rows(), kp = stateRows();
     const Scalar* z = s.z[s.current].data() + n0 * ldz;
