@@ -16,6 +16,16 @@
 #include <string>
 #include <vector>
 
+#if defined(__unix__) || defined(__APPLE__)
+#define BBOXPRED_HAVE_MMAP 1
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#else
+#define BBOXPRED_HAVE_MMAP 0
+#endif
+
 namespace bboxpred {
 
 /// Element types of a safetensors file that convert to floating point.
@@ -46,15 +56,17 @@ class SafetensorsFile {
 
   explicit SafetensorsFile(std::string path) : path_(std::move(path)) {
     if (!detail::littleEndianHost()) throw Error(path_ + ": big-endian hosts are not supported");
-    std::ifstream in(path_, std::ios::binary | std::ios::ate);
-    if (!in) throw Error(path_ + ": cannot open for reading");
-    const auto size = static_cast<std::size_t>(in.tellg());
-    in.seekg(0);
-    bytes_.resize(size);
-    if (size && !in.read(bytes_.data(), static_cast<std::streamsize>(size)))
-      throw Error(path_ + ": read error");
-    parse();
+    map();
+    try {
+      parse();
+    } catch (...) {
+      unmap();
+      throw;
+    }
   }
+  ~SafetensorsFile() { unmap(); }
+  SafetensorsFile(const SafetensorsFile&) = delete;
+  SafetensorsFile& operator=(const SafetensorsFile&) = delete;
 
   const std::string& path() const { return path_; }
   const std::map<std::string, Entry>& entries() const { return entries_; }
@@ -70,8 +82,9 @@ class SafetensorsFile {
   /// Tensor `name` converted to Scalar, checked for the given shape (a 1-D tensor is a
   /// column vector, 2-D is rows x cols) and for finite values.
   template <typename Scalar>
-  Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> matrix(const std::string& name, std::int64_t rows,
-                                                               std::int64_t cols = -1) const {
+  Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> matrix(const std::string& name,
+                                                                                std::int64_t rows,
+                                                                                std::int64_t cols = -1) const {
     const Entry& e = entry(name);
     const std::vector<std::int64_t> want =
         cols < 0 ? std::vector<std::int64_t>{rows} : std::vector<std::int64_t>{rows, cols};
@@ -79,7 +92,7 @@ class SafetensorsFile {
       throw Error(path_ + ": tensor '" + name + "' has shape " + shapeString(e.shape) + ", expected " +
                   shapeString(want));
     Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> m(rows, cols < 0 ? 1 : cols);
-    const char* src = bytes_.data() + dataStart_ + e.begin;
+    const char* src = data_ + dataStart_ + e.begin;
     const Eigen::Index count = m.size();
     for (Eigen::Index i = 0; i < count; ++i) {
       double v = 0;
@@ -130,17 +143,17 @@ class SafetensorsFile {
   }
 
   void parse() {
-    if (bytes_.size() < 8) throw Error(path_ + ": " + std::to_string(bytes_.size()) + " bytes, too short for a safetensors header");
+    if (size_ < 8) throw Error(path_ + ": " + std::to_string(size_) + " bytes, too short for a safetensors header");
     std::uint64_t n = 0;
-    std::memcpy(&n, bytes_.data(), 8);
-    if (n > bytes_.size() - 8)
+    std::memcpy(&n, data_, 8);
+    if (n > size_ - 8)
       throw Error(path_ + ": header length " + std::to_string(n) + " runs past the end of the file (" +
-                  std::to_string(bytes_.size()) + " bytes): truncated or not a safetensors file");
+                  std::to_string(size_) + " bytes): truncated or not a safetensors file");
     dataStart_ = 8 + static_cast<std::size_t>(n);
-    const std::size_t dataSize = bytes_.size() - dataStart_;
+    const std::size_t dataSize = size_ - dataStart_;
     nlohmann::json header;
     try {
-      header = nlohmann::json::parse(bytes_.begin() + 8, bytes_.begin() + static_cast<std::ptrdiff_t>(dataStart_));
+      header = nlohmann::json::parse(data_ + 8, data_ + dataStart_);
     } catch (const nlohmann::json::exception& ex) {
       throw Error(path_ + ": bad JSON header: " + ex.what());
     }
@@ -207,8 +220,53 @@ class SafetensorsFile {
       throw Error(path_ + ": " + std::to_string(dataSize - pos) + " trailing bytes after the last tensor");
   }
 
+  // The file is mapped, not read: copying it into fresh memory costs a page fault per
+  // 4 KiB (on this project's VMs about as much as the rest of loading together).
+  void map() {
+#if BBOXPRED_HAVE_MMAP
+    const int fd = ::open(path_.c_str(), O_RDONLY);
+    if (fd < 0) throw Error(path_ + ": cannot open for reading");
+    struct stat st;
+    if (::fstat(fd, &st) != 0) {
+      ::close(fd);
+      throw Error(path_ + ": cannot stat");
+    }
+    size_ = static_cast<std::size_t>(st.st_size);
+    if (size_ > 0) {
+      int flags = MAP_PRIVATE;
+#ifdef MAP_POPULATE
+      flags |= MAP_POPULATE;
+#endif
+      void* p = ::mmap(nullptr, size_, PROT_READ, flags, fd, 0);
+      ::close(fd);
+      if (p == MAP_FAILED) throw Error(path_ + ": cannot map the file");
+      data_ = static_cast<const char*>(p);
+      mapped_ = true;
+    } else {
+      ::close(fd);
+    }
+#else
+    std::ifstream in(path_, std::ios::binary | std::ios::ate);
+    if (!in) throw Error(path_ + ": cannot open for reading");
+    size_ = static_cast<std::size_t>(in.tellg());
+    in.seekg(0);
+    bytes_.resize(size_);
+    if (size_ && !in.read(bytes_.data(), static_cast<std::streamsize>(size_))) throw Error(path_ + ": read error");
+    data_ = bytes_.data();
+#endif
+  }
+  void unmap() {
+#if BBOXPRED_HAVE_MMAP
+    if (mapped_) ::munmap(const_cast<char*>(data_), size_);
+    mapped_ = false;
+#endif
+  }
+
   std::string path_;
-  std::vector<char> bytes_;
+  const char* data_ = "";
+  std::size_t size_ = 0;
+  bool mapped_ = false;
+  std::vector<char> bytes_;  // without mmap
   std::size_t dataStart_ = 0;
   std::map<std::string, Entry> entries_;
   std::map<std::string, std::string> metadata_;
