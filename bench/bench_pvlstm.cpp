@@ -11,11 +11,17 @@
 //                          with BBOXPRED_PEAK_GFLOPS_F64). Unset: measured once by the
 //                          FMA micro-kernel below.
 //
+// Rows: pvlstm/<f32|f64|bf16>/H<size>[dyn]/<shape>[/ws2]/batch:N[/threads:2]. bf16 is
+// the float model with LoadOptions::bf16Weights; ws2 is one predict() call on a
+// workspace with a helper thread (makeWorkspace(batch, 2)); threads:2 is two
+// independent batches at once, one per Google Benchmark thread.
+//
 // Counters: us_per_ped is wall time divided by the pedestrians processed by all
-// threads; GFLOP/s counts flopsPerPedestrian() (the LSTM gate products) over all
-// threads; pct_peak divides that by threads x the per-core peak. The console shows
-// rate counters with a "/s" suffix and inverted ones with an SI prefix and "s"
-// (us_per_ped=1.25ks is 1250 us); the JSON output holds the plain numbers.
+// threads (for ws2: wall time per call / batch); GFLOP/s counts flopsPerPedestrian()
+// (the LSTM gate products) over all threads; pct_peak divides that by the cores in
+// use (Google Benchmark threads x workspace threads) x the per-core peak. The
+// console shows rate counters with a "/s" suffix and inverted ones with an SI prefix
+// and "s" (us_per_ped=1.25ks is 1250 us); the JSON output holds the plain numbers.
 #include <bboxpred/pvlstm.hpp>
 
 #include <benchmark/benchmark.h>
@@ -145,7 +151,7 @@ std::string dataDir() {
 }
 
 template <typename Scalar, int Hidden>
-PVLSTM<Scalar, Hidden> makeModel(const Shape& shape, Index hidden) {
+PVLSTM<Scalar, Hidden> makeModel(const Shape& shape, Index hidden, bool bf16) {
   const bboxpred::Task task = shape.attribute ? bboxpred::Task::Box3DAttribute : bboxpred::Task::Box3D;
   const std::string dir = dataDir();
   if (dir.empty()) {
@@ -154,22 +160,25 @@ PVLSTM<Scalar, Hidden> makeModel(const Shape& shape, Index hidden) {
     c.hiddenSize = hidden;
     c.observe = shape.observe;
     c.horizon = shape.horizon;
+    c.bf16Weights = bf16;
     return PVLSTM<Scalar, Hidden>::random(c, kRandomSeed);
   }
   // The task and horizon are fixed per model object, so each shape loads its own;
   // loading also checks the file's self-test, i.e. that this build computes what
-  // PyTorch computes on these weights.
+  // PyTorch computes on these weights (for BF16, before the conversion).
   bboxpred::LoadOptions o;
   o.task = task;
   o.horizon = shape.horizon;
+  o.bf16Weights = bf16;
   return PVLSTM<Scalar, Hidden>::load(dir + "/pvlstm_h" + std::to_string(hidden) + ".safetensors", o);
 }
 
-// Loaded once per (scalar, size, shape) and shared by every batch size and thread:
-// predict() is const, the model is immutable.
-template <typename Scalar, int Hidden, int HSize, int S>
+// Loaded once per (scalar, size, shape, weight type) and shared by every batch size
+// and thread: predict() is const, the model is immutable.
+template <typename Scalar, int Hidden, int HSize, int S, bool Bf16>
 const PVLSTM<Scalar, Hidden>& model() {
-  static const PVLSTM<Scalar, Hidden> m = makeModel<Scalar, Hidden>(kShapes[S], HSize);
+  static_assert(!Bf16 || std::is_same_v<Scalar, float>, "BF16 weights are for float models");
+  static const PVLSTM<Scalar, Hidden> m = makeModel<Scalar, Hidden>(kShapes[S], HSize, Bf16);
   return m;
 }
 
@@ -208,17 +217,18 @@ const TrackBatch<float>& allTracks(Index observe) {
 
 // ---------------------------------------------------------------------------------
 
-template <typename Scalar, int Hidden, int HSize, int S>
-void BM_PVLSTM(benchmark::State& state) {
+template <typename Scalar, int Hidden, int HSize, int S, bool Bf16>
+void BM_PVLSTM(benchmark::State& state, int workspaceThreads) {
   const Shape& shape = kShapes[S];
   const Index batch = state.range(0);
   try {
-    const auto& m = model<Scalar, Hidden, HSize, S>();
+    const auto& m = model<Scalar, Hidden, HSize, S, Bf16>();
     // The first `batch` tracks, so that every batch size and PyTorch see the same ones.
     const TrackBatch<Scalar> obs = allTracks(shape.observe).leftCols(batch * shape.observe).template cast<Scalar>();
     const double flops = m.flopsPerPedestrian(shape.observe, shape.horizon);
     const double peak = peakGflops<Scalar>();
-    auto ws = m.makeWorkspace(batch);
+    // Made outside the loop: a ws2 row times the calls, not the helper thread's start.
+    auto ws = m.makeWorkspace(batch, workspaceThreads);
     Prediction<Scalar> out;
     m.predict(obs, shape.observe, shape.horizon, ws, out);  // sizes `out`: the loop allocates nothing
 
@@ -236,7 +246,8 @@ void BM_PVLSTM(benchmark::State& state) {
     const double peds = double(batch);
     state.counters["us_per_ped"] = C(peds * 1e-6, perSecond | C::kInvert);
     state.counters["GFLOP/s"] = C(peds * flops * 1e-9, perSecond);
-    state.counters["pct_peak"] = C(100 * peds * flops * 1e-9 / (peak * state.threads()), perSecond);
+    const double cores = double(state.threads()) * double(ws.threads());
+    state.counters["pct_peak"] = C(100 * peds * flops * 1e-9 / (peak * cores), perSecond);
     state.counters["peak_GFLOPs"] = C(peak, C::kAvgThreads);  // per core: the reference of pct_peak
   } catch (const std::exception& e) {
     state.SkipWithError(e.what());
@@ -253,11 +264,16 @@ const char* scalarName() {
   return std::is_same_v<Scalar, float> ? "f32" : "f64";
 }
 
-template <typename Scalar, int Hidden, int HSize, int S>
-void add(const std::vector<long>& batches, int threads = 1) {
-  const std::string name = std::string("pvlstm/") + scalarName<Scalar>() + "/H" + std::to_string(HSize) +
-                           (Hidden == Eigen::Dynamic ? "dyn" : "") + "/" + kShapes[S].name;
-  auto* b = benchmark::RegisterBenchmark(name.c_str(), &BM_PVLSTM<Scalar, Hidden, HSize, S>);
+// threads: Google Benchmark threads, each with its own batch; workspaceThreads: the
+// threads of each predict() call's workspace.
+template <typename Scalar, int Hidden, int HSize, int S, bool Bf16 = false>
+void add(const std::vector<long>& batches, int threads = 1, int workspaceThreads = 1) {
+  const std::string name = std::string("pvlstm/") + (Bf16 ? "bf16" : scalarName<Scalar>()) + "/H" +
+                           std::to_string(HSize) + (Hidden == Eigen::Dynamic ? "dyn" : "") + "/" + kShapes[S].name +
+                           (workspaceThreads > 1 ? "/ws" + std::to_string(workspaceThreads) : std::string());
+  auto* b = benchmark::RegisterBenchmark(name.c_str(), [workspaceThreads](benchmark::State& state) {
+    BM_PVLSTM<Scalar, Hidden, HSize, S, Bf16>(state, workspaceThreads);
+  });
   b->ArgName("batch")->UseRealTime()->Unit(benchmark::kMicrosecond);
   for (const long n : batches) b->Arg(n);
   if (threads > 1) b->Threads(threads);
@@ -277,6 +293,15 @@ const bool registered = [] {
   add<float, Eigen::Dynamic, 512, kNuScenes>(kBatches);
   add<double, 512, 512, kNuScenes>({1, 64});
   add<float, 512, 512, kLong>(kBatches);
+  // BF16 weights: half the weight bytes per step, at the accuracy cost that
+  // scripts/bench.sh measures with `bboxpred predict --bf16`.
+  add<float, 512, 512, kNuScenes, true>(kBatches);
+  add<float, 512, 512, kLong, true>(kBatches);
+  add<float, 256, 256, kNuScenes, true>(kBatches);
+  // Two threads on one call (latency): the workspace's helper takes half the batch,
+  // or at small batches one encoder and one decoder.
+  add<float, 512, 512, kNuScenes>(kBatches, 1, 2);
+  add<float, 512, 512, kNuScenes, true>({1, 64}, 1, 2);
   // Two threads: two independent batches at once, one per core (throughput).
   add<float, 512, 512, kNuScenes>(kBatches, 2);
   add<float, 512, 512, kLong>({1, 64}, 2);
@@ -289,6 +314,9 @@ const bool registered = [] {
   const char* peakEnv = std::getenv("BBOXPRED_PEAK_GFLOPS");
   benchmark::AddCustomContext("bboxpred_peak", peakEnv && *peakEnv ? std::string("BBOXPRED_PEAK_GFLOPS=") + peakEnv
                                                                    : std::string("measured (peak_fma kernel)"));
+  // The bound the library documents for BF16 self-tests, against which the report
+  // judges the measured BF16 error (taken from here so that it cannot drift).
+  benchmark::AddCustomContext("bboxpred_bf16_box_tolerance", std::to_string(PVLSTM<float>::kBf16BoxTolerance));
   benchmark::AddCustomContext("bboxpred_simd_floats",
                               std::to_string(int(flopsPerFmaRound<float>() / (2 * kFmaChains))));
   return true;

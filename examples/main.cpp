@@ -10,19 +10,23 @@ const char* kUsage = R"(usage: bboxpred <command> [options]
 
 commands:
   predict  --weights W.safetensors --input tracks.csv --output out.csv
-           [--task T] [--horizon N] [--batch B] [--threads N] [--double]
+           [--task T] [--horizon N] [--batch B] [--threads N] [--double] [--bf16]
       Future boxes for every row of the public repository's CSV (column
       bounding_box); writes row, predicted_bounding_box (and, for the attribute
       task, predicted_attribute) as Python list literals.
   evaluate --input tracks.csv (--predictions preds.csv | --weights W.safetensors
            | --baseline zero-velocity|constant-velocity) [--task T] [--horizon N]
-           [--json] [--per-step] [--batch-mean B]
+           [--json] [--per-step] [--batch-mean B] [--attribute-target observed|future]
       ADE, FDE, AIOU, FIOU (and action accuracy) against future_bounding_box.
-  bench    [--weights W.safetensors] [--batch B] [--threads N] [--json]
-      Per-pedestrian latency of the model on this machine.
+  bench    [--weights W.safetensors] [--batch B] [--threads N] [--bf16] [--json]
+           [--hidden H] [--observe T] [--horizon N] [--seconds S]
+      Per-pedestrian latency of the model on this machine (without --weights: random
+      weights, H = 512, observe 4, predict 4, attribute head: the paper's nuScenes setting).
 
 --task: 3D_bounding_box or 3D_bounding_box-attribute; --task and --horizon are
-needed only when the weights file has no metadata for them.
+needed only when the weights file has no metadata for them. --double runs the model
+in double precision; --bf16 keeps its LSTM weights in BF16 (faster, see
+docs/bf16-accuracy.md). bboxpred <command> --help for more.
 )";
 
 }  // namespace

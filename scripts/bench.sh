@@ -1,13 +1,22 @@
 #!/bin/sh
 # Benchmarks bboxpred against the PyTorch reference on the same weights and inputs,
-# and writes docs/benchmarks.md and docs/benchmarks_latency.png.
+# measures the accuracy cost of BF16 weights and the whole-process overhead of
+# `bboxpred predict`, and writes docs/benchmarks.md and docs/benchmarks_latency.png.
 #
-#   scripts/bench.sh [--quick] [--torch-blas openblas|system] [--build-dir DIR]
+#   scripts/bench.sh [--quick] [--torch-blas openblas|system] [--keep-openblas-env]
+#                    [--build-dir DIR]
 #
-# --quick       short repetitions (to check the pipeline; not for quoting numbers)
-# --torch-blas  openblas (default when installed): PyTorch with OpenBLAS, as the
-#               project's training does; system: whatever libblas.so.3 the
-#               alternatives system points at (on this image the reference BLAS).
+# --quick              short repetitions (to check the pipeline; not for quoting numbers)
+# --torch-blas         openblas (default when installed): PyTorch with OpenBLAS, as the
+#                      project's training does; system: whatever libblas.so.3 the
+#                      alternatives system points at (on this image the reference BLAS).
+# --keep-openblas-env  time PyTorch with this environment's OPENBLAS_CORETYPE and
+#                      OPENBLAS_L2_SIZE. By default both are unset for the timed runs, so
+#                      that OpenBLAS picks this CPU's own kernels (AVX-512 where it has
+#                      AVX-512: the baseline the targets are stated against).
+#
+# Installs with apt-get, when missing and run as root: libopenblas0-pthread (leaving
+# the system's libblas/liblapack alternatives as they were) and hyperfine.
 #
 # Environment: BBOXPRED_PEAK_GFLOPS (see bench/bench_pvlstm.cpp), PYTHON (default
 # /usr/bin/python3, Debian's, with torch), JOBS (build parallelism, default 2).
@@ -17,13 +26,15 @@ cd "$(dirname "$0")/.."
 COMMAND="scripts/bench.sh${*:+ $*}"
 QUICK=0
 TORCH_BLAS=openblas
+KEEP_OPENBLAS_ENV=0
 BUILD=build-bench
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) QUICK=1 ;;
     --torch-blas) TORCH_BLAS=${2:?--torch-blas needs openblas or system}; shift ;;
+    --keep-openblas-env) KEEP_OPENBLAS_ENV=1 ;;
     --build-dir) BUILD=${2:?--build-dir needs a directory}; shift ;;
-    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
     *) echo "bench.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
   shift
@@ -37,41 +48,90 @@ export LC_ALL=C
 STARTED=$(date -u +%Y-%m-%dT%H:%M:%SZ)
 LOADAVG_START=$(cat /proc/loadavg)
 
-echo "== build ($BUILD, Release)"
 mkdir -p "$BUILD"
+APT_LOG="$BUILD/apt.log"
+BLAS_ALTERNATIVES="libblas.so.3-x86_64-linux-gnu liblapack.so.3-x86_64-linux-gnu"
+alternative_value() { update-alternatives --query "$1" 2>/dev/null | sed -n 's/^Value: //p'; }
+installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q ' installed$'; }
+# Installs the missing ones of "$@". libopenblas0-pthread registers itself for the
+# libblas.so.3 and liblapack.so.3 alternatives at a higher priority than what may be
+# selected: every other program on the machine would switch BLAS. So the selections
+# are put back; PyTorch reaches OpenBLAS through LD_LIBRARY_PATH alone.
+ensure_packages() {
+  missing=""
+  for p in "$@"; do installed "$p" || missing="$missing $p"; done
+  [ -n "$missing" ] || return 0
+  if [ "$(id -u)" != 0 ]; then
+    echo "bench.sh: not installed:$missing (not root, so not installing them)" >&2
+    return 0
+  fi
+  before=""
+  for a in $BLAS_ALTERNATIVES; do before="$before $a=$(alternative_value "$a")"; done
+  echo "== apt-get install$missing (log: $APT_LOG)"
+  # A stale or absent package list is the usual failure: update once and retry.
+  DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends $missing >"$APT_LOG" 2>&1 ||
+    { apt-get update >>"$APT_LOG" 2>&1 &&
+      DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends $missing >>"$APT_LOG" 2>&1; } ||
+    echo "bench.sh: apt-get install$missing failed (see $APT_LOG); going on without" >&2
+  for entry in $before; do
+    a=${entry%%=*} was=${entry#*=} now=$(alternative_value "${entry%%=*}")
+    case "$now" in
+      *openblas*) if [ -n "$was" ] && [ "$now" != "$was" ]; then
+                    update-alternatives --set "$a" "$was" >>"$APT_LOG" 2>&1
+                    echo "bench.sh: $a set back to $was (the install had selected $now)"
+                  fi ;;
+    esac
+  done
+}
+ensure_packages libopenblas0-pthread hyperfine
+
+echo "== build ($BUILD, Release)"
 cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_BENCHMARKS=ON \
-  -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF >"$BUILD/configure.log" 2>&1 ||
+  -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_EXAMPLES=ON >"$BUILD/configure.log" 2>&1 ||
   { cat "$BUILD/configure.log" >&2; exit 1; }
-cmake --build "$BUILD" --target bench_pvlstm -j "$JOBS"
+cmake --build "$BUILD" --target bench_pvlstm bboxpred_cli -j "$JOBS"
 BENCH_BIN="$BUILD/bench/bench_pvlstm"
+CLI_BIN="$BUILD/examples/bboxpred"
 DATA="$BUILD/bench-data"
 OUT="$BUILD/bench-results"
 mkdir -p "$OUT"
 
-echo "== weights and inputs ($DATA)"
-"$PYTHON" tools/bench_torch.py make-data --out "$DATA"
-
 case "$TORCH_BLAS" in
   openblas)
-    if [ -e "$OPENBLAS_DIR/libblas.so.3" ]; then TORCH_ENV="LD_LIBRARY_PATH=$OPENBLAS_DIR"
-    else echo "bench.sh: $OPENBLAS_DIR not installed, PyTorch uses the system BLAS" >&2; TORCH_ENV=""; fi ;;
-  system) TORCH_ENV="" ;;
+    if [ -e "$OPENBLAS_DIR/libblas.so.3" ]; then BLAS_ENV="LD_LIBRARY_PATH=$OPENBLAS_DIR"
+    else echo "bench.sh: $OPENBLAS_DIR not installed, PyTorch uses the system BLAS" >&2; BLAS_ENV=""; fi ;;
+  system) BLAS_ENV="" ;;
   *) echo "bench.sh: --torch-blas openblas or system, not '$TORCH_BLAS'" >&2; exit 2 ;;
 esac
+if [ "$KEEP_OPENBLAS_ENV" = 1 ]; then TORCH_ENV=$BLAS_ENV
+else TORCH_ENV="env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE${BLAS_ENV:+ $BLAS_ENV}"; fi
+
+# The references (self-tests, float64 boxes) come from the environment's own OpenBLAS
+# settings, not the timed run's: the timed kernels are checked against other kernels.
+MAKE_DATA_CMD="${BLAS_ENV:+$BLAS_ENV }$PYTHON tools/bench_torch.py make-data --out $DATA"
+echo "== weights and inputs: $MAKE_DATA_CMD"
+eval "$MAKE_DATA_CMD"
 
 if [ "$QUICK" = 1 ]; then
   GB_ARGS="--benchmark_min_time=0.05 --benchmark_repetitions=3 --benchmark_report_aggregates_only=true"
   TORCH_ARGS="--quick"
+  PROCESS_RUNS=3
 else
   # Medians of 5 repetitions: the machine may not be quiet.
   GB_ARGS="--benchmark_min_time=0.2 --benchmark_repetitions=5 --benchmark_report_aggregates_only=true"
   TORCH_ARGS=""
+  PROCESS_RUNS=10
 fi
 # Recorded in the report and run as recorded (eval), so the two cannot drift apart.
 CPP_CMD="BBOXPRED_BENCH_DATA=$DATA $BENCH_BIN $GB_ARGS --benchmark_out=$OUT/cpp.json --benchmark_out_format=json"
 TORCH1_CMD="${TORCH_ENV:+$TORCH_ENV }$PYTHON tools/bench_torch.py run --data $DATA --threads 1 $TORCH_ARGS -o $OUT/torch1.json"
 # Two threads only where the C++ side has two-thread rows.
 TORCH2_CMD="${TORCH_ENV:+$TORCH_ENV }$PYTHON tools/bench_torch.py run --data $DATA --threads 2 --filter '^pvlstm/f32/H512/(o4p4_attr|o15p60/batch:(1|64)$)' $TORCH_ARGS -o $OUT/torch2.json"
+ACCURACY_CMD="$PYTHON tools/bench_torch.py accuracy --data $DATA --cli $CLI_BIN --out $OUT -o $OUT/accuracy.json"
+# The whole process: loading (with the self-test), CSV parsing, inference at batch 64,
+# CSV writing. --shell=none: no shell start-up to subtract, which is noisy itself.
+PROCESS_CMD="$CLI_BIN predict --weights $DATA/pvlstm_h512.safetensors --input $DATA/process_tracks.csv --output $OUT/process_predictions.csv --batch 64"
+HYPERFINE_CMD="hyperfine --shell=none --style basic --warmup 1 --runs $PROCESS_RUNS --export-json $OUT/process.json '$PROCESS_CMD'"
 
 # CPU seconds: all CPUs busy (from /proc/stat), and this shell's children, from
 # `times`, which must run in this shell itself: in a pipe or $(...) it would report
@@ -88,6 +148,15 @@ echo "== PyTorch, 1 thread: $TORCH1_CMD"
 eval "$TORCH1_CMD"
 echo "== PyTorch, 2 threads: $TORCH2_CMD"
 eval "$TORCH2_CMD"
+echo "== accuracy of BF16 weights: $ACCURACY_CMD"
+eval "$ACCURACY_CMD"
+rm -f "$OUT/process.json"
+if command -v hyperfine >/dev/null; then
+  echo "== whole process: $HYPERFINE_CMD"
+  eval "$HYPERFINE_CMD"
+else
+  echo "bench.sh: hyperfine not installed: no whole-process check" >&2
+fi
 
 T1=$(date +%s.%N); BUSY1=$(busy_seconds); times >"$OUT/times1.txt"
 OWN0=$(times_seconds "$OUT/times0.txt"); OWN1=$(times_seconds "$OUT/times1.txt")
@@ -102,8 +171,10 @@ REVISION="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)$( [ -n "$(gi
 
 set -- --cpp "$OUT/cpp.json" --torch "$OUT/torch1.json" --torch "$OUT/torch2.json" \
   --md docs/benchmarks.md --plot docs/benchmarks_latency.png --command "$COMMAND" \
-  --detail "$CPP_CMD" --detail "$TORCH1_CMD" --detail "$TORCH2_CMD" \
+  --detail "$MAKE_DATA_CMD" --detail "$CPP_CMD" --detail "$TORCH1_CMD" --detail "$TORCH2_CMD" \
+  --detail "$ACCURACY_CMD" --accuracy "$OUT/accuracy.json" --process-input "$DATA/process_tracks.csv" \
   --started "$STARTED" --loadavg-start "$LOADAVG_START" --foreign-cores "$FOREIGN" \
   --build "$BUILD_INFO" --revision "$REVISION"
+[ -e "$OUT/process.json" ] && set -- "$@" --detail "$HYPERFINE_CMD" --process "$OUT/process.json"
 [ "$QUICK" = 1 ] && set -- "$@" --quick
 "$PYTHON" tools/bench_report.py "$@"

@@ -1,24 +1,29 @@
 #!/usr/bin/python3
-"""Merge bench/bench_pvlstm.cpp's Google Benchmark JSON and tools/bench_torch.py's
-JSON into docs/benchmarks.md and its latency plot. Run by scripts/bench.sh, which
-passes the machine-load readings and the command it ran.
+"""Merge bench/bench_pvlstm.cpp's Google Benchmark JSON, tools/bench_torch.py's
+JSON (timings and BF16 accuracy) and hyperfine's JSON (the whole `bboxpred predict`
+process) into docs/benchmarks.md and its latency plot, with a table of the
+performance targets judged on this run. Run by scripts/bench.sh, which passes the
+machine-load readings and the commands it ran.
 
 Example:
   /usr/bin/python3 tools/bench_report.py --cpp cpp.json --torch torch1.json --torch torch2.json \\
+      --accuracy accuracy.json --process process.json --process-input process_tracks.csv \\
       --command "scripts/bench.sh" --md docs/benchmarks.md --plot docs/benchmarks_latency.png
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import datetime as dt
 import json
 import os
 import re
+import statistics
 import subprocess
 import sys
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, replace
+from typing import Any, Callable, Iterable
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_torch import LONG, NUSCENES, Case  # noqa: E402
@@ -28,7 +33,8 @@ from bench_torch import LONG, NUSCENES, Case  # noqa: E402
 BUSY_LOADAVG = 0.5
 BUSY_FOREIGN_CORES = 0.1
 FLAGS_OF_INTEREST = ("avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_bf16", "amx_tile")
-NAME = re.compile(r"^pvlstm/(?P<dtype>f32|f64)/H(?P<hidden>\d+)(?P<dyn>dyn)?/(?P<shape>\w+)/batch:(?P<batch>\d+)")
+NAME = re.compile(r"^pvlstm/(?P<dtype>f32|f64|bf16)/H(?P<hidden>\d+)(?P<dyn>dyn)?/(?P<shape>\w+)"
+                  r"(?:/ws(?P<ws>\d+))?/batch:(?P<batch>\d+)")
 SHAPES = {"o4p4_attr": "observe 4, predict 4, attribute head (the paper's nuScenes setting)",
           "o15p60": "observe 15, predict 60, no attribute head"}
 
@@ -40,12 +46,35 @@ class Key:
     dynamic: bool
     shape: str
     batch: int
-    threads: int
+    threads: int  # Google Benchmark threads, each predicting its own batch
+    ws: int = 1  # threads of each predict() call's workspace
 
     @property
     def torch_key(self) -> Key:
         """PyTorch has no compile-time sizes: the run-time-size row compares with the same model."""
         return Key(self.dtype, self.hidden, False, self.shape, self.batch, self.threads)
+
+
+# The issue's targets: one thread, H = 512, observe 4 / predict 4 with the attribute
+# head, per pedestrian.
+TARGET_SHAPE = "o4p4_attr"
+TARGET_HIDDEN = 512
+F32_BATCH64_US = 175.0
+F32_BATCH64_VS_TORCH = 1.28
+F32_BATCH1_US = 750.0
+BF16_BATCH1_US = 400.0
+BF16_BATCH64_US = 100.0
+TWO_THREAD_SCALING = 1.8  # at every batch of at least SCALING_MIN_BATCH
+SCALING_MIN_BATCH = 32
+PROCESS_OVERHEAD = 1.25  # whole `bboxpred predict` / its inference time
+# "Other shapes must not fall off a cliff", made checkable: in no 1-thread series
+# (type, H, shape) does the time per pedestrian grow by more than this from one batch
+# size to the next, and no row is slower than PyTorch on the same case.
+CLIFF_STEP = 1.25
+
+
+def target_key(dtype: str, batch: int, ws: int = 1, threads: int = 1, dynamic: bool = False) -> Key:
+    return Key(dtype, TARGET_HIDDEN, dynamic, TARGET_SHAPE, batch, threads, ws)
 
 
 @dataclass
@@ -88,7 +117,8 @@ def load_cpp(path: str) -> tuple[dict[Key, CppRow], dict[tuple[str, int], float]
         m = NAME.match(run_name)
         if not m:
             continue
-        key = Key(m["dtype"], int(m["hidden"]), bool(m["dyn"]), m["shape"], int(m["batch"]), int(b["threads"]))
+        key = Key(m["dtype"], int(m["hidden"]), bool(m["dyn"]), m["shape"], int(m["batch"]), int(b["threads"]),
+                  int(m["ws"] or 1))
         rows[key] = CppRow(float(b["us_per_ped"]), float(b["GFLOP/s"]), float(b["pct_peak"]),
                            float(b["peak_GFLOPs"]), None if cv is None else 100 * float(cv))
     return rows, peaks, context
@@ -122,9 +152,32 @@ def fmt(x: float | None, digits: int = 1) -> str:
     return f"{x:.{digits}f}"
 
 
+DTYPES = ("f32", "f64", "bf16")
+
+
 def sort_key(k: Key) -> tuple[Any, ...]:
-    return (k.threads, list(SHAPES).index(k.shape) if k.shape in SHAPES else 9, k.dtype, k.hidden, k.dynamic,
-            k.batch)
+    return (k.threads, k.ws, list(SHAPES).index(k.shape) if k.shape in SHAPES else 9, DTYPES.index(k.dtype),
+            k.hidden, k.dynamic, k.batch)
+
+
+def ratio(num: float | None, den: float | None) -> float | None:
+    return num / den if num is not None and den else None
+
+
+def times(x: float | None) -> str:
+    return f"{x:.2f}×" if x is not None else "–"
+
+
+def markdown_table(head: list[str], rows: Iterable[list[str]]) -> list[str]:
+    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+def h_label(k: Key) -> str:
+    return f"{k.hidden}{' (run-time)' if k.dynamic else ''}"
+
+
+def describe(k: Key) -> str:
+    return f"{k.dtype} H {h_label(k)} {k.shape} batch {k.batch}"
 
 
 def table(keys: list[Key], cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list[str]:
@@ -147,6 +200,181 @@ def table(keys: list[Key], cpp: dict[Key, CppRow], torch: dict[Key, dict[str, An
     return lines
 
 
+def us(rows: dict[Key, Any], key: Key) -> float | None:
+    """µs per pedestrian of a bboxpred (CppRow) or PyTorch (dict) row, None if absent."""
+    r = rows.get(key)
+    if r is None:
+        return None
+    return r.us_per_ped if isinstance(r, CppRow) else float(r["us_per_ped"])
+
+
+def bf16_table(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list[str]:
+    keys = sorted((k for k in cpp if k.dtype == "bf16" and k.threads == 1 and k.ws == 1), key=sort_key)
+    rows = []
+    for k in keys:
+        f32 = replace(k, dtype="f32")
+        b, c, t = cpp[k].us_per_ped, us(cpp, f32), us(torch, f32.torch_key)
+        rows.append([k.shape, h_label(k), str(k.batch), fmt(t), fmt(c), fmt(b), times(ratio(t, b)),
+                     times(ratio(c, b)), fmt(cpp[k].gflops), fmt(cpp[k].cv_pct)])
+    return markdown_table(["shape", "H", "batch", "PyTorch f32 µs/ped", "bboxpred f32 µs/ped",
+                           "bboxpred BF16 µs/ped", "PyTorch f32 / BF16", "bboxpred f32 / BF16",
+                           "BF16 GFLOP/s", "BF16 cv %"], rows)
+
+
+def ws2_table(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list[str]:
+    keys = sorted((k for k in cpp if k.ws == 2 and k.threads == 1), key=sort_key)
+    rows = []
+    for k in keys:
+        one = us(cpp, replace(k, ws=1))
+        t2 = us(torch, replace(k, dtype="f32", ws=1, threads=2).torch_key)
+        w = cpp[k].us_per_ped
+        rows.append([k.shape, h_label(k), k.dtype, str(k.batch), fmt(one), fmt(w), times(ratio(w, one)),
+                     times(ratio(one, w)), fmt(t2), fmt(cpp[k].cv_pct)])
+    return markdown_table(["shape", "H", "type", "batch", "1 thread µs/ped", "ws2 µs/ped",
+                           "latency ws2 / 1 thread", "speed-up", "PyTorch f32 2 threads µs/ped", "ws2 cv %"], rows)
+
+
+def scaling_rows(cpp: dict[Key, CppRow]) -> list[tuple[Key, float | None, float | None]]:
+    """(1-thread key, scaling of two batches on two threads, of one call on ws2) at
+    batches >= SCALING_MIN_BATCH: 1-thread µs/ped over 2-thread µs/ped."""
+    bases = sorted({replace(k, threads=1, ws=1) for k in cpp if (k.threads == 2 or k.ws == 2)
+                    and k.batch >= SCALING_MIN_BATCH}, key=sort_key)
+    return [(b, ratio(us(cpp, b), us(cpp, replace(b, threads=2))), ratio(us(cpp, b), us(cpp, replace(b, ws=2))))
+            for b in bases]
+
+
+def scaling_table(cpp: dict[Key, CppRow]) -> list[str]:
+    rows = [[b.shape, h_label(b), b.dtype, str(b.batch), fmt(us(cpp, b)), fmt(us(cpp, replace(b, threads=2))),
+             times(two), fmt(us(cpp, replace(b, ws=2))), times(ws2)] for b, two, ws2 in scaling_rows(cpp)]
+    return markdown_table(["shape", "H", "type", "batch", "1 thread µs/ped", "2 batches on 2 threads µs/ped",
+                           "scaling", "one call on ws2 µs/ped", "scaling"], rows)
+
+
+# Keys of bench_torch.py accuracy's results, in the table's column order.
+ACCURACY_BOX_COLUMNS = ("box_bf16_vs_f32", "box_f32_vs_torch64", "box_bf16_vs_torch64")
+ACCURACY_ATTR_COLUMNS = ("attr_bf16_vs_f32", "attr_f32_vs_torch64")
+
+
+def accuracy_table(acc: list[dict[str, Any]], torch: dict[Key, dict[str, Any]]) -> list[str]:
+    rows = []
+    for r in acc:
+        # The timed PyTorch float32 case holding every track (the largest batch) was
+        # checked against the same float64 boxes.
+        t32 = [v for k, v in torch.items() if k.dtype == "f32" and k.hidden == r["hidden"] and k.shape == r["shape"]
+               and k.threads == 1 and k.batch == r["tracks"]]
+        torch32 = t32[0].get("max_abs_error") if t32 else None
+        rows.append([r["shape"], str(r["hidden"]), str(r["tracks"]), str(r["horizon"])]
+                    + [f"{r[c]:.2g}" if c in r else "–" for c in ACCURACY_BOX_COLUMNS]
+                    + ["–" if torch32 is None else f"{torch32:.2g}"]
+                    + [f"{r[c]:.2g}" if c in r else "–" for c in ACCURACY_ATTR_COLUMNS])
+    return markdown_table(["shape", "H", "tracks", "horizon", "boxes BF16 − float (m)",
+                           "boxes float − PyTorch f64 (m)", "boxes BF16 − PyTorch f64 (m)",
+                           "boxes PyTorch f32 − f64 (m)", "attributes BF16 − float",
+                           "attributes float − PyTorch f64"], rows)
+
+
+@dataclass
+class Process:
+    tracks: int
+    median_s: float
+    min_s: float
+    max_s: float
+    runs: int
+    user_s: float
+    system_s: float
+    inference_s: float | None  # tracks x the batch-64 us/ped of the model the CLI runs
+
+    @property
+    def overhead(self) -> float | None:
+        return ratio(self.median_s, self.inference_s)
+
+
+def load_process(path: str, tracks_csv: str, cpp: dict[Key, CppRow]) -> Process:
+    with open(path) as f:
+        result = json.load(f)["results"][0]
+    with open(tracks_csv, newline="") as f:
+        tracks = sum(1 for _ in csv.reader(f)) - 1
+    # The CLI runs PVLSTM<float> (hidden size known at run time), one thread, batch 64.
+    inference = us(cpp, target_key("f32", 64, dynamic=True))
+    t = result["times"]
+    return Process(tracks, float(result.get("median", statistics.median(t))), min(t), max(t), len(t),
+                   float(result["user"]), float(result["system"]),
+                   None if inference is None else tracks * inference * 1e-6)
+
+
+@dataclass
+class Target:
+    what: str
+    measured: str
+    met: bool | None  # None: not measured by this run
+
+
+def at_most(what: str, value: float | None, bound: float, unit: str = " µs") -> Target:
+    return Target(f"{what} ≤ {bound:g}{unit}", "–" if value is None else f"{value:.1f}{unit}",
+                  None if value is None else value <= bound)
+
+
+def cliff_target(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> Target:
+    series: dict[Key, list[Key]] = {}
+    for k in sorted(cpp, key=lambda k: k.batch):
+        if k.threads == 1 and k.ws == 1:
+            series.setdefault(replace(k, batch=0), []).append(k)
+    steps = [(cpp[b].us_per_ped / cpp[a].us_per_ped, b) for ks in series.values() for a, b in zip(ks, ks[1:])]
+    # BF16 rows against PyTorch float32: PyTorch has no BF16 weights.
+    vs_torch = [(ratio(us(torch, replace(k, dtype="f32" if k.dtype == "bf16" else k.dtype).torch_key),
+                       cpp[k].us_per_ped), k) for k in cpp if k.threads == 1 and k.ws == 1]
+    vs_torch = [(r, k) for r, k in vs_torch if r is not None]
+    if not steps or not vs_torch:
+        return Target("no cliff", "–", None)
+    step, at = max(steps, key=lambda x: x[0])
+    slowest, which = min(vs_torch, key=lambda x: x[0])
+    return Target(f"other shapes: no 1-thread series more than {CLIFF_STEP:g}× slower per pedestrian from one "
+                  "batch size to the next, and no row slower than PyTorch",
+                  f"worst step {step:.2f}× (to {describe(at)}); slowest against PyTorch {slowest:.2f}× "
+                  f"({describe(which)})", step <= CLIFF_STEP and slowest >= 1.0)
+
+
+def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: dict[str, Any],
+            acc: list[dict[str, Any]] | None, process: Process | None) -> list[Target]:
+    f32_64, f32_1 = us(cpp, target_key("f32", 64)), us(cpp, target_key("f32", 1))
+    vs_torch = ratio(us(torch, target_key("f32", 64)), f32_64)
+    out = [at_most("float32, batch 64", f32_64, F32_BATCH64_US),
+           Target(f"float32, batch 64: ≥ {F32_BATCH64_VS_TORCH:g}× faster than PyTorch float32", times(vs_torch),
+                  None if vs_torch is None else vs_torch >= F32_BATCH64_VS_TORCH),
+           at_most("float32, batch 1", f32_1, F32_BATCH1_US),
+           at_most("BF16 weights, batch 1", us(cpp, target_key("bf16", 1)), BF16_BATCH1_US),
+           at_most("BF16 weights, batch 64", us(cpp, target_key("bf16", 64)), BF16_BATCH64_US)]
+    bound = float(context["bboxpred_bf16_box_tolerance"]) if "bboxpred_bf16_box_tolerance" in context else None
+    if acc:
+        worst = max(acc, key=lambda r: r["box_bf16_vs_f32"])
+        out.append(Target("BF16 accuracy cost measured and documented (max box error against float, within "
+                          f"the library's BF16 bound{f' of {bound:g} m' if bound else ''})",
+                          f"{worst['box_bf16_vs_f32']:.2g} m (H{worst['hidden']} {worst['shape']})",
+                          bound is None or worst["box_bf16_vs_f32"] <= bound))
+    else:
+        out.append(Target("BF16 accuracy cost measured and documented", "–", None))
+    scaling = [r for r in scaling_rows(cpp) if replace(r[0], batch=1) == target_key("f32", 1)]
+    for label, pick in (("one call on a 2-thread workspace (ws2)", lambda r: r[2]),
+                        ("two batches on two threads", lambda r: r[1])):
+        worst = min(((pick(r), r[0].batch) for r in scaling if pick(r) is not None), default=None)
+        out.append(Target(f"2 threads, {label}: ≥ {TWO_THREAD_SCALING:g}× the 1-thread throughput at every "
+                          f"batch ≥ {SCALING_MIN_BATCH}",
+                          "–" if worst is None else f"{worst[0]:.2f}× at worst (batch {worst[1]})",
+                          None if worst is None else worst[0] >= TWO_THREAD_SCALING))
+    ws2_1 = us(cpp, target_key("f32", 1, ws=2))
+    lat = ratio(ws2_1, f32_1)
+    out.append(Target("2-thread workspace, batch 1: lower latency than 1 thread",
+                      "–" if lat is None else f"{fmt(ws2_1)} µs ({lat:.2f}× of 1 thread)",
+                      None if lat is None else lat < 1))
+    out.append(cliff_target(cpp, torch))
+    over = process.overhead if process else None
+    tracks = f"{process.tracks} tracks" if process else "its tracks"
+    out.append(Target(f"whole `bboxpred predict` over {tracks} within {PROCESS_OVERHEAD:g}× its inference time "
+                      "(`PVLSTM<float>`, batch 64)",
+                      "–" if over is None else f"{over:.2f}×", None if over is None else over <= PROCESS_OVERHEAD))
+    return out
+
+
 def plot(path: str, cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], caveat: str) -> None:
     import matplotlib
 
@@ -160,28 +388,39 @@ def plot(path: str, cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], ca
 
     cpp_us = lambda r: r.us_per_ped  # noqa: E731
     torch_us = lambda r: r["us_per_ped"]  # noqa: E731
-    fig, axes = plt.subplots(1, 3, figsize=(16, 6.5))
+    fig, axes = plt.subplots(1, 3, figsize=(17, 7.5))
+    # (label, rows, value, match, line style, marker, colour)
+    curves: list[tuple[str, dict[Key, Any], Callable[[Any], float], dict[str, Any], str, str, str]] = [
+        ("bboxpred f32", cpp, cpp_us, dict(dtype="f32", dynamic=False, threads=1, ws=1), "-", "o", "C0"),
+        ("bboxpred f32, run-time H", cpp, cpp_us, dict(dtype="f32", dynamic=True, threads=1, ws=1), "-", "o", "C2"),
+        ("bboxpred f64", cpp, cpp_us, dict(dtype="f64", dynamic=False, threads=1, ws=1), "-", "s", "C0"),
+        ("bboxpred BF16 weights", cpp, cpp_us, dict(dtype="bf16", dynamic=False, threads=1, ws=1), "-", "^", "C1"),
+        ("bboxpred f32, one call on 2 threads (ws2)", cpp, cpp_us, dict(dtype="f32", dynamic=False, threads=1, ws=2),
+         "-.", "o", "C4"),
+        ("bboxpred BF16, one call on 2 threads (ws2)", cpp, cpp_us,
+         dict(dtype="bf16", dynamic=False, threads=1, ws=2), "-.", "^", "C1"),
+        ("bboxpred f32, 2 batches on 2 threads", cpp, cpp_us, dict(dtype="f32", dynamic=False, threads=2, ws=1),
+         ":", "o", "C0"),
+        ("PyTorch f32, 1 thread", torch, torch_us, dict(dtype="f32", threads=1), "--", "o", "C3"),
+        ("PyTorch f64, 1 thread", torch, torch_us, dict(dtype="f64", threads=1), "--", "s", "C3"),
+        ("PyTorch f32, 2 threads", torch, torch_us, dict(dtype="f32", threads=2), ":", "o", "C3")]
     for ax, shape, title in ((axes[0], "o4p4_attr", "H = 512, observe 4 / predict 4 + attributes"),
                              (axes[1], "o15p60", "H = 512, observe 15 / predict 60")):
-        for threads, style in ((1, "-"), (2, ":")):
-            for label, rows, value, extra, color in (
-                    ("bboxpred", cpp, cpp_us, {"dynamic": False}, "C0"),
-                    ("bboxpred, run-time H", cpp, cpp_us, {"dynamic": True}, "C2"),
-                    ("PyTorch", torch, torch_us, {}, "C3")):
-                for dtype, marker in (("f32", "o"), ("f64", "s")):
-                    x, y = series(rows, value, shape=shape, hidden=512, threads=threads, dtype=dtype, **extra)
-                    if x:
-                        ax.plot(x, y, style, marker=marker, color=color,
-                                label=f"{label} {dtype}, {threads} thread{'s' if threads > 1 else ''}")
+        for label, rows, value, match, style, marker, color in curves:
+            x, y = series(rows, value, shape=shape, hidden=512, **match)
+            if x:
+                ax.plot(x, y, style, marker=marker, color=color, label=label)
         ax.set_title(title)
     ax = axes[2]
     for i, h in enumerate(sorted({k.hidden for k in cpp} | {k.hidden for k in torch})):
-        for label, rows, value, style, extra in (("bboxpred", cpp, cpp_us, "-", {"dynamic": False}),
-                                                 ("PyTorch", torch, torch_us, "--", {})):
-            x, y = series(rows, value, shape="o4p4_attr", hidden=h, threads=1, dtype="f32", **extra)
+        for label, rows, value, style, extra in (
+                ("bboxpred", cpp, cpp_us, "-", {"dynamic": False, "ws": 1, "dtype": "f32"}),
+                ("bboxpred BF16", cpp, cpp_us, "-.", {"dynamic": False, "ws": 1, "dtype": "bf16"}),
+                ("PyTorch", torch, torch_us, "--", {"dtype": "f32"})):
+            x, y = series(rows, value, shape="o4p4_attr", hidden=h, threads=1, **extra)
             if x:
                 ax.plot(x, y, style, marker="o", color=f"C{i}", label=f"{label} H = {h}")
-    ax.set_title("f32, 1 thread, observe 4 / predict 4 + attributes")
+    ax.set_title("1 thread, observe 4 / predict 4 + attributes")
     batches = sorted({k.batch for k in cpp} | {k.batch for k in torch})
     for ax in axes:
         ax.set_xscale("log", base=2)
@@ -212,12 +451,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--build", default="", help="compiler and flags of the C++ build")
     p.add_argument("--revision", default="", help="source revision")
     p.add_argument("--quick", action="store_true", help="the run used short repetitions")
+    p.add_argument("--accuracy", help="bench_torch.py accuracy output (BF16 and float errors)")
+    p.add_argument("--process", help="hyperfine --export-json output of the whole-process run")
+    p.add_argument("--process-input", help="the tracks CSV that run predicted (for its track count)")
     args = p.parse_args(argv)
 
     cpp, peaks, context = load_cpp(args.cpp)
     torch, torch_docs = load_torch(args.torch)
     if not cpp:
         p.error(f"{args.cpp}: no pvlstm results")
+    acc: list[dict[str, Any]] | None = None
+    if args.accuracy and os.path.exists(args.accuracy):
+        with open(args.accuracy) as f:
+            acc = json.load(f)["results"]
+    process = None
+    if args.process:
+        if not args.process_input:
+            p.error("--process needs --process-input")
+        process = load_process(args.process, args.process_input, cpp)
     load1 = float(args.loadavg_start.split()[0]) if args.loadavg_start else 0.0
     busy = load1 > BUSY_LOADAVG or (args.foreign_cores or 0.0) > BUSY_FOREIGN_CORES
     cpu = lscpu()
@@ -232,6 +483,15 @@ def main(argv: list[str] | None = None) -> int:
                "are noisy and pessimistic; rerun `scripts/bench.sh` on a quiet machine.", ""]
     if args.quick:
         md += ["> **Quick run** (`--quick`): short repetitions, for checking the pipeline, not for quoting.", ""]
+
+    status = {True: "met", False: "**not met**", None: "not measured"}
+    md += ["## Targets", "",
+           f"The performance issue's targets, judged on this run (per pedestrian, one thread, H = {TARGET_HIDDEN}, "
+           f"`{TARGET_SHAPE}`, `PVLSTM<float, {TARGET_HIDDEN}>` unless said otherwise; sections below give "
+           "the numbers each is computed from).", ""]
+    md += markdown_table(["target", "measured", "status"],
+                         ([t.what, t.measured, status[t.met]] for t in targets(cpp, torch, context, acc, process)))
+    md.append("")
 
     run = [f"- date: {args.started or dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}",
            f"- command: `{args.command or '(not given)'}`"]
@@ -256,9 +516,17 @@ def main(argv: list[str] | None = None) -> int:
         blas = re.search(r"BLAS_INFO=([^,\s]+)", conf)
         capability = re.search(r"CPU capability usage: (\S+)", conf)
         env = ", ".join(f"`{k}={v}`" for k, v in doc["env"].items() if not k.endswith("NUM_THREADS"))
+        unset = [v for v in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE") if v not in doc["env"]]
+        core = doc.get("openblas_core")
         machine.append(f"- PyTorch {doc['torch_version']}: `BLAS_INFO={blas.group(1) if blas else '?'}` in "
                        f"`torch.__config__.show()`, BLAS library loaded: `{doc['blas_loaded']}`; CPU capability "
-                       f"{capability.group(1) if capability else '?'}; environment {env or '(none)'}")
+                       f"{capability.group(1) if capability else '?'}; environment {env or '(none)'}"
+                       + (f" ({', '.join(f'`{v}`' for v in unset)} unset)" if unset else ""))
+        machine.append("- OpenBLAS kernels (`openblas_get_corename`): "
+                       + (f"`{core}`" if core else "no OpenBLAS loaded") + "; "
+                       "PyTorch's boxes matched each weights file's float64 self-test (max abs error "
+                       + ", ".join(f"{k} {v:.2g}" for k, v in doc.get("selftest_max_abs_error", {}).items())
+                       + " m) and every timed case matched PyTorch float64 before being timed")
     md += ["## Run", ""] + run + ["", "## Machine", ""] + machine
     md += ["", "## Peak", "",
            "`1 thread`, `2 threads`: throughput of the `peak_fma` kernel (16 independent FMA chains on "
@@ -293,16 +561,63 @@ def main(argv: list[str] | None = None) -> int:
     for name, message in context["errors"].items():
         md += [f"> **{name} failed**: {message}", ""]
     keys = sorted(set(cpp) | set(torch), key=sort_key)
-    one = [k for k in keys if k.threads == 1]
+    one = [k for k in keys if k.threads == 1 and k.ws == 1 and k.dtype != "bf16"]
     two = [k for k in keys if k.threads == 2]
     md += ["Shapes: " + "; ".join(f"`{k}` {v}" for k, v in SHAPES.items()) + ". `run-time`: "
            "`PVLSTM<float>` (hidden size known at run time), the other rows `PVLSTM<float, H>`.", ""]
     md += ["### 1 thread", ""] + table(one, cpp, torch)
+    if any(k.dtype == "bf16" for k in cpp):
+        md += ["", "### BF16 weights, 1 thread", "",
+               "The float model with its LSTM weights held in BF16 (`LoadOptions::bf16Weights`); speed-ups "
+               "against PyTorch float32 and against bboxpred float32 on the same shape and batch (above 1: "
+               "BF16 is faster). Its accuracy cost is measured below.", ""]
+        md += bf16_table(cpp, torch)
+    if any(k.ws == 2 for k in cpp):
+        md += ["", "### 2 threads on one call (2-thread workspace)", "",
+               "One `predict()` call on `makeWorkspace(batch, 2)`: the helper thread takes half of a batch, "
+               "or, below 12 pedestrians, one encoder and one decoder; µs/ped is wall time per call / batch. "
+               "Latency ratio against the 1-thread row of the same model (below 1: ws2 is faster).", ""]
+        md += ws2_table(cpp, torch)
     if two:
-        md += ["", "### 2 threads", "",
+        md += ["", "### 2 threads, two batches at once", "",
                "bboxpred: two threads each predicting their own batch at once (throughput of both cores); "
                "PyTorch: one batch with `torch.set_num_threads(2)` (intra-op parallelism).", ""]
         md += table(two, cpp, torch)
+    if scaling_rows(cpp):
+        md += ["", "### 2-thread throughput scaling", "",
+               f"1-thread µs/ped over 2-thread µs/ped at batches ≥ {SCALING_MIN_BATCH} (2.00× is perfect "
+               "scaling over two cores).", ""]
+        md += scaling_table(cpp)
+    md += ["", "## Accuracy of BF16 weights", ""]
+    if acc:
+        bound = context.get("bboxpred_bf16_box_tolerance")
+        md += ["Max abs differences over every box coordinate (metres) and attribute probability of "
+               "`bboxpred predict`, with and without `--bf16`, on the benchmark's tracks "
+               "(`tracks_h<H>_<shape>.csv` of `tools/bench_torch.py make-data`, whose future_bounding_box is "
+               "PyTorch float64's prediction from the same weights, so `bboxpred evaluate --predictions` "
+               "reads them too). `PyTorch f32 − f64`: the timed PyTorch float32 run on the same tracks. "
+               + (f"The library's BF16 self-test bound (`PVLSTM::kBf16BoxTolerance`) is {float(bound):g} m."
+                  if bound else ""), ""]
+        md += accuracy_table(acc, torch)
+        md += ["", "Commands:", ""] + [f"- `{c}`" for r in acc for c in r["commands"]]
+    else:
+        md += ["Not measured in this run (no `--accuracy` file)."]
+    md += ["", "## Whole process", ""]
+    if process:
+        md += [f"`bboxpred predict` over {process.tracks} tracks of 4 boxes, H = {TARGET_HIDDEN}, batch 64, "
+               "one thread, as a whole process (hyperfine, after a warm-up run): loading with the self-test, "
+               "reading the CSV, predicting, writing the CSV. Inference time: the tracks × the Google "
+               f"Benchmark µs/ped of `pvlstm/f32/H{TARGET_HIDDEN}dyn/{TARGET_SHAPE}/batch:64` (the CLI runs "
+               "`PVLSTM<float>`, the hidden size known at run time).", ""]
+        md += markdown_table(["tracks", "runs", "median s", "min s", "max s", "user s", "system s",
+                              "inference s", "whole / inference"],
+                             [[str(process.tracks), str(process.runs), f"{process.median_s:.3f}",
+                               f"{process.min_s:.3f}", f"{process.max_s:.3f}", f"{process.user_s:.3f}",
+                               f"{process.system_s:.3f}",
+                               "–" if process.inference_s is None else f"{process.inference_s:.3f}",
+                               times(process.overhead)]])
+    else:
+        md += ["Not measured in this run (no hyperfine result)."]
     md += ["", f"![latency per pedestrian against batch size]({os.path.basename(args.plot)})", ""]
 
     os.makedirs(os.path.dirname(os.path.abspath(args.md)), exist_ok=True)

@@ -1,14 +1,23 @@
 #!/usr/bin/python3
 """Time the PyTorch reference PV-LSTM on the inputs bench/bench_pvlstm.cpp times.
 
-Two commands:
+Three commands:
 
   make-data --out DIR   writes pvlstm_h<H>.safetensors (seeded PyTorch default
                         initialisation, exported by export_weights.export with a
                         self-test, so the C++ loader checks it computes what PyTorch
-                        computes) and inputs.safetensors (observed_o4, observed_o15:
-                        [256 * T, 6] float32 tracks, pedestrian-major).
+                        computes), inputs.safetensors (observed_o4, observed_o15:
+                        [256 * T, 6] float32 tracks, pedestrian-major),
+                        reference.safetensors (PyTorch float64's boxes and attribute
+                        probabilities for those tracks), tracks_h<H>_<shape>.csv (the
+                        same tracks and float64 boxes as CSV bounding_box and
+                        future_bounding_box, for `bboxpred predict` / `evaluate`) and
+                        process_tracks.csv (--process-tracks tracks of 4 boxes, the
+                        whole-process check's input).
   run --data DIR        times the module on those files and prints JSON.
+  accuracy --data DIR --cli BIN
+                        runs `BIN predict` with float and with BF16 weights on the
+                        tracks CSVs and prints the max abs errors as JSON.
 
 Each case is named as its Google Benchmark counterpart (pvlstm/f32/H512/o4p4_attr/
 batch:64) and times what PVLSTM::predict does: observed boxes in, integrated and
@@ -17,7 +26,11 @@ clamped future boxes (and attribute probabilities) out, under inference_mode.
 BLAS: Debian's python3-torch calls whatever libblas.so.3 the alternatives system
 points at, possibly the slow reference BLAS; put OpenBLAS first with
 LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-pthread. The library actually
-loaded is reported in the JSON.
+loaded is reported in the JSON, with OpenBLAS's core (kernel set) when it is
+OpenBLAS. Before timing, every model's output on its weights file's self-test must
+match the file's float64 boxes within SELFTEST_TOLERANCE, and every timed case's
+output the float64 reference: a misbehaving BLAS fails the run instead of being
+timed.
 
 Example:
   /usr/bin/python3 tools/bench_torch.py make-data --out build-bench/bench-data
@@ -28,16 +41,20 @@ Example:
 from __future__ import annotations
 
 import argparse
+import csv
+import ctypes
 import json
 import os
 import re
 import statistics
+import subprocess
 import sys
 import time
 from dataclasses import asdict, dataclass
 from typing import Any, Callable
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import box_csv  # noqa: E402
 import safetensors_io  # noqa: E402
 
 HIDDEN_SIZES = (64, 128, 256, 512)
@@ -57,6 +74,16 @@ class Shape:
 # The same shapes as bench/bench_pvlstm.cpp's kShapes.
 NUSCENES = Shape("o4p4_attr", 4, 4, True)
 LONG = Shape("o15p60", 15, 60, False)
+SHAPES = (NUSCENES, LONG)
+
+# Float32 against the file's float64 self-test: PyTorch's own float32 error there is
+# about 1e-5, a wrong GEMM is off by far more.
+SELFTEST_TOLERANCE = 1e-4
+# Per predicted step for the timed cases' whole outputs: positions integrate the
+# per-step velocity errors, so the bound grows with the horizon.
+REFERENCE_TOLERANCE_PER_STEP = 1e-4
+# (hidden, shape) of the BF16 benchmark rows, whose accuracy cost `accuracy` measures.
+ACCURACY_CASES = ((512, NUSCENES), (512, LONG), (256, NUSCENES))
 
 
 @dataclass(frozen=True)
@@ -85,11 +112,44 @@ def all_cases() -> list[Case]:
     return cases
 
 
+def reference_cases() -> list[tuple[int, Shape]]:
+    """(hidden, shape) of every PyTorch case, each needing a float64 reference."""
+    return sorted({(c.hidden, c.shape) for c in all_cases()}, key=lambda k: (k[0], k[1].name))
+
+
 def weights_path(data: str, hidden: int) -> str:
     return os.path.join(data, f"pvlstm_h{hidden}.safetensors")
 
 
-def make_data(out: str, seed: int, hidden_sizes: tuple[int, ...]) -> None:
+def tracks_csv_path(data: str, hidden: int, shape: Shape) -> str:
+    return os.path.join(data, f"tracks_h{hidden}_{shape.name}.csv")
+
+
+def process_csv_path(data: str) -> str:
+    return os.path.join(data, "process_tracks.csv")
+
+
+def reference_name(kind: str, hidden: int, shape: Shape) -> str:
+    return f"{kind}_h{hidden}_{shape.name}"
+
+
+def write_tracks_csv(path: str, observed: Any, future: Any | None) -> None:
+    """observed [N, T, 6] (and future [N, horizon, 6]) as the public repository's list
+    cells; written through a temporary name, as box_csv does."""
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["ID", "bounding_box"] + ([] if future is None else ["future_bounding_box"]))
+        for i, obs in enumerate(observed):
+            # float(): Python reprs, which round-trip the float32 inputs exactly.
+            row = [str(i), str([[float(v) for v in b] for b in obs])]
+            if future is not None:
+                row.append(str([[float(v) for v in b] for b in future[i]]))
+            w.writerow(row)
+    os.replace(tmp, path)
+
+
+def make_data(out: str, seed: int, hidden_sizes: tuple[int, ...], process_tracks: int) -> None:
     import torch
 
     import export_weights
@@ -113,12 +173,51 @@ def make_data(out: str, seed: int, hidden_sizes: tuple[int, ...]) -> None:
                              dtype="F32")
     print(f"wrote {path}")
 
+    # Tracks are independent in the model, so the reference for all MAX_BATCH tracks
+    # holds every batch's (its first rows).
+    reference: dict[str, Any] = {}
+    for h, s in reference_cases():
+        if h not in hidden_sizes:
+            continue
+        observed = tracks[f"observed_o{s.observe}"].reshape(MAX_BATCH, s.observe, 6).astype("float64")
+        tensors, _ = safetensors_io.load_file(weights_path(out, h))
+        model = pvlstm_torch.model_from_tensors(tensors, torch.float64, attribute=True)
+        boxes, attrs = pvlstm_torch.predict_boxes(model, observed, s.horizon, attribute=s.attribute)
+        reference[reference_name("boxes", h, s)] = boxes.numpy().reshape(-1, 6)
+        if attrs is not None:
+            reference[reference_name("attributes", h, s)] = attrs.numpy().reshape(-1, 3)
+        if (h, s) in ACCURACY_CASES:
+            write_tracks_csv(tracks_csv_path(out, h, s), observed, boxes.numpy())
+            print(f"wrote {tracks_csv_path(out, h, s)}")
+    path = os.path.join(out, "reference.safetensors")
+    safetensors_io.save_file(reference, path, {"producer": "tools/bench_torch.py make-data",
+                                               "source": "PyTorch float64 on inputs.safetensors",
+                                               "layout": "[N * horizon, 6 or 3], pedestrian-major"}, dtype="F64")
+    print(f"wrote {path}")
+    process = export_weights.synthetic_tracks(process_tracks, NUSCENES.observe, seed + process_tracks)
+    write_tracks_csv(process_csv_path(out), process, None)
+    print(f"wrote {process_csv_path(out)}")
+
 
 def loaded_blas() -> str:
     """Paths of the BLAS/LAPACK libraries mapped into this process."""
     with open("/proc/self/maps") as f:
         libs = {line.split()[-1] for line in f if re.search(r"blas|lapack|mkl", line.split()[-1], re.I)}
     return ", ".join(sorted(libs)) or "none found"
+
+
+def openblas_core() -> str | None:
+    """The kernel set a DYNAMIC_ARCH OpenBLAS chose (openblas_get_corename) and its
+    build configuration, or None when no OpenBLAS is loaded. OPENBLAS_CORETYPE
+    overrides the choice, which is why it is recorded."""
+    with open("/proc/self/maps") as f:
+        paths = sorted({line.split()[-1] for line in f if re.search(r"/libopenblas[^/]*\.so", line)})
+    for path in paths:
+        lib = ctypes.CDLL(path)
+        lib.openblas_get_corename.restype = ctypes.c_char_p
+        lib.openblas_get_config.restype = ctypes.c_char_p
+        return f"{lib.openblas_get_corename().decode()} ({lib.openblas_get_config().decode().strip()})"
+    return None
 
 
 @dataclass
@@ -138,6 +237,7 @@ class Timing:
     calls_per_sample: int
     us_per_ped: float
     gflops: float
+    max_abs_error: float  # boxes against PyTorch float64 (reference.safetensors)
 
 
 def time_call(fn: Callable[[], Any], warmup_s: float, sample_s: float, samples: int,
@@ -162,6 +262,28 @@ def time_call(fn: Callable[[], Any], warmup_s: float, sample_s: float, samples: 
     return statistics.median(times), min(times), len(times), calls
 
 
+class WrongResults(RuntimeError):
+    pass
+
+
+def check_selftest(model: Any, meta: dict[str, str], where: str) -> float:
+    """Max abs box error of `model` (as configured for timing: dtype, threads, BLAS)
+    on the weights file's self-test; raises WrongResults above SELFTEST_TOLERANCE."""
+    import numpy as np
+
+    import pvlstm_torch
+
+    test = json.loads(meta["selftest"])
+    boxes, _ = pvlstm_torch.predict_boxes(model, np.asarray(test["observed"]), int(meta["predict"]),
+                                          attribute=False)
+    error = float(np.max(np.abs(boxes.double().numpy() - np.asarray(test["predicted"]))))
+    if not error < SELFTEST_TOLERANCE:
+        raise WrongResults(f"{where}: PyTorch's boxes differ from the file's self-test by {error:.3g} "
+                           f"(> {SELFTEST_TOLERANCE}): the BLAS ({loaded_blas()}, core {openblas_core()}) "
+                           "computes wrong results; not timing it")
+    return error
+
+
 def run(data: str, threads: int, quick: bool, pattern: str | None) -> dict[str, Any]:
     # Before torch (and its BLAS) starts any thread pool.
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -172,16 +294,20 @@ def run(data: str, threads: int, quick: bool, pattern: str | None) -> dict[str, 
 
     torch.set_num_threads(threads)
     tracks, _ = safetensors_io.load_file(os.path.join(data, "inputs.safetensors"))
+    reference, _ = safetensors_io.load_file(os.path.join(data, "reference.safetensors"))
     cases = [c for c in all_cases() if pattern is None or re.search(pattern, c.name)]
     models: dict[tuple[int, str], pvlstm_torch.PVLSTM] = {}
+    selftest_errors: dict[str, float] = {}
     dtypes = {"f32": torch.float32, "f64": torch.float64}
     warmup_s, sample_s, samples, budget_s = (0.05, 0.01, 5, 0.5) if quick else (0.3, 0.05, 15, 4.0)
     results: list[Timing] = []
     for case in cases:
         key = (case.hidden, case.dtype)
         if key not in models:
-            tensors, _ = safetensors_io.load_file(weights_path(data, case.hidden))
+            tensors, meta = safetensors_io.load_file(weights_path(data, case.hidden))
             models[key] = pvlstm_torch.model_from_tensors(tensors, dtypes[case.dtype], attribute=True)
+            selftest_errors[f"{case.dtype}/H{case.hidden}"] = check_selftest(
+                models[key], meta, f"{weights_path(data, case.hidden)} in {case.dtype}, {threads} thread(s)")
         model, s = models[key], case.shape
         obs = torch.from_numpy(tracks[f"observed_o{s.observe}"][:case.batch * s.observe].reshape(
             case.batch, s.observe, 6)).to(dtypes[case.dtype]).contiguous()
@@ -192,10 +318,17 @@ def run(data: str, threads: int, quick: bool, pattern: str | None) -> dict[str, 
                 vel, attrs = model(speed, pos, s.horizon, "last_velocity", s.attribute)
                 return pvlstm_torch.speed2pos(vel, obs[:, -1], clamp=True), attrs
 
+        # The timed call's own output, at this batch size: BLAS kernels differ by size.
+        want = reference[reference_name("boxes", case.hidden, s)][:case.batch * s.horizon]
+        error = float(abs(predict()[0].double().numpy().reshape(-1, 6) - want).max())
+        if not error < REFERENCE_TOLERANCE_PER_STEP * s.horizon:
+            raise WrongResults(f"{case.name}, {threads} thread(s): boxes differ from PyTorch float64's by "
+                               f"{error:.3g} (> {REFERENCE_TOLERANCE_PER_STEP} x {s.horizon} steps): the BLAS "
+                               f"({loaded_blas()}, core {openblas_core()}) computes wrong results; not timing it")
         med, best, n, calls = time_call(predict, warmup_s, sample_s, samples, budget_s)
         t = Timing(case.name, case.dtype, case.hidden, s.name, s.observe, s.horizon, s.attribute, case.batch,
                    threads, med, best, n, calls, 1e6 * med / case.batch,
-                   case.flops_per_pedestrian() * case.batch / med * 1e-9)
+                   case.flops_per_pedestrian() * case.batch / med * 1e-9, error)
         results.append(t)
         print(f"{t.name}  threads {threads}  {t.us_per_ped:10.1f} us/ped  {t.gflops:6.1f} GFLOP/s", file=sys.stderr)
     return {
@@ -204,11 +337,59 @@ def run(data: str, threads: int, quick: bool, pattern: str | None) -> dict[str, 
         "torch_config": torch.__config__.show(),
         "torch_parallel_info": torch.__config__.parallel_info(),
         "blas_loaded": loaded_blas(),
+        "openblas_core": openblas_core(),
+        "selftest_max_abs_error": selftest_errors,
         "env": {k: os.environ[k] for k in sorted(os.environ) if re.match(r"(OPENBLAS|OMP|MKL)_|LD_LIBRARY_PATH$", k)},
         "threads": threads,
         "quick": quick,
         "results": [asdict(r) for r in results],
     }
+
+
+def max_abs(a: Any, b: Any) -> float:
+    import numpy as np
+
+    return float(np.max(np.abs(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64))))
+
+
+def accuracy(data: str, cli: str, out: str) -> dict[str, Any]:
+    """`cli predict` with float and BF16 weights on each ACCURACY_CASES tracks CSV,
+    against each other and against PyTorch float64 (the CSV's future_bounding_box)."""
+    reference, _ = safetensors_io.load_file(os.path.join(data, "reference.safetensors"))
+    os.makedirs(out, exist_ok=True)
+    results = []
+    for h, s in ACCURACY_CASES:
+        tracks = tracks_csv_path(data, h, s)
+        task = "3D_bounding_box-attribute" if s.attribute else "3D_bounding_box"
+        columns = ["predicted_bounding_box"] + (["predicted_attribute"] if s.attribute else [])
+        predicted: dict[str, dict[str, list[object]]] = {}
+        commands = []
+        for weights in ("f32", "bf16"):
+            path = os.path.join(out, f"predict_h{h}_{s.name}_{weights}.csv")
+            cmd = [cli, "predict", "--weights", weights_path(data, h), "--input", tracks, "--output", path,
+                   "--task", task, "--horizon", str(s.horizon)] + (["--bf16"] if weights == "bf16" else [])
+            done = subprocess.run(cmd, capture_output=True, text=True)
+            if done.returncode:
+                raise RuntimeError(f"{' '.join(cmd)} exited with {done.returncode}: {done.stderr.strip()}")
+            commands.append(" ".join(cmd))
+            predicted[weights] = box_csv.read_columns(path, columns)
+        torch64 = box_csv.read_columns(tracks, ["future_bounding_box"])["future_bounding_box"]
+        f32, bf16 = predicted["f32"], predicted["bf16"]
+        r: dict[str, Any] = {
+            "hidden": h, "shape": s.name, "tracks": len(torch64), "horizon": s.horizon, "commands": commands,
+            "box_bf16_vs_f32": max_abs(bf16["predicted_bounding_box"], f32["predicted_bounding_box"]),
+            "box_f32_vs_torch64": max_abs(f32["predicted_bounding_box"], torch64),
+            "box_bf16_vs_torch64": max_abs(bf16["predicted_bounding_box"], torch64),
+        }
+        if s.attribute:
+            attrs64 = reference[reference_name("attributes", h, s)].reshape(len(torch64), s.horizon, 3)
+            r["attr_bf16_vs_f32"] = max_abs(bf16["predicted_attribute"], f32["predicted_attribute"])
+            r["attr_f32_vs_torch64"] = max_abs(f32["predicted_attribute"], attrs64)
+            r["attr_bf16_vs_torch64"] = max_abs(bf16["predicted_attribute"], attrs64)
+        results.append(r)
+        print(f"H{h}/{s.name}: boxes BF16 vs float {r['box_bf16_vs_f32']:.3g} m, float vs PyTorch float64 "
+              f"{r['box_f32_vs_torch64']:.3g} m", file=sys.stderr)
+    return {"cli": cli, "results": results}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -218,19 +399,38 @@ def main(argv: list[str] | None = None) -> int:
     m.add_argument("--out", required=True, help="directory (BBOXPRED_BENCH_DATA of the C++ benchmark)")
     m.add_argument("--seed", type=int, default=0)
     m.add_argument("--hidden", type=int, nargs="+", default=list(HIDDEN_SIZES), help="hidden sizes")
+    m.add_argument("--process-tracks", type=int, default=4096, help="tracks of process_tracks.csv (default 4096)")
     r = sub.add_parser("run", help="time PyTorch; JSON on stdout or -o")
     r.add_argument("--data", required=True, help="directory written by make-data")
     r.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
     r.add_argument("--quick", action="store_true", help="short warm-up and few samples (while developing)")
     r.add_argument("--filter", help="regex over case names, as --benchmark_filter")
     r.add_argument("-o", "--output", help="write the JSON here instead of stdout")
+    a = sub.add_parser("accuracy", help="BF16 and float errors of `bboxpred predict`; JSON on stdout or -o")
+    a.add_argument("--data", required=True, help="directory written by make-data")
+    a.add_argument("--cli", required=True, help="the bboxpred program")
+    a.add_argument("--out", help="directory for the predictions (default: --data)")
+    a.add_argument("-o", "--output", help="write the JSON here instead of stdout")
     args = p.parse_args(argv)
     if args.command == "make-data":
-        make_data(args.out, args.seed, tuple(args.hidden))
+        if args.process_tracks < 1:
+            p.error("--process-tracks must be positive")
+        make_data(args.out, args.seed, tuple(args.hidden), args.process_tracks)
         return 0
-    if args.threads < 1:
-        p.error("--threads must be positive")
-    report = run(args.data, args.threads, args.quick, args.filter)
+    if args.command == "accuracy":
+        try:
+            report = accuracy(args.data, args.cli, args.out or args.data)
+        except RuntimeError as e:
+            print(f"bench_torch.py: {e}", file=sys.stderr)
+            return 1
+    else:
+        if args.threads < 1:
+            p.error("--threads must be positive")
+        try:
+            report = run(args.data, args.threads, args.quick, args.filter)
+        except WrongResults as e:
+            print(f"bench_torch.py: {e}", file=sys.stderr)
+            return 1
     text = json.dumps(report, indent=2)
     if args.output:
         with open(args.output, "w") as f:
