@@ -41,20 +41,23 @@ import ast, csv, sys
 obs = list(csv.DictReader(open(sys.argv[1], newline="")))
 pred = list(csv.DictReader(open(sys.argv[2], newline="")))
 names = ("standing", "moving", "sitting_lying_down")
-for o, p in list(zip(obs, pred))[:3]:
+rows = list(zip(obs, pred))
+for o, p in (rows[0], rows[len(rows) // 3], rows[2 * len(rows) // 3]):  # different pedestrians
     last = ast.literal_eval(o["bounding_box"])[-1]
     fut = ast.literal_eval(p["predicted_bounding_box"])
     true = ast.literal_eval(o["future_bounding_box"])
+    k = min(len(fut), len(true))
     print(f"pedestrian {o['ID']}: last observed box (x, y, z, w, h, d) = {[round(v, 3) for v in last]}")
-    print(f"  predicted in 0.5 s:  {[round(v, 3) for v in fut[-1]]}")
-    print(f"  true in 0.5 s:       {[round(v, 3) for v in true[-1]]}")
+    print(f"  predicted, +{k / 30:.2f} s: {[round(v, 3) for v in fut[k - 1]]}")
+    print(f"  true,      +{k / 30:.2f} s: {[round(v, 3) for v in true[k - 1]]}")
     if "predicted_attribute" in p:
-        a = ast.literal_eval(p["predicted_attribute"])[-1]
-        print(f"  attribute: {names[a.index(max(a))]} (p = {max(a):.2f})")
+        a = ast.literal_eval(p["predicted_attribute"])[k - 1]
+        truth = ast.literal_eval(o["future_attribute"])[k - 1] if "future_attribute" in o else "?"
+        print(f"  attribute: {names[a.index(max(a))]} (p = {max(a):.2f}), true: {truth}")
 PY
 
 echo "== evaluate (metres; IoU of 3D boxes)"
-"$bin" evaluate --input "$tracks" --weights "$weights"
+"$bin" evaluate --input "$tracks" --weights "$weights" --attribute-target future
 "$bin" evaluate --input "$tracks" --baseline zero-velocity
 "$bin" evaluate --input "$tracks" --baseline constant-velocity
 
