@@ -218,17 +218,6 @@ class PVLSTM {
     if (options.bf16Weights) convertWeightsToBf16();
   }
 
-  /// See LoadOptions::bf16Weights.
-  void convertWeightsToBf16() {
-    if constexpr (!std::is_same<Scalar, float>::value) {
-      throw Error("BF16 weights need a float model (PVLSTM<float>)");
-    } else {
-      for (Cell* c : {&speedEncoder_, &posEncoder_, &speedDecoder_, &attribDecoder_})
-        if (!c->empty()) c->convertWeightsToBf16();
-      config_.bf16Weights = true;
-    }
-  }
-
   /// A model with PyTorch's default initialisation, U(-1/sqrt(H), 1/sqrt(H)) for every
   /// weight, seeded: for benchmarks and tests that need no trained weights.
   static PVLSTM random(const ModelConfig& config, unsigned seed = 0) {
@@ -547,6 +536,17 @@ class PVLSTM {
   }
 
   PVLSTM() = default;
+
+  // LoadOptions::bf16Weights, at load only: a loaded model stays immutable.
+  void convertWeightsToBf16() {
+    if constexpr (!std::is_same<Scalar, float>::value) {
+      throw Error("BF16 weights need a float model (PVLSTM<float>)");
+    } else {
+      for (Cell* c : {&speedEncoder_, &posEncoder_, &speedDecoder_, &attribDecoder_})
+        if (!c->empty()) c->convertWeightsToBf16();
+      config_.bf16Weights = true;
+    }
+  }
 
   ModelConfig config_, fileConfig_;
   Cell speedEncoder_, posEncoder_, speedDecoder_, attribDecoder_;
