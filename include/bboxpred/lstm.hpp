@@ -87,17 +87,27 @@ class LSTMCell {
     const Eigen::Index kp = stateRows(), blocks = hp_ / U;
     packed_.setZero(kp * 4 * U * blocks);
     bias_.setZero(4 * hp_);
-    for (Eigen::Index b = 0; b < blocks; ++b)
+    // Destination order, block by block: the 4U source rows of a block stay in cache
+    // while the packed weights are written sequentially.
+    const Eigen::Index hoff = hiddenOffset();
+    for (Eigen::Index b = 0; b < blocks; ++b) {
+      Scalar* dst = packed_.data() + b * kp * 4 * U;
+      const int units = int(std::min<Eigen::Index>(U, h - b * U));
+      for (Eigen::Index k = 0; k < kp; ++k, dst += 4 * U) {
+        const bool input = k < in_, hidden = k >= hoff && k < hoff + h;
+        if (!input && !hidden) continue;  // padding rows stay zero
+        for (int g = 0; g < 4; ++g)
+          for (int u = 0; u < units; ++u) {
+            const Eigen::Index row = g * h + b * U + u;
+            dst[g * U + u] = Scalar(input ? weightIH(row, k) : weightHH(row, k - hoff));
+          }
+      }
       for (int g = 0; g < 4; ++g)
-        for (int u = 0; u < U; ++u) {
-          const Eigen::Index unit = b * U + u;
-          if (unit >= h) continue;
-          const Eigen::Index row = g * h + unit;
-          Scalar* dst = packed_.data() + b * kp * 4 * U + g * U + u;
-          for (Eigen::Index k = 0; k < in_; ++k) dst[k * 4 * U] = Scalar(weightIH(row, k));
-          for (Eigen::Index k = 0; k < h; ++k) dst[(hiddenOffset() + k) * 4 * U] = Scalar(weightHH(row, k));
+        for (int u = 0; u < units; ++u) {
+          const Eigen::Index row = g * h + b * U + u;
           bias_(b * 4 * U + g * U + u) = Scalar(biasIH(row)) + Scalar(biasHH(row));
         }
+    }
   }
 
   Eigen::Index inputSize() const { return InputSize == Eigen::Dynamic ? in_ : InputSize; }

@@ -343,10 +343,11 @@ class PVLSTM {
 
   Cell lstm(const SafetensorsFile& f, const std::string& prefix, const std::string& suffix) const {
     const Eigen::Index h = config_.hiddenSize;
-    return Cell(f.matrix<Scalar>(prefix + "weight_ih" + suffix, 4 * h, 6),
-                f.matrix<Scalar>(prefix + "weight_hh" + suffix, 4 * h, h),
-                f.matrix<Scalar>(prefix + "bias_ih" + suffix, 4 * h),
-                f.matrix<Scalar>(prefix + "bias_hh" + suffix, 4 * h));
+    return f.withMatrix<Scalar>(prefix + "weight_hh" + suffix, 4 * h, h, [&](const auto& whh) {
+      return Cell(f.matrix<Scalar>(prefix + "weight_ih" + suffix, 4 * h, 6), whh,
+                  f.matrix<Scalar>(prefix + "bias_ih" + suffix, 4 * h),
+                  f.matrix<Scalar>(prefix + "bias_hh" + suffix, 4 * h));
+    });
   }
 
   // A Linear(H -> rows) weight, zero-padded to the cell's padded hidden size so that
@@ -425,8 +426,13 @@ class PVLSTM {
     if (out.boxes.rows() != 6 || out.boxes.cols() != n * horizon) out.boxes.resize(6, n * horizon);
     const Eigen::Index attrCols = cfg.attribute() ? n * horizon : 0;
     if (out.attributes.rows() != 3 || out.attributes.cols() != attrCols) out.attributes.resize(3, attrCols);
-    // Two threads share a batch by halves once each half fills a register tile.
-    const Eigen::Index split = ws.worker_ && n >= 2 * detail::Simd<Scalar>::tile ? n / 2 : 0;
+    // Two threads: a model with both encoders and both decoders runs them side by side
+    // (measured 1.9x at batch 8) until halves of the batch keep each thread's register
+    // tiles full (from 64 on: 1.63x at 32 by halves); other models split by halves
+    // once each half fills a tile.
+    const bool stages = cfg.positionEncoder && cfg.attribute();
+    const Eigen::Index minSplit = stages ? 64 : 2 * detail::Simd<Scalar>::tile;
+    const Eigen::Index split = ws.worker_ && n >= minSplit ? n / 2 : 0;
     const auto chunks = [&](Workspace& w, Eigen::Index begin, Eigen::Index end, detail::Worker* worker) {
       for (Eigen::Index n0 = begin; n0 < end; n0 += w.capacity())
         forward(cfg, observed, observe, horizon, n0, std::min(w.capacity(), end - n0), w, worker, out);

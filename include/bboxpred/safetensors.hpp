@@ -14,6 +14,7 @@
 #include <fstream>
 #include <map>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #if defined(__unix__) || defined(__APPLE__)
@@ -94,35 +95,61 @@ class SafetensorsFile {
     Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> m(rows, cols < 0 ? 1 : cols);
     const char* src = data_ + dataStart_ + e.begin;
     const Eigen::Index count = m.size();
-    for (Eigen::Index i = 0; i < count; ++i) {
-      double v = 0;
-      switch (e.dtype) {
-        case DType::F32: {
-          float f;
-          std::memcpy(&f, src + 4 * i, 4);
-          v = f;
-          break;
+    if (e.dtype == DType::F32 && std::is_same<Scalar, float>::value) {
+      std::memcpy(m.data(), src, std::size_t(count) * 4);  // the common case, one pass
+    } else {
+      for (Eigen::Index i = 0; i < count; ++i) {
+        double v = 0;
+        switch (e.dtype) {
+          case DType::F32: {
+            float f;
+            std::memcpy(&f, src + 4 * i, 4);
+            v = f;
+            break;
+          }
+          case DType::F64: std::memcpy(&v, src + 8 * i, 8); break;
+          case DType::F16: {
+            std::uint16_t h;
+            std::memcpy(&h, src + 2 * i, 2);
+            v = detail::halfToFloat(h);
+            break;
+          }
+          case DType::BF16: {
+            std::uint16_t h;
+            std::memcpy(&h, src + 2 * i, 2);
+            v = detail::bf16ToFloat(h);
+            break;
+          }
         }
-        case DType::F64: std::memcpy(&v, src + 8 * i, 8); break;
-        case DType::F16: {
-          std::uint16_t h;
-          std::memcpy(&h, src + 2 * i, 2);
-          v = detail::halfToFloat(h);
-          break;
-        }
-        case DType::BF16: {
-          std::uint16_t h;
-          std::memcpy(&h, src + 2 * i, 2);
-          v = detail::bf16ToFloat(h);
-          break;
-        }
+        // Values beyond Scalar's range become infinite: caught below.
+        m.data()[i] = static_cast<Scalar>(v);
       }
-      if (!std::isfinite(v))
-        throw Error(path_ + ": tensor '" + name + "' holds a non-finite value at flat index " +
-                    std::to_string(i));
-      m.data()[i] = static_cast<Scalar>(v);
+    }
+    if (!m.allFinite()) {
+      Eigen::Index i = 0;
+      while (std::isfinite(m.data()[i])) ++i;
+      throw Error(path_ + ": tensor '" + name + "' holds a non-finite value at flat index " + std::to_string(i));
     }
     return m;
+  }
+
+  /// Calls use(m) with tensor `name` as a rows x cols row-major matrix, checked like
+  /// matrix(): a view of the mapped file when it already holds aligned Scalars (no
+  /// copy: the big recurrent weights are packed straight from the file), else a
+  /// converted copy. Returns what use returns.
+  template <typename Scalar, typename Use>
+  decltype(auto) withMatrix(const std::string& name, std::int64_t rows, std::int64_t cols, Use&& use) const {
+    const Entry& e = entry(name);
+    const char* src = data_ + dataStart_ + e.begin;
+    const bool same = (std::is_same<Scalar, float>::value && e.dtype == DType::F32) ||
+                      (std::is_same<Scalar, double>::value && e.dtype == DType::F64);
+    if (same && e.shape == std::vector<std::int64_t>{rows, cols} &&
+        reinterpret_cast<std::uintptr_t>(src) % alignof(Scalar) == 0) {
+      const Eigen::Map<const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> m(
+          reinterpret_cast<const Scalar*>(src), rows, cols);
+      if (m.allFinite()) return use(m);
+    }
+    return use(matrix<Scalar>(name, rows, cols));  // converts, or names the problem
   }
 
   const Entry& entry(const std::string& name) const {
