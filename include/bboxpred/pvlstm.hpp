@@ -427,11 +427,11 @@ class PVLSTM {
     const Eigen::Index attrCols = cfg.attribute() ? n * horizon : 0;
     if (out.attributes.rows() != 3 || out.attributes.cols() != attrCols) out.attributes.resize(3, attrCols);
     // Two threads: a model with both encoders and both decoders runs them side by side
-    // (measured 1.9x at batch 8) until halves of the batch keep each thread's register
-    // tiles full (from 64 on: 1.63x at 32 by halves); other models split by halves
-    // once each half fills a tile.
+    // (measured 1.9x at batches 8 and 32, where halves gave 1.63x and 1.70x at 64) up to
+    // 128 pedestrians, then halves (1.9x at 256); other models split by halves once
+    // each half fills a register tile.
     const bool stages = cfg.positionEncoder && cfg.attribute();
-    const Eigen::Index minSplit = stages ? 64 : 2 * detail::Simd<Scalar>::tile;
+    const Eigen::Index minSplit = stages ? 128 : 2 * detail::Simd<Scalar>::tile;
     const Eigen::Index split = ws.worker_ && n >= minSplit ? n / 2 : 0;
     const auto chunks = [&](Workspace& w, Eigen::Index begin, Eigen::Index end, detail::Worker* worker) {
       for (Eigen::Index n0 = begin; n0 < end; n0 += w.capacity())
