@@ -334,6 +334,14 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str)
     return lines
 
 
+def write_lines_atomic(path: str, lines: list[str]) -> None:
+    """Writes a markdown file through a temporary name, so no half-written file is seen."""
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "w") as f:
+        f.write("\n".join(lines).rstrip("\n") + "\n")
+    os.replace(tmp, path)
+
+
 def paper_section() -> list[str]:
     lines = ["## The paper's numbers (not ours)", "", LICENCE_LINE, "",
              "| paper's setting | model | ADE (m) | FDE (m) | AIOU | FIOU |",
@@ -383,10 +391,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     sets = read_manifest(a.manifest)
     lines = report(sets, a.md, a.command, a.started, a.revision)
-    tmp = f"{a.md}.tmp{os.getpid()}"
-    with open(tmp, "w") as f:
-        f.write("\n".join(lines).rstrip("\n") + "\n")
-    os.replace(tmp, a.md)
+    write_lines_atomic(a.md, lines)
     print(f"wrote {a.md}")
     return 0
 

@@ -25,7 +25,7 @@ import sys
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from results_report import LICENCE_LINE, ROOT, paper_section, sha256  # noqa: E402
+from results_report import LICENCE_LINE, ROOT, paper_section, sha256, write_lines_atomic  # noqa: E402
 from safetensors_io import read_header  # noqa: E402
 
 # The files the project means to ship: listed as "not trained yet" until they exist.
@@ -256,10 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     for f in files:
         lines += card(f, logs.get(os.path.realpath(f)), None if a.no_evaluate else a.bboxpred)
     lines += paper_section()
-    tmp = f"{a.out}.tmp{os.getpid()}"
-    with open(tmp, "w") as fh:
-        fh.write("\n".join(lines).rstrip("\n") + "\n")
-    os.replace(tmp, a.out)
+    write_lines_atomic(a.out, lines)
     print(f"wrote {a.out} ({len(files)} cards{', missing: ' + ', '.join(missing) if missing else ''})")
     return 0
 
