@@ -30,6 +30,43 @@ struct Simd {
 
 constexpr Eigen::Index roundUp(Eigen::Index n, Eigen::Index m) { return (n + m - 1) / m * m; }
 
+/// The accumulators of a tile: [sequence][gate] packets.
+template <typename Scalar, int NB>
+using TileAcc = typename Simd<Scalar>::Packet[NB][4];
+
+template <typename Scalar, int NB>
+EIGEN_ALWAYS_INLINE void loadTile(TileAcc<Scalar, NB>& acc, const Scalar* init, Eigen::Index initStride) {
+  constexpr int P = Simd<Scalar>::size;
+  for (int n = 0; n < NB; ++n)
+    for (int g = 0; g < 4; ++g)
+      acc[n][g] = Eigen::internal::ploadu<typename Simd<Scalar>::Packet>(init + n * initStride + g * P);
+}
+
+template <typename Scalar, int NB>
+EIGEN_ALWAYS_INLINE void storeTile(const TileAcc<Scalar, NB>& acc, Scalar* out) {
+  constexpr int P = Simd<Scalar>::size;
+  for (int n = 0; n < NB; ++n)
+    for (int g = 0; g < 4; ++g) Eigen::internal::pstoreu(out + (n * 4 + g) * P, acc[n][g]);
+}
+
+/// acc[n][g] += w[g] * z_n[k]: one input row k of [x; h], its 4 x U float weights at w.
+template <typename Scalar, int NB>
+EIGEN_ALWAYS_INLINE void accumulateRow(TileAcc<Scalar, NB>& acc, const Scalar* w, const Scalar* z,
+                                       Eigen::Index ldz, Eigen::Index k) {
+  using namespace Eigen::internal;
+  using Packet = typename Simd<Scalar>::Packet;
+  constexpr int P = Simd<Scalar>::size;
+  const Packet w0 = ploadu<Packet>(w), w1 = ploadu<Packet>(w + P);
+  const Packet w2 = ploadu<Packet>(w + 2 * P), w3 = ploadu<Packet>(w + 3 * P);
+  for (int n = 0; n < NB; ++n) {
+    const Packet x = pset1<Packet>(z[n * ldz + k]);
+    acc[n][0] = pmadd(w0, x, acc[n][0]);
+    acc[n][1] = pmadd(w1, x, acc[n][1]);
+    acc[n][2] = pmadd(w2, x, acc[n][2]);
+    acc[n][3] = pmadd(w3, x, acc[n][3]);
+  }
+}
+
 /// Raw gate pre-activations of one block of U = Simd::size hidden units for NB
 /// sequences. `w` is the block's packed weights, (kEnd) x [4 gates][U] contiguous;
 /// `init` the starting accumulators ([4][U], advanced by `initStride` per sequence, 0
@@ -39,26 +76,11 @@ template <typename Scalar, int NB>
 EIGEN_ALWAYS_INLINE void gateTile(const Scalar* w, const Scalar* init, Eigen::Index initStride,
                                   const Scalar* z, Eigen::Index ldz, Eigen::Index kBegin,
                                   Eigen::Index kEnd, Scalar* out) {
-  using namespace Eigen::internal;
-  using Packet = typename Simd<Scalar>::Packet;
-  constexpr int P = Simd<Scalar>::size;
-  Packet acc[NB][4];
-  for (int n = 0; n < NB; ++n)
-    for (int g = 0; g < 4; ++g) acc[n][g] = ploadu<Packet>(init + n * initStride + g * P);
-  for (Eigen::Index k = kBegin; k < kEnd; ++k) {
-    const Scalar* wk = w + k * 4 * P;
-    const Packet w0 = ploadu<Packet>(wk), w1 = ploadu<Packet>(wk + P);
-    const Packet w2 = ploadu<Packet>(wk + 2 * P), w3 = ploadu<Packet>(wk + 3 * P);
-    for (int n = 0; n < NB; ++n) {
-      const Packet x = pset1<Packet>(z[n * ldz + k]);
-      acc[n][0] = pmadd(w0, x, acc[n][0]);
-      acc[n][1] = pmadd(w1, x, acc[n][1]);
-      acc[n][2] = pmadd(w2, x, acc[n][2]);
-      acc[n][3] = pmadd(w3, x, acc[n][3]);
-    }
-  }
-  for (int n = 0; n < NB; ++n)
-    for (int g = 0; g < 4; ++g) pstoreu(out + (n * 4 + g) * P, acc[n][g]);
+  TileAcc<Scalar, NB> acc;
+  loadTile<Scalar, NB>(acc, init, initStride);
+  for (Eigen::Index k = kBegin; k < kEnd; ++k)
+    accumulateRow<Scalar, NB>(acc, w + k * 4 * Simd<Scalar>::size, z, ldz, k);
+  storeTile<Scalar, NB>(acc, out);
 }
 
 /// Rounds z[2p], z[2p + 1] for p in [p0, p1) to BF16 pairs, the low half holding the
@@ -107,13 +129,10 @@ EIGEN_ALWAYS_INLINE void gateTileBf16(const std::uint16_t* w, const float* init,
   for (int n = 0; n < NB; ++n)
     for (int g = 0; g < 4; ++g) _mm512_storeu_ps(out + (n * 4 + g) * P, acc[n][g]);
 #else
-  using namespace Eigen::internal;
-  using Packet = typename Simd<float>::Packet;
   (void)zPairs;
   (void)ldp;
-  Packet acc[NB][4];
-  for (int n = 0; n < NB; ++n)
-    for (int g = 0; g < 4; ++g) acc[n][g] = ploadu<Packet>(init + n * initStride + g * P);
+  TileAcc<float, NB> acc;
+  loadTile<float, NB>(acc, init, initStride);
   alignas(64) float wf[2][4 * P];
   for (Eigen::Index p = pBegin; p < pEnd; ++p) {
     const std::uint16_t* wp = w + p * 8 * P;
@@ -121,20 +140,10 @@ EIGEN_ALWAYS_INLINE void gateTileBf16(const std::uint16_t* w, const float* init,
       wf[0][i] = bf16ToFloat(wp[2 * i]);
       wf[1][i] = bf16ToFloat(wp[2 * i + 1]);
     }
-    for (int half = 0; half < 2; ++half) {
-      const Packet w0 = pload<Packet>(wf[half]), w1 = pload<Packet>(wf[half] + P);
-      const Packet w2 = pload<Packet>(wf[half] + 2 * P), w3 = pload<Packet>(wf[half] + 3 * P);
-      for (int n = 0; n < NB; ++n) {
-        const Packet x = pset1<Packet>(z[n * ldz + 2 * p + half]);
-        acc[n][0] = pmadd(w0, x, acc[n][0]);
-        acc[n][1] = pmadd(w1, x, acc[n][1]);
-        acc[n][2] = pmadd(w2, x, acc[n][2]);
-        acc[n][3] = pmadd(w3, x, acc[n][3]);
-      }
-    }
+    accumulateRow<float, NB>(acc, wf[0], z, ldz, 2 * p);
+    accumulateRow<float, NB>(acc, wf[1], z, ldz, 2 * p + 1);
   }
-  for (int n = 0; n < NB; ++n)
-    for (int g = 0; g < 4; ++g) pstoreu(out + (n * 4 + g) * P, acc[n][g]);
+  storeTile<float, NB>(acc, out);
 #endif
 }
 
