@@ -3,6 +3,9 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <cstdint>
+#include <memory>
 #include <random>
 
 using namespace bboxpred;
@@ -118,4 +121,36 @@ TEST_CASE("BF16 weights stay close to float") {
     CHECK(maxErrorAgainstNaive<Bf16Cell<Eigen::Dynamic>>(6, 100, n, 5, true) < 1e-2);
   }
   CHECK(maxErrorAgainstNaive<Bf16Cell<512>>(6, 512, 3, 3, false) < 1e-2);
+}
+
+TEST_CASE("packed weight buffers: zeroed, aligned, deep-copied") {
+  for (std::size_t n : {std::size_t(1), std::size_t(1000), std::size_t(1) << 19}) {  // up to 2 MiB of floats
+    CAPTURE(n);
+    detail::PackedBuffer<float> a(n);
+    CHECK(reinterpret_cast<std::uintptr_t>(a.data()) % 64 == 0);
+    if (n * sizeof(float) >= (std::size_t(1) << 20)) CHECK(reinterpret_cast<std::uintptr_t>(a.data()) % (2 << 20) == 0);
+    CHECK(std::all_of(a.data(), a.data() + n, [](float v) { return v == 0.0f; }));
+    a[n - 1] = 3.0f;
+    detail::PackedBuffer<float> b = a;
+    a[n - 1] = 4.0f;
+    CHECK(b.size() == n);
+    CHECK(b[n - 1] == 3.0f);
+    detail::PackedBuffer<float> c = std::move(a);
+    CHECK(c[n - 1] == 4.0f);
+    CHECK(a.size() == 0);
+  }
+}
+
+TEST_CASE("a copied cell computes what the original did after the original is gone") {
+  const NaiveCell ref = randomCell(6, 512, 5);
+  auto original = std::make_unique<LSTMCell<float>>(ref.wih, ref.whh, ref.bih, ref.bhh);
+  const LSTMCell<float> copy = *original;
+  auto s1 = original->makeState(2), s2 = copy.makeState(2);
+  s1.input(2).setConstant(0.5f);
+  s2.input(2).setConstant(0.5f);
+  original->step(s1, 2, true);
+  original.reset();
+  copy.step(s2, 2, true);
+  CHECK(s2.hidden(2) == s1.hidden(2));
+  CHECK(s2.hidden(2).cwiseAbs().maxCoeff() > 0.0f);
 }

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <bboxpred/detail/lstm_kernel.hpp>
+#include <bboxpred/detail/packed_buffer.hpp>
 #include <bboxpred/error.hpp>
 
 #include <Eigen/Core>
@@ -85,7 +86,7 @@ class LSTMCell {
     hidden_ = h;
     hp_ = detail::roundUp(h, U);
     const Eigen::Index kp = stateRows(), blocks = hp_ / U;
-    packed_.setZero(kp * 4 * U * blocks);
+    packed_.reset(std::size_t(kp * 4 * U * blocks));
     bias_.setZero(4 * hp_);
     // Destination order, block by block: the 4U source rows of a block stay in cache
     // while the packed weights are written sequentially.
@@ -128,13 +129,13 @@ class LSTMCell {
     static_assert(std::is_same<Scalar, float>::value, "BF16 weights are for float cells");
     if (bf16_) return;
     const Eigen::Index kp = stateRows(), blocks = paddedHiddenSize() / U;
-    packedBf16_.resize(packed_.size());
+    packedBf16_.reset(packed_.size());
     for (Eigen::Index b = 0; b < blocks; ++b)
       for (Eigen::Index k = 0; k < kp; ++k)
         for (int i = 0; i < 4 * U; ++i)  // i = gate * U + unit
-          packedBf16_(b * kp * 4 * U + (k / 2) * 8 * U + 2 * i + (k % 2)) =
-              detail::floatToBf16(float(packed_(b * kp * 4 * U + k * 4 * U + i)));
-    packed_.resize(0);
+          packedBf16_[std::size_t(b * kp * 4 * U + (k / 2) * 8 * U + 2 * i + (k % 2))] =
+              detail::floatToBf16(float(packed_[std::size_t(b * kp * 4 * U + k * 4 * U + i)]));
+    packed_.reset(0);
     bf16_ = true;
   }
   bool bf16Weights() const { return bf16_; }
@@ -245,8 +246,8 @@ class LSTMCell {
     s.current = 1 - s.current;
   }
 
-  VectorX packed_;
-  Eigen::Matrix<std::uint16_t, Eigen::Dynamic, 1> packedBf16_;
+  detail::PackedBuffer<Scalar> packed_;
+  detail::PackedBuffer<std::uint16_t> packedBf16_;
   bool bf16_ = false;
   VectorX bias_;
   Eigen::Index in_ = InputSize == Eigen::Dynamic ? 0 : InputSize;
