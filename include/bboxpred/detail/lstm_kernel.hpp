@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
+#include <type_traits>
 
 // The AVX512-BF16 dot-product kernel; elsewhere BF16 weights are widened to float.
 #if defined(__AVX512BF16__) && defined(EIGEN_VECTORIZE_AVX512) && !defined(BBOXPRED_NO_AVX512BF16)
@@ -147,6 +148,21 @@ EIGEN_ALWAYS_INLINE void gateTileBf16(const std::uint16_t* w, const float* init,
 #endif
 }
 
+/// tanh of a packet. Eigen 3.4 vectorizes tanh for float only; for double it calls
+/// std::tanh per element, which took a quarter of the float64 inference. So double
+/// goes through the vectorized exp: tanh|x| = (1 - e) / (1 + e), e = exp(-2|x|) <= 1,
+/// absolute error a few ulp of 1 (std::tanh's is below 1 ulp of the result).
+template <typename Vec>
+EIGEN_ALWAYS_INLINE Vec tanhOf(const Vec& x) {
+  if constexpr (std::is_same<typename Vec::Scalar, double>::value && Simd<double>::size > 1) {
+    const Vec e = (x.abs() * -2.0).exp();
+    const Vec t = (1.0 - e) / (1.0 + e);
+    return (x < 0.0).select(-t, t);
+  } else {
+    return x.tanh();
+  }
+}
+
 /// c' = f * c + i * g, h' = o * tanh(c') on one tile (PyTorch's gate order i, f, g, o).
 /// `zeroState` treats c as 0 (the first step from a zero state).
 template <typename Scalar>
@@ -155,7 +171,7 @@ EIGEN_ALWAYS_INLINE void cellUpdate(const Scalar* gates, Scalar* c, Scalar* h, b
   using Vec = Eigen::Array<Scalar, P, 1>;
   using Map = Eigen::Map<const Vec>;
   const Vec i = Map(gates).logistic();
-  const Vec g = Map(gates + 2 * P).tanh();
+  const Vec g = tanhOf<Vec>(Map(gates + 2 * P));
   const Vec o = Map(gates + 3 * P).logistic();
   Eigen::Map<Vec> cm(c);
   if (zeroState)
@@ -163,7 +179,7 @@ EIGEN_ALWAYS_INLINE void cellUpdate(const Scalar* gates, Scalar* c, Scalar* h, b
   else
     cm = Map(gates + P).logistic() * cm + i * g;
   Eigen::Map<Vec> hm(h);
-  hm = o * cm.tanh();
+  hm = o * tanhOf<Vec>(cm);
 }
 
 }  // namespace detail
