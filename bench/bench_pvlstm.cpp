@@ -132,6 +132,31 @@ void BM_PeakFma(benchmark::State& state) {
 }
 
 // ---------------------------------------------------------------------------------
+// Streaming read: at batch 1 every weight is used once per step, so the forward pass
+// can be no faster than reading its weights (`PVLSTM::flopsPerPedestrian` / 2 floats
+// per call, 64 MB at H = 512). This reads a buffer of the same kind (a huge-page
+// offered PackedBuffer) of `MiB` with independent accumulators, over and over.
+void BM_StreamRead(benchmark::State& state) {
+  using namespace Eigen::internal;
+  using Packet = packet_traits<float>::type;
+  constexpr int P = packet_traits<float>::size, Acc = 8;
+  const std::size_t n = std::size_t(state.range(0)) << 18;  // MiB -> floats
+  bboxpred::detail::PackedBuffer<float> buf(n);
+  for (std::size_t i = 0; i < n; ++i) buf[i] = float(i % 7) * 1e-3f;
+  for (auto _ : state) {
+    Packet acc[Acc];
+    for (auto& a : acc) a = pset1<Packet>(0.0f);
+    for (std::size_t i = 0; i + Acc * P <= n; i += Acc * P)
+      for (int k = 0; k < Acc; ++k) acc[k] = padd(acc[k], pload<Packet>(buf.data() + i + k * P));
+    for (int k = 1; k < Acc; ++k) acc[0] = padd(acc[0], acc[k]);
+    benchmark::DoNotOptimize(acc[0]);
+  }
+  state.counters["GB/s"] = benchmark::Counter(double(n * sizeof(float)) * 1e-9,
+                                              benchmark::Counter::kIsIterationInvariantRate |
+                                                  benchmark::Counter::kAvgThreads);
+}
+
+// ---------------------------------------------------------------------------------
 // Model and inputs.
 
 struct Shape {
@@ -286,6 +311,11 @@ const bool registered = [] {
       p->UseRealTime()->Unit(benchmark::kMicrosecond);
       if (t > 1) p->Threads(t);
     }
+  // 16 MiB: the H = 512 model's float weights (all four cells); 64 MiB: more than the
+  // last-level cache of most CPUs.
+  for (const long mib : {16, 64})
+    benchmark::RegisterBenchmark("stream_read/f32", &BM_StreamRead)->ArgName("MiB")->Arg(mib)->UseRealTime()->Unit(
+        benchmark::kMicrosecond);
   add<float, 64, 64, kNuScenes>(kBatches);
   add<float, 128, 128, kNuScenes>(kBatches);
   add<float, 256, 256, kNuScenes>(kBatches);

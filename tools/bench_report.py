@@ -110,6 +110,10 @@ def load_cpp(path: str) -> tuple[dict[Key, CppRow], dict[tuple[str, int], float]
         if b is None:
             continue
         cv = kinds.get("cv", {}).get("real_time")
+        stream = re.match(r"^stream_read/f32/MiB:(\d+)", run_name)
+        if stream:
+            context.setdefault("stream_read_gbs", {})[int(stream.group(1))] = float(b["GB/s"])
+            continue
         peak = re.match(r"^peak_fma/(f32|f64)/", run_name)
         if peak:
             peaks[(peak.group(1), int(b["threads"]))] = float(b["GFLOP/s"])
@@ -314,6 +318,22 @@ def at_most(what: str, value: float | None, bound: float, unit: str = " µs") ->
                   None if value is None else value <= bound)
 
 
+def batch1_target(us_per_ped: float | None, context: dict[str, Any]) -> Target:
+    """The batch-1 float target, with the bandwidth it implies: at batch 1 each weight
+    is read once per use (2 FLOP), so the call streams flops / 2 floats."""
+    t = at_most("float32, batch 1", us_per_ped, F32_BATCH1_US)
+    stream = context.get("stream_read_gbs", {})
+    if us_per_ped is None:
+        return t
+    mb = Case("f32", TARGET_HIDDEN, NUSCENES, 1).flops_per_pedestrian() / 2 * 4 * 1e-6
+    gbs = mb / us_per_ped * 1e3
+    t.measured += f" ({mb:.1f} MB of weights per call: {gbs:.0f} GB/s"
+    if 16 in stream:
+        t.measured += f", {100 * gbs / stream[16]:.0f} % of `stream_read` over 16 MiB ({stream[16]:.0f} GB/s)"
+    t.measured += ")"
+    return t
+
+
 def cliff_target(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> Target:
     series: dict[Key, list[Key]] = {}
     for k in sorted(cpp, key=lambda k: k.batch):
@@ -341,7 +361,7 @@ def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: d
     out = [at_most("float32, batch 64", f32_64, F32_BATCH64_US),
            Target(f"float32, batch 64: ≥ {F32_BATCH64_VS_TORCH:g}× faster than PyTorch float32", times(vs_torch),
                   None if vs_torch is None else vs_torch >= F32_BATCH64_VS_TORCH),
-           at_most("float32, batch 1", f32_1, F32_BATCH1_US),
+           batch1_target(f32_1, context),
            at_most("BF16 weights, batch 1", us(cpp, target_key("bf16", 1)), BF16_BATCH1_US),
            at_most("BF16 weights, batch 64", us(cpp, target_key("bf16", 64)), BF16_BATCH64_US)]
     bound = float(context["bboxpred_bf16_box_tolerance"]) if "bboxpred_bf16_box_tolerance" in context else None
@@ -539,6 +559,12 @@ def main(argv: list[str] | None = None) -> int:
     for dtype in ("f32", "f64"):
         md.append(f"| {dtype} | {fmt(peaks.get((dtype, 1)))} | {fmt(peaks.get((dtype, 2)))} | "
                   f"{fmt(used.get(dtype))} |")
+    stream = context.get("stream_read_gbs", {})
+    if stream:
+        md += ["", "Memory: `stream_read` sums a float buffer (huge-page offered, like the packed weights) "
+               "over and over, one thread: " + ", ".join(f"{mib} MiB {fmt(v)} GB/s" for mib, v in sorted(stream.items()))
+               + ". At batch 1 the forward pass reads every weight once per step, so this bounds it: "
+               "16 MiB is about the float weights of the H = 512 model."]
 
     md += ["", "## Latency per pedestrian", "",
            "µs/ped is wall time divided by the pedestrians processed; `PyTorch / bboxpred` above 1 means "
