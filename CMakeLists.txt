@@ -32,9 +32,7 @@ add_library(bboxpred_programs INTERFACE)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
-target_compile_options(bboxpred_programs INTERFACE -Wall -Wextra -Wpedantic
-  # GCC 12 reports false positives inside its own AVX-512 intrinsics as Eigen inlines them.
-  $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
+target_compile_options(bboxpred_programs INTERFACE -Wall -Wextra -Wpedantic)
 if(BBOXPRED_NATIVE)
   target_compile_options(bboxpred_programs INTERFACE -march=native)
 endif()

@@ -5,6 +5,7 @@
 // future boxes; future step 0 is the frame after the last observed one.
 #pragma once
 
+#include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/prediction.hpp>
 
@@ -12,6 +13,8 @@
 
 #include <algorithm>
 #include <string>
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
@@ -144,3 +147,5 @@ class ConstantVelocity : public detail::Baseline<ConstantVelocity<Scalar_>, Scal
 };
 
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP

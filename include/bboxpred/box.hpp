@@ -1,9 +1,13 @@
 // bboxpred — 3D and 2D pedestrian boxes.
 #pragma once
 
+#include <bboxpred/detail/warnings.hpp>
+
 #include <Eigen/Core>
 
 #include <cmath>
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
@@ -133,3 +137,5 @@ using Box2f = Box2<float>;
 using Box2d = Box2<double>;
 
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP

@@ -2,6 +2,7 @@
 // reading with positions for error messages, list-literal cells, atomic writing.
 #pragma once
 
+#include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 
 #include <Eigen/Core>
@@ -15,6 +16,8 @@
 #include <string_view>
 #include <system_error>
 #include <vector>
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
@@ -313,3 +316,5 @@ inline void writeFileAtomic(const std::string& path, std::string_view content) {
 }
 
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP

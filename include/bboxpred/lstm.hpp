@@ -3,6 +3,7 @@
 
 #include <bboxpred/detail/lstm_kernel.hpp>
 #include <bboxpred/detail/packed_buffer.hpp>
+#include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 
 #include <Eigen/Core>
@@ -10,6 +11,8 @@
 #include <cstdint>
 #include <string>
 #include <type_traits>
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
@@ -256,3 +259,5 @@ class LSTMCell {
 };
 
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP

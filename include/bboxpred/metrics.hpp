@@ -7,6 +7,7 @@
 #pragma once
 
 #include <bboxpred/box.hpp>
+#include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/prediction.hpp>
 
@@ -21,6 +22,8 @@
 #include <type_traits>
 #include <utility>
 #include <vector>
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
@@ -656,3 +659,5 @@ Metrics evaluate(const Prediction<Scalar>& prediction, const TrackBatch<Scalar>&
 }
 
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP

@@ -3,11 +3,14 @@
 #pragma once
 
 #include <bboxpred/box.hpp>
+#include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/metrics.hpp>
 
 #include <Eigen/Core>
 
 #include <cmath>
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
@@ -162,3 +165,5 @@ Scalar orientedIou(const OrientedBox3<Scalar>& a, const OrientedBox3<Scalar>& b,
 }
 
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP

@@ -1,7 +1,11 @@
 // bboxpred — the batch layout shared by the model, the baselines and the metrics.
 #pragma once
 
+#include <bboxpred/detail/warnings.hpp>
+
 #include <Eigen/Core>
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
@@ -35,3 +39,5 @@ inline const char* attributeName(Attribute a) {
 }
 
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP

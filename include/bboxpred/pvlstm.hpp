@@ -1,6 +1,7 @@
 // bboxpred — the PV-LSTM network (3D task), loaded from exported PyTorch weights.
 #pragma once
 
+#include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/detail/worker.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/lstm.hpp>
@@ -18,6 +19,8 @@
 #include <random>
 #include <string>
 #include <type_traits>
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
@@ -562,3 +565,5 @@ class PVLSTM {
 };
 
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <bboxpred/detail/float16.hpp>
+#include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 
 #include <Eigen/Core>
@@ -26,6 +27,8 @@
 #else
 #define BBOXPRED_HAVE_MMAP 0
 #endif
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
@@ -300,3 +303,5 @@ class SafetensorsFile {
 };
 
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP

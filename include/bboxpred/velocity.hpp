@@ -1,9 +1,12 @@
 // bboxpred — box tracks <-> velocities, the representation PV-LSTM works in.
 #pragma once
 
+#include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 
 #include <Eigen/Core>
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
@@ -61,3 +64,5 @@ Eigen::Matrix<typename Vel::Scalar, Vel::RowsAtCompileTime, Eigen::Dynamic> inte
 }
 
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <bboxpred/detail/float16.hpp>
+#include <bboxpred/detail/warnings.hpp>
 
 #include <Eigen/Core>
 
@@ -17,6 +18,8 @@
 #else
 #define BBOXPRED_AVX512BF16 0
 #endif
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 namespace detail {
@@ -184,3 +187,5 @@ EIGEN_ALWAYS_INLINE void cellUpdate(const Scalar* gates, Scalar* c, Scalar* h, b
 
 }  // namespace detail
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP
