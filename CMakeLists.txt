@@ -33,6 +33,13 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 target_compile_options(bboxpred_programs INTERFACE -Wall -Wextra -Wpedantic)
+# GCC 12.0-12.2 warn inside their own AVX-512 intrinsics wherever Eigen's packet math
+# is inlined (GCC bug 105593): the headers silence it for their own code
+# (detail/warnings.hpp), this for the Eigen arithmetic in the tests and tools.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_GREATER_EQUAL 12
+   AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 12.3)
+  target_compile_options(bboxpred_programs INTERFACE -Wno-uninitialized -Wno-maybe-uninitialized)
+endif()
 if(BBOXPRED_NATIVE)
   target_compile_options(bboxpred_programs INTERFACE -march=native)
 endif()
