@@ -16,7 +16,11 @@
 #   --pvlstm-synth15 W    default weights/pvlstm_synthetic_jta_15x15.safetensors
 #   --pvlstm-synth60 W    default weights/pvlstm_synthetic_jta_15x60.safetensors
 #   --plstm-ethucy W      default /work/train_runs/plstm_ethucy_8x12.safetensors
-#   --plstm-synth15 W, --plstm-synth60 W   default none
+#   --plstm-synth15 W     default /work/train_runs/plstm_synthetic_jta_15x15.safetensors
+#   --plstm-synth60 W     default none
+#   --pvlstm-augmented-ethucy W        default /work/train_runs/pvlstm_ethucy_8x12_aug.safetensors
+#   --pvlstm-augmented-light-ethucy W  default /work/train_runs/pvlstm_ethucy_8x12_aug10.safetensors
+#                         (train.py --augment runs: extra rows when the files exist)
 # Other:
 #   --bboxpred BIN        default build/examples/bboxpred (not rebuilt here)
 #   --out-dir DIR         evaluate's JSON outputs, default build/results
@@ -34,8 +38,10 @@ PVLSTM_ETHUCY=weights/pvlstm_ethucy_8x12.safetensors
 PVLSTM_SYNTH15=weights/pvlstm_synthetic_jta_15x15.safetensors
 PVLSTM_SYNTH60=weights/pvlstm_synthetic_jta_15x60.safetensors
 PLSTM_ETHUCY=/work/train_runs/plstm_ethucy_8x12.safetensors
-PLSTM_SYNTH15=
+PLSTM_SYNTH15=/work/train_runs/plstm_synthetic_jta_15x15.safetensors
 PLSTM_SYNTH60=
+PVLSTM_AUG_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug.safetensors
+PVLSTM_AUG_LIGHT_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug10.safetensors
 BBOXPRED=build/examples/bboxpred
 OUT=build/results
 MD=docs/results.md
@@ -50,10 +56,12 @@ while [ $# -gt 0 ]; do
     --plstm-ethucy) PLSTM_ETHUCY=${2:?$1 needs a file} ;;
     --plstm-synth15) PLSTM_SYNTH15=${2:?$1 needs a file} ;;
     --plstm-synth60) PLSTM_SYNTH60=${2:?$1 needs a file} ;;
+    --pvlstm-augmented-ethucy) PVLSTM_AUG_ETHUCY=${2:?$1 needs a file} ;;
+    --pvlstm-augmented-light-ethucy) PVLSTM_AUG_LIGHT_ETHUCY=${2:?$1 needs a file} ;;
     --bboxpred) BBOXPRED=${2:?$1 needs a file} ;;
     --out-dir) OUT=${2:?$1 needs a directory} ;;
     --md) MD=${2:?$1 needs a file} ;;
-    -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,29p' "$0"; exit 0 ;;
     *) echo "results.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift 2
@@ -117,6 +125,10 @@ test_set() { # set, input, P-LSTM weights, PV-LSTM weights
 }
 
 test_set ethucy_8x12 "$ETHUCY_TEST" "$PLSTM_ETHUCY" "$PVLSTM_ETHUCY"
+for aug in "pvlstm-augmented $PVLSTM_AUG_ETHUCY" "pvlstm-augmented-light $PVLSTM_AUG_LIGHT_ETHUCY"; do
+  set -- $aug
+  if [ -f "$2" ]; then evaluate ethucy_8x12 "$1" "$ETHUCY_TEST" "--weights $2"; fi
+done
 test_set synth_15x15 "$SYNTH15_TEST" "$PLSTM_SYNTH15" "$PVLSTM_SYNTH15"
 if [ -f "$PVLSTM_SYNTH60" ]; then
   need_data "$SYNTH60_TEST" "$SYNTH60_MAKE" "synth_jta_{train,val,test}_15_60_10.csv"

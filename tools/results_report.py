@@ -19,6 +19,7 @@ import datetime as dt
 import hashlib
 import json
 import os
+import re
 import sys
 from dataclasses import dataclass, field
 from typing import Any
@@ -62,7 +63,12 @@ MODELS: dict[str, str] = {
     "constant-velocity": "Constant velocity",
     "plstm": "P-LSTM",
     "pvlstm": "PV-LSTM",
+    # The same network and data trained with --augment: the experiment the issue asks
+    # for when PV-LSTM does not beat constant velocity (label() adds the ranges).
+    "pvlstm-augmented": "PV-LSTM, augmented",
+    "pvlstm-augmented-light": "PV-LSTM, lightly augmented",
 }
+AUGMENTED = ("pvlstm-augmented", "pvlstm-augmented-light")
 # (name, True when lower is better)
 METRICS: tuple[tuple[str, bool], ...] = (("ade", True), ("fde", True), ("aiou", False), ("fiou", False))
 
@@ -126,6 +132,23 @@ def sha256(path: str) -> str:
 def weights_of(row: Row) -> str | None:
     r = row.result.get("model")
     return r if isinstance(r, str) and r.endswith(".safetensors") else None
+
+
+def augmentation(row: Row) -> tuple[float, float] | None:
+    """(largest rotation in degrees, largest shift in m) of an augmented run, read from
+    the training command in its weights file (train.py's defaults: 180, 2)."""
+    path = weights_of(row)
+    if row.model not in AUGMENTED or path is None:
+        return None
+    command = json.loads(read_header(path)[1].get("training", "{}")).get("command", "")
+    angle = re.search(r"--augment-angle-deg[ =](\S+)", command)
+    shift = re.search(r"--augment-shift[ =](\S+)", command)
+    return float(angle.group(1)) if angle else 180.0, float(shift.group(1)) if shift else 2.0
+
+
+def label(row: Row) -> str:
+    aug = augmentation(row)
+    return MODELS[row.model] if aug is None else f"PV-LSTM, augmented (±{aug[0]:g}°, ±{aug[1]:g} m)"
 
 
 def trained_on(path: str) -> str:
@@ -218,6 +241,14 @@ def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> st
         out.append(f"Against P-LSTM: {sentence('P-LSTM', w, l)}, {claim} ({detail}).")
     else:
         out.append("P-LSTM is not trained yet for this set, so the paper's ablation is not checked here.")
+    for key in AUGMENTED:
+        aug = rows.get(key)
+        if aug is not None and aug.status == "ok":
+            w, l, detail = compare(key)
+            angle, shift = augmentation(aug) or (float("nan"), float("nan"))
+            out.append(f"Against the same network trained on whole tracks randomly rotated by up to "
+                       f"±{angle:g}° and shifted by up to ±{shift:g} m (`train.py --augment`): "
+                       f"{sentence('that run', w, l)} ({detail}).")
     if persistence is not None and "accuracy" in pv.result:
         acc, floor = pv.result["accuracy"], persistence[0]
         beats = "beats" if acc > floor else "does not beat"
@@ -235,14 +266,14 @@ def plot(key: str, rows: dict[str, Row], path: str) -> None:
 
     info = SETS[key]
     fig, (ax_d, ax_i) = plt.subplots(1, 2, figsize=(10, 4))
-    for model, label in MODELS.items():
+    for model in MODELS:
         row = rows.get(model)
         if row is None or row.status != "ok":
             continue
         ps = row.result["per_step"]
         t = [(i + 1) / info.fps for i in range(len(ps["displacement"]))]
-        ax_d.plot(t, ps["displacement"], marker=".", label=label)
-        ax_i.plot(t, ps["iou"], marker=".", label=label)
+        ax_d.plot(t, ps["displacement"], marker=".", label=label(row))
+        ax_i.plot(t, ps["iou"], marker=".", label=label(row))
     ax_d.set_title("centre error per future step (ADE curve)")
     ax_d.set_ylabel("mean centre distance (m)")
     ax_i.set_title("3D IoU per future step (AIOU curve)")
@@ -276,14 +307,14 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str)
         rule += " ---: | ---: |"
     lines += [head, rule]
     notes: list[str] = []
-    for model, label in MODELS.items():
+    for model in MODELS:
         row = rows.get(model)
         if row is None:
             continue
         if row.status != "ok":
             where = f"no weights file at `{row.path}`" if row.path else "no weights file given"
             cells = ["not trained yet"] + [""] * (5 if has_labels else 3)
-            lines.append(f"| {label} ({where}) | " + " | ".join(cells) + " |")
+            lines.append(f"| {MODELS[model]} ({where}) | " + " | ".join(cells) + " |")
             continue
         r = row.result
         if r["count"] != first["count"] or r["input"] != first["input"]:
@@ -296,7 +327,7 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str)
                 cells += [f"{100 * r['accuracy']:.1f} %", f"{100 * r['accuracy_all_steps']:.1f} %"]
             else:
                 cells += ["—", "—"]
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append(f"| {label(row)} | " + " | ".join(cells) + " |")
     lines.append("")
     if has_labels:
         lines.append("Action accuracy against `future_label` (`--attribute-target future`): our attribute "
@@ -314,13 +345,13 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str)
     # The IoU depends on the size as well as the centre: this tells whether a model's
     # IoU gap comes from the sizes it predicts (the baselines keep the last one).
     lines += ["Mean absolute size error |Δw|, |Δh|, |Δd| (m): " + "; ".join(
-        f"{MODELS[r.model]} " + " / ".join(fmt(v, 3) for v in r.result["size_error"]) for r in ok) + ".", ""]
+        f"{label(r)} " + " / ".join(fmt(v, 3) for v in r.result["size_error"]) for r in ok) + ".", ""]
     lines += ["Constant velocity moves the centre on with the last observed velocity and keeps "
               "the last observed size (`bboxpred evaluate --baseline constant-velocity`, window 1).", ""]
-    weights = [(MODELS[r.model], p) for r in ok if (p := weights_of(r))]
+    weights = [(label(r), p) for r in ok if (p := weights_of(r))]
     if weights:
         lines.append("Weights: " + "; ".join(
-            f"{label} `{p}` ({trained_on(p)}sha256 `{sha256(p)[:16]}…`)" for label, p in weights)
+            f"{name} `{p}` ({trained_on(p)}sha256 `{sha256(p)[:16]}…`)" for name, p in weights)
             + f"; cards in [weights/README.md]({cards_link}).")
         lines.append("")
     for n in notes:
