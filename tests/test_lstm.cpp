@@ -4,7 +4,9 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <random>
 
@@ -153,4 +155,30 @@ TEST_CASE("a copied cell computes what the original did after the original is go
   copy.step(s2, 2, true);
   CHECK(s2.hidden(2) == s1.hidden(2));
   CHECK(s2.hidden(2).cwiseAbs().maxCoeff() > 0.0f);
+}
+
+TEST_CASE("the float64 cell's tanh is within a few ulp of 1 of std::tanh") {
+  using Vec = Eigen::Array<double, detail::Simd<double>::size, 1>;
+  double worst = 0;
+  for (int i = -40000; i <= 40000; i += Vec::SizeAtCompileTime) {
+    Vec x;
+    for (int k = 0; k < Vec::SizeAtCompileTime; ++k) x[k] = (i + k) * 5e-4;  // [-20, 20], through 0
+    const Vec t = detail::tanhOf<Vec>(x);
+    for (int k = 0; k < Vec::SizeAtCompileTime; ++k) worst = std::max(worst, std::abs(t[k] - std::tanh(x[k])));
+  }
+  CHECK(worst < 1e-15);
+  Vec s = Vec::Zero();
+  s[0] = std::numeric_limits<double>::quiet_NaN();
+  if (Vec::SizeAtCompileTime >= 4) {
+    s[1] = std::numeric_limits<double>::infinity();
+    s[2] = -std::numeric_limits<double>::infinity();
+    s[3] = -800.0;
+  }
+  const Vec t = detail::tanhOf<Vec>(s);
+  CHECK(std::isnan(t[0]));
+  if (Vec::SizeAtCompileTime >= 4) {
+    CHECK(t[1] == 1.0);
+    CHECK(t[2] == -1.0);
+    CHECK(t[3] == -1.0);
+  }
 }
