@@ -18,6 +18,8 @@
 #   --plstm-ethucy W      default /work/train_runs/plstm_ethucy_8x12.safetensors
 #   --plstm-synth15 W     default /work/train_runs/plstm_synthetic_jta_15x15.safetensors
 #   --plstm-synth60 W     default none
+#   --pvlstm-single-synth15 W          default /work/train_runs/pvlstm_single_synthetic_jta_15x15.safetensors
+#                         (PV-LSTM without the attribute head: an extra row when the file exists)
 #   --pvlstm-augmented-ethucy W        default /work/train_runs/pvlstm_ethucy_8x12_aug.safetensors
 #   --pvlstm-augmented-light-ethucy W  default /work/train_runs/pvlstm_ethucy_8x12_aug10.safetensors
 #                         (train.py --augment runs: extra rows when the files exist)
@@ -41,6 +43,7 @@ PLSTM_ETHUCY=/work/train_runs/plstm_ethucy_8x12.safetensors
 PLSTM_SYNTH15=/work/train_runs/plstm_synthetic_jta_15x15.safetensors
 PLSTM_SYNTH60=
 PVLSTM_AUG_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug.safetensors
+PVLSTM_SINGLE_SYNTH15=/work/train_runs/pvlstm_single_synthetic_jta_15x15.safetensors
 PVLSTM_AUG_LIGHT_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug10.safetensors
 BBOXPRED=build/examples/bboxpred
 OUT=build/results
@@ -57,11 +60,12 @@ while [ $# -gt 0 ]; do
     --plstm-synth15) PLSTM_SYNTH15=${2:?$1 needs a file} ;;
     --plstm-synth60) PLSTM_SYNTH60=${2:?$1 needs a file} ;;
     --pvlstm-augmented-ethucy) PVLSTM_AUG_ETHUCY=${2:?$1 needs a file} ;;
+    --pvlstm-single-synth15) PVLSTM_SINGLE_SYNTH15=${2:?$1 needs a file} ;;
     --pvlstm-augmented-light-ethucy) PVLSTM_AUG_LIGHT_ETHUCY=${2:?$1 needs a file} ;;
     --bboxpred) BBOXPRED=${2:?$1 needs a file} ;;
     --out-dir) OUT=${2:?$1 needs a directory} ;;
     --md) MD=${2:?$1 needs a file} ;;
-    -h|--help) sed -n '2,29p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,31p' "$0"; exit 0 ;;
     *) echo "results.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift 2
@@ -130,6 +134,9 @@ for aug in "pvlstm-augmented $PVLSTM_AUG_ETHUCY" "pvlstm-augmented-light $PVLSTM
   if [ -f "$2" ]; then evaluate ethucy_8x12 "$1" "$ETHUCY_TEST" "--weights $2"; fi
 done
 test_set synth_15x15 "$SYNTH15_TEST" "$PLSTM_SYNTH15" "$PVLSTM_SYNTH15"
+if [ -f "$PVLSTM_SINGLE_SYNTH15" ]; then
+  evaluate synth_15x15 pvlstm-single "$SYNTH15_TEST" "--weights $PVLSTM_SINGLE_SYNTH15"
+fi
 if [ -f "$PVLSTM_SYNTH60" ]; then
   need_data "$SYNTH60_TEST" "$SYNTH60_MAKE" "synth_jta_{train,val,test}_15_60_10.csv"
   test_set synth_15x60 "$SYNTH60_TEST" "$PLSTM_SYNTH60" "$PVLSTM_SYNTH60"

@@ -65,6 +65,7 @@ MODELS: dict[str, str] = {
     "pvlstm": "PV-LSTM",
     # The same network and data trained with --augment: the experiment the issue asks
     # for when PV-LSTM does not beat constant velocity (label() adds the ranges).
+    "pvlstm-single": "PV-LSTM, no attribute head",
     "pvlstm-augmented": "PV-LSTM, augmented",
     "pvlstm-augmented-light": "PV-LSTM, lightly augmented",
 }
@@ -211,23 +212,23 @@ def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> st
     if pv is None or pv.status != "ok":
         return "PV-LSTM is not trained yet for this set: no verdict."
 
-    def compare(other: str) -> tuple[list[str], list[str], str]:
+    def compare(other: str, subject: str = "pvlstm") -> tuple[list[str], list[str], str]:
         wins, losses, parts = [], [], []
         o = rows[other].result
         for m, lower in METRICS:
-            a, b = pv.result[m], o[m]
+            a, b = rows[subject].result[m], o[m]
             better = a < b if lower else a > b
             (wins if better else losses).append(m.upper())
             rel = (a - b) / b * 100 if b else float("nan")
             parts.append(f"{m.upper()} {fmt(a)} vs {fmt(b)} ({rel:+.1f} %)")
         return wins, losses, "; ".join(parts)
 
-    def sentence(name: str, wins: list[str], losses: list[str]) -> str:
+    def sentence(name: str, wins: list[str], losses: list[str], who: str = "PV-LSTM") -> str:
         if not losses:
-            return f"PV-LSTM beats {name} on all four metrics"
+            return f"{who} beats {name} on all four metrics"
         if not wins:
-            return f"PV-LSTM does not beat {name} on any metric"
-        return f"PV-LSTM beats {name} on {', '.join(wins)} but not on {', '.join(losses)}"
+            return f"{who} does not beat {name} on any metric"
+        return f"{who} beats {name} on {', '.join(wins)} but not on {', '.join(losses)}"
 
     out = []
     w, l, detail = compare("constant-velocity")
@@ -241,6 +242,12 @@ def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> st
         out.append(f"Against P-LSTM: {sentence('P-LSTM', w, l)}, {claim} ({detail}).")
     else:
         out.append("P-LSTM is not trained yet for this set, so the paper's ablation is not checked here.")
+    single = rows.get("pvlstm-single")
+    if single is not None and single.status == "ok" and pl is not None and pl.status == "ok":
+        w, l, detail = compare("plstm", "pvlstm-single")
+        claim = "as in the paper's ablation" if not l else "unlike the paper's ablation"
+        out.append("Without the attribute head (the paper's single-task box prediction, trained on the "
+                   f"velocity loss alone like P-LSTM): {sentence('P-LSTM', w, l, 'PV-LSTM')}, {claim} ({detail}).")
     for key in AUGMENTED:
         aug = rows.get(key)
         if aug is not None and aug.status == "ok":
