@@ -12,6 +12,7 @@ py=/usr/bin/python3
 declare -A test_sets=(
   [weights/pvlstm_ethucy_8x12.safetensors]=${ETHUCY_TEST:-/work/data_out/ethucy/ethucy_test_8_12.csv}
   [weights/pvlstm_synthetic_jta_15x15.safetensors]=${SYNTH_TEST:-/work/data_out/synth/synth_jta_test_15_15_5.csv}
+  [weights/pvlstm_synthetic_jta_15x60.safetensors]=${SYNTH60_TEST:-/work/data_out/synth/synth_jta_test_15_60_10.csv}
 )
 work=$(mktemp -d)
 out=docs/.bf16-accuracy.md.tmp  # renamed into place when complete
@@ -24,10 +25,13 @@ trap 'rm -rf "$work" "$out"' EXIT
   echo "BF16 = the same file loaded with \`--bf16\`. Box difference: the largest absolute"
   echo "difference of any coordinate of any predicted box (m)."
   echo
-  echo "| weights | test set | tracks | max box difference (m) | ADE float | ADE BF16 | FDE float | FDE BF16 | AIOU float | AIOU BF16 | FIOU float | FIOU BF16 |"
-  echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+  echo "Attribute difference: the same over the predicted attribute probabilities; action"
+  echo "accuracy at the last step against \`future_label\` (— without an attribute head)."
+  echo
+  echo "| weights | test set | tracks | max box difference (m) | ADE float | ADE BF16 | FDE float | FDE BF16 | AIOU float | AIOU BF16 | FIOU float | FIOU BF16 | max attribute difference | action float | action BF16 |"
+  echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 } > "$out"
-for w in "${!test_sets[@]}"; do
+for w in $(printf "%s\n" "${!test_sets[@]}" | sort); do
   data=${test_sets[$w]}
   if [ ! -f "$w" ] || [ ! -f "$data" ]; then echo "skipping $w: weights or $data missing" >&2; continue; fi
   "$bin" predict --weights "$w" --input "$data" --output "$work/f.csv" 2>/dev/null
@@ -42,9 +46,13 @@ b = list(csv.DictReader(open(f"{work}/b.csv", newline="")))
 diff = max(abs(x - y) for r, s in zip(f, b)
            for p, q in zip(ast.literal_eval(r["predicted_bounding_box"]), ast.literal_eval(s["predicted_bounding_box"]))
            for x, y in zip(p, q))
+attr = "—"
+if "predicted_attribute" in f[0]:
+    attr = f"{max(abs(x - y) for r, s in zip(f, b) for p, q in zip(ast.literal_eval(r['predicted_attribute']), ast.literal_eval(s['predicted_attribute'])) for x, y in zip(p, q)):.2e}"
 mf, mb = json.load(open(f"{work}/f.json")), json.load(open(f"{work}/b.json"))
 cells = " | ".join(f"{mf[k]:.4f} | {mb[k]:.4f}" for k in ("ade", "fde", "aiou", "fiou"))
-print(f"| `{w}` | `{data.split('/')[-1]}` | {mf['count']} | {diff:.2e} | {cells} |")
+acc = " | ".join(f"{100 * m['accuracy']:.2f} %" if "accuracy" in m else "—" for m in (mf, mb))
+print(f"| `{w}` | `{data.split('/')[-1]}` | {mf['count']} | {diff:.2e} | {cells} | {attr} | {acc} |")
 PY
 done
 mv "$out" docs/bf16-accuracy.md

@@ -165,8 +165,9 @@ TEST_CASE("BF16 weights: within the documented bound, and really rounded") {
     CHECK(model.config().bf16Weights);
     const SelfTestResult r = model.checkSelfTest();
     CHECK(r.passed());
-    CHECK(r.boxError < PVLSTM<float>::kBf16BoxTolerance / 2);
-    CHECK(r.attributeError < PVLSTM<float>::kBf16AttributeTolerance / 2);
+    // Random weights keep BF16 well inside the bound the library states for any file.
+    CHECK(r.boxError < 1e-2);
+    CHECK(r.attributeError < 2e-3);
     CHECK(r.boxError > model.selfTest()->f32Error);
     MESSAGE(fs::path(f).filename().string() << ": BF16 box error " << r.boxError << ", attribute " << r.attributeError);
   }
@@ -200,5 +201,29 @@ TEST_CASE("two-thread workspaces give the one-thread results") {
       CHECK(a.boxes == b.boxes);
       CHECK(a.attributes == b.attributes);
     }
+  }
+}
+
+TEST_CASE("the shipped weights load, pass their PyTorch self-test and say how they were trained") {
+  std::vector<std::string> files;
+  for (const auto& e : fs::directory_iterator(std::string(BBOXPRED_SOURCE_DIR) + "/weights"))
+    if (e.path().extension() == ".safetensors") files.push_back(e.path().string());
+  REQUIRE(files.size() >= 2);
+  for (const auto& f : files) {
+    CAPTURE(f);
+    const SafetensorsFile file(f);
+    for (const char* key : {"task", "observe", "predict", "training"}) {
+      CAPTURE(key);
+      CHECK(!file.meta(key).empty());
+    }
+    // load() verifies the self-test and throws on a mismatch; a file without one
+    // would pass that silently.
+    const auto f32 = PVLSTM<float>::load(f);
+    REQUIRE(f32.selfTest());
+    CHECK(f32.checkSelfTest().passed());
+    CHECK(PVLSTM<double>::load(f).checkSelfTest().passed());
+    LoadOptions bf16;
+    bf16.bf16Weights = true;
+    CHECK(PVLSTM<float>::load(f, bf16).checkSelfTest().passed());
   }
 }

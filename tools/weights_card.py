@@ -29,7 +29,8 @@ from results_report import LICENCE_LINE, ROOT, paper_section, sha256, write_line
 from safetensors_io import read_header  # noqa: E402
 
 # The files the project means to ship: listed as "not trained yet" until they exist.
-EXPECTED = ("weights/pvlstm_ethucy_8x12.safetensors", "weights/pvlstm_synthetic_jta_15x15.safetensors")
+EXPECTED = ("weights/pvlstm_ethucy_8x12.safetensors", "weights/pvlstm_synthetic_jta_15x15.safetensors",
+            "weights/pvlstm_synthetic_jta_15x60.safetensors")
 # Split of each data family, keyed by the CSV name prefix (what the tools' --help says).
 SPLITS: dict[str, str] = {
     "ethucy_": "temporal split of every ETH/UCY file (`tools/ethucy_to_csv.py --holdout`): the "

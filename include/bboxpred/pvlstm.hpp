@@ -306,10 +306,13 @@ class PVLSTM {
     return out;
   }
 
-  /// Self-test bounds with BF16 weights: metres, and probability. On the fixtures
-  /// (random weights, hidden sizes up to 512, horizons up to 60) the errors stay below
-  /// a third of them (7.1e-3 m, 6.8e-4 at most).
-  static constexpr double kBf16BoxTolerance = 2e-2, kBf16AttributeTolerance = 2e-3;
+  /// Self-test bounds with BF16 weights: metres, and probability. A sanity bound (a
+  /// broken kernel is off by metres), not a guarantee: the error grows with the
+  /// weights' scale. Measured: random-weight fixtures (hidden sizes up to 512, horizons
+  /// up to 60) 7.1e-3 m and 6.8e-4 at most; the shipped trained files' self-tests
+  /// 1.1e-2 m and 1.4e-2 (sharper attribute logits), docs/bf16-accuracy.md on their
+  /// whole test sets.
+  static constexpr double kBf16BoxTolerance = 5e-2, kBf16AttributeTolerance = 5e-2;
 
   /// Runs the file's self-test in Scalar. Tolerances: 1e-9 x max(1, max |predicted|)
   /// in double; twice PyTorch's own float32 error, floored at 1e-5, in float; the
