@@ -166,8 +166,8 @@ FOREIGN=$(awk -v t0="$T0" -v t1="$T1" -v b0="$BUSY0" -v b1="$BUSY1" -v o0="$OWN0
 CXX=$(sed -n 's/^CMAKE_CXX_COMPILER:[A-Z]*=//p' "$BUILD/CMakeCache.txt")
 CXX_FLAGS=$(sed -n 's/^CMAKE_CXX_FLAGS_RELEASE:[A-Z]*=//p' "$BUILD/CMakeCache.txt")
 NATIVE=$(sed -n 's/^BBOXPRED_NATIVE:[A-Z]*=//p' "$BUILD/CMakeCache.txt")
-BUILD_INFO="$("$CXX" --version | head -n 1), \`$CXX_FLAGS\`$( [ "$NATIVE" = ON ] && echo ' `-march=native`')"
-REVISION="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)$( [ -n "$(git status --porcelain 2>/dev/null)" ] && echo ' + uncommitted changes')"
+BUILD_INFO="$("$CXX" --version | head -n 1), \`$CXX_FLAGS\`$( [ "$NATIVE" != ON ] || echo ' `-march=native`')"
+REVISION="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)$( [ -z "$(git status --porcelain 2>/dev/null)" ] || echo ' + uncommitted changes')"
 
 set -- --cpp "$OUT/cpp.json" --torch "$OUT/torch1.json" --torch "$OUT/torch2.json" \
   --md docs/benchmarks.md --plot docs/benchmarks_latency.png --command "$COMMAND" \

@@ -96,7 +96,7 @@ need_data "$ETHUCY_TEST" "$ETHUCY_MAKE" "ethucy_{train,val,test}_8_12.csv"
 need_data "$SYNTH15_TEST" "$SYNTH15_MAKE" "synth_jta_{train,val,test}_15_15_5.csv"
 
 STARTED=$(date -u +%Y-%m-%dT%H:%M:%SZ)
-REVISION="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)$( [ -n "$(git status --porcelain 2>/dev/null)" ] && echo ' + uncommitted changes')"
+REVISION="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)$( [ -z "$(git status --porcelain 2>/dev/null)" ] || echo ' + uncommitted changes')"
 mkdir -p "$OUT"
 MANIFEST="$OUT/manifest.tsv"
 : >"$MANIFEST"
