@@ -69,7 +69,7 @@ SCALING_MIN_BATCH = 32
 PROCESS_OVERHEAD = 1.25  # whole `bboxpred predict` / its inference time
 # "Other shapes must not fall off a cliff", made checkable: in no 1-thread series
 # (type, H, shape) does the time per pedestrian grow by more than this from one batch
-# size to the next, and no row is slower than PyTorch on the same case.
+# size to the next (a second row reports, stricter, whether any row is slower than PyTorch).
 CLIFF_STEP = 1.25
 
 
@@ -334,7 +334,9 @@ def batch1_target(us_per_ped: float | None, context: dict[str, Any]) -> Target:
     return t
 
 
-def cliff_target(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> Target:
+def cliff_targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list[Target]:
+    """The issue's "no cliff" (time per pedestrian from one batch size to the next),
+    and, stricter and ours, every 1-thread row faster than PyTorch."""
     series: dict[Key, list[Key]] = {}
     for k in sorted(cpp, key=lambda k: k.batch):
         if k.threads == 1 and k.ws == 1:
@@ -345,13 +347,14 @@ def cliff_target(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> Ta
                        cpp[k].us_per_ped), k) for k in cpp if k.threads == 1 and k.ws == 1]
     vs_torch = [(r, k) for r, k in vs_torch if r is not None]
     if not steps or not vs_torch:
-        return Target("no cliff", "–", None)
+        return [Target("no cliff", "–", None)]
     step, at = max(steps, key=lambda x: x[0])
     slowest, which = min(vs_torch, key=lambda x: x[0])
-    return Target(f"other shapes: no 1-thread series more than {CLIFF_STEP:g}× slower per pedestrian from one "
-                  "batch size to the next, and no row slower than PyTorch",
-                  f"worst step {step:.2f}× (to {describe(at)}); slowest against PyTorch {slowest:.2f}× "
-                  f"({describe(which)})", step <= CLIFF_STEP and slowest >= 1.0)
+    return [Target(f"other shapes (H 64 to 512, observe 15 / predict 60, batch 1 to 256): no 1-thread series "
+                   f"more than {CLIFF_STEP:g}× slower per pedestrian from one batch size to the next",
+                   f"worst step {step:.2f}× (to {describe(at)})", step <= CLIFF_STEP),
+            Target("(stricter, not the issue's) every 1-thread row faster than PyTorch on the same case",
+                   f"slowest {slowest:.2f}× ({describe(which)})", slowest >= 1.0)]
 
 
 def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: dict[str, Any],
@@ -386,7 +389,7 @@ def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: d
     out.append(Target("2-thread workspace, batch 1: lower latency than 1 thread",
                       "–" if lat is None else f"{fmt(ws2_1)} µs ({lat:.2f}× of 1 thread)",
                       None if lat is None else lat < 1))
-    out.append(cliff_target(cpp, torch))
+    out += cliff_targets(cpp, torch)
     over = process.overhead if process else None
     tracks = f"{process.tracks} tracks" if process else "its tracks"
     out.append(Target(f"whole `bboxpred predict` over {tracks} within {PROCESS_OVERHEAD:g}× its inference time "
