@@ -310,8 +310,8 @@ class PVLSTM {
   /// broken kernel is off by metres), not a guarantee: the error grows with the
   /// weights' scale. Measured: random-weight fixtures (hidden sizes up to 512, horizons
   /// up to 60) 7.1e-3 m and 6.8e-4 at most; the shipped trained files' self-tests
-  /// 1.1e-2 m and 1.4e-2 (sharper attribute logits), docs/bf16-accuracy.md on their
-  /// whole test sets.
+  /// 1.1e-2 m and 1.4e-2 (sharper attribute logits); on their whole test sets
+  /// (docs/bf16-accuracy.md) 2.3e-2 m and, on single samples, 0.12.
   static constexpr double kBf16BoxTolerance = 5e-2, kBf16AttributeTolerance = 5e-2;
 
   /// Runs the file's self-test in Scalar. Tolerances: 1e-9 x max(1, max |predicted|)
