@@ -121,6 +121,9 @@ model() { # set, model, input, weights (may be empty or missing)
     printf '%s\t%s\tmissing\t%s\t\n' "$1" "$2" "$4" >>"$MANIFEST"
   fi
 }
+extra() { # set, model, input, weights: an ablation row, left out when its file is missing
+  if [ -f "$4" ]; then evaluate "$1" "$2" "$3" "--weights $4"; fi
+}
 test_set() { # set, input, P-LSTM weights, PV-LSTM weights
   evaluate "$1" zero-velocity "$2" "--baseline zero-velocity"
   evaluate "$1" constant-velocity "$2" "--baseline constant-velocity"
@@ -129,14 +132,10 @@ test_set() { # set, input, P-LSTM weights, PV-LSTM weights
 }
 
 test_set ethucy_8x12 "$ETHUCY_TEST" "$PLSTM_ETHUCY" "$PVLSTM_ETHUCY"
-for aug in "pvlstm-augmented $PVLSTM_AUG_ETHUCY" "pvlstm-augmented-light $PVLSTM_AUG_LIGHT_ETHUCY"; do
-  set -- $aug
-  if [ -f "$2" ]; then evaluate ethucy_8x12 "$1" "$ETHUCY_TEST" "--weights $2"; fi
-done
+extra ethucy_8x12 pvlstm-augmented "$ETHUCY_TEST" "$PVLSTM_AUG_ETHUCY"
+extra ethucy_8x12 pvlstm-augmented-light "$ETHUCY_TEST" "$PVLSTM_AUG_LIGHT_ETHUCY"
 test_set synth_15x15 "$SYNTH15_TEST" "$PLSTM_SYNTH15" "$PVLSTM_SYNTH15"
-if [ -f "$PVLSTM_SINGLE_SYNTH15" ]; then
-  evaluate synth_15x15 pvlstm-single "$SYNTH15_TEST" "--weights $PVLSTM_SINGLE_SYNTH15"
-fi
+extra synth_15x15 pvlstm-single "$SYNTH15_TEST" "$PVLSTM_SINGLE_SYNTH15"
 if [ -f "$PVLSTM_SYNTH60" ]; then
   need_data "$SYNTH60_TEST" "$SYNTH60_MAKE" "synth_jta_{train,val,test}_15_60_10.csv"
   test_set synth_15x60 "$SYNTH60_TEST" "$PLSTM_SYNTH60" "$PVLSTM_SYNTH60"

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime as dt
+import functools
 import hashlib
 import json
 import os
@@ -63,8 +64,9 @@ MODELS: dict[str, str] = {
     "constant-velocity": "Constant velocity",
     "plstm": "P-LSTM",
     "pvlstm": "PV-LSTM",
-    # The same network and data trained with --augment: the experiment the issue asks
-    # for when PV-LSTM does not beat constant velocity (label() adds the ranges).
+    # Ablation rows. Without the attribute head: the paper's single-task setting, beside
+    # P-LSTM. With --augment: the experiment the issue asks for when PV-LSTM does not
+    # beat constant velocity (label() adds the ranges).
     "pvlstm-single": "PV-LSTM, no attribute head",
     "pvlstm-augmented": "PV-LSTM, augmented",
     "pvlstm-augmented-light": "PV-LSTM, lightly augmented",
@@ -135,13 +137,23 @@ def weights_of(row: Row) -> str | None:
     return r if isinstance(r, str) and r.endswith(".safetensors") else None
 
 
+@functools.lru_cache(maxsize=None)
+def metadata(path: str) -> dict[str, str]:
+    """A weights file's metadata (labels and notes ask for it several times per file)."""
+    return read_header(path)[1]
+
+
+def training(path: str) -> dict[str, Any]:
+    return json.loads(metadata(path).get("training", "{}"))
+
+
 def augmentation(row: Row) -> tuple[float, float] | None:
     """(largest rotation in degrees, largest shift in m) of an augmented run, read from
     the training command in its weights file (train.py's defaults: 180, 2)."""
     path = weights_of(row)
     if row.model not in AUGMENTED or path is None:
         return None
-    command = json.loads(read_header(path)[1].get("training", "{}")).get("command", "")
+    command = training(path).get("command", "")
     angle = re.search(r"--augment-angle-deg[ =](\S+)", command)
     shift = re.search(r"--augment-shift[ =](\S+)", command)
     return float(angle.group(1)) if angle else 180.0, float(shift.group(1)) if shift else 2.0
@@ -153,8 +165,8 @@ def label(row: Row) -> str:
 
 
 def trained_on(path: str) -> str:
-    training = json.loads(read_header(path)[1].get("training", "{}"))
-    return f"trained on `{os.path.basename(training['train'])}`, " if "train" in training else ""
+    t = training(path)
+    return f"trained on `{os.path.basename(t['train'])}`, " if "train" in t else ""
 
 
 def check_weights(row: Row, key: str) -> list[str]:
@@ -163,18 +175,18 @@ def check_weights(row: Row, key: str) -> list[str]:
     path = weights_of(row)
     if path is None:
         return []
-    _, meta = read_header(path)
+    meta = metadata(path)
     res = row.result
     for name, got in (("observe", res["observe"]), ("predict", res["horizon"])):
         if name in meta and int(meta[name]) != int(got):
             raise SystemExit(f"{path}: trained with {name} {meta[name]}, evaluated with {got} on "
                              f"{res['input']}: wrong weights for the {key} set")
-    training = json.loads(meta.get("training", "{}"))
+    t = training(path)
     notes = []
-    test = training.get("test")
+    test = t.get("test")
     if test and os.path.basename(test) != os.path.basename(res["input"]):
         notes.append(f"{MODELS[row.model]}: trained with test set `{test}`, evaluated here on `{res['input']}`")
-    if not training:
+    if not t:
         notes.append(f"{MODELS[row.model]}: `{path}` has no `training` metadata")
     return notes
 
@@ -223,12 +235,12 @@ def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> st
             parts.append(f"{m.upper()} {fmt(a)} vs {fmt(b)} ({rel:+.1f} %)")
         return wins, losses, "; ".join(parts)
 
-    def sentence(name: str, wins: list[str], losses: list[str], who: str = "PV-LSTM") -> str:
+    def sentence(name: str, wins: list[str], losses: list[str]) -> str:
         if not losses:
-            return f"{who} beats {name} on all four metrics"
+            return f"PV-LSTM beats {name} on all four metrics"
         if not wins:
-            return f"{who} does not beat {name} on any metric"
-        return f"{who} beats {name} on {', '.join(wins)} but not on {', '.join(losses)}"
+            return f"PV-LSTM does not beat {name} on any metric"
+        return f"PV-LSTM beats {name} on {', '.join(wins)} but not on {', '.join(losses)}"
 
     out = []
     w, l, detail = compare("constant-velocity")
@@ -247,7 +259,7 @@ def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> st
         w, l, detail = compare("plstm", "pvlstm-single")
         claim = "as in the paper's ablation" if not l else "unlike the paper's ablation"
         out.append("Without the attribute head (the paper's single-task box prediction, trained on the "
-                   f"velocity loss alone like P-LSTM): {sentence('P-LSTM', w, l, 'PV-LSTM')}, {claim} ({detail}).")
+                   f"velocity loss alone like P-LSTM): {sentence('P-LSTM', w, l)}, {claim} ({detail}).")
     for key in AUGMENTED:
         aug = rows.get(key)
         if aug is not None and aug.status == "ok":

@@ -1,11 +1,7 @@
 // bboxpred — the batch layout shared by the model, the baselines and the metrics.
 #pragma once
 
-#include <bboxpred/detail/warnings.hpp>
-
 #include <Eigen/Core>
-
-BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
@@ -39,5 +35,3 @@ inline const char* attributeName(Attribute a) {
 }
 
 }  // namespace bboxpred
-
-BBOXPRED_WARNINGS_POP
