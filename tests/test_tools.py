@@ -429,6 +429,112 @@ def test_committed_fixtures_are_consistent():
     assert total < 6_500_000, total
 
 
+# --- data tools and training -------------------------------------------------------
+
+def test_ethucy_to_csv_lifts_windows_splits_and_labels():
+    import box_csv
+    with tempfile.TemporaryDirectory() as d:
+        rows = []
+        for k in range(20):                      # frames 0 .. 190
+            f = 10 * k
+            rows.append(f"{f}.0 1.0 {0.1 * k:.6f} 2.5")       # 0.25 m/s: moving
+            rows.append(f"{f}.0 2.0 5.0 -1.0")                 # standing
+            if f != 50:                                        # a gap breaks ped 3's track
+                rows.append(f"{f}.0 3.0 {-0.05 * k:.6f} 0.0")  # 0.125 m/s: standing
+        with open(os.path.join(d, "scene.txt"), "w") as fh:
+            fh.write("\n".join(rows) + "\n")
+        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "scene.txt",
+                     "--observe", "2", "--predict", "2", "--holdout", "0.5")
+        assert r.returncode == 0, r.stderr
+        cols = ("ID", "frame", "bounding_box", "future_bounding_box", "attribute", "future_attribute")
+        got = {s: box_csv.read_columns(os.path.join(d, f"ethucy_{s}_2_2.csv"), cols) for s in ("train", "val", "test")}
+        # Holdout 0.5 of frames 0..190: val windows lie in [95, 142.5), test in [142.5, 190].
+        per_ped = {s: {i: sum(x == f"scene_{i}" for x in got[s]["ID"]) for i in (1, 2, 3)} for s in got}
+        assert per_ped == {"train": {1: 7, 2: 7, 3: 3}, "val": {1: 2, 2: 2, 3: 2}, "test": {1: 2, 2: 2, 3: 2}}, per_ped
+        for s, c in got.items():
+            for pid, frames, obs, fut, a_obs, a_fut in zip(*(c[k] for k in cols)):
+                assert all(b - a == 10 for a, b in zip(frames, frames[1:])), (s, pid, frames)
+                for f, box in zip(frames, obs + fut):
+                    k = f // 10
+                    x, z = {"scene_1": (0.1 * k, 2.5), "scene_2": (5.0, -1.0), "scene_3": (-0.05 * k, 0.0)}[pid]
+                    assert np.allclose(box, [x, 0.0, z, 0.67, 1.77, 0.73], atol=1e-12), (pid, f, box)
+                want = "moving" if pid == "scene_1" else "standing"
+                assert set(a_obs + a_fut) == {want}, (pid, a_obs, a_fut)
+        with open(os.path.join(d, "bad.txt"), "w") as fh:
+            fh.write("0.0 1.0 0.5 0.5\n10.0 1.0 nan 0.5\n")
+        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "bad.txt")
+        assert r.returncode != 0 and "bad.txt:2" in r.stderr and "Traceback" not in r.stderr, r.stderr
+        with open(os.path.join(d, "text.txt"), "w") as fh:
+            fh.write("0.0 1.0 0.5 0.5\n10.0 one 0.6 0.5\n")
+        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "text.txt")
+        assert r.returncode != 0 and "text.txt:2" in r.stderr and "Traceback" not in r.stderr, r.stderr
+        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "absent.txt")
+        assert r.returncode != 0 and "absent.txt" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def _synth(out_dir: str, seed: int, *extra: str) -> subprocess.CompletedProcess:
+    return run_tool("tools/synth_jta.py", "--out-dir", out_dir, "--observe", "15", "--predict", "15",
+                    "--stride", "15", "--seed", str(seed), "--scenes", "2", "1", "1",
+                    "--peds-per-scene", "6", "--sequence-seconds", "20", *extra)
+
+
+def test_synth_jta_is_seeded_and_plausible():
+    import box_csv
+    with tempfile.TemporaryDirectory() as d:
+        for sub, seed in (("a", 5), ("b", 5), ("c", 6)):
+            r = _synth(os.path.join(d, sub), seed, "--sit-prob", "0.8", "--stop-rate", "0.3")
+            assert r.returncode == 0, r.stderr
+        name = "synth_jta_train_15_15_15.csv"
+        read = [open(os.path.join(d, sub, name), "rb").read() for sub in "abc"]
+        assert read[0] == read[1] and read[0] != read[2]
+        c = box_csv.read_columns(os.path.join(d, "a", name), ["bounding_box", "future_bounding_box", "future_attribute"])
+        boxes = np.concatenate([np.array(c["bounding_box"]), np.array(c["future_bounding_box"])], axis=1)
+        assert boxes.shape[1:] == (30, 6) and np.isfinite(boxes).all()
+        h = boxes[..., 4]
+        assert 0.8 < h.min() and h.max() < 2.4, (h.min(), h.max())
+        assert np.std(boxes[..., 3]) > 0.01  # widths follow the gait, not a constant
+        speed = np.linalg.norm(np.diff(boxes[:, 15:, [0, 2]], axis=1), axis=-1) * 30.0
+        attrs = np.array(c["future_attribute"])[:, 1:]
+        assert set(np.unique(attrs)) == {"standing", "moving", "sitting_lying_down"}, np.unique(attrs)
+        walking = np.median(speed[attrs == "moving"])
+        assert 0.8 < walking < 1.8, walking
+        assert np.median(speed[attrs != "moving"]) < 0.3
+
+
+def test_train_resume_is_the_uninterrupted_run():
+    with tempfile.TemporaryDirectory() as d:
+        r = run_tool("tools/synth_jta.py", "--out-dir", d, "--observe", "4", "--predict", "3", "--stride", "5",
+                     "--seed", "3", "--scenes", "2", "1", "1", "--peds-per-scene", "4", "--sequence-seconds", "6")
+        assert r.returncode == 0, r.stderr
+        common = ["tools/train.py", "--train", os.path.join(d, "synth_jta_train_4_3_5.csv"),
+                  "--val", os.path.join(d, "synth_jta_val_4_3_5.csv"), "--observe", "4", "--predict", "3",
+                  "--fps", "30", "--attribute", "--hidden-size", "8", "--augment", "--selftest-count", "2"]
+        whole, split = os.path.join(d, "whole.safetensors"), os.path.join(d, "split.safetensors")
+        r = run_tool(*common, "--max-epochs", "3", "--out", whole, "--run-dir", os.path.join(d, "w"))
+        assert r.returncode == 0, r.stderr
+        run_dir = ["--run-dir", os.path.join(d, "s")]
+        r = run_tool(*common, "--max-epochs", "1", "--out", split, *run_dir)
+        assert r.returncode == 0, r.stderr
+        r = run_tool(*common, "--max-epochs", "3", "--resume", "--out", split, *run_dir)
+        assert r.returncode == 0, r.stderr
+        a, meta_a = safetensors_io.load_file(whole)
+        b, meta_b = safetensors_io.load_file(split)
+        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+        assert meta_a["selftest"] == meta_b["selftest"]
+        training = json.loads(meta_b["training"])
+        assert training["epochs"] == 3 and len(training["resumed_by"]) == 1 and "--resume" in training["resumed_by"][0]
+        assert run_tool("tools/check_selftest.py", split).returncode == 0
+        with open(os.path.join(d, "s", "log.jsonl")) as f:
+            events = [json.loads(line).get("event", "epoch") for line in f]
+        assert events == ["start", "epoch", "done", "resume", "epoch", "epoch", "done"], events
+        r = run_tool(*common, "--max-epochs", "3", "--resume", "--out", split, *run_dir)
+        assert r.returncode != 0 and "finished" in r.stderr, r.stderr
+        r = run_tool(*common, "--max-epochs", "5", "--lr", "0.01", "--resume", "--out", split, *run_dir)
+        assert r.returncode != 0 and "--lr 0.001 -> 0.01" in r.stderr, r.stderr
+        r = run_tool(*common, "--max-epochs", "5", "--resume", "--out", split, "--run-dir", os.path.join(d, "none"))
+        assert r.returncode != 0 and "checkpoint.pt" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
 def main(argv: list[str]) -> int:
     tests = [(n, f) for n, f in globals().items() if n.startswith("test_") and callable(f)]
     if argv:

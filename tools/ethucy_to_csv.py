@@ -20,6 +20,7 @@ sample counts per split and scene.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from collections import defaultdict
@@ -56,13 +57,17 @@ def read_tracks(path: str) -> tuple[list[Track], int, int]:
                 continue
             if len(parts) != 4:
                 raise ValueError(f"{path}:{lineno}: expected 'frame id x y', got {line!r}")
-            frame_f = float(parts[0])
+            try:
+                frame_f, pid, x, y = (float(v) for v in parts)
+            except ValueError:
+                raise ValueError(f"{path}:{lineno}: expected four numbers 'frame id x y', got {line!r}") from None
+            if not all(math.isfinite(v) for v in (frame_f, pid, x, y)):
+                raise ValueError(f"{path}:{lineno}: non-finite value in {line.strip()!r}")
             if frame_f != int(frame_f):
                 raise ValueError(f"{path}:{lineno}: non-integer frame {parts[0]}")
             # Ids are written as floats ("1.0"); the integer is the pedestrian's name.
-            pid = float(parts[1])
             pid_s = str(int(pid)) if pid == int(pid) else parts[1]
-            rows[pid_s].append((int(frame_f), float(parts[2]), float(parts[3])))
+            rows[pid_s].append((int(frame_f), x, y))
     if not rows:
         raise ValueError(f"{path}: no rows")
     tracks = []
@@ -156,7 +161,10 @@ def main(argv: list[str] | None = None) -> int:
     per_split: dict[str, list[Sample]] = {s: [] for s in SPLITS}
     counts: dict[str, dict[str, int]] = defaultdict(lambda: {s: 0 for s in SPLITS})
     for name in args.files:
-        got = convert_file(os.path.join(args.data_dir, name), args)
+        try:
+            got = convert_file(os.path.join(args.data_dir, name), args)
+        except (OSError, ValueError) as e:
+            raise SystemExit(f"ethucy_to_csv.py: error: {e}") from None
         stem = os.path.splitext(name)[0]
         for split in SPLITS:
             per_split[split].extend(got[split])

@@ -17,6 +17,15 @@ lengths, decoder, clamp, the exact command, seed, epochs, final losses) and a se
 written under a temporary name in --run-dir and moved into place at the end, so a
 half-written file never appears at --out.
 
+Resuming: after every epoch the whole training state (model, Adam, scheduler, shuffling
+and augmentation generators, best state, epoch times) goes to <run-dir>/checkpoint.pt.
+`--resume` with the same options continues from it and gives the same weights, bit for
+bit, as a run that was never interrupted (on the same machine and --threads), so a
+100-epoch run can be spread over several sessions; the options that shape the
+training must match and are checked, while --max-epochs, --max-minutes (then this
+invocation's budget), --early-stop, --test and --out may change. The exported metadata
+records the first command and every resuming one.
+
 Attribute targets: by default the labels of the FUTURE frames (`future_label`), which
 is what the attribute head predicts at inference. --attr-target observed reproduces
 the public loader instead, which takes `label` (the observed frames) indexed
@@ -232,6 +241,18 @@ def log_line(path: str, record: dict) -> None:
     print(json.dumps(record), flush=True)
 
 
+# Arguments that define the training trajectory: a resumed run must repeat them all.
+RECIPE = ("train", "val", "observe", "predict", "fps", "attribute", "attr_target", "plstm", "hidden_size",
+          "decoder", "clamp", "monitor", "batch_size", "lr", "lr_factor", "lr_patience", "lr_threshold",
+          "grad_clip", "augment", "augment_angle_deg", "augment_shift", "seed", "threads")
+
+
+def save_atomic(obj: object, path: str) -> None:
+    tmp = path + ".tmp"
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
 def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
@@ -239,10 +260,28 @@ def run(args: argparse.Namespace) -> int:
     gen = torch.Generator().manual_seed(args.seed)
     os.makedirs(args.run_dir, exist_ok=True)
     log_path = os.path.join(args.run_dir, "log.jsonl")
-    if os.path.exists(log_path):
-        os.remove(log_path)  # a log describes one run
+    ckpt_path = os.path.join(args.run_dir, "checkpoint.pt")
     command = shlex.join([sys.executable, *sys.argv])
     attr_target = args.attr_target if args.attribute else None
+    recipe = {k: getattr(args, k) for k in RECIPE}
+
+    ckpt = None
+    if args.resume:
+        try:
+            ckpt = torch.load(ckpt_path)
+        except OSError as e:
+            raise SystemExit(f"train.py: error: --resume: {e}") from None
+        changed = [f"--{k.replace('_', '-')} {ckpt['recipe'].get(k)!r} -> {v!r}"
+                   for k, v in recipe.items() if ckpt["recipe"].get(k) != v]
+        if changed:
+            raise SystemExit(f"train.py: error: --resume: {ckpt_path} was trained with other options: "
+                             + "; ".join(changed))
+        if ckpt["stop_reason"] in ("early_stop", "non_finite_loss") or ckpt["epoch"] >= args.max_epochs:
+            raise SystemExit(f"train.py: error: --resume: {ckpt_path} has finished "
+                             f"({ckpt['stop_reason'] or 'max_epochs'} after epoch {ckpt['epoch']}); nothing to resume "
+                             "(raise --max-epochs to go on)")
+    elif os.path.exists(log_path):
+        os.remove(log_path)  # a log describes one run
 
     t_load = time.time()
     try:
@@ -253,7 +292,7 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"train.py: error: {e}") from None
     if len(train) < args.batch_size:
         raise SystemExit(f"{args.train}: {len(train)} samples, fewer than one batch of {args.batch_size}")
-    log_line(log_path, {"event": "start", "command": command, "train_samples": len(train),
+    log_line(log_path, {"event": "resume" if ckpt else "start", "command": command, "train_samples": len(train),
                         "val_samples": len(val), "test_samples": len(test) if test else 0,
                         "load_seconds": round(time.time() - t_load, 2), "blas_gflops": round(blas_gflops(), 1)})
 
@@ -264,14 +303,29 @@ def run(args: argparse.Namespace) -> int:
     best_val, best_epoch, best_state = math.inf, -1, None
     best_record: dict = {}
     last_record: dict = {}
-    epochs_run, stop_reason = 0, "max_epochs"
-    t0 = time.time()
+    first_epoch, stop_reason = 1, "max_epochs"
     epoch_times: list[float] = []
-    for epoch in range(1, args.max_epochs + 1):
-        if args.max_minutes > 0 and epoch_times:
+    commands, prior_seconds = [command], 0.0
+    if ckpt:
+        # Every piece of state the next epoch reads, so that a resumed run is the
+        # uninterrupted one, bit for bit (tests/test_tools.py checks it).
+        trainer.model.load_state_dict(ckpt["model"])
+        opt.load_state_dict(ckpt["optimizer"])
+        sched.load_state_dict(ckpt["scheduler"])
+        gen.set_state(ckpt["generator"])
+        torch.set_rng_state(ckpt["torch_rng"])
+        best_val, best_epoch, best_state = ckpt["best_val"], ckpt["best_epoch"], ckpt["best_state"]
+        best_record, last_record = ckpt["best_record"], ckpt["last_record"]
+        first_epoch, epoch_times = ckpt["epoch"] + 1, ckpt["epoch_times"]
+        commands, prior_seconds = ckpt["commands"] + [command], ckpt["train_seconds"]
+    epochs_run = first_epoch - 1
+    t0 = time.time()
+    budget_times: list[float] = []
+    for epoch in range(first_epoch, args.max_epochs + 1):
+        if args.max_minutes > 0 and (budget_times or epoch_times):
             # Stop before an epoch that would overrun the budget (the slowest one so far
             # is the estimate: the machine is shared and epoch times wander).
-            if time.time() - t0 + max(epoch_times) > args.max_minutes * 60.0:
+            if time.time() - t0 + max(budget_times or epoch_times) > args.max_minutes * 60.0:
                 stop_reason = "time_budget"
                 break
         te = time.time()
@@ -279,6 +333,7 @@ def run(args: argparse.Namespace) -> int:
         ev = trainer.evaluate(val)
         sched.step(ev[args.monitor])
         epoch_times.append(time.time() - te)
+        budget_times.append(epoch_times[-1])
         epochs_run = epoch
         record = {"epoch": epoch, **{f"train_{k}": v for k, v in tr.items()},
                   **{f"val_{k}": v for k, v in ev.items()},
@@ -291,23 +346,28 @@ def run(args: argparse.Namespace) -> int:
         if ev[args.monitor] < best_val:
             best_val, best_epoch, best_record = ev[args.monitor], epoch, record
             best_state = copy.deepcopy(trainer.model.state_dict())
-            tmp = os.path.join(args.run_dir, "best.pt.tmp")
-            torch.save(best_state, tmp)
-            os.replace(tmp, os.path.join(args.run_dir, "best.pt"))
+            save_atomic(best_state, os.path.join(args.run_dir, "best.pt"))
         record["best_epoch"] = best_epoch
         log_line(log_path, record)
-        if epoch - best_epoch >= args.early_stop:
-            stop_reason = "early_stop"
+        finished = "early_stop" if epoch - best_epoch >= args.early_stop else None
+        save_atomic({"recipe": recipe, "epoch": epoch, "stop_reason": finished, "model": trainer.model.state_dict(),
+                     "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "generator": gen.get_state(),
+                     "torch_rng": torch.get_rng_state(), "best_val": best_val, "best_epoch": best_epoch,
+                     "best_state": best_state, "best_record": best_record, "last_record": last_record,
+                     "epoch_times": epoch_times, "commands": commands,
+                     "train_seconds": prior_seconds + time.time() - t0}, ckpt_path)
+        if finished:
+            stop_reason = finished
             break
     if best_state is None:
         raise SystemExit("no epoch finished with a finite validation loss; nothing exported")
 
     trainer.model.load_state_dict(best_state)
     summary = {
-        "command": command, "seed": args.seed, "epochs": epochs_run, "best_epoch": best_epoch,
+        "command": commands[0], "resumed_by": commands[1:], "seed": args.seed, "epochs": epochs_run, "best_epoch": best_epoch,
         "stop_reason": stop_reason, "monitor": f"val_{args.monitor}", "max_epochs": args.max_epochs, "early_stop": args.early_stop,
         "max_minutes": args.max_minutes, "mean_epoch_seconds": round(sum(epoch_times) / len(epoch_times), 2),
-        "train_minutes": round((time.time() - t0) / 60.0, 2),
+        "train_minutes": round((prior_seconds + time.time() - t0) / 60.0, 2),
         "train": args.train, "val": args.val, "train_samples": len(train), "val_samples": len(val),
         "batch_size": args.batch_size, "lr": args.lr, "augment": args.augment, "fps": args.fps,
         "attr_target": attr_target, "model": "P-LSTM" if args.plstm else "PV-LSTM",
@@ -377,6 +437,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--augment", action="store_true", help="random rotation about the vertical axis and ground shift of whole tracks")
     p.add_argument("--augment-angle-deg", type=float, default=180.0, help="largest rotation" + d)
     p.add_argument("--augment-shift", type=float, default=2.0, help="largest shift per ground axis, m" + d)
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --run-dir from its checkpoint.pt (written after every epoch) with "
+                        "the same options; --max-minutes then budgets this invocation")
     p.add_argument("--seed", type=int, default=0, help="torch, numpy and shuffling seed" + d)
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads" + d)
     p.add_argument("--export-dtype", default="F32", help="tensor dtype of the weights file" + d)
