@@ -70,10 +70,13 @@ def stop_text(t: dict[str, Any]) -> str:
     epochs = t.get("epochs")
     if reason == "time_budget":
         return (f"time budget: stopped before epoch {epochs + 1}, which could have overrun "
-                f"`--max-minutes {t.get('max_minutes'):g}` (slowest epoch as the estimate)")
+                f"`--max-minutes {t.get('max_minutes'):g}` (slowest epoch as the estimate); not converged "
+                f"by the early-stop rule, fewer than the `--max-epochs {t.get('max_epochs')}` allowed "
+                "(`--resume` continues it)")
     if reason == "early_stop":
         return (f"early stop: {t.get('monitor')} did not improve for {t.get('early_stop')} epochs "
-                f"after epoch {t.get('best_epoch')}")
+                f"after epoch {t.get('best_epoch')}, i.e. converged by that rule after {epochs} of the "
+                f"`--max-epochs {t.get('max_epochs')}` allowed")
     if reason == "max_epochs":
         return f"ran all `--max-epochs {t.get('max_epochs')}` epochs"
     if reason == "non_finite_loss":
@@ -105,7 +108,39 @@ def pct(v: Any) -> str:
     return f"{100 * v:.1f} %" if isinstance(v, (int, float)) else "—"
 
 
-def card(path: str, log_override: str | None, bboxpred: str | None) -> list[str]:
+def plot_training(epochs: list[dict[str, Any]], monitor: str, best_epoch: int, title: str, path: str) -> None:
+    """Validation ADE and the losses per epoch, with the plateau reductions: shows
+    whether a run had converged when it stopped."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = [r["epoch"] for r in epochs]
+    fig, (ax_a, ax_l) = plt.subplots(1, 2, figsize=(10, 3.6))
+    ax_a.plot(x, [r["val_ade"] for r in epochs], marker=".", label="val ADE")
+    ax_a.set_ylabel("validation ADE (m)")
+    for key, style in (("train_loss", "-"), ("val_loss", "-"), ("train_speed_loss", "--"), ("val_speed_loss", "--")):
+        if all(key in r for r in epochs):
+            ax_l.semilogy(x, [r[key] for r in epochs], style, label=key)
+    ax_l.set_ylabel("loss (log scale)")
+    drops = [r["epoch"] for prev, r in zip(epochs, epochs[1:]) if r["lr"] < prev["lr"]]
+    for ax in (ax_a, ax_l):
+        ax.axvline(best_epoch, color="green", alpha=0.5, label=f"best by {monitor} ({best_epoch})")
+        for i, d in enumerate(drops):
+            ax.axvline(d + 0.5, color="red", ls=":", label="lr x 0.1" if i == 0 else None)
+        ax.set_xlabel("epoch")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    tmp = f"{path}.tmp{os.getpid()}"
+    fig.savefig(tmp, dpi=90, format="png")
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: str | None = None,
+         out_dir: str = ".") -> list[str]:
     header, meta = read_header(path)
     t: dict[str, Any] = json.loads(meta.get("training", "{}"))
     name = os.path.basename(path)
@@ -126,8 +161,10 @@ def card(path: str, log_override: str | None, bboxpred: str | None) -> list[str]
     log_note = ""
     if log_path and os.path.isfile(log_path):
         log = read_log(log_path)
-        done = next((r for r in log if r.get("event") == "done"), None)
-        if done is None or done.get("command") != t.get("command"):
+        # A resumed run appends to its log: the last "done" describes the exported file.
+        done = next((r for r in reversed(log) if r.get("event") == "done"), None)
+        if done is None or (done.get("command"), done.get("resumed_by", [])) != (
+                t.get("command"), t.get("resumed_by", [])):
             log_note = f"`{log_path}` is of another (or an unfinished) run, not used"
             log = []
     elif log_path:
@@ -160,14 +197,20 @@ def card(path: str, log_override: str | None, bboxpred: str | None) -> list[str]
         if start.get("blas_gflops"):
             rows.append(("BLAS", f"{start['blas_gflops']} GFLOP/s measured at start"))
     rows.append(("log", f"`{log_path}`" if log else (log_note or "none")))
+    if plots_dir and epochs and all("val_ade" in r for r in epochs):
+        png = os.path.join(plots_dir, f"training_{os.path.splitext(name)[0]}.png")
+        plot_training(epochs, t.get("monitor", "val_loss"), t.get("best_epoch", 0), f"{name}: training", png)
+        rows.append(("curves", f"[{os.path.basename(png)}]({os.path.relpath(png, out_dir)})"))
     rows.append(("file", f"{size} bytes ({size / 2**20:.1f} MiB)"))
     rows.append(("sha256", f"`{sha256(path)}`"))
     lines += ["| | |", "| --- | --- |"] + [f"| {k} | {v} |" for k, v in rows] + [""]
 
     if t.get("command"):
         env = " ".join(f"{k}={v}" for k, v in sorted(t.get("environment", {}).items()))
-        lines += ["Training command (from the file's `training` metadata):", "", "```sh",
-                  (env + " " if env else "") + t["command"], "```", ""]
+        resumed = t.get("resumed_by", [])
+        lines += ["Training command" + (f" and the {len(resumed)} that resumed it" if resumed else "")
+                  + " (from the file's `training` metadata):", "", "```sh",
+                  *((env + " " if env else "") + c for c in [t["command"], *resumed]), "```", ""]
 
     if t.get("final") or t.get("best"):
         final, best_r = t.get("final", {}), t.get("best", {})
@@ -224,6 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--bboxpred", default=os.path.relpath(os.path.join(ROOT, "build", "examples", "bboxpred")),
                    help="binary for the test-set evaluation (default %(default)s)")
     p.add_argument("--no-evaluate", action="store_true", help="do not run bboxpred evaluate")
+    p.add_argument("--plots-dir", default=os.path.join(ROOT, "docs"),
+                   help="where the training-curve plots go, '' for none (default %(default)s)")
     p.add_argument("--results", default="docs/results.md", help="the results report to link (default %(default)s)")
     p.add_argument("-o", "--out", default=os.path.join(ROOT, "weights", "README.md"),
                    help="card file to write (default %(default)s)")
@@ -255,7 +300,8 @@ def main(argv: list[str] | None = None) -> int:
     if not files:
         lines += ["No weights file is shipped yet.", ""]
     for f in files:
-        lines += card(f, logs.get(os.path.realpath(f)), None if a.no_evaluate else a.bboxpred)
+        lines += card(f, logs.get(os.path.realpath(f)), None if a.no_evaluate else a.bboxpred, a.plots_dir or None,
+                      out_dir)
     lines += paper_section()
     write_lines_atomic(a.out, lines)
     print(f"wrote {a.out} ({len(files)} cards{', missing: ' + ', '.join(missing) if missing else ''})")
