@@ -499,6 +499,9 @@ def test_synth_jta_is_seeded_and_plausible():
         walking = np.median(speed[attrs == "moving"])
         assert 0.8 < walking < 1.8, walking
         assert np.median(speed[attrs != "moving"]) < 0.3
+        for bad in (["--fps", "0"], ["--walk-speed", "1.6", "1.0"], ["--sit-prob", "1.5"]):
+            r = _synth(os.path.join(d, "bad"), 1, *bad)
+            assert r.returncode == 2 and bad[0] in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def test_train_resume_is_the_uninterrupted_run():

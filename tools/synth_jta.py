@@ -341,6 +341,20 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("need --observe >= 2, --predict >= 1, --stride >= 1")
     if a.far <= a.near + 4.0:
         p.error("--far must exceed --near by more than 4 m (spawn margin)")
+    positive = ("fps", "peds_per_scene", "sequence_seconds", "accel", "sit_transition", "max_turn_deg_s", "near")
+    bad = [n for n in positive if not getattr(a, n) > 0]
+    bad += [f"scenes {s}" for s, n in zip(SPLITS, a.scenes) if n < 1]
+    bad += [n for n in ("stop_rate", "turn_rate", "moving_threshold") if not getattr(a, n) >= 0]
+    bad += [n for n in ("sit_prob", "start_standing", "start_sitting") if not 0 <= getattr(a, n) <= 1]
+    bad += [n for n in ("walk_speed", "stand_seconds", "sit_seconds", "track_seconds", "height", "camera_height")
+            if not 0 < getattr(a, n)[0] <= getattr(a, n)[1]]
+    if a.start_standing + a.start_sitting > 1:
+        bad.append("start_standing + start_sitting")
+    if not 0 < a.hfov_deg < 180:
+        bad.append("hfov_deg")
+    if bad:
+        p.error("out of range: " + ", ".join("--" + b.replace("_", "-") for b in bad)
+                + " (rates >= 0, shares in [0, 1], ranges 0 < MIN <= MAX, at least one scene per split)")
     return a
 
 
