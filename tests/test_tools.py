@@ -538,6 +538,44 @@ def test_train_resume_is_the_uninterrupted_run():
         assert r.returncode != 0 and "checkpoint.pt" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
+def test_train_names_the_bad_row():
+    import csv as csv_mod
+    with tempfile.TemporaryDirectory() as d:
+        r = run_tool("tools/synth_jta.py", "--out-dir", d, "--observe", "4", "--predict", "3", "--stride", "5",
+                     "--seed", "4", "--scenes", "1", "1", "1", "--peds-per-scene", "2", "--sequence-seconds", "4")
+        assert r.returncode == 0, r.stderr
+        with open(os.path.join(d, "synth_jta_train_4_3_5.csv"), newline="") as f:
+            rows = list(csv_mod.reader(f))
+        col = rows[0].index("future_bounding_box")
+
+        def train_on(cells: list[list[str]]) -> subprocess.CompletedProcess:
+            path = os.path.join(d, "bad.csv")
+            with open(path, "w", newline="") as f:
+                csv_mod.writer(f, lineterminator="\n").writerows(cells)
+            return run_tool("tools/train.py", "--train", path, "--val", path, "--observe", "4", "--predict", "3",
+                            "--fps", "30", "--attribute", "--hidden-size", "4", "--out", os.path.join(d, "x.safetensors"),
+                            "--run-dir", os.path.join(d, "run"))
+
+        def edited(line: int, value: str) -> list[list[str]]:
+            out = [list(r) for r in rows]
+            out[line - 1][col] = value
+            return out
+
+        box = "[1.0, 0.5, 9.0, 0.6, 1.8, 0.5]"
+        cases = [
+            (edited(3, f"[{box}, {box}]"), "bad.csv:3: column future_bounding_box has shape (2, 6)"),
+            (edited(4, f"[{box}, {box}, [1.0, 2.0]]"), "bad.csv:4: column future_bounding_box has shape ragged"),
+            (edited(2, f"[{box}, {box}, [NaN, 0.5, 9.0, 0.6, 1.8, 0.5]]"), "bad.csv:2: non-finite value"),
+            (edited(5, f"[{box}, {box}, [nan, 0.5, 9.0, 0.6, 1.8, 0.5]]"), "bad.csv:5: column future_bounding_box: cannot parse"),
+            (rows[:1], "bad.csv: no samples"),
+            ([[c for c in r if c != rows[0][col]] for r in rows], "missing columns ['future_bounding_box']"),
+        ]
+        for cells, message in cases:
+            r = train_on(cells)
+            assert r.returncode != 0 and message in r.stderr and "Traceback" not in r.stderr, (message, r.stderr)
+        assert not os.path.exists(os.path.join(d, "x.safetensors"))
+
+
 def main(argv: list[str]) -> int:
     tests = [(n, f) for n, f in globals().items() if n.startswith("test_") and callable(f)]
     if argv:

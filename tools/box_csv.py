@@ -111,7 +111,12 @@ def read_columns(path: str, columns: Sequence[str]) -> dict[str, list[object]]:
         for row in r:
             for c in columns:
                 cell = row[c]
-                out[c].append(_parse_list(cell) if cell[:1] == "[" else cell)
+                if cell is None:
+                    raise ValueError(f"{path}:{r.line_num}: row has fewer cells than the header")
+                try:
+                    out[c].append(_parse_list(cell) if cell[:1] == "[" else cell)
+                except (ValueError, SyntaxError):
+                    raise ValueError(f"{path}:{r.line_num}: column {c}: cannot parse {cell[:40]!r}") from None
     return out
 
 

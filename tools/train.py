@@ -81,14 +81,32 @@ def load_split(path: str, observe: int, predict: int, attr_target: str | None) -
     if label_col:
         cols.append(label_col)
     data = read_columns(path, cols)
-    obs = np.asarray(data["bounding_box"], dtype=np.float64)
-    fut = np.asarray(data["future_bounding_box"], dtype=np.float64)
-    if obs.ndim != 3 or obs.shape[1:] != (observe, 6) or fut.shape[1:] != (predict, 6):
-        raise ValueError(f"{path}: boxes {obs.shape[1:]} / {fut.shape[1:]}, expected "
-                         f"({observe}, 6) / ({predict}, 6); check --observe / --predict")
+    if not data["bounding_box"]:
+        raise ValueError(f"{path}: no samples")
+    arrays = {}
+    for col, steps in (("bounding_box", observe), ("future_bounding_box", predict)):
+        for i, cell in enumerate(data[col]):
+            try:
+                shape = np.shape(cell) if isinstance(cell, list) else None
+            except ValueError:  # ragged nested lists
+                shape = "ragged"
+            if shape != (steps, 6):
+                # Line numbers count the header as line 1.
+                raise ValueError(f"{path}:{i + 2}: column {col} has shape {shape}, expected ({steps}, 6); "
+                                 "check --observe / --predict")
+        arrays[col] = np.asarray(data[col], dtype=np.float64)
+        bad = np.flatnonzero(~np.isfinite(arrays[col]).all(axis=(1, 2)))
+        if bad.size:
+            raise ValueError(f"{path}:{bad[0] + 2}: non-finite value in column {col}")
+    obs, fut = arrays["bounding_box"], arrays["future_bounding_box"]
     labels = None
     if label_col:
-        lab = np.asarray(data[label_col], dtype=np.float64)
+        try:
+            lab = np.asarray(data[label_col], dtype=np.float64)
+        except ValueError:
+            raise ValueError(f"{path}: column {label_col} is not a [samples, steps, 3] array") from None
+        if lab.ndim != 3 or lab.shape[2] != 3:
+            raise ValueError(f"{path}: column {label_col} has shape {lab.shape}, expected [samples, steps, 3]")
         if lab.shape[1] < predict:
             raise ValueError(f"{path}: column {label_col} has {lab.shape[1]} steps, fewer than "
                              f"--predict {predict} (use --attr-target future)")
