@@ -499,9 +499,9 @@ def test_synth_jta_is_seeded_and_plausible():
         walking = np.median(speed[attrs == "moving"])
         assert 0.8 < walking < 1.8, walking
         assert np.median(speed[attrs != "moving"]) < 0.3
-        for bad in (["--fps", "0"], ["--walk-speed", "1.6", "1.0"], ["--sit-prob", "1.5"]):
+        for bad in (["--fps", "0"], ["--walk-speed", "1.6", "1.0"], ["--sit-prob", "1.5"], ["--far", "inf"]):
             r = _synth(os.path.join(d, "bad"), 1, *bad)
-            assert r.returncode == 2 and bad[0] in r.stderr and "Traceback" not in r.stderr, r.stderr
+            assert r.returncode == 2 and f"out of range: {bad[0]}" in r.stderr, r.stderr
 
 
 def test_train_resume_is_the_uninterrupted_run():
@@ -509,33 +509,55 @@ def test_train_resume_is_the_uninterrupted_run():
         r = run_tool("tools/synth_jta.py", "--out-dir", d, "--observe", "4", "--predict", "3", "--stride", "5",
                      "--seed", "3", "--scenes", "2", "1", "1", "--peds-per-scene", "4", "--sequence-seconds", "6")
         assert r.returncode == 0, r.stderr
+        # Patience 0 and a short early stop, so that the scheduler state, the best-state
+        # bookkeeping and the early stop all carry across the interruption.
         common = ["tools/train.py", "--train", os.path.join(d, "synth_jta_train_4_3_5.csv"),
                   "--val", os.path.join(d, "synth_jta_val_4_3_5.csv"), "--observe", "4", "--predict", "3",
-                  "--fps", "30", "--attribute", "--hidden-size", "8", "--augment", "--selftest-count", "2"]
+                  "--fps", "30", "--attribute", "--hidden-size", "8", "--augment", "--selftest-count", "2",
+                  "--lr", "0.02", "--lr-patience", "0", "--lr-factor", "0.5", "--early-stop", "4"]
         whole, split = os.path.join(d, "whole.safetensors"), os.path.join(d, "split.safetensors")
-        r = run_tool(*common, "--max-epochs", "3", "--out", whole, "--run-dir", os.path.join(d, "w"))
+        r = run_tool(*common, "--max-epochs", "40", "--out", whole, "--run-dir", os.path.join(d, "w"))
         assert r.returncode == 0, r.stderr
         run_dir = ["--run-dir", os.path.join(d, "s")]
-        r = run_tool(*common, "--max-epochs", "1", "--out", split, *run_dir)
+        r = run_tool(*common, "--max-epochs", "3", "--out", split, *run_dir)
         assert r.returncode == 0, r.stderr
-        r = run_tool(*common, "--max-epochs", "3", "--resume", "--out", split, *run_dir)
+        r = run_tool(*common, "--max-epochs", "40", "--out", split, *run_dir)
+        assert r.returncode != 0 and "add --resume" in r.stderr, r.stderr  # a fresh start would lose it
+        r = run_tool(*common, "--max-epochs", "40", "--resume", "--out", split, *run_dir)
         assert r.returncode == 0, r.stderr
+
         a, meta_a = safetensors_io.load_file(whole)
         b, meta_b = safetensors_io.load_file(split)
         assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
         assert meta_a["selftest"] == meta_b["selftest"]
-        training = json.loads(meta_b["training"])
-        assert training["epochs"] == 3 and len(training["resumed_by"]) == 1 and "--resume" in training["resumed_by"][0]
+        ta, tb = json.loads(meta_a["training"]), json.loads(meta_b["training"])
+        assert ta["stop_reason"] == "early_stop" and len(tb["resumed_by"]) == 1 and "--resume" in tb["resumed_by"][0]
+        timing = {"command", "resumed_by", "train_minutes", "mean_epoch_seconds", "max_epochs"}
+        assert {k: v for k, v in ta.items() if k not in timing} == {k: v for k, v in tb.items() if k not in timing}
         assert run_tool("tools/check_selftest.py", split).returncode == 0
+
+        def epochs(run: str) -> list[dict]:
+            with open(os.path.join(d, run, "log.jsonl")) as f:
+                recs = [json.loads(line) for line in f]
+            return [{k: v for k, v in x.items() if k != "seconds"} for x in recs if "epoch" in x]
+        ea = epochs("w")
+        assert ea == epochs("s") and ea[-1]["epoch"] > 3
+        assert len({x["lr"] for x in ea}) > 1, "no plateau reduction: the scheduler state is not exercised"
         with open(os.path.join(d, "s", "log.jsonl")) as f:
             events = [json.loads(line).get("event", "epoch") for line in f]
-        assert events == ["start", "epoch", "done", "resume", "epoch", "epoch", "done"], events
-        r = run_tool(*common, "--max-epochs", "3", "--resume", "--out", split, *run_dir)
-        assert r.returncode != 0 and "finished" in r.stderr, r.stderr
-        r = run_tool(*common, "--max-epochs", "5", "--lr", "0.01", "--resume", "--out", split, *run_dir)
-        assert r.returncode != 0 and "--lr 0.001 -> 0.01" in r.stderr, r.stderr
+        assert events == ["start", "epoch", "epoch", "epoch", "done", "resume"] + ["epoch"] * (len(ea) - 3) + ["done"]
+
+        r = run_tool(*common, "--max-epochs", "40", "--resume", "--out", split, *run_dir)
+        assert r.returncode != 0 and "stopped early" in r.stderr, r.stderr
+        r = run_tool(*common, "--max-epochs", "40", "--lr", "0.01", "--resume", "--out", split, *run_dir)
+        assert r.returncode != 0 and "--lr 0.02 -> 0.01" in r.stderr, r.stderr
         r = run_tool(*common, "--max-epochs", "5", "--resume", "--out", split, "--run-dir", os.path.join(d, "none"))
-        assert r.returncode != 0 and "checkpoint.pt" in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert r.returncode != 0 and "no checkpoint" in r.stderr and "Traceback" not in r.stderr, r.stderr
+        ckpt = os.path.join(d, "s", "checkpoint.pt")
+        with open(ckpt, "r+b") as f:
+            f.truncate(1000)
+        r = run_tool(*common, "--max-epochs", "40", "--resume", "--out", split, *run_dir)
+        assert r.returncode != 0 and "not a train.py checkpoint" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def test_train_names_the_bad_row():
@@ -563,13 +585,20 @@ def test_train_names_the_bad_row():
 
         box = "[1.0, 0.5, 9.0, 0.6, 1.8, 0.5]"
         cases = [
-            (edited(3, f"[{box}, {box}]"), "bad.csv:3: column future_bounding_box has shape (2, 6)"),
-            (edited(4, f"[{box}, {box}, [1.0, 2.0]]"), "bad.csv:4: column future_bounding_box has shape ragged"),
+            (edited(3, f"[{box}, {box}]"), "bad.csv:3: column future_bounding_box is of shape (2, 6)"),
+            (edited(4, f"[{box}, {box}, [1.0, 2.0]]"), "bad.csv:4: column future_bounding_box is not a numeric table"),
             (edited(2, f"[{box}, {box}, [NaN, 0.5, 9.0, 0.6, 1.8, 0.5]]"), "bad.csv:2: non-finite value"),
-            (edited(5, f"[{box}, {box}, [nan, 0.5, 9.0, 0.6, 1.8, 0.5]]"), "bad.csv:5: column future_bounding_box: cannot parse"),
+            (edited(5, f"[{box}, {box}, [nan, 0.5, 9.0, 0.6, 1.8, 0.5]]"), "bad.csv:5: non-finite value"),
+            (edited(3, f"[{box}, {box}, [1.0, 0.5, 'a', 0.6, 1.8, 0.5]]"),
+             "bad.csv:3: column future_bounding_box is not a numeric table"),
+            (edited(2, "[[1.0, 2.0"), "bad.csv:2: column future_bounding_box: cannot parse"),
             (rows[:1], "bad.csv: no samples"),
             ([[c for c in r if c != rows[0][col]] for r in rows], "missing columns ['future_bounding_box']"),
         ]
+        labels = rows[0].index("future_label")
+        two = [list(r) for r in rows]
+        two[2][labels] = "[[0, 1, 0], [0, 1, 0], [0, 2, 0]]"
+        cases.append((two, "bad.csv:3: column future_label holds values outside [0, 1]"))
         for cells, message in cases:
             r = train_on(cells)
             assert r.returncode != 0 and message in r.stderr and "Traceback" not in r.stderr, (message, r.stderr)

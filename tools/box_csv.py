@@ -18,6 +18,7 @@ import csv
 import json
 import math
 import os
+import re
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
@@ -96,13 +97,23 @@ def _parse_list(cell: str) -> object:
     try:
         return json.loads(cell)
     except ValueError:
+        pass
+    try:
         return ast.literal_eval(cell)
+    except (ValueError, SyntaxError):
+        # Python prints non-finite floats as nan / inf, which neither parser takes; read
+        # them, so that the caller can say which value is non-finite.
+        return json.loads(re.sub(r"\b(nan|inf)\b", lambda m: {"nan": "NaN", "inf": "Infinity"}[m.group(1)], cell))
 
 
-def read_columns(path: str, columns: Sequence[str]) -> dict[str, list[object]]:
-    """Read the named columns of a sample CSV; list-valued cells are parsed."""
+def read_columns(path: str, columns: Sequence[str], with_lines: bool = False) -> dict[str, list[object]]:
+    """Read the named columns of a sample CSV; list-valued cells are parsed.
+
+    with_lines adds "line": the file line each row ends on, for error messages.
+    """
     csv.field_size_limit(1 << 30)
     out: dict[str, list[object]] = {c: [] for c in columns}
+    lines: list[int] = []
     with open(path, newline="") as f:
         r = csv.DictReader(f)
         missing = [c for c in columns if c not in (r.fieldnames or [])]
@@ -117,6 +128,9 @@ def read_columns(path: str, columns: Sequence[str]) -> dict[str, list[object]]:
                     out[c].append(_parse_list(cell) if cell[:1] == "[" else cell)
                 except (ValueError, SyntaxError):
                     raise ValueError(f"{path}:{r.line_num}: column {c}: cannot parse {cell[:40]!r}") from None
+            lines.append(r.line_num)
+    if with_lines:
+        out["line"] = lines
     return out
 
 

@@ -339,6 +339,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     a = p.parse_args(argv)
     if a.observe < 2 or a.predict < 1 or a.stride < 1:
         p.error("need --observe >= 2, --predict >= 1, --stride >= 1")
+    values = {k: v if isinstance(v, list) else [v] for k, v in vars(a).items() if isinstance(v, (float, list))}
+    infinite = [k for k, v in values.items() if not all(math.isfinite(x) for x in v)]
+    if infinite:
+        p.error("out of range: " + ", ".join("--" + k.replace("_", "-") for k in infinite) + " (not finite)")
     if a.far <= a.near + 4.0:
         p.error("--far must exceed --near by more than 4 m (spawn margin)")
     positive = ("fps", "peds_per_scene", "sequence_seconds", "accel", "sit_transition", "max_turn_deg_s", "near")

@@ -22,9 +22,12 @@ and augmentation generators, best state, epoch times) goes to <run-dir>/checkpoi
 `--resume` with the same options continues from it and gives the same weights, bit for
 bit, as a run that was never interrupted (on the same machine and --threads), so a
 100-epoch run can be spread over several sessions; the options that shape the
-training must match and are checked, while --max-epochs, --max-minutes (then this
-invocation's budget), --early-stop, --test and --out may change. The exported metadata
-records the first command and every resuming one.
+training must match and are checked, as are the sha256 of the --train / --val files
+(a different torch or BLAS only warns, as the result then differs in the last bits),
+while --max-epochs, --max-minutes (then this invocation's budget), --early-stop, --test
+and --out may change. The exported metadata records the first command and every
+resuming one. Without --resume, a run directory holding a checkpoint is refused, so a
+forgotten flag cannot overwrite hours of training.
 
 Attribute targets: by default the labels of the FUTURE frames (`future_label`), which
 is what the attribute head predicts at inference. --attr-target observed reproduces
@@ -40,6 +43,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import hashlib
 import json
 import math
 import os
@@ -80,38 +84,38 @@ def load_split(path: str, observe: int, predict: int, attr_target: str | None) -
     label_col = {"future": "future_label", "observed": "label", None: None}[attr_target]
     if label_col:
         cols.append(label_col)
-    data = read_columns(path, cols)
-    if not data["bounding_box"]:
+    data = read_columns(path, cols, with_lines=True)
+    lines = data["line"]
+    if not lines:
         raise ValueError(f"{path}: no samples")
-    arrays = {}
-    for col, steps in (("bounding_box", observe), ("future_bounding_box", predict)):
-        for i, cell in enumerate(data[col]):
-            try:
-                shape = np.shape(cell) if isinstance(cell, list) else None
-            except ValueError:  # ragged nested lists
-                shape = "ragged"
-            if shape != (steps, 6):
-                # Line numbers count the header as line 1.
-                raise ValueError(f"{path}:{i + 2}: column {col} has shape {shape}, expected ({steps}, 6); "
-                                 "check --observe / --predict")
-        arrays[col] = np.asarray(data[col], dtype=np.float64)
-        bad = np.flatnonzero(~np.isfinite(arrays[col]).all(axis=(1, 2)))
-        if bad.size:
-            raise ValueError(f"{path}:{bad[0] + 2}: non-finite value in column {col}")
-    obs, fut = arrays["bounding_box"], arrays["future_bounding_box"]
-    labels = None
+    # Label steps beyond T_pred are not used (the observed labels can be longer).
+    wanted = [("bounding_box", observe, 6, None), ("future_bounding_box", predict, 6, None)]
     if label_col:
-        try:
-            lab = np.asarray(data[label_col], dtype=np.float64)
-        except ValueError:
-            raise ValueError(f"{path}: column {label_col} is not a [samples, steps, 3] array") from None
-        if lab.ndim != 3 or lab.shape[2] != 3:
-            raise ValueError(f"{path}: column {label_col} has shape {lab.shape}, expected [samples, steps, 3]")
-        if lab.shape[1] < predict:
-            raise ValueError(f"{path}: column {label_col} has {lab.shape[1]} steps, fewer than "
-                             f"--predict {predict} (use --attr-target future)")
-        labels = torch.from_numpy(lab[:, :predict]).float()
-    boxes = torch.from_numpy(np.concatenate([obs, fut], axis=1)).float()
+        wanted.append((label_col, predict, 3, "labels"))
+    arrays = {}
+    for col, steps, width, kind in wanted:
+        cells = []
+        for line, cell in zip(lines, data[col]):
+            try:
+                a = np.asarray(cell, dtype=np.float64)
+            except (ValueError, TypeError):  # ragged lists, strings
+                a = None
+            ok = a is not None and a.ndim == 2 and a.shape[1] == width and (
+                a.shape[0] >= steps if kind == "labels" else a.shape[0] == steps)
+            if not ok:
+                got = "not a numeric table" if a is None else f"of shape {a.shape}"
+                hint = ("; --attr-target observed needs T_pred <= T_obs" if kind else
+                        "; check --observe / --predict")
+                raise ValueError(f"{path}:{line}: column {col} is {got}, expected ({steps}, {width}){hint}")
+            a = a[:steps]
+            if not np.isfinite(a).all():
+                raise ValueError(f"{path}:{line}: non-finite value in column {col}")
+            if kind == "labels" and ((a < 0) | (a > 1)).any():
+                raise ValueError(f"{path}:{line}: column {col} holds values outside [0, 1]")
+            cells.append(a)
+        arrays[col] = np.stack(cells)
+    labels = torch.from_numpy(arrays[label_col]).float() if label_col else None
+    boxes = torch.from_numpy(np.concatenate([arrays["bounding_box"], arrays["future_bounding_box"]], axis=1)).float()
     return Split(path, boxes, labels)
 
 
@@ -260,15 +264,74 @@ def log_line(path: str, record: dict) -> None:
 
 
 # Arguments that define the training trajectory: a resumed run must repeat them all.
-RECIPE = ("train", "val", "observe", "predict", "fps", "attribute", "attr_target", "plstm", "hidden_size",
+RECIPE = ("observe", "predict", "fps", "attribute", "attr_target", "plstm", "hidden_size",
           "decoder", "clamp", "monitor", "batch_size", "lr", "lr_factor", "lr_patience", "lr_threshold",
           "grad_clip", "augment", "augment_angle_deg", "augment_shift", "seed", "threads")
 
 
 def save_atomic(obj: object, path: str) -> None:
-    tmp = path + ".tmp"
+    tmp = f"{path}.tmp{os.getpid()}"
     torch.save(obj, tmp)
     os.replace(tmp, path)
+
+
+def sha256_of(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def fingerprint(args: argparse.Namespace) -> dict[str, object]:
+    """What else decides the trajectory: the data's bytes and the numeric stack."""
+    return {"data": {k: sha256_of(getattr(args, k)) for k in ("train", "val")},
+            "environment": {"torch": torch.__version__,
+                            **{k: os.environ.get(k) for k in ("LD_LIBRARY_PATH", "OPENBLAS_NUM_THREADS")}}}
+
+
+def load_checkpoint(path: str) -> dict:
+    try:
+        # weights_only=False: the checkpoint holds Python records beside the tensors
+        # (torch 1.13 defaults to it; later versions do not).
+        ckpt = torch.load(path, weights_only=False)
+        missing = [k for k in ("recipe", "epoch", "model", "optimizer", "scheduler", "generator", "torch_rng",
+                               "stop_reason", "best_state", "commands") if k not in ckpt]
+        if missing:
+            raise KeyError(f"no {', '.join(missing)}")
+    except FileNotFoundError:
+        raise SystemExit(f"train.py: error: --resume: no checkpoint {path} (is --run-dir that of the run?)") from None
+    except Exception as e:  # truncated, foreign or older files: torch raises many types
+        raise SystemExit(f"train.py: error: {path}: not a train.py checkpoint ({type(e).__name__}: {e})") from None
+    return ckpt
+
+
+def check_resumable(ckpt: dict, path: str, args: argparse.Namespace, recipe: dict, prints: dict) -> None:
+    changed = [f"--{k.replace('_', '-')} {ckpt['recipe'].get(k)!r} -> {v!r}"
+               for k, v in recipe.items() if ckpt["recipe"].get(k) != v]
+    if "data" in ckpt:
+        changed += [f"--{k} {args.__dict__[k]}: its contents changed (sha256)"
+                    for k, h in ckpt["data"].items() if prints["data"][k] != h]
+    else:  # checkpoints of the first version of --resume recorded the paths only
+        changed += [f"--{k} {ckpt['recipe'][k]!r} -> {getattr(args, k)!r}" for k in ("train", "val")
+                    if os.path.abspath(ckpt["recipe"][k]) != os.path.abspath(getattr(args, k))]
+        print(f"train.py: warning: {path} records no data checksums; assuming the CSVs are unchanged",
+              file=sys.stderr)
+    if changed:
+        raise SystemExit(f"train.py: error: --resume: {path} was trained with other options or data: "
+                         + "; ".join(changed))
+    if ckpt.get("environment", prints["environment"]) != prints["environment"]:
+        print(f"train.py: warning: {path} was written under {ckpt['environment']}, this is "
+              f"{prints['environment']}: the result will not equal an uninterrupted run bit for bit",
+              file=sys.stderr)
+    reason, epoch = ckpt["stop_reason"], ckpt["epoch"]
+    if reason == "non_finite_loss":
+        raise SystemExit(f"train.py: error: --resume: {path} stopped on a non-finite loss at epoch {epoch + 1}")
+    if reason == "early_stop" and epoch - ckpt["best_epoch"] >= args.early_stop:
+        raise SystemExit(f"train.py: error: --resume: {path} stopped early after epoch {epoch} (best "
+                         f"{ckpt['best_epoch']}); a larger --early-stop would let it go on")
+    if epoch >= args.max_epochs:
+        raise SystemExit(f"train.py: error: --resume: {path} has run {epoch} epochs; raise --max-epochs to go on")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -279,30 +342,22 @@ def run(args: argparse.Namespace) -> int:
     os.makedirs(args.run_dir, exist_ok=True)
     log_path = os.path.join(args.run_dir, "log.jsonl")
     ckpt_path = os.path.join(args.run_dir, "checkpoint.pt")
+    best_path = os.path.join(args.run_dir, "best.pt")
     command = shlex.join([sys.executable, *sys.argv])
     attr_target = args.attr_target if args.attribute else None
     recipe = {k: getattr(args, k) for k in RECIPE}
 
     ckpt = None
     if args.resume:
-        try:
-            ckpt = torch.load(ckpt_path)
-        except OSError as e:
-            raise SystemExit(f"train.py: error: --resume: {e}") from None
-        changed = [f"--{k.replace('_', '-')} {ckpt['recipe'].get(k)!r} -> {v!r}"
-                   for k, v in recipe.items() if ckpt["recipe"].get(k) != v]
-        if changed:
-            raise SystemExit(f"train.py: error: --resume: {ckpt_path} was trained with other options: "
-                             + "; ".join(changed))
-        if ckpt["stop_reason"] in ("early_stop", "non_finite_loss") or ckpt["epoch"] >= args.max_epochs:
-            raise SystemExit(f"train.py: error: --resume: {ckpt_path} has finished "
-                             f"({ckpt['stop_reason'] or 'max_epochs'} after epoch {ckpt['epoch']}); nothing to resume "
-                             "(raise --max-epochs to go on)")
-    elif os.path.exists(log_path):
-        os.remove(log_path)  # a log describes one run
+        ckpt = load_checkpoint(ckpt_path)
+    elif os.path.exists(ckpt_path):
+        # Never overwrite a run (perhaps hours of it) because --resume was forgotten.
+        raise SystemExit(f"train.py: error: {args.run_dir} holds a run ({ckpt_path}); add --resume to continue "
+                         "it, or give another --run-dir (or delete that one) to start afresh")
 
     t_load = time.time()
     try:
+        prints = fingerprint(args)
         train = load_split(args.train, args.observe, args.predict, attr_target)
         val = load_split(args.val, args.observe, args.predict, attr_target)
         test = load_split(args.test, args.observe, args.predict, attr_target) if args.test else None
@@ -310,6 +365,12 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"train.py: error: {e}") from None
     if len(train) < args.batch_size:
         raise SystemExit(f"{args.train}: {len(train)} samples, fewer than one batch of {args.batch_size}")
+    if ckpt is not None:
+        check_resumable(ckpt, ckpt_path, args, recipe, prints)
+    else:
+        for stale in (log_path, best_path):  # a run directory describes one run
+            if os.path.exists(stale):
+                os.remove(stale)
     log_line(log_path, {"event": "resume" if ckpt else "start", "command": command, "train_samples": len(train),
                         "val_samples": len(val), "test_samples": len(test) if test else 0,
                         "load_seconds": round(time.time() - t_load, 2), "blas_gflops": round(blas_gflops(), 1)})
@@ -336,6 +397,8 @@ def run(args: argparse.Namespace) -> int:
         best_record, last_record = ckpt["best_record"], ckpt["last_record"]
         first_epoch, epoch_times = ckpt["epoch"] + 1, ckpt["epoch_times"]
         commands, prior_seconds = ckpt["commands"] + [command], ckpt["train_seconds"]
+        ckpt["commands"] = commands  # so that the next resume lists this one even if it runs no epoch
+        save_atomic(ckpt, ckpt_path)
     epochs_run = first_epoch - 1
     t0 = time.time()
     budget_times: list[float] = []
@@ -360,21 +423,28 @@ def run(args: argparse.Namespace) -> int:
         if not math.isfinite(tr["loss"]) or not math.isfinite(ev["loss"]):
             log_line(log_path, record)
             stop_reason = "non_finite_loss"
+            # Only the reason: the checkpoint keeps the last finite state.
+            c = load_checkpoint(ckpt_path) if os.path.exists(ckpt_path) else None
+            if c is not None:
+                c["stop_reason"] = stop_reason
+                save_atomic(c, ckpt_path)
             break
         if ev[args.monitor] < best_val:
             best_val, best_epoch, best_record = ev[args.monitor], epoch, record
             best_state = copy.deepcopy(trainer.model.state_dict())
-            save_atomic(best_state, os.path.join(args.run_dir, "best.pt"))
+            save_atomic(best_state, best_path)
         record["best_epoch"] = best_epoch
         log_line(log_path, record)
-        finished = "early_stop" if epoch - best_epoch >= args.early_stop else None
-        save_atomic({"recipe": recipe, "epoch": epoch, "stop_reason": finished, "model": trainer.model.state_dict(),
-                     "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "generator": gen.get_state(),
+        finished = ("early_stop" if epoch - best_epoch >= args.early_stop
+                    else "max_epochs" if epoch == args.max_epochs else None)
+        save_atomic({"recipe": recipe, **prints, "epoch": epoch, "stop_reason": finished,
+                     "model": trainer.model.state_dict(), "optimizer": opt.state_dict(),
+                     "scheduler": sched.state_dict(), "generator": gen.get_state(),
                      "torch_rng": torch.get_rng_state(), "best_val": best_val, "best_epoch": best_epoch,
                      "best_state": best_state, "best_record": best_record, "last_record": last_record,
                      "epoch_times": epoch_times, "commands": commands,
                      "train_seconds": prior_seconds + time.time() - t0}, ckpt_path)
-        if finished:
+        if finished == "early_stop":
             stop_reason = finished
             break
     if best_state is None:

@@ -43,8 +43,15 @@ METRIC_KEYS = ("ade", "fde", "aiou", "fiou", "attr_acc")
 
 
 def read_log(path: str) -> list[dict[str, Any]]:
+    """The records of a log.jsonl; a line cut short by a killed run is skipped."""
+    out = []
     with open(path) as f:
-        return [json.loads(line) for line in f if line.strip()]
+        for line in f:
+            try:
+                out.append(json.loads(line))
+            except ValueError:
+                continue
+    return out
 
 
 def default_log(command: str) -> str | None:
@@ -127,7 +134,7 @@ def plot_training(epochs: list[dict[str, Any]], monitor: str, best_epoch: int, t
     for ax in (ax_a, ax_l):
         ax.axvline(best_epoch, color="green", alpha=0.5, label=f"best by {monitor} ({best_epoch})")
         for i, d in enumerate(drops):
-            ax.axvline(d + 0.5, color="red", ls=":", label="lr x 0.1" if i == 0 else None)
+            ax.axvline(d + 0.5, color="red", ls=":", label="lr reduced" if i == 0 else None)
         ax.set_xlabel("epoch")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
@@ -161,20 +168,27 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
     log_note = ""
     if log_path and os.path.isfile(log_path):
         log = read_log(log_path)
-        # A resumed run appends to its log: the last "done" describes the exported file.
-        done = next((r for r in reversed(log) if r.get("event") == "done"), None)
-        if done is None or (done.get("command"), done.get("resumed_by", [])) != (
-                t.get("command"), t.get("resumed_by", [])):
+        # A resumed run appends to its log; the exported file is described by the "done"
+        # record with its commands and by what precedes it.
+        key = (t.get("command"), t.get("resumed_by", []))
+        end = next((i for i in range(len(log) - 1, -1, -1) if log[i].get("event") == "done"
+                    and (log[i].get("command"), log[i].get("resumed_by", [])) == key), None)
+        if end is None:
             log_note = f"`{log_path}` is of another (or an unfinished) run, not used"
             log = []
+        else:
+            log = log[:end + 1]
     elif log_path:
         log_note = f"`{log_path}` not found (the run directory is not kept with the file)"
     start = next((r for r in log if r.get("event") == "start"), {})
-    epochs = [r for r in log if "epoch" in r]
+    last_start = next((r for r in reversed(log) if r.get("event") in ("start", "resume")), {})
+    # An epoch logged twice (a run killed between its log line and its checkpoint, then
+    # resumed) counts once, with its last record.
+    epochs = sorted({r["epoch"]: r for r in log if "epoch" in r}.values(), key=lambda r: r["epoch"])
 
     if t:
         counts = {"train": t.get("train_samples"), "val": t.get("val_samples"),
-                  "test": start.get("test_samples")}
+                  "test": last_start.get("test_samples")}
         data = [f"{k} `{t[k]}`" + (f" ({counts[k]} samples)" if counts.get(k) else "")
                 for k in ("train", "val", "test") if t.get(k)]
         rows.append(("data", "; ".join(data)))
