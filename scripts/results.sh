@@ -17,7 +17,7 @@
 #   --pvlstm-synth60 W    default weights/pvlstm_synthetic_jta_15x60.safetensors
 #   --plstm-ethucy W      default /work/train_runs/plstm_ethucy_8x12.safetensors
 #   --plstm-synth15 W     default /work/train_runs/plstm_synthetic_jta_15x15.safetensors
-#   --plstm-synth60 W     default none
+#   --plstm-synth60 W     default /work/train_runs/plstm_synthetic_jta_15x60.safetensors
 #   --pvlstm-single-synth15 W          default /work/train_runs/pvlstm_single_synthetic_jta_15x15.safetensors
 #                         (PV-LSTM without the attribute head: an extra row when the file exists)
 #   --pvlstm-augmented-ethucy W        default /work/train_runs/pvlstm_ethucy_8x12_aug.safetensors
@@ -41,7 +41,7 @@ PVLSTM_SYNTH15=weights/pvlstm_synthetic_jta_15x15.safetensors
 PVLSTM_SYNTH60=weights/pvlstm_synthetic_jta_15x60.safetensors
 PLSTM_ETHUCY=/work/train_runs/plstm_ethucy_8x12.safetensors
 PLSTM_SYNTH15=/work/train_runs/plstm_synthetic_jta_15x15.safetensors
-PLSTM_SYNTH60=
+PLSTM_SYNTH60=/work/train_runs/plstm_synthetic_jta_15x60.safetensors
 PVLSTM_AUG_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug.safetensors
 PVLSTM_SINGLE_SYNTH15=/work/train_runs/pvlstm_single_synthetic_jta_15x15.safetensors
 PVLSTM_AUG_LIGHT_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug10.safetensors
