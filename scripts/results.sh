@@ -15,7 +15,7 @@
 #   --pvlstm-ethucy W     default weights/pvlstm_ethucy_8x12.safetensors
 #   --pvlstm-synth15 W    default weights/pvlstm_synthetic_jta_15x15.safetensors
 #   --pvlstm-synth60 W    default weights/pvlstm_synthetic_jta_15x60.safetensors
-#   --plstm-ethucy W      default /work/train_runs/plstm_ethucy_8x12.safetensors
+#   --plstm-ethucy W      default /work/train_runs/plstm_ethucy_8x12_s3.safetensors
 #   --plstm-synth15 W     default /work/train_runs/plstm_synthetic_jta_15x15.safetensors
 #   --plstm-synth60 W     default /work/train_runs/plstm_synthetic_jta_15x60.safetensors
 #   --pvlstm-single-synth15 W          default /work/train_runs/pvlstm_single_synthetic_jta_15x15.safetensors
@@ -23,6 +23,8 @@
 #   --pvlstm-augmented-ethucy W        default /work/train_runs/pvlstm_ethucy_8x12_aug.safetensors
 #   --pvlstm-augmented-light-ethucy W  default /work/train_runs/pvlstm_ethucy_8x12_aug10.safetensors
 #                         (train.py --augment runs: extra rows when the files exist)
+#   --pvlstm-earlier-synth15 W         default /work/train_runs/pvlstm_synthetic_jta_15x15_budget35.safetensors
+#                         (the file shipped before the longer training: an extra row when it exists)
 # Other:
 #   --bboxpred BIN        default build/examples/bboxpred (not rebuilt here)
 #   --out-dir DIR         evaluate's JSON outputs, default build/results
@@ -39,12 +41,13 @@ SYNTH60_TEST=/work/data_out/synth/synth_jta_test_15_60_10.csv
 PVLSTM_ETHUCY=weights/pvlstm_ethucy_8x12.safetensors
 PVLSTM_SYNTH15=weights/pvlstm_synthetic_jta_15x15.safetensors
 PVLSTM_SYNTH60=weights/pvlstm_synthetic_jta_15x60.safetensors
-PLSTM_ETHUCY=/work/train_runs/plstm_ethucy_8x12.safetensors
+PLSTM_ETHUCY=/work/train_runs/plstm_ethucy_8x12_s3.safetensors
 PLSTM_SYNTH15=/work/train_runs/plstm_synthetic_jta_15x15.safetensors
 PLSTM_SYNTH60=/work/train_runs/plstm_synthetic_jta_15x60.safetensors
 PVLSTM_AUG_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug.safetensors
 PVLSTM_SINGLE_SYNTH15=/work/train_runs/pvlstm_single_synthetic_jta_15x15.safetensors
 PVLSTM_AUG_LIGHT_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug10.safetensors
+PVLSTM_EARLIER_SYNTH15=/work/train_runs/pvlstm_synthetic_jta_15x15_budget35.safetensors
 BBOXPRED=build/examples/bboxpred
 OUT=build/results
 MD=docs/results.md
@@ -62,10 +65,11 @@ while [ $# -gt 0 ]; do
     --pvlstm-augmented-ethucy) PVLSTM_AUG_ETHUCY=${2:?$1 needs a file} ;;
     --pvlstm-single-synth15) PVLSTM_SINGLE_SYNTH15=${2:?$1 needs a file} ;;
     --pvlstm-augmented-light-ethucy) PVLSTM_AUG_LIGHT_ETHUCY=${2:?$1 needs a file} ;;
+    --pvlstm-earlier-synth15) PVLSTM_EARLIER_SYNTH15=${2:?$1 needs a file} ;;
     --bboxpred) BBOXPRED=${2:?$1 needs a file} ;;
     --out-dir) OUT=${2:?$1 needs a directory} ;;
     --md) MD=${2:?$1 needs a file} ;;
-    -h|--help) sed -n '2,31p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,33p' "$0"; exit 0 ;;
     *) echo "results.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift 2
@@ -136,6 +140,7 @@ extra ethucy_8x12 pvlstm-augmented "$ETHUCY_TEST" "$PVLSTM_AUG_ETHUCY"
 extra ethucy_8x12 pvlstm-augmented-light "$ETHUCY_TEST" "$PVLSTM_AUG_LIGHT_ETHUCY"
 test_set synth_15x15 "$SYNTH15_TEST" "$PLSTM_SYNTH15" "$PVLSTM_SYNTH15"
 extra synth_15x15 pvlstm-single "$SYNTH15_TEST" "$PVLSTM_SINGLE_SYNTH15"
+extra synth_15x15 pvlstm-earlier "$SYNTH15_TEST" "$PVLSTM_EARLIER_SYNTH15"
 if [ -f "$PVLSTM_SYNTH60" ]; then
   need_data "$SYNTH60_TEST" "$SYNTH60_MAKE" "synth_jta_{train,val,test}_15_60_10.csv"
   test_set synth_15x60 "$SYNTH60_TEST" "$PLSTM_SYNTH60" "$PVLSTM_SYNTH60"

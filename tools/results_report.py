@@ -70,6 +70,8 @@ MODELS: dict[str, str] = {
     "pvlstm-single": "PV-LSTM, no attribute head",
     "pvlstm-augmented": "PV-LSTM, augmented",
     "pvlstm-augmented-light": "PV-LSTM, lightly augmented",
+    # The file shipped before a longer (re)training, to show what the longer run changed.
+    "pvlstm-earlier": "PV-LSTM, earlier run",
 }
 AUGMENTED = ("pvlstm-augmented", "pvlstm-augmented-light")
 # (name, True when lower is better)
@@ -161,7 +163,12 @@ def augmentation(row: Row) -> tuple[float, float] | None:
 
 def label(row: Row) -> str:
     aug = augmentation(row)
-    return MODELS[row.model] if aug is None else f"PV-LSTM, augmented (±{aug[0]:g}°, ±{aug[1]:g} m)"
+    if aug is not None:
+        return f"PV-LSTM, augmented (±{aug[0]:g}°, ±{aug[1]:g} m)"
+    if row.model == "pvlstm-earlier" and row.path:
+        t = training(row.path)
+        return f"{MODELS[row.model]} ({t.get('epochs')} epochs, selected on {t.get('monitor', 'val_loss')})"
+    return MODELS[row.model]
 
 
 def trained_on(path: str) -> str:
@@ -268,6 +275,11 @@ def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> st
             out.append(f"Against the same network trained on whole tracks randomly rotated by up to "
                        f"±{angle:g}° and shifted by up to ±{shift:g} m (`train.py --augment`): "
                        f"{sentence('that run', w, l)} ({detail}).")
+    earlier = rows.get("pvlstm-earlier")
+    if earlier is not None and earlier.status == "ok":
+        w, l, detail = compare("pvlstm-earlier")
+        out.append(f"Against the file shipped before the longer training ({label(earlier)}): "
+                   f"{sentence('it', w, l)} ({detail}).")
     if persistence is not None and "accuracy" in pv.result:
         acc, floor = pv.result["accuracy"], persistence[0]
         beats = "beats" if acc > floor else "does not beat"
