@@ -165,8 +165,9 @@ def label(row: Row) -> str:
     aug = augmentation(row)
     if aug is not None:
         return f"PV-LSTM, augmented (±{aug[0]:g}°, ±{aug[1]:g} m)"
-    if row.model == "pvlstm-earlier" and row.path:
-        t = training(row.path)
+    path = weights_of(row)
+    if row.model == "pvlstm-earlier" and path:
+        t = training(path)
         return f"{MODELS[row.model]} ({t.get('epochs')} epochs, selected on {t.get('monitor', 'val_loss')})"
     return MODELS[row.model]
 

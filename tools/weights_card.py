@@ -71,7 +71,7 @@ def default_log(command: str) -> str | None:
     return os.path.join(run_dir, "log.jsonl") if run_dir else None
 
 
-def stop_text(t: dict[str, Any]) -> str:
+def stop_text(t: dict[str, Any], resumable: bool) -> str:
     """Why the training stopped, in words, from train.py's stop_reason."""
     reason = t.get("stop_reason")
     epochs = t.get("epochs")
@@ -79,7 +79,7 @@ def stop_text(t: dict[str, Any]) -> str:
         return (f"time budget: stopped before epoch {epochs + 1}, which could have overrun "
                 f"`--max-minutes {t.get('max_minutes'):g}` (slowest epoch as the estimate); not converged "
                 f"by the early-stop rule, fewer than the `--max-epochs {t.get('max_epochs')}` allowed "
-                "(`--resume` continues it)")
+                + ("(`--resume` continues it)" if resumable else "(its run directory holds no checkpoint to resume)"))
     if reason == "early_stop":
         return (f"early stop: {t.get('monitor')} did not improve for {t.get('early_stop')} epochs "
                 f"after epoch {t.get('best_epoch')}, i.e. converged by that rule after {epochs} of the "
@@ -202,7 +202,8 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         best = f"best epoch {t.get('best_epoch')} by {t.get('monitor', 'val_loss')} (the exported state)"
         rows.append(("epochs", f"{t.get('epochs')} run, {best}; {t.get('train_minutes')} min, "
                                f"{t.get('mean_epoch_seconds')} s per epoch"))
-        rows.append(("stopped", stop_text(t)))
+        resumable = bool(log_path) and os.path.isfile(os.path.join(os.path.dirname(log_path), "checkpoint.pt"))
+        rows.append(("stopped", stop_text(t, resumable)))
         if epochs:
             drops = [str(r["epoch"]) for prev, r in zip(epochs, epochs[1:]) if r["lr"] < prev["lr"]]
             rows.append(("learning rate", f"{epochs[0]['lr']:g} at the start, reduced on plateau after epoch"
