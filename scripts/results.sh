@@ -24,7 +24,8 @@
 #   --pvlstm-augmented-light-ethucy W  default /work/train_runs/pvlstm_ethucy_8x12_aug10.safetensors
 #                         (train.py --augment runs: extra rows when the files exist)
 #   --pvlstm-earlier-synth15 W         default /work/train_runs/pvlstm_synthetic_jta_15x15_budget35.safetensors
-#                         (the file shipped before the longer training: an extra row when it exists)
+#   --pvlstm-earlier-synth60 W         default /work/train_runs/pvlstm_synthetic_jta_15x60_budget50.safetensors
+#                         (the files shipped before the longer training: extra rows when they exist)
 # Other:
 #   --bboxpred BIN        default build/examples/bboxpred (not rebuilt here)
 #   --out-dir DIR         evaluate's JSON outputs, default build/results
@@ -48,6 +49,7 @@ PVLSTM_AUG_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug.safetensors
 PVLSTM_SINGLE_SYNTH15=/work/train_runs/pvlstm_single_synthetic_jta_15x15.safetensors
 PVLSTM_AUG_LIGHT_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug10.safetensors
 PVLSTM_EARLIER_SYNTH15=/work/train_runs/pvlstm_synthetic_jta_15x15_budget35.safetensors
+PVLSTM_EARLIER_SYNTH60=/work/train_runs/pvlstm_synthetic_jta_15x60_budget50.safetensors
 BBOXPRED=build/examples/bboxpred
 OUT=build/results
 MD=docs/results.md
@@ -66,10 +68,11 @@ while [ $# -gt 0 ]; do
     --pvlstm-single-synth15) PVLSTM_SINGLE_SYNTH15=${2:?$1 needs a file} ;;
     --pvlstm-augmented-light-ethucy) PVLSTM_AUG_LIGHT_ETHUCY=${2:?$1 needs a file} ;;
     --pvlstm-earlier-synth15) PVLSTM_EARLIER_SYNTH15=${2:?$1 needs a file} ;;
+    --pvlstm-earlier-synth60) PVLSTM_EARLIER_SYNTH60=${2:?$1 needs a file} ;;
     --bboxpred) BBOXPRED=${2:?$1 needs a file} ;;
     --out-dir) OUT=${2:?$1 needs a directory} ;;
     --md) MD=${2:?$1 needs a file} ;;
-    -h|--help) sed -n '2,33p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,34p' "$0"; exit 0 ;;
     *) echo "results.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift 2
@@ -144,6 +147,7 @@ extra synth_15x15 pvlstm-earlier "$SYNTH15_TEST" "$PVLSTM_EARLIER_SYNTH15"
 if [ -f "$PVLSTM_SYNTH60" ]; then
   need_data "$SYNTH60_TEST" "$SYNTH60_MAKE" "synth_jta_{train,val,test}_15_60_10.csv"
   test_set synth_15x60 "$SYNTH60_TEST" "$PLSTM_SYNTH60" "$PVLSTM_SYNTH60"
+  extra synth_15x60 pvlstm-earlier "$SYNTH60_TEST" "$PVLSTM_EARLIER_SYNTH60"
 else
   echo "== synth_15x60: no PV-LSTM weights at $PVLSTM_SYNTH60, set left out"
   printf '%s\t%s\tskipped\t%s\t\n' synth_15x60 pvlstm "$PVLSTM_SYNTH60" >>"$MANIFEST"
