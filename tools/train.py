@@ -89,11 +89,11 @@ def load_split(path: str, observe: int, predict: int, attr_target: str | None) -
     if not lines:
         raise ValueError(f"{path}: no samples")
     # Label steps beyond T_pred are not used (the observed labels can be longer).
-    wanted = [("bounding_box", observe, 6, None), ("future_bounding_box", predict, 6, None)]
+    wanted = [("bounding_box", observe, 6, False), ("future_bounding_box", predict, 6, False)]
     if label_col:
-        wanted.append((label_col, predict, 3, "labels"))
+        wanted.append((label_col, predict, 3, True))
     arrays = {}
-    for col, steps, width, kind in wanted:
+    for col, steps, width, is_label in wanted:
         cells = []
         for line, cell in zip(lines, data[col]):
             try:
@@ -101,16 +101,16 @@ def load_split(path: str, observe: int, predict: int, attr_target: str | None) -
             except (ValueError, TypeError):  # ragged lists, strings
                 a = None
             ok = a is not None and a.ndim == 2 and a.shape[1] == width and (
-                a.shape[0] >= steps if kind == "labels" else a.shape[0] == steps)
+                a.shape[0] >= steps if is_label else a.shape[0] == steps)
             if not ok:
                 got = "not a numeric table" if a is None else f"of shape {a.shape}"
-                hint = ("; --attr-target observed needs T_pred <= T_obs" if kind else
+                hint = ("; --attr-target observed needs T_pred <= T_obs" if is_label else
                         "; check --observe / --predict")
                 raise ValueError(f"{path}:{line}: column {col} is {got}, expected ({steps}, {width}){hint}")
             a = a[:steps]
             if not np.isfinite(a).all():
                 raise ValueError(f"{path}:{line}: non-finite value in column {col}")
-            if kind == "labels" and ((a < 0) | (a > 1)).any():
+            if is_label and ((a < 0) | (a > 1)).any():
                 raise ValueError(f"{path}:{line}: column {col} holds values outside [0, 1]")
             cells.append(a)
         arrays[col] = np.stack(cells)
@@ -275,17 +275,12 @@ def save_atomic(obj: object, path: str) -> None:
     os.replace(tmp, path)
 
 
-def sha256_of(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def fingerprint(args: argparse.Namespace) -> dict[str, object]:
     """What else decides the trajectory: the data's bytes and the numeric stack."""
-    return {"data": {k: sha256_of(getattr(args, k)) for k in ("train", "val")},
+    def sha256(path: str) -> str:
+        with open(path, "rb") as f:
+            return hashlib.file_digest(f, "sha256").hexdigest()
+    return {"data": {k: sha256(getattr(args, k)) for k in ("train", "val")},
             "environment": {"torch": torch.__version__,
                             **{k: os.environ.get(k) for k in ("LD_LIBRARY_PATH", "OPENBLAS_NUM_THREADS")}}}
 
@@ -310,7 +305,7 @@ def check_resumable(ckpt: dict, path: str, args: argparse.Namespace, recipe: dic
     changed = [f"--{k.replace('_', '-')} {ckpt['recipe'].get(k)!r} -> {v!r}"
                for k, v in recipe.items() if ckpt["recipe"].get(k) != v]
     if "data" in ckpt:
-        changed += [f"--{k} {args.__dict__[k]}: its contents changed (sha256)"
+        changed += [f"--{k} {getattr(args, k)}: its contents changed (sha256)"
                     for k, h in ckpt["data"].items() if prints["data"][k] != h]
     else:  # checkpoints of the first version of --resume recorded the paths only
         changed += [f"--{k} {ckpt['recipe'][k]!r} -> {getattr(args, k)!r}" for k in ("train", "val")
@@ -401,12 +396,14 @@ def run(args: argparse.Namespace) -> int:
         save_atomic(ckpt, ckpt_path)
     epochs_run = first_epoch - 1
     t0 = time.time()
-    budget_times: list[float] = []
+    prior_epochs = len(epoch_times)
     for epoch in range(first_epoch, args.max_epochs + 1):
-        if args.max_minutes > 0 and (budget_times or epoch_times):
-            # Stop before an epoch that would overrun the budget (the slowest one so far
-            # is the estimate: the machine is shared and epoch times wander).
-            if time.time() - t0 + max(budget_times or epoch_times) > args.max_minutes * 60.0:
+        if args.max_minutes > 0 and epoch_times:
+            # Stop before an epoch that would overrun the budget (the slowest one of this
+            # invocation, or before its first one of the resumed run, is the estimate:
+            # the machine is shared and epoch times wander).
+            slowest = max(epoch_times[prior_epochs:] or epoch_times)
+            if time.time() - t0 + slowest > args.max_minutes * 60.0:
                 stop_reason = "time_budget"
                 break
         te = time.time()
@@ -414,7 +411,6 @@ def run(args: argparse.Namespace) -> int:
         ev = trainer.evaluate(val)
         sched.step(ev[args.monitor])
         epoch_times.append(time.time() - te)
-        budget_times.append(epoch_times[-1])
         epochs_run = epoch
         record = {"epoch": epoch, **{f"train_{k}": v for k, v in tr.items()},
                   **{f"val_{k}": v for k, v in ev.items()},

@@ -115,6 +115,11 @@ def pct(v: Any) -> str:
     return f"{100 * v:.1f} %" if isinstance(v, (int, float)) else "—"
 
 
+def lr_drops(epochs: list[dict[str, Any]]) -> list[int]:
+    """Epochs after which ReduceLROnPlateau lowered the learning rate."""
+    return [r["epoch"] for prev, r in zip(epochs, epochs[1:]) if r["lr"] < prev["lr"]]
+
+
 def plot_training(epochs: list[dict[str, Any]], monitor: str, best_epoch: int, title: str, path: str) -> None:
     """Validation ADE and the losses per epoch, with the plateau reductions: shows
     whether a run had converged when it stopped."""
@@ -130,7 +135,7 @@ def plot_training(epochs: list[dict[str, Any]], monitor: str, best_epoch: int, t
         if all(key in r for r in epochs):
             ax_l.semilogy(x, [r[key] for r in epochs], style, label=key)
     ax_l.set_ylabel("loss (log scale)")
-    drops = [r["epoch"] for prev, r in zip(epochs, epochs[1:]) if r["lr"] < prev["lr"]]
+    drops = lr_drops(epochs)
     for ax in (ax_a, ax_l):
         ax.axvline(best_epoch, color="green", alpha=0.5, label=f"best by {monitor} ({best_epoch})")
         for i, d in enumerate(drops):
@@ -205,7 +210,7 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         resumable = bool(log_path) and os.path.isfile(os.path.join(os.path.dirname(log_path), "checkpoint.pt"))
         rows.append(("stopped", stop_text(t, resumable)))
         if epochs:
-            drops = [str(r["epoch"]) for prev, r in zip(epochs, epochs[1:]) if r["lr"] < prev["lr"]]
+            drops = [str(e) for e in lr_drops(epochs)]
             rows.append(("learning rate", f"{epochs[0]['lr']:g} at the start, reduced on plateau after epoch"
                                           f"{'s' if len(drops) > 1 else ''} {', '.join(drops)}" if drops
                          else f"{epochs[0]['lr']:g} throughout (no plateau reduction)"))
