@@ -546,6 +546,15 @@ def test_train_resume_is_the_uninterrupted_run():
         with open(os.path.join(d, "s", "log.jsonl")) as f:
             events = [json.loads(line).get("event", "epoch") for line in f]
         assert events == ["start", "epoch", "epoch", "epoch", "done", "resume"] + ["epoch"] * (len(ea) - 3) + ["done"]
+        import weights_card
+        with open(os.path.join(d, "s", "log.jsonl")) as f:
+            runs = weights_card.invocations([json.loads(line) for line in f])
+        assert [eps for eps, _ in runs] == [[1, 2, 3], list(range(4, len(ea) + 1))]
+        assert all(isinstance(g, float) for _, g in runs)
+        # A resume stopped before its first epoch is listed, with no epochs.
+        killed = [{"event": "start"}, {"epoch": 1}, {"event": "resume", "blas_gflops": 3.7},
+                  {"event": "resume"}, {"epoch": 2}, {"event": "done"}]
+        assert weights_card.invocations(killed) == [([1], None), ([], 3.7), ([2], None)]
 
         r = run_tool(*common, "--max-epochs", "40", "--resume", "--out", split, *run_dir)
         assert r.returncode != 0 and "stopped early" in r.stderr, r.stderr

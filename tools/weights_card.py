@@ -120,6 +120,19 @@ def lr_drops(epochs: list[dict[str, Any]]) -> list[int]:
     return [r["epoch"] for prev, r in zip(epochs, epochs[1:]) if r["lr"] < prev["lr"]]
 
 
+def invocations(log: list[dict[str, Any]]) -> list[tuple[list[int], Any]]:
+    """Per start/resume record of a log, in order: the epochs that invocation logged and
+    the BLAS speed it measured. An invocation that was stopped before its first epoch
+    still counts: its command is in the file's metadata, so the card must say it ran none."""
+    runs: list[tuple[list[int], Any]] = []
+    for r in log:
+        if r.get("event") in ("start", "resume"):
+            runs.append(([], r.get("blas_gflops")))
+        elif "epoch" in r and runs:
+            runs[-1][0].append(r["epoch"])
+    return runs
+
+
 def plot_training(epochs: list[dict[str, Any]], monitor: str, best_epoch: int, title: str, path: str) -> None:
     """Validation ADE and the losses per epoch, with the plateau reductions: shows
     whether a run had converged when it stopped."""
@@ -231,6 +244,14 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         lines += ["Training command" + (f" and the {len(resumed)} that resumed it" if resumed else "")
                   + " (from the file's `training` metadata):", "", "```sh",
                   *((env + " " if env else "") + c for c in [t["command"], *resumed]), "```", ""]
+        runs = invocations(log)
+        if len(runs) == 1 + len(resumed) and len(runs) > 1:
+            lines += ["| invocation | epochs it ran (from the log) | BLAS GFLOP/s at start |",
+                      "| ---: | --- | ---: |"]
+            for i, (eps, gflops) in enumerate(runs, 1):
+                span = (f"{eps[0]}–{eps[-1]}" if len(eps) > 1 else str(eps[0])) if eps else "none (stopped before one)"
+                lines.append(f"| {i} | {span} | {gflops if gflops is not None else '—'} |")
+            lines.append("")
 
     if t.get("final") or t.get("best"):
         final, best_r = t.get("final", {}), t.get("best", {})
