@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import hashlib
 import json
 import math
 import os
@@ -65,6 +64,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns  # noqa: E402
 from export_weights import export  # noqa: E402
 from pvlstm_torch import DECODERS, PVLSTM, boxes_to_inputs, speed2pos  # noqa: E402
+from results_report import sha256  # noqa: E402
 
 EVAL_BATCH = 512
 
@@ -277,9 +277,6 @@ def save_atomic(obj: object, path: str) -> None:
 
 def fingerprint(args: argparse.Namespace) -> dict[str, object]:
     """What else decides the trajectory: the data's bytes and the numeric stack."""
-    def sha256(path: str) -> str:
-        with open(path, "rb") as f:
-            return hashlib.file_digest(f, "sha256").hexdigest()
     return {"data": {k: sha256(getattr(args, k)) for k in ("train", "val")},
             "environment": {"torch": torch.__version__,
                             **{k: os.environ.get(k) for k in ("LD_LIBRARY_PATH", "OPENBLAS_NUM_THREADS")}}}

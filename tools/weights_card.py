@@ -120,11 +120,11 @@ def lr_drops(epochs: list[dict[str, Any]]) -> list[int]:
     return [r["epoch"] for prev, r in zip(epochs, epochs[1:]) if r["lr"] < prev["lr"]]
 
 
-def invocations(log: list[dict[str, Any]]) -> list[tuple[list[int], Any]]:
+def invocations(log: list[dict[str, Any]]) -> list[tuple[list[int], float | None]]:
     """Per start/resume record of a log, in order: the epochs that invocation logged and
     the BLAS speed it measured. An invocation that was stopped before its first epoch
     still counts: its command is in the file's metadata, so the card must say it ran none."""
-    runs: list[tuple[list[int], Any]] = []
+    runs: list[tuple[list[int], float | None]] = []
     for r in log:
         if r.get("event") in ("start", "resume"):
             runs.append(([], r.get("blas_gflops")))
