@@ -25,10 +25,8 @@ double secondsPerBatch(const PVLSTM<float>& model, Eigen::Index batch, Eigen::In
   std::vector<double> samples;
   const auto end = Clock::now() + std::chrono::duration<double>(budget);
   do {
-    std::vector<std::thread> pool;
     std::vector<double> took(threads);
-    for (std::size_t t = 0; t < threads; ++t)
-      pool.emplace_back([&, t] {
+    runThreads(threads, [&](std::size_t t) {
         auto ws = model.makeWorkspace(batch);
         Prediction<float> out;
         model.predict(obs, observe, horizon, ws, out);  // warm-up, sizes `out`
@@ -40,7 +38,6 @@ double secondsPerBatch(const PVLSTM<float>& model, Eigen::Index batch, Eigen::In
         } while (Clock::now() - t0 < std::chrono::milliseconds(200));
         took[t] = std::chrono::duration<double>(Clock::now() - t0).count() / reps;
       });
-    for (auto& p : pool) p.join();
     samples.push_back(*std::max_element(took.begin(), took.end()));
   } while (Clock::now() < end || samples.size() < 3);
   std::nth_element(samples.begin(), samples.begin() + samples.size() / 2, samples.end());
@@ -52,6 +49,7 @@ double secondsPerBatch(const PVLSTM<float>& model, Eigen::Index batch, Eigen::In
 int runBench(int argc, char** argv) {
   const Args a(argc, argv, {"--weights", "--batch", "--threads", "--observe", "--horizon", "--hidden", "--seconds", "--task"},
                {"--json", "--bf16"});
+  const Limits limits;
   std::string source;
   const PVLSTM<float> model = [&] {
     if (const auto w = a.get("--weights")) {
@@ -61,19 +59,20 @@ int runBench(int argc, char** argv) {
     // The paper's nuScenes setting, with random weights.
     ModelConfig c;
     c.task = Task::Box3DAttribute;
-    if (const auto t = a.get("--task")) c.task = parseTask(*t, "--task");
-    c.hiddenSize = a.positive("--hidden", 512);
-    c.observe = a.positive("--observe", 4);
-    c.horizon = a.positive("--horizon", 4);
+    if (a.get("--task")) c.task = *loadOptions(a).task;
+    c.hiddenSize = a.positive("--hidden", 512, long(limits.maxHiddenSize));
+    c.observe = a.positive("--observe", 4, long(limits.maxSteps));
+    c.horizon = a.positive("--horizon", 4, long(limits.maxSteps));
     c.bf16Weights = a.flag("--bf16");
     source = "random weights, H = " + std::to_string(c.hiddenSize);
     return PVLSTM<float>::random(c, 1);
   }();
-  const Eigen::Index observe = a.positive("--observe", model.config().observe ? model.config().observe : 4);
-  const std::size_t threads = std::size_t(a.positive("--threads", 1));
-  const double budget = double(a.positive("--seconds", 2));
+  const Eigen::Index observe =
+      a.positive("--observe", model.config().observe ? model.config().observe : 4, long(limits.maxSteps));
+  const std::size_t threads = std::size_t(a.positive("--threads", 1, limits.maxThreads));
+  const double budget = double(a.positive("--seconds", 2, 3600));
   std::vector<Eigen::Index> batches;
-  if (a.get("--batch")) batches = {a.positive("--batch", 1)};
+  if (a.get("--batch")) batches = {a.positive("--batch", 1, long(limits.maxBatch))};
   else batches = {1, 8, 32, 64, 256};
 
   nlohmann::json results = nlohmann::json::array();

@@ -1,17 +1,27 @@
-// Shared pieces of the bboxpred command line: option parsing and track columns.
+// Shared pieces of the bboxpred command line: option parsing, threads, outputs.
 #pragma once
 
+#include <bboxpred/atomic_file.hpp>
 #include <bboxpred/csv.hpp>
 #include <bboxpred/error.hpp>
+#include <bboxpred/limits.hpp>
 #include <bboxpred/pvlstm.hpp>
 
+#include <exception>
 #include <map>
 #include <optional>
 #include <set>
 #include <string>
+#include <system_error>
+#include <thread>
 #include <vector>
 
 namespace bboxpred::cli {
+
+/// A bad command line: exit status 2 (bad input is a bboxpred::Error: 1).
+struct UsageError : Error {
+  using Error::Error;
+};
 
 /// `--name value` options and `--flag` switches; anything else is an error naming it.
 class Args {
@@ -22,10 +32,10 @@ class Args {
       if (flags.count(a)) {
         flags_.insert(a);
       } else if (valued.count(a)) {
-        if (i + 1 >= argc) throw Error(std::string(argv[0]) + ": option " + a + " needs a value");
+        if (i + 1 >= argc) throw UsageError(std::string(argv[0]) + ": option " + a + " needs a value");
         values_[a] = argv[++i];
       } else {
-        throw Error(std::string(argv[0]) + ": unknown argument '" + a + "' (see bboxpred --help)");
+        throw UsageError(std::string(argv[0]) + ": unknown argument '" + a + "' (see bboxpred --help)");
       }
     }
     command_ = argv[0];
@@ -37,21 +47,23 @@ class Args {
   }
   std::string require(const std::string& k) const {
     const auto v = get(k);
-    if (!v) throw Error(command_ + ": " + k + " is required");
+    if (!v) throw UsageError(command_ + ": " + k + " is required");
     return *v;
   }
-  /// A positive integer option, or `fallback` when absent.
-  long positive(const std::string& k, long fallback) const {
+  /// A positive integer option of at most `limit`, or `fallback` when absent.
+  long positive(const std::string& k, long fallback, long limit = 1L << 30) const {
     const auto v = get(k);
     if (!v) return fallback;
     std::size_t used = 0;
     long x = 0;
     try {
       x = std::stol(*v, &used);
-    } catch (const std::exception&) {
+    } catch (const std::logic_error&) {
       used = 0;
     }
-    if (used != v->size() || x <= 0) throw Error(command_ + ": " + k + " wants a positive integer, not '" + *v + "'");
+    if (used != v->size() || x <= 0) throw UsageError(command_ + ": " + k + " wants a positive integer, not '" + *v + "'");
+    if (x > limit)
+      throw UsageError(command_ + ": " + k + " " + *v + " exceeds the limit of " + std::to_string(limit));
     return x;
   }
 
@@ -61,29 +73,61 @@ class Args {
   std::set<std::string> flags_;
 };
 
-/// Model options from --task / --horizon.
+/// Model options from --task / --horizon / --bf16.
 inline LoadOptions loadOptions(const Args& a) {
   LoadOptions o;
-  if (const auto t = a.get("--task")) o.task = parseTask(*t, "--task");
-  if (a.get("--horizon")) o.horizon = a.positive("--horizon", 0);
+  if (const auto t = a.get("--task")) {
+    try {
+      o.task = parseTask(*t, "--task");
+    } catch (const Error& e) {
+      throw UsageError(e.what());
+    }
+  }
+  if (a.get("--horizon")) o.horizon = a.positive("--horizon", 0, long(o.limits.maxSteps));
   o.bf16Weights = a.flag("--bf16");
   return o;
 }
 
-/// Every row's boxes of a list column, as 6 x T matrices; at least `minSteps` each.
-template <typename Scalar>
-std::vector<TrackBatch<Scalar>> readTracks(const CsvTable& t, const std::string& column, Eigen::Index minSteps) {
-  const std::size_t c = t.requireColumn(column);
-  std::vector<TrackBatch<Scalar>> out;
-  out.reserve(t.rows.size());
-  for (std::size_t r = 0; r < t.rows.size(); ++r) {
-    out.push_back(parseNestedList<Scalar>(t.rows[r][c], 6, t.where(r, c)));
-    if (out.back().cols() < minSteps)
-      throw Error(t.where(r, c) + ": a track of " + std::to_string(out.back().cols()) + " box(es); at least " +
-                  std::to_string(minSteps) + " are needed");
+/// Runs fn(i) for i in [0, n), fn(0) on the calling thread and the others on threads
+/// of their own, and returns when all are done; rethrows the first exception. A
+/// thread the system refuses is an Error (never std::terminate: the started threads
+/// are joined first).
+template <typename F>
+void runThreads(std::size_t n, F&& fn) {
+  std::vector<std::exception_ptr> errors(n);
+  std::vector<std::thread> pool;
+  pool.reserve(n);
+  const auto guarded = [&](std::size_t i) {
+    try {
+      fn(i);
+    } catch (...) {
+      errors[i] = std::current_exception();
+    }
+  };
+  std::string refused;
+  for (std::size_t i = 1; i < n && refused.empty(); ++i) {
+    try {
+      pool.emplace_back(guarded, i);
+    } catch (const std::system_error& e) {
+      refused = "--threads " + std::to_string(n) + ": the system refused thread " + std::to_string(i + 1) + ": " + e.what();
+    }
   }
-  return out;
+  if (refused.empty()) guarded(0);
+  for (auto& t : pool) t.join();
+  if (!refused.empty()) throw Error(refused);
+  for (auto& e : errors)
+    if (e) std::rethrow_exception(e);
 }
+
+/// Removes an AtomicFile's temporary on SIGINT, SIGTERM and SIGHUP while it lives,
+/// then lets the signal end the process as it would have.
+class TemporaryGuard {
+ public:
+  explicit TemporaryGuard(const AtomicFile& f);
+  ~TemporaryGuard();
+  TemporaryGuard(const TemporaryGuard&) = delete;
+  TemporaryGuard& operator=(const TemporaryGuard&) = delete;
+};
 
 int runPredict(int argc, char** argv);
 int runEvaluate(int argc, char** argv);

@@ -20,7 +20,6 @@
 
 #include <algorithm>
 #include <cstdio>
-#include <functional>
 #include <iostream>
 #include <memory>
 #include <stdexcept>
@@ -73,9 +72,7 @@ struct EvaluateArgs {
   bool perStep = false;
 };
 
-struct UsageError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
+using bboxpred::cli::UsageError;
 
 Eigen::Index parseCount(const std::string& opt, const std::string& v) {
   std::size_t used = 0;
@@ -86,6 +83,8 @@ Eigen::Index parseCount(const std::string& opt, const std::string& v) {
     used = 0;
   }
   if (used != v.size() || n < 1) throw UsageError(opt + " needs a positive integer, got '" + v + "'");
+  if (n > bboxpred::Limits().maxSteps && opt != "--batch-mean")
+    throw UsageError(opt + " " + v + " exceeds the limit of " + std::to_string(bboxpred::Limits().maxSteps));
   return static_cast<Eigen::Index>(n);
 }
 
@@ -130,218 +129,300 @@ EvaluateArgs parseArgs(int argc, char** argv) {
   return a;
 }
 
-/// The input file, parsed: everything a prediction source and the metrics need.
+/// What the input holds, fixed by its first row; every row must agree.
 struct EvaluationSet {
-  CsvTable table;
-  Eigen::Index n = 0;        // tracks (rows)
+  Eigen::Index n = 0;        // tracks (rows) read so far
   Eigen::Index observe = 0;  // T_obs
   Eigen::Index future = 0;   // T_pred in the file
   Eigen::Index horizon = 0;  // steps evaluated, <= future
   bool horizonGiven = false;
-  Batch observed;  // 6 x (n * observe)
-  Batch truth;     // 6 x (n * horizon)
-  Batch targets;   // 3 x (n * horizon) one-hot attribute targets, or empty (loadTargets)
   std::string targetColumn;
 };
 
-/// Reads a list column whose cells must all hold `expect` entries (or >= `atLeast`
-/// when expect < 0); returns dim x (rows * keep) with the first `keep` entries per row.
-Batch readListColumn(const CsvTable& t, std::size_t col, int dim, Eigen::Index expect,
-                     Eigen::Index atLeast, Eigen::Index keep, const std::string& why) {
-  const auto rows = static_cast<Eigen::Index>(t.rows.size());
-  Batch out(dim, rows * keep);
-  for (std::size_t r = 0; r < t.rows.size(); ++r) {
-    const std::string where = t.where(r, col);
-    const Batch m = bboxpred::parseNestedList<double>(t.rows[r][col], dim, where);
-    if (expect >= 0 && m.cols() != expect)
-      throw Error(where + ": " + std::to_string(m.cols()) + " entries, expected " +
-                  std::to_string(expect) + " " + why);
-    if (m.cols() < atLeast)
-      throw Error(where + ": " + std::to_string(m.cols()) + " entries, fewer than " +
-                  std::to_string(atLeast) + " " + why);
-    out.middleCols(static_cast<Eigen::Index>(r) * keep, keep) = m.leftCols(keep);
-  }
-  return out;
-}
-
-/// Length (entries) of the list in the first row's cell, for the per-file lengths.
-Eigen::Index firstLength(const CsvTable& t, std::size_t col, int dim) {
-  return bboxpred::parseNestedList<double>(t.rows[0][col], dim, t.where(0, col)).cols();
-}
-
-EvaluationSet loadInput(const EvaluateArgs& a) {
-  EvaluationSet s;
-  s.table = bboxpred::readCsv(a.input);
-  const CsvTable& t = s.table;
-  if (t.rows.empty()) throw Error(a.input + ": no data rows");
-  const std::size_t obsCol = t.requireColumn("bounding_box");
-  const std::size_t futCol = t.requireColumn("future_bounding_box");
-  s.n = static_cast<Eigen::Index>(t.rows.size());
-  s.observe = firstLength(t, obsCol, 6);
-  s.future = firstLength(t, futCol, 6);
-  if (s.observe < 1) throw Error(t.where(0, obsCol) + ": no observed boxes");
-  if (s.future < 1) throw Error(t.where(0, futCol) + ": no future boxes");
-  s.horizonGiven = a.horizon > 0;
-  s.horizon = s.horizonGiven ? a.horizon : s.future;
-  if (s.horizon > s.future)
-    throw Error(a.input + ": --horizon " + std::to_string(s.horizon) + " exceeds the " +
-                std::to_string(s.future) + " future boxes of " + t.where(0, futCol));
-  const std::string rowOne = "like row 1";
-  s.observed = readListColumn(t, obsCol, 6, s.observe, 0, s.observe, rowOne);
-  s.truth = readListColumn(t, futCol, 6, s.future, 0, s.horizon, rowOne);
-
-  s.targetColumn = a.attributeTarget == "future" ? "future_label" : "label";
-  if (a.attributeTarget == "future" && t.column(s.targetColumn) < 0)
-    throw Error(a.input + ": --attribute-target future needs a 'future_label' column");
-  return s;
-}
-
-/// Attribute targets, read when the source predicts attributes: the public loader
-/// takes label[i] of the OBSERVED frames for future step i; --attribute-target future
-/// uses future_label. Empty when the input has no such column.
-void loadTargets(const EvaluateArgs& a, EvaluationSet& s) {
-  const CsvTable& t = s.table;
-  const std::ptrdiff_t lc = t.column(s.targetColumn);
-  if (lc < 0) return;
-  s.targets = readListColumn(
-      t, static_cast<std::size_t>(lc), 3, -1, s.horizon, s.horizon,
-      a.attributeTarget == "future"
-          ? "(the horizon)"
-          : "(the public loader takes the targets of future steps 0 .. horizon-1 from the "
-            "observed frames' labels; try --attribute-target future)");
-}
-
-/// Where the predictions of input row `row` (0-based) come from, for messages.
-using RowLocator = std::function<std::string(std::size_t row)>;
-
-/// A prediction source: the whole input in, absolute future boxes (6 x (n * horizon))
-/// and optional attribute probabilities (3 x (n * horizon)) out.
-struct PredictionSource {
-  std::string name;
-  std::function<Prediction<double>(const EvaluationSet&)> predict;
-  RowLocator where;
+/// A block of consecutive input rows, the unit of streaming.
+struct Block {
+  Eigen::Index first = 0, n = 0;  // 0-based index of the first row, and the row count
+  std::vector<bboxpred::CsvRecord> records;
+  Batch observed;  // 6 x (n * observe)
+  Batch truth;     // 6 x (n * horizon)
+  Batch targets;   // 3 x (n * horizon) attribute targets, or empty (no target column)
 };
 
-PredictionSource baselineSource(const EvaluateArgs& a, const EvaluationSet& s) {
-  PredictionSource src;
-  src.name = a.baseline;
-  const std::string input = a.input;
-  const CsvTable* t = &s.table;
-  const std::size_t obsCol = t->requireColumn("bounding_box");
-  src.where = [t, obsCol, name = a.baseline](std::size_t row) {
-    return t->where(row, obsCol) + " (" + name + " prediction)";
-  };
-  if (a.baseline == "zero-velocity") {
-    src.predict = [](const EvaluationSet& e) {
-      return bboxpred::ZeroVelocity<double>().predict(e.observed, e.observe, e.horizon);
-    };
-  } else {
-    bboxpred::ConstantVelocity<double>::Options o;
-    o.window = a.window;
-    if (s.observe <= a.window)
-      throw Error(input + ": constant-velocity with --window " + std::to_string(a.window) +
-                  " needs at least " + std::to_string(a.window + 1) + " observed boxes, " +
-                  t->where(0, obsCol) + " has " + std::to_string(s.observe));
-    src.predict = [o](const EvaluationSet& e) {
-      return bboxpred::ConstantVelocity<double>(o).predict(e.observed, e.observe, e.horizon);
-    };
-  }
-  return src;
+constexpr Eigen::Index kBlockRows = 4096;
+
+/// Parses list cell `col` of record `r`: `expect` entries (or >= `atLeast` when
+/// expect < 0), of which the first `keep` go to out.middleCols(k * keep, keep).
+void readListCell(const bboxpred::CsvReader& in, const bboxpred::CsvRecord& r, std::size_t col, int dim,
+                  Eigen::Index expect, Eigen::Index atLeast, Eigen::Index keep, const std::string& why,
+                  Batch& out, Eigen::Index k) {
+  const std::string where = in.where(r, col);
+  const Batch m = bboxpred::parseNestedList<double>(r.fields[col], dim, where);
+  if (expect >= 0 && m.cols() != expect)
+    throw Error(where + ": " + std::to_string(m.cols()) + " entries, expected " + std::to_string(expect) + " " + why);
+  if (m.cols() < atLeast)
+    throw Error(where + ": " + std::to_string(m.cols()) + " entries, fewer than " + std::to_string(atLeast) + " " +
+                why);
+  out.middleCols(k * keep, keep) = m.leftCols(keep);
 }
 
-/// Predictions read from a CSV whose rows match the input's.
-PredictionSource fileSource(const EvaluateArgs& a, const EvaluationSet& s) {
-  auto table = std::make_shared<CsvTable>(bboxpred::readCsv(a.predictions));
-  const CsvTable& p = *table;
-  if (static_cast<Eigen::Index>(p.rows.size()) != s.n)
-    throw Error(a.predictions + ": " + std::to_string(p.rows.size()) + " data rows, but " +
-                a.input + " has " + std::to_string(s.n) + " (rows must match one to one)");
-  // Where both files identify the rows, the identities must agree.
-  for (const char* key : {"ID", "scene", "frame"}) {
-    const std::ptrdiff_t ci = s.table.column(key), cp = p.column(key);
-    if (ci < 0 || cp < 0) continue;
-    for (std::size_t r = 0; r < p.rows.size(); ++r)
-      if (p.rows[r][static_cast<std::size_t>(cp)] != s.table.rows[r][static_cast<std::size_t>(ci)])
-        throw Error(p.where(r, static_cast<std::size_t>(cp)) + ": '" +
-                    p.rows[r][static_cast<std::size_t>(cp)] + "' does not match " +
-                    s.table.where(r, static_cast<std::size_t>(ci)) + " '" +
-                    s.table.rows[r][static_cast<std::size_t>(ci)] + "'");
+/// The input CSV, read a block at a time.
+class InputStream {
+ public:
+  InputStream(const EvaluateArgs& a, const bboxpred::Limits& limits)
+      : args_(a), in_(a.input, limits), obsCol_(in_.requireColumn("bounding_box")),
+        futCol_(in_.requireColumn("future_bounding_box")) {
+    set_.targetColumn = a.attributeTarget == "future" ? "future_label" : "label";
+    if (a.attributeTarget == "future" && in_.column(set_.targetColumn) < 0)
+      throw Error(a.input + ": --attribute-target future needs a 'future_label' column");
+    labelCol_ = in_.column(set_.targetColumn);
+    set_.horizonGiven = a.horizon > 0;
+    bboxpred::CsvRecord first;
+    if (!in_.next(first)) throw Error(a.input + ": no data rows");
+    set_.observe = bboxpred::parseNestedList<double>(first.fields[obsCol_], 6, in_.where(first, obsCol_)).cols();
+    set_.future = bboxpred::parseNestedList<double>(first.fields[futCol_], 6, in_.where(first, futCol_)).cols();
+    if (set_.observe < 1) throw Error(in_.where(first, obsCol_) + ": no observed boxes");
+    if (set_.future < 1) throw Error(in_.where(first, futCol_) + ": no future boxes");
+    set_.horizon = set_.horizonGiven ? a.horizon : set_.future;
+    if (set_.horizon > set_.future)
+      throw Error(a.input + ": --horizon " + std::to_string(set_.horizon) + " exceeds the " +
+                  std::to_string(set_.future) + " future boxes of " + in_.where(first, futCol_));
+    pending_ = std::move(first);
+    hasPending_ = true;
   }
-  const std::size_t boxCol = p.requireColumn("predicted_bounding_box");
-  PredictionSource src;
-  src.name = a.predictions;
-  src.where = [table, boxCol](std::size_t row) { return table->where(row, boxCol); };
-  const std::ptrdiff_t attrCol = p.column("predicted_attribute");
-  const Eigen::Index expect = s.horizonGiven ? -1 : s.future;
-  const std::string why = s.horizonGiven ? "(the horizon)" : "(the input's future_bounding_box length)";
-  src.predict = [table, boxCol, attrCol, expect, why](const EvaluationSet& e) {
+
+  const EvaluationSet& set() const { return set_; }
+  /// All data rows of the input, reading past the current block (for a message).
+  std::size_t countRows() {
+    bboxpred::CsvRecord r;
+    while (in_.next(r)) {
+    }
+    return in_.rows();
+  }
+  const bboxpred::CsvReader& reader() const { return in_; }
+  std::size_t observedColumn() const { return obsCol_; }
+  std::size_t futureColumn() const { return futCol_; }
+
+  /// The next block, targets included when `withTargets` and the input has them;
+  /// false when the input is exhausted.
+  bool next(Block& b, bool withTargets) {
+    b.first = set_.n;
+    b.records.resize(std::size_t(kBlockRows));
+    Eigen::Index n = 0;
+    while (n < kBlockRows) {
+      if (hasPending_) {
+        b.records[std::size_t(n)] = std::move(pending_);
+        hasPending_ = false;
+      } else if (!in_.next(b.records[std::size_t(n)])) {
+        break;
+      }
+      ++n;
+    }
+    b.records.resize(std::size_t(n));
+    b.n = n;
+    if (n == 0) return false;
+    const EvaluationSet& s = set_;
+    b.observed.resize(6, n * s.observe);
+    b.truth.resize(6, n * s.horizon);
+    const bool targets = withTargets && labelCol_ >= 0;
+    b.targets.resize(3, targets ? n * s.horizon : 0);
+    const std::string like = "like row 1";
+    const std::string why = args_.attributeTarget == "future"
+                                ? "(the horizon)"
+                                : "(the public loader takes the targets of future steps 0 .. horizon-1 from the "
+                                  "observed frames' labels; try --attribute-target future)";
+    for (Eigen::Index k = 0; k < n; ++k) {
+      const auto& r = b.records[std::size_t(k)];
+      readListCell(in_, r, obsCol_, 6, s.observe, 0, s.observe, like, b.observed, k);
+      readListCell(in_, r, futCol_, 6, s.future, 0, s.horizon, like, b.truth, k);
+      if (targets) readListCell(in_, r, std::size_t(labelCol_), 3, -1, s.horizon, s.horizon, why, b.targets, k);
+    }
+    set_.n += n;
+    return true;
+  }
+
+ private:
+  const EvaluateArgs& args_;
+  bboxpred::CsvReader in_;
+  std::size_t obsCol_, futCol_;
+  std::ptrdiff_t labelCol_ = -1;
+  EvaluationSet set_;
+  bboxpred::CsvRecord pending_;
+  bool hasPending_ = false;
+};
+
+/// A prediction source: a block of input rows in, absolute future boxes
+/// (6 x (n * horizon)) and optional attribute probabilities (3 x (n * horizon)) out.
+class PredictionSource {
+ public:
+  explicit PredictionSource(std::string name) : name(std::move(name)) {}
+  virtual ~PredictionSource() = default;
+  virtual Prediction<double> predict(InputStream& in, const Block& b) = 0;
+  /// Where the prediction of row k of block b comes from, for messages.
+  virtual std::string where(const InputStream& in, const Block& b, Eigen::Index k) const {
+    return in.reader().where(b.records[std::size_t(k)], in.observedColumn()) + " (" + name + " prediction)";
+  }
+  /// Called once the input is exhausted.
+  virtual void finish(const InputStream&) {}
+  virtual bool predictsAttributes() const { return false; }
+  const std::string name;
+};
+
+class BaselineSource : public PredictionSource {
+ public:
+  BaselineSource(const EvaluateArgs& a, const InputStream& in) : PredictionSource(a.baseline) {
+    if (a.baseline == "constant-velocity") {
+      options_.window = a.window;
+      if (in.set().observe <= a.window)
+        throw Error(a.input + ": constant-velocity with --window " + std::to_string(a.window) + " needs at least " +
+                    std::to_string(a.window + 1) + " observed boxes, row 1 has " + std::to_string(in.set().observe));
+    }
+  }
+  Prediction<double> predict(InputStream& in, const Block& b) override {
+    const EvaluationSet& s = in.set();
+    if (name == "zero-velocity") return bboxpred::ZeroVelocity<double>().predict(b.observed, s.observe, s.horizon);
+    return bboxpred::ConstantVelocity<double>(options_).predict(b.observed, s.observe, s.horizon);
+  }
+
+ private:
+  bboxpred::ConstantVelocity<double>::Options options_;
+};
+
+/// Predictions read from a CSV whose rows match the input's, in step with it.
+class FileSource : public PredictionSource {
+ public:
+  FileSource(const EvaluateArgs& a, const InputStream& in, const bboxpred::Limits& limits)
+      : PredictionSource(a.predictions), p_(a.predictions, limits), boxCol_(p_.requireColumn("predicted_bounding_box")),
+        attrCol_(p_.column("predicted_attribute")) {
+    for (const char* key : {"ID", "scene", "frame"}) {
+      const std::ptrdiff_t ci = in.reader().column(key), cp = p_.column(key);
+      if (ci >= 0 && cp >= 0) ids_.emplace_back(std::size_t(ci), std::size_t(cp));
+    }
+    const EvaluationSet& s = in.set();
+    expect_ = s.horizonGiven ? -1 : s.future;
+    why_ = s.horizonGiven ? "(the horizon)" : "(the input's future_bounding_box length)";
+  }
+
+  Prediction<double> predict(InputStream& in, const Block& b) override {
+    const EvaluationSet& s = in.set();
+    records_.resize(std::size_t(b.n));
     Prediction<double> pred;
-    pred.boxes = readListColumn(*table, boxCol, 6, expect, e.horizon, e.horizon, why);
-    if (attrCol >= 0)
-      pred.attributes = readListColumn(*table, static_cast<std::size_t>(attrCol), 3, expect,
-                                       e.horizon, e.horizon, why);
+    pred.boxes.resize(6, b.n * s.horizon);
+    if (attrCol_ >= 0) pred.attributes.resize(3, b.n * s.horizon);
+    for (Eigen::Index k = 0; k < b.n; ++k) {
+      auto& r = records_[std::size_t(k)];
+      if (!p_.next(r))
+        throw Error(p_.path() + ": " + std::to_string(p_.rows()) + " data rows, but " + in.reader().path() +
+                    " has " + std::to_string(in.countRows()) + " (rows must match one to one)");
+      // Where both files identify the rows, the identities must agree.
+      const auto& ir = b.records[std::size_t(k)];
+      for (const auto& [ci, cp] : ids_)
+        if (r.fields[cp] != ir.fields[ci])
+          throw Error(p_.where(r, cp) + ": '" + r.fields[cp] + "' does not match " + in.reader().where(ir, ci) + " '" +
+                      ir.fields[ci] + "'");
+      readListCell(p_, r, boxCol_, 6, expect_, s.horizon, s.horizon, why_, pred.boxes, k);
+      if (attrCol_ >= 0) readListCell(p_, r, std::size_t(attrCol_), 3, expect_, s.horizon, s.horizon, why_, pred.attributes, k);
+    }
     return pred;
-  };
-  return src;
-}
+  }
+  std::string where(const InputStream&, const Block&, Eigen::Index k) const override {
+    return p_.where(records_[std::size_t(k)], boxCol_);
+  }
+  bool predictsAttributes() const override { return attrCol_ >= 0; }
+  void finish(const InputStream& in) override {
+    bboxpred::CsvRecord r;
+    if (p_.next(r)) {
+      std::size_t rows = p_.rows();
+      while (p_.next(r)) rows = p_.rows();
+      throw Error(p_.path() + ": " + std::to_string(rows) + " data rows, but " + in.reader().path() + " has " +
+                  std::to_string(in.set().n) + " (rows must match one to one)");
+    }
+  }
+
+ private:
+  bboxpred::CsvReader p_;
+  std::size_t boxCol_;
+  std::ptrdiff_t attrCol_;
+  std::vector<std::pair<std::size_t, std::size_t>> ids_;
+  Eigen::Index expect_ = -1;
+  std::string why_;
+  std::vector<bboxpred::CsvRecord> records_;
+};
 
 /// The PV-LSTM model of a weights file, run on the observed boxes.
 template <typename Scalar>
-PredictionSource modelSource(const EvaluateArgs& a, const EvaluationSet& s) {
-  bboxpred::LoadOptions o;
-  if (!a.task.empty()) o.task = bboxpred::parseTask(a.task, "--task");
-  o.bf16Weights = a.bf16;
-  o.horizon = s.horizon;
-  const auto model = std::make_shared<const bboxpred::PVLSTM<Scalar>>(bboxpred::PVLSTM<Scalar>::load(a.weights, o));
-  PredictionSource src;
-  src.name = a.weights;
-  const CsvTable* t = &s.table;
-  const std::size_t obsCol = t->requireColumn("bounding_box");
-  src.where = [t, obsCol](std::size_t row) { return t->where(row, obsCol) + " (model prediction)"; };
-  src.predict = [model](const EvaluationSet& e) {
-    const auto p = model->predict(e.observed.cast<Scalar>(), e.observe, e.horizon);
-    return Prediction<double>{p.boxes.template cast<double>(), p.attributes.template cast<double>()};
-  };
-  return src;
+class ModelSource : public PredictionSource {
+ public:
+  ModelSource(const EvaluateArgs& a, const InputStream& in) : PredictionSource(a.weights), model_(load(a, in)) {
+    ws_ = model_.makeWorkspace(64);
+  }
+  Prediction<double> predict(InputStream& in, const Block& b) override {
+    obs_ = b.observed.cast<Scalar>();
+    model_.predict(obs_, in.set().observe, in.set().horizon, ws_, out_);
+    return Prediction<double>{out_.boxes.template cast<double>(), out_.attributes.template cast<double>()};
+  }
+  std::string where(const InputStream& in, const Block& b, Eigen::Index k) const override {
+    return in.reader().where(b.records[std::size_t(k)], in.observedColumn()) + " (model prediction)";
+  }
+  bool predictsAttributes() const override { return model_.config().attribute(); }
+
+ private:
+  static bboxpred::PVLSTM<Scalar> load(const EvaluateArgs& a, const InputStream& in) {
+    bboxpred::LoadOptions o;
+    if (!a.task.empty()) o.task = bboxpred::parseTask(a.task, "--task");
+    o.bf16Weights = a.bf16;
+    o.horizon = in.set().horizon;
+    return bboxpred::PVLSTM<Scalar>::load(a.weights, o);
+  }
+  bboxpred::PVLSTM<Scalar> model_;
+  typename bboxpred::PVLSTM<Scalar>::Workspace ws_;
+  bboxpred::TrackBatch<Scalar> obs_;
+  Prediction<Scalar> out_;
+};
+
+std::unique_ptr<PredictionSource> makeSource(const EvaluateArgs& a, const InputStream& in,
+                                             const bboxpred::Limits& limits) {
+  if (!a.predictions.empty()) return std::make_unique<FileSource>(a, in, limits);
+  if (!a.weights.empty()) {
+    if (a.useDouble) return std::make_unique<ModelSource<double>>(a, in);
+    return std::make_unique<ModelSource<float>>(a, in);
+  }
+  return std::make_unique<BaselineSource>(a, in);
 }
 
-PredictionSource makeSource(const EvaluateArgs& a, const EvaluationSet& s) {
-  if (!a.predictions.empty()) return fileSource(a, s);
-  if (!a.weights.empty()) return a.useDouble ? modelSource<double>(a, s) : modelSource<float>(a, s);
-  return baselineSource(a, s);
-}
+/// Degenerate-box warnings: the first few in full, the rest counted.
+struct Warnings {
+  static constexpr std::size_t kShown = 10;
+  std::vector<std::string> shown;
+  std::size_t count = 0;
+  void add(const std::string& w) {
+    if (count++ < kShown) shown.push_back(w);
+  }
+};
 
 /// Non-finite predictions cannot be evaluated; degenerate boxes can (IoU 0) and are
-/// reported. Returns the warnings.
-std::vector<std::string> checkBoxes(const EvaluationSet& s, const PredictionSource& src,
-                                    const Prediction<double>& p) {
-  if (p.boxes.rows() != 6 || p.boxes.cols() != s.n * s.horizon)
-    throw Error(src.name + ": the prediction source returned " + std::to_string(p.boxes.rows()) +
-                " x " + std::to_string(p.boxes.cols()) + " boxes, expected 6 x " +
-                std::to_string(s.n * s.horizon));
-  if (p.attributes.size() > 0 && (p.attributes.rows() != 3 || p.attributes.cols() != s.n * s.horizon))
-    throw Error(src.name + ": the prediction source returned " +
-                std::to_string(p.attributes.rows()) + " x " + std::to_string(p.attributes.cols()) +
-                " attributes, expected 3 x " + std::to_string(s.n * s.horizon));
-  std::vector<std::string> warnings;
-  const std::size_t futCol = s.table.requireColumn("future_bounding_box");
-  for (Eigen::Index k = 0; k < s.n; ++k)
+/// reported.
+void checkBoxes(const InputStream& in, const Block& b, const PredictionSource& src, const Prediction<double>& p,
+                Warnings& warnings) {
+  const EvaluationSet& s = in.set();
+  if (p.boxes.rows() != 6 || p.boxes.cols() != b.n * s.horizon)
+    throw Error(src.name + ": the prediction source returned " + std::to_string(p.boxes.rows()) + " x " +
+                std::to_string(p.boxes.cols()) + " boxes, expected 6 x " + std::to_string(b.n * s.horizon));
+  if (p.attributes.size() > 0 && (p.attributes.rows() != 3 || p.attributes.cols() != b.n * s.horizon))
+    throw Error(src.name + ": the prediction source returned " + std::to_string(p.attributes.rows()) + " x " +
+                std::to_string(p.attributes.cols()) + " attributes, expected 3 x " + std::to_string(b.n * s.horizon));
+  for (Eigen::Index k = 0; k < b.n; ++k)
     for (Eigen::Index t = 0; t < s.horizon; ++t) {
       const Eigen::Index c = k * s.horizon + t;
-      const auto row = static_cast<std::size_t>(k);
       const std::string box = ", box " + std::to_string(t + 1);
-      if (!p.boxes.col(c).allFinite())
-        throw Error(src.where(row) + box + ": non-finite predicted box");
+      if (!p.boxes.col(c).allFinite()) throw Error(src.where(in, b, k) + box + ": non-finite predicted box");
       if (p.attributes.size() > 0 && !p.attributes.col(c).allFinite())
-        throw Error(src.where(row) + box + ": non-finite predicted attribute");
-      if (bboxpred::isDegenerateBox(s.truth.col(c)))
-        warnings.push_back(s.table.where(row, futCol) + box +
-                           ": degenerate ground-truth box (a size <= 0), IoU counted as 0");
+        throw Error(src.where(in, b, k) + box + ": non-finite predicted attribute");
+      if (bboxpred::isDegenerateBox(b.truth.col(c)))
+        warnings.add(in.reader().where(b.records[std::size_t(k)], in.futureColumn()) + box +
+                     ": degenerate ground-truth box (a size <= 0), IoU counted as 0");
       if (bboxpred::isDegenerateBox(p.boxes.col(c)))
-        warnings.push_back(src.where(row) + box +
-                           ": degenerate predicted box (a size <= 0), IoU counted as 0");
+        warnings.add(src.where(in, b, k) + box + ": degenerate predicted box (a size <= 0), IoU counted as 0");
     }
-  return warnings;
 }
 
 std::string fixed(double v, int digits = 4) {
@@ -471,34 +552,38 @@ int runEvaluate(int argc, char** argv) {
     return 2;
   }
   try {
-    EvaluationSet set = loadInput(args);
-    const PredictionSource source = makeSource(args, set);
-    const Prediction<double> pred = source.predict(set);
-    if (pred.attributes.size() > 0) loadTargets(args, set);
-    const std::vector<std::string> warnings = checkBoxes(set, source, pred);
-    constexpr std::size_t kMaxWarnings = 10;
-    for (std::size_t i = 0; i < warnings.size() && i < kMaxWarnings; ++i)
-      std::cerr << "warning: " << warnings[i] << "\n";
-    if (warnings.size() > kMaxWarnings)
-      std::cerr << "warning: ... and " << warnings.size() - kMaxWarnings
-                << " more degenerate boxes\n";
-
+    const bboxpred::Limits limits;
+    InputStream input(args, limits);
+    const std::unique_ptr<PredictionSource> source = makeSource(args, input, limits);
     bboxpred::MetricsOptions opt;
     if (args.batchMean > 0) opt = bboxpred::MetricsOptions::reference(args.batchMean);
-    bboxpred::MetricsAccumulator<double> acc(set.horizon, opt);
-    const bool attrs = pred.attributes.size() > 0 && set.targets.size() > 0;
-    if (attrs)
-      acc.add(pred.boxes, set.truth, pred.attributes, set.targets);
-    else
-      acc.add(pred.boxes, set.truth);
+    bboxpred::MetricsAccumulator<double> acc(input.set().horizon, opt);
+    Warnings warnings;
+    const bool attrsPredicted = source->predictsAttributes();
+    Block block;
+    while (input.next(block, attrsPredicted)) {
+      const Prediction<double> pred = source->predict(input, block);
+      checkBoxes(input, block, *source, pred, warnings);
+      if (attrsPredicted && block.targets.size() > 0)
+        acc.add(pred.boxes, block.truth, pred.attributes, block.targets, block.first);
+      else
+        acc.add(pred.boxes, block.truth, block.first);
+    }
+    source->finish(input);
+    for (const auto& w : warnings.shown) std::cerr << "warning: " << w << "\n";
+    if (warnings.count > Warnings::kShown)
+      std::cerr << "warning: ... and " << warnings.count - Warnings::kShown << " more degenerate boxes\n";
     const bboxpred::Metrics m = acc.finalize();
     if (args.json)
-      std::cout << toJson(args, set, source, m).dump(1) << "\n";
+      std::cout << toJson(args, input.set(), *source, m).dump(1) << "\n";
     else
-      printTable(std::cout, args, set, source, m, pred.attributes.size() > 0);
+      printTable(std::cout, args, input.set(), *source, m, attrsPredicted);
     return 0;
   } catch (const Error& e) {
     std::cerr << "bboxpred evaluate: " << e.what() << "\n";
+    return 1;
+  } catch (const std::bad_alloc&) {
+    std::cerr << "bboxpred evaluate: out of memory\n";
     return 1;
   }
 }

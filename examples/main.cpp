@@ -1,10 +1,24 @@
 // bboxpred: predict, evaluate and benchmark PV-LSTM pedestrian box forecasts.
 #include "cli.hpp"
 
+#include <csignal>
 #include <cstring>
 #include <iostream>
+#include <new>
+
+#include <unistd.h>
 
 namespace {
+
+// The temporary output of the running command, removed if a signal ends the process.
+char temporaryPath[4096];
+volatile std::sig_atomic_t temporaryArmed = 0;
+
+extern "C" void removeTemporaryAndDie(int sig) {
+  if (temporaryArmed) ::unlink(temporaryPath);
+  std::signal(sig, SIG_DFL);
+  std::raise(sig);
+}
 
 const char* kUsage = R"(usage: bboxpred <command> [options]
 
@@ -31,6 +45,23 @@ docs/bf16-accuracy.md). bboxpred <command> --help for more.
 
 }  // namespace
 
+namespace bboxpred::cli {
+
+TemporaryGuard::TemporaryGuard(const AtomicFile& f) {
+  const std::string& p = f.temporaryPath();
+  if (p.size() >= sizeof temporaryPath) return;  // too long to record: a signal leaves it behind
+  std::memcpy(temporaryPath, p.c_str(), p.size() + 1);
+  temporaryArmed = 1;
+  for (int sig : {SIGINT, SIGTERM, SIGHUP}) std::signal(sig, removeTemporaryAndDie);
+}
+
+TemporaryGuard::~TemporaryGuard() {
+  temporaryArmed = 0;
+  for (int sig : {SIGINT, SIGTERM, SIGHUP}) std::signal(sig, SIG_DFL);
+}
+
+}  // namespace bboxpred::cli
+
 int main(int argc, char** argv) {
   if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h")) {
     std::cout << kUsage;
@@ -41,10 +72,16 @@ int main(int argc, char** argv) {
     if (cmd == "predict") return bboxpred::cli::runPredict(argc - 1, argv + 1);
     if (cmd == "evaluate") return bboxpred::cli::runEvaluate(argc - 1, argv + 1);
     if (cmd == "bench") return bboxpred::cli::runBench(argc - 1, argv + 1);
+  } catch (const bboxpred::cli::UsageError& e) {
+    std::cerr << "bboxpred " << cmd << ": usage error: " << e.what() << "\n";
+    return 2;
   } catch (const bboxpred::Error& e) {
     std::cerr << "bboxpred " << cmd << ": error: " << e.what() << "\n";
     return 1;
-  } catch (const std::exception& e) {
+  } catch (const std::bad_alloc&) {
+    std::cerr << "bboxpred " << cmd << ": error: out of memory\n";
+    return 1;
+  } catch (const std::exception& e) {  // a bug: the library throws only bboxpred::Error
     std::cerr << "bboxpred " << cmd << ": internal error: " << e.what() << "\n";
     return 3;
   }

@@ -1,36 +1,61 @@
-// bboxpred predict: future boxes for every row of a tracks CSV.
+// bboxpred predict: future boxes for every row of a tracks CSV, streamed: the input is
+// read a block of rows at a time and the output written as it goes, so memory depends
+// on --batch and --threads, not on the input's size.
 #include "cli.hpp"
 
 #include <iostream>
-#include <thread>
 
 namespace bboxpred::cli {
 namespace {
 
-struct Rows {
-  std::vector<std::string> boxes, attributes;
-};
+// Rows a thread handles per block: large enough that a block is mostly full batches,
+// small enough that the block's text stays a few megabytes.
+constexpr std::size_t kRowsPerThread = 1024;
 
 template <typename Scalar>
-void predictRange(const PVLSTM<Scalar>& model, const std::vector<TrackBatch<Scalar>>& tracks, std::size_t begin,
-                  std::size_t end, Eigen::Index batch, Rows& rows) {
-  auto ws = model.makeWorkspace(batch);
+struct ThreadState {
+  typename PVLSTM<Scalar>::Workspace ws;
   Prediction<Scalar> out;
   TrackBatch<Scalar> obs;
+  std::string text, cell;
+};
+
+// Predicts tracks[begin, end) (rows firstRow + begin ...) and appends their output rows
+// to s.text. A batch is a run of consecutive tracks of the same length.
+template <typename Scalar>
+void predictRange(const PVLSTM<Scalar>& model, const std::vector<TrackBatch<Scalar>>& tracks, std::size_t begin,
+                  std::size_t end, Eigen::Index batch, std::size_t firstRow, ThreadState<Scalar>& s) {
   const Eigen::Index horizon = model.config().horizon;
+  s.text.clear();
   for (std::size_t r = begin; r < end;) {
-    // A batch is a run of consecutive rows of the same length.
     const Eigen::Index T = tracks[r].cols();
     std::size_t e = r;
     while (e < end && e - r < std::size_t(batch) && tracks[e].cols() == T) ++e;
     const Eigen::Index n = Eigen::Index(e - r);
-    obs.resize(6, n * T);
-    for (Eigen::Index j = 0; j < n; ++j) obs.middleCols(j * T, T) = tracks[r + j];
-    model.predict(obs, T, horizon, ws, out);
+    s.obs.resize(6, n * T);
+    for (Eigen::Index j = 0; j < n; ++j) s.obs.middleCols(j * T, T) = tracks[r + std::size_t(j)];
+    model.predict(s.obs, T, horizon, s.ws, s.out);
+    // Finite inputs near the scalar's range (or hostile weights) can overflow inside the
+    // network: an error naming the row, never "nan" in the output.
+    if (!s.out.boxes.allFinite() || !s.out.attributes.allFinite())
+      for (Eigen::Index j = 0; j < n; ++j)
+        if (!s.out.boxes.middleCols(j * horizon, horizon).allFinite() ||
+            (s.out.attributes.size() && !s.out.attributes.middleCols(j * horizon, horizon).allFinite()))
+          throw Error("row " + std::to_string(firstRow + r + std::size_t(j)) +
+                      ": the prediction overflows (non-finite); the input's values are too large for the model");
     for (Eigen::Index j = 0; j < n; ++j) {
-      std::string& b = rows.boxes[r + j];
-      appendNestedList(b, out.boxes.middleCols(j * horizon, horizon));
-      if (out.attributes.size()) appendNestedList(rows.attributes[r + j], out.attributes.middleCols(j * horizon, horizon));
+      s.text += std::to_string(firstRow + r + std::size_t(j));
+      s.text += ',';
+      s.cell.clear();
+      appendNestedList(s.cell, s.out.boxes.middleCols(j * horizon, horizon));
+      appendCsvField(s.text, s.cell);
+      if (s.out.attributes.size()) {
+        s.text += ',';
+        s.cell.clear();
+        appendNestedList(s.cell, s.out.attributes.middleCols(j * horizon, horizon));
+        appendCsvField(s.text, s.cell);
+      }
+      s.text += '\n';
     }
     r = e;
   }
@@ -38,44 +63,48 @@ void predictRange(const PVLSTM<Scalar>& model, const std::vector<TrackBatch<Scal
 
 template <typename Scalar>
 int predictAs(const Args& a) {
-  const std::string input = a.require("--input"), output = a.require("--output");
-  const auto model = PVLSTM<Scalar>::load(a.require("--weights"), loadOptions(a));
-  const CsvTable table = readCsv(input);
-  const auto tracks = readTracks<Scalar>(table, "bounding_box", 2);
-  const Eigen::Index batch = a.positive("--batch", 64);
-  const std::size_t threads = std::size_t(a.positive("--threads", 1));
-  Rows rows;
-  rows.boxes.resize(tracks.size());
-  rows.attributes.resize(tracks.size());
-  std::vector<std::thread> pool;
-  std::vector<std::exception_ptr> errors(threads);
-  const std::size_t per = (tracks.size() + threads - 1) / threads;
-  for (std::size_t t = 0; t < threads; ++t)
-    pool.emplace_back([&, t] {
-      try {
-        predictRange(model, tracks, std::min(tracks.size(), t * per), std::min(tracks.size(), (t + 1) * per), batch, rows);
-      } catch (...) {
-        errors[t] = std::current_exception();
-      }
-    });
-  for (auto& th : pool) th.join();
-  for (auto& e : errors)
-    if (e) std::rethrow_exception(e);
-
+  const Limits limits;
+  const std::string input = a.require("--input"), output = a.require("--output"), weights = a.require("--weights");
+  const Eigen::Index batch = a.positive("--batch", 64, long(limits.maxBatch));
+  const std::size_t threads = std::size_t(a.positive("--threads", 1, limits.maxThreads));
+  const LoadOptions options = loadOptions(a);
+  const auto model = PVLSTM<Scalar>::load(weights, options);
+  CsvReader in(input, limits);
+  const std::size_t col = in.requireColumn("bounding_box");
+  AtomicFile out(output, {input, weights});
+  const TemporaryGuard guard(out);
   const bool attribute = model.config().attribute();
-  std::string csv = attribute ? "row,predicted_bounding_box,predicted_attribute\n" : "row,predicted_bounding_box\n";
-  for (std::size_t r = 0; r < tracks.size(); ++r) {
-    csv += std::to_string(r);
-    csv += ',';
-    appendCsvField(csv, rows.boxes[r]);
-    if (attribute) {
-      csv += ',';
-      appendCsvField(csv, rows.attributes[r]);
+  out.write(attribute ? "row,predicted_bounding_box,predicted_attribute\n" : "row,predicted_bounding_box\n");
+
+  std::vector<ThreadState<Scalar>> state(threads);
+  for (auto& s : state) s.ws = model.makeWorkspace(batch);
+  const std::size_t blockRows = threads * std::max<std::size_t>(kRowsPerThread, std::size_t(batch));
+  std::vector<TrackBatch<Scalar>> tracks;
+  CsvRecord record;
+  std::size_t total = 0;
+  for (bool more = true; more;) {
+    tracks.clear();
+    while (tracks.size() < blockRows && (more = in.next(record))) {
+      const std::string where = in.where(record, col);
+      tracks.push_back(parseNestedList<Scalar>(record.fields[col], 6, where));
+      if (tracks.back().cols() < 2)
+        throw Error(where + ": a track of " + std::to_string(tracks.back().cols()) + " box(es); at least 2 are needed");
+      if (tracks.back().cols() > limits.maxSteps)
+        throw Error(where + ": a track of " + std::to_string(tracks.back().cols()) + " boxes exceeds the limit of " +
+                    std::to_string(limits.maxSteps) + " (Limits::maxSteps)");
     }
-    csv += '\n';
+    if (tracks.empty()) break;
+    const std::size_t per = (tracks.size() + threads - 1) / threads;
+    runThreads(threads, [&](std::size_t t) {
+      predictRange(model, tracks, std::min(tracks.size(), t * per), std::min(tracks.size(), (t + 1) * per), batch,
+                   total, state[t]);
+    });
+    for (const auto& s : state) out.write(s.text);
+    total += tracks.size();
   }
-  writeFileAtomic(output, csv);
-  std::cerr << "bboxpred predict: " << tracks.size() << " tracks, horizon " << model.config().horizon << ", task "
+  if (total == 0) throw Error(input + ": no data rows, only a header");
+  out.commit();
+  std::cerr << "bboxpred predict: " << total << " tracks, horizon " << model.config().horizon << ", task "
             << taskName(model.config().task) << " -> " << output << "\n";
   return 0;
 }

@@ -28,7 +28,7 @@ add_test(NAME python_tools COMMAND sh -c "${BBOXPRED_PYTHON} -c 'import torch, n
 set_tests_properties(python_tools PROPERTIES SKIP_RETURN_CODE 77)
 
 if(TARGET bboxpred_cli)
-  foreach(script cli_predict cli_evaluate)
+  foreach(script cli_predict cli_evaluate cli_hostile cli_threads)
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${script}.sh)
       add_test(NAME ${script} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${script}.sh $<TARGET_FILE:bboxpred_cli>
         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
@@ -40,3 +40,11 @@ endif()
 # The package as a downstream project sees it: find_package after install, and add_subdirectory.
 add_test(NAME consumer COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_SOURCE_DIR}
                                     ${PROJECT_BINARY_DIR}/consumer)
+
+# predict streams: its peak memory over 200 000 tracks stays under 128 MB (docs/errors.md).
+if(TARGET bboxpred_cli)
+  add_test(NAME stream_memory COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/stream_memory.sh $<TARGET_FILE:bboxpred_cli>
+                                      --tracks 200000 --max-rss-mb 128
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(stream_memory PROPERTIES ENVIRONMENT "PYTHON=${BBOXPRED_PYTHON}")
+endif()

@@ -1,29 +1,160 @@
 // bboxpred — the public repository's preprocessed CSV files (pandas `to_csv`):
-// reading with positions for error messages, list-literal cells, atomic writing.
+// streaming with positions for error messages, and Python list-literal cells.
 #pragma once
 
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
+#include <bboxpred/limits.hpp>
 
 #include <Eigen/Core>
 
 #include <charconv>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
-#include <sstream>
+#include <cstring>
+#include <memory>
 #include <string>
 #include <string_view>
 #include <system_error>
 #include <vector>
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
-/// A CSV file read whole: RFC 4180 quoting, quoted cells may span lines (numpy arrays
-/// printed by pandas do), CRLF or LF line ends. Every field keeps the 1-based line it
-/// starts on so that errors can point at it.
+namespace detail {
+
+/// Characters of a CSV text, from memory or from a file descriptor read in blocks.
+class CsvSource {
+ public:
+  explicit CsvSource(std::string_view text) : p_(text.data()), end_(text.data() + text.size()) {}
+  CsvSource(int fd, std::string path) : fd_(fd), path_(std::move(path)), buf_(std::size_t(1) << 16) {}
+  ~CsvSource() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  CsvSource(const CsvSource&) = delete;
+  CsvSource& operator=(const CsvSource&) = delete;
+
+  int get() { return p_ != end_ || refill() ? static_cast<unsigned char>(*p_++) : -1; }
+  int peek() { return p_ != end_ || refill() ? static_cast<unsigned char>(*p_) : -1; }
+
+ private:
+  bool refill() {
+    if (fd_ < 0) return false;
+    for (;;) {
+      const ssize_t n = ::read(fd_, buf_.data(), buf_.size());
+      if (n > 0) {
+        p_ = buf_.data();
+        end_ = p_ + n;
+        return true;
+      }
+      if (n == 0) return false;
+      if (errno != EINTR) throw Error(path_ + ": read error: " + std::strerror(errno));
+    }
+  }
+
+  const char* p_ = nullptr;
+  const char* end_ = nullptr;
+  int fd_ = -1;
+  std::string path_;
+  std::vector<char> buf_;
+};
+
+/// RFC 4180 records: quoted fields may span lines, CRLF or LF line ends, blank lines
+/// skipped. Each field keeps the 1-based line it starts on.
+class CsvRecordParser {
+ public:
+  CsvRecordParser(std::string path, std::size_t maxRecordBytes)
+      : path_(std::move(path)), maxRecordBytes_(maxRecordBytes) {}
+
+  /// The next non-blank record, or false at the end of the text.
+  bool next(CsvSource& in, std::vector<std::string>& fields, std::vector<std::size_t>& lines) {
+    fields.clear();
+    lines.clear();
+    for (;;) {
+      if (in.peek() < 0) return false;
+      if (record(in, fields, lines)) return true;
+    }
+  }
+
+ private:
+  // One line's record; false for a blank line.
+  bool record(CsvSource& in, std::vector<std::string>& fields, std::vector<std::size_t>& lines) {
+    std::string field;
+    std::size_t fieldLine = line_, bytes = 0;
+    bool quoted = false, wasQuoted = false, any = false;
+    const auto endField = [&] {
+      fields.push_back(std::move(field));
+      lines.push_back(fieldLine);
+      field.clear();
+      wasQuoted = false;
+      fieldLine = line_;
+    };
+    for (;;) {
+      const int c = in.get();
+      if (c >= 0 && ++bytes > maxRecordBytes_)
+        throw Error(path_ + ":" + std::to_string(lines.empty() ? fieldLine : lines[0]) +
+                    ": record longer than " + std::to_string(maxRecordBytes_) + " bytes (Limits::maxRecordBytes)");
+      if (quoted) {
+        if (c < 0) throw Error(path_ + ":" + std::to_string(fieldLine) + ": unterminated quoted field");
+        if (c == '"') {
+          if (in.peek() == '"') {
+            field += '"';
+            in.get();
+          } else {
+            quoted = false;
+          }
+        } else {
+          if (c == '\n') ++line_;
+          field += static_cast<char>(c);
+        }
+        continue;
+      }
+      switch (c) {
+        case '"':
+          if (!field.empty() || wasQuoted)
+            throw Error(path_ + ":" + std::to_string(line_) + ": stray quote inside an unquoted field");
+          quoted = wasQuoted = any = true;
+          break;
+        case ',':
+          any = true;
+          endField();
+          break;
+        case '\r':
+          if (in.peek() == '\n') break;
+          [[fallthrough]];
+        case '\n':
+        case -1:
+          if (c != -1) ++line_;
+          if (!any && field.empty() && fields.empty()) return false;  // blank line
+          endField();
+          return true;
+        default:
+          if (wasQuoted) throw Error(path_ + ":" + std::to_string(line_) + ": text after a closing quote");
+          field += static_cast<char>(c);
+          any = true;
+      }
+    }
+  }
+
+  std::string path_;
+  std::size_t maxRecordBytes_;
+  std::size_t line_ = 1;
+};
+
+inline std::string csvWhere(const std::string& path, std::size_t line, std::size_t row,
+                            const std::string& column) {
+  return path + ":" + std::to_string(line) + ": row " + std::to_string(row + 1) + ", column '" + column + "'";
+}
+
+}  // namespace detail
+
+/// A CSV file read whole (see CsvReader for the format): for small files and tests.
 struct CsvTable {
   std::string path;
   std::vector<std::string> header;
@@ -44,103 +175,118 @@ struct CsvTable {
   }
   /// "path:line: row R, column 'name'" for data row `row` (0-based) and column `col`.
   std::string where(std::size_t row, std::size_t col) const {
-    return path + ":" + std::to_string(lines[row][col]) + ": row " + std::to_string(row + 1) +
-           ", column '" + header[col] + "'";
+    return detail::csvWhere(path, lines[row][col], row, header[col]);
   }
 };
 
-/// Parses CSV text; `path` is only used in messages.
-inline CsvTable parseCsv(std::string_view text, std::string path) {
-  CsvTable t;
-  t.path = std::move(path);
-  std::vector<std::string> fields;
-  std::vector<std::size_t> fieldLines;
-  std::string field;
-  std::size_t line = 1, fieldLine = 1, i = 0;
-  bool quoted = false, wasQuoted = false, any = false;
-  const auto endField = [&] {
-    fields.push_back(std::move(field));
-    fieldLines.push_back(fieldLine);
-    field.clear();
-    wasQuoted = false;
-    fieldLine = line;
-  };
-  const auto endRecord = [&] {
-    endField();
-    if (fields.size() == 1 && fields[0].empty() && !any) {  // blank line
-      fields.clear();
-      fieldLines.clear();
-      return;
+/// One data record of a CsvReader.
+struct CsvRecord {
+  std::size_t row = 0;                ///< 0-based data row
+  std::vector<std::string> fields;    ///< one per header column
+  std::vector<std::size_t> lines;     ///< 1-based line each field starts on
+};
+
+/// Reads a CSV file one record at a time in memory bounded by the longest record, as
+/// the public repository's files are written by pandas `to_csv`: RFC 4180 quoting,
+/// quoted cells may span lines (numpy arrays printed by pandas do), CRLF or LF line
+/// ends, blank lines skipped. The first record is the header; every data record must
+/// have as many fields. Any readable file but a directory is accepted (a pipe too).
+class CsvReader {
+ public:
+  explicit CsvReader(const std::string& path, const Limits& limits = {})
+      : path_(path), parser_(path, limits.maxRecordBytes) {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) throw Error(path + ": cannot open for reading: " + std::strerror(errno));
+    struct stat st;
+    if (::fstat(fd, &st) != 0 || S_ISDIR(st.st_mode)) {
+      ::close(fd);
+      throw Error(path + ": is a directory, not a CSV file");
     }
-    if (t.header.empty()) {
-      t.header = std::move(fields);
-    } else {
-      if (fields.size() != t.header.size())
-        throw Error(t.path + ":" + std::to_string(fieldLines[0]) + ": row " +
-                    std::to_string(t.rows.size() + 1) + " has " + std::to_string(fields.size()) +
-                    " fields, the header has " + std::to_string(t.header.size()));
-      t.rows.push_back(std::move(fields));
-      t.lines.push_back(std::move(fieldLines));
-    }
-    fields.clear();
-    fieldLines.clear();
-    any = false;
-  };
-  while (i < text.size()) {
-    const char ch = text[i++];
-    if (quoted) {
-      if (ch == '"') {
-        if (i < text.size() && text[i] == '"') {
-          field += '"';
-          ++i;
-        } else {
-          quoted = false;
-        }
-      } else {
-        if (ch == '\n') ++line;
-        field += ch;
-      }
-      continue;
-    }
-    switch (ch) {
-      case '"':
-        if (!field.empty() || wasQuoted)
-          throw Error(t.path + ":" + std::to_string(line) + ": stray quote inside an unquoted field");
-        quoted = wasQuoted = any = true;
-        break;
-      case ',':
-        any = true;
-        endField();
-        break;
-      case '\r':
-        if (i < text.size() && text[i] == '\n') break;
-        [[fallthrough]];
-      case '\n':
-        ++line;
-        endRecord();
-        fieldLine = line;
-        break;
-      default:
-        if (wasQuoted)
-          throw Error(t.path + ":" + std::to_string(line) + ": text after a closing quote");
-        field += ch;
-        any = true;
-    }
+    detail::asError(path, [&] {
+      source_ = std::make_unique<detail::CsvSource>(fd, path);
+      std::vector<std::size_t> lines;
+      if (!parser_.next(*source_, header_, lines)) throw Error(path + ": empty file, no header");
+    });
   }
-  if (quoted) throw Error(t.path + ":" + std::to_string(fieldLine) + ": unterminated quoted field");
-  if (any || !field.empty()) endRecord();
-  if (t.header.empty()) throw Error(t.path + ": empty file, no header");
+  /// Reads `text`; `path` is only used in messages.
+  CsvReader(std::string_view text, std::string path, const Limits& limits = {})
+      : path_(std::move(path)), parser_(path_, limits.maxRecordBytes) {
+    detail::asError(path_, [&] {
+      source_ = std::make_unique<detail::CsvSource>(text);
+      std::vector<std::size_t> lines;
+      if (!parser_.next(*source_, header_, lines)) throw Error(path_ + ": empty file, no header");
+    });
+  }
+
+  const std::string& path() const { return path_; }
+  const std::vector<std::string>& header() const { return header_; }
+  /// Data rows read so far.
+  std::size_t rows() const { return rows_; }
+
+  /// Index of the column named `name`, or -1.
+  std::ptrdiff_t column(std::string_view name) const {
+    for (std::size_t i = 0; i < header_.size(); ++i)
+      if (header_[i] == name) return static_cast<std::ptrdiff_t>(i);
+    return -1;
+  }
+  /// Index of the column named `name`; throws naming the file when it is absent.
+  std::size_t requireColumn(std::string_view name) const {
+    const std::ptrdiff_t c = column(name);
+    if (c < 0) throw Error(path_ + ": no column '" + std::string(name) + "' in the header");
+    return static_cast<std::size_t>(c);
+  }
+
+  /// Reads the next data record into `r` (its buffers are reused); false at the end.
+  bool next(CsvRecord& r) {
+    return detail::asError(path_, [&] {
+      if (!parser_.next(*source_, r.fields, r.lines)) return false;
+      r.row = rows_++;
+      if (r.fields.size() != header_.size())
+        throw Error(path_ + ":" + std::to_string(r.lines[0]) + ": row " + std::to_string(r.row + 1) + " has " +
+                    std::to_string(r.fields.size()) + " fields, the header has " + std::to_string(header_.size()));
+      return true;
+    });
+  }
+
+  /// "path:line: row R, column 'name'" for field `col` of `r`.
+  std::string where(const CsvRecord& r, std::size_t col) const {
+    return detail::csvWhere(path_, r.lines[col], r.row, header_[col]);
+  }
+
+ private:
+  std::string path_;
+  std::vector<std::string> header_;
+  detail::CsvRecordParser parser_;
+  std::unique_ptr<detail::CsvSource> source_;
+  std::size_t rows_ = 0;
+};
+
+namespace detail {
+inline CsvTable readTable(CsvReader& in) {
+  CsvTable t;
+  t.path = in.path();
+  t.header = in.header();
+  CsvRecord r;
+  while (in.next(r)) {
+    detail::asError(t.path, [&] {
+      t.rows.push_back(std::move(r.fields));
+      t.lines.push_back(std::move(r.lines));
+    });
+  }
   return t;
 }
+}  // namespace detail
 
-/// Reads and parses a CSV file.
-inline CsvTable readCsv(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path + ": cannot open for reading");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) throw Error(path + ": read error");
-  return parseCsv(ss.str(), path);
+/// Parses CSV text whole; `path` is only used in messages.
+inline CsvTable parseCsv(std::string_view text, std::string path, const Limits& limits = {}) {
+  CsvReader in(text, std::move(path), limits);
+  return detail::readTable(in);
+}
+
+/// Reads and parses a CSV file whole (CsvReader streams it instead).
+inline CsvTable readCsv(const std::string& path, const Limits& limits = {}) {
+  CsvReader in(path, limits);
+  return detail::readTable(in);
 }
 
 /// Parses a Python list literal of `dim`-number lists, "[[a, b, ...], [...]]", into a
@@ -176,8 +322,13 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseNestedList(std::strin
         double v = 0;
         const char* b = s.data() + i;
         const auto [p, ec] = std::from_chars(b, s.data() + s.size(), v);
+        if (ec == std::errc::result_out_of_range) fail("number out of range of double in box " + std::to_string(count + 1));
         if (ec != std::errc()) fail("expected a number");
+        // Checked after narrowing: 1e300 is a finite double but an infinite float.
         if (!std::isfinite(v)) fail("non-finite value in box " + std::to_string(count + 1));
+        if (!std::isfinite(static_cast<Scalar>(v)))
+          fail("value out of range of " + std::string(sizeof(Scalar) < sizeof(double) ? "float" : "the scalar type") +
+               " in box " + std::to_string(count + 1));
         values.push_back(static_cast<Scalar>(v));
         i += static_cast<std::size_t>(p - b);
       }
@@ -292,27 +443,6 @@ inline void appendCsvField(std::string& out, std::string_view field) {
     out += c;
   }
   out += '"';
-}
-
-/// Writes `content` to `path` through a temporary file in the same directory and a
-/// rename, so that readers never see a half-written file.
-inline void writeFileAtomic(const std::string& path, std::string_view content) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error(path + ": cannot open '" + tmp + "' for writing");
-    out.write(content.data(), static_cast<std::streamsize>(content.size()));
-    out.flush();
-    if (!out) {
-      out.close();
-      std::remove(tmp.c_str());
-      throw Error(path + ": write error");
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": cannot rename '" + tmp + "' into place");
-  }
 }
 
 }  // namespace bboxpred

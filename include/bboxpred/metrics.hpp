@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstdint>
 #include <iterator>
+#include <limits>
 #include <map>
 #include <string>
 #include <type_traits>
@@ -94,9 +95,14 @@ bool isDegenerateBox(const Eigen::MatrixBase<Derived>& p) {
 template <typename DerivedA, typename DerivedB>
 typename DerivedA::Scalar centerDistance(const Eigen::MatrixBase<DerivedA>& a,
                                          const Eigen::MatrixBase<DerivedB>& b) {
+  using Scalar = typename DerivedA::Scalar;
   using std::sqrt;
   const auto dx = a(0) - b(0), dy = a(1) - b(1), dz = a(2) - b(2);
-  return sqrt(dx * dx + dy * dy + dz * dz);
+  const Scalar d = sqrt(dx * dx + dy * dy + dz * dz);
+  if (std::isfinite(d) || !std::isfinite(dx) || !std::isfinite(dy) || !std::isfinite(dz)) return d;
+  // The squares overflowed (coordinates beyond ~1e154 in double): hypot does not.
+  return static_cast<Scalar>(std::hypot(double(a(0)) - double(b(0)), double(a(1)) - double(b(1)),
+                                        double(a(2)) - double(b(2))));
 }
 
 /// Axis-aligned 3D IoU of two 6-vector boxes (centre, size), the paper's formula:
@@ -265,6 +271,20 @@ Eigen::Index firstNonFinite(const Eigen::MatrixBase<Derived>& col) {
   return -1;
 }
 
+/// True when the centre distance and the size errors of two finite boxes are finite
+/// (false only for coordinates near the scalar type's range).
+template <typename DP, typename DT>
+bool finitePair(const Eigen::MatrixBase<DP>& p, const Eigen::MatrixBase<DT>& g) {
+  using Scalar = typename DP::Scalar;
+  // Below a quarter of sqrt(max) no difference, square or sum of squares overflows.
+  static const Scalar safe = std::sqrt(std::numeric_limits<Scalar>::max()) / 4;
+  if (p.cwiseAbs().maxCoeff() < safe && g.cwiseAbs().maxCoeff() < safe) return true;
+  if (!std::isfinite(centerDistance(p, g))) return false;
+  for (int a = 3; a < 6; ++a)
+    if (!std::isfinite(p(a) - g(a))) return false;
+  return true;
+}
+
 /// Index of the largest entry of a 3-vector; the first on ties, like numpy.argmax.
 template <typename Derived>
 int argmax3(const Eigen::MatrixBase<Derived>& v) {
@@ -294,10 +314,14 @@ double meanOverPairs(const Eigen::MatrixBase<DP>& pred, const Eigen::MatrixBase<
         throw Error("non-finite value in the predicted box of " + trackStep(k, t));
       if (firstNonFinite(truth.col(c)) >= 0)
         throw Error("non-finite value in the ground-truth box of " + trackStep(k, t));
-      s.add(static_cast<double>(f(pred.col(c), truth.col(c))));
+      const double v = static_cast<double>(f(pred.col(c), truth.col(c)));
+      if (!std::isfinite(v)) throw Error("the metric overflows at " + trackStep(k, t) + ": coordinates too large");
+      s.add(v);
     }
   }
-  return s.value() / static_cast<double>(finalOnly ? n : n * horizon);
+  const double mean = s.value() / static_cast<double>(finalOnly ? n : n * horizon);
+  if (!std::isfinite(mean)) throw Error("the metric's sum overflows: coordinates too large");
+  return mean;
 }
 
 }  // namespace detail
@@ -370,8 +394,10 @@ class MetricsAccumulator {
   template <typename DP, typename DT>
   void add(const Eigen::MatrixBase<DP>& predicted, const Eigen::MatrixBase<DT>& truth,
            Eigen::Index firstSample = -1) {
-    addImpl(predicted, truth, static_cast<const TrackBatch<Scalar>*>(nullptr),
-            static_cast<const TrackBatch<Scalar>*>(nullptr), firstSample);
+    detail::asError("MetricsAccumulator::add", [&] {
+      addImpl(predicted, truth, static_cast<const TrackBatch<Scalar>*>(nullptr),
+              static_cast<const TrackBatch<Scalar>*>(nullptr), firstSample);
+    });
   }
 
   /// Adds boxes and 3 x (n * horizon) attribute probabilities (predicted) and targets
@@ -380,8 +406,9 @@ class MetricsAccumulator {
   void add(const Eigen::MatrixBase<DP>& predicted, const Eigen::MatrixBase<DT>& truth,
            const Eigen::MatrixBase<DPA>& predictedAttributes,
            const Eigen::MatrixBase<DTA>& truthAttributes, Eigen::Index firstSample = -1) {
-    addImpl(predicted, truth, &predictedAttributes.derived(), &truthAttributes.derived(),
-            firstSample);
+    detail::asError("MetricsAccumulator::add", [&] {
+      addImpl(predicted, truth, &predictedAttributes.derived(), &truthAttributes.derived(), firstSample);
+    });
   }
 
   /// Adds a Prediction; its attributes are used when both they and `truthAttributes`
@@ -398,6 +425,18 @@ class MetricsAccumulator {
   /// Adds the tracks of `other` (same horizon and options). The result does not depend
   /// on the merge order; in BatchMean aggregation sample indices must not overlap.
   void merge(const MetricsAccumulator& other) {
+    detail::asError("MetricsAccumulator::merge", [&] { mergeImpl(other); });
+  }
+
+  /// The metrics of everything added. Throws when nothing can be averaged (no tracks;
+  /// BatchMean: fewer than one full batch, or missing / duplicated sample indices) or
+  /// when a sum overflows.
+  Metrics finalize() const {
+    return detail::asError("MetricsAccumulator::finalize", [&] { return finalizeImpl(); });
+  }
+
+ private:
+  void mergeImpl(const MetricsAccumulator& other) {
     if (other.horizon_ != horizon_)
       throw Error("MetricsAccumulator::merge: horizons differ (" + std::to_string(horizon_) +
                   " vs " + std::to_string(other.horizon_) + ")");
@@ -416,9 +455,7 @@ class MetricsAccumulator {
     added_ += other.added_;
   }
 
-  /// The metrics of everything added. Throws when nothing can be averaged (no tracks;
-  /// BatchMean: fewer than one full batch, or missing / duplicated sample indices).
-  Metrics finalize() const {
+  Metrics finalizeImpl() const {
     Metrics m;
     m.aggregation = options_.aggregation;
     m.horizon = horizon_;
@@ -458,6 +495,8 @@ class MetricsAccumulator {
     }
     const double pairs = n * static_cast<double>(T);
     m.ade = disp.value() / pairs;
+    if (!std::isfinite(m.ade) || !m.perStepDisplacement.allFinite() || !std::isfinite(size[0].value() + size[1].value() + size[2].value()))
+      throw Error("the metrics overflow: the distances or size errors sum beyond the range of double");
     m.aiou = iou.value() / pairs;
     m.fde = m.perStepDisplacement(T - 1);
     m.fiou = m.perStepIou(T - 1);
@@ -489,7 +528,6 @@ class MetricsAccumulator {
     return m;
   }
 
- private:
   template <typename DP, typename DT, typename DPA, typename DTA>
   void addImpl(const Eigen::MatrixBase<DP>& pred, const Eigen::MatrixBase<DT>& truth,
                const DPA* predAttr, const DTA* truthAttr, Eigen::Index firstSample) {
@@ -525,6 +563,9 @@ class MetricsAccumulator {
         if (detail::firstNonFinite(truth.col(c)) >= 0)
           throw Error("non-finite value in the ground-truth box of " +
                       detail::trackStep(first + k, t));
+        if (!detail::finitePair(pred.col(c), truth.col(c)))
+          throw Error("the distance or size error of " + detail::trackStep(first + k, t) +
+                      " overflows: coordinates too large");
         if (attrs) {
           if (detail::firstNonFinite(predAttr->col(c)) >= 0)
             throw Error("non-finite predicted attribute probability at " +

@@ -4,6 +4,7 @@
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/detail/worker.hpp>
 #include <bboxpred/error.hpp>
+#include <bboxpred/limits.hpp>
 #include <bboxpred/lstm.hpp>
 #include <bboxpred/prediction.hpp>
 #include <bboxpred/safetensors.hpp>
@@ -74,6 +75,9 @@ struct LoadOptions {
   /// per step, at an accuracy cost documented in docs/benchmarks.md. The self-test is
   /// checked before the conversion.
   bool bf16Weights = false;
+  /// Bounds on the file's sizes (hidden size, horizon, header) and on later
+  /// makeWorkspace() / predict() calls of the loaded model.
+  Limits limits;
 };
 
 /// The self-test a file may carry: an input and PyTorch's float64 output for it.
@@ -134,16 +138,121 @@ class PVLSTM {
   /// Loads a weights file (docs/weights-format.md): validates every tensor it needs,
   /// applies `options` over the metadata, and checks the self-test if there is one.
   static PVLSTM load(const std::string& path, const LoadOptions& options = {}) {
-    return PVLSTM(SafetensorsFile(path), options);
+    return PVLSTM(SafetensorsFile(path, options.limits), options);
   }
 
   PVLSTM(const SafetensorsFile& file, const LoadOptions& options = {}) {
+    detail::asError(file.path(), [&] { init(file, options); });
+  }
+
+  /// A model with PyTorch's default initialisation, U(-1/sqrt(H), 1/sqrt(H)) for every
+  /// weight, seeded: for benchmarks and tests that need no trained weights.
+  static PVLSTM random(const ModelConfig& config, unsigned seed = 0, const Limits& limits = {}) {
+    detail::checkLimit("PVLSTM::random: hidden size", config.hiddenSize, limits.maxHiddenSize, "maxHiddenSize");
+    detail::checkLimit("PVLSTM::random: horizon", config.horizon, limits.maxSteps, "maxSteps");
+    return detail::asError("PVLSTM::random", [&] { return makeRandom(config, seed, limits); });
+  }
+
+  const ModelConfig& config() const { return config_; }
+  const Limits& limits() const { return limits_; }
+
+  /// Floating-point operations of the LSTM gate products for one pedestrian, the
+  /// bulk of the work: 2 x 4H x (6 + H) per LSTM step, as the paper's network counts
+  /// them (the zero-state and constant-input shortcuts are not subtracted).
+  double flopsPerPedestrian(Eigen::Index observe, Eigen::Index horizon = -1) const {
+    if (horizon < 0) horizon = config_.horizon;
+    const double h = double(config_.hiddenSize);
+    const double steps = double(observe - 1) + (config_.positionEncoder ? double(observe) : 0.0) +
+                         double(horizon) * (config_.attribute() ? 2.0 : 1.0);
+    return steps * 2 * 4 * h * (6 + h);
+  }
+  const std::optional<SelfTest>& selfTest() const { return selfTest_; }
+
+  /// A workspace for `capacity` pedestrians at a time (allocates; make one per calling
+  /// thread). threads = 2 adds a helper thread (see Workspace). Throws Error when
+  /// capacity exceeds limits().maxBatch, or when memory or the thread is refused.
+  Workspace makeWorkspace(Eigen::Index capacity = 64, int threads = 1) const {
+    detail::checkLimit("PVLSTM::makeWorkspace: capacity", capacity, limits_.maxBatch, "maxBatch");
+    if (threads != 1 && threads != 2) throw Error("PVLSTM::makeWorkspace: 1 or 2 threads");
+    return detail::asError("PVLSTM::makeWorkspace", [&] {
+      Workspace ws;
+      ws.speed_ = speedEncoder_.makeState(capacity);
+      ws.pos_ = speedEncoder_.makeState(capacity);
+      ws.pre_.setZero(4 * speedEncoder_.paddedHiddenSize(), capacity);
+      ws.velocity_.setZero(6, capacity);
+      ws.position_.setZero(6, capacity);
+      ws.logits_.setZero(3, capacity);
+      if (threads == 2) {
+        ws.second_ = std::make_unique<Workspace>(makeWorkspace(capacity, 1));
+        ws.worker_ = std::make_unique<detail::Worker>();
+      }
+      return ws;
+    });
+  }
+
+  /// Predicts `horizon` future boxes (-1: config().horizon) for N pedestrians.
+  /// `observed` is 6 x (N * observe), pedestrian-major, observe >= 2. `out` is resized
+  /// only when its shape differs, so a reused Prediction makes the call
+  /// allocation-free. Throws Error on a non-finite input, naming pedestrian and step,
+  /// and on a horizon beyond limits().maxSteps.
+  void predict(const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
+               Eigen::Index horizon, Workspace& ws, Prediction<Scalar>& out) const {
+    run(config_, observed, observe, horizon < 0 ? config_.horizon : horizon, ws, out);
+  }
+
+  /// Convenience form: allocates its workspace and result.
+  Prediction<Scalar> predict(const TrackBatch<Scalar>& observed, Eigen::Index observe,
+                             Eigen::Index horizon = -1) const {
+    Workspace ws = makeWorkspace(std::max<Eigen::Index>(1, std::min<Eigen::Index>(64, observed.cols() / std::max<Eigen::Index>(observe, 1))));
+    Prediction<Scalar> out;
+    predict(observed, observe, horizon, ws, out);
+    return out;
+  }
+
+  /// Self-test bounds with BF16 weights: metres, and probability. A sanity bound (a
+  /// broken kernel is off by metres), not a guarantee: the error grows with the
+  /// weights' scale (docs/bf16-accuracy.md measures it on the shipped files).
+  static constexpr double kBf16BoxTolerance = 5e-2, kBf16AttributeTolerance = 5e-2;
+
+  /// Runs the file's self-test in Scalar. Tolerances: 1e-9 x max(1, max |predicted|)
+  /// in double; twice PyTorch's own float32 error, floored at 1e-5, in float; the
+  /// kBf16 bounds with BF16 weights.
+  SelfTestResult checkSelfTest() const {
+    if (!selfTest_) throw Error("checkSelfTest: the model file has no self-test");
+    const SelfTest& st = *selfTest_;
+    // The self-test is defined with the file's own task and horizon.
+    ModelConfig cfg = fileConfig_;
+    cfg.task = st.attributes.size() ? Task::Box3DAttribute : Task::Box3D;
+    Workspace ws = makeWorkspace(st.count);
+    Prediction<Scalar> out;
+    run(cfg, st.observed.template cast<Scalar>(), st.observe, st.horizon, ws, out);
+    if (out.boxes.rows() != st.predicted.rows() || out.boxes.cols() != st.predicted.cols() ||
+        out.attributes.cols() != st.attributes.cols())
+      throw Error("checkSelfTest: the self-test's shapes do not match the model's output");
+    SelfTestResult r;
+    const bool isDouble = sizeof(Scalar) >= sizeof(double);
+    r.boxError = (out.boxes.template cast<double>() - st.predicted).cwiseAbs().maxCoeff();
+    r.boxTolerance = isDouble ? 1e-9 * std::max(1.0, st.predicted.cwiseAbs().maxCoeff())
+                              : std::max(2 * st.f32Error, 1e-5);
+    if (config_.bf16Weights) r.boxTolerance = kBf16BoxTolerance;
+    if (st.attributes.size()) {
+      r.attributeError = (out.attributes.template cast<double>() - st.attributes).cwiseAbs().maxCoeff();
+      r.attributeTolerance = isDouble ? 1e-9 : std::max(2 * st.f32AttrError, 1e-5);
+      if (config_.bf16Weights) r.attributeTolerance = kBf16AttributeTolerance;
+    }
+    return r;
+  }
+
+ private:
+  void init(const SafetensorsFile& file, const LoadOptions& options) {
     const std::string& p = file.path();
+    limits_ = options.limits;
     const auto& hh = file.entry("speed_encoder.weight_hh_l0");
     if (hh.shape.size() != 2 || hh.shape[0] != 4 * hh.shape[1] || hh.shape[1] <= 0)
       throw Error(p + ": tensor 'speed_encoder.weight_hh_l0' has shape " +
                   SafetensorsFile::shapeString(hh.shape) + ", expected [4H, H]");
     const Eigen::Index h = hh.shape[1];
+    detail::checkLimit(p + ": hidden size", h, limits_.maxHiddenSize, "maxHiddenSize");
     const auto& ih = file.entry("speed_encoder.weight_ih_l0");
     if (ih.shape.size() == 2 && ih.shape[1] == 4)
       throw Error(p + ": box dimension 4 (the 2D task) is not supported yet");
@@ -161,8 +270,9 @@ class PVLSTM {
         std::size_t used = 0;
         const long long x = std::stoll(v, &used);
         if (used != v.size() || x <= 0) throw std::invalid_argument(key);
+        detail::checkLimit(p + ": metadata '" + key + "'", x, limits_.maxSteps, "maxSteps");
         return static_cast<Eigen::Index>(x);
-      } catch (const std::exception&) {
+      } catch (const std::logic_error&) {  // std::stoll's invalid_argument, out_of_range
         throw Error(p + ": metadata '" + std::string(key) + "' = '" + v + "' is not a positive integer");
       }
     };
@@ -176,6 +286,17 @@ class PVLSTM {
       throw Error(p + ": metadata 'clamp' = '" + clamp + "' (reference, none)");
     config_.clamp = clamp == "reference";
 
+    if (!file.meta("selftest").empty()) {
+      if (config_.horizon == 0) throw Error(p + ": a self-test but no 'predict' in the metadata");
+      selfTest_ = parseSelfTest(file.meta("selftest"), p);
+      // Attribute probabilities in the self-test mean it was made by the attribute task.
+      if (selfTest_->attributes.size()) {
+        if (!file.meta("task").empty() && !config_.attribute())
+          throw Error(p + ": metadata 'selftest' holds attribute probabilities, but the metadata task is '" +
+                      file.meta("task") + "': the file contradicts itself");
+        config_.task = Task::Box3DAttribute;
+      }
+    }
     const bool hasPos = file.contains("pos_encoder.weight_ih_l0") || file.contains("pos_encoder.weight_hh_l0");
     config_.positionEncoder = hasPos;
     speedEncoder_ = lstm(file, "speed_encoder.", "_l0");
@@ -192,9 +313,7 @@ class PVLSTM {
       posEmbB_ = file.matrix<Scalar>("pos_embedding.0.bias", 6);
     }
     fileConfig_ = config_;
-    if (!file.meta("selftest").empty()) {
-      if (config_.horizon == 0) throw Error(p + ": a self-test but no 'predict' in the metadata");
-      selfTest_ = parseSelfTest(file.meta("selftest"), p);
+    if (selfTest_) {
       if (options.verifySelfTest) {
         const SelfTestResult r = checkSelfTest();
         if (!r.passed())
@@ -212,7 +331,7 @@ class PVLSTM {
       config_.task = *options.task;
     }
     if (options.horizon) {
-      if (*options.horizon <= 0) throw Error(p + ": horizon must be positive");
+      detail::checkLimit(p + ": horizon", *options.horizon, limits_.maxSteps, "maxSteps");
       config_.horizon = *options.horizon;
     }
     if (config_.horizon == 0) throw Error(p + ": no 'predict' in the metadata: give the horizon (--horizon)");
@@ -221,10 +340,7 @@ class PVLSTM {
     if (options.bf16Weights) convertWeightsToBf16();
   }
 
-  /// A model with PyTorch's default initialisation, U(-1/sqrt(H), 1/sqrt(H)) for every
-  /// weight, seeded: for benchmarks and tests that need no trained weights.
-  static PVLSTM random(const ModelConfig& config, unsigned seed = 0) {
-    if (config.hiddenSize <= 0 || config.horizon <= 0) throw Error("PVLSTM::random: hidden size and horizon must be positive");
+  static PVLSTM makeRandom(const ModelConfig& config, unsigned seed, const Limits& limits) {
     if (Hidden != Eigen::Dynamic && config.hiddenSize != Hidden) throw Error("PVLSTM::random: hidden size differs from the compiled one");
     std::mt19937 rng(seed);
     const Eigen::Index h = config.hiddenSize;
@@ -236,6 +352,7 @@ class PVLSTM {
     };
     const auto cell = [&] { return Cell(m(4 * h, 6), m(4 * h, h), m(4 * h, 1), m(4 * h, 1)); };
     PVLSTM p;
+    p.limits_ = limits;
     p.config_ = p.fileConfig_ = config;
     p.speedEncoder_ = cell();
     if (config.positionEncoder) p.posEncoder_ = cell();
@@ -255,92 +372,6 @@ class PVLSTM {
     return p;
   }
 
-  const ModelConfig& config() const { return config_; }
-
-  /// Floating-point operations of the LSTM gate products for one pedestrian, the
-  /// bulk of the work: 2 x 4H x (6 + H) per LSTM step, as the paper's network counts
-  /// them (the zero-state and constant-input shortcuts are not subtracted).
-  double flopsPerPedestrian(Eigen::Index observe, Eigen::Index horizon = -1) const {
-    if (horizon < 0) horizon = config_.horizon;
-    const double h = double(config_.hiddenSize);
-    const double steps = double(observe - 1) + (config_.positionEncoder ? double(observe) : 0.0) +
-                         double(horizon) * (config_.attribute() ? 2.0 : 1.0);
-    return steps * 2 * 4 * h * (6 + h);
-  }
-  const std::optional<SelfTest>& selfTest() const { return selfTest_; }
-
-  /// A workspace for `capacity` pedestrians at a time (allocates; make one per calling
-  /// thread). threads = 2 adds a helper thread (see Workspace).
-  Workspace makeWorkspace(Eigen::Index capacity = 64, int threads = 1) const {
-    if (capacity <= 0) throw Error("PVLSTM::makeWorkspace: capacity must be positive");
-    if (threads != 1 && threads != 2) throw Error("PVLSTM::makeWorkspace: 1 or 2 threads");
-    Workspace ws;
-    ws.speed_ = speedEncoder_.makeState(capacity);
-    ws.pos_ = speedEncoder_.makeState(capacity);
-    ws.pre_.setZero(4 * speedEncoder_.paddedHiddenSize(), capacity);
-    ws.velocity_.setZero(6, capacity);
-    ws.position_.setZero(6, capacity);
-    ws.logits_.setZero(3, capacity);
-    if (threads == 2) {
-      ws.second_ = std::make_unique<Workspace>(makeWorkspace(capacity, 1));
-      ws.worker_ = std::make_unique<detail::Worker>();
-    }
-    return ws;
-  }
-
-  /// Predicts `horizon` future boxes (-1: config().horizon) for N pedestrians.
-  /// `observed` is 6 x (N * observe), pedestrian-major, observe >= 2. `out` is resized
-  /// only when its shape differs, so a reused Prediction makes the call
-  /// allocation-free. Throws Error on a non-finite input, naming pedestrian and step.
-  void predict(const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
-               Eigen::Index horizon, Workspace& ws, Prediction<Scalar>& out) const {
-    run(config_, observed, observe, horizon < 0 ? config_.horizon : horizon, ws, out);
-  }
-
-  /// Convenience form: allocates its workspace and result.
-  Prediction<Scalar> predict(const TrackBatch<Scalar>& observed, Eigen::Index observe,
-                             Eigen::Index horizon = -1) const {
-    Workspace ws = makeWorkspace(std::max<Eigen::Index>(1, std::min<Eigen::Index>(64, observed.cols() / std::max<Eigen::Index>(observe, 1))));
-    Prediction<Scalar> out;
-    predict(observed, observe, horizon, ws, out);
-    return out;
-  }
-
-  /// Self-test bounds with BF16 weights: metres, and probability. A sanity bound (a
-  /// broken kernel is off by metres), not a guarantee: the error grows with the
-  /// weights' scale. Measured: random-weight fixtures (hidden sizes up to 512, horizons
-  /// up to 60) 7.1e-3 m and 6.8e-4 at most; the shipped trained files' self-tests
-  /// 1.1e-2 m and 1.4e-2 (sharper attribute logits); on their whole test sets
-  /// (docs/bf16-accuracy.md) 2.3e-2 m and, on single samples, 0.12.
-  static constexpr double kBf16BoxTolerance = 5e-2, kBf16AttributeTolerance = 5e-2;
-
-  /// Runs the file's self-test in Scalar. Tolerances: 1e-9 x max(1, max |predicted|)
-  /// in double; twice PyTorch's own float32 error, floored at 1e-5, in float; the
-  /// kBf16 bounds with BF16 weights.
-  SelfTestResult checkSelfTest() const {
-    if (!selfTest_) throw Error("checkSelfTest: the model file has no self-test");
-    const SelfTest& st = *selfTest_;
-    // The self-test is defined with the file's own task and horizon.
-    ModelConfig cfg = fileConfig_;
-    if (!st.attributes.size()) cfg.task = Task::Box3D;
-    Workspace ws = makeWorkspace(st.count);
-    Prediction<Scalar> out;
-    run(cfg, st.observed.template cast<Scalar>(), st.observe, st.horizon, ws, out);
-    SelfTestResult r;
-    const bool isDouble = sizeof(Scalar) >= sizeof(double);
-    r.boxError = (out.boxes.template cast<double>() - st.predicted).cwiseAbs().maxCoeff();
-    r.boxTolerance = isDouble ? 1e-9 * std::max(1.0, st.predicted.cwiseAbs().maxCoeff())
-                              : std::max(2 * st.f32Error, 1e-5);
-    if (config_.bf16Weights) r.boxTolerance = kBf16BoxTolerance;
-    if (st.attributes.size()) {
-      r.attributeError = (out.attributes.template cast<double>() - st.attributes).cwiseAbs().maxCoeff();
-      r.attributeTolerance = isDouble ? 1e-9 : std::max(2 * st.f32AttrError, 1e-5);
-      if (config_.bf16Weights) r.attributeTolerance = kBf16AttributeTolerance;
-    }
-    return r;
-  }
-
- private:
   static void checkMeta(const SafetensorsFile& f, const char* key, Eigen::Index value) {
     const std::string v = f.meta(key);
     if (!v.empty() && v != std::to_string(value))
@@ -372,6 +403,7 @@ class PVLSTM {
     } catch (const nlohmann::json::exception& e) {
       throw Error(where + ": bad JSON: " + e.what());
     }
+    if (!j.is_object()) throw Error(where + ": not a JSON object");
     SelfTest st;
     const auto tracks = [&](const char* key, Eigen::Index dim, Eigen::Index& steps, bool required) {
       TrackBatch<double> m;
@@ -406,8 +438,15 @@ class PVLSTM {
     Eigen::Index attrSteps = 0;
     st.attributes = tracks("attributes", 3, attrSteps, false);
     if (st.attributes.size() && attrSteps != st.horizon) throw Error(where + ": 'attributes' and 'predicted' lengths differ");
-    st.f32Error = j.value("f32_error", 0.0);
-    st.f32AttrError = j.value("f32_attr_error", 0.0);
+    const auto error = [&](const char* key) {
+      if (!j.contains(key)) return 0.0;
+      const auto& v = j[key];
+      if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < 0)
+        throw Error(where + ": '" + key + "' = " + v.dump() + " is not a non-negative number");
+      return v.get<double>();
+    };
+    st.f32Error = error("f32_error");
+    st.f32AttrError = error("f32_attr_error");
     if (st.observe < 2) throw Error(where + ": observed tracks need at least 2 boxes");
     return st;
   }
@@ -415,7 +454,7 @@ class PVLSTM {
   void check(const Eigen::Ref<const TrackBatch<Scalar>>& obs, Eigen::Index observe, Eigen::Index horizon,
              const Workspace& ws) const {
     if (observe < 2) throw Error("PVLSTM::predict: observe = " + std::to_string(observe) + ": a track needs at least 2 boxes");
-    if (horizon <= 0) throw Error("PVLSTM::predict: horizon must be positive");
+    detail::checkLimit("PVLSTM::predict: horizon", horizon, limits_.maxSteps, "maxSteps");
     if (obs.rows() != 6) throw Error("PVLSTM::predict: observed has " + std::to_string(obs.rows()) + " rows, 6 expected");
     if (obs.cols() % observe) throw Error("PVLSTM::predict: " + std::to_string(obs.cols()) + " columns is not a multiple of observe = " + std::to_string(observe));
     if (ws.capacity() == 0 || ws.speed_.z[0].rows() != speedEncoder_.stateRows())
@@ -429,9 +468,11 @@ class PVLSTM {
            Eigen::Index horizon, Workspace& ws, Prediction<Scalar>& out) const {
     check(observed, observe, horizon, ws);
     const Eigen::Index n = observed.cols() / observe;
-    if (out.boxes.rows() != 6 || out.boxes.cols() != n * horizon) out.boxes.resize(6, n * horizon);
     const Eigen::Index attrCols = cfg.attribute() ? n * horizon : 0;
-    if (out.attributes.rows() != 3 || out.attributes.cols() != attrCols) out.attributes.resize(3, attrCols);
+    detail::asError("PVLSTM::predict: output", [&] {
+      if (out.boxes.rows() != 6 || out.boxes.cols() != n * horizon) out.boxes.resize(6, n * horizon);
+      if (out.attributes.rows() != 3 || out.attributes.cols() != attrCols) out.attributes.resize(3, attrCols);
+    });
     // Two threads: a model with both encoders and both decoders runs them side by side
     // (measured 1.9x at batches 8 and 32, where halves gave 1.63x and 1.70x at 64) up to
     // 128 pedestrians, then halves (1.9x at 256); other models split by halves once
@@ -561,6 +602,7 @@ class PVLSTM {
   }
 
   ModelConfig config_, fileConfig_;
+  Limits limits_;
   Cell speedEncoder_, posEncoder_, speedDecoder_, attribDecoder_;
   RowMatrixX fcSpeedW_, fcAttribW_, posEmbW_;
   VectorX fcSpeedB_, fcAttribB_, posEmbB_;

@@ -4,11 +4,13 @@
 #include <bboxpred/detail/float16.hpp>
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
+#include <bboxpred/limits.hpp>
 
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -58,11 +60,12 @@ class SafetensorsFile {
     std::size_t begin = 0, end = 0;  ///< byte range in the data area
   };
 
-  explicit SafetensorsFile(std::string path) : path_(std::move(path)) {
+  /// Maps and validates `path`; the header may be at most limits.maxHeaderBytes.
+  explicit SafetensorsFile(std::string path, const Limits& limits = {}) : path_(std::move(path)) {
     if (!detail::littleEndianHost()) throw Error(path_ + ": big-endian hosts are not supported");
     map();
     try {
-      parse();
+      detail::asError(path_, [&] { parse(limits); });
     } catch (...) {
       unmap();
       throw;
@@ -95,9 +98,11 @@ class SafetensorsFile {
     if (e.shape != want)
       throw Error(path_ + ": tensor '" + name + "' has shape " + shapeString(e.shape) + ", expected " +
                   shapeString(want));
-    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> m(rows, cols < 0 ? 1 : cols);
+    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> m;
+    detail::asError(path_ + ": tensor '" + name + "'", [&] { m.resize(rows, cols < 0 ? 1 : cols); });
     const char* src = data_ + dataStart_ + e.begin;
     const Eigen::Index count = m.size();
+    if (count == 0) return m;  // no data to copy, and m.data() may be null
     if (e.dtype == DType::F32 && std::is_same<Scalar, float>::value) {
       std::memcpy(m.data(), src, std::size_t(count) * 4);  // the common case, one pass
     } else {
@@ -172,10 +177,13 @@ class SafetensorsFile {
     return d == DType::F64 ? 8 : d == DType::F32 ? 4 : 2;
   }
 
-  void parse() {
+  void parse(const Limits& limits) {
     if (size_ < 8) throw Error(path_ + ": " + std::to_string(size_) + " bytes, too short for a safetensors header");
     std::uint64_t n = 0;
     std::memcpy(&n, data_, 8);
+    if (n > limits.maxHeaderBytes)
+      throw Error(path_ + ": header length " + std::to_string(n) + " exceeds the limit of " +
+                  std::to_string(limits.maxHeaderBytes) + " bytes (Limits::maxHeaderBytes)");
     if (n > size_ - 8)
       throw Error(path_ + ": header length " + std::to_string(n) + " runs past the end of the file (" +
                   std::to_string(size_) + " bytes): truncated or not a safetensors file");
@@ -254,12 +262,18 @@ class SafetensorsFile {
   // 4 KiB (on this project's VMs about as much as the rest of loading together).
   void map() {
 #if BBOXPRED_HAVE_MMAP
-    const int fd = ::open(path_.c_str(), O_RDONLY);
-    if (fd < 0) throw Error(path_ + ": cannot open for reading");
+    // O_NONBLOCK: a FIFO given as the weights must not block the caller; it is refused below.
+    const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+    if (fd < 0) throw Error(path_ + ": cannot open for reading: " + std::strerror(errno));
     struct stat st;
     if (::fstat(fd, &st) != 0) {
+      const int err = errno;
       ::close(fd);
-      throw Error(path_ + ": cannot stat");
+      throw Error(path_ + ": cannot stat: " + std::strerror(err));
+    }
+    if (!S_ISREG(st.st_mode)) {
+      ::close(fd);
+      throw Error(path_ + (S_ISDIR(st.st_mode) ? ": is a directory" : ": not a regular file"));
     }
     size_ = static_cast<std::size_t>(st.st_size);
     if (size_ > 0) {
@@ -268,8 +282,9 @@ class SafetensorsFile {
       flags |= MAP_POPULATE;
 #endif
       void* p = ::mmap(nullptr, size_, PROT_READ, flags, fd, 0);
+      const int err = errno;
       ::close(fd);
-      if (p == MAP_FAILED) throw Error(path_ + ": cannot map the file");
+      if (p == MAP_FAILED) throw Error(path_ + ": cannot map the file: " + std::strerror(err));
       data_ = static_cast<const char*>(p);
       mapped_ = true;
     } else {

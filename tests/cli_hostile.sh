@@ -1,0 +1,234 @@
+#!/usr/bin/env bash
+# The CLI as a hostile user drives it: crafted weights, malformed CSVs, bad paths and
+# options, refused threads and memory, signals and kill -9 mid-run. Each case asserts
+# the exit status (1 bad input, 2 usage; never a signal or 3), that the message names
+# the input or option, and that no existing file changed. docs/errors.md states the
+# contract.
+# usage: tests/cli_hostile.sh path/to/bboxpred
+set -uo pipefail
+bin=$(realpath "$1")
+here=$(cd "$(dirname "$0")/.." && pwd)
+py=${PYTHON:-/usr/bin/python3}
+cc=${CC:-cc}
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+pass=0 fail=0
+ok() { pass=$((pass + 1)); echo "ok   $1"; }
+bad() { fail=$((fail + 1)); echo "FAIL $1"; }
+
+fixture=$here/tests/fixtures/h96_o4p4_attr_last.safetensors
+cp "$fixture" "$tmp/w.safetensors"
+# The self-test tracks as a tracks CSV, and a sentinel output that must survive.
+"$py" - "$fixture" "$tmp" <<'PY'
+import json, struct, sys
+path, out = sys.argv[1], sys.argv[2]
+with open(path, "rb") as f:
+    n = struct.unpack("<Q", f.read(8))[0]
+st = json.loads(json.loads(open(path, "rb").read()[8:8 + n])["__metadata__"]["selftest"])
+with open(f"{out}/tracks.csv", "w") as f:
+    f.write(",bounding_box,future_bounding_box\n")
+    for i, (o, p) in enumerate(zip(st["observed"], st["predicted"])):
+        f.write(f'{i},"{o}","{p}"\n')
+PY
+echo sentinel > "$tmp/out.csv"
+snapshot() { (cd "$tmp" && find . -type f ! -name '*.err' -print0 | sort -z | xargs -0 sha256sum); }
+
+# check <name> <status> <pattern> -- args...: runs bboxpred, asserts the status, the
+# message (unless it is empty), and that every file in $tmp is as before.
+check() {
+  local name=$1 want=$2 pattern=$3
+  shift 4
+  local before after st
+  before=$(snapshot)
+  "$bin" "$@" >"$tmp/stdout.err" 2>"$tmp/stderr.err"
+  st=$?
+  after=$(snapshot)
+  if [ "$st" -ne "$want" ]; then bad "$name: exit $st, expected $want: $(head -c 300 "$tmp/stderr.err")"; return; fi
+  if [ -n "$pattern" ] && ! grep -qE -- "$pattern" "$tmp/stderr.err"; then bad "$name: stderr does not match '$pattern': $(head -c 300 "$tmp/stderr.err")"; return; fi
+  if [ "$before" != "$after" ]; then bad "$name: files changed: $(diff <(echo "$before") <(echo "$after") | head -5)"; return; fi
+  ok "$name"
+}
+predict() { echo predict --weights "$1" --input "$2" --output "$3"; }
+
+# --- crafted weights files -------------------------------------------------------
+craft() {  # craft <name> <python editing h (header dict) and d (data bytes)>
+  "$py" - "$fixture" "$tmp/$1.safetensors" "$2" <<'PY'
+import json, struct, sys
+src, dst, code = sys.argv[1:4]
+b = open(src, "rb").read()
+n = struct.unpack("<Q", b[:8])[0]
+h, d = json.loads(b[8:8 + n]), b[8 + n:]
+m = h["__metadata__"]
+st = json.loads(m["selftest"])
+raw = None
+exec(code)
+m["selftest"] = json.dumps(st) if not isinstance(st, str) else st
+if raw is None:
+    hb = json.dumps(h).encode()
+    hb += b" " * (-len(hb) % 8)
+    raw = struct.pack("<Q", len(hb)) + hb + d
+open(dst, "wb").write(raw)
+PY
+}
+craft truncated 'raw = b[: len(b) // 2]'
+craft hugeheader 'raw = struct.pack("<Q", 1 << 62) + b[8:]'
+craft header17m 'raw = struct.pack("<Q", 17 << 20) + b[8:] + b" " * (17 << 20)'
+craft dtype 'h["fc_speed.bias"]["dtype"] = "I64"'
+craft nan 'import array; a = array.array("f", d[h["fc_speed.weight"]["data_offsets"][0]:][:8]); a[1] = float("nan"); s = h["fc_speed.weight"]["data_offsets"][0]; d = d[:s] + a.tobytes() + d[s + 8:]'
+craft shape 'h["fc_speed.bias"]["shape"] = [3, 2]'
+craft hidden 'm["hidden_size"] = "512"'
+craft contradict 'm["task"] = "3D_bounding_box"'
+craft notask 'del m["task"]'
+craft f32string 'st["f32_error"] = "0.1"'
+craft f32null 'st["f32_attr_error"] = None'
+craft f32bool 'st["f32_error"] = True'
+craft predicthuge 'm["predict"] = "3000000"; del m["selftest"]; st = ""'
+craft predict1e12 'm["predict"] = "1000000000000"; del m["selftest"]; st = ""'
+for w in truncated hugeheader header17m dtype nan shape hidden contradict f32string f32null f32bool predicthuge predict1e12; do
+  check "weights: $w" 1 "$w\.safetensors" -- $(predict "$tmp/$w.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
+done
+if "$bin" $(predict "$tmp/notask.safetensors" "$tmp/tracks.csv" "$tmp/new.csv") --task 3D_bounding_box 2>/dev/null &&
+   head -1 "$tmp/new.csv" | grep -qx 'row,predicted_bounding_box'; then
+  ok "weights: self-test attributes with --task 3D_bounding_box runs the box task"
+else
+  bad "weights: self-test attributes with --task 3D_bounding_box"
+fi
+rm -f "$tmp/new.csv"
+check "weights: a directory" 1 "is a directory" -- $(predict "$tmp" "$tmp/tracks.csv" "$tmp/out.csv")
+mkfifo "$tmp/fifo.pipe"
+check "weights: a FIFO does not block" 1 "not a regular file" -- $(predict "$tmp/fifo.pipe" "$tmp/tracks.csv" "$tmp/out.csv")
+rm -f "$tmp/fifo.pipe"
+
+# --- malformed CSVs ----------------------------------------------------------------
+good='"[[0.0, 1.0, 10.0, 0.6, 1.7, 0.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]"'
+printf ',bounding_box\n' > "$tmp/header.csv"
+check "csv: header only" 1 "header\.csv: no data rows" -- $(predict "$tmp/w.safetensors" "$tmp/header.csv" "$tmp/out.csv")
+: > "$tmp/empty.csv"
+check "csv: empty" 1 "empty\.csv: empty file" -- $(predict "$tmp/w.safetensors" "$tmp/empty.csv" "$tmp/out.csv")
+check "csv: a directory" 1 "is a directory" -- $(predict "$tmp/w.safetensors" "$tmp" "$tmp/out.csv")
+check "csv: missing" 1 "missing\.csv: cannot open" -- $(predict "$tmp/w.safetensors" "$tmp/missing.csv" "$tmp/out.csv")
+printf ',bounding_box\n0,"[[1e300, 1.0, 10.0, 0.6, 1.7, 0.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]"\n' > "$tmp/big.csv"
+check "csv: 1e300 in float mode" 1 "big\.csv:2: row 1, column 'bounding_box': value out of range of float" -- \
+  $(predict "$tmp/w.safetensors" "$tmp/big.csv" "$tmp/out.csv")
+"$bin" $(predict "$tmp/w.safetensors" "$tmp/big.csv" "$tmp/big_out.csv") --double 2>"$tmp/stderr.err"
+st=$?
+if { [ $st -eq 0 ] && ! grep -qiE 'nan|inf' "$tmp/big_out.csv"; } || { [ $st -eq 1 ] && grep -q "row 0: the prediction overflows" "$tmp/stderr.err"; }; then
+  ok "csv: 1e300 in double mode: finite boxes or the row named"
+else
+  bad "csv: 1e300 in double mode: exit $st $(cat "$tmp/stderr.err")"
+fi
+rm -f "$tmp/big_out.csv"
+# Finite weights whose velocities (3e38 m per step) overflow float positions: the row is
+# named, no "inf" written.
+craft overflow 'import array; s, e = h["fc_speed.bias"]["data_offsets"]; d = d[:s] + array.array("f", [3e38] * 6).tobytes() + d[e:]; del m["selftest"]; st = ""'
+check "weights that overflow float: the row named" 1 "row 0: the prediction overflows" -- \
+  $(predict "$tmp/overflow.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
+printf ',bounding_box\n0,"[[0.0, 1.0, 10.0' > "$tmp/cut.csv"
+check "csv: truncated inside a quoted cell" 1 "cut\.csv:2: unterminated quoted field" -- \
+  $(predict "$tmp/w.safetensors" "$tmp/cut.csv" "$tmp/out.csv")
+printf ',bounding_box\n0,%s\n1,"[[0.0, 1.0, 10.0, 0.6, 1.7, 0.7]]"\n' "$good" > "$tmp/short.csv"
+check "csv: a track of one box" 1 "short\.csv:3: row 2" -- $(predict "$tmp/w.safetensors" "$tmp/short.csv" "$tmp/out.csv")
+"$py" -c "import sys; open(sys.argv[1], 'w').write(',bounding_box\n0,\"' + '[' * (17 << 20) + '\"\n')" "$tmp/longline.csv"
+check "csv: a 17 MB record" 1 "longline\.csv:2: record longer than" -- $(predict "$tmp/w.safetensors" "$tmp/longline.csv" "$tmp/out.csv")
+rm -f "$tmp/longline.csv"
+printf ',bounding_box,future_bounding_box\n0,"[[1e300, 0, 10, 1, 1, 1], [1e300, 0, 10, 1, 1, 1]]","[[-1e300, 0, 10, 1, 1, 1]]"\n' > "$tmp/far.csv"
+check "evaluate: 1e300 gives finite metrics, no NaN" 0 "" -- evaluate --input "$tmp/far.csv" --baseline constant-velocity --json
+if grep -qE 'nan|null|inf' "$tmp/stdout.err"; then bad "evaluate 1e300: $(cat "$tmp/stdout.err" | tr -d '\n' | head -c 200)"; else ok "evaluate 1e300: no nan, null or inf"; fi
+check "evaluate: header only" 1 "header\.csv.*no data rows|no column" -- evaluate --input "$tmp/header.csv" --baseline zero-velocity
+check "evaluate: a directory" 1 "is a directory" -- evaluate --input "$tmp" --baseline zero-velocity
+
+# --- options -------------------------------------------------------------------------
+base=$(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
+check "option: --batch 1e12" 2 "--batch 1000000000000 exceeds the limit" -- $base --batch 1000000000000
+check "option: --threads 1e12" 2 "--threads 1000000000000 exceeds the limit" -- $base --threads 1000000000000
+check "option: --batch 1e99 (overflow)" 2 "--batch wants a positive integer" -- $base --batch 99999999999999999999999
+check "option: --batch -1" 2 "--batch wants a positive integer" -- $base --batch -1
+check "option: --horizon 0" 2 "--horizon wants a positive integer" -- $base --horizon 0
+check "option: --horizon 1e6" 2 "--horizon 1000000 exceeds" -- $base --horizon 1000000
+check "option: --task bogus" 2 "unknown task 'bogus'" -- $base --task bogus
+check "option: unknown" 2 "unknown argument '--frobnicate'" -- $base --frobnicate
+check "option: missing value" 2 "--batch needs a value" -- $base --batch
+check "bench: --hidden 1e9" 2 "--hidden 1000000000 exceeds" -- bench --hidden 1000000000
+check "bench: --seconds 1e9" 2 "--seconds 1000000000 exceeds" -- bench --seconds 1000000000
+check "evaluate: --horizon 1e6" 2 "--horizon 1000000 exceeds" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --horizon 1000000
+
+# --- outputs ------------------------------------------------------------------------
+check "output = input" 1 "same file as the input" -- $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/tracks.csv")
+check "output = weights" 1 "same file as the input" -- $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/w.safetensors")
+ln -s tracks.csv "$tmp/alias.csv"
+check "output = a symlink to the input" 1 "same file as the input" -- $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/alias.csv")
+rm "$tmp/alias.csv"
+chmod 444 "$tmp/out.csv"
+check "output read-only" 1 "out\.csv: exists and is read-only" -- $base
+chmod 644 "$tmp/out.csv"
+check "output a directory" 1 "not a regular file" -- $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp")
+check "output in a missing directory" 1 "cannot create a temporary file" -- $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/no/dir/o.csv")
+mkdir "$tmp/links" && ln -s ../out.csv "$tmp/links/o.csv"
+if "$bin" predict --weights "$tmp/w.safetensors" --input "$tmp/tracks.csv" --output "$tmp/links/o.csv" 2>/dev/null &&
+   [ -L "$tmp/links/o.csv" ] && head -1 "$tmp/out.csv" | grep -q '^row,' && [ -z "$(ls -A "$tmp/links" | grep -v o.csv)" ]; then
+  ok "a symlinked output: its target replaced, the link kept"
+else
+  bad "symlinked output"
+fi
+rm -rf "$tmp/links"; echo sentinel > "$tmp/out.csv"; chmod 640 "$tmp/out.csv"
+"$bin" predict --weights "$tmp/w.safetensors" --input "$tmp/tracks.csv" --output "$tmp/out.csv" 2>/dev/null
+if [ "$(stat -c %a "$tmp/out.csv")" = 640 ]; then ok "a replaced output keeps its mode"; else bad "mode $(stat -c %a "$tmp/out.csv")"; fi
+echo sentinel > "$tmp/out.csv"
+
+# --- system failures ------------------------------------------------------------------
+if "$cc" -shared -fPIC -O1 -o "$tmp/refuse_threads.so" "$here/tests/refuse_threads.c" -ldl 2>"$tmp/cc.err"; then
+  before=$(snapshot)
+  # ASan wants its runtime first among the preloaded libraries; the shim comes first here.
+  export ASAN_OPTIONS=${ASAN_OPTIONS:+$ASAN_OPTIONS:}verify_asan_link_order=0
+  BBOXPRED_THREADS_ALLOWED=1 LD_PRELOAD="$tmp/refuse_threads.so" "$bin" $base --threads 4 2>"$tmp/stderr.err"
+  st=$?
+  if [ "$st" -eq 1 ] && grep -q -- "--threads 4: the system refused thread 3" "$tmp/stderr.err" && [ "$before" = "$(snapshot)" ]; then
+    ok "threads refused by the system: an error, no abort"
+  else
+    bad "threads refused: exit $st: $(cat "$tmp/stderr.err")"
+  fi
+  BBOXPRED_THREADS_ALLOWED=0 LD_PRELOAD="$tmp/refuse_threads.so" "$bin" bench --hidden 32 --batch 8 --threads 2 --seconds 1 >/dev/null 2>"$tmp/stderr.err"
+  st=$?
+  if [ "$st" -eq 1 ] && grep -q "the system refused thread" "$tmp/stderr.err"; then ok "bench: threads refused"; else bad "bench threads refused: exit $st $(cat "$tmp/stderr.err")"; fi
+else
+  bad "cannot build the pthread shim: $(cat "$tmp/cc.err")"
+fi
+if [ -z "${BBOXPRED_SANITIZED:-}" ]; then  # ASan reserves more address space than this limit
+  before=$(snapshot)
+  (ulimit -v 400000; exec "$bin" $base --batch 65536 --threads 16) 2>"$tmp/stderr.err"
+  st=$?
+  if [ "$st" -eq 1 ] && grep -q "out of memory" "$tmp/stderr.err" && [ "$before" = "$(snapshot)" ]; then
+    ok "memory refused by the system: an error"
+  else
+    bad "memory refused: exit $st: $(cat "$tmp/stderr.err")"
+  fi
+fi
+
+# --- signals mid-run ----------------------------------------------------------------------
+"$py" - "$tmp/tracks.csv" "$tmp/many.csv" 60000 <<'PY'
+import sys
+src, dst, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
+rows = open(src).read().splitlines()[1:]
+with open(dst, "w") as f:
+    f.write(",bounding_box,future_bounding_box\n")
+    for i in range(n):
+        f.write(str(i) + rows[i % len(rows)][rows[i % len(rows)].index(","):] + "\n")
+PY
+for sig in TERM INT KILL; do
+  echo sentinel > "$tmp/out.csv"
+  "$bin" predict --weights "$tmp/w.safetensors" --input "$tmp/many.csv" --output "$tmp/out.csv" --double 2>/dev/null &
+  pid=$!
+  for _ in $(seq 50); do ls -a "$tmp" | grep -q '^\.out\.csv\..*\.tmp$' && break; sleep 0.05; done
+  kill -s $sig $pid
+  wait $pid 2>/dev/null
+  leftover=$(ls -a "$tmp" | grep -c '^\.out\.csv\..*\.tmp$')
+  if [ "$(cat "$tmp/out.csv")" = sentinel ] && { [ $sig = KILL ] || [ "$leftover" -eq 0 ]; }; then
+    ok "SIG$sig mid-run: the output untouched$([ $sig = KILL ] || echo ', the temporary removed')"
+  else
+    bad "SIG$sig mid-run: output '$(head -c 40 "$tmp/out.csv")', $leftover temporaries"
+  fi
+  rm -f "$tmp"/.out.csv.*.tmp
+done
+
+echo "$pass passed, $fail failed"
+[ "$fail" -eq 0 ]
