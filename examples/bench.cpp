@@ -80,7 +80,8 @@ int runBench(int argc, char** argv) {
   if (!a.flag("--json"))
     std::cout << "model: " << source << ", task " << taskName(model.config().task) << ", observe " << observe
               << ", horizon " << model.config().horizon << ", " << threads << " thread(s)"
-              << (model.config().bf16Weights ? ", BF16 weights" : "") << "\n"
+              << (model.config().bf16Weights ? ", BF16 weights" : "") << ", kernel " << kernelInfo().name << " ("
+              << kernelInfo().floatBits << "-bit)\n"
               << "batch  us/pedestrian  pedestrians/s  GFLOP/s\n";
   for (const Eigen::Index b : batches) {
     const double s = secondsPerBatch(model, b, observe, threads, budget);
@@ -97,6 +98,7 @@ int runBench(int argc, char** argv) {
   if (a.flag("--json"))
     std::cout << nlohmann::json{{"model", source}, {"hidden_size", model.config().hiddenSize}, {"observe", observe},
                                 {"horizon", model.config().horizon}, {"task", taskName(model.config().task)}, {"bf16_weights", model.config().bf16Weights},
+                                {"kernel", kernelInfo().name}, {"vector_bits", kernelInfo().floatBits},
                                 {"flops_per_pedestrian", flops}, {"results", results}}
                      .dump(2)
               << "\n";

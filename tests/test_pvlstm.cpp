@@ -168,7 +168,12 @@ TEST_CASE("BF16 weights: within the documented bound, and really rounded") {
     // Random weights keep BF16 well inside the bound the library states for any file.
     CHECK(r.boxError < 1e-2);
     CHECK(r.attributeError < 2e-3);
-    CHECK(r.boxError > model.selfTest()->f32Error);
+    // Really rounded: the error grows beyond float's, except where nothing is rounded
+    // (weights already BF16 in the file, on a kernel that widens them to float).
+    if (kernelInfo().bf16Inputs || SafetensorsFile(f).entry("speed_decoder.weight_hh").dtype != DType::BF16)
+      CHECK(r.boxError > model.selfTest()->f32Error);
+    else
+      CHECK(r.boxError == PVLSTM<float>::load(f).checkSelfTest().boxError);  // widening BF16 is exact
     MESSAGE(fs::path(f).filename().string() << ": BF16 box error " << r.boxError << ", attribute " << r.attributeError);
   }
   CHECK_THROWS_AS(PVLSTM<double>::random([] {

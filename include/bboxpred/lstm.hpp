@@ -16,6 +16,36 @@ BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
+/// The kernel this translation unit's LSTM cells run: the instruction set Eigen and the
+/// gate kernel were compiled for, the float vector width, and whether BF16 weights
+/// multiply BF16-rounded inputs (the AVX512-BF16 kernel) or are widened to float.
+struct KernelInfo {
+  const char* name;  ///< "avx512bf16", "avx512", "avx2", "avx", "sse4.2", "sse2", "neon" or "scalar"
+  int floatBits;     ///< bits of a float vector register as used, 32 for scalar code
+  bool bf16Inputs;   ///< BF16 weights: inputs and hidden state rounded to BF16 too
+};
+
+inline KernelInfo kernelInfo() {
+  constexpr int bits = 32 * detail::Simd<float>::size;
+#if BBOXPRED_AVX512BF16
+  return {"avx512bf16", bits, true};
+#elif defined(EIGEN_VECTORIZE_AVX512)
+  return {"avx512", bits, false};
+#elif defined(EIGEN_VECTORIZE_AVX2)
+  return {"avx2", bits, false};
+#elif defined(EIGEN_VECTORIZE_AVX)
+  return {"avx", bits, false};
+#elif defined(EIGEN_VECTORIZE_SSE4_2)
+  return {"sse4.2", bits, false};
+#elif defined(EIGEN_VECTORIZE_SSE2)
+  return {"sse2", bits, false};
+#elif defined(EIGEN_VECTORIZE_NEON)
+  return {"neon", bits, false};
+#else
+  return {"scalar", bits, false};
+#endif
+}
+
 /// The recurrent state of an LSTM for up to `capacity()` sequences, one column each.
 /// z holds [x_t; h] per column (the cell's input and its hidden state, padded with
 /// zero units to a multiple of the SIMD width) and is double-buffered because a step
