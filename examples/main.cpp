@@ -68,10 +68,18 @@ int main(int argc, char** argv) {
     return argc < 2 ? 2 : 0;
   }
   const std::string cmd = argv[1];
+  // A closed standard output (`| head`) is an error to report, not a signal to die of.
+  std::signal(SIGPIPE, SIG_IGN);
+  const auto flushed = [&](int status) {
+    std::cout.flush();
+    if (std::cout) return status;
+    std::cerr << "bboxpred " << cmd << ": error: cannot write to standard output\n";
+    return status ? status : 1;
+  };
   try {
-    if (cmd == "predict") return bboxpred::cli::runPredict(argc - 1, argv + 1);
-    if (cmd == "evaluate") return bboxpred::cli::runEvaluate(argc - 1, argv + 1);
-    if (cmd == "bench") return bboxpred::cli::runBench(argc - 1, argv + 1);
+    if (cmd == "predict") return flushed(bboxpred::cli::runPredict(argc - 1, argv + 1));
+    if (cmd == "evaluate") return flushed(bboxpred::cli::runEvaluate(argc - 1, argv + 1));
+    if (cmd == "bench") return flushed(bboxpred::cli::runBench(argc - 1, argv + 1));
   } catch (const bboxpred::cli::UsageError& e) {
     std::cerr << "bboxpred " << cmd << ": usage error: " << e.what() << "\n";
     return 2;

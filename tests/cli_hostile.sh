@@ -204,6 +204,16 @@ if [ -z "${BBOXPRED_SANITIZED:-}" ]; then  # ASan reserves more address space th
   fi
 fi
 
+# A pipe whose reader is gone before the first write (SIGPIPE restored in the child).
+"$py" -c "
+import os, subprocess, sys
+r, w = os.pipe(); os.close(r)
+sys.exit(subprocess.run(sys.argv[1:], stdout=w).returncode % 256)" \
+  "$bin" evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --per-step 2>"$tmp/stderr.err"
+st=$?
+if [ "$st" -eq 1 ] && grep -q "cannot write to standard output" "$tmp/stderr.err"; then ok "a closed standard output: an error, not SIGPIPE"
+else bad "closed standard output: exit $st $(cat "$tmp/stderr.err")"; fi
+
 # --- signals mid-run ----------------------------------------------------------------------
 "$py" - "$tmp/tracks.csv" "$tmp/many.csv" 60000 <<'PY'
 import sys
