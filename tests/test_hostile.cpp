@@ -132,6 +132,11 @@ TEST_CASE("a zero-element tensor reads as an empty matrix") {
   CHECK(file.matrix<float>("empty", 0).size() == 0);
   CHECK(file.matrix<double>("empty2d", 3, 0).size() == 0);
   CHECK(file.withMatrix<float>("empty2d", 3, 0, [](const auto& m) { return m.size(); }) == 0);
+  // A zero dimension does not excuse a huge other one (fuzz_safetensors: a scan of 2^63
+  // empty columns hung).
+  RawFile g = attributeFixture();
+  g.header["wide"] = {{"dtype", "F32"}, {"shape", {0, std::numeric_limits<std::int64_t>::max()}}, {"data_offsets", {end, end}}};
+  CHECK(contains(loadError(g.bytes()), "'wide': shape too large"));
 }
 
 TEST_CASE("paths that are not regular files are named") {

@@ -149,6 +149,7 @@ class SafetensorsFile {
   decltype(auto) withMatrix(const std::string& name, std::int64_t rows, std::int64_t cols, Use&& use) const {
     const Entry& e = entry(name);
     const char* src = data_ + dataStart_ + e.begin;
+    if (rows == 0 || cols == 0) return use(matrix<Scalar>(name, rows, cols));  // empty: nothing to map or scan
     const bool same = (std::is_same<Scalar, float>::value && e.dtype == DType::F32) ||
                       (std::is_same<Scalar, double>::value && e.dtype == DType::F64);
     if (same && e.shape == std::vector<std::int64_t>{rows, cols} &&
@@ -224,7 +225,10 @@ class SafetensorsFile {
       for (const auto& s : sh) {
         if (!s.is_number_integer() || s.get<std::int64_t>() < 0) throw Error(where + ": bad shape entry");
         const auto dim = s.get<std::uint64_t>();
-        if (dim && count > (std::uint64_t(1) << 48) / dim) throw Error(where + ": shape too large");
+        // Every dimension is bounded, also after a zero one: [0, 2^63] holds no data
+        // but would make loops over its columns run for ever.
+        if (dim > (std::uint64_t(1) << 48) || (dim && count > (std::uint64_t(1) << 48) / dim))
+          throw Error(where + ": shape too large");
         count *= dim;
         e.shape.push_back(s.get<std::int64_t>());
       }

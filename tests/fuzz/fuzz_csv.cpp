@@ -1,0 +1,187 @@
+// bboxpred fuzzing — the bytes as CSV text (bboxpred::parseCsv), then every cell as
+// a list literal of boxes (parseNestedList, 6-, 4- and 3-wide). When csv.hpp has the
+// streaming CsvReader (with bboxpred/limits.hpp), the text is also read record by
+// record from memory and from a file, and with a small Limits::maxRecordBytes.
+//
+// Beyond "only bboxpred::Error escapes", these are checked (abort on a mismatch):
+//  - every reader gives the same table (or the same failure: all throw Error);
+//  - a list parsed as float or double holds finite values only (the documented
+//    "non-finite numbers are rejected");
+//  - a parsed table written back with appendCsvField parses to the same table;
+//  - a parsed double list written back with appendNestedList parses to the same values.
+
+#include <bboxpred/csv.hpp>
+
+#include "fuzz_common.hpp"
+
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#if __has_include(<bboxpred/limits.hpp>)
+#define BBOXPRED_FUZZ_CSV_READER 1
+#else
+#define BBOXPRED_FUZZ_CSV_READER 0
+#endif
+
+namespace {
+
+[[noreturn]] void fail(const char* what) {
+  std::fprintf(stderr, "fuzz_csv: %s\n", what);
+  std::abort();
+}
+
+template <typename Scalar>
+void cell(const std::string& text, int dim, const std::string& where, bool roundTrip) {
+  try {
+    const auto m = bboxpred::parseNestedList<Scalar>(text, dim, where);
+    if (m.rows() != dim) fail("parseNestedList: wrong row count");
+    if (!m.allFinite()) {
+      std::fprintf(stderr, "parseNestedList<%s>(dim %d) accepted a non-finite result from: %s\n",
+                   sizeof(Scalar) == 4 ? "float" : "double", dim, text.c_str());
+      std::abort();
+    }
+    if (!roundTrip) return;
+    std::string again;
+    bboxpred::appendNestedList(again, m);
+    const auto m2 = bboxpred::parseNestedList<Scalar>(again, dim, where);
+    if (m2.rows() != m.rows() || m2.cols() != m.cols() || m2 != m) {
+      std::fprintf(stderr, "appendNestedList round trip differs:\n  in:  %s\n  out: %s\n", text.c_str(),
+                   again.c_str());
+      std::abort();
+    }
+  } catch (const bboxpred::Error& e) {
+    bboxpred_fuzz::note("parseNestedList", e);
+  }
+}
+
+// appendCsvField leaves an empty field unquoted, so a one-column row holding an empty
+// field writes as a blank line, which the reader skips: such tables are not compared.
+bool writable(const bboxpred::CsvTable& t) {
+  if (t.header.size() != 1) return true;
+  if (t.header[0].empty()) return false;
+  for (const auto& r : t.rows)
+    if (r[0].empty()) return false;
+  return true;
+}
+
+void csvRoundTrip(const bboxpred::CsvTable& t) {
+  if (!writable(t)) return;
+  std::string out;
+  const auto record = [&](const std::vector<std::string>& fields) {
+    for (std::size_t i = 0; i < fields.size(); ++i) {
+      if (i) out += ',';
+      bboxpred::appendCsvField(out, fields[i]);
+    }
+    out += '\n';
+  };
+  record(t.header);
+  for (const auto& r : t.rows) record(r);
+  bboxpred::CsvTable u;
+  try {
+    u = bboxpred::parseCsv(out, "roundtrip.csv");
+  } catch (const bboxpred::Error& e) {
+    std::fprintf(stderr, "appendCsvField output does not parse: %s\n", e.what());
+    std::abort();
+  }
+  if (u.header != t.header || u.rows != t.rows) fail("appendCsvField round trip differs");
+}
+
+#if BBOXPRED_FUZZ_CSV_READER
+// The table a CsvReader gives, or nullopt when it throws Error.
+std::optional<bboxpred::CsvTable> stream(bboxpred::CsvReader&& in) {
+  bboxpred::CsvTable t;
+  t.header = in.header();
+  bboxpred::CsvRecord r;
+  while (in.next(r)) {
+    if (r.row != t.rows.size() || r.fields.size() != t.header.size() || r.lines.size() != r.fields.size())
+      fail("CsvReader: inconsistent record");
+    for (std::size_t c = 0; c < r.fields.size(); ++c) (void)in.where(r, c);
+    t.rows.push_back(r.fields);
+    t.lines.push_back(r.lines);
+  }
+  if (in.rows() != t.rows.size()) fail("CsvReader: rows() differs from the records read");
+  (void)in.column("bounding_box");
+  return t;
+}
+
+template <typename Make>
+std::optional<bboxpred::CsvTable> streamOrError(Make&& make) {
+  try {
+    return stream(make());
+  } catch (const bboxpred::Error& e) {
+    bboxpred_fuzz::note("CsvReader", e);
+    return std::nullopt;
+  }
+}
+
+void sameTable(const std::optional<bboxpred::CsvTable>& a, const std::optional<bboxpred::CsvTable>& b,
+               const char* what) {
+  if (a.has_value() != b.has_value()) {
+    std::fprintf(stderr, "fuzz_csv: %s: one reader throws, the other does not (%d vs %d)\n", what,
+                 int(a.has_value()), int(b.has_value()));
+    std::abort();
+  }
+  if (a && (a->header != b->header || a->rows != b->rows || a->lines != b->lines)) {
+    std::fprintf(stderr, "fuzz_csv: %s: the readers give different tables\n", what);
+    std::abort();
+  }
+}
+#endif
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  const std::string_view text(reinterpret_cast<const char*>(data), size);
+  std::optional<bboxpred::CsvTable> table;
+  try {
+    table = bboxpred::parseCsv(text, "fuzz.csv");
+  } catch (const bboxpred::Error& e) {
+    bboxpred_fuzz::note("parseCsv", e);
+  }
+
+#if BBOXPRED_FUZZ_CSV_READER
+  {
+    const std::string& path = bboxpred_fuzz::ScratchFile::instance().write(data, size);
+    const auto fromText = streamOrError([&] { return bboxpred::CsvReader(text, "fuzz.csv"); });
+    const auto fromFile = streamOrError([&] { return bboxpred::CsvReader(path); });
+    sameTable(table, fromText, "parseCsv vs CsvReader(text)");
+    sameTable(table, fromFile, "parseCsv vs CsvReader(path)");
+    // A small record limit: the same table, or an Error when a record is longer.
+    bboxpred::Limits small;
+    small.maxRecordBytes = 40;
+    const auto limited = streamOrError([&] { return bboxpred::CsvReader(text, "fuzz.csv", small); });
+    if (limited && !table) fail("a record limit made a failing text readable");
+    if (limited) sameTable(table, limited, "parseCsv vs CsvReader(text, maxRecordBytes 40)");
+  }
+#endif
+
+  if (!table) return 0;
+  const bboxpred::CsvTable& t = *table;
+  if (t.header.empty() || t.rows.size() != t.lines.size()) fail("parseCsv: inconsistent table");
+  for (std::size_t r = 0; r < t.rows.size(); ++r) {
+    if (t.rows[r].size() != t.header.size() || t.lines[r].size() != t.header.size())
+      fail("parseCsv: a row's field count differs from the header's");
+    for (std::size_t c = 0; c < t.rows[r].size(); ++c) {
+      const std::string where = t.where(r, c);
+      const std::string& s = t.rows[r][c];
+      cell<float>(s, 6, where, false);
+      cell<double>(s, 4, where, true);
+      cell<double>(s, 3, where, true);
+      cell<double>(s, 6, where, true);
+    }
+  }
+  for (const std::string& h : t.header) cell<double>(h, 6, "header", true);
+  (void)t.column("bounding_box");
+  try {
+    (void)t.requireColumn("future_bounding_box");
+  } catch (const bboxpred::Error& e) {
+    bboxpred_fuzz::note("requireColumn", e);
+  }
+  csvRoundTrip(t);
+  return 0;
+}

@@ -1,0 +1,467 @@
+#!/usr/bin/python3
+"""Seed corpora for the libFuzzer harnesses of tests/fuzz (scripts/fuzz.sh).
+
+Writes, under the output directory (default build-fuzz/corpus):
+
+  safetensors/  weights files and odd safetensors files (0-element, 3-D and scalar
+                tensors, unaligned data, values beyond float range, bad headers)
+  model/        weights files behind the 2 option bytes fuzz_model.cpp reads first:
+                tiny PV-LSTMs (hidden size 2..4) of both 3D tasks, with and without the
+                position encoder (P-LSTM), decoders last_velocity and feedback, clamp
+                reference and none, dtypes F32, F64, F16 and BF16, with and without
+                metadata, with a correct self-test (computed here in float64 by a NumPy
+                forward pass), a wrong one and garbage ones
+  csv/          the public CSV layout and its edge cases: quoted multi-line cells,
+                CRLF, empty, header only, 3-, 4- and 6-wide inner lists, nan, inf, 1e300
+
+Deterministic: the same files on every run. Needs only the standard library and
+NumPy (Debian's python3-numpy); it uses tools/safetensors_io.py to write the files.
+
+usage: /usr/bin/python3 tools/make_fuzz_corpus.py [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import struct
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import safetensors_io  # noqa: E402
+
+TASKS = ("3D_bounding_box", "3D_bounding_box-attribute")
+DECODERS = ("last_velocity", "feedback")
+CLAMPS = ("reference", "none")
+DTYPES = ("F32", "F64", "F16", "BF16")
+BOX = 6
+
+
+# --- a tiny PV-LSTM -----------------------------------------------------------
+
+def tensors_for(rng: np.random.Generator, h: int, pos_encoder: bool, attribute_head: bool,
+                crossing: bool = False) -> dict[str, np.ndarray]:
+    """PyTorch-like default initialisation, U(-1/sqrt(H), 1/sqrt(H))."""
+    k = 1 / np.sqrt(h)
+
+    def u(*shape: int) -> np.ndarray:
+        return rng.uniform(-k, k, shape)
+
+    t: dict[str, np.ndarray] = {}
+    encoders = ["speed_encoder"] + (["pos_encoder"] if pos_encoder else [])
+    for m in encoders:
+        t.update({f"{m}.weight_ih_l0": u(4 * h, BOX), f"{m}.weight_hh_l0": u(4 * h, h),
+                  f"{m}.bias_ih_l0": u(4 * h), f"{m}.bias_hh_l0": u(4 * h)})
+    cells = ["speed_decoder"] + (["attrib_decoder"] if attribute_head else []) + (["crossing_decoder"] if crossing else [])
+    for m in cells:
+        t.update({f"{m}.weight_ih": u(4 * h, BOX), f"{m}.weight_hh": u(4 * h, h),
+                  f"{m}.bias_ih": u(4 * h), f"{m}.bias_hh": u(4 * h)})
+    t.update({"fc_speed.weight": u(BOX, h), "fc_speed.bias": u(BOX)})
+    if attribute_head:
+        t.update({"fc_attrib.0.weight": u(3, h), "fc_attrib.0.bias": u(3),
+                  "pos_embedding.0.weight": u(BOX, h), "pos_embedding.0.bias": u(BOX)})
+    if crossing:
+        t.update({"fc_crossing.0.weight": u(2, h), "fc_crossing.0.bias": u(2)})
+    return t
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1 / (1 + np.exp(-x))
+
+
+def _step(t: dict[str, np.ndarray], prefix: str, suffix: str, x: np.ndarray, h: np.ndarray,
+          c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    g = (x @ t[f"{prefix}weight_ih{suffix}"].T + h @ t[f"{prefix}weight_hh{suffix}"].T
+         + t[f"{prefix}bias_ih{suffix}"] + t[f"{prefix}bias_hh{suffix}"])
+    i, f, gg, o = np.split(g, 4, axis=1)
+    c = _sigmoid(f) * c + _sigmoid(i) * np.tanh(gg)
+    return _sigmoid(o) * np.tanh(c), c
+
+
+def forward(t: dict[str, np.ndarray], obs: np.ndarray, horizon: int, decoder: str, attribute: bool,
+            clamp: bool, dtype: type = np.float64) -> tuple[np.ndarray, np.ndarray | None]:
+    """PV-LSTM (tools/pvlstm_torch.py semantics): obs [N, T, 6] -> boxes [N, horizon, 6]
+    and attribute probabilities [N, horizon, 3] (or None)."""
+    t = {k: v.astype(dtype) for k, v in t.items()}
+    obs = obs.astype(dtype)
+    n, h = obs.shape[0], t["speed_encoder.weight_hh_l0"].shape[1]
+    speed = obs[:, 1:] - obs[:, :-1]
+    hs, cs = np.zeros((n, h), dtype), np.zeros((n, h), dtype)
+    for s in range(speed.shape[1]):
+        hs, cs = _step(t, "speed_encoder.", "_l0", speed[:, s], hs, cs)
+    if "pos_encoder.weight_hh_l0" in t:
+        hp, cp = np.zeros((n, h), dtype), np.zeros((n, h), dtype)
+        for s in range(obs.shape[1]):
+            hp, cp = _step(t, "pos_encoder.", "_l0", obs[:, s], hp, cp)
+        hs, cs = hs + hp, cs + cp
+    h0, c0 = hs, cs
+    x, hh, cc, cur, boxes = speed[:, -1], h0, c0, obs[:, -1], []
+    for _ in range(horizon):
+        hh, cc = _step(t, "speed_decoder.", "", x, hh, cc)
+        v = hh @ t["fc_speed.weight"].T + t["fc_speed.bias"]
+        cur = cur + v
+        b = cur.copy()
+        if clamp:
+            b[:, :2] = np.clip(b[:, :2], -100, 100)
+        boxes.append(b)
+        if decoder == "feedback":
+            x = v
+    attrs = None
+    if attribute:
+        x, hh, cc, probs = obs[:, -1], h0, c0, []
+        for _ in range(horizon):
+            hh, cc = _step(t, "attrib_decoder.", "", x, hh, cc)
+            logits = np.maximum(hh @ t["fc_attrib.0.weight"].T + t["fc_attrib.0.bias"], 0)
+            e = np.exp(logits - logits.max(axis=1, keepdims=True))
+            probs.append(e / e.sum(axis=1, keepdims=True))
+            x = np.maximum(hh @ t["pos_embedding.0.weight"].T + t["pos_embedding.0.bias"], 0)
+        attrs = np.stack(probs, axis=1)
+    return np.stack(boxes, axis=1), attrs
+
+
+def tracks(rng: np.random.Generator, n: int, observe: int, near_clamp: bool = False) -> np.ndarray:
+    """[n, observe, 6] walking pedestrians, multiples of 2^-12 (exact in float32)."""
+    out = np.empty((n, observe, BOX))
+    for i in range(n):
+        x0 = (99.5 if i % 2 == 0 else -99.5) if near_clamp else rng.uniform(-8, 8)
+        start = np.array([x0, rng.uniform(0, 2), rng.uniform(5, 30)])
+        step = rng.normal(0, 0.6, 3) * np.array([1, 0, 1])
+        if near_clamp:
+            step[0] = abs(step[0]) * np.sign(x0)
+        size = np.array([0.6, 1.7, 0.7]) * (1 + rng.normal(0, 0.05, 3))
+        for s in range(observe):
+            out[i, s] = np.concatenate([start + s * step, size])
+    return np.round(out * 4096) / 4096
+
+
+def selftest(stored: dict[str, np.ndarray], obs: np.ndarray, predict: int, decoder: str, attribute: bool,
+             clamp: bool) -> dict:
+    boxes, attrs = forward(stored, obs, predict, decoder, attribute, clamp)
+    boxes32, attrs32 = forward(stored, obs, predict, decoder, attribute, clamp, np.float32)
+    st = {"observed": obs.tolist(), "predicted": boxes.tolist()}
+    if attribute:
+        st["attributes"] = attrs.tolist()
+    st["f32_error"] = float(np.max(np.abs(boxes32 - boxes)))
+    if attribute:
+        st["f32_attr_error"] = float(np.max(np.abs(attrs32 - attrs)))
+    return st
+
+
+def model_file(rng: np.random.Generator, *, h: int = 3, task: str = "3D_bounding_box", pos_encoder: bool = True,
+               decoder: str = "last_velocity", clamp: str = "reference", dtype: str = "F32", observe: int = 3,
+               predict: int = 2, metadata: str = "full", test: str = "good", count: int = 2,
+               attribute_head: bool | None = None, crossing: bool = False, near_clamp: bool = False,
+               extra: dict[str, str] | None = None) -> bytes:
+    """A weights file. metadata: full, none (a plain save_file), task-only.
+    test: none, good, wrong (predicted values off), or a garbage kind (see below)."""
+    attribute = task == TASKS[1]
+    if attribute_head is None:
+        attribute_head = attribute
+    t = tensors_for(rng, h, pos_encoder, attribute_head, crossing)
+    stored = {k: safetensors_io.round_trip(v, dtype) for k, v in t.items()}
+    meta: dict[str, str] | None
+    if metadata == "none":
+        meta = None
+    elif metadata == "task-only":
+        meta = {"task": task}
+    else:
+        meta = {"format": "bboxpred-pvlstm/1", "task": task, "box_dim": str(BOX), "hidden_size": str(h),
+                "observe": str(observe), "predict": str(predict), "decoder": decoder, "clamp": clamp,
+                "producer": "tools/make_fuzz_corpus.py"}
+    if meta is not None and test != "none":
+        obs = tracks(rng, count, observe, near_clamp)
+        st = selftest(stored, obs, predict, decoder, attribute, clamp == "reference")
+        text = None
+        if test == "wrong":
+            st["predicted"] = (np.asarray(st["predicted"]) + 0.25).tolist()
+        elif test == "attributes-on-box-task":  # attributes although the task has none
+            a = np.full((count, predict, 3), 1 / 3)
+            st["attributes"] = a.tolist()
+            st["f32_attr_error"] = 1e-7
+        elif test == "no-attributes":
+            st.pop("attributes", None)
+            st.pop("f32_attr_error", None)
+        elif test == "f32-error-string":
+            st["f32_error"] = "tiny"
+        elif test == "f32-error-null":
+            st["f32_error"] = None
+        elif test == "short-observed":
+            st["observed"] = [[row[0]] for row in st["observed"]]
+        elif test == "ragged":
+            st["predicted"][0] = st["predicted"][0][:-1] or [[0.0] * 6, [0.0] * 6]
+        elif test == "count-mismatch":
+            st["predicted"] = st["predicted"][:1] + st["predicted"]
+        elif test == "five-wide":
+            st["observed"] = [[b[:5] for b in tr] for tr in st["observed"]]
+        elif test == "strings":
+            st["observed"][0][0][0] = "1.0"
+        elif test == "empty-object":
+            st = {}
+        elif test == "not-json":
+            text = "{observed: [[[1,2,3,4,5,6]]]"
+        elif test == "array":
+            text = "[1, 2, 3]"
+        elif test == "huge-numbers":
+            st["predicted"][0][0][0] = 1e308
+            st["f32_error"] = 1e308
+        if text is None:
+            text = json.dumps(st, separators=(",", ":"))
+        meta["selftest"] = text
+    if meta is not None and extra:
+        meta.update(extra)
+    return safetensors_io.serialize(stored, meta, dtype=dtype)
+
+
+def option_bytes(task: int = 0, horizon: int = 0, decoder: int = 0, bf16: bool = False, no_verify: bool = False,
+                 clamp: int = 0, observe: int = 0, threads2: bool = False, near_clamp: bool = False,
+                 check: bool = False, tight: bool = False) -> bytes:
+    """The 2 leading bytes fuzz_model.cpp decodes into LoadOptions and its batch."""
+    a = task | horizon << 2 | decoder << 4 | int(bf16) << 6 | int(no_verify) << 7
+    b = clamp | observe << 2 | int(threads2) << 4 | int(near_clamp) << 5 | int(check) << 6 | int(tight) << 7
+    return bytes([a, b])
+
+
+# --- hand-made safetensors files ------------------------------------------------
+
+def raw_safetensors(header: dict | str, data: bytes = b"", pad: bool = True) -> bytes:
+    text = header if isinstance(header, str) else json.dumps(header, separators=(",", ":"))
+    raw = text.encode()
+    if pad:
+        raw += b" " * (-len(raw) % 8)
+    return struct.pack("<Q", len(raw)) + raw + data
+
+
+def odd_safetensors() -> dict[str, bytes]:
+    f32 = np.arange(6, dtype="<f4").tobytes()
+    out = {
+        "empty_object": raw_safetensors({}),
+        "metadata_only": raw_safetensors({"__metadata__": {"task": "3D_bounding_box", "predict": "4"}}),
+        "zero_elements_1d": raw_safetensors({"a": {"dtype": "F32", "shape": [0], "data_offsets": [0, 0]}}),
+        "zero_elements_2d": raw_safetensors({"a": {"dtype": "F64", "shape": [0, 3], "data_offsets": [0, 0]},
+                                             "b": {"dtype": "F32", "shape": [2, 0], "data_offsets": [0, 0]}}),
+        "zero_with_data": raw_safetensors({"z": {"dtype": "F16", "shape": [0], "data_offsets": [0, 0]},
+                                           "a": {"dtype": "F32", "shape": [2, 3], "data_offsets": [0, 24]}}, f32),
+        "scalar": raw_safetensors({"s": {"dtype": "F32", "shape": [], "data_offsets": [0, 4]}}, f32[:4]),
+        "three_d": raw_safetensors({"t": {"dtype": "F32", "shape": [1, 2, 3], "data_offsets": [0, 24]}}, f32),
+        "unaligned": raw_safetensors({"a": {"dtype": "F32", "shape": [2, 3], "data_offsets": [0, 24]}}, f32,
+                                     pad=False),
+        "unaligned_f64": raw_safetensors('{"a":{"dtype":"F64","shape":[1,3],"data_offsets":[0,24]}} ',
+                                         np.array([1.0, -2.5, 1e300]).astype("<f8").tobytes(), pad=False),
+        "f64_beyond_float": raw_safetensors({"a": {"dtype": "F64", "shape": [2], "data_offsets": [0, 16]}},
+                                            np.array([1.0, 1e300]).astype("<f8").tobytes()),
+        "f16_inf_nan": raw_safetensors({"a": {"dtype": "F16", "shape": [4], "data_offsets": [0, 8]}},
+                                       struct.pack("<4H", 0x3C00, 0x0001, 0x7C00, 0x7E00)),
+        "bf16_subnormal_nan": raw_safetensors({"a": {"dtype": "BF16", "shape": [2, 2], "data_offsets": [0, 8]}},
+                                              struct.pack("<4H", 0x3F80, 0x0001, 0x8000, 0x7FC1)),
+        "f32_nan": raw_safetensors({"a": {"dtype": "F32", "shape": [2], "data_offsets": [0, 8]}},
+                                   struct.pack("<2f", 1.0, float("nan"))),
+        "overlap": raw_safetensors({"a": {"dtype": "F32", "shape": [2], "data_offsets": [0, 8]},
+                                    "b": {"dtype": "F32", "shape": [2], "data_offsets": [4, 12]}}, f32[:12]),
+        "gap": raw_safetensors({"a": {"dtype": "F32", "shape": [1], "data_offsets": [4, 8]}}, f32[:8]),
+        "trailing": raw_safetensors({"a": {"dtype": "F32", "shape": [1], "data_offsets": [0, 4]}}, f32[:8]),
+        "bad_dtype": raw_safetensors({"a": {"dtype": "I32", "shape": [1], "data_offsets": [0, 4]}}, f32[:4]),
+        "negative_shape": raw_safetensors({"a": {"dtype": "F32", "shape": [-1], "data_offsets": [0, 4]}}, f32[:4]),
+        "huge_shape": raw_safetensors({"a": {"dtype": "F32", "shape": [0, 9223372036854775807],
+                                             "data_offsets": [0, 0]}}),
+        "huge_shape_product": raw_safetensors({"a": {"dtype": "BF16", "shape": [4294967296, 4294967296],
+                                                     "data_offsets": [0, 0]}}),
+        "float_shape": raw_safetensors({"a": {"dtype": "F32", "shape": [1.0], "data_offsets": [0, 4]}}, f32[:4]),
+        "metadata_number": raw_safetensors({"__metadata__": {"predict": 4}}),
+        "metadata_array": raw_safetensors({"__metadata__": ["task"]}),
+        "duplicate_keys": raw_safetensors('{"a":{"dtype":"F32","shape":[1],"data_offsets":[0,4]},'
+                                          '"a":{"dtype":"F32","shape":[1],"data_offsets":[0,4]}}', f32[:4]),
+        "header_too_long": struct.pack("<Q", 1 << 62) + b"{}",
+        "header_length_only": struct.pack("<Q", 0),
+        "short": b"\x02\x00\x00",
+        "not_json": raw_safetensors("{dtype: F32}"),
+        "json_array": raw_safetensors("[]"),
+        "utf8_names": raw_safetensors({"\u00e9t\u00e9": {"dtype": "F32", "shape": [1], "data_offsets": [0, 4]}},
+                                      f32[:4]),
+        "nul_in_json": raw_safetensors('{"a\\u0000b":{"dtype":"F32","shape":[1],"data_offsets":[0,4]}}', f32[:4]),
+        "offsets_reversed": raw_safetensors({"a": {"dtype": "F32", "shape": [0], "data_offsets": [4, 0]}}, f32[:4]),
+        "offsets_strings": raw_safetensors({"a": {"dtype": "F32", "shape": [1], "data_offsets": ["0", "4"]}}, f32[:4]),
+    }
+    return out
+
+
+# --- CSV ------------------------------------------------------------------------
+
+def nested(rows: list[list[float]], sep: str = ", ") -> str:
+    return "[" + sep.join("[" + ", ".join(repr(float(v)) for v in r) + "]" for r in rows) + "]"
+
+
+def pandas_array(rows: list[list[float]]) -> str:
+    """numpy's multi-line print of an array, as pandas writes an array cell."""
+    return "[" + "\n ".join("[" + " ".join(f"{v:.8f}" for v in r) + "]" for r in rows) + "]"
+
+
+def csv_files(rng: np.random.Generator) -> dict[str, bytes]:
+    def boxes(n: int, dim: int = 6) -> list[list[float]]:
+        return np.round(rng.uniform(-5, 30, (n, dim)), 4).tolist()
+
+    def onehot(n: int) -> list[list[float]]:
+        return np.eye(3)[rng.integers(0, 3, n)].tolist()
+
+    def public(rows: int, obs: int = 4, pred: int = 4, crlf: bool = False) -> str:
+        eol = "\r\n" if crlf else "\n"
+        lines = [",bounding_box,future_bounding_box,label,future_label"]
+        for i in range(rows):
+            lines.append(f'{i},"{nested(boxes(obs))}","{nested(boxes(pred))}","{nested(onehot(obs))}",'
+                         f'"{nested(onehot(pred))}"')
+        return eol.join(lines) + eol
+
+    out = {
+        "public_4x4": public(3),
+        "public_15x60": public(1, 15, 60),
+        "public_crlf": public(2, crlf=True),
+        "public_no_final_newline": public(2).rstrip("\n"),
+        "multiline_cells": ",bounding_box,future_bounding_box\n0,\"" + pandas_array(boxes(3)) + "\",\""
+                           + pandas_array(boxes(2)) + "\"\n",
+        "multiline_crlf": (",bounding_box\r\n0,\"" + pandas_array(boxes(2)).replace("\n", "\r\n") + "\"\r\n"),
+        "empty": "",
+        "blank_lines": "\n\n\r\n",
+        "header_only": ",bounding_box,future_bounding_box,label,future_label\n",
+        "header_only_no_newline": "bounding_box",
+        "width_4": "bounding_box,future_bounding_box\n\"" + nested(boxes(2, 4)) + "\",\"" + nested(boxes(3, 4)) + "\"\n",
+        "width_3": "label,future_label\n\"" + nested(onehot(2)) + "\",\"" + nested(onehot(1)) + "\"\n",
+        "width_mixed": "a,b,c\n\"" + nested(boxes(1, 3)) + "\",\"" + nested(boxes(1, 4)) + "\",\"" + nested(boxes(1, 6)) + "\"\n",
+        "empty_lists": "a,b\n[],\"[ ]\"\n",
+        "nan_inf": "a,b,c\n\"[[nan, 1, 2, 3, 4, 5]]\",\"[[inf, -inf, 0, 0, 0, 0]]\",\"[[1e300, -1e300, 1e-320, 0, 0, 0]]\"\n",
+        "float_range": "a,b\n\"[[3.5e38, 1e39, -3.4028235e38, 1e-46, 0, 0]]\",\"[[1e308, 2e308, 0, 0, 0, 0]]\"\n",
+        "numbers_odd": "a\n\"[[-0, +1, .5, 5., 1E5, 0x10]]\"\n\"[[1,2,3,4,5,6],[1,2,3,4,5,6,7]]\"\n",
+        "quotes": "a,\"b \"\"quoted\"\"\",c\n\"x,y\",\"\"\"\",\"\"\n",
+        "stray_quote": "a,b\nx\"y,z\n",
+        "text_after_quote": "a,b\n\"x\"y,z\n",
+        "unterminated": "a,b\n\"[[1,2,3,4,5,6]\n",
+        "field_count": "a,b\n1\n1,2,3\n",
+        "lone_cr": "a,b\r1,2\r3,4\r",
+        "empty_fields": "a,b,c\n,,\n\"\",,\n",
+        "single_column_empty": "a\n\"\"\n\n",
+        "tabs_spaces": "a\n\"\t[ [ 1 ,2,3 , 4,5,6 ]\t,[1,2,3,4,5,6] ] \"\n",
+        "trailing_comma_list": "a\n\"[[1,2,3,4,5,6],]\"\n\"[[1,2,3,4,5,6]],\"\n",
+        "nul_bytes": "a,b\n\x00,\"\x00\"\n",
+    }
+    return {k: v.encode("utf-8", "surrogatepass") for k, v in out.items()}
+
+
+# --- the corpus -------------------------------------------------------------------
+
+def models(rng: np.random.Generator) -> list[tuple[str, bytes, list[bytes]]]:
+    """(name, file, option byte prefixes for the model corpus)."""
+    default = [option_bytes()]
+    out: list[tuple[str, bytes, list[bytes]]] = []
+    i = 0
+    for task in TASKS:
+        for pos in (True, False):
+            for decoder in DECODERS:
+                for clamp in CLAMPS:
+                    dtype = DTYPES[i % len(DTYPES)]
+                    h = 2 + i % 3
+                    name = f"h{h}_{'attr' if task == TASKS[1] else 'box'}_{'pv' if pos else 'plstm'}_{decoder}_{clamp}_{dtype}"
+                    data = model_file(rng, h=h, task=task, pos_encoder=pos, decoder=decoder, clamp=clamp, dtype=dtype,
+                                      observe=2 + i % 3, predict=1 + i % 4, count=1 + i % 3, near_clamp=i % 5 == 0,
+                                      crossing=i % 4 == 1)
+                    opts = [option_bytes(tight=i % 3 == 0), option_bytes(bf16=True, observe=2, threads2=True, check=True),
+                            option_bytes(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True)]
+                    out.append((name, data, opts[: 1 + i % 3] if i % 2 else opts))
+                    i += 1
+    for dtype in DTYPES:  # every dtype with the attribute task and no metadata
+        out.append((f"h4_attr_nometa_{dtype}", model_file(rng, h=4, task=TASKS[1], dtype=dtype, metadata="none"),
+                    [option_bytes(task=2, horizon=2), option_bytes(task=1, horizon=1, bf16=True),
+                     option_bytes()]))
+    out.append(("h2_box_nometa_minimal", model_file(rng, h=2, metadata="none", attribute_head=False),
+                [option_bytes(task=1, horizon=1), option_bytes(task=2, horizon=2)]))
+    out.append(("h3_box_taskonly", model_file(rng, h=3, metadata="task-only"),
+                [option_bytes(horizon=2), option_bytes()]))
+    out.append(("h3_box_notest", model_file(rng, h=3, test="none"), default))
+    out.append(("h3_attr_notest_bf16", model_file(rng, h=3, task=TASKS[1], test="none", dtype="BF16"), default))
+    out.append(("h2_box_wrongtest", model_file(rng, h=2, test="wrong"),
+                [option_bytes(), option_bytes(no_verify=True, check=True)]))
+    out.append(("h2_attr_wrongtest", model_file(rng, h=2, task=TASKS[1], test="wrong"),
+                [option_bytes(), option_bytes(no_verify=True, check=True)]))
+    out.append(("h3_box_attrhead_box_task", model_file(rng, h=3, attribute_head=True),
+                [option_bytes(), option_bytes(task=2)]))
+    garbage = ("attributes-on-box-task", "no-attributes", "f32-error-string", "f32-error-null", "short-observed",
+               "ragged", "count-mismatch", "five-wide", "strings", "empty-object", "not-json", "array",
+               "huge-numbers")
+    for j, g in enumerate(garbage):
+        task = TASKS[j % 2] if g not in ("attributes-on-box-task", "no-attributes") else \
+            (TASKS[0] if g == "attributes-on-box-task" else TASKS[1])
+        out.append((f"h2_garbage_{g}", model_file(rng, h=2, task=task, test=g),
+                    [option_bytes(), option_bytes(no_verify=True, check=True)]))
+    bad_meta = {
+        "meta_hidden_mismatch": {"hidden_size": "5"},
+        "meta_box_dim_4": {"box_dim": "4"},
+        "meta_task_2d": {"task": "2D_bounding_box-intention"},
+        "meta_task_unknown": {"task": "3D"},
+        "meta_decoder_unknown": {"decoder": "teacher_forcing"},
+        "meta_clamp_unknown": {"clamp": "yes"},
+        "meta_predict_zero": {"predict": "0"},
+        "meta_predict_text": {"predict": "4 steps"},
+        "meta_predict_large": {"predict": "200"},
+        "meta_observe_negative": {"observe": "-3"},
+        "meta_format_pt": {"format": "pt"},
+    }
+    for name, extra in bad_meta.items():
+        out.append((name, model_file(rng, h=2, test="none", extra=extra), default))
+    # Wrong shapes: a box-dimension-4 (2D) model and a non-square recurrent weight.
+    t = tensors_for(rng, 2, True, False)
+    t["speed_encoder.weight_ih_l0"] = t["speed_encoder.weight_ih_l0"][:, :4]
+    out.append(("shape_2d_model", safetensors_io.serialize(t, {"task": TASKS[0], "predict": "2"}), default))
+    t = tensors_for(rng, 2, True, False)
+    t["speed_decoder.weight_hh"] = t["speed_decoder.weight_hh"][:, :1]
+    out.append(("shape_decoder_hh", safetensors_io.serialize(t, {"task": TASKS[0], "predict": "2"}), default))
+    t = tensors_for(rng, 2, False, False)
+    t["fc_speed.bias"] = t["fc_speed.bias"][:0]
+    out.append(("shape_empty_bias", safetensors_io.serialize(t, {"task": TASKS[0], "predict": "2"}), default))
+    t = tensors_for(rng, 2, True, False)
+    del t["pos_encoder.bias_hh_l0"]
+    out.append(("missing_pos_bias", safetensors_io.serialize(t, {"task": TASKS[0], "predict": "2"}), default))
+    t = tensors_for(rng, 2, True, False)
+    t["fc_speed.weight"] = t["fc_speed.weight"] * 1e30
+    out.append(("huge_weights_f32", safetensors_io.serialize(t, {"task": TASKS[0], "predict": "3"}, dtype="F32"),
+                [option_bytes(), option_bytes(bf16=True, clamp=2)]))
+    return out
+
+
+def write(path: str, data: bytes) -> None:
+    with open(path, "wb") as f:
+        f.write(data)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default=os.path.join("build-fuzz", "corpus"),
+                   help="output directory (default build-fuzz/corpus); its safetensors/, model/ and csv/ "
+                        "are replaced")
+    args = p.parse_args(argv)
+    rng = np.random.default_rng(20240611)
+    dirs = {k: os.path.join(args.out, k) for k in ("safetensors", "model", "csv")}
+    for d in dirs.values():
+        shutil.rmtree(d, ignore_errors=True)
+        os.makedirs(d)
+    counts = dict.fromkeys(dirs, 0)
+    for name, data, prefixes in models(rng):
+        write(os.path.join(dirs["safetensors"], name + ".safetensors"), data)
+        counts["safetensors"] += 1
+        for prefix in prefixes:
+            write(os.path.join(dirs["model"], f"{name}.{prefix.hex()}.bin"), prefix + data)
+            counts["model"] += 1
+    for name, data in odd_safetensors().items():
+        write(os.path.join(dirs["safetensors"], name + ".safetensors"), data)
+        write(os.path.join(dirs["model"], f"{name}.0000.bin"), option_bytes() + data)
+        counts["safetensors"] += 1
+        counts["model"] += 1
+    for name, data in csv_files(rng).items():
+        write(os.path.join(dirs["csv"], name + ".csv"), data)
+        counts["csv"] += 1
+    print(f"wrote {args.out}: " + ", ".join(f"{counts[k]} {k}" for k in dirs))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
