@@ -46,7 +46,7 @@ if ! command -v clang++ >/dev/null; then
 elif ! can_link; then
   missing+=(libclang-rt-14-dev)
 fi
-for p in cmake libeigen3-dev nlohmann-json3-dev python3-numpy; do
+for p in cmake libeigen3-dev nlohmann-json3-dev python3-numpy python3-torch; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 if [ ${#missing[@]} -gt 0 ] && [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null; then

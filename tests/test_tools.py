@@ -354,6 +354,24 @@ def test_export_selftest_is_computed_from_stored_weights():
                 assert np.max(np.abs(unrounded - ref_boxes)) > 1e-6, dtype
 
 
+def test_f64_export_keeps_float64_weights():
+    # Weights that float32 cannot hold: the float64 self-test must run on them as
+    # stored (the torch module was once float32 while loading them, off by ~3e-8).
+    rng = np.random.default_rng(3)
+    src = {k: v.double() + torch.from_numpy(rng.uniform(-1e-7, 1e-7, tuple(v.shape)))
+           for k, v in random_state(5, 4).items() if not k.startswith("crossing")}
+    model = pvlstm_torch.model_from_tensors(src, torch.float64, True)
+    for k, v in src.items():
+        assert torch.equal(model.state_dict()[k], v), k
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "f64.safetensors")
+        meta = export_weights.export(src, path, "3D_bounding_box-attribute", 4, 3, "last_velocity", "none", "F64", 3)
+        tensors, _ = safetensors_io.load_file(path)
+        test = json.loads(meta["selftest"])
+        ref, _ = np_predict(tensors, np.array(test["observed"]), 3, "last_velocity", True, clamp=False)
+        assert np.max(np.abs(np.array(test["predicted"]) - ref)) < 1e-12
+
+
 def test_selftest_tracks_exercise_the_clamp():
     tracks = export_weights.synthetic_tracks(5, 4, seed=0, fps=2.0)
     assert tracks.shape == (5, 4, 6) and np.all(tracks[:, :, 2] > 0) and np.all(tracks[:, :, 3:] > 0.3)

@@ -146,7 +146,7 @@ def synthetic_tracks(count: int, observe: int, seed: int, fps: float = 2.0) -> n
     return np.round(tracks * 4096) / 4096
 
 
-def _selftest(tensors64: dict[str, np.ndarray], tensors32: dict[str, np.ndarray], observed: np.ndarray,
+def selftest(tensors64: dict[str, np.ndarray], tensors32: dict[str, np.ndarray], observed: np.ndarray,
               predict: int, decoder: str, attribute: bool, clamp: bool) -> dict[str, Any]:
     runs = []
     for tensors, dtype in ((tensors64, torch.float64), (tensors32, torch.float32)):
@@ -209,7 +209,7 @@ def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, ob
     if selftest_count:
         observed = synthetic_tracks(selftest_count, observe, seed, fps)
         as_f32 = {k: v.astype(np.float32) for k, v in stored.items()}
-        test = _selftest(stored, as_f32, observed, predict, decoder, attribute, clamp == "reference")
+        test = selftest(stored, as_f32, observed, predict, decoder, attribute, clamp == "reference")
         metadata["selftest"] = json.dumps(test, separators=(",", ":"), allow_nan=False)
 
     safetensors_io.save_file(stored, path, metadata, dtype=dtype)

@@ -9,13 +9,13 @@ Writes, under the output directory (default build-fuzz/corpus):
                 tiny PV-LSTMs (hidden size 2..4) of both 3D tasks, with and without the
                 position encoder (P-LSTM), decoders last_velocity and feedback, clamp
                 reference and none, dtypes F32, F64, F16 and BF16, with and without
-                metadata, with a correct self-test (computed here in float64 by a NumPy
-                forward pass), a wrong one and garbage ones
+                metadata, with a correct self-test (PyTorch's, through
+                tools/export_weights.py), a wrong one and garbage ones
   csv/          the public CSV layout and its edge cases: quoted multi-line cells,
                 CRLF, empty, header only, 3-, 4- and 6-wide inner lists, nan, inf, 1e300
 
-Deterministic: the same files on every run. Needs only the standard library and
-NumPy (Debian's python3-numpy); it uses tools/safetensors_io.py to write the files.
+Deterministic: the same files on every run. Needs NumPy and PyTorch (Debian's
+python3-numpy, python3-torch); it uses tools/safetensors_io.py to write the files.
 
 usage: /usr/bin/python3 tools/make_fuzz_corpus.py [--out DIR]
 """
@@ -32,6 +32,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import export_weights  # noqa: E402  (PyTorch computes the valid self-tests)
 import safetensors_io  # noqa: E402
 
 TASKS = ("3D_bounding_box", "3D_bounding_box-attribute")
@@ -69,60 +70,6 @@ def tensors_for(rng: np.random.Generator, h: int, pos_encoder: bool, attribute_h
     return t
 
 
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1 / (1 + np.exp(-x))
-
-
-def _step(t: dict[str, np.ndarray], prefix: str, suffix: str, x: np.ndarray, h: np.ndarray,
-          c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    g = (x @ t[f"{prefix}weight_ih{suffix}"].T + h @ t[f"{prefix}weight_hh{suffix}"].T
-         + t[f"{prefix}bias_ih{suffix}"] + t[f"{prefix}bias_hh{suffix}"])
-    i, f, gg, o = np.split(g, 4, axis=1)
-    c = _sigmoid(f) * c + _sigmoid(i) * np.tanh(gg)
-    return _sigmoid(o) * np.tanh(c), c
-
-
-def forward(t: dict[str, np.ndarray], obs: np.ndarray, horizon: int, decoder: str, attribute: bool,
-            clamp: bool, dtype: type = np.float64) -> tuple[np.ndarray, np.ndarray | None]:
-    """PV-LSTM (tools/pvlstm_torch.py semantics): obs [N, T, 6] -> boxes [N, horizon, 6]
-    and attribute probabilities [N, horizon, 3] (or None)."""
-    t = {k: v.astype(dtype) for k, v in t.items()}
-    obs = obs.astype(dtype)
-    n, h = obs.shape[0], t["speed_encoder.weight_hh_l0"].shape[1]
-    speed = obs[:, 1:] - obs[:, :-1]
-    hs, cs = np.zeros((n, h), dtype), np.zeros((n, h), dtype)
-    for s in range(speed.shape[1]):
-        hs, cs = _step(t, "speed_encoder.", "_l0", speed[:, s], hs, cs)
-    if "pos_encoder.weight_hh_l0" in t:
-        hp, cp = np.zeros((n, h), dtype), np.zeros((n, h), dtype)
-        for s in range(obs.shape[1]):
-            hp, cp = _step(t, "pos_encoder.", "_l0", obs[:, s], hp, cp)
-        hs, cs = hs + hp, cs + cp
-    h0, c0 = hs, cs
-    x, hh, cc, cur, boxes = speed[:, -1], h0, c0, obs[:, -1], []
-    for _ in range(horizon):
-        hh, cc = _step(t, "speed_decoder.", "", x, hh, cc)
-        v = hh @ t["fc_speed.weight"].T + t["fc_speed.bias"]
-        cur = cur + v
-        b = cur.copy()
-        if clamp:
-            b[:, :2] = np.clip(b[:, :2], -100, 100)
-        boxes.append(b)
-        if decoder == "feedback":
-            x = v
-    attrs = None
-    if attribute:
-        x, hh, cc, probs = obs[:, -1], h0, c0, []
-        for _ in range(horizon):
-            hh, cc = _step(t, "attrib_decoder.", "", x, hh, cc)
-            logits = np.maximum(hh @ t["fc_attrib.0.weight"].T + t["fc_attrib.0.bias"], 0)
-            e = np.exp(logits - logits.max(axis=1, keepdims=True))
-            probs.append(e / e.sum(axis=1, keepdims=True))
-            x = np.maximum(hh @ t["pos_embedding.0.weight"].T + t["pos_embedding.0.bias"], 0)
-        attrs = np.stack(probs, axis=1)
-    return np.stack(boxes, axis=1), attrs
-
-
 def tracks(rng: np.random.Generator, n: int, observe: int, near_clamp: bool = False) -> np.ndarray:
     """[n, observe, 6] walking pedestrians, multiples of 2^-12 (exact in float32)."""
     out = np.empty((n, observe, BOX))
@@ -136,19 +83,6 @@ def tracks(rng: np.random.Generator, n: int, observe: int, near_clamp: bool = Fa
         for s in range(observe):
             out[i, s] = np.concatenate([start + s * step, size])
     return np.round(out * 4096) / 4096
-
-
-def selftest(stored: dict[str, np.ndarray], obs: np.ndarray, predict: int, decoder: str, attribute: bool,
-             clamp: bool) -> dict:
-    boxes, attrs = forward(stored, obs, predict, decoder, attribute, clamp)
-    boxes32, attrs32 = forward(stored, obs, predict, decoder, attribute, clamp, np.float32)
-    st = {"observed": obs.tolist(), "predicted": boxes.tolist()}
-    if attribute:
-        st["attributes"] = attrs.tolist()
-    st["f32_error"] = float(np.max(np.abs(boxes32 - boxes)))
-    if attribute:
-        st["f32_attr_error"] = float(np.max(np.abs(attrs32 - attrs)))
-    return st
 
 
 def model_file(rng: np.random.Generator, *, h: int = 3, task: str = "3D_bounding_box", pos_encoder: bool = True,
@@ -174,7 +108,8 @@ def model_file(rng: np.random.Generator, *, h: int = 3, task: str = "3D_bounding
                 "producer": "tools/make_fuzz_corpus.py"}
     if meta is not None and test != "none":
         obs = tracks(rng, count, observe, near_clamp)
-        st = selftest(stored, obs, predict, decoder, attribute, clamp == "reference")
+        as_f32 = {k: v.astype(np.float32) for k, v in stored.items()}
+        st = export_weights.selftest(stored, as_f32, obs, predict, decoder, attribute, clamp == "reference")
         text = None
         if test == "wrong":
             st["predicted"] = (np.asarray(st["predicted"]) + 0.25).tolist()

@@ -159,7 +159,8 @@ def model_from_tensors(tensors: dict[str, Any], dtype: torch.dtype = torch.float
     plstm = "pos_encoder.weight_ih_l0" not in tensors
     # Forking keeps the caller's random stream untouched by the default init.
     with torch.random.fork_rng(devices=[]):
-        model = PVLSTM(hidden, plstm=plstm)
+        # In float64 before loading: a float32 module would round float64 weights.
+        model = PVLSTM(hidden, plstm=plstm).to(torch.float64)
     state = {k: v.detach().to(torch.float64) if isinstance(v, torch.Tensor)
              else torch.as_tensor(np.asarray(v, dtype=np.float64)) for k, v in tensors.items()}
     missing, unexpected = model.load_state_dict(state, strict=False)

@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <memory>
 #include <cmath>
+#include <cstdio>
 #include <optional>
 #include <random>
 #include <string>
@@ -318,9 +319,9 @@ class PVLSTM {
         const SelfTestResult r = checkSelfTest();
         if (!r.passed())
           throw Error(p + ": self-test FAILED: this build's boxes differ from PyTorch's by " +
-                      std::to_string(r.boxError) + " (tolerance " + std::to_string(r.boxTolerance) +
-                      "), attributes by " + std::to_string(r.attributeError) + " (tolerance " +
-                      std::to_string(r.attributeTolerance) + ")");
+                      shortNumber(r.boxError) + " (tolerance " + shortNumber(r.boxTolerance) +
+                      "), attributes by " + shortNumber(r.attributeError) + " (tolerance " +
+                      shortNumber(r.attributeTolerance) + ")");
       }
     }
 
@@ -370,6 +371,12 @@ class PVLSTM {
     p.config_.bf16Weights = false;
     if (config.bf16Weights) p.convertWeightsToBf16();
     return p;
+  }
+
+  static std::string shortNumber(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.3g", v);
+    return buf;
   }
 
   static void checkMeta(const SafetensorsFile& f, const char* key, Eigen::Index value) {
