@@ -6,15 +6,8 @@
 # contract.
 # usage: tests/cli_hostile.sh path/to/bboxpred
 set -uo pipefail
-bin=$(realpath "$1")
-here=$(cd "$(dirname "$0")/.." && pwd)
-py=${PYTHON:-/usr/bin/python3}
+source "$(dirname "$0")/cli_lib.sh"
 cc=${CC:-cc}
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); echo "ok   $1"; }
-bad() { fail=$((fail + 1)); echo "FAIL $1"; }
 
 fixture=$here/tests/fixtures/h96_o4p4_attr_last.safetensors
 cp "$fixture" "$tmp/w.safetensors"
@@ -240,5 +233,4 @@ for sig in TERM INT KILL; do
   rm -f "$tmp"/.out.csv.*.tmp
 done
 
-echo "$pass passed, $fail failed"
-[ "$fail" -eq 0 ]
+finish

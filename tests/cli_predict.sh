@@ -2,14 +2,7 @@
 # End-to-end checks of `bboxpred predict`: CSV in, PyTorch's boxes out, clear errors.
 # usage: tests/cli_predict.sh path/to/bboxpred
 set -euo pipefail
-bin=$(realpath "$1")
-here=$(cd "$(dirname "$0")/.." && pwd)
-py=${PYTHON:-/usr/bin/python3}
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); echo "ok   $1"; }
-bad() { fail=$((fail + 1)); echo "FAIL $1"; }
+source "$(dirname "$0")/cli_lib.sh"
 
 fixture=$here/tests/fixtures/h96_o4p4_attr_last.safetensors
 plain=$here/tests/fixtures/h96_o15p60_attr_last_bf16.safetensors
@@ -93,5 +86,4 @@ expect_error "unterminated quote" "id,bounding_box\n0,\"[[0.0\n" "unterminated q
 if ! "$bin" predict --weights "$tmp/nonexistent.safetensors" --input "$tmp/tracks.csv" --output "$tmp/x.csv" 2>"$tmp/err" &&
    grep -q "nonexistent.safetensors: cannot open" "$tmp/err"; then ok "missing weights file named"; else bad "missing weights file"; fi
 
-echo "$pass passed, $fail failed"
-[ "$fail" -eq 0 ]
+finish

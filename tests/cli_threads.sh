@@ -4,12 +4,7 @@
 # runs it on a ThreadSanitizer build.
 # usage: tests/cli_threads.sh path/to/bboxpred
 set -euo pipefail
-bin=$(realpath "$1")
-here=$(cd "$(dirname "$0")/.." && pwd)
-py=${PYTHON:-/usr/bin/python3}
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
-pass=0 fail=0
+source "$(dirname "$0")/cli_lib.sh"
 "$py" "$here/tools/make_tracks.py" "$tmp/a.csv" --tracks 1500 --observe 4 --seed 1
 "$py" "$here/tools/make_tracks.py" "$tmp/b.csv" --tracks 1500 --observe 6 --seed 2
 # Interleave the two lengths in runs, so that batches end at length changes too.
@@ -21,10 +16,8 @@ for w in h96_o4p4_attr_last h100_o4p4_feedback_used; do
     for opts in "--threads 2" "--threads 2 --batch 7" "--threads 3 --batch 64"; do
       "$bin" predict --weights "$here/tests/fixtures/$w.safetensors" --input "$tmp/tracks.csv" --output "$tmp/many.csv" \
         $mode $opts 2>/dev/null
-      if cmp -s "$tmp/one.csv" "$tmp/many.csv"; then pass=$((pass + 1)); echo "ok   $w $mode $opts"
-      else fail=$((fail + 1)); echo "FAIL $w $mode $opts differs from one thread"; fi
+      if cmp -s "$tmp/one.csv" "$tmp/many.csv"; then ok "$w $mode $opts"; else bad "$w $mode $opts differs from one thread"; fi
     done
   done
 done
-echo "$pass passed, $fail failed"
-[ "$fail" -eq 0 ]
+finish

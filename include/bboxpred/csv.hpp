@@ -147,6 +147,19 @@ class CsvRecordParser {
   std::size_t line_ = 1;
 };
 
+inline std::ptrdiff_t csvColumn(const std::vector<std::string>& header, std::string_view name) {
+  for (std::size_t i = 0; i < header.size(); ++i)
+    if (header[i] == name) return static_cast<std::ptrdiff_t>(i);
+  return -1;
+}
+
+inline std::size_t csvRequireColumn(const std::string& path, const std::vector<std::string>& header,
+                                    std::string_view name) {
+  const std::ptrdiff_t c = csvColumn(header, name);
+  if (c < 0) throw Error(path + ": no column '" + std::string(name) + "' in the header");
+  return static_cast<std::size_t>(c);
+}
+
 inline std::string csvWhere(const std::string& path, std::size_t line, std::size_t row,
                             const std::string& column) {
   return path + ":" + std::to_string(line) + ": row " + std::to_string(row + 1) + ", column '" + column + "'";
@@ -162,17 +175,9 @@ struct CsvTable {
   std::vector<std::vector<std::size_t>> lines;  ///< start line of each field of each row
 
   /// Index of the column named `name`, or -1.
-  std::ptrdiff_t column(std::string_view name) const {
-    for (std::size_t i = 0; i < header.size(); ++i)
-      if (header[i] == name) return static_cast<std::ptrdiff_t>(i);
-    return -1;
-  }
+  std::ptrdiff_t column(std::string_view name) const { return detail::csvColumn(header, name); }
   /// Index of the column named `name`; throws naming the file when it is absent.
-  std::size_t requireColumn(std::string_view name) const {
-    const std::ptrdiff_t c = column(name);
-    if (c < 0) throw Error(path + ": no column '" + std::string(name) + "' in the header");
-    return static_cast<std::size_t>(c);
-  }
+  std::size_t requireColumn(std::string_view name) const { return detail::csvRequireColumn(path, header, name); }
   /// "path:line: row R, column 'name'" for data row `row` (0-based) and column `col`.
   std::string where(std::size_t row, std::size_t col) const {
     return detail::csvWhere(path, lines[row][col], row, header[col]);
@@ -224,17 +229,9 @@ class CsvReader {
   std::size_t rows() const { return rows_; }
 
   /// Index of the column named `name`, or -1.
-  std::ptrdiff_t column(std::string_view name) const {
-    for (std::size_t i = 0; i < header_.size(); ++i)
-      if (header_[i] == name) return static_cast<std::ptrdiff_t>(i);
-    return -1;
-  }
+  std::ptrdiff_t column(std::string_view name) const { return detail::csvColumn(header_, name); }
   /// Index of the column named `name`; throws naming the file when it is absent.
-  std::size_t requireColumn(std::string_view name) const {
-    const std::ptrdiff_t c = column(name);
-    if (c < 0) throw Error(path_ + ": no column '" + std::string(name) + "' in the header");
-    return static_cast<std::size_t>(c);
-  }
+  std::size_t requireColumn(std::string_view name) const { return detail::csvRequireColumn(path_, header_, name); }
 
   /// Reads the next data record into `r` (its buffers are reused); false at the end.
   bool next(CsvRecord& r) {
