@@ -83,6 +83,11 @@ int runBench(int argc, char** argv) {
               << (model.config().bf16Weights ? ", BF16 weights" : "") << ", kernel " << kernelInfo().name << " ("
               << kernelInfo().floatBits << "-bit)\n"
               << "batch  us/pedestrian  pedestrians/s  GFLOP/s\n";
+  for (const Eigen::Index b : batches)
+    if (double(threads) * model.workspaceBytes(b) > double(limits.maxWorkspaceBytes))
+      throw UsageError("--batch " + std::to_string(b) + " with --threads " + std::to_string(threads) +
+                       " needs more workspace memory than the limit of " +
+                       std::to_string(limits.maxWorkspaceBytes >> 20) + " MiB");
   for (const Eigen::Index b : batches) {
     const double s = secondsPerBatch(model, b, observe, threads, budget);
     const double usPerPed = 1e6 * s / double(b);
@@ -100,7 +105,7 @@ int runBench(int argc, char** argv) {
                                 {"horizon", model.config().horizon}, {"task", taskName(model.config().task)}, {"bf16_weights", model.config().bf16Weights},
                                 {"kernel", kernelInfo().name}, {"vector_bits", kernelInfo().floatBits},
                                 {"flops_per_pedestrian", flops}, {"results", results}}
-                     .dump(2)
+                     .dump(2, ' ', false, nlohmann::json::error_handler_t::replace)
               << "\n";
   return 0;
 }

@@ -23,17 +23,22 @@ struct UsageError : Error {
   using Error::Error;
 };
 
+/// --help or -h: the program prints its usage and exits 0.
+struct HelpRequested {};
+
 /// `--name value` options and `--flag` switches; anything else is an error naming it.
 class Args {
  public:
   Args(int argc, char** argv, std::set<std::string> valued, std::set<std::string> flags) {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
+      if (a == "--help" || a == "-h") throw HelpRequested{};
       if (flags.count(a)) {
         flags_.insert(a);
       } else if (valued.count(a)) {
         if (i + 1 >= argc) throw UsageError(std::string(argv[0]) + ": option " + a + " needs a value");
         values_[a] = argv[++i];
+        if (values_[a].empty()) throw UsageError(std::string(argv[0]) + ": option " + a + " needs a non-empty value");
       } else {
         throw UsageError(std::string(argv[0]) + ": unknown argument '" + a + "' (see bboxpred --help)");
       }
@@ -85,6 +90,7 @@ inline LoadOptions loadOptions(const Args& a) {
   }
   if (a.get("--horizon")) o.horizon = a.positive("--horizon", 0, long(o.limits.maxSteps));
   o.bf16Weights = a.flag("--bf16");
+  if (o.bf16Weights && a.flag("--double")) throw UsageError("--bf16 and --double: BF16 weights are for float models");
   return o;
 }
 

@@ -99,9 +99,12 @@ EvaluateArgs parseArgs(int argc, char** argv) {
       inlineValue = true;
     }
     const auto next = [&]() -> std::string {
-      if (inlineValue) return value;
-      if (i + 1 >= argc) throw UsageError(opt + " needs a value");
-      return argv[++i];
+      if (!inlineValue) {
+        if (i + 1 >= argc) throw UsageError(opt + " needs a value");
+        value = argv[++i];
+      }
+      if (value.empty()) throw UsageError(opt + " needs a non-empty value");
+      return value;
     };
     if (opt == "--input") a.input = next();
     else if (opt == "--predictions") a.predictions = next();
@@ -120,6 +123,14 @@ EvaluateArgs parseArgs(int argc, char** argv) {
     else throw UsageError("unknown argument '" + std::string(argv[i]) + "'");
   }
   if (a.input.empty()) throw UsageError("--input is required");
+  if (a.bf16 && a.useDouble) throw UsageError("--bf16 and --double: BF16 weights are for float models");
+  if (!a.task.empty()) {
+    try {
+      bboxpred::parseTask(a.task, "--task");
+    } catch (const Error& e) {
+      throw UsageError(e.what());
+    }
+  }
   if (int(!a.predictions.empty()) + int(!a.baseline.empty()) + int(!a.weights.empty()) != 1)
     throw UsageError("give exactly one of --predictions, --weights and --baseline");
   if (!a.baseline.empty() && a.baseline != "zero-velocity" && a.baseline != "constant-velocity")
@@ -148,7 +159,7 @@ struct Block {
   Batch targets;   // 3 x (n * horizon) attribute targets, or empty (no target column)
 };
 
-constexpr Eigen::Index kBlockRows = 4096;
+constexpr Eigen::Index kBlockRows = 1024;
 
 /// Parses list cell `col` of record `r`: `expect` entries (or >= `atLeast` when
 /// expect < 0), of which the first `keep` go to out.middleCols(k * keep, keep).
@@ -163,6 +174,13 @@ void readListCell(const bboxpred::CsvReader& in, const bboxpred::CsvRecord& r, s
     throw Error(where + ": " + std::to_string(m.cols()) + " entries, fewer than " + std::to_string(atLeast) + " " +
                 why);
   out.middleCols(k * keep, keep) = m.leftCols(keep);
+}
+
+/// Frees the text of every field of `r` but those in `keep`: a block keeps its rows'
+/// line numbers and identities, not their cells.
+void dropText(bboxpred::CsvRecord& r, const std::vector<std::size_t>& keep) {
+  for (std::size_t c = 0; c < r.fields.size(); ++c)
+    if (std::find(keep.begin(), keep.end(), c) == keep.end()) std::string().swap(r.fields[c]);
 }
 
 /// The input CSV, read a block at a time.
@@ -182,6 +200,10 @@ class InputStream {
     set_.future = bboxpred::parseNestedList<double>(first.fields[futCol_], 6, in_.where(first, futCol_)).cols();
     if (set_.observe < 1) throw Error(in_.where(first, obsCol_) + ": no observed boxes");
     if (set_.future < 1) throw Error(in_.where(first, futCol_) + ": no future boxes");
+    bboxpred::detail::checkLimit(in_.where(first, obsCol_) + ": observed boxes", set_.observe, limits.maxSteps, "maxSteps");
+    bboxpred::detail::checkLimit(in_.where(first, futCol_) + ": future boxes", set_.future, limits.maxSteps, "maxSteps");
+    for (const char* key : {"ID", "scene", "frame"})
+      if (in_.column(key) >= 0) keep_.push_back(std::size_t(in_.column(key)));
     set_.horizon = set_.horizonGiven ? a.horizon : set_.future;
     if (set_.horizon > set_.future)
       throw Error(a.input + ": --horizon " + std::to_string(set_.horizon) + " exceeds the " +
@@ -235,6 +257,7 @@ class InputStream {
       readListCell(in_, r, obsCol_, 6, s.observe, 0, s.observe, like, b.observed, k);
       readListCell(in_, r, futCol_, 6, s.future, 0, s.horizon, like, b.truth, k);
       if (targets) readListCell(in_, r, std::size_t(labelCol_), 3, -1, s.horizon, s.horizon, why, b.targets, k);
+      dropText(b.records[std::size_t(k)], keep_);
     }
     set_.n += n;
     return true;
@@ -245,6 +268,7 @@ class InputStream {
   bboxpred::CsvReader in_;
   std::size_t obsCol_, futCol_;
   std::ptrdiff_t labelCol_ = -1;
+  std::vector<std::size_t> keep_;  // identity columns, compared with a predictions file
   EvaluationSet set_;
   bboxpred::CsvRecord pending_;
   bool hasPending_ = false;
@@ -292,7 +316,7 @@ class FileSource : public PredictionSource {
  public:
   FileSource(const EvaluateArgs& a, const InputStream& in, const bboxpred::Limits& limits)
       : PredictionSource(a.predictions), p_(a.predictions, limits), boxCol_(p_.requireColumn("predicted_bounding_box")),
-        attrCol_(p_.column("predicted_attribute")) {
+        attrCol_(p_.column("predicted_attribute")), rowCol_(p_.column("row")) {
     for (const char* key : {"ID", "scene", "frame"}) {
       const std::ptrdiff_t ci = in.reader().column(key), cp = p_.column(key);
       if (ci >= 0 && cp >= 0) ids_.emplace_back(std::size_t(ci), std::size_t(cp));
@@ -319,8 +343,12 @@ class FileSource : public PredictionSource {
         if (r.fields[cp] != ir.fields[ci])
           throw Error(p_.where(r, cp) + ": '" + r.fields[cp] + "' does not match " + in.reader().where(ir, ci) + " '" +
                       ir.fields[ci] + "'");
+      if (rowCol_ >= 0 && r.fields[std::size_t(rowCol_)] != std::to_string(b.first + k))
+        throw Error(p_.where(r, std::size_t(rowCol_)) + ": '" + r.fields[std::size_t(rowCol_)] + "', expected " +
+                    std::to_string(b.first + k) + " (the predictions must be in the input's row order)");
       readListCell(p_, r, boxCol_, 6, expect_, s.horizon, s.horizon, why_, pred.boxes, k);
       if (attrCol_ >= 0) readListCell(p_, r, std::size_t(attrCol_), 3, expect_, s.horizon, s.horizon, why_, pred.attributes, k);
+      dropText(r, {});
     }
     return pred;
   }
@@ -341,7 +369,7 @@ class FileSource : public PredictionSource {
  private:
   bboxpred::CsvReader p_;
   std::size_t boxCol_;
-  std::ptrdiff_t attrCol_;
+  std::ptrdiff_t attrCol_, rowCol_;  // rowCol_: bboxpred predict's 0-based `row`
   std::vector<std::pair<std::size_t, std::size_t>> ids_;
   Eigen::Index expect_ = -1;
   std::string why_;
@@ -353,10 +381,18 @@ template <typename Scalar>
 class ModelSource : public PredictionSource {
  public:
   ModelSource(const EvaluateArgs& a, const InputStream& in) : PredictionSource(a.weights), model_(load(a, in)) {
+    if (in.set().observe < 2)
+      throw Error(a.input + ": row 1 has " + std::to_string(in.set().observe) +
+                  " observed box(es); the model needs at least 2");
     ws_ = model_.makeWorkspace(64);
   }
   Prediction<double> predict(InputStream& in, const Block& b) override {
     obs_ = b.observed.cast<Scalar>();
+    if (!obs_.allFinite())  // finite doubles beyond float's range
+      for (Eigen::Index c = 0; c < obs_.cols(); ++c)
+        if (!obs_.col(c).allFinite())
+          throw Error(in.reader().where(b.records[std::size_t(c / in.set().observe)], in.observedColumn()) +
+                      ": value out of range of float in box " + std::to_string(c % in.set().observe + 1));
     model_.predict(obs_, in.set().observe, in.set().horizon, ws_, out_);
     return Prediction<double>{out_.boxes.template cast<double>(), out_.attributes.template cast<double>()};
   }
@@ -368,7 +404,7 @@ class ModelSource : public PredictionSource {
  private:
   static bboxpred::PVLSTM<Scalar> load(const EvaluateArgs& a, const InputStream& in) {
     bboxpred::LoadOptions o;
-    if (!a.task.empty()) o.task = bboxpred::parseTask(a.task, "--task");
+    if (!a.task.empty()) o.task = bboxpred::parseTask(a.task, "--task");  // checked by parseArgs
     o.bf16Weights = a.bf16;
     o.horizon = in.set().horizon;
     return bboxpred::PVLSTM<Scalar>::load(a.weights, o);
@@ -564,18 +600,29 @@ int runEvaluate(int argc, char** argv) {
     while (input.next(block, attrsPredicted)) {
       const Prediction<double> pred = source->predict(input, block);
       checkBoxes(input, block, *source, pred, warnings);
-      if (attrsPredicted && block.targets.size() > 0)
-        acc.add(pred.boxes, block.truth, pred.attributes, block.targets, block.first);
-      else
-        acc.add(pred.boxes, block.truth, block.first);
+      try {
+        if (attrsPredicted && block.targets.size() > 0)
+          acc.add(pred.boxes, block.truth, pred.attributes, block.targets, block.first);
+        else
+          acc.add(pred.boxes, block.truth, block.first);
+      } catch (const Error& e) {  // its tracks are counted from 0 over the whole input
+        throw Error(args.input + " against " + source->name + ": " + e.what());
+      }
     }
     source->finish(input);
     for (const auto& w : warnings.shown) std::cerr << "warning: " << w << "\n";
     if (warnings.count > Warnings::kShown)
       std::cerr << "warning: ... and " << warnings.count - Warnings::kShown << " more degenerate boxes\n";
-    const bboxpred::Metrics m = acc.finalize();
+    const bboxpred::Metrics m = [&] {
+      try {
+        return acc.finalize();
+      } catch (const Error& e) {
+        throw Error(args.input + (args.batchMean ? " with --batch-mean " + std::to_string(args.batchMean) : "") +
+                    ": " + e.what());
+      }
+    }();
     if (args.json)
-      std::cout << toJson(args, input.set(), *source, m).dump(1) << "\n";
+      std::cout << toJson(args, input.set(), *source, m).dump(1, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
     else
       printTable(std::cout, args, input.set(), *source, m, attrsPredicted);
     return 0;
@@ -583,7 +630,7 @@ int runEvaluate(int argc, char** argv) {
     std::cerr << "bboxpred evaluate: " << e.what() << "\n";
     return 1;
   } catch (const std::bad_alloc&) {
-    std::cerr << "bboxpred evaluate: out of memory\n";
+    std::cerr << "bboxpred evaluate: " << args.input << ": out of memory\n";
     return 1;
   }
 }

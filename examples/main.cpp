@@ -4,6 +4,7 @@
 #include <csignal>
 #include <cstring>
 #include <iostream>
+#include <iterator>
 #include <new>
 
 #include <unistd.h>
@@ -13,6 +14,9 @@ namespace {
 // The temporary output of the running command, removed if a signal ends the process.
 char temporaryPath[4096];
 volatile std::sig_atomic_t temporaryArmed = 0;
+// The signals that end a process by default; the guard catches those not ignored.
+constexpr int kFatalSignals[] = {SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGXCPU, SIGUSR1, SIGUSR2, SIGALRM};
+struct sigaction previous[sizeof kFatalSignals / sizeof kFatalSignals[0]];
 
 extern "C" void removeTemporaryAndDie(int sig) {
   if (temporaryArmed) ::unlink(temporaryPath);
@@ -52,12 +56,19 @@ TemporaryGuard::TemporaryGuard(const AtomicFile& f) {
   if (p.size() >= sizeof temporaryPath) return;  // too long to record: a signal leaves it behind
   std::memcpy(temporaryPath, p.c_str(), p.size() + 1);
   temporaryArmed = 1;
-  for (int sig : {SIGINT, SIGTERM, SIGHUP}) std::signal(sig, removeTemporaryAndDie);
+  struct sigaction act {};
+  act.sa_handler = removeTemporaryAndDie;
+  sigemptyset(&act.sa_mask);
+  for (std::size_t i = 0; i < std::size(kFatalSignals); ++i) {
+    sigaction(kFatalSignals[i], nullptr, &previous[i]);
+    // A signal the parent ignores (nohup, a background job) stays ignored.
+    if (previous[i].sa_handler != SIG_IGN) sigaction(kFatalSignals[i], &act, nullptr);
+  }
 }
 
 TemporaryGuard::~TemporaryGuard() {
+  for (std::size_t i = 0; i < std::size(kFatalSignals); ++i) sigaction(kFatalSignals[i], &previous[i], nullptr);
   temporaryArmed = 0;
-  for (int sig : {SIGINT, SIGTERM, SIGHUP}) std::signal(sig, SIG_DFL);
 }
 
 }  // namespace bboxpred::cli
@@ -70,6 +81,8 @@ int main(int argc, char** argv) {
   const std::string cmd = argv[1];
   // A closed standard output (`| head`) is an error to report, not a signal to die of.
   std::signal(SIGPIPE, SIG_IGN);
+  // Likewise a file-size limit (ulimit -f): the write fails with EFBIG and is reported.
+  std::signal(SIGXFSZ, SIG_IGN);
   const auto flushed = [&](int status) {
     std::cout.flush();
     if (std::cout) return status;
@@ -80,6 +93,9 @@ int main(int argc, char** argv) {
     if (cmd == "predict") return flushed(bboxpred::cli::runPredict(argc - 1, argv + 1));
     if (cmd == "evaluate") return flushed(bboxpred::cli::runEvaluate(argc - 1, argv + 1));
     if (cmd == "bench") return flushed(bboxpred::cli::runBench(argc - 1, argv + 1));
+  } catch (const bboxpred::cli::HelpRequested&) {
+    std::cout << kUsage;
+    return flushed(0);
   } catch (const bboxpred::cli::UsageError& e) {
     std::cerr << "bboxpred " << cmd << ": usage error: " << e.what() << "\n";
     return 2;

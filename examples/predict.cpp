@@ -24,7 +24,8 @@ struct ThreadState {
 // to s.text. A batch is a run of consecutive tracks of the same length.
 template <typename Scalar>
 void predictRange(const PVLSTM<Scalar>& model, const std::vector<TrackBatch<Scalar>>& tracks, std::size_t begin,
-                  std::size_t end, Eigen::Index batch, std::size_t firstRow, ThreadState<Scalar>& s) {
+                  std::size_t end, Eigen::Index batch, std::size_t firstRow, const std::string& input,
+                  ThreadState<Scalar>& s) {
   const Eigen::Index horizon = model.config().horizon;
   s.text.clear();
   for (std::size_t r = begin; r < end;) {
@@ -41,7 +42,7 @@ void predictRange(const PVLSTM<Scalar>& model, const std::vector<TrackBatch<Scal
       for (Eigen::Index j = 0; j < n; ++j)
         if (!s.out.boxes.middleCols(j * horizon, horizon).allFinite() ||
             (s.out.attributes.size() && !s.out.attributes.middleCols(j * horizon, horizon).allFinite()))
-          throw Error("row " + std::to_string(firstRow + r + std::size_t(j)) +
+          throw Error(input + ": row " + std::to_string(firstRow + r + std::size_t(j) + 1) +
                       ": the prediction overflows (non-finite); the input's values are too large for the model");
     for (Eigen::Index j = 0; j < n; ++j) {
       s.text += std::to_string(firstRow + r + std::size_t(j));
@@ -69,6 +70,11 @@ int predictAs(const Args& a) {
   const std::size_t threads = std::size_t(a.positive("--threads", 1, limits.maxThreads));
   const LoadOptions options = loadOptions(a);
   const auto model = PVLSTM<Scalar>::load(weights, options);
+  if (double(threads) * model.workspaceBytes(batch) > double(limits.maxWorkspaceBytes))
+    throw UsageError("--batch " + std::to_string(batch) + " with --threads " + std::to_string(threads) + " needs " +
+                     std::to_string(std::uint64_t(double(threads) * model.workspaceBytes(batch)) >> 20) +
+                     " MiB of workspaces for this model, over the limit of " +
+                     std::to_string(limits.maxWorkspaceBytes >> 20) + " MiB");
   CsvReader in(input, limits);
   const std::size_t col = in.requireColumn("bounding_box");
   AtomicFile out(output, {input, weights});
@@ -97,7 +103,7 @@ int predictAs(const Args& a) {
     const std::size_t per = (tracks.size() + threads - 1) / threads;
     runThreads(threads, [&](std::size_t t) {
       predictRange(model, tracks, std::min(tracks.size(), t * per), std::min(tracks.size(), (t + 1) * per), batch,
-                   total, state[t]);
+                   total, input, state[t]);
     });
     for (const auto& s : state) out.write(s.text);
     total += tracks.size();

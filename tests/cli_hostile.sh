@@ -114,7 +114,7 @@ rm -f "$tmp/big_out.csv"
 # Finite weights whose velocities (3e38 m per step) overflow float positions: the row is
 # named, no "inf" written.
 craft overflow 'import array; s, e = h["fc_speed.bias"]["data_offsets"]; d = d[:s] + array.array("f", [3e38] * 6).tobytes() + d[e:]; del m["selftest"]; st = ""'
-check "weights that overflow float: the row named" 1 "row 0: the prediction overflows" -- \
+check "weights that overflow float: the row named" 1 "tracks\.csv: row 1: the prediction overflows" -- \
   $(predict "$tmp/overflow.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
 printf ',bounding_box\n0,"[[0.0, 1.0, 10.0' > "$tmp/cut.csv"
 check "csv: truncated inside a quoted cell" 1 "cut\.csv:2: unterminated quoted field" -- \
@@ -130,6 +130,44 @@ if grep -qE 'nan|null|inf' "$tmp/stdout.err"; then bad "evaluate 1e300: $(cat "$
 check "evaluate: header only" 1 "header\.csv.*no data rows|no column" -- evaluate --input "$tmp/header.csv" --baseline zero-velocity
 check "evaluate: a directory" 1 "is a directory" -- evaluate --input "$tmp" --baseline zero-velocity
 
+printf '\xef\xbb\xbf' > "$tmp/bom.csv"; cat "$tmp/tracks.csv" >> "$tmp/bom.csv"
+if "$bin" $(predict "$tmp/w.safetensors" "$tmp/bom.csv" "$tmp/bom_out.csv") 2>/dev/null; then ok "csv: a UTF-8 byte-order mark is ignored"; else bad "csv: BOM"; fi
+rm -f "$tmp/bom_out.csv" "$tmp/bom.csv"
+mkfifo "$tmp/in.pipe"
+check "csv: a FIFO without a writer does not block" 1 "in\.pipe: empty file" -- $(predict "$tmp/w.safetensors" "$tmp/in.pipe" "$tmp/out.csv")
+rm -f "$tmp/in.pipe"
+"$py" -c "
+import sys
+rows = open(sys.argv[1]).read().splitlines()
+big = '[' + ', '.join(['[0.0, 1.0, 10.0, 0.6, 1.7, 0.7]'] * 1001) + ']'
+open(sys.argv[2], 'w').write(rows[0] + '\n0,\"' + big + '\",\"' + big + '\"\n')" "$tmp/tracks.csv" "$tmp/long.csv"
+check "evaluate: a track over Limits::maxSteps" 1 "long\.csv:2: row 1, column 'bounding_box': observed boxes = 1001 exceeds" -- \
+  evaluate --input "$tmp/long.csv" --baseline zero-velocity
+rm -f "$tmp/long.csv"
+cp "$tmp/tracks.csv" "$tmp/"$'bad\xff'.csv
+check "evaluate --json: a file name that is not UTF-8" 0 "" -- evaluate --input "$tmp/"$'bad\xff'.csv --baseline zero-velocity --json
+rm -f "$tmp/"$'bad\xff'.csv
+"$bin" $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/p.csv") 2>/dev/null
+(head -1 "$tmp/p.csv"; tail -n +2 "$tmp/p.csv" | tac) > "$tmp/p_rev.csv"
+check "evaluate: predictions in another row order" 1 "p_rev\.csv:2: row 1, column 'row': '4', expected 0" -- \
+  evaluate --input "$tmp/tracks.csv" --predictions "$tmp/p_rev.csv"
+rm -f "$tmp/p.csv" "$tmp/p_rev.csv"
+"$py" -c "import struct; f = open('$tmp/sparse.safetensors', 'wb'); f.write(struct.pack('<Q', 1 << 40)); f.truncate(8 << 30)"
+/usr/bin/time -f 'rss %M' -o "$tmp/rss" "$bin" $(predict "$tmp/sparse.safetensors" "$tmp/tracks.csv" "$tmp/out.csv") 2>"$tmp/stderr.err"
+if grep -q "Limits::maxHeaderBytes" "$tmp/stderr.err" && [ "$(awk '/^rss/ {print $2}' "$tmp/rss")" -lt 100000 ]; then ok "an 8 GB sparse file with a bogus header length: refused unread"
+else bad "sparse weights: rss $(cat "$tmp/rss") kB $(cat "$tmp/stderr.err")"; fi
+rm -f "$tmp/sparse.safetensors"
+craft deepjson 'st = "[" * 1000000'
+check "weights: a self-test nested a million deep" 1 "deepjson\.safetensors: metadata 'selftest': JSON nested deeper" -- \
+  $(predict "$tmp/deepjson.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
+craft stlong 'st["observed"][0] = st["observed"][0] * 1000'
+check "weights: a self-test track longer than the others" 1 "stlong\.safetensors: metadata 'selftest': 'observed' steps = 4000 exceeds" -- \
+  $(predict "$tmp/stlong.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
+craft stpred0 'st["predicted"] = [[] for _ in st["predicted"]]'
+check "weights: a self-test with empty predictions names the file" 1 "stpred0\.safetensors: metadata 'selftest'" -- \
+  $(predict "$tmp/stpred0.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
+rm -f "$tmp"/deepjson.safetensors "$tmp"/stlong.safetensors "$tmp"/stpred0.safetensors
+
 # --- options -------------------------------------------------------------------------
 base=$(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
 check "option: --batch 1e12" 2 "--batch 1000000000000 exceeds the limit" -- $base --batch 1000000000000
@@ -141,6 +179,13 @@ check "option: --horizon 1e6" 2 "--horizon 1000000 exceeds" -- $base --horizon 1
 check "option: --task bogus" 2 "unknown task 'bogus'" -- $base --task bogus
 check "option: unknown" 2 "unknown argument '--frobnicate'" -- $base --frobnicate
 check "option: missing value" 2 "--batch needs a value" -- $base --batch
+check "option: empty value" 2 "--output needs a non-empty value" -- predict --weights "$tmp/w.safetensors" --input "$tmp/tracks.csv" --output ""
+check "option: --bf16 with --double" 2 "--bf16 and --double" -- $base --bf16 --double
+check "option: workspaces over the memory budget" 2 "--batch 65536 with --threads 16 needs .* over the limit" -- $base --batch 65536 --threads 16
+check "evaluate: --bf16 with --double" 2 "--bf16 and --double" -- evaluate --input "$tmp/tracks.csv" --weights "$tmp/w.safetensors" --bf16 --double
+check "evaluate: --task bogus" 2 "unknown task 'bogus'" -- evaluate --input "$tmp/tracks.csv" --weights "$tmp/w.safetensors" --task bogus
+check "predict --help" 0 "" -- predict --help
+grep -q "usage: bboxpred" "$tmp/stdout.err" && ok "predict --help prints the usage" || bad "predict --help output"
 check "bench: --hidden 1e9" 2 "--hidden 1000000000 exceeds" -- bench --hidden 1000000000
 check "bench: --seconds 1e9" 2 "--seconds 1000000000 exceeds" -- bench --seconds 1000000000
 check "evaluate: --horizon 1e6" 2 "--horizon 1000000 exceeds" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --horizon 1000000
@@ -188,7 +233,7 @@ else
 fi
 if [ -z "${BBOXPRED_SANITIZED:-}" ]; then  # ASan reserves more address space than this limit
   before=$(snapshot)
-  (ulimit -v 400000; exec "$bin" $base --batch 65536 --threads 16) 2>"$tmp/stderr.err"
+  (ulimit -v 400000; exec "$bin" $base --batch 65536 --threads 2) 2>"$tmp/stderr.err"
   st=$?
   if [ "$st" -eq 1 ] && grep -q "out of memory" "$tmp/stderr.err" && [ "$before" = "$(snapshot)" ]; then
     ok "memory refused by the system: an error"
@@ -217,9 +262,13 @@ with open(dst, "w") as f:
     for i in range(n):
         f.write(str(i) + rows[i % len(rows)][rows[i % len(rows)].index(","):] + "\n")
 PY
-for sig in TERM INT KILL; do
+# A background job of a script starts with SIGINT ignored: restore it for the child.
+default_signals="import os, signal, sys
+for s in (signal.SIGINT, signal.SIGHUP): signal.signal(s, signal.SIG_DFL)
+os.execv(sys.argv[1], sys.argv[1:])"
+for sig in TERM INT HUP XCPU KILL; do
   echo sentinel > "$tmp/out.csv"
-  "$bin" predict --weights "$tmp/w.safetensors" --input "$tmp/many.csv" --output "$tmp/out.csv" --double 2>/dev/null &
+  "$py" -c "$default_signals" "$bin" predict --weights "$tmp/w.safetensors" --input "$tmp/many.csv" --output "$tmp/out.csv" --double 2>/dev/null &
   pid=$!
   for _ in $(seq 50); do ls -a "$tmp" | grep -q '^\.out\.csv\..*\.tmp$' && break; sleep 0.05; done
   kill -s $sig $pid
@@ -232,5 +281,22 @@ for sig in TERM INT KILL; do
   fi
   rm -f "$tmp"/.out.csv.*.tmp
 done
+# An ignored signal (nohup) stays ignored: the run completes.
+echo sentinel > "$tmp/out.csv"
+(trap '' HUP; exec "$bin" predict --weights "$tmp/w.safetensors" --input "$tmp/many.csv" --output "$tmp/out.csv" --double 2>/dev/null) &
+pid=$!
+for _ in $(seq 50); do ls -a "$tmp" | grep -q '^\.out\.csv\..*\.tmp$' && break; sleep 0.05; done
+kill -s HUP $pid
+wait $pid
+st=$?
+if [ $st -eq 0 ] && [ "$(wc -l < "$tmp/out.csv")" -eq 60001 ]; then ok "SIGHUP ignored by the parent (nohup): the run completes"
+else bad "ignored SIGHUP: exit $st, $(wc -l < "$tmp/out.csv") lines"; fi
+# A file-size limit: a named write error, no SIGXFSZ, no temporary left.
+echo sentinel > "$tmp/out.csv"
+(ulimit -f 100; exec "$bin" predict --weights "$tmp/w.safetensors" --input "$tmp/many.csv" --output "$tmp/out.csv") 2>"$tmp/stderr.err"
+st=$?
+if [ $st -eq 1 ] && grep -q "out\.csv: write error: File too large" "$tmp/stderr.err" && [ "$(cat "$tmp/out.csv")" = sentinel ] &&
+   [ "$(ls -a "$tmp" | grep -c '^\.out\.csv\..*\.tmp$')" -eq 0 ]; then ok "ulimit -f: a named write error, the output untouched"
+else bad "ulimit -f: exit $st $(cat "$tmp/stderr.err")"; fi
 
 finish

@@ -3,6 +3,7 @@
 // bboxpred::Error that names what is wrong, and never with a crash or another type.
 #define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
 #include <bboxpred/atomic_file.hpp>
+#include <bboxpred/baselines.hpp>
 #include <bboxpred/csv.hpp>
 #include <bboxpred/metrics.hpp>
 #include <bboxpred/pvlstm.hpp>
@@ -250,4 +251,22 @@ TEST_CASE("an output never replaces an input, a read-only file or a non-file") {
   CHECK(std::filesystem::is_symlink(dir + "/outlink.csv"));
   CHECK(readBytes(out) == "via link\n");
   std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("sizes from callers are bounded: accumulators, baselines, workspace bytes, JSON depth") {
+  CHECK_THROWS_WITH_AS(MetricsAccumulator<double>(-1), doctest::Contains("must be positive"), Error);
+  CHECK_THROWS_WITH_AS(MetricsAccumulator<double>(Eigen::Index(1) << 40), doctest::Contains("Limits::maxSteps"), Error);
+  const TrackBatch<double> obs = TrackBatch<double>::Ones(6, 4);
+  CHECK_THROWS_AS(ZeroVelocity<double>().predict(obs, 2, -1), Error);
+  CHECK_THROWS_WITH_AS(ZeroVelocity<double>().predict(obs, 2, Eigen::Index(1) << 40), doctest::Contains("Limits::maxSteps"), Error);
+  TempFile t(attributeFixture().bytes());
+  LoadOptions o;
+  o.limits.maxWorkspaceBytes = 1 << 20;
+  const auto model = PVLSTM<float>::load(t.path, o);
+  CHECK(model.workspaceBytes(64) < double(1 << 20));
+  CHECK_NOTHROW(model.makeWorkspace(64));
+  CHECK_THROWS_WITH_AS(model.makeWorkspace(4096), doctest::Contains("Limits::maxWorkspaceBytes"), Error);
+  const std::string deep(100000, '[');
+  CHECK_THROWS_WITH_AS(detail::parseJson(deep.data(), deep.data() + deep.size(), "x"),
+                       doctest::Contains("x: JSON nested deeper than 16 levels"), Error);
 }

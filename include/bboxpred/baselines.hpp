@@ -7,6 +7,7 @@
 
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
+#include <bboxpred/limits.hpp>
 #include <bboxpred/prediction.hpp>
 
 #include <Eigen/Core>
@@ -49,7 +50,9 @@ struct Baseline {
   Prediction<Scalar> predict(const TrackBatch<Scalar>& observed, Eigen::Index observe,
                              Eigen::Index horizon) const {
     Prediction<Scalar> p;
-    p.boxes.resize(6, observe > 0 ? observed.cols() / observe * horizon : 0);
+    if (observe < 1) throw Error("baseline predict: observe must be >= 1");
+    detail::checkLimit("baseline predict: horizon", horizon, Limits().maxSteps, "maxSteps");
+    asError("baseline predict", [&] { p.boxes.resize(6, observed.cols() / observe * horizon); });
     static_cast<const Derived&>(*this).predict(observed, observe, horizon, p.boxes);
     return p;
   }

@@ -200,8 +200,11 @@ class CsvReader {
  public:
   explicit CsvReader(const std::string& path, const Limits& limits = {})
       : path_(path), parser_(path, limits.maxRecordBytes) {
-    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    // O_NONBLOCK: opening a FIFO without a writer must not block (it then reads as
+    // empty); reads block as usual once it is cleared.
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
     if (fd < 0) throw Error(path + ": cannot open for reading: " + std::strerror(errno));
+    ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) & ~O_NONBLOCK);
     struct stat st;
     if (::fstat(fd, &st) != 0 || S_ISDIR(st.st_mode)) {
       ::close(fd);
@@ -211,6 +214,7 @@ class CsvReader {
       source_ = std::make_unique<detail::CsvSource>(fd, path);
       std::vector<std::size_t> lines;
       if (!parser_.next(*source_, header_, lines)) throw Error(path + ": empty file, no header");
+      stripByteOrderMark();
     });
   }
   /// Reads `text`; `path` is only used in messages.
@@ -220,6 +224,7 @@ class CsvReader {
       source_ = std::make_unique<detail::CsvSource>(text);
       std::vector<std::size_t> lines;
       if (!parser_.next(*source_, header_, lines)) throw Error(path_ + ": empty file, no header");
+      stripByteOrderMark();
     });
   }
 
@@ -251,6 +256,11 @@ class CsvReader {
   }
 
  private:
+  // A UTF-8 byte-order mark (spreadsheet exports) is not part of the first column's name.
+  void stripByteOrderMark() {
+    if (!header_.empty() && header_[0].rfind("\xEF\xBB\xBF", 0) == 0) header_[0].erase(0, 3);
+  }
+
   std::string path_;
   std::vector<std::string> header_;
   detail::CsvRecordParser parser_;

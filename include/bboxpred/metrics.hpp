@@ -9,6 +9,7 @@
 #include <bboxpred/box.hpp>
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
+#include <bboxpred/limits.hpp>
 #include <bboxpred/prediction.hpp>
 
 #include <Eigen/Core>
@@ -379,8 +380,12 @@ class MetricsAccumulator {
   using Scalar = Scalar_;
 
   explicit MetricsAccumulator(Eigen::Index horizon, MetricsOptions options = {})
-      : horizon_(horizon), options_(options), sums_(horizon) {
-    if (horizon < 1) throw Error("MetricsAccumulator: horizon must be >= 1");
+      : horizon_(horizon), options_(options),
+        sums_(detail::asError("MetricsAccumulator", [&] {
+          // Checked before the per-step sums are allocated.
+          detail::checkLimit("MetricsAccumulator: horizon", horizon, Limits().maxSteps, "maxSteps");
+          return detail::MetricSums(horizon);
+        })) {
     if (options.aggregation == Aggregation::BatchMean && options.batchSize < 1)
       throw Error("MetricsAccumulator: batch size must be >= 1");
   }

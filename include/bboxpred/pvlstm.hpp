@@ -175,6 +175,10 @@ class PVLSTM {
   Workspace makeWorkspace(Eigen::Index capacity = 64, int threads = 1) const {
     detail::checkLimit("PVLSTM::makeWorkspace: capacity", capacity, limits_.maxBatch, "maxBatch");
     if (threads != 1 && threads != 2) throw Error("PVLSTM::makeWorkspace: 1 or 2 threads");
+    if (workspaceBytes(capacity, threads) > double(limits_.maxWorkspaceBytes))
+      throw Error("PVLSTM::makeWorkspace: a workspace for " + std::to_string(capacity) + " pedestrians takes " +
+                  std::to_string(std::uint64_t(workspaceBytes(capacity, threads)) >> 20) + " MiB, over the limit of " +
+                  std::to_string(limits_.maxWorkspaceBytes >> 20) + " MiB (Limits::maxWorkspaceBytes)");
     return detail::asError("PVLSTM::makeWorkspace", [&] {
       Workspace ws;
       ws.speed_ = speedEncoder_.makeState(capacity);
@@ -189,6 +193,14 @@ class PVLSTM {
       }
       return ws;
     });
+  }
+
+  /// Bytes that makeWorkspace(capacity, threads) allocates.
+  double workspaceBytes(Eigen::Index capacity, int threads = 1) const {
+    const double rows = double(speedEncoder_.stateRows()), hp = double(speedEncoder_.paddedHiddenSize());
+    const double perPedestrian = 2 * (2 * rows * sizeof(Scalar) + rows / 2 * 4 + hp * sizeof(Scalar)) +
+                                 (4 * hp + 15) * sizeof(Scalar);
+    return double(threads) * double(capacity) * perPedestrian;
   }
 
   /// Predicts `horizon` future boxes (-1: config().horizon) for N pedestrians.
@@ -289,7 +301,7 @@ class PVLSTM {
 
     if (!file.meta("selftest").empty()) {
       if (config_.horizon == 0) throw Error(p + ": a self-test but no 'predict' in the metadata");
-      selfTest_ = parseSelfTest(file.meta("selftest"), p);
+      selfTest_ = parseSelfTest(file.meta("selftest"), p, limits_);
       // Attribute probabilities in the self-test mean it was made by the attribute task.
       if (selfTest_->attributes.size()) {
         if (!file.meta("task").empty() && !config_.attribute())
@@ -316,7 +328,12 @@ class PVLSTM {
     fileConfig_ = config_;
     if (selfTest_) {
       if (options.verifySelfTest) {
-        const SelfTestResult r = checkSelfTest();
+        SelfTestResult r;
+        try {
+          r = checkSelfTest();
+        } catch (const Error& e) {
+          throw Error(p + ": metadata 'selftest': " + e.what());
+        }
         if (!r.passed())
           throw Error(p + ": self-test FAILED: this build's boxes differ from PyTorch's by " +
                       shortNumber(r.boxError) + " (tolerance " + shortNumber(r.boxTolerance) +
@@ -402,14 +419,9 @@ class PVLSTM {
     return w;
   }
 
-  static SelfTest parseSelfTest(const std::string& text, const std::string& p) {
+  static SelfTest parseSelfTest(const std::string& text, const std::string& p, const Limits& limits) {
     const std::string where = p + ": metadata 'selftest'";
-    nlohmann::json j;
-    try {
-      j = nlohmann::json::parse(text);
-    } catch (const nlohmann::json::exception& e) {
-      throw Error(where + ": bad JSON: " + e.what());
-    }
+    const nlohmann::json j = detail::parseJson(text.data(), text.data() + text.size(), where);
     if (!j.is_object()) throw Error(where + ": not a JSON object");
     SelfTest st;
     const auto tracks = [&](const char* key, Eigen::Index dim, Eigen::Index& steps, bool required) {
@@ -422,6 +434,14 @@ class PVLSTM {
       if (!a.is_array() || a.empty() || !a[0].is_array()) throw Error(where + ": '" + key + "' is not [N][T][" + std::to_string(dim) + "]");
       const Eigen::Index n = static_cast<Eigen::Index>(a.size());
       steps = static_cast<Eigen::Index>(a[0].size());
+      const std::string what = where + ": '" + key + "'";
+      detail::checkLimit(what + " tracks", n, limits.maxBatch, "maxBatch");
+      detail::checkLimit(what + " steps", steps, limits.maxSteps, "maxSteps");
+      // Every number takes at least two characters of the text: a claim beyond that is
+      // refused before the matrix is allocated.
+      if (double(n) * double(steps) * double(dim) * 2 > double(text.size()))
+        throw Error(what + " claims " + std::to_string(n) + " x " + std::to_string(steps) +
+                    " boxes, more than its text holds (the first track is longer than the others)");
       m.resize(dim, n * steps);
       for (Eigen::Index i = 0; i < n; ++i) {
         if (!a[i].is_array() || static_cast<Eigen::Index>(a[i].size()) != steps)

@@ -46,6 +46,19 @@ inline bool littleEndianHost() {
   return c == 1;
 }
 
+/// Parses JSON text, refusing nesting deeper than `maxDepth` before it is built (a
+/// few megabytes of '[' would otherwise take gigabytes). `where` prefixes messages.
+inline nlohmann::json parseJson(const char* first, const char* last, const std::string& where, int maxDepth = 16) {
+  try {
+    return nlohmann::json::parse(first, last, [&](int depth, nlohmann::json::parse_event_t, nlohmann::json&) {
+      if (depth > maxDepth) throw Error(where + ": JSON nested deeper than " + std::to_string(maxDepth) + " levels");
+      return true;
+    });
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(where + ": bad JSON: " + e.what());
+  }
+}
+
 }  // namespace detail
 
 /// A safetensors file read whole and validated: the 8-byte little-endian header
@@ -63,7 +76,7 @@ class SafetensorsFile {
   /// Maps and validates `path`; the header may be at most limits.maxHeaderBytes.
   explicit SafetensorsFile(std::string path, const Limits& limits = {}) : path_(std::move(path)) {
     if (!detail::littleEndianHost()) throw Error(path_ + ": big-endian hosts are not supported");
-    map();
+    map(limits);
     try {
       detail::asError(path_, [&] { parse(limits); });
     } catch (...) {
@@ -178,24 +191,25 @@ class SafetensorsFile {
     return d == DType::F64 ? 8 : d == DType::F32 ? 4 : 2;
   }
 
-  void parse(const Limits& limits) {
+  // The header length is checked before the file is mapped, so that a huge file with
+  // a bogus length costs nothing.
+  void checkHeaderLength(std::uint64_t n, const Limits& limits) const {
     if (size_ < 8) throw Error(path_ + ": " + std::to_string(size_) + " bytes, too short for a safetensors header");
-    std::uint64_t n = 0;
-    std::memcpy(&n, data_, 8);
     if (n > limits.maxHeaderBytes)
       throw Error(path_ + ": header length " + std::to_string(n) + " exceeds the limit of " +
                   std::to_string(limits.maxHeaderBytes) + " bytes (Limits::maxHeaderBytes)");
     if (n > size_ - 8)
       throw Error(path_ + ": header length " + std::to_string(n) + " runs past the end of the file (" +
                   std::to_string(size_) + " bytes): truncated or not a safetensors file");
+  }
+
+  void parse(const Limits& limits) {
+    std::uint64_t n = 0;
+    if (size_ >= 8) std::memcpy(&n, data_, 8);
+    checkHeaderLength(n, limits);
     dataStart_ = 8 + static_cast<std::size_t>(n);
     const std::size_t dataSize = size_ - dataStart_;
-    nlohmann::json header;
-    try {
-      header = nlohmann::json::parse(data_ + 8, data_ + dataStart_);
-    } catch (const nlohmann::json::exception& ex) {
-      throw Error(path_ + ": bad JSON header: " + ex.what());
-    }
+    const nlohmann::json header = detail::parseJson(data_ + 8, data_ + dataStart_, path_ + ": header");
     if (!header.is_object()) throw Error(path_ + ": the JSON header is not an object");
     for (const auto& [name, value] : header.items()) {
       if (name == "__metadata__") {
@@ -264,7 +278,7 @@ class SafetensorsFile {
 
   // The file is mapped, not read: copying it into fresh memory costs a page fault per
   // 4 KiB (on this project's VMs about as much as the rest of loading together).
-  void map() {
+  void map(const Limits& limits) {
 #if BBOXPRED_HAVE_MMAP
     // O_NONBLOCK: a FIFO given as the weights must not block the caller; it is refused below.
     const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
@@ -280,10 +294,22 @@ class SafetensorsFile {
       throw Error(path_ + (S_ISDIR(st.st_mode) ? ": is a directory" : ": not a regular file"));
     }
     size_ = static_cast<std::size_t>(st.st_size);
+    std::uint64_t n = 0;
+    if (size_ >= 8 && ::pread(fd, &n, 8, 0) != 8) {
+      const int err = errno;
+      ::close(fd);
+      throw Error(path_ + ": read error: " + std::strerror(err));
+    }
+    try {
+      checkHeaderLength(n, limits);
+    } catch (...) {
+      ::close(fd);
+      throw;
+    }
     if (size_ > 0) {
       int flags = MAP_PRIVATE;
 #ifdef MAP_POPULATE
-      flags |= MAP_POPULATE;
+      if (size_ <= (std::size_t(1) << 30)) flags |= MAP_POPULATE;  // a model's size: fewer faults
 #endif
       void* p = ::mmap(nullptr, size_, PROT_READ, flags, fd, 0);
       const int err = errno;
@@ -295,6 +321,7 @@ class SafetensorsFile {
       ::close(fd);
     }
 #else
+    (void)limits;  // parse() checks the header length
     std::ifstream in(path_, std::ios::binary | std::ios::ate);
     if (!in) throw Error(path_ + ": cannot open for reading");
     size_ = static_cast<std::size_t>(in.tellg());
