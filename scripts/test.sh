@@ -38,4 +38,5 @@ export TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1"
 (cd tests && ../build-tsan/tests/test_pvlstm -tc='*thread*')
 bash tests/cli_threads.sh build-tsan/examples/bboxpred
 
-bash scripts/fuzz.sh --runs "${FUZZ_RUNS:-20000}"
+# A fixed seed keeps CI reproducible; scripts/fuzz.sh alone draws a random one.
+FUZZ_SEED=${FUZZ_SEED:-1} bash scripts/fuzz.sh --runs "${FUZZ_RUNS:-20000}"

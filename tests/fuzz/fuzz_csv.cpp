@@ -62,6 +62,9 @@ void cell(const std::string& text, int dim, const std::string& where, bool round
 // appendCsvField leaves an empty field unquoted, so a one-column row holding an empty
 // field writes as a blank line, which the reader skips: such tables are not compared.
 bool writable(const bboxpred::CsvTable& t) {
+  // A header that still starts with a byte-order mark (the reader strips one) would lose
+  // it when read back.
+  if (!t.header.empty() && t.header[0].rfind("\xEF\xBB\xBF", 0) == 0) return false;
   if (t.header.size() != 1) return true;
   if (t.header[0].empty()) return false;
   for (const auto& r : t.rows)
