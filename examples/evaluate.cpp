@@ -28,7 +28,6 @@
 
 namespace {
 
-using bboxpred::CsvTable;
 using bboxpred::Error;
 using bboxpred::Prediction;
 using Batch = bboxpred::TrackBatch<double>;

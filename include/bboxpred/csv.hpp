@@ -210,22 +210,12 @@ class CsvReader {
       ::close(fd);
       throw Error(path + ": is a directory, not a CSV file");
     }
-    detail::asError(path, [&] {
-      source_ = std::make_unique<detail::CsvSource>(fd, path);
-      std::vector<std::size_t> lines;
-      if (!parser_.next(*source_, header_, lines)) throw Error(path + ": empty file, no header");
-      stripByteOrderMark();
-    });
+    readHeader([&] { return std::make_unique<detail::CsvSource>(fd, path); });
   }
   /// Reads `text`; `path` is only used in messages.
   CsvReader(std::string_view text, std::string path, const Limits& limits = {})
       : path_(std::move(path)), parser_(path_, limits.maxRecordBytes) {
-    detail::asError(path_, [&] {
-      source_ = std::make_unique<detail::CsvSource>(text);
-      std::vector<std::size_t> lines;
-      if (!parser_.next(*source_, header_, lines)) throw Error(path_ + ": empty file, no header");
-      stripByteOrderMark();
-    });
+    readHeader([&] { return std::make_unique<detail::CsvSource>(text); });
   }
 
   const std::string& path() const { return path_; }
@@ -256,9 +246,16 @@ class CsvReader {
   }
 
  private:
-  // A UTF-8 byte-order mark (spreadsheet exports) is not part of the first column's name.
-  void stripByteOrderMark() {
-    if (!header_.empty() && header_[0].rfind("\xEF\xBB\xBF", 0) == 0) header_[0].erase(0, 3);
+  // Makes the source, then reads the header; a UTF-8 byte-order mark (spreadsheet
+  // exports) is not part of the first column's name.
+  template <typename MakeSource>
+  void readHeader(MakeSource&& make) {
+    detail::asError(path_, [&] {
+      source_ = make();
+      std::vector<std::size_t> lines;
+      if (!parser_.next(*source_, header_, lines)) throw Error(path_ + ": empty file, no header");
+      if (!header_.empty() && header_[0].rfind("\xEF\xBB\xBF", 0) == 0) header_[0].erase(0, 3);
+    });
   }
 
   std::string path_;
