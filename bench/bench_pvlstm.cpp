@@ -32,6 +32,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <exception>
 #include <string>
@@ -51,11 +52,6 @@ using Eigen::Index;
 // More independent accumulators than FMA latency x FMA ports (4 x 2 on current x86
 // cores), so that the loop is bound by FMA throughput rather than latency.
 constexpr int kFmaChains = 16;
-
-template <typename Scalar>
-constexpr double flopsPerFmaRound() {
-  return 2.0 * kFmaChains * Eigen::internal::packet_traits<Scalar>::size;
-}
 
 // a*x + b with |a| < 1 converges, so the values stay normal (no denormal slowdown,
 // no overflow). The DoNotOptimize inside makes the function impure: otherwise GCC
@@ -80,6 +76,66 @@ EIGEN_DONT_INLINE Scalar fmaRounds(std::int64_t rounds) {
   return sum;
 }
 
+#if BBOXPRED_X86_DISPATCH
+// The same loop on the registers of the run-time kernel that float models use, so that
+// a build without -march=native (SSE2 packets) measures the peak of the code it runs.
+// The body is a macro because each copy must be compiled under its own target.
+#define BBOXPRED_FMA_ROUNDS(Ops, N)                                                   \
+  Ops::V acc[N];                                                                     \
+  for (int i = 0; i < N; ++i) acc[i] = Ops::set1(0.01f * float(i));                \
+  const Ops::V a = Ops::set1(0.999f), b = Ops::set1(0.001f);                          \
+  for (std::int64_t r = 0; r < rounds; ++r)                                          \
+    for (int i = 0; i < N; ++i) acc[i] = Ops::fma(acc[i], a, b);                    \
+  for (int i = 1; i < N; ++i) acc[0] = Ops::add(acc[0], acc[i]);                    \
+  alignas(64) float lanes[Ops::lanes];                                               \
+  Ops::store(lanes, acc[0]);                                                         \
+  float sum = 0;                                                                     \
+  for (const float x : lanes) sum += x;                                              \
+  benchmark::DoNotOptimize(sum);                                                     \
+  return sum;
+// AVX2 has 16 registers: 12 chains leave room for the two constants and still cover
+// FMA latency x ports. Its flops are counted per chain, so fewer chains are fair.
+constexpr int kFmaChainsAvx2 = 12;
+BBOXPRED_TARGET_AVX2 EIGEN_DONT_INLINE float fmaRoundsAvx2(std::int64_t rounds) {
+  BBOXPRED_FMA_ROUNDS(bboxpred::detail::x86::Avx2Ops, kFmaChainsAvx2)
+}
+BBOXPRED_TARGET_AVX512 EIGEN_DONT_INLINE float fmaRoundsAvx512(std::int64_t rounds) {
+  BBOXPRED_FMA_ROUNDS(bboxpred::detail::x86::Avx512Ops, kFmaChains)
+}
+#undef BBOXPRED_FMA_ROUNDS
+#endif
+
+/// The kernel float models get by default; a bad BBOXPRED_KERNEL ends the program.
+bboxpred::KernelInfo defaultKernel() {
+  try {
+    return bboxpred::kernelInfo();
+  } catch (const bboxpred::Error& e) {
+    std::fprintf(stderr, "bench_pvlstm: %s\n", e.what());
+    std::exit(2);
+  }
+}
+
+/// fmaRounds() on the registers of the kernel a Scalar model gets by default (double
+/// models run the baseline); sets the flops of one round.
+template <typename Scalar>
+Scalar kernelFmaRounds(std::int64_t rounds, double& flopsPerRound) {
+#if BBOXPRED_X86_DISPATCH
+  if constexpr (std::is_same_v<Scalar, float>) {
+    const bboxpred::Kernel k = defaultKernel().kernel;
+    if (k == bboxpred::Kernel::avx2) {
+      flopsPerRound = 2.0 * kFmaChainsAvx2 * 8;
+      return fmaRoundsAvx2(rounds);
+    }
+    if (k == bboxpred::Kernel::avx512 || k == bboxpred::Kernel::avx512bf16) {
+      flopsPerRound = 2.0 * kFmaChains * 16;
+      return fmaRoundsAvx512(rounds);
+    }
+  }
+#endif
+  flopsPerRound = 2.0 * kFmaChains * Eigen::internal::packet_traits<Scalar>::size;
+  return fmaRounds<Scalar>(rounds);
+}
+
 // Enough rounds for a few milliseconds: long against timer resolution and loop
 // set-up, short enough that a sample rarely straddles a preemption.
 constexpr std::int64_t kPeakRounds = std::int64_t(1) << 18;
@@ -93,9 +149,10 @@ double measurePeakGflops() {
   // The best sample: interference only ever slows the kernel down.
   while (Clock::now() < end || samples < 5) {
     const auto t0 = Clock::now();
-    benchmark::DoNotOptimize(fmaRounds<Scalar>(kPeakRounds));
+    double flops = 0;
+    benchmark::DoNotOptimize(kernelFmaRounds<Scalar>(kPeakRounds, flops));
     const double s = std::chrono::duration<double>(Clock::now() - t0).count();
-    best = std::max(best, flopsPerFmaRound<Scalar>() * double(kPeakRounds) / s * 1e-9);
+    best = std::max(best, flops * double(kPeakRounds) / s * 1e-9);
     ++samples;
   }
   return best;
@@ -125,8 +182,9 @@ double peakGflops() {
 
 template <typename Scalar>
 void BM_PeakFma(benchmark::State& state) {
-  for (auto _ : state) benchmark::DoNotOptimize(fmaRounds<Scalar>(kPeakRounds));
-  state.counters["GFLOP/s"] = benchmark::Counter(flopsPerFmaRound<Scalar>() * double(kPeakRounds) * 1e-9,
+  double flops = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(kernelFmaRounds<Scalar>(kPeakRounds, flops));
+  state.counters["GFLOP/s"] = benchmark::Counter(flops * double(kPeakRounds) * 1e-9,
                                                  benchmark::Counter::kIsIterationInvariantRate |
                                                      benchmark::Counter::kAvgThreads);
 }
@@ -347,8 +405,8 @@ const bool registered = [] {
   // The bound the library documents for BF16 self-tests, against which the report
   // judges the measured BF16 error (taken from here so that it cannot drift).
   benchmark::AddCustomContext("bboxpred_bf16_box_tolerance", std::to_string(PVLSTM<float>::kBf16BoxTolerance));
-  benchmark::AddCustomContext("bboxpred_simd_floats",
-                              std::to_string(int(flopsPerFmaRound<float>() / (2 * kFmaChains))));
+  benchmark::AddCustomContext("bboxpred_simd_floats", std::to_string(defaultKernel().floatBits / 32));
+  benchmark::AddCustomContext("bboxpred_kernel", defaultKernel().name);
   return true;
 }();
 

@@ -47,7 +47,8 @@ double secondsPerBatch(const PVLSTM<float>& model, Eigen::Index batch, Eigen::In
 }  // namespace
 
 int runBench(int argc, char** argv) {
-  const Args a(argc, argv, {"--weights", "--batch", "--threads", "--observe", "--horizon", "--hidden", "--seconds", "--task"},
+  const Args a(argc, argv, {"--weights", "--batch", "--threads", "--observe", "--horizon", "--hidden", "--seconds", "--task",
+                "--kernel"},
                {"--json", "--bf16"});
   const Limits limits;
   std::string source;
@@ -64,6 +65,7 @@ int runBench(int argc, char** argv) {
     c.observe = a.positive("--observe", 4, long(limits.maxSteps));
     c.horizon = a.positive("--horizon", 4, long(limits.maxSteps));
     c.bf16Weights = a.flag("--bf16");
+    c.kernel = loadOptions(a).kernel;
     source = "random weights, H = " + std::to_string(c.hiddenSize);
     return PVLSTM<float>::random(c, 1);
   }();
@@ -80,8 +82,8 @@ int runBench(int argc, char** argv) {
   if (!a.flag("--json"))
     std::cout << "model: " << source << ", task " << taskName(model.config().task) << ", observe " << observe
               << ", horizon " << model.config().horizon << ", " << threads << " thread(s)"
-              << (model.config().bf16Weights ? ", BF16 weights" : "") << ", kernel " << kernelInfo().name << " ("
-              << kernelInfo().floatBits << "-bit)\n"
+              << (model.config().bf16Weights ? ", BF16 weights" : "") << ", kernel " << model.kernel().name << " ("
+              << model.kernel().floatBits << "-bit)\n"
               << "batch  us/pedestrian  pedestrians/s  GFLOP/s\n";
   for (const Eigen::Index b : batches)
     if (double(threads) * model.workspaceBytes(b) > double(limits.maxWorkspaceBytes))
@@ -103,7 +105,7 @@ int runBench(int argc, char** argv) {
   if (a.flag("--json"))
     std::cout << nlohmann::json{{"model", source}, {"hidden_size", model.config().hiddenSize}, {"observe", observe},
                                 {"horizon", model.config().horizon}, {"task", taskName(model.config().task)}, {"bf16_weights", model.config().bf16Weights},
-                                {"kernel", kernelInfo().name}, {"vector_bits", kernelInfo().floatBits},
+                                {"kernel", model.kernel().name}, {"vector_bits", model.kernel().floatBits},
                                 {"flops_per_pedestrian", flops}, {"results", results}}
                      .dump(2, ' ', false, nlohmann::json::error_handler_t::replace)
               << "\n";

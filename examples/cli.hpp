@@ -78,7 +78,17 @@ class Args {
   std::set<std::string> flags_;
 };
 
-/// Model options from --task / --horizon / --bf16.
+/// The --kernel option: a kernelName(), automatic when absent.
+inline Kernel kernelOption(const std::optional<std::string>& v) {
+  if (!v) return Kernel::automatic;
+  try {
+    return kernelFromName(*v, "--kernel");
+  } catch (const Error& e) {
+    throw UsageError(e.what());
+  }
+}
+
+/// Model options from --task / --horizon / --bf16 / --kernel.
 inline LoadOptions loadOptions(const Args& a) {
   LoadOptions o;
   if (const auto t = a.get("--task")) {
@@ -90,6 +100,7 @@ inline LoadOptions loadOptions(const Args& a) {
   }
   if (a.get("--horizon")) o.horizon = a.positive("--horizon", 0, long(o.limits.maxSteps));
   o.bf16Weights = a.flag("--bf16");
+  o.kernel = kernelOption(a.get("--kernel"));
   if (o.bf16Weights && a.flag("--double")) throw UsageError("--bf16 and --double: BF16 weights are for float models");
   return o;
 }

@@ -35,7 +35,7 @@ using Batch = bboxpred::TrackBatch<double>;
 const char* const kUsage =
     "usage: bboxpred evaluate --input tracks.csv (--predictions preds.csv | --weights W.safetensors\n"
     "                         | --baseline NAME) [--task T] [--horizon N] [--json] [--per-step]\n"
-    "                         [--batch-mean B] [--double] [--bf16]\n"
+    "                         [--batch-mean B] [--double] [--bf16] [--kernel K]\n"
     "                         [--attribute-target observed|future] [--window K]\n"
     "\n"
     "  --input FILE        CSV with bounding_box (observed) and future_bounding_box columns\n"
@@ -44,7 +44,8 @@ const char* const kUsage =
     "  --predictions FILE  CSV with one row per input row and a predicted_bounding_box\n"
     "                      column (absolute boxes), optionally predicted_attribute\n"
     "  --weights FILE      run the PV-LSTM model of this weights file (float; --double,\n"
-    "                      --bf16 as for predict; --task for files without metadata)\n"
+    "                      --bf16, --kernel as for predict; --task for files without\n"
+    "                      metadata)\n"
     "  --baseline NAME     zero-velocity (the paper's Zero-Vel) or constant-velocity\n"
     "  --window K          constant-velocity: mean of the last K velocities (default 1)\n"
     "  --horizon N         evaluate the first N future steps (default: all)\n"
@@ -63,6 +64,7 @@ struct EvaluateArgs {
   std::string weights;
   std::string task;
   bool useDouble = false, bf16 = false;
+  bboxpred::Kernel kernel = bboxpred::Kernel::automatic;
   std::string attributeTarget = "observed";
   Eigen::Index horizon = -1;  // -1: the input's T_pred
   Eigen::Index batchMean = 0;  // 0: pooled
@@ -112,6 +114,7 @@ EvaluateArgs parseArgs(int argc, char** argv) {
     else if (opt == "--task") a.task = next();
     else if (opt == "--double" && !inlineValue) a.useDouble = true;
     else if (opt == "--bf16" && !inlineValue) a.bf16 = true;
+    else if (opt == "--kernel") a.kernel = bboxpred::cli::kernelOption(next());
     else if (opt == "--horizon") a.horizon = parseCount(opt, next());
     else if (opt == "--batch-mean") a.batchMean = parseCount(opt, next());
     else if (opt == "--window") a.window = parseCount(opt, next());
@@ -405,6 +408,7 @@ class ModelSource : public PredictionSource {
     bboxpred::LoadOptions o;
     if (!a.task.empty()) o.task = bboxpred::parseTask(a.task, "--task");  // checked by parseArgs
     o.bf16Weights = a.bf16;
+    o.kernel = a.kernel;
     o.horizon = in.set().horizon;
     return bboxpred::PVLSTM<Scalar>::load(a.weights, o);
   }

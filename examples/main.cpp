@@ -29,14 +29,16 @@ const char* kUsage = R"(usage: bboxpred <command> [options]
 commands:
   predict  --weights W.safetensors --input tracks.csv --output out.csv
            [--task T] [--horizon N] [--batch B] [--threads N] [--double] [--bf16]
+           [--kernel K]
       Future boxes for every row of the public repository's CSV (column
       bounding_box); writes row, predicted_bounding_box (and, for the attribute
       task, predicted_attribute) as Python list literals.
   evaluate --input tracks.csv (--predictions preds.csv | --weights W.safetensors
            | --baseline zero-velocity|constant-velocity) [--task T] [--horizon N]
            [--json] [--per-step] [--batch-mean B] [--attribute-target observed|future]
+           [--double] [--bf16] [--kernel K]
       ADE, FDE, AIOU, FIOU (and action accuracy) against future_bounding_box.
-  bench    [--weights W.safetensors] [--batch B] [--threads N] [--bf16] [--json]
+  bench    [--weights W.safetensors] [--batch B] [--threads N] [--bf16] [--kernel K] [--json]
            [--hidden H] [--observe T] [--horizon N] [--seconds S]
       Per-pedestrian latency of the model on this machine (without --weights: random
       weights, H = 512, observe 4, predict 4, attribute head: the paper's nuScenes setting).
@@ -44,7 +46,9 @@ commands:
 --task: 3D_bounding_box or 3D_bounding_box-attribute; --task and --horizon are
 needed only when the weights file has no metadata for them. --double runs the model
 in double precision; --bf16 keeps its LSTM weights in BF16 (faster, see
-docs/bf16-accuracy.md). bboxpred <command> --help for more.
+docs/bf16-accuracy.md). --kernel K picks the LSTM kernel (automatic, the default: the
+BBOXPRED_KERNEL environment variable, else the fastest this CPU runs; baseline, avx2,
+avx512, avx512bf16; see docs/platforms.md). bboxpred <command> --help for more.
 )";
 
 }  // namespace

@@ -118,7 +118,7 @@ int predictAs(const Args& a) {
 }  // namespace
 
 int runPredict(int argc, char** argv) {
-  const Args a(argc, argv, {"--weights", "--input", "--output", "--task", "--horizon", "--batch", "--threads"},
+  const Args a(argc, argv, {"--weights", "--input", "--output", "--task", "--horizon", "--batch", "--threads", "--kernel"},
                {"--double", "--bf16"});
   return a.flag("--double") ? predictAs<double>(a) : predictAs<float>(a);
 }

@@ -23,6 +23,14 @@ add_test(NAME live_fixtures
 set_tests_properties(live_fixtures PROPERTIES FIXTURES_SETUP live SKIP_RETURN_CODE 77)
 set_tests_properties(test_pvlstm PROPERTIES FIXTURES_REQUIRED live)
 
+# The parity tests again on each run-time x86 kernel (test_lstm loops over them itself);
+# exit 77 (skipped) where the CPU lacks the kernel.
+foreach(kernel avx2 avx512 avx512bf16)
+  add_test(NAME test_pvlstm_${kernel} COMMAND test_pvlstm WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+  set_tests_properties(test_pvlstm_${kernel} PROPERTIES FIXTURES_REQUIRED live SKIP_RETURN_CODE 77
+                       ENVIRONMENT "BBOXPRED_KERNEL=${kernel}")
+endforeach()
+
 add_test(NAME python_tools COMMAND sh -c "${BBOXPRED_PYTHON} -c 'import torch, numpy' 2>/dev/null || exit 77; exec ${BBOXPRED_PYTHON} tests/test_tools.py"
   WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(python_tools PROPERTIES SKIP_RETURN_CODE 77)

@@ -189,6 +189,17 @@ grep -q "usage: bboxpred" "$tmp/stdout.err" && ok "predict --help prints the usa
 check "bench: --hidden 1e9" 2 "--hidden 1000000000 exceeds" -- bench --hidden 1000000000
 check "bench: --seconds 1e9" 2 "--seconds 1000000000 exceeds" -- bench --seconds 1000000000
 check "evaluate: --horizon 1e6" 2 "--horizon 1000000 exceeds" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --horizon 1000000
+check "option: --kernel bogus" 2 "--kernel = 'bogus': unknown kernel" -- $base --kernel bogus
+check "evaluate: --kernel bogus" 2 "--kernel = 'AVX2': unknown kernel" -- evaluate --input "$tmp/tracks.csv" --weights "$tmp/w.safetensors" --kernel=AVX2
+BBOXPRED_KERNEL=bogus check "BBOXPRED_KERNEL=bogus" 1 "BBOXPRED_KERNEL = 'bogus': unknown kernel" -- $base
+BBOXPRED_KERNEL=bogus check "bench: BBOXPRED_KERNEL=bogus" 1 "BBOXPRED_KERNEL = 'bogus'" -- bench --hidden 8 --batch 1 --seconds 1
+for k in avx2 avx512; do  # runs and says so, or is refused by name on a CPU without it
+  out=$("$bin" bench --hidden 8 --batch 1 --seconds 1 --kernel $k --json 2>"$tmp/stderr.err")
+  st=$?
+  if [ $st -eq 0 ] && grep -q "\"kernel\": \"$k\"" <<<"$out"; then ok "bench --kernel $k reports it"
+  elif [ $st -eq 1 ] && grep -q -- "--kernel = $k: this CPU cannot run it" "$tmp/stderr.err"; then ok "bench --kernel $k: refused here"
+  else bad "bench --kernel $k: exit $st: $out $(cat "$tmp/stderr.err")"; fi
+done
 
 # --- outputs ------------------------------------------------------------------------
 check "output = input" 1 "same file as the input" -- $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/tracks.csv")

@@ -6,9 +6,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <limits>
 #include <memory>
 #include <random>
+#include <string>
+#include <type_traits>
 
 using namespace bboxpred;
 
@@ -41,10 +44,13 @@ NaiveCell randomCell(Eigen::Index in, Eigen::Index h, unsigned seed) {
 }
 
 template <typename Cell>
-double maxErrorAgainstNaive(Eigen::Index in, Eigen::Index h, Eigen::Index n, int steps, bool projected) {
+double maxErrorAgainstNaive(Eigen::Index in, Eigen::Index h, Eigen::Index n, int steps, bool projected,
+                            Kernel kernel = Kernel::automatic, bool bf16 = false) {
   using Scalar = typename Cell::Scalar;
   const NaiveCell ref = randomCell(in, h, 7u + unsigned(h));
-  const Cell cell(ref.wih, ref.whh, ref.bih, ref.bhh);
+  Cell cell(ref.wih, ref.whh, ref.bih, ref.bhh, kernel);
+  if constexpr (std::is_same<Scalar, float>::value)
+    if (bf16) cell.convertWeightsToBf16();
   auto state = cell.makeState(n + 3);
   std::mt19937 rng(11);
   std::normal_distribution<double> nd;
@@ -102,6 +108,63 @@ TEST_CASE("odd input and hidden sizes (padding rows) match") {
   CHECK(maxErrorAgainstNaive<LSTMCell<double>>(7, 7, 3, 4, false) < 1e-12);
   CHECK(maxErrorAgainstNaive<LSTMCell<double>>(7, 7, 3, 4, true) < 1e-12);
   CHECK(maxErrorAgainstNaive<LSTMCell<double>>(1, 33, 8, 3, true) < 1e-12);
+}
+
+TEST_CASE("every kernel this CPU runs matches a textbook LSTM cell; the others are refused") {
+  int ran = 0;
+  for (Kernel k : {Kernel::baseline, Kernel::avx2, Kernel::avx512, Kernel::avx512bf16}) {
+    CAPTURE(kernelName(k));
+    KernelInfo info{};
+    try {
+      info = kernelInfo(k);
+    } catch (const Error& e) {
+      CHECK(std::string(e.what()).find(kernelName(k)) != std::string::npos);
+      const Eigen::MatrixXd w = Eigen::MatrixXd::Zero(4, 1);
+      CHECK_THROWS_AS(LSTMCell<float>(w, w, Eigen::VectorXd::Zero(4), Eigen::VectorXd::Zero(4), k), Error);
+      MESSAGE("kernel " << kernelName(k) << " refused here: " << e.what());
+      continue;
+    }
+    ++ran;
+    CHECK(info.kernel == k);
+    const NaiveCell ref = randomCell(6, 20, 3);
+    CHECK(LSTMCell<float>(ref.wih, ref.whh, ref.bih, ref.bhh, k).kernel().kernel == k);
+    // Double cells have no run-time kernels.
+    CHECK(LSTMCell<double>(ref.wih, ref.whh, ref.bih, ref.bhh, k).kernel().kernel == Kernel::baseline);
+    for (Eigen::Index h : {1, 7, 16, 33, 100})
+      for (Eigen::Index n : {1, 2, 3, 4, 5, 6, 7, 13}) {
+        CAPTURE(h);
+        CAPTURE(n);
+        CHECK(maxErrorAgainstNaive<LSTMCell<float>>(6, h, n, 4, false, k) < 1e-5);
+        CHECK(maxErrorAgainstNaive<LSTMCell<float>>(7, h, n, 3, true, k) < 1e-5);
+        const double e = maxErrorAgainstNaive<LSTMCell<float>>(6, h, n, 4, false, k, true);
+        CHECK(e < 1e-2);
+        CHECK(e > 1e-6);  // the weights really are rounded
+      }
+    CHECK(maxErrorAgainstNaive<LSTMCell<float, 6, 512>>(6, 512, 7, 2, false, k) < 1e-5);
+    CHECK(maxErrorAgainstNaive<LSTMCell<float, 6, 512>>(6, 512, 7, 2, false, k, true) < 1e-2);
+  }
+  CHECK(ran >= 1);  // the baseline always runs
+}
+
+TEST_CASE("BBOXPRED_KERNEL picks the automatic kernel, and a bad one is named") {
+  const char* old = std::getenv("BBOXPRED_KERNEL");
+  const std::string saved = old ? old : "";
+  setenv("BBOXPRED_KERNEL", "baseline", 1);
+  CHECK(kernelInfo().kernel == Kernel::baseline);
+  CHECK(kernelInfo(Kernel::baseline).kernel == Kernel::baseline);
+  setenv("BBOXPRED_KERNEL", "avx9000", 1);
+  try {
+    kernelInfo();
+    FAIL("an unknown kernel was accepted");
+  } catch (const Error& e) {
+    CHECK(std::string(e.what()).find("BBOXPRED_KERNEL") != std::string::npos);
+    CHECK(std::string(e.what()).find("avx9000") != std::string::npos);
+  }
+  CHECK(kernelInfo(Kernel::baseline).kernel == Kernel::baseline);  // an explicit kernel ignores it
+  CHECK_THROWS_AS(kernelFromName("AVX2"), Error);
+  CHECK(kernelFromName("avx512bf16") == Kernel::avx512bf16);
+  if (old) setenv("BBOXPRED_KERNEL", saved.c_str(), 1);
+  else unsetenv("BBOXPRED_KERNEL");
 }
 
 template <int H>

@@ -3,6 +3,8 @@
 
 #include <doctest/doctest.h>
 
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <thread>
 #include <vector>
@@ -11,6 +13,19 @@ using namespace bboxpred;
 namespace fs = std::filesystem;
 
 namespace {
+
+// Run under BBOXPRED_KERNEL (CTest's test_pvlstm_<kernel>): skipped, exit 77, where this
+// CPU or build lacks that kernel; the test_pvlstm_* names tell which one ran.
+const bool kernelAvailable = [] {
+  try {
+    const KernelInfo k = kernelInfo();
+    std::printf("kernel: %s (%d-bit)\n", k.name, k.floatBits);
+  } catch (const Error& e) {
+    std::printf("skipped: %s\n", e.what());
+    std::exit(77);
+  }
+  return true;
+}();
 
 // Committed fixtures, plus those the test script regenerates live from PyTorch.
 std::vector<std::string> fixtures() {
@@ -170,7 +185,7 @@ TEST_CASE("BF16 weights: within the documented bound, and really rounded") {
     CHECK(r.attributeError < 2e-3);
     // Really rounded: the error grows beyond float's, except where nothing is rounded
     // (weights already BF16 in the file, on a kernel that widens them to float).
-    if (kernelInfo().bf16Inputs || SafetensorsFile(f).entry("speed_decoder.weight_hh").dtype != DType::BF16)
+    if (model.kernel().bf16Inputs || SafetensorsFile(f).entry("speed_decoder.weight_hh").dtype != DType::BF16)
       CHECK(r.boxError > model.selfTest()->f32Error);
     else
       CHECK(r.boxError == PVLSTM<float>::load(f).checkSelfTest().boxError);  // widening BF16 is exact

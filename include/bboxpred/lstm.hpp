@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include <cstdint>
+#include <cstdlib>
 #include <string>
 #include <type_traits>
 
@@ -16,33 +17,108 @@ BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
-/// The kernel this translation unit's LSTM cells run: the instruction set Eigen and the
-/// gate kernel were compiled for, the float vector width, and whether BF16 weights
-/// multiply BF16-rounded inputs (the AVX512-BF16 kernel) or are widened to float.
+/// The gate and cell-update code an LSTM cell runs, chosen when the cell is built.
+enum class Kernel {
+  automatic,   ///< BBOXPRED_KERNEL from the environment when set, else the fastest here
+  baseline,    ///< what the translation unit was compiled for (its -march), through Eigen
+  avx2,        ///< x86 AVX2 + FMA, compiled with a target attribute and chosen at run time
+  avx512,      ///< x86 AVX-512 (F, BW, DQ, VL), likewise
+  avx512bf16,  ///< AVX-512 with BF16 products for BF16 weights (float weights: as avx512)
+};
+
+/// A kernel as it runs: which one, the instruction set's name, the float vector width,
+/// and whether BF16 weights multiply BF16-rounded inputs or are widened to float.
 struct KernelInfo {
+  Kernel kernel;
   const char* name;  ///< "avx512bf16", "avx512", "avx2", "avx", "sse4.2", "sse2", "neon" or "scalar"
   int floatBits;     ///< bits of a float vector register as used, 32 for scalar code
   bool bf16Inputs;   ///< BF16 weights: inputs and hidden state rounded to BF16 too
 };
 
-inline KernelInfo kernelInfo() {
-  constexpr int bits = 32 * detail::Simd<float>::size;
+inline const char* kernelName(Kernel k) {
+  switch (k) {
+    case Kernel::automatic: return "automatic";
+    case Kernel::baseline: return "baseline";
+    case Kernel::avx2: return "avx2";
+    case Kernel::avx512: return "avx512";
+    case Kernel::avx512bf16: return "avx512bf16";
+  }
+  return "?";
+}
+
+/// The kernel named `name` (as kernelName() spells it); throws Error naming `what`
+/// (an option or a variable) for any other text.
+inline Kernel kernelFromName(const std::string& name, const std::string& what = "kernel") {
+  for (Kernel k : {Kernel::automatic, Kernel::baseline, Kernel::avx2, Kernel::avx512, Kernel::avx512bf16})
+    if (name == kernelName(k)) return k;
+  throw Error(what + " = '" + name + "': unknown kernel (automatic, baseline, avx2, avx512 or avx512bf16)");
+}
+
+namespace detail {
+
+/// The compile-time kernel, named by the instruction set Eigen was compiled for, and its
+/// rank among the run-time kernels (avx2 2, avx512 3, avx512bf16 4; 0 below AVX2).
+inline KernelInfo baselineKernel(int* rank = nullptr) {
+  constexpr int bits = 32 * Simd<float>::size;
+  int r = 0;
+  KernelInfo k{Kernel::baseline, "scalar", bits, false};
 #if BBOXPRED_AVX512BF16
-  return {"avx512bf16", bits, true};
+  k.name = "avx512bf16", k.bf16Inputs = true, r = 4;
 #elif defined(EIGEN_VECTORIZE_AVX512)
-  return {"avx512", bits, false};
-#elif defined(EIGEN_VECTORIZE_AVX2)
-  return {"avx2", bits, false};
+  k.name = "avx512", r = 3;
+#elif defined(EIGEN_VECTORIZE_AVX2) && defined(EIGEN_VECTORIZE_FMA)
+  k.name = "avx2", r = 2;
 #elif defined(EIGEN_VECTORIZE_AVX)
-  return {"avx", bits, false};
+  k.name = "avx";
 #elif defined(EIGEN_VECTORIZE_SSE4_2)
-  return {"sse4.2", bits, false};
+  k.name = "sse4.2";
 #elif defined(EIGEN_VECTORIZE_SSE2)
-  return {"sse2", bits, false};
+  k.name = "sse2";
 #elif defined(EIGEN_VECTORIZE_NEON)
-  return {"neon", bits, false};
+  k.name = "neon";
+#endif
+  if (rank) *rank = r;
+  return k;
+}
+
+}  // namespace detail
+
+/// The kernel a float LSTM cell built with `requested` runs on this CPU. `automatic`
+/// reads BBOXPRED_KERNEL (a kernelName()); unset or "automatic", it takes the widest
+/// run-time kernel the CPU has when that is wider than the baseline, else the baseline.
+/// Throws Error for a kernel this CPU or this build cannot run (run-time kernels exist
+/// on x86 with GCC or Clang, unless BBOXPRED_NO_DISPATCH is defined). Double cells
+/// always run the baseline.
+inline KernelInfo kernelInfo(Kernel requested = Kernel::automatic) {
+  std::string source = "kernel";
+  if (requested == Kernel::automatic) {
+    const char* env = std::getenv("BBOXPRED_KERNEL");
+    if (env && *env) {
+      source = "BBOXPRED_KERNEL";
+      requested = kernelFromName(env, source);
+    }
+  }
+  int rank = 0;
+  const KernelInfo base = detail::baselineKernel(&rank);
+  if (requested == Kernel::baseline) return base;
+#if BBOXPRED_X86_DISPATCH
+  const detail::x86::CpuFeatures cpu = detail::x86::cpuFeatures();
+  if (requested == Kernel::automatic) {
+    const int best = cpu.avx512bf16 ? 4 : cpu.avx512 ? 3 : cpu.avx2 ? 2 : 0;
+    if (best <= rank) return base;
+    requested = best == 4 ? Kernel::avx512bf16 : best == 3 ? Kernel::avx512 : Kernel::avx2;
+  }
+  const bool has = requested == Kernel::avx2 ? cpu.avx2 : requested == Kernel::avx512 ? cpu.avx512 : cpu.avx512bf16;
+  if (!has)
+    throw Error(source + " = " + kernelName(requested) + ": this CPU cannot run it (it has " +
+                (cpu.avx512bf16 ? "avx512bf16" : cpu.avx512 ? "avx512" : cpu.avx2 ? "avx2" : "none of the run-time kernels") +
+                ")");
+  const int bits = requested == Kernel::avx2 ? 256 : 512;
+  return {requested, kernelName(requested), bits, requested == Kernel::avx512bf16};
 #else
-  return {"scalar", bits, false};
+  if (requested == Kernel::automatic) return base;
+  throw Error(source + " = " + kernelName(requested) +
+              ": this build has no run-time x86 kernels (not x86 with GCC or Clang, or BBOXPRED_NO_DISPATCH)");
 #endif
 }
 
@@ -83,8 +159,9 @@ struct LSTMState {
 /// the heap in both forms, so any size is safe for the stack.
 ///
 /// The weights are packed at construction for the kernel: blocks of U hidden units
-/// (U = SIMD width), each holding, for every input row k of [x; h], the 4 x U weights
-/// of its gates; the two PyTorch biases are folded into one.
+/// (detail::blockUnits(): 16 floats on x86, else the SIMD width), each holding, for
+/// every input row k of [x; h], the 4 x U weights of its gates; the two PyTorch biases
+/// are folded into one. The kernel (kernelInfo()) is chosen then too.
 template <typename Scalar_, int InputSize = Eigen::Dynamic, int HiddenSize = Eigen::Dynamic>
 class LSTMCell {
  public:
@@ -92,17 +169,20 @@ class LSTMCell {
   using MatrixX = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   using VectorX = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
   using State = LSTMState<Scalar>;
-  static constexpr int U = detail::Simd<Scalar>::size;
+  static constexpr int U = detail::blockUnits<Scalar>();
   static constexpr int PaddedHiddenAtCompileTime =
       HiddenSize == Eigen::Dynamic ? Eigen::Dynamic : int(detail::roundUp(HiddenSize, U));
 
   LSTMCell() = default;
 
   /// From PyTorch's tensors (any scalar type): weight_ih 4H x In, weight_hh 4H x H,
-  /// bias_ih and bias_hh of 4H.
+  /// bias_ih and bias_hh of 4H; `kernel` as for kernelInfo().
   template <typename Wih, typename Whh, typename Bih, typename Bhh>
   LSTMCell(const Eigen::MatrixBase<Wih>& weightIH, const Eigen::MatrixBase<Whh>& weightHH,
-           const Eigen::MatrixBase<Bih>& biasIH, const Eigen::MatrixBase<Bhh>& biasHH) {
+           const Eigen::MatrixBase<Bih>& biasIH, const Eigen::MatrixBase<Bhh>& biasHH,
+           Kernel kernel = Kernel::automatic) {
+    const KernelInfo chosen = kernelInfo(kernel);  // throws for a kernel this CPU lacks
+    kernel_ = std::is_same<Scalar, float>::value ? chosen : detail::baselineKernel();
     const Eigen::Index h = weightHH.cols();
     const Eigen::Index in = weightIH.cols();
     if (weightHH.rows() != 4 * h || weightIH.rows() != 4 * h || biasIH.size() != 4 * h ||
@@ -172,6 +252,14 @@ class LSTMCell {
     bf16_ = true;
   }
   bool bf16Weights() const { return bf16_; }
+  /// The kernel this cell runs.
+  const KernelInfo& kernel() const { return kernel_; }
+  /// Sequences per register tile of the kernel: the smallest batch that fills it.
+  int tileWidth() const {
+    return kernel_.kernel == Kernel::avx2 ? 3
+           : kernel_.kernel == Kernel::avx512 || kernel_.kernel == Kernel::avx512bf16 ? 6
+                                                                                        : detail::Simd<Scalar>::tile;
+  }
   /// A default-constructed cell, without weights.
   bool empty() const { return bias_.size() == 0; }
 
@@ -216,23 +304,40 @@ class LSTMCell {
     return std::to_string(m.rows()) + " x " + std::to_string(m.cols());
   }
 
-  // Kept out of line: inlined into gates(), it shares registers with the hoisted
-  // constants of the cell update's tanh and logistic, and its accumulators spill
-  // (measured 1.5x slower at H = 512, batch 64). One call per 4U x NB tile is free.
+  // BF16 weights times BF16-rounded inputs (vdpbf16ps), rather than widened weights.
+  bool bf16Products() const { return bf16_ && kernel_.bf16Inputs; }
+
+  // One tile of nb <= NB sequences through the kernel's gate code. Kept out of line:
+  // inlined into gates(), it shares registers with the hoisted constants of the cell
+  // update's tanh and logistic, and its accumulators spill (measured 1.5x slower at
+  // H = 512, batch 64). One call per 4U x NB tile is free.
   template <int NB>
-  EIGEN_DONT_INLINE void tile(const Scalar* init, Eigen::Index initStride, const State& s, Eigen::Index b, Eigen::Index n0,
-            Eigen::Index k0, Eigen::Index k1, Scalar* out) const {
+  EIGEN_DONT_INLINE void tile(const Scalar* init, Eigen::Index initStride, const State& s, Eigen::Index b,
+                              Eigen::Index n0, Eigen::Index k0, Eigen::Index k1, Scalar* out) const {
     const Eigen::Index ldz = s.z[0].rows(), kp = stateRows();
     const Scalar* z = s.z[s.current].data() + n0 * ldz;
     if constexpr (std::is_same<Scalar, float>::value) {
-      if (bf16_) {
-        const Eigen::Index ldp = s.pairs.rows();
-        detail::gateTileBf16<NB>(packedBf16_.data() + b * kp * 4 * U, init, initStride, z, ldz,
-                                 s.pairs.data() + n0 * ldp, ldp, k0 / 2, k1 / 2, out);
-        return;
+      const std::uint16_t* w16 = packedBf16_.data() + b * kp * 4 * U;
+      [[maybe_unused]] const float* w = packed_.data() + b * kp * 4 * U;
+      const Eigen::Index ldp = s.pairs.rows();
+      const std::uint32_t* zPairs = s.pairs.data() + n0 * ldp;
+      switch (kernel_.kernel) {
+#if BBOXPRED_X86_DISPATCH
+        case Kernel::avx2:
+          if (bf16_) return detail::x86::avx2::gateTileBf16Widened<U, NB>(w16, init, initStride, z, ldz, k0 / 2, k1 / 2, out);
+          return detail::x86::avx2::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
+        case Kernel::avx512bf16:
+          if (bf16_) return detail::x86::avx512::gateTileBf16Products<NB>(w16, init, initStride, zPairs, ldp, k0 / 2, k1 / 2, out);
+          [[fallthrough]];
+        case Kernel::avx512:
+          if (bf16_) return detail::x86::avx512::gateTileBf16Widened<U, NB>(w16, init, initStride, z, ldz, k0 / 2, k1 / 2, out);
+          return detail::x86::avx512::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
+#endif
+        default:
+          if (bf16_) return detail::gateTileBf16<U, NB>(w16, init, initStride, z, ldz, zPairs, ldp, k0 / 2, k1 / 2, out);
       }
     }
-    detail::gateTile<Scalar, NB>(packed_.data() + b * kp * 4 * U, init, initStride, z, ldz, k0, k1, out);
+    detail::gateTile<Scalar, U, NB>(packed_.data() + b * kp * 4 * U, init, initStride, z, ldz, k0, k1, out);
   }
 
   // Gate pre-activations over rows [k0, k1) of [x; h] (both even), starting from
@@ -242,13 +347,31 @@ class LSTMCell {
   void gates(State& s, Eigen::Index n, const Scalar* init, Eigen::Index initStride, Eigen::Index k0,
              Eigen::Index k1, Emit&& emit) const {
     eigen_assert(n <= s.capacity() && s.z[0].rows() == stateRows());
-    constexpr int NB = detail::Simd<Scalar>::tile;
-    if (BBOXPRED_AVX512BF16 && bf16_) {  // this step's inputs, rounded by pairs
+    if (bf16Products()) {  // this step's inputs, rounded by pairs
       const Eigen::Index ldz = s.z[0].rows();
       if constexpr (std::is_same<Scalar, float>::value)
-        for (Eigen::Index j = 0; j < n; ++j)
-          detail::toBf16Pairs(s.z[s.current].data() + j * ldz, s.pairs.data() + j * s.pairs.rows(), k0 / 2, k1 / 2);
+        for (Eigen::Index j = 0; j < n; ++j) {
+          const float* z = s.z[s.current].data() + j * ldz;
+          std::uint32_t* pairs = s.pairs.data() + j * s.pairs.rows();
+#if BBOXPRED_X86_DISPATCH
+          if (kernel_.kernel == Kernel::avx512bf16) {
+            detail::x86::avx512::toBf16Pairs(z, pairs, k0 / 2, k1 / 2);
+            continue;
+          }
+#endif
+          detail::toBf16Pairs(z, pairs, k0 / 2, k1 / 2);
+        }
     }
+    switch (tileWidth()) {  // as many sequences as 16 or 32 registers hold
+      case 3: return tiles<3>(s, n, init, initStride, k0, k1, emit);
+      case 4: return tiles<4>(s, n, init, initStride, k0, k1, emit);
+      default: return tiles<6>(s, n, init, initStride, k0, k1, emit);
+    }
+  }
+
+  template <int NB, typename Emit>
+  void tiles(State& s, Eigen::Index n, const Scalar* init, Eigen::Index initStride, Eigen::Index k0,
+             Eigen::Index k1, Emit& emit) const {
     alignas(64) Scalar out[NB * 4 * U];
     for (Eigen::Index b = 0; b < paddedHiddenSize() / U; ++b) {
       const Scalar* bInit = init + b * 4 * U;
@@ -273,15 +396,31 @@ class LSTMCell {
     const Eigen::Index ldz = s.z[0].rows(), ldc = s.c.rows(), in = hiddenOffset();
     Scalar* zNext = s.z[1 - s.current].data();
     Scalar* c = s.c.data();
-    gates(s, n, init, initStride, k0, k1, [&](const Scalar* g, Eigen::Index b, Eigen::Index j) {
-      detail::cellUpdate(g, c + j * ldc + b * U, zNext + j * ldz + in + b * U, fromZero);
-    });
+    const auto update = [&](auto cellUpdate) {
+      gates(s, n, init, initStride, k0, k1, [&](const Scalar* g, Eigen::Index b, Eigen::Index j) {
+        cellUpdate(g, c + j * ldc + b * U, zNext + j * ldz + in + b * U, fromZero);
+      });
+    };
+    switch (kernel_.kernel) {
+#if BBOXPRED_X86_DISPATCH
+      case Kernel::avx2:
+        if constexpr (std::is_same<Scalar, float>::value) update(detail::x86::avx2::cellUpdate<U>);
+        break;
+      case Kernel::avx512:
+      case Kernel::avx512bf16:
+        if constexpr (std::is_same<Scalar, float>::value) update(detail::x86::avx512::cellUpdate<U>);
+        break;
+#endif
+      default:
+        update([](const Scalar* g, Scalar* cb, Scalar* hb, bool zero) { detail::cellUpdate<Scalar, U>(g, cb, hb, zero); });
+    }
     s.current = 1 - s.current;
   }
 
   detail::PackedBuffer<Scalar> packed_;
   detail::PackedBuffer<std::uint16_t> packedBf16_;
   bool bf16_ = false;
+  KernelInfo kernel_ = detail::baselineKernel();
   VectorX bias_;
   Eigen::Index in_ = InputSize == Eigen::Dynamic ? 0 : InputSize;
   Eigen::Index hidden_ = HiddenSize == Eigen::Dynamic ? 0 : HiddenSize;

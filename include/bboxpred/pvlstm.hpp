@@ -62,6 +62,9 @@ struct ModelConfig {
   bool clamp = true;            ///< x, y of predicted positions clamped to [-100, 100] m, as the public code
   bool positionEncoder = true;  ///< false: P-LSTM, the velocity encoder alone
   bool bf16Weights = false;     ///< LSTM weights held in BF16 (LoadOptions::bf16Weights)
+  /// The LSTM kernel: as asked (LoadOptions::kernel, or random()'s config), then as
+  /// resolved by kernelInfo() once the model is built. kernel() has its details.
+  Kernel kernel = Kernel::automatic;
   bool attribute() const { return task == Task::Box3DAttribute; }
 };
 
@@ -76,6 +79,10 @@ struct LoadOptions {
   /// per step, at an accuracy cost documented in docs/benchmarks.md. The self-test is
   /// checked before the conversion.
   bool bf16Weights = false;
+  /// The LSTM kernel (lstm.hpp's Kernel): automatic takes BBOXPRED_KERNEL or the fastest
+  /// this CPU runs; another one throws Error when the CPU lacks it. Double models run
+  /// the baseline.
+  Kernel kernel = Kernel::automatic;
   /// Bounds on the file's sizes (hidden size, horizon, header) and on later
   /// makeWorkspace() / predict() calls of the loaded model.
   Limits limits;
@@ -156,6 +163,8 @@ class PVLSTM {
 
   const ModelConfig& config() const { return config_; }
   const Limits& limits() const { return limits_; }
+  /// The kernel every LSTM cell of the model runs.
+  const KernelInfo& kernel() const { return speedEncoder_.kernel(); }
 
   /// Floating-point operations of the LSTM gate products for one pedestrian, the
   /// bulk of the work: 2 x 4H x (6 + H) per LSTM step, as the paper's network counts
@@ -312,6 +321,7 @@ class PVLSTM {
     }
     const bool hasPos = file.contains("pos_encoder.weight_ih_l0") || file.contains("pos_encoder.weight_hh_l0");
     config_.positionEncoder = hasPos;
+    config_.kernel = options.kernel;
     speedEncoder_ = lstm(file, "speed_encoder.", "_l0");
     if (hasPos) posEncoder_ = lstm(file, "pos_encoder.", "_l0");
     speedDecoder_ = lstm(file, "speed_decoder.", "");
@@ -325,6 +335,7 @@ class PVLSTM {
       posEmbW_ = linear(file, "pos_embedding.0.", 6);
       posEmbB_ = file.matrix<Scalar>("pos_embedding.0.bias", 6);
     }
+    config_.kernel = speedEncoder_.kernel().kernel;
     fileConfig_ = config_;
     if (selfTest_) {
       if (options.verifySelfTest) {
@@ -368,7 +379,7 @@ class PVLSTM {
       for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = u(rng);
       return x;
     };
-    const auto cell = [&] { return Cell(m(4 * h, 6), m(4 * h, h), m(4 * h, 1), m(4 * h, 1)); };
+    const auto cell = [&] { return Cell(m(4 * h, 6), m(4 * h, h), m(4 * h, 1), m(4 * h, 1), config.kernel); };
     PVLSTM p;
     p.limits_ = limits;
     p.config_ = p.fileConfig_ = config;
@@ -386,6 +397,7 @@ class PVLSTM {
     lin(3, p.fcAttribW_, p.fcAttribB_);
     lin(6, p.posEmbW_, p.posEmbB_);
     p.config_.bf16Weights = false;
+    p.config_.kernel = p.fileConfig_.kernel = p.speedEncoder_.kernel().kernel;
     if (config.bf16Weights) p.convertWeightsToBf16();
     return p;
   }
@@ -407,7 +419,7 @@ class PVLSTM {
     return f.withMatrix<Scalar>(prefix + "weight_hh" + suffix, 4 * h, h, [&](const auto& whh) {
       return Cell(f.matrix<Scalar>(prefix + "weight_ih" + suffix, 4 * h, 6), whh,
                   f.matrix<Scalar>(prefix + "bias_ih" + suffix, 4 * h),
-                  f.matrix<Scalar>(prefix + "bias_hh" + suffix, 4 * h));
+                  f.matrix<Scalar>(prefix + "bias_hh" + suffix, 4 * h), config_.kernel);
     });
   }
 
@@ -505,7 +517,7 @@ class PVLSTM {
     // 128 pedestrians, then halves (1.9x at 256); other models split by halves once
     // each half fills a register tile.
     const bool stages = cfg.positionEncoder && cfg.attribute();
-    const Eigen::Index minSplit = stages ? 128 : 2 * detail::Simd<Scalar>::tile;
+    const Eigen::Index minSplit = stages ? 128 : 2 * speedEncoder_.tileWidth();
     const Eigen::Index split = ws.worker_ && n >= minSplit ? n / 2 : 0;
     const auto chunks = [&](Workspace& w, Eigen::Index begin, Eigen::Index end, detail::Worker* worker) {
       for (Eigen::Index n0 = begin; n0 < end; n0 += w.capacity())

@@ -3,6 +3,7 @@
 
 #include <bboxpred/detail/float16.hpp>
 #include <bboxpred/detail/warnings.hpp>
+#include <bboxpred/detail/x86_kernels.hpp>
 
 #include <Eigen/Core>
 
@@ -32,36 +33,31 @@ struct Simd {
   static constexpr int tile = size == 1 ? 4 : (EIGEN_ARCH_DEFAULT_NUMBER_OF_REGISTERS >= 32 ? 6 : 3);
 };
 
+/// Hidden units per block of packed weights. Where float cells may run the run-time x86
+/// kernels, blocks are 16 floats (one AVX-512 register) whatever the compile-time
+/// packet, so that one packing serves every kernel; elsewhere one packet.
+template <typename Scalar>
+constexpr int blockUnits() {
+  return BBOXPRED_X86_DISPATCH && std::is_same<Scalar, float>::value && Simd<Scalar>::size < 16
+             ? 16
+             : Simd<Scalar>::size;
+}
+
 constexpr Eigen::Index roundUp(Eigen::Index n, Eigen::Index m) { return (n + m - 1) / m * m; }
 
 /// The accumulators of a tile: [sequence][gate] packets.
 template <typename Scalar, int NB>
 using TileAcc = typename Simd<Scalar>::Packet[NB][4];
 
-template <typename Scalar, int NB>
-EIGEN_ALWAYS_INLINE void loadTile(TileAcc<Scalar, NB>& acc, const Scalar* init, Eigen::Index initStride) {
-  constexpr int P = Simd<Scalar>::size;
-  for (int n = 0; n < NB; ++n)
-    for (int g = 0; g < 4; ++g)
-      acc[n][g] = Eigen::internal::ploadu<typename Simd<Scalar>::Packet>(init + n * initStride + g * P);
-}
-
-template <typename Scalar, int NB>
-EIGEN_ALWAYS_INLINE void storeTile(const TileAcc<Scalar, NB>& acc, Scalar* out) {
-  constexpr int P = Simd<Scalar>::size;
-  for (int n = 0; n < NB; ++n)
-    for (int g = 0; g < 4; ++g) Eigen::internal::pstoreu(out + (n * 4 + g) * P, acc[n][g]);
-}
-
-/// acc[n][g] += w[g] * z_n[k]: one input row k of [x; h], its 4 x U float weights at w.
-template <typename Scalar, int NB>
+/// acc[n][g] += w[g * U] * z_n[k]: one input row k of [x; h], the packet of each gate's
+/// weights at w + g * U.
+template <typename Scalar, int U, int NB>
 EIGEN_ALWAYS_INLINE void accumulateRow(TileAcc<Scalar, NB>& acc, const Scalar* w, const Scalar* z,
                                        Eigen::Index ldz, Eigen::Index k) {
   using namespace Eigen::internal;
   using Packet = typename Simd<Scalar>::Packet;
-  constexpr int P = Simd<Scalar>::size;
-  const Packet w0 = ploadu<Packet>(w), w1 = ploadu<Packet>(w + P);
-  const Packet w2 = ploadu<Packet>(w + 2 * P), w3 = ploadu<Packet>(w + 3 * P);
+  const Packet w0 = ploadu<Packet>(w), w1 = ploadu<Packet>(w + U);
+  const Packet w2 = ploadu<Packet>(w + 2 * U), w3 = ploadu<Packet>(w + 3 * U);
   for (int n = 0; n < NB; ++n) {
     const Packet x = pset1<Packet>(z[n * ldz + k]);
     acc[n][0] = pmadd(w0, x, acc[n][0]);
@@ -71,20 +67,27 @@ EIGEN_ALWAYS_INLINE void accumulateRow(TileAcc<Scalar, NB>& acc, const Scalar* w
   }
 }
 
-/// Raw gate pre-activations of one block of U = Simd::size hidden units for NB
-/// sequences. `w` is the block's packed weights, (kEnd) x [4 gates][U] contiguous;
-/// `init` the starting accumulators ([4][U], advanced by `initStride` per sequence, 0
-/// for a shared bias); `z` holds sequence n's inputs at z + n * ldz. Writes
-/// out[n][g][u].
-template <typename Scalar, int NB>
+/// Raw gate pre-activations of one block of U hidden units for NB sequences, one
+/// packet-wide sub-block at a time. `w` is the block's packed weights, (kEnd) x [4
+/// gates][U] contiguous; `init` the starting accumulators ([4][U], advanced by
+/// `initStride` per sequence, 0 for a shared bias); `z` holds sequence n's inputs at
+/// z + n * ldz. Writes out[n][g][u].
+template <typename Scalar, int U, int NB>
 EIGEN_ALWAYS_INLINE void gateTile(const Scalar* w, const Scalar* init, Eigen::Index initStride,
                                   const Scalar* z, Eigen::Index ldz, Eigen::Index kBegin,
                                   Eigen::Index kEnd, Scalar* out) {
-  TileAcc<Scalar, NB> acc;
-  loadTile<Scalar, NB>(acc, init, initStride);
-  for (Eigen::Index k = kBegin; k < kEnd; ++k)
-    accumulateRow<Scalar, NB>(acc, w + k * 4 * Simd<Scalar>::size, z, ldz, k);
-  storeTile<Scalar, NB>(acc, out);
+  using namespace Eigen::internal;
+  using Packet = typename Simd<Scalar>::Packet;
+  constexpr int P = Simd<Scalar>::size;
+  for (int s = 0; s < U; s += P) {
+    TileAcc<Scalar, NB> acc;
+    for (int n = 0; n < NB; ++n)
+      for (int g = 0; g < 4; ++g) acc[n][g] = ploadu<Packet>(init + n * initStride + g * U + s);
+    for (Eigen::Index k = kBegin; k < kEnd; ++k)
+      accumulateRow<Scalar, U, NB>(acc, w + k * 4 * U + s, z, ldz, k);
+    for (int n = 0; n < NB; ++n)
+      for (int g = 0; g < 4; ++g) pstoreu(out + (n * 4 + g) * U + s, acc[n][g]);
+  }
 }
 
 /// Rounds z[2p], z[2p + 1] for p in [p0, p1) to BF16 pairs, the low half holding the
@@ -97,8 +100,8 @@ inline void toBf16Pairs(const float* z, std::uint32_t* pairs, Eigen::Index p0, E
     _mm512_storeu_si512(pairs + p, (__m512i)b);
   }
 #endif
-  for (; p < p1; ++p)
-    pairs[p] = std::uint32_t(floatToBf16(z[2 * p])) | std::uint32_t(floatToBf16(z[2 * p + 1])) << 16;
+  for (const float* zp = z + 2 * p; p < p1; ++p, zp += 2)
+    pairs[p] = std::uint32_t(floatToBf16(zp[0])) | std::uint32_t(floatToBf16(zp[1])) << 16;
 }
 
 /// gateTile() with BF16 weights, packed by pairs of input rows: for pair p, gate g and
@@ -106,13 +109,13 @@ inline void toBf16Pairs(const float* z, std::uint32_t* pairs, Eigen::Index p0, E
 /// vdpbf16ps). With AVX512-BF16 the inputs are rounded to BF16 as well (`zPairs`:
 /// sequence n's pair p at zPairs[n * ldp + p]) and every product pair is one
 /// instruction; otherwise the weights are widened and the float inputs `z` are used.
-template <int NB>
+template <int U, int NB>
 EIGEN_ALWAYS_INLINE void gateTileBf16(const std::uint16_t* w, const float* init, Eigen::Index initStride,
                                       const float* z, Eigen::Index ldz, const std::uint32_t* zPairs,
                                       Eigen::Index ldp, Eigen::Index pBegin, Eigen::Index pEnd, float* out) {
   constexpr int P = Simd<float>::size;
 #if BBOXPRED_AVX512BF16
-  static_assert(P == 16, "the AVX512-BF16 kernel works on 16 floats");
+  static_assert(P == 16 && U == 16, "the AVX512-BF16 kernel works on 16 floats");
   (void)z;
   (void)ldz;
   __m512 acc[NB][4];
@@ -135,19 +138,25 @@ EIGEN_ALWAYS_INLINE void gateTileBf16(const std::uint16_t* w, const float* init,
 #else
   (void)zPairs;
   (void)ldp;
-  TileAcc<float, NB> acc;
-  loadTile<float, NB>(acc, init, initStride);
-  alignas(64) float wf[2][4 * P];
-  for (Eigen::Index p = pBegin; p < pEnd; ++p) {
-    const std::uint16_t* wp = w + p * 8 * P;
-    for (int i = 0; i < 4 * P; ++i) {
-      wf[0][i] = bf16ToFloat(wp[2 * i]);
-      wf[1][i] = bf16ToFloat(wp[2 * i + 1]);
+  using namespace Eigen::internal;
+  for (int s = 0; s < U; s += P) {
+    TileAcc<float, NB> acc;
+    for (int n = 0; n < NB; ++n)
+      for (int g = 0; g < 4; ++g) acc[n][g] = ploadu<Simd<float>::Packet>(init + n * initStride + g * U + s);
+    alignas(64) float wf[2][4 * P];
+    for (Eigen::Index p = pBegin; p < pEnd; ++p) {
+      const std::uint16_t* wp = w + p * 8 * U + 2 * s;
+      for (int g = 0; g < 4; ++g)
+        for (int u = 0; u < P; ++u) {
+          wf[0][g * P + u] = bf16ToFloat(wp[2 * (g * U + u)]);
+          wf[1][g * P + u] = bf16ToFloat(wp[2 * (g * U + u) + 1]);
+        }
+      accumulateRow<float, P, NB>(acc, wf[0], z, ldz, 2 * p);
+      accumulateRow<float, P, NB>(acc, wf[1], z, ldz, 2 * p + 1);
     }
-    accumulateRow<float, NB>(acc, wf[0], z, ldz, 2 * p);
-    accumulateRow<float, NB>(acc, wf[1], z, ldz, 2 * p + 1);
+    for (int n = 0; n < NB; ++n)
+      for (int g = 0; g < 4; ++g) pstoreu(out + (n * 4 + g) * U + s, acc[n][g]);
   }
-  storeTile<float, NB>(acc, out);
 #endif
 }
 
@@ -166,21 +175,20 @@ EIGEN_ALWAYS_INLINE Vec tanhOf(const Vec& x) {
   }
 }
 
-/// c' = f * c + i * g, h' = o * tanh(c') on one tile (PyTorch's gate order i, f, g, o).
-/// `zeroState` treats c as 0 (the first step from a zero state).
-template <typename Scalar>
+/// c' = f * c + i * g, h' = o * tanh(c') on one block of U units (PyTorch's gate order
+/// i, f, g, o). `zeroState` treats c as 0 (the first step from a zero state).
+template <typename Scalar, int U>
 EIGEN_ALWAYS_INLINE void cellUpdate(const Scalar* gates, Scalar* c, Scalar* h, bool zeroState) {
-  constexpr int P = Simd<Scalar>::size;
-  using Vec = Eigen::Array<Scalar, P, 1>;
+  using Vec = Eigen::Array<Scalar, U, 1>;
   using Map = Eigen::Map<const Vec>;
   const Vec i = Map(gates).logistic();
-  const Vec g = tanhOf<Vec>(Map(gates + 2 * P));
-  const Vec o = Map(gates + 3 * P).logistic();
+  const Vec g = tanhOf<Vec>(Map(gates + 2 * U));
+  const Vec o = Map(gates + 3 * U).logistic();
   Eigen::Map<Vec> cm(c);
   if (zeroState)
     cm = i * g;
   else
-    cm = Map(gates + P).logistic() * cm + i * g;
+    cm = Map(gates + U).logistic() * cm + i * g;
   Eigen::Map<Vec> hm(h);
   hm = o * tanhOf<Vec>(cm);
 }

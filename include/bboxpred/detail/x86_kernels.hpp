@@ -1,0 +1,190 @@
+// bboxpred — internals: x86 kernels chosen at run time (AVX2, AVX-512, AVX512-BF16).
+//
+// A binary built without -march (a distribution package, a shipped AV binary) is
+// compiled for SSE2. These kernels are compiled with target attributes instead, so the
+// same binary runs the widest one the CPU has; lstm.hpp picks it when a cell is built.
+#pragma once
+
+#include <bboxpred/detail/float16.hpp>
+#include <bboxpred/detail/warnings.hpp>
+
+#include <Eigen/Core>
+
+#include <cstdint>
+
+#if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__)) && \
+    !defined(BBOXPRED_NO_DISPATCH) && !defined(EIGEN_DONT_VECTORIZE)
+#define BBOXPRED_X86_DISPATCH 1
+#include <cpuid.h>
+#include <immintrin.h>
+#else
+#define BBOXPRED_X86_DISPATCH 0
+#endif
+
+#if BBOXPRED_X86_DISPATCH
+
+BBOXPRED_WARNINGS_PUSH
+
+#define BBOXPRED_TARGET_AVX2 __attribute__((target("avx2,fma")))
+#define BBOXPRED_TARGET_AVX512 __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma")))
+#define BBOXPRED_TARGET_AVX512BF16 \
+  __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx512bf16,avx2,fma")))
+
+namespace bboxpred {
+namespace detail {
+namespace x86 {
+
+/// What this CPU and its operating system can run (CPUID and XGETBV).
+struct CpuFeatures {
+  bool avx2 = false;        ///< AVX2 and FMA, with the YMM state enabled
+  bool avx512 = false;      ///< AVX-512 F, BW, DQ and VL, with the ZMM state enabled
+  bool avx512bf16 = false;  ///< and AVX512-BF16
+};
+
+inline CpuFeatures cpuFeatures() {
+  CpuFeatures f;
+  unsigned a = 0, b = 0, c = 0, d = 0;
+  if (!__get_cpuid(1, &a, &b, &c, &d)) return f;
+  const bool fma = c & (1u << 12), osxsave = c & (1u << 27), avx = c & (1u << 28);
+  if (!osxsave || !avx) return f;
+  unsigned lo = 0, hi = 0;
+  __asm__("xgetbv" : "=a"(lo), "=d"(hi) : "c"(0));
+  const bool ymm = (lo & 0x6u) == 0x6u, zmm = (lo & 0xe6u) == 0xe6u;
+  if (!__get_cpuid_count(7, 0, &a, &b, &c, &d)) return f;
+  f.avx2 = ymm && fma && (b & (1u << 5));
+  const bool avx512 = (b & (1u << 16)) && (b & (1u << 17)) && (b & (1u << 30)) && (b & (1u << 31));
+  f.avx512 = f.avx2 && zmm && avx512;
+  if (f.avx512 && __get_cpuid_count(7, 1, &a, &b, &c, &d)) f.avx512bf16 = a & (1u << 5);
+  return f;
+}
+
+struct Avx2Ops {
+  using V = __m256;
+  static constexpr int lanes = 8;
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V load(const float* p) { return _mm256_loadu_ps(p); }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static void store(float* p, V a) { _mm256_storeu_ps(p, a); }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V set1(float x) { return _mm256_set1_ps(x); }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V fma(V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V add(V a, V b) { return _mm256_add_ps(a, b); }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V sub(V a, V b) { return _mm256_sub_ps(a, b); }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V mul(V a, V b) { return _mm256_mul_ps(a, b); }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V div(V a, V b) { return _mm256_div_ps(a, b); }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V min(V a, V b) { return _mm256_min_ps(a, b); }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V max(V a, V b) { return _mm256_max_ps(a, b); }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V round(V a) {
+    return _mm256_round_ps(a, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  }
+  /// 2^n for integral n in [-126, 127].
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V pow2(V n) {
+    return _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23));
+  }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V abs(V a) {
+    return _mm256_andnot_ps(_mm256_set1_ps(-0.0f), a);
+  }
+  /// |magnitude| with the sign of `sign`; magnitude >= 0.
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V copySign(V magnitude, V sign) {
+    return _mm256_or_ps(magnitude, _mm256_and_ps(_mm256_set1_ps(-0.0f), sign));
+  }
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V selectLess(V a, V b, V x, V y) {
+    return _mm256_blendv_ps(y, x, _mm256_cmp_ps(a, b, _CMP_LT_OQ));
+  }
+  /// The BF16 weights of row 2p (half 0) or 2p + 1 (half 1) of 8 units, from their 8 pairs.
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V widenBf16(const std::uint16_t* pairs, int half) {
+    const __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pairs));
+    return _mm256_castsi256_ps(half ? _mm256_and_si256(v, _mm256_set1_epi32(int(0xffff0000u)))
+                                    : _mm256_slli_epi32(v, 16));
+  }
+};
+
+struct Avx512Ops {
+  using V = __m512;
+  static constexpr int lanes = 16;
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V load(const float* p) { return _mm512_loadu_ps(p); }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static void store(float* p, V a) { _mm512_storeu_ps(p, a); }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V set1(float x) { return _mm512_set1_ps(x); }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V fma(V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V add(V a, V b) { return _mm512_add_ps(a, b); }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V sub(V a, V b) { return _mm512_sub_ps(a, b); }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V mul(V a, V b) { return _mm512_mul_ps(a, b); }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V div(V a, V b) { return _mm512_div_ps(a, b); }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V min(V a, V b) { return _mm512_min_ps(a, b); }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V max(V a, V b) { return _mm512_max_ps(a, b); }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V round(V a) {
+    return _mm512_roundscale_ps(a, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V pow2(V n) {
+    return _mm512_castsi512_ps(_mm512_slli_epi32(_mm512_add_epi32(_mm512_cvtps_epi32(n), _mm512_set1_epi32(127)), 23));
+  }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V abs(V a) { return _mm512_abs_ps(a); }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V copySign(V magnitude, V sign) {
+    return _mm512_or_ps(magnitude, _mm512_and_ps(_mm512_set1_ps(-0.0f), sign));
+  }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V selectLess(V a, V b, V x, V y) {
+    return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(a, b, _CMP_LT_OQ), y, x);
+  }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V widenBf16(const std::uint16_t* pairs, int half) {
+    const __m512i v = _mm512_loadu_si512(pairs);
+    return _mm512_castsi512_ps(half ? _mm512_and_si512(v, _mm512_set1_epi32(int(0xffff0000u)))
+                                    : _mm512_slli_epi32(v, 16));
+  }
+};
+
+namespace avx2 {
+using Ops = Avx2Ops;
+#define BBOXPRED_X86_TARGET BBOXPRED_TARGET_AVX2
+#include <bboxpred/detail/x86_kernel_body.hpp>
+#undef BBOXPRED_X86_TARGET
+}  // namespace avx2
+
+namespace avx512 {
+using Ops = Avx512Ops;
+#define BBOXPRED_X86_TARGET BBOXPRED_TARGET_AVX512
+#include <bboxpred/detail/x86_kernel_body.hpp>
+#undef BBOXPRED_X86_TARGET
+
+/// detail::toBf16Pairs() with AVX512-BF16's conversion.
+BBOXPRED_TARGET_AVX512BF16 inline void toBf16Pairs(const float* z, std::uint32_t* pairs, Eigen::Index p0,
+                                                   Eigen::Index p1) {
+  Eigen::Index p = p0;
+  for (; p + 16 <= p1; p += 16) {
+    const __m512bh b = _mm512_cvtne2ps_pbh(_mm512_loadu_ps(z + 2 * p + 16), _mm512_loadu_ps(z + 2 * p));
+    _mm512_storeu_si512(pairs + p, (__m512i)b);
+  }
+  for (const float* zp = z + 2 * p; p < p1; ++p, zp += 2)
+    pairs[p] = std::uint32_t(floatToBf16(zp[0])) | std::uint32_t(floatToBf16(zp[1])) << 16;
+}
+
+/// detail::gateTileBf16() with AVX512-BF16 products (vdpbf16ps) on blocks of 16 units.
+template <int NB>
+BBOXPRED_TARGET_AVX512BF16 void gateTileBf16Products(const std::uint16_t* w, const float* init,
+                                                     Eigen::Index initStride, const std::uint32_t* zPairs,
+                                                     Eigen::Index ldp, Eigen::Index pBegin, Eigen::Index pEnd,
+                                                     float* out) {
+  constexpr int U = 16;
+  __m512 acc[NB][4];
+  for (int n = 0; n < NB; ++n)
+    for (int g = 0; g < 4; ++g) acc[n][g] = _mm512_loadu_ps(init + n * initStride + g * U);
+  for (Eigen::Index p = pBegin; p < pEnd; ++p) {
+    const std::uint16_t* wp = w + p * 8 * U;
+    const __m512bh w0 = (__m512bh)_mm512_loadu_si512(wp), w1 = (__m512bh)_mm512_loadu_si512(wp + 2 * U);
+    const __m512bh w2 = (__m512bh)_mm512_loadu_si512(wp + 4 * U), w3 = (__m512bh)_mm512_loadu_si512(wp + 6 * U);
+    for (int n = 0; n < NB; ++n) {
+      const __m512bh x = (__m512bh)_mm512_set1_epi32(int(zPairs[n * ldp + p]));
+      acc[n][0] = _mm512_dpbf16_ps(acc[n][0], w0, x);
+      acc[n][1] = _mm512_dpbf16_ps(acc[n][1], w1, x);
+      acc[n][2] = _mm512_dpbf16_ps(acc[n][2], w2, x);
+      acc[n][3] = _mm512_dpbf16_ps(acc[n][3], w3, x);
+    }
+  }
+  for (int n = 0; n < NB; ++n)
+    for (int g = 0; g < 4; ++g) _mm512_storeu_ps(out + (n * 4 + g) * U, acc[n][g]);
+}
+}  // namespace avx512
+
+}  // namespace x86
+}  // namespace detail
+}  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP
+
+#endif  // BBOXPRED_X86_DISPATCH
