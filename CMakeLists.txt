@@ -15,6 +15,8 @@ option(BBOXPRED_BUILD_EXAMPLES "Build the bboxpred command-line program" ${BBOXP
 option(BBOXPRED_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${BBOXPRED_TOP_LEVEL})
 option(BBOXPRED_NATIVE "Compile this project's own programs with -march=native" ${BBOXPRED_TOP_LEVEL})
 option(BBOXPRED_INSTALL "Generate the install target" ${BBOXPRED_TOP_LEVEL})
+option(BBOXPRED_COMPILED_LIBRARY
+       "Build (and install) bboxpred::compiled, the static library of the optional compiled mode" ON)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
@@ -25,7 +27,8 @@ target_compile_features(bboxpred INTERFACE cxx_std_17)
 target_include_directories(bboxpred INTERFACE
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(bboxpred INTERFACE Eigen3::Eigen nlohmann_json::nlohmann_json)
+find_package(Threads REQUIRED)  # detail/worker.hpp: the helper thread of 2-thread workspaces
+target_link_libraries(bboxpred INTERFACE Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
 
 # Flags for the programs of this repository only; the interface target imposes none.
 add_library(bboxpred_programs INTERFACE)
@@ -43,8 +46,27 @@ endif()
 if(BBOXPRED_NATIVE)
   target_compile_options(bboxpred_programs INTERFACE -march=native)
 endif()
-find_package(Threads REQUIRED)
-target_link_libraries(bboxpred_programs INTERFACE bboxpred::bboxpred Threads::Threads)
+target_link_libraries(bboxpred_programs INTERFACE bboxpred::bboxpred)
+
+# Compiled mode (detail/mode.hpp): the same headers, with the model's and the metrics'
+# float and double instantiations and the JSON parsing compiled once into a static
+# library. Linking bboxpred::compiled defines BBOXPRED_COMPILED for its users. Built
+# without -march: the LSTM kernels are chosen at run time (lstm.hpp).
+if(BBOXPRED_COMPILED_LIBRARY)
+  add_library(bboxpred_compiled STATIC src/compiled.cpp)
+  add_library(bboxpred::compiled ALIAS bboxpred_compiled)
+  set_target_properties(bboxpred_compiled PROPERTIES EXPORT_NAME compiled OUTPUT_NAME bboxpred
+                        POSITION_INDEPENDENT_CODE ON)
+  target_link_libraries(bboxpred_compiled PUBLIC bboxpred::bboxpred)
+  # Eigen's heap alignment follows -march (16 bytes for SSE, 64 for AVX-512) and decides
+  # how its memory is freed: fixed here, so that users built with any -march free what
+  # the library allocated, and the other way round.
+  target_compile_definitions(bboxpred_compiled PUBLIC BBOXPRED_COMPILED EIGEN_MAX_ALIGN_BYTES=64)
+  target_compile_options(bboxpred_compiled PRIVATE -Wall -Wextra -Wpedantic)
+  if(NOT BBOXPRED_TOP_LEVEL)
+    set_target_properties(bboxpred_compiled PROPERTIES EXCLUDE_FROM_ALL ON)  # built when linked
+  endif()
+endif()
 
 if(BBOXPRED_BUILD_EXAMPLES)
   add_subdirectory(examples)
@@ -58,16 +80,25 @@ if(BBOXPRED_BUILD_BENCHMARKS)
 endif()
 
 if(BBOXPRED_INSTALL)
-  install(TARGETS bboxpred EXPORT bboxpredTargets)
+  # With the compiled library the package holds a static library: architecture-specific,
+  # so under lib/ rather than share/.
+  set(BBOXPRED_INSTALL_TARGETS bboxpred)
+  set(BBOXPRED_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/bboxpred)
+  set(BBOXPRED_ARCH_INDEPENDENT ARCH_INDEPENDENT)
+  if(BBOXPRED_COMPILED_LIBRARY)
+    list(APPEND BBOXPRED_INSTALL_TARGETS bboxpred_compiled)
+    set(BBOXPRED_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/bboxpred)
+    set(BBOXPRED_ARCH_INDEPENDENT "")
+  endif()
+  install(TARGETS ${BBOXPRED_INSTALL_TARGETS} EXPORT bboxpredTargets)
   install(DIRECTORY include/bboxpred DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-  install(EXPORT bboxpredTargets NAMESPACE bboxpred::
-          DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/bboxpred)
+  install(EXPORT bboxpredTargets NAMESPACE bboxpred:: DESTINATION ${BBOXPRED_CMAKE_DIR})
   configure_package_config_file(cmake/bboxpredConfig.cmake.in
     ${PROJECT_BINARY_DIR}/bboxpredConfig.cmake
-    INSTALL_DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/bboxpred)
+    INSTALL_DESTINATION ${BBOXPRED_CMAKE_DIR})
   write_basic_package_version_file(${PROJECT_BINARY_DIR}/bboxpredConfigVersion.cmake
-    COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+    COMPATIBILITY SameMinorVersion ${BBOXPRED_ARCH_INDEPENDENT})
   install(FILES ${PROJECT_BINARY_DIR}/bboxpredConfig.cmake
                 ${PROJECT_BINARY_DIR}/bboxpredConfigVersion.cmake
-          DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/bboxpred)
+          DESTINATION ${BBOXPRED_CMAKE_DIR})
 endif()

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <bboxpred/box.hpp>
+#include <bboxpred/detail/mode.hpp>
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/limits.hpp>
@@ -420,25 +421,16 @@ class MetricsAccumulator {
   /// are non-empty.
   void add(const Prediction<Scalar>& prediction, const TrackBatch<Scalar>& truthBoxes,
            const TrackBatch<Scalar>& truthAttributes = TrackBatch<Scalar>(),
-           Eigen::Index firstSample = -1) {
-    if (prediction.attributes.size() > 0 && truthAttributes.size() > 0)
-      add(prediction.boxes, truthBoxes, prediction.attributes, truthAttributes, firstSample);
-    else
-      add(prediction.boxes, truthBoxes, firstSample);
-  }
+           Eigen::Index firstSample = -1);
 
   /// Adds the tracks of `other` (same horizon and options). The result does not depend
   /// on the merge order; in BatchMean aggregation sample indices must not overlap.
-  void merge(const MetricsAccumulator& other) {
-    detail::asError("MetricsAccumulator::merge", [&] { mergeImpl(other); });
-  }
+  void merge(const MetricsAccumulator& other);
 
   /// The metrics of everything added. Throws when nothing can be averaged (no tracks;
   /// BatchMean: fewer than one full batch, or missing / duplicated sample indices) or
   /// when a sum overflows.
-  Metrics finalize() const {
-    return detail::asError("MetricsAccumulator::finalize", [&] { return finalizeImpl(); });
-  }
+  Metrics finalize() const;
 
  private:
   void mergeImpl(const MetricsAccumulator& other) {
@@ -683,6 +675,27 @@ class MetricsAccumulator {
   Eigen::Index added_ = 0;
 };
 
+// Out of the class, so not inline: in compiled mode (detail/mode.hpp) they come from
+// bboxpred::compiled for float and double.
+template <typename Scalar_>
+void MetricsAccumulator<Scalar_>::add(const Prediction<Scalar>& prediction, const TrackBatch<Scalar>& truthBoxes,
+                                      const TrackBatch<Scalar>& truthAttributes, Eigen::Index firstSample) {
+  if (prediction.attributes.size() > 0 && truthAttributes.size() > 0)
+    add(prediction.boxes, truthBoxes, prediction.attributes, truthAttributes, firstSample);
+  else
+    add(prediction.boxes, truthBoxes, firstSample);
+}
+
+template <typename Scalar_>
+void MetricsAccumulator<Scalar_>::merge(const MetricsAccumulator& other) {
+  detail::asError("MetricsAccumulator::merge", [&] { mergeImpl(other); });
+}
+
+template <typename Scalar_>
+Metrics MetricsAccumulator<Scalar_>::finalize() const {
+  return detail::asError("MetricsAccumulator::finalize", [&] { return finalizeImpl(); });
+}
+
 /// All metrics of 6 x (N * horizon) predicted and ground-truth boxes in one call.
 template <typename DP, typename DT>
 Metrics evaluate(const Eigen::MatrixBase<DP>& predicted, const Eigen::MatrixBase<DT>& truth,
@@ -703,6 +716,15 @@ Metrics evaluate(const Prediction<Scalar>& prediction, const TrackBatch<Scalar>&
   acc.add(prediction, truthBoxes, truthAttributes);
   return acc.finalize();
 }
+
+#ifdef BBOXPRED_COMPILED
+extern template class MetricsAccumulator<float>;
+extern template class MetricsAccumulator<double>;
+extern template Metrics evaluate(const Prediction<float>&, const TrackBatch<float>&, Eigen::Index,
+                                 const TrackBatch<float>&, MetricsOptions);
+extern template Metrics evaluate(const Prediction<double>&, const TrackBatch<double>&, Eigen::Index,
+                                 const TrackBatch<double>&, MetricsOptions);
+#endif
 
 }  // namespace bboxpred
 

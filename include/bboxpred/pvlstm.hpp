@@ -1,6 +1,7 @@
 // bboxpred — the PV-LSTM network (3D task), loaded from exported PyTorch weights.
 #pragma once
 
+#include <bboxpred/detail/mode.hpp>
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/detail/worker.hpp>
 #include <bboxpred/error.hpp>
@@ -11,7 +12,6 @@
 #include <bboxpred/velocity.hpp>
 
 #include <Eigen/Core>
-#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <memory>
@@ -97,6 +97,12 @@ struct SelfTest {
   double f32Error = 0, f32AttrError = 0;  ///< PyTorch float32 vs float64 max abs error
 };
 
+namespace detail {
+/// The self-test of a file's metadata ("selftest", JSON text; detail/pvlstm_impl.hpp).
+/// `path` prefixes messages; sizes are checked against `limits` before allocation.
+BBOXPRED_INLINE SelfTest parseSelfTest(const std::string& text, const std::string& path, const Limits& limits);
+}  // namespace detail
+
 /// Max abs differences of this build's output against a file's self-test.
 struct SelfTestResult {
   double boxError = 0, attributeError = 0;
@@ -149,17 +155,11 @@ class PVLSTM {
     return PVLSTM(SafetensorsFile(path, options.limits), options);
   }
 
-  PVLSTM(const SafetensorsFile& file, const LoadOptions& options = {}) {
-    detail::asError(file.path(), [&] { init(file, options); });
-  }
+  PVLSTM(const SafetensorsFile& file, const LoadOptions& options = {});
 
   /// A model with PyTorch's default initialisation, U(-1/sqrt(H), 1/sqrt(H)) for every
   /// weight, seeded: for benchmarks and tests that need no trained weights.
-  static PVLSTM random(const ModelConfig& config, unsigned seed = 0, const Limits& limits = {}) {
-    detail::checkLimit("PVLSTM::random: hidden size", config.hiddenSize, limits.maxHiddenSize, "maxHiddenSize");
-    detail::checkLimit("PVLSTM::random: horizon", config.horizon, limits.maxSteps, "maxSteps");
-    return detail::asError("PVLSTM::random", [&] { return makeRandom(config, seed, limits); });
-  }
+  static PVLSTM random(const ModelConfig& config, unsigned seed = 0, const Limits& limits = {});
 
   const ModelConfig& config() const { return config_; }
   const Limits& limits() const { return limits_; }
@@ -181,28 +181,7 @@ class PVLSTM {
   /// A workspace for `capacity` pedestrians at a time (allocates; make one per calling
   /// thread). threads = 2 adds a helper thread (see Workspace). Throws Error when
   /// capacity exceeds limits().maxBatch, or when memory or the thread is refused.
-  Workspace makeWorkspace(Eigen::Index capacity = 64, int threads = 1) const {
-    detail::checkLimit("PVLSTM::makeWorkspace: capacity", capacity, limits_.maxBatch, "maxBatch");
-    if (threads != 1 && threads != 2) throw Error("PVLSTM::makeWorkspace: 1 or 2 threads");
-    if (workspaceBytes(capacity, threads) > double(limits_.maxWorkspaceBytes))
-      throw Error("PVLSTM::makeWorkspace: a workspace for " + std::to_string(capacity) + " pedestrians takes " +
-                  std::to_string(std::uint64_t(workspaceBytes(capacity, threads)) >> 20) + " MiB, over the limit of " +
-                  std::to_string(limits_.maxWorkspaceBytes >> 20) + " MiB (Limits::maxWorkspaceBytes)");
-    return detail::asError("PVLSTM::makeWorkspace", [&] {
-      Workspace ws;
-      ws.speed_ = speedEncoder_.makeState(capacity);
-      ws.pos_ = speedEncoder_.makeState(capacity);
-      ws.pre_.setZero(4 * speedEncoder_.paddedHiddenSize(), capacity);
-      ws.velocity_.setZero(6, capacity);
-      ws.position_.setZero(6, capacity);
-      ws.logits_.setZero(3, capacity);
-      if (threads == 2) {
-        ws.second_ = std::make_unique<Workspace>(makeWorkspace(capacity, 1));
-        ws.worker_ = std::make_unique<detail::Worker>();
-      }
-      return ws;
-    });
-  }
+  Workspace makeWorkspace(Eigen::Index capacity = 64, int threads = 1) const;
 
   /// Bytes that makeWorkspace(capacity, threads) allocates.
   double workspaceBytes(Eigen::Index capacity, int threads = 1) const {
@@ -218,9 +197,7 @@ class PVLSTM {
   /// allocation-free. Throws Error on a non-finite input, naming pedestrian and step,
   /// and on a horizon beyond limits().maxSteps.
   void predict(const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
-               Eigen::Index horizon, Workspace& ws, Prediction<Scalar>& out) const {
-    run(config_, observed, observe, horizon < 0 ? config_.horizon : horizon, ws, out);
-  }
+               Eigen::Index horizon, Workspace& ws, Prediction<Scalar>& out) const;
 
   /// Convenience form: allocates its workspace and result.
   Prediction<Scalar> predict(const TrackBatch<Scalar>& observed, Eigen::Index observe,
@@ -239,31 +216,7 @@ class PVLSTM {
   /// Runs the file's self-test in Scalar. Tolerances: 1e-9 x max(1, max |predicted|)
   /// in double; twice PyTorch's own float32 error, floored at 1e-5, in float; the
   /// kBf16 bounds with BF16 weights.
-  SelfTestResult checkSelfTest() const {
-    if (!selfTest_) throw Error("checkSelfTest: the model file has no self-test");
-    const SelfTest& st = *selfTest_;
-    // The self-test is defined with the file's own task and horizon.
-    ModelConfig cfg = fileConfig_;
-    cfg.task = st.attributes.size() ? Task::Box3DAttribute : Task::Box3D;
-    Workspace ws = makeWorkspace(st.count);
-    Prediction<Scalar> out;
-    run(cfg, st.observed.template cast<Scalar>(), st.observe, st.horizon, ws, out);
-    if (out.boxes.rows() != st.predicted.rows() || out.boxes.cols() != st.predicted.cols() ||
-        out.attributes.cols() != st.attributes.cols())
-      throw Error("checkSelfTest: the self-test's shapes do not match the model's output");
-    SelfTestResult r;
-    const bool isDouble = sizeof(Scalar) >= sizeof(double);
-    r.boxError = (out.boxes.template cast<double>() - st.predicted).cwiseAbs().maxCoeff();
-    r.boxTolerance = isDouble ? 1e-9 * std::max(1.0, st.predicted.cwiseAbs().maxCoeff())
-                              : std::max(2 * st.f32Error, 1e-5);
-    if (config_.bf16Weights) r.boxTolerance = kBf16BoxTolerance;
-    if (st.attributes.size()) {
-      r.attributeError = (out.attributes.template cast<double>() - st.attributes).cwiseAbs().maxCoeff();
-      r.attributeTolerance = isDouble ? 1e-9 : std::max(2 * st.f32AttrError, 1e-5);
-      if (config_.bf16Weights) r.attributeTolerance = kBf16AttributeTolerance;
-    }
-    return r;
-  }
+  SelfTestResult checkSelfTest() const;
 
  private:
   void init(const SafetensorsFile& file, const LoadOptions& options) {
@@ -310,7 +263,7 @@ class PVLSTM {
 
     if (!file.meta("selftest").empty()) {
       if (config_.horizon == 0) throw Error(p + ": a self-test but no 'predict' in the metadata");
-      selfTest_ = parseSelfTest(file.meta("selftest"), p, limits_);
+      selfTest_ = detail::parseSelfTest(file.meta("selftest"), p, limits_);
       // Attribute probabilities in the self-test mean it was made by the attribute task.
       if (selfTest_->attributes.size()) {
         if (!file.meta("task").empty() && !config_.attribute())
@@ -429,65 +382,6 @@ class PVLSTM {
     RowMatrixX w = RowMatrixX::Zero(rows, speedEncoder_.paddedHiddenSize());
     w.leftCols(config_.hiddenSize) = f.matrix<Scalar>(prefix + "weight", rows, config_.hiddenSize);
     return w;
-  }
-
-  static SelfTest parseSelfTest(const std::string& text, const std::string& p, const Limits& limits) {
-    const std::string where = p + ": metadata 'selftest'";
-    const nlohmann::json j = detail::parseJson(text.data(), text.data() + text.size(), where);
-    if (!j.is_object()) throw Error(where + ": not a JSON object");
-    SelfTest st;
-    const auto tracks = [&](const char* key, Eigen::Index dim, Eigen::Index& steps, bool required) {
-      TrackBatch<double> m;
-      if (!j.contains(key)) {
-        if (required) throw Error(where + ": no '" + key + "'");
-        return m;
-      }
-      const auto& a = j[key];
-      if (!a.is_array() || a.empty() || !a[0].is_array()) throw Error(where + ": '" + key + "' is not [N][T][" + std::to_string(dim) + "]");
-      const Eigen::Index n = static_cast<Eigen::Index>(a.size());
-      steps = static_cast<Eigen::Index>(a[0].size());
-      const std::string what = where + ": '" + key + "'";
-      detail::checkLimit(what + " tracks", n, limits.maxBatch, "maxBatch");
-      detail::checkLimit(what + " steps", steps, limits.maxSteps, "maxSteps");
-      // Every number takes at least two characters of the text: a claim beyond that is
-      // refused before the matrix is allocated.
-      if (double(n) * double(steps) * double(dim) * 2 > double(text.size()))
-        throw Error(what + " claims " + std::to_string(n) + " x " + std::to_string(steps) +
-                    " boxes, more than its text holds (the first track is longer than the others)");
-      m.resize(dim, n * steps);
-      for (Eigen::Index i = 0; i < n; ++i) {
-        if (!a[i].is_array() || static_cast<Eigen::Index>(a[i].size()) != steps)
-          throw Error(where + ": '" + key + "' track " + std::to_string(i) + " has a different length");
-        for (Eigen::Index t = 0; t < steps; ++t) {
-          const auto& b = a[i][t];
-          if (!b.is_array() || static_cast<Eigen::Index>(b.size()) != dim)
-            throw Error(where + ": '" + key + "' track " + std::to_string(i) + " step " + std::to_string(t) + " is not " + std::to_string(dim) + " numbers");
-          for (Eigen::Index d = 0; d < dim; ++d) {
-            if (!b[d].is_number()) throw Error(where + ": '" + key + "' holds a non-number");
-            m(d, i * steps + t) = b[d].get<double>();
-          }
-        }
-      }
-      if (st.count && st.count != n) throw Error(where + ": '" + key + "' has " + std::to_string(n) + " tracks, not " + std::to_string(st.count));
-      st.count = n;
-      return m;
-    };
-    st.observed = tracks("observed", 6, st.observe, true);
-    st.predicted = tracks("predicted", 6, st.horizon, true);
-    Eigen::Index attrSteps = 0;
-    st.attributes = tracks("attributes", 3, attrSteps, false);
-    if (st.attributes.size() && attrSteps != st.horizon) throw Error(where + ": 'attributes' and 'predicted' lengths differ");
-    const auto error = [&](const char* key) {
-      if (!j.contains(key)) return 0.0;
-      const auto& v = j[key];
-      if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < 0)
-        throw Error(where + ": '" + key + "' = " + v.dump() + " is not a non-negative number");
-      return v.get<double>();
-    };
-    st.f32Error = error("f32_error");
-    st.f32AttrError = error("f32_attr_error");
-    if (st.observe < 2) throw Error(where + ": observed tracks need at least 2 boxes");
-    return st;
   }
 
   void check(const Eigen::Ref<const TrackBatch<Scalar>>& obs, Eigen::Index observe, Eigen::Index horizon,
@@ -648,6 +542,89 @@ class PVLSTM {
   std::optional<SelfTest> selfTest_;
 };
 
+// The entry points are defined out of the class, so not inline: in compiled mode the
+// extern template declarations below keep a user's translation unit from instantiating
+// them and everything they call.
+template <typename Scalar_, int Hidden>
+PVLSTM<Scalar_, Hidden>::PVLSTM(const SafetensorsFile& file, const LoadOptions& options) {
+  detail::asError(file.path(), [&] { init(file, options); });
+}
+
+template <typename Scalar_, int Hidden>
+PVLSTM<Scalar_, Hidden> PVLSTM<Scalar_, Hidden>::random(const ModelConfig& config, unsigned seed,
+                                                const Limits& limits) {
+  detail::checkLimit("PVLSTM::random: hidden size", config.hiddenSize, limits.maxHiddenSize, "maxHiddenSize");
+  detail::checkLimit("PVLSTM::random: horizon", config.horizon, limits.maxSteps, "maxSteps");
+  return detail::asError("PVLSTM::random", [&] { return makeRandom(config, seed, limits); });
+}
+
+template <typename Scalar_, int Hidden>
+typename PVLSTM<Scalar_, Hidden>::Workspace PVLSTM<Scalar_, Hidden>::makeWorkspace(Eigen::Index capacity,
+                                                                             int threads) const {
+  detail::checkLimit("PVLSTM::makeWorkspace: capacity", capacity, limits_.maxBatch, "maxBatch");
+  if (threads != 1 && threads != 2) throw Error("PVLSTM::makeWorkspace: 1 or 2 threads");
+  if (workspaceBytes(capacity, threads) > double(limits_.maxWorkspaceBytes))
+    throw Error("PVLSTM::makeWorkspace: a workspace for " + std::to_string(capacity) + " pedestrians takes " +
+                std::to_string(std::uint64_t(workspaceBytes(capacity, threads)) >> 20) + " MiB, over the limit of " +
+                std::to_string(limits_.maxWorkspaceBytes >> 20) + " MiB (Limits::maxWorkspaceBytes)");
+  return detail::asError("PVLSTM::makeWorkspace", [&] {
+    Workspace ws;
+    ws.speed_ = speedEncoder_.makeState(capacity);
+    ws.pos_ = speedEncoder_.makeState(capacity);
+    ws.pre_.setZero(4 * speedEncoder_.paddedHiddenSize(), capacity);
+    ws.velocity_.setZero(6, capacity);
+    ws.position_.setZero(6, capacity);
+    ws.logits_.setZero(3, capacity);
+    if (threads == 2) {
+      ws.second_ = std::make_unique<Workspace>(makeWorkspace(capacity, 1));
+      ws.worker_ = std::make_unique<detail::Worker>();
+    }
+    return ws;
+  });
+}
+
+template <typename Scalar_, int Hidden>
+void PVLSTM<Scalar_, Hidden>::predict(const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
+                                      Eigen::Index horizon, Workspace& ws, Prediction<Scalar>& out) const {
+  run(config_, observed, observe, horizon < 0 ? config_.horizon : horizon, ws, out);
+}
+
+template <typename Scalar_, int Hidden>
+SelfTestResult PVLSTM<Scalar_, Hidden>::checkSelfTest() const {
+  if (!selfTest_) throw Error("checkSelfTest: the model file has no self-test");
+  const SelfTest& st = *selfTest_;
+  // The self-test is defined with the file's own task and horizon.
+  ModelConfig cfg = fileConfig_;
+  cfg.task = st.attributes.size() ? Task::Box3DAttribute : Task::Box3D;
+  Workspace ws = makeWorkspace(st.count);
+  Prediction<Scalar> out;
+  run(cfg, st.observed.template cast<Scalar>(), st.observe, st.horizon, ws, out);
+  if (out.boxes.rows() != st.predicted.rows() || out.boxes.cols() != st.predicted.cols() ||
+      out.attributes.cols() != st.attributes.cols())
+    throw Error("checkSelfTest: the self-test's shapes do not match the model's output");
+  SelfTestResult r;
+  const bool isDouble = sizeof(Scalar) >= sizeof(double);
+  r.boxError = (out.boxes.template cast<double>() - st.predicted).cwiseAbs().maxCoeff();
+  r.boxTolerance = isDouble ? 1e-9 * std::max(1.0, st.predicted.cwiseAbs().maxCoeff())
+                            : std::max(2 * st.f32Error, 1e-5);
+  if (config_.bf16Weights) r.boxTolerance = kBf16BoxTolerance;
+  if (st.attributes.size()) {
+    r.attributeError = (out.attributes.template cast<double>() - st.attributes).cwiseAbs().maxCoeff();
+    r.attributeTolerance = isDouble ? 1e-9 : std::max(2 * st.f32AttrError, 1e-5);
+    if (config_.bf16Weights) r.attributeTolerance = kBf16AttributeTolerance;
+  }
+  return r;
+}
+
+#ifdef BBOXPRED_COMPILED
+extern template class PVLSTM<float>;
+extern template class PVLSTM<double>;
+#endif
+
 }  // namespace bboxpred
 
 BBOXPRED_WARNINGS_POP
+
+#ifndef BBOXPRED_COMPILED
+#include <bboxpred/detail/pvlstm_impl.hpp>
+#endif

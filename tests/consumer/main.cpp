@@ -1,9 +1,15 @@
-// Loads a weights file, predicts its self-test input and checks it: exits 0 when the
-// library, found as a package or a subdirectory, works.
+// Loads a weights file, predicts its self-test input and checks it, and scores the
+// prediction against itself: exits 0 when the library, found as a package or a
+// subdirectory, header-only or compiled, works.
 #include <bboxpred/metrics.hpp>
 #include <bboxpred/pvlstm.hpp>
 
 #include <iostream>
+
+// Compiled mode keeps the JSON parser out of its users' translation units.
+#if defined(BBOXPRED_COMPILED) && defined(INCLUDE_NLOHMANN_JSON_HPP_)
+#error "compiled mode included <nlohmann/json.hpp>"
+#endif
 
 int main(int argc, char** argv) {
   if (argc != 2) return 2;
@@ -11,6 +17,13 @@ int main(int argc, char** argv) {
   const bboxpred::SelfTest& st = *model.selfTest();
   const auto p = model.predict(st.observed.cast<float>(), st.observe);
   const double err = (p.boxes.cast<double>() - st.predicted).cwiseAbs().maxCoeff();
-  std::cout << "consumer: max box error " << err << "\n";
-  return err < 1e-3 ? 0 : 1;
+  const bboxpred::Metrics m = bboxpred::evaluate(p, p.boxes, st.horizon);
+#ifdef BBOXPRED_COMPILED
+  std::cout << "consumer (compiled mode)";
+#else
+  std::cout << "consumer (header-only)";
+#endif
+  std::cout << ": max box error " << err << ", " << model.kernel().name << " kernel, ADE against itself " << m.ade
+            << "\n";
+  return err < 1e-3 && m.ade == 0 ? 0 : 1;
 }

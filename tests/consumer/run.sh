@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs bboxpred into a temporary prefix, builds tests/consumer against it with
-# find_package, and again with add_subdirectory; runs both.
+# find_package, and again with add_subdirectory; runs both, each header-only and in
+# compiled mode.
 # usage: tests/consumer/run.sh <source dir> <scratch dir>
 set -euo pipefail
 src=$(realpath "$1")
@@ -10,11 +11,14 @@ quiet() { "$@" >"$work/log" 2>&1 || { cat "$work/log"; exit 1; }; }
 fixture=$src/tests/fixtures/h96_o4p4_attr_last.safetensors
 quiet cmake -S "$src" -B "$work/lib" -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF \
   -DBBOXPRED_BUILD_BENCHMARKS=OFF -DCMAKE_INSTALL_PREFIX="$work/prefix"
+quiet cmake --build "$work/lib"
 quiet cmake --install "$work/lib"
 quiet cmake -S "$src/tests/consumer" -B "$work/installed" -DCMAKE_PREFIX_PATH="$work/prefix" -DCMAKE_BUILD_TYPE=Release
 quiet cmake --build "$work/installed"
 "$work/installed/consumer" "$fixture"
+"$work/installed/consumer_compiled" "$fixture"
 quiet cmake -S "$src/tests/consumer" -B "$work/subdir" -DBBOXPRED_SOURCE="$src" -DCMAKE_BUILD_TYPE=Release
 quiet cmake --build "$work/subdir"
 "$work/subdir/consumer" "$fixture"
-echo "1 passed, 0 failed"
+"$work/subdir/consumer_compiled" "$fixture"
+echo "4 passed, 0 failed"
