@@ -32,7 +32,8 @@ target_link_libraries(bboxpred INTERFACE Eigen3::Eigen nlohmann_json::nlohmann_j
 
 # Flags for the programs of this repository only; the interface target imposes none.
 add_library(bboxpred_programs INTERFACE)
-if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+# Release by default for this project alone: a parent project's build type is its own.
+if(BBOXPRED_TOP_LEVEL AND NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 target_compile_options(bboxpred_programs INTERFACE -Wall -Wextra -Wpedantic)

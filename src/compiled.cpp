@@ -7,9 +7,10 @@
 #include <bboxpred/metrics.hpp>
 #include <bboxpred/pvlstm.hpp>
 #include <bboxpred/safetensors.hpp>
+#include <bboxpred/weights.hpp>
 
-#include <bboxpred/detail/pvlstm_impl.hpp>
 #include <bboxpred/detail/safetensors_impl.hpp>
+#include <bboxpred/detail/weights_impl.hpp>
 
 namespace bboxpred {
 

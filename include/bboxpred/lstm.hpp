@@ -158,10 +158,9 @@ struct LSTMState {
 /// sizes or Eigen::Dynamic, with the same interface either way; the weights live on
 /// the heap in both forms, so any size is safe for the stack.
 ///
-/// The weights are packed at construction for the kernel: blocks of U hidden units
-/// (detail::blockUnits(): 16 floats on x86, else the SIMD width), each holding, for
-/// every input row k of [x; h], the 4 x U weights of its gates; the two PyTorch biases
-/// are folded into one. The kernel (kernelInfo()) is chosen then too.
+/// The weights are packed at construction (detail::packGateWeights(): blocks of U
+/// hidden units, U = detail::blockUnits()), and the kernel (kernelInfo()) is chosen
+/// then too.
 template <typename Scalar_, int InputSize = Eigen::Dynamic, int HiddenSize = Eigen::Dynamic>
 class LSTMCell {
  public:
@@ -198,30 +197,10 @@ class LSTMCell {
     in_ = in;
     hidden_ = h;
     hp_ = detail::roundUp(h, U);
-    const Eigen::Index kp = stateRows(), blocks = hp_ / U;
-    packed_.reset(std::size_t(kp * 4 * U * blocks));
+    packed_.reset(std::size_t(stateRows() * 4 * hp_));
     bias_.setZero(4 * hp_);
-    // Destination order, block by block: the 4U source rows of a block stay in cache
-    // while the packed weights are written sequentially.
-    const Eigen::Index hoff = hiddenOffset();
-    for (Eigen::Index b = 0; b < blocks; ++b) {
-      Scalar* dst = packed_.data() + b * kp * 4 * U;
-      const int units = int(std::min<Eigen::Index>(U, h - b * U));
-      for (Eigen::Index k = 0; k < kp; ++k, dst += 4 * U) {
-        const bool input = k < in_, hidden = k >= hoff && k < hoff + h;
-        if (!input && !hidden) continue;  // padding rows stay zero
-        for (int g = 0; g < 4; ++g)
-          for (int u = 0; u < units; ++u) {
-            const Eigen::Index row = g * h + b * U + u;
-            dst[g * U + u] = Scalar(input ? weightIH(row, k) : weightHH(row, k - hoff));
-          }
-      }
-      for (int g = 0; g < 4; ++g)
-        for (int u = 0; u < units; ++u) {
-          const Eigen::Index row = g * h + b * U + u;
-          bias_(b * 4 * U + g * U + u) = Scalar(biasIH(row)) + Scalar(biasHH(row));
-        }
-    }
+    detail::packGateWeights<U>(weightIH, weightHH, biasIH, biasHH, hiddenOffset(), stateRows(), packed_.data(),
+                               bias_.data());
   }
 
   Eigen::Index inputSize() const { return InputSize == Eigen::Dynamic ? in_ : InputSize; }
@@ -241,13 +220,8 @@ class LSTMCell {
   void convertWeightsToBf16() {
     static_assert(std::is_same<Scalar, float>::value, "BF16 weights are for float cells");
     if (bf16_) return;
-    const Eigen::Index kp = stateRows(), blocks = paddedHiddenSize() / U;
     packedBf16_.reset(packed_.size());
-    for (Eigen::Index b = 0; b < blocks; ++b)
-      for (Eigen::Index k = 0; k < kp; ++k)
-        for (int i = 0; i < 4 * U; ++i)  // i = gate * U + unit
-          packedBf16_[std::size_t(b * kp * 4 * U + (k / 2) * 8 * U + 2 * i + (k % 2))] =
-              detail::floatToBf16(float(packed_[std::size_t(b * kp * 4 * U + k * 4 * U + i)]));
+    detail::packBf16Pairs<U>(packed_.data(), stateRows(), paddedHiddenSize() / U, packedBf16_.data());
     packed_.reset(0);
     bf16_ = true;
   }

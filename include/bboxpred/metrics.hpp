@@ -1,12 +1,14 @@
-// bboxpred — the paper's evaluation metrics: centre displacement, axis-aligned 3D / 2D
-// IoU, ADE / FDE / AIOU / FIOU, per-step curves, size errors, attribute accuracy, and a
-// streaming, mergeable accumulator with the public code's batch-mean aggregation.
+// bboxpred — the paper's evaluation metrics over batches: ADE / FDE / AIOU / FIOU,
+// per-step curves, size errors, attribute accuracy, and a streaming, mergeable
+// accumulator with the public code's batch-mean aggregation. The single-pair distance
+// and IoU are iou.hpp's.
 //
 // Boxes are the columns of 6 x (N * T) batches (prediction.hpp): (x, y, z, w, h, d),
 // centre and size in metres in the camera frame. See docs/metrics.md.
 #pragma once
 
 #include <bboxpred/box.hpp>
+#include <bboxpred/iou.hpp>
 #include <bboxpred/detail/mode.hpp>
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
@@ -30,38 +32,7 @@ BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
-// ------------------------------------------------------------------------------------
-// Single pairs: no allocation, any scalar.
-// ------------------------------------------------------------------------------------
-
 namespace detail {
-
-/// Length of the overlap of the intervals [ca - sa/2, ca + sa/2] and [cb - sb/2, cb + sb/2],
-/// computed with the public code's operation order; 0 when they are disjoint.
-template <typename Scalar>
-inline Scalar intervalOverlap(Scalar ca, Scalar sa, Scalar cb, Scalar sb) {
-  const Scalar lo = std::max(ca - sa / Scalar(2), cb - sb / Scalar(2));
-  const Scalar hi = std::min(ca + sa / Scalar(2), cb + sb / Scalar(2));
-  return std::max(Scalar(0), hi - lo);
-}
-
-/// r clamped to [0, 1]; NaN gives 0.
-template <typename Scalar>
-inline Scalar clampUnit(Scalar r) {
-  return r > Scalar(0) ? (r < Scalar(1) ? r : Scalar(1)) : Scalar(0);
-}
-
-/// IoU from the intersection and the two volumes (or areas); 0 when the union is not
-/// positive and finite.
-template <typename Scalar>
-inline Scalar iouFromVolumes(Scalar inter, Scalar va, Scalar vb) {
-  // Operands in a canonical order so that IoU(a, b) == IoU(b, a) bit for bit even when
-  // the compiler contracts a product into the sum (FMA).
-  const Scalar lo = std::min(va, vb), hi = std::max(va, vb);
-  const Scalar u = lo + hi - inter;
-  if (!(u > Scalar(0)) || !std::isfinite(u)) return Scalar(0);
-  return clampUnit(inter / u);
-}
 
 /// Neumaier's compensated sum in double: the result does not depend on the order of
 /// the terms to ~1e-16 relative (for sums without heavy cancellation).
@@ -85,65 +56,6 @@ struct CompensatedSum {
 };
 
 }  // namespace detail
-
-/// True when a size entry (w, h, d) of the 6-vector box p is <= 0 (or NaN).
-template <typename Derived>
-bool isDegenerateBox(const Eigen::MatrixBase<Derived>& p) {
-  using Scalar = typename Derived::Scalar;
-  return !(p(3) > Scalar(0) && p(4) > Scalar(0) && p(5) > Scalar(0));
-}
-
-/// Euclidean distance of the centres (x, y, z) of two 6-vector boxes, metres.
-template <typename DerivedA, typename DerivedB>
-typename DerivedA::Scalar centerDistance(const Eigen::MatrixBase<DerivedA>& a,
-                                         const Eigen::MatrixBase<DerivedB>& b) {
-  using Scalar = typename DerivedA::Scalar;
-  using std::sqrt;
-  const auto dx = a(0) - b(0), dy = a(1) - b(1), dz = a(2) - b(2);
-  const Scalar d = sqrt(dx * dx + dy * dy + dz * dz);
-  if (std::isfinite(d) || !std::isfinite(dx) || !std::isfinite(dy) || !std::isfinite(dz)) return d;
-  // The squares overflowed (coordinates beyond ~1e154 in double): hypot does not.
-  return static_cast<Scalar>(std::hypot(double(a(0)) - double(b(0)), double(a(1)) - double(b(1)),
-                                        double(a(2)) - double(b(2))));
-}
-
-/// Axis-aligned 3D IoU of two 6-vector boxes (centre, size), the paper's formula:
-/// intersection = prod_axes max(0, min(max_a, max_b) - max(min_a, min_b)),
-/// union = w_a h_a d_a + w_b h_b d_b - intersection. Dimensionless, in [0, 1].
-/// A box with a size <= 0 gives 0 (the public code gives a negative value or NaN).
-template <typename DerivedA, typename DerivedB>
-typename DerivedA::Scalar iou3(const Eigen::MatrixBase<DerivedA>& a,
-                               const Eigen::MatrixBase<DerivedB>& b) {
-  using Scalar = typename DerivedA::Scalar;
-  if (isDegenerateBox(a) || isDegenerateBox(b)) return Scalar(0);
-  const Scalar inter = detail::intervalOverlap(a(0), a(3), b(0), b(3)) *
-                       detail::intervalOverlap(a(1), a(4), b(1), b(4)) *
-                       detail::intervalOverlap(a(2), a(5), b(2), b(5));
-  return detail::iouFromVolumes(inter, a(3) * a(4) * a(5), b(3) * b(4) * b(5));
-}
-
-template <typename Scalar>
-Scalar iou3(const Box3<Scalar>& a, const Box3<Scalar>& b) {
-  return iou3(a.toVector(), b.toVector());
-}
-
-/// Axis-aligned 2D IoU of two 4-vector image boxes (x, y, w, h), centre and size in
-/// pixels (the 2D task's boxes). A size <= 0 gives 0.
-template <typename DerivedA, typename DerivedB>
-typename DerivedA::Scalar iou2(const Eigen::MatrixBase<DerivedA>& a,
-                               const Eigen::MatrixBase<DerivedB>& b) {
-  using Scalar = typename DerivedA::Scalar;
-  if (!(a(2) > Scalar(0) && a(3) > Scalar(0) && b(2) > Scalar(0) && b(3) > Scalar(0)))
-    return Scalar(0);
-  const Scalar inter = detail::intervalOverlap(a(0), a(2), b(0), b(2)) *
-                       detail::intervalOverlap(a(1), a(3), b(1), b(3));
-  return detail::iouFromVolumes(inter, a(2) * a(3), b(2) * b(3));
-}
-
-template <typename Scalar>
-Scalar iou2(const Box2<Scalar>& a, const Box2<Scalar>& b) {
-  return iou2(a.toVector(), b.toVector());
-}
 
 // ------------------------------------------------------------------------------------
 // Aggregation.

@@ -4,7 +4,7 @@
 
 #include <bboxpred/box.hpp>
 #include <bboxpred/detail/warnings.hpp>
-#include <bboxpred/metrics.hpp>
+#include <bboxpred/iou.hpp>
 
 #include <Eigen/Core>
 

@@ -10,6 +10,7 @@
 #include <bboxpred/prediction.hpp>
 #include <bboxpred/safetensors.hpp>
 #include <bboxpred/velocity.hpp>
+#include <bboxpred/weights.hpp>
 
 #include <Eigen/Core>
 
@@ -25,32 +26,6 @@
 BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
-
-/// What the network predicts. The task cannot be read from the tensors (every head
-/// is in a checkpoint), so it comes from the file's metadata or the caller.
-enum class Task { Box3D, Box3DAttribute };
-
-/// How the speed decoder is fed. LastVelocity is the public code's 3D branch (the last
-/// observed velocity at every step) and the default, since trained checkpoints expect
-/// it; Feedback is the paper's text (each predicted velocity is fed back).
-enum class DecoderMode { LastVelocity, Feedback };
-
-inline const char* taskName(Task t) {
-  return t == Task::Box3D ? "3D_bounding_box" : "3D_bounding_box-attribute";
-}
-inline Task parseTask(const std::string& s, const std::string& where) {
-  if (s == "3D_bounding_box") return Task::Box3D;
-  if (s == "3D_bounding_box-attribute") return Task::Box3DAttribute;
-  if (s.rfind("2D_bounding_box", 0) == 0)
-    throw Error(where + ": task '" + s + "': the 2D task is not supported yet (3D_bounding_box, 3D_bounding_box-attribute are)");
-  throw Error(where + ": unknown task '" + s + "' (3D_bounding_box, 3D_bounding_box-attribute)");
-}
-inline const char* decoderName(DecoderMode d) { return d == DecoderMode::LastVelocity ? "last_velocity" : "feedback"; }
-inline DecoderMode parseDecoder(const std::string& s, const std::string& where) {
-  if (s == "last_velocity") return DecoderMode::LastVelocity;
-  if (s == "feedback") return DecoderMode::Feedback;
-  throw Error(where + ": unknown decoder mode '" + s + "' (last_velocity, feedback)");
-}
 
 /// The configuration of a loaded model.
 struct ModelConfig {
@@ -87,21 +62,6 @@ struct LoadOptions {
   /// makeWorkspace() / predict() calls of the loaded model.
   Limits limits;
 };
-
-/// The self-test a file may carry: an input and PyTorch's float64 output for it.
-struct SelfTest {
-  Eigen::Index observe = 0, horizon = 0, count = 0;
-  TrackBatch<double> observed;    ///< 6 x (count * observe)
-  TrackBatch<double> predicted;   ///< 6 x (count * horizon)
-  TrackBatch<double> attributes;  ///< 3 x (count * horizon), or empty
-  double f32Error = 0, f32AttrError = 0;  ///< PyTorch float32 vs float64 max abs error
-};
-
-namespace detail {
-/// The self-test of a file's metadata ("selftest", JSON text; detail/pvlstm_impl.hpp).
-/// `path` prefixes messages; sizes are checked against `limits` before allocation.
-BBOXPRED_INLINE SelfTest parseSelfTest(const std::string& text, const std::string& path, const Limits& limits);
-}  // namespace detail
 
 /// Max abs differences of this build's output against a file's self-test.
 struct SelfTestResult {
@@ -238,40 +198,16 @@ class PVLSTM {
     checkMeta(file, "hidden_size", h);
     checkMeta(file, "box_dim", 6);
 
-    const auto metaIndex = [&](const char* key) -> Eigen::Index {
-      const std::string v = file.meta(key);
-      if (v.empty()) return 0;
-      try {
-        std::size_t used = 0;
-        const long long x = std::stoll(v, &used);
-        if (used != v.size() || x <= 0) throw std::invalid_argument(key);
-        detail::checkLimit(p + ": metadata '" + key + "'", x, limits_.maxSteps, "maxSteps");
-        return static_cast<Eigen::Index>(x);
-      } catch (const std::logic_error&) {  // std::stoll's invalid_argument, out_of_range
-        throw Error(p + ": metadata '" + std::string(key) + "' = '" + v + "' is not a positive integer");
-      }
-    };
-    config_.observe = metaIndex("observe");
-    config_.horizon = metaIndex("predict");
-    if (!file.meta("task").empty()) config_.task = parseTask(file.meta("task"), p + ": metadata");
+    const WeightsMetadata meta = readMetadata(file, limits_);
+    config_.observe = meta.observe;
+    config_.horizon = meta.predict;
+    if (meta.task) config_.task = *meta.task;
     else if (!options.task) throw Error(p + ": no 'task' in the metadata: give the task (--task)");
-    if (!file.meta("decoder").empty()) config_.decoder = parseDecoder(file.meta("decoder"), p + ": metadata");
-    const std::string clamp = file.meta("clamp", "reference");
-    if (clamp != "reference" && clamp != "none")
-      throw Error(p + ": metadata 'clamp' = '" + clamp + "' (reference, none)");
-    config_.clamp = clamp == "reference";
-
-    if (!file.meta("selftest").empty()) {
-      if (config_.horizon == 0) throw Error(p + ": a self-test but no 'predict' in the metadata");
-      selfTest_ = detail::parseSelfTest(file.meta("selftest"), p, limits_);
-      // Attribute probabilities in the self-test mean it was made by the attribute task.
-      if (selfTest_->attributes.size()) {
-        if (!file.meta("task").empty() && !config_.attribute())
-          throw Error(p + ": metadata 'selftest' holds attribute probabilities, but the metadata task is '" +
-                      file.meta("task") + "': the file contradicts itself");
-        config_.task = Task::Box3DAttribute;
-      }
-    }
+    if (meta.decoder) config_.decoder = *meta.decoder;
+    config_.clamp = meta.clamp;
+    selfTest_ = meta.selfTest;
+    // Attribute probabilities in the self-test mean it was made by the attribute task.
+    if (selfTest_ && selfTest_->attributes.size()) config_.task = Task::Box3DAttribute;
     const bool hasPos = file.contains("pos_encoder.weight_ih_l0") || file.contains("pos_encoder.weight_hh_l0");
     config_.positionEncoder = hasPos;
     config_.kernel = options.kernel;
@@ -625,6 +561,3 @@ extern template class PVLSTM<double>;
 
 BBOXPRED_WARNINGS_POP
 
-#ifndef BBOXPRED_COMPILED
-#include <bboxpred/detail/pvlstm_impl.hpp>
-#endif

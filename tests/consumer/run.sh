@@ -21,4 +21,8 @@ quiet cmake -S "$src/tests/consumer" -B "$work/subdir" -DBBOXPRED_SOURCE="$src" 
 quiet cmake --build "$work/subdir"
 "$work/subdir/consumer" "$fixture"
 "$work/subdir/consumer_compiled" "$fixture"
-echo "4 passed, 0 failed"
+# A parent without a build type keeps none: add_subdirectory must not set one for it.
+quiet cmake -S "$src/tests/consumer" -B "$work/subdir-notype" -DBBOXPRED_SOURCE="$src"
+type=$(sed -n 's/^CMAKE_BUILD_TYPE:[A-Z]*=//p' "$work/subdir-notype/CMakeCache.txt")
+[ -z "$type" ] || { echo "add_subdirectory set the parent's CMAKE_BUILD_TYPE to '$type'"; exit 1; }
+echo "5 passed, 0 failed"

@@ -1,4 +1,5 @@
-// bboxpred — internals of the LSTM cell: packed weights and the fused gate kernel.
+// bboxpred — internals of the LSTM cell: the packed weight layout and the Eigen gate
+// and cell-update kernels that read it (the x86 run-time ones: x86_kernels.hpp).
 #pragma once
 
 #include <bboxpred/detail/float16.hpp>
@@ -44,6 +45,50 @@ constexpr int blockUnits() {
 }
 
 constexpr Eigen::Index roundUp(Eigen::Index n, Eigen::Index m) { return (n + m - 1) / m * m; }
+
+/// The packed layout every gate kernel reads. PyTorch's gates (i, f, g, o) stacked in
+/// weight_ih (4H x In) and weight_hh (4H x H) become blocks of U hidden units; block b
+/// holds, for every row k of the cell's input [x; h] (kRows rows: x, padded to an even
+/// count at hOffset, then h padded), the 4 x U weights of its gates, gate-major:
+/// dst[(b * kRows + k) * 4U + g * U + u]. Padding rows and units are zero. The two
+/// biases are folded into one, in the same [b][g][u] order.
+template <int U, typename Wih, typename Whh, typename Bih, typename Bhh, typename Scalar>
+void packGateWeights(const Eigen::MatrixBase<Wih>& weightIH, const Eigen::MatrixBase<Whh>& weightHH,
+                     const Eigen::MatrixBase<Bih>& biasIH, const Eigen::MatrixBase<Bhh>& biasHH,
+                     Eigen::Index hOffset, Eigen::Index kRows, Scalar* dst, Scalar* bias) {
+  const Eigen::Index in = weightIH.cols(), h = weightHH.cols(), blocks = roundUp(h, U) / U;
+  // Destination order, block by block: the 4U source rows of a block stay in cache
+  // while the packed weights are written sequentially.
+  for (Eigen::Index b = 0; b < blocks; ++b) {
+    const int units = int(std::min<Eigen::Index>(U, h - b * U));
+    for (Eigen::Index k = 0; k < kRows; ++k, dst += 4 * U) {
+      const bool input = k < in, hidden = k >= hOffset && k < hOffset + h;
+      if (!input && !hidden) continue;  // padding rows stay zero
+      for (int g = 0; g < 4; ++g)
+        for (int u = 0; u < units; ++u) {
+          const Eigen::Index row = g * h + b * U + u;
+          dst[g * U + u] = Scalar(input ? weightIH(row, k) : weightHH(row, k - hOffset));
+        }
+    }
+    for (int g = 0; g < 4; ++g)
+      for (int u = 0; u < units; ++u) {
+        const Eigen::Index row = g * h + b * U + u;
+        bias[b * 4 * U + g * U + u] = Scalar(biasIH(row)) + Scalar(biasHH(row));
+      }
+  }
+}
+
+/// packGateWeights()'s float layout in BF16 (round to nearest even), by pairs of rows:
+/// for pair p = k / 2, gate g and unit u, rows 2p and 2p + 1 are adjacent (the operand
+/// order of vdpbf16ps): dst[(b * kRows / 2 + p) * 8U + 2 (g * U + u) + k % 2].
+template <int U, typename Scalar>
+void packBf16Pairs(const Scalar* packed, Eigen::Index kRows, Eigen::Index blocks, std::uint16_t* dst) {
+  for (Eigen::Index b = 0; b < blocks; ++b)
+    for (Eigen::Index k = 0; k < kRows; ++k)
+      for (int i = 0; i < 4 * U; ++i)  // i = gate * U + unit
+        dst[std::size_t(b * kRows * 4 * U + (k / 2) * 8 * U + 2 * i + (k % 2))] =
+            floatToBf16(float(packed[std::size_t(b * kRows * 4 * U + k * 4 * U + i)]));
+}
 
 /// The accumulators of a tile: [sequence][gate] packets.
 template <typename Scalar, int NB>

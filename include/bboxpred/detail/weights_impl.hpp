@@ -1,10 +1,10 @@
-// bboxpred — internals: the JSON side of the model loader (the self-test), compiled
-// once into bboxpred::compiled in compiled mode (detail/mode.hpp), else included by
-// pvlstm.hpp.
+// bboxpred — internals: the JSON side of the weights metadata (the self-test),
+// compiled once into bboxpred::compiled in compiled mode (detail/mode.hpp), else
+// included by weights.hpp.
 #pragma once
 
 #include <bboxpred/detail/safetensors_impl.hpp>
-#include <bboxpred/pvlstm.hpp>
+#include <bboxpred/weights.hpp>
 
 #include <nlohmann/json.hpp>
 

@@ -1,0 +1,20 @@
+// bboxpred — every public header: the box type, velocities, the LSTM cell, the PV-LSTM
+// model and its weights reader, the metrics and baselines, the CSV reader and safe
+// output files. Include the single headers instead to compile less.
+#pragma once
+
+#include <bboxpred/atomic_file.hpp>
+#include <bboxpred/baselines.hpp>
+#include <bboxpred/box.hpp>
+#include <bboxpred/csv.hpp>
+#include <bboxpred/error.hpp>
+#include <bboxpred/iou.hpp>
+#include <bboxpred/limits.hpp>
+#include <bboxpred/lstm.hpp>
+#include <bboxpred/metrics.hpp>
+#include <bboxpred/oriented_iou.hpp>
+#include <bboxpred/prediction.hpp>
+#include <bboxpred/pvlstm.hpp>
+#include <bboxpred/safetensors.hpp>
+#include <bboxpred/velocity.hpp>
+#include <bboxpred/weights.hpp>
