@@ -2,17 +2,22 @@
 # The accuracy cost of BF16 weights on the shipped models and their test data: the
 # largest box difference from the float model, and ADE / FDE / AIOU / FIOU of both.
 # Writes docs/bf16-accuracy.md.
-# usage: scripts/bf16_accuracy.sh [build dir]   (test sets: see tools/README.md)
+# usage: scripts/bf16_accuracy.sh [build dir]
+# Test sets (made by tools/ethucy_to_csv.py and tools/synth_jta.py, see tools/README.md):
+# ETHUCY_TEST, SYNTH_TEST, SYNTH60_TEST, by default <samples>/ethucy/ethucy_test_8_12.csv,
+# <samples>/synth/synth_jta_test_15_15_5.csv and <samples>/synth/synth_jta_test_15_60_10.csv,
+# where <samples> is $BBOXPRED_SAMPLES, else out/samples in the repository.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build}
 bin=$build/examples/bboxpred
 py=/usr/bin/python3
+samples=${BBOXPRED_SAMPLES:-out/samples}
 [ -x "$bin" ] || { echo "bf16_accuracy.sh: build $bin first (scripts/test.sh or scripts/demo.sh)" >&2; exit 1; }
 declare -A test_sets=(
-  [weights/pvlstm_ethucy_8x12.safetensors]=${ETHUCY_TEST:-/work/data_out/ethucy/ethucy_test_8_12.csv}
-  [weights/pvlstm_synthetic_jta_15x15.safetensors]=${SYNTH_TEST:-/work/data_out/synth/synth_jta_test_15_15_5.csv}
-  [weights/pvlstm_synthetic_jta_15x60.safetensors]=${SYNTH60_TEST:-/work/data_out/synth/synth_jta_test_15_60_10.csv}
+  [weights/pvlstm_ethucy_8x12.safetensors]=${ETHUCY_TEST:-$samples/ethucy/ethucy_test_8_12.csv}
+  [weights/pvlstm_synthetic_jta_15x15.safetensors]=${SYNTH_TEST:-$samples/synth/synth_jta_test_15_15_5.csv}
+  [weights/pvlstm_synthetic_jta_15x60.safetensors]=${SYNTH60_TEST:-$samples/synth/synth_jta_test_15_60_10.csv}
 )
 work=$(mktemp -d)
 out=docs/.bf16-accuracy.md.tmp  # renamed into place when complete

@@ -5,56 +5,63 @@
 #
 #   scripts/results.sh [options]
 #
-# Test data (not in the repository; made by tools/ethucy_to_csv.py, tools/synth_jta.py):
-#   --ethucy-test CSV     default /work/data_out/ethucy/ethucy_test_8_12.csv
-#   --synth15-test CSV    default /work/data_out/synth/synth_jta_test_15_15_5.csv
-#   --synth60-test CSV    default /work/data_out/synth/synth_jta_test_15_60_10.csv
+# Roots (the data and the runs are not in the repository; defaults are relative to it,
+# and out/ is ignored by git). The report shows paths under them as $BBOXPRED_SAMPLES/...
+# and $BBOXPRED_RUNS/..., never as this machine's absolute paths:
+#   --samples DIR         the sample CSVs of tools/ethucy_to_csv.py (DIR/ethucy) and
+#                         tools/synth_jta.py (DIR/synth); default $BBOXPRED_SAMPLES,
+#                         else out/samples
+#   --runs DIR            tools/train.py's outputs for the weights not shipped in
+#                         weights/; default $BBOXPRED_RUNS, else out/runs
+# Test data (made by tools/ethucy_to_csv.py, tools/synth_jta.py; see tools/README.md):
+#   --ethucy-test CSV     default <samples>/ethucy/ethucy_test_8_12.csv
+#   --synth15-test CSV    default <samples>/synth/synth_jta_test_15_15_5.csv
+#   --synth60-test CSV    default <samples>/synth/synth_jta_test_15_60_10.csv
 #                         (only read when the 15 x 60 PV-LSTM weights exist)
 # Weights (a missing file gives a "not trained yet" row; the 15 x 60 set is left out
 # without its PV-LSTM):
 #   --pvlstm-ethucy W     default weights/pvlstm_ethucy_8x12.safetensors
 #   --pvlstm-synth15 W    default weights/pvlstm_synthetic_jta_15x15.safetensors
 #   --pvlstm-synth60 W    default weights/pvlstm_synthetic_jta_15x60.safetensors
-#   --plstm-ethucy W      default /work/train_runs/plstm_ethucy_8x12_s3.safetensors
-#   --plstm-synth15 W     default /work/train_runs/plstm_synthetic_jta_15x15.safetensors
-#   --plstm-synth60 W     default /work/train_runs/plstm_synthetic_jta_15x60.safetensors
-#   --pvlstm-single-synth15 W          default /work/train_runs/pvlstm_single_synthetic_jta_15x15.safetensors
+#   --plstm-ethucy W      default <runs>/plstm_ethucy_8x12_s3.safetensors
+#   --plstm-synth15 W     default <runs>/plstm_synthetic_jta_15x15.safetensors
+#   --plstm-synth60 W     default <runs>/plstm_synthetic_jta_15x60.safetensors
+#   --pvlstm-single-synth15 W          default <runs>/pvlstm_single_synthetic_jta_15x15.safetensors
 #                         (PV-LSTM without the attribute head: an extra row when the file exists)
-#   --pvlstm-augmented-ethucy W        default /work/train_runs/pvlstm_ethucy_8x12_aug.safetensors
-#   --pvlstm-augmented-light-ethucy W  default /work/train_runs/pvlstm_ethucy_8x12_aug10.safetensors
+#   --pvlstm-augmented-ethucy W        default <runs>/pvlstm_ethucy_8x12_aug.safetensors
+#   --pvlstm-augmented-light-ethucy W  default <runs>/pvlstm_ethucy_8x12_aug10.safetensors
 #                         (train.py --augment runs: extra rows when the files exist)
-#   --pvlstm-earlier-synth15 W         default /work/train_runs/pvlstm_synthetic_jta_15x15_budget35.safetensors
-#   --pvlstm-earlier-synth60 W         default /work/train_runs/pvlstm_synthetic_jta_15x60_budget50.safetensors
+#   --pvlstm-earlier-synth15 W         default <runs>/pvlstm_synthetic_jta_15x15_budget35.safetensors
+#   --pvlstm-earlier-synth60 W         default <runs>/pvlstm_synthetic_jta_15x60_budget50.safetensors
 #                         (the files shipped before the longer training: extra rows when they exist)
 # Other:
 #   --bboxpred BIN        default build/examples/bboxpred (not rebuilt here)
 #   --out-dir DIR         evaluate's JSON outputs, default build/results
 #   --md FILE             default docs/results.md (plots go beside it)
 #
-# Environment: PYTHON (default /usr/bin/python3, Debian's, with numpy and matplotlib).
+# Environment: PYTHON (default /usr/bin/python3, Debian's, with numpy and matplotlib);
+# BBOXPRED_SAMPLES, BBOXPRED_RUNS (above); BBOXPRED_DATA, the directory of the raw
+# datasets (ethucy/), only quoted in the command that makes missing ETH/UCY test data.
 set -eu
 
 cd "$(dirname "$0")/.."
 COMMAND="scripts/results.sh${*:+ $*}"
-ETHUCY_TEST=/work/data_out/ethucy/ethucy_test_8_12.csv
-SYNTH15_TEST=/work/data_out/synth/synth_jta_test_15_15_5.csv
-SYNTH60_TEST=/work/data_out/synth/synth_jta_test_15_60_10.csv
+SAMPLES=${BBOXPRED_SAMPLES:-out/samples}
+RUNS=${BBOXPRED_RUNS:-out/runs}
+# Empty: derived from the roots once the options are read.
+ETHUCY_TEST= SYNTH15_TEST= SYNTH60_TEST=
 PVLSTM_ETHUCY=weights/pvlstm_ethucy_8x12.safetensors
 PVLSTM_SYNTH15=weights/pvlstm_synthetic_jta_15x15.safetensors
 PVLSTM_SYNTH60=weights/pvlstm_synthetic_jta_15x60.safetensors
-PLSTM_ETHUCY=/work/train_runs/plstm_ethucy_8x12_s3.safetensors
-PLSTM_SYNTH15=/work/train_runs/plstm_synthetic_jta_15x15.safetensors
-PLSTM_SYNTH60=/work/train_runs/plstm_synthetic_jta_15x60.safetensors
-PVLSTM_AUG_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug.safetensors
-PVLSTM_SINGLE_SYNTH15=/work/train_runs/pvlstm_single_synthetic_jta_15x15.safetensors
-PVLSTM_AUG_LIGHT_ETHUCY=/work/train_runs/pvlstm_ethucy_8x12_aug10.safetensors
-PVLSTM_EARLIER_SYNTH15=/work/train_runs/pvlstm_synthetic_jta_15x15_budget35.safetensors
-PVLSTM_EARLIER_SYNTH60=/work/train_runs/pvlstm_synthetic_jta_15x60_budget50.safetensors
+PLSTM_ETHUCY= PLSTM_SYNTH15= PLSTM_SYNTH60= PVLSTM_AUG_ETHUCY= PVLSTM_SINGLE_SYNTH15=
+PVLSTM_AUG_LIGHT_ETHUCY= PVLSTM_EARLIER_SYNTH15= PVLSTM_EARLIER_SYNTH60=
 BBOXPRED=build/examples/bboxpred
 OUT=build/results
 MD=docs/results.md
 while [ $# -gt 0 ]; do
   case "$1" in
+    --samples) SAMPLES=${2:?$1 needs a directory} ;;
+    --runs) RUNS=${2:?$1 needs a directory} ;;
     --ethucy-test) ETHUCY_TEST=${2:?$1 needs a file} ;;
     --synth15-test) SYNTH15_TEST=${2:?$1 needs a file} ;;
     --synth60-test) SYNTH60_TEST=${2:?$1 needs a file} ;;
@@ -72,11 +79,22 @@ while [ $# -gt 0 ]; do
     --bboxpred) BBOXPRED=${2:?$1 needs a file} ;;
     --out-dir) OUT=${2:?$1 needs a directory} ;;
     --md) MD=${2:?$1 needs a file} ;;
-    -h|--help) sed -n '2,34p' "$0"; exit 0 ;;
+    -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
     *) echo "results.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift 2
 done
+: "${ETHUCY_TEST:=$SAMPLES/ethucy/ethucy_test_8_12.csv}"
+: "${SYNTH15_TEST:=$SAMPLES/synth/synth_jta_test_15_15_5.csv}"
+: "${SYNTH60_TEST:=$SAMPLES/synth/synth_jta_test_15_60_10.csv}"
+: "${PLSTM_ETHUCY:=$RUNS/plstm_ethucy_8x12_s3.safetensors}"
+: "${PLSTM_SYNTH15:=$RUNS/plstm_synthetic_jta_15x15.safetensors}"
+: "${PLSTM_SYNTH60:=$RUNS/plstm_synthetic_jta_15x60.safetensors}"
+: "${PVLSTM_AUG_ETHUCY:=$RUNS/pvlstm_ethucy_8x12_aug.safetensors}"
+: "${PVLSTM_SINGLE_SYNTH15:=$RUNS/pvlstm_single_synthetic_jta_15x15.safetensors}"
+: "${PVLSTM_AUG_LIGHT_ETHUCY:=$RUNS/pvlstm_ethucy_8x12_aug10.safetensors}"
+: "${PVLSTM_EARLIER_SYNTH15:=$RUNS/pvlstm_synthetic_jta_15x15_budget35.safetensors}"
+: "${PVLSTM_EARLIER_SYNTH60:=$RUNS/pvlstm_synthetic_jta_15x60_budget50.safetensors}"
 PYTHON=${PYTHON:-/usr/bin/python3}
 export LC_ALL=C
 
@@ -86,8 +104,8 @@ if [ ! -x "$BBOXPRED" ]; then
   exit 1
 fi
 
-# The data is generated outside the repository, so say how to make a missing file
-# rather than fail inside bboxpred with a bare "cannot open".
+# The data is not in the repository (it is generated, into out/ by default), so say
+# how to make a missing file rather than fail inside bboxpred with a bare "cannot open".
 need_data() { # file, command that makes it, the names it writes
   [ -f "$1" ] && return 0
   echo "results.sh: test data $1 not found (the data is not in the repository)." >&2
@@ -96,7 +114,7 @@ need_data() { # file, command that makes it, the names it writes
   echo "or pass another path (see scripts/results.sh --help)." >&2
   exit 1
 }
-ETHUCY_MAKE="/usr/bin/python3 tools/ethucy_to_csv.py --data-dir /work/shared/data/ethucy --out-dir $(dirname "$ETHUCY_TEST") --observe 8 --predict 12"
+ETHUCY_MAKE="/usr/bin/python3 tools/ethucy_to_csv.py --data-dir ${BBOXPRED_DATA:-<datasets>}/ethucy --out-dir $(dirname "$ETHUCY_TEST") --observe 8 --predict 12"
 SYNTH15_MAKE="/usr/bin/python3 tools/synth_jta.py --out-dir $(dirname "$SYNTH15_TEST") --observe 15 --predict 15 --stride 5 --seed 0"
 SYNTH60_MAKE="/usr/bin/python3 tools/synth_jta.py --out-dir $(dirname "$SYNTH60_TEST") --observe 15 --predict 60 --stride 10 --seed 0"
 need_data "$ETHUCY_TEST" "$ETHUCY_MAKE" "ethucy_{train,val,test}_8_12.csv"
@@ -153,5 +171,6 @@ else
   printf '%s\t%s\tskipped\t%s\t\n' synth_15x60 pvlstm "$PVLSTM_SYNTH60" >>"$MANIFEST"
 fi
 
-"$PYTHON" tools/results_report.py --manifest "$MANIFEST" --md "$MD" --command "$COMMAND" \
+# The report shows paths under the roots relative to them ($BBOXPRED_SAMPLES/...).
+BBOXPRED_SAMPLES=$SAMPLES BBOXPRED_RUNS=$RUNS "$PYTHON" tools/results_report.py --manifest "$MANIFEST" --md "$MD" --command "$COMMAND" \
   --started "$STARTED" --revision "$REVISION"

@@ -45,6 +45,10 @@ if(TARGET bboxpred_cli)
   endforeach()
 endif()
 
+# No tracked file names a machine's absolute paths; 77: not a git checkout.
+add_test(NAME check_paths COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_paths.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(check_paths PROPERTIES SKIP_RETURN_CODE 77)
+
 # The package as a downstream project sees it: find_package after install, and add_subdirectory.
 add_test(NAME consumer COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_SOURCE_DIR}
                                     ${PROJECT_BINARY_DIR}/consumer)

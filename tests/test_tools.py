@@ -3,7 +3,7 @@
 
 Plain functions with asserts; prints "N passed, N failed" and exits non-zero on
 failure. The model is checked against a numpy transcription of the equations of
-docs/REFERENCE.md, which shares no code with tools/pvlstm_torch.py.
+docs/reference-semantics.md, which shares no code with tools/pvlstm_torch.py.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import safetensors_io  # noqa: E402
 torch.set_num_threads(1)
 
 
-# --- numpy reference of REFERENCE.md -------------------------------------------
+# --- numpy reference of docs/reference-semantics.md ----------------------------
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
     with np.errstate(over="ignore"):  # exp(-x) = inf still gives the right 0
@@ -390,14 +390,14 @@ def test_selftest_tracks_exercise_the_clamp():
 
 def test_command_line_tools():
     with tempfile.TemporaryDirectory() as d:
-        ckpt = os.path.join(d, "model_0.001_7.pkl")
+        ckpt = os.path.join(d, "model_1e-05_7.pkl")
         torch.save(random_state(7, 1), ckpt)
         out = os.path.join(d, "w.safetensors")
         r = run_tool("tools/export_weights.py", ckpt, "--task", "3D_bounding_box-attribute", "--observe", "4",
                      "--predict", "5", "--dtype", "BF16", "--selftest-count", "3", "-o", out)
         assert r.returncode == 0, r.stderr
         _, meta = safetensors_io.load_file(out)
-        assert meta["source"] == "model_0.001_7.pkl" and len(json.loads(meta["selftest"])["observed"]) == 3
+        assert meta["source"] == "model_1e-05_7.pkl" and len(json.loads(meta["selftest"])["observed"]) == 3
         r = run_tool("tools/check_selftest.py", out)
         assert r.returncode == 0 and " ok" in r.stdout, r.stdout + r.stderr
         # Re-export the bboxpred file itself: its metadata supplies the options.

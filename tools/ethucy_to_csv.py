@@ -125,14 +125,26 @@ def convert_file(path: str, args: argparse.Namespace) -> dict[str, list[Sample]]
     return out
 
 
+# Default directories (issue 16: no machine paths): the raw data from $BBOXPRED_DATA,
+# the samples into $BBOXPRED_SAMPLES, else into out/samples in the repository.
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DATA_ROOT = os.environ.get("BBOXPRED_DATA")
+SAMPLES_ROOT = os.environ.get("BBOXPRED_SAMPLES") or os.path.join(ROOT, "out", "samples")
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0],
-        epilog="Example: /usr/bin/python3 tools/ethucy_to_csv.py --data-dir ../shared/data/ethucy "
-               "--out-dir /work/data_out/ethucy --observe 8 --predict 12",
+        epilog="Example: /usr/bin/python3 tools/ethucy_to_csv.py --data-dir \"$BBOXPRED_DATA/ethucy\" "
+               "--out-dir \"$BBOXPRED_SAMPLES/ethucy\" --observe 8 --predict 12",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--data-dir", required=True, help="directory of the ETH/UCY text files (frame id x y)")
-    p.add_argument("--out-dir", default="/work/data_out/ethucy", help="where to write the CSV files")
+    p.add_argument("--data-dir", default=os.path.join(DATA_ROOT, "ethucy") if DATA_ROOT else None,
+                   required=not DATA_ROOT,
+                   help="directory of the ETH/UCY text files (frame id x y); required unless the environment "
+                        "variable BBOXPRED_DATA names the directory holding ethucy/")
+    p.add_argument("--out-dir", default=os.path.join(SAMPLES_ROOT, "ethucy"),
+                   help="where to write the CSV files ($BBOXPRED_SAMPLES/ethucy, else out/samples/ethucy in the "
+                        "repository)")
     p.add_argument("--files", nargs="+", default=sorted(f + ".txt" for f in SCENE_OF_FILE),
                    help="file names inside --data-dir to use")
     p.add_argument("--observe", type=int, default=8, help="observed steps T_obs")

@@ -2,13 +2,15 @@
 """Convert a PV-LSTM checkpoint into a bboxpred weights file (docs/weights-format.md).
 
 The input is what the public training code saves (`torch.save(net.state_dict(),
-"model_<lr>_<hidden>.pkl")`) or a .safetensors file. The output holds every
+"model_<lr>_<hidden>.pkl")`; its --lr is parsed as an int, which refuses 0.001, so
+the file is in practice model_1e-05_<hidden>.pkl, or model_1e-05_<hidden>_scheduler.pkl
+with --lr_scheduler: docs/from-pytorch.md) or a .safetensors file. The output holds every
 tensor of the checkpoint under its own key, converted to --dtype, plus the
 metadata the C++ loader reads, including a self-test: a batch of synthetic
 tracks and the boxes PyTorch predicts for it from the weights as stored.
 
 Example:
-  /usr/bin/python3 tools/export_weights.py model_0.001_512.pkl --task 3D_bounding_box \\
+  /usr/bin/python3 tools/export_weights.py model_1e-05_512.pkl --task 3D_bounding_box \\
       --observe 4 --predict 4 -o weights/nuscenes.safetensors
 """
 

@@ -1,9 +1,10 @@
 #!/usr/bin/python3
-"""PyTorch reference of the PV-LSTM 3D box predictor (docs/REFERENCE.md).
+"""PyTorch reference of the PV-LSTM 3D box predictor (docs/reference-semantics.md).
 
 The module's submodules, and so its state_dict keys, are those of the public
 PV_LSTM module, so a checkpoint saved by the public training code loads as it
-is. Written from the behaviour described in REFERENCE.md, not from that code.
+is. Written from the behaviour described in docs/reference-semantics.md, not from
+that code.
 
 Run as a script to predict the boxes of a few synthetic tracks with random
 weights (a smoke test of the module).

@@ -7,6 +7,11 @@ Manifest (tab-separated, one line per model and test set): set, model, status
 Every number in the report comes from those JSON files, the weights files' metadata
 or the test CSV's label columns; only the paper's numbers (PAPER_*) are quoted.
 
+Paths in the report never name the machine that ran it (issue 16, shown_path): a path
+in the repository is shown relative to its root, one under the directory an
+environment variable of ROOT_DEFAULTS names (scripts/results.sh sets BBOXPRED_SAMPLES
+and BBOXPRED_RUNS) as `$VARIABLE/rest`, any other absolute path as `…/<file name>`.
+
 Example:
   /usr/bin/python3 tools/results_report.py --manifest build/results/manifest.tsv \\
       --md docs/results.md --command "scripts/results.sh"
@@ -31,6 +36,64 @@ from safetensors_io import read_header  # noqa: E402
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# Roots of files kept outside the repository, named by environment variables: the
+# sample CSVs of tools/ethucy_to_csv.py and tools/synth_jta.py, the run directories of
+# tools/train.py, the raw datasets. The tools' defaults when a variable is unset lie in
+# the repository (out/, ignored by git); BBOXPRED_DATA has none.
+ROOT_DEFAULTS: dict[str, str | None] = {
+    "BBOXPRED_SAMPLES": os.path.join(ROOT, "out", "samples"),
+    "BBOXPRED_RUNS": os.path.join(ROOT, "out", "runs"),
+    "BBOXPRED_DATA": None,
+}
+
+
+def root_dir(var: str) -> str | None:
+    """The directory a root variable names now, or its default."""
+    return os.environ.get(var) or ROOT_DEFAULTS[var]
+
+
+# Absolute paths of the operating system, shown as they are (e.g. LD_LIBRARY_PATH).
+SYSTEM_PREFIXES = ("/usr/", "/bin/", "/sbin/", "/lib", "/etc/", "/opt/", "/dev/", "/proc/", "/sys/")
+PATHS_LINE = ("Paths: relative to the repository's root, or `$BBOXPRED_SAMPLES/…` (the sample CSVs of "
+              "`tools/ethucy_to_csv.py` and `tools/synth_jta.py`) and `$BBOXPRED_RUNS/…` (the run "
+              "directories of `tools/train.py`) for files under the directories those variables "
+              "named (tools/README.md).")
+
+
+def _under(path: str, root: str) -> bool:
+    root = os.path.normpath(os.path.abspath(root))
+    return path == root or path.startswith(root.rstrip(os.sep) + os.sep)
+
+
+def shown_path(path: str) -> str:
+    """A path as generated text may show it: never an absolute path of this machine."""
+    if not path or not os.path.isabs(path):
+        return path
+    p = os.path.normpath(path)
+    if _under(p, ROOT):
+        return os.path.relpath(p, ROOT)
+    for var in ROOT_DEFAULTS:
+        root = root_dir(var)
+        if root and _under(p, root):
+            rest = os.path.relpath(p, os.path.abspath(root))
+            return f"${var}" if rest == "." else f"${var}/{rest}"
+    if p.startswith(SYSTEM_PREFIXES):
+        return p
+    return "…/" + os.path.basename(p)
+
+
+def shown_command(command: str) -> str:
+    """A command line with shown_path() applied to every word that is an absolute path
+    (or NAME=absolute path); words are split at single spaces, as they were joined."""
+    words = []
+    for w in command.split(" "):
+        name, eq, value = w.partition("=")
+        if eq and not os.path.isabs(w) and os.path.isabs(value):
+            words.append(f"{name}={shown_path(value)}")
+        else:
+            words.append(shown_path(w))
+    return " ".join(words)
 
 
 @dataclass(frozen=True)
@@ -77,8 +140,8 @@ AUGMENTED = ("pvlstm-augmented", "pvlstm-augmented-light")
 # (name, True when lower is better)
 METRICS: tuple[tuple[str, bool], ...] = (("ade", True), ("fde", True), ("aiou", False), ("fiou", False))
 
-# The paper's tables (docs: /work/shared/docs/REFERENCE.md and the paper's Tables
-# "JTA" and "NuScenes"), quoted as printed: NOT our numbers, and not reproducible
+# The paper's tables (its Tables "JTA" and "NuScenes"; docs/reference-semantics.md
+# describes the code behind them), quoted as printed: NOT our numbers, and not reproducible
 # here because JTA and nuScenes are licence-gated.
 PAPER_TABLES: tuple[tuple[str, tuple[tuple[str, str, str, str, str], ...]], ...] = (
     ("JTA, observe 0.5 s, predict 0.5 s", (
@@ -190,9 +253,10 @@ def check_weights(row: Row, key: str) -> list[str]:
     notes = []
     test = t.get("test")
     if test and os.path.basename(test) != os.path.basename(res["input"]):
-        notes.append(f"{MODELS[row.model]}: trained with test set `{test}`, evaluated here on `{res['input']}`")
+        notes.append(f"{MODELS[row.model]}: trained with test set `{shown_path(test)}`, evaluated here on "
+                     f"`{shown_path(res['input'])}`")
     if not t:
-        notes.append(f"{MODELS[row.model]}: `{path}` has no `training` metadata")
+        notes.append(f"{MODELS[row.model]}: `{shown_path(path)}` has no `training` metadata")
     return notes
 
 
@@ -328,7 +392,7 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str)
     has_labels = csv_has_column(first["input"], "future_label")
     pers = persistence_accuracy(first["input"]) if has_labels else None
     lines = [f"## {info.title} ({observe / info.fps:g} s / {horizon / info.fps:g} s at {info.fps:g} fps)", "",
-             f"Test data `{first['input']}`: **{first['count']} samples**. {info.about}", ""]
+             f"Test data `{shown_path(first['input'])}`: **{first['count']} samples**. {info.about}", ""]
     head = "| model | ADE (m) | FDE (m) | AIOU | FIOU |"
     rule = "| --- | ---: | ---: | ---: | ---: |"
     if has_labels:
@@ -341,7 +405,7 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str)
         if row is None:
             continue
         if row.status != "ok":
-            where = f"no weights file at `{row.path}`" if row.path else "no weights file given"
+            where = f"no weights file at `{shown_path(row.path)}`" if row.path else "no weights file given"
             cells = ["not trained yet"] + [""] * (5 if has_labels else 3)
             lines.append(f"| {MODELS[model]} ({where}) | " + " | ".join(cells) + " |")
             continue
@@ -380,7 +444,7 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str)
     weights = [(label(r), p) for r in ok if (p := weights_of(r))]
     if weights:
         lines.append("Weights: " + "; ".join(
-            f"{name} `{p}` ({trained_on(p)}sha256 `{sha256(p)[:16]}…`)" for name, p in weights)
+            f"{name} `{shown_path(p)}` ({trained_on(p)}sha256 `{sha256(p)[:16]}…`)" for name, p in weights)
             + f"; cards in [weights/README.md]({cards_link}).")
         lines.append("")
     for n in notes:
@@ -389,7 +453,7 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str)
         lines.append("")
     lines += [verdict(rows, pers), "", f"![per-step errors, {info.title}]({plot_name})", "",
               "Commands:", "", "```sh"]
-    lines += [r.command for r in ok]
+    lines += [shown_command(r.command) for r in ok]
     lines += ["```", ""]
     return lines
 
@@ -417,18 +481,19 @@ def paper_section() -> list[str]:
 def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str, revision: str) -> list[str]:
     plot_dir = os.path.dirname(os.path.abspath(md))
     lines = ["# Results", "",
-             f"Generated by `{command}` on {started} (revision {revision}); regenerate with the same "
-             "command once the missing weights exist. Numbers come from `bboxpred evaluate` "
-             "(`tools/results_report.py` formats them).", "",
+             f"Generated by `{shown_command(command)}` on {started} (revision {revision}); regenerate with the "
+             "same command once the missing weights exist. Numbers come from `bboxpred evaluate` "
+             "(`tools/results_report.py` formats them). " + PATHS_LINE, "",
              LICENCE_LINE + " See the last section.", ""]
     skipped = [(k, r) for k, rows in sets.items() for r in rows.values() if r.status == "skipped"]
     missing = [(k, r) for k, rows in sets.items() for r in rows.values() if r.status == "missing"]
     if skipped or missing:
         lines.append("Not trained yet:")
         for k, r in missing:
-            lines.append(f"- {SETS[k].title}: {MODELS[r.model]}" + (f" (`{r.path}`)" if r.path else " (no weights given)"))
+            lines.append(f"- {SETS[k].title}: {MODELS[r.model]}"
+                         + (f" (`{shown_path(r.path)}`)" if r.path else " (no weights given)"))
         for k, r in skipped:
-            lines.append(f"- {SETS[k].title}: the whole set is left out, no PV-LSTM weights at `{r.path}`")
+            lines.append(f"- {SETS[k].title}: the whole set is left out, no PV-LSTM weights at `{shown_path(r.path)}`")
         lines.append("")
     for key, rows in sets.items():
         if not any(r.status == "ok" for r in rows.values()):

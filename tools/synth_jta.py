@@ -305,9 +305,14 @@ def _pair(p: argparse.ArgumentParser, name: str, default: tuple[float, float], h
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="Example: /usr/bin/python3 tools/synth_jta.py --out-dir /work/data_out/synth "
+        epilog="Example: /usr/bin/python3 tools/synth_jta.py --out-dir \"$BBOXPRED_SAMPLES/synth\" "
                "--observe 15 --predict 15 --stride 5 --seed 0")
-    p.add_argument("--out-dir", default="/work/data_out/synth", help="where to write the CSV files (default %(default)s)")
+    # Issue 16: $BBOXPRED_SAMPLES/synth, else out/samples/synth in the repository.
+    samples = os.environ.get("BBOXPRED_SAMPLES") or os.path.join(
+        os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "out", "samples")
+    p.add_argument("--out-dir", default=os.path.join(samples, "synth"),
+                   help="where to write the CSV files ($BBOXPRED_SAMPLES/synth, else out/samples/synth in the "
+                        "repository; default %(default)s)")
     p.add_argument("--observe", type=int, default=15, help="observed frames T_obs (default %(default)s)")
     p.add_argument("--predict", type=int, default=15, help="predicted frames T_pred (default %(default)s)")
     p.add_argument("--stride", type=int, default=5, help="frames between window starts (default %(default)s)")

@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Train PV-LSTM (or P-LSTM) on PV-LSTM CSV samples and export a bboxpred weights file.
 
-Recipe (the paper's, docs/REFERENCE.md): Adam at --lr 1e-3, ReduceLROnPlateau on the
+Recipe (the paper's, docs/reference-semantics.md): Adam at --lr 1e-3, ReduceLROnPlateau on the
 validation loss (factor 0.1, patience 10, threshold 1e-8; the public code steps it on
 the last batch's attribute loss instead), loss = MSE on the future
 velocities (target: first future box minus last observed box, then successive
@@ -481,15 +481,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Example: nice -n 10 /usr/bin/python3 tools/train.py "
-               "--train /work/data_out/ethucy/ethucy_train_8_12.csv "
-               "--val /work/data_out/ethucy/ethucy_val_8_12.csv --observe 8 --predict 12 --fps 2.5 --attribute "
-               "--out weights/pvlstm_ethucy_8x12.safetensors --run-dir /work/train_runs/pvlstm_ethucy_8x12")
+               "--train \"$BBOXPRED_SAMPLES/ethucy/ethucy_train_8_12.csv\" "
+               "--val \"$BBOXPRED_SAMPLES/ethucy/ethucy_val_8_12.csv\" --observe 8 --predict 12 --fps 2.5 --attribute "
+               "--out weights/pvlstm_ethucy_8x12.safetensors --run-dir \"$BBOXPRED_RUNS/pvlstm_ethucy_8x12\"")
     d = " (default %(default)s)"
     p.add_argument("--train", required=True, help="training CSV")
     p.add_argument("--val", required=True, help="validation CSV (scheduler, early stop, best state)")
     p.add_argument("--test", help="optional test CSV, evaluated once with the best state")
     p.add_argument("--out", required=True, help="weights file to write (.safetensors)")
-    p.add_argument("--run-dir", help="directory for log.jsonl and best.pt (default /work/train_runs/<out name>)")
+    p.add_argument("--run-dir", help="directory for log.jsonl and best.pt (default $BBOXPRED_RUNS/<out name>, "
+                                     "else out/runs/<out name> in the repository)")
     p.add_argument("--observe", type=int, required=True, help="observed steps T_obs of the CSV")
     p.add_argument("--predict", type=int, required=True, help="predicted steps T_pred of the CSV")
     p.add_argument("--fps", type=float, required=True,
@@ -530,8 +531,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("need --observe >= 2 and --predict >= 1")
     if a.max_epochs < 1 or a.early_stop < 1 or a.batch_size < 1:
         p.error("--max-epochs, --early-stop and --batch-size must be positive")
-    if a.run_dir is None:
-        a.run_dir = os.path.join("/work/train_runs", os.path.splitext(os.path.basename(a.out))[0])
+    if a.run_dir is None:  # issue 16: no machine path; out/ is ignored by git
+        runs = os.environ.get("BBOXPRED_RUNS") or os.path.join(
+            os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "out", "runs")
+        a.run_dir = os.path.join(runs, os.path.splitext(os.path.basename(a.out))[0])
     return a
 
 

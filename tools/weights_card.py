@@ -5,13 +5,20 @@ log.jsonl when it is still around, and a `bboxpred evaluate` run on the test set
 training names. Nothing is typed in, so rerun this whenever a file is (re)trained.
 
 The log is looked up in the training command's --run-dir (train.py's default,
-/work/train_runs/<name>, when the command has none); --log overrides that. A log
-whose command differs from the file's is of another run and is not used.
+$BBOXPRED_RUNS/<name>, else out/runs/<name> in the repository, when the command has
+none); --log overrides that. A log whose command differs from the file's is of another
+run and is not used.
+
+Paths in the cards are shown as results_report.shown_path does (issue 16): relative to
+the repository, `$BBOXPRED_SAMPLES/...` / `$BBOXPRED_RUNS/...` under the directories
+those environment variables name when this runs, never as this machine's absolute path.
+Set them to the directories the training used.
 
 Example:
-  /usr/bin/python3 tools/weights_card.py                # weights/*.safetensors -> weights/README.md
+  BBOXPRED_SAMPLES=<sample CSVs> BBOXPRED_RUNS=<run directories> \\
+      /usr/bin/python3 tools/weights_card.py            # weights/*.safetensors -> weights/README.md
   /usr/bin/python3 tools/weights_card.py weights/pvlstm_ethucy_8x12.safetensors \\
-      --log weights/pvlstm_ethucy_8x12.safetensors=/work/train_runs/pvlstm_ethucy_8x12/log.jsonl
+      --log weights/pvlstm_ethucy_8x12.safetensors="$BBOXPRED_RUNS/pvlstm_ethucy_8x12/log.jsonl"
 """
 from __future__ import annotations
 
@@ -25,7 +32,8 @@ import sys
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from results_report import LICENCE_LINE, ROOT, paper_section, sha256, write_lines_atomic  # noqa: E402
+from results_report import (LICENCE_LINE, PATHS_LINE, ROOT, paper_section, root_dir, sha256,  # noqa: E402
+                            shown_command, shown_path, write_lines_atomic)
 from safetensors_io import read_header  # noqa: E402
 
 # The files the project means to ship: listed as "not trained yet" until they exist.
@@ -55,7 +63,8 @@ def read_log(path: str) -> list[dict[str, Any]]:
 
 
 def default_log(command: str) -> str | None:
-    """<--run-dir>/log.jsonl of a train.py command, or train.py's default run dir."""
+    """<--run-dir>/log.jsonl of a train.py command, or train.py's default run dir
+    ($BBOXPRED_RUNS/<out name>, else out/runs/<out name> in the repository)."""
     try:
         argv = shlex.split(command)
     except ValueError:
@@ -67,7 +76,7 @@ def default_log(command: str) -> str | None:
         elif a == "--out":
             out = argv[i + 1]
     if run_dir is None and out is not None:
-        run_dir = os.path.join("/work/train_runs", os.path.splitext(os.path.basename(out))[0])
+        run_dir = os.path.join(root_dir("BBOXPRED_RUNS") or "", os.path.splitext(os.path.basename(out))[0])
     return os.path.join(run_dir, "log.jsonl") if run_dir else None
 
 
@@ -96,11 +105,11 @@ def evaluate(bboxpred: str, weights: str, test: str, attr_target: str | None) ->
     cmd = [bboxpred, "evaluate", "--input", test, "--weights", weights, "--json"]
     if attr_target:
         cmd += ["--attribute-target", attr_target]
-    line = shlex.join(cmd)
+    line = shown_command(shlex.join(cmd))
     if not os.path.isfile(test):
-        return line, None, f"test data `{test}` not found"
+        return line, None, f"test data `{shown_path(test)}` not found"
     if not os.access(bboxpred, os.X_OK):
-        return line, None, f"no bboxpred binary at `{bboxpred}`"
+        return line, None, f"no bboxpred binary at `{shown_path(bboxpred)}`"
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         return line, None, f"bboxpred failed: {r.stderr.strip()}"
@@ -192,12 +201,12 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         end = next((i for i in range(len(log) - 1, -1, -1) if log[i].get("event") == "done"
                     and (log[i].get("command"), log[i].get("resumed_by", [])) == key), None)
         if end is None:
-            log_note = f"`{log_path}` is of another (or an unfinished) run, not used"
+            log_note = f"`{shown_path(log_path)}` is of another (or an unfinished) run, not used"
             log = []
         else:
             log = log[:end + 1]
     elif log_path:
-        log_note = f"`{log_path}` not found (the run directory is not kept with the file)"
+        log_note = f"`{shown_path(log_path)}` not found (the run directory is not kept with the file)"
     start = next((r for r in log if r.get("event") == "start"), {})
     last_start = next((r for r in reversed(log) if r.get("event") in ("start", "resume")), {})
     # An epoch logged twice (a run killed between its log line and its checkpoint, then
@@ -207,7 +216,7 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
     if t:
         counts = {"train": t.get("train_samples"), "val": t.get("val_samples"),
                   "test": last_start.get("test_samples")}
-        data = [f"{k} `{t[k]}`" + (f" ({counts[k]} samples)" if counts.get(k) else "")
+        data = [f"{k} `{shown_path(t[k])}`" + (f" ({counts[k]} samples)" if counts.get(k) else "")
                 for k in ("train", "val", "test") if t.get(k)]
         rows.append(("data", "; ".join(data)))
         split = next((v for k, v in SPLITS.items() if os.path.basename(t.get("train", "")).startswith(k)),
@@ -229,7 +238,7 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
                          else f"{epochs[0]['lr']:g} throughout (no plateau reduction)"))
         if start.get("blas_gflops"):
             rows.append(("BLAS", f"{start['blas_gflops']} GFLOP/s measured at start"))
-    rows.append(("log", f"`{log_path}`" if log else (log_note or "none")))
+    rows.append(("log", f"`{shown_path(log_path)}`" if log else (log_note or "none")))
     if plots_dir and epochs and all("val_ade" in r for r in epochs):
         png = os.path.join(plots_dir, f"training_{os.path.splitext(name)[0]}.png")
         plot_training(epochs, t.get("monitor", "val_loss"), t.get("best_epoch", 0), f"{name}: training", png)
@@ -243,7 +252,7 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         resumed = t.get("resumed_by", [])
         lines += ["Training command" + (f" and the {len(resumed)} that resumed it" if resumed else "")
                   + " (from the file's `training` metadata):", "", "```sh",
-                  *((env + " " if env else "") + c for c in [t["command"], *resumed]), "```", ""]
+                  *(shown_command((env + " " if env else "") + c) for c in [t["command"], *resumed]), "```", ""]
         runs = invocations(log)
         if len(runs) == 1 + len(resumed) and len(runs) > 1:
             lines += ["| invocation | epochs it ran (from the log) | BLAS GFLOP/s at start |",
@@ -280,7 +289,7 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         else:
             note = f"bboxpred evaluate not run: {why}"
     if test_rows:
-        lines += [f"Test metrics on `{t.get('test')}` (pooled means over all samples; action accuracy "
+        lines += [f"Test metrics on `{shown_path(t.get('test', ''))}` (pooled means over all samples; action accuracy "
                   f"against the {t.get('attr_target')} labels):", "",
                   "| computed by | ADE (m) | FDE (m) | AIOU | FIOU | action, all steps | action, last step |",
                   "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
@@ -335,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
              + os.path.relpath(os.path.join(ROOT, "docs", "weights-format.md"), out_dir) + "); "
              f"the comparison with the baselines on every test set is in [docs/results.md]({results_link}) "
              "(`scripts/results.sh`).", "",
-             LICENCE_LINE + " None of these files is trained on them.", ""]
+             LICENCE_LINE + " None of these files is trained on them.", "", PATHS_LINE, ""]
     if missing:
         lines += ["Not trained yet: " + ", ".join(f"`{m}`" for m in missing) + ".", ""]
     if not files:
