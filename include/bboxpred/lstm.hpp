@@ -229,11 +229,7 @@ class LSTMCell {
   /// The kernel this cell runs.
   const KernelInfo& kernel() const { return kernel_; }
   /// Sequences per register tile of the kernel: the smallest batch that fills it.
-  int tileWidth() const {
-    return kernel_.kernel == Kernel::avx2 ? 3
-           : kernel_.kernel == Kernel::avx512 || kernel_.kernel == Kernel::avx512bf16 ? 6
-                                                                                        : detail::Simd<Scalar>::tile;
-  }
+  int tileWidth() const { return tileOf(kernel_.kernel); }
   /// A default-constructed cell, without weights.
   bool empty() const { return bias_.size() == 0; }
 
@@ -261,8 +257,11 @@ class LSTMCell {
   /// 4 * paddedHiddenSize() x (>= n), in the packed gate order.
   void projectInput(State& s, Eigen::Index n, MatrixX& pre) const {
     eigen_assert(pre.rows() == 4 * paddedHiddenSize() && pre.cols() >= n);
-    gates(s, n, bias_.data(), 0, 0, hiddenOffset(), [&](const Scalar* tile, Eigen::Index b, Eigen::Index j) {
-      std::copy(tile, tile + 4 * U, pre.data() + j * pre.rows() + b * 4 * U);
+    withKernel([&](auto k) {
+      gates<decltype(k)::value>(s, n, bias_.data(), 0, 0, hiddenOffset(),
+                                [&](const Scalar* tile, Eigen::Index b, Eigen::Index j) {
+                                  std::copy(tile, tile + 4 * U, pre.data() + j * pre.rows() + b * 4 * U);
+                                });
     });
   }
 
@@ -281,71 +280,65 @@ class LSTMCell {
   // BF16 weights times BF16-rounded inputs (vdpbf16ps), rather than widened weights.
   bool bf16Products() const { return bf16_ && kernel_.bf16Inputs; }
 
-  // One tile of nb <= NB sequences through the kernel's gate code. Kept out of line:
-  // inlined into gates(), it shares registers with the hoisted constants of the cell
-  // update's tanh and logistic, and its accumulators spill (measured 1.5x slower at
-  // H = 512, batch 64). One call per 4U x NB tile is free.
-  template <int NB>
+  // One tile of NB sequences through kernel K's gate code. Kept out of line: inlined
+  // into gates(), it shares registers with the hoisted constants of the cell update's
+  // tanh and logistic, and its accumulators spill (measured 1.5x slower at H = 512,
+  // batch 64). One call per 4U x NB tile is free.
+  template <Kernel K, int NB>
   EIGEN_DONT_INLINE void tile(const Scalar* init, Eigen::Index initStride, const State& s, Eigen::Index b,
                               Eigen::Index n0, Eigen::Index k0, Eigen::Index k1, Scalar* out) const {
     const Eigen::Index ldz = s.z[0].rows(), kp = stateRows();
     const Scalar* z = s.z[s.current].data() + n0 * ldz;
+    const Scalar* w = packed_.data() + b * kp * 4 * U;
     if constexpr (std::is_same<Scalar, float>::value) {
       const std::uint16_t* w16 = packedBf16_.data() + b * kp * 4 * U;
-      [[maybe_unused]] const float* w = packed_.data() + b * kp * 4 * U;
       const Eigen::Index ldp = s.pairs.rows();
-      const std::uint32_t* zPairs = s.pairs.data() + n0 * ldp;
-      switch (kernel_.kernel) {
+      [[maybe_unused]] const std::uint32_t* zPairs = s.pairs.data() + n0 * ldp;
 #if BBOXPRED_X86_DISPATCH
-        case Kernel::avx2:
-          if (bf16_) return detail::x86::avx2::gateTileBf16Widened<U, NB>(w16, init, initStride, z, ldz, k0 / 2, k1 / 2, out);
-          return detail::x86::avx2::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
-        case Kernel::avx512bf16:
-          if (bf16_) return detail::x86::avx512::gateTileBf16Products<NB>(w16, init, initStride, zPairs, ldp, k0 / 2, k1 / 2, out);
-          [[fallthrough]];
-        case Kernel::avx512:
-          if (bf16_) return detail::x86::avx512::gateTileBf16Widened<U, NB>(w16, init, initStride, z, ldz, k0 / 2, k1 / 2, out);
-          return detail::x86::avx512::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
-#endif
-        default:
-          if (bf16_) return detail::gateTileBf16<U, NB>(w16, init, initStride, z, ldz, zPairs, ldp, k0 / 2, k1 / 2, out);
+      if constexpr (K == Kernel::avx2) {
+        if (bf16_) return detail::x86::avx2::gateTileBf16Widened<U, NB>(w16, init, initStride, z, ldz, k0 / 2, k1 / 2, out);
+        return detail::x86::avx2::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
       }
+      if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16) {
+        if (bf16_ && K == Kernel::avx512bf16)
+          return detail::x86::avx512::gateTileBf16Products<NB>(w16, init, initStride, zPairs, ldp, k0 / 2, k1 / 2, out);
+        if (bf16_) return detail::x86::avx512::gateTileBf16Widened<U, NB>(w16, init, initStride, z, ldz, k0 / 2, k1 / 2, out);
+        return detail::x86::avx512::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
+      }
+#endif
+      if (bf16_) return detail::gateTileBf16<U, NB>(w16, init, initStride, z, ldz, zPairs, ldp, k0 / 2, k1 / 2, out);
     }
-    detail::gateTile<Scalar, U, NB>(packed_.data() + b * kp * 4 * U, init, initStride, z, ldz, k0, k1, out);
+    detail::gateTile<Scalar, U, NB>(w, init, initStride, z, ldz, k0, k1, out);
   }
 
-  // Gate pre-activations over rows [k0, k1) of [x; h] (both even), starting from
-  // `init` (the shared bias, or per-sequence projected inputs when initStride > 0),
-  // handed tile by tile to emit(gates of sequence j for block b, b, j).
-  template <typename Emit>
+  // Sequences per register tile of kernel K: as many as 16 or 32 registers hold.
+  static constexpr int tileOf(Kernel k) {
+    return k == Kernel::avx2 ? 3 : k == Kernel::avx512 || k == Kernel::avx512bf16 ? 6 : detail::Simd<Scalar>::tile;
+  }
+
+  // Gate pre-activations over rows [k0, k1) of [x; h] (both even) with kernel K,
+  // starting from `init` (the shared bias, or per-sequence projected inputs when
+  // initStride > 0), handed tile by tile to emit(gates of sequence j for block b, b, j).
+  template <Kernel K, typename Emit>
   void gates(State& s, Eigen::Index n, const Scalar* init, Eigen::Index initStride, Eigen::Index k0,
              Eigen::Index k1, Emit&& emit) const {
     eigen_assert(n <= s.capacity() && s.z[0].rows() == stateRows());
-    if (bf16Products()) {  // this step's inputs, rounded by pairs
-      const Eigen::Index ldz = s.z[0].rows();
-      if constexpr (std::is_same<Scalar, float>::value)
+    if constexpr (std::is_same<Scalar, float>::value)
+      if (bf16Products()) {  // this step's inputs, rounded by pairs
+        const Eigen::Index ldz = s.z[0].rows();
         for (Eigen::Index j = 0; j < n; ++j) {
           const float* z = s.z[s.current].data() + j * ldz;
           std::uint32_t* pairs = s.pairs.data() + j * s.pairs.rows();
 #if BBOXPRED_X86_DISPATCH
-          if (kernel_.kernel == Kernel::avx512bf16) {
+          if constexpr (K == Kernel::avx512bf16) {
             detail::x86::avx512::toBf16Pairs(z, pairs, k0 / 2, k1 / 2);
             continue;
           }
 #endif
           detail::toBf16Pairs(z, pairs, k0 / 2, k1 / 2);
         }
-    }
-    switch (tileWidth()) {  // as many sequences as 16 or 32 registers hold
-      case 3: return tiles<3>(s, n, init, initStride, k0, k1, emit);
-      case 4: return tiles<4>(s, n, init, initStride, k0, k1, emit);
-      default: return tiles<6>(s, n, init, initStride, k0, k1, emit);
-    }
-  }
-
-  template <int NB, typename Emit>
-  void tiles(State& s, Eigen::Index n, const Scalar* init, Eigen::Index initStride, Eigen::Index k0,
-             Eigen::Index k1, Emit& emit) const {
+      }
+    constexpr int NB = tileOf(K);
     alignas(64) Scalar out[NB * 4 * U];
     for (Eigen::Index b = 0; b < paddedHiddenSize() / U; ++b) {
       const Scalar* bInit = init + b * 4 * U;
@@ -353,16 +346,33 @@ class LSTMCell {
         const Eigen::Index nb = std::min<Eigen::Index>(NB, n - n0);
         const Scalar* i0 = bInit + n0 * initStride;
         switch (nb) {  // register tiles of every width up to NB
-          case 1: tile<1>(i0, initStride, s, b, n0, k0, k1, out); break;
-          case 2: tile<2>(i0, initStride, s, b, n0, k0, k1, out); break;
-          case 3: tile<3>(i0, initStride, s, b, n0, k0, k1, out); break;
-          case 4: if constexpr (NB >= 4) { tile<4>(i0, initStride, s, b, n0, k0, k1, out); break; } [[fallthrough]];
-          case 5: if constexpr (NB >= 5) { tile<5>(i0, initStride, s, b, n0, k0, k1, out); break; } [[fallthrough]];
-          default: if constexpr (NB >= 6) { tile<NB>(i0, initStride, s, b, n0, k0, k1, out); }
+          case 1: tile<K, 1>(i0, initStride, s, b, n0, k0, k1, out); break;
+          case 2: tile<K, 2>(i0, initStride, s, b, n0, k0, k1, out); break;
+          case 3: tile<K, 3>(i0, initStride, s, b, n0, k0, k1, out); break;
+          case 4: if constexpr (NB >= 4) { tile<K, 4>(i0, initStride, s, b, n0, k0, k1, out); break; } [[fallthrough]];
+          case 5: if constexpr (NB >= 5) { tile<K, 5>(i0, initStride, s, b, n0, k0, k1, out); break; } [[fallthrough]];
+          default: if constexpr (NB >= 6) { tile<K, NB>(i0, initStride, s, b, n0, k0, k1, out); }
         }
         for (Eigen::Index j = 0; j < nb; ++j) emit(out + j * 4 * U, b, n0 + j);
       }
     }
+  }
+
+  // f(kernel constant): the cell's kernel as a compile-time value, for the code paths
+  // that instantiate per kernel (a double cell has the baseline only).
+  template <typename F>
+  void withKernel(F&& f) const {
+#if BBOXPRED_X86_DISPATCH
+    if constexpr (std::is_same<Scalar, float>::value) {
+      switch (kernel_.kernel) {
+        case Kernel::avx2: return f(std::integral_constant<Kernel, Kernel::avx2>());
+        case Kernel::avx512: return f(std::integral_constant<Kernel, Kernel::avx512>());
+        case Kernel::avx512bf16: return f(std::integral_constant<Kernel, Kernel::avx512bf16>());
+        default: break;
+      }
+    }
+#endif
+    f(std::integral_constant<Kernel, Kernel::baseline>());
   }
 
   void run(State& s, Eigen::Index n, const Scalar* init, Eigen::Index initStride, Eigen::Index k0,
@@ -370,24 +380,19 @@ class LSTMCell {
     const Eigen::Index ldz = s.z[0].rows(), ldc = s.c.rows(), in = hiddenOffset();
     Scalar* zNext = s.z[1 - s.current].data();
     Scalar* c = s.c.data();
-    const auto update = [&](auto cellUpdate) {
-      gates(s, n, init, initStride, k0, k1, [&](const Scalar* g, Eigen::Index b, Eigen::Index j) {
-        cellUpdate(g, c + j * ldc + b * U, zNext + j * ldz + in + b * U, fromZero);
-      });
-    };
-    switch (kernel_.kernel) {
+    withKernel([&](auto k) {
+      constexpr Kernel K = decltype(k)::value;
+      gates<K>(s, n, init, initStride, k0, k1, [&](const Scalar* g, Eigen::Index b, Eigen::Index j) {
+        Scalar* cb = c + j * ldc + b * U;
+        Scalar* hb = zNext + j * ldz + in + b * U;
 #if BBOXPRED_X86_DISPATCH
-      case Kernel::avx2:
-        if constexpr (std::is_same<Scalar, float>::value) update(detail::x86::avx2::cellUpdate<U>);
-        break;
-      case Kernel::avx512:
-      case Kernel::avx512bf16:
-        if constexpr (std::is_same<Scalar, float>::value) update(detail::x86::avx512::cellUpdate<U>);
-        break;
+        if constexpr (K == Kernel::avx2) return detail::x86::avx2::cellUpdate<U>(g, cb, hb, fromZero);
+        if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16)
+          return detail::x86::avx512::cellUpdate<U>(g, cb, hb, fromZero);
 #endif
-      default:
-        update([](const Scalar* g, Scalar* cb, Scalar* hb, bool zero) { detail::cellUpdate<Scalar, U>(g, cb, hb, zero); });
-    }
+        detail::cellUpdate<Scalar, U>(g, cb, hb, fromZero);
+      });
+    });
     s.current = 1 - s.current;
   }
 
