@@ -428,14 +428,38 @@ std::unique_ptr<PredictionSource> makeSource(const EvaluateArgs& a, const InputS
   return std::make_unique<BaselineSource>(a, in);
 }
 
-/// Degenerate-box warnings: the first few in full, the rest counted.
-struct Warnings {
+/// Degenerate-box warnings: the first few in full, the rest counted. With --batch-mean B
+/// only rows of complete batches count, as in the summary: a row's warnings wait until
+/// its batch is known to be complete (a later row, or finish() with the row count).
+class Warnings {
+ public:
   static constexpr std::size_t kShown = 10;
-  std::vector<std::string> shown;
-  std::size_t count = 0;
-  void add(const std::string& w) {
-    if (count++ < kShown) shown.push_back(w);
+  explicit Warnings(Eigen::Index batch) : batch_(batch) {}
+  void add(Eigen::Index row, std::string w) {
+    if (!batch_) return commit(std::move(w));
+    if (!pending_.empty() && pending_.front().first / batch_ < row / batch_) flush();
+    pending_.emplace_back(row, std::move(w));
   }
+  /// After the last of `rows` rows: the pending ones of a dropped partial batch go.
+  void finish(Eigen::Index rows) {
+    if (batch_ && !pending_.empty() && pending_.front().first < rows / batch_ * batch_) flush();
+    pending_.clear();
+  }
+  const std::vector<std::string>& shown() const { return shown_; }
+  std::size_t count() const { return count_; }
+
+ private:
+  void commit(std::string w) {
+    if (count_++ < kShown) shown_.push_back(std::move(w));
+  }
+  void flush() {
+    for (auto& p : pending_) commit(std::move(p.second));
+    pending_.clear();
+  }
+  Eigen::Index batch_;
+  std::vector<std::pair<Eigen::Index, std::string>> pending_;
+  std::vector<std::string> shown_;
+  std::size_t count_ = 0;
 };
 
 /// Non-finite predictions cannot be evaluated; degenerate boxes can (IoU 0) and are
@@ -452,15 +476,15 @@ void checkBoxes(const InputStream& in, const Block& b, const PredictionSource& s
   for (Eigen::Index k = 0; k < b.n; ++k)
     for (Eigen::Index t = 0; t < s.horizon; ++t) {
       const Eigen::Index c = k * s.horizon + t;
-      const std::string box = ", box " + std::to_string(t + 1);
+      const std::string box = ", step " + std::to_string(t);
       if (!p.boxes.col(c).allFinite()) throw Error(src.where(in, b, k) + box + ": non-finite predicted box");
       if (p.attributes.size() > 0 && !p.attributes.col(c).allFinite())
         throw Error(src.where(in, b, k) + box + ": non-finite predicted attribute");
       if (bboxpred::isDegenerateBox(b.truth.col(c)))
-        warnings.add(in.reader().where(b.records[std::size_t(k)], in.futureColumn()) + box +
-                     ": degenerate ground-truth box (a size <= 0), IoU counted as 0");
+        warnings.add(b.first + k, in.reader().where(b.records[std::size_t(k)], in.futureColumn()) + box +
+                                      ": degenerate ground-truth box (a size <= 0), IoU counted as 0");
       if (bboxpred::isDegenerateBox(p.boxes.col(c)))
-        warnings.add(src.where(in, b, k) + box + ": degenerate predicted box (a size <= 0), IoU counted as 0");
+        warnings.add(b.first + k, src.where(in, b, k) + box + ": degenerate predicted box (a size <= 0), IoU counted as 0");
     }
 }
 
@@ -597,7 +621,7 @@ int runEvaluate(int argc, char** argv) {
     bboxpred::MetricsOptions opt;
     if (args.batchMean > 0) opt = bboxpred::MetricsOptions::reference(args.batchMean);
     bboxpred::MetricsAccumulator<double> acc(input.set().horizon, opt);
-    Warnings warnings;
+    Warnings warnings(args.batchMean);
     const bool attrsPredicted = source->predictsAttributes();
     Block block;
     while (input.next(block, attrsPredicted)) {
@@ -613,9 +637,10 @@ int runEvaluate(int argc, char** argv) {
       }
     }
     source->finish(input);
-    for (const auto& w : warnings.shown) std::cerr << "warning: " << w << "\n";
-    if (warnings.count > Warnings::kShown)
-      std::cerr << "warning: ... and " << warnings.count - Warnings::kShown << " more degenerate boxes\n";
+    warnings.finish(input.set().n);
+    for (const auto& w : warnings.shown()) std::cerr << "warning: " << w << "\n";
+    if (warnings.count() > Warnings::kShown)
+      std::cerr << "warning: ... and " << warnings.count() - Warnings::kShown << " more degenerate boxes\n";
     const bboxpred::Metrics m = [&] {
       try {
         return acc.finalize();

@@ -42,7 +42,7 @@ void predictRange(const PVLSTM<Scalar>& model, const std::vector<TrackBatch<Scal
       for (Eigen::Index j = 0; j < n; ++j)
         if (!s.out.boxes.middleCols(j * horizon, horizon).allFinite() ||
             (s.out.attributes.size() && !s.out.attributes.middleCols(j * horizon, horizon).allFinite()))
-          throw Error(input + ": row " + std::to_string(firstRow + r + std::size_t(j) + 1) +
+          throw Error(input + ": row " + std::to_string(firstRow + r + std::size_t(j)) +
                       ": the prediction overflows (non-finite); the input's values are too large for the model");
     for (Eigen::Index j = 0; j < n; ++j) {
       s.text += std::to_string(firstRow + r + std::size_t(j));

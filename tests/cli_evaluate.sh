@@ -110,34 +110,34 @@ expect_out pred_table '100\.0 %'
 # Malformed row (line 3): a box with 5 numbers.
 sed '3s/\[\[5\.0, 1\.0, 20\.0, 0\.6, 1\.8, 0\.5\], /[[5.0, 1.0, 20.0, 0.6, 1.8], /' "$TMP/small.csv" >"$TMP/bad_box.csv"
 run bad_box 1 --input "$TMP/bad_box.csv" --baseline zero-velocity
-expect_err bad_box "bad_box\.csv:3: row 2, column 'bounding_box'"
+expect_err bad_box "bad_box\.csv:3: row 1, column 'bounding_box'"
 # Malformed CSV: a row with a missing field.
 printf '%s\n' "$(head -2 "$TMP/small.csv")" '2,"[[0.0, 0.0, 1.0, 1.0, 1.0, 1.0]]"' >"$TMP/bad_fields.csv"
 run bad_fields 1 --input "$TMP/bad_fields.csv" --baseline zero-velocity
-expect_err bad_fields 'bad_fields\.csv:3: row 2 has 2 fields'
+expect_err bad_fields 'bad_fields\.csv:3: row 1 has 2 fields'
 # Not a number.
 sed '2s/0\.2, 0\.0, 10\.0/0.2, abc, 10.0/' "$TMP/small.csv" >"$TMP/nan_text.csv"
 run nan_text 1 --input "$TMP/nan_text.csv" --baseline zero-velocity
-expect_err nan_text "nan_text\.csv:2: row 1, column 'future_bounding_box'.*expected a number"
-# Lengths that disagree between rows: row 2 (line 3) has 3 future boxes.
+expect_err nan_text "nan_text\.csv:2: row 0, column 'future_bounding_box'.*expected a number"
+# Lengths that disagree between rows: row 1 (line 3) has 3 future boxes.
 cat >"$TMP/bad_len.csv" <<'EOF2'
 ID,bounding_box,future_bounding_box
 0,"[[0.0, 0.0, 10.0, 0.5, 1.7, 0.4], [0.1, 0.0, 10.0, 0.5, 1.7, 0.4]]","[[0.2, 0.0, 10.0, 0.5, 1.7, 0.4], [0.3, 0.0, 10.0, 0.5, 1.7, 0.4]]"
 1,"[[5.0, 1.0, 20.0, 0.6, 1.8, 0.5], [5.0, 1.0, 20.0, 0.6, 1.8, 0.5]]","[[5.0, 1.0, 20.0, 0.6, 1.8, 0.5], [5.0, 1.0, 20.0, 0.6, 1.8, 0.5], [5.0, 1.0, 20.0, 0.6, 1.8, 0.5]]"
 EOF2
 run bad_len 1 --input "$TMP/bad_len.csv" --baseline zero-velocity
-expect_err bad_len "bad_len\.csv:3: row 2, column 'future_bounding_box': 3 entries, expected 2"
+expect_err bad_len "bad_len\.csv:3: row 1, column 'future_bounding_box': 3 entries, expected 2"
 # Predictions shorter than the future.
 sed '3s/, \[5\.0, 1\.0, 20\.0, 0\.6, 1\.8, 0\.5\]\]/]/' "$TMP/pred.csv" >"$TMP/pred_short.csv"
 run pred_short 1 --input "$TMP/small.csv" --predictions "$TMP/pred_short.csv"
-expect_err pred_short "pred_short\.csv:3: row 2, column 'predicted_bounding_box': 1 entries, expected 2"
+expect_err pred_short "pred_short\.csv:3: row 1, column 'predicted_bounding_box': 1 entries, expected 2"
 # Row counts and identities that do not match.
 head -2 "$TMP/pred.csv" >"$TMP/pred_rows.csv"
 run pred_rows 1 --input "$TMP/small.csv" --predictions "$TMP/pred_rows.csv"
 expect_err pred_rows 'pred_rows\.csv: 1 data rows, but .*small\.csv has 2'
 sed '3s/^1,/7,/' "$TMP/pred.csv" >"$TMP/pred_id.csv"
 run pred_id 1 --input "$TMP/small.csv" --predictions "$TMP/pred_id.csv"
-expect_err pred_id "pred_id\.csv:3: row 2, column 'ID': '7' does not match"
+expect_err pred_id "pred_id\.csv:3: row 1, column 'ID': '7' does not match"
 # Missing columns.
 cut -d, -f1 "$TMP/small.csv" >"$TMP/no_cols.csv"
 run no_cols 1 --input "$TMP/no_cols.csv" --baseline zero-velocity
@@ -150,7 +150,7 @@ expect_err no_future_label "nolabel\.csv: --attribute-target future needs a 'fut
 # Label shorter than the horizon (the reference-compatible target needs label[0..T-1]).
 sed '2s/"\[\[0, 1, 0\], \[0, 1, 0\]\]"/"[[0, 1, 0]]"/' "$TMP/small.csv" >"$TMP/short_label.csv"
 run short_label 1 --input "$TMP/short_label.csv" --predictions "$TMP/pred.csv"
-expect_err short_label "short_label\.csv:2: row 1, column 'label': 1 entries, fewer than 2.*--attribute-target future"
+expect_err short_label "short_label\.csv:2: row 0, column 'label': 1 entries, fewer than 2.*--attribute-target future"
 run short_label_future 0 --input "$TMP/short_label.csv" --predictions "$TMP/pred.csv" --attribute-target future
 # Batch mean with fewer tracks than a batch: nothing to average.
 run batch_too_big 1 --input "$TMP/small.csv" --baseline zero-velocity --batch-mean 3
@@ -161,8 +161,17 @@ near "$(json_get batch_one ade)" 0.075 1e-12 && pass || fail "batch_one: ade"
 # Degenerate box: evaluated (IoU 0), reported with its place, exit 0.
 sed '3s/\[5\.0, 1\.0, 20\.0, 0\.6, 1\.8, 0\.5\]\]","\[\[1/[5.0, 1.0, 20.0, 0.0, 1.8, 0.5]]","[[1/' "$TMP/small.csv" >"$TMP/degenerate.csv"
 run degenerate 0 --input "$TMP/degenerate.csv" --baseline zero-velocity --json
-expect_err degenerate "degenerate\.csv:3: row 2, column 'future_bounding_box', box 2: degenerate ground-truth box"
+expect_err degenerate "degenerate\.csv:3: row 1, column 'future_bounding_box', step 1: degenerate ground-truth box"
 [ "$(json_get degenerate degenerate)" = 1 ] && pass || fail "degenerate: count $(json_get degenerate degenerate)"
+# --batch-mean: a degenerate box in the dropped last partial batch is neither counted
+# nor warned about; in a complete batch it is both.
+{ sed -n 1,2p "$TMP/small.csv"; sed -n 2p "$TMP/small.csv"; sed -n 3p "$TMP/degenerate.csv"; } >"$TMP/degenerate_dropped.csv"
+run degenerate_dropped 0 --input "$TMP/degenerate_dropped.csv" --baseline zero-velocity --batch-mean 2 --json
+if grep -q "degenerate" "$TMP/degenerate_dropped.err"; then fail "degenerate_dropped: warned: $(cat "$TMP/degenerate_dropped.err")"; else pass; fi
+[ "$(json_get degenerate_dropped degenerate)" = 0 ] && pass || fail "degenerate_dropped: count $(json_get degenerate_dropped degenerate)"
+run degenerate_kept 0 --input "$TMP/degenerate_dropped.csv" --baseline zero-velocity --batch-mean 1 --json
+expect_err degenerate_kept "degenerate_dropped\.csv:4: row 2, column 'future_bounding_box', step 1: degenerate ground-truth box"
+[ "$(json_get degenerate_kept degenerate)" = 1 ] && pass || fail "degenerate_kept: count $(json_get degenerate_kept degenerate)"
 near "$(json_get degenerate fiou)" "$(awk 'BEGIN { print 3/14 }')" 1e-6 && pass || fail "degenerate: fiou $(json_get degenerate fiou)"
 run degenerate_table 0 --input "$TMP/degenerate.csv" --baseline zero-velocity
 expect_out degenerate_table '^degenerate: 1 '

@@ -101,7 +101,7 @@ check "csv: empty" 1 "empty\.csv: empty file" -- $(predict "$tmp/w.safetensors" 
 check "csv: a directory" 1 "is a directory" -- $(predict "$tmp/w.safetensors" "$tmp" "$tmp/out.csv")
 check "csv: missing" 1 "missing\.csv: cannot open" -- $(predict "$tmp/w.safetensors" "$tmp/missing.csv" "$tmp/out.csv")
 printf ',bounding_box\n0,"[[1e300, 1.0, 10.0, 0.6, 1.7, 0.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]"\n' > "$tmp/big.csv"
-check "csv: 1e300 in float mode" 1 "big\.csv:2: row 1, column 'bounding_box': value out of range of float" -- \
+check "csv: 1e300 in float mode" 1 "big\.csv:2: row 0, column 'bounding_box': value out of range of float" -- \
   $(predict "$tmp/w.safetensors" "$tmp/big.csv" "$tmp/out.csv")
 "$bin" $(predict "$tmp/w.safetensors" "$tmp/big.csv" "$tmp/big_out.csv") --double 2>"$tmp/stderr.err"
 st=$?
@@ -114,13 +114,13 @@ rm -f "$tmp/big_out.csv"
 # Finite weights whose velocities (3e38 m per step) overflow float positions: the row is
 # named, no "inf" written.
 craft overflow 'import array; s, e = h["fc_speed.bias"]["data_offsets"]; d = d[:s] + array.array("f", [3e38] * 6).tobytes() + d[e:]; del m["selftest"]; st = ""'
-check "weights that overflow float: the row named" 1 "tracks\.csv: row 1: the prediction overflows" -- \
+check "weights that overflow float: the row named" 1 "tracks\.csv: row 0: the prediction overflows" -- \
   $(predict "$tmp/overflow.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
 printf ',bounding_box\n0,"[[0.0, 1.0, 10.0' > "$tmp/cut.csv"
 check "csv: truncated inside a quoted cell" 1 "cut\.csv:2: unterminated quoted field" -- \
   $(predict "$tmp/w.safetensors" "$tmp/cut.csv" "$tmp/out.csv")
 printf ',bounding_box\n0,%s\n1,"[[0.0, 1.0, 10.0, 0.6, 1.7, 0.7]]"\n' "$good" > "$tmp/short.csv"
-check "csv: a track of one box" 1 "short\.csv:3: row 2" -- $(predict "$tmp/w.safetensors" "$tmp/short.csv" "$tmp/out.csv")
+check "csv: a track of one box" 1 "short\.csv:3: row 1" -- $(predict "$tmp/w.safetensors" "$tmp/short.csv" "$tmp/out.csv")
 "$py" -c "import sys; open(sys.argv[1], 'w').write(',bounding_box\n0,\"' + '[' * (17 << 20) + '\"\n')" "$tmp/longline.csv"
 check "csv: a 17 MB record" 1 "longline\.csv:2: record longer than" -- $(predict "$tmp/w.safetensors" "$tmp/longline.csv" "$tmp/out.csv")
 rm -f "$tmp/longline.csv"
@@ -141,7 +141,7 @@ import sys
 rows = open(sys.argv[1]).read().splitlines()
 big = '[' + ', '.join(['[0.0, 1.0, 10.0, 0.6, 1.7, 0.7]'] * 1001) + ']'
 open(sys.argv[2], 'w').write(rows[0] + '\n0,\"' + big + '\",\"' + big + '\"\n')" "$tmp/tracks.csv" "$tmp/long.csv"
-check "evaluate: a track over Limits::maxSteps" 1 "long\.csv:2: row 1, column 'bounding_box': observed boxes = 1001 exceeds" -- \
+check "evaluate: a track over Limits::maxSteps" 1 "long\.csv:2: row 0, column 'bounding_box': observed boxes = 1001 exceeds" -- \
   evaluate --input "$tmp/long.csv" --baseline zero-velocity
 rm -f "$tmp/long.csv"
 cp "$tmp/tracks.csv" "$tmp/"$'bad\xff'.csv
@@ -149,7 +149,7 @@ check "evaluate --json: a file name that is not UTF-8" 0 "" -- evaluate --input 
 rm -f "$tmp/"$'bad\xff'.csv
 "$bin" $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/p.csv") 2>/dev/null
 (head -1 "$tmp/p.csv"; tail -n +2 "$tmp/p.csv" | tac) > "$tmp/p_rev.csv"
-check "evaluate: predictions in another row order" 1 "p_rev\.csv:2: row 1, column 'row': '4', expected 0" -- \
+check "evaluate: predictions in another row order" 1 "p_rev\.csv:2: row 0, column 'row': '4', expected 0" -- \
   evaluate --input "$tmp/tracks.csv" --predictions "$tmp/p_rev.csv"
 rm -f "$tmp/p.csv" "$tmp/p_rev.csv"
 "$py" -c "import struct; f = open('$tmp/sparse.safetensors', 'wb'); f.write(struct.pack('<Q', 1 << 40)); f.truncate(8 << 30)"

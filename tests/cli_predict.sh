@@ -73,15 +73,15 @@ expect_error() {  # expect_error <name> <csv text> <pattern>
 }
 good='"[[0.0, 1.0, 10.0, 0.6, 1.7, 0.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]"'
 expect_error "malformed number" "id,bounding_box\n0,$good\n1,\"[[0.0, 1.0, x, 0.6, 1.7, 0.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]\"\n" \
-  "bad.csv:3: row 2, column 'bounding_box': expected a number"
+  "bad.csv:3: row 1, column 'bounding_box': expected a number"
 expect_error "track of one box" "id,bounding_box\n0,$good\n1,\"[[0.0, 1.0, 10.0, 0.6, 1.7, 0.7]]\"\n" \
-  "bad.csv:3: row 2, column 'bounding_box': a track of 1 box(es); at least 2 are needed"
+  "bad.csv:3: row 1, column 'bounding_box': a track of 1 box(es); at least 2 are needed"
 expect_error "box of five numbers" "id,bounding_box\n0,\"[[0.0, 1.0, 10.0, 0.6, 1.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]\"\n" \
-  "bad.csv:2: row 1, column 'bounding_box'"
+  "bad.csv:2: row 0, column 'bounding_box'"
 expect_error "NaN in a box" "id,bounding_box\n0,\"[[nan, 1.0, 10.0, 0.6, 1.7, 0.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]\"\n" \
   "non-finite value in box 1"
 expect_error "missing column" "id,boxes\n0,$good\n" "no column 'bounding_box'"
-expect_error "wrong field count" "id,bounding_box\n0,$good,extra\n" "bad.csv:2: row 1 has 3 fields"
+expect_error "wrong field count" "id,bounding_box\n0,$good,extra\n" "bad.csv:2: row 0 has 3 fields"
 expect_error "unterminated quote" "id,bounding_box\n0,\"[[0.0\n" "unterminated quoted field"
 if ! "$bin" predict --weights "$tmp/nonexistent.safetensors" --input "$tmp/tracks.csv" --output "$tmp/x.csv" 2>"$tmp/err" &&
    grep -q "nonexistent.safetensors: cannot open" "$tmp/err"; then ok "missing weights file named"; else bad "missing weights file"; fi

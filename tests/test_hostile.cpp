@@ -172,7 +172,7 @@ TEST_CASE("the streaming CSV reader equals the whole-file parser and bounds a re
     ++n;
   }
   CHECK(n == 2);
-  CHECK(whole.where(1, 1) == "t.csv:5: row 2, column 'b'");  // after a two-line cell and a blank line
+  CHECK(whole.where(1, 1) == "t.csv:5: row 1, column 'b'");  // after a two-line cell and a blank line
   Limits small;
   small.maxRecordBytes = 8;
   CHECK_THROWS_WITH_AS(parseCsv("a,b\n1,123456789\n", "t.csv", small), doctest::Contains("t.csv:2: record longer than 8 bytes"), Error);

@@ -162,7 +162,7 @@ inline std::size_t csvRequireColumn(const std::string& path, const std::vector<s
 
 inline std::string csvWhere(const std::string& path, std::size_t line, std::size_t row,
                             const std::string& column) {
-  return path + ":" + std::to_string(line) + ": row " + std::to_string(row + 1) + ", column '" + column + "'";
+  return path + ":" + std::to_string(line) + ": row " + std::to_string(row) + ", column '" + column + "'";
 }
 
 }  // namespace detail
@@ -234,7 +234,7 @@ class CsvReader {
       if (!parser_.next(*source_, r.fields, r.lines)) return false;
       r.row = rows_++;
       if (r.fields.size() != header_.size())
-        throw Error(path_ + ":" + std::to_string(r.lines[0]) + ": row " + std::to_string(r.row + 1) + " has " +
+        throw Error(path_ + ":" + std::to_string(r.lines[0]) + ": row " + std::to_string(r.row) + " has " +
                     std::to_string(r.fields.size()) + " fields, the header has " + std::to_string(header_.size()));
       return true;
     });

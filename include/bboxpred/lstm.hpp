@@ -282,8 +282,8 @@ class LSTMCell {
 
   // One tile of NB sequences through kernel K's gate code. Kept out of line: inlined
   // into gates(), it shares registers with the hoisted constants of the cell update's
-  // tanh and logistic, and its accumulators spill (measured 1.5x slower at H = 512,
-  // batch 64). One call per 4U x NB tile is free.
+  // tanh and logistic, and its accumulators spill (measured markedly slower at large
+  // hidden sizes and batches). One call per 4U x NB tile is free.
   template <Kernel K, int NB>
   EIGEN_DONT_INLINE void tile(const Scalar* init, Eigen::Index initStride, const State& s, Eigen::Index b,
                               Eigen::Index n0, Eigen::Index k0, Eigen::Index k1, Scalar* out) const {

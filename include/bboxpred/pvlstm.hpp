@@ -343,9 +343,9 @@ class PVLSTM {
       if (out.attributes.rows() != 3 || out.attributes.cols() != attrCols) out.attributes.resize(3, attrCols);
     });
     // Two threads: a model with both encoders and both decoders runs them side by side
-    // (measured 1.9x at batches 8 and 32, where halves gave 1.63x and 1.70x at 64) up to
-    // 128 pedestrians, then halves (1.9x at 256); other models split by halves once
-    // each half fills a register tile.
+    // up to 128 pedestrians, where that measured faster than halving the batch, then
+    // halves; other models split by halves once each half fills a register tile
+    // (docs/benchmarks.md has the two-thread figures).
     const bool stages = cfg.positionEncoder && cfg.attribute();
     const Eigen::Index minSplit = stages ? 128 : 2 * speedEncoder_.tileWidth();
     const Eigen::Index split = ws.worker_ && n >= minSplit ? n / 2 : 0;
