@@ -3,6 +3,7 @@
 
 #include <bboxpred/atomic_file.hpp>
 #include <bboxpred/csv.hpp>
+#include <bboxpred/python_literal.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/limits.hpp>
 #include <bboxpred/pvlstm.hpp>

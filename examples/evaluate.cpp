@@ -12,6 +12,7 @@
 #include <bboxpred/baselines.hpp>
 #include <bboxpred/pvlstm.hpp>
 #include <bboxpred/csv.hpp>
+#include <bboxpred/python_literal.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/metrics.hpp>
 #include <bboxpred/prediction.hpp>

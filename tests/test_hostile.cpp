@@ -5,6 +5,7 @@
 #include <bboxpred/atomic_file.hpp>
 #include <bboxpred/baselines.hpp>
 #include <bboxpred/csv.hpp>
+#include <bboxpred/python_literal.hpp>
 #include <bboxpred/metrics.hpp>
 #include <bboxpred/pvlstm.hpp>
 #include <bboxpred/safetensors.hpp>

@@ -3,6 +3,7 @@
 
 #include <bboxpred/baselines.hpp>
 #include <bboxpred/csv.hpp>
+#include <bboxpred/python_literal.hpp>
 #include <bboxpred/metrics.hpp>
 
 #include <nlohmann/json.hpp>

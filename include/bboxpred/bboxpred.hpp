@@ -15,6 +15,7 @@
 #include <bboxpred/oriented_iou.hpp>
 #include <bboxpred/prediction.hpp>
 #include <bboxpred/pvlstm.hpp>
+#include <bboxpred/python_literal.hpp>
 #include <bboxpred/safetensors.hpp>
 #include <bboxpred/velocity.hpp>
 #include <bboxpred/weights.hpp>

@@ -11,6 +11,7 @@
 //  - a parsed double list written back with appendNestedList parses to the same values.
 
 #include <bboxpred/csv.hpp>
+#include <bboxpred/python_literal.hpp>
 
 #include "fuzz_common.hpp"
 

@@ -1,0 +1,166 @@
+// bboxpred — the Python literals of the public repository's CSV cells: lists of boxes
+// as pandas writes them, "[[x, y, z, w, h, d], ...]", parsed and written back with the
+// digits of Python's repr().
+#pragma once
+
+#include <bboxpred/detail/warnings.hpp>
+#include <bboxpred/error.hpp>
+
+#include <Eigen/Core>
+
+#include <charconv>
+#include <cmath>
+#include <string>
+#include <string_view>
+#include <system_error>
+#include <vector>
+
+BBOXPRED_WARNINGS_PUSH
+
+namespace bboxpred {
+
+/// Parses a Python list literal of `dim`-number lists, "[[a, b, ...], [...]]", into a
+/// dim x T matrix (one column per inner list). Non-finite numbers are rejected.
+/// `where` prefixes every message.
+template <typename Scalar>
+Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseNestedList(std::string_view s, int dim,
+                                                                      const std::string& where) {
+  std::vector<Scalar> values;
+  std::size_t i = 0;
+  const auto fail = [&](const std::string& what) -> void {
+    throw Error(where + ": " + what + " at character " + std::to_string(i + 1) + " of the cell");
+  };
+  const auto skipSpace = [&] {
+    while (i < s.size() && (s[i] == ' ' || s[i] == '\t' || s[i] == '\n' || s[i] == '\r')) ++i;
+  };
+  const auto expect = [&](char c) {
+    skipSpace();
+    if (i >= s.size() || s[i] != c) fail(std::string("expected '") + c + "'");
+    ++i;
+  };
+  expect('[');
+  skipSpace();
+  std::size_t count = 0;
+  if (i < s.size() && s[i] == ']') {
+    ++i;
+  } else {
+    for (;;) {
+      expect('[');
+      for (int k = 0; k < dim; ++k) {
+        if (k) expect(',');
+        skipSpace();
+        double v = 0;
+        const char* b = s.data() + i;
+        const auto [p, ec] = std::from_chars(b, s.data() + s.size(), v);
+        if (ec == std::errc::result_out_of_range) fail("number out of range of double in box " + std::to_string(count + 1));
+        if (ec != std::errc()) fail("expected a number");
+        // Checked after narrowing: 1e300 is a finite double but an infinite float.
+        if (!std::isfinite(v)) fail("non-finite value in box " + std::to_string(count + 1));
+        if (!std::isfinite(static_cast<Scalar>(v)))
+          fail("value out of range of " + std::string(sizeof(Scalar) < sizeof(double) ? "float" : "the scalar type") +
+               " in box " + std::to_string(count + 1));
+        values.push_back(static_cast<Scalar>(v));
+        i += static_cast<std::size_t>(p - b);
+      }
+      skipSpace();
+      if (i < s.size() && s[i] == ',') {
+        // A further number means the inner list is longer than `dim`.
+        std::size_t j = i + 1;
+        while (j < s.size() && s[j] == ' ') ++j;
+        if (j < s.size() && s[j] != '[')
+          fail("box " + std::to_string(count + 1) + " has more than " + std::to_string(dim) +
+               " values");
+      }
+      expect(']');
+      ++count;
+      skipSpace();
+      if (i < s.size() && s[i] == ',') {
+        ++i;
+        continue;
+      }
+      expect(']');
+      break;
+    }
+  }
+  skipSpace();
+  if (i != s.size()) fail("unexpected text after the list");
+  Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> m(dim, static_cast<Eigen::Index>(count));
+  std::copy(values.begin(), values.end(), m.data());
+  return m;
+}
+
+/// Appends `v` as Python's repr() writes a float: shortest round-trip digits, fixed
+/// notation with at least one decimal for 1e-4 <= |v| < 1e16, else d.ddde+XX.
+template <typename Scalar>
+void appendPythonFloat(std::string& out, Scalar v) {
+  if (std::isnan(v)) {
+    out += "nan";
+    return;
+  }
+  if (std::isinf(v)) {
+    out += v < 0 ? "-inf" : "inf";
+    return;
+  }
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::scientific);
+  std::string_view sci(buf, static_cast<std::size_t>(r.ptr - buf));
+  const std::size_t e = sci.find('e');
+  int exp = 0;
+  std::from_chars(sci.data() + e + 1 + (sci[e + 1] == '+'), sci.data() + sci.size(), exp);
+  std::string_view mant = sci.substr(0, e);
+  const bool neg = !mant.empty() && mant[0] == '-';
+  if (neg) mant.remove_prefix(1);
+  std::string digits;
+  for (char c : mant)
+    if (c != '.') digits += c;
+  if (neg) out += '-';
+  if (exp < -4 || exp >= 16) {
+    out += digits[0];
+    if (digits.size() > 1) {
+      out += '.';
+      out.append(digits, 1, std::string::npos);
+    }
+    out += 'e';
+    out += exp < 0 ? '-' : '+';
+    const int a = exp < 0 ? -exp : exp;
+    if (a < 10) out += '0';
+    out += std::to_string(a);
+    return;
+  }
+  if (exp < 0) {
+    out += "0.";
+    out.append(static_cast<std::size_t>(-exp - 1), '0');
+    out += digits;
+    return;
+  }
+  const std::size_t intDigits = static_cast<std::size_t>(exp) + 1;
+  if (digits.size() <= intDigits) {
+    out += digits;
+    out.append(intDigits - digits.size(), '0');
+    out += ".0";
+  } else {
+    out.append(digits, 0, intDigits);
+    out += '.';
+    out.append(digits, intDigits, std::string::npos);
+  }
+}
+
+/// Appends the columns of `m` as a Python list literal "[[a, b], [c, d]]".
+template <typename Derived>
+void appendNestedList(std::string& out, const Eigen::MatrixBase<Derived>& m) {
+  out += '[';
+  for (Eigen::Index c = 0; c < m.cols(); ++c) {
+    if (c) out += ", ";
+    out += '[';
+    for (Eigen::Index r = 0; r < m.rows(); ++r) {
+      if (r) out += ", ";
+      appendPythonFloat(out, m(r, c));
+    }
+    out += ']';
+  }
+  out += ']';
+}
+
+}  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP
