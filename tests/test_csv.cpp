@@ -1,0 +1,109 @@
+// python_literal.hpp against Python itself: tests/fixtures/python_repr.txt holds
+// doubles, floats and lists of boxes with the text Python writes for them
+// (tools/make_python_repr_golden.py); bboxpred must write the same text and read it
+// back to the same bits.
+#define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
+#include <bboxpred/csv.hpp>
+#include <bboxpred/python_literal.hpp>
+
+#include <doctest/doctest.h>
+
+#include <cstdint>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+using namespace bboxpred;
+
+namespace {
+
+template <typename T, typename Bits>
+T fromHex(const std::string& hex) {
+  const Bits b = static_cast<Bits>(std::stoull(hex, nullptr, 16));
+  T v;
+  std::memcpy(&v, &b, sizeof v);
+  return v;
+}
+
+struct Case {
+  std::string kind, bits, text;
+};
+
+std::vector<Case> golden() {
+  std::ifstream in(std::string(BBOXPRED_FIXTURE_DIR) + "/python_repr.txt");
+  REQUIRE(in);
+  std::vector<Case> out;
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    Case c;
+    ls >> c.kind >> c.bits;
+    std::getline(ls >> std::ws, c.text);
+    out.push_back(c);
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("floats are written as Python's repr() writes them") {
+  int f64 = 0, f32 = 0;
+  for (const Case& c : golden()) {
+    CAPTURE(c.bits);
+    CAPTURE(c.text);
+    std::string s;
+    if (c.kind == "f64") {
+      appendPythonFloat(s, fromHex<double, std::uint64_t>(c.bits));
+      ++f64;
+    } else if (c.kind == "f32") {
+      appendPythonFloat(s, fromHex<float, std::uint32_t>(c.bits));
+      ++f32;
+    } else {
+      continue;
+    }
+    CHECK(s == c.text);
+  }
+  CHECK(f64 > 400);
+  CHECK(f32 > 400);
+}
+
+TEST_CASE("lists of boxes are written as Python writes them and read back to the same bits") {
+  int lists = 0;
+  for (const Case& c : golden()) {
+    if (c.kind != "list") continue;
+    CAPTURE(c.text);
+    Eigen::MatrixXd m(2, 3);
+    std::istringstream bits(c.bits);
+    std::string hex;
+    for (Eigen::Index k = 0; k < m.size(); ++k) {
+      REQUIRE(std::getline(bits, hex, ','));
+      m.data()[k] = fromHex<double, std::uint64_t>(hex);
+    }
+    std::string s;
+    appendNestedList(s, m);
+    CHECK(s == c.text);
+    const Eigen::MatrixXd back = parseNestedList<double>(c.text, 2, "golden");
+    CHECK(back.rows() == 2);
+    CHECK(back.cols() == 3);
+    CHECK(std::memcmp(back.data(), m.data(), sizeof(double) * std::size_t(m.size())) == 0);
+    ++lists;
+  }
+  CHECK(lists >= 10);
+}
+
+TEST_CASE("a written cell survives CSV quoting and the streaming reader") {
+  Eigen::MatrixXd m(6, 2);
+  m << 0.1, -2.5, 3e-7, 1e20, 5.0, 6.25, 7.0, 8.0, 9.5, -0.0, 11.0, 12.0;
+  std::string cell, text = "row,bounding_box\n0,";
+  appendNestedList(cell, m);
+  appendCsvField(text, cell);
+  text += "\n";
+  const CsvTable t = parseCsv(text, "t.csv");
+  REQUIRE(t.rows.size() == 1);
+  CHECK(t.rows[0][1] == cell);
+  CHECK((parseNestedList<double>(t.rows[0][1], 6, t.where(0, 1)) - m).cwiseAbs().maxCoeff() == 0);
+  CHECK(t.where(0, 1) == "t.csv:2: row 0, column 'bounding_box'");
+}
