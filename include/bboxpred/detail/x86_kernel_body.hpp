@@ -32,7 +32,7 @@ BBOXPRED_X86_TARGET EIGEN_ALWAYS_INLINE V expOf(V x) {
 template <typename V>
 BBOXPRED_X86_TARGET EIGEN_ALWAYS_INLINE V logisticOf(V x) {
   const V one = Ops::set1(1.0f);
-  return Ops::div(one, Ops::add(one, expOf(Ops::sub(Ops::set1(0.0f), x))));
+  return Ops::recip(Ops::add(one, expOf(Ops::sub(Ops::set1(0.0f), x))));
 }
 
 /// tanh: an odd polynomial below |x| = 0.625 (Cephes' tanhf), where 1 - 2 / (e^2|x| + 1)
@@ -41,7 +41,7 @@ template <typename V>
 BBOXPRED_X86_TARGET EIGEN_ALWAYS_INLINE V tanhOf(V x) {
   const V a = Ops::abs(x);
   const V one = Ops::set1(1.0f);
-  const V large = Ops::sub(one, Ops::div(Ops::set1(2.0f), Ops::add(expOf(Ops::add(a, a)), one)));
+  const V large = Ops::sub(one, Ops::mul(Ops::set1(2.0f), Ops::recip(Ops::add(expOf(Ops::add(a, a)), one))));
   const V z = Ops::mul(x, x);
   V p = Ops::set1(-5.70498872745e-3f);
   p = Ops::fma(p, z, Ops::set1(2.06390887954e-2f));

@@ -68,7 +68,12 @@ struct Avx2Ops {
   BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V add(V a, V b) { return _mm256_add_ps(a, b); }
   BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V sub(V a, V b) { return _mm256_sub_ps(a, b); }
   BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V mul(V a, V b) { return _mm256_mul_ps(a, b); }
-  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V div(V a, V b) { return _mm256_div_ps(a, b); }
+  /// 1 / a to about 1 ulp: the 12-bit estimate and a Newton step (a division costs
+  /// several times more, and the cell update has five per unit).
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V recip(V a) {
+    const V r = _mm256_rcp_ps(a);
+    return _mm256_mul_ps(r, _mm256_fnmadd_ps(a, r, _mm256_set1_ps(2.0f)));
+  }
   BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V min(V a, V b) { return _mm256_min_ps(a, b); }
   BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V max(V a, V b) { return _mm256_max_ps(a, b); }
   BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V round(V a) {
@@ -106,7 +111,11 @@ struct Avx512Ops {
   BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V add(V a, V b) { return _mm512_add_ps(a, b); }
   BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V sub(V a, V b) { return _mm512_sub_ps(a, b); }
   BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V mul(V a, V b) { return _mm512_mul_ps(a, b); }
-  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V div(V a, V b) { return _mm512_div_ps(a, b); }
+  /// 1 / a to about 1 ulp: the 14-bit estimate and a Newton step.
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V recip(V a) {
+    const V r = _mm512_rcp14_ps(a);
+    return _mm512_mul_ps(r, _mm512_fnmadd_ps(a, r, _mm512_set1_ps(2.0f)));
+  }
   BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V min(V a, V b) { return _mm512_min_ps(a, b); }
   BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V max(V a, V b) { return _mm512_max_ps(a, b); }
   BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V round(V a) {
