@@ -1,18 +1,30 @@
 #!/usr/bin/env bash
 # Builds and runs the unit and parity tests for CPU targets other than this machine's:
-# one build directory per target, build-isa/<target>, Release, -march=<target> instead
-# of -march=native. For each target it checks which LSTM kernel the binaries run
-# (bboxpred::kernelInfo(), printed by a probe compiled with the tests' own flags) and
-# fails when it is not the one the target implies, then runs each test executable from
-# tests/ as CTest does. aarch64 is cross-compiled with Debian's g++-aarch64-linux-gnu
-# (cmake/aarch64-linux-gnu.cmake, static executables) and run under qemu-aarch64.
+# one build directory per target, build-isa/<target>, Release, -DBBOXPRED_NATIVE=OFF and
+# -march=<target> instead of -march=native. For each target a probe, compiled with the
+# tests' own flags, prints two kernels (include/bboxpred/lstm.hpp):
+#   - kernelInfo(Kernel::baseline), the Eigen code compiled for the target's -march. The
+#     target fails when it is not the kernel that -march implies.
+#   - kernelInfo(), the automatic kernel: on x86, the widest run-time kernel (avx2,
+#     avx512, avx512bf16) this CPU has when it is wider than the baseline. Reported.
+# Then it runs each test executable from tests/ as CTest does. The x86 -march targets
+# run them with BBOXPRED_KERNEL=baseline, so that test_pvlstm exercises each level's
+# compiled kernel (test_lstm checks every run-time kernel explicitly in any x86 build).
+# The x86-64 target (plain -march=x86-64, the SSE2 baseline a BBOXPRED_NATIVE=OFF build
+# gets) runs them on the automatic kernel instead: one binary that picks its kernel at
+# run time. The target fails too when test_pvlstm reports another kernel than the one
+# it should run. aarch64 has no run-time kernels: it is cross-compiled with Debian's
+# g++-aarch64-linux-gnu (cmake/aarch64-linux-gnu.cmake, static executables) and run
+# under qemu-aarch64. BBOXPRED_KERNEL from the caller's environment is never passed on.
 # docs/platforms.md has the table of targets and results.
 #
-# usage: scripts/isa_matrix.sh [--targets "x86-64-v2 haswell skylake-avx512 aarch64"]
+# usage: scripts/isa_matrix.sh [--targets "x86-64 x86-64-v2 haswell skylake-avx512 aarch64"]
 #                              [--tests "test_lstm test_pvlstm ..." | --all] [--jobs N]
 #                              [--timeout SECONDS] [--live] [--clean]
 #   --targets  -march values for x86-64, or aarch64; TARGET@clang builds an x86 target
-#              with clang++ instead of g++ (in build-isa/TARGET-clang)
+#              with clang++ instead of g++ (in build-isa/TARGET-clang). Default: the
+#              list above. x86-64 (and x86-64@clang) tests the automatic kernel, every
+#              other x86 target its baseline.
 #   --tests    the test executables to build and run; default: the LSTM, parity,
 #              file-format, allocation, hostile-input and geometry tests (all but test_metrics)
 #   --all      every tests/test_*.cpp (adds test_metrics, about 40 s of build a target)
@@ -23,12 +35,13 @@
 #              test_pvlstm of every target then reads, as CTest's live_fixtures does
 #              (77 files, about 25 s; under qemu-aarch64 test_pvlstm then takes 200 s, not 140 s)
 #   --clean    remove each target's build directory first
-# Exit status 0 when every target built, reported its expected kernel and passed every
-# test. The last line reads "N passed, M failed", counting targets.
+# Exit status 0 when every target built, reported its expected baseline kernel, ran
+# test_pvlstm on the kernel it should and passed every test. The last line reads
+# "N passed, M failed", counting targets.
 set -uo pipefail
 cd "$(dirname "$0")/.." || exit 2
 
-targets="x86-64-v2 haswell skylake-avx512 aarch64"
+targets="x86-64 x86-64-v2 haswell skylake-avx512 aarch64"
 tests="test_lstm test_pvlstm test_portable test_safetensors test_allocations test_hostile
        test_baselines test_box_velocity test_oriented_iou"
 jobs=$(nproc)
@@ -44,7 +57,7 @@ while [ $# -gt 0 ]; do
     --timeout) timeout_s=$2; shift 2 ;;
     --clean) clean=1; shift ;;
     --live) live=1; shift ;;
-    -h|--help) sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) awk 'NR > 1 && !/^#/ { exit } NR > 1 { sub(/^# ?/, ""); print }' "$0"; exit 0 ;;
     *) echo "isa_matrix.sh: unknown argument: $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -80,6 +93,7 @@ expected_kernel() {
   local march=$1 cxx=$2
   case "$march" in
     aarch64) echo "neon 128"; return ;;
+    x86-64) echo "sse2 128"; return ;;
     x86-64-v2|nehalem|westmere) echo "sse4.2 128"; return ;;
     haswell|x86-64-v3|broadwell|skylake) echo "avx2 256"; return ;;
     skylake-avx512|x86-64-v4|icelake-server|cascadelake) echo "avx512 512"; return ;;
@@ -122,6 +136,9 @@ build_target() {
   runner=()
   kernel="?"
   bits="?"
+  auto_kernel="?"
+  auto_bits="?"
+  auto_bf16=0
   compiler_id="?"
   build_s=0
   [ $clean -eq 1 ] && rm -rf "$dir"
@@ -144,6 +161,14 @@ build_target() {
     esac
     command -v "$cxx" >/dev/null || { fail="$cxx not installed"; return 1; }
     args+=(-DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_CXX_FLAGS="-march=$march")
+  fi
+  # The environment of the tests: the caller's BBOXPRED_KERNEL never, the x86 -march
+  # levels their baseline. x86-64 and aarch64 (no run-time kernels) run automatic.
+  test_env=(env -u BBOXPRED_KERNEL)
+  tested_as=automatic
+  if [ "$march" != aarch64 ] && [ "$march" != x86-64 ]; then
+    test_env=(env BBOXPRED_KERNEL=baseline)
+    tested_as=BBOXPRED_KERNEL=baseline
   fi
   read -r want_kernel want_bits < <(expected_kernel "$march" "$cxx")
 
@@ -172,11 +197,24 @@ build_target() {
   for t in "${present[@]}"; do
     if [ "$march" = aarch64 ] && [ "$t" = test_allocations ]; then dynamic+=("$t"); else build_targets+=("$t"); fi
   done
-  # -k: a test that does not build fails alone, the others still run.
+  # -k: a test that does not build fails alone, the others still run. The tests are
+  # built by one make over CMake's Makefile2, as its `all` does: the top-level Makefile
+  # is .NOTPARALLEL, so `cmake --build --target A B C` would build one test executable
+  # (a single translation unit) after another, on one core whatever -j says.
   rm -f "${present[@]/#/$dir/tests/}"
-  if ! cmake --build "$dir" -j "$jobs" --target "${build_targets[@]}" -- -k >"$logs/build.log" 2>&1; then
-    grep -E "error|Error [0-9]" "$logs/build.log" | head -30 | sed 's/^/  /' >&3
-    fail="build failed ($logs/build.log)"
+  : >"$logs/build.log"
+  if [ ${#build_targets[@]} -gt 0 ]; then
+    local goals=() build_cmd
+    for t in "${build_targets[@]}"; do goals+=("tests/CMakeFiles/$t.dir/all"); done
+    if grep -q "^${goals[0]}:" "$dir/CMakeFiles/Makefile2" 2>/dev/null; then
+      build_cmd=(make -C "$dir" -f CMakeFiles/Makefile2 -j "$jobs" -k "${goals[@]}")
+    else  # another CMake layout: serial, but correct
+      build_cmd=(cmake --build "$dir" -j "$jobs" --target "${build_targets[@]}" -- -k)
+    fi
+    if ! "${build_cmd[@]}" >"$logs/build.log" 2>&1; then
+      grep -E "error|Error [0-9]" "$logs/build.log" | head -30 | sed 's/^/  /' >&3
+      fail="build failed ($logs/build.log)"
+    fi
   fi
   for t in "${dynamic[@]}"; do
     if ! (make -C "$dir/tests" "$t.o" && cd "$dir/tests" &&
@@ -192,19 +230,26 @@ build_target() {
   if [ -n "$fm" ] && [ -f "$fm" ]; then
     [ -f "$lt" ] || lt=$(dirname "$fm")/link.txt
     cat >"$dir/kernel_probe.cpp" <<'PROBE'
-// Generated by scripts/isa_matrix.sh: prints the kernel these flags select.
+// Generated by scripts/isa_matrix.sh: prints the kernel these flags compile (the
+// baseline), then the one a cell built with Kernel::automatic runs on this CPU.
 #include <bboxpred/lstm.hpp>
 #include <cstdio>
 int main() {
-  const bboxpred::KernelInfo k = bboxpred::kernelInfo();
-  std::printf("%s %d %d\n", k.name, k.floatBits, k.bf16Inputs ? 1 : 0);
+  for (bboxpred::Kernel r : {bboxpred::Kernel::baseline, bboxpred::Kernel::automatic}) {
+    try {
+      const bboxpred::KernelInfo k = bboxpred::kernelInfo(r);
+      std::printf("%s %d %d\n", k.name, k.floatBits, k.bf16Inputs ? 1 : 0);
+    } catch (const bboxpred::Error& e) {
+      std::printf("? ? 0 %s\n", e.what());
+    }
+  }
 }
 PROBE
     link_flags=$(awk '{ for (i = 2; i <= NF; i++) if ($i ~ /^-(static|pthread|march=.*)$/) printf "%s ", $i }' "$lt")
     probe_cmd="$cxx $(flag_of CXX_DEFINES "$fm") $(flag_of CXX_INCLUDES "$fm") $(flag_of CXX_FLAGS "$fm")"
     if (cd "$dir" && eval "$probe_cmd kernel_probe.cpp -o kernel_probe $link_flags") >"$logs/probe.log" 2>&1 &&
-       out=$({ cd "$dir" && "${runner[@]}" ./kernel_probe; } 2>>"$logs/probe.log"); then
-      read -r kernel bits _ <<<"$out"
+       out=$({ cd "$dir" && env -u BBOXPRED_KERNEL "${runner[@]}" ./kernel_probe; } 2>>"$logs/probe.log"); then
+      { read -r kernel bits _; read -r auto_kernel auto_bits auto_bf16 _; } <<<"$out"
     else
       sed 's/^/  /' "$logs/probe.log" >&3
     fi
@@ -212,7 +257,12 @@ PROBE
   fi
   t1=$(now)
   build_s=$(secs "$t0" "$t1")
-  echo "kernel: $kernel, $bits-bit float vectors (expected $want_kernel, $want_bits-bit); build ${build_s}s" >&3
+  # The kernel test_pvlstm must report: the baseline, or the automatic one.
+  run_kernel=$kernel
+  [ "$tested_as" = automatic ] && run_kernel=$auto_kernel
+  echo "kernel: baseline $kernel, $bits-bit float vectors (expected $want_kernel, $want_bits-bit); build ${build_s}s" >&3
+  echo "automatic kernel here: $auto_kernel, $auto_bits-bit$([ "$auto_bf16" = 1 ] && echo ", BF16 inputs");" \
+       "tests run $([ "$tested_as" = automatic ] && echo "on it" || echo "with $tested_as")" >&3
   if [ "$kernel" != "$want_kernel" ] || [ "$bits" != "$want_bits" ]; then
     fail="${fail:+$fail; }kernel $kernel/$bits, expected $want_kernel/$want_bits"
   fi
@@ -223,7 +273,7 @@ run_test() {
   local t=$1 exe=../$dir/tests/$1 run=("${runner[@]}") s e rc
   case " ${dynamic[*]} " in *" $t "*) run=(qemu-aarch64 -L /usr/aarch64-linux-gnu) ;; esac
   s=$(now)
-  (cd tests && timeout "$timeout_s" "${run[@]}" "$exe") >"$logs/$t.log" 2>&1
+  (cd tests && timeout "$timeout_s" "${test_env[@]}" "${run[@]}" "$exe") >"$logs/$t.log" 2>&1
   rc=$?
   e=$(now)
   echo "$rc $(secs "$s" "$e")" >"$logs/$t.status"
@@ -232,7 +282,7 @@ run_test() {
 # Phase two: the tests, up to --jobs at once (the longest, test_pvlstm, first), reported
 # in order into $logs/report.txt; the target's summary line into $logs/summary.txt.
 test_target() {
-  local t order=() passed=0 failed=0 failed_names=() rc took line why t1 desc
+  local t order=() passed=0 failed=0 failed_names=() rc took line why t1 desc ran
   t1=$(now)
   for t in "${present[@]}"; do [ "$t" = test_pvlstm ] && order=("$t" "${order[@]}") || order+=("$t"); done
   for t in "${order[@]}"; do
@@ -268,7 +318,14 @@ test_target() {
     fi
   done
   [ $failed -gt 0 ] && fail="${fail:+$fail; }$failed test(s) failed: ${failed_names[*]}"
-  desc="$name: kernel $kernel ($bits-bit), $compiler_id, tests $passed/${#present[@]} passed, build ${build_s}s, run $(secs "$t1" "$(now)")s"
+  # test_pvlstm prints the kernel its models run ("kernel: avx2 (256-bit)").
+  if [ -f "$logs/test_pvlstm.log" ] && [ -f "$logs/test_pvlstm.status" ]; then
+    ran=$(sed -n 's/^kernel: \([^ ]*\) .*/\1/p' "$logs/test_pvlstm.log" | head -1)
+    printf '  test_pvlstm ran kernel %s (expected %s)\n' "${ran:-?}" "$run_kernel" >&3
+    [ "$ran" = "$run_kernel" ] || fail="${fail:+$fail; }test_pvlstm ran kernel ${ran:-?}, expected $run_kernel"
+  fi
+  desc="$name: kernel $kernel ($bits-bit), automatic $auto_kernel ($auto_bits-bit), tests on $run_kernel"
+  desc="$desc ($tested_as), $compiler_id, tests $passed/${#present[@]} passed, build ${build_s}s, run $(secs "$t1" "$(now)")s"
   [ ${#runner[@]} -gt 0 ] && desc="$desc (${runner[0]})"
   if [ -z "$fail" ]; then echo "PASS $desc"; else echo "FAIL $desc: $fail"; fi >"$logs/summary.txt"
   progress "$(cat "$logs/summary.txt")"
@@ -297,7 +354,7 @@ for spec in "${schedule[@]}"; do
     exec 3>&-
     continue
   fi
-  progress "$name: built in ${build_s}s, kernel $kernel ($bits-bit); tests running"
+  progress "$name: built in ${build_s}s, kernel $kernel ($bits-bit), automatic $auto_kernel; tests running on $run_kernel"
   if [ "$jobs" -gt 1 ]; then
     test_target 3>>"$logs/report.txt" &
   else

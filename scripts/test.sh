@@ -3,13 +3,30 @@
 # (Release, -march=native), runs CTest (unit, parity against PyTorch with fixtures
 # regenerated live, allocation, thread, CLI, hostile-input, streaming-memory and Python
 # tool tests), then, each bounded in time:
+#   - the ISA matrix (scripts/isa_matrix.sh): the LSTM, parity and file-format tests
+#     built for x86-64 (SSE2 baseline, run on the automatic kernel), x86-64-v2, haswell
+#     and skylake-avx512 (each run on its compiled baseline kernel) and aarch64
+#     (cross-compiled, run under qemu-aarch64; installs g++-aarch64-linux-gnu and
+#     qemu-user when missing),
 #   - the unit tests and the CLI suites under AddressSanitizer + UndefinedBehaviorSanitizer,
 #   - the threaded tests and `predict --threads 2` under ThreadSanitizer,
 #   - the libFuzzer harnesses of tests/fuzz (clang), 20 000 inputs each, after
 #     replaying the committed reproducers (scripts/fuzz.sh runs them longer).
-# usage: scripts/test.sh [--no-sanitizers]
+# usage: scripts/test.sh [--no-matrix] [--no-sanitizers]
+#   --no-matrix      skip the ISA matrix
+#   --no-sanitizers  skip the sanitizer and fuzz stages
 set -euo pipefail
 cd "$(dirname "$0")/.."
+matrix=1
+sanitizers=1
+for arg in "$@"; do
+  case "$arg" in
+    --no-matrix) matrix=0 ;;
+    --no-sanitizers) sanitizers=0 ;;
+    -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
+    *) echo "test.sh: unknown argument '$arg' (--no-matrix, --no-sanitizers)" >&2; exit 2 ;;
+  esac
+done
 source scripts/deps.sh
 ensure_deps
 jobs=${JOBS:-$(nproc)}
@@ -19,7 +36,13 @@ cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_TESTS=ON -DBBOXP
 cmake --build build -j "$jobs"
 ctest --test-dir build --output-on-failure
 
-[ "${1:-}" = "--no-sanitizers" ] && exit 0
+# The tests that depend on the instruction set, on every x86 level and on aarch64; it
+# exits non-zero when any target fails (its summary lists them, logs in build-isa/).
+if [ $matrix -eq 1 ]; then
+  bash scripts/isa_matrix.sh --tests "test_lstm test_pvlstm test_safetensors" --jobs "$jobs"
+fi
+
+[ $sanitizers -eq 1 ] || exit 0
 
 # The Python, live-fixture, packaging and memory tests do not involve sanitized code
 # (and a sanitizer's shadow memory would fail the memory bound).
