@@ -1,7 +1,9 @@
 #!/bin/sh
 # Benchmarks bboxpred against the PyTorch reference on the same weights and inputs,
 # measures the accuracy cost of BF16 weights and the whole-process overhead of
-# `bboxpred predict`, and writes docs/benchmarks.md and docs/benchmarks_latency.png.
+# `bboxpred predict`, times the target rows on each kernel (a second build, DIR-generic,
+# configured with -DBBOXPRED_NATIVE=OFF, on every run-time kernel this CPU has), and
+# writes docs/benchmarks.md and docs/benchmarks_latency.png.
 #
 #   scripts/bench.sh [--quick] [--torch-blas openblas|system] [--keep-openblas-env]
 #                    [--build-dir DIR]
@@ -19,7 +21,8 @@
 # the system's libblas/liblapack alternatives as they were) and hyperfine.
 #
 # Environment: BBOXPRED_PEAK_GFLOPS (see bench/bench_pvlstm.cpp), PYTHON (default
-# /usr/bin/python3, Debian's, with torch), JOBS (build parallelism, default 2).
+# /usr/bin/python3, Debian's, with torch), JOBS (build parallelism, default 2). The
+# per-kernel runs set BBOXPRED_KERNEL themselves; the main run inherits it.
 set -eu
 
 cd "$(dirname "$0")/.."
@@ -34,7 +37,7 @@ while [ $# -gt 0 ]; do
     --torch-blas) TORCH_BLAS=${2:?--torch-blas needs openblas or system}; shift ;;
     --keep-openblas-env) KEEP_OPENBLAS_ENV=1 ;;
     --build-dir) BUILD=${2:?--build-dir needs a directory}; shift ;;
-    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
     *) echo "bench.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
   shift
@@ -91,6 +94,26 @@ cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_BENCHMARKS=ON
   { cat "$BUILD/configure.log" >&2; exit 1; }
 cmake --build "$BUILD" --target bench_pvlstm bboxpred_cli -j "$JOBS"
 BENCH_BIN="$BUILD/bench/bench_pvlstm"
+# The same benchmark without -march=native (SSE2 baseline): float models run the
+# widest kernel chosen at run time, or the one BBOXPRED_KERNEL forces.
+GENERIC="$BUILD-generic"
+mkdir -p "$GENERIC"
+echo "== build ($GENERIC, Release, BBOXPRED_NATIVE=OFF)"
+cmake -S . -B "$GENERIC" -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_NATIVE=OFF -DBBOXPRED_BUILD_BENCHMARKS=ON \
+  -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF >"$GENERIC/configure.log" 2>&1 ||
+  { cat "$GENERIC/configure.log" >&2; exit 1; }
+cmake --build "$GENERIC" --target bench_pvlstm -j "$JOBS"
+GENERIC_BIN="$GENERIC/bench/bench_pvlstm"
+# The run-time kernels this CPU has: the benchmark exits at start-up on one it lacks.
+FORCED_KERNELS=""
+for k in avx512bf16 avx512 avx2; do
+  if BBOXPRED_KERNEL=$k "$GENERIC_BIN" --benchmark_list_tests >/dev/null 2>&1; then
+    FORCED_KERNELS="$FORCED_KERNELS $k"
+  else
+    echo "bench.sh: this CPU cannot run the $k kernel: not timed" >&2
+  fi
+done
+FORCED_KERNELS="$FORCED_KERNELS baseline"
 CLI_BIN="$BUILD/examples/bboxpred"
 DATA="$BUILD/bench-data"
 OUT="$BUILD/bench-results"
@@ -127,6 +150,18 @@ CPP_CMD="BBOXPRED_BENCH_DATA=$DATA $BENCH_BIN $GB_ARGS --benchmark_out=$OUT/cpp.
 TORCH1_CMD="${TORCH_ENV:+$TORCH_ENV }$PYTHON tools/bench_torch.py run --data $DATA --threads 1 $TORCH_ARGS -o $OUT/torch1.json"
 # Two threads only where the C++ side has two-thread rows.
 TORCH2_CMD="${TORCH_ENV:+$TORCH_ENV }$PYTHON tools/bench_torch.py run --data $DATA --threads 2 --filter '^pvlstm/f32/H512/(o4p4_attr|o15p60/batch:(1|64)$)' $TORCH_ARGS -o $OUT/torch2.json"
+# The targets' rows (one thread, H = 512, observe 4 / predict 4 + attributes, batches
+# 1 and 64, float and BF16) on each build and kernel, one run right after the other.
+# KERNEL_RUNS: "build:BBOXPRED_KERNEL" pairs; the native build on its own kernel first.
+KERNEL_RUNS="native:automatic generic:automatic"
+for k in $FORCED_KERNELS; do KERNEL_RUNS="$KERNEL_RUNS generic:$k"; done
+kernel_json() { echo "$OUT/kernel_${1%%:*}_${1#*:}.json"; }
+kernel_cmd() {
+  case "${1%%:*}" in native) bin=$BENCH_BIN ;; *) bin=$GENERIC_BIN ;; esac
+  echo "BBOXPRED_KERNEL=${1#*:} BBOXPRED_BENCH_DATA=$DATA $bin" \
+    "--benchmark_filter='^pvlstm/(f32|bf16)/H512/o4p4_attr/batch:(1|64)/real_time\$' $GB_ARGS" \
+    "--benchmark_out=$(kernel_json "$1") --benchmark_out_format=json"
+}
 ACCURACY_CMD="$PYTHON tools/bench_torch.py accuracy --data $DATA --cli $CLI_BIN --out $OUT -o $OUT/accuracy.json"
 # The whole process: loading (with the self-test), CSV parsing, inference at batch 64,
 # CSV writing. --shell=none: no shell start-up to subtract, which is noisy itself.
@@ -144,6 +179,11 @@ T0=$(date +%s.%N); BUSY0=$(busy_seconds); times >"$OUT/times0.txt"
 
 echo "== bboxpred: $CPP_CMD"
 eval "$CPP_CMD"
+for run in $KERNEL_RUNS; do
+  cmd=$(kernel_cmd "$run")
+  echo "== kernels, ${run%%:*} build, BBOXPRED_KERNEL=${run#*:}: $cmd"
+  eval "$cmd"
+done
 echo "== PyTorch, 1 thread: $TORCH1_CMD"
 eval "$TORCH1_CMD"
 echo "== PyTorch, 2 threads: $TORCH2_CMD"
@@ -169,9 +209,14 @@ NATIVE=$(sed -n 's/^BBOXPRED_NATIVE:[A-Z]*=//p' "$BUILD/CMakeCache.txt")
 BUILD_INFO="$("$CXX" --version | head -n 1), \`$CXX_FLAGS\`$( [ "$NATIVE" != ON ] || echo ' `-march=native`')"
 REVISION="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)$( [ -z "$(git status --porcelain 2>/dev/null)" ] || echo ' + uncommitted changes')"
 
+# The details in the order the commands ran.
 set -- --cpp "$OUT/cpp.json" --torch "$OUT/torch1.json" --torch "$OUT/torch2.json" \
   --md docs/benchmarks.md --plot docs/benchmarks_latency.png --command "$COMMAND" \
-  --detail "$MAKE_DATA_CMD" --detail "$CPP_CMD" --detail "$TORCH1_CMD" --detail "$TORCH2_CMD" \
+  --detail "$MAKE_DATA_CMD" --detail "$CPP_CMD"
+for run in $KERNEL_RUNS; do
+  set -- "$@" --detail "$(kernel_cmd "$run")" --kernel-run "${run%%:*}" "${run#*:}" "$(kernel_json "$run")"
+done
+set -- "$@" --detail "$TORCH1_CMD" --detail "$TORCH2_CMD" \
   --detail "$ACCURACY_CMD" --accuracy "$OUT/accuracy.json" --process-input "$DATA/process_tracks.csv" \
   --started "$STARTED" --loadavg-start "$LOADAVG_START" --foreign-cores "$FOREIGN" \
   --build "$BUILD_INFO" --revision "$REVISION"

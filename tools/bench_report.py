@@ -1,13 +1,15 @@
 #!/usr/bin/python3
-"""Merge bench/bench_pvlstm.cpp's Google Benchmark JSON, tools/bench_torch.py's
-JSON (timings and BF16 accuracy) and hyperfine's JSON (the whole `bboxpred predict`
-process) into docs/benchmarks.md and its latency plot, with a table of the
-performance targets judged on this run. Run by scripts/bench.sh, which passes the
-machine-load readings and the commands it ran.
+"""Merge bench/bench_pvlstm.cpp's Google Benchmark JSON (the full run, and the target
+rows on each build and kernel), tools/bench_torch.py's JSON (timings and BF16
+accuracy) and hyperfine's JSON (the whole `bboxpred predict` process) into
+docs/benchmarks.md and its latency plot, with a table of the performance targets
+judged on this run. Run by scripts/bench.sh, which passes the machine-load readings
+and the commands it ran.
 
 Example:
   /usr/bin/python3 tools/bench_report.py --cpp cpp.json --torch torch1.json --torch torch2.json \\
       --accuracy accuracy.json --process process.json --process-input process_tracks.csv \\
+      --kernel-run native automatic kernel_native.json --kernel-run generic avx2 kernel_avx2.json \\
       --command "scripts/bench.sh" --md docs/benchmarks.md --plot docs/benchmarks_latency.png
 """
 
@@ -67,6 +69,9 @@ BF16_BATCH64_US = 100.0
 TWO_THREAD_SCALING = 1.8  # at every batch of at least SCALING_MIN_BATCH
 SCALING_MIN_BATCH = 32
 PROCESS_OVERHEAD = 1.25  # whole `bboxpred predict` / its inference time
+# The BBOXPRED_NATIVE=OFF build at most this much slower than the native one, on the
+# float and the BF16 target rows at batches 1 and 64 (both builds' automatic kernel).
+NATIVE_OFF_SLOWDOWN = 1.10
 # "Other shapes must not fall off a cliff", made checkable: in no 1-thread series
 # (type, H, shape) does the time per pedestrian grow by more than this from one batch
 # size to the next (a second row reports, stricter, whether any row is slower than PyTorch).
@@ -306,6 +311,49 @@ def load_process(path: str, tracks_csv: str, cpp: dict[Key, CppRow]) -> Process:
                    None if inference is None else tracks * inference * 1e-6)
 
 
+# Builds of --kernel-run, as the kernels table names them: bench.sh's build directory
+# (-march=native) and DIR-generic, configured with -DBBOXPRED_NATIVE=OFF.
+BUILDS = {"native": "native (`-march=native`)", "generic": "`BBOXPRED_NATIVE=OFF`"}
+KERNEL_COLUMNS = (("f32", 1), ("f32", 64), ("bf16", 1), ("bf16", 64))
+
+
+@dataclass
+class KernelRun:
+    build: str  # a key of BUILDS
+    requested: str  # BBOXPRED_KERNEL of the run
+    kernel: str  # the kernel float models ran (the `bboxpred_kernel` context)
+    rows: dict[Key, CppRow]
+    context: dict[str, Any]
+
+
+def load_kernel_runs(specs: list[list[str]]) -> list[KernelRun]:
+    runs = []
+    for build, requested, path in specs:
+        rows, _, context = load_cpp(path)
+        runs.append(KernelRun(build, requested, str(context.get("bboxpred_kernel", "?")), rows, context))
+    return runs
+
+
+def kernel_run(runs: list[KernelRun], build: str, requested: str = "automatic") -> KernelRun | None:
+    return next((r for r in runs if r.build == build and r.requested == requested), None)
+
+
+def kernel_table(runs: list[KernelRun]) -> list[str]:
+    native = kernel_run(runs, "native")
+    rows = []
+    for r in runs:
+        cells = [BUILDS.get(r.build, r.build), f"`{r.requested}`", f"`{r.kernel}`"]
+        for dtype, batch in KERNEL_COLUMNS:
+            v = us(r.rows, target_key(dtype, batch))
+            cells += [fmt(v), times(ratio(v, us(native.rows, target_key(dtype, batch)) if native else None))]
+        cvs = [c.cv_pct for c in r.rows.values() if c.cv_pct is not None]
+        rows.append(cells + [fmt(max(cvs) if cvs else None)])
+    head = ["build", "`BBOXPRED_KERNEL`", "kernel"]
+    for dtype, batch in KERNEL_COLUMNS:
+        head += [f"{'float' if dtype == 'f32' else 'BF16'} batch {batch} µs/ped", "/ native"]
+    return markdown_table(head + ["max cv %"], rows)
+
+
 @dataclass
 class Target:
     what: str
@@ -334,6 +382,26 @@ def batch1_target(us_per_ped: float | None, context: dict[str, Any]) -> Target:
     return t
 
 
+def native_off_targets(runs: list[KernelRun]) -> list[Target]:
+    """The BBOXPRED_NATIVE=OFF build against the native one, both on their automatic
+    kernel, run next to each other: float and BF16 at batches 1 and 64."""
+    native, generic = kernel_run(runs, "native"), kernel_run(runs, "generic")
+    out = []
+    for dtype, label in (("f32", "float32"), ("bf16", "BF16 weights")):
+        what = (f"{label}: `BBOXPRED_NATIVE=OFF` within {100 * (NATIVE_OFF_SLOWDOWN - 1):.0f} % of native at "
+                "batches 1 and 64")
+        pairs = [(b, us(generic.rows, target_key(dtype, b)) if generic else None,
+                  us(native.rows, target_key(dtype, b)) if native else None) for b in (1, 64)]
+        if any(g is None or n is None for _, g, n in pairs):
+            out.append(Target(what, "–", None))
+            continue
+        # As a signed percentage: a ratio rounded to 1.10× could be either side of the bound.
+        out.append(Target(what, "; ".join(f"batch {b} {fmt(g)} vs {fmt(n)} µs ({100 * (g / n - 1):+.1f} %)"
+                                          for b, g, n in pairs),
+                          all(g <= NATIVE_OFF_SLOWDOWN * n for _, g, n in pairs)))
+    return out
+
+
 def cliff_targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list[Target]:
     """The issue's "no cliff" (time per pedestrian from one batch size to the next),
     and, stricter and ours, every 1-thread row faster than PyTorch."""
@@ -358,7 +426,7 @@ def cliff_targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> l
 
 
 def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: dict[str, Any],
-            acc: list[dict[str, Any]] | None, process: Process | None) -> list[Target]:
+            acc: list[dict[str, Any]] | None, process: Process | None, kernels: list[KernelRun]) -> list[Target]:
     f32_64, f32_1 = us(cpp, target_key("f32", 64)), us(cpp, target_key("f32", 1))
     vs_torch = ratio(us(torch, target_key("f32", 64)), f32_64)
     out = [at_most("float32, batch 64", f32_64, F32_BATCH64_US),
@@ -367,6 +435,7 @@ def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: d
            batch1_target(f32_1, context),
            at_most("BF16 weights, batch 1", us(cpp, target_key("bf16", 1)), BF16_BATCH1_US),
            at_most("BF16 weights, batch 64", us(cpp, target_key("bf16", 64)), BF16_BATCH64_US)]
+    out += native_off_targets(kernels)
     bound = float(context["bboxpred_bf16_box_tolerance"]) if "bboxpred_bf16_box_tolerance" in context else None
     if acc:
         worst = max(acc, key=lambda r: r["box_bf16_vs_f32"])
@@ -477,6 +546,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--accuracy", help="bench_torch.py accuracy output (BF16 and float errors)")
     p.add_argument("--process", help="hyperfine --export-json output of the whole-process run")
     p.add_argument("--process-input", help="the tracks CSV that run predicted (for its track count)")
+    p.add_argument("--kernel-run", nargs=3, action="append", default=[], metavar=("BUILD", "KERNEL", "JSON"),
+                   help=f"bench_pvlstm JSON of the target rows on build BUILD ({', '.join(BUILDS)}) with "
+                        "BBOXPRED_KERNEL=KERNEL (repeatable; ratios against native automatic)")
     args = p.parse_args(argv)
 
     cpp, peaks, context = load_cpp(args.cpp)
@@ -492,6 +564,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.process_input:
             p.error("--process needs --process-input")
         process = load_process(args.process, args.process_input, cpp)
+    kernels = load_kernel_runs(args.kernel_run)
     load1 = float(args.loadavg_start.split()[0]) if args.loadavg_start else 0.0
     busy = load1 > BUSY_LOADAVG or (args.foreign_cores or 0.0) > BUSY_FOREIGN_CORES
     cpu = lscpu()
@@ -513,7 +586,8 @@ def main(argv: list[str] | None = None) -> int:
            f"`{TARGET_SHAPE}`, `PVLSTM<float, {TARGET_HIDDEN}>` unless said otherwise; sections below give "
            "the numbers each is computed from).", ""]
     md += markdown_table(["target", "measured", "status"],
-                         ([t.what, t.measured, status[t.met]] for t in targets(cpp, torch, context, acc, process)))
+                         ([t.what, t.measured, status[t.met]]
+                          for t in targets(cpp, torch, context, acc, process, kernels)))
     md.append("")
 
     run = [f"- date: {args.started or dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}",
@@ -617,6 +691,28 @@ def main(argv: list[str] | None = None) -> int:
                f"1-thread µs/ped over 2-thread µs/ped at batches ≥ {SCALING_MIN_BATCH} (2.00× is perfect "
                "scaling over two cores).", ""]
         md += scaling_table(cpp)
+    md += ["", "## Kernels and instruction sets", ""]
+    if kernels:
+        reps = max(r.context["repetitions"] for r in kernels)
+        md += [f"The target rows (one thread, H = {TARGET_HIDDEN}, `{TARGET_SHAPE}`, `PVLSTM<float, "
+               f"{TARGET_HIDDEN}>` with float and with BF16 weights, batches 1 and 64) on each build and kernel: "
+               "the native build of the tables above, and the same sources configured with "
+               "`-DBBOXPRED_NATIVE=OFF` (same compiler and flags without `-march=native`: an SSE2 baseline, "
+               "float models on the kernel chosen at run time, or the one `BBOXPRED_KERNEL` forces; "
+               "`baseline` is the build's own SSE2 code through Eigen). `kernel`: the kernel float models ran "
+               "(the benchmark's `bboxpred_kernel` context); in the native build `automatic` runs that build's "
+               "own code, compiled for `-march=native` (named after its instruction set), not the run-time "
+               "kernels. Each row is one `bench_pvlstm` process with the "
+               "main run's Google Benchmark arguments (median of "
+               f"{reps} repetitions), all run one after the other right after the main run, so that the ratios "
+               "compare neighbouring runs (the native row repeats the main tables' rows). `/ native`: µs/ped "
+               "over the native automatic row's (above 1: slower).", ""]
+        for r in kernels:
+            for name, message in r.context["errors"].items():
+                md += [f"> **{name} failed** ({r.build}, `BBOXPRED_KERNEL={r.requested}`): {message}", ""]
+        md += kernel_table(kernels)
+    else:
+        md += ["Not measured in this run (no `--kernel-run` files)."]
     md += ["", "## Accuracy of BF16 weights", ""]
     if acc:
         bound = context.get("bboxpred_bf16_box_tolerance")
