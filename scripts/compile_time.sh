@@ -6,8 +6,8 @@
 #   eigen         #include <Eigen/Core> and an empty main: the floor of any Eigen user
 #   header-only   tests/consumer/main.cpp (loads a model, predicts, scores the
 #                 prediction), as the header-only library compiles it
-#   compiled      the same file with -DBBOXPRED_COMPILED, as a user of the
-#                 bboxpred::compiled CMake target compiles it
+#   compiled      the same file with the definitions the bboxpred::compiled CMake
+#                 target gives its users (BBOXPRED_COMPILED, EIGEN_MAX_ALIGN_BYTES=64)
 # The target of compiled mode (README, docs/platforms.md): at most 3x `eigen`.
 #
 # usage: scripts/compile_time.sh [--runs N] [--cxx COMPILER] [--flags "FLAGS"] [--out FILE]
@@ -60,7 +60,7 @@ measure() {
 echo "compiling each translation unit $runs times with $cxx $flags ..."
 read -r eigen_s eigen_kb < <(measure eigen "$tmp/eigen.cpp")
 read -r header_s header_kb < <(measure header-only tests/consumer/main.cpp)
-read -r compiled_s compiled_kb < <(measure compiled tests/consumer/main.cpp -DBBOXPRED_COMPILED)
+read -r compiled_s compiled_kb < <(measure compiled tests/consumer/main.cpp -DBBOXPRED_COMPILED -DEIGEN_MAX_ALIGN_BYTES=64)
 
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; }
 compiled_ratio=$(ratio "$compiled_s" "$eigen_s")

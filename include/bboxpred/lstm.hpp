@@ -2,6 +2,7 @@
 #pragma once
 
 #include <bboxpred/detail/lstm_kernel.hpp>
+#include <bboxpred/detail/mode.hpp>
 #include <bboxpred/detail/packed_buffer.hpp>
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
@@ -51,76 +52,27 @@ inline const char* kernelName(Kernel k) {
 inline Kernel kernelFromName(const std::string& name, const std::string& what = "kernel") {
   for (Kernel k : {Kernel::automatic, Kernel::baseline, Kernel::avx2, Kernel::avx512, Kernel::avx512bf16})
     if (name == kernelName(k)) return k;
-  throw Error(what + " = '" + name + "': unknown kernel (automatic, baseline, avx2, avx512 or avx512bf16)");
+  // The value is echoed printable and short: it may come from anywhere (the environment).
+  std::string shown;
+  for (const char c : name.substr(0, 40)) shown += c >= 0x20 && c < 0x7f ? c : '?';
+  if (name.size() > 40) shown += "...";
+  throw Error(what + " = '" + shown + "': unknown kernel (automatic, baseline, avx2, avx512 or avx512bf16)");
 }
 
 namespace detail {
-
 /// The compile-time kernel, named by the instruction set Eigen was compiled for, and its
 /// rank among the run-time kernels (avx2 2, avx512 3, avx512bf16 4; 0 below AVX2).
-inline KernelInfo baselineKernel(int* rank = nullptr) {
-  constexpr int bits = 32 * Simd<float>::size;
-  int r = 0;
-  KernelInfo k{Kernel::baseline, "scalar", bits, false};
-#if BBOXPRED_AVX512BF16
-  k.name = "avx512bf16", k.bf16Inputs = true, r = 4;
-#elif defined(EIGEN_VECTORIZE_AVX512)
-  k.name = "avx512", r = 3;
-#elif defined(EIGEN_VECTORIZE_AVX2) && defined(EIGEN_VECTORIZE_FMA)
-  k.name = "avx2", r = 2;
-#elif defined(EIGEN_VECTORIZE_AVX)
-  k.name = "avx";
-#elif defined(EIGEN_VECTORIZE_SSE4_2)
-  k.name = "sse4.2";
-#elif defined(EIGEN_VECTORIZE_SSE2)
-  k.name = "sse2";
-#elif defined(EIGEN_VECTORIZE_NEON)
-  k.name = "neon";
-#endif
-  if (rank) *rank = r;
-  return k;
-}
-
+BBOXPRED_INLINE KernelInfo baselineKernel(int* rank = nullptr);
 }  // namespace detail
 
 /// The kernel a float LSTM cell built with `requested` runs on this CPU. `automatic`
-/// reads BBOXPRED_KERNEL (a kernelName()); unset or "automatic", it takes the widest
-/// run-time kernel the CPU has when that is wider than the baseline, else the baseline.
-/// Throws Error for a kernel this CPU or this build cannot run (run-time kernels exist
-/// on x86 with GCC or Clang, unless BBOXPRED_NO_DISPATCH is defined). Double cells
-/// always run the baseline.
-inline KernelInfo kernelInfo(Kernel requested = Kernel::automatic) {
-  std::string source = "kernel";
-  if (requested == Kernel::automatic) {
-    const char* env = std::getenv("BBOXPRED_KERNEL");
-    if (env && *env) {
-      source = "BBOXPRED_KERNEL";
-      requested = kernelFromName(env, source);
-    }
-  }
-  int rank = 0;
-  const KernelInfo base = detail::baselineKernel(&rank);
-  if (requested == Kernel::baseline) return base;
-#if BBOXPRED_X86_DISPATCH
-  const detail::x86::CpuFeatures cpu = detail::x86::cpuFeatures();
-  if (requested == Kernel::automatic) {
-    const int best = cpu.avx512bf16 ? 4 : cpu.avx512 ? 3 : cpu.avx2 ? 2 : 0;
-    if (best <= rank) return base;
-    requested = best == 4 ? Kernel::avx512bf16 : best == 3 ? Kernel::avx512 : Kernel::avx2;
-  }
-  const bool has = requested == Kernel::avx2 ? cpu.avx2 : requested == Kernel::avx512 ? cpu.avx512 : cpu.avx512bf16;
-  if (!has)
-    throw Error(source + " = " + kernelName(requested) + ": this CPU cannot run it (it has " +
-                (cpu.avx512bf16 ? "avx512bf16" : cpu.avx512 ? "avx512" : cpu.avx2 ? "avx2" : "none of the run-time kernels") +
-                ")");
-  const int bits = requested == Kernel::avx2 ? 256 : 512;
-  return {requested, kernelName(requested), bits, requested == Kernel::avx512bf16};
-#else
-  if (requested == Kernel::automatic) return base;
-  throw Error(source + " = " + kernelName(requested) +
-              ": this build has no run-time x86 kernels (not x86 with GCC or Clang, or BBOXPRED_NO_DISPATCH)");
-#endif
-}
+/// reads BBOXPRED_KERNEL (a kernelName()); unset, empty or "automatic", it takes the
+/// widest run-time kernel the CPU has when that is wider than the baseline, else the
+/// baseline. Throws Error for a kernel this CPU or this build cannot run (run-time
+/// kernels exist on x86 with GCC or Clang, unless BBOXPRED_NO_DISPATCH is defined). In
+/// compiled mode both are the library's (its -march decides the baseline), so that
+/// every translation unit agrees. Double cells always run the baseline.
+BBOXPRED_INLINE KernelInfo kernelInfo(Kernel requested = Kernel::automatic);
 
 /// The recurrent state of an LSTM for up to `capacity()` sequences, one column each.
 /// z holds [x_t; h] per column (the cell's input and its hidden state, padded with
@@ -386,9 +338,11 @@ class LSTMCell {
         Scalar* cb = c + j * ldc + b * U;
         Scalar* hb = zNext + j * ldz + in + b * U;
 #if BBOXPRED_X86_DISPATCH
-        if constexpr (K == Kernel::avx2) return detail::x86::avx2::cellUpdate<U>(g, cb, hb, fromZero);
-        if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16)
-          return detail::x86::avx512::cellUpdate<U>(g, cb, hb, fromZero);
+        if constexpr (std::is_same<Scalar, float>::value) {  // (Clang checks the calls of a double cell too)
+          if constexpr (K == Kernel::avx2) return detail::x86::avx2::cellUpdate<U>(g, cb, hb, fromZero);
+          if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16)
+            return detail::x86::avx512::cellUpdate<U>(g, cb, hb, fromZero);
+        }
 #endif
         detail::cellUpdate<Scalar, U>(g, cb, hb, fromZero);
       });
@@ -409,3 +363,7 @@ class LSTMCell {
 }  // namespace bboxpred
 
 BBOXPRED_WARNINGS_POP
+
+#ifndef BBOXPRED_COMPILED
+#include <bboxpred/detail/kernel_impl.hpp>
+#endif

@@ -210,7 +210,8 @@ class PVLSTM {
     if (selfTest_ && selfTest_->attributes.size()) config_.task = Task::Box3DAttribute;
     const bool hasPos = file.contains("pos_encoder.weight_ih_l0") || file.contains("pos_encoder.weight_hh_l0");
     config_.positionEncoder = hasPos;
-    config_.kernel = options.kernel;
+    // Resolved once, so that every cell runs the same kernel (BBOXPRED_KERNEL is read once).
+    config_.kernel = kernelInfo(options.kernel).kernel;
     speedEncoder_ = lstm(file, "speed_encoder.", "_l0");
     if (hasPos) posEncoder_ = lstm(file, "pos_encoder.", "_l0");
     speedDecoder_ = lstm(file, "speed_decoder.", "");
@@ -268,7 +269,8 @@ class PVLSTM {
       for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = u(rng);
       return x;
     };
-    const auto cell = [&] { return Cell(m(4 * h, 6), m(4 * h, h), m(4 * h, 1), m(4 * h, 1), config.kernel); };
+    const Kernel kernel = kernelInfo(config.kernel).kernel;  // once for every cell
+    const auto cell = [&] { return Cell(m(4 * h, 6), m(4 * h, h), m(4 * h, 1), m(4 * h, 1), kernel); };
     PVLSTM p;
     p.limits_ = limits;
     p.config_ = p.fileConfig_ = config;

@@ -5,6 +5,7 @@
 #include <bboxpred/pvlstm.hpp>
 
 #include <iostream>
+#include <string>
 
 // Compiled mode keeps the JSON parser out of its users' translation units.
 #if defined(BBOXPRED_COMPILED) && defined(INCLUDE_NLOHMANN_JSON_HPP_)
@@ -23,7 +24,9 @@ int main(int argc, char** argv) {
 #else
   std::cout << "consumer (header-only)";
 #endif
+  // The model's kernel is the one kernelInfo() names here: one choice for the program.
+  const bboxpred::KernelInfo k = bboxpred::kernelInfo(model.config().kernel);
   std::cout << ": max box error " << err << ", " << model.kernel().name << " kernel, ADE against itself " << m.ade
             << "\n";
-  return err < 1e-3 && m.ade == 0 ? 0 : 1;
+  return err < 1e-3 && m.ade == 0 && std::string(k.name) == model.kernel().name ? 0 : 1;
 }

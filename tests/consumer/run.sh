@@ -17,6 +17,12 @@ quiet cmake -S "$src/tests/consumer" -B "$work/installed" -DCMAKE_PREFIX_PATH="$
 quiet cmake --build "$work/installed"
 "$work/installed/consumer" "$fixture"
 "$work/installed/consumer_compiled" "$fixture"
+# Compiled mode: the kernel choice is the library's, not an inline copy compiled with
+# the user's -march (a user copy chose the library's SSE2 code, misnamed, 4.6x slower).
+obj=$(find "$work/installed" -path '*consumer_compiled.dir*' -name '*.o' | head -1)
+if nm -C "$obj" | grep -E ' [TWt] bboxpred::(kernelInfo|detail::baselineKernel)\(' >/dev/null; then
+  echo "consumer_compiled defines its own kernelInfo: compiled mode must take the library's"; exit 1
+fi
 quiet cmake -S "$src/tests/consumer" -B "$work/subdir" -DBBOXPRED_SOURCE="$src" -DCMAKE_BUILD_TYPE=Release
 quiet cmake --build "$work/subdir"
 "$work/subdir/consumer" "$fixture"
@@ -25,4 +31,4 @@ quiet cmake --build "$work/subdir"
 quiet cmake -S "$src/tests/consumer" -B "$work/subdir-notype" -DBBOXPRED_SOURCE="$src"
 type=$(sed -n 's/^CMAKE_BUILD_TYPE:[A-Z]*=//p' "$work/subdir-notype/CMakeCache.txt")
 [ -z "$type" ] || { echo "add_subdirectory set the parent's CMAKE_BUILD_TYPE to '$type'"; exit 1; }
-echo "5 passed, 0 failed"
+echo "6 passed, 0 failed"

@@ -14,9 +14,9 @@
 #include <type_traits>
 
 // The AVX512-BF16 dot-product kernel; elsewhere BF16 weights are widened to float.
-#if defined(__AVX512BF16__) && defined(EIGEN_VECTORIZE_AVX512) && !defined(BBOXPRED_NO_AVX512BF16)
+#if defined(__AVX512BF16__) && defined(EIGEN_VECTORIZE_AVX512) && !defined(BBOXPRED_NO_AVX512BF16) && \
+    BBOXPRED_X86_KERNELS
 #define BBOXPRED_AVX512BF16 1
-#include <immintrin.h>
 #else
 #define BBOXPRED_AVX512BF16 0
 #endif
@@ -138,15 +138,13 @@ EIGEN_ALWAYS_INLINE void gateTile(const Scalar* w, const Scalar* init, Eigen::In
 /// Rounds z[2p], z[2p + 1] for p in [p0, p1) to BF16 pairs, the low half holding the
 /// even row: the operand the AVX512-BF16 kernel broadcasts.
 inline void toBf16Pairs(const float* z, std::uint32_t* pairs, Eigen::Index p0, Eigen::Index p1) {
-  Eigen::Index p = p0;
 #if BBOXPRED_AVX512BF16
-  for (; p + 16 <= p1; p += 16) {
-    const __m512bh b = _mm512_cvtne2ps_pbh(_mm512_loadu_ps(z + 2 * p + 16), _mm512_loadu_ps(z + 2 * p));
-    _mm512_storeu_si512(pairs + p, (__m512i)b);
-  }
-#endif
+  x86::avx512::toBf16Pairs(z, pairs, p0, p1);
+#else
+  Eigen::Index p = p0;
   for (const float* zp = z + 2 * p; p < p1; ++p, zp += 2)
     pairs[p] = std::uint32_t(floatToBf16(zp[0])) | std::uint32_t(floatToBf16(zp[1])) << 16;
+#endif
 }
 
 /// gateTile() with BF16 weights, packed by pairs of input rows: for pair p, gate g and
@@ -163,23 +161,7 @@ EIGEN_ALWAYS_INLINE void gateTileBf16(const std::uint16_t* w, const float* init,
   static_assert(P == 16 && U == 16, "the AVX512-BF16 kernel works on 16 floats");
   (void)z;
   (void)ldz;
-  __m512 acc[NB][4];
-  for (int n = 0; n < NB; ++n)
-    for (int g = 0; g < 4; ++g) acc[n][g] = _mm512_loadu_ps(init + n * initStride + g * P);
-  for (Eigen::Index p = pBegin; p < pEnd; ++p) {
-    const std::uint16_t* wp = w + p * 8 * P;
-    const __m512bh w0 = (__m512bh)_mm512_loadu_si512(wp), w1 = (__m512bh)_mm512_loadu_si512(wp + 2 * P);
-    const __m512bh w2 = (__m512bh)_mm512_loadu_si512(wp + 4 * P), w3 = (__m512bh)_mm512_loadu_si512(wp + 6 * P);
-    for (int n = 0; n < NB; ++n) {
-      const __m512bh x = (__m512bh)_mm512_set1_epi32(int(zPairs[n * ldp + p]));
-      acc[n][0] = _mm512_dpbf16_ps(acc[n][0], w0, x);
-      acc[n][1] = _mm512_dpbf16_ps(acc[n][1], w1, x);
-      acc[n][2] = _mm512_dpbf16_ps(acc[n][2], w2, x);
-      acc[n][3] = _mm512_dpbf16_ps(acc[n][3], w3, x);
-    }
-  }
-  for (int n = 0; n < NB; ++n)
-    for (int g = 0; g < 4; ++g) _mm512_storeu_ps(out + (n * 4 + g) * P, acc[n][g]);
+  x86::avx512::gateTileBf16Products<NB>(w, init, initStride, zPairs, ldp, pBegin, pEnd, out);
 #else
   (void)zPairs;
   (void)ldp;

@@ -13,15 +13,23 @@
 #include <cstdint>
 
 #if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__)) && \
-    !defined(BBOXPRED_NO_DISPATCH) && !defined(EIGEN_DONT_VECTORIZE)
-#define BBOXPRED_X86_DISPATCH 1
+    !defined(EIGEN_DONT_VECTORIZE)
+#define BBOXPRED_X86_KERNELS 1
 #include <cpuid.h>
 #include <immintrin.h>
+#else
+#define BBOXPRED_X86_KERNELS 0
+#endif
+
+// Run-time dispatch to these kernels, unless BBOXPRED_NO_DISPATCH. A -march=native
+// build with AVX512-BF16 uses the BF16 product kernel below as its baseline either way.
+#if BBOXPRED_X86_KERNELS && !defined(BBOXPRED_NO_DISPATCH)
+#define BBOXPRED_X86_DISPATCH 1
 #else
 #define BBOXPRED_X86_DISPATCH 0
 #endif
 
-#if BBOXPRED_X86_DISPATCH
+#if BBOXPRED_X86_KERNELS
 
 BBOXPRED_WARNINGS_PUSH
 
@@ -196,4 +204,4 @@ BBOXPRED_TARGET_AVX512BF16 void gateTileBf16Products(const std::uint16_t* w, con
 
 BBOXPRED_WARNINGS_POP
 
-#endif  // BBOXPRED_X86_DISPATCH
+#endif  // BBOXPRED_X86_KERNELS
