@@ -52,6 +52,20 @@ BBOXPRED_X86_TARGET EIGEN_ALWAYS_INLINE V tanhOf(V x) {
   return Ops::selectLess(a, Ops::set1(0.625f), small, Ops::copySign(large, x));
 }
 
+/// The accumulators of NB sequences x 4 gates for the sub-block at unit offset `o`.
+template <int U, int NB, typename V>
+BBOXPRED_X86_TARGET EIGEN_ALWAYS_INLINE void loadTile(V (&acc)[NB][4], const float* init, Eigen::Index initStride,
+                                                      int o) {
+  for (int n = 0; n < NB; ++n)
+    for (int g = 0; g < 4; ++g) acc[n][g] = Ops::load(init + n * initStride + g * U + o);
+}
+
+template <int U, int NB, typename V>
+BBOXPRED_X86_TARGET EIGEN_ALWAYS_INLINE void storeTile(const V (&acc)[NB][4], float* out, int o) {
+  for (int n = 0; n < NB; ++n)
+    for (int g = 0; g < 4; ++g) Ops::store(out + (n * 4 + g) * U + o, acc[n][g]);
+}
+
 /// detail::gateTile() for this set.
 template <int U, int NB>
 BBOXPRED_X86_TARGET void gateTile(const float* w, const float* init, Eigen::Index initStride, const float* z,
@@ -61,8 +75,7 @@ BBOXPRED_X86_TARGET void gateTile(const float* w, const float* init, Eigen::Inde
   static_assert(U % L == 0, "a block is a whole number of registers");
   for (int s = 0; s < U / L; ++s) {
     V acc[NB][4];
-    for (int n = 0; n < NB; ++n)
-      for (int g = 0; g < 4; ++g) acc[n][g] = Ops::load(init + n * initStride + g * U + s * L);
+    loadTile<U>(acc, init, initStride, s * L);
     for (Eigen::Index k = kBegin; k < kEnd; ++k) {
       const float* wk = w + k * 4 * U + s * L;
       const V w0 = Ops::load(wk), w1 = Ops::load(wk + U), w2 = Ops::load(wk + 2 * U), w3 = Ops::load(wk + 3 * U);
@@ -74,8 +87,7 @@ BBOXPRED_X86_TARGET void gateTile(const float* w, const float* init, Eigen::Inde
         acc[n][3] = Ops::fma(w3, x, acc[n][3]);
       }
     }
-    for (int n = 0; n < NB; ++n)
-      for (int g = 0; g < 4; ++g) Ops::store(out + (n * 4 + g) * U + s * L, acc[n][g]);
+    storeTile<U>(acc, out, s * L);
   }
 }
 
@@ -91,8 +103,7 @@ BBOXPRED_X86_TARGET void gateTileBf16Widened(const std::uint16_t* w, const float
   static_assert(U % L == 0, "a block is a whole number of registers");
   for (int s = 0; s < U / L; ++s) {
     V acc[NB][4];
-    for (int n = 0; n < NB; ++n)
-      for (int g = 0; g < 4; ++g) acc[n][g] = Ops::load(init + n * initStride + g * U + s * L);
+    loadTile<U>(acc, init, initStride, s * L);
     for (Eigen::Index p = pBegin; p < pEnd; ++p) {
       const std::uint16_t* wp = w + p * 8 * U + 2 * s * L;
       for (int half = 0; half < 2; ++half) {  // rows 2p, then 2p + 1
@@ -104,8 +115,7 @@ BBOXPRED_X86_TARGET void gateTileBf16Widened(const std::uint16_t* w, const float
         }
       }
     }
-    for (int n = 0; n < NB; ++n)
-      for (int g = 0; g < 4; ++g) Ops::store(out + (n * 4 + g) * U + s * L, acc[n][g]);
+    storeTile<U>(acc, out, s * L);
   }
 }
 
