@@ -31,8 +31,8 @@ while [ $# -gt 0 ]; do
 done
 
 source scripts/deps.sh
-bboxpred_packages+=(pkg-config time)  # eigen3.pc's include path; /usr/bin/time for the peak memory
 ensure_deps
+ensure_packages pkg-config time  # eigen3.pc's include path; /usr/bin/time for the peak memory
 
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT

@@ -3,9 +3,10 @@
 bboxpred_packages=(build-essential cmake libeigen3-dev nlohmann-json3-dev doctest-dev libbenchmark-dev
   python3 python3-numpy python3-scipy python3-matplotlib python3-torch)
 
-ensure_deps() {
+# ensure_packages P...: installs those of the Debian packages P that are missing.
+ensure_packages() {
   local missing=()
-  for p in "${bboxpred_packages[@]}"; do
+  for p in "$@"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
   done
   [ ${#missing[@]} -eq 0 ] && return 0
@@ -15,3 +16,5 @@ ensure_deps() {
   $sudo apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
 }
+
+ensure_deps() { ensure_packages "${bboxpred_packages[@]}"; }

@@ -72,21 +72,6 @@ done
 source scripts/deps.sh
 ensure_deps
 
-# Debian packages for the cross target, installed only when missing.
-ensure_packages() {
-  local missing=()
-  for p in "$@"; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-  done
-  [ ${#missing[@]} -eq 0 ] && return 0
-  if [ "$(id -u)" -ne 0 ]; then
-    echo "missing packages: ${missing[*]} (run as root, or apt-get install them)" >&2
-    return 1
-  fi
-  echo "installing: ${missing[*]}"
-  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
-}
-
 # The kernel a target must report, "name bits". Known targets by name; any other x86
 # -march from the compiler's own predefined macros (the conditions of lstm.hpp).
 expected_kernel() {

@@ -44,5 +44,10 @@ inline std::uint16_t floatToBf16(float f) {
   std::memcpy(&b, &f, 4);
   return std::uint16_t((b + 0x7fffu + ((b >> 16) & 1u)) >> 16);
 }
+
+/// Two floats rounded to a BF16 pair, `even` in the low half (vdpbf16ps's operand order).
+inline std::uint32_t bf16Pair(float even, float odd) {
+  return std::uint32_t(floatToBf16(even)) | std::uint32_t(floatToBf16(odd)) << 16;
+}
 }  // namespace detail
 }  // namespace bboxpred

@@ -143,7 +143,7 @@ inline void toBf16Pairs(const float* z, std::uint32_t* pairs, Eigen::Index p0, E
 #else
   Eigen::Index p = p0;
   for (const float* zp = z + 2 * p; p < p1; ++p, zp += 2)
-    pairs[p] = std::uint32_t(floatToBf16(zp[0])) | std::uint32_t(floatToBf16(zp[1])) << 16;
+    pairs[p] = bf16Pair(zp[0], zp[1]);
 #endif
 }
 

@@ -168,7 +168,7 @@ BBOXPRED_TARGET_AVX512BF16 inline void toBf16Pairs(const float* z, std::uint32_t
     _mm512_storeu_si512(pairs + p, (__m512i)b);
   }
   for (const float* zp = z + 2 * p; p < p1; ++p, zp += 2)
-    pairs[p] = std::uint32_t(floatToBf16(zp[0])) | std::uint32_t(floatToBf16(zp[1])) << 16;
+    pairs[p] = bf16Pair(zp[0], zp[1]);
 }
 
 /// detail::gateTileBf16() with AVX512-BF16 products (vdpbf16ps) on blocks of 16 units.
