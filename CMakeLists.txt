@@ -11,7 +11,8 @@ if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
 endif()
 
 option(BBOXPRED_BUILD_TESTS "Build the unit and parity tests" ${BBOXPRED_TOP_LEVEL})
-option(BBOXPRED_BUILD_EXAMPLES "Build the bboxpred command-line program" ${BBOXPRED_TOP_LEVEL})
+option(BBOXPRED_BUILD_CLI "Build the bboxpred command-line program (needs CLI11)" ${BBOXPRED_TOP_LEVEL})
+option(BBOXPRED_BUILD_EXAMPLES "Build the example programs" ${BBOXPRED_TOP_LEVEL})
 option(BBOXPRED_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${BBOXPRED_TOP_LEVEL})
 option(BBOXPRED_NATIVE "Compile this project's own programs with -march=native" ${BBOXPRED_TOP_LEVEL})
 option(BBOXPRED_INSTALL "Generate the install target" ${BBOXPRED_TOP_LEVEL})
@@ -21,14 +22,17 @@ option(BBOXPRED_COMPILED_LIBRARY
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
 
-add_library(bboxpred INTERFACE)
-add_library(bboxpred::bboxpred ALIAS bboxpred)
-target_compile_features(bboxpred INTERFACE cxx_std_17)
-target_include_directories(bboxpred INTERFACE
+# The header-only library; installed and exported as bboxpred::bboxpred. The target
+# name `bboxpred` is the command-line program's.
+add_library(bboxpred_headers INTERFACE)
+add_library(bboxpred::bboxpred ALIAS bboxpred_headers)
+set_target_properties(bboxpred_headers PROPERTIES EXPORT_NAME bboxpred)
+target_compile_features(bboxpred_headers INTERFACE cxx_std_17)
+target_include_directories(bboxpred_headers INTERFACE
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 find_package(Threads REQUIRED)  # detail/worker.hpp: the helper thread of 2-thread workspaces
-target_link_libraries(bboxpred INTERFACE Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(bboxpred_headers INTERFACE Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
 
 # Flags for the programs of this repository only; the interface target imposes none.
 add_library(bboxpred_programs INTERFACE)
@@ -69,6 +73,9 @@ if(BBOXPRED_COMPILED_LIBRARY)
   endif()
 endif()
 
+if(BBOXPRED_BUILD_CLI)
+  add_subdirectory(cli)
+endif()
 if(BBOXPRED_BUILD_EXAMPLES)
   add_subdirectory(examples)
 endif()
@@ -83,7 +90,7 @@ endif()
 if(BBOXPRED_INSTALL)
   # With the compiled library the package holds a static library: architecture-specific,
   # so under lib/ rather than share/.
-  set(BBOXPRED_INSTALL_TARGETS bboxpred)
+  set(BBOXPRED_INSTALL_TARGETS bboxpred_headers)
   set(BBOXPRED_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/bboxpred)
   set(BBOXPRED_ARCH_INDEPENDENT ARCH_INDEPENDENT)
   if(BBOXPRED_COMPILED_LIBRARY)

@@ -1,6 +1,2 @@
-add_executable(bboxpred_cli main.cpp predict.cpp evaluate.cpp bench.cpp)
-set_target_properties(bboxpred_cli PROPERTIES OUTPUT_NAME bboxpred)
-target_link_libraries(bboxpred_cli PRIVATE bboxpred_programs)
-if(BBOXPRED_INSTALL)
-  install(TARGETS bboxpred_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-endif()
+add_executable(predict_track predict_track.cpp)
+target_link_libraries(predict_track PRIVATE bboxpred_programs)

@@ -90,9 +90,9 @@ ensure_packages libopenblas0-pthread hyperfine
 
 echo "== build ($BUILD, Release)"
 cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_BENCHMARKS=ON \
-  -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_EXAMPLES=ON >"$BUILD/configure.log" 2>&1 ||
+  -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_CLI=ON >"$BUILD/configure.log" 2>&1 ||
   { cat "$BUILD/configure.log" >&2; exit 1; }
-cmake --build "$BUILD" --target bench_pvlstm bboxpred_cli -j "$JOBS"
+cmake --build "$BUILD" --target bench_pvlstm bboxpred -j "$JOBS"
 BENCH_BIN="$BUILD/bench/bench_pvlstm"
 # The same benchmark without -march=native (SSE2 baseline): float models run the
 # widest kernel chosen at run time, or the one BBOXPRED_KERNEL forces.
@@ -100,7 +100,7 @@ GENERIC="$BUILD-generic"
 mkdir -p "$GENERIC"
 echo "== build ($GENERIC, Release, BBOXPRED_NATIVE=OFF)"
 cmake -S . -B "$GENERIC" -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_NATIVE=OFF -DBBOXPRED_BUILD_BENCHMARKS=ON \
-  -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF >"$GENERIC/configure.log" 2>&1 ||
+  -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_CLI=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF >"$GENERIC/configure.log" 2>&1 ||
   { cat "$GENERIC/configure.log" >&2; exit 1; }
 cmake --build "$GENERIC" --target bench_pvlstm -j "$JOBS"
 GENERIC_BIN="$GENERIC/bench/bench_pvlstm"
@@ -114,7 +114,7 @@ for k in avx512bf16 avx512 avx2; do
   fi
 done
 FORCED_KERNELS="$FORCED_KERNELS baseline"
-CLI_BIN="$BUILD/examples/bboxpred"
+CLI_BIN="$BUILD/cli/bboxpred"
 DATA="$BUILD/bench-data"
 OUT="$BUILD/bench-results"
 mkdir -p "$OUT"

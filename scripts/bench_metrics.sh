@@ -11,7 +11,7 @@ PY=${PYTHON:-/usr/bin/python3}
 OUT=$ROOT/docs/metrics-benchmark.md
 
 cmake -S "$ROOT" -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_BENCHMARKS=ON \
-  -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF >/dev/null
+  -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_CLI=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF >/dev/null
 cmake --build "$BUILD_DIR" --target bench_metrics -j "$JOBS"
 
 json=$(mktemp)

@@ -3,7 +3,8 @@
 # missing, builds the command line, makes sample pedestrian tracks with the synthetic
 # JTA-like generator, predicts their future 3D boxes with the shipped weights, and
 # prints a few predictions, the metrics against the true future (beside the Zero-Vel
-# and constant-velocity baselines) and the per-pedestrian latency.
+# and constant-velocity baselines), draws three of them (build/demo_plot.svg) and
+# prints the per-pedestrian latency.
 # usage: scripts/demo.sh [weights.safetensors]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,9 +12,9 @@ source scripts/deps.sh
 ensure_deps
 py=/usr/bin/python3
 
-cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_EXAMPLES=ON >/dev/null
-cmake --build build -j "$(nproc)" --target bboxpred_cli
-bin=build/examples/bboxpred
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_CLI=ON >/dev/null
+cmake --build build -j "$(nproc)" --target bboxpred
+bin=build/cli/bboxpred
 
 weights=${1:-weights/pvlstm_synthetic_jta_15x15.safetensors}
 if [ ! -f "$weights" ]; then
@@ -60,6 +61,10 @@ echo "== evaluate (metres; IoU of 3D boxes)"
 "$bin" evaluate --input "$tracks" --weights "$weights" --attribute-target future
 "$bin" evaluate --input "$tracks" --baseline zero-velocity
 "$bin" evaluate --input "$tracks" --baseline constant-velocity
+
+echo "== plot: three pedestrians seen from above -> build/demo_plot.svg (open it in a browser)"
+"$bin" plot --input "$tracks" --weights "$weights" --rows 0,$(( ($(wc -l < "$tracks") - 1) / 3 )),$(( 2 * ($(wc -l < "$tracks") - 1) / 3 )) \
+    --output build/demo_plot.svg
 
 echo "== latency on this machine"
 "$bin" bench --weights "$weights" --batch 1 --seconds 1

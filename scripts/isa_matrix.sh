@@ -132,7 +132,7 @@ build_target() {
   exec 3>"$logs/report.txt"
   echo "=== $name ===" >&3
   args=(-G "Unix Makefiles" -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_NATIVE=OFF
-        -DBBOXPRED_BUILD_EXAMPLES=OFF -DBBOXPRED_BUILD_BENCHMARKS=OFF -DBBOXPRED_BUILD_TESTS=ON)
+        -DBBOXPRED_BUILD_CLI=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF -DBBOXPRED_BUILD_BENCHMARKS=OFF -DBBOXPRED_BUILD_TESTS=ON)
   if [ "$march" = aarch64 ]; then
     ensure_packages g++-aarch64-linux-gnu qemu-user || { fail="cross compiler or qemu-user missing"; return 1; }
     args+=(-DCMAKE_TOOLCHAIN_FILE=cmake/aarch64-linux-gnu.cmake)

@@ -35,7 +35,7 @@
 #   --pvlstm-earlier-synth60 W         default <runs>/pvlstm_synthetic_jta_15x60_budget50.safetensors
 #                         (the files shipped before the longer training: extra rows when they exist)
 # Other:
-#   --bboxpred BIN        default build/examples/bboxpred (not rebuilt here)
+#   --bboxpred BIN        default build/cli/bboxpred (not rebuilt here)
 #   --out-dir DIR         evaluate's JSON outputs, default build/results
 #   --md FILE             default docs/results.md (plots go beside it)
 #
@@ -55,7 +55,7 @@ PVLSTM_SYNTH15=weights/pvlstm_synthetic_jta_15x15.safetensors
 PVLSTM_SYNTH60=weights/pvlstm_synthetic_jta_15x60.safetensors
 PLSTM_ETHUCY= PLSTM_SYNTH15= PLSTM_SYNTH60= PVLSTM_AUG_ETHUCY= PVLSTM_SINGLE_SYNTH15=
 PVLSTM_AUG_LIGHT_ETHUCY= PVLSTM_EARLIER_SYNTH15= PVLSTM_EARLIER_SYNTH60=
-BBOXPRED=build/examples/bboxpred
+BBOXPRED=build/cli/bboxpred
 OUT=build/results
 MD=docs/results.md
 while [ $# -gt 0 ]; do
@@ -100,7 +100,7 @@ export LC_ALL=C
 
 if [ ! -x "$BBOXPRED" ]; then
   echo "results.sh: no bboxpred binary at $BBOXPRED; build it with" >&2
-  echo "  cmake -S . -B build -DCMAKE_BUILD_TYPE=Release && cmake --build build --target bboxpred_cli -j2" >&2
+  echo "  cmake -S . -B build -DCMAKE_BUILD_TYPE=Release && cmake --build build --target bboxpred -j2" >&2
   exit 1
 fi
 
@@ -170,6 +170,9 @@ else
   echo "== synth_15x60: no PV-LSTM weights at $PVLSTM_SYNTH60, set left out"
   printf '%s\t%s\tskipped\t%s\t\n' synth_15x60 pvlstm "$PVLSTM_SYNTH60" >>"$MANIFEST"
 fi
+
+# The shipped models drawn on their test sets (docs/plots/, linked from the report).
+BBOXPRED_SAMPLES=$SAMPLES scripts/plots.sh --bboxpred "$BBOXPRED"
 
 # The report shows paths under the roots relative to them ($BBOXPRED_SAMPLES/...).
 BBOXPRED_SAMPLES=$SAMPLES BBOXPRED_RUNS=$RUNS "$PYTHON" tools/results_report.py --manifest "$MANIFEST" --md "$MD" --command "$COMMAND" \

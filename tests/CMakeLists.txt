@@ -35,14 +35,18 @@ add_test(NAME python_tools COMMAND sh -c "${BBOXPRED_PYTHON} -c 'import torch, n
   WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(python_tools PROPERTIES SKIP_RETURN_CODE 77)
 
-if(TARGET bboxpred_cli)
+if(TARGET bboxpred)
   foreach(script cli_predict cli_evaluate cli_hostile cli_threads)
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${script}.sh)
-      add_test(NAME ${script} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${script}.sh $<TARGET_FILE:bboxpred_cli>
+      add_test(NAME ${script} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${script}.sh $<TARGET_FILE:bboxpred>
         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
       set_tests_properties(${script} PROPERTIES ENVIRONMENT "PYTHON=${BBOXPRED_PYTHON}")
     endif()
   endforeach()
+endif()
+
+if(TARGET bboxpred)
+  add_test(NAME cli_plot COMMAND ${BBOXPRED_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli_plot.py $<TARGET_FILE:bboxpred>)
 endif()
 
 # No tracked file names a machine's absolute paths; 77: not a git checkout.
@@ -54,8 +58,8 @@ add_test(NAME consumer COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh 
                                     ${PROJECT_BINARY_DIR}/consumer)
 
 # predict streams: its peak memory over 200 000 tracks stays under 128 MB (docs/errors.md).
-if(TARGET bboxpred_cli)
-  add_test(NAME stream_memory COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/stream_memory.sh $<TARGET_FILE:bboxpred_cli>
+if(TARGET bboxpred)
+  add_test(NAME stream_memory COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/stream_memory.sh $<TARGET_FILE:bboxpred>
                                       --tracks 200000 --max-rss-mb 128
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(stream_memory PROPERTIES ENVIRONMENT "PYTHON=${BBOXPRED_PYTHON}")

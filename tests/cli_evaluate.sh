@@ -130,7 +130,7 @@ expect_err bad_len "bad_len\.csv:3: row 1, column 'future_bounding_box': 3 entri
 # Predictions shorter than the future.
 sed '3s/, \[5\.0, 1\.0, 20\.0, 0\.6, 1\.8, 0\.5\]\]/]/' "$TMP/pred.csv" >"$TMP/pred_short.csv"
 run pred_short 1 --input "$TMP/small.csv" --predictions "$TMP/pred_short.csv"
-expect_err pred_short "pred_short\.csv:3: row 1, column 'predicted_bounding_box': 1 entries, expected 2"
+expect_err pred_short "pred_short\.csv:3: row 1, column 'predicted_bounding_box': 1 entry, expected 2"
 # Row counts and identities that do not match.
 head -2 "$TMP/pred.csv" >"$TMP/pred_rows.csv"
 run pred_rows 1 --input "$TMP/small.csv" --predictions "$TMP/pred_rows.csv"
@@ -150,7 +150,7 @@ expect_err no_future_label "nolabel\.csv: --attribute-target future needs a 'fut
 # Label shorter than the horizon (the reference-compatible target needs label[0..T-1]).
 sed '2s/"\[\[0, 1, 0\], \[0, 1, 0\]\]"/"[[0, 1, 0]]"/' "$TMP/small.csv" >"$TMP/short_label.csv"
 run short_label 1 --input "$TMP/short_label.csv" --predictions "$TMP/pred.csv"
-expect_err short_label "short_label\.csv:2: row 0, column 'label': 1 entries, fewer than 2.*--attribute-target future"
+expect_err short_label "short_label\.csv:2: row 0, column 'label': 1 entry, fewer than 2.*--attribute-target future"
 run short_label_future 0 --input "$TMP/short_label.csv" --predictions "$TMP/pred.csv" --attribute-target future
 # Batch mean with fewer tracks than a batch: nothing to average.
 run batch_too_big 1 --input "$TMP/small.csv" --baseline zero-velocity --batch-mean 3

@@ -141,7 +141,7 @@ import sys
 rows = open(sys.argv[1]).read().splitlines()
 big = '[' + ', '.join(['[0.0, 1.0, 10.0, 0.6, 1.7, 0.7]'] * 1001) + ']'
 open(sys.argv[2], 'w').write(rows[0] + '\n0,\"' + big + '\",\"' + big + '\"\n')" "$tmp/tracks.csv" "$tmp/long.csv"
-check "evaluate: a track over Limits::maxSteps" 1 "long\.csv:2: row 0, column 'bounding_box': observed boxes = 1001 exceeds" -- \
+check "evaluate: a track over Limits::maxSteps" 1 "long\.csv:2: row 0, column 'bounding_box': 1001 entries exceed the limit of 1000" -- \
   evaluate --input "$tmp/long.csv" --baseline zero-velocity
 rm -f "$tmp/long.csv"
 cp "$tmp/tracks.csv" "$tmp/"$'bad\xff'.csv
@@ -170,25 +170,28 @@ rm -f "$tmp"/deepjson.safetensors "$tmp"/stlong.safetensors "$tmp"/stpred0.safet
 
 # --- options -------------------------------------------------------------------------
 base=$(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
-check "option: --batch 1e12" 2 "--batch 1000000000000 exceeds the limit" -- $base --batch 1000000000000
-check "option: --threads 1e12" 2 "--threads 1000000000000 exceeds the limit" -- $base --threads 1000000000000
-check "option: --batch 1e99 (overflow)" 2 "--batch wants a positive integer" -- $base --batch 99999999999999999999999
-check "option: --batch -1" 2 "--batch wants a positive integer" -- $base --batch -1
-check "option: --horizon 0" 2 "--horizon wants a positive integer" -- $base --horizon 0
-check "option: --horizon 1e6" 2 "--horizon 1000000 exceeds" -- $base --horizon 1000000
+check "option: --batch 1e12" 2 "--batch: 1000000000000 exceeds the limit" -- $base --batch 1000000000000
+check "option: --threads 1e12" 2 "--threads: 1000000000000 exceeds the limit" -- $base --threads 1000000000000
+check "option: --batch 1e99 (overflow)" 2 "--batch: wants a positive integer" -- $base --batch 99999999999999999999999
+check "option: --batch -1" 2 "--batch: wants a positive integer" -- $base --batch -1
+check "option: --horizon 0" 2 "--horizon: wants a positive integer" -- $base --horizon 0
+check "option: --horizon 1e6" 2 "--horizon: 1000000 exceeds" -- $base --horizon 1000000
 check "option: --task bogus" 2 "unknown task 'bogus'" -- $base --task bogus
-check "option: unknown" 2 "unknown argument '--frobnicate'" -- $base --frobnicate
-check "option: missing value" 2 "--batch needs a value" -- $base --batch
-check "option: empty value" 2 "--output needs a non-empty value" -- predict --weights "$tmp/w.safetensors" --input "$tmp/tracks.csv" --output ""
+check "option: unknown" 2 "not expected: --frobnicate" -- $base --frobnicate
+check "option: missing value" 2 "--batch: 1 required N missing" -- $base --batch
+check "option: empty value" 2 "--output: needs a non-empty value" -- predict --weights "$tmp/w.safetensors" --input "$tmp/tracks.csv" --output ""
+check "option: --batch=0" 2 "--batch: wants a positive integer, not '0'" -- $base --batch=0
+check "option: given twice" 2 "--kernel" -- $base --kernel baseline --kernel avx2
+check "bench: --hidden with --weights" 2 "--weights excludes --hidden" -- bench --weights "$tmp/w.safetensors" --hidden 8
 check "option: --bf16 with --double" 2 "--bf16 and --double" -- $base --bf16 --double
 check "option: workspaces over the memory budget" 2 "--batch 65536 with --threads 16 needs .* over the limit" -- $base --batch 65536 --threads 16
 check "evaluate: --bf16 with --double" 2 "--bf16 and --double" -- evaluate --input "$tmp/tracks.csv" --weights "$tmp/w.safetensors" --bf16 --double
 check "evaluate: --task bogus" 2 "unknown task 'bogus'" -- evaluate --input "$tmp/tracks.csv" --weights "$tmp/w.safetensors" --task bogus
 check "predict --help" 0 "" -- predict --help
-grep -q "usage: bboxpred" "$tmp/stdout.err" && ok "predict --help prints the usage" || bad "predict --help output"
-check "bench: --hidden 1e9" 2 "--hidden 1000000000 exceeds" -- bench --hidden 1000000000
-check "bench: --seconds 1e9" 2 "--seconds 1000000000 exceeds" -- bench --seconds 1000000000
-check "evaluate: --horizon 1e6" 2 "--horizon 1000000 exceeds" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --horizon 1000000
+grep -q "Usage: bboxpred predict" "$tmp/stdout.err" && ok "predict --help prints the usage" || bad "predict --help output"
+check "bench: --hidden 1e9" 2 "--hidden: 1000000000 exceeds" -- bench --hidden 1000000000
+check "bench: --seconds 1e9" 2 "--seconds: 1000000000 exceeds" -- bench --seconds 1000000000
+check "evaluate: --horizon 1e6" 2 "--horizon: 1000000 exceeds" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --horizon 1000000
 check "option: --kernel bogus" 2 "--kernel = 'bogus': unknown kernel" -- $base --kernel bogus
 check "evaluate: --kernel bogus" 2 "--kernel = 'AVX2': unknown kernel" -- evaluate --input "$tmp/tracks.csv" --weights "$tmp/w.safetensors" --kernel=AVX2
 BBOXPRED_KERNEL=bogus check "BBOXPRED_KERNEL=bogus" 1 "BBOXPRED_KERNEL = 'bogus': unknown kernel" -- $base

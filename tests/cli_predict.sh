@@ -48,6 +48,10 @@ if "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/
 if "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/outf.csv" --batch 2 --threads 2 2>/dev/null &&
    compare "$tmp/outf.csv" 2e-5; then ok "float CLI with batches and threads"; else bad "float CLI parity"; fi
 
+# --opt=value is --opt value.
+if "$bin" predict --weights="$fixture" --input="$tmp/tracks.csv" --output="$tmp/outeq.csv" --batch=2 --threads=2 2>/dev/null &&
+   cmp -s "$tmp/outf.csv" "$tmp/outeq.csv"; then ok "--opt=value gives the same output"; else bad "--opt=value"; fi
+
 # A plain save_file(state_dict) file (no metadata) needs --task and --horizon.
 PYTHONPATH="$here/tools" "$py" -c "
 import sys; from safetensors_io import load_file, save_file
@@ -75,7 +79,7 @@ good='"[[0.0, 1.0, 10.0, 0.6, 1.7, 0.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]"'
 expect_error "malformed number" "id,bounding_box\n0,$good\n1,\"[[0.0, 1.0, x, 0.6, 1.7, 0.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]\"\n" \
   "bad.csv:3: row 1, column 'bounding_box': expected a number"
 expect_error "track of one box" "id,bounding_box\n0,$good\n1,\"[[0.0, 1.0, 10.0, 0.6, 1.7, 0.7]]\"\n" \
-  "bad.csv:3: row 1, column 'bounding_box': a track of 1 box(es); at least 2 are needed"
+  "bad.csv:3: row 1, column 'bounding_box': 1 entry, fewer than 2 (the model needs at least 2 observed boxes)"
 expect_error "box of five numbers" "id,bounding_box\n0,\"[[0.0, 1.0, 10.0, 0.6, 1.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]\"\n" \
   "bad.csv:2: row 0, column 'bounding_box'"
 expect_error "NaN in a box" "id,bounding_box\n0,\"[[nan, 1.0, 10.0, 0.6, 1.7, 0.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]\"\n" \

@@ -107,3 +107,26 @@ TEST_CASE("a written cell survives CSV quoting and the streaming reader") {
   CHECK((parseNestedList<double>(t.rows[0][1], 6, t.where(0, 1)) - m).cwiseAbs().maxCoeff() == 0);
   CHECK(t.where(0, 1) == "t.csv:2: row 0, column 'bounding_box'");
 }
+
+TEST_CASE("parseListCell checks the count of entries and names the cell") {
+  const std::string two = "[[1, 2, 3, 4, 5, 6], [7, 8, 9, 10, 11, 12]]";
+  ListShape s;
+  CHECK(parseListCell<double>(two, s, "f.csv:2").cols() == 2);
+  s.steps = 2;
+  CHECK(parseListCell<double>(two, s, "f.csv:2")(0, 1) == 7);
+  s.steps = 3;
+  s.why = "(like row 0)";
+  CHECK_THROWS_WITH_AS(parseListCell<double>(two, s, "f.csv:2"), "f.csv:2: 2 entries, expected 3 (like row 0)", Error);
+  s = {};
+  s.minSteps = 3;
+  CHECK_THROWS_WITH_AS(parseListCell<double>("[[1, 2, 3, 4, 5, 6]]", s, "f.csv:3"), "f.csv:3: 1 entry, fewer than 3",
+                       Error);
+  s = {};
+  s.maxSteps = 1;
+  CHECK_THROWS_WITH_AS(parseListCell<float>(two, s, "f.csv:4"),
+                       "f.csv:4: 2 entries exceed the limit of 1 (Limits::maxSteps)", Error);
+  s = {};
+  s.dim = 3;
+  CHECK_THROWS_AS(parseListCell<double>(two, s, "f.csv:5"), Error);  // six numbers where three belong
+  CHECK(parseListCell<double>("[[0, 1, 0]]", s, "f.csv:6").rows() == 3);
+}

@@ -84,13 +84,15 @@ struct RefData {
 Batch column(const CsvTable& t, const char* name, int dim, Eigen::Index& steps) {
   const std::size_t c = t.requireColumn(name);
   Batch out;
+  ListShape shape;
+  shape.dim = dim;
+  shape.why = "(like row 0)";
   for (std::size_t r = 0; r < t.rows.size(); ++r) {
-    const Batch m = parseNestedList<double>(t.rows[r][c], dim, t.where(r, c));
+    const Batch m = parseListCell<double>(t.rows[r][c], shape, t.where(r, c));
     if (r == 0) {
-      steps = m.cols();
+      steps = shape.steps = m.cols();
       out.resize(dim, static_cast<Eigen::Index>(t.rows.size()) * steps);
     }
-    if (m.cols() != steps) throw Error(t.where(r, c) + ": track length differs");
     out.middleCols(static_cast<Eigen::Index>(r) * steps, steps) = m;
   }
   return out;

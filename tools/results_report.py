@@ -382,7 +382,22 @@ def plot(key: str, rows: dict[str, Row], path: str) -> None:
     plt.close(fig)
 
 
-def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str) -> list[str]:
+def drawing(row: Row | None, doc_dir: str) -> list[str]:
+    """The shipped model's `bboxpred plot` (scripts/plots.sh), when it has been drawn."""
+    weights = weights_of(row) if row is not None and row.status == "ok" else None
+    if weights is None:
+        return []
+    svg = os.path.join(doc_dir, "plots", os.path.splitext(os.path.basename(weights))[0] + ".svg")
+    if not os.path.isfile(svg):
+        return []
+    rel = os.path.relpath(svg, doc_dir)
+    return [f"![{os.path.basename(weights)} on test tracks seen from above]({rel})", "",
+            "Pedestrians of the test set seen at the same time, from above: observed (grey), true future "
+            "(green) and predicted (red, dashed) footprints, each row's ADE / FDE beside it "
+            "(`scripts/plots.sh`, `bboxpred plot`).", ""]
+
+
+def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str, plot_dir: str = ".") -> list[str]:
     info = SETS[key]
     ok = [r for r in rows.values() if r.status == "ok"]
     first = ok[0].result
@@ -451,8 +466,9 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str)
         lines.append(f"- Note: {n}")
     if notes:
         lines.append("")
-    lines += [verdict(rows, pers), "", f"![per-step errors, {info.title}]({plot_name})", "",
-              "Commands:", "", "```sh"]
+    lines += [verdict(rows, pers), "", f"![per-step errors, {info.title}]({plot_name})", ""]
+    lines += drawing(rows.get("pvlstm"), plot_dir)
+    lines += ["Commands:", "", "```sh"]
     lines += [shown_command(r.command) for r in ok]
     lines += ["```", ""]
     return lines
@@ -500,7 +516,8 @@ def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str,
             continue
         plot_name = f"results_{key}_per_step.png"
         plot(key, rows, os.path.join(plot_dir, plot_name))
-        lines += set_section(key, rows, plot_name, os.path.relpath(os.path.join(ROOT, "weights", "README.md"), plot_dir))
+        lines += set_section(key, rows, plot_name, os.path.relpath(os.path.join(ROOT, "weights", "README.md"), plot_dir),
+                             plot_dir)
     lines += paper_section()
     return lines
 

@@ -89,6 +89,34 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseNestedList(std::strin
   return m;
 }
 
+/// What a list cell must hold, for parseListCell: lists of `dim` numbers, exactly
+/// `steps` of them when steps >= 0, and between `minSteps` and `maxSteps`. `why` ends
+/// the message of a wrong count ("(the input's horizon)").
+struct ListShape {
+  int dim = 6;
+  Eigen::Index steps = -1;
+  Eigen::Index minSteps = 0;
+  Eigen::Index maxSteps = Eigen::NumTraits<Eigen::Index>::highest();
+  std::string why;
+};
+
+/// parseNestedList with its count of entries checked against `shape`: the one reader
+/// of the box, label and attribute cells of the CSVs.
+template <typename Scalar>
+Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseListCell(std::string_view cell, const ListShape& shape,
+                                                                    const std::string& where) {
+  auto m = parseNestedList<Scalar>(cell, shape.dim, where);
+  const std::string n = std::to_string(m.cols()) + (m.cols() == 1 ? " entry" : " entries");
+  const std::string why = shape.why.empty() ? "" : " " + shape.why;
+  if (shape.steps >= 0 && m.cols() != shape.steps)
+    throw Error(where + ": " + n + ", expected " + std::to_string(shape.steps) + why);
+  if (m.cols() < shape.minSteps)
+    throw Error(where + ": " + n + ", fewer than " + std::to_string(shape.minSteps) + why);
+  if (m.cols() > shape.maxSteps)
+    throw Error(where + ": " + n + " exceed the limit of " + std::to_string(shape.maxSteps) + " (Limits::maxSteps)");
+  return m;
+}
+
 /// Appends `v` as Python's repr() writes a float: shortest round-trip digits, fixed
 /// notation with at least one decimal for 1e-4 <= |v| < 1e16, else d.ddde+XX.
 template <typename Scalar>

@@ -9,7 +9,7 @@ work=$2
 rm -rf "$work" && mkdir -p "$work"
 quiet() { "$@" >"$work/log" 2>&1 || { cat "$work/log"; exit 1; }; }
 fixture=$src/tests/fixtures/h96_o4p4_attr_last.safetensors
-quiet cmake -S "$src" -B "$work/lib" -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF \
+quiet cmake -S "$src" -B "$work/lib" -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_CLI=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF \
   -DBBOXPRED_BUILD_BENCHMARKS=OFF -DCMAKE_INSTALL_PREFIX="$work/prefix"
 quiet cmake --build "$work/lib"
 quiet cmake --install "$work/lib"

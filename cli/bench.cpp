@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <iostream>
+#include <memory>
 #include <thread>
 
 namespace bboxpred::cli {
@@ -46,40 +47,44 @@ double secondsPerBatch(const PVLSTM<float>& model, Eigen::Index batch, Eigen::In
 
 }  // namespace
 
-int runBench(int argc, char** argv) {
-  const Args a(argc, argv, {"--weights", "--batch", "--threads", "--observe", "--horizon", "--hidden", "--seconds", "--task",
-                "--kernel"},
-               {"--json", "--bf16"});
+struct BenchArgs {
+  ModelOptions model;
+  long batch = 0;  // 0: 1, 8, 32, 64, 256
+  long threads = 1, observe = 0, hidden = 512, seconds = 2;
+  bool json = false;
+};
+
+int bench(const BenchArgs& a) {
   const Limits limits;
+  if (a.model.useDouble) throw UsageError("--double: bench times float models (float64 is in bench_pvlstm)");
+  const LoadOptions options = a.model.load();
   std::string source;
   const PVLSTM<float> model = [&] {
-    if (const auto w = a.get("--weights")) {
-      source = *w;
-      return PVLSTM<float>::load(*w, loadOptions(a));
+    if (!a.model.weights.empty()) {
+      source = a.model.weights;
+      return PVLSTM<float>::load(a.model.weights, options);
     }
     // The paper's nuScenes setting, with random weights.
     ModelConfig c;
-    c.task = Task::Box3DAttribute;
-    if (a.get("--task")) c.task = *loadOptions(a).task;
-    c.hiddenSize = a.positive("--hidden", 512, long(limits.maxHiddenSize));
-    c.observe = a.positive("--observe", 4, long(limits.maxSteps));
-    c.horizon = a.positive("--horizon", 4, long(limits.maxSteps));
-    c.bf16Weights = a.flag("--bf16");
-    c.kernel = loadOptions(a).kernel;
+    c.task = options.task.value_or(Task::Box3DAttribute);
+    c.hiddenSize = a.hidden;
+    c.observe = a.observe ? a.observe : 4;
+    c.horizon = options.horizon.value_or(4);
+    c.bf16Weights = options.bf16Weights;
+    c.kernel = options.kernel;
     source = "random weights, H = " + std::to_string(c.hiddenSize);
     return PVLSTM<float>::random(c, 1);
   }();
-  const Eigen::Index observe =
-      a.positive("--observe", model.config().observe ? model.config().observe : 4, long(limits.maxSteps));
-  const std::size_t threads = std::size_t(a.positive("--threads", 1, limits.maxThreads));
-  const double budget = double(a.positive("--seconds", 2, 3600));
+  const Eigen::Index observe = a.observe ? a.observe : model.config().observe ? model.config().observe : 4;
+  const std::size_t threads = std::size_t(a.threads);
+  const double budget = double(a.seconds);
   std::vector<Eigen::Index> batches;
-  if (a.get("--batch")) batches = {a.positive("--batch", 1, long(limits.maxBatch))};
+  if (a.batch) batches = {a.batch};
   else batches = {1, 8, 32, 64, 256};
 
   nlohmann::json results = nlohmann::json::array();
   const double flops = model.flopsPerPedestrian(observe);
-  if (!a.flag("--json"))
+  if (!a.json)
     std::cout << "model: " << source << ", task " << taskName(model.config().task) << ", observe " << observe
               << ", horizon " << model.config().horizon << ", " << threads << " thread(s)"
               << (model.config().bf16Weights ? ", BF16 weights" : "") << ", kernel " << model.kernel().name << " ("
@@ -95,14 +100,14 @@ int runBench(int argc, char** argv) {
     const double usPerPed = 1e6 * s / double(b);
     const double pedsPerSec = double(b) * double(threads) / s;
     const double gflops = pedsPerSec * flops * 1e-9;
-    if (a.flag("--json")) {
+    if (a.json) {
       results.push_back({{"batch", b}, {"threads", threads}, {"us_per_pedestrian", usPerPed},
                          {"pedestrians_per_second", pedsPerSec}, {"gflops", gflops}});
     } else {
       std::printf("%5ld  %13.1f  %13.0f  %7.1f\n", long(b), usPerPed, pedsPerSec, gflops);
     }
   }
-  if (a.flag("--json"))
+  if (a.json)
     std::cout << nlohmann::json{{"model", source}, {"hidden_size", model.config().hiddenSize}, {"observe", observe},
                                 {"horizon", model.config().horizon}, {"task", taskName(model.config().task)}, {"bf16_weights", model.config().bf16Weights},
                                 {"kernel", model.kernel().name}, {"vector_bits", model.kernel().floatBits},
@@ -110,6 +115,31 @@ int runBench(int argc, char** argv) {
                      .dump(2, ' ', false, nlohmann::json::error_handler_t::replace)
               << "\n";
   return 0;
+}
+
+Command addBench(CLI::App& top) {
+  const auto a = std::make_shared<BenchArgs>();
+  CLI::App* app = addCommand(
+      top, "bench", "per-pedestrian latency of the model on this machine",
+      "The median over repetitions of predict() on a batch, in microseconds per pedestrian. Without --weights: "
+      "random weights, H = 512, observe 4, predict 4, attribute head (the paper's nuScenes setting). "
+      "docs/benchmarks.md compares it with PyTorch.");
+  a->model.declare(*app, false);
+  const Limits limits;
+  addCount(*app, "--batch", a->batch, "pedestrians per call (default: 1, 8, 32, 64 and 256 in turn)",
+           long(limits.maxBatch), "Limits::maxBatch");
+  addCount(*app, "--threads", a->threads, "threads calling the model at once, each on its own workspace",
+           long(limits.maxThreads), "Limits::maxThreads")
+      ->capture_default_str();
+  addCount(*app, "--observe", a->observe, "observed boxes per pedestrian (default: the file's, else 4)",
+           long(limits.maxSteps), "Limits::maxSteps");
+  addCount(*app, "--hidden", a->hidden, "hidden size of the random model", long(limits.maxHiddenSize),
+           "Limits::maxHiddenSize")
+      ->capture_default_str()
+      ->excludes("--weights");
+  addCount(*app, "--seconds", a->seconds, "time budget per batch size", 3600)->capture_default_str();
+  app->add_flag("--json", a->json, "one JSON object on stdout (with the kernel and its vector width)");
+  return {app, [a] { return bench(*a); }};
 }
 
 }  // namespace bboxpred::cli

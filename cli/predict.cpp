@@ -4,6 +4,7 @@
 #include "cli.hpp"
 
 #include <iostream>
+#include <memory>
 
 namespace bboxpred::cli {
 namespace {
@@ -62,13 +63,21 @@ void predictRange(const PVLSTM<Scalar>& model, const std::vector<TrackBatch<Scal
   }
 }
 
+struct PredictArgs {
+  ModelOptions model;
+  std::string input, output;
+  long batch = 64, threads = 1;
+};
+
 template <typename Scalar>
-int predictAs(const Args& a) {
+int predictAs(const PredictArgs& a) {
   const Limits limits;
-  const std::string input = a.require("--input"), output = a.require("--output"), weights = a.require("--weights");
-  const Eigen::Index batch = a.positive("--batch", 64, long(limits.maxBatch));
-  const std::size_t threads = std::size_t(a.positive("--threads", 1, limits.maxThreads));
-  const LoadOptions options = loadOptions(a);
+  const std::string& input = a.input;
+  const std::string& output = a.output;
+  const std::string& weights = a.model.weights;
+  const Eigen::Index batch = a.batch;
+  const std::size_t threads = std::size_t(a.threads);
+  const LoadOptions options = a.model.load();
   const auto model = PVLSTM<Scalar>::load(weights, options);
   if (double(threads) * model.workspaceBytes(batch) > double(limits.maxWorkspaceBytes))
     throw UsageError("--batch " + std::to_string(batch) + " with --threads " + std::to_string(threads) + " needs " +
@@ -86,19 +95,16 @@ int predictAs(const Args& a) {
   for (auto& s : state) s.ws = model.makeWorkspace(batch);
   const std::size_t blockRows = threads * std::max<std::size_t>(kRowsPerThread, std::size_t(batch));
   std::vector<TrackBatch<Scalar>> tracks;
+  ListShape shape;
+  shape.minSteps = 2;
+  shape.maxSteps = limits.maxSteps;
+  shape.why = "(the model needs at least 2 observed boxes)";
   CsvRecord record;
   std::size_t total = 0;
   for (bool more = true; more;) {
     tracks.clear();
-    while (tracks.size() < blockRows && (more = in.next(record))) {
-      const std::string where = in.where(record, col);
-      tracks.push_back(parseNestedList<Scalar>(record.fields[col], 6, where));
-      if (tracks.back().cols() < 2)
-        throw Error(where + ": a track of " + std::to_string(tracks.back().cols()) + " box(es); at least 2 are needed");
-      if (tracks.back().cols() > limits.maxSteps)
-        throw Error(where + ": a track of " + std::to_string(tracks.back().cols()) + " boxes exceeds the limit of " +
-                    std::to_string(limits.maxSteps) + " (Limits::maxSteps)");
-    }
+    while (tracks.size() < blockRows && (more = in.next(record)))
+      tracks.push_back(parseListCell<Scalar>(record.fields[col], shape, in.where(record, col)));
     if (tracks.empty()) break;
     const std::size_t per = (tracks.size() + threads - 1) / threads;
     runThreads(threads, [&](std::size_t t) {
@@ -117,10 +123,23 @@ int predictAs(const Args& a) {
 
 }  // namespace
 
-int runPredict(int argc, char** argv) {
-  const Args a(argc, argv, {"--weights", "--input", "--output", "--task", "--horizon", "--batch", "--threads", "--kernel"},
-               {"--double", "--bf16"});
-  return a.flag("--double") ? predictAs<double>(a) : predictAs<float>(a);
+Command addPredict(CLI::App& top) {
+  const auto a = std::make_shared<PredictArgs>();
+  CLI::App* app = addCommand(
+      top, "predict", "future boxes for every row of a tracks CSV",
+      "Reads the bounding_box column of a tracks CSV and writes row, predicted_bounding_box (and, for the attribute "
+      "task, predicted_attribute) as Python list literals, one output row per input row; row counts data rows from "
+      "0. Streams: memory depends on --batch and --threads, not on the input's size.");
+  a->model.declare(*app, true);
+  addText(*app, "--input", a->input, "tracks CSV")->required();
+  addText(*app, "--output", a->output, "output CSV (written whole or not at all; never an input)")->required();
+  const Limits limits;
+  addCount(*app, "--batch", a->batch, "pedestrians per model call", long(limits.maxBatch), "Limits::maxBatch")
+      ->capture_default_str();
+  addCount(*app, "--threads", a->threads, "threads, each with its own workspace", long(limits.maxThreads),
+           "Limits::maxThreads")
+      ->capture_default_str();
+  return {app, [a] { return a->model.useDouble ? predictAs<double>(*a) : predictAs<float>(*a); }};
 }
 
 }  // namespace bboxpred::cli

@@ -1,0 +1,6 @@
+find_package(CLI11 2.1 CONFIG REQUIRED)
+add_executable(bboxpred main.cpp predict.cpp evaluate.cpp bench.cpp plot.cpp)
+target_link_libraries(bboxpred PRIVATE bboxpred_programs CLI11::CLI11)
+if(BBOXPRED_INSTALL)
+  install(TARGETS bboxpred RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+endif()

@@ -1,0 +1,209 @@
+// Shared pieces of the bboxpred command line: option declarations, model options,
+// threads, outputs. The parser is CLI11: every subcommand declares its options once,
+// and its usage text is generated from those declarations.
+#pragma once
+
+#include <bboxpred/atomic_file.hpp>
+#include <bboxpred/csv.hpp>
+#include <bboxpred/error.hpp>
+#include <bboxpred/limits.hpp>
+#include <bboxpred/pvlstm.hpp>
+#include <bboxpred/python_literal.hpp>
+
+#include <CLI/CLI.hpp>
+
+#include <algorithm>
+#include <exception>
+#include <functional>
+#include <string>
+#include <system_error>
+#include <thread>
+#include <vector>
+
+namespace bboxpred::cli {
+
+/// A command line that parses but does not make sense: exit status 2, like CLI11's own
+/// parse errors (bad input is a bboxpred::Error: 1).
+struct UsageError : Error {
+  using Error::Error;
+};
+
+/// A declared subcommand: its CLI11 node, and what runs when it was given.
+struct Command {
+  CLI::App* app = nullptr;
+  std::function<int()> run;
+};
+
+Command addPredict(CLI::App& top);
+Command addEvaluate(CLI::App& top);
+Command addBench(CLI::App& top);
+Command addPlot(CLI::App& top);
+
+/// `text` wrapped at 88 columns (CLI11 prints footers as they are).
+inline std::string wrap(const std::string& text) {
+  std::string out, line;
+  std::size_t i = 0;
+  while (i < text.size()) {
+    const std::size_t j = std::min(text.find(' ', i), text.size());
+    const std::string word = text.substr(i, j - i);
+    if (!line.empty() && line.size() + 1 + word.size() > 88) {
+      out += line + "\n";
+      line.clear();
+    }
+    line += (line.empty() ? "" : " ") + word;
+    i = j + 1;
+  }
+  return out + line;
+}
+
+/// Declares subcommand `name`: `summary` in the list of commands, `details` below its
+/// options.
+inline CLI::App* addCommand(CLI::App& top, const std::string& name, const std::string& summary,
+                            const std::string& details) {
+  CLI::App* app = top.add_subcommand(name, summary);
+  app->footer("\n" + wrap(details) + "\n\n" +
+              wrap("Exit status: 0 done, 1 bad input (the message names the file, row and column, or the tensor), "
+                   "2 bad command line."));
+  return app;
+}
+
+/// A positive integer of at most `limit` (named by `limitName` in the message).
+inline CLI::Validator positiveUpTo(long long limit, const std::string& limitName) {
+  return CLI::Validator(
+      [limit, limitName](std::string& v) -> std::string {
+        std::size_t used = 0;
+        long long x = 0;
+        try {
+          x = std::stoll(v, &used);
+        } catch (const std::logic_error&) {
+          used = 0;
+        }
+        if (used != v.size() || v.empty() || x <= 0) return "wants a positive integer, not '" + v + "'";
+        if (x > limit)
+          return v + " exceeds the limit of " + std::to_string(limit) + (limitName.empty() ? "" : " (" + limitName + ")");
+        return {};
+      },
+      "");
+}
+
+/// A non-empty string (a file name, a name).
+inline const CLI::Validator& nonEmpty() {
+  static const CLI::Validator v([](std::string& s) -> std::string { return s.empty() ? "needs a non-empty value" : ""; },
+                                "");
+  return v;
+}
+
+/// Declares a positive integer option bound to `value`.
+template <typename Int>
+CLI::Option* addCount(CLI::App& app, const std::string& name, Int& value, const std::string& help, long long limit,
+                      const std::string& limitName = {}) {
+  return app.add_option(name, value, help + " (1 .. " + std::to_string(limit) + ")")
+      ->check(positiveUpTo(limit, limitName))
+      ->type_name("N");
+}
+
+/// Declares a file or name option bound to `value`.
+inline CLI::Option* addText(CLI::App& app, const std::string& name, std::string& value, const std::string& help,
+                            const std::string& type = "FILE") {
+  return app.add_option(name, value, help)->check(nonEmpty())->type_name(type);
+}
+
+/// The options that choose and load a model: --weights, --task, --horizon, --double,
+/// --bf16, --kernel.
+struct ModelOptions {
+  std::string weights, task, kernel;
+  long horizon = 0;  // 0: the file's
+  bool useDouble = false, bf16 = false;
+
+  /// `withHorizon` false for commands whose horizon comes from elsewhere (evaluate).
+  void declare(CLI::App& app, bool weightsRequired, bool withHorizon = true);
+  /// The LoadOptions they give; a UsageError for a bad task or kernel name, or for
+  /// --bf16 with --double.
+  LoadOptions load() const;
+};
+
+/// The --kernel option's value: automatic when empty.
+inline Kernel kernelOption(const std::string& v) {
+  if (v.empty()) return Kernel::automatic;
+  try {
+    return kernelFromName(v, "--kernel");
+  } catch (const Error& e) {
+    throw UsageError(e.what());
+  }
+}
+
+inline void ModelOptions::declare(CLI::App& app, bool weightsRequired, bool withHorizon) {
+  CLI::Option* w = addText(app, "--weights", weights,
+                           "weights file (safetensors, docs/weights-format.md)");
+  if (weightsRequired) w->required();
+  addText(app, "--task", task,
+          "3D_bounding_box or 3D_bounding_box-attribute; only for files without task metadata", "TASK");
+  if (withHorizon)
+    addCount(app, "--horizon", horizon, "future steps to predict (default: the file's 'predict' metadata)",
+             Limits().maxSteps, "Limits::maxSteps");
+  app.add_flag("--double", useDouble, "run the model in double precision");
+  app.add_flag("--bf16", bf16, "keep the LSTM weights in BF16 (faster; docs/bf16-accuracy.md)");
+  addText(app, "--kernel", kernel,
+          "LSTM kernel: automatic (default: BBOXPRED_KERNEL, else the fastest this CPU runs), baseline, avx2, "
+          "avx512, avx512bf16 (docs/platforms.md)",
+          "K");
+}
+
+inline LoadOptions ModelOptions::load() const {
+  LoadOptions o;
+  if (!task.empty()) {
+    try {
+      o.task = parseTask(task, "--task");
+    } catch (const Error& e) {
+      throw UsageError(e.what());
+    }
+  }
+  if (horizon > 0) o.horizon = horizon;
+  o.bf16Weights = bf16;
+  o.kernel = kernelOption(kernel);
+  if (bf16 && useDouble) throw UsageError("--bf16 and --double: BF16 weights are for float models");
+  return o;
+}
+
+/// Runs fn(i) for i in [0, n), fn(0) on the calling thread and the others on threads
+/// of their own, and returns when all are done; rethrows the first exception. A
+/// thread the system refuses is an Error (never std::terminate: the started threads
+/// are joined first).
+template <typename F>
+void runThreads(std::size_t n, F&& fn) {
+  std::vector<std::exception_ptr> errors(n);
+  std::vector<std::thread> pool;
+  pool.reserve(n);
+  const auto guarded = [&](std::size_t i) {
+    try {
+      fn(i);
+    } catch (...) {
+      errors[i] = std::current_exception();
+    }
+  };
+  std::string refused;
+  for (std::size_t i = 1; i < n && refused.empty(); ++i) {
+    try {
+      pool.emplace_back(guarded, i);
+    } catch (const std::system_error& e) {
+      refused = "--threads " + std::to_string(n) + ": the system refused thread " + std::to_string(i + 1) + ": " + e.what();
+    }
+  }
+  if (refused.empty()) guarded(0);
+  for (auto& t : pool) t.join();
+  if (!refused.empty()) throw Error(refused);
+  for (auto& e : errors)
+    if (e) std::rethrow_exception(e);
+}
+
+/// Removes an AtomicFile's temporary on SIGINT, SIGTERM and SIGHUP while it lives,
+/// then lets the signal end the process as it would have.
+class TemporaryGuard {
+ public:
+  explicit TemporaryGuard(const AtomicFile& f);
+  ~TemporaryGuard();
+  TemporaryGuard(const TemporaryGuard&) = delete;
+  TemporaryGuard& operator=(const TemporaryGuard&) = delete;
+};
+
+}  // namespace bboxpred::cli

@@ -1,0 +1,257 @@
+// bboxpred evaluate: the paper's metrics of a prediction source on a CSV in the public
+// repository's layout (docs/metrics.md), streamed a block of rows at a time.
+#include "sources.hpp"
+
+#include <bboxpred/metrics.hpp>
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cstdio>
+#include <iostream>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace bboxpred::cli {
+namespace {
+
+struct EvaluateArgs : SourceArgs {
+  long batchMean = 0;  // 0: pooled
+  bool json = false, perStep = false;
+};
+
+/// Degenerate-box warnings: the first few in full, the rest counted. With --batch-mean B
+/// only rows of complete batches count, as in the summary: a row's warnings wait until
+/// its batch is known to be complete (a later row, or finish() with the row count).
+class Warnings {
+ public:
+  static constexpr std::size_t kShown = 10;
+  explicit Warnings(Eigen::Index batch) : batch_(batch) {}
+  void add(Eigen::Index row, std::string w) {
+    if (!batch_) return commit(std::move(w));
+    if (!pending_.empty() && pending_.front().first / batch_ < row / batch_) flush();
+    pending_.emplace_back(row, std::move(w));
+  }
+  /// After the last of `rows` rows: the pending ones of a dropped partial batch go.
+  void finish(Eigen::Index rows) {
+    if (batch_ && !pending_.empty() && pending_.front().first < rows / batch_ * batch_) flush();
+    pending_.clear();
+  }
+  const std::vector<std::string>& shown() const { return shown_; }
+  std::size_t count() const { return count_; }
+
+ private:
+  void commit(std::string w) {
+    if (count_++ < kShown) shown_.push_back(std::move(w));
+  }
+  void flush() {
+    for (auto& p : pending_) commit(std::move(p.second));
+    pending_.clear();
+  }
+  Eigen::Index batch_;
+  std::vector<std::pair<Eigen::Index, std::string>> pending_;
+  std::vector<std::string> shown_;
+  std::size_t count_ = 0;
+};
+
+/// Non-finite predictions cannot be evaluated; degenerate boxes can (IoU 0) and are
+/// reported.
+void checkBoxes(const InputStream& in, const Block& b, const PredictionSource& src, const Prediction<double>& p,
+                Warnings& warnings) {
+  const EvaluationSet& s = in.set();
+  if (p.boxes.rows() != 6 || p.boxes.cols() != b.n * s.horizon)
+    throw Error(src.name + ": the prediction source returned " + std::to_string(p.boxes.rows()) + " x " +
+                std::to_string(p.boxes.cols()) + " boxes, expected 6 x " + std::to_string(b.n * s.horizon));
+  if (p.attributes.size() > 0 && (p.attributes.rows() != 3 || p.attributes.cols() != b.n * s.horizon))
+    throw Error(src.name + ": the prediction source returned " + std::to_string(p.attributes.rows()) + " x " +
+                std::to_string(p.attributes.cols()) + " attributes, expected 3 x " + std::to_string(b.n * s.horizon));
+  for (Eigen::Index k = 0; k < b.n; ++k)
+    for (Eigen::Index t = 0; t < s.horizon; ++t) {
+      const Eigen::Index c = k * s.horizon + t;
+      const std::string box = ", step " + std::to_string(t);
+      if (!p.boxes.col(c).allFinite()) throw Error(src.where(in, b, k) + box + ": non-finite predicted box");
+      if (p.attributes.size() > 0 && !p.attributes.col(c).allFinite())
+        throw Error(src.where(in, b, k) + box + ": non-finite predicted attribute");
+      if (isDegenerateBox(b.truth.col(c)))
+        warnings.add(b.first + k, in.reader().where(b.records[std::size_t(k)], in.futureColumn()) + box +
+                                      ": degenerate ground-truth box (a size <= 0), IoU counted as 0");
+      if (isDegenerateBox(p.boxes.col(c)))
+        warnings.add(b.first + k, src.where(in, b, k) + box + ": degenerate predicted box (a size <= 0), IoU counted as 0");
+    }
+}
+
+std::string fixed(double v, int digits = 4) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
+  return buf;
+}
+
+std::string pad(const std::string& s, std::size_t w, bool left = false) {
+  if (s.size() >= w) return s;
+  return left ? s + std::string(w - s.size(), ' ') : std::string(w - s.size(), ' ') + s;
+}
+
+nlohmann::json toJson(const EvaluateArgs& a, const EvaluationSet& s, const PredictionSource& src,
+                      const Metrics& m) {
+  using nlohmann::json;
+  json j;
+  j["model"] = src.name;
+  j["input"] = a.input;
+  j["count"] = m.count;
+  j["horizon"] = m.horizon;
+  j["observe"] = s.observe;
+  j["aggregation"] = m.aggregation == Aggregation::Pooled ? "pooled" : "batch-mean";
+  if (m.aggregation == Aggregation::BatchMean) {
+    j["batch_size"] = m.batchSize;
+    j["dropped"] = m.dropped;
+  }
+  j["ade"] = m.ade;
+  j["fde"] = m.fde;
+  j["aiou"] = m.aiou;
+  j["fiou"] = m.fiou;
+  j["size_error"] = {m.sizeError(0), m.sizeError(1), m.sizeError(2)};
+  j["degenerate"] = m.degenerate;
+  j["degenerate_predicted"] = m.degeneratePredicted;
+  j["degenerate_truth"] = m.degenerateTruth;
+  if (m.hasAttributes()) {
+    j["accuracy"] = m.finalAccuracy;
+    j["accuracy_all_steps"] = m.accuracy;
+    j["attribute_target"] = s.targetColumn;
+    json conf = json::array();
+    for (int r = 0; r < 3; ++r)
+      conf.push_back({m.finalConfusion(r, 0), m.finalConfusion(r, 1), m.finalConfusion(r, 2)});
+    json classes = json::array();
+    for (int c = 0; c < 3; ++c)
+      classes.push_back(attributeName(static_cast<Attribute>(c)));
+    j["confusion"] = {{"classes", classes},
+                      {"rows", "target"},
+                      {"final_step", conf}};
+  }
+  if (a.perStep) {
+    json ps;
+    std::vector<double> d(m.perStepDisplacement.data(), m.perStepDisplacement.data() + m.horizon);
+    std::vector<double> q(m.perStepIou.data(), m.perStepIou.data() + m.horizon);
+    ps["displacement"] = d;
+    ps["iou"] = q;
+    json se = json::array();
+    for (Eigen::Index t = 0; t < m.horizon; ++t)
+      se.push_back({m.perStepSizeError(0, t), m.perStepSizeError(1, t), m.perStepSizeError(2, t)});
+    ps["size_error"] = se;
+    if (m.hasAttributes())
+      ps["accuracy"] = std::vector<double>(m.perStepAccuracy.data(),
+                                           m.perStepAccuracy.data() + m.horizon);
+    j["per_step"] = ps;
+  }
+  return j;
+}
+
+void printTable(std::ostream& out, const EvaluateArgs& a, const EvaluationSet& s,
+                const PredictionSource& src, const Metrics& m, bool attrsPredicted) {
+  out << a.input << ": " << s.n << " tracks, observe " << s.observe << ", horizon " << m.horizon
+      << "; ";
+  if (m.aggregation == Aggregation::Pooled)
+    out << "pooled mean over " << m.count << " tracks\n";
+  else
+    out << "mean of " << m.count / m.batchSize << " batch means of " << m.batchSize
+        << " tracks (" << m.dropped << " tracks of the last partial batch dropped)\n";
+  const std::size_t w = std::max<std::size_t>(20, src.name.size() + 2);
+  const bool acc = m.hasAttributes();
+  out << pad("model", w, true) << pad("ADE", 9) << pad("FDE", 9) << pad("AIOU", 9) << pad("FIOU", 9);
+  if (acc) out << pad("action", 10);
+  out << "\n" << pad(src.name, w, true) << pad(fixed(m.ade), 9) << pad(fixed(m.fde), 9)
+      << pad(fixed(m.aiou), 9) << pad(fixed(m.fiou), 9);
+  if (acc) out << pad(fixed(100 * m.finalAccuracy, 1) + " %", 10);
+  out << "\n";
+  out << "size error |w| |h| |d|: " << fixed(m.sizeError(0)) << " " << fixed(m.sizeError(1)) << " "
+      << fixed(m.sizeError(2)) << " m\n";
+  if (acc)
+    out << "action: accuracy at the last step against '" << s.targetColumn << "', "
+        << fixed(100 * m.accuracy, 1) << " % over all steps\n";
+  else if (attrsPredicted)
+    out << "action: no '" << s.targetColumn << "' column in the input, no accuracy\n";
+  if (m.degenerate > 0)
+    out << "degenerate: " << m.degenerate << " (track, step) pairs with a size <= 0 ("
+        << m.degeneratePredicted << " predicted, " << m.degenerateTruth
+        << " ground-truth boxes), IoU counted as 0\n";
+  if (a.perStep) {
+    out << "\n" << pad("step", 6) << pad("displacement", 14) << pad("IoU", 9) << pad("|w|", 9)
+        << pad("|h|", 9) << pad("|d|", 9);
+    if (acc) out << pad("action", 10);
+    out << "\n";
+    for (Eigen::Index t = 0; t < m.horizon; ++t) {
+      out << pad(std::to_string(t + 1), 6) << pad(fixed(m.perStepDisplacement(t)), 14)
+          << pad(fixed(m.perStepIou(t)), 9) << pad(fixed(m.perStepSizeError(0, t)), 9)
+          << pad(fixed(m.perStepSizeError(1, t)), 9) << pad(fixed(m.perStepSizeError(2, t)), 9);
+      if (acc) out << pad(fixed(100 * m.perStepAccuracy(t), 1) + " %", 10);
+      out << "\n";
+    }
+  }
+}
+
+int evaluate(const EvaluateArgs& args) {
+  const Limits limits;
+  InputStream input(args, limits);
+  const std::unique_ptr<PredictionSource> source = makeSource(args, input, limits);
+  MetricsOptions opt;
+  if (args.batchMean > 0) opt = MetricsOptions::reference(args.batchMean);
+  MetricsAccumulator<double> acc(input.set().horizon, opt);
+  Warnings warnings(args.batchMean);
+  const bool attrsPredicted = source->predictsAttributes();
+  Block block;
+  while (input.next(block, attrsPredicted)) {
+    const Prediction<double> pred = source->predict(input, block);
+    checkBoxes(input, block, *source, pred, warnings);
+    try {
+      if (attrsPredicted && block.targets.size() > 0)
+        acc.add(pred.boxes, block.truth, pred.attributes, block.targets, block.first);
+      else
+        acc.add(pred.boxes, block.truth, block.first);
+    } catch (const Error& e) {  // its tracks are counted from 0 over the whole input
+      throw Error(args.input + " against " + source->name + ": " + e.what());
+    }
+  }
+  source->finish(input);
+  warnings.finish(input.set().n);
+  for (const auto& w : warnings.shown()) std::cerr << "warning: " << w << "\n";
+  if (warnings.count() > Warnings::kShown)
+    std::cerr << "warning: ... and " << warnings.count() - Warnings::kShown << " more degenerate boxes\n";
+  const Metrics m = [&] {
+    try {
+      return acc.finalize();
+    } catch (const Error& e) {
+      throw Error(args.input + (args.batchMean ? " with --batch-mean " + std::to_string(args.batchMean) : "") +
+                  ": " + e.what());
+    }
+  }();
+  if (args.json)
+    std::cout << toJson(args, input.set(), *source, m).dump(1, ' ', false, nlohmann::json::error_handler_t::replace) << "\n";
+  else
+    printTable(std::cout, args, input.set(), *source, m, attrsPredicted);
+  return 0;
+}
+
+}  // namespace
+
+Command addEvaluate(CLI::App& top) {
+  const auto a = std::make_shared<EvaluateArgs>();
+  CLI::App* app = addCommand(
+      top, "evaluate", "the paper's metrics of predictions, a model or a baseline",
+      "ADE, FDE, AIOU and FIOU (and the action accuracy of the attribute task) of a prediction source against the "
+      "future_bounding_box column of a tracks CSV (docs/metrics.md). Degenerate boxes (a size <= 0) count as IoU 0 "
+      "and are reported on standard error.");
+  a->declare(*app);
+  addCount(*app, "--batch-mean", a->batchMean,
+           "the public test.py's aggregation: the mean of per-batch means over batches of B tracks in file order, "
+           "the last partial batch dropped (B = 100 reproduces it); default: the pooled mean over all tracks",
+           std::numeric_limits<int>::max());
+  app->add_flag("--json", a->json, "one JSON object on stdout");
+  app->add_flag("--per-step", a->perStep, "also report every metric at every future step");
+  return {app, [a] {
+            a->check();
+            return evaluate(*a);
+          }};
+}
+
+}  // namespace bboxpred::cli

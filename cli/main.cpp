@@ -1,0 +1,119 @@
+// bboxpred: predict, evaluate, benchmark and plot PV-LSTM pedestrian box forecasts.
+#include "cli.hpp"
+
+#include <csignal>
+#include <cstring>
+#include <iostream>
+#include <iterator>
+#include <new>
+
+#include <unistd.h>
+
+namespace {
+
+// The temporary output of the running command, removed if a signal ends the process.
+char temporaryPath[4096];
+volatile std::sig_atomic_t temporaryArmed = 0;
+// The signals that end a process by default; the guard catches those not ignored.
+constexpr int kFatalSignals[] = {SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGXCPU, SIGUSR1, SIGUSR2, SIGALRM};
+struct sigaction previous[sizeof kFatalSignals / sizeof kFatalSignals[0]];
+
+extern "C" void removeTemporaryAndDie(int sig) {
+  if (temporaryArmed) ::unlink(temporaryPath);
+  std::signal(sig, SIG_DFL);
+  std::raise(sig);
+}
+
+constexpr const char* kFooter = R"(
+The input CSVs are in the public repository's layout (columns bounding_box,
+future_bounding_box; label / future_label for the attribute task), cells as Python
+list literals. Exit status: 0 done, 1 bad input (the message names the file, row and
+column), 2 bad command line. bboxpred COMMAND --help shows a command's options.)";
+
+}  // namespace
+
+namespace bboxpred::cli {
+
+TemporaryGuard::TemporaryGuard(const AtomicFile& f) {
+  const std::string& p = f.temporaryPath();
+  if (p.size() >= sizeof temporaryPath) return;  // too long to record: a signal leaves it behind
+  std::memcpy(temporaryPath, p.c_str(), p.size() + 1);
+  temporaryArmed = 1;
+  struct sigaction act {};
+  act.sa_handler = removeTemporaryAndDie;
+  sigemptyset(&act.sa_mask);
+  for (std::size_t i = 0; i < std::size(kFatalSignals); ++i) {
+    sigaction(kFatalSignals[i], nullptr, &previous[i]);
+    // A signal the parent ignores (nohup, a background job) stays ignored.
+    if (previous[i].sa_handler != SIG_IGN) sigaction(kFatalSignals[i], &act, nullptr);
+  }
+}
+
+TemporaryGuard::~TemporaryGuard() {
+  for (std::size_t i = 0; i < std::size(kFatalSignals); ++i) sigaction(kFatalSignals[i], &previous[i], nullptr);
+  temporaryArmed = 0;
+}
+
+}  // namespace bboxpred::cli
+
+int main(int argc, char** argv) {
+  namespace cli = bboxpred::cli;
+  CLI::App app("bboxpred: predict, evaluate, benchmark and plot PV-LSTM pedestrian box forecasts", "bboxpred");
+  app.footer(kFooter);
+  app.require_subcommand(1);
+  const cli::Command commands[] = {cli::addPredict(app), cli::addEvaluate(app), cli::addBench(app), cli::addPlot(app)};
+  app.set_help_all_flag("--help-all", "this help with every command's options");
+  // A closed standard output (`| head`) is an error to report, not a signal to die of.
+  std::signal(SIGPIPE, SIG_IGN);
+  // Likewise a file-size limit (ulimit -f): the write fails with EFBIG and is reported.
+  std::signal(SIGXFSZ, SIG_IGN);
+  std::string name = "bboxpred";
+  const auto flushed = [&](int status) {
+    std::cout.flush();
+    if (std::cout) return status;
+    std::cerr << name << ": error: cannot write to standard output\n";
+    return status ? status : 1;
+  };
+  const auto usage = [&](const std::string& what) {
+    std::cerr << name << ": usage error: " << what << "\n(" << name << " --help shows the options)\n";
+    return 2;
+  };
+  try {
+    try {
+      app.parse(argc, argv);
+    } catch (const CLI::CallForHelp&) {
+      for (const auto& c : commands)
+        if (c.app->parsed()) return flushed((std::cout << c.app->help("bboxpred"), 0));
+      return flushed((std::cout << app.help(), 0));
+    } catch (const CLI::CallForAllHelp&) {
+      return flushed((std::cout << app.help("", CLI::AppFormatMode::All), 0));
+    } catch (const CLI::ParseError& e) {
+      for (const auto& c : commands)
+        if (c.app->parsed()) name = "bboxpred " + c.app->get_name();
+      if (name == "bboxpred" && argc < 2) {
+        std::cerr << app.help();
+        return 2;
+      }
+      if (name == "bboxpred" && argv[1][0] != '-')
+        return usage("unknown command '" + std::string(argv[1]) + "' (predict, evaluate, bench, plot)");
+      return usage(e.what());
+    }
+    for (const auto& c : commands)
+      if (c.app->parsed()) {
+        name = "bboxpred " + c.app->get_name();
+        return flushed(c.run());
+      }
+    return usage("no command");
+  } catch (const cli::UsageError& e) {
+    return usage(e.what());
+  } catch (const bboxpred::Error& e) {
+    std::cerr << name << ": error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::bad_alloc&) {
+    std::cerr << name << ": error: out of memory\n";
+    return 1;
+  } catch (const std::exception& e) {  // a bug: the library throws only bboxpred::Error
+    std::cerr << name << ": internal error: " << e.what() << "\n";
+    return 3;
+  }
+}

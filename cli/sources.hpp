@@ -1,0 +1,350 @@
+// The rows of a tracks CSV, read a block at a time, and the sources of predictions for
+// them (a predictions file, a weights file, a baseline): what `evaluate` scores and
+// `plot` draws.
+#pragma once
+
+#include "cli.hpp"
+
+#include <bboxpred/baselines.hpp>
+#include <bboxpred/prediction.hpp>
+
+#include <algorithm>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace bboxpred::cli {
+
+using Batch = TrackBatch<double>;
+
+/// Where the tracks and their predictions come from: the options `evaluate` and `plot`
+/// share.
+struct SourceArgs {
+  std::string input, predictions, baseline;
+  ModelOptions model;
+  std::string attributeTarget = "observed";
+  long horizon = 0;  // 0: the input's T_pred
+  long window = 1;   // constant-velocity
+
+  /// Declares them on `app`.
+  void declare(CLI::App& app);
+  /// The checks CLI11 cannot state: exactly one source; a UsageError otherwise.
+  void check() const;
+};
+
+inline void SourceArgs::declare(CLI::App& app) {
+  const Limits limits;
+  addText(app, "--input", input,
+          "CSV with bounding_box (observed) and future_bounding_box columns (the public repository's layout); "
+          "label / future_label one-hot attributes give the action accuracy when present")
+      ->required();
+  addText(app, "--predictions", predictions,
+          "CSV with one row per input row and a predicted_bounding_box column (absolute boxes), optionally "
+          "predicted_attribute (what bboxpred predict writes)");
+  addText(app, "--baseline", baseline, "zero-velocity (the paper's Zero-Vel) or constant-velocity", "NAME")
+      ->check(CLI::IsMember({"zero-velocity", "constant-velocity"}));
+  model.declare(app, false, false);
+  addCount(app, "--window", window, "constant-velocity: the mean of the last N velocities", limits.maxSteps,
+           "Limits::maxSteps")
+      ->capture_default_str();
+  addCount(app, "--horizon", horizon, "the first N future steps (default: all of the input's)", limits.maxSteps,
+           "Limits::maxSteps");
+  addText(app, "--attribute-target", attributeTarget,
+          "observed (the public loader: label[0 .. N-1]) or future (future_label)", "WHICH")
+      ->check(CLI::IsMember({"observed", "future"}))
+      ->capture_default_str();
+}
+
+inline void SourceArgs::check() const {
+  if (int(!predictions.empty()) + int(!baseline.empty()) + int(!model.weights.empty()) != 1)
+    throw UsageError("give exactly one of --predictions, --weights and --baseline");
+  model.load();  // the task, kernel and --bf16 / --double checks
+}
+
+/// What the input holds, fixed by its first row; every row must agree.
+struct EvaluationSet {
+  Eigen::Index n = 0;        // tracks (rows) read so far
+  Eigen::Index observe = 0;  // T_obs
+  Eigen::Index future = 0;   // T_pred in the file
+  Eigen::Index horizon = 0;  // steps evaluated, <= future
+  bool horizonGiven = false;
+  std::string targetColumn;
+};
+
+/// A block of consecutive input rows, the unit of streaming.
+struct Block {
+  Eigen::Index first = 0, n = 0;  // 0-based index of the first row, and the row count
+  std::vector<CsvRecord> records;
+  Batch observed;  // 6 x (n * observe)
+  Batch truth;     // 6 x (n * horizon)
+  Batch targets;   // 3 x (n * horizon) attribute targets, or empty (no target column)
+};
+
+constexpr Eigen::Index kBlockRows = 1024;
+
+/// Parses list cell `col` of record `r` (see parseListCell) and puts its first `keep`
+/// entries in out.middleCols(k * keep, keep).
+inline void readListCell(const CsvReader& in, const CsvRecord& r, std::size_t col, const ListShape& shape,
+                         Eigen::Index keep, Batch& out, Eigen::Index k) {
+  out.middleCols(k * keep, keep) = parseListCell<double>(r.fields[col], shape, in.where(r, col)).leftCols(keep);
+}
+
+/// Frees the text of every field of `r` but those in `keep`: a block keeps its rows'
+/// line numbers and identities, not their cells.
+inline void dropText(CsvRecord& r, const std::vector<std::size_t>& keep) {
+  for (std::size_t c = 0; c < r.fields.size(); ++c)
+    if (std::find(keep.begin(), keep.end(), c) == keep.end()) std::string().swap(r.fields[c]);
+}
+
+/// The input CSV, read a block at a time.
+class InputStream {
+ public:
+  InputStream(const SourceArgs& a, const Limits& limits)
+      : args_(a), in_(a.input, limits), obsCol_(in_.requireColumn("bounding_box")),
+        futCol_(in_.requireColumn("future_bounding_box")) {
+    set_.targetColumn = a.attributeTarget == "future" ? "future_label" : "label";
+    if (a.attributeTarget == "future" && in_.column(set_.targetColumn) < 0)
+      throw Error(a.input + ": --attribute-target future needs a 'future_label' column");
+    labelCol_ = in_.column(set_.targetColumn);
+    set_.horizonGiven = a.horizon > 0;
+    CsvRecord first;
+    if (!in_.next(first)) throw Error(a.input + ": no data rows");
+    ListShape first6;
+    first6.minSteps = 1;
+    first6.maxSteps = limits.maxSteps;
+    set_.observe = parseListCell<double>(first.fields[obsCol_], first6, in_.where(first, obsCol_)).cols();
+    set_.future = parseListCell<double>(first.fields[futCol_], first6, in_.where(first, futCol_)).cols();
+    for (const char* key : {"ID", "scene", "frame"})
+      if (in_.column(key) >= 0) keep_.push_back(std::size_t(in_.column(key)));
+    set_.horizon = set_.horizonGiven ? a.horizon : set_.future;
+    if (set_.horizon > set_.future)
+      throw Error(a.input + ": --horizon " + std::to_string(set_.horizon) + " exceeds the " +
+                  std::to_string(set_.future) + " future boxes of " + in_.where(first, futCol_));
+    pending_ = std::move(first);
+    hasPending_ = true;
+  }
+
+  const EvaluationSet& set() const { return set_; }
+  /// All data rows of the input, reading past the current block (for a message).
+  std::size_t countRows() {
+    CsvRecord r;
+    while (in_.next(r)) {
+    }
+    return in_.rows();
+  }
+  const CsvReader& reader() const { return in_; }
+  std::size_t observedColumn() const { return obsCol_; }
+  std::size_t futureColumn() const { return futCol_; }
+
+  /// The next block, targets included when `withTargets` and the input has them;
+  /// false when the input is exhausted.
+  bool next(Block& b, bool withTargets) {
+    b.first = set_.n;
+    b.records.resize(std::size_t(kBlockRows));
+    Eigen::Index n = 0;
+    while (n < kBlockRows) {
+      if (hasPending_) {
+        b.records[std::size_t(n)] = std::move(pending_);
+        hasPending_ = false;
+      } else if (!in_.next(b.records[std::size_t(n)])) {
+        break;
+      }
+      ++n;
+    }
+    b.records.resize(std::size_t(n));
+    b.n = n;
+    if (n == 0) return false;
+    const EvaluationSet& s = set_;
+    b.observed.resize(6, n * s.observe);
+    b.truth.resize(6, n * s.horizon);
+    const bool targets = withTargets && labelCol_ >= 0;
+    b.targets.resize(3, targets ? n * s.horizon : 0);
+    ListShape observed, future, labels;
+    observed.steps = s.observe;
+    future.steps = s.future;
+    observed.why = future.why = "(like row 0)";
+    labels.dim = 3;
+    labels.minSteps = s.horizon;
+    labels.why = args_.attributeTarget == "future"
+                     ? "(the horizon)"
+                     : "(the public loader takes the targets of future steps 0 .. horizon-1 from the observed "
+                       "frames' labels; try --attribute-target future)";
+    for (Eigen::Index k = 0; k < n; ++k) {
+      const auto& r = b.records[std::size_t(k)];
+      readListCell(in_, r, obsCol_, observed, s.observe, b.observed, k);
+      readListCell(in_, r, futCol_, future, s.horizon, b.truth, k);
+      if (targets) readListCell(in_, r, std::size_t(labelCol_), labels, s.horizon, b.targets, k);
+      dropText(b.records[std::size_t(k)], keep_);
+    }
+    set_.n += n;
+    return true;
+  }
+
+ private:
+  const SourceArgs& args_;
+  CsvReader in_;
+  std::size_t obsCol_, futCol_;
+  std::ptrdiff_t labelCol_ = -1;
+  std::vector<std::size_t> keep_;  // identity columns, compared with a predictions file
+  EvaluationSet set_;
+  CsvRecord pending_;
+  bool hasPending_ = false;
+};
+
+/// A prediction source: a block of input rows in, absolute future boxes
+/// (6 x (n * horizon)) and optional attribute probabilities (3 x (n * horizon)) out.
+class PredictionSource {
+ public:
+  explicit PredictionSource(std::string name) : name(std::move(name)) {}
+  virtual ~PredictionSource() = default;
+  virtual Prediction<double> predict(InputStream& in, const Block& b) = 0;
+  /// Where the prediction of row k of block b comes from, for messages.
+  virtual std::string where(const InputStream& in, const Block& b, Eigen::Index k) const {
+    return in.reader().where(b.records[std::size_t(k)], in.observedColumn()) + " (" + name + " prediction)";
+  }
+  /// Passes over block b without predicting it (a predictions file reads its rows).
+  virtual void skip(InputStream&, const Block&) {}
+  /// Called once the input is exhausted.
+  virtual void finish(const InputStream&) {}
+  virtual bool predictsAttributes() const { return false; }
+  const std::string name;
+};
+
+class BaselineSource : public PredictionSource {
+ public:
+  BaselineSource(const SourceArgs& a, const InputStream& in) : PredictionSource(a.baseline) {
+    if (a.baseline == "constant-velocity") {
+      options_.window = a.window;
+      if (in.set().observe <= a.window)
+        throw Error(a.input + ": constant-velocity with --window " + std::to_string(a.window) + " needs at least " +
+                    std::to_string(a.window + 1) + " observed boxes, row 0 has " + std::to_string(in.set().observe));
+    }
+  }
+  Prediction<double> predict(InputStream& in, const Block& b) override {
+    const EvaluationSet& s = in.set();
+    if (name == "zero-velocity") return ZeroVelocity<double>().predict(b.observed, s.observe, s.horizon);
+    return ConstantVelocity<double>(options_).predict(b.observed, s.observe, s.horizon);
+  }
+
+ private:
+  ConstantVelocity<double>::Options options_;
+};
+
+/// Predictions read from a CSV whose rows match the input's, in step with it.
+class FileSource : public PredictionSource {
+ public:
+  FileSource(const SourceArgs& a, const InputStream& in, const Limits& limits)
+      : PredictionSource(a.predictions), p_(a.predictions, limits), boxCol_(p_.requireColumn("predicted_bounding_box")),
+        attrCol_(p_.column("predicted_attribute")), rowCol_(p_.column("row")) {
+    for (const char* key : {"ID", "scene", "frame"}) {
+      const std::ptrdiff_t ci = in.reader().column(key), cp = p_.column(key);
+      if (ci >= 0 && cp >= 0) ids_.emplace_back(std::size_t(ci), std::size_t(cp));
+    }
+    const EvaluationSet& s = in.set();
+    shape_.steps = s.horizonGiven ? -1 : s.future;
+    shape_.minSteps = s.horizon;
+    shape_.why = s.horizonGiven ? "(the horizon)" : "(the input's future_bounding_box length)";
+    attrShape_ = shape_;
+    attrShape_.dim = 3;
+  }
+
+  Prediction<double> predict(InputStream& in, const Block& b) override {
+    const EvaluationSet& s = in.set();
+    records_.resize(std::size_t(b.n));
+    Prediction<double> pred;
+    pred.boxes.resize(6, b.n * s.horizon);
+    if (attrCol_ >= 0) pred.attributes.resize(3, b.n * s.horizon);
+    for (Eigen::Index k = 0; k < b.n; ++k) {
+      auto& r = records_[std::size_t(k)];
+      if (!p_.next(r))
+        throw Error(p_.path() + ": " + std::to_string(p_.rows()) + " data rows, but " + in.reader().path() +
+                    " has " + std::to_string(in.countRows()) + " (rows must match one to one)");
+      // Where both files identify the rows, the identities must agree.
+      const auto& ir = b.records[std::size_t(k)];
+      for (const auto& [ci, cp] : ids_)
+        if (r.fields[cp] != ir.fields[ci])
+          throw Error(p_.where(r, cp) + ": '" + r.fields[cp] + "' does not match " + in.reader().where(ir, ci) + " '" +
+                      ir.fields[ci] + "'");
+      if (rowCol_ >= 0 && r.fields[std::size_t(rowCol_)] != std::to_string(b.first + k))
+        throw Error(p_.where(r, std::size_t(rowCol_)) + ": '" + r.fields[std::size_t(rowCol_)] + "', expected " +
+                    std::to_string(b.first + k) + " (the predictions must be in the input's row order)");
+      readListCell(p_, r, boxCol_, shape_, s.horizon, pred.boxes, k);
+      if (attrCol_ >= 0) readListCell(p_, r, std::size_t(attrCol_), attrShape_, s.horizon, pred.attributes, k);
+      dropText(r, {});
+    }
+    return pred;
+  }
+  void skip(InputStream& in, const Block& b) override { predict(in, b); }
+  std::string where(const InputStream&, const Block&, Eigen::Index k) const override {
+    return p_.where(records_[std::size_t(k)], boxCol_);
+  }
+  bool predictsAttributes() const override { return attrCol_ >= 0; }
+  void finish(const InputStream& in) override {
+    CsvRecord r;
+    if (p_.next(r)) {
+      std::size_t rows = p_.rows();
+      while (p_.next(r)) rows = p_.rows();
+      throw Error(p_.path() + ": " + std::to_string(rows) + " data rows, but " + in.reader().path() + " has " +
+                  std::to_string(in.set().n) + " (rows must match one to one)");
+    }
+  }
+
+ private:
+  CsvReader p_;
+  std::size_t boxCol_;
+  std::ptrdiff_t attrCol_, rowCol_;  // rowCol_: bboxpred predict's 0-based `row`
+  std::vector<std::pair<std::size_t, std::size_t>> ids_;
+  ListShape shape_, attrShape_;
+  std::vector<CsvRecord> records_;
+};
+
+/// The PV-LSTM model of a weights file, run on the observed boxes.
+template <typename Scalar>
+class ModelSource : public PredictionSource {
+ public:
+  ModelSource(const SourceArgs& a, const InputStream& in) : PredictionSource(a.model.weights), model_(load(a, in)) {
+    if (in.set().observe < 2)
+      throw Error(a.input + ": row 0 has " + std::to_string(in.set().observe) +
+                  " observed box(es); the model needs at least 2");
+    ws_ = model_.makeWorkspace(64);
+  }
+  Prediction<double> predict(InputStream& in, const Block& b) override {
+    obs_ = b.observed.cast<Scalar>();
+    if (!obs_.allFinite())  // finite doubles beyond float's range
+      for (Eigen::Index c = 0; c < obs_.cols(); ++c)
+        if (!obs_.col(c).allFinite())
+          throw Error(in.reader().where(b.records[std::size_t(c / in.set().observe)], in.observedColumn()) +
+                      ": value out of range of float in box " + std::to_string(c % in.set().observe + 1));
+    model_.predict(obs_, in.set().observe, in.set().horizon, ws_, out_);
+    return Prediction<double>{out_.boxes.template cast<double>(), out_.attributes.template cast<double>()};
+  }
+  std::string where(const InputStream& in, const Block& b, Eigen::Index k) const override {
+    return in.reader().where(b.records[std::size_t(k)], in.observedColumn()) + " (model prediction)";
+  }
+  bool predictsAttributes() const override { return model_.config().attribute(); }
+
+ private:
+  static PVLSTM<Scalar> load(const SourceArgs& a, const InputStream& in) {
+    LoadOptions o = a.model.load();
+    o.horizon = in.set().horizon;
+    return PVLSTM<Scalar>::load(a.model.weights, o);
+  }
+  PVLSTM<Scalar> model_;
+  typename PVLSTM<Scalar>::Workspace ws_;
+  TrackBatch<Scalar> obs_;
+  Prediction<Scalar> out_;
+};
+
+inline std::unique_ptr<PredictionSource> makeSource(const SourceArgs& a, const InputStream& in,
+                                             const Limits& limits) {
+  if (!a.predictions.empty()) return std::make_unique<FileSource>(a, in, limits);
+  if (!a.model.weights.empty()) {
+    if (a.model.useDouble) return std::make_unique<ModelSource<double>>(a, in);
+    return std::make_unique<ModelSource<float>>(a, in);
+  }
+  return std::make_unique<BaselineSource>(a, in);
+}
+
+
+}  // namespace bboxpred::cli
