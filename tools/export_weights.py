@@ -35,7 +35,7 @@ CLAMPS = ("reference", "none")
 PRODUCER = "bboxpred tools/export_weights.py"
 # Keys computed here; extra metadata may not contradict them.
 _COMPUTED = ("format", "task", "box_dim", "hidden_size", "observe", "predict", "decoder", "clamp",
-             "selftest")
+             "input_frame", "selftest")
 
 _ALWAYS = ("speed_encoder.", "speed_decoder.", "fc_speed.")
 _POS_ENCODER = "pos_encoder."
@@ -149,11 +149,12 @@ def synthetic_tracks(count: int, observe: int, seed: int, fps: float = 2.0) -> n
 
 
 def selftest(tensors64: dict[str, np.ndarray], tensors32: dict[str, np.ndarray], observed: np.ndarray,
-              predict: int, decoder: str, attribute: bool, clamp: bool) -> dict[str, Any]:
+              predict: int, decoder: str, attribute: bool, clamp: bool,
+              input_frame: str = "absolute") -> dict[str, Any]:
     runs = []
     for tensors, dtype in ((tensors64, torch.float64), (tensors32, torch.float32)):
         model = pvlstm_torch.model_from_tensors(tensors, dtype, attribute)
-        boxes, attrs = pvlstm_torch.predict_boxes(model, observed, predict, decoder, attribute, clamp)
+        boxes, attrs = pvlstm_torch.predict_boxes(model, observed, predict, decoder, attribute, clamp, input_frame)
         runs.append((boxes.double().numpy(), None if attrs is None else attrs.double().numpy()))
     (boxes64, attrs64), (boxes32, attrs32) = runs
     if not np.isfinite(boxes64).all() or (attrs64 is not None and not np.isfinite(attrs64).all()):
@@ -170,8 +171,11 @@ def selftest(tensors64: dict[str, np.ndarray], tensors32: dict[str, np.ndarray],
 def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, observe: int, predict: int,
            decoder: str = "last_velocity", clamp: str = "reference", dtype: str = "F32",
            selftest_count: int = 4, seed: int = 0, extra_metadata: Mapping[str, str] | None = None,
-           fps: float = 2.0) -> dict[str, str]:
+           fps: float = 2.0, input_frame: str = "absolute") -> dict[str, str]:
     """Write `state_dict` as a bboxpred weights file; returns the metadata written.
+
+    input_frame other than absolute is written as the 'input_frame' key (absolute files
+    carry none, as before the key existed).
 
     selftest_count 0 writes no self-test. extra_metadata adds free-text keys
     (`producer`, `source`, `training`, ...); it may not override computed ones.
@@ -185,6 +189,8 @@ def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, ob
         raise ExportError(f"decoder must be one of {', '.join(pvlstm_torch.DECODERS)}, got {decoder!r}")
     if clamp not in CLAMPS:
         raise ExportError(f"clamp must be one of {', '.join(CLAMPS)}, got {clamp!r}")
+    if input_frame not in pvlstm_torch.INPUT_FRAMES:
+        raise ExportError(f"input_frame must be one of {', '.join(pvlstm_torch.INPUT_FRAMES)}, got {input_frame!r}")
     if dtype not in safetensors_io.DTYPES:
         raise ExportError(f"dtype must be one of {', '.join(safetensors_io.DTYPES)}, got {dtype!r}")
     if selftest_count < 0:
@@ -202,6 +208,8 @@ def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, ob
     metadata = {"format": FORMAT, "task": task, "box_dim": str(pvlstm_torch.BOX_DIM),
                 "hidden_size": str(hidden), "observe": str(observe), "predict": str(predict),
                 "decoder": decoder, "clamp": clamp, "producer": PRODUCER}
+    if input_frame != "absolute":
+        metadata["input_frame"] = input_frame
     for k, v in (extra_metadata or {}).items():
         if k in _COMPUTED:
             raise ExportError(f"metadata key {k!r} is computed by the exporter and cannot be given")
@@ -211,7 +219,7 @@ def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, ob
     if selftest_count:
         observed = synthetic_tracks(selftest_count, observe, seed, fps)
         as_f32 = {k: v.astype(np.float32) for k, v in stored.items()}
-        test = selftest(stored, as_f32, observed, predict, decoder, attribute, clamp == "reference")
+        test = selftest(stored, as_f32, observed, predict, decoder, attribute, clamp == "reference", input_frame)
         metadata["selftest"] = json.dumps(test, separators=(",", ":"), allow_nan=False)
 
     safetensors_io.save_file(stored, path, metadata, dtype=dtype)
@@ -251,6 +259,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--decoder", choices=pvlstm_torch.DECODERS,
                    help="last_velocity (public code, default) or feedback (paper text)")
     p.add_argument("--clamp", choices=CLAMPS, help="reference (x, y clamped to [-100, 100], default) or none")
+    p.add_argument("--input-frame", choices=pvlstm_torch.INPUT_FRAMES,
+                   help="the frame the model was trained to see its input in: absolute (the public code, default) "
+                        "or last_observed (each track relative to its last observed centre)")
     p.add_argument("--dtype", choices=safetensors_io.DTYPES, default="F32", help="stored dtype (default F32)")
     p.add_argument("--selftest-count", type=int, default=4, metavar="N",
                    help="tracks in the self-test batch (default 4, 0 for none)")
@@ -284,6 +295,7 @@ def main(argv: list[str] | None = None) -> int:
         written = export(state, args.output, task, observe, predict,
                          decoder=args.decoder or meta.get("decoder", "last_velocity"),
                          clamp=args.clamp or meta.get("clamp", "reference"), dtype=args.dtype,
+                         input_frame=args.input_frame or meta.get("input_frame", "absolute"),
                          selftest_count=args.selftest_count, seed=args.seed, extra_metadata=extra, fps=args.fps)
     except ExportError as e:
         print(f"{os.path.basename(sys.argv[0])}: error: {e}", file=sys.stderr)

@@ -22,6 +22,8 @@ from torch import nn
 
 DECODERS = ("last_velocity", "feedback")
 BOX_DIM = 6
+# The frames a model may see its input boxes in (weights metadata 'input_frame').
+INPUT_FRAMES = ("absolute", "last_observed")
 # The public code clamps x and y of predicted 3D positions to this range (metres).
 CLAMP_LIMIT = 100.0
 
@@ -118,18 +120,35 @@ def boxes_to_inputs(obs_boxes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor
     return obs_boxes[:, 1:] - obs_boxes[:, :-1], obs_boxes
 
 
+def frame_origin(obs_boxes: torch.Tensor, input_frame: str) -> torch.Tensor:
+    """The origin [N, 1, D] of the frame a model sees its boxes in, subtracted from the
+    observed boxes [N, T, D] and added back to the predicted ones: zero for `absolute`
+    (the public code), the last observed centre for `last_observed`; the size part is
+    always zero."""
+    if input_frame not in INPUT_FRAMES:
+        raise ValueError(f"input_frame must be one of {INPUT_FRAMES}, got {input_frame!r}")
+    origin = torch.zeros_like(obs_boxes[:, -1:])
+    if input_frame == "last_observed":
+        centre = obs_boxes.shape[-1] // 2  # (x, y, z) of 6, (x, y) of 4
+        origin[..., :centre] = obs_boxes[:, -1:, :centre]
+    return origin
+
+
 def predict_boxes(model: PVLSTM, obs_boxes: Any, horizon: int, decoder: str = "last_velocity",
-                  attribute: bool = False,
-                  clamp: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
+                  attribute: bool = False, clamp: bool = True,
+                  input_frame: str = "absolute") -> tuple[torch.Tensor, torch.Tensor | None]:
     """Absolute future boxes [N, horizon, D] (and attribute probabilities) in the
-    model's floating-point type."""
+    model's floating-point type. With `input_frame` last_observed the model sees each
+    track relative to its last observed centre, and the clamp applies in that frame."""
     dtype = next(model.parameters()).dtype
     obs = torch.as_tensor(np.asarray(obs_boxes) if not isinstance(obs_boxes, torch.Tensor)
                           else obs_boxes).to(dtype)
     with torch.no_grad():
-        speed, pos = boxes_to_inputs(obs)
+        origin = frame_origin(obs, input_frame)
+        seen = obs - origin
+        speed, pos = boxes_to_inputs(seen)
         vel, attrs = model(speed, pos, horizon, decoder=decoder, attribute=attribute)
-        return speed2pos(vel, obs[:, -1], clamp), attrs
+        return speed2pos(vel, seen[:, -1], clamp) + origin, attrs
 
 
 def required_keys(hidden_size: int, box_dim: int = BOX_DIM) -> dict[str, tuple[int, ...]]:

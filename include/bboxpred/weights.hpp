@@ -56,12 +56,6 @@ struct SelfTest {
 };
 
 namespace detail {
-/// The self-test of a file's metadata ("selftest", JSON text; detail/pvlstm_impl.hpp).
-/// `path` prefixes messages; sizes are checked against `limits` before allocation.
-BBOXPRED_INLINE SelfTest parseSelfTest(const std::string& text, const std::string& path, const Limits& limits);
-}  // namespace detail
-
-namespace detail {
 /// The self-test of a file's metadata ("selftest", JSON text; detail/weights_impl.hpp).
 /// `path` prefixes messages; sizes are checked against `limits` before allocation.
 BBOXPRED_INLINE SelfTest parseSelfTest(const std::string& text, const std::string& path, const Limits& limits);
