@@ -490,6 +490,162 @@ def test_ethucy_to_csv_lifts_windows_splits_and_labels():
         assert r.returncode != 0 and "absent.txt" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
+def test_ethucy_loso_folds_split_whole_pedestrians_and_hold_out_the_scene():
+    import box_csv
+    files = {"biwi_eth": "eth", "biwi_hotel": "hotel", "students001": "univ", "students003": "univ",
+             "crowds_zara01": "zara1"}
+    with tempfile.TemporaryDirectory() as d:
+        for n, stem in enumerate(files):
+            rows = []
+            for ped in range(1, 31):             # 30 pedestrians a file, 12 rows each
+                for k in range(12):
+                    rows.append(f"{10 * (k + ped)}.0 {ped}.0 {n + 0.3 * k:.6f} {0.01 * ped:.6f}")
+            with open(os.path.join(d, f"{stem}.txt"), "w") as fh:
+                fh.write("\n".join(rows) + "\n")
+        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--protocol", "loso",
+                     "--observe", "2", "--predict", "2", "--val-fraction", "0.2")
+        assert r.returncode == 0, r.stderr
+        per_file = 30 * (12 - 4 + 1)              # every window of every track
+        cols = ("ID", "scene", "frame")
+        val_peds = None
+        for test_scene in ("eth", "hotel", "univ", "zara1", "all"):
+            splits = ("train", "val") if test_scene == "all" else ("train", "val", "test")
+            got = {s: box_csv.read_columns(os.path.join(d, f"ethucy_loso_{test_scene}_{s}_2_2.csv"), cols)
+                   for s in splits}
+            peds = {s: set(got[s]["ID"]) for s in splits}
+            for a in splits:
+                for b in splits:
+                    assert a == b or not peds[a] & peds[b], (test_scene, a, b, peds[a] & peds[b])
+            if test_scene != "all":
+                assert set(got["test"]["scene"]) == {test_scene}, (test_scene, set(got["test"]["scene"]))
+                assert test_scene not in set(got["train"]["scene"]) | set(got["val"]["scene"]), test_scene
+                assert all(p.split("_")[0] in "".join(k for k, v in files.items() if v == test_scene)
+                           for p in peds["test"])
+                want = {s for s in files.values()} - {test_scene}
+            else:
+                want = set(files.values())
+            assert set(got["train"]["scene"]) == want and set(got["val"]["scene"]) == want, test_scene
+            n = sum(len(got[s]["ID"]) for s in splits)
+            assert n == per_file * len(files), (test_scene, n)  # nothing dropped, nothing twice
+            # The val pedestrians of a scene are the same in every fold that trains on it.
+            these = {p for p in peds["val"] if p.startswith("biwi_hotel_")}
+            if test_scene != "hotel":
+                assert these, test_scene
+                assert val_peds is None or these == val_peds, test_scene
+                val_peds = these
+            assert 0.05 < len(peds["val"]) / (len(peds["train"]) + len(peds["val"])) < 0.4
+        # The temporal protocol stays the default and writes its three files.
+        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--observe", "2", "--predict", "2")
+        assert r.returncode == 0 and os.path.exists(os.path.join(d, "ethucy_test_2_2.csv")), r.stderr
+
+
+def test_frame_origin_makes_predictions_translation_equivariant():
+    torch.manual_seed(3)
+    model = pvlstm_torch.PVLSTM(16).double()
+    for p in model.parameters():
+        p.data.uniform_(-0.5, 0.5)
+    rng = np.random.default_rng(0)
+    obs = np.cumsum(rng.normal(0.0, 0.4, (5, 6, 6)), axis=1)
+    obs[..., 3:] = np.abs(obs[..., 3:]) + 0.5
+    shift = np.array([250.0, -31.0, 17.5, 0.0, 0.0, 0.0])  # past the +-100 m clamp in absolute terms
+    for attribute in (False, True):
+        base, a0 = pvlstm_torch.predict_boxes(model, obs, 4, attribute=attribute, input_frame="last_observed")
+        moved, a1 = pvlstm_torch.predict_boxes(model, obs + shift, 4, attribute=attribute,
+                                               input_frame="last_observed")
+        assert np.allclose(moved.numpy(), base.numpy() + shift, atol=1e-9, rtol=0), \
+            np.abs(moved.numpy() - base.numpy() - shift).max()
+        if attribute:
+            assert np.allclose(a0.numpy(), a1.numpy(), atol=1e-12)
+    # The same model in the absolute frame is not equivariant (so the check can fail),
+    # and last_observed is absolute applied to the translated track, translated back.
+    absolute, _ = pvlstm_torch.predict_boxes(model, obs + shift, 4, input_frame="absolute")
+    assert np.abs(absolute.numpy() - base.numpy() - shift).max() > 1e-3
+    origin = np.zeros_like(shift)
+    origin[:3] = obs[0, -1, :3]
+    one, _ = pvlstm_torch.predict_boxes(model, obs[:1], 4, input_frame="last_observed")
+    via, _ = pvlstm_torch.predict_boxes(model, obs[:1] - origin, 4, input_frame="absolute")
+    assert np.allclose(one.numpy(), via.numpy() + origin, atol=1e-12)
+    # Sizes are never translated.
+    o = pvlstm_torch.frame_origin(torch.as_tensor(obs), "last_observed")
+    assert torch.all(o[..., 3:] == 0) and torch.equal(o[:, 0, :3], torch.as_tensor(obs[:, -1, :3]))
+
+
+def test_train_input_frame_last_observed_round_trips_through_export():
+    with tempfile.TemporaryDirectory() as d:
+        r = run_tool("tools/synth_jta.py", "--out-dir", d, "--observe", "4", "--predict", "3", "--stride", "5",
+                     "--seed", "3", "--scenes", "2", "1", "1", "--peds-per-scene", "4", "--sequence-seconds", "6")
+        assert r.returncode == 0, r.stderr
+        import box_csv
+        # The same data translated on the ground by 40 m / -25 m: a last_observed model
+        # cannot tell the two apart.
+        for split in ("train", "val"):
+            src = os.path.join(d, f"synth_jta_{split}_4_3_5.csv")
+            import csv as csv_mod
+            with open(src, newline="") as f:
+                rows = list(csv_mod.reader(f))
+            for c in ("bounding_box", "future_bounding_box"):
+                col = rows[0].index(c)
+                for row in rows[1:]:
+                    boxes = json.loads(row[col])
+                    row[col] = json.dumps([[b[0] + 40.0, b[1], b[2] - 25.0, *b[3:]] for b in boxes])
+            with open(os.path.join(d, f"moved_{split}.csv"), "w", newline="") as f:
+                csv_mod.writer(f, lineterminator="\n").writerows(rows)
+        assert box_csv.read_columns(os.path.join(d, "moved_val.csv"), ["bounding_box"])
+        common = ["--observe", "4", "--predict", "3", "--fps", "30", "--attribute", "--hidden-size", "8",
+                  "--selftest-count", "3", "--lr", "0.02", "--max-epochs", "3", "--input-frame", "last_observed",
+                  "--augment", "--augment-reflect"]
+        outs = {}
+        for tag, train, val in (("orig", "synth_jta_train_4_3_5.csv", "synth_jta_val_4_3_5.csv"),
+                                ("moved", "moved_train.csv", "moved_val.csv")):
+            outs[tag] = os.path.join(d, f"{tag}.safetensors")
+            r = run_tool("tools/train.py", "--train", os.path.join(d, train), "--val", os.path.join(d, val),
+                         "--test", os.path.join(d, val), *common, "--out", outs[tag],
+                         "--run-dir", os.path.join(d, f"run_{tag}"))
+            assert r.returncode == 0, r.stderr
+        tensors, meta = safetensors_io.load_file(outs["orig"])
+        assert meta["input_frame"] == "last_observed", meta.get("input_frame")
+        training = json.loads(meta["training"])
+        assert training["input_frame"] == "last_observed" and training["augment_reflect"] is True
+        with open(os.path.join(d, "run_orig", "log.jsonl")) as f:
+            assert json.loads(f.readline())["input_frame"] == "last_observed"
+        assert run_tool("tools/check_selftest.py", outs["orig"]).returncode == 0
+        # The self-test was computed in the model's frame: read as absolute it fails.
+        st = json.loads(meta["selftest"])
+        model = pvlstm_torch.model_from_tensors(tensors, torch.float64, True)
+        wrong, _ = pvlstm_torch.predict_boxes(model, np.asarray(st["observed"]), 3, attribute=True,
+                                              input_frame="absolute")
+        assert np.abs(wrong.numpy() - np.asarray(st["predicted"])).max() > 1e-4
+        # Translated data trains the same model, up to float rounding, with the same metrics.
+        moved, _ = safetensors_io.load_file(outs["moved"])
+        assert max(float(np.abs(tensors[k] - moved[k]).max()) for k in tensors) < 1e-3
+        ta, tb = training["test_metrics"], json.loads(safetensors_io.load_file(outs["moved"])[1]["training"])["test_metrics"]
+        for k in ("test_ade", "test_fde", "test_aiou", "test_fiou"):
+            assert abs(ta[k] - tb[k]) < 1e-4, (k, ta[k], tb[k])
+        # --input-frame is part of the recipe a resume must repeat.
+        r = run_tool("tools/train.py", "--train", os.path.join(d, "synth_jta_train_4_3_5.csv"),
+                     "--val", os.path.join(d, "synth_jta_val_4_3_5.csv"),
+                     *[c if c != "last_observed" else "absolute" for c in common[:-2]], "--augment",
+                     "--augment-reflect", "--max-epochs", "5", "--resume",
+                     "--out", outs["orig"], "--run-dir", os.path.join(d, "run_orig"))
+        assert r.returncode != 0 and "--input-frame 'last_observed' -> 'absolute'" in r.stderr, r.stderr
+
+
+def test_augment_reflection_keeps_speeds_and_mirrors_half():
+    import train
+    gen = torch.Generator().manual_seed(1)
+    rng = np.random.default_rng(2)
+    boxes = torch.as_tensor(np.cumsum(rng.normal(0.0, 0.3, (400, 7, 6)), axis=1))
+    boxes[..., 3:] = 1.0
+    out = train.augment(boxes, 4, 0.0, 0.0, gen, reflect=True)
+    steps = lambda b: torch.linalg.norm(b[:, 1:, [0, 2]] - b[:, :-1, [0, 2]], dim=-1)  # noqa: E731
+    assert torch.allclose(steps(out), steps(boxes), atol=1e-9)
+    assert torch.equal(out[:, 3], boxes[:, 3]) and torch.equal(out[..., 1:2], boxes[..., 1:2])
+    assert torch.allclose(out[..., 2], boxes[..., 2], atol=1e-12)  # no rotation: z stays, x mirrors or not
+    mirrored = torch.all(torch.isclose(out[..., 0] - out[:, 3:4, 0], -(boxes[..., 0] - boxes[:, 3:4, 0])), dim=1)
+    kept = torch.all(torch.isclose(out[..., 0], boxes[..., 0]), dim=1)
+    assert torch.all(mirrored | kept) and 150 < int(mirrored.sum()) < 250, int(mirrored.sum())
+
+
 def _synth(out_dir: str, seed: int, *extra: str) -> subprocess.CompletedProcess:
     return run_tool("tools/synth_jta.py", "--out-dir", out_dir, "--observe", "15", "--predict", "15",
                     "--stride", "15", "--seed", str(seed), "--scenes", "2", "1", "1",

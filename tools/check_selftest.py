@@ -51,8 +51,11 @@ def check(path: str) -> dict[str, float]:
     attribute = meta["task"] == "3D_bounding_box-attribute"
     decoder = meta.get("decoder", "last_velocity")
     clamp = meta.get("clamp", "reference")
+    input_frame = meta.get("input_frame", "absolute")
     if decoder not in pvlstm_torch.DECODERS or clamp not in ("reference", "none"):
         raise CheckError(f"unknown decoder {decoder!r} or clamp {clamp!r}")
+    if input_frame not in pvlstm_torch.INPUT_FRAMES:
+        raise CheckError(f"unknown input_frame {input_frame!r}")
     horizon = int(meta["predict"])
     test = json.loads(meta["selftest"])
     observed = np.asarray(test["observed"], dtype=np.float64)
@@ -73,7 +76,7 @@ def check(path: str) -> dict[str, float]:
         except KeyError as e:
             raise CheckError(str(e).strip("\"'")) from None
         boxes, attrs = pvlstm_torch.predict_boxes(model, observed, horizon, decoder, attribute,
-                                                  clamp == "reference")
+                                                  clamp == "reference", input_frame)
         result[f"{tag}_boxes"] = float(np.max(np.abs(boxes.double().numpy() - predicted)))
         if attribute:
             result[f"{tag}_attributes"] = float(np.max(np.abs(attrs.double().numpy() - attributes)))

@@ -7,19 +7,36 @@ public code holds: x and z span the ground, y is vertical.
 
 Samples are windows of observe + predict consecutive rows of one pedestrian
 (consecutive = frame numbers exactly --frame-step apart; a gap breaks the track),
-taken at --stride. Split: in every file the last --holdout fraction of the frame range
-is held out, its first half for validation and its second half for test; a window
-belongs to the split its frames lie in entirely, windows straddling a boundary are
-dropped. Attribute labels: 'moving' when the ground speed over a step exceeds
+taken at --stride. Attribute labels: 'moving' when the ground speed over a step exceeds
 --moving-threshold m/s, else 'standing'; frame t takes the step t-1 -> t, the first
 frame of a window the step to the second.
 
-Writes ethucy_{train,val,test}_<observe>_<predict>.csv into --out-dir and prints the
-sample counts per split and scene.
+Two split protocols (--protocol):
+
+temporal (the default): in every file the last --holdout fraction of the frame range
+is held out, its first half for validation and its second half for test; a window
+belongs to the split its frames lie in entirely, windows straddling a boundary are
+dropped. Writes ethucy_{train,val,test}_<observe>_<predict>.csv. The test pedestrians
+walk the scenes seen in training.
+
+loso (leave one scene out, issue 14): each of the five scenes (eth, hotel, univ =
+students001 + students003, zara1) is in turn the test scene: every window of its files
+is test, and the windows of the other four scenes are split into train and val by
+WHOLE pedestrians: a pedestrian (file + id) is val when the first 8 bytes of
+sha256("<file stem>_<id>"), read as a big-endian integer, modulo 10000 fall below
+--val-fraction * 10000, so no track has windows on both sides and a pedestrian is val
+in every fold that trains on its scene. Writes, per test scene S,
+ethucy_loso_<S>_{train,val,test}_<observe>_<predict>.csv, and the split of all five
+scenes for a model that sees every scene, ethucy_loso_all_{train,val}_<o>_<p>.csv (the
+same pedestrians in val). Windows, lifting and labels are those of the temporal
+protocol; only the assignment to splits differs.
+
+Prints the sample counts per split and scene.
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
 import os
 import sys
@@ -101,7 +118,16 @@ def windows(track: Track, length: int, frame_step: int, stride: int):
             run_start = i
 
 
+def is_val_pedestrian(ped: str, val_fraction: float) -> bool:
+    """The loso protocol's deterministic pedestrian split: ped is '<file stem>_<id>'."""
+    h = int.from_bytes(hashlib.sha256(ped.encode()).digest()[:8], "big")
+    return h % 10000 < round(val_fraction * 10000)
+
+
 def convert_file(path: str, args: argparse.Namespace) -> dict[str, list[Sample]]:
+    """The file's windows by split: train / val / test (temporal protocol), or, with
+    args.protocol loso, train / val by pedestrian (the file's scene as a test scene
+    takes them all)."""
     stem = os.path.splitext(os.path.basename(path))[0]
     scene = SCENE_OF_FILE.get(stem, stem)
     tracks, first, last = read_tracks(path)
@@ -111,17 +137,20 @@ def convert_file(path: str, args: argparse.Namespace) -> dict[str, list[Sample]]
     length = args.observe + args.predict
     dt = args.step_seconds
     w, h, d = args.box_size
+    loso = getattr(args, "protocol", "temporal") == "loso"
     out: dict[str, list[Sample]] = {s: [] for s in SPLITS}
     for tr in tracks:
+        # The id is prefixed with the file, as ids restart in every file.
+        ped = f"{stem}_{tr.ped_id}"
+        ped_split = ("val" if is_val_pedestrian(ped, args.val_fraction) else "train") if loso else None
         for s in windows(tr, length, args.frame_step, args.stride):
             frames = tr.frames[s:s + length]
-            split = split_of(frames, val_start, test_start)
+            split = ped_split or split_of(frames, val_start, test_start)
             if split is None:
                 continue
             boxes = [[x, 0.0, y, w, h, d] for x, y in tr.points[s:s + length]]
             attrs = motion_attributes(step_speeds_xz(boxes, dt), args.moving_threshold)
-            # The id is prefixed with the file, as ids restart in every file.
-            out[split].append(Sample(f"{stem}_{tr.ped_id}", scene, frames, boxes, attrs, args.observe))
+            out[split].append(Sample(ped, scene, frames, boxes, attrs, args.observe))
     return out
 
 
@@ -152,8 +181,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--stride", type=int, default=1, help="rows between the starts of two windows")
     p.add_argument("--frame-step", type=int, default=10, help="frame-number difference of consecutive rows")
     p.add_argument("--step-seconds", type=float, default=0.4, help="time between consecutive rows")
+    p.add_argument("--protocol", choices=("temporal", "loso"), default="temporal",
+                   help="temporal: the end of every file is val / test; loso: leave one scene out, five folds "
+                        "plus an all-scenes train / val split (module docstring)")
     p.add_argument("--holdout", type=float, default=0.2,
-                   help="held-out final fraction of each file's frame range (half val, half test)")
+                   help="temporal protocol: held-out final fraction of each file's frame range (half val, half test)")
+    p.add_argument("--val-fraction", type=float, default=0.1,
+                   help="loso protocol: fraction of the pedestrians (hashed) held out for validation")
     p.add_argument("--moving-threshold", type=float, default=0.2, help="speed (m/s) above which a step is 'moving'")
     p.add_argument("--box-size", type=float, nargs=3, default=[0.67, 1.77, 0.73], metavar=("W", "H", "D"),
                    help="box size given to every lifted point, metres")
@@ -162,14 +196,59 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("need --observe >= 2 (velocities) and --predict >= 1")
     if not 0.0 < a.holdout < 1.0:
         p.error("--holdout must lie in (0, 1)")
+    if not 0.0 < a.val_fraction < 1.0:
+        p.error("--val-fraction must lie in (0, 1)")
     if a.stride < 1 or a.frame_step < 1 or a.step_seconds <= 0:
         p.error("--stride, --frame-step and --step-seconds must be positive")
     return a
 
 
+def write_split(path: str, samples: list[Sample], label: str) -> None:
+    n = write_samples(path, samples)
+    moving = sum(a == "moving" for smp in samples for a in smp.attributes)
+    frames = sum(len(smp.attributes) for smp in samples)
+    peds = len({smp.ped_id for smp in samples})
+    print(f"{label:<12} {n:>7} samples, {peds:>5} pedestrians, {moving / max(frames, 1):.1%} of frames moving "
+          f"-> {path}")
+
+
+def main_loso(args: argparse.Namespace) -> int:
+    """Five folds (one per scene as the test scene) and the all-scenes split."""
+    by_file: dict[str, dict[str, list[Sample]]] = {}
+    for name in args.files:
+        try:
+            by_file[name] = convert_file(os.path.join(args.data_dir, name), args)
+        except (OSError, ValueError) as e:
+            raise SystemExit(f"ethucy_to_csv.py: error: {e}") from None
+    scene_of = {name: SCENE_OF_FILE.get(os.path.splitext(name)[0], os.path.splitext(name)[0]) for name in args.files}
+    scenes = sorted(set(scene_of.values()))
+    if len(scenes) < 2:
+        raise SystemExit("ethucy_to_csv.py: error: --protocol loso needs files of at least two scenes")
+    print(f"{'scene (file)':<34}{'train':>8}{'val':>8}   (pedestrian split; all windows are test of its fold)")
+    for name in sorted(args.files):
+        got = by_file[name]
+        print(f"{scene_of[name] + ' (' + name + ')':<34}{len(got['train']):>8}{len(got['val']):>8}")
+    suffix = f"{args.observe}_{args.predict}.csv"
+    for test_scene in [*scenes, "all"]:
+        parts: dict[str, list[Sample]] = {s: [] for s in SPLITS}
+        for name in args.files:
+            got = by_file[name]
+            if scene_of[name] == test_scene:
+                parts["test"].extend(got["train"] + got["val"])
+            else:
+                parts["train"].extend(got["train"])
+                parts["val"].extend(got["val"])
+        for split in SPLITS if test_scene != "all" else ("train", "val"):
+            path = os.path.join(args.out_dir, f"ethucy_loso_{test_scene}_{split}_{suffix}")
+            write_split(path, parts[split], f"{test_scene} {split}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     os.makedirs(args.out_dir, exist_ok=True)
+    if args.protocol == "loso":
+        return main_loso(args)
     per_split: dict[str, list[Sample]] = {s: [] for s in SPLITS}
     counts: dict[str, dict[str, int]] = defaultdict(lambda: {s: 0 for s in SPLITS})
     for name in args.files:
@@ -186,10 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{key:<34}" + "".join(f"{counts[key][s]:>8}" for s in SPLITS))
     for split in SPLITS:
         path = os.path.join(args.out_dir, f"ethucy_{split}_{args.observe}_{args.predict}.csv")
-        n = write_samples(path, per_split[split])
-        moving = sum(a == "moving" for smp in per_split[split] for a in smp.attributes)
-        frames = sum(len(smp.attributes) for smp in per_split[split])
-        print(f"{split:<6} {n:>7} samples, {moving / max(frames, 1):.1%} of frames moving -> {path}")
+        write_split(path, per_split[split], split)
     return 0
 
 

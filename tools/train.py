@@ -34,6 +34,14 @@ is what the attribute head predicts at inference. --attr-target observed reprodu
 the public loader instead, which takes `label` (the observed frames) indexed
 0 .. T_pred-1 and so needs T_pred <= T_obs.
 
+Input frame (--input-frame, issue 14): absolute (the public code) feeds the position
+encoder the boxes in the data's world frame; last_observed translates every sample by
+its last observed centre (pvlstm_torch.frame_origin) before the model sees it, for the
+loss as for the metrics, and the file is exported with metadata input_frame =
+last_observed so that inference does the same and adds the origin back. Velocities,
+sizes, distances and IoUs do not change under the translation, so the metrics are the
+absolute-frame ones (the clamp applies in the model's frame, as at inference).
+
 Validation metrics, on absolute positions after the clamp, are means over all samples
 (not the public code's mean of per-batch means): ADE, FDE, AIOU, FIOU and, with
 --attribute, the accuracy of the most probable attribute per step. One JSON object per
@@ -63,7 +71,7 @@ from torch import nn
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns  # noqa: E402
 from export_weights import export  # noqa: E402
-from pvlstm_torch import DECODERS, PVLSTM, boxes_to_inputs, speed2pos  # noqa: E402
+from pvlstm_torch import DECODERS, INPUT_FRAMES, PVLSTM, boxes_to_inputs, frame_origin, speed2pos  # noqa: E402
 from results_report import sha256  # noqa: E402
 
 EVAL_BATCH = 512
@@ -127,9 +135,18 @@ def split_batch(boxes: torch.Tensor, observe: int) -> tuple[torch.Tensor, torch.
     return speed, pos, target, fut
 
 
+def to_input_frame(boxes: torch.Tensor, observe: int, input_frame: str) -> torch.Tensor:
+    """Whole windows [N, T_obs + T_pred, 6] translated into the frame the model sees:
+    minus the origin of their observed part (zero for absolute)."""
+    if input_frame == "absolute":
+        return boxes
+    return boxes - frame_origin(boxes[:, :observe], input_frame)
+
+
 def augment(boxes: torch.Tensor, observe: int, max_angle: float, max_shift: float,
-            gen: torch.Generator) -> torch.Tensor:
-    """Rotate each whole track about the vertical axis and shift it on the ground.
+            gen: torch.Generator, reflect: bool = False) -> torch.Tensor:
+    """Rotate each whole track about the vertical axis and shift it on the ground;
+    with reflect, mirror half of them (x -> -x about the pivot) first.
 
     Only the x/z of the centres move; sizes and height stay, so the model and data
     format are unchanged. The pivot is the last observed centre, which keeps absolute
@@ -142,6 +159,8 @@ def augment(boxes: torch.Tensor, observe: int, max_angle: float, max_shift: floa
     pivot = boxes[:, observe - 1, [0, 2]]
     dx = boxes[:, :, 0] - pivot[:, :1]
     dz = boxes[:, :, 2] - pivot[:, 1:]
+    if reflect:  # drawn only when asked, so runs without it keep their random stream
+        dx = dx * torch.where(torch.rand(n, generator=gen) < 0.5, -1.0, 1.0)[:, None]
     out = boxes.clone()
     out[:, :, 0] = pivot[:, :1] + c * dx - s * dz + shift[:, :1]
     out[:, :, 2] = pivot[:, 1:] + s * dx + c * dz + shift[:, 1:]
@@ -167,7 +186,7 @@ class Trainer:
     def losses(self, boxes: torch.Tensor, labels: torch.Tensor | None,
                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
         a = self.args
-        speed, pos, target, _ = split_batch(boxes, a.observe)
+        speed, pos, target, _ = split_batch(to_input_frame(boxes, a.observe, a.input_frame), a.observe)
         vel, attrs = self.model(speed, pos, a.predict, decoder=a.decoder, attribute=self.attribute)
         speed_loss = self.mse(vel, target)
         if attrs is None:
@@ -182,7 +201,8 @@ class Trainer:
         sums = dict.fromkeys(("speed_loss", "attr_loss", "ade", "fde", "aiou", "fiou", "attr_acc"), 0.0)
         with torch.no_grad():
             for i in range(0, len(split), EVAL_BATCH):
-                boxes = split.boxes[i:i + EVAL_BATCH]
+                # In the model's frame: distances and IoUs are those of the absolute frame.
+                boxes = to_input_frame(split.boxes[i:i + EVAL_BATCH], a.observe, a.input_frame)
                 labels = None if split.labels is None else split.labels[i:i + EVAL_BATCH]
                 n = boxes.shape[0]
                 sl, al, vel, attrs = self.losses(boxes, labels)
@@ -215,7 +235,8 @@ class Trainer:
             idx = order[b * a.batch_size:(b + 1) * a.batch_size]
             boxes = train.boxes[idx]
             if a.augment:
-                boxes = augment(boxes, a.observe, math.radians(a.augment_angle_deg), a.augment_shift, gen)
+                boxes = augment(boxes, a.observe, math.radians(a.augment_angle_deg), a.augment_shift, gen,
+                                a.augment_reflect)
             labels = None if train.labels is None else train.labels[idx]
             opt.zero_grad(set_to_none=True)
             sl, al, _, _ = self.losses(boxes, labels)
@@ -266,7 +287,10 @@ def log_line(path: str, record: dict) -> None:
 # Arguments that define the training trajectory: a resumed run must repeat them all.
 RECIPE = ("observe", "predict", "fps", "attribute", "attr_target", "plstm", "hidden_size",
           "decoder", "clamp", "monitor", "batch_size", "lr", "lr_factor", "lr_patience", "lr_threshold",
-          "grad_clip", "augment", "augment_angle_deg", "augment_shift", "seed", "threads")
+          "grad_clip", "augment", "augment_angle_deg", "augment_shift", "augment_reflect", "input_frame",
+          "seed", "threads")
+# Options added after checkpoints were written: a checkpoint without one had the default.
+RECIPE_DEFAULTS = {"augment_reflect": False, "input_frame": "absolute"}
 
 
 def save_atomic(obj: object, path: str) -> None:
@@ -299,8 +323,8 @@ def load_checkpoint(path: str) -> dict:
 
 
 def check_resumable(ckpt: dict, path: str, args: argparse.Namespace, recipe: dict, prints: dict) -> None:
-    changed = [f"--{k.replace('_', '-')} {ckpt['recipe'].get(k)!r} -> {v!r}"
-               for k, v in recipe.items() if ckpt["recipe"].get(k) != v]
+    old = {**RECIPE_DEFAULTS, **ckpt["recipe"]}
+    changed = [f"--{k.replace('_', '-')} {old.get(k)!r} -> {v!r}" for k, v in recipe.items() if old.get(k) != v]
     if "data" in ckpt:
         changed += [f"--{k} {getattr(args, k)}: its contents changed (sha256)"
                     for k, h in ckpt["data"].items() if prints["data"][k] != h]
@@ -363,7 +387,8 @@ def run(args: argparse.Namespace) -> int:
         for stale in (log_path, best_path):  # a run directory describes one run
             if os.path.exists(stale):
                 os.remove(stale)
-    log_line(log_path, {"event": "resume" if ckpt else "start", "command": command, "train_samples": len(train),
+    log_line(log_path, {"event": "resume" if ckpt else "start", "command": command,
+                        "input_frame": args.input_frame, "train_samples": len(train),
                         "val_samples": len(val), "test_samples": len(test) if test else 0,
                         "load_seconds": round(time.time() - t_load, 2), "blas_gflops": round(blas_gflops(), 1)})
 
@@ -451,6 +476,9 @@ def run(args: argparse.Namespace) -> int:
         "train_minutes": round((prior_seconds + time.time() - t0) / 60.0, 2),
         "train": args.train, "val": args.val, "train_samples": len(train), "val_samples": len(val),
         "batch_size": args.batch_size, "lr": args.lr, "augment": args.augment, "fps": args.fps,
+        "input_frame": args.input_frame,
+        **({"augment_angle_deg": args.augment_angle_deg, "augment_shift": args.augment_shift,
+            "augment_reflect": args.augment_reflect} if args.augment else {}),
         "attr_target": attr_target, "model": "P-LSTM" if args.plstm else "PV-LSTM",
         "environment": {k: os.environ[k] for k in ("LD_LIBRARY_PATH", "OPENBLAS_NUM_THREADS") if k in os.environ},
         "final": {k: v for k, v in last_record.items() if k.startswith(("train_", "val_"))},
@@ -468,7 +496,7 @@ def run(args: argparse.Namespace) -> int:
     tmp = os.path.join(args.run_dir, f"partial-{os.getpid()}-{os.path.basename(args.out)}")
     export(state, tmp, task=task, observe=args.observe, predict=args.predict, decoder=args.decoder,
            clamp=args.clamp, dtype=args.export_dtype, selftest_count=args.selftest_count, seed=args.seed,
-           fps=args.fps,
+           fps=args.fps, input_frame=args.input_frame,
            extra_metadata={"training": json.dumps(summary, sort_keys=True),
                            "producer": "bboxpred tools/train.py",
                            "source": f"trained on {os.path.basename(args.train)}"})
@@ -519,6 +547,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--augment", action="store_true", help="random rotation about the vertical axis and ground shift of whole tracks")
     p.add_argument("--augment-angle-deg", type=float, default=180.0, help="largest rotation" + d)
     p.add_argument("--augment-shift", type=float, default=2.0, help="largest shift per ground axis, m" + d)
+    p.add_argument("--augment-reflect", action="store_true",
+                   help="with --augment, also mirror half the tracks (x -> -x about the last observed centre)")
+    p.add_argument("--input-frame", choices=INPUT_FRAMES, default="absolute",
+                   help="frame of the boxes the model sees: absolute (the public code) or last_observed (each "
+                        "track relative to its last observed centre; written to the weights metadata)" + d)
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --run-dir from its checkpoint.pt (written after every epoch) with "
                         "the same options; --max-minutes then budgets this invocation")
@@ -531,6 +564,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("need --observe >= 2 and --predict >= 1")
     if a.max_epochs < 1 or a.early_stop < 1 or a.batch_size < 1:
         p.error("--max-epochs, --early-stop and --batch-size must be positive")
+    if a.augment_reflect and not a.augment:
+        p.error("--augment-reflect needs --augment")
     if a.run_dir is None:  # issue 16: no machine path; out/ is ignored by git
         runs = os.environ.get("BBOXPRED_RUNS") or os.path.join(
             os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "out", "runs")

@@ -1,0 +1,43 @@
+#!/bin/sh
+# Trains the leave-one-scene-out folds of one training recipe (issue 14) with
+# tools/train.py, one fold after the other, on one thread under nice.
+#
+#   scripts/loso_train.sh RECIPE [SCENE...]
+#
+# RECIPE: absolute          the public code's input frame, no augmentation (option A)
+#         last_observed     --input-frame last_observed (option B)
+#         last_observed_aug --input-frame last_observed --augment --augment-reflect
+#                           (whole-track rotation up to 180 degrees and mirroring; option C)
+# SCENE:  eth hotel univ zara1 (default: all five scenes, univ last as it is
+#         the smallest training set), each the test scene of its fold.
+#
+# Reads $BBOXPRED_SAMPLES/ethucy/ethucy_loso_<scene>_{train,val,test}_8_12.csv
+# (tools/ethucy_to_csv.py --protocol loso) and writes the run directory and weights file
+# $BBOXPRED_RUNS/loso_<recipe>_<scene>_h<H>{/,.safetensors}. Fold recipe (the network as
+# the paper defines it, at a smaller width to fit two cores): H = $HIDDEN (default 128),
+# selected on val ADE, --early-stop $EARLY_STOP (default 4), --max-minutes $MAX_MINUTES
+# (default 8) per fold. Add --resume through $RESUME=1 to continue runs.
+set -eu
+cd "$(dirname "$0")/.."
+RECIPE=${1:?usage: scripts/loso_train.sh absolute|last_observed|last_observed_aug [scene...]}
+shift
+[ $# -gt 0 ] || set -- eth hotel zara1 univ
+SAMPLES=${BBOXPRED_SAMPLES:-out/samples}
+RUNS=${BBOXPRED_RUNS:-out/runs}
+HIDDEN=${HIDDEN:-128} EARLY_STOP=${EARLY_STOP:-4} MAX_MINUTES=${MAX_MINUTES:-8}
+case "$RECIPE" in
+  absolute) FLAGS= SEED=${SEED:-0} ;;
+  last_observed) FLAGS="--input-frame last_observed" SEED=${SEED:-1} ;;
+  last_observed_aug) FLAGS="--input-frame last_observed --augment --augment-reflect" SEED=${SEED:-1} ;;
+  *) echo "loso_train.sh: unknown recipe '$RECIPE'" >&2; exit 2 ;;
+esac
+export LD_LIBRARY_PATH=${LD_LIBRARY_PATH:-/usr/lib/x86_64-linux-gnu/openblas-pthread} OPENBLAS_NUM_THREADS=1
+for scene in "$@"; do
+  d=$SAMPLES/ethucy/ethucy_loso_${scene}
+  name=loso_${RECIPE}_${scene}_h${HIDDEN}
+  # shellcheck disable=SC2086
+  nice -n 10 /usr/bin/python3 tools/train.py --train "${d}_train_8_12.csv" --val "${d}_val_8_12.csv" \
+    --test "${d}_test_8_12.csv" --observe 8 --predict 12 --fps 2.5 --attribute --monitor ade \
+    --hidden-size "$HIDDEN" --early-stop "$EARLY_STOP" --max-minutes "$MAX_MINUTES" --threads 1 --seed "$SEED" $FLAGS \
+    ${RESUME:+--resume} --out "$RUNS/$name.safetensors" --run-dir "$RUNS/$name"
+done
