@@ -1,7 +1,10 @@
 #!/bin/sh
 # Evaluates Zero-Vel, constant velocity, P-LSTM and PV-LSTM on the test sets with
 # `bboxpred evaluate --json --per-step` and writes docs/results.md and
-# docs/results_<set>_per_step.png through tools/results_report.py.
+# docs/results_<set>_per_step.png through tools/results_report.py. The ETH/UCY
+# leave-one-scene-out folds (tools/ethucy_to_csv.py --protocol loso, models of
+# scripts/loso_train.sh) come first: the baselines and each recipe's fold models on each
+# fold's test scene.
 #
 #   scripts/results.sh [options]
 #
@@ -18,9 +21,20 @@
 #   --synth15-test CSV    default <samples>/synth/synth_jta_test_15_15_5.csv
 #   --synth60-test CSV    default <samples>/synth/synth_jta_test_15_60_10.csv
 #                         (only read when the 15 x 60 PV-LSTM weights exist)
+#   --loso-dir DIR        the leave-one-scene-out CSVs ethucy_loso_<scene>_test_8_12.csv,
+#                         default <samples>/ethucy
+#   --loso-hidden H       the fold models' width: <runs>/loso_<recipe>_<scene>_h<H>.safetensors
+#                         (default 128); a missing fold model leaves its cell empty. A model
+#                         whose input_frame this bboxpred does not apply (no --input-frame in
+#                         `bboxpred evaluate --help`) gets train.py's own test figures (its
+#                         metadata) instead; a bboxpred figure is checked against those
+#   --shipped-ethucy W    the shipped ETH/UCY file the fold verdict judges, default
+#                         weights/pvlstm_ethucy_8x12.safetensors
 # Weights (a missing file gives a "not trained yet" row; the 15 x 60 set is left out
 # without its PV-LSTM):
-#   --pvlstm-ethucy W     default weights/pvlstm_ethucy_8x12.safetensors
+#   --pvlstm-ethucy W     default weights/previous/pvlstm_ethucy_8x12_temporal.safetensors
+#                         (the model shipped before issue 14, trained on the temporal split:
+#                         the temporal test set is the end of scenes the shipped model saw)
 #   --pvlstm-synth15 W    default weights/pvlstm_synthetic_jta_15x15.safetensors
 #   --pvlstm-synth60 W    default weights/pvlstm_synthetic_jta_15x60.safetensors
 #   --plstm-ethucy W      default <runs>/plstm_ethucy_8x12_s3.safetensors
@@ -35,6 +49,9 @@
 #   --pvlstm-earlier-synth60 W         default <runs>/pvlstm_synthetic_jta_15x60_budget50.safetensors
 #                         (the files shipped before the longer training: extra rows when they exist)
 # Other:
+#   --loso-only           evaluate the leave-one-scene-out folds alone and replace only that
+#                         section of the existing report (tools/results_report.py
+#                         --splice-loso), for when the other sets' weights are not at hand
 #   --bboxpred BIN        default build/cli/bboxpred (not rebuilt here)
 #   --out-dir DIR         evaluate's JSON outputs, default build/results
 #   --md FILE             default docs/results.md (plots go beside it)
@@ -50,7 +67,9 @@ SAMPLES=${BBOXPRED_SAMPLES:-out/samples}
 RUNS=${BBOXPRED_RUNS:-out/runs}
 # Empty: derived from the roots once the options are read.
 ETHUCY_TEST= SYNTH15_TEST= SYNTH60_TEST=
-PVLSTM_ETHUCY=weights/pvlstm_ethucy_8x12.safetensors
+PVLSTM_ETHUCY=weights/previous/pvlstm_ethucy_8x12_temporal.safetensors
+SHIPPED_ETHUCY=weights/pvlstm_ethucy_8x12.safetensors
+LOSO_DIR= LOSO_HIDDEN=128 LOSO_ONLY=
 PVLSTM_SYNTH15=weights/pvlstm_synthetic_jta_15x15.safetensors
 PVLSTM_SYNTH60=weights/pvlstm_synthetic_jta_15x60.safetensors
 PLSTM_ETHUCY= PLSTM_SYNTH15= PLSTM_SYNTH60= PVLSTM_AUG_ETHUCY= PVLSTM_SINGLE_SYNTH15=
@@ -63,6 +82,10 @@ while [ $# -gt 0 ]; do
     --samples) SAMPLES=${2:?$1 needs a directory} ;;
     --runs) RUNS=${2:?$1 needs a directory} ;;
     --ethucy-test) ETHUCY_TEST=${2:?$1 needs a file} ;;
+    --loso-only) LOSO_ONLY=yes; shift; continue ;;
+    --loso-dir) LOSO_DIR=${2:?$1 needs a directory} ;;
+    --loso-hidden) LOSO_HIDDEN=${2:?$1 needs a number} ;;
+    --shipped-ethucy) SHIPPED_ETHUCY=${2:?$1 needs a file} ;;
     --synth15-test) SYNTH15_TEST=${2:?$1 needs a file} ;;
     --synth60-test) SYNTH60_TEST=${2:?$1 needs a file} ;;
     --pvlstm-ethucy) PVLSTM_ETHUCY=${2:?$1 needs a file} ;;
@@ -85,6 +108,7 @@ while [ $# -gt 0 ]; do
   shift 2
 done
 : "${ETHUCY_TEST:=$SAMPLES/ethucy/ethucy_test_8_12.csv}"
+: "${LOSO_DIR:=$SAMPLES/ethucy}"
 : "${SYNTH15_TEST:=$SAMPLES/synth/synth_jta_test_15_15_5.csv}"
 : "${SYNTH60_TEST:=$SAMPLES/synth/synth_jta_test_15_60_10.csv}"
 : "${PLSTM_ETHUCY:=$RUNS/plstm_ethucy_8x12_s3.safetensors}"
@@ -117,8 +141,12 @@ need_data() { # file, command that makes it, the names it writes
 ETHUCY_MAKE="/usr/bin/python3 tools/ethucy_to_csv.py --data-dir ${BBOXPRED_DATA:-<datasets>}/ethucy --out-dir $(dirname "$ETHUCY_TEST") --observe 8 --predict 12"
 SYNTH15_MAKE="/usr/bin/python3 tools/synth_jta.py --out-dir $(dirname "$SYNTH15_TEST") --observe 15 --predict 15 --stride 5 --seed 0"
 SYNTH60_MAKE="/usr/bin/python3 tools/synth_jta.py --out-dir $(dirname "$SYNTH60_TEST") --observe 15 --predict 60 --stride 10 --seed 0"
-need_data "$ETHUCY_TEST" "$ETHUCY_MAKE" "ethucy_{train,val,test}_8_12.csv"
-need_data "$SYNTH15_TEST" "$SYNTH15_MAKE" "synth_jta_{train,val,test}_15_15_5.csv"
+LOSO_MAKE="/usr/bin/python3 tools/ethucy_to_csv.py --protocol loso --data-dir ${BBOXPRED_DATA:-<datasets>}/ethucy --out-dir $LOSO_DIR --observe 8 --predict 12"
+[ -n "$LOSO_ONLY" ] || need_data "$ETHUCY_TEST" "$ETHUCY_MAKE" "ethucy_{train,val,test}_8_12.csv"
+for scene in eth hotel univ zara1; do
+  need_data "$LOSO_DIR/ethucy_loso_${scene}_test_8_12.csv" "$LOSO_MAKE" "ethucy_loso_<scene>_{train,val,test}_8_12.csv"
+done
+[ -n "$LOSO_ONLY" ] || need_data "$SYNTH15_TEST" "$SYNTH15_MAKE" "synth_jta_{train,val,test}_15_15_5.csv"
 
 STARTED=$(date -u +%Y-%m-%dT%H:%M:%SZ)
 REVISION="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)$( [ -z "$(git status --porcelain 2>/dev/null)" ] || echo ' + uncommitted changes')"
@@ -156,6 +184,35 @@ test_set() { # set, input, P-LSTM weights, PV-LSTM weights
   model "$1" pvlstm "$2" "$4"
 }
 
+# Leave one scene out. Does this bboxpred apply a weights file's input_frame?
+if "$BBOXPRED" evaluate --help 2>&1 | grep -q -- '--input-frame'; then APPLIES_FRAME=yes; else APPLIES_FRAME=no; fi
+input_frame_of() { # weights file -> its metadata input_frame (absolute when absent)
+  "$PYTHON" -c 'import sys; sys.path.insert(0, "tools"); from safetensors_io import read_header
+print(read_header(sys.argv[1])[1].get("input_frame", "absolute"))' "$1"
+}
+for scene in eth hotel univ zara1; do
+  input=$LOSO_DIR/ethucy_loso_${scene}_test_8_12.csv
+  evaluate "loso_$scene" zero-velocity "$input" "--baseline zero-velocity"
+  evaluate "loso_$scene" constant-velocity "$input" "--baseline constant-velocity"
+  for recipe in absolute last_observed last_observed_aug; do
+    w=$RUNS/loso_${recipe}_${scene}_h${LOSO_HIDDEN}.safetensors
+    [ -f "$w" ] || { echo "== loso_$scene / $recipe: no fold model at $w"; continue; }
+    if [ "$(input_frame_of "$w")" = absolute ] || [ "$APPLIES_FRAME" = yes ]; then
+      evaluate "loso_$scene" "loso-$recipe" "$input" "--weights $w"
+    else
+      echo "== loso_$scene / $recipe: this bboxpred does not apply $w's input_frame; train.py's test figures"
+      printf '%s\t%s\ttorch\t%s\t\n' "loso_$scene" "loso-$recipe" "$w" >>"$MANIFEST"
+    fi
+  done
+done
+
+if [ -n "$LOSO_ONLY" ]; then
+  BBOXPRED_SAMPLES=$SAMPLES BBOXPRED_RUNS=$RUNS "$PYTHON" tools/results_report.py --manifest "$MANIFEST" --md "$MD" \
+    --command "$COMMAND" --started "$STARTED" --revision "$REVISION" --shipped-ethucy "$SHIPPED_ETHUCY" \
+    --previous-ethucy "$PVLSTM_ETHUCY" --splice-loso
+  exit 0
+fi
+
 test_set ethucy_8x12 "$ETHUCY_TEST" "$PLSTM_ETHUCY" "$PVLSTM_ETHUCY"
 extra ethucy_8x12 pvlstm-augmented "$ETHUCY_TEST" "$PVLSTM_AUG_ETHUCY"
 extra ethucy_8x12 pvlstm-augmented-light "$ETHUCY_TEST" "$PVLSTM_AUG_LIGHT_ETHUCY"
@@ -176,4 +233,4 @@ BBOXPRED_SAMPLES=$SAMPLES scripts/plots.sh --bboxpred "$BBOXPRED"
 
 # The report shows paths under the roots relative to them ($BBOXPRED_SAMPLES/...).
 BBOXPRED_SAMPLES=$SAMPLES BBOXPRED_RUNS=$RUNS "$PYTHON" tools/results_report.py --manifest "$MANIFEST" --md "$MD" --command "$COMMAND" \
-  --started "$STARTED" --revision "$REVISION"
+  --started "$STARTED" --revision "$REVISION" --shipped-ethucy "$SHIPPED_ETHUCY"

@@ -646,6 +646,59 @@ def test_augment_reflection_keeps_speeds_and_mirrors_half():
     assert torch.all(mirrored | kept) and 150 < int(mirrored.sum()) < 250, int(mirrored.sum())
 
 
+def test_results_report_loso_means_and_refuses_a_disagreeing_evaluation():
+    import results_report
+    with tempfile.TemporaryDirectory() as d:
+        lines = []
+        figures = {"constant-velocity": (0.5, 1.0, 0.4, 0.2), "zero-velocity": (2.0, 4.0, 0.1, 0.05),
+                   "loso-last_observed": (0.4, 1.1, 0.3, 0.1)}
+        for n, scene in enumerate(results_report.LOSO_SCENES):
+            test = os.path.join(d, f"ethucy_loso_{scene}_test_8_12.csv")
+            for model, (ade, fde, aiou, fiou) in figures.items():
+                res = {"ade": ade + n, "fde": fde + n, "aiou": aiou, "fiou": fiou, "count": 10 + n, "input": test}
+                if model.startswith("loso-"):
+                    w = os.path.join(d, f"{scene}.safetensors")
+                    training = {"seed": 1, "input_frame": "last_observed", "augment": False, "test": test,
+                                "test_metrics": {f"test_{k}": v for k, v in res.items() if k in ("ade", "fde", "aiou", "fiou")}}
+                    safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w,
+                                             {"hidden_size": "8", "training": json.dumps(training)})
+                    res["model"] = w
+                    if scene == "hotel":  # train.py's own figures only: no bboxpred JSON
+                        lines.append(f"loso_{scene}\t{model}\ttorch\t{w}\t")
+                        continue
+                js = os.path.join(d, f"{scene}_{model}.json")
+                with open(js, "w") as f:
+                    json.dump(res, f)
+                lines.append(f"loso_{scene}\t{model}\tok\t{js}\tbboxpred evaluate {scene}")
+        manifest = os.path.join(d, "manifest.tsv")
+        with open(manifest, "w") as f:
+            f.write("\n".join(lines) + "\n")
+        md = os.path.join(d, "results.md")
+        with open(md, "w") as f:
+            f.write("# Results\n\nintro\n\n## Other set\n\nkept\n")
+        args = ["--manifest", manifest, "--md", md, "--splice-loso", "--shipped-ethucy", os.path.join(d, "none")]
+        assert results_report.main(args) == 0
+        text = open(md).read()
+        # Means over the four folds: ADE 0.4 + 1.5 (the fold offsets 0..3), CV 0.5 + 1.5.
+        assert "| Constant velocity | 2.0000 | 2.5000 | 0.4000 | 0.2000 | — | — |" in text, text
+        assert "| 1.9000 | 2.6000 | 0.3000 | 0.1000 | -5.0 % | +4.0 % |" in text, text
+        assert "Chosen by the mean over the 4 folds" in text and "does not beat constant velocity" in text
+        assert text.index("<!-- loso:end -->") < text.index("## Other set") and "kept" in text
+        assert results_report.main(args) == 0 and open(md).read().count("<!-- loso:begin -->") == 1
+        # A bboxpred figure that is not train.py's (the binary ignored input_frame) is refused.
+        with open(os.path.join(d, "eth_loso-last_observed.json")) as f:
+            res = json.load(f)
+        res["ade"] += 0.01
+        with open(os.path.join(d, "eth_loso-last_observed.json"), "w") as f:
+            json.dump(res, f)
+        try:
+            results_report.main(args)
+        except SystemExit as e:
+            assert "input_frame" in str(e), e
+        else:
+            raise AssertionError("a disagreeing bboxpred evaluation was accepted")
+
+
 def _synth(out_dir: str, seed: int, *extra: str) -> subprocess.CompletedProcess:
     return run_tool("tools/synth_jta.py", "--out-dir", out_dir, "--observe", "15", "--predict", "15",
                     "--stride", "15", "--seed", str(seed), "--scenes", "2", "1", "1",

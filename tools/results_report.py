@@ -3,9 +3,17 @@
 --per-step` outputs that scripts/results.sh lists in its manifest.
 
 Manifest (tab-separated, one line per model and test set): set, model, status
-(ok | missing | skipped), JSON file (ok) or weights path (missing / skipped), command.
-Every number in the report comes from those JSON files, the weights files' metadata
-or the test CSV's label columns; only the paper's numbers (PAPER_*) are quoted.
+(ok | missing | skipped | torch), JSON file (ok) or weights path (missing / skipped /
+torch), command. Every number in the report comes from those JSON files, the weights
+files' metadata or the test CSV's label columns; only the paper's numbers (PAPER_*) are
+quoted.
+
+Leave-one-scene-out sets (issue 14) are named loso_<scene>: the fold whose test scene is
+<scene>, with models loso-<recipe> (LOSO_RECIPES) beside the two baselines. Status
+torch: the model's input frame is not applied by the bboxpred that ran, so its figures
+are train.py's own PyTorch evaluation of the fold's test CSV, read from the weights
+file's `training` metadata (test_metrics). A bboxpred evaluation of a fold model is
+checked against those same figures, and the report refuses a disagreement.
 
 Paths in the report never name the machine that ran it (issue 16, shown_path): a path
 in the repository is shown relative to its root, one under the directory an
@@ -111,7 +119,10 @@ SETS: dict[str, SetInfo] = {
         "`tools/ethucy_to_csv.py --holdout`), so the "
         "test pedestrians walk the scenes seen in training: not the leave-one-scene-out protocol "
         "of the trajectory-forecasting literature, and not comparable with it. Action labels are "
-        "speed thresholds (moving / standing)."),
+        "speed thresholds (moving / standing). This is the history of the model shipped before the "
+        "leave-one-scene-out protocol (issue 14), kept as `weights/previous/pvlstm_ethucy_8x12_temporal.safetensors`: "
+        "the file shipped now trained on every window of every provided scene, these test windows included, "
+        "so it is not scored here (the section above judges its recipe)."),
     "synth_15x15": SetInfo(
         "Synthetic JTA-like, observe 15 / predict 15", 30.0,
         "Seeded synthetic stick-figure pedestrians seen by a static 30 fps camera, JTA-padded "
@@ -137,6 +148,21 @@ MODELS: dict[str, str] = {
     "pvlstm-earlier": "PV-LSTM, earlier run",
 }
 AUGMENTED = ("pvlstm-augmented", "pvlstm-augmented-light")
+
+# Leave one scene out: the test scenes of tools/ethucy_to_csv.py --protocol loso, and the
+# recipes scripts/loso_train.sh trains on each fold (with the train.py options that make them).
+LOSO_SCENES: tuple[str, ...] = ("eth", "hotel", "univ", "zara1")
+LOSO_RECIPES: dict[str, tuple[str, dict[str, Any]]] = {
+    "absolute": ("A: absolute input frame (the earlier recipe)",
+                 {"input_frame": "absolute", "augment": False}),
+    "last_observed": ("B: last observed frame (`--input-frame last_observed`)",
+                      {"input_frame": "last_observed", "augment": False}),
+    "last_observed_aug": ("C: last observed frame + rotation / reflection (`--augment --augment-reflect`)",
+                          {"input_frame": "last_observed", "augment": True}),
+}
+LOSO_BASELINES = ("zero-velocity", "constant-velocity")
+# bboxpred and train.py evaluate the same float32 model: they agree to rounding.
+LOSO_AGREEMENT = 1e-3
 # (name, True when lower is better)
 METRICS: tuple[tuple[str, bool], ...] = (("ade", True), ("fde", True), ("aiou", False), ("fiou", False))
 
@@ -179,12 +205,16 @@ def read_manifest(path: str) -> dict[str, dict[str, Row]]:
             if len(parts) != 5:
                 raise SystemExit(f"{path}:{lineno}: expected 5 tab-separated fields, got {len(parts)}")
             key, model, status, p, command = parts
-            if key not in SETS or model not in MODELS or status not in ("ok", "missing", "skipped"):
+            loso = key.startswith("loso_") and key[5:] in LOSO_SCENES
+            known = (model in LOSO_BASELINES or model[5:] in LOSO_RECIPES) if loso else model in MODELS
+            if (key not in SETS and not loso) or not known or status not in ("ok", "missing", "skipped", "torch"):
                 raise SystemExit(f"{path}:{lineno}: unknown set, model or status: {parts[:3]}")
             row = Row(model, status, p, command)
             if status == "ok":
                 with open(p) as jf:
                     row.result = json.load(jf)
+            elif status == "torch":
+                row.result = torch_result(p)
             sets.setdefault(key, {})[model] = row
     return sets
 
@@ -192,6 +222,16 @@ def read_manifest(path: str) -> dict[str, dict[str, Row]]:
 def sha256(path: str) -> str:
     with open(path, "rb") as f:
         return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def torch_result(weights: str) -> dict[str, Any]:
+    """A fold model's figures from train.py's evaluation of its --test CSV (metadata)."""
+    t = json.loads(read_header(weights)[1].get("training", "{}"))
+    m = t.get("test_metrics")
+    if not m:
+        raise SystemExit(f"{weights}: no test_metrics in its training metadata (was train.py run with --test?)")
+    return {"ade": m["test_ade"], "fde": m["test_fde"], "aiou": m["test_aiou"], "fiou": m["test_fiou"],
+            "input": t.get("test", ""), "model": weights, "source": "train.py (PyTorch)"}
 
 
 def weights_of(row: Row) -> str | None:
@@ -494,13 +534,196 @@ def paper_section() -> list[str]:
     return lines
 
 
-def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str, revision: str) -> list[str]:
+def loso_recipe_of(t: dict[str, Any]) -> str | None:
+    """The LOSO_RECIPES name of a training summary (train.py metadata), if any."""
+    for name, (_, opts) in LOSO_RECIPES.items():
+        if all(t.get(k, "absolute" if k == "input_frame" else False) == v for k, v in opts.items()):
+            return name
+    return None
+
+
+def mean(values: list[float]) -> float:
+    return sum(values) / len(values)
+
+
+def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[str]:
+    """The leave-one-scene-out tables: per fold and mean, every recipe beside the baselines."""
+    folds = [s for s in LOSO_SCENES if f"loso_{s}" in sets]
+    if not folds:
+        return []
+    rows_of = {s: sets[f"loso_{s}"] for s in folds}
+    models = [*LOSO_BASELINES, *(f"loso-{r}" for r in LOSO_RECIPES)]
+    names = {"zero-velocity": "Zero-Vel", "constant-velocity": "Constant velocity",
+             **{f"loso-{r}": f"PV-LSTM {label_}" for r, (label_, _) in LOSO_RECIPES.items()}}
+
+    def ok(model: str, scene: str) -> Row | None:
+        r = rows_of[scene].get(model)
+        return r if r is not None and r.status in ("ok", "torch") else None
+
+    complete = [m for m in models if all(ok(m, s) for s in folds)]
+    present = [m for m in models if any(ok(m, s) for s in folds)]
+    means = {m: {k: mean([ok(m, s).result[k] for s in folds]) for k, _ in METRICS} for m in complete}
+    counts = {}
+    for s in folds:
+        base = ok("constant-velocity", s)
+        if base is None:
+            raise SystemExit(f"loso_{s}: no constant-velocity evaluation")
+        counts[s] = (base.result["count"], base.result["input"])
+    # A bboxpred figure of a fold model must be the one train.py measured (the same
+    # float32 network on the same CSV): otherwise the binary did not apply the model's
+    # input frame (or evaluated another file).
+    checked = 0
+    worst = 0.0
+    for s in folds:
+        for m in present:
+            r = ok(m, s)
+            if r is None or m in LOSO_BASELINES:
+                continue
+            if os.path.basename(r.result["input"]) != os.path.basename(counts[s][1]):
+                raise SystemExit(f"{r.path}: evaluated on {r.result['input']}, the fold's test set is {counts[s][1]}")
+            if r.status == "ok":
+                ref = torch_result(weights_of(r) or r.path)
+                diff = max(abs(r.result[k] - ref[k]) for k, _ in METRICS)
+                if diff > LOSO_AGREEMENT:
+                    raise SystemExit(f"{r.path}: bboxpred's figures differ from train.py's test evaluation by "
+                                     f"{diff:.3g} (does this bboxpred apply the file's input_frame?)")
+                checked += 1
+                worst = max(worst, diff)
+
+    lines = ["## ETH/UCY, leave one scene out, observe 8 / predict 12 (3.2 s / 4.8 s at 2.5 fps)", "",
+             "Each provided scene is in turn the test scene of a fold, and the model of that fold never saw it: "
+             "`tools/ethucy_to_csv.py --protocol loso` puts every window of the test scene's files in the fold's "
+             "test set and splits the other scenes' pedestrians, whole, into train and val (a hashed 10 % of the "
+             "pedestrians in val). Windows, lifting and labels are those of the temporal split. The provided data "
+             "holds four of the five standard ETH/UCY scenes (ZARA2 is withheld), hence four folds; a mean is the "
+             "plain mean of the folds' figures (each fold weighs the same, whatever its size). Test sets: "
+             + ", ".join(f"{s} `{shown_path(counts[s][1])}` ({counts[s][0]} samples)" for s in folds) + ".", ""]
+    lines += ["Mean over the folds:", "",
+              "| model | ADE (m) | FDE (m) | AIOU | FIOU | ADE vs CV | FDE vs CV |",
+              "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    cv = means.get("constant-velocity")
+    for m in models:
+        if m not in present:
+            continue
+        if m not in complete:
+            missing = [s for s in folds if not ok(m, s)]
+            lines.append(f"| {names[m]} | not trained on fold {', '.join(missing)} | | | | | |")
+            continue
+        mm = means[m]
+        rel = [f"{(mm[k] - cv[k]) / cv[k] * 100:+.1f} %" if cv and m != "constant-velocity" else "—"
+               for k in ("ade", "fde")]
+        lines.append(f"| {names[m]} | " + " | ".join(fmt(mm[k]) for k, _ in METRICS) + " | " + " | ".join(rel) + " |")
+    lines.append("")
+    for k, lower in METRICS:
+        unit = " (m)" if k in ("ade", "fde") else ""
+        lines += [f"{k.upper()}{unit} per test scene ({'lower' if lower else 'higher'} is better; bold: better "
+                  "than constant velocity on that scene):", "",
+                  "| model | " + " | ".join(folds) + " | mean |", "| --- |" + " ---: |" * (len(folds) + 1)]
+        for m in present:
+            def cell(s: str) -> str:
+                r, c = ok(m, s), ok("constant-velocity", s)
+                if r is None:
+                    return "—"
+                v, b = r.result[k], c.result[k]
+                beats = m not in LOSO_BASELINES and (v < b if lower else v > b)
+                return f"**{fmt(v)}**" if beats else fmt(v)
+            cells = [cell(s) for s in folds]
+            cells.append(fmt(means[m][k]) if m in means else "—")
+            lines.append(f"| {names[m]} | " + " | ".join(cells) + " |")
+        lines.append("")
+
+    # How each fold model was trained and evaluated (from its metadata).
+    lines += ["Fold models (each file's `training` metadata):", "",
+              "| model | fold | H | train / val samples | epochs (best) | stopped by | minutes | figures from |",
+              "| --- | --- | ---: | ---: | ---: | --- | ---: | --- |"]
+    hidden_sizes = set()
+    for m in present:
+        if m in LOSO_BASELINES:
+            continue
+        for s in folds:
+            r = ok(m, s)
+            if r is None:
+                continue
+            path = weights_of(r) or r.path
+            t, meta = training(path), metadata(path)
+            hidden_sizes.add(meta.get("hidden_size"))
+            src = "train.py (PyTorch)" if r.status == "torch" else "bboxpred evaluate"
+            lines.append(f"| {names[m].split(':')[0]} | {s} | {meta.get('hidden_size')} | "
+                         f"{t.get('train_samples')} / {t.get('val_samples')} | {t.get('epochs')} ({t.get('best_epoch')}) | "
+                         f"{t.get('stop_reason')} | {t.get('train_minutes')} | {src} |")
+    lines.append("")
+    lines.append("Stopped by `early_stop`: the validation ADE had not improved for `--early-stop` epochs (converged "
+                 "on val); `time_budget`: the run's `--max-minutes` ended it first, so that fold could improve with "
+                 "more time. The fold models use the network as the paper defines it at a smaller width "
+                 f"(H = {', '.join(sorted(h for h in hidden_sizes if h))}; the shipped model is H = 512), to fit "
+                 "the comparison on two cores (`scripts/loso_train.sh`).")
+    if checked:
+        lines.append(f"Fold models evaluated by `bboxpred evaluate` agree with train.py's own test evaluation to "
+                     f"{worst:.1e} or better ({checked} checked).")
+    lines.append("")
+
+    # The choice: by the mean over the folds, never by one test scene.
+    recipes = [m for m in complete if m not in LOSO_BASELINES]
+    verdict_lines = []
+    if recipes:
+        best = min(recipes, key=lambda m: (means[m]["ade"], means[m]["fde"]))
+        verdict_lines.append(f"Chosen by the mean over the {len(folds)} folds (lowest mean ADE, then FDE; no single test "
+                             f"scene decides): **{names[best]}**.")
+        for m in recipes:
+            wins = [k.upper() for k in ("ade", "fde") if cv and means[m][k] < cv[k]]
+            verdict_lines.append(f"{names[m].split(':')[0]} {'beats' if len(wins) == 2 else 'does not beat'} constant "
+                                 f"velocity on the mean ADE and FDE (ADE {fmt(means[m]['ade'])} vs {fmt(cv['ade'])}, "
+                                 f"FDE {fmt(means[m]['fde'])} vs {fmt(cv['fde'])}); AIOU {fmt(means[m]['aiou'])} vs "
+                                 f"{fmt(cv['aiou'])}, FIOU {fmt(means[m]['fiou'])} vs {fmt(cv['fiou'])}.")
+            per = [s for s in folds if ok(m, s).result["ade"] < ok("constant-velocity", s).result["ade"]]
+            verdict_lines.append(f"It beats constant velocity's ADE on {len(per)} of {len(folds)} folds"
+                                 + (f" ({', '.join(per)})." if per else "."))
+        if shipped and os.path.isfile(shipped):
+            t = training(shipped)
+            rec = loso_recipe_of(t)
+            shown = shown_path(shipped)
+            if rec is None:
+                verdict_lines.append(f"The shipped `{shown}` was trained with none of these recipes.")
+            else:
+                m = f"loso-{rec}"
+                target = m in means and cv and means[m]["ade"] < cv["ade"] and means[m]["fde"] < cv["fde"]
+                verdict_lines.append(
+                    f"The shipped `{shown}` is recipe {rec and names[m].split(':')[0][-1]} "
+                    f"({'the chosen one' if m == best else 'NOT the chosen one'}), trained on all the provided scenes "
+                    f"(`{os.path.basename(t.get('train', ''))}`), at H = {metadata(shipped).get('hidden_size')}. "
+                    f"Target (on the mean over the folds, the shipped recipe beats constant velocity on ADE and FDE): "
+                    f"**{'met' if target else 'not met'}**, judged on the H = "
+                    f"{', '.join(sorted(h for h in hidden_sizes if h))} fold models of that recipe; the shipped file itself "
+                    "has seen every scene, so it has no unseen-scene figure of its own.")
+    seeds = {names[m].split(':')[0]: sorted({training(weights_of(ok(m, s)) or ok(m, s).path).get("seed")
+                                             for s in folds if ok(m, s)}, key=str)
+             for m in present if m not in LOSO_BASELINES}
+    verdict_lines.append("One training run per fold and recipe (seed " + "; ".join(
+        f"{k.removeprefix('PV-LSTM ')} {', '.join(str(x) for x in v)}" for k, v in seeds.items())
+        + ", as `scripts/loso_train.sh` says why), no confidence intervals.")
+    lines += [" ".join(verdict_lines), "", "Commands:", "", "```sh"]
+    for s in folds:
+        for m in present:
+            r = rows_of[s].get(m)
+            if r is not None and r.status == "ok":
+                lines.append(shown_command(r.command))
+            elif r is not None and r.status == "torch":
+                lines.append(f"# {names[m].split(':')[0]}, {s}: train.py's test evaluation, from "
+                             f"{shown_path(r.path)}'s metadata (this bboxpred does not apply its input_frame)")
+    lines += ["```", ""]
+    return lines
+
+
+def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str, revision: str,
+           shipped_ethucy: str | None = None) -> list[str]:
     plot_dir = os.path.dirname(os.path.abspath(md))
     lines = ["# Results", "",
              f"Generated by `{shown_command(command)}` on {started} (revision {revision}); regenerate with the "
              "same command once the missing weights exist. Numbers come from `bboxpred evaluate` "
              "(`tools/results_report.py` formats them). " + PATHS_LINE, "",
              LICENCE_LINE + " See the last section.", ""]
+    loso = {k: v for k, v in sets.items() if k.startswith("loso_")}
+    sets = {k: v for k, v in sets.items() if k not in loso}
     skipped = [(k, r) for k, rows in sets.items() for r in rows.values() if r.status == "skipped"]
     missing = [(k, r) for k, rows in sets.items() for r in rows.values() if r.status == "missing"]
     if skipped or missing:
@@ -511,6 +734,8 @@ def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str,
         for k, r in skipped:
             lines.append(f"- {SETS[k].title}: the whole set is left out, no PV-LSTM weights at `{shown_path(r.path)}`")
         lines.append("")
+    if loso:
+        lines += [LOSO_BEGIN, *loso_section(loso, shipped_ethucy), LOSO_END, ""]
     for key, rows in sets.items():
         if not any(r.status == "ok" for r in rows.values()):
             continue
@@ -522,6 +747,35 @@ def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str,
     return lines
 
 
+LOSO_BEGIN, LOSO_END = "<!-- loso:begin -->", "<!-- loso:end -->"
+
+
+def splice_loso(md: str, sets: dict[str, dict[str, Row]], command: str, started: str, revision: str,
+                shipped: str | None, previous: str | None) -> list[str]:
+    """The existing report with only its leave-one-scene-out block replaced (inserted
+    before the first section when it has none): for a run that evaluated the folds
+    alone, whose other sections' inputs are not at hand."""
+    with open(md) as f:
+        text = f.read().rstrip("\n").split("\n")
+    block = [LOSO_BEGIN]
+    section = loso_section({k: v for k, v in sets.items() if k.startswith("loso_")}, shipped)
+    if not section:
+        raise SystemExit("--splice-loso: the manifest has no loso_<scene> set")
+    block += section[:1] + ["", f"This section was generated by `{shown_command(command)}` on {started} "
+                            f"(revision {revision}), which evaluated the leave-one-scene-out folds only; the "
+                            "sections below are of the run the header names."]
+    if previous and os.path.isfile(previous):
+        block[-1] += (f" The ETH/UCY temporal-split section below is the history of the model shipped before this "
+                      f"protocol: the file it names, sha256 `{sha256(previous)[:16]}…`, is now "
+                      f"`{shown_path(previous)}`.")
+    block += section[1:] + [LOSO_END]
+    if LOSO_BEGIN in text and LOSO_END in text:
+        i, j = text.index(LOSO_BEGIN), text.index(LOSO_END)
+        return text[:i] + block + text[j + 1:]
+    first = next((i for i, line in enumerate(text) if line.startswith("## ")), len(text))
+    return text[:first] + block + [""] + text[first:]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--manifest", required=True, help="manifest.tsv written by scripts/results.sh")
@@ -530,9 +784,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--started", default=dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
                    help="UTC time of the run (default now)")
     p.add_argument("--revision", default="unknown", help="git revision of the code that ran")
+    p.add_argument("--shipped-ethucy", default=os.path.join(ROOT, "weights", "pvlstm_ethucy_8x12.safetensors"),
+                   help="the shipped ETH/UCY file, whose recipe the leave-one-scene-out verdict judges "
+                        "(default %(default)s)")
+    p.add_argument("--splice-loso", action="store_true",
+                   help="replace only the leave-one-scene-out section of the existing --md (scripts/results.sh "
+                        "--loso-only)")
+    p.add_argument("--previous-ethucy", default=os.path.join(ROOT, "weights", "previous",
+                                                             "pvlstm_ethucy_8x12_temporal.safetensors"),
+                   help="with --splice-loso: the earlier shipped ETH/UCY file the kept sections name")
     a = p.parse_args(argv)
     sets = read_manifest(a.manifest)
-    lines = report(sets, a.md, a.command, a.started, a.revision)
+    if a.splice_loso:
+        lines = splice_loso(a.md, sets, a.command, a.started, a.revision, a.shipped_ethucy, a.previous_ethucy)
+    else:
+        lines = report(sets, a.md, a.command, a.started, a.revision, a.shipped_ethucy)
     write_lines_atomic(a.md, lines)
     print(f"wrote {a.md}")
     return 0

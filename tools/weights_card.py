@@ -32,8 +32,9 @@ import sys
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from results_report import (LICENCE_LINE, PATHS_LINE, ROOT, paper_section, root_dir, sha256,  # noqa: E402
-                            shown_command, shown_path, write_lines_atomic)
+from results_report import (LICENCE_LINE, LOSO_RECIPES, LOSO_SCENES, PATHS_LINE, ROOT,  # noqa: E402
+                            loso_recipe_of, paper_section, root_dir, sha256, shown_command, shown_path,
+                            write_lines_atomic)
 from safetensors_io import read_header  # noqa: E402
 
 # The files the project means to ship: listed as "not trained yet" until they exist.
@@ -41,6 +42,12 @@ EXPECTED = ("weights/pvlstm_ethucy_8x12.safetensors", "weights/pvlstm_synthetic_
             "weights/pvlstm_synthetic_jta_15x60.safetensors")
 # Split of each data family, keyed by the CSV name prefix (what the tools' --help says).
 SPLITS: dict[str, str] = {
+    "ethucy_loso_all_": "every provided ETH/UCY scene (eth, hotel, univ = students001 + students003, zara1; "
+                        "`tools/ethucy_to_csv.py --protocol loso`), split into train and val by whole pedestrians "
+                        "(a hashed 10 % in val); no test set: the model has seen every provided scene, and its "
+                        "recipe's unseen-scene figures are those of the leave-one-scene-out folds below",
+    "ethucy_loso_": "a leave-one-scene-out fold (`tools/ethucy_to_csv.py --protocol loso`): the test scene unseen, "
+                    "the other scenes' pedestrians split whole into train and val",
     "ethucy_": "temporal split of every ETH/UCY file (`tools/ethucy_to_csv.py --holdout`): the "
                "end of its frame range is held out, its first half for validation, its second half "
                "for test; the scenes are shared by all three splits",
@@ -114,6 +121,54 @@ def evaluate(bboxpred: str, weights: str, test: str, attr_target: str | None) ->
     if r.returncode != 0:
         return line, None, f"bboxpred failed: {r.stderr.strip()}"
     return line, json.loads(r.stdout), ""
+
+
+def loso_folds(t: dict[str, Any], bboxpred: str | None) -> list[str]:
+    """For a model trained on all the scenes: its recipe's leave-one-scene-out fold models
+    ($BBOXPRED_RUNS/loso_<recipe>_<scene>_h<H>.safetensors, scripts/loso_train.sh), their
+    figures (train.py's evaluation of the fold's test scene, in their metadata) beside
+    constant velocity on the same scene (bboxpred evaluate --baseline)."""
+    recipe = loso_recipe_of(t)
+    if recipe is None:
+        return []
+    runs = root_dir("BBOXPRED_RUNS") or ""
+    lines = [f"Its recipe's leave-one-scene-out folds (recipe {LOSO_RECIPES[recipe][0]}; fold models "
+             f"`{shown_path(os.path.join(runs, f'loso_{recipe}_<scene>_h<H>.safetensors'))}`, figures from "
+             "train.py's evaluation of each fold's unseen test scene, constant velocity from "
+             "`bboxpred evaluate --baseline constant-velocity` on the same CSV):", "",
+             "| test scene | H | epochs (best) | stopped by | ADE (m) | FDE (m) | AIOU | FIOU | CV ADE | CV FDE |",
+             "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    sums: dict[str, list[float]] = {}
+    found = 0
+    for scene in LOSO_SCENES:
+        fold = sorted(glob.glob(os.path.join(runs, f"loso_{recipe}_{scene}_h*.safetensors")))
+        if not fold:
+            lines.append(f"| {scene} | fold model not found | | | | | | | | |")
+            continue
+        header, meta = read_header(fold[0])
+        ft = json.loads(meta.get("training", "{}"))
+        m = {k.removeprefix("test_"): v for k, v in ft.get("test_metrics", {}).items()}
+        cv: dict[str, Any] = {}
+        if bboxpred and ft.get("test") and os.path.isfile(ft["test"]) and os.access(bboxpred, os.X_OK):
+            r = subprocess.run([bboxpred, "evaluate", "--input", ft["test"], "--baseline", "constant-velocity",
+                                "--json"], capture_output=True, text=True)
+            if r.returncode == 0:
+                cv = json.loads(r.stdout)
+        found += 1
+        vals = {"ade": m.get("ade"), "fde": m.get("fde"), "aiou": m.get("aiou"), "fiou": m.get("fiou"),
+                "cv_ade": cv.get("ade"), "cv_fde": cv.get("fde")}
+        for k, v in vals.items():
+            if isinstance(v, float):
+                sums.setdefault(k, []).append(v)
+        lines.append(f"| {scene} | {meta.get('hidden_size')} | {ft.get('epochs')} ({ft.get('best_epoch')}) | "
+                     f"{ft.get('stop_reason')} | " + " | ".join(f4(v) for v in vals.values()) + " |")
+    if found == len(LOSO_SCENES):
+        lines.append("| **mean** | | | | " + " | ".join(
+            f4(sum(v) / len(v)) if len(v) == found else "—" for v in
+            (sums.get(k, []) for k in ("ade", "fde", "aiou", "fiou", "cv_ade", "cv_fde"))) + " |")
+    lines += ["", "`early_stop`: converged by the early-stop rule on its val split; `time_budget`: stopped by "
+              "`--max-minutes` first. The whole comparison of the recipes is in docs/results.md.", ""]
+    return lines
 
 
 def f4(v: Any) -> str:
@@ -222,9 +277,18 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         split = next((v for k, v in SPLITS.items() if os.path.basename(t.get("train", "")).startswith(k)),
                      "unknown data family")
         timing = f" at {fps:g} fps ({observe / fps:g} s / {predict / fps:g} s)" if fps else ""
+        if t.get("augment"):
+            aug = (f"on (whole tracks rotated by up to ±{t.get('augment_angle_deg', 180):g}°, shifted by up to "
+                   f"±{t.get('augment_shift', 2):g} m" + (", mirrored half the time" if t.get("augment_reflect") else "")
+                   + ")")
+        else:
+            aug = "off"
+        frame = meta.get("input_frame", "absolute")
+        frame_text = ("input frame `last_observed` (the model sees each track relative to its last observed "
+                      "centre; metadata `input_frame`)" if frame == "last_observed" else f"input frame `{frame}`")
         rows.append(("protocol", f"observe {observe} / predict {predict} frames{timing}; {split}; "
-                                 f"attribute targets `{t.get('attr_target')}`; augmentation "
-                                 f"{'on' if t.get('augment') else 'off'}; batch {t.get('batch_size')}, "
+                                 f"{frame_text}; attribute targets `{t.get('attr_target')}`; augmentation "
+                                 f"{aug}; batch {t.get('batch_size')}, "
                                  f"Adam lr {t.get('lr')}, seed {t.get('seed')}"))
         best = f"best epoch {t.get('best_epoch')} by {t.get('monitor', 'val_loss')} (the exported state)"
         rows.append(("epochs", f"{t.get('epochs')} run, {best}; {t.get('train_minutes')} min, "
@@ -299,6 +363,8 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         lines.append("")
         if cmd and not note:
             lines += ["```sh", cmd, "```", ""]
+    if os.path.basename(t.get("train", "")).startswith("ethucy_loso_all_"):
+        lines += loso_folds(t, bboxpred)
     if not t.get("test"):
         note = "The training named no test set (`--test`): see docs/results.md for test metrics"
     if note:
@@ -314,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--expect", action="append", metavar="PATH",
                    help="a file meant to be shipped, listed as not trained yet while missing "
                         f"(default: {', '.join(EXPECTED)})")
-    p.add_argument("--bboxpred", default=os.path.relpath(os.path.join(ROOT, "build", "examples", "bboxpred")),
+    p.add_argument("--bboxpred", default=os.path.relpath(os.path.join(ROOT, "build", "cli", "bboxpred")),
                    help="binary for the test-set evaluation (default %(default)s)")
     p.add_argument("--no-evaluate", action="store_true", help="do not run bboxpred evaluate")
     p.add_argument("--plots-dir", default=os.path.join(ROOT, "docs"),
