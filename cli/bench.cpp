@@ -72,6 +72,7 @@ int bench(const BenchArgs& a) {
     c.horizon = options.horizon.value_or(4);
     c.bf16Weights = options.bf16Weights;
     c.kernel = options.kernel;
+    c.inputFrame = options.inputFrame.value_or(InputFrame::Absolute);
     source = "random weights, H = " + std::to_string(c.hiddenSize);
     return PVLSTM<float>::random(c, 1);
   }();

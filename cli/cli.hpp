@@ -109,9 +109,9 @@ inline CLI::Option* addText(CLI::App& app, const std::string& name, std::string&
 }
 
 /// The options that choose and load a model: --weights, --task, --horizon, --double,
-/// --bf16, --kernel.
+/// --bf16, --kernel, --input-frame.
 struct ModelOptions {
-  std::string weights, task, kernel;
+  std::string weights, task, kernel, inputFrame;
   long horizon = 0;  // 0: the file's
   bool useDouble = false, bf16 = false;
 
@@ -141,6 +141,11 @@ inline void ModelOptions::declare(CLI::App& app, bool weightsRequired, bool with
   if (withHorizon)
     addCount(app, "--horizon", horizon, "future steps to predict (default: the file's 'predict' metadata)",
              Limits().maxSteps, "Limits::maxSteps");
+  addText(app, "--input-frame", inputFrame,
+          "the frame the network sees its input in, for files without 'input_frame' metadata: absolute (the "
+          "public code) or last_observed (each track relative to its last observed centre)",
+          "FRAME")
+      ->check(CLI::IsMember({"absolute", "last_observed"}));
   app.add_flag("--double", useDouble, "run the model in double precision");
   app.add_flag("--bf16", bf16, "keep the LSTM weights in BF16 (faster; docs/bf16-accuracy.md)");
   addText(app, "--kernel", kernel,
@@ -159,6 +164,7 @@ inline LoadOptions ModelOptions::load() const {
     }
   }
   if (horizon > 0) o.horizon = horizon;
+  if (!inputFrame.empty()) o.inputFrame = parseInputFrame(inputFrame, "--input-frame");
   o.bf16Weights = bf16;
   o.kernel = kernelOption(kernel);
   if (bf16 && useDouble) throw UsageError("--bf16 and --double: BF16 weights are for float models");

@@ -183,6 +183,7 @@ check "option: empty value" 2 "--output: needs a non-empty value" -- predict --w
 check "option: --batch=0" 2 "--batch: wants a positive integer, not '0'" -- $base --batch=0
 check "option: given twice" 2 "--kernel" -- $base --kernel baseline --kernel avx2
 check "bench: --hidden with --weights" 2 "--weights excludes --hidden" -- bench --weights "$tmp/w.safetensors" --hidden 8
+check "option: --input-frame bogus" 2 "--input-frame: bogus not in" -- $base --input-frame bogus
 check "option: --bf16 with --double" 2 "--bf16 and --double" -- $base --bf16 --double
 check "option: workspaces over the memory budget" 2 "--batch 65536 with --threads 16 needs .* over the limit" -- $base --batch 65536 --threads 16
 check "evaluate: --bf16 with --double" 2 "--bf16 and --double" -- evaluate --input "$tmp/tracks.csv" --weights "$tmp/w.safetensors" --bf16 --double

@@ -1,6 +1,8 @@
 #define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
 #include <bboxpred/pvlstm.hpp>
 
+#include "crafted.hpp"
+
 #include <doctest/doctest.h>
 
 #include <cstdio>
@@ -149,6 +151,46 @@ TEST_CASE("options: plain files need task and horizon; overrides apply") {
   LoadOptions attr;
   attr.task = Task::Box3DAttribute;
   CHECK_THROWS_WITH_AS(PVLSTM<float>::load(f, attr), doctest::Contains("attrib"), Error);
+}
+
+TEST_CASE("input frame last_observed: the model sees tracks relative to their last centre") {
+  const std::string f = std::string(BBOXPRED_FIXTURE_DIR) + "/h96_o8p12_attr_last_relative.safetensors";
+  const auto model = PVLSTM<double>::load(f);  // the self-test, computed by PyTorch in that frame, passes
+  CHECK(model.config().inputFrame == InputFrame::LastObserved);
+  const SelfTest& st = *model.selfTest();
+  // Translating a track translates its prediction and nothing else.
+  TrackBatch<double> moved = st.observed;
+  moved.row(0).array() += 37.25;
+  moved.row(2).array() -= 12.5;
+  const Prediction<double> a = model.predict(st.observed, st.observe), b = model.predict(moved, st.observe);
+  TrackBatch<double> back = b.boxes;
+  back.row(0).array() -= 37.25;
+  back.row(2).array() += 12.5;
+  CHECK((back - a.boxes).cwiseAbs().maxCoeff() < 1e-9);
+  CHECK((b.attributes - a.attributes).cwiseAbs().maxCoeff() < 1e-12);
+  // The frame matters: the same weights read in the other frame miss PyTorch's output.
+  const auto miss = [](const PVLSTM<double>& m, const SelfTest& t) {
+    return (m.predict(t.observed, t.observe, t.horizon).boxes - t.predicted).cwiseAbs().maxCoeff();
+  };
+  CHECK(miss(model, st) < 1e-9);
+  LoadOptions absolute;
+  absolute.inputFrame = InputFrame::Absolute;
+  const auto wrong = PVLSTM<double>::load(f, absolute);
+  CHECK(wrong.config().inputFrame == InputFrame::Absolute);
+  CHECK(miss(wrong, st) > 1e-3);
+  LoadOptions relative;
+  relative.inputFrame = InputFrame::LastObserved;
+  const auto plain = PVLSTM<double>::load(crafted::kFixture);
+  CHECK(plain.config().inputFrame == InputFrame::Absolute);
+  CHECK(miss(plain, *plain.selfTest()) < 1e-9);
+  CHECK(miss(PVLSTM<double>::load(crafted::kFixture, relative), *plain.selfTest()) > 1e-3);
+  // A frame the library does not know is refused by name.
+  crafted::RawFile raw = crafted::RawFile::read(crafted::kFixture);
+  raw.header["__metadata__"]["input_frame"] = "first_observed";
+  const crafted::TempFile bad(raw.bytes());
+  CHECK_THROWS_WITH_AS(PVLSTM<float>::load(bad.path),
+                       doctest::Contains("metadata: unknown input frame 'first_observed' (absolute, last_observed)"),
+                       Error);
 }
 
 TEST_CASE("one model shared by threads gives identical results") {

@@ -55,7 +55,12 @@ def np_encode(w: dict[str, np.ndarray], prefix: str, seq: np.ndarray) -> tuple[n
 
 
 def np_predict(w: dict[str, np.ndarray], obs: np.ndarray, horizon: int, decoder: str, attribute: bool,
-               clamp: bool) -> tuple[np.ndarray, np.ndarray | None]:
+               clamp: bool, input_frame: str = "absolute") -> tuple[np.ndarray, np.ndarray | None]:
+    # last_observed: the network sees the track relative to its last observed centre.
+    origin = np.zeros_like(obs[:, -1:])
+    if input_frame == "last_observed":
+        origin[..., :3] = obs[:, -1:, :3]
+    obs = obs - origin
     vel = obs[:, 1:] - obs[:, :-1]
     h0, c0 = np_encode(w, "speed_encoder", vel)
     if "pos_encoder.weight_ih_l0" in w:
@@ -74,6 +79,7 @@ def np_predict(w: dict[str, np.ndarray], obs: np.ndarray, horizon: int, decoder:
     out = np.stack(boxes, axis=1)
     if clamp:
         out[..., :2] = np.clip(out[..., :2], -100, 100)
+    out = out + origin
     if not attribute:
         return out, None
     h, c, x = h0, c0, obs[:, -1]
@@ -440,7 +446,8 @@ def test_committed_fixtures_are_consistent():
         test = json.loads(meta["selftest"])
         w = {k: v.astype(np.float64) for k, v in tensors.items()}
         boxes, attrs = np_predict(w, np.array(test["observed"]), int(meta["predict"]), meta["decoder"],
-                                  meta["task"].endswith("attribute"), meta["clamp"] == "reference")
+                                  meta["task"].endswith("attribute"), meta["clamp"] == "reference",
+                                  meta.get("input_frame", "absolute"))
         assert np.max(np.abs(boxes - np.array(test["predicted"]))) < 1e-9, name
         if attrs is not None:
             assert np.max(np.abs(attrs - np.array(test["attributes"]))) < 1e-9, name

@@ -46,6 +46,7 @@ class Fixture:
     plstm: bool = False
     dtype: str = "F32"
     clamp: str = "reference"
+    input_frame: str = "absolute"
     # "all": every tensor of the public module; "used": without crossing_*;
     # "minimal": only what the task reads.
     tensors: str = "all"
@@ -62,6 +63,8 @@ class Fixture:
             parts.append(self.dtype.lower())
         if self.clamp != "reference":
             parts.append("noclamp")
+        if self.input_frame != "absolute":
+            parts.append("relative")
         if self.tensors != "all":
             parts.append(self.tensors)
         return "_".join(parts) + ".safetensors"
@@ -87,6 +90,7 @@ def committed_set() -> list[Fixture]:
         Fixture(100, 4, 4, True, "feedback", plstm=True, tensors="used"),
         Fixture(96, 15, 60, True, "last_velocity", dtype="BF16"),
         Fixture(100, 15, 60, False, "feedback", dtype="F16", clamp="none", tensors="used"),
+        Fixture(96, 8, 12, True, "last_velocity", input_frame="last_observed"),
     ]
 
 
@@ -102,6 +106,7 @@ def full_set() -> list[Fixture]:
     for hidden, (o, p), attr in itertools.product((96, 100), horizons, (False, True)):
         out.append(Fixture(hidden, o, p, attr, "feedback", clamp="none"))
         out.append(Fixture(hidden, o, p, attr, "last_velocity", tensors="minimal"))
+        out.append(Fixture(hidden, o, p, attr, "feedback", input_frame="last_observed"))
     for dec in pvlstm_torch.DECODERS:
         out.append(Fixture(512, 4, 4, True, dec))
         out.append(Fixture(512, 15, 60, False, dec))
@@ -139,7 +144,7 @@ def write(fx: Fixture, directory: str) -> dict[str, str]:
               f"torch.manual_seed({fx.seed}), torch {torch.__version__}; self-test seed {test_seed}")
     return export_weights.export(
         state, os.path.join(directory, fx.name), fx.task, fx.observe, fx.predict, decoder=fx.decoder,
-        clamp=fx.clamp, dtype=fx.dtype, selftest_count=SELFTEST_COUNT, seed=test_seed,
+        clamp=fx.clamp, dtype=fx.dtype, selftest_count=SELFTEST_COUNT, seed=test_seed, input_frame=fx.input_frame,
         extra_metadata={"producer": "bboxpred tools/make_fixtures.py", "source": source,
                         "training": "none (test fixture)"})
 
@@ -178,17 +183,20 @@ def readme(rows: list[tuple[Fixture, dict[str, str], int]]) -> str:
         "have no `pos_encoder.*` tensors. Clamp hits: predicted x or y values at +-100 or beyond",
         "(beyond only with clamp `none`). Random weights drift the edge tracks inward as often as",
         "outward, so the self-test seed of each file is the first from the file's seed whose",
-        "tracks reach the limit; 0 hits means none of the 64 seeds tried did.",
+        "tracks reach the limit; 0 hits means none of the 64 seeds tried did. Input frame",
+        "`last_observed` (name part `relative`): the network sees each track relative to its",
+        "last observed centre (metadata `input_frame`), so its clamp, applied in that frame,",
+        "does not bite.",
         "",
-        "| file | hidden | observe/predict | task | decoder | P-LSTM | dtype | clamp | tensors "
+        "| file | hidden | observe/predict | task | decoder | P-LSTM | dtype | clamp | input frame | tensors "
         "| bytes | f32_error | f32_attr_error | clamp hits |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for fx, meta, size in rows:
         test = json.loads(meta["selftest"])
         attr_err = f"{test['f32_attr_error']:.3g}" if "f32_attr_error" in test else "-"
         lines.append(f"| `{fx.name}` | {fx.hidden} | {fx.observe}/{fx.predict} | {fx.task} | {fx.decoder} "
-                     f"| {'yes' if fx.plstm else 'no'} | {fx.dtype} | {fx.clamp} | {fx.tensors} | {size} "
+                     f"| {'yes' if fx.plstm else 'no'} | {fx.dtype} | {fx.clamp} | {fx.input_frame} | {fx.tensors} | {size} "
                      f"| {test['f32_error']:.3g} | {attr_err} | {clamp_hits(meta)} |")
     total = sum(size for _, _, size in rows)
     lines += ["", f"Total: {total} bytes.", ""]

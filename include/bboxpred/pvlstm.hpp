@@ -35,6 +35,8 @@ struct ModelConfig {
   Eigen::Index horizon = 0;  ///< default T_pred
   DecoderMode decoder = DecoderMode::LastVelocity;
   bool clamp = true;            ///< x, y of predicted positions clamped to [-100, 100] m, as the public code
+  /// The frame the network sees (weights.hpp); the clamp applies in it.
+  InputFrame inputFrame = InputFrame::Absolute;
   bool positionEncoder = true;  ///< false: P-LSTM, the velocity encoder alone
   bool bf16Weights = false;     ///< LSTM weights held in BF16 (LoadOptions::bf16Weights)
   /// The LSTM kernel: as asked (LoadOptions::kernel, or random()'s config), then as
@@ -49,6 +51,7 @@ struct LoadOptions {
   std::optional<Eigen::Index> horizon;
   std::optional<DecoderMode> decoder;
   std::optional<bool> clamp;
+  std::optional<InputFrame> inputFrame;
   bool verifySelfTest = true;  ///< run the file's self-test at load and throw on mismatch
   /// Keep the LSTM weights in BF16 (float models only): about half the memory traffic
   /// per step, at an accuracy cost documented in docs/benchmarks.md. The self-test is
@@ -103,7 +106,7 @@ class PVLSTM {
     friend class PVLSTM;
     typename Cell::State speed_, pos_;
     MatrixX pre_;
-    Eigen::Matrix<Scalar, 6, Eigen::Dynamic> velocity_, position_;
+    Eigen::Matrix<Scalar, 6, Eigen::Dynamic> velocity_, position_, origin_;
     Eigen::Matrix<Scalar, 3, Eigen::Dynamic> logits_;
     std::unique_ptr<Workspace> second_;  // the helper thread's half of a batch
     std::unique_ptr<detail::Worker> worker_;
@@ -147,7 +150,7 @@ class PVLSTM {
   double workspaceBytes(Eigen::Index capacity, int threads = 1) const {
     const double rows = double(speedEncoder_.stateRows()), hp = double(speedEncoder_.paddedHiddenSize());
     const double perPedestrian = 2 * (2 * rows * sizeof(Scalar) + rows / 2 * 4 + hp * sizeof(Scalar)) +
-                                 (4 * hp + 15) * sizeof(Scalar);
+                                 (4 * hp + 21) * sizeof(Scalar);
     return double(threads) * double(capacity) * perPedestrian;
   }
 
@@ -205,6 +208,7 @@ class PVLSTM {
     else if (!options.task) throw Error(p + ": no 'task' in the metadata: give the task (--task)");
     if (meta.decoder) config_.decoder = *meta.decoder;
     config_.clamp = meta.clamp;
+    config_.inputFrame = meta.inputFrame;
     selfTest_ = meta.selfTest;
     // Attribute probabilities in the self-test mean it was made by the attribute task.
     if (selfTest_ && selfTest_->attributes.size()) config_.task = Task::Box3DAttribute;
@@ -256,6 +260,7 @@ class PVLSTM {
     if (config_.horizon == 0) throw Error(p + ": no 'predict' in the metadata: give the horizon (--horizon)");
     if (options.decoder) config_.decoder = *options.decoder;
     if (options.clamp) config_.clamp = *options.clamp;
+    if (options.inputFrame) config_.inputFrame = *options.inputFrame;
     if (options.bf16Weights) convertWeightsToBf16();
   }
 
@@ -368,7 +373,13 @@ class PVLSTM {
   void forward(const ModelConfig& cfg, const Eigen::Ref<const TrackBatch<Scalar>>& obs, Eigen::Index T,
                Eigen::Index horizon, Eigen::Index n0, Eigen::Index nc, Workspace& ws, detail::Worker* worker,
                Prediction<Scalar>& out) const {
-    const auto box = [&](Eigen::Index j, Eigen::Index t) { return obs.col((n0 + j) * T + t); };
+    // The boxes as the network sees them: in the model's input frame (zero origin for
+    // an absolute one, where subtracting it changes nothing).
+    auto o = ws.origin_.leftCols(nc);
+    if (cfg.inputFrame == InputFrame::LastObserved)
+      for (Eigen::Index j = 0; j < nc; ++j) o.col(j).template head<3>() = obs.col((n0 + j) * T + T - 1).template head<3>();
+    const auto origin = [&](Eigen::Index j) { return o.col(j); };
+    const auto box = [&](Eigen::Index j, Eigen::Index t) { return obs.col((n0 + j) * T + t) - o.col(j); };
     auto& S = ws.speed_;
     auto& P = ws.pos_;
     const auto speedEncoder = [&] {
@@ -395,7 +406,7 @@ class PVLSTM {
       S.paddedHidden(nc) += P.paddedHidden(nc);
       S.paddedCell(nc) += P.paddedCell(nc);
     }
-    const auto speedDecoder = [&] { decodeSpeed(cfg, box, T, horizon, n0, nc, ws, out); };
+    const auto speedDecoder = [&] { decodeSpeed(cfg, box, origin, T, horizon, n0, nc, ws, out); };
     auto attribDecoder = [&] { decodeAttributes(box, T, horizon, n0, nc, ws, out); };
     if (!cfg.attribute()) return speedDecoder();
     // The attribute decoder starts from the same summed state.
@@ -408,9 +419,9 @@ class PVLSTM {
     }
   }
 
-  template <typename Box>
-  void decodeSpeed(const ModelConfig& cfg, const Box& box, Eigen::Index T, Eigen::Index horizon, Eigen::Index n0,
-                   Eigen::Index nc, Workspace& ws, Prediction<Scalar>& out) const {
+  template <typename Box, typename Origin>
+  void decodeSpeed(const ModelConfig& cfg, const Box& box, const Origin& origin, Eigen::Index T, Eigen::Index horizon,
+                   Eigen::Index n0, Eigen::Index nc, Workspace& ws, Prediction<Scalar>& out) const {
     auto& S = ws.speed_;
     auto v = ws.velocity_.leftCols(nc);
     auto pos = ws.position_.leftCols(nc);
@@ -431,6 +442,7 @@ class PVLSTM {
         auto b = out.boxes.col((n0 + j) * horizon + s);
         b = pos.col(j);
         clampPosition(b, cfg.clamp ? PositionClamp::Reference3D : PositionClamp::None);
+        if (cfg.inputFrame == InputFrame::LastObserved) b += origin(j);
       }
       if (feedback) S.input(nc) = v;
     }
@@ -512,6 +524,7 @@ typename PVLSTM<Scalar_, Hidden>::Workspace PVLSTM<Scalar_, Hidden>::makeWorkspa
     ws.pre_.setZero(4 * speedEncoder_.paddedHiddenSize(), capacity);
     ws.velocity_.setZero(6, capacity);
     ws.position_.setZero(6, capacity);
+    ws.origin_.setZero(6, capacity);  // the size rows stay 0, and all of it for an absolute frame
     ws.logits_.setZero(3, capacity);
     if (threads == 2) {
       ws.second_ = std::make_unique<Workspace>(makeWorkspace(capacity, 1));

@@ -39,6 +39,18 @@ inline Task parseTask(const std::string& s, const std::string& where) {
     throw Error(where + ": task '" + s + "': the 2D task is not supported yet (3D_bounding_box, 3D_bounding_box-attribute are)");
   throw Error(where + ": unknown task '" + s + "' (3D_bounding_box, 3D_bounding_box-attribute)");
 }
+/// The frame a model sees its input boxes in (metadata "input_frame"): Absolute, the
+/// public code's, as given; LastObserved, each track translated so that its last
+/// observed centre is the origin, the predictions translated back (a model trained so
+/// transfers between scenes whose world frames differ).
+enum class InputFrame { Absolute, LastObserved };
+inline const char* inputFrameName(InputFrame f) { return f == InputFrame::Absolute ? "absolute" : "last_observed"; }
+inline InputFrame parseInputFrame(const std::string& s, const std::string& where) {
+  if (s == "absolute") return InputFrame::Absolute;
+  if (s == "last_observed") return InputFrame::LastObserved;
+  throw Error(where + ": unknown input frame '" + s + "' (absolute, last_observed)");
+}
+
 inline const char* decoderName(DecoderMode d) { return d == DecoderMode::LastVelocity ? "last_velocity" : "feedback"; }
 inline DecoderMode parseDecoder(const std::string& s, const std::string& where) {
   if (s == "last_velocity") return DecoderMode::LastVelocity;
@@ -68,6 +80,7 @@ struct WeightsMetadata {
   std::optional<Task> task;
   std::optional<DecoderMode> decoder;
   bool clamp = true;  ///< "clamp": "reference" (default) or "none"
+  InputFrame inputFrame = InputFrame::Absolute;  ///< "input_frame", absolute when absent
   std::optional<SelfTest> selfTest;
 };
 
@@ -97,6 +110,7 @@ inline WeightsMetadata readMetadata(const SafetensorsFile& file, const Limits& l
   const std::string clamp = file.meta("clamp", "reference");
   if (clamp != "reference" && clamp != "none") throw Error(p + ": metadata 'clamp' = '" + clamp + "' (reference, none)");
   m.clamp = clamp == "reference";
+  if (!file.meta("input_frame").empty()) m.inputFrame = parseInputFrame(file.meta("input_frame"), p + ": metadata");
   if (!file.meta("selftest").empty()) {
     if (m.predict == 0) throw Error(p + ": a self-test but no 'predict' in the metadata");
     m.selfTest = detail::parseSelfTest(file.meta("selftest"), p, limits);
