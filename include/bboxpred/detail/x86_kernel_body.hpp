@@ -18,15 +18,14 @@ BBOXPRED_X86_TARGET EIGEN_ALWAYS_INLINE V expOf(V x) {
   // x - n ln 2 in two parts, exact for |n| <= 128.
   V r = Ops::fma(n, Ops::set1(-0.693359375f), x);
   r = Ops::fma(n, Ops::set1(2.12194440e-4f), r);
-  // e^r on |r| <= ln(2) / 2: 1 + r + r^2 p(r), the minimax polynomial of Cephes' expf.
-  V p = Ops::set1(1.9875691500e-4f);
-  p = Ops::fma(p, r, Ops::set1(1.3981999507e-3f));
-  p = Ops::fma(p, r, Ops::set1(8.3334519073e-3f));
-  p = Ops::fma(p, r, Ops::set1(4.1665795894e-2f));
-  p = Ops::fma(p, r, Ops::set1(1.6666665459e-1f));
-  p = Ops::fma(p, r, Ops::set1(5.0000001201e-1f));
-  p = Ops::fma(p, Ops::mul(r, r), Ops::add(r, Ops::set1(1.0f)));
-  return Ops::mul(p, Ops::pow2(n));
+  // e^r on |r| <= ln(2) / 2: 1 + r + r^2 p(r), the minimax polynomial of Cephes' expf,
+  // evaluated in pairs (Estrin): the cell update is bound by this chain's latency.
+  const V r2 = Ops::mul(r, r);
+  const V p01 = Ops::fma(Ops::set1(1.6666665459e-1f), r, Ops::set1(5.0000001201e-1f));
+  const V p23 = Ops::fma(Ops::set1(8.3334519073e-3f), r, Ops::set1(4.1665795894e-2f));
+  const V p45 = Ops::fma(Ops::set1(1.9875691500e-4f), r, Ops::set1(1.3981999507e-3f));
+  const V p = Ops::fma(Ops::fma(p45, r2, p23), r2, p01);
+  return Ops::scale(Ops::fma(p, r2, Ops::add(r, Ops::set1(1.0f))), n);
 }
 
 template <typename V>
@@ -35,21 +34,12 @@ BBOXPRED_X86_TARGET EIGEN_ALWAYS_INLINE V logisticOf(V x) {
   return Ops::recip(Ops::add(one, expOf(Ops::sub(Ops::set1(0.0f), x))));
 }
 
-/// tanh: an odd polynomial below |x| = 0.625 (Cephes' tanhf), where 1 - 2 / (e^2|x| + 1)
-/// would cancel, and that formula above it.
+/// tanh(x) = 2 logistic(2x) - 1: within about 2e-7 of tanh everywhere (an absolute
+/// bound: near 0 the relative error grows), which the LSTM's float state cannot tell
+/// from its own rounding, at half the cost of a separate small-|x| branch.
 template <typename V>
 BBOXPRED_X86_TARGET EIGEN_ALWAYS_INLINE V tanhOf(V x) {
-  const V a = Ops::abs(x);
-  const V one = Ops::set1(1.0f);
-  const V large = Ops::sub(one, Ops::mul(Ops::set1(2.0f), Ops::recip(Ops::add(expOf(Ops::add(a, a)), one))));
-  const V z = Ops::mul(x, x);
-  V p = Ops::set1(-5.70498872745e-3f);
-  p = Ops::fma(p, z, Ops::set1(2.06390887954e-2f));
-  p = Ops::fma(p, z, Ops::set1(-5.37397155531e-2f));
-  p = Ops::fma(p, z, Ops::set1(1.33314422036e-1f));
-  p = Ops::fma(p, z, Ops::set1(-3.33332819422e-1f));
-  const V small = Ops::fma(Ops::mul(p, z), x, x);
-  return Ops::selectLess(a, Ops::set1(0.625f), small, Ops::copySign(large, x));
+  return Ops::fma(Ops::set1(2.0f), logisticOf(Ops::add(x, x)), Ops::set1(-1.0f));
 }
 
 /// The accumulators of NB sequences x 4 gates for the sub-block at unit offset `o`.

@@ -87,9 +87,10 @@ struct Avx2Ops {
   BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V round(V a) {
     return _mm256_round_ps(a, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
   }
-  /// 2^n for integral n in [-126, 127].
-  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V pow2(V n) {
-    return _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23));
+  /// p 2^n for integral n in [-126, 127].
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V scale(V p, V n) {
+    return _mm256_mul_ps(
+        p, _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23)));
   }
   BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V abs(V a) {
     return _mm256_andnot_ps(_mm256_set1_ps(-0.0f), a);
@@ -129,9 +130,8 @@ struct Avx512Ops {
   BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V round(V a) {
     return _mm512_roundscale_ps(a, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
   }
-  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V pow2(V n) {
-    return _mm512_castsi512_ps(_mm512_slli_epi32(_mm512_add_epi32(_mm512_cvtps_epi32(n), _mm512_set1_epi32(127)), 23));
-  }
+  /// p 2^n in one instruction.
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V scale(V p, V n) { return _mm512_scalef_ps(p, n); }
   BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V abs(V a) { return _mm512_abs_ps(a); }
   BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V copySign(V magnitude, V sign) {
     return _mm512_or_ps(magnitude, _mm512_and_ps(_mm512_set1_ps(-0.0f), sign));
