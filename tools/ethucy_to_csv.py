@@ -19,17 +19,18 @@ belongs to the split its frames lie in entirely, windows straddling a boundary a
 dropped. Writes ethucy_{train,val,test}_<observe>_<predict>.csv. The test pedestrians
 walk the scenes seen in training.
 
-loso (leave one scene out, issue 14): each of the five scenes (eth, hotel, univ =
+loso (leave one scene out, issue 14): each of the four provided scenes (eth, hotel, univ =
 students001 + students003, zara1) is in turn the test scene: every window of its files
-is test, and the windows of the other four scenes are split into train and val by
+is test, and the windows of the other scenes are split into train and val by
 WHOLE pedestrians: a pedestrian (file + id) is val when the first 8 bytes of
 sha256("<file stem>_<id>"), read as a big-endian integer, modulo 10000 fall below
 --val-fraction * 10000, so no track has windows on both sides and a pedestrian is val
 in every fold that trains on its scene. Writes, per test scene S,
-ethucy_loso_<S>_{train,val,test}_<observe>_<predict>.csv, and the split of all five
+ethucy_loso_<S>_{train,val,test}_<observe>_<predict>.csv, and the split of all the
 scenes for a model that sees every scene, ethucy_loso_all_{train,val}_<o>_<p>.csv (the
 same pedestrians in val). Windows, lifting and labels are those of the temporal
-protocol; only the assignment to splits differs.
+protocol; only the assignment to splits differs. (The standard ETH/UCY protocol has a
+fifth scene, ZARA2, which the provided data withholds: four folds here.)
 
 Prints the sample counts per split and scene.
 """
@@ -182,7 +183,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--frame-step", type=int, default=10, help="frame-number difference of consecutive rows")
     p.add_argument("--step-seconds", type=float, default=0.4, help="time between consecutive rows")
     p.add_argument("--protocol", choices=("temporal", "loso"), default="temporal",
-                   help="temporal: the end of every file is val / test; loso: leave one scene out, five folds "
+                   help="temporal: the end of every file is val / test; loso: leave one scene out, one fold per scene "
                         "plus an all-scenes train / val split (module docstring)")
     p.add_argument("--holdout", type=float, default=0.2,
                    help="temporal protocol: held-out final fraction of each file's frame range (half val, half test)")

@@ -682,7 +682,10 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
             t = training(shipped)
             rec = loso_recipe_of(t)
             shown = shown_path(shipped)
-            if rec is None:
+            if not os.path.basename(t.get("train", "")).startswith("ethucy_loso_all_"):
+                verdict_lines.append(f"The shipped `{shown}` was not trained on the all-scenes split "
+                                     f"(its training data: `{os.path.basename(t.get('train', '?'))}`).")
+            elif rec is None:
                 verdict_lines.append(f"The shipped `{shown}` was trained with none of these recipes.")
             else:
                 m = f"loso-{rec}"
@@ -690,7 +693,10 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
                 verdict_lines.append(
                     f"The shipped `{shown}` is recipe {rec and names[m].split(':')[0][-1]} "
                     f"({'the chosen one' if m == best else 'NOT the chosen one'}), trained on all the provided scenes "
-                    f"(`{os.path.basename(t.get('train', ''))}`), at H = {metadata(shipped).get('hidden_size')}. "
+                    f"(`{os.path.basename(t.get('train', ''))}`), at H = {metadata(shipped).get('hidden_size')}, "
+                    f"{t.get('epochs')} epochs (best {t.get('best_epoch')}), stopped by `{t.get('stop_reason')}`"
+                    + (" (its time budget: not converged by the early-stop rule)" if t.get("stop_reason") == "time_budget"
+                       else "") + ". "
                     f"Target (on the mean over the folds, the shipped recipe beats constant velocity on ADE and FDE): "
                     f"**{'met' if target else 'not met'}**, judged on the H = "
                     f"{', '.join(sorted(h for h in hidden_sizes if h))} fold models of that recipe; the shipped file itself "
