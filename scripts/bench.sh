@@ -18,7 +18,9 @@
 #                      AVX-512: the baseline the targets are stated against).
 #
 # Installs with apt-get, when missing and run as root: libopenblas0-pthread (leaving
-# the system's libblas/liblapack alternatives as they were) and hyperfine.
+# the system's libblas/liblapack alternatives as they were) and hyperfine; nodejs and
+# npm when there is no node. With npm, the ONNX Runtime anchor: npm's onnxruntime-node
+# (ORT_VERSION, default 1.30.0) into DIR/onnxruntime, once.
 #
 # Environment: BBOXPRED_PEAK_GFLOPS (see bench/bench_pvlstm.cpp), PYTHON (default
 # /usr/bin/python3, Debian's, with torch), JOBS (build parallelism, default 2). The
@@ -87,6 +89,7 @@ ensure_packages() {
   done
 }
 ensure_packages libopenblas0-pthread hyperfine
+command -v node >/dev/null || ensure_packages nodejs npm
 
 echo "== build ($BUILD, Release)"
 cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_BENCHMARKS=ON \
@@ -162,6 +165,18 @@ kernel_cmd() {
     "--benchmark_filter='^pvlstm/(f32|bf16)/H512/o4p4_attr/batch:(1|64)/real_time\$' $GB_ARGS" \
     "--benchmark_out=$(kernel_json "$1") --benchmark_out_format=json"
 }
+# The ONNX Runtime anchor: its npm package (the install script only fetches GPU
+# providers, which are not needed), the model exported to ONNX, one thread.
+ORT_VERSION=${ORT_VERSION:-1.30.0}
+ORT_DIR="$BUILD/onnxruntime"
+ORT_EXPORT_CMD="$PYTHON tools/bench_onnx.py --data $DATA"
+ORT_CMD="node tools/bench_onnxruntime.mjs --data $DATA --ort $ORT_DIR$( [ "$QUICK" = 1 ] && echo ' --quick') -o $OUT/ort.json"
+if [ ! -d "$ORT_DIR/node_modules/onnxruntime-node" ] && command -v npm >/dev/null; then
+  echo "== npm install onnxruntime-node@$ORT_VERSION (log: $ORT_DIR/npm.log)"
+  mkdir -p "$ORT_DIR"
+  npm install --prefix "$ORT_DIR" --ignore-scripts --no-audit --no-fund "onnxruntime-node@$ORT_VERSION" \
+    >"$ORT_DIR/npm.log" 2>&1 || echo "bench.sh: npm install onnxruntime-node failed (see $ORT_DIR/npm.log): no ONNX Runtime column" >&2
+fi
 ACCURACY_CMD="$PYTHON tools/bench_torch.py accuracy --data $DATA --cli $CLI_BIN --out $OUT -o $OUT/accuracy.json"
 # The whole process: loading (with the self-test), CSV parsing, inference at batch 64,
 # CSV writing. --shell=none: no shell start-up to subtract, which is noisy itself.
@@ -188,6 +203,11 @@ echo "== PyTorch, 1 thread: $TORCH1_CMD"
 eval "$TORCH1_CMD"
 echo "== PyTorch, 2 threads: $TORCH2_CMD"
 eval "$TORCH2_CMD"
+rm -f "$OUT/ort.json"
+if [ -d "$ORT_DIR/node_modules/onnxruntime-node" ] && command -v node >/dev/null; then
+  echo "== ONNX Runtime: $ORT_EXPORT_CMD; $ORT_CMD"
+  eval "$ORT_EXPORT_CMD" && eval "$ORT_CMD" || echo "bench.sh: the ONNX Runtime run failed: no ONNX Runtime column" >&2
+fi
 echo "== accuracy of BF16 weights: $ACCURACY_CMD"
 eval "$ACCURACY_CMD"
 rm -f "$OUT/process.json"
@@ -221,5 +241,6 @@ set -- "$@" --detail "$TORCH1_CMD" --detail "$TORCH2_CMD" \
   --started "$STARTED" --loadavg-start "$LOADAVG_START" --foreign-cores "$FOREIGN" \
   --build "$BUILD_INFO" --revision "$REVISION"
 [ -e "$OUT/process.json" ] && set -- "$@" --detail "$HYPERFINE_CMD" --process "$OUT/process.json"
+[ -e "$OUT/ort.json" ] && set -- "$@" --detail "$ORT_EXPORT_CMD" --detail "$ORT_CMD" --ort "$OUT/ort.json"
 [ "$QUICK" = 1 ] && set -- "$@" --quick
 "$PYTHON" tools/bench_report.py "$@"

@@ -209,6 +209,17 @@ def table(keys: list[Key], cpp: dict[Key, CppRow], torch: dict[Key, dict[str, An
     return lines
 
 
+def ort_table(ort: dict[Key, dict[str, Any]], cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list[str]:
+    """ONNX Runtime beside PyTorch and bboxpred (PVLSTM<float, 512>) on the same rows."""
+    rows = []
+    for k in sorted(ort, key=sort_key):
+        o, t, c = float(ort[k]["us_per_ped"]), us(torch, k), us(cpp, k)
+        rows.append([k.shape, str(k.hidden), str(k.batch), fmt(o), fmt(t), fmt(c), times(ratio(o, c)),
+                     times(ratio(t, c)), f"{ort[k]['max_abs_error']:.2g}"])
+    return markdown_table(["shape", "H", "batch", "ONNX Runtime µs/ped", "PyTorch µs/ped", "bboxpred µs/ped",
+                           "ONNX Runtime / bboxpred", "PyTorch / bboxpred", "ONNX Runtime max box error (m)"], rows)
+
+
 def us(rows: dict[Key, Any], key: Key) -> float | None:
     """µs per pedestrian of a bboxpred (CppRow) or PyTorch (dict) row, None if absent."""
     r = rows.get(key)
@@ -544,6 +555,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--revision", default="", help="source revision")
     p.add_argument("--quick", action="store_true", help="the run used short repetitions")
     p.add_argument("--accuracy", help="bench_torch.py accuracy output (BF16 and float errors)")
+    p.add_argument("--ort", help="tools/bench_onnxruntime.mjs output (the ONNX Runtime anchor)")
     p.add_argument("--process", help="hyperfine --export-json output of the whole-process run")
     p.add_argument("--process-input", help="the tracks CSV that run predicted (for its track count)")
     p.add_argument("--kernel-run", nargs=3, action="append", default=[], metavar=("BUILD", "KERNEL", "JSON"),
@@ -565,6 +577,11 @@ def main(argv: list[str] | None = None) -> int:
             p.error("--process needs --process-input")
         process = load_process(args.process, args.process_input, cpp)
     kernels = load_kernel_runs(args.kernel_run)
+    ort: dict[Key, dict[str, Any]] = {}
+    ort_doc: dict[str, Any] | None = None
+    if args.ort and os.path.exists(args.ort):
+        ort_rows, ort_docs = load_torch([args.ort])
+        ort, ort_doc = ort_rows, ort_docs[0]
     load1 = float(args.loadavg_start.split()[0]) if args.loadavg_start else 0.0
     busy = load1 > BUSY_LOADAVG or (args.foreign_cores or 0.0) > BUSY_FOREIGN_CORES
     cpu = lscpu()
@@ -691,6 +708,17 @@ def main(argv: list[str] | None = None) -> int:
                f"1-thread µs/ped over 2-thread µs/ped at batches ≥ {SCALING_MIN_BATCH} (2.00× is perfect "
                "scaling over two cores).", ""]
         md += scaling_table(cpp)
+    if ort_doc is not None:
+        md += ["", "### ONNX Runtime", "",
+               f"ONNX Runtime {ort_doc['onnxruntime_version']} (npm's `onnxruntime-node`, CPU provider, under Node.js "
+               f"{ort_doc['node_version']}), one thread (`intraOpNumThreads: 1`, all graph optimisations) on the same "
+               "model exported by `torch.onnx.export` (opset 14, `tools/bench_onnx.py`), the same weights and tracks: "
+               "the runtime a PyTorch model deployed in C++ is most often exported to. Timed as PyTorch is (the median "
+               "of repeated samples after a warm-up); every row's boxes matched PyTorch float64 before being timed, "
+               "and the weights file's self-test matched to "
+               f"{ort_doc['selftest_max_abs_error']:.2g} m. `ONNX Runtime / bboxpred` above 1 means bboxpred is "
+               "faster.", ""]
+        md += ort_table(ort, cpp, torch)
     md += ["", "## Kernels and instruction sets", ""]
     if kernels:
         reps = max(r.context["repetitions"] for r in kernels)

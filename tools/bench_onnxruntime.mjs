@@ -1,0 +1,135 @@
+// Times ONNX Runtime's CPU provider on the benchmark's PV-LSTM (the ONNX files of
+// tools/bench_onnx.py), one thread, for scripts/bench.sh; JSON in bench_torch.py's
+// `run` layout, so that tools/bench_report.py reads both alike.
+//
+//   node tools/bench_onnxruntime.mjs --data DIR --ort DIR [--quick] [-o out.json]
+//
+// --ort: the directory holding node_modules/onnxruntime-node (npm install --prefix DIR
+// --ignore-scripts onnxruntime-node@VERSION). Before timing a case, its boxes must
+// match PyTorch float64 (reference.safetensors) within 1e-4 m per predicted step, and
+// the weights file's self-test (observe 4, predict 4) within 1e-4 m, the bounds
+// bench_torch.py holds PyTorch to.
+import fs from 'node:fs';
+import path from 'node:path';
+import { createRequire } from 'node:module';
+
+const args = process.argv.slice(2);
+const opt = (name, fallback) => {
+  const i = args.indexOf(name);
+  return i >= 0 ? args[i + 1] : fallback;
+};
+const data = opt('--data');
+const ortDir = opt('--ort');
+const output = opt('-o');
+const quick = args.includes('--quick');
+if (!data || !ortDir) {
+  console.error('usage: node tools/bench_onnxruntime.mjs --data DIR --ort DIR [--quick] [-o out.json]');
+  process.exit(2);
+}
+const require = createRequire(path.join(path.resolve(ortDir), 'package.json'));
+const ort = require('onnxruntime-node');
+const ortVersion = require('onnxruntime-node/package.json').version;
+
+// safetensors: an 8-byte little-endian header length, a JSON header, the raw data.
+function readSafetensors(file) {
+  const b = fs.readFileSync(file);
+  const n = Number(b.readBigUInt64LE(0));
+  const header = JSON.parse(b.subarray(8, 8 + n).toString('utf8'));
+  const body = b.subarray(8 + n);
+  const get = (name) => {
+    const e = header[name];
+    if (!e) throw new Error(`${file}: no tensor '${name}'`);
+    const raw = body.subarray(e.data_offsets[0], e.data_offsets[1]);
+    const copy = raw.buffer.slice(raw.byteOffset, raw.byteOffset + raw.length);
+    if (e.dtype === 'F32') return new Float32Array(copy);
+    if (e.dtype === 'F64') return new Float64Array(copy);
+    throw new Error(`${file}: tensor '${name}' is ${e.dtype}`);
+  };
+  return { metadata: header.__metadata__ || {}, get };
+}
+
+const SHAPES = [
+  { name: 'o4p4_attr', observe: 4, horizon: 4, attribute: true },
+  { name: 'o15p60', observe: 15, horizon: 60, attribute: false },
+];
+const BATCHES = { o4p4_attr: [1, 8, 32, 64, 256], o15p60: [1, 8, 32, 64, 256] };
+const HIDDEN = 512;
+const SELFTEST_TOLERANCE = 1e-4;
+const REFERENCE_TOLERANCE_PER_STEP = 1e-4;
+
+const inputs = readSafetensors(path.join(data, 'inputs.safetensors'));
+const reference = readSafetensors(path.join(data, 'reference.safetensors'));
+const weights = readSafetensors(path.join(data, `pvlstm_h${HIDDEN}.safetensors`));
+const options = { intraOpNumThreads: 1, interOpNumThreads: 1, executionMode: 'sequential', graphOptimizationLevel: 'all' };
+
+const maxAbs = (a, b, n) => {
+  let e = 0;
+  for (let i = 0; i < n; ++i) e = Math.max(e, Math.abs(a[i] - b[i]));
+  return e;
+};
+const median = (xs) => {
+  const s = [...xs].sort((x, y) => x - y);
+  return s.length % 2 ? s[(s.length - 1) / 2] : (s[s.length / 2 - 1] + s[s.length / 2]) / 2;
+};
+const now = () => Number(process.hrtime.bigint()) / 1e9;
+
+// bench_torch.py's time_call: a warm-up, then samples of enough calls for sample_s each.
+async function timeCall(fn, warmupS, sampleS, samples, budgetS) {
+  let t0 = now();
+  await fn();
+  const first = now() - t0;
+  const warmEnd = now() + warmupS;
+  while (now() < warmEnd) await fn();
+  const calls = Math.max(1, Math.floor(sampleS / Math.max(first, 1e-7)));
+  const times = [];
+  const end = now() + budgetS;
+  while (times.length < samples && (times.length < 3 || now() < end)) {
+    t0 = now();
+    for (let i = 0; i < calls; ++i) await fn();
+    times.push((now() - t0) / calls);
+  }
+  return { med: median(times), best: Math.min(...times), n: times.length, calls };
+}
+
+const [warmupS, sampleS, samples, budgetS] = quick ? [0.05, 0.01, 5, 0.5] : [0.3, 0.05, 15, 4.0];
+const results = [];
+let selftestError = null;
+for (const s of SHAPES) {
+  const file = path.join(data, `onnx_h${HIDDEN}_${s.name}.onnx`);
+  const session = await ort.InferenceSession.create(file, options);
+  if (s.observe === 4 && s.horizon === 4 && weights.metadata.selftest) {
+    const test = JSON.parse(weights.metadata.selftest);
+    const obs = Float32Array.from(test.observed.flat(2));
+    const out = await session.run({ observed: new ort.Tensor('float32', obs, [test.observed.length, 4, 6]) });
+    selftestError = maxAbs(out.boxes.data, test.predicted.flat(2), out.boxes.data.length);
+    if (!(selftestError < SELFTEST_TOLERANCE)) {
+      console.error(`${file}: boxes differ from the weights file's self-test by ${selftestError} (> ${SELFTEST_TOLERANCE})`);
+      process.exit(1);
+    }
+  }
+  const all = inputs.get(`observed_o${s.observe}`);
+  const want = reference.get(`boxes_h${HIDDEN}_${s.name}`);
+  for (const batch of BATCHES[s.name]) {
+    const feeds = { observed: new ort.Tensor('float32', Float32Array.from(all.subarray(0, batch * s.observe * 6)), [batch, s.observe, 6]) };
+    const out = await session.run(feeds);
+    const error = maxAbs(out.boxes.data, want, batch * s.horizon * 6);
+    const name = `pvlstm/f32/H${HIDDEN}/${s.name}/batch:${batch}`;
+    if (!(error < REFERENCE_TOLERANCE_PER_STEP * s.horizon)) {
+      console.error(`${name}: boxes differ from PyTorch float64's by ${error} (> ${REFERENCE_TOLERANCE_PER_STEP} x ${s.horizon}); not timing it`);
+      process.exit(1);
+    }
+    const t = await timeCall(() => session.run(feeds), warmupS, sampleS, samples, budgetS);
+    const steps = (s.observe - 1) + s.observe + s.horizon * (s.attribute ? 2 : 1);
+    const flops = steps * 2 * 4 * HIDDEN * (6 + HIDDEN);
+    results.push({ name, dtype: 'f32', hidden: HIDDEN, shape: s.name, observe: s.observe, horizon: s.horizon,
+                   attribute: s.attribute, batch, threads: 1, median_s: t.med, min_s: t.best, samples: t.n,
+                   calls_per_sample: t.calls, us_per_ped: 1e6 * t.med / batch, gflops: flops * batch / t.med * 1e-9,
+                   max_abs_error: error });
+    console.error(`${name}  onnxruntime  ${(1e6 * t.med / batch).toFixed(1).padStart(10)} us/ped`);
+  }
+}
+const report = { implementation: 'onnxruntime', onnxruntime_version: ortVersion, node_version: process.version,
+                 session_options: options, selftest_max_abs_error: selftestError, threads: 1, quick, results };
+const text = JSON.stringify(report, null, 2) + '\n';
+if (output) fs.writeFileSync(output, text);
+else process.stdout.write(text);
