@@ -16,6 +16,7 @@ option(BBOXPRED_BUILD_EXAMPLES "Build the example programs" ${BBOXPRED_TOP_LEVEL
 option(BBOXPRED_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${BBOXPRED_TOP_LEVEL})
 option(BBOXPRED_NATIVE "Compile this project's own programs with -march=native" ${BBOXPRED_TOP_LEVEL})
 option(BBOXPRED_INSTALL "Generate the install target" ${BBOXPRED_TOP_LEVEL})
+option(BBOXPRED_BUILD_PYTHON "Build the Python module bboxpred (pybind11; python/)" OFF)
 option(BBOXPRED_COMPILED_LIBRARY
        "Build (and install) bboxpred::compiled, the static library of the optional compiled mode" ON)
 
@@ -78,6 +79,9 @@ if(BBOXPRED_BUILD_CLI)
 endif()
 if(BBOXPRED_BUILD_EXAMPLES)
   add_subdirectory(examples)
+endif()
+if(BBOXPRED_BUILD_PYTHON)
+  add_subdirectory(python)
 endif()
 if(BBOXPRED_BUILD_TESTS)
   enable_testing()

@@ -3,6 +3,8 @@
 # (Release, -march=native), runs CTest (unit, parity against PyTorch with fixtures
 # regenerated live, allocation, thread, CLI, hostile-input, streaming-memory and Python
 # tool tests), then, each bounded in time:
+#   - the Python module (python/, -DBBOXPRED_BUILD_PYTHON=ON, in build-python/) and its
+#     pytest suite tests/test_python.py (CTest python_module),
 #   - the ISA matrix (scripts/isa_matrix.sh): the LSTM, parity and file-format tests
 #     built for x86-64 (SSE2 baseline, run on the automatic kernel), x86-64-v2, haswell
 #     and skylake-avx512 (each run on its compiled baseline kernel) and aarch64
@@ -35,6 +37,12 @@ cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_TESTS=ON -DBBOXP
   -DBBOXPRED_BUILD_BENCHMARKS=ON >/dev/null
 cmake --build build -j "$jobs"
 ctest --test-dir build --output-on-failure
+
+# The Python module, built without -march as a package would be, and its tests.
+cmake -S . -B build-python -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_PYTHON=ON -DBBOXPRED_BUILD_TESTS=ON \
+  -DBBOXPRED_BUILD_CLI=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF -DBBOXPRED_BUILD_BENCHMARKS=OFF >/dev/null
+timeout 900 cmake --build build-python -j "$jobs" --target bboxpred_python
+timeout 300 ctest --test-dir build-python -R '^python_module$' --output-on-failure
 
 # The tests that depend on the instruction set, on every x86 level and on aarch64; it
 # exits non-zero when any target fails (its summary lists them, logs in build-isa/).

@@ -64,3 +64,16 @@ if(TARGET bboxpred)
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(stream_memory PROPERTIES ENVIRONMENT "PYTHON=${BBOXPRED_PYTHON}")
 endif()
+
+# The Python module's pytest suite (BBOXPRED_BUILD_PYTHON=ON); 77 (skipped) when pybind11
+# was not found or pytest / numpy do not import.
+if(BBOXPRED_BUILD_PYTHON)
+  if(TARGET bboxpred_python)
+    add_test(NAME python_module
+      COMMAND sh -c "${BBOXPRED_PYTHON_INTERPRETER} -c 'import pytest, numpy' 2>/dev/null || exit 77; PYTHONPATH='${BBOXPRED_PYTHON_PATH}' exec ${BBOXPRED_PYTHON_INTERPRETER} -m pytest -q -p no:cacheprovider tests/test_python.py"
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  else()
+    add_test(NAME python_module COMMAND sh -c "echo 'pybind11 not found: the Python module was not built'; exit 77")
+  endif()
+  set_tests_properties(python_module PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()

@@ -1,0 +1,37 @@
+"""bboxpred: the PV-LSTM pedestrian 3D bounding box predictor and the paper's metrics
+(ADE, FDE, AIOU, FIOU, action accuracy) on NumPy arrays.
+
+A thin binding over the C++ headers (include/bboxpred): the same code as the library and
+its command line. Boxes are (x, y, z, w, h, d), centre and size in metres in the camera
+frame, as arrays [N, T, 6] (N tracks of T steps). Every failure the library detects
+raises bboxpred.Error, a ValueError, with the library's message.
+"""
+from ._core import (
+    Error,
+    MetricsAccumulator,
+    PVLSTM,
+    Workspace,
+    __version__,
+    action_accuracy,
+    constant_velocity,
+    iou2d,
+    iou3d,
+    metrics,
+    oriented_iou3d,
+    zero_velocity,
+)
+
+__all__ = [
+    "Error",
+    "MetricsAccumulator",
+    "PVLSTM",
+    "Workspace",
+    "__version__",
+    "action_accuracy",
+    "constant_velocity",
+    "iou2d",
+    "iou3d",
+    "metrics",
+    "oriented_iou3d",
+    "zero_velocity",
+]

@@ -1,0 +1,823 @@
+// bboxpred._core: the Python binding (pybind11) over the library's headers. No metric,
+// IoU, baseline or model code of its own: it checks and converts NumPy arrays, maps
+// them into the library's 6 x (N * T) column-major batches (a C-ordered [N, T, 6]
+// array is that matrix, so contiguous input of the computing dtype is not copied),
+// calls the library with the GIL released, and converts bboxpred::Error into
+// bboxpred.Error (a ValueError) with the library's message.
+#include <bboxpred/baselines.hpp>
+#include <bboxpred/iou.hpp>
+#include <bboxpred/metrics.hpp>
+#include <bboxpred/oriented_iou.hpp>
+#include <bboxpred/pvlstm.hpp>
+
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <Eigen/Core>
+
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#ifndef BBOXPRED_VERSION
+#define BBOXPRED_VERSION "unknown"
+#endif
+
+namespace py = pybind11;
+using bboxpred::Error;
+
+namespace {
+
+template <typename S>
+using Batch = bboxpred::TrackBatch<S>;
+template <typename S>
+using ConstMap = Eigen::Map<const Batch<S>>;
+template <typename S>
+using MutMap = Eigen::Map<Batch<S>>;
+template <typename S>
+using CArray = py::array_t<S, py::array::c_style | py::array::forcecast>;
+
+std::string shapeString(const py::array& a) {
+  std::string s = "(";
+  for (py::ssize_t i = 0; i < a.ndim(); ++i) s += (i ? ", " : "") + std::to_string(a.shape(i));
+  return s + (a.ndim() == 1 ? ",)" : ")");
+}
+
+/// obj as a NumPy array of real numbers: float (any width) or integer. TypeError for
+/// anything else (bool, complex, object, strings, ragged lists).
+py::array numeric(const py::object& obj, const std::string& what) {
+  py::array a = py::array::ensure(obj);
+  if (!a) throw py::type_error(what + ": not convertible to a numeric NumPy array");
+  const char kind = a.dtype().kind();
+  if (kind != 'f' && kind != 'i' && kind != 'u')
+    throw py::type_error(what + ": dtype " + py::str(static_cast<py::object>(a.dtype())).cast<std::string>() +
+                         " is not a real number type (float32, float64 or an integer type)");
+  return a;
+}
+
+bool isFloat32(const py::array& a) { return a.dtype().kind() == 'f' && a.dtype().itemsize() == 4; }
+
+/// a as a C-contiguous array of S: itself when it already is one, else a copy (a
+/// MemoryError on the copy becomes bboxpred.Error).
+template <typename S>
+CArray<S> contiguous(const py::array& a, const std::string& what) {
+  try {
+    return CArray<S>(a);
+  } catch (py::error_already_set& e) {
+    if (e.matches(PyExc_MemoryError))
+      throw Error(what + ": out of memory converting an array of shape " + shapeString(a));
+    throw;
+  }
+}
+
+/// A new C-ordered array of S with `shape`; MemoryError and sizes beyond the address
+/// space become bboxpred.Error.
+template <typename S>
+py::array_t<S> allocate(std::vector<py::ssize_t> shape, const std::string& what) {
+  py::ssize_t total = 1;
+  for (py::ssize_t d : shape) {
+    if (d != 0 && total > PTRDIFF_MAX / static_cast<py::ssize_t>(sizeof(S)) / d)
+      throw Error(what + ": the output is too large for this machine's address space");
+    total *= d;
+  }
+  try {
+    return py::array_t<S>(shape);
+  } catch (py::error_already_set& e) {
+    if (e.matches(PyExc_MemoryError)) throw Error(what + ": out of memory for the output");
+    throw;
+  }
+}
+
+/// Checks a box array [N, T, D]; 2D boxes (D = 4) are refused until the 2D task lands.
+void checkTracks(const py::array& a, const std::string& what, py::ssize_t dim = 6) {
+  if (a.ndim() != 3)
+    throw Error(what + ": expected an array [N, T, " + std::to_string(dim) + "], got shape " + shapeString(a));
+  if (dim == 6 && a.shape(2) == 4)
+    throw Error(what + ": 2D boxes [N, T, 4] are not supported yet (the library's 2D task has not "
+                       "landed; iou2d works on 2D boxes)");
+  if (a.shape(2) != dim)
+    throw Error(what + ": expected an array [N, T, " + std::to_string(dim) + "], got shape " + shapeString(a));
+}
+
+template <typename S>
+ConstMap<S> mapBatch(const CArray<S>& a) {
+  const py::ssize_t rows = a.shape(2), cols = a.shape(0) * a.shape(1);
+  return ConstMap<S>(a.data(), rows, cols);
+}
+
+template <typename S>
+py::array_t<double> vectorOut(const Eigen::Matrix<S, Eigen::Dynamic, 1>& v) {
+  py::array_t<double> out(v.size());
+  for (Eigen::Index i = 0; i < v.size(); ++i) out.mutable_at(i) = static_cast<double>(v(i));
+  return out;
+}
+
+py::array_t<std::int64_t> confusionOut(const bboxpred::Metrics::ConfusionMatrix& c) {
+  py::array_t<std::int64_t> out({3, 3});
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) out.mutable_at(i, j) = static_cast<std::int64_t>(c(i, j));
+  return out;
+}
+
+py::dict attributeDict(const bboxpred::Metrics& m) {
+  py::dict d;
+  d["accuracy"] = m.finalAccuracy;
+  d["accuracy_all_steps"] = m.accuracy;
+  d["confusion"] = confusionOut(m.finalConfusion);
+  d["confusion_all_steps"] = confusionOut(m.confusion);
+  return d;
+}
+
+py::dict metricsDict(const bboxpred::Metrics& m, bool perStep) {
+  py::dict d;
+  d["ade"] = m.ade;
+  d["fde"] = m.fde;
+  d["aiou"] = m.aiou;
+  d["fiou"] = m.fiou;
+  d["count"] = m.count;
+  d["horizon"] = m.horizon;
+  d["dropped"] = m.dropped;
+  d["batch_mean"] = m.aggregation == bboxpred::Aggregation::BatchMean ? py::object(py::int_(m.batchSize))
+                                                                       : py::object(py::none());
+  d["size_error"] = py::make_tuple(m.sizeError(0), m.sizeError(1), m.sizeError(2));
+  d["degenerate"] = m.degenerate;
+  d["degenerate_predicted"] = m.degeneratePredicted;
+  d["degenerate_true"] = m.degenerateTruth;
+  if (m.hasAttributes()) {
+    for (auto kv : attributeDict(m)) d[kv.first] = kv.second;
+    d["attribute_count"] = m.attributeCount;
+  }
+  if (perStep) {
+    py::dict ps;
+    ps["displacement"] = vectorOut<double>(m.perStepDisplacement);
+    ps["iou"] = vectorOut<double>(m.perStepIou);
+    py::array_t<double> size({static_cast<py::ssize_t>(m.horizon), py::ssize_t(3)});
+    for (Eigen::Index t = 0; t < m.horizon; ++t)
+      for (int a = 0; a < 3; ++a) size.mutable_at(t, a) = m.perStepSizeError(a, t);
+    ps["size_error"] = size;
+    if (m.hasAttributes()) ps["accuracy"] = vectorOut<double>(m.perStepAccuracy);
+    d["per_step"] = ps;
+  }
+  return d;
+}
+
+bboxpred::MetricsOptions metricsOptions(const std::optional<py::ssize_t>& batchMean) {
+  if (!batchMean) return {};
+  if (*batchMean < 1) throw Error("batch_mean = " + std::to_string(*batchMean) + ": must be >= 1");
+  return bboxpred::MetricsOptions::reference(static_cast<Eigen::Index>(*batchMean));
+}
+
+/// The checked arrays of one metrics batch.
+struct MetricsInput {
+  py::array pred, truth, predAttr, truthAttr;  // numeric, shapes checked
+  bool attributes = false;
+  py::ssize_t n = 0, t = 0;
+};
+
+MetricsInput metricsInput(const py::object& pred, const py::object& truth, const py::object& predAttr,
+                          const py::object& truthAttr) {
+  MetricsInput in;
+  in.pred = numeric(pred, "pred");
+  in.truth = numeric(truth, "true");
+  checkTracks(in.pred, "pred");
+  checkTracks(in.truth, "true");
+  if (in.pred.shape(0) != in.truth.shape(0) || in.pred.shape(1) != in.truth.shape(1))
+    throw Error("pred and true differ in shape: " + shapeString(in.pred) + " vs " + shapeString(in.truth));
+  in.n = in.pred.shape(0);
+  in.t = in.pred.shape(1);
+  if (predAttr.is_none() != truthAttr.is_none())
+    throw Error("pred_attributes and true_attributes go together: give both or neither");
+  if (!predAttr.is_none()) {
+    in.attributes = true;
+    in.predAttr = numeric(predAttr, "pred_attributes");
+    in.truthAttr = numeric(truthAttr, "true_attributes");
+    for (const auto* a : {&in.predAttr, &in.truthAttr})
+      if (a->ndim() != 3 || a->shape(0) != in.n || a->shape(1) != in.t || a->shape(2) != 3)
+        throw Error("attributes: expected [N, T, 3] = (" + std::to_string(in.n) + ", " + std::to_string(in.t) +
+                    ", 3) probabilities or one-hot targets, got shape " + shapeString(*a));
+  }
+  return in;
+}
+
+/// Adds a checked batch to `acc` (GIL released while the library runs).
+template <typename S>
+void addTo(bboxpred::MetricsAccumulator<S>& acc, const MetricsInput& in, Eigen::Index firstSample) {
+  const CArray<S> p = contiguous<S>(in.pred, "pred"), g = contiguous<S>(in.truth, "true");
+  if (in.attributes) {
+    const CArray<S> pa = contiguous<S>(in.predAttr, "pred_attributes"),
+                    ga = contiguous<S>(in.truthAttr, "true_attributes");
+    py::gil_scoped_release release;
+    acc.add(mapBatch(p), mapBatch(g), mapBatch(pa), mapBatch(ga), firstSample);
+  } else {
+    py::gil_scoped_release release;
+    acc.add(mapBatch(p), mapBatch(g), firstSample);
+  }
+}
+
+bool allFloat32(const MetricsInput& in) {
+  return isFloat32(in.pred) && isFloat32(in.truth) &&
+         (!in.attributes || (isFloat32(in.predAttr) && isFloat32(in.truthAttr)));
+}
+
+template <typename S>
+bboxpred::Metrics evaluateAs(const MetricsInput& in, const bboxpred::MetricsOptions& options) {
+  bboxpred::MetricsAccumulator<S> acc(static_cast<Eigen::Index>(in.t), options);
+  addTo(acc, in, -1);
+  py::gil_scoped_release release;
+  return acc.finalize();
+}
+
+py::dict metrics(const py::object& pred, const py::object& truth, std::optional<py::ssize_t> batchMean,
+                 bool perStep, const py::object& predAttr, const py::object& truthAttr) {
+  const MetricsInput in = metricsInput(pred, truth, predAttr, truthAttr);
+  const auto options = metricsOptions(batchMean);
+  return metricsDict(allFloat32(in) ? evaluateAs<float>(in, options) : evaluateAs<double>(in, options), perStep);
+}
+
+// ---- the streaming accumulator ------------------------------------------------------
+
+class Accumulator {
+ public:
+  Accumulator(std::optional<py::ssize_t> horizon, std::optional<py::ssize_t> batchMean, const py::object& dtype)
+      : options_(metricsOptions(batchMean)) {
+    const py::dtype dt = py::dtype::from_args(dtype);
+    if (dt.kind() != 'f' || (dt.itemsize() != 4 && dt.itemsize() != 8))
+      throw py::type_error("MetricsAccumulator: dtype must be float32 or float64, got " +
+                           py::str(static_cast<const py::object&>(dt)).cast<std::string>());
+    f32_ = dt.itemsize() == 4;
+    if (horizon) make(*horizon);
+  }
+
+  void add(const py::object& pred, const py::object& truth, const py::object& predAttr,
+           const py::object& truthAttr, std::optional<py::ssize_t> firstSample) {
+    const MetricsInput in = metricsInput(pred, truth, predAttr, truthAttr);
+    if (firstSample && *firstSample < 0) throw Error("first_sample must be >= 0");
+    const Eigen::Index first = firstSample ? static_cast<Eigen::Index>(*firstSample) : -1;
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!made()) make(in.t);
+    if (in.t != horizon())
+      throw Error("MetricsAccumulator.add: " + std::to_string(in.t) + " steps, the accumulator's horizon is " +
+                  std::to_string(horizon()));
+    if (f32_) addTo(*f_, in, first);
+    else addTo(*d_, in, first);
+  }
+
+  void merge(Accumulator& other) {
+    if (&other == this) throw Error("MetricsAccumulator.merge: cannot merge an accumulator into itself");
+    std::scoped_lock lock(mutex_, other.mutex_);
+    if (other.f32_ != f32_) throw Error("MetricsAccumulator.merge: dtypes differ (float32 vs float64)");
+    if (!other.made()) return;
+    if (!made()) make(other.horizon());
+    if (f32_) f_->merge(*other.f_);
+    else d_->merge(*other.d_);
+  }
+
+  py::dict result(bool perStep) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!made()) throw Error("MetricsAccumulator.result: nothing was added");
+    return metricsDict(f32_ ? f_->finalize() : d_->finalize(), perStep);
+  }
+
+  py::object horizonOrNone() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return made() ? py::object(py::int_(horizon())) : py::none();
+  }
+  py::ssize_t samples() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return !made() ? 0 : f32_ ? f_->samples() : d_->samples();
+  }
+  std::string dtype() const { return f32_ ? "float32" : "float64"; }
+
+ private:
+  bool made() const { return f_ || d_; }
+  Eigen::Index horizon() const { return f32_ ? f_->horizon() : d_->horizon(); }
+  void make(py::ssize_t horizon) {
+    if (f32_) f_.emplace(static_cast<Eigen::Index>(horizon), options_);
+    else d_.emplace(static_cast<Eigen::Index>(horizon), options_);
+  }
+
+  bboxpred::MetricsOptions options_;
+  bool f32_ = false;
+  std::optional<bboxpred::MetricsAccumulator<float>> f_;
+  std::optional<bboxpred::MetricsAccumulator<double>> d_;
+  std::mutex mutex_;
+};
+
+// ---- action accuracy ----------------------------------------------------------------
+
+py::dict actionAccuracy(const py::object& probs, const py::object& labels) {
+  const py::array p = numeric(probs, "probs");
+  const py::array l = numeric(labels, "labels");
+  if (p.ndim() != 3 || p.shape(2) != 3)
+    throw Error("probs: expected [N, T, 3] probabilities, got shape " + shapeString(p));
+  const py::ssize_t n = p.shape(0), t = p.shape(1);
+  CArray<double> target;
+  if (l.ndim() == 2) {  // class indices
+    if (l.shape(0) != n || l.shape(1) != t)
+      throw Error("labels: expected [N, T] class indices or [N, T, 3] one-hot targets matching probs " +
+                  shapeString(p) + ", got shape " + shapeString(l));
+    if (l.dtype().kind() == 'f') throw py::type_error("labels: class indices [N, T] must be integers");
+    const CArray<std::int64_t> idx = contiguous<std::int64_t>(l, "labels");
+    target = allocate<double>({n, t, 3}, "action_accuracy");
+    double* out = target.mutable_data();
+    for (py::ssize_t i = 0; i < n * t; ++i) {
+      const std::int64_t c = idx.data()[i];
+      if (c < 0 || c > 2)
+        throw Error("labels: class " + std::to_string(c) + " at track " + std::to_string(i / std::max<py::ssize_t>(t, 1)) +
+                    ", step " + std::to_string(i % std::max<py::ssize_t>(t, 1)) +
+                    " (0-based) is not 0 (standing), 1 (moving) or 2 (sitting_lying_down)");
+      for (int k = 0; k < 3; ++k) out[3 * i + k] = k == c ? 1.0 : 0.0;
+    }
+  } else {
+    if (l.ndim() != 3 || l.shape(0) != n || l.shape(1) != t || l.shape(2) != 3)
+      throw Error("labels: expected [N, T] class indices or [N, T, 3] one-hot targets matching probs " +
+                  shapeString(p) + ", got shape " + shapeString(l));
+    target = contiguous<double>(l, "labels");
+  }
+  const CArray<double> pp = contiguous<double>(p, "probs");
+  bboxpred::Metrics m;
+  {
+    py::gil_scoped_release release;
+    // The library accumulates attributes beside boxes: a constant unit box stands in
+    // for them (an expression, nothing allocated), its metrics are discarded.
+    bboxpred::MetricsAccumulator<double> acc(static_cast<Eigen::Index>(t));
+    const auto unit = Batch<double>::Constant(6, static_cast<Eigen::Index>(n * t), 1.0);
+    acc.add(unit, unit, mapBatch(pp), mapBatch(target));
+    m = acc.finalize();
+  }
+  py::dict d = attributeDict(m);
+  d["count"] = m.attributeCount;
+  d["per_step"] = vectorOut<double>(m.perStepAccuracy);
+  return d;
+}
+
+// ---- pairwise IoUs --------------------------------------------------------------------
+
+/// f over the broadcast pairs of boxes a [..., D] and b [..., D]; a float when both
+/// are single boxes, else an array of the broadcast leading shape.
+template <int D, typename S, typename F>
+py::object pairwiseAs(const py::array& a0, const py::array& b0, const std::string& name, F f) {
+  const py::module_ np = py::module_::import("numpy");
+  py::array a = py::array_t<S, py::array::forcecast>(a0), b = py::array_t<S, py::array::forcecast>(b0);
+  py::tuple lead;
+  try {
+    lead = np.attr("broadcast_shapes")(py::tuple(a.attr("shape"))[py::slice(0, a.ndim() - 1, 1)],
+                                       py::tuple(b.attr("shape"))[py::slice(0, b.ndim() - 1, 1)]);
+  } catch (py::error_already_set& e) {
+    if (!e.matches(PyExc_ValueError)) throw;
+    throw Error(name + ": shapes " + shapeString(a0) + " and " + shapeString(b0) + " do not broadcast");
+  }
+  std::vector<py::ssize_t> shape;
+  for (auto d : lead) shape.push_back(d.cast<py::ssize_t>());
+  std::vector<py::ssize_t> full = shape;
+  full.push_back(D);
+  const py::array av = np.attr("broadcast_to")(a, py::cast(full)), bv = np.attr("broadcast_to")(b, py::cast(full));
+  py::array_t<S> out = allocate<S>(shape, name);
+  const auto nd = static_cast<std::size_t>(av.ndim());
+  const char* pa = static_cast<const char*>(av.data());
+  const char* pb = static_cast<const char*>(bv.data());
+  std::vector<py::ssize_t> sa(av.strides(), av.strides() + nd), sb(bv.strides(), bv.strides() + nd);
+  S* o = out.mutable_data();
+  const py::ssize_t total = out.size();
+  {
+    py::gil_scoped_release release;
+    std::vector<py::ssize_t> idx(nd - 1, 0);
+    py::ssize_t oa = 0, ob = 0;
+    Eigen::Matrix<S, D, 1> va, vb;
+    for (py::ssize_t i = 0; i < total; ++i) {
+      for (int k = 0; k < D; ++k) {
+        std::memcpy(&va(k), pa + oa + k * sa[nd - 1], sizeof(S));  // any alignment
+        std::memcpy(&vb(k), pb + ob + k * sb[nd - 1], sizeof(S));
+      }
+      if (!va.allFinite() || !vb.allFinite()) {
+        std::string at;
+        for (std::size_t j = 0; j + 1 < nd; ++j) at += (j ? ", " : "") + std::to_string(idx[j]);
+        throw Error(name + ": non-finite value in the boxes at index (" + at + ")");
+      }
+      o[i] = f(va, vb);
+      for (std::size_t j = nd - 1; j-- > 0;) {  // odometer over the leading dimensions
+        oa += sa[j];
+        ob += sb[j];
+        if (++idx[j] < shape[j]) break;
+        oa -= sa[j] * shape[j];
+        ob -= sb[j] * shape[j];
+        idx[j] = 0;
+      }
+    }
+  }
+  if (shape.empty()) return py::float_(static_cast<double>(o[0]));
+  return std::move(out);
+}
+
+template <int D, typename F32, typename F64>
+py::object pairwise(const py::object& a, const py::object& b, const std::string& name, F32 f32, F64 f64) {
+  const py::array aa = numeric(a, "a"), bb = numeric(b, "b");
+  for (const auto* x : {&aa, &bb})
+    if (x->ndim() < 1 || x->shape(x->ndim() - 1) != D)
+      throw Error(name + ": boxes must be arrays [..., " + std::to_string(D) + "], got shape " + shapeString(*x));
+  if (isFloat32(aa) && isFloat32(bb)) return pairwiseAs<D, float>(aa, bb, name, f32);
+  return pairwiseAs<D, double>(aa, bb, name, f64);
+}
+
+// ---- baselines ----------------------------------------------------------------------
+
+template <typename S>
+CArray<S> observedAs(const py::array& obs) {
+  CArray<S> c = contiguous<S>(obs, "obs");
+  const S* d = c.data();
+  const py::ssize_t t = obs.shape(1);
+  for (py::ssize_t i = 0; i < c.size(); ++i)
+    if (!std::isfinite(d[i]))
+      throw Error("obs: non-finite value for pedestrian " + std::to_string(i / 6 / t) + ", step " +
+                  std::to_string(i / 6 % t) + " (0-based)");
+  return c;
+}
+
+py::array checkedObserved(const py::object& obs) {
+  const py::array a = numeric(obs, "obs");
+  checkTracks(a, "obs");
+  return a;
+}
+
+template <typename S, typename Predictor>
+py::array runBaseline(const py::array& obs, py::ssize_t horizon, const Predictor& p, const char* who) {
+  bboxpred::detail::checkLimit(std::string(who) + ": horizon", horizon, bboxpred::Limits().maxSteps, "maxSteps");
+  const CArray<S> in = observedAs<S>(obs);
+  const py::ssize_t n = obs.shape(0), t = obs.shape(1);
+  py::array_t<S> out = allocate<S>({n, horizon, 6}, who);
+  {
+    py::gil_scoped_release release;
+    MutMap<S> o(out.mutable_data(), 6, static_cast<Eigen::Index>(n * horizon));
+    p.predict(mapBatch(in), static_cast<Eigen::Index>(t), static_cast<Eigen::Index>(horizon), o);
+  }
+  return std::move(out);
+}
+
+py::array zeroVelocity(const py::object& obs, py::ssize_t horizon, bool clamp) {
+  const py::array a = checkedObserved(obs);
+  if (isFloat32(a)) {
+    bboxpred::ZeroVelocity<float>::Options o;
+    o.clampXY = clamp;
+    return runBaseline<float>(a, horizon, bboxpred::ZeroVelocity<float>(o), "zero_velocity");
+  }
+  bboxpred::ZeroVelocity<double>::Options o;
+  o.clampXY = clamp;
+  return runBaseline<double>(a, horizon, bboxpred::ZeroVelocity<double>(o), "zero_velocity");
+}
+
+template <typename S>
+py::array constantVelocityAs(const py::array& a, py::ssize_t horizon, py::ssize_t window, bool extrapolateSize,
+                             bool clamp) {
+  typename bboxpred::ConstantVelocity<S>::Options o;
+  o.window = static_cast<Eigen::Index>(window);
+  o.extrapolateSize = extrapolateSize;
+  o.clampXY = clamp;
+  return runBaseline<S>(a, horizon, bboxpred::ConstantVelocity<S>(o), "constant_velocity");
+}
+
+py::array constantVelocity(const py::object& obs, py::ssize_t horizon, py::ssize_t window, bool extrapolateSize,
+                           bool clamp) {
+  const py::array a = checkedObserved(obs);
+  return isFloat32(a) ? constantVelocityAs<float>(a, horizon, window, extrapolateSize, clamp)
+                      : constantVelocityAs<double>(a, horizon, window, extrapolateSize, clamp);
+}
+
+// ---- the model ----------------------------------------------------------------------
+
+template <typename S>
+struct Slot {
+  typename bboxpred::PVLSTM<S>::Workspace ws;
+  bboxpred::Prediction<S> out;
+};
+
+/// A workspace made by PVLSTM.make_workspace: one thread at a time may predict with it.
+struct Workspace {
+  const void* owner = nullptr;
+  std::unique_ptr<Slot<float>> f;
+  std::unique_ptr<Slot<double>> d;
+  std::mutex busy;
+  py::ssize_t capacity = 0;
+  int threads = 1;
+};
+
+std::string pathString(const py::object& path) {
+  const py::object p = py::module_::import("os").attr("fspath")(path);
+  if (!py::isinstance<py::str>(p)) throw py::type_error("path: a str or os.PathLike of str is expected");
+  return p.cast<std::string>();
+}
+
+py::array_t<double> tracksOut(const Batch<double>& m, py::ssize_t perTrack) {
+  const py::ssize_t rows = m.rows(), n = perTrack ? m.cols() / perTrack : 0;
+  py::array_t<double> out({n, perTrack, rows});
+  std::memcpy(out.mutable_data(), m.data(), sizeof(double) * static_cast<std::size_t>(m.size()));
+  return out;
+}
+
+class Model {
+ public:
+  static Model load(const py::object& path, std::optional<std::string> task, std::optional<py::ssize_t> horizon,
+                    std::optional<std::string> decoder, bool bf16, int threads, const py::object& dtype,
+                    std::optional<bool> clamp, std::optional<std::string> inputFrame, std::optional<std::string> kernel,
+                    bool verifySelfTest) {
+    const std::string p = pathString(path);
+    const py::dtype dt = py::dtype::from_args(dtype);
+    if (dt.kind() != 'f' || (dt.itemsize() != 4 && dt.itemsize() != 8))
+      throw py::type_error("PVLSTM.load: dtype must be float32 or float64, got " + py::str(static_cast<const py::object&>(dt)).cast<std::string>());
+    if (threads != 1 && threads != 2) throw Error("PVLSTM.load: threads = " + std::to_string(threads) + ": 1 or 2");
+    bboxpred::LoadOptions o;
+    if (task) o.task = bboxpred::parseTask(*task, "task");
+    if (horizon) o.horizon = static_cast<Eigen::Index>(*horizon);
+    if (decoder) o.decoder = bboxpred::parseDecoder(*decoder, "decoder");
+    if (inputFrame) o.inputFrame = bboxpred::parseInputFrame(*inputFrame, "input_frame");
+    if (kernel) o.kernel = bboxpred::kernelFromName(*kernel, "kernel");
+    o.clamp = clamp;
+    o.bf16Weights = bf16;
+    o.verifySelfTest = verifySelfTest;
+    Model m;
+    m.threads_ = threads;
+    m.path_ = p;
+    py::gil_scoped_release release;
+    if (dt.itemsize() == 4) m.f_ = std::make_shared<const bboxpred::PVLSTM<float>>(bboxpred::PVLSTM<float>::load(p, o));
+    else m.d_ = std::make_shared<const bboxpred::PVLSTM<double>>(bboxpred::PVLSTM<double>::load(p, o));
+    return m;
+  }
+
+  const bboxpred::ModelConfig& cfg() const { return f_ ? f_->config() : d_->config(); }
+
+  py::dict config() const {
+    const auto& c = cfg();
+    py::dict d;
+    d["task"] = bboxpred::taskName(c.task);
+    d["attribute"] = c.attribute();
+    d["hidden_size"] = c.hiddenSize;
+    d["observe"] = c.observe;
+    d["horizon"] = c.horizon;
+    d["decoder"] = bboxpred::decoderName(c.decoder);
+    d["clamp"] = c.clamp;
+    d["input_frame"] = bboxpred::inputFrameName(c.inputFrame);
+    d["position_encoder"] = c.positionEncoder;
+    d["bf16_weights"] = c.bf16Weights;
+    d["kernel"] = kernelName();
+    d["dtype"] = f_ ? "float32" : "float64";
+    d["threads"] = threads_;
+    d["path"] = path_;
+    return d;
+  }
+
+  std::string kernelName() const { return f_ ? f_->kernel().name : d_->kernel().name; }
+
+  py::object selfTest() const {
+    const auto& st = f_ ? f_->selfTest() : d_->selfTest();
+    if (!st) return py::none();
+    py::dict d;
+    d["observe"] = st->observe;
+    d["horizon"] = st->horizon;
+    d["count"] = st->count;
+    d["observed"] = tracksOut(st->observed, st->observe);
+    d["predicted"] = tracksOut(st->predicted, st->horizon);
+    d["attributes"] = st->attributes.size() ? py::object(tracksOut(st->attributes, st->horizon)) : py::none();
+    d["f32_error"] = st->f32Error;
+    d["f32_attr_error"] = st->f32AttrError;
+    return std::move(d);
+  }
+
+  py::dict checkSelfTest() const {
+    bboxpred::SelfTestResult r;
+    {
+      py::gil_scoped_release release;
+      r = f_ ? f_->checkSelfTest() : d_->checkSelfTest();
+    }
+    py::dict d;
+    d["box_error"] = r.boxError;
+    d["attribute_error"] = r.attributeError;
+    d["box_tolerance"] = r.boxTolerance;
+    d["attribute_tolerance"] = r.attributeTolerance;
+    d["passed"] = r.passed();
+    return d;
+  }
+
+  std::shared_ptr<Workspace> makeWorkspace(py::ssize_t capacity, std::optional<int> threads) const {
+    auto w = std::make_shared<Workspace>();
+    w->owner = owner();
+    w->capacity = capacity;
+    w->threads = threads.value_or(threads_);
+    if (w->threads != 1 && w->threads != 2) throw Error("make_workspace: threads = " + std::to_string(w->threads) + ": 1 or 2");
+    py::gil_scoped_release release;
+    if (f_) w->f = std::make_unique<Slot<float>>(Slot<float>{f_->makeWorkspace(capacity, w->threads), {}});
+    else w->d = std::make_unique<Slot<double>>(Slot<double>{d_->makeWorkspace(capacity, w->threads), {}});
+    return w;
+  }
+
+  py::tuple predict(const py::object& obs, std::optional<py::ssize_t> horizon, const py::object& workspace) {
+    std::shared_ptr<Workspace> ws;
+    if (!workspace.is_none()) {
+      if (!py::isinstance<Workspace>(workspace)) throw py::type_error("PVLSTM.predict: workspace must be a bboxpred.Workspace");
+      ws = workspace.cast<std::shared_ptr<Workspace>>();
+    }
+    return f_ ? predictAs<float>(*f_, obs, horizon, ws) : predictAs<double>(*d_, obs, horizon, ws);
+  }
+
+  std::string repr() const {
+    const auto& c = cfg();
+    return "<bboxpred.PVLSTM " + path_ + ": " + bboxpred::taskName(c.task) + ", H " + std::to_string(c.hiddenSize) +
+           ", horizon " + std::to_string(c.horizon) + ", " + (f_ ? "float32" : "float64") + ", kernel " + kernelName() +
+           ">";
+  }
+
+ private:
+  const void* owner() const { return f_ ? static_cast<const void*>(f_.get()) : static_cast<const void*>(d_.get()); }
+
+  template <typename S>
+  static Slot<S>& slotOf(Workspace& w) {
+    if constexpr (std::is_same<S, float>::value) return *w.f;
+    else return *w.d;
+  }
+
+  template <typename S>
+  py::tuple predictAs(const bboxpred::PVLSTM<S>& model, const py::object& obs, std::optional<py::ssize_t> horizon,
+                      const std::shared_ptr<Workspace>& given) {
+    const py::array a = checkedObserved(obs);
+    const py::ssize_t n = a.shape(0), t = a.shape(1);
+    const py::ssize_t h = horizon ? *horizon : model.config().horizon;
+    bboxpred::detail::checkLimit("PVLSTM.predict: horizon", h, model.limits().maxSteps, "maxSteps");
+    if (given && given->owner != owner()) throw Error("PVLSTM.predict: the workspace was made by another model");
+    const CArray<S> in = contiguous<S>(a, "obs");
+    const bool attr = model.config().attribute();
+    py::array_t<S> boxes = allocate<S>({n, h, 6}, "PVLSTM.predict");
+    py::array_t<S> attrs = allocate<S>({attr ? n : 0, h, 3}, "PVLSTM.predict");
+    // A workspace of the caller's (locked for the call), or one of the pool's.
+    std::shared_ptr<Workspace> ws = given;
+    std::unique_lock<std::mutex> lock;
+    if (ws) {
+      lock = std::unique_lock<std::mutex>(ws->busy, std::try_to_lock);
+      if (!lock.owns_lock()) throw Error("PVLSTM.predict: the workspace is in use by another thread");
+    } else {
+      std::lock_guard<std::mutex> g(pool_->mutex);
+      if (!pool_->free.empty()) {
+        ws = std::move(pool_->free.back());
+        pool_->free.pop_back();
+      }
+    }
+    if (!ws) ws = makeWorkspace(64, std::nullopt);
+    struct Return {  // the pool's workspace goes back even when predict throws
+      Pool& pool;
+      std::shared_ptr<Workspace>& w;
+      bool pooled;
+      ~Return() {
+        if (!pooled) return;
+        std::lock_guard<std::mutex> g(pool.mutex);
+        pool.free.push_back(std::move(w));
+      }
+    } back{*pool_, ws, !given};
+    Slot<S>& slot = slotOf<S>(*ws);
+    {
+      py::gil_scoped_release release;
+      model.predict(mapBatch(in), static_cast<Eigen::Index>(t), static_cast<Eigen::Index>(h), slot.ws, slot.out);
+      if (slot.out.boxes.size())
+        std::memcpy(boxes.mutable_data(), slot.out.boxes.data(), sizeof(S) * static_cast<std::size_t>(slot.out.boxes.size()));
+      if (attr && slot.out.attributes.size())
+        std::memcpy(attrs.mutable_data(), slot.out.attributes.data(),
+                    sizeof(S) * static_cast<std::size_t>(slot.out.attributes.size()));
+    }
+    return py::make_tuple(boxes, attr ? py::object(attrs) : py::none());
+  }
+
+  std::shared_ptr<const bboxpred::PVLSTM<float>> f_;
+  std::shared_ptr<const bboxpred::PVLSTM<double>> d_;
+  int threads_ = 1;
+  std::string path_;
+  struct Pool {  // the workspaces of calls without one, reused
+    std::mutex mutex;
+    std::vector<std::shared_ptr<Workspace>> free;
+  };
+  std::shared_ptr<Pool> pool_ = std::make_shared<Pool>();
+};
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "bboxpred: the PV-LSTM pedestrian 3D box predictor and the paper's metrics (C++ library binding).";
+  m.attr("__version__") = BBOXPRED_VERSION;
+  py::register_exception<Error>(m, "Error", PyExc_ValueError).attr("__module__") = "bboxpred";
+
+  m.def("metrics", &metrics, py::arg("pred"), py::arg("true"), py::arg("batch_mean") = py::none(),
+        py::arg("per_step") = false, py::kw_only(), py::arg("pred_attributes") = py::none(),
+        py::arg("true_attributes") = py::none(),
+        R"(ADE, FDE (m), AIOU, FIOU of predicted against true boxes [N, T, 6] (x, y, z, w, h, d;
+metres, camera frame). batch_mean=B: the public code's mean of per-batch means over
+batches of B tracks with the last partial batch dropped; None: pooled over all tracks.
+pred_attributes / true_attributes [N, T, 3] add the action accuracy (argmax classes).
+float32 when every input is float32 (sums in double), else float64. Returns a dict:
+ade, fde, aiou, fiou, count, horizon, dropped, batch_mean, size_error (w, h, d; m),
+degenerate counts, accuracy fields with attributes, per_step arrays [T] when asked.
+[N, T, 4] (2D) raises bboxpred.Error: not supported yet.)");
+
+  py::class_<Accumulator>(m, "MetricsAccumulator",
+                          "Streams (pred, true) batches [n, T, 6] and finalizes to metrics()' dict; "
+                          "mergeable across accumulators (one per worker).")
+      .def(py::init<std::optional<py::ssize_t>, std::optional<py::ssize_t>, const py::object&>(),
+           py::arg("horizon") = py::none(), py::arg("batch_mean") = py::none(), py::arg("dtype") = "float64",
+           "horizon: T (None: the first batch's); batch_mean: as metrics(); dtype: float32 or float64, the type "
+           "boxes are computed in (inputs are converted).")
+      .def("add", &Accumulator::add, py::arg("pred"), py::arg("true"), py::arg("pred_attributes") = py::none(),
+           py::arg("true_attributes") = py::none(), py::arg("first_sample") = py::none(),
+           "Adds boxes [n, T, 6] (and attributes [n, T, 3]). first_sample: the index of the batch's first track "
+           "in the whole set (None: after the previous add); batch_mean uses it to form the batches.")
+      .def("merge", &Accumulator::merge, py::arg("other"),
+           "Adds another accumulator's tracks (same horizon, batch_mean and dtype).")
+      .def("result", &Accumulator::result, py::arg("per_step") = false, "The metrics of everything added, as metrics().")
+      .def_property_readonly("horizon", &Accumulator::horizonOrNone, "T, or None before the first add")
+      .def_property_readonly("samples", &Accumulator::samples, "tracks added so far")
+      .def_property_readonly("dtype", &Accumulator::dtype, "'float32' or 'float64'");
+
+  m.def("action_accuracy", &actionAccuracy, py::arg("probs"), py::arg("labels"),
+        R"(Action accuracy of predicted probabilities [N, T, 3] (standing, moving,
+sitting_lying_down) against labels: [N, T, 3] one-hot (or probabilities; argmax, first
+on ties) or [N, T] integer classes. Returns accuracy (last step, the paper's number),
+accuracy_all_steps, per_step [T], confusion and confusion_all_steps [3, 3] int64
+(row = true class, column = predicted), count (tracks).)");
+
+  m.def(
+      "iou3d",
+      [](const py::object& a, const py::object& b) {
+        return pairwise<6>(
+            a, b, "iou3d", [](const auto& x, const auto& y) { return bboxpred::iou3(x, y); },
+            [](const auto& x, const auto& y) { return bboxpred::iou3(x, y); });
+      },
+      py::arg("a"), py::arg("b"),
+      "Axis-aligned 3D IoU of boxes a [..., 6] and b [..., 6] (x, y, z, w, h, d), broadcast over the leading "
+      "dimensions; a float for two single boxes. A size <= 0 gives 0.");
+  m.def(
+      "iou2d",
+      [](const py::object& a, const py::object& b) {
+        return pairwise<4>(
+            a, b, "iou2d", [](const auto& x, const auto& y) { return bboxpred::iou2(x, y); },
+            [](const auto& x, const auto& y) { return bboxpred::iou2(x, y); });
+      },
+      py::arg("a"), py::arg("b"),
+      "Axis-aligned 2D IoU of image boxes a [..., 4] and b [..., 4] (x, y, w, h; pixels), broadcast; a float for "
+      "two single boxes. A size <= 0 gives 0.");
+  m.def(
+      "oriented_iou3d",
+      [](const py::object& a, const py::object& b, int verticalAxis) {
+        if (verticalAxis < 0 || verticalAxis > 2)
+          throw Error("oriented_iou3d: vertical_axis = " + std::to_string(verticalAxis) + ": 0, 1 or 2");
+        const auto f = [verticalAxis](const auto& x, const auto& y) {
+          using S = typename std::decay_t<decltype(x)>::Scalar;
+          return bboxpred::orientedIou(bboxpred::OrientedBox3<S>::fromVector(x),
+                                       bboxpred::OrientedBox3<S>::fromVector(y), verticalAxis);
+        };
+        return pairwise<7>(a, b, "oriented_iou3d", f, f);
+      },
+      py::arg("a"), py::arg("b"), py::arg("vertical_axis") = 1,
+      "IoU of 3D boxes rotated about the vertical axis, a [..., 7] and b [..., 7] (x, y, z, w, h, d, yaw; m, "
+      "radians), broadcast. vertical_axis: 1 = the camera frame's y (down), 0 = x, 2 = z.");
+
+  m.def("zero_velocity", &zeroVelocity, py::arg("obs"), py::arg("horizon"), py::arg("clamp") = false,
+        "Zero-Vel: every future box [N, horizon, 6] is the last observed box of obs [N, T_obs, 6]. clamp: x, y "
+        "clamped to [-100, 100] m as the model does.");
+  m.def("constant_velocity", &constantVelocity, py::arg("obs"), py::arg("horizon"), py::arg("window") = 1,
+        py::arg("extrapolate_size") = false, py::arg("clamp") = false,
+        "Constant velocity: centres move on with the mean of the last `window` velocities of obs [N, T_obs, 6] "
+        "(T_obs > window); sizes kept unless extrapolate_size. Returns [N, horizon, 6].");
+
+  py::class_<Workspace, std::shared_ptr<Workspace>>(m, "Workspace",
+                                                    "Scratch memory of one PVLSTM for `capacity` pedestrians at a "
+                                                    "time (PVLSTM.make_workspace); one thread at a time.")
+      .def_property_readonly("capacity", [](const Workspace& w) { return w.capacity; })
+      .def_property_readonly("threads", [](const Workspace& w) { return w.threads; });
+
+  py::class_<Model>(m, "PVLSTM", "A loaded PV-LSTM (immutable; threads may predict at once).")
+      .def_static("load", &Model::load, py::arg("path"), py::arg("task") = py::none(), py::arg("horizon") = py::none(),
+                  py::arg("decoder") = py::none(), py::arg("bf16") = false, py::arg("threads") = 1,
+                  py::kw_only(), py::arg("dtype") = "float32", py::arg("clamp") = py::none(),
+                  py::arg("input_frame") = py::none(), py::arg("kernel") = py::none(),
+                  py::arg("verify_self_test") = true,
+                  R"(Loads a bboxpred weights file (safetensors) and checks its self-test.
+task: '3D_bounding_box' or '3D_bounding_box-attribute'; horizon: default T_pred;
+decoder: 'last_velocity' or 'feedback'; bf16: BF16 LSTM weights (float32 only);
+threads: 1, or 2 for a helper thread per workspace; dtype: float32 or float64 (the
+model's scalar type); clamp, input_frame ('absolute', 'last_observed'), kernel
+('automatic', 'baseline', 'avx2', 'avx512', 'avx512bf16') override the file.)")
+      .def_property_readonly("config", &Model::config, "The configuration, as a dict.")
+      .def_property_readonly("kernel", &Model::kernelName, "The LSTM kernel the model runs.")
+      .def_property_readonly("self_test", &Model::selfTest,
+                             "The file's self-test (observed [n, T_obs, 6], predicted [n, T_pred, 6], attributes, "
+                             "f32_error), or None.")
+      .def("check_self_test", &Model::checkSelfTest, "Runs the self-test: box_error, attribute_error, tolerances, passed.")
+      .def("make_workspace", &Model::makeWorkspace, py::arg("capacity") = 64, py::arg("threads") = py::none(),
+           "A workspace for `capacity` pedestrians at a time (larger batches run in chunks); threads: 1 or 2 "
+           "(None: the model's).")
+      .def("predict", &Model::predict, py::arg("obs"), py::arg("horizon") = py::none(),
+           py::arg("workspace") = py::none(),
+           R"(Future boxes of observed tracks obs [N, T_obs, 6] (T_obs >= 2; metres): returns
+(boxes [N, T_pred, 6], attributes [N, T_pred, 3] or None), in the model's dtype.
+horizon: T_pred (None: config['horizon']). Releases the GIL; without a workspace it
+takes one of the model's (one per concurrent caller, reused).)")
+      .def("__repr__", &Model::repr);
+}

@@ -1,0 +1,530 @@
+"""pytest suite of the Python module bboxpred (python/): the metrics against the committed
+NumPy reference (tools/metrics_ref.py), the IoUs against single pairs, the accumulator,
+action accuracy, the baselines, the model against the fixtures' PyTorch self-tests and
+PyTorch itself, threads, the GIL, and bad input.
+
+Run from the repository root with the module importable (PYTHONPATH=<build>/python, or
+installed):  /usr/bin/python3 -m pytest -q tests/test_python.py
+"""
+from __future__ import annotations
+
+import glob
+import json
+import os
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import bboxpred
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FIXTURES = os.path.join(ROOT, "tests", "fixtures")
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+import metrics_ref  # noqa: E402
+
+WEIGHTS = sorted(glob.glob(os.path.join(FIXTURES, "*.safetensors")))
+ATTR_FIXTURE = os.path.join(FIXTURES, "h96_o4p4_attr_last.safetensors")
+LONG_FIXTURE = os.path.join(FIXTURES, "h100_o15p60_last.safetensors")
+
+
+def rel(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(b), 1e-300)
+
+
+@pytest.fixture(scope="module")
+def csv_data() -> dict[str, np.ndarray]:
+    cols = metrics_ref.read_csv(os.path.join(FIXTURES, "metrics_ref_data.csv"))
+    return {k: np.array(v, dtype=np.float64) for k, v in cols.items()}
+
+
+@pytest.fixture(scope="module")
+def expected() -> dict:
+    with open(os.path.join(FIXTURES, "metrics_ref_expected.json")) as f:
+        return json.load(f)
+
+
+@pytest.fixture(scope="module")
+def big() -> dict[str, np.ndarray]:
+    return metrics_ref.random_data(np.random.default_rng(5), 1037, 12, 8)
+
+
+# ---- metrics ------------------------------------------------------------------------
+
+KEYS = ("ade", "fde", "aiou", "fiou")
+
+
+def test_metrics_match_committed_reference(csv_data, expected):
+    h = expected["horizon"]
+    pred, true = csv_data["predicted_bounding_box"][:, :h], csv_data["future_bounding_box"][:, :h]
+    attrs = dict(pred_attributes=csv_data["predicted_attribute"][:, :h], true_attributes=csv_data["label"][:, :h])
+    got = bboxpred.metrics(pred, true, per_step=True, **attrs)
+    ref = expected["pooled"]
+    for k in KEYS + ("accuracy", "accuracy_all_steps"):
+        assert rel(got[k], ref[k]) <= 1e-12, k
+    assert got["count"] == ref["count"]
+    for k in ("displacement", "iou", "accuracy"):
+        np.testing.assert_allclose(got["per_step"][k], ref["per_step"][k], rtol=1e-12)
+    np.testing.assert_allclose(got["size_error"], ref["size_error"], rtol=1e-12)
+    for b, ref in expected["batch_mean"].items():
+        got = bboxpred.metrics(pred, true, batch_mean=int(b), **attrs)
+        for k in KEYS + ("accuracy", "accuracy_all_steps"):
+            assert rel(got[k], ref[k]) <= 1e-12, (b, k)
+        assert (got["count"], got["dropped"], got["batch_mean"]) == (ref["count"], ref["dropped"], int(b))
+
+
+def test_metrics_match_reference_functions(big):
+    pred, true = big["predicted_bounding_box"], big["future_bounding_box"]
+    ref = metrics_ref.pooled(pred, true)
+    got = bboxpred.metrics(pred, true, per_step=True)
+    for k in KEYS:
+        assert rel(got[k], ref[k]) <= 1e-12, k
+    np.testing.assert_allclose(got["per_step"]["iou"], ref["per_step"]["iou"], rtol=1e-12)
+    ref = metrics_ref.batch_mean(pred, true, 100)
+    got = bboxpred.metrics(pred, true, batch_mean=100)
+    for k in KEYS:
+        assert rel(got[k], ref[k]) <= 1e-12, k
+    assert (got["count"], got["dropped"]) == (1000, 37)
+
+
+def test_metrics_float32(big):
+    pred, true = big["predicted_bounding_box"].astype(np.float32), big["future_bounding_box"].astype(np.float32)
+    ref = metrics_ref.pooled(pred.astype(np.float64), true.astype(np.float64))
+    got = bboxpred.metrics(pred, true)
+    for k in KEYS:
+        assert rel(got[k], ref[k]) <= 1e-5, k
+    # Mixed dtypes compute in float64: the float32 values are exact in it.
+    mixed = bboxpred.metrics(pred, true.astype(np.float64))
+    for k in KEYS:
+        assert rel(mixed[k], ref[k]) <= 1e-12, k
+    # Integers are converted to float64.
+    ints = bboxpred.metrics(np.round(pred * 10).astype(np.int32), np.round(true * 10).astype(np.int64))
+    assert ints["count"] == pred.shape[0]
+
+
+def test_metrics_non_contiguous(big):
+    pred, true = big["predicted_bounding_box"], big["future_bounding_box"]
+    base = bboxpred.metrics(np.ascontiguousarray(pred[::3]), np.ascontiguousarray(true[::3]))
+    assert bboxpred.metrics(pred[::3], true[::3]) == base
+    fortran = bboxpred.metrics(np.asfortranarray(pred), np.asfortranarray(true))
+    assert fortran == bboxpred.metrics(pred, true)
+    # A [6, T, N] array seen through a transpose.
+    pt, tt = np.ascontiguousarray(pred.transpose(2, 1, 0)), np.ascontiguousarray(true.transpose(2, 1, 0))
+    assert bboxpred.metrics(pt.transpose(2, 1, 0), tt.transpose(2, 1, 0)) == bboxpred.metrics(pred, true)
+    assert bboxpred.metrics(pred.tolist(), true.tolist())["ade"] == bboxpred.metrics(pred, true)["ade"]
+
+
+def test_metrics_2d_not_supported():
+    boxes = np.ones((3, 4, 4))
+    with pytest.raises(bboxpred.Error, match=r"2D boxes \[N, T, 4\] are not supported yet"):
+        bboxpred.metrics(boxes, boxes)
+    with pytest.raises(bboxpred.Error, match="not supported yet"):
+        bboxpred.MetricsAccumulator().add(boxes, boxes)
+
+
+# ---- IoUs ---------------------------------------------------------------------------
+
+def random_boxes(rng: np.random.Generator, shape: tuple[int, ...], dim: int) -> np.ndarray:
+    half = dim // 2 if dim != 7 else 3
+    centre = rng.uniform(-1, 1, shape + (half,))
+    size = rng.uniform(0.3, 1.5, shape + (half,))
+    parts = [centre, size] + ([rng.uniform(-np.pi, np.pi, shape + (1,))] if dim == 7 else [])
+    return np.concatenate(parts, axis=-1)
+
+
+@pytest.mark.parametrize("name,dim", [("iou3d", 6), ("iou2d", 4), ("oriented_iou3d", 7)])
+def test_iou_broadcasting_equals_single_pairs(name, dim):
+    f = getattr(bboxpred, name)
+    rng = np.random.default_rng(dim)
+    a, b = random_boxes(rng, (5, 1, 3), dim), random_boxes(rng, (4, 1), dim)
+    got = f(a, b)
+    assert got.shape == (5, 4, 3) and got.dtype == np.float64
+    for i, j, k in np.ndindex(5, 4, 3):
+        single = f(a[i, 0, k], b[j, 0])
+        assert isinstance(single, float)
+        assert got[i, j, k] == single
+    assert f(a[0, 0, 0], b).shape == (4, 1)
+    assert f(a.astype(np.float32), b.astype(np.float32)).dtype == np.float32
+    np.testing.assert_allclose(f(b, a), got, rtol=0, atol=1e-12)  # symmetric (oriented: to rounding)
+    assert f(np.zeros((0, dim)), b[0, 0]).shape == (0,)
+
+
+def test_iou3d_equals_reference():
+    rng = np.random.default_rng(1)
+    a, b = random_boxes(rng, (200,), 6), random_boxes(rng, (200,), 6)
+    np.testing.assert_allclose(bboxpred.iou3d(a, b), metrics_ref.iou_3d(a, b), rtol=1e-12, atol=1e-15)
+    # Degenerate boxes give 0 (the reference gives a negative value or NaN).
+    a[0, 3] = -1
+    assert bboxpred.iou3d(a[0], b[0]) == 0.0
+
+
+def test_oriented_iou3d_cases():
+    rows = np.genfromtxt(os.path.join(FIXTURES, "oriented_iou_cases.csv"), delimiter=",", names=True,
+                         dtype=None, encoding="utf-8")
+    for axis in (0, 1, 2):
+        sel = rows[rows["vertical_axis"] == axis]
+        if len(sel) == 0:
+            continue
+        a = np.stack([sel[k] for k in ("ax", "ay", "az", "aw", "ah", "ad", "ayaw")], axis=-1)
+        b = np.stack([sel[k] for k in ("bx", "by", "bz", "bw", "bh", "bd", "byaw")], axis=-1)
+        np.testing.assert_allclose(bboxpred.oriented_iou3d(a, b, vertical_axis=axis), sel["iou"], atol=1e-6)
+    # yaw 0 is the axis-aligned IoU.
+    rng = np.random.default_rng(3)
+    a, b = random_boxes(rng, (50,), 6), random_boxes(rng, (50,), 6)
+    z = np.zeros((50, 1))
+    np.testing.assert_allclose(bboxpred.oriented_iou3d(np.hstack([a, z]), np.hstack([b, z])),
+                               bboxpred.iou3d(a, b), atol=1e-12)
+
+
+# ---- accumulator and action accuracy ----------------------------------------------
+
+@pytest.mark.parametrize("batch_mean", [None, 100])
+def test_accumulator_chunks_and_merge(big, batch_mean):
+    pred, true = big["predicted_bounding_box"], big["future_bounding_box"]
+    pa, ta = big["predicted_attribute"], big["future_label"]
+    one = bboxpred.metrics(pred, true, batch_mean, True, pred_attributes=pa, true_attributes=ta)
+    acc = bboxpred.MetricsAccumulator(batch_mean=batch_mean)
+    for s in range(0, len(pred), 37):
+        acc.add(pred[s:s + 37], true[s:s + 37], pa[s:s + 37], ta[s:s + 37])
+    assert acc.samples == len(pred) and acc.horizon == 12
+    streamed = acc.result(per_step=True)
+    assert streamed["ade"] == one["ade"] and streamed["aiou"] == one["aiou"]
+    for k in KEYS + ("accuracy", "count", "dropped"):
+        assert rel(streamed[k], one[k]) <= 1e-15 if isinstance(one[k], float) else streamed[k] == one[k]
+    np.testing.assert_array_equal(streamed["confusion_all_steps"], one["confusion_all_steps"])
+    # Two workers with explicit sample indices, merged in either order.
+    cut = 450
+    first, second = bboxpred.MetricsAccumulator(12, batch_mean), bboxpred.MetricsAccumulator(12, batch_mean)
+    second.add(pred[cut:], true[cut:], pa[cut:], ta[cut:], first_sample=cut)
+    first.add(pred[:cut], true[:cut], pa[:cut], ta[:cut])
+    second.merge(first)
+    merged = second.result()
+    for k in KEYS + ("accuracy",):
+        assert rel(merged[k], one[k]) <= 1e-15, k
+    with pytest.raises(bboxpred.Error, match="itself"):
+        second.merge(second)
+
+
+def test_accumulator_errors():
+    acc = bboxpred.MetricsAccumulator(batch_mean=100)
+    with pytest.raises(bboxpred.Error, match="nothing was added"):
+        acc.result()
+    boxes = np.ones((10, 3, 6))
+    acc.add(boxes, boxes)
+    with pytest.raises(bboxpred.Error, match="make no complete batch of 100"):
+        acc.result()
+    with pytest.raises(bboxpred.Error, match="horizon is 3"):
+        acc.add(np.ones((1, 4, 6)), np.ones((1, 4, 6)))
+    f32 = bboxpred.MetricsAccumulator(dtype=np.float32)
+    f32.add(boxes, boxes)
+    assert f32.dtype == "float32" and f32.result()["aiou"] == 1.0
+    with pytest.raises(bboxpred.Error, match="dtypes differ"):
+        f32.merge(bboxpred.MetricsAccumulator())
+    with pytest.raises(TypeError):
+        bboxpred.MetricsAccumulator(dtype=np.int32)
+
+
+def test_action_accuracy_counts():
+    rng = np.random.default_rng(7)
+    probs = rng.dirichlet([1, 1, 1], (300, 5))
+    labels = rng.integers(0, 3, (300, 5))
+    got = bboxpred.action_accuracy(probs, labels)
+    pred = probs.argmax(-1)
+    assert got["accuracy"] == np.mean(pred[:, -1] == labels[:, -1])
+    assert got["accuracy_all_steps"] == pytest.approx(np.mean(pred == labels), rel=1e-15)
+    np.testing.assert_allclose(got["per_step"], np.mean(pred == labels, axis=0), rtol=1e-15)
+    conf = np.zeros((3, 3), dtype=np.int64)
+    np.add.at(conf, (labels[:, -1], pred[:, -1]), 1)
+    np.testing.assert_array_equal(got["confusion"], conf)
+    conf_all = np.zeros((3, 3), dtype=np.int64)
+    np.add.at(conf_all, (labels.ravel(), pred.ravel()), 1)
+    np.testing.assert_array_equal(got["confusion_all_steps"], conf_all)
+    assert got["count"] == 300
+    onehot = bboxpred.action_accuracy(probs, np.eye(3)[labels])
+    assert onehot["accuracy"] == got["accuracy"]
+    with pytest.raises(bboxpred.Error, match="class 3"):
+        bboxpred.action_accuracy(probs, np.full((300, 5), 3))
+    with pytest.raises(TypeError):
+        bboxpred.action_accuracy(probs, labels.astype(np.float64))
+    with pytest.raises(bboxpred.Error, match="expected"):
+        bboxpred.action_accuracy(probs, labels[:, :4])
+
+
+# ---- baselines ----------------------------------------------------------------------
+
+def test_baselines(big):
+    obs = big["bounding_box"]
+    np.testing.assert_array_equal(bboxpred.zero_velocity(obs, 12), metrics_ref.zero_velocity(obs, 12))
+    for w in (1, 3):
+        np.testing.assert_allclose(bboxpred.constant_velocity(obs, 12, window=w),
+                                   metrics_ref.constant_velocity(obs, 12, w), rtol=1e-15, atol=1e-12)
+    assert bboxpred.zero_velocity(obs.astype(np.float32), 4).dtype == np.float32
+    far = obs[:2].copy()
+    far[:, :, 0] = 150.0
+    assert bboxpred.zero_velocity(far, 2, clamp=True)[:, :, 0].max() == 100.0
+    with pytest.raises(bboxpred.Error, match="window of 8 velocities needs at least 9"):
+        bboxpred.constant_velocity(obs, 3, window=8)
+    assert bboxpred.zero_velocity(np.zeros((0, 4, 6)), 3).shape == (0, 3, 6)
+
+
+# ---- the model ----------------------------------------------------------------------
+
+def test_fixtures_present():
+    assert len(WEIGHTS) >= 8
+
+
+@pytest.mark.parametrize("path", WEIGHTS, ids=os.path.basename)
+def test_model_matches_self_test(path):
+    double = bboxpred.PVLSTM.load(path, dtype=np.float64)
+    st = double.self_test
+    assert st is not None and double.config["dtype"] == "float64"
+    boxes, attrs = double.predict(st["observed"], st["horizon"])
+    scale = max(1.0, np.abs(st["predicted"]).max())
+    assert np.abs(boxes - st["predicted"]).max() <= 1e-9 * scale
+    if st["attributes"] is not None:
+        assert np.abs(attrs - st["attributes"]).max() <= 1e-9
+    else:
+        assert attrs is None
+    single = bboxpred.PVLSTM.load(path)
+    boxes32, attrs32 = single.predict(st["observed"].astype(np.float32), st["horizon"])
+    assert boxes32.dtype == np.float32
+    assert np.abs(boxes32 - st["predicted"]).max() <= 2 * st["f32_error"]
+    if st["attributes"] is not None:
+        assert np.abs(attrs32 - st["attributes"]).max() <= max(2 * st["f32_attr_error"], 1e-6)
+    # float64 input to a float32 model is converted; the library's own check agrees.
+    np.testing.assert_array_equal(single.predict(st["observed"], st["horizon"])[0], boxes32)
+    assert single.check_self_test()["passed"]
+
+
+def torch_reference(path: str, obs: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray | None]:
+    torch = pytest.importorskip("torch")
+    import pvlstm_torch
+    import safetensors_io
+
+    tensors, meta = safetensors_io.load_file(path)
+    attribute = meta.get("task") == "3D_bounding_box-attribute"
+    model = pvlstm_torch.model_from_tensors({k: torch.as_tensor(np.asarray(v, dtype=np.float64))
+                                             for k, v in tensors.items()}, attribute=attribute)
+    boxes, attrs = pvlstm_torch.predict_boxes(model, obs, horizon, meta.get("decoder", "last_velocity"),
+                                              attribute, meta.get("clamp", "reference") == "reference",
+                                              meta.get("input_frame", "absolute"))
+    return boxes.numpy(), None if attrs is None else attrs.numpy()
+
+
+@pytest.mark.parametrize("path", WEIGHTS, ids=os.path.basename)
+def test_model_matches_pytorch(path):
+    model = bboxpred.PVLSTM.load(path, dtype="float64")
+    cfg = model.config
+    rng = np.random.default_rng(11)
+    t = np.arange(cfg["observe"])[None, :, None]
+    start = np.column_stack([rng.uniform(-5, 5, 7), rng.uniform(0, 2, 7), rng.uniform(5, 30, 7),
+                             rng.uniform(0.4, 0.9, 7), rng.uniform(1.4, 1.9, 7), rng.uniform(0.3, 0.8, 7)])
+    obs = start[:, None, :] + t * np.concatenate([rng.normal(0, 0.3, (7, 1, 3)), np.zeros((7, 1, 3))], axis=-1)
+    ref_boxes, ref_attrs = torch_reference(path, obs, cfg["horizon"])
+    boxes, attrs = model.predict(obs)
+    assert np.abs(boxes - ref_boxes).max() <= 1e-9 * max(1.0, np.abs(ref_boxes).max())
+    if ref_attrs is not None and cfg["attribute"]:
+        assert np.abs(attrs - ref_attrs).max() <= 1e-9
+
+
+def test_model_config_and_options():
+    m = bboxpred.PVLSTM.load(ATTR_FIXTURE, horizon=7, decoder="feedback", threads=2)
+    cfg = m.config
+    assert (cfg["hidden_size"], cfg["observe"], cfg["horizon"], cfg["decoder"], cfg["threads"]) == (96, 4, 7, "feedback", 2)
+    assert cfg["task"] == "3D_bounding_box-attribute" and cfg["kernel"] == m.kernel
+    obs = m.self_test["observed"]
+    assert m.predict(obs)[0].shape == (5, 7, 6)
+    boxes, attrs = bboxpred.PVLSTM.load(ATTR_FIXTURE, task="3D_bounding_box").predict(obs)
+    assert attrs is None and boxes.shape == (5, 4, 6)
+    assert bboxpred.PVLSTM.load(ATTR_FIXTURE, bf16=True).config["bf16_weights"]
+    with pytest.raises(bboxpred.Error, match="BF16 weights need a float model"):
+        bboxpred.PVLSTM.load(ATTR_FIXTURE, bf16=True, dtype=np.float64)
+
+
+def test_workspaces():
+    m = bboxpred.PVLSTM.load(ATTR_FIXTURE)
+    obs = np.repeat(m.self_test["observed"], 30, axis=0)
+    ref = m.predict(obs)
+    ws = m.make_workspace(capacity=4)
+    assert (ws.capacity, ws.threads) == (4, 1)
+    got = m.predict(obs, workspace=ws)  # chunks of 4
+    np.testing.assert_array_equal(got[0], ref[0])
+    np.testing.assert_array_equal(got[1], ref[1])
+    other = bboxpred.PVLSTM.load(ATTR_FIXTURE)
+    with pytest.raises(bboxpred.Error, match="another model"):
+        other.predict(obs, workspace=ws)
+    with pytest.raises(TypeError):
+        m.predict(obs, workspace="ws")
+    with pytest.raises(bboxpred.Error, match="maxBatch"):
+        m.make_workspace(capacity=10**6)
+
+
+def test_two_threads_predict_at_once():
+    m = bboxpred.PVLSTM.load(LONG_FIXTURE)
+    rng = np.random.default_rng(2)
+    inputs = [np.repeat(m.self_test["observed"], 200, axis=0) + rng.normal(0, 0.01, (1000, 15, 6))
+              for _ in range(2)]
+    expected = [m.predict(x)[0] for x in inputs]
+    results: dict[int, list[np.ndarray]] = {0: [], 1: []}
+
+    def work(i: int) -> None:
+        ws = m.make_workspace() if i == 1 else None  # one explicit workspace, one from the pool
+        for _ in range(3):
+            results[i].append(m.predict(inputs[i], workspace=ws)[0])
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for i in range(2):
+        assert len(results[i]) == 3
+        for r in results[i]:
+            np.testing.assert_array_equal(r, expected[i])
+
+
+def test_predict_releases_the_gil():
+    m = bboxpred.PVLSTM.load(LONG_FIXTURE)
+    obs = np.repeat(m.self_test["observed"], 600, axis=0)  # 3000 tracks, 60 steps
+    start = time.perf_counter()
+    m.predict(obs)
+    alone = time.perf_counter() - start
+    ticks = 0
+    done = threading.Event()
+
+    def run() -> None:
+        m.predict(obs)
+        done.set()
+
+    t = threading.Thread(target=run)
+    t.start()
+    while not done.is_set():
+        ticks += 1
+        time.sleep(0.001)
+    t.join()
+    # Holding the GIL, predict would leave this loop one or two iterations.
+    assert alone > 0.05 and ticks >= 10, (alone, ticks)
+
+
+# ---- bad input ----------------------------------------------------------------------
+
+def test_error_is_value_error_with_the_library_message():
+    assert issubclass(bboxpred.Error, ValueError)
+    boxes = np.ones((4, 3, 6))
+    bad = boxes.copy()
+    bad[2, 1, 4] = np.nan
+    with pytest.raises(bboxpred.Error) as e:
+        bboxpred.metrics(bad, boxes)
+    assert str(e.value) == "non-finite value in the predicted box of track 2, step 1 (0-based)"
+    with pytest.raises(ValueError):
+        bboxpred.metrics(boxes, bad * np.inf)
+
+
+@pytest.mark.parametrize("bad,kind", [
+    (np.ones((4, 3)), bboxpred.Error),                       # not [N, T, 6]
+    (np.ones((4, 3, 5)), bboxpred.Error),
+    (np.ones((4, 3, 6), dtype=object), TypeError),
+    (np.ones((4, 3, 6), dtype=np.complex128), TypeError),
+    (np.ones((4, 3, 6), dtype=bool), TypeError),
+    (np.full((4, 3, 6), "x"), TypeError),
+    ([[[1.0] * 6], [[1.0] * 5]], TypeError),                  # ragged
+])
+def test_bad_arrays(bad, kind):
+    good = np.ones((4, 3, 6))
+    m = bboxpred.PVLSTM.load(ATTR_FIXTURE)
+    with pytest.raises(kind):
+        bboxpred.metrics(bad, good)
+    with pytest.raises(kind):
+        bboxpred.zero_velocity(bad, 2)
+    with pytest.raises(kind):
+        m.predict(bad)
+    with pytest.raises(kind):
+        bboxpred.iou3d(bad, good)
+
+
+def test_bad_values_and_sizes():
+    m = bboxpred.PVLSTM.load(ATTR_FIXTURE)
+    boxes = np.ones((4, 3, 6))
+    with pytest.raises(bboxpred.Error, match="differ in shape"):
+        bboxpred.metrics(boxes, boxes[:3])
+    with pytest.raises(bboxpred.Error, match="no tracks"):
+        bboxpred.metrics(np.ones((0, 3, 6)), np.ones((0, 3, 6)))
+    with pytest.raises(bboxpred.Error, match="must be positive"):
+        bboxpred.metrics(np.ones((2, 0, 6)), np.ones((2, 0, 6)))
+    with pytest.raises(bboxpred.Error, match="maxSteps"):
+        bboxpred.metrics(np.ones((1, 1001, 6)), np.ones((1, 1001, 6)))
+    with pytest.raises(bboxpred.Error, match="batch_mean = 0"):
+        bboxpred.metrics(boxes, boxes, batch_mean=0)
+    with pytest.raises(bboxpred.Error, match="no complete batch"):
+        bboxpred.metrics(boxes, boxes, batch_mean=5)
+    with pytest.raises(bboxpred.Error, match="give both"):
+        bboxpred.metrics(boxes, boxes, pred_attributes=np.ones((4, 3, 3)))
+    with pytest.raises(bboxpred.Error, match="non-finite"):
+        bboxpred.iou3d(np.full(6, np.inf), np.ones(6))
+    with pytest.raises(bboxpred.Error, match="do not broadcast"):
+        bboxpred.iou3d(np.ones((2, 6)), np.ones((3, 6)))
+    with pytest.raises(bboxpred.Error, match="vertical_axis"):
+        bboxpred.oriented_iou3d(np.ones(7), np.ones(7), vertical_axis=3)
+    obs = m.self_test["observed"].copy()
+    obs[1, 2, 0] = np.nan
+    with pytest.raises(bboxpred.Error, match="pedestrian 1, step 2"):
+        m.predict(obs)
+    with pytest.raises(bboxpred.Error, match="pedestrian 1, step 2"):
+        bboxpred.zero_velocity(obs, 3)
+    with pytest.raises(bboxpred.Error, match="at least 2 boxes"):
+        m.predict(np.ones((3, 1, 6)))
+    with pytest.raises(bboxpred.Error, match="horizon"):
+        m.predict(m.self_test["observed"], horizon=0)
+    with pytest.raises(bboxpred.Error, match="maxSteps"):
+        bboxpred.zero_velocity(boxes, 10**6)
+    empty = m.predict(np.ones((0, 4, 6)))
+    assert empty[0].shape == (0, 4, 6) and empty[1].shape == (0, 4, 3)
+    # Huge N through a broadcast view (no memory behind it): refused, never a crash.
+    huge = np.broadcast_to(np.ones(6), (10**13, 4, 6))
+    with pytest.raises(bboxpred.Error, match="out of memory"):
+        m.predict(huge)
+    with pytest.raises(bboxpred.Error, match="out of memory"):
+        bboxpred.metrics(huge, huge)
+    with pytest.raises(bboxpred.Error, match="out of memory|too large"):
+        bboxpred.iou3d(huge, huge)
+
+
+def test_bad_load():
+    with pytest.raises(bboxpred.Error, match="no_such_file"):
+        bboxpred.PVLSTM.load(os.path.join(FIXTURES, "no_such_file.safetensors"))
+    with pytest.raises(bboxpred.Error, match="unknown task 'walk'"):
+        bboxpred.PVLSTM.load(ATTR_FIXTURE, task="walk")
+    with pytest.raises(bboxpred.Error, match="2D task is not supported yet"):
+        bboxpred.PVLSTM.load(ATTR_FIXTURE, task="2D_bounding_box")
+    with pytest.raises(bboxpred.Error, match="unknown decoder"):
+        bboxpred.PVLSTM.load(ATTR_FIXTURE, decoder="x")
+    with pytest.raises(bboxpred.Error, match="unknown kernel"):
+        bboxpred.PVLSTM.load(ATTR_FIXTURE, kernel="avx9000")
+    with pytest.raises(bboxpred.Error, match="1 or 2"):
+        bboxpred.PVLSTM.load(ATTR_FIXTURE, threads=3)
+    with pytest.raises(TypeError):
+        bboxpred.PVLSTM.load(ATTR_FIXTURE, dtype=np.int8)
+    with pytest.raises(TypeError):
+        bboxpred.PVLSTM.load(42)
+    with pytest.raises(bboxpred.Error):
+        bboxpred.PVLSTM.load(os.path.join(FIXTURES, "metrics_ref_data.csv"))
+
+
+# ---- the worked example -------------------------------------------------------------
+
+def test_worked_example_reproduces_test_py(expected):
+    import subprocess
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    script = os.path.join(ROOT, "examples", "evaluate_arrays.py")
+    data = os.path.join(FIXTURES, "metrics_ref_data.csv")
+    done = subprocess.run([sys.executable, script, data], capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr
+    ref = expected["batch_mean"]["100"]
+    assert (f"ADE {ref['ade']:.6f} m  FDE {ref['fde']:.6f} m  AIOU {ref['aiou']:.6f}  FIOU {ref['fiou']:.6f}"
+            in done.stdout)
+    done = subprocess.run([sys.executable, script, data, "--weights", ATTR_FIXTURE], capture_output=True,
+                          text=True, env=env)
+    assert done.returncode == 0 and "ADE" in done.stdout, done.stderr
