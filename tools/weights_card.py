@@ -281,6 +281,8 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
             aug = (f"on (whole tracks rotated by up to ±{t.get('augment_angle_deg', 180):g}°, shifted by up to "
                    f"±{t.get('augment_shift', 2):g} m" + (", mirrored half the time" if t.get("augment_reflect") else "")
                    + ")")
+            if meta.get("input_frame") == "last_observed":
+                aug += "; the shift is undone by the last observed frame, so only rotation and mirroring act"
         else:
             aug = "off"
         frame = meta.get("input_frame", "absolute")
@@ -388,7 +390,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--results", default="docs/results.md", help="the results report to link (default %(default)s)")
     p.add_argument("-o", "--out", default=os.path.join(ROOT, "weights", "README.md"),
                    help="card file to write (default %(default)s)")
+    p.add_argument("--splice", action="store_true",
+                   help="replace only the cards of the given weights files in the existing --out (a card "
+                        "whose file is new goes before the paper's section), keeping the other cards as they "
+                        "were generated: for when the other files' logs and test data are not at hand")
     a = p.parse_args(argv)
+    if a.splice and not a.weights:
+        p.error("--splice needs the weights files whose cards to replace")
     # Relative paths: the cards quote them in commands that should run from the checkout.
     files = a.weights or sorted(os.path.relpath(f) for f in glob.glob(os.path.join(ROOT, "weights", "*.safetensors")))
     logs: dict[str, str] = {}
@@ -415,6 +423,23 @@ def main(argv: list[str] | None = None) -> int:
         lines += ["Not trained yet: " + ", ".join(f"`{m}`" for m in missing) + ".", ""]
     if not files:
         lines += ["No weights file is shipped yet.", ""]
+    if a.splice:
+        with open(a.out) as fh:
+            lines = fh.read().rstrip("\n").split("\n")
+        for f in files:
+            new = card(f, logs.get(os.path.realpath(f)), None if a.no_evaluate else a.bboxpred,
+                       a.plots_dir or None, out_dir)
+            head = new[0]
+            if head in lines:
+                i = lines.index(head)
+                j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith("## ")), len(lines))
+                lines[i:j] = new
+            else:
+                j = next((k for k, line in enumerate(lines) if line.startswith("## The paper")), len(lines))
+                lines[j:j] = new
+        write_lines_atomic(a.out, lines)
+        print(f"wrote {a.out} ({len(files)} cards replaced)")
+        return 0
     for f in files:
         lines += card(f, logs.get(os.path.realpath(f)), None if a.no_evaluate else a.bboxpred, a.plots_dir or None,
                       out_dir)
