@@ -207,6 +207,27 @@ def test_accumulator_chunks_and_merge(big, batch_mean):
         second.merge(second)
 
 
+def test_accumulator_shared_by_threads(big):
+    pred, true = big["predicted_bounding_box"], big["future_bounding_box"]
+    one = bboxpred.metrics(pred, true, batch_mean=100)
+    acc = bboxpred.MetricsAccumulator(batch_mean=100)
+
+    def work(part: int) -> None:  # interleaved batches with their sample indices
+        for s in range(part * 50, len(pred), 100):
+            acc.add(pred[s:s + 50], true[s:s + 50], first_sample=s)
+            assert acc.samples >= 50 and acc.horizon == 12
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    got = acc.result()
+    assert acc.samples == len(pred) and got["count"] == one["count"]
+    for k in KEYS:
+        assert rel(got[k], one[k]) <= 1e-15, k
+
+
 def test_accumulator_errors():
     acc = bboxpred.MetricsAccumulator(batch_mean=100)
     with pytest.raises(bboxpred.Error, match="nothing was added"):

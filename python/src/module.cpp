@@ -204,19 +204,30 @@ MetricsInput metricsInput(const py::object& pred, const py::object& truth, const
   return in;
 }
 
-/// Adds a checked batch to `acc` (GIL released while the library runs).
+/// A checked batch converted to S (C-contiguous; mapped, not copied, when it already is).
 template <typename S>
-void addTo(bboxpred::MetricsAccumulator<S>& acc, const MetricsInput& in, Eigen::Index firstSample) {
-  const CArray<S> p = contiguous<S>(in.pred, "pred"), g = contiguous<S>(in.truth, "true");
+struct Converted {
+  CArray<S> pred, truth, predAttr, truthAttr;
+  bool attributes = false;
+};
+
+template <typename S>
+Converted<S> convert(const MetricsInput& in) {
+  Converted<S> c{contiguous<S>(in.pred, "pred"), contiguous<S>(in.truth, "true"), {}, {}, in.attributes};
   if (in.attributes) {
-    const CArray<S> pa = contiguous<S>(in.predAttr, "pred_attributes"),
-                    ga = contiguous<S>(in.truthAttr, "true_attributes");
-    py::gil_scoped_release release;
-    acc.add(mapBatch(p), mapBatch(g), mapBatch(pa), mapBatch(ga), firstSample);
-  } else {
-    py::gil_scoped_release release;
-    acc.add(mapBatch(p), mapBatch(g), firstSample);
+    c.predAttr = contiguous<S>(in.predAttr, "pred_attributes");
+    c.truthAttr = contiguous<S>(in.truthAttr, "true_attributes");
   }
+  return c;
+}
+
+/// Adds a converted batch to `acc`; touches no Python object (runs without the GIL).
+template <typename S>
+void addConverted(bboxpred::MetricsAccumulator<S>& acc, const Converted<S>& c, Eigen::Index firstSample) {
+  if (c.attributes)
+    acc.add(mapBatch(c.pred), mapBatch(c.truth), mapBatch(c.predAttr), mapBatch(c.truthAttr), firstSample);
+  else
+    acc.add(mapBatch(c.pred), mapBatch(c.truth), firstSample);
 }
 
 bool allFloat32(const MetricsInput& in) {
@@ -226,9 +237,10 @@ bool allFloat32(const MetricsInput& in) {
 
 template <typename S>
 bboxpred::Metrics evaluateAs(const MetricsInput& in, const bboxpred::MetricsOptions& options) {
-  bboxpred::MetricsAccumulator<S> acc(static_cast<Eigen::Index>(in.t), options);
-  addTo(acc, in, -1);
+  const Converted<S> c = convert<S>(in);
   py::gil_scoped_release release;
+  bboxpred::MetricsAccumulator<S> acc(static_cast<Eigen::Index>(in.t), options);
+  addConverted(acc, c, -1);
   return acc.finalize();
 }
 
@@ -253,22 +265,20 @@ class Accumulator {
     if (horizon) make(*horizon);
   }
 
+  // The mutex is taken with the GIL released, so that a thread holding it may wait
+  // for the GIL without a deadlock.
   void add(const py::object& pred, const py::object& truth, const py::object& predAttr,
            const py::object& truthAttr, std::optional<py::ssize_t> firstSample) {
     const MetricsInput in = metricsInput(pred, truth, predAttr, truthAttr);
     if (firstSample && *firstSample < 0) throw Error("first_sample must be >= 0");
     const Eigen::Index first = firstSample ? static_cast<Eigen::Index>(*firstSample) : -1;
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (!made()) make(in.t);
-    if (in.t != horizon())
-      throw Error("MetricsAccumulator.add: " + std::to_string(in.t) + " steps, the accumulator's horizon is " +
-                  std::to_string(horizon()));
-    if (f32_) addTo(*f_, in, first);
-    else addTo(*d_, in, first);
+    if (f32_) addLocked(f_, convert<float>(in), in.t, first);
+    else addLocked(d_, convert<double>(in), in.t, first);
   }
 
   void merge(Accumulator& other) {
     if (&other == this) throw Error("MetricsAccumulator.merge: cannot merge an accumulator into itself");
+    py::gil_scoped_release release;
     std::scoped_lock lock(mutex_, other.mutex_);
     if (other.f32_ != f32_) throw Error("MetricsAccumulator.merge: dtypes differ (float32 vs float64)");
     if (!other.made()) return;
@@ -278,22 +288,45 @@ class Accumulator {
   }
 
   py::dict result(bool perStep) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (!made()) throw Error("MetricsAccumulator.result: nothing was added");
-    return metricsDict(f32_ ? f_->finalize() : d_->finalize(), perStep);
+    bboxpred::Metrics m;
+    {
+      py::gil_scoped_release release;
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!made()) throw Error("MetricsAccumulator.result: nothing was added");
+      m = f32_ ? f_->finalize() : d_->finalize();
+    }
+    return metricsDict(m, perStep);
   }
 
   py::object horizonOrNone() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return made() ? py::object(py::int_(horizon())) : py::none();
+    Eigen::Index h = 0;
+    {
+      py::gil_scoped_release release;
+      std::lock_guard<std::mutex> lock(mutex_);
+      h = made() ? horizon() : 0;
+    }
+    return h ? py::object(py::int_(h)) : py::object(py::none());
   }
   py::ssize_t samples() {
+    py::gil_scoped_release release;
     std::lock_guard<std::mutex> lock(mutex_);
     return !made() ? 0 : f32_ ? f_->samples() : d_->samples();
   }
   std::string dtype() const { return f32_ ? "float32" : "float64"; }
 
  private:
+  template <typename S>
+  void addLocked(std::optional<bboxpred::MetricsAccumulator<S>>& acc, const Converted<S>& c, py::ssize_t steps,
+                 Eigen::Index first) {
+    py::gil_scoped_release release;
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!acc) acc.emplace(static_cast<Eigen::Index>(steps), options_);
+    if (steps != acc->horizon())
+      throw Error("MetricsAccumulator.add: " + std::to_string(steps) + " steps, the accumulator's horizon is " +
+                  std::to_string(acc->horizon()));
+    addConverted(*acc, c, first);
+  }
+
   bool made() const { return f_ || d_; }
   Eigen::Index horizon() const { return f32_ ? f_->horizon() : d_->horizon(); }
   void make(py::ssize_t horizon) {
