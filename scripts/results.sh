@@ -23,8 +23,9 @@
 #                         (only read when the 15 x 60 PV-LSTM weights exist)
 #   --loso-dir DIR        the leave-one-scene-out CSVs ethucy_loso_<scene>_test_8_12.csv,
 #                         default <samples>/ethucy
-#   --loso-hidden H       the fold models' width: <runs>/loso_<recipe>_<scene>_h<H>.safetensors
-#                         (default 128); a missing fold model leaves its cell empty. A model
+#   --loso-hidden "H..."  the fold models' widths: <runs>/loso_<recipe>_<scene>_h<H>.safetensors
+#                         (default "128 512": every recipe at 128, rows at a further width
+#                         where its files exist); a missing fold model leaves its cell empty. A model
 #                         whose input_frame this bboxpred does not apply (no --input-frame in
 #                         `bboxpred evaluate --help`) gets train.py's own test figures (its
 #                         metadata) instead; a bboxpred figure is checked against those
@@ -69,7 +70,7 @@ RUNS=${BBOXPRED_RUNS:-out/runs}
 ETHUCY_TEST= SYNTH15_TEST= SYNTH60_TEST=
 PVLSTM_ETHUCY=weights/previous/pvlstm_ethucy_8x12_temporal.safetensors
 SHIPPED_ETHUCY=weights/pvlstm_ethucy_8x12.safetensors
-LOSO_DIR= LOSO_HIDDEN=128 LOSO_ONLY=
+LOSO_DIR= LOSO_HIDDEN="128 512" LOSO_ONLY=
 PVLSTM_SYNTH15=weights/pvlstm_synthetic_jta_15x15.safetensors
 PVLSTM_SYNTH60=weights/pvlstm_synthetic_jta_15x60.safetensors
 PLSTM_ETHUCY= PLSTM_SYNTH15= PLSTM_SYNTH60= PVLSTM_AUG_ETHUCY= PVLSTM_SINGLE_SYNTH15=
@@ -194,15 +195,22 @@ for scene in eth hotel univ zara1; do
   input=$LOSO_DIR/ethucy_loso_${scene}_test_8_12.csv
   evaluate "loso_$scene" zero-velocity "$input" "--baseline zero-velocity"
   evaluate "loso_$scene" constant-velocity "$input" "--baseline constant-velocity"
-  for recipe in absolute last_observed last_observed_aug; do
-    w=$RUNS/loso_${recipe}_${scene}_h${LOSO_HIDDEN}.safetensors
-    [ -f "$w" ] || { echo "== loso_$scene / $recipe: no fold model at $w"; continue; }
-    if [ "$(input_frame_of "$w")" = absolute ] || [ "$APPLIES_FRAME" = yes ]; then
-      evaluate "loso_$scene" "loso-$recipe" "$input" "--weights $w"
-    else
-      echo "== loso_$scene / $recipe: this bboxpred does not apply $w's input_frame; train.py's test figures"
-      printf '%s\t%s\ttorch\t%s\t\n' "loso_$scene" "loso-$recipe" "$w" >>"$MANIFEST"
-    fi
+  first=yes
+  for hidden in $LOSO_HIDDEN; do
+    for recipe in absolute last_observed last_observed_aug; do
+      w=$RUNS/loso_${recipe}_${scene}_h${hidden}.safetensors
+      # The first width's rows are loso-<recipe>, a further width's loso-<recipe>-h<H>.
+      name=loso-$recipe
+      [ -n "$first" ] || name=loso-$recipe-h$hidden
+      [ -f "$w" ] || { echo "== loso_$scene / $recipe, H = $hidden: no fold model at $w"; continue; }
+      if [ "$(input_frame_of "$w")" = absolute ] || [ "$APPLIES_FRAME" = yes ]; then
+        evaluate "loso_$scene" "$name" "$input" "--weights $w"
+      else
+        echo "== loso_$scene / $name: this bboxpred does not apply $w's input_frame; train.py's test figures"
+        printf '%s\t%s\ttorch\t%s\t\n' "loso_$scene" "$name" "$w" >>"$MANIFEST"
+      fi
+    done
+    first=
   done
 done
 

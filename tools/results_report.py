@@ -206,7 +206,7 @@ def read_manifest(path: str) -> dict[str, dict[str, Row]]:
                 raise SystemExit(f"{path}:{lineno}: expected 5 tab-separated fields, got {len(parts)}")
             key, model, status, p, command = parts
             loso = key.startswith("loso_") and key[5:] in LOSO_SCENES
-            known = (model in LOSO_BASELINES or model[5:] in LOSO_RECIPES) if loso else model in MODELS
+            known = (model in LOSO_BASELINES or loso_model(model) is not None) if loso else model in MODELS
             if (key not in SETS and not loso) or not known or status not in ("ok", "missing", "skipped", "torch"):
                 raise SystemExit(f"{path}:{lineno}: unknown set, model or status: {parts[:3]}")
             row = Row(model, status, p, command)
@@ -534,6 +534,18 @@ def paper_section() -> list[str]:
     return lines
 
 
+def loso_model(model: str) -> tuple[str, int | None] | None:
+    """'loso-<recipe>' (the fold models of scripts/results.sh --loso-hidden's first width)
+    or 'loso-<recipe>-h<H>' (another width) -> (recipe, H or None)."""
+    if not model.startswith("loso-"):
+        return None
+    rest = model[5:]
+    recipe, sep, width = rest.rpartition("-h")
+    if sep and width.isdigit() and recipe in LOSO_RECIPES:
+        return recipe, int(width)
+    return (rest, None) if rest in LOSO_RECIPES else None
+
+
 def loso_recipe_of(t: dict[str, Any]) -> str | None:
     """The LOSO_RECIPES name of a training summary (train.py metadata), if any."""
     for name, (_, opts) in LOSO_RECIPES.items():
@@ -552,9 +564,16 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
     if not folds:
         return []
     rows_of = {s: sets[f"loso_{s}"] for s in folds}
-    models = [*LOSO_BASELINES, *(f"loso-{r}" for r in LOSO_RECIPES)]
+    extra = sorted({m for rows in rows_of.values() for m in rows if (lm := loso_model(m)) and lm[1]},
+                   key=lambda m: (list(LOSO_RECIPES).index(loso_model(m)[0]), loso_model(m)[1]))
+    models = [*LOSO_BASELINES, *(f"loso-{r}" for r in LOSO_RECIPES), *extra]
     names = {"zero-velocity": "Zero-Vel", "constant-velocity": "Constant velocity",
              **{f"loso-{r}": f"PV-LSTM {label_}" for r, (label_, _) in LOSO_RECIPES.items()}}
+    for m in extra:
+        recipe, width = loso_model(m)
+        label_ = LOSO_RECIPES[recipe][0]
+        head, _, tail = label_.partition(":")
+        names[m] = f"PV-LSTM {head} at H = {width}:{tail}"
 
     def ok(model: str, scene: str) -> Row | None:
         r = rows_of[scene].get(model)
@@ -654,9 +673,10 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
     lines.append("")
     lines.append("Stopped by `early_stop`: the validation ADE had not improved for `--early-stop` epochs (converged "
                  "on val); `time_budget`: the run's `--max-minutes` ended it first, so that fold could improve with "
-                 "more time. The fold models use the network as the paper defines it at a smaller width "
-                 f"(H = {', '.join(sorted(h for h in hidden_sizes if h))}; the shipped model is H = 512), to fit "
-                 "the comparison on two cores (`scripts/loso_train.sh`).")
+                 "more time. The fold models are the network as the paper defines it; the recipes are compared at "
+                 f"a smaller width than the shipped H = 512 (widths here: H = "
+                 f"{', '.join(sorted((h for h in hidden_sizes if h), key=int))}; rows 'at H = N' are a recipe's folds "
+                 "at a further width), to fit the comparison on two cores (`scripts/loso_train.sh`).")
     if checked:
         lines.append(f"Fold models evaluated by `bboxpred evaluate` agree with train.py's own test evaluation to "
                      f"{worst:.1e} or better ({checked} checked).")
@@ -689,17 +709,23 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
                 verdict_lines.append(f"The shipped `{shown}` was trained with none of these recipes.")
             else:
                 m = f"loso-{rec}"
+                wide = f"loso-{rec}-h{metadata(shipped).get('hidden_size')}"
+                if wide in means:  # the recipe's folds at the shipped width judge it
+                    m = wide
                 target = m in means and cv and means[m]["ade"] < cv["ade"] and means[m]["fde"] < cv["fde"]
                 verdict_lines.append(
-                    f"The shipped `{shown}` is recipe {rec and names[m].split(':')[0][-1]} "
-                    f"({'the chosen one' if m == best else 'NOT the chosen one'}), trained on all the provided scenes "
+                    f"The shipped `{shown}` is recipe {names[f'loso-{rec}'].split(':')[0][-1]} "
+                    f"({'the chosen one' if loso_model(best)[0] == rec else 'NOT the chosen one'}), trained on all "
+                    "the provided scenes "
                     f"(`{os.path.basename(t.get('train', ''))}`), at H = {metadata(shipped).get('hidden_size')}, "
                     f"{t.get('epochs')} epochs (best {t.get('best_epoch')}), stopped by `{t.get('stop_reason')}`"
                     + (" (its time budget: not converged by the early-stop rule)" if t.get("stop_reason") == "time_budget"
                        else "") + ". "
                     f"Target (on the mean over the folds, the shipped recipe beats constant velocity on ADE and FDE): "
-                    f"**{'met' if target else 'not met'}**, judged on the H = "
-                    f"{', '.join(sorted(h for h in hidden_sizes if h))} fold models of that recipe; the shipped file itself "
+                    f"**{'met' if target else 'not met'}**, judged on the {names[m].split(':')[0]} fold models "
+                    f"(H = {metadata(weights_of(ok(m, folds[0])) or ok(m, folds[0]).path).get('hidden_size')}; mean ADE "
+                    f"{fmt(means[m]['ade'])} vs {fmt(cv['ade'])}, FDE {fmt(means[m]['fde'])} vs {fmt(cv['fde'])}); "
+                    "the shipped file itself "
                     "has seen every scene, so it has no unseen-scene figure of its own.")
     seeds = {names[m].split(':')[0]: sorted({training(weights_of(ok(m, s)) or ok(m, s).path).get("seed")
                                              for s in folds if ok(m, s)}, key=str)

@@ -138,34 +138,37 @@ def loso_folds(t: dict[str, Any], bboxpred: str | None) -> list[str]:
              "`bboxpred evaluate --baseline constant-velocity` on the same CSV):", "",
              "| test scene | H | epochs (best) | stopped by | ADE (m) | FDE (m) | AIOU | FIOU | CV ADE | CV FDE |",
              "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
-    sums: dict[str, list[float]] = {}
-    found = 0
-    for scene in LOSO_SCENES:
-        fold = sorted(glob.glob(os.path.join(runs, f"loso_{recipe}_{scene}_h*.safetensors")))
-        if not fold:
-            lines.append(f"| {scene} | fold model not found | | | | | | | | |")
-            continue
-        header, meta = read_header(fold[0])
-        ft = json.loads(meta.get("training", "{}"))
-        m = {k.removeprefix("test_"): v for k, v in ft.get("test_metrics", {}).items()}
-        cv: dict[str, Any] = {}
-        if bboxpred and ft.get("test") and os.path.isfile(ft["test"]) and os.access(bboxpred, os.X_OK):
-            r = subprocess.run([bboxpred, "evaluate", "--input", ft["test"], "--baseline", "constant-velocity",
-                                "--json"], capture_output=True, text=True)
-            if r.returncode == 0:
-                cv = json.loads(r.stdout)
-        found += 1
-        vals = {"ade": m.get("ade"), "fde": m.get("fde"), "aiou": m.get("aiou"), "fiou": m.get("fiou"),
-                "cv_ade": cv.get("ade"), "cv_fde": cv.get("fde")}
-        for k, v in vals.items():
-            if isinstance(v, float):
-                sums.setdefault(k, []).append(v)
-        lines.append(f"| {scene} | {meta.get('hidden_size')} | {ft.get('epochs')} ({ft.get('best_epoch')}) | "
-                     f"{ft.get('stop_reason')} | " + " | ".join(f4(v) for v in vals.values()) + " |")
-    if found == len(LOSO_SCENES):
-        lines.append("| **mean** | | | | " + " | ".join(
-            f4(sum(v) / len(v)) if len(v) == found else "—" for v in
-            (sums.get(k, []) for k in ("ade", "fde", "aiou", "fiou", "cv_ade", "cv_fde"))) + " |")
+    widths = sorted({int(os.path.basename(f).rsplit("_h", 1)[1].split(".")[0])
+                     for f in glob.glob(os.path.join(runs, f"loso_{recipe}_*_h*.safetensors"))})
+    for hidden in widths or [0]:
+        sums: dict[str, list[float]] = {}
+        found = 0
+        for scene in LOSO_SCENES:
+            fold = os.path.join(runs, f"loso_{recipe}_{scene}_h{hidden}.safetensors")
+            if not os.path.isfile(fold):
+                lines.append(f"| {scene} | {hidden or ''} | fold model not found | | | | | | | |")
+                continue
+            header, meta = read_header(fold)
+            ft = json.loads(meta.get("training", "{}"))
+            m = {k.removeprefix("test_"): v for k, v in ft.get("test_metrics", {}).items()}
+            cv: dict[str, Any] = {}
+            if bboxpred and ft.get("test") and os.path.isfile(ft["test"]) and os.access(bboxpred, os.X_OK):
+                r = subprocess.run([bboxpred, "evaluate", "--input", ft["test"], "--baseline", "constant-velocity",
+                                    "--json"], capture_output=True, text=True)
+                if r.returncode == 0:
+                    cv = json.loads(r.stdout)
+            found += 1
+            vals = {"ade": m.get("ade"), "fde": m.get("fde"), "aiou": m.get("aiou"), "fiou": m.get("fiou"),
+                    "cv_ade": cv.get("ade"), "cv_fde": cv.get("fde")}
+            for k, v in vals.items():
+                if isinstance(v, float):
+                    sums.setdefault(k, []).append(v)
+            lines.append(f"| {scene} | {meta.get('hidden_size')} | {ft.get('epochs')} ({ft.get('best_epoch')}) | "
+                         f"{ft.get('stop_reason')} | " + " | ".join(f4(v) for v in vals.values()) + " |")
+        if found == len(LOSO_SCENES):
+            lines.append(f"| **mean, H = {hidden}** | | | | " + " | ".join(
+                f4(sum(v) / len(v)) if len(v) == found else "—" for v in
+                (sums.get(k, []) for k in ("ade", "fde", "aiou", "fiou", "cv_ade", "cv_fde"))) + " |")
     lines += ["", "`early_stop`: converged by the early-stop rule on its val split; `time_budget`: stopped by "
               "`--max-minutes` first. The whole comparison of the recipes is in docs/results.md.", ""]
     return lines
