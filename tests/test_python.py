@@ -549,3 +549,26 @@ def test_worked_example_reproduces_test_py(expected):
     done = subprocess.run([sys.executable, script, data, "--weights", ATTR_FIXTURE], capture_output=True,
                           text=True, env=env)
     assert done.returncode == 0 and "ADE" in done.stdout, done.stderr
+
+
+def test_stubs_and_docstrings_cover_the_api():
+    import ast
+    import inspect
+
+    stub = os.path.join(os.path.dirname(bboxpred.__file__), "__init__.pyi")
+    if not os.path.exists(stub):  # an in-tree run without the copied stub
+        stub = os.path.join(ROOT, "python", "bboxpred", "__init__.pyi")
+    tree = ast.parse(open(stub).read())
+    names = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+    names |= {t.target.id for t in tree.body if isinstance(t, ast.AnnAssign) and isinstance(t.target, ast.Name)}
+    assert set(bboxpred.__all__) <= names
+    for name in bboxpred.__all__:
+        obj = getattr(bboxpred, name)
+        if callable(obj):
+            assert inspect.getdoc(obj), name
+    for cls, methods in [(bboxpred.PVLSTM, ["load", "predict", "make_workspace", "check_self_test"]),
+                         (bboxpred.MetricsAccumulator, ["add", "merge", "result"])]:
+        stub_cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == cls.__name__)
+        stub_methods = {n.name for n in stub_cls.body if isinstance(n, ast.FunctionDef)}
+        for m in methods:
+            assert m in stub_methods and inspect.getdoc(getattr(cls, m)), (cls.__name__, m)

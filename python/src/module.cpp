@@ -736,7 +736,11 @@ class Model {
 PYBIND11_MODULE(_core, m) {
   m.doc() = "bboxpred: the PV-LSTM pedestrian 3D box predictor and the paper's metrics (C++ library binding).";
   m.attr("__version__") = BBOXPRED_VERSION;
-  py::register_exception<Error>(m, "Error", PyExc_ValueError).attr("__module__") = "bboxpred";
+  auto& error = py::register_exception<Error>(m, "Error", PyExc_ValueError);
+  error.attr("__module__") = "bboxpred";
+  error.attr("__doc__") =
+      "Every failure the library detects (bboxpred::Error), with its message: wrong shapes, non-finite values "
+      "(naming the track and step), files, limits, memory refused. A ValueError.";
 
   m.def("metrics", &metrics, py::arg("pred"), py::arg("true"), py::arg("batch_mean") = py::none(),
         py::arg("per_step") = false, py::kw_only(), py::arg("pred_attributes") = py::none(),
