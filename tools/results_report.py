@@ -710,8 +710,15 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
             else:
                 m = f"loso-{rec}"
                 wide = f"loso-{rec}-h{metadata(shipped).get('hidden_size')}"
-                if wide in means:  # the recipe's folds at the shipped width judge it
-                    m = wide
+                # The recipe's folds at the shipped width judge it, once they all converged.
+                wide_note = ""
+                if wide in means:
+                    stops = {training(weights_of(ok(wide, f)) or ok(wide, f).path).get("stop_reason") for f in folds}
+                    if stops == {"early_stop"}:
+                        m = wide
+                    else:
+                        wide_note = (f" ({names[wide].split(':')[0]}: not every fold reached its early stop, "
+                                     "so they do not judge it)")
                 target = m in means and cv and means[m]["ade"] < cv["ade"] and means[m]["fde"] < cv["fde"]
                 verdict_lines.append(
                     f"The shipped `{shown}` is recipe {names[f'loso-{rec}'].split(':')[0][-1]} "
@@ -724,8 +731,8 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
                     f"Target (on the mean over the folds, the shipped recipe beats constant velocity on ADE and FDE): "
                     f"**{'met' if target else 'not met'}**, judged on the {names[m].split(':')[0]} fold models "
                     f"(H = {metadata(weights_of(ok(m, folds[0])) or ok(m, folds[0]).path).get('hidden_size')}; mean ADE "
-                    f"{fmt(means[m]['ade'])} vs {fmt(cv['ade'])}, FDE {fmt(means[m]['fde'])} vs {fmt(cv['fde'])}); "
-                    "the shipped file itself "
+                    f"{fmt(means[m]['ade'])} vs {fmt(cv['ade'])}, FDE {fmt(means[m]['fde'])} vs {fmt(cv['fde'])})"
+                    + wide_note + "; the shipped file itself "
                     "has seen every scene, so it has no unseen-scene figure of its own.")
     seeds = {names[m].split(':')[0]: sorted({training(weights_of(ok(m, s)) or ok(m, s).path).get("seed")
                                              for s in folds if ok(m, s)}, key=str)
