@@ -85,17 +85,13 @@ int bench(const BenchArgs& a) {
 
   nlohmann::json results = nlohmann::json::array();
   const double flops = model.flopsPerPedestrian(observe);
+  for (const Eigen::Index b : batches) checkWorkspaces(model, long(b), long(threads), limits);
   if (!a.json)
     std::cout << "model: " << source << ", task " << taskName(model.config().task) << ", observe " << observe
               << ", horizon " << model.config().horizon << ", " << threads << " thread(s)"
               << (model.config().bf16Weights ? ", BF16 weights" : "") << ", kernel " << model.kernel().name << " ("
               << model.kernel().floatBits << "-bit)\n"
               << "batch  us/pedestrian  pedestrians/s  GFLOP/s\n";
-  for (const Eigen::Index b : batches)
-    if (double(threads) * model.workspaceBytes(b) > double(limits.maxWorkspaceBytes))
-      throw UsageError("--batch " + std::to_string(b) + " with --threads " + std::to_string(threads) +
-                       " needs more workspace memory than the limit of " +
-                       std::to_string(limits.maxWorkspaceBytes >> 20) + " MiB");
   for (const Eigen::Index b : batches) {
     const double s = secondsPerBatch(model, b, observe, threads, budget);
     const double usPerPed = 1e6 * s / double(b);
@@ -133,7 +129,7 @@ Command addBench(CLI::App& top) {
            long(limits.maxThreads), "Limits::maxThreads")
       ->capture_default_str();
   addCount(*app, "--observe", a->observe, "observed boxes per pedestrian (default: the file's, else 4)",
-           long(limits.maxSteps), "Limits::maxSteps");
+           long(limits.maxSteps), "Limits::maxSteps", 2);
   addCount(*app, "--hidden", a->hidden, "hidden size of the random model", long(limits.maxHiddenSize),
            "Limits::maxHiddenSize")
       ->capture_default_str()

@@ -63,22 +63,21 @@ inline CLI::App* addCommand(CLI::App& top, const std::string& name, const std::s
   CLI::App* app = top.add_subcommand(name, summary);
   app->footer("\n" + wrap(details) + "\n\n" +
               wrap("Exit status: 0 done, 1 bad input (the message names the file, row and column, or the tensor), "
-                   "2 bad command line."));
+                   "2 bad command line, 3 an internal error (a bug)."));
   return app;
 }
 
-/// A positive integer of at most `limit` (named by `limitName` in the message).
-inline CLI::Validator positiveUpTo(long long limit, const std::string& limitName) {
+/// An integer in [least, limit] written in decimal digits alone (no sign, no spaces),
+/// `limitName` naming the limit in the message.
+inline CLI::Validator countIn(long long least, long long limit, const std::string& limitName) {
   return CLI::Validator(
-      [limit, limitName](std::string& v) -> std::string {
-        std::size_t used = 0;
-        long long x = 0;
-        try {
-          x = std::stoll(v, &used);
-        } catch (const std::logic_error&) {
-          used = 0;
-        }
-        if (used != v.size() || v.empty() || x <= 0) return "wants a positive integer, not '" + v + "'";
+      [least, limit, limitName](std::string& v) -> std::string {
+        const bool digits = !v.empty() && v.find_first_not_of("0123456789") == std::string::npos;
+        if (!digits) return "wants a positive integer, not '" + v + "'";
+        const std::size_t first = std::min(v.find_first_not_of('0'), v.size());
+        const long long x = v.size() - first > 18 ? limit + 1 : std::stoll(v);
+        if (x < least)
+          return least == 1 ? "wants a positive integer, not '" + v + "'" : v + " is below the least value, " + std::to_string(least);
         if (x > limit)
           return v + " exceeds the limit of " + std::to_string(limit) + (limitName.empty() ? "" : " (" + limitName + ")");
         return {};
@@ -93,12 +92,12 @@ inline const CLI::Validator& nonEmpty() {
   return v;
 }
 
-/// Declares a positive integer option bound to `value`.
+/// Declares an integer option in [least, limit] bound to `value`.
 template <typename Int>
 CLI::Option* addCount(CLI::App& app, const std::string& name, Int& value, const std::string& help, long long limit,
-                      const std::string& limitName = {}) {
-  return app.add_option(name, value, help + " (1 .. " + std::to_string(limit) + ")")
-      ->check(positiveUpTo(limit, limitName))
+                      const std::string& limitName = {}, long long least = 1) {
+  return app.add_option(name, value, help + " (" + std::to_string(least) + " .. " + std::to_string(limit) + ")")
+      ->check(countIn(least, limit, limitName))
       ->type_name("N");
 }
 
@@ -142,8 +141,9 @@ inline void ModelOptions::declare(CLI::App& app, bool weightsRequired, bool with
     addCount(app, "--horizon", horizon, "future steps to predict (default: the file's 'predict' metadata)",
              Limits().maxSteps, "Limits::maxSteps");
   addText(app, "--input-frame", inputFrame,
-          "the frame the network sees its input in, for files without 'input_frame' metadata: absolute (the "
-          "public code) or last_observed (each track relative to its last observed centre)",
+          "the frame the network sees its input in, overriding the file's 'input_frame' metadata (absent: "
+          "absolute): absolute (the public code) or last_observed (each track relative to its last observed "
+          "centre); a model read in the wrong frame predicts worse",
           "FRAME")
       ->check(CLI::IsMember({"absolute", "last_observed"}));
   app.add_flag("--double", useDouble, "run the model in double precision");
@@ -169,6 +169,17 @@ inline LoadOptions ModelOptions::load() const {
   o.kernel = kernelOption(kernel);
   if (bf16 && useDouble) throw UsageError("--bf16 and --double: BF16 weights are for float models");
   return o;
+}
+
+/// A UsageError when `threads` workspaces of `batch` pedestrians for `model` exceed the
+/// memory the limits allow.
+template <typename Model>
+void checkWorkspaces(const Model& model, long batch, long threads, const Limits& limits) {
+  const double bytes = double(threads) * model.workspaceBytes(batch);
+  if (bytes > double(limits.maxWorkspaceBytes))
+    throw UsageError("--batch " + std::to_string(batch) + " with --threads " + std::to_string(threads) + " needs " +
+                     std::to_string(std::uint64_t(bytes) >> 20) + " MiB of workspaces for this model, over the limit of " +
+                     std::to_string(limits.maxWorkspaceBytes >> 20) + " MiB (Limits::maxWorkspaceBytes)");
 }
 
 /// Runs fn(i) for i in [0, n), fn(0) on the calling thread and the others on threads

@@ -181,7 +181,7 @@ void printTable(std::ostream& out, const EvaluateArgs& a, const EvaluationSet& s
     if (acc) out << pad("action", 10);
     out << "\n";
     for (Eigen::Index t = 0; t < m.horizon; ++t) {
-      out << pad(std::to_string(t + 1), 6) << pad(fixed(m.perStepDisplacement(t)), 14)
+      out << pad(std::to_string(t), 6) << pad(fixed(m.perStepDisplacement(t)), 14)
           << pad(fixed(m.perStepIou(t)), 9) << pad(fixed(m.perStepSizeError(0, t)), 9)
           << pad(fixed(m.perStepSizeError(1, t)), 9) << pad(fixed(m.perStepSizeError(2, t)), 9);
       if (acc) out << pad(fixed(100 * m.perStepAccuracy(t), 1) + " %", 10);
@@ -248,8 +248,8 @@ Command addEvaluate(CLI::App& top) {
            std::numeric_limits<int>::max());
   app->add_flag("--json", a->json, "one JSON object on stdout");
   app->add_flag("--per-step", a->perStep, "also report every metric at every future step");
-  return {app, [a] {
-            a->check();
+  return {app, [a, app] {
+            a->check(*app);
             return evaluate(*a);
           }};
 }

@@ -28,7 +28,8 @@ constexpr const char* kFooter = R"(
 The input CSVs are in the public repository's layout (columns bounding_box,
 future_bounding_box; label / future_label for the attribute task), cells as Python
 list literals. Exit status: 0 done, 1 bad input (the message names the file, row and
-column), 2 bad command line. bboxpred COMMAND --help shows a command's options.)";
+column), 2 bad command line, 3 an internal error (a bug: please report it). bboxpred
+COMMAND --help shows a command's options.)";
 
 }  // namespace
 
@@ -79,6 +80,15 @@ int main(int argc, char** argv) {
     return 2;
   };
   try {
+    // CLI11 reads `--opt=` as `--opt` and takes the next argument as its value.
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      if (a.size() > 3 && a.rfind("--", 0) == 0 && a.back() == '=' && a.find('=') == a.size() - 1) {
+        for (const auto& c : commands)
+          if (c.app->get_name() == (argc > 1 ? argv[1] : "")) name = "bboxpred " + c.app->get_name();
+        return usage(a.substr(0, a.size() - 1) + ": needs a non-empty value");
+      }
+    }
     try {
       app.parse(argc, argv);
     } catch (const CLI::CallForHelp&) {

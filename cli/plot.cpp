@@ -96,7 +96,7 @@ std::string escape(const std::string& s) {
     else if (c == '<') out += "&lt;";
     else if (c == '>') out += "&gt;";
     else if (c == '"') out += "&quot;";
-    else if (static_cast<unsigned char>(c) < 0x20) out += ' ';
+    else if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) >= 0x7f) out += '?';  // valid UTF-8 always
     else out += c;
   }
   return out;
@@ -136,6 +136,11 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
   // A margin of 5 % and at least 1 m of extent, so that a still pedestrian is visible.
   const double pad = std::max({0.05 * (x1 - x0), 0.05 * (z1 - z0), 0.25});
   x0 -= pad, x1 += pad, z0 -= pad, z1 += pad;
+  // Far from the origin a double cannot resolve a pedestrian's metres (1e16 m: 2 m steps).
+  const double far = std::max({std::abs(x0), std::abs(x1), std::abs(z0), std::abs(z1)});
+  if (!std::isfinite(far) || far > 1e9 * std::min(x1 - x0, z1 - z0))
+    throw Error("plot: the boxes lie " + metres(far) + " m from the origin, over " +
+                metres(std::min(x1 - x0, z1 - z0)) + " m: too far out to draw in double precision");
   const double left = 60, top = 40, right = 230, bottom = 50;
   const double plotW = width - left - right;
   const double scale = std::min(plotW / (x1 - x0), 1.2 * plotW / (z1 - z0));
@@ -160,18 +165,23 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
   const double step = niceStep(60 / scale);
   std::string ticks;
   s += R"(<g class="grid" stroke="#e4e7eb" stroke-width="1">)" "\n";
-  for (double k = std::ceil(x0 / step); k * step <= x1; ++k) {
-    s += R"(<line x1=")" + num(px(k * step)) + R"(" y1=")" + num(top) + R"(" x2=")" + num(px(k * step)) +
-         R"(" y2=")" + num(top + plotH) + "\"/>\n";
-    ticks += R"(<text x=")" + num(px(k * step)) + R"(" y=")" + num(top + plotH + 15) + R"(" text-anchor="middle">)" +
-             metres(k * step) + "</text>\n";
-  }
-  for (double k = std::ceil(z0 / step); k * step <= z1; ++k) {
-    s += R"(<line x1=")" + num(left) + R"(" y1=")" + num(py(k * step)) + R"(" x2=")" + num(left + plotW) +
-         R"(" y2=")" + num(py(k * step)) + "\"/>\n";
-    ticks += R"(<text x=")" + num(left - 5) + R"(" y=")" + num(py(k * step) + 4) + R"(" text-anchor="end">)" +
-             metres(k * step) + "</text>\n";
-  }
+  // Counted, not stepped: a line every `step` metres, about 60 pixels apart.
+  const auto lines = [&](double lo, double hi, auto&& draw) {
+    const double first = std::ceil(lo / step);
+    for (int i = 0; i < 1000 && (first + i) * step <= hi; ++i) draw((first + i) * step);
+  };
+  lines(x0, x1, [&](double x) {
+    s += R"(<line x1=")" + num(px(x)) + R"(" y1=")" + num(top) + R"(" x2=")" + num(px(x)) + R"(" y2=")" +
+         num(top + plotH) + "\"/>\n";
+    ticks += R"(<text x=")" + num(px(x)) + R"(" y=")" + num(top + plotH + 15) + R"(" text-anchor="middle">)" +
+             metres(x) + "</text>\n";
+  });
+  lines(z0, z1, [&](double z) {
+    s += R"(<line x1=")" + num(left) + R"(" y1=")" + num(py(z)) + R"(" x2=")" + num(left + plotW) + R"(" y2=")" +
+         num(py(z)) + "\"/>\n";
+    ticks += R"(<text x=")" + num(left - 5) + R"(" y=")" + num(py(z) + 4) + R"(" text-anchor="end">)" + metres(z) +
+             "</text>\n";
+  });
   s += "</g>\n<g class=\"ticks\" fill=\"#52606d\" font-size=\"10\">\n" + ticks + "</g>\n";
   s += R"(<rect x=")" + num(left) + R"(" y=")" + num(top) + R"(" width=")" + num(plotW) + R"(" height=")" +
        num(plotH) + R"(" fill="none" stroke="#7b8794"/>)" "\n";
@@ -262,7 +272,13 @@ int plot(const PlotArgs& a) {
       t.truth = block.truth.middleCols(k * s.horizon, s.horizon);
       t.predicted = pred.boxes.middleCols(k * s.horizon, s.horizon);
       if (!t.predicted.allFinite()) throw Error(source->where(input, block, k) + ": non-finite predicted box");
-      const Metrics m = evaluate(t.predicted, t.truth, s.horizon);
+      const Metrics m = [&] {
+        try {
+          return evaluate(t.predicted, t.truth, s.horizon);
+        } catch (const Error& e) {
+          throw Error(source->where(input, block, k) + ": " + e.what());
+        }
+      }();
       t.ade = m.ade;
       t.fde = m.fde;
       tracks.push_back(std::move(t));
@@ -290,17 +306,17 @@ Command addPlot(CLI::App& top) {
       "metres), observed, true future and predicted boxes in three styles, with a legend, a metre scale and each "
       "row's ADE / FDE beside its track. The root element states the mapping (data-scale, data-x0, data-z1, "
       "data-left, data-top).");
-  a->declare(*app);
+  a->declare(*app, false);
   addText(*app, "--output", a->output, "the SVG file to write (whole or not at all; never an input)")->required();
   addText(*app, "--rows", a->rows,
           "rows to draw, numbered from 0 like predict's row column: a list of numbers and ranges, such as 0,4,10-12 "
-          "(at most " + std::to_string(kMaxRows) + "; default: 0-2)",
+          "(at most " + std::to_string(kMaxRows) + "; default: 0-2). A predictions file is read up to the last "
+          "of them",
           "LIST");
-  addCount(*app, "--width", a->width, "width of the picture in pixels (the height follows the data)", 10000)
+  addCount(*app, "--width", a->width, "width of the picture in pixels (the height follows the data)", 10000, {}, 400)
       ->capture_default_str();
-  return {app, [a] {
-            a->check();
-            if (a->width < 400) throw UsageError("--width " + std::to_string(a->width) + ": at least 400 pixels");
+  return {app, [a, app] {
+            a->check(*app);
             return plot(*a);
           }};
 }

@@ -79,11 +79,7 @@ int predictAs(const PredictArgs& a) {
   const std::size_t threads = std::size_t(a.threads);
   const LoadOptions options = a.model.load();
   const auto model = PVLSTM<Scalar>::load(weights, options);
-  if (double(threads) * model.workspaceBytes(batch) > double(limits.maxWorkspaceBytes))
-    throw UsageError("--batch " + std::to_string(batch) + " with --threads " + std::to_string(threads) + " needs " +
-                     std::to_string(std::uint64_t(double(threads) * model.workspaceBytes(batch)) >> 20) +
-                     " MiB of workspaces for this model, over the limit of " +
-                     std::to_string(limits.maxWorkspaceBytes >> 20) + " MiB");
+  checkWorkspaces(model, batch, long(threads), limits);
   CsvReader in(input, limits);
   const std::size_t col = in.requireColumn("bounding_box");
   AtomicFile out(output, {input, weights});

@@ -27,17 +27,17 @@ struct SourceArgs {
   long horizon = 0;  // 0: the input's T_pred
   long window = 1;   // constant-velocity
 
-  /// Declares them on `app`.
-  void declare(CLI::App& app);
-  /// The checks CLI11 cannot state: exactly one source; a UsageError otherwise.
-  void check() const;
+  /// Declares them on `app`; --attribute-target only `withTargets`.
+  void declare(CLI::App& app, bool withTargets = true);
+  /// The checks CLI11 cannot state, on the options `app` was given: exactly one
+  /// source, and no option of another source; a UsageError otherwise.
+  void check(const CLI::App& app) const;
 };
 
-inline void SourceArgs::declare(CLI::App& app) {
+inline void SourceArgs::declare(CLI::App& app, bool withTargets) {
   const Limits limits;
   addText(app, "--input", input,
-          "CSV with bounding_box (observed) and future_bounding_box columns (the public repository's layout); "
-          "label / future_label one-hot attributes give the action accuracy when present")
+          "CSV with bounding_box (observed) and future_bounding_box columns (the public repository's layout)")
       ->required();
   addText(app, "--predictions", predictions,
           "CSV with one row per input row and a predicted_bounding_box column (absolute boxes), optionally "
@@ -50,15 +50,25 @@ inline void SourceArgs::declare(CLI::App& app) {
       ->capture_default_str();
   addCount(app, "--horizon", horizon, "the first N future steps (default: all of the input's)", limits.maxSteps,
            "Limits::maxSteps");
-  addText(app, "--attribute-target", attributeTarget,
-          "observed (the public loader: label[0 .. N-1]) or future (future_label)", "WHICH")
-      ->check(CLI::IsMember({"observed", "future"}))
-      ->capture_default_str();
+  if (withTargets)
+    addText(app, "--attribute-target", attributeTarget,
+            "the action targets, one-hot columns of the input, for the action accuracy: observed (the public "
+            "loader: label[0 .. N-1]) or future (future_label)",
+            "WHICH")
+        ->check(CLI::IsMember({"observed", "future"}))
+        ->capture_default_str();
 }
 
-inline void SourceArgs::check() const {
+inline void SourceArgs::check(const CLI::App& app) const {
   if (int(!predictions.empty()) + int(!baseline.empty()) + int(!model.weights.empty()) != 1)
     throw UsageError("give exactly one of --predictions, --weights and --baseline");
+  // An option that the chosen source ignores would be silently meaningless.
+  const auto refuse = [&](const char* option, const char* needs) {
+    if (app.count(option)) throw UsageError(std::string(option) + " applies only " + needs);
+  };
+  if (baseline != "constant-velocity") refuse("--window", "to --baseline constant-velocity");
+  if (model.weights.empty())
+    for (const char* o : {"--task", "--double", "--bf16", "--kernel", "--input-frame"}) refuse(o, "to --weights");
   model.load();  // the task, kernel and --bf16 / --double checks
 }
 
@@ -315,7 +325,7 @@ class ModelSource : public PredictionSource {
       for (Eigen::Index c = 0; c < obs_.cols(); ++c)
         if (!obs_.col(c).allFinite())
           throw Error(in.reader().where(b.records[std::size_t(c / in.set().observe)], in.observedColumn()) +
-                      ": value out of range of float in box " + std::to_string(c % in.set().observe + 1));
+                      ": value out of range of float in box " + std::to_string(c % in.set().observe));
     model_.predict(obs_, in.set().observe, in.set().horizon, ws_, out_);
     return Prediction<double>{out_.boxes.template cast<double>(), out_.attributes.template cast<double>()};
   }

@@ -8,8 +8,14 @@
 #include <bboxpred/pvlstm.hpp>
 
 #include <cstdio>
+#include <cstring>
 
 int main(int argc, char** argv) {
+  if (argc > 2 || (argc == 2 && argv[1][0] == '-')) {
+    std::fprintf(stderr, "usage: predict_track [weights.safetensors]  (default, from the repository's root: "
+                         "weights/pvlstm_ethucy_8x12.safetensors)\n");
+    return argc == 2 && (!std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h")) ? 0 : 2;
+  }
   try {
     // The file's self-test (PyTorch's output for a stored input) is checked while loading.
     const auto model = bboxpred::PVLSTM<float>::load(argc > 1 ? argv[1] : "weights/pvlstm_ethucy_8x12.safetensors");

@@ -172,7 +172,7 @@ rm -f "$tmp"/deepjson.safetensors "$tmp"/stlong.safetensors "$tmp"/stpred0.safet
 base=$(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
 check "option: --batch 1e12" 2 "--batch: 1000000000000 exceeds the limit" -- $base --batch 1000000000000
 check "option: --threads 1e12" 2 "--threads: 1000000000000 exceeds the limit" -- $base --threads 1000000000000
-check "option: --batch 1e99 (overflow)" 2 "--batch: wants a positive integer" -- $base --batch 99999999999999999999999
+check "option: --batch 1e99 (overflow)" 2 "--batch: 99999999999999999999999 exceeds the limit" -- $base --batch 99999999999999999999999
 check "option: --batch -1" 2 "--batch: wants a positive integer" -- $base --batch -1
 check "option: --horizon 0" 2 "--horizon: wants a positive integer" -- $base --horizon 0
 check "option: --horizon 1e6" 2 "--horizon: 1000000 exceeds" -- $base --horizon 1000000
@@ -184,6 +184,11 @@ check "option: --batch=0" 2 "--batch: wants a positive integer, not '0'" -- $bas
 check "option: given twice" 2 "--kernel" -- $base --kernel baseline --kernel avx2
 check "bench: --hidden with --weights" 2 "--weights excludes --hidden" -- bench --weights "$tmp/w.safetensors" --hidden 8
 check "option: --input-frame bogus" 2 "--input-frame: bogus not in" -- $base --input-frame bogus
+check "option: --batch ' 8' (a sign or a space)" 2 "--batch: wants a positive integer, not ' 8'" -- $base --batch ' 8'
+check "option: --weights= (empty, not the next argument)" 2 "--weights: needs a non-empty value" -- predict --weights= --input "$tmp/tracks.csv" --output "$tmp/out.csv"
+check "evaluate: --bf16 with a baseline" 2 "--bf16 applies only to --weights" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --bf16
+check "evaluate: --window without constant velocity" 2 "--window applies only to --baseline constant-velocity" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --window 2
+check "bench: --observe 1" 2 "--observe: 1 is below the least value, 2" -- bench --hidden 8 --observe 1
 check "option: --bf16 with --double" 2 "--bf16 and --double" -- $base --bf16 --double
 check "option: workspaces over the memory budget" 2 "--batch 65536 with --threads 16 needs .* over the limit" -- $base --batch 65536 --threads 16
 check "evaluate: --bf16 with --double" 2 "--bf16 and --double" -- evaluate --input "$tmp/tracks.csv" --weights "$tmp/w.safetensors" --bf16 --double

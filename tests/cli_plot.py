@@ -8,9 +8,9 @@ of its boxes. Standard library only.
 """
 from __future__ import annotations
 
-import ast
 import csv
 import math
+import os
 import subprocess
 import sys
 import tempfile
@@ -142,12 +142,36 @@ with tempfile.TemporaryDirectory() as d:
         (["--baseline", "zero-velocity", "--output", str(tmp / "tracks.csv")], 1, "tracks.csv"),
         (["--baseline", "zero-velocity"], 2, "--output"),
         (["--baseline", "zero-velocity", "--weights", str(FIXTURE), "--output", str(tmp / "d.svg")], 2, "exactly one"),
-        (["--baseline", "zero-velocity", "--width", "10", "--output", str(tmp / "d.svg")], 2, "--width"),
+        (["--baseline", "zero-velocity", "--width", "10", "--output", str(tmp / "d.svg")], 2, "--width: 10 is below"),
+        (["--baseline", "zero-velocity", "--attribute-target", "future", "--output", str(tmp / "d.svg")], 2,
+         "--attribute-target"),
     ):
         p = run("plot", "--input", str(tmp / "tracks.csv"), *args)
         check(p.returncode == status and needle in p.stderr, f"plot {args}: exit {p.returncode}, {p.stderr.strip()!r}")
+    # Far from the origin a double cannot resolve metres: refused, not an endless grid.
+    far = tmp / "far.csv"
+    far.write_text('bounding_box,future_bounding_box\n"[[1e16, 0.0, 1.0, 0.6, 1.7, 0.5], [1e16, 0.0, 9.0, 0.6, 1.7, '
+                   '0.5]]","[[1e16, 0.0, 17.0, 0.6, 1.7, 0.5]]"\n')
+    p = subprocess.run([str(BIN), "plot", "--input", str(far), "--baseline", "constant-velocity", "--output",
+                        str(tmp / "d.svg")], capture_output=True, text=True, timeout=20)
+    check(p.returncode == 1 and "too far out" in p.stderr, f"far-away boxes: exit {p.returncode}, {p.stderr!r}")
+    before["far.csv"] = far.read_bytes()
     after = {f.name: f.read_bytes() for f in tmp.iterdir()}
     check(before == after, f"refused plots changed files: {set(after) ^ set(before)}")
+
+# A file name that is not UTF-8 still gives a well-formed SVG.
+with tempfile.TemporaryDirectory() as d:
+    odd = os.path.join(os.fsencode(d), b"bad\xff\xfe.csv")
+    write_tracks(Path(os.fsdecode(odd)), rows=2, observe=3, future=2)
+    out = Path(d) / "odd.svg"
+    p = subprocess.run([os.fsencode(str(BIN)), b"plot", b"--input", odd, b"--baseline", b"zero-velocity",
+                        b"--output", os.fsencode(str(out))], capture_output=True)
+    check(p.returncode == 0, f"non-UTF-8 input name: exit {p.returncode}")
+    try:
+        ET.parse(out)
+        check(True, "")
+    except ET.ParseError as e:
+        check(False, f"non-UTF-8 input name: the SVG does not parse: {e}")
 
 # Every command answers --help, with its own options; no command is a usage error.
 for cmd, option in (("predict", "--output"), ("evaluate", "--batch-mean"), ("bench", "--hidden"), ("plot", "--rows")):

@@ -83,7 +83,7 @@ expect_error "track of one box" "id,bounding_box\n0,$good\n1,\"[[0.0, 1.0, 10.0,
 expect_error "box of five numbers" "id,bounding_box\n0,\"[[0.0, 1.0, 10.0, 0.6, 1.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]\"\n" \
   "bad.csv:2: row 0, column 'bounding_box'"
 expect_error "NaN in a box" "id,bounding_box\n0,\"[[nan, 1.0, 10.0, 0.6, 1.7, 0.7], [0.1, 1.0, 10.1, 0.6, 1.7, 0.7]]\"\n" \
-  "non-finite value in box 1"
+  "non-finite value in box 0"
 expect_error "missing column" "id,boxes\n0,$good\n" "no column 'bounding_box'"
 expect_error "wrong field count" "id,bounding_box\n0,$good,extra\n" "bad.csv:2: row 0 has 3 fields"
 expect_error "unterminated quote" "id,bounding_box\n0,\"[[0.0\n" "unterminated quoted field"

@@ -156,9 +156,9 @@ TEST_CASE("CSV values are checked after narrowing to the scalar type") {
   const std::string cell = "[[1e300, 0.0, 10.0, 0.5, 1.7, 0.4]]";
   CHECK(parseNestedList<double>(cell, 6, "f.csv:2")(0, 0) == 1e300);
   CHECK_THROWS_WITH_AS(parseNestedList<float>(cell, 6, "f.csv:2"),
-                       doctest::Contains("f.csv:2: value out of range of float in box 1"), Error);
+                       doctest::Contains("f.csv:2: value out of range of float in box 0"), Error);
   CHECK_THROWS_WITH_AS(parseNestedList<double>("[[1e400, 0, 0, 1, 1, 1]]", 6, "f.csv:3"),
-                       doctest::Contains("f.csv:3: number out of range of double in box 1"), Error);
+                       doctest::Contains("f.csv:3: number out of range of double in box 0"), Error);
 }
 
 TEST_CASE("the streaming CSV reader equals the whole-file parser and bounds a record") {

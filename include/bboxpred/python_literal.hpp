@@ -21,7 +21,7 @@ namespace bboxpred {
 
 /// Parses a Python list literal of `dim`-number lists, "[[a, b, ...], [...]]", into a
 /// dim x T matrix (one column per inner list). Non-finite numbers are rejected.
-/// `where` prefixes every message.
+/// `where` prefixes every message; boxes are numbered from 0, like time steps.
 template <typename Scalar>
 Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseNestedList(std::string_view s, int dim,
                                                                       const std::string& where) {
@@ -52,13 +52,13 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseNestedList(std::strin
         double v = 0;
         const char* b = s.data() + i;
         const auto [p, ec] = std::from_chars(b, s.data() + s.size(), v);
-        if (ec == std::errc::result_out_of_range) fail("number out of range of double in box " + std::to_string(count + 1));
+        if (ec == std::errc::result_out_of_range) fail("number out of range of double in box " + std::to_string(count));
         if (ec != std::errc()) fail("expected a number");
         // Checked after narrowing: 1e300 is a finite double but an infinite float.
-        if (!std::isfinite(v)) fail("non-finite value in box " + std::to_string(count + 1));
+        if (!std::isfinite(v)) fail("non-finite value in box " + std::to_string(count));
         if (!std::isfinite(static_cast<Scalar>(v)))
           fail("value out of range of " + std::string(sizeof(Scalar) < sizeof(double) ? "float" : "the scalar type") +
-               " in box " + std::to_string(count + 1));
+               " in box " + std::to_string(count));
         values.push_back(static_cast<Scalar>(v));
         i += static_cast<std::size_t>(p - b);
       }
@@ -68,7 +68,7 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseNestedList(std::strin
         std::size_t j = i + 1;
         while (j < s.size() && s[j] == ' ') ++j;
         if (j < s.size() && s[j] != '[')
-          fail("box " + std::to_string(count + 1) + " has more than " + std::to_string(dim) +
+          fail("box " + std::to_string(count) + " has more than " + std::to_string(dim) +
                " values");
       }
       expect(']');
