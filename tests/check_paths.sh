@@ -11,7 +11,8 @@
 #                files before their first commit)
 #
 # Searches the working-tree contents of the files `git ls-files` lists, with git grep;
-# binary files (weights, images) are skipped. System paths (the ones under usr, etc,
+# binary files are skipped, but the JSON header of every .safetensors file (its
+# metadata) is searched. System paths (the ones under usr, etc,
 # dev, proc, lib, opt) are not matched. The only allowance under tmp is a mktemp
 # template (a name holding XXX) or a name built from a shell variable. Matches inside
 # URLs or relative paths (a letter, digit, dot, tilde or slash before the slash) do
@@ -64,6 +65,17 @@ report=$(printf '%s\n' "$hits" | awk '
     if (m ~ /^\/tmp\// && m ~ /XXX/) next
     print file ":" line ": " m
   }')
+
+# Weights files are binary, but their JSON header (the metadata: training commands, data
+# paths) is text a reader sees: searched too, as file: metadata: path.
+while IFS= read -r -d '' f; do
+  [ -f "$root/$f" ] || continue
+  n=$(od -An -t u8 -N8 "$root/$f" | tr -d ' ')
+  [ -n "$n" ] && [ "$n" -gt 0 ] && [ "$n" -lt 100000000 ] || continue
+  found=$(head -c $((8 + n)) "$root/$f" | tail -c "$n" | grep -a -o -E -e "$pattern" |
+          sed -E 's/^[^/]//; s/[^A-Za-z0-9_/-]$//' | grep -v '^/tm[p]/.*XXX' || true)
+  [ -z "$found" ] || report+=${report:+$'\n'}$(printf '%s\n' "$found" | sed "s|^|$f: metadata: |")
+done < <(git -C "$root" ls-files -z "${untracked[@]/--untracked/--others}" -- '*.safetensors')
 
 if [ -n "$report" ]; then
   printf '%s\n' "$report"
