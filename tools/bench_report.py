@@ -540,6 +540,24 @@ def plot(path: str, cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], ca
     plt.close(fig)
 
 
+# Sections other scripts generate into the same file (scripts/bench_python.sh), each
+# between its markers: carried over as they are, so that one run does not erase another's.
+KEPT_SECTIONS = ("bench_python.py",)
+
+
+def kept_sections(path: str) -> str:
+    if not os.path.exists(path):
+        return ""
+    with open(path) as f:
+        text = f.read()
+    out = []
+    for name in KEPT_SECTIONS:
+        m = re.search(rf"<!-- {re.escape(name)}: begin -->.*?<!-- {re.escape(name)}: end -->\n?", text, re.S)
+        if m:
+            out.append(m.group(0).rstrip("\n") + "\n")
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cpp", required=True, help="bench_pvlstm --benchmark_format=json output")
@@ -774,8 +792,9 @@ def main(argv: list[str] | None = None) -> int:
     md += ["", f"![latency per pedestrian against batch size]({os.path.basename(args.plot)})", ""]
 
     os.makedirs(os.path.dirname(os.path.abspath(args.md)), exist_ok=True)
+    kept = kept_sections(args.md)
     with open(args.md, "w") as f:
-        f.write("\n".join(md) + "\n")
+        f.write("\n".join(md) + "\n" + ("\n" + kept if kept else ""))
     caveats = (["measured on a BUSY machine, noisy"] if busy else []) + (["quick run"] if args.quick else [])
     plot(args.plot, cpp, torch, ", ".join(caveats))
     print(f"wrote {args.md} and {args.plot}")
