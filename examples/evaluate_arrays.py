@@ -8,8 +8,9 @@ batch_mean=100) gives those numbers; this example reads a CSV in the public layo
 prediction from `bounding_box`), prints them, and checks them against
 tools/metrics_ref.py, the NumPy transcription of test.py's loop and utils.py's formulas.
 
-  PYTHONPATH=build-python/python /usr/bin/python3 examples/evaluate_arrays.py \\
-      tests/fixtures/metrics_ref_data.csv
+  .venv/bin/python examples/evaluate_arrays.py tests/fixtures/metrics_ref_data.csv
+      (after the README's venv install; with the CMake build instead:
+       PYTHONPATH=build-python/python /usr/bin/python3 examples/evaluate_arrays.py ...)
   ... examples/evaluate_arrays.py tracks.csv --weights weights/pvlstm_ethucy_8x12.safetensors
 """
 from __future__ import annotations

@@ -572,3 +572,34 @@ def test_stubs_and_docstrings_cover_the_api():
         stub_methods = {n.name for n in stub_cls.body if isinstance(n, ast.FunctionDef)}
         for m in methods:
             assert m in stub_methods and inspect.getdoc(getattr(cls, m)), (cls.__name__, m)
+
+
+def test_review_fixes(big):
+    """Found by a hostile review: each would pass a wrong result or a wrong file silently."""
+    pred, true = big["predicted_bounding_box"], big["future_bounding_box"]
+    f = os.path.join(FIXTURES, "h96_o4p4_attr_last.safetensors")
+    # A NUL byte would truncate the path to another file.
+    with pytest.raises(ValueError, match="embedded null byte"):
+        bboxpred.PVLSTM.load(f + "\0junk")
+    # A workspace keeps its model alive: a new model cannot take over its address.
+    a = bboxpred.PVLSTM.load(f)
+    ws = a.make_workspace(1)
+    del a
+    import gc
+    gc.collect()
+    b = bboxpred.PVLSTM.load(f, decoder="feedback")
+    obs = np.asarray(b.self_test["observed"])[:1]
+    with pytest.raises(bboxpred.Error, match="another model"):
+        b.predict(obs, workspace=ws)
+    # Track indices past the largest integer are refused, not wrapped.
+    acc = bboxpred.MetricsAccumulator(batch_mean=2)
+    with pytest.raises(bboxpred.Error, match="past the largest index"):
+        acc.add(pred[:3], true[:3], first_sample=2**63 - 2)
+    # The CLI's key name.
+    assert "degenerate_truth" in bboxpred.metrics(pred, true)
+    # float32 data: the accumulator in float32 equals metrics().
+    p32, t32 = pred.astype(np.float32), true.astype(np.float32)
+    acc = bboxpred.MetricsAccumulator(dtype=p32.dtype)
+    for p, t in zip(np.array_split(p32, 4), np.array_split(t32, 4)):
+        acc.add(p, t)
+    assert acc.result()["ade"] == bboxpred.metrics(p32, t32)["ade"]

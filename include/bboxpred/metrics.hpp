@@ -461,6 +461,9 @@ class MetricsAccumulator {
     }
     const Eigen::Index n = pred.cols() / T;
     const Eigen::Index first = firstSample >= 0 ? firstSample : next_;
+    if (first > Eigen::NumTraits<Eigen::Index>::highest() - n)
+      throw Error("firstSample = " + std::to_string(first) + ": the batch's " + std::to_string(n) +
+                  " tracks would number past the largest index");
     // Validate everything before touching the sums, so that a throw leaves the
     // accumulator unchanged.
     for (Eigen::Index k = 0; k < n; ++k)

@@ -36,7 +36,7 @@ class MetricsResult(TypedDict, total=False):
     size_error: tuple[float, float, float]  # mean |w|, |h|, |d| errors, m
     degenerate: int
     degenerate_predicted: int
-    degenerate_true: int
+    degenerate_truth: int
     accuracy: float  # with attributes: last step
     accuracy_all_steps: float
     confusion: npt.NDArray[np.int64]  # [3, 3], row = true class
@@ -50,7 +50,8 @@ def metrics(pred: ArrayLike, true: ArrayLike, batch_mean: int | None = None, per
     code's mean of per-batch means, last partial batch dropped; None: pooled."""
 
 class MetricsAccumulator:
-    """Streams (pred, true) batches [n, T, 6]; result() equals one metrics() call."""
+    """Streams (pred, true) batches [n, T, 6]; result() equals one metrics() call computed
+    in the accumulator's dtype (float32 inputs: pass dtype="float32" to match metrics())."""
     def __init__(self, horizon: int | None = None, batch_mean: int | None = None,
                  dtype: npt.DTypeLike = "float64") -> None: ...
     def add(self, pred: ArrayLike, true: ArrayLike, pred_attributes: ArrayLike | None = None,

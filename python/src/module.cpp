@@ -147,7 +147,7 @@ py::dict metricsDict(const bboxpred::Metrics& m, bool perStep) {
   d["size_error"] = py::make_tuple(m.sizeError(0), m.sizeError(1), m.sizeError(2));
   d["degenerate"] = m.degenerate;
   d["degenerate_predicted"] = m.degeneratePredicted;
-  d["degenerate_true"] = m.degenerateTruth;
+  d["degenerate_truth"] = m.degenerateTruth;
   if (m.hasAttributes()) {
     for (auto kv : attributeDict(m)) d[kv.first] = kv.second;
     d["attribute_count"] = m.attributeCount;
@@ -530,7 +530,9 @@ struct Slot {
 
 /// A workspace made by PVLSTM.make_workspace: one thread at a time may predict with it.
 struct Workspace {
-  const void* owner = nullptr;
+  // The model it was made by, kept alive by it: a freed model's address cannot be
+  // reused by another while a workspace of it remains.
+  std::shared_ptr<const void> owner;
   std::unique_ptr<Slot<float>> f;
   std::unique_ptr<Slot<double>> d;
   std::mutex busy;
@@ -541,7 +543,9 @@ struct Workspace {
 std::string pathString(const py::object& path) {
   const py::object p = py::module_::import("os").attr("fspath")(path);
   if (!py::isinstance<py::str>(p)) throw py::type_error("path: a str or os.PathLike of str is expected");
-  return p.cast<std::string>();
+  std::string s = p.cast<std::string>();
+  if (s.find('\0') != std::string::npos) throw py::value_error("path: embedded null byte");
+  return s;
 }
 
 py::array_t<double> tracksOut(const Batch<double>& m, py::ssize_t perTrack) {
@@ -663,7 +667,9 @@ class Model {
   }
 
  private:
-  const void* owner() const { return f_ ? static_cast<const void*>(f_.get()) : static_cast<const void*>(d_.get()); }
+  std::shared_ptr<const void> owner() const {
+    return f_ ? std::shared_ptr<const void>(f_) : std::shared_ptr<const void>(d_);
+  }
 
   template <typename S>
   static Slot<S>& slotOf(Workspace& w) {
@@ -678,7 +684,8 @@ class Model {
     const py::ssize_t n = a.shape(0), t = a.shape(1);
     const py::ssize_t h = horizon ? *horizon : model.config().horizon;
     bboxpred::detail::checkLimit("PVLSTM.predict: horizon", h, model.limits().maxSteps, "maxSteps");
-    if (given && given->owner != owner()) throw Error("PVLSTM.predict: the workspace was made by another model");
+    if (given && given->owner.get() != owner().get())
+      throw Error("PVLSTM.predict: the workspace was made by another model");
     const CArray<S> in = contiguous<S>(a, "obs");
     const bool attr = model.config().attribute();
     py::array_t<S> boxes = allocate<S>({n, h, 6}, "PVLSTM.predict");
