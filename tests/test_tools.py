@@ -689,7 +689,7 @@ def test_results_report_loso_means_and_refuses_a_disagreeing_evaluation():
         # Means over the four folds: ADE 0.4 + 1.5 (the fold offsets 0..3), CV 0.5 + 1.5.
         assert "| Constant velocity | 2.0000 | 2.5000 | 0.4000 | 0.2000 | — | — |" in text, text
         assert "| 1.9000 | 2.6000 | 0.3000 | 0.1000 | -5.0 % | +4.0 % |" in text, text
-        assert "Chosen by the mean over the 4 folds" in text and "does not beat constant velocity" in text
+        assert "Chosen by the mean over the 4 folds" in text and "on the mean ADE but not FDE" in text, text
         assert text.index("<!-- loso:end -->") < text.index("## Other set") and "kept" in text
         assert results_report.main(args) == 0 and open(md).read().count("<!-- loso:begin -->") == 1
         # A bboxpred figure that is not train.py's (the binary ignored input_frame) is refused.

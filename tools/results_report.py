@@ -684,15 +684,19 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
 
     # The choice: by the mean over the folds, never by one test scene.
     recipes = [m for m in complete if m not in LOSO_BASELINES]
+    # The choice is among the recipes at the comparison width; further widths inform.
+    candidates = [m for m in recipes if loso_model(m)[1] is None]
     verdict_lines = []
     if recipes:
-        best = min(recipes, key=lambda m: (means[m]["ade"], means[m]["fde"]))
-        verdict_lines.append(f"Chosen by the mean over the {len(folds)} folds (lowest mean ADE, then FDE; no single test "
-                             f"scene decides): **{names[best]}**.")
+        best = min(candidates or recipes, key=lambda m: (means[m]["ade"], means[m]["fde"]))
+        verdict_lines.append(f"Chosen by the mean over the {len(folds)} folds (lowest mean ADE, then FDE, among the "
+                             f"recipes at the comparison width; no single test scene decides): **{names[best]}**.")
         for m in recipes:
             wins = [k.upper() for k in ("ade", "fde") if cv and means[m][k] < cv[k]]
-            verdict_lines.append(f"{names[m].split(':')[0]} {'beats' if len(wins) == 2 else 'does not beat'} constant "
-                                 f"velocity on the mean ADE and FDE (ADE {fmt(means[m]['ade'])} vs {fmt(cv['ade'])}, "
+            said = ("beats constant velocity on the mean ADE and FDE" if len(wins) == 2 else
+                    f"beats constant velocity on the mean {wins[0]} but not {'FDE' if wins[0] == 'ADE' else 'ADE'}"
+                    if wins else "does not beat constant velocity on the mean ADE or FDE")
+            verdict_lines.append(f"{names[m].split(':')[0]} {said} (ADE {fmt(means[m]['ade'])} vs {fmt(cv['ade'])}, "
                                  f"FDE {fmt(means[m]['fde'])} vs {fmt(cv['fde'])}); AIOU {fmt(means[m]['aiou'])} vs "
                                  f"{fmt(cv['aiou'])}, FIOU {fmt(means[m]['fiou'])} vs {fmt(cv['fiou'])}.")
             per = [s for s in folds if ok(m, s).result["ade"] < ok("constant-velocity", s).result["ade"]]
