@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Draws each shipped model on a few pedestrians of its test set with `bboxpred plot`,
-# into docs/plots/<model>.svg (shown in the README and docs/results.md). The rows are
+# into docs/plots/<weights name>.svg (shown in the README and docs/results.md). The rows are
 # chosen from the data, not by hand: the largest group of test rows that share a scene
 # and a first frame (pedestrians seen at the same time), up to 5 of them.
 #
@@ -38,18 +38,21 @@ print(",".join(str(i) for i in best[:5]))
 PY
 }
 
-plot() {  # plot MODEL TEST_CSV
-  local model=$1 test=$2
+plot() {  # plot WEIGHTS TEST_CSV: docs/plots/<weights name>.svg
+  local weights=$1 test=$2
   if [ ! -f "$test" ]; then
     echo "plots.sh: $test not found: make the test sets as in tools/README.md" >&2
     exit 1
   fi
-  local r
+  local r name
   r=$(rows "$test")
-  "$bin" plot --input "$test" --weights "weights/$model.safetensors" --attribute-target future --rows "$r" \
-      --output "docs/plots/$model.svg"
+  name=$(basename "$weights" .safetensors)
+  "$bin" plot --input "$test" --weights "$weights" --rows "$r" --output "docs/plots/$name.svg"
 }
 
-plot pvlstm_ethucy_8x12 "$samples/ethucy/ethucy_test_8_12.csv"
-plot pvlstm_synthetic_jta_15x15 "$samples/synth/synth_jta_test_15_15_5.csv"
-plot pvlstm_synthetic_jta_15x60 "$samples/synth/synth_jta_test_15_60_10.csv"
+# The shipped ETH/UCY model has seen every scene (leave one scene out chose its recipe):
+# a drawing of it on these tracks would be in-sample, so its temporal-split predecessor
+# is drawn on its own test set.
+plot weights/previous/pvlstm_ethucy_8x12_temporal.safetensors "$samples/ethucy/ethucy_test_8_12.csv"
+plot weights/pvlstm_synthetic_jta_15x15.safetensors "$samples/synth/synth_jta_test_15_15_5.csv"
+plot weights/pvlstm_synthetic_jta_15x60.safetensors "$samples/synth/synth_jta_test_15_60_10.csv"
