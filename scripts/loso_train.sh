@@ -8,7 +8,7 @@
 #         last_observed     --input-frame last_observed (option B)
 #         last_observed_aug --input-frame last_observed --augment --augment-reflect
 #                           (whole-track rotation up to 180 degrees and mirroring; option C)
-# SCENE:  eth hotel univ zara1 (default: all five scenes, univ last as it is
+# SCENE:  eth hotel univ zara1 (default: all four provided scenes, univ last as it is
 #         the smallest training set), each the test scene of its fold.
 #
 # Reads $BBOXPRED_SAMPLES/ethucy/ethucy_loso_<scene>_{train,val,test}_8_12.csv
@@ -19,12 +19,19 @@
 # (default 8) per fold. Add --resume through $RESUME=1 to continue runs.
 set -eu
 cd "$(dirname "$0")/.."
-RECIPE=${1:?usage: scripts/loso_train.sh absolute|last_observed|last_observed_aug [scene...]}
+case "${1:-}" in -h|--help) sed -n '2,21p' "$0"; exit 0 ;; "") sed -n '2,21p' "$0" >&2; exit 2 ;; esac
+RECIPE=$1
 shift
 [ $# -gt 0 ] || set -- eth hotel zara1 univ
 SAMPLES=${BBOXPRED_SAMPLES:-out/samples}
 RUNS=${BBOXPRED_RUNS:-out/runs}
 HIDDEN=${HIDDEN:-128} EARLY_STOP=${EARLY_STOP:-4} MAX_MINUTES=${MAX_MINUTES:-8}
+# Seeds: the relative-frame recipes use seed 1 at H = 128 because with seed 0 the
+# attribute head's ReLU before the softmax started dead for the 'moving' class in that
+# frame (its logits barely vary between tracks at initialisation), so the head died in
+# the first batches and the encoders trained on the velocity loss alone. Seed 1 is the
+# first seed whose 'moving' unit starts alive; this was checked at initialisation only,
+# never on a result. The shipped H = 512 model's seed 0 starts with that unit alive.
 case "$RECIPE" in
   absolute) FLAGS= SEED=${SEED:-0} ;;
   last_observed) FLAGS="--input-frame last_observed" SEED=${SEED:-1} ;;

@@ -214,7 +214,7 @@ def write_split(path: str, samples: list[Sample], label: str) -> None:
 
 
 def main_loso(args: argparse.Namespace) -> int:
-    """Five folds (one per scene as the test scene) and the all-scenes split."""
+    """One fold per provided scene (four: ZARA2 is withheld) as the test scene, and the all-scenes split."""
     by_file: dict[str, dict[str, list[Sample]]] = {}
     for name in args.files:
         try:
@@ -247,6 +247,9 @@ def main_loso(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    if os.path.exists(args.out_dir) and not os.path.isdir(args.out_dir):
+        print(f"ethucy_to_csv.py: error: --out-dir {args.out_dir} exists and is not a directory", file=sys.stderr)
+        return 1
     os.makedirs(args.out_dir, exist_ok=True)
     if args.protocol == "loso":
         return main_loso(args)
