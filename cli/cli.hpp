@@ -13,6 +13,7 @@
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
+#include <cstdio>
 #include <exception>
 #include <functional>
 #include <string>
@@ -65,6 +66,14 @@ inline CLI::App* addCommand(CLI::App& top, const std::string& name, const std::s
               wrap("Exit status: 0 done, 1 bad input (the message names the file, row and column, or the tensor), "
                    "2 bad command line, 3 an internal error (a bug)."));
   return app;
+}
+
+/// `v` with `digits` decimals (printf's %.*f), whole however large it is.
+inline std::string fixed(double v, int digits) {
+  const int n = std::snprintf(nullptr, 0, "%.*f", digits, v);
+  std::string out(std::size_t(n > 0 ? n : 0), '\0');
+  std::snprintf(out.data(), out.size() + 1, "%.*f", digits, v);
+  return out;
 }
 
 /// An integer in [least, limit] written in decimal digits alone (no sign, no spaces),

@@ -82,12 +82,6 @@ void checkBoxes(const InputStream& in, const Block& b, const PredictionSource& s
     }
 }
 
-std::string fixed(double v, int digits = 4) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
-  return buf;
-}
-
 std::string pad(const std::string& s, std::size_t w, bool left = false) {
   if (s.size() >= w) return s;
   return left ? s + std::string(w - s.size(), ' ') : std::string(w - s.size(), ' ') + s;
@@ -160,12 +154,12 @@ void printTable(std::ostream& out, const EvaluateArgs& a, const EvaluationSet& s
   const bool acc = m.hasAttributes();
   out << pad("model", w, true) << pad("ADE", 9) << pad("FDE", 9) << pad("AIOU", 9) << pad("FIOU", 9);
   if (acc) out << pad("action", 10);
-  out << "\n" << pad(src.name, w, true) << pad(fixed(m.ade), 9) << pad(fixed(m.fde), 9)
-      << pad(fixed(m.aiou), 9) << pad(fixed(m.fiou), 9);
+  out << "\n" << pad(src.name, w, true) << pad(fixed(m.ade, 4), 9) << pad(fixed(m.fde, 4), 9)
+      << pad(fixed(m.aiou, 4), 9) << pad(fixed(m.fiou, 4), 9);
   if (acc) out << pad(fixed(100 * m.finalAccuracy, 1) + " %", 10);
   out << "\n";
-  out << "size error |w| |h| |d|: " << fixed(m.sizeError(0)) << " " << fixed(m.sizeError(1)) << " "
-      << fixed(m.sizeError(2)) << " m\n";
+  out << "size error |w| |h| |d|: " << fixed(m.sizeError(0), 4) << " " << fixed(m.sizeError(1), 4) << " "
+      << fixed(m.sizeError(2), 4) << " m\n";
   if (acc)
     out << "action: accuracy at the last step against '" << s.targetColumn << "', "
         << fixed(100 * m.accuracy, 1) << " % over all steps\n";
@@ -181,9 +175,9 @@ void printTable(std::ostream& out, const EvaluateArgs& a, const EvaluationSet& s
     if (acc) out << pad("action", 10);
     out << "\n";
     for (Eigen::Index t = 0; t < m.horizon; ++t) {
-      out << pad(std::to_string(t), 6) << pad(fixed(m.perStepDisplacement(t)), 14)
-          << pad(fixed(m.perStepIou(t)), 9) << pad(fixed(m.perStepSizeError(0, t)), 9)
-          << pad(fixed(m.perStepSizeError(1, t)), 9) << pad(fixed(m.perStepSizeError(2, t)), 9);
+      out << pad(std::to_string(t), 6) << pad(fixed(m.perStepDisplacement(t), 4), 14)
+          << pad(fixed(m.perStepIou(t), 4), 9) << pad(fixed(m.perStepSizeError(0, t), 4), 9)
+          << pad(fixed(m.perStepSizeError(1, t), 4), 9) << pad(fixed(m.perStepSizeError(2, t), 4), 9);
       if (acc) out << pad(fixed(100 * m.perStepAccuracy(t), 1) + " %", 10);
       out << "\n";
     }

@@ -85,7 +85,7 @@ int main(int argc, char** argv) {
       const std::string a = argv[i];
       if (a.size() > 3 && a.rfind("--", 0) == 0 && a.back() == '=' && a.find('=') == a.size() - 1) {
         for (const auto& c : commands)
-          if (c.app->get_name() == (argc > 1 ? argv[1] : "")) name = "bboxpred " + c.app->get_name();
+          if (c.app->get_name() == argv[1]) name = "bboxpred " + c.app->get_name();
         return usage(a.substr(0, a.size() - 1) + ": needs a non-empty value");
       }
     }

@@ -70,17 +70,8 @@ struct Track {
   double ade = 0, fde = 0;
 };
 
-std::string num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.3f", v);
-  return buf;
-}
-
-std::string fixed2(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.2f", v);
-  return buf;
-}
+/// SVG coordinates: a thousandth of a pixel.
+std::string num(double v) { return fixed(v, 3); }
 
 /// A grid or scale value: as few digits as it needs ("2", "0.5", "-12").
 std::string metres(double v) {
@@ -219,8 +210,8 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
     const bool leftSide = lx > left + 0.6 * plotW;
     s += R"(<text class="metrics" x=")" + num(leftSide ? lx - 6 : lx + 6) + R"(" y=")" + num(ly + 13) +
          R"(" text-anchor=")" + (leftSide ? "end" : "start") + R"(" data-ade=")" + std::to_string(t.ade) +
-         R"(" data-fde=")" + std::to_string(t.fde) + "\">row " + std::to_string(t.row) + ": ADE " + fixed2(t.ade) +
-         " m, FDE " + fixed2(t.fde) + " m</text>\n";
+         R"(" data-fde=")" + std::to_string(t.fde) + "\">row " + std::to_string(t.row) + ": ADE " + fixed(t.ade, 2) +
+         " m, FDE " + fixed(t.fde, 2) + " m</text>\n";
     s += "</g>\n";
   }
 
