@@ -70,16 +70,21 @@ fi
 # The Python, live-fixture, packaging and memory tests do not involve sanitized code
 # (and a sanitizer's shadow memory would fail the memory bound).
 stage "asan+ubsan"
+# -O1 -g1 (line tables only): the sanitizers' recommended level, and half the compile time
+# of -O2 -g, which decides this stage's length.
 san="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
-cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBBOXPRED_BUILD_CLI=ON \
-  -DBBOXPRED_BUILD_BENCHMARKS=OFF -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" >/dev/null
+sanopt="-O1 -g1 -DNDEBUG"
+cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$sanopt" \
+  -DBBOXPRED_BUILD_CLI=ON -DBBOXPRED_BUILD_EXAMPLES=OFF -DBBOXPRED_BUILD_BENCHMARKS=OFF -DBBOXPRED_COMPILED_LIBRARY=OFF \
+  -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" >/dev/null
 cmake --build build-asan -j "$jobs"
 ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 BBOXPRED_SANITIZED=1 \
   ctest --test-dir build-asan --output-on-failure -j "$jobs" -E 'live_fixtures|python_tools|jaad_tools|consumer|stream_memory' -FS live
 
 stage "tsan"
 tsan="-fsanitize=thread -fno-omit-frame-pointer"
-cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBBOXPRED_BUILD_CLI=ON \
+cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$sanopt" \
+  -DBBOXPRED_BUILD_CLI=ON -DBBOXPRED_BUILD_EXAMPLES=OFF \
   -DBBOXPRED_BUILD_BENCHMARKS=OFF -DCMAKE_CXX_FLAGS="$tsan" -DCMAKE_EXE_LINKER_FLAGS="$tsan" >/dev/null
 cmake --build build-tsan -j "$jobs" --target test_pvlstm bboxpred
 export TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1"
