@@ -259,7 +259,7 @@ class PredictionSource {
 
 class BaselineSource : public PredictionSource {
  public:
-  BaselineSource(const SourceArgs& a, const InputStream& in) : PredictionSource(a.baseline) {
+  BaselineSource(const SourceArgs& a, const InputStream& in) : PredictionSource(a.baseline), input_(a.input) {
     if (a.baseline == "constant-velocity") {
       options_.window = a.window;
       if (in.set().observe <= a.window)
@@ -270,11 +270,25 @@ class BaselineSource : public PredictionSource {
   Prediction<double> predict(InputStream& in, const Block& b) override {
     const EvaluationSet& s = in.set();
     if (name == "zero-velocity") return ZeroVelocity<double>().predict(b.observed, s.observe, s.horizon);
-    return ConstantVelocity<double>(options_).predict(b.observed, s.observe, s.horizon);
+    const ConstantVelocity<double> cv(options_);
+    try {
+      return cv.predict(b.observed, s.observe, s.horizon);
+    } catch (const Error&) {  // an extrapolation that overflows: find its row
+      for (Eigen::Index j = 0; j < b.n; ++j) try {
+          cv.predict(b.observed.middleCols(j * s.observe, s.observe), s.observe, s.horizon);
+        } catch (const Error& e) {
+          const std::string what = e.what(), tag = "pedestrian 0: ";
+          const std::size_t at = what.find(tag);
+          throw Error(input_ + ": row " + std::to_string(b.first + j) + ": constant-velocity: " +
+                      (at == std::string::npos ? what : what.substr(at + tag.size())));
+        }
+      throw;
+    }
   }
 
  private:
   ConstantVelocity<double>::Options options_;
+  std::string input_;
 };
 
 /// Predictions read from a CSV whose rows match the input's, in step with it.

@@ -127,6 +127,8 @@ rm -f "$tmp/longline.csv"
 printf ',bounding_box,future_bounding_box\n0,"[[1e300, 0, 10, 1, 1, 1], [1e300, 0, 10, 1, 1, 1]]","[[-1e300, 0, 10, 1, 1, 1]]"\n' > "$tmp/far.csv"
 check "evaluate: 1e300 gives finite metrics, no NaN" 0 "" -- evaluate --input "$tmp/far.csv" --baseline constant-velocity --json
 if grep -qE 'nan|null|inf' "$tmp/stdout.err"; then bad "evaluate 1e300: $(cat "$tmp/stdout.err" | tr -d '\n' | head -c 200)"; else ok "evaluate 1e300: no nan, null or inf"; fi
+printf ',bounding_box,future_bounding_box\n0,"[[0, 0, 10, 1, 1, 1], [0, 0, 10, 1, 1, 1]]","[[0, 0, 10, 1, 1, 1], [0, 0, 10, 1, 1, 1]]"\n1,"[[-1.5e308, 0, 10, 1, 1, 1], [1.5e308, 0, 10, 1, 1, 1]]","[[0, 0, 10, 1, 1, 1], [0, 0, 10, 1, 1, 1]]"\n' > "$tmp/fast.csv"
+check "evaluate: a constant-velocity extrapolation beyond double: the row named" 1 "fast\.csv: row 1: constant-velocity: the extrapolation overflows" -- evaluate --input "$tmp/fast.csv" --baseline constant-velocity
 check "evaluate: header only" 1 "header\.csv.*no data rows|no column" -- evaluate --input "$tmp/header.csv" --baseline zero-velocity
 check "evaluate: a directory" 1 "is a directory" -- evaluate --input "$tmp" --baseline zero-velocity
 

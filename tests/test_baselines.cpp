@@ -4,6 +4,7 @@
 #include <bboxpred/baselines.hpp>
 #include <bboxpred/metrics.hpp>
 
+#include <cmath>
 #include <random>
 
 using namespace bboxpred;
@@ -119,6 +120,22 @@ TEST_CASE("bad shapes are rejected with an Error") {
   opt.window = 0;
   CHECK_THROWS_AS(ConstantVelocity<double>{opt}, Error);
   CHECK_THROWS_AS(ConstantVelocity<double>().predict(Batch(6, 2), 1, 1), Error);
+}
+
+TEST_CASE("constant velocity refuses an extrapolation that overflows, naming the pedestrian") {
+  // Two pedestrians: the first ordinary, the second finite but moving by 1.5e308 a step.
+  Batch o = Batch::Zero(6, 4);
+  o.block(3, 0, 3, 4).setOnes();
+  o(0, 2) = -0.75e308;
+  o(0, 3) = 0.75e308;
+  CHECK_THROWS_WITH_AS(ConstantVelocity<double>().predict(o, 2, 2),
+                       doctest::Contains("pedestrian 1: the extrapolation overflows"), Error);
+  // float: the same in its own range; one step still fits, two do not.
+  TrackBatch<float> f = TrackBatch<float>::Ones(6, 2);
+  f(1, 0) = 0.0f;
+  f(1, 1) = 1.5e38f;
+  CHECK(std::isfinite(ConstantVelocity<float>().predict(f, 2, 1).boxes(1, 0)));
+  CHECK_THROWS_WITH_AS(ConstantVelocity<float>().predict(f, 2, 2), doctest::Contains("pedestrian 0"), Error);
 }
 
 TEST_CASE("constant velocity is exact on uniformly moving pedestrians") {

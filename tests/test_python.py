@@ -675,7 +675,7 @@ def test_workspaces():
         other.predict(obs, workspace=ws)
     with pytest.raises(TypeError):
         m.predict(obs, workspace="ws")
-    with pytest.raises(bboxpred.Error, match="maxBatch"):
+    with pytest.raises(bboxpred.Error, match="exceeds the limit of 65536"):
         m.make_workspace(capacity=10**6)
 
 
@@ -748,7 +748,8 @@ def test_error_is_value_error_with_the_library_message():
     (np.ones((4, 3, 6), dtype=bool), TypeError),
     (np.full((4, 3, 6), "x"), TypeError),
     ([[[1.0] * 6], [[1.0] * 5]], TypeError),                  # ragged
-])
+    (np.ma.masked_array(np.ones((4, 3, 6)), mask=np.eye(6, dtype=bool)[None, :3].repeat(4, 0)), TypeError),
+] + ([(np.ones((4, 3, 6), dtype=np.longdouble), TypeError)] if np.dtype(np.longdouble).itemsize > 8 else []))
 def test_bad_arrays(bad, kind):
     good = np.ones((4, 3, 6))
     m = bboxpred.PVLSTM.load(ATTR_FIXTURE)
@@ -771,7 +772,7 @@ def test_bad_values_and_sizes():
         bboxpred.metrics(np.ones((0, 3, 6)), np.ones((0, 3, 6)))
     with pytest.raises(bboxpred.Error, match="must be positive"):
         bboxpred.metrics(np.ones((2, 0, 6)), np.ones((2, 0, 6)))
-    with pytest.raises(bboxpred.Error, match="maxSteps"):
+    with pytest.raises(bboxpred.Error, match="exceeds the limit of 1000"):
         bboxpred.metrics(np.ones((1, 1001, 6)), np.ones((1, 1001, 6)))
     with pytest.raises(bboxpred.Error, match="batch_mean = 0"):
         bboxpred.metrics(boxes, boxes, batch_mean=0)
@@ -795,7 +796,7 @@ def test_bad_values_and_sizes():
         m.predict(np.ones((3, 1, 6)))
     with pytest.raises(bboxpred.Error, match="horizon"):
         m.predict(m.self_test["observed"], horizon=0)
-    with pytest.raises(bboxpred.Error, match="maxSteps"):
+    with pytest.raises(bboxpred.Error, match="exceeds the limit of 1000"):
         bboxpred.zero_velocity(boxes, 10**6)
     empty = m.predict(np.ones((0, 4, 6)))
     assert empty[0].shape == (0, 4, 6) and empty[1].shape == (0, 4, 3)
@@ -902,3 +903,51 @@ def test_review_fixes(big):
     for p, t in zip(np.array_split(p32, 4), np.array_split(t32, 4)):
         acc.add(p, t)
     assert acc.result()["ade"] == bboxpred.metrics(p32, t32)["ade"]
+
+
+def test_float16_is_widened_exactly():
+    rng = np.random.default_rng(5)
+    obs = rng.normal(size=(3, 4, 6)).astype(np.float16)
+    obs[..., 3:] = np.abs(obs[..., 3:]) + np.float16(0.5)
+    wide = obs.astype(np.float64)
+    assert np.array_equal(bboxpred.constant_velocity(obs, 3), bboxpred.constant_velocity(wide, 3))
+    assert bboxpred.metrics(obs, obs[:, ::-1])["ade"] == bboxpred.metrics(wide, wide[:, ::-1])["ade"]
+
+
+def test_overflow_from_finite_input_raises_naming_the_pedestrian(tmp_path):
+    obs = np.ones((2, 3, 6))
+    obs[1, :, 0] = [-1.5e308, 0.0, 1.5e308]                     # finite, moving by 1.5e308 a step
+    with pytest.raises(bboxpred.Error, match=r"^constant_velocity: pedestrian 1: the extrapolation overflows"):
+        bboxpred.constant_velocity(obs, 2)
+
+    # Finite weights whose velocities (3e38 m per step) overflow float positions.
+    raw = open(ATTR_FIXTURE, "rb").read()
+    n = int.from_bytes(raw[:8], "little")
+    header, data = json.loads(raw[8:8 + n]), raw[8 + n:]
+    s, e = header["fc_speed.bias"]["data_offsets"]
+    data = data[:s] + np.full(6, 3e38, dtype="<f4").tobytes() + data[e:]
+    del header["__metadata__"]["selftest"]
+    hb = json.dumps(header).encode()
+    hb += b" " * (-len(hb) % 8)
+    path = tmp_path / "overflow.safetensors"
+    path.write_bytes(len(hb).to_bytes(8, "little") + hb + data)
+    m = bboxpred.PVLSTM.load(path)
+    obs = np.ones((3, m.config["observe"], 6), dtype=np.float32)
+    with pytest.raises(bboxpred.Error, match=r"^PVLSTM.predict: pedestrian 0: the prediction overflows"):
+        m.predict(obs)
+
+
+def test_messages_name_python_functions():
+    m = bboxpred.PVLSTM.load(ATTR_FIXTURE)
+    with pytest.raises(bboxpred.Error) as e:
+        m.predict(np.ones((2, 1, 6)))
+    assert str(e.value).startswith("PVLSTM.predict: observe = 1")
+    with pytest.raises(bboxpred.Error) as e:
+        m.predict(np.ones((2, 3, 6)), horizon=10**9)
+    assert "::" not in str(e.value) and "exceeds the limit" in str(e.value)
+    with pytest.raises(bboxpred.Error) as e:
+        bboxpred.constant_velocity(np.ones((2, 2, 6)), 2, window=2)
+    assert str(e.value).startswith("constant_velocity: a window of 2")
+    with pytest.raises(bboxpred.Error) as e:
+        m.make_workspace(0)
+    assert "::" not in str(e.value)

@@ -151,6 +151,11 @@ class ConstantVelocity : public detail::Baseline<ConstantVelocity<Scalar_>, Scal
           boxes(a, k * horizon + t) = last(a) + steps * v;
         }
       }
+      // Finite boxes near the scalar's range can extrapolate past it: an error naming the
+      // pedestrian, never inf in the output (the metrics would turn it into NaN).
+      if (!boxes.middleCols(k * horizon, horizon).allFinite())
+        throw Error("ConstantVelocity::predict: pedestrian " + std::to_string(k) +
+                    ": the extrapolation overflows (non-finite); the boxes are too large for the scalar type");
     }
     if (options_.clampXY) detail::clampXY<Scalar>(boxes, options_.clampLimit, options_.image);
   }

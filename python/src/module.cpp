@@ -48,16 +48,50 @@ std::string shapeString(const py::array& a) {
   return s + (a.ndim() == 1 ? ",)" : ")");
 }
 
-/// obj as a NumPy array of real numbers: float (any width) or integer. TypeError for
-/// anything else (bool, complex, object, strings, ragged lists).
+/// obj as a NumPy array of real numbers: float16 / float32 / float64 or integer. TypeError
+/// for anything else (bool, complex, object, strings, ragged lists), for long double
+/// (converting it to float64 would round, or overflow to inf, silently) and for masked
+/// arrays (their masked entries would be read as data).
 py::array numeric(const py::object& obj, const std::string& what) {
+  static const py::handle masked = py::object(py::module_::import("numpy").attr("ma").attr("MaskedArray")).release();
+  if (py::isinstance(obj, masked))
+    throw py::type_error(what + ": a masked array; fill or drop the masked entries first (numpy.ma.filled, "
+                                "numpy.ma.compress_rows)");
   py::array a = py::array::ensure(obj);
   if (!a) throw py::type_error(what + ": not convertible to a numeric NumPy array");
   const char kind = a.dtype().kind();
+  const std::string dtype = py::str(static_cast<py::object>(a.dtype())).cast<std::string>();
   if (kind != 'f' && kind != 'i' && kind != 'u')
-    throw py::type_error(what + ": dtype " + py::str(static_cast<py::object>(a.dtype())).cast<std::string>() +
-                         " is not a real number type (float32, float64 or an integer type)");
+    throw py::type_error(what + ": dtype " + dtype + " is not a real number type (float32, float64 or an integer type)");
+  if (kind == 'f' && a.dtype().itemsize() > 8)
+    throw py::type_error(what + ": dtype " + dtype + " is wider than float64; convert it explicitly (.astype(numpy.float64))");
   return a;
+}
+
+PyObject* errorType = nullptr;  // bboxpred.Error, owned by the module
+
+/// A library message in this module's names: the C++ functions the binding calls become
+/// the Python functions that call them, and the C++ Limits fields (which Python cannot
+/// set) are not named.
+std::string pythonMessage(std::string m) {
+  static const std::pair<const char*, const char*> names[] = {
+      {"PVLSTM::predict", "PVLSTM.predict"},
+      {"PVLSTM::makeWorkspace", "PVLSTM.make_workspace"},
+      {"MetricsAccumulator::add", "MetricsAccumulator.add"},
+      {"MetricsAccumulator::merge", "MetricsAccumulator.merge"},
+      {"MetricsAccumulator::finalize", "MetricsAccumulator.result"},
+      {"ConstantVelocity::predict", "constant_velocity"},
+      {"ZeroVelocity::predict", "zero_velocity"},
+      {"ConstantVelocity:", "constant_velocity:"},
+  };
+  for (const auto& [cpp, python] : names)
+    for (std::size_t at = m.find(cpp); at != std::string::npos; at = m.find(cpp, at + std::strlen(python)))
+      m.replace(at, std::strlen(cpp), python);
+  for (std::size_t at = m.find(" (Limits::"); at != std::string::npos; at = m.find(" (Limits::", at)) {
+    const std::size_t end = m.find(')', at);
+    m.erase(at, end == std::string::npos ? std::string::npos : end + 1 - at);
+  }
+  return m;
 }
 
 bool isFloat32(const py::array& a) { return a.dtype().kind() == 'f' && a.dtype().itemsize() == 4; }
@@ -857,6 +891,13 @@ class Model {
       if ((attr || cross) && probs.size())
         std::memcpy(attrs.mutable_data(), probs.data(), sizeof(S) * static_cast<std::size_t>(probs.size()));
     }
+    // Finite inputs near the scalar's range (or hostile weights) can overflow inside the
+    // network: an error naming the pedestrian, as the command line's, never inf or NaN.
+    const auto& probs = attr ? slot.out.attributes : slot.out.crossing;
+    for (py::ssize_t j = 0; j < n; ++j)
+      if (!slot.out.boxes.middleCols(j * h, h).allFinite() || ((attr || cross) && !probs.middleCols(j * h, h).allFinite()))
+        throw Error("PVLSTM.predict: pedestrian " + std::to_string(j) +
+                    ": the prediction overflows (non-finite); the input's values are too large for the model");
     return py::make_tuple(boxes, attr || cross ? py::object(attrs) : py::none());
   }
 
@@ -877,6 +918,16 @@ PYBIND11_MODULE(_core, m) {
   m.doc() = "bboxpred: the PV-LSTM pedestrian box predictor and the papers' metrics, 3D and 2D (C++ library binding).";
   m.attr("__version__") = BBOXPRED_VERSION;
   auto& error = py::register_exception<Error>(m, "Error", PyExc_ValueError);
+  // Tried before register_exception's own translator: the same exception, with the C++
+  // names in the library's messages replaced by this module's.
+  errorType = error.ptr();
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const Error& e) {
+      PyErr_SetString(errorType, pythonMessage(e.what()).c_str());
+    }
+  });
   error.attr("__module__") = "bboxpred";
   error.attr("__doc__") =
       "Every failure the library detects (bboxpred::Error), with its message: wrong shapes, non-finite values "
