@@ -24,6 +24,7 @@
 #include <bboxpred/safetensors.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
@@ -249,6 +250,9 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
 
   // The tracks: one rectangle per box, centre lines, and the row's metrics.
   const auto state = [](int c) { return c ? "crossing" : "not crossing"; };
+  // The label boxes placed so far (x0, y0, x1, y1; the text's extent estimated at 6.5 px
+  // a character of the 12 px font): a label that would overlap one moves below it.
+  std::vector<std::array<double, 4>> placed;
   for (const auto& t : tracks) {
     s += R"(<g class="track" data-row=")" + std::to_string(t.row) + "\">\n";
     const Batch* parts[] = {&t.observed, &t.truth, &t.predicted};
@@ -281,6 +285,21 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
         for (Eigen::Index c = 0; c < m->cols(); ++c)
           ly = std::max(ly, py((*m)(p.v, c)) + std::max(0.0, (*m)(p.sv, c)) * scale / 2);
     const bool leftSide = lx > left + 0.6 * plotW;
+    {
+      const std::string row = std::to_string(t.row);
+      const double chars = std::max<double>(row.size() + 26, t.crossing || t.label >= 0 ? 50 : 0);
+      const double x0 = leftSide ? lx - 6 - 6.5 * chars : lx + 6, x1 = x0 + 6.5 * chars;
+      const double h = t.crossing || t.label >= 0 ? 30 : 16;
+      for (bool moved = true; moved;) {
+        moved = false;
+        for (const auto& b : placed)
+          if (x0 < b[2] && b[0] < x1 && ly < b[3] && b[1] < ly + h) {
+            ly = b[3];
+            moved = true;
+          }
+      }
+      placed.push_back({x0, ly, x1, ly + h});
+    }
     const std::string at = R"(" x=")" + num(leftSide ? lx - 6 : lx + 6) + R"(" y=")";
     const std::string anchor = R"(" text-anchor=")" + std::string(leftSide ? "end" : "start") +
                                (p.frame ? R"(" stroke="white" stroke-width="3" paint-order="stroke)" : "");

@@ -174,7 +174,7 @@ kernel_cmd() {
 ORT_VERSION=${ORT_VERSION:-1.30.0}
 ORT_DIR="$BUILD/onnxruntime"
 ORT_EXPORT_CMD="$PYTHON tools/bench_onnx.py --data $DATA"
-ORT_CMD="node tools/bench_onnxruntime.mjs --data $DATA --ort $ORT_DIR$( [ "$QUICK" = 1 ] && echo ' --quick') -o $OUT/ort.json"
+ORT_CMD="node tools/bench_onnxruntime.mjs --data $DATA --ort $ORT_DIR$( [ "$QUICK" != 1 ] || echo ' --quick') -o $OUT/ort.json"
 if [ ! -d "$ORT_DIR/node_modules/onnxruntime-node" ] && command -v npm >/dev/null; then
   echo "== npm install onnxruntime-node@$ORT_VERSION (log: $ORT_DIR/npm.log)"
   mkdir -p "$ORT_DIR"

@@ -26,7 +26,8 @@
 #                         default <samples>/ethucy
 #   --loso-hidden "H..."  the fold models' widths: <runs>/loso_<recipe>_<scene>_h<H>.safetensors
 #                         (default "128 512": every recipe at 128, rows at a further width
-#                         where its files exist); a missing fold model leaves its cell empty. A model
+#                         where its files exist); a missing fold model leaves its cell empty,
+#                         and a recipe with none of its fold models (a fresh clone) has no row. A model
 #                         whose input_frame this bboxpred does not apply (no --input-frame in
 #                         `bboxpred evaluate --help`) gets train.py's own test figures (its
 #                         metadata) instead; a bboxpred figure is checked against those
