@@ -1429,6 +1429,32 @@ def test_weights_card_2d_validation_figures_and_relocated_log():
         assert "no crossing predicted (recall 0)" in text, text
 
 
+def test_weights_card_evaluates_a_relocated_test_set_and_marks_previous_files():
+    import weights_card
+    with tempfile.TemporaryDirectory() as d:
+        os.makedirs(os.path.join(d, "samples"))
+        open(os.path.join(d, "samples", "t.csv"), "w").close()
+        os.makedirs(os.path.join(d, "previous"))
+        w = os.path.join(d, "previous", "old.safetensors")
+        training = {"test": "$BBOXPRED_SAMPLES/t.csv", "train": "tr.csv", "epochs": 1, "best_epoch": 1,
+                    "attr_target": "future", "test_metrics": {"ade": 1.0, "fde": 2.0, "aiou": 0.5, "fiou": 0.2}}
+        safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w,
+                                 {"task": "3D_bounding_box", "observe": "4", "predict": "4", "hidden_size": "8",
+                                  "training": json.dumps(training)})
+        old = os.environ.get("BBOXPRED_SAMPLES")
+        os.environ["BBOXPRED_SAMPLES"] = os.path.join(d, "samples")
+        try:
+            text = "\n".join(weights_card.card(w, None, os.path.join(d, "no-such-bboxpred")))
+        finally:
+            if old is None:
+                del os.environ["BBOXPRED_SAMPLES"]
+            else:
+                os.environ["BBOXPRED_SAMPLES"] = old
+        # The test set is found under $BBOXPRED_SAMPLES; the missing binary is what stops it.
+        assert "test data" not in text and "no-such-bboxpred" in text, text
+        assert text.startswith("## `previous/old.safetensors`") and "not the model to use" in text, text
+
+
 def main(argv: list[str]) -> int:
     tests = [(n, f) for n, f in globals().items() if n.startswith("test_") and callable(f)]
     if argv:

@@ -277,6 +277,11 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
     observe, predict = int(meta.get("observe", 0)), int(meta.get("predict", 0))
     fps = t.get("fps")
     lines = [f"## `{name}`", ""]
+    if os.path.basename(os.path.dirname(os.path.abspath(path))) == "previous":
+        # weights/previous/: a file once shipped, kept so that its figures can be checked.
+        lines = [f"## `previous/{name}`", "",
+                 "Shipped before the current file of its data set, kept as history for the figures "
+                 "quoted for it (docs/results.md); not the model to use.", ""]
     rows: list[tuple[str, str]] = []
     attribute = meta.get("task", "").endswith("-attribute")
     model = t.get("model", "PV-LSTM") + (" with the attribute head" if attribute else "")
@@ -418,7 +423,7 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         test_rows.append(("PyTorch, `train.py` at export", m))
     note = cmd = ""
     if t.get("test") and bboxpred:
-        cmd, res, why = evaluate(bboxpred, path, t["test"], t.get("attr_target"))
+        cmd, res, why = evaluate(bboxpred, path, resolve(t["test"]), t.get("attr_target"))
         if res is not None:
             test_rows.append(("bboxpred evaluate (C++, float)", {
                 "ade": res["ade"], "fde": res["fde"], "aiou": res["aiou"], "fiou": res["fiou"],
