@@ -1380,6 +1380,20 @@ def test_results_report_jaad_section_splices_and_names_the_majority_class():
             raise AssertionError("a row of another sample count was accepted")
 
 
+@contextlib.contextmanager
+def _samples_dir(path: str):
+    """BBOXPRED_SAMPLES set to path for the block, restored after."""
+    old = os.environ.get("BBOXPRED_SAMPLES")
+    os.environ["BBOXPRED_SAMPLES"] = path
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["BBOXPRED_SAMPLES"]
+        else:
+            os.environ["BBOXPRED_SAMPLES"] = old
+
+
 def test_weights_card_2d_validation_figures_and_relocated_log():
     import weights_card
     with tempfile.TemporaryDirectory() as d:
@@ -1408,15 +1422,8 @@ def test_weights_card_2d_validation_figures_and_relocated_log():
             f.write(json.dumps({"event": "done", "command": logged, "resumed_by": []}) + "\n")
         assert weights_card.same_command(t["command"], logged)
         assert not weights_card.same_command(t["command"], logged.replace("jaad_4x4", "other"))
-        old = os.environ.get("BBOXPRED_SAMPLES")
-        os.environ["BBOXPRED_SAMPLES"] = samples
-        try:
+        with _samples_dir(samples):
             text = "\n".join(weights_card.card(w, log, None))
-        finally:
-            if old is None:
-                del os.environ["BBOXPRED_SAMPLES"]
-            else:
-                os.environ["BBOXPRED_SAMPLES"] = old
         assert "of another" not in text and "1e-05 throughout" in text, text
         assert "hardtanh ±100 px per frame" in text and "image size 1920x1080" in text, text
         assert f"val `{shown_val}` (250 samples, {fig['crossing']} crossing)" in text, text
@@ -1441,15 +1448,8 @@ def test_weights_card_evaluates_a_relocated_test_set_and_marks_previous_files():
         safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w,
                                  {"task": "3D_bounding_box", "observe": "4", "predict": "4", "hidden_size": "8",
                                   "training": json.dumps(training)})
-        old = os.environ.get("BBOXPRED_SAMPLES")
-        os.environ["BBOXPRED_SAMPLES"] = os.path.join(d, "samples")
-        try:
+        with _samples_dir(os.path.join(d, "samples")):
             text = "\n".join(weights_card.card(w, None, os.path.join(d, "no-such-bboxpred")))
-        finally:
-            if old is None:
-                del os.environ["BBOXPRED_SAMPLES"]
-            else:
-                os.environ["BBOXPRED_SAMPLES"] = old
         # The test set is found under $BBOXPRED_SAMPLES; the missing binary is what stops it.
         assert "test data" not in text and "no-such-bboxpred" in text, text
         assert text.startswith("## `previous/old.safetensors`") and "not the model to use" in text, text
