@@ -193,9 +193,50 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
   if (!(scale > 0) || !std::isfinite(scale) || !std::isfinite(x1 - x0) || !std::isfinite(z1 - z0))
     throw Error("plot: the boxes span more than a double can draw");
   const double plotH = (z1 - z0) * scale;
-  const double height = top + plotH + bottom;
   const auto px = [&](double x) { return left + (x - x0) * scale; };
   const auto py = [&](double z) { return p.vDown ? top + (z - z0) * scale : top + (z1 - z) * scale; };
+
+  // Each row's label: below its first observed box (in an image, where a pedestrian's
+  // boxes are tall and overlap, below its lowest box, with a white halo), on the side away
+  // from the nearer edge, moved below any label it would cover (extents estimated at 6.5
+  // px a character of the 12 px font). One that would leave the plot area goes to a list
+  // under the plot, which the picture grows to hold.
+  struct Label {
+    double x, y;  // the text's anchor and the top of its lines
+    bool end, listed;
+  };
+  std::vector<Label> labels;
+  std::vector<std::array<double, 4>> placed;  // x0, y0, x1, y1
+  const double plotBottom = top + plotH + bottom;
+  double listH = 0;
+  for (const auto& t : tracks) {
+    const double lx = px(t.observed(p.u, 0));
+    double ly = py(t.observed(p.v, 0)) + std::max(0.0, t.observed(p.sv, 0)) * scale / 2;
+    if (p.frame)
+      for (const Batch* m : {&t.observed, &t.truth, &t.predicted})
+        for (Eigen::Index c = 0; c < m->cols(); ++c)
+          ly = std::max(ly, py((*m)(p.v, c)) + std::max(0.0, (*m)(p.sv, c)) * scale / 2);
+    const bool leftSide = lx > left + 0.6 * plotW;
+    const double chars = std::max<double>(std::to_string(t.row).size() + 26, t.crossing || t.label >= 0 ? 50 : 0);
+    const double b0 = leftSide ? lx - 6 - 6.5 * chars : lx + 6, b1 = b0 + 6.5 * chars;
+    const double h = t.crossing || t.label >= 0 ? 30 : 16;
+    for (bool moved = true; moved;) {
+      moved = false;
+      for (const auto& b : placed)
+        if (b0 < b[2] && b[0] < b1 && ly < b[3] && b[1] < ly + h) {
+          ly = b[3];
+          moved = true;
+        }
+    }
+    if (ly + h > top + plotH) {
+      labels.push_back({left, plotBottom + listH, false, true});
+      listH += h;
+    } else {
+      placed.push_back({b0, ly, b1, ly + h});
+      labels.push_back({leftSide ? lx - 6 : lx + 6, ly, leftSide, false});
+    }
+  }
+  const double height = plotBottom + (listH > 0 ? listH + 10 : 0);
   // The page y of a box's upper edge: v + size / 2 seen from above, v - size / 2 in an image.
   const auto upper = [&](double v, double size) { return py(p.vDown ? v - size / 2 : v + size / 2); };
 
@@ -242,17 +283,15 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
     s += R"(<rect class="frame" x=")" + num(px(0)) + R"(" y=")" + num(py(0)) + R"(" width=")" +
          num(p.frame->width * scale) + R"(" height=")" + num(p.frame->height * scale) +
          R"(" fill="#f5f7fa" fill-opacity="0.5" stroke="#323f4b" stroke-width="1.5"/>)" "\n";
-  s += R"(<text x=")" + num(left + plotW / 2) + R"(" y=")" + num(height - 8) + R"(" text-anchor="middle">)" +
+  s += R"(<text x=")" + num(left + plotW / 2) + R"(" y=")" + num(plotBottom - 8) + R"(" text-anchor="middle">)" +
        p.uAxis + "</text>\n";
   s += R"(<text x="16" y=")" + num(top + plotH / 2) + R"(" text-anchor="middle" transform="rotate(-90 16 )" +
        num(top + plotH / 2) + ")\">" + p.vAxis + "</text>\n";
   s += R"(<text x=")" + num(left) + R"(" y="24" font-size="14">)" + escape(title) + "</text>\n";
 
   // The tracks: one rectangle per box, centre lines, and the row's metrics.
+  std::string texts;
   const auto state = [](int c) { return c ? "crossing" : "not crossing"; };
-  // The label boxes placed so far (x0, y0, x1, y1; the text's extent estimated at 6.5 px
-  // a character of the 12 px font): a label that would overlap one moves below it.
-  std::vector<std::array<double, 4>> placed;
   for (const auto& t : tracks) {
     s += R"(<g class="track" data-row=")" + std::to_string(t.row) + "\">\n";
     const Batch* parts[] = {&t.observed, &t.truth, &t.predicted};
@@ -275,35 +314,12 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
            R"(" fill="none" stroke=")" + (k == 0 ? "#52606d" : k == 1 ? "#2f8132" : "#c62828") +
            R"(" stroke-width="2"/>)" "\n";
     }
-    // Below the first observed box, on the side away from the nearer edge of the plot. In
-    // an image, where a pedestrian's boxes are tall and overlap, below the track's lowest
-    // box, with a white halo.
-    const double lx = px(t.observed(p.u, 0));
-    double ly = py(t.observed(p.v, 0)) + std::max(0.0, t.observed(p.sv, 0)) * scale / 2;
-    if (p.frame)
-      for (const Batch* m : parts)
-        for (Eigen::Index c = 0; c < m->cols(); ++c)
-          ly = std::max(ly, py((*m)(p.v, c)) + std::max(0.0, (*m)(p.sv, c)) * scale / 2);
-    const bool leftSide = lx > left + 0.6 * plotW;
-    {
-      const std::string row = std::to_string(t.row);
-      const double chars = std::max<double>(row.size() + 26, t.crossing || t.label >= 0 ? 50 : 0);
-      const double x0 = leftSide ? lx - 6 - 6.5 * chars : lx + 6, x1 = x0 + 6.5 * chars;
-      const double h = t.crossing || t.label >= 0 ? 30 : 16;
-      for (bool moved = true; moved;) {
-        moved = false;
-        for (const auto& b : placed)
-          if (x0 < b[2] && b[0] < x1 && ly < b[3] && b[1] < ly + h) {
-            ly = b[3];
-            moved = true;
-          }
-      }
-      placed.push_back({x0, ly, x1, ly + h});
-    }
-    const std::string at = R"(" x=")" + num(leftSide ? lx - 6 : lx + 6) + R"(" y=")";
-    const std::string anchor = R"(" text-anchor=")" + std::string(leftSide ? "end" : "start") +
-                               (p.frame ? R"(" stroke="white" stroke-width="3" paint-order="stroke)" : "");
-    s += R"(<text class="metrics)" + at + num(ly + 13) + anchor + R"(" data-ade=")" + std::to_string(t.ade) +
+    const Label& l = labels[std::size_t(&t - tracks.data())];
+    const double ly = l.y;
+    const std::string at = R"(" x=")" + num(l.x) + R"(" y=")";
+    const std::string anchor = R"(" text-anchor=")" + std::string(l.end ? "end" : "start") +
+                               (p.frame && !l.listed ? R"(" stroke="white" stroke-width="3" paint-order="stroke)" : "");
+    texts += R"(<text class="metrics)" + at + num(ly + 13) + anchor + R"(" data-ade=")" + std::to_string(t.ade) +
          R"(" data-fde=")" + std::to_string(t.fde) + "\">row " + std::to_string(t.row) + ": ADE " + fixed(t.ade, 2) +
          " " + p.unit + ", FDE " + fixed(t.fde, 2) + " " + p.unit + "</text>\n";
     if (t.crossing || t.label >= 0) {
@@ -317,12 +333,14 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
         text += std::string(t.crossing ? ", " : "") + "label " + state(t.label);
         data += R"(" data-label=")" + std::to_string(t.label);
       }
-      s += R"(<text class="intention)" + at + num(ly + 27) + anchor + data + R"(" fill=")" +
+      texts += R"(<text class="intention)" + at + num(ly + 27) + anchor + data + R"(" fill=")" +
            (t.crossing && t.label >= 0 && t.intention != t.label ? "#c62828" : "#323f4b") + "\">" + text +
            "</text>\n";
     }
     s += "</g>\n";
   }
+  // Over every track's boxes, so that no later track covers an earlier one's label.
+  s += "<g class=\"labels\">\n" + texts + "</g>\n";
 
   // Legend and scale bar, right of the plot area.
   const double lx = left + plotW + 20;

@@ -137,17 +137,20 @@ with tempfile.TemporaryDirectory() as d:
     check(p.returncode == 0 and sorted(drawn) == [0, 1, 2, 3, 4] and all(len(k["predicted"]) == 4 for k in drawn.values()),
           f"--weights: {p.returncode} {p.stderr}")
 
-    # Crowded rows (six pedestrians starting at the same place): no label covers another.
+    # Crowded rows (pedestrians starting at one place): no label covers another, and every
+    # label is inside the picture (those the plot area cannot hold are listed under it).
     crowded = tmp / "crowded.csv"
     crowded.write_text("bounding_box,future_bounding_box\n" + '"[[0.0, 1.5, 8.0, 0.5, 1.7, 0.4], [0.3, 1.5, 8.1, 0.5, '
-                       '1.7, 0.4]]","[[0.6, 1.5, 8.2, 0.5, 1.7, 0.4]]"\n' * 6)
-    p = run("plot", "--input", str(crowded), "--baseline", "zero-velocity", "--rows", "0-5", "--output",
-            str(tmp / "crowded.svg"))
-    root, _ = footprints(tmp / "crowded.svg")
-    at = [(float(t.get("x")), float(t.get("y"))) for t in root.iter(SVG + "text") if t.get("class") == "metrics"]
-    check(p.returncode == 0 and len(at) == 6, f"crowded rows: {p.returncode} {len(at)} labels {p.stderr}")
-    check(all(abs(a[1] - b[1]) >= 14 for i, a in enumerate(at) for b in at[i + 1:] if abs(a[0] - b[0]) < 100),
-          f"crowded rows: labels overlap: {at}")
+                       '1.7, 0.4]]","[[0.6, 1.5, 8.2, 0.5, 1.7, 0.4]]"\n' * 40)
+    for rows in (6, 40):
+        p = run("plot", "--input", str(crowded), "--baseline", "zero-velocity", "--rows", f"0-{rows - 1}", "--output",
+                str(tmp / "crowded.svg"))
+        root, _ = footprints(tmp / "crowded.svg")
+        at = [(float(t.get("x")), float(t.get("y"))) for t in root.iter(SVG + "text") if t.get("class") == "metrics"]
+        check(p.returncode == 0 and len(at) == rows, f"crowded rows: {p.returncode} {len(at)} labels {p.stderr}")
+        check(all(abs(a[1] - b[1]) >= 14 for i, a in enumerate(at) for b in at[i + 1:] if abs(a[0] - b[0]) < 100),
+              f"crowded rows ({rows}): labels overlap: {at}")
+        check(max(y for _, y in at) <= float(root.get("height")), f"crowded rows ({rows}): a label below the picture")
     crowded.unlink()
     (tmp / "crowded.svg").unlink()
 
