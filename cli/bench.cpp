@@ -61,6 +61,7 @@ struct BenchArgs {
 int bench(const BenchArgs& a) {
   const Limits limits;
   if (a.model.useDouble) throw UsageError("--double: bench times float models (float64 is in bench_pvlstm)");
+  if (a.model.strict && a.model.weights.empty()) throw UsageError("--strict applies only to --weights");
   const LoadOptions options = a.model.load();
   std::string source;
   const PVLSTM<float> model = [&] {
@@ -90,6 +91,8 @@ int bench(const BenchArgs& a) {
   }();
   const Eigen::Index observe = a.observe ? a.observe : model.config().observe ? model.config().observe
                                                       : model.config().crossing() ? 16 : 4;
+  // As predict and evaluate: another length than the file's warns, or --strict refuses it.
+  ObserveCheck(model.config().observe, a.model.strict)(observe, "--observe");
   const std::size_t threads = std::size_t(a.threads);
   const double budget = double(a.seconds);
   std::vector<Eigen::Index> batches;

@@ -11,6 +11,14 @@
 
 namespace {
 
+// A message as the terminal gets it: control characters (an option's or a file name's
+// escape sequences) shown as '?', so that a message is one inert line.
+std::string shown(std::string m) {
+  for (char& c : m)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
+  return m;
+}
+
 // The temporary output of the running command, removed if a signal ends the process.
 char temporaryPath[4096];
 volatile std::sig_atomic_t temporaryArmed = 0;
@@ -26,8 +34,8 @@ extern "C" void removeTemporaryAndDie(int sig) {
 
 constexpr const char* kFooter = R"(
 The input CSVs are in the public repository's layout (columns bounding_box,
-future_bounding_box; label / future_label for the attribute task), cells as Python
-list literals. Exit status: 0 done, 1 bad input (the message names the file, row and
+future_bounding_box; label / future_label for the 3D attribute task; crossing_true and
+label for the 2D JAAD task), cells as Python list literals. Exit status: 0 done, 1 bad input (the message names the file, row and
 column), 2 bad command line, 3 an internal error (a bug: please report it). bboxpred
 COMMAND --help shows a command's options.)";
 
@@ -76,7 +84,7 @@ int main(int argc, char** argv) {
     return status ? status : 1;
   };
   const auto usage = [&](const std::string& what) {
-    std::cerr << name << ": usage error: " << what << "\n(" << name << " --help shows the options)\n";
+    std::cerr << name << ": usage error: " << shown(what) << "\n(" << name << " --help shows the options)\n";
     return 2;
   };
   try {
@@ -117,13 +125,13 @@ int main(int argc, char** argv) {
   } catch (const cli::UsageError& e) {
     return usage(e.what());
   } catch (const bboxpred::Error& e) {
-    std::cerr << name << ": error: " << e.what() << "\n";
+    std::cerr << name << ": error: " << shown(e.what()) << "\n";
     return 1;
   } catch (const std::bad_alloc&) {
     std::cerr << name << ": error: out of memory\n";
     return 1;
   } catch (const std::exception& e) {  // a bug: the library throws only bboxpred::Error
-    std::cerr << name << ": internal error: " << e.what() << "\n";
+    std::cerr << name << ": internal error: " << shown(e.what()) << "\n";
     return 3;
   }
 }

@@ -41,7 +41,7 @@ inline void SourceArgs::declare(CLI::App& app, bool withTargets) {
       ->required();
   addText(app, "--predictions", predictions,
           "CSV with one row per input row and a predicted_bounding_box column (absolute boxes), optionally "
-          "predicted_attribute (what bboxpred predict writes)");
+          "predicted_attribute (3D attribute task) or predicted_crossing (2D task): what bboxpred predict writes");
   addText(app, "--baseline", baseline, "zero-velocity (the paper's Zero-Vel) or constant-velocity", "NAME")
       ->check(CLI::IsMember({"zero-velocity", "constant-velocity"}));
   model.declare(app, false, false);

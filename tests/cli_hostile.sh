@@ -190,6 +190,12 @@ check "option: --batch ' 8' (a sign or a space)" 2 "--batch: wants a positive in
 check "option: --weights= (empty, not the next argument)" 2 "--weights: needs a non-empty value" -- predict --weights= --input "$tmp/tracks.csv" --output "$tmp/out.csv"
 check "evaluate: --bf16 with a baseline" 2 "--bf16 applies only to --weights" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --bf16
 check "evaluate: --window without constant velocity" 2 "--window applies only to --baseline constant-velocity" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --window 2
+check "an escape sequence in an option value is not echoed" 2 "1\?\[31m" -- plot --input "$tmp/tracks.csv" --baseline zero-velocity --rows $'1\e[31m' --output "$tmp/x.svg"
+if grep -q $'\e' "$tmp/stderr.err"; then bad "an ESC byte reached stderr"; else ok "no ESC byte on stderr"; fi
+check "an escape sequence in a file name is not echoed" 1 "no\?\[31msuch" -- predict --weights "$tmp/w.safetensors" --input $'/nonexistent/no\e[31msuch' --output "$tmp/x.csv"
+if grep -q $'\e' "$tmp/stderr.err"; then bad "an ESC byte reached stderr"; else ok "no ESC byte on stderr"; fi
+check "bench: --strict without --weights" 2 "--strict applies only to --weights" -- bench --hidden 8 --strict
+check "bench: --strict with another --observe than the file's" 1 "--observe: 7 observed boxes, but the model was trained on 4 \(metadata 'observe'\); refused under --strict" -- bench --weights "$tmp/w.safetensors" --observe 7 --strict --batch 1 --seconds 1
 check "bench: --observe 1" 2 "--observe: 1 is below the least value, 2" -- bench --hidden 8 --observe 1
 check "option: --bf16 with --double" 2 "--bf16 and --double" -- $base --bf16 --double
 check "option: workspaces over the memory budget" 2 "--batch 65536 with --threads 16 needs .* over the limit" -- $base --batch 65536 --threads 16

@@ -182,6 +182,23 @@ TEST_CASE("the streaming CSV reader equals the whole-file parser and bounds a re
   CHECK(parseCsv("a,b\n", "h.csv").rows.empty());  // a header alone is a valid table
 }
 
+TEST_CASE("a CSV header is bounded by Limits::maxColumns, and a row's extra fields are counted, not kept") {
+  Limits few;
+  few.maxColumns = 3;
+  CHECK(parseCsv("a,b,c\n1,2,3\n", "ok.csv", few).rows.size() == 1);
+  CHECK_THROWS_WITH_AS(parseCsv("a,b,c,d\n", "w.csv", few),
+                       doctest::Contains("w.csv:1: a header of 4 columns exceeds the limit of 3 (Limits::maxColumns)"), Error);
+  // A row of a million empty fields under a 2-column header: its count is exact, and
+  // the reader keeps 2 of them (fields beyond the header's are never stored).
+  const std::string wide = "a,b\n1,2\n" + std::string(1000000, ',') + "\n";
+  CsvReader in(wide, "wide.csv");
+  CsvRecord r;
+  CHECK(in.next(r));
+  CHECK_THROWS_WITH_AS(in.next(r), doctest::Contains("wide.csv:3: row 1 has 1000001 fields, the header has 2"), Error);
+  CHECK(r.fields.capacity() < 64);
+  CHECK_THROWS_WITH_AS(parseCsv("a,b,c\n1\n", "n.csv"), doctest::Contains("row 0 has 1 fields, the header has 3"), Error);
+}
+
 TEST_CASE("metrics never give NaN for finite boxes") {
   TrackBatch<double> p(6, 1), g(6, 1);
   p << 1e300, 0, 0, 1, 1, 1;

@@ -14,6 +14,7 @@ import os
 import sys
 import threading
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -951,3 +952,15 @@ def test_messages_name_python_functions():
     with pytest.raises(bboxpred.Error) as e:
         m.make_workspace(0)
     assert "::" not in str(e.value)
+
+
+def test_observed_length_is_bounded_and_another_than_the_training_warns():
+    m = bboxpred.PVLSTM.load(ATTR_FIXTURE)
+    with pytest.raises(bboxpred.Error, match=r"^PVLSTM.predict: observed length = 1001 exceeds the limit of 1000$"):
+        m.predict(np.ones((1, 1001, 6)))
+    trained = m.config["observe"]
+    with pytest.warns(UserWarning, match=rf"{trained + 1} observed boxes, but the model was trained on {trained}"):
+        m.predict(np.ones((2, trained + 1, 6)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m.predict(np.ones((2, trained, 6)))

@@ -27,6 +27,9 @@ TEST_CASE("structural errors name the file and the problem") {
   const std::uint64_t huge = good.size();
   std::memcpy(longHeader.data(), &huge, 8);
   CHECK(loadError(longHeader).find("runs past the end") != std::string::npos);
+  // Text given as weights (a CSV): its first 8 bytes read as an absurd header length.
+  const std::string csv = ",bounding_box,future_bounding_box\n0,\"[[0.0, 1.0, 10.0, 0.6, 1.7, 0.7]]\"\n";
+  CHECK(loadError(csv).find("bytes: not a safetensors file") != std::string::npos);
   std::string badJson = good;
   badJson[8] = 'x';
   CHECK(loadError(badJson).find("bad JSON") != std::string::npos);

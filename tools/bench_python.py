@@ -193,7 +193,7 @@ def markdown(r: dict[str, Any]) -> str:
     b64 = [x for x in r["batches"] if x == 64]
     if b64 and r.get("cli_generic"):
         over = 100 * (by_batch(p, 64) / by_batch(r["cli_generic"], 64) - 1)
-        lines += ["", f"Target (issue 13): the binding adds at most 5 % to the C++ time at batch 64: "
+        lines += ["", f"Target: the binding adds at most 5 % to the C++ time at batch 64: "
                       f"{over:+.1f} %, **{'met' if over <= 5 else 'not met'}**."]
     lines += ["", "Commands:", ""] + [f"- `{c}`" for c in r["commands"]] + ["", END]
     return "\n".join(lines) + "\n"

@@ -467,7 +467,7 @@ def cliff_targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> l
     return [Target(f"other shapes (H 64 to 512, observe 15 / predict 60, batch 1 to 256): no 1-thread series "
                    f"more than {CLIFF_STEP:g}× slower per pedestrian from one batch size to the next",
                    f"worst step {step:.2f}× (to {describe(at)})", step <= CLIFF_STEP),
-            Target("(stricter, not the issue's) every 1-thread row faster than PyTorch on the same case",
+            Target("(stricter, not a target) every 1-thread row faster than PyTorch on the same case",
                    f"slowest {slowest:.2f}× ({describe(which)})", slowest >= 1.0)]
 
 
@@ -656,7 +656,7 @@ def main(argv: list[str] | None = None) -> int:
 
     status = {True: "met", False: "**not met**", None: "not measured"}
     md += ["## Targets", "",
-           f"The performance issue's targets, judged on this run (per pedestrian, one thread, H = {TARGET_HIDDEN}, "
+           f"The project's performance targets, judged on this run (per pedestrian, one thread, H = {TARGET_HIDDEN}, "
            f"`{TARGET_SHAPE}`, `PVLSTM<float, {TARGET_HIDDEN}>` unless said otherwise; sections below give "
            "the numbers each is computed from).", ""]
     md += markdown_table(["target", "measured", "status"],

@@ -129,7 +129,7 @@ SETS: dict[str, SetInfo] = {
         "test pedestrians walk the scenes seen in training: not the leave-one-scene-out protocol "
         "of the trajectory-forecasting literature, and not comparable with it. Action labels are "
         "speed thresholds (moving / standing). This is the history of the model shipped before the "
-        "leave-one-scene-out protocol (issue 14), kept as `weights/previous/pvlstm_ethucy_8x12_temporal.safetensors`: "
+        "leave-one-scene-out protocol, kept as `weights/previous/pvlstm_ethucy_8x12_temporal.safetensors`: "
         "the file shipped now trained on every window of every provided scene, these test windows included, "
         "so it is not scored here (the section above judges its recipe)."),
     "synth_15x15": SetInfo(
@@ -1174,7 +1174,8 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
                              f"{trained_on(p)}batch {t.get('batch_size')}, {t.get('epochs')} epochs, best "
                              f"{t.get('best_epoch')} by {t.get('monitor', 'val_loss')}, stopped by "
                              f"`{t.get('stop_reason')}`; sha256 `{sha256(p)[:16]}…`)")
-        lines += ["Weights: " + "; ".join(described) + f"; cards in [weights/README.md]({cards}). The figures of a "
+        lines += ["Weights: " + "; ".join(described) + f"; the shipped files' cards are in [weights/README.md]({cards}), "
+                  "the other recipes' training commands in tools/README.md. The figures of a "
                   "PV-LSTM file's pooled row agree with train.py's own validation of it (its `training` metadata, "
                   f"best epoch) to a relative {JAAD_AGREEMENT:g} (`tools/results_report.py` checks).", ""]
     for note in notes:

@@ -69,13 +69,20 @@ class CsvSource {
 /// skipped. Each field keeps the 1-based line it starts on.
 class CsvRecordParser {
  public:
-  CsvRecordParser(std::string path, std::size_t maxRecordBytes)
-      : path_(std::move(path)), maxRecordBytes_(maxRecordBytes) {}
+  CsvRecordParser(std::string path, std::size_t maxRecordBytes, std::size_t maxFields)
+      : path_(std::move(path)), maxRecordBytes_(maxRecordBytes), maxFields_(maxFields) {}
+
+  /// Fields beyond this many are counted (dropped()), not kept: a record of millions of
+  /// empty fields costs no memory before it is refused.
+  void setMaxFields(std::size_t n) { maxFields_ = n; }
+  /// The fields of the last record beyond the maximum.
+  std::size_t dropped() const { return dropped_; }
 
   /// The next non-blank record, or false at the end of the text.
   bool next(CsvSource& in, std::vector<std::string>& fields, std::vector<std::size_t>& lines) {
     fields.clear();
     lines.clear();
+    dropped_ = 0;
     for (;;) {
       if (in.peek() < 0) return false;
       if (record(in, fields, lines)) return true;
@@ -89,8 +96,12 @@ class CsvRecordParser {
     std::size_t fieldLine = line_, bytes = 0;
     bool quoted = false, wasQuoted = false, any = false;
     const auto endField = [&] {
-      fields.push_back(std::move(field));
-      lines.push_back(fieldLine);
+      if (fields.size() < maxFields_) {
+        fields.push_back(std::move(field));
+        lines.push_back(fieldLine);
+      } else {
+        ++dropped_;
+      }
       field.clear();
       wasQuoted = false;
       fieldLine = line_;
@@ -143,8 +154,8 @@ class CsvRecordParser {
   }
 
   std::string path_;
-  std::size_t maxRecordBytes_;
-  std::size_t line_ = 1;
+  std::size_t maxRecordBytes_, maxFields_;
+  std::size_t line_ = 1, dropped_ = 0;
 };
 
 inline std::ptrdiff_t csvColumn(const std::vector<std::string>& header, std::string_view name) {
@@ -199,7 +210,7 @@ struct CsvRecord {
 class CsvReader {
  public:
   explicit CsvReader(const std::string& path, const Limits& limits = {})
-      : path_(path), parser_(path, limits.maxRecordBytes) {
+      : path_(path), parser_(path, limits.maxRecordBytes, limits.maxColumns) {
     // O_NONBLOCK: opening a FIFO without a writer must not block (it then reads as
     // empty); reads block as usual once it is cleared.
     const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
@@ -214,7 +225,7 @@ class CsvReader {
   }
   /// Reads `text`; `path` is only used in messages.
   CsvReader(std::string_view text, std::string path, const Limits& limits = {})
-      : path_(std::move(path)), parser_(path_, limits.maxRecordBytes) {
+      : path_(std::move(path)), parser_(path_, limits.maxRecordBytes, limits.maxColumns) {
     readHeader([&] { return std::make_unique<detail::CsvSource>(text); });
   }
 
@@ -233,9 +244,10 @@ class CsvReader {
     return detail::asError(path_, [&] {
       if (!parser_.next(*source_, r.fields, r.lines)) return false;
       r.row = rows_++;
-      if (r.fields.size() != header_.size())
+      if (r.fields.size() != header_.size() || parser_.dropped())
         throw Error(path_ + ":" + std::to_string(r.lines[0]) + ": row " + std::to_string(r.row) + " has " +
-                    std::to_string(r.fields.size()) + " fields, the header has " + std::to_string(header_.size()));
+                    std::to_string(r.fields.size() + parser_.dropped()) + " fields, the header has " +
+                    std::to_string(header_.size()));
       return true;
     });
   }
@@ -254,6 +266,11 @@ class CsvReader {
       source_ = make();
       std::vector<std::size_t> lines;
       if (!parser_.next(*source_, header_, lines)) throw Error(path_ + ": empty file, no header");
+      if (parser_.dropped())
+        throw Error(path_ + ":" + std::to_string(lines[0]) + ": a header of " +
+                    std::to_string(header_.size() + parser_.dropped()) + " columns exceeds the limit of " +
+                    std::to_string(header_.size()) + " (Limits::maxColumns)");
+      parser_.setMaxFields(header_.size());
       if (!header_.empty() && header_[0].rfind("\xEF\xBB\xBF", 0) == 0) header_[0].erase(0, 3);
     });
   }

@@ -21,6 +21,7 @@ struct Limits {
   int maxThreads = 256;                    ///< threads a caller asks for (CLI --threads)
   std::uint64_t maxHeaderBytes = 16u << 20;  ///< JSON header of a safetensors file
   std::size_t maxRecordBytes = 16u << 20;  ///< one CSV record (all its fields)
+  std::size_t maxColumns = 1024;           ///< columns of a CSV header (a row has as many)
   std::uint64_t maxWorkspaceBytes = 1ull << 30;  ///< one model workspace (the CLI: all its threads')
 };
 

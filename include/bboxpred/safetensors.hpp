@@ -184,7 +184,8 @@ class SafetensorsFile {
     if (size_ < 8) throw Error(path_ + ": " + std::to_string(size_) + " bytes, too short for a safetensors header");
     if (n > limits.maxHeaderBytes)
       throw Error(path_ + ": header length " + std::to_string(n) + " exceeds the limit of " +
-                  std::to_string(limits.maxHeaderBytes) + " bytes (Limits::maxHeaderBytes)");
+                  std::to_string(limits.maxHeaderBytes) + " bytes (Limits::maxHeaderBytes)" +
+                  (n > size_ - 8 ? " and the file's " + std::to_string(size_) + " bytes: not a safetensors file" : ""));
     if (n > size_ - 8)
       throw Error(path_ + ": header length " + std::to_string(n) + " runs past the end of the file (" +
                   std::to_string(size_) + " bytes): truncated or not a safetensors file");

@@ -848,6 +848,14 @@ class Model {
     const py::ssize_t n = a.shape(0), t = a.shape(1);
     const py::ssize_t h = horizon ? *horizon : model.config().horizon;
     bboxpred::detail::checkLimit("PVLSTM.predict: horizon", h, model.limits().maxSteps, "maxSteps");
+    bboxpred::detail::checkLimit("PVLSTM.predict: observed length", t, model.limits().maxSteps, "maxSteps");
+    // As the command line: another length than the training's runs, with a warning.
+    const auto trained = model.config().observe;
+    if (trained && t != trained && n > 0) {
+      const std::string w = "PVLSTM.predict: " + std::to_string(t) + " observed boxes, but the model was trained on " +
+                            std::to_string(trained) + " (metadata 'observe'): it runs, but its accuracy there is unmeasured";
+      if (PyErr_WarnEx(PyExc_UserWarning, w.c_str(), 1) != 0) throw py::error_already_set();
+    }
     if (given && given->owner.get() != owner().get())
       throw Error("PVLSTM.predict: the workspace was made by another model");
     const CArray<S> in = contiguous<S>(a, "obs");
