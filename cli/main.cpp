@@ -71,6 +71,10 @@ int main(int argc, char** argv) {
   app.footer(kFooter);
   app.require_subcommand(1);
   const cli::Command commands[] = {cli::addPredict(app), cli::addEvaluate(app), cli::addBench(app), cli::addPlot(app)};
+  // A flag given twice is an error, as every other option is (CLI11 takes the last).
+  for (const auto& c : commands)
+    for (CLI::Option* o : c.app->get_options([](const CLI::Option* o) { return o->get_expected_min() == 0; }))
+      if (o->get_name() != "--help") o->multi_option_policy(CLI::MultiOptionPolicy::Throw);
   app.set_help_all_flag("--help-all", "this help with every command's options");
   // A closed standard output (`| head`) is an error to report, not a signal to die of.
   std::signal(SIGPIPE, SIG_IGN);

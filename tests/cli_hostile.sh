@@ -194,6 +194,7 @@ check "an escape sequence in an option value is not echoed" 2 "1\?\[31m" -- plot
 if grep -q $'\e' "$tmp/stderr.err"; then bad "an ESC byte reached stderr"; else ok "no ESC byte on stderr"; fi
 check "an escape sequence in a file name is not echoed" 1 "no\?\[31msuch" -- predict --weights "$tmp/w.safetensors" --input $'/nonexistent/no\e[31msuch' --output "$tmp/x.csv"
 if grep -q $'\e' "$tmp/stderr.err"; then bad "an ESC byte reached stderr"; else ok "no ESC byte on stderr"; fi
+check "a flag given twice" 2 "--json: At Most 1 required but received 2" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --json --json
 check "bench: --strict without --weights" 2 "--strict applies only to --weights" -- bench --hidden 8 --strict
 check "bench: --strict with another --observe than the file's" 1 "--observe: 7 observed boxes, but the model was trained on 4 \(metadata 'observe'\); refused under --strict" -- bench --weights "$tmp/w.safetensors" --observe 7 --strict --batch 1 --seconds 1
 check "bench: --observe 1" 2 "--observe: 1 is below the least value, 2" -- bench --hidden 8 --observe 1
