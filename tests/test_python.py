@@ -308,7 +308,7 @@ def test_metrics_2d_bad_input(csv_2d):
         bboxpred.metrics(np.ones((4, 6, 5)), np.ones((4, 6, 5)))
     with pytest.raises(bboxpred.Error, match="give all three"):
         bboxpred.metrics(pred, true, crossing=cr, crossing_true=st)
-    with pytest.raises(bboxpred.Error, match="cannot be given together"):
+    with pytest.raises(bboxpred.Error, match="are the 3D attribute task.s, but the boxes are 2D"):
         bboxpred.metrics(pred, true, pred_attributes=np.ones((4, 6, 3)), true_attributes=np.ones((4, 6, 3)),
                          crossing=cr, crossing_true=st, label=lb)
     with pytest.raises(bboxpred.Error, match=r"crossing: expected \[N, T, 2\]"):
@@ -964,3 +964,12 @@ def test_observed_length_is_bounded_and_another_than_the_training_warns():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         m.predict(np.ones((2, trained, 6)))
+
+
+def test_class_inputs_of_the_other_task_are_refused():
+    b3, b2 = np.ones((2, 3, 6)), np.ones((2, 3, 4))
+    probs3 = np.full((2, 3, 3), 1 / 3)
+    with pytest.raises(bboxpred.Error, match="are the 3D attribute task's, but the boxes are 2D"):
+        bboxpred.metrics(b2, b2, pred_attributes=probs3, true_attributes=probs3)
+    with pytest.raises(bboxpred.Error, match="are the 2D task's, but the boxes are 3D"):
+        bboxpred.metrics(b3, b3, crossing=np.full((2, 3, 2), 0.5), crossing_true=np.zeros((2, 3)), label=np.zeros(2))

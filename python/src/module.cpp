@@ -257,6 +257,8 @@ void checkCrossing(MetricsInput& in, const CrossingArgs& c) {
   if (given != 3) throw Error("crossing, crossing_true and label go together: give all three or none");
   if (in.attributes)
     throw Error("attributes (the 3D task's) and crossing data (the 2D task's) cannot be given together");
+  if (in.pred.shape(2) != 4)
+    throw Error("crossing, crossing_true and label are the 2D task's, but the boxes are 3D [N, T, 6]");
   in.hasCrossing = true;
   in.crossing = numeric(c.crossing, "crossing");
   in.crossingTruth = binary(c.truth, "crossing_true");
@@ -292,6 +294,8 @@ MetricsInput metricsInput(const py::object& pred, const py::object& truth, const
   if (predAttr.is_none() != truthAttr.is_none())
     throw Error("pred_attributes and true_attributes go together: give both or neither");
   if (!predAttr.is_none()) {
+    if (in.pred.shape(2) != 6)
+      throw Error("pred_attributes and true_attributes are the 3D attribute task's, but the boxes are 2D [N, T, 4]");
     in.attributes = true;
     in.predAttr = numeric(predAttr, "pred_attributes");
     in.truthAttr = numeric(truthAttr, "true_attributes");
