@@ -71,11 +71,18 @@ def write_predictions(path: Path, tracks: list[tuple[list, list]]) -> list[list]
 
 
 def footprints(svg_path: Path) -> tuple[ET.Element, dict[int, dict[str, list[tuple[float, ...]]]]]:
-    """Each track's boxes mapped back from the SVG: (x, z, w, d) per kind, in step order."""
+    """Each track's boxes mapped back from the SVG, per kind in step order: (x, z, w, d)
+    seen from above, or (x, y, w, h) in an image-plane drawing (data-frame="image")."""
     root = ET.parse(svg_path).getroot()
     s = float(root.get("data-scale"))
-    x0, z1 = float(root.get("data-x0")), float(root.get("data-z1"))
+    x0 = float(root.get("data-x0"))
     left, top = float(root.get("data-left")), float(root.get("data-top"))
+    if root.get("data-frame") == "image":  # y down the page
+        y0 = float(root.get("data-y0"))
+        v = lambda page_y: (page_y - top) / s + y0  # noqa: E731
+    else:  # z up the page
+        z1 = float(root.get("data-z1"))
+        v = lambda page_y: z1 - (page_y - top) / s  # noqa: E731
     out: dict[int, dict[str, list[tuple[float, ...]]]] = {}
     for g in root.iter(SVG + "g"):
         if g.get("class") != "track":
@@ -83,7 +90,7 @@ def footprints(svg_path: Path) -> tuple[ET.Element, dict[int, dict[str, list[tup
         kinds: dict[str, list[tuple[float, ...]]] = {"observed": [], "truth": [], "predicted": []}
         for r in g.iter(SVG + "rect"):
             x, y, w, h = (float(r.get(k)) for k in ("x", "y", "width", "height"))
-            kinds[r.get("class")].append(((x + w / 2 - left) / s + x0, z1 - (y + h / 2 - top) / s, w / s, h / s))
+            kinds[r.get("class")].append(((x + w / 2 - left) / s + x0, v(y + h / 2), w / s, h / s))
         out[int(g.get("data-row"))] = kinds
     return root, out
 
@@ -217,24 +224,6 @@ def write_predictions_2d(path: Path, tracks: list) -> list[list]:
     return preds
 
 
-def image_boxes(svg_path: Path) -> tuple[ET.Element, dict[int, dict[str, list[tuple[float, ...]]]]]:
-    """Each track's boxes mapped back from an image-plane SVG: (x, y, w, h) per kind, in step order."""
-    root = ET.parse(svg_path).getroot()
-    s = float(root.get("data-scale"))
-    x0, y0 = float(root.get("data-x0")), float(root.get("data-y0"))
-    left, top = float(root.get("data-left")), float(root.get("data-top"))
-    out: dict[int, dict[str, list[tuple[float, ...]]]] = {}
-    for g in root.iter(SVG + "g"):
-        if g.get("class") != "track":
-            continue
-        kinds: dict[str, list[tuple[float, ...]]] = {"observed": [], "truth": [], "predicted": []}
-        for r in g.iter(SVG + "rect"):
-            x, y, w, h = (float(r.get(k)) for k in ("x", "y", "width", "height"))
-            kinds[r.get("class")].append(((x + w / 2 - left) / s + x0, (y + h / 2 - top) / s + y0, w / s, h / s))
-        out[int(g.get("data-row"))] = kinds
-    return root, out
-
-
 def frame_of(root: ET.Element) -> list[tuple[float, ...]]:
     """The frame outline(s) mapped back to image pixels: (x, y, w, h) of the top-left corner and size."""
     s = float(root.get("data-scale"))
@@ -258,7 +247,7 @@ with tempfile.TemporaryDirectory() as d:
             "--output", str(tmp / "a.svg"))
     check(p.returncode == 0, f"2D plot --predictions: exit {p.returncode}: {p.stderr}")
     check("warning" not in p.stderr, f"2D plot: no warning for sound boxes: {p.stderr!r}")
-    root, drawn = image_boxes(tmp / "a.svg")
+    root, drawn = footprints(tmp / "a.svg")
     check(root.get("data-frame") == "image" and root.get("data-view") == "image" and root.get("data-z1") is None,
           f"2D: the root states the image frame: {root.attrib}")
     check(sorted(drawn) == [0, 1, 2], f"2D rows drawn: {sorted(drawn)}")
@@ -305,7 +294,7 @@ with tempfile.TemporaryDirectory() as d:
     # A baseline: a straight walk is predicted exactly, no crossing, labels still shown.
     p = run("plot", "--input", str(tmp / "jaad.csv"), "--baseline", "constant-velocity", "--rows", "1",
             "--output", str(tmp / "b.svg"))
-    root, drawn = image_boxes(tmp / "b.svg")
+    root, drawn = footprints(tmp / "b.svg")
     check(p.returncode == 0 and sorted(drawn) == [1], f"2D baseline: {p.returncode} {p.stderr}")
     check(all(near(g, b, tol * 10) for g, b in zip(drawn[1]["predicted"], tracks2[1][1])),
           "2D constant velocity on a straight walk draws the true future")
@@ -317,7 +306,7 @@ with tempfile.TemporaryDirectory() as d:
     for extra, size in (([], ("1920", "1080")), (["--image-size", "1280x720"], ("1280", "720"))):
         p = run("plot", "--input", str(tmp / "jaad.csv"), "--weights", str(FIXTURE_2D), "--rows", "0-3", *extra,
                 "--output", str(tmp / "c.svg"))
-        root, drawn = image_boxes(tmp / "c.svg")
+        root, drawn = footprints(tmp / "c.svg")
         check(p.returncode == 0 and sorted(drawn) == [0, 1, 2, 3] and all(len(k["predicted"]) == 16 for k in drawn.values()),
               f"2D --weights {extra}: {p.returncode} {p.stderr}")
         check((root.get("data-image-width"), root.get("data-image-height")) == size
@@ -349,7 +338,7 @@ with tempfile.TemporaryDirectory() as d:
           and any("row 1, column 'future_bounding_box', step 5: degenerate true future box" in ln for ln in warned)
           and sum("degenerate predicted box" in ln for ln in warned) == 16,
           f"2D degenerate boxes: warnings {warned}")
-    _, drawn = image_boxes(tmp / "e.svg")
+    _, drawn = footprints(tmp / "e.svg")
     check(len(drawn[1]["observed"]) == 16 and drawn[1]["observed"][2][2] == 0.0, "a degenerate box is still drawn")
 
     # 3D as well: a footprint of depth 0.
