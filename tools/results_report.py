@@ -448,9 +448,7 @@ def plot(key: str, rows: dict[str, Row], path: str) -> None:
         ax.legend()
     n = next(r.result["count"] for r in rows.values() if r.status == "ok")
     fig.suptitle(f"{info.title} — {n} test samples")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 def drawing(row: Row | None, doc_dir: str) -> list[str]:
@@ -491,7 +489,7 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str,
         if row is None:
             continue
         if row.status != "ok":
-            where = f"no weights file at `{shown_path(row.path)}`" if row.path else "no weights file given"
+            where = missing_weights(row)
             cells = ["not trained yet"] + [""] * (5 if has_labels else 3)
             lines.append(f"| {MODELS[model]} ({where}) | " + " | ".join(cells) + " |")
             continue
@@ -543,6 +541,21 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str,
     lines += [shown_command(r.command) for r in ok]
     lines += ["```", ""]
     return lines
+
+
+def save_figure(fig: Any, path: str, dpi: int) -> None:
+    """Lays out, writes (as PNG, through a temporary name) and closes a figure."""
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    tmp = f"{path}.tmp{os.getpid()}"
+    fig.savefig(tmp, dpi=dpi, format="png")
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def missing_weights(row: Row) -> str:
+    """Why a model row has no figures: its weights file, or none given."""
+    return f"no weights file at `{shown_path(row.path)}`" if row.path else "no weights file given"
 
 
 def write_lines_atomic(path: str, lines: list[str]) -> None:
@@ -1013,11 +1026,7 @@ def jaad_plot(rows: dict[str, Row], majority: dict[str, Any], title: str, path: 
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    tmp = f"{path}.tmp{os.getpid()}"
-    fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path, dpi=100)
 
 
 def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
@@ -1069,7 +1078,7 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
             if row is None:
                 continue
             if row.status != "ok":
-                where = f"no weights file at `{shown_path(row.path)}`" if row.path else "no weights file given"
+                where = missing_weights(row)
                 lines.append(f"| {JAAD_MODELS[model]} ({where}) | {means} | not trained yet |" + " |" * 7)
                 continue
             r = row.result

@@ -41,7 +41,7 @@ from typing import Any
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from results_report import (LICENCE_LINE, LOSO_RECIPES, LOSO_SCENES, PATHS_LINE, ROOT,  # noqa: E402
                             ROOT_DEFAULTS, jaad_majority, loso_recipe_of, paper_section, predicted_crossings,
-                            root_dir, sha256, shown_command, shown_path, write_lines_atomic)
+                            root_dir, save_figure, sha256, shown_command, shown_path, write_lines_atomic)
 from safetensors_io import read_header  # noqa: E402
 
 # The files the project means to ship: listed as "not trained yet" until they exist.
@@ -260,11 +260,7 @@ def plot_training(epochs: list[dict[str, Any]], monitor: str, best_epoch: int, t
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    tmp = f"{path}.tmp{os.getpid()}"
-    fig.savefig(tmp, dpi=90, format="png")
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path, dpi=90)
 
 
 def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: str | None = None,
