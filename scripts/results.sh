@@ -191,14 +191,16 @@ MANIFEST="$OUT/manifest.tsv"
 # One evaluate run; the manifest keeps the command exactly as run (eval), so the
 # report cannot quote a command other than the one that produced the numbers.
 # Attribute target future: our models' attribute heads are trained on future_label.
-evaluate() { # set, model, input, source arguments
+run_evaluate() { # set, model, command: runs it into <set>/<model>.json and records it
   json="$OUT/$1/$2.json"
-  cmd="$BBOXPRED evaluate --input $3 $4 --json --per-step --attribute-target future"
-  echo "== $1 / $2: $cmd"
+  echo "== $1 / $2: $3"
   mkdir -p "$OUT/$1"
-  eval "$cmd" >"$json.tmp"
+  eval "$3" >"$json.tmp"
   mv "$json.tmp" "$json"
-  printf '%s\t%s\tok\t%s\t%s\n' "$1" "$2" "$json" "$cmd" >>"$MANIFEST"
+  printf '%s\t%s\tok\t%s\t%s\n' "$1" "$2" "$json" "$3" >>"$MANIFEST"
+}
+evaluate() { # set, model, input, source arguments
+  run_evaluate "$1" "$2" "$BBOXPRED evaluate --input $3 $4 --json --per-step --attribute-target future"
 }
 model() { # set, model, input, weights (may be empty or missing)
   if [ -n "$4" ] && [ -f "$4" ]; then
@@ -224,13 +226,7 @@ test_set() { # set, input, P-LSTM weights, PV-LSTM weights
 evaluate_2d() { # model, source arguments
   for agg in pooled batch_mean; do
     if [ "$agg" = pooled ]; then set=jaad_16x16 more=; else set=jaad_16x16_batch_mean more=" --batch-mean 100"; fi
-    json="$OUT/$set/$1.json"
-    cmd="$BBOXPRED evaluate --input $JAAD_VAL $2 --json --per-step$more"
-    echo "== $set / $1: $cmd"
-    mkdir -p "$OUT/$set"
-    eval "$cmd" >"$json.tmp"
-    mv "$json.tmp" "$json"
-    printf '%s\t%s\tok\t%s\t%s\n' "$set" "$1" "$json" "$cmd" >>"$MANIFEST"
+    run_evaluate "$set" "$1" "$BBOXPRED evaluate --input $JAAD_VAL $2 --json --per-step$more"
   done
 }
 jaad_section() {
