@@ -284,15 +284,22 @@ const PVLSTM<Scalar, Hidden>& model() {
   return m;
 }
 
+// Deterministic jitter, uniform in [-amplitude / 2, amplitude / 2): a linear
+// congruential generator, so that every run and machine times the same tracks.
+struct Jitter {
+  std::uint32_t state;
+  float amplitude;
+  float operator()() {
+    state = state * 1664525u + 1013904223u;
+    return (float(state >> 8) / float(1u << 24) - 0.5f) * amplitude;
+  }
+};
+
 // Plausible walking tracks for when there is no data directory: 1.3 m/s at 2 fps in
 // a per-pedestrian direction, with small deterministic jitter.
 TrackBatch<float> generatedTracks(Index observe) {
   TrackBatch<float> m(6, kMaxBatch * observe);
-  std::uint32_t state = 12345;
-  const auto jitter = [&] {
-    state = state * 1664525u + 1013904223u;
-    return (float(state >> 8) / float(1u << 24) - 0.5f) * 0.02f;
-  };
+  Jitter jitter{12345, 0.02f};
   for (Index n = 0; n < kMaxBatch; ++n) {
     const float heading = 0.7f * float(n), step = 0.65f;
     for (Index t = 0; t < observe; ++t)
@@ -306,11 +313,7 @@ TrackBatch<float> generatedTracks(Index observe) {
 // walking about 1.3 m/s (0.76 heights per second) at 30 fps, sideways.
 TrackBatch<float> generatedTracks2D(Index observe) {
   TrackBatch<float> m(4, kMaxBatch * observe);
-  std::uint32_t state = 54321;
-  const auto jitter = [&] {
-    state = state * 1664525u + 1013904223u;
-    return (float(state >> 8) / float(1u << 24) - 0.5f) * 0.6f;
-  };
+  Jitter jitter{54321, 0.6f};
   for (Index n = 0; n < kMaxBatch; ++n) {
     const float h = 90.0f + 10.0f * float(n % 30), w = 0.4f * h;
     const float step = (n % 2 ? 1.0f : -1.0f) * 0.76f * h / 30.0f;
