@@ -780,12 +780,7 @@ def test_results_report_loso_means_and_refuses_a_disagreeing_evaluation():
         res["ade"] += 0.01
         with open(os.path.join(d, "eth_loso-last_observed.json"), "w") as f:
             json.dump(res, f)
-        try:
-            results_report.main(args)
-        except SystemExit as e:
-            assert "input_frame" in str(e), e
-        else:
-            raise AssertionError("a disagreeing bboxpred evaluation was accepted")
+        _report_refuses(args, "input_frame", "a disagreeing bboxpred evaluation was accepted")
 
 
 def _synth(out_dir: str, seed: int, *extra: str) -> subprocess.CompletedProcess:
@@ -1359,12 +1354,8 @@ def test_results_report_jaad_section_splices_and_names_the_majority_class():
 
         # bboxpred's figures must be train.py's validation of the same file.
         manifest = _jaad_manifest(d, val, fig, {**models, "pvlstm": (10.5, 20.0, 0.7, 0.5, w)})
-        try:
-            results_report.main(["--manifest", manifest, "--md", md, "--splice-jaad"])
-        except SystemExit as e:
-            assert "disagrees with train.py" in str(e), e
-        else:
-            raise AssertionError("a PV-LSTM row disagreeing with train.py's validation was accepted")
+        _report_refuses(["--manifest", manifest, "--md", md, "--splice-jaad"], "disagrees with train.py",
+                        "a PV-LSTM row disagreeing with train.py's validation was accepted")
         # A row of another CSV (sample count) is refused.
         manifest = _jaad_manifest(d, val, fig, models)
         with open(os.path.join(d, "jaad_16x16_constant-velocity.json")) as f:
@@ -1372,12 +1363,20 @@ def test_results_report_jaad_section_splices_and_names_the_majority_class():
         res["count"] = 249
         with open(os.path.join(d, "jaad_16x16_constant-velocity.json"), "w") as f:
             json.dump(res, f)
-        try:
-            results_report.main(["--manifest", manifest, "--md", md, "--splice-jaad"])
-        except SystemExit as e:
-            assert "249 samples" in str(e), e
-        else:
-            raise AssertionError("a row of another sample count was accepted")
+        _report_refuses(["--manifest", manifest, "--md", md, "--splice-jaad"], "249 samples",
+                        "a row of another sample count was accepted")
+
+
+def _report_refuses(argv: list[str], needle: str, what: str) -> None:
+    """results_report.main(argv) must exit with a message containing needle; what: the
+    input that was wrongly accepted otherwise."""
+    import results_report
+    try:
+        results_report.main(argv)
+    except SystemExit as e:
+        assert needle in str(e), e
+    else:
+        raise AssertionError(what)
 
 
 @contextlib.contextmanager
