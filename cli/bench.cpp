@@ -84,6 +84,7 @@ int bench(const BenchArgs& a) {
       if (options.imageSize) c.imageSize = *options.imageSize;
     }
     c.bf16Weights = options.bf16Weights;
+    c.int8Weights = options.int8Weights;
     c.kernel = options.kernel;
     c.inputFrame = options.inputFrame.value_or(InputFrame::Absolute);
     source = "random weights, H = " + std::to_string(c.hiddenSize);
@@ -105,7 +106,11 @@ int bench(const BenchArgs& a) {
   if (!a.json)
     std::cout << "model: " << source << ", task " << taskName(model.config().task) << ", observe " << observe
               << ", horizon " << model.config().horizon << ", " << threads << " thread(s)"
-              << (model.config().bf16Weights ? ", BF16 weights" : "") << ", kernel " << model.kernel().name << " ("
+              << (model.config().bf16Weights ? ", BF16 weights" : "")
+              << (model.config().int8Weights
+                      ? model.kernel().int8Products ? ", int8 weights (VNNI products)" : ", int8 weights (widened)"
+                      : "")
+              << ", kernel " << model.kernel().name << " ("
               << model.kernel().floatBits << "-bit)\n"
               << "batch  us/pedestrian  pedestrians/s  GFLOP/s\n";
   for (const Eigen::Index b : batches) {
@@ -123,6 +128,7 @@ int bench(const BenchArgs& a) {
   if (a.json)
     std::cout << nlohmann::json{{"model", source}, {"hidden_size", model.config().hiddenSize}, {"observe", observe},
                                 {"horizon", model.config().horizon}, {"task", taskName(model.config().task)}, {"bf16_weights", model.config().bf16Weights},
+                                {"int8_weights", model.config().int8Weights}, {"int8_products", model.kernel().int8Products},
                                 {"kernel", model.kernel().name}, {"vector_bits", model.kernel().floatBits},
                                 {"flops_per_pedestrian", flops}, {"results", results}}
                      .dump(2, ' ', false, nlohmann::json::error_handler_t::replace)

@@ -118,16 +118,16 @@ inline CLI::Option* addText(CLI::App& app, const std::string& name, std::string&
 }
 
 /// The options that choose and load a model: --weights, --task, --horizon, --double,
-/// --bf16, --kernel, --input-frame, --hardtanh-limit, --image-size, --strict.
+/// --bf16, --int8, --kernel, --input-frame, --hardtanh-limit, --image-size, --strict.
 struct ModelOptions {
   std::string weights, task, kernel, inputFrame, hardtanhLimit, imageSize;
   long horizon = 0;  // 0: the file's
-  bool useDouble = false, bf16 = false, strict = false;
+  bool useDouble = false, bf16 = false, int8 = false, strict = false;
 
   /// `withHorizon` false for commands whose horizon comes from elsewhere (evaluate).
   void declare(CLI::App& app, bool weightsRequired, bool withHorizon = true);
-  /// The LoadOptions they give; a UsageError for a bad task or kernel name, or for
-  /// --bf16 with --double.
+  /// The LoadOptions they give; a UsageError for a bad task or kernel name, for --bf16
+  /// or --int8 with --double, and for --bf16 with --int8.
   LoadOptions load() const;
 };
 
@@ -171,6 +171,9 @@ inline void ModelOptions::declare(CLI::App& app, bool weightsRequired, bool with
                "warning)");
   app.add_flag("--double", useDouble, "run the model in double precision");
   app.add_flag("--bf16", bf16, "keep the LSTM weights in BF16 (faster; docs/bf16-accuracy.md)");
+  app.add_flag("--int8", int8,
+               "keep the LSTM recurrent weights in int8 and quantize the hidden state per step (fastest with "
+               "AVX512-VNNI; docs/bf16-accuracy.md)");
   addText(app, "--kernel", kernel,
           "LSTM kernel: automatic (default: BBOXPRED_KERNEL, else the fastest this CPU runs), baseline, avx2, "
           "avx512, avx512bf16 (docs/platforms.md)",
@@ -195,8 +198,11 @@ inline LoadOptions ModelOptions::load() const {
     throw UsageError(e.what());
   }
   o.bf16Weights = bf16;
+  o.int8Weights = int8;
   o.kernel = kernelOption(kernel);
   if (bf16 && useDouble) throw UsageError("--bf16 and --double: BF16 weights are for float models");
+  if (int8 && useDouble) throw UsageError("--int8 and --double: int8 weights are for float models");
+  if (bf16 && int8) throw UsageError("--bf16 and --int8: give one reduced precision");
   return o;
 }
 

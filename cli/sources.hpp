@@ -68,10 +68,10 @@ inline void SourceArgs::check(const CLI::App& app) const {
   };
   if (baseline != "constant-velocity") refuse("--window", "to --baseline constant-velocity");
   if (model.weights.empty())
-    for (const char* o : {"--task", "--double", "--bf16", "--kernel", "--input-frame", "--hardtanh-limit",
+    for (const char* o : {"--task", "--double", "--bf16", "--int8", "--kernel", "--input-frame", "--hardtanh-limit",
                           "--image-size", "--strict"})
       refuse(o, "to --weights");
-  model.load();  // the task, kernel and --bf16 / --double checks
+  model.load();  // the task, kernel and --bf16 / --int8 / --double checks
 }
 
 /// What the input holds, fixed by its first row; every row must agree.

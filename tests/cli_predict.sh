@@ -47,6 +47,9 @@ if "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/
    compare "$tmp/out.csv" 1e-9; then ok "double CLI output equals PyTorch float64 to 1e-9"; else bad "double CLI parity"; fi
 if "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/outf.csv" --batch 2 --threads 2 2>/dev/null &&
    compare "$tmp/outf.csv" 2e-5; then ok "float CLI with batches and threads"; else bad "float CLI parity"; fi
+# --int8: within its documented sanity bound, and not the float numbers.
+if "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/out8.csv" --int8 --batch 3 --threads 2 2>/dev/null &&
+   compare "$tmp/out8.csv" 2e-2 && ! cmp -s "$tmp/out8.csv" "$tmp/outf.csv"; then ok "int8 CLI within 2e-2 of PyTorch"; else bad "int8 CLI"; fi
 
 # --opt=value is --opt value.
 if "$bin" predict --weights="$fixture" --input="$tmp/tracks.csv" --output="$tmp/outeq.csv" --batch=2 --threads=2 2>/dev/null &&

@@ -12,6 +12,7 @@
 #include <random>
 #include <string>
 #include <type_traits>
+#include <vector>
 
 using namespace bboxpred;
 
@@ -22,8 +23,11 @@ struct NaiveCell {
   Eigen::MatrixXd wih, whh;
   Eigen::VectorXd bih, bhh;
   void step(const Eigen::VectorXd& x, Eigen::VectorXd& h, Eigen::VectorXd& c) const {
+    update(wih * x + bih + whh * h + bhh, h, c);
+  }
+  // The cell update from the gate pre-activations g.
+  static void update(const Eigen::VectorXd& g, Eigen::VectorXd& h, Eigen::VectorXd& c) {
     const Eigen::Index H = h.size();
-    const Eigen::VectorXd g = wih * x + bih + whh * h + bhh;
     const auto sig = [](const Eigen::VectorXd& v) { return (1.0 / (1.0 + (-v.array()).exp())).matrix().eval(); };
     const Eigen::VectorXd i = sig(g.segment(0, H)), f = sig(g.segment(H, H)), o = sig(g.segment(3 * H, H));
     const Eigen::VectorXd gg = g.segment(2 * H, H).array().tanh().matrix();
@@ -43,14 +47,40 @@ NaiveCell randomCell(Eigen::Index in, Eigen::Index h, unsigned seed) {
   return {fill(4 * h, in), fill(4 * h, h), fill(4 * h, 1), fill(4 * h, 1)};
 }
 
+// The int8 scheme of LSTMCell::quantizeWeightsToInt8() in double: weight_hh rounded
+// per row to 127 steps of max |row|, h per sequence and step to 127 steps of max |h|.
+struct NaiveInt8Cell : NaiveCell {
+  Eigen::VectorXd rowScale;
+  explicit NaiveInt8Cell(const NaiveCell& c) : NaiveCell(c) {
+    rowScale = whh.cwiseAbs().rowwise().maxCoeff().cast<float>().cast<double>() / 127;
+    for (Eigen::Index r = 0; r < whh.rows(); ++r)
+      for (Eigen::Index k = 0; k < whh.cols(); ++k)
+        whh(r, k) = rowScale(r) > 0 ? std::nearbyint(double(float(whh(r, k))) / rowScale(r)) : 0;
+  }
+  void step(const Eigen::VectorXd& x, Eigen::VectorXd& h, Eigen::VectorXd& c) const {
+    const double m = h.cwiseAbs().maxCoeff(), hs = m > 0 ? m / 127 : 1;
+    const Eigen::VectorXd hq = (h / hs).array().round().matrix();
+    update(wih * x + bih + bhh + rowScale.asDiagonal() * (whh * hq) * hs, h, c);
+  }
+};
+
+enum class Weights { float32, bf16, int8 };
+
 template <typename Cell>
 double maxErrorAgainstNaive(Eigen::Index in, Eigen::Index h, Eigen::Index n, int steps, bool projected,
-                            Kernel kernel = Kernel::automatic, bool bf16 = false) {
+                            Kernel kernel = Kernel::automatic, Weights form = Weights::float32,
+                            bool int8Reference = false) {
   using Scalar = typename Cell::Scalar;
-  const NaiveCell ref = randomCell(in, h, 7u + unsigned(h));
-  Cell cell(ref.wih, ref.whh, ref.bih, ref.bhh, kernel);
-  if constexpr (std::is_same<Scalar, float>::value)
-    if (bf16) cell.convertWeightsToBf16();
+  const NaiveCell plain = randomCell(in, h, 7u + unsigned(h));
+  Cell cell(plain.wih, plain.whh, plain.bih, plain.bhh, kernel);
+  if constexpr (std::is_same<Scalar, float>::value) {
+    if (form == Weights::bf16) cell.convertWeightsToBf16();
+    if (form == Weights::int8) cell.quantizeWeightsToInt8();
+  }
+  const auto ref = [&] {
+    if (int8Reference) return std::unique_ptr<NaiveCell>(new NaiveInt8Cell(plain));
+    return std::make_unique<NaiveCell>(plain);
+  }();
   auto state = cell.makeState(n + 3);
   std::mt19937 rng(11);
   std::normal_distribution<double> nd;
@@ -63,7 +93,8 @@ double maxErrorAgainstNaive(Eigen::Index in, Eigen::Index h, Eigen::Index n, int
     const int col = projected ? 0 : t;  // projected: the same input every step
     for (Eigen::Index j = 0; j < n; ++j) {
       state.input(n).col(j) = xs.col(j * steps + col).template cast<Scalar>();
-      ref.step(xs.col(j * steps + col), hs[j], cs[j]);
+      if (int8Reference) static_cast<const NaiveInt8Cell&>(*ref).step(xs.col(j * steps + col), hs[j], cs[j]);
+      else ref->step(xs.col(j * steps + col), hs[j], cs[j]);
     }
     if (projected) {
       if (t == 0) cell.projectInput(state, n, pre);
@@ -136,12 +167,12 @@ TEST_CASE("every kernel this CPU runs matches a textbook LSTM cell; the others a
         CAPTURE(n);
         CHECK(maxErrorAgainstNaive<LSTMCell<float>>(6, h, n, 4, false, k) < 1e-5);
         CHECK(maxErrorAgainstNaive<LSTMCell<float>>(7, h, n, 3, true, k) < 1e-5);
-        const double e = maxErrorAgainstNaive<LSTMCell<float>>(6, h, n, 4, false, k, true);
+        const double e = maxErrorAgainstNaive<LSTMCell<float>>(6, h, n, 4, false, k, Weights::bf16);
         CHECK(e < 1e-2);
         CHECK(e > 1e-6);  // the weights really are rounded
       }
     CHECK(maxErrorAgainstNaive<LSTMCell<float, 6, 512>>(6, 512, 7, 2, false, k) < 1e-5);
-    CHECK(maxErrorAgainstNaive<LSTMCell<float, 6, 512>>(6, 512, 7, 2, false, k, true) < 1e-2);
+    CHECK(maxErrorAgainstNaive<LSTMCell<float, 6, 512>>(6, 512, 7, 2, false, k, Weights::bf16) < 1e-2);
   }
   CHECK(ran >= 1);  // the baseline always runs
 }
@@ -186,6 +217,107 @@ TEST_CASE("BF16 weights stay close to float") {
     CHECK(maxErrorAgainstNaive<Bf16Cell<Eigen::Dynamic>>(6, 100, n, 5, true) < 1e-2);
   }
   CHECK(maxErrorAgainstNaive<Bf16Cell<512>>(6, 512, 3, 3, false) < 1e-2);
+}
+
+TEST_CASE("int8 weights: every kernel computes the int8 scheme, widened or with int8 products") {
+  int ran = 0;
+  for (Kernel k : {Kernel::baseline, Kernel::avx2, Kernel::avx512, Kernel::avx512bf16}) {
+    CAPTURE(kernelName(k));
+    try {
+      kernelInfo(k);
+    } catch (const Error&) {
+      continue;
+    }
+    ++ran;
+    MESSAGE("kernel " << std::string(kernelName(k)) << ": int8 products " << kernelInfo(k).int8Products);
+    for (Eigen::Index h : {1, 7, 16, 33, 100})
+      for (Eigen::Index n : {1, 2, 5, 6, 7, 13}) {
+        CAPTURE(h);
+        CAPTURE(n);
+        // Against the same scheme in double: only float rounding, and the rare
+        // quantization step it moves.
+        CHECK(maxErrorAgainstNaive<LSTMCell<float>>(6, h, n, 4, false, k, Weights::int8, true) < 2e-4);
+        CHECK(maxErrorAgainstNaive<LSTMCell<float>>(7, h, n, 3, true, k, Weights::int8, true) < 2e-4);
+        // Against float weights: 8 bits of weights and states.
+        const double e = maxErrorAgainstNaive<LSTMCell<float>>(6, h, n, 4, false, k, Weights::int8);
+        CHECK(e < 1e-2);
+        if (h > 1) CHECK(e > 1e-5);  // the weights really are quantized (one unit of h is exact)
+      }
+    CHECK(maxErrorAgainstNaive<LSTMCell<float, 6, 512>>(6, 512, 7, 3, false, k, Weights::int8, true) < 2e-4);
+    CHECK(maxErrorAgainstNaive<LSTMCell<float, 6, 512>>(6, 512, 7, 3, true, k, Weights::int8, true) < 2e-4);
+    CHECK(maxErrorAgainstNaive<LSTMCell<float, 7, 33>>(7, 33, 9, 3, false, k, Weights::int8, true) < 2e-4);
+  }
+  CHECK(ran >= 1);
+}
+
+TEST_CASE("int8 products and widened int8 weights give the same numbers") {
+  const NaiveCell ref = randomCell(6, 100, 9);
+  std::vector<Eigen::MatrixXf> results;
+  for (Kernel k : {Kernel::baseline, Kernel::avx2, Kernel::avx512, Kernel::avx512bf16}) {
+    try {
+      kernelInfo(k);
+    } catch (const Error&) {
+      continue;
+    }
+    LSTMCell<float> cell(ref.wih, ref.whh, ref.bih, ref.bhh, k);
+    cell.quantizeWeightsToInt8();
+    CHECK(cell.int8Weights());
+    auto s = cell.makeState(9);
+    std::mt19937 rng(3);
+    std::normal_distribution<float> nd;
+    for (int t = 0; t < 6; ++t) {
+      for (Eigen::Index i = 0; i < s.input(9).size(); ++i) s.input(9).data()[i] = nd(rng);
+      cell.step(s, 9, t == 0);
+    }
+    results.emplace_back(s.hidden(9));
+  }
+  for (const auto& r : results) CHECK((r - results.front()).cwiseAbs().maxCoeff() < 5e-6);  // the kernels' tanh differ
+}
+
+TEST_CASE("int8 hidden-state quantization: the AVX-512 form matches the portable one, NaN reaches the scale") {
+  std::mt19937 rng(5);
+  std::normal_distribution<float> nd;
+  for (Eigen::Index rows : {1, 5, 16, 33, 512}) {
+    CAPTURE(rows);
+    std::vector<float> h(static_cast<std::size_t>(rows));
+    for (float& v : h) v = nd(rng);
+    const Eigen::Index nq = (rows + 3) / 4;
+    std::vector<std::uint32_t> a(std::size_t(nq) + 1, 0xdeadbeefu), b = a;
+    const float sa = detail::quantizeHidden(h.data(), rows, a.data(), nq);
+    float m = 0;
+    for (float v : h) m = std::max(m, std::abs(v));
+    CHECK(sa == m / 127);
+    CHECK(a[std::size_t(nq)] == 0xdeadbeefu);  // nothing past the quads
+    for (Eigen::Index k = 0; k < rows; ++k) {
+      const int q = int((a[std::size_t(k / 4)] >> (8 * (k % 4))) & 0xffu) - 128;
+      CHECK(std::abs(q * double(sa) - h[std::size_t(k)]) <= sa * 0.5001);
+    }
+    for (Eigen::Index k = rows; k < 4 * nq; ++k) CHECK(((a[std::size_t(k / 4)] >> (8 * (k % 4))) & 0xffu) == 128u);
+#if BBOXPRED_X86_DISPATCH
+    if (detail::x86::cpuFeatures().avx512) {
+      CHECK(detail::x86::avx512::quantizeHidden(h.data(), rows, b.data(), nq) == sa);
+      CHECK(a == b);
+      h[0] = std::numeric_limits<float>::quiet_NaN();
+      CHECK(std::isnan(detail::x86::avx512::quantizeHidden(h.data(), rows, b.data(), nq)));
+    }
+#endif
+    h[0] = std::numeric_limits<float>::quiet_NaN();
+    CHECK(std::isnan(detail::quantizeHidden(h.data(), rows, a.data(), nq)));
+    std::fill(h.begin(), h.end(), 0.0f);
+    CHECK(detail::quantizeHidden(h.data(), rows, a.data(), nq) == 1.0f);
+    CHECK(a[0] == 0x80808080u);
+  }
+}
+
+TEST_CASE("int8 and BF16 weights exclude each other") {
+  const NaiveCell ref = randomCell(6, 16, 2);
+  LSTMCell<float> a(ref.wih, ref.whh, ref.bih, ref.bhh), b = a;
+  a.quantizeWeightsToInt8();
+  CHECK_THROWS_AS(a.convertWeightsToBf16(), Error);
+  b.convertWeightsToBf16();
+  CHECK_THROWS_AS(b.quantizeWeightsToInt8(), Error);
+  a.quantizeWeightsToInt8();  // twice: no change
+  CHECK(a.int8Weights());
 }
 
 TEST_CASE("packed weight buffers: zeroed, aligned, deep-copied") {

@@ -12,6 +12,7 @@ using namespace bboxpred;
 TEST_CASE("scalar kernels match PyTorch on every committed fixture") {
   static_assert(detail::Simd<float>::size == 1, "this test must build the scalar path");
   static_assert(!BBOXPRED_AVX512BF16, "and the portable BF16 kernel");
+  static_assert(!BBOXPRED_AVX512VNNI, "and the portable int8 kernel");
   int count = 0, rounded = 0, storedBf16 = 0;
   for (const auto& e : std::filesystem::directory_iterator(BBOXPRED_FIXTURE_DIR)) {
     // The files with a self-test (a plain save_file twin has none).
@@ -29,6 +30,14 @@ TEST_CASE("scalar kernels match PyTorch on every committed fixture") {
     o.bf16Weights = true;  // the widening BF16 kernel, used where AVX512-BF16 is not
     const auto b = PVLSTM<float>::load(e.path().string(), o).checkSelfTest();
     CHECK(b.passed());
+    o.bf16Weights = false;
+    o.int8Weights = true;  // the widening int8 kernel, used where AVX512-VNNI is not
+    const auto q = PVLSTM<float>::load(e.path().string(), o);
+    CHECK(!q.kernel().int8Products);
+    const auto qr = q.checkSelfTest();
+    CHECK(qr.passed());
+    CHECK(qr.boxError > r.boxError);
+    o.int8Weights = false;
     CHECK(b.boxError >= r.boxError);  // equal for the files already stored as BF16
     rounded += b.boxError > r.boxError;
     storedBf16 += SafetensorsFile(e.path().string()).entry("speed_decoder.weight_hh").dtype == DType::BF16;

@@ -398,6 +398,49 @@ TEST_CASE("BF16 weights: within the documented bound, and really rounded") {
                   Error);
 }
 
+TEST_CASE("int8 weights: within the documented bound, really quantized, and the same on every kernel") {
+  for (const auto& f : fixtures()) {
+    CAPTURE(f);
+    LoadOptions o;
+    o.int8Weights = true;
+    const auto model = PVLSTM<float>::load(f, o);
+    CHECK(model.config().int8Weights);
+    CHECK(!model.config().bf16Weights);
+    const SelfTestResult r = model.checkSelfTest();
+    CHECK(r.passed());
+    const bool is2D = model.config().crossing();
+    CHECK(r.boxError < (is2D ? 1.0 : 2e-2));
+    CHECK(r.attributeError < (is2D ? 2e-2 : 1e-2));
+    const SelfTest& st = *model.selfTest();
+    const TrackBatch<float> in = st.observed.cast<float>();
+    const Prediction<float> got = model.predict(in, st.observe, st.horizon);
+    CHECK((got.boxes - PVLSTM<float>::load(f).predict(in, st.observe, st.horizon).boxes).cwiseAbs().maxCoeff() > 0);
+    // Widened (avx2) and int8 products give the same numbers up to float rounding.
+    if (model.kernel().int8Products) {
+      o.kernel = Kernel::avx2;
+      const Prediction<float> widened = PVLSTM<float>::load(f, o).predict(in, st.observe, st.horizon);
+      CHECK((widened.boxes - got.boxes).cwiseAbs().maxCoeff() <= 1e-4 * std::max(1.0f, got.boxes.cwiseAbs().maxCoeff()));
+    }
+    MESSAGE(fs::path(f).filename().string() << ": int8 box error " << r.boxError << ", attribute " << r.attributeError);
+  }
+  ModelConfig c;
+  c.hiddenSize = 8;
+  c.horizon = 2;
+  c.int8Weights = true;
+  CHECK_THROWS_AS(PVLSTM<double>::random(c), Error);
+  CHECK(PVLSTM<float>::random(c).config().int8Weights);
+  c.bf16Weights = true;
+  CHECK_THROWS_AS(PVLSTM<float>::random(c), Error);
+  LoadOptions both;
+  both.int8Weights = both.bf16Weights = true;
+  try {
+    PVLSTM<float>::load(fixtures().front(), both);
+    FAIL("BF16 and int8 together were accepted");
+  } catch (const Error& e) {
+    CHECK(std::string(e.what()).find("exclude each other") != std::string::npos);
+  }
+}
+
 TEST_CASE("two-thread workspaces give the one-thread results") {
   for (const char* name : {"/h96_o4p4_attr_last.safetensors", "/h100_o4p4_attr_feedback_plstm_used.safetensors",
                            "/h100_o15p60_last.safetensors"}) {
@@ -442,5 +485,8 @@ TEST_CASE("the shipped weights load, pass their PyTorch self-test and say how th
     LoadOptions bf16;
     bf16.bf16Weights = true;
     CHECK(PVLSTM<float>::load(f, bf16).checkSelfTest().passed());
+    LoadOptions int8;
+    int8.int8Weights = true;
+    CHECK(PVLSTM<float>::load(f, int8).checkSelfTest().passed());
   }
 }

@@ -237,8 +237,11 @@ def model_file(rng: np.random.Generator, *, h: int = 3, task: str = "3D_bounding
 
 def option_bytes(task: int = 0, horizon: int = 0, decoder: int = 0, bf16: bool = False, no_verify: bool = False,
                  clamp: int = 0, observe: int = 0, threads2: bool = False, near_clamp: bool = False,
-                 check: bool = False, tight: bool = False) -> bytes:
-    """The 2 leading bytes fuzz_model.cpp decodes into LoadOptions and its batch."""
+                 check: bool = False, tight: bool = False, int8: bool = False) -> bytes:
+    """The 2 leading bytes fuzz_model.cpp decodes into LoadOptions and its batch
+    (int8: horizon 3, which overrides none, with the BF16 bit)."""
+    if int8:
+        horizon, bf16 = 3, True
     a = task | horizon << 2 | decoder << 4 | int(bf16) << 6 | int(no_verify) << 7
     b = clamp | observe << 2 | int(threads2) << 4 | int(near_clamp) << 5 | int(check) << 6 | int(tight) << 7
     return bytes([a, b])
@@ -419,7 +422,8 @@ def models(rng: np.random.Generator) -> list[tuple[str, bytes, list[bytes]]]:
                                       observe=2 + i % 3, predict=1 + i % 4, count=1 + i % 3, near_clamp=i % 5 == 0,
                                       crossing=i % 4 == 1)
                     opts = [option_bytes(tight=i % 3 == 0), option_bytes(bf16=True, observe=2, threads2=True, check=True),
-                            option_bytes(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True)]
+                            option_bytes(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True),
+                            option_bytes(int8=True, observe=1, threads2=i % 4 == 0, check=True)]
                     out.append((name, data, opts[: 1 + i % 3] if i % 2 else opts))
                     i += 1
     for dtype in DTYPES:  # every dtype with the attribute task and no metadata

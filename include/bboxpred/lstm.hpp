@@ -28,12 +28,15 @@ enum class Kernel {
 };
 
 /// A kernel as it runs: which one, the instruction set's name, the float vector width,
-/// and whether BF16 weights multiply BF16-rounded inputs or are widened to float.
+/// whether BF16 weights multiply BF16-rounded inputs or are widened to float, and
+/// whether int8 weights multiply in int8 (AVX512-VNNI, with the avx512 kernels on a CPU
+/// that has it) or are widened to float (the same numbers, slower).
 struct KernelInfo {
   Kernel kernel;
-  const char* name;  ///< "avx512bf16", "avx512", "avx2", "avx", "sse4.2", "sse2", "neon" or "scalar"
-  int floatBits;     ///< bits of a float vector register as used, 32 for scalar code
-  bool bf16Inputs;   ///< BF16 weights: inputs and hidden state rounded to BF16 too
+  const char* name;   ///< "avx512bf16", "avx512", "avx2", "avx", "sse4.2", "sse2", "neon" or "scalar"
+  int floatBits;      ///< bits of a float vector register as used, 32 for scalar code
+  bool bf16Inputs;    ///< BF16 weights: inputs and hidden state rounded to BF16 too
+  bool int8Products;  ///< int8 weights: vpdpbusd products rather than widened weights
 };
 
 inline const char* kernelName(Kernel k) {
@@ -85,6 +88,10 @@ struct LSTMState {
   MatrixX c;
   /// z[current] rounded to BF16 by pairs of rows, for the AVX512-BF16 kernel.
   Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> pairs;
+  /// With int8 weights: h of z[current] quantized by quads of rows (offset by 128), and
+  /// each sequence's scale (detail::quantizeHidden()).
+  Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> quads;
+  Eigen::VectorXf hiddenScale;
   int current = 0;
   Eigen::Index inputSize = 0;
   Eigen::Index hiddenOffset = 0;  ///< first row of h in z: inputSize rounded up to even
@@ -172,12 +179,39 @@ class LSTMCell {
   void convertWeightsToBf16() {
     static_assert(std::is_same<Scalar, float>::value, "BF16 weights are for float cells");
     if (bf16_) return;
+    if (int8_) throw Error("LSTMCell: the weights are int8 already (BF16 and int8 exclude each other)");
     packedBf16_.reset(packed_.size());
     detail::packBf16Pairs<U>(packed_.data(), stateRows(), paddedHiddenSize() / U, packedBf16_.data());
     packed_.reset(0);
     bf16_ = true;
   }
   bool bf16Weights() const { return bf16_; }
+
+  /// Stores the recurrent weights (weight_hh) as int8, one symmetric scale per gate
+  /// row, a quarter of the float bytes; each step quantizes every sequence's hidden
+  /// state to int8 with its own scale (max |h| / 127), and the int32 sums of products
+  /// are scaled back into the float gates. The input weights, biases and cell update
+  /// stay float. The scheme of PyTorch's dynamic quantization, symmetric. With
+  /// AVX512-VNNI the products are vpdpbusd; elsewhere the same integers are multiplied
+  /// in float (kernel().int8Products). Float cells only.
+  void quantizeWeightsToInt8() {
+    static_assert(std::is_same<Scalar, float>::value, "int8 weights are for float cells");
+    if (int8_) return;
+    if (bf16_) throw Error("LSTMCell: the weights are BF16 already (BF16 and int8 exclude each other)");
+    const Eigen::Index in = hiddenOffset(), kp = stateRows(), hp = paddedHiddenSize(), blocks = hp / U;
+    packedInt8_.reset(std::size_t(blocks * quadsPerBlock() * 16 * U));
+    int8Scale_.setZero(4 * hp);
+    int8NegSum_.setZero(4 * hp);
+    detail::packInt8Quads<U>(packed_.data(), kp, in, hp, blocks, packedInt8_.data(), int8Scale_.data(),
+                             int8NegSum_.data());
+    detail::PackedBuffer<Scalar> inputRows(std::size_t(blocks * in * 4 * U));  // packed_ without h's rows
+    for (Eigen::Index b = 0; b < blocks; ++b)
+      std::copy(packed_.data() + b * kp * 4 * U, packed_.data() + (b * kp + in) * 4 * U,
+                inputRows.data() + b * in * 4 * U);
+    packed_ = std::move(inputRows);
+    int8_ = true;
+  }
+  bool int8Weights() const { return int8_; }
   /// The kernel this cell runs.
   const KernelInfo& kernel() const { return kernel_; }
   /// Sequences per register tile of the kernel: the smallest batch that fills it.
@@ -194,6 +228,10 @@ class LSTMCell {
     for (auto& z : s.z) z.setZero(stateRows(), capacity);
     s.c.setZero(paddedHiddenSize(), capacity);
     s.pairs.setZero(stateRows() / 2, capacity);
+    if (int8_) {
+      s.quads.setZero(quadsPerBlock(), capacity);
+      s.hiddenScale.setZero(capacity);
+    }
     return s;
   }
 
@@ -231,6 +269,52 @@ class LSTMCell {
 
   // BF16 weights times BF16-rounded inputs (vdpbf16ps), rather than widened weights.
   bool bf16Products() const { return bf16_ && kernel_.bf16Inputs; }
+  // Quads of h rows in the int8 layout (and in a state's quads).
+  Eigen::Index quadsPerBlock() const { return detail::roundUp(paddedHiddenSize(), 4) / 4; }
+
+  // Kernel K's float gate code over rows [k0, k1) of weights packed with w + k * 4U.
+  template <Kernel K, int NB>
+  EIGEN_ALWAYS_INLINE static void floatTile(const Scalar* w, const Scalar* init, Eigen::Index initStride,
+                                            const Scalar* z, Eigen::Index ldz, Eigen::Index k0, Eigen::Index k1,
+                                            Scalar* out) {
+#if BBOXPRED_X86_DISPATCH
+    if constexpr (std::is_same<Scalar, float>::value) {
+      if constexpr (K == Kernel::avx2) return detail::x86::avx2::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
+      if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16)
+        return detail::x86::avx512::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
+    }
+#endif
+    detail::gateTile<Scalar, U, NB>(w, init, initStride, z, ldz, k0, k1, out);
+  }
+
+  // tile() with int8 recurrent weights: the input rows in float, then h's in int8.
+  template <Kernel K, int NB>
+  EIGEN_ALWAYS_INLINE void tileInt8(const float* init, Eigen::Index initStride, const State& s, Eigen::Index b,
+                                    Eigen::Index n0, Eigen::Index k0, Eigen::Index k1, float* out) const {
+    const Eigen::Index in = hiddenOffset(), ldz = s.z[0].rows();
+    if (k0 < in) {
+      floatTile<K, NB>(packed_.data() + b * in * 4 * U, init, initStride, s.z[s.current].data() + n0 * ldz, ldz,
+                       k0, std::min(k1, in), out);
+      init = out;
+      initStride = 4 * U;
+    }
+    if (k1 <= in) return;
+    const Eigen::Index ldq = s.quads.rows(), nq = quadsPerBlock();
+    const std::int8_t* w = packedInt8_.data() + b * nq * 16 * U;
+    const std::uint32_t* q = s.quads.data() + n0 * ldq;
+    const float* hs = s.hiddenScale.data() + n0;
+    const float* ws = int8Scale_.data() + b * 4 * U;
+    const std::int32_t* neg = int8NegSum_.data() + b * 4 * U;
+#if BBOXPRED_X86_DISPATCH
+    if constexpr (K == Kernel::avx2) return detail::gateTileInt8Widened<U, NB>(w, init, initStride, q, ldq, hs, ws, nq, out);
+    if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16) {
+      if (kernel_.int8Products)
+        return detail::x86::avx512::gateTileInt8Products<NB>(w, init, initStride, q, ldq, hs, ws, neg, nq, out);
+      return detail::gateTileInt8Widened<U, NB>(w, init, initStride, q, ldq, hs, ws, nq, out);
+    }
+#endif
+    detail::gateTileInt8<U, NB>(w, init, initStride, q, ldq, hs, ws, neg, nq, out);
+  }
 
   // One tile of NB sequences through kernel K's gate code. Kept out of line: inlined
   // into gates(), it shares registers with the hoisted constants of the cell update's
@@ -239,6 +323,8 @@ class LSTMCell {
   template <Kernel K, int NB>
   EIGEN_DONT_INLINE void tile(const Scalar* init, Eigen::Index initStride, const State& s, Eigen::Index b,
                               Eigen::Index n0, Eigen::Index k0, Eigen::Index k1, Scalar* out) const {
+    if constexpr (std::is_same<Scalar, float>::value)
+      if (int8_) return tileInt8<K, NB>(init, initStride, s, b, n0, k0, k1, out);
     const Eigen::Index ldz = s.z[0].rows(), kp = stateRows();
     const Scalar* z = s.z[s.current].data() + n0 * ldz;
     // Only the buffer of the weights' form is allocated: the other's data() is null, and
@@ -251,18 +337,16 @@ class LSTMCell {
 #if BBOXPRED_X86_DISPATCH
       if constexpr (K == Kernel::avx2) {
         if (bf16_) return detail::x86::avx2::gateTileBf16Widened<U, NB>(w16, init, initStride, z, ldz, k0 / 2, k1 / 2, out);
-        return detail::x86::avx2::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
       }
       if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16) {
         if (bf16_ && K == Kernel::avx512bf16)
           return detail::x86::avx512::gateTileBf16Products<NB>(w16, init, initStride, zPairs, ldp, k0 / 2, k1 / 2, out);
         if (bf16_) return detail::x86::avx512::gateTileBf16Widened<U, NB>(w16, init, initStride, z, ldz, k0 / 2, k1 / 2, out);
-        return detail::x86::avx512::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
       }
 #endif
       if (bf16_) return detail::gateTileBf16<U, NB>(w16, init, initStride, z, ldz, zPairs, ldp, k0 / 2, k1 / 2, out);
     }
-    detail::gateTile<Scalar, U, NB>(w, init, initStride, z, ldz, k0, k1, out);
+    floatTile<K, NB>(w, init, initStride, z, ldz, k0, k1, out);
   }
 
   // Sequences per register tile of kernel K: as many as 16 or 32 registers hold.
@@ -290,6 +374,21 @@ class LSTMCell {
           }
 #endif
           detail::toBf16Pairs(z, pairs, k0 / 2, k1 / 2);
+        }
+      }
+    if constexpr (std::is_same<Scalar, float>::value)
+      if (int8_ && k1 > hiddenOffset()) {  // this step's hidden states, quantized
+        const Eigen::Index ldz = s.z[0].rows(), ldq = s.quads.rows();
+        for (Eigen::Index j = 0; j < n; ++j) {
+          const float* h = s.z[s.current].data() + j * ldz + hiddenOffset();
+          std::uint32_t* q = s.quads.data() + j * ldq;
+#if BBOXPRED_X86_DISPATCH
+          if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16) {
+            s.hiddenScale[j] = detail::x86::avx512::quantizeHidden(h, paddedHiddenSize(), q, ldq);
+            continue;
+          }
+#endif
+          s.hiddenScale[j] = detail::quantizeHidden(h, paddedHiddenSize(), q, ldq);
         }
       }
     constexpr int NB = tileOf(K);
@@ -355,6 +454,11 @@ class LSTMCell {
   detail::PackedBuffer<Scalar> packed_;
   detail::PackedBuffer<std::uint16_t> packedBf16_;
   bool bf16_ = false;
+  // int8: packed_ keeps the input rows only; h's rows are here (detail::packInt8Quads()).
+  detail::PackedBuffer<std::int8_t> packedInt8_;
+  Eigen::VectorXf int8Scale_;
+  Eigen::Matrix<std::int32_t, Eigen::Dynamic, 1> int8NegSum_;
+  bool int8_ = false;
   KernelInfo kernel_ = detail::baselineKernel();
   VectorX bias_;
   Eigen::Index in_ = InputSize == Eigen::Dynamic ? 0 : InputSize;

@@ -46,6 +46,7 @@ struct ModelConfig {
   InputFrame inputFrame = InputFrame::Absolute;
   bool positionEncoder = true;  ///< false: P-LSTM, the velocity encoder alone
   bool bf16Weights = false;     ///< LSTM weights held in BF16 (LoadOptions::bf16Weights)
+  bool int8Weights = false;     ///< recurrent LSTM weights held in int8 (LoadOptions::int8Weights)
   /// The LSTM kernel: as asked (LoadOptions::kernel, or random()'s config), then as
   /// resolved by kernelInfo() once the model is built. kernel() has its details.
   Kernel kernel = Kernel::automatic;
@@ -70,6 +71,13 @@ struct LoadOptions {
   /// per step, at an accuracy cost documented in docs/benchmarks.md. The self-test is
   /// checked before the conversion.
   bool bf16Weights = false;
+  /// Keep the LSTM cells' recurrent weights (weight_hh) in int8 with a scale per gate
+  /// row, and quantize each hidden state per step and pedestrian
+  /// (LSTMCell::quantizeWeightsToInt8()): a quarter of the float bytes, and int8
+  /// products on CPUs with AVX512-VNNI. Float models only; excludes bf16Weights. The
+  /// accuracy cost is in docs/bf16-accuracy.md. The self-test is checked before the
+  /// conversion.
+  bool int8Weights = false;
   /// The LSTM kernel (lstm.hpp's Kernel): automatic takes BBOXPRED_KERNEL or the fastest
   /// this CPU runs; another one throws Error when the CPU lacks it. Double models run
   /// the baseline.
@@ -167,7 +175,8 @@ class PVLSTM {
   /// Bytes that makeWorkspace(capacity, threads) allocates.
   double workspaceBytes(Eigen::Index capacity, int threads = 1) const {
     const double rows = double(speedEncoder_.stateRows()), hp = double(speedEncoder_.paddedHiddenSize());
-    const double perPedestrian = 2 * (2 * rows * sizeof(Scalar) + rows / 2 * 4 + hp * sizeof(Scalar)) +
+    const double int8State = config_.int8Weights ? detail::roundUp(Eigen::Index(hp), 4) + 4 : 0;  // quads, scale
+    const double perPedestrian = 2 * (2 * rows * sizeof(Scalar) + rows / 2 * 4 + hp * sizeof(Scalar) + int8State) +
                                  (4 * hp + 21) * sizeof(Scalar);
     return double(threads) * double(capacity) * perPedestrian;
   }
@@ -195,10 +204,14 @@ class PVLSTM {
   /// tens of pixels), not a guarantee: the error grows with the weights' scale
   /// (docs/bf16-accuracy.md measures it on the shipped files).
   static constexpr double kBf16BoxTolerance = 5e-2, kBf16AttributeTolerance = 5e-2, kBf16BoxTolerance2D = 2.0;
+  /// The sanity bounds with int8 weights, looser: 8 bits of the recurrent weights and
+  /// of every hidden state move a 60-step horizon by up to 0.1 m and a probability near
+  /// its decision boundary by 0.13 on the shipped files' self-tests (docs/bf16-accuracy.md).
+  static constexpr double kInt8BoxTolerance = 0.25, kInt8AttributeTolerance = 0.25, kInt8BoxTolerance2D = 5.0;
 
   /// Runs the file's self-test in Scalar. Tolerances: 1e-9 x max(1, max |predicted|)
   /// in double; twice PyTorch's own float32 error, floored at 1e-5, in float; the
-  /// kBf16 bounds with BF16 weights.
+  /// kBf16 bounds with BF16 weights, the kInt8 ones with int8 weights.
   SelfTestResult checkSelfTest() const;
 
  private:
@@ -313,7 +326,10 @@ class PVLSTM {
       throw Error(p + ": a hardtanh limit or image size was given, but these belong to the 2D task and the file is 3D");
     if (options.hardtanhLimit) config_.hardtanhLimit = checkedHardtanh(*options.hardtanhLimit, p);
     if (options.imageSize) config_.imageSize = checkedImage(*options.imageSize, p);
+    if (options.bf16Weights && options.int8Weights)
+      throw Error(p + ": BF16 and int8 weights were both asked: they exclude each other");
     if (options.bf16Weights) convertWeightsToBf16();
+    if (options.int8Weights) quantizeWeightsToInt8();
   }
 
   static double checkedHardtanh(double v, const std::string& where) {
@@ -359,9 +375,12 @@ class PVLSTM {
     lin(dim, p.fcSpeedW_, p.fcSpeedB_);
     lin(config.crossing() ? 2 : 3, p.fcClassW_, p.fcClassB_);
     lin(dim, p.posEmbW_, p.posEmbB_);
-    p.config_.bf16Weights = false;
+    p.config_.bf16Weights = p.config_.int8Weights = false;
     p.config_.kernel = p.fileConfig_.kernel = p.speedEncoder_.kernel().kernel;
+    if (config.bf16Weights && config.int8Weights)
+      throw Error("PVLSTM::random: BF16 and int8 weights exclude each other");
     if (config.bf16Weights) p.convertWeightsToBf16();
+    if (config.int8Weights) p.quantizeWeightsToInt8();
     return p;
   }
 
@@ -563,6 +582,17 @@ class PVLSTM {
     }
   }
 
+  // LoadOptions::int8Weights, likewise.
+  void quantizeWeightsToInt8() {
+    if constexpr (!std::is_same<Scalar, float>::value) {
+      throw Error("int8 weights need a float model (PVLSTM<float>)");
+    } else {
+      for (Cell* c : {&speedEncoder_, &posEncoder_, &speedDecoder_, &classDecoder_})
+        if (!c->empty()) c->quantizeWeightsToInt8();
+      config_.int8Weights = true;
+    }
+  }
+
   ModelConfig config_, fileConfig_;
   Limits limits_;
   // classDecoder_ is the attribute decoder (3D) or the crossing decoder (2D), with its
@@ -646,11 +676,13 @@ SelfTestResult PVLSTM<Scalar_, Hidden>::checkSelfTest() const {
   r.boxTolerance = isDouble ? 1e-9 * std::max(1.0, st.predicted.cwiseAbs().maxCoeff())
                             : std::max(2 * st.f32Error, 1e-5);
   if (config_.bf16Weights) r.boxTolerance = cfg.crossing() ? kBf16BoxTolerance2D : kBf16BoxTolerance;
+  if (config_.int8Weights) r.boxTolerance = cfg.crossing() ? kInt8BoxTolerance2D : kInt8BoxTolerance;
   if (probs.size()) {
     const double f32 = cfg.crossing() ? st.f32CrossingError : st.f32AttrError;
     r.attributeError = (got.template cast<double>() - probs).cwiseAbs().maxCoeff();
     r.attributeTolerance = isDouble ? 1e-9 : std::max(2 * f32, 1e-5);
     if (config_.bf16Weights) r.attributeTolerance = kBf16AttributeTolerance;
+    if (config_.int8Weights) r.attributeTolerance = kInt8AttributeTolerance;
   }
   return r;
 }

@@ -5,10 +5,12 @@
 // Input layout: 2 option bytes, then the file.
 //   byte 0: bits 0-1 task override (none, 3D_bounding_box, 3D_bounding_box-attribute,
 //                    2D_bounding_box-intention)
-//           bits 2-3 horizon override (none, 1, 3, none)
+//           bits 2-3 horizon override (none, 1, 3, or 3: none, and bit 6 asks for
+//                    int8 weights rather than BF16)
 //           bits 4-5 decoder override (none, last_velocity, feedback, or 3: no decoder
 //                    override but a hardtanh limit of 0.5 px, the 2D task's)
-//           bit 6    bf16Weights (float model only; the double model always gets false)
+//           bit 6    bf16Weights, or int8Weights (above) (float model only; the double
+//                    model always gets false)
 //           bit 7    verifySelfTest = false (default true)
 //   byte 1: bits 0-1 clamp override (none, true, false, or 3: no clamp override but an
 //                    image size of 64 x 48 px, the 2D task's)
@@ -68,7 +70,9 @@ Choice choose(std::uint8_t a, std::uint8_t b) {
     case 3: c.options.hardtanhLimit = 0.5; break;
     default: break;
   }
-  c.options.bf16Weights = (a >> 6) & 1;
+  const bool reduced = (a >> 6) & 1, int8 = ((a >> 2) & 3) == 3;
+  c.options.bf16Weights = reduced && !int8;
+  c.options.int8Weights = reduced && int8;
   c.options.verifySelfTest = !((a >> 7) & 1);
   switch (b & 3) {
     case 1: c.options.clamp = true; break;
@@ -125,7 +129,7 @@ bboxpred::TrackBatch<Scalar> tracks(Eigen::Index observe, bool nearClamp) {
 template <typename Scalar>
 void run(const std::string& path, const Choice& c) {
   bboxpred::LoadOptions options = c.options;
-  if (!std::is_same<Scalar, float>::value) options.bf16Weights = false;
+  if (!std::is_same<Scalar, float>::value) options.bf16Weights = options.int8Weights = false;
   try {
     const auto model = bboxpred::PVLSTM<Scalar>::load(path, options);
     const bboxpred::ModelConfig& cfg = model.config();

@@ -15,7 +15,7 @@ namespace detail {
 BBOXPRED_INLINE KernelInfo baselineKernel(int* rank) {
   constexpr int bits = 32 * Simd<float>::size;
   int r = 0;
-  KernelInfo k{Kernel::baseline, "scalar", bits, false};
+  KernelInfo k{Kernel::baseline, "scalar", bits, false, BBOXPRED_AVX512VNNI == 1};
 #if BBOXPRED_AVX512BF16
   k.name = "avx512bf16", k.bf16Inputs = true, r = 4;
 #elif defined(EIGEN_VECTORIZE_AVX512)
@@ -62,7 +62,8 @@ BBOXPRED_INLINE KernelInfo kernelInfo(Kernel requested) {
                 (cpu.avx512bf16 ? "avx512bf16" : cpu.avx512 ? "avx512" : cpu.avx2 ? "avx2" : "none of the run-time kernels") +
                 ")");
   const int bits = requested == Kernel::avx2 ? 256 : 512;
-  return {requested, kernelName(requested), bits, requested == Kernel::avx512bf16};
+  return {requested, kernelName(requested), bits, requested == Kernel::avx512bf16,
+          requested != Kernel::avx2 && cpu.avx512vnni};
 #else
   if (requested == Kernel::automatic) return base;
   throw Error(source + " = " + kernelName(requested) +

@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <type_traits>
@@ -19,6 +20,14 @@
 #define BBOXPRED_AVX512BF16 1
 #else
 #define BBOXPRED_AVX512BF16 0
+#endif
+
+// The AVX512-VNNI int8 product kernel as the baseline; elsewhere int8 weights are widened.
+#if defined(__AVX512VNNI__) && defined(EIGEN_VECTORIZE_AVX512) && !defined(BBOXPRED_NO_AVX512VNNI) && \
+    BBOXPRED_X86_KERNELS
+#define BBOXPRED_AVX512VNNI 1
+#else
+#define BBOXPRED_AVX512VNNI 0
 #endif
 
 BBOXPRED_WARNINGS_PUSH
@@ -88,6 +97,62 @@ void packBf16Pairs(const Scalar* packed, Eigen::Index kRows, Eigen::Index blocks
       for (int i = 0; i < 4 * U; ++i)  // i = gate * U + unit
         dst[std::size_t(b * kRows * 4 * U + (k / 2) * 8 * U + 2 * i + (k % 2))] =
             floatToBf16(float(packed[std::size_t(b * kRows * 4 * U + k * 4 * U + i)]));
+}
+
+/// The int8 form of the recurrent rows of packGateWeights()'s float layout (rows
+/// [hOffset, hOffset + hp) of each block): symmetric, one scale per gate row (a gate's
+/// unit), q = round(127 w / max|w| of the row). Rows go by quads, the operand of
+/// vpdpbusd: dst[((b * quads + q) * 4 + g) * 4U + 4u + k % 4] for row k = 4q + k % 4
+/// of h; rows past hp are zero. scale[b][g][u] = max|w| / 127, and negSum[b][g][u] =
+/// -128 x the row's sum of q, which cancels the +128 offset of unsigned activations.
+template <int U>
+void packInt8Quads(const float* packed, Eigen::Index kRows, Eigen::Index hOffset, Eigen::Index hp,
+                   Eigen::Index blocks, std::int8_t* dst, float* scale, std::int32_t* negSum) {
+  const Eigen::Index quads = roundUp(hp, 4) / 4;
+  for (Eigen::Index b = 0; b < blocks; ++b) {
+    const float* w = packed + b * kRows * 4 * U + hOffset * 4 * U;  // row k of h at w + k * 4U
+    for (int i = 0; i < 4 * U; ++i) {  // i = gate * U + unit
+      float m = 0;
+      for (Eigen::Index k = 0; k < hp; ++k) m = std::max(m, std::abs(w[k * 4 * U + i]));
+      const float inv = m > 0 ? 127 / m : 0;
+      std::int32_t sum = 0;
+      for (Eigen::Index k = 0; k < hp; ++k) {
+        const float v = std::min(127.0f, std::max(-127.0f, std::nearbyint(w[k * 4 * U + i] * inv)));
+        const auto q = std::int8_t(v);
+        sum += q;
+        const int g = i / U, u = i % U;
+        dst[std::size_t(((b * quads + k / 4) * 4 + g) * 4 * U + 4 * u + k % 4)] = q;
+      }
+      scale[b * 4 * U + i] = m / 127;
+      negSum[b * 4 * U + i] = -128 * sum;
+    }
+  }
+}
+
+/// Quantizes one sequence's hidden state h[0, rows) for the int8 products: q = round(127
+/// h / max|h|), stored as q + 128 (unsigned, vpdpbusd's activation operand) by quads,
+/// rows past `rows` zero (128) up to 4 * quads. Returns the scale max|h| / 127 (1 for
+/// a state below 1e-30); NaN when h holds a NaN, so that it reaches the output.
+inline float quantizeHidden(const float* h, Eigen::Index rows, std::uint32_t* quads, Eigen::Index nQuads) {
+  float m = 0;
+  for (Eigen::Index k = 0; k < rows; ++k) {
+    const float a = std::abs(h[k]);
+    m = a > m || a != a ? a : m;  // a NaN sticks
+  }
+  if (m < 1e-30f) m = 0;  // a state this small adds nothing, and 127 / m would overflow
+  const float scale = m > 0 ? m / 127 : m == 0 ? 1.0f : m;
+  const float inv = 127 / (m > 0 ? m : 127.0f);
+  for (Eigen::Index q = 0; q < nQuads; ++q) {
+    std::uint32_t packed = 0;
+    for (int r = 0; r < 4; ++r) {
+      const Eigen::Index k = 4 * q + r;
+      float v = k < rows ? std::nearbyint(h[k] * inv) : 0.0f;
+      v = v != v ? -127.0f : std::min(127.0f, std::max(-127.0f, v));  // as vcvtps2dq, then the clamp
+      packed |= std::uint32_t(int(v) + 128) << (8 * r);
+    }
+    quads[q] = packed;
+  }
+  return scale;
 }
 
 /// The accumulators of a tile: [sequence][gate] packets.
@@ -184,6 +249,58 @@ EIGEN_ALWAYS_INLINE void gateTileBf16(const std::uint16_t* w, const float* init,
     for (int n = 0; n < NB; ++n)
       for (int g = 0; g < 4; ++g) pstoreu(out + (n * 4 + g) * U + s, acc[n][g]);
   }
+#endif
+}
+
+/// Gate pre-activations from int8 recurrent weights (packInt8Quads()) and quantized
+/// hidden states (quantizeHidden(): sequence n's quads at quads + n * ldq, its scale
+/// hScale[n]): out[n][g][u] = init + (sum_k q_w q_h) wScale[g][u] hScale[n], with the
+/// weights and states widened to float. Sums of integers are exact in float below 2^24
+/// (any hidden size up to 1040), so this gives the int32 products' numbers. `init` may
+/// alias `out`.
+template <int U, int NB>
+EIGEN_ALWAYS_INLINE void gateTileInt8Widened(const std::int8_t* w, const float* init, Eigen::Index initStride,
+                                             const std::uint32_t* quads, Eigen::Index ldq, const float* hScale,
+                                             const float* wScale, Eigen::Index nQuads, float* out) {
+  using namespace Eigen::internal;
+  using Packet = Simd<float>::Packet;
+  constexpr int P = Simd<float>::size;
+  for (int s = 0; s < U; s += P) {
+    TileAcc<float, NB> acc;
+    for (int n = 0; n < NB; ++n)
+      for (int g = 0; g < 4; ++g) acc[n][g] = pset1<Packet>(0.0f);
+    alignas(64) float wf[4][4 * P];
+    float zq[NB * 4];
+    for (Eigen::Index q = 0; q < nQuads; ++q) {
+      const std::int8_t* wq = w + q * 16 * U;
+      for (int g = 0; g < 4; ++g)
+        for (int u = 0; u < P; ++u)
+          for (int r = 0; r < 4; ++r) wf[r][g * P + u] = float(wq[g * 4 * U + 4 * (s + u) + r]);
+      for (int n = 0; n < NB; ++n)
+        for (int r = 0; r < 4; ++r) zq[n * 4 + r] = float(int((quads[n * ldq + q] >> (8 * r)) & 0xffu) - 128);
+      for (int r = 0; r < 4; ++r) accumulateRow<float, P, NB>(acc, wf[r], zq, 4, r);
+    }
+    for (int n = 0; n < NB; ++n)
+      for (int g = 0; g < 4; ++g) {
+        const Packet sc = pmul(ploadu<Packet>(wScale + g * U + s), pset1<Packet>(hScale[n]));
+        pstoreu(out + (n * 4 + g) * U + s, pmadd(acc[n][g], sc, ploadu<Packet>(init + n * initStride + g * U + s)));
+      }
+  }
+}
+
+/// gateTileInt8Widened(), with AVX512-VNNI int32 products (vpdpbusd) where this
+/// translation unit is compiled for them. negSum: packInt8Quads()'s.
+template <int U, int NB>
+EIGEN_ALWAYS_INLINE void gateTileInt8(const std::int8_t* w, const float* init, Eigen::Index initStride,
+                                      const std::uint32_t* quads, Eigen::Index ldq, const float* hScale,
+                                      const float* wScale, const std::int32_t* negSum, Eigen::Index nQuads,
+                                      float* out) {
+#if BBOXPRED_AVX512VNNI
+  static_assert(U == 16, "the AVX512-VNNI kernel works on 16 units");
+  x86::avx512::gateTileInt8Products<NB>(w, init, initStride, quads, ldq, hScale, wScale, negSum, nQuads, out);
+#else
+  (void)negSum;
+  gateTileInt8Widened<U, NB>(w, init, initStride, quads, ldq, hScale, wScale, nQuads, out);
 #endif
 }
 

@@ -1,4 +1,5 @@
-// bboxpred — internals: x86 kernels chosen at run time (AVX2, AVX-512, AVX512-BF16).
+// bboxpred — internals: x86 kernels chosen at run time (AVX2, AVX-512, AVX512-BF16,
+// AVX512-VNNI).
 //
 // A binary built without -march (a distribution package, a shipped AV binary) is
 // compiled for SSE2. These kernels are compiled with target attributes instead, so the
@@ -11,6 +12,7 @@
 #include <Eigen/Core>
 
 #include <cstdint>
+#include <limits>
 
 #if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__)) && \
     !defined(EIGEN_DONT_VECTORIZE)
@@ -37,6 +39,8 @@ BBOXPRED_WARNINGS_PUSH
 #define BBOXPRED_TARGET_AVX512 __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma")))
 #define BBOXPRED_TARGET_AVX512BF16 \
   __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx512bf16,avx2,fma")))
+#define BBOXPRED_TARGET_AVX512VNNI \
+  __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx512vnni,avx2,fma")))
 
 namespace bboxpred {
 namespace detail {
@@ -47,6 +51,7 @@ struct CpuFeatures {
   bool avx2 = false;        ///< AVX2 and FMA, with the YMM state enabled
   bool avx512 = false;      ///< AVX-512 F, BW, DQ and VL, with the ZMM state enabled
   bool avx512bf16 = false;  ///< and AVX512-BF16
+  bool avx512vnni = false;  ///< AVX-512 and AVX512-VNNI (int8 products)
 };
 
 inline CpuFeatures cpuFeatures() {
@@ -62,6 +67,7 @@ inline CpuFeatures cpuFeatures() {
   f.avx2 = ymm && fma && (b & (1u << 5));
   const bool avx512 = (b & (1u << 16)) && (b & (1u << 17)) && (b & (1u << 30)) && (b & (1u << 31));
   f.avx512 = f.avx2 && zmm && avx512;
+  f.avx512vnni = f.avx512 && (c & (1u << 11));
   if (f.avx512 && __get_cpuid_count(7, 1, &a, &b, &c, &d)) f.avx512bf16 = a & (1u << 5);
   return f;
 }
@@ -195,6 +201,75 @@ BBOXPRED_TARGET_AVX512BF16 void gateTileBf16Products(const std::uint16_t* w, con
   }
   for (int n = 0; n < NB; ++n)
     for (int g = 0; g < 4; ++g) _mm512_storeu_ps(out + (n * 4 + g) * U, acc[n][g]);
+}
+
+/// detail::quantizeHidden() in AVX-512: the same bytes and scale.
+BBOXPRED_TARGET_AVX512 inline float quantizeHidden(const float* h, Eigen::Index rows, std::uint32_t* quads,
+                                                   Eigen::Index nQuads) {
+  const auto tailMask = [&](Eigen::Index k) {
+    return __mmask16(k + 16 <= rows ? 0xffffu : k < rows ? (1u << (rows - k)) - 1 : 0u);
+  };
+  __m512 m = _mm512_setzero_ps();
+  __mmask16 nan = 0;
+  for (Eigen::Index k = 0; k < rows; k += 16) {
+    const __m512 v = _mm512_maskz_loadu_ps(tailMask(k), h + k);
+    nan |= _mm512_cmp_ps_mask(v, v, _CMP_UNORD_Q);
+    m = _mm512_max_ps(m, _mm512_abs_ps(v));
+  }
+  float mx = nan ? std::numeric_limits<float>::quiet_NaN() : _mm512_reduce_max_ps(m);
+  if (mx < 1e-30f) mx = 0;
+  const float scale = mx > 0 ? mx / 127 : mx == 0 ? 1.0f : mx;
+  const __m512 inv = _mm512_set1_ps(127 / (mx > 0 ? mx : 127.0f));
+  const __m512i lo = _mm512_set1_epi32(-127), hi = _mm512_set1_epi32(127), offset = _mm512_set1_epi32(128);
+  for (Eigen::Index q = 0; q < nQuads; q += 4) {
+    const __m512 v = _mm512_mul_ps(_mm512_maskz_loadu_ps(tailMask(4 * q), h + 4 * q), inv);
+    const __m512i i = _mm512_add_epi32(_mm512_min_epi32(hi, _mm512_max_epi32(lo, _mm512_cvtps_epi32(v))), offset);
+    const __mmask8 store = __mmask8(q + 4 <= nQuads ? 0xfu : (1u << (nQuads - q)) - 1);
+    _mm_mask_storeu_epi32(quads + q, store, _mm512_cvtepi32_epi8(i));
+  }
+  return scale;
+}
+
+/// detail::gateTileInt8() with AVX512-VNNI products (vpdpbusd) on blocks of 16 units.
+template <int NB>
+BBOXPRED_TARGET_AVX512VNNI void gateTileInt8Products(const std::int8_t* w, const float* init, Eigen::Index initStride,
+                                                     const std::uint32_t* quads, Eigen::Index ldq, const float* hScale,
+                                                     const float* wScale, const std::int32_t* negSum,
+                                                     Eigen::Index nQuads, float* out) {
+  constexpr int U = 16;
+  __m512i acc[NB][4];
+#pragma GCC unroll 8
+  for (int n = 0; n < NB; ++n)
+#pragma GCC unroll 4
+    for (int g = 0; g < 4; ++g) acc[n][g] = _mm512_setzero_si512();
+  for (Eigen::Index q = 0; q < nQuads; ++q) {
+    const std::int8_t* wq = w + q * 16 * U;
+    const __m512i w0 = _mm512_loadu_si512(wq), w1 = _mm512_loadu_si512(wq + 4 * U);
+    const __m512i w2 = _mm512_loadu_si512(wq + 8 * U), w3 = _mm512_loadu_si512(wq + 12 * U);
+#pragma GCC unroll 8
+    for (int n = 0; n < NB; ++n) {
+      const __m512i x = _mm512_set1_epi32(int(quads[n * ldq + q]));
+      acc[n][0] = _mm512_dpbusd_epi32(acc[n][0], x, w0);
+      acc[n][1] = _mm512_dpbusd_epi32(acc[n][1], x, w1);
+      acc[n][2] = _mm512_dpbusd_epi32(acc[n][2], x, w2);
+      acc[n][3] = _mm512_dpbusd_epi32(acc[n][3], x, w3);
+    }
+  }
+  // The sums go through memory: with the dequantization in the same loop, GCC keeps the
+  // accumulators in memory throughout (the kernel ran at half speed). `init` may alias
+  // `out`, so not through `out`.
+  alignas(64) std::int32_t sums[NB * 4 * U];
+#pragma GCC unroll 8
+  for (int n = 0; n < NB; ++n)
+#pragma GCC unroll 4
+    for (int g = 0; g < 4; ++g) _mm512_store_si512(sums + (n * 4 + g) * U, acc[n][g]);
+  for (int n = 0; n < NB; ++n)
+    for (int g = 0; g < 4; ++g) {
+      const __m512 sc = _mm512_mul_ps(_mm512_loadu_ps(wScale + g * U), _mm512_set1_ps(hScale[n]));
+      const __m512i sum = _mm512_add_epi32(_mm512_load_si512(sums + (n * 4 + g) * U), _mm512_loadu_si512(negSum + g * U));
+      _mm512_storeu_ps(out + (n * 4 + g) * U,
+                       _mm512_fmadd_ps(_mm512_cvtepi32_ps(sum), sc, _mm512_loadu_ps(init + n * initStride + g * U)));
+    }
 }
 }  // namespace avx512
 
