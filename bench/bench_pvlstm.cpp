@@ -12,11 +12,11 @@
 //                          with BBOXPRED_PEAK_GFLOPS_F64). Unset: measured once by the
 //                          FMA micro-kernel below.
 //
-// Rows: pvlstm/<f32|f64|bf16>/H<size>[dyn]/<shape>[/ws2]/batch:N[/threads:2]. Shapes:
+// Rows: pvlstm/<f32|f64|bf16|i8>/H<size>[dyn]/<shape>[/ws2]/batch:N[/threads:2]. Shapes:
 // o4p4_attr and o15p60 are 3D (6-wide boxes in metres), o16p16_cross the public code's
 // 2D task on JAAD (4-wide boxes in pixels, hardtanh velocities fed back, the crossing
-// head). bf16 is
-// the float model with LoadOptions::bf16Weights; ws2 is one predict() call on a
+// head). bf16 and i8 are
+// the float model with LoadOptions::bf16Weights or int8Weights; ws2 is one predict() call on a
 // workspace with a helper thread (makeWorkspace(batch, 2)); threads:2 is two
 // independent batches at once, one per Google Benchmark thread.
 //
@@ -248,8 +248,11 @@ std::string weightsFile(const std::string& dir, const Shape& shape, Index hidden
   return dir + (is2D(shape) ? "/pvlstm2d_h" : "/pvlstm_h") + std::to_string(hidden) + ".safetensors";
 }
 
+// The weights' form of a float model: as loaded, LoadOptions::bf16Weights or int8Weights.
+enum Form { kFloat, kBf16, kInt8 };
+
 template <typename Scalar, int Hidden>
-PVLSTM<Scalar, Hidden> makeModel(const Shape& shape, Index hidden, bool bf16) {
+PVLSTM<Scalar, Hidden> makeModel(const Shape& shape, Index hidden, Form form) {
   const bboxpred::Task task = shape.task;
   const std::string dir = dataDir();
   if (dir.empty()) {
@@ -262,7 +265,8 @@ PVLSTM<Scalar, Hidden> makeModel(const Shape& shape, Index hidden, bool bf16) {
     c.hiddenSize = hidden;
     c.observe = shape.observe;
     c.horizon = shape.horizon;
-    c.bf16Weights = bf16;
+    c.bf16Weights = form == kBf16;
+    c.int8Weights = form == kInt8;
     return PVLSTM<Scalar, Hidden>::random(c, kRandomSeed);
   }
   // The task and horizon are fixed per model object, so each shape loads its own;
@@ -271,16 +275,17 @@ PVLSTM<Scalar, Hidden> makeModel(const Shape& shape, Index hidden, bool bf16) {
   bboxpred::LoadOptions o;
   o.task = task;
   o.horizon = shape.horizon;
-  o.bf16Weights = bf16;
+  o.bf16Weights = form == kBf16;
+  o.int8Weights = form == kInt8;
   return PVLSTM<Scalar, Hidden>::load(weightsFile(dir, shape, hidden), o);
 }
 
 // Loaded once per (scalar, size, shape, weight type) and shared by every batch size
 // and thread: predict() is const, the model is immutable.
-template <typename Scalar, int Hidden, int HSize, int S, bool Bf16>
+template <typename Scalar, int Hidden, int HSize, int S, Form F>
 const PVLSTM<Scalar, Hidden>& model() {
-  static_assert(!Bf16 || std::is_same_v<Scalar, float>, "BF16 weights are for float models");
-  static const PVLSTM<Scalar, Hidden> m = makeModel<Scalar, Hidden>(kShapes[S], HSize, Bf16);
+  static_assert(F == kFloat || std::is_same_v<Scalar, float>, "BF16 and int8 weights are for float models");
+  static const PVLSTM<Scalar, Hidden> m = makeModel<Scalar, Hidden>(kShapes[S], HSize, F);
   return m;
 }
 
@@ -352,12 +357,12 @@ const TrackBatch<float>& allTracks(Index observe, Index dim) {
 
 // ---------------------------------------------------------------------------------
 
-template <typename Scalar, int Hidden, int HSize, int S, bool Bf16>
+template <typename Scalar, int Hidden, int HSize, int S, Form F>
 void BM_PVLSTM(benchmark::State& state, int workspaceThreads) {
   const Shape& shape = kShapes[S];
   const Index batch = state.range(0);
   try {
-    const auto& m = model<Scalar, Hidden, HSize, S, Bf16>();
+    const auto& m = model<Scalar, Hidden, HSize, S, F>();
     // The first `batch` tracks, so that every batch size and PyTorch see the same ones.
     const TrackBatch<Scalar> obs = allTracks(shape.observe, m.config().boxDim()).leftCols(batch * shape.observe).template cast<Scalar>();
     const double flops = m.flopsPerPedestrian(shape.observe, shape.horizon);
@@ -402,13 +407,13 @@ const char* scalarName() {
 
 // threads: Google Benchmark threads, each with its own batch; workspaceThreads: the
 // threads of each predict() call's workspace.
-template <typename Scalar, int Hidden, int HSize, int S, bool Bf16 = false>
+template <typename Scalar, int Hidden, int HSize, int S, Form F = kFloat>
 void add(const std::vector<long>& batches, int threads = 1, int workspaceThreads = 1) {
-  const std::string name = std::string("pvlstm/") + (Bf16 ? "bf16" : scalarName<Scalar>()) + "/H" +
+  const std::string name = std::string("pvlstm/") + (F == kBf16 ? "bf16" : F == kInt8 ? "i8" : scalarName<Scalar>()) + "/H" +
                            std::to_string(HSize) + (Hidden == Eigen::Dynamic ? "dyn" : "") + "/" + kShapes[S].name +
                            (workspaceThreads > 1 ? "/ws" + std::to_string(workspaceThreads) : std::string());
   auto* b = benchmark::RegisterBenchmark(name.c_str(), [workspaceThreads](benchmark::State& state) {
-    BM_PVLSTM<Scalar, Hidden, HSize, S, Bf16>(state, workspaceThreads);
+    BM_PVLSTM<Scalar, Hidden, HSize, S, F>(state, workspaceThreads);
   });
   b->ArgName("batch")->UseRealTime()->Unit(benchmark::kMicrosecond);
   for (const long n : batches) b->Arg(n);
@@ -436,20 +441,25 @@ const bool registered = [] {
   add<float, 512, 512, kLong>(kBatches);
   // BF16 weights: half the weight bytes per step, at the accuracy cost that
   // scripts/bench.sh measures with `bboxpred predict --bf16`.
-  add<float, 512, 512, kNuScenes, true>(kBatches);
-  add<float, 512, 512, kLong, true>(kBatches);
-  add<float, 256, 256, kNuScenes, true>(kBatches);
+  add<float, 512, 512, kNuScenes, kBf16>(kBatches);
+  add<float, 512, 512, kLong, kBf16>(kBatches);
+  add<float, 256, 256, kNuScenes, kBf16>(kBatches);
   // Two threads on one call (latency): the workspace's helper takes half the batch,
   // or at small batches one encoder and one decoder.
   add<float, 512, 512, kNuScenes>(kBatches, 1, 2);
-  add<float, 512, 512, kNuScenes, true>({1, 64}, 1, 2);
+  add<float, 512, 512, kNuScenes, kBf16>({1, 64}, 1, 2);
   // Two threads: two independent batches at once, one per core (throughput).
   add<float, 512, 512, kNuScenes>(kBatches, 2);
   add<float, 512, 512, kLong>({1, 64}, 2);
   // The 2D task (issue 12), last so that the 3D rows run as before: float and BF16
   // weights, one thread, the 3D batches.
   add<float, 512, 512, kJaad>(kBatches);
-  add<float, 512, 512, kJaad, true>(kBatches);
+  add<float, 512, 512, kJaad, kBf16>(kBatches);
+  // int8 recurrent weights (VNNI products where the CPU has them), last again.
+  add<float, 512, 512, kNuScenes, kInt8>(kBatches);
+  add<float, 512, 512, kLong, kInt8>(kBatches);
+  add<float, 512, 512, kJaad, kInt8>(kBatches);
+  add<float, 512, 512, kNuScenes, kInt8>({1, 64}, 1, 2);
 
   benchmark::AddCustomContext("bboxpred_weights", dataDir().empty()
                                                       ? "PVLSTM::random(seed " + std::to_string(kRandomSeed) + ")"
@@ -466,6 +476,8 @@ const bool registered = [] {
   // The bound the library documents for BF16 self-tests, against which the report
   // judges the measured BF16 error (taken from here so that it cannot drift).
   benchmark::AddCustomContext("bboxpred_bf16_box_tolerance", std::to_string(PVLSTM<float>::kBf16BoxTolerance));
+  benchmark::AddCustomContext("bboxpred_int8_box_tolerance", std::to_string(PVLSTM<float>::kInt8BoxTolerance));
+  benchmark::AddCustomContext("bboxpred_int8_products", defaultKernel().int8Products ? "true" : "false");
   benchmark::AddCustomContext("bboxpred_simd_floats", std::to_string(defaultKernel().floatBits / 32));
   benchmark::AddCustomContext("bboxpred_kernel", defaultKernel().name);
   return true;

@@ -662,6 +662,23 @@ def test_model_config_and_options():
         bboxpred.PVLSTM.load(ATTR_FIXTURE, bf16=True, dtype=np.float64)
 
 
+def test_int8_weights():
+    m = bboxpred.PVLSTM.load(ATTR_FIXTURE, int8=True)
+    assert m.config["int8_weights"] and not m.config["bf16_weights"]
+    assert isinstance(m.config["int8_products"], bool)
+    st = m.self_test
+    boxes, attrs = m.predict(st["observed"])
+    err = np.abs(boxes - st["predicted"]).max()
+    assert 0 < err < 2e-2  # quantized, and within the sanity bound
+    assert m.check_self_test()["passed"]
+    widened = bboxpred.PVLSTM.load(ATTR_FIXTURE, int8=True, kernel="baseline")
+    assert np.abs(widened.predict(st["observed"])[0] - boxes).max() < 1e-4  # the same scheme on every kernel
+    with pytest.raises(bboxpred.Error, match="int8 weights need a float model"):
+        bboxpred.PVLSTM.load(ATTR_FIXTURE, int8=True, dtype=np.float64)
+    with pytest.raises(bboxpred.Error, match="exclude each other"):
+        bboxpred.PVLSTM.load(ATTR_FIXTURE, int8=True, bf16=True)
+
+
 def test_workspaces():
     m = bboxpred.PVLSTM.load(ATTR_FIXTURE)
     obs = np.repeat(m.self_test["observed"], 30, axis=0)

@@ -135,6 +135,8 @@ class ModelConfig(TypedDict, total=False):
     input_frame: str
     position_encoder: bool
     bf16_weights: bool
+    int8_weights: bool
+    int8_products: bool
     kernel: str
     dtype: str
     threads: int
@@ -147,7 +149,7 @@ class PVLSTM:
              decoder: str | None = None, bf16: bool = False, threads: int = 1, *,
              dtype: npt.DTypeLike = "float32", clamp: bool | None = None, input_frame: str | None = None,
              kernel: str | None = None, verify_self_test: bool = True, hardtanh_limit: float | None = None,
-             image_size: tuple[float, float] | None = None) -> PVLSTM: ...
+             image_size: tuple[float, float] | None = None, int8: bool = False) -> PVLSTM: ...
     @property
     def config(self) -> ModelConfig: ...
     @property

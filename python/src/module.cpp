@@ -716,7 +716,7 @@ class Model {
                     std::optional<std::string> decoder, bool bf16, int threads, const py::object& dtype,
                     std::optional<bool> clamp, std::optional<std::string> inputFrame, std::optional<std::string> kernel,
                     bool verifySelfTest, std::optional<double> hardtanhLimit,
-                    std::optional<std::pair<double, double>> imageSize) {
+                    std::optional<std::pair<double, double>> imageSize, bool int8) {
     const std::string p = pathString(path);
     const py::dtype dt = py::dtype::from_args(dtype);
     if (dt.kind() != 'f' || (dt.itemsize() != 4 && dt.itemsize() != 8))
@@ -732,6 +732,7 @@ class Model {
     o.hardtanhLimit = hardtanhLimit;
     if (imageSize) o.imageSize = bboxpred::ImageSize{imageSize->first, imageSize->second};
     o.bf16Weights = bf16;
+    o.int8Weights = int8;
     o.verifySelfTest = verifySelfTest;
     Model m;
     m.threads_ = threads;
@@ -763,6 +764,8 @@ class Model {
     d["input_frame"] = bboxpred::inputFrameName(c.inputFrame);
     d["position_encoder"] = c.positionEncoder;
     d["bf16_weights"] = c.bf16Weights;
+    d["int8_weights"] = c.int8Weights;
+    d["int8_products"] = c.int8Weights && f_->kernel().int8Products;
     d["kernel"] = kernelName();
     d["dtype"] = f_ ? "float32" : "float64";
     d["threads"] = threads_;
@@ -1053,11 +1056,13 @@ accuracy_all_steps, per_step [T], confusion and confusion_all_steps [3, 3] int64
                   py::kw_only(), py::arg("dtype") = "float32", py::arg("clamp") = py::none(),
                   py::arg("input_frame") = py::none(), py::arg("kernel") = py::none(),
                   py::arg("verify_self_test") = true, py::arg("hardtanh_limit") = py::none(),
-                  py::arg("image_size") = py::none(),
+                  py::arg("image_size") = py::none(), py::arg("int8") = false,
                   R"(Loads a bboxpred weights file (safetensors) and checks its self-test.
 task: '3D_bounding_box', '3D_bounding_box-attribute' or '2D_bounding_box-intention' (a
 4-wide file is the 2D task); horizon: default T_pred;
 decoder: 'last_velocity' or 'feedback'; bf16: BF16 LSTM weights (float32 only);
+int8: int8 recurrent LSTM weights and hidden states quantized per step (float32 only,
+not with bf16; AVX512-VNNI products where the CPU has them);
 threads: 1, or 2 for a helper thread per workspace; dtype: float32 or float64 (the
 model's scalar type); clamp, input_frame ('absolute', 'last_observed'), kernel
 ('automatic', 'baseline', 'avx2', 'avx512', 'avx512bf16'), and for the 2D task
