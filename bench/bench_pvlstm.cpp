@@ -193,6 +193,31 @@ void BM_PeakFma(benchmark::State& state) {
                                                      benchmark::Counter::kAvgThreads);
 }
 
+#if BBOXPRED_X86_KERNELS
+// The int8 roofline: 24 independent vpdpbusd chains (the int8 kernel's register tile),
+// 64 multiply-adds each. GOP/s counts a multiply-add as 2 operations, as GFLOP/s does.
+BBOXPRED_TARGET_AVX512VNNI __attribute__((noinline)) std::int32_t vnniRounds(long rounds) {
+  __m512i acc[24];
+  for (int k = 0; k < 24; ++k) acc[k] = _mm512_set1_epi32(k);
+  const __m512i x = _mm512_set1_epi8(3), w = _mm512_set1_epi8(-2);
+  for (long r = 0; r < rounds; ++r)
+    for (int k = 0; k < 24; ++k) __asm__ volatile("vpdpbusd %1, %2, %0" : "+v"(acc[k]) : "v"(w), "v"(x));
+  for (int k = 1; k < 24; ++k) acc[0] = _mm512_add_epi32(acc[0], acc[k]);
+  return _mm512_reduce_add_epi32(acc[0]);
+}
+
+void BM_PeakVnni(benchmark::State& state) {
+  if (!bboxpred::detail::x86::cpuFeatures().avx512vnni) {
+    state.SkipWithError("this CPU has no AVX512-VNNI");
+    return;
+  }
+  for (auto _ : state) benchmark::DoNotOptimize(vnniRounds(kPeakRounds));
+  state.counters["GOP/s"] = benchmark::Counter(double(kPeakRounds) * 24 * 64 * 2 * 1e-9,
+                                               benchmark::Counter::kIsIterationInvariantRate |
+                                                   benchmark::Counter::kAvgThreads);
+}
+#endif
+
 // ---------------------------------------------------------------------------------
 // Streaming read: at batch 1 every weight is used once per step, so the forward pass
 // can be no faster than reading its weights (`PVLSTM::flopsPerPedestrian` / 2 floats
@@ -427,6 +452,9 @@ const bool registered = [] {
       p->UseRealTime()->Unit(benchmark::kMicrosecond);
       if (t > 1) p->Threads(t);
     }
+#if BBOXPRED_X86_KERNELS
+  benchmark::RegisterBenchmark("peak_vnni/i8", &BM_PeakVnni)->UseRealTime()->Unit(benchmark::kMicrosecond);
+#endif
   // 16 MiB: the H = 512 model's float weights (all four cells); 64 MiB: more than the
   // last-level cache of most CPUs.
   for (const long mib : {16, 64})
