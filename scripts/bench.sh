@@ -6,7 +6,10 @@
 # writes docs/benchmarks.md and docs/benchmarks_latency.png. The shapes: 3D (H 64 to 512,
 # observe 4 / predict 4 with the attribute head; H 512 observe 15 / predict 60) and the
 # 2D task (H 512, observe 16 / predict 16, crossing head, hardtanh velocities fed back),
-# each on bboxpred, PyTorch and ONNX Runtime with the same weights and tracks.
+# each on bboxpred, PyTorch and ONNX Runtime with the same weights and tracks. The int8
+# anchors (H 512, each shape): bboxpred's int8 recurrent weights beside PyTorch's dynamic
+# quantization (bench_torch.py's i8 cases) and ONNX Runtime on an int8 export
+# (tools/bench_onnx.py's _i8 models).
 #
 #   scripts/bench.sh [--quick] [--torch-blas openblas|system] [--keep-openblas-env]
 #                    [--build-dir DIR]
@@ -43,7 +46,7 @@ while [ $# -gt 0 ]; do
     --torch-blas) TORCH_BLAS=${2:?--torch-blas needs openblas or system}; shift ;;
     --keep-openblas-env) KEEP_OPENBLAS_ENV=1 ;;
     --build-dir) BUILD=${2:?--build-dir needs a directory}; shift ;;
-    -h|--help) sed -n '2,31p' "$0"; exit 0 ;;
+    -h|--help) sed -n '/^set -eu$/q; 2,$p' "$0"; exit 0 ;;
     *) echo "bench.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
   shift
@@ -158,7 +161,7 @@ TORCH1_CMD="${TORCH_ENV:+$TORCH_ENV }$PYTHON tools/bench_torch.py run --data $DA
 # Two threads only where the C++ side has two-thread rows.
 TORCH2_CMD="${TORCH_ENV:+$TORCH_ENV }$PYTHON tools/bench_torch.py run --data $DATA --threads 2 --filter '^pvlstm/f32/H512/(o4p4_attr|o15p60/batch:(1|64)$)' $TORCH_ARGS -o $OUT/torch2.json"
 # The targets' rows (one thread, H = 512, observe 4 / predict 4 + attributes, batches
-# 1 and 64, float and BF16) on each build and kernel, one run right after the other.
+# 1 and 64, float, BF16 and int8) on each build and kernel, one run right after the other.
 # KERNEL_RUNS: "build:BBOXPRED_KERNEL" pairs; the native build on its own kernel first.
 KERNEL_RUNS="native:automatic generic:automatic"
 for k in $FORCED_KERNELS; do KERNEL_RUNS="$KERNEL_RUNS generic:$k"; done
@@ -166,11 +169,11 @@ kernel_json() { echo "$OUT/kernel_${1%%:*}_${1#*:}.json"; }
 kernel_cmd() {
   case "${1%%:*}" in native) bin=$BENCH_BIN ;; *) bin=$GENERIC_BIN ;; esac
   echo "BBOXPRED_KERNEL=${1#*:} BBOXPRED_BENCH_DATA=$DATA $bin" \
-    "--benchmark_filter='^pvlstm/(f32|bf16)/H512/o4p4_attr/batch:(1|64)/real_time\$' $GB_ARGS" \
+    "--benchmark_filter='^pvlstm/(f32|bf16|i8)/H512/o4p4_attr/batch:(1|64)/real_time\$' $GB_ARGS" \
     "--benchmark_out=$(kernel_json "$1") --benchmark_out_format=json"
 }
 # The ONNX Runtime anchor: its npm package (the install script only fetches GPU
-# providers, which are not needed), the model exported to ONNX, one thread.
+# providers, which are not needed), the model exported to ONNX (float and int8), one thread.
 ORT_VERSION=${ORT_VERSION:-1.30.0}
 ORT_DIR="$BUILD/onnxruntime"
 ORT_EXPORT_CMD="$PYTHON tools/bench_onnx.py --data $DATA"

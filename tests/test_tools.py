@@ -1454,6 +1454,143 @@ def test_weights_card_evaluates_a_relocated_test_set_and_marks_previous_files():
         assert text.startswith("## `previous/old.safetensors`") and "not the model to use" in text, text
 
 
+def _bench_doc(path: str, doc: dict) -> str:
+    with open(path, "w") as f:
+        json.dump(doc, f)
+    return path
+
+
+def _gbench_row(name: str, us_per_ped: float) -> dict:
+    """A Google Benchmark row of bench_pvlstm with the counters bench_report reads, its
+    GFLOP/s consistent with bench_torch's FLOP count (which the report checks)."""
+    import bench_report
+    import bench_torch
+    m = bench_report.NAME.match(name)
+    flops = bench_torch.Case(m["dtype"], int(m["hidden"]), bench_torch.SHAPES_BY_NAME[m["shape"]],
+                             int(m["batch"])).flops_per_pedestrian()
+    return {"name": f"{name}/real_time", "run_name": f"{name}/real_time", "run_type": "iteration", "repetitions": 1,
+            "threads": 1, "us_per_ped": us_per_ped, "GFLOP/s": flops / us_per_ped * 1e-3, "pct_peak": 50.0,
+            "peak_GFLOPs": 100.0}
+
+
+def _timing_row(dtype: str, shape: str, batch: int, us_per_ped: float, error: float) -> dict:
+    """A bench_torch.py run (or bench_onnxruntime.mjs) result row."""
+    import bench_torch
+    s = bench_torch.SHAPES_BY_NAME[shape]
+    return {"name": f"pvlstm/{dtype}/H512/{shape}/batch:{batch}", "dtype": dtype, "hidden": 512, "shape": shape,
+            "observe": s.observe, "horizon": s.horizon, "attribute": s.attribute, "batch": batch, "threads": 1,
+            "median_s": us_per_ped * batch * 1e-6, "min_s": us_per_ped * batch * 1e-6, "samples": 3,
+            "calls_per_sample": 1, "us_per_ped": us_per_ped, "gflops": 1.0, "max_abs_error": error,
+            "crossing": s.crossing}
+
+
+def _torch_doc(rows: list[dict], **extra: object) -> dict:
+    return {"implementation": "pytorch", "torch_version": "1.13", "torch_config": "BLAS_INFO=open", "blas_loaded": "x",
+            "openblas_core": None, "selftest_max_abs_error": {"f32/H512": 1e-6}, "env": {}, "threads": 1,
+            "results": rows, **extra}
+
+
+def _bench_report(argv: list[str]) -> None:
+    """bench_report.main(argv), which must succeed, without its "wrote" line or
+    matplotlib's notes on the plot's empty panels."""
+    import bench_report
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        code = bench_report.main(argv)
+    assert code == 0, err.getvalue()
+
+
+def test_bench_report_int8_table_and_targets():
+    with tempfile.TemporaryDirectory() as d:
+        cpp_rows = [_gbench_row(n, us) for n, us in (
+            ("pvlstm/f32/H512/o4p4_attr/batch:1", 800.0), ("pvlstm/f32/H512/o4p4_attr/batch:64", 180.0),
+            ("pvlstm/bf16/H512/o4p4_attr/batch:64", 90.0), ("pvlstm/i8/H512/o4p4_attr/batch:1", 250.0),
+            ("pvlstm/i8/H512/o4p4_attr/batch:64", 30.0), ("pvlstm/i8/H512/o4p4_attr/ws2/batch:64", 20.0),
+            # No float row of this shape, and no PyTorch or ONNX Runtime row: "–" cells.
+            ("pvlstm/i8/H512/o15p60/batch:64", 50.0), ("pvlstm/i8/H512/o16p16_cross/batch:1", 400.0))]
+        context = {"bboxpred_int8_products": "true", "bboxpred_int8_box_tolerance": "0.250000"}
+        cpp = _bench_doc(os.path.join(d, "cpp.json"), {"context": context, "benchmarks": cpp_rows})
+        torch_json = _bench_doc(os.path.join(d, "torch.json"), _torch_doc(
+            [_timing_row("f32", "o4p4_attr", 64, 300.0, 1e-6), _timing_row("i8", "o4p4_attr", 64, 150.0, 0.007),
+             _timing_row("i8", "o16p16_cross", 1, 9000.0, 0.01)],
+            quantized_engine="onednn", int8_tolerance={"box_m": 0.1, "box_2d_px": 0.5, "crossing": 0.05}))
+        ort = _bench_doc(os.path.join(d, "ort.json"), {
+            "implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
+            "selftest_max_abs_error": 1e-6, "results": [_timing_row("f32", "o4p4_attr", 64, 200.0, 6e-6),
+                                                        _timing_row("i8", "o4p4_attr", 64, 100.0, 0.0014)]})
+        md, plot = os.path.join(d, "benchmarks.md"), os.path.join(d, "plot.png")
+        argv = ["--cpp", cpp, "--md", md, "--plot", plot, "--quick"]
+        _bench_report(argv + ["--torch", torch_json, "--ort", ort])
+        text = open(md).read()
+        assert "### int8 weights, 1 thread" in text and "used AVX512-VNNI products" in text, text
+        assert "`onednn` quantized engine" in text and "3D) is 0.25 m" in text, text
+        # bboxpred i8, f32, f32 / i8, BF16 / i8, PyTorch int8 and ratio, ONNX Runtime f32 and int8 and ratios.
+        assert ("| o4p4_attr | 64 | 30.0 | 180.0 | 6.00× | 3.00× | 150.0 | 5.00× | 200.0 | 6.67× | 100.0 | 3.33× | – "
+                "| 0.007 m | 0.0014 m |") in text, text
+        assert "| o15p60 | 64 | 50.0 | – | – | – | – | – | – | – | – | – | – | – | – |" in text, text
+        assert "| o16p16_cross | 1 | 400.0 | – | – | – | 9000.0 | 22.50× |" in text and "| 0.01 px | – |" in text, text
+        assert "| int8 weights, batch 64 ≤ 40 µs | 30.0 µs | met |" in text, text
+        assert "| int8 weights, batch 64: ≥ 5× faster than ONNX Runtime float32 | 6.67× | met |" in text, text
+        assert "| int8 weights, batch 1 ≤ 200 µs | 250.0 µs | **not met** |" in text, text
+        # The float-only tables keep out the int8 rows; the ws2 table takes them.
+        ort_section = text[text.index("### ONNX Runtime"):text.index("### 2D task")]
+        assert "| o4p4_attr | 512 | 64 | 200.0 |" in ort_section and "100.0" not in ort_section, ort_section
+        assert "| o4p4_attr | 512 | i8 | 64 | 30.0 | 20.0 |" in text, text
+
+        # Absent: no ONNX Runtime run, an older PyTorch JSON (no i8 case, no engine), a
+        # benchmark without the VNNI context and without the batch-1 int8 row.
+        cpp_rows = [r for r in cpp_rows if r["run_name"] != "pvlstm/i8/H512/o4p4_attr/batch:1/real_time"]
+        _bench_doc(cpp, {"context": {}, "benchmarks": cpp_rows})
+        _bench_doc(torch_json, _torch_doc([_timing_row("f32", "o4p4_attr", 64, 300.0, 1e-6)]))
+        _bench_report(argv + ["--torch", torch_json, "--ort", os.path.join(d, "none.json")])
+        text = open(md).read()
+        assert "may or may not have used VNNI products" in text and "PyTorch int8: not measured" in text, text
+        assert "ONNX Runtime: not measured" in text, text
+        assert "ONNX Runtime int8 µs/ped" not in text, text
+        assert "| o4p4_attr | 64 | 30.0 | 180.0 | 6.00× | 3.00× | – | – | – | – | – | – |" in text, text
+        assert "| int8 weights, batch 64: ≥ 5× faster than ONNX Runtime float32 | – | not measured |" in text, text
+        assert "| int8 weights, batch 1 ≤ 200 µs | – | not measured |" in text, text
+
+        # No int8 row anywhere: no section, the targets not measured.
+        _bench_doc(cpp, {"context": {}, "benchmarks": [r for r in cpp_rows if "/i8/" not in r["run_name"]]})
+        _bench_report(argv + ["--torch", torch_json])
+        text = open(md).read()
+        assert "### int8 weights" not in text and "| int8 weights, batch 64 ≤ 40 µs | – | not measured |" in text
+
+
+def test_bench_torch_int8_cases_pair_with_the_cpp_rows():
+    import bench_torch
+    names = {c.name for c in bench_torch.all_cases() if c.dtype == "i8"}
+    assert names == {f"pvlstm/i8/H512/{s}/batch:{b}" for s in ("o4p4_attr", "o15p60", "o16p16_cross")
+                     for b in bench_torch.BATCHES}, names
+    # The i8 cases need no float64 reference of their own: they share the f32 ones.
+    assert {(c.hidden, c.shape) for c in bench_torch.all_cases() if c.dtype == "i8"} <= \
+        {(c.hidden, c.shape) for c in bench_torch.all_cases() if c.dtype == "f32"}
+    engine = bench_torch.choose_quantized_engine(None)
+    assert engine in bench_torch.QUANTIZED_ENGINES and engine in torch.backends.quantized.supported_engines
+    try:
+        bench_torch.choose_quantized_engine("no-such-engine")
+    except ValueError as e:
+        assert "no-such-engine" in str(e), e
+    else:
+        raise AssertionError("an unsupported quantized engine was accepted")
+    # The quantized copy runs the module's forward, near the float one.
+    before = torch.backends.quantized.engine
+    torch.backends.quantized.engine = engine
+    try:
+        torch.manual_seed(0)
+        model = pvlstm_torch.PVLSTM(16).eval()
+        obs = torch.from_numpy(export_weights.synthetic_tracks(8, 4, 1)).float()
+        with torch.inference_mode():
+            speed, pos = pvlstm_torch.boxes_to_inputs(obs)
+            want, want_attrs = model(speed, pos, 4, "last_velocity", attribute=True)
+            got, attrs = bench_torch.quantize(model)(speed, pos, 4, "last_velocity", attribute=True)
+    finally:
+        torch.backends.quantized.engine = before
+    assert got.shape == want.shape and attrs.shape == want_attrs.shape
+    assert 0 < float((got - want).abs().max()) < bench_torch.INT8_BOX_TOLERANCE
+
+
 def main(argv: list[str]) -> int:
     tests = [(n, f) for n, f in globals().items() if n.startswith("test_") and callable(f)]
     if argv:

@@ -2,7 +2,7 @@
 """Exports the benchmark's PV-LSTM weights to ONNX, for the ONNX Runtime anchor of
 scripts/bench.sh (tools/bench_onnxruntime.mjs times the files).
 
-    /usr/bin/python3 tools/bench_onnx.py --data DIR [--hidden 512]
+    /usr/bin/python3 tools/bench_onnx.py --data DIR [--hidden 512] [--no-int8]
 
 For each benchmark shape (bench_torch.SHAPES) of each hidden size, writes
 DIR/onnx_h<H>_<shape>.onnx: PyTorch float32 on `observed` [N, T_obs, 6] (N dynamic)
@@ -16,6 +16,19 @@ forward on pvlstm2d_h512.safetensors: `observed` [N, 16, 4] in pixels to `boxes`
 [N, 16, 4] and `crossing` [N, 16, 2], the hardtanh velocities fed back, the image
 clamp. The feedback loop traces to a fixed chain of steps, which is exact for the
 fixed horizon.
+
+Beside each, DIR/onnx_h<H>_<shape>_i8.onnx (unless --no-int8): the same model with int8
+recurrent weights in the operators of ONNX Runtime's dynamic quantization: weight_hh
+of every LSTM quantized once (symmetric int8, one scale per gate row as the C++
+LoadOptions::int8Weights has it, where onnxruntime.quantization would default to one
+per tensor), and at each step h quantized by DynamicQuantizeLinear (uint8, one scale
+and zero point per call over the whole batch), multiplied by MatMulInteger (int32)
+and dequantized by a Mul, a chain ONNX Runtime's graph optimisations fuse into
+DynamicQuantizeMatMul nodes. The encoders are unrolled steps rather than LSTM nodes
+(ONNX has no int8 LSTM; ONNX Runtime's DynamicQuantizeLSTM is a contrib operator);
+the input products (6 or 4 wide) and the heads stay float. Written by torch.onnx.export
+alone (a symbolic function emits the int8 nodes): onnxruntime.quantization.quantize_dynamic
+would need Python's onnxruntime and onnx packages, which Debian's torch image lacks.
 """
 from __future__ import annotations
 
@@ -23,6 +36,7 @@ import argparse
 import os
 import sys
 import warnings
+from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import bench_torch  # noqa: E402
@@ -31,11 +45,67 @@ import safetensors_io  # noqa: E402
 OPSET = 14
 
 
-def onnx_path(data: str, hidden: int, shape: bench_torch.Shape) -> str:
-    return os.path.join(data, f"onnx_h{hidden}_{shape.name}.onnx")
+def onnx_path(data: str, hidden: int, shape: bench_torch.Shape, int8: bool = False) -> str:
+    return os.path.join(data, f"onnx_h{hidden}_{shape.name}{'_i8' if int8 else ''}.onnx")
 
 
-def export(data: str, hidden: int, shape: bench_torch.Shape) -> str:
+def int8_modules() -> tuple[type, type]:
+    """(LSTM, LSTMCell) stand-ins with int8 recurrent products, for the int8 export:
+    called as nn.LSTM (a [T, N, D] sequence from zeros) and nn.LSTMCell are by
+    PVLSTM.forward, so the float model's code traces unchanged."""
+    import torch
+
+    class QuantizedMatMul(torch.autograd.Function):
+        """x [N, K] float times w_q [K, M] int8 with column scales w_scale [M]."""
+
+        @staticmethod
+        def forward(ctx: Any, x: torch.Tensor, w_q: torch.Tensor, w_scale: torch.Tensor) -> torch.Tensor:
+            # Only traced for its shape: ONNX Runtime computes the symbolic graph below.
+            return x @ (w_q.float() * w_scale)
+
+        @staticmethod
+        def symbolic(g: Any, x: Any, w_q: Any, w_scale: Any) -> Any:
+            x_q, x_scale, x_zero = g.op("DynamicQuantizeLinear", x, outputs=3)
+            product = g.op("Cast", g.op("MatMulInteger", x_q, w_q, x_zero), to_i=1)  # int32 to float
+            return g.op("Mul", product, g.op("Mul", x_scale, w_scale))
+
+    class Gates(torch.nn.Module):
+        def __init__(self, w_ih: torch.Tensor, w_hh: torch.Tensor, bias: torch.Tensor) -> None:
+            super().__init__()
+            scale = w_hh.abs().amax(dim=1).clamp(min=torch.finfo(torch.float32).tiny) / 127
+            self.register_buffer("w_ih_t", w_ih.t().contiguous())
+            self.register_buffer("w_hh_q", torch.round(w_hh / scale[:, None]).to(torch.int8).t().contiguous())
+            self.register_buffer("scale", scale)
+            self.register_buffer("bias", bias)
+
+        def step(self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            gates = x @ self.w_ih_t + QuantizedMatMul.apply(h, self.w_hh_q, self.scale) + self.bias
+            i, f, g, o = gates.chunk(4, dim=1)  # PyTorch's gate order
+            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+            return torch.sigmoid(o) * torch.tanh(c), c
+
+    class LSTM(Gates):
+        def __init__(self, m: torch.nn.LSTM) -> None:
+            super().__init__(m.weight_ih_l0, m.weight_hh_l0, m.bias_ih_l0 + m.bias_hh_l0)
+            self.hidden = m.hidden_size
+
+        def forward(self, seq: torch.Tensor) -> tuple[None, tuple[torch.Tensor, torch.Tensor]]:
+            h = c = seq.new_zeros(seq.shape[1], self.hidden)
+            for t in range(seq.shape[0]):
+                h, c = self.step(seq[t], h, c)
+            return None, (h[None], c[None])
+
+    class LSTMCell(Gates):
+        def __init__(self, m: torch.nn.LSTMCell) -> None:
+            super().__init__(m.weight_ih, m.weight_hh, m.bias_ih + m.bias_hh)
+
+        def forward(self, x: torch.Tensor, hc: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+            return self.step(x, *hc)
+
+    return LSTM, LSTMCell
+
+
+def export(data: str, hidden: int, shape: bench_torch.Shape, int8: bool = False) -> str:
     import torch
 
     import pvlstm_torch
@@ -43,6 +113,14 @@ def export(data: str, hidden: int, shape: bench_torch.Shape) -> str:
     tensors, meta = safetensors_io.load_file(bench_torch.weights_path(data, hidden, shape))
     model = pvlstm_torch.model_from_tensors(tensors, torch.float32, attribute=not shape.crossing,
                                             crossing=shape.crossing)
+    if int8:
+        lstm, cell = int8_modules()
+        with torch.no_grad():
+            for name in ("speed_encoder", "pos_encoder"):
+                if hasattr(model, name):  # a P-LSTM has no pos_encoder
+                    setattr(model, name, lstm(getattr(model, name)))
+            for name in ("speed_decoder", "crossing_decoder", "attrib_decoder"):
+                setattr(model, name, cell(getattr(model, name)))
     o2d = bench_torch.options_2d(meta) if shape.crossing else {}
 
     class Predict(torch.nn.Module):
@@ -61,7 +139,7 @@ def export(data: str, hidden: int, shape: bench_torch.Shape) -> str:
             return (boxes, attrs) if shape.attribute else boxes
 
     outputs = ["boxes"] + (["attributes"] if shape.attribute else ["crossing"] if shape.crossing else [])
-    path = onnx_path(data, hidden, shape)
+    path = onnx_path(data, hidden, shape, int8)
     example = torch.zeros(2, shape.observe, shape.box_dim)
     with warnings.catch_warnings():
         # The tracer's notes on the shape checks (constant for a given T_obs) and on
@@ -76,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", required=True, help="bench_torch.py make-data directory")
     p.add_argument("--hidden", type=int, nargs="+", default=[512], help="hidden sizes (default 512)")
+    p.add_argument("--no-int8", action="store_true", help="skip the int8 (_i8.onnx) models")
     args = p.parse_args(argv)
     import torch
 
@@ -85,6 +164,8 @@ def main(argv: list[str] | None = None) -> int:
             if shape.crossing and h != bench_torch.HIDDEN_2D:
                 continue  # make-data writes the 2D weights at HIDDEN_2D only
             print(f"wrote {export(args.data, h, shape)}")
+            if not args.no_int8:
+                print(f"wrote {export(args.data, h, shape, int8=True)}")
     return 0
 
 

@@ -10,7 +10,9 @@
 // the weights file's self-test (observe 4, predict 4) within 1e-4 m, the bounds
 // bench_torch.py holds PyTorch to; the 2D shape (o16p16_cross, pvlstm2d_h512) within
 // bench_torch.py's pixel bounds (1e-2 px per step, its self-test 1e-2 px) and its
-// crossing probabilities within 1e-4.
+// crossing probabilities within 1e-4. The int8 models (onnx_h512_<shape>_i8.onnx, rows
+// pvlstm/i8/...), when exported, are checked against float64 with bench_torch.py's
+// INT8_* sanity bounds instead (0.1 m, 0.5 px, crossing 0.05 over the horizon).
 import fs from 'node:fs';
 import path from 'node:path';
 import { createRequire } from 'node:module';
@@ -63,6 +65,12 @@ const REFERENCE_TOLERANCE_PER_STEP = 1e-4;
 const SELFTEST_TOLERANCE_2D = 1e-2;
 const REFERENCE_TOLERANCE_PER_STEP_2D = 1e-2;
 const CROSSING_TOLERANCE = 1e-4;
+// bench_torch.py's INT8_BOX_TOLERANCE, INT8_BOX_TOLERANCE_2D, INT8_CROSSING_TOLERANCE.
+const INT8_BOX_TOLERANCE = 0.1;
+const INT8_BOX_TOLERANCE_2D = 0.5;
+const INT8_CROSSING_TOLERANCE = 0.05;
+// The float model, then its int8 copy (tools/bench_onnx.py's _i8 files).
+const VARIANTS = [{ dtype: 'f32', suffix: '' }, { dtype: 'i8', suffix: '_i8' }];
 
 const inputs = readSafetensors(path.join(data, 'inputs.safetensors'));
 const reference = readSafetensors(path.join(data, 'reference.safetensors'));
@@ -104,14 +112,16 @@ const [warmupS, sampleS, samples, budgetS] = quick ? [0.05, 0.01, 5, 0.5] : [0.3
 const results = [];
 let selftestError = null;
 let selftestError2d = null;
-for (const s of SHAPES) {
-  const file = path.join(data, `onnx_h${HIDDEN}_${s.name}.onnx`);
-  if (s.crossing && !fs.existsSync(file)) {
-    console.error(`${file}: not exported, the 2D shape is not timed`);
+for (const s of SHAPES) for (const v of VARIANTS) {
+  const int8 = v.dtype === 'i8';
+  const file = path.join(data, `onnx_h${HIDDEN}_${s.name}${v.suffix}.onnx`);
+  if ((s.crossing || int8) && !fs.existsSync(file)) {
+    console.error(`${file}: not exported, not timed`);
     continue;
   }
   const session = await ort.InferenceSession.create(file, options);
-  if (s.crossing) {
+  // The self-tests' bounds are float32's: the int8 copy is held to float64 below only.
+  if (!int8 && s.crossing) {
     weights2d = readSafetensors(path.join(data, `pvlstm2d_h${HIDDEN}.safetensors`));
     const test = JSON.parse(weights2d.metadata.selftest);
     const obs = Float32Array.from(test.observed.flat(2));
@@ -123,7 +133,7 @@ for (const s of SHAPES) {
                     `${SELFTEST_TOLERANCE_2D}), crossing probabilities by ${crossingError} (bound ${CROSSING_TOLERANCE})`);
       process.exit(1);
     }
-  } else if (s.observe === 4 && s.horizon === 4 && weights.metadata.selftest) {
+  } else if (!int8 && s.observe === 4 && s.horizon === 4 && weights.metadata.selftest) {
     const test = JSON.parse(weights.metadata.selftest);
     const obs = Float32Array.from(test.observed.flat(2));
     const out = await session.run({ observed: new ort.Tensor('float32', obs, [test.observed.length, 4, 6]) });
@@ -137,24 +147,26 @@ for (const s of SHAPES) {
   const want = reference.get(`boxes_h${HIDDEN}_${s.name}`);
   const wantCrossing = s.crossing ? reference.get(`crossing_h${HIDDEN}_${s.name}`) : null;
   const perStep = s.crossing ? REFERENCE_TOLERANCE_PER_STEP_2D : REFERENCE_TOLERANCE_PER_STEP;
+  const boxBound = int8 ? (s.crossing ? INT8_BOX_TOLERANCE_2D : INT8_BOX_TOLERANCE) : perStep * s.horizon;
+  const crossingBound = int8 ? INT8_CROSSING_TOLERANCE : CROSSING_TOLERANCE;
   for (const batch of BATCHES[s.name]) {
     const feeds = { observed: new ort.Tensor('float32', Float32Array.from(all.subarray(0, batch * s.observe * s.dim)), [batch, s.observe, s.dim]) };
     const out = await session.run(feeds);
     const error = maxAbs(out.boxes.data, want, batch * s.horizon * s.dim);
-    const name = `pvlstm/f32/H${HIDDEN}/${s.name}/batch:${batch}`;
-    if (!(error < perStep * s.horizon)) {
-      console.error(`${name}: boxes differ from PyTorch float64's by ${error} (> ${perStep} x ${s.horizon}); not timing it`);
+    const name = `pvlstm/${v.dtype}/H${HIDDEN}/${s.name}/batch:${batch}`;
+    if (!(error < boxBound)) {
+      console.error(`${name}: boxes differ from PyTorch float64's by ${error} (> ${boxBound} over ${s.horizon} steps); not timing it`);
       process.exit(1);
     }
     const crossingError = s.crossing ? maxAbs(out.crossing.data, wantCrossing, batch * s.horizon * 2) : null;
-    if (s.crossing && !(crossingError < CROSSING_TOLERANCE)) {
-      console.error(`${name}: crossing probabilities differ from PyTorch float64's by ${crossingError} (> ${CROSSING_TOLERANCE}); not timing it`);
+    if (s.crossing && !(crossingError < crossingBound)) {
+      console.error(`${name}: crossing probabilities differ from PyTorch float64's by ${crossingError} (> ${crossingBound}); not timing it`);
       process.exit(1);
     }
     const t = await timeCall(() => session.run(feeds), warmupS, sampleS, samples, budgetS);
     const steps = (s.observe - 1) + s.observe + s.horizon * (s.attribute || s.crossing ? 2 : 1);
     const flops = steps * 2 * 4 * HIDDEN * (s.dim + HIDDEN);
-    const row = { name, dtype: 'f32', hidden: HIDDEN, shape: s.name, observe: s.observe, horizon: s.horizon,
+    const row = { name, dtype: v.dtype, hidden: HIDDEN, shape: s.name, observe: s.observe, horizon: s.horizon,
                   attribute: s.attribute, batch, threads: 1, median_s: t.med, min_s: t.best, samples: t.n,
                   calls_per_sample: t.calls, us_per_ped: 1e6 * t.med / batch, gflops: flops * batch / t.med * 1e-9,
                   max_abs_error: error };

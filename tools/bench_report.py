@@ -35,7 +35,7 @@ from bench_torch import JAAD, NUSCENES, SHAPES_BY_NAME, Case  # noqa: E402
 BUSY_LOADAVG = 0.5
 BUSY_FOREIGN_CORES = 0.1
 FLAGS_OF_INTEREST = ("avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_bf16", "amx_tile")
-NAME = re.compile(r"^pvlstm/(?P<dtype>f32|f64|bf16)/H(?P<hidden>\d+)(?P<dyn>dyn)?/(?P<shape>\w+)"
+NAME = re.compile(r"^pvlstm/(?P<dtype>f32|f64|bf16|i8)/H(?P<hidden>\d+)(?P<dyn>dyn)?/(?P<shape>\w+)"
                   r"(?:/ws(?P<ws>\d+))?/batch:(?P<batch>\d+)")
 SHAPES = {"o4p4_attr": "observe 4, predict 4, attribute head (the paper's nuScenes setting)",
           "o15p60": "observe 15, predict 60, no attribute head"}
@@ -75,6 +75,10 @@ F32_BATCH64_VS_TORCH = 1.28
 F32_BATCH1_US = 750.0
 BF16_BATCH1_US = 400.0
 BF16_BATCH64_US = 100.0
+# int8 recurrent weights (LoadOptions::int8Weights), same row shape.
+I8_BATCH64_US = 40.0
+I8_BATCH64_VS_ORT = 5.0  # against ONNX Runtime float32
+I8_BATCH1_US = 200.0
 TWO_THREAD_SCALING = 1.8  # at every batch of at least SCALING_MIN_BATCH
 SCALING_MIN_BATCH = 32
 PROCESS_OVERHEAD = 1.25  # whole `bboxpred predict` / its inference time
@@ -170,7 +174,7 @@ def fmt(x: float | None, digits: int = 1) -> str:
     return f"{x:.{digits}f}"
 
 
-DTYPES = ("f32", "f64", "bf16")
+DTYPES = ("f32", "f64", "bf16", "i8")
 
 
 def sort_key(k: Key) -> tuple[Any, ...]:
@@ -221,7 +225,7 @@ def table(keys: list[Key], cpp: dict[Key, CppRow], torch: dict[Key, dict[str, An
 def ort_table(ort: dict[Key, dict[str, Any]], cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list[str]:
     """ONNX Runtime beside PyTorch and bboxpred (PVLSTM<float, 512>) on the same rows."""
     rows = []
-    for k in sorted(ort, key=sort_key):
+    for k in sorted((k for k in ort if k.dtype == "f32"), key=sort_key):
         o, t, c = float(ort[k]["us_per_ped"]), us(torch, k), us(cpp, k)
         rows.append([k.shape, str(k.hidden), str(k.batch), fmt(o), fmt(t), fmt(c), times(ratio(o, c)),
                      times(ratio(t, c)), f"{ort[k]['max_abs_error']:.2g}"])
@@ -248,6 +252,62 @@ def bf16_table(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list
     return markdown_table(["shape", "H", "batch", "PyTorch f32 µs/ped", "bboxpred f32 µs/ped",
                            "bboxpred BF16 µs/ped", "PyTorch f32 / BF16", "bboxpred f32 / BF16",
                            "BF16 GFLOP/s", "BF16 cv %"], rows)
+
+
+# The shapes of bench_pvlstm.cpp's int8 rows, in table order.
+INT8_SHAPES = ("o4p4_attr", "o15p60", SHAPE_2D)
+
+
+def int8_keys(*sets: dict[Key, Any]) -> list[Key]:
+    """The 1-thread H = 512 i8 rows of any of `sets` (bboxpred, PyTorch, ONNX Runtime)."""
+    return sorted({k for rows in sets for k in rows
+                   if k.dtype == "i8" and k.hidden == TARGET_HIDDEN and not k.dynamic and k.threads == 1
+                   and k.ws == 1 and k.shape in INT8_SHAPES},
+                  key=lambda k: (INT8_SHAPES.index(k.shape), k.batch))
+
+
+def box_error(row: dict[str, Any] | None, shape: str) -> str:
+    """A PyTorch or ONNX Runtime row's max box error against float64, with its unit."""
+    if row is None or row.get("max_abs_error") is None:
+        return "–"
+    return f"{row['max_abs_error']:.2g} {'px' if shape == SHAPE_2D else 'm'}"
+
+
+def int8_table(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], ort: dict[Key, dict[str, Any]]) -> list[str]:
+    """bboxpred's int8 rows (3D and 2D: give the unsplit row sets) beside bboxpred float
+    and BF16, PyTorch dynamic quantization and ONNX Runtime float (and int8 where it
+    was exported); "–" where a side lacks the row. Ratios: the other / bboxpred i8."""
+    show_ort8 = any(k.dtype == "i8" for k in ort)
+    rows = []
+    for k in int8_keys(cpp, torch, ort):
+        i8, f32, bf16 = us(cpp, k), us(cpp, replace(k, dtype="f32")), us(cpp, replace(k, dtype="bf16"))
+        t8, o32, o8 = us(torch, k), us(ort, replace(k, dtype="f32")), us(ort, k)
+        row = [k.shape, str(k.batch), fmt(i8), fmt(f32), times(ratio(f32, i8)), times(ratio(bf16, i8)), fmt(t8),
+               times(ratio(t8, i8)), fmt(o32), times(ratio(o32, i8))]
+        if show_ort8:
+            row += [fmt(o8), times(ratio(o8, i8))]
+        row += [fmt(cpp[k].cv_pct if k in cpp else None), box_error(torch.get(k), k.shape)]
+        if show_ort8:
+            row.append(box_error(ort.get(k), k.shape))
+        rows.append(row)
+    head = ["shape", "batch", "bboxpred i8 µs/ped", "bboxpred f32 µs/ped", "speed-up over f32",
+            "speed-up over BF16", "PyTorch int8 µs/ped", "PyTorch int8 / bboxpred i8", "ONNX Runtime f32 µs/ped",
+            "ONNX Runtime f32 / bboxpred i8"]
+    if show_ort8:
+        head += ["ONNX Runtime int8 µs/ped", "ONNX Runtime int8 / bboxpred i8"]
+    head += ["bboxpred i8 cv %", "PyTorch int8 max box error"]
+    if show_ort8:
+        head.append("ONNX Runtime int8 max box error")
+    return markdown_table(head, rows)
+
+
+def int8_products(context: dict[str, Any]) -> str:
+    """How the C++ int8 rows multiplied, from the benchmark's bboxpred_int8_products."""
+    return {"true": "used AVX512-VNNI products (`vpdpbusd`, int32 accumulation)",
+            "false": "did not use VNNI products (this CPU or kernel has none): the same int8 products, "
+                     "widened to float"}.get(str(context.get("bboxpred_int8_products")),
+                                             "may or may not have used VNNI products (the benchmark's context "
+                                             "does not say)")
 
 
 def ws2_table(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list[str]:
@@ -305,6 +365,38 @@ def table_2d(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], ort: dict
     return markdown_table(head, rows)
 
 
+def int8_text(context: dict[str, Any], torch_docs: list[dict[str, Any]], ort: dict[Key, dict[str, Any]]) -> list[str]:
+    """The int8 table's description: how each side quantizes, and how it was checked."""
+    bound = context.get("bboxpred_int8_box_tolerance")
+    text = ("The float model with its LSTM recurrent weights (`weight_hh`) in int8, one scale per gate row "
+            "(`LoadOptions::int8Weights`, `bboxpred --int8`), the hidden state quantized per step and per pedestrian; "
+            f"the bboxpred rows {int8_products(context)}"
+            + (f"; the library's int8 self-test bound (`PVLSTM::kInt8BoxTolerance`, 3D) is {float(bound):g} m" if bound
+               else "") + ". ")
+    doc = next((d for d in torch_docs if d.get("quantized_engine")), None)
+    if doc is not None:
+        tol = doc.get("int8_tolerance", {})
+        text += (f"PyTorch int8: `torch.quantization.quantize_dynamic` on the `{doc['quantized_engine']}` quantized "
+                 "engine over every `nn.LSTM`, `nn.LSTMCell` and `nn.Linear` (`torch.qint8`, the default dynamic "
+                 "qconfig: one weight scale per tensor, input-to-hidden weights and heads too; each layer's input "
+                 "quantized per call, one scale over the batch); every row's boxes matched PyTorch float64 within "
+                 f"{tol.get('box_m', '?')} m ({tol.get('box_2d_px', '?')} px in 2D) before being timed, the measured "
+                 "error is in the table. ")
+    else:
+        text += "PyTorch int8: not measured in this run. "
+    if not ort:
+        text += "ONNX Runtime: not measured in this run. "
+    else:
+        text += "ONNX Runtime f32: the float model of the ONNX Runtime section. "
+    if any(k.dtype == "i8" for k in ort):
+        text += ("ONNX Runtime int8: `tools/bench_onnx.py`'s `_i8` export, `weight_hh` int8 per gate row as "
+                 "bboxpred's, `h` quantized at each step by `DynamicQuantizeLinear` (uint8, one scale over the "
+                 "batch) into `MatMulInteger` (ONNX Runtime fuses the chain into its dynamic-quantization kernel), "
+                 "checked against PyTorch float64 with PyTorch int8's bounds. ")
+    return [text + "Ratios above 1: bboxpred int8 is faster. The int8 targets are judged under Targets; "
+            "box errors are in metres (pixels for the 2D shape)."]
+
+
 # Keys of bench_torch.py accuracy's results, in the table's column order.
 ACCURACY_BOX_COLUMNS = ("box_bf16_vs_f32", "box_f32_vs_torch64", "box_bf16_vs_torch64")
 ACCURACY_ATTR_COLUMNS = ("attr_bf16_vs_f32", "attr_f32_vs_torch64")
@@ -360,7 +452,8 @@ def load_process(path: str, tracks_csv: str, cpp: dict[Key, CppRow]) -> Process:
 # Builds of --kernel-run, as the kernels table names them: bench.sh's build directory
 # (-march=native) and DIR-generic, configured with -DBBOXPRED_NATIVE=OFF.
 BUILDS = {"native": "native (`-march=native`)", "generic": "`BBOXPRED_NATIVE=OFF`"}
-KERNEL_COLUMNS = (("f32", 1), ("f32", 64), ("bf16", 1), ("bf16", 64))
+KERNEL_COLUMNS = (("f32", 1), ("f32", 64), ("bf16", 1), ("bf16", 64), ("i8", 1), ("i8", 64))
+DTYPE_LABELS = {"f32": "float", "bf16": "BF16", "i8": "int8"}
 
 
 @dataclass
@@ -393,11 +486,12 @@ def kernel_table(runs: list[KernelRun]) -> list[str]:
             v = us(r.rows, target_key(dtype, batch))
             cells += [fmt(v), times(ratio(v, us(native.rows, target_key(dtype, batch)) if native else None))]
         cvs = [c.cv_pct for c in r.rows.values() if c.cv_pct is not None]
-        rows.append(cells + [fmt(max(cvs) if cvs else None)])
+        vnni = {"true": "yes", "false": "no"}.get(str(r.context.get("bboxpred_int8_products")), "–")
+        rows.append(cells + [vnni, fmt(max(cvs) if cvs else None)])
     head = ["build", "`BBOXPRED_KERNEL`", "kernel"]
     for dtype, batch in KERNEL_COLUMNS:
-        head += [f"{'float' if dtype == 'f32' else 'BF16'} batch {batch} µs/ped", "/ native"]
-    return markdown_table(head + ["max cv %"], rows)
+        head += [f"{DTYPE_LABELS[dtype]} batch {batch} µs/ped", "/ native"]
+    return markdown_table(head + ["int8 VNNI products", "max cv %"], rows)
 
 
 @dataclass
@@ -471,8 +565,18 @@ def cliff_targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> l
                    f"slowest {slowest:.2f}× ({describe(which)})", slowest >= 1.0)]
 
 
+def int8_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]]) -> list[Target]:
+    i8_64 = us(cpp, target_key("i8", 64))
+    vs_ort = ratio(us(ort, target_key("f32", 64)), i8_64)
+    return [at_most("int8 weights, batch 64", i8_64, I8_BATCH64_US),
+            Target(f"int8 weights, batch 64: ≥ {I8_BATCH64_VS_ORT:g}× faster than ONNX Runtime float32",
+                   times(vs_ort), None if vs_ort is None else vs_ort >= I8_BATCH64_VS_ORT),
+            at_most("int8 weights, batch 1", us(cpp, target_key("i8", 1)), I8_BATCH1_US)]
+
+
 def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: dict[str, Any],
-            acc: list[dict[str, Any]] | None, process: Process | None, kernels: list[KernelRun]) -> list[Target]:
+            acc: list[dict[str, Any]] | None, process: Process | None, kernels: list[KernelRun],
+            ort: dict[Key, dict[str, Any]] | None = None) -> list[Target]:
     f32_64, f32_1 = us(cpp, target_key("f32", 64)), us(cpp, target_key("f32", 1))
     vs_torch = ratio(us(torch, target_key("f32", 64)), f32_64)
     out = [at_most("float32, batch 64", f32_64, F32_BATCH64_US),
@@ -481,6 +585,7 @@ def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: d
            batch1_target(f32_1, context),
            at_most("BF16 weights, batch 1", us(cpp, target_key("bf16", 1)), BF16_BATCH1_US),
            at_most("BF16 weights, batch 64", us(cpp, target_key("bf16", 64)), BF16_BATCH64_US)]
+    out += int8_targets(cpp, ort or {})
     out += native_off_targets(kernels)
     bound = float(context["bboxpred_bf16_box_tolerance"]) if "bboxpred_bf16_box_tolerance" in context else None
     if acc:
@@ -533,6 +638,7 @@ def plot(path: str, cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], ca
         ("bboxpred f32, run-time H", cpp, cpp_us, dict(dtype="f32", dynamic=True, threads=1, ws=1), "-", "o", "C2"),
         ("bboxpred f64", cpp, cpp_us, dict(dtype="f64", dynamic=False, threads=1, ws=1), "-", "s", "C0"),
         ("bboxpred BF16 weights", cpp, cpp_us, dict(dtype="bf16", dynamic=False, threads=1, ws=1), "-", "^", "C1"),
+        ("bboxpred int8 weights", cpp, cpp_us, dict(dtype="i8", dynamic=False, threads=1, ws=1), "-", "v", "C5"),
         ("bboxpred f32, one call on 2 threads (ws2)", cpp, cpp_us, dict(dtype="f32", dynamic=False, threads=1, ws=2),
          "-.", "o", "C4"),
         ("bboxpred BF16, one call on 2 threads (ws2)", cpp, cpp_us,
@@ -541,6 +647,7 @@ def plot(path: str, cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], ca
          ":", "o", "C0"),
         ("PyTorch f32, 1 thread", torch, torch_us, dict(dtype="f32", threads=1), "--", "o", "C3"),
         ("PyTorch f64, 1 thread", torch, torch_us, dict(dtype="f64", threads=1), "--", "s", "C3"),
+        ("PyTorch dynamic int8, 1 thread", torch, torch_us, dict(dtype="i8", threads=1), "--", "v", "C5"),
         ("PyTorch f32, 2 threads", torch, torch_us, dict(dtype="f32", threads=2), ":", "o", "C3")]
     for ax, shape, title in ((axes[0], "o4p4_attr", "H = 512, observe 4 / predict 4 + attributes"),
                              (axes[1], "o15p60", "H = 512, observe 15 / predict 60")):
@@ -632,13 +739,12 @@ def main(argv: list[str] | None = None) -> int:
             p.error("--process needs --process-input")
         process = load_process(args.process, args.process_input, cpp)
     kernels = load_kernel_runs(args.kernel_run)
-    ort: dict[Key, dict[str, Any]] = {}
-    ort2d: dict[Key, dict[str, Any]] = {}
+    ort_all: dict[Key, dict[str, Any]] = {}
     ort_doc: dict[str, Any] | None = None
     if args.ort and os.path.exists(args.ort):
-        ort_rows, ort_docs = load_torch([args.ort])
+        ort_all, ort_docs = load_torch([args.ort])
         ort_doc = ort_docs[0]
-        ort, ort2d = split_2d(ort_rows)
+    ort, ort2d = split_2d(ort_all)
     load1 = float(args.loadavg_start.split()[0]) if args.loadavg_start else 0.0
     busy = load1 > BUSY_LOADAVG or (args.foreign_cores or 0.0) > BUSY_FOREIGN_CORES
     cpu = lscpu()
@@ -661,7 +767,7 @@ def main(argv: list[str] | None = None) -> int:
            "the numbers each is computed from).", ""]
     md += markdown_table(["target", "measured", "status"],
                          ([t.what, t.measured, status[t.met]]
-                          for t in targets(cpp, torch, context, acc, process, kernels)))
+                          for t in targets(cpp, torch, context, acc, process, kernels, ort)))
     md.append("")
 
     run = [f"- date: {args.started or dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}",
@@ -738,7 +844,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, message in context["errors"].items():
         md += [f"> **{name} failed**: {message}", ""]
     keys = sorted(set(cpp) | set(torch), key=sort_key)
-    one = [k for k in keys if k.threads == 1 and k.ws == 1 and k.dtype != "bf16"]
+    one = [k for k in keys if k.threads == 1 and k.ws == 1 and k.dtype not in ("bf16", "i8")]
     two = [k for k in keys if k.threads == 2]
     md += ["Shapes: " + "; ".join(f"`{k}` {v}" for k, v in SHAPES.items()) + ". `run-time`: "
            "`PVLSTM<float>` (hidden size known at run time), the other rows `PVLSTM<float, H>`.", ""]
@@ -749,6 +855,9 @@ def main(argv: list[str] | None = None) -> int:
                "against PyTorch float32 and against bboxpred float32 on the same shape and batch (above 1: "
                "BF16 is faster). Its accuracy cost is measured below.", ""]
         md += bf16_table(cpp, torch)
+    if int8_keys(cpp_all, torch_all, ort_all):
+        md += ["", "### int8 weights, 1 thread", ""] + int8_text(context, torch_docs, ort_all) + [""]
+        md += int8_table(cpp_all, torch_all, ort_all)
     if any(k.ws == 2 for k in cpp):
         md += ["", "### 2 threads on one call (2-thread workspace)", "",
                "One `predict()` call on `makeWorkspace(batch, 2)`: the helper thread takes half of a batch, "
@@ -803,7 +912,7 @@ def main(argv: list[str] | None = None) -> int:
     if kernels:
         reps = max(r.context["repetitions"] for r in kernels)
         md += [f"The target rows (one thread, H = {TARGET_HIDDEN}, `{TARGET_SHAPE}`, `PVLSTM<float, "
-               f"{TARGET_HIDDEN}>` with float and with BF16 weights, batches 1 and 64) on each build and kernel: "
+               f"{TARGET_HIDDEN}>` with float, BF16 and int8 weights, batches 1 and 64) on each build and kernel: "
                "the native build of the tables above, and the same sources configured with "
                "`-DBBOXPRED_NATIVE=OFF` (same compiler and flags without `-march=native`: an SSE2 baseline, "
                "float models on the kernel chosen at run time, or the one `BBOXPRED_KERNEL` forces; "

@@ -17,7 +17,8 @@ Three commands:
                         future_bounding_box, for `bboxpred predict` / `evaluate`) and
                         process_tracks.csv (--process-tracks tracks of 4 boxes, the
                         whole-process check's input).
-  run --data DIR        times the module on those files and prints JSON.
+  run --data DIR        times the module on those files and prints JSON; with the
+                        i8 cases, a copy quantized by torch.quantization.quantize_dynamic.
   accuracy --data DIR --cli BIN
                         runs `BIN predict` with float and with BF16 weights on the
                         tracks CSVs and prints the max abs errors as JSON.
@@ -27,6 +28,15 @@ batch:64) and times what PVLSTM::predict does: observed boxes in, integrated and
 clamped future boxes (and attribute or crossing probabilities) out, under
 inference_mode. The 2D shape (o16p16_cross) runs the public module's 2D forward: the
 hardtanh velocities fed back, the crossing decoder, the image clamp.
+
+The i8 cases (pvlstm/i8/H512/<shape>/batch:N, beside the C++ int8-weights rows) time
+PyTorch's dynamic quantization of the same float32 module: quantize_dynamic over its
+nn.LSTM, nn.LSTMCell and nn.Linear layers, dtype qint8 and the default dynamic qconfig
+(int8 weights, one scale per tensor; each layer's input quantized to uint8 at run time,
+one scale per call over the whole batch), on the quantized engine --quantized-engine
+names or, by default, the first of QUANTIZED_ENGINES this torch build supports; the
+JSON records which. Their outputs are checked against float64 with the INT8_* sanity
+bounds, not the float ones; the self-test is the float32 module's, before quantizing.
 
 BLAS: Debian's python3-torch calls whatever libblas.so.3 the alternatives system
 points at, possibly the slow reference BLAS; put OpenBLAS first with
@@ -108,6 +118,17 @@ SELFTEST_TOLERANCE_2D = 1e-2
 REFERENCE_TOLERANCE_PER_STEP_2D = 1e-2
 # Crossing probabilities, float32 against float64 (they are in [0, 1]).
 CROSSING_TOLERANCE = 1e-4
+# Sanity bounds of the dynamically quantized (i8) cases against float64, over the
+# whole horizon: quantization noise is orders above float32 rounding, so the float
+# bounds do not apply. They sit well below the motion the benchmark's random-weight
+# model predicts from the last observed box, so that a broken int8 kernel (or a model
+# predicting no motion at all) fails rather than being timed.
+INT8_BOX_TOLERANCE = 0.1  # metres
+INT8_BOX_TOLERANCE_2D = 0.5  # pixels
+INT8_CROSSING_TOLERANCE = 0.05
+# Quantized engines in order of preference: fbgemm and onednn are the x86 ones
+# (VNNI where the CPU has it); qnnpack, written for ARM, runs on x86 too but slowly.
+QUANTIZED_ENGINES = ("fbgemm", "onednn", "qnnpack")
 
 
 def selftest_tolerance(shape: Shape) -> float:
@@ -117,13 +138,19 @@ def selftest_tolerance(shape: Shape) -> float:
 def reference_tolerance(shape: Shape) -> float:
     per_step = REFERENCE_TOLERANCE_PER_STEP_2D if shape.crossing else REFERENCE_TOLERANCE_PER_STEP
     return per_step * shape.horizon
+
+
+def int8_tolerance(shape: Shape) -> float:
+    return INT8_BOX_TOLERANCE_2D if shape.crossing else INT8_BOX_TOLERANCE
+
+
 # (hidden, shape) of the BF16 benchmark rows, whose accuracy cost `accuracy` measures.
 ACCURACY_CASES = ((512, NUSCENES), (512, LONG), (256, NUSCENES))
 
 
 @dataclass(frozen=True)
 class Case:
-    dtype: str  # f32 or f64
+    dtype: str  # f32, f64 or i8 (float32 module, dynamically quantized)
     hidden: int
     shape: Shape
     batch: int
@@ -145,6 +172,8 @@ def all_cases() -> list[Case]:
     cases += [Case("f64", 512, NUSCENES, b) for b in (1, 64)]
     cases += [Case("f32", 512, LONG, b) for b in BATCHES]
     cases += [Case("f32", HIDDEN_2D, JAAD, b) for b in BATCHES]
+    # bench_pvlstm.cpp's int8-weights rows (ws2 aside: PyTorch has no such call).
+    cases += [Case("i8", 512, s, b) for s in SHAPES for b in BATCHES]
     return cases
 
 
@@ -367,7 +396,35 @@ def check_selftest(model: Any, meta: dict[str, str], where: str) -> float:
     return error
 
 
-def run(data: str, threads: int, quick: bool, pattern: str | None) -> dict[str, Any]:
+def choose_quantized_engine(requested: str | None) -> str:
+    """The quantized engine to time the i8 cases on: `requested`, or the first of
+    QUANTIZED_ENGINES this torch build supports. ValueError when there is none."""
+    import torch
+
+    supported = torch.backends.quantized.supported_engines
+    if requested is not None:
+        if requested not in supported:
+            raise ValueError(f"quantized engine {requested!r} is not in this torch's {supported}")
+        return requested
+    for engine in QUANTIZED_ENGINES:
+        if engine in supported:
+            return engine
+    raise ValueError(f"this torch supports no quantized engine of {QUANTIZED_ENGINES} (it has {supported})")
+
+
+def quantize(model: Any) -> Any:
+    """A dynamically quantized copy of a float32 PVLSTM, on the engine already set.
+    quantize_dynamic handles every layer with weights (nn.LSTM, nn.LSTMCell, nn.Linear,
+    the latter inside the nn.Sequential heads); what stays float is elementwise: the
+    ReLUs, hardtanh, softmax and the box sums."""
+    import torch
+    from torch import nn
+
+    return torch.quantization.quantize_dynamic(model, {nn.LSTM, nn.LSTMCell, nn.Linear}, dtype=torch.qint8)
+
+
+def run(data: str, threads: int, quick: bool, pattern: str | None,
+        engine_request: str | None = None) -> dict[str, Any]:
     # Before torch (and its BLAS) starts any thread pool.
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)
@@ -379,26 +436,40 @@ def run(data: str, threads: int, quick: bool, pattern: str | None) -> dict[str, 
     tracks, _ = safetensors_io.load_file(os.path.join(data, "inputs.safetensors"))
     reference, _ = safetensors_io.load_file(os.path.join(data, "reference.safetensors"))
     cases = [c for c in all_cases() if pattern is None or re.search(pattern, c.name)]
-    models: dict[tuple[int, str, bool], pvlstm_torch.PVLSTM] = {}
+    engine = None
+    if any(c.dtype == "i8" for c in cases):
+        try:
+            engine = choose_quantized_engine(engine_request)
+        except ValueError as e:
+            raise WrongResults(f"the i8 cases: {e}") from None
+        # Before quantizing: the weights are packed for this engine.
+        torch.backends.quantized.engine = engine
+    models: dict[tuple[int, str, bool], Any] = {}
     metas: dict[tuple[int, str, bool], dict[str, str]] = {}
     selftest_errors: dict[str, float] = {}
     selftest_errors_2d: dict[str, float] = {}
-    dtypes = {"f32": torch.float32, "f64": torch.float64}
+    # i8: the float32 module, quantized; its inputs and outputs stay float32.
+    dtypes = {"f32": torch.float32, "f64": torch.float64, "i8": torch.float32}
     warmup_s, sample_s, samples, budget_s = (0.05, 0.01, 5, 0.5) if quick else (0.3, 0.05, 15, 4.0)
     results: list[Timing] = []
     for case in cases:
         s = case.shape
         key = (case.hidden, case.dtype, s.crossing)
+        quantized = case.dtype == "i8"
         if key not in models:
             path = weights_path(data, case.hidden, s)
             tensors, meta = safetensors_io.load_file(path)
-            models[key] = pvlstm_torch.model_from_tensors(tensors, dtypes[case.dtype], attribute=not s.crossing,
-                                                          crossing=s.crossing)
+            model = pvlstm_torch.model_from_tensors(tensors, dtypes[case.dtype], attribute=not s.crossing,
+                                                    crossing=s.crossing)
             metas[key] = meta
-            # Metres and pixels apart: the 2D file's error (px) has its own entry.
+            # Metres and pixels apart: the 2D file's error (px) has its own entry. An
+            # i8 model's self-test is that of the float32 module it is quantized from:
+            # the file's bound is float32's, the quantized copy is checked below.
             errors = selftest_errors_2d if s.crossing else selftest_errors
-            errors[f"{case.dtype}/H{case.hidden}"] = check_selftest(models[key], meta,
-                                                                    f"{path} in {case.dtype}, {threads} thread(s)")
+            float_dtype = "f32" if quantized else case.dtype
+            errors[f"{float_dtype}/H{case.hidden}"] = check_selftest(
+                model, meta, f"{path} in {float_dtype}, {threads} thread(s)")
+            models[key] = quantize(model) if quantized else model
         model = models[key]
         obs = torch.from_numpy(tracks[inputs_name(s)][:case.batch * s.observe].reshape(
             case.batch, s.observe, s.box_dim)).to(dtypes[case.dtype]).contiguous()
@@ -421,22 +492,28 @@ def run(data: str, threads: int, quick: bool, pattern: str | None) -> dict[str, 
                     vel, attrs = model(speed, pos, s.horizon, "last_velocity", s.attribute)
                     return pvlstm_torch.speed2pos(vel, obs[:, -1], clamp=True), attrs
 
-        # The timed call's own output, at this batch size: BLAS kernels differ by size.
+        # The timed call's own output, at this batch size: BLAS kernels differ by size,
+        # and dynamic quantization's input scales by batch.
         want = reference[reference_name("boxes", case.hidden, s)][:case.batch * s.horizon]
         got = predict()
         error = float(abs(got[0].double().numpy().reshape(-1, s.box_dim) - want).max())
-        bound = reference_tolerance(s)
+        if quantized:
+            bound, crossing_bound = int8_tolerance(s), INT8_CROSSING_TOLERANCE
+            culprit = f"the quantized engine ({engine})"
+        else:
+            bound, crossing_bound = reference_tolerance(s), CROSSING_TOLERANCE
+            culprit = f"the BLAS ({loaded_blas()}, core {openblas_core()})"
         if not error < bound:
             raise WrongResults(f"{case.name}, {threads} thread(s): boxes differ from PyTorch float64's by "
-                               f"{error:.3g} (> {bound:g} over {s.horizon} steps): the BLAS "
-                               f"({loaded_blas()}, core {openblas_core()}) computes wrong results; not timing it")
+                               f"{error:.3g} (> {bound:g} over {s.horizon} steps): {culprit} computes wrong "
+                               "results; not timing it")
         crossing_error = None
         if s.crossing:
             want_p = reference[reference_name("crossing", case.hidden, s)][:case.batch * s.horizon]
             crossing_error = float(abs(got[1].double().numpy().reshape(-1, 2) - want_p).max())
-            if not crossing_error < CROSSING_TOLERANCE:
+            if not crossing_error < crossing_bound:
                 raise WrongResults(f"{case.name}, {threads} thread(s): crossing probabilities differ from PyTorch "
-                                   f"float64's by {crossing_error:.3g} (> {CROSSING_TOLERANCE}); not timing it")
+                                   f"float64's by {crossing_error:.3g} (> {crossing_bound}); not timing it")
         med, best, n, calls = time_call(predict, warmup_s, sample_s, samples, budget_s)
         t = Timing(case.name, case.dtype, case.hidden, s.name, s.observe, s.horizon, s.attribute, case.batch,
                    threads, med, best, n, calls, 1e6 * med / case.batch,
@@ -452,6 +529,15 @@ def run(data: str, threads: int, quick: bool, pattern: str | None) -> dict[str, 
         "openblas_core": openblas_core(),
         "selftest_max_abs_error": selftest_errors,
         "selftest_max_abs_error_2d_px": selftest_errors_2d,
+        # The i8 cases' quantization (None: no i8 case ran).
+        "quantized_engine": engine,
+        "quantized_engines_supported": list(torch.backends.quantized.supported_engines),
+        "int8_scheme": None if engine is None else (
+            "torch.quantization.quantize_dynamic({nn.LSTM, nn.LSTMCell, nn.Linear}, dtype=torch.qint8), default "
+            "dynamic qconfig: int8 weights with one scale per tensor, each layer's input quantized to uint8 per "
+            "call (one scale over the batch)"),
+        "int8_tolerance": {"box_m": INT8_BOX_TOLERANCE, "box_2d_px": INT8_BOX_TOLERANCE_2D,
+                           "crossing": INT8_CROSSING_TOLERANCE},
         "env": {k: os.environ[k] for k in sorted(os.environ) if re.match(r"(OPENBLAS|OMP|MKL)_|LD_LIBRARY_PATH$", k)},
         "threads": threads,
         "quick": quick,
@@ -518,6 +604,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
     r.add_argument("--quick", action="store_true", help="short warm-up and few samples (while developing)")
     r.add_argument("--filter", help="regex over case names, as --benchmark_filter")
+    r.add_argument("--quantized-engine", help="torch.backends.quantized.engine of the i8 cases (default: the "
+                                              f"first supported of {', '.join(QUANTIZED_ENGINES)})")
     r.add_argument("-o", "--output", help="write the JSON here instead of stdout")
     a = sub.add_parser("accuracy", help="BF16 and float errors of `bboxpred predict`; JSON on stdout or -o")
     a.add_argument("--data", required=True, help="directory written by make-data")
@@ -540,7 +628,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.threads < 1:
             p.error("--threads must be positive")
         try:
-            report = run(args.data, args.threads, args.quick, args.filter)
+            report = run(args.data, args.threads, args.quick, args.filter, args.quantized_engine)
         except WrongResults as e:
             print(f"bench_torch.py: {e}", file=sys.stderr)
             return 1
