@@ -196,14 +196,31 @@ void BM_PeakFma(benchmark::State& state) {
 #if BBOXPRED_X86_KERNELS
 // The int8 roofline: 24 independent vpdpbusd chains (the int8 kernel's register tile),
 // 64 multiply-adds each. GOP/s counts a multiply-add as 2 operations, as GFLOP/s does.
+// Named registers in one asm statement: an array of accumulators would live in memory.
 BBOXPRED_TARGET_AVX512VNNI __attribute__((noinline)) std::int32_t vnniRounds(long rounds) {
-  __m512i acc[24];
-  for (int k = 0; k < 24; ++k) acc[k] = _mm512_set1_epi32(k);
+  __m512i a0 = _mm512_set1_epi32(0), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0, a8 = a0,
+          a9 = a0, a10 = a0, a11 = a0, b0 = a0, b1 = a0, b2 = a0, b3 = a0, b4 = a0, b5 = a0, b6 = a0, b7 = a0,
+          b8 = a0, b9 = a0, b10 = a0, b11 = a0;
   const __m512i x = _mm512_set1_epi8(3), w = _mm512_set1_epi8(-2);
-  for (long r = 0; r < rounds; ++r)
-    for (int k = 0; k < 24; ++k) __asm__ volatile("vpdpbusd %1, %2, %0" : "+v"(acc[k]) : "v"(w), "v"(x));
-  for (int k = 1; k < 24; ++k) acc[0] = _mm512_add_epi32(acc[0], acc[k]);
-  return _mm512_reduce_add_epi32(acc[0]);
+  for (long r = 0; r < rounds; ++r) {
+    __asm__ volatile(
+        "vpdpbusd %12, %13, %0\n\tvpdpbusd %12, %13, %1\n\tvpdpbusd %12, %13, %2\n\tvpdpbusd %12, %13, %3\n\t"
+        "vpdpbusd %12, %13, %4\n\tvpdpbusd %12, %13, %5\n\tvpdpbusd %12, %13, %6\n\tvpdpbusd %12, %13, %7\n\t"
+        "vpdpbusd %12, %13, %8\n\tvpdpbusd %12, %13, %9\n\tvpdpbusd %12, %13, %10\n\tvpdpbusd %12, %13, %11"
+        : "+v"(a0), "+v"(a1), "+v"(a2), "+v"(a3), "+v"(a4), "+v"(a5), "+v"(a6), "+v"(a7), "+v"(a8), "+v"(a9),
+          "+v"(a10), "+v"(a11)
+        : "v"(w), "v"(x));
+    __asm__ volatile(
+        "vpdpbusd %12, %13, %0\n\tvpdpbusd %12, %13, %1\n\tvpdpbusd %12, %13, %2\n\tvpdpbusd %12, %13, %3\n\t"
+        "vpdpbusd %12, %13, %4\n\tvpdpbusd %12, %13, %5\n\tvpdpbusd %12, %13, %6\n\tvpdpbusd %12, %13, %7\n\t"
+        "vpdpbusd %12, %13, %8\n\tvpdpbusd %12, %13, %9\n\tvpdpbusd %12, %13, %10\n\tvpdpbusd %12, %13, %11"
+        : "+v"(b0), "+v"(b1), "+v"(b2), "+v"(b3), "+v"(b4), "+v"(b5), "+v"(b6), "+v"(b7), "+v"(b8), "+v"(b9),
+          "+v"(b10), "+v"(b11)
+        : "v"(w), "v"(x));
+  }
+  for (const __m512i v : {a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11})
+    a0 = _mm512_add_epi32(a0, v);
+  return _mm512_reduce_add_epi32(a0);
 }
 
 void BM_PeakVnni(benchmark::State& state) {

@@ -283,20 +283,24 @@ TEST_CASE("int8 hidden-state quantization: the AVX-512 form matches the portable
     for (float& v : h) v = nd(rng);
     const Eigen::Index nq = (rows + 3) / 4;
     std::vector<std::uint32_t> a(std::size_t(nq) + 1, 0xdeadbeefu), b = a;
-    const float sa = detail::quantizeHidden(h.data(), rows, a.data(), nq);
+    std::vector<float> fa(std::size_t(4 * nq) + 1, -1000.0f), fb = fa;
+    const float sa = detail::quantizeHidden(h.data(), rows, a.data(), nq, fa.data());
     float m = 0;
     for (float v : h) m = std::max(m, std::abs(v));
     CHECK(sa == m / 127);
     CHECK(a[std::size_t(nq)] == 0xdeadbeefu);  // nothing past the quads
-    for (Eigen::Index k = 0; k < rows; ++k) {
+    CHECK(fa[std::size_t(4 * nq)] == -1000.0f);
+    for (Eigen::Index k = 0; k < 4 * nq; ++k) {
       const int q = int((a[std::size_t(k / 4)] >> (8 * (k % 4))) & 0xffu) - 128;
-      CHECK(std::abs(q * double(sa) - h[std::size_t(k)]) <= sa * 0.5001);
+      CHECK(fa[std::size_t(k)] == float(q));  // the floats are the bytes' integers
+      if (k < rows) CHECK(std::abs(q * double(sa) - h[std::size_t(k)]) <= sa * 0.5001);
     }
     for (Eigen::Index k = rows; k < 4 * nq; ++k) CHECK(((a[std::size_t(k / 4)] >> (8 * (k % 4))) & 0xffu) == 128u);
 #if BBOXPRED_X86_DISPATCH
     if (detail::x86::cpuFeatures().avx512) {
-      CHECK(detail::x86::avx512::quantizeHidden(h.data(), rows, b.data(), nq) == sa);
+      CHECK(detail::x86::avx512::quantizeHidden(h.data(), rows, b.data(), nq, fb.data()) == sa);
       CHECK(a == b);
+      CHECK(fa == fb);
       h[0] = std::numeric_limits<float>::quiet_NaN();
       CHECK(std::isnan(detail::x86::avx512::quantizeHidden(h.data(), rows, b.data(), nq)));
     }

@@ -88,9 +88,11 @@ struct LSTMState {
   MatrixX c;
   /// z[current] rounded to BF16 by pairs of rows, for the AVX512-BF16 kernel.
   Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> pairs;
-  /// With int8 weights: h of z[current] quantized by quads of rows (offset by 128), and
-  /// each sequence's scale (detail::quantizeHidden()).
+  /// With int8 weights: h of z[current] quantized by quads of rows (offset by 128), the
+  /// same as floats for the widening kernels, and each sequence's scale
+  /// (detail::quantizeHidden()).
   Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> quads;
+  Eigen::MatrixXf quantized;
   Eigen::VectorXf hiddenScale;
   int current = 0;
   Eigen::Index inputSize = 0;
@@ -230,6 +232,7 @@ class LSTMCell {
     s.pairs.setZero(stateRows() / 2, capacity);
     if (int8_) {
       s.quads.setZero(quadsPerBlock(), capacity);
+      s.quantized.setZero(4 * quadsPerBlock(), capacity);
       s.hiddenScale.setZero(capacity);
     }
     return s;
@@ -299,21 +302,23 @@ class LSTMCell {
       initStride = 4 * U;
     }
     if (k1 <= in) return;
-    const Eigen::Index ldq = s.quads.rows(), nq = quadsPerBlock();
+    const Eigen::Index ldq = s.quads.rows(), ldf = s.quantized.rows(), nq = quadsPerBlock();
     const std::int8_t* w = packedInt8_.data() + b * nq * 16 * U;
     const std::uint32_t* q = s.quads.data() + n0 * ldq;
+    const float* qf = s.quantized.data() + n0 * ldf;
     const float* hs = s.hiddenScale.data() + n0;
     const float* ws = int8Scale_.data() + b * 4 * U;
     const std::int32_t* neg = int8NegSum_.data() + b * 4 * U;
 #if BBOXPRED_X86_DISPATCH
-    if constexpr (K == Kernel::avx2) return detail::gateTileInt8Widened<U, NB>(w, init, initStride, q, ldq, hs, ws, nq, out);
+    if constexpr (K == Kernel::avx2)
+      return detail::x86::avx2::gateTileInt8Widened<U, NB>(w, init, initStride, qf, ldf, hs, ws, nq, out);
     if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16) {
       if (kernel_.int8Products)
         return detail::x86::avx512::gateTileInt8Products<NB>(w, init, initStride, q, ldq, hs, ws, neg, nq, out);
-      return detail::gateTileInt8Widened<U, NB>(w, init, initStride, q, ldq, hs, ws, nq, out);
+      return detail::x86::avx512::gateTileInt8Widened<U, NB>(w, init, initStride, qf, ldf, hs, ws, nq, out);
     }
 #endif
-    detail::gateTileInt8<U, NB>(w, init, initStride, q, ldq, hs, ws, neg, nq, out);
+    detail::gateTileInt8<U, NB>(w, init, initStride, q, ldq, qf, ldf, hs, ws, neg, nq, out);
   }
 
   // One tile of NB sequences through kernel K's gate code. Kept out of line: inlined
@@ -378,17 +383,19 @@ class LSTMCell {
       }
     if constexpr (std::is_same<Scalar, float>::value)
       if (int8_ && k1 > hiddenOffset()) {  // this step's hidden states, quantized
-        const Eigen::Index ldz = s.z[0].rows(), ldq = s.quads.rows();
+        const Eigen::Index ldz = s.z[0].rows(), ldq = s.quads.rows(), ldf = s.quantized.rows();
         for (Eigen::Index j = 0; j < n; ++j) {
           const float* h = s.z[s.current].data() + j * ldz + hiddenOffset();
           std::uint32_t* q = s.quads.data() + j * ldq;
-#if BBOXPRED_X86_DISPATCH
-          if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16) {
-            s.hiddenScale[j] = detail::x86::avx512::quantizeHidden(h, paddedHiddenSize(), q, ldq);
+          float* qf = kernel_.int8Products ? nullptr : s.quantized.data() + j * ldf;  // for the widening kernels
+#if BBOXPRED_X86_KERNELS
+          // Also the baseline of an AVX-512 build: the portable loop cost a third of a step.
+          if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16 || (K == Kernel::baseline && detail::kAvx512Build)) {
+            s.hiddenScale[j] = detail::x86::avx512::quantizeHidden(h, paddedHiddenSize(), q, ldq, qf);
             continue;
           }
 #endif
-          s.hiddenScale[j] = detail::quantizeHidden(h, paddedHiddenSize(), q, ldq);
+          s.hiddenScale[j] = detail::quantizeHidden(h, paddedHiddenSize(), q, ldq, qf);
         }
       }
     constexpr int NB = tileOf(K);

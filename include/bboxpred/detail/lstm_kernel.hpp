@@ -35,6 +35,14 @@ BBOXPRED_WARNINGS_PUSH
 namespace bboxpred {
 namespace detail {
 
+/// This translation unit is compiled for AVX-512 (its baseline kernel can call the
+/// AVX-512 helpers directly).
+#if BBOXPRED_X86_KERNELS && defined(EIGEN_VECTORIZE_AVX512)
+constexpr bool kAvx512Build = true;
+#else
+constexpr bool kAvx512Build = false;
+#endif
+
 template <typename Scalar>
 struct Simd {
   using Packet = typename Eigen::internal::packet_traits<Scalar>::type;
@@ -131,9 +139,11 @@ void packInt8Quads(const float* packed, Eigen::Index kRows, Eigen::Index hOffset
 
 /// Quantizes one sequence's hidden state h[0, rows) for the int8 products: q = round(127
 /// h / max|h|), stored as q + 128 (unsigned, vpdpbusd's activation operand) by quads,
-/// rows past `rows` zero (128) up to 4 * quads. Returns the scale max|h| / 127 (1 for
-/// a state below 1e-30); NaN when h holds a NaN, so that it reaches the output.
-inline float quantizeHidden(const float* h, Eigen::Index rows, std::uint32_t* quads, Eigen::Index nQuads) {
+/// rows past `rows` zero (128) up to 4 * quads, and, when `q` is given, as floats
+/// q[0, 4 * nQuads) for the widening kernels. Returns the scale max|h| / 127 (1 for a
+/// state below 1e-30); NaN when h holds a NaN, so that it reaches the output.
+inline float quantizeHidden(const float* h, Eigen::Index rows, std::uint32_t* quads, Eigen::Index nQuads,
+                            float* q = nullptr) {
   float m = 0;
   for (Eigen::Index k = 0; k < rows; ++k) {
     const float a = std::abs(h[k]);
@@ -142,15 +152,16 @@ inline float quantizeHidden(const float* h, Eigen::Index rows, std::uint32_t* qu
   if (m < 1e-30f) m = 0;  // a state this small adds nothing, and 127 / m would overflow
   const float scale = m > 0 ? m / 127 : m == 0 ? 1.0f : m;
   const float inv = 127 / (m > 0 ? m : 127.0f);
-  for (Eigen::Index q = 0; q < nQuads; ++q) {
+  for (Eigen::Index i = 0; i < nQuads; ++i) {
     std::uint32_t packed = 0;
     for (int r = 0; r < 4; ++r) {
-      const Eigen::Index k = 4 * q + r;
+      const Eigen::Index k = 4 * i + r;
       float v = k < rows ? std::nearbyint(h[k] * inv) : 0.0f;
       v = v != v ? -127.0f : std::min(127.0f, std::max(-127.0f, v));  // as vcvtps2dq, then the clamp
       packed |= std::uint32_t(int(v) + 128) << (8 * r);
+      if (q) q[k] = v;
     }
-    quads[q] = packed;
+    quads[i] = packed;
   }
   return scale;
 }
@@ -253,14 +264,13 @@ EIGEN_ALWAYS_INLINE void gateTileBf16(const std::uint16_t* w, const float* init,
 }
 
 /// Gate pre-activations from int8 recurrent weights (packInt8Quads()) and quantized
-/// hidden states (quantizeHidden(): sequence n's quads at quads + n * ldq, its scale
+/// hidden states (quantizeHidden()'s floats: sequence n's at q + n * ldq, its scale
 /// hScale[n]): out[n][g][u] = init + (sum_k q_w q_h) wScale[g][u] hScale[n], with the
-/// weights and states widened to float. Sums of integers are exact in float below 2^24
-/// (any hidden size up to 1040), so this gives the int32 products' numbers. `init` may
-/// alias `out`.
+/// weights widened to float. Sums of integers are exact in float below 2^24 (any hidden
+/// size up to 1040), so this gives the int32 products' numbers. `init` may alias `out`.
 template <int U, int NB>
 EIGEN_ALWAYS_INLINE void gateTileInt8Widened(const std::int8_t* w, const float* init, Eigen::Index initStride,
-                                             const std::uint32_t* quads, Eigen::Index ldq, const float* hScale,
+                                             const float* q, Eigen::Index ldq, const float* hScale,
                                              const float* wScale, Eigen::Index nQuads, float* out) {
   using namespace Eigen::internal;
   using Packet = Simd<float>::Packet;
@@ -270,15 +280,12 @@ EIGEN_ALWAYS_INLINE void gateTileInt8Widened(const std::int8_t* w, const float* 
     for (int n = 0; n < NB; ++n)
       for (int g = 0; g < 4; ++g) acc[n][g] = pset1<Packet>(0.0f);
     alignas(64) float wf[4][4 * P];
-    float zq[NB * 4];
-    for (Eigen::Index q = 0; q < nQuads; ++q) {
-      const std::int8_t* wq = w + q * 16 * U;
+    for (Eigen::Index i = 0; i < nQuads; ++i) {
+      const std::int8_t* wq = w + i * 16 * U;
       for (int g = 0; g < 4; ++g)
         for (int u = 0; u < P; ++u)
           for (int r = 0; r < 4; ++r) wf[r][g * P + u] = float(wq[g * 4 * U + 4 * (s + u) + r]);
-      for (int n = 0; n < NB; ++n)
-        for (int r = 0; r < 4; ++r) zq[n * 4 + r] = float(int((quads[n * ldq + q] >> (8 * r)) & 0xffu) - 128);
-      for (int r = 0; r < 4; ++r) accumulateRow<float, P, NB>(acc, wf[r], zq, 4, r);
+      for (int r = 0; r < 4; ++r) accumulateRow<float, P, NB>(acc, wf[r], q, ldq, 4 * i + r);
     }
     for (int n = 0; n < NB; ++n)
       for (int g = 0; g < 4; ++g) {
@@ -288,19 +295,23 @@ EIGEN_ALWAYS_INLINE void gateTileInt8Widened(const std::int8_t* w, const float* 
   }
 }
 
-/// gateTileInt8Widened(), with AVX512-VNNI int32 products (vpdpbusd) where this
-/// translation unit is compiled for them. negSum: packInt8Quads()'s.
+/// gateTileInt8Widened(), with AVX512-VNNI int32 products (vpdpbusd) on the quads where
+/// this translation unit is compiled for them. negSum: packInt8Quads()'s.
 template <int U, int NB>
 EIGEN_ALWAYS_INLINE void gateTileInt8(const std::int8_t* w, const float* init, Eigen::Index initStride,
-                                      const std::uint32_t* quads, Eigen::Index ldq, const float* hScale,
-                                      const float* wScale, const std::int32_t* negSum, Eigen::Index nQuads,
-                                      float* out) {
+                                      const std::uint32_t* quads, Eigen::Index ldq, const float* q,
+                                      Eigen::Index ldf, const float* hScale, const float* wScale,
+                                      const std::int32_t* negSum, Eigen::Index nQuads, float* out) {
 #if BBOXPRED_AVX512VNNI
   static_assert(U == 16, "the AVX512-VNNI kernel works on 16 units");
+  (void)q;
+  (void)ldf;
   x86::avx512::gateTileInt8Products<NB>(w, init, initStride, quads, ldq, hScale, wScale, negSum, nQuads, out);
 #else
   (void)negSum;
-  gateTileInt8Widened<U, NB>(w, init, initStride, quads, ldq, hScale, wScale, nQuads, out);
+  (void)quads;
+  (void)ldq;
+  gateTileInt8Widened<U, NB>(w, init, initStride, q, ldf, hScale, wScale, nQuads, out);
 #endif
 }
 

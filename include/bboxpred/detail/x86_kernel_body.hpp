@@ -109,6 +109,38 @@ BBOXPRED_X86_TARGET void gateTileBf16Widened(const std::uint16_t* w, const float
   }
 }
 
+/// detail::gateTileInt8Widened() for this set: each register of int8 quads gives the
+/// four rows' weights by shifts, which multiply the quantized states as floats.
+template <int U, int NB>
+BBOXPRED_X86_TARGET void gateTileInt8Widened(const std::int8_t* w, const float* init, Eigen::Index initStride,
+                                             const float* q, Eigen::Index ldq, const float* hScale,
+                                             const float* wScale, Eigen::Index nQuads, float* out) {
+  using V = typename Ops::V;
+  constexpr int L = Ops::lanes;
+  static_assert(U % L == 0, "a block is a whole number of registers");
+  for (int s = 0; s < U / L; ++s) {
+    V acc[NB][4];
+    for (int n = 0; n < NB; ++n)
+      for (int g = 0; g < 4; ++g) acc[n][g] = Ops::set1(0.0f);
+    for (Eigen::Index i = 0; i < nQuads; ++i) {
+      const std::int8_t* wq = w + i * 16 * U + 4 * s * L;
+      for (int r = 0; r < 4; ++r) {
+        V wg[4];
+        for (int g = 0; g < 4; ++g) wg[g] = Ops::widenInt8(wq + g * 4 * U, r);
+        for (int n = 0; n < NB; ++n) {
+          const V x = Ops::set1(q[n * ldq + 4 * i + r]);
+          for (int g = 0; g < 4; ++g) acc[n][g] = Ops::fma(wg[g], x, acc[n][g]);
+        }
+      }
+    }
+    for (int n = 0; n < NB; ++n)
+      for (int g = 0; g < 4; ++g) {
+        const V sc = Ops::mul(Ops::load(wScale + g * U + s * L), Ops::set1(hScale[n]));
+        Ops::store(out + (n * 4 + g) * U + s * L, Ops::fma(acc[n][g], sc, Ops::load(init + n * initStride + g * U + s * L)));
+      }
+  }
+}
+
 /// detail::cellUpdate() for this set, on one block of U units.
 template <int U>
 BBOXPRED_X86_TARGET void cellUpdate(const float* gates, float* c, float* h, bool zeroState) {

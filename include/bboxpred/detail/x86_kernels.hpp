@@ -108,6 +108,11 @@ struct Avx2Ops {
   BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V selectLess(V a, V b, V x, V y) {
     return _mm256_blendv_ps(y, x, _mm256_cmp_ps(a, b, _CMP_LT_OQ));
   }
+  /// The int8 weights of row 4q + r of 8 units as floats, from their 8 quads.
+  BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V widenInt8(const std::int8_t* quads, int r) {
+    const __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(quads));
+    return _mm256_cvtepi32_ps(_mm256_srai_epi32(_mm256_sllv_epi32(v, _mm256_set1_epi32(24 - 8 * r)), 24));
+  }
   /// The BF16 weights of row 2p (half 0) or 2p + 1 (half 1) of 8 units, from their 8 pairs.
   BBOXPRED_TARGET_AVX2 EIGEN_ALWAYS_INLINE static V widenBf16(const std::uint16_t* pairs, int half) {
     const __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pairs));
@@ -144,6 +149,10 @@ struct Avx512Ops {
   }
   BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V selectLess(V a, V b, V x, V y) {
     return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(a, b, _CMP_LT_OQ), y, x);
+  }
+  BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V widenInt8(const std::int8_t* quads, int r) {
+    const __m512i v = _mm512_loadu_si512(quads);
+    return _mm512_cvtepi32_ps(_mm512_srai_epi32(_mm512_sllv_epi32(v, _mm512_set1_epi32(24 - 8 * r)), 24));
   }
   BBOXPRED_TARGET_AVX512 EIGEN_ALWAYS_INLINE static V widenBf16(const std::uint16_t* pairs, int half) {
     const __m512i v = _mm512_loadu_si512(pairs);
@@ -203,9 +212,9 @@ BBOXPRED_TARGET_AVX512BF16 void gateTileBf16Products(const std::uint16_t* w, con
     for (int g = 0; g < 4; ++g) _mm512_storeu_ps(out + (n * 4 + g) * U, acc[n][g]);
 }
 
-/// detail::quantizeHidden() in AVX-512: the same bytes and scale.
+/// detail::quantizeHidden() in AVX-512: the same bytes, floats and scale.
 BBOXPRED_TARGET_AVX512 inline float quantizeHidden(const float* h, Eigen::Index rows, std::uint32_t* quads,
-                                                   Eigen::Index nQuads) {
+                                                   Eigen::Index nQuads, float* qf = nullptr) {
   const auto tailMask = [&](Eigen::Index k) {
     return __mmask16(k + 16 <= rows ? 0xffffu : k < rows ? (1u << (rows - k)) - 1 : 0u);
   };
@@ -223,9 +232,13 @@ BBOXPRED_TARGET_AVX512 inline float quantizeHidden(const float* h, Eigen::Index 
   const __m512i lo = _mm512_set1_epi32(-127), hi = _mm512_set1_epi32(127), offset = _mm512_set1_epi32(128);
   for (Eigen::Index q = 0; q < nQuads; q += 4) {
     const __m512 v = _mm512_mul_ps(_mm512_maskz_loadu_ps(tailMask(4 * q), h + 4 * q), inv);
-    const __m512i i = _mm512_add_epi32(_mm512_min_epi32(hi, _mm512_max_epi32(lo, _mm512_cvtps_epi32(v))), offset);
+    const __m512i i = _mm512_min_epi32(hi, _mm512_max_epi32(lo, _mm512_cvtps_epi32(v)));
     const __mmask8 store = __mmask8(q + 4 <= nQuads ? 0xfu : (1u << (nQuads - q)) - 1);
-    _mm_mask_storeu_epi32(quads + q, store, _mm512_cvtepi32_epi8(i));
+    _mm_mask_storeu_epi32(quads + q, store, _mm512_cvtepi32_epi8(_mm512_add_epi32(i, offset)));
+    if (qf) {
+      const __mmask16 rowsStored = __mmask16(q + 4 <= nQuads ? 0xffffu : (1u << (4 * (nQuads - q))) - 1);
+      _mm512_mask_storeu_ps(qf + 4 * q, rowsStored, _mm512_cvtepi32_ps(i));
+    }
   }
   return scale;
 }
