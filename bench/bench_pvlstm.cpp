@@ -197,6 +197,10 @@ void BM_PeakFma(benchmark::State& state) {
 // The int8 roofline: 24 independent vpdpbusd chains (the int8 kernel's register tile),
 // 64 multiply-adds each. GOP/s counts a multiply-add as 2 operations, as GFLOP/s does.
 // Named registers in one asm statement: an array of accumulators would live in memory.
+#define BBOXPRED_DPBUSD12                                                                                   \
+  "vpdpbusd %12, %13, %0\n\tvpdpbusd %12, %13, %1\n\tvpdpbusd %12, %13, %2\n\tvpdpbusd %12, %13, %3\n\t"   \
+  "vpdpbusd %12, %13, %4\n\tvpdpbusd %12, %13, %5\n\tvpdpbusd %12, %13, %6\n\tvpdpbusd %12, %13, %7\n\t"   \
+  "vpdpbusd %12, %13, %8\n\tvpdpbusd %12, %13, %9\n\tvpdpbusd %12, %13, %10\n\tvpdpbusd %12, %13, %11"
 BBOXPRED_TARGET_AVX512VNNI __attribute__((noinline)) std::int32_t vnniRounds(long rounds) {
   __m512i a0 = _mm512_set1_epi32(0), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0, a8 = a0,
           a9 = a0, a10 = a0, a11 = a0, b0 = a0, b1 = a0, b2 = a0, b3 = a0, b4 = a0, b5 = a0, b6 = a0, b7 = a0,
@@ -204,16 +208,12 @@ BBOXPRED_TARGET_AVX512VNNI __attribute__((noinline)) std::int32_t vnniRounds(lon
   const __m512i x = _mm512_set1_epi8(3), w = _mm512_set1_epi8(-2);
   for (long r = 0; r < rounds; ++r) {
     __asm__ volatile(
-        "vpdpbusd %12, %13, %0\n\tvpdpbusd %12, %13, %1\n\tvpdpbusd %12, %13, %2\n\tvpdpbusd %12, %13, %3\n\t"
-        "vpdpbusd %12, %13, %4\n\tvpdpbusd %12, %13, %5\n\tvpdpbusd %12, %13, %6\n\tvpdpbusd %12, %13, %7\n\t"
-        "vpdpbusd %12, %13, %8\n\tvpdpbusd %12, %13, %9\n\tvpdpbusd %12, %13, %10\n\tvpdpbusd %12, %13, %11"
+        BBOXPRED_DPBUSD12
         : "+v"(a0), "+v"(a1), "+v"(a2), "+v"(a3), "+v"(a4), "+v"(a5), "+v"(a6), "+v"(a7), "+v"(a8), "+v"(a9),
           "+v"(a10), "+v"(a11)
         : "v"(w), "v"(x));
     __asm__ volatile(
-        "vpdpbusd %12, %13, %0\n\tvpdpbusd %12, %13, %1\n\tvpdpbusd %12, %13, %2\n\tvpdpbusd %12, %13, %3\n\t"
-        "vpdpbusd %12, %13, %4\n\tvpdpbusd %12, %13, %5\n\tvpdpbusd %12, %13, %6\n\tvpdpbusd %12, %13, %7\n\t"
-        "vpdpbusd %12, %13, %8\n\tvpdpbusd %12, %13, %9\n\tvpdpbusd %12, %13, %10\n\tvpdpbusd %12, %13, %11"
+        BBOXPRED_DPBUSD12
         : "+v"(b0), "+v"(b1), "+v"(b2), "+v"(b3), "+v"(b4), "+v"(b5), "+v"(b6), "+v"(b7), "+v"(b8), "+v"(b9),
           "+v"(b10), "+v"(b11)
         : "v"(w), "v"(x));
@@ -222,6 +222,7 @@ BBOXPRED_TARGET_AVX512VNNI __attribute__((noinline)) std::int32_t vnniRounds(lon
     a0 = _mm512_add_epi32(a0, v);
   return _mm512_reduce_add_epi32(a0);
 }
+#undef BBOXPRED_DPBUSD12
 
 void BM_PeakVnni(benchmark::State& state) {
   if (!bboxpred::detail::x86::cpuFeatures().avx512vnni) {

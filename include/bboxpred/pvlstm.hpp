@@ -328,8 +328,8 @@ class PVLSTM {
     if (options.imageSize) config_.imageSize = checkedImage(*options.imageSize, p);
     if (options.bf16Weights && options.int8Weights)
       throw Error(p + ": BF16 and int8 weights were both asked: they exclude each other");
-    if (options.bf16Weights) convertWeightsToBf16();
-    if (options.int8Weights) quantizeWeightsToInt8();
+    if (options.bf16Weights) reducePrecision(Reduced::bf16);
+    if (options.int8Weights) reducePrecision(Reduced::int8);
   }
 
   static double checkedHardtanh(double v, const std::string& where) {
@@ -379,8 +379,8 @@ class PVLSTM {
     p.config_.kernel = p.fileConfig_.kernel = p.speedEncoder_.kernel().kernel;
     if (config.bf16Weights && config.int8Weights)
       throw Error("PVLSTM::random: BF16 and int8 weights exclude each other");
-    if (config.bf16Weights) p.convertWeightsToBf16();
-    if (config.int8Weights) p.quantizeWeightsToInt8();
+    if (config.bf16Weights) p.reducePrecision(Reduced::bf16);
+    if (config.int8Weights) p.reducePrecision(Reduced::int8);
     return p;
   }
 
@@ -571,25 +571,17 @@ class PVLSTM {
 
   PVLSTM() = default;
 
-  // LoadOptions::bf16Weights, at load only: a loaded model stays immutable.
-  void convertWeightsToBf16() {
-    if constexpr (!std::is_same<Scalar, float>::value) {
-      throw Error("BF16 weights need a float model (PVLSTM<float>)");
-    } else {
-      for (Cell* c : {&speedEncoder_, &posEncoder_, &speedDecoder_, &classDecoder_})
-        if (!c->empty()) c->convertWeightsToBf16();
-      config_.bf16Weights = true;
-    }
-  }
+  enum class Reduced { bf16, int8 };
 
-  // LoadOptions::int8Weights, likewise.
-  void quantizeWeightsToInt8() {
+  // LoadOptions::bf16Weights or int8Weights, at load only: a loaded model stays immutable.
+  void reducePrecision(Reduced form) {
+    const bool int8 = form == Reduced::int8;
     if constexpr (!std::is_same<Scalar, float>::value) {
-      throw Error("int8 weights need a float model (PVLSTM<float>)");
+      throw Error(std::string(int8 ? "int8" : "BF16") + " weights need a float model (PVLSTM<float>)");
     } else {
       for (Cell* c : {&speedEncoder_, &posEncoder_, &speedDecoder_, &classDecoder_})
-        if (!c->empty()) c->quantizeWeightsToInt8();
-      config_.int8Weights = true;
+        if (!c->empty()) int8 ? c->quantizeWeightsToInt8() : c->convertWeightsToBf16();
+      (int8 ? config_.int8Weights : config_.bf16Weights) = true;
     }
   }
 
