@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <random>
 #include <string>
 #include <type_traits>
@@ -77,10 +78,9 @@ double maxErrorAgainstNaive(Eigen::Index in, Eigen::Index h, Eigen::Index n, int
     if (form == Weights::bf16) cell.convertWeightsToBf16();
     if (form == Weights::int8) cell.quantizeWeightsToInt8();
   }
-  const auto ref = [&] {
-    if (int8Reference) return std::unique_ptr<NaiveCell>(new NaiveInt8Cell(plain));
-    return std::make_unique<NaiveCell>(plain);
-  }();
+  // By value: NaiveCell has no virtual destructor (ASan caught a delete through a base pointer).
+  const std::optional<NaiveInt8Cell> int8Ref =
+      int8Reference ? std::optional<NaiveInt8Cell>(NaiveInt8Cell(plain)) : std::nullopt;
   auto state = cell.makeState(n + 3);
   std::mt19937 rng(11);
   std::normal_distribution<double> nd;
@@ -93,8 +93,8 @@ double maxErrorAgainstNaive(Eigen::Index in, Eigen::Index h, Eigen::Index n, int
     const int col = projected ? 0 : t;  // projected: the same input every step
     for (Eigen::Index j = 0; j < n; ++j) {
       state.input(n).col(j) = xs.col(j * steps + col).template cast<Scalar>();
-      if (int8Reference) static_cast<const NaiveInt8Cell&>(*ref).step(xs.col(j * steps + col), hs[j], cs[j]);
-      else ref->step(xs.col(j * steps + col), hs[j], cs[j]);
+      if (int8Ref) int8Ref->step(xs.col(j * steps + col), hs[j], cs[j]);
+      else plain.step(xs.col(j * steps + col), hs[j], cs[j]);
     }
     if (projected) {
       if (t == 0) cell.projectInput(state, n, pre);
