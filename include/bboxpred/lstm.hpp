@@ -232,7 +232,7 @@ class LSTMCell {
     s.pairs.setZero(stateRows() / 2, capacity);
     if (int8_) {
       s.quads.setZero(quadsPerBlock(), capacity);
-      s.quantized.setZero(4 * quadsPerBlock(), capacity);
+      if (!kernel_.int8Products) s.quantized.setZero(4 * quadsPerBlock(), capacity);  // the widening kernels' only
       s.hiddenScale.setZero(capacity);
     }
     return s;

@@ -175,7 +175,9 @@ class PVLSTM {
   /// Bytes that makeWorkspace(capacity, threads) allocates.
   double workspaceBytes(Eigen::Index capacity, int threads = 1) const {
     const double rows = double(speedEncoder_.stateRows()), hp = double(speedEncoder_.paddedHiddenSize());
-    const double int8State = config_.int8Weights ? detail::roundUp(Eigen::Index(hp), 4) + 4 : 0;  // quads, scale
+    // int8: the quads and scale, and for the widening kernels the same as floats.
+    const double quads = double(detail::roundUp(Eigen::Index(hp), 4));
+    const double int8State = config_.int8Weights ? quads + 4 + (kernel().int8Products ? 0 : 4 * quads) : 0;
     const double perPedestrian = 2 * (2 * rows * sizeof(Scalar) + rows / 2 * 4 + hp * sizeof(Scalar) + int8State) +
                                  (4 * hp + 21) * sizeof(Scalar);
     return double(threads) * double(capacity) * perPedestrian;
