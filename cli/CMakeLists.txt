@@ -1,6 +1,7 @@
 find_package(CLI11 2.1 CONFIG REQUIRED)
 add_executable(bboxpred main.cpp predict.cpp evaluate.cpp bench.cpp plot.cpp)
 target_link_libraries(bboxpred PRIVATE bboxpred_programs CLI11::CLI11)
+target_compile_definitions(bboxpred PRIVATE BBOXPRED_VERSION="${PROJECT_VERSION}")
 if(BBOXPRED_INSTALL)
   install(TARGETS bboxpred RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endif()

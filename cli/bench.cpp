@@ -67,7 +67,7 @@ int bench(const BenchArgs& a) {
   const PVLSTM<float> model = [&] {
     if (!a.model.weights.empty()) {
       source = a.model.weights;
-      return PVLSTM<float>::load(a.model.weights, options);
+      return loadModel<float>(a.model.weights, options);
     }
     // The paper's nuScenes setting, with random weights; with --task
     // 2D_bounding_box-intention the 2D paper's JAAD setting (observe 16, predict 16,

@@ -206,6 +206,30 @@ inline LoadOptions ModelOptions::load() const {
   return o;
 }
 
+/// PVLSTM<Scalar>::load(path, o), where --hardtanh-limit or --image-size given for a 3D
+/// file is a UsageError (the command line contradicts itself, exit 2), not a bad file.
+template <typename Scalar>
+PVLSTM<Scalar> loadModel(const std::string& path, const LoadOptions& o) {
+  try {
+    return PVLSTM<Scalar>::load(path, o);
+  } catch (const Error&) {
+    if (!o.hardtanhLimit && !o.imageSize) throw;
+    LoadOptions plain = o;
+    plain.hardtanhLimit.reset();
+    plain.imageSize.reset();
+    plain.verifySelfTest = false;
+    bool is3D = false;
+    try {
+      is3D = PVLSTM<Scalar>::load(path, plain).config().boxDim() == 6;
+    } catch (const Error&) {
+    }
+    if (is3D)
+      throw UsageError(std::string(o.hardtanhLimit ? "--hardtanh-limit" : "--image-size") +
+                       ": applies to the 2D task, and " + path + " is a 3D model");
+    throw;
+  }
+}
+
 /// Tracks observed over another length than the model's training ('observe' metadata)
 /// run, but predict worse: the first such length is reported on standard error, or
 /// refused under --strict. `where` names the row.

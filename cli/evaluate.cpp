@@ -77,10 +77,10 @@ void checkBoxes(const InputStream& in, const Block& b, const PredictionSource& s
       const Eigen::Index c = k * s.horizon + t;
       const std::string box = ", step " + std::to_string(t);
       if (!p.boxes.col(c).allFinite()) throw Error(src.where(in, b, k) + box + ": non-finite predicted box");
-      if (p.attributes.size() > 0 && !p.attributes.col(c).allFinite())
-        throw Error(src.where(in, b, k) + box + ": non-finite predicted attribute");
-      if (p.crossing.size() > 0 && !p.crossing.col(c).allFinite())
-        throw Error(src.where(in, b, k) + box + ": non-finite predicted crossing probability");
+      if (p.attributes.size() > 0)
+        checkProbabilities(p.attributes, c, src.where(in, b, k, PredictionSource::Part::attribute) + box, "attribute");
+      if (p.crossing.size() > 0)
+        checkProbabilities(p.crossing, c, src.where(in, b, k, PredictionSource::Part::crossing) + box, "crossing");
       if (isDegenerateBox(b.truth.col(c)))
         warnings.add(b.first + k, in.reader().where(b.records[std::size_t(k)], in.futureColumn()) + box +
                                       ": degenerate ground-truth box (a size <= 0), IoU counted as 0");

@@ -76,6 +76,7 @@ int main(int argc, char** argv) {
     for (CLI::Option* o : c.app->get_options([](const CLI::Option* o) { return o->get_expected_min() == 0; }))
       if (o->get_name() != "--help") o->multi_option_policy(CLI::MultiOptionPolicy::Throw);
   app.set_help_all_flag("--help-all", "this help with every command's options");
+  app.set_version_flag("--version", "bboxpred " BBOXPRED_VERSION, "the program's version");
   // A closed standard output (`| head`) is an error to report, not a signal to die of.
   std::signal(SIGPIPE, SIG_IGN);
   // Likewise a file-size limit (ulimit -f): the write fails with EFBIG and is reported.
@@ -109,6 +110,8 @@ int main(int argc, char** argv) {
       return flushed((std::cout << app.help(), 0));
     } catch (const CLI::CallForAllHelp&) {
       return flushed((std::cout << app.help("", CLI::AppFormatMode::All), 0));
+    } catch (const CLI::CallForVersion& e) {
+      return flushed((std::cout << e.what() << "\n", 0));
     } catch (const CLI::ParseError& e) {
       for (const auto& c : commands)
         if (c.app->parsed()) name = "bboxpred " + c.app->get_name();

@@ -380,10 +380,14 @@ ImageSize frameOf(const PlotArgs& a) {
   return {};
 }
 
-/// A warning on standard error for each degenerate box of track k (a size <= 0): it is
-/// drawn without area, so invisible.
+/// Degenerate-box warnings shown in full; the rest are counted.
+constexpr std::size_t kWarningsShown = 10;
+
+/// A warning on standard error for each degenerate box of track k (a size <= 0), up to
+/// kWarningsShown in all (`warned` counts them): such a box is drawn without area, so
+/// invisible.
 void warnDegenerate(const InputStream& in, const Block& b, Eigen::Index k, const PredictionSource& src,
-                    const Track& t) {
+                    const Track& t, std::size_t& warned) {
   const CsvRecord& r = b.records[std::size_t(k)];
   const std::pair<const Batch*, std::string> parts[] = {
       {&t.observed, in.reader().where(r, in.observedColumn())},
@@ -392,7 +396,7 @@ void warnDegenerate(const InputStream& in, const Block& b, Eigen::Index k, const
   const char* names[] = {"observed", "true future", "predicted"};
   for (int part = 0; part < 3; ++part)
     for (Eigen::Index c = 0; c < parts[part].first->cols(); ++c)
-      if (isDegenerateBox(parts[part].first->col(c)))
+      if (isDegenerateBox(parts[part].first->col(c)) && warned++ < kWarningsShown)
         std::cerr << "warning: " << parts[part].second << ", step " << c << ": degenerate " << names[part]
                   << " box (a size <= 0), drawn without area\n";
 }
@@ -409,6 +413,7 @@ int plot(const PlotArgs& a) {
   const TemporaryGuard guard(out);
   std::vector<Track> tracks;
   Block block;
+  std::size_t warned = 0;
   const Eigen::Index last = *wanted.rbegin();
   // 2D: the crossing_true and label columns, for the true label.
   while (tracks.size() < wanted.size() && input.next(block, is2D)) {
@@ -430,8 +435,11 @@ int plot(const PlotArgs& a) {
       if (!t.predicted.allFinite()) throw Error(source->where(input, block, k) + ": non-finite predicted box");
       if (pred.crossing.cols() == block.n * s.horizon && pred.crossing.rows() == 2) {
         const auto c = pred.crossing.col(k * s.horizon + s.horizon - 1);
-        if (!pred.crossing.middleCols(k * s.horizon, s.horizon).allFinite())
-          throw Error(source->where(input, block, k) + ": non-finite predicted crossing probability");
+        for (Eigen::Index step = 0; step < s.horizon; ++step)
+          checkProbabilities(pred.crossing, k * s.horizon + step,
+                             source->where(input, block, k, PredictionSource::Part::crossing) + ", step " +
+                                 std::to_string(step),
+                             "crossing");
         t.crossing = true;
         t.pCrossing = c(1);
         t.intention = pred.intention(k, s.horizon);
@@ -453,11 +461,13 @@ int plot(const PlotArgs& a) {
       }();
       t.ade = m.ade;
       t.fde = m.fde;
-      warnDegenerate(input, block, k, *source, t);
+      warnDegenerate(input, block, k, *source, t, warned);
       tracks.push_back(std::move(t));
     }
     if (block.first + block.n > last) break;
   }
+  if (warned > kWarningsShown)
+    std::cerr << "warning: ... and " << warned - kWarningsShown << " more degenerate boxes\n";
   if (tracks.size() < wanted.size() && !(defaultRows && !tracks.empty()))
     throw Error(a.input + ": --rows asks for row " + std::to_string(last) + ", but the input has " +
                 std::to_string(input.set().n) + " rows (numbered from 0)");
@@ -483,7 +493,7 @@ Command addPlot(CLI::App& top) {
       "1920 x 1080; other sources 1920 x 1080), with a pixel scale, ADE / FDE in pixels and, with crossing "
       "probabilities, the predicted intention and P(crossing) at the last step, and the input's label; the root "
       "states data-frame=\"image\", data-scale, data-x0, data-y0, data-left, data-top. Degenerate boxes (a size "
-      "<= 0) are drawn without area and reported on standard error.");
+      "<= 0) are drawn without area and reported on standard error (the first ten, then their count).");
   a->declare(*app, false);
   addText(*app, "--output", a->output, "the SVG file to write (whole or not at all; never an input)")->required();
   addText(*app, "--rows", a->rows,

@@ -87,7 +87,7 @@ int predictAs(const PredictArgs& a) {
   const Eigen::Index batch = a.batch;
   const std::size_t threads = std::size_t(a.threads);
   const LoadOptions options = a.model.load();
-  const auto model = PVLSTM<Scalar>::load(weights, options);
+  const auto model = loadModel<Scalar>(weights, options);
   checkWorkspaces(model, batch, long(threads), limits);
   CsvReader in(input, limits);
   const std::size_t col = in.requireColumn("bounding_box");

@@ -6,9 +6,11 @@
 #include "cli.hpp"
 
 #include <bboxpred/baselines.hpp>
+#include <bboxpred/metrics.hpp>
 #include <bboxpred/prediction.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <memory>
 #include <string>
 #include <utility>
@@ -241,11 +243,13 @@ class InputStream {
 /// crossing probabilities (2 x (n * horizon), 2D) out.
 class PredictionSource {
  public:
+  /// The parts of a prediction, each a column of a predictions file.
+  enum class Part { box, attribute, crossing };
   explicit PredictionSource(std::string name) : name(std::move(name)) {}
   virtual ~PredictionSource() = default;
   virtual Prediction<double> predict(InputStream& in, const Block& b) = 0;
-  /// Where the prediction of row k of block b comes from, for messages.
-  virtual std::string where(const InputStream& in, const Block& b, Eigen::Index k) const {
+  /// Where part `part` of the prediction of row k of block b comes from, for messages.
+  virtual std::string where(const InputStream& in, const Block& b, Eigen::Index k, Part = Part::box) const {
     return in.reader().where(b.records[std::size_t(k)], in.observedColumn()) + " (" + name + " prediction)";
   }
   /// Passes over block b without predicting it (a predictions file reads its rows).
@@ -309,8 +313,10 @@ class FileSource : public PredictionSource {
     shape_.dim = int(s.dim);
     attrShape_ = shape_;
     attrShape_.dim = 3;
+    attrShape_.noun = "step";
     crossShape_ = shape_;
     crossShape_.dim = 2;
+    crossShape_.noun = "step";
     if (crossCol_ >= 0 && s.dim != 4)
       throw Error(a.predictions + ": a predicted_crossing column, but " + a.input + " holds 3D boxes");
     if (attrCol_ >= 0 && s.dim != 6)
@@ -346,8 +352,11 @@ class FileSource : public PredictionSource {
     return pred;
   }
   void skip(InputStream& in, const Block& b) override { predict(in, b); }
-  std::string where(const InputStream&, const Block&, Eigen::Index k) const override {
-    return p_.where(records_[std::size_t(k)], boxCol_);
+  std::string where(const InputStream&, const Block&, Eigen::Index k, Part part) const override {
+    const std::size_t col = part == Part::attribute ? std::size_t(attrCol_)
+                            : part == Part::crossing ? std::size_t(crossCol_)
+                                                     : boxCol_;
+    return p_.where(records_[std::size_t(k)], col);
   }
   bool predictsAttributes() const override { return attrCol_ >= 0; }
   bool predictsCrossing() const override { return crossCol_ >= 0; }
@@ -396,7 +405,7 @@ class ModelSource : public PredictionSource {
     return Prediction<double>{out_.boxes.template cast<double>(), out_.attributes.template cast<double>(),
                               out_.crossing.template cast<double>()};
   }
-  std::string where(const InputStream& in, const Block& b, Eigen::Index k) const override {
+  std::string where(const InputStream& in, const Block& b, Eigen::Index k, Part) const override {
     return in.reader().where(b.records[std::size_t(k)], in.observedColumn()) + " (model prediction)";
   }
   bool predictsAttributes() const override { return model_.config().attribute(); }
@@ -406,13 +415,25 @@ class ModelSource : public PredictionSource {
   static PVLSTM<Scalar> load(const SourceArgs& a, const InputStream& in) {
     LoadOptions o = a.model.load();
     o.horizon = in.set().horizon;
-    return PVLSTM<Scalar>::load(a.model.weights, o);
+    return loadModel<Scalar>(a.model.weights, o);
   }
   PVLSTM<Scalar> model_;
   typename PVLSTM<Scalar>::Workspace ws_;
   TrackBatch<Scalar> obs_;
   Prediction<Scalar> out_;
 };
+
+/// Column c of probabilities p (attribute or crossing), which must be finite and in
+/// [0, 1]: an Error at `where` otherwise, naming the entry.
+inline void checkProbabilities(const Batch& p, Eigen::Index c, const std::string& where, const char* what) {
+  for (Eigen::Index i = 0; i < p.rows(); ++i) {
+    const double v = p(i, c);
+    if (!std::isfinite(v)) throw Error(where + ": non-finite predicted " + what + " probability");
+    if (v < 0 || v > 1)
+      throw Error(where + ": predicted " + what + " probability " + detail::numberText(v) + " (entry " + std::to_string(i) +
+                  ") outside [0, 1]");
+  }
+}
 
 inline std::unique_ptr<PredictionSource> makeSource(const SourceArgs& a, const InputStream& in,
                                              const Limits& limits) {

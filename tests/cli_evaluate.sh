@@ -105,6 +105,10 @@ near "$(json_get pred_fut accuracy_all_steps)" 0.5 1e-12 && pass || fail "pred_f
 run pred_table 0 --input "$TMP/small.csv" --predictions "$TMP/pred.csv"
 expect_out pred_table 'ADE +FDE +AIOU +FIOU +action'
 expect_out pred_table '100\.0 %'
+# Attribute probabilities outside [0, 1]: the column, step and entry named.
+sed '3s/\[0\.7, 0\.2, 0\.1\]\]/[0.7, 1.2, 0.1]]/' "$TMP/pred.csv" >"$TMP/pred_p12.csv"
+run pred_p12 1 --input "$TMP/small.csv" --predictions "$TMP/pred_p12.csv"
+expect_err pred_p12 "pred_p12\.csv:3: row 1, column 'predicted_attribute', step 1: predicted attribute probability 1\.2 \(entry 1\) outside \[0, 1\]"
 
 # ---- errors -------------------------------------------------------------------------
 # Malformed row (line 3): a box with 5 numbers.

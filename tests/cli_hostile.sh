@@ -170,6 +170,25 @@ check "weights: a self-test with empty predictions names the file" 1 "stpred0\.s
   $(predict "$tmp/stpred0.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
 rm -f "$tmp"/deepjson.safetensors "$tmp"/stlong.safetensors "$tmp"/stpred0.safetensors
 
+# plot: degenerate boxes (sizes 0) warn, the first ten in full and then their count.
+"$py" - "$tmp/flat.csv" <<'PY'
+import sys
+box = lambda t: [float(t), 0.0, 1.0, 0.0, 0.0, 0.0]
+with open(sys.argv[1], "w") as f:
+    f.write("bounding_box,future_bounding_box\n")
+    for _ in range(3):
+        f.write('"%s","%s"\n' % ([box(t) for t in range(8)], [box(t) for t in range(8, 20)]))
+PY
+# 3 rows of 8 observed, 12 true and 12 predicted boxes: 96 warnings.
+"$bin" plot --input "$tmp/flat.csv" --baseline zero-velocity --output "$tmp/flat.svg" 2>"$tmp/stderr.err"
+n=$(grep -c "box (a size <= 0), drawn without area" "$tmp/stderr.err")
+if [ "$n" -eq 10 ] && grep -qx "warning: \.\.\. and 86 more degenerate boxes" "$tmp/stderr.err"; then
+  ok "plot: degenerate-box warnings capped at 10, the rest counted"
+else
+  bad "plot: degenerate-box warnings: $n lines: $(tail -2 "$tmp/stderr.err")"
+fi
+rm -f "$tmp/flat.csv" "$tmp/flat.svg"
+
 # --- options -------------------------------------------------------------------------
 base=$(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
 check "option: --batch 1e12" 2 "--batch: 1000000000000 exceeds the limit" -- $base --batch 1000000000000
@@ -207,6 +226,25 @@ check "evaluate: --bf16 with --double" 2 "--bf16 and --double" -- evaluate --inp
 check "evaluate: --task bogus" 2 "unknown task 'bogus'" -- evaluate --input "$tmp/tracks.csv" --weights "$tmp/w.safetensors" --task bogus
 check "predict --help" 0 "" -- predict --help
 grep -q "Usage: bboxpred predict" "$tmp/stdout.err" && ok "predict --help prints the usage" || bad "predict --help output"
+check "--version" 0 "" -- --version
+grep -qE "^bboxpred [0-9]+\.[0-9]+\.[0-9]+$" "$tmp/stdout.err" && ok "--version prints the version" || bad "--version output: $(cat "$tmp/stdout.err")"
+# --output /dev/stdout with standard output appended to a file resolves to that file:
+# replacing it would lose what it held, so it is refused, as for stderr and stdin.
+echo kept >"$tmp/log.txt"
+"$bin" $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" /dev/stdout) >>"$tmp/log.txt" 2>"$tmp/stderr.err"
+st=$?
+if [ $st -eq 1 ] && [ "$(cat "$tmp/log.txt")" = kept ] && grep -q "/dev/stdout: is the file open as this process's standard output" "$tmp/stderr.err"; then
+  ok "--output /dev/stdout appended to a file: refused, the file kept"
+else
+  bad "--output /dev/stdout appended to a file: exit $st, file '$(head -c 100 "$tmp/log.txt")', $(head -c 300 "$tmp/stderr.err")"
+fi
+"$bin" $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/log.txt") 2>>"$tmp/log.txt"
+st=$?
+if [ $st -eq 1 ] && head -1 "$tmp/log.txt" | grep -qx kept; then
+  ok "--output the file standard error appends to: refused, the file kept"
+else
+  bad "--output the stderr file: exit $st, file '$(head -c 200 "$tmp/log.txt")'"
+fi
 check "bench: --hidden 1e9" 2 "--hidden: 1000000000 exceeds" -- bench --hidden 1000000000
 check "bench: --seconds 1e9" 2 "--seconds: 1000000000 exceeds" -- bench --seconds 1000000000
 check "evaluate: --horizon 1e6" 2 "--horizon: 1000000 exceeds" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --horizon 1000000
@@ -341,6 +379,29 @@ check "2D evaluate: no bounding_box column" 1 "no_box\.csv: no column 'bounding_
 check "2D evaluate: no future_bounding_box column" 1 "no_future\.csv: no column 'future_bounding_box'" -- $(e2d no_future)
 check "2D evaluate: 3D attribute targets (future_label) instead of crossing_true" 1 "future_label\.csv: 2D boxes: the attribute targets do not apply" -- $(e2d future_label)
 check "2D evaluate: --attribute-target future" 1 "t2d\.csv: 2D boxes: --attribute-target future does not apply" -- $(e2d t2d) --attribute-target future
+# A predictions file's crossing probabilities must be finite and in [0, 1]; the message
+# names that column (not the boxes'), the step and the entry, in evaluate and plot.
+"$bin" $(p2d t2d) 2>/dev/null
+"$py" - "$tmp/out.csv" "$tmp/2d" <<'PY'
+import ast, csv, sys
+src, out = sys.argv[1:3]
+rows = list(csv.reader(open(src, newline="")))
+col = rows[0].index("predicted_crossing")
+for name, v in (("p_above", 1.5), ("p_below", -0.25), ("p_nan", float("nan"))):
+    edited = [list(r) for r in rows]
+    cell = ast.literal_eval(edited[2][col])  # row 1
+    cell[3][1] = v  # step 3, P(crossing)
+    edited[2][col] = str(cell)
+    with open(f"{out}/{name}.csv", "w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows(edited)
+PY
+for c in "p_above 1.5 outside" "p_below -0.25 outside" "p_nan nan non-finite"; do
+  set -- $c
+  if [ "$3" = outside ]; then want="predicted crossing probability $2 \(entry 1\) outside \[0, 1\]"; else want="non-finite value in step 3 at character"; fi
+  [ "$3" = outside ] && at=", step 3: " || at=": "
+  check "2D evaluate --predictions: crossing probability $2" 1 "$1\.csv:3: row 1, column 'predicted_crossing'$at$want" -- evaluate --input "$tmp/2d/t2d.csv" --predictions "$tmp/2d/$1.csv"
+  check "2D plot --predictions: crossing probability $2" 1 "$1\.csv:3: row 1, column 'predicted_crossing'$at$want" -- plot --input "$tmp/2d/t2d.csv" --predictions "$tmp/2d/$1.csv" --rows 1 --output "$tmp/p.svg"
+done
 # Without crossing_true the box figures stand alone, with a note.
 check "2D evaluate: no crossing_true: the box figures only" 0 "" -- $(e2d no_cross)
 grep -q "crossing: no 'crossing_true' and 'label' columns in the input, no crossing figures" "$tmp/stdout.err" &&
@@ -445,7 +506,11 @@ done
 check "2D option: --image-size with a newline: one line" 2 "^bboxpred predict: usage error: --image-size = '1920\?1080' is not <width>x<height>" -- $(p2d t2d) --image-size "$(printf '1920\n1080')"
 check "2D evaluate option: --image-size 0x0" 2 "--image-size" -- $(e2d t2d) --image-size 0x0
 check "2D evaluate option: --hardtanh-limit 0" 2 "--hardtanh-limit" -- $(e2d t2d) --hardtanh-limit 0
-check "2D option: --hardtanh-limit on a 3D file" 1 "belong to the 2D task and the file is 3D" -- $base --hardtanh-limit 5
+# The 2D options on a 3D file contradict the command line: a usage error, as in every command.
+check "2D option: --hardtanh-limit on a 3D file" 2 "usage error: --hardtanh-limit: applies to the 2D task, and .* is a 3D model" -- $base --hardtanh-limit 5
+check "2D option: --image-size on a 3D file" 2 "usage error: --image-size: applies to the 2D task" -- $base --image-size 640x480
+check "2D option: --hardtanh-limit on a 3D file, evaluate" 2 "usage error: --hardtanh-limit: applies to the 2D task" -- evaluate --weights "$tmp/w.safetensors" --input "$tmp/tracks.csv" --hardtanh-limit 5
+check "2D option: --hardtanh-limit on a 3D file, bench" 2 "usage error: --hardtanh-limit: applies to the 2D task" -- bench --weights "$tmp/w.safetensors" --hardtanh-limit 5 --batch 1 --seconds 1
 rm -rf "$tmp/2d"
 
 # --- system failures ------------------------------------------------------------------

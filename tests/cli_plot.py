@@ -333,10 +333,12 @@ with tempfile.TemporaryDirectory() as d:
             str(tmp / "e.svg"))
     warned = [ln for ln in p.stderr.splitlines() if ln.startswith("warning:")]
     check(p.returncode == 0 and (tmp / "e.svg").exists(), f"2D degenerate boxes: exit {p.returncode}, {p.stderr!r}")
-    check(len(warned) == 3 + 16 and all("row 1" in ln for ln in warned)
+    # 3 + 16 of them: the first ten in full (observed, true, then predicted), then a count.
+    check(len(warned) == 11 and all("row 1" in ln for ln in warned[:10])
           and any("row 1, column 'bounding_box', step 2: degenerate observed box" in ln for ln in warned)
           and any("row 1, column 'future_bounding_box', step 5: degenerate true future box" in ln for ln in warned)
-          and sum("degenerate predicted box" in ln for ln in warned) == 16,
+          and sum("degenerate predicted box" in ln for ln in warned) == 7
+          and warned[10] == "warning: ... and 9 more degenerate boxes",
           f"2D degenerate boxes: warnings {warned}")
     _, drawn = footprints(tmp / "e.svg")
     check(len(drawn[1]["observed"]) == 16 and drawn[1]["observed"][2][2] == 0.0, "a degenerate box is still drawn")

@@ -252,7 +252,5 @@ refused "a plain 2D file with --task 3D_bounding_box-attribute" "task 3D_boundin
   --weights "$plain2d" --input "$tmp/2d_h21.csv" --task 3D_bounding_box-attribute --horizon 4
 refused "a 2D file with --input-frame last_observed" "the 2D task takes absolute image coordinates only" \
   --weights "$fb2d" --input "$tmp/2d_h21.csv" --input-frame last_observed
-refused "--hardtanh-limit on a 3D file" "belong to the 2D task and the file is 3D" \
-  --weights "$fixture" --input "$tmp/tracks.csv" --hardtanh-limit 5
 
 finish

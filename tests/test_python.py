@@ -955,6 +955,29 @@ def test_overflow_from_finite_input_raises_naming_the_pedestrian(tmp_path):
         m.predict(obs)
 
 
+def test_float64_beyond_float32_names_the_value(recwarn):
+    # A finite float64 beyond float32's range, fed to a float model: named as out of
+    # range before numpy's cast would turn it into inf (and warn).
+    m = bboxpred.PVLSTM.load(ATTR_FIXTURE)
+    obs = np.ones((2, m.config["observe"], 6))
+    obs[1, 2, 0] = 1e300
+    with pytest.raises(bboxpred.Error, match=r"^obs: value 1.0000000000000001e\+300 for pedestrian 1, step 2 "
+                                             r"\(0-based\) is out of range of float32"):
+        m.predict(obs)
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    obs[1, 2, 0] = 3.5e38  # just beyond float32's largest, 3.4e38
+    with pytest.raises(bboxpred.Error, match=r"out of range of float32"):
+        m.predict(obs)
+    # Within float32, and any value for the double model: no range error (a prediction,
+    # or the overflow message of a prediction beyond the scalar's range).
+    for model, v in ((m, 3.0e38), (bboxpred.PVLSTM.load(ATTR_FIXTURE, dtype=np.float64), 1e300)):
+        obs[1, 2, 0] = v
+        try:
+            model.predict(obs)
+        except bboxpred.Error as e:
+            assert "out of range" not in str(e) and "overflows" in str(e)
+
+
 def test_messages_name_python_functions():
     m = bboxpred.PVLSTM.load(ATTR_FIXTURE)
     with pytest.raises(bboxpred.Error) as e:

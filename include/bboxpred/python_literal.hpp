@@ -42,10 +42,12 @@ Scalar parsePythonNumber(std::string_view s, std::size_t& i, const char* noun, s
 
 /// Parses a Python list literal of `dim`-number lists, "[[a, b, ...], [...]]", into a
 /// dim x T matrix (one column per inner list). Non-finite numbers are rejected.
-/// `where` prefixes every message; boxes are numbered from 0, like time steps.
+/// `where` prefixes every message; the inner lists are named `noun` ("box 3", or
+/// "step 3" for per-step probabilities), numbered from 0 like time steps.
 template <typename Scalar>
 Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseNestedList(std::string_view s, int dim,
-                                                                      const std::string& where) {
+                                                                      const std::string& where,
+                                                                      const char* noun = "box") {
   std::vector<Scalar> values;
   std::size_t i = 0;
   const auto fail = [&](const std::string& what) -> void {
@@ -69,7 +71,7 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseNestedList(std::strin
       expect('[');
       for (int k = 0; k < dim; ++k) {
         if (k) expect(',');
-        values.push_back(detail::parsePythonNumber<Scalar>(s, i, "box", count, fail));
+        values.push_back(detail::parsePythonNumber<Scalar>(s, i, noun, count, fail));
       }
       skipSpace();
       if (i < s.size() && s[i] == ',') {
@@ -77,7 +79,7 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseNestedList(std::strin
         std::size_t j = i + 1;
         while (j < s.size() && s[j] == ' ') ++j;
         if (j < s.size() && s[j] != '[')
-          fail("box " + std::to_string(count) + " has more than " + std::to_string(dim) +
+          fail(std::string(noun) + " " + std::to_string(count) + " has more than " + std::to_string(dim) +
                " values");
       }
       expect(']');
@@ -178,6 +180,7 @@ struct ListShape {
   Eigen::Index minSteps = 0;
   Eigen::Index maxSteps = Eigen::NumTraits<Eigen::Index>::highest();
   std::string why;
+  const char* noun = "box";  ///< what an inner list is, in messages
 };
 
 /// parseNestedList with its count of entries checked against `shape`: the one reader
@@ -185,7 +188,7 @@ struct ListShape {
 template <typename Scalar>
 Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseListCell(std::string_view cell, const ListShape& shape,
                                                                     const std::string& where) {
-  auto m = parseNestedList<Scalar>(cell, shape.dim, where);
+  auto m = parseNestedList<Scalar>(cell, shape.dim, where, shape.noun);
   const std::string n = std::to_string(m.cols()) + (m.cols() == 1 ? " entry" : " entries");
   const std::string why = shape.why.empty() ? "" : " " + shape.why;
   if (shape.steps >= 0 && m.cols() != shape.steps)

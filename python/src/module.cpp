@@ -18,6 +18,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -614,6 +615,20 @@ py::object pairwise(const py::object& a, const py::object& b, const std::string&
 
 // ---- baselines ----------------------------------------------------------------------
 
+/// A float model's input given in another dtype: a finite value beyond float32's
+/// range would become inf in the conversion (and numpy's overflow warning), then read
+/// as a non-finite box; it is named as what it is.
+void checkFitsFloat(const py::array& obs, const std::string& what) {
+  const CArray<double> c = contiguous<double>(obs, what);
+  const double* d = c.data();
+  const py::ssize_t t = obs.shape(1), dim = obs.shape(2);
+  for (py::ssize_t i = 0; i < c.size(); ++i)
+    if (std::isfinite(d[i]) && std::abs(d[i]) > double(std::numeric_limits<float>::max()))
+      throw Error(what + ": value " + bboxpred::detail::numberText(d[i]) + " for pedestrian " +
+                  std::to_string(i / dim / t) + ", step " + std::to_string(i / dim % t) +
+                  " (0-based) is out of range of float32, the model's precision");
+}
+
 template <typename S>
 CArray<S> observedAs(const py::array& obs) {
   CArray<S> c = contiguous<S>(obs, "obs");
@@ -865,6 +880,8 @@ class Model {
     }
     if (given && given->owner.get() != owner().get())
       throw Error("PVLSTM.predict: the workspace was made by another model");
+    if constexpr (std::is_same<S, float>::value)
+      if (!isFloat32(a)) checkFitsFloat(a, "obs");
     const CArray<S> in = contiguous<S>(a, "obs");
     // The second output: the attribute task's 3 probabilities, or the 2D task's 2
     // crossing probabilities, per step.
