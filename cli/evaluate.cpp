@@ -260,7 +260,8 @@ int evaluate(const EvaluateArgs& args) {
   warnings.finish(input.set().n);
   for (const auto& w : warnings.shown()) std::cerr << "warning: " << w << "\n";
   if (warnings.count() > Warnings::kShown)
-    std::cerr << "warning: ... and " << warnings.count() - Warnings::kShown << " more degenerate boxes\n";
+    std::cerr << "warning: ... and " << warnings.count() - Warnings::kShown << " more degenerate box"
+              << (warnings.count() - Warnings::kShown == 1 ? "" : "es") << "\n";
   const Metrics m = [&] {
     try {
       return acc.finalize();

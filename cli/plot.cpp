@@ -433,6 +433,12 @@ int plot(const PlotArgs& a) {
       t.truth = block.truth.middleCols(k * s.horizon, s.horizon);
       t.predicted = pred.boxes.middleCols(k * s.horizon, s.horizon);
       if (!t.predicted.allFinite()) throw Error(source->where(input, block, k) + ": non-finite predicted box");
+      if (pred.attributes.cols() == block.n * s.horizon)  // not drawn, but as evaluate reads them
+        for (Eigen::Index step = 0; step < s.horizon; ++step)
+          checkProbabilities(pred.attributes, k * s.horizon + step,
+                             source->where(input, block, k, PredictionSource::Part::attribute) + ", step " +
+                                 std::to_string(step),
+                             "attribute");
       if (pred.crossing.cols() == block.n * s.horizon && pred.crossing.rows() == 2) {
         const auto c = pred.crossing.col(k * s.horizon + s.horizon - 1);
         for (Eigen::Index step = 0; step < s.horizon; ++step)
@@ -467,7 +473,8 @@ int plot(const PlotArgs& a) {
     if (block.first + block.n > last) break;
   }
   if (warned > kWarningsShown)
-    std::cerr << "warning: ... and " << warned - kWarningsShown << " more degenerate boxes\n";
+    std::cerr << "warning: ... and " << warned - kWarningsShown << " more degenerate box"
+              << (warned - kWarningsShown == 1 ? "" : "es") << "\n";
   if (tracks.size() < wanted.size() && !(defaultRows && !tracks.empty()))
     throw Error(a.input + ": --rows asks for row " + std::to_string(last) + ", but the input has " +
                 std::to_string(input.set().n) + " rows (numbered from 0)");

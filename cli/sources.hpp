@@ -6,7 +6,6 @@
 #include "cli.hpp"
 
 #include <bboxpred/baselines.hpp>
-#include <bboxpred/metrics.hpp>
 #include <bboxpred/prediction.hpp>
 
 #include <algorithm>
@@ -429,9 +428,12 @@ inline void checkProbabilities(const Batch& p, Eigen::Index c, const std::string
   for (Eigen::Index i = 0; i < p.rows(); ++i) {
     const double v = p(i, c);
     if (!std::isfinite(v)) throw Error(where + ": non-finite predicted " + what + " probability");
-    if (v < 0 || v > 1)
-      throw Error(where + ": predicted " + what + " probability " + detail::numberText(v) + " (entry " + std::to_string(i) +
+    if (v < 0 || v > 1) {
+      std::string text;  // as short as it reads back: the file's own digits, usually
+      appendPythonFloat(text, v);
+      throw Error(where + ": predicted " + what + " probability " + text + " (entry " + std::to_string(i) +
                   ") outside [0, 1]");
+    }
   }
 }
 

@@ -109,6 +109,14 @@ expect_out pred_table '100\.0 %'
 sed '3s/\[0\.7, 0\.2, 0\.1\]\]/[0.7, 1.2, 0.1]]/' "$TMP/pred.csv" >"$TMP/pred_p12.csv"
 run pred_p12 1 --input "$TMP/small.csv" --predictions "$TMP/pred_p12.csv"
 expect_err pred_p12 "pred_p12\.csv:3: row 1, column 'predicted_attribute', step 1: predicted attribute probability 1\.2 \(entry 1\) outside \[0, 1\]"
+# plot reads them as evaluate does (it draws no attributes, but the file is as bad).
+"$BIN" plot --input "$TMP/small.csv" --predictions "$TMP/pred_p12.csv" --rows 1 --output "$TMP/p12.svg" 2>"$TMP/plot_p12.err"
+if [ $? -eq 1 ] && [ ! -e "$TMP/p12.svg" ] &&
+   grep -q "pred_p12\.csv:3: row 1, column 'predicted_attribute', step 1: predicted attribute probability 1\.2 (entry 1)" "$TMP/plot_p12.err"; then
+  pass
+else
+  fail "plot pred_p12: $(cat "$TMP/plot_p12.err")"
+fi
 
 # ---- errors -------------------------------------------------------------------------
 # Malformed row (line 3): a box with 5 numbers.

@@ -245,6 +245,16 @@ if [ $st -eq 1 ] && head -1 "$tmp/log.txt" | grep -qx kept; then
 else
   bad "--output the stderr file: exit $st, file '$(head -c 200 "$tmp/log.txt")'"
 fi
+# `> out.csv` (truncated, not appended to) holds nothing to lose: written as a file.
+"$bin" $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" /dev/stdout) >"$tmp/std.csv" 2>"$tmp/stderr.err"
+st=$?
+"$bin" $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/direct.csv") 2>/dev/null
+if [ $st -eq 0 ] && [ -s "$tmp/std.csv" ] && cmp -s "$tmp/std.csv" "$tmp/direct.csv"; then
+  ok "--output /dev/stdout > file: the file written, as by name"
+else
+  bad "--output /dev/stdout > file: exit $st, $(head -c 300 "$tmp/stderr.err")"
+fi
+rm -f "$tmp/std.csv" "$tmp/direct.csv" "$tmp/log.txt"
 check "bench: --hidden 1e9" 2 "--hidden: 1000000000 exceeds" -- bench --hidden 1000000000
 check "bench: --seconds 1e9" 2 "--seconds: 1000000000 exceeds" -- bench --seconds 1000000000
 check "evaluate: --horizon 1e6" 2 "--horizon: 1000000 exceeds" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --horizon 1000000

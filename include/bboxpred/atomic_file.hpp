@@ -27,9 +27,10 @@ namespace bboxpred {
 /// is removed and the target is untouched.
 ///
 /// Refused before anything is written, with an Error naming the path: a target that
-/// is the same file (device and inode) as one of `inputs` or as the process's standard
-/// input, output or error; an existing target that is not a regular file, or has no
-/// write permission bit (even for root); a dangling symlink. A symlink to a regular file is followed: its target is replaced and the
+/// is the same file (device and inode) as one of `inputs`, as the process's standard
+/// error, or as its standard output when that is appended to or not empty; an existing
+/// target that is not a regular file, or has no write permission bit (even for root); a
+/// dangling symlink. A symlink to a regular file is followed: its target is replaced and the
 /// link stays. A new file gets mode 0666 less the umask, a replaced one keeps its mode.
 class AtomicFile {
  public:
@@ -50,13 +51,18 @@ class AtomicFile {
         if (::stat(in.c_str(), &is) == 0 && is.st_dev == st.st_dev && is.st_ino == st.st_ino)
           throw Error(path + ": is the same file as the input '" + in + "'; refusing to overwrite it");
       }
-      // /dev/stdout of a redirected stream resolves to its file: replacing that file
-      // would discard what the stream already holds (`>> log`).
-      const char* streams[] = {"standard input", "standard output", "standard error"};
-      for (int fd = 0; fd < 3; ++fd) {
+      // /dev/stdout of a redirected stream resolves to its file. Replacing the file
+      // standard error is open on would lose every later message, and replacing that
+      // of standard output would lose what it holds (`>> log`); `> out.csv`, empty and
+      // not appended to, loses nothing.
+      for (int fd = 1; fd < 3; ++fd) {
         struct stat ss;
-        if (::fstat(fd, &ss) == 0 && ss.st_dev == st.st_dev && ss.st_ino == st.st_ino)
-          throw Error(path + ": is the file open as this process's " + streams[fd] + "; refusing to replace it");
+        if (::fstat(fd, &ss) != 0 || ss.st_dev != st.st_dev || ss.st_ino != st.st_ino) continue;
+        const int flags = ::fcntl(fd, F_GETFL);
+        if (fd == 2 || st.st_size > 0 || (flags != -1 && (flags & O_APPEND)))
+          throw Error(path + ": is the file open as this process's " +
+                      (fd == 2 ? "standard error" : "standard output, appended to or not empty") +
+                      "; refusing to replace it");
       }
       if (::lstat(path.c_str(), &link) == 0 && S_ISLNK(link.st_mode)) {
         char* real = ::realpath(path.c_str(), nullptr);
