@@ -2,7 +2,8 @@
 # The accuracy cost of BF16 weights and of int8 recurrent weights (--bf16, --int8) on
 # the shipped models and their test data: the largest box difference from the float
 # model, and ADE / FDE / AIOU / FIOU of both (and the action accuracy, or for the 2D task
-# the crossing intention accuracy). Writes docs/bf16-accuracy.md, one table per form.
+# the crossing intention accuracy). Writes docs/bf16-accuracy.md, one table per form, and
+# the int8 error's sources on the 6 s synthetic model (tools/int8_state_error.py, minutes).
 # usage: scripts/bf16_accuracy.sh [build dir]
 # Test sets (made by tools/ethucy_to_csv.py, tools/synth_jta.py and tools/jaad_to_csv.py,
 # see tools/README.md): ETHUCY_TEST, SYNTH_TEST, SYNTH60_TEST, JAAD_VAL, by default
@@ -91,5 +92,22 @@ print(f"| `{w}` | `{data.split('/')[-1]}` | {mf['count']} | {diff:.2e} {unit} | 
 PY
   done
 done
+# Where the int8 error of the longest horizon comes from: the hidden state's rounding,
+# emulated in float64 beside finer variants (tools/int8_state_error.py).
+w=weights/pvlstm_synthetic_jta_15x60.safetensors data=${test_sets[$w]}
+if [ -f "$data" ]; then
+  {
+    echo
+    echo "## Where the int8 box error comes from (\`$w\`)"
+    echo
+    echo "The same box path in float64 (\`tools/int8_state_error.py\`), with \`weight_hh\` rounded"
+    echo "as \`--int8\` rounds it and the hidden state exact, rounded as bboxpred rounds it (one"
+    echo "scale per pedestrian and step), with one scale per 32 units, or rounded twice (the"
+    echo "state, then its residual: about 16 bits); each against the exact run, on"
+    echo "\`${data##*/}\`:"
+    echo
+    "$py" tools/int8_state_error.py --weights "$w" --input "$data" | tail -n +3
+  } >> "$out"
+fi
 mv "$out" docs/bf16-accuracy.md
 cat docs/bf16-accuracy.md

@@ -955,6 +955,34 @@ def test_overflow_from_finite_input_raises_naming_the_pedestrian(tmp_path):
         m.predict(obs)
 
 
+def test_int8_state_error_emulates_the_int8_path():
+    # tools/int8_state_error.py's per-pedestrian variant is the scheme the library runs:
+    # its boxes are bboxpred's int8 boxes to float32 rounding, far closer than to float.
+    torch = pytest.importorskip("torch")
+    import int8_state_error
+    import safetensors_io
+    m = bboxpred.PVLSTM.load(LONG_FIXTURE)
+    q = bboxpred.PVLSTM.load(LONG_FIXTURE, int8=True)
+    obs = q.self_test["observed"].astype(np.float64)
+    tensors, meta = safetensors_io.load_file(LONG_FIXTURE)
+    t = {k: torch.as_tensor(v, dtype=torch.float64) for k, v in tensors.items()}
+    horizon = int(meta["predict"])
+    frame = meta.get("input_frame", "absolute")
+    with torch.inference_mode():
+        emulated = int8_state_error.predict(t, torch.from_numpy(obs), horizon, frame,
+                                            int8_state_error.grouped(None), True).numpy()
+        exact = int8_state_error.predict(t, torch.from_numpy(obs), horizon, frame, None, False).numpy()
+    ours, float_boxes = q.predict(obs.astype(np.float32))[0], m.predict(obs.astype(np.float32))[0]
+    assert np.abs(exact - float_boxes).max() < 1e-3
+    to_float = np.abs(ours - float_boxes).max()
+    assert to_float > 1e-3, to_float  # the int8 path really differs from float
+    # A state entry near a rounding boundary can round the other way in float32 than in
+    # float64 and move a track: bounded, and rare, so that most boxes agree to rounding.
+    diff = np.abs(emulated - ours)
+    assert diff.max() < to_float / 5, (diff.max(), to_float)
+    assert np.median(diff) < np.median(np.abs(ours - float_boxes)) / 20, (np.median(diff), to_float)
+
+
 def test_float64_beyond_float32_names_the_value(recwarn):
     # A finite float64 beyond float32's range, fed to a float model: named as out of
     # range before numpy's cast would turn it into inf (and warn).
