@@ -8,6 +8,10 @@
 #         last_observed     --input-frame last_observed (option B)
 #         last_observed_aug --input-frame last_observed --augment --augment-reflect
 #                           (whole-track rotation up to 180 degrees and mirroring; option C)
+#         absolute_aug      --augment --augment-reflect in the absolute frame (option D:
+#                           rotation, mirroring and the default +-2 m shift of whole tracks)
+#         last_observed_aug_patient  option C with --early-stop 15 (train.py's default
+#                           patience) and a 20-minute budget per fold (option E)
 # SCENE:  eth hotel univ zara1 (default: all four provided scenes, univ last as it is
 #         the smallest training set), each the test scene of its fold.
 #
@@ -19,7 +23,7 @@
 # (default 8) per fold. Add --resume through $RESUME=1 to continue runs.
 set -eu
 cd "$(dirname "$0")/.."
-case "${1:-}" in -h|--help) sed -n '2,21p' "$0"; exit 0 ;; "") sed -n '2,21p' "$0" >&2; exit 2 ;; esac
+case "${1:-}" in -h|--help) sed -n '2,25p' "$0"; exit 0 ;; "") sed -n '2,25p' "$0" >&2; exit 2 ;; esac
 RECIPE=$1
 shift
 [ $# -gt 0 ] || set -- eth hotel zara1 univ
@@ -36,6 +40,9 @@ case "$RECIPE" in
   absolute) FLAGS= SEED=${SEED:-0} ;;
   last_observed) FLAGS="--input-frame last_observed" SEED=${SEED:-1} ;;
   last_observed_aug) FLAGS="--input-frame last_observed --augment --augment-reflect" SEED=${SEED:-1} ;;
+  absolute_aug) FLAGS="--augment --augment-reflect" SEED=${SEED:-0} ;;
+  last_observed_aug_patient) FLAGS="--input-frame last_observed --augment --augment-reflect" SEED=${SEED:-1}
+    EARLY_STOP=15 MAX_MINUTES=20 ;;
   *) echo "loso_train.sh: unknown recipe '$RECIPE'" >&2; exit 2 ;;
 esac
 export LD_LIBRARY_PATH=${LD_LIBRARY_PATH:-/usr/lib/x86_64-linux-gnu/openblas-pthread} OPENBLAS_NUM_THREADS=1

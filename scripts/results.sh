@@ -264,7 +264,7 @@ for scene in eth hotel univ zara1; do
   evaluate "loso_$scene" constant-velocity "$input" "--baseline constant-velocity"
   first=yes
   for hidden in $LOSO_HIDDEN; do
-    for recipe in absolute last_observed last_observed_aug; do
+    for recipe in absolute last_observed last_observed_aug absolute_aug last_observed_aug_patient; do
       w=$RUNS/loso_${recipe}_${scene}_h${hidden}.safetensors
       # The first width's rows are loso-<recipe>, a further width's loso-<recipe>-h<H>.
       name=loso-$recipe

@@ -783,6 +783,24 @@ def test_results_report_loso_means_and_refuses_a_disagreeing_evaluation():
         _report_refuses(args, "input_frame", "a disagreeing bboxpred evaluation was accepted")
 
 
+def test_results_report_tells_the_loso_recipes_apart():
+    # The fold models' training metadata names their recipe: C and E differ only in
+    # --early-stop, A and D only in --augment; a file of none of them has no recipe.
+    import results_report
+    base = {"augment_reflect": True, "seed": 1}
+    cases = {"absolute": {"augment": False, "early_stop": 4},
+             "absolute_aug": {"augment": True, "early_stop": 4},
+             "last_observed": {"input_frame": "last_observed", "augment": False, "early_stop": 4},
+             "last_observed_aug": {"input_frame": "last_observed", "augment": True, "early_stop": 4},
+             "last_observed_aug_patient": {"input_frame": "last_observed", "augment": True, "early_stop": 15}}
+    for want, t in cases.items():
+        assert results_report.loso_recipe_of({**base, **t}) == want, (want, t)
+    assert results_report.loso_recipe_of({"input_frame": "last_observed", "augment": True, "early_stop": 7}) is None
+    assert set(cases) == set(results_report.LOSO_RECIPES)
+    assert results_report.loso_model("loso-last_observed_aug_patient-h512") == ("last_observed_aug_patient", 512)
+    assert results_report.loso_model("loso-absolute_aug") == ("absolute_aug", None)
+
+
 def _synth(out_dir: str, seed: int, *extra: str) -> subprocess.CompletedProcess:
     return run_tool("tools/synth_jta.py", "--out-dir", out_dir, "--observe", "15", "--predict", "15",
                     "--stride", "15", "--seed", str(seed), "--scenes", "2", "1", "1",

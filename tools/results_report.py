@@ -167,7 +167,11 @@ LOSO_RECIPES: dict[str, tuple[str, dict[str, Any]]] = {
     "last_observed": ("B: last observed frame (`--input-frame last_observed`)",
                       {"input_frame": "last_observed", "augment": False}),
     "last_observed_aug": ("C: last observed frame + rotation / reflection (`--augment --augment-reflect`)",
-                          {"input_frame": "last_observed", "augment": True}),
+                          {"input_frame": "last_observed", "augment": True, "early_stop": 4}),
+    "absolute_aug": ("D: absolute frame + rotation / reflection / shift (`--augment --augment-reflect`)",
+                     {"input_frame": "absolute", "augment": True}),
+    "last_observed_aug_patient": ("E: C with `--early-stop 15` (train.py's default patience)",
+                                  {"input_frame": "last_observed", "augment": True, "early_stop": 15}),
 }
 LOSO_BASELINES = ("zero-velocity", "constant-velocity")
 # bboxpred and train.py evaluate the same float32 model: they agree to rounding.
