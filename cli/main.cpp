@@ -102,6 +102,13 @@ int main(int argc, char** argv) {
         return usage(a.substr(0, a.size() - 1) + ": needs a non-empty value");
       }
     }
+    // A subcommand's own options would be reported missing first.
+    for (int i = 2; i < argc; ++i)
+      for (const auto& c : commands)
+        if (c.app->get_name() == argv[1] && std::string(argv[i]) == "--version") {
+          name = "bboxpred " + c.app->get_name();
+          return usage("--version is an option of bboxpred itself (bboxpred --version)");
+        }
     try {
       app.parse(argc, argv);
     } catch (const CLI::CallForHelp&) {

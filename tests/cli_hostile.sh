@@ -228,6 +228,7 @@ check "predict --help" 0 "" -- predict --help
 grep -q "Usage: bboxpred predict" "$tmp/stdout.err" && ok "predict --help prints the usage" || bad "predict --help output"
 check "--version" 0 "" -- --version
 grep -qE "^bboxpred [0-9]+\.[0-9]+\.[0-9]+$" "$tmp/stdout.err" && ok "--version prints the version" || bad "--version output: $(cat "$tmp/stdout.err")"
+check "predict --version: a usage error saying where --version goes" 2 "usage error: --version is an option of bboxpred itself" -- predict --version
 # --output /dev/stdout with standard output appended to a file resolves to that file:
 # replacing it would lose what it held, so it is refused, as for stderr and stdin.
 echo kept >"$tmp/log.txt"
