@@ -208,26 +208,17 @@ inline LoadOptions ModelOptions::load() const {
 
 /// PVLSTM<Scalar>::load(path, o), where --hardtanh-limit or --image-size given for a 3D
 /// file is a UsageError (the command line contradicts itself, exit 2), not a bad file.
+/// A file's box width is its encoders' input width (docs/weights-format.md); a file
+/// without that tensor is left to the loader's message.
 template <typename Scalar>
 PVLSTM<Scalar> loadModel(const std::string& path, const LoadOptions& o) {
-  try {
-    return PVLSTM<Scalar>::load(path, o);
-  } catch (const Error&) {
-    if (!o.hardtanhLimit && !o.imageSize) throw;
-    LoadOptions plain = o;
-    plain.hardtanhLimit.reset();
-    plain.imageSize.reset();
-    plain.verifySelfTest = false;
-    bool is3D = false;
-    try {
-      is3D = PVLSTM<Scalar>::load(path, plain).config().boxDim() == 6;
-    } catch (const Error&) {
-    }
-    if (is3D)
-      throw UsageError(std::string(o.hardtanhLimit ? "--hardtanh-limit" : "--image-size") +
-                       ": applies to the 2D task, and " + path + " is a 3D model");
-    throw;
-  }
+  const SafetensorsFile file(path, o.limits);
+  const char* const ih = "speed_encoder.weight_ih_l0";
+  if ((o.hardtanhLimit || o.imageSize) && file.contains(ih) && file.entry(ih).shape.size() == 2 &&
+      file.entry(ih).shape[1] == 6)
+    throw UsageError(std::string(o.hardtanhLimit ? "--hardtanh-limit" : "--image-size") +
+                     ": applies to the 2D task, and " + path + " is a 3D model");
+  return PVLSTM<Scalar>(file, o);
 }
 
 /// Tracks observed over another length than the model's training ('observe' metadata)

@@ -22,40 +22,6 @@ struct EvaluateArgs : SourceArgs {
   bool json = false, perStep = false;
 };
 
-/// Degenerate-box warnings: the first few in full, the rest counted. With --batch-mean B
-/// only rows of complete batches count, as in the summary: a row's warnings wait until
-/// its batch is known to be complete (a later row, or finish() with the row count).
-class Warnings {
- public:
-  static constexpr std::size_t kShown = 10;
-  explicit Warnings(Eigen::Index batch) : batch_(batch) {}
-  void add(Eigen::Index row, std::string w) {
-    if (!batch_) return commit(std::move(w));
-    if (!pending_.empty() && pending_.front().first / batch_ < row / batch_) flush();
-    pending_.emplace_back(row, std::move(w));
-  }
-  /// After the last of `rows` rows: the pending ones of a dropped partial batch go.
-  void finish(Eigen::Index rows) {
-    if (batch_ && !pending_.empty() && pending_.front().first < rows / batch_ * batch_) flush();
-    pending_.clear();
-  }
-  const std::vector<std::string>& shown() const { return shown_; }
-  std::size_t count() const { return count_; }
-
- private:
-  void commit(std::string w) {
-    if (count_++ < kShown) shown_.push_back(std::move(w));
-  }
-  void flush() {
-    for (auto& p : pending_) commit(std::move(p.second));
-    pending_.clear();
-  }
-  Eigen::Index batch_;
-  std::vector<std::pair<Eigen::Index, std::string>> pending_;
-  std::vector<std::string> shown_;
-  std::size_t count_ = 0;
-};
-
 /// Non-finite predictions cannot be evaluated; degenerate boxes can (IoU 0) and are
 /// reported.
 void checkBoxes(const InputStream& in, const Block& b, const PredictionSource& src, const Prediction<double>& p,
@@ -78,9 +44,11 @@ void checkBoxes(const InputStream& in, const Block& b, const PredictionSource& s
       const std::string box = ", step " + std::to_string(t);
       if (!p.boxes.col(c).allFinite()) throw Error(src.where(in, b, k) + box + ": non-finite predicted box");
       if (p.attributes.size() > 0)
-        checkProbabilities(p.attributes, c, src.where(in, b, k, PredictionSource::Part::attribute) + box, "attribute");
+        checkProbabilities(p.attributes, c, [&] { return src.where(in, b, k, PredictionSource::Part::attribute) + box; },
+                           "attribute");
       if (p.crossing.size() > 0)
-        checkProbabilities(p.crossing, c, src.where(in, b, k, PredictionSource::Part::crossing) + box, "crossing");
+        checkProbabilities(p.crossing, c, [&] { return src.where(in, b, k, PredictionSource::Part::crossing) + box; },
+                           "crossing");
       if (isDegenerateBox(b.truth.col(c)))
         warnings.add(b.first + k, in.reader().where(b.records[std::size_t(k)], in.futureColumn()) + box +
                                       ": degenerate ground-truth box (a size <= 0), IoU counted as 0");
@@ -258,10 +226,7 @@ int evaluate(const EvaluateArgs& args) {
   }
   source->finish(input);
   warnings.finish(input.set().n);
-  for (const auto& w : warnings.shown()) std::cerr << "warning: " << w << "\n";
-  if (warnings.count() > Warnings::kShown)
-    std::cerr << "warning: ... and " << warnings.count() - Warnings::kShown << " more degenerate box"
-              << (warnings.count() - Warnings::kShown == 1 ? "" : "es") << "\n";
+  warnings.print(std::cerr);
   const Metrics m = [&] {
     try {
       return acc.finalize();

@@ -1,6 +1,7 @@
 // bboxpred: predict, evaluate, benchmark and plot PV-LSTM pedestrian box forecasts.
 #include "cli.hpp"
 
+#include <algorithm>
 #include <csignal>
 #include <cstring>
 #include <iostream>
@@ -102,13 +103,14 @@ int main(int argc, char** argv) {
         return usage(a.substr(0, a.size() - 1) + ": needs a non-empty value");
       }
     }
-    // A subcommand's own options would be reported missing first.
-    for (int i = 2; i < argc; ++i)
-      for (const auto& c : commands)
-        if (c.app->get_name() == argv[1] && std::string(argv[i]) == "--version") {
-          name = "bboxpred " + c.app->get_name();
-          return usage("--version is an option of bboxpred itself (bboxpred --version)");
-        }
+    // After a command, its own missing options would be reported first.
+    const bool inCommand = argc > 1 && std::any_of(std::begin(commands), std::end(commands), [&](const cli::Command& c) {
+                             return c.app->get_name() == argv[1];
+                           });
+    if (inCommand && std::any_of(argv + 2, argv + argc, [](const char* a) { return std::string(a) == "--version"; })) {
+      name = "bboxpred " + std::string(argv[1]);
+      return usage("--version is an option of bboxpred itself (bboxpred --version)");
+    }
     try {
       app.parse(argc, argv);
     } catch (const CLI::CallForHelp&) {

@@ -380,14 +380,10 @@ ImageSize frameOf(const PlotArgs& a) {
   return {};
 }
 
-/// Degenerate-box warnings shown in full; the rest are counted.
-constexpr std::size_t kWarningsShown = 10;
-
-/// A warning on standard error for each degenerate box of track k (a size <= 0), up to
-/// kWarningsShown in all (`warned` counts them): such a box is drawn without area, so
-/// invisible.
+/// A warning for each degenerate box of track k (a size <= 0): such a box is drawn
+/// without area, so invisible.
 void warnDegenerate(const InputStream& in, const Block& b, Eigen::Index k, const PredictionSource& src,
-                    const Track& t, std::size_t& warned) {
+                    const Track& t, Warnings& warnings) {
   const CsvRecord& r = b.records[std::size_t(k)];
   const std::pair<const Batch*, std::string> parts[] = {
       {&t.observed, in.reader().where(r, in.observedColumn())},
@@ -396,9 +392,9 @@ void warnDegenerate(const InputStream& in, const Block& b, Eigen::Index k, const
   const char* names[] = {"observed", "true future", "predicted"};
   for (int part = 0; part < 3; ++part)
     for (Eigen::Index c = 0; c < parts[part].first->cols(); ++c)
-      if (isDegenerateBox(parts[part].first->col(c)) && warned++ < kWarningsShown)
-        std::cerr << "warning: " << parts[part].second << ", step " << c << ": degenerate " << names[part]
-                  << " box (a size <= 0), drawn without area\n";
+      if (isDegenerateBox(parts[part].first->col(c)))
+        warnings.add(b.first + k, parts[part].second + ", step " + std::to_string(c) + ": degenerate " +
+                                      names[part] + " box (a size <= 0), drawn without area");
 }
 
 int plot(const PlotArgs& a) {
@@ -413,7 +409,7 @@ int plot(const PlotArgs& a) {
   const TemporaryGuard guard(out);
   std::vector<Track> tracks;
   Block block;
-  std::size_t warned = 0;
+  Warnings warnings(0);
   const Eigen::Index last = *wanted.rbegin();
   // 2D: the crossing_true and label columns, for the true label.
   while (tracks.size() < wanted.size() && input.next(block, is2D)) {
@@ -433,19 +429,18 @@ int plot(const PlotArgs& a) {
       t.truth = block.truth.middleCols(k * s.horizon, s.horizon);
       t.predicted = pred.boxes.middleCols(k * s.horizon, s.horizon);
       if (!t.predicted.allFinite()) throw Error(source->where(input, block, k) + ": non-finite predicted box");
-      if (pred.attributes.cols() == block.n * s.horizon)  // not drawn, but as evaluate reads them
+      // Every step's probabilities, as evaluate reads them (attributes are not drawn).
+      const auto checkSteps = [&](const Batch& p, PredictionSource::Part part, const char* what) {
         for (Eigen::Index step = 0; step < s.horizon; ++step)
-          checkProbabilities(pred.attributes, k * s.horizon + step,
-                             source->where(input, block, k, PredictionSource::Part::attribute) + ", step " +
-                                 std::to_string(step),
-                             "attribute");
+          checkProbabilities(
+              p, k * s.horizon + step,
+              [&] { return source->where(input, block, k, part) + ", step " + std::to_string(step); }, what);
+      };
+      if (pred.attributes.cols() == block.n * s.horizon)
+        checkSteps(pred.attributes, PredictionSource::Part::attribute, "attribute");
       if (pred.crossing.cols() == block.n * s.horizon && pred.crossing.rows() == 2) {
         const auto c = pred.crossing.col(k * s.horizon + s.horizon - 1);
-        for (Eigen::Index step = 0; step < s.horizon; ++step)
-          checkProbabilities(pred.crossing, k * s.horizon + step,
-                             source->where(input, block, k, PredictionSource::Part::crossing) + ", step " +
-                                 std::to_string(step),
-                             "crossing");
+        checkSteps(pred.crossing, PredictionSource::Part::crossing, "crossing");
         t.crossing = true;
         t.pCrossing = c(1);
         t.intention = pred.intention(k, s.horizon);
@@ -467,14 +462,12 @@ int plot(const PlotArgs& a) {
       }();
       t.ade = m.ade;
       t.fde = m.fde;
-      warnDegenerate(input, block, k, *source, t, warned);
+      warnDegenerate(input, block, k, *source, t, warnings);
       tracks.push_back(std::move(t));
     }
     if (block.first + block.n > last) break;
   }
-  if (warned > kWarningsShown)
-    std::cerr << "warning: ... and " << warned - kWarningsShown << " more degenerate box"
-              << (warned - kWarningsShown == 1 ? "" : "es") << "\n";
+  warnings.print(std::cerr);
   if (tracks.size() < wanted.size() && !(defaultRows && !tracks.empty()))
     throw Error(a.input + ": --rows asks for row " + std::to_string(last) + ", but the input has " +
                 std::to_string(input.set().n) + " rows (numbered from 0)");

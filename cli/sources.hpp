@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <ostream>
 #include <memory>
 #include <string>
 #include <utility>
@@ -423,19 +424,61 @@ class ModelSource : public PredictionSource {
 };
 
 /// Column c of probabilities p (attribute or crossing), which must be finite and in
-/// [0, 1]: an Error at `where` otherwise, naming the entry.
-inline void checkProbabilities(const Batch& p, Eigen::Index c, const std::string& where, const char* what) {
+/// [0, 1]: an Error at where() (called only then) otherwise, naming the entry.
+template <typename Where>
+void checkProbabilities(const Batch& p, Eigen::Index c, const Where& where, const char* what) {
   for (Eigen::Index i = 0; i < p.rows(); ++i) {
     const double v = p(i, c);
-    if (!std::isfinite(v)) throw Error(where + ": non-finite predicted " + what + " probability");
+    if (!std::isfinite(v)) throw Error(where() + ": non-finite predicted " + what + " probability");
     if (v < 0 || v > 1) {
       std::string text;  // as short as it reads back: the file's own digits, usually
       appendPythonFloat(text, v);
-      throw Error(where + ": predicted " + what + " probability " + text + " (entry " + std::to_string(i) +
+      throw Error(where() + ": predicted " + what + " probability " + text + " (entry " + std::to_string(i) +
                   ") outside [0, 1]");
     }
   }
 }
+
+/// Degenerate-box warnings: the first few in full, the rest counted. With batch B (evaluate's
+/// --batch-mean; 0 for every row)
+/// only rows of complete batches count, as in the summary: a row's warnings wait until
+/// its batch is known to be complete (a later row, or finish() with the row count).
+class Warnings {
+ public:
+  static constexpr std::size_t kShown = 10;
+  explicit Warnings(Eigen::Index batch) : batch_(batch) {}
+  void add(Eigen::Index row, std::string w) {
+    if (!batch_) return commit(std::move(w));
+    if (!pending_.empty() && pending_.front().first / batch_ < row / batch_) flush();
+    pending_.emplace_back(row, std::move(w));
+  }
+  /// After the last of `rows` rows: the pending ones of a dropped partial batch go.
+  void finish(Eigen::Index rows) {
+    if (batch_ && !pending_.empty() && pending_.front().first < rows / batch_ * batch_) flush();
+    pending_.clear();
+  }
+  /// The shown warnings, one line each, then the count of the others.
+  void print(std::ostream& out) const {
+    for (const auto& w : shown_) out << "warning: " << w << "\n";
+    if (count_ > kShown)
+      out << "warning: ... and " << count_ - kShown << " more degenerate box" << (count_ - kShown == 1 ? "" : "es")
+          << "\n";
+  }
+
+ private:
+  void commit(std::string w) {
+    if (count_++ < kShown) shown_.push_back(std::move(w));
+  }
+  void flush() {
+    for (auto& p : pending_) commit(std::move(p.second));
+    pending_.clear();
+  }
+  Eigen::Index batch_;
+  std::vector<std::pair<Eigen::Index, std::string>> pending_;
+  std::vector<std::string> shown_;
+  std::size_t count_ = 0;
+};
+
 
 inline std::unique_ptr<PredictionSource> makeSource(const SourceArgs& a, const InputStream& in,
                                              const Limits& limits) {

@@ -880,8 +880,9 @@ class Model {
     }
     if (given && given->owner.get() != owner().get())
       throw Error("PVLSTM.predict: the workspace was made by another model");
+    // Only a float wider than float32 can hold a finite value beyond it.
     if constexpr (std::is_same<S, float>::value)
-      if (!isFloat32(a)) checkFitsFloat(a, "obs");
+      if (a.dtype().kind() == 'f' && a.dtype().itemsize() > 4) checkFitsFloat(a, "obs");
     const CArray<S> in = contiguous<S>(a, "obs");
     // The second output: the attribute task's 3 probabilities, or the 2D task's 2
     // crossing probabilities, per step.
