@@ -9,7 +9,9 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
+#include <vector>
 
 using namespace bboxpred;
 using nlohmann::json;
@@ -71,6 +73,33 @@ TEST_CASE("tensor errors name the tensor") {
     CHECK(loadError(f.bytes()).find("'speed_decoder.weight_hh' holds a non-finite value at flat index 17") !=
           std::string::npos);
   }
+  {  // the mapped path's check, at both ends of a recurrent weight and with a negative NaN
+    RawFile f = RawFile::read(kFixture);
+    const auto& shape = f.header["speed_encoder.weight_hh_l0"]["shape"];
+    const std::size_t last = shape[0].get<std::size_t>() * shape[1].get<std::size_t>() - 1;
+    float* w = f.f32("speed_encoder.weight_hh_l0");
+    w[last] = -std::numeric_limits<float>::infinity();
+    CHECK(loadError(f.bytes()).find("'speed_encoder.weight_hh_l0' holds a non-finite value at flat index " +
+                                    std::to_string(last)) != std::string::npos);
+    w[last] = 0.5f;
+    w[0] = -std::numeric_limits<float>::quiet_NaN();
+    CHECK(loadError(f.bytes()).find("'speed_encoder.weight_hh_l0' holds a non-finite value at flat index 0") !=
+          std::string::npos);
+  }
+}
+
+TEST_CASE_TEMPLATE("allFiniteBits tells finite values from infinities and NaNs", T, float, double) {
+  using L = std::numeric_limits<T>;
+  std::vector<T> v = {T(0), -T(0), L::max(), L::lowest(), L::min(), L::denorm_min(), -L::denorm_min(), T(1)};
+  CHECK(detail::allFiniteBits(v.data(), v.size()));
+  CHECK(detail::allFiniteBits(v.data(), 0));
+  for (const T bad : {L::infinity(), -L::infinity(), L::quiet_NaN(), -L::quiet_NaN(), L::signaling_NaN()})
+    for (const std::size_t at : {std::size_t(0), v.size() / 2, v.size() - 1}) {
+      std::vector<T> w = v;
+      w[at] = bad;
+      CHECK_FALSE(detail::allFiniteBits(w.data(), w.size()));
+      CHECK(detail::allFiniteBits(w.data(), at));  // the values before it
+    }
 }
 
 TEST_CASE("metadata and self-test are enforced") {

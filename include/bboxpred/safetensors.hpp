@@ -46,6 +46,25 @@ inline bool littleEndianHost() {
   return c == 1;
 }
 
+/// Whether the n IEEE values at p are all finite, by their bits: an exponent of all
+/// ones is infinite or NaN. The max of the magnitudes' bits is one vectorised pass;
+/// Eigen's allFinite() (x - x == 0, element by element) took 3.5 ms per H = 512
+/// weight_hh, most of a model's load.
+template <typename Scalar>
+bool allFiniteBits(const Scalar* p, std::size_t n) {
+  static_assert(sizeof(Scalar) == 4 || sizeof(Scalar) == 8, "float or double");
+  using Bits = std::conditional_t<sizeof(Scalar) == 4, std::uint32_t, std::uint64_t>;
+  constexpr Bits magnitude = ~Bits(0) >> 1;
+  constexpr Bits infinity = sizeof(Scalar) == 4 ? Bits(0x7f800000u) : Bits(0x7ff0000000000000ull);
+  Bits largest = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    Bits b;
+    std::memcpy(&b, p + i, sizeof b);
+    largest = std::max<Bits>(largest, b & magnitude);
+  }
+  return largest < infinity;
+}
+
 }  // namespace detail
 
 /// A safetensors file read whole and validated: the 8-byte little-endian header
@@ -133,7 +152,7 @@ class SafetensorsFile {
         m.data()[i] = static_cast<Scalar>(v);
       }
     }
-    if (!m.allFinite()) {
+    if (!detail::allFiniteBits(m.data(), std::size_t(count))) {
       Eigen::Index i = 0;
       while (std::isfinite(m.data()[i])) ++i;
       throw Error(path_ + ": tensor '" + name + "' holds a non-finite value at flat index " + std::to_string(i));
@@ -156,7 +175,7 @@ class SafetensorsFile {
         reinterpret_cast<std::uintptr_t>(src) % alignof(Scalar) == 0) {
       const Eigen::Map<const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> m(
           reinterpret_cast<const Scalar*>(src), rows, cols);
-      if (m.allFinite()) return use(m);
+      if (detail::allFiniteBits(m.data(), std::size_t(rows * cols))) return use(m);
     }
     return use(matrix<Scalar>(name, rows, cols));  // converts, or names the problem
   }
