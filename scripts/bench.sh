@@ -249,5 +249,7 @@ set -- "$@" --detail "$TORCH1_CMD" --detail "$TORCH2_CMD" \
   --build "$BUILD_INFO" --revision "$REVISION"
 [ -e "$OUT/process.json" ] && set -- "$@" --detail "$HYPERFINE_CMD" --process "$OUT/process.json"
 [ -e "$OUT/ort.json" ] && set -- "$@" --detail "$ORT_EXPORT_CMD" --detail "$ORT_CMD" --ort "$OUT/ort.json"
+# The int8 accuracy targets read scripts/bf16_accuracy.sh's report (minutes of its own).
+[ -e docs/bf16-accuracy.md ] && set -- "$@" --int8-accuracy docs/bf16-accuracy.md
 [ "$QUICK" = 1 ] && set -- "$@" --quick
 "$PYTHON" tools/bench_report.py "$@"

@@ -1537,9 +1537,28 @@ def test_bench_report_int8_table_and_targets():
             "selftest_max_abs_error": 1e-6, "results": [_timing_row("f32", "o4p4_attr", 64, 200.0, 6e-6),
                                                         _timing_row("i8", "o4p4_attr", 64, 100.0, 0.0014)]})
         md, plot = os.path.join(d, "benchmarks.md"), os.path.join(d, "plot.png")
+        # scripts/bf16_accuracy.sh's int8 table: the 3D box bound in metres only (the 2D
+        # row's 0.9 px does not count), the accuracy change on every class head.
+        acc_md = os.path.join(d, "bf16-accuracy.md")
+        head = ("| weights | test set | tracks | max box difference | ADE float | ADE int8 | accuracy float "
+                "| accuracy int8 |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n")
+        with open(acc_md, "w") as f:
+            f.write("# x\n\n## BF16 weights (`--bf16`)\n\n" + head + "| `weights/a.safetensors` | t | 1 | 9.00e-01 m "
+                    "| 1 | 1 | 50.00 % | 40.00 % |\n\n## int8 weights (`--int8`)\n\n" + head +
+                    "| `weights/a.safetensors` | t | 1 | 3.00e-02 m | 1 | 1 | 80.00 % | 80.40 % |\n"
+                    "| `weights/b.safetensors` | t | 1 | 4.50e-02 m | 1 | 1 | – | – |\n"
+                    "| `weights/c.safetensors` | t | 1 | 9.00e-01 px | 1 | 1 | 87.30 % | 87.00 % |\n\n## later\n")
         argv = ["--cpp", cpp, "--md", md, "--plot", plot, "--quick"]
-        _bench_report(argv + ["--torch", torch_json, "--ort", ort])
+        _bench_report(argv + ["--torch", torch_json, "--ort", ort, "--int8-accuracy", acc_md])
         text = open(md).read()
+        assert ("| int8 weights: boxes within 5 cm of float on every shipped 3D model's test set "
+                "(docs/bf16-accuracy.md) | worst 4.5 cm (b, 2 models) | met |") in text, text
+        assert ("on every shipped model with a class head (2D: crossing intention; docs/bf16-accuracy.md) "
+                "| worst 0.40 points (a, 2 models) | met |") in text, text
+        # Float and BF16 against ONNX Runtime: only batch 64 measured, so not judged.
+        assert ("| float32: ≥ 1.3× faster than ONNX Runtime float32 at batches 1, 8, 64 | batch 1 –; batch 8 –; "
+                "batch 64 1.11× | not measured |") in text, text
+        assert "| BF16 weights: ≥ 3× faster than ONNX Runtime float32 at batches 1, 8, 64 | batch 1 –; " in text, text
         assert "### int8 weights, 1 thread" in text and "used AVX512-VNNI products" in text, text
         assert "`onednn` quantized engine" in text and "3D) is 0.25 m" in text, text
         # bboxpred i8, f32, f32 / i8, BF16 / i8, PyTorch int8 and ratio, ONNX Runtime f32 and int8 and ratios.
@@ -1550,6 +1569,27 @@ def test_bench_report_int8_table_and_targets():
         assert "| int8 weights, batch 64 ≤ 40 µs | 30.0 µs | met |" in text, text
         assert "| int8 weights, batch 64: ≥ 5× faster than ONNX Runtime float32 | 6.67× | met |" in text, text
         assert "| int8 weights, batch 1 ≤ 200 µs | 250.0 µs | **not met** |" in text, text
+        # A box error or an accuracy change past its bound; all three ONNX Runtime batches.
+        acc_text = open(acc_md).read()
+        with open(acc_md, "w") as f:
+            f.write(acc_text.replace("4.50e-02 m", "5.10e-02 m").replace("87.00 %", "86.70 %"))
+        ort_rows = [_timing_row("f32", "o4p4_attr", b, u, 6e-6) for b, u in ((1, 1040.0), (8, 300.0), (64, 200.0))]
+        _bench_doc(ort, {"implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
+                         "selftest_max_abs_error": 1e-6, "results": ort_rows})
+        extra = [_gbench_row(n, u) for n, u in (("pvlstm/f32/H512/o4p4_attr/batch:8", 230.0),
+                                                 ("pvlstm/bf16/H512/o4p4_attr/batch:1", 340.0),
+                                                 ("pvlstm/bf16/H512/o4p4_attr/batch:8", 100.0))]
+        _bench_doc(cpp, {"context": context, "benchmarks": cpp_rows + extra})
+        _bench_report(argv + ["--torch", torch_json, "--ort", ort, "--int8-accuracy", acc_md])
+        text = open(md).read()
+        assert "| worst 5.1 cm (b, 2 models) | **not met** |" in text, text
+        assert "| worst 0.60 points (c, 2 models) | **not met** |" in text, text
+        assert "at batches 1, 8, 64 | batch 1 1.30×; batch 8 1.30×; batch 64 1.11× | **not met** |" in text, text
+        assert "at batches 1, 8, 64 | batch 1 3.06×; batch 8 3.00×; batch 64 2.22× | **not met** |" in text, text
+        _bench_doc(cpp, {"context": context, "benchmarks": cpp_rows})
+        _bench_doc(ort, {"implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
+                         "selftest_max_abs_error": 1e-6, "results": [_timing_row("f32", "o4p4_attr", 64, 200.0, 6e-6),
+                                                                     _timing_row("i8", "o4p4_attr", 64, 100.0, 0.0014)]})
         # The float-only tables keep out the int8 rows; the ws2 table takes them.
         ort_section = text[text.index("### ONNX Runtime"):text.index("### 2D task")]
         assert "| o4p4_attr | 512 | 64 | 200.0 |" in ort_section and "100.0" not in ort_section, ort_section
@@ -1574,6 +1614,8 @@ def test_bench_report_int8_table_and_targets():
         _bench_report(argv + ["--torch", torch_json])
         text = open(md).read()
         assert "### int8 weights" not in text and "| int8 weights, batch 64 ≤ 40 µs | – | not measured |" in text
+        assert "| int8 weights: boxes within 5 cm of float on every shipped 3D model's test set " \
+               "(docs/bf16-accuracy.md) | – | not measured |" in text, text
 
 
 def test_bench_torch_int8_cases_pair_with_the_cpp_rows():

@@ -79,9 +79,18 @@ BF16_BATCH64_US = 100.0
 I8_BATCH64_US = 40.0
 I8_BATCH64_VS_ORT = 5.0  # against ONNX Runtime float32
 I8_BATCH1_US = 200.0
+# int8 accuracy, from scripts/bf16_accuracy.sh's int8 table (docs/bf16-accuracy.md):
+# max box difference from float on the shipped 3D models' test sets, and the class
+# head's accuracy change.
+I8_BOX_ERROR_M = 0.05
+I8_ACCURACY_POINTS = 0.5
+# Against ONNX Runtime float32, at each of these batches.
+F32_VS_ORT = 1.3
+BF16_VS_ORT = 3.0
+VS_ORT_BATCHES = (1, 8, 64)
 TWO_THREAD_SCALING = 1.8  # at every batch of at least SCALING_MIN_BATCH
 SCALING_MIN_BATCH = 32
-PROCESS_OVERHEAD = 1.25  # whole `bboxpred predict` / its inference time
+PROCESS_OVERHEAD = 1.10  # whole `bboxpred predict` / its inference time
 # The BBOXPRED_NATIVE=OFF build at most this much slower than the native one, on the
 # float and the BF16 target rows at batches 1 and 64 (both builds' automatic kernel).
 NATIVE_OFF_SLOWDOWN = 1.10
@@ -565,18 +574,79 @@ def cliff_targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> l
                    f"slowest {slowest:.2f}× ({describe(which)})", slowest >= 1.0)]
 
 
-def int8_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]]) -> list[Target]:
+def int8_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]],
+                 i8_acc: list[dict[str, str]] | None = None) -> list[Target]:
     i8_64 = us(cpp, target_key("i8", 64))
     vs_ort = ratio(us(ort, target_key("f32", 64)), i8_64)
     return [at_most("int8 weights, batch 64", i8_64, I8_BATCH64_US),
             Target(f"int8 weights, batch 64: ≥ {I8_BATCH64_VS_ORT:g}× faster than ONNX Runtime float32",
                    times(vs_ort), None if vs_ort is None else vs_ort >= I8_BATCH64_VS_ORT),
-            at_most("int8 weights, batch 1", us(cpp, target_key("i8", 1)), I8_BATCH1_US)]
+            at_most("int8 weights, batch 1", us(cpp, target_key("i8", 1)), I8_BATCH1_US)] + int8_accuracy_targets(i8_acc)
+
+
+def vs_ort_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]]) -> list[Target]:
+    """Float and BF16 weights against ONNX Runtime float32 at each of VS_ORT_BATCHES."""
+    out = []
+    for dtype, label, bound in (("f32", "float32", F32_VS_ORT), ("bf16", "BF16 weights", BF16_VS_ORT)):
+        got = [(b, ratio(us(ort, target_key("f32", b)), us(cpp, target_key(dtype, b)))) for b in VS_ORT_BATCHES]
+        missing = any(r is None for _, r in got)
+        out.append(Target(f"{label}: ≥ {bound:g}× faster than ONNX Runtime float32 at batches "
+                          + ", ".join(map(str, VS_ORT_BATCHES)),
+                          "–" if all(r is None for _, r in got) else "; ".join(f"batch {b} {times(r)}" for b, r in got),
+                          None if missing else all(r >= bound for _, r in got if r is not None)))
+    return out
+
+
+def load_int8_accuracy(path: str) -> list[dict[str, str]]:
+    """The rows of the int8 table of scripts/bf16_accuracy.sh's report, by column name."""
+    lines = open(path, encoding="utf-8").read().splitlines()
+    try:
+        start = next(i for i, line in enumerate(lines) if line.startswith("## int8 weights"))
+        head = next(i for i in range(start, len(lines)) if lines[i].startswith("| weights |"))
+    except StopIteration:
+        raise ValueError(f"{path}: no int8 table (## int8 weights, then | weights | ...)") from None
+    cells = lambda line: [c.strip() for c in line.strip().strip("|").split("|")]  # noqa: E731
+    names = cells(lines[head])
+    rows = []
+    for line in lines[head + 2:]:
+        if not line.startswith("|"):
+            break
+        row = dict(zip(names, cells(line)))
+        if len(row) != len(names):
+            raise ValueError(f"{path}: int8 table row with {len(row)} of {len(names)} cells: {line}")
+        rows.append(row)
+    return rows
+
+
+def int8_accuracy_targets(rows: list[dict[str, str]] | None) -> list[Target]:
+    """The issue's int8 accuracy targets over the shipped models' test sets: boxes of the
+    3D models (metres) within I8_BOX_ERROR_M of float, and every class head's accuracy
+    (the action; the 2D model's crossing intention) within I8_ACCURACY_POINTS."""
+    box_what = (f"int8 weights: boxes within {I8_BOX_ERROR_M * 100:g} cm of float on every shipped 3D model's "
+                "test set (docs/bf16-accuracy.md)")
+    acc_what = (f"int8 weights: action accuracy within {I8_ACCURACY_POINTS:g} points of float on every shipped "
+                "model with a class head (2D: crossing intention; docs/bf16-accuracy.md)")
+    if not rows:
+        return [Target(box_what, "–", None), Target(acc_what, "–", None)]
+    name = lambda r: r["weights"].strip("`").rsplit("/", 1)[-1].removesuffix(".safetensors")  # noqa: E731
+    boxes = [(float(r["max box difference"].split()[0]), name(r)) for r in rows
+             if r["max box difference"].endswith(" m")]
+    points = [(abs(float(r["accuracy int8"].rstrip(" %")) - float(r["accuracy float"].rstrip(" %"))), name(r))
+              for r in rows if r["accuracy int8"].endswith("%") and r["accuracy float"].endswith("%")]
+    out = []
+    for what, vals, bound, show in ((box_what, boxes, I8_BOX_ERROR_M, lambda v: f"{v * 100:.1f} cm"),
+                                    (acc_what, points, I8_ACCURACY_POINTS, lambda v: f"{v:.2f} points")):
+        if not vals:
+            out.append(Target(what, "–", None))
+            continue
+        worst, at = max(vals)
+        out.append(Target(what, f"worst {show(worst)} ({at}, {len(vals)} models)", worst <= bound))
+    return out
 
 
 def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: dict[str, Any],
             acc: list[dict[str, Any]] | None, process: Process | None, kernels: list[KernelRun],
-            ort: dict[Key, dict[str, Any]] | None = None) -> list[Target]:
+            ort: dict[Key, dict[str, Any]] | None = None, i8_acc: list[dict[str, str]] | None = None) -> list[Target]:
     f32_64, f32_1 = us(cpp, target_key("f32", 64)), us(cpp, target_key("f32", 1))
     vs_torch = ratio(us(torch, target_key("f32", 64)), f32_64)
     out = [at_most("float32, batch 64", f32_64, F32_BATCH64_US),
@@ -585,7 +655,8 @@ def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: d
            batch1_target(f32_1, context),
            at_most("BF16 weights, batch 1", us(cpp, target_key("bf16", 1)), BF16_BATCH1_US),
            at_most("BF16 weights, batch 64", us(cpp, target_key("bf16", 64)), BF16_BATCH64_US)]
-    out += int8_targets(cpp, ort or {})
+    out += vs_ort_targets(cpp, ort or {})
+    out += int8_targets(cpp, ort or {}, i8_acc)
     out += native_off_targets(kernels)
     bound = float(context["bboxpred_bf16_box_tolerance"]) if "bboxpred_bf16_box_tolerance" in context else None
     if acc:
@@ -716,6 +787,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="the run used short repetitions")
     p.add_argument("--accuracy", help="bench_torch.py accuracy output (BF16 and float errors)")
     p.add_argument("--ort", help="tools/bench_onnxruntime.mjs output (the ONNX Runtime anchor)")
+    p.add_argument("--int8-accuracy", help="scripts/bf16_accuracy.sh's report (docs/bf16-accuracy.md): "
+                                           "the int8 accuracy targets")
     p.add_argument("--process", help="hyperfine --export-json output of the whole-process run")
     p.add_argument("--process-input", help="the tracks CSV that run predicted (for its track count)")
     p.add_argument("--kernel-run", nargs=3, action="append", default=[], metavar=("BUILD", "KERNEL", "JSON"),
@@ -745,6 +818,7 @@ def main(argv: list[str] | None = None) -> int:
         ort_all, ort_docs = load_torch([args.ort])
         ort_doc = ort_docs[0]
     ort, ort2d = split_2d(ort_all)
+    i8_acc = load_int8_accuracy(args.int8_accuracy) if args.int8_accuracy and os.path.exists(args.int8_accuracy) else None
     load1 = float(args.loadavg_start.split()[0]) if args.loadavg_start else 0.0
     busy = load1 > BUSY_LOADAVG or (args.foreign_cores or 0.0) > BUSY_FOREIGN_CORES
     cpu = lscpu()
@@ -767,7 +841,7 @@ def main(argv: list[str] | None = None) -> int:
            "the numbers each is computed from).", ""]
     md += markdown_table(["target", "measured", "status"],
                          ([t.what, t.measured, status[t.met]]
-                          for t in targets(cpp, torch, context, acc, process, kernels, ort)))
+                          for t in targets(cpp, torch, context, acc, process, kernels, ort, i8_acc)))
     md.append("")
 
     run = [f"- date: {args.started or dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}",
