@@ -74,17 +74,23 @@ void packGateWeights(const Eigen::MatrixBase<Wih>& weightIH, const Eigen::Matrix
                      const Eigen::MatrixBase<Bih>& biasIH, const Eigen::MatrixBase<Bhh>& biasHH,
                      Eigen::Index hOffset, Eigen::Index kRows, Scalar* dst, Scalar* bias) {
   const Eigen::Index in = weightIH.cols(), h = weightHH.cols(), blocks = roundUp(h, U) / U;
-  // Destination order, block by block: the 4U source rows of a block stay in cache
-  // while the packed weights are written sequentially.
-  for (Eigen::Index b = 0; b < blocks; ++b) {
+  // By chunks of rows k: each source row is read a cache line at a time while the
+  // chunk's 4U x kChunk destination stays in L1. Column by column (a 2 KiB stride at
+  // H = 512) the packing took 10 ms of an H = 512 model's load.
+  constexpr Eigen::Index kChunk = 16;
+  for (Eigen::Index b = 0; b < blocks; ++b, dst += kRows * 4 * U) {
     const int units = int(std::min<Eigen::Index>(U, h - b * U));
-    for (Eigen::Index k = 0; k < kRows; ++k, dst += 4 * U) {
-      const bool input = k < in, hidden = k >= hOffset && k < hOffset + h;
-      if (!input && !hidden) continue;  // padding rows stay zero
+    for (Eigen::Index k0 = 0; k0 < kRows; k0 += kChunk) {
+      const Eigen::Index k1 = std::min(kRows, k0 + kChunk);
+      // Rows of x in [k0, xEnd), rows of h in [hBegin, hEnd); padding rows stay zero.
+      const Eigen::Index xEnd = std::min(k1, in);
+      const Eigen::Index hBegin = std::max(k0, hOffset), hEnd = std::min(k1, hOffset + h);
       for (int g = 0; g < 4; ++g)
         for (int u = 0; u < units; ++u) {
           const Eigen::Index row = g * h + b * U + u;
-          dst[g * U + u] = Scalar(input ? weightIH(row, k) : weightHH(row, k - hOffset));
+          Scalar* out = dst + g * U + u;
+          for (Eigen::Index k = k0; k < xEnd; ++k) out[k * 4 * U] = Scalar(weightIH(row, k));
+          for (Eigen::Index k = hBegin; k < hEnd; ++k) out[k * 4 * U] = Scalar(weightHH(row, k - hOffset));
         }
     }
     for (int g = 0; g < 4; ++g)
