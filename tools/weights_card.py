@@ -529,7 +529,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.splice and not a.weights:
         p.error("--splice needs the weights files whose cards to replace")
     # Relative paths: the cards quote them in commands that should run from the checkout.
-    files = a.weights or sorted(os.path.relpath(f) for f in glob.glob(os.path.join(ROOT, "weights", "*.safetensors")))
+    # The shipped files, then those once shipped (weights/previous/, each card says so).
+    files = a.weights or [os.path.relpath(f) for d in ("weights", os.path.join("weights", "previous"))
+                          for f in sorted(glob.glob(os.path.join(ROOT, d, "*.safetensors")))]
     logs: dict[str, str] = {}
     for item in a.log:
         w, sep, log = item.partition("=")
