@@ -57,8 +57,10 @@ void checkBoxes(const InputStream& in, const Block& b, const PredictionSource& s
     }
 }
 
+// A cell at least as wide as its column keeps one space from its neighbour (a huge
+// ADE printed in full ran into the FDE).
 std::string pad(const std::string& s, std::size_t w, bool left = false) {
-  if (s.size() >= w) return s;
+  if (s.size() >= w) return left ? s + ' ' : ' ' + s;
   return left ? s + std::string(w - s.size(), ' ') : std::string(w - s.size(), ' ') + s;
 }
 

@@ -77,6 +77,14 @@ if grep -q '"accuracy"' "$TMP/zv_json.out"; then fail "zv_json: accuracy without
 run zv_table 0 --input "$TMP/small.csv" --baseline zero-velocity
 expect_out zv_table '^zero-velocity +0\.0750 +0\.1000 +0\.7738 +0\.7143'
 
+# A huge ADE printed in full stays a column apart from the FDE.
+cat >"$TMP/far.csv" <<'EOF2'
+ID,bounding_box,future_bounding_box
+0,"[[0.0, 0.0, 10.0, 0.5, 1.7, 0.4], [0.1, 0.0, 10.0, 0.5, 1.7, 0.4]]","[[1e29, 0.0, 10.0, 0.5, 1.7, 0.4], [2e29, 0.0, 10.0, 0.5, 1.7, 0.4]]"
+EOF2
+run far_table 0 --input "$TMP/far.csv" --baseline zero-velocity
+expect_out far_table '^zero-velocity +[0-9]{29,}\.[0-9]{4} +[0-9]{29,}\.[0-9]{4} +0\.0000 +0\.0000'
+
 # --horizon 1: first step only.
 run zv_h1 0 --input "$TMP/small.csv" --baseline=zero-velocity --horizon=1 --json
 near "$(json_get zv_h1 fde)" 0.05 1e-12 && pass || fail "zv_h1: fde $(json_get zv_h1 fde)"

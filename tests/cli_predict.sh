@@ -47,6 +47,15 @@ if "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/
    compare "$tmp/out.csv" 1e-9; then ok "double CLI output equals PyTorch float64 to 1e-9"; else bad "double CLI parity"; fi
 if "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/outf.csv" --batch 2 --threads 2 2>/dev/null &&
    compare "$tmp/outf.csv" 2e-5; then ok "float CLI with batches and threads"; else bad "float CLI parity"; fi
+# The summary line names the input frame applied: the file's, or the option's.
+relative=$here/tests/fixtures/h96_o8p12_attr_last_relative.safetensors
+if "$bin" predict --weights "$relative" --input "$tmp/tracks.csv" --output "$tmp/outl.csv" 2>"$tmp/err" &&
+   grep -q "task 3D_bounding_box-attribute, input frame last_observed -> " "$tmp/err" &&
+   "$bin" predict --weights "$relative" --input "$tmp/tracks.csv" --output "$tmp/outa.csv" --input-frame absolute 2>"$tmp/err" &&
+   grep -q ", input frame absolute -> " "$tmp/err" &&
+   "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/outa.csv" 2>"$tmp/err" &&
+   grep -q ", input frame absolute -> " "$tmp/err"; then ok "the summary names the input frame"; else bad "input frame in the summary: $(cat "$tmp/err")"; fi
+rm -f "$tmp/outl.csv" "$tmp/outa.csv"
 # --int8: within its documented sanity bound, and not the float numbers.
 if "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/out8.csv" --int8 --batch 3 --threads 2 2>/dev/null &&
    compare "$tmp/out8.csv" 2e-2 && ! cmp -s "$tmp/out8.csv" "$tmp/outf.csv"; then ok "int8 CLI within 2e-2 of PyTorch"; else bad "int8 CLI"; fi

@@ -194,6 +194,15 @@ TEST_CASE("input frame last_observed: the model sees tracks relative to their la
   CHECK_THROWS_WITH_AS(PVLSTM<float>::load(bad.path),
                        doctest::Contains("metadata: unknown input frame 'first_observed' (absolute, last_observed)"),
                        Error);
+  // Empty is not absent: read as absolute it would fail the self-test, or pass unseen without one.
+  raw.header["__metadata__"]["input_frame"] = "";
+  const crafted::TempFile empty(raw.bytes());
+  CHECK_THROWS_WITH_AS(PVLSTM<float>::load(empty.path),
+                       doctest::Contains("metadata: unknown input frame '' (absolute, last_observed)"), Error);
+  raw.header["__metadata__"].erase("selftest");
+  const crafted::TempFile emptyUntested(raw.bytes());
+  CHECK_THROWS_WITH_AS(PVLSTM<float>::load(emptyUntested.path),
+                       doctest::Contains("metadata: unknown input frame ''"), Error);
 }
 
 namespace {

@@ -878,12 +878,14 @@ def test_train_resume_is_the_uninterrupted_run():
         import weights_card
         with open(os.path.join(d, "s", "log.jsonl")) as f:
             runs = weights_card.invocations([json.loads(line) for line in f])
-        assert [eps for eps, _ in runs] == [[1, 2, 3], list(range(4, len(ea) + 1))]
-        assert all(isinstance(g, float) for _, g in runs)
-        # A resume stopped before its first epoch is listed, with no epochs.
+        assert [eps for eps, _, _ in runs] == [[1, 2, 3], list(range(4, len(ea) + 1))]
+        assert all(isinstance(g, float) for _, g, _ in runs)
+        assert [reason for _, _, reason in runs] == ["max_epochs", "early_stop"], runs
+        # A resume stopped before its first epoch is listed, with no epochs; one without a
+        # done record was interrupted.
         killed = [{"event": "start"}, {"epoch": 1}, {"event": "resume", "blas_gflops": 3.7},
-                  {"event": "resume"}, {"epoch": 2}, {"event": "done"}]
-        assert weights_card.invocations(killed) == [([1], None), ([], 3.7), ([2], None)]
+                  {"event": "resume"}, {"epoch": 2}, {"event": "done", "stop_reason": "time_budget"}]
+        assert weights_card.invocations(killed) == [([1], None, None), ([], 3.7, None), ([2], None, "time_budget")]
 
         r = run_tool(*common, "--max-epochs", "40", "--resume", "--out", split, *run_dir)
         assert r.returncode != 0 and "stopped early" in r.stderr, r.stderr
@@ -1516,6 +1518,19 @@ def _bench_report(argv: list[str]) -> None:
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
         code = bench_report.main(argv)
     assert code == 0, err.getvalue()
+
+
+def test_save_figure_makes_its_directory():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from results_report import save_figure
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "new", "plots", "f.png")  # weights_card.py --plots-dir of a fresh clone
+        fig = plt.figure()
+        fig.add_subplot(111).plot([0, 1])
+        save_figure(fig, path, 50)
+        assert open(path, "rb").read(8) == b"\x89PNG\r\n\x1a\n" and os.listdir(os.path.dirname(path)) == ["f.png"]
 
 
 def test_bench_report_int8_table_and_targets():

@@ -548,8 +548,10 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str,
 
 
 def save_figure(fig: Any, path: str, dpi: int) -> None:
-    """Lays out, writes (as PNG, through a temporary name) and closes a figure."""
+    """Lays out, writes (as PNG, through a temporary name, its directory made when
+    missing) and closes a figure."""
     import matplotlib.pyplot as plt
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     fig.tight_layout()
     tmp = f"{path}.tmp{os.getpid()}"
     fig.savefig(tmp, dpi=dpi, format="png")

@@ -651,7 +651,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         epilog="Example: nice -n 10 /usr/bin/python3 tools/train.py "
                "--train \"$BBOXPRED_SAMPLES/ethucy/ethucy_train_8_12.csv\" "
                "--val \"$BBOXPRED_SAMPLES/ethucy/ethucy_val_8_12.csv\" --observe 8 --predict 12 --fps 2.5 --attribute "
-               "--out weights/pvlstm_ethucy_8x12.safetensors --run-dir \"$BBOXPRED_RUNS/pvlstm_ethucy_8x12\"")
+               "--out \"$BBOXPRED_RUNS/my_ethucy_8x12.safetensors\" --run-dir \"$BBOXPRED_RUNS/my_ethucy_8x12\"")
     d = " (default %(default)s)"
     p.add_argument("--train", required=True, help="training CSV")
     p.add_argument("--val", required=True, help="validation CSV (scheduler, early stop, best state)")

@@ -221,14 +221,17 @@ def lr_drops(epochs: list[dict[str, Any]]) -> list[int]:
     return [r["epoch"] for prev, r in zip(epochs, epochs[1:]) if r["lr"] < prev["lr"]]
 
 
-def invocations(log: list[dict[str, Any]]) -> list[tuple[list[int], float | None]]:
-    """Per start/resume record of a log, in order: the epochs that invocation logged and
-    the BLAS speed it measured. An invocation that was stopped before its first epoch
-    still counts: its command is in the file's metadata, so the card must say it ran none."""
-    runs: list[tuple[list[int], float | None]] = []
+def invocations(log: list[dict[str, Any]]) -> list[tuple[list[int], float | None, str | None]]:
+    """Per start/resume record of a log, in order: the epochs that invocation logged, the
+    BLAS speed it measured and its `done` record's stop reason (None: it has none, so it
+    was interrupted). An invocation that was stopped before its first epoch still counts:
+    its command is in the file's metadata, so the card must say it ran none."""
+    runs: list[tuple[list[int], float | None, str | None]] = []
     for r in log:
         if r.get("event") in ("start", "resume"):
-            runs.append(([], r.get("blas_gflops")))
+            runs.append(([], r.get("blas_gflops"), None))
+        elif r.get("event") == "done" and runs:
+            runs[-1] = (runs[-1][0], runs[-1][1], str(r.get("stop_reason")))
         elif "epoch" in r and runs:
             runs[-1][0].append(r["epoch"])
     return runs
@@ -391,11 +394,14 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
                   *(shown_command((env + " " if env else "") + c) for c in [t["command"], *resumed]), "```", ""]
         runs = invocations(log)
         if len(runs) == 1 + len(resumed) and len(runs) > 1:
-            lines += ["| invocation | epochs it ran (from the log) | BLAS GFLOP/s at start |",
-                      "| ---: | --- | ---: |"]
-            for i, (eps, gflops) in enumerate(runs, 1):
-                span = (f"{eps[0]}–{eps[-1]}" if len(eps) > 1 else str(eps[0])) if eps else "none (stopped before one)"
-                lines.append(f"| {i} | {span} | {gflops if gflops is not None else '—'} |")
+            lines += ["| invocation | epochs it ran (from the log) | how it ended | BLAS GFLOP/s at start |",
+                      "| ---: | --- | --- | ---: |"]
+            for i, (eps, gflops, reason) in enumerate(runs, 1):
+                span = (f"{eps[0]}–{eps[-1]}" if len(eps) > 1 else str(eps[0])) if eps else "none"
+                ended = (f"`{reason}`" if reason else
+                         "interrupted (no `done` record: killed, or its session ended; the next one resumed "
+                         "from its last checkpoint)")
+                lines.append(f"| {i} | {span} | {ended} | {gflops if gflops is not None else '—'} |")
             lines.append("")
 
     if t.get("final") or t.get("best"):

@@ -173,7 +173,9 @@ inline WeightsMetadata readMetadata(const SafetensorsFile& file, Eigen::Index bo
   const std::string clamp = file.meta("clamp", "reference");
   if (clamp != "reference" && clamp != "none") throw Error(p + ": metadata 'clamp' = '" + clamp + "' (reference, none)");
   m.clamp = clamp == "reference";
-  if (!file.meta("input_frame").empty()) m.inputFrame = parseInputFrame(file.meta("input_frame"), p + ": metadata");
+  // Present but empty is refused, not read as absent: an absolute reading of a
+  // last_observed model would only show as a failed self-test, or not at all.
+  if (file.metadata().count("input_frame")) m.inputFrame = parseInputFrame(file.meta("input_frame"), p + ": metadata");
   if (!file.meta("selftest").empty()) {
     if (m.predict == 0) throw Error(p + ": a self-test but no 'predict' in the metadata");
     m.selfTest = detail::parseSelfTest(file.meta("selftest"), p, boxDim, limits);
