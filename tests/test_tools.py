@@ -1474,6 +1474,33 @@ def test_weights_card_evaluates_a_relocated_test_set_and_marks_previous_files():
         assert text.startswith("## `previous/old.safetensors`") and "not the model to use" in text, text
 
 
+def test_weights_card_never_writes_over_what_it_reads():
+    import weights_card
+    with tempfile.TemporaryDirectory() as d:
+        w, log = os.path.join(d, "w.safetensors"), os.path.join(d, "log.jsonl")
+        safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w, {"task": "3D_bounding_box", "observe": "4",
+                                                                      "predict": "4", "hidden_size": "8"})
+        open(log, "w").write("{}\n")
+        before = {f: open(f, "rb").read() for f in (w, log)}
+        common = ["--no-evaluate", "--plots-dir", ""]
+        for argv, says in (([w, "-o", w], "one of the files the cards are made from"),
+                           ([w, "--log", f"{w}={log}", "-o", log], "one of the files the cards are made from"),
+                           ([w, "-o", os.path.join(d, "no", "dir", "c.md")], "no directory"),
+                           ([w, "--splice", "-o", os.path.join(d, "none.md")], "not a file"),
+                           ([w, "--plots-dir", log, "-o", os.path.join(d, "c.md")], "is not a directory")):
+            err = io.StringIO()
+            with contextlib.redirect_stderr(err):
+                try:
+                    weights_card.main(common + argv if "--plots-dir" not in argv else ["--no-evaluate"] + argv)
+                except SystemExit as e:
+                    assert e.code == 2, (argv, e.code)
+                else:
+                    raise AssertionError(f"{argv}: accepted")
+            assert says in err.getvalue(), (argv, err.getvalue())
+        assert {f: open(f, "rb").read() for f in (w, log)} == before
+        assert sorted(os.listdir(d)) == ["log.jsonl", "w.safetensors"]
+
+
 def _bench_doc(path: str, doc: dict) -> str:
     with open(path, "w") as f:
         json.dump(doc, f)

@@ -548,6 +548,17 @@ def main(argv: list[str] | None = None) -> int:
     missing = [e for e in (a.expect or EXPECTED)
                if os.path.realpath(os.path.join(ROOT, e)) not in shipped and not os.path.exists(os.path.join(ROOT, e))]
 
+    # The cards are written whole or not at all, and never over what they read.
+    inputs = [*files, *logs.values()]
+    if os.path.exists(a.out) and any(os.path.exists(f) and os.path.samefile(a.out, f) for f in inputs):
+        p.error(f"--out {a.out} is one of the files the cards are made from")
+    if not os.path.isdir(os.path.dirname(os.path.abspath(a.out))):
+        p.error(f"--out {a.out}: no directory {os.path.dirname(os.path.abspath(a.out))}")
+    if a.splice and not os.path.isfile(a.out):
+        p.error(f"--splice replaces cards in an existing --out; {a.out} is not a file")
+    if a.plots_dir and os.path.exists(a.plots_dir) and not os.path.isdir(a.plots_dir):
+        p.error(f"--plots-dir {a.plots_dir} is not a directory")
+
     out_dir = os.path.dirname(os.path.abspath(a.out))
     results_link = os.path.relpath(os.path.join(ROOT, a.results), out_dir)
     lines = ["# Weights", "",
