@@ -87,7 +87,7 @@ else
   bad "weights: self-test attributes with --task 3D_bounding_box"
 fi
 rm -f "$tmp/new.csv"
-# Every later check hashes the files of $tmp: these 28 MiB each time were most of this
+# Every later check hashes the files of $tmp: hashing these each time was most of this
 # suite's time.
 for w in truncated hugeheader header17m dtype nan shape hidden contradict notask f32string f32null f32bool predicthuge predict1e12; do
   rm -f "$tmp/$w.safetensors"

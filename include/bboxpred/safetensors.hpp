@@ -47,9 +47,9 @@ inline bool littleEndianHost() {
 }
 
 /// Whether the n IEEE values at p are all finite, by their bits: an exponent of all
-/// ones is infinite or NaN. The max of the magnitudes' bits is one vectorised pass;
-/// Eigen's allFinite() (x - x == 0, element by element) took 3.5 ms per H = 512
-/// weight_hh, most of a model's load.
+/// ones is infinite or NaN. The max of the magnitudes' bits is one vectorised pass,
+/// where Eigen's allFinite() (x - x == 0, element by element) was most of a model's
+/// load.
 template <typename Scalar>
 bool allFiniteBits(const Scalar* p, std::size_t n) {
   static_assert(sizeof(Scalar) == 4 || sizeof(Scalar) == 8, "float or double");

@@ -75,8 +75,8 @@ void packGateWeights(const Eigen::MatrixBase<Wih>& weightIH, const Eigen::Matrix
                      Eigen::Index hOffset, Eigen::Index kRows, Scalar* dst, Scalar* bias) {
   const Eigen::Index in = weightIH.cols(), h = weightHH.cols(), blocks = roundUp(h, U) / U;
   // By chunks of rows k: each source row is read a cache line at a time while the
-  // chunk's 4U x kChunk destination stays in L1. Column by column (a 2 KiB stride at
-  // H = 512) the packing took 10 ms of an H = 512 model's load.
+  // chunk's 4U x kChunk destination stays in L1; column by column, every read strode a
+  // whole source row.
   constexpr Eigen::Index kChunk = 16;
   for (Eigen::Index b = 0; b < blocks; ++b, dst += kRows * 4 * U) {
     const int units = int(std::min<Eigen::Index>(U, h - b * U));
