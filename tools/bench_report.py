@@ -589,11 +589,11 @@ def vs_ort_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]]) -> li
     out = []
     for dtype, label, bound in (("f32", "float32", F32_VS_ORT), ("bf16", "BF16 weights", BF16_VS_ORT)):
         got = [(b, ratio(us(ort, target_key("f32", b)), us(cpp, target_key(dtype, b)))) for b in VS_ORT_BATCHES]
-        missing = any(r is None for _, r in got)
+        ratios = [r for _, r in got if r is not None]
         out.append(Target(f"{label}: ≥ {bound:g}× faster than ONNX Runtime float32 at batches "
                           + ", ".join(map(str, VS_ORT_BATCHES)),
-                          "–" if all(r is None for _, r in got) else "; ".join(f"batch {b} {times(r)}" for b, r in got),
-                          None if missing else all(r >= bound for _, r in got if r is not None)))
+                          "; ".join(f"batch {b} {times(r)}" for b, r in got) if ratios else "–",
+                          all(r >= bound for r in ratios) if len(ratios) == len(got) else None))
     return out
 
 
