@@ -194,43 +194,49 @@ void BM_PeakFma(benchmark::State& state) {
 }
 
 #if BBOXPRED_X86_KERNELS
-// The int8 roofline: 24 independent vpdpbusd chains (the int8 kernel's register tile),
-// 64 multiply-adds each. GOP/s counts a multiply-add as 2 operations, as GFLOP/s does.
-// Named registers in one asm statement: an array of accumulators would live in memory.
-#define BBOXPRED_DPBUSD12                                                                                   \
-  "vpdpbusd %12, %13, %0\n\tvpdpbusd %12, %13, %1\n\tvpdpbusd %12, %13, %2\n\tvpdpbusd %12, %13, %3\n\t"   \
-  "vpdpbusd %12, %13, %4\n\tvpdpbusd %12, %13, %5\n\tvpdpbusd %12, %13, %6\n\tvpdpbusd %12, %13, %7\n\t"   \
-  "vpdpbusd %12, %13, %8\n\tvpdpbusd %12, %13, %9\n\tvpdpbusd %12, %13, %10\n\tvpdpbusd %12, %13, %11"
-BBOXPRED_TARGET_AVX512VNNI __attribute__((noinline)) std::int32_t vnniRounds(long rounds) {
-  __m512i a0 = _mm512_set1_epi32(0), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0, a8 = a0,
-          a9 = a0, a10 = a0, a11 = a0, b0 = a0, b1 = a0, b2 = a0, b3 = a0, b4 = a0, b5 = a0, b6 = a0, b7 = a0,
-          b8 = a0, b9 = a0, b10 = a0, b11 = a0;
-  const __m512i x = _mm512_set1_epi8(3), w = _mm512_set1_epi8(-2);
-  for (long r = 0; r < rounds; ++r) {
-    __asm__ volatile(
-        BBOXPRED_DPBUSD12
-        : "+v"(a0), "+v"(a1), "+v"(a2), "+v"(a3), "+v"(a4), "+v"(a5), "+v"(a6), "+v"(a7), "+v"(a8), "+v"(a9),
-          "+v"(a10), "+v"(a11)
-        : "v"(w), "v"(x));
-    __asm__ volatile(
-        BBOXPRED_DPBUSD12
-        : "+v"(b0), "+v"(b1), "+v"(b2), "+v"(b3), "+v"(b4), "+v"(b5), "+v"(b6), "+v"(b7), "+v"(b8), "+v"(b9),
-          "+v"(b10), "+v"(b11)
-        : "v"(w), "v"(x));
+// The rooflines of the reduced-precision kernels: 24 independent chains (their register
+// tile) of vpdpbusd (64 int8 multiply-adds each) or vdpbf16ps (32 BF16 multiply-adds
+// into 16 floats). A multiply-add counts as 2 operations, as GFLOP/s does. Named
+// registers in one asm statement: an array of accumulators would live in memory.
+#define BBOXPRED_DOT12(op)                                                                   \
+  op " %12, %13, %0\n\t" op " %12, %13, %1\n\t" op " %12, %13, %2\n\t" op " %12, %13, %3\n\t"   \
+  op " %12, %13, %4\n\t" op " %12, %13, %5\n\t" op " %12, %13, %6\n\t" op " %12, %13, %7\n\t"   \
+  op " %12, %13, %8\n\t" op " %12, %13, %9\n\t" op " %12, %13, %10\n\t" op " %12, %13, %11"
+#define BBOXPRED_DOT_ROUNDS(name, target, op)                                                                   \
+  target __attribute__((noinline)) std::int32_t name(long rounds) {                                             \
+    __m512i a0 = _mm512_set1_epi32(0), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0, a8 = a0, \
+            a9 = a0, a10 = a0, a11 = a0, b0 = a0, b1 = a0, b2 = a0, b3 = a0, b4 = a0, b5 = a0, b6 = a0,         \
+            b7 = a0, b8 = a0, b9 = a0, b10 = a0, b11 = a0;                                                     \
+    const __m512i x = _mm512_set1_epi8(3), w = _mm512_set1_epi8(-2);                                            \
+    for (long r = 0; r < rounds; ++r) {                                                                         \
+      __asm__ volatile(BBOXPRED_DOT12(op)                                                                       \
+                       : "+v"(a0), "+v"(a1), "+v"(a2), "+v"(a3), "+v"(a4), "+v"(a5), "+v"(a6), "+v"(a7),       \
+                         "+v"(a8), "+v"(a9), "+v"(a10), "+v"(a11)                                               \
+                       : "v"(w), "v"(x));                                                                       \
+      __asm__ volatile(BBOXPRED_DOT12(op)                                                                       \
+                       : "+v"(b0), "+v"(b1), "+v"(b2), "+v"(b3), "+v"(b4), "+v"(b5), "+v"(b6), "+v"(b7),       \
+                         "+v"(b8), "+v"(b9), "+v"(b10), "+v"(b11)                                               \
+                       : "v"(w), "v"(x));                                                                       \
+    }                                                                                                           \
+    for (const __m512i v : {a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, b0, b1, b2, b3, b4, b5, b6, b7, b8,  \
+                            b9, b10, b11})                                                                      \
+      a0 = _mm512_xor_si512(a0, v);                                                                             \
+    return _mm512_reduce_add_epi32(a0);                                                                         \
   }
-  for (const __m512i v : {a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11})
-    a0 = _mm512_add_epi32(a0, v);
-  return _mm512_reduce_add_epi32(a0);
-}
-#undef BBOXPRED_DPBUSD12
+BBOXPRED_DOT_ROUNDS(vnniRounds, BBOXPRED_TARGET_AVX512VNNI, "vpdpbusd")
+BBOXPRED_DOT_ROUNDS(bf16Rounds, BBOXPRED_TARGET_AVX512BF16, "vdpbf16ps")
+#undef BBOXPRED_DOT_ROUNDS
+#undef BBOXPRED_DOT12
 
-void BM_PeakVnni(benchmark::State& state) {
-  if (!bboxpred::detail::x86::cpuFeatures().avx512vnni) {
-    state.SkipWithError("this CPU has no AVX512-VNNI");
+// multiplyAdds: per instruction; `rounds` runs 24 instructions per round.
+template <std::int32_t (*Rounds)(long), int MultiplyAdds>
+void BM_PeakDot(benchmark::State& state, bool supported, const char* missing) {
+  if (!supported) {
+    state.SkipWithError(missing);
     return;
   }
-  for (auto _ : state) benchmark::DoNotOptimize(vnniRounds(kPeakRounds));
-  state.counters["GOP/s"] = benchmark::Counter(double(kPeakRounds) * 24 * 64 * 2 * 1e-9,
+  for (auto _ : state) benchmark::DoNotOptimize(Rounds(kPeakRounds));
+  state.counters["GOP/s"] = benchmark::Counter(double(kPeakRounds) * 24 * MultiplyAdds * 2 * 1e-9,
                                                benchmark::Counter::kIsIterationInvariantRate |
                                                    benchmark::Counter::kAvgThreads);
 }
@@ -471,7 +477,13 @@ const bool registered = [] {
       if (t > 1) p->Threads(t);
     }
 #if BBOXPRED_X86_KERNELS
-  benchmark::RegisterBenchmark("peak_vnni/i8", &BM_PeakVnni)->UseRealTime()->Unit(benchmark::kMicrosecond);
+  const auto cpu = bboxpred::detail::x86::cpuFeatures();
+  benchmark::RegisterBenchmark("peak_vnni/i8", [cpu](benchmark::State& s) {
+    BM_PeakDot<vnniRounds, 64>(s, cpu.avx512vnni, "this CPU has no AVX512-VNNI");
+  })->UseRealTime()->Unit(benchmark::kMicrosecond);
+  benchmark::RegisterBenchmark("peak_dpbf16/bf16", [cpu](benchmark::State& s) {
+    BM_PeakDot<bf16Rounds, 32>(s, cpu.avx512bf16, "this CPU has no AVX512-BF16");
+  })->UseRealTime()->Unit(benchmark::kMicrosecond);
 #endif
   // 16 MiB: the H = 512 model's float weights (all four cells); 64 MiB: more than the
   // last-level cache of most CPUs.

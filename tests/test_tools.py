@@ -1660,6 +1660,45 @@ def test_bench_report_int8_table_and_targets():
                "(docs/bf16-accuracy.md) | – | not measured |" in text, text
 
 
+def test_bench_report_targets_quote_the_product_instruction_peaks():
+    import bench_torch
+    flops = bench_torch.Case("f32", 512, bench_torch.SHAPES_BY_NAME["o4p4_attr"], 64).flops_per_pedestrian()
+    share = lambda us, peak: f"{100 * flops / us * 1e-3 / peak:.0f} %"  # noqa: E731
+    with tempfile.TemporaryDirectory() as d:
+        peaks = [{"name": f"{n}/real_time" + ("/threads:2" if t > 1 else ""),
+                  "run_name": f"{n}/real_time" + ("/threads:2" if t > 1 else ""), "run_type": "iteration",
+                  "repetitions": 1, "threads": t, "GOP/s": v} for n, t, v in (("peak_vnni/i8", 1, 800.0), ("peak_dpbf16/bf16", 1, 400.0),
+                                                            ("peak_vnni/i8", 2, 1.0))]
+        rows = [_gbench_row(n, u) for n, u in (("pvlstm/f32/H512/o4p4_attr/batch:64", 180.0),
+                                               ("pvlstm/bf16/H512/o4p4_attr/batch:64", 90.0),
+                                               ("pvlstm/i8/H512/o4p4_attr/batch:64", 50.0))]
+        cpp = _bench_doc(os.path.join(d, "cpp.json"), {"context": {}, "benchmarks": peaks + rows})
+        ort = _bench_doc(os.path.join(d, "ort.json"), {
+            "implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
+            "selftest_max_abs_error": 1e-6, "results": [_timing_row("f32", "o4p4_attr", 64, 200.0, 6e-6)]})
+        md = os.path.join(d, "benchmarks.md")
+        _bench_report(["--cpp", cpp, "--md", md, "--plot", os.path.join(d, "p.png"), "--quick", "--ort", ort])
+        text = open(md).read()
+        # int8 at 50 us against 40 (the bound) and 200 / 5 = 40 (ONNX Runtime): the 2-thread
+        # peak sample is not the per-core peak.
+        need = share(40.0, 800.0)
+        gops = f"{flops / 50.0 * 1e-3:.0f} GOP/s"
+        assert (f"| int8 weights, batch 64 ≤ 40 µs | 50.0 µs (the model's operations at {gops}, "
+                f"{share(50.0, 800.0)} of the `vpdpbusd` peak; the target needs {need}) | **not met** |") in text, text
+        assert f"| 4.00× (the model's operations at {gops}, {share(50.0, 800.0)} of the `vpdpbusd` peak; " \
+               f"the target needs {need}) | **not met** |" in text, text
+        # BF16 at 90 us against 200 / 3 us.
+        assert (f"batch 64 2.22× (the model's operations at {flops / 90.0 * 1e-3:.0f} GOP/s, {share(90.0, 400.0)} of "
+                f"the `vdpbf16ps` peak; the target needs {share(200.0 / 3, 400.0)}) |") in text, text
+        assert "Reduced precision, one thread: `vdpbf16ps` 400.0 GOP/s, `vpdpbusd` 800.0 GOP/s" in text, text
+        # Without the peak kernels (an older benchmark, or a CPU without them): no share.
+        _bench_doc(cpp, {"context": {}, "benchmarks": rows})
+        _bench_report(["--cpp", cpp, "--md", md, "--plot", os.path.join(d, "p.png"), "--quick", "--ort", ort])
+        text = open(md).read()
+        assert "| int8 weights, batch 64 ≤ 40 µs | 50.0 µs | **not met** |" in text, text
+        assert "Reduced precision" not in text and "peak;" not in text, text
+
+
 def test_bench_torch_int8_cases_pair_with_the_cpp_rows():
     import bench_torch
     names = {c.name for c in bench_torch.all_cases() if c.dtype == "i8"}

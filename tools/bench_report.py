@@ -141,6 +141,10 @@ def load_cpp(path: str) -> tuple[dict[Key, CppRow], dict[tuple[str, int], float]
         if stream:
             context.setdefault("stream_read_gbs", {})[int(stream.group(1))] = float(b["GB/s"])
             continue
+        dot = re.match(r"^peak_(vnni/i8|dpbf16/bf16)/", run_name)
+        if dot and int(b["threads"]) == 1:
+            context.setdefault("dot_peaks", {})[dot.group(1).split("/")[1]] = float(b["GOP/s"])
+            continue
         peak = re.match(r"^peak_fma/(f32|f64)/", run_name)
         if peak:
             peaks[(peak.group(1), int(b["threads"]))] = float(b["GFLOP/s"])
@@ -574,25 +578,53 @@ def cliff_targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> l
                    f"slowest {slowest:.2f}× ({describe(which)})", slowest >= 1.0)]
 
 
+# The product instruction of each reduced-precision form, whose peak kernel
+# (bench_pvlstm's peak_vnni, peak_dpbf16) bounds its batch-64 rate.
+DOT_INSTRUCTIONS = {"i8": "vpdpbusd", "bf16": "vdpbf16ps"}
+
+
+def roofline(dtype: str, measured_us: float | None, needed_us: float | None, context: dict[str, Any]) -> str:
+    """' (the model's operations at X GOP/s, P % of the <instruction> peak; the target
+    needs Q %)': how far a batch-64 time is from its product instruction's peak, and
+    how far the target asks it to be. Empty without the peak or the times."""
+    peak = context.get("dot_peaks", {}).get(dtype)
+    if not peak or measured_us is None or needed_us is None:
+        return ""
+    gops = Case("f32", TARGET_HIDDEN, NUSCENES, 64).flops_per_pedestrian() * 1e-3
+    return (f" (the model's operations at {gops / measured_us:.0f} GOP/s, {100 * gops / measured_us / peak:.0f} % "
+            f"of the `{DOT_INSTRUCTIONS[dtype]}` peak; the target needs {100 * gops / needed_us / peak:.0f} %)")
+
+
 def int8_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]],
-                 i8_acc: list[dict[str, str]] | None = None) -> list[Target]:
-    i8_64 = us(cpp, target_key("i8", 64))
-    vs_ort = ratio(us(ort, target_key("f32", 64)), i8_64)
-    return [at_most("int8 weights, batch 64", i8_64, I8_BATCH64_US),
+                 i8_acc: list[dict[str, str]] | None = None, context: dict[str, Any] | None = None) -> list[Target]:
+    context = context or {}
+    i8_64, ort_64 = us(cpp, target_key("i8", 64)), us(ort, target_key("f32", 64))
+    vs_ort = ratio(ort_64, i8_64)
+    bound = at_most("int8 weights, batch 64", i8_64, I8_BATCH64_US)
+    bound.measured += roofline("i8", i8_64, I8_BATCH64_US, context)
+    return [bound,
             Target(f"int8 weights, batch 64: ≥ {I8_BATCH64_VS_ORT:g}× faster than ONNX Runtime float32",
-                   times(vs_ort), None if vs_ort is None else vs_ort >= I8_BATCH64_VS_ORT),
+                   times(vs_ort) + roofline("i8", i8_64, None if ort_64 is None else ort_64 / I8_BATCH64_VS_ORT,
+                                            context),
+                   None if vs_ort is None else vs_ort >= I8_BATCH64_VS_ORT),
             at_most("int8 weights, batch 1", us(cpp, target_key("i8", 1)), I8_BATCH1_US)] + int8_accuracy_targets(i8_acc)
 
 
-def vs_ort_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]]) -> list[Target]:
-    """Float and BF16 weights against ONNX Runtime float32 at each of VS_ORT_BATCHES."""
+def vs_ort_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]],
+                   context: dict[str, Any] | None = None) -> list[Target]:
+    """Float and BF16 weights against ONNX Runtime float32 at each of VS_ORT_BATCHES;
+    BF16's batch 64 with its distance from the vdpbf16ps peak."""
     out = []
     for dtype, label, bound in (("f32", "float32", F32_VS_ORT), ("bf16", "BF16 weights", BF16_VS_ORT)):
         got = [(b, ratio(us(ort, target_key("f32", b)), us(cpp, target_key(dtype, b)))) for b in VS_ORT_BATCHES]
         ratios = [r for _, r in got if r is not None]
+        measured = "; ".join(f"batch {b} {times(r)}" for b, r in got) if ratios else "–"
+        if dtype == "bf16" and ratios:
+            ort_64 = us(ort, target_key("f32", 64))
+            measured += roofline("bf16", us(cpp, target_key("bf16", 64)), None if ort_64 is None else ort_64 / bound,
+                                 context or {})
         out.append(Target(f"{label}: ≥ {bound:g}× faster than ONNX Runtime float32 at batches "
-                          + ", ".join(map(str, VS_ORT_BATCHES)),
-                          "; ".join(f"batch {b} {times(r)}" for b, r in got) if ratios else "–",
+                          + ", ".join(map(str, VS_ORT_BATCHES)), measured,
                           all(r >= bound for r in ratios) if len(ratios) == len(got) else None))
     return out
 
@@ -655,8 +687,8 @@ def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: d
            batch1_target(f32_1, context),
            at_most("BF16 weights, batch 1", us(cpp, target_key("bf16", 1)), BF16_BATCH1_US),
            at_most("BF16 weights, batch 64", us(cpp, target_key("bf16", 64)), BF16_BATCH64_US)]
-    out += vs_ort_targets(cpp, ort or {})
-    out += int8_targets(cpp, ort or {}, i8_acc)
+    out += vs_ort_targets(cpp, ort or {}, context)
+    out += int8_targets(cpp, ort or {}, i8_acc, context)
     out += native_off_targets(kernels)
     bound = float(context["bboxpred_bf16_box_tolerance"]) if "bboxpred_bf16_box_tolerance" in context else None
     if acc:
@@ -890,6 +922,13 @@ def main(argv: list[str] | None = None) -> int:
     for dtype in ("f32", "f64"):
         md.append(f"| {dtype} | {fmt(peaks.get((dtype, 1)))} | {fmt(peaks.get((dtype, 2)))} | "
                   f"{fmt(used.get(dtype))} |")
+    dots = context.get("dot_peaks", {})
+    if dots:
+        md += ["", "Reduced precision, one thread: " + ", ".join(
+            f"`{DOT_INSTRUCTIONS[d]}` {fmt(v)} GOP/s" for d, v in sorted(dots.items()))
+            + " (the `peak_vnni` and `peak_dpbf16` kernels: 24 independent chains of the instruction, a "
+            "multiply-add counted as 2 operations, as GFLOP/s counts the model's). The int8 and BF16 "
+            "targets quote the share of it their batch-64 times reach."]
     stream = context.get("stream_read_gbs", {})
     if stream:
         md += ["", "Memory: `stream_read` sums a float buffer (huge-page offered, like the packed weights) "
