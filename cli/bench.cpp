@@ -105,13 +105,8 @@ int bench(const BenchArgs& a) {
   for (const Eigen::Index b : batches) checkWorkspaces(model, long(b), long(threads), limits);
   if (!a.json)
     std::cout << "model: " << source << ", task " << taskName(model.config().task) << ", observe " << observe
-              << ", horizon " << model.config().horizon << ", " << threads << " thread(s)"
-              << (model.config().bf16Weights ? ", BF16 weights" : "")
-              << (model.config().int8Weights
-                      ? model.kernel().int8Products ? ", int8 weights (VNNI products)" : ", int8 weights (widened)"
-                      : "")
-              << ", kernel " << model.kernel().name << " ("
-              << model.kernel().floatBits << "-bit)\n"
+              << ", horizon " << model.config().horizon << ", " << threads << " thread(s), " << weightsForm(model)
+              << " (" << model.kernel().floatBits << "-bit)\n"
               << "batch  us/pedestrian  pedestrians/s  GFLOP/s\n";
   for (const Eigen::Index b : batches) {
     const double s = secondsPerBatch(model, b, observe, threads, budget);

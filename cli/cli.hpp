@@ -243,6 +243,19 @@ class ObserveCheck {
 
 /// A UsageError when `threads` workspaces of `batch` pedestrians for `model` exceed the
 /// memory the limits allow.
+/// "float weights, kernel K", or BF16 / int8 (VNNI products or widened) / double:
+/// what a summary line says ran.
+template <typename Model>
+std::string weightsForm(const Model& model) {
+  const auto& c = model.config();
+  const bool isDouble = sizeof(typename Model::Scalar) == sizeof(double);
+  return std::string(isDouble ? "double" : c.bf16Weights ? "BF16 weights"
+                                           : c.int8Weights ? model.kernel().int8Products ? "int8 weights (VNNI products)"
+                                                                                         : "int8 weights (widened)"
+                                                           : "float weights") +
+         ", kernel " + model.kernel().name;
+}
+
 template <typename Model>
 void checkWorkspaces(const Model& model, long batch, long threads, const Limits& limits) {
   const double bytes = double(threads) * model.workspaceBytes(batch);

@@ -135,7 +135,8 @@ int predictAs(const PredictArgs& a) {
   if (total == 0) throw Error(input + ": no data rows, only a header");
   out.commit();
   std::cerr << "bboxpred predict: " << total << " tracks, horizon " << model.config().horizon << ", task "
-            << taskName(model.config().task) << ", input frame " << inputFrameName(model.config().inputFrame) << " -> "
+            << taskName(model.config().task) << ", input frame " << inputFrameName(model.config().inputFrame) << ", "
+            << weightsForm(model) << " -> "
             << output << "\n";
   return 0;
 }

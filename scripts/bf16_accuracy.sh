@@ -3,7 +3,7 @@
 # the shipped models and their test data: the largest box difference from the float
 # model, and ADE / FDE / AIOU / FIOU of both (and the action accuracy, or for the 2D task
 # the crossing intention accuracy). Writes docs/bf16-accuracy.md, one table per form, and
-# the int8 error's sources on the 6 s synthetic model (tools/int8_state_error.py, minutes).
+# the int8 error's sources on the 2 s synthetic model (tools/int8_state_error.py, minutes).
 # usage: scripts/bf16_accuracy.sh [build dir]
 # Test sets (made by tools/ethucy_to_csv.py, tools/synth_jta.py and tools/jaad_to_csv.py,
 # see tools/README.md): ETHUCY_TEST, SYNTH_TEST, SYNTH60_TEST, JAAD_VAL, by default
@@ -38,7 +38,9 @@ vnni=$("$bin" bench --hidden 8 --batch 1 --seconds 1 --int8 --json | "$py" -c 'i
   echo "AVX512-BF16: $(grep -q avx512_bf16 /proc/cpuinfo && echo yes, inputs rounded to BF16 too || echo no, float inputs); AVX512-VNNI: $vnni)."
   echo "Float model = \`PVLSTM<float>\`; BF16 = the same file loaded with \`--bf16\`; int8 = loaded"
   echo "with \`--int8\` (recurrent weights int8 with a scale per gate row, each hidden state"
-  echo "quantized per step and pedestrian; the same numbers with or without VNNI). Box"
+  echo "quantized per step and pedestrian; the same scheme with or without VNNI, though a float"
+  echo "rounding difference between kernels can move a quantization step, and that compounds"
+  echo "over a horizon: the figures are of this CPU's automatic kernel). Box"
   echo "difference: the largest absolute difference of any coordinate of any predicted box (m;"
   echo "px for the 2D JAAD model, whose ADE and FDE are in px too)."
   echo

@@ -144,7 +144,8 @@ TEST_CASE("odd input and hidden sizes (padding rows) match") {
 TEST_CASE("every kernel this CPU runs matches a textbook LSTM cell; the others are refused") {
   int ran = 0;
   for (Kernel k : {Kernel::baseline, Kernel::avx2, Kernel::avx512, Kernel::avx512bf16}) {
-    CAPTURE(kernelName(k));
+    const std::string kernel = kernelName(k);
+    CAPTURE(kernel);
     KernelInfo info{};
     try {
       info = kernelInfo(k);
@@ -222,7 +223,8 @@ TEST_CASE("BF16 weights stay close to float") {
 TEST_CASE("int8 weights: every kernel computes the int8 scheme, widened or with int8 products") {
   int ran = 0;
   for (Kernel k : {Kernel::baseline, Kernel::avx2, Kernel::avx512, Kernel::avx512bf16}) {
-    CAPTURE(kernelName(k));
+    const std::string kernel = kernelName(k);
+    CAPTURE(kernel);
     try {
       kernelInfo(k);
     } catch (const Error&) {

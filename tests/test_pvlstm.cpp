@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <thread>
 #include <vector>
 
@@ -447,6 +448,41 @@ TEST_CASE("int8 weights: within the documented bound, really quantized, and the 
     FAIL("BF16 and int8 together were accepted");
   } catch (const Error& e) {
     CHECK(std::string(e.what()).find("exclude each other") != std::string::npos);
+  }
+}
+
+TEST_CASE("BF16 and int8 models are checked against the self-test at load, within their sanity bounds") {
+  // Boxes 0.3 m off, with a float tolerance (twice f32_error) that lets the float model
+  // pass: only the reduced models' check can refuse the file.
+  crafted::RawFile raw = crafted::RawFile::read(crafted::kFixture);
+  nlohmann::json st = nlohmann::json::parse(raw.header["__metadata__"]["selftest"].get<std::string>());
+  const std::function<void(nlohmann::json&)> shift = [&](nlohmann::json& j) {
+    if (j.is_array())
+      for (auto& e : j) shift(e);
+    else
+      j = j.get<double>() + 0.3;
+  };
+  shift(st["predicted"]);
+  st["f32_error"] = 0.2;
+  raw.header["__metadata__"]["selftest"] = st.dump();
+  const crafted::TempFile off(raw.bytes());
+  CHECK(PVLSTM<float>::load(off.path).checkSelfTest().passed());
+  for (const bool int8 : {false, true}) {
+    CAPTURE(int8);
+    LoadOptions o;
+    (int8 ? o.int8Weights : o.bf16Weights) = true;
+    CHECK_THROWS_WITH_AS(PVLSTM<float>::load(off.path, o),
+                         doctest::Contains((off.path + ": self-test FAILED with " + (int8 ? "int8" : "BF16") +
+                                            " weights: the boxes differ from PyTorch's by 0.3").c_str()),
+                         Error);
+    o.verifySelfTest = false;
+    CHECK(!PVLSTM<float>::load(off.path, o).checkSelfTest().passed());
+    o.verifySelfTest = true;
+    CHECK(PVLSTM<float>::load(crafted::kFixture, o).checkSelfTest().passed());
+    CHECK_THROWS_WITH_AS(PVLSTM<double>::load(crafted::kFixture, o),
+                         doctest::Contains((crafted::kFixture + ": " + (int8 ? "int8" : "BF16") +
+                                            " weights need a float model (PVLSTM<float>, not double)").c_str()),
+                         Error);
   }
 }
 

@@ -658,7 +658,7 @@ def test_model_config_and_options():
     boxes, attrs = bboxpred.PVLSTM.load(ATTR_FIXTURE, task="3D_bounding_box").predict(obs)
     assert attrs is None and boxes.shape == (5, 4, 6)
     assert bboxpred.PVLSTM.load(ATTR_FIXTURE, bf16=True).config["bf16_weights"]
-    with pytest.raises(bboxpred.Error, match="BF16 weights need a float model"):
+    with pytest.raises(bboxpred.Error, match=r"bf16=True needs dtype float32 \(BF16 weights are for float models\)"):
         bboxpred.PVLSTM.load(ATTR_FIXTURE, bf16=True, dtype=np.float64)
 
 
@@ -673,7 +673,7 @@ def test_int8_weights():
     assert m.check_self_test()["passed"]
     widened = bboxpred.PVLSTM.load(ATTR_FIXTURE, int8=True, kernel="baseline")
     assert np.abs(widened.predict(st["observed"])[0] - boxes).max() < 1e-4  # the same scheme on every kernel
-    with pytest.raises(bboxpred.Error, match="int8 weights need a float model"):
+    with pytest.raises(bboxpred.Error, match=r"int8=True needs dtype float32 \(int8 weights are for float models\)"):
         bboxpred.PVLSTM.load(ATTR_FIXTURE, int8=True, dtype=np.float64)
     with pytest.raises(bboxpred.Error, match="exclude each other"):
         bboxpred.PVLSTM.load(ATTR_FIXTURE, int8=True, bf16=True)

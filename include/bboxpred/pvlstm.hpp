@@ -330,8 +330,20 @@ class PVLSTM {
     if (options.imageSize) config_.imageSize = checkedImage(*options.imageSize, p);
     if (options.bf16Weights && options.int8Weights)
       throw Error(p + ": BF16 and int8 weights were both asked: they exclude each other");
-    if (options.bf16Weights) reducePrecision(Reduced::bf16);
-    if (options.int8Weights) reducePrecision(Reduced::int8);
+    if (options.bf16Weights) reducePrecision(Reduced::bf16, p);
+    if (options.int8Weights) reducePrecision(Reduced::int8, p);
+    // The reduced model against the same self-test, within its sanity bounds: the float
+    // check above does not reach the BF16 and int8 kernels.
+    if (selfTest_ && options.verifySelfTest && (options.bf16Weights || options.int8Weights)) {
+      const SelfTestResult r = checkSelfTest();
+      if (!r.passed())
+        throw Error(p + ": self-test FAILED with " + (options.int8Weights ? "int8" : "BF16") +
+                    " weights: the boxes differ from PyTorch's by " + shortNumber(r.boxError) + " (sanity bound " +
+                    shortNumber(r.boxTolerance) + "), " + (is2D ? "crossing" : "attributes") + " by " +
+                    shortNumber(r.attributeError) + " (bound " + shortNumber(r.attributeTolerance) +
+                    "): this build's reduced-precision kernel is broken, or the file's weights do not survive " +
+                    (options.int8Weights ? "8 bits" : "BF16") + " (docs/bf16-accuracy.md)");
+    }
   }
 
   static double checkedHardtanh(double v, const std::string& where) {
@@ -381,8 +393,8 @@ class PVLSTM {
     p.config_.kernel = p.fileConfig_.kernel = p.speedEncoder_.kernel().kernel;
     if (config.bf16Weights && config.int8Weights)
       throw Error("PVLSTM::random: BF16 and int8 weights exclude each other");
-    if (config.bf16Weights) p.reducePrecision(Reduced::bf16);
-    if (config.int8Weights) p.reducePrecision(Reduced::int8);
+    if (config.bf16Weights) p.reducePrecision(Reduced::bf16, "PVLSTM::random");
+    if (config.int8Weights) p.reducePrecision(Reduced::int8, "PVLSTM::random");
     return p;
   }
 
@@ -576,10 +588,10 @@ class PVLSTM {
   enum class Reduced { bf16, int8 };
 
   // LoadOptions::bf16Weights or int8Weights, at load only: a loaded model stays immutable.
-  void reducePrecision(Reduced form) {
+  void reducePrecision(Reduced form, const std::string& where) {
     const bool int8 = form == Reduced::int8;
     if constexpr (!std::is_same<Scalar, float>::value) {
-      throw Error(std::string(int8 ? "int8" : "BF16") + " weights need a float model (PVLSTM<float>)");
+      throw Error(where + ": " + (int8 ? "int8" : "BF16") + " weights need a float model (PVLSTM<float>, not double)");
     } else {
       for (Cell* c : {&speedEncoder_, &posEncoder_, &speedDecoder_, &classDecoder_})
         if (!c->empty()) int8 ? c->quantizeWeightsToInt8() : c->convertWeightsToBf16();

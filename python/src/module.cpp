@@ -737,6 +737,9 @@ class Model {
     if (dt.kind() != 'f' || (dt.itemsize() != 4 && dt.itemsize() != 8))
       throw py::type_error("PVLSTM.load: dtype must be float32 or float64, got " + py::str(static_cast<const py::object&>(dt)).cast<std::string>());
     if (threads != 1 && threads != 2) throw Error("PVLSTM.load: threads = " + std::to_string(threads) + ": 1 or 2");
+    if ((int8 || bf16) && dt.itemsize() == 8)
+      throw Error(std::string("PVLSTM.load: ") + (int8 ? "int8" : "bf16") + "=True needs dtype float32 (" +
+                  (int8 ? "int8" : "BF16") + " weights are for float models), got float64");
     bboxpred::LoadOptions o;
     if (task) o.task = bboxpred::parseTask(*task, "task");
     if (horizon) o.horizon = static_cast<Eigen::Index>(*horizon);
