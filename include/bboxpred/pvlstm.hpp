@@ -202,7 +202,8 @@ class PVLSTM {
   }
 
   /// Self-test bounds with BF16 weights: metres, and probability; in 2D the box bound
-  /// is kBf16BoxTolerance2D px. A sanity bound (a broken kernel is off by metres or
+  /// is kBf16BoxTolerance2D px. Loading with LoadOptions::verifySelfTest checks the
+  /// float model against the file's self-test, then the BF16 or int8 one within these. A sanity bound (a broken kernel is off by metres or
   /// tens of pixels), not a guarantee: the error grows with the weights' scale
   /// (docs/bf16-accuracy.md measures it on the shipped files).
   static constexpr double kBf16BoxTolerance = 5e-2, kBf16AttributeTolerance = 5e-2, kBf16BoxTolerance2D = 2.0;
