@@ -130,7 +130,12 @@ int main(int argc, char** argv) {
       }
       if (name == "bboxpred" && argv[1][0] != '-')
         return usage("unknown command '" + std::string(argv[1]) + "' (predict, evaluate, bench, plot)");
-      return usage(e.what());
+      // CLI11's words for an option given twice: "--x: At Most 1 required but received 2".
+      std::string what = e.what();
+      const std::string atMost = "At Most 1 required but received ";
+      if (const auto at = what.find(atMost); at != std::string::npos)
+        what = what.substr(0, at) + "given " + what.substr(at + atMost.size()) + " times (once at most)";
+      return usage(what);
     }
     for (const auto& c : commands)
       if (c.app->parsed()) {

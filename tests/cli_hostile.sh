@@ -218,13 +218,14 @@ check "an escape sequence in an option value is not echoed" 2 "1\?\[31m" -- plot
 if grep -q $'\e' "$tmp/stderr.err"; then bad "an ESC byte reached stderr"; else ok "no ESC byte on stderr"; fi
 check "an escape sequence in a file name is not echoed" 1 "no\?\[31msuch" -- predict --weights "$tmp/w.safetensors" --input $'/nonexistent/no\e[31msuch' --output "$tmp/x.csv"
 if grep -q $'\e' "$tmp/stderr.err"; then bad "an ESC byte reached stderr"; else ok "no ESC byte on stderr"; fi
-check "a flag given twice" 2 "--json: At Most 1 required but received 2" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --json --json
+check "a flag given twice" 2 "usage error: --json: given 2 times \(once at most\)$" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --json --json
 check "bench: --strict without --weights" 2 "--strict applies only to --weights" -- bench --hidden 8 --strict
 check "bench: --strict with another --observe than the file's" 1 "--observe: 7 observed boxes, but the model was trained on 4 \(metadata 'observe'\); refused under --strict" -- bench --weights "$tmp/w.safetensors" --observe 7 --strict --batch 1 --seconds 1
 check "bench: --observe 1" 2 "--observe: 1 is below the least value, 2" -- bench --hidden 8 --observe 1
 check "option: --bf16 with --double" 2 "--bf16 and --double" -- $base --bf16 --double
 check "option: --int8 with --double" 2 "--int8 and --double" -- $base --int8 --double
 check "option: --int8 with --bf16" 2 "--bf16 and --int8" -- $base --int8 --bf16
+check "option: a value given three times" 2 "usage error: --batch: given 3 times \(once at most\)$" -- $base --batch 2 --batch 3 --batch 4
 check "evaluate: --int8 with a baseline" 2 "--int8 applies only to --weights" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --int8
 check "option: workspaces over the memory budget" 2 "--batch 65536 with --threads 16 needs .* over the limit" -- $base --batch 65536 --threads 16
 check "evaluate: --bf16 with --double" 2 "--bf16 and --double" -- evaluate --input "$tmp/tracks.csv" --weights "$tmp/w.safetensors" --bf16 --double
