@@ -241,8 +241,6 @@ class ObserveCheck {
   bool strict_, warned_ = false;
 };
 
-/// A UsageError when `threads` workspaces of `batch` pedestrians for `model` exceed the
-/// memory the limits allow.
 /// "float weights, kernel K", or BF16 / int8 (VNNI products or widened) / double:
 /// what a summary line says ran.
 template <typename Model>
@@ -256,6 +254,8 @@ std::string weightsForm(const Model& model) {
          ", kernel " + model.kernel().name;
 }
 
+/// A UsageError when `threads` workspaces of `batch` pedestrians for `model` exceed the
+/// memory the limits allow.
 template <typename Model>
 void checkWorkspaces(const Model& model, long batch, long threads, const Limits& limits) {
   const double bytes = double(threads) * model.workspaceBytes(batch);

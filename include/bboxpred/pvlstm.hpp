@@ -66,7 +66,7 @@ struct LoadOptions {
   std::optional<InputFrame> inputFrame;
   std::optional<double> hardtanhLimit;  ///< 2D task, > 0
   std::optional<ImageSize> imageSize;   ///< 2D task
-  bool verifySelfTest = true;  ///< run the file's self-test at load and throw on mismatch
+  bool verifySelfTest = true;  ///< run the file's self-test at load (float, then the BF16 or int8 form within its sanity bounds) and throw on mismatch
   /// Keep the LSTM weights in BF16 (float models only): about half the memory traffic
   /// per step, at an accuracy cost documented in docs/benchmarks.md. The self-test is
   /// checked before the conversion.
@@ -202,10 +202,11 @@ class PVLSTM {
   }
 
   /// Self-test bounds with BF16 weights: metres, and probability; in 2D the box bound
-  /// is kBf16BoxTolerance2D px. Loading with LoadOptions::verifySelfTest checks the
-  /// float model against the file's self-test, then the BF16 or int8 one within these. A sanity bound (a broken kernel is off by metres or
+  /// is kBf16BoxTolerance2D px. A sanity bound (a broken kernel is off by metres or
   /// tens of pixels), not a guarantee: the error grows with the weights' scale
-  /// (docs/bf16-accuracy.md measures it on the shipped files).
+  /// (docs/bf16-accuracy.md measures it on the shipped files). Loading with
+  /// LoadOptions::verifySelfTest checks the float model against the file's self-test,
+  /// then the BF16 or int8 one within its bounds.
   static constexpr double kBf16BoxTolerance = 5e-2, kBf16AttributeTolerance = 5e-2, kBf16BoxTolerance2D = 2.0;
   /// The sanity bounds with int8 weights, looser: 8 bits of the recurrent weights and
   /// of every hidden state move a 60-step horizon by up to 0.1 m and a probability near
