@@ -106,7 +106,7 @@ int bench(const BenchArgs& a) {
   if (!a.json)
     std::cout << "model: " << source << ", task " << taskName(model.config().task) << ", observe " << observe
               << ", horizon " << model.config().horizon << ", " << threads << " thread(s), " << weightsForm(model)
-              << " (" << model.kernel().floatBits << "-bit)\n"
+              << ", " << model.kernel().floatBits << "-bit vectors\n"
               << "batch  us/pedestrian  pedestrians/s  GFLOP/s\n";
   for (const Eigen::Index b : batches) {
     const double s = secondsPerBatch(model, b, observe, threads, budget);

@@ -242,16 +242,18 @@ class ObserveCheck {
 };
 
 /// "float weights, kernel K", or BF16 / int8 (VNNI products or widened) / double:
-/// what a summary line says ran.
+/// what a summary line says ran. The baseline names its instruction set too, as an
+/// intrinsics kernel of the same set does not give its numbers.
 template <typename Model>
 std::string weightsForm(const Model& model) {
   const auto& c = model.config();
+  const KernelInfo& k = model.kernel();
   const bool isDouble = sizeof(typename Model::Scalar) == sizeof(double);
   return std::string(isDouble ? "double" : c.bf16Weights ? "BF16 weights"
-                                           : c.int8Weights ? model.kernel().int8Products ? "int8 weights (VNNI products)"
-                                                                                         : "int8 weights (widened)"
+                                           : c.int8Weights ? k.int8Products ? "int8 weights (VNNI products)"
+                                                                            : "int8 weights (widened)"
                                                            : "float weights") +
-         ", kernel " + model.kernel().name;
+         ", kernel " + (k.kernel == Kernel::baseline ? "baseline (" + std::string(k.name) + ")" : std::string(k.name));
 }
 
 /// A UsageError when `threads` workspaces of `batch` pedestrians for `model` exceed the

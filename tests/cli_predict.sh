@@ -50,18 +50,18 @@ if "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/
 # The summary line names the input frame applied: the file's, or the option's.
 relative=$here/tests/fixtures/h96_o8p12_attr_last_relative.safetensors
 if "$bin" predict --weights "$relative" --input "$tmp/tracks.csv" --output "$tmp/outl.csv" 2>"$tmp/err" &&
-   grep -q "task 3D_bounding_box-attribute, input frame last_observed, float weights, kernel [a-z0-9.]* -> " "$tmp/err" &&
+   grep -Eq "task 3D_bounding_box-attribute, input frame last_observed, float weights, kernel [a-z0-9.]+( \([a-z0-9.]+\))? -> " "$tmp/err" &&
    "$bin" predict --weights "$relative" --input "$tmp/tracks.csv" --output "$tmp/outa.csv" --input-frame absolute 2>"$tmp/err" &&
    grep -q ", input frame absolute, float weights, kernel " "$tmp/err" &&
    "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/outa.csv" 2>"$tmp/err" &&
    grep -q ", input frame absolute, float weights, kernel " "$tmp/err"; then ok "the summary names the input frame"; else bad "input frame in the summary: $(cat "$tmp/err")"; fi
 # ... and the weights' form and the kernel that ran.
 if "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/outa.csv" --int8 2>"$tmp/err" &&
-   grep -Eq ", int8 weights \((VNNI products|widened)\), kernel [a-z0-9.]+ -> " "$tmp/err" &&
-   "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/outa.csv" --bf16 2>"$tmp/err" &&
-   grep -q ", BF16 weights, kernel [a-z0-9.]* -> " "$tmp/err" &&
+   grep -Eq ", int8 weights \((VNNI products|widened)\), kernel [a-z0-9.]+( \([a-z0-9.]+\))? -> " "$tmp/err" &&
+   "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/outa.csv" --bf16 --kernel baseline 2>"$tmp/err" &&
+   grep -Eq ", BF16 weights, kernel baseline \([a-z0-9.]+\) -> " "$tmp/err" &&
    "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/outa.csv" --double 2>"$tmp/err" &&
-   grep -q ", double, kernel [a-z0-9.]* -> " "$tmp/err"; then ok "the summary names the weights' form and kernel"; else bad "weights form in the summary: $(cat "$tmp/err")"; fi
+   grep -Eq ", double, kernel baseline \([a-z0-9.]+\) -> " "$tmp/err"; then ok "the summary names the weights' form and kernel"; else bad "weights form in the summary: $(cat "$tmp/err")"; fi
 rm -f "$tmp/outl.csv" "$tmp/outa.csv"
 # --int8: within its documented sanity bound, and not the float numbers.
 if "$bin" predict --weights "$fixture" --input "$tmp/tracks.csv" --output "$tmp/out8.csv" --int8 --batch 3 --threads 2 2>/dev/null &&

@@ -30,7 +30,7 @@ enum class Kernel {
 /// A kernel as it runs: which one, the instruction set's name, the float vector width,
 /// whether BF16 weights multiply BF16-rounded inputs or are widened to float, and
 /// whether int8 weights multiply in int8 (AVX512-VNNI, with the avx512 kernels on a CPU
-/// that has it) or are widened to float (the same numbers, slower).
+/// that has it) or are widened to float (the same scheme, slower).
 struct KernelInfo {
   Kernel kernel;
   const char* name;   ///< "avx512bf16", "avx512", "avx2", "avx", "sse4.2", "sse2", "neon" or "scalar"

@@ -209,9 +209,11 @@ class PVLSTM {
   /// then the BF16 or int8 one within its bounds.
   static constexpr double kBf16BoxTolerance = 5e-2, kBf16AttributeTolerance = 5e-2, kBf16BoxTolerance2D = 2.0;
   /// The sanity bounds with int8 weights, looser: 8 bits of the recurrent weights and
-  /// of every hidden state move a 60-step horizon by up to 0.1 m and a probability near
-  /// its decision boundary by 0.13 on the shipped files' self-tests (docs/bf16-accuracy.md).
-  static constexpr double kInt8BoxTolerance = 0.25, kInt8AttributeTolerance = 0.25, kInt8BoxTolerance2D = 5.0;
+  /// of every hidden state move a 60-step horizon by up to 0.1 m on the shipped files'
+  /// self-tests, and a single probability near its decision boundary by up to 0.32 on
+  /// their test sets (docs/bf16-accuracy.md): loading refuses a file past these, so they
+  /// stay clear of that.
+  static constexpr double kInt8BoxTolerance = 0.25, kInt8AttributeTolerance = 0.5, kInt8BoxTolerance2D = 5.0;
 
   /// Runs the file's self-test in Scalar. Tolerances: 1e-9 x max(1, max |predicted|)
   /// in double; twice PyTorch's own float32 error, floored at 1e-5, in float; the
