@@ -69,6 +69,7 @@ nlohmann::json toJson(const EvaluateArgs& a, const EvaluationSet& s, const Predi
   using nlohmann::json;
   json j;
   j["model"] = src.name;
+  if (!src.form().empty()) j["weights_form"] = src.form();
   j["input"] = a.input;
   j["count"] = m.count;
   j["horizon"] = m.horizon;
@@ -169,6 +170,7 @@ void printTable(std::ostream& out, const EvaluateArgs& a, const EvaluationSet& s
   else
     out << "size error |w| |h| |d|: " << fixed(m.sizeError(0), 4) << " " << fixed(m.sizeError(1), 4) << " "
         << fixed(m.sizeError(2), 4) << " m\n";
+  if (!src.form().empty()) out << "model: " << src.form() << "\n";
   if (cross)
     out << "crossing: per-step state accuracy, recall and precision (crossing = positive; 100 % when undefined), "
            "and intention accuracy (the last step's state against 'label')\n";

@@ -258,6 +258,8 @@ class PredictionSource {
   virtual void finish(const InputStream&) {}
   virtual bool predictsAttributes() const { return false; }
   virtual bool predictsCrossing() const { return false; }
+  /// A model's weights form and kernel (weightsForm()); empty for the other sources.
+  virtual std::string form() const { return {}; }
   const std::string name;
 };
 
@@ -394,6 +396,7 @@ class ModelSource : public PredictionSource {
     ObserveCheck(model_.config().observe, a.model.strict)(in.set().observe, a.input + ": row 0");
     ws_ = model_.makeWorkspace(64);
   }
+  std::string form() const override { return weightsForm(model_); }
   Prediction<double> predict(InputStream& in, const Block& b) override {
     obs_ = b.observed.cast<Scalar>();
     if (!obs_.allFinite())  // finite doubles beyond float's range

@@ -113,6 +113,8 @@ near "$(json_get pred_fut accuracy_all_steps)" 0.5 1e-12 && pass || fail "pred_f
 run pred_table 0 --input "$TMP/small.csv" --predictions "$TMP/pred.csv"
 expect_out pred_table 'ADE +FDE +AIOU +FIOU +action'
 expect_out pred_table '100\.0 %'
+if grep -q '^model:' "$TMP/pred_table.out" || grep -q '"weights_form"' "$TMP/pred_obs.out"; then
+  fail "a predictions file said a weights form"; else pass; fi
 # Attribute probabilities outside [0, 1]: the column, step and entry named.
 sed '3s/\[0\.7, 0\.2, 0\.1\]\]/[0.7, 1.2, 0.1]]/' "$TMP/pred.csv" >"$TMP/pred_p12.csv"
 run pred_p12 1 --input "$TMP/small.csv" --predictions "$TMP/pred_p12.csv"
@@ -339,6 +341,11 @@ PYEOF
   run w2d_table 0 --input "$TMP/e2d.csv" --weights "$W2D" --per-step
   expect_out w2d_table 'ADE px +FDE px +AIOU +FIOU +state +recall +precis\. +intent\.'
   expect_out w2d_table '^size error \|w\| \|h\|: [0-9.]+ [0-9.]+ px'
+  # The weights' form and kernel: in the table and the JSON, for a model only.
+  expect_out w2d_table '^model: float weights, kernel [a-z0-9.]+( \([a-z0-9.]+\))?$'
+  expect_out w2d '"weights_form": "double, kernel baseline \([a-z0-9.]+\)"'
+  run w2d_i8 0 --input "$TMP/e2d.csv" --weights "$W2D" --json --int8
+  expect_out w2d_i8 '"weights_form": "int8 weights \((VNNI products|widened)\), kernel '
 
   # evaluate --predictions of predict's own output: the same figures as --weights.
   "$BIN" predict --weights "$W2D" --input "$TMP/e2d.csv" --output "$TMP/e2d_pred.csv" --double 2>/dev/null ||
