@@ -248,12 +248,12 @@ template <typename Model>
 std::string weightsForm(const Model& model) {
   const auto& c = model.config();
   const KernelInfo& k = model.kernel();
-  const bool isDouble = sizeof(typename Model::Scalar) == sizeof(double);
-  return std::string(isDouble ? "double" : c.bf16Weights ? "BF16 weights"
-                                           : c.int8Weights ? k.int8Products ? "int8 weights (VNNI products)"
-                                                                            : "int8 weights (widened)"
-                                                           : "float weights") +
-         ", kernel " + (k.kernel == Kernel::baseline ? "baseline (" + std::string(k.name) + ")" : std::string(k.name));
+  std::string form = "float weights";
+  if (sizeof(typename Model::Scalar) == sizeof(double)) form = "double";
+  else if (c.bf16Weights) form = "BF16 weights";
+  else if (c.int8Weights) form = k.int8Products ? "int8 weights (VNNI products)" : "int8 weights (widened)";
+  const std::string kernel = k.kernel == Kernel::baseline ? "baseline (" + std::string(k.name) + ")" : k.name;
+  return form + ", kernel " + kernel;
 }
 
 /// A UsageError when `threads` workspaces of `batch` pedestrians for `model` exceed the

@@ -595,9 +595,8 @@ def roofline(dtype: str, measured_us: float | None, needed_us: float | None, con
             f"of the `{DOT_INSTRUCTIONS[dtype]}` peak; the target needs {100 * gops / needed_us / peak:.0f} %)")
 
 
-def int8_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]],
-                 i8_acc: list[dict[str, str]] | None = None, context: dict[str, Any] | None = None) -> list[Target]:
-    context = context or {}
+def int8_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]], i8_acc: list[dict[str, str]] | None,
+                 context: dict[str, Any]) -> list[Target]:
     i8_64, ort_64 = us(cpp, target_key("i8", 64)), us(ort, target_key("f32", 64))
     vs_ort = ratio(ort_64, i8_64)
     bound = at_most("int8 weights, batch 64", i8_64, I8_BATCH64_US)
@@ -610,8 +609,7 @@ def int8_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]],
             at_most("int8 weights, batch 1", us(cpp, target_key("i8", 1)), I8_BATCH1_US)] + int8_accuracy_targets(i8_acc)
 
 
-def vs_ort_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]],
-                   context: dict[str, Any] | None = None) -> list[Target]:
+def vs_ort_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]], context: dict[str, Any]) -> list[Target]:
     """Float and BF16 weights against ONNX Runtime float32 at each of VS_ORT_BATCHES;
     BF16's batch 64 with its distance from the vdpbf16ps peak."""
     out = []
@@ -622,7 +620,7 @@ def vs_ort_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]],
         if dtype == "bf16" and ratios:
             ort_64 = us(ort, target_key("f32", 64))
             measured += roofline("bf16", us(cpp, target_key("bf16", 64)), None if ort_64 is None else ort_64 / bound,
-                                 context or {})
+                                 context)
         out.append(Target(f"{label}: ≥ {bound:g}× faster than ONNX Runtime float32 at batches "
                           + ", ".join(map(str, VS_ORT_BATCHES)), measured,
                           all(r >= bound for r in ratios) if len(ratios) == len(got) else None))

@@ -66,17 +66,19 @@ struct LoadOptions {
   std::optional<InputFrame> inputFrame;
   std::optional<double> hardtanhLimit;  ///< 2D task, > 0
   std::optional<ImageSize> imageSize;   ///< 2D task
-  bool verifySelfTest = true;  ///< run the file's self-test at load (float, then the BF16 or int8 form within its sanity bounds) and throw on mismatch
+  /// Run the file's self-test at load and throw on mismatch: on the float model, then on
+  /// its BF16 or int8 form within that form's sanity bounds.
+  bool verifySelfTest = true;
   /// Keep the LSTM weights in BF16 (float models only): about half the memory traffic
   /// per step, at an accuracy cost documented in docs/benchmarks.md. The self-test is
-  /// checked before the conversion.
+  /// checked before the conversion and after it (verifySelfTest).
   bool bf16Weights = false;
   /// Keep the LSTM cells' recurrent weights (weight_hh) in int8 with a scale per gate
   /// row, and quantize each hidden state per step and pedestrian
   /// (LSTMCell::quantizeWeightsToInt8()): a quarter of the float bytes, and int8
   /// products on CPUs with AVX512-VNNI. Float models only; excludes bf16Weights. The
   /// accuracy cost is in docs/bf16-accuracy.md. The self-test is checked before the
-  /// conversion.
+  /// conversion and after it (verifySelfTest).
   bool int8Weights = false;
   /// The LSTM kernel (lstm.hpp's Kernel): automatic takes BBOXPRED_KERNEL or the fastest
   /// this CPU runs; another one throws Error when the CPU lacks it. Double models run
@@ -293,21 +295,8 @@ class PVLSTM {
     }
     config_.kernel = speedEncoder_.kernel().kernel;
     fileConfig_ = config_;
-    if (selfTest_) {
-      if (options.verifySelfTest) {
-        SelfTestResult r;
-        try {
-          r = checkSelfTest();
-        } catch (const Error& e) {
-          throw Error(p + ": metadata 'selftest': " + e.what());
-        }
-        if (!r.passed())
-          throw Error(p + ": self-test FAILED: this build's boxes differ from PyTorch's by " +
-                      shortNumber(r.boxError) + " (tolerance " + shortNumber(r.boxTolerance) + "), " +
-                      (is2D ? "crossing" : "attributes") + " by " + shortNumber(r.attributeError) +
-                      " (tolerance " + shortNumber(r.attributeTolerance) + ")");
-      }
-    }
+    const bool verify = selfTest_ && options.verifySelfTest;
+    if (verify) requireSelfTest(p);
 
     if (options.task) {
       if (*options.task == Task::Box3DAttribute && !file.meta("task").empty() && !config_.attribute())
@@ -336,18 +325,30 @@ class PVLSTM {
       throw Error(p + ": BF16 and int8 weights were both asked: they exclude each other");
     if (options.bf16Weights) reducePrecision(Reduced::bf16, p);
     if (options.int8Weights) reducePrecision(Reduced::int8, p);
-    // The reduced model against the same self-test, within its sanity bounds: the float
-    // check above does not reach the BF16 and int8 kernels.
-    if (selfTest_ && options.verifySelfTest && (options.bf16Weights || options.int8Weights)) {
-      const SelfTestResult r = checkSelfTest();
-      if (!r.passed())
-        throw Error(p + ": self-test FAILED with " + (options.int8Weights ? "int8" : "BF16") +
-                    " weights: the boxes differ from PyTorch's by " + shortNumber(r.boxError) + " (sanity bound " +
-                    shortNumber(r.boxTolerance) + "), " + (is2D ? "crossing" : "attributes") + " by " +
-                    shortNumber(r.attributeError) + " (bound " + shortNumber(r.attributeTolerance) +
-                    "): this build's reduced-precision kernel is broken, or the file's weights do not survive " +
-                    (options.int8Weights ? "8 bits" : "BF16") + " (docs/bf16-accuracy.md)");
+    // Again on the reduced model, within its sanity bounds: the float check above does
+    // not reach the BF16 and int8 kernels.
+    if (verify && (options.bf16Weights || options.int8Weights)) requireSelfTest(p);
+  }
+
+  // Throws Error naming the file `p` when this model (float, or its BF16 or int8 form)
+  // does not pass the file's self-test.
+  void requireSelfTest(const std::string& p) const {
+    SelfTestResult r;
+    try {
+      r = checkSelfTest();
+    } catch (const Error& e) {
+      throw Error(p + ": metadata 'selftest': " + e.what());
     }
+    if (r.passed()) return;
+    const char* reduced = config_.int8Weights ? "int8" : config_.bf16Weights ? "BF16" : nullptr;
+    const std::string errors = shortNumber(r.boxError) + " (" + (reduced ? "sanity bound " : "tolerance ") +
+                               shortNumber(r.boxTolerance) + "), " + (fileConfig_.crossing() ? "crossing" : "attributes") +
+                               " by " + shortNumber(r.attributeError) + " (" + (reduced ? "bound " : "tolerance ") +
+                               shortNumber(r.attributeTolerance) + ")";
+    if (!reduced) throw Error(p + ": self-test FAILED: this build's boxes differ from PyTorch's by " + errors);
+    throw Error(p + ": self-test FAILED with " + reduced + " weights: the boxes differ from PyTorch's by " + errors +
+                ": this build's reduced-precision kernel is broken, or the file's weights do not survive " +
+                (config_.int8Weights ? "8 bits" : "BF16") + " (docs/bf16-accuracy.md)");
   }
 
   static double checkedHardtanh(double v, const std::string& where) {
