@@ -12,6 +12,11 @@
 #                           rotation, mirroring and the default +-2 m shift of whole tracks)
 #         last_observed_aug_patient  option C with --early-stop 15 (train.py's default
 #                           patience) and a 20-minute budget per fold (option E)
+#         last_observed_aug_scale  option E plus --augment-scale $AUG_SCALE (default 0.2):
+#                           each track's ground displacements and box sizes scaled by a
+#                           factor uniform in [0.8, 1.2], with E's rotation up to 180
+#                           degrees and mirroring, --early-stop 15 and 20 minutes per
+#                           fold unless $MAX_MINUTES says otherwise (option F, issue 31)
 # SCENE:  eth hotel univ zara1 (default: all four provided scenes, univ last as it is
 #         the smallest training set), each the test scene of its fold.
 #
@@ -20,15 +25,17 @@
 # $BBOXPRED_RUNS/loso_<recipe>_<scene>_h<H>{/,.safetensors}. Fold recipe (the network as
 # the paper defines it, at a smaller width to fit two cores): H = $HIDDEN (default 128),
 # selected on val ADE, --early-stop $EARLY_STOP (default 4), --max-minutes $MAX_MINUTES
-# (default 8) per fold. Add --resume through $RESUME=1 to continue runs.
+# (default 8) per fold. Add --resume through $RESUME=1 to continue runs. Each run's
+# output goes to its run directory's log.jsonl (and this script's stdout).
 set -eu
 cd "$(dirname "$0")/.."
-case "${1:-}" in -h|--help) sed -n '2,25p' "$0"; exit 0 ;; "") sed -n '2,25p' "$0" >&2; exit 2 ;; esac
+case "${1:-}" in -h|--help) sed -n '2,31p' "$0"; exit 0 ;; "") sed -n '2,31p' "$0" >&2; exit 2 ;; esac
 RECIPE=$1
 shift
 [ $# -gt 0 ] || set -- eth hotel zara1 univ
 SAMPLES=${BBOXPRED_SAMPLES:-out/samples}
 RUNS=${BBOXPRED_RUNS:-out/runs}
+GIVEN_MAX_MINUTES=${MAX_MINUTES:-}
 HIDDEN=${HIDDEN:-128} EARLY_STOP=${EARLY_STOP:-4} MAX_MINUTES=${MAX_MINUTES:-8}
 # Seeds: the relative-frame recipes use seed 1 at H = 128 because with seed 0 the
 # attribute head's ReLU before the softmax started dead for the 'moving' class in that
@@ -43,6 +50,8 @@ case "$RECIPE" in
   absolute_aug) FLAGS="--augment --augment-reflect" SEED=${SEED:-0} ;;
   last_observed_aug_patient) FLAGS="--input-frame last_observed --augment --augment-reflect" SEED=${SEED:-1}
     EARLY_STOP=15 MAX_MINUTES=20 ;;
+  last_observed_aug_scale) FLAGS="--input-frame last_observed --augment --augment-reflect --augment-scale ${AUG_SCALE:-0.2}"
+    SEED=${SEED:-1} EARLY_STOP=15 MAX_MINUTES=${GIVEN_MAX_MINUTES:-20} ;;
   *) echo "loso_train.sh: unknown recipe '$RECIPE'" >&2; exit 2 ;;
 esac
 export LD_LIBRARY_PATH=${LD_LIBRARY_PATH:-/usr/lib/x86_64-linux-gnu/openblas-pthread} OPENBLAS_NUM_THREADS=1

@@ -64,6 +64,26 @@ probabilities, a tie giving 0, against crossing_true), state_recall / state_prec
 (argmax of the last step against label). --lr-scheduler none is the public recipe (no
 scheduler); --augment and --input-frame last_observed are 3D only. --fps defaults to 30
 (JAAD) for the 2D task; it only shapes the self-test tracks.
+
+Crossing imbalance (2D, issue 31): about a tenth of the training samples cross, and the
+public loss learns "not crossing" everywhere. --crossing-pos-weight W (or auto: the
+not-crossing / crossing ratio of the training set's future steps) weighs the crossing
+steps' BCE terms by W; --balanced-sampling draws the batches so that crossing samples
+are half of them. The validation loss stays the unweighted one. Every epoch also logs
+the intention (the last step's P(crossing) against label) as a binary classifier:
+intent_auc, intent_ap (sklearn), and at the threshold that maximises the balanced
+accuracy on that split (intent_threshold; best_threshold says how it is chosen)
+intent_bacc, intent_f1, intent_recall, intent_precision; intent_bacc_05 is the
+balanced accuracy at 0.5 (the argmax). --monitor intent_auc / intent_bacc selects the
+epoch with the highest value among those whose validation ADE and FDE are below
+constant velocity's (val_cv_ade / val_cv_fde, logged at start; monitor_score). The
+best state's threshold is exported as metadata crossing_threshold (crossing when
+P(crossing) > threshold; 0.5 is the argmax), and the training summary gives the
+per-step state and intention figures at it (best_at_threshold).
+
+Scale augmentation (3D): --augment-scale S, with --augment, multiplies each track's
+ground displacements from its last observed centre and its sizes by one factor in
+[1 - S, 1 + S], so the speeds seen in training span +-S around the data's.
 """
 from __future__ import annotations
 
@@ -208,13 +228,16 @@ def to_input_frame(boxes: torch.Tensor, observe: int, input_frame: str) -> torch
 
 
 def augment(boxes: torch.Tensor, observe: int, max_angle: float, max_shift: float,
-            gen: torch.Generator, reflect: bool = False) -> torch.Tensor:
+            gen: torch.Generator, reflect: bool = False, scale: float = 0.0) -> torch.Tensor:
     """Rotate each whole track about the vertical axis and shift it on the ground;
-    with reflect, mirror half of them (x -> -x about the pivot) first.
+    with reflect, mirror half of them (x -> -x about the pivot) first; with scale S > 0,
+    multiply the track's ground displacements from the pivot and its box sizes (w, h, d)
+    by one factor drawn uniformly in [1 - S, 1 + S] (speeds and sizes scale together).
 
-    Only the x/z of the centres move; sizes and height stay, so the model and data
-    format are unchanged. The pivot is the last observed centre, which keeps absolute
-    positions (seen by the position encoder, and clamped at +-100 m) where the data is.
+    Only the x/z of the centres move (and, with scale, the sizes); the height stays, so
+    the model and data format are unchanged. The pivot is the last observed centre, which
+    keeps absolute positions (seen by the position encoder, and clamped at +-100 m) where
+    the data is.
     """
     n = boxes.shape[0]
     angle = (torch.rand(n, generator=gen) * 2.0 - 1.0) * max_angle
@@ -226,6 +249,10 @@ def augment(boxes: torch.Tensor, observe: int, max_angle: float, max_shift: floa
     if reflect:  # drawn only when asked, so runs without it keep their random stream
         dx = dx * torch.where(torch.rand(n, generator=gen) < 0.5, -1.0, 1.0)[:, None]
     out = boxes.clone()
+    if scale > 0:  # drawn after the others, and only when asked, for the same reason
+        factor = 1.0 + (torch.rand(n, generator=gen) * 2.0 - 1.0) * scale
+        dx, dz = dx * factor[:, None], dz * factor[:, None]
+        out[:, :, 3:] = boxes[:, :, 3:] * factor[:, None, None]
     out[:, :, 0] = pivot[:, :1] + c * dx - s * dz + shift[:, :1]
     out[:, :, 2] = pivot[:, 1:] + s * dx + c * dz + shift[:, 1:]
     return out
@@ -247,6 +274,65 @@ def iou_3d(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return inter / (a[..., 3:].prod(dim=-1) + b[..., 3:].prod(dim=-1) - inter)
 
 
+def best_threshold(p: np.ndarray, y: np.ndarray) -> float:
+    """The decision threshold t (crossing when P(crossing) > t) that maximises the
+    balanced accuracy of the 0/1 labels y, ties going to the higher F1, then to the
+    threshold nearest 0.5. Candidates are the midpoints between consecutive distinct
+    probabilities, so that no sample lies on the threshold and a rounding difference
+    between implementations (PyTorch and bboxpred) does not move a sample across it;
+    0.5 when one class is absent (the public argmax)."""
+    y = np.asarray(y) > 0.5
+    n_pos, n_neg = int(y.sum()), int((~y).sum())
+    u = np.unique(np.asarray(p, dtype=np.float64))
+    if n_pos == 0 or n_neg == 0 or len(u) < 2:
+        return 0.5
+    cuts = (u[:-1] + u[1:]) / 2.0
+    # Positives / negatives strictly above each cut.
+    pos_sorted = np.sort(np.asarray(p)[y])
+    neg_sorted = np.sort(np.asarray(p)[~y])
+    tp = n_pos - np.searchsorted(pos_sorted, cuts, side="right")
+    fp = n_neg - np.searchsorted(neg_sorted, cuts, side="right")
+    bacc = 0.5 * (tp / n_pos + 1.0 - fp / n_neg)
+    f1 = np.where(tp > 0, 2 * tp / np.maximum(2 * tp + fp + (n_pos - tp), 1), 0.0)
+    best = np.lexsort((-np.abs(cuts - 0.5), f1, np.round(bacc, 12)))[-1]
+    return float(cuts[best])
+
+
+def intent_metrics(p: np.ndarray, y: np.ndarray, threshold: float | None = None) -> dict[str, float]:
+    """The intention (the last step's P(crossing) against the sample's label) as a binary
+    classifier: threshold-free AUC and average precision (sklearn), and at `threshold`
+    (default: the one best_threshold chooses on these samples) balanced accuracy, F1,
+    recall and precision; intent_bacc_05 is the balanced accuracy at 0.5, the public
+    argmax. AUC and AP are NaN when one class is absent."""
+    from sklearn import metrics as skm  # only the 2D task needs sklearn
+    y = (np.asarray(y) > 0.5).astype(int)
+    both = 0 < y.sum() < len(y)
+    t = best_threshold(p, y) if threshold is None else float(threshold)
+    out = {"intent_auc": float(skm.roc_auc_score(y, p)) if both else math.nan,
+           "intent_ap": float(skm.average_precision_score(y, p)) if both else math.nan,
+           "intent_threshold": t}
+    for tag, cut in (("", t), ("_05", 0.5)):
+        pred = (p > cut).astype(int)
+        out[f"intent_bacc{tag}"] = float(skm.balanced_accuracy_score(y, pred)) if both else math.nan
+        if not tag:
+            out["intent_f1"] = float(skm.f1_score(y, pred, zero_division=0))
+            out["intent_recall"] = float(skm.recall_score(y, pred, zero_division=1))
+            out["intent_precision"] = float(skm.precision_score(y, pred, zero_division=1))
+    return out
+
+
+def constant_velocity(boxes: torch.Tensor, observe: int, two_d: bool) -> dict[str, float]:
+    """ADE / FDE of the constant-velocity baseline (bboxpred's default: the centre moves
+    on with the last observed velocity, the size is kept, no clamp) on whole windows."""
+    obs, fut = boxes[:, :observe].double(), boxes[:, observe:].double()
+    dim = 2 if two_d else 3
+    v = obs[:, -1, :dim] - obs[:, -2, :dim]
+    steps = torch.arange(1, fut.shape[1] + 1, dtype=torch.float64)[None, :, None]
+    pred = obs[:, -1:, :dim] + steps * v[:, None]
+    dist = torch.linalg.norm(pred - fut[..., :dim], dim=-1)
+    return {"cv_ade": float(dist.mean()), "cv_fde": float(dist[:, -1].mean())}
+
+
 class Trainer:
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
@@ -255,16 +341,28 @@ class Trainer:
         self.model = PVLSTM(args.hidden_size, box_dim=4 if self.two_d else 6, plstm=args.plstm)
         self.mse = nn.MSELoss()
         self.bce = nn.BCELoss()
+        # 2D: the weight of the crossing targets in the training BCE (resolved by run();
+        # 1 = the public loss). Validation losses stay unweighted.
+        self.pos_weight = 1.0
 
-    def losses_2d(self, boxes: torch.Tensor, crossing: torch.Tensor,
+    def losses_2d(self, boxes: torch.Tensor, crossing: torch.Tensor, pos_weight: float = 1.0,
                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """The public train_2d loss: MSE(velocities) / 100 + per-step BCE averaged over the
-        steps (one mean over all of them: every step has as many elements)."""
+        steps (one mean over all of them: every step has as many elements). pos_weight
+        (--crossing-pos-weight) multiplies the BCE terms of the crossing steps, as
+        BCEWithLogitsLoss's pos_weight does for the crossing column (both columns of a
+        step: with a softmax over two they are the same term), still divided by the
+        number of elements."""
         a = self.args
         speed, pos, target, _ = split_batch(boxes, a.observe)
         vel, probs = self.model(speed, pos, a.predict, decoder=a.decoder, crossing=True,
                                 hardtanh_limit=a.hardtanh_limit)
-        return self.mse(vel, target) / 100.0, self.bce(probs, crossing), vel, probs
+        if pos_weight == 1.0:
+            bce = self.bce(probs, crossing)
+        else:
+            weight = 1.0 + (pos_weight - 1.0) * crossing[..., 1:2].expand_as(crossing)
+            bce = nn.functional.binary_cross_entropy(probs, crossing, weight=weight)
+        return self.mse(vel, target) / 100.0, bce, vel, probs
 
     def evaluate_2d(self, split: Split) -> dict[str, float]:
         a = self.args
@@ -272,6 +370,7 @@ class Trainer:
         keys = ("speed_loss", "crossing_loss", "ade", "fde", "aiou", "fiou", "state_acc", "intent_acc")
         sums = dict.fromkeys(keys, 0.0)
         tp = fp = fn = 0
+        last_p = []
         with torch.no_grad():
             for i in range(0, len(split), EVAL_BATCH):
                 boxes = split.boxes[i:i + EVAL_BATCH]
@@ -296,11 +395,13 @@ class Trainer:
                 tp += int(((state == 1) & (truth == 1)).sum())
                 fp += int(((state == 1) & (truth == 0)).sum())
                 fn += int(((state == 0) & (truth == 1)).sum())
+                last_p.append(probs[:, -1, 1].double())
         out = {k: v / len(split) for k, v in sums.items()}
         # sklearn's zero_division=1: 1 when nothing is positive (target / prediction).
         out["state_recall"] = tp / (tp + fn) if tp + fn else 1.0
         out["state_precision"] = tp / (tp + fp) if tp + fp else 1.0
         out["loss"] = out["speed_loss"] + out["crossing_loss"]
+        out.update(intent_metrics(torch.cat(last_p).numpy(), split.intent.double().numpy()))
         return out
 
     def losses(self, boxes: torch.Tensor, labels: torch.Tensor | None,
@@ -350,18 +451,26 @@ class Trainer:
     def train_epoch(self, train: Split, opt: torch.optim.Optimizer, gen: torch.Generator) -> dict[str, float]:
         a = self.args
         self.model.train()
-        order = torch.randperm(len(train), generator=gen)
-        total = {"loss": 0.0, "speed_loss": 0.0, "attr_loss": 0.0}
         batches = len(train) // a.batch_size
+        if getattr(a, "balanced_sampling", False):
+            # As many samples as an epoch without it, drawn with replacement so that
+            # crossing and not-crossing samples (label) are equally likely.
+            y = train.intent > 0.5
+            w = torch.where(y, 0.5 / y.sum(), 0.5 / (~y).sum()).double()
+            order = torch.multinomial(w, batches * a.batch_size, replacement=True, generator=gen)
+        else:
+            order = torch.randperm(len(train), generator=gen)
+        total = {"loss": 0.0, "speed_loss": 0.0, "attr_loss": 0.0}
         for b in range(batches):
             idx = order[b * a.batch_size:(b + 1) * a.batch_size]
             boxes = train.boxes[idx]
             if a.augment:
                 boxes = augment(boxes, a.observe, math.radians(a.augment_angle_deg), a.augment_shift, gen,
-                                a.augment_reflect)
+                                a.augment_reflect, getattr(a, "augment_scale", 0.0))
             labels = None if train.labels is None else train.labels[idx]
             opt.zero_grad(set_to_none=True)
-            sl, al, _, _ = self.losses_2d(boxes, labels) if self.two_d else self.losses(boxes, labels)
+            sl, al, _, _ = (self.losses_2d(boxes, labels, self.pos_weight) if self.two_d
+                            else self.losses(boxes, labels))
             loss = sl + al
             loss.backward()
             if a.grad_clip > 0:
@@ -412,11 +521,29 @@ def log_line(path: str, record: dict) -> None:
 RECIPE = ("observe", "predict", "fps", "attribute", "attr_target", "plstm", "hidden_size",
           "decoder", "clamp", "monitor", "batch_size", "lr", "lr_factor", "lr_patience", "lr_threshold",
           "grad_clip", "augment", "augment_angle_deg", "augment_shift", "augment_reflect", "input_frame",
-          "seed", "threads", "task", "hardtanh_limit", "image_size", "lr_scheduler")
+          "seed", "threads", "task", "hardtanh_limit", "image_size", "lr_scheduler", "augment_scale",
+          "crossing_pos_weight", "balanced_sampling")
 # Options added after checkpoints were written: a checkpoint without one had the default
 # (task: see check_resumable).
 RECIPE_DEFAULTS = {"augment_reflect": False, "input_frame": "absolute", "hardtanh_limit": None,
-                   "image_size": None, "lr_scheduler": "plateau"}
+                   "image_size": None, "lr_scheduler": "plateau", "augment_scale": 0.0,
+                   "crossing_pos_weight": None, "balanced_sampling": False}
+# Monitors that are maximised (2D intention): see monitor_score.
+MAXIMISED = ("intent_auc", "intent_bacc")
+
+
+def monitor_score(ev: dict[str, float], monitor: str, cv: dict[str, float]) -> float:
+    """The quantity the scheduler, early stop and best state minimise. The loss-like
+    monitors as they are. intent_auc / intent_bacc: -value, for an epoch whose validation
+    ADE and FDE are both below constant velocity's (cv); any other epoch scores
+    max(ADE / CV ADE, FDE / CV FDE) >= 1 > -value, so it is never preferred to an
+    eligible one, and while none is eligible the box error drives the early stop."""
+    if monitor not in MAXIMISED:
+        return ev[monitor]
+    ratio = max(ev["ade"] / cv["cv_ade"], ev["fde"] / cv["cv_fde"])
+    if ratio < 1.0 and math.isfinite(ev[monitor]):
+        return -ev[monitor]
+    return ratio
 
 
 def save_atomic(obj: object, path: str) -> None:
@@ -478,6 +605,45 @@ def check_resumable(ckpt: dict, path: str, args: argparse.Namespace, recipe: dic
         raise SystemExit(f"train.py: error: --resume: {path} has run {epoch} epochs; raise --max-epochs to go on")
 
 
+def last_crossing_probs(trainer: Trainer, split: Split) -> np.ndarray:
+    """[N] the last future step's P(crossing) of every sample (2D)."""
+    a = trainer.args
+    trainer.model.eval()
+    out = []
+    with torch.no_grad():
+        for i in range(0, len(split), EVAL_BATCH):
+            speed, pos, _, _ = split_batch(split.boxes[i:i + EVAL_BATCH], a.observe)
+            _, probs = trainer.model(speed, pos, a.predict, decoder=a.decoder, crossing=True,
+                                     hardtanh_limit=a.hardtanh_limit)
+            out.append(probs[:, -1, 1].double())
+    return torch.cat(out).numpy()
+
+
+def state_at_threshold(trainer: Trainer, split: Split, threshold: float) -> dict[str, float]:
+    """The per-step crossing state (P(crossing) > threshold) against crossing_true and the
+    intention against label, at the exported threshold (the argmax figures are
+    state_acc / intent_acc)."""
+    a = trainer.args
+    trainer.model.eval()
+    states = []
+    with torch.no_grad():
+        for i in range(0, len(split), EVAL_BATCH):
+            speed, pos, _, _ = split_batch(split.boxes[i:i + EVAL_BATCH], a.observe)
+            _, probs = trainer.model(speed, pos, a.predict, decoder=a.decoder, crossing=True,
+                                     hardtanh_limit=a.hardtanh_limit)
+            states.append((probs[..., 1].double() > threshold).double())
+    state = torch.cat(states)
+    truth = split.labels[..., 1].double()
+    tp = float(((state == 1) & (truth == 1)).sum())
+    fp = float(((state == 1) & (truth == 0)).sum())
+    fn = float(((state == 0) & (truth == 1)).sum())
+    intent = split.intent.double()
+    return {"state_acc_thr": float((state == truth).double().mean()),
+            "state_recall_thr": tp / (tp + fn) if tp + fn else 1.0,
+            "state_precision_thr": tp / (tp + fp) if tp + fp else 1.0,
+            "intent_acc_thr": float((state[:, -1] == intent).double().mean())}
+
+
 def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
@@ -515,6 +681,17 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"train.py: error: {e}") from None
     if len(train) < args.batch_size:
         raise SystemExit(f"{args.train}: {len(train)} samples, fewer than one batch of {args.batch_size}")
+    cv = constant_velocity(val.boxes, args.observe, two_d)
+    pos_weight = 1.0
+    if two_d and args.crossing_pos_weight is not None:
+        if args.crossing_pos_weight == "auto":
+            # Of the elements the BCE weighs: the future steps of the training samples.
+            pos = float(train.labels[..., 1].sum())
+            if pos == 0:
+                raise SystemExit(f"train.py: error: --crossing-pos-weight auto: {args.train} has no crossing step")
+            pos_weight = (train.labels[..., 1].numel() - pos) / pos
+        else:
+            pos_weight = float(args.crossing_pos_weight)
     if ckpt is not None:
         check_resumable(ckpt, ckpt_path, args, recipe, prints)
     else:
@@ -524,9 +701,12 @@ def run(args: argparse.Namespace) -> int:
     log_line(log_path, {"event": "resume" if ckpt else "start", "command": command, "task": args.task,
                         "input_frame": args.input_frame, "train_samples": len(train),
                         "val_samples": len(val), "test_samples": len(test) if test else 0,
-                        "load_seconds": round(time.time() - t_load, 2), "blas_gflops": round(blas_gflops(), 1)})
+                        "load_seconds": round(time.time() - t_load, 2), "blas_gflops": round(blas_gflops(), 1),
+                        **{f"val_{k}": v for k, v in cv.items()},
+                        **({"crossing_pos_weight": pos_weight} if two_d else {})})
 
     trainer = Trainer(args)
+    trainer.pos_weight = pos_weight
     opt = torch.optim.Adam(trainer.model.parameters(), lr=args.lr)
     # --lr-scheduler none (the public code's default): a plateau scheduler that never fires,
     # so that checkpoints keep one layout.
@@ -568,7 +748,8 @@ def run(args: argparse.Namespace) -> int:
         te = time.time()
         tr = trainer.train_epoch(train, opt, gen)
         ev = trainer.evaluate(val)
-        sched.step(ev[args.monitor])
+        score = monitor_score(ev, args.monitor, cv)
+        sched.step(score)
         epoch_times.append(time.time() - te)
         epochs_run = epoch
         record = {"epoch": epoch, **{f"train_{k}": v for k, v in tr.items()},
@@ -584,8 +765,8 @@ def run(args: argparse.Namespace) -> int:
                 c["stop_reason"] = stop_reason
                 save_atomic(c, ckpt_path)
             break
-        if ev[args.monitor] < best_val:
-            best_val, best_epoch, best_record = ev[args.monitor], epoch, record
+        if score < best_val:
+            best_val, best_epoch, best_record = score, epoch, record
             best_state = copy.deepcopy(trainer.model.state_dict())
             save_atomic(best_state, best_path)
         record["best_epoch"] = best_epoch
@@ -616,16 +797,33 @@ def run(args: argparse.Namespace) -> int:
         "input_frame": args.input_frame,
         **({"augment_angle_deg": args.augment_angle_deg, "augment_shift": args.augment_shift,
             "augment_reflect": args.augment_reflect} if args.augment else {}),
+        **({"augment_scale": args.augment_scale} if args.augment and args.augment_scale > 0 else {}),
+        **{f"val_{k}": v for k, v in cv.items()},
         "attr_target": attr_target, "model": "P-LSTM" if args.plstm else "PV-LSTM",
         **({"task": args.task, "hardtanh_limit": args.hardtanh_limit, "image_size": args.image_size,
-            "lr_scheduler": args.lr_scheduler} if two_d else {}),
+            "lr_scheduler": args.lr_scheduler, "crossing_pos_weight": pos_weight,
+            "crossing_pos_weight_option": args.crossing_pos_weight, "balanced_sampling": args.balanced_sampling}
+           if two_d else {}),
         "environment": {k: os.environ[k] for k in ("LD_LIBRARY_PATH", "OPENBLAS_NUM_THREADS") if k in os.environ},
         "final": {k: v for k, v in last_record.items() if k.startswith(("train_", "val_"))},
         "best": {k: v for k, v in best_record.items() if k.startswith(("train_", "val_"))},
     }
+    crossing_threshold = None
+    if two_d:
+        # The decision threshold of the exported file, chosen on the validation samples
+        # with the best state (best_threshold); the per-step crossing state at it too.
+        crossing_threshold = best_record["val_intent_threshold"]
+        summary["crossing_threshold"] = crossing_threshold
+        summary["crossing_threshold_rule"] = ("maximises the validation balanced accuracy of the intention "
+                                              "(last step's P(crossing) > threshold against label)")
+        summary["best_at_threshold"] = {f"val_{k}": v for k, v in
+                                        state_at_threshold(trainer, val, crossing_threshold).items()}
     if test is not None:
         summary["test"] = args.test
         summary["test_metrics"] = {f"test_{k}": v for k, v in trainer.evaluate(test).items()}
+        if two_d:
+            summary["test_metrics"].update({f"test_{k}": v for k, v in intent_metrics(
+                last_crossing_probs(trainer, test), test.intent.double().numpy(), crossing_threshold).items()})
     log_line(log_path, {"event": "done", **summary})
 
     task = args.task
@@ -639,7 +837,8 @@ def run(args: argparse.Namespace) -> int:
            image_size=args.image_wh if two_d else None,
            extra_metadata={"training": json.dumps(summary, sort_keys=True),
                            "producer": "bboxpred tools/train.py",
-                           "source": f"trained on {os.path.basename(args.train)}"})
+                           "source": f"trained on {os.path.basename(args.train)}",
+                           **({"crossing_threshold": format_number(crossing_threshold)} if two_d else {})})
     move_into_place(tmp, args.out)
     print(f"wrote {args.out} (best epoch {best_epoch} of {epochs_run}, {stop_reason})", flush=True)
     return 0
@@ -683,9 +882,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="velocity decoder input (default last_velocity for 3D, feedback for 2D: the public code's)")
     p.add_argument("--clamp", choices=("reference", "none"), default="reference",
                    help="clamp of predicted x, y in metrics and the self-test" + d)
-    p.add_argument("--monitor", choices=("loss", "speed_loss", "ade"), default="loss",
+    p.add_argument("--monitor", choices=("loss", "speed_loss", "ade") + MAXIMISED, default="loss",
                    help="validation quantity driving the scheduler, early stop and best state "
-                        "(loss = speed MSE + attribute BCE, the training objective)" + d)
+                        "(loss = speed MSE + attribute BCE, the training objective; 2D task: intent_auc / "
+                        "intent_bacc, the intention's AUC / balanced accuracy at its best threshold, maximised "
+                        "over the epochs whose validation ADE and FDE are below constant velocity's)" + d)
     p.add_argument("--max-epochs", type=int, default=100, help="epoch limit" + d)
     p.add_argument("--early-stop", type=int, default=15, help="stop after this many epochs without a better val loss" + d)
     p.add_argument("--max-minutes", type=float, default=0.0,
@@ -701,6 +902,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--augment-shift", type=float, default=2.0, help="largest shift per ground axis, m" + d)
     p.add_argument("--augment-reflect", action="store_true",
                    help="with --augment, also mirror half the tracks (x -> -x about the last observed centre)")
+    p.add_argument("--augment-scale", type=float, default=0.0,
+                   help="with --augment, also scale each track's ground displacements from its last observed "
+                        "centre and its box sizes by a factor uniform in [1 - S, 1 + S], 0 = off" + d)
+    p.add_argument("--crossing-pos-weight", metavar="W",
+                   help="2D task: weight of the crossing steps in the training BCE (pos_weight; a number > 0, or "
+                        "auto = not-crossing / crossing future steps of --train); default 1, the public loss")
+    p.add_argument("--balanced-sampling", action="store_true",
+                   help="2D task: draw training batches with replacement, crossing and not-crossing samples "
+                        "(label) equally likely")
     p.add_argument("--input-frame", choices=INPUT_FRAMES, default="absolute",
                    help="frame of the boxes the model sees: absolute (the public code) or last_observed (each "
                         "track relative to its last observed centre; written to the weights metadata)" + d)
@@ -725,6 +935,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             p.error("--augment (rotation about the vertical axis, ground shift) is for the 3D tasks")
         if a.input_frame != "absolute":
             p.error("the 2D task has no --input-frame other than absolute")
+        if a.crossing_pos_weight is not None and a.crossing_pos_weight != "auto":
+            try:
+                w = float(a.crossing_pos_weight)
+            except ValueError:
+                w = math.nan
+            if not (math.isfinite(w) and w > 0):
+                p.error(f"--crossing-pos-weight must be a finite number > 0 or auto, got {a.crossing_pos_weight!r}")
+            a.crossing_pos_weight = format_number(w)
         a.hardtanh_limit = HARDTANH_LIMIT if a.hardtanh_limit is None else a.hardtanh_limit
         if not (math.isfinite(a.hardtanh_limit) and a.hardtanh_limit > 0):
             p.error(f"--hardtanh-limit must be a finite number > 0, got {a.hardtanh_limit}")
@@ -740,6 +958,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             p.error("--hardtanh-limit and --image-size are for the 2D task")
         if a.fps is None:
             p.error("the following arguments are required: --fps")
+        if a.crossing_pos_weight is not None or a.balanced_sampling:
+            p.error("--crossing-pos-weight and --balanced-sampling are for the 2D task")
+        if a.monitor in MAXIMISED:
+            p.error(f"--monitor {a.monitor} is for the 2D task")
         a.decoder = a.decoder or "last_velocity"
         a.image_wh = None
     if a.observe < 2 or a.predict < 1:
@@ -748,6 +970,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--max-epochs, --early-stop and --batch-size must be positive")
     if a.augment_reflect and not a.augment:
         p.error("--augment-reflect needs --augment")
+    if a.augment_scale != 0.0 and not a.augment:
+        p.error("--augment-scale needs --augment")
+    if not (0.0 <= a.augment_scale < 1.0):
+        p.error(f"--augment-scale must be in [0, 1), got {a.augment_scale}")
     if a.run_dir is None:  # issue 16: no machine path; out/ is ignored by git
         runs = os.environ.get("BBOXPRED_RUNS") or os.path.join(
             os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "out", "runs")
