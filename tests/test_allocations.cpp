@@ -1,6 +1,7 @@
 // Counts heap allocations made during predict(): the hot path must make none.
 #define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
 #include <bboxpred/pvlstm.hpp>
+#include <bboxpred/tracker.hpp>
 
 #include <doctest/doctest.h>
 
@@ -83,4 +84,28 @@ TEST_CASE("predict allocates nothing once workspace and result exist" * doctest:
   CHECK(allocationsDuringPredict<float>(dir + "/h96_o15p60_attr_feedback_f64_used.safetensors", 20, 6) == 0);
   CHECK(allocationsDuringPredict<float>(dir + "/h96_o4p4_attr_last.safetensors", 1, 4, 2) == 0);
   CHECK(allocationsDuringPredict<float>(dir + "/h96_o4p4_attr_last.safetensors", 40, 16, 2) == 0);
+}
+
+TEST_CASE("a Tracker's update allocates nothing once its capacity is reached" * doctest::skip(!BBOXPRED_COUNT_ALLOCATIONS)) {
+  const std::string dir = BBOXPRED_FIXTURE_DIR;
+  const auto model = std::make_shared<const PVLSTM<float>>(PVLSTM<float>::load(dir + "/h96_o4p4_attr_last.safetensors"));
+  TrackerOptions o;
+  o.fps = 10;
+  o.capacity = 16;
+  Tracker<float> tracker(model, o);
+  // 16 live tracks with churn: each frame one id leaves for good and a new one comes,
+  // and every frame's order differs, with jittered timestamps and a dropped sample.
+  std::vector<std::int64_t> ids(12);
+  TrackBatch<float> boxes = TrackBatch<float>::Random(6, 12);
+  long during = 0;
+  for (int f = 0; f < 200; ++f) {
+    for (int i = 0; i < 12; ++i) ids[std::size_t(i)] = (f + i * 7) % 12 + f / 3;
+    boxes.array() += 0.01f;
+    const double t = 0.1 * f + (f % 3 ? 0.003 : 0.0);
+    const long before = allocations.load();
+    const auto& frame = tracker.update(t, ids.data(), f % 5 == 4 ? 11 : 12, boxes.leftCols(f % 5 == 4 ? 11 : 12));
+    if (f >= 20) during += allocations.load() - before;
+    if (f == 100) CHECK(frame.size() > 0);
+  }
+  CHECK(during == 0);
 }

@@ -17,5 +17,6 @@
 #include <bboxpred/pvlstm.hpp>
 #include <bboxpred/python_literal.hpp>
 #include <bboxpred/safetensors.hpp>
+#include <bboxpred/tracker.hpp>
 #include <bboxpred/velocity.hpp>
 #include <bboxpred/weights.hpp>

@@ -19,6 +19,7 @@ struct Limits {
   std::int64_t maxSteps = 1000;            ///< observed or predicted boxes per track (horizon, observe)
   std::int64_t maxBatch = 65536;           ///< pedestrians per workspace (capacity, --batch)
   int maxThreads = 256;                    ///< threads a caller asks for (CLI --threads)
+  std::int64_t maxTracks = 65536;          ///< live tracks of a Tracker (TrackerOptions::capacity)
   std::uint64_t maxHeaderBytes = 16u << 20;  ///< JSON header of a safetensors file
   std::size_t maxRecordBytes = 16u << 20;  ///< one CSV record (all its fields)
   std::size_t maxColumns = 1024;           ///< columns of a CSV header (a row has as many)

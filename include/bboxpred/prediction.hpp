@@ -33,6 +33,15 @@ struct Prediction {
   }
 };
 
+/// A Prediction's three blocks in the caller's memory, for PVLSTM::predict into
+/// preallocated storage (the Tracker's): each must have the shape predict() would give
+/// it (boxes D x N * T_pred; attributes 3 x N * T_pred or 0 columns; crossing 2 x
+/// N * T_pred or 0 columns), and nothing is resized.
+template <typename Scalar>
+struct PredictionRef {
+  Eigen::Ref<TrackBatch<Scalar>> boxes, attributes, crossing;
+};
+
 /// Attribute classes in the order of the attribute head's outputs and of the
 /// public CSV's one-hot `label` columns.
 enum class Attribute : int { Standing = 0, Moving = 1, SittingLyingDown = 2 };

@@ -45,6 +45,9 @@ struct ModelConfig {
   /// The frame the network sees (weights.hpp); the clamp applies in it.
   InputFrame inputFrame = InputFrame::Absolute;
   bool positionEncoder = true;  ///< false: P-LSTM, the velocity encoder alone
+  /// The rate of the training data, Hz (metadata "fps"; LoadOptions::fps): the time
+  /// base of a Tracker. 0 when neither says.
+  double fps = 0;
   bool bf16Weights = false;     ///< LSTM weights held in BF16 (LoadOptions::bf16Weights)
   bool int8Weights = false;     ///< recurrent LSTM weights held in int8 (LoadOptions::int8Weights)
   /// The LSTM kernel: as asked (LoadOptions::kernel, or random()'s config), then as
@@ -66,6 +69,7 @@ struct LoadOptions {
   std::optional<InputFrame> inputFrame;
   std::optional<double> hardtanhLimit;  ///< 2D task, > 0
   std::optional<ImageSize> imageSize;   ///< 2D task
+  std::optional<double> fps;            ///< Hz, > 0: overrides the file's "fps"
   /// Run the file's self-test at load and throw on mismatch: on the float model, then on
   /// its BF16 or int8 form within that form's sanity bounds.
   bool verifySelfTest = true;
@@ -194,6 +198,11 @@ class PVLSTM {
   void predict(const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
                Eigen::Index horizon, Workspace& ws, Prediction<Scalar>& out) const;
 
+  /// The same into the caller's blocks, which must already have the output's shape
+  /// (PredictionRef); throws Error otherwise. Never allocates, whatever N.
+  void predict(const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
+               Eigen::Index horizon, Workspace& ws, PredictionRef<Scalar> out) const;
+
   /// Convenience form: allocates its workspace and result.
   Prediction<Scalar> predict(const TrackBatch<Scalar>& observed, Eigen::Index observe,
                              Eigen::Index horizon = -1) const {
@@ -267,6 +276,7 @@ class PVLSTM {
                   "' belongs to the 2D task, but the tensors are of a 3D task");
     if (meta.hardtanhLimit) config_.hardtanhLimit = *meta.hardtanhLimit;
     if (meta.imageSize) config_.imageSize = *meta.imageSize;
+    if (meta.fps) config_.fps = *meta.fps;
     selfTest_ = meta.selfTest;
     // Attribute probabilities in the self-test mean it was made by the attribute task.
     if (selfTest_ && selfTest_->attributes.size()) config_.task = Task::Box3DAttribute;
@@ -321,6 +331,7 @@ class PVLSTM {
       throw Error(p + ": a hardtanh limit or image size was given, but these belong to the 2D task and the file is 3D");
     if (options.hardtanhLimit) config_.hardtanhLimit = checkedHardtanh(*options.hardtanhLimit, p);
     if (options.imageSize) config_.imageSize = checkedImage(*options.imageSize, p);
+    if (options.fps) config_.fps = checkedFps(*options.fps, p);
     if (options.bf16Weights && options.int8Weights)
       throw Error(p + ": BF16 and int8 weights were both asked: they exclude each other");
     if (options.bf16Weights) reducePrecision(Reduced::bf16, p);
@@ -353,6 +364,10 @@ class PVLSTM {
 
   static double checkedHardtanh(double v, const std::string& where) {
     if (!(std::isfinite(v) && v > 0)) throw Error(where + ": the hardtanh limit must be a finite number > 0");
+    return v;
+  }
+  static double checkedFps(double v, const std::string& where) {
+    if (!(std::isfinite(v) && v > 0)) throw Error(where + ": fps = " + shortNumber(v) + ": must be a finite positive rate, Hz");
     return v;
   }
   static ImageSize checkedImage(const ImageSize& v, const std::string& where) {
@@ -460,6 +475,25 @@ class PVLSTM {
       if (out.attributes.rows() != 3 || out.attributes.cols() != attrCols) out.attributes.resize(3, attrCols);
       if (out.crossing.rows() != 2 || out.crossing.cols() != crossCols) out.crossing.resize(2, crossCols);
     });
+    PredictionRef<Scalar> ref{out.boxes, out.attributes, out.crossing};
+    runChecked(cfg, observed, observe, horizon, ws, ref);
+  }
+
+  void runInto(const ModelConfig& cfg, const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
+               Eigen::Index horizon, Workspace& ws, PredictionRef<Scalar>& out) const {
+    check(observed, observe, horizon, ws);
+    const Eigen::Index n = observed.cols() / observe;
+    const Eigen::Index attrCols = cfg.attribute() ? n * horizon : 0, crossCols = cfg.crossing() ? n * horizon : 0;
+    if (out.boxes.rows() != cfg.boxDim() || out.boxes.cols() != n * horizon || out.attributes.cols() != attrCols ||
+        (attrCols && out.attributes.rows() != 3) || out.crossing.cols() != crossCols || (crossCols && out.crossing.rows() != 2))
+      throw Error("PVLSTM::predict: the output blocks do not have the prediction's shape (PredictionRef)");
+    runChecked(cfg, observed, observe, horizon, ws, out);
+  }
+
+  // run() and runInto() once the input, workspace and output are checked.
+  void runChecked(const ModelConfig& cfg, const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
+                  Eigen::Index horizon, Workspace& ws, PredictionRef<Scalar>& out) const {
+    const Eigen::Index n = observed.cols() / observe;
     // Two threads: a model with both encoders and both decoders runs them side by side
     // up to 128 pedestrians, where that measured faster than halving the batch, then
     // halves; other models split by halves once each half fills a register tile
@@ -483,7 +517,7 @@ class PVLSTM {
   // the encoders run side by side, then the decoders: each pair uses disjoint buffers.
   void forward(const ModelConfig& cfg, const Eigen::Ref<const TrackBatch<Scalar>>& obs, Eigen::Index T,
                Eigen::Index horizon, Eigen::Index n0, Eigen::Index nc, Workspace& ws, detail::Worker* worker,
-               Prediction<Scalar>& out) const {
+               PredictionRef<Scalar>& out) const {
     // The boxes as the network sees them: in the model's input frame (zero origin for
     // an absolute one, where subtracting it changes nothing).
     auto o = ws.origin_.leftCols(nc);
@@ -532,7 +566,7 @@ class PVLSTM {
 
   template <typename Box, typename Origin>
   void decodeSpeed(const ModelConfig& cfg, const Box& box, const Origin& origin, Eigen::Index T, Eigen::Index horizon,
-                   Eigen::Index n0, Eigen::Index nc, Workspace& ws, Prediction<Scalar>& out) const {
+                   Eigen::Index n0, Eigen::Index nc, Workspace& ws, PredictionRef<Scalar>& out) const {
     auto& S = ws.speed_;
     auto v = ws.velocity_.leftCols(nc);
     auto pos = ws.position_.leftCols(nc);
@@ -567,7 +601,7 @@ class PVLSTM {
   // `probs` (classes x N * horizon), next input relu(pos_embedding(h)).
   template <typename Box>
   void decodeClasses(const Box& box, Eigen::Index T, Eigen::Index horizon, Eigen::Index n0, Eigen::Index nc,
-                     Workspace& ws, TrackBatch<Scalar>& probs) const {
+                     Workspace& ws, Eigen::Ref<TrackBatch<Scalar>> probs) const {
     auto& P = ws.pos_;
     auto logits = ws.logits_.topLeftCorner(fcClassW_.rows(), nc);
     for (Eigen::Index j = 0; j < nc; ++j) P.input(nc).col(j) = box(j, T - 1);
@@ -661,6 +695,12 @@ template <typename Scalar_, int Hidden>
 void PVLSTM<Scalar_, Hidden>::predict(const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
                                       Eigen::Index horizon, Workspace& ws, Prediction<Scalar>& out) const {
   run(config_, observed, observe, horizon < 0 ? config_.horizon : horizon, ws, out);
+}
+
+template <typename Scalar_, int Hidden>
+void PVLSTM<Scalar_, Hidden>::predict(const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
+                                      Eigen::Index horizon, Workspace& ws, PredictionRef<Scalar> out) const {
+  runInto(config_, observed, observe, horizon < 0 ? config_.horizon : horizon, ws, out);
 }
 
 template <typename Scalar_, int Hidden>

@@ -106,6 +106,7 @@ struct WeightsMetadata {
   InputFrame inputFrame = InputFrame::Absolute;  ///< "input_frame", absolute when absent
   std::optional<double> hardtanhLimit;  ///< "hardtanh_limit" (2D task), > 0
   std::optional<ImageSize> imageSize;   ///< "image_size" (2D task)
+  std::optional<double> fps;            ///< "fps": the training data's rate, Hz, > 0
   std::optional<SelfTest> selfTest;
 };
 
@@ -169,6 +170,7 @@ inline WeightsMetadata readMetadata(const SafetensorsFile& file, Eigen::Index bo
     m.hardtanhLimit = detail::parsePositive(file.meta("hardtanh_limit"), p + ": metadata 'hardtanh_limit'");
   if (!file.meta("image_size").empty())
     m.imageSize = detail::parseImageSize(file.meta("image_size"), p + ": metadata 'image_size'");
+  if (file.metadata().count("fps")) m.fps = detail::parsePositive(file.meta("fps"), p + ": metadata 'fps'");
   if (!file.meta("decoder").empty()) m.decoder = parseDecoder(file.meta("decoder"), p + ": metadata");
   const std::string clamp = file.meta("clamp", "reference");
   if (clamp != "reference" && clamp != "none") throw Error(p + ": metadata 'clamp' = '" + clamp + "' (reference, none)");
