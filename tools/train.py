@@ -821,6 +821,8 @@ def run(args: argparse.Namespace) -> int:
     if test is not None:
         summary["test"] = args.test
         summary["test_metrics"] = {f"test_{k}": v for k, v in trainer.evaluate(test).items()}
+        summary["test_constant_velocity"] = {f"test_{k}": v for k, v in
+                                             constant_velocity(test.boxes, args.observe, two_d).items()}
         if two_d:
             summary["test_metrics"].update({f"test_{k}": v for k, v in intent_metrics(
                 last_crossing_probs(trainer, test), test.intent.double().numpy(), crossing_threshold).items()})
