@@ -40,6 +40,7 @@ Command addPredict(CLI::App& top);
 Command addEvaluate(CLI::App& top);
 Command addBench(CLI::App& top);
 Command addPlot(CLI::App& top);
+Command addReplay(CLI::App& top);
 
 /// `text` wrapped at 88 columns (CLI11 prints footers as they are).
 inline std::string wrap(const std::string& text) {

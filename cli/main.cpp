@@ -68,10 +68,10 @@ TemporaryGuard::~TemporaryGuard() {
 
 int main(int argc, char** argv) {
   namespace cli = bboxpred::cli;
-  CLI::App app("bboxpred: predict, evaluate, benchmark and plot PV-LSTM pedestrian box forecasts", "bboxpred");
+  CLI::App app("bboxpred: predict, evaluate, benchmark, plot and replay PV-LSTM pedestrian box forecasts", "bboxpred");
   app.footer(kFooter);
   app.require_subcommand(1);
-  const cli::Command commands[] = {cli::addPredict(app), cli::addEvaluate(app), cli::addBench(app), cli::addPlot(app)};
+  const cli::Command commands[] = {cli::addPredict(app), cli::addEvaluate(app), cli::addBench(app), cli::addPlot(app), cli::addReplay(app)};
   // A flag given twice is an error, as every other option is (CLI11 takes the last).
   for (const auto& c : commands)
     for (CLI::Option* o : c.app->get_options([](const CLI::Option* o) { return o->get_expected_min() == 0; }))

@@ -211,7 +211,7 @@ TEST_CASE("refused frames name the id and timestamp and change nothing") {
       bad(2, 0) = NAN;
       const std::string ts = detail::shortest(t);
       refused("id " + std::to_string(ids[0]) + " at timestamp " + ts + ": non-finite box", [&] { a.update(t, ids, bad); });
-      refused("timestamp " + detail::shortest(t - 0.5) + " is before the previous frame's, " + ts,
+      refused("timestamp " + detail::shortest(t - 0.5) + ": before the previous frame's, " + ts,
               [&] { a.update(t, ids, boxes), a.update(t - 0.5, ids, boxes); });
       refused("already observed at that timestamp", [&] { a.update(t, ids, boxes); });
       return b.update(t, ids, boxes), void();

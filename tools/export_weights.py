@@ -48,7 +48,7 @@ CLAMPS = ("reference", "none")
 PRODUCER = "bboxpred tools/export_weights.py"
 # Keys computed here; extra metadata may not contradict them.
 _COMPUTED = ("format", "task", "box_dim", "hidden_size", "observe", "predict", "decoder", "clamp",
-             "input_frame", "hardtanh_limit", "image_size", "selftest")
+             "input_frame", "hardtanh_limit", "image_size", "fps", "selftest")
 # Default frame rate of the self-test tracks per box dimension (3D: nuScenes-like, 2D: JAAD).
 DEFAULT_FPS = {6: 2.0, 4: 30.0}
 
@@ -307,8 +307,9 @@ def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, ob
     """Write `state_dict` as a bboxpred weights file; returns the metadata written.
 
     decoder defaults to last_velocity for the 3D tasks (the public code), feedback for the
-    2D one (its public code feeds the velocities back). fps (of the self-test tracks)
-    defaults to 2 for 3D, 30 for 2D. The 2D task also writes hardtanh_limit (default 100)
+    2D one (its public code feeds the velocities back). fps, the training data's rate, is
+    written as the 'fps' key (the time base of bboxpred's Tracker) when given, and sets
+    the rate of the self-test tracks (default 2 for 3D, 30 for 2D, unrecorded). The 2D task also writes hardtanh_limit (default 100)
     and image_size (default 1920x1080); giving either for a 3D task is an error, as is an
     input_frame other than absolute for the 2D task. selftest_speed scales the walking
     speed of the 2D self-test tracks.
@@ -331,6 +332,7 @@ def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, ob
             raise ExportError(f"the 2D task has no input frame {input_frame!r} (absolute only)")
     elif hardtanh_limit is not None or image_size is not None:
         raise ExportError(f"--hardtanh-limit and --image-size apply to the 2D task only, not {task}")
+    recorded_fps = fps
     if fps is None:
         fps = DEFAULT_FPS[4 if is_2d else 6]
     if observe < 2:
@@ -365,6 +367,8 @@ def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, ob
         metadata["image_size"] = f"{format_number(image_size[0])}x{format_number(image_size[1])}"
     if input_frame != "absolute":
         metadata["input_frame"] = input_frame
+    if recorded_fps is not None:
+        metadata["fps"] = format_number(recorded_fps)
     for k, v in (extra_metadata or {}).items():
         if k in _COMPUTED:
             raise ExportError(f"metadata key {k!r} is computed by the exporter and cannot be given")
@@ -494,7 +498,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="tracks in the self-test batch (default 4, 0 for none)")
     p.add_argument("--seed", type=int, default=0, help="seed of the self-test tracks (default 0)")
     p.add_argument("--fps", type=float,
-                   help="frame rate of the self-test tracks, which walk about 1.3 m/s (default 2 for 3D, 30 for 2D)")
+                   help="the training data's frame rate, recorded as the 'fps' metadata (the time base of "
+                        "bboxpred replay and the Tracker), also the rate of the self-test tracks, which walk about "
+                        "1.3 m/s (default: not recorded, self-test at 2 for 3D, 30 for 2D)")
     p.add_argument("--training", help="free text for the 'training' metadata key")
     args = p.parse_args(argv)
     torch.set_num_threads(1)

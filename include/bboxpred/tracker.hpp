@@ -32,6 +32,33 @@ enum class TrackOverflow {
   DropNew  ///< the id is left out of that frame and counted (Tracker::dropped())
 };
 
+namespace detail {
+/// The shortest decimal that reads back as v (a timestamp in a message).
+inline std::string shortest(double v) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
+}
+}  // namespace detail
+
+/// The Error of a refused Tracker::update(): the id it concerns, if one, the frame's
+/// timestamp and the reason, apart, so that a caller can name its own row or id.
+class TrackError : public Error {
+ public:
+  TrackError(std::optional<std::int64_t> id, double timestamp, const std::string& reason)
+      : Error("Tracker::update: " + (id ? "id " + std::to_string(*id) + " at timestamp " : std::string("timestamp ")) +
+              detail::shortest(timestamp) + ": " + reason),
+        id_(id), timestamp_(timestamp), reason_(reason) {}
+  const std::optional<std::int64_t>& id() const { return id_; }
+  double timestamp() const { return timestamp_; }
+  const std::string& reason() const { return reason_; }
+
+ private:
+  std::optional<std::int64_t> id_;
+  double timestamp_;
+  std::string reason_;
+};
+
 /// A Tracker's time base and bounds. Δ = 1 / fps below.
 struct TrackerOptions {
   std::optional<double> fps;         ///< the model's rate, Hz; default: the model's config().fps
@@ -98,7 +125,7 @@ class Tracker {
   explicit Tracker(std::shared_ptr<const Model> model, const TrackerOptions& options = {});
 
   /// Adds one frame: `count` ids and their boxes (D x count, D = the model's box width)
-  /// observed at `timestamp`, s. Throws Error naming the id and timestamp, leaving the
+  /// observed at `timestamp`, s. Throws TrackError naming the id and timestamp, leaving the
   /// state as it was, for a timestamp before the previous frame's, an id twice in the
   /// frame (or again at the same timestamp), a non-finite timestamp or box, a box of
   /// the wrong width, or a new id beyond the capacity under TrackOverflow::Refuse.
@@ -131,7 +158,6 @@ class Tracker {
   void observe(double t, const std::int64_t* ids, Eigen::Index count, const Eigen::Ref<const TrackBatch<Scalar>>& boxes);
   bool history(int slot, double t, Eigen::Index c0);
   void predict(double t);
-  std::string where(std::int64_t id, double t) const;
 
   double time(int slot, Eigen::Index j) const { return times_[std::size_t(slot * R_ + (head_[slot] + j) % R_)]; }
   auto box(int slot, Eigen::Index j) const { return obs_.col(slot * R_ + (head_[slot] + j) % R_); }
@@ -153,15 +179,6 @@ class Tracker {
   typename Model::Workspace ws_;
   TrackerFrame<Scalar> frame_;
 };
-
-namespace detail {
-/// The shortest decimal that reads back as v (a timestamp in a message).
-inline std::string shortest(double v) {
-  char buf[32];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v);
-  return std::string(buf, r.ptr);
-}
-}  // namespace detail
 
 template <typename Scalar_, int Hidden>
 Tracker<Scalar_, Hidden>::Tracker(std::shared_ptr<const Model> model, const TrackerOptions& options)
@@ -237,11 +254,6 @@ void Tracker<Scalar_, Hidden>::allocate() {
   frame_.evicted_.reserve(cap);
   frame_.delta_ = delta_;
   frame_.horizon_ = H_;
-}
-
-template <typename Scalar_, int Hidden>
-std::string Tracker<Scalar_, Hidden>::where(std::int64_t id, double t) const {
-  return "Tracker::update: id " + std::to_string(id) + " at timestamp " + detail::shortest(t);
 }
 
 }  // namespace bboxpred

@@ -11,47 +11,45 @@ namespace bboxpred {
 template <typename Scalar_, int Hidden>
 const TrackerFrame<Scalar_>& Tracker<Scalar_, Hidden>::update(double t, const std::int64_t* ids, Eigen::Index count,
                                                               const Eigen::Ref<const TrackBatch<Scalar>>& boxes) {
-  validate(t, ids, count, boxes);
-  last_ = t;
-  frame_.timestamp_ = t;
-  frame_.n_ = 0;
-  frame_.ids_.clear();
-  evict(t);
-  observe(t, ids, count, boxes);
-  predict(t);
-  return frame_;
+  return detail::asError("Tracker::update", [&]() -> const TrackerFrame<Scalar>& {
+    validate(t, ids, count, boxes);
+    last_ = t;
+    frame_.timestamp_ = t;
+    frame_.n_ = 0;
+    frame_.ids_.clear();
+    evict(t);
+    observe(t, ids, count, boxes);
+    predict(t);
+    return frame_;
+  });
 }
 
 // Every refusal of update(), before anything changes.
 template <typename Scalar_, int Hidden>
 void Tracker<Scalar_, Hidden>::validate(double t, const std::int64_t* ids, Eigen::Index count,
                                         const Eigen::Ref<const TrackBatch<Scalar>>& boxes) {
-  if (!std::isfinite(t)) throw Error("Tracker::update: the timestamp " + detail::shortest(t) + " is not finite");
-  if (t < last_)
-    throw Error("Tracker::update: timestamp " + detail::shortest(t) + " is before the previous frame's, " +
-                detail::shortest(last_));
-  if (count < 0 || (count > 0 && !ids)) throw Error("Tracker::update: no ids for " + std::to_string(count) + " boxes");
+  if (!std::isfinite(t)) throw TrackError({}, t, "the timestamp is not finite");
+  if (t < last_) throw TrackError({}, t, "before the previous frame's, " + detail::shortest(last_));
+  if (count < 0 || (count > 0 && !ids)) throw TrackError({}, t, "no ids for " + std::to_string(count) + " boxes");
   if (boxes.cols() != count)
-    throw Error("Tracker::update: " + std::to_string(count) + " ids but " + std::to_string(boxes.cols()) +
-                " boxes at timestamp " + detail::shortest(t));
+    throw TrackError({}, t, std::to_string(count) + " ids but " + std::to_string(boxes.cols()) + " boxes");
   if (count && boxes.rows() != D_)
-    throw Error(where(ids[0], t) + ": boxes of " + std::to_string(boxes.rows()) + " numbers, the model takes " +
-                std::to_string(D_));
+    throw TrackError(ids[0], t, "boxes of " + std::to_string(boxes.rows()) + " numbers, the model takes " + std::to_string(D_));
   for (Eigen::Index i = 0; i < count; ++i)
-    if (!boxes.col(i).allFinite()) throw Error(where(ids[i], t) + ": non-finite box");
+    if (!boxes.col(i).allFinite()) throw TrackError(ids[i], t, "non-finite box");
   sorted_.assign(ids, ids + count);  // within the reserved capacity unless the frame is larger
   std::sort(sorted_.begin(), sorted_.end());
   const auto twice = std::adjacent_find(sorted_.begin(), sorted_.end());
-  if (twice != sorted_.end()) throw Error(where(*twice, t) + ": the id is twice in the frame");
+  if (twice != sorted_.end()) throw TrackError(*twice, t, "the id is twice in the frame");
   Eigen::Index evicted = 0, fresh = 0;
   for (const int s : live_) evicted += t - lastSeen_[std::size_t(s)] > evictAfter_ + tolerance_;
   for (Eigen::Index i = 0; i < count; ++i) {
     const int s = table_.find(ids[i]);
-    if (s >= 0 && lastSeen_[std::size_t(s)] == t) throw Error(where(ids[i], t) + ": the id was already observed at that timestamp");
+    if (s >= 0 && lastSeen_[std::size_t(s)] == t) throw TrackError(ids[i], t, "the id was already observed at that timestamp");
     const bool isNew = s < 0 || t - lastSeen_[std::size_t(s)] > evictAfter_ + tolerance_;
     if (isNew && Eigen::Index(live_.size()) - evicted + ++fresh > capacity_ && options_.overflow == TrackOverflow::Refuse)
-      throw Error(where(ids[i], t) + ": a new track beyond the capacity of " + std::to_string(capacity_) +
-                  " live tracks (TrackerOptions::capacity)");
+      throw TrackError(ids[i], t, "a new track beyond the capacity of " + std::to_string(capacity_) +
+                                      " live tracks (TrackerOptions::capacity)");
   }
 }
 
@@ -154,8 +152,7 @@ void Tracker<Scalar_, Hidden>::predict(double t) {
     if (!ref.boxes.middleCols(i * H_, H_).allFinite() ||
         (ref.attributes.cols() && !ref.attributes.middleCols(i * H_, H_).allFinite()) ||
         (ref.crossing.cols() && !ref.crossing.middleCols(i * H_, H_).allFinite()))
-      throw Error(where(frame_.ids_[std::size_t(i)], t) +
-                  ": the prediction overflows (non-finite); the boxes are too large for the model");
+      throw TrackError(frame_.ids_[std::size_t(i)], t, "the prediction overflows (non-finite); the boxes are too large for the model");
 }
 
 }  // namespace bboxpred

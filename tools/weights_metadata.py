@@ -1,0 +1,91 @@
+#!/usr/bin/python3
+"""Edits the metadata of bboxpred weights files in place: sets keys, or replaces a
+directory prefix in every value.
+
+    /usr/bin/python3 tools/weights_metadata.py --set fps=2.5 FILE...
+    /usr/bin/python3 tools/weights_metadata.py --from DIR --to '$BBOXPRED_SAMPLES' FILE...
+
+--set adds a key a file was made without (the shipped files' "fps", the time base of
+bboxpred's Tracker) without exporting it again, so its weights and self-test stay
+byte-identical. --from/--to: free-text metadata (`training`, `source`) may quote the
+command a file was trained with, data paths included; a file committed to the
+repository must not name the directories of the machine it was made on
+(tests/check_paths.sh). The tensors' bytes are unchanged (the header is rewritten, the
+data section copied), and the file is replaced atomically. Prints each file's old and
+new sha256.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import struct
+import sys
+import tempfile
+
+
+def edit(path: str, change) -> bool:
+    """Applies change(metadata) -> new metadata to `path`; False when nothing changed."""
+    with open(path, "rb") as f:
+        raw = f.read()
+    (n,) = struct.unpack("<Q", raw[:8])
+    header = json.loads(raw[8:8 + n])
+    meta = header.get("__metadata__", {})
+    changed = change(dict(meta))
+    if changed == meta:
+        return False
+    header["__metadata__"] = changed
+    text = json.dumps(header, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 8)
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), prefix=".metadata-")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(struct.pack("<Q", len(text)) + text + raw[8 + n:])
+        os.chmod(tmp, os.stat(path).st_mode & 0o777)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return True
+
+
+def relocate(path: str, old: str, new: str) -> bool:
+    prefix, to = old.rstrip("/") + "/", new.rstrip("/") + "/"
+    return edit(path, lambda meta: {k: v.replace(prefix, to) for k, v in meta.items()})
+
+
+def set_keys(path: str, pairs: dict[str, str]) -> bool:
+    return edit(path, lambda meta: {**meta, **pairs})
+
+
+def parse_pair(text: str) -> tuple[str, str]:
+    key, sep, value = text.partition("=")
+    if not sep or not key or not value:
+        raise argparse.ArgumentTypeError(f"'{text}' is not KEY=VALUE")
+    return key, value
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--set", dest="pairs", type=parse_pair, action="append", metavar="KEY=VALUE",
+                   help="set a metadata key (repeatable)")
+    p.add_argument("--from", dest="old", help="the directory prefix to replace")
+    p.add_argument("--to", dest="new", help="its replacement, e.g. '$BBOXPRED_SAMPLES'")
+    p.add_argument("files", nargs="+")
+    args = p.parse_args(argv)
+    if bool(args.pairs) == (args.old is not None) or (args.old is None) != (args.new is None):
+        p.error("give --set KEY=VALUE, or --from DIR with --to TO")
+    for path in args.files:
+        before = hashlib.sha256(open(path, "rb").read()).hexdigest()
+        done = set_keys(path, dict(args.pairs)) if args.pairs else relocate(path, args.old, args.new)
+        if done:
+            after = hashlib.sha256(open(path, "rb").read()).hexdigest()
+            print(f"{path}: sha256 {before} -> {after}")
+        else:
+            print(f"{path}: unchanged")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
