@@ -155,6 +155,8 @@ const TrackerFrame<Scalar>& FrameWriter<Scalar>::flush(std::string& text) {
   }
   for (Eigen::Index i = 0; i < f->size(); ++i) append(text, *f, i);
   for (const std::int64_t gone : f->evicted()) {
+    // An id evicted and seen again in this frame restarted under the same number.
+    if (std::find(ids_.begin(), ids_.end(), gone) != ids_.end()) continue;
     numbers_.erase(names_.at(gone));
     names_.erase(gone);
   }

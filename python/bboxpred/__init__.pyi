@@ -5,7 +5,7 @@ to float64)."""
 from __future__ import annotations
 
 import os
-from typing import Any, TypedDict
+from typing import Any, Hashable, Sequence, TypedDict
 
 import numpy as np
 import numpy.typing as npt
@@ -133,6 +133,7 @@ class ModelConfig(TypedDict, total=False):
     decoder: str
     clamp: bool
     input_frame: str
+    fps: float | None
     position_encoder: bool
     bf16_weights: bool
     int8_weights: bool
@@ -162,3 +163,21 @@ class PVLSTM:
                 workspace: Workspace | None = None) -> tuple[FloatArray, FloatArray | None]:
         """obs [N, T_obs, D] -> (boxes [N, T_pred, D], probabilities): the attribute task's
         [N, T_pred, 3], the 2D task's crossing [N, T_pred, 2], or None."""
+
+class Tracker:
+    """Predictions from a tracker's stream on the model's time base (docs/streaming.md)."""
+    def __init__(self, model: PVLSTM, max_gap: float | None = None, evict_after: float | None = None, *,
+                 fps: float | None = None, capacity: int = 256, history: int = 256) -> None: ...
+    def update(self, timestamp: float, ids: Sequence[Hashable], boxes: ArrayLike
+               ) -> tuple[list[Hashable], FloatArray, FloatArray | None, FloatArray]:
+        """One frame -> (ids, boxes [m, H, D], probabilities [m, H, C] or None, future timestamps [H])."""
+    @property
+    def evicted(self) -> list[Hashable]: ...
+    @property
+    def fps(self) -> float: ...
+    @property
+    def max_gap(self) -> float: ...
+    @property
+    def evict_after(self) -> float: ...
+    @property
+    def live_tracks(self) -> int: ...

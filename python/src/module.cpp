@@ -9,6 +9,7 @@
 #include <bboxpred/metrics.hpp>
 #include <bboxpred/oriented_iou.hpp>
 #include <bboxpred/pvlstm.hpp>
+#include <bboxpred/tracker.hpp>
 
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -16,6 +17,7 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -780,6 +782,7 @@ class Model {
     d["decoder"] = bboxpred::decoderName(c.decoder);
     d["clamp"] = c.clamp;
     d["input_frame"] = bboxpred::inputFrameName(c.inputFrame);
+    d["fps"] = c.fps > 0 ? py::object(py::float_(c.fps)) : py::none();
     d["position_encoder"] = c.positionEncoder;
     d["bf16_weights"] = c.bf16Weights;
     d["int8_weights"] = c.int8Weights;
@@ -792,6 +795,8 @@ class Model {
   }
 
   std::string kernelName() const { return f_ ? f_->kernel().name : d_->kernel().name; }
+  const std::shared_ptr<const bboxpred::PVLSTM<float>>& floatModel() const { return f_; }
+  const std::shared_ptr<const bboxpred::PVLSTM<double>>& doubleModel() const { return d_; }
 
   py::object selfTest() const {
     const auto& st = f_ ? f_->selfTest() : d_->selfTest();
@@ -946,6 +951,117 @@ class Model {
     std::vector<std::shared_ptr<Workspace>> free;
   };
   std::shared_ptr<Pool> pool_ = std::make_shared<Pool>();
+};
+
+
+// ---- the tracker ----------------------------------------------------------------------
+
+/// bboxpred.Tracker: a bboxpred::Tracker over a loaded model, with any hashable Python
+/// ids mapped to the tracker's integers while their tracks live.
+class PyTracker {
+ public:
+  PyTracker(const Model& model, std::optional<double> maxGap, std::optional<double> evictAfter, std::optional<double> fps,
+            py::ssize_t capacity, py::ssize_t history) {
+    bboxpred::TrackerOptions o;
+    o.maxGap = maxGap;
+    o.evictAfter = evictAfter;
+    o.fps = fps;
+    o.capacity = capacity;
+    o.history = history;
+    if (model.floatModel()) f_ = std::make_unique<bboxpred::Tracker<float>>(model.floatModel(), o);
+    else d_ = std::make_unique<bboxpred::Tracker<double>>(model.doubleModel(), o);
+  }
+
+  py::tuple update(double t, const py::object& ids, const py::object& boxes) {
+    std::unique_lock<std::mutex> lock(busy_, std::try_to_lock);
+    if (!lock.owns_lock()) throw Error("Tracker.update: the tracker is in use by another thread");
+    return f_ ? updateAs<float>(*f_, t, ids, boxes) : updateAs<double>(*d_, t, ids, boxes);
+  }
+
+  py::list evicted() const { return evicted_; }
+  double fps() const { return f_ ? f_->fps() : d_->fps(); }
+  double maxGap() const { return f_ ? f_->maxGap() : d_->maxGap(); }
+  double evictAfter() const { return f_ ? f_->evictAfter() : d_->evictAfter(); }
+  py::ssize_t liveTracks() const { return f_ ? f_->liveTracks() : d_->liveTracks(); }
+
+ private:
+  template <typename S>
+  py::tuple updateAs(bboxpred::Tracker<S>& tracker, double t, const py::object& ids, const py::object& boxes) {
+    if (py::isinstance<py::str>(ids) || py::isinstance<py::bytes>(ids) || !py::isinstance<py::sequence>(ids))
+      throw py::type_error("Tracker.update: ids must be a sequence of ids (a list), not " +
+                           py::str(py::type::of(ids).attr("__name__")).cast<std::string>());
+    const py::list idList(ids);
+    const py::ssize_t n = py::ssize_t(idList.size()), dim = tracker.model().config().boxDim();
+    const py::array a = numeric(boxes, "boxes");
+    if (a.ndim() != 2 || a.shape(0) != n || a.shape(1) != dim)
+      throw Error("Tracker.update: boxes has shape " + shapeString(a) + ", expected [" + std::to_string(n) + ", " +
+                  std::to_string(dim) + "] (one box per id)");
+    const CArray<S> in = contiguous<S>(a, "boxes");
+    std::vector<std::int64_t> numbers(static_cast<std::size_t>(n));
+    py::list added;
+    for (py::ssize_t i = 0; i < n; ++i) numbers[std::size_t(i)] = intern(idList[std::size_t(i)], added);
+    const bboxpred::TrackerFrame<S>* f = nullptr;
+    try {
+      py::gil_scoped_release release;
+      f = &tracker.update(t, numbers, Eigen::Map<const bboxpred::TrackBatch<S>>(in.data(), dim, n));
+    } catch (const bboxpred::TrackError& e) {
+      const auto name = e.id() ? names_.find(*e.id()) : names_.end();
+      const std::string who = name != names_.end() ? "id " + py::repr(name->second).cast<std::string>() + " at " : "";
+      for (const auto& k : added) forget(numbers_[k].cast<std::int64_t>());
+      throw Error("Tracker.update: " + who + "timestamp " + bboxpred::detail::shortest(t) + ": " + e.reason());
+    }
+    evicted_ = py::list();
+    for (const std::int64_t gone : f->evicted()) {
+      evicted_.append(names_.at(gone));
+      // An id evicted and seen again in this frame restarted under the same number.
+      if (std::find(numbers.begin(), numbers.end(), gone) == numbers.end()) forget(gone);
+    }
+    const auto& c = tracker.model().config();
+    return output(*f, c.attribute() ? 3 : c.crossing() ? 2 : 0);
+  }
+
+  std::int64_t intern(const py::handle& id, py::list& added) {
+    if (numbers_.contains(id)) return numbers_[id].cast<std::int64_t>();
+    const std::int64_t k = next_++;
+    numbers_[id] = k;
+    names_.emplace(k, py::reinterpret_borrow<py::object>(id));
+    added.append(id);
+    return k;
+  }
+
+  void forget(std::int64_t k) {
+    const auto it = names_.find(k);
+    if (it == names_.end()) return;
+    PyDict_DelItem(numbers_.ptr(), it->second.ptr());
+    names_.erase(it);
+  }
+
+  template <typename S>
+  py::tuple output(const bboxpred::TrackerFrame<S>& f, py::ssize_t classes) {
+    const py::ssize_t n = f.size(), h = f.horizon(), dim = f.boxes().rows();
+    py::list outIds;
+    for (py::ssize_t i = 0; i < n; ++i) outIds.append(names_.at(f.id(i)));
+    py::array_t<S> boxes = allocate<S>({n, h, dim}, "Tracker.update");
+    if (n) std::memcpy(boxes.mutable_data(), f.boxes().data(), sizeof(S) * std::size_t(n * h * dim));
+    py::object probs = py::none();
+    if (classes) {
+      const auto p = classes == 3 ? f.attributes() : f.crossing();
+      py::array_t<S> a = allocate<S>({n, h, classes}, "Tracker.update");
+      if (n) std::memcpy(a.mutable_data(), p.data(), sizeof(S) * std::size_t(p.size()));
+      probs = a;
+    }
+    py::array_t<double> times({h});
+    for (py::ssize_t k = 0; k < h; ++k) times.mutable_at(k) = f.futureTimestamp(k);
+    return py::make_tuple(outIds, boxes, probs, times);
+  }
+
+  std::unique_ptr<bboxpred::Tracker<float>> f_;
+  std::unique_ptr<bboxpred::Tracker<double>> d_;
+  std::mutex busy_;
+  py::dict numbers_;  // Python id -> the tracker's number
+  std::unordered_map<std::int64_t, py::object> names_;
+  std::int64_t next_ = 0;
+  py::list evicted_;
 };
 
 }  // namespace
@@ -1106,4 +1222,26 @@ crossing [N, T_pred, 2] (not crossing, crossing), or None.
 horizon: T_pred (None: config['horizon']). Releases the GIL; without a workspace it
 takes one of the model's (one per concurrent caller, reused).)")
       .def("__repr__", &Model::repr);
+
+  py::class_<PyTracker>(m, "Tracker",
+                        "Predictions from a tracker's stream: each id's observations resampled to the model's time "
+                        "base, every complete track of a frame in one model call (docs/streaming.md). One thread "
+                        "at a time; any number of Trackers may share a model.")
+      .def(py::init<const Model&, std::optional<double>, std::optional<double>, std::optional<double>, py::ssize_t,
+                    py::ssize_t>(),
+           py::arg("model"), py::arg("max_gap") = py::none(), py::arg("evict_after") = py::none(), py::kw_only(),
+           py::arg("fps") = py::none(), py::arg("capacity") = 256, py::arg("history") = 256,
+           R"(model: a bboxpred.PVLSTM; max_gap, evict_after: seconds (default 2 / fps and
+(observe - 1) / fps + max_gap); fps: the time base, Hz (default: the model's 'fps');
+capacity: live tracks at most; history: observations kept per track.)")
+      .def("update", &PyTracker::update, py::arg("timestamp"), py::arg("ids"), py::arg("boxes"),
+           R"(Adds one frame: ids (a list of hashable ids, e.g. str or int) observed at timestamp
+(seconds) with boxes [n, D]. Returns (ids, boxes [m, H, D], probabilities [m, H, C] or
+None, future timestamps [H]) for the m ids whose history is complete, in the frame's
+order. A refused frame raises bboxpred.Error and changes nothing.)")
+      .def_property_readonly("evicted", &PyTracker::evicted, "The ids evicted by the last update.")
+      .def_property_readonly("fps", &PyTracker::fps)
+      .def_property_readonly("max_gap", &PyTracker::maxGap)
+      .def_property_readonly("evict_after", &PyTracker::evictAfter)
+      .def_property_readonly("live_tracks", &PyTracker::liveTracks);
 }

@@ -130,7 +130,9 @@ bool Tracker<Scalar_, Hidden>::history(int slot, double t, Eigen::Index c0) {
       out = box(slot, j);
     } else {  // time(j) < g < time(j + 1)
       const double w = (g - time(slot, j)) / (time(slot, j + 1) - time(slot, j));
-      out = box(slot, j) + Scalar(w) * (box(slot, j + 1) - box(slot, j));
+      // In double: a float's rounding of pixel coordinates near 2000 px would show.
+      const auto b0 = box(slot, j).template cast<double>();
+      out = (b0 + w * (box(slot, j + 1).template cast<double>() - b0)).template cast<Scalar>();
     }
   }
   return true;

@@ -1,0 +1,93 @@
+#!/usr/bin/python3
+"""NumPy reference of bboxpred's streaming rule (docs/streaming.md), to check
+`bboxpred replay`, bboxpred::Tracker and bboxpred.Tracker against.
+
+At a frame of timestamp t, an id's history is the T points t - k/fps, k = T-1 .. 0, each
+the linear interpolation of the two observations that bracket it; an observation within
+1e-4/fps of a point is that point. Consecutive observations of an id more than max_gap
+(+ that tolerance) apart cut its track, which restarts at the later one. Eviction does
+not change the windows: a track unseen for longer than max_gap restarts anyway.
+
+    /usr/bin/python3 tools/stream_reference.py --detections D.csv --fps 2.5 --observe 8 --out windows.csv
+
+writes timestamp,id,bounding_box: one row per (frame, id) with a complete history, the
+window as a list literal, which `bboxpred predict --input windows.csv` reads.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from collections import defaultdict
+from typing import Iterator
+
+import numpy as np
+
+BOX_COLUMNS = {6: ("x", "y", "z", "w", "h", "d"), 4: ("x", "y", "w", "h")}
+
+
+def read_detections(path: str, dim: int) -> list[tuple[float, list[str], np.ndarray]]:
+    """The frames of a detections CSV: (timestamp, ids, boxes [n, dim]) in file order."""
+    frames: list[tuple[float, list[str], list[list[float]]]] = []
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            t = float(row["timestamp"])
+            if not frames or frames[-1][0] != t:
+                frames.append((t, [], []))
+            frames[-1][1].append(row["id"])
+            frames[-1][2].append([float(row[c]) for c in BOX_COLUMNS[dim]])
+    return [(t, ids, np.asarray(b, dtype=np.float64)) for t, ids, b in frames]
+
+
+def windows(frames, fps: float, observe: int, max_gap: float | None = None
+            ) -> Iterator[tuple[float, str, np.ndarray]]:
+    """(t, id, history [observe, dim]) for every (frame, id) whose history is complete."""
+    delta = 1.0 / fps
+    gap = 2 * delta if max_gap is None else max_gap
+    tol = 1e-4 * delta
+    times: dict[str, list[float]] = defaultdict(list)
+    boxes: dict[str, list[np.ndarray]] = defaultdict(list)
+    for t, ids, b in frames:
+        for i, pid in enumerate(ids):
+            if times[pid] and t - times[pid][-1] > gap + tol:
+                times[pid].clear()
+                boxes[pid].clear()
+            times[pid].append(t)
+            boxes[pid].append(b[i])
+            w = history(np.asarray(times[pid]), np.asarray(boxes[pid]), t, delta, observe, tol)
+            if w is not None:
+                yield t, pid, w
+
+
+def history(ts: np.ndarray, bs: np.ndarray, t: float, delta: float, observe: int, tol: float) -> np.ndarray | None:
+    grid = np.array([t - k * delta if k else t for k in range(observe - 1, -1, -1)])
+    if grid[0] < ts[0] - tol:
+        return None
+    # j: the last observation at or before each point (within the tolerance)
+    j = np.searchsorted(ts, grid + tol, side="right") - 1
+    exact = grid - ts[j] <= tol
+    nxt = np.minimum(j + 1, len(ts) - 1)
+    span = np.where(exact, 1.0, ts[nxt] - ts[j])
+    w = np.where(exact, 0.0, (grid - ts[j]) / span)
+    return bs[j] + w[:, None] * (bs[nxt] - bs[j])
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--detections", required=True)
+    p.add_argument("--fps", type=float, required=True)
+    p.add_argument("--observe", type=int, required=True)
+    p.add_argument("--max-gap", type=float)
+    p.add_argument("--dim", type=int, choices=(4, 6), default=6)
+    p.add_argument("--out", required=True)
+    a = p.parse_args(argv)
+    with open(a.out, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["timestamp", "id", "bounding_box"])
+        for t, pid, win in windows(read_detections(a.detections, a.dim), a.fps, a.observe, a.max_gap):
+            w.writerow([repr(t), pid, repr([[float(x) for x in box] for box in win])])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
