@@ -2,6 +2,7 @@
 // frame, streamed: memory depends on the live tracks, not on the file's length.
 #include "cli.hpp"
 
+#include <bboxpred/detections_csv.hpp>
 #include <bboxpred/tracker.hpp>
 
 #include <nlohmann/json.hpp>
@@ -14,10 +15,6 @@
 
 namespace bboxpred::cli {
 namespace {
-
-// An id is held while its track lives: its text is bounded so that the live tracks
-// bound the memory.
-constexpr std::size_t kMaxIdBytes = 256;
 
 struct ReplayArgs {
   ModelOptions model;
@@ -58,19 +55,6 @@ struct ReplayStats {
   LatencyHistogram latency;
 };
 
-// The detections' columns: timestamp, id and the box columns of the model's task.
-struct DetectionColumns {
-  std::size_t timestamp = 0, id = 0;
-  std::vector<std::size_t> box;
-  DetectionColumns(const CsvReader& in, Eigen::Index dim) {
-    timestamp = in.requireColumn("timestamp");
-    id = in.requireColumn("id");
-    for (const char* c : dim == 6 ? std::vector<const char*>{"x", "y", "z", "w", "h", "d"}
-                                  : std::vector<const char*>{"x", "y", "w", "h"})
-      box.push_back(in.requireColumn(c));
-  }
-};
-
 double seconds(const std::string& v, const char* option) {
   try {
     return detail::parsePositive(v, option);
@@ -89,34 +73,14 @@ TrackerOptions trackerOptions(const ReplayArgs& a) {
   return o;
 }
 
-// One frame's rows, then its predictions as CSV text.
+// Runs frames through the tracker, with the ids' text mapped to the tracker's numbers
+// while their tracks live, and writes their predictions as CSV text.
 template <typename Scalar>
-class FrameWriter {
+class FrameRunner {
  public:
-  FrameWriter(Tracker<Scalar>& tracker, const std::string& path) : tracker_(tracker), path_(path) {
-    boxes_.resize(tracker.model().config().boxDim(), tracker.capacity());
-  }
+  FrameRunner(Tracker<Scalar>& tracker, const std::string& path) : tracker_(tracker), path_(path) {}
 
-  bool empty() const { return rows_.empty(); }
-  double timestamp() const { return t_; }
-
-  // Adds a row; `id` is its id cell, `firstRow` the data row number.
-  void add(double t, const std::string& id, const Eigen::Ref<const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>>& box,
-           std::size_t row, const std::string& where) {
-    if (rows_.empty()) t_ = t;
-    if (Eigen::Index(rows_.size()) == tracker_.capacity())
-      throw Error(where + ": a frame of more than " + std::to_string(tracker_.capacity()) +
-                  " detections, the live tracks' bound (--max-tracks)");
-    if (!frameIds_.emplace(id, rows_.size()).second)
-      throw Error(where + ": id '" + id + "' is twice in the frame at timestamp " + detail::shortest(t) + " (first at row " +
-                  std::to_string(rows_[frameIds_.at(id)]) + ")");
-    boxes_.col(Eigen::Index(rows_.size())) = box;
-    ids_.push_back(intern(id));
-    rows_.push_back(row);
-  }
-
-  // Runs the frame through the tracker and appends its predictions to `text`.
-  const TrackerFrame<Scalar>& flush(std::string& text);
+  const TrackerFrame<Scalar>& run(const DetectionFrame<Scalar>& d, std::string& text);
 
  private:
   std::int64_t intern(const std::string& id) {
@@ -124,15 +88,12 @@ class FrameWriter {
     if (added) names_.emplace(next_++, id);
     return it->second;
   }
+  void forgetEvicted(const TrackerFrame<Scalar>& f);
   void append(std::string& text, const TrackerFrame<Scalar>& f, Eigen::Index i);
 
   Tracker<Scalar>& tracker_;
   const std::string& path_;
-  double t_ = 0;
-  TrackBatch<Scalar> boxes_;
   std::vector<std::int64_t> ids_;
-  std::vector<std::size_t> rows_;
-  std::unordered_map<std::string, std::size_t> frameIds_;
   std::unordered_map<std::string, std::int64_t> numbers_;
   std::unordered_map<std::int64_t, std::string> names_;
   std::int64_t next_ = 0;
@@ -140,34 +101,38 @@ class FrameWriter {
 };
 
 template <typename Scalar>
-const TrackerFrame<Scalar>& FrameWriter<Scalar>::flush(std::string& text) {
+const TrackerFrame<Scalar>& FrameRunner<Scalar>::run(const DetectionFrame<Scalar>& d, std::string& text) {
+  ids_.clear();
+  for (const std::string& id : d.ids) ids_.push_back(intern(id));
   const TrackerFrame<Scalar>* f = nullptr;
   try {
-    f = &tracker_.update(t_, ids_, boxes_.leftCols(Eigen::Index(ids_.size())));
+    f = &tracker_.update(d.timestamp, ids_, d.boxes.leftCols(d.size()));
   } catch (const TrackError& e) {
     // The tracker knows the ids by the numbers given here: name the row and the id's text.
     const auto i = e.id() ? std::find(ids_.begin(), ids_.end(), *e.id()) - ids_.begin() : -1;
-    if (i >= 0 && std::size_t(i) < rows_.size())
-      throw Error(path_ + ": row " + std::to_string(rows_[std::size_t(i)]) + " (id '" + names_.at(*e.id()) +
-                  "', timestamp " + detail::shortest(t_) + "): " + e.reason());
-    throw Error(path_ + ": rows " + std::to_string(rows_.front()) + "-" + std::to_string(rows_.back()) +
-                " (the frame at timestamp " + detail::shortest(t_) + "): " + e.reason());
+    if (i >= 0 && i < d.size())
+      throw Error(path_ + ": row " + std::to_string(d.rows[std::size_t(i)]) + " (id '" + d.ids[std::size_t(i)] +
+                  "', timestamp " + detail::shortest(d.timestamp) + "): " + e.reason());
+    throw Error(path_ + ": rows " + std::to_string(d.rows.front()) + "-" + std::to_string(d.rows.back()) +
+                " (the frame at timestamp " + detail::shortest(d.timestamp) + "): " + e.reason());
   }
   for (Eigen::Index i = 0; i < f->size(); ++i) append(text, *f, i);
-  for (const std::int64_t gone : f->evicted()) {
+  forgetEvicted(*f);
+  return *f;
+}
+
+template <typename Scalar>
+void FrameRunner<Scalar>::forgetEvicted(const TrackerFrame<Scalar>& f) {
+  for (const std::int64_t gone : f.evicted()) {
     // An id evicted and seen again in this frame restarted under the same number.
     if (std::find(ids_.begin(), ids_.end(), gone) != ids_.end()) continue;
     numbers_.erase(names_.at(gone));
     names_.erase(gone);
   }
-  ids_.clear();
-  rows_.clear();
-  frameIds_.clear();
-  return *f;
 }
 
 template <typename Scalar>
-void FrameWriter<Scalar>::append(std::string& text, const TrackerFrame<Scalar>& f, Eigen::Index i) {
+void FrameRunner<Scalar>::append(std::string& text, const TrackerFrame<Scalar>& f, Eigen::Index i) {
   const Eigen::Index H = f.horizon();
   appendPythonFloat(text, f.timestamp());
   text += ',';
@@ -191,41 +156,23 @@ void FrameWriter<Scalar>::append(std::string& text, const TrackerFrame<Scalar>& 
 // Reads the detections a frame at a time into the tracker, writing as it goes.
 template <typename Scalar>
 void replayRows(CsvReader& in, Tracker<Scalar>& tracker, AtomicFile& out, ReplayStats& s) {
-  const Eigen::Index dim = tracker.model().config().boxDim();
-  const DetectionColumns cols(in, dim);
-  FrameWriter<Scalar> frame(tracker, in.path());
-  Eigen::Matrix<Scalar, Eigen::Dynamic, 1> box(dim);
-  CsvRecord record;
+  DetectionsReader<Scalar> reader(in, tracker.model().config().boxDim(), tracker.capacity());
+  FrameRunner<Scalar> runner(tracker, in.path());
+  DetectionFrame<Scalar> frame;
   std::string text;
-  const auto flush = [&] {
+  while (reader.next(frame)) {
     const auto start = std::chrono::steady_clock::now();
-    const auto& f = frame.flush(text);
+    const auto& f = runner.run(frame, text);
     s.latency.add(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
-    ++s.frames;
+    if (s.frames++ == 0) s.firstTime = frame.timestamp;
+    s.lastTime = frame.timestamp;
+    s.rows += std::uint64_t(frame.size());
     s.predictions += std::uint64_t(f.size());
     s.activeSum += double(tracker.liveTracks());
     s.maxActive = std::max(s.maxActive, std::uint64_t(tracker.liveTracks()));
     out.write(text);
     text.clear();
-  };
-  while (in.next(record)) {
-    const double t = parseNumberCell<double>(record.fields[cols.timestamp], in.where(record, cols.timestamp));
-    if (!frame.empty() && t < frame.timestamp())
-      throw Error(in.where(record, cols.timestamp) + ": timestamp " + detail::shortest(t) + " is before the previous row's, " +
-                  detail::shortest(frame.timestamp()) + " (timestamps never decrease)");
-    if (!frame.empty() && t != frame.timestamp()) flush();
-    const std::string& id = record.fields[cols.id];
-    if (id.size() > kMaxIdBytes)
-      throw Error(in.where(record, cols.id) + ": an id of " + std::to_string(id.size()) + " bytes, over the limit of " +
-                  std::to_string(kMaxIdBytes));
-    for (std::size_t d = 0; d < cols.box.size(); ++d)
-      box(Eigen::Index(d)) = parseNumberCell<Scalar>(record.fields[cols.box[d]], in.where(record, cols.box[d]));
-    if (s.rows == 0) s.firstTime = t;
-    s.lastTime = t;
-    frame.add(t, id, box, record.row, in.where(record, cols.id));
-    ++s.rows;
   }
-  if (!frame.empty()) flush();
 }
 
 nlohmann::json summary(const ReplayArgs& a, const ReplayStats& s, double fps) {

@@ -31,7 +31,7 @@ case "$runs$seconds" in *[!0-9]*) echo "fuzz.sh: --runs and --seconds take whole
 jobs=${JOBS:-$(nproc)}
 build=${BUILD_DIR:-build-fuzz}
 python=${BBOXPRED_PYTHON:-/usr/bin/python3}
-harnesses=(${FUZZ_HARNESSES:-fuzz_safetensors fuzz_model fuzz_csv})
+harnesses=(${FUZZ_HARNESSES:-fuzz_safetensors fuzz_model fuzz_csv fuzz_replay})
 start=$(date +%s)
 
 # Dependencies: installed when missing and running as root (Debian 12 package names).
@@ -75,7 +75,7 @@ cp -r "$build/corpus-seed" "$build/corpus"
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:allocator_may_return_null=0}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
 limits=(-rss_limit_mb=2048 -malloc_limit_mb=1024 -timeout=10)
-declare -A corpus=([fuzz_safetensors]=safetensors [fuzz_model]=model [fuzz_csv]=csv)
+declare -A corpus=([fuzz_safetensors]=safetensors [fuzz_model]=model [fuzz_csv]=csv [fuzz_replay]=replay)
 failed=()
 
 for h in "${harnesses[@]}"; do

@@ -19,6 +19,9 @@ Writes, under the output directory (default build-fuzz/corpus):
                 CRLF, empty, header only, 3-, 4- and 6-wide inner lists, nan, inf, 1e300;
                 the JAAD layout (tools/jaad_to_csv.py): 4-wide boxes, crossing_obs /
                 crossing_true flat lists and label number cells, and their edge cases
+  replay/       detections CSVs behind the option byte fuzz_replay.cpp reads first:
+                steady, jittered and gapped streams of 3D and 2D boxes, ids that come
+                back, duplicates, decreasing timestamps, more tracks than the capacity
 
 Deterministic: the same files on every run. Needs NumPy and PyTorch (Debian's
 python3-numpy, python3-torch); it uses tools/safetensors_io.py to write the files.
@@ -572,6 +575,41 @@ def models_2d(rng: np.random.Generator) -> list[tuple[str, bytes, list[bytes]]]:
     return out
 
 
+def detections(rng: np.random.Generator) -> dict[str, bytes]:
+    """Streams in the layout of bboxpred replay (docs/streaming.md), each behind options."""
+    def stream(dim: int, frames: int, tracks: int, period: float, jitter: float, drop: float) -> str:
+        cols = "x,y,z,w,h,d" if dim == 6 else "x,y,w,h"
+        rows = [f"timestamp,id,{cols}"]
+        for f in range(frames):
+            t = f * period + (jitter * period * rng.uniform(-1, 1) if f else 0.0)
+            for k in range(tracks):
+                if rng.uniform() < drop:
+                    continue
+                box = [0.1 * f + k, 0.0, 2.0 + k, 0.67, 1.77, 0.73] if dim == 6 else [300 + 3 * f + 50 * k, 500, 40, 100]
+                rows.append(f"{t!r},p{k}," + ",".join(repr(float(v)) for v in box))
+        return "\n".join(rows) + "\n"
+    odd = {
+        "decreasing": "timestamp,id,x,y,z,w,h,d\n1.0,a,0,0,0,1,1,1\n0.5,a,0,0,0,1,1,1\n",
+        "twice": "timestamp,id,x,y,z,w,h,d\n0,a,0,0,0,1,1,1\n0,a,1,0,0,1,1,1\n",
+        "nan": "timestamp,id,x,y,z,w,h,d\n0,a,nan,0,0,1,1,1\n0.4,a,inf,0,0,1,1,1\n",
+        "huge": "timestamp,id,x,y,z,w,h,d\n0,a,3e38,0,0,1,1,1\n0.4,a,-3e38,0,0,1,1,1\n0.8,a,3e38,0,0,1,1,1\n"
+                "1.2,a,3e38,0,0,1,1,1\n",
+        "missing_column": "timestamp,id,x,y,z,w,h\n0,a,0,0,0,1,1\n",
+        "quoted": 'timestamp,id,x,y,z,w,h,d,extra\n0,"a,b",0,0,0,1,1,1,"x\ny"\n0.4,"a,b",1,0,0,1,1,1,\n',
+    }
+    out = {}
+    for opt, (name, text) in enumerate([
+            ("steady3d", stream(6, 14, 3, 0.4, 0.0, 0.0)), ("jitter3d", stream(6, 20, 4, 0.4, 0.2, 0.2)),
+            ("fast3d", stream(6, 40, 2, 0.05, 0.1, 0.0)), ("steady2d", stream(4, 20, 3, 1 / 30, 0.0, 0.0)),
+            ("churn2d", stream(4, 30, 6, 1 / 30, 0.1, 0.5))]):
+        is2d = b"2d" in name.encode()
+        for o in (0, 0x06, 0x08 | 0x02, 0x40, 0x80, 0x10, 0x30):
+            out[f"{name}.{o:02x}"] = bytes([o | (1 if is2d else 0)]) + text.encode()
+    for name, text in odd.items():
+        out[name] = bytes([0x06]) + text.encode()
+    return out
+
+
 def write(path: str, data: bytes) -> None:
     with open(path, "wb") as f:
         f.write(data)
@@ -580,11 +618,11 @@ def write(path: str, data: bytes) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default=os.path.join("build-fuzz", "corpus"),
-                   help="output directory (default build-fuzz/corpus); its safetensors/, model/ and csv/ "
+                   help="output directory (default build-fuzz/corpus); its safetensors/, model/, csv/ and replay/ "
                         "are replaced")
     args = p.parse_args(argv)
     rng = np.random.default_rng(20240611)
-    dirs = {k: os.path.join(args.out, k) for k in ("safetensors", "model", "csv")}
+    dirs = {k: os.path.join(args.out, k) for k in ("safetensors", "model", "csv", "replay")}
     for d in dirs.values():
         shutil.rmtree(d, ignore_errors=True)
         os.makedirs(d)
@@ -603,6 +641,9 @@ def main(argv: list[str] | None = None) -> int:
     for name, data in csv_files(rng).items():
         write(os.path.join(dirs["csv"], name + ".csv"), data)
         counts["csv"] += 1
+    for name, data in detections(np.random.default_rng(20261223)).items():
+        write(os.path.join(dirs["replay"], name + ".bin"), data)
+        counts["replay"] += 1
     print(f"wrote {args.out}: " + ", ".join(f"{counts[k]} {k}" for k in dirs))
     return 0
 

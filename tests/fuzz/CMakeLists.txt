@@ -41,7 +41,7 @@ if(BBOXPRED_FUZZ_LIBFUZZER)
   endif()
 endif()
 
-foreach(name fuzz_safetensors fuzz_model fuzz_csv)
+foreach(name fuzz_safetensors fuzz_model fuzz_csv fuzz_replay)
   if(BBOXPRED_FUZZ_LIBFUZZER)
     add_executable(${name} ${name}.cpp)
   else()

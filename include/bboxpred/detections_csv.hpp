@@ -1,0 +1,121 @@
+// bboxpred — the detections CSV of a tracker's stream (docs/streaming.md): columns
+// `timestamp` (s) and `id`, and the box columns by name, x,y,z,w,h,d (3D, metres) or
+// x,y,w,h (2D, pixels); other columns are ignored. The rows of a frame share a
+// timestamp, and timestamps never decrease. Read a frame at a time.
+#pragma once
+
+#include <bboxpred/csv.hpp>
+#include <bboxpred/error.hpp>
+#include <bboxpred/prediction.hpp>
+#include <bboxpred/python_literal.hpp>
+
+#include <Eigen/Core>
+
+#include <charconv>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+namespace bboxpred {
+
+/// The box columns of a detections CSV for boxes of `dim` numbers (6 or 4).
+inline const std::vector<const char*>& detectionBoxColumns(Eigen::Index dim) {
+  static const std::vector<const char*> box3{"x", "y", "z", "w", "h", "d"}, box2{"x", "y", "w", "h"};
+  return dim == 4 ? box2 : box3;
+}
+
+/// One frame of a detections CSV: size() rows sharing `timestamp`.
+template <typename Scalar>
+struct DetectionFrame {
+  double timestamp = 0;
+  std::vector<std::string> ids;   ///< the id cells, each at most DetectionsReader::kMaxIdBytes
+  std::vector<std::size_t> rows;  ///< their data rows (0-based)
+  TrackBatch<Scalar> boxes;       ///< D x capacity; the first size() columns are the frame's
+  Eigen::Index size() const { return Eigen::Index(ids.size()); }
+};
+
+/// Reads a detections CSV a frame at a time. Every refusal is an Error naming the file,
+/// line, row and column: a missing column, a bad or non-finite number, a timestamp
+/// before the previous row's, an id twice in a frame, an id over kMaxIdBytes, a frame
+/// of more than `maxFrame` rows. Memory: the current frame.
+template <typename Scalar>
+class DetectionsReader {
+ public:
+  /// An id is held while its track lives: its text is bounded so that the live tracks
+  /// bound the memory.
+  static constexpr std::size_t kMaxIdBytes = 256;
+
+  DetectionsReader(CsvReader& in, Eigen::Index dim, Eigen::Index maxFrame)
+      : in_(in), dim_(dim), maxFrame_(maxFrame), timestamp_(in.requireColumn("timestamp")), id_(in.requireColumn("id")) {
+    for (const char* c : detectionBoxColumns(dim)) box_.push_back(in.requireColumn(c));
+  }
+
+  /// The next frame into `f` (its buffers reused); false at the end of the file.
+  bool next(DetectionFrame<Scalar>& f) {
+    f.ids.clear();
+    f.rows.clear();
+    if (f.boxes.rows() != dim_ || f.boxes.cols() < maxFrame_) f.boxes.resize(dim_, maxFrame_);
+    seen_.clear();
+    if (!pending_ && !read()) return false;
+    f.timestamp = t_;
+    do {
+      add(f);
+    } while (read() && t_ == f.timestamp);
+    return true;
+  }
+
+ private:
+  // Reads and checks one row into t_ / record_; false at the end.
+  bool read() {
+    pending_ = in_.next(record_);
+    if (!pending_) return false;
+    const double t = parseNumberCell<double>(record_.fields[timestamp_], in_.where(record_, timestamp_));
+    if (rows_ && t < t_)
+      throw Error(in_.where(record_, timestamp_) + ": timestamp " + shown(t) + " is before the previous row's, " + shown(t_) +
+                  " (timestamps never decrease)");
+    t_ = t;
+    ++rows_;
+    return true;
+  }
+
+  void add(DetectionFrame<Scalar>& f) {
+    const std::string& id = record_.fields[id_];
+    if (id.size() > kMaxIdBytes)
+      throw Error(in_.where(record_, id_) + ": an id of " + std::to_string(id.size()) + " bytes, over the limit of " +
+                  std::to_string(kMaxIdBytes));
+    if (f.size() == maxFrame_)
+      throw Error(in_.where(record_, id_) + ": a frame of more than " + std::to_string(maxFrame_) +
+                  " detections, the live tracks' bound");
+    const auto [at, fresh] = seen_.emplace(id, f.rows.size());
+    if (!fresh)
+      throw Error(in_.where(record_, id_) + ": id '" + shownId(id) + "' is twice in the frame at timestamp " +
+                  shown(f.timestamp) + " (first at row " + std::to_string(f.rows[at->second]) + ")");
+    for (std::size_t d = 0; d < box_.size(); ++d)
+      f.boxes(Eigen::Index(d), f.size()) = parseNumberCell<Scalar>(record_.fields[box_[d]], in_.where(record_, box_[d]));
+    f.ids.push_back(id);
+    f.rows.push_back(record_.row);
+  }
+
+  // The id as one inert line: control bytes shown as '?'.
+  static std::string shownId(std::string id) {
+    for (char& c : id)
+      if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
+    return id;
+  }
+  static std::string shown(double v) {
+    char buf[32];
+    return std::string(buf, std::to_chars(buf, buf + sizeof buf, v).ptr);
+  }
+
+  CsvReader& in_;
+  Eigen::Index dim_, maxFrame_;
+  std::size_t timestamp_, id_;
+  std::vector<std::size_t> box_;
+  CsvRecord record_;
+  bool pending_ = false;
+  double t_ = 0;
+  std::size_t rows_ = 0;
+  std::unordered_map<std::string, std::size_t> seen_;
+};
+
+}  // namespace bboxpred
