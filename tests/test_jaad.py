@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Tests of tools/jaad_to_csv.py. Run: /usr/bin/python3 tests/test_jaad.py [name ...]
+"""Tests of tools/jaad_to_csv.py and tools/jaad_to_detections.py. Run: /usr/bin/python3 tests/test_jaad.py [name ...]
 
 A tiny synthetic annotations archive in JAAD's XML format (behaviour and other
 pedestrians, crossing while observed and after, a frame gap, an 'irrelevant' value, a
@@ -7,6 +7,9 @@ pedestrians, crossing while observed and after, a frame gap, an 'irrelevant' val
 here, and the CSV is read back by a port of the public dataset class's from_file path
 and __getitem__ (datasets/jaad.py: pandas read_csv + literal_eval, here csv + ast).
 Needs numpy, not pandas (when pandas is installed, its reading is compared as well).
+The same archive gives tools/jaad_to_detections.py's per-video streams for `bboxpred
+replay`: rows, order, centres, timestamps, the split selection and the refusals; with
+$BBOXPRED_DATA (and $BBOXPRED_CLI, a bboxpred binary), a real val video is replayed.
 Prints "N passed, N failed" and exits non-zero on failure.
 """
 from __future__ import annotations
@@ -356,6 +359,215 @@ def test_real_archive_counts_when_available():
             r.stdout
         val = read_like_public(os.path.join(d, "jaad_val_16_16_16.csv"))
         assert all(getitem(s, 16, 16)[0].shape == (15, 4) for s in val)
+
+
+# --- tools/jaad_to_detections.py: the detections CSVs of `bboxpred replay` ------------------
+
+DET_TOOL = os.path.join(ROOT, "tools", "jaad_to_detections.py")
+DET_COLUMNS = ["timestamp", "id", "frame", "x", "y", "w", "h", "cross"]
+ARCHIVE_NAME = "jaad_annotations.tar.xz"
+
+
+def contents(directory: str) -> dict[str, str]:
+    out = {}
+    for n in os.listdir(directory):
+        with open(os.path.join(directory, n)) as f:
+            out[n] = f.read()
+    return out
+
+
+def run_det(*args: str, data: str | None = None) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k not in ("BBOXPRED_DATA", "BBOXPRED_SAMPLES")}
+    if data is not None:
+        env["BBOXPRED_DATA"] = data
+    return subprocess.run([sys.executable, DET_TOOL, *args], capture_output=True, text=True, env=env, cwd=ROOT)
+
+
+def read_det(path: str) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        r = csv.DictReader(f)
+        assert r.fieldnames == DET_COLUMNS, r.fieldnames
+        return list(r)
+
+
+def expected_det(video: str, fps: float = 30.0) -> list[list[str]]:
+    """A video's rows written out from VIDEOS: the behaviour pedestrians' boxes (a later track of the
+    same new id replacing an earlier one), sorted by frame, then old_id's number."""
+    kept = {t["id"]: t for t in VIDEOS[video] if t["label"] == "pedestrian"}
+    rows = []
+    for t in kept.values():
+        for f, box, c in t["boxes"]:
+            rows.append((f, int(t["old_id"].removeprefix("pedestrian")), t["old_id"], centre(box),
+                         {"not-crossing": 0, "crossing": 1, "irrelevant": -1}[c]))
+    rows.sort()
+    return [[repr(f / fps), pid, str(f), *map(repr, b), str(c)] for f, _, pid, b, c in rows]
+
+
+def det_dir(d: str, *extra: str, out: str = "det") -> tuple[subprocess.CompletedProcess, str]:
+    o = os.path.join(d, out)
+    return run_det("--data-dir", d, "--out-dir", o, *SPLIT_ARGS, *extra), o
+
+
+def test_detections_rows_order_centres_timestamps():
+    with tempfile.TemporaryDirectory() as d:
+        write_archive(os.path.join(d, "jaad_annotations.tar.xz"))
+        r, out = det_dir(d, "--split", "train")
+        assert r.returncode == 0, r.stderr
+        assert sorted(os.listdir(out)) == [f"jaad_video_000{i}_detections.csv" for i in (1, 2, 3)], os.listdir(out)
+        for v in ("video_0001", "video_0002", "video_0003"):
+            got = [list(row.values()) for row in read_det(os.path.join(out, f"jaad_{v}_detections.csv"))]
+            assert got == expected_det(v), (v, got, expected_det(v))
+        # video_0001: A (10 frames), C (4), D (6, listed out of order, with a gap): every box a row;
+        # the other pedestrian ('ped1', 40 boxes) is not a behaviour pedestrian.
+        assert "jaad_video_0001_detections.csv: 20 detections, 3 pedestrians, frames 0..23" in r.stdout, r.stdout
+        assert "jaad_video_0003_detections.csv: 0 detections" in r.stdout, r.stdout
+        with open(os.path.join(out, "jaad_video_0001_detections.csv"), newline="") as f:
+            text = f.read()
+        # Frame 0: A's (10, 700, 50, 800) and D's (300, 600, 320, 680) as centres; frame 1 at 1/30 s,
+        # D 'irrelevant' (-1); rows of a frame by id, frames never decreasing; '\n' line ends.
+        assert text.startswith(
+            "timestamp,id,frame,x,y,w,h,cross\n"
+            "0.0,pedestrian1,0,30.0,750.0,40.0,100.0,0\n"
+            "0.0,pedestrian3,0,310.0,640.0,20.0,80.0,0\n"
+            "0.03333333333333333,pedestrian1,1,35.0,749.5,40.0,101.0,0\n"
+            "0.03333333333333333,pedestrian3,1,310.5,640.5,20.0,81.0,-1\n"), text
+        assert "\r" not in text
+        ts = [float(row["timestamp"]) for row in read_det(os.path.join(out, "jaad_video_0001_detections.csv"))]
+        assert ts == sorted(ts) and ts[-1] == 23 / 30, ts
+        # The default split is val: video_0004 (1280 x 720) and video_0005, whose replaced track is gone.
+        r, out = det_dir(d, out="val")
+        assert r.returncode == 0, r.stderr
+        assert sorted(os.listdir(out)) == ["jaad_video_0004_detections.csv", "jaad_video_0005_detections.csv"]
+        for v in ("video_0004", "video_0005"):
+            got = [list(row.values()) for row in read_det(os.path.join(out, f"jaad_{v}_detections.csv"))]
+            assert got == expected_det(v), (v, got)
+        assert [row["frame"] for row in read_det(os.path.join(out, "jaad_video_0005_detections.csv"))] == \
+            ["100", "101", "102", "103", "104"]
+        # --video-fps: the clips' true 29.97; every timestamp is frame / fps.
+        r, out = det_dir(d, "--videos", "video_0001", "--video-fps", "29.97", out="ntsc")
+        assert r.returncode == 0, r.stderr
+        rows = read_det(os.path.join(out, "jaad_video_0001_detections.csv"))
+        assert [list(row.values()) for row in rows] == expected_det("video_0001", 29.97)
+        assert all(float(row["timestamp"]) == int(row["frame"]) / 29.97 for row in rows)
+
+
+def test_detections_boxes_are_the_samples_boxes():
+    """The boxes of jaad_to_csv.py's samples are the detections' rows of the same frames, bit for bit."""
+    with tempfile.TemporaryDirectory() as d:
+        write_archive(os.path.join(d, "jaad_annotations.tar.xz"))
+        assert convert(d).returncode == 0
+        for split in ("train", "val"):
+            r, out = det_dir(d, "--split", split, out=split)
+            assert r.returncode == 0, r.stderr
+            det: dict[tuple[str, str, int], list[float]] = {}
+            for name in os.listdir(out):
+                video = name.removeprefix("jaad_").removesuffix("_detections.csv")
+                for row in read_det(os.path.join(out, name)):
+                    det[video, row["id"], int(row["frame"])] = [float(row[c]) for c in "xywh"]
+            samples = read_like_public(os.path.join(d, "out", f"jaad_{split}_3_2_2.csv"))
+            assert len(samples) == len(EXPECTED[split]), samples
+            for s in samples:
+                video = "video_" + s["scenefolderpath"][0].split("/")[-1]
+                frames = [int(f.removesuffix(".png")) for f in s["filename"]]
+                peds = {p for v, p, _ in det if v == video}
+                assert any([det.get((video, p, f)) for f in frames] == s["bounding_box"] for p in peds), s
+
+
+def test_detections_split_selection_and_refusals():
+    with tempfile.TemporaryDirectory() as d:
+        write_archive(os.path.join(d, "jaad_annotations.tar.xz"))
+        # --videos alone: any train or val video, by name or number; nothing else is written.
+        r, out = det_dir(d, "--videos", "video_0002", "4")
+        assert r.returncode == 0, r.stderr
+        assert sorted(os.listdir(out)) == ["jaad_video_0002_detections.csv", "jaad_video_0004_detections.csv"]
+        out = os.path.join(d, "det")
+        before = contents(out)
+        refused = [
+            (["--split", "val", "--videos", "video_0002"], "--videos video_0002 is a train video, not val"),
+            (["--videos", "video_0312"], "video_0312: one of the withheld test videos video_0312-video_0346"),
+            (["--videos", "video_0009"], "--videos video_0009: no such video in the archive"),
+            (["--videos", "video_0004", "video_0009"], "--videos video_0009: no such video"),
+        ]
+        for extra, message in refused:
+            r, _ = det_dir(d, *extra)
+            assert r.returncode == 1 and message in r.stderr, (extra, r.stderr)
+            assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        # The public ratios of 346: the five videos are all train, so the default val split is empty.
+        r = run_det("--data-dir", d, "--out-dir", out)
+        assert r.returncode == 1 and "the val split holds none of the archive's 5 videos" in r.stderr, r.stderr
+        assert contents(out) == before, os.listdir(out)
+        # The reader's refusals: an archive holding a withheld test video, or more videos than train + val.
+        write_archive(os.path.join(d, "jaad_annotations.tar.xz"), {"video_0001": VIDEOS["video_0001"],
+                                                                     "video_0312": VIDEOS["video_0004"]})
+        r, out2 = det_dir(d, "--videos", "video_0001", out="w")
+        assert r.returncode == 1 and "video_0312, one of the withheld test videos" in r.stderr, r.stderr
+        assert not os.path.exists(out2)
+        write_archive(os.path.join(d, "jaad_annotations.tar.xz"), dict(VIDEOS, video_0006=VIDEOS["video_0004"]))
+        r, out2 = det_dir(d, "--split", "train", out="w")
+        assert r.returncode == 1 and "video_0006... would be test videos" in r.stderr, r.stderr
+        assert not os.path.exists(out2)
+        # Two tracks of one old_id with a box at the same frame: replay would refuse the id twice in a frame.
+        dup = {"video_0001": VIDEOS["video_0001"] + [ped("0_1_9b", "pedestrian1", walker([3], 5, 0, 5, 0, 9, 9))]}
+        write_archive(os.path.join(d, "jaad_annotations.tar.xz"), dup)
+        r, out2 = det_dir(d, "--split", "train", out="w")
+        assert r.returncode == 1 and "video_0001: pedestrian1 has two boxes at frame 3" in r.stderr, r.stderr
+        assert not os.path.exists(out2)
+        r, _ = det_dir(os.path.join(d, "nowhere"))
+        assert r.returncode == 1 and "no annotations archive" in r.stderr and "Traceback" not in r.stderr
+        # An --out-dir that is a file: an error, the file untouched.
+        write_archive(os.path.join(d, "jaad_annotations.tar.xz"))
+        a_file = os.path.join(out, "jaad_video_0002_detections.csv")
+        r = run_det("--data-dir", d, "--out-dir", a_file, *SPLIT_ARGS)
+        assert r.returncode == 1 and "exists and is not a directory" in r.stderr, r.stderr
+        assert contents(out) == before
+        # $BBOXPRED_DATA/jaad is the default --data-dir; without it, --data-dir is required.
+        os.makedirs(os.path.join(d, "env", "jaad"))
+        os.replace(os.path.join(d, "jaad_annotations.tar.xz"), os.path.join(d, "env", "jaad", ARCHIVE_NAME))
+        r = run_det("--out-dir", os.path.join(d, "env", "out"), *SPLIT_ARGS, data=os.path.join(d, "env"))
+        assert r.returncode == 0 and len(os.listdir(os.path.join(d, "env", "out"))) == 2, r.stderr
+        bad_options = [
+            ["--out-dir", out],                                            # no --data-dir, BBOXPRED_DATA unset
+            ["--data-dir", d],                                             # no --out-dir
+            ["--data-dir", d, "--out-dir", out, "--split", "test"],
+            ["--data-dir", d, "--out-dir", out, "--video-fps", "0"],
+            ["--data-dir", d, "--out-dir", out, "--video-fps", "nan"],
+            ["--data-dir", d, "--out-dir", out, "--video-fps", "-30"],
+            ["--data-dir", d, "--out-dir", out, *SPLIT_ARGS, "--train-ratio", "0.9"],
+            ["--data-dir", d, "--out-dir", out, "--box-margin", "-1"],
+            ["--data-dir", d, "--out-dir", out, "--videos"],
+        ]
+        for bad in bad_options:
+            r = run_det(*bad)
+            assert r.returncode == 2 and "error:" in r.stderr and "Traceback" not in r.stderr, (bad, r.stderr)
+        assert sorted(os.listdir(out)) == sorted(before) and not any(".tmp" in n for n in os.listdir(out))
+        help_text = run_det("--help").stdout
+        assert "29.97" in help_text and "default 30" in help_text, help_text
+
+
+def test_detections_real_archive_when_available():
+    """With $BBOXPRED_DATA/jaad, a val video's stream; with $BBOXPRED_CLI (a bboxpred binary), replayed."""
+    data = os.environ.get("BBOXPRED_DATA")
+    if not data or not os.path.isfile(os.path.join(data, "jaad", ARCHIVE_NAME)):
+        print("     (BBOXPRED_DATA/jaad not available: skipped)")
+        return
+    with tempfile.TemporaryDirectory() as d:
+        r = run_det("--out-dir", d, "--videos", "video_0244", data=data)
+        assert r.returncode == 0, r.stderr
+        assert "video_0244_detections.csv: 743 detections, 4 pedestrians, frames 0..239" in r.stdout, r.stdout
+        r = run_det("--out-dir", d, "--split", "train", "--videos", "video_0244", data=data)
+        assert r.returncode == 1 and "is a val video, not train" in r.stderr, r.stderr
+        cli = os.environ.get("BBOXPRED_CLI")
+        if not cli or not os.access(cli, os.X_OK):
+            print("     (BBOXPRED_CLI not set: the replay is skipped)")
+            return
+        pred = os.path.join(d, "pred.csv")
+        r = subprocess.run([cli, "replay", "--weights", os.path.join(ROOT, "weights", "pvlstm_jaad_16x16.safetensors"),
+                            "--detections", os.path.join(d, "jaad_video_0244_detections.csv"), "--output", pred],
+                           capture_output=True, text=True)
+        # Four gapless tracks of 240, 240, 240 and 23 frames: each predicted from its 16th frame on.
+        assert r.returncode == 0 and "743 detections, 240 frames, 683 predictions at 30 fps" in r.stderr, r.stderr
+        with open(pred, newline="") as f:
+            assert sum(1 for _ in csv.DictReader(f)) == 683
 
 
 def main(argv: list[str]) -> int:
