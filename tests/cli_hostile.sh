@@ -616,4 +616,38 @@ if [ $st -eq 1 ] && grep -q "out\.csv: write error: File too large" "$tmp/stderr
    [ "$(ls -a "$tmp" | grep -c '^\.out\.csv\..*\.tmp$')" -eq 0 ]; then ok "ulimit -f: a named write error, the output untouched"
 else bad "ulimit -f: exit $st $(cat "$tmp/stderr.err")"; fi
 
+# --- hostile streams for replay (docs/streaming.md) ---------------------------------
+eth=$here/weights/pvlstm_ethucy_8x12.safetensors
+det() { printf 'timestamp,id,x,y,z,w,h,d\n%b' "$2" > "$tmp/$1.csv"; }
+det good '0,a,0,0,1,1,1,1\n0.4,a,0.1,0,1,1,1,1\n'
+replay() { echo replay --weights "$eth" --detections "$tmp/$1.csv" --output "$tmp/out.csv"; }
+det back '0,a,0,0,1,1,1,1\n0.8,a,0,0,1,1,1,1\n0.4,b,0,0,1,1,1,1\n'
+check "replay: a decreasing timestamp names the row" 1 'back\.csv:4: row 2, column .timestamp.: timestamp 0\.4 is before the previous row.s, 0\.8' -- $(replay back)
+det twice '0,a,0,0,1,1,1,1\n0,b,0,0,1,1,1,1\n0,a,1,0,1,1,1,1\n'
+check "replay: an id twice in a frame names both rows" 1 "twice\.csv:4: row 2, column .id.: id 'a' is twice in the frame at timestamp 0 \(first at row 0\)" -- $(replay twice)
+det nanbox '0,a,0,nan,1,1,1,1\n'
+check "replay: a non-finite box names the cell" 1 'nanbox\.csv:2: row 0, column .y.: non-finite' -- $(replay nanbox)
+det nantime 'nan,a,0,0,1,1,1,1\n'
+check "replay: a non-finite timestamp names the cell" 1 'nantime\.csv:2: row 0, column .timestamp.: non-finite' -- $(replay nantime)
+printf 'timestamp,id,x,y,w,h\n0,a,0,0,1,1\n' > "$tmp/twod.csv"
+check "replay: 2D columns for a 3D model name the missing column" 1 "twod\.csv.*'z'" -- $(replay twod)
+det ovf '0,a,0,1,10,0.6,1.7,0.7\n0.4,a,0.1,1,10,0.6,1.7,0.7\n0.8,a,0.2,1,10,0.6,1.7,0.7\n1.2,a,0.3,1,10,0.6,1.7,0.7\n'
+check "replay: an overflowing prediction names the row and id" 1 "ovf\.csv: row 3 \(id 'a', timestamp 1\.2\): the prediction overflows" -- \
+  replay --weights "$tmp/overflow.safetensors" --detections "$tmp/ovf.csv" --output "$tmp/out.csv" --fps 2.5
+"$py" -c "print('timestamp,id,x,y,z,w,h,d'); print('0,' + 'i' * 300 + ',0,0,1,1,1,1')" > "$tmp/longid.csv"
+check "replay: an id over 256 bytes is refused" 1 'longid\.csv:2: row 0, column .id.: an id of 300 bytes, over the limit of 256' -- $(replay longid)
+det three '0,a,0,0,1,1,1,1\n0,b,0,0,1,1,1,1\n0,c,0,0,1,1,1,1\n'
+check "replay: a frame beyond --max-tracks" 1 'three\.csv:4: row 2, column .id.: a frame of more than 2 detections' -- $(replay three) --max-tracks 2
+det newtrack '0,a,0,0,1,1,1,1\n0,b,0,0,1,1,1,1\n0.4,c,0,0,1,1,1,1\n'
+check "replay: a new track beyond --max-tracks names its row" 1 "newtrack\.csv: row 2 \(id 'c', timestamp 0\.4\): a new track beyond the capacity of 2" -- $(replay newtrack) --max-tracks 2
+det header ''
+check "replay: a header alone" 1 'header\.csv: no data rows' -- $(replay header)
+check "replay: --fps 0 is a usage error" 2 '--fps = .0. is not a finite positive number' -- $(replay good) --fps 0
+check "replay: --max-gap nan is a usage error" 2 '--max-gap' -- $(replay good) --max-gap nan
+check "replay: --evict-after -1 is a usage error" 2 '--evict-after' -- $(replay good) --evict-after -1
+check "replay: --history below observe" 1 'history = 4 observations cannot hold a history of observe = 8' -- $(replay good) --history 4
+check "replay: a model without fps and no --fps" 1 "no 'fps' metadata" -- replay --weights "$tmp/w.safetensors" --detections "$tmp/good.csv" --output "$tmp/out.csv"
+check "replay: the output is an input" 1 'good\.csv' -- replay --weights "$eth" --detections "$tmp/good.csv" --output "$tmp/good.csv"
+check "replay: a missing detections file" 1 'nope\.csv: cannot open' -- replay --weights "$eth" --detections "$tmp/nope.csv" --output "$tmp/out.csv"
+
 finish
