@@ -11,7 +11,7 @@
 #     (cross-compiled, run under qemu-aarch64; installs g++-aarch64-linux-gnu and
 #     qemu-user when missing),
 #   - the unit tests and the CLI suites under AddressSanitizer + UndefinedBehaviorSanitizer,
-#   - the threaded tests and `predict --threads 2` under ThreadSanitizer,
+#   - the threaded tests (the model's and the Tracker's) and `predict --threads 2` under ThreadSanitizer,
 #   - the libFuzzer harnesses of tests/fuzz (clang), 20 000 inputs each, after
 #     replaying the committed reproducers (scripts/fuzz.sh runs them longer).
 # usage: scripts/test.sh [--no-matrix] [--no-sanitizers]
@@ -79,16 +79,16 @@ cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_REL
   -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" >/dev/null
 cmake --build build-asan -j "$jobs"
 ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 BBOXPRED_SANITIZED=1 \
-  ctest --test-dir build-asan --output-on-failure -j "$jobs" -E 'live_fixtures|python_tools|jaad_tools|consumer|stream_memory' -FS live
+  ctest --test-dir build-asan --output-on-failure -j "$jobs" -E 'live_fixtures|python_tools|jaad_tools|consumer|stream_memory|replay_memory' -FS live
 
 stage "tsan"
 tsan="-fsanitize=thread -fno-omit-frame-pointer"
 cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$sanopt" \
   -DBBOXPRED_BUILD_CLI=ON -DBBOXPRED_BUILD_EXAMPLES=OFF \
   -DBBOXPRED_BUILD_BENCHMARKS=OFF -DCMAKE_CXX_FLAGS="$tsan" -DCMAKE_EXE_LINKER_FLAGS="$tsan" >/dev/null
-cmake --build build-tsan -j "$jobs" --target test_pvlstm bboxpred
+cmake --build build-tsan -j "$jobs" --target test_pvlstm test_tracker bboxpred
 export TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1"
-(cd tests && ../build-tsan/tests/test_pvlstm -tc='*thread*')
+(cd tests && ../build-tsan/tests/test_pvlstm -tc='*thread*' && ../build-tsan/tests/test_tracker -tc='*thread*')
 bash tests/cli_threads.sh build-tsan/cli/bboxpred
 
 stage "fuzz"

@@ -80,6 +80,14 @@ if(TARGET bboxpred)
   set_tests_properties(stream_memory PROPERTIES ENVIRONMENT "PYTHON=${BBOXPRED_PYTHON}" RUN_SERIAL TRUE)
 endif()
 
+# replay streams: its peak memory over 10^6 detections with track churn stays under 64 MB.
+if(TARGET bboxpred)
+  add_test(NAME replay_memory COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/replay_memory.sh $<TARGET_FILE:bboxpred>
+                                      --rows 1000000 --max-rss-mb 64
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(replay_memory PROPERTIES ENVIRONMENT "PYTHON=${BBOXPRED_PYTHON}" RUN_SERIAL TRUE)
+endif()
+
 # The Python module's pytest suite (BBOXPRED_BUILD_PYTHON=ON); 77 (skipped) when pybind11
 # was not found or pytest / numpy do not import.
 if(BBOXPRED_BUILD_PYTHON)
