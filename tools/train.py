@@ -69,7 +69,7 @@ Crossing imbalance (2D, issue 31): about a tenth of the training samples cross, 
 public loss learns "not crossing" everywhere. --crossing-pos-weight W (or auto: the
 not-crossing / crossing ratio of the training set's future steps) weighs the crossing
 steps' BCE terms by W; --balanced-sampling draws the batches so that crossing samples
-are half of them. The validation loss stays the unweighted one. Every epoch also logs
+are half of them; --augment-hflip mirrors half of the training windows left-right. The validation loss stays the unweighted one. Every epoch also logs
 the intention (the last step's P(crossing) against label) as a binary classifier:
 intent_auc, intent_ap (sklearn), and at the threshold that maximises the balanced
 accuracy on that split (intent_threshold; best_threshold says how it is chosen)
@@ -255,6 +255,15 @@ def augment(boxes: torch.Tensor, observe: int, max_angle: float, max_shift: floa
         out[:, :, 3:] = boxes[:, :, 3:] * factor[:, None, None]
     out[:, :, 0] = pivot[:, :1] + c * dx - s * dz + shift[:, :1]
     out[:, :, 2] = pivot[:, 1:] + s * dx + c * dz + shift[:, 1:]
+    return out
+
+
+def hflip_2d(boxes: torch.Tensor, width: float, gen: torch.Generator) -> torch.Tensor:
+    """2D: mirror half of the windows left-right in the image, x -> width - x (centre x of
+    every box; sizes stay). A crossing stays a crossing in the mirror image."""
+    flip = torch.rand(boxes.shape[0], generator=gen) < 0.5
+    out = boxes.clone()
+    out[flip, :, 0] = width - boxes[flip, :, 0]
     return out
 
 
@@ -467,6 +476,8 @@ class Trainer:
             if a.augment:
                 boxes = augment(boxes, a.observe, math.radians(a.augment_angle_deg), a.augment_shift, gen,
                                 a.augment_reflect, getattr(a, "augment_scale", 0.0))
+            if self.two_d and getattr(a, "augment_hflip", False):
+                boxes = hflip_2d(boxes, a.image_wh[0], gen)
             labels = None if train.labels is None else train.labels[idx]
             opt.zero_grad(set_to_none=True)
             sl, al, _, _ = (self.losses_2d(boxes, labels, self.pos_weight) if self.two_d
@@ -522,12 +533,12 @@ RECIPE = ("observe", "predict", "fps", "attribute", "attr_target", "plstm", "hid
           "decoder", "clamp", "monitor", "batch_size", "lr", "lr_factor", "lr_patience", "lr_threshold",
           "grad_clip", "augment", "augment_angle_deg", "augment_shift", "augment_reflect", "input_frame",
           "seed", "threads", "task", "hardtanh_limit", "image_size", "lr_scheduler", "augment_scale",
-          "crossing_pos_weight", "balanced_sampling")
+          "crossing_pos_weight", "balanced_sampling", "augment_hflip")
 # Options added after checkpoints were written: a checkpoint without one had the default
 # (task: see check_resumable).
 RECIPE_DEFAULTS = {"augment_reflect": False, "input_frame": "absolute", "hardtanh_limit": None,
                    "image_size": None, "lr_scheduler": "plateau", "augment_scale": 0.0,
-                   "crossing_pos_weight": None, "balanced_sampling": False}
+                   "crossing_pos_weight": None, "balanced_sampling": False, "augment_hflip": False}
 # Monitors that are maximised (2D intention): see monitor_score.
 MAXIMISED = ("intent_auc", "intent_bacc")
 
@@ -802,7 +813,8 @@ def run(args: argparse.Namespace) -> int:
         "attr_target": attr_target, "model": "P-LSTM" if args.plstm else "PV-LSTM",
         **({"task": args.task, "hardtanh_limit": args.hardtanh_limit, "image_size": args.image_size,
             "lr_scheduler": args.lr_scheduler, "crossing_pos_weight": pos_weight,
-            "crossing_pos_weight_option": args.crossing_pos_weight, "balanced_sampling": args.balanced_sampling}
+            "crossing_pos_weight_option": args.crossing_pos_weight, "balanced_sampling": args.balanced_sampling,
+            "augment_hflip": args.augment_hflip}
            if two_d else {}),
         "environment": {k: os.environ[k] for k in ("LD_LIBRARY_PATH", "OPENBLAS_NUM_THREADS") if k in os.environ},
         "final": {k: v for k, v in last_record.items() if k.startswith(("train_", "val_"))},
@@ -913,6 +925,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--balanced-sampling", action="store_true",
                    help="2D task: draw training batches with replacement, crossing and not-crossing samples "
                         "(label) equally likely")
+    p.add_argument("--augment-hflip", action="store_true",
+                   help="2D task: mirror half of the training windows left-right (x -> image width - x)")
     p.add_argument("--input-frame", choices=INPUT_FRAMES, default="absolute",
                    help="frame of the boxes the model sees: absolute (the public code) or last_observed (each "
                         "track relative to its last observed centre; written to the weights metadata)" + d)
@@ -960,8 +974,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             p.error("--hardtanh-limit and --image-size are for the 2D task")
         if a.fps is None:
             p.error("the following arguments are required: --fps")
-        if a.crossing_pos_weight is not None or a.balanced_sampling:
-            p.error("--crossing-pos-weight and --balanced-sampling are for the 2D task")
+        if a.crossing_pos_weight is not None or a.balanced_sampling or a.augment_hflip:
+            p.error("--crossing-pos-weight, --balanced-sampling and --augment-hflip are for the 2D task")
         if a.monitor in MAXIMISED:
             p.error(f"--monitor {a.monitor} is for the 2D task")
         a.decoder = a.decoder or "last_velocity"
