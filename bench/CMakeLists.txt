@@ -7,4 +7,5 @@ foreach(src ${BBOXPRED_BENCH_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE bboxpred_programs benchmark::benchmark
                         benchmark::benchmark_main)
+  target_compile_definitions(${name} PRIVATE BBOXPRED_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endforeach()

@@ -3,7 +3,8 @@
 # measures the accuracy cost of BF16 weights and the whole-process overhead of
 # `bboxpred predict`, times the target rows on each kernel (a second build, DIR-generic,
 # configured with -DBBOXPRED_NATIVE=OFF, on every run-time kernel this CPU has), and
-# writes docs/benchmarks.md and docs/benchmarks_latency.png. The shapes: 3D (H 64 to 512,
+# writes docs/benchmarks.md and docs/benchmarks_latency.png (and, last, its streaming
+# section: scripts/bench_replay.sh). The shapes: 3D (H 64 to 512,
 # observe 4 / predict 4 with the attribute head; H 512 observe 15 / predict 60) and the
 # 2D task (H 512, observe 16 / predict 16, crossing head, hardtanh velocities fed back),
 # each on bboxpred, PyTorch and ONNX Runtime with the same weights and tracks. The int8
@@ -253,3 +254,5 @@ set -- "$@" --detail "$TORCH1_CMD" --detail "$TORCH2_CMD" \
 [ -e docs/bf16-accuracy.md ] && set -- "$@" --int8-accuracy docs/bf16-accuracy.md
 [ "$QUICK" = 1 ] && set -- "$@" --quick
 "$PYTHON" tools/bench_report.py "$@"
+# The streaming section (its own markers in docs/benchmarks.md, kept by bench_report.py).
+bash scripts/bench_replay.sh --build-dir "$BUILD"

@@ -23,7 +23,6 @@ import datetime
 import json
 import os
 import platform
-import re
 import shlex
 import statistics
 import subprocess
@@ -36,6 +35,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import metrics_ref  # noqa: E402
+import report_md  # noqa: E402
 
 import bboxpred  # noqa: E402
 
@@ -199,19 +199,6 @@ def markdown(r: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def splice(path: str, section: str) -> None:
-    text = open(path).read() if os.path.exists(path) else ""
-    pattern = re.compile(re.escape(BEGIN) + ".*?" + re.escape(END) + "\n?", re.S)
-    if pattern.search(text):
-        text = pattern.sub(lambda _: section, text)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
-
-
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", required=True, help="bench_torch.py make-data's directory (pvlstm_h512.safetensors)")
@@ -257,7 +244,7 @@ def main(argv: list[str]) -> int:
             json.dump(r, f, indent=1)
     section = markdown(r)
     if args.md:
-        splice(args.md, section)
+        report_md.splice(args.md, section, BEGIN, END)
     sys.stdout.write(section)
     return 0
 

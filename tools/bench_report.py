@@ -785,7 +785,7 @@ def plot(path: str, cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], ca
 
 # Sections other scripts generate into the same file (scripts/bench_python.sh), each
 # between its markers: carried over as they are, so that one run does not erase another's.
-KEPT_SECTIONS = ("bench_python.py",)
+KEPT_SECTIONS = ("bench_python.py", "replay_report.py")
 
 
 def kept_sections(path: str) -> str:

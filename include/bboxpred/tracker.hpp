@@ -96,6 +96,9 @@ class TrackerFrame {
     const auto p = out_.crossing.col(i * horizon_ + horizon_ - 1);
     return p(1) > p(0) ? 1 : 0;
   }
+  /// The histories the predictions came from: D x (size() * observe), pedestrian-major,
+  /// on the model's time base (each track's points t - kΔ, k = T-1 .. 0).
+  auto observed() const { return batch_.leftCols(n_ * observe_); }
   /// The ids dropped by eviction in this update (before its observations were added).
   const std::vector<std::int64_t>& evicted() const { return evicted_; }
 
@@ -103,7 +106,8 @@ class TrackerFrame {
   template <typename, int>
   friend class Tracker;
   double timestamp_ = 0, delta_ = 0;
-  Eigen::Index n_ = 0, horizon_ = 0;
+  Eigen::Index n_ = 0, horizon_ = 0, observe_ = 0;
+  TrackBatch<Scalar> batch_;  // D x capacity * T
   std::vector<std::int64_t> ids_, evicted_;
   Prediction<Scalar> out_;  // sized for the capacity
 };
@@ -172,7 +176,7 @@ class Tracker {
   std::vector<double> times_, lastSeen_;
   std::vector<Eigen::Index> head_, count_;
   std::vector<std::int64_t> slotId_;
-  TrackBatch<Scalar> obs_, batch_;
+  TrackBatch<Scalar> obs_;
   std::vector<int> free_, live_, frameSlot_;
   std::vector<std::int64_t> sorted_;
   detail::IdTable table_;
@@ -245,7 +249,8 @@ void Tracker<Scalar_, Hidden>::allocate() {
   frameSlot_.reserve(cap);
   sorted_.reserve(cap);
   table_ = detail::IdTable(cap);
-  batch_.setZero(D_, capacity_ * T_);
+  frame_.batch_.setZero(D_, capacity_ * T_);
+  frame_.observe_ = T_;
   frame_.out_.boxes.setZero(D_, capacity_ * H_);
   frame_.out_.attributes.setZero(3, c.attribute() ? capacity_ * H_ : 0);
   frame_.out_.crossing.setZero(2, c.crossing() ? capacity_ * H_ : 0);

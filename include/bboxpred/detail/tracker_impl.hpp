@@ -115,7 +115,7 @@ void Tracker<Scalar_, Hidden>::observe(double t, const std::int64_t* ids, Eigen:
     }
 }
 
-// Writes slot's history at t into batch_ columns c0 .. c0 + T - 1; false (nothing
+// Writes slot's history at t into the frame's batch columns c0 .. c0 + T - 1; false (nothing
 // meaningful written) when its observations do not reach back to t - (T - 1)Δ.
 template <typename Scalar_, int Hidden>
 bool Tracker<Scalar_, Hidden>::history(int slot, double t, Eigen::Index c0) {
@@ -125,7 +125,7 @@ bool Tracker<Scalar_, Hidden>::history(int slot, double t, Eigen::Index c0) {
   for (Eigen::Index k = T_ - 1; k >= 0; --k) {
     const double g = k ? t - double(k) * delta_ : t;
     while (j + 1 < m && time(slot, j + 1) <= g + tolerance_) ++j;
-    auto out = batch_.col(c0 + T_ - 1 - k);
+    auto out = frame_.batch_.col(c0 + T_ - 1 - k);
     if (g - time(slot, j) <= tolerance_) {
       out = box(slot, j);
     } else {  // time(j) < g < time(j + 1)
@@ -147,7 +147,7 @@ void Tracker<Scalar_, Hidden>::predict(double t) {
   Prediction<Scalar>& out = frame_.out_;
   PredictionRef<Scalar> ref{out.boxes.leftCols(cols), out.attributes.leftCols(out.attributes.cols() ? cols : 0),
                             out.crossing.leftCols(out.crossing.cols() ? cols : 0)};
-  model_->predict(batch_.leftCols(n * T_), T_, H_, ws_, ref);
+  model_->predict(frame_.batch_.leftCols(n * T_), T_, H_, ws_, ref);
   // Finite inputs near the scalar's range can overflow inside the network: an Error
   // naming the id, never a non-finite box handed on.
   for (Eigen::Index i = 0; i < n; ++i)
