@@ -1,2 +1,4 @@
 add_executable(predict_track predict_track.cpp)
 target_link_libraries(predict_track PRIVATE bboxpred_programs)
+add_executable(track_stream track_stream.cpp)
+target_link_libraries(track_stream PRIVATE bboxpred_programs)
