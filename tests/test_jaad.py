@@ -7,6 +7,9 @@ pedestrians, crossing while observed and after, a frame gap, an 'irrelevant' val
 here, and the CSV is read back by a port of the public dataset class's from_file path
 and __getitem__ (datasets/jaad.py: pandas read_csv + literal_eval, here csv + ast).
 Needs numpy, not pandas (when pandas is installed, its reading is compared as well).
+The split: synthetic videos after train + val give the test CSV (also under the default
+ratios, on 313 crafted videos: no real test video is used); the same annotations as a
+JAAD clone's annotations/ directory give the archive's bytes.
 The same archive gives tools/jaad_to_detections.py's per-video streams for `bboxpred
 replay`: rows, order, centres, timestamps, the split selection and the refusals; with
 $BBOXPRED_DATA (and $BBOXPRED_CLI, a bboxpred binary), a real val video is replayed.
@@ -19,6 +22,7 @@ import csv
 import io
 import os
 import random
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -268,27 +272,134 @@ def test_public_getitem_port_reads_the_csv():
             assert df.to_dict("records") == read_like_public(path), split
 
 
-def test_split_by_sorted_video_order_and_the_withheld_videos():
+def write_clone(path: str, videos: dict[str, list[dict]] | None = None, extra: dict[str, bytes] | None = None) -> None:
+    """A JAAD clone's layout (the directory the public preprocessor's --data_path names): annotations/<video>.xml
+    beside the other annotation directories and files, which the tool does not read."""
+    files = {f"annotations/{v}.xml": video_xml(v, t, *SIZES.get(v, (1920, 1080))).encode()
+             for v, t in (VIDEOS if videos is None else videos).items()}
+    files["annotations_attributes/video_0001_attributes.xml"] = b"<ped_attributes/>"
+    files["jaad_data.py"] = b"# the dataset's interface\n"
+    files.update(extra or {})
+    for name, data in files.items():
+        os.makedirs(os.path.dirname(os.path.join(path, name)), exist_ok=True)
+        with open(os.path.join(path, name), "wb") as f:
+            f.write(data)
+
+
+# Two videos after train + val (3 + 2 of the synthetic split): the test split. video_0006 holds
+# video_0002's tracks, video_0007 video_0001's; the IDs restart at 1 in the test split.
+WITH_TEST = dict(VIDEOS, video_0006=VIDEOS["video_0002"], video_0007=VIDEOS["video_0001"])
+EXPECTED_TEST = [expected_sample(1, "video_0006", E, 2, 0.0), expected_sample(2, "video_0007", A, 0, 0.0),
+                 expected_sample(2, "video_0007", A, 2, 1.0), expected_sample(4, "video_0007", D, 0, 0.0)]
+
+
+def test_split_by_sorted_video_order_and_the_test_split():
     with tempfile.TemporaryDirectory() as d:
-        # Six videos where 3 + 2 are train + val: the sixth would be a test video.
-        six = dict(VIDEOS, video_0006=VIDEOS["video_0004"])
-        write_archive(os.path.join(d, "jaad_annotations.tar.xz"), six)
+        out = os.path.join(d, "out")
+        # Seven videos where 3 + 2 are train + val: the sixth and seventh are the test split, written
+        # as jaad_test_*.csv; train and val are as without them.
+        write_archive(os.path.join(d, "jaad_annotations.tar.xz"), WITH_TEST)
         r = convert(d)
-        assert r.returncode == 1 and "video_0006... would be test videos" in r.stderr, r.stderr
-        assert "Traceback" not in r.stderr and not os.path.exists(os.path.join(d, "out"))
-        # A withheld test video of the real data (0312-0346) is refused by name.
+        assert r.returncode == 0, r.stderr
+        assert sorted(os.listdir(out)) == ["jaad_test_3_2_2.csv", "jaad_train_3_2_2.csv", "jaad_val_3_2_2.csv"]
+        for split, want in dict(EXPECTED, test=EXPECTED_TEST).items():
+            got = read_like_public(os.path.join(out, f"jaad_{split}_3_2_2.csv"))
+            assert got == want, (split, got, want)
+        assert "test    2 videos (video_0006..video_0007)" in r.stdout, r.stdout
+        assert "splits written: train, val, test\n" in r.stdout, r.stdout
+        assert r.stderr == "", r.stderr
+        # The public __getitem__ port reads the test file as the others.
+        test = read_like_public(os.path.join(out, "jaad_test_3_2_2.csv"))
+        assert getitem(test[2], OBS, PRED)[5] == 1.0
+        # Without test videos: train and val, and the line says why no test file was written; a test
+        # file of an earlier run is left alone, with a note naming it.
+        write_archive(os.path.join(d, "jaad_annotations.tar.xz"))
+        r = convert(d)
+        assert r.returncode == 0, r.stderr
+        assert "splits written: train, val; not written: test (no video after the first 3 + 2 = 5; the " \
+               "annotations hold 5 videos)" in r.stdout, r.stdout
+        assert "jaad_test_3_2_2.csv is left from an earlier run: no test video here" in r.stderr, r.stderr
+        assert read_like_public(os.path.join(out, "jaad_test_3_2_2.csv")) == EXPECTED_TEST
+        # The public ratios of 346: the first 242 train; with the five videos, all are train.
+        shutil.rmtree(out)
+        r = run_tool("--data-dir", d, "--out-dir", out, *SETTING)
+        assert r.returncode == 0, r.stderr
+        assert os.listdir(out) == ["jaad_train_3_2_2.csv"], os.listdir(out)
+        assert "5 videos, fewer than train + val = 242 + 69" in r.stderr, r.stderr
+        assert "splits written: train; not written: val (no video after the first 242; the annotations hold " \
+               "5 videos), test (no video after the first 242 + 69 = 311" in r.stdout, r.stdout
+        assert len(read_rows(os.path.join(out, "jaad_train_3_2_2.csv"))) == 6
+        # A video numbered as one of the full dataset's test videos (0312-0346) but in train by position
+        # (videos are missing before it), as the public split by position puts it: used, with a note.
+        shutil.rmtree(out)
         write_archive(os.path.join(d, "jaad_annotations.tar.xz"), {"video_0001": VIDEOS["video_0001"],
                                                                      "video_0312": VIDEOS["video_0004"]})
-        r = run_tool("--data-dir", d, "--out-dir", os.path.join(d, "out"))
-        assert r.returncode == 1 and "video_0312, one of the withheld test videos" in r.stderr, r.stderr
-        assert not os.path.exists(os.path.join(d, "out"))
-        # The public ratios of 346: the first 242 train; with the five videos, all are train.
-        write_archive(os.path.join(d, "jaad_annotations.tar.xz"))
-        r = run_tool("--data-dir", d, "--out-dir", os.path.join(d, "out"), *SETTING)
+        r = run_tool("--data-dir", d, "--out-dir", out)
         assert r.returncode == 0, r.stderr
-        assert os.listdir(os.path.join(d, "out")) == ["jaad_train_3_2_2.csv"], os.listdir(os.path.join(d, "out"))
-        assert "5 videos, fewer than train + val = 242 + 69" in r.stderr, r.stderr
-        assert len(read_rows(os.path.join(d, "out", "jaad_train_3_2_2.csv"))) == 6
+        assert "video_0312, a test video of the full dataset, falls into train here" in r.stderr, r.stderr
+        assert "train   2 videos (video_0001..video_0312)" in r.stdout, r.stdout
+
+
+def test_public_split_of_a_full_synthetic_dataset():
+    """313 synthetic videos under the default ratios: 0001-0242 train, 0243-0311 val, the rest test.
+    (Crafted tracks: not the real JAAD videos of those numbers.)"""
+    names = [f"video_{i:04d}" for i in range(1, 314)]
+    videos: dict[str, list[dict]] = {n: [] for n in names}
+    for n in ("video_0242", "video_0243", "video_0311", "video_0312", "video_0313"):
+        videos[n] = VIDEOS["video_0005"]  # G: one sample per video
+    with tempfile.TemporaryDirectory() as d:
+        write_clone(d, videos)
+        out = os.path.join(d, "out")
+        r = run_tool("--data-dir", d, "--out-dir", out, *SETTING)
+        assert r.returncode == 0, r.stderr
+        assert "train 242 videos (video_0001..video_0242)" in r.stdout, r.stdout
+        assert "val    69 videos (video_0243..video_0311)" in r.stdout, r.stdout
+        assert "test    2 videos (video_0312..video_0313)" in r.stdout, r.stdout
+        assert "splits written: train, val, test\n" in r.stdout and r.stderr == "", (r.stdout, r.stderr)
+        for split, want in (("train", ["scene/0242"]), ("val", ["scene/0243", "scene/0311"]),
+                            ("test", ["scene/0312", "scene/0313"])):
+            got = read_like_public(os.path.join(out, f"jaad_{split}_3_2_2.csv"))
+            assert [s["scenefolderpath"][0] for s in got] == want, (split, got)
+            assert [s["ID"] for s in got] == [float(i + 1) for i in range(len(want))], (split, got)
+
+
+def test_clone_directory_reads_as_the_archive():
+    """--data-dir naming a JAAD clone (annotations/*.xml) gives the archive's bytes; refusals as for it."""
+    with tempfile.TemporaryDirectory() as d:
+        arch, clone = os.path.join(d, "arch"), os.path.join(d, "JAAD")
+        os.makedirs(arch)
+        write_archive(os.path.join(arch, "jaad_annotations.tar.xz"), WITH_TEST)
+        write_clone(clone, WITH_TEST)
+        r1, r2 = convert(arch), convert(clone)
+        assert r1.returncode == 0 and r2.returncode == 0, (r1.stderr, r2.stderr)
+        assert contents(os.path.join(arch, "out")) == contents(os.path.join(clone, "out"))
+        assert len(contents(os.path.join(clone, "out"))) == 3
+        assert r2.stdout.replace(clone, arch) == r1.stdout, (r1.stdout, r2.stdout)
+        # A directory holding both: the archive is read, with a note.
+        write_clone(arch, {"video_0001": VIDEOS["video_0001"]})
+        r = convert(arch)
+        assert r.returncode == 0 and "holds both jaad_annotations.tar.xz and annotations/: reading the archive" \
+            in r.stderr, r.stderr
+        assert "splits written: train, val, test\n" in r.stdout, r.stdout
+        # Refusals: a non-.xml entry, an empty annotations/, broken XML; one line each, nothing written.
+        cases = [
+            ({"annotations/notes.txt": b"x"}, "notes.txt: not an .xml file in annotations/"),
+            ({"annotations/sub/video_0009.xml": b"x"}, "sub: not an .xml file in annotations/"),
+            ({"annotations/video_0002.xml": b"<annotations><meta>"}, "video_0002.xml: not valid XML"),
+        ]
+        for extra, message in cases:
+            bad = os.path.join(d, "bad")
+            write_clone(bad, extra=extra)
+            r = run_tool("--data-dir", bad, "--out-dir", os.path.join(bad, "out"), *SETTING, *SPLIT_ARGS)
+            assert r.returncode == 1 and message in r.stderr, (message, r.stderr)
+            assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+            assert not os.path.exists(os.path.join(bad, "out"))
+            shutil.rmtree(bad)
+        os.makedirs(os.path.join(d, "empty", "annotations"))
+        r = convert(os.path.join(d, "empty"))
+        assert r.returncode == 1 and "no annotations/*.xml files" in r.stderr, r.stderr
+        r = convert(os.path.join(d, "nowhere"))
+        assert r.returncode == 1 and "no annotations archive" in r.stderr and "or a JAAD clone" in r.stderr, r.stderr
 
 
 def test_bad_input_gives_a_clean_error_and_writes_nothing():

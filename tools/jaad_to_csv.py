@@ -5,16 +5,27 @@ Reproduces the sample selection of the public code (vita-epfl/bounding-box-predi
 2D task '2D_bounding_box-intention'): the JAAD interface's generate_database (parsing of
 annotations/*.xml), preprocess/jaad_preprocessor.py (per-video rows, the split by video
 order) and the dataset class datasets/jaad.py (windows, drops, labels), which writes
-jaad_<split>_<input>_<output>_<stride>.csv. The archive jaad_annotations.tar.xz is read
-in place (nothing is extracted).
+jaad_<split>_<input>_<output>_<stride>.csv.
+
+Input (--data-dir): either a directory holding jaad_annotations.tar.xz (this project's
+archive, read in place: nothing is extracted), or a clone of the JAAD repository
+(ykotseruba/JAAD), i.e. a directory holding annotations/<video>.xml, the directory the
+public preprocessor's --data_path names. When a directory holds both, the archive is
+read (with a note). Only annotations/ is read.
 
 Selection, step by step, as the public code does it:
 - Videos: every annotations/<video>.xml, in sorted name order. The first
   int(--train-ratio * --num-videos) = int(0.7 * 346) = 242 are train, the next
-  int(--val-ratio * 346) = 69 val, the rest test (346 is the public preprocessor's
-  constant, not the number of files present). The test videos (0312-0346) are withheld
-  from the data on purpose: no test CSV is written, and the tool refuses an archive that
-  holds a withheld video or more videos than train + val.
+  int(--val-ratio * 346) = 69 val, every later one test (346 is the public
+  preprocessor's constant, not the number of files present; its --test_ratio is not
+  used). With the full dataset the test videos are 0312-0346. This project's data
+  withholds them on purpose, so from it only the train and val CSVs come; given
+  annotations that hold test videos, the test split is written too, as
+  jaad_test_<input>_<output>_<stride>.csv, by the same rules (the public dataset class
+  with dtype 'test'; the public test.py itself scores the val split). A split without
+  videos is not written; the tool prints which splits it wrote and why any was not. The
+  split is by position, as there: with videos missing, a video of the full dataset's
+  test range can fall into train or val (a note names it).
 - Tracks: a track's id and old_id are those of its first box; tracks are kept by id, a
   later track with the same id replacing an earlier one. Behaviour pedestrians are the
   tracks whose old_id contains 'pedestrian' (in JAAD, the ids ending in 'b'); only they
@@ -55,7 +66,8 @@ than --box-margin pixels outside its video's frame, or with xbr < xtl or ybr < y
 error (JAAD's own boxes overshoot by at most 1 pixel).
 
 Prints, per split, the samples (crossing / not), the pedestrians, the windows spanning a
-frame gap, and the mean per-frame speed of the box centres in pixels.
+frame gap, and the mean per-frame speed of the box centres in pixels; then the splits
+written.
 """
 from __future__ import annotations
 
@@ -74,8 +86,11 @@ ARCHIVE = "jaad_annotations.tar.xz"
 CROSS_VALUES: dict[str, int] = {"not-crossing": 0, "crossing": 1, "irrelevant": -1}
 COLUMNS: tuple[str, ...] = ("ID", "bounding_box", "future_bounding_box", "scenefolderpath", "filename",
                             "crossing_obs", "crossing_true", "label")
-# The public code's test videos: not in the provided data, on purpose (data README).
+# The public code's test videos of the full dataset: not in this project's data, on purpose
+# (data README). read_archive and split_videos refuse them unless asked (jaad_to_detections.py
+# keeps refusing them); this tool writes them as the test split.
 WITHHELD = range(312, 347)
+ANNOTATIONS = "annotations"
 PROG = "jaad_to_csv.py"
 
 
@@ -169,8 +184,22 @@ def parse_video(where: str, data: bytes, margin: float) -> list[Track]:
     return [tr for tr in by_id.values() if tr is not None]
 
 
-def read_archive(path: str, margin: float) -> dict[str, list[Track]]:
-    """Video id -> behaviour pedestrians, in sorted video order, from annotations/ of the archive."""
+def _video_of(where: str, name: str, allow_test: bool) -> str:
+    """The video id of annotations/<name> (its name up to the first '.', as the JAAD interface takes it)."""
+    if not name.endswith(".xml"):
+        raise InputError(f"{where}: not an .xml file in annotations/")
+    video = name.split(".")[0]
+    num = re.fullmatch(r"video_(\d+)", video)
+    if not allow_test and num and int(num.group(1)) in WITHHELD:
+        raise InputError(f"{where}: holds {video}, one of the withheld test videos "
+                         f"video_{WITHHELD[0]:04d}-video_{WITHHELD[-1]:04d}: refusing to use it")
+    return video
+
+
+def read_archive(path: str, margin: float, allow_test: bool = False) -> dict[str, list[Track]]:
+    """Video id -> behaviour pedestrians, in sorted video order, from annotations/ of the archive.
+
+    Without allow_test, an archive holding one of the WITHHELD videos is refused."""
     if not os.path.isfile(path):
         raise InputError(f"no annotations archive {path} (--data-dir names the directory holding {ARCHIVE})")
     out: dict[str, list[Track]] = {}
@@ -179,15 +208,11 @@ def read_archive(path: str, margin: float) -> dict[str, list[Track]]:
             for m in tar:
                 parts = m.name.strip("/").split("/")
                 # annotations/<video>.xml, at the top or under one directory (a repository snapshot)
-                if len(parts) < 2 or parts[-2] != "annotations" or len(parts) > 3 or not m.isfile():
+                if len(parts) < 2 or parts[-2] != ANNOTATIONS or len(parts) > 3 or not m.isfile():
                     continue
-                video = parts[-1].split(".")[0]
                 if not parts[-1].endswith(".xml"):
                     raise InputError(f"{path}: {m.name}: not an .xml file in annotations/")
-                num = re.fullmatch(r"video_(\d+)", video)
-                if num and int(num.group(1)) in WITHHELD:
-                    raise InputError(f"{path}: holds {video}, one of the withheld test videos "
-                                     f"video_{WITHHELD[0]:04d}-video_{WITHHELD[-1]:04d}: refusing to use it")
+                video = _video_of(path, parts[-1], allow_test)
                 if video in out:
                     raise InputError(f"{path}: {video} appears twice")
                 f = tar.extractfile(m)
@@ -202,12 +227,54 @@ def read_archive(path: str, margin: float) -> dict[str, list[Track]]:
     return dict(sorted(out.items()))
 
 
-def split_videos(videos: list[str], n_train: int, n_val: int) -> dict[str, list[str]]:
-    if len(videos) > n_train + n_val:
+def read_directory(path: str, margin: float, allow_test: bool = False) -> dict[str, list[Track]]:
+    """The same from a JAAD clone's annotations/ directory (path): every entry must be a <video>.xml file."""
+    out: dict[str, list[Track]] = {}
+    try:
+        names = sorted(os.listdir(path))
+        for name in names:
+            where = os.path.join(path, name)
+            if not os.path.isfile(where):
+                raise InputError(f"{where}: not an .xml file in annotations/")
+            video = _video_of(where, name, allow_test)
+            if video in out:
+                raise InputError(f"{path}: {video} appears twice")
+            with open(where, "rb") as f:
+                out[video] = parse_video(where, f.read(), margin)
+    except OSError as e:
+        raise InputError(f"{e.filename or path}: cannot read ({e.strerror or e})") from None
+    if not out:
+        raise InputError(f"{path}: no annotations/*.xml files")
+    return dict(sorted(out.items()))
+
+
+def read_annotations(data_dir: str, margin: float, allow_test: bool = False) -> tuple[dict[str, list[Track]], str]:
+    """From --data-dir: its jaad_annotations.tar.xz, else its annotations/ directory (a JAAD clone).
+    Returns the videos and the path read."""
+    archive = os.path.join(data_dir, ARCHIVE)
+    directory = os.path.join(data_dir, ANNOTATIONS)
+    if os.path.isfile(archive):
+        if os.path.isdir(directory):
+            print(f"{PROG}: note: {data_dir} holds both {ARCHIVE} and {ANNOTATIONS}/: reading the archive",
+                  file=sys.stderr)
+        return read_archive(archive, margin, allow_test), archive
+    if os.path.isdir(directory):
+        return read_directory(directory, margin, allow_test), directory
+    raise InputError(f"no annotations archive {archive} and no {ANNOTATIONS}/ directory in {data_dir} (--data-dir "
+                     f"names the directory holding {ARCHIVE}, or a JAAD clone holding {ANNOTATIONS}/*.xml)")
+
+
+def split_videos(videos: list[str], n_train: int, n_val: int, with_test: bool = False) -> dict[str, list[str]]:
+    """The public preprocessor's split by position: train, val and (with_test) test, the videos after them.
+    Without with_test, videos after train + val are refused."""
+    if len(videos) > n_train + n_val and not with_test:
         extra = videos[n_train + n_val:]
         raise InputError(f"{len(videos)} videos, more than train + val = {n_train} + {n_val}: {extra[0]}... would "
                          f"be test videos, which are withheld; refusing to use them")
-    return {"train": videos[:n_train], "val": videos[n_train:n_train + n_val]}
+    out = {"train": videos[:n_train], "val": videos[n_train:n_train + n_val]}
+    if with_test:
+        out["test"] = videos[n_train + n_val:]
+    return out
 
 
 def split_windows(videos: list[str], tracks: dict[str, list[Track]], observe: int, predict: int,
@@ -284,12 +351,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--data-dir", default=os.path.join(DATA_ROOT, "jaad") if DATA_ROOT else None,
                    required=not DATA_ROOT,
-                   help=f"directory holding {ARCHIVE}; required unless the environment variable BBOXPRED_DATA "
-                        "names the directory holding jaad/")
+                   help=f"directory holding {ARCHIVE}, or a JAAD clone (a directory holding {ANNOTATIONS}/*.xml); "
+                        "required unless the environment variable BBOXPRED_DATA names the directory holding jaad/")
     p.add_argument("--out-dir", default=os.path.join(SAMPLES_ROOT, "jaad") if SAMPLES_ROOT
                    else os.path.join(ROOT, "out", "samples", "jaad"),
-                   help="where to write jaad_{train,val}_<input>_<output>_<stride>.csv ($BBOXPRED_SAMPLES/jaad, "
-                        "else out/samples/jaad in the repository, as the other data tools)")
+                   help="where to write jaad_{train,val,test}_<input>_<output>_<stride>.csv, the splits that have "
+                        "videos ($BBOXPRED_SAMPLES/jaad, else out/samples/jaad in the repository, as the other "
+                        "data tools)")
     p.add_argument("--input", type=int, default=16, help="observed boxes per sample")
     p.add_argument("--output", type=int, default=16, help="future boxes per sample")
     p.add_argument("--stride", type=int, default=16, help="rows between the starts of two windows of a track")
@@ -317,20 +385,40 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    archive = os.path.join(args.data_dir, ARCHIVE)
     try:
         if os.path.exists(args.out_dir) and not os.path.isdir(args.out_dir):
             raise InputError(f"--out-dir {args.out_dir} exists and is not a directory")
-        tracks = read_archive(archive, args.box_margin)
+        tracks, source = read_annotations(args.data_dir, args.box_margin, allow_test=True)
         n_train = int(args.train_ratio * args.num_videos)
         n_val = int(args.val_ratio * args.num_videos)
-        splits = split_videos(list(tracks), n_train, n_val)
+        splits = split_videos(list(tracks), n_train, n_val, with_test=True)
         suffix = f"{args.input}_{args.output}_{args.stride}.csv"
         out: dict[str, list[list[str]]] = {}
         report: list[str] = []
+        notes: list[str] = []
+        written: list[str] = []
+        missing: list[str] = []
         for split, videos in splits.items():
             if not videos:
+                if split == "test":
+                    why = f"no video after the first {n_train} + {n_val} = {n_train + n_val}"
+                elif (n_train if split == "train" else n_val) == 0:
+                    why = f"--{split}-ratio gives it no video"
+                else:
+                    why = f"no video after the first {n_train}"
+                missing.append(f"{split} ({why}; the annotations hold {len(tracks)} videos)")
+                stale = os.path.join(args.out_dir, f"jaad_{split}_{suffix}")
+                if os.path.exists(stale):
+                    notes.append(f"{stale} is left from an earlier run: no {split} video here")
                 continue
+            if split != "test":
+                for v in videos:
+                    num = re.fullmatch(r"video_(\d+)", v)
+                    if num and int(num.group(1)) in WITHHELD:
+                        notes.append(f"{v}, a test video of the full dataset, falls into {split} here: the split "
+                                     f"is by position and {source} lacks videos before it")
+                        break
+            written.append(split)
             wins = split_windows(videos, tracks, args.input, args.output, args.stride)
             kept = [(w, r) for w in wins if (r := sample_row(w, args.input, args.scene_root)) is not None]
             rows = [r for _, r in kept]
@@ -348,6 +436,8 @@ def main(argv: list[str] | None = None) -> int:
         if len(tracks) < n_train + n_val:
             print(f"{PROG}: note: {len(tracks)} videos, fewer than train + val = {n_train} + {n_val}",
                   file=sys.stderr)
+        for note in notes:
+            print(f"{PROG}: note: {note}", file=sys.stderr)
         os.makedirs(args.out_dir, exist_ok=True)
         write_csvs(out)
     except InputError as e:
@@ -358,6 +448,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     for line in report:
         print(line)
+    print(f"splits written: {', '.join(written)}" + (f"; not written: {', '.join(missing)}" if missing else ""))
     t_obs = len(range(0, args.input, args.skip))
     t_pred = len(range(0, args.output, args.skip))
     print(f"read with skip {args.skip}: {t_obs} observed boxes ({t_obs - 1} velocities), {t_pred} predicted")
