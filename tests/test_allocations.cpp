@@ -2,6 +2,7 @@
 #define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
 #include <bboxpred/pvlstm.hpp>
 #include <bboxpred/tracker.hpp>
+#include <bboxpred/baselines.hpp>
 
 #include <doctest/doctest.h>
 
@@ -108,4 +109,18 @@ TEST_CASE("a Tracker's update allocates nothing once its capacity is reached" * 
     if (f == 100) CHECK(frame.size() > 0);
   }
   CHECK(during == 0);
+}
+
+TEST_CASE("the baselines' predict into a caller's block allocates nothing" * doctest::skip(!BBOXPRED_COUNT_ALLOCATIONS)) {
+  const TrackBatch<double> obs = TrackBatch<double>::Random(6, 40);
+  TrackBatch<double> out(6, 30);
+  const ZeroVelocity<double> zero;
+  const ConstantVelocity<double> cv;
+  zero.predict(obs, 4, 3, out);
+  const long before = allocations.load();
+  for (int rep = 0; rep < 3; ++rep) {
+    zero.predict(obs, 4, 3, out);
+    cv.predict(obs, 4, 3, out);
+  }
+  CHECK(allocations.load() - before == 0);
 }

@@ -7,6 +7,7 @@
 #include <bboxpred/csv.hpp>
 #include <bboxpred/python_literal.hpp>
 #include <bboxpred/metrics.hpp>
+#include <bboxpred/oriented_iou.hpp>
 #include <bboxpred/pvlstm.hpp>
 #include <bboxpred/safetensors.hpp>
 
@@ -472,15 +473,166 @@ TEST_CASE("2D options out of range are refused, in the model and for 3D files") 
   o = LoadOptions();
   o.inputFrame = InputFrame::LastObserved;
   CHECK(contains(optionError(f2, o), "the 2D task takes absolute image coordinates only"));
-  // Extreme but valid: a huge limit and image run; a float model with them stays finite.
+  // Extreme but valid: a huge limit and image run, within the model's scalar, and stay finite.
   o = LoadOptions();
-  o.hardtanhLimit = 1e300;
-  o.imageSize = ImageSize{1e300, 1e300};
+  o.hardtanhLimit = 3e38;
+  o.imageSize = ImageSize{3e38, 3e38};
   TempFile t(f2);
   const auto model = PVLSTM<float>::load(t.path, o);
   const auto out = model.predict(model.selfTest()->observed.cast<float>(), model.selfTest()->observe);
   CHECK(out.boxes.allFinite());
   CHECK(out.crossing.allFinite());
+  o.hardtanhLimit = 1e300;
+  o.imageSize = ImageSize{1e300, 1e300};
+  CHECK_NOTHROW(PVLSTM<double>::load(t.path, o));
+  // Checked in the scalar it runs in: 1e-46 is 0 in float, 1e39 and 3.5e38 infinite.
+  for (const double v : {1e-46, 1e39, 3.5e38, 1e-4}) {
+    CAPTURE(v);
+    LoadOptions bad;
+    bad.hardtanhLimit = v;
+    CHECK(contains(optionError(f2, bad), "the hardtanh limit must be a finite number > 0, at least 1e-3 px per frame and within float"));
+    bad = LoadOptions();
+    bad.imageSize = ImageSize{v, 1080};
+    CHECK(contains(optionError(f2, bad), "at least 1 x 1 px and within float"));
+  }
+  RawFile tiny = fixture2D();
+  tiny.meta()["hardtanh_limit"] = "1e-46";
+  CHECK(contains(loadError(tiny.bytes()), "metadata 'hardtanh_limit': the hardtanh limit must be"));
+}
+
+TEST_CASE("the C++ API misused as an integrator would: an Error, never a crash") {
+  TempFile t(attributeFixture().bytes());
+  const auto model = PVLSTM<float>::load(t.path);
+  const TrackBatch<float> obs = model.selfTest()->observed.cast<float>();
+  const Eigen::Index T = model.selfTest()->observe;
+  SUBCASE("a workspace of another layout: float or BF16 on int8, threads, another size") {
+    LoadOptions i8;
+    i8.int8Weights = true;
+    const auto q = PVLSTM<float>::load(t.path, i8);
+    Prediction<float> out;
+    for (int threads : {1, 2}) {
+      auto ws = model.makeWorkspace(8, threads);
+      CHECK_THROWS_WITH_AS(q.predict(obs, T, -1, ws, out), doctest::Contains("workspace not made by this model"), Error);
+    }
+    LoadOptions bf;
+    bf.bf16Weights = true;
+    auto wsb = PVLSTM<float>::load(t.path, bf).makeWorkspace(8);
+    CHECK_THROWS_AS(q.predict(obs, T, -1, wsb, out), Error);
+    i8.kernel = Kernel::avx2;
+    if (kernelInfo(Kernel::automatic).int8Products) {
+      try {
+        const auto widened = PVLSTM<float>::load(t.path, i8);
+        auto vnni = q.makeWorkspace(8);
+        CHECK_THROWS_AS(widened.predict(obs, T, -1, vnni, out), Error);
+      } catch (const Error& e) {
+        MESSAGE("no avx2 kernel here: " << e.what());
+      }
+    }
+    // The same layout serves: a second load of the file.
+    auto same = PVLSTM<float>::load(t.path).makeWorkspace(8);
+    CHECK_NOTHROW(model.predict(obs, T, -1, same, out));
+  }
+  SUBCASE("a moved-from model refuses every call") {
+    PVLSTM<float> a = PVLSTM<float>::load(t.path);
+    auto ws = a.makeWorkspace(4);
+    const PVLSTM<float> b = std::move(a);
+    Prediction<float> out;
+    CHECK_THROWS_WITH_AS(a.predict(obs, T, -1, ws, out), doctest::Contains("an empty model (moved from)"), Error);
+    CHECK_THROWS_AS(a.predict(obs, T), Error);
+    CHECK_THROWS_AS(a.makeWorkspace(4), Error);
+    CHECK_THROWS_AS(a.checkSelfTest(), Error);
+    CHECK_NOTHROW(b.predict(obs, T, -1, ws, out));
+  }
+  SUBCASE("observe beyond Limits::maxSteps, out-of-range enums, a path with a NUL") {
+    const TrackBatch<float> longTrack = TrackBatch<float>::Ones(6, 5000);
+    CHECK_THROWS_WITH_AS(model.predict(longTrack, 5000), doctest::Contains("observe = 5000 exceeds the limit of 1000"), Error);
+    LoadOptions o;
+    o.kernel = static_cast<Kernel>(42);
+    CHECK_THROWS_WITH_AS(PVLSTM<float>::load(t.path, o), doctest::Contains("Kernel(42): not a Kernel value"), Error);
+    o = LoadOptions();
+    o.task = static_cast<Task>(42);
+    CHECK_THROWS_WITH_AS(PVLSTM<float>::load(t.path, o), doctest::Contains("Task(42): not a Task value"), Error);
+    ModelConfig c;
+    c.hiddenSize = 4;
+    c.horizon = 2;
+    c.decoder = static_cast<DecoderMode>(-1);
+    CHECK_THROWS_AS(PVLSTM<float>::random(c), Error);
+    CHECK_THROWS_WITH_AS(PVLSTM<float>::load(t.path + std::string("\0.x", 3)), doctest::Contains("embedded NUL"), Error);
+    CHECK_THROWS_WITH_AS(CsvReader(std::string("a\0b", 3)), doctest::Contains("embedded NUL"), Error);
+  }
+  SUBCASE("a self-test whose work exceeds Limits::maxSelfTestFlops is refused before it runs") {
+    LoadOptions o;
+    o.limits.maxSelfTestFlops = 1e3;
+    CHECK_THROWS_WITH_AS(PVLSTM<float>::load(t.path, o), doctest::Contains("Limits::maxSelfTestFlops"), Error);
+  }
+  SUBCASE("a weight that BF16 rounds to infinity is refused at load, naming the tensors") {
+    RawFile f = attributeFixture();
+    f.f32("speed_decoder.weight_hh")[3] = std::numeric_limits<float>::max();
+    LoadOptions o;
+    o.bf16Weights = true;
+    o.verifySelfTest = false;
+    CHECK(contains(loadError(f.bytes(), o), "tensors 'speed_decoder.weight_*': a weight of"));
+    CHECK(contains(loadError(f.bytes(), o), "rounds to infinity in BF16"));
+  }
+  SUBCASE("Prediction::intention outside a 2D prediction") {
+    const auto p = model.predict(obs, T);
+    CHECK_THROWS_AS(p.intention(0, model.config().horizon), Error);
+    Prediction<float> two;
+    two.crossing = TrackBatch<float>::Constant(2, 8, 0.5f);
+    CHECK_NOTHROW(two.intention(1, 4));
+    CHECK_THROWS_AS(two.intention(2, 4), Error);
+    CHECK_THROWS_AS(two.intention(-1, 4), Error);
+    CHECK_THROWS_AS(two.intention(0, 0), Error);
+  }
+}
+
+TEST_CASE("single-box functions refuse vectors of the wrong size in every build") {
+  const Eigen::VectorXd six = Eigen::VectorXd::Ones(6), four = Eigen::VectorXd::Ones(4), five = Eigen::VectorXd::Ones(5);
+  CHECK_THROWS_AS(iou3(four, four), Error);
+  CHECK_THROWS_AS(iou2(six, six), Error);
+  CHECK_THROWS_AS(isDegenerateBox(five), Error);
+  CHECK_THROWS_AS(isDegenerateBox3(four), Error);
+  CHECK_THROWS_WITH_AS(centerDistance(six, four), doctest::Contains("boxes of 6 and 4 entries"), Error);
+  CHECK_THROWS_AS(centerDistance3(six, four), Error);
+  CHECK_THROWS_AS(Box3d::fromVector(five), Error);
+  CHECK_THROWS_AS(Box2d::fromVector(five), Error);
+  CHECK_THROWS_AS(OrientedBox3<double>::fromVector(six), Error);
+  CHECK_THROWS_WITH_AS(Box3d::fromPoints(Eigen::Matrix3Xd(3, 0)), doctest::Contains("no points"), Error);
+  Eigen::VectorXd box = five;
+  CHECK_THROWS_AS(clampPosition(box, PositionClamp::Reference3D), Error);
+  CHECK_THROWS_AS(clampPosition(box, PositionClamp::Image2D), Error);
+  Eigen::MatrixXd narrow(6, 1), vel = Eigen::MatrixXd::Ones(6, 3);
+  CHECK_THROWS_WITH_AS(integrate(six, vel, PositionClamp::None, narrow), doctest::Contains("integrate: boxes must have"), Error);
+  Eigen::MatrixXd out(6, 3);
+  CHECK_THROWS_AS(integrate(four, vel, PositionClamp::None, out), Error);
+  const OrientedBox3<double> b(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), 0.3);
+  CHECK_THROWS_WITH_AS(orientedIou(b, b, 3), doctest::Contains("vertical axis 3"), Error);
+  CHECK_THROWS_AS(orientedIou(b, b, -1), Error);
+  CHECK_THROWS_AS(orientedIntersectionVolume(b, b, 7), Error);
+}
+
+TEST_CASE("the oriented IoU of a box with itself is 1 at any scale, as iou3's") {
+  for (const double size : {1e-110, 1e-20, 1.0, 1e13, 1e103, 1e250}) {
+    CAPTURE(size);
+    const OrientedBox3<double> b(Eigen::Vector3d(3 * size, -size, 1e5 * size), Eigen::Vector3d(size, 2 * size, 0.5 * size), 0.7);
+    CHECK(orientedIou(b, b) == doctest::Approx(1.0));
+    const OrientedBox3<double> shifted(b.center + Eigen::Vector3d(size / 2, 0, 0), b.size, 0.0);
+    CHECK(orientedIou(b, shifted) == doctest::Approx(orientedIou(
+        OrientedBox3<double>(b.center / size, b.size / size, b.yaw), OrientedBox3<double>(shifted.center / size, shifted.size / size, 0.0))));
+  }
+  for (const float size : {1e-20f, 1e13f, 1e30f}) {
+    CAPTURE(size);
+    const OrientedBox3<float> b(Eigen::Vector3f(size, 0, 2 * size), Eigen::Vector3f(size, size, size), 0.4f);
+    CHECK(orientedIou(b, b) == doctest::Approx(1.0f));
+  }
+}
+
+TEST_CASE("the baselines name a non-finite observed box") {
+  TrackBatch<double> obs = TrackBatch<double>::Ones(6, 8);
+  obs(2, 7) = std::numeric_limits<double>::quiet_NaN();
+  TrackBatch<double> out(6, 6);
+  CHECK_THROWS_WITH_AS(ZeroVelocity<double>().predict(obs, 4, 3, out), doctest::Contains("pedestrian 1, step 3: non-finite observed box"), Error);
+  CHECK_THROWS_WITH_AS(ConstantVelocity<double>().predict(obs, 4, 3, out), doctest::Contains("pedestrian 1, step 3: non-finite observed box"), Error);
 }
 
 TEST_CASE("a 2D model refuses 6-row tracks and non-finite boxes with an Error") {

@@ -26,6 +26,11 @@ namespace detail {
 inline void checkBaselineShapes(Eigen::Index rows, Eigen::Index cols, Eigen::Index observe,
                                 Eigen::Index horizon, Eigen::Index outRows, Eigen::Index outCols,
                                 const char* who) {
+  // Messages built on failure only: predict() into a caller's block allocates nothing.
+  if (rows == 6 || rows == 4) {
+    if (observe >= 1 && horizon >= 1 && cols % observe == 0 && outRows == rows && outCols == cols / observe * horizon)
+      return;
+  }
   const std::string w(who);
   if (rows != 6 && rows != 4)
     throw Error(w + ": observed boxes must have 6 rows (3D) or 4 (2D), got " + std::to_string(rows));
@@ -38,6 +43,14 @@ inline void checkBaselineShapes(Eigen::Index rows, Eigen::Index cols, Eigen::Ind
   if (outRows != rows || outCols != n * horizon)
     throw Error(w + ": output must be " + std::to_string(rows) + " x " + std::to_string(n * horizon) + ", got " +
                 std::to_string(outRows) + " x " + std::to_string(outCols));
+}
+
+/// Throws Error naming pedestrian `k` and its step `t` unless that observed box is finite.
+template <typename Col>
+void requireFiniteBox(const Col& box, Eigen::Index k, Eigen::Index t, const char* who) {
+  if (!box.allFinite())
+    throw Error(std::string(who) + ": pedestrian " + std::to_string(k) + ", step " + std::to_string(t) +
+                ": non-finite observed box");
 }
 
 /// The public model's clamp of predicted centres: 3D (6 rows) x and y to
@@ -92,8 +105,10 @@ class ZeroVelocity : public detail::Baseline<ZeroVelocity<Scalar_>, Scalar_> {
     detail::checkBaselineShapes(observed.rows(), observed.cols(), observe, horizon, boxes.rows(),
                                 boxes.cols(), "ZeroVelocity::predict");
     const Eigen::Index n = observed.cols() / observe;
-    for (Eigen::Index k = 0; k < n; ++k)
+    for (Eigen::Index k = 0; k < n; ++k) {
+      detail::requireFiniteBox(observed.col(k * observe + observe - 1), k, observe - 1, "ZeroVelocity::predict");
       boxes.middleCols(k * horizon, horizon).colwise() = observed.col(k * observe + observe - 1);
+    }
     if (options_.clampXY) detail::clampXY<Scalar>(boxes, options_.clampLimit, options_.image);
   }
 
@@ -144,6 +159,8 @@ class ConstantVelocity : public detail::Baseline<ConstantVelocity<Scalar_>, Scal
     for (Eigen::Index k = 0; k < n; ++k) {
       const auto last = observed.col(k * observe + observe - 1);
       const auto earlier = observed.col(k * observe + observe - 1 - w);
+      detail::requireFiniteBox(last, k, observe - 1, "ConstantVelocity::predict");
+      detail::requireFiniteBox(earlier, k, observe - 1 - w, "ConstantVelocity::predict");
       for (Eigen::Index t = 0; t < horizon; ++t) {
         const Scalar steps = Scalar(t + 1);
         for (Eigen::Index a = 0; a < dim; ++a) {

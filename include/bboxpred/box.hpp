@@ -1,7 +1,9 @@
 // bboxpred — 3D and 2D pedestrian boxes.
 #pragma once
 
+#include <bboxpred/detail/sizes.hpp>
 #include <bboxpred/detail/warnings.hpp>
+#include <bboxpred/error.hpp>
 
 #include <Eigen/Core>
 
@@ -30,9 +32,7 @@ struct Box3 {
   /// From the paper's 6-vector (x, y, z, w, h, d).
   template <typename Derived>
   static Box3 fromVector(const Eigen::MatrixBase<Derived>& p) {
-    static_assert(Derived::SizeAtCompileTime == 6 || Derived::SizeAtCompileTime == Eigen::Dynamic,
-                  "a 3D box vector has 6 entries");
-    eigen_assert(p.size() == 6);
+    detail::requireSize<6>(p, "Box3::fromVector");
     return Box3(p.template head<3>(), p.template tail<3>());
   }
 
@@ -48,7 +48,7 @@ struct Box3 {
   static Box3 fromPoints(const Eigen::MatrixBase<Derived>& points,
                          const Vector3& padding = jtaPadding(), int decimals = 4) {
     static_assert(Derived::RowsAtCompileTime == 3, "points are the columns of a 3 x N matrix");
-    eigen_assert(points.cols() >= 1);
+    if (points.cols() < 1) throw Error("Box3::fromPoints: no points");
     Vector3 lo = points.rowwise().minCoeff();
     Vector3 hi = points.rowwise().maxCoeff();
     const Vector3 inc = (hi - lo).cwiseProduct(padding) / Scalar(2);
@@ -111,7 +111,7 @@ struct Box2 {
 
   template <typename Derived>
   static Box2 fromVector(const Eigen::MatrixBase<Derived>& p) {
-    eigen_assert(p.size() == 4);
+    detail::requireSize<4>(p, "Box2::fromVector");
     return Box2(p.template head<2>(), p.template tail<2>());
   }
   static Box2 fromMinMax(const Vector2& lo, const Vector2& hi) {

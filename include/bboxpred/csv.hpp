@@ -213,6 +213,7 @@ class CsvReader {
       : path_(path), parser_(path, limits.maxRecordBytes, limits.maxColumns) {
     // O_NONBLOCK: opening a FIFO without a writer must not block (it then reads as
     // empty); reads block as usual once it is cleared.
+    if (path.find('\0') != std::string::npos) throw Error("a CSV path with an embedded NUL byte");
     const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
     if (fd < 0) throw Error(path + ": cannot open for reading: " + std::strerror(errno));
     ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) & ~O_NONBLOCK);

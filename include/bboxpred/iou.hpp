@@ -80,6 +80,7 @@ inline Scalar iouOfAxes(const Scalar (&o)[N], const Scalar (&sa)[N], const Scala
 template <typename Derived>
 bool isDegenerateBox3(const Eigen::MatrixBase<Derived>& p) {
   using Scalar = typename Derived::Scalar;
+  detail::requireSize<6>(p, "isDegenerateBox3");
   return !(p(3) > Scalar(0) && p(4) > Scalar(0) && p(5) > Scalar(0));
 }
 
@@ -87,12 +88,14 @@ bool isDegenerateBox3(const Eigen::MatrixBase<Derived>& p) {
 template <typename Derived>
 bool isDegenerateBox2(const Eigen::MatrixBase<Derived>& p) {
   using Scalar = typename Derived::Scalar;
+  detail::requireSize<4>(p, "isDegenerateBox2");
   return !(p(2) > Scalar(0) && p(3) > Scalar(0));
 }
 
 /// isDegenerateBox2 for a 4-vector (2D box), isDegenerateBox3 otherwise (a 6-vector).
 template <typename Derived>
 bool isDegenerateBox(const Eigen::MatrixBase<Derived>& p) {
+  detail::requireBoxSize(p, "isDegenerateBox");
   constexpr int n = Derived::SizeAtCompileTime;
   if constexpr (n == 4) return isDegenerateBox2(p);
   else if constexpr (n == 6) return isDegenerateBox3(p);
@@ -105,6 +108,8 @@ typename DerivedA::Scalar centerDistance3(const Eigen::MatrixBase<DerivedA>& a,
                                           const Eigen::MatrixBase<DerivedB>& b) {
   using Scalar = typename DerivedA::Scalar;
   using std::sqrt;
+  detail::requireSize<6>(a, "centerDistance3");
+  detail::requireSize<6>(b, "centerDistance3");
   const auto dx = a(0) - b(0), dy = a(1) - b(1), dz = a(2) - b(2);
   const Scalar d = sqrt(dx * dx + dy * dy + dz * dz);
   if (std::isfinite(d) || !std::isfinite(dx) || !std::isfinite(dy) || !std::isfinite(dz)) return d;
@@ -120,6 +125,8 @@ typename DerivedA::Scalar centerDistance2(const Eigen::MatrixBase<DerivedA>& a,
                                           const Eigen::MatrixBase<DerivedB>& b) {
   using Scalar = typename DerivedA::Scalar;
   using std::sqrt;
+  detail::requireSize<4>(a, "centerDistance2");
+  detail::requireSize<4>(b, "centerDistance2");
   const auto dx = a(0) - b(0), dy = a(1) - b(1);
   const Scalar d = sqrt(dx * dx + dy * dy);
   if (std::isfinite(d) || !std::isfinite(dx) || !std::isfinite(dy)) return d;
@@ -131,6 +138,9 @@ typename DerivedA::Scalar centerDistance2(const Eigen::MatrixBase<DerivedA>& a,
 template <typename DerivedA, typename DerivedB>
 typename DerivedA::Scalar centerDistance(const Eigen::MatrixBase<DerivedA>& a,
                                          const Eigen::MatrixBase<DerivedB>& b) {
+  detail::requireBoxSize(a, "centerDistance");
+  if (a.size() != b.size())
+    throw Error("centerDistance: boxes of " + std::to_string(a.size()) + " and " + std::to_string(b.size()) + " entries");
   constexpr int n = DerivedA::SizeAtCompileTime;
   if constexpr (n == 4) return centerDistance2(a, b);
   else if constexpr (n == 6) return centerDistance3(a, b);

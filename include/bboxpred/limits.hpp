@@ -20,6 +20,10 @@ struct Limits {
   std::int64_t maxBatch = 65536;           ///< pedestrians per workspace (capacity, --batch)
   int maxThreads = 256;                    ///< threads a caller asks for (CLI --threads)
   std::int64_t maxTracks = 65536;          ///< live tracks of a Tracker (TrackerOptions::capacity)
+  /// A weights file's self-test, in the gate products' floating-point operations
+  /// (tracks x PVLSTM::flopsPerPedestrian), checked before it runs at load: the shipped
+  /// files' take up to 1.3e9; 2e10 is a second or two on one core.
+  double maxSelfTestFlops = 2e10;
   std::uint64_t maxHeaderBytes = 16u << 20;  ///< JSON header of a safetensors file
   std::size_t maxRecordBytes = 16u << 20;  ///< one CSV record (all its fields)
   std::size_t maxColumns = 1024;           ///< columns of a CSV header (a row has as many)

@@ -182,6 +182,11 @@ class LSTMCell {
     static_assert(std::is_same<Scalar, float>::value, "BF16 weights are for float cells");
     if (bf16_) return;
     if (int8_) throw Error("LSTMCell: the weights are int8 already (BF16 and int8 exclude each other)");
+    // BF16 keeps float's exponent but rounds up: a finite weight near FLT_MAX becomes
+    // infinite, and every prediction would fail later.
+    for (std::size_t i = 0; i < packed_.size(); ++i)
+      if ((detail::floatToBf16(packed_.data()[i]) & 0x7fffu) == 0x7f80u)
+        throw Error("a weight of " + std::to_string(packed_.data()[i]) + " rounds to infinity in BF16");
     packedBf16_.reset(packed_.size());
     detail::packBf16Pairs<U>(packed_.data(), stateRows(), paddedHiddenSize() / U, packedBf16_.data());
     packed_.reset(0);

@@ -8,7 +8,10 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <cmath>
+#include <string>
+#include <utility>
 
 BBOXPRED_WARNINGS_PUSH
 
@@ -38,7 +41,7 @@ struct OrientedBox3 {
   /// From (x, y, z, w, h, d, yaw).
   template <typename Derived>
   static OrientedBox3 fromVector(const Eigen::MatrixBase<Derived>& p) {
-    eigen_assert(p.size() == 7);
+    detail::requireSize<7>(p, "OrientedBox3::fromVector");
     return OrientedBox3(p.template head<3>(), p.template segment<3>(3), p(6));
   }
   Vector7 toVector() const {
@@ -54,6 +57,29 @@ struct OrientedBox3 {
 };
 
 namespace detail {
+
+inline void requireAxis(int k) {
+  if (k < 0 || k > 2) throw Error("oriented IoU: vertical axis " + std::to_string(k) + " (0 = x, 1 = y, 2 = z)");
+}
+
+// `a` and `b` moved so that their centres' midpoint is the origin (symmetric in a and b)
+// and scaled by a power of two (exact)
+// so that the largest extent is about 1: the IoU does not change, and the corners'
+// products neither overflow (sizes near 1e103 in double) nor underflow (near 1e-110).
+template <typename Scalar>
+std::pair<OrientedBox3<Scalar>, OrientedBox3<Scalar>> normalized(const OrientedBox3<Scalar>& a,
+                                                                 const OrientedBox3<Scalar>& b) {
+  const Scalar extent = std::max({a.size.maxCoeff(), b.size.maxCoeff(), (b.center - a.center).cwiseAbs().maxCoeff()});
+  int e = 0;
+  std::frexp(extent, &e);
+  if (!std::isfinite(extent) || !(extent > Scalar(0))) return {a, b};  // centres too far apart to scale
+  const typename OrientedBox3<Scalar>::Vector3 mid = a.center / Scalar(2) + b.center / Scalar(2);
+  const auto scaled = [&](const OrientedBox3<Scalar>& x) {
+    return OrientedBox3<Scalar>((x.center - mid).unaryExpr([e](Scalar v) { return std::ldexp(v, -e); }),
+                                x.size.unaryExpr([e](Scalar v) { return std::ldexp(v, -e); }), x.yaw);
+  };
+  return {scaled(a), scaled(b)};
+}
 
 template <typename Scalar>
 using Point2 = Eigen::Matrix<Scalar, 2, 1>;
@@ -126,7 +152,7 @@ Scalar convexQuadIntersectionArea(const Point2<Scalar> a[4], const Point2<Scalar
 template <typename Scalar>
 Scalar footprintIntersectionArea(const OrientedBox3<Scalar>& a, const OrientedBox3<Scalar>& b,
                                  int verticalAxis = 1) {
-  eigen_assert(verticalAxis >= 0 && verticalAxis < 3);
+  detail::requireAxis(verticalAxis);
   const int k = verticalAxis, u = (k + 1) % 3, v = (k + 2) % 3;
   if (!(a.size(u) > Scalar(0) && a.size(v) > Scalar(0) && b.size(u) > Scalar(0) &&
         b.size(v) > Scalar(0)))
@@ -145,6 +171,7 @@ Scalar footprintIntersectionArea(const OrientedBox3<Scalar>& a, const OrientedBo
 template <typename Scalar>
 Scalar orientedIntersectionVolume(const OrientedBox3<Scalar>& a, const OrientedBox3<Scalar>& b,
                                   int verticalAxis = 1) {
+  detail::requireAxis(verticalAxis);
   const int k = verticalAxis;
   if (!(a.size(k) > Scalar(0) && b.size(k) > Scalar(0))) return Scalar(0);
   const Scalar h = detail::intervalOverlap(a.center(k), a.size(k), b.center(k), b.size(k));
@@ -158,10 +185,14 @@ Scalar orientedIntersectionVolume(const OrientedBox3<Scalar>& a, const OrientedB
 template <typename Scalar>
 Scalar orientedIou(const OrientedBox3<Scalar>& a, const OrientedBox3<Scalar>& b,
                    int verticalAxis = 1) {
+  detail::requireAxis(verticalAxis);
   if (!((a.size.array() > Scalar(0)).all() && (b.size.array() > Scalar(0)).all()))
     return Scalar(0);
-  const Scalar inter = orientedIntersectionVolume(a, b, verticalAxis);
-  return detail::iouFromVolumes(inter, a.volume(), b.volume());
+  if (!(a.center.allFinite() && b.center.allFinite() && a.size.allFinite() && b.size.allFinite()))
+    return Scalar(0);
+  const auto [na, nb] = detail::normalized(a, b);
+  const Scalar inter = orientedIntersectionVolume(na, nb, verticalAxis);
+  return detail::iouFromVolumes(inter, na.volume(), nb.volume());
 }
 
 }  // namespace bboxpred

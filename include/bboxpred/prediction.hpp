@@ -1,7 +1,11 @@
 // bboxpred — the batch layout shared by the model, the baselines and the metrics.
 #pragma once
 
+#include <bboxpred/error.hpp>
+
 #include <Eigen/Core>
+
+#include <string>
 
 namespace bboxpred {
 
@@ -26,8 +30,12 @@ struct Prediction {
 
   /// The crossing intention of pedestrian n of a prediction of `horizon` steps: the
   /// most probable state at its last step (0 not crossing, 1 crossing; 0 on a tie, as
-  /// torch.argmax). Needs `crossing`.
+  /// torch.argmax). Throws Error without `crossing` (a 3D prediction), or for n or
+  /// horizon outside it.
   int intention(Eigen::Index n, Eigen::Index horizon) const {
+    if (crossing.rows() != 2 || horizon < 1 || n < 0 || (n + 1) * horizon > crossing.cols())
+      throw Error("Prediction::intention: no crossing probabilities for pedestrian " + std::to_string(n) +
+                  " of horizon " + std::to_string(horizon) + " (" + std::to_string(crossing.cols()) + " columns)");
     const auto p = crossing.col(n * horizon + horizon - 1);
     return p(1) > p(0) ? 1 : 0;
   }

@@ -116,6 +116,9 @@ struct SelfTestResult {
 /// the caller's Workspace, so threads may share one model, each with its workspace.
 template <typename Scalar_, int Hidden = Eigen::Dynamic>
 class PVLSTM {
+  static_assert(std::is_same<Scalar_, float>::value || std::is_same<Scalar_, double>::value,
+                "PVLSTM runs in float or double");
+
  public:
   using Scalar = Scalar_;
   using Cell = LSTMCell<Scalar, Eigen::Dynamic, Hidden>;  // input: the box dimension
@@ -135,6 +138,16 @@ class PVLSTM {
 
    private:
     friend class PVLSTM;
+    // What the model's kernels read from a workspace: another model of that layout may
+    // use it, any other is refused (its int8 or BF16 buffers are absent or smaller).
+    struct Layout {
+      Eigen::Index rows = 0, hidden = 0, boxDim = 0;
+      bool bf16 = false, int8 = false, int8Products = false;
+      bool operator!=(const Layout& o) const {
+        return rows != o.rows || hidden != o.hidden || boxDim != o.boxDim || bf16 != o.bf16 || int8 != o.int8 ||
+               int8Products != o.int8Products;
+      }
+    } layout_;
     typename Cell::State speed_, pos_;
     MatrixX pre_;
     MatrixX velocity_, position_, origin_;  // box dimension x capacity
@@ -173,9 +186,13 @@ class PVLSTM {
   }
   const std::optional<SelfTest>& selfTest() const { return selfTest_; }
 
-  /// A workspace for `capacity` pedestrians at a time (allocates; make one per calling
-  /// thread). threads = 2 adds a helper thread (see Workspace). Throws Error when
-  /// capacity exceeds limits().maxBatch, or when memory or the thread is refused.
+  /// A workspace for `capacity` pedestrians at a time (allocates). ONE PER CALLING
+  /// THREAD: two threads predicting with the same workspace at once get wrong boxes,
+  /// silently (it is the scratch memory of a call). threads = 2 adds a helper thread
+  /// (see Workspace). A workspace serves the model that made it and any model of the
+  /// same layout (hidden size, box width, weights form); predict() refuses another.
+  /// Throws Error when capacity exceeds limits().maxBatch, when the model is empty
+  /// (moved from), or when memory or the thread is refused.
   Workspace makeWorkspace(Eigen::Index capacity = 64, int threads = 1) const;
 
   /// Bytes that makeWorkspace(capacity, threads) allocates.
@@ -191,7 +208,8 @@ class PVLSTM {
 
   /// Predicts `horizon` future boxes (-1: config().horizon) for N pedestrians.
   /// `observed` is D x (N * observe), D = config().boxDim(), pedestrian-major,
-  /// observe >= 2. The attribute task fills out.attributes, the 2D task out.crossing. `out` is resized
+  /// 2 <= observe <= limits().maxSteps. A column-major matrix or block of one is read in
+  /// place; another layout (row-major, strided) is copied by Eigen::Ref, which allocates. The attribute task fills out.attributes, the 2D task out.crossing. `out` is resized
   /// only when its shape differs, so a reused Prediction makes the call
   /// allocation-free. Throws Error on a non-finite input, naming pedestrian and step,
   /// and on a horizon beyond limits().maxSteps.
@@ -232,9 +250,22 @@ class PVLSTM {
   SelfTestResult checkSelfTest() const;
 
  private:
+  // An enum cast from an integer out of its range (Task(42)) is refused, not read as
+  // some default by a switch.
+  static void checkEnums(const std::optional<Task>& task, const std::optional<DecoderMode>& decoder,
+                         const std::optional<InputFrame>& frame, const std::string& where) {
+    const auto out = [](auto v, auto last) { return int(v) < 0 || int(v) > int(last); };
+    if (task && out(*task, Task::Box2DIntention)) throw Error(where + ": task = Task(" + std::to_string(int(*task)) + "): not a Task value");
+    if (decoder && out(*decoder, DecoderMode::Feedback))
+      throw Error(where + ": decoder = DecoderMode(" + std::to_string(int(*decoder)) + "): not a DecoderMode value");
+    if (frame && out(*frame, InputFrame::LastObserved))
+      throw Error(where + ": input frame = InputFrame(" + std::to_string(int(*frame)) + "): not an InputFrame value");
+  }
+
   void init(const SafetensorsFile& file, const LoadOptions& options) {
     const std::string& p = file.path();
     limits_ = options.limits;
+    checkEnums(options.task, options.decoder, options.inputFrame, p);
     const auto& hh = file.entry("speed_encoder.weight_hh_l0");
     if (hh.shape.size() != 2 || hh.shape[0] != 4 * hh.shape[1] || hh.shape[1] <= 0)
       throw Error(p + ": tensor 'speed_encoder.weight_hh_l0' has shape " +
@@ -274,8 +305,8 @@ class PVLSTM {
     if (!is2D && (meta.hardtanhLimit || meta.imageSize))
       throw Error(p + ": metadata '" + (meta.hardtanhLimit ? "hardtanh_limit" : "image_size") +
                   "' belongs to the 2D task, but the tensors are of a 3D task");
-    if (meta.hardtanhLimit) config_.hardtanhLimit = *meta.hardtanhLimit;
-    if (meta.imageSize) config_.imageSize = *meta.imageSize;
+    if (meta.hardtanhLimit) config_.hardtanhLimit = checkedHardtanh(*meta.hardtanhLimit, p + ": metadata 'hardtanh_limit'");
+    if (meta.imageSize) config_.imageSize = checkedImage(*meta.imageSize, p + ": metadata 'image_size'");
     if (meta.fps) config_.fps = *meta.fps;
     selfTest_ = meta.selfTest;
     // Attribute probabilities in the self-test mean it was made by the attribute task.
@@ -362,22 +393,30 @@ class PVLSTM {
                 (config_.int8Weights ? "8 bits" : "BF16") + " (docs/bf16-accuracy.md)");
   }
 
+  // Checked in the model's scalar, where they are used: 1e-46 is a positive double but
+  // 0 in float, 1e39 a finite double but an infinite float.
   static double checkedHardtanh(double v, const std::string& where) {
-    if (!(std::isfinite(v) && v > 0)) throw Error(where + ": the hardtanh limit must be a finite number > 0");
+    if (!(std::isfinite(Scalar(v)) && Scalar(v) >= Scalar(1e-3)))
+      throw Error(where + ": the hardtanh limit must be a finite number > 0, at least 1e-3 px per frame and within " +
+                  scalarName() + ": " + shortNumber(v));
     return v;
   }
+  static const char* scalarName() { return sizeof(Scalar) == sizeof(float) ? "float" : "double"; }
   static double checkedFps(double v, const std::string& where) {
     if (!(std::isfinite(v) && v > 0)) throw Error(where + ": fps = " + shortNumber(v) + ": must be a finite positive rate, Hz");
     return v;
   }
   static ImageSize checkedImage(const ImageSize& v, const std::string& where) {
-    if (!(std::isfinite(v.width) && v.width > 0 && std::isfinite(v.height) && v.height > 0))
-      throw Error(where + ": the image size must be finite and > 0");
+    const auto ok = [](double x) { return std::isfinite(Scalar(x)) && Scalar(x) >= Scalar(1); };
+    if (!ok(v.width) || !ok(v.height))
+      throw Error(where + ": the image size must be finite and > 0, at least 1 x 1 px and within " + scalarName() + ": " +
+                  shortNumber(v.width) + "x" + shortNumber(v.height));
     return v;
   }
 
   static PVLSTM makeRandom(const ModelConfig& config, unsigned seed, const Limits& limits) {
     if (Hidden != Eigen::Dynamic && config.hiddenSize != Hidden) throw Error("PVLSTM::random: hidden size differs from the compiled one");
+    checkEnums(config.task, config.decoder, config.inputFrame, "PVLSTM::random");
     std::mt19937 rng(seed);
     const Eigen::Index h = config.hiddenSize;
     std::uniform_real_distribution<double> u(-1 / std::sqrt(double(h)), 1 / std::sqrt(double(h)));
@@ -452,14 +491,16 @@ class PVLSTM {
 
   void check(const Eigen::Ref<const TrackBatch<Scalar>>& obs, Eigen::Index observe, Eigen::Index horizon,
              const Workspace& ws) const {
+    requireModel("PVLSTM::predict");
     if (observe < 2) throw Error("PVLSTM::predict: observe = " + std::to_string(observe) + ": a track needs at least 2 boxes");
+    detail::checkLimit("PVLSTM::predict: observe", observe, limits_.maxSteps, "maxSteps");
     detail::checkLimit("PVLSTM::predict: horizon", horizon, limits_.maxSteps, "maxSteps");
     if (obs.rows() != config_.boxDim())
       throw Error("PVLSTM::predict: observed has " + std::to_string(obs.rows()) + " rows, " +
                   std::to_string(config_.boxDim()) + " expected (" + taskName(config_.task) + ")");
     if (obs.cols() % observe) throw Error("PVLSTM::predict: " + std::to_string(obs.cols()) + " columns is not a multiple of observe = " + std::to_string(observe));
-    if (ws.capacity() == 0 || ws.speed_.z[0].rows() != speedEncoder_.stateRows())
-      throw Error("PVLSTM::predict: workspace not made by this model's makeWorkspace()");
+    if (ws.capacity() == 0 || ws.layout_ != layout())
+      throw Error("PVLSTM::predict: workspace not made by this model's makeWorkspace() (nor one of its layout)");
     for (Eigen::Index c = 0; c < obs.cols(); ++c)
       if (!obs.col(c).allFinite())
         throw Error("PVLSTM::predict: non-finite box for pedestrian " + std::to_string(c / observe) + ", step " + std::to_string(c % observe));
@@ -624,6 +665,17 @@ class PVLSTM {
 
   PVLSTM() = default;
 
+  // A moved-from model has no weights: every entry point refuses it.
+  void requireModel(const char* who) const {
+    if (speedEncoder_.empty()) throw Error(std::string(who) + ": an empty model (moved from)");
+  }
+
+  typename Workspace::Layout layout() const {
+    const bool int8 = config_.int8Weights;
+    return {speedEncoder_.stateRows(), speedEncoder_.paddedHiddenSize(), config_.boxDim(), config_.bf16Weights, int8,
+            int8 && kernel().int8Products};
+  }
+
   enum class Reduced { bf16, int8 };
 
   // LoadOptions::bf16Weights or int8Weights, at load only: a loaded model stays immutable.
@@ -632,8 +684,17 @@ class PVLSTM {
     if constexpr (!std::is_same<Scalar, float>::value) {
       throw Error(where + ": " + (int8 ? "int8" : "BF16") + " weights need a float model (PVLSTM<float>, not double)");
     } else {
-      for (Cell* c : {&speedEncoder_, &posEncoder_, &speedDecoder_, &classDecoder_})
-        if (!c->empty()) int8 ? c->quantizeWeightsToInt8() : c->convertWeightsToBf16();
+      const char* const names[] = {"speed_encoder", "pos_encoder", "speed_decoder",
+                                   config_.crossing() ? "crossing_decoder" : "attrib_decoder"};
+      Cell* const cells[] = {&speedEncoder_, &posEncoder_, &speedDecoder_, &classDecoder_};
+      for (int i = 0; i < 4; ++i) {
+        if (cells[i]->empty()) continue;
+        try {
+          int8 ? cells[i]->quantizeWeightsToInt8() : cells[i]->convertWeightsToBf16();
+        } catch (const Error& e) {
+          throw Error(where + ": tensors '" + names[i] + ".weight_*': " + e.what());
+        }
+      }
       (int8 ? config_.int8Weights : config_.bf16Weights) = true;
     }
   }
@@ -673,8 +734,10 @@ typename PVLSTM<Scalar_, Hidden>::Workspace PVLSTM<Scalar_, Hidden>::makeWorkspa
     throw Error("PVLSTM::makeWorkspace: a workspace for " + std::to_string(capacity) + " pedestrians takes " +
                 std::to_string(std::uint64_t(workspaceBytes(capacity, threads)) >> 20) + " MiB, over the limit of " +
                 std::to_string(limits_.maxWorkspaceBytes >> 20) + " MiB (Limits::maxWorkspaceBytes)");
+  requireModel("PVLSTM::makeWorkspace");
   return detail::asError("PVLSTM::makeWorkspace", [&] {
     Workspace ws;
+    ws.layout_ = layout();
     ws.speed_ = speedEncoder_.makeState(capacity);
     ws.pos_ = speedEncoder_.makeState(capacity);
     ws.pre_.setZero(4 * speedEncoder_.paddedHiddenSize(), capacity);
@@ -705,8 +768,15 @@ void PVLSTM<Scalar_, Hidden>::predict(const Eigen::Ref<const TrackBatch<Scalar>>
 
 template <typename Scalar_, int Hidden>
 SelfTestResult PVLSTM<Scalar_, Hidden>::checkSelfTest() const {
+  requireModel("checkSelfTest");
   if (!selfTest_) throw Error("checkSelfTest: the model file has no self-test");
   const SelfTest& st = *selfTest_;
+  const double work = double(st.count) * flopsPerPedestrian(st.observe, st.horizon);
+  if (work > limits_.maxSelfTestFlops)
+    throw Error("checkSelfTest: the self-test (" + std::to_string(st.count) + " tracks of " + std::to_string(st.observe) +
+                " + " + std::to_string(st.horizon) + " steps) takes " + shortNumber(work) +
+                " floating-point operations, over the limit of " + shortNumber(limits_.maxSelfTestFlops) +
+                " (Limits::maxSelfTestFlops)");
   // The self-test is defined with the file's own task and horizon.
   ModelConfig cfg = fileConfig_;
   if (!cfg.crossing()) cfg.task = st.attributes.size() ? Task::Box3DAttribute : Task::Box3D;

@@ -71,6 +71,11 @@ bool allFiniteBits(const Scalar* p, std::size_t n) {
 /// length, the JSON header (every entry's dtype, shape and data_offsets), offsets
 /// inside the data area, no overlap and no gap between tensors. Every error names the
 /// file, and the tensor when there is one.
+///
+/// The file stays mapped for the object's whole life, and its tensors are read from the
+/// mapping (a PVLSTM copies what it needs while it is built). Truncating or rewriting the
+/// file while a SafetensorsFile of it lives is undefined behaviour on Linux (SIGBUS on
+/// the lost pages): keep one only as long as a load needs it, as PVLSTM::load does.
 class SafetensorsFile {
  public:
   struct Entry {
@@ -81,6 +86,8 @@ class SafetensorsFile {
 
   /// Maps and validates `path`; the header may be at most limits.maxHeaderBytes.
   explicit SafetensorsFile(std::string path, const Limits& limits = {}) : path_(std::move(path)) {
+    // A NUL would end the name the system sees: another, shorter file would be read.
+    if (path_.find('\0') != std::string::npos) throw Error("a weights path with an embedded NUL byte");
     if (!detail::littleEndianHost()) throw Error(path_ + ": big-endian hosts are not supported");
     map(limits);
     try {

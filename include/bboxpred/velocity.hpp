@@ -6,6 +6,8 @@
 
 #include <Eigen/Core>
 
+#include <string>
+
 BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
@@ -24,6 +26,11 @@ struct ImageSize {
 template <typename Derived>
 void clampPosition(Eigen::MatrixBase<Derived>&& box, PositionClamp mode, const ImageSize& image = {}) {
   using S = typename Derived::Scalar;
+  constexpr int n = Derived::SizeAtCompileTime;
+  static_assert(n == Eigen::Dynamic || n >= 2, "a box has its centre first: at least 2 entries");
+  if (mode != PositionClamp::None && box.size() != (mode == PositionClamp::Image2D ? 4 : 6))
+    throw Error(mode == PositionClamp::Image2D ? "clampPosition: the image clamp takes a 4-entry box"
+                                               : "clampPosition: the 3D clamp takes a 6-entry box");
   if (mode == PositionClamp::Reference3D) {
     box.template head<2>() = box.template head<2>().cwiseMax(S(-100)).cwiseMin(S(100));
   } else if (mode == PositionClamp::Image2D) {
@@ -51,7 +58,10 @@ Eigen::Matrix<typename Derived::Scalar, Derived::RowsAtCompileTime, Eigen::Dynam
 template <typename Last, typename Vel, typename Out>
 void integrate(const Eigen::MatrixBase<Last>& last, const Eigen::MatrixBase<Vel>& vel, PositionClamp mode,
                Eigen::MatrixBase<Out>& boxes) {
-  eigen_assert(boxes.rows() == vel.rows() && boxes.cols() == vel.cols() && last.size() == vel.rows());
+  if (boxes.rows() != vel.rows() || boxes.cols() != vel.cols() || last.size() != vel.rows())
+    throw Error("integrate: boxes must have the velocities' shape, " + std::to_string(vel.rows()) + " x " +
+                std::to_string(vel.cols()) + ", and the last box their rows; got " + std::to_string(boxes.rows()) +
+                " x " + std::to_string(boxes.cols()) + " and " + std::to_string(last.size()));
   typename Last::PlainObject p = last;
   for (Eigen::Index t = 0; t < vel.cols(); ++t) {
     p += vel.col(t);

@@ -38,6 +38,8 @@ BBOXPRED_INLINE KernelInfo baselineKernel(int* rank) {
 }  // namespace detail
 
 BBOXPRED_INLINE KernelInfo kernelInfo(Kernel requested) {
+  if (int(requested) < int(Kernel::automatic) || int(requested) > int(Kernel::avx512bf16))
+    throw Error("kernel = Kernel(" + std::to_string(int(requested)) + "): not a Kernel value");
   std::string source = "kernel";
   if (requested == Kernel::automatic) {
     const char* env = std::getenv("BBOXPRED_KERNEL");
