@@ -1041,3 +1041,148 @@ def test_class_inputs_of_the_other_task_are_refused():
         bboxpred.metrics(b2, b2, pred_attributes=probs3, true_attributes=probs3)
     with pytest.raises(bboxpred.Error, match="are the 2D task's, but the boxes are 3D"):
         bboxpred.metrics(b3, b3, crossing=np.full((2, 3, 2), 0.5), crossing_true=np.zeros((2, 3)), label=np.zeros(2))
+
+
+# ---- issue 32: objects never initialised, paths that are not UTF-8, probabilities ----
+
+_UNINITIALISED = r'''
+import sys
+import numpy as np
+import bboxpred
+
+M, W, A, T = bboxpred.PVLSTM, bboxpred.Workspace, bboxpred.MetricsAccumulator, bboxpred.Tracker
+model = M.load(sys.argv[1])
+obs = np.asarray(model.self_test["observed"])[:1]
+boxes = np.ones((2, 3, 6))
+
+
+class Sub(A):
+    def __new__(cls):
+        return A.__new__(cls)
+
+    def __init__(self):  # never calls A.__init__
+        pass
+
+
+cases = {
+    "PVLSTM.config": lambda: M.__new__(M).config,
+    "PVLSTM.kernel": lambda: M.__new__(M).kernel,
+    "PVLSTM.self_test": lambda: M.__new__(M).self_test,
+    "PVLSTM.__repr__": lambda: repr(M.__new__(M)),
+    "PVLSTM.check_self_test": lambda: M.__new__(M).check_self_test(),
+    "PVLSTM.make_workspace": lambda: M.__new__(M).make_workspace(),
+    "PVLSTM.predict": lambda: M.__new__(M).predict(obs),
+    "PVLSTM.predict(workspace)": lambda: model.predict(obs, workspace=W.__new__(W)),
+    "Workspace.capacity": lambda: W.__new__(W).capacity,
+    "Workspace.threads": lambda: W.__new__(W).threads,
+    "MetricsAccumulator.result": lambda: A.__new__(A).result(),
+    "MetricsAccumulator.add": lambda: A.__new__(A).add(boxes, boxes),
+    "MetricsAccumulator.merge(self)": lambda: A.__new__(A).merge(A()),
+    "MetricsAccumulator.merge(other)": lambda: A().merge(A.__new__(A)),
+    "MetricsAccumulator.horizon": lambda: A.__new__(A).horizon,
+    "MetricsAccumulator.box_dim": lambda: A.__new__(A).box_dim,
+    "MetricsAccumulator.samples": lambda: A.__new__(A).samples,
+    "MetricsAccumulator.dtype": lambda: A.__new__(A).dtype,
+    "a subclass without __init__": lambda: A.result(Sub.__new__(Sub)),
+    "Tracker(model)": lambda: T(M.__new__(M)),
+    "Tracker.update": lambda: T.__new__(T).update(0.0, ["a"], np.ones((1, 6))),
+    "Tracker.evicted": lambda: T.__new__(T).evicted,
+    "Tracker.fps": lambda: T.__new__(T).fps,
+    "Tracker.max_gap": lambda: T.__new__(T).max_gap,
+    "Tracker.evict_after": lambda: T.__new__(T).evict_after,
+    "Tracker.live_tracks": lambda: T.__new__(T).live_tracks,
+}
+for name, case in cases.items():
+    try:
+        case()
+    except TypeError as e:
+        assert "never initialised" in str(e), (name, str(e))
+    else:
+        raise AssertionError(name + ": no TypeError")
+# Objects that were initialised still work after all that.
+assert model.predict(obs)[0].shape[0] == 1 and A().samples == 0
+print("refused", len(cases))
+'''
+
+
+def test_objects_never_initialised_raise_type_error_instead_of_crashing():
+    """X.__new__(X) skips the constructor; every method then read uninitialised memory
+    (SIGSEGV, garbage, or pybind11's RuntimeError). Run in a child: a crash fails here."""
+    import subprocess
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    done = subprocess.run([sys.executable, "-c", _UNINITIALISED, ATTR_FIXTURE], capture_output=True, text=True,
+                          env=env, timeout=120)
+    assert done.returncode == 0, f"exit {done.returncode}: {done.stderr[-2000:]}"
+    assert done.stdout.startswith("refused 26"), done.stdout
+
+
+def test_paths_that_are_not_utf8_load(tmp_path):
+    """The CLI opens a file whose name is not UTF-8; Python takes its name as os.listdir
+    gives it (str with surrogate escapes), as bytes, or as an os.PathLike of either."""
+    import pathlib
+    import shutil
+
+    raw = os.path.join(os.fsencode(tmp_path), b"w\xff\xfe.safetensors")
+    try:
+        shutil.copyfile(ATTR_FIXTURE, raw)
+    except OSError:
+        pytest.skip("the file system refuses names that are not UTF-8")
+    listed = os.path.join(str(tmp_path), os.listdir(tmp_path)[0])
+
+    class BytesPath:
+        def __fspath__(self) -> bytes:
+            return raw
+
+    want = bboxpred.PVLSTM.load(ATTR_FIXTURE).predict(np.ones((1, 4, 6)))[0]
+    for path in (listed, raw, pathlib.Path(listed), BytesPath()):
+        m = bboxpred.PVLSTM.load(path)
+        assert m.config["path"] == listed and os.fsencode(m.config["path"]) == raw
+        assert listed in repr(m)
+        np.testing.assert_array_equal(m.predict(np.ones((1, 4, 6)))[0], want)
+    # A missing such file: the library's message, its bytes escaped.
+    with pytest.raises(bboxpred.Error, match=r"w\\xff\\xfe\.missing: cannot open"):
+        bboxpred.PVLSTM.load(os.path.join(os.fsencode(tmp_path), b"w\xff\xfe.missing"))
+    for bad in (42, None, [raw]):
+        with pytest.raises(TypeError, match="str, bytes or os.PathLike"):
+            bboxpred.PVLSTM.load(bad)
+    with pytest.raises(ValueError, match="embedded null byte"):
+        bboxpred.PVLSTM.load(raw + b"\0junk")
+
+
+def test_probabilities_outside_0_1_are_refused_as_the_cli_does():
+    """evaluate refuses a predicted probability of 1.0000001; metrics() took -5, 9 or 42."""
+    b2, b3 = np.ones((2, 3, 4)), np.ones((2, 3, 6))
+    states, labels = np.zeros((2, 3)), np.zeros(2)
+    third = np.full((2, 3, 3), 1 / 3)
+    for dtype in (np.float64, np.float32):
+        cr = np.full((2, 3, 2), 0.5, dtype)
+        cr[1, 2, 1] = dtype(1.0000001)
+        with pytest.raises(bboxpred.Error, match=r"^crossing: track 1, step 2 \(0-based\): predicted crossing "
+                                                 r"probability 1\.0000001 \(entry 1\) outside \[0, 1\]$"):
+            bboxpred.metrics(b2.astype(dtype), b2.astype(dtype), crossing=cr, crossing_true=states, label=labels)
+    for v in (-5.0, 9.0):
+        with pytest.raises(bboxpred.Error, match=rf"^crossing: track 0, step 0 .* probability {v} \(entry 0\)"):
+            bboxpred.metrics(b2, b2, crossing=np.full((2, 3, 2), v), crossing_true=states, label=labels)
+    for v in (-7.0, 42.0):
+        bad = third.copy()
+        bad[0, 1, 2] = v
+        with pytest.raises(bboxpred.Error, match=rf"^pred_attributes: track 0, step 1 \(0-based\): predicted "
+                                                 rf"attribute probability {v} \(entry 2\) outside \[0, 1\]$"):
+            bboxpred.metrics(b3, b3, pred_attributes=bad, true_attributes=third)
+        with pytest.raises(bboxpred.Error, match=rf"^true_attributes: track 0, step 1 .* target attribute "
+                                                 rf"probability {v}"):
+            bboxpred.metrics(b3, b3, pred_attributes=third, true_attributes=bad)
+        acc = bboxpred.MetricsAccumulator()
+        with pytest.raises(bboxpred.Error, match=r"^pred_attributes: track 0, step 1"):
+            acc.add(b3, b3, bad, third)
+        assert acc.samples == 0
+        with pytest.raises(bboxpred.Error, match=r"^probs: track 0, step 1 .* probability"):
+            bboxpred.action_accuracy(bad, np.zeros((2, 3), dtype=np.int64))
+    # The bounds themselves are probabilities; a non-finite one keeps the library's message.
+    edge = np.zeros((2, 3, 2))
+    edge[..., 1] = 1.0
+    assert bboxpred.metrics(b2, b2, crossing=edge, crossing_true=states, label=labels)["state_accuracy"] == 0
+    edge[0, 0, 0] = np.inf
+    with pytest.raises(bboxpred.Error, match="non-finite predicted crossing probability at track 0, step 0"):
+        bboxpred.metrics(b2, b2, crossing=edge, crossing_true=states, label=labels)

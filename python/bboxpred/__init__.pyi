@@ -146,7 +146,7 @@ class ModelConfig(TypedDict, total=False):
 class PVLSTM:
     """A loaded PV-LSTM; immutable, threads may predict at once."""
     @staticmethod
-    def load(path: str | os.PathLike[str], task: str | None = None, horizon: int | None = None,
+    def load(path: str | bytes | os.PathLike[str] | os.PathLike[bytes], task: str | None = None, horizon: int | None = None,
              decoder: str | None = None, bf16: bool = False, threads: int = 1, *,
              dtype: npt.DTypeLike = "float32", clamp: bool | None = None, input_frame: str | None = None,
              kernel: str | None = None, verify_self_test: bool = True, hardtanh_limit: float | None = None,

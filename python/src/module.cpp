@@ -9,6 +9,7 @@
 #include <bboxpred/metrics.hpp>
 #include <bboxpred/oriented_iou.hpp>
 #include <bboxpred/pvlstm.hpp>
+#include <bboxpred/python_literal.hpp>
 #include <bboxpred/tracker.hpp>
 
 #include <pybind11/numpy.h>
@@ -33,6 +34,54 @@
 
 namespace py = pybind11;
 using bboxpred::Error;
+
+namespace {
+
+/// A bound object as a method's self or argument, checked by its caster below:
+/// X.__new__(X) makes an instance whose C++ object was never constructed, and pybind11
+/// would hand a method its uninitialised memory (a crash, or garbage values).
+template <typename T>
+struct Live {
+  T* p = nullptr;
+  T* operator->() const { return p; }
+  T& operator*() const { return *p; }
+};
+
+/// The C++ object of h, an instance of T: TypeError when it was never constructed.
+template <typename T>
+T& held(py::handle h) {
+  const auto vh = reinterpret_cast<py::detail::instance*>(h.ptr())->get_value_and_holder(py::detail::get_type_info(typeid(T)));
+  if (!vh.holder_constructed()) {
+    const std::string name = py::str(py::type::handle_of(h).attr("__qualname__"));
+    throw py::type_error(name + ": this object was never initialised (made by " + name +
+                         ".__new__ without its constructor)");
+  }
+  return *vh.value_ptr<T>();
+}
+
+/// A method of T, bound with a checked self.
+template <typename T, typename R, typename... A>
+auto live(R (T::*f)(A...)) {
+  return [f](Live<T> self, A... a) -> R { return (self.p->*f)(std::forward<A>(a)...); };
+}
+template <typename T, typename R, typename... A>
+auto live(R (T::*f)(A...) const) {
+  return [f](Live<T> self, A... a) -> R { return (self.p->*f)(std::forward<A>(a)...); };
+}
+
+}  // namespace
+
+namespace pybind11::detail {
+template <typename T>
+struct type_caster<Live<T>> {
+  PYBIND11_TYPE_CASTER(Live<T>, const_name<T>());
+  bool load(handle src, bool) {
+    if (!isinstance<T>(src)) return false;  // another type: pybind11's own TypeError
+    value.p = &held<T>(src);
+    return true;
+  }
+};
+}  // namespace pybind11::detail
 
 namespace {
 
@@ -311,6 +360,22 @@ MetricsInput metricsInput(const py::object& pred, const py::object& truth, const
   return in;
 }
 
+/// Probabilities p [N, T, K] in [0, 1], the rule (and words) of the command line's
+/// evaluate: logits or scores given for probabilities would still yield figures,
+/// silently wrong. Non-finite values are left to the library, which names them.
+template <typename S>
+void checkProbabilities(const CArray<S>& p, const char* arg, const char* what) {
+  const py::ssize_t t = p.shape(1), k = p.shape(2);
+  const S* v = p.data();
+  for (py::ssize_t i = 0; i < p.size(); ++i)
+    if (std::isfinite(v[i]) && (v[i] < 0 || v[i] > 1)) {
+      std::string text;
+      bboxpred::appendPythonFloat(text, v[i]);
+      throw Error(std::string(arg) + ": " + bboxpred::detail::trackStep(i / k / t, i / k % t) + ": " + what +
+                  " probability " + text + " (entry " + std::to_string(i % k) + ") outside [0, 1]");
+    }
+}
+
 /// A checked batch converted to S (C-contiguous; mapped, not copied, when it already is).
 /// Crossing targets and labels stay in double: a value such as 1 + 1e-12 must be refused,
 /// not rounded to 1.
@@ -331,9 +396,12 @@ Converted<S> convert(const MetricsInput& in) {
   if (in.attributes) {
     c.predAttr = contiguous<S>(in.predAttr, "pred_attributes");
     c.truthAttr = contiguous<S>(in.truthAttr, "true_attributes");
+    checkProbabilities(c.predAttr, "pred_attributes", "predicted attribute");
+    checkProbabilities(c.truthAttr, "true_attributes", "target attribute");
   }
   if (in.hasCrossing) {
     c.crossing = contiguous<S>(in.crossing, "crossing");
+    checkProbabilities(c.crossing, "crossing", "predicted crossing");
     c.label = contiguous<double>(in.label, "label");
     if (!in.oneHotTruth) {
       c.crossingTruth = contiguous<double>(in.crossingTruth, "crossing_true");
@@ -531,6 +599,8 @@ py::dict actionAccuracy(const py::object& probs, const py::object& labels) {
     target = contiguous<double>(l, "labels");
   }
   const CArray<double> pp = contiguous<double>(p, "probs");
+  checkProbabilities(pp, "probs", "predicted attribute");
+  if (l.ndim() == 3) checkProbabilities(target, "labels", "target attribute");
   bboxpred::Metrics m;
   {
     py::gil_scoped_release release;
@@ -712,13 +782,17 @@ struct Workspace {
   int threads = 1;
 };
 
-std::string pathString(const py::object& path) {
-  const py::object p = py::module_::import("os").attr("fspath")(path);
-  if (!py::isinstance<py::str>(p)) throw py::type_error("path: a str or os.PathLike of str is expected");
-  std::string s = p.cast<std::string>();
+/// A path's bytes, as the CLI gets them from argv: os.fsencode of a str (whose
+/// surrogate escapes name the bytes of a name that is not UTF-8, as os.listdir returns
+/// it), bytes, or an os.PathLike of either.
+std::string pathBytes(const py::object& path) {
+  std::string s = py::module_::import("os").attr("fsencode")(path).cast<std::string>();
   if (s.find('\0') != std::string::npos) throw py::value_error("path: embedded null byte");
   return s;
 }
+
+/// A path's bytes back as the str os.fsdecode makes of them (what os.listdir returns).
+py::str pathText(const std::string& bytes) { return py::module_::import("os").attr("fsdecode")(py::bytes(bytes)); }
 
 py::array_t<double> tracksOut(const Batch<double>& m, py::ssize_t perTrack) {
   const py::ssize_t rows = m.rows(), n = perTrack ? m.cols() / perTrack : 0;
@@ -734,7 +808,7 @@ class Model {
                     std::optional<bool> clamp, std::optional<std::string> inputFrame, std::optional<std::string> kernel,
                     bool verifySelfTest, std::optional<double> hardtanhLimit,
                     std::optional<std::pair<double, double>> imageSize, bool int8) {
-    const std::string p = pathString(path);
+    const std::string p = pathBytes(path);
     const py::dtype dt = py::dtype::from_args(dtype);
     if (dt.kind() != 'f' || (dt.itemsize() != 4 && dt.itemsize() != 8))
       throw py::type_error("PVLSTM.load: dtype must be float32 or float64, got " + py::str(static_cast<const py::object&>(dt)).cast<std::string>());
@@ -790,7 +864,7 @@ class Model {
     d["kernel"] = kernelName();
     d["dtype"] = f_ ? "float32" : "float64";
     d["threads"] = threads_;
-    d["path"] = path_;
+    d["path"] = pathText(path_);
     return d;
   }
 
@@ -846,16 +920,18 @@ class Model {
     std::shared_ptr<Workspace> ws;
     if (!workspace.is_none()) {
       if (!py::isinstance<Workspace>(workspace)) throw py::type_error("PVLSTM.predict: workspace must be a bboxpred.Workspace");
+      held<Workspace>(workspace);
       ws = workspace.cast<std::shared_ptr<Workspace>>();
     }
     return f_ ? predictAs<float>(*f_, obs, horizon, ws) : predictAs<double>(*d_, obs, horizon, ws);
   }
 
-  std::string repr() const {
+  py::str repr() const {
     const auto& c = cfg();
-    return "<bboxpred.PVLSTM " + path_ + ": " + bboxpred::taskName(c.task) + ", H " + std::to_string(c.hiddenSize) +
-           ", horizon " + std::to_string(c.horizon) + ", " + (f_ ? "float32" : "float64") + ", kernel " + kernelName() +
-           ">";
+    const std::string rest = std::string(bboxpred::taskName(c.task)) + ", H " + std::to_string(c.hiddenSize) +
+                             ", horizon " + std::to_string(c.horizon) + ", " + (f_ ? "float32" : "float64") +
+                             ", kernel " + kernelName();
+    return py::str("<bboxpred.PVLSTM {}: {}>").format(pathText(path_), rest);
   }
 
  private:
@@ -945,7 +1021,7 @@ class Model {
   std::shared_ptr<const bboxpred::PVLSTM<float>> f_;
   std::shared_ptr<const bboxpred::PVLSTM<double>> d_;
   int threads_ = 1;
-  std::string path_;
+  std::string path_;  // its bytes
   struct Pool {  // the workspaces of calls without one, reused
     std::mutex mutex;
     std::vector<std::shared_ptr<Workspace>> free;
@@ -960,7 +1036,7 @@ class Model {
 /// ids mapped to the tracker's integers while their tracks live.
 class PyTracker {
  public:
-  PyTracker(const Model& model, std::optional<double> maxGap, std::optional<double> evictAfter, std::optional<double> fps,
+  PyTracker(Live<Model> model, std::optional<double> maxGap, std::optional<double> evictAfter, std::optional<double> fps,
             py::ssize_t capacity, py::ssize_t history) {
     bboxpred::TrackerOptions o;
     o.maxGap = maxGap;
@@ -968,8 +1044,8 @@ class PyTracker {
     o.fps = fps;
     o.capacity = capacity;
     o.history = history;
-    if (model.floatModel()) f_ = std::make_unique<bboxpred::Tracker<float>>(model.floatModel(), o);
-    else d_ = std::make_unique<bboxpred::Tracker<double>>(model.doubleModel(), o);
+    if (model->floatModel()) f_ = std::make_unique<bboxpred::Tracker<float>>(model->floatModel(), o);
+    else d_ = std::make_unique<bboxpred::Tracker<double>>(model->doubleModel(), o);
   }
 
   py::tuple update(double t, const py::object& ids, const py::object& boxes) {
@@ -1077,7 +1153,12 @@ PYBIND11_MODULE(_core, m) {
     try {
       if (p) std::rethrow_exception(p);
     } catch (const Error& e) {
-      PyErr_SetString(errorType, pythonMessage(e.what()).c_str());
+      // A message may echo a path's bytes that are not UTF-8: shown escaped, where
+      // PyErr_SetString would lose the message to a UnicodeDecodeError.
+      const std::string m = pythonMessage(e.what());
+      const py::object text = py::reinterpret_steal<py::object>(
+          PyUnicode_DecodeUTF8(m.data(), static_cast<py::ssize_t>(m.size()), "backslashreplace"));
+      if (text) PyErr_SetObject(errorType, text.ptr());
     }
   });
   error.attr("__module__") = "bboxpred";
@@ -1102,6 +1183,7 @@ state_precision (positive = crossing; 1 when there is no positive target / no po
 prediction, sklearn's zero_division=1), intention_accuracy (argmax of the last step, 0
 on a tie, against label), state_confusion and intention_confusion [2, 2] int64 (row =
 target), crossing_count; with batch_mean they are pooled over the kept tracks.
+Probabilities outside [0, 1] raise bboxpred.Error, as in the command line's evaluate.
 float32 when every box and probability input is float32 (sums in double), else
 float64. Returns a dict: ade, fde, aiou, fiou, count, horizon, box_dim, dropped,
 batch_mean, size_error ((w, h, d) or (w, h)), degenerate counts, the accuracy or
@@ -1116,19 +1198,19 @@ crossing fields, per_step arrays [T] when asked.)");
            "horizon: T (None: the first batch's); batch_mean: as metrics(); dtype: float32 or float64, the type "
            "boxes are computed in (inputs are converted); box_dim: 6 or 4 (None: the first batch's). A batch of "
            "the other box dimension raises bboxpred.Error.")
-      .def("add", &Accumulator::add, py::arg("pred"), py::arg("true"), py::arg("pred_attributes") = py::none(),
+      .def("add", live(&Accumulator::add), py::arg("pred"), py::arg("true"), py::arg("pred_attributes") = py::none(),
            py::arg("true_attributes") = py::none(), py::arg("first_sample") = py::none(), py::kw_only(),
            py::arg("crossing") = py::none(), py::arg("crossing_true") = py::none(), py::arg("label") = py::none(),
            "Adds boxes [n, T, 6] or [n, T, 4], with attributes [n, T, 3] (3D) or crossing [n, T, 2], "
            "crossing_true [n, T] and label [n] (2D) as metrics(). first_sample: the index of the batch's first "
            "track in the whole set (None: after the previous add); batch_mean uses it to form the batches.")
-      .def("merge", &Accumulator::merge, py::arg("other"),
+      .def("merge", [](Live<Accumulator> self, Live<Accumulator> other) { self->merge(*other); }, py::arg("other"),
            "Adds another accumulator's tracks (same horizon, batch_mean, dtype and box dimension).")
-      .def("result", &Accumulator::result, py::arg("per_step") = false, "The metrics of everything added, as metrics().")
-      .def_property_readonly("horizon", &Accumulator::horizonOrNone, "T, or None before the first add")
-      .def_property_readonly("box_dim", &Accumulator::boxDim, "6 or 4, or None before the first add of a track")
-      .def_property_readonly("samples", &Accumulator::samples, "tracks added so far")
-      .def_property_readonly("dtype", &Accumulator::dtype, "'float32' or 'float64'");
+      .def("result", live(&Accumulator::result), py::arg("per_step") = false, "The metrics of everything added, as metrics().")
+      .def_property_readonly("horizon", live(&Accumulator::horizonOrNone), "T, or None before the first add")
+      .def_property_readonly("box_dim", live(&Accumulator::boxDim), "6 or 4, or None before the first add of a track")
+      .def_property_readonly("samples", live(&Accumulator::samples), "tracks added so far")
+      .def_property_readonly("dtype", live(&Accumulator::dtype), "'float32' or 'float64'");
 
   m.def("action_accuracy", &actionAccuracy, py::arg("probs"), py::arg("labels"),
         R"(Action accuracy of predicted probabilities [N, T, 3] (standing, moving,
@@ -1184,8 +1266,8 @@ accuracy_all_steps, per_step [T], confusion and confusion_all_steps [3, 3] int64
   py::class_<Workspace, std::shared_ptr<Workspace>>(m, "Workspace",
                                                     "Scratch memory of one PVLSTM for `capacity` pedestrians at a "
                                                     "time (PVLSTM.make_workspace); one thread at a time.")
-      .def_property_readonly("capacity", [](const Workspace& w) { return w.capacity; })
-      .def_property_readonly("threads", [](const Workspace& w) { return w.threads; });
+      .def_property_readonly("capacity", [](Live<Workspace> w) { return w->capacity; })
+      .def_property_readonly("threads", [](Live<Workspace> w) { return w->threads; });
 
   py::class_<Model>(m, "PVLSTM", "A loaded PV-LSTM (immutable; threads may predict at once).")
       .def_static("load", &Model::load, py::arg("path"), py::arg("task") = py::none(), py::arg("horizon") = py::none(),
@@ -1195,6 +1277,7 @@ accuracy_all_steps, per_step [T], confusion and confusion_all_steps [3, 3] int64
                   py::arg("verify_self_test") = true, py::arg("hardtanh_limit") = py::none(),
                   py::arg("image_size") = py::none(), py::arg("int8") = false,
                   R"(Loads a bboxpred weights file (safetensors) and checks its self-test.
+path: str, bytes or os.PathLike (a name that is not UTF-8 as os.listdir gives it);
 task: '3D_bounding_box', '3D_bounding_box-attribute' or '2D_bounding_box-intention' (a
 4-wide file is the 2D task); horizon: default T_pred;
 decoder: 'last_velocity' or 'feedback'; bf16: BF16 LSTM weights (float32 only);
@@ -1204,16 +1287,16 @@ threads: 1, or 2 for a helper thread per workspace; dtype: float32 or float64 (t
 model's scalar type); clamp, input_frame ('absolute', 'last_observed'), kernel
 ('automatic', 'baseline', 'avx2', 'avx512', 'avx512bf16'), and for the 2D task
 hardtanh_limit (px per frame) and image_size ((width, height), px) override the file.)")
-      .def_property_readonly("config", &Model::config, "The configuration, as a dict.")
-      .def_property_readonly("kernel", &Model::kernelName, "The LSTM kernel the model runs.")
-      .def_property_readonly("self_test", &Model::selfTest,
+      .def_property_readonly("config", live(&Model::config), "The configuration, as a dict.")
+      .def_property_readonly("kernel", live(&Model::kernelName), "The LSTM kernel the model runs.")
+      .def_property_readonly("self_test", live(&Model::selfTest),
                              "The file's self-test (observed [n, T_obs, D], predicted [n, T_pred, D], attributes, "
                              "crossing, f32 errors), or None.")
-      .def("check_self_test", &Model::checkSelfTest, "Runs the self-test: box_error, attribute_error, tolerances, passed.")
-      .def("make_workspace", &Model::makeWorkspace, py::arg("capacity") = 64, py::arg("threads") = py::none(),
+      .def("check_self_test", live(&Model::checkSelfTest), "Runs the self-test: box_error, attribute_error, tolerances, passed.")
+      .def("make_workspace", live(&Model::makeWorkspace), py::arg("capacity") = 64, py::arg("threads") = py::none(),
            "A workspace for `capacity` pedestrians at a time (larger batches run in chunks); threads: 1 or 2 "
            "(None: the model's).")
-      .def("predict", &Model::predict, py::arg("obs"), py::arg("horizon") = py::none(),
+      .def("predict", live(&Model::predict), py::arg("obs"), py::arg("horizon") = py::none(),
            py::arg("workspace") = py::none(),
            R"(Future boxes of observed tracks obs [N, T_obs, D] (T_obs >= 2; D = 6, metres, or 4,
 pixels, config['box_dim']): returns (boxes [N, T_pred, D], probabilities), in the
@@ -1221,27 +1304,27 @@ model's dtype; probabilities are the attribute task's [N, T_pred, 3], the 2D tas
 crossing [N, T_pred, 2] (not crossing, crossing), or None.
 horizon: T_pred (None: config['horizon']). Releases the GIL; without a workspace it
 takes one of the model's (one per concurrent caller, reused).)")
-      .def("__repr__", &Model::repr);
+      .def("__repr__", live(&Model::repr));
 
   py::class_<PyTracker>(m, "Tracker",
                         "Predictions from a tracker's stream: each id's observations resampled to the model's time "
                         "base, every complete track of a frame in one model call (docs/streaming.md). One thread "
                         "at a time; any number of Trackers may share a model.")
-      .def(py::init<const Model&, std::optional<double>, std::optional<double>, std::optional<double>, py::ssize_t,
+      .def(py::init<Live<Model>, std::optional<double>, std::optional<double>, std::optional<double>, py::ssize_t,
                     py::ssize_t>(),
            py::arg("model"), py::arg("max_gap") = py::none(), py::arg("evict_after") = py::none(), py::kw_only(),
            py::arg("fps") = py::none(), py::arg("capacity") = 256, py::arg("history") = 256,
            R"(model: a bboxpred.PVLSTM; max_gap, evict_after: seconds (default 2 / fps and
 (observe - 1) / fps + max_gap); fps: the time base, Hz (default: the model's 'fps');
 capacity: live tracks at most; history: observations kept per track.)")
-      .def("update", &PyTracker::update, py::arg("timestamp"), py::arg("ids"), py::arg("boxes"),
+      .def("update", live(&PyTracker::update), py::arg("timestamp"), py::arg("ids"), py::arg("boxes"),
            R"(Adds one frame: ids (a list of hashable ids, e.g. str or int) observed at timestamp
 (seconds) with boxes [n, D]. Returns (ids, boxes [m, H, D], probabilities [m, H, C] or
 None, future timestamps [H]) for the m ids whose history is complete, in the frame's
 order. A refused frame raises bboxpred.Error and changes nothing.)")
-      .def_property_readonly("evicted", &PyTracker::evicted, "The ids evicted by the last update.")
-      .def_property_readonly("fps", &PyTracker::fps)
-      .def_property_readonly("max_gap", &PyTracker::maxGap)
-      .def_property_readonly("evict_after", &PyTracker::evictAfter)
-      .def_property_readonly("live_tracks", &PyTracker::liveTracks);
+      .def_property_readonly("evicted", live(&PyTracker::evicted), "The ids evicted by the last update.")
+      .def_property_readonly("fps", live(&PyTracker::fps))
+      .def_property_readonly("max_gap", live(&PyTracker::maxGap))
+      .def_property_readonly("evict_after", live(&PyTracker::evictAfter))
+      .def_property_readonly("live_tracks", live(&PyTracker::liveTracks));
 }
