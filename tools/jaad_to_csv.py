@@ -375,12 +375,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     a = p.parse_args(argv)
     if a.input < 2 or a.output < 1 or a.stride < 1 or a.skip < 1:
         p.error("need --input >= 2 (velocities), --output >= 1, --stride >= 1 and --skip >= 1")
+    check_split_options(p, a)
+    return a
+
+
+def check_split_options(p: argparse.ArgumentParser, a: argparse.Namespace) -> None:
+    """The split and box options this tool and jaad_to_detections.py share."""
     if a.num_videos < 1 or not (0.0 <= a.train_ratio <= 1.0 and 0.0 <= a.val_ratio <= 1.0) \
             or a.train_ratio + a.val_ratio > 1.0:
         p.error("need --num-videos >= 1 and ratios in [0, 1] with --train-ratio + --val-ratio <= 1")
     if not (a.box_margin >= 0.0 and math.isfinite(a.box_margin)):
         p.error("--box-margin must be a finite number >= 0")
-    return a
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -25,7 +25,7 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from jaad_to_csv import ARCHIVE, WITHHELD, InputError, read_archive, split_videos  # noqa: E402
+from jaad_to_csv import ARCHIVE, WITHHELD, InputError, check_split_options, read_archive, split_videos  # noqa: E402
 
 PROG = "jaad_to_detections.py"
 COLUMNS = ("timestamp", "id", "frame", "x", "y", "w", "h", "cross")
@@ -105,11 +105,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--data-dir is required when BBOXPRED_DATA is unset")
     if not (a.video_fps > 0 and math.isfinite(a.video_fps)):
         p.error("--video-fps must be a finite number > 0")
-    if a.num_videos < 1 or not (0.0 <= a.train_ratio <= 1.0 and 0.0 <= a.val_ratio <= 1.0) \
-            or a.train_ratio + a.val_ratio > 1.0:
-        p.error("need --num-videos >= 1 and ratios in [0, 1] with --train-ratio + --val-ratio <= 1")
-    if not (a.box_margin >= 0.0 and math.isfinite(a.box_margin)):
-        p.error("--box-margin must be a finite number >= 0")
+    check_split_options(p, a)
     return a
 
 
