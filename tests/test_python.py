@@ -1186,3 +1186,89 @@ def test_probabilities_outside_0_1_are_refused_as_the_cli_does():
     edge[0, 0, 0] = np.inf
     with pytest.raises(bboxpred.Error, match="non-finite predicted crossing probability at track 0, step 0"):
         bboxpred.metrics(b2, b2, crossing=edge, crossing_true=states, label=labels)
+
+
+def test_binary_metrics_match_scikit_learn():
+    sklearn_metrics = pytest.importorskip("sklearn.metrics")
+    rng = np.random.default_rng(3)
+    for n, levels in [(7, 3), (50, 5), (400, 1000), (2000, 11)]:
+        scores = rng.integers(0, levels, n) / levels  # ties
+        labels = (rng.uniform(size=n) < 0.3).astype(float)
+        labels[:2] = [0, 1]
+        for threshold in (0.5, 0.2):
+            got = bboxpred.binary_metrics(scores, labels, threshold)
+            pred = (scores > threshold).astype(int)
+            ref = {"auc": sklearn_metrics.roc_auc_score(labels, scores),
+                   "average_precision": sklearn_metrics.average_precision_score(labels, scores),
+                   "f1": sklearn_metrics.f1_score(labels, pred, zero_division=1),
+                   "precision": sklearn_metrics.precision_score(labels, pred, zero_division=1),
+                   "recall": sklearn_metrics.recall_score(labels, pred, zero_division=1),
+                   "balanced_accuracy": sklearn_metrics.balanced_accuracy_score(labels, pred),
+                   "accuracy": sklearn_metrics.accuracy_score(labels, pred)}
+            for k, v in ref.items():
+                assert rel(got[k], v) <= 1e-9 or abs(got[k] - v) <= 1e-12, (n, threshold, k, got[k], v)
+    one_class = bboxpred.binary_metrics([0.2, 0.9], [0, 0])
+    assert one_class["auc"] is None and one_class["average_precision"] is None
+    with pytest.raises(bboxpred.Error, match="label 1 is 2"):
+        bboxpred.binary_metrics([0.2, 0.9], [0, 2])
+    with pytest.raises(bboxpred.Error, match="1-D of one length"):
+        bboxpred.binary_metrics([0.2, 0.9], [0])
+
+
+def test_metrics_report_the_intention_as_a_binary_decision():
+    sklearn_metrics = pytest.importorskip("sklearn.metrics")
+    rng = np.random.default_rng(5)
+    n, t = 300, 6
+    truth = rng.uniform(100, 1000, (n, t, 4))
+    pred = truth + rng.normal(0, 5, (n, t, 4))
+    p = rng.uniform(size=(n, t))
+    crossing = np.stack([1 - p, p], axis=-1)
+    states = (rng.uniform(size=(n, t)) < 0.2).astype(float)
+    label = (rng.uniform(size=n) < 0.25).astype(float)
+    for threshold in (0.5, 0.3):
+        m = bboxpred.metrics(pred, truth, crossing=crossing, crossing_true=states, label=label,
+                             crossing_threshold=threshold)
+        assert rel(m["intention_auc"], sklearn_metrics.roc_auc_score(label, p[:, -1])) <= 1e-9
+        assert rel(m["intention_average_precision"], sklearn_metrics.average_precision_score(label, p[:, -1])) <= 1e-9
+        decided = (p[:, -1] > threshold).astype(int)
+        assert rel(m["intention_balanced_accuracy"], sklearn_metrics.balanced_accuracy_score(label, decided)) <= 1e-9
+        assert rel(m["intention_accuracy"], sklearn_metrics.accuracy_score(label, decided)) <= 1e-9
+        assert rel(m["state_accuracy"], np.mean((p > threshold) == (states == 1))) <= 1e-9
+    acc = bboxpred.MetricsAccumulator(t, crossing_threshold=0.3)
+    acc.add(pred[:100], truth[:100], crossing=crossing[:100], crossing_true=states[:100], label=label[:100])
+    acc.add(pred[100:], truth[100:], crossing=crossing[100:], crossing_true=states[100:], label=label[100:])
+    assert acc.result()["intention_auc"] == pytest.approx(m["intention_auc"], rel=1e-12)
+    with pytest.raises(bboxpred.Error, match="crossing_threshold"):
+        bboxpred.metrics(pred, truth, crossing=crossing, crossing_true=states, label=label, crossing_threshold=1.0)
+
+
+def test_multimodal_metrics_match_the_numpy_port():
+    import multimodal_ref
+    rng = np.random.default_rng(11)
+    for n, modes, t, dim in [(50, 6, 12, 6), (7, 1, 3, 4), (200, 3, 5, 6)]:
+        true = rng.normal(0, 3, (n, t, dim))
+        pred = true[:, None] + rng.normal(0, 1.5, (n, modes, t, dim))
+        pred[:3, -1] = pred[:3, 0]  # tied modes
+        probs = rng.dirichlet(np.ones(modes), n)
+        probs[:4] = 1.0 / modes     # tied probabilities
+        for p, k in [(None, None), (probs, None), (probs, max(1, modes - 1)), (probs * 0.5, 1)]:
+            got = bboxpred.multimodal_metrics(pred, true, p, k=k, miss_threshold=2.0, per_step=True)
+            ref = multimodal_ref.multimodal_metrics(pred, true, p, k=k, miss_threshold=2.0)
+            for key in ("min_ade", "min_fde", "ade_of_min_fde", "miss_rate", "miss_rate_fde"):
+                assert rel(got[key], ref[key]) <= 1e-9 or got[key] == ref[key], (n, k, key)
+            assert (got["brier_min_fde"] is None) == (ref["brier_min_fde"] is None)
+            if ref["brier_min_fde"] is not None:
+                assert rel(got["brier_min_fde"], ref["brier_min_fde"]) <= 1e-9
+            for curve in ("min_ade", "min_fde"):
+                np.testing.assert_allclose(got["per_step"][curve], ref["per_step"][curve], rtol=1e-9)
+    pred, true = np.zeros((2, 3, 4, 6)), np.zeros((2, 4, 6))
+    with pytest.raises(bboxpred.Error, match="k = 2 < K needs probabilities"):
+        bboxpred.multimodal_metrics(pred, true, k=2)
+    with pytest.raises(bboxpred.Error, match="k = 4 outside 1 .. K = 3"):
+        bboxpred.multimodal_metrics(pred, true, np.full((2, 3), 0.3), k=4)
+    with pytest.raises(bboxpred.Error, match="probability outside"):
+        bboxpred.multimodal_metrics(pred, true, np.full((2, 3), 1.5))
+    bad = pred.copy()
+    bad[0, 0, 0, 0] = np.nan
+    with pytest.raises(bboxpred.Error, match="non-finite"):
+        bboxpred.multimodal_metrics(bad, true)

@@ -14,6 +14,7 @@
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/limits.hpp>
+#include <bboxpred/binary_metrics.hpp>
 #include <bboxpred/prediction.hpp>
 
 #include <Eigen/Core>
@@ -25,6 +26,7 @@
 #include <iterator>
 #include <limits>
 #include <map>
+#include <optional>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -83,6 +85,9 @@ struct MetricsOptions {
   /// default): fixed by the first add() of at least one track (or merge() of such an
   /// accumulator). Either way, a batch of the other dimension is refused.
   int boxDim = 0;
+  /// 2D task: a step's predicted crossing state is 1 when P(crossing) exceeds it
+  /// (prediction.hpp's crossingState; 0.5: the public code's argmax). In (0, 1).
+  double crossingThreshold = 0.5;
 
   /// The public repository's aggregation: batch means over batches of `batchSize`,
   /// last partial batch dropped.
@@ -157,6 +162,10 @@ struct Metrics {
   Eigen::VectorXd perStepStateAccuracy;  ///< state accuracy at each step (zeros if none)
   CrossingConfusion stateConfusion = CrossingConfusion::Zero();      ///< all steps
   CrossingConfusion intentionConfusion = CrossingConfusion::Zero();  ///< row = label
+  /// The intention as a binary decision from the last step's P(crossing) against the
+  /// label (binary_metrics.hpp: AUC, AP, F1, ... at MetricsOptions::crossingThreshold),
+  /// over every track added, pooled whatever the aggregation; empty without crossing data.
+  std::optional<BinaryMetrics> intentionScores;
 
   bool hasCrossing() const { return crossingCount > 0; }
 };
@@ -419,6 +428,8 @@ class MetricsAccumulator {
         dim_(options.boxDim) {
     if (options.aggregation == Aggregation::BatchMean && options.batchSize < 1)
       throw Error("MetricsAccumulator: batch size must be >= 1");
+    if (!(options.crossingThreshold > 0 && options.crossingThreshold < 1))
+      throw Error("MetricsAccumulator: the crossing threshold must be in (0, 1)");
     if (options.boxDim != 0 && options.boxDim != 4 && options.boxDim != 6)
       throw Error("MetricsAccumulator: boxDim = " + std::to_string(options.boxDim) +
                   ": must be 6 (3D boxes), 4 (2D boxes) or 0 (from the first batch)");
@@ -502,6 +513,8 @@ class MetricsAccumulator {
         (options_.aggregation == Aggregation::BatchMean &&
          other.options_.batchSize != options_.batchSize))
       throw Error("MetricsAccumulator::merge: aggregation options differ");
+    if (other.options_.crossingThreshold != options_.crossingThreshold)
+      throw Error("MetricsAccumulator::merge: crossing thresholds differ");
     if (dim_ != 0 && other.dim_ != 0 && dim_ != other.dim_)
       throw Error("MetricsAccumulator::merge: box dimensions differ: " + detail::boxDimName(dim_) + " vs " +
                   detail::boxDimName(other.dim_));
@@ -526,6 +539,8 @@ class MetricsAccumulator {
     }
     if (dim_ == 0) dim_ = other.dim_;
     added_ += other.added_;
+    scores_.insert(scores_.end(), other.scores_.begin(), other.scores_.end());
+    labels_.insert(labels_.end(), other.labels_.begin(), other.labels_.end());
   }
 
   Metrics finalizeImpl() const {
@@ -625,6 +640,10 @@ class MetricsAccumulator {
       m.intentionAccuracy =
           static_cast<double>(m.intentionConfusion(0, 0) + m.intentionConfusion(1, 1)) / nc;
     }
+    if (!scores_.empty())
+      m.intentionScores = binaryMetrics(Eigen::Map<const Eigen::VectorXd>(scores_.data(), Eigen::Index(scores_.size())),
+                                        Eigen::Map<const Eigen::VectorXd>(labels_.data(), Eigen::Index(labels_.size())),
+                                        options_.crossingThreshold);
     return m;
   }
 
@@ -728,7 +747,11 @@ class MetricsAccumulator {
         if (D == 4) accumulateTrack<4>(*s, pred, truth, k);
         else accumulateTrack<6>(*s, pred, truth, k);
         if (attrs) accumulateAttributes(*s, *predAttr, *truthAttr, k);
-        if (crossing) accumulateCrossing(*s, *predCross, *truthCross, *labels, k);
+        if (crossing) {
+          accumulateCrossing(*s, *predCross, *truthCross, *labels, k);
+          scores_.push_back(double((*predCross)(1, k * T + T - 1)));
+          labels_.push_back(detail::vectorEntry(*labels, k) == 1.0 ? 1.0 : 0.0);
+        }
       }
       if (batched) closeIfComplete(open_, sums_, it);
     }
@@ -776,8 +799,8 @@ class MetricsAccumulator {
     int intention = 0;
     for (Eigen::Index t = 0; t < T; ++t) {
       const Eigen::Index c = k * T + t;
-      // argmax over (not crossing, crossing), the first on a tie (numpy / torch).
-      const int predicted = predCross(1, c) > predCross(0, c) ? 1 : 0;
+      // At 0.5 the argmax over (not crossing, crossing), the first on a tie (numpy / torch).
+      const int predicted = crossingState(predCross.col(c), options_.crossingThreshold);
       const int target = detail::vectorEntry(truthCross, c) == 1.0 ? 1 : 0;
       ++s.stateConfusion[4 * static_cast<std::size_t>(t) + 2 * target + predicted];
       intention = predicted;  // the last step's
@@ -839,6 +862,7 @@ class MetricsAccumulator {
   int dim_ = 0;  // box dimension, 0 while open
   Eigen::Index next_ = 0;
   Eigen::Index added_ = 0;
+  std::vector<double> scores_, labels_;  // each crossing track's last P(crossing) and label
 };
 
 // Out of the class, so not inline: in compiled mode (detail/mode.hpp) they come from

@@ -28,18 +28,27 @@ struct Prediction {
   /// 2D task's crossing head, or empty.
   TrackBatch<Scalar> crossing;
 
-  /// The crossing intention of pedestrian n of a prediction of `horizon` steps: the
-  /// most probable state at its last step (0 not crossing, 1 crossing; 0 on a tie, as
+  /// The crossing intention of pedestrian n of a prediction of `horizon` steps: 1
+  /// (crossing) when P(crossing) at its last step exceeds `threshold` (the model's
+  /// config().crossingThreshold); at 0.5, the most probable state (0 on a tie, as
   /// torch.argmax). Throws Error without `crossing` (a 3D prediction), or for n or
   /// horizon outside it.
-  int intention(Eigen::Index n, Eigen::Index horizon) const {
+  int intention(Eigen::Index n, Eigen::Index horizon, double threshold = 0.5) const {
     if (crossing.rows() != 2 || horizon < 1 || n < 0 || (n + 1) * horizon > crossing.cols())
       throw Error("Prediction::intention: no crossing probabilities for pedestrian " + std::to_string(n) +
                   " of horizon " + std::to_string(horizon) + " (" + std::to_string(crossing.cols()) + " columns)");
-    const auto p = crossing.col(n * horizon + horizon - 1);
-    return p(1) > p(0) ? 1 : 0;
+    return crossingState(crossing.col(n * horizon + horizon - 1), threshold);
   }
 };
+
+/// The crossing state of one (not crossing, crossing) pair: 1 when P(crossing) exceeds
+/// `threshold`. At 0.5 it is the argmax itself, p1 > p0 (the same when the pair sums to
+/// 1, and the public code's rule when it does not quite).
+template <typename Pair>
+int crossingState(const Pair& p, double threshold) {
+  if (threshold == 0.5) return p(1) > p(0) ? 1 : 0;
+  return double(p(1)) > threshold ? 1 : 0;
+}
 
 /// A Prediction's three blocks in the caller's memory, for PVLSTM::predict into
 /// preallocated storage (the Tracker's): each must have the shape predict() would give

@@ -48,6 +48,10 @@ struct ModelConfig {
   /// The rate of the training data, Hz (metadata "fps"; LoadOptions::fps): the time
   /// base of a Tracker. 0 when neither says.
   double fps = 0;
+  /// 2D task: the intention (and each step's crossing state) is "crossing" when
+  /// P(crossing) exceeds it (metadata "crossing_threshold", chosen on validation data;
+  /// LoadOptions::crossingThreshold). 0.5 is the public code's argmax.
+  double crossingThreshold = 0.5;
   bool bf16Weights = false;     ///< LSTM weights held in BF16 (LoadOptions::bf16Weights)
   bool int8Weights = false;     ///< recurrent LSTM weights held in int8 (LoadOptions::int8Weights)
   /// The LSTM kernel: as asked (LoadOptions::kernel, or random()'s config), then as
@@ -70,6 +74,7 @@ struct LoadOptions {
   std::optional<double> hardtanhLimit;  ///< 2D task, > 0
   std::optional<ImageSize> imageSize;   ///< 2D task
   std::optional<double> fps;            ///< Hz, > 0: overrides the file's "fps"
+  std::optional<double> crossingThreshold;  ///< 2D task, in (0, 1): overrides "crossing_threshold"
   /// Run the file's self-test at load and throw on mismatch: on the float model, then on
   /// its BF16 or int8 form within that form's sanity bounds.
   bool verifySelfTest = true;
@@ -308,6 +313,9 @@ class PVLSTM {
     if (meta.hardtanhLimit) config_.hardtanhLimit = checkedHardtanh(*meta.hardtanhLimit, p + ": metadata 'hardtanh_limit'");
     if (meta.imageSize) config_.imageSize = checkedImage(*meta.imageSize, p + ": metadata 'image_size'");
     if (meta.fps) config_.fps = *meta.fps;
+    if (meta.crossingThreshold && !is2D)
+      throw Error(p + ": metadata 'crossing_threshold' belongs to the 2D task, but the tensors are of a 3D task");
+    if (meta.crossingThreshold) config_.crossingThreshold = *meta.crossingThreshold;
     selfTest_ = meta.selfTest;
     // Attribute probabilities in the self-test mean it was made by the attribute task.
     if (selfTest_ && selfTest_->attributes.size()) config_.task = Task::Box3DAttribute;
@@ -363,6 +371,12 @@ class PVLSTM {
     if (options.hardtanhLimit) config_.hardtanhLimit = checkedHardtanh(*options.hardtanhLimit, p);
     if (options.imageSize) config_.imageSize = checkedImage(*options.imageSize, p);
     if (options.fps) config_.fps = checkedFps(*options.fps, p);
+    if (options.crossingThreshold) {
+      if (!is2D) throw Error(p + ": a crossing threshold was given, but it belongs to the 2D task and the file is 3D");
+      if (!(*options.crossingThreshold > 0 && *options.crossingThreshold < 1))
+        throw Error(p + ": the crossing threshold must be in (0, 1): " + shortNumber(*options.crossingThreshold));
+      config_.crossingThreshold = *options.crossingThreshold;
+    }
     if (options.bf16Weights && options.int8Weights)
       throw Error(p + ": BF16 and int8 weights were both asked: they exclude each other");
     if (options.bf16Weights) reducePrecision(Reduced::bf16, p);

@@ -90,11 +90,10 @@ class TrackerFrame {
   auto attributes() const { return out_.attributes.leftCols(out_.attributes.cols() ? n_ * horizon_ : 0); }
   /// 2 x (size() * horizon()), or empty without a crossing head.
   auto crossing() const { return out_.crossing.leftCols(out_.crossing.cols() ? n_ * horizon_ : 0); }
-  /// Prediction::intention's rule on track i: 1 when P(crossing) > P(not crossing) at the last step.
+  /// Prediction::intention's rule on track i, at the model's crossing threshold.
   int intention(Eigen::Index i) const {
     if (!out_.crossing.cols() || i < 0 || i >= n_) throw Error("TrackerFrame::intention: no crossing head, or i out of range");
-    const auto p = out_.crossing.col(i * horizon_ + horizon_ - 1);
-    return p(1) > p(0) ? 1 : 0;
+    return crossingState(out_.crossing.col(i * horizon_ + horizon_ - 1), threshold_);
   }
   /// The histories the predictions came from: D x (size() * observe), pedestrian-major,
   /// on the model's time base (each track's points t - kΔ, k = T-1 .. 0).
@@ -105,7 +104,7 @@ class TrackerFrame {
  private:
   template <typename, int>
   friend class Tracker;
-  double timestamp_ = 0, delta_ = 0;
+  double timestamp_ = 0, delta_ = 0, threshold_ = 0.5;
   Eigen::Index n_ = 0, horizon_ = 0, observe_ = 0;
   TrackBatch<Scalar> batch_;  // D x capacity * T
   std::vector<std::int64_t> ids_, evicted_;
@@ -258,6 +257,7 @@ void Tracker<Scalar_, Hidden>::allocate() {
   frame_.ids_.reserve(cap);
   frame_.evicted_.reserve(cap);
   frame_.delta_ = delta_;
+  frame_.threshold_ = c.crossingThreshold;
   frame_.horizon_ = H_;
 }
 

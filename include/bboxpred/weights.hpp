@@ -107,6 +107,7 @@ struct WeightsMetadata {
   std::optional<double> hardtanhLimit;  ///< "hardtanh_limit" (2D task), > 0
   std::optional<ImageSize> imageSize;   ///< "image_size" (2D task)
   std::optional<double> fps;            ///< "fps": the training data's rate, Hz, > 0
+  std::optional<double> crossingThreshold;  ///< "crossing_threshold" (2D task), in (0, 1)
   std::optional<SelfTest> selfTest;
 };
 
@@ -127,6 +128,12 @@ inline double parsePositive(const std::string& v, const std::string& what) {
   } catch (const std::logic_error&) {  // std::stod's invalid_argument, out_of_range
   }
   throw Error(what + " = '" + shownValue(v) + "' is not a finite positive number");
+}
+/// A decision threshold on a probability: a number strictly between 0 and 1.
+inline double parseProbability(const std::string& v, const std::string& what) {
+  const double x = parsePositive(v, what);
+  if (x >= 1) throw Error(what + " = '" + shownValue(v) + "' is not a probability threshold in (0, 1)");
+  return x;
 }
 /// "<width>x<height>", each a finite positive number.
 inline ImageSize parseImageSize(const std::string& v, const std::string& what) {
@@ -171,6 +178,8 @@ inline WeightsMetadata readMetadata(const SafetensorsFile& file, Eigen::Index bo
   if (!file.meta("image_size").empty())
     m.imageSize = detail::parseImageSize(file.meta("image_size"), p + ": metadata 'image_size'");
   if (file.metadata().count("fps")) m.fps = detail::parsePositive(file.meta("fps"), p + ": metadata 'fps'");
+  if (file.metadata().count("crossing_threshold"))
+    m.crossingThreshold = detail::parseProbability(file.meta("crossing_threshold"), p + ": metadata 'crossing_threshold'");
   if (!file.meta("decoder").empty()) m.decoder = parseDecoder(file.meta("decoder"), p + ": metadata");
   const std::string clamp = file.meta("clamp", "reference");
   if (clamp != "reference" && clamp != "none") throw Error(p + ": metadata 'clamp' = '" + clamp + "' (reference, none)");

@@ -52,12 +52,18 @@ class MetricsResult(TypedDict, total=False):
     state_confusion: npt.NDArray[np.int64]  # [2, 2], row = true state, column = predicted
     intention_confusion: npt.NDArray[np.int64]  # [2, 2], row = label
     crossing_count: int
+    intention_auc: float | None  # last step's P(crossing) against label, pooled
+    intention_average_precision: float | None
+    intention_f1: float
+    intention_precision: float
+    intention_recall: float
+    intention_balanced_accuracy: float
     per_step: PerStep
 
 def metrics(pred: ArrayLike, true: ArrayLike, batch_mean: int | None = None, per_step: bool = False, *,
             pred_attributes: ArrayLike | None = None, true_attributes: ArrayLike | None = None,
             crossing: ArrayLike | None = None, crossing_true: ArrayLike | None = None,
-            label: ArrayLike | None = None) -> MetricsResult:
+            label: ArrayLike | None = None, crossing_threshold: float = 0.5) -> MetricsResult:
     """ADE, FDE, AIOU, FIOU of pred against true, [N, T, 6] (3D, metres) or [N, T, 4]
     (2D, pixels). batch_mean=B: the public code's mean of per-batch means, last partial
     batch dropped; None: pooled. 3D: pred_attributes / true_attributes [N, T, 3] add the
@@ -70,7 +76,8 @@ class MetricsAccumulator:
     accumulator); result() equals one metrics() call computed in the accumulator's dtype
     (float32 inputs: pass dtype="float32" to match metrics())."""
     def __init__(self, horizon: int | None = None, batch_mean: int | None = None,
-                 dtype: npt.DTypeLike = "float64", *, box_dim: int | None = None) -> None: ...
+                 dtype: npt.DTypeLike = "float64", *, box_dim: int | None = None,
+                 crossing_threshold: float = 0.5) -> None: ...
     def add(self, pred: ArrayLike, true: ArrayLike, pred_attributes: ArrayLike | None = None,
             true_attributes: ArrayLike | None = None, first_sample: int | None = None, *,
             crossing: ArrayLike | None = None, crossing_true: ArrayLike | None = None,
@@ -93,6 +100,15 @@ class ActionAccuracy(TypedDict):
     confusion: npt.NDArray[np.int64]  # [3, 3] at the last step, row = true class
     confusion_all_steps: npt.NDArray[np.int64]
     count: int
+
+def multimodal_metrics(pred: ArrayLike, true: ArrayLike, probabilities: ArrayLike | None = None,
+                       k: int | None = None, miss_threshold: float = 2.0, per_step: bool = False) -> dict[str, Any]:
+    """pred [N, K, T, D], true [N, T, D], probabilities [N, K] -> min_ade, min_fde, ade_of_min_fde,
+    miss_rate, miss_rate_fde, brier_min_fde (None without probabilities), count[, per_step]."""
+
+def binary_metrics(scores: ArrayLike, labels: ArrayLike, threshold: float = 0.5) -> dict[str, Any]:
+    """scikit-learn's auc, average_precision (None when undefined), f1, precision, recall
+    (zero_division=1), balanced_accuracy and accuracy at score > threshold; count, positives."""
 
 def action_accuracy(probs: ArrayLike, labels: ArrayLike) -> ActionAccuracy:
     """probs [N, T, 3] against labels [N, T, 3] (one-hot) or [N, T] (class indices)."""

@@ -7,6 +7,7 @@
 #include <bboxpred/baselines.hpp>
 #include <bboxpred/iou.hpp>
 #include <bboxpred/metrics.hpp>
+#include <bboxpred/multimodal_metrics.hpp>
 #include <bboxpred/oriented_iou.hpp>
 #include <bboxpred/pvlstm.hpp>
 #include <bboxpred/python_literal.hpp>
@@ -269,6 +270,16 @@ py::dict metricsDict(const bboxpred::Metrics& m, bool perStep) {
     d["intention_confusion"] = confusion2Out(m.intentionConfusion);
     d["crossing_count"] = m.crossingCount;
   }
+  if (m.intentionScores) {
+    const auto& b = *m.intentionScores;
+    const auto optional = [](const std::optional<double>& v) { return v ? py::object(py::float_(*v)) : py::object(py::none()); };
+    d["intention_auc"] = optional(b.auc);
+    d["intention_average_precision"] = optional(b.averagePrecision);
+    d["intention_f1"] = b.f1;
+    d["intention_precision"] = b.precision;
+    d["intention_recall"] = b.recall;
+    d["intention_balanced_accuracy"] = b.balancedAccuracy;
+  }
   if (perStep) {
     py::dict ps;
     ps["displacement"] = vectorOut<double>(m.perStepDisplacement);
@@ -284,10 +295,81 @@ py::dict metricsDict(const bboxpred::Metrics& m, bool perStep) {
   return d;
 }
 
-bboxpred::MetricsOptions metricsOptions(const std::optional<py::ssize_t>& batchMean) {
-  if (!batchMean) return {};
-  if (*batchMean < 1) throw Error("batch_mean = " + std::to_string(*batchMean) + ": must be >= 1");
-  return bboxpred::MetricsOptions::reference(static_cast<Eigen::Index>(*batchMean));
+bboxpred::MetricsOptions metricsOptions(const std::optional<py::ssize_t>& batchMean, double crossingThreshold = 0.5) {
+  if (!(crossingThreshold > 0 && crossingThreshold < 1))
+    throw Error("crossing_threshold = " + std::to_string(crossingThreshold) + ": must be in (0, 1)");
+  if (batchMean && *batchMean < 1) throw Error("batch_mean = " + std::to_string(*batchMean) + ": must be >= 1");
+  bboxpred::MetricsOptions o =
+      batchMean ? bboxpred::MetricsOptions::reference(static_cast<Eigen::Index>(*batchMean)) : bboxpred::MetricsOptions{};
+  o.crossingThreshold = crossingThreshold;
+  return o;
+}
+
+/// bboxpred.multimodal_metrics: pred [N, K, T, D], true [N, T, D], probabilities [N, K].
+py::dict multimodalDict(const py::object& pred, const py::object& truth, const py::object& probabilities,
+                        std::optional<py::ssize_t> k, double missThreshold, bool perStep) {
+  const py::array p = numeric(pred, "pred"), t = numeric(truth, "true");
+  if (p.ndim() != 4 || t.ndim() != 3 || p.shape(0) != t.shape(0) || p.shape(2) != t.shape(1) || p.shape(3) != t.shape(2) ||
+      (t.shape(2) != 6 && t.shape(2) != 4))
+    throw Error("multimodal_metrics: pred must be [N, K, T, D] and true [N, T, D] (D = 6 or 4), got " + shapeString(p) +
+                " and " + shapeString(t));
+  const py::ssize_t n = p.shape(0), modes = p.shape(1), T = p.shape(2), D = p.shape(3);
+  const CArray<double> pd = contiguous<double>(p, "pred"), td = contiguous<double>(t, "true");
+  bboxpred::MultimodalOptions o;
+  if (k) o.k = static_cast<Eigen::Index>(*k);
+  o.missThreshold = missThreshold;
+  bboxpred::MultimodalAccumulator<double> acc(modes, T, o);
+  const Eigen::Map<const bboxpred::TrackBatch<double>> pm(pd.data(), D, n * modes * T), tm(td.data(), D, n * T);
+  if (probabilities.is_none()) {
+    acc.add(pm, tm);
+  } else {
+    const py::array q = numeric(probabilities, "probabilities");
+    if (q.ndim() != 2 || q.shape(0) != n || q.shape(1) != modes)
+      throw Error("multimodal_metrics: probabilities must be [N, K] = [" + std::to_string(n) + ", " + std::to_string(modes) +
+                  "], got " + shapeString(q));
+    const CArray<double> qd = contiguous<double>(q, "probabilities");
+    const Eigen::Ref<const bboxpred::TrackBatch<double>> qm = Eigen::Map<const bboxpred::TrackBatch<double>>(qd.data(), modes, n);
+    acc.add(pm, tm, &qm);
+  }
+  const auto m = acc.finalize();
+  py::dict d;
+  d["min_ade"] = m.minAde;
+  d["min_fde"] = m.minFde;
+  d["ade_of_min_fde"] = m.adeOfMinFde;
+  d["miss_rate"] = m.missRate;
+  d["miss_rate_fde"] = m.missRateFde;
+  d["brier_min_fde"] = m.brierMinFde ? py::object(py::float_(*m.brierMinFde)) : py::object(py::none());
+  d["count"] = m.count;
+  if (perStep) {
+    py::dict ps;
+    ps["min_ade"] = vectorOut<double>(m.perStepMinAde);
+    ps["min_fde"] = vectorOut<double>(m.perStepMinFde);
+    d["per_step"] = ps;
+  }
+  return d;
+}
+
+/// bboxpred.binary_metrics: scikit-learn's binary metrics of scores against 0 / 1 labels.
+py::dict binaryMetricsDict(const py::object& scores, const py::object& labels, double threshold) {
+  const py::array s = numeric(scores, "scores"), l = numeric(labels, "labels");
+  if (s.ndim() != 1 || l.ndim() != 1 || s.shape(0) != l.shape(0))
+    throw Error("binary_metrics: scores and labels must be 1-D of one length, got " + shapeString(s) + " and " +
+                shapeString(l));
+  const CArray<double> sd = contiguous<double>(s, "scores"), ld = contiguous<double>(l, "labels");
+  const auto m = bboxpred::binaryMetrics(Eigen::Map<const Eigen::VectorXd>(sd.data(), s.shape(0)),
+                                         Eigen::Map<const Eigen::VectorXd>(ld.data(), l.shape(0)), threshold);
+  const auto optional = [](const std::optional<double>& v) { return v ? py::object(py::float_(*v)) : py::object(py::none()); };
+  py::dict d;
+  d["auc"] = optional(m.auc);
+  d["average_precision"] = optional(m.averagePrecision);
+  d["f1"] = m.f1;
+  d["precision"] = m.precision;
+  d["recall"] = m.recall;
+  d["balanced_accuracy"] = m.balancedAccuracy;
+  d["accuracy"] = m.accuracy;
+  d["count"] = m.count;
+  d["positives"] = m.positives;
+  return d;
 }
 
 /// The crossing keyword arguments of metrics() and MetricsAccumulator.add().
@@ -455,9 +537,9 @@ bboxpred::Metrics evaluateAs(const MetricsInput& in, const bboxpred::MetricsOpti
 
 py::dict metrics(const py::object& pred, const py::object& truth, std::optional<py::ssize_t> batchMean,
                  bool perStep, const py::object& predAttr, const py::object& truthAttr, const py::object& crossing,
-                 const py::object& crossingTruth, const py::object& label) {
+                 const py::object& crossingTruth, const py::object& label, double crossingThreshold) {
   const MetricsInput in = metricsInput(pred, truth, predAttr, truthAttr, {crossing, crossingTruth, label});
-  const auto options = metricsOptions(batchMean);
+  const auto options = metricsOptions(batchMean, crossingThreshold);
   return metricsDict(allFloat32(in) ? evaluateAs<float>(in, options) : evaluateAs<double>(in, options), perStep);
 }
 
@@ -466,8 +548,8 @@ py::dict metrics(const py::object& pred, const py::object& truth, std::optional<
 class Accumulator {
  public:
   Accumulator(std::optional<py::ssize_t> horizon, std::optional<py::ssize_t> batchMean, const py::object& dtype,
-              std::optional<int> boxDim)
-      : options_(metricsOptions(batchMean)) {
+              std::optional<int> boxDim, double crossingThreshold)
+      : options_(metricsOptions(batchMean, crossingThreshold)) {
     if (boxDim) {
       if (*boxDim != 4 && *boxDim != 6)
         throw Error("MetricsAccumulator: box_dim = " + std::to_string(*boxDim) + ": 6 (3D boxes) or 4 (2D boxes)");
@@ -1166,10 +1248,28 @@ PYBIND11_MODULE(_core, m) {
       "Every failure the library detects (bboxpred::Error), with its message: wrong shapes, non-finite values "
       "(naming the track and step), files, limits, memory refused. A ValueError.";
 
+  m.def("multimodal_metrics", &multimodalDict, py::arg("pred"), py::arg("true"), py::arg("probabilities") = py::none(),
+        py::arg("k") = py::none(), py::arg("miss_threshold") = 2.0, py::arg("per_step") = false,
+        R"(K-mode metrics of pred [N, K, T, D] against true [N, T, D] (D = 6, metres: centre
+x, y, z; or 4, pixels: centre x, y), probabilities [N, K] optional. With probabilities
+the k most probable modes are scored (k=None: all K; k < K needs them). Returns min_ade
+and min_fde (nuScenes, Trajnet++), ade_of_min_fde (Argoverse), miss_rate (nuScenes
+MissRateTopK: every mode has a step farther than miss_threshold), miss_rate_fde
+(Argoverse: the min FDE beyond it), brier_min_fde (Argoverse 2: min FDE + (1 - p of
+that mode)^2, probabilities as given, None without them), count; per_step=True adds
+per_step['min_ade'] and ['min_fde'], the displacement curves of the min-ADE and min-FDE
+modes. A tie keeps the more probable (without probabilities: the lower) mode.
+docs/metrics.md has each definition and its source.)");
+  m.def("binary_metrics", &binaryMetricsDict, py::arg("scores"), py::arg("labels"), py::arg("threshold") = 0.5,
+        R"(Binary metrics of scores [N] against labels [N] (0 or 1), scikit-learn's definitions:
+auc (roc_auc_score; None with one class), average_precision (average_precision_score;
+None without positives), and at score > threshold: f1, precision, recall
+(zero_division=1), balanced_accuracy, accuracy; plus count and positives.
+docs/metrics.md states each.)");
   m.def("metrics", &metrics, py::arg("pred"), py::arg("true"), py::arg("batch_mean") = py::none(),
         py::arg("per_step") = false, py::kw_only(), py::arg("pred_attributes") = py::none(),
         py::arg("true_attributes") = py::none(), py::arg("crossing") = py::none(),
-        py::arg("crossing_true") = py::none(), py::arg("label") = py::none(),
+        py::arg("crossing_true") = py::none(), py::arg("label") = py::none(), py::arg("crossing_threshold") = 0.5,
         R"(ADE, FDE, AIOU, FIOU of predicted against true boxes: [N, T, 6] (3D: x, y, z,
 w, h, d; metres, camera frame; distances over x, y, z, 3D IoU) or [N, T, 4] (2D: x, y,
 w, h, centre and size in pixels; distances over x, y, 2D IoU), the same for both.
@@ -1183,6 +1283,11 @@ state_precision (positive = crossing; 1 when there is no positive target / no po
 prediction, sklearn's zero_division=1), intention_accuracy (argmax of the last step, 0
 on a tie, against label), state_confusion and intention_confusion [2, 2] int64 (row =
 target), crossing_count; with batch_mean they are pooled over the kept tracks.
+crossing_threshold: a step is predicted crossing when P(crossing) exceeds it (0.5: the
+argmax); the intention is also scored from the last step's P(crossing) as a binary
+decision, pooled: intention_auc, intention_average_precision (None when undefined),
+intention_f1, intention_precision, intention_recall, intention_balanced_accuracy
+(binary_metrics()'s definitions).
 Probabilities outside [0, 1] raise bboxpred.Error, as in the command line's evaluate.
 float32 when every box and probability input is float32 (sums in double), else
 float64. Returns a dict: ade, fde, aiou, fiou, count, horizon, box_dim, dropped,
@@ -1192,9 +1297,10 @@ crossing fields, per_step arrays [T] when asked.)");
   py::class_<Accumulator>(m, "MetricsAccumulator",
                           "Streams (pred, true) batches [n, T, 6] or [n, T, 4] (one box dimension per accumulator) "
                           "and finalizes to metrics()' dict; mergeable across accumulators (one per worker).")
-      .def(py::init<std::optional<py::ssize_t>, std::optional<py::ssize_t>, const py::object&, std::optional<int>>(),
+      .def(py::init<std::optional<py::ssize_t>, std::optional<py::ssize_t>, const py::object&, std::optional<int>,
+                    double>(),
            py::arg("horizon") = py::none(), py::arg("batch_mean") = py::none(), py::arg("dtype") = "float64",
-           py::kw_only(), py::arg("box_dim") = py::none(),
+           py::kw_only(), py::arg("box_dim") = py::none(), py::arg("crossing_threshold") = 0.5,
            "horizon: T (None: the first batch's); batch_mean: as metrics(); dtype: float32 or float64, the type "
            "boxes are computed in (inputs are converted); box_dim: 6 or 4 (None: the first batch's). A batch of "
            "the other box dimension raises bboxpred.Error.")
