@@ -14,11 +14,8 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// Seconds per predict() of `batch` pedestrians on each of `threads` threads at once:
-// the median over repetitions of about 0.2 s each.
-double secondsPerBatch(const PVLSTM<float>& model, Eigen::Index batch, Eigen::Index observe, std::size_t threads,
-                       double budget) {
-  const Eigen::Index horizon = model.config().horizon;
+// Observed boxes of `batch` pedestrians walking, `observe` each.
+TrackBatch<float> walkers(const PVLSTM<float>& model, Eigen::Index batch, Eigen::Index observe) {
   const bool is2D = model.config().boxDim() == 4;
   TrackBatch<float> obs(model.config().boxDim(), batch * observe);
   for (Eigen::Index n = 0; n < batch; ++n)
@@ -27,6 +24,33 @@ double secondsPerBatch(const PVLSTM<float>& model, Eigen::Index batch, Eigen::In
         obs.col(n * observe + t) << 300.0f + 50.0f * float(n % 7) + 5.0f * float(t), 600.0f + 0.5f * float(t), 80.0f, 200.0f;
       else
         obs.col(n * observe + t) << 0.1f * float(n % 7) + 0.3f * float(t), 1.5f, 10.0f + 0.05f * float(t), 0.6f, 1.7f, 0.7f;
+  return obs;
+}
+
+// This machine's gate-product operations per second (flopsPerPedestrian), measured on
+// short tracks (2 observed boxes, 1 predicted) in batches doubled up to `batch` until a
+// call takes 10 ms: a bounded moment even at H = 4096, and no faster than the full
+// batch runs.
+double flopsPerSecond(const PVLSTM<float>& model, Eigen::Index batch) {
+  for (Eigen::Index n = 1;; n = std::min(batch, 2 * n)) {
+    const TrackBatch<float> obs = walkers(model, n, 2);
+    auto ws = model.makeWorkspace(n);
+    Prediction<float> out;
+    const auto t0 = Clock::now();
+    model.predict(obs, 2, 1, ws, out);
+    const double took = std::chrono::duration<double>(Clock::now() - t0).count();
+    if (took >= 0.01 || n == batch) return double(n) * model.flopsPerPedestrian(2, 1) / std::max(took, 1e-9);
+  }
+}
+
+// Seconds per predict() of `batch` pedestrians on each of `threads` threads at once:
+// the median over repetitions of about 0.2 s each, within `budget` seconds once the
+// first call is made (`estimate`: that call's expected seconds; a call of more than
+// 50 ms runs without a warm-up).
+double secondsPerBatch(const PVLSTM<float>& model, Eigen::Index batch, Eigen::Index observe, std::size_t threads,
+                       double budget, double estimate) {
+  const Eigen::Index horizon = model.config().horizon;
+  const TrackBatch<float> obs = walkers(model, batch, observe);
   std::vector<double> samples;
   const auto end = Clock::now() + std::chrono::duration<double>(budget);
   do {
@@ -34,17 +58,17 @@ double secondsPerBatch(const PVLSTM<float>& model, Eigen::Index batch, Eigen::In
     runThreads(threads, [&](std::size_t t) {
         auto ws = model.makeWorkspace(batch);
         Prediction<float> out;
-        model.predict(obs, observe, horizon, ws, out);  // warm-up, sizes `out`
+        if (estimate < 0.05) model.predict(obs, observe, horizon, ws, out);  // warm-up, sizes `out`
         int reps = 0;
         const auto t0 = Clock::now();
         do {
           model.predict(obs, observe, horizon, ws, out);
           ++reps;
-        } while (Clock::now() - t0 < std::chrono::milliseconds(200));
+        } while (Clock::now() - t0 < std::chrono::milliseconds(200) && Clock::now() < end);
         took[t] = std::chrono::duration<double>(Clock::now() - t0).count() / reps;
       });
     samples.push_back(*std::max_element(took.begin(), took.end()));
-  } while (Clock::now() < end || samples.size() < 3);
+  } while (Clock::now() < end);
   std::nth_element(samples.begin(), samples.begin() + samples.size() / 2, samples.end());
   return samples[samples.size() / 2];
 }
@@ -62,12 +86,13 @@ int bench(const BenchArgs& a) {
   const Limits limits;
   if (a.model.useDouble) throw UsageError("--double: bench times float models (float64 is in bench_pvlstm)");
   if (a.model.strict && a.model.weights.empty()) throw UsageError("--strict applies only to --weights");
+  if (a.model.noSelfTest && a.model.weights.empty()) throw UsageError("--no-self-test applies only to --weights");
   const LoadOptions options = a.model.load();
   std::string source;
   const PVLSTM<float> model = [&] {
     if (!a.model.weights.empty()) {
       source = a.model.weights;
-      return loadModel<float>(a.model.weights, options);
+      return loadModel<float>(a.model, options);
     }
     // The paper's nuScenes setting, with random weights; with --task
     // 2D_bounding_box-intention the 2D paper's JAAD setting (observe 16, predict 16,
@@ -78,6 +103,10 @@ int bench(const BenchArgs& a) {
     c.hiddenSize = a.hidden;
     c.observe = a.observe ? a.observe : is2D ? 16 : 4;
     c.horizon = options.horizon.value_or(is2D ? 16 : 4);
+    if (!is2D && (options.hardtanhLimit || options.imageSize))
+      throw UsageError(std::string(options.hardtanhLimit ? "--hardtanh-limit" : "--image-size") +
+                       ": applies to the 2D task, and the random model is of the task " + taskName(c.task) +
+                       " (--task 2D_bounding_box-intention)");
     if (is2D) {
       c.decoder = DecoderMode::Feedback;
       if (options.hardtanhLimit) c.hardtanhLimit = *options.hardtanhLimit;
@@ -102,14 +131,36 @@ int bench(const BenchArgs& a) {
 
   nlohmann::json results = nlohmann::json::array();
   const double flops = model.flopsPerPedestrian(observe);
-  for (const Eigen::Index b : batches) checkWorkspaces(model, long(b), long(threads), limits);
+  // The budget bounds the memory (workspaces, the observed boxes, each thread's output)
+  // and the time: a single call longer than --seconds is refused before it runs.
+  const Eigen::Index horizon = model.config().horizon;
+  const double outRows = double(model.config().boxDim()) + (model.config().attribute() ? 3 : model.config().crossing() ? 2 : 0);
+  for (const Eigen::Index b : batches)
+    checkWorkspaces(model, long(b), long(threads), limits, outRows * double(b * horizon) * sizeof(float),
+                    double(model.config().boxDim()) * double(b * observe) * sizeof(float),
+                    ", --observe " + std::to_string(observe) + " and horizon " + std::to_string(horizon));
+  std::vector<double> estimates;
+  {
+    const double rate = flopsPerSecond(model, batches.back());
+    for (const Eigen::Index b : batches) {
+      // Threads beyond the cores share them.
+      const double share = std::max(1.0, double(threads) / std::max(1u, std::thread::hardware_concurrency()));
+      estimates.push_back(double(b) * flops / rate * share);
+      if (estimates.back() > budget)
+        throw UsageError("--batch " + std::to_string(b) + ", --observe " + std::to_string(observe) + " and horizon " +
+                         std::to_string(horizon) + ": one call takes about " + fixed(estimates.back(), 1) +
+                         " s on this machine, over --seconds " + std::to_string(a.seconds) +
+                         " (raise --seconds, or lower --batch, --observe or --horizon)");
+    }
+  }
   if (!a.json)
-    std::cout << "model: " << source << ", task " << taskName(model.config().task) << ", observe " << observe
+    std::cout << "model: " << shown(source) << ", task " << taskName(model.config().task) << ", observe " << observe
               << ", horizon " << model.config().horizon << ", " << threads << " thread(s), " << weightsForm(model)
               << ", " << model.kernel().floatBits << "-bit vectors\n"
               << "batch  us/pedestrian  pedestrians/s  GFLOP/s\n";
-  for (const Eigen::Index b : batches) {
-    const double s = secondsPerBatch(model, b, observe, threads, budget);
+  for (std::size_t i = 0; i < batches.size(); ++i) {
+    const Eigen::Index b = batches[i];
+    const double s = secondsPerBatch(model, b, observe, threads, budget, estimates[i]);
     const double usPerPed = 1e6 * s / double(b);
     const double pedsPerSec = double(b) * double(threads) / s;
     const double gflops = pedsPerSec * flops * 1e-9;

@@ -42,6 +42,57 @@ Command addBench(CLI::App& top);
 Command addPlot(CLI::App& top);
 Command addReplay(CLI::App& top);
 
+/// A line as the terminal gets it: control characters (C0, DEL, and C1 as UTF-8), and
+/// bytes that are not UTF-8, shown as '?', so that an escape sequence in a file name or
+/// a cell stays inert and a message stays one line. Every line bboxpred writes to
+/// standard error goes through it (note(), the error lines of main.cpp).
+inline std::string shown(const std::string& m) {
+  std::string out;
+  out.reserve(m.size());
+  const auto byte = [&](std::size_t i) { return static_cast<unsigned char>(m[i]); };
+  for (std::size_t i = 0; i < m.size();) {
+    const unsigned char c = byte(i);
+    if (c < 0x80) {
+      out += c < 0x20 || c == 0x7f ? '?' : char(c);
+      ++i;
+      continue;
+    }
+    // A well-formed UTF-8 sequence (no overlong form, no surrogate), or '?' for its first byte.
+    const std::size_t len = c >= 0xc2 && c <= 0xdf ? 2 : c >= 0xe0 && c <= 0xef ? 3 : c >= 0xf0 && c <= 0xf4 ? 4 : 0;
+    bool ok = len > 0 && i + len <= m.size();
+    for (std::size_t k = 1; ok && k < len; ++k) ok = (byte(i + k) & 0xc0) == 0x80;
+    if (ok && len == 3) ok = !(c == 0xe0 && byte(i + 1) < 0xa0) && !(c == 0xed && byte(i + 1) >= 0xa0);
+    if (ok && len == 4) ok = !(c == 0xf0 && byte(i + 1) < 0x90) && !(c == 0xf4 && byte(i + 1) >= 0x90);
+    if (ok && len == 2 && c == 0xc2 && byte(i + 1) < 0xa0) ok = false;  // U+0080 .. U+009F: C1 controls
+    if (!ok) {
+      out += '?';
+      i += len == 2 && c == 0xc2 && i + 1 < m.size() && (byte(i + 1) & 0xc0) == 0x80 ? 2 : 1;
+      continue;
+    }
+    out.append(m, i, len);
+    i += len;
+  }
+  return out;
+}
+
+/// Writes one line to standard error, shown().
+inline void note(const std::string& line) { std::cerr << shown(line) << '\n'; }
+
+/// A cell's text as a message echoes it: control bytes (NUL included, which would end
+/// the message) shown as '?', and at most 40 bytes (whole UTF-8 characters), then
+/// "..." and the cell's length.
+inline std::string cellText(const std::string& cell) {
+  constexpr std::size_t kShownBytes = 40;
+  std::size_t cut = cell.size();
+  if (cut > kShownBytes) {
+    cut = kShownBytes;
+    while (cut > 0 && (static_cast<unsigned char>(cell[cut]) & 0xc0) == 0x80) --cut;
+  }
+  std::string out = "'" + shown(cell.substr(0, cut));
+  if (cut == cell.size()) return out + "'";
+  return out + "...' (" + std::to_string(cell.size()) + " bytes)";
+}
+
 /// `text` wrapped at 88 columns (CLI11 prints footers as they are).
 inline std::string wrap(const std::string& text) {
   std::string out, line;
@@ -119,11 +170,12 @@ inline CLI::Option* addText(CLI::App& app, const std::string& name, std::string&
 }
 
 /// The options that choose and load a model: --weights, --task, --horizon, --double,
-/// --bf16, --int8, --kernel, --input-frame, --hardtanh-limit, --image-size, --strict.
+/// --bf16, --int8, --kernel, --input-frame, --hardtanh-limit, --image-size, --strict,
+/// --no-self-test.
 struct ModelOptions {
   std::string weights, task, kernel, inputFrame, hardtanhLimit, imageSize;
   long horizon = 0;  // 0: the file's
-  bool useDouble = false, bf16 = false, int8 = false, strict = false;
+  bool useDouble = false, bf16 = false, int8 = false, strict = false, noSelfTest = false;
 
   /// `withHorizon` false for commands whose horizon comes from elsewhere (evaluate).
   void declare(CLI::App& app, bool weightsRequired, bool withHorizon = true);
@@ -168,8 +220,11 @@ inline void ModelOptions::declare(CLI::App& app, bool weightsRequired, bool with
           "1920x1080, JAAD's frames)",
           "WxH");
   app.add_flag("--strict", strict,
-               "refuse tracks whose observed length differs from the file's 'observe' metadata (default: a "
-               "warning)");
+               "refuse tracks whose observed length differs from the file's 'observe' metadata, and a file "
+               "without a self-test under --bf16 or --int8 (default: a warning)");
+  app.add_flag("--no-self-test", noSelfTest,
+               "load the weights without running the file's self-test (LoadOptions::verifySelfTest), with a "
+               "warning: the way round a BF16 or int8 form that fails it; the predictions are unchecked");
   app.add_flag("--double", useDouble, "run the model in double precision");
   app.add_flag("--bf16", bf16, "keep the LSTM weights in BF16 (faster; docs/bf16-accuracy.md)");
   app.add_flag("--int8", int8,
@@ -200,6 +255,7 @@ inline LoadOptions ModelOptions::load() const {
   }
   o.bf16Weights = bf16;
   o.int8Weights = int8;
+  o.verifySelfTest = !noSelfTest;
   o.kernel = kernelOption(kernel);
   if (bf16 && useDouble) throw UsageError("--bf16 and --double: BF16 weights are for float models");
   if (int8 && useDouble) throw UsageError("--int8 and --double: int8 weights are for float models");
@@ -207,19 +263,35 @@ inline LoadOptions ModelOptions::load() const {
   return o;
 }
 
-/// PVLSTM<Scalar>::load(path, o), where --hardtanh-limit or --image-size given for a 3D
-/// file is a UsageError (the command line contradicts itself, exit 2), not a bad file.
-/// A file's box width is its encoders' input width (docs/weights-format.md); a file
-/// without that tensor is left to the loader's message.
+/// PVLSTM<Scalar>::load(m.weights, o), where --hardtanh-limit or --image-size given for
+/// a 3D file is a UsageError (the command line contradicts itself, exit 2), not a bad
+/// file. A file's box width is its encoders' input width (docs/weights-format.md); a
+/// file without that tensor is left to the loader's message. --no-self-test warns; a
+/// file without a self-test loaded with --bf16 or --int8 warns, or is refused under
+/// --strict (its reduced form is checked by nothing).
 template <typename Scalar>
-PVLSTM<Scalar> loadModel(const std::string& path, const LoadOptions& o) {
-  const SafetensorsFile file(path, o.limits);
-  const char* const ih = "speed_encoder.weight_ih_l0";
-  if ((o.hardtanhLimit || o.imageSize) && file.contains(ih) && file.entry(ih).shape.size() == 2 &&
-      file.entry(ih).shape[1] == 6)
-    throw UsageError(std::string(o.hardtanhLimit ? "--hardtanh-limit" : "--image-size") +
-                     ": applies to the 2D task, and " + path + " is a 3D model");
-  return PVLSTM<Scalar>(file, o);
+PVLSTM<Scalar> loadModel(const ModelOptions& m, const LoadOptions& o) {
+  const std::string& path = m.weights;
+  PVLSTM<Scalar> model = [&] {
+    const SafetensorsFile file(path, o.limits);
+    const char* const ih = "speed_encoder.weight_ih_l0";
+    if ((o.hardtanhLimit || o.imageSize) && file.contains(ih) && file.entry(ih).shape.size() == 2 &&
+        file.entry(ih).shape[1] == 6)
+      throw UsageError(std::string(o.hardtanhLimit ? "--hardtanh-limit" : "--image-size") +
+                       ": applies to the 2D task, and " + path + " is a 3D model");
+    return PVLSTM<Scalar>(file, o);
+  }();
+  const char* reduced = o.bf16Weights ? "BF16" : o.int8Weights ? "int8" : nullptr;
+  if (!o.verifySelfTest)
+    note("warning: " + path + ": --no-self-test: " +
+         (model.selfTest() ? "its self-test was not run" : "it has no self-test") + ", so this build's " +
+         (reduced ? std::string(reduced) + " " : std::string()) + "predictions of it are unchecked");
+  else if (reduced && !model.selfTest()) {
+    const std::string what = path + ": no self-test, so nothing checks its " + reduced + " weights";
+    if (m.strict) throw Error(what + "; refused under --strict (--no-self-test accepts it)");
+    note("warning: " + what + " (--strict refuses)");
+  }
+  return model;
 }
 
 /// Tracks observed over another length than the model's training ('observe' metadata)
@@ -233,7 +305,7 @@ class ObserveCheck {
     const std::string what = where + ": " + std::to_string(observe) + " observed boxes, but the model was trained on " +
                              std::to_string(trained_) + " (metadata 'observe')";
     if (strict_) throw Error(what + "; refused under --strict");
-    std::cerr << "warning: " << what << ": it runs, but its accuracy there is unmeasured (--strict refuses)\n";
+    note("warning: " + what + ": it runs, but its accuracy there is unmeasured (--strict refuses)");
     warned_ = true;
   }
 
@@ -257,14 +329,17 @@ std::string weightsForm(const Model& model) {
   return form + ", kernel " + kernel;
 }
 
-/// A UsageError when `threads` workspaces of `batch` pedestrians for `model` exceed the
-/// memory the limits allow.
+/// A UsageError when `threads` workspaces of `batch` pedestrians for `model`, with
+/// `perThread` more bytes each and `shared` bytes besides (bench's inputs and outputs),
+/// exceed the memory the limits allow.
 template <typename Model>
-void checkWorkspaces(const Model& model, long batch, long threads, const Limits& limits) {
-  const double bytes = double(threads) * model.workspaceBytes(batch);
+void checkWorkspaces(const Model& model, long batch, long threads, const Limits& limits, double perThread = 0,
+                     double shared = 0, const std::string& also = {}) {
+  const double bytes = double(threads) * (model.workspaceBytes(batch) + perThread) + shared;
   if (bytes > double(limits.maxWorkspaceBytes))
-    throw UsageError("--batch " + std::to_string(batch) + " with --threads " + std::to_string(threads) + " needs " +
-                     std::to_string(std::uint64_t(bytes) >> 20) + " MiB of workspaces for this model, over the limit of " +
+    throw UsageError("--batch " + std::to_string(batch) + " with --threads " + std::to_string(threads) + also +
+                     " needs " + std::to_string(std::uint64_t(bytes) >> 20) + " MiB of workspaces" +
+                     (perThread > 0 || shared > 0 ? " and buffers" : "") + " for this model, over the limit of " +
                      std::to_string(limits.maxWorkspaceBytes >> 20) + " MiB (Limits::maxWorkspaceBytes)");
 }
 

@@ -142,14 +142,16 @@ nlohmann::json toJson(const EvaluateArgs& a, const EvaluationSet& s, const Predi
 
 void printTable(std::ostream& out, const EvaluateArgs& a, const EvaluationSet& s,
                 const PredictionSource& src, const Metrics& m, bool attrsPredicted, bool crossingPredicted) {
-  out << a.input << ": " << s.n << " tracks, observe " << s.observe << ", horizon " << m.horizon
+  // Names as the terminal gets them, as on standard error (shown()).
+  const std::string name = shown(src.name);
+  out << shown(a.input) << ": " << s.n << " tracks, observe " << s.observe << ", horizon " << m.horizon
       << "; ";
   if (m.aggregation == Aggregation::Pooled)
     out << "pooled mean over " << m.count << " tracks\n";
   else
     out << "mean of " << m.count / m.batchSize << " batch means of " << m.batchSize
         << " tracks (" << m.dropped << " tracks of the last partial batch dropped)\n";
-  const std::size_t w = std::max<std::size_t>(20, src.name.size() + 2);
+  const std::size_t w = std::max<std::size_t>(20, name.size() + 2);
   const bool acc = m.hasAttributes(), cross = m.hasCrossing(), is2D = m.boxDim == 4;
   // 2D distances in pixels: two decimals; 3D in metres: four.
   const int digits = is2D ? 2 : 4;
@@ -158,7 +160,7 @@ void printTable(std::ostream& out, const EvaluateArgs& a, const EvaluationSet& s
       << pad("AIOU", 9) << pad("FIOU", 9);
   if (acc) out << pad("action", 10);
   if (cross) out << pad("state", 9) << pad("recall", 9) << pad("precis.", 9) << pad("intent.", 9);
-  out << "\n" << pad(src.name, w, true) << pad(fixed(m.ade, digits), cw) << pad(fixed(m.fde, digits), cw)
+  out << "\n" << pad(name, w, true) << pad(fixed(m.ade, digits), cw) << pad(fixed(m.fde, digits), cw)
       << pad(fixed(m.aiou, 4), 9) << pad(fixed(m.fiou, 4), 9);
   if (acc) out << pad(fixed(100 * m.finalAccuracy, 1) + " %", 10);
   if (cross)

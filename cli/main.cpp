@@ -12,14 +12,6 @@
 
 namespace {
 
-// A message as the terminal gets it: control characters (an option's or a file name's
-// escape sequences) shown as '?', so that a message is one inert line.
-std::string shown(std::string m) {
-  for (char& c : m)
-    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
-  return m;
-}
-
 // The temporary output of the running command, removed if a signal ends the process.
 char temporaryPath[4096];
 volatile std::sig_atomic_t temporaryArmed = 0;
@@ -68,6 +60,7 @@ TemporaryGuard::~TemporaryGuard() {
 
 int main(int argc, char** argv) {
   namespace cli = bboxpred::cli;
+  using cli::shown;  // every line to standard error: control characters as '?'
   CLI::App app("bboxpred: predict, evaluate, benchmark, plot and replay PV-LSTM pedestrian box forecasts", "bboxpred");
   app.footer(kFooter);
   app.require_subcommand(1);

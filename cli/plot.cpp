@@ -39,6 +39,9 @@ namespace bboxpred::cli {
 namespace {
 
 constexpr std::size_t kMaxRows = 64;  // more tracks than this are unreadable in one view
+// A 2D view spans at most this many times the image's larger side: beyond, the image
+// and a pedestrian's boxes are drawn under a pixel.
+constexpr double kMaxImageSpans = 1000;
 
 struct PlotArgs : SourceArgs {
   std::string output, rows;
@@ -165,18 +168,36 @@ Projection imagePlane(const ImageSize& image) {
 /// The drawing of the tracks in projection `p`.
 std::string svg(const std::vector<Track>& tracks, const std::string& title, double width, const Projection& p) {
   double x0 = std::numeric_limits<double>::infinity(), x1 = -x0, z0 = x0, z1 = -x0;  // u and v extents
+  double reach = 0;  // the farthest box edge from the origin, and its box
+  std::string farthest;
+  const char* kinds[] = {"observed", "true future", "predicted"};
   for (const auto& t : tracks)
-    for (const Batch* m : {&t.observed, &t.truth, &t.predicted})
+    for (int k = 0; k < 3; ++k) {
+      const Batch* m = k == 0 ? &t.observed : k == 1 ? &t.truth : &t.predicted;
       for (Eigen::Index c = 0; c < m->cols(); ++c) {
         const double hw = std::max(0.0, (*m)(p.su, c)) / 2, hd = std::max(0.0, (*m)(p.sv, c)) / 2;
         x0 = std::min(x0, (*m)(p.u, c) - hw);
         x1 = std::max(x1, (*m)(p.u, c) + hw);
         z0 = std::min(z0, (*m)(p.v, c) - hd);
         z1 = std::max(z1, (*m)(p.v, c) + hd);
+        const double r = std::max(std::abs((*m)(p.u, c)) + hw, std::abs((*m)(p.v, c)) + hd);
+        if (!(r <= reach)) {
+          reach = r;
+          farthest = "row " + std::to_string(t.row) + ", " + kinds[k] + " box " + std::to_string(c);
+        }
       }
+    }
   if (p.frame) {  // the whole image, and any box outside it
     x0 = std::min(x0, 0.0), x1 = std::max(x1, p.frame->width);
     z0 = std::min(z0, 0.0), z1 = std::max(z1, p.frame->height);
+    // The image is always drawn, so a box far outside it shrinks the scale until every
+    // box is a point (x of 1.7e308 px: a scale of 3e-306): refused, as 3D refuses boxes
+    // a double cannot resolve.
+    const double side = std::max(p.frame->width, p.frame->height), span = std::max(x1 - x0, z1 - z0);
+    if (!std::isfinite(span) || span > kMaxImageSpans * side)
+      throw Error("plot: " + farthest + " reaches " + metres(reach) + " px from the image's corner, over " +
+                  metres(kMaxImageSpans) + " times the image's " + metres(side) +
+                  " px: too far out to draw (every box would be a point)");
   }
   // A margin of 5 % and at least 1 m of extent, so that a still pedestrian is visible
   // (2D: 2 % of the image, whose outline is always drawn).
@@ -475,7 +496,7 @@ int plot(const PlotArgs& a) {
   const auto base = [](const std::string& p) { return p.substr(p.find_last_of('/') + 1); };
   out.write(svg(tracks, base(source->name) + " on " + base(a.input), double(a.width), projection));
   out.commit();
-  std::cerr << "bboxpred plot: " << tracks.size() << " tracks -> " << a.output << "\n";
+  note("bboxpred plot: " + std::to_string(tracks.size()) + " tracks -> " + a.output);
   return 0;
 }
 

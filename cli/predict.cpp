@@ -87,7 +87,7 @@ int predictAs(const PredictArgs& a) {
   const Eigen::Index batch = a.batch;
   const std::size_t threads = std::size_t(a.threads);
   const LoadOptions options = a.model.load();
-  const auto model = loadModel<Scalar>(weights, options);
+  const auto model = loadModel<Scalar>(a.model, options);
   checkWorkspaces(model, batch, long(threads), limits);
   CsvReader in(input, limits);
   const std::size_t col = in.requireColumn("bounding_box");
@@ -134,10 +134,9 @@ int predictAs(const PredictArgs& a) {
   }
   if (total == 0) throw Error(input + ": no data rows, only a header");
   out.commit();
-  std::cerr << "bboxpred predict: " << total << " tracks, horizon " << model.config().horizon << ", task "
-            << taskName(model.config().task) << ", input frame " << inputFrameName(model.config().inputFrame) << ", "
-            << weightsForm(model) << " -> "
-            << output << "\n";
+  note("bboxpred predict: " + std::to_string(total) + " tracks, horizon " + std::to_string(model.config().horizon) +
+       ", task " + taskName(model.config().task) + ", input frame " + inputFrameName(model.config().inputFrame) +
+       ", " + weightsForm(model) + " -> " + output);
   return 0;
 }
 

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <iostream>
 #include <memory>
+#include <sstream>
 #include <unordered_map>
 
 namespace bboxpred::cli {
@@ -111,8 +112,8 @@ const TrackerFrame<Scalar>& FrameRunner<Scalar>::run(const DetectionFrame<Scalar
     // The tracker knows the ids by the numbers given here: name the row and the id's text.
     const auto i = e.id() ? std::find(ids_.begin(), ids_.end(), *e.id()) - ids_.begin() : -1;
     if (i >= 0 && i < d.size())
-      throw Error(path_ + ": row " + std::to_string(d.rows[std::size_t(i)]) + " (id '" + d.ids[std::size_t(i)] +
-                  "', timestamp " + detail::shortest(d.timestamp) + "): " + e.reason());
+      throw Error(path_ + ": row " + std::to_string(d.rows[std::size_t(i)]) + " (id " + cellText(d.ids[std::size_t(i)]) +
+                  ", timestamp " + detail::shortest(d.timestamp) + "): " + e.reason());
     throw Error(path_ + ": rows " + std::to_string(d.rows.front()) + "-" + std::to_string(d.rows.back()) +
                 " (the frame at timestamp " + detail::shortest(d.timestamp) + "): " + e.reason());
   }
@@ -195,7 +196,7 @@ nlohmann::json summary(const ReplayArgs& a, const ReplayStats& s, double fps) {
 template <typename Scalar>
 int replayAs(const ReplayArgs& a) {
   const Limits limits;
-  const auto model = std::make_shared<const PVLSTM<Scalar>>(loadModel<Scalar>(a.model.weights, a.model.load()));
+  const auto model = std::make_shared<const PVLSTM<Scalar>>(loadModel<Scalar>(a.model, a.model.load()));
   Tracker<Scalar> tracker(model, trackerOptions(a));
   CsvReader in(a.detections, limits);
   AtomicFile out(a.output, {a.detections, a.model.weights});
@@ -212,9 +213,13 @@ int replayAs(const ReplayArgs& a) {
   out.commit();
   const nlohmann::json j = summary(a, s, tracker.fps());
   if (a.json) std::cout << j.dump(2) << "\n";
-  std::cerr << "bboxpred replay: " << s.rows << " detections, " << s.frames << " frames, " << s.predictions
-            << " predictions at " << tracker.fps() << " fps (horizon " << tracker.horizon() << "), " << weightsForm(*model)
-            << " -> " << a.output << "\n";
+  {
+    std::ostringstream line;
+    line << "bboxpred replay: " << s.rows << " detections, " << s.frames << " frames, " << s.predictions
+         << " predictions at " << tracker.fps() << " fps (horizon " << tracker.horizon() << "), " << weightsForm(*model)
+         << " -> " << a.output;
+    note(line.str());
+  }
   if (a.latency && !a.json)
     std::cerr << "latency per frame: p50 " << fixed(j["latency_us"]["p50"], 1) << " us, p99 "
               << fixed(j["latency_us"]["p99"], 1) << " us, max " << fixed(j["latency_us"]["max"], 1)

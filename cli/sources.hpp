@@ -71,7 +71,7 @@ inline void SourceArgs::check(const CLI::App& app) const {
   if (baseline != "constant-velocity") refuse("--window", "to --baseline constant-velocity");
   if (model.weights.empty())
     for (const char* o : {"--task", "--double", "--bf16", "--int8", "--kernel", "--input-frame", "--hardtanh-limit",
-                          "--image-size", "--strict"})
+                          "--image-size", "--strict", "--no-self-test"})
       refuse(o, "to --weights");
   model.load();  // the task, kernel and --bf16 / --int8 / --double checks
 }
@@ -100,6 +100,8 @@ struct Block {
 };
 
 constexpr Eigen::Index kBlockRows = 1024;
+/// The identity text (ID, scene, frame) a block keeps, at most, beyond its last row's.
+constexpr std::size_t kKeptBytes = std::size_t(1) << 20;
 
 /// Parses list cell `col` of record `r` (see parseListCell) and puts its first `keep`
 /// entries in out.middleCols(k * keep, keep).
@@ -170,31 +172,23 @@ class InputStream {
   std::size_t futureColumn() const { return futCol_; }
 
   /// The next block, targets included when `withTargets` and the input has them;
-  /// false when the input is exhausted.
+  /// false when the input is exhausted. As predict does, each row is parsed as soon as
+  /// it is read and its cells' text freed, but for its identity columns (ID, scene,
+  /// frame), which a predictions file is compared with: a block ends at kBlockRows rows
+  /// or once those hold kKeptBytes, so that it holds at most one record's text beyond
+  /// that (a CSV of 15 MB ID cells no longer keeps a thousand of them).
   bool next(Block& b, bool withTargets) {
     b.first = set_.n;
     b.records.resize(std::size_t(kBlockRows));
-    Eigen::Index n = 0;
-    while (n < kBlockRows) {
-      if (hasPending_) {
-        b.records[std::size_t(n)] = std::move(pending_);
-        hasPending_ = false;
-      } else if (!in_.next(b.records[std::size_t(n)])) {
-        break;
-      }
-      ++n;
-    }
-    b.records.resize(std::size_t(n));
-    b.n = n;
-    if (n == 0) return false;
     const EvaluationSet& s = set_;
-    b.observed.resize(s.dim, n * s.observe);
-    b.truth.resize(s.dim, n * s.horizon);
     const bool crossing = withTargets && s.crossingTargets;
     const bool targets = withTargets && labelCol_ >= 0 && s.dim == 6;
-    b.targets.resize(3, targets ? n * s.horizon : 0);
-    b.crossing.resize(1, crossing ? n * s.horizon : 0);
-    b.labels.resize(1, crossing ? n : 0);
+    const Eigen::Index cap = kBlockRows;
+    b.observed.resize(s.dim, cap * s.observe);
+    b.truth.resize(s.dim, cap * s.horizon);
+    b.targets.resize(3, targets ? cap * s.horizon : 0);
+    b.crossing.resize(1, crossing ? cap * s.horizon : 0);
+    b.labels.resize(1, crossing ? cap : 0);
     ListShape observed, future, labels;
     observed.dim = future.dim = int(s.dim);
     observed.steps = s.observe;
@@ -206,7 +200,16 @@ class InputStream {
                      ? "(the horizon)"
                      : "(the public loader takes the targets of future steps 0 .. horizon-1 from the observed "
                        "frames' labels; try --attribute-target future)";
-    for (Eigen::Index k = 0; k < n; ++k) {
+    Eigen::Index n = 0;
+    std::size_t kept = 0;
+    for (; n < kBlockRows && kept < kKeptBytes; ++n) {
+      const Eigen::Index k = n;
+      if (hasPending_) {
+        b.records[std::size_t(n)] = std::move(pending_);
+        hasPending_ = false;
+      } else if (!in_.next(b.records[std::size_t(n)])) {
+        break;
+      }
       const auto& r = b.records[std::size_t(k)];
       readListCell(in_, r, obsCol_, observed, s.observe, b.observed, k);
       readListCell(in_, r, futCol_, future, s.horizon, b.truth, k);
@@ -222,6 +225,19 @@ class InputStream {
         b.labels(0, k) = parseNumberCell<double>(r.fields[lc], in_.where(r, lc));
       }
       dropText(b.records[std::size_t(k)], keep_);
+      for (const std::size_t c : keep_) kept += r.fields[c].size();
+    }
+    b.records.resize(std::size_t(n));
+    b.n = n;
+    if (n == 0) return false;
+    if (n < cap) {  // the last block, or one cut by its identities' bytes
+      b.observed.conservativeResize(Eigen::NoChange, n * s.observe);
+      b.truth.conservativeResize(Eigen::NoChange, n * s.horizon);
+      if (targets) b.targets.conservativeResize(Eigen::NoChange, n * s.horizon);
+      if (crossing) {
+        b.crossing.conservativeResize(Eigen::NoChange, n * s.horizon);
+        b.labels.conservativeResize(Eigen::NoChange, n);
+      }
     }
     set_.n += n;
     return true;
@@ -341,10 +357,10 @@ class FileSource : public PredictionSource {
       const auto& ir = b.records[std::size_t(k)];
       for (const auto& [ci, cp] : ids_)
         if (r.fields[cp] != ir.fields[ci])
-          throw Error(p_.where(r, cp) + ": '" + r.fields[cp] + "' does not match " + in.reader().where(ir, ci) + " '" +
-                      ir.fields[ci] + "'");
+          throw Error(p_.where(r, cp) + ": " + cellText(r.fields[cp]) + " does not match " + in.reader().where(ir, ci) +
+                      " " + cellText(ir.fields[ci]));
       if (rowCol_ >= 0 && r.fields[std::size_t(rowCol_)] != std::to_string(b.first + k))
-        throw Error(p_.where(r, std::size_t(rowCol_)) + ": '" + r.fields[std::size_t(rowCol_)] + "', expected " +
+        throw Error(p_.where(r, std::size_t(rowCol_)) + ": " + cellText(r.fields[std::size_t(rowCol_)]) + ", expected " +
                     std::to_string(b.first + k) + " (the predictions must be in the input's row order)");
       readListCell(p_, r, boxCol_, shape_, s.horizon, pred.boxes, k);
       if (attrCol_ >= 0) readListCell(p_, r, std::size_t(attrCol_), attrShape_, s.horizon, pred.attributes, k);
@@ -418,7 +434,7 @@ class ModelSource : public PredictionSource {
   static PVLSTM<Scalar> load(const SourceArgs& a, const InputStream& in) {
     LoadOptions o = a.model.load();
     o.horizon = in.set().horizon;
-    return loadModel<Scalar>(a.model.weights, o);
+    return loadModel<Scalar>(a.model, o);
   }
   PVLSTM<Scalar> model_;
   typename PVLSTM<Scalar>::Workspace ws_;
@@ -462,7 +478,7 @@ class Warnings {
   }
   /// The shown warnings, one line each, then the count of the others.
   void print(std::ostream& out) const {
-    for (const auto& w : shown_) out << "warning: " << w << "\n";
+    for (const auto& w : shown_) out << "warning: " << shown(w) << "\n";
     if (count_ > kShown)
       out << "warning: ... and " << count_ - kShown << " more degenerate box" << (count_ - kShown == 1 ? "" : "es")
           << "\n";

@@ -164,6 +164,33 @@ rm -f "$tmp/p.csv" "$tmp/p_rev.csv"
 if grep -q "Limits::maxHeaderBytes" "$tmp/stderr.err" && [ "$(awk '/^rss/ {print $2}' "$tmp/rss")" -lt 100000 ]; then ok "an 8 GB sparse file with a bogus header length: refused unread"
 else bad "sparse weights: rss $(cat "$tmp/rss") kB $(cat "$tmp/stderr.err")"; fi
 rm -f "$tmp/sparse.safetensors"
+# evaluate and plot keep no more cell text than predict: 16 rows of 4 MB ID cells (64
+# MB), matched against a predictions file with the same IDs, stay within predict's
+# memory on the same input plus a few records.
+"$py" - "$tmp/tracks.csv" "$tmp/bigid.csv" "$tmp/bigid_p.csv" <<'PY'
+import csv, sys
+src, dst, pred = sys.argv[1:4]
+rows = list(csv.reader(open(src, newline="")))[1:]
+with open(dst, "w", newline="") as f, open(pred, "w", newline="") as g:
+    w, v = csv.writer(f, lineterminator="\n"), csv.writer(g, lineterminator="\n")
+    w.writerow(["ID", "bounding_box", "future_bounding_box"])
+    v.writerow(["ID", "row", "predicted_bounding_box"])
+    for i in range(16):
+        r = rows[i % len(rows)]
+        ident = str(i) + "x" * (4 << 20)
+        w.writerow([ident, r[1], r[2]])
+        v.writerow([ident, i, r[2]])
+PY
+rss() { /usr/bin/time -f 'rss %M' -o "$tmp/rss" "$bin" "$@" >/dev/null 2>"$tmp/stderr.err"; echo "$? $(awk '/^rss/ {print $2}' "$tmp/rss")"; }
+read -r pst prss <<<"$(rss predict --weights "$tmp/w.safetensors" --input "$tmp/bigid.csv" --output "$tmp/bigid_out.csv")"
+read -r est erss <<<"$(rss evaluate --input "$tmp/bigid.csv" --predictions "$tmp/bigid_p.csv")"
+read -r lst lrss <<<"$(rss plot --input "$tmp/bigid.csv" --predictions "$tmp/bigid_p.csv" --rows 0-15 --output "$tmp/bigid.svg")"
+if [ "$pst" -eq 0 ] && [ "$est" -eq 0 ] && [ "$lst" -eq 0 ] && [ "$erss" -lt $((prss + 24000)) ] && [ "$lrss" -lt $((prss + 24000)) ]; then
+  ok "evaluate and plot of 4 MB ID cells: ${erss} and ${lrss} kB, predict ${prss} kB"
+else
+  bad "4 MB ID cells: predict $pst ${prss} kB, evaluate $est ${erss} kB, plot $lst ${lrss} kB: $(head -c 300 "$tmp/stderr.err")"
+fi
+rm -f "$tmp/bigid.csv" "$tmp/bigid_p.csv" "$tmp/bigid_out.csv" "$tmp/bigid.svg" "$tmp/rss"
 craft deepjson 'st = "[" * 1000000'
 check "weights: a self-test nested a million deep" 1 "deepjson\.safetensors: metadata 'selftest': JSON nested deeper" -- \
   $(predict "$tmp/deepjson.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
@@ -262,7 +289,131 @@ else
   bad "--output /dev/stdout > file: exit $st, $(head -c 300 "$tmp/stderr.err")"
 fi
 rm -f "$tmp/std.csv" "$tmp/direct.csv" "$tmp/log.txt"
+# --output naming the file standard input is redirected from (/dev/stdin,
+# /proc/self/fd/0, or its own name) would replace an input: refused, the file kept.
+cp "$tmp/tracks.csv" "$tmp/stdin.csv"
+for o in /dev/stdin /proc/self/fd/0 "$tmp/stdin.csv"; do
+  "$bin" $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$o") <"$tmp/stdin.csv" 2>"$tmp/stderr.err"
+  st=$?
+  if [ $st -eq 1 ] && cmp -s "$tmp/stdin.csv" "$tmp/tracks.csv" && grep -q "is the file open as this process's standard input" "$tmp/stderr.err"; then
+    ok "--output $o with standard input from that file: refused, the file kept"
+  else
+    bad "--output $o < file: exit $st, $(head -c 300 "$tmp/stderr.err")"
+  fi
+done
+# Standard output read-write on a file that holds data (1<>): refused as well.
+cp "$tmp/tracks.csv" "$tmp/rw.csv"
+"$bin" $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" /dev/stdout) 1<>"$tmp/rw.csv" 2>"$tmp/stderr.err"
+st=$?
+if [ $st -eq 1 ] && cmp -s "$tmp/rw.csv" "$tmp/tracks.csv"; then ok "--output /dev/stdout 1<> a file with data: refused, the file kept"
+else bad "--output /dev/stdout 1<> file: exit $st, $(head -c 300 "$tmp/stderr.err")"; fi
+rm -f "$tmp/stdin.csv" "$tmp/rw.csv"
+# Escape sequences in file names reach no terminal: warnings and the success summary
+# show them as '?', as error lines do (ESC, and U+009B, the 8-bit CSI, in UTF-8).
+esc=$'\e]0;owned\a\e[31m\xc2\x9b2J'
+"$py" -c "
+import sys
+rows = open(sys.argv[1]).read().splitlines()
+open(sys.argv[2], 'w').write(rows[0] + '\n' + '\n'.join(r.replace('], [', '], [0.0, 1.0, 10.0, 0.6, 1.7, 0.7], [', 1) for r in rows[1:]) + '\n')" \
+  "$tmp/tracks.csv" "$tmp/obs5$esc.csv"
+"$bin" predict --weights "$tmp/w.safetensors" --input "$tmp/obs5$esc.csv" --output "$tmp/o$esc.csv" 2>"$tmp/stderr.err"
+st=$?
+if [ $st -eq 0 ] && grep -q "^warning: .*obs5?]0;owned?" "$tmp/stderr.err" && grep -q "^bboxpred predict: .* -> .*o?]0;owned?" "$tmp/stderr.err" &&
+   ! grep -q $'\e' "$tmp/stderr.err" && ! grep -q $'\a' "$tmp/stderr.err" && ! grep -q $'\xc2\x9b' "$tmp/stderr.err"; then
+  ok "escape sequences in file names: warning and summary lines show '?'"
+else
+  bad "escape sequences on stderr: exit $st, $(od -c "$tmp/stderr.err" | head -5)"
+fi
+"$bin" plot --input "$tmp/obs5$esc.csv" --baseline zero-velocity --output "$tmp/p$esc.svg" 2>"$tmp/stderr.err"
+if grep -q "^bboxpred plot: .*p?]0;owned?" "$tmp/stderr.err" && ! grep -q $'\e' "$tmp/stderr.err"; then ok "plot: the summary shows escapes as '?'"
+else bad "plot summary: $(od -c "$tmp/stderr.err" | head -3)"; fi
+"$bin" evaluate --input "$tmp/obs5$esc.csv" --baseline zero-velocity >"$tmp/stdout.err" 2>&1
+if ! grep -q $'\e' "$tmp/stdout.err"; then ok "evaluate: the table shows escapes as '?'"; else bad "evaluate table: an ESC byte"; fi
+rm -f "$tmp/obs5$esc.csv" "$tmp/o$esc.csv" "$tmp/p$esc.svg"
+# A replaced setuid or setgid file is the output of another program: those bits go.
+for mode in 4755 2775; do
+  echo sentinel > "$tmp/suid.csv"; chmod $mode "$tmp/suid.csv"
+  "$bin" $(predict "$tmp/w.safetensors" "$tmp/tracks.csv" "$tmp/suid.csv") 2>/dev/null
+  m=$(stat -c %a "$tmp/suid.csv")
+  [ "$m" = "${mode#?}" ] && ok "a replaced file of mode $mode gets $m" || bad "a replaced file of mode $mode got $m"
+done
+rm -f "$tmp/suid.csv"
+# As an unprivileged user in a world-writable directory, another user's 0644 file is
+# not replaced: renaming over it needs only the directory's permission.
+if [ "$(id -u)" -eq 0 ] && command -v setpriv >/dev/null && id nobody >/dev/null 2>&1; then
+  ww=$(mktemp -d)
+  chmod 0777 "$ww"
+  cp "$bin" "$tmp/w.safetensors" "$tmp/tracks.csv" "$ww/"
+  chmod 0755 "$ww/bboxpred"; chmod 0644 "$ww/w.safetensors" "$ww/tracks.csv"
+  echo theirs > "$ww/theirs.csv"; chmod 0644 "$ww/theirs.csv"
+  for sticky in "" t; do
+    [ -n "$sticky" ] && chmod +t "$ww"
+    setpriv --reuid="$(id -u nobody)" --regid="$(id -g nobody)" --clear-groups \
+      "$ww/bboxpred" predict --weights "$ww/w.safetensors" --input "$ww/tracks.csv" --output "$ww/theirs.csv" 2>"$tmp/stderr.err"
+    st=$?
+    if [ $st -eq 1 ] && [ "$(cat "$ww/theirs.csv")" = theirs ] && [ "$(stat -c %U "$ww/theirs.csv")" = root ] &&
+       grep -q "theirs\.csv: exists and is not writable by this user" "$tmp/stderr.err" && [ -z "$(ls -A "$ww" | grep '\.tmp$')" ]; then
+      ok "another user's 0644 file in a world-writable${sticky:+ sticky} directory: refused, kept"
+    else
+      bad "another user's file${sticky:+ (sticky)}: exit $st, '$(head -c 40 "$ww/theirs.csv")', $(head -c 300 "$tmp/stderr.err")"
+    fi
+  done
+  # Their own new file is written as usual.
+  setpriv --reuid="$(id -u nobody)" --regid="$(id -g nobody)" --clear-groups \
+    "$ww/bboxpred" predict --weights "$ww/w.safetensors" --input "$ww/tracks.csv" --output "$ww/mine.csv" 2>"$tmp/stderr.err" &&
+    ok "an unprivileged user's own output is written" || bad "unprivileged output: $(cat "$tmp/stderr.err")"
+  rm -rf "$ww"
+else
+  echo "skip an unprivileged user replacing another's file: needs root, setpriv and the user nobody"
+fi
 check "bench: --hidden 1e9" 2 "--hidden: 1000000000 exceeds" -- bench --hidden 1000000000
+# bench keeps its budget: a call longer than --seconds is refused before it runs, and
+# its inputs and outputs count against the workspace limit with the workspaces.
+start=$SECONDS
+check "bench: one call longer than --seconds" 2 "usage error: --batch 4096, --observe 1000 and horizon 1000: one call takes about .* s on this machine, over --seconds 1" -- \
+  bench --seconds 1 --batch 4096 --observe 1000 --horizon 1000
+[ $((SECONDS - start)) -le 10 ] && ok "bench: refused within 10 s" || bad "bench: the refusal took $((SECONDS - start)) s"
+check "bench: buffers over the workspace limit" 2 "usage error: --batch 65536 with --threads 1, --observe 1000 and horizon 1000 needs .* MiB of workspaces and buffers" -- \
+  bench --seconds 1 --batch 65536 --observe 1000 --horizon 1000
+start=$SECONDS
+check "bench: --seconds 1 on a long track of a small model" 0 "" -- bench --hidden 64 --seconds 1 --batch 256 --observe 200 --horizon 200
+[ $((SECONDS - start)) -le 6 ] && ok "bench --seconds 1: done within 6 s" || bad "bench --seconds 1 took $((SECONDS - start)) s"
+# --no-self-test: loads a file whose self-test fails, with a warning; only with --weights.
+craft stbad 'st["predicted"][0][0][0] += 1.0'
+check "weights: a failing self-test" 1 "stbad\.safetensors: self-test FAILED" -- $(predict "$tmp/stbad.safetensors" "$tmp/tracks.csv" "$tmp/out.csv")
+"$bin" $(predict "$tmp/stbad.safetensors" "$tmp/tracks.csv" "$tmp/nst.csv") --no-self-test 2>"$tmp/stderr.err"
+st=$?
+if [ $st -eq 0 ] && [ -s "$tmp/nst.csv" ] && grep -q "^warning: .*stbad\.safetensors: --no-self-test: its self-test was not run" "$tmp/stderr.err"; then
+  ok "--no-self-test: loads, with a warning"
+else
+  bad "--no-self-test: exit $st, $(cat "$tmp/stderr.err")"
+fi
+for cmd in "evaluate --input $tmp/tracks.csv --weights $tmp/stbad.safetensors" "bench --weights $tmp/stbad.safetensors --batch 1 --seconds 1" \
+           "plot --input $tmp/tracks.csv --weights $tmp/stbad.safetensors --output $tmp/nst.svg"; do
+  "$bin" $cmd --no-self-test >/dev/null 2>"$tmp/stderr.err" && grep -q "^warning: .*--no-self-test" "$tmp/stderr.err" &&
+    ok "${cmd%% *} --no-self-test: runs, with a warning" || bad "${cmd%% *} --no-self-test: $(cat "$tmp/stderr.err")"
+done
+rm -f "$tmp/stbad.safetensors" "$tmp/nst.csv" "$tmp/nst.svg"
+check "bench: --no-self-test without --weights" 2 "--no-self-test applies only to --weights" -- bench --hidden 8 --no-self-test
+check "evaluate: --no-self-test with a baseline" 2 "--no-self-test applies only to --weights" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --no-self-test
+# A file without a self-test, in BF16 or int8: nothing checks the reduced form: a
+# warning, refused under --strict.
+craft noself 'del m["selftest"]; st = ""'
+for form in bf16 int8; do
+  "$bin" $(predict "$tmp/noself.safetensors" "$tmp/tracks.csv" "$tmp/ns.csv") --$form 2>"$tmp/stderr.err"
+  st=$?
+  if [ $st -eq 0 ] && grep -q "^warning: .*noself\.safetensors: no self-test, so nothing checks its $([ $form = bf16 ] && echo BF16 || echo int8) weights (--strict refuses)" "$tmp/stderr.err"; then
+    ok "--$form on a file without a self-test: a warning"
+  else
+    bad "--$form without a self-test: exit $st, $(cat "$tmp/stderr.err")"
+  fi
+  rm -f "$tmp/ns.csv"
+  check "--$form --strict on a file without a self-test: refused" 1 "noself\.safetensors: no self-test, so nothing checks its .* weights; refused under --strict" -- \
+    $(predict "$tmp/noself.safetensors" "$tmp/tracks.csv" "$tmp/out.csv") --$form --strict
+done
+"$bin" $(predict "$tmp/noself.safetensors" "$tmp/tracks.csv" "$tmp/ns.csv") 2>"$tmp/stderr.err"
+grep -q warning "$tmp/stderr.err" && bad "float without a self-test warned: $(cat "$tmp/stderr.err")" || ok "float weights without a self-test: no warning"
+rm -f "$tmp/noself.safetensors" "$tmp/ns.csv"
 check "bench: --seconds 1e9" 2 "--seconds: 1000000000 exceeds" -- bench --seconds 1000000000
 check "evaluate: --horizon 1e6" 2 "--horizon: 1000000 exceeds" -- evaluate --input "$tmp/tracks.csv" --baseline zero-velocity --horizon 1000000
 check "option: --kernel bogus" 2 "--kernel = 'bogus': unknown kernel" -- $base --kernel bogus
@@ -419,6 +570,44 @@ for c in "p_above 1.5 outside" "p_below -0.25 outside" "p_nan nan non-finite"; d
   check "2D evaluate --predictions: crossing probability $2" 1 "$1\.csv:3: row 1, column 'predicted_crossing'$at$want" -- evaluate --input "$tmp/2d/t2d.csv" --predictions "$tmp/2d/$1.csv"
   check "2D plot --predictions: crossing probability $2" 1 "$1\.csv:3: row 1, column 'predicted_crossing'$at$want" -- plot --input "$tmp/2d/t2d.csv" --predictions "$tmp/2d/$1.csv" --rows 1 --output "$tmp/p.svg"
 done
+# A predicted box far outside the image (x of 1.7e308 px) would shrink the drawing until
+# every box is a point: refused, naming the box, as 3D refuses boxes a double cannot resolve.
+# Predictions whose ID cells differ from the input's: the message echoes at most 40 bytes
+# of each (not a 200 KB cell), with a NUL or an escape shown as '?', and keeps its end.
+"$py" - "$tmp/out.csv" "$tmp/2d" <<'PY'
+import ast, csv, sys
+src, out = sys.argv[1:3]
+rows = list(csv.reader(open(src, newline="")))
+col = rows[0].index("predicted_bounding_box")
+far = [list(r) for r in rows]
+cell = ast.literal_eval(far[1][col])  # row 0
+cell[2][0] = 1.7e308
+far[1][col] = str(cell)
+with open(f"{out}/p_far.csv", "w", newline="") as f:
+    csv.writer(f, lineterminator="\n").writerows(far)
+inp = list(csv.reader(open(f"{out}/t2d.csv", newline="")))
+for name, bad in (("p_longid", "7" * 200000), ("p_nulid", "1.0\0\x1b[31mx")):
+    edited = [["ID"] + rows[0]] + [[inp[i][0]] + r for i, r in enumerate(rows) if i > 0]
+    edited[1][0] = bad
+    with open(f"{out}/{name}.csv", "w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows(edited)
+PY
+check "2D plot: a predicted box at x = 1.7e308 px is refused" 1 "plot: row 0, predicted box 2 reaches 1\.7e\+308 px .* too far out to draw" -- \
+  plot --input "$tmp/2d/t2d.csv" --predictions "$tmp/2d/p_far.csv" --rows 0-2 --output "$tmp/p.svg"
+if "$bin" plot --input "$tmp/2d/t2d.csv" --predictions "$tmp/2d/p_far.csv" --rows 1 --output "$tmp/2d/p.svg" 2>"$tmp/stderr.err"; then
+  ok "2D plot: far-out predictions of another row than the drawn ones: drawn"
+else
+  bad "2D plot of row 1 beside a far-out row 0: $(cat "$tmp/stderr.err")"
+fi
+rm -f "$tmp/2d/p.svg"
+check "evaluate: a 200 KB ID cell that does not match: echoed bounded" 1 \
+  "p_longid\.csv:2: row 0, column 'ID': '7{40}\.\.\.' \(200000 bytes\) does not match .*t2d\.csv:2: row 0, column 'ID' '1\.0'$" -- \
+  evaluate --input "$tmp/2d/t2d.csv" --predictions "$tmp/2d/p_longid.csv"
+[ "$(wc -c < "$tmp/stderr.err")" -lt 400 ] && ok "the ID mismatch message is short" || bad "ID mismatch message of $(wc -c < "$tmp/stderr.err") bytes"
+check "evaluate: an ID with a NUL and an escape: shown as '?', the message whole" 1 \
+  "p_nulid\.csv:2: row 0, column 'ID': '1\.0\?\?\[31mx' does not match .*t2d\.csv:2: row 0, column 'ID' '1\.0'$" -- \
+  evaluate --input "$tmp/2d/t2d.csv" --predictions "$tmp/2d/p_nulid.csv"
+rm -f "$tmp/2d/p_far.csv" "$tmp/2d/p_longid.csv" "$tmp/2d/p_nulid.csv"
 # Without crossing_true the box figures stand alone, with a note.
 check "2D evaluate: no crossing_true: the box figures only" 0 "" -- $(e2d no_cross)
 grep -q "crossing: no 'crossing_true' and 'label' columns in the input, no crossing figures" "$tmp/stdout.err" &&
@@ -528,6 +717,11 @@ check "2D option: --hardtanh-limit on a 3D file" 2 "usage error: --hardtanh-limi
 check "2D option: --image-size on a 3D file" 2 "usage error: --image-size: applies to the 2D task" -- $base --image-size 640x480
 check "2D option: --hardtanh-limit on a 3D file, evaluate" 2 "usage error: --hardtanh-limit: applies to the 2D task" -- evaluate --weights "$tmp/w.safetensors" --input "$tmp/tracks.csv" --hardtanh-limit 5
 check "2D option: --hardtanh-limit on a 3D file, bench" 2 "usage error: --hardtanh-limit: applies to the 2D task" -- bench --weights "$tmp/w.safetensors" --hardtanh-limit 5 --batch 1 --seconds 1
+check "2D option: --hardtanh-limit on a 3D file, plot" 2 "usage error: --hardtanh-limit: applies to the 2D task" -- plot --weights "$tmp/w.safetensors" --input "$tmp/tracks.csv" --hardtanh-limit 5 --output "$tmp/p.svg"
+check "2D option: --image-size on a 3D file, double" 2 "usage error: --image-size: applies to the 2D task" -- $base --image-size 640x480 --double
+check "2D option: --hardtanh-limit on a 3D file, replay" 2 "usage error: --hardtanh-limit: applies to the 2D task" -- replay --weights "$tmp/w.safetensors" --detections "$tmp/tracks.csv" --output "$tmp/r.csv" --hardtanh-limit 5
+check "bench: --hardtanh-limit and --image-size on the 3D random model" 2 "usage error: --hardtanh-limit: applies to the 2D task, and the random model is of the task 3D_bounding_box-attribute" -- bench --hardtanh-limit 5 --image-size 1x1 --batch 1 --seconds 1
+check "bench: --image-size on the 3D random model" 2 "usage error: --image-size: applies to the 2D task" -- bench --image-size 640x480 --batch 1 --seconds 1
 rm -rf "$tmp/2d"
 
 # --- system failures ------------------------------------------------------------------

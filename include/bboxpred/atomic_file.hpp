@@ -28,10 +28,14 @@ namespace bboxpred {
 ///
 /// Refused before anything is written, with an Error naming the path: a target that
 /// is the same file (device and inode) as one of `inputs`, as the process's standard
-/// error, or as its standard output when that is appended to or not empty; an existing
-/// target that is not a regular file, or has no write permission bit (even for root); a
-/// dangling symlink. A symlink to a regular file is followed: its target is replaced and the
-/// link stays. A new file gets mode 0666 less the umask, a replaced one keeps its mode.
+/// input or standard error, or as its standard output when that is appended to or not
+/// empty (`--output /dev/stdout > out.csv`, an empty file opened for this output, is
+/// written); an existing target that is not a regular file, that has no write permission
+/// bit (even for root), or that this process may not write (faccessat with AT_EACCESS:
+/// its effective user and groups, not "any write bit"); a dangling symlink. A symlink to
+/// a regular file is followed: its target is replaced and the link stays. A new file gets
+/// mode 0666 less the umask; a replaced one keeps its permission bits (0777), but not
+/// its setuid, setgid or sticky bit: the replacement is another program's output.
 class AtomicFile {
  public:
   explicit AtomicFile(const std::string& path, const std::vector<std::string>& inputs = {}) : path_(path) {
@@ -46,22 +50,33 @@ class AtomicFile {
     if (exists) {
       if (!S_ISREG(st.st_mode)) throw Error(path + ": exists and is not a regular file; refusing to replace it");
       if ((st.st_mode & 0222) == 0) throw Error(path + ": exists and is read-only; refusing to replace it");
+      // Renaming over a file needs only the directory's permission: a user could replace
+      // a file of another user, which they cannot write, in a directory they can.
+      if (::faccessat(AT_FDCWD, path.c_str(), W_OK, AT_EACCESS) != 0) {
+        const int err = errno;
+        throw Error(path + ": exists and is not writable by this user (" + std::strerror(err) +
+                    "); refusing to replace it");
+      }
       for (const std::string& in : inputs) {
         struct stat is;
         if (::stat(in.c_str(), &is) == 0 && is.st_dev == st.st_dev && is.st_ino == st.st_ino)
           throw Error(path + ": is the same file as the input '" + in + "'; refusing to overwrite it");
       }
-      // /dev/stdout of a redirected stream resolves to its file. Replacing the file
-      // standard error is open on would lose every later message, and replacing that
-      // of standard output would lose what it holds (`>> log`); `> out.csv`, empty and
-      // not appended to, loses nothing.
-      for (int fd = 1; fd < 3; ++fd) {
+      // /dev/stdin, /dev/stdout, /proc/self/fd/N of a redirected stream resolve to its
+      // file (a pipe or a terminal is no regular file, refused above). Replacing the
+      // file standard input is read from would lose an input (`< tracks.csv`), that
+      // of standard error every later message, and that of standard output what it
+      // holds (`>> log`, `1<> file`); `> out.csv`, empty and not appended to, loses
+      // nothing and is the file the user asked for.
+      for (int fd = 0; fd < 3; ++fd) {
         struct stat ss;
         if (::fstat(fd, &ss) != 0 || ss.st_dev != st.st_dev || ss.st_ino != st.st_ino) continue;
         const int flags = ::fcntl(fd, F_GETFL);
-        if (fd == 2 || st.st_size > 0 || (flags != -1 && (flags & O_APPEND)))
+        if (fd != 1 || st.st_size > 0 || (flags != -1 && (flags & O_APPEND)))
           throw Error(path + ": is the file open as this process's " +
-                      (fd == 2 ? "standard error" : "standard output, appended to or not empty") +
+                      (fd == 0   ? "standard input"
+                       : fd == 2 ? "standard error"
+                                 : "standard output, appended to or not empty") +
                       "; refusing to replace it");
       }
       if (::lstat(path.c_str(), &link) == 0 && S_ISLNK(link.st_mode)) {
@@ -88,7 +103,7 @@ class AtomicFile {
         throw Error(path + ": cannot create a temporary file in '" + (dir.empty() ? "." : dir) +
                     "': " + std::strerror(errno));
     }
-    if (exists && ::fchmod(fd_, st.st_mode & 07777) != 0) {
+    if (exists && ::fchmod(fd_, st.st_mode & 0777) != 0) {
       const int err = errno;
       discard();
       throw Error(path + ": cannot set the temporary file's mode: " + std::strerror(err));
