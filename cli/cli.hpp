@@ -173,7 +173,7 @@ inline CLI::Option* addText(CLI::App& app, const std::string& name, std::string&
 /// --bf16, --int8, --kernel, --input-frame, --hardtanh-limit, --image-size, --strict,
 /// --no-self-test.
 struct ModelOptions {
-  std::string weights, task, kernel, inputFrame, hardtanhLimit, imageSize;
+  std::string weights, task, kernel, inputFrame, hardtanhLimit, imageSize, crossingThreshold;
   long horizon = 0;  // 0: the file's
   bool useDouble = false, bf16 = false, int8 = false, strict = false, noSelfTest = false;
 
@@ -219,6 +219,10 @@ inline void ModelOptions::declare(CLI::App& app, bool weightsRequired, bool with
           "2D task: WxH, the image predicted centres are clamped to, overriding the file's 'image_size' (absent: "
           "1920x1080, JAAD's frames)",
           "WxH");
+  addText(app, "--crossing-threshold", crossingThreshold,
+          "2D task: the P(crossing) above which a step's state and the intention are 'crossing', overriding the "
+          "file's 'crossing_threshold' (absent: 0.5, the public code's argmax)",
+          "P");
   app.add_flag("--strict", strict,
                "refuse tracks whose observed length differs from the file's 'observe' metadata, and a file "
                "without a self-test under --bf16 or --int8 (default: a warning)");
@@ -250,6 +254,7 @@ inline LoadOptions ModelOptions::load() const {
   try {
     if (!hardtanhLimit.empty()) o.hardtanhLimit = detail::parsePositive(hardtanhLimit, "--hardtanh-limit");
     if (!imageSize.empty()) o.imageSize = detail::parseImageSize(imageSize, "--image-size");
+    if (!crossingThreshold.empty()) o.crossingThreshold = detail::parseProbability(crossingThreshold, "--crossing-threshold");
   } catch (const Error& e) {
     throw UsageError(e.what());
   }
@@ -275,9 +280,9 @@ PVLSTM<Scalar> loadModel(const ModelOptions& m, const LoadOptions& o) {
   PVLSTM<Scalar> model = [&] {
     const SafetensorsFile file(path, o.limits);
     const char* const ih = "speed_encoder.weight_ih_l0";
-    if ((o.hardtanhLimit || o.imageSize) && file.contains(ih) && file.entry(ih).shape.size() == 2 &&
+    if ((o.hardtanhLimit || o.imageSize || o.crossingThreshold) && file.contains(ih) && file.entry(ih).shape.size() == 2 &&
         file.entry(ih).shape[1] == 6)
-      throw UsageError(std::string(o.hardtanhLimit ? "--hardtanh-limit" : "--image-size") +
+      throw UsageError(std::string(o.hardtanhLimit ? "--hardtanh-limit" : o.imageSize ? "--image-size" : "--crossing-threshold") +
                        ": applies to the 2D task, and " + path + " is a 3D model");
     return PVLSTM<Scalar>(file, o);
   }();

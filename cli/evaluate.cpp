@@ -108,6 +108,16 @@ nlohmann::json toJson(const EvaluateArgs& a, const EvaluationSet& s, const Predi
     j["state_precision"] = m.statePrecision;
     j["intention_accuracy"] = m.intentionAccuracy;
     j["crossing_count"] = m.crossingCount;
+    if (m.intentionScores) {
+      const BinaryMetrics& b = *m.intentionScores;
+      const auto optional = [](const std::optional<double>& v) { return v ? json(*v) : json(nullptr); };
+      j["intention_auc"] = optional(b.auc);
+      j["intention_average_precision"] = optional(b.averagePrecision);
+      j["intention_f1"] = b.f1;
+      j["intention_precision"] = b.precision;
+      j["intention_recall"] = b.recall;
+      j["intention_balanced_accuracy"] = b.balancedAccuracy;
+    }
     const auto conf = [](const Metrics::CrossingConfusion& c) {
       return json::array({{c(0, 0), c(0, 1)}, {c(1, 0), c(1, 1)}});
     };
@@ -176,6 +186,12 @@ void printTable(std::ostream& out, const EvaluateArgs& a, const EvaluationSet& s
   if (cross)
     out << "crossing: per-step state accuracy, recall and precision (crossing = positive; 100 % when undefined), "
            "and intention accuracy (the last step's state against 'label')\n";
+  if (cross && m.intentionScores) {
+    const BinaryMetrics& b = *m.intentionScores;
+    const auto opt = [](const std::optional<double>& v) { return v ? fixed(*v, 4) : std::string("undefined"); };
+    out << "intention from the last step's P(crossing): AUC " << opt(b.auc) << ", AP " << opt(b.averagePrecision)
+        << ", F1 " << fixed(b.f1, 4) << ", balanced accuracy " << fixed(b.balancedAccuracy, 4) << "\n";
+  }
   else if (crossingPredicted)
     out << "crossing: no 'crossing_true' and 'label' columns in the input, no crossing figures\n";
   if (acc)
@@ -212,6 +228,7 @@ int evaluate(const EvaluateArgs& args) {
   MetricsOptions opt;
   if (args.batchMean > 0) opt = MetricsOptions::reference(args.batchMean);
   opt.boxDim = int(input.set().dim);
+  opt.crossingThreshold = source->crossingThreshold(args.model.load());
   MetricsAccumulator<double> acc(input.set().horizon, opt);
   Warnings warnings(args.batchMean);
   const bool attrsPredicted = source->predictsAttributes(), crossingPredicted = source->predictsCrossing();

@@ -442,6 +442,7 @@ int plot(const PlotArgs& a) {
     }
     const Prediction<double> pred = source->predict(input, block);
     const EvaluationSet& s = input.set();
+    const double threshold = source->crossingThreshold(a.model.load());
     for (auto it = first; it != wanted.end() && *it < block.first + block.n; ++it) {
       const Eigen::Index k = *it - block.first;
       Track t;
@@ -464,7 +465,7 @@ int plot(const PlotArgs& a) {
         checkSteps(pred.crossing, PredictionSource::Part::crossing, "crossing");
         t.crossing = true;
         t.pCrossing = c(1);
-        t.intention = pred.intention(k, s.horizon);
+        t.intention = pred.intention(k, s.horizon, threshold);
       }
       if (block.labels.cols() == block.n) {
         const double l = block.labels(0, k);

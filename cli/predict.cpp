@@ -64,7 +64,7 @@ void predictRange(const PVLSTM<Scalar>& model, const std::vector<TrackBatch<Scal
         appendNestedList(s.cell, s.out.crossing.middleCols(j * horizon, horizon));
         appendCsvField(s.text, s.cell);
         s.text += ',';
-        s.text += char('0' + s.out.intention(j, horizon));
+        s.text += char('0' + s.out.intention(j, horizon, model.config().crossingThreshold));
       }
       s.text += '\n';
     }

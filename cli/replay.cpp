@@ -74,6 +74,11 @@ TrackerOptions trackerOptions(const ReplayArgs& a) {
   return o;
 }
 
+// The command-line option behind a tracker's refusal, for its message.
+std::string optionOf(const TrackError& e) {
+  return e.reason().rfind("a new track beyond the capacity", 0) == 0 ? " (--max-tracks)" : "";
+}
+
 // Runs frames through the tracker, with the ids' text mapped to the tracker's numbers
 // while their tracks live, and writes their predictions as CSV text.
 template <typename Scalar>
@@ -113,9 +118,9 @@ const TrackerFrame<Scalar>& FrameRunner<Scalar>::run(const DetectionFrame<Scalar
     const auto i = e.id() ? std::find(ids_.begin(), ids_.end(), *e.id()) - ids_.begin() : -1;
     if (i >= 0 && i < d.size())
       throw Error(path_ + ": row " + std::to_string(d.rows[std::size_t(i)]) + " (id " + cellText(d.ids[std::size_t(i)]) +
-                  ", timestamp " + detail::shortest(d.timestamp) + "): " + e.reason());
+                  ", timestamp " + detail::shortest(d.timestamp) + "): " + e.reason() + optionOf(e));
     throw Error(path_ + ": rows " + std::to_string(d.rows.front()) + "-" + std::to_string(d.rows.back()) +
-                " (the frame at timestamp " + detail::shortest(d.timestamp) + "): " + e.reason());
+                " (the frame at timestamp " + detail::shortest(d.timestamp) + "): " + e.reason() + optionOf(e));
   }
   for (Eigen::Index i = 0; i < f->size(); ++i) append(text, *f, i);
   forgetEvicted(*f);
@@ -197,7 +202,16 @@ template <typename Scalar>
 int replayAs(const ReplayArgs& a) {
   const Limits limits;
   const auto model = std::make_shared<const PVLSTM<Scalar>>(loadModel<Scalar>(a.model, a.model.load()));
-  Tracker<Scalar> tracker(model, trackerOptions(a));
+  Tracker<Scalar> tracker = [&] {
+    try {
+      return Tracker<Scalar>(model, trackerOptions(a));
+    } catch (const Error& e) {  // the tracker's capacity and history are --max-tracks and --history here
+      const std::string what = e.what();
+      if (what.rfind("Tracker: capacity", 0) != 0 && what.rfind("Tracker: history", 0) != 0) throw;
+      throw UsageError("--max-tracks " + std::to_string(a.capacity) + " with --history " + std::to_string(a.history) +
+                       ": " + what);
+    }
+  }();
   CsvReader in(a.detections, limits);
   AtomicFile out(a.output, {a.detections, a.model.weights});
   const TemporaryGuard guard(out);

@@ -276,6 +276,9 @@ class PredictionSource {
   virtual bool predictsCrossing() const { return false; }
   /// A model's weights form and kernel (weightsForm()); empty for the other sources.
   virtual std::string form() const { return {}; }
+  /// The P(crossing) above which a step and the intention are "crossing": a model's
+  /// (its file's or --crossing-threshold), else --crossing-threshold, else 0.5.
+  virtual double crossingThreshold(const LoadOptions& o) const { return o.crossingThreshold.value_or(0.5); }
   const std::string name;
 };
 
@@ -413,6 +416,7 @@ class ModelSource : public PredictionSource {
     ws_ = model_.makeWorkspace(64);
   }
   std::string form() const override { return weightsForm(model_); }
+  double crossingThreshold(const LoadOptions&) const override { return model_.config().crossingThreshold; }
   Prediction<double> predict(InputStream& in, const Block& b) override {
     obs_ = b.observed.cast<Scalar>();
     if (!obs_.allFinite())  // finite doubles beyond float's range

@@ -358,6 +358,42 @@ PYEOF
   run p2d_f 0 --input "$TMP/e2d.csv" --predictions "$TMP/e2d_predf.csv" --json
   same p2d_f w2d_f 1e-6
 
+  # The intention as a binary decision (scikit-learn's definitions), and the crossing
+  # threshold: predict, evaluate --weights and evaluate --predictions agree on it.
+  for key in intention_auc intention_average_precision intention_f1 intention_precision intention_recall \
+             intention_balanced_accuracy; do
+    grep -q "\"$key\"" "$TMP/p2d.out" && pass || fail "p2d: no key '$key'"
+  done
+  "$PY" - "$TMP/e2d.csv" "$TMP/e2d_pred.csv" "$TMP/p2d.out" <<'PYEOF' && pass || fail "intention_* against scikit-learn"
+import ast, csv, json, sys
+rows, preds, got = list(csv.DictReader(open(sys.argv[1]))), list(csv.DictReader(open(sys.argv[2]))), json.load(open(sys.argv[3]))
+try:
+    from sklearn.metrics import roc_auc_score, balanced_accuracy_score
+except ImportError:
+    sys.exit(0)
+labels = [float(r["label"]) for r in rows]
+scores = [ast.literal_eval(p["predicted_crossing"])[-1][1] for p in preds]
+if len(set(labels)) == 2:
+    assert abs(got["intention_auc"] - roc_auc_score(labels, scores)) < 1e-9, got["intention_auc"]
+decided = [int(s > 0.5) for s in scores]
+assert abs(got["intention_balanced_accuracy"] - balanced_accuracy_score(labels, decided)) < 1e-9
+PYEOF
+  run p2d_t 0 --input "$TMP/e2d.csv" --predictions "$TMP/e2d_pred.csv" --json --crossing-threshold 0.01
+  run w2d_t 0 --input "$TMP/e2d.csv" --weights "$W2D" --double --json --crossing-threshold 0.01
+  same p2d_t w2d_t 1e-12
+  "$BIN" predict --weights "$W2D" --input "$TMP/e2d.csv" --output "$TMP/e2d_pred_t.csv" --double --crossing-threshold 0.01 \
+    2>/dev/null || fail "predict --crossing-threshold"
+  "$PY" - "$TMP/e2d_pred_t.csv" <<'PYEOF' && pass || fail "predict --crossing-threshold 0.01: predicted_intention is not P(crossing) > 0.01"
+import ast, csv, sys
+for r in csv.DictReader(open(sys.argv[1])):
+    assert int(r["predicted_intention"]) == int(ast.literal_eval(r["predicted_crossing"])[-1][1] > 0.01), r
+PYEOF
+  for bad in 0 1 -0.5 nan 2; do
+    run "ct_bad_$bad" 2 --input "$TMP/e2d.csv" --weights "$W2D" --crossing-threshold "$bad"
+  done
+  run ct_3d 2 --input "$TMP/rand.csv" --weights "$ROOT/tests/fixtures/h96_o4p4_attr_last.safetensors" --crossing-threshold 0.3
+  expect_err ct_3d "--crossing-threshold: applies to the 2D task"
+
   # --hardtanh-limit and --image-size change the model's figures.
   run w2d_ht 0 --input "$TMP/e2d.csv" --weights "$W2D" --double --json --hardtanh-limit 0.25
   run w2d_img 0 --input "$TMP/e2d.csv" --weights "$W2D" --double --json --image-size=640x360

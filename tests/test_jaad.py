@@ -524,14 +524,15 @@ def test_detections_rows_order_centres_timestamps():
         write_archive(os.path.join(d, "jaad_annotations.tar.xz"))
         r, out = det_dir(d, "--split", "train")
         assert r.returncode == 0, r.stderr
-        assert sorted(os.listdir(out)) == [f"jaad_video_000{i}_detections.csv" for i in (1, 2, 3)], os.listdir(out)
-        for v in ("video_0001", "video_0002", "video_0003"):
+        # video_0003 has no behaviour pedestrian: a header alone, which replay refuses, is not written.
+        assert sorted(os.listdir(out)) == [f"jaad_video_000{i}_detections.csv" for i in (1, 2)], os.listdir(out)
+        assert "video_0003 has no behaviour pedestrian: no file written" in r.stderr, r.stderr
+        for v in ("video_0001", "video_0002"):
             got = [list(row.values()) for row in read_det(os.path.join(out, f"jaad_{v}_detections.csv"))]
             assert got == expected_det(v), (v, got, expected_det(v))
         # video_0001: A (10 frames), C (4), D (6, listed out of order, with a gap): every box a row;
         # the other pedestrian ('ped1', 40 boxes) is not a behaviour pedestrian.
         assert "jaad_video_0001_detections.csv: 20 detections, 3 pedestrians, frames 0..23" in r.stdout, r.stdout
-        assert "jaad_video_0003_detections.csv: 0 detections" in r.stdout, r.stdout
         with open(os.path.join(out, "jaad_video_0001_detections.csv"), newline="") as f:
             text = f.read()
         # Frame 0: A's (10, 700, 50, 800) and D's (300, 600, 320, 680) as centres; frame 1 at 1/30 s,

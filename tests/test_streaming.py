@@ -148,7 +148,7 @@ def test_time_base_required_and_checked():
         bboxpred.Tracker(m)
     with pytest.raises(bboxpred.Error, match="fps = -2"):
         bboxpred.Tracker(m, fps=-2.0)
-    with pytest.raises(bboxpred.Error, match="maxGap = 0"):
+    with pytest.raises(bboxpred.Error, match="max_gap = 0"):
         bboxpred.Tracker(m, max_gap=0.0, fps=10.0)
     assert bboxpred.Tracker(m, fps=10.0).max_gap == pytest.approx(0.2)
 
@@ -174,3 +174,39 @@ def test_one_tracker_one_thread(ethucy):
     # Concurrent calls are refused (or ordered by timestamp), never a race.
     assert all("in use by another thread" in e or "before the previous frame's" in e
                or "already observed" in e for e in errors)
+
+
+def test_review_fixes(ethucy, tmp_path):
+    """Found by a fresh-clone review: each gave a wrong prediction, a foreign exception
+    or a leak."""
+    # Nanoseconds given as seconds: t - k / fps rounds to t, one observation looked whole.
+    tracker = bboxpred.Tracker(ethucy)
+    with pytest.raises(bboxpred.Error, match="cannot resolve the model's step"):
+        tracker.update(1.7e18, ["a"], np.ones((1, 6)))
+    assert tracker.update(1.7e9, ["a"], np.ones((1, 6)))[0] == []  # Unix seconds resolve
+    # An unhashable id later in the list: a TypeError naming ids, and nothing interned.
+    for k in range(3):
+        with pytest.raises(TypeError, match="Tracker.update: ids: unhashable"):
+            tracker.update(1.7e9 + 0.4 * (k + 1), [f"x{k}", []], np.ones((2, 6)))
+    assert tracker.live_tracks == 1
+    # Option names as Python spells them.
+    with pytest.raises(bboxpred.Error, match="max_gap = -1"):
+        bboxpred.Tracker(ethucy, max_gap=-1.0)
+    with pytest.raises(bboxpred.Error, match="fps = 1e-310"):
+        bboxpred.Tracker(ethucy, fps=1e-310)
+    # A prediction that overflows keeps its frame, and its ids stay known afterwards.
+    import safetensors_io
+    tensors, meta = safetensors_io.load_file(os.path.join(ROOT, "tests", "fixtures", "h96_o4p4_attr_last.safetensors"))
+    tensors["fc_speed.bias"] = np.full_like(tensors["fc_speed.bias"], 3e38)
+    meta.pop("selftest", None)
+    bad = tmp_path / "overflow.safetensors"
+    safetensors_io.save_file(tensors, bad, metadata=meta)
+    over = bboxpred.Tracker(bboxpred.PVLSTM.load(str(bad)), fps=2.5)
+    box = np.ones((1, 6))
+    for k in range(3):
+        over.update(0.4 * k, ["a"], box)
+    with pytest.raises(bboxpred.Error, match="overflows"):
+        over.update(1.2, ["a", "b"], np.ones((2, 6)))
+    over.update(1.6, ["c"], box)
+    over.update(9.0, ["d"], box)  # evicts a, b and c: each id is still known by name
+    assert sorted(over.evicted) == ["a", "b", "c"]

@@ -299,3 +299,14 @@ TEST_CASE("threads: Trackers on their own threads share one model") {
   for (auto& p : pool) p.join();
   for (const auto& g : got) CHECK(g == alone);
 }
+
+TEST_CASE("a timestamp too large to resolve the step is refused, not taken for a history") {
+  const auto model = randomModel(Task::Box3D);
+  Tracker<float> tracker(model);
+  const TrackBatch<float> box = TrackBatch<float>::Ones(6, 1);
+  CHECK_THROWS_WITH_AS(tracker.update(1e17, {1}, box), doctest::Contains("cannot resolve the model's step"), TrackError);
+  CHECK(tracker.update(1.7e9, {1}, box).size() == 0);  // Unix seconds resolve 0.4 s
+  TrackerOptions o;
+  o.fps = 1e-310;
+  CHECK_THROWS_WITH_AS(Tracker<float>(model, o), doctest::Contains("too small"), Error);
+}

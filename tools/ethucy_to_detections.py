@@ -47,6 +47,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--data-dir is required when BBOXPRED_DATA is unset")
     if not args.video_fps > 0:
         p.error("--video-fps must be positive")
+    if os.path.exists(args.out_dir) and not os.path.isdir(args.out_dir):
+        p.error(f"--out-dir {args.out_dir} exists and is not a directory")
     os.makedirs(args.out_dir, exist_ok=True)
     for stem in args.files:
         src = os.path.join(args.data_dir, stem + ".txt")

@@ -122,6 +122,10 @@ def main(argv: list[str] | None = None) -> int:
         if not chosen:
             raise InputError(f"the {args.split or 'val'} split holds none of the archive's {len(tracks)} videos")
         out = {v: detections(v, tracks[v], args.video_fps) for v in chosen}
+        # A video without behaviour pedestrians would be a header alone, which replay refuses.
+        for v in [v for v, rows in out.items() if not rows]:
+            print(f"{PROG}: note: {v} has no behaviour pedestrian: no file written", file=sys.stderr)
+            del out[v]
         os.makedirs(args.out_dir, exist_ok=True)
         for video, rows in out.items():  # every file under a temporary name first, then rename them all
             path = os.path.join(args.out_dir, f"jaad_{video}_detections.csv")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 from collections import defaultdict
 from typing import Iterator
@@ -29,11 +30,15 @@ BOX_COLUMNS = {6: ("x", "y", "z", "w", "h", "d"), 4: ("x", "y", "w", "h")}
 def read_detections(path: str, dim: int) -> list[tuple[float, list[str], np.ndarray]]:
     """The frames of a detections CSV: (timestamp, ids, boxes [n, dim]) in file order."""
     frames: list[tuple[float, list[str], list[list[float]]]] = []
-    with open(path, newline="") as f:
-        for row in csv.DictReader(f):
+    with open(path, newline="", encoding="utf-8-sig") as f:  # a spreadsheet's BOM, as replay takes it
+        for n, row in enumerate(csv.DictReader(f)):
             t = float(row["timestamp"])
+            if frames and t < frames[-1][0]:
+                raise ValueError(f"{path}: row {n}: timestamp {t!r} before the previous row's")
             if not frames or frames[-1][0] != t:
                 frames.append((t, [], []))
+            if row["id"] in frames[-1][1]:
+                raise ValueError(f"{path}: row {n}: id {row['id']!r} twice in the frame at {t!r}")
             frames[-1][1].append(row["id"])
             frames[-1][2].append([float(row[c]) for c in BOX_COLUMNS[dim]])
     return [(t, ids, np.asarray(b, dtype=np.float64)) for t, ids, b in frames]
@@ -42,12 +47,16 @@ def read_detections(path: str, dim: int) -> list[tuple[float, list[str], np.ndar
 def windows(frames, fps: float, observe: int, max_gap: float | None = None
             ) -> Iterator[tuple[float, str, np.ndarray]]:
     """(t, id, history [observe, dim]) for every (frame, id) whose history is complete."""
+    if not (fps > 0 and np.isfinite(1.0 / fps)):
+        raise ValueError(f"fps must be finite and > 0, got {fps!r}")
     delta = 1.0 / fps
     gap = 2 * delta if max_gap is None else max_gap
     tol = 1e-4 * delta
     times: dict[str, list[float]] = defaultdict(list)
     boxes: dict[str, list[np.ndarray]] = defaultdict(list)
     for t, ids, b in frames:
+        if np.spacing(abs(t)) > tol:  # the tracker's rule: t - k delta would round to t
+            raise ValueError(f"timestamp {t!r} cannot resolve a step of {delta!r} s")
         for i, pid in enumerate(ids):
             if times[pid] and t - times[pid][-1] > gap + tol:
                 times[pid].clear()
@@ -81,11 +90,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dim", type=int, choices=(4, 6), default=6)
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
+    if os.path.exists(a.out) and os.path.samefile(a.out, a.detections):
+        p.error("--out is the --detections file")
+    try:
+        rows = [[repr(t), pid, repr([[float(x) for x in box] for box in win])]
+                for t, pid, win in windows(read_detections(a.detections, a.dim), a.fps, a.observe, a.max_gap)]
+    except (OSError, ValueError, KeyError) as e:
+        print(f"stream_reference.py: error: {e}", file=sys.stderr)
+        return 1
     with open(a.out, "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(["timestamp", "id", "bounding_box"])
-        for t, pid, win in windows(read_detections(a.detections, a.dim), a.fps, a.observe, a.max_gap):
-            w.writerow([repr(t), pid, repr([[float(x) for x in box] for box in win])])
+        w.writerows(rows)
     return 0
 
 

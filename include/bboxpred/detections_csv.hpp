@@ -11,6 +11,7 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <charconv>
 #include <string>
 #include <unordered_map>
@@ -46,8 +47,8 @@ class DetectionsReader {
   static constexpr std::size_t kMaxIdBytes = 256;
 
   DetectionsReader(CsvReader& in, Eigen::Index dim, Eigen::Index maxFrame)
-      : in_(in), dim_(dim), maxFrame_(maxFrame), timestamp_(in.requireColumn("timestamp")), id_(in.requireColumn("id")) {
-    for (const char* c : detectionBoxColumns(dim)) box_.push_back(in.requireColumn(c));
+      : in_(in), dim_(dim), maxFrame_(maxFrame), timestamp_(column("timestamp")), id_(column("id")) {
+    for (const char* c : detectionBoxColumns(dim)) box_.push_back(column(c));
   }
 
   /// The next frame into `f` (its buffers reused); false at the end of the file.
@@ -94,6 +95,14 @@ class DetectionsReader {
       f.boxes(Eigen::Index(d), f.size()) = parseNumberCell<Scalar>(record_.fields[box_[d]], in_.where(record_, box_[d]));
     f.ids.push_back(id);
     f.rows.push_back(record_.row);
+  }
+
+  // A column the reader uses, which must be named once: a second one would be ignored.
+  std::size_t column(const char* name) const {
+    const std::size_t c = in_.requireColumn(name);
+    if (std::count(in_.header().begin(), in_.header().end(), name) > 1)
+      throw Error(in_.path() + ": the header names column '" + name + "' more than once");
+    return c;
   }
 
   // The id as one inert line: control bytes shown as '?'.

@@ -16,6 +16,15 @@ namespace bboxpred {
 template <typename Scalar>
 using TrackBatch = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
 
+/// The crossing state of one (not crossing, crossing) pair: 1 when P(crossing) exceeds
+/// `threshold`. At 0.5 it is the argmax itself, p1 > p0 (the same when the pair sums to
+/// 1, and the public code's rule when it does not quite).
+template <typename Pair>
+int crossingState(const Pair& p, double threshold) {
+  if (threshold == 0.5) return p(1) > p(0) ? 1 : 0;
+  return double(p(1)) > threshold ? 1 : 0;
+}
+
 /// What a predictor returns for N pedestrians and a horizon of T_pred steps.
 template <typename Scalar>
 struct Prediction {
@@ -40,15 +49,6 @@ struct Prediction {
     return crossingState(crossing.col(n * horizon + horizon - 1), threshold);
   }
 };
-
-/// The crossing state of one (not crossing, crossing) pair: 1 when P(crossing) exceeds
-/// `threshold`. At 0.5 it is the argmax itself, p1 > p0 (the same when the pair sums to
-/// 1, and the public code's rule when it does not quite).
-template <typename Pair>
-int crossingState(const Pair& p, double threshold) {
-  if (threshold == 0.5) return p(1) > p(0) ? 1 : 0;
-  return double(p(1)) > threshold ? 1 : 0;
-}
 
 /// A Prediction's three blocks in the caller's memory, for PVLSTM::predict into
 /// preallocated storage (the Tracker's): each must have the shape predict() would give

@@ -45,18 +45,23 @@ inline std::string shortest(double v) {
 /// timestamp and the reason, apart, so that a caller can name its own row or id.
 class TrackError : public Error {
  public:
-  TrackError(std::optional<std::int64_t> id, double timestamp, const std::string& reason)
+  TrackError(std::optional<std::int64_t> id, double timestamp, const std::string& reason, bool observed = false)
       : Error("Tracker::update: " + (id ? "id " + std::to_string(*id) + " at timestamp " : std::string("timestamp ")) +
               detail::shortest(timestamp) + ": " + reason),
-        id_(id), timestamp_(timestamp), reason_(reason) {}
+        id_(id), timestamp_(timestamp), reason_(reason), observed_(observed) {}
   const std::optional<std::int64_t>& id() const { return id_; }
   double timestamp() const { return timestamp_; }
   const std::string& reason() const { return reason_; }
+  /// True for an overflowing prediction: the frame's observations (and evictions,
+  /// Tracker::frame().evicted()) were kept. False for every other refusal, which
+  /// changes nothing.
+  bool observed() const { return observed_; }
 
  private:
   std::optional<std::int64_t> id_;
   double timestamp_;
   std::string reason_;
+  bool observed_;
 };
 
 /// A Tracker's time base and bounds. Δ = 1 / fps below.
@@ -140,6 +145,8 @@ class Tracker {
   }
 
   const Model& model() const { return *model_; }
+  /// The last update()'s frame (after an overflow's TrackError too: its evictions).
+  const TrackerFrame<Scalar>& frame() const { return frame_; }
   double fps() const { return 1 / delta_; }
   double maxGap() const { return maxGap_; }
   double evictAfter() const { return evictAfter_; }
@@ -200,6 +207,7 @@ void Tracker<Scalar_, Hidden>::resolve(const TrackerOptions& o) {
     throw Error(o.fps ? "Tracker: fps = " + detail::shortest(fps) + ": must be a finite positive rate, Hz"
                       : std::string("Tracker: the model has no 'fps' metadata (its time base): give TrackerOptions::fps (--fps)"));
   delta_ = 1 / fps;
+  if (!std::isfinite(delta_)) throw Error("Tracker: fps = " + detail::shortest(fps) + ": too small, the step 1 / fps is infinite");
   T_ = o.observe ? o.observe : c.observe;
   if (T_ == 0) throw Error("Tracker: the model has no 'observe' metadata: give TrackerOptions::observe");
   if (T_ < 2) throw Error("Tracker: observe = " + std::to_string(T_) + ": a history needs at least 2 points");

@@ -1120,6 +1120,16 @@ class PyTracker {
  public:
   PyTracker(Live<Model> model, std::optional<double> maxGap, std::optional<double> evictAfter, std::optional<double> fps,
             py::ssize_t capacity, py::ssize_t history) {
+    // Refused here by their Python names (the library names its C++ fields).
+    const auto positive = [](const std::optional<double>& v, const char* name) {
+      if (v && !(std::isfinite(*v) && *v > 0 && std::isfinite(1 / *v)))
+        throw Error(std::string("Tracker: ") + name + " = " + bboxpred::detail::shortest(*v) + ": must be finite and > 0");
+    };
+    positive(maxGap, "max_gap");
+    positive(evictAfter, "evict_after");
+    positive(fps, "fps");
+    if (capacity < 1) throw Error("Tracker: capacity = " + std::to_string(capacity) + ": must be >= 1");
+    if (history < 1) throw Error("Tracker: history = " + std::to_string(history) + ": must be >= 1");
     bboxpred::TrackerOptions o;
     o.maxGap = maxGap;
     o.evictAfter = evictAfter;
@@ -1140,7 +1150,11 @@ class PyTracker {
   double fps() const { return f_ ? f_->fps() : d_->fps(); }
   double maxGap() const { return f_ ? f_->maxGap() : d_->maxGap(); }
   double evictAfter() const { return f_ ? f_->evictAfter() : d_->evictAfter(); }
-  py::ssize_t liveTracks() const { return f_ ? f_->liveTracks() : d_->liveTracks(); }
+  py::ssize_t liveTracks() {
+    std::unique_lock<std::mutex> lock(busy_, std::try_to_lock);  // an update runs without the GIL
+    if (!lock.owns_lock()) throw Error("Tracker.live_tracks: the tracker is in use by another thread");
+    return f_ ? f_->liveTracks() : d_->liveTracks();
+  }
 
  private:
   template <typename S>
@@ -1157,7 +1171,13 @@ class PyTracker {
     const CArray<S> in = contiguous<S>(a, "boxes");
     std::vector<std::int64_t> numbers(static_cast<std::size_t>(n));
     py::list added;
-    for (py::ssize_t i = 0; i < n; ++i) numbers[std::size_t(i)] = intern(idList[std::size_t(i)], added);
+    try {
+      for (py::ssize_t i = 0; i < n; ++i) numbers[std::size_t(i)] = intern(idList[std::size_t(i)], added);
+    } catch (py::error_already_set& e) {  // an unhashable id: nothing of this frame stays
+      for (const auto& k : added) forget(numbers_[k].cast<std::int64_t>());
+      if (e.matches(PyExc_TypeError)) throw py::type_error("Tracker.update: ids: " + std::string(py::str(e.value())));
+      throw;
+    }
     const bboxpred::TrackerFrame<S>* f = nullptr;
     try {
       py::gil_scoped_release release;
@@ -1165,17 +1185,24 @@ class PyTracker {
     } catch (const bboxpred::TrackError& e) {
       const auto name = e.id() ? names_.find(*e.id()) : names_.end();
       const std::string who = name != names_.end() ? "id " + py::repr(name->second).cast<std::string>() + " at " : "";
-      for (const auto& k : added) forget(numbers_[k].cast<std::int64_t>());
+      // An overflow kept the frame's observations: its ids stay known, its evictions happen.
+      if (e.observed()) settleEvictions(tracker.frame(), numbers);
+      else for (const auto& k : added) forget(numbers_[k].cast<std::int64_t>());
       throw Error("Tracker.update: " + who + "timestamp " + bboxpred::detail::shortest(t) + ": " + e.reason());
     }
+    settleEvictions(*f, numbers);
+    const auto& c = tracker.model().config();
+    return output(*f, c.attribute() ? 3 : c.crossing() ? 2 : 0);
+  }
+
+  template <typename S>
+  void settleEvictions(const bboxpred::TrackerFrame<S>& f, const std::vector<std::int64_t>& numbers) {
     evicted_ = py::list();
-    for (const std::int64_t gone : f->evicted()) {
+    for (const std::int64_t gone : f.evicted()) {
       evicted_.append(names_.at(gone));
       // An id evicted and seen again in this frame restarted under the same number.
       if (std::find(numbers.begin(), numbers.end(), gone) == numbers.end()) forget(gone);
     }
-    const auto& c = tracker.model().config();
-    return output(*f, c.attribute() ? 3 : c.crossing() ? 2 : 0);
   }
 
   std::int64_t intern(const py::handle& id, py::list& added) {
@@ -1427,7 +1454,8 @@ capacity: live tracks at most; history: observations kept per track.)")
            R"(Adds one frame: ids (a list of hashable ids, e.g. str or int) observed at timestamp
 (seconds) with boxes [n, D]. Returns (ids, boxes [m, H, D], probabilities [m, H, C] or
 None, future timestamps [H]) for the m ids whose history is complete, in the frame's
-order. A refused frame raises bboxpred.Error and changes nothing.)")
+order. A refused frame raises bboxpred.Error and changes nothing, except a prediction
+that overflows (boxes near float's range): that frame's observations are kept.)")
       .def_property_readonly("evicted", live(&PyTracker::evicted), "The ids evicted by the last update.")
       .def_property_readonly("fps", live(&PyTracker::fps))
       .def_property_readonly("max_gap", live(&PyTracker::maxGap))

@@ -30,6 +30,13 @@ void Tracker<Scalar_, Hidden>::validate(double t, const std::int64_t* ids, Eigen
                                         const Eigen::Ref<const TrackBatch<Scalar>>& boxes) {
   if (!std::isfinite(t)) throw TrackError({}, t, "the timestamp is not finite");
   if (t < last_) throw TrackError({}, t, "before the previous frame's, " + detail::shortest(last_));
+  // Where a double's spacing is coarser than the grid's tolerance, t - kΔ rounds to t and
+  // one observation would pass for a whole history (nanoseconds given as seconds).
+  const double at = std::fabs(t);
+  if (std::nextafter(at, INFINITY) - at > tolerance_)
+    throw TrackError({}, t, "a timestamp this large cannot resolve the model's step of " + detail::shortest(delta_) +
+                                " s (its double spacing is " + detail::shortest(std::nextafter(at, INFINITY) - at) +
+                                " s): timestamps are seconds");
   if (count < 0 || (count > 0 && !ids)) throw TrackError({}, t, "no ids for " + std::to_string(count) + " boxes");
   if (boxes.cols() != count)
     throw TrackError({}, t, std::to_string(count) + " ids but " + std::to_string(boxes.cols()) + " boxes");
@@ -48,8 +55,7 @@ void Tracker<Scalar_, Hidden>::validate(double t, const std::int64_t* ids, Eigen
     if (s >= 0 && lastSeen_[std::size_t(s)] == t) throw TrackError(ids[i], t, "the id was already observed at that timestamp");
     const bool isNew = s < 0 || t - lastSeen_[std::size_t(s)] > evictAfter_ + tolerance_;
     if (isNew && Eigen::Index(live_.size()) - evicted + ++fresh > capacity_ && options_.overflow == TrackOverflow::Refuse)
-      throw TrackError(ids[i], t, "a new track beyond the capacity of " + std::to_string(capacity_) +
-                                      " live tracks (TrackerOptions::capacity)");
+      throw TrackError(ids[i], t, "a new track beyond the capacity of " + std::to_string(capacity_) + " live tracks");
   }
 }
 
@@ -154,7 +160,8 @@ void Tracker<Scalar_, Hidden>::predict(double t) {
     if (!ref.boxes.middleCols(i * H_, H_).allFinite() ||
         (ref.attributes.cols() && !ref.attributes.middleCols(i * H_, H_).allFinite()) ||
         (ref.crossing.cols() && !ref.crossing.middleCols(i * H_, H_).allFinite()))
-      throw TrackError(frame_.ids_[std::size_t(i)], t, "the prediction overflows (non-finite); the boxes are too large for the model");
+      throw TrackError(frame_.ids_[std::size_t(i)], t,
+                       "the prediction overflows (non-finite); the boxes are too large for the model", true);
 }
 
 }  // namespace bboxpred
