@@ -6,6 +6,8 @@ left as it is).
 
   - metrics: bboxpred.metrics on 10^6 box pairs (float64) against tools/metrics_ref.py
     (the public code's formulas in NumPy), pooled and with batch_mean=100;
+  - multimodal: bboxpred.multimodal_metrics on 20 000 tracks x 6 modes x 12 steps with
+    probabilities against its NumPy port tools/multimodal_ref.py (target: 3x);
   - PVLSTM.predict (float32, H = 512, observe 4, predict 4, attribute head: the paper's
     nuScenes setting, bench_torch.py's weights) at batches 1 and 64 against
     `bboxpred bench` on the same weights (each --cli given) and PyTorch
@@ -35,6 +37,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import metrics_ref  # noqa: E402
+import multimodal_ref  # noqa: E402
 import report_md  # noqa: E402
 
 import bboxpred  # noqa: E402
@@ -81,6 +84,22 @@ def bench_metrics(pairs: int, horizon: int, seconds: float) -> dict[str, Any]:
         out[name] = {"bboxpred_s": median_time(ours, seconds), "numpy_s": median_time(ref, seconds),
                      "max_rel_difference": worst}
     return out
+
+
+def bench_multimodal(seconds: float, tracks: int = 20000, modes: int = 6, horizon: int = 12) -> dict[str, Any]:
+    """bboxpred.multimodal_metrics against tools/multimodal_ref.py on K-mode predictions with probabilities."""
+    rng = np.random.default_rng(1)
+    true = rng.normal(0, 3, (tracks, horizon, 6))
+    pred = true[:, None] + rng.normal(0, 1, (tracks, modes, horizon, 6))
+    probs = rng.dirichlet(np.ones(modes), tracks)
+    ours = lambda: bboxpred.multimodal_metrics(pred, true, probs)  # noqa: E731
+    ref = lambda: multimodal_ref.multimodal_metrics(pred, true, probs)  # noqa: E731
+    a, b = ours(), ref()
+    worst = max(abs(a[k] - b[k]) / abs(b[k]) for k in ("min_ade", "min_fde", "ade_of_min_fde", "brier_min_fde"))
+    if not worst <= 1e-9:
+        raise SystemExit(f"multimodal: bboxpred and the reference differ by {worst:.3g} relative")
+    return {"tracks": tracks, "modes": modes, "horizon": horizon, "bboxpred_s": median_time(ours, seconds),
+            "numpy_s": median_time(ref, seconds), "max_rel_difference": worst}
 
 
 def bench_inputs(batch: int, observe: int) -> np.ndarray:
@@ -176,6 +195,16 @@ def markdown(r: dict[str, Any]) -> str:
     for k in ("pooled", "batch_mean=100"):
         lines.append(f"| {k} | {1e3 * m[k]['bboxpred_s']:.1f} ms | {1e3 * m[k]['numpy_s']:.1f} ms | "
                      f"{m[k]['numpy_s'] / m[k]['bboxpred_s']:.2f}× |")
+    mm = r.get("multimodal")
+    if mm:
+        ratio = mm["numpy_s"] / mm["bboxpred_s"]
+        lines += ["", "### Multimodal metrics", "",
+                  f"{mm['tracks']:,} tracks × {mm['modes']} modes × {mm['horizon']} steps with probabilities "
+                  "(float64): `bboxpred.multimodal_metrics` against its NumPy port `tools/multimodal_ref.py`, "
+                  f"agreeing to {mm['max_rel_difference']:.1e} relative.", "",
+                  "| bboxpred.multimodal_metrics | tools/multimodal_ref.py (NumPy) | NumPy / bboxpred |", "|---|---|---|",
+                  f"| {1e3 * mm['bboxpred_s']:.1f} ms | {1e3 * mm['numpy_s']:.1f} ms | {ratio:.2f}× |", "",
+                  f"Target: at least 3× the NumPy reference: {ratio:.2f}×, **{'met' if ratio >= 3 else 'not met'}**."]
     lines += ["", "### PVLSTM.predict", "",
               f"float32, H = {p['hidden_size']}, observe {p['observe']}, predict {p['horizon']}, attribute head, "
               f"one thread, kernel `{p['kernel']}`; µs per pedestrian. Python: `predict(obs, workspace=ws)` with "
@@ -222,6 +251,7 @@ def main(argv: list[str]) -> int:
         "load_before": loadavg(), "commands": [args.command],
     }
     r["metrics"] = bench_metrics(args.pairs, 10, max(1.0, args.seconds / 2))
+    r["multimodal"] = bench_multimodal(max(1.0, args.seconds / 2))
     # Python and the generic program alternate, so that a load change hits both alike.
     rounds: dict[str, list[dict[str, Any]]] = {"predict": [], "cli_generic": []}
     for _ in range(args.rounds):
