@@ -885,7 +885,16 @@ def recipe_of(path: str) -> str:
     if "lr" not in t:
         return "no training metadata"
     sched = t.get("lr_scheduler", "plateau")
-    return f"lr {short_float(float(t['lr']))}, {'constant' if sched == 'none' else sched}"
+    parts = [f"lr {short_float(float(t['lr']))}", "constant" if sched == "none" else sched]
+    if t.get("crossing_pos_weight"):
+        parts.append(f"crossing pos_weight {float(t['crossing_pos_weight']):.1f}")
+    if t.get("balanced_sampling"):
+        parts.append("balanced sampling")
+    if t.get("augment_hflip"):
+        parts.append("mirrored windows")
+    if t.get("monitor") and t["monitor"] != "loss":
+        parts.append(f"chosen by {t['monitor']}")
+    return ", ".join(parts)
 
 
 def jaad_label(row: Row) -> str:
@@ -994,7 +1003,11 @@ def jaad_check(rows: dict[str, Row], key: str, first: dict[str, Any]) -> None:
         t = training(path)
         best = t.get("best", {})
         if agg == "pooled" and best and os.path.basename(t.get("val", "")) == os.path.basename(r["input"]):
-            for ours, theirs in JAAD_CHECKED:
+            # train.py logs the states and intention at the argmax; a file with a chosen
+            # crossing_threshold is checked on the ranking and the decision at that threshold.
+            checked = JAAD_CHECKED if "crossing_threshold" not in meta else JAAD_CHECKED[:4] + (
+                ("intention_auc", "val_intent_auc"), ("intention_balanced_accuracy", "val_intent_bacc"))
+            for ours, theirs in checked:
                 if theirs in best and ours in r:
                     a, b = float(r[ours]), float(best[theirs])
                     if abs(a - b) > JAAD_AGREEMENT * max(abs(b), 1e-9):
@@ -1033,6 +1046,31 @@ def jaad_plot(rows: dict[str, Row], majority: dict[str, Any], title: str, path: 
         ax.legend(fontsize=8)
     fig.suptitle(title)
     save_figure(fig, path, dpi=100)
+
+
+def jaad_intention_table(sets: dict[str, dict[str, Row]]) -> list[str]:
+    """The intention as a binary decision from the last step's P(crossing) (bboxpred evaluate's
+    intention_* keys, scikit-learn's definitions, pooled over every sample)."""
+    pooled = next((k for k, agg in JAAD_SETS.items() if agg == "pooled"), None)
+    rows = [r for r in sets.get(pooled, {}).values() if r.status == "ok" and "intention_auc" in r.result]
+    if not rows:
+        return []
+    out = ["", "The intention as a binary decision from the last step's P(crossing) against `label`, pooled "
+           "(`bboxpred evaluate`'s `intention_*`, `include/bboxpred/binary_metrics.hpp`: scikit-learn's "
+           "`roc_auc_score`, `average_precision_score`, and at P(crossing) above the model's `crossing_threshold` "
+           "`f1_score` and `balanced_accuracy_score`). A file's threshold was chosen on these same validation "
+           "videos (the one that maximises the balanced accuracy; the test videos are withheld), so its "
+           "balanced accuracy is optimistic; the AUC and AP do not depend on it:", "",
+           "| model | crossing threshold | AUC | AP | F1 | balanced accuracy | intention acc. |",
+           "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for row in rows:
+        r = row.result
+        path = weights_of(row)
+        threshold = metadata(path).get("crossing_threshold", "0.5") if path else "0.5"
+        num = lambda v: "—" if v is None else fmt(v)  # noqa: E731
+        out.append(f"| {jaad_label(row)} | {float(threshold):.3g} | {num(r['intention_auc'])} | {num(r['intention_average_precision'])} | "
+                   f"{fmt(r['intention_f1'])} | {fmt(r['intention_balanced_accuracy'])} | {pct1(r['intention_accuracy'])} |")
+    return out
 
 
 def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
@@ -1101,6 +1139,7 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
         if m is not None and (agg == "pooled" or k in sets):
             lines.append(f"| Majority class: \"not crossing\" everywhere (from the CSV's labels) | {means} | | | | | "
                          f"{pct1(m['state_accuracy'])} | 0.0 % | — (none predicted) | {pct1(m['intention_accuracy'])} |")
+    lines += jaad_intention_table(sets)
     lines += ["", "\"Pooled\": means over all samples (steps); \"batch 100\": the public `test.py`'s aggregation, the mean "
               f"of per-batch means over batches of {JAAD_BATCH} samples in file order with the last partial batch "
               f"dropped (`bboxpred evaluate --batch-mean {JAAD_BATCH}`; {maj['batches']} batches here, "
