@@ -17,6 +17,8 @@
 #                           factor uniform in [0.8, 1.2], with E's rotation up to 180
 #                           degrees and mirroring, --early-stop 15 and 20 minutes per
 #                           fold unless $MAX_MINUTES says otherwise (option F, issue 31)
+#         last_observed_aug_scale_wide  option F with --augment-scale 0.5 (factors in
+#                           [0.5, 1.5]; option G)
 # SCENE:  eth hotel univ zara1 (default: all four provided scenes, univ last as it is
 #         the smallest training set), each the test scene of its fold.
 #
@@ -51,6 +53,8 @@ case "$RECIPE" in
   last_observed_aug_patient) FLAGS="--input-frame last_observed --augment --augment-reflect" SEED=${SEED:-1}
     EARLY_STOP=15 MAX_MINUTES=20 ;;
   last_observed_aug_scale) FLAGS="--input-frame last_observed --augment --augment-reflect --augment-scale ${AUG_SCALE:-0.2}"
+    SEED=${SEED:-1} EARLY_STOP=15 MAX_MINUTES=${GIVEN_MAX_MINUTES:-20} ;;
+  last_observed_aug_scale_wide) FLAGS="--input-frame last_observed --augment --augment-reflect --augment-scale 0.5"
     SEED=${SEED:-1} EARLY_STOP=15 MAX_MINUTES=${GIVEN_MAX_MINUTES:-20} ;;
   *) echo "loso_train.sh: unknown recipe '$RECIPE'" >&2; exit 2 ;;
 esac
