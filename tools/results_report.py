@@ -892,7 +892,7 @@ def recipe_of(path: str) -> str:
         parts.append("balanced sampling")
     if t.get("augment_hflip"):
         parts.append("mirrored windows")
-    if t.get("monitor") and t["monitor"] != "loss":
+    if t.get("monitor") not in (None, "loss", "val_loss"):
         parts.append(f"chosen by {t['monitor']}")
     return ", ".join(parts)
 
