@@ -238,6 +238,17 @@ py::array_t<std::int64_t> confusion2Out(const bboxpred::Metrics::CrossingConfusi
   return out;
 }
 
+/// The ranking and threshold figures of `b` under `prefix` ("intention_" in metrics()).
+void putBinary(py::dict& d, const bboxpred::BinaryMetrics& b, const std::string& prefix) {
+  const auto optional = [](const std::optional<double>& v) { return v ? py::object(py::float_(*v)) : py::object(py::none()); };
+  d[(prefix + "auc").c_str()] = optional(b.auc);
+  d[(prefix + "average_precision").c_str()] = optional(b.averagePrecision);
+  d[(prefix + "f1").c_str()] = b.f1;
+  d[(prefix + "precision").c_str()] = b.precision;
+  d[(prefix + "recall").c_str()] = b.recall;
+  d[(prefix + "balanced_accuracy").c_str()] = b.balancedAccuracy;
+}
+
 py::dict metricsDict(const bboxpred::Metrics& m, bool perStep) {
   py::dict d;
   d["ade"] = m.ade;
@@ -270,16 +281,7 @@ py::dict metricsDict(const bboxpred::Metrics& m, bool perStep) {
     d["intention_confusion"] = confusion2Out(m.intentionConfusion);
     d["crossing_count"] = m.crossingCount;
   }
-  if (m.intentionScores) {
-    const auto& b = *m.intentionScores;
-    const auto optional = [](const std::optional<double>& v) { return v ? py::object(py::float_(*v)) : py::object(py::none()); };
-    d["intention_auc"] = optional(b.auc);
-    d["intention_average_precision"] = optional(b.averagePrecision);
-    d["intention_f1"] = b.f1;
-    d["intention_precision"] = b.precision;
-    d["intention_recall"] = b.recall;
-    d["intention_balanced_accuracy"] = b.balancedAccuracy;
-  }
+  if (m.intentionScores) putBinary(d, *m.intentionScores, "intention_");
   if (perStep) {
     py::dict ps;
     ps["displacement"] = vectorOut<double>(m.perStepDisplacement);
@@ -358,14 +360,8 @@ py::dict binaryMetricsDict(const py::object& scores, const py::object& labels, d
   const CArray<double> sd = contiguous<double>(s, "scores"), ld = contiguous<double>(l, "labels");
   const auto m = bboxpred::binaryMetrics(Eigen::Map<const Eigen::VectorXd>(sd.data(), s.shape(0)),
                                          Eigen::Map<const Eigen::VectorXd>(ld.data(), l.shape(0)), threshold);
-  const auto optional = [](const std::optional<double>& v) { return v ? py::object(py::float_(*v)) : py::object(py::none()); };
   py::dict d;
-  d["auc"] = optional(m.auc);
-  d["average_precision"] = optional(m.averagePrecision);
-  d["f1"] = m.f1;
-  d["precision"] = m.precision;
-  d["recall"] = m.recall;
-  d["balanced_accuracy"] = m.balancedAccuracy;
+  putBinary(d, m, "");
   d["accuracy"] = m.accuracy;
   d["count"] = m.count;
   d["positives"] = m.positives;
