@@ -62,6 +62,9 @@ if(TARGET bboxpred)
   add_test(NAME cli_plot COMMAND ${BBOXPRED_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli_plot.py $<TARGET_FILE:bboxpred>)
 endif()
 
+# The commit-msg hook of .githooks/ (subject <= 72 characters, a blank line before the body).
+add_test(NAME commit_msg_hook COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/commit_msg_hook.sh)
+
 # No tracked file names a machine's absolute paths; 77: not a git checkout.
 add_test(NAME check_paths COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_paths.sh ${PROJECT_SOURCE_DIR})
 set_tests_properties(check_paths PROPERTIES SKIP_RETURN_CODE 77)
