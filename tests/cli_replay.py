@@ -118,8 +118,10 @@ def synthetic_rows(dim: int, fps: float, frames: int, seed: int) -> list[list]:
 def test_2d_stream_with_crossing(cli, tmp_path):
     det = str(tmp_path / "jaad_like.csv")
     write_detections(det, synthetic_rows(4, 30.0, 90, 3), 4)
-    # Pixels near 1000: one float32 step is 6e-5 to 1.2e-4 px, so 1e-3 px is a few of them.
-    assert check_replay(cli, tmp_path, det, JAAD, 30.0, 16, 4, 1e-3) > 100
+    # Pixels near 1000: one float32 step is 6e-5 to 1.2e-4 px, and the 2D decoder feeds its
+    # velocities back for 16 steps, so an interpolated input's last-bit difference (double
+    # in the tracker, float through the CSV) grows: 1e-2 px is 1e-5 of the coordinates.
+    assert check_replay(cli, tmp_path, det, JAAD, 30.0, 16, 4, 1e-2) > 100
     with open(tmp_path / "replay.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert all(r["predicted_intention"] in ("0", "1") for r in rows)

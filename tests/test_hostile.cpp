@@ -557,6 +557,9 @@ TEST_CASE("the C++ API misused as an integrator would: an Error, never a crash")
     c.horizon = 2;
     c.decoder = static_cast<DecoderMode>(-1);
     CHECK_THROWS_AS(PVLSTM<float>::random(c), Error);
+    c.decoder = DecoderMode::LastVelocity;
+    c.crossingThreshold = std::numeric_limits<double>::quiet_NaN();
+    CHECK_THROWS_WITH_AS(PVLSTM<float>::random(c), doctest::Contains("crossingThreshold must be in (0, 1)"), Error);
     CHECK_THROWS_WITH_AS(PVLSTM<float>::load(t.path + std::string("\0.x", 3)), doctest::Contains("embedded NUL"), Error);
     CHECK_THROWS_WITH_AS(CsvReader(std::string("a\0b", 3)), doctest::Contains("embedded NUL"), Error);
   }
@@ -583,6 +586,8 @@ TEST_CASE("the C++ API misused as an integrator would: an Error, never a crash")
     CHECK_THROWS_AS(two.intention(2, 4), Error);
     CHECK_THROWS_AS(two.intention(-1, 4), Error);
     CHECK_THROWS_AS(two.intention(0, 0), Error);
+    CHECK_THROWS_AS(two.intention((1L << 24) - 2, 1L << 40), Error);  // (n + 1) * horizon wraps
+    CHECK_THROWS_AS(two.intention(1, std::numeric_limits<Eigen::Index>::max()), Error);
   }
 }
 

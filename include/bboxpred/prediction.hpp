@@ -43,7 +43,8 @@ struct Prediction {
   /// torch.argmax). Throws Error without `crossing` (a 3D prediction), or for n or
   /// horizon outside it.
   int intention(Eigen::Index n, Eigen::Index horizon, double threshold = 0.5) const {
-    if (crossing.rows() != 2 || horizon < 1 || n < 0 || (n + 1) * horizon > crossing.cols())
+    // n < cols / horizon, not (n + 1) * horizon <= cols: that product can wrap.
+    if (crossing.rows() != 2 || horizon < 1 || n < 0 || n >= crossing.cols() / horizon)
       throw Error("Prediction::intention: no crossing probabilities for pedestrian " + std::to_string(n) +
                   " of horizon " + std::to_string(horizon) + " (" + std::to_string(crossing.cols()) + " columns)");
     return crossingState(crossing.col(n * horizon + horizon - 1), threshold);

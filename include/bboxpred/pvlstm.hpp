@@ -431,6 +431,9 @@ class PVLSTM {
   static PVLSTM makeRandom(const ModelConfig& config, unsigned seed, const Limits& limits) {
     if (Hidden != Eigen::Dynamic && config.hiddenSize != Hidden) throw Error("PVLSTM::random: hidden size differs from the compiled one");
     checkEnums(config.task, config.decoder, config.inputFrame, "PVLSTM::random");
+    if (!(config.crossingThreshold > 0 && config.crossingThreshold < 1) || !(config.fps >= 0 && std::isfinite(config.fps)) ||
+        config.observe < 0)
+      throw Error("PVLSTM::random: crossingThreshold must be in (0, 1), fps finite and >= 0, observe >= 0");
     std::mt19937 rng(seed);
     const Eigen::Index h = config.hiddenSize;
     std::uniform_real_distribution<double> u(-1 / std::sqrt(double(h)), 1 / std::sqrt(double(h)));
@@ -786,7 +789,7 @@ SelfTestResult PVLSTM<Scalar_, Hidden>::checkSelfTest() const {
   if (!selfTest_) throw Error("checkSelfTest: the model file has no self-test");
   const SelfTest& st = *selfTest_;
   const double work = double(st.count) * flopsPerPedestrian(st.observe, st.horizon);
-  if (work > limits_.maxSelfTestFlops)
+  if (!(work <= limits_.maxSelfTestFlops))  // a NaN limit refuses, it does not disable the bound
     throw Error("checkSelfTest: the self-test (" + std::to_string(st.count) + " tracks of " + std::to_string(st.observe) +
                 " + " + std::to_string(st.horizon) + " steps) takes " + shortNumber(work) +
                 " floating-point operations, over the limit of " + shortNumber(limits_.maxSelfTestFlops) +
