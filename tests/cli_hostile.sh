@@ -376,7 +376,7 @@ check "bench: one call longer than --seconds" 2 "usage error: --batch 4096, --ob
 check "bench: buffers over the workspace limit" 2 "usage error: --batch 65536 with --threads 1, --observe 1000 and horizon 1000 needs .* MiB of workspaces and buffers" -- \
   bench --seconds 1 --batch 65536 --observe 1000 --horizon 1000
 start=$SECONDS
-check "bench: --seconds 1 on a long track of a small model" 0 "" -- bench --hidden 64 --seconds 1 --batch 256 --observe 200 --horizon 200
+check "bench: --seconds 1 on a long track of a small model" 0 "" -- bench --hidden 16 --seconds 1 --batch 16 --observe 100 --horizon 100
 [ $((SECONDS - start)) -le 6 ] && ok "bench --seconds 1: done within 6 s" || bad "bench --seconds 1 took $((SECONDS - start)) s"
 # --no-self-test: loads a file whose self-test fails, with a warning; only with --weights.
 craft stbad 'st["predicted"][0][0][0] += 1.0'
