@@ -616,8 +616,8 @@ def check_resumable(ckpt: dict, path: str, args: argparse.Namespace, recipe: dic
         raise SystemExit(f"train.py: error: --resume: {path} has run {epoch} epochs; raise --max-epochs to go on")
 
 
-def last_crossing_probs(trainer: Trainer, split: Split) -> np.ndarray:
-    """[N] the last future step's P(crossing) of every sample (2D)."""
+def crossing_probs(trainer: Trainer, split: Split) -> torch.Tensor:
+    """[N, T_pred] P(crossing) of every sample and future step (2D), in float64."""
     a = trainer.args
     trainer.model.eval()
     out = []
@@ -626,24 +626,20 @@ def last_crossing_probs(trainer: Trainer, split: Split) -> np.ndarray:
             speed, pos, _, _ = split_batch(split.boxes[i:i + EVAL_BATCH], a.observe)
             _, probs = trainer.model(speed, pos, a.predict, decoder=a.decoder, crossing=True,
                                      hardtanh_limit=a.hardtanh_limit)
-            out.append(probs[:, -1, 1].double())
-    return torch.cat(out).numpy()
+            out.append(probs[..., 1].double())
+    return torch.cat(out)
+
+
+def last_crossing_probs(trainer: Trainer, split: Split) -> np.ndarray:
+    """[N] the last future step's P(crossing) of every sample (2D)."""
+    return crossing_probs(trainer, split)[:, -1].numpy()
 
 
 def state_at_threshold(trainer: Trainer, split: Split, threshold: float) -> dict[str, float]:
     """The per-step crossing state (P(crossing) > threshold) against crossing_true and the
     intention against label, at the exported threshold (the argmax figures are
     state_acc / intent_acc)."""
-    a = trainer.args
-    trainer.model.eval()
-    states = []
-    with torch.no_grad():
-        for i in range(0, len(split), EVAL_BATCH):
-            speed, pos, _, _ = split_batch(split.boxes[i:i + EVAL_BATCH], a.observe)
-            _, probs = trainer.model(speed, pos, a.predict, decoder=a.decoder, crossing=True,
-                                     hardtanh_limit=a.hardtanh_limit)
-            states.append((probs[..., 1].double() > threshold).double())
-    state = torch.cat(states)
+    state = (crossing_probs(trainer, split) > threshold).double()
     truth = split.labels[..., 1].double()
     tp = float(((state == 1) & (truth == 1)).sum())
     fp = float(((state == 1) & (truth == 0)).sum())
