@@ -5,6 +5,7 @@
 #pragma once
 
 #include <bboxpred/csv.hpp>
+#include <bboxpred/detail/shortest.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/prediction.hpp>
 #include <bboxpred/python_literal.hpp>
@@ -12,7 +13,6 @@
 #include <Eigen/Core>
 
 #include <algorithm>
-#include <charconv>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -72,7 +72,7 @@ class DetectionsReader {
     if (!pending_) return false;
     const double t = parseNumberCell<double>(record_.fields[timestamp_], in_.where(record_, timestamp_));
     if (rows_ && t < t_)
-      throw Error(in_.where(record_, timestamp_) + ": timestamp " + shown(t) + " is before the previous row's, " + shown(t_) +
+      throw Error(in_.where(record_, timestamp_) + ": timestamp " + detail::shortest(t) + " is before the previous row's, " + detail::shortest(t_) +
                   " (timestamps never decrease)");
     t_ = t;
     ++rows_;
@@ -90,7 +90,7 @@ class DetectionsReader {
     const auto [at, fresh] = seen_.emplace(id, f.rows.size());
     if (!fresh)
       throw Error(in_.where(record_, id_) + ": id '" + shownId(id) + "' is twice in the frame at timestamp " +
-                  shown(f.timestamp) + " (first at row " + std::to_string(f.rows[at->second]) + ")");
+                  detail::shortest(f.timestamp) + " (first at row " + std::to_string(f.rows[at->second]) + ")");
     for (std::size_t d = 0; d < box_.size(); ++d)
       f.boxes(Eigen::Index(d), f.size()) = parseNumberCell<Scalar>(record_.fields[box_[d]], in_.where(record_, box_[d]));
     f.ids.push_back(id);
@@ -110,10 +110,6 @@ class DetectionsReader {
     for (char& c : id)
       if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
     return id;
-  }
-  static std::string shown(double v) {
-    char buf[32];
-    return std::string(buf, std::to_chars(buf, buf + sizeof buf, v).ptr);
   }
 
   CsvReader& in_;

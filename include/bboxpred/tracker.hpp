@@ -5,6 +5,7 @@
 #pragma once
 
 #include <bboxpred/detail/id_table.hpp>
+#include <bboxpred/detail/shortest.hpp>
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/limits.hpp>
@@ -14,7 +15,6 @@
 #include <Eigen/Core>
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -31,15 +31,6 @@ enum class TrackOverflow {
   Refuse,  ///< the frame is an Error naming the id; the tracker's state is unchanged
   DropNew  ///< the id is left out of that frame and counted (Tracker::dropped())
 };
-
-namespace detail {
-/// The shortest decimal that reads back as v (a timestamp in a message).
-inline std::string shortest(double v) {
-  char buf[32];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v);
-  return std::string(buf, r.ptr);
-}
-}  // namespace detail
 
 /// The Error of a refused Tracker::update(): the id it concerns, if one, the frame's
 /// timestamp and the reason, apart, so that a caller can name its own row or id.
