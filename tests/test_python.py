@@ -490,6 +490,55 @@ def test_accumulator_chunks_and_merge(big, batch_mean):
         second.merge(second)
 
 
+@pytest.mark.parametrize("batch_mean", [None, 100])
+def test_accumulator_pickles(big_2d, batch_mean):
+    import pickle
+    pred, true = big_2d["predicted_bounding_box"], big_2d["future_bounding_box"]
+    cr, st, lb = big_2d["predicted_crossing"], big_2d["crossing_true"], big_2d["label"]
+    one = bboxpred.metrics(pred, true, batch_mean, **crossing_args(big_2d))
+    # Shards pickled (as a worker returns them), unpickled and merged in reverse order.
+    shards = []
+    for s in range(0, len(pred), 170):
+        a = bboxpred.MetricsAccumulator(batch_mean=batch_mean, crossing_threshold=0.5)
+        e = s + 170
+        a.add(pred[s:e], true[s:e], first_sample=s, crossing=cr[s:e], crossing_true=st[s:e], label=lb[s:e])
+        shards.append(pickle.dumps(a))
+    merged = bboxpred.MetricsAccumulator(batch_mean=batch_mean)
+    for b in reversed(shards):
+        merged.merge(pickle.loads(b))
+    got = merged.result()
+    for k in KEYS + CROSSING_KEYS + ("intention_auc", "intention_f1"):
+        assert rel(got[k], one[k]) <= 1e-12, k
+    assert got["count"] == one["count"] and got["dropped"] == one["dropped"]
+    # A copy is the same accumulator: the same result, bit for bit, and its options.
+    copy = pickle.loads(pickle.dumps(merged))
+    again = copy.result()
+    assert again.keys() == got.keys() and all(np.array_equal(again[k], got[k]) for k in got)
+    assert (copy.horizon, copy.box_dim, copy.samples, copy.dtype) == (16, 4, len(pred), "float64")
+    empty = pickle.loads(pickle.dumps(bboxpred.MetricsAccumulator(dtype="float32", batch_mean=7, box_dim=6)))
+    assert (empty.dtype, empty.box_dim, empty.horizon, empty.samples) == ("float32", 6, None, 0)
+    with pytest.raises(bboxpred.Error, match="batch of 7"):
+        empty.add(np.ones((3, 2, 6)), np.ones((3, 2, 6)))
+        empty.result()
+
+
+@pytest.mark.parametrize("state", [(2,), (1, "float64", None, None, 0.5, b"junk"), (1, "float64", "x", None, 0.5, None),
+                                   (1, "float64", None, None, 0.5, "text"), (1, "float64", None, 5, 0.5, None),
+                                   (1, "float64", None, None, 1.5, None), ()])
+def test_accumulator_hostile_pickles(state):
+    # Each a bboxpred.Error or a TypeError of the module, never a crash.
+    acc = bboxpred.MetricsAccumulator.__new__(bboxpred.MetricsAccumulator)
+    with pytest.raises((bboxpred.Error, TypeError)):
+        acc.__setstate__(state)
+    good = bboxpred.MetricsAccumulator(batch_mean=3)
+    good.add(np.ones((4, 2, 6)), np.ones((4, 2, 6)))
+    pickle_state = good.__getstate__()
+    for cut in range(0, len(pickle_state[5]), 7):  # every truncation of the bytes is refused
+        bad = bboxpred.MetricsAccumulator.__new__(bboxpred.MetricsAccumulator)
+        with pytest.raises(bboxpred.Error, match="pickled state"):
+            bad.__setstate__(pickle_state[:5] + (pickle_state[5][:cut],))
+
+
 def test_accumulator_shared_by_threads(big):
     pred, true = big["predicted_bounding_box"], big["future_bounding_box"]
     one = bboxpred.metrics(pred, true, batch_mean=100)

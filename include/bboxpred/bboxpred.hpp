@@ -12,6 +12,7 @@
 #include <bboxpred/limits.hpp>
 #include <bboxpred/lstm.hpp>
 #include <bboxpred/metrics.hpp>
+#include <bboxpred/metrics_state.hpp>
 #include <bboxpred/oriented_iou.hpp>
 #include <bboxpred/prediction.hpp>
 #include <bboxpred/pvlstm.hpp>

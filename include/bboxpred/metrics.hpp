@@ -38,6 +38,8 @@ namespace bboxpred {
 
 namespace detail {
 
+struct AccumulatorCodec;  // metrics_state.hpp
+
 /// Neumaier's compensated sum in double: the result does not depend on the order of
 /// the terms to ~1e-16 relative (for sums without heavy cancellation).
 struct CompensatedSum {
@@ -503,6 +505,7 @@ class MetricsAccumulator {
   Metrics finalize() const;
 
  private:
+  friend struct detail::AccumulatorCodec;
   static constexpr const TrackBatch<Scalar>* none() { return nullptr; }
 
   void mergeImpl(const MetricsAccumulator& other) {

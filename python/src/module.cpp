@@ -7,6 +7,7 @@
 #include <bboxpred/baselines.hpp>
 #include <bboxpred/iou.hpp>
 #include <bboxpred/metrics.hpp>
+#include <bboxpred/metrics_state.hpp>
 #include <bboxpred/multimodal_metrics.hpp>
 #include <bboxpred/oriented_iou.hpp>
 #include <bboxpred/pvlstm.hpp>
@@ -608,6 +609,42 @@ class Accumulator {
     return !made() ? 0 : f32_ ? f_->samples() : d_->samples();
   }
   std::string dtype() const { return f32_ ? "float32" : "float64"; }
+  /// The pickled state: (1, dtype, batch_mean, box_dim, crossing_threshold, the
+  /// library's state bytes or None before the first add).
+  py::tuple getState() {
+    std::string bytes;
+    bool have = false;
+    {
+      py::gil_scoped_release release;
+      std::lock_guard<std::mutex> lock(mutex_);
+      have = made();
+      if (have) bytes = f32_ ? bboxpred::saveAccumulator(*f_) : bboxpred::saveAccumulator(*d_);
+    }
+    const bool batched = options_.aggregation == bboxpred::Aggregation::BatchMean;
+    return py::make_tuple(1, dtype(), batched ? py::object(py::int_(options_.batchSize)) : py::object(py::none()),
+                          options_.boxDim ? py::object(py::int_(options_.boxDim)) : py::object(py::none()),
+                          options_.crossingThreshold, have ? py::object(py::bytes(bytes)) : py::object(py::none()));
+  }
+  static std::unique_ptr<Accumulator> fromState(const py::tuple& t) {
+    const char* what = "MetricsAccumulator: pickled state";
+    if (t.size() != 6 || !py::isinstance<py::int_>(t[0]) || t[0].cast<py::ssize_t>() != 1)
+      throw Error(std::string(what) + ": not a state of this bboxpred (a tuple of 6 beginning with 1)");
+    if (!t[5].is_none() && !py::isinstance<py::bytes>(t[5])) throw Error(std::string(what) + ": the state is not bytes");
+    std::unique_ptr<Accumulator> a;
+    try {
+      a = std::make_unique<Accumulator>(std::nullopt, t[2].cast<std::optional<py::ssize_t>>(), t[1],
+                                        t[3].cast<std::optional<int>>(), t[4].cast<double>());
+    } catch (const py::cast_error&) {
+      throw Error(std::string(what) + ": batch_mean, box_dim or crossing_threshold of the wrong type");
+    }
+    if (t[5].is_none()) return a;
+    const std::string bytes = t[5].cast<std::string>();
+    py::gil_scoped_release release;
+    if (a->f32_) a->f_.emplace(bboxpred::loadAccumulator<float>(bytes, what));
+    else a->d_.emplace(bboxpred::loadAccumulator<double>(bytes, what));
+    a->options_ = a->f32_ ? a->f_->options() : a->d_->options();  // the bytes' own
+    return a;
+  }
   py::object boxDim() {
     int d = 0;
     {
@@ -1339,7 +1376,8 @@ crossing fields, per_step arrays [T] when asked.)");
       .def_property_readonly("horizon", live(&Accumulator::horizonOrNone), "T, or None before the first add")
       .def_property_readonly("box_dim", live(&Accumulator::boxDim), "6 or 4, or None before the first add of a track")
       .def_property_readonly("samples", live(&Accumulator::samples), "tracks added so far")
-      .def_property_readonly("dtype", live(&Accumulator::dtype), "'float32' or 'float64'");
+      .def_property_readonly("dtype", live(&Accumulator::dtype), "'float32' or 'float64'")
+      .def(py::pickle([](Live<Accumulator> self) { return self->getState(); }, &Accumulator::fromState));
 
   m.def("action_accuracy", &actionAccuracy, py::arg("probs"), py::arg("labels"),
         R"(Action accuracy of predicted probabilities [N, T, 3] (standing, moving,

@@ -1,0 +1,243 @@
+// bboxpred — internals: the byte layout of a MetricsAccumulator's state (metrics_state.hpp).
+#pragma once
+
+#include <bboxpred/error.hpp>
+#include <bboxpred/limits.hpp>
+#include <bboxpred/metrics.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <string>
+#include <string_view>
+#include <type_traits>
+#include <utility>
+
+namespace bboxpred::detail {
+
+/// Little-endian fixed-width fields appended to a string.
+class StateWriter {
+ public:
+  template <typename T>
+  void put(T v) {
+    static_assert(std::is_arithmetic_v<T>);
+    unsigned char b[sizeof(T)];
+    std::memcpy(b, &v, sizeof(T));
+    if (!littleEndian()) std::reverse(b, b + sizeof(T));
+    out.append(reinterpret_cast<const char*>(b), sizeof(T));
+  }
+  static bool littleEndian() {
+    const std::uint16_t one = 1;
+    unsigned char first;
+    std::memcpy(&first, &one, 1);
+    return first == 1;
+  }
+  std::string out;
+};
+
+/// The reader of StateWriter's fields; every read and count is checked against the
+/// bytes left, so that nothing is allocated for bytes that are not there.
+class StateReader {
+ public:
+  StateReader(std::string_view bytes, const std::string& what) : in_(bytes), what_(what) {}
+  template <typename T>
+  T get(const char* field) {
+    need(sizeof(T), field);
+    unsigned char b[sizeof(T)];
+    std::memcpy(b, in_.data() + at_, sizeof(T));
+    if (!StateWriter::littleEndian()) std::reverse(b, b + sizeof(T));
+    at_ += sizeof(T);
+    T v;
+    std::memcpy(&v, b, sizeof(T));
+    return v;
+  }
+  /// A count of items of `itemBytes` each that must still be there.
+  std::size_t count(const char* field, std::size_t itemBytes) {
+    const auto n = get<std::uint64_t>(field);
+    if (n > (in_.size() - at_) / itemBytes) fail(std::string(field) + ": " + std::to_string(n) + " entries, more than the bytes hold");
+    return std::size_t(n);
+  }
+  std::int64_t nonNegative(const char* field) {
+    const auto v = get<std::int64_t>(field);
+    if (v < 0) fail(std::string(field) + " = " + std::to_string(v) + " < 0");
+    return v;
+  }
+  double finite(const char* field) {
+    const auto v = get<double>(field);
+    if (!std::isfinite(v)) fail(std::string(field) + ": not finite");
+    return v;
+  }
+  void end() const {
+    if (at_ != in_.size()) fail(std::to_string(in_.size() - at_) + " bytes after the end of the state");
+  }
+  [[noreturn]] void fail(const std::string& why) const { throw Error(what_ + ": " + why); }
+
+ private:
+  void need(std::size_t n, const char* field) const {
+    if (in_.size() - at_ < n) fail(std::string("truncated at ") + field + " (byte " + std::to_string(at_) + ")");
+  }
+  std::string_view in_;
+  std::size_t at_ = 0;
+  const std::string& what_;
+};
+
+struct AccumulatorCodec {
+  static constexpr char kMagic[8] = {'b', 'b', 'x', 'M', 'A', 'c', 'c', '\n'};
+  static constexpr std::uint32_t kVersion = 1;
+
+  template <typename Scalar>
+  static std::string save(const MetricsAccumulator<Scalar>& a) {
+    StateWriter w;
+    w.out.append(kMagic, sizeof kMagic);
+    w.put(kVersion);
+    w.put(std::uint8_t(sizeof(Scalar)));
+    w.put(std::int64_t(a.horizon_));
+    w.put(std::uint8_t(a.options_.aggregation == Aggregation::BatchMean));
+    w.put(std::int64_t(a.options_.batchSize));
+    w.put(std::int32_t(a.options_.boxDim));
+    w.put(a.options_.crossingThreshold);
+    w.put(std::int32_t(a.dim_));
+    w.put(std::int64_t(a.next_));
+    w.put(std::int64_t(a.added_));
+    putSums(w, a.sums_);
+    w.put(std::uint64_t(a.open_.size()));
+    for (const auto& [batch, sums] : a.open_) {
+      w.put(std::int64_t(batch));
+      putSums(w, sums);
+    }
+    w.put(std::uint64_t(a.ranges_.size()));
+    for (const auto& [b, e] : a.ranges_) {
+      w.put(std::int64_t(b));
+      w.put(std::int64_t(e));
+    }
+    w.put(std::uint64_t(a.scores_.size()));
+    for (std::size_t i = 0; i < a.scores_.size(); ++i) {
+      w.put(a.scores_[i]);
+      w.put(std::uint8_t(a.labels_[i] == 1.0));
+    }
+    return std::move(w.out);
+  }
+
+  template <typename Scalar>
+  static MetricsAccumulator<Scalar> load(std::string_view bytes, const std::string& what) {
+    StateReader r(bytes, what);
+    if (bytes.size() < sizeof kMagic || std::memcmp(bytes.data(), kMagic, sizeof kMagic) != 0)
+      r.fail("not a bboxpred accumulator state");
+    r.get<std::uint64_t>("magic");
+    if (const auto v = r.get<std::uint32_t>("version"); v != kVersion)
+      r.fail("version " + std::to_string(v) + ", this bboxpred reads version " + std::to_string(kVersion));
+    if (const auto s = r.get<std::uint8_t>("scalar"); s != sizeof(Scalar))
+      r.fail("an accumulator of " + std::string(s == 4 ? "float32" : s == 8 ? "float64" : "unknown") +
+             " boxes, loaded as " + (sizeof(Scalar) == 4 ? "float32" : "float64"));
+    const auto horizon = r.get<std::int64_t>("horizon");
+    if (horizon < 1 || horizon > Limits().maxSteps)
+      r.fail("horizon " + std::to_string(horizon) + " outside 1 .. " + std::to_string(Limits().maxSteps) + " (Limits::maxSteps)");
+    MetricsOptions o;
+    const auto batched = r.get<std::uint8_t>("aggregation");
+    if (batched > 1) r.fail("aggregation " + std::to_string(batched) + " unknown");
+    o.aggregation = batched ? Aggregation::BatchMean : Aggregation::Pooled;
+    o.batchSize = Eigen::Index(r.get<std::int64_t>("batch size"));
+    o.boxDim = r.get<std::int32_t>("box dimension");
+    o.crossingThreshold = r.get<double>("crossing threshold");
+    MetricsAccumulator<Scalar> a = construct<Scalar>(r, horizon, o);
+    a.dim_ = r.get<std::int32_t>("box dimension in use");
+    if (!(a.dim_ == 0 || a.dim_ == 4 || a.dim_ == 6) || (o.boxDim != 0 && a.dim_ != 0 && a.dim_ != o.boxDim))
+      r.fail("box dimension in use " + std::to_string(a.dim_) + " (options: " + std::to_string(o.boxDim) + ")");
+    a.next_ = Eigen::Index(r.nonNegative("next sample"));
+    a.added_ = Eigen::Index(r.nonNegative("samples added"));
+    a.sums_ = getSums(r, horizon, "sums");
+    getOpen(r, a);
+    getRanges(r, a);
+    const std::size_t n = r.count("intention scores", sizeof(double) + 1);
+    a.scores_.reserve(n);
+    a.labels_.reserve(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const double s = r.finite("intention score");
+      const auto label = r.get<std::uint8_t>("intention label");
+      if (s < 0 || s > 1 || label > 1) r.fail("intention score " + std::to_string(i) + " outside [0, 1] or label not 0 / 1");
+      a.scores_.push_back(s);
+      a.labels_.push_back(label);
+    }
+    r.end();
+    return a;
+  }
+
+ private:
+  template <typename Scalar>
+  static MetricsAccumulator<Scalar> construct(const StateReader& r, std::int64_t horizon, const MetricsOptions& o) {
+    try {  // the constructor checks the options
+      return MetricsAccumulator<Scalar>(Eigen::Index(horizon), o);
+    } catch (const Error& e) {
+      r.fail(e.what());
+    }
+  }
+
+  static void putSums(StateWriter& w, const MetricSums& s) {
+    for (const std::int64_t v : {s.samples, s.attributeSamples, s.crossingSamples, s.degenerate,
+                                 s.degeneratePredicted, s.degenerateTruth})
+      w.put(v);
+    for (const auto* v : {&s.displacement, &s.iou, &s.sizeError})
+      for (const CompensatedSum& c : *v) {
+        w.put(c.sum);
+        w.put(c.compensation);
+      }
+    for (const auto* v : {&s.confusion, &s.stateConfusion})
+      for (const std::int64_t c : *v) w.put(c);
+    for (const std::int64_t c : s.intentionConfusion) w.put(c);
+  }
+
+  // The vector sizes are the horizon's, not stored (horizon <= Limits::maxSteps).
+  static MetricSums getSums(StateReader& r, std::int64_t horizon, const char* field) {
+    MetricSums s(static_cast<Eigen::Index>(horizon));
+    for (std::int64_t* v : {&s.samples, &s.attributeSamples, &s.crossingSamples, &s.degenerate,
+                            &s.degeneratePredicted, &s.degenerateTruth})
+      *v = r.nonNegative(field);
+    for (auto* v : {&s.displacement, &s.iou, &s.sizeError})
+      for (CompensatedSum& c : *v) {
+        c.sum = r.finite(field);
+        c.compensation = r.finite(field);
+      }
+    for (auto* v : {&s.confusion, &s.stateConfusion})
+      for (std::int64_t& c : *v) c = r.nonNegative(field);
+    for (std::int64_t& c : s.intentionConfusion) c = r.nonNegative(field);
+    return s;
+  }
+
+  // BatchMean's incomplete batches: each holds 1 .. batchSize - 1 tracks.
+  template <typename Scalar>
+  static void getOpen(StateReader& r, MetricsAccumulator<Scalar>& a) {
+    // The bytes of one: its index, 6 + 4 counts, 5 T compensated sums, 13 T counts.
+    const std::size_t per = 8 + 80 + 184 * std::size_t(a.horizon_);
+    const std::size_t n = r.count("open batches", per);
+    if (n > 0 && a.options_.aggregation != Aggregation::BatchMean) r.fail("open batches in a pooled accumulator");
+    Eigen::Index last = -1;
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Index batch = Eigen::Index(r.nonNegative("open batch"));
+      if (batch <= last) r.fail("open batches out of order");
+      last = batch;
+      MetricSums s = getSums(r, a.horizon_, "open batch sums");
+      if (s.samples < 1 || s.samples >= a.options_.batchSize)
+        r.fail("open batch " + std::to_string(batch) + " holds " + std::to_string(s.samples) + " tracks");
+      a.open_.emplace(batch, std::move(s));
+    }
+  }
+
+  // BatchMean's sample indices seen: sorted, disjoint, coalesced [begin, end) ranges.
+  template <typename Scalar>
+  static void getRanges(StateReader& r, MetricsAccumulator<Scalar>& a) {
+    const std::size_t n = r.count("sample ranges", 16);
+    if (n > 0 && a.options_.aggregation != Aggregation::BatchMean) r.fail("sample ranges in a pooled accumulator");
+    a.ranges_.reserve(n);
+    Eigen::Index last = -1;
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Index b = Eigen::Index(r.nonNegative("sample range")), e = Eigen::Index(r.nonNegative("sample range"));
+      if (b <= last || e <= b) r.fail("sample ranges not sorted, disjoint and apart");
+      last = e;
+      a.ranges_.emplace_back(b, e);
+    }
+  }
+};
+
+}  // namespace bboxpred::detail

@@ -1,0 +1,30 @@
+// bboxpred — a MetricsAccumulator as bytes and back: what a distributed evaluation
+// ships from its workers (Python pickles it) to be merged elsewhere.
+//
+// The bytes are a versioned little-endian record of the accumulator's options and
+// sums (docs/distributed.md, "Accumulator state"). Loading checks every count against the
+// bytes left and Limits before allocating, and every value against what add() could
+// have produced, so that bytes from anywhere give an accumulator or a bboxpred::Error.
+#pragma once
+
+#include <bboxpred/detail/metrics_codec.hpp>
+#include <bboxpred/metrics.hpp>
+
+#include <string>
+#include <string_view>
+
+namespace bboxpred {
+
+/// The state of `acc`: load it with loadAccumulator<Scalar> (the same Scalar).
+template <typename Scalar>
+std::string saveAccumulator(const MetricsAccumulator<Scalar>& acc) {
+  return detail::asError("saveAccumulator", [&] { return detail::AccumulatorCodec::save(acc); });
+}
+
+/// The accumulator of bytes saveAccumulator wrote; `what` names them in messages.
+template <typename Scalar>
+MetricsAccumulator<Scalar> loadAccumulator(std::string_view bytes, const std::string& what = "accumulator state") {
+  return detail::asError("loadAccumulator", [&] { return detail::AccumulatorCodec::load<Scalar>(bytes, what); });
+}
+
+}  // namespace bboxpred

@@ -1,0 +1,158 @@
+// saveAccumulator / loadAccumulator: a state loaded elsewhere finalizes and merges as
+// the accumulator it came from, and bytes that are not such a state give an Error.
+#define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
+#include <doctest/doctest.h>
+
+#include <bboxpred/metrics_state.hpp>
+
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+
+using namespace bboxpred;
+using Batch = TrackBatch<double>;
+
+namespace {
+
+constexpr Eigen::Index T = 5;
+
+struct Set {
+  Batch pred, truth, crossing, states, labels;
+  Eigen::Index n;
+};
+
+// 2D boxes with crossing figures, or 3D boxes.
+Set makeSet(Eigen::Index n, bool twoD, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> c(-5, 5), s(0.5, 2), u(0, 1);
+  const int d = twoD ? 4 : 6;
+  Set x{Batch(d, n * T), Batch(d, n * T), Batch(2, n * T), Batch(1, n * T), Batch(1, n), n};
+  for (Eigen::Index i = 0; i < n * T; ++i) {
+    for (int a = 0; a < d; ++a) x.truth(a, i) = a < d / 2 ? c(rng) : s(rng);
+    x.pred.col(i) = x.truth.col(i) + 0.3 * Eigen::VectorXd::Random(d);
+    x.pred.col(i).tail(d / 2) = x.pred.col(i).tail(d / 2).cwiseAbs();
+    const double p = u(rng);
+    x.crossing.col(i) << 1 - p, p;
+    x.states(0, i) = u(rng) < 0.3 ? 1 : 0;
+  }
+  for (Eigen::Index k = 0; k < n; ++k) x.labels(0, k) = u(rng) < 0.4 ? 1 : 0;
+  return x;
+}
+
+void add(MetricsAccumulator<double>& a, const Set& x, Eigen::Index b, Eigen::Index e, bool twoD) {
+  const auto cols = [&](const Batch& m) { return m.middleCols(b * T, (e - b) * T); };
+  if (twoD) a.add(cols(x.pred), cols(x.truth), cols(x.crossing), cols(x.states), x.labels.middleCols(b, e - b), b);
+  else a.add(cols(x.pred), cols(x.truth), b);
+}
+
+// Bit for bit: the loaded sums are the saved ones.
+void checkIdentical(const Metrics& a, const Metrics& b) {
+  CHECK(a.count == b.count);
+  CHECK(a.ade == b.ade);
+  CHECK(a.fde == b.fde);
+  CHECK(a.aiou == b.aiou);
+  CHECK(a.fiou == b.fiou);
+  CHECK(a.dropped == b.dropped);
+  CHECK(a.perStepDisplacement == b.perStepDisplacement);
+  CHECK(a.sizeError == b.sizeError);
+  CHECK(a.stateConfusion == b.stateConfusion);
+  CHECK(a.intentionConfusion == b.intentionConfusion);
+  REQUIRE(a.intentionScores.has_value() == b.intentionScores.has_value());
+  if (a.intentionScores) {
+    CHECK(a.intentionScores->auc == b.intentionScores->auc);
+    CHECK(a.intentionScores->f1 == b.intentionScores->f1);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("a saved state loads to the same accumulator, and shards merge as one") {
+  for (const bool twoD : {false, true})
+    for (const bool batched : {false, true}) {
+      CAPTURE(twoD);
+      CAPTURE(batched);
+      const Eigen::Index n = 347;
+      const Set x = makeSet(n, twoD, 7 + twoD + 2 * batched);
+      const MetricsOptions o = batched ? MetricsOptions::reference(20) : MetricsOptions{};
+      MetricsAccumulator<double> whole(T, o);
+      add(whole, x, 0, n, twoD);
+      // Shards of uneven row ranges, each saved and loaded, merged in reverse.
+      const std::vector<Eigen::Index> cuts{0, 13, 130, 131, 290, n};
+      std::vector<std::string> states;
+      for (std::size_t i = 0; i + 1 < cuts.size(); ++i) {
+        MetricsAccumulator<double> part(T, o);
+        add(part, x, cuts[i], cuts[i + 1], twoD);
+        states.push_back(saveAccumulator(part));
+        const MetricsAccumulator<double> back = loadAccumulator<double>(states.back());
+        CHECK(back.samples() == part.samples());
+        if (!batched) checkIdentical(back.finalize(), part.finalize());
+      }
+      MetricsAccumulator<double> merged(T, o);
+      for (auto s = states.rbegin(); s != states.rend(); ++s) merged.merge(loadAccumulator<double>(*s));
+      const Metrics a = merged.finalize(), b = whole.finalize();
+      CHECK(a.count == b.count);
+      CHECK(a.ade == doctest::Approx(b.ade).epsilon(1e-14));
+      CHECK(a.fiou == doctest::Approx(b.fiou).epsilon(1e-14));
+      CHECK(a.dropped == b.dropped);
+      if (twoD) CHECK(*a.intentionScores->auc == doctest::Approx(*b.intentionScores->auc).epsilon(1e-14));
+      // A state of the merge saves and loads as well.
+      checkIdentical(loadAccumulator<double>(saveAccumulator(merged)).finalize(), a);
+    }
+}
+
+TEST_CASE("an accumulator with nothing added round-trips with its options") {
+  MetricsOptions o = MetricsOptions::reference(7);
+  o.crossingThreshold = 0.3;
+  o.boxDim = 4;
+  const MetricsAccumulator<float> a(12, o);
+  const MetricsAccumulator<float> b = loadAccumulator<float>(saveAccumulator(a));
+  CHECK(b.horizon() == 12);
+  CHECK(b.options().batchSize == 7);
+  CHECK(b.options().crossingThreshold == 0.3);
+  CHECK(b.boxDim() == 4);
+  CHECK_THROWS_AS(b.finalize(), Error);
+}
+
+TEST_CASE("bytes that are not a state give an Error, never a crash") {
+  const Set x = makeSet(45, true, 3);
+  MetricsAccumulator<double> a(T, MetricsOptions::reference(20));
+  add(a, x, 0, 45, true);
+  const std::string good = saveAccumulator(a);
+  SUBCASE("the other scalar, other bytes, a newer version, trailing bytes") {
+    CHECK_THROWS_WITH_AS(loadAccumulator<float>(good), doctest::Contains("float64 boxes, loaded as float32"), Error);
+    CHECK_THROWS_WITH_AS(loadAccumulator<double>("not a state at all"), doctest::Contains("not a bboxpred accumulator"),
+                         Error);
+    std::string v = good;
+    v[8] = 2;
+    CHECK_THROWS_WITH_AS(loadAccumulator<double>(v, "shard 3"), doctest::Contains("shard 3: version 2"), Error);
+    CHECK_THROWS_WITH_AS(loadAccumulator<double>(good + "x"), doctest::Contains("1 bytes after the end"), Error);
+  }
+  SUBCASE("every truncation") {
+    for (std::size_t len = 0; len < good.size(); ++len) {
+      CAPTURE(len);
+      CHECK_THROWS_AS(loadAccumulator<double>(std::string_view(good).substr(0, len)), Error);
+    }
+  }
+  SUBCASE("a huge horizon or count is refused before it is allocated") {
+    std::string h = good;
+    const std::int64_t big = std::int64_t(1) << 40;
+    std::memcpy(&h[13], &big, 8);  // after magic, version, scalar
+    CHECK_THROWS_WITH_AS(loadAccumulator<double>(h), doctest::Contains("Limits::maxSteps"), Error);
+  }
+  SUBCASE("every byte changed: an Error or an accumulator that finalizes or throws an Error") {
+    std::mt19937 rng(1);
+    for (std::size_t i = 0; i < good.size(); ++i) {
+      std::string bad = good;
+      bad[i] = char(bad[i] ^ (1 + rng() % 255));
+      try {
+        const MetricsAccumulator<double> b = loadAccumulator<double>(bad);
+        try {
+          (void)b.finalize();
+        } catch (const Error&) {
+        }
+      } catch (const Error&) {
+      }
+    }
+  }
+}
