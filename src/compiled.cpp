@@ -11,6 +11,7 @@
 
 #include <bboxpred/detail/kernel_impl.hpp>
 #include <bboxpred/detail/safetensors_impl.hpp>
+#include <bboxpred/detail/uncertainty_impl.hpp>
 #include <bboxpred/detail/weights_impl.hpp>
 
 namespace bboxpred {

@@ -1321,3 +1321,63 @@ def test_multimodal_metrics_match_the_numpy_port():
     bad[0, 0, 0, 0] = np.nan
     with pytest.raises(bboxpred.Error, match="non-finite"):
         bboxpred.multimodal_metrics(bad, true)
+
+
+# ---- calibrated uncertainty -----------------------------------------------------------
+
+def _with_uncertainty(tmp_path, fixture: str, a: np.ndarray, b: np.ndarray) -> str:
+    import shutil
+    import weights_metadata  # tools/
+
+    path = str(tmp_path / os.path.basename(fixture))
+    shutil.copy(fixture, path)
+    value = json.dumps({"version": 1, "model": "affine_speed", "distribution": "laplace",
+                        "a": a.tolist(), "b": b.tolist()})
+    assert weights_metadata.set_keys(path, {"uncertainty": value})
+    return path
+
+
+@pytest.mark.parametrize("fixture", [ATTR_FIXTURE, os.path.join(FIXTURES, "h21_o16p16_2d_feedback.safetensors")])
+def test_predict_with_std(tmp_path, fixture):
+    plain = bboxpred.PVLSTM.load(fixture)
+    cfg = plain.config
+    h, d, t = cfg["horizon"], cfg["box_dim"], max(cfg["observe"], 2)
+    rng = np.random.default_rng(5)
+    a, b = rng.uniform(0.1, 1, (h, d)), rng.uniform(0, 2, (h, d))
+    model = bboxpred.PVLSTM.load(_with_uncertainty(tmp_path, fixture, a, b))
+    assert model.config["uncertainty"] == {"distribution": "laplace", "steps": h}
+    assert plain.config["uncertainty"] is None
+    obs = np.cumsum(rng.uniform(-1, 1, (9, t, d)), axis=1) + (500 if d == 4 else 0)
+    obs[..., d // 2:] = np.abs(obs[..., d // 2:]) + 1
+    boxes, probs, std = model.predict(obs, with_std=True)
+    assert std.shape == (9, h, d) and std.dtype == np.float32
+    # The NumPy form of the rule: a + b * |last observed centre displacement|, of the
+    # boxes as the float32 model sees them.
+    seen = obs.astype(np.float32).astype(np.float64)
+    speed = np.linalg.norm(seen[:, -1, :d // 2] - seen[:, -2, :d // 2], axis=1)
+    np.testing.assert_allclose(std, a[None] + b[None] * speed[:, None, None], rtol=1e-6)
+    np.testing.assert_array_equal(boxes, plain.predict(obs)[0])
+    assert len(model.predict(obs)) == 2  # without with_std, the tuple of before
+    with pytest.raises(bboxpred.Error, match="no 'uncertainty'"):
+        plain.predict(obs, with_std=True)
+    with pytest.raises(bboxpred.Error, match="fitted for"):
+        model.predict(obs, horizon=h + 1, with_std=True)
+
+
+def test_tracker_with_std(tmp_path):
+    fixture = os.path.join(FIXTURES, "h21_o16p16_2d_feedback.safetensors")
+    cfg = bboxpred.PVLSTM.load(fixture).config
+    h, t = cfg["horizon"], cfg["observe"]
+    a, b = np.full((h, 4), 0.5), np.full((h, 4), 0.25)
+    model = bboxpred.PVLSTM.load(_with_uncertainty(tmp_path, fixture, a, b))
+    tracker = bboxpred.Tracker(model, fps=30)
+    boxes = np.array([[600.0 + 3 * k, 400.0, 50.0, 120.0] for k in range(t)])
+    for k in range(t):
+        out = tracker.update(k / 30, ["p"], boxes[k:k + 1], with_std=True)
+    ids, pred, probs, std, times = out
+    assert ids == ["p"] and std.shape == (1, h, 4)
+    np.testing.assert_allclose(std, 0.5 + 0.25 * 3.0, rtol=1e-6)
+    np.testing.assert_array_equal(std, model.predict(boxes[None], with_std=True)[2])
+    bare = bboxpred.Tracker(bboxpred.PVLSTM.load(fixture), fps=30)
+    with pytest.raises(bboxpred.Error, match="no 'uncertainty'"):
+        bare.update(0.0, ["p"], boxes[:1], with_std=True)

@@ -36,6 +36,10 @@ struct Prediction {
   /// 2 x (N * T_pred) probabilities of (not crossing, crossing) per future step, the
   /// 2D task's crossing head, or empty.
   TrackBatch<Scalar> crossing;
+  /// D x (N * T_pred) standard deviations of the boxes' coordinates (uncertainty.hpp),
+  /// from a model whose file carries "uncertainty", for horizons up to its fitted
+  /// steps; else empty. PVLSTM::predict into a PredictionRef does not give it.
+  TrackBatch<Scalar> std;
 
   /// The crossing intention of pedestrian n of a prediction of `horizon` steps: 1
   /// (crossing) when P(crossing) at its last step exceeds `threshold` (the model's

@@ -9,6 +9,7 @@
 #include <bboxpred/lstm.hpp>
 #include <bboxpred/prediction.hpp>
 #include <bboxpred/safetensors.hpp>
+#include <bboxpred/uncertainty.hpp>
 #include <bboxpred/velocity.hpp>
 #include <bboxpred/weights.hpp>
 
@@ -190,6 +191,9 @@ class PVLSTM {
     return steps * 2 * 4 * h * (double(config_.boxDim()) + h);
   }
   const std::optional<SelfTest>& selfTest() const { return selfTest_; }
+  /// The file's calibrated uncertainty ("uncertainty"), which predict() turns into
+  /// Prediction::std; empty when the file has none.
+  const std::optional<Uncertainty>& uncertainty() const { return uncertainty_; }
 
   /// A workspace for `capacity` pedestrians at a time (allocates). ONE PER CALLING
   /// THREAD: two threads predicting with the same workspace at once get wrong boxes,
@@ -317,6 +321,7 @@ class PVLSTM {
       throw Error(p + ": metadata 'crossing_threshold' belongs to the 2D task, but the tensors are of a 3D task");
     if (meta.crossingThreshold) config_.crossingThreshold = *meta.crossingThreshold;
     selfTest_ = meta.selfTest;
+    uncertainty_ = meta.uncertainty;
     // Attribute probabilities in the self-test mean it was made by the attribute task.
     if (selfTest_ && selfTest_->attributes.size()) config_.task = Task::Box3DAttribute;
     const bool hasPos = file.contains("pos_encoder.weight_ih_l0") || file.contains("pos_encoder.weight_hh_l0");
@@ -724,6 +729,7 @@ class PVLSTM {
   RowMatrixX fcSpeedW_, fcClassW_, posEmbW_;
   VectorX fcSpeedB_, fcClassB_, posEmbB_;
   std::optional<SelfTest> selfTest_;
+  std::optional<Uncertainty> uncertainty_;
 };
 
 // The entry points are defined out of the class, so not inline: in compiled mode the
@@ -774,7 +780,15 @@ typename PVLSTM<Scalar_, Hidden>::Workspace PVLSTM<Scalar_, Hidden>::makeWorkspa
 template <typename Scalar_, int Hidden>
 void PVLSTM<Scalar_, Hidden>::predict(const Eigen::Ref<const TrackBatch<Scalar>>& observed, Eigen::Index observe,
                                       Eigen::Index horizon, Workspace& ws, Prediction<Scalar>& out) const {
-  run(config_, observed, observe, horizon < 0 ? config_.horizon : horizon, ws, out);
+  const Eigen::Index h = horizon < 0 ? config_.horizon : horizon;
+  run(config_, observed, observe, h, ws, out);
+  if (uncertainty_ && h <= uncertainty_->steps()) {
+    if (out.std.rows() != out.boxes.rows() || out.std.cols() != out.boxes.cols())
+      out.std.resize(out.boxes.rows(), out.boxes.cols());
+    predictStd<Scalar>(*uncertainty_, observed, observe, h, out.std);
+  } else if (out.std.size() > 0) {
+    out.std.resize(0, 0);
+  }
 }
 
 template <typename Scalar_, int Hidden>

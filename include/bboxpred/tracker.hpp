@@ -86,6 +86,9 @@ class TrackerFrame {
   auto attributes() const { return out_.attributes.leftCols(out_.attributes.cols() ? n_ * horizon_ : 0); }
   /// 2 x (size() * horizon()), or empty without a crossing head.
   auto crossing() const { return out_.crossing.leftCols(out_.crossing.cols() ? n_ * horizon_ : 0); }
+  /// D x (size() * horizon()) standard deviations of the boxes' coordinates
+  /// (Prediction::std), or empty for a model without "uncertainty".
+  auto std() const { return out_.std.leftCols(out_.std.cols() ? n_ * horizon_ : 0); }
   /// Prediction::intention's rule on track i, at the model's crossing threshold.
   int intention(Eigen::Index i) const {
     if (!out_.crossing.cols() || i < 0 || i >= n_) throw Error("TrackerFrame::intention: no crossing head, or i out of range");
@@ -252,6 +255,8 @@ void Tracker<Scalar_, Hidden>::allocate() {
   frame_.out_.boxes.setZero(D_, capacity_ * H_);
   frame_.out_.attributes.setZero(3, c.attribute() ? capacity_ * H_ : 0);
   frame_.out_.crossing.setZero(2, c.crossing() ? capacity_ * H_ : 0);
+  const bool withStd = model_->uncertainty() && H_ <= model_->uncertainty()->steps();
+  frame_.out_.std.setZero(D_, withStd ? capacity_ * H_ : 0);
   ws_ = model_->makeWorkspace(capacity_, options_.threads);
   frame_.ids_.reserve(cap);
   frame_.evicted_.reserve(cap);

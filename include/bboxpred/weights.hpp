@@ -9,6 +9,7 @@
 #include <bboxpred/limits.hpp>
 #include <bboxpred/prediction.hpp>
 #include <bboxpred/safetensors.hpp>
+#include <bboxpred/uncertainty.hpp>
 #include <bboxpred/velocity.hpp>
 
 #include <Eigen/Core>
@@ -109,6 +110,7 @@ struct WeightsMetadata {
   std::optional<double> fps;            ///< "fps": the training data's rate, Hz, > 0
   std::optional<double> crossingThreshold;  ///< "crossing_threshold" (2D task), in (0, 1)
   std::optional<SelfTest> selfTest;
+  std::optional<Uncertainty> uncertainty;  ///< "uncertainty" (uncertainty.hpp)
 };
 
 namespace detail {
@@ -187,6 +189,8 @@ inline WeightsMetadata readMetadata(const SafetensorsFile& file, Eigen::Index bo
   // Present but empty is refused, not read as absent: an absolute reading of a
   // last_observed model would only show as a failed self-test, or not at all.
   if (file.metadata().count("input_frame")) m.inputFrame = parseInputFrame(file.meta("input_frame"), p + ": metadata");
+  if (file.metadata().count("uncertainty"))
+    m.uncertainty = detail::parseUncertainty(file.meta("uncertainty"), p, boxDim, limits);
   if (!file.meta("selftest").empty()) {
     if (m.predict == 0) throw Error(p + ": a self-test but no 'predict' in the metadata");
     m.selfTest = detail::parseSelfTest(file.meta("selftest"), p, boxDim, limits);

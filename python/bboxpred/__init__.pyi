@@ -5,7 +5,7 @@ to float64)."""
 from __future__ import annotations
 
 import os
-from typing import Any, Hashable, Sequence, TypedDict
+from typing import Any, Hashable, Literal, Sequence, TypedDict, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -150,6 +150,7 @@ class ModelConfig(TypedDict, total=False):
     clamp: bool
     input_frame: str
     fps: float | None
+    uncertainty: dict[str, Any] | None
     position_encoder: bool
     bf16_weights: bool
     int8_weights: bool
@@ -175,18 +176,28 @@ class PVLSTM:
     def self_test(self) -> dict[str, Any] | None: ...
     def check_self_test(self) -> dict[str, Any]: ...
     def make_workspace(self, capacity: int = 64, threads: int | None = None) -> Workspace: ...
-    def predict(self, obs: ArrayLike, horizon: int | None = None,
-                workspace: Workspace | None = None) -> tuple[FloatArray, FloatArray | None]:
+    @overload
+    def predict(self, obs: ArrayLike, horizon: int | None = None, workspace: Workspace | None = None, *,
+                with_std: Literal[False] = False) -> tuple[FloatArray, FloatArray | None]:
         """obs [N, T_obs, D] -> (boxes [N, T_pred, D], probabilities): the attribute task's
         [N, T_pred, 3], the 2D task's crossing [N, T_pred, 2], or None."""
+    @overload
+    def predict(self, obs: ArrayLike, horizon: int | None = None, workspace: Workspace | None = None, *,
+                with_std: Literal[True]) -> tuple[FloatArray, FloatArray | None, FloatArray]:
+        """... and std [N, T_pred, D] from the file's calibrated 'uncertainty'."""
 
 class Tracker:
     """Predictions from a tracker's stream on the model's time base (docs/streaming.md)."""
     def __init__(self, model: PVLSTM, max_gap: float | None = None, evict_after: float | None = None, *,
                  fps: float | None = None, capacity: int = 256, history: int = 256) -> None: ...
-    def update(self, timestamp: float, ids: Sequence[Hashable], boxes: ArrayLike
-               ) -> tuple[list[Hashable], FloatArray, FloatArray | None, FloatArray]:
+    @overload
+    def update(self, timestamp: float, ids: Sequence[Hashable], boxes: ArrayLike, *,
+               with_std: Literal[False] = False) -> tuple[list[Hashable], FloatArray, FloatArray | None, FloatArray]:
         """One frame -> (ids, boxes [m, H, D], probabilities [m, H, C] or None, future timestamps [H])."""
+    @overload
+    def update(self, timestamp: float, ids: Sequence[Hashable], boxes: ArrayLike, *,
+               with_std: Literal[True]) -> tuple[list[Hashable], FloatArray, FloatArray | None, FloatArray, FloatArray]:
+        """One frame -> (ids, boxes, probabilities, std [m, H, D], future timestamps [H])."""
     @property
     def evicted(self) -> list[Hashable]: ...
     @property

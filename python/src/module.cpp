@@ -972,6 +972,9 @@ class Model {
     d["clamp"] = c.clamp;
     d["input_frame"] = bboxpred::inputFrameName(c.inputFrame);
     d["fps"] = c.fps > 0 ? py::object(py::float_(c.fps)) : py::none();
+    const auto& u = f_ ? f_->uncertainty() : d_->uncertainty();
+    d["uncertainty"] = u ? py::object(py::dict(py::arg("distribution") = u->distribution, py::arg("steps") = u->steps()))
+                         : py::object(py::none());
     d["position_encoder"] = c.positionEncoder;
     d["bf16_weights"] = c.bf16Weights;
     d["int8_weights"] = c.int8Weights;
@@ -1031,14 +1034,14 @@ class Model {
     return w;
   }
 
-  py::tuple predict(const py::object& obs, std::optional<py::ssize_t> horizon, const py::object& workspace) {
+  py::tuple predict(const py::object& obs, std::optional<py::ssize_t> horizon, const py::object& workspace, bool withStd) {
     std::shared_ptr<Workspace> ws;
     if (!workspace.is_none()) {
       if (!py::isinstance<Workspace>(workspace)) throw py::type_error("PVLSTM.predict: workspace must be a bboxpred.Workspace");
       held<Workspace>(workspace);
       ws = workspace.cast<std::shared_ptr<Workspace>>();
     }
-    return f_ ? predictAs<float>(*f_, obs, horizon, ws) : predictAs<double>(*d_, obs, horizon, ws);
+    return f_ ? predictAs<float>(*f_, obs, horizon, ws, withStd) : predictAs<double>(*d_, obs, horizon, ws, withStd);
   }
 
   py::str repr() const {
@@ -1062,13 +1065,19 @@ class Model {
 
   template <typename S>
   py::tuple predictAs(const bboxpred::PVLSTM<S>& model, const py::object& obs, std::optional<py::ssize_t> horizon,
-                      const std::shared_ptr<Workspace>& given) {
+                      const std::shared_ptr<Workspace>& given, bool withStd) {
     const py::array a = numeric(obs, "obs");
     const py::ssize_t dim = model.config().boxDim();
     checkTracks(a, "obs (" + std::string(bboxpred::taskName(model.config().task)) + ")", dim);
     const py::ssize_t n = a.shape(0), t = a.shape(1);
     const py::ssize_t h = horizon ? *horizon : model.config().horizon;
     bboxpred::detail::checkLimit("PVLSTM.predict: horizon", h, model.limits().maxSteps, "maxSteps");
+    if (withStd && !model.uncertainty())
+      throw Error("PVLSTM.predict: with_std=True, but the model's file has no 'uncertainty' metadata "
+                  "(tools/calibrate_uncertainty.py adds it)");
+    if (withStd && h > model.uncertainty()->steps())
+      throw Error("PVLSTM.predict: with_std=True for " + std::to_string(h) + " steps, but the file's uncertainty is "
+                  "fitted for " + std::to_string(model.uncertainty()->steps()));
     bboxpred::detail::checkLimit("PVLSTM.predict: observed length", t, model.limits().maxSteps, "maxSteps");
     // As the command line: another length than the training's runs, with a warning.
     const auto trained = model.config().observe;
@@ -1089,6 +1098,7 @@ class Model {
     const py::ssize_t classes = attr ? 3 : 2;
     py::array_t<S> boxes = allocate<S>({n, h, dim}, "PVLSTM.predict");
     py::array_t<S> attrs = allocate<S>({attr || cross ? n : 0, h, classes}, "PVLSTM.predict");
+    py::array_t<S> sd = allocate<S>({withStd ? n : 0, h, dim}, "PVLSTM.predict");
     // A workspace of the caller's (locked for the call), or one of the pool's.
     std::shared_ptr<Workspace> ws = given;
     std::unique_lock<std::mutex> lock;
@@ -1122,6 +1132,8 @@ class Model {
       const auto& probs = attr ? slot.out.attributes : slot.out.crossing;
       if ((attr || cross) && probs.size())
         std::memcpy(attrs.mutable_data(), probs.data(), sizeof(S) * static_cast<std::size_t>(probs.size()));
+      if (withStd && slot.out.std.size())
+        std::memcpy(sd.mutable_data(), slot.out.std.data(), sizeof(S) * static_cast<std::size_t>(slot.out.std.size()));
     }
     // Finite inputs near the scalar's range (or hostile weights) can overflow inside the
     // network: an error naming the pedestrian, as the command line's, never inf or NaN.
@@ -1130,7 +1142,8 @@ class Model {
       if (!slot.out.boxes.middleCols(j * h, h).allFinite() || ((attr || cross) && !probs.middleCols(j * h, h).allFinite()))
         throw Error("PVLSTM.predict: pedestrian " + std::to_string(j) +
                     ": the prediction overflows (non-finite); the input's values are too large for the model");
-    return py::make_tuple(boxes, attr || cross ? py::object(attrs) : py::none());
+    const py::object second = attr || cross ? py::object(attrs) : py::none();
+    return withStd ? py::make_tuple(boxes, second, sd) : py::make_tuple(boxes, second);
   }
 
   std::shared_ptr<const bboxpred::PVLSTM<float>> f_;
@@ -1173,10 +1186,15 @@ class PyTracker {
     else d_ = std::make_unique<bboxpred::Tracker<double>>(model->doubleModel(), o);
   }
 
-  py::tuple update(double t, const py::object& ids, const py::object& boxes) {
+  py::tuple update(double t, const py::object& ids, const py::object& boxes, bool withStd) {
     std::unique_lock<std::mutex> lock(busy_, std::try_to_lock);
     if (!lock.owns_lock()) throw Error("Tracker.update: the tracker is in use by another thread");
-    return f_ ? updateAs<float>(*f_, t, ids, boxes) : updateAs<double>(*d_, t, ids, boxes);
+    if (withStd && !(f_ ? f_->model().uncertainty().has_value() : d_->model().uncertainty().has_value()))
+      throw Error("Tracker.update: with_std=True, but the model's file has no 'uncertainty' metadata "
+                  "(tools/calibrate_uncertainty.py adds it)");
+    py::tuple out = f_ ? updateAs<float>(*f_, t, ids, boxes) : updateAs<double>(*d_, t, ids, boxes);
+    if (!withStd) return out;
+    return f_ ? withStdOf(*f_, out) : withStdOf(*d_, out);
   }
 
   py::list evicted() const { return evicted_; }
@@ -1226,6 +1244,19 @@ class PyTracker {
     settleEvictions(*f, numbers);
     const auto& c = tracker.model().config();
     return output(*f, c.attribute() ? 3 : c.crossing() ? 2 : 0);
+  }
+
+  // update()'s tuple with the frame's std [m, H, D] after the probabilities.
+  template <typename S>
+  py::tuple withStdOf(const bboxpred::Tracker<S>& tracker, const py::tuple& out) {
+    const auto& f = tracker.frame();
+    const py::ssize_t n = f.size(), h = f.horizon(), dim = f.boxes().rows();
+    if (n && f.std().cols() == 0)
+      throw Error("Tracker.update: with_std=True, but the model's uncertainty is fitted for fewer steps than the "
+                  "horizon " + std::to_string(h));
+    py::array_t<S> sd = allocate<S>({n, h, dim}, "Tracker.update");
+    if (n) std::memcpy(sd.mutable_data(), f.std().data(), sizeof(S) * std::size_t(n * h * dim));
+    return py::make_tuple(out[0], out[1], out[2], sd, out[3]);
   }
 
   template <typename S>
@@ -1464,13 +1495,16 @@ hardtanh_limit (px per frame) and image_size ((width, height), px) override the 
            "A workspace for `capacity` pedestrians at a time (larger batches run in chunks); threads: 1 or 2 "
            "(None: the model's).")
       .def("predict", live(&Model::predict), py::arg("obs"), py::arg("horizon") = py::none(),
-           py::arg("workspace") = py::none(),
+           py::arg("workspace") = py::none(), py::kw_only(), py::arg("with_std") = false,
            R"(Future boxes of observed tracks obs [N, T_obs, D] (T_obs >= 2; D = 6, metres, or 4,
 pixels, config['box_dim']): returns (boxes [N, T_pred, D], probabilities), in the
 model's dtype; probabilities are the attribute task's [N, T_pred, 3], the 2D task's
 crossing [N, T_pred, 2] (not crossing, crossing), or None.
 horizon: T_pred (None: config['horizon']). Releases the GIL; without a workspace it
-takes one of the model's (one per concurrent caller, reused).)")
+takes one of the model's (one per concurrent caller, reused).
+with_std: also return std [N, T_pred, D], the standard deviation of each coordinate
+from the file's calibrated 'uncertainty' (config['uncertainty']); bboxpred.Error for a
+file without it or a horizon beyond its fitted steps.)")
       .def("__repr__", live(&Model::repr));
 
   py::class_<PyTracker>(m, "Tracker",
@@ -1484,11 +1518,13 @@ takes one of the model's (one per concurrent caller, reused).)")
            R"(model: a bboxpred.PVLSTM; max_gap, evict_after: seconds (default 2 / fps and
 (observe - 1) / fps + max_gap); fps: the time base, Hz (default: the model's 'fps');
 capacity: live tracks at most; history: observations kept per track.)")
-      .def("update", live(&PyTracker::update), py::arg("timestamp"), py::arg("ids"), py::arg("boxes"),
+      .def("update", live(&PyTracker::update), py::arg("timestamp"), py::arg("ids"), py::arg("boxes"), py::kw_only(),
+           py::arg("with_std") = false,
            R"(Adds one frame: ids (a list of hashable ids, e.g. str or int) observed at timestamp
 (seconds) with boxes [n, D]. Returns (ids, boxes [m, H, D], probabilities [m, H, C] or
 None, future timestamps [H]) for the m ids whose history is complete, in the frame's
-order. A refused frame raises bboxpred.Error and changes nothing, except a prediction
+order; with_std=True: (ids, boxes, probabilities, std [m, H, D], future timestamps),
+std from the file's calibrated 'uncertainty' (PVLSTM.predict's). A refused frame raises bboxpred.Error and changes nothing, except a prediction
 that overflows (boxes near float's range): that frame's observations are kept.)")
       .def_property_readonly("evicted", live(&PyTracker::evicted), "The ids evicted by the last update.")
       .def_property_readonly("fps", live(&PyTracker::fps))

@@ -154,6 +154,7 @@ void Tracker<Scalar_, Hidden>::predict(double t) {
   PredictionRef<Scalar> ref{out.boxes.leftCols(cols), out.attributes.leftCols(out.attributes.cols() ? cols : 0),
                             out.crossing.leftCols(out.crossing.cols() ? cols : 0)};
   model_->predict(frame_.batch_.leftCols(n * T_), T_, H_, ws_, ref);
+  if (out.std.cols()) predictStd<Scalar>(*model_->uncertainty(), frame_.batch_.leftCols(n * T_), T_, H_, out.std.leftCols(cols));
   // Finite inputs near the scalar's range can overflow inside the network: an Error
   // naming the id, never a non-finite box handed on.
   for (Eigen::Index i = 0; i < n; ++i)
