@@ -66,6 +66,12 @@ void predictRange(const PVLSTM<Scalar>& model, const std::vector<TrackBatch<Scal
         s.text += ',';
         s.text += char('0' + s.out.intention(j, horizon, model.config().crossingThreshold));
       }
+      if (s.out.std.size()) {
+        s.text += ',';
+        s.cell.clear();
+        appendNestedList(s.cell, s.out.std.middleCols(j * horizon, horizon));
+        appendCsvField(s.text, s.cell);
+      }
       s.text += '\n';
     }
     r = e;
@@ -94,9 +100,15 @@ int predictAs(const PredictArgs& a) {
   AtomicFile out(output, {input, weights});
   const TemporaryGuard guard(out);
   const ModelConfig& config = model.config();
-  out.write(config.attribute()  ? "row,predicted_bounding_box,predicted_attribute\n"
-            : config.crossing() ? "row,predicted_bounding_box,predicted_crossing,predicted_intention\n"
-                                : "row,predicted_bounding_box\n");
+  // The file's calibrated uncertainty, when it covers the horizon: predicted_std.
+  const bool withStd = model.uncertainty() && config.horizon <= model.uncertainty()->steps();
+  if (model.uncertainty() && !withStd)
+    note("bboxpred predict: no predicted_std: the uncertainty of " + weights + " is fitted for " +
+         std::to_string(model.uncertainty()->steps()) + " steps, the horizon is " + std::to_string(config.horizon));
+  out.write(std::string(config.attribute()  ? "row,predicted_bounding_box,predicted_attribute"
+                        : config.crossing() ? "row,predicted_bounding_box,predicted_crossing,predicted_intention"
+                                            : "row,predicted_bounding_box") +
+            (withStd ? ",predicted_std\n" : "\n"));
 
   std::vector<ThreadState<Scalar>> state(threads);
   for (auto& s : state) s.ws = model.makeWorkspace(batch);
@@ -136,7 +148,8 @@ int predictAs(const PredictArgs& a) {
   out.commit();
   note("bboxpred predict: " + std::to_string(total) + " tracks, horizon " + std::to_string(model.config().horizon) +
        ", task " + taskName(model.config().task) + ", input frame " + inputFrameName(model.config().inputFrame) +
-       ", " + weightsForm(model) + " -> " + output);
+       ", " + weightsForm(model) + (withStd ? ", with predicted_std (" + model.uncertainty()->distribution + ")" : "") +
+       " -> " + output);
   return 0;
 }
 
@@ -149,7 +162,8 @@ Command addPredict(CLI::App& top) {
       "Reads the bounding_box column of a tracks CSV and writes row, predicted_bounding_box (and, for the attribute "
       "task, predicted_attribute; for the 2D task, predicted_crossing, the (not crossing, crossing) probabilities "
       "per step, and predicted_intention, 0 or 1) as Python list literals, one output row per input row; row "
-      "counts data rows from 0. Streams: memory depends on --batch and --threads, not on the input's size.");
+      "counts data rows from 0. A weights file with calibrated uncertainty adds predicted_std, the standard "
+      "deviation of each coordinate of predicted_bounding_box (docs/weights-format.md). Streams: memory depends on --batch and --threads, not on the input's size.");
   a->model.declare(*app, true);
   addText(*app, "--input", a->input, "tracks CSV")->required();
   addText(*app, "--output", a->output, "output CSV (written whole or not at all; never an input)")->required();

@@ -156,6 +156,7 @@ void FrameRunner<Scalar>::append(std::string& text, const TrackerFrame<Scalar>& 
     text += ',';
     text += char('0' + f.intention(i));
   }
+  if (f.std().size()) list(f.std());
   text += '\n';
 }
 
@@ -216,9 +217,15 @@ int replayAs(const ReplayArgs& a) {
   AtomicFile out(a.output, {a.detections, a.model.weights});
   const TemporaryGuard guard(out);
   const ModelConfig& config = model->config();
-  out.write(config.attribute()  ? "timestamp,id,predicted_bounding_box,predicted_attribute\n"
-            : config.crossing() ? "timestamp,id,predicted_bounding_box,predicted_crossing,predicted_intention\n"
-                                : "timestamp,id,predicted_bounding_box\n");
+  // The file's calibrated uncertainty, when it covers the horizon: predicted_std.
+  const bool withStd = model->uncertainty() && tracker.horizon() <= model->uncertainty()->steps();
+  if (model->uncertainty() && !withStd)
+    note("bboxpred replay: no predicted_std: the uncertainty of " + a.model.weights + " is fitted for " +
+         std::to_string(model->uncertainty()->steps()) + " steps, the horizon is " + std::to_string(tracker.horizon()));
+  out.write(std::string(config.attribute()  ? "timestamp,id,predicted_bounding_box,predicted_attribute"
+                        : config.crossing() ? "timestamp,id,predicted_bounding_box,predicted_crossing,predicted_intention"
+                                            : "timestamp,id,predicted_bounding_box") +
+            (withStd ? ",predicted_std\n" : "\n"));
   ReplayStats s;
   const auto start = std::chrono::steady_clock::now();
   replayRows(in, tracker, out, s);

@@ -1,0 +1,140 @@
+"""pytest suite of the calibrated uncertainty on the command line: predict and replay
+write predicted_std, a + b * observed speed from the file's 'uncertainty' metadata
+(checked against that rule in NumPy); a file without it writes no such column.
+
+    BBOXPRED_CLI=build/cli/bboxpred /usr/bin/python3 -m pytest -q tests/cli_uncertainty.py
+"""
+from __future__ import annotations
+
+import ast
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+import weights_metadata  # noqa: E402
+
+FIXTURE_3D = os.path.join(ROOT, "tests", "fixtures", "h96_o4p4_last_minimal.safetensors")
+FIXTURE_2D = os.path.join(ROOT, "tests", "fixtures", "h21_o16p16_2d_feedback.safetensors")
+
+
+@pytest.fixture(scope="module")
+def cli() -> str:
+    path = os.environ.get("BBOXPRED_CLI")
+    if not path:
+        pytest.skip("BBOXPRED_CLI (the bboxpred binary) is not set")
+    return path
+
+
+def run(cli: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([cli, *args], capture_output=True, text=True)
+
+
+def calibrated(tmp_path, fixture: str, steps: int, dim: int, seed: int = 0):
+    """A copy of `fixture` with 'uncertainty' of `steps` steps; returns (path, a, b)."""
+    rng = np.random.default_rng(seed)
+    a, b = rng.uniform(0.05, 0.5, (steps, dim)), rng.uniform(0.0, 2.0, (steps, dim))
+    path = str(tmp_path / ("calibrated_" + os.path.basename(fixture)))
+    shutil.copy(fixture, path)
+    weights_metadata.set_keys(path, {"uncertainty": json.dumps(
+        {"version": 1, "model": "affine_speed", "distribution": "laplace", "a": a.tolist(), "b": b.tolist()})})
+    return path, a, b
+
+
+def tracks_csv(path, n: int, observe: int, future: int, dim: int, seed: int = 1) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(200, 800, (n, 1, dim)) if dim == 4 else rng.uniform(-5, 5, (n, 1, dim))
+    step = rng.uniform(-3, 3, (n, 1, dim)) if dim == 4 else rng.uniform(-0.3, 0.3, (n, 1, dim))
+    boxes = start + step * np.arange(observe + future)[None, :, None]
+    boxes[..., dim // 2:] = 50.0 if dim == 4 else 1.0
+    boxes = np.round(boxes, 3)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["", "bounding_box", "future_bounding_box"])
+        for i in range(n):
+            w.writerow([i, str(boxes[i, :observe].tolist()), str(boxes[i, observe:].tolist())])
+    return boxes[:, :observe]
+
+
+def column(path: str, name: str) -> list[np.ndarray] | None:
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if name not in rows[0]:
+        return None
+    return [np.array(ast.literal_eval(r[name]), dtype=np.float64) for r in rows]
+
+
+def expected_std(obs: np.ndarray, a: np.ndarray, b: np.ndarray, horizon: int) -> np.ndarray:
+    d = obs.shape[-1]
+    seen = obs.astype(np.float32).astype(np.float64)  # as the float model sees them
+    speed = np.linalg.norm(seen[:, -1, :d // 2] - seen[:, -2, :d // 2], axis=1)
+    return a[None, :horizon] + b[None, :horizon] * speed[:, None, None]
+
+
+@pytest.mark.parametrize("fixture,dim", [(FIXTURE_3D, 6), (FIXTURE_2D, 4)])
+def test_predict_writes_predicted_std(cli, tmp_path, fixture, dim):
+    observe, future = (4, 4) if dim == 6 else (16, 16)
+    weights, a, b = calibrated(tmp_path, fixture, future, dim)
+    obs = tracks_csv(tmp_path / "tracks.csv", 7, observe, future, dim)
+    out = tmp_path / "pred.csv"
+    r = run(cli, "predict", "--weights", weights, "--input", str(tmp_path / "tracks.csv"), "--output", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "with predicted_std (laplace)" in r.stderr
+    std = np.stack(column(str(out), "predicted_std"))
+    assert std.shape == (7, future, dim)
+    # The CLI prints shortest float32 decimals: within float32 rounding of the rule.
+    np.testing.assert_allclose(std, expected_std(obs, a, b, future), rtol=2e-6)
+    with open(out) as f:
+        assert f.readline().rstrip("\n").endswith(",predicted_std")
+    # The same file without the key: no column, the same boxes.
+    plain = tmp_path / "plain.csv"
+    assert run(cli, "predict", "--weights", fixture, "--input", str(tmp_path / "tracks.csv"),
+               "--output", str(plain)).returncode == 0
+    assert column(str(plain), "predicted_std") is None
+    assert column(str(plain), "predicted_bounding_box")[3].tolist() == column(str(out), "predicted_bounding_box")[3].tolist()
+
+
+def test_predict_beyond_the_fitted_steps_has_no_std(cli, tmp_path):
+    weights, _, _ = calibrated(tmp_path, FIXTURE_3D, 3, 6)  # fitted for 3 steps, horizon 4
+    tracks_csv(tmp_path / "tracks.csv", 3, 4, 4, 6)
+    out = tmp_path / "pred.csv"
+    r = run(cli, "predict", "--weights", weights, "--input", str(tmp_path / "tracks.csv"), "--output", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "no predicted_std: the uncertainty of" in r.stderr and "fitted for 3 steps, the horizon is 4" in r.stderr
+    assert column(str(out), "predicted_std") is None
+
+
+def test_replay_writes_predicted_std(cli, tmp_path):
+    weights, a, b = calibrated(tmp_path, FIXTURE_2D, 16, 4)
+    weights_metadata.set_keys(weights, {"fps": "30"})
+    rng = np.random.default_rng(4)
+    rows, tracks = [], {}
+    for pid in ("a", "b"):
+        start, v = rng.uniform(300, 900, 2), rng.uniform(-4, 4, 2)
+        tracks[pid] = [[*(start + v * t), 40.0, 100.0] for t in range(20)]
+    for t in range(20):
+        for pid in ("a", "b"):
+            rows.append([t / 30, pid, *tracks[pid][t]])
+    det = tmp_path / "det.csv"
+    with open(det, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["timestamp", "id", "x", "y", "w", "h"])
+        w.writerows(rows)
+    out = tmp_path / "replay.csv"
+    r = run(cli, "replay", "--weights", weights, "--detections", str(det), "--output", str(out))
+    assert r.returncode == 0, r.stderr
+    with open(out, newline="") as f:
+        got = list(csv.DictReader(f))
+    assert len(got) == 2 * (20 - 16 + 1)
+    for row in got:
+        k = round(float(row["timestamp"]) * 30)
+        obs = np.array(tracks[row["id"]][k - 15:k + 1])[None]
+        std = np.array(ast.literal_eval(row["predicted_std"]))
+        np.testing.assert_allclose(std[None], expected_std(obs, a, b, 16), rtol=2e-6)
