@@ -8,6 +8,7 @@
 
 #include <bboxpred/pvlstm.hpp>
 #include <bboxpred/tracker.hpp>
+#include <bboxpred/uncertainty_metrics.hpp>
 
 #include <random>
 
@@ -184,4 +185,50 @@ TEST_CASE("a Tracker carries the std of its predictions") {
   // Without "uncertainty", no std.
   Tracker<float> bare(std::make_shared<const PVLSTM<float>>(PVLSTM<float>::load(crafted::kFixture2D)), o);
   CHECK(bare.frame().std().cols() == 0);
+}
+
+TEST_CASE("uncertainty metrics: coverage, sharpness and Gaussian NLL, mergeable") {
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g(0, 1);
+  std::uniform_real_distribution<double> u(0.2, 2);
+  const Eigen::Index T = 4, n = 50, D = 6;
+  TrackBatch<double> pred(D, n * T), sd(D, n * T), truth(D, n * T);
+  for (Eigen::Index c = 0; c < n * T; ++c)
+    for (Eigen::Index d = 0; d < D; ++d) pred(d, c) = g(rng), sd(d, c) = u(rng), truth(d, c) = pred(d, c) + sd(d, c) * 1.3 * g(rng);
+  UncertaintyAccumulator whole(T), a(T), b(T);
+  whole.add(pred, sd, truth);
+  a.add(pred.leftCols(20 * T), sd.leftCols(20 * T), truth.leftCols(20 * T));
+  b.add(pred.rightCols(30 * T), sd.rightCols(30 * T), truth.rightCols(30 * T), 20);
+  b.merge(a);
+  const UncertaintyMetrics m = whole.finalize(), merged = b.finalize();
+  // The definitions, written out.
+  double in1 = 0, in2 = 0, nll = 0, mean = 0;
+  std::vector<double> step1(T, 0);
+  for (Eigen::Index c = 0; c < n * T; ++c)
+    for (Eigen::Index d = 0; d < D; ++d) {
+      const double r = truth(d, c) - pred(d, c), s = sd(d, c);
+      in1 += std::abs(r) <= s, in2 += std::abs(r) <= 2 * s, mean += s;
+      step1[std::size_t(c % T)] += std::abs(r) <= s;
+      nll += 0.5 * std::log(2 * M_PI * s * s) + r * r / (2 * s * s);
+    }
+  const double count = double(n * T * D);
+  CHECK(m.count == n * T * D);
+  CHECK(m.within1 == doctest::Approx(in1 / count).epsilon(1e-12));
+  CHECK(m.within2 == doctest::Approx(in2 / count).epsilon(1e-12));
+  CHECK(m.meanStd == doctest::Approx(mean / count).epsilon(1e-12));
+  CHECK(m.gaussianNll == doctest::Approx(nll / count).epsilon(1e-12));
+  CHECK(m.perStepWithin1(2) == doctest::Approx(step1[2] / double(n * D)).epsilon(1e-12));
+  CHECK(merged.within1 == m.within1);
+  CHECK(merged.gaussianNll == doctest::Approx(m.gaussianNll).epsilon(1e-13));
+  // σ must be finite and > 0; an error names the track, and adds nothing.
+  TrackBatch<double> bad = sd.leftCols(2 * T);
+  bad(3, T + 1) = 0;
+  UncertaintyAccumulator c(T);
+  CHECK_THROWS_WITH_AS(c.add(pred.leftCols(2 * T), bad, truth.leftCols(2 * T), 7),
+                       doctest::Contains("track 8, step 1, coordinate 3: σ is not finite and > 0"), Error);
+  bad(3, T + 1) = std::nan("");
+  CHECK_THROWS_AS(c.add(pred.leftCols(2 * T), bad, truth.leftCols(2 * T)), Error);
+  CHECK_THROWS_WITH_AS(c.finalize(), doctest::Contains("no tracks"), Error);
+  CHECK_THROWS_AS(c.add(pred.leftCols(2 * T), sd.leftCols(T), truth.leftCols(2 * T)), Error);
+  CHECK_THROWS_AS(UncertaintyAccumulator(3).merge(c), Error);
 }
