@@ -6,13 +6,16 @@
 #include "cli.hpp"
 
 #include <bboxpred/baselines.hpp>
+#include <bboxpred/multimodal_metrics.hpp>
 #include <bboxpred/prediction.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <ostream>
 #include <memory>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -43,7 +46,9 @@ inline void SourceArgs::declare(CLI::App& app, bool withTargets) {
       ->required();
   addText(app, "--predictions", predictions,
           "CSV with one row per input row and a predicted_bounding_box column (absolute boxes), optionally "
-          "predicted_attribute (3D attribute task) or predicted_crossing (2D task): what bboxpred predict writes");
+          "predicted_attribute (3D attribute task) or predicted_crossing (2D task): what bboxpred predict writes; for "
+          "evaluate, K-mode predictions in a predicted_modes column ([K][T][D] boxes, optionally mode_probabilities) "
+          "beside or instead of predicted_bounding_box (docs/metrics.md)");
   addText(app, "--baseline", baseline, "zero-velocity (the paper's Zero-Vel) or constant-velocity", "NAME")
       ->check(CLI::IsMember({"zero-velocity", "constant-velocity"}));
   model.declare(app, false, false);
@@ -109,6 +114,118 @@ inline void readListCell(const CsvReader& in, const CsvRecord& r, std::size_t co
                          Eigen::Index keep, Batch& out, Eigen::Index k) {
   out.middleCols(k * keep, keep) = parseListCell<double>(r.fields[col], shape, in.where(r, col)).leftCols(keep);
 }
+
+/// What a predicted_modes cell must hold: `modes` modes (any count from 1 to
+/// `maxModes` when -1; `modesWhy` ends the message of a wrong count), each a list of
+/// boxes as `boxes` states (dim, steps, minSteps, maxSteps, why), every mode of a cell
+/// as many boxes as its mode 0.
+struct ModesShape {
+  Eigen::Index modes = -1;
+  Eigen::Index maxModes = Limits().maxBatch;
+  std::string modesWhy;
+  ListShape boxes;
+};
+
+/// Parses a predicted_modes cell, the Python list literal of a [K][T][D] array,
+/// "[[[x, y, ...], ...], ...]" (K modes of T boxes of D numbers), checked against
+/// `shape`; returns K. With `out` (D x (K * keep), K = shape.modes), the first `keep`
+/// boxes of mode m go to out->middleCols(m * keep, keep) as they are read, the rest
+/// are only checked: nothing is allocated, so a cell is parsed once without `out` to
+/// learn its K before its buffer is sized. Messages begin with `where` and name the
+/// mode and box, and the character of the cell for a syntax error, as parseNestedList's.
+inline Eigen::Index parseModesCell(std::string_view s, const ModesShape& shape, Eigen::Index keep, Batch* out,
+                                   const std::string& where) {
+  std::size_t i = 0;
+  const auto fail = [&](const std::string& what) -> void {
+    throw Error(where + ": " + what + " at character " + std::to_string(i + 1) + " of the cell");
+  };
+  const auto skipSpace = [&] {
+    while (i < s.size() && (s[i] == ' ' || s[i] == '\t' || s[i] == '\n' || s[i] == '\r')) ++i;
+  };
+  const auto expect = [&](char c) {
+    skipSpace();
+    if (i >= s.size() || s[i] != c) fail(std::string("expected '") + c + "'");
+    ++i;
+  };
+  const auto count = [](Eigen::Index n, const char* one, const char* many) {
+    return std::to_string(n) + " " + (n == 1 ? one : many);
+  };
+  const ListShape& b = shape.boxes;
+  const std::string why = b.why.empty() ? "" : " " + b.why;
+  expect('[');
+  skipSpace();
+  if (i < s.size() && s[i] == ']') throw Error(where + ": no modes (an empty list)");
+  Eigen::Index m = 0, steps0 = 0;
+  std::string noun;
+  for (;; ++m) {
+    if (m == shape.modes)
+      fail("more than " + count(shape.modes, "mode", "modes") + (shape.modesWhy.empty() ? "" : " " + shape.modesWhy));
+    if (m == shape.maxModes)
+      fail("more than " + std::to_string(shape.maxModes) + " modes, the limit (Limits::maxBatch)");
+    noun = "mode " + std::to_string(m) + ", box";
+    const std::string mode = "mode " + std::to_string(m);
+    expect('[');
+    skipSpace();
+    Eigen::Index t = 0;
+    if (i < s.size() && s[i] == ']') {
+      ++i;
+    } else {
+      for (;; ++t) {
+        if (t == b.maxSteps) fail(mode + ": more than " + std::to_string(b.maxSteps) + " boxes, the limit (Limits::maxSteps)");
+        expect('[');
+        for (int d = 0; d < b.dim; ++d) {
+          if (d) {
+            skipSpace();
+            if (i < s.size() && s[i] == ']')
+              fail(noun + " " + std::to_string(t) + " has " + std::to_string(d) + " values, not " + std::to_string(b.dim));
+            expect(',');
+          }
+          const double v = detail::parsePythonNumber<double>(s, i, noun.c_str(), std::size_t(t), fail);
+          if (out && t < keep) (*out)(d, m * keep + t) = v;
+        }
+        skipSpace();
+        if (i < s.size() && s[i] == ',') fail(noun + " " + std::to_string(t) + " has more than " + std::to_string(b.dim) + " values");
+        expect(']');
+        skipSpace();
+        if (i < s.size() && s[i] == ',') {
+          ++i;
+          continue;
+        }
+        expect(']');
+        ++t;
+        break;
+      }
+    }
+    const std::string n = mode + ": " + count(t, "box", "boxes");
+    if (b.steps >= 0 && t != b.steps) throw Error(where + ": " + n + ", expected " + std::to_string(b.steps) + why);
+    if (t < b.minSteps) throw Error(where + ": " + n + ", fewer than " + std::to_string(b.minSteps) + why);
+    if (m == 0) steps0 = t;
+    else if (t != steps0) throw Error(where + ": " + n + ", but mode 0 has " + std::to_string(steps0) + " (every mode as many)");
+    skipSpace();
+    if (i < s.size() && s[i] == ',') {
+      ++i;
+      continue;
+    }
+    expect(']');
+    ++m;
+    break;
+  }
+  if (shape.modes >= 0 && m != shape.modes)
+    throw Error(where + ": " + count(m, "mode", "modes") + ", expected " + std::to_string(shape.modes) +
+                (shape.modesWhy.empty() ? "" : " " + shape.modesWhy));
+  skipSpace();
+  if (i != s.size()) fail("unexpected text after the list");
+  return m;
+}
+
+/// What evaluate asks of a predictions file's K-mode columns (predicted_modes,
+/// mode_probabilities): --k, --miss-threshold, and --batch-mean's B (0: pooled).
+struct ModesRequest {
+  std::optional<Eigen::Index> k;
+  double missThreshold = 2.0;
+  bool thresholdGiven = false;
+  Eigen::Index batchMean = 0;
+};
 
 /// Frees the text of every field of `r` but those in `keep`: a block keeps its rows'
 /// line numbers and identities, not their cells.
@@ -274,6 +391,12 @@ class PredictionSource {
   virtual void finish(const InputStream&) {}
   virtual bool predictsAttributes() const { return false; }
   virtual bool predictsCrossing() const { return false; }
+  /// False for a predictions file of K-mode predictions alone (predicted_modes, no
+  /// predicted_bounding_box): predict() then returns no boxes.
+  virtual bool predictsBoxes() const { return true; }
+  /// The metrics of the K-mode predictions read (a predictions file's predicted_modes,
+  /// when evaluate asked for them), once the input is exhausted; empty for the others.
+  virtual std::optional<MultimodalMetrics> multimodal() const { return std::nullopt; }
   /// A model's weights form and kernel (weightsForm()); empty for the other sources.
   virtual std::string form() const { return {}; }
   /// The P(crossing) above which a step and the intention are "crossing": a model's
@@ -316,13 +439,39 @@ class BaselineSource : public PredictionSource {
   std::string input_;
 };
 
-/// Predictions read from a CSV whose rows match the input's, in step with it.
+/// Predictions read from a CSV whose rows match the input's, in step with it. With a
+/// ModesRequest (evaluate), its K-mode columns too: predicted_modes, each row's [K][T][D]
+/// boxes, scored as it is read (a row at a time: a block never holds K modes), and
+/// mode_probabilities; predicted_bounding_box may then be absent.
 class FileSource : public PredictionSource {
  public:
-  FileSource(const SourceArgs& a, const InputStream& in, const Limits& limits)
-      : PredictionSource(a.predictions), p_(a.predictions, limits), boxCol_(p_.requireColumn("predicted_bounding_box")),
+  FileSource(const SourceArgs& a, const InputStream& in, const Limits& limits, const ModesRequest* modes = nullptr)
+      : PredictionSource(a.predictions), p_(a.predictions, limits), boxCol_(p_.column("predicted_bounding_box")),
         attrCol_(p_.column("predicted_attribute")), crossCol_(p_.column("predicted_crossing")),
         rowCol_(p_.column("row")) {
+    if (modes) {
+      request_ = *modes;
+      modesCol_ = p_.column("predicted_modes");
+      probCol_ = p_.column("mode_probabilities");
+    }
+    const std::string& path = a.predictions;
+    if (boxCol_ < 0 && modesCol_ < 0)
+      throw Error(path + ": no column 'predicted_bounding_box'" + (modes ? " (nor 'predicted_modes')" : "") +
+                  " in the header");
+    if (modes && modesCol_ < 0) {
+      if (probCol_ >= 0) throw Error(path + ": a mode_probabilities column, but no predicted_modes");
+      if (modes->k) throw Error(path + ": --k scores K-mode predictions, and the file has no predicted_modes column");
+      if (modes->thresholdGiven)
+        throw Error(path + ": --miss-threshold scores K-mode predictions, and the file has no predicted_modes column");
+    }
+    if (modesCol_ >= 0 && modes->k && probCol_ < 0)
+      throw Error(path + ": --k " + std::to_string(*modes->k) +
+                  " ranks the modes by probability, and the file has no mode_probabilities column");
+    if (boxCol_ < 0)
+      for (const std::ptrdiff_t c : {attrCol_, crossCol_})
+        if (c >= 0)
+          throw Error(path + ": a " + p_.header()[std::size_t(c)] +
+                      " column is scored beside predicted_bounding_box, and the file has none (only predicted_modes)");
     for (const char* key : {"ID", "scene", "frame"}) {
       const std::ptrdiff_t ci = in.reader().column(key), cp = p_.column(key);
       if (ci >= 0 && cp >= 0) ids_.emplace_back(std::size_t(ci), std::size_t(cp));
@@ -338,6 +487,10 @@ class FileSource : public PredictionSource {
     crossShape_ = shape_;
     crossShape_.dim = 2;
     crossShape_.noun = "step";
+    modesShape_.boxes = shape_;
+    modesShape_.boxes.maxSteps = limits.maxSteps;
+    modesShape_.maxModes = limits.maxBatch;
+    modesShape_.modesWhy = "(like row 0)";
     if (crossCol_ >= 0 && s.dim != 4)
       throw Error(a.predictions + ": a predicted_crossing column, but " + a.input + " holds 3D boxes");
     if (attrCol_ >= 0 && s.dim != 6)
@@ -348,7 +501,7 @@ class FileSource : public PredictionSource {
     const EvaluationSet& s = in.set();
     records_.resize(std::size_t(b.n));
     Prediction<double> pred;
-    pred.boxes.resize(s.dim, b.n * s.horizon);
+    if (boxCol_ >= 0) pred.boxes.resize(s.dim, b.n * s.horizon);
     if (attrCol_ >= 0) pred.attributes.resize(3, b.n * s.horizon);
     if (crossCol_ >= 0) pred.crossing.resize(2, b.n * s.horizon);
     for (Eigen::Index k = 0; k < b.n; ++k) {
@@ -365,9 +518,10 @@ class FileSource : public PredictionSource {
       if (rowCol_ >= 0 && r.fields[std::size_t(rowCol_)] != std::to_string(b.first + k))
         throw Error(p_.where(r, std::size_t(rowCol_)) + ": " + cellText(r.fields[std::size_t(rowCol_)]) + ", expected " +
                     std::to_string(b.first + k) + " (the predictions must be in the input's row order)");
-      readListCell(p_, r, boxCol_, shape_, s.horizon, pred.boxes, k);
+      if (boxCol_ >= 0) readListCell(p_, r, std::size_t(boxCol_), shape_, s.horizon, pred.boxes, k);
       if (attrCol_ >= 0) readListCell(p_, r, std::size_t(attrCol_), attrShape_, s.horizon, pred.attributes, k);
       if (crossCol_ >= 0) readListCell(p_, r, std::size_t(crossCol_), crossShape_, s.horizon, pred.crossing, k);
+      if (modesCol_ >= 0) scoreModes(in, b, k, r);
       dropText(r, {});
     }
     return pred;
@@ -376,11 +530,20 @@ class FileSource : public PredictionSource {
   std::string where(const InputStream&, const Block&, Eigen::Index k, Part part) const override {
     const std::size_t col = part == Part::attribute ? std::size_t(attrCol_)
                             : part == Part::crossing ? std::size_t(crossCol_)
-                                                     : boxCol_;
+                            : boxCol_ >= 0           ? std::size_t(boxCol_)
+                                                     : std::size_t(modesCol_);
     return p_.where(records_[std::size_t(k)], col);
   }
   bool predictsAttributes() const override { return attrCol_ >= 0; }
   bool predictsCrossing() const override { return crossCol_ >= 0; }
+  bool predictsBoxes() const override { return boxCol_ >= 0; }
+  std::optional<MultimodalMetrics> multimodal() const override {
+    if (modesCol_ < 0) return std::nullopt;
+    if (!total_)  // --batch-mean: no complete batch (MetricsAccumulator's words)
+      throw Error("batch-mean aggregation: " + std::to_string(rows_) + " tracks make no complete batch of " +
+                  std::to_string(request_.batchMean) + " (the last partial batch is dropped, as with drop_last=True)");
+    return total_->finalize();
+  }
   void finish(const InputStream& in) override {
     CsvRecord r;
     if (p_.next(r)) {
@@ -392,11 +555,78 @@ class FileSource : public PredictionSource {
   }
 
  private:
+  // Row k of block b's predicted_modes (and mode_probabilities) against its true
+  // boxes, into the accumulator of its batch. Row 0 fixes K: its cell is parsed once
+  // to count and check its modes before the one-row buffer (D x K * horizon) is sized.
+  void scoreModes(const InputStream& in, const Block& b, Eigen::Index k, const CsvRecord& r) {
+    const EvaluationSet& s = in.set();
+    const std::size_t mc = std::size_t(modesCol_);
+    const std::string where = p_.where(r, mc);
+    if (modesShape_.modes < 0) {
+      const Eigen::Index K = parseModesCell(r.fields[mc], modesShape_, s.horizon, nullptr, where);
+      if (request_.k && *request_.k > K)
+        throw Error(where + ": --k " + std::to_string(*request_.k) + " exceeds the " + std::to_string(K) +
+                    (K == 1 ? " mode" : " modes") + " of row 0");
+      modesShape_.modes = K;
+      detail::asError(where, [&] {
+        modes_.resize(s.dim, K * s.horizon);
+        probs_.resize(K, probCol_ >= 0 ? 1 : 0);
+      });
+      MultimodalOptions o;
+      o.k = request_.k;
+      o.missThreshold = request_.missThreshold;
+      options_ = o;
+      total_.reset();
+      if (!request_.batchMean) total_.emplace(K, s.horizon, o);
+      else pending_.emplace(K, s.horizon, o);
+    }
+    const Eigen::Index K = modesShape_.modes;
+    parseModesCell(r.fields[mc], modesShape_, s.horizon, &modes_, where);
+    if (probCol_ >= 0) {
+      const std::size_t pc = std::size_t(probCol_);
+      const auto p = parseFlatList<double>(r.fields[pc], p_.where(r, pc));
+      if (p.size() != K)
+        throw Error(p_.where(r, pc) + ": " + std::to_string(p.size()) + (p.size() == 1 ? " entry" : " entries") +
+                    ", expected " + std::to_string(K) + " (one per mode of predicted_modes)");
+      for (Eigen::Index m = 0; m < K; ++m) {
+        if (!(p(m) >= 0 && p(m) <= 1)) {
+          std::string text;
+          appendPythonFloat(text, p(m));
+          throw Error(p_.where(r, pc) + ": probability " + text + " of mode " + std::to_string(m) + " outside [0, 1]");
+        }
+        probs_(m, 0) = p(m);
+      }
+    }
+    const Eigen::Index row = b.first + k;
+    MultimodalAccumulator<double>& acc = request_.batchMean ? *pending_ : *total_;
+    try {
+      const Eigen::Ref<const Batch> truth = b.truth.middleCols(k * s.horizon, s.horizon);
+      const Eigen::Ref<const Batch> q = probs_;
+      acc.add(modes_, truth, probCol_ >= 0 ? &q : nullptr);
+    } catch (const Error& e) {  // the checks above leave none: a bug's message, placed
+      throw Error(where + ": " + e.what());
+    }
+    rows_ = row + 1;
+    if (request_.batchMean && (row + 1) % request_.batchMean == 0) {
+      // A complete batch: its tracks count (the mean of equal batches' means is the
+      // pooled mean over the complete batches' tracks).
+      if (total_) total_->merge(*pending_);
+      else total_ = std::move(*pending_);
+      pending_.emplace(K, s.horizon, options_);
+    }
+  }
+
   CsvReader p_;
-  std::size_t boxCol_;
-  std::ptrdiff_t attrCol_, crossCol_, rowCol_;  // rowCol_: bboxpred predict's 0-based `row`
+  std::ptrdiff_t boxCol_, attrCol_, crossCol_, rowCol_;  // rowCol_: bboxpred predict's 0-based `row`
+  std::ptrdiff_t modesCol_ = -1, probCol_ = -1;
   std::vector<std::pair<std::size_t, std::size_t>> ids_;
   ListShape shape_, attrShape_, crossShape_;
+  ModesShape modesShape_;  // modes: row 0's K once read
+  ModesRequest request_;
+  MultimodalOptions options_;
+  Batch modes_, probs_;  // one row's: D x (K * horizon), K x 1
+  std::optional<MultimodalAccumulator<double>> total_, pending_;  // pending_: --batch-mean's current batch
+  Eigen::Index rows_ = 0;
   std::vector<CsvRecord> records_;
 };
 
@@ -425,8 +655,11 @@ class ModelSource : public PredictionSource {
           throw Error(in.reader().where(b.records[std::size_t(c / in.set().observe)], in.observedColumn()) +
                       ": value out of range of float in box " + std::to_string(c % in.set().observe));
     model_.predict(obs_, in.set().observe, in.set().horizon, ws_, out_);
-    return Prediction<double>{out_.boxes.template cast<double>(), out_.attributes.template cast<double>(),
-                              out_.crossing.template cast<double>()};
+    Prediction<double> p;  // by member: Prediction may gain parts this source does not fill
+    p.boxes = out_.boxes.template cast<double>();
+    p.attributes = out_.attributes.template cast<double>();
+    p.crossing = out_.crossing.template cast<double>();
+    return p;
   }
   std::string where(const InputStream& in, const Block& b, Eigen::Index k, Part) const override {
     return in.reader().where(b.records[std::size_t(k)], in.observedColumn()) + " (model prediction)";
@@ -503,9 +736,10 @@ class Warnings {
 };
 
 
+/// The source `a` names; `modes` (evaluate's) reads a predictions file's K-mode columns.
 inline std::unique_ptr<PredictionSource> makeSource(const SourceArgs& a, const InputStream& in,
-                                             const Limits& limits) {
-  if (!a.predictions.empty()) return std::make_unique<FileSource>(a, in, limits);
+                                             const Limits& limits, const ModesRequest* modes = nullptr) {
+  if (!a.predictions.empty()) return std::make_unique<FileSource>(a, in, limits, modes);
   if (!a.model.weights.empty()) {
     if (a.model.useDouble) return std::make_unique<ModelSource<double>>(a, in);
     return std::make_unique<ModelSource<float>>(a, in);

@@ -62,6 +62,13 @@ if(TARGET bboxpred)
   add_test(NAME cli_plot COMMAND ${BBOXPRED_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli_plot.py $<TARGET_FILE:bboxpred>)
 endif()
 
+# evaluate on K-mode predictions (predicted_modes) against tools/multimodal_ref.py, the
+# fixture written at test time by tools/make_modes_fixture.py; 77 (skipped) without numpy.
+if(TARGET bboxpred)
+  add_test(NAME cli_modes COMMAND ${BBOXPRED_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli_modes.py $<TARGET_FILE:bboxpred>)
+  set_tests_properties(cli_modes PROPERTIES SKIP_RETURN_CODE 77)
+endif()
+
 # The commit-msg hook of .githooks/ (subject <= 72 characters, a blank line before the body).
 add_test(NAME commit_msg_hook COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/commit_msg_hook.sh)
 

@@ -849,4 +849,119 @@ check "replay: a model without fps and no --fps" 1 "no 'fps' metadata" -- replay
 check "replay: the output is an input" 1 'good\.csv' -- replay --weights "$eth" --detections "$tmp/good.csv" --output "$tmp/good.csv"
 check "replay: a missing detections file" 1 'nope\.csv: cannot open' -- replay --weights "$eth" --detections "$tmp/nope.csv" --output "$tmp/out.csv"
 
+# --- K-mode predictions for evaluate (predicted_modes, mode_probabilities) ------------
+# Two 3D tracks of 2 future boxes (one 2D track), and predictions files each with one
+# thing wrong: every message names the file, line, row and column (docs/metrics.md).
+"$py" - "$tmp" <<'PY'
+import csv, sys
+out = sys.argv[1]
+box = [0.0, 0.0, 10.0, 0.5, 1.7, 0.4]
+with open(f"{out}/mm_in.csv", "w", newline="") as f:
+    w = csv.writer(f, lineterminator="\n")
+    w.writerow(["ID", "bounding_box", "future_bounding_box"])
+    for i in range(2):
+        w.writerow([i, repr([box, box]), repr([box, box])])
+with open(f"{out}/mm_in2d.csv", "w", newline="") as f:
+    w = csv.writer(f, lineterminator="\n")
+    w.writerow(["ID", "bounding_box", "future_bounding_box"])
+    w.writerow([0, repr([[1.0, 2.0, 30.0, 60.0]] * 2), repr([[1.0, 2.0, 30.0, 60.0]] * 2)])
+mode = [box, box]
+good = repr([mode] * 3)
+def write(name, rows, columns=("ID", "predicted_modes", "mode_probabilities")):
+    with open(f"{out}/mm_{name}.csv", "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(columns)
+        for i, r in enumerate(rows):
+            w.writerow([i, *r])
+p = "[0.5, 0.25, 0.25]"
+write("good", [(good, p), (good, p)])
+write("noprob", [(good,), (good,)], ("ID", "predicted_modes"))
+write("ragged", [(good, p), (repr([mode] * 2), p)])
+write("ragged_more", [(good, p), (repr([mode] * 4), p)])
+write("short_box", [(good, p), (repr([mode, [box[:4], box], mode]), p)])
+write("long_box", [(good, p), (repr([mode, [box + [1.0, 2.0], box], mode]), p)])
+write("nan", [(good, p), (repr([mode, mode, [box, box[:2] + [float("nan")] + box[3:]]]), p)])
+write("steps", [(good, p), (repr([mode, [box], mode]), p)])
+write("steps_differ", [(repr([mode, [box] * 3, mode]), p), (good, p)])
+write("empty", [("[]", "[]"), (good, p)])
+write("empty_mode", [(repr([[], mode, mode]), p), (good, p)])
+write("trailing", [(good, p), (good + " x", p)])
+write("p_range", [(good, p), (good, "[0.2, 1.5, 0.1]")])
+write("p_negative", [(good, "[-0.25, 0.5, 0.5]"), (good, p)])
+write("p_count", [(good, p), (good, "[0.5, 0.5]")])
+write("p_nan", [(good, p), (good, "[0.1, nan, 0.2]")])
+write("huge_k", [("[" + ", ".join(["[[0, 0, 1, 1, 1, 1], [0, 0, 1, 1, 1, 1]]"] * 65537) + "]", "[]"), (good, p)])
+write("long_mode", [(repr([[box] * 1001]), "[1.0]"), (repr([[box] * 1001]), "[1.0]")])
+write("boxes_only", [(repr([box, box]),), (repr([box, box]),)], ("ID", "predicted_bounding_box"))
+write("p_alone", [(repr([box, box]), p), (repr([box, box]), p)], ("ID", "predicted_bounding_box", "mode_probabilities"))
+write("attr_alone", [(good, "[[0.2, 0.3, 0.5], [0.2, 0.3, 0.5]]")] * 2, ("ID", "predicted_modes", "predicted_attribute"))
+write("neither", [("1",), ("2",)], ("ID", "other"))
+write("modes2d", [(repr([[[1.0, 2.0, 30.0, 60.0, 1.0, 1.0]] * 2]),)], ("ID", "predicted_modes"))
+PY
+mm() { echo evaluate --input "$tmp/mm_in.csv" --predictions "$tmp/mm_$1.csv"; }
+check "modes: the good file" 0 "" -- $(mm good) --k 2 --miss-threshold 0.5
+check "modes: a row of fewer modes than row 0" 1 "mm_ragged\.csv:3: row 1, column 'predicted_modes': 2 modes, expected 3 \(like row 0\)" -- $(mm ragged)
+check "modes: a row of more modes than row 0" 1 "mm_ragged_more\.csv:3: row 1, column 'predicted_modes': more than 3 modes \(like row 0\) at character" -- $(mm ragged_more)
+check "modes: a box of 4 numbers in 3D" 1 "mm_short_box\.csv:3: row 1, column 'predicted_modes': mode 1, box 0 has 4 values, not 6 at character" -- $(mm short_box)
+check "modes: a box of 8 numbers in 3D" 1 "mm_long_box\.csv:3: row 1, column 'predicted_modes': mode 1, box 0 has more than 6 values" -- $(mm long_box)
+check "modes: NaN names the mode and box" 1 "mm_nan\.csv:3: row 1, column 'predicted_modes': non-finite value in mode 2, box 1" -- $(mm nan)
+check "modes: a mode shorter than the future" 1 "mm_steps\.csv:3: row 1, column 'predicted_modes': mode 1: 1 box, expected 2 \(the input's future_bounding_box length\)" -- $(mm steps)
+check "modes: --horizon 1: modes of different lengths" 1 "mm_steps_differ\.csv:2: row 0, column 'predicted_modes': mode 1: 3 boxes, but mode 0 has 2" -- $(mm steps_differ) --horizon 1
+check "modes: an empty list" 1 "mm_empty\.csv:2: row 0, column 'predicted_modes': no modes" -- $(mm empty)
+check "modes: an empty mode" 1 "mm_empty_mode\.csv:2: row 0, column 'predicted_modes': mode 0: 0 boxes, expected 2" -- $(mm empty_mode)
+check "modes: text after the list" 1 "mm_trailing\.csv:3: row 1, column 'predicted_modes': unexpected text after the list" -- $(mm trailing)
+check "modes: a probability above 1" 1 "mm_p_range\.csv:3: row 1, column 'mode_probabilities': probability 1\.5 of mode 1 outside \[0, 1\]" -- $(mm p_range)
+check "modes: a negative probability" 1 "mm_p_negative\.csv:2: row 0, column 'mode_probabilities': probability -0\.25 of mode 0 outside \[0, 1\]" -- $(mm p_negative)
+check "modes: K - 1 probabilities" 1 "mm_p_count\.csv:3: row 1, column 'mode_probabilities': 2 entries, expected 3 \(one per mode of predicted_modes\)" -- $(mm p_count)
+check "modes: a NaN probability" 1 "mm_p_nan\.csv:3: row 1, column 'mode_probabilities': non-finite value in entry 1" -- $(mm p_nan)
+check "modes: 65537 modes (Limits::maxBatch)" 1 "mm_huge_k\.csv:2: row 0, column 'predicted_modes': more than 65536 modes, the limit \(Limits::maxBatch\)" -- $(mm huge_k)
+check "modes: 1001 boxes a mode (Limits::maxSteps)" 1 "mm_long_mode\.csv:2: row 0, column 'predicted_modes': mode 0: more than 1000 boxes, the limit \(Limits::maxSteps\)" -- $(mm long_mode) --horizon 1
+check "modes: --k without mode_probabilities" 1 "mm_noprob\.csv: --k 2 ranks the modes by probability, and the file has no mode_probabilities column" -- $(mm noprob) --k 2
+check "modes: --k 0" 2 "--k: wants a positive integer, not '0'" -- $(mm good) --k 0
+check "modes: --k beyond K" 1 "mm_good\.csv:2: row 0, column 'predicted_modes': --k 4 exceeds the 3 modes of row 0" -- $(mm good) --k 4
+check "modes: --k beyond Limits::maxBatch" 2 "--k: 65537 exceeds the limit of 65536" -- $(mm good) --k 65537
+check "modes: --k with a baseline" 2 "--k applies only to --predictions" -- evaluate --input "$tmp/mm_in.csv" --baseline zero-velocity --k 1
+check "modes: --miss-threshold with weights" 2 "--miss-threshold applies only to --predictions" -- evaluate --input "$tmp/tracks.csv" --weights "$tmp/w.safetensors" --miss-threshold 1
+for v in -1 nan inf 0x1p1 2m ''; do
+  check "modes: --miss-threshold '$v'" 2 "--miss-threshold" -- $(mm good) --miss-threshold "$v"
+done
+check "modes: --miss-threshold 0 is a threshold" 0 "" -- $(mm good) --miss-threshold 0
+check "modes: --k of a file without predicted_modes" 1 "mm_boxes_only\.csv: --k scores K-mode predictions, and the file has no predicted_modes column" -- $(mm boxes_only) --k 1
+check "modes: --miss-threshold of a file without predicted_modes" 1 "mm_boxes_only\.csv: --miss-threshold scores K-mode predictions" -- $(mm boxes_only) --miss-threshold 1
+check "modes: mode_probabilities without predicted_modes" 1 "mm_p_alone\.csv: a mode_probabilities column, but no predicted_modes" -- $(mm p_alone)
+check "modes: predicted_attribute without predicted_bounding_box" 1 "mm_attr_alone\.csv: a predicted_attribute column is scored beside predicted_bounding_box" -- $(mm attr_alone)
+check "modes: neither predicted column" 1 "mm_neither\.csv: no column 'predicted_bounding_box' \(nor 'predicted_modes'\)" -- $(mm neither)
+check "modes: 6-wide modes for 2D boxes" 1 "mm_modes2d\.csv:2: row 0, column 'predicted_modes': mode 0, box 0 has more than 4 values" -- \
+  evaluate --input "$tmp/mm_in2d.csv" --predictions "$tmp/mm_modes2d.csv"
+check "modes: --batch-mean beyond the rows" 1 "mm_in\.csv with --batch-mean 5: batch-mean aggregation: 2 tracks make no complete batch of 5" -- $(mm noprob) --batch-mean 5
+check "modes: plot needs predicted_bounding_box" 1 "mm_noprob\.csv: no column 'predicted_bounding_box' in the header" -- \
+  plot --input "$tmp/mm_in.csv" --predictions "$tmp/mm_noprob.csv" --rows 0 --output "$tmp/mm.svg"
+# 24 rows of 40 000 modes (2.7 MB cells, 3.8 MB of numbers each): a block would hold
+# 92 MB of them; scored a row at a time, evaluate stays near one row's worth.
+"$py" - "$tmp" <<'PY'
+import csv, sys
+out = sys.argv[1]
+box = [0.0, 0.0, 10.0, 0.5, 1.7, 0.4]
+mode = [box, box]
+big = "[" + ", ".join(["[[0.0, 0.0, 10.0, 0.5, 1.7, 0.4], [0.0, 0.0, 10.0, 0.5, 1.7, 0.4]]"] * 40000) + "]"
+with open(f"{out}/mm_big_in.csv", "w", newline="") as f, open(f"{out}/mm_big.csv", "w", newline="") as g, \
+        open(f"{out}/mm_small.csv", "w", newline="") as h:
+    w, v, u = (csv.writer(x, lineterminator="\n") for x in (f, g, h))
+    w.writerow(["ID", "bounding_box", "future_bounding_box"])
+    v.writerow(["ID", "predicted_modes"])
+    u.writerow(["ID", "predicted_modes"])
+    for i in range(24):
+        w.writerow([i, repr([box, box]), repr([box, box])])
+        v.writerow([i, big])
+        u.writerow([i, repr([mode])])
+PY
+read -r sst srss <<<"$(rss evaluate --input "$tmp/mm_big_in.csv" --predictions "$tmp/mm_small.csv" --json)"
+read -r bst brss <<<"$(rss evaluate --input "$tmp/mm_big_in.csv" --predictions "$tmp/mm_big.csv" --json)"
+if [ "$sst" -eq 0 ] && [ "$bst" -eq 0 ] && [ "$brss" -lt $((srss + 40000)) ]; then
+  ok "modes: 24 rows of 40 000 modes scored a row at a time: ${brss} kB, one mode ${srss} kB"
+else
+  bad "modes: 24 rows of 40 000 modes: exit $bst, ${brss} kB, one mode: exit $sst ${srss} kB: $(head -c 300 "$tmp/stderr.err")"
+fi
+rm -f "$tmp"/mm_*.csv "$tmp/rss"
+
 finish
