@@ -1,0 +1,439 @@
+#!/usr/bin/python3
+"""Fits a per-track, per-step, per-coordinate standard deviation of a weights file's
+predictions on validation residuals, and writes a copy of the file with it in the
+metadata key `uncertainty`.
+
+    PYTHONPATH=<build>/python /usr/bin/python3 tools/calibrate_uncertainty.py \\
+        WEIGHTS VALIDATION_CSV -o OUT [--folds 5] [--level 0.93] [--force] [--check]
+
+The model is the one bboxpred's C++ side evaluates at predict time:
+
+    sigma[k, h, d] = a[h][d] + b[h][d] * speed_k
+
+speed_k is the observed speed of track k: the Euclidean norm of the difference of the
+box centres of its last two observed steps (x, y, z in 3D, where boxes are x, y, z, w,
+h, d and D = 6; x, y in 2D, where boxes are x, y, w, h and D = 4), in the boxes' units
+per frame (metres or pixels), computed from the observed boxes as given (the CSV's
+bounding_box column here, the input boxes at predict time). h = 0 .. H-1 is the future
+step (H = the model's T_pred), d = 0 .. D-1 the box coordinate. sigma is the standard
+deviation of the residual (true - predicted coordinate) of that coordinate.
+
+Format of the metadata value (a JSON string, as `selftest` is; safetensors metadata
+values are strings):
+
+    {"version": 1,
+     "model": "affine_speed",
+     "distribution": "laplace",
+     "a": [[H][D]], "b": [[H][D]],
+     "fitted_on": {"rows": N, "csv": "<basename of the CSV only>"},
+     "coverage": {"folds": F, "sigma1": [H], "sigma2": [H],
+                  "width_affine": [H], "width_constant": [H]}}
+
+a[h][d] > 0 and b[h][d] >= 0, all finite (JSON numbers, no NaN or Infinity). "rows":
+the CSV's rows (tracks) a and b were fitted on, all of them. "coverage", per step h,
+measured by F-fold cross-validation over the CSV's tracks (every row's sigma comes from
+the fit on the other folds): sigma1 / sigma2 the share of true coordinates within
++-1 sigma / +-2 sigma of the prediction (over the rows and the D coordinates);
+width_affine the mean sigma (over the rows and coordinates) of this model, and
+width_constant that of the constant per-step baseline (b = 0, fitted by the same rule),
+in the boxes' units.
+
+"distribution": "laplace" means sigma is the standard deviation of a Laplace
+distribution of the residual centred on the prediction, scale sigma / sqrt(2); its
+central interval of probability p is +- sigma / sqrt(2) * ln(1 / (1 - p)) (+-1 sigma
+holds 75.7 %, +-2 sigma 94.1 %, +-2.12 sigma 95 %). A consumer that wants a Gaussian
+treats sigma as its standard deviation and gets narrower tails than the data has.
+
+The fit. Residuals are heavy-tailed (more mass near zero and in the tails than a
+Gaussian), so one Gaussian scale cannot put 68 % of them within +-1 sigma and 95 %
+within +-2 sigma. Per (h, d), |residual| is regressed on [1, speed] by linear quantile
+regression at --level tau (the pinball loss, an exact linear programme solved by
+scipy's HiGHS), constrained to intercept >= 2e-6 x the mean |residual| of that (h, d)
+(so a >= 1e-6 x it) and slope >= 0, and sigma = that quantile / 2. +-2 sigma then holds
+the share tau of the residuals whatever their shape, and +-1 sigma what the shape gives:
+1 - sqrt(1 - tau) for a Laplace, 0.735 at the default tau = 0.93; 0.635 for a Gaussian,
+0.70 for a Student t with 5 degrees of freedom, 0.74 with 3 (heavier tails give more).
+tau = 0.93 leaves +-2 sigma 3 points above the 0.90 target, for the out-of-sample loss of
+cross-validation, and puts +-1 sigma inside 0.63 .. 0.78 from Gaussian tails to tails
+heavier than Laplace; 0.94 would put the shipped ETH/UCY model's first step above 0.78.
+The label "laplace": for a Laplace of standard deviation sigma, +-2 sigma holds 94.1 %
+and +-1 sigma 75.7 %; measured on the shipped models (tools/README.md) they hold about
+92.5-93 % and 69-77 %, so the Laplace is the model of the shape for other intervals,
+and the stored coverage is the measured truth.
+
+Targets (--check exits 1 when one is missed; without it the status is 0 either way):
+per step, the cross-validated share within +-1 sigma in [0.63, 0.78] and within +-2 sigma
+>= 0.90. The table also shows the constant baseline's coverage and mean sigma: at equal
+coverage, the smaller mean sigma is the sharper model.
+
+The copy: the tensors' bytes and every other metadata key (the self-test included) are
+those of WEIGHTS; the header is rewritten by weights_metadata.edit and OUT written
+atomically (a temporary file in OUT's directory, then renamed). OUT must not be WEIGHTS,
+and an existing OUT is refused unless --force. WEIGHTS is never written.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from box_csv import read_columns  # noqa: E402
+from weights_metadata import edit  # noqa: E402
+
+KEY = "uncertainty"
+MODEL = "affine_speed"
+DISTRIBUTION = "laplace"
+VERSION = 1
+DEFAULT_LEVEL = 0.93
+DEFAULT_FOLDS = 5
+FOLD_SEED = 0
+FLOOR = 1e-6          # a >= FLOOR x the mean |residual| of its (h, d)
+BAND1 = (0.63, 0.78)  # share within +-1 sigma
+BAND2 = 0.90          # share within +-2 sigma, at least
+
+
+class InputError(ValueError):
+    """A bad argument or input file, reported without a traceback."""
+
+
+# --- data ---------------------------------------------------------------------
+
+def observed_speed(obs: np.ndarray) -> np.ndarray:
+    """[N]: the norm of the last observed step of the box centres (x, y, z for D = 6,
+    x, y for D = 4), in the boxes' units per frame."""
+    obs = np.asarray(obs, dtype=np.float64)
+    if obs.ndim != 3 or obs.shape[1] < 2 or obs.shape[2] not in (4, 6):
+        raise InputError(f"observed boxes of shape {obs.shape}: expected [N, T_obs >= 2, 6 or 4]")
+    centre = 3 if obs.shape[2] == 6 else 2
+    return np.linalg.norm(obs[:, -1, :centre] - obs[:, -2, :centre], axis=1)
+
+
+def _header(path: str) -> list[str]:
+    with open(path, newline="") as f:
+        return next(csv.reader(f), [])
+
+
+def read_tracks(path: str, observe: int, horizon: int, box_dim: int
+                ) -> tuple[np.ndarray, np.ndarray, list[object]]:
+    """obs [N, observe, D], future [N, horizon, D] (float64) and one group key per row:
+    (scene, ID) when the CSV has those columns, ID alone, else the row number (a
+    pedestrian's windows stay in one cross-validation fold)."""
+    try:
+        header = _header(path)
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror or e})") from None
+    keys = [c for c in ("scene", "ID") if c in header]
+    try:
+        data = read_columns(path, ["bounding_box", "future_bounding_box", *keys], with_lines=True)
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    lines = data["line"]
+    if not lines:
+        raise InputError(f"{path}: no rows")
+    arrays = {}
+    for col, steps in (("bounding_box", observe), ("future_bounding_box", horizon)):
+        cells = []
+        for line, cell in zip(lines, data[col]):
+            try:
+                a = np.asarray(cell, dtype=np.float64)
+            except (ValueError, TypeError):
+                a = None
+            if a is None or a.shape != (steps, box_dim):
+                got = "not a numeric table" if a is None else f"of shape {a.shape}"
+                raise InputError(f"{path}:{line}: column {col} is {got}, expected ({steps}, {box_dim}) "
+                                 "for this weights file")
+            if not np.isfinite(a).all():
+                raise InputError(f"{path}:{line}: non-finite value in column {col}")
+            cells.append(a)
+        arrays[col] = np.stack(cells)
+    groups = list(zip(*(data[k] for k in keys))) if keys else list(range(len(lines)))
+    return arrays["bounding_box"], arrays["future_bounding_box"], groups
+
+
+def assign_folds(groups: list[object], folds: int, seed: int = FOLD_SEED) -> np.ndarray:
+    """[N] fold of each row: the sorted distinct groups, shuffled by `seed`, dealt out in
+    turn, so that every fold holds whole groups and a rerun gives the same folds."""
+    distinct = sorted(set(groups), key=repr)
+    if folds < 2:
+        raise InputError(f"--folds {folds}: at least 2")
+    if len(distinct) < folds:
+        raise InputError(f"{len(distinct)} tracks (groups) for {folds} folds")
+    order = np.random.default_rng(seed).permutation(len(distinct))
+    fold_of = {distinct[i]: j % folds for j, i in enumerate(order)}
+    return np.array([fold_of[g] for g in groups], dtype=np.int64)
+
+
+# --- the fit ------------------------------------------------------------------
+
+def pinball_loss(y: np.ndarray, fit: np.ndarray, tau: float) -> float:
+    """sum of tau (y - fit)+ + (1 - tau) (fit - y)+."""
+    u = np.asarray(y, dtype=np.float64) - fit
+    return float(np.sum(np.maximum(tau * u, (tau - 1.0) * u)))
+
+
+def quantile_line(y: np.ndarray, speed: np.ndarray, tau: float, floor: float) -> tuple[float, float]:
+    """(a, b) minimising the pinball loss of y against a + b speed subject to a >= floor
+    and b >= 0: the linear programme min tau 1'u + (1 - tau) 1'v subject to
+    a + b speed + u - v = y, u, v >= 0, solved by HiGHS on y and speed divided by their
+    mean absolute values (so that its absolute tolerances are relative ones)."""
+    from scipy import sparse
+    from scipy.optimize import linprog
+
+    y = np.asarray(y, dtype=np.float64)
+    speed = np.asarray(speed, dtype=np.float64)
+    n = y.size
+    if n == 0:
+        raise InputError("no rows to fit")
+    ys = float(np.mean(np.abs(y)))
+    ss = float(np.mean(np.abs(speed)))
+    if ys == 0.0:
+        return floor, 0.0
+    if ss == 0.0:  # no speed to regress on: the constant fit
+        return quantile_constant(y, tau, floor), 0.0
+    yn, sn = y / ys, speed / ss
+    cost = np.concatenate([[0.0, 0.0], np.full(n, tau), np.full(n, 1.0 - tau)])
+    eye = sparse.identity(n, format="csr")
+    a_eq = sparse.hstack([sparse.csr_matrix(np.column_stack([np.ones(n), sn])), eye, -eye], format="csr")
+    bounds = [(floor / ys, None), (0.0, None)] + [(0.0, None)] * (2 * n)
+    res = linprog(cost, A_eq=a_eq, b_eq=yn, bounds=bounds, method="highs")
+    if res.status != 0:
+        raise RuntimeError(f"quantile regression: HiGHS did not solve it ({res.message})")
+    a = max(float(res.x[0]) * ys, floor)
+    b = max(float(res.x[1]) * ys / ss, 0.0)
+    return a, b
+
+
+def quantile_constant(y: np.ndarray, tau: float, floor: float) -> float:
+    """The constant minimising the pinball loss subject to >= floor: the smallest y whose
+    empirical distribution reaches tau (a minimiser; the loss is convex, so clipping it at
+    the floor is the constrained one)."""
+    return max(float(np.quantile(np.asarray(y, dtype=np.float64), tau, method="inverted_cdf")), floor)
+
+
+def floors(absr: np.ndarray) -> np.ndarray:
+    """[H, D]: FLOOR x the mean |residual| of each (h, d); where that is 0, of all of
+    them; where all are 0, FLOOR."""
+    scale = absr.mean(axis=0)
+    overall = float(absr.mean())
+    scale = np.where(scale > 0, scale, overall if overall > 0 else 1.0)
+    return FLOOR * scale
+
+
+def fit_sigma(absr: np.ndarray, speed: np.ndarray, tau: float, affine: bool = True
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """a, b [H, D] of sigma = a + b speed = the tau quantile of |residual| / 2 (b = 0
+    with affine=False: the constant per-step baseline). absr: [N, H, D]."""
+    _, horizon, dim = absr.shape
+    lo = floors(absr)
+    a = np.zeros((horizon, dim))
+    b = np.zeros((horizon, dim))
+    for h in range(horizon):
+        for d in range(dim):
+            y = absr[:, h, d]
+            if affine:
+                q_a, q_b = quantile_line(y, speed, tau, 2.0 * lo[h, d])
+            else:
+                q_a, q_b = quantile_constant(y, tau, 2.0 * lo[h, d]), 0.0
+            a[h, d], b[h, d] = q_a / 2.0, q_b / 2.0
+    return a, b
+
+
+def sigma_of(a: np.ndarray, b: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """[N, H, D] = a + b speed_k."""
+    return a[None] + b[None] * np.asarray(speed, dtype=np.float64)[:, None, None]
+
+
+def cross_validate(absr: np.ndarray, speed: np.ndarray, fold: np.ndarray, tau: float) -> dict:
+    """Every row's sigma from the fits on the other folds, affine and constant; per step:
+    the shares within +-1 and +-2 sigma, and the mean sigma."""
+    sig = {"affine": np.empty_like(absr), "constant": np.empty_like(absr)}
+    for f in np.unique(fold):
+        train, test = fold != f, fold == f
+        for name, affine in (("affine", True), ("constant", False)):
+            a, b = fit_sigma(absr[train], speed[train], tau, affine)
+            sig[name][test] = sigma_of(a, b, speed[test])
+    out = {"folds": int(np.unique(fold).size)}
+    for name, s in sig.items():
+        out[name] = {
+            "sigma1": (absr <= s).mean(axis=(0, 2)),
+            "sigma2": (absr <= 2.0 * s).mean(axis=(0, 2)),
+            "width": s.mean(axis=(0, 2)),
+        }
+    return out
+
+
+def _finite_list(x: np.ndarray) -> list:
+    x = np.asarray(x, dtype=np.float64)
+    if not np.isfinite(x).all():
+        raise RuntimeError("a non-finite value in the fit")
+    return x.tolist()
+
+
+def uncertainty_value(a: np.ndarray, b: np.ndarray, rows: int, csv_path: str, cv: dict) -> str:
+    """The metadata value (compact JSON) of the format in this module's docstring."""
+    if not ((a > 0).all() and (b >= 0).all()):
+        raise RuntimeError("fit out of its constraints (a > 0, b >= 0)")
+    value = {
+        "version": VERSION,
+        "model": MODEL,
+        "distribution": DISTRIBUTION,
+        "a": _finite_list(a),
+        "b": _finite_list(b),
+        "fitted_on": {"rows": int(rows), "csv": os.path.basename(csv_path)},
+        "coverage": {
+            "folds": cv["folds"],
+            "sigma1": _finite_list(cv["affine"]["sigma1"]),
+            "sigma2": _finite_list(cv["affine"]["sigma2"]),
+            "width_affine": _finite_list(cv["affine"]["width"]),
+            "width_constant": _finite_list(cv["constant"]["width"]),
+        },
+    }
+    return json.dumps(value, separators=(",", ":"), allow_nan=False)
+
+
+def band_misses(cv: dict) -> list[str]:
+    """The steps (1-based) and bands the affine model's cross-validated coverage misses."""
+    misses = []
+    for h, (c1, c2) in enumerate(zip(cv["affine"]["sigma1"], cv["affine"]["sigma2"])):
+        if not BAND1[0] <= c1 <= BAND1[1]:
+            misses.append(f"step {h + 1}: +-1 sigma holds {c1:.3f}, outside [{BAND1[0]}, {BAND1[1]}]")
+        if not c2 >= BAND2:
+            misses.append(f"step {h + 1}: +-2 sigma holds {c2:.3f}, below {BAND2}")
+    return misses
+
+
+def table(cv: dict) -> str:
+    af, co = cv["affine"], cv["constant"]
+    lines = [
+        f"cross-validated over {cv['folds']} folds of tracks; mean sigma over the tracks and coordinates",
+        "| step | +-1s | +-2s | const +-1s | const +-2s | mean s affine | mean s const | affine/const | bands |",
+        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
+    ]
+    for h in range(af["sigma1"].size):
+        ok = BAND1[0] <= af["sigma1"][h] <= BAND1[1] and af["sigma2"][h] >= BAND2
+        ratio = af["width"][h] / co["width"][h] if co["width"][h] > 0 else math.nan
+        lines.append(f"| {h + 1} | {af['sigma1'][h]:.3f} | {af['sigma2'][h]:.3f} | {co['sigma1'][h]:.3f} | "
+                     f"{co['sigma2'][h]:.3f} | {af['width'][h]:.6g} | {co['width'][h]:.6g} | {ratio:.3f} | "
+                     f"{'pass' if ok else 'FAIL'} |")
+    lines.append(f"| all | {af['sigma1'].mean():.3f} | {af['sigma2'].mean():.3f} | {co['sigma1'].mean():.3f} | "
+                 f"{co['sigma2'].mean():.3f} | {af['width'].mean():.6g} | {co['width'].mean():.6g} | "
+                 f"{af['width'].mean() / co['width'].mean() if co['width'].mean() > 0 else math.nan:.3f} | |")
+    return "\n".join(lines)
+
+
+# --- the output file ----------------------------------------------------------
+
+def _same_file(a: str, b: str) -> bool:
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_paths(weights: str, out: str, force: bool) -> None:
+    if _same_file(weights, out):
+        raise InputError(f"-o {out} is the input weights file: write the copy to another path")
+    if os.path.lexists(out) and not force:
+        raise InputError(f"{out} exists: give --force to replace it")
+    if os.path.isdir(out):
+        raise InputError(f"{out} is a directory")
+
+
+def write_copy(weights: str, out: str, value: str, force: bool) -> None:
+    """OUT = WEIGHTS with metadata `uncertainty` = value; atomic, WEIGHTS untouched."""
+    check_paths(weights, out, force)
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(out)), prefix=".calibrate-")
+    os.close(fd)
+    try:
+        shutil.copyfile(weights, tmp)
+        os.chmod(tmp, os.stat(weights).st_mode & 0o777)
+        edit(tmp, lambda meta: {**meta, KEY: value})
+        if force:
+            os.replace(tmp, out)
+        else:
+            os.link(tmp, out)  # fails if OUT appeared meanwhile: never clobbered
+            os.unlink(tmp)
+    except FileExistsError:
+        os.unlink(tmp)
+        raise InputError(f"{out} exists: give --force to replace it") from None
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# --- main ---------------------------------------------------------------------
+
+def residuals(model, obs: np.ndarray, future: np.ndarray, batch: int = 4096) -> np.ndarray:
+    """true - predicted, [N, H, D] float64; predictions from float32 observed boxes."""
+    preds = []
+    for i in range(0, obs.shape[0], batch):
+        boxes, _ = model.predict(obs[i:i + batch].astype(np.float32))
+        preds.append(np.asarray(boxes, dtype=np.float64))
+    return future - np.concatenate(preds)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("weights", help="bboxpred weights file (read only)")
+    p.add_argument("csv", help="validation tracks CSV (bounding_box, future_bounding_box)")
+    p.add_argument("-o", "--out", required=True, help="the copy with the uncertainty metadata")
+    p.add_argument("--folds", type=int, default=DEFAULT_FOLDS,
+                   help="cross-validation folds over tracks (default %(default)s)")
+    p.add_argument("--level", type=float, default=DEFAULT_LEVEL,
+                   help="quantile level tau of |residual| that 2 sigma is fitted to (default %(default)s)")
+    p.add_argument("--force", action="store_true", help="replace an existing OUT")
+    p.add_argument("--check", action="store_true", help="exit 1 when a coverage band is missed")
+    args = p.parse_args(argv)
+    try:
+        if not 0.5 < args.level < 1.0:
+            raise InputError(f"--level {args.level}: between 0.5 and 1")
+        check_paths(args.weights, args.out, args.force)
+        import bboxpred
+
+        try:
+            model = bboxpred.PVLSTM.load(args.weights)
+        except bboxpred.Error as e:
+            raise InputError(f"{args.weights}: {e}") from None
+        cfg = model.config
+        obs, future, groups = read_tracks(args.csv, cfg["observe"], cfg["horizon"], cfg["box_dim"])
+        fold = assign_folds(groups, args.folds)
+        absr = np.abs(residuals(model, obs, future))
+        speed = observed_speed(obs)
+        print(f"{args.weights}: {obs.shape[0]} rows of {args.csv} ({len(set(groups))} tracks), "
+              f"H = {cfg['horizon']}, D = {cfg['box_dim']}, level {args.level}; "
+              f"observed speed mean {speed.mean():.4g}, max {speed.max():.4g} per frame")
+        cv = cross_validate(absr, speed, fold, args.level)
+        a, b = fit_sigma(absr, speed, args.level, affine=True)
+        value = uncertainty_value(a, b, obs.shape[0], args.csv, cv)
+        print(table(cv))
+        misses = band_misses(cv)
+        sharper = cv["affine"]["width"].mean() < cv["constant"]["width"].mean()
+        print(f"affine sigma {'sharper' if sharper else 'NOT sharper'} than the constant one on average "
+              f"({cv['affine']['width'].mean():.6g} vs {cv['constant']['width'].mean():.6g})")
+        if misses:
+            print(f"bands MISSED ({len(misses)}): +-1 sigma in [{BAND1[0]}, {BAND1[1]}], +-2 sigma >= {BAND2}")
+            for m in misses:
+                print(f"  {m}")
+        else:
+            print(f"bands met at every step: +-1 sigma in [{BAND1[0]}, {BAND1[1]}], +-2 sigma >= {BAND2}")
+        write_copy(args.weights, args.out, value, args.force)
+        print(f"wrote {args.out} (metadata '{KEY}', {len(value)} characters)")
+    except (InputError, OSError) as e:
+        print(f"calibrate_uncertainty: {e}", file=sys.stderr)
+        return 2
+    return 1 if args.check and misses else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
