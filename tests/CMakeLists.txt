@@ -58,6 +58,13 @@ if(TARGET bboxpred)
   set_tests_properties(cli_replay PROPERTIES SKIP_RETURN_CODE 77 ENVIRONMENT "BBOXPRED_CLI=$<TARGET_FILE:bboxpred>")
 endif()
 
+# predict and replay write predicted_std from a file's 'uncertainty' (a + b * speed, in NumPy).
+if(TARGET bboxpred)
+  add_test(NAME cli_uncertainty COMMAND sh -c "${BBOXPRED_PYTHON} -c 'import pytest, numpy' 2>/dev/null || exit 77; exec ${BBOXPRED_PYTHON} -m pytest -q -p no:cacheprovider tests/cli_uncertainty.py"
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(cli_uncertainty PROPERTIES SKIP_RETURN_CODE 77 ENVIRONMENT "BBOXPRED_CLI=$<TARGET_FILE:bboxpred>")
+endif()
+
 if(TARGET bboxpred)
   add_test(NAME cli_plot COMMAND ${BBOXPRED_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli_plot.py $<TARGET_FILE:bboxpred>)
 endif()
@@ -103,7 +110,7 @@ endif()
 if(BBOXPRED_BUILD_PYTHON)
   if(TARGET bboxpred_python)
     add_test(NAME python_module
-      COMMAND sh -c "${BBOXPRED_PYTHON_INTERPRETER} -c 'import pytest, numpy' 2>/dev/null || exit 77; PYTHONPATH='${BBOXPRED_PYTHON_PATH}' exec ${BBOXPRED_PYTHON_INTERPRETER} -m pytest -q -p no:cacheprovider tests/test_python.py tests/test_streaming.py"
+      COMMAND sh -c "${BBOXPRED_PYTHON_INTERPRETER} -c 'import pytest, numpy' 2>/dev/null || exit 77; PYTHONPATH='${BBOXPRED_PYTHON_PATH}' exec ${BBOXPRED_PYTHON_INTERPRETER} -m pytest -q -p no:cacheprovider tests/test_python.py tests/test_streaming.py tests/test_calibrate_uncertainty.py"
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   else()
     add_test(NAME python_module COMMAND sh -c "echo 'pybind11 not found: the Python module was not built'; exit 77")

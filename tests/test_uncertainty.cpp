@@ -202,7 +202,7 @@ TEST_CASE("uncertainty metrics: coverage, sharpness and Gaussian NLL, mergeable"
   b.merge(a);
   const UncertaintyMetrics m = whole.finalize(), merged = b.finalize();
   // The definitions, written out.
-  double in1 = 0, in2 = 0, nll = 0, mean = 0;
+  double in1 = 0, in2 = 0, nll = 0, mean = 0, laplace = 0;
   std::vector<double> step1(T, 0);
   for (Eigen::Index c = 0; c < n * T; ++c)
     for (Eigen::Index d = 0; d < D; ++d) {
@@ -210,6 +210,8 @@ TEST_CASE("uncertainty metrics: coverage, sharpness and Gaussian NLL, mergeable"
       in1 += std::abs(r) <= s, in2 += std::abs(r) <= 2 * s, mean += s;
       step1[std::size_t(c % T)] += std::abs(r) <= s;
       nll += 0.5 * std::log(2 * M_PI * s * s) + r * r / (2 * s * s);
+      const double beta = s / std::sqrt(2.0);
+      laplace += std::log(2 * beta) + std::abs(r) / beta;
     }
   const double count = double(n * T * D);
   CHECK(m.count == n * T * D);
@@ -217,6 +219,7 @@ TEST_CASE("uncertainty metrics: coverage, sharpness and Gaussian NLL, mergeable"
   CHECK(m.within2 == doctest::Approx(in2 / count).epsilon(1e-12));
   CHECK(m.meanStd == doctest::Approx(mean / count).epsilon(1e-12));
   CHECK(m.gaussianNll == doctest::Approx(nll / count).epsilon(1e-12));
+  CHECK(m.laplaceNll == doctest::Approx(laplace / count).epsilon(1e-12));
   CHECK(m.perStepWithin1(2) == doctest::Approx(step1[2] / double(n * D)).epsilon(1e-12));
   CHECK(merged.within1 == m.within1);
   CHECK(merged.gaussianNll == doctest::Approx(m.gaussianNll).epsilon(1e-13));

@@ -1,6 +1,7 @@
 // bboxpred — how well predicted standard deviations fit the residuals: the share of true
 // coordinates within ±1σ and ±2σ of the prediction (per step and overall), the mean σ
-// (the sharpness) and the Gaussian negative log-likelihood. docs/metrics.md,
+// (the sharpness) and the negative log-likelihoods of a Gaussian and of a Laplace of
+// standard deviation σ. docs/metrics.md,
 // "Uncertainty". Every coordinate of a box counts (x, y, z, w, h, d in 3D, metres;
 // x, y, w, h in 2D, pixels).
 #pragma once
@@ -29,6 +30,7 @@ struct UncertaintyMetrics {
   double within1 = 0, within2 = 0;  ///< shares of coordinates with |true − predicted| <= σ, <= 2σ
   double meanStd = 0;               ///< mean σ over coordinates
   double gaussianNll = 0;           ///< mean of log σ + r² / (2σ²) + log(2π) / 2
+  double laplaceNll = 0;            ///< mean of log(2β) + |r| / β, β = σ / √2 (the Laplace of std σ)
   std::int64_t count = 0;           ///< coordinates (tracks × steps × D)
   Eigen::Index horizon = 0;
   Eigen::VectorXd perStepWithin1, perStepWithin2, perStepMeanStd;  ///< [horizon]
@@ -72,6 +74,7 @@ class UncertaintyAccumulator {
         st.within2 += r <= 2 * s ? 1 : 0;
         st.std += s;
         st.nll += std::log(s) + r * r / (2 * s * s);
+        st.laplace += std::log(s) + std::sqrt(2.0) * r / s;
       }
     }
   }
@@ -82,6 +85,7 @@ class UncertaintyAccumulator {
       Step& a = steps_[t];
       const Step& b = o.steps_[t];
       a.count += b.count, a.within1 += b.within1, a.within2 += b.within2, a.std += b.std, a.nll += b.nll;
+      a.laplace += b.laplace;
     }
   }
 
@@ -89,12 +93,12 @@ class UncertaintyAccumulator {
     UncertaintyMetrics m;
     m.horizon = T_;
     m.perStepWithin1.resize(T_), m.perStepWithin2.resize(T_), m.perStepMeanStd.resize(T_);
-    double within1 = 0, within2 = 0, std = 0, nll = 0;
+    double within1 = 0, within2 = 0, std = 0, nll = 0, laplace = 0;
     for (Eigen::Index t = 0; t < T_; ++t) {
       const Step& s = steps_[std::size_t(t)];
       if (s.count == 0) throw Error("uncertainty metrics: no tracks");
       m.count += s.count;
-      within1 += double(s.within1), within2 += double(s.within2), std += s.std, nll += s.nll;
+      within1 += double(s.within1), within2 += double(s.within2), std += s.std, nll += s.nll, laplace += s.laplace;
       m.perStepWithin1(t) = double(s.within1) / double(s.count);
       m.perStepWithin2(t) = double(s.within2) / double(s.count);
       m.perStepMeanStd(t) = s.std / double(s.count);
@@ -102,6 +106,7 @@ class UncertaintyAccumulator {
     const double n = double(m.count);
     m.within1 = within1 / n, m.within2 = within2 / n, m.meanStd = std / n;
     m.gaussianNll = nll / n + 0.5 * std::log(2 * 3.14159265358979323846);
+    m.laplaceNll = laplace / n + 0.5 * std::log(2.0);  // log(2β) = log σ + log √2
     return m;
   }
 
@@ -109,7 +114,7 @@ class UncertaintyAccumulator {
   friend struct detail::AccumulatorCodec;
   struct Step {
     std::int64_t count = 0, within1 = 0, within2 = 0;
-    double std = 0, nll = 0;
+    double std = 0, nll = 0, laplace = 0;
   };
   Eigen::Index T_;
   std::vector<Step> steps_;
