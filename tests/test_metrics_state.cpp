@@ -156,3 +156,55 @@ TEST_CASE("bytes that are not a state give an Error, never a crash") {
     }
   }
 }
+
+TEST_CASE("multimodal and uncertainty accumulators round-trip and refuse other bytes") {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> g(0, 1);
+  const Eigen::Index K = 3, n = 20;
+  Batch truth(6, n * T), modes(6, n * K * T), probs(K, n), sd(6, n * T);
+  for (Eigen::Index i = 0; i < truth.size(); ++i) truth.data()[i] = g(rng), sd.data()[i] = 0.5 + std::abs(g(rng));
+  for (Eigen::Index i = 0; i < modes.size(); ++i) modes.data()[i] = g(rng);
+  for (Eigen::Index i = 0; i < probs.size(); ++i) probs.data()[i] = 0.25 + 0.1 * std::abs(g(rng)) / 4;
+  MultimodalOptions o;
+  o.k = 2;
+  o.missThreshold = 1.5;
+  MultimodalAccumulator<double> mm(K, T, o);
+  const Eigen::Ref<const Batch> p = probs;
+  mm.add(modes, truth, &p);
+  const std::string mmState = saveAccumulator(mm);
+  const MultimodalMetrics a = loadMultimodalAccumulator<double>(mmState).finalize(), b = mm.finalize();
+  CHECK(a.minAde == b.minAde);
+  CHECK(a.missRate == b.missRate);
+  CHECK(a.brierMinFde == b.brierMinFde);
+  CHECK(a.perStepMinFde == b.perStepMinFde);
+  CHECK(a.count == b.count);
+  UncertaintyAccumulator ua(T);
+  ua.add(truth + 0.3 * sd, sd, truth);
+  const std::string uState = saveAccumulator(ua);
+  const UncertaintyMetrics c = loadUncertaintyAccumulator(uState).finalize(), d = ua.finalize();
+  CHECK(c.within1 == d.within1);
+  CHECK(c.laplaceNll == d.laplaceNll);
+  CHECK(c.perStepMeanStd == d.perStepMeanStd);
+  // Each kind refuses the others' bytes, every truncation, and a byte changed gives an
+  // accumulator or an Error.
+  CHECK_THROWS_WITH_AS(loadUncertaintyAccumulator(mmState), doctest::Contains("not a bboxpred uncertainty"), Error);
+  CHECK_THROWS_WITH_AS(loadMultimodalAccumulator<double>(uState), doctest::Contains("not a bboxpred multimodal"), Error);
+  CHECK_THROWS_AS(loadMultimodalAccumulator<float>(mmState), Error);
+  CHECK_THROWS_AS(loadAccumulator<double>(mmState), Error);
+  for (const std::string* s : {&mmState, &uState}) {
+    for (std::size_t len = 0; len < s->size(); ++len)
+      CHECK_THROWS_AS(s == &mmState ? (void)loadMultimodalAccumulator<double>(s->substr(0, len))
+                                    : (void)loadUncertaintyAccumulator(s->substr(0, len)),
+                      Error);
+    std::mt19937 flip(2);
+    for (std::size_t i = 0; i < s->size(); ++i) {
+      std::string bad = *s;
+      bad[i] = char(bad[i] ^ (1 + flip() % 255));
+      try {
+        if (s == &mmState) (void)loadMultimodalAccumulator<double>(bad).finalize();
+        else (void)loadUncertaintyAccumulator(bad).finalize();
+      } catch (const Error&) {
+      }
+    }
+  }
+}

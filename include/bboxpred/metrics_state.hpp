@@ -1,5 +1,6 @@
-// bboxpred — a MetricsAccumulator as bytes and back: what a distributed evaluation
-// ships from its workers (Python pickles it) to be merged elsewhere.
+// bboxpred — accumulators as bytes and back (MetricsAccumulator, MultimodalAccumulator,
+// UncertaintyAccumulator): what a distributed evaluation ships from its workers
+// (Python pickles them) to be merged elsewhere.
 //
 // The bytes are a versioned little-endian record of the accumulator's options and
 // sums (docs/distributed.md, "Accumulator state"). Loading checks every count against the
@@ -25,6 +26,24 @@ std::string saveAccumulator(const MetricsAccumulator<Scalar>& acc) {
 template <typename Scalar>
 MetricsAccumulator<Scalar> loadAccumulator(std::string_view bytes, const std::string& what = "accumulator state") {
   return detail::asError("loadAccumulator", [&] { return detail::AccumulatorCodec::load<Scalar>(bytes, what); });
+}
+
+/// The same for the multimodal and uncertainty accumulators.
+template <typename Scalar>
+std::string saveAccumulator(const MultimodalAccumulator<Scalar>& acc) {
+  return detail::asError("saveAccumulator", [&] { return detail::AccumulatorCodec::save(acc); });
+}
+inline std::string saveAccumulator(const UncertaintyAccumulator& acc) {
+  return detail::asError("saveAccumulator", [&] { return detail::AccumulatorCodec::save(acc); });
+}
+template <typename Scalar>
+MultimodalAccumulator<Scalar> loadMultimodalAccumulator(std::string_view bytes,
+                                                        const std::string& what = "multimodal accumulator state") {
+  return detail::asError("loadAccumulator", [&] { return detail::AccumulatorCodec::loadMultimodal<Scalar>(bytes, what); });
+}
+inline UncertaintyAccumulator loadUncertaintyAccumulator(std::string_view bytes,
+                                                         const std::string& what = "uncertainty accumulator state") {
+  return detail::asError("loadAccumulator", [&] { return detail::AccumulatorCodec::loadUncertainty(bytes, what); });
 }
 
 }  // namespace bboxpred

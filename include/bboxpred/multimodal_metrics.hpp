@@ -24,6 +24,10 @@ BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
+namespace detail {
+struct AccumulatorCodec;  // metrics_state.hpp
+}
+
 struct MultimodalOptions {
   /// Modes scored: the k most probable (probabilities needed, 1 <= k <= K; ties keep
   /// the lower mode index); empty: all K.
@@ -88,6 +92,7 @@ class MultimodalAccumulator {
   }
 
  private:
+  friend struct detail::AccumulatorCodec;
   void check(const Eigen::Ref<const TrackBatch<Scalar>>& pred,
              const Eigen::Ref<const TrackBatch<Scalar>>& truth, const Eigen::Ref<const TrackBatch<Scalar>>* probs) const;
   void track(const Eigen::Ref<const TrackBatch<Scalar>>& pred, const Eigen::Ref<const TrackBatch<Scalar>>& truth,

@@ -4,6 +4,8 @@
 #include <bboxpred/error.hpp>
 #include <bboxpred/limits.hpp>
 #include <bboxpred/metrics.hpp>
+#include <bboxpred/multimodal_metrics.hpp>
+#include <bboxpred/uncertainty_metrics.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -164,7 +166,90 @@ struct AccumulatorCodec {
     return a;
   }
 
+  // The multimodal and uncertainty accumulators: plain sums, the same header.
+  template <typename Scalar>
+  static std::string save(const MultimodalAccumulator<Scalar>& a) {
+    StateWriter w = header(sizeof(Scalar), 'K');
+    w.put(std::int64_t(a.K_));
+    w.put(std::int64_t(a.T_));
+    w.put(std::int64_t(a.options_.k.value_or(0)));
+    w.put(a.options_.missThreshold);
+    w.put(std::int32_t(a.probabilities_));
+    for (const double s : a.sums_) w.put(s);
+    for (std::size_t t = 0; t < a.minAdeStep_.size(); ++t) w.put(a.minAdeStep_[t]), w.put(a.minFdeStep_[t]);
+    w.put(std::int64_t(a.count_));
+    return std::move(w.out);
+  }
+  template <typename Scalar>
+  static MultimodalAccumulator<Scalar> loadMultimodal(std::string_view bytes, const std::string& what) {
+    StateReader r(bytes, what);
+    readHeader(r, bytes, sizeof(Scalar), 'K');
+    const auto K = r.get<std::int64_t>("modes"), T = r.get<std::int64_t>("horizon"), k = r.get<std::int64_t>("k");
+    MultimodalOptions o;
+    if (k != 0) o.k = Eigen::Index(k);
+    o.missThreshold = r.get<double>("miss threshold");
+    MultimodalAccumulator<Scalar> a = build(r, [&] { return MultimodalAccumulator<Scalar>(Eigen::Index(K), Eigen::Index(T), o); });
+    a.probabilities_ = r.get<std::int32_t>("probabilities");
+    if (a.probabilities_ < -1 || a.probabilities_ > 1) r.fail("probabilities flag " + std::to_string(a.probabilities_));
+    for (double& s : a.sums_) s = r.finite("sums");
+    for (std::size_t t = 0; t < a.minAdeStep_.size(); ++t) a.minAdeStep_[t] = r.finite("steps"), a.minFdeStep_[t] = r.finite("steps");
+    a.count_ = r.nonNegative("tracks");
+    r.end();
+    return a;
+  }
+
+  static std::string save(const UncertaintyAccumulator& a) {
+    StateWriter w = header(8, 'U');
+    w.put(std::int64_t(a.T_));
+    for (const auto& s : a.steps_) {
+      for (const std::int64_t v : {s.count, s.within1, s.within2}) w.put(v);
+      for (const double v : {s.std, s.nll, s.laplace}) w.put(v);
+    }
+    return std::move(w.out);
+  }
+  static UncertaintyAccumulator loadUncertainty(std::string_view bytes, const std::string& what) {
+    StateReader r(bytes, what);
+    readHeader(r, bytes, 8, 'U');
+    const auto T = r.get<std::int64_t>("horizon");
+    UncertaintyAccumulator a = build(r, [&] { return UncertaintyAccumulator(Eigen::Index(T)); });
+    for (auto& s : a.steps_) {
+      for (std::int64_t* v : {&s.count, &s.within1, &s.within2}) *v = r.nonNegative("step counts");
+      if (s.within2 > s.count || s.within1 > s.within2) r.fail("step counts out of order");
+      for (double* v : {&s.std, &s.nll, &s.laplace}) *v = r.finite("step sums");
+    }
+    r.end();
+    return a;
+  }
+
  private:
+  // A non-MetricsAccumulator state: the magic with its last byte the kind, the version,
+  // the scalar size.
+  static StateWriter header(std::size_t scalar, char kind) {
+    StateWriter w;
+    w.out.append(kMagic, sizeof kMagic - 1);
+    w.out += kind;
+    w.put(kVersion);
+    w.put(std::uint8_t(scalar));
+    return w;
+  }
+  static void readHeader(StateReader& r, std::string_view bytes, std::size_t scalar, char kind) {
+    if (bytes.size() < sizeof kMagic || std::memcmp(bytes.data(), kMagic, sizeof kMagic - 1) != 0 ||
+        bytes[sizeof kMagic - 1] != kind)
+      r.fail(std::string("not a bboxpred ") + (kind == 'K' ? "multimodal" : "uncertainty") + " accumulator state");
+    r.get<std::uint64_t>("magic");
+    if (const auto v = r.get<std::uint32_t>("version"); v != kVersion)
+      r.fail("version " + std::to_string(v) + ", this bboxpred reads version " + std::to_string(kVersion));
+    if (r.get<std::uint8_t>("scalar") != scalar) r.fail("a state of the other scalar type");
+  }
+  template <typename Make>
+  static auto build(const StateReader& r, const Make& make) -> decltype(make()) {
+    try {  // the constructor checks the sizes against Limits before allocating
+      return make();
+    } catch (const Error& e) {
+      r.fail(e.what());
+    }
+  }
+
   template <typename Scalar>
   static MetricsAccumulator<Scalar> construct(const StateReader& r, std::int64_t horizon, const MetricsOptions& o) {
     try {  // the constructor checks the options
