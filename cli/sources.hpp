@@ -31,6 +31,9 @@ struct SourceArgs {
   std::string attributeTarget = "observed";
   long horizon = 0;  // 0: the input's T_pred
   long window = 1;   // constant-velocity
+  /// The rows read: [firstRow, firstRow + rows), rows -1 to the end (a distributed
+  /// evaluation's shard; the command line reads them all). Row 0 still fixes the shapes.
+  Eigen::Index firstRow = 0, rows = -1;
 
   /// Declares them on `app`; --attribute-target only `withTargets`.
   void declare(CLI::App& app, bool withTargets = true);
@@ -274,6 +277,8 @@ class InputStream {
                   std::to_string(set_.future) + " future boxes of " + in_.where(first, futCol_));
     pending_ = std::move(first);
     hasPending_ = true;
+    if (a.firstRow > 0) skipTo(a.firstRow);
+    end_ = a.rows < 0 ? -1 : a.firstRow + a.rows;
   }
 
   const EvaluationSet& set() const { return set_; }
@@ -319,7 +324,7 @@ class InputStream {
                        "frames' labels; try --attribute-target future)";
     Eigen::Index n = 0;
     std::size_t kept = 0;
-    for (; n < kBlockRows && kept < kKeptBytes; ++n) {
+    for (; n < kBlockRows && kept < kKeptBytes && (end_ < 0 || set_.n + n < end_); ++n) {
       const Eigen::Index k = n;
       if (hasPending_) {
         b.records[std::size_t(n)] = std::move(pending_);
@@ -361,8 +366,20 @@ class InputStream {
   }
 
  private:
+  // Past the rows before `first` (row 0 read already), reading records only.
+  void skipTo(Eigen::Index first) {
+    hasPending_ = false;
+    CsvRecord r;
+    for (Eigen::Index i = 1; i < first; ++i)
+      if (!in_.next(r))
+        throw Error(args_.input + ": rows from " + std::to_string(first) + " asked, but it has " + std::to_string(i) +
+                    " data rows");
+    set_.n = first;
+  }
+
   const SourceArgs& args_;
   CsvReader in_;
+  Eigen::Index end_ = -1;  // the row after the last one read, -1: the end of the file
   std::size_t obsCol_, futCol_;
   std::ptrdiff_t labelCol_ = -1, crossCol_ = -1;
   std::vector<std::size_t> keep_;  // identity columns, compared with a predictions file
@@ -377,7 +394,7 @@ class InputStream {
 class PredictionSource {
  public:
   /// The parts of a prediction, each a column of a predictions file.
-  enum class Part { box, attribute, crossing };
+  enum class Part { box, attribute, crossing, std };
   explicit PredictionSource(std::string name) : name(std::move(name)) {}
   virtual ~PredictionSource() = default;
   virtual Prediction<double> predict(InputStream& in, const Block& b) = 0;
@@ -394,9 +411,13 @@ class PredictionSource {
   /// False for a predictions file of K-mode predictions alone (predicted_modes, no
   /// predicted_bounding_box): predict() then returns no boxes.
   virtual bool predictsBoxes() const { return true; }
-  /// The metrics of the K-mode predictions read (a predictions file's predicted_modes,
-  /// when evaluate asked for them), once the input is exhausted; empty for the others.
-  virtual std::optional<MultimodalMetrics> multimodal() const { return std::nullopt; }
+  /// The accumulator of the K-mode predictions read (a predictions file's
+  /// predicted_modes, when evaluate asked for them; its complete batches under
+  /// --batch-mean), once the input is exhausted; empty for the other sources.
+  virtual std::optional<MultimodalAccumulator<double>> multimodalPart() const { return std::nullopt; }
+  /// The law a model's calibrated std belongs to (its file's 'uncertainty'); empty for
+  /// the other sources, and a model without it.
+  virtual std::string distribution() const { return {}; }
   /// A model's weights form and kernel (weightsForm()); empty for the other sources.
   virtual std::string form() const { return {}; }
   /// The P(crossing) above which a step and the intention are "crossing": a model's
@@ -448,7 +469,7 @@ class FileSource : public PredictionSource {
   FileSource(const SourceArgs& a, const InputStream& in, const Limits& limits, const ModesRequest* modes = nullptr)
       : PredictionSource(a.predictions), p_(a.predictions, limits), boxCol_(p_.column("predicted_bounding_box")),
         attrCol_(p_.column("predicted_attribute")), crossCol_(p_.column("predicted_crossing")),
-        rowCol_(p_.column("row")) {
+        stdCol_(p_.column("predicted_std")), rowCol_(p_.column("row")), toEnd_(a.rows < 0) {
     if (modes) {
       request_ = *modes;
       modesCol_ = p_.column("predicted_modes");
@@ -495,6 +516,13 @@ class FileSource : public PredictionSource {
       throw Error(a.predictions + ": a predicted_crossing column, but " + a.input + " holds 3D boxes");
     if (attrCol_ >= 0 && s.dim != 6)
       throw Error(a.predictions + ": a predicted_attribute column, but " + a.input + " holds 2D boxes");
+    if (stdCol_ >= 0 && boxCol_ < 0)
+      throw Error(path + ": a predicted_std column is the spread of predicted_bounding_box, and the file has none");
+    CsvRecord r;  // a shard: past the rows before its first, in step with the input
+    for (Eigen::Index i = 0; i < a.firstRow; ++i)
+      if (!p_.next(r))
+        throw Error(path + ": " + std::to_string(p_.rows()) + " data rows, but rows from " + std::to_string(a.firstRow) +
+                    " of " + a.input + " asked (rows must match one to one)");
   }
 
   Prediction<double> predict(InputStream& in, const Block& b) override {
@@ -504,6 +532,7 @@ class FileSource : public PredictionSource {
     if (boxCol_ >= 0) pred.boxes.resize(s.dim, b.n * s.horizon);
     if (attrCol_ >= 0) pred.attributes.resize(3, b.n * s.horizon);
     if (crossCol_ >= 0) pred.crossing.resize(2, b.n * s.horizon);
+    if (stdCol_ >= 0) pred.std.resize(s.dim, b.n * s.horizon);
     for (Eigen::Index k = 0; k < b.n; ++k) {
       auto& r = records_[std::size_t(k)];
       if (!p_.next(r))
@@ -521,6 +550,7 @@ class FileSource : public PredictionSource {
       if (boxCol_ >= 0) readListCell(p_, r, std::size_t(boxCol_), shape_, s.horizon, pred.boxes, k);
       if (attrCol_ >= 0) readListCell(p_, r, std::size_t(attrCol_), attrShape_, s.horizon, pred.attributes, k);
       if (crossCol_ >= 0) readListCell(p_, r, std::size_t(crossCol_), crossShape_, s.horizon, pred.crossing, k);
+      if (stdCol_ >= 0) readListCell(p_, r, std::size_t(stdCol_), shape_, s.horizon, pred.std, k);
       if (modesCol_ >= 0) scoreModes(in, b, k, r);
       dropText(r, {});
     }
@@ -530,6 +560,7 @@ class FileSource : public PredictionSource {
   std::string where(const InputStream&, const Block&, Eigen::Index k, Part part) const override {
     const std::size_t col = part == Part::attribute ? std::size_t(attrCol_)
                             : part == Part::crossing ? std::size_t(crossCol_)
+                            : part == Part::std      ? std::size_t(stdCol_)
                             : boxCol_ >= 0           ? std::size_t(boxCol_)
                                                      : std::size_t(modesCol_);
     return p_.where(records_[std::size_t(k)], col);
@@ -537,16 +568,15 @@ class FileSource : public PredictionSource {
   bool predictsAttributes() const override { return attrCol_ >= 0; }
   bool predictsCrossing() const override { return crossCol_ >= 0; }
   bool predictsBoxes() const override { return boxCol_ >= 0; }
-  std::optional<MultimodalMetrics> multimodal() const override {
-    if (modesCol_ < 0) return std::nullopt;
-    if (!total_)  // --batch-mean: no complete batch (MetricsAccumulator's words)
-      throw Error("batch-mean aggregation: " + std::to_string(rows_) + " tracks make no complete batch of " +
-                  std::to_string(request_.batchMean) + " (the last partial batch is dropped, as with drop_last=True)");
-    return total_->finalize();
+  std::optional<MultimodalAccumulator<double>> multimodalPart() const override {
+    if (modesCol_ < 0 || modesShape_.modes < 0) return std::nullopt;
+    if (total_) return total_;
+    // No complete batch (--batch-mean) in these rows: an empty accumulator of their shape.
+    return MultimodalAccumulator<double>(modesShape_.modes, modes_.cols() / modesShape_.modes, options_);
   }
   void finish(const InputStream& in) override {
     CsvRecord r;
-    if (p_.next(r)) {
+    if (toEnd_ && p_.next(r)) {
       std::size_t rows = p_.rows();
       while (p_.next(r)) rows = p_.rows();
       throw Error(p_.path() + ": " + std::to_string(rows) + " data rows, but " + in.reader().path() + " has " +
@@ -606,7 +636,6 @@ class FileSource : public PredictionSource {
     } catch (const Error& e) {  // the checks above leave none: a bug's message, placed
       throw Error(where + ": " + e.what());
     }
-    rows_ = row + 1;
     if (request_.batchMean && (row + 1) % request_.batchMean == 0) {
       // A complete batch: its tracks count (the mean of equal batches' means is the
       // pooled mean over the complete batches' tracks).
@@ -617,7 +646,8 @@ class FileSource : public PredictionSource {
   }
 
   CsvReader p_;
-  std::ptrdiff_t boxCol_, attrCol_, crossCol_, rowCol_;  // rowCol_: bboxpred predict's 0-based `row`
+  std::ptrdiff_t boxCol_, attrCol_, crossCol_, stdCol_, rowCol_;  // rowCol_: bboxpred predict's 0-based `row`
+  bool toEnd_;  // the rows read go to the input's end: the file must end there too
   std::ptrdiff_t modesCol_ = -1, probCol_ = -1;
   std::vector<std::pair<std::size_t, std::size_t>> ids_;
   ListShape shape_, attrShape_, crossShape_;
@@ -626,7 +656,6 @@ class FileSource : public PredictionSource {
   MultimodalOptions options_;
   Batch modes_, probs_;  // one row's: D x (K * horizon), K x 1
   std::optional<MultimodalAccumulator<double>> total_, pending_;  // pending_: --batch-mean's current batch
-  Eigen::Index rows_ = 0;
   std::vector<CsvRecord> records_;
 };
 
@@ -646,6 +675,7 @@ class ModelSource : public PredictionSource {
     ws_ = model_.makeWorkspace(64);
   }
   std::string form() const override { return weightsForm(model_); }
+  std::string distribution() const override { return model_.uncertainty() ? model_.uncertainty()->distribution : ""; }
   double crossingThreshold(const LoadOptions&) const override { return model_.config().crossingThreshold; }
   Prediction<double> predict(InputStream& in, const Block& b) override {
     obs_ = b.observed.cast<Scalar>();
@@ -659,6 +689,7 @@ class ModelSource : public PredictionSource {
     p.boxes = out_.boxes.template cast<double>();
     p.attributes = out_.attributes.template cast<double>();
     p.crossing = out_.crossing.template cast<double>();
+    p.std = out_.std.template cast<double>();
     return p;
   }
   std::string where(const InputStream& in, const Block& b, Eigen::Index k, Part) const override {

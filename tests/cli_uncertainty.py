@@ -138,3 +138,63 @@ def test_replay_writes_predicted_std(cli, tmp_path):
         obs = np.array(tracks[row["id"]][k - 15:k + 1])[None]
         std = np.array(ast.literal_eval(row["predicted_std"]))
         np.testing.assert_allclose(std[None], expected_std(obs, a, b, 16), rtol=2e-6)
+
+
+def uncertainty_reference(pred: np.ndarray, std: np.ndarray, true: np.ndarray) -> dict:
+    r = np.abs(true - pred)
+    beta = std / np.sqrt(2)
+    return {"within_1sigma": np.mean(r <= std), "within_2sigma": np.mean(r <= 2 * std), "mean_std": np.mean(std),
+            "gaussian_nll": np.mean(np.log(std) + r ** 2 / (2 * std ** 2)) + 0.5 * np.log(2 * np.pi),
+            "laplace_nll": np.mean(np.log(2 * beta) + r / beta), "count": r.size}
+
+
+@pytest.mark.parametrize("fixture,dim", [(FIXTURE_3D, 6), (FIXTURE_2D, 4)])
+def test_evaluate_reports_coverage_and_nll(cli, tmp_path, fixture, dim):
+    observe, future = (4, 4) if dim == 6 else (16, 16)
+    weights, a, b = calibrated(tmp_path, fixture, future, dim, seed=3)
+    tracks = str(tmp_path / "tracks.csv")
+    tracks_csv(tracks, 40, observe, future, dim, seed=8)
+    pred = str(tmp_path / "pred.csv")
+    assert run(cli, "predict", "--weights", weights, "--input", tracks, "--output", pred).returncode == 0
+    boxes, std = np.stack(column(pred, "predicted_bounding_box")), np.stack(column(pred, "predicted_std"))
+    true = np.stack(column(tracks, "future_bounding_box"))
+    want = uncertainty_reference(boxes, std, true)
+    for source in (["--weights", weights], ["--predictions", pred]):
+        r = run(cli, "evaluate", "--input", tracks, *source, "--json", "--per-step")
+        assert r.returncode == 0, r.stderr
+        got = json.loads(r.stdout)["uncertainty"]
+        assert got["count"] == want["count"]
+        for k in ("within_1sigma", "within_2sigma"):
+            assert got[k] == pytest.approx(want[k], abs=1.5 / want["count"]), k  # a coordinate at the edge may flip
+        for k in ("mean_std", "gaussian_nll", "laplace_nll"):
+            assert got[k] == pytest.approx(want[k], rel=1e-5), k  # the file's digits against the model's floats
+        assert ("distribution" in got) == (source[0] == "--weights")
+        steps = json.loads(r.stdout)["per_step"]
+        np.testing.assert_allclose(steps["mean_std"], std.mean(axis=(0, 2)), rtol=1e-5)
+    table = run(cli, "evaluate", "--input", tracks, "--weights", weights).stdout
+    assert "uncertainty (laplace): within 1 std" in table and "Laplace NLL" in table
+    # Without std, no uncertainty figures.
+    plain = run(cli, "evaluate", "--input", tracks, "--weights", fixture, "--json")
+    assert "uncertainty" not in json.loads(plain.stdout)
+
+
+@pytest.mark.parametrize("value,message", [("0", "is not a finite number > 0"), ("-1", "is not a finite number > 0"),
+                                           ("nan", "is not a finite number > 0")])
+def test_evaluate_refuses_bad_predicted_std(cli, tmp_path, value, message):
+    weights, _, _ = calibrated(tmp_path, FIXTURE_3D, 4, 6)
+    tracks = str(tmp_path / "tracks.csv")
+    tracks_csv(tracks, 5, 4, 4, 6)
+    pred = str(tmp_path / "pred.csv")
+    assert run(cli, "predict", "--weights", weights, "--input", tracks, "--output", pred).returncode == 0
+    with open(pred, newline="") as f:
+        rows = list(csv.reader(f))
+    cell = ast.literal_eval(rows[3][-1])
+    cell[2][1] = float(value)
+    rows[3][-1] = str(cell)  # nan: the literal's 'nan', which the reader takes as NaN
+    with open(pred, "w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows(rows)
+    r = run(cli, "evaluate", "--input", tracks, "--predictions", pred)
+    assert r.returncode == 1
+    assert "row 2" in r.stderr and "predicted_std" in r.stderr, r.stderr
+    if value != "nan":
+        assert message in r.stderr and "step 2" in r.stderr and "coordinate 1" in r.stderr, r.stderr

@@ -78,6 +78,9 @@ class MultimodalAccumulator {
     count_ += o.count_;
   }
 
+  /// Tracks added so far.
+  std::int64_t count() const { return count_; }
+
   MultimodalMetrics finalize() const {
     if (count_ == 0) throw Error("multimodal metrics: no tracks");
     const double n = double(count_);
