@@ -14,14 +14,18 @@ if(NOT pybind11_FOUND)
 endif()
 
 set(BBOXPRED_PYTHON_PACKAGE ${CMAKE_BINARY_DIR}/python/bboxpred)
-pybind11_add_module(bboxpred_python MODULE src/module.cpp)
-target_link_libraries(bboxpred_python PRIVATE bboxpred::bboxpred)
+find_package(CLI11 2.1 CONFIG REQUIRED)
+# evaluation.cpp compiles the command line's evaluate engine (cli/evaluation.hpp), the
+# distributed evaluation's worker: the same code as `bboxpred evaluate`.
+pybind11_add_module(bboxpred_python MODULE src/module.cpp src/evaluation.cpp)
+target_include_directories(bboxpred_python PRIVATE ${PROJECT_SOURCE_DIR}/cli)
+target_link_libraries(bboxpred_python PRIVATE bboxpred::bboxpred CLI11::CLI11)
 target_compile_definitions(bboxpred_python PRIVATE BBOXPRED_VERSION="${PROJECT_VERSION}")
 target_compile_options(bboxpred_python PRIVATE -Wall -Wextra)
 set_target_properties(bboxpred_python PROPERTIES OUTPUT_NAME _core
                       LIBRARY_OUTPUT_DIRECTORY ${BBOXPRED_PYTHON_PACKAGE})
 # The pure-Python part of the package beside the extension.
-foreach(f __init__.py __init__.pyi py.typed)
+foreach(f __init__.py __init__.pyi py.typed distributed.py)
   add_custom_command(TARGET bboxpred_python POST_BUILD
     COMMAND ${CMAKE_COMMAND} -E copy_if_different ${CMAKE_CURRENT_SOURCE_DIR}/bboxpred/${f}
             ${BBOXPRED_PYTHON_PACKAGE}/${f})

@@ -50,7 +50,9 @@ stage "python module"
 cmake -S . -B build-python -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_PYTHON=ON -DBBOXPRED_BUILD_TESTS=ON \
   -DBBOXPRED_BUILD_CLI=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF -DBBOXPRED_BUILD_BENCHMARKS=OFF >/dev/null
 timeout 900 cmake --build build-python -j "$jobs" --target bboxpred_python
-timeout 300 ctest --test-dir build-python -R '^python_module$' --output-on-failure
+# The distributed evaluation is compared with the release build's command line.
+BBOXPRED_CLI="$PWD/build/cli/bboxpred" timeout 600 ctest --test-dir build-python \
+  -R '^(python_module|python_distributed)$' --output-on-failure
 
 # The tests that depend on the instruction set, on every x86 level and on aarch64; it
 # exits non-zero when any target fails (its summary lists them, logs in build-isa/).

@@ -116,4 +116,12 @@ if(BBOXPRED_BUILD_PYTHON)
     add_test(NAME python_module COMMAND sh -c "echo 'pybind11 not found: the Python module was not built'; exit 77")
   endif()
   set_tests_properties(python_module PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+  # bboxpred.distributed on a LocalCluster of 2 workers; against `bboxpred evaluate` too
+  # when $BBOXPRED_CLI names the command line (scripts/test.sh sets it). 77 without Dask.
+  if(TARGET bboxpred_python)
+    add_test(NAME python_distributed
+      COMMAND sh -c "${BBOXPRED_PYTHON_INTERPRETER} -c 'import pytest, numpy, dask.distributed' 2>/dev/null || exit 77; PYTHONPATH='${BBOXPRED_PYTHON_PATH}' exec ${BBOXPRED_PYTHON_INTERPRETER} -m pytest -q -p no:cacheprovider tests/test_distributed.py"
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    set_tests_properties(python_distributed PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+  endif()
 endif()

@@ -1315,6 +1315,8 @@ class PyTracker {
 
 }  // namespace
 
+void initEvaluation(py::module_& m);  // evaluation.cpp
+
 PYBIND11_MODULE(_core, m) {
   m.doc() = "bboxpred: the PV-LSTM pedestrian box predictor and the papers' metrics, 3D and 2D (C++ library binding).";
   m.attr("__version__") = BBOXPRED_VERSION;
@@ -1531,4 +1533,6 @@ that overflows (boxes near float's range): that frame's observations are kept.)"
       .def_property_readonly("max_gap", live(&PyTracker::maxGap))
       .def_property_readonly("evict_after", live(&PyTracker::evictAfter))
       .def_property_readonly("live_tracks", live(&PyTracker::liveTracks));
+
+  initEvaluation(m);
 }
