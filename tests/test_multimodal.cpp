@@ -64,6 +64,17 @@ TEST_CASE("multimodal refusals and merging") {
   a.merge(b);
   CHECK(a.finalize().count == 2);
   CHECK(a.finalize().minFde == doctest::Approx(1));
+  // An empty accumulator merges with either kind, and takes it: then the other is refused.
+  TrackBatch<double> probs(3, 1);
+  probs << 0.5, 0.3, 0.2;
+  const Eigen::Ref<const TrackBatch<double>> p = probs;
+  MultimodalAccumulator<double> withProbs(3, 2), fresh(3, 2), plain(3, 2);
+  withProbs.add(c.pred, c.truth, &p);
+  fresh.merge(withProbs);
+  CHECK(fresh.finalize().brierMinFde.has_value());
+  plain.add(c.pred, c.truth);
+  CHECK_THROWS_WITH_AS(fresh.merge(plain), doctest::Contains("probabilities differ"), Error);
+  CHECK_THROWS_WITH_AS(fresh.add(c.pred, c.truth), doctest::Contains("some batches only"), Error);
   TrackBatch<double> bad = c.pred;
   bad(1, 0) = NAN;
   CHECK_THROWS_WITH_AS(b.add(bad, c.truth), doctest::Contains("non-finite"), Error);

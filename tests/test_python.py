@@ -1381,3 +1381,43 @@ def test_tracker_with_std(tmp_path):
     bare = bboxpred.Tracker(bboxpred.PVLSTM.load(fixture), fps=30)
     with pytest.raises(bboxpred.Error, match="no 'uncertainty'"):
         bare.update(0.0, ["p"], boxes[:1], with_std=True)
+
+
+def test_multimodal_accumulator_streams_merges_and_pickles():
+    import pickle
+    import multimodal_ref  # tools/
+
+    rng = np.random.default_rng(21)
+    n, k, t = 300, 4, 6
+    true = rng.normal(0, 3, (n, t, 6))
+    pred = true[:, None] + rng.normal(0, 1.5, (n, k, t, 6))
+    probs = rng.dirichlet(np.ones(k), n)
+    one = bboxpred.multimodal_metrics(pred, true, probs, k=3, miss_threshold=2.5, per_step=True)
+    ref = multimodal_ref.multimodal_metrics(pred, true, probs, k=3, miss_threshold=2.5)
+    assert rel(one["min_ade"], ref["min_ade"]) <= 1e-9
+    parts = []
+    for s in range(0, n, 70):
+        acc = bboxpred.MultimodalAccumulator(k, t, k=3, miss_threshold=2.5)
+        acc.add(pred[s:s + 70], true[s:s + 70], probs[s:s + 70])
+        parts.append(pickle.dumps(acc))
+    merged = bboxpred.MultimodalAccumulator(k, t, k=3, miss_threshold=2.5)
+    for b in reversed(parts):
+        merged.merge(pickle.loads(b))
+    got = merged.result(per_step=True)
+    assert merged.count == n == got["count"]
+    for key in ("min_ade", "min_fde", "ade_of_min_fde", "miss_rate", "miss_rate_fde", "brier_min_fde"):
+        assert rel(got[key], one[key]) <= 1e-12, key
+    np.testing.assert_allclose(got["per_step"]["min_fde"], one["per_step"]["min_fde"], rtol=1e-12)
+    with pytest.raises(bboxpred.Error, match="differ"):
+        merged.merge(bboxpred.MultimodalAccumulator(k, t))
+    with pytest.raises(bboxpred.Error, match="itself"):
+        merged.merge(merged)
+    with pytest.raises(bboxpred.Error, match="needs probabilities to rank"):
+        merged.add(pred[:5], true[:5])
+    with pytest.raises(bboxpred.Error, match="no tracks"):
+        bboxpred.MultimodalAccumulator(k, t).result()
+    bad = bboxpred.MultimodalAccumulator.__new__(bboxpred.MultimodalAccumulator)
+    with pytest.raises(bboxpred.Error, match="pickled state"):
+        bad.__setstate__(pickle.dumps(merged)[:40])
+    with pytest.raises(TypeError, match="never initialised"):
+        bboxpred.MultimodalAccumulator.__new__(bboxpred.MultimodalAccumulator).result()

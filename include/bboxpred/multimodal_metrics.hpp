@@ -70,9 +70,11 @@ class MultimodalAccumulator {
            const Eigen::Ref<const TrackBatch<Scalar>>* probabilities = nullptr);
 
   void merge(const MultimodalAccumulator& o) {
+    // An accumulator without tracks yet (probabilities_ -1) takes the other's kind.
     if (o.K_ != K_ || o.T_ != T_ || o.options_.k != options_.k || o.options_.missThreshold != options_.missThreshold ||
-        o.probabilities_ != probabilities_)
+        (o.probabilities_ >= 0 && probabilities_ >= 0 && o.probabilities_ != probabilities_))
       throw Error("MultimodalAccumulator::merge: modes, horizon, options or probabilities differ");
+    if (probabilities_ < 0) probabilities_ = o.probabilities_;
     for (std::size_t i = 0; i < sums_.size(); ++i) sums_[i] += o.sums_[i];
     for (std::size_t t = 0; t < minAdeStep_.size(); ++t) minAdeStep_[t] += o.minAdeStep_[t], minFdeStep_[t] += o.minFdeStep_[t];
     count_ += o.count_;

@@ -11,6 +11,7 @@ library detects raises bboxpred.Error, a ValueError, with the library's message.
 from ._core import (
     Error,
     MetricsAccumulator,
+    MultimodalAccumulator,
     PVLSTM,
     Tracker,
     Workspace,
@@ -29,6 +30,7 @@ from ._core import (
 __all__ = [
     "Error",
     "MetricsAccumulator",
+    "MultimodalAccumulator",
     "PVLSTM",
     "Tracker",
     "Workspace",

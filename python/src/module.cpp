@@ -308,33 +308,9 @@ bboxpred::MetricsOptions metricsOptions(const std::optional<py::ssize_t>& batchM
   return o;
 }
 
-/// bboxpred.multimodal_metrics: pred [N, K, T, D], true [N, T, D], probabilities [N, K].
-py::dict multimodalDict(const py::object& pred, const py::object& truth, const py::object& probabilities,
-                        std::optional<py::ssize_t> k, double missThreshold, bool perStep) {
-  const py::array p = numeric(pred, "pred"), t = numeric(truth, "true");
-  if (p.ndim() != 4 || t.ndim() != 3 || p.shape(0) != t.shape(0) || p.shape(2) != t.shape(1) || p.shape(3) != t.shape(2) ||
-      (t.shape(2) != 6 && t.shape(2) != 4))
-    throw Error("multimodal_metrics: pred must be [N, K, T, D] and true [N, T, D] (D = 6 or 4), got " + shapeString(p) +
-                " and " + shapeString(t));
-  const py::ssize_t n = p.shape(0), modes = p.shape(1), T = p.shape(2), D = p.shape(3);
-  const CArray<double> pd = contiguous<double>(p, "pred"), td = contiguous<double>(t, "true");
-  bboxpred::MultimodalOptions o;
-  if (k) o.k = static_cast<Eigen::Index>(*k);
-  o.missThreshold = missThreshold;
-  bboxpred::MultimodalAccumulator<double> acc(modes, T, o);
-  const Eigen::Map<const bboxpred::TrackBatch<double>> pm(pd.data(), D, n * modes * T), tm(td.data(), D, n * T);
-  if (probabilities.is_none()) {
-    acc.add(pm, tm);
-  } else {
-    const py::array q = numeric(probabilities, "probabilities");
-    if (q.ndim() != 2 || q.shape(0) != n || q.shape(1) != modes)
-      throw Error("multimodal_metrics: probabilities must be [N, K] = [" + std::to_string(n) + ", " + std::to_string(modes) +
-                  "], got " + shapeString(q));
-    const CArray<double> qd = contiguous<double>(q, "probabilities");
-    const Eigen::Ref<const bboxpred::TrackBatch<double>> qm = Eigen::Map<const bboxpred::TrackBatch<double>>(qd.data(), modes, n);
-    acc.add(pm, tm, &qm);
-  }
-  const auto m = acc.finalize();
+// ---- multimodal metrics ---------------------------------------------------------------
+
+py::dict multimodalResult(const bboxpred::MultimodalMetrics& m, bool perStep) {
   py::dict d;
   d["min_ade"] = m.minAde;
   d["min_fde"] = m.minFde;
@@ -350,6 +326,86 @@ py::dict multimodalDict(const py::object& pred, const py::object& truth, const p
     d["per_step"] = ps;
   }
   return d;
+}
+
+/// A streaming bboxpred.multimodal_metrics: batches pred [n, K, T, D], true [n, T, D],
+/// probabilities [n, K]; mergeable and picklable like MetricsAccumulator.
+class Multimodal {
+ public:
+  Multimodal(py::ssize_t modes, py::ssize_t horizon, std::optional<py::ssize_t> k, double missThreshold) {
+    bboxpred::MultimodalOptions o;
+    if (k) o.k = static_cast<Eigen::Index>(*k);
+    o.missThreshold = missThreshold;
+    acc_.emplace(static_cast<Eigen::Index>(modes), static_cast<Eigen::Index>(horizon), o);
+  }
+  explicit Multimodal(bboxpred::MultimodalAccumulator<double> acc) : acc_(std::move(acc)) {}
+
+  void add(const py::object& pred, const py::object& truth, const py::object& probabilities) {
+    const py::array p = numeric(pred, "pred"), t = numeric(truth, "true");
+    if (p.ndim() != 4 || t.ndim() != 3 || p.shape(0) != t.shape(0) || p.shape(2) != t.shape(1) ||
+        p.shape(3) != t.shape(2) || (t.shape(2) != 6 && t.shape(2) != 4))
+      throw Error("multimodal_metrics: pred must be [N, K, T, D] and true [N, T, D] (D = 6 or 4), got " +
+                  shapeString(p) + " and " + shapeString(t));
+    const py::ssize_t n = p.shape(0), modes = p.shape(1), T = p.shape(2), D = p.shape(3);
+    const CArray<double> pd = contiguous<double>(p, "pred"), td = contiguous<double>(t, "true");
+    const Eigen::Map<const bboxpred::TrackBatch<double>> pm(pd.data(), D, n * modes * T), tm(td.data(), D, n * T);
+    std::optional<CArray<double>> qd;
+    if (!probabilities.is_none()) {
+      const py::array q = numeric(probabilities, "probabilities");
+      if (q.ndim() != 2 || q.shape(0) != n || q.shape(1) != modes)
+        throw Error("multimodal_metrics: probabilities must be [N, K] = [" + std::to_string(n) + ", " +
+                    std::to_string(modes) + "], got " + shapeString(q));
+      qd.emplace(contiguous<double>(q, "probabilities"));
+    }
+    py::gil_scoped_release release;
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!qd) return acc_->add(pm, tm);
+    const Eigen::Ref<const bboxpred::TrackBatch<double>> qm =
+        Eigen::Map<const bboxpred::TrackBatch<double>>(qd->data(), modes, n);
+    acc_->add(pm, tm, &qm);
+  }
+  void merge(Multimodal& other) {
+    if (&other == this) throw Error("MultimodalAccumulator.merge: cannot merge an accumulator into itself");
+    py::gil_scoped_release release;
+    std::scoped_lock lock(mutex_, other.mutex_);
+    acc_->merge(*other.acc_);
+  }
+  py::dict result(bool perStep) {
+    bboxpred::MultimodalMetrics m;
+    {
+      py::gil_scoped_release release;
+      std::lock_guard<std::mutex> lock(mutex_);
+      m = acc_->finalize();
+    }
+    return multimodalResult(m, perStep);
+  }
+  py::ssize_t count() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return py::ssize_t(acc_->count());
+  }
+  py::bytes state() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return py::bytes(bboxpred::saveAccumulator(*acc_));
+  }
+  static std::unique_ptr<Multimodal> fromState(const py::bytes& state) {
+    const std::string b = state.cast<std::string>();
+    return std::make_unique<Multimodal>(
+        bboxpred::loadMultimodalAccumulator<double>(b, "MultimodalAccumulator: pickled state"));
+  }
+
+ private:
+  std::optional<bboxpred::MultimodalAccumulator<double>> acc_;
+  std::mutex mutex_;
+};
+
+/// bboxpred.multimodal_metrics: pred [N, K, T, D], true [N, T, D], probabilities [N, K].
+py::dict multimodalDict(const py::object& pred, const py::object& truth, const py::object& probabilities,
+                        std::optional<py::ssize_t> k, double missThreshold, bool perStep) {
+  const py::array p = numeric(pred, "pred");
+  if (p.ndim() != 4) throw Error("multimodal_metrics: pred must be [N, K, T, D] (D = 6 or 4), got " + shapeString(p));
+  Multimodal acc(p.shape(1), p.shape(2), k, missThreshold);
+  acc.add(p, truth, probabilities);
+  return acc.result(perStep);
 }
 
 /// bboxpred.binary_metrics: scikit-learn's binary metrics of scores against 0 / 1 labels.
@@ -1353,6 +1409,18 @@ that mode)^2, probabilities as given, None without them), count; per_step=True a
 per_step['min_ade'] and ['min_fde'], the displacement curves of the min-ADE and min-FDE
 modes. A tie keeps the more probable (without probabilities: the lower) mode.
 docs/metrics.md has each definition and its source.)");
+  py::class_<Multimodal>(m, "MultimodalAccumulator",
+                         "Streams K-mode batches for multimodal_metrics(); mergeable (one per worker) and picklable.")
+      .def(py::init<py::ssize_t, py::ssize_t, std::optional<py::ssize_t>, double>(), py::arg("modes"), py::arg("horizon"),
+           py::kw_only(), py::arg("k") = py::none(), py::arg("miss_threshold") = 2.0,
+           "modes: K; horizon: T; k and miss_threshold as multimodal_metrics().")
+      .def("add", live(&Multimodal::add), py::arg("pred"), py::arg("true"), py::arg("probabilities") = py::none(),
+           "Adds pred [n, K, T, D] against true [n, T, D], with probabilities [n, K] (every batch or none).")
+      .def("merge", [](Live<Multimodal> self, Live<Multimodal> other) { self->merge(*other); }, py::arg("other"),
+           "Adds another accumulator's tracks (same K, T, k, miss_threshold and use of probabilities).")
+      .def("result", live(&Multimodal::result), py::arg("per_step") = false, "The dict of multimodal_metrics().")
+      .def_property_readonly("count", live(&Multimodal::count), "tracks added so far")
+      .def(py::pickle([](Live<Multimodal> self) { return self->state(); }, &Multimodal::fromState));
   m.def("binary_metrics", &binaryMetricsDict, py::arg("scores"), py::arg("labels"), py::arg("threshold") = 0.5,
         R"(Binary metrics of scores [N] against labels [N] (0 or 1), scikit-learn's definitions:
 auc (roc_auc_score; None with one class), average_precision (average_precision_score;
