@@ -84,6 +84,7 @@ std::set<Eigen::Index> parseRows(const std::string& text) {
 struct Track {
   Eigen::Index row = 0;
   Batch observed, truth, predicted;
+  Eigen::VectorXd lastStd;  // the std of the last predicted box (a calibrated source), or empty
   double ade = 0, fde = 0;
   bool crossing = false;  // predicted crossing probabilities: pCrossing, intention
   double pCrossing = 0;   // P(crossing) at the last predicted step
@@ -140,6 +141,8 @@ constexpr Style kStyles[] = {
     {"truth", "true future", R"(fill="none" stroke="#2f8132" stroke-width="0.8" stroke-opacity="0.8")"},
     {"predicted", "predicted", R"(fill="none" stroke="#c62828" stroke-width="0.8" stroke-dasharray="3 2")"},
 };
+/// The 1-std region of a calibrated prediction's last centre.
+constexpr const char* kStdStyle = R"(fill="#c62828" fill-opacity="0.12" stroke="#c62828" stroke-width="0.8")";
 
 /// How the boxes map to the page: two axes of the box vector, u to the right and v up
 /// (the bird's-eye view of 3D boxes, z forward) or down (the image plane of 2D boxes,
@@ -186,6 +189,12 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
           farthest = "row " + std::to_string(t.row) + ", " + kinds[k] + " box " + std::to_string(c);
         }
       }
+    }
+  for (const auto& t : tracks)  // the 1-std region of the last predicted centre
+    if (t.lastStd.size() && t.predicted.cols()) {
+      const Eigen::Index c = t.predicted.cols() - 1;
+      x0 = std::min(x0, t.predicted(p.u, c) - t.lastStd(p.u)), x1 = std::max(x1, t.predicted(p.u, c) + t.lastStd(p.u));
+      z0 = std::min(z0, t.predicted(p.v, c) - t.lastStd(p.v)), z1 = std::max(z1, t.predicted(p.v, c) + t.lastStd(p.v));
     }
   if (p.frame) {  // the whole image, and any box outside it
     x0 = std::min(x0, 0.0), x1 = std::max(x1, p.frame->width);
@@ -335,6 +344,13 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
            R"(" fill="none" stroke=")" + (k == 0 ? "#52606d" : k == 1 ? "#2f8132" : "#c62828") +
            R"(" stroke-width="2"/>)" "\n";
     }
+    if (t.lastStd.size() && t.predicted.cols()) {
+      const Eigen::Index c = t.predicted.cols() - 1;
+      s += R"(<ellipse class="std" data-std-u=")" + precise(t.lastStd(p.u)) + R"(" data-std-v=")" +
+           precise(t.lastStd(p.v)) + R"(" cx=")" + num(px(t.predicted(p.u, c))) + R"(" cy=")" +
+           num(py(t.predicted(p.v, c))) + R"(" rx=")" + num(t.lastStd(p.u) * scale) + R"(" ry=")" +
+           num(t.lastStd(p.v) * scale) + "\" " + kStdStyle + "/>\n";
+    }
     const Label& l = labels[std::size_t(&t - tracks.data())];
     const double ly = l.y;
     const std::string at = R"(" x=")" + num(l.x) + R"(" y=")";
@@ -372,13 +388,21 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
          kStyles[k].attrs + "/>\n";
     s += R"(<text x=")" + num(lx + 26) + R"(" y=")" + num(y + 11) + "\">" + kStyles[k].label + " boxes</text>\n";
   }
-  s += R"(<text x=")" + num(lx) + R"(" y=")" + num(top + 94) + "\">" + p.caption + "</text>\n";
+  const bool withStd = std::any_of(tracks.begin(), tracks.end(), [](const Track& t) { return t.lastStd.size() > 0; });
+  if (withStd) {
+    s += R"(<ellipse class="legend-key" cx=")" + num(lx + 9) + R"(" cy=")" + num(top + 10 + 24 * 3 + 6) +
+         R"(" rx="9" ry="6" )" + kStdStyle + "/>\n";
+    s += R"(<text x=")" + num(lx + 26) + R"(" y=")" + num(top + 10 + 24 * 3 + 11) +
+         "\">1 std of the last predicted centre</text>\n";
+  }
+  const double shift = withStd ? 24 : 0;  // the lines below move down by the std's key
+  s += R"(<text x=")" + num(lx) + R"(" y=")" + num(top + 94 + shift) + "\">" + p.caption + "</text>\n";
   if (p.frame)
-    s += R"(<text x=")" + num(lx) + R"(" y=")" + num(top + 110) + "\">frame " + metres(p.frame->width) + " x " +
+    s += R"(<text x=")" + num(lx) + R"(" y=")" + num(top + 110 + shift) + "\">frame " + metres(p.frame->width) + " x " +
          metres(p.frame->height) + " px</text>\n";
   s += "</g>\n";
   const double bar = niceStep(100 / scale);
-  const double by = top + 130 + (p.frame ? 16 : 0);
+  const double by = top + 130 + (p.frame ? 16 : 0) + shift;
   s += R"(<g class="scale"><line x1=")" + num(lx) + R"(" y1=")" + num(by) + R"(" x2=")" + num(lx + bar * scale) +
        R"(" y2=")" + num(by) + R"(" stroke="black" stroke-width="2" data-)" + (p.frame ? "px" : "metres") +
        R"(=")" + num(bar) + R"("/>)" + R"(<text x=")" + num(lx) + R"(" y=")" + num(by + 16) + "\">" + metres(bar) +
@@ -450,6 +474,12 @@ int plot(const PlotArgs& a) {
       t.observed = block.observed.middleCols(k * s.observe, s.observe);
       t.truth = block.truth.middleCols(k * s.horizon, s.horizon);
       t.predicted = pred.boxes.middleCols(k * s.horizon, s.horizon);
+      if (pred.std.cols() == block.n * s.horizon) {
+        t.lastStd = pred.std.col(k * s.horizon + s.horizon - 1);
+        if (!(t.lastStd.allFinite() && t.lastStd.minCoeff() > 0))
+          throw Error(source->where(input, block, k, PredictionSource::Part::std) + ", step " +
+                      std::to_string(s.horizon - 1) + ": predicted std is not a finite number > 0");
+      }
       if (!t.predicted.allFinite()) throw Error(source->where(input, block, k) + ": non-finite predicted box");
       // Every step's probabilities, as evaluate reads them (attributes are not drawn).
       const auto checkSteps = [&](const Batch& p, PredictionSource::Part part, const char* what) {

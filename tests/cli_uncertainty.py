@@ -198,3 +198,31 @@ def test_evaluate_refuses_bad_predicted_std(cli, tmp_path, value, message):
     assert "row 2" in r.stderr and "predicted_std" in r.stderr, r.stderr
     if value != "nan":
         assert message in r.stderr and "step 2" in r.stderr and "coordinate 1" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("fixture,dim", [(FIXTURE_3D, 6), (FIXTURE_2D, 4)])
+def test_plot_draws_the_last_steps_1_std_region(cli, tmp_path, fixture, dim):
+    import xml.etree.ElementTree as ET
+
+    observe, future = (4, 4) if dim == 6 else (16, 16)
+    weights, a, b = calibrated(tmp_path, fixture, future, dim, seed=4)
+    tracks = str(tmp_path / "tracks.csv")
+    obs = tracks_csv(tracks, 4, observe, future, dim, seed=2)
+    svg = str(tmp_path / "plot.svg")
+    r = run(cli, "plot", "--input", tracks, "--weights", weights, "--output", svg, "--rows", "0-2")
+    assert r.returncode == 0, r.stderr
+    root = ET.parse(svg).getroot()
+    ns = {"s": "http://www.w3.org/2000/svg"}
+    scale = float(root.get("data-scale"))
+    ellipses = root.findall(".//s:g[@class='track']/s:ellipse[@class='std']", ns)
+    assert len(ellipses) == 3
+    want = expected_std(obs[:3], a, b, future)[:, -1]  # [3, D]: the last step's
+    u, v = (0, 2) if dim == 6 else (0, 1)  # bird's-eye x, z; image x, y
+    for e, s in zip(ellipses, want):
+        assert float(e.get("data-std-u")) == pytest.approx(s[u], rel=1e-6)
+        assert float(e.get("data-std-v")) == pytest.approx(s[v], rel=1e-6)
+        assert float(e.get("rx")) == pytest.approx(s[u] * scale, abs=2e-3)
+    assert "1 std of the last predicted centre" in open(svg).read()
+    plain = str(tmp_path / "plain.svg")
+    assert run(cli, "plot", "--input", tracks, "--weights", fixture, "--output", plain).returncode == 0
+    assert "<ellipse" not in open(plain).read()
