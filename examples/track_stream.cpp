@@ -1,4 +1,4 @@
-// A tracker's frames into bboxpred::Tracker: the README's streaming example, compiled.
+// A tracker's frames into bboxpred::Tracker: docs/cpp-api.md's streaming example, compiled.
 // usage: track_stream [weights]   (default the shipped ETH/UCY model, fps 2.5)
 #include <bboxpred/tracker.hpp>
 

@@ -8,7 +8,7 @@
 #                 prediction), as the header-only library compiles it
 #   compiled      the same file with the definitions the bboxpred::compiled CMake
 #                 target gives its users (BBOXPRED_COMPILED, EIGEN_MAX_ALIGN_BYTES=64)
-# The target of compiled mode (README, docs/platforms.md): at most 3x `eigen`.
+# The target of compiled mode (docs/cpp-api.md, docs/platforms.md): at most 3x `eigen`.
 #
 # usage: scripts/compile_time.sh [--runs N] [--cxx COMPILER] [--flags "FLAGS"] [--out FILE]
 # Exit status 1 when compiled mode misses the 3x target.
@@ -86,7 +86,7 @@ mb() { awk -v k="$1" 'BEGIN { printf "%.0f", k / 1024 }'; }
   echo
   echo "Target: compiled mode at most 3x \`<Eigen/Core>\` alone: **$verdict** (${compiled_ratio}x)."
   echo
-  echo "Compiled mode (README, \"Compiled mode\") declares \`PVLSTM<float>\`, \`PVLSTM<double>\`,"
+  echo "Compiled mode (docs/cpp-api.md, \"Compiled mode\") declares \`PVLSTM<float>\`, \`PVLSTM<double>\`,"
   echo "\`MetricsAccumulator<float>\`, \`MetricsAccumulator<double>\` and \`evaluate()\` of a"
   echo "\`Prediction\` \`extern template\`, so the user's file instantiates none of the forward"
   echo "pass, and it does not include \`<nlohmann/json.hpp>\`: the JSON parsing of weights files"

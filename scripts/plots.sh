@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Draws each shipped model on a few pedestrians of its test set with `bboxpred plot`,
-# into docs/plots/<weights name>.svg (shown in the README and docs/results.md). The rows are
+# into docs/plots/<weights name>.svg (shown in docs/cli.md and docs/results.md). The rows are
 # chosen from the data, not by hand: the largest group of test rows that share a scene
 # and a first frame (pedestrians seen at the same time), up to 5 of them; for the JAAD
 # model (2D, drawn in the image plane) a crossing and two not-crossing pedestrians apart.
