@@ -6,6 +6,11 @@
 # scripts/loso_train.sh) come first: the baselines and each recipe's fold models on each
 # fold's test scene. The JAAD section (the 2D task, issue 12) evaluates the baselines and
 # the 2D PV-LSTM file(s) on the JAAD validation videos, pooled and with --batch-mean 100.
+# The last section, the shipped models' calibrated uncertainty (metadata `uncertainty`,
+# tools/calibrate_uncertainty.py), is read from those same evaluations of the shipped
+# files (their per-step within_1sigma / within_2sigma / mean_std) beside the
+# cross-validated validation coverage in each file's metadata; its one-line verdicts
+# also go to the Results block at the end of the uncertainty.md beside --md (docs/).
 #
 #   scripts/results.sh [options]
 #
@@ -25,6 +30,8 @@
 #   --loso-dir DIR        the leave-one-scene-out CSVs ethucy_loso_<scene>_test_8_12.csv,
 #                         default <samples>/ethucy
 #   --loso-hidden "H..."  the fold models' widths: <runs>/loso_<recipe>_<scene>_h<H>.safetensors
+#                         for the recipes A-E of the comparison and the later F, G
+#                         (scripts/loso_train.sh; F and G get a block of their own after it)
 #                         (default "128 512": every recipe at 128, rows at a further width
 #                         where its files exist); a missing fold model leaves its cell empty,
 #                         and a recipe with none of its fold models (a fresh clone) has no row. A model
@@ -65,9 +72,16 @@
 # Other:
 #   --loso-only           evaluate the leave-one-scene-out folds alone and replace only that
 #                         section of the existing report (tools/results_report.py
-#                         --splice-loso), for when the other sets' weights are not at hand
+#                         --splice-loso), for when the other sets' weights are not at hand;
+#                         a run with fold models of F or G only (none of A-E's) replaces
+#                         F and G's block and keeps the comparison block as it was
 #   --jaad-only           likewise for the JAAD section alone (tools/results_report.py
 #                         --splice-jaad): only the JAAD CSV and 2D weights are needed
+#   --uncertainty-only    likewise for the shipped models' uncertainty section alone
+#                         (tools/results_report.py --splice-uncertainty): evaluates only
+#                         the shipped PV-LSTM files, on the synthetic test sets and the JAAD
+#                         validation CSV (the ETH/UCY file has no held-out set), with the
+#                         commands a whole run uses
 #   --bboxpred BIN        default build/cli/bboxpred (not rebuilt here)
 #   --out-dir DIR         evaluate's JSON outputs, default build/results
 #   --md FILE             default docs/results.md (plots go beside it)
@@ -85,7 +99,7 @@ RUNS=${BBOXPRED_RUNS:-out/runs}
 ETHUCY_TEST= SYNTH15_TEST= SYNTH60_TEST=
 PVLSTM_ETHUCY=weights/previous/pvlstm_ethucy_8x12_temporal.safetensors
 SHIPPED_ETHUCY=weights/pvlstm_ethucy_8x12.safetensors
-LOSO_DIR= LOSO_HIDDEN="128 512" LOSO_ONLY=
+LOSO_DIR= LOSO_HIDDEN="128 512" LOSO_ONLY= UNCERTAINTY_ONLY=
 JAAD_VAL= PVLSTM_JAAD=weights/pvlstm_jaad_16x16.safetensors PVLSTM_JAAD_LR1E3= JAAD_ONLY=
 PVLSTM_SYNTH15=weights/pvlstm_synthetic_jta_15x15.safetensors
 PVLSTM_SYNTH60=weights/pvlstm_synthetic_jta_15x60.safetensors
@@ -102,6 +116,7 @@ while [ $# -gt 0 ]; do
     --loso-only) LOSO_ONLY=yes; shift; continue ;;
     --loso-dir) LOSO_DIR=${2:?$1 needs a directory} ;;
     --jaad-only) JAAD_ONLY=yes; shift; continue ;;
+    --uncertainty-only) UNCERTAINTY_ONLY=yes; shift; continue ;;
     --jaad-val) JAAD_VAL=${2:?$1 needs a file} ;;
     --pvlstm-jaad) PVLSTM_JAAD=${2:?$1 needs a file} ;;
     --pvlstm-jaad-lr1e-3) PVLSTM_JAAD_LR1E3=${2:?$1 needs a file} ;;
@@ -144,10 +159,13 @@ done
 : "${PVLSTM_EARLIER_SYNTH60:=$RUNS/pvlstm_synthetic_jta_15x60_budget50.safetensors}"
 PYTHON=${PYTHON:-/usr/bin/python3}
 export LC_ALL=C
-if [ -n "$LOSO_ONLY" ] && [ -n "$JAAD_ONLY" ]; then
-  echo "results.sh: --loso-only and --jaad-only each regenerate one section; run them one after the other" >&2
-  exit 2
-fi
+# The verdicts go to the uncertainty.md beside the report, when there is one (docs/).
+UNCERTAINTY_DOC=
+[ ! -f "$(dirname "$MD")/uncertainty.md" ] || UNCERTAINTY_DOC="--uncertainty-doc $(dirname "$MD")/uncertainty.md"
+case "$LOSO_ONLY$JAAD_ONLY$UNCERTAINTY_ONLY" in yesyes*)
+  echo "results.sh: --loso-only, --jaad-only and --uncertainty-only each regenerate one section; run them one after the other" >&2
+  exit 2 ;;
+esac
 
 if [ ! -x "$BBOXPRED" ]; then
   echo "results.sh: no bboxpred binary at $BBOXPRED; build it with" >&2
@@ -170,17 +188,17 @@ SYNTH15_MAKE="/usr/bin/python3 tools/synth_jta.py --out-dir $(dirname "$SYNTH15_
 SYNTH60_MAKE="/usr/bin/python3 tools/synth_jta.py --out-dir $(dirname "$SYNTH60_TEST") --observe 15 --predict 60 --stride 10 --seed 0"
 LOSO_MAKE="/usr/bin/python3 tools/ethucy_to_csv.py --protocol loso --data-dir ${BBOXPRED_DATA:-<datasets>}/ethucy --out-dir $LOSO_DIR --observe 8 --predict 12"
 JAAD_MAKE="/usr/bin/python3 tools/jaad_to_csv.py --data-dir ${BBOXPRED_DATA:-<datasets>}/jaad --out-dir $(dirname "$JAAD_VAL") --input 16 --output 16 --stride 16"
-# One section alone (--loso-only, --jaad-only) needs only its own data.
+# One section alone (--loso-only, --jaad-only, --uncertainty-only) needs only its own data.
 ALL=yes
-[ -z "$LOSO_ONLY$JAAD_ONLY" ] || ALL=
+[ -z "$LOSO_ONLY$JAAD_ONLY$UNCERTAINTY_ONLY" ] || ALL=
 [ -z "$ALL" ] || need_data "$ETHUCY_TEST" "$ETHUCY_MAKE" "ethucy_{train,val,test}_8_12.csv"
-if [ -z "$JAAD_ONLY" ]; then
+if [ -z "$JAAD_ONLY$UNCERTAINTY_ONLY" ]; then
   for scene in eth hotel univ zara1; do
     need_data "$LOSO_DIR/ethucy_loso_${scene}_test_8_12.csv" "$LOSO_MAKE" "ethucy_loso_<scene>_{train,val,test}_8_12.csv"
   done
 fi
-[ -z "$ALL" ] || need_data "$SYNTH15_TEST" "$SYNTH15_MAKE" "synth_jta_{train,val,test}_15_15_5.csv"
-[ -z "$ALL$JAAD_ONLY" ] || need_data "$JAAD_VAL" "$JAAD_MAKE" "jaad_{train,val}_16_16_16.csv"
+[ -z "$ALL$UNCERTAINTY_ONLY" ] || need_data "$SYNTH15_TEST" "$SYNTH15_MAKE" "synth_jta_{train,val,test}_15_15_5.csv"
+[ -z "$ALL$JAAD_ONLY$UNCERTAINTY_ONLY" ] || need_data "$JAAD_VAL" "$JAAD_MAKE" "jaad_{train,val}_16_16_16.csv"
 
 STARTED=$(date -u +%Y-%m-%dT%H:%M:%SZ)
 REVISION="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)$( [ -z "$(git status --porcelain 2>/dev/null)" ] || echo ' + uncommitted changes')"
@@ -245,6 +263,20 @@ jaad_section() {
     echo "== jaad_16x16 / pvlstm-lr1e-3: no weights file at $PVLSTM_JAAD_LR1E3 yet, row left out"
   fi
 }
+# The shipped files alone, with the commands a whole run gives them: their sigma's coverage.
+if [ -n "$UNCERTAINTY_ONLY" ]; then
+  model synth_15x15 pvlstm "$SYNTH15_TEST" "$PVLSTM_SYNTH15"
+  if [ -f "$PVLSTM_SYNTH60" ]; then
+    need_data "$SYNTH60_TEST" "$SYNTH60_MAKE" "synth_jta_{train,val,test}_15_60_10.csv"
+    model synth_15x60 pvlstm "$SYNTH60_TEST" "$PVLSTM_SYNTH60"
+  fi
+  if [ -f "$PVLSTM_JAAD" ]; then
+    run_evaluate jaad_16x16 pvlstm "$BBOXPRED evaluate --input $JAAD_VAL --weights $PVLSTM_JAAD --json --per-step"
+  fi
+  BBOXPRED_SAMPLES=$SAMPLES BBOXPRED_RUNS=$RUNS "$PYTHON" tools/results_report.py --manifest "$MANIFEST" --md "$MD" \
+    --command "$COMMAND" --started "$STARTED" --revision "$REVISION" --splice-uncertainty $UNCERTAINTY_DOC
+  exit 0
+fi
 if [ -n "$JAAD_ONLY" ]; then
   jaad_section
   BBOXPRED_SAMPLES=$SAMPLES BBOXPRED_RUNS=$RUNS "$PYTHON" tools/results_report.py --manifest "$MANIFEST" --md "$MD" \
@@ -264,7 +296,8 @@ for scene in eth hotel univ zara1; do
   evaluate "loso_$scene" constant-velocity "$input" "--baseline constant-velocity"
   first=yes
   for hidden in $LOSO_HIDDEN; do
-    for recipe in absolute last_observed last_observed_aug absolute_aug last_observed_aug_patient; do
+    for recipe in absolute last_observed last_observed_aug absolute_aug last_observed_aug_patient \
+        last_observed_aug_scale last_observed_aug_scale_wide; do
       w=$RUNS/loso_${recipe}_${scene}_h${hidden}.safetensors
       # The first width's rows are loso-<recipe>, a further width's loso-<recipe>-h<H>.
       name=loso-$recipe
@@ -309,4 +342,4 @@ BBOXPRED_SAMPLES=$SAMPLES scripts/plots.sh --bboxpred "$BBOXPRED"
 
 # The report shows paths under the roots relative to them ($BBOXPRED_SAMPLES/...).
 BBOXPRED_SAMPLES=$SAMPLES BBOXPRED_RUNS=$RUNS "$PYTHON" tools/results_report.py --manifest "$MANIFEST" --md "$MD" --command "$COMMAND" \
-  --started "$STARTED" --revision "$REVISION" --shipped-ethucy "$SHIPPED_ETHUCY"
+  --started "$STARTED" --revision "$REVISION" --shipped-ethucy "$SHIPPED_ETHUCY" $UNCERTAINTY_DOC

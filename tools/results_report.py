@@ -24,6 +24,20 @@ The majority-class figures come from the CSV's crossing_true / label columns; a
 PV-LSTM's pooled figures are checked against train.py's own validation of the same
 file (its `training` metadata, best epoch), and a disagreement is refused.
 
+The leave-one-scene-out recipes trained after the comparison (LOSO_LATER: F and G of
+scripts/loso_train.sh) have a block of their own after it (LOSO_LATER_BEGIN / END), so
+that --splice-loso with their fold models alone (the earlier recipes' not at hand)
+replaces that block and keeps the comparison as it was.
+
+The shipped models' calibrated uncertainty (metadata `uncertainty`, written by
+tools/calibrate_uncertainty.py) has the last section before the paper's (UNC_BEGIN /
+UNC_END; --splice-uncertainty replaces only it, scripts/results.sh --uncertainty-only):
+per weights/*.safetensors file, the cross-validated validation coverage and widths its
+metadata holds, and the per-step within_1sigma / within_2sigma / mean_std and the NLLs of
+the manifest's pooled evaluation of that file, judged against calibrate_uncertainty's
+bands (BAND1, BAND2) and said to be held out or not (the CSV sigma was fitted on, the
+network's own splits).
+
 Paths in the report never name the machine that ran it (issue 16, shown_path): a path
 in the repository is shown relative to its root, one under the directory an
 environment variable of ROOT_DEFAULTS names (scripts/results.sh sets BBOXPRED_SAMPLES
@@ -39,8 +53,10 @@ import argparse
 import csv
 import datetime as dt
 import functools
+import glob
 import hashlib
 import json
+import math
 import os
 import re
 import sys
@@ -49,6 +65,7 @@ from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns  # noqa: E402
+from calibrate_uncertainty import BAND1 as UNC_BAND1, BAND2 as UNC_BAND2  # noqa: E402
 from safetensors_io import read_header  # noqa: E402
 
 
@@ -171,8 +188,23 @@ LOSO_RECIPES: dict[str, tuple[str, dict[str, Any]]] = {
     "absolute_aug": ("D: absolute frame + rotation / reflection / shift (`--augment --augment-reflect`)",
                      {"input_frame": "absolute", "augment": True}),
     "last_observed_aug_patient": ("E: C with `--early-stop 15` (train.py's default patience)",
-                                  {"input_frame": "last_observed", "augment": True, "early_stop": 15}),
+                                  {"input_frame": "last_observed", "augment": True, "early_stop": 15,
+                                   "augment_scale": False}),
 }
+# Recipes trained after the comparison above was generated (issue 31, scripts/loso_train.sh
+# options F and G): their own block (LOSO_LATER_BEGIN / END) after the comparison's, so a
+# run that has their fold models but not the earlier recipes' (scripts/results.sh
+# --loso-only on another machine) adds them without dropping the earlier rows.
+LOSO_LATER: dict[str, tuple[str, dict[str, Any]]] = {
+    "last_observed_aug_scale": ("F: E + scale augmentation (`--augment-scale 0.2`: each track's ground "
+                                "displacements and box sizes scaled by a factor in [0.8, 1.2])",
+                                {"input_frame": "last_observed", "augment": True, "early_stop": 15,
+                                 "augment_scale": 0.2}),
+    "last_observed_aug_scale_wide": ("G: F with `--augment-scale 0.5` (factors in [0.5, 1.5])",
+                                     {"input_frame": "last_observed", "augment": True, "early_stop": 15,
+                                      "augment_scale": 0.5}),
+}
+ALL_LOSO_RECIPES = {**LOSO_RECIPES, **LOSO_LATER}
 LOSO_BASELINES = ("zero-velocity", "constant-velocity")
 # bboxpred and train.py evaluate the same float32 model: they agree to rounding.
 LOSO_AGREEMENT = 1e-3
@@ -591,14 +623,14 @@ def loso_model(model: str) -> tuple[str, int | None] | None:
         return None
     rest = model[5:]
     recipe, sep, width = rest.rpartition("-h")
-    if sep and width.isdigit() and recipe in LOSO_RECIPES:
+    if sep and width.isdigit() and recipe in ALL_LOSO_RECIPES:
         return recipe, int(width)
-    return (rest, None) if rest in LOSO_RECIPES else None
+    return (rest, None) if rest in ALL_LOSO_RECIPES else None
 
 
 def loso_recipe_of(t: dict[str, Any]) -> str | None:
-    """The LOSO_RECIPES name of a training summary (train.py metadata), if any."""
-    for name, (_, opts) in LOSO_RECIPES.items():
+    """The LOSO_RECIPES (or LOSO_LATER) name of a training summary (train.py metadata), if any."""
+    for name, (_, opts) in ALL_LOSO_RECIPES.items():
         if all(t.get(k, "absolute" if k == "input_frame" else False) == v for k, v in opts.items()):
             return name
     return None
@@ -608,20 +640,30 @@ def mean(values: list[float]) -> float:
     return sum(values) / len(values)
 
 
-def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[str]:
-    """The leave-one-scene-out tables: per fold and mean, every recipe beside the baselines."""
+def has_loso_recipes(sets: dict[str, dict[str, Row]], recipes: dict[str, Any]) -> bool:
+    """Whether the loso_<scene> sets hold a fold model of one of these recipes."""
+    return any((lm := loso_model(m)) and lm[0] in recipes and r.status in ("ok", "torch")
+               for k, rows in sets.items() if k.startswith("loso_") for m, r in rows.items())
+
+
+def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bool = False) -> list[str]:
+    """The leave-one-scene-out tables: per fold and mean, every recipe beside the baselines.
+    later: those of the LOSO_LATER recipes alone (the block after the comparison's), with
+    their verdict against constant velocity and, when its folds are in the sets too, recipe E."""
+    recipe_set = LOSO_LATER if later else LOSO_RECIPES
     folds = [s for s in LOSO_SCENES if f"loso_{s}" in sets]
-    if not folds:
+    if not folds or (later and not has_loso_recipes(sets, LOSO_LATER)):
         return []
     rows_of = {s: sets[f"loso_{s}"] for s in folds}
-    extra = sorted({m for rows in rows_of.values() for m in rows if (lm := loso_model(m)) and lm[1]},
-                   key=lambda m: (list(LOSO_RECIPES).index(loso_model(m)[0]), loso_model(m)[1]))
-    models = [*LOSO_BASELINES, *(f"loso-{r}" for r in LOSO_RECIPES), *extra]
+    extra = sorted({m for rows in rows_of.values() for m in rows
+                    if (lm := loso_model(m)) and lm[1] and lm[0] in recipe_set},
+                   key=lambda m: (list(recipe_set).index(loso_model(m)[0]), loso_model(m)[1]))
+    models = [*LOSO_BASELINES, *(f"loso-{r}" for r in recipe_set), *extra]
     names = {"zero-velocity": "Zero-Vel", "constant-velocity": "Constant velocity",
-             **{f"loso-{r}": f"PV-LSTM {label_}" for r, (label_, _) in LOSO_RECIPES.items()}}
+             **{f"loso-{r}": f"PV-LSTM {label_}" for r, (label_, _) in ALL_LOSO_RECIPES.items()}}
     for m in extra:
         recipe, width = loso_model(m)
-        label_ = LOSO_RECIPES[recipe][0]
+        label_ = recipe_set[recipe][0]
         head, _, tail = label_.partition(":")
         names[m] = f"PV-LSTM {head} at H = {width}:{tail}"
 
@@ -659,14 +701,23 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
                 checked += 1
                 worst = max(worst, diff)
 
-    lines = ["## ETH/UCY, leave one scene out, observe 8 / predict 12 (3.2 s / 4.8 s at 2.5 fps)", "",
-             "Each provided scene is in turn the test scene of a fold, and the model of that fold never saw it: "
-             "`tools/ethucy_to_csv.py --protocol loso` puts every window of the test scene's files in the fold's "
-             "test set and splits the other scenes' pedestrians, whole, into train and val (a hashed 10 % of the "
-             "pedestrians in val). Windows, lifting and labels are those of the temporal split. The provided data "
-             "holds four of the five standard ETH/UCY scenes (ZARA2 is withheld), hence four folds; a mean is the "
-             "plain mean of the folds' figures (each fold weighs the same, whatever its size). Test sets: "
-             + ", ".join(f"{s} `{shown_path(counts[s][1])}` ({counts[s][0]} samples)" for s in folds) + ".", ""]
+    test_sets = ", ".join(f"{s} `{shown_path(counts[s][1])}` ({counts[s][0]} samples)" for s in folds)
+    if later:
+        lines = ["## ETH/UCY, leave one scene out: the later recipes " + " and ".join(
+                     r[0].split(":")[0] for r in LOSO_LATER.values()) + " (issue 31)", "",
+                 "The folds, baselines and fold recipe of the section above (H = 128, selected on val ADE, "
+                 "`scripts/loso_train.sh`), for the recipes trained after it: recipe E with the scale augmentation "
+                 "(`train.py --augment-scale`), which scales each training track's ground displacements and box "
+                 f"sizes and so widens the range of speeds the model sees. Test sets: {test_sets}.", ""]
+    else:
+        lines = ["## ETH/UCY, leave one scene out, observe 8 / predict 12 (3.2 s / 4.8 s at 2.5 fps)", "",
+                 "Each provided scene is in turn the test scene of a fold, and the model of that fold never saw it: "
+                 "`tools/ethucy_to_csv.py --protocol loso` puts every window of the test scene's files in the fold's "
+                 "test set and splits the other scenes' pedestrians, whole, into train and val (a hashed 10 % of the "
+                 "pedestrians in val). Windows, lifting and labels are those of the temporal split. The provided data "
+                 "holds four of the five standard ETH/UCY scenes (ZARA2 is withheld), hence four folds; a mean is the "
+                 f"plain mean of the folds' figures (each fold weighs the same, whatever its size). Test sets: {test_sets}.",
+                 ""]
     lines += ["Mean over the folds:", "",
               "| model | ADE (m) | FDE (m) | AIOU | FIOU | ADE vs CV | FDE vs CV |",
               "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
@@ -721,15 +772,20 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
                          f"{t.get('train_samples')} / {t.get('val_samples')} | {t.get('epochs')} ({t.get('best_epoch')}) | "
                          f"{t.get('stop_reason')} | {t.get('train_minutes')} | {src} |")
     lines.append("")
+    agreement = (f"Fold models evaluated by `bboxpred evaluate` agree with train.py's own test evaluation to "
+                 f"{worst:.1e} or better ({checked} checked).") if checked else ""
+    if later:
+        return (lines + ([agreement, ""] if agreement else [])
+                + loso_later_verdict(folds, complete, present, means, names, ok)
+                + loso_commands(rows_of, folds, present, names))
     lines.append("Stopped by `early_stop`: the validation ADE had not improved for `--early-stop` epochs (converged "
                  "on val); `time_budget`: the run's `--max-minutes` ended it first, so that fold could improve with "
                  "more time. The fold models are the network as the paper defines it; the recipes are compared at "
                  f"a smaller width than the shipped H = 512 (widths here: H = "
                  f"{', '.join(sorted((h for h in hidden_sizes if h), key=int))}; rows 'at H = N' are a recipe's folds "
                  "at a further width), to fit the comparison on two cores (`scripts/loso_train.sh`).")
-    if checked:
-        lines.append(f"Fold models evaluated by `bboxpred evaluate` agree with train.py's own test evaluation to "
-                     f"{worst:.1e} or better ({checked} checked).")
+    if agreement:
+        lines.append(agreement)
     lines.append("")
 
     # The choice: by the mean over the folds, never by one test scene.
@@ -794,7 +850,12 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
     verdict_lines.append("One training run per fold and recipe (seed " + "; ".join(
         f"{k.removeprefix('PV-LSTM ')} {', '.join(str(x) for x in v)}" for k, v in seeds.items())
         + ", as `scripts/loso_train.sh` says why), no confidence intervals.")
-    lines += [" ".join(verdict_lines), "", "Commands:", "", "```sh"]
+    return lines + [" ".join(verdict_lines), ""] + loso_commands(rows_of, folds, present, names)
+
+
+def loso_commands(rows_of: dict[str, dict[str, Row]], folds: list[str], present: list[str],
+                  names: dict[str, str]) -> list[str]:
+    lines = ["Commands:", "", "```sh"]
     for s in folds:
         for m in present:
             r = rows_of[s].get(m)
@@ -803,8 +864,45 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None) -> list[s
             elif r is not None and r.status == "torch":
                 lines.append(f"# {names[m].split(':')[0]}, {s}: train.py's test evaluation, from "
                              f"{shown_path(r.path)}'s metadata (this bboxpred does not apply its input_frame)")
-    lines += ["```", ""]
-    return lines
+    return lines + ["```", ""]
+
+
+def loso_later_verdict(folds: list[str], complete: list[str], present: list[str], means: dict[str, dict[str, float]],
+                       names: dict[str, str], ok: Any) -> list[str]:
+    """The later recipes against constant velocity (the issue's target) and, when its folds
+    were evaluated by the same run, against recipe E (the shipped recipe)."""
+    cv = means.get("constant-velocity")
+    out = []
+    for m in (m for m in complete if m not in LOSO_BASELINES):
+        name = names[m].split(":")[0]
+        wins = [k.upper() for k in ("ade", "fde") if cv and means[m][k] < cv[k]]
+        said = ("beats constant velocity on the mean ADE and FDE: the target is met" if len(wins) == 2 else
+                f"beats constant velocity on the mean {wins[0]} but not {'FDE' if wins[0] == 'ADE' else 'ADE'}"
+                if wins else "does not beat constant velocity on the mean ADE or FDE")
+        per = [s for s in folds if ok(m, s).result["ade"] < ok("constant-velocity", s).result["ade"]]
+        stops = sorted({str(training(weights_of(ok(m, s)) or ok(m, s).path).get("stop_reason")) for s in folds})
+        out.append(f"**{name} {said}** (ADE {fmt(means[m]['ade'])} vs {fmt(cv['ade'])}, FDE {fmt(means[m]['fde'])} vs "
+                   f"{fmt(cv['fde'])}; AIOU {fmt(means[m]['aiou'])} vs {fmt(cv['aiou'])}, FIOU {fmt(means[m]['fiou'])} "
+                   f"vs {fmt(cv['fiou'])}); it beats constant velocity's ADE on {len(per)} of {len(folds)} folds"
+                   + (f" ({', '.join(per)})" if per else "") + f"; its folds stopped by {', '.join(stops)}.")
+        e = "loso-last_observed_aug_patient"
+        if e in means:
+            d = {k: means[m][k] - means[e][k] for k in ("ade", "fde")}
+            out.append(f"Against recipe E (same run): mean ADE {fmt(means[m]['ade'])} vs {fmt(means[e]['ade'])} "
+                       f"({d['ade']:+.4f}), FDE {fmt(means[m]['fde'])} vs {fmt(means[e]['fde'])} ({d['fde']:+.4f}).")
+    for m in (m for m in present if m not in complete and m not in LOSO_BASELINES):
+        out.append(f"{names[m].split(':')[0]} has no fold model for "
+                   f"{', '.join(s for s in folds if not ok(m, s))}: no mean, no verdict.")
+    if "loso-last_observed_aug_patient" not in means:
+        out.append("Recipe E's folds (the shipped recipe) were not evaluated by this run: compare with its row in "
+                   "the section above, which a run that had the earlier recipes' fold models generated.")
+    seeds = {names[m].split(':')[0]: sorted({training(weights_of(ok(m, s)) or ok(m, s).path).get("seed")
+                                             for s in folds if ok(m, s)}, key=str)
+             for m in present if m not in LOSO_BASELINES}
+    out.append("One training run per fold and recipe (seed " + "; ".join(
+        f"{k.removeprefix('PV-LSTM ')} {', '.join(str(x) for x in v)}" for k, v in seeds.items())
+        + "), no confidence intervals.")
+    return [" ".join(out), ""]
 
 
 def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str, revision: str,
@@ -830,6 +928,9 @@ def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str,
         lines.append("")
     if loso:
         lines += [LOSO_BEGIN, *loso_section(loso, shipped_ethucy), LOSO_END, ""]
+        later = loso_section(loso, shipped_ethucy, later=True)
+        if later:
+            lines += [LOSO_LATER_BEGIN, *later, LOSO_LATER_END, ""]
     for key, rows in sets.items():
         if not any(r.status == "ok" for r in rows.values()):
             continue
@@ -839,37 +940,62 @@ def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str,
                              plot_dir)
     if jaad:
         lines += [JAAD_BEGIN, *jaad_section(jaad, plot_dir), JAAD_END, ""]
+    uncertainty = uncertainty_section({**sets, **jaad}, plot_dir)
+    if uncertainty:
+        lines += [UNC_BEGIN, *uncertainty, UNC_END, ""]
     lines += paper_section()
     return lines
 
 
 LOSO_BEGIN, LOSO_END = "<!-- loso:begin -->", "<!-- loso:end -->"
+LOSO_LATER_BEGIN, LOSO_LATER_END = "<!-- loso-later:begin -->", "<!-- loso-later:end -->"
 
 
 def splice_loso(md: str, sets: dict[str, dict[str, Row]], command: str, started: str, revision: str,
                 shipped: str | None, previous: str | None) -> list[str]:
-    """The existing report with only its leave-one-scene-out block replaced (inserted
+    """The existing report with only its leave-one-scene-out blocks replaced (inserted
     before the first section when it has none): for a run that evaluated the folds
-    alone, whose other sections' inputs are not at hand."""
+    alone, whose other sections' inputs are not at hand. The comparison block (LOSO_RECIPES)
+    is kept as it was when the run has fold models of the LOSO_LATER recipes only (the
+    earlier recipes' are not at hand), and the later block is replaced only when the run
+    has theirs."""
     with open(md) as f:
         text = f.read().rstrip("\n").split("\n")
-    block = [LOSO_BEGIN]
-    section = loso_section({k: v for k, v in sets.items() if k.startswith("loso_")}, shipped)
-    if not section:
-        raise SystemExit("--splice-loso: the manifest has no loso_<scene> set")
-    block += section[:1] + ["", f"This section was generated by `{shown_command(command)}` on {started} "
-                            f"(revision {revision}), which evaluated the leave-one-scene-out folds only; the "
-                            "sections below are of the run the header names."]
-    if previous and os.path.isfile(previous):
-        block[-1] += (f" The ETH/UCY temporal-split section below is the history of the model shipped before this "
-                      f"protocol: the file it names, sha256 `{sha256(previous)[:16]}…`, is now "
-                      f"`{shown_path(previous)}`.")
-    block += section[1:] + [LOSO_END]
-    if LOSO_BEGIN in text and LOSO_END in text:
-        i, j = text.index(LOSO_BEGIN), text.index(LOSO_END)
-        return text[:i] + block + text[j + 1:]
-    first = next((i for i, line in enumerate(text) if line.startswith("## ")), len(text))
-    return text[:first] + block + [""] + text[first:]
+    loso = {k: v for k, v in sets.items() if k.startswith("loso_")}
+    note = (f"This section was generated by `{shown_command(command)}` on {started} (revision {revision}), which "
+            "evaluated the leave-one-scene-out folds only; the sections below are of the run the header names.")
+    if has_loso_recipes(loso, LOSO_RECIPES) or not has_loso_recipes(loso, LOSO_LATER):
+        section = loso_section(loso, shipped)
+        if not section:
+            raise SystemExit("--splice-loso: the manifest has no loso_<scene> set")
+        block = [LOSO_BEGIN, *section[:1], "", note]
+        if previous and os.path.isfile(previous):
+            block[-1] += (f" The ETH/UCY temporal-split section below is the history of the model shipped before "
+                          f"this protocol: the file it names, sha256 `{sha256(previous)[:16]}…`, is now "
+                          f"`{shown_path(previous)}`.")
+        block += section[1:] + [LOSO_END]
+        if LOSO_BEGIN in text and LOSO_END in text:
+            i, j = text.index(LOSO_BEGIN), text.index(LOSO_END)
+            text = text[:i] + block + text[j + 1:]
+        else:
+            first = next((i for i, line in enumerate(text) if line.startswith("## ")), len(text))
+            text = text[:first] + block + [""] + text[first:]
+    else:
+        print("--splice-loso: no fold model of the recipes " + ", ".join(r[0].split(":")[0] for r in LOSO_RECIPES.values())
+              + " in this run; their comparison block is kept as it was", file=sys.stderr)
+    later = loso_section(loso, shipped, later=True)
+    if later:
+        block = [LOSO_LATER_BEGIN, *later[:1], "", note, *later[1:], LOSO_LATER_END]
+        if LOSO_LATER_BEGIN in text and LOSO_LATER_END in text:
+            i, j = text.index(LOSO_LATER_BEGIN), text.index(LOSO_LATER_END)
+            text = text[:i] + block + text[j + 1:]
+        elif LOSO_END in text:
+            j = text.index(LOSO_END) + 1
+            text = text[:j] + [""] + block + text[j:]
+        else:
+            first = next((i for i, line in enumerate(text) if line.startswith("## ")), len(text))
+            text = text[:first] + block + [""] + text[first:]
+    return text
 
 
 def short_float(v: float) -> str:
@@ -1266,6 +1392,433 @@ def splice_jaad(md: str, sets: dict[str, dict[str, Row]], command: str, started:
     return text[:at] + block + [""] + text[at:]
 
 
+# --- Calibrated uncertainty (metadata `uncertainty`, tools/calibrate_uncertainty.py) ---
+# The targets are calibrate_uncertainty's (UNC_BAND1, UNC_BAND2): per future step, the
+# share of true coordinates within +-1 sigma in BAND1 and within +-2 sigma at least BAND2.
+UNC_BEGIN, UNC_END = "<!-- uncertainty:begin -->", "<!-- uncertainty:end -->"
+# The Results block results_report writes at the end of docs/uncertainty.md (--uncertainty-doc).
+UNC_DOC_BEGIN, UNC_DOC_END = "<!-- results:begin -->", "<!-- results:end -->"
+# Under a Laplace of standard deviation sigma (scale sigma / sqrt 2): P(|r| <= k sigma) = 1 - exp(-k sqrt 2).
+LAPLACE_WITHIN = {1: 1 - math.exp(-math.sqrt(2)), 2: 1 - math.exp(-2 * math.sqrt(2))}
+UNC_EVERY_STEP = 16  # horizons up to this long are tabulated step by step, longer ones at unc_steps()
+
+
+def uncertainty_meta(path: str) -> dict[str, Any] | None:
+    """A weights file's parsed `uncertainty` metadata, or None without one."""
+    raw = read_header(path)[1].get("uncertainty")
+    return json.loads(raw) if raw else None
+
+
+def in_bands(s1: float, s2: float) -> bool:
+    return UNC_BAND1[0] <= s1 <= UNC_BAND1[1] and s2 >= UNC_BAND2
+
+
+def band_misses(s1: list[float], s2: list[float]) -> list[int]:
+    """The (1-based) steps whose coverage misses a band."""
+    return [h + 1 for h, (a, b) in enumerate(zip(s1, s2)) if not in_bands(a, b)]
+
+
+def unc_steps(horizon: int) -> list[int]:
+    """The steps a table shows: every one up to UNC_EVERY_STEP, else a few and every 10th."""
+    if horizon <= UNC_EVERY_STEP:
+        return list(range(1, horizon + 1))
+    steps = [1, 2, 3, 5, *range(10, horizon + 1, 10)]
+    return steps if steps[-1] == horizon else [*steps, horizon]
+
+
+def span(values: list[float], digits: int = 3) -> str:
+    return f"{min(values):.{digits}f}–{max(values):.{digits}f}"
+
+
+def sig(v: float) -> str:
+    """A standard deviation, 4 significant digits."""
+    return f"{v:.4g}"
+
+
+def unc_units(path: str) -> str:
+    return "px" if read_header(path)[1].get("task", "").startswith("2D_") else "m"
+
+
+def distribution_text(name: str) -> str:
+    if name == "laplace":
+        return (f"the standard deviation of a **Laplace** distribution of the residual (true − predicted coordinate), "
+                f"of scale σ/√2: under it ±1σ holds {100 * LAPLACE_WITHIN[1]:.1f} % and ±2σ {100 * LAPLACE_WITHIN[2]:.1f} %")
+    return f"the standard deviation of a `{name}` distribution of the residual"
+
+
+def bands_text() -> str:
+    return f"±1σ in {UNC_BAND1[0]:.2f}–{UNC_BAND1[1]:.2f}, ±2σ ≥ {UNC_BAND2:.2f}"
+
+
+def bands_verdict(s1: list[float], s2: list[float]) -> str:
+    misses = band_misses(s1, s2)
+    n = len(s1)
+    if not misses:
+        return f"both bands met at every step ({n} of {n}; ±1σ {span(s1)}, ±2σ {span(s2)})"
+    shown = "; ".join(f"step {k}: ±1σ {s1[k - 1]:.3f}, ±2σ {s2[k - 1]:.3f}" for k in misses[:6])
+    return (f"bands missed at {len(misses)} of {n} steps ({step_ranges(misses)}; {shown}"
+            + ("; …" if len(misses) > 6 else "") + f"; over the steps ±1σ {span(s1)}, ±2σ {span(s2)})")
+
+
+def sharpness_verdict(affine: list[float], constant: list[float]) -> str:
+    """Whether the affine sigma is narrower than the constant per-step one (same rule, b = 0)."""
+    ratio = [a / c for a, c in zip(affine, constant)]
+    overall = sum(affine) / sum(constant)
+    worse = [h + 1 for h, r in enumerate(ratio) if r >= 1]
+    n = len(ratio)
+    head = (f"sharper than the constant per-step σ: mean σ {100 * (1 - overall):.1f} % smaller over all steps"
+            if overall < 1 else
+            f"not sharper than the constant per-step σ: mean σ {100 * (overall - 1):.1f} % larger over all steps")
+    if not worse:
+        return head + f", smaller at every step (affine / constant {span(ratio)})"
+    return (head + f", smaller at {n - len(worse)} of {n} steps (not at step{'s' if len(worse) > 1 else ''} "
+            f"{step_ranges(worse)}, by at most {100 * (max(ratio) - 1):.1f} %)")
+
+
+def cv_figures(u: dict[str, Any]) -> tuple[list[float], list[float], list[float], list[float]]:
+    c = u["coverage"]
+    return c["sigma1"], c["sigma2"], c["width_affine"], c["width_constant"]
+
+
+def test_figures(res: dict[str, Any]) -> tuple[list[float], list[float], list[float]] | None:
+    """(within 1 sigma, within 2 sigma, mean sigma) per step of a `bboxpred evaluate --json
+    --per-step` result, or None without them."""
+    ps = res.get("per_step", {})
+    if not all(k in ps for k in ("within_1sigma", "within_2sigma", "mean_std")):
+        return None
+    return ps["within_1sigma"], ps["within_2sigma"], ps["mean_std"]
+
+
+def evaluated_on(path: str, u: dict[str, Any], res: dict[str, Any]) -> tuple[str, bool]:
+    """(what the evaluated CSV is to this file, whether it is held out from both the
+    network's training and sigma's fit), from the training metadata and `fitted_on`."""
+    t = training(path)
+    name = os.path.basename(res["input"])
+    fitted = u.get("fitted_on", {})
+    n = res["count"] + res.get("dropped", 0)
+    if name == fitted.get("csv") and n == fitted.get("rows"):
+        also = ", which also chose the network's best epoch" if name == os.path.basename(t.get("val", "")) else ""
+        return f"the CSV σ was fitted on (in-sample for σ){also}", False
+    if t.get("test") and name == os.path.basename(t["test"]):
+        return "the training's test set, fitted on by neither the network nor σ", True
+    for k, what in (("train", "training"), ("val", "validation")):
+        if t.get(k) and name == os.path.basename(t[k]):
+            return f"the network's {what} set", False
+    return "a set the file's training does not name", True
+
+
+def fitted_text(path: str, u: dict[str, Any]) -> str:
+    """Which CSV sigma was fitted on, said against the network's own validation CSV."""
+    t = training(path)
+    f = u.get("fitted_on", {})
+    csv_name, rows = f.get("csv", "?"), f.get("rows")
+    val = os.path.basename(t.get("val", ""))
+    out = f"`{csv_name}` ({rows} rows)"
+    if csv_name == val and rows == t.get("val_samples"):
+        return out + ", the network's validation CSV (it also chose the best epoch)"
+    if csv_name == val:
+        return (out + f": not the network's validation CSV of that name ({t.get('val_samples')} samples) but other "
+                "tracks of that split's shape (tools/README.md's calibration commands say which)")
+    return out
+
+
+def no_test_text(path: str) -> str:
+    t = training(path)
+    if os.path.basename(t.get("train", "")).startswith("ethucy_loso_all_"):
+        return ("no held-out set: the file trained on every provided ETH/UCY scene (`"
+                + os.path.basename(t["train"]) + "`), and its validation pedestrians chose its best epoch and "
+                "calibrated σ, so every provided window is in its training or calibration data; the cross-validated "
+                "figures (over pedestrians, within the same scenes) are its only out-of-sample measure")
+    return "no held-out set evaluated: " + ("the training names no test set" if not t.get("test") else
+                                            f"its test set `{shown_path(t['test'])}` was not evaluated by this run")
+
+
+def same_file(a: str, b: str) -> bool:
+    def where(p: str) -> str:
+        return p if os.path.isabs(p) or os.path.exists(p) else os.path.join(ROOT, p)
+    try:
+        return os.path.samefile(where(a), where(b))
+    except OSError:
+        return False
+
+
+def shipped_weights() -> list[str]:
+    """The shipped files (weights/*.safetensors), relative to the repository."""
+    return [os.path.relpath(f, ROOT) for f in sorted(glob.glob(os.path.join(ROOT, "weights", "*.safetensors")))]
+
+
+def unc_rows_of(sets: dict[str, dict[str, Row]], path: str) -> list[Row]:
+    """The pooled evaluations of a weights file that score its sigma."""
+    out = []
+    for key, rows in sets.items():
+        if key.startswith("loso_") or JAAD_SETS.get(key, "pooled") != "pooled":
+            continue
+        out += [r for r in rows.values() if r.status == "ok" and "uncertainty" in r.result
+                and (w := weights_of(r)) and same_file(w, path)]
+    return out
+
+
+def uncertainty_plot(entries: list[tuple[str, dict[str, Any], Row | None]], path: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(entries)
+    fig, axes = plt.subplots(2, n, figsize=(4.2 * n, 7), squeeze=False)
+    for i, (w, u, row) in enumerate(entries):
+        s1, s2, wa, wc = cv_figures(u)
+        x = list(range(1, len(s1) + 1))
+        ax_c, ax_w = axes[0][i], axes[1][i]
+        ax_c.axhspan(UNC_BAND1[0], UNC_BAND1[1], color="C0", alpha=0.10, label=f"±1σ band {UNC_BAND1[0]}–{UNC_BAND1[1]}")
+        ax_c.axhline(UNC_BAND2, color="C1", ls=":", label=f"±2σ target ≥ {UNC_BAND2}")
+        if u.get("distribution") == "laplace":
+            for k in (1, 2):
+                ax_c.axhline(LAPLACE_WITHIN[k], color="grey", ls="-.", lw=0.8,
+                             label="Laplace ±1σ, ±2σ" if k == 1 else None)
+        ax_c.plot(x, s1, "C0-", marker=".", label="±1σ, validation (CV)")
+        ax_c.plot(x, s2, "C1-", marker=".", label="±2σ, validation (CV)")
+        ax_w.axhline(1.0, color="grey", ls="--", label="constant per-step σ")
+        ax_w.plot(x, [a / c for a, c in zip(wa, wc)], "C2-", marker=".", label="affine σ, validation (CV)")
+        t = test_figures(row.result) if row is not None else None
+        if t is not None:
+            held = evaluated_on(w, u, row.result)[1]
+            what = "test" if held else "val, in-sample"
+            ax_c.plot(x, t[0], "C0--", marker="x", ms=4, label=f"±1σ, {what}")
+            ax_c.plot(x, t[1], "C1--", marker="x", ms=4, label=f"±2σ, {what}")
+        ax_c.set_ylim(0.4, 1.0)
+        ax_c.set_title(os.path.basename(w).removesuffix(".safetensors"), fontsize=10)
+        ax_c.set_ylabel("share of true coordinates within")
+        ax_w.set_ylabel("mean σ, affine / constant")
+        ax_c.legend(fontsize=7, loc="lower right", ncol=2)
+        ax_w.legend(fontsize=7)
+        for ax in (ax_c, ax_w):
+            ax.set_xlabel("future step")
+            ax.grid(alpha=0.3)
+            ax.xaxis.get_major_locator().set_params(integer=True)
+    fig.suptitle("Calibrated uncertainty of the shipped models: coverage per future step (top) and the mean σ "
+                 "against a constant per-step σ's (bottom; below 1: sharper)")
+    save_figure(fig, path, dpi=90)
+
+
+def uncertainty_entries(sets: dict[str, dict[str, Row]], files: list[str]
+                        ) -> tuple[list[tuple[str, dict[str, Any], Row | None]], list[str]]:
+    """([(file, its uncertainty metadata, the evaluation that scores it or None)], the
+    files without the key); a held-out evaluation is preferred to an in-sample one."""
+    entries: list[tuple[str, dict[str, Any], Row | None]] = []
+    without = []
+    for w in files:
+        u = uncertainty_meta(w)
+        if u is None:
+            without.append(w)
+            continue
+        rows = unc_rows_of(sets, w)
+        rows.sort(key=lambda r: not evaluated_on(w, u, r.result)[1])
+        entries.append((w, u, rows[0] if rows else None))
+    return entries, without
+
+
+def uncertainty_doc_block(sets: dict[str, dict[str, Row]], doc: str, md: str, command: str, started: str,
+                          revision: str) -> list[str]:
+    """docs/uncertainty.md's Results block (UNC_DOC_BEGIN / END): one verdict line per shipped
+    file, from the same figures as the report's section."""
+    entries, without = uncertainty_entries(sets, shipped_weights())
+    if not entries:
+        return []
+    doc_dir = os.path.dirname(os.path.abspath(doc))
+    results = os.path.relpath(os.path.abspath(md), doc_dir)
+    cards = os.path.relpath(os.path.join(ROOT, "weights", "README.md"), doc_dir)
+    dists = sorted({u.get("distribution", "?") for _, u, _ in entries})
+    lines = [UNC_DOC_BEGIN, "## Results", "",
+             f"Generated by `{shown_command(command)}` on {started} (revision {revision}) with the section "
+             f"\"Calibrated uncertainty of the shipped models\" of [docs/results.md]({results}), which has the per-step "
+             f"tables and plot; each file's card in [weights/README.md]({cards}) has its cross-validated table. σ is "
+             + (distribution_text(dists[0]) if len(dists) == 1 else "the standard deviation of the distribution each "
+                "file names") + f". Targets per future step: {bands_text()}; sharper than a constant per-step σ "
+             "fitted by the same rule (b = 0) at equal coverage. \"Cross-validated\" is the calibration's measurement "
+             "on the CSV σ was fitted on (folds of its pedestrians, each row's σ from a fit on the others); \"test\" "
+             "is `bboxpred evaluate` of the file on a set neither the network nor σ was fitted on.", ""]
+    for w, u, row in entries:
+        s1, s2, wa, wc = cv_figures(u)
+        name = os.path.basename(w).removesuffix(".safetensors")
+        t = test_figures(row.result) if row is not None else None
+        if t is None:
+            held = f"test: {no_test_text(w).split(':')[0]}"
+        else:
+            what, is_held = evaluated_on(w, u, row.result)
+            held = (("test" if is_held else "not held out") + f" on `{os.path.basename(row.result['input'])}`"
+                    + ("" if is_held else f", {what}") + ": " + bands_verdict(t[0], t[1]))
+        lines.append(f"- `{name}` ({u.get('distribution')}): cross-validated, {bands_verdict(s1, s2)}; "
+                     f"{sharpness_verdict(wa, wc)}; {held}.")
+    for w in without:
+        lines.append(f"- `{os.path.basename(w)}`: no `uncertainty` metadata.")
+    return lines + ["", UNC_DOC_END]
+
+
+def splice_doc(doc: str, block: list[str]) -> None:
+    """Writes block into doc between its markers, or at its end when it has none."""
+    with open(doc) as f:
+        text = f.read().rstrip("\n").split("\n")
+    if UNC_DOC_BEGIN in text and UNC_DOC_END in text:
+        i, j = text.index(UNC_DOC_BEGIN), text.index(UNC_DOC_END)
+        text = text[:i] + block + text[j + 1:]
+    else:
+        text = text + [""] + block
+    write_lines_atomic(doc, text)
+
+
+def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str,
+                        shipped: list[str] | None = None) -> list[str]:
+    """Per shipped file: its sigma's cross-validated validation coverage (metadata) and, when
+    this run evaluated the file, the coverage bboxpred measures on that set, judged
+    against the bands."""
+    files = shipped if shipped is not None else shipped_weights()
+    if not files:
+        return []
+    entries, without = uncertainty_entries(sets, files)
+    lines = ["## Calibrated uncertainty of the shipped models", ""]
+    doc = os.path.relpath(os.path.join(ROOT, "docs", "uncertainty.md"), plot_dir)
+    dists = sorted({u.get("distribution", "?") for _, u, _ in entries})
+    lines += ["Each shipped file carries a per-track standard deviation (metadata `uncertainty`, fitted by "
+              f"`tools/calibrate_uncertainty.py`; [docs/uncertainty.md]({doc})): σ = a + b · observed speed per "
+              "future step and box coordinate, "
+              + (distribution_text(dists[0]) if len(dists) == 1 else "of the distribution each file names")
+              + f". Targets, per future step and on data the fit did not use: {bands_text()} (the share of true "
+              "coordinates within ±1σ / ±2σ of the prediction), and sharper than a constant per-step σ at equal "
+              "coverage: a smaller mean σ than the constant σ that the same rule fits with b = 0 (same quantile "
+              "level, so about the same coverage). Each file is measured twice where it can be:", "",
+              "- **validation, cross-validated**: the file's `coverage` metadata, the calibration's own measurement: "
+              "a k-fold cross-validation over the pedestrians of the CSV σ was fitted on (every row's σ comes from "
+              "the fit on the other folds' pedestrians), so out of sample for σ, within the same scenes;",
+              "- **test**: `bboxpred evaluate --json --per-step` with the stored σ on the set the sections above "
+              "evaluate the file on, held out when neither the network nor σ was fitted on it (each row says).", "",
+              "Shares are over every box coordinate (centre and size) of every sample; mean σ is over the samples "
+              "and coordinates, in the boxes' units; the NLLs are the mean negative log-likelihoods of the residuals "
+              "under a Gaussian and a Laplace of standard deviation σ (lower is better).", ""]
+    lines += ["| weights | σ fitted on | measured on | ±1σ per step | ±2σ per step | mean σ | affine / constant σ | "
+              "Gaussian NLL | Laplace NLL | bands at every step | sharper than constant |",
+              "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
+    for w, u, row in entries:
+        s1, s2, wa, wc = cv_figures(u)
+        unit = unc_units(w)
+        name = f"`{os.path.basename(w).removesuffix('.safetensors')}`"
+        f = u.get("fitted_on", {})
+        ratio = sum(wa) / sum(wc)
+        worse = sum(a >= c for a, c in zip(wa, wc))
+        lines.append(f"| {name} | `{f.get('csv')}` ({f.get('rows')} rows), {u.get('distribution')} | validation, "
+                     f"{u['coverage'].get('folds')}-fold CV | {span(s1)} | {span(s2)} | {sig(sum(wa) / len(wa))} {unit} | "
+                     f"{ratio:.3f} | — | — | {'met' if not band_misses(s1, s2) else '**missed**'} | "
+                     + ("yes, every step" if worse == 0 else f"on average; not at {worse} of {len(wa)} steps"
+                        if ratio < 1 else "**no**") + " |")
+        t = test_figures(row.result) if row is not None else None
+        if row is None or t is None:
+            lines.append(f"| | | test: {no_test_text(w).split(':')[0]} | | | | | | | | |")
+            continue
+        r = row.result
+        what, held = evaluated_on(w, u, r)
+        un = r["uncertainty"]
+        lines.append(f"| | | {'test' if held else '**not held out**'}: `{os.path.basename(r['input'])}` ({r['count']} "
+                     f"samples) | {span(t[0])} | {span(t[1])} | {sig(un['mean_std'])} {unit} | — | "
+                     f"{un['gaussian_nll']:.3f} | {un['laplace_nll']:.3f} | "
+                     f"{'met' if not band_misses(t[0], t[1]) else '**missed**'} | — |")
+    lines.append("")
+    for w in without:
+        lines += [f"- `{w}` carries no `uncertainty` metadata: it predicts no std.", ""]
+
+    for w, u, row in entries:
+        lines += uncertainty_model(w, u, row)
+    if entries:
+        plot_name = "results_uncertainty_per_step.png"
+        uncertainty_plot(entries, os.path.join(plot_dir, plot_name))
+        lines += [f"![coverage and width of σ per future step, shipped models]({plot_name})", "",
+                  "Top: the share of true coordinates within ±1σ and ±2σ per future step, cross-validated on the "
+                  "validation CSV (solid) and measured by `bboxpred evaluate` (dashed; in-sample for the JAAD file), "
+                  "with the ±1σ band (shaded), the ±2σ target (dotted) and what a Laplace would give (dash-dotted). "
+                  "Bottom: the cross-validated mean σ of the affine model over that of the constant per-step σ, per "
+                  "step (below 1: sharper).", ""]
+    commands = [shown_command(row.command) for _, _, row in entries if row is not None and row.command]
+    if commands:
+        lines += ["Commands:", "", "```sh", *commands, "```", ""]
+    return lines
+
+
+def uncertainty_model(w: str, u: dict[str, Any], row: Row | None) -> list[str]:
+    """One shipped file's subsection: its verdicts and per-step table."""
+    s1, s2, wa, wc = cv_figures(u)
+    meta = read_header(w)[1]
+    unit = unc_units(w)
+    horizon = len(s1)
+    lines = [f"### `{os.path.basename(w)}`", "",
+             f"Observe {meta.get('observe')} / predict {meta.get('predict')}, task `{meta.get('task')}`, sha256 "
+             f"`{sha256(w)[:16]}…` (the file as shipped now, its metadata with `uncertainty`); σ "
+             f"({u.get('distribution')}, model `{u.get('model')}`) fitted on {fitted_text(w, u)}.", "",
+             f"- Validation, cross-validated over {u['coverage'].get('folds')} folds of its pedestrians: "
+             f"**{bands_verdict(s1, s2)}**; **{sharpness_verdict(wa, wc)}**."]
+    t = test_figures(row.result) if row is not None else None
+    if row is None or t is None:
+        lines.append(f"- Test: {no_test_text(w)}.")
+    else:
+        r = row.result
+        what, held = evaluated_on(w, u, r)
+        un = r["uncertainty"]
+        better = ("the Laplace describes the residuals better" if un["laplace_nll"] < un["gaussian_nll"]
+                  else "the Gaussian describes the residuals better")
+        dist = "" if un.get("distribution") == u.get("distribution") else \
+            f" (bboxpred reports distribution `{un.get('distribution')}`, the metadata `{u.get('distribution')}`)"
+        lines.append(f"- {'Test' if held else 'Not held out'}, on `{shown_path(r['input'])}` ({r['count']} samples), "
+                     f"{what}: **{bands_verdict(t[0], t[1])}**; over all steps ±1σ {un['within_1sigma']:.3f}, ±2σ "
+                     f"{un['within_2sigma']:.3f}, mean σ {sig(un['mean_std'])} {unit}; Gaussian NLL "
+                     f"{un['gaussian_nll']:.3f}, Laplace NLL {un['laplace_nll']:.3f} ({better}){dist}."
+                     + ("" if held else " The cross-validated figures above are its out-of-sample measure."))
+    lines.append("")
+    head = (f"| step | val ±1σ | val ±2σ | val mean σ ({unit}) | constant σ ({unit}) | affine / constant |"
+            + (f" test ±1σ | test ±2σ | test mean σ ({unit}) |" if t is not None else "") + " bands |")
+    lines += [head, "| ---: |" + " ---: |" * (5 + (3 if t is not None else 0)) + " --- |"]
+    for k in unc_steps(horizon):
+        h = k - 1
+        cells = [f"{s1[h]:.3f}", f"{s2[h]:.3f}", sig(wa[h]), sig(wc[h]), f"{wa[h] / wc[h]:.3f}"]
+        judged = "pass" if in_bands(s1[h], s2[h]) else "**FAIL**"
+        if t is not None:
+            cells += [f"{t[0][h]:.3f}", f"{t[1][h]:.3f}", sig(t[2][h])]
+            judged = f"val {judged}, {'test' if evaluated_on(w, u, row.result)[1] else 'in-sample'} " + (
+                "pass" if in_bands(t[0][h], t[1][h]) else "**FAIL**")
+        lines.append(f"| {k} | " + " | ".join(cells) + f" | {judged} |")
+    ratio = [a / c for a, c in zip(wa, wc)]
+    cells = [span(s1), span(s2), f"{sig(min(wa))}–{sig(max(wa))}", f"{sig(min(wc))}–{sig(max(wc))}", span(ratio)]
+    if t is not None:
+        cells += [span(t[0]), span(t[1]), f"{sig(min(t[2]))}–{sig(max(t[2]))}"]
+    misses = band_misses(s1, s2)
+    judged = "val " + ("pass at every step" if not misses else f"**FAIL** at {step_ranges(misses)}")
+    if t is not None:
+        tm = band_misses(t[0], t[1])
+        judged += (", test " if evaluated_on(w, u, row.result)[1] else ", in-sample ") + (
+            "pass at every step" if not tm else f"**FAIL** at {step_ranges(tm)}")
+    lines.append(f"| all {horizon}, min–max | " + " | ".join(cells) + f" | {judged} |")
+    lines.append("")
+    if horizon > UNC_EVERY_STEP:
+        lines += [f"Steps {', '.join(map(str, unc_steps(horizon)))} of {horizon} are shown; the last row is over "
+                  "all of them.", ""]
+    return lines
+
+
+def splice_uncertainty(md: str, sets: dict[str, dict[str, Row]], command: str, started: str,
+                       revision: str) -> list[str]:
+    """The existing report with only its uncertainty block replaced (inserted before the
+    paper's section when it has none): for a run that evaluated the shipped models alone."""
+    with open(md) as f:
+        text = f.read().rstrip("\n").split("\n")
+    section = uncertainty_section(sets, os.path.dirname(os.path.abspath(md)))
+    if not section:
+        raise SystemExit("--splice-uncertainty: no shipped weights file")
+    block = [UNC_BEGIN, *section[:1], "", f"This section was generated by `{shown_command(command)}` on {started} "
+             f"(revision {revision}), which evaluated the shipped models' uncertainty only; the other sections are of "
+             "the run the header names.", *section[1:], UNC_END]
+    if UNC_BEGIN in text and UNC_END in text:
+        i, j = text.index(UNC_BEGIN), text.index(UNC_END)
+        return text[:i] + block + text[j + 1:]
+    at = next((i for i, line in enumerate(text) if line.startswith("## The paper's numbers")), len(text))
+    return text[:at] + block + [""] + text[at:]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--manifest", required=True, help="manifest.tsv written by scripts/results.sh")
@@ -1282,14 +1835,22 @@ def main(argv: list[str] | None = None) -> int:
                         "--loso-only)")
     p.add_argument("--splice-jaad", action="store_true",
                    help="replace only the JAAD section of the existing --md (scripts/results.sh --jaad-only)")
+    p.add_argument("--splice-uncertainty", action="store_true",
+                   help="replace only the shipped models' uncertainty section of the existing --md "
+                        "(scripts/results.sh --uncertainty-only)")
+    p.add_argument("--uncertainty-doc", default="", metavar="MD",
+                   help="also write the shipped models' one-line uncertainty verdicts as the Results block at the "
+                        "end of MD (scripts/results.sh: docs/uncertainty.md), when this run has the section")
     p.add_argument("--previous-ethucy", default=os.path.join(ROOT, "weights", "previous",
                                                              "pvlstm_ethucy_8x12_temporal.safetensors"),
                    help="with --splice-loso: the earlier shipped ETH/UCY file the kept sections name")
     a = p.parse_args(argv)
     sets = read_manifest(a.manifest)
-    if a.splice_loso and a.splice_jaad:
-        p.error("--splice-loso and --splice-jaad replace one section each")
-    if a.splice_jaad:
+    if a.splice_loso + a.splice_jaad + a.splice_uncertainty > 1:
+        p.error("--splice-loso, --splice-jaad and --splice-uncertainty replace one section each")
+    if a.splice_uncertainty:
+        lines = splice_uncertainty(a.md, sets, a.command, a.started, a.revision)
+    elif a.splice_jaad:
         lines = splice_jaad(a.md, sets, a.command, a.started, a.revision)
     elif a.splice_loso:
         lines = splice_loso(a.md, sets, a.command, a.started, a.revision, a.shipped_ethucy, a.previous_ethucy)
@@ -1297,6 +1858,12 @@ def main(argv: list[str] | None = None) -> int:
         lines = report(sets, a.md, a.command, a.started, a.revision, a.shipped_ethucy)
     write_lines_atomic(a.md, lines)
     print(f"wrote {a.md}")
+    if a.uncertainty_doc and not (a.splice_loso or a.splice_jaad):
+        block = uncertainty_doc_block({k: v for k, v in sets.items() if not k.startswith("loso_")}, a.uncertainty_doc,
+                                      a.md, a.command, a.started, a.revision)
+        if block:
+            splice_doc(a.uncertainty_doc, block)
+            print(f"wrote its Results block into {a.uncertainty_doc}")
     return 0
 
 

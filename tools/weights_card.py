@@ -16,6 +16,15 @@ videos are withheld from the provided data: its card evaluates the validation CS
 training names, with the crossing figures beside the majority class (from the CSV's
 labels), and warns when the crossing head predicts no crossing.
 
+A file with `uncertainty` metadata (tools/calibrate_uncertainty.py) gets, at its card's end,
+a block between <!-- uncertainty:begin --> / <!-- uncertainty:end -->: what its sigma is
+the standard deviation of, the CSV it was fitted on, the cross-validated coverage and
+widths per step (every step up to 16, a selection beyond) against the bands, and the
+coverage on the set the card evaluates (held out or not, as results_report.evaluated_on
+says). --refresh-metadata regenerates only that block and the file / sha256 rows of an
+existing card, for a file whose metadata was edited when the rest of its card's inputs
+(log, fold models) are not at hand.
+
 Paths in the cards are shown as results_report.shown_path does (issue 16): relative to
 the repository, `$BBOXPRED_SAMPLES/...` / `$BBOXPRED_RUNS/...` under the directories
 those environment variables name when this runs, never as this machine's absolute path.
@@ -26,10 +35,12 @@ Example:
       /usr/bin/python3 tools/weights_card.py            # weights/*.safetensors -> weights/README.md
   /usr/bin/python3 tools/weights_card.py weights/pvlstm_ethucy_8x12.safetensors \\
       --log weights/pvlstm_ethucy_8x12.safetensors="$BBOXPRED_RUNS/pvlstm_ethucy_8x12/log.jsonl"
+  /usr/bin/python3 tools/weights_card.py --refresh-metadata weights/pvlstm_ethucy_8x12.safetensors
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import glob
 import json
 import os
@@ -39,9 +50,12 @@ import sys
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from results_report import (LICENCE_LINE, LOSO_RECIPES, LOSO_SCENES, PATHS_LINE, ROOT,  # noqa: E402
-                            ROOT_DEFAULTS, jaad_majority, loso_recipe_of, paper_section, predicted_crossings,
-                            root_dir, save_figure, sha256, shown_command, shown_path, write_lines_atomic)
+from results_report import (ALL_LOSO_RECIPES, LICENCE_LINE, LOSO_SCENES, PATHS_LINE, ROOT,  # noqa: E402
+                            ROOT_DEFAULTS, UNC_BEGIN, UNC_END, UNC_EVERY_STEP, bands_text, bands_verdict,
+                            band_misses, cv_figures, distribution_text, evaluated_on, fitted_text, in_bands,
+                            jaad_majority, loso_recipe_of, no_test_text, paper_section, predicted_crossings,
+                            root_dir, save_figure, sha256, sharpness_verdict, shown_command, shown_path, sig, span,
+                            step_ranges, test_figures, uncertainty_meta, unc_steps, unc_units, write_lines_atomic)
 from safetensors_io import read_header  # noqa: E402
 
 # The files the project means to ship: listed as "not trained yet" until they exist.
@@ -141,9 +155,11 @@ def stop_text(t: dict[str, Any], resumable: bool) -> str:
     return f"unknown ({reason!r})"
 
 
+@functools.lru_cache(maxsize=None)
 def evaluate(bboxpred: str, weights: str, test: str, attr_target: str | None) -> tuple[str, dict[str, Any] | None, str]:
-    """(command, JSON result or None, why not) of bboxpred evaluate on the test CSV."""
-    cmd = [bboxpred, "evaluate", "--input", test, "--weights", weights, "--json"]
+    """(command, JSON result or None, why not) of bboxpred evaluate on the test CSV (per
+    step too: the uncertainty block reads its per-step coverage). Run once per arguments."""
+    cmd = [bboxpred, "evaluate", "--input", test, "--weights", weights, "--json", "--per-step"]
     if attr_target:
         cmd += ["--attribute-target", attr_target]
     line = shown_command(shlex.join(cmd))
@@ -166,7 +182,7 @@ def loso_folds(t: dict[str, Any], bboxpred: str | None) -> list[str]:
     if recipe is None:
         return []
     runs = root_dir("BBOXPRED_RUNS") or ""
-    lines = [f"Its recipe's leave-one-scene-out folds (recipe {LOSO_RECIPES[recipe][0]}; fold models "
+    lines = [f"Its recipe's leave-one-scene-out folds (recipe {ALL_LOSO_RECIPES[recipe][0]}; fold models "
              f"`{shown_path(os.path.join(runs, f'loso_{recipe}_<scene>_h<H>.safetensors'))}`, figures from "
              "train.py's evaluation of each fold's unseen test scene, constant velocity from "
              "`bboxpred evaluate --baseline constant-velocity` on the same CSV):", "",
@@ -266,6 +282,14 @@ def plot_training(epochs: list[dict[str, Any]], monitor: str, best_epoch: int, t
     save_figure(fig, path, dpi=90)
 
 
+def card_heading(path: str) -> str:
+    """A card's first line: the file's name (under previous/ for a file once shipped)."""
+    name = os.path.basename(path)
+    if os.path.basename(os.path.dirname(os.path.abspath(path))) == "previous":
+        return f"## `previous/{name}`"
+    return f"## `{name}`"
+
+
 def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: str | None = None,
          out_dir: str = ".") -> list[str]:
     header, meta = read_header(path)
@@ -275,10 +299,10 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
     dtypes = sorted({e["dtype"] for e in header.values()})
     observe, predict = int(meta.get("observe", 0)), int(meta.get("predict", 0))
     fps = t.get("fps")
-    lines = [f"## `{name}`", ""]
+    lines = [card_heading(path), ""]
     if os.path.basename(os.path.dirname(os.path.abspath(path))) == "previous":
         # weights/previous/: a file once shipped, kept so that its figures can be checked.
-        lines = [f"## `previous/{name}`", "",
+        lines = [card_heading(path), "",
                  "Shipped before the current file of its data set, kept as history for the figures "
                  "quoted for it (docs/results.md); not the model to use.", ""]
     rows: list[tuple[str, str]] = []
@@ -418,7 +442,7 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         lines.append("")
 
     if two_d:
-        return lines + validation_2d(path, t, bboxpred)
+        return lines + validation_2d(path, t, bboxpred) + uncertainty_block(path, t, bboxpred, out_dir)
     test_rows: list[tuple[str, dict[str, Any]]] = []
     if t.get("test_metrics"):
         m = {k.removeprefix("test_"): v for k, v in t["test_metrics"].items()}
@@ -449,7 +473,86 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         note = "The training named no test set (`--test`): see docs/results.md for test metrics"
     if note:
         lines += [note + ".", ""]
-    return lines
+    return lines + uncertainty_block(path, t, bboxpred, out_dir)
+
+
+def uncertainty_block(path: str, t: dict[str, Any], bboxpred: str | None, out_dir: str = ".") -> list[str]:
+    """The card's calibrated-uncertainty block (between UNC_BEGIN / UNC_END), from the file's
+    `uncertainty` metadata: what sigma is, what it was fitted on, its cross-validated
+    coverage and width per step against the bands, and its coverage on the set the card
+    evaluates (the test set; a 2D file's validation CSV, which is in-sample for sigma).
+    Nothing for a file without the key."""
+    u = uncertainty_meta(path)
+    if u is None:
+        return []
+    s1, s2, wa, wc = cv_figures(u)
+    unit = unc_units(path)
+    horizon = len(s1)
+    doc = os.path.relpath(os.path.join(ROOT, "docs", "uncertainty.md"), out_dir)
+    dims = len(u["a"][0]) if u.get("a") else "D"
+    lines = [UNC_BEGIN, f"Calibrated uncertainty (metadata `uncertainty`, fitted by `tools/calibrate_uncertainty.py`; "
+             f"[docs/uncertainty.md]({doc})): σ = a + b · observed speed per future step and box coordinate (model "
+             f"`{u.get('model')}`), {distribution_text(u.get('distribution', '?'))}. Fitted on {fitted_text(path, u)}; "
+             f"the figures are cross-validated over {u['coverage'].get('folds')} folds of its pedestrians (every row's "
+             "σ from the fit on the other folds): the share of true coordinates within ±1σ / ±2σ of the prediction, and "
+             f"the mean σ ({unit}, over the rows and the {dims} coordinates) beside that of a constant per-step σ fitted "
+             f"by the same rule (b = 0, about the same coverage). Bands per step: {bands_text()}.", "",
+             f"| step | ±1σ | ±2σ | mean σ ({unit}) | constant σ ({unit}) | affine / constant | bands |",
+             "| ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+    for k in unc_steps(horizon):
+        h = k - 1
+        lines.append(f"| {k} | {s1[h]:.3f} | {s2[h]:.3f} | {sig(wa[h])} | {sig(wc[h])} | {wa[h] / wc[h]:.3f} | "
+                     + ("pass" if in_bands(s1[h], s2[h]) else "**FAIL**") + " |")
+    misses = band_misses(s1, s2)
+    lines.append(f"| all {horizon}, min–max | {span(s1)} | {span(s2)} | {sig(min(wa))}–{sig(max(wa))} | "
+                 f"{sig(min(wc))}–{sig(max(wc))} | {span([a / c for a, c in zip(wa, wc)])} | "
+                 + ("pass at every step" if not misses else f"**FAIL** at {step_ranges(misses)}") + " |")
+    lines.append("")
+    if horizon > UNC_EVERY_STEP:
+        lines += [f"Steps {', '.join(map(str, unc_steps(horizon)))} of {horizon} shown; the last row is over all "
+                  "of them.", ""]
+    lines += [f"Cross-validated: **{bands_verdict(s1, s2)}**; **{sharpness_verdict(wa, wc)}**.", ""]
+    two_d = read_header(path)[1].get("task", "").startswith("2D_")
+    data = t.get("val") if two_d else t.get("test")
+    if not data:
+        lines += [f"Test: {no_test_text(path)}.", ""]
+    elif bboxpred:
+        _, res, why = evaluate(bboxpred, path, resolve(data), None if two_d else t.get("attr_target"))
+        fig = test_figures(res) if res is not None else None
+        if res is None or fig is None or "uncertainty" not in res:
+            lines += [f"Coverage on `{shown_path(data)}` not measured: "
+                      + (why or "this bboxpred reports no per-step uncertainty figures") + ".", ""]
+        else:
+            what, held = evaluated_on(path, u, res)
+            un = res["uncertainty"]
+            lines += [f"{'Test' if held else 'Not held out'}, `bboxpred evaluate` above on `{shown_path(data)}` "
+                      f"({res['count']} samples), {what}: **{bands_verdict(fig[0], fig[1])}**; over all steps ±1σ "
+                      f"{un['within_1sigma']:.3f}, ±2σ {un['within_2sigma']:.3f}, mean σ {sig(un['mean_std'])} {unit}, "
+                      f"Gaussian NLL {un['gaussian_nll']:.3f}, Laplace NLL {un['laplace_nll']:.3f}."
+                      + ("" if held else " The cross-validated figures above are its out-of-sample measure."), ""]
+    return lines + [UNC_END, ""]
+
+
+def refresh_card(lines: list[str], path: str, bboxpred: str | None, out_dir: str) -> list[str]:
+    """An existing card (its lines, from its heading to the next card's) with the parts its
+    file's own bytes and metadata give regenerated: the `file` and `sha256` rows and the
+    uncertainty block (added at the end when it has none, removed when the file has none);
+    every other line as it was."""
+    size = os.path.getsize(path)
+    out = []
+    for line in lines:
+        if line.startswith("| file | "):
+            line = f"| file | {size} bytes ({size / 2**20:.1f} MiB) |"
+        elif line.startswith("| sha256 | "):
+            line = f"| sha256 | `{sha256(path)}` |"
+        out.append(line)
+    if UNC_BEGIN in out and UNC_END in out:
+        i, j = out.index(UNC_BEGIN), out.index(UNC_END)
+        del out[i:j + 2 if j + 1 < len(out) and out[j + 1] == "" else j + 1]
+    while out and out[-1] == "":
+        out.pop()
+    t = json.loads(read_header(path)[1].get("training", "{}"))
+    return out + [""] + uncertainty_block(path, t, bboxpred, out_dir)
 
 
 def validation_2d(path: str, t: dict[str, Any], bboxpred: str | None) -> list[str]:
@@ -527,13 +630,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--results", default="docs/results.md", help="the results report to link (default %(default)s)")
     p.add_argument("-o", "--out", default=os.path.join(ROOT, "weights", "README.md"),
                    help="card file to write (default %(default)s)")
+    p.add_argument("--refresh-metadata", action="store_true",
+                   help="in the existing --out, regenerate only what the given files' own bytes and metadata give: "
+                        "their cards' `file` and `sha256` rows and calibrated-uncertainty block, every other line "
+                        "kept as it was generated: for a file whose metadata was edited (tools/calibrate_uncertainty.py, "
+                        "tools/weights_metadata.py) when its log, test data or fold models are not at hand for --splice")
     p.add_argument("--splice", action="store_true",
                    help="replace only the cards of the given weights files in the existing --out (a card "
                         "whose file is new goes before the paper's section), keeping the other cards as they "
                         "were generated: for when the other files' logs and test data are not at hand")
     a = p.parse_args(argv)
-    if a.splice and not a.weights:
-        p.error("--splice needs the weights files whose cards to replace")
+    if (a.splice or a.refresh_metadata) and not a.weights:
+        p.error("--splice and --refresh-metadata need the weights files whose cards to replace")
+    if a.splice and a.refresh_metadata:
+        p.error("--splice replaces whole cards, --refresh-metadata parts of them: one at a time")
     # Relative paths: the cards quote them in commands that should run from the checkout.
     # The shipped files, then those once shipped (weights/previous/, each card says so).
     files = a.weights or [os.path.relpath(f) for d in ("weights", os.path.join("weights", "previous"))
@@ -555,7 +665,7 @@ def main(argv: list[str] | None = None) -> int:
     out_dir = os.path.dirname(os.path.abspath(a.out))
     if not os.path.isdir(out_dir):
         p.error(f"--out {a.out}: no directory {out_dir}")
-    if a.splice and not os.path.isfile(a.out):
+    if (a.splice or a.refresh_metadata) and not os.path.isfile(a.out):
         p.error(f"--splice replaces cards in an existing --out; {a.out} is not a file")
     if a.plots_dir and os.path.exists(a.plots_dir) and not os.path.isdir(a.plots_dir):
         p.error(f"--plots-dir {a.plots_dir} is not a directory")
@@ -573,6 +683,19 @@ def main(argv: list[str] | None = None) -> int:
         lines += ["Not trained yet: " + ", ".join(f"`{m}`" for m in missing) + ".", ""]
     if not files:
         lines += ["No weights file is shipped yet.", ""]
+    if a.refresh_metadata:
+        with open(a.out) as fh:
+            lines = fh.read().rstrip("\n").split("\n")
+        for f in files:
+            head = card_heading(f)
+            if head not in lines:
+                p.error(f"--refresh-metadata: {a.out} has no card {head!r}; make it with --splice")
+            i = lines.index(head)
+            j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith("## ")), len(lines))
+            lines[i:j] = refresh_card(lines[i:j], f, None if a.no_evaluate else a.bboxpred, out_dir)
+        write_lines_atomic(a.out, lines)
+        print(f"wrote {a.out} ({len(files)} cards refreshed)")
+        return 0
     if a.splice:
         with open(a.out) as fh:
             lines = fh.read().rstrip("\n").split("\n")
