@@ -31,7 +31,7 @@ foreach(kernel avx2 avx512 avx512bf16)
                        ENVIRONMENT "BBOXPRED_KERNEL=${kernel}")
 endforeach()
 
-add_test(NAME python_tools COMMAND sh -c "${BBOXPRED_PYTHON} -c 'import torch, numpy' 2>/dev/null || exit 77; exec ${BBOXPRED_PYTHON} tests/test_tools.py"
+add_test(NAME python_tools COMMAND sh -c "${BBOXPRED_PYTHON} -c 'import pytest, torch, numpy' 2>/dev/null || exit 77; exec ${BBOXPRED_PYTHON} -m pytest -q -p no:cacheprovider tests/test_tools.py"
   WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(python_tools PROPERTIES SKIP_RETURN_CODE 77)
 

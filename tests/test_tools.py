@@ -1,27 +1,27 @@
-#!/usr/bin/python3
-"""Tests of the Python tools (tools/*.py). Run: /usr/bin/python3 tests/test_tools.py [name ...]
+"""Tests of the Python tools (tools/*.py), a pytest module:
 
-Plain functions with asserts; prints "N passed, N failed" and exits non-zero on
-failure. The model is checked against a numpy transcription of the equations of
+    /usr/bin/python3 -m pytest -q -p no:cacheprovider tests/test_tools.py [-k name]
+
+The model is checked against a numpy transcription of the equations of
 docs/reference-semantics.md, which shares no code with tools/pvlstm_torch.py.
 """
 
 from __future__ import annotations
 
-import contextlib
+import ast
 import csv
-import io
 import json
+import math
 import os
+import re
 import struct
 import subprocess
 import sys
-import tempfile
-import time
-import traceback
 
 import numpy as np
-import torch
+import pytest
+
+torch = pytest.importorskip("torch")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TOOLS = os.path.join(ROOT, "tools")
@@ -154,58 +154,63 @@ def random_state(hidden: int, seed: int, plstm: bool = False, scale: float = 1.0
     return {k: v * scale for k, v in state.items()}
 
 
-def expect_export_error(state: dict, task: str = "3D_bounding_box") -> str:
-    with tempfile.TemporaryDirectory() as d:
-        try:
-            export_weights.export(state, os.path.join(d, "x.safetensors"), task, 4, 4)
-        except export_weights.ExportError as e:
-            assert not os.listdir(d), "a refused export must not leave a file"
-            return str(e)
-    raise AssertionError("export accepted what it should refuse")
+@pytest.fixture
+def expect_export_error(tmp_path_factory):
+    """expect_export_error(state, task) -> the message of the ExportError that exporting
+    state (observe 4, predict 4) raises, each into an empty directory it must leave empty."""
+    def refused(state: dict, task: str = "3D_bounding_box") -> str:
+        d = tmp_path_factory.mktemp("refused")
+        with pytest.raises(export_weights.ExportError) as e:
+            export_weights.export(state, str(d / "x.safetensors"), task, 4, 4)
+        assert not os.listdir(d), "a refused export must not leave a file"
+        return str(e.value)
+    return refused
 
 
-def run_tool(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=ROOT)
+def run_tool(*args: str, cwd: str = ROOT) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=cwd)
 
 
 # --- safetensors_io -------------------------------------------------------------
 
-def test_safetensors_round_trip_all_dtypes():
+@pytest.mark.parametrize("dtype", safetensors_io.DTYPES)
+def test_safetensors_round_trip_all_dtypes(tmp_path, dtype):
     rng = np.random.default_rng(0)
     values = {"a.weight": rng.standard_normal((5, 3)) * 10, "b": rng.standard_normal(7),
               "scalar": np.array(2.5), "empty": np.zeros((0, 4))}
     exact_in_all = {"k": np.array([0.0, -0.0, 1.0, -2.5, 0.375, 57344.0, np.inf, -np.inf])}
-    with tempfile.TemporaryDirectory() as d:
-        for dtype in safetensors_io.DTYPES:
-            path = os.path.join(d, f"{dtype}.safetensors")
-            safetensors_io.save_file({**values, **exact_in_all}, path, {"k": "v", "é": "ü\n"}, dtype=dtype)
-            loaded, meta = safetensors_io.load_file(path)
-            assert meta == {"k": "v", "é": "ü\n"}
-            assert set(loaded) == set(values) | set(exact_in_all)
-            header, _ = safetensors_io.read_header(path)
-            assert all(info["dtype"] == dtype for info in header.values())
-            for name, v in values.items():
-                assert loaded[name].shape == v.shape, (dtype, name)
-                if dtype == "F64":
-                    expect = v
-                elif dtype == "F32":
-                    expect = v.astype(np.float32)
-                elif dtype == "F16":
-                    expect = v.astype(np.float16)
-                else:  # torch rounds float32 to bfloat16 to nearest even
-                    expect = torch.from_numpy(v.astype(np.float32)).to(torch.bfloat16).float().numpy()
-                assert np.array_equal(loaded[name].astype(np.float64), expect.astype(np.float64)), (dtype, name)
-            assert np.array_equal(loaded["k"].astype(np.float64), exact_in_all["k"]), dtype
-            assert np.signbit(loaded["k"][1]), dtype
-        # Each tensor keeps its own type when no dtype is forced.
-        mixed = {"d": np.ones(3), "f": np.ones(2, np.float32), "h": np.ones(1, np.float16),
-                 "bf": torch.ones(4, dtype=torch.bfloat16)}
-        path = os.path.join(d, "mixed.safetensors")
-        safetensors_io.save_file(mixed, path)
-        header, _ = safetensors_io.read_header(path)
-        assert {k: v["dtype"] for k, v in header.items()} == {"d": "F64", "f": "F32", "h": "F16", "bf": "BF16"}
-        loaded, meta = safetensors_io.load_file(path)
-        assert meta == {} and all(np.all(v == 1) for v in loaded.values())
+    path = tmp_path / f"{dtype}.safetensors"
+    safetensors_io.save_file({**values, **exact_in_all}, path, {"k": "v", "é": "ü\n"}, dtype=dtype)
+    loaded, meta = safetensors_io.load_file(path)
+    assert meta == {"k": "v", "é": "ü\n"}
+    assert set(loaded) == set(values) | set(exact_in_all)
+    header, _ = safetensors_io.read_header(path)
+    assert all(info["dtype"] == dtype for info in header.values())
+    for name, v in values.items():
+        assert loaded[name].shape == v.shape, name
+        if dtype == "F64":
+            expect = v
+        elif dtype == "F32":
+            expect = v.astype(np.float32)
+        elif dtype == "F16":
+            expect = v.astype(np.float16)
+        else:  # torch rounds float32 to bfloat16 to nearest even
+            expect = torch.from_numpy(v.astype(np.float32)).to(torch.bfloat16).float().numpy()
+        assert np.array_equal(loaded[name].astype(np.float64), expect.astype(np.float64)), name
+    assert np.array_equal(loaded["k"].astype(np.float64), exact_in_all["k"])
+    assert np.signbit(loaded["k"][1])
+
+
+def test_safetensors_keeps_each_tensors_dtype(tmp_path):
+    # Each tensor keeps its own type when no dtype is forced.
+    mixed = {"d": np.ones(3), "f": np.ones(2, np.float32), "h": np.ones(1, np.float16),
+             "bf": torch.ones(4, dtype=torch.bfloat16)}
+    path = tmp_path / "mixed.safetensors"
+    safetensors_io.save_file(mixed, path)
+    header, _ = safetensors_io.read_header(path)
+    assert {k: v["dtype"] for k, v in header.items()} == {"d": "F64", "f": "F32", "h": "F16", "bf": "BF16"}
+    loaded, meta = safetensors_io.load_file(path)
+    assert meta == {} and all(np.all(v == 1) for v in loaded.values())
 
 
 def test_bf16_rounding():
@@ -260,49 +265,41 @@ def test_safetensors_layout_rules():
     # The reader refuses gaps, overlaps, and a data area longer than the tensors.
     gap = raw[:8] + text.replace('"data_offsets":[0,', '"data_offsets":[8,', 1).encode() + raw[8 + n:]
     for bad in (gap, raw + b"\0" * 8, raw[:-1]):
-        try:
+        with pytest.raises(safetensors_io.SafetensorsError):  # a malformed file
             safetensors_io.load_bytes(bad)
-        except safetensors_io.SafetensorsError:
-            continue
-        raise AssertionError("a malformed file was accepted")
 
 
-def test_save_file_is_atomic():
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "w.safetensors")
-        safetensors_io.save_file({"a": np.ones(2)}, path)
-        try:
-            safetensors_io.save_file({"a": np.ones(2), "bad": np.ones(2, dtype=np.int64)}, path)
-        except safetensors_io.SafetensorsError:
-            pass
-        else:
-            raise AssertionError("an int64 tensor was accepted")
-        assert os.listdir(d) == ["w.safetensors"]
-        assert np.array_equal(safetensors_io.load_file(path)[0]["a"], np.ones(2))
+def test_save_file_is_atomic(tmp_path):
+    path = tmp_path / "w.safetensors"
+    safetensors_io.save_file({"a": np.ones(2)}, path)
+    with pytest.raises(safetensors_io.SafetensorsError):  # an int64 tensor
+        safetensors_io.save_file({"a": np.ones(2), "bad": np.ones(2, dtype=np.int64)}, path)
+    assert os.listdir(tmp_path) == ["w.safetensors"]
+    assert np.array_equal(safetensors_io.load_file(path)[0]["a"], np.ones(2))
 
 
 # --- pvlstm_torch ----------------------------------------------------------------
 
-def test_forward_matches_numpy_reference():
+@pytest.mark.parametrize("plstm", [False, True])
+def test_forward_matches_numpy_reference(plstm):
     observed = export_weights.synthetic_tracks(5, 6, seed=3)
-    for plstm in (False, True):
-        # Scaled weights: the default ones leave gates near 0.5 and would hide errors.
-        state = random_state(7, seed=11, plstm=plstm, scale=3.0)
-        w = {k: v.double().numpy() for k, v in state.items()}
-        model = pvlstm_torch.PVLSTM(7, plstm=plstm).double()
-        model.load_state_dict({k: v.double() for k, v in state.items()})
-        for decoder in pvlstm_torch.DECODERS:
-            boxes, attrs = pvlstm_torch.predict_boxes(model, observed, 9, decoder, True, clamp=True)
-            ref_boxes, ref_attrs = np_predict(w, observed, 9, decoder, True, clamp=True)
-            assert np.max(np.abs(boxes.numpy() - ref_boxes)) < 1e-12, (plstm, decoder)
-            assert np.max(np.abs(attrs.numpy() - ref_attrs)) < 1e-12, (plstm, decoder)
-            assert np.allclose(attrs.numpy().sum(axis=2), 1.0)
-            no_attr, none = pvlstm_torch.predict_boxes(model, observed, 9, decoder, False, clamp=True)
-            assert none is None and torch.equal(no_attr, boxes)
-        # The two decoder modes must differ, or the test above proves nothing.
-        a, _ = pvlstm_torch.predict_boxes(model, observed, 9, "last_velocity")
-        b, _ = pvlstm_torch.predict_boxes(model, observed, 9, "feedback")
-        assert torch.max(torch.abs(a - b)) > 1e-3
+    # Scaled weights: the default ones leave gates near 0.5 and would hide errors.
+    state = random_state(7, seed=11, plstm=plstm, scale=3.0)
+    w = {k: v.double().numpy() for k, v in state.items()}
+    model = pvlstm_torch.PVLSTM(7, plstm=plstm).double()
+    model.load_state_dict({k: v.double() for k, v in state.items()})
+    for decoder in pvlstm_torch.DECODERS:
+        boxes, attrs = pvlstm_torch.predict_boxes(model, observed, 9, decoder, True, clamp=True)
+        ref_boxes, ref_attrs = np_predict(w, observed, 9, decoder, True, clamp=True)
+        assert np.max(np.abs(boxes.numpy() - ref_boxes)) < 1e-12, decoder
+        assert np.max(np.abs(attrs.numpy() - ref_attrs)) < 1e-12, decoder
+        assert np.allclose(attrs.numpy().sum(axis=2), 1.0)
+        no_attr, none = pvlstm_torch.predict_boxes(model, observed, 9, decoder, False, clamp=True)
+        assert none is None and torch.equal(no_attr, boxes)
+    # The two decoder modes must differ, or the test above proves nothing.
+    a, _ = pvlstm_torch.predict_boxes(model, observed, 9, "last_velocity")
+    b, _ = pvlstm_torch.predict_boxes(model, observed, 9, "feedback")
+    assert torch.max(torch.abs(a - b)) > 1e-3
 
 
 def test_state_dict_keys_and_shapes():
@@ -335,7 +332,7 @@ def test_speed2pos_clamps_x_y_not_z():
 
 # --- export_weights --------------------------------------------------------------
 
-def test_export_refuses_a_task_contradicting_the_tensors():
+def test_export_refuses_a_task_contradicting_the_tensors(expect_export_error):
     # A 3D checkpoint (6-wide inputs) under the 2D task, and a 2D one under each 3D task.
     message = expect_export_error(random_state(7, 0), task="2D_bounding_box-intention")
     assert "3D model" in message and "6 wide" in message and "--task 3D_bounding_box" in message, message
@@ -352,7 +349,7 @@ def test_export_refuses_a_task_contradicting_the_tensors():
     assert "unknown task" in message and "2D_bounding_box-intention" in message, message
 
 
-def test_export_refuses_missing_wrong_and_non_finite_tensors():
+def test_export_refuses_missing_wrong_and_non_finite_tensors(tmp_path, expect_export_error):
     state = random_state(7, 0)
     for key in ("speed_decoder.bias_hh", "fc_speed.weight", "speed_encoder.weight_hh_l0",
                 "pos_encoder.bias_ih_l0"):
@@ -377,52 +374,45 @@ def test_export_refuses_missing_wrong_and_non_finite_tensors():
     # A value beyond the F16 range cannot be stored as F16.
     big = state["fc_speed.bias"].clone()
     big[0] = 1e6
-    with tempfile.TemporaryDirectory() as d:
-        try:
-            export_weights.export({**state, "fc_speed.bias": big}, os.path.join(d, "x.safetensors"),
-                                  "3D_bounding_box", 4, 4, dtype="F16")
-        except export_weights.ExportError as e:
-            assert "fc_speed.bias" in str(e) and "F16" in str(e), e
-        else:
-            raise AssertionError("an F16 overflow was accepted")
+    with pytest.raises(export_weights.ExportError) as e:
+        export_weights.export({**state, "fc_speed.bias": big}, str(tmp_path / "x.safetensors"),
+                              "3D_bounding_box", 4, 4, dtype="F16")
+    assert "fc_speed.bias" in str(e.value) and "F16" in str(e.value), e.value
 
 
-def test_export_selftest_is_computed_from_stored_weights():
-    state = random_state(7, 5, scale=3.0)
-    with tempfile.TemporaryDirectory() as d:
-        for dtype, plstm in (("F32", False), ("F16", False), ("BF16", True), ("F64", False)):
-            src = {k: v for k, v in (random_state(7, 5, plstm=True, scale=3.0) if plstm else state).items()
-                   if not k.startswith("crossing")}
-            path = os.path.join(d, f"{dtype}.safetensors")
-            meta = export_weights.export(src, path, "3D_bounding_box-attribute", 5, 7, "feedback", "reference",
-                                         dtype, 6, seed=9)
-            tensors, stored_meta = safetensors_io.load_file(path)
-            assert stored_meta == meta and set(tensors) == set(src)
-            for key in ("format", "task", "box_dim", "hidden_size", "observe", "predict", "decoder", "clamp"):
-                assert key in meta, key
-            assert (meta["format"], meta["hidden_size"], meta["observe"], meta["predict"]) == (
-                "bboxpred-pvlstm/1", "7", "5", "7")
-            test = json.loads(meta["selftest"])
-            obs = np.array(test["observed"])
-            assert obs.shape == (6, 5, 6) and np.array(test["predicted"]).shape == (6, 7, 6)
-            assert np.array(test["attributes"]).shape == (6, 7, 3)
-            assert np.array_equal(obs.astype(np.float32), obs)  # float32 runs see the same inputs
-            w = {k: v.astype(np.float64) for k, v in tensors.items()}
-            ref_boxes, ref_attrs = np_predict(w, obs, 7, "feedback", True, clamp=True)
-            assert np.max(np.abs(np.array(test["predicted"]) - ref_boxes)) < 1e-12, dtype
-            assert np.max(np.abs(np.array(test["attributes"]) - ref_attrs)) < 1e-12, dtype
-            w32 = {k: v.astype(np.float32) for k, v in tensors.items()}
-            b32, a32 = np_predict(w32, obs.astype(np.float32), 7, "feedback", True, clamp=True)
-            assert 0 < test["f32_error"] < 1e-3 and 0 < test["f32_attr_error"] < 1e-4, test
-            assert np.max(np.abs(b32 - ref_boxes)) < max(10 * test["f32_error"], 1e-5)
-            if dtype in ("F16", "BF16"):
-                # With the unrounded weights the self-test would differ: it was computed as stored.
-                orig = {k: v.double().numpy() for k, v in src.items()}
-                unrounded, _ = np_predict(orig, obs, 7, "feedback", True, clamp=True)
-                assert np.max(np.abs(unrounded - ref_boxes)) > 1e-6, dtype
+@pytest.mark.parametrize("dtype, plstm", [("F32", False), ("F16", False), ("BF16", True), ("F64", False)])
+def test_export_selftest_is_computed_from_stored_weights(tmp_path, dtype, plstm):
+    src = {k: v for k, v in random_state(7, 5, plstm=plstm, scale=3.0).items() if not k.startswith("crossing")}
+    path = tmp_path / f"{dtype}.safetensors"
+    meta = export_weights.export(src, path, "3D_bounding_box-attribute", 5, 7, "feedback", "reference",
+                                 dtype, 6, seed=9)
+    tensors, stored_meta = safetensors_io.load_file(path)
+    assert stored_meta == meta and set(tensors) == set(src)
+    for key in ("format", "task", "box_dim", "hidden_size", "observe", "predict", "decoder", "clamp"):
+        assert key in meta, key
+    assert (meta["format"], meta["hidden_size"], meta["observe"], meta["predict"]) == (
+        "bboxpred-pvlstm/1", "7", "5", "7")
+    test = json.loads(meta["selftest"])
+    obs = np.array(test["observed"])
+    assert obs.shape == (6, 5, 6) and np.array(test["predicted"]).shape == (6, 7, 6)
+    assert np.array(test["attributes"]).shape == (6, 7, 3)
+    assert np.array_equal(obs.astype(np.float32), obs)  # float32 runs see the same inputs
+    w = {k: v.astype(np.float64) for k, v in tensors.items()}
+    ref_boxes, ref_attrs = np_predict(w, obs, 7, "feedback", True, clamp=True)
+    assert np.max(np.abs(np.array(test["predicted"]) - ref_boxes)) < 1e-12
+    assert np.max(np.abs(np.array(test["attributes"]) - ref_attrs)) < 1e-12
+    w32 = {k: v.astype(np.float32) for k, v in tensors.items()}
+    b32, a32 = np_predict(w32, obs.astype(np.float32), 7, "feedback", True, clamp=True)
+    assert 0 < test["f32_error"] < 1e-3 and 0 < test["f32_attr_error"] < 1e-4, test
+    assert np.max(np.abs(b32 - ref_boxes)) < max(10 * test["f32_error"], 1e-5)
+    if dtype in ("F16", "BF16"):
+        # With the unrounded weights the self-test would differ: it was computed as stored.
+        orig = {k: v.double().numpy() for k, v in src.items()}
+        unrounded, _ = np_predict(orig, obs, 7, "feedback", True, clamp=True)
+        assert np.max(np.abs(unrounded - ref_boxes)) > 1e-6
 
 
-def test_f64_export_keeps_float64_weights():
+def test_f64_export_keeps_float64_weights(tmp_path):
     # Weights that float32 cannot hold: the float64 self-test must run on them as
     # stored (the torch module was once float32 while loading them, off by ~3e-8).
     rng = np.random.default_rng(3)
@@ -431,13 +421,12 @@ def test_f64_export_keeps_float64_weights():
     model = pvlstm_torch.model_from_tensors(src, torch.float64, True)
     for k, v in src.items():
         assert torch.equal(model.state_dict()[k], v), k
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "f64.safetensors")
-        meta = export_weights.export(src, path, "3D_bounding_box-attribute", 4, 3, "last_velocity", "none", "F64", 3)
-        tensors, _ = safetensors_io.load_file(path)
-        test = json.loads(meta["selftest"])
-        ref, _ = np_predict(tensors, np.array(test["observed"]), 3, "last_velocity", True, clamp=False)
-        assert np.max(np.abs(np.array(test["predicted"]) - ref)) < 1e-12
+    path = tmp_path / "f64.safetensors"
+    meta = export_weights.export(src, path, "3D_bounding_box-attribute", 4, 3, "last_velocity", "none", "F64", 3)
+    tensors, _ = safetensors_io.load_file(path)
+    test = json.loads(meta["selftest"])
+    ref, _ = np_predict(tensors, np.array(test["observed"]), 3, "last_velocity", True, clamp=False)
+    assert np.max(np.abs(np.array(test["predicted"]) - ref)) < 1e-12
 
 
 def test_selftest_tracks_exercise_the_clamp():
@@ -456,44 +445,47 @@ def test_selftest_tracks_exercise_the_clamp():
     assert boxes[-1, -1, 0].item() == 100.0
 
 
-def test_command_line_tools():
-    with tempfile.TemporaryDirectory() as d:
-        ckpt = os.path.join(d, "model_1e-05_7.pkl")
-        torch.save(random_state(7, 1), ckpt)
-        out = os.path.join(d, "w.safetensors")
-        r = run_tool("tools/export_weights.py", ckpt, "--task", "3D_bounding_box-attribute", "--observe", "4",
-                     "--predict", "5", "--dtype", "BF16", "--selftest-count", "3", "-o", out)
-        assert r.returncode == 0, r.stderr
-        _, meta = safetensors_io.load_file(out)
-        assert meta["source"] == "model_1e-05_7.pkl" and len(json.loads(meta["selftest"])["observed"]) == 3
-        r = run_tool("tools/check_selftest.py", out)
-        assert r.returncode == 0 and " ok" in r.stdout, r.stdout + r.stderr
-        # Re-export the bboxpred file itself: its metadata supplies the options.
-        again = os.path.join(d, "again.safetensors")
-        r = run_tool("tools/export_weights.py", out, "-o", again)
-        assert r.returncode == 0, r.stderr
-        assert safetensors_io.load_file(again)[1]["predict"] == "5"
-        # A tampered self-test must be caught.
-        tensors, meta = safetensors_io.load_file(out)
-        test = json.loads(meta["selftest"])
-        test["predicted"][1][2][0] += 1e-7
-        header, _ = safetensors_io.read_header(out)
-        safetensors_io.save_file(tensors, out, {**meta, "selftest": json.dumps(test)}, dtype="BF16")
-        r = run_tool("tools/check_selftest.py", out)
-        assert r.returncode == 1 and "FAIL" in r.stdout, r.stdout + r.stderr
-        r = run_tool("tools/export_weights.py", ckpt, "--task", "2D_bounding_box-intention", "--observe", "4",
-                     "--predict", "4", "-o", os.path.join(d, "2d.safetensors"))
-        assert r.returncode == 1 and "3D model" in r.stderr and "Traceback" not in r.stderr, r.stderr
-        assert not os.path.exists(os.path.join(d, "2d.safetensors"))
-        broken = {k: v for k, v in random_state(7, 1).items() if k != "speed_encoder.bias_hh_l0"}
-        torch.save(broken, ckpt)
-        r = run_tool("tools/export_weights.py", ckpt, "--task", "3D_bounding_box", "--observe", "4",
-                     "--predict", "4", "-o", os.path.join(d, "broken.safetensors"))
-        assert r.returncode == 1 and "speed_encoder.bias_hh_l0" in r.stderr, r.stderr
-        for tool in ("export_weights.py", "check_selftest.py", "make_fixtures.py", "safetensors_io.py",
-                     "pvlstm_torch.py"):
-            r = run_tool(f"tools/{tool}", "--help")
-            assert r.returncode == 0 and "usage" in r.stdout, tool
+def test_command_line_tools(tmp_path):
+    d = str(tmp_path)
+    ckpt = os.path.join(d, "model_1e-05_7.pkl")
+    torch.save(random_state(7, 1), ckpt)
+    out = os.path.join(d, "w.safetensors")
+    r = run_tool("tools/export_weights.py", ckpt, "--task", "3D_bounding_box-attribute", "--observe", "4",
+                 "--predict", "5", "--dtype", "BF16", "--selftest-count", "3", "-o", out)
+    assert r.returncode == 0, r.stderr
+    _, meta = safetensors_io.load_file(out)
+    assert meta["source"] == "model_1e-05_7.pkl" and len(json.loads(meta["selftest"])["observed"]) == 3
+    r = run_tool("tools/check_selftest.py", out)
+    assert r.returncode == 0 and " ok" in r.stdout, r.stdout + r.stderr
+    # Re-export the bboxpred file itself: its metadata supplies the options.
+    again = os.path.join(d, "again.safetensors")
+    r = run_tool("tools/export_weights.py", out, "-o", again)
+    assert r.returncode == 0, r.stderr
+    assert safetensors_io.load_file(again)[1]["predict"] == "5"
+    # A tampered self-test must be caught.
+    tensors, meta = safetensors_io.load_file(out)
+    test = json.loads(meta["selftest"])
+    test["predicted"][1][2][0] += 1e-7
+    header, _ = safetensors_io.read_header(out)
+    safetensors_io.save_file(tensors, out, {**meta, "selftest": json.dumps(test)}, dtype="BF16")
+    r = run_tool("tools/check_selftest.py", out)
+    assert r.returncode == 1 and "FAIL" in r.stdout, r.stdout + r.stderr
+    r = run_tool("tools/export_weights.py", ckpt, "--task", "2D_bounding_box-intention", "--observe", "4",
+                 "--predict", "4", "-o", os.path.join(d, "2d.safetensors"))
+    assert r.returncode == 1 and "3D model" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not os.path.exists(os.path.join(d, "2d.safetensors"))
+    broken = {k: v for k, v in random_state(7, 1).items() if k != "speed_encoder.bias_hh_l0"}
+    torch.save(broken, ckpt)
+    r = run_tool("tools/export_weights.py", ckpt, "--task", "3D_bounding_box", "--observe", "4",
+                 "--predict", "4", "-o", os.path.join(d, "broken.safetensors"))
+    assert r.returncode == 1 and "speed_encoder.bias_hh_l0" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("tool", ["export_weights.py", "check_selftest.py", "make_fixtures.py", "safetensors_io.py",
+                                  "pvlstm_torch.py"])
+def test_command_line_tool_help(tool):
+    r = run_tool(f"tools/{tool}", "--help")
+    assert r.returncode == 0 and "usage" in r.stdout
 
 
 def test_committed_fixtures_are_consistent():
@@ -538,94 +530,94 @@ def test_committed_fixtures_are_consistent():
 
 # --- data tools and training -------------------------------------------------------
 
-def test_ethucy_to_csv_lifts_windows_splits_and_labels():
+def test_ethucy_to_csv_lifts_windows_splits_and_labels(tmp_path):
     import box_csv
-    with tempfile.TemporaryDirectory() as d:
-        rows = []
-        for k in range(20):                      # frames 0 .. 190
-            f = 10 * k
-            rows.append(f"{f}.0 1.0 {0.1 * k:.6f} 2.5")       # 0.25 m/s: moving
-            rows.append(f"{f}.0 2.0 5.0 -1.0")                 # standing
-            if f != 50:                                        # a gap breaks ped 3's track
-                rows.append(f"{f}.0 3.0 {-0.05 * k:.6f} 0.0")  # 0.125 m/s: standing
-        with open(os.path.join(d, "scene.txt"), "w") as fh:
-            fh.write("\n".join(rows) + "\n")
-        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "scene.txt",
-                     "--observe", "2", "--predict", "2", "--holdout", "0.5")
-        assert r.returncode == 0, r.stderr
-        cols = ("ID", "frame", "bounding_box", "future_bounding_box", "attribute", "future_attribute")
-        got = {s: box_csv.read_columns(os.path.join(d, f"ethucy_{s}_2_2.csv"), cols) for s in ("train", "val", "test")}
-        # Holdout 0.5 of frames 0..190: val windows lie in [95, 142.5), test in [142.5, 190].
-        per_ped = {s: {i: sum(x == f"scene_{i}" for x in got[s]["ID"]) for i in (1, 2, 3)} for s in got}
-        assert per_ped == {"train": {1: 7, 2: 7, 3: 3}, "val": {1: 2, 2: 2, 3: 2}, "test": {1: 2, 2: 2, 3: 2}}, per_ped
-        for s, c in got.items():
-            for pid, frames, obs, fut, a_obs, a_fut in zip(*(c[k] for k in cols)):
-                assert all(b - a == 10 for a, b in zip(frames, frames[1:])), (s, pid, frames)
-                for f, box in zip(frames, obs + fut):
-                    k = f // 10
-                    x, z = {"scene_1": (0.1 * k, 2.5), "scene_2": (5.0, -1.0), "scene_3": (-0.05 * k, 0.0)}[pid]
-                    assert np.allclose(box, [x, 0.0, z, 0.67, 1.77, 0.73], atol=1e-12), (pid, f, box)
-                want = "moving" if pid == "scene_1" else "standing"
-                assert set(a_obs + a_fut) == {want}, (pid, a_obs, a_fut)
-        with open(os.path.join(d, "bad.txt"), "w") as fh:
-            fh.write("0.0 1.0 0.5 0.5\n10.0 1.0 nan 0.5\n")
-        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "bad.txt")
-        assert r.returncode != 0 and "bad.txt:2" in r.stderr and "Traceback" not in r.stderr, r.stderr
-        with open(os.path.join(d, "text.txt"), "w") as fh:
-            fh.write("0.0 1.0 0.5 0.5\n10.0 one 0.6 0.5\n")
-        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "text.txt")
-        assert r.returncode != 0 and "text.txt:2" in r.stderr and "Traceback" not in r.stderr, r.stderr
-        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "absent.txt")
-        assert r.returncode != 0 and "absent.txt" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    d = str(tmp_path)
+    rows = []
+    for k in range(20):                      # frames 0 .. 190
+        f = 10 * k
+        rows.append(f"{f}.0 1.0 {0.1 * k:.6f} 2.5")       # 0.25 m/s: moving
+        rows.append(f"{f}.0 2.0 5.0 -1.0")                 # standing
+        if f != 50:                                        # a gap breaks ped 3's track
+            rows.append(f"{f}.0 3.0 {-0.05 * k:.6f} 0.0")  # 0.125 m/s: standing
+    with open(os.path.join(d, "scene.txt"), "w") as fh:
+        fh.write("\n".join(rows) + "\n")
+    r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "scene.txt",
+                 "--observe", "2", "--predict", "2", "--holdout", "0.5")
+    assert r.returncode == 0, r.stderr
+    cols = ("ID", "frame", "bounding_box", "future_bounding_box", "attribute", "future_attribute")
+    got = {s: box_csv.read_columns(os.path.join(d, f"ethucy_{s}_2_2.csv"), cols) for s in ("train", "val", "test")}
+    # Holdout 0.5 of frames 0..190: val windows lie in [95, 142.5), test in [142.5, 190].
+    per_ped = {s: {i: sum(x == f"scene_{i}" for x in got[s]["ID"]) for i in (1, 2, 3)} for s in got}
+    assert per_ped == {"train": {1: 7, 2: 7, 3: 3}, "val": {1: 2, 2: 2, 3: 2}, "test": {1: 2, 2: 2, 3: 2}}, per_ped
+    for s, c in got.items():
+        for pid, frames, obs, fut, a_obs, a_fut in zip(*(c[k] for k in cols)):
+            assert all(b - a == 10 for a, b in zip(frames, frames[1:])), (s, pid, frames)
+            for f, box in zip(frames, obs + fut):
+                k = f // 10
+                x, z = {"scene_1": (0.1 * k, 2.5), "scene_2": (5.0, -1.0), "scene_3": (-0.05 * k, 0.0)}[pid]
+                assert np.allclose(box, [x, 0.0, z, 0.67, 1.77, 0.73], atol=1e-12), (pid, f, box)
+            want = "moving" if pid == "scene_1" else "standing"
+            assert set(a_obs + a_fut) == {want}, (pid, a_obs, a_fut)
+    with open(os.path.join(d, "bad.txt"), "w") as fh:
+        fh.write("0.0 1.0 0.5 0.5\n10.0 1.0 nan 0.5\n")
+    r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "bad.txt")
+    assert r.returncode != 0 and "bad.txt:2" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    with open(os.path.join(d, "text.txt"), "w") as fh:
+        fh.write("0.0 1.0 0.5 0.5\n10.0 one 0.6 0.5\n")
+    r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "text.txt")
+    assert r.returncode != 0 and "text.txt:2" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--files", "absent.txt")
+    assert r.returncode != 0 and "absent.txt" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
-def test_ethucy_loso_folds_split_whole_pedestrians_and_hold_out_the_scene():
+def test_ethucy_loso_folds_split_whole_pedestrians_and_hold_out_the_scene(tmp_path):
     import box_csv
     files = {"biwi_eth": "eth", "biwi_hotel": "hotel", "students001": "univ", "students003": "univ",
              "crowds_zara01": "zara1"}
-    with tempfile.TemporaryDirectory() as d:
-        for n, stem in enumerate(files):
-            rows = []
-            for ped in range(1, 31):             # 30 pedestrians a file, 12 rows each
-                for k in range(12):
-                    rows.append(f"{10 * (k + ped)}.0 {ped}.0 {n + 0.3 * k:.6f} {0.01 * ped:.6f}")
-            with open(os.path.join(d, f"{stem}.txt"), "w") as fh:
-                fh.write("\n".join(rows) + "\n")
-        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--protocol", "loso",
-                     "--observe", "2", "--predict", "2", "--val-fraction", "0.2")
-        assert r.returncode == 0, r.stderr
-        per_file = 30 * (12 - 4 + 1)              # every window of every track
-        cols = ("ID", "scene", "frame")
-        val_peds = None
-        for test_scene in ("eth", "hotel", "univ", "zara1", "all"):
-            splits = ("train", "val") if test_scene == "all" else ("train", "val", "test")
-            got = {s: box_csv.read_columns(os.path.join(d, f"ethucy_loso_{test_scene}_{s}_2_2.csv"), cols)
-                   for s in splits}
-            peds = {s: set(got[s]["ID"]) for s in splits}
-            for a in splits:
-                for b in splits:
-                    assert a == b or not peds[a] & peds[b], (test_scene, a, b, peds[a] & peds[b])
-            if test_scene != "all":
-                assert set(got["test"]["scene"]) == {test_scene}, (test_scene, set(got["test"]["scene"]))
-                assert test_scene not in set(got["train"]["scene"]) | set(got["val"]["scene"]), test_scene
-                assert all(p.split("_")[0] in "".join(k for k, v in files.items() if v == test_scene)
-                           for p in peds["test"])
-                want = {s for s in files.values()} - {test_scene}
-            else:
-                want = set(files.values())
-            assert set(got["train"]["scene"]) == want and set(got["val"]["scene"]) == want, test_scene
-            n = sum(len(got[s]["ID"]) for s in splits)
-            assert n == per_file * len(files), (test_scene, n)  # nothing dropped, nothing twice
-            # The val pedestrians of a scene are the same in every fold that trains on it.
-            these = {p for p in peds["val"] if p.startswith("biwi_hotel_")}
-            if test_scene != "hotel":
-                assert these, test_scene
-                assert val_peds is None or these == val_peds, test_scene
-                val_peds = these
-            assert 0.05 < len(peds["val"]) / (len(peds["train"]) + len(peds["val"])) < 0.4
-        # The temporal protocol stays the default and writes its three files.
-        r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--observe", "2", "--predict", "2")
-        assert r.returncode == 0 and os.path.exists(os.path.join(d, "ethucy_test_2_2.csv")), r.stderr
+    d = str(tmp_path)
+    for n, stem in enumerate(files):
+        rows = []
+        for ped in range(1, 31):             # 30 pedestrians a file, 12 rows each
+            for k in range(12):
+                rows.append(f"{10 * (k + ped)}.0 {ped}.0 {n + 0.3 * k:.6f} {0.01 * ped:.6f}")
+        with open(os.path.join(d, f"{stem}.txt"), "w") as fh:
+            fh.write("\n".join(rows) + "\n")
+    r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--protocol", "loso",
+                 "--observe", "2", "--predict", "2", "--val-fraction", "0.2")
+    assert r.returncode == 0, r.stderr
+    per_file = 30 * (12 - 4 + 1)              # every window of every track
+    cols = ("ID", "scene", "frame")
+    val_peds = None
+    for test_scene in ("eth", "hotel", "univ", "zara1", "all"):
+        splits = ("train", "val") if test_scene == "all" else ("train", "val", "test")
+        got = {s: box_csv.read_columns(os.path.join(d, f"ethucy_loso_{test_scene}_{s}_2_2.csv"), cols)
+               for s in splits}
+        peds = {s: set(got[s]["ID"]) for s in splits}
+        for a in splits:
+            for b in splits:
+                assert a == b or not peds[a] & peds[b], (test_scene, a, b, peds[a] & peds[b])
+        if test_scene != "all":
+            assert set(got["test"]["scene"]) == {test_scene}, (test_scene, set(got["test"]["scene"]))
+            assert test_scene not in set(got["train"]["scene"]) | set(got["val"]["scene"]), test_scene
+            assert all(p.split("_")[0] in "".join(k for k, v in files.items() if v == test_scene)
+                       for p in peds["test"])
+            want = {s for s in files.values()} - {test_scene}
+        else:
+            want = set(files.values())
+        assert set(got["train"]["scene"]) == want and set(got["val"]["scene"]) == want, test_scene
+        n = sum(len(got[s]["ID"]) for s in splits)
+        assert n == per_file * len(files), (test_scene, n)  # nothing dropped, nothing twice
+        # The val pedestrians of a scene are the same in every fold that trains on it.
+        these = {p for p in peds["val"] if p.startswith("biwi_hotel_")}
+        if test_scene != "hotel":
+            assert these, test_scene
+            assert val_peds is None or these == val_peds, test_scene
+            val_peds = these
+        assert 0.05 < len(peds["val"]) / (len(peds["train"]) + len(peds["val"])) < 0.4
+    # The temporal protocol stays the default and writes its three files.
+    r = run_tool("tools/ethucy_to_csv.py", "--data-dir", d, "--out-dir", d, "--observe", "2", "--predict", "2")
+    assert r.returncode == 0 and os.path.exists(os.path.join(d, "ethucy_test_2_2.csv")), r.stderr
 
 
 def test_frame_origin_makes_predictions_translation_equivariant():
@@ -659,64 +651,68 @@ def test_frame_origin_makes_predictions_translation_equivariant():
     assert torch.all(o[..., 3:] == 0) and torch.equal(o[:, 0, :3], torch.as_tensor(obs[:, -1, :3]))
 
 
-def test_train_input_frame_last_observed_round_trips_through_export():
-    with tempfile.TemporaryDirectory() as d:
-        r = run_tool("tools/synth_jta.py", "--out-dir", d, "--observe", "4", "--predict", "3", "--stride", "5",
-                     "--seed", "3", "--scenes", "2", "1", "1", "--peds-per-scene", "4", "--sequence-seconds", "6")
+@pytest.fixture(scope="module")
+def synth_small(tmp_path_factory) -> dict[str, str]:
+    """A small synth_jta.py set (observe 4, predict 3, stride 5, seed 3): split -> CSV."""
+    d = str(tmp_path_factory.mktemp("synth_small"))
+    r = run_tool("tools/synth_jta.py", "--out-dir", d, "--observe", "4", "--predict", "3", "--stride", "5",
+                 "--seed", "3", "--scenes", "2", "1", "1", "--peds-per-scene", "4", "--sequence-seconds", "6")
+    assert r.returncode == 0, r.stderr
+    return {split: os.path.join(d, f"synth_jta_{split}_4_3_5.csv") for split in ("train", "val")}
+
+
+def test_train_input_frame_last_observed_round_trips_through_export(tmp_path, synth_small):
+    d = str(tmp_path)
+    import box_csv
+    # The same data translated on the ground by 40 m / -25 m: a last_observed model
+    # cannot tell the two apart.
+    moved_csv = {}
+    for split in ("train", "val"):
+        with open(synth_small[split], newline="") as f:
+            rows = list(csv.reader(f))
+        for c in ("bounding_box", "future_bounding_box"):
+            col = rows[0].index(c)
+            for row in rows[1:]:
+                boxes = json.loads(row[col])
+                row[col] = json.dumps([[b[0] + 40.0, b[1], b[2] - 25.0, *b[3:]] for b in boxes])
+        moved_csv[split] = os.path.join(d, f"moved_{split}.csv")
+        with open(moved_csv[split], "w", newline="") as f:
+            csv.writer(f, lineterminator="\n").writerows(rows)
+    assert box_csv.read_columns(moved_csv["val"], ["bounding_box"])
+    common = ["--observe", "4", "--predict", "3", "--fps", "30", "--attribute", "--hidden-size", "8",
+              "--selftest-count", "3", "--lr", "0.02", "--max-epochs", "3", "--input-frame", "last_observed",
+              "--augment", "--augment-reflect"]
+    outs = {}
+    for tag, data in (("orig", synth_small), ("moved", moved_csv)):
+        outs[tag] = os.path.join(d, f"{tag}.safetensors")
+        r = run_tool("tools/train.py", "--train", data["train"], "--val", data["val"], "--test", data["val"],
+                     *common, "--out", outs[tag], "--run-dir", os.path.join(d, f"run_{tag}"))
         assert r.returncode == 0, r.stderr
-        import box_csv
-        # The same data translated on the ground by 40 m / -25 m: a last_observed model
-        # cannot tell the two apart.
-        for split in ("train", "val"):
-            src = os.path.join(d, f"synth_jta_{split}_4_3_5.csv")
-            import csv as csv_mod
-            with open(src, newline="") as f:
-                rows = list(csv_mod.reader(f))
-            for c in ("bounding_box", "future_bounding_box"):
-                col = rows[0].index(c)
-                for row in rows[1:]:
-                    boxes = json.loads(row[col])
-                    row[col] = json.dumps([[b[0] + 40.0, b[1], b[2] - 25.0, *b[3:]] for b in boxes])
-            with open(os.path.join(d, f"moved_{split}.csv"), "w", newline="") as f:
-                csv_mod.writer(f, lineterminator="\n").writerows(rows)
-        assert box_csv.read_columns(os.path.join(d, "moved_val.csv"), ["bounding_box"])
-        common = ["--observe", "4", "--predict", "3", "--fps", "30", "--attribute", "--hidden-size", "8",
-                  "--selftest-count", "3", "--lr", "0.02", "--max-epochs", "3", "--input-frame", "last_observed",
-                  "--augment", "--augment-reflect"]
-        outs = {}
-        for tag, train, val in (("orig", "synth_jta_train_4_3_5.csv", "synth_jta_val_4_3_5.csv"),
-                                ("moved", "moved_train.csv", "moved_val.csv")):
-            outs[tag] = os.path.join(d, f"{tag}.safetensors")
-            r = run_tool("tools/train.py", "--train", os.path.join(d, train), "--val", os.path.join(d, val),
-                         "--test", os.path.join(d, val), *common, "--out", outs[tag],
-                         "--run-dir", os.path.join(d, f"run_{tag}"))
-            assert r.returncode == 0, r.stderr
-        tensors, meta = safetensors_io.load_file(outs["orig"])
-        assert meta["input_frame"] == "last_observed", meta.get("input_frame")
-        training = json.loads(meta["training"])
-        assert training["input_frame"] == "last_observed" and training["augment_reflect"] is True
-        with open(os.path.join(d, "run_orig", "log.jsonl")) as f:
-            assert json.loads(f.readline())["input_frame"] == "last_observed"
-        assert run_tool("tools/check_selftest.py", outs["orig"]).returncode == 0
-        # The self-test was computed in the model's frame: read as absolute it fails.
-        st = json.loads(meta["selftest"])
-        model = pvlstm_torch.model_from_tensors(tensors, torch.float64, True)
-        wrong, _ = pvlstm_torch.predict_boxes(model, np.asarray(st["observed"]), 3, attribute=True,
-                                              input_frame="absolute")
-        assert np.abs(wrong.numpy() - np.asarray(st["predicted"])).max() > 1e-4
-        # Translated data trains the same model, up to float rounding, with the same metrics.
-        moved, _ = safetensors_io.load_file(outs["moved"])
-        assert max(float(np.abs(tensors[k] - moved[k]).max()) for k in tensors) < 1e-3
-        ta, tb = training["test_metrics"], json.loads(safetensors_io.load_file(outs["moved"])[1]["training"])["test_metrics"]
-        for k in ("test_ade", "test_fde", "test_aiou", "test_fiou"):
-            assert abs(ta[k] - tb[k]) < 1e-4, (k, ta[k], tb[k])
-        # --input-frame is part of the recipe a resume must repeat.
-        r = run_tool("tools/train.py", "--train", os.path.join(d, "synth_jta_train_4_3_5.csv"),
-                     "--val", os.path.join(d, "synth_jta_val_4_3_5.csv"),
-                     *[c if c != "last_observed" else "absolute" for c in common[:-2]], "--augment",
-                     "--augment-reflect", "--max-epochs", "5", "--resume",
-                     "--out", outs["orig"], "--run-dir", os.path.join(d, "run_orig"))
-        assert r.returncode != 0 and "--input-frame 'last_observed' -> 'absolute'" in r.stderr, r.stderr
+    tensors, meta = safetensors_io.load_file(outs["orig"])
+    assert meta["input_frame"] == "last_observed", meta.get("input_frame")
+    training = json.loads(meta["training"])
+    assert training["input_frame"] == "last_observed" and training["augment_reflect"] is True
+    with open(os.path.join(d, "run_orig", "log.jsonl")) as f:
+        assert json.loads(f.readline())["input_frame"] == "last_observed"
+    assert run_tool("tools/check_selftest.py", outs["orig"]).returncode == 0
+    # The self-test was computed in the model's frame: read as absolute it fails.
+    st = json.loads(meta["selftest"])
+    model = pvlstm_torch.model_from_tensors(tensors, torch.float64, True)
+    wrong, _ = pvlstm_torch.predict_boxes(model, np.asarray(st["observed"]), 3, attribute=True,
+                                          input_frame="absolute")
+    assert np.abs(wrong.numpy() - np.asarray(st["predicted"])).max() > 1e-4
+    # Translated data trains the same model, up to float rounding, with the same metrics.
+    moved, _ = safetensors_io.load_file(outs["moved"])
+    assert max(float(np.abs(tensors[k] - moved[k]).max()) for k in tensors) < 1e-3
+    ta, tb = training["test_metrics"], json.loads(safetensors_io.load_file(outs["moved"])[1]["training"])["test_metrics"]
+    for k in ("test_ade", "test_fde", "test_aiou", "test_fiou"):
+        assert abs(ta[k] - tb[k]) < 1e-4, (k, ta[k], tb[k])
+    # --input-frame is part of the recipe a resume must repeat.
+    r = run_tool("tools/train.py", "--train", synth_small["train"], "--val", synth_small["val"],
+                 *[c if c != "last_observed" else "absolute" for c in common[:-2]], "--augment",
+                 "--augment-reflect", "--max-epochs", "5", "--resume",
+                 "--out", outs["orig"], "--run-dir", os.path.join(d, "run_orig"))
+    assert r.returncode != 0 and "--input-frame 'last_observed' -> 'absolute'" in r.stderr, r.stderr
 
 
 def test_augment_reflection_keeps_speeds_and_mirrors_half():
@@ -735,52 +731,78 @@ def test_augment_reflection_keeps_speeds_and_mirrors_half():
     assert torch.all(mirrored | kept) and 150 < int(mirrored.sum()) < 250, int(mirrored.sum())
 
 
-def test_results_report_loso_means_and_refuses_a_disagreeing_evaluation():
+def test_augment_scale_scales_speeds_and_sizes_together():
+    import train as train_py
+    torch.manual_seed(0)
+    b = torch.randn(40, 20, 6, dtype=torch.float64)
+    b[..., 3:] = b[..., 3:].abs() + 0.5
+    # Scale 0 draws nothing: the random stream of a run without it (angles, shifts,
+    # reflections) is kept.
+    g, ref = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
+    train_py.augment(b, 8, math.pi, 2.0, g, True, 0.0)
+    for shape in ((40,), (40, 2), (40,)):
+        torch.rand(shape, generator=ref)
+    assert torch.equal(g.get_state(), ref.get_state())
+    # Scale S, drawn after the others (so the same rotations, shifts and reflections): one
+    # factor in [1 - S, 1 + S] a track on its displacements from the pivot (the last
+    # observed centre) and on its sizes; the height stays.
+    plain = train_py.augment(b, 8, math.pi, 2.0, torch.Generator().manual_seed(3), True)
+    out = train_py.augment(b, 8, math.pi, 2.0, torch.Generator().manual_seed(3), True, 0.2)
+    factor = out[:, 0, 3] / b[:, 0, 3]
+    assert torch.allclose(out[..., 3:], b[..., 3:] * factor[:, None, None], rtol=1e-12, atol=0)
+    assert 0.8 <= float(factor.min()) and float(factor.max()) <= 1.2 and float(factor.std()) > 0.05
+    pivot = plain[:, 7:8, [0, 2]]
+    assert torch.allclose(out[:, 7:8, [0, 2]], pivot, atol=1e-12)
+    assert torch.allclose(out[..., [0, 2]] - pivot, factor[:, None, None] * (plain[..., [0, 2]] - pivot), atol=1e-12)
+    assert torch.equal(out[..., 1], b[..., 1])
+
+
+def test_results_report_loso_means_and_refuses_a_disagreeing_evaluation(tmp_path):
     import results_report
-    with tempfile.TemporaryDirectory() as d:
-        lines = []
-        figures = {"constant-velocity": (0.5, 1.0, 0.4, 0.2), "zero-velocity": (2.0, 4.0, 0.1, 0.05),
-                   "loso-last_observed": (0.4, 1.1, 0.3, 0.1)}
-        for n, scene in enumerate(results_report.LOSO_SCENES):
-            test = os.path.join(d, f"ethucy_loso_{scene}_test_8_12.csv")
-            for model, (ade, fde, aiou, fiou) in figures.items():
-                res = {"ade": ade + n, "fde": fde + n, "aiou": aiou, "fiou": fiou, "count": 10 + n, "input": test}
-                if model.startswith("loso-"):
-                    w = os.path.join(d, f"{scene}.safetensors")
-                    training = {"seed": 1, "input_frame": "last_observed", "augment": False, "test": test,
-                                "test_metrics": {f"test_{k}": v for k, v in res.items() if k in ("ade", "fde", "aiou", "fiou")}}
-                    safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w,
-                                             {"hidden_size": "8", "training": json.dumps(training)})
-                    res["model"] = w
-                    if scene == "hotel":  # train.py's own figures only: no bboxpred JSON
-                        lines.append(f"loso_{scene}\t{model}\ttorch\t{w}\t")
-                        continue
-                js = os.path.join(d, f"{scene}_{model}.json")
-                with open(js, "w") as f:
-                    json.dump(res, f)
-                lines.append(f"loso_{scene}\t{model}\tok\t{js}\tbboxpred evaluate {scene}")
-        manifest = os.path.join(d, "manifest.tsv")
-        with open(manifest, "w") as f:
-            f.write("\n".join(lines) + "\n")
-        md = os.path.join(d, "results.md")
-        with open(md, "w") as f:
-            f.write("# Results\n\nintro\n\n## Other set\n\nkept\n")
-        args = ["--manifest", manifest, "--md", md, "--splice-loso", "--shipped-ethucy", os.path.join(d, "none")]
-        assert results_report.main(args) == 0
-        text = open(md).read()
-        # Means over the four folds: ADE 0.4 + 1.5 (the fold offsets 0..3), CV 0.5 + 1.5.
-        assert "| Constant velocity | 2.0000 | 2.5000 | 0.4000 | 0.2000 | — | — |" in text, text
-        assert "| 1.9000 | 2.6000 | 0.3000 | 0.1000 | -5.0 % | +4.0 % |" in text, text
-        assert "Chosen by the mean over the 4 folds" in text and "on the mean ADE but not FDE" in text, text
-        assert text.index("<!-- loso:end -->") < text.index("## Other set") and "kept" in text
-        assert results_report.main(args) == 0 and open(md).read().count("<!-- loso:begin -->") == 1
-        # A bboxpred figure that is not train.py's (the binary ignored input_frame) is refused.
-        with open(os.path.join(d, "eth_loso-last_observed.json")) as f:
-            res = json.load(f)
-        res["ade"] += 0.01
-        with open(os.path.join(d, "eth_loso-last_observed.json"), "w") as f:
-            json.dump(res, f)
-        _report_refuses(args, "input_frame", "a disagreeing bboxpred evaluation was accepted")
+    d = str(tmp_path)
+    lines = []
+    figures = {"constant-velocity": (0.5, 1.0, 0.4, 0.2), "zero-velocity": (2.0, 4.0, 0.1, 0.05),
+               "loso-last_observed": (0.4, 1.1, 0.3, 0.1)}
+    for n, scene in enumerate(results_report.LOSO_SCENES):
+        test = os.path.join(d, f"ethucy_loso_{scene}_test_8_12.csv")
+        for model, (ade, fde, aiou, fiou) in figures.items():
+            res = {"ade": ade + n, "fde": fde + n, "aiou": aiou, "fiou": fiou, "count": 10 + n, "input": test}
+            if model.startswith("loso-"):
+                w = os.path.join(d, f"{scene}.safetensors")
+                training = {"seed": 1, "input_frame": "last_observed", "augment": False, "test": test,
+                            "test_metrics": {f"test_{k}": v for k, v in res.items() if k in ("ade", "fde", "aiou", "fiou")}}
+                safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w,
+                                         {"hidden_size": "8", "training": json.dumps(training)})
+                res["model"] = w
+                if scene == "hotel":  # train.py's own figures only: no bboxpred JSON
+                    lines.append(f"loso_{scene}\t{model}\ttorch\t{w}\t")
+                    continue
+            js = os.path.join(d, f"{scene}_{model}.json")
+            with open(js, "w") as f:
+                json.dump(res, f)
+            lines.append(f"loso_{scene}\t{model}\tok\t{js}\tbboxpred evaluate {scene}")
+    manifest = os.path.join(d, "manifest.tsv")
+    with open(manifest, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    md = os.path.join(d, "results.md")
+    with open(md, "w") as f:
+        f.write("# Results\n\nintro\n\n## Other set\n\nkept\n")
+    args = ["--manifest", manifest, "--md", md, "--splice-loso", "--shipped-ethucy", os.path.join(d, "none")]
+    assert results_report.main(args) == 0
+    text = open(md).read()
+    # Means over the four folds: ADE 0.4 + 1.5 (the fold offsets 0..3), CV 0.5 + 1.5.
+    assert "| Constant velocity | 2.0000 | 2.5000 | 0.4000 | 0.2000 | — | — |" in text, text
+    assert "| 1.9000 | 2.6000 | 0.3000 | 0.1000 | -5.0 % | +4.0 % |" in text, text
+    assert "Chosen by the mean over the 4 folds" in text and "on the mean ADE but not FDE" in text, text
+    assert text.index("<!-- loso:end -->") < text.index("## Other set") and "kept" in text
+    assert results_report.main(args) == 0 and open(md).read().count("<!-- loso:begin -->") == 1
+    # A bboxpred figure that is not train.py's (the binary ignored input_frame) is refused.
+    with open(os.path.join(d, "eth_loso-last_observed.json")) as f:
+        res = json.load(f)
+    res["ade"] += 0.01
+    with open(os.path.join(d, "eth_loso-last_observed.json"), "w") as f:
+        json.dump(res, f)
+    _report_refuses(args, "input_frame")  # a disagreeing bboxpred evaluation
 
 
 def test_results_report_tells_the_loso_recipes_apart():
@@ -807,142 +829,144 @@ def _synth(out_dir: str, seed: int, *extra: str) -> subprocess.CompletedProcess:
                     "--peds-per-scene", "6", "--sequence-seconds", "20", *extra)
 
 
-def test_synth_jta_is_seeded_and_plausible():
+def test_synth_jta_is_seeded_and_plausible(tmp_path):
     import box_csv
-    with tempfile.TemporaryDirectory() as d:
-        for sub, seed in (("a", 5), ("b", 5), ("c", 6)):
-            r = _synth(os.path.join(d, sub), seed, "--sit-prob", "0.8", "--stop-rate", "0.3")
-            assert r.returncode == 0, r.stderr
-        name = "synth_jta_train_15_15_15.csv"
-        read = [open(os.path.join(d, sub, name), "rb").read() for sub in "abc"]
-        assert read[0] == read[1] and read[0] != read[2]
-        c = box_csv.read_columns(os.path.join(d, "a", name), ["bounding_box", "future_bounding_box", "future_attribute"])
-        boxes = np.concatenate([np.array(c["bounding_box"]), np.array(c["future_bounding_box"])], axis=1)
-        assert boxes.shape[1:] == (30, 6) and np.isfinite(boxes).all()
-        h = boxes[..., 4]
-        assert 0.8 < h.min() and h.max() < 2.4, (h.min(), h.max())
-        assert np.std(boxes[..., 3]) > 0.01  # widths follow the gait, not a constant
-        speed = np.linalg.norm(np.diff(boxes[:, 15:, [0, 2]], axis=1), axis=-1) * 30.0
-        attrs = np.array(c["future_attribute"])[:, 1:]
-        assert set(np.unique(attrs)) == {"standing", "moving", "sitting_lying_down"}, np.unique(attrs)
-        walking = np.median(speed[attrs == "moving"])
-        assert 0.8 < walking < 1.8, walking
-        assert np.median(speed[attrs != "moving"]) < 0.3
-        for bad in (["--fps", "0"], ["--walk-speed", "1.6", "1.0"], ["--sit-prob", "1.5"], ["--far", "inf"]):
-            r = _synth(os.path.join(d, "bad"), 1, *bad)
-            assert r.returncode == 2 and f"out of range: {bad[0]}" in r.stderr, r.stderr
-
-
-def test_train_resume_is_the_uninterrupted_run():
-    with tempfile.TemporaryDirectory() as d:
-        r = run_tool("tools/synth_jta.py", "--out-dir", d, "--observe", "4", "--predict", "3", "--stride", "5",
-                     "--seed", "3", "--scenes", "2", "1", "1", "--peds-per-scene", "4", "--sequence-seconds", "6")
+    d = str(tmp_path)
+    for sub, seed in (("a", 5), ("b", 5), ("c", 6)):
+        r = _synth(os.path.join(d, sub), seed, "--sit-prob", "0.8", "--stop-rate", "0.3")
         assert r.returncode == 0, r.stderr
-        # Patience 0 and a short early stop, so that the scheduler state, the best-state
-        # bookkeeping and the early stop all carry across the interruption.
-        common = ["tools/train.py", "--train", os.path.join(d, "synth_jta_train_4_3_5.csv"),
-                  "--val", os.path.join(d, "synth_jta_val_4_3_5.csv"), "--observe", "4", "--predict", "3",
-                  "--fps", "30", "--attribute", "--hidden-size", "8", "--augment", "--selftest-count", "2",
-                  "--lr", "0.02", "--lr-patience", "0", "--lr-factor", "0.5", "--early-stop", "4"]
-        whole, split = os.path.join(d, "whole.safetensors"), os.path.join(d, "split.safetensors")
-        r = run_tool(*common, "--max-epochs", "40", "--out", whole, "--run-dir", os.path.join(d, "w"))
-        assert r.returncode == 0, r.stderr
-        run_dir = ["--run-dir", os.path.join(d, "s")]
-        r = run_tool(*common, "--max-epochs", "3", "--out", split, *run_dir)
-        assert r.returncode == 0, r.stderr
-        r = run_tool(*common, "--max-epochs", "40", "--out", split, *run_dir)
-        assert r.returncode != 0 and "add --resume" in r.stderr, r.stderr  # a fresh start would lose it
-        r = run_tool(*common, "--max-epochs", "40", "--resume", "--out", split, *run_dir)
-        assert r.returncode == 0, r.stderr
-
-        a, meta_a = safetensors_io.load_file(whole)
-        b, meta_b = safetensors_io.load_file(split)
-        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
-        assert meta_a["selftest"] == meta_b["selftest"]
-        ta, tb = json.loads(meta_a["training"]), json.loads(meta_b["training"])
-        assert ta["stop_reason"] == "early_stop" and len(tb["resumed_by"]) == 1 and "--resume" in tb["resumed_by"][0]
-        timing = {"command", "resumed_by", "train_minutes", "mean_epoch_seconds", "max_epochs"}
-        assert {k: v for k, v in ta.items() if k not in timing} == {k: v for k, v in tb.items() if k not in timing}
-        assert run_tool("tools/check_selftest.py", split).returncode == 0
-
-        def epochs(run: str) -> list[dict]:
-            with open(os.path.join(d, run, "log.jsonl")) as f:
-                recs = [json.loads(line) for line in f]
-            return [{k: v for k, v in x.items() if k != "seconds"} for x in recs if "epoch" in x]
-        ea = epochs("w")
-        assert ea == epochs("s") and ea[-1]["epoch"] > 3
-        assert len({x["lr"] for x in ea}) > 1, "no plateau reduction: the scheduler state is not exercised"
-        with open(os.path.join(d, "s", "log.jsonl")) as f:
-            events = [json.loads(line).get("event", "epoch") for line in f]
-        assert events == ["start", "epoch", "epoch", "epoch", "done", "resume"] + ["epoch"] * (len(ea) - 3) + ["done"]
-        import weights_card
-        with open(os.path.join(d, "s", "log.jsonl")) as f:
-            runs = weights_card.invocations([json.loads(line) for line in f])
-        assert [eps for eps, _, _ in runs] == [[1, 2, 3], list(range(4, len(ea) + 1))]
-        assert all(isinstance(g, float) for _, g, _ in runs)
-        assert [reason for _, _, reason in runs] == ["max_epochs", "early_stop"], runs
-        # A resume stopped before its first epoch is listed, with no epochs; one without a
-        # done record was interrupted.
-        killed = [{"event": "start"}, {"epoch": 1}, {"event": "resume", "blas_gflops": 3.7},
-                  {"event": "resume"}, {"epoch": 2}, {"event": "done", "stop_reason": "time_budget"}]
-        assert weights_card.invocations(killed) == [([1], None, None), ([], 3.7, None), ([2], None, "time_budget")]
-
-        r = run_tool(*common, "--max-epochs", "40", "--resume", "--out", split, *run_dir)
-        assert r.returncode != 0 and "stopped early" in r.stderr, r.stderr
-        r = run_tool(*common, "--max-epochs", "40", "--lr", "0.01", "--resume", "--out", split, *run_dir)
-        assert r.returncode != 0 and "--lr 0.02 -> 0.01" in r.stderr, r.stderr
-        r = run_tool(*common, "--max-epochs", "5", "--resume", "--out", split, "--run-dir", os.path.join(d, "none"))
-        assert r.returncode != 0 and "no checkpoint" in r.stderr and "Traceback" not in r.stderr, r.stderr
-        ckpt = os.path.join(d, "s", "checkpoint.pt")
-        with open(ckpt, "r+b") as f:
-            f.truncate(1000)
-        r = run_tool(*common, "--max-epochs", "40", "--resume", "--out", split, *run_dir)
-        assert r.returncode != 0 and "not a train.py checkpoint" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    name = "synth_jta_train_15_15_15.csv"
+    read = [open(os.path.join(d, sub, name), "rb").read() for sub in "abc"]
+    assert read[0] == read[1] and read[0] != read[2]
+    c = box_csv.read_columns(os.path.join(d, "a", name), ["bounding_box", "future_bounding_box", "future_attribute"])
+    boxes = np.concatenate([np.array(c["bounding_box"]), np.array(c["future_bounding_box"])], axis=1)
+    assert boxes.shape[1:] == (30, 6) and np.isfinite(boxes).all()
+    h = boxes[..., 4]
+    assert 0.8 < h.min() and h.max() < 2.4, (h.min(), h.max())
+    assert np.std(boxes[..., 3]) > 0.01  # widths follow the gait, not a constant
+    speed = np.linalg.norm(np.diff(boxes[:, 15:, [0, 2]], axis=1), axis=-1) * 30.0
+    attrs = np.array(c["future_attribute"])[:, 1:]
+    assert set(np.unique(attrs)) == {"standing", "moving", "sitting_lying_down"}, np.unique(attrs)
+    walking = np.median(speed[attrs == "moving"])
+    assert 0.8 < walking < 1.8, walking
+    assert np.median(speed[attrs != "moving"]) < 0.3
 
 
-def test_train_names_the_bad_row():
-    import csv as csv_mod
-    with tempfile.TemporaryDirectory() as d:
-        r = run_tool("tools/synth_jta.py", "--out-dir", d, "--observe", "4", "--predict", "3", "--stride", "5",
-                     "--seed", "4", "--scenes", "1", "1", "1", "--peds-per-scene", "2", "--sequence-seconds", "4")
-        assert r.returncode == 0, r.stderr
-        with open(os.path.join(d, "synth_jta_train_4_3_5.csv"), newline="") as f:
-            rows = list(csv_mod.reader(f))
-        col = rows[0].index("future_bounding_box")
+@pytest.mark.parametrize("bad", [["--fps", "0"], ["--walk-speed", "1.6", "1.0"], ["--sit-prob", "1.5"],
+                                 ["--far", "inf"]])
+def test_synth_jta_refuses_out_of_range_options(tmp_path, bad):
+    r = _synth(str(tmp_path), 1, *bad)
+    assert r.returncode == 2 and f"out of range: {bad[0]}" in r.stderr, r.stderr
 
-        def train_on(cells: list[list[str]]) -> subprocess.CompletedProcess:
-            path = os.path.join(d, "bad.csv")
-            with open(path, "w", newline="") as f:
-                csv_mod.writer(f, lineterminator="\n").writerows(cells)
-            return run_tool("tools/train.py", "--train", path, "--val", path, "--observe", "4", "--predict", "3",
-                            "--fps", "30", "--attribute", "--hidden-size", "4", "--out", os.path.join(d, "x.safetensors"),
-                            "--run-dir", os.path.join(d, "run"))
 
-        def edited(line: int, value: str) -> list[list[str]]:
-            out = [list(r) for r in rows]
-            out[line - 1][col] = value
-            return out
+def test_train_resume_is_the_uninterrupted_run(tmp_path, synth_small):
+    d = str(tmp_path)
+    # Patience 0 and a short early stop, so that the scheduler state, the best-state
+    # bookkeeping and the early stop all carry across the interruption.
+    common = ["tools/train.py", "--train", synth_small["train"], "--val", synth_small["val"], "--observe", "4",
+              "--predict", "3", "--fps", "30",
+ "--attribute", "--hidden-size", "8", "--augment", "--selftest-count", "2",
+              "--lr", "0.02", "--lr-patience", "0", "--lr-factor", "0.5", "--early-stop", "4"]
+    whole, split = os.path.join(d, "whole.safetensors"), os.path.join(d, "split.safetensors")
+    r = run_tool(*common, "--max-epochs", "40", "--out", whole, "--run-dir", os.path.join(d, "w"))
+    assert r.returncode == 0, r.stderr
+    run_dir = ["--run-dir", os.path.join(d, "s")]
+    r = run_tool(*common, "--max-epochs", "3", "--out", split, *run_dir)
+    assert r.returncode == 0, r.stderr
+    r = run_tool(*common, "--max-epochs", "40", "--out", split, *run_dir)
+    assert r.returncode != 0 and "add --resume" in r.stderr, r.stderr  # a fresh start would lose it
+    r = run_tool(*common, "--max-epochs", "40", "--resume", "--out", split, *run_dir)
+    assert r.returncode == 0, r.stderr
 
-        box = "[1.0, 0.5, 9.0, 0.6, 1.8, 0.5]"
-        cases = [
-            (edited(3, f"[{box}, {box}]"), "bad.csv:3: column future_bounding_box is of shape (2, 6)"),
-            (edited(4, f"[{box}, {box}, [1.0, 2.0]]"), "bad.csv:4: column future_bounding_box is not a numeric table"),
-            (edited(2, f"[{box}, {box}, [NaN, 0.5, 9.0, 0.6, 1.8, 0.5]]"), "bad.csv:2: non-finite value"),
-            (edited(5, f"[{box}, {box}, [nan, 0.5, 9.0, 0.6, 1.8, 0.5]]"), "bad.csv:5: non-finite value"),
-            (edited(3, f"[{box}, {box}, [1.0, 0.5, 'a', 0.6, 1.8, 0.5]]"),
-             "bad.csv:3: column future_bounding_box is not a numeric table"),
-            (edited(2, "[[1.0, 2.0"), "bad.csv:2: column future_bounding_box: cannot parse"),
-            (rows[:1], "bad.csv: no samples"),
-            ([[c for c in r if c != rows[0][col]] for r in rows], "missing columns ['future_bounding_box']"),
-        ]
-        labels = rows[0].index("future_label")
-        two = [list(r) for r in rows]
-        two[2][labels] = "[[0, 1, 0], [0, 1, 0], [0, 2, 0]]"
-        cases.append((two, "bad.csv:3: column future_label holds values outside [0, 1]"))
-        for cells, message in cases:
-            r = train_on(cells)
-            assert r.returncode != 0 and message in r.stderr and "Traceback" not in r.stderr, (message, r.stderr)
-        assert not os.path.exists(os.path.join(d, "x.safetensors"))
+    a, meta_a = safetensors_io.load_file(whole)
+    b, meta_b = safetensors_io.load_file(split)
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    assert meta_a["selftest"] == meta_b["selftest"]
+    ta, tb = json.loads(meta_a["training"]), json.loads(meta_b["training"])
+    assert ta["stop_reason"] == "early_stop" and len(tb["resumed_by"]) == 1 and "--resume" in tb["resumed_by"][0]
+    timing = {"command", "resumed_by", "train_minutes", "mean_epoch_seconds", "max_epochs"}
+    assert {k: v for k, v in ta.items() if k not in timing} == {k: v for k, v in tb.items() if k not in timing}
+    assert run_tool("tools/check_selftest.py", split).returncode == 0
+
+    def epochs(run: str) -> list[dict]:
+        with open(os.path.join(d, run, "log.jsonl")) as f:
+            recs = [json.loads(line) for line in f]
+        return [{k: v for k, v in x.items() if k != "seconds"} for x in recs if "epoch" in x]
+    ea = epochs("w")
+    assert ea == epochs("s") and ea[-1]["epoch"] > 3
+    assert len({x["lr"] for x in ea}) > 1, "no plateau reduction: the scheduler state is not exercised"
+    with open(os.path.join(d, "s", "log.jsonl")) as f:
+        events = [json.loads(line).get("event", "epoch") for line in f]
+    assert events == ["start", "epoch", "epoch", "epoch", "done", "resume"] + ["epoch"] * (len(ea) - 3) + ["done"]
+    import weights_card
+    with open(os.path.join(d, "s", "log.jsonl")) as f:
+        runs = weights_card.invocations([json.loads(line) for line in f])
+    assert [eps for eps, _, _ in runs] == [[1, 2, 3], list(range(4, len(ea) + 1))]
+    assert all(isinstance(g, float) for _, g, _ in runs)
+    assert [reason for _, _, reason in runs] == ["max_epochs", "early_stop"], runs
+    # A resume stopped before its first epoch is listed, with no epochs; one without a
+    # done record was interrupted.
+    killed = [{"event": "start"}, {"epoch": 1}, {"event": "resume", "blas_gflops": 3.7},
+              {"event": "resume"}, {"epoch": 2}, {"event": "done", "stop_reason": "time_budget"}]
+    assert weights_card.invocations(killed) == [([1], None, None), ([], 3.7, None), ([2], None, "time_budget")]
+
+    r = run_tool(*common, "--max-epochs", "40", "--resume", "--out", split, *run_dir)
+    assert r.returncode != 0 and "stopped early" in r.stderr, r.stderr
+    r = run_tool(*common, "--max-epochs", "40", "--lr", "0.01", "--resume", "--out", split, *run_dir)
+    assert r.returncode != 0 and "--lr 0.02 -> 0.01" in r.stderr, r.stderr
+    r = run_tool(*common, "--max-epochs", "5", "--resume", "--out", split, "--run-dir", os.path.join(d, "none"))
+    assert r.returncode != 0 and "no checkpoint" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    ckpt = os.path.join(d, "s", "checkpoint.pt")
+    with open(ckpt, "r+b") as f:
+        f.truncate(1000)
+    r = run_tool(*common, "--max-epochs", "40", "--resume", "--out", split, *run_dir)
+    assert r.returncode != 0 and "not a train.py checkpoint" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+@pytest.fixture(scope="module")
+def synth_rows(tmp_path_factory) -> list[list[str]]:
+    """The cells of a tiny synth_jta.py training CSV (seed 4), its header first."""
+    d = str(tmp_path_factory.mktemp("synth_rows"))
+    r = run_tool("tools/synth_jta.py", "--out-dir", d, "--observe", "4", "--predict", "3", "--stride", "5",
+                 "--seed", "4", "--scenes", "1", "1", "1", "--peds-per-scene", "2", "--sequence-seconds", "4")
+    assert r.returncode == 0, r.stderr
+    with open(os.path.join(d, "synth_jta_train_4_3_5.csv"), newline="") as f:
+        return list(csv.reader(f))
+
+
+_BOX, _FUT = "[1.0, 0.5, 9.0, 0.6, 1.8, 0.5]", "future_bounding_box"
+# (line, column, new value, message); no line: the header alone, or without that column.
+_BAD_ROWS = [
+    (3, _FUT, f"[{_BOX}, {_BOX}]", "bad.csv:3: column future_bounding_box is of shape (2, 6)"),
+    (4, _FUT, f"[{_BOX}, {_BOX}, [1.0, 2.0]]", "bad.csv:4: column future_bounding_box is not a numeric table"),
+    (2, _FUT, f"[{_BOX}, {_BOX}, [NaN, 0.5, 9.0, 0.6, 1.8, 0.5]]", "bad.csv:2: non-finite value"),
+    (5, _FUT, f"[{_BOX}, {_BOX}, [nan, 0.5, 9.0, 0.6, 1.8, 0.5]]", "bad.csv:5: non-finite value"),
+    (3, _FUT, f"[{_BOX}, {_BOX}, [1.0, 0.5, 'a', 0.6, 1.8, 0.5]]",
+     "bad.csv:3: column future_bounding_box is not a numeric table"),
+    (2, _FUT, "[[1.0, 2.0", "bad.csv:2: column future_bounding_box: cannot parse"),
+    (3, "future_label", "[[0, 1, 0], [0, 1, 0], [0, 2, 0]]",
+     "bad.csv:3: column future_label holds values outside [0, 1]"),
+    (None, None, None, "bad.csv: no samples"),
+    (None, _FUT, None, "missing columns ['future_bounding_box']"),
+]
+
+
+@pytest.mark.parametrize("line, column, value, message", _BAD_ROWS,
+                         ids=["shape", "ragged", "NaN", "nan", "text", "unparsable", "label", "no-rows", "no-column"])
+def test_train_names_the_bad_row(tmp_path, synth_rows, line, column, value, message):
+    rows = [list(r) for r in synth_rows]
+    if line:
+        rows[line - 1][rows[0].index(column)] = value
+    else:
+        rows = [[c for c in r if c != column] for r in rows] if column else rows[:1]
+    path = str(tmp_path / "bad.csv")
+    with open(path, "w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows(rows)
+    out = tmp_path / "x.safetensors"
+    r = run_tool("tools/train.py", "--train", path, "--val", path, "--observe", "4", "--predict", "3", "--fps", "30",
+                 "--attribute", "--hidden-size", "4", "--out", out, "--run-dir", tmp_path / "run")
+    assert r.returncode != 0 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not out.exists()
 
 
 # --- the 2D task (issue 12) ----------------------------------------------------------
@@ -986,79 +1010,63 @@ def test_2d_forward_matches_numpy_loop():
     # The intention: the last step's argmax, a tie giving 0.
     p = torch.tensor([[[0.9, 0.1], [0.2, 0.8]], [[0.1, 0.9], [0.5, 0.5]], [[0.5, 0.5], [0.7, 0.3]]])
     assert pvlstm_torch.intention(p).tolist() == [1, 0, 0]
-    try:
+    with pytest.raises(ValueError, match="absolute only"):  # a 2D model, input_frame last_observed
         pvlstm_torch.predict_boxes(model, obs, 3, "feedback", input_frame="last_observed", crossing=True,
                                    hardtanh_limit=100.0)
-    except ValueError as e:
-        assert "absolute only" in str(e)
-    else:
-        raise AssertionError("a 2D model accepted input_frame last_observed")
 
 
-def test_export_2d_metadata_and_selftest():
+def test_export_2d_metadata_and_selftest(tmp_path):
     state = random_state_2d(9, 4, speed_gain=25.0)
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "m.safetensors")
-        meta = export_weights.export(state, path, "2D_bounding_box-intention", 6, 5, hardtanh_limit=2.5,
-                                     image_size="1280x720", selftest_count=5, seed=3, selftest_speed=3.0)
-        _, stored = safetensors_io.load_file(path)
-        assert stored == meta
-        assert (meta["task"], meta["box_dim"], meta["decoder"], meta["clamp"]) == (
-            "2D_bounding_box-intention", "4", "feedback", "reference"), meta
-        assert (meta["hardtanh_limit"], meta["image_size"], meta["hidden_size"]) == ("2.5", "1280x720", "9")
-        assert "input_frame" not in meta
-        test = json.loads(meta["selftest"])
-        assert set(test) == {"observed", "predicted", "crossing", "f32_error", "f32_crossing_error"}, set(test)
-        obs = np.array(test["observed"])
-        assert obs.shape == (5, 6, 4) and np.array_equal(obs, np.round(obs * 4096) / 4096)
-        # The edge tracks end inside the 1280 x 720 frame, within 3 px of an edge.
-        last = obs[:, -1]
-        assert 1277 <= last[-1, 0] < 1280 and 0 < last[-2, 0] <= 3 and 717 <= last[-3, 1] < 720, last
-        w = {k: v.double().numpy() for k, v in state.items()}
-        boxes, probs, _ = np_predict_2d(w, obs, 5, "feedback", 2.5, True, (1280.0, 720.0))
-        assert np.max(np.abs(boxes - np.array(test["predicted"]))) < 1e-9
-        assert np.max(np.abs(probs - np.array(test["crossing"]))) < 1e-12
-        assert np.array(test["crossing"]).shape == (5, 5, 2)
-        assert 0 < test["f32_error"] < 1e-2 and 0 < test["f32_crossing_error"] < 1e-5, test
-        # check_selftest recomputes it with the file's limit and image size, and catches
-        # a tampered crossing probability.
-        import check_selftest  # noqa: E402
-        r = check_selftest.check(path)
-        assert r["f64_boxes"] < 1e-9 and r["f64_crossing"] < 1e-12 and r["f32_crossing"] > 0, r
-        tensors, stored = safetensors_io.load_file(path)
-        test["crossing"][2][1][0] += 1e-7
-        safetensors_io.save_file(tensors, path, {**stored, "selftest": json.dumps(test)})
-        assert check_selftest.check(path)["f64_crossing"] > 9e-8
-        safetensors_io.save_file(tensors, path, {**stored, "hardtanh_limit": "3"})
-        assert check_selftest.check(path)["f64_boxes"] > 1e-6  # the limit changes the prediction
-        # The defaults: hardtanh 100, 1920x1080, and the decoder override.
-        meta = export_weights.export(state, path, "2D_bounding_box-intention", 6, 5, decoder="last_velocity")
-        assert (meta["hardtanh_limit"], meta["image_size"], meta["decoder"]) == ("100", "1920x1080", "last_velocity")
-        before = open(path, "rb").read()
-        for kwargs, words in (({"hardtanh_limit": 0}, "> 0"), ({"hardtanh_limit": "x"}, "a number"),
-                              ({"image_size": "1920"}, "WxH"), ({"image_size": "0x5"}, "positive"),
-                              ({"input_frame": "last_observed"}, "absolute only")):
-            try:
-                export_weights.export(state, path, "2D_bounding_box-intention", 6, 5, **kwargs)
-            except export_weights.ExportError as e:
-                assert words in str(e), (kwargs, str(e))
-            else:
-                raise AssertionError(f"accepted {kwargs}")
-        try:
-            export_weights.export(random_state(7, 0), path, "3D_bounding_box", 4, 4, hardtanh_limit=50)
-        except export_weights.ExportError as e:
-            assert "2D task only" in str(e), str(e)
-        else:
-            raise AssertionError("a 3D export took --hardtanh-limit")
-        assert open(path, "rb").read() == before, "a refused export changed the existing file"
-        # The crossing head is required by the 2D task.
-        broken = {k: v for k, v in state.items() if not k.startswith("fc_crossing.")}
-        try:
-            export_weights.export(broken, path, "2D_bounding_box-intention", 6, 5)
-        except export_weights.ExportError as e:
-            assert "fc_crossing.0." in str(e) and "missing" in str(e), str(e)
-        else:
-            raise AssertionError("exported a 2D model without its crossing head")
+    path = str(tmp_path / "m.safetensors")
+    meta = export_weights.export(state, path, "2D_bounding_box-intention", 6, 5, hardtanh_limit=2.5,
+                                 image_size="1280x720", selftest_count=5, seed=3, selftest_speed=3.0)
+    _, stored = safetensors_io.load_file(path)
+    assert stored == meta
+    assert (meta["task"], meta["box_dim"], meta["decoder"], meta["clamp"]) == (
+        "2D_bounding_box-intention", "4", "feedback", "reference"), meta
+    assert (meta["hardtanh_limit"], meta["image_size"], meta["hidden_size"]) == ("2.5", "1280x720", "9")
+    assert "input_frame" not in meta
+    test = json.loads(meta["selftest"])
+    assert set(test) == {"observed", "predicted", "crossing", "f32_error", "f32_crossing_error"}, set(test)
+    obs = np.array(test["observed"])
+    assert obs.shape == (5, 6, 4) and np.array_equal(obs, np.round(obs * 4096) / 4096)
+    # The edge tracks end inside the 1280 x 720 frame, within 3 px of an edge.
+    last = obs[:, -1]
+    assert 1277 <= last[-1, 0] < 1280 and 0 < last[-2, 0] <= 3 and 717 <= last[-3, 1] < 720, last
+    w = {k: v.double().numpy() for k, v in state.items()}
+    boxes, probs, _ = np_predict_2d(w, obs, 5, "feedback", 2.5, True, (1280.0, 720.0))
+    assert np.max(np.abs(boxes - np.array(test["predicted"]))) < 1e-9
+    assert np.max(np.abs(probs - np.array(test["crossing"]))) < 1e-12
+    assert np.array(test["crossing"]).shape == (5, 5, 2)
+    assert 0 < test["f32_error"] < 1e-2 and 0 < test["f32_crossing_error"] < 1e-5, test
+    # check_selftest recomputes it with the file's limit and image size, and catches
+    # a tampered crossing probability.
+    import check_selftest  # noqa: E402
+    r = check_selftest.check(path)
+    assert r["f64_boxes"] < 1e-9 and r["f64_crossing"] < 1e-12 and r["f32_crossing"] > 0, r
+    tensors, stored = safetensors_io.load_file(path)
+    test["crossing"][2][1][0] += 1e-7
+    safetensors_io.save_file(tensors, path, {**stored, "selftest": json.dumps(test)})
+    assert check_selftest.check(path)["f64_crossing"] > 9e-8
+    safetensors_io.save_file(tensors, path, {**stored, "hardtanh_limit": "3"})
+    assert check_selftest.check(path)["f64_boxes"] > 1e-6  # the limit changes the prediction
+    # The defaults: hardtanh 100, 1920x1080, and the decoder override.
+    meta = export_weights.export(state, path, "2D_bounding_box-intention", 6, 5, decoder="last_velocity")
+    assert (meta["hardtanh_limit"], meta["image_size"], meta["decoder"]) == ("100", "1920x1080", "last_velocity")
+    before = open(path, "rb").read()
+    for kwargs, words in (({"hardtanh_limit": 0}, "> 0"), ({"hardtanh_limit": "x"}, "a number"),
+                          ({"image_size": "1920"}, "WxH"), ({"image_size": "0x5"}, "positive"),
+                          ({"input_frame": "last_observed"}, "absolute only")):
+        with pytest.raises(export_weights.ExportError, match=re.escape(words)):
+            export_weights.export(state, path, "2D_bounding_box-intention", 6, 5, **kwargs)
+    with pytest.raises(export_weights.ExportError, match="2D task only"):  # a 3D export with --hardtanh-limit
+        export_weights.export(random_state(7, 0), path, "3D_bounding_box", 4, 4, hardtanh_limit=50)
+    assert open(path, "rb").read() == before, "a refused export changed the existing file"
+    # The crossing head is required by the 2D task.
+    broken = {k: v for k, v in state.items() if not k.startswith("fc_crossing.")}
+    with pytest.raises(export_weights.ExportError) as e:
+        export_weights.export(broken, path, "2D_bounding_box-intention", 6, 5)
+    assert "fc_crossing.0." in str(e.value) and "missing" in str(e.value), e.value
 
 
 _NETMOD = """
@@ -1071,66 +1079,59 @@ class PublicNet(pvlstm_torch.PVLSTM):
 """
 
 
-def test_export_checkpoint_forms_dataparallel_and_pickled_modules():
+def test_export_checkpoint_forms_dataparallel_and_pickled_modules(tmp_path, monkeypatch, capsys,
+                                                                  expect_export_error):
     torch.manual_seed(5)
-    with tempfile.TemporaryDirectory() as d:
-        with open(os.path.join(d, "netmod.py"), "w") as f:
-            f.write(_NETMOD)
-        sys.path.insert(0, d)
-        try:
-            import netmod  # noqa: E402
-            net = netmod.PublicNet(6, box_dim=4)
-        finally:
-            sys.path.remove(d)
-        plain = {k: v.clone() for k, v in net.state_dict().items()}
-        # DataParallel: every key under 'module.'; stripped with a note, in-process.
-        dp = os.path.join(d, "dp.pkl")
-        torch.save(torch.nn.DataParallel(net).state_dict(), dp)
-        err = io.StringIO()
-        with contextlib.redirect_stderr(err):
-            loaded, _ = export_weights._load_input(dp)
-        assert "module." in err.getvalue() and "DataParallel" in err.getvalue(), err.getvalue()
-        assert set(loaded) == set(plain) and all(torch.equal(loaded[k], plain[k]) for k in plain)
-        # A prefix on some keys only, or another prefix, is named, not "not a PV-LSTM".
-        message = expect_export_error({"model." + k: v for k, v in plain.items()}, "2D_bounding_box-intention")
-        assert "'model.'" in message and "prefix" in message, message
-        mixed = {("module." + k if k.startswith("fc_") else k): v for k, v in plain.items()}
-        assert export_weights.strip_dataparallel(mixed) == (mixed, False)
-        # Bytes that are no pickle at all are a damaged file, not a "pickled module".
-        junk = os.path.join(d, "junk.pkl")
-        with open(junk, "wb") as f:
-            f.write(bytes(range(60, 200)))
-        try:
-            export_weights._load_input(junk)
-        except export_weights.ExportError as e:
-            assert "cannot read the checkpoint" in str(e) and "--trust-pickle" not in str(e), str(e)
-        else:
-            raise AssertionError("read junk as a checkpoint")
-        os.remove(junk)
-        # A whole pickled module (and a pickled DataParallel): refused by default with the
-        # re-save recipe, loaded with --trust-pickle from the directory of its class.
-        whole = os.path.join(d, "whole.pkl")
-        torch.save(torch.nn.DataParallel(net), whole)
-        out = os.path.join(d, "out.safetensors")
-        r = run_tool("tools/export_weights.py", whole, "--observe", "5", "--predict", "3", "-o", out)
-        assert r.returncode == 1 and "torch.save(net.state_dict()" in r.stderr and "--trust-pickle" in r.stderr, r.stderr
-        assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
-        assert not os.path.exists(out) and sorted(os.listdir(d)) == ["dp.pkl", "netmod.py", "whole.pkl"]
-        r = subprocess.run([sys.executable, os.path.join(TOOLS, "export_weights.py"), whole, "--trust-pickle",
-                            "--observe", "5", "--predict", "3", "-o", out], capture_output=True, text=True, cwd=d)
-        assert r.returncode == 0, r.stderr
-        assert "module." in r.stderr and "2D_bounding_box-intention" in r.stderr, r.stderr
-        tensors, meta = safetensors_io.load_file(out)
-        assert meta["task"] == "2D_bounding_box-intention" and meta["decoder"] == "feedback"
-        assert set(tensors) == set(plain) and all(np.array_equal(tensors[k], plain[k].numpy()) for k in plain)
-        # Without the class on the path: an ExportError naming the module (in-process).
-        del sys.modules["netmod"]
-        try:
-            export_weights._load_input(whole, trust_pickle=True)
-        except export_weights.ExportError as e:
-            assert "netmod" in str(e) and "PYTHONPATH" in str(e), str(e)
-        else:
-            raise AssertionError("unpickled a module whose class is not importable")
+    d = str(tmp_path)
+    with open(os.path.join(d, "netmod.py"), "w") as f:
+        f.write(_NETMOD)
+    with monkeypatch.context() as m:
+        m.syspath_prepend(d)
+        import netmod  # noqa: E402
+        net = netmod.PublicNet(6, box_dim=4)
+    plain = {k: v.clone() for k, v in net.state_dict().items()}
+    # DataParallel: every key under 'module.'; stripped with a note, in-process.
+    dp = os.path.join(d, "dp.pkl")
+    torch.save(torch.nn.DataParallel(net).state_dict(), dp)
+    capsys.readouterr()
+    loaded, _ = export_weights._load_input(dp)
+    err = capsys.readouterr().err
+    assert "module." in err and "DataParallel" in err, err
+    assert set(loaded) == set(plain) and all(torch.equal(loaded[k], plain[k]) for k in plain)
+    # A prefix on some keys only, or another prefix, is named, not "not a PV-LSTM".
+    message = expect_export_error({"model." + k: v for k, v in plain.items()}, "2D_bounding_box-intention")
+    assert "'model.'" in message and "prefix" in message, message
+    mixed = {("module." + k if k.startswith("fc_") else k): v for k, v in plain.items()}
+    assert export_weights.strip_dataparallel(mixed) == (mixed, False)
+    # Bytes that are no pickle at all are a damaged file, not a "pickled module".
+    junk = os.path.join(d, "junk.pkl")
+    with open(junk, "wb") as f:
+        f.write(bytes(range(60, 200)))
+    with pytest.raises(export_weights.ExportError) as e:
+        export_weights._load_input(junk)
+    assert "cannot read the checkpoint" in str(e.value) and "--trust-pickle" not in str(e.value), e.value
+    os.remove(junk)
+    # A whole pickled module (and a pickled DataParallel): refused by default with the
+    # re-save recipe, loaded with --trust-pickle from the directory of its class.
+    whole = os.path.join(d, "whole.pkl")
+    torch.save(torch.nn.DataParallel(net), whole)
+    out = os.path.join(d, "out.safetensors")
+    r = run_tool("tools/export_weights.py", whole, "--observe", "5", "--predict", "3", "-o", out)
+    assert r.returncode == 1 and "torch.save(net.state_dict()" in r.stderr and "--trust-pickle" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not os.path.exists(out) and sorted(os.listdir(d)) == ["dp.pkl", "netmod.py", "whole.pkl"]
+    r = run_tool(os.path.join(TOOLS, "export_weights.py"), whole, "--trust-pickle", "--observe", "5", "--predict", "3",
+                 "-o", out, cwd=d)
+    assert r.returncode == 0, r.stderr
+    assert "module." in r.stderr and "2D_bounding_box-intention" in r.stderr, r.stderr
+    tensors, meta = safetensors_io.load_file(out)
+    assert meta["task"] == "2D_bounding_box-intention" and meta["decoder"] == "feedback"
+    assert set(tensors) == set(plain) and all(np.array_equal(tensors[k], plain[k].numpy()) for k in plain)
+    # Without the class on the path: an ExportError naming the module (in-process).
+    del sys.modules["netmod"]
+    with pytest.raises(export_weights.ExportError) as e:
+        export_weights._load_input(whole, trust_pickle=True)
+    assert "netmod" in str(e.value) and "PYTHONPATH" in str(e.value), e.value
 
 
 def _jaad_csv(path: str, n: int, observe: int, predict: int, seed: int) -> None:
@@ -1150,115 +1151,215 @@ def _jaad_csv(path: str, n: int, observe: int, predict: int, seed: int) -> None:
                         str(["0001.png"] * observe), str([0.0] * observe), str(future), cross])
 
 
-def test_train_2d_on_a_tiny_jaad_csv():
+def test_train_2d_on_a_tiny_jaad_csv(tmp_path):
+    pytest.importorskip("sklearn")  # the intention metrics of every 2D epoch
     import train as train_py  # noqa: E402  (tools/train.py)
-    with tempfile.TemporaryDirectory() as d:
-        tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
-        _jaad_csv(tr, 60, 5, 4, 0)
-        _jaad_csv(va, 25, 5, 4, 1)
-        out, run = os.path.join(d, "jaad.safetensors"), os.path.join(d, "run")
-        common = ["tools/train.py", "--task", "2D_bounding_box-intention", "--train", tr, "--val", va,
-                  "--observe", "5", "--predict", "4", "--hidden-size", "6", "--batch-size", "20", "--lr", "1e-3",
-                  "--lr-scheduler", "none", "--out", out, "--run-dir", run, "--selftest-count", "3"]
-        # One epoch, then --resume to two: the same weights as two epochs in one go. The
-        # first run is the command line; the others run in this process (faster).
-        r = run_tool(*common, "--max-epochs", "1")
-        assert r.returncode == 0, r.stderr
-        once = os.path.join(d, "once.safetensors")
-        with contextlib.redirect_stdout(io.StringIO()):
-            assert train_py.run(train_py.parse_args(common[1:] + ["--max-epochs", "2", "--resume"])) == 0
-            assert train_py.run(train_py.parse_args(
-                [once if a == out else os.path.join(d, "run1") if a == run else a for a in common[1:]]
-                + ["--max-epochs", "2"])) == 0
-        resumed_t, once_t = safetensors_io.load_file(out)[0], safetensors_io.load_file(once)[0]
-        assert all(np.array_equal(resumed_t[k], once_t[k]) for k in once_t), "resume changed the trajectory"
-        log = [json.loads(line) for line in open(os.path.join(run, "log.jsonl"))]
-        epochs = [e for e in log if "epoch" in e]
-        assert [e["epoch"] for e in epochs] == [1, 2] and log[0]["task"] == "2D_bounding_box-intention"
-        last = epochs[-1]
-        for k in ("val_ade", "val_fde", "val_aiou", "val_fiou", "val_state_acc", "val_intent_acc",
-                  "val_state_recall", "val_state_precision", "train_crossing_loss", "val_crossing_loss"):
-            assert k in last, k
-        assert not any("attr" in k for k in last), last
-        # The exported file: 2D metadata and a self-test that checks.
-        tensors, meta = safetensors_io.load_file(out)
-        assert (meta["task"], meta["box_dim"], meta["decoder"], meta["hardtanh_limit"], meta["image_size"]) == (
-            "2D_bounding_box-intention", "4", "feedback", "100", "1920x1080"), meta
-        import check_selftest  # noqa: E402
-        assert check_selftest.check(out)["f64_boxes"] == 0.0
-        # The validation figures of the best state, recomputed here (epoch 2 is the best
-        # unless the loss rose: compare with the best epoch's record).
-        best = next(e for e in epochs if e["epoch"] == log[-1]["best_epoch"])
-        split = train_py.load_split_2d(va, 5, 4)
-        w = {k: v.astype(np.float64) for k, v in tensors.items()}
-        allb = split.boxes.double().numpy()
-        boxes, probs, vels = np_predict_2d(w, allb[:, :5], 4, "feedback", 100.0, True)
-        fut = allb[:, 5:]
-        dist = np.linalg.norm(boxes[..., :2] - fut[..., :2], axis=-1)
-        state = (probs[..., 1] > probs[..., 0]).astype(float)
-        truth = split.labels.numpy()[..., 1]
-        intent = split.intent.numpy()
-        target = np.concatenate([fut[:, :1] - allb[:, 4:5], fut[:, 1:] - fut[:, :-1]], axis=1)
-        # float32 training weights evaluated in float64 here: agreement to float32 rounding.
-        assert abs(dist.mean() - best["val_ade"]) < 1e-3 * max(1, dist.mean()), (dist.mean(), best["val_ade"])
-        assert abs(dist[:, -1].mean() - best["val_fde"]) < 1e-3 * max(1, dist[:, -1].mean())
-        assert abs((state == truth).mean() - best["val_state_acc"]) < 1e-9
-        assert abs((state[:, -1] == intent).mean() - best["val_intent_acc"]) < 1e-9
-        assert abs(((vels - target) ** 2).mean() / 100 - best["val_speed_loss"]) < 1e-3 * best["val_speed_loss"]
-        p = np.clip(probs, 1e-12, 1)
-        onehot = split.labels.numpy()
-        bce = -(onehot * np.log(p) + (1 - onehot) * np.log(np.clip(1 - probs, 1e-12, 1))).mean()
-        assert abs(bce - best["val_crossing_loss"]) < 1e-4, (bce, best["val_crossing_loss"])
-        # Resuming checks the 2D options too (in-process: the check run() makes).
-        ckpt = train_py.load_checkpoint(os.path.join(run, "checkpoint.pt"))
-        for extra, words in ((["--hardtanh-limit", "50"], "--hardtanh-limit 100.0 -> 50.0"),
-                             (["--image-size", "1280x720"], "--image-size '1920x1080' -> '1280x720'"),
-                             (["--decoder", "last_velocity"], "--decoder 'feedback' -> 'last_velocity'")):
-            a = train_py.parse_args(common[1:] + ["--max-epochs", "3", "--resume"] + extra)
-            try:
-                train_py.check_resumable(ckpt, "checkpoint.pt", a, {k: getattr(a, k) for k in train_py.RECIPE},
-                                         train_py.fingerprint(a))
-            except SystemExit as e:
-                assert words in str(e), str(e)
-            else:
-                raise AssertionError(f"resumed with {extra}")
-        # Refusals: a 3D CSV row, a non-binary crossing value, 3D-only options.
-        bad = os.path.join(d, "bad.csv")
-        with open(va) as f:
-            rows = f.read().splitlines()
-        with open(bad, "w") as f:
-            f.write("\n".join(rows[:2] + [rows[2].replace("[0.0, 0.0, 1.0, 1.0]", "[0.0, 0.0, 2.0, 1.0]")
-                                          .replace("[0.0, 0.0, 0.0, 0.0]\",0.0", "[0.0, 0.0, 0.5, 0.0]\",0.0")]
-                              + rows[3:]) + "\n")
-        try:
-            train_py.load_split_2d(bad, 5, 4)
-        except ValueError as e:
-            assert f"{bad}:3: column crossing_true" in str(e), str(e)
-        else:
-            raise AssertionError("a crossing_true of 0.5 or 2 was accepted")
-        try:
-            train_py.load_split_2d(va, 4, 4)
-        except ValueError as e:
-            assert f"{va}:2: column bounding_box" in str(e) and "(4, 4)" in str(e), str(e)
-        else:
-            raise AssertionError("a 5-step observation was read as 4")
-        for extra in (["--augment"], ["--input-frame", "last_observed"], ["--attribute"]):
-            try:
-                with contextlib.redirect_stderr(io.StringIO()):
-                    train_py.parse_args(common[1:] + extra)
-            except SystemExit as e:
-                assert e.code == 2, extra
-            else:
-                raise AssertionError(f"train.py accepted {extra} for the 2D task")
-        a = train_py.parse_args(common[1:])
-        assert (a.decoder, a.hardtanh_limit, a.image_wh, a.fps) == ("feedback", 100.0, (1920.0, 1080.0), 30.0)
+    d = str(tmp_path)
+    tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
+    _jaad_csv(tr, 60, 5, 4, 0)
+    _jaad_csv(va, 25, 5, 4, 1)
+    out, run = os.path.join(d, "jaad.safetensors"), os.path.join(d, "run")
+    common = ["tools/train.py", "--task", "2D_bounding_box-intention", "--train", tr, "--val", va,
+              "--observe", "5", "--predict", "4", "--hidden-size", "6", "--batch-size", "20", "--lr", "1e-3",
+              "--lr-scheduler", "none", "--out", out, "--run-dir", run, "--selftest-count", "3"]
+    # One epoch, then --resume to two: the same weights as two epochs in one go. The
+    # first run is the command line; the others run in this process (faster).
+    r = run_tool(*common, "--max-epochs", "1")
+    assert r.returncode == 0, r.stderr
+    once = os.path.join(d, "once.safetensors")
+    assert train_py.run(train_py.parse_args(common[1:] + ["--max-epochs", "2", "--resume"])) == 0
+    assert train_py.run(train_py.parse_args(
+        [once if a == out else os.path.join(d, "run1") if a == run else a for a in common[1:]]
+        + ["--max-epochs", "2"])) == 0
+
+    resumed_t, once_t = safetensors_io.load_file(out)[0], safetensors_io.load_file(once)[0]
+    assert all(np.array_equal(resumed_t[k], once_t[k]) for k in once_t), "resume changed the trajectory"
+    log = [json.loads(line) for line in open(os.path.join(run, "log.jsonl"))]
+    epochs = [e for e in log if "epoch" in e]
+    assert [e["epoch"] for e in epochs] == [1, 2] and log[0]["task"] == "2D_bounding_box-intention"
+    last = epochs[-1]
+    for k in ("val_ade", "val_fde", "val_aiou", "val_fiou", "val_state_acc", "val_intent_acc",
+              "val_state_recall", "val_state_precision", "train_crossing_loss", "val_crossing_loss"):
+        assert k in last, k
+    assert not any("attr" in k for k in last), last
+    # The exported file: 2D metadata and a self-test that checks.
+    tensors, meta = safetensors_io.load_file(out)
+    assert (meta["task"], meta["box_dim"], meta["decoder"], meta["hardtanh_limit"], meta["image_size"]) == (
+        "2D_bounding_box-intention", "4", "feedback", "100", "1920x1080"), meta
+    import check_selftest  # noqa: E402
+    assert check_selftest.check(out)["f64_boxes"] == 0.0
+    # The validation figures of the best state, recomputed here (epoch 2 is the best
+    # unless the loss rose: compare with the best epoch's record).
+    best = next(e for e in epochs if e["epoch"] == log[-1]["best_epoch"])
+    split = train_py.load_split_2d(va, 5, 4)
+    w = {k: v.astype(np.float64) for k, v in tensors.items()}
+    allb = split.boxes.double().numpy()
+    boxes, probs, vels = np_predict_2d(w, allb[:, :5], 4, "feedback", 100.0, True)
+    fut = allb[:, 5:]
+    dist = np.linalg.norm(boxes[..., :2] - fut[..., :2], axis=-1)
+    state = (probs[..., 1] > probs[..., 0]).astype(float)
+    truth = split.labels.numpy()[..., 1]
+    intent = split.intent.numpy()
+    target = np.concatenate([fut[:, :1] - allb[:, 4:5], fut[:, 1:] - fut[:, :-1]], axis=1)
+    # float32 training weights evaluated in float64 here: agreement to float32 rounding.
+    assert abs(dist.mean() - best["val_ade"]) < 1e-3 * max(1, dist.mean()), (dist.mean(), best["val_ade"])
+    assert abs(dist[:, -1].mean() - best["val_fde"]) < 1e-3 * max(1, dist[:, -1].mean())
+    assert abs((state == truth).mean() - best["val_state_acc"]) < 1e-9
+    assert abs((state[:, -1] == intent).mean() - best["val_intent_acc"]) < 1e-9
+    assert abs(((vels - target) ** 2).mean() / 100 - best["val_speed_loss"]) < 1e-3 * best["val_speed_loss"]
+    p = np.clip(probs, 1e-12, 1)
+    onehot = split.labels.numpy()
+    bce = -(onehot * np.log(p) + (1 - onehot) * np.log(np.clip(1 - probs, 1e-12, 1))).mean()
+    assert abs(bce - best["val_crossing_loss"]) < 1e-4, (bce, best["val_crossing_loss"])
+    # Resuming checks the 2D options too (in-process: the check run() makes).
+    ckpt = train_py.load_checkpoint(os.path.join(run, "checkpoint.pt"))
+    for extra, words in ((["--hardtanh-limit", "50"], "--hardtanh-limit 100.0 -> 50.0"),
+                         (["--image-size", "1280x720"], "--image-size '1920x1080' -> '1280x720'"),
+                         (["--decoder", "last_velocity"], "--decoder 'feedback' -> 'last_velocity'")):
+        a = train_py.parse_args(common[1:] + ["--max-epochs", "3", "--resume"] + extra)
+        with pytest.raises(SystemExit, match=re.escape(words)):
+            train_py.check_resumable(ckpt, "checkpoint.pt", a, {k: getattr(a, k) for k in train_py.RECIPE},
+                                     train_py.fingerprint(a))
+    # Refusals: a 3D CSV row, a non-binary crossing value, 3D-only options.
+    bad = os.path.join(d, "bad.csv")
+    with open(va) as f:
+        rows = f.read().splitlines()
+    with open(bad, "w") as f:
+        f.write("\n".join(rows[:2] + [rows[2].replace("[0.0, 0.0, 1.0, 1.0]", "[0.0, 0.0, 2.0, 1.0]")
+                                      .replace("[0.0, 0.0, 0.0, 0.0]\",0.0", "[0.0, 0.0, 0.5, 0.0]\",0.0")]
+                          + rows[3:]) + "\n")
+    with pytest.raises(ValueError, match=re.escape(f"{bad}:3: column crossing_true")):  # 0.5 or 2
+        train_py.load_split_2d(bad, 5, 4)
+    with pytest.raises(ValueError) as e:  # a 5-step observation read as 4
+        train_py.load_split_2d(va, 4, 4)
+    assert f"{va}:2: column bounding_box" in str(e.value) and "(4, 4)" in str(e.value), e.value
+    for extra in (["--augment"], ["--input-frame", "last_observed"], ["--attribute"]):  # 3D only
+        with pytest.raises(SystemExit) as e:
+            train_py.parse_args(common[1:] + extra)
+        assert e.value.code == 2, extra
+
+    a = train_py.parse_args(common[1:])
+    assert (a.decoder, a.hardtanh_limit, a.image_wh, a.fps) == ("feedback", 100.0, (1920.0, 1080.0), 30.0)
+
+
+def test_best_threshold_maximises_balanced_accuracy_between_samples():
+    skm = pytest.importorskip("sklearn.metrics")
+    import train as train_py
+    rng = np.random.default_rng(4)
+    y = (rng.random(300) < 0.12).astype(int)
+    p = np.clip(0.3 + 0.1 * y + rng.normal(0, 0.08, 300), 0, 1)  # P(crossing) mostly below 0.5
+    t = train_py.best_threshold(p, y)
+    # No sample on the threshold, and no other cut has a higher balanced accuracy.
+    assert not np.any(p == t)
+    got = skm.balanced_accuracy_score(y, (p > t).astype(int))
+    u = np.unique(p)
+    brute = max(skm.balanced_accuracy_score(y, (p > c).astype(int)) for c in (u[:-1] + u[1:]) / 2)
+    assert abs(got - brute) < 1e-12 and got > 0.7, (got, brute)
+    m = train_py.intent_metrics(p, y)
+    assert m["intent_threshold"] == t and abs(m["intent_bacc"] - got) < 1e-12
+    # At 0.5 (the argmax) by hand, and the AUC as the share of (crossing, not) pairs in order.
+    pos, neg = p[y == 1], p[y == 0]
+    at_05 = 0.5 * ((pos > 0.5).mean() + (neg <= 0.5).mean())
+    assert abs(m["intent_bacc_05"] - at_05) < 1e-12 and at_05 < got - 0.1, (m["intent_bacc_05"], at_05)
+    assert abs(train_py.intent_metrics(p, y, 0.5)["intent_bacc"] - at_05) < 1e-12
+    pairs = (pos[:, None] > neg[None, :]).mean() + 0.5 * (pos[:, None] == neg[None, :]).mean()
+    assert abs(m["intent_auc"] - pairs) < 1e-12, (m["intent_auc"], pairs)
+    # Equal balanced accuracies at 0.25 and 0.75, as far from 0.5: the higher F1 (0.8, not 2/3) wins.
+    assert train_py.best_threshold(np.array([0.125, 0.375, 0.625, 0.875]), np.array([0, 1, 0, 1])) == 0.25
+    # One class only: 0.5 (the argmax) and NaN AUC.
+    assert train_py.best_threshold(p, np.zeros_like(y)) == 0.5
+    assert math.isnan(train_py.intent_metrics(p, np.zeros_like(y))["intent_auc"])
+
+
+def test_monitor_score_prefers_intention_epochs_that_beat_constant_velocity():
+    import train as train_py
+    cv = {"cv_ade": 10.0, "cv_fde": 20.0}
+    score = lambda ade, fde, auc: train_py.monitor_score(  # noqa: E731
+        {"ade": ade, "fde": fde, "intent_auc": auc, "loss": 7.0}, "intent_auc", cv)
+    assert score(9.0, 19.0, 0.8) == -0.8 and score(9.0, 19.0, 0.9) < score(9.0, 19.0, 0.8)
+    # Worse than constant velocity on ADE or FDE (or no AUC): the box error ratio, >= 1.
+    assert score(11.0, 19.0, 0.99) == 1.1 and score(9.0, 30.0, 0.99) == 1.5 and score(9.0, 19.0, math.nan) == 0.95
+    assert score(9.0, 19.0, 0.1) < score(10.5, 19.0, 0.99) < score(11.0, 19.0, 0.99)
+    assert train_py.monitor_score({"ade": 99.0, "fde": 99.0, "intent_auc": 0.9, "loss": 7.0}, "loss", cv) == 7.0
+
+
+def test_train_2d_crossing_pos_weight_and_threshold_metadata(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("sklearn")
+    import train as train_py
+    d = str(tmp_path)
+    tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
+    _jaad_csv(tr, 60, 5, 4, 0)
+    _jaad_csv(va, 25, 5, 4, 1)
+    out, run = os.path.join(d, "jaad.safetensors"), os.path.join(d, "run")
+    common = ["--task", "2D_bounding_box-intention", "--train", tr, "--val", va, "--observe", "5", "--predict", "4",
+              "--hidden-size", "6", "--batch-size", "20", "--lr", "1e-3", "--lr-scheduler", "none", "--out", out,
+              "--run-dir", run, "--selftest-count", "2", "--max-epochs", "2", "--crossing-pos-weight", "auto",
+              "--monitor", "intent_auc"]
+    # Training weighs the crossing steps by auto (not-crossing / crossing future steps of
+    # the training set), validation does not.
+    seen, losses_2d = [], train_py.Trainer.losses_2d
+
+    def spy(self, boxes, crossing, pos_weight=1.0):
+        seen.append((self.model.training, pos_weight))
+        return losses_2d(self, boxes, crossing, pos_weight)
+    monkeypatch.setattr(train_py.Trainer, "losses_2d", spy)
+    assert train_py.run(train_py.parse_args(common)) == 0
+    split = train_py.load_split_2d(tr, 5, 4)
+    pos = float(split.labels[..., 1].sum())
+    auto = (split.labels[..., 1].numel() - pos) / pos
+    assert 1.5 < auto < 50, auto
+    log = [json.loads(line) for line in open(os.path.join(run, "log.jsonl"))]
+    assert abs(log[0]["crossing_pos_weight"] - auto) < 1e-12
+    assert {w for training, w in seen if training} == {log[0]["crossing_pos_weight"]}
+    assert {w for training, w in seen if not training} == {1.0}
+    assert "val_cv_ade" in log[0] and "val_intent_auc" in log[1] and "val_intent_bacc" in log[1]
+    # The exported threshold: the best epoch's, best_threshold on the best state's
+    # validation P(crossing).
+    tensors, meta = safetensors_io.load_file(out)
+    t = json.loads(meta["training"])
+    assert float(meta["crossing_threshold"]) == t["crossing_threshold"] and t["monitor"] == "val_intent_auc"
+    best = next(e for e in log if e.get("epoch") == t["best_epoch"])
+    assert t["crossing_threshold"] == best["val_intent_threshold"]
+    trainer = train_py.Trainer(train_py.parse_args(common))
+    trainer.model = pvlstm_torch.model_from_tensors(tensors, torch.float32, crossing=True)
+    val = train_py.load_split_2d(va, 5, 4)
+    p = train_py.last_crossing_probs(trainer, val)
+    assert train_py.best_threshold(p, val.intent.numpy()) == t["crossing_threshold"]
+    # The weighted BCE: weight W on the crossing steps' terms, the mean over all elements.
+    _, plain, _, probs = losses_2d(trainer, split.boxes, split.labels)
+    _, weighted, _, _ = losses_2d(trainer, split.boxes, split.labels, 5.0)
+    c = split.labels
+    ref = -((1 + 4.0 * c[..., 1:2]) * (c * probs.log() + (1 - c) * (1 - probs).log())).mean()
+    assert torch.allclose(weighted, ref) and not torch.allclose(weighted, plain), (weighted, ref, plain)
+    # Refusals: a weight that is no finite number > 0, the option on a 3D run, a resume
+    # with another weight.
+    for extra, words in ((["--crossing-pos-weight", "0"], "finite number > 0"),
+                         (["--crossing-pos-weight", "nan"], "finite number > 0"),
+                         (["--task", "3D_bounding_box", "--fps", "2"], "are for the 2D task")):
+        with pytest.raises(SystemExit) as e:
+            train_py.parse_args(common + extra)
+        assert e.value.code == 2 and words in capsys.readouterr().err, extra
+    a = train_py.parse_args(common + ["--max-epochs", "3", "--resume", "--crossing-pos-weight", "2"])
+    with pytest.raises(SystemExit, match=re.escape("--crossing-pos-weight 'auto' -> '2'")):
+        train_py.check_resumable(train_py.load_checkpoint(os.path.join(run, "checkpoint.pt")), "checkpoint.pt", a,
+                                 {k: getattr(a, k) for k in train_py.RECIPE}, train_py.fingerprint(a))
+
+
+def test_hflip_2d_mirrors_half_the_windows():
+    import train as train_py
+    b = torch.rand(400, 6, 4, generator=torch.Generator().manual_seed(1)) * 1000
+    out = train_py.hflip_2d(b, 1920.0, torch.Generator().manual_seed(0))
+    flipped = (out[:, :, 0] != b[:, :, 0]).all(dim=1)
+    assert torch.equal(out[flipped, :, 0], 1920.0 - b[flipped, :, 0]) and torch.equal(out[..., 1:], b[..., 1:])
+    assert torch.equal(out[~flipped], b[~flipped]) and 150 < int(flipped.sum()) < 250
+
 
 
 def _jaad_fixture(d: str, n: int = 250) -> tuple[str, dict[str, float]]:
     """A tiny JAAD val CSV and its majority-class figures, computed here from the CSV
     with the csv module (not with results_report's reader)."""
-    import ast
     val = os.path.join(d, "jaad_val_4_4_4.csv")
+
     _jaad_csv(val, n, 4, 4, seed=3)
     with open(val, newline="") as f:
         rows = list(csv.DictReader(f))
@@ -1312,193 +1413,170 @@ def _jaad_manifest(d: str, val: str, fig: dict[str, float], models: dict[str, tu
     return manifest
 
 
-def test_results_report_jaad_section_splices_and_names_the_majority_class():
+def test_results_report_jaad_section_splices_and_names_the_majority_class(tmp_path):
     import results_report
-    with tempfile.TemporaryDirectory() as d:
-        val, fig = _jaad_fixture(d)
-        best = {"ade": 10.0, "fde": 20.0, "aiou": 0.7, "fiou": 0.5, "state_acc": fig["state"],
-                "intent_acc": fig["intention"], "state_recall": 0.0, "state_precision": 1.0}
-        w = os.path.join(d, "pvlstm_jaad_4x4.safetensors")
-        _jaad_weights(w, val, 1e-5, "none", best)
-        wb = os.path.join(d, "pvlstm_jaad_4x4_lr1e-3.safetensors")
-        _jaad_weights(wb, val, 1e-3, "plateau", {**best, "ade": 9.0})
-        models = {"zero-velocity": (30.0, 60.0, 0.4, 0.2, None), "constant-velocity": (12.0, 24.0, 0.75, 0.55, None),
-                  "pvlstm": (10.0, 20.0, 0.7, 0.5, w), "pvlstm-lr1e-3": (9.0, 20.0, 0.7, 0.5, wb)}
-        manifest = _jaad_manifest(d, val, fig, models)
-        md = os.path.join(d, "results.md")
-        with open(md, "w") as f:
-            f.write("# Results\n\nintro\n\n## Other set\n\nkept\n\n## The paper's numbers (not ours)\n\npaper\n")
-        args = ["--manifest", manifest, "--md", md, "--splice-jaad", "--command", "scripts/results.sh --jaad-only"]
-        assert results_report.main(args) == 0
-        text = open(md).read()
-        pct = lambda v: f"{100 * v:.1f} %"  # noqa: E731
-        assert "| PV-LSTM, recipe: lr 1e-5, constant | pooled | 10.00 | 20.00 | 0.7000 | 0.5000 | " \
-               f"{pct(fig['state'])} | 0.0 % | — (none predicted) | {pct(fig['intention'])} |" in text, text
-        assert "| PV-LSTM, recipe: lr 1e-3, plateau | pooled | 9.00 |" in text, text
-        assert "| PV-LSTM, recipe: lr 1e-5, constant | batch 100 (50 dropped) | 11.00 |" in text, text
-        # The majority-class figures, pooled and over the two complete batches.
-        assert f"(from the CSV's labels) | pooled | | | | | {pct(fig['state'])} | 0.0 % | — (none predicted) | " \
-               f"{pct(fig['intention'])} |" in text, text
-        assert f"| batch 100 (50 dropped) | | | | | {pct(fig['state_bm'])} | 0.0 % | — (none predicted) | " \
-               f"{pct(fig['intention_bm'])} |" in text, text
-        assert f"**{fig['crossing']} crossing" in text or f"({fig['crossing']} crossing" in text, text
-        assert "beats constant velocity on ADE, FDE but not on AIOU, FIOU, pooled (the same with the per-batch " \
-               "means)" in text, text
-        assert "It beats Zero-Vel on all four box metrics" in text and "learned nothing" in text, text
-        assert "Between the recipes: PV-LSTM, recipe: lr 1e-3, plateau beats PV-LSTM, recipe: lr 1e-5, constant " \
-               "on ADE but not on FDE, AIOU, FIOU" in text, text
-        assert "was not available here" in text and "arXiv 2010.10270" in text, text
-        assert "generated by `scripts/results.sh --jaad-only`" in text, text
-        assert os.path.isfile(os.path.join(d, "results_jaad_16x16_per_step.png"))
-        # Spliced before the paper's section; the other sections kept; rerunning replaces it.
-        assert text.index("## Other set") < text.index("<!-- jaad:begin -->") < text.index("<!-- jaad:end -->") \
-            < text.index("## The paper's numbers"), text
-        assert "kept" in text and "paper" in text
-        assert results_report.main(args) == 0 and open(md).read().count("<!-- jaad:begin -->") == 1
-        assert open(md).read().split("<!-- jaad:end -->")[1] == text.split("<!-- jaad:end -->")[1]
-        # A whole report (scripts/results.sh without --jaad-only) puts the block before the paper's section.
-        whole = os.path.join(d, "whole.md")
-        assert results_report.main(["--manifest", manifest, "--md", whole]) == 0
-        text_whole = open(whole).read()
-        assert text_whole.index("<!-- jaad:end -->") < text_whole.index("## The paper's numbers"), text_whole
-        assert "| PV-LSTM, recipe: lr 1e-3, plateau | pooled | 9.00 |" in text_whole
+    d = str(tmp_path)
+    val, fig = _jaad_fixture(d)
+    best = {"ade": 10.0, "fde": 20.0, "aiou": 0.7, "fiou": 0.5, "state_acc": fig["state"],
+            "intent_acc": fig["intention"], "state_recall": 0.0, "state_precision": 1.0}
+    w = os.path.join(d, "pvlstm_jaad_4x4.safetensors")
+    _jaad_weights(w, val, 1e-5, "none", best)
+    wb = os.path.join(d, "pvlstm_jaad_4x4_lr1e-3.safetensors")
+    _jaad_weights(wb, val, 1e-3, "plateau", {**best, "ade": 9.0})
+    models = {"zero-velocity": (30.0, 60.0, 0.4, 0.2, None), "constant-velocity": (12.0, 24.0, 0.75, 0.55, None),
+              "pvlstm": (10.0, 20.0, 0.7, 0.5, w), "pvlstm-lr1e-3": (9.0, 20.0, 0.7, 0.5, wb)}
+    manifest = _jaad_manifest(d, val, fig, models)
+    md = os.path.join(d, "results.md")
+    with open(md, "w") as f:
+        f.write("# Results\n\nintro\n\n## Other set\n\nkept\n\n## The paper's numbers (not ours)\n\npaper\n")
+    args = ["--manifest", manifest, "--md", md, "--splice-jaad", "--command", "scripts/results.sh --jaad-only"]
+    assert results_report.main(args) == 0
+    text = open(md).read()
+    pct = lambda v: f"{100 * v:.1f} %"  # noqa: E731
+    assert "| PV-LSTM, recipe: lr 1e-5, constant | pooled | 10.00 | 20.00 | 0.7000 | 0.5000 | " \
+           f"{pct(fig['state'])} | 0.0 % | — (none predicted) | {pct(fig['intention'])} |" in text, text
+    assert "| PV-LSTM, recipe: lr 1e-3, plateau | pooled | 9.00 |" in text, text
+    assert "| PV-LSTM, recipe: lr 1e-5, constant | batch 100 (50 dropped) | 11.00 |" in text, text
+    # The majority-class figures, pooled and over the two complete batches.
+    assert f"(from the CSV's labels) | pooled | | | | | {pct(fig['state'])} | 0.0 % | — (none predicted) | " \
+           f"{pct(fig['intention'])} |" in text, text
+    assert f"| batch 100 (50 dropped) | | | | | {pct(fig['state_bm'])} | 0.0 % | — (none predicted) | " \
+           f"{pct(fig['intention_bm'])} |" in text, text
+    assert f"**{fig['crossing']} crossing" in text or f"({fig['crossing']} crossing" in text, text
+    assert "beats constant velocity on ADE, FDE but not on AIOU, FIOU, pooled (the same with the per-batch " \
+           "means)" in text, text
+    assert "It beats Zero-Vel on all four box metrics" in text and "learned nothing" in text, text
+    assert "Between the recipes: PV-LSTM, recipe: lr 1e-3, plateau beats PV-LSTM, recipe: lr 1e-5, constant " \
+           "on ADE but not on FDE, AIOU, FIOU" in text, text
+    assert "was not available here" in text and "arXiv 2010.10270" in text, text
+    assert "generated by `scripts/results.sh --jaad-only`" in text, text
+    assert os.path.isfile(os.path.join(d, "results_jaad_16x16_per_step.png"))
+    # Spliced before the paper's section; the other sections kept; rerunning replaces it.
+    assert text.index("## Other set") < text.index("<!-- jaad:begin -->") < text.index("<!-- jaad:end -->") \
+        < text.index("## The paper's numbers"), text
+    assert "kept" in text and "paper" in text
+    assert results_report.main(args) == 0 and open(md).read().count("<!-- jaad:begin -->") == 1
+    assert open(md).read().split("<!-- jaad:end -->")[1] == text.split("<!-- jaad:end -->")[1]
+    # A whole report (scripts/results.sh without --jaad-only) puts the block before the paper's section.
+    whole = os.path.join(d, "whole.md")
+    assert results_report.main(["--manifest", manifest, "--md", whole]) == 0
+    text_whole = open(whole).read()
+    assert text_whole.index("<!-- jaad:end -->") < text_whole.index("## The paper's numbers"), text_whole
+    assert "| PV-LSTM, recipe: lr 1e-3, plateau | pooled | 9.00 |" in text_whole
 
-        # A missing PV-LSTM: a "not trained yet" row and no verdict.
-        manifest = _jaad_manifest(d, val, fig, {k: v for k, v in models.items() if not k.startswith("pvlstm")},
-                                  missing="pvlstm")
-        assert results_report.main(["--manifest", manifest, "--md", md, "--splice-jaad"]) == 0
-        text = open(md).read()
-        assert "| PV-LSTM (no weights file at `" in text and "not trained yet" in text, text
-        assert "PV-LSTM is not trained yet for this set: no verdict." in text, text
-        assert text.count("<!-- jaad:begin -->") == 1 and "kept" in text
+    # A missing PV-LSTM: a "not trained yet" row and no verdict.
+    manifest = _jaad_manifest(d, val, fig, {k: v for k, v in models.items() if not k.startswith("pvlstm")},
+                              missing="pvlstm")
+    assert results_report.main(["--manifest", manifest, "--md", md, "--splice-jaad"]) == 0
+    text = open(md).read()
+    assert "| PV-LSTM (no weights file at `" in text and "not trained yet" in text, text
+    assert "PV-LSTM is not trained yet for this set: no verdict." in text, text
+    assert text.count("<!-- jaad:begin -->") == 1 and "kept" in text
 
-        # bboxpred's figures must be train.py's validation of the same file.
-        manifest = _jaad_manifest(d, val, fig, {**models, "pvlstm": (10.5, 20.0, 0.7, 0.5, w)})
-        _report_refuses(["--manifest", manifest, "--md", md, "--splice-jaad"], "disagrees with train.py",
-                        "a PV-LSTM row disagreeing with train.py's validation was accepted")
-        # A row of another CSV (sample count) is refused.
-        manifest = _jaad_manifest(d, val, fig, models)
-        with open(os.path.join(d, "jaad_16x16_constant-velocity.json")) as f:
-            res = json.load(f)
-        res["count"] = 249
-        with open(os.path.join(d, "jaad_16x16_constant-velocity.json"), "w") as f:
-            json.dump(res, f)
-        _report_refuses(["--manifest", manifest, "--md", md, "--splice-jaad"], "249 samples",
-                        "a row of another sample count was accepted")
+    # bboxpred's figures must be train.py's validation of the same file.
+    manifest = _jaad_manifest(d, val, fig, {**models, "pvlstm": (10.5, 20.0, 0.7, 0.5, w)})
+    _report_refuses(["--manifest", manifest, "--md", md, "--splice-jaad"], "disagrees with train.py")
+
+    # A row of another CSV (sample count) is refused.
+    manifest = _jaad_manifest(d, val, fig, models)
+    with open(os.path.join(d, "jaad_16x16_constant-velocity.json")) as f:
+        res = json.load(f)
+    res["count"] = 249
+    with open(os.path.join(d, "jaad_16x16_constant-velocity.json"), "w") as f:
+        json.dump(res, f)
+    _report_refuses(["--manifest", manifest, "--md", md, "--splice-jaad"], "249 samples")
 
 
-def _report_refuses(argv: list[str], needle: str, what: str) -> None:
-    """results_report.main(argv) must exit with a message containing needle; what: the
-    input that was wrongly accepted otherwise."""
+def _report_refuses(argv: list[str], needle: str) -> None:
+    """results_report.main(argv) must refuse its input: exit with a message containing needle."""
     import results_report
-    try:
+    with pytest.raises(SystemExit) as e:
         results_report.main(argv)
-    except SystemExit as e:
-        assert needle in str(e), e
-    else:
-        raise AssertionError(what)
+    assert needle in str(e.value), e.value
 
 
-@contextlib.contextmanager
-def _samples_dir(path: str):
-    """BBOXPRED_SAMPLES set to path for the block, restored after."""
-    old = os.environ.get("BBOXPRED_SAMPLES")
-    os.environ["BBOXPRED_SAMPLES"] = path
-    try:
-        yield
-    finally:
-        if old is None:
-            del os.environ["BBOXPRED_SAMPLES"]
-        else:
-            os.environ["BBOXPRED_SAMPLES"] = old
-
-
-def test_weights_card_2d_validation_figures_and_relocated_log():
+def test_weights_card_2d_validation_figures_and_relocated_log(tmp_path, monkeypatch):
     import weights_card
-    with tempfile.TemporaryDirectory() as d:
-        val, fig = _jaad_fixture(d)
-        samples = os.path.join(d, "samples")
-        os.makedirs(os.path.join(samples, "jaad"))
-        os.rename(val, os.path.join(samples, "jaad", os.path.basename(val)))
-        best = {"ade": 10.0, "fde": 20.0, "aiou": 0.7, "fiou": 0.5, "state_acc": fig["state"],
-                "intent_acc": fig["intention"], "state_recall": 0.0, "state_precision": 1.0}
-        w = os.path.join(d, "pvlstm_jaad_4x4.safetensors")
-        shown_val = "$BBOXPRED_SAMPLES/jaad/" + os.path.basename(val)
-        _jaad_weights(w, shown_val, 1e-5, "none", best)
-        # The metadata's command names the relocated paths, the log the ones the run used.
-        header, meta = safetensors_io.read_header(w)
-        t = json.loads(meta["training"])
-        t.update(command=f"train.py --val {shown_val} --run-dir $BBOXPRED_RUNS/jaad_4x4", resumed_by=[],
-                 train_samples=300, val_samples=250)
-        meta["training"] = json.dumps(t)
-        safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w, meta)
-        log = os.path.join(d, "log.jsonl")
-        logged = f"train.py --val /elsewhere/{os.path.basename(val)} --run-dir /elsewhere/jaad_4x4"
-        with open(log, "w") as f:
-            f.write(json.dumps({"event": "start", "command": logged, "blas_gflops": 50.0}) + "\n")
-            for e in (1, 2, 3):
-                f.write(json.dumps({"epoch": e, "lr": 1e-5, "val_ade": 12.0 - e}) + "\n")
-            f.write(json.dumps({"event": "done", "command": logged, "resumed_by": []}) + "\n")
-        assert weights_card.same_command(t["command"], logged)
-        assert not weights_card.same_command(t["command"], logged.replace("jaad_4x4", "other"))
-        with _samples_dir(samples):
-            text = "\n".join(weights_card.card(w, log, None))
-        assert "of another" not in text and "1e-05 throughout" in text, text
-        assert "hardtanh ±100 px per frame" in text and "image size 1920x1080" in text, text
-        assert f"val `{shown_val}` (250 samples, {fig['crossing']} crossing)" in text, text
-        assert "videos 0001-0242 train, 0243-0311 val" in text and "`--lr-scheduler none`" in text, text
-        pct = lambda v: f"{100 * v:.1f} %"  # noqa: E731
-        assert f"| PyTorch, `train.py` at the best epoch (2) | 10.00 | 20.00 | 0.7000 | 0.5000 | {pct(fig['state'])} " \
-               f"| 0.0 % | — (none predicted) | {pct(fig['intention'])} |" in text, text
-        assert f"(from the CSV's labels) | — | — | — | — | {pct(fig['state'])} | 0.0 % | — (none predicted) | " \
-               f"{pct(fig['intention'])} |" in text, text
-        assert "no crossing predicted (recall 0)" in text, text
+    d = str(tmp_path)
+    val, fig = _jaad_fixture(d)
+    samples = os.path.join(d, "samples")
+    os.makedirs(os.path.join(samples, "jaad"))
+    os.rename(val, os.path.join(samples, "jaad", os.path.basename(val)))
+    best = {"ade": 10.0, "fde": 20.0, "aiou": 0.7, "fiou": 0.5, "state_acc": fig["state"],
+            "intent_acc": fig["intention"], "state_recall": 0.0, "state_precision": 1.0}
+    w = os.path.join(d, "pvlstm_jaad_4x4.safetensors")
+    shown_val = "$BBOXPRED_SAMPLES/jaad/" + os.path.basename(val)
+    _jaad_weights(w, shown_val, 1e-5, "none", best)
+    # The metadata's command names the relocated paths, the log the ones the run used.
+    header, meta = safetensors_io.read_header(w)
+    t = json.loads(meta["training"])
+    t.update(command=f"train.py --val {shown_val} --run-dir $BBOXPRED_RUNS/jaad_4x4", resumed_by=[],
+             train_samples=300, val_samples=250)
+    meta["training"] = json.dumps(t)
+    safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w, meta)
+    log = os.path.join(d, "log.jsonl")
+    logged = f"train.py --val /elsewhere/{os.path.basename(val)} --run-dir /elsewhere/jaad_4x4"
+    with open(log, "w") as f:
+        f.write(json.dumps({"event": "start", "command": logged, "blas_gflops": 50.0}) + "\n")
+        for e in (1, 2, 3):
+            f.write(json.dumps({"epoch": e, "lr": 1e-5, "val_ade": 12.0 - e}) + "\n")
+        f.write(json.dumps({"event": "done", "command": logged, "resumed_by": []}) + "\n")
+    assert weights_card.same_command(t["command"], logged)
+    assert not weights_card.same_command(t["command"], logged.replace("jaad_4x4", "other"))
+    monkeypatch.setenv("BBOXPRED_SAMPLES", samples)
+    text = "\n".join(weights_card.card(w, log, None))
+    assert "of another" not in text and "1e-05 throughout" in text, text
+    assert "hardtanh ±100 px per frame" in text and "image size 1920x1080" in text, text
+    assert f"val `{shown_val}` (250 samples, {fig['crossing']} crossing)" in text, text
+    assert "videos 0001-0242 train, 0243-0311 val" in text and "`--lr-scheduler none`" in text, text
+    pct = lambda v: f"{100 * v:.1f} %"  # noqa: E731
+    assert f"| PyTorch, `train.py` at the best epoch (2) | 10.00 | 20.00 | 0.7000 | 0.5000 | {pct(fig['state'])} " \
+           f"| 0.0 % | — (none predicted) | {pct(fig['intention'])} |" in text, text
+    assert f"(from the CSV's labels) | — | — | — | — | {pct(fig['state'])} | 0.0 % | — (none predicted) | " \
+           f"{pct(fig['intention'])} |" in text, text
+    assert "no crossing predicted (recall 0)" in text, text
 
 
-def test_weights_card_evaluates_a_relocated_test_set_and_marks_previous_files():
+def test_weights_card_evaluates_a_relocated_test_set_and_marks_previous_files(tmp_path, monkeypatch):
     import weights_card
-    with tempfile.TemporaryDirectory() as d:
-        os.makedirs(os.path.join(d, "samples"))
-        open(os.path.join(d, "samples", "t.csv"), "w").close()
-        os.makedirs(os.path.join(d, "previous"))
-        w = os.path.join(d, "previous", "old.safetensors")
-        training = {"test": "$BBOXPRED_SAMPLES/t.csv", "train": "tr.csv", "epochs": 1, "best_epoch": 1,
-                    "attr_target": "future", "test_metrics": {"ade": 1.0, "fde": 2.0, "aiou": 0.5, "fiou": 0.2}}
-        safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w,
-                                 {"task": "3D_bounding_box", "observe": "4", "predict": "4", "hidden_size": "8",
-                                  "training": json.dumps(training)})
-        with _samples_dir(os.path.join(d, "samples")):
-            text = "\n".join(weights_card.card(w, None, os.path.join(d, "no-such-bboxpred")))
-        # The test set is found under $BBOXPRED_SAMPLES; the missing binary is what stops it.
-        assert "test data" not in text and "no-such-bboxpred" in text, text
-        assert text.startswith("## `previous/old.safetensors`") and "not the model to use" in text, text
+    d = str(tmp_path)
+    os.makedirs(os.path.join(d, "samples"))
+    open(os.path.join(d, "samples", "t.csv"), "w").close()
+    os.makedirs(os.path.join(d, "previous"))
+    w = os.path.join(d, "previous", "old.safetensors")
+    training = {"test": "$BBOXPRED_SAMPLES/t.csv", "train": "tr.csv", "epochs": 1, "best_epoch": 1,
+                "attr_target": "future", "test_metrics": {"ade": 1.0, "fde": 2.0, "aiou": 0.5, "fiou": 0.2}}
+    safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w,
+                             {"task": "3D_bounding_box", "observe": "4", "predict": "4", "hidden_size": "8",
+                              "training": json.dumps(training)})
+    monkeypatch.setenv("BBOXPRED_SAMPLES", os.path.join(d, "samples"))
+    text = "\n".join(weights_card.card(w, None, os.path.join(d, "no-such-bboxpred")))
+    # The test set is found under $BBOXPRED_SAMPLES; the missing binary is what stops it.
+    assert "test data" not in text and "no-such-bboxpred" in text, text
+    assert text.startswith("## `previous/old.safetensors`") and "not the model to use" in text, text
 
 
-def test_weights_card_never_writes_over_what_it_reads():
+def test_weights_card_never_writes_over_what_it_reads(tmp_path, capsys):
     import weights_card
-    with tempfile.TemporaryDirectory() as d:
-        w, log = os.path.join(d, "w.safetensors"), os.path.join(d, "log.jsonl")
-        safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w, {"task": "3D_bounding_box", "observe": "4",
-                                                                      "predict": "4", "hidden_size": "8"})
-        open(log, "w").write("{}\n")
-        before = {f: open(f, "rb").read() for f in (w, log)}
-        common = ["--no-evaluate", "--plots-dir", ""]
-        for argv, says in (([w, "-o", w], "one of the files the cards are made from"),
-                           ([w, "--log", f"{w}={log}", "-o", log], "one of the files the cards are made from"),
-                           ([w, "-o", os.path.join(d, "no", "dir", "c.md")], "no directory"),
-                           ([w, "--splice", "-o", os.path.join(d, "none.md")], "not a file"),
-                           ([w, "--plots-dir", log, "-o", os.path.join(d, "c.md")], "is not a directory")):
-            err = io.StringIO()
-            with contextlib.redirect_stderr(err):
-                try:
-                    weights_card.main(common + argv if "--plots-dir" not in argv else ["--no-evaluate"] + argv)
-                except SystemExit as e:
-                    assert e.code == 2, (argv, e.code)
-                else:
-                    raise AssertionError(f"{argv}: accepted")
-            assert says in err.getvalue(), (argv, err.getvalue())
-        assert {f: open(f, "rb").read() for f in (w, log)} == before
-        assert sorted(os.listdir(d)) == ["log.jsonl", "w.safetensors"]
+    d = str(tmp_path)
+    w, log = os.path.join(d, "w.safetensors"), os.path.join(d, "log.jsonl")
+    safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w, {"task": "3D_bounding_box", "observe": "4",
+                                                                  "predict": "4", "hidden_size": "8"})
+    open(log, "w").write("{}\n")
+    before = {f: open(f, "rb").read() for f in (w, log)}
+    common = ["--no-evaluate", "--plots-dir", ""]
+    for argv, says in (([w, "-o", w], "one of the files the cards are made from"),
+                       ([w, "--log", f"{w}={log}", "-o", log], "one of the files the cards are made from"),
+                       ([w, "-o", os.path.join(d, "no", "dir", "c.md")], "no directory"),
+                       ([w, "--splice", "-o", os.path.join(d, "none.md")], "not a file"),
+                       ([w, "--plots-dir", log, "-o", os.path.join(d, "c.md")], "is not a directory")):
+        with pytest.raises(SystemExit) as e:
+            weights_card.main(common + argv if "--plots-dir" not in argv else ["--no-evaluate"] + argv)
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and says in err, (argv, e.value.code, err)
+
+    assert {f: open(f, "rb").read() for f in (w, log)} == before
+    assert sorted(os.listdir(d)) == ["log.jsonl", "w.safetensors"]
 
 
 def _bench_doc(path: str, doc: dict) -> str:
@@ -1538,168 +1616,163 @@ def _torch_doc(rows: list[dict], **extra: object) -> dict:
 
 
 def _bench_report(argv: list[str]) -> None:
-    """bench_report.main(argv), which must succeed, without its "wrote" line or
-    matplotlib's notes on the plot's empty panels."""
+    """bench_report.main(argv), which must succeed."""
     import bench_report
-    err = io.StringIO()
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
-        code = bench_report.main(argv)
-    assert code == 0, err.getvalue()
+    assert bench_report.main(argv) == 0
 
 
-def test_save_figure_makes_its_directory():
+def test_save_figure_makes_its_directory(tmp_path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from results_report import save_figure
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "new", "plots", "f.png")  # weights_card.py --plots-dir of a fresh clone
-        fig = plt.figure()
-        fig.add_subplot(111).plot([0, 1])
-        save_figure(fig, path, 50)
-        assert open(path, "rb").read(8) == b"\x89PNG\r\n\x1a\n" and os.listdir(os.path.dirname(path)) == ["f.png"]
+    path = os.path.join(tmp_path, "new", "plots", "f.png")  # weights_card.py --plots-dir of a fresh clone
+    fig = plt.figure()
+    fig.add_subplot(111).plot([0, 1])
+    save_figure(fig, path, 50)
+    assert open(path, "rb").read(8) == b"\x89PNG\r\n\x1a\n" and os.listdir(os.path.dirname(path)) == ["f.png"]
 
 
-def test_bench_report_int8_table_and_targets():
-    with tempfile.TemporaryDirectory() as d:
-        cpp_rows = [_gbench_row(n, us) for n, us in (
-            ("pvlstm/f32/H512/o4p4_attr/batch:1", 800.0), ("pvlstm/f32/H512/o4p4_attr/batch:64", 180.0),
-            ("pvlstm/bf16/H512/o4p4_attr/batch:64", 90.0), ("pvlstm/i8/H512/o4p4_attr/batch:1", 250.0),
-            ("pvlstm/i8/H512/o4p4_attr/batch:64", 30.0), ("pvlstm/i8/H512/o4p4_attr/ws2/batch:64", 20.0),
-            # No float row of this shape, and no PyTorch or ONNX Runtime row: "–" cells.
-            ("pvlstm/i8/H512/o15p60/batch:64", 50.0), ("pvlstm/i8/H512/o16p16_cross/batch:1", 400.0))]
-        context = {"bboxpred_int8_products": "true", "bboxpred_int8_box_tolerance": "0.250000"}
-        cpp = _bench_doc(os.path.join(d, "cpp.json"), {"context": context, "benchmarks": cpp_rows})
-        torch_json = _bench_doc(os.path.join(d, "torch.json"), _torch_doc(
-            [_timing_row("f32", "o4p4_attr", 64, 300.0, 1e-6), _timing_row("i8", "o4p4_attr", 64, 150.0, 0.007),
-             _timing_row("i8", "o16p16_cross", 1, 9000.0, 0.01)],
-            quantized_engine="onednn", int8_tolerance={"box_m": 0.1, "box_2d_px": 0.5, "crossing": 0.05}))
-        ort = _bench_doc(os.path.join(d, "ort.json"), {
-            "implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
-            "selftest_max_abs_error": 1e-6, "results": [_timing_row("f32", "o4p4_attr", 64, 200.0, 6e-6),
-                                                        _timing_row("i8", "o4p4_attr", 64, 100.0, 0.0014)]})
-        md, plot = os.path.join(d, "benchmarks.md"), os.path.join(d, "plot.png")
-        # scripts/bf16_accuracy.sh's int8 table: the 3D box bound in metres only (the 2D
-        # row's 0.9 px does not count), the accuracy change on every class head.
-        acc_md = os.path.join(d, "bf16-accuracy.md")
-        head = ("| weights | test set | tracks | max box difference | ADE float | ADE int8 | accuracy float "
-                "| accuracy int8 |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n")
-        with open(acc_md, "w") as f:
-            f.write("# x\n\n## BF16 weights (`--bf16`)\n\n" + head + "| `weights/a.safetensors` | t | 1 | 9.00e-01 m "
-                    "| 1 | 1 | 50.00 % | 40.00 % |\n\n## int8 weights (`--int8`)\n\n" + head +
-                    "| `weights/a.safetensors` | t | 1 | 3.00e-02 m | 1 | 1 | 80.00 % | 80.40 % |\n"
-                    "| `weights/b.safetensors` | t | 1 | 4.50e-02 m | 1 | 1 | – | – |\n"
-                    "| `weights/c.safetensors` | t | 1 | 9.00e-01 px | 1 | 1 | 87.30 % | 87.00 % |\n\n## later\n")
-        argv = ["--cpp", cpp, "--md", md, "--plot", plot, "--quick"]
-        _bench_report(argv + ["--torch", torch_json, "--ort", ort, "--int8-accuracy", acc_md])
-        text = open(md).read()
-        assert ("| int8 weights: boxes within 5 cm of float on every shipped 3D model's test set "
-                "(docs/bf16-accuracy.md) | worst 4.5 cm (b, 2 models) | met |") in text, text
-        assert ("on every shipped model with a class head (2D: crossing intention; docs/bf16-accuracy.md) "
-                "| worst 0.40 points (a, 2 models) | met |") in text, text
-        # Float and BF16 against ONNX Runtime: only batch 64 measured, so not judged.
-        assert ("| float32: ≥ 1.3× faster than ONNX Runtime float32 at batches 1, 8, 64 | batch 1 –; batch 8 –; "
-                "batch 64 1.11× | not measured |") in text, text
-        assert "| BF16 weights: ≥ 3× faster than ONNX Runtime float32 at batches 1, 8, 64 | batch 1 –; " in text, text
-        assert "### int8 weights, 1 thread" in text and "used AVX512-VNNI products" in text, text
-        assert "`onednn` quantized engine" in text and "3D) is 0.25 m" in text, text
-        # bboxpred i8, f32, f32 / i8, BF16 / i8, PyTorch int8 and ratio, ONNX Runtime f32 and int8 and ratios.
-        assert ("| o4p4_attr | 64 | 30.0 | 180.0 | 6.00× | 3.00× | 150.0 | 5.00× | 200.0 | 6.67× | 100.0 | 3.33× | – "
-                "| 0.007 m | 0.0014 m |") in text, text
-        assert "| o15p60 | 64 | 50.0 | – | – | – | – | – | – | – | – | – | – | – | – |" in text, text
-        assert "| o16p16_cross | 1 | 400.0 | – | – | – | 9000.0 | 22.50× |" in text and "| 0.01 px | – |" in text, text
-        assert "| int8 weights, batch 64 ≤ 40 µs | 30.0 µs | met |" in text, text
-        assert "| int8 weights, batch 64: ≥ 5× faster than ONNX Runtime float32 | 6.67× | met |" in text, text
-        assert "| int8 weights, batch 1 ≤ 200 µs | 250.0 µs | **not met** |" in text, text
-        # A box error or an accuracy change past its bound; all three ONNX Runtime batches.
-        acc_text = open(acc_md).read()
-        with open(acc_md, "w") as f:
-            f.write(acc_text.replace("4.50e-02 m", "5.10e-02 m").replace("87.00 %", "86.70 %"))
-        ort_rows = [_timing_row("f32", "o4p4_attr", b, u, 6e-6) for b, u in ((1, 1040.0), (8, 300.0), (64, 200.0))]
-        _bench_doc(ort, {"implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
-                         "selftest_max_abs_error": 1e-6, "results": ort_rows})
-        extra = [_gbench_row(n, u) for n, u in (("pvlstm/f32/H512/o4p4_attr/batch:8", 230.0),
-                                                 ("pvlstm/bf16/H512/o4p4_attr/batch:1", 340.0),
-                                                 ("pvlstm/bf16/H512/o4p4_attr/batch:8", 100.0))]
-        _bench_doc(cpp, {"context": context, "benchmarks": cpp_rows + extra})
-        _bench_report(argv + ["--torch", torch_json, "--ort", ort, "--int8-accuracy", acc_md])
-        text = open(md).read()
-        assert "| worst 5.1 cm (b, 2 models) | **not met** |" in text, text
-        assert "| worst 0.60 points (c, 2 models) | **not met** |" in text, text
-        assert "at batches 1, 8, 64 | batch 1 1.30×; batch 8 1.30×; batch 64 1.11× | **not met** |" in text, text
-        assert "at batches 1, 8, 64 | batch 1 3.06×; batch 8 3.00×; batch 64 2.22× | **not met** |" in text, text
-        _bench_doc(cpp, {"context": context, "benchmarks": cpp_rows})
-        _bench_doc(ort, {"implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
-                         "selftest_max_abs_error": 1e-6, "results": [_timing_row("f32", "o4p4_attr", 64, 200.0, 6e-6),
-                                                                     _timing_row("i8", "o4p4_attr", 64, 100.0, 0.0014)]})
-        # The float-only tables keep out the int8 rows; the ws2 table takes them.
-        ort_section = text[text.index("### ONNX Runtime"):text.index("### 2D task")]
-        assert "| o4p4_attr | 512 | 64 | 200.0 |" in ort_section and "100.0" not in ort_section, ort_section
-        assert "| o4p4_attr | 512 | i8 | 64 | 30.0 | 20.0 |" in text, text
+def test_bench_report_int8_table_and_targets(tmp_path):
+    d = str(tmp_path)
+    cpp_rows = [_gbench_row(n, us) for n, us in (
+        ("pvlstm/f32/H512/o4p4_attr/batch:1", 800.0), ("pvlstm/f32/H512/o4p4_attr/batch:64", 180.0),
+        ("pvlstm/bf16/H512/o4p4_attr/batch:64", 90.0), ("pvlstm/i8/H512/o4p4_attr/batch:1", 250.0),
+        ("pvlstm/i8/H512/o4p4_attr/batch:64", 30.0), ("pvlstm/i8/H512/o4p4_attr/ws2/batch:64", 20.0),
+        # No float row of this shape, and no PyTorch or ONNX Runtime row: "–" cells.
+        ("pvlstm/i8/H512/o15p60/batch:64", 50.0), ("pvlstm/i8/H512/o16p16_cross/batch:1", 400.0))]
+    context = {"bboxpred_int8_products": "true", "bboxpred_int8_box_tolerance": "0.250000"}
+    cpp = _bench_doc(os.path.join(d, "cpp.json"), {"context": context, "benchmarks": cpp_rows})
+    torch_json = _bench_doc(os.path.join(d, "torch.json"), _torch_doc(
+        [_timing_row("f32", "o4p4_attr", 64, 300.0, 1e-6), _timing_row("i8", "o4p4_attr", 64, 150.0, 0.007),
+         _timing_row("i8", "o16p16_cross", 1, 9000.0, 0.01)],
+        quantized_engine="onednn", int8_tolerance={"box_m": 0.1, "box_2d_px": 0.5, "crossing": 0.05}))
+    ort = _bench_doc(os.path.join(d, "ort.json"), {
+        "implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
+        "selftest_max_abs_error": 1e-6, "results": [_timing_row("f32", "o4p4_attr", 64, 200.0, 6e-6),
+                                                    _timing_row("i8", "o4p4_attr", 64, 100.0, 0.0014)]})
+    md, plot = os.path.join(d, "benchmarks.md"), os.path.join(d, "plot.png")
+    # scripts/bf16_accuracy.sh's int8 table: the 3D box bound in metres only (the 2D
+    # row's 0.9 px does not count), the accuracy change on every class head.
+    acc_md = os.path.join(d, "bf16-accuracy.md")
+    head = ("| weights | test set | tracks | max box difference | ADE float | ADE int8 | accuracy float "
+            "| accuracy int8 |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n")
+    with open(acc_md, "w") as f:
+        f.write("# x\n\n## BF16 weights (`--bf16`)\n\n" + head + "| `weights/a.safetensors` | t | 1 | 9.00e-01 m "
+                "| 1 | 1 | 50.00 % | 40.00 % |\n\n## int8 weights (`--int8`)\n\n" + head +
+                "| `weights/a.safetensors` | t | 1 | 3.00e-02 m | 1 | 1 | 80.00 % | 80.40 % |\n"
+                "| `weights/b.safetensors` | t | 1 | 4.50e-02 m | 1 | 1 | – | – |\n"
+                "| `weights/c.safetensors` | t | 1 | 9.00e-01 px | 1 | 1 | 87.30 % | 87.00 % |\n\n## later\n")
+    argv = ["--cpp", cpp, "--md", md, "--plot", plot, "--quick"]
+    _bench_report(argv + ["--torch", torch_json, "--ort", ort, "--int8-accuracy", acc_md])
+    text = open(md).read()
+    assert ("| int8 weights: boxes within 5 cm of float on every shipped 3D model's test set "
+            "(docs/bf16-accuracy.md) | worst 4.5 cm (b, 2 models) | met |") in text, text
+    assert ("on every shipped model with a class head (2D: crossing intention; docs/bf16-accuracy.md) "
+            "| worst 0.40 points (a, 2 models) | met |") in text, text
+    # Float and BF16 against ONNX Runtime: only batch 64 measured, so not judged.
+    assert ("| float32: ≥ 1.3× faster than ONNX Runtime float32 at batches 1, 8, 64 | batch 1 –; batch 8 –; "
+            "batch 64 1.11× | not measured |") in text, text
+    assert "| BF16 weights: ≥ 3× faster than ONNX Runtime float32 at batches 1, 8, 64 | batch 1 –; " in text, text
+    assert "### int8 weights, 1 thread" in text and "used AVX512-VNNI products" in text, text
+    assert "`onednn` quantized engine" in text and "3D) is 0.25 m" in text, text
+    # bboxpred i8, f32, f32 / i8, BF16 / i8, PyTorch int8 and ratio, ONNX Runtime f32 and int8 and ratios.
+    assert ("| o4p4_attr | 64 | 30.0 | 180.0 | 6.00× | 3.00× | 150.0 | 5.00× | 200.0 | 6.67× | 100.0 | 3.33× | – "
+            "| 0.007 m | 0.0014 m |") in text, text
+    assert "| o15p60 | 64 | 50.0 | – | – | – | – | – | – | – | – | – | – | – | – |" in text, text
+    assert "| o16p16_cross | 1 | 400.0 | – | – | – | 9000.0 | 22.50× |" in text and "| 0.01 px | – |" in text, text
+    assert "| int8 weights, batch 64 ≤ 40 µs | 30.0 µs | met |" in text, text
+    assert "| int8 weights, batch 64: ≥ 5× faster than ONNX Runtime float32 | 6.67× | met |" in text, text
+    assert "| int8 weights, batch 1 ≤ 200 µs | 250.0 µs | **not met** |" in text, text
+    # A box error or an accuracy change past its bound; all three ONNX Runtime batches.
+    acc_text = open(acc_md).read()
+    with open(acc_md, "w") as f:
+        f.write(acc_text.replace("4.50e-02 m", "5.10e-02 m").replace("87.00 %", "86.70 %"))
+    ort_rows = [_timing_row("f32", "o4p4_attr", b, u, 6e-6) for b, u in ((1, 1040.0), (8, 300.0), (64, 200.0))]
+    _bench_doc(ort, {"implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
+                     "selftest_max_abs_error": 1e-6, "results": ort_rows})
+    extra = [_gbench_row(n, u) for n, u in (("pvlstm/f32/H512/o4p4_attr/batch:8", 230.0),
+                                             ("pvlstm/bf16/H512/o4p4_attr/batch:1", 340.0),
+                                             ("pvlstm/bf16/H512/o4p4_attr/batch:8", 100.0))]
+    _bench_doc(cpp, {"context": context, "benchmarks": cpp_rows + extra})
+    _bench_report(argv + ["--torch", torch_json, "--ort", ort, "--int8-accuracy", acc_md])
+    text = open(md).read()
+    assert "| worst 5.1 cm (b, 2 models) | **not met** |" in text, text
+    assert "| worst 0.60 points (c, 2 models) | **not met** |" in text, text
+    assert "at batches 1, 8, 64 | batch 1 1.30×; batch 8 1.30×; batch 64 1.11× | **not met** |" in text, text
+    assert "at batches 1, 8, 64 | batch 1 3.06×; batch 8 3.00×; batch 64 2.22× | **not met** |" in text, text
+    _bench_doc(cpp, {"context": context, "benchmarks": cpp_rows})
+    _bench_doc(ort, {"implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
+                     "selftest_max_abs_error": 1e-6, "results": [_timing_row("f32", "o4p4_attr", 64, 200.0, 6e-6),
+                                                                 _timing_row("i8", "o4p4_attr", 64, 100.0, 0.0014)]})
+    # The float-only tables keep out the int8 rows; the ws2 table takes them.
+    ort_section = text[text.index("### ONNX Runtime"):text.index("### 2D task")]
+    assert "| o4p4_attr | 512 | 64 | 200.0 |" in ort_section and "100.0" not in ort_section, ort_section
+    assert "| o4p4_attr | 512 | i8 | 64 | 30.0 | 20.0 |" in text, text
 
-        # Absent: no ONNX Runtime run, an older PyTorch JSON (no i8 case, no engine), a
-        # benchmark without the VNNI context and without the batch-1 int8 row.
-        cpp_rows = [r for r in cpp_rows if r["run_name"] != "pvlstm/i8/H512/o4p4_attr/batch:1/real_time"]
-        _bench_doc(cpp, {"context": {}, "benchmarks": cpp_rows})
-        _bench_doc(torch_json, _torch_doc([_timing_row("f32", "o4p4_attr", 64, 300.0, 1e-6)]))
-        _bench_report(argv + ["--torch", torch_json, "--ort", os.path.join(d, "none.json")])
-        text = open(md).read()
-        assert "may or may not have used VNNI products" in text and "PyTorch int8: not measured" in text, text
-        assert "ONNX Runtime: not measured" in text, text
-        assert "ONNX Runtime int8 µs/ped" not in text, text
-        assert "| o4p4_attr | 64 | 30.0 | 180.0 | 6.00× | 3.00× | – | – | – | – | – | – |" in text, text
-        assert "| int8 weights, batch 64: ≥ 5× faster than ONNX Runtime float32 | – | not measured |" in text, text
-        assert "| int8 weights, batch 1 ≤ 200 µs | – | not measured |" in text, text
+    # Absent: no ONNX Runtime run, an older PyTorch JSON (no i8 case, no engine), a
+    # benchmark without the VNNI context and without the batch-1 int8 row.
+    cpp_rows = [r for r in cpp_rows if r["run_name"] != "pvlstm/i8/H512/o4p4_attr/batch:1/real_time"]
+    _bench_doc(cpp, {"context": {}, "benchmarks": cpp_rows})
+    _bench_doc(torch_json, _torch_doc([_timing_row("f32", "o4p4_attr", 64, 300.0, 1e-6)]))
+    _bench_report(argv + ["--torch", torch_json, "--ort", os.path.join(d, "none.json")])
+    text = open(md).read()
+    assert "may or may not have used VNNI products" in text and "PyTorch int8: not measured" in text, text
+    assert "ONNX Runtime: not measured" in text, text
+    assert "ONNX Runtime int8 µs/ped" not in text, text
+    assert "| o4p4_attr | 64 | 30.0 | 180.0 | 6.00× | 3.00× | – | – | – | – | – | – |" in text, text
+    assert "| int8 weights, batch 64: ≥ 5× faster than ONNX Runtime float32 | – | not measured |" in text, text
+    assert "| int8 weights, batch 1 ≤ 200 µs | – | not measured |" in text, text
 
-        # No int8 row anywhere: no section, the targets not measured.
-        _bench_doc(cpp, {"context": {}, "benchmarks": [r for r in cpp_rows if "/i8/" not in r["run_name"]]})
-        _bench_report(argv + ["--torch", torch_json])
-        text = open(md).read()
-        assert "### int8 weights" not in text and "| int8 weights, batch 64 ≤ 40 µs | – | not measured |" in text
-        assert "| int8 weights: boxes within 5 cm of float on every shipped 3D model's test set " \
-               "(docs/bf16-accuracy.md) | – | not measured |" in text, text
+    # No int8 row anywhere: no section, the targets not measured.
+    _bench_doc(cpp, {"context": {}, "benchmarks": [r for r in cpp_rows if "/i8/" not in r["run_name"]]})
+    _bench_report(argv + ["--torch", torch_json])
+    text = open(md).read()
+    assert "### int8 weights" not in text and "| int8 weights, batch 64 ≤ 40 µs | – | not measured |" in text
+    assert "| int8 weights: boxes within 5 cm of float on every shipped 3D model's test set " \
+           "(docs/bf16-accuracy.md) | – | not measured |" in text, text
 
 
-def test_bench_report_targets_quote_the_product_instruction_peaks():
+def test_bench_report_targets_quote_the_product_instruction_peaks(tmp_path):
     import bench_torch
     flops = bench_torch.Case("f32", 512, bench_torch.SHAPES_BY_NAME["o4p4_attr"], 64).flops_per_pedestrian()
     share = lambda us, peak: f"{100 * flops / us * 1e-3 / peak:.0f} %"  # noqa: E731
-    with tempfile.TemporaryDirectory() as d:
-        peaks = [{"name": f"{n}/real_time" + ("/threads:2" if t > 1 else ""),
-                  "run_name": f"{n}/real_time" + ("/threads:2" if t > 1 else ""), "run_type": "iteration",
-                  "repetitions": 1, "threads": t, "GOP/s": v} for n, t, v in (("peak_vnni/i8", 1, 800.0), ("peak_dpbf16/bf16", 1, 400.0),
-                                                            ("peak_vnni/i8", 2, 1.0))]
-        rows = [_gbench_row(n, u) for n, u in (("pvlstm/f32/H512/o4p4_attr/batch:64", 180.0),
-                                               ("pvlstm/bf16/H512/o4p4_attr/batch:64", 90.0),
-                                               ("pvlstm/i8/H512/o4p4_attr/batch:64", 50.0))]
-        cpp = _bench_doc(os.path.join(d, "cpp.json"), {"context": {}, "benchmarks": peaks + rows})
-        ort = _bench_doc(os.path.join(d, "ort.json"), {
-            "implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
-            "selftest_max_abs_error": 1e-6, "results": [_timing_row("f32", "o4p4_attr", 64, 200.0, 6e-6)]})
-        md = os.path.join(d, "benchmarks.md")
-        _bench_report(["--cpp", cpp, "--md", md, "--plot", os.path.join(d, "p.png"), "--quick", "--ort", ort])
-        text = open(md).read()
-        # int8 at 50 us against 40 (the bound) and 200 / 5 = 40 (ONNX Runtime): the 2-thread
-        # peak sample is not the per-core peak.
-        need = share(40.0, 800.0)
-        gops = f"{flops / 50.0 * 1e-3:.0f} GOP/s"
-        assert (f"| int8 weights, batch 64 ≤ 40 µs | 50.0 µs (the model's operations at {gops}, "
-                f"{share(50.0, 800.0)} of the `vpdpbusd` peak; the target needs {need}) | **not met** |") in text, text
-        assert f"| 4.00× (the model's operations at {gops}, {share(50.0, 800.0)} of the `vpdpbusd` peak; " \
-               f"the target needs {need}) | **not met** |" in text, text
-        # BF16 at 90 us against 200 / 3 us.
-        assert (f"batch 64 2.22× (the model's operations at {flops / 90.0 * 1e-3:.0f} GOP/s, {share(90.0, 400.0)} of "
-                f"the `vdpbf16ps` peak; the target needs {share(200.0 / 3, 400.0)}) |") in text, text
-        assert "Reduced precision, one thread: `vdpbf16ps` 400.0 GOP/s, `vpdpbusd` 800.0 GOP/s" in text, text
-        # Without the peak kernels (an older benchmark, or a CPU without them): no share.
-        _bench_doc(cpp, {"context": {}, "benchmarks": rows})
-        _bench_report(["--cpp", cpp, "--md", md, "--plot", os.path.join(d, "p.png"), "--quick", "--ort", ort])
-        text = open(md).read()
-        assert "| int8 weights, batch 64 ≤ 40 µs | 50.0 µs | **not met** |" in text, text
-        assert "Reduced precision" not in text and "peak;" not in text, text
+    d = str(tmp_path)
+    peaks = [{"name": f"{n}/real_time" + ("/threads:2" if t > 1 else ""),
+              "run_name": f"{n}/real_time" + ("/threads:2" if t > 1 else ""), "run_type": "iteration",
+              "repetitions": 1, "threads": t, "GOP/s": v} for n, t, v in (("peak_vnni/i8", 1, 800.0), ("peak_dpbf16/bf16", 1, 400.0),
+                                                        ("peak_vnni/i8", 2, 1.0))]
+    rows = [_gbench_row(n, u) for n, u in (("pvlstm/f32/H512/o4p4_attr/batch:64", 180.0),
+                                           ("pvlstm/bf16/H512/o4p4_attr/batch:64", 90.0),
+                                           ("pvlstm/i8/H512/o4p4_attr/batch:64", 50.0))]
+    cpp = _bench_doc(os.path.join(d, "cpp.json"), {"context": {}, "benchmarks": peaks + rows})
+    ort = _bench_doc(os.path.join(d, "ort.json"), {
+        "implementation": "onnxruntime", "onnxruntime_version": "1.30.0", "node_version": "v20",
+        "selftest_max_abs_error": 1e-6, "results": [_timing_row("f32", "o4p4_attr", 64, 200.0, 6e-6)]})
+    md = os.path.join(d, "benchmarks.md")
+    _bench_report(["--cpp", cpp, "--md", md, "--plot", os.path.join(d, "p.png"), "--quick", "--ort", ort])
+    text = open(md).read()
+    # int8 at 50 us against 40 (the bound) and 200 / 5 = 40 (ONNX Runtime): the 2-thread
+    # peak sample is not the per-core peak.
+    need = share(40.0, 800.0)
+    gops = f"{flops / 50.0 * 1e-3:.0f} GOP/s"
+    assert (f"| int8 weights, batch 64 ≤ 40 µs | 50.0 µs (the model's operations at {gops}, "
+            f"{share(50.0, 800.0)} of the `vpdpbusd` peak; the target needs {need}) | **not met** |") in text, text
+    assert f"| 4.00× (the model's operations at {gops}, {share(50.0, 800.0)} of the `vpdpbusd` peak; " \
+           f"the target needs {need}) | **not met** |" in text, text
+    # BF16 at 90 us against 200 / 3 us.
+    assert (f"batch 64 2.22× (the model's operations at {flops / 90.0 * 1e-3:.0f} GOP/s, {share(90.0, 400.0)} of "
+            f"the `vdpbf16ps` peak; the target needs {share(200.0 / 3, 400.0)}) |") in text, text
+    assert "Reduced precision, one thread: `vdpbf16ps` 400.0 GOP/s, `vpdpbusd` 800.0 GOP/s" in text, text
+    # Without the peak kernels (an older benchmark, or a CPU without them): no share.
+    _bench_doc(cpp, {"context": {}, "benchmarks": rows})
+    _bench_report(["--cpp", cpp, "--md", md, "--plot", os.path.join(d, "p.png"), "--quick", "--ort", ort])
+    text = open(md).read()
+    assert "| int8 weights, batch 64 ≤ 40 µs | 50.0 µs | **not met** |" in text, text
+    assert "Reduced precision" not in text and "peak;" not in text, text
 
 
-def test_bench_torch_int8_cases_pair_with_the_cpp_rows():
+def test_bench_torch_int8_cases_pair_with_the_cpp_rows(monkeypatch):
     import bench_torch
     names = {c.name for c in bench_torch.all_cases() if c.dtype == "i8"}
     assert names == {f"pvlstm/i8/H512/{s}/batch:{b}" for s in ("o4p4_attr", "o15p60", "o16p16_cross")
@@ -1709,48 +1782,17 @@ def test_bench_torch_int8_cases_pair_with_the_cpp_rows():
         {(c.hidden, c.shape) for c in bench_torch.all_cases() if c.dtype == "f32"}
     engine = bench_torch.choose_quantized_engine(None)
     assert engine in bench_torch.QUANTIZED_ENGINES and engine in torch.backends.quantized.supported_engines
-    try:
+    with pytest.raises(ValueError, match="no-such-engine"):  # an unsupported quantized engine
         bench_torch.choose_quantized_engine("no-such-engine")
-    except ValueError as e:
-        assert "no-such-engine" in str(e), e
-    else:
-        raise AssertionError("an unsupported quantized engine was accepted")
     # The quantized copy runs the module's forward, near the float one.
-    before = torch.backends.quantized.engine
-    torch.backends.quantized.engine = engine
-    try:
-        torch.manual_seed(0)
-        model = pvlstm_torch.PVLSTM(16).eval()
-        obs = torch.from_numpy(export_weights.synthetic_tracks(8, 4, 1)).float()
-        with torch.inference_mode():
-            speed, pos = pvlstm_torch.boxes_to_inputs(obs)
-            want, want_attrs = model(speed, pos, 4, "last_velocity", attribute=True)
-            got, attrs = bench_torch.quantize(model)(speed, pos, 4, "last_velocity", attribute=True)
-    finally:
-        torch.backends.quantized.engine = before
+    monkeypatch.setattr(torch.backends.quantized, "engine", engine)
+    torch.manual_seed(0)
+    model = pvlstm_torch.PVLSTM(16).eval()
+    obs = torch.from_numpy(export_weights.synthetic_tracks(8, 4, 1)).float()
+    with torch.inference_mode():
+        speed, pos = pvlstm_torch.boxes_to_inputs(obs)
+        want, want_attrs = model(speed, pos, 4, "last_velocity", attribute=True)
+        got, attrs = bench_torch.quantize(model)(speed, pos, 4, "last_velocity", attribute=True)
     assert got.shape == want.shape and attrs.shape == want_attrs.shape
     assert 0 < float((got - want).abs().max()) < bench_torch.INT8_BOX_TOLERANCE
 
-
-def main(argv: list[str]) -> int:
-    tests = [(n, f) for n, f in globals().items() if n.startswith("test_") and callable(f)]
-    if argv:
-        tests = [(n, f) for n, f in tests if any(a in n for a in argv)]
-    passed = failed = 0
-    for name, fn in tests:
-        start = time.monotonic()
-        try:
-            fn()
-        except Exception:
-            failed += 1
-            print(f"FAIL {name} ({time.monotonic() - start:.1f} s)")
-            traceback.print_exc()
-        else:
-            passed += 1
-            print(f"ok   {name} ({time.monotonic() - start:.1f} s)")
-    print(f"{passed} passed, {failed} failed")
-    return 1 if failed else 0
-
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
