@@ -399,6 +399,95 @@ double fiou(const Eigen::MatrixBase<DP>& pred, const Eigen::MatrixBase<DT>& trut
 // Streaming accumulator.
 // ------------------------------------------------------------------------------------
 
+namespace detail {
+
+/// The box figures of Metrics from the sums of s.samples tracks of T steps (> 0).
+inline void finalizeBoxes(Metrics& m, const MetricSums& s, Eigen::Index T) {
+  const double n = static_cast<double>(s.samples);
+  m.count = s.samples;
+  m.perStepDisplacement.resize(T);
+  m.perStepIou.resize(T);
+  m.perStepSizeError.resize(3, T);
+  detail::CompensatedSum disp, iou, size[3];
+  for (Eigen::Index t = 0; t < T; ++t) {
+    const auto ut = static_cast<std::size_t>(t);
+    disp.add(s.displacement[ut]);
+    iou.add(s.iou[ut]);
+    m.perStepDisplacement(t) = s.displacement[ut].value() / n;
+    m.perStepIou(t) = s.iou[ut].value() / n;
+    for (int a = 0; a < 3; ++a) {
+      size[a].add(s.sizeError[3 * ut + a]);
+      m.perStepSizeError(a, t) = s.sizeError[3 * ut + a].value() / n;
+    }
+  }
+  const double pairs = n * static_cast<double>(T);
+  m.ade = disp.value() / pairs;
+  if (!std::isfinite(m.ade) || !m.perStepDisplacement.allFinite() || !std::isfinite(size[0].value() + size[1].value() + size[2].value()))
+    throw Error("the metrics overflow: the distances or size errors sum beyond the range of double");
+  m.aiou = iou.value() / pairs;
+  m.fde = m.perStepDisplacement(T - 1);
+  m.fiou = m.perStepIou(T - 1);
+  for (int a = 0; a < 3; ++a) m.sizeError(a) = size[a].value() / pairs;
+  m.degenerate = s.degenerate;
+  m.degeneratePredicted = s.degeneratePredicted;
+  m.degenerateTruth = s.degenerateTruth;
+}
+
+/// The attribute task's accuracies and confusions, when s holds attribute tracks.
+inline void finalizeAttributes(Metrics& m, const MetricSums& s, Eigen::Index T) {
+  m.attributeCount = s.attributeSamples;
+  m.perStepAccuracy = Eigen::VectorXd::Zero(T);
+  if (s.attributeSamples > 0) {
+    const double na = static_cast<double>(s.attributeSamples);
+    std::int64_t correct = 0;
+    for (Eigen::Index t = 0; t < T; ++t) {
+      std::int64_t ct = 0;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) {
+          const std::int64_t c = s.confusion[9 * static_cast<std::size_t>(t) + 3 * i + j];
+          m.confusion(i, j) += static_cast<Eigen::Index>(c);
+          if (t == T - 1) m.finalConfusion(i, j) = static_cast<Eigen::Index>(c);
+          if (i == j) ct += c;
+        }
+      m.perStepAccuracy(t) = static_cast<double>(ct) / na;
+      correct += ct;
+    }
+    m.finalAccuracy = m.perStepAccuracy(T - 1);
+    m.accuracy = static_cast<double>(correct) / (na * static_cast<double>(T));
+  }
+}
+
+/// The 2D task's crossing state and intention figures, when s holds crossing tracks.
+inline void finalizeCrossing(Metrics& m, const MetricSums& s, Eigen::Index T) {
+  m.crossingCount = s.crossingSamples;
+  m.perStepStateAccuracy = Eigen::VectorXd::Zero(T);
+  if (s.crossingSamples > 0) {
+    const double nc = static_cast<double>(s.crossingSamples);
+    for (Eigen::Index t = 0; t < T; ++t) {
+      std::int64_t ct = 0;
+      for (int i = 0; i < 2; ++i)
+        for (int j = 0; j < 2; ++j) {
+          const std::int64_t c = s.stateConfusion[4 * static_cast<std::size_t>(t) + 2 * i + j];
+          m.stateConfusion(i, j) += static_cast<Eigen::Index>(c);
+          if (i == j) ct += c;
+        }
+      m.perStepStateAccuracy(t) = static_cast<double>(ct) / nc;
+    }
+    const auto& c = m.stateConfusion;
+    const Eigen::Index tp = c(1, 1), fp = c(0, 1), fn = c(1, 0), tn = c(0, 0);
+    m.stateAccuracy = static_cast<double>(tp + tn) / (nc * static_cast<double>(T));
+    // sklearn's recall_score / precision_score (average='binary', zero_division=1).
+    m.stateRecall = tp + fn == 0 ? 1.0 : static_cast<double>(tp) / static_cast<double>(tp + fn);
+    m.statePrecision = tp + fp == 0 ? 1.0 : static_cast<double>(tp) / static_cast<double>(tp + fp);
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 2; ++j) m.intentionConfusion(i, j) = static_cast<Eigen::Index>(s.intentionConfusion[2 * i + j]);
+    m.intentionAccuracy =
+        static_cast<double>(m.intentionConfusion(0, 0) + m.intentionConfusion(1, 1)) / nc;
+  }
+}
+
+}  // namespace detail
+
 /// Accumulates (prediction, ground truth) batches of tracks of a fixed horizon and
 /// finalizes to Metrics. Not thread-safe: use one accumulator per thread and merge().
 ///
@@ -566,83 +655,9 @@ class MetricsAccumulator {
     } else if (sums_.samples == 0) {
       throw Error("no tracks to average over");
     }
-    const detail::MetricSums& s = sums_;
-    const double n = static_cast<double>(s.samples);
-    const Eigen::Index T = horizon_;
-    m.count = s.samples;
-    m.perStepDisplacement.resize(T);
-    m.perStepIou.resize(T);
-    m.perStepSizeError.resize(3, T);
-    detail::CompensatedSum disp, iou, size[3];
-    for (Eigen::Index t = 0; t < T; ++t) {
-      const auto ut = static_cast<std::size_t>(t);
-      disp.add(s.displacement[ut]);
-      iou.add(s.iou[ut]);
-      m.perStepDisplacement(t) = s.displacement[ut].value() / n;
-      m.perStepIou(t) = s.iou[ut].value() / n;
-      for (int a = 0; a < 3; ++a) {
-        size[a].add(s.sizeError[3 * ut + a]);
-        m.perStepSizeError(a, t) = s.sizeError[3 * ut + a].value() / n;
-      }
-    }
-    const double pairs = n * static_cast<double>(T);
-    m.ade = disp.value() / pairs;
-    if (!std::isfinite(m.ade) || !m.perStepDisplacement.allFinite() || !std::isfinite(size[0].value() + size[1].value() + size[2].value()))
-      throw Error("the metrics overflow: the distances or size errors sum beyond the range of double");
-    m.aiou = iou.value() / pairs;
-    m.fde = m.perStepDisplacement(T - 1);
-    m.fiou = m.perStepIou(T - 1);
-    for (int a = 0; a < 3; ++a) m.sizeError(a) = size[a].value() / pairs;
-    m.degenerate = s.degenerate;
-    m.degeneratePredicted = s.degeneratePredicted;
-    m.degenerateTruth = s.degenerateTruth;
-
-    m.attributeCount = s.attributeSamples;
-    m.perStepAccuracy = Eigen::VectorXd::Zero(T);
-    if (s.attributeSamples > 0) {
-      const double na = static_cast<double>(s.attributeSamples);
-      std::int64_t correct = 0;
-      for (Eigen::Index t = 0; t < T; ++t) {
-        std::int64_t ct = 0;
-        for (int i = 0; i < 3; ++i)
-          for (int j = 0; j < 3; ++j) {
-            const std::int64_t c = s.confusion[9 * static_cast<std::size_t>(t) + 3 * i + j];
-            m.confusion(i, j) += static_cast<Eigen::Index>(c);
-            if (t == T - 1) m.finalConfusion(i, j) = static_cast<Eigen::Index>(c);
-            if (i == j) ct += c;
-          }
-        m.perStepAccuracy(t) = static_cast<double>(ct) / na;
-        correct += ct;
-      }
-      m.finalAccuracy = m.perStepAccuracy(T - 1);
-      m.accuracy = static_cast<double>(correct) / (na * static_cast<double>(T));
-    }
-
-    m.crossingCount = s.crossingSamples;
-    m.perStepStateAccuracy = Eigen::VectorXd::Zero(T);
-    if (s.crossingSamples > 0) {
-      const double nc = static_cast<double>(s.crossingSamples);
-      for (Eigen::Index t = 0; t < T; ++t) {
-        std::int64_t ct = 0;
-        for (int i = 0; i < 2; ++i)
-          for (int j = 0; j < 2; ++j) {
-            const std::int64_t c = s.stateConfusion[4 * static_cast<std::size_t>(t) + 2 * i + j];
-            m.stateConfusion(i, j) += static_cast<Eigen::Index>(c);
-            if (i == j) ct += c;
-          }
-        m.perStepStateAccuracy(t) = static_cast<double>(ct) / nc;
-      }
-      const auto& c = m.stateConfusion;
-      const Eigen::Index tp = c(1, 1), fp = c(0, 1), fn = c(1, 0), tn = c(0, 0);
-      m.stateAccuracy = static_cast<double>(tp + tn) / (nc * static_cast<double>(T));
-      // sklearn's recall_score / precision_score (average='binary', zero_division=1).
-      m.stateRecall = tp + fn == 0 ? 1.0 : static_cast<double>(tp) / static_cast<double>(tp + fn);
-      m.statePrecision = tp + fp == 0 ? 1.0 : static_cast<double>(tp) / static_cast<double>(tp + fp);
-      for (int i = 0; i < 2; ++i)
-        for (int j = 0; j < 2; ++j) m.intentionConfusion(i, j) = static_cast<Eigen::Index>(s.intentionConfusion[2 * i + j]);
-      m.intentionAccuracy =
-          static_cast<double>(m.intentionConfusion(0, 0) + m.intentionConfusion(1, 1)) / nc;
-    }
+    detail::finalizeBoxes(m, sums_, horizon_);
+    detail::finalizeAttributes(m, sums_, horizon_);
+    detail::finalizeCrossing(m, sums_, horizon_);
     if (!scores_.empty())
       m.intentionScores = binaryMetrics(Eigen::Map<const Eigen::VectorXd>(scores_.data(), Eigen::Index(scores_.size())),
                                         Eigen::Map<const Eigen::VectorXd>(labels_.data(), Eigen::Index(labels_.size())),
@@ -687,6 +702,53 @@ class MetricsAccumulator {
                   " tracks would number past the largest index");
     // Validate everything before touching the sums, so that a throw leaves the
     // accumulator unchanged.
+    checkValues(D, pred, truth, attrs ? predAttr : nullptr, attrs ? truthAttr : nullptr, predCross, truthCross, labels,
+                first);
+    if (n == 0) return;
+    // Nothing below throws but std::bad_alloc (a new batch's sums), which leaves the
+    // sums of earlier batches intact; the indices are recorded first.
+    if (options_.aggregation == Aggregation::BatchMean) insertRange(ranges_, first, first + n);
+    dim_ = D;
+    next_ = first + n;
+    added_ += n;
+
+    Eigen::Index k = 0;
+    while (k < n) {
+      // A run of tracks that belong to the same group (all, or one batch).
+      detail::MetricSums* s = &sums_;
+      Eigen::Index end = n;
+      typename std::map<Eigen::Index, detail::MetricSums>::iterator it;
+      const bool batched = options_.aggregation == Aggregation::BatchMean;
+      if (batched) {
+        const Eigen::Index B = options_.batchSize;
+        const Eigen::Index batch = (first + k) / B;
+        end = std::min(n, (batch + 1) * B - first);
+        it = open_.find(batch);
+        if (it == open_.end()) it = open_.emplace(batch, detail::MetricSums(T)).first;
+        s = &it->second;
+      }
+      for (; k < end; ++k) {
+        if (D == 4) accumulateTrack<4>(*s, pred, truth, k);
+        else accumulateTrack<6>(*s, pred, truth, k);
+        if (attrs) accumulateAttributes(*s, *predAttr, *truthAttr, k);
+        if (crossing) {
+          accumulateCrossing(*s, *predCross, *truthCross, *labels, k);
+          scores_.push_back(double((*predCross)(1, k * T + T - 1)));
+          labels_.push_back(detail::vectorEntry(*labels, k) == 1.0 ? 1.0 : 0.0);
+        }
+      }
+      if (batched) closeIfComplete(open_, sums_, it);
+    }
+  }
+
+  // Every box finite (and their distances and size errors), every probability finite,
+  // every crossing target and label 0 or 1: an Error naming the track and step.
+  template <typename DP, typename DT, typename DPA, typename DTA, typename DPC, typename DTC, typename DL>
+  void checkValues(int D, const Eigen::MatrixBase<DP>& pred, const Eigen::MatrixBase<DT>& truth, const DPA* predAttr,
+                   const DTA* truthAttr, const DPC* predCross, const DTC* truthCross, const DL* labels,
+                   Eigen::Index first) const {
+    const Eigen::Index T = horizon_, n = pred.cols() / T;
+    const bool attrs = predAttr != nullptr, crossing = predCross != nullptr;
     for (Eigen::Index k = 0; k < n; ++k) {
       for (Eigen::Index t = 0; t < T; ++t) {
         const Eigen::Index c = k * T + t;
@@ -722,41 +784,6 @@ class MetricsAccumulator {
           throw Error("intention label " + detail::numberText(v) + " of track " + std::to_string(first + k) +
                       " (0-based): must be 0 (not crossing) or 1 (crossing)");
       }
-    }
-    if (n == 0) return;
-    // Nothing below throws but std::bad_alloc (a new batch's sums), which leaves the
-    // sums of earlier batches intact; the indices are recorded first.
-    if (options_.aggregation == Aggregation::BatchMean) insertRange(ranges_, first, first + n);
-    dim_ = D;
-    next_ = first + n;
-    added_ += n;
-
-    Eigen::Index k = 0;
-    while (k < n) {
-      // A run of tracks that belong to the same group (all, or one batch).
-      detail::MetricSums* s = &sums_;
-      Eigen::Index end = n;
-      typename std::map<Eigen::Index, detail::MetricSums>::iterator it;
-      const bool batched = options_.aggregation == Aggregation::BatchMean;
-      if (batched) {
-        const Eigen::Index B = options_.batchSize;
-        const Eigen::Index batch = (first + k) / B;
-        end = std::min(n, (batch + 1) * B - first);
-        it = open_.find(batch);
-        if (it == open_.end()) it = open_.emplace(batch, detail::MetricSums(T)).first;
-        s = &it->second;
-      }
-      for (; k < end; ++k) {
-        if (D == 4) accumulateTrack<4>(*s, pred, truth, k);
-        else accumulateTrack<6>(*s, pred, truth, k);
-        if (attrs) accumulateAttributes(*s, *predAttr, *truthAttr, k);
-        if (crossing) {
-          accumulateCrossing(*s, *predCross, *truthCross, *labels, k);
-          scores_.push_back(double((*predCross)(1, k * T + T - 1)));
-          labels_.push_back(detail::vectorEntry(*labels, k) == 1.0 ? 1.0 : 0.0);
-        }
-      }
-      if (batched) closeIfComplete(open_, sums_, it);
     }
   }
 

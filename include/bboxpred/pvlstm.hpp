@@ -271,10 +271,33 @@ class PVLSTM {
       throw Error(where + ": input frame = InputFrame(" + std::to_string(int(*frame)) + "): not an InputFrame value");
   }
 
+  // Loading: the tensors' shapes, the file's configuration (its metadata), the cells,
+  // then the options over the file's configuration, each step in that order (the
+  // self-test runs on the file's configuration, fileConfig_).
   void init(const SafetensorsFile& file, const LoadOptions& options) {
     const std::string& p = file.path();
     limits_ = options.limits;
     checkEnums(options.task, options.decoder, options.inputFrame, p);
+    const Eigen::Index dim = readShape(file);
+    readConfig(file, options, dim);
+    readCells(file, options, dim);
+    config_.kernel = speedEncoder_.kernel().kernel;
+    fileConfig_ = config_;
+    const bool verify = selfTest_ && options.verifySelfTest;
+    if (verify) requireSelfTest(p);
+    applyOptions(file, options, dim == 4);
+    if (options.bf16Weights && options.int8Weights)
+      throw Error(p + ": BF16 and int8 weights were both asked: they exclude each other");
+    if (options.bf16Weights) reducePrecision(Reduced::bf16, p);
+    if (options.int8Weights) reducePrecision(Reduced::int8, p);
+    // Again on the reduced model, within its sanity bounds: the float check above does
+    // not reach the BF16 and int8 kernels.
+    if (verify && (options.bf16Weights || options.int8Weights)) requireSelfTest(p);
+  }
+
+  // The hidden size (into config_) and the box dimension of the tensors.
+  Eigen::Index readShape(const SafetensorsFile& file) {
+    const std::string& p = file.path();
     const auto& hh = file.entry("speed_encoder.weight_hh_l0");
     if (hh.shape.size() != 2 || hh.shape[0] != 4 * hh.shape[1] || hh.shape[1] <= 0)
       throw Error(p + ": tensor 'speed_encoder.weight_hh_l0' has shape " +
@@ -286,13 +309,18 @@ class PVLSTM {
     if (ih.shape.size() != 2 || (ih.shape[1] != 4 && ih.shape[1] != 6))
       throw Error(p + ": tensor 'speed_encoder.weight_ih_l0' has shape " + SafetensorsFile::shapeString(ih.shape) +
                   ", expected [4H, 6] (3D task) or [4H, 4] (2D task)");
-    const Eigen::Index dim = ih.shape[1];
     if (Hidden != Eigen::Dynamic && h != Hidden)
       throw Error(p + ": hidden size " + std::to_string(h) + ", this PVLSTM is compiled for " +
                   std::to_string(Hidden) + " (use Eigen::Dynamic for any size)");
     config_.hiddenSize = h;
     checkMeta(file, "hidden_size", h);
+    return ih.shape[1];
+  }
 
+  // The file's configuration, self-test and uncertainty from its metadata (and, for a
+  // file that does not name its task, options.task).
+  void readConfig(const SafetensorsFile& file, const LoadOptions& options, Eigen::Index dim) {
+    const std::string& p = file.path();
     const WeightsMetadata meta = readMetadata(file, dim, limits_);
     if (options.task && boxDimension(*options.task) != dim)
       throw Error(p + ": task " + taskName(*options.task) + " asked, but the tensors take " + std::to_string(dim) +
@@ -324,6 +352,10 @@ class PVLSTM {
     uncertainty_ = meta.uncertainty;
     // Attribute probabilities in the self-test mean it was made by the attribute task.
     if (selfTest_ && selfTest_->attributes.size()) config_.task = Task::Box3DAttribute;
+  }
+
+  // The LSTM cells and linear heads, on one kernel.
+  void readCells(const SafetensorsFile& file, const LoadOptions& options, Eigen::Index dim) {
     const bool hasPos = file.contains("pos_encoder.weight_ih_l0") || file.contains("pos_encoder.weight_hh_l0");
     config_.positionEncoder = hasPos;
     // Resolved once, so that every cell runs the same kernel (BBOXPRED_KERNEL is read once).
@@ -333,8 +365,7 @@ class PVLSTM {
     speedDecoder_ = lstm(file, "speed_decoder.", "");
     fcSpeedW_ = linear(file, "fc_speed.", dim);
     fcSpeedB_ = file.matrix<Scalar>("fc_speed.bias", dim);
-
-    if (is2D) {
+    if (dim == 4) {
       classDecoder_ = lstm(file, "crossing_decoder.", "");
       fcClassW_ = linear(file, "fc_crossing.0.", 2);
       fcClassB_ = file.matrix<Scalar>("fc_crossing.0.bias", 2);
@@ -347,11 +378,11 @@ class PVLSTM {
       posEmbW_ = linear(file, "pos_embedding.0.", dim);
       posEmbB_ = file.matrix<Scalar>("pos_embedding.0.bias", dim);
     }
-    config_.kernel = speedEncoder_.kernel().kernel;
-    fileConfig_ = config_;
-    const bool verify = selfTest_ && options.verifySelfTest;
-    if (verify) requireSelfTest(p);
+  }
 
+  // The options over the file's configuration.
+  void applyOptions(const SafetensorsFile& file, const LoadOptions& options, bool is2D) {
+    const std::string& p = file.path();
     if (options.task) {
       if (*options.task == Task::Box3DAttribute && !file.meta("task").empty() && !config_.attribute())
         throw Error(p + ": task 3D_bounding_box-attribute asked, but the file says '" + file.meta("task") +
@@ -382,13 +413,6 @@ class PVLSTM {
         throw Error(p + ": the crossing threshold must be in (0, 1): " + shortNumber(*options.crossingThreshold));
       config_.crossingThreshold = *options.crossingThreshold;
     }
-    if (options.bf16Weights && options.int8Weights)
-      throw Error(p + ": BF16 and int8 weights were both asked: they exclude each other");
-    if (options.bf16Weights) reducePrecision(Reduced::bf16, p);
-    if (options.int8Weights) reducePrecision(Reduced::int8, p);
-    // Again on the reduced model, within its sanity bounds: the float check above does
-    // not reach the BF16 and int8 kernels.
-    if (verify && (options.bf16Weights || options.int8Weights)) requireSelfTest(p);
   }
 
   // Throws Error naming the file `p` when this model (float, or its BF16 or int8 form)
