@@ -509,7 +509,7 @@ const bool registered = [] {
   // Two threads: two independent batches at once, one per core (throughput).
   add<float, 512, 512, kNuScenes>(kBatches, 2);
   add<float, 512, 512, kLong>({1, 64}, 2);
-  // The 2D task (issue 12), last so that the 3D rows run as before: float and BF16
+  // The 2D task, last so that the 3D rows run as before: float and BF16
   // weights, one thread, the 3D batches.
   add<float, 512, 512, kJaad>(kBatches);
   add<float, 512, 512, kJaad, kBf16>(kBatches);

@@ -1,5 +1,5 @@
 #!/bin/sh
-# Trains the leave-one-scene-out folds of one training recipe (issue 14) with
+# Trains the leave-one-scene-out folds of one training recipe with
 # tools/train.py, one fold after the other, on one thread under nice.
 #
 #   scripts/loso_train.sh RECIPE [SCENE...]
@@ -16,7 +16,7 @@
 #                           each track's ground displacements and box sizes scaled by a
 #                           factor uniform in [0.8, 1.2], with E's rotation up to 180
 #                           degrees and mirroring, --early-stop 15 and 20 minutes per
-#                           fold unless $MAX_MINUTES says otherwise (option F, issue 31)
+#                           fold unless $MAX_MINUTES says otherwise (option F)
 #         last_observed_aug_scale_wide  option F with --augment-scale 0.5 (factors in
 #                           [0.5, 1.5]; option G)
 # SCENE:  eth hotel univ zara1 (default: all four provided scenes, univ last as it is

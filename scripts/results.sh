@@ -4,7 +4,7 @@
 # docs/results_<set>_per_step.png through tools/results_report.py. The ETH/UCY
 # leave-one-scene-out folds (tools/ethucy_to_csv.py --protocol loso, models of
 # scripts/loso_train.sh) come first: the baselines and each recipe's fold models on each
-# fold's test scene. The JAAD section (the 2D task, issue 12) evaluates the baselines and
+# fold's test scene. The JAAD section (the 2D task) evaluates the baselines and
 # the 2D PV-LSTM file(s) on the JAAD validation videos, pooled and with --batch-mean 100.
 # The last section, the shipped models' calibrated uncertainty (metadata `uncertainty`,
 # tools/calibrate_uncertainty.py), is read from those same evaluations of the shipped
@@ -54,7 +54,7 @@
 # Weights (a missing file gives a "not trained yet" row; the 15 x 60 set is left out
 # without its PV-LSTM):
 #   --pvlstm-ethucy W     default weights/previous/pvlstm_ethucy_8x12_temporal.safetensors
-#                         (the model shipped before issue 14, trained on the temporal split:
+#                         (the model shipped before the leave-one-scene-out protocol, trained on the temporal split:
 #                         the temporal test set is the end of scenes the shipped model saw)
 #   --pvlstm-synth15 W    default weights/pvlstm_synthetic_jta_15x15.safetensors
 #   --pvlstm-synth60 W    default weights/pvlstm_synthetic_jta_15x60.safetensors

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Fails when a tracked text file names an absolute path of the machine it was written
-# on (issue 16): anything under the top-level directories work, root, home or mnt, or
+# on: anything under the top-level directories work, root, home or mnt, or
 # a named file or directory in tmp. Such paths point at data and training runs a reader
 # does not have; data and run directories are arguments or environment variables
 # (BBOXPRED_DATA, BBOXPRED_SAMPLES, BBOXPRED_RUNS: tools/README.md).
@@ -80,7 +80,7 @@ done < <(git -C "$root" ls-files -z "${untracked[@]/--untracked/--others}" -- '*
 if [ -n "$report" ]; then
   printf '%s\n' "$report"
   n=$(printf '%s\n' "$report" | wc -l)
-  echo "check_paths.sh: $n machine-specific absolute path(s) in the files searched (issue 16): use a path" \
+  echo "check_paths.sh: $n machine-specific absolute path(s) in the files searched: use a path" \
        "relative to the repository, an argument or BBOXPRED_DATA / BBOXPRED_SAMPLES / BBOXPRED_RUNS" >&2
   exit 1
 fi

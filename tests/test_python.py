@@ -1092,7 +1092,7 @@ def test_class_inputs_of_the_other_task_are_refused():
         bboxpred.metrics(b3, b3, crossing=np.full((2, 3, 2), 0.5), crossing_true=np.zeros((2, 3)), label=np.zeros(2))
 
 
-# ---- issue 32: objects never initialised, paths that are not UTF-8, probabilities ----
+# ---- objects never initialised, paths that are not UTF-8, probabilities ----
 
 _UNINITIALISED = r'''
 import sys

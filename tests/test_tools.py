@@ -969,7 +969,7 @@ def test_train_names_the_bad_row(tmp_path, synth_rows, line, column, value, mess
     assert not out.exists()
 
 
-# --- the 2D task (issue 12) ----------------------------------------------------------
+# --- the 2D task ----------------------------------------------------------
 
 def test_2d_forward_matches_numpy_loop():
     """Hardtanh, velocity feedback, crossing head and image clamp against the hand loop,

@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Turn ETH/UCY ground-plane trajectories into 3D box samples in the PV-LSTM CSV form.
 
-Lifting (issue 5): a ground-plane point (x, y) becomes the box centre (x, 0, y) with a
+Lifting: a ground-plane point (x, y) becomes the box centre (x, 0, y) with a
 fixed size (w, h, d) = (0.67, 1.77, 0.73) m, so the camera-frame convention of the
 public code holds: x and z span the ground, y is vertical.
 
@@ -19,7 +19,7 @@ belongs to the split its frames lie in entirely, windows straddling a boundary a
 dropped. Writes ethucy_{train,val,test}_<observe>_<predict>.csv. The test pedestrians
 walk the scenes seen in training.
 
-loso (leave one scene out, issue 14): each of the four provided scenes (eth, hotel, univ =
+loso (leave one scene out): each of the four provided scenes (eth, hotel, univ =
 students001 + students003, zara1) is in turn the test scene: every window of its files
 is test, and the windows of the other scenes are split into train and val by
 WHOLE pedestrians: a pedestrian (file + id) is val when the first 8 bytes of
@@ -155,7 +155,7 @@ def convert_file(path: str, args: argparse.Namespace) -> dict[str, list[Sample]]
     return out
 
 
-# Default directories (issue 16: no machine paths): the raw data from $BBOXPRED_DATA,
+# Default directories (no machine paths): the raw data from $BBOXPRED_DATA,
 # the samples into $BBOXPRED_SAMPLES, else into out/samples in the repository.
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DATA_ROOT = os.environ.get("BBOXPRED_DATA")

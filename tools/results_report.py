@@ -8,14 +8,14 @@ torch), command. Every number in the report comes from those JSON files, the wei
 files' metadata or the test CSV's label columns; only the paper's numbers (PAPER_*) are
 quoted.
 
-Leave-one-scene-out sets (issue 14) are named loso_<scene>: the fold whose test scene is
+Leave-one-scene-out sets are named loso_<scene>: the fold whose test scene is
 <scene>, with models loso-<recipe> (LOSO_RECIPES) beside the two baselines. Status
 torch: the model's input frame is not applied by the bboxpred that ran, so its figures
 are train.py's own PyTorch evaluation of the fold's test CSV, read from the weights
 file's `training` metadata (test_metrics). A bboxpred evaluation of a fold model is
 checked against those same figures, and the report refuses a disagreement.
 
-JAAD, the 2D task (issue 12): set jaad_16x16 holds the pooled evaluations of the
+JAAD, the 2D task: set jaad_16x16 holds the pooled evaluations of the
 validation CSV, jaad_16x16_batch_mean those with --batch-mean 100 (the public test.py's
 mean of per-batch means); models zero-velocity, constant-velocity, pvlstm (the shipped
 file) and pvlstm-lr1e-3 (the second recipe, when trained). Its section sits between
@@ -38,7 +38,7 @@ the manifest's pooled evaluation of that file, judged against calibrate_uncertai
 bands (BAND1, BAND2) and said to be held out or not (the CSV sigma was fitted on, the
 network's own splits).
 
-Paths in the report never name the machine that ran it (issue 16, shown_path): a path
+Paths in the report never name the machine that ran it (shown_path): a path
 in the repository is shown relative to its root, one under the directory an
 environment variable of ROOT_DEFAULTS names (scripts/results.sh sets BBOXPRED_SAMPLES
 and BBOXPRED_RUNS) as `$VARIABLE/rest`, any other absolute path as `…/<file name>`.
@@ -191,7 +191,7 @@ LOSO_RECIPES: dict[str, tuple[str, dict[str, Any]]] = {
                                   {"input_frame": "last_observed", "augment": True, "early_stop": 15,
                                    "augment_scale": False}),
 }
-# Recipes trained after the comparison above was generated (issue 31, scripts/loso_train.sh
+# Recipes trained after the comparison above was generated (scripts/loso_train.sh
 # options F and G): their own block (LOSO_LATER_BEGIN / END) after the comparison's, so a
 # run that has their fold models but not the earlier recipes' (scripts/results.sh
 # --loso-only on another machine) adds them without dropping the earlier rows.
@@ -233,7 +233,7 @@ LICENCE_LINE = ("The paper's own data, JTA and nuScenes, is licence-gated and no
                 "so its numbers cannot be reproduced; they are quoted below for reference only.")
 
 
-# JAAD, the 2D task (issue 12). The sets are the aggregations of one validation CSV.
+# JAAD, the 2D task. The sets are the aggregations of one validation CSV.
 JAAD_SETS: dict[str, str] = {"jaad_16x16": "pooled", "jaad_16x16_batch_mean": "batch-mean"}
 JAAD_BATCH = 100  # scripts/results.sh's --batch-mean: the public test.py's batch size
 JAAD_MODELS: dict[str, str] = {
@@ -704,7 +704,7 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
     test_sets = ", ".join(f"{s} `{shown_path(counts[s][1])}` ({counts[s][0]} samples)" for s in folds)
     if later:
         lines = ["## ETH/UCY, leave one scene out: the later recipes " + " and ".join(
-                     r[0].split(":")[0] for r in LOSO_LATER.values()) + " (issue 31)", "",
+                     r[0].split(":")[0] for r in LOSO_LATER.values()), "",
                  "The folds, baselines and fold recipe of the section above (H = 128, selected on val ADE, "
                  "`scripts/loso_train.sh`), for the recipes trained after it: recipe E with the scale augmentation "
                  "(`train.py --augment-scale`), which scales each training track's ground displacements and box "

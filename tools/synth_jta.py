@@ -307,7 +307,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Example: /usr/bin/python3 tools/synth_jta.py --out-dir \"$BBOXPRED_SAMPLES/synth\" "
                "--observe 15 --predict 15 --stride 5 --seed 0")
-    # Issue 16: $BBOXPRED_SAMPLES/synth, else out/samples/synth in the repository.
+    # $BBOXPRED_SAMPLES/synth, else out/samples/synth in the repository.
     samples = os.environ.get("BBOXPRED_SAMPLES") or os.path.join(
         os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "out", "samples")
     p.add_argument("--out-dir", default=os.path.join(samples, "synth"),

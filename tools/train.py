@@ -37,7 +37,7 @@ is what the attribute head predicts at inference. --attr-target observed reprodu
 the public loader instead, which takes `label` (the observed frames) indexed
 0 .. T_pred-1 and so needs T_pred <= T_obs.
 
-Input frame (--input-frame, issue 14): absolute (the public code) feeds the position
+Input frame (--input-frame): absolute (the public code) feeds the position
 encoder the boxes in the data's world frame; last_observed translates every sample by
 its last observed centre (pvlstm_torch.frame_origin) before the model sees it, for the
 loss as for the metrics, and the file is exported with metadata input_frame =
@@ -65,7 +65,7 @@ probabilities, a tie giving 0, against crossing_true), state_recall / state_prec
 scheduler); --augment and --input-frame last_observed are 3D only. --fps defaults to 30
 (JAAD) for the 2D task; it only shapes the self-test tracks.
 
-Crossing imbalance (2D, issue 31): about a tenth of the training samples cross, and the
+Crossing imbalance (2D): about a tenth of the training samples cross, and the
 public loss learns "not crossing" everywhere. --crossing-pos-weight W (or auto: the
 not-crossing / crossing ratio of the training set's future steps) weighs the crossing
 steps' BCE terms by W; --balanced-sampling draws the batches so that crossing samples
@@ -986,7 +986,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--augment-scale needs --augment")
     if not (0.0 <= a.augment_scale < 1.0):
         p.error(f"--augment-scale must be in [0, 1), got {a.augment_scale}")
-    if a.run_dir is None:  # issue 16: no machine path; out/ is ignored by git
+    if a.run_dir is None:  # no machine path; out/ is ignored by git
         runs = os.environ.get("BBOXPRED_RUNS") or os.path.join(
             os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "out", "runs")
         a.run_dir = os.path.join(runs, os.path.splitext(os.path.basename(a.out))[0])

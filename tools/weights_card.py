@@ -25,7 +25,7 @@ says). --refresh-metadata regenerates only that block and the file / sha256 rows
 existing card, for a file whose metadata was edited when the rest of its card's inputs
 (log, fold models) are not at hand.
 
-Paths in the cards are shown as results_report.shown_path does (issue 16): relative to
+Paths in the cards are shown as results_report.shown_path does: relative to
 the repository, `$BBOXPRED_SAMPLES/...` / `$BBOXPRED_RUNS/...` under the directories
 those environment variables name when this runs, never as this machine's absolute path.
 Set them to the directories the training used.
