@@ -31,7 +31,7 @@
 # (ORT_VERSION, default 1.30.0) into DIR/onnxruntime, once.
 #
 # Environment: BBOXPRED_PEAK_GFLOPS (see bench/bench_pvlstm.cpp), PYTHON (default
-# /usr/bin/python3, Debian's, with torch), JOBS (build parallelism, default 2). The
+# scripts/python.sh: Debian's python3, with torch), JOBS (build parallelism, default 2). The
 # per-kernel runs set BBOXPRED_KERNEL themselves; the main run inherits it.
 set -eu
 
@@ -52,7 +52,8 @@ while [ $# -gt 0 ]; do
   esac
   shift
 done
-PYTHON=${PYTHON:-/usr/bin/python3}
+. scripts/python.sh
+PYTHON=$BBOXPRED_PYTHON
 JOBS=${JOBS:-2}
 OPENBLAS_DIR=/usr/lib/x86_64-linux-gnu/openblas-pthread
 export LC_ALL=C

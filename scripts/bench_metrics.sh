@@ -7,7 +7,8 @@ set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 BUILD_DIR=${BUILD_DIR:-$ROOT/build-bench}
 JOBS=${JOBS:-2}
-PY=${PYTHON:-/usr/bin/python3}
+. "$ROOT/scripts/python.sh"
+PY=$BBOXPRED_PYTHON
 OUT=$ROOT/docs/metrics-benchmark.md
 
 cmake -S "$ROOT" -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_BENCHMARKS=ON \

@@ -8,6 +8,7 @@
 # usage: scripts/bench_python.sh [--seconds S]   (default 2 per predict timing)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/python.sh
 seconds=2
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -22,7 +23,7 @@ jobs=${JOBS:-2}
 data=${BBOXPRED_BENCH_DATA:-build-bench/bench-data}
 openblas=/usr/lib/x86_64-linux-gnu/openblas-pthread
 if [ ! -f "$data/pvlstm_h512.safetensors" ]; then
-  LD_LIBRARY_PATH=$openblas /usr/bin/python3 tools/bench_torch.py make-data --out "$data"
+  LD_LIBRARY_PATH=$openblas "$BBOXPRED_PYTHON" tools/bench_torch.py make-data --out "$data"
 fi
 cmake -S . -B build-pybench -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_NATIVE=OFF -DBBOXPRED_BUILD_PYTHON=ON \
   -DBBOXPRED_BUILD_CLI=ON -DBBOXPRED_BUILD_TESTS=OFF -DBBOXPRED_BUILD_EXAMPLES=OFF \
@@ -30,7 +31,7 @@ cmake -S . -B build-pybench -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_NATIVE=OFF -DB
 cmake --build build-pybench -j "$jobs" --target bboxpred bboxpred_python
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j "$jobs" --target bboxpred
-PYTHONPATH=build-pybench/python /usr/bin/python3 tools/bench_python.py --data "$data" \
+PYTHONPATH=build-pybench/python "$BBOXPRED_PYTHON" tools/bench_python.py --data "$data" \
   --cli build-pybench/cli/bboxpred --cli-native build/cli/bboxpred --seconds "$seconds" \
   --md docs/benchmarks.md --command "scripts/bench_python.sh --seconds $seconds" \
   -o build-pybench/bench_python.json

@@ -10,7 +10,8 @@ cd "$(dirname "$0")/.."
 build=build-bench
 [ "${1:-}" = --build-dir ] && build=$2
 data=${BBOXPRED_DATA:-../shared/data}
-py=${PYTHON:-/usr/bin/python3}
+. scripts/python.sh
+py=$BBOXPRED_PYTHON
 loadavg=$(cut -d' ' -f1-3 /proc/loadavg)
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_BENCHMARKS=ON >/dev/null
 cmake --build "$build" --target bench_tracker -j "${JOBS:-2}"

@@ -17,7 +17,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build}
 bin=$build/cli/bboxpred
-py=/usr/bin/python3
+. scripts/python.sh
+py=$BBOXPRED_PYTHON
 samples=${BBOXPRED_SAMPLES:-out/samples}
 [ -x "$bin" ] || { echo "bf16_accuracy.sh: build $bin first (scripts/test.sh or scripts/demo.sh)" >&2; exit 1; }
 declare -A test_sets=(

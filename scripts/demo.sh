@@ -10,7 +10,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/deps.sh
 ensure_deps
-py=/usr/bin/python3
+. scripts/python.sh
+py=$BBOXPRED_PYTHON
 
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_CLI=ON >/dev/null
 cmake --build build -j "$(nproc)" --target bboxpred

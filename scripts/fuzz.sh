@@ -10,7 +10,7 @@
 #   --seconds S  stop each harness after S seconds (default: no time bound)
 # Environment: JOBS (build jobs, default nproc), BUILD_DIR (default build-fuzz),
 # FUZZ_SEED (libFuzzer -seed, default random), FUZZ_HARNESSES (default all three),
-# BBOXPRED_PYTHON (default /usr/bin/python3, with NumPy).
+# BBOXPRED_PYTHON (default: scripts/python.sh's, with NumPy).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -30,7 +30,8 @@ case "$runs$seconds" in *[!0-9]*) echo "fuzz.sh: --runs and --seconds take whole
 
 jobs=${JOBS:-$(nproc)}
 build=${BUILD_DIR:-build-fuzz}
-python=${BBOXPRED_PYTHON:-/usr/bin/python3}
+. scripts/python.sh
+python=$BBOXPRED_PYTHON
 harnesses=(${FUZZ_HARNESSES:-fuzz_safetensors fuzz_model fuzz_csv fuzz_replay})
 start=$(date +%s)
 

@@ -40,6 +40,7 @@
 # "N passed, M failed", counting targets.
 set -uo pipefail
 cd "$(dirname "$0")/.." || exit 2
+. scripts/python.sh
 
 targets="x86-64 x86-64-v2 haswell skylake-avx512 aarch64"
 tests="test_lstm test_pvlstm test_portable test_safetensors test_allocations test_hostile
@@ -328,7 +329,7 @@ start=$(now)
 if [ $live -eq 1 ]; then
   progress "live fixtures: tools/make_fixtures.py --set full --out $root/live_fixtures"
   rm -rf "$root/live_fixtures"
-  /usr/bin/python3 tools/make_fixtures.py --set full --out "$root/live_fixtures" >"$root/live_fixtures.log" 2>&1 ||
+  "$BBOXPRED_PYTHON" tools/make_fixtures.py --set full --out "$root/live_fixtures" >"$root/live_fixtures.log" 2>&1 ||
     { tail -5 "$root/live_fixtures.log"; echo "live fixtures failed ($root/live_fixtures.log)" >&2; exit 1; }
 fi
 for spec in "${schedule[@]}"; do

@@ -31,6 +31,7 @@
 # output goes to its run directory's log.jsonl (and this script's stdout).
 set -eu
 cd "$(dirname "$0")/.."
+. scripts/python.sh
 case "${1:-}" in -h|--help) sed -n '2,31p' "$0"; exit 0 ;; "") sed -n '2,31p' "$0" >&2; exit 2 ;; esac
 RECIPE=$1
 shift
@@ -63,7 +64,7 @@ for scene in "$@"; do
   d=$SAMPLES/ethucy/ethucy_loso_${scene}
   name=loso_${RECIPE}_${scene}_h${HIDDEN}
   # shellcheck disable=SC2086
-  nice -n 10 /usr/bin/python3 tools/train.py --train "${d}_train_8_12.csv" --val "${d}_val_8_12.csv" \
+  nice -n 10 "$BBOXPRED_PYTHON" tools/train.py --train "${d}_train_8_12.csv" --val "${d}_val_8_12.csv" \
     --test "${d}_test_8_12.csv" --observe 8 --predict 12 --fps 2.5 --attribute --monitor ade \
     --hidden-size "$HIDDEN" --early-stop "$EARLY_STOP" --max-minutes "$MAX_MINUTES" --threads 1 --seed "$SEED" $FLAGS \
     ${RESUME:+--resume} --out "$RUNS/$name.safetensors" --run-dir "$RUNS/$name"

@@ -12,6 +12,7 @@
 # (default out/samples): ethucy/, synth/ and jaad/ (jaad_val_16_16_16.csv).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/python.sh
 bin=build/cli/bboxpred
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -27,7 +28,7 @@ mkdir -p docs/plots
 
 # rows CSV: the chosen rows as a --rows list.
 rows() {
-  /usr/bin/python3 - "$1" <<'PY'
+  "$BBOXPRED_PYTHON" - "$1" <<'PY'
 import ast, csv, sys
 from collections import defaultdict
 groups = defaultdict(list)
@@ -43,7 +44,7 @@ PY
 # two not-crossing ones (label 0) whose tracks (every box, observed and future) keep
 # 100 px of x clear of those already taken, as a --rows list.
 rows_jaad() {
-  /usr/bin/python3 - "$1" <<'PY'
+  "$BBOXPRED_PYTHON" - "$1" <<'PY'
 import ast, csv, sys
 with open(sys.argv[1], newline="") as f:
     rows = list(csv.DictReader(f))
@@ -89,7 +90,7 @@ plot weights/pvlstm_synthetic_jta_15x60.safetensors "$samples/synth/synth_jta_te
 jaad_val="$samples/jaad/jaad_val_16_16_16.csv"
 if [ ! -f "$jaad_val" ]; then
   echo "plots.sh: $jaad_val not found: make it with" >&2
-  echo "  /usr/bin/python3 tools/jaad_to_csv.py --data-dir \"\$BBOXPRED_DATA/jaad\" --out-dir \"$samples/jaad\" --input 16 --output 16 --stride 16" >&2
+  echo "  $BBOXPRED_PYTHON tools/jaad_to_csv.py --data-dir \"\$BBOXPRED_DATA/jaad\" --out-dir \"$samples/jaad\" --input 16 --output 16 --stride 16" >&2
   echo "(tools/README.md, section JAAD; the data directory holds jaad_annotations.tar.xz)" >&2
   exit 1
 fi

@@ -14,7 +14,8 @@ while [ $# -gt 0 ]; do
     *) echo "replay_memory.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
-py=${PYTHON:-/usr/bin/python3}
+. scripts/python.sh
+py=$BBOXPRED_PYTHON
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 # 40 pedestrians in view at 10 Hz, each for 6 to 30 frames, then a new id: every id is

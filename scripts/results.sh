@@ -86,7 +86,7 @@
 #   --out-dir DIR         evaluate's JSON outputs, default build/results
 #   --md FILE             default docs/results.md (plots go beside it)
 #
-# Environment: PYTHON (default /usr/bin/python3, Debian's, with numpy and matplotlib);
+# Environment: PYTHON or BBOXPRED_PYTHON (default: scripts/python.sh's, with numpy and matplotlib);
 # BBOXPRED_SAMPLES, BBOXPRED_RUNS (above); BBOXPRED_DATA, the directory of the raw
 # datasets (ethucy/, jaad/), only quoted in the commands that make missing test data.
 set -eu
@@ -157,7 +157,8 @@ done
 : "${PVLSTM_AUG_LIGHT_ETHUCY:=$RUNS/pvlstm_ethucy_8x12_aug10.safetensors}"
 : "${PVLSTM_EARLIER_SYNTH15:=$RUNS/pvlstm_synthetic_jta_15x15_budget35.safetensors}"
 : "${PVLSTM_EARLIER_SYNTH60:=$RUNS/pvlstm_synthetic_jta_15x60_budget50.safetensors}"
-PYTHON=${PYTHON:-/usr/bin/python3}
+. scripts/python.sh
+PYTHON=$BBOXPRED_PYTHON
 export LC_ALL=C
 # The verdicts go to the uncertainty.md beside the report, when there is one (docs/).
 UNCERTAINTY_DOC=
@@ -183,11 +184,11 @@ need_data() { # file, command that makes it, the names it writes
   echo "or pass another path (see scripts/results.sh --help)." >&2
   exit 1
 }
-ETHUCY_MAKE="/usr/bin/python3 tools/ethucy_to_csv.py --data-dir ${BBOXPRED_DATA:-<datasets>}/ethucy --out-dir $(dirname "$ETHUCY_TEST") --observe 8 --predict 12"
-SYNTH15_MAKE="/usr/bin/python3 tools/synth_jta.py --out-dir $(dirname "$SYNTH15_TEST") --observe 15 --predict 15 --stride 5 --seed 0"
-SYNTH60_MAKE="/usr/bin/python3 tools/synth_jta.py --out-dir $(dirname "$SYNTH60_TEST") --observe 15 --predict 60 --stride 10 --seed 0"
-LOSO_MAKE="/usr/bin/python3 tools/ethucy_to_csv.py --protocol loso --data-dir ${BBOXPRED_DATA:-<datasets>}/ethucy --out-dir $LOSO_DIR --observe 8 --predict 12"
-JAAD_MAKE="/usr/bin/python3 tools/jaad_to_csv.py --data-dir ${BBOXPRED_DATA:-<datasets>}/jaad --out-dir $(dirname "$JAAD_VAL") --input 16 --output 16 --stride 16"
+ETHUCY_MAKE="$BBOXPRED_PYTHON tools/ethucy_to_csv.py --data-dir ${BBOXPRED_DATA:-<datasets>}/ethucy --out-dir $(dirname "$ETHUCY_TEST") --observe 8 --predict 12"
+SYNTH15_MAKE="$BBOXPRED_PYTHON tools/synth_jta.py --out-dir $(dirname "$SYNTH15_TEST") --observe 15 --predict 15 --stride 5 --seed 0"
+SYNTH60_MAKE="$BBOXPRED_PYTHON tools/synth_jta.py --out-dir $(dirname "$SYNTH60_TEST") --observe 15 --predict 60 --stride 10 --seed 0"
+LOSO_MAKE="$BBOXPRED_PYTHON tools/ethucy_to_csv.py --protocol loso --data-dir ${BBOXPRED_DATA:-<datasets>}/ethucy --out-dir $LOSO_DIR --observe 8 --predict 12"
+JAAD_MAKE="$BBOXPRED_PYTHON tools/jaad_to_csv.py --data-dir ${BBOXPRED_DATA:-<datasets>}/jaad --out-dir $(dirname "$JAAD_VAL") --input 16 --output 16 --stride 16"
 # One section alone (--loso-only, --jaad-only, --uncertainty-only) needs only its own data.
 ALL=yes
 [ -z "$LOSO_ONLY$JAAD_ONLY$UNCERTAINTY_ONLY" ] || ALL=

@@ -19,7 +19,8 @@ while [ $# -gt 0 ]; do
     *) echo "stream_memory.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
-py=${PYTHON:-/usr/bin/python3}
+. scripts/python.sh
+py=$BBOXPRED_PYTHON
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 observe=$("$py" -c "
