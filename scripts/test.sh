@@ -81,7 +81,7 @@ cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_REL
   -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" >/dev/null
 cmake --build build-asan -j "$jobs"
 ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 BBOXPRED_SANITIZED=1 \
-  ctest --test-dir build-asan --output-on-failure -j "$jobs" -E 'live_fixtures|python_tools|jaad_tools|consumer|stream_memory|replay_memory' -FS live
+  ctest --test-dir build-asan --output-on-failure -j "$jobs" -LE 'python|slow' -FS live
 
 stage "tsan"
 tsan="-fsanitize=thread -fno-omit-frame-pointer"

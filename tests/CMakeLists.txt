@@ -125,3 +125,23 @@ if(BBOXPRED_BUILD_PYTHON)
     set_tests_properties(python_distributed PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
   endif()
 endif()
+
+# Labels by what a test exercises, for `ctest -L` / `-LE` (scripts/test.sh selects by
+# them): unit, parity (against PyTorch's numbers), cli, hostile (refusals of bad input),
+# python (Python-only suites), slow (builds projects or bounds a process's memory).
+function(bboxpred_label label)
+  foreach(t ${ARGN})
+    if(TEST ${t})
+      set_property(TEST ${t} APPEND PROPERTY LABELS ${label})
+    endif()
+  endforeach()
+endfunction()
+bboxpred_label(unit test_allocations test_baselines test_binary_metrics test_box_velocity test_csv test_metrics
+               test_metrics_state test_multimodal test_oriented_iou test_safetensors test_tracker test_uncertainty
+               commit_msg_hook check_paths)
+bboxpred_label(parity test_lstm test_portable test_pvlstm test_pvlstm_avx2 test_pvlstm_avx512 test_pvlstm_avx512bf16
+               live_fixtures)
+bboxpred_label(cli cli_predict cli_evaluate cli_hostile cli_threads cli_replay cli_uncertainty cli_plot cli_modes)
+bboxpred_label(hostile test_hostile cli_hostile)
+bboxpred_label(python live_fixtures python_tools jaad_tools python_module python_distributed)
+bboxpred_label(slow consumer stream_memory replay_memory)
