@@ -113,6 +113,24 @@ struct Evaluation {
   std::optional<UncertaintyAccumulator> uncertainty;  // the source gives std
 };
 
+/// The std figures of block b's tracks into e; under --batch-mean B a batch counts once
+/// it is complete (its tracks wait in `pending`), as the other figures drop the last
+/// partial batch.
+inline void addUncertainty(Evaluation& e, std::optional<UncertaintyAccumulator>& pending, Eigen::Index batchMean,
+                           const Prediction<double>& pred, const Block& b, Eigen::Index horizon) {
+  if (!e.uncertainty) e.uncertainty.emplace(horizon);
+  if (batchMean <= 0) return e.uncertainty->add(pred.boxes, pred.std, b.truth, b.first);
+  for (Eigen::Index k = 0; k < b.n; ++k) {
+    if (!pending) pending.emplace(horizon);
+    const auto cols = [&](const Batch& m) { return m.middleCols(k * horizon, horizon); };
+    pending->add(cols(pred.boxes), cols(pred.std), cols(b.truth), b.first + k);
+    if ((b.first + k + 1) % batchMean == 0) {
+      e.uncertainty->merge(*pending);
+      pending.reset();
+    }
+  }
+}
+
 /// The metrics of rows [args.firstRow, args.firstRow + args.rows) of args.input against
 /// its source. Under --batch-mean a range must start at a multiple of B and, unless it
 /// runs to the end, hold a multiple of B rows, so that no batch spans two ranges.
@@ -131,6 +149,7 @@ inline Evaluation evaluateRows(const EvaluateArgs& args, Warnings& warnings) {
   e.name = source->name, e.form = source->form(), e.distribution = source->distribution();
   e.attrs = source->predictsAttributes(), e.crossing = source->predictsCrossing();
   if (source->predictsBoxes()) e.metrics.emplace(input.set().horizon, opt);
+  std::optional<UncertaintyAccumulator> pending;  // --batch-mean: the open batch's
   Block block;
   while (input.next(block, e.attrs || e.crossing)) {
     const Prediction<double> pred = source->predict(input, block);
@@ -143,10 +162,7 @@ inline Evaluation evaluateRows(const EvaluateArgs& args, Warnings& warnings) {
         e.metrics->add(pred.boxes, block.truth, pred.attributes, block.targets, block.first);
       else
         e.metrics->add(pred.boxes, block.truth, block.first);
-      if (pred.std.size() > 0) {
-        if (!e.uncertainty) e.uncertainty.emplace(input.set().horizon);
-        e.uncertainty->add(pred.boxes, pred.std, block.truth, block.first);
-      }
+      if (pred.std.size() > 0) addUncertainty(e, pending, args.batchMean, pred, block, input.set().horizon);
     } catch (const Error& x) {  // its tracks are counted from 0 over the whole input
       throw Error(args.input + " against " + source->name + ": " + x.what());
     }

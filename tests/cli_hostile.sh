@@ -957,7 +957,8 @@ with open(f"{out}/mm_big_in.csv", "w", newline="") as f, open(f"{out}/mm_big.csv
 PY
 read -r sst srss <<<"$(rss evaluate --input "$tmp/mm_big_in.csv" --predictions "$tmp/mm_small.csv" --json)"
 read -r bst brss <<<"$(rss evaluate --input "$tmp/mm_big_in.csv" --predictions "$tmp/mm_big.csv" --json)"
-if [ "$sst" -eq 0 ] && [ "$bst" -eq 0 ] && [ "$brss" -lt $((srss + 40000)) ]; then
+# Under ASan freed memory waits in its quarantine: there only the exit statuses count.
+if [ "$sst" -eq 0 ] && [ "$bst" -eq 0 ] && { [ -n "${BBOXPRED_SANITIZED:-}" ] || [ "$brss" -lt $((srss + 40000)) ]; }; then
   ok "modes: 24 rows of 40 000 modes scored a row at a time: ${brss} kB, one mode ${srss} kB"
 else
   bad "modes: 24 rows of 40 000 modes: exit $bst, ${brss} kB, one mode: exit $sst ${srss} kB: $(head -c 300 "$tmp/stderr.err")"

@@ -171,6 +171,11 @@ def test_evaluate_reports_coverage_and_nll(cli, tmp_path, fixture, dim):
         assert ("distribution" in got) == (source[0] == "--weights")
         steps = json.loads(r.stdout)["per_step"]
         np.testing.assert_allclose(steps["mean_std"], std.mean(axis=(0, 2)), rtol=1e-5)
+    # Under --batch-mean, the tracks of the complete batches only, as the other figures.
+    r = run(cli, "evaluate", "--input", tracks, "--weights", weights, "--json", "--batch-mean", "15")
+    kept = json.loads(r.stdout)
+    assert kept["count"] == 30 and kept["uncertainty"]["count"] == 30 * future * dim
+    assert kept["uncertainty"]["mean_std"] == pytest.approx(std[:30].mean(), rel=1e-5)
     table = run(cli, "evaluate", "--input", tracks, "--weights", weights).stdout
     assert "uncertainty (laplace): within 1 std" in table and "Laplace NLL" in table
     # Without std, no uncertainty figures.

@@ -214,3 +214,29 @@ def test_module_command_line_prints_evaluate_output(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "bboxpred.distributed", "--input", path, "--baseline",
                           "zero-velocity", "--window", "2"], capture_output=True, text=True, env=env)
     assert bad.returncode == 1 and "window applies only" in bad.stderr
+
+
+def test_data_errors_are_raised_once_and_bad_schedulers_fail(client, tmp_path, monkeypatch):
+    path, pred = str(tmp_path / "tracks.csv"), str(tmp_path / "pred.csv")
+    tracks_csv(path, 120, 4, 4, 6, seed=4)
+    with open(path, newline="") as f, open(pred, "w", newline="") as g:
+        w = csv.writer(g, lineterminator="\n")
+        w.writerow(["ID", "predicted_bounding_box"])
+        for i, row in enumerate(csv.DictReader(f)):
+            w.writerow([row["ID"], row["future_bounding_box"].replace("[", "[nan, ", 1) if i == 97 else
+                        row["future_bounding_box"]])
+    with pytest.raises(bboxpred.Error, match="row 97"):
+        bd.evaluate_csv(path, predictions=pred, scheduler=client, rows_per_task=20)
+    # Relative paths: the tasks open them wherever they run; the report names them as given.
+    monkeypatch.chdir(tmp_path)
+    got = bd.evaluate_csv("tracks.csv", baseline="zero-velocity", scheduler=client, rows_per_task=50)
+    assert got["input"] == "tracks.csv" and got["count"] == 120
+    import time
+    start = time.monotonic()
+    with pytest.raises(bboxpred.Error, match="scheduler 'tcp://127.0.0.1:1'"):
+        bd.evaluate_csv("tracks.csv", baseline="zero-velocity", scheduler="tcp://127.0.0.1:1", timeout=2)
+    assert time.monotonic() - start < 30
+    with pytest.raises(bboxpred.Error, match="scheduler 'junk://x'"):
+        bd.evaluate_csv("tracks.csv", baseline="zero-velocity", scheduler="junk://x", timeout=2)
+    with pytest.raises(bboxpred.Error, match="retries"):
+        bd.evaluate_csv("tracks.csv", baseline="zero-velocity", scheduler=client, retries="x")

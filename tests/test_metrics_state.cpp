@@ -3,6 +3,7 @@
 #define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
 #include <doctest/doctest.h>
 
+#include <bboxpred/binary_metrics.hpp>
 #include <bboxpred/metrics_state.hpp>
 
 #include <cstring>
@@ -207,4 +208,57 @@ TEST_CASE("multimodal and uncertainty accumulators round-trip and refuse other b
       }
     }
   }
+}
+
+TEST_CASE("batch mean: the intention scores of a dropped partial batch are dropped too") {
+  const Set x = makeSet(95, true, 12);
+  MetricsAccumulator<double> a(T, MetricsOptions::reference(20));
+  add(a, x, 0, 95, true);
+  const Metrics m = a.finalize();
+  REQUIRE(m.intentionScores.has_value());
+  // The 80 tracks of the 4 complete batches, and only they.
+  Eigen::VectorXd scores(80), labels(80);
+  for (Eigen::Index k = 0; k < 80; ++k) scores(k) = x.crossing(1, k * T + T - 1), labels(k) = x.labels(0, k);
+  const BinaryMetrics want = binaryMetrics(scores, labels, 0.5);
+  CHECK(*m.intentionScores->auc == doctest::Approx(*want.auc).epsilon(1e-15));
+  CHECK(m.intentionScores->f1 == doctest::Approx(want.f1).epsilon(1e-15));
+  CHECK(m.crossingCount == 80);
+  // The same after a round trip through the bytes, split where a batch is open.
+  MetricsAccumulator<double> p(T, MetricsOptions::reference(20)), q(T, MetricsOptions::reference(20));
+  add(p, x, 0, 50, true);
+  add(q, x, 50, 95, true);
+  MetricsAccumulator<double> r = loadAccumulator<double>(saveAccumulator(p));
+  r.merge(loadAccumulator<double>(saveAccumulator(q)));
+  CHECK(*r.finalize().intentionScores->auc == doctest::Approx(*want.auc).epsilon(1e-15));
+}
+
+TEST_CASE("multimodal: one box dimension, overflow refused, impossible states refused") {
+  std::mt19937_64 rng(8);
+  std::normal_distribution<double> g(0, 1);
+  Batch t6(6, 2 * T), m6(6, 2 * 2 * T);
+  for (Eigen::Index i = 0; i < t6.size(); ++i) t6.data()[i] = g(rng);
+  for (Eigen::Index i = 0; i < m6.size(); ++i) m6.data()[i] = g(rng);
+  MultimodalAccumulator<double> a(2, T), b(2, T);
+  a.add(m6, t6);
+  CHECK_THROWS_WITH_AS(a.add(m6.topRows(4), t6.topRows(4)), doctest::Contains("do not average"), Error);
+  b.add(m6.topRows(4), t6.topRows(4));
+  CHECK_THROWS_WITH_AS(a.merge(b), doctest::Contains("do not average"), Error);
+  MultimodalAccumulator<double> huge(2, T);
+  Batch far = m6;
+  far.row(0).setConstant(1e308);
+  Batch farTruth = t6;
+  farTruth.row(0).setConstant(-1e308);
+  huge.add(far, farTruth);
+  CHECK_THROWS_WITH_AS(huge.finalize(), doctest::Contains("overflow"), Error);
+  // A state with a negative sum or more misses than tracks is refused.
+  std::string s = saveAccumulator(a);
+  const std::size_t sums = s.size() - 8 - 16 * std::size_t(T) - 6 * 8;  // the six sums
+  std::string neg = s;
+  const double minus = -1.0;
+  std::memcpy(&neg[sums], &minus, 8);
+  CHECK_THROWS_WITH_AS(loadMultimodalAccumulator<double>(neg), doctest::Contains("negative sum"), Error);
+  std::string misses = s;
+  const double five = 5.0;
+  std::memcpy(&misses[sums + 3 * 8], &five, 8);
+  CHECK_THROWS_WITH_AS(loadMultimodalAccumulator<double>(misses), doctest::Contains("more misses than tracks"), Error);
 }

@@ -510,8 +510,10 @@ def test_accumulator_pickles(big_2d, batch_mean):
     for k in KEYS + CROSSING_KEYS + ("intention_auc", "intention_f1"):
         assert rel(got[k], one[k]) <= 1e-12, k
     assert got["count"] == one["count"] and got["dropped"] == one["dropped"]
-    # A copy is the same accumulator: the same result, bit for bit, and its options.
-    copy = pickle.loads(pickle.dumps(merged))
+    # A copy is the same accumulator, by every protocol: the same result, bit for bit.
+    for protocol in range(pickle.HIGHEST_PROTOCOL + 1):
+        assert pickle.loads(pickle.dumps(merged, protocol)).result() .keys() == got.keys()
+    copy = pickle.loads(pickle.dumps(merged, 0))
     again = copy.result()
     assert again.keys() == got.keys() and all(np.array_equal(again[k], got[k]) for k in got)
     assert (copy.horizon, copy.box_dim, copy.samples, copy.dtype) == (16, 4, len(pred), "float64")
@@ -1399,7 +1401,7 @@ def test_multimodal_accumulator_streams_merges_and_pickles():
     for s in range(0, n, 70):
         acc = bboxpred.MultimodalAccumulator(k, t, k=3, miss_threshold=2.5)
         acc.add(pred[s:s + 70], true[s:s + 70], probs[s:s + 70])
-        parts.append(pickle.dumps(acc))
+        parts.append(pickle.dumps(acc, s // 70 % (pickle.HIGHEST_PROTOCOL + 1)))  # every protocol
     merged = bboxpred.MultimodalAccumulator(k, t, k=3, miss_threshold=2.5)
     for b in reversed(parts):
         merged.merge(pickle.loads(b))
@@ -1418,6 +1420,8 @@ def test_multimodal_accumulator_streams_merges_and_pickles():
         bboxpred.MultimodalAccumulator(k, t).result()
     bad = bboxpred.MultimodalAccumulator.__new__(bboxpred.MultimodalAccumulator)
     with pytest.raises(bboxpred.Error, match="pickled state"):
-        bad.__setstate__(pickle.dumps(merged)[:40])
+        bad.__setstate__(merged.__getstate__()[:40])
+    with pytest.raises(bboxpred.Error, match="do not average"):
+        merged.add(pred[:5, :, :, :4], true[:5, :, :4], probs[:5])
     with pytest.raises(TypeError, match="never initialised"):
         bboxpred.MultimodalAccumulator.__new__(bboxpred.MultimodalAccumulator).result()

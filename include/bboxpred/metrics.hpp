@@ -186,6 +186,9 @@ struct MetricSums {
   std::vector<std::int64_t> confusion;         // [9 t + 3 target + predicted]
   std::vector<std::int64_t> stateConfusion;    // [4 t + 2 target + predicted]
   std::int64_t intentionConfusion[4] = {0, 0, 0, 0};  // [2 label + predicted]
+  // Each crossing track's last P(crossing) and label, for the binary metrics: kept with
+  // its group, so that a batch-mean's dropped partial batch drops them too.
+  std::vector<double> scores, labels;
 
   explicit MetricSums(Eigen::Index horizon = 0) { resize(horizon); }
   void resize(Eigen::Index horizon) {
@@ -209,6 +212,8 @@ struct MetricSums {
     for (std::size_t i = 0; i < confusion.size(); ++i) confusion[i] += o.confusion[i];
     for (std::size_t i = 0; i < stateConfusion.size(); ++i) stateConfusion[i] += o.stateConfusion[i];
     for (int i = 0; i < 4; ++i) intentionConfusion[i] += o.intentionConfusion[i];
+    scores.insert(scores.end(), o.scores.begin(), o.scores.end());
+    labels.insert(labels.end(), o.labels.begin(), o.labels.end());
   }
 };
 
@@ -631,8 +636,6 @@ class MetricsAccumulator {
     }
     if (dim_ == 0) dim_ = other.dim_;
     added_ += other.added_;
-    scores_.insert(scores_.end(), other.scores_.begin(), other.scores_.end());
-    labels_.insert(labels_.end(), other.labels_.begin(), other.labels_.end());
   }
 
   Metrics finalizeImpl() const {
@@ -658,9 +661,10 @@ class MetricsAccumulator {
     detail::finalizeBoxes(m, sums_, horizon_);
     detail::finalizeAttributes(m, sums_, horizon_);
     detail::finalizeCrossing(m, sums_, horizon_);
-    if (!scores_.empty())
-      m.intentionScores = binaryMetrics(Eigen::Map<const Eigen::VectorXd>(scores_.data(), Eigen::Index(scores_.size())),
-                                        Eigen::Map<const Eigen::VectorXd>(labels_.data(), Eigen::Index(labels_.size())),
+    const auto& scores = sums_.scores;
+    if (!scores.empty())
+      m.intentionScores = binaryMetrics(Eigen::Map<const Eigen::VectorXd>(scores.data(), Eigen::Index(scores.size())),
+                                        Eigen::Map<const Eigen::VectorXd>(sums_.labels.data(), Eigen::Index(scores.size())),
                                         options_.crossingThreshold);
     return m;
   }
@@ -733,8 +737,8 @@ class MetricsAccumulator {
         if (attrs) accumulateAttributes(*s, *predAttr, *truthAttr, k);
         if (crossing) {
           accumulateCrossing(*s, *predCross, *truthCross, *labels, k);
-          scores_.push_back(double((*predCross)(1, k * T + T - 1)));
-          labels_.push_back(detail::vectorEntry(*labels, k) == 1.0 ? 1.0 : 0.0);
+          s->scores.push_back(double((*predCross)(1, k * T + T - 1)));
+          s->labels.push_back(detail::vectorEntry(*labels, k) == 1.0 ? 1.0 : 0.0);
         }
       }
       if (batched) closeIfComplete(open_, sums_, it);
@@ -892,7 +896,6 @@ class MetricsAccumulator {
   int dim_ = 0;  // box dimension, 0 while open
   Eigen::Index next_ = 0;
   Eigen::Index added_ = 0;
-  std::vector<double> scores_, labels_;  // each crossing track's last P(crossing) and label
 };
 
 // Out of the class, so not inline: in compiled mode (detail/mode.hpp) they come from

@@ -74,7 +74,11 @@ class MultimodalAccumulator {
     if (o.K_ != K_ || o.T_ != T_ || o.options_.k != options_.k || o.options_.missThreshold != options_.missThreshold ||
         (o.probabilities_ >= 0 && probabilities_ >= 0 && o.probabilities_ != probabilities_))
       throw Error("MultimodalAccumulator::merge: modes, horizon, options or probabilities differ");
+    if (o.dim_ != 0 && dim_ != 0 && o.dim_ != dim_)
+      throw Error("MultimodalAccumulator::merge: boxes of " + std::to_string(dim_) + " and of " + std::to_string(o.dim_) +
+                  " numbers (3D metres and 2D pixels do not average)");
     if (probabilities_ < 0) probabilities_ = o.probabilities_;
+    if (dim_ == 0) dim_ = o.dim_;
     for (std::size_t i = 0; i < sums_.size(); ++i) sums_[i] += o.sums_[i];
     for (std::size_t t = 0; t < minAdeStep_.size(); ++t) minAdeStep_[t] += o.minAdeStep_[t], minFdeStep_[t] += o.minFdeStep_[t];
     count_ += o.count_;
@@ -85,6 +89,9 @@ class MultimodalAccumulator {
 
   MultimodalMetrics finalize() const {
     if (count_ == 0) throw Error("multimodal metrics: no tracks");
+    for (const double s : sums_)
+      if (!std::isfinite(s))
+        throw Error("multimodal metrics overflow: the distances sum beyond the range of double (coordinates too large)");
     const double n = double(count_);
     MultimodalMetrics m;
     m.minAde = sums_[0] / n, m.minFde = sums_[1] / n, m.adeOfMinFde = sums_[2] / n;
@@ -106,6 +113,7 @@ class MultimodalAccumulator {
   Eigen::Index K_, T_;
   MultimodalOptions options_;
   int probabilities_ = -1;  // unknown until the first add: 1 with, 0 without
+  int dim_ = 0;             // the box dimension, 6 or 4; 0 until the first add
   std::array<double, 6> sums_{};  // minADE, minFDE, ADE of min-FDE, miss, miss FDE, brier
   std::vector<double> minAdeStep_, minFdeStep_;
   std::int64_t count_ = 0;
@@ -121,6 +129,7 @@ void MultimodalAccumulator<Scalar>::add(const Eigen::Ref<const TrackBatch<Scalar
   const Eigen::Index n = truth.cols() / T_;
   if (n == 0) return;
   probabilities_ = probabilities ? 1 : 0;
+  dim_ = int(truth.rows());
   detail::asError("multimodal metrics", [&] {
     order_.resize(std::size_t(K_));
     dist_.resize(std::size_t(K_ * T_));
@@ -136,6 +145,9 @@ void MultimodalAccumulator<Scalar>::check(const Eigen::Ref<const TrackBatch<Scal
   const Eigen::Index D = truth.rows();
   if (D != 6 && D != 4) throw Error("multimodal metrics: boxes of 6 (3D) or 4 (2D) numbers, got " + std::to_string(D));
   if (pred.rows() != D) throw Error("multimodal metrics: predicted and true boxes differ in width");
+  if (dim_ != 0 && D != dim_ && truth.cols() > 0)
+    throw Error("multimodal metrics: boxes of " + std::to_string(D) + " numbers in an accumulator of " +
+                std::to_string(dim_) + "-number boxes (3D metres and 2D pixels do not average)");
   if (truth.cols() % T_) throw Error("multimodal metrics: the true boxes are not tracks of the horizon");
   const Eigen::Index n = truth.cols() / T_;
   if (pred.cols() != n * K_ * T_)

@@ -45,3 +45,15 @@ __all__ = [
     "oriented_iou3d",
     "zero_velocity",
 ]
+
+
+def _restore_accumulator(kind: str, state):
+    """Unpickles an accumulator (their __reduce_ex__): a module function, which every
+    pickle protocol can name."""
+    cls = {"MetricsAccumulator": MetricsAccumulator, "MultimodalAccumulator": MultimodalAccumulator}.get(kind)
+    if cls is None:
+        raise Error(f"unpickling: {kind!r} is not a bboxpred accumulator")
+    acc = cls.__new__(cls)
+    acc.__setstate__(state)
+    return acc
+

@@ -41,6 +41,15 @@ def evaluate_rows(path: str, first_row: int, rows: int, *, _fault_marker: str | 
     return _core._evaluate_rows(path, first_row, rows, **options)
 
 
+def _task(path: str, first_row: int, rows: int, fault_marker: str | None, options: dict[str, Any]):
+    """A task: the part's bytes, or the message of a data error, returned rather than
+    raised: Dask retries what raises, and a bad row fails the same way every time."""
+    try:
+        return evaluate_rows(path, first_row, rows, _fault_marker=fault_marker, **options)
+    except _core.Error as e:
+        return ("error", str(e))
+
+
 def report(path: str, parts: list[bytes], per_step: bool = False, json_output: bool = True,
            **options: Any) -> str:
     """The parts merged in order and finalized: the JSON text (or the table) of
@@ -48,7 +57,9 @@ def report(path: str, parts: list[bytes], per_step: bool = False, json_output: b
     return _core._evaluation_report(path, parts, per_step=per_step, json=json_output, **options)
 
 
-def _client(scheduler: Any, workers: int):
+def _client(scheduler: Any, workers: int, timeout: float):
+    """The client (and the LocalCluster it made, to close); a scheduler that cannot be
+    reached, or that has no worker within `timeout` seconds, is a bboxpred.Error."""
     from dask.distributed import Client, LocalCluster
 
     if scheduler is None:
@@ -57,7 +68,16 @@ def _client(scheduler: Any, workers: int):
         return Client(cluster), cluster
     if isinstance(scheduler, Client):
         return scheduler, None
-    return Client(scheduler), None
+    try:
+        client = Client(scheduler, timeout=timeout)
+    except (OSError, ValueError, TypeError) as e:
+        raise _core.Error(f"evaluate_csv: scheduler {scheduler!r}: {e}") from None
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except (OSError, TimeoutError) as e:  # dask raises asyncio's / the builtin TimeoutError
+        client.close()
+        raise _core.Error(f"evaluate_csv: scheduler {scheduler!r} has no worker after {timeout:g} s") from e
+    return client, None
 
 
 def _plan(path: str, rows_per_task: int, options: dict[str, Any]) -> list[tuple[int, int]]:
@@ -65,7 +85,8 @@ def _plan(path: str, rows_per_task: int, options: dict[str, Any]) -> list[tuple[
     cannot make: the options (row 0 and the model are read once, here), the row counts."""
     if not isinstance(rows_per_task, int) or isinstance(rows_per_task, bool) or rows_per_task < 1:
         raise _core.Error(f"evaluate_csv: rows_per_task = {rows_per_task!r}: must be an int >= 1")
-    _core._evaluate_rows(path, 0, 0, **options)
+    _core._evaluate_rows(path, 0, 0, **options)  # the options, row 0's shapes, the model
+    _core._evaluate_rows(path, 0, 1, **dict(options, batch_mean=None))  # row 0 of a predictions file too
     rows = _core._count_rows(path)
     predictions = options.get("predictions")
     if predictions is not None:
@@ -83,14 +104,16 @@ def _plan(path: str, rows_per_task: int, options: dict[str, Any]) -> list[tuple[
 def evaluate_csv(path: str, weights: str | None = None, baseline: str | None = None,
                  predictions: str | None = None, scheduler: Any = None, workers: int = 2,
                  rows_per_task: int = 4096, per_step: bool = False, retries: int = 2,
-                 **options: Any) -> dict[str, Any]:
+                 timeout: float = 60.0, **options: Any) -> dict[str, Any]:
     """The dict of ``bboxpred evaluate --json`` for the tracks CSV ``path`` against one of
     ``weights``, ``baseline`` or ``predictions``, computed on a dask.distributed cluster.
 
     scheduler: None (a LocalCluster of ``workers`` processes, closed afterwards), a
     scheduler address, or a ``dask.distributed.Client``. rows_per_task: rows per task
     (rounded up to a multiple of batch_mean). retries: how often a task that raised is
-    run again (a task whose worker dies is rerun on another in any case). options:
+    run again (a task whose worker dies is rerun on another in any case; a data error
+    is raised at once). timeout: seconds to reach a scheduler and to wait for its
+    first worker. options:
     evaluate's options by keyword (horizon, window, attribute_target, batch_mean,
     crossing_threshold, k, miss_threshold, and for weights task, double, bf16, int8,
     kernel, input_frame, hardtanh_limit, image_size, strict, no_self_test). Errors of
@@ -98,28 +121,49 @@ def evaluate_csv(path: str, weights: str | None = None, baseline: str | None = N
     be seen on the whole input, else from the task that meets them.
     """
     return json.loads(_evaluate(path, weights, baseline, predictions, scheduler, workers, rows_per_task,
-                                per_step, retries, True, **options))
+                                per_step, retries, True, timeout=timeout, **options))
+
+
+def _count(value: Any, name: str, least: int) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < least:
+        raise _core.Error(f"evaluate_csv: {name} = {value!r}: must be an int >= {least}")
+    return value
 
 
 def _evaluate(path, weights, baseline, predictions, scheduler, workers, rows_per_task, per_step, retries,
-              json_output, _fault_marker=None, **options) -> str:
+              json_output, _fault_marker=None, timeout=60.0, **options) -> str:
     unknown = sorted(set(options) - set(_OPTIONS))
     if unknown:
         raise TypeError(f"evaluate_csv: unknown option(s) {', '.join(unknown)}")
-    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
-        raise _core.Error(f"evaluate_csv: workers = {workers!r}: must be an int >= 1")
+    _count(workers, "workers", 1)
+    _count(retries, "retries", 0)
+    # The tasks get absolute paths (a worker's working directory may not be the
+    # driver's); the report names the files as they were given, as evaluate does.
+    given = dict(options, weights=weights, baseline=baseline, predictions=predictions)
+    shown_path = path
+    path, weights, predictions = (None if p is None else os.path.abspath(p) for p in (path, weights, predictions))
     options = dict(options, weights=weights, baseline=baseline, predictions=predictions)
     ranges = _plan(path, rows_per_task, options)
-    client, cluster = _client(scheduler, workers)
+    client, cluster = _client(scheduler, workers, timeout)
     try:
-        futures = client.map(lambda r: evaluate_rows(path, r[0], r[1], _fault_marker=_fault_marker, **options),
-                             ranges, pure=False, retries=retries)
+        futures = client.map(lambda r: _task(path, r[0], r[1], _fault_marker, options), ranges, pure=False,
+                             retries=retries)
         parts = client.gather(futures)
     finally:
-        if cluster is not None:
+        if cluster is not None or scheduler is None or not _is_client(scheduler):
             client.close()
+        if cluster is not None:
             cluster.close()
-    return report(path, parts, per_step=per_step, json_output=json_output, **options)
+    for p in parts:
+        if isinstance(p, tuple):
+            raise _core.Error(p[1])
+    return report(shown_path, parts, per_step=per_step, json_output=json_output, **given)
+
+
+def _is_client(x: Any) -> bool:
+    from dask.distributed import Client
+
+    return isinstance(x, Client)
 
 
 def _parser() -> argparse.ArgumentParser:

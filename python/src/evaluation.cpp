@@ -115,6 +115,8 @@ std::string evaluationReport(const py::object& input, const std::vector<py::byte
   bboxpred::cli::Evaluation e = bboxpred::cli::loadEvaluation(raw[0], "evaluation part 0");
   for (std::size_t i = 1; i < raw.size(); ++i)
     bboxpred::cli::merge(e, bboxpred::cli::loadEvaluation(raw[i], "evaluation part " + std::to_string(i)));
+  // Named as the caller names its source (the parts name it as their tasks opened it).
+  e.name = !a.predictions.empty() ? a.predictions : !a.baseline.empty() ? a.baseline : a.model.weights;
   const bboxpred::cli::EvaluationResult r = bboxpred::cli::finalize(a, e);
   if (json) return bboxpred::cli::toJson(a, e, r).dump(1, ' ', false, nlohmann::json::error_handler_t::replace);
   std::ostringstream out;

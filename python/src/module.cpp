@@ -1420,7 +1420,11 @@ docs/metrics.md has each definition and its source.)");
            "Adds another accumulator's tracks (same K, T, k, miss_threshold and use of probabilities).")
       .def("result", live(&Multimodal::result), py::arg("per_step") = false, "The dict of multimodal_metrics().")
       .def_property_readonly("count", live(&Multimodal::count), "tracks added so far")
-      .def(py::pickle([](Live<Multimodal> self) { return self->state(); }, &Multimodal::fromState));
+      .def(py::pickle([](Live<Multimodal> self) { return self->state(); }, &Multimodal::fromState))
+      .def("__reduce_ex__", [](Live<Multimodal> self, py::handle) {
+        return py::make_tuple(py::module_::import("bboxpred").attr("_restore_accumulator"),
+                              py::make_tuple("MultimodalAccumulator", self->state()));
+      });
   m.def("binary_metrics", &binaryMetricsDict, py::arg("scores"), py::arg("labels"), py::arg("threshold") = 0.5,
         R"(Binary metrics of scores [N] against labels [N] (0 or 1), scikit-learn's definitions:
 auc (roc_auc_score; None with one class), average_precision (average_precision_score;
@@ -1478,7 +1482,13 @@ crossing fields, per_step arrays [T] when asked.)");
       .def_property_readonly("box_dim", live(&Accumulator::boxDim), "6 or 4, or None before the first add of a track")
       .def_property_readonly("samples", live(&Accumulator::samples), "tracks added so far")
       .def_property_readonly("dtype", live(&Accumulator::dtype), "'float32' or 'float64'")
-      .def(py::pickle([](Live<Accumulator> self) { return self->getState(); }, &Accumulator::fromState));
+      .def(py::pickle([](Live<Accumulator> self) { return self->getState(); }, &Accumulator::fromState))
+      // Every protocol through a module function: protocols 0 and 1 would otherwise take
+      // copyreg's path, which cannot make a pybind11 object (it aborted the process).
+      .def("__reduce_ex__", [](Live<Accumulator> self, py::handle) {
+        return py::make_tuple(py::module_::import("bboxpred").attr("_restore_accumulator"),
+                              py::make_tuple("MetricsAccumulator", self->getState()));
+      });
 
   m.def("action_accuracy", &actionAccuracy, py::arg("probs"), py::arg("labels"),
         R"(Action accuracy of predicted probabilities [N, T, 3] (standing, moving,

@@ -114,11 +114,6 @@ struct AccumulatorCodec {
       w.put(std::int64_t(b));
       w.put(std::int64_t(e));
     }
-    w.put(std::uint64_t(a.scores_.size()));
-    for (std::size_t i = 0; i < a.scores_.size(); ++i) {
-      w.put(a.scores_[i]);
-      w.put(std::uint8_t(a.labels_[i] == 1.0));
-    }
     return std::move(w.out);
   }
 
@@ -152,16 +147,6 @@ struct AccumulatorCodec {
     a.sums_ = getSums(r, horizon, "sums");
     getOpen(r, a);
     getRanges(r, a);
-    const std::size_t n = r.count("intention scores", sizeof(double) + 1);
-    a.scores_.reserve(n);
-    a.labels_.reserve(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      const double s = r.finite("intention score");
-      const auto label = r.get<std::uint8_t>("intention label");
-      if (s < 0 || s > 1 || label > 1) r.fail("intention score " + std::to_string(i) + " outside [0, 1] or label not 0 / 1");
-      a.scores_.push_back(s);
-      a.labels_.push_back(label);
-    }
     r.end();
     return a;
   }
@@ -175,6 +160,7 @@ struct AccumulatorCodec {
     w.put(std::int64_t(a.options_.k.value_or(0)));
     w.put(a.options_.missThreshold);
     w.put(std::int32_t(a.probabilities_));
+    w.put(std::int32_t(a.dim_));
     for (const double s : a.sums_) w.put(s);
     for (std::size_t t = 0; t < a.minAdeStep_.size(); ++t) w.put(a.minAdeStep_[t]), w.put(a.minFdeStep_[t]);
     w.put(std::int64_t(a.count_));
@@ -191,9 +177,20 @@ struct AccumulatorCodec {
     MultimodalAccumulator<Scalar> a = build(r, [&] { return MultimodalAccumulator<Scalar>(Eigen::Index(K), Eigen::Index(T), o); });
     a.probabilities_ = r.get<std::int32_t>("probabilities");
     if (a.probabilities_ < -1 || a.probabilities_ > 1) r.fail("probabilities flag " + std::to_string(a.probabilities_));
+    a.dim_ = r.get<std::int32_t>("box dimension");
+    if (a.dim_ != 0 && a.dim_ != 4 && a.dim_ != 6) r.fail("box dimension " + std::to_string(a.dim_));
     for (double& s : a.sums_) s = r.finite("sums");
     for (std::size_t t = 0; t < a.minAdeStep_.size(); ++t) a.minAdeStep_[t] = r.finite("steps"), a.minFdeStep_[t] = r.finite("steps");
     a.count_ = r.nonNegative("tracks");
+    // Values add() could not have made: negative sums, more misses than tracks, a count
+    // past 2^53 (where adding to it could overflow).
+    const double n = double(a.count_);
+    if (a.count_ > (std::int64_t(1) << 53)) r.fail("a track count past 2^53");
+    for (const double s : a.sums_)
+      if (s < 0) r.fail("a negative sum");
+    if (a.sums_[3] > n || a.sums_[4] > n) r.fail("more misses than tracks");
+    for (std::size_t t = 0; t < a.minAdeStep_.size(); ++t)
+      if (a.minAdeStep_[t] < 0 || a.minFdeStep_[t] < 0) r.fail("a negative step sum");
     r.end();
     return a;
   }
@@ -271,6 +268,11 @@ struct AccumulatorCodec {
     for (const auto* v : {&s.confusion, &s.stateConfusion})
       for (const std::int64_t c : *v) w.put(c);
     for (const std::int64_t c : s.intentionConfusion) w.put(c);
+    w.put(std::uint64_t(s.scores.size()));
+    for (std::size_t i = 0; i < s.scores.size(); ++i) {
+      w.put(s.scores[i]);
+      w.put(std::uint8_t(s.labels[i] == 1.0));
+    }
   }
 
   // The vector sizes are the horizon's, not stored (horizon <= Limits::maxSteps).
@@ -287,6 +289,30 @@ struct AccumulatorCodec {
     for (auto* v : {&s.confusion, &s.stateConfusion})
       for (std::int64_t& c : *v) c = r.nonNegative(field);
     for (std::int64_t& c : s.intentionConfusion) c = r.nonNegative(field);
+    // Values add() could not have made: sums below 0, IoUs above one per pair, counts
+    // past 2^53 (where adding to them could overflow).
+    const double pairs = double(s.samples) * double(horizon);
+    double iou = 0;
+    for (const CompensatedSum& c : s.iou) iou += c.value();
+    for (const auto* v : {&s.displacement, &s.sizeError})
+      for (const CompensatedSum& c : *v)
+        if (c.value() < 0) r.fail(std::string(field) + ": a negative distance sum");
+    if (iou < 0 || iou > pairs * (1 + 1e-12)) r.fail(std::string(field) + ": IoU sums outside [0, pairs]");
+    for (const std::int64_t v : {s.samples, s.attributeSamples, s.crossingSamples, s.degenerate})
+      if (v > (std::int64_t(1) << 53)) r.fail(std::string(field) + ": a count past 2^53");
+    if (s.attributeSamples > s.samples || s.crossingSamples > s.samples)
+      r.fail(std::string(field) + ": more attribute or crossing tracks than tracks");
+    const std::size_t n = r.count("intention scores", sizeof(double) + 1);
+    if (std::int64_t(n) > s.crossingSamples) r.fail(std::string(field) + ": more intention scores than crossing tracks");
+    s.scores.reserve(n);
+    s.labels.reserve(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const double x = r.finite("intention score");
+      const auto label = r.get<std::uint8_t>("intention label");
+      if (x < 0 || x > 1 || label > 1) r.fail("intention score " + std::to_string(i) + " outside [0, 1] or label not 0 / 1");
+      s.scores.push_back(x);
+      s.labels.push_back(label);
+    }
     return s;
   }
 
