@@ -85,8 +85,12 @@ def _plan(path: str, rows_per_task: int, options: dict[str, Any]) -> list[tuple[
     cannot make: the options (row 0 and the model are read once, here), the row counts."""
     if not isinstance(rows_per_task, int) or isinstance(rows_per_task, bool) or rows_per_task < 1:
         raise _core.Error(f"evaluate_csv: rows_per_task = {rows_per_task!r}: must be an int >= 1")
-    _core._evaluate_rows(path, 0, 0, **options)  # the options, row 0's shapes, the model
-    _core._evaluate_rows(path, 0, 1, **dict(options, batch_mean=None))  # row 0 of a predictions file too
+    batch = options.get("batch_mean")
+    if batch is not None:
+        _count(batch, "batch_mean", 1)
+    # One pass over row 0 (of the input and of a predictions file) checks the options and
+    # loads the model once; batch_mean aside, as one row cannot hold a whole batch.
+    _core._evaluate_rows(path, 0, 1, **dict(options, batch_mean=None))
     rows = _core._count_rows(path)
     predictions = options.get("predictions")
     if predictions is not None:
@@ -94,7 +98,6 @@ def _plan(path: str, rows_per_task: int, options: dict[str, Any]) -> list[tuple[
         if other != rows:
             raise _core.Error(f"{os.fsdecode(predictions)}: {other} data rows, but {os.fsdecode(path)} has {rows} "
                               "(rows must match one to one)")
-    batch = options.get("batch_mean")
     if batch:  # no batch of --batch-mean spans two tasks
         rows_per_task = -(-rows_per_task // batch) * batch
     # The last range runs to the end (-1): it checks that a predictions file ends there too.
@@ -150,7 +153,7 @@ def _evaluate(path, weights, baseline, predictions, scheduler, workers, rows_per
                              retries=retries)
         parts = client.gather(futures)
     finally:
-        if cluster is not None or scheduler is None or not _is_client(scheduler):
+        if client is not scheduler:  # a client the caller passed stays open
             client.close()
         if cluster is not None:
             cluster.close()
@@ -159,11 +162,6 @@ def _evaluate(path, weights, baseline, predictions, scheduler, workers, rows_per
             raise _core.Error(p[1])
     return report(shown_path, parts, per_step=per_step, json_output=json_output, **given)
 
-
-def _is_client(x: Any) -> bool:
-    from dask.distributed import Client
-
-    return isinstance(x, Client)
 
 
 def _parser() -> argparse.ArgumentParser:
