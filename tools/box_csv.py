@@ -20,7 +20,10 @@ import math
 import os
 import re
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Iterable, Sequence
+
+if TYPE_CHECKING:
+    import numpy as np
 
 # Order of the one-hot vectors: the public nuScenes preprocessor's attribute_mapping.
 ATTRIBUTES: tuple[str, ...] = ("standing", "moving", "sitting_lying_down")
@@ -132,6 +135,28 @@ def read_columns(path: str, columns: Sequence[str], with_lines: bool = False) ->
     if with_lines:
         out["line"] = lines
     return out
+
+
+def table_cell(path: str, line: int, col: str, cell: object, shape: tuple[int, int], hint: str,
+               label: bool = False) -> np.ndarray:
+    """One list cell as a float64 table of `shape`; label: at least shape[0] rows (cut to
+    it), all in [0, 1]. ValueError naming the file's line otherwise."""
+    import numpy as np  # the CSV helpers above need no numpy
+
+    try:
+        a = np.asarray(cell, dtype=np.float64)
+    except (ValueError, TypeError):  # ragged lists, strings
+        a = None
+    if a is None or a.ndim != 2 or a.shape[1] != shape[1] or not (
+            a.shape[0] >= shape[0] if label else a.shape[0] == shape[0]):
+        got = "not a numeric table" if a is None else f"of shape {a.shape}"
+        raise ValueError(f"{path}:{line}: column {col} is {got}, expected {shape}{hint}")
+    a = a[:shape[0]]
+    if not np.isfinite(a).all():
+        raise ValueError(f"{path}:{line}: non-finite value in column {col}")
+    if label and ((a < 0) | (a > 1)).any():
+        raise ValueError(f"{path}:{line}: column {col} holds values outside [0, 1]")
+    return a
 
 
 def step_speeds_xz(boxes: Sequence[Box], dt: float) -> list[float]:

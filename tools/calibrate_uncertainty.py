@@ -1,75 +1,15 @@
 #!/usr/bin/python3
 """Fits a per-track, per-step, per-coordinate standard deviation of a weights file's
-predictions on validation residuals, and writes a copy of the file with it in the
-metadata key `uncertainty`.
+predictions on validation residuals, sigma[k, h, d] = a[h][d] + b[h][d] * speed_k, and
+writes a copy of the file with it in the metadata key `uncertainty`.
 
     PYTHONPATH=<build>/python /usr/bin/python3 tools/calibrate_uncertainty.py \\
         WEIGHTS VALIDATION_CSV -o OUT [--folds 5] [--level 0.93] [--force] [--check]
 
-The model is the one bboxpred's C++ side evaluates at predict time:
-
-    sigma[k, h, d] = a[h][d] + b[h][d] * speed_k
-
-speed_k is the observed speed of track k: the Euclidean norm of the difference of the
-box centres of its last two observed steps (x, y, z in 3D, where boxes are x, y, z, w,
-h, d and D = 6; x, y in 2D, where boxes are x, y, w, h and D = 4), in the boxes' units
-per frame (metres or pixels), computed from the observed boxes as given (the CSV's
-bounding_box column here, the input boxes at predict time). h = 0 .. H-1 is the future
-step (H = the model's T_pred), d = 0 .. D-1 the box coordinate. sigma is the standard
-deviation of the residual (true - predicted coordinate) of that coordinate.
-
-Format of the metadata value (a JSON string, as `selftest` is; safetensors metadata
-values are strings):
-
-    {"version": 1,
-     "model": "affine_speed",
-     "distribution": "laplace",
-     "a": [[H][D]], "b": [[H][D]],
-     "fitted_on": {"rows": N, "csv": "<basename of the CSV only>"},
-     "coverage": {"folds": F, "sigma1": [H], "sigma2": [H],
-                  "width_affine": [H], "width_constant": [H]}}
-
-a[h][d] > 0 and b[h][d] >= 0, all finite (JSON numbers, no NaN or Infinity). "rows":
-the CSV's rows (tracks) a and b were fitted on, all of them. "coverage", per step h,
-measured by F-fold cross-validation over the CSV's tracks (every row's sigma comes from
-the fit on the other folds): sigma1 / sigma2 the share of true coordinates within
-+-1 sigma / +-2 sigma of the prediction (over the rows and the D coordinates);
-width_affine the mean sigma (over the rows and coordinates) of this model, and
-width_constant that of the constant per-step baseline (b = 0, fitted by the same rule),
-in the boxes' units.
-
-"distribution": "laplace" means sigma is the standard deviation of a Laplace
-distribution of the residual centred on the prediction, scale sigma / sqrt(2); its
-central interval of probability p is +- sigma / sqrt(2) * ln(1 / (1 - p)) (+-1 sigma
-holds 75.7 %, +-2 sigma 94.1 %, +-2.12 sigma 95 %). A consumer that wants a Gaussian
-treats sigma as its standard deviation and gets narrower tails than the data has.
-
-The fit. Residuals are heavy-tailed (more mass near zero and in the tails than a
-Gaussian), so one Gaussian scale cannot put 68 % of them within +-1 sigma and 95 %
-within +-2 sigma. Per (h, d), |residual| is regressed on [1, speed] by linear quantile
-regression at --level tau (the pinball loss, an exact linear programme solved by
-scipy's HiGHS), constrained to intercept >= 2e-6 x the mean |residual| of that (h, d)
-(so a >= 1e-6 x it) and slope >= 0, and sigma = that quantile / 2. +-2 sigma then holds
-the share tau of the residuals whatever their shape, and +-1 sigma what the shape gives:
-1 - sqrt(1 - tau) for a Laplace, 0.735 at the default tau = 0.93; 0.635 for a Gaussian,
-0.70 for a Student t with 5 degrees of freedom, 0.74 with 3 (heavier tails give more).
-tau = 0.93 leaves +-2 sigma 3 points above the 0.90 target, for the out-of-sample loss of
-cross-validation, and puts +-1 sigma inside 0.63 .. 0.78 from Gaussian tails to tails
-heavier than Laplace; 0.94 would put the shipped ETH/UCY model's first step above 0.78.
-The label "laplace": for a Laplace of standard deviation sigma, +-2 sigma holds 94.1 %
-and +-1 sigma 75.7 %; measured on the shipped models (tools/README.md) they hold about
-92.5-93 % and 69-77 %, so the Laplace is the model of the shape for other intervals,
-and the stored coverage is the measured truth.
-
-Targets (--check exits 1 when one is missed; without it the status is 0 either way):
-per step, the cross-validated share within +-1 sigma in [0.63, 0.78] and within +-2 sigma
->= 0.90. The table also shows the constant baseline's coverage and mean sigma: at equal
-coverage, the smaller mean sigma is the sharper model.
-
-The copy: the tensors' bytes and every other metadata key (the self-test included) are
-those of WEIGHTS; the header is rewritten by weights_metadata.edit and OUT written
-atomically (a temporary file in OUT's directory, then renamed). OUT must not be WEIGHTS,
-and an existing OUT is refused unless --force. WEIGHTS is never written.
+The model, the fit (quantile regression of |residual| at --level, sigma = quantile / 2),
+the metadata format and the targets --check tests: tools/README.md, "Calibrated
+uncertainty", and docs/uncertainty.md. OUT is a byte-identical copy of WEIGHTS but for
+that key, written atomically; it must not be WEIGHTS, and an existing OUT needs --force.
 """
 from __future__ import annotations
 
@@ -85,7 +25,7 @@ import tempfile
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from box_csv import read_columns  # noqa: E402
+from box_csv import read_columns, table_cell  # noqa: E402
 from weights_metadata import edit  # noqa: E402
 
 KEY = "uncertainty"
@@ -138,24 +78,14 @@ def read_tracks(path: str, observe: int, horizon: int, box_dim: int
     lines = data["line"]
     if not lines:
         raise InputError(f"{path}: no rows")
-    arrays = {}
-    for col, steps in (("bounding_box", observe), ("future_bounding_box", horizon)):
-        cells = []
-        for line, cell in zip(lines, data[col]):
-            try:
-                a = np.asarray(cell, dtype=np.float64)
-            except (ValueError, TypeError):
-                a = None
-            if a is None or a.shape != (steps, box_dim):
-                got = "not a numeric table" if a is None else f"of shape {a.shape}"
-                raise InputError(f"{path}:{line}: column {col} is {got}, expected ({steps}, {box_dim}) "
-                                 "for this weights file")
-            if not np.isfinite(a).all():
-                raise InputError(f"{path}:{line}: non-finite value in column {col}")
-            cells.append(a)
-        arrays[col] = np.stack(cells)
+    try:
+        obs, future = (np.stack([table_cell(path, line, col, cell, (steps, box_dim), " for this weights file")
+                                 for line, cell in zip(lines, data[col])])
+                       for col, steps in (("bounding_box", observe), ("future_bounding_box", horizon)))
+    except ValueError as e:
+        raise InputError(str(e)) from None
     groups = list(zip(*(data[k] for k in keys))) if keys else list(range(len(lines)))
-    return arrays["bounding_box"], arrays["future_bounding_box"], groups
+    return obs, future, groups
 
 
 def assign_folds(groups: list[object], folds: int, seed: int = FOLD_SEED) -> np.ndarray:

@@ -3,40 +3,22 @@
 utils.py ADE / FDE / AIOU / FIOU with is_3D=True (3D boxes, test.py's test_3d) and
 is_3D=False (2D image boxes, test_2d, with its crossing state and intention figures),
 aggregated as test.py does; used to check bboxpred's C++ metrics
-(include/bboxpred/metrics.hpp) and its Python module.
+(include/bboxpred/metrics.hpp) and its Python module (docs/metrics.md).
 
-Arrays are (N, T, D): N tracks, T future steps, boxes (x, y, z, w, h, d) in metres
-(D = 6) or (x, y, w, h) in pixels (D = 4); the dimension picks the formulas. They are
-utils.py's, element for element, in float64 (the public code runs them in float32 on
-CUDA): no guard for degenerate boxes.
+Arrays are (N, T, D): boxes (x, y, z, w, h, d) in metres (D = 6) or (x, y, w, h) in
+pixels (D = 4); the formulas are utils.py's, element for element, in float64 (no guard
+for degenerate boxes). 2D: a step's state is the argmax of its (not crossing, crossing)
+probabilities, the intention that of the last step; accuracy, and sklearn's binary
+recall and precision with zero_division=1 (written out, no sklearn). Aggregation:
+pooled, the mean over all tracks; --batch-size B, test.py's loop: batches of B in input
+order, the last partial one dropped, the mean of the per-batch means (the crossing
+figures over the lists of the kept tracks).
 
-2D crossing figures (test_2d): the predicted state of a step is the argmax of its
-(not crossing, crossing) probabilities, the target `crossing_true`; the predicted
-intention is the argmax at the last step (network.py), the target the per-track
-`label`. Accuracy, and sklearn's binary recall and precision with zero_division=1
-(written out below, no sklearn), over the pooled lists of every kept step.
-
-Aggregation:
-  pooled          the mean over all tracks (and steps);
-  batch-mean B    test.py: tracks in input order cut into batches of B, the last partial
-                  batch dropped (DataLoader drop_last=True), each box metric averaged per
-                  batch, then `total += float(metric(batch))` and `total / counter`; the
-                  crossing figures over the lists extended batch after batch (the kept
-                  tracks).
-
-Usage:
-  metrics_ref.py --csv FILE [--baseline zero-velocity|constant-velocity [--window K]]
-                 [--horizon N] [--batch-size B ...] [--attribute-target observed|future]
-  metrics_ref.py --random N T --observe O --seed S [--box-dim 6|4] [--write-csv FILE]
-                 [--batch-size B ...]
-
---csv reads the public repository's CSV layout: `future_bounding_box` is the truth,
-`predicted_bounding_box` the prediction (or a baseline from `bounding_box`). 3D:
-`predicted_attribute` with `label` (observed frames, indexed 0 .. T-1, the public
-loader's target) or `future_label` gives the attribute accuracy. 2D (boxes of 4, the
-JAAD layout): `predicted_crossing` (T pairs) with `crossing_true` and `label` gives the
-crossing figures. --random makes a reproducible data set (written with --write-csv in
-that layout). The result is printed as one JSON object.
+--csv reads the public CSV layout (`future_bounding_box` the truth,
+`predicted_bounding_box` or a --baseline from `bounding_box` the prediction, with
+`predicted_attribute` and `label` / `future_label`, or 2D `predicted_crossing` with
+`crossing_true` and `label`); --random makes a reproducible data set (--write-csv
+writes it in that layout). Prints one JSON object.
 """
 from __future__ import annotations
 
@@ -58,59 +40,36 @@ def is_3d(boxes: np.ndarray) -> bool:
     return boxes.shape[-1] == 6
 
 
+def displacement(pred: np.ndarray, true: np.ndarray) -> np.ndarray:
+    """utils.py's centre distance, its terms summed in its order: x, y (, z)."""
+    c = 3 if is_3d(pred) else 2
+    return np.sqrt(sum((pred[..., i] - true[..., i]) ** 2 for i in range(c)))
+
+
 def ADE(pred: np.ndarray, true: np.ndarray) -> float:
-    if not is_3d(pred):
-        displacement = np.sqrt((pred[:, :, 0] - true[:, :, 0]) ** 2 + (pred[:, :, 1] - true[:, :, 1]) ** 2)
-        return float(np.mean(displacement))
-    displacement = np.sqrt((pred[:, :, 0] - true[:, :, 0]) ** 2 + (pred[:, :, 1] - true[:, :, 1]) ** 2
-                           + (pred[:, :, 2] - true[:, :, 2]) ** 2)
-    return float(np.mean(displacement))
+    return float(np.mean(displacement(pred, true)))
 
 
 def FDE(pred: np.ndarray, true: np.ndarray) -> float:
-    if not is_3d(pred):
-        displacement = np.sqrt((pred[:, -1, 0] - true[:, -1, 0]) ** 2 + (pred[:, -1, 1] - true[:, -1, 1]) ** 2)
-        return float(np.mean(displacement))
-    displacement = np.sqrt((pred[:, -1, 0] - true[:, -1, 0]) ** 2 + (pred[:, -1, 1] - true[:, -1, 1]) ** 2
-                           + (pred[:, -1, 2] - true[:, -1, 2]) ** 2)
-    return float(np.mean(displacement))
-
-
-def iou_2d(pred: np.ndarray, true: np.ndarray) -> np.ndarray:
-    """Element-wise axis-aligned IoU of (..., 4) image boxes, utils.py's 2D AIOU body."""
-    min_pred = pred[..., :2] - pred[..., 2:] / 2
-    max_pred = pred[..., :2] + pred[..., 2:] / 2
-    min_true = true[..., :2] - true[..., 2:] / 2
-    max_true = true[..., :2] + true[..., 2:] / 2
-    min_inter = np.maximum(min_pred, min_true)
-    max_inter = np.minimum(max_pred, max_true)
-    zeros = np.zeros(min_inter.shape[:-1])
-    inter = (np.maximum(zeros, max_inter[..., 0] - min_inter[..., 0])
-             * np.maximum(zeros, max_inter[..., 1] - min_inter[..., 1]))
-    pred_a = pred[..., 2] * pred[..., 3]
-    true_a = true[..., 2] * true[..., 3]
-    return inter / (pred_a + true_a - inter)
+    return float(np.mean(displacement(pred[:, -1], true[:, -1])))
 
 
 def iou(pred: np.ndarray, true: np.ndarray) -> np.ndarray:
-    return iou_3d(pred, true) if is_3d(pred) else iou_2d(pred, true)
+    """Element-wise axis-aligned IoU of (..., 6) or (..., 4) boxes, utils.py's AIOU body
+    (its products in its order)."""
+    c = 3 if is_3d(pred) else 2
+    lo = np.maximum(pred[..., :c] - pred[..., c:] / 2, true[..., :c] - true[..., c:] / 2)
+    hi = np.minimum(pred[..., :c] + pred[..., c:] / 2, true[..., :c] + true[..., c:] / 2)
+    side = np.maximum(0.0, hi - lo)
+
+    def volume(v: np.ndarray) -> np.ndarray:
+        return v[..., 0] * v[..., 1] * v[..., 2] if c == 3 else v[..., 0] * v[..., 1]
+
+    inter = volume(side)
+    return inter / (volume(pred[..., c:]) + volume(true[..., c:]) - inter)
 
 
-def iou_3d(pred: np.ndarray, true: np.ndarray) -> np.ndarray:
-    """Element-wise axis-aligned IoU of (..., 6) boxes, utils.py's AIOU body."""
-    min_pred = pred[..., :3] - pred[..., 3:] / 2
-    max_pred = pred[..., :3] + pred[..., 3:] / 2
-    min_true = true[..., :3] - true[..., 3:] / 2
-    max_true = true[..., :3] + true[..., 3:] / 2
-    min_inter = np.maximum(min_pred, min_true)
-    max_inter = np.minimum(max_pred, max_true)
-    zeros = np.zeros(min_inter.shape[:-1])
-    inter = (np.maximum(zeros, max_inter[..., 0] - min_inter[..., 0])
-             * np.maximum(zeros, max_inter[..., 1] - min_inter[..., 1])
-             * np.maximum(zeros, max_inter[..., 2] - min_inter[..., 2]))
-    pred_a = pred[..., 3] * pred[..., 4] * pred[..., 5]
-    true_a = true[..., 3] * true[..., 4] * true[..., 5]
-    return inter / (pred_a + true_a - inter)
+iou_2d = iou_3d = iou  # the names tests/test_python.py and bench_metrics_numpy.py use
 
 
 def AIOU(pred: np.ndarray, true: np.ndarray) -> float:

@@ -1,89 +1,27 @@
 #!/usr/bin/python3
 """Train PV-LSTM (or P-LSTM) on PV-LSTM CSV samples and export a bboxpred weights file.
 
-Tasks (--task): 3D_bounding_box (default), 3D_bounding_box-attribute (same as
---attribute) and 2D_bounding_box-intention (JAAD boxes with crossing; see "2D task" below).
+The paper's recipe (docs/reference-semantics.md): Adam, ReduceLROnPlateau on the
+monitored validation quantity, loss = MSE on the future velocities plus, with
+--attribute, the per-step BCE of the attribute head (the 2D task: MSE / 100 plus the
+crossing head's BCE, as the public train_2d; tools/README.md, "Training and exporting
+2D models"); training batches drop the last partial one, as the public loader does.
+Attribute targets are the future frames' labels (--attr-target observed: the public
+loader's). --input-frame last_observed shows the model each track relative to its last
+observed centre and records it in the metadata, so that inference does the same.
 
-Recipe (the paper's, docs/reference-semantics.md): Adam at --lr 1e-3, ReduceLROnPlateau on the
-validation loss (factor 0.1, patience 10, threshold 1e-8; the public code steps it on
-the last batch's attribute loss instead), loss = MSE on the future
-velocities (target: first future box minus last observed box, then successive
-differences) plus, with --attribute, the binary cross-entropy of the attribute
-decoder's softmax per future step averaged over the steps, H = 512, one-layer LSTMs,
-batch 64 (training batches drop the last partial one, as the public loader does).
+Runs stop at --max-epochs, after --early-stop epochs without a better monitored value,
+or before an epoch that would overrun --max-minutes. The best state is exported
+(tools/export_weights.py: metadata with the commands and losses, a self-test) through a
+temporary file in --run-dir, so --out is never half written. Validation metrics are means
+over all samples (not the public mean of batch means), one JSON line per epoch in
+<run-dir>/log.jsonl; --test evaluates the best state once.
 
-Training runs up to --max-epochs and stops early once the validation loss (or the
---monitor quantity) has not improved for --early-stop epochs, or before an epoch that
-would overrun --max-minutes. The best-validation state is kept (also saved as best.pt
-in --run-dir) and exported, through tools/export_weights.py, with metadata (task,
-lengths, decoder, clamp, the exact command, seed, epochs, final losses) and a self-test. The weights file is
-written under a temporary name in --run-dir and moved into place at the end, so a
-half-written file never appears at --out.
-
-Resuming: after every epoch the whole training state (model, Adam, scheduler, shuffling
-and augmentation generators, best state, epoch times) goes to <run-dir>/checkpoint.pt.
-`--resume` with the same options continues from it and gives the same weights, bit for
-bit, as a run that was never interrupted (on the same machine and --threads), so a
-100-epoch run can be spread over several sessions; the options that shape the
-training must match and are checked, as are the sha256 of the --train / --val files
-(a different torch or BLAS only warns, as the result then differs in the last bits),
-while --max-epochs, --max-minutes (then this invocation's budget), --early-stop, --test
-and --out may change. The exported metadata records the first command and every
-resuming one. Without --resume, a run directory holding a checkpoint is refused, so a
-forgotten flag cannot overwrite hours of training.
-
-Attribute targets: by default the labels of the FUTURE frames (`future_label`), which
-is what the attribute head predicts at inference. --attr-target observed reproduces
-the public loader instead, which takes `label` (the observed frames) indexed
-0 .. T_pred-1 and so needs T_pred <= T_obs.
-
-Input frame (--input-frame): absolute (the public code) feeds the position
-encoder the boxes in the data's world frame; last_observed translates every sample by
-its last observed centre (pvlstm_torch.frame_origin) before the model sees it, for the
-loss as for the metrics, and the file is exported with metadata input_frame =
-last_observed so that inference does the same and adds the origin back. Velocities,
-sizes, distances and IoUs do not change under the translation, so the metrics are the
-absolute-frame ones (the clamp applies in the model's frame, as at inference).
-
-Validation metrics, on absolute positions after the clamp, are means over all samples
-(not the public code's mean of per-batch means): ADE, FDE, AIOU, FIOU and, with
---attribute, the accuracy of the most probable attribute per step. One JSON object per
-epoch goes to <run-dir>/log.jsonl; with --test the best state is also evaluated on it.
-
-2D task (--task 2D_bounding_box-intention, the public train_2d): the CSV is the public
-JAAD dataset class's (bounding_box / future_bounding_box: T_obs / T_pred boxes (x, y, w,
-h) in pixels, crossing_true: T_pred 0/1 per future frame, label: 1 if any future frame
-crosses). The model bounds its velocities with hardtanh(+-L) (--hardtanh-limit, default
-100) and feeds them back (--decoder default feedback). Loss = MSE(velocities) / 100 + the
-per-step BCE of the crossing probabilities against the one-hot (not crossing, crossing)
-target, averaged over the steps. Validation: ADE / FDE over (x, y) in pixels and AIOU /
-FIOU of the axis-aligned boxes, after the image clamp (x to [0, W], y to [0, H],
---image-size, default 1920x1080); state_acc (per future step, argmax of the crossing
-probabilities, a tie giving 0, against crossing_true), state_recall / state_precision
-(positive = crossing; 1 when there is no positive target / prediction) and intent_acc
-(argmax of the last step against label). --lr-scheduler none is the public recipe (no
-scheduler); --augment and --input-frame last_observed are 3D only. --fps defaults to 30
-(JAAD) for the 2D task; it only shapes the self-test tracks.
-
-Crossing imbalance (2D): about a tenth of the training samples cross, and the
-public loss learns "not crossing" everywhere. --crossing-pos-weight W (or auto: the
-not-crossing / crossing ratio of the training set's future steps) weighs the crossing
-steps' BCE terms by W; --balanced-sampling draws the batches so that crossing samples
-are half of them; --augment-hflip mirrors half of the training windows left-right. The validation loss stays the unweighted one. Every epoch also logs
-the intention (the last step's P(crossing) against label) as a binary classifier:
-intent_auc, intent_ap (sklearn), and at the threshold that maximises the balanced
-accuracy on that split (intent_threshold; best_threshold says how it is chosen)
-intent_bacc, intent_f1, intent_recall, intent_precision; intent_bacc_05 is the
-balanced accuracy at 0.5 (the argmax). --monitor intent_auc / intent_bacc selects the
-epoch with the highest value among those whose validation ADE and FDE are below
-constant velocity's (val_cv_ade / val_cv_fde, logged at start; monitor_score). The
-best state's threshold is exported as metadata crossing_threshold (crossing when
-P(crossing) > threshold; 0.5 is the argmax), and the training summary gives the
-per-step state and intention figures at it (best_at_threshold).
-
-Scale augmentation (3D): --augment-scale S, with --augment, multiplies each track's
-ground displacements from its last observed centre and its sizes by one factor in
-[1 - S, 1 + S], so the speeds seen in training span +-S around the data's.
+--resume continues from <run-dir>/checkpoint.pt (written every epoch) and gives the
+uninterrupted run's weights bit for bit on the same machine and --threads; the options
+that shape training and the sha256 of --train / --val must match (a different torch or
+BLAS only warns), while --max-epochs, --max-minutes, --early-stop, --test and --out may
+change. Without --resume a run directory holding a checkpoint is refused.
 """
 from __future__ import annotations
 
@@ -107,7 +45,7 @@ import torch
 from torch import nn
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from box_csv import read_columns  # noqa: E402
+from box_csv import read_columns, table_cell  # noqa: E402
 from export_weights import export  # noqa: E402
 from pvlstm_torch import (DECODERS, HARDTANH_LIMIT, IMAGE_SIZE, INPUT_FRAMES, PVLSTM, TASK_2D, TASKS,  # noqa: E402
                           boxes_to_inputs, frame_origin, speed2pos)
@@ -128,41 +66,24 @@ class Split:
         return self.boxes.shape[0]
 
 
-def load_split(path: str, observe: int, predict: int, attr_target: str | None) -> Split:
-    cols = ["bounding_box", "future_bounding_box"]
-    label_col = {"future": "future_label", "observed": "label", None: None}[attr_target]
-    if label_col:
-        cols.append(label_col)
+def _read(path: str, cols: list[str]) -> dict[str, list[object]]:
     data = read_columns(path, cols, with_lines=True)
-    lines = data["line"]
-    if not lines:
+    if not data["line"]:
         raise ValueError(f"{path}: no samples")
+    return data
+
+
+def load_split(path: str, observe: int, predict: int, attr_target: str | None) -> Split:
+    label_col = {"future": "future_label", "observed": "label", None: None}[attr_target]
+    data = _read(path, ["bounding_box", "future_bounding_box"] + ([label_col] if label_col else []))
     # Label steps beyond T_pred are not used (the observed labels can be longer).
-    wanted = [("bounding_box", observe, 6, False), ("future_bounding_box", predict, 6, False)]
-    if label_col:
-        wanted.append((label_col, predict, 3, True))
-    arrays = {}
-    for col, steps, width, is_label in wanted:
-        cells = []
-        for line, cell in zip(lines, data[col]):
-            try:
-                a = np.asarray(cell, dtype=np.float64)
-            except (ValueError, TypeError):  # ragged lists, strings
-                a = None
-            ok = a is not None and a.ndim == 2 and a.shape[1] == width and (
-                a.shape[0] >= steps if is_label else a.shape[0] == steps)
-            if not ok:
-                got = "not a numeric table" if a is None else f"of shape {a.shape}"
-                hint = ("; --attr-target observed needs T_pred <= T_obs" if is_label else
-                        "; check --observe / --predict")
-                raise ValueError(f"{path}:{line}: column {col} is {got}, expected ({steps}, {width}){hint}")
-            a = a[:steps]
-            if not np.isfinite(a).all():
-                raise ValueError(f"{path}:{line}: non-finite value in column {col}")
-            if is_label and ((a < 0) | (a > 1)).any():
-                raise ValueError(f"{path}:{line}: column {col} holds values outside [0, 1]")
-            cells.append(a)
-        arrays[col] = np.stack(cells)
+    wanted = [("bounding_box", observe, False), ("future_bounding_box", predict, False)]
+    wanted += [(label_col, predict, True)] if label_col else []
+    arrays = {col: np.stack([table_cell(path, line, col, cell, (steps, 3 if label else 6),
+                                   "; --attr-target observed needs T_pred <= T_obs" if label else
+                                   "; check --observe / --predict", label)
+                             for line, cell in zip(data["line"], data[col])])
+              for col, steps, label in wanted}
     labels = torch.from_numpy(arrays[label_col]).float() if label_col else None
     boxes = torch.from_numpy(np.concatenate([arrays["bounding_box"], arrays["future_bounding_box"]], axis=1)).float()
     return Split(path, boxes, labels)
@@ -170,25 +91,12 @@ def load_split(path: str, observe: int, predict: int, attr_target: str | None) -
 
 def load_split_2d(path: str, observe: int, predict: int) -> Split:
     """A JAAD CSV of the public dataset class: boxes (x, y, w, h), crossing_true, label."""
-    data = read_columns(path, ["bounding_box", "future_bounding_box", "crossing_true", "label"], with_lines=True)
-    lines = data["line"]
-    if not lines:
-        raise ValueError(f"{path}: no samples")
+    data = _read(path, ["bounding_box", "future_bounding_box", "crossing_true", "label"])
+    hint = "; check --observe / --predict (and that this is a 2D CSV)"
     boxes, crossing, intent = [], [], []
-    for i, line in enumerate(lines):
-        parts = []
-        for col, steps in (("bounding_box", observe), ("future_bounding_box", predict)):
-            try:
-                a = np.asarray(data[col][i], dtype=np.float64)
-            except (ValueError, TypeError):
-                a = None
-            if a is None or a.shape != (steps, 4):
-                got = "not a numeric table" if a is None else f"of shape {a.shape}"
-                raise ValueError(f"{path}:{line}: column {col} is {got}, expected ({steps}, 4); check "
-                                 "--observe / --predict (and that this is a 2D CSV)")
-            if not np.isfinite(a).all():
-                raise ValueError(f"{path}:{line}: non-finite value in column {col}")
-            parts.append(a)
+    for i, line in enumerate(data["line"]):
+        boxes.append(np.concatenate([table_cell(path, line, col, data[col][i], (steps, 4), hint) for col, steps in
+                                     (("bounding_box", observe), ("future_bounding_box", predict))]))
         try:
             c = np.asarray(data["crossing_true"][i], dtype=np.float64)
         except (ValueError, TypeError):
@@ -204,7 +112,6 @@ def load_split_2d(path: str, observe: int, predict: int) -> Split:
             lab = math.nan
         if lab not in (0.0, 1.0):
             raise ValueError(f"{path}:{line}: column label is {data['label'][i]!r}, expected 0 or 1")
-        boxes.append(np.concatenate(parts))
         crossing.append(np.stack([1.0 - c, c], axis=1))
         intent.append(lab)
     return Split(path, torch.from_numpy(np.stack(boxes)).float(), torch.from_numpy(np.stack(crossing)).float(),
@@ -267,20 +174,31 @@ def hflip_2d(boxes: torch.Tensor, width: float, gen: torch.Generator) -> torch.T
     return out
 
 
-def iou_2d(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Axis-aligned IoU of (centre, size) boxes [..., 4], unguarded like the reference."""
-    lo = torch.maximum(a[..., :2] - a[..., 2:] / 2, b[..., :2] - b[..., 2:] / 2)
-    hi = torch.minimum(a[..., :2] + a[..., 2:] / 2, b[..., :2] + b[..., 2:] / 2)
+def iou(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Axis-aligned IoU of (centre, size) boxes [..., 2c], unguarded like the reference."""
+    c = a.shape[-1] // 2
+    lo = torch.maximum(a[..., :c] - a[..., c:] / 2, b[..., :c] - b[..., c:] / 2)
+    hi = torch.minimum(a[..., :c] + a[..., c:] / 2, b[..., :c] + b[..., c:] / 2)
     inter = torch.clamp(hi - lo, min=0.0).prod(dim=-1)
-    return inter / (a[..., 2:].prod(dim=-1) + b[..., 2:].prod(dim=-1) - inter)
+    return inter / (a[..., c:].prod(dim=-1) + b[..., c:].prod(dim=-1) - inter)
 
 
-def iou_3d(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Axis-aligned IoU of (centre, size) boxes [..., 6], unguarded like the reference."""
-    lo = torch.maximum(a[..., :3] - a[..., 3:] / 2, b[..., :3] - b[..., 3:] / 2)
-    hi = torch.minimum(a[..., :3] + a[..., 3:] / 2, b[..., :3] + b[..., 3:] / 2)
-    inter = torch.clamp(hi - lo, min=0.0).prod(dim=-1)
-    return inter / (a[..., 3:].prod(dim=-1) + b[..., 3:].prod(dim=-1) - inter)
+def add_box_sums(sums: dict[str, float], pred: torch.Tensor, fut: torch.Tensor) -> None:
+    """Adds a batch's per-sample ADE, FDE, AIOU and FIOU (centre: the first half of a box)."""
+    dist = torch.linalg.norm(pred[..., :fut.shape[-1] // 2] - fut[..., :fut.shape[-1] // 2], dim=-1)
+    ious = iou(pred, fut)
+    for key, v in (("ade", dist.mean(dim=1)), ("fde", dist[:, -1]), ("aiou", ious.mean(dim=1)), ("fiou", ious[:, -1])):
+        sums[key] += float(v.sum())
+
+
+def state_counts(state: torch.Tensor, truth: torch.Tensor) -> list[int]:
+    """(tp, fp, fn) of 0/1 crossing states, crossing positive."""
+    return [int(((state == s) & (truth == t)).sum()) for s, t in ((1, 1), (1, 0), (0, 1))]
+
+
+def recall_precision(tp: int, fp: int, fn: int) -> tuple[float, float]:
+    # sklearn's zero_division=1: 1 when nothing is positive (target / prediction).
+    return (tp / (tp + fn) if tp + fn else 1.0), (tp / (tp + fp) if tp + fp else 1.0)
 
 
 def best_threshold(p: np.ndarray, y: np.ndarray) -> float:
@@ -378,7 +296,7 @@ class Trainer:
         self.model.eval()
         keys = ("speed_loss", "crossing_loss", "ade", "fde", "aiou", "fiou", "state_acc", "intent_acc")
         sums = dict.fromkeys(keys, 0.0)
-        tp = fp = fn = 0
+        counts = [0, 0, 0]
         last_p = []
         with torch.no_grad():
             for i in range(0, len(split), EVAL_BATCH):
@@ -387,28 +305,18 @@ class Trainer:
                 intent = split.intent[i:i + EVAL_BATCH]
                 n = boxes.shape[0]
                 sl, cl, vel, probs = self.losses_2d(boxes, crossing)
-                fut = boxes[:, a.observe:]
                 pred = speed2pos(vel, boxes[:, a.observe - 1], a.clamp == "reference", a.image_wh)
-                dist = torch.linalg.norm(pred[..., :2] - fut[..., :2], dim=-1)
-                iou = iou_2d(pred, fut)
+                add_box_sums(sums, pred, boxes[:, a.observe:])
                 state = (probs[..., 1] > probs[..., 0]).float()  # argmax, a tie giving 0
                 truth = crossing[..., 1]
                 sums["speed_loss"] += float(sl) * n
                 sums["crossing_loss"] += float(cl) * n
-                sums["ade"] += float(dist.mean(dim=1).sum())
-                sums["fde"] += float(dist[:, -1].sum())
-                sums["aiou"] += float(iou.mean(dim=1).sum())
-                sums["fiou"] += float(iou[:, -1].sum())
                 sums["state_acc"] += float((state == truth).float().mean(dim=1).sum())
                 sums["intent_acc"] += float((state[:, -1] == intent).float().sum())
-                tp += int(((state == 1) & (truth == 1)).sum())
-                fp += int(((state == 1) & (truth == 0)).sum())
-                fn += int(((state == 0) & (truth == 1)).sum())
+                counts = [c + d for c, d in zip(counts, state_counts(state, truth))]
                 last_p.append(probs[:, -1, 1].double())
         out = {k: v / len(split) for k, v in sums.items()}
-        # sklearn's zero_division=1: 1 when nothing is positive (target / prediction).
-        out["state_recall"] = tp / (tp + fn) if tp + fn else 1.0
-        out["state_precision"] = tp / (tp + fp) if tp + fp else 1.0
+        out["state_recall"], out["state_precision"] = recall_precision(*counts)
         out["loss"] = out["speed_loss"] + out["crossing_loss"]
         out.update(intent_metrics(torch.cat(last_p).numpy(), split.intent.double().numpy()))
         return out
@@ -438,16 +346,10 @@ class Trainer:
                 labels = None if split.labels is None else split.labels[i:i + EVAL_BATCH]
                 n = boxes.shape[0]
                 sl, al, vel, attrs = self.losses(boxes, labels)
-                fut = boxes[:, a.observe:]
-                pred = speed2pos(vel, boxes[:, a.observe - 1], a.clamp == "reference")
-                dist = torch.linalg.norm(pred[..., :3] - fut[..., :3], dim=-1)
-                iou = iou_3d(pred, fut)
+                add_box_sums(sums, speed2pos(vel, boxes[:, a.observe - 1], a.clamp == "reference"),
+                             boxes[:, a.observe:])
                 sums["speed_loss"] += float(sl) * n
                 sums["attr_loss"] += float(al) * n
-                sums["ade"] += float(dist.mean(dim=1).sum())
-                sums["fde"] += float(dist[:, -1].sum())
-                sums["aiou"] += float(iou.mean(dim=1).sum())
-                sums["fiou"] += float(iou[:, -1].sum())
                 if attrs is not None:
                     hit = (attrs.argmax(-1) == labels.argmax(-1)).float()
                     sums["attr_acc"] += float(hit.mean(dim=1).sum())
@@ -641,13 +543,10 @@ def state_at_threshold(trainer: Trainer, split: Split, threshold: float) -> dict
     state_acc / intent_acc)."""
     state = (crossing_probs(trainer, split) > threshold).double()
     truth = split.labels[..., 1].double()
-    tp = float(((state == 1) & (truth == 1)).sum())
-    fp = float(((state == 1) & (truth == 0)).sum())
-    fn = float(((state == 0) & (truth == 1)).sum())
+    recall, precision = recall_precision(*state_counts(state, truth))
     intent = split.intent.double()
     return {"state_acc_thr": float((state == truth).double().mean()),
-            "state_recall_thr": tp / (tp + fn) if tp + fn else 1.0,
-            "state_precision_thr": tp / (tp + fp) if tp + fp else 1.0,
+            "state_recall_thr": recall, "state_precision_thr": precision,
             "intent_acc_thr": float((state[:, -1] == intent).double().mean())}
 
 
