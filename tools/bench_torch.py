@@ -1,56 +1,26 @@
 #!/usr/bin/python3
-"""Time the PyTorch reference PV-LSTM on the inputs bench/bench_pvlstm.cpp times.
+"""Time the PyTorch reference PV-LSTM on the inputs bench/bench_pvlstm.cpp times
+(scripts/bench.sh; docs/benchmarks.md has the results).
 
-Three commands:
-
-  make-data --out DIR   writes pvlstm_h<H>.safetensors (seeded PyTorch default
-                        initialisation, exported by export_weights.export with a
-                        self-test, so the C++ loader checks it computes what PyTorch
-                        computes), pvlstm2d_h512.safetensors (the same for the 2D task,
-                        2D_bounding_box-intention: 4-wide boxes, feedback decoder,
-                        hardtanh 100, 1920 x 1080), inputs.safetensors (observed_o4,
-                        observed_o15: [256 * T, 6] float32 tracks in metres;
-                        observed2d_o16: [256 * 16, 4] in pixels; pedestrian-major),
-                        reference.safetensors (PyTorch float64's boxes and attribute or
-                        crossing probabilities for those tracks), tracks_h<H>_<shape>.csv (the
-                        same tracks and float64 boxes as CSV bounding_box and
-                        future_bounding_box, for `bboxpred predict` / `evaluate`) and
-                        process_tracks.csv (--process-tracks tracks of 4 boxes, the
-                        whole-process check's input).
-  run --data DIR        times the module on those files and prints JSON; with the
-                        i8 cases, a copy quantized by torch.quantization.quantize_dynamic.
+  make-data --out DIR   the benchmark's seeded weights files (with self-tests), inputs,
+                        PyTorch float64 reference outputs and tracks CSVs for
+                        `bboxpred predict` (file names: make_data below)
+  run --data DIR        times the module on them (JSON); the i8 cases time a copy
+                        quantized by torch.quantization.quantize_dynamic
   accuracy --data DIR --cli BIN
-                        runs `BIN predict` with float and with BF16 weights on the
-                        tracks CSVs and prints the max abs errors as JSON.
+                        max abs errors of `BIN predict` with float and BF16 weights
 
 Each case is named as its Google Benchmark counterpart (pvlstm/f32/H512/o4p4_attr/
-batch:64) and times what PVLSTM::predict does: observed boxes in, integrated and
-clamped future boxes (and attribute or crossing probabilities) out, under
-inference_mode. The 2D shape (o16p16_cross) runs the public module's 2D forward: the
-hardtanh velocities fed back, the crossing decoder, the image clamp.
-
-The i8 cases (pvlstm/i8/H512/<shape>/batch:N, beside the C++ int8-weights rows) time
-PyTorch's dynamic quantization of the same float32 module: quantize_dynamic over its
-nn.LSTM, nn.LSTMCell and nn.Linear layers, dtype qint8 and the default dynamic qconfig
-(int8 weights, one scale per tensor; each layer's input quantized to uint8 at run time,
-one scale per call over the whole batch), on the quantized engine --quantized-engine
-names or, by default, the first of QUANTIZED_ENGINES this torch build supports; the
-JSON records which. Their outputs are checked against float64 with the INT8_* sanity
-bounds, not the float ones; the self-test is the float32 module's, before quantizing.
-
-BLAS: Debian's python3-torch calls whatever libblas.so.3 the alternatives system
-points at, possibly the slow reference BLAS; put OpenBLAS first with
-LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-pthread. The library actually
-loaded is reported in the JSON, with OpenBLAS's core (kernel set) when it is
-OpenBLAS. Before timing, every model's output on its weights file's self-test must
-match the file's float64 boxes within SELFTEST_TOLERANCE, and every timed case's
-output the float64 reference: a misbehaving BLAS fails the run instead of being
-timed.
+batch:64) and times what PVLSTM::predict does, under inference_mode. Before timing,
+every model must reproduce its file's self-test and every case the float64 reference
+(the i8 ones within the INT8_* bounds), so a misbehaving BLAS fails the run instead of
+being timed; the JSON names the BLAS loaded (Debian's python3-torch takes whatever
+libblas.so.3 is first: put OpenBLAS first with
+LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-pthread).
 
 Example:
   /usr/bin/python3 tools/bench_torch.py make-data --out build-bench/bench-data
-  LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-pthread \\
-      /usr/bin/python3 tools/bench_torch.py run --data build-bench/bench-data --threads 1
+  /usr/bin/python3 tools/bench_torch.py run --data build-bench/bench-data --threads 1
 """
 
 from __future__ import annotations

@@ -1,22 +1,14 @@
 #!/usr/bin/python3
 """Convert a PV-LSTM checkpoint into a bboxpred weights file (docs/weights-format.md).
 
-The input is what the public training code saves (`torch.save(net.state_dict(),
-"model_<lr>_<hidden>.pkl")`; its --lr is parsed as an int, which refuses 0.001, so
-the file is in practice model_1e-05_<hidden>.pkl, or model_1e-05_<hidden>_scheduler.pkl
-with --lr_scheduler: docs/from-pytorch.md) or a .safetensors file. The output holds every
-tensor of the checkpoint under its own key, converted to --dtype, plus the
-metadata the C++ loader reads, including a self-test: a batch of synthetic
-tracks and the boxes PyTorch predicts for it from the weights as stored.
-
-The box dimension is read from the tensors (speed_encoder.weight_ih_l0 is 4 wide for
-the 2D task, 6 wide for the 3D ones); a --task that contradicts it is refused, and a
-4-wide checkpoint without --task is the 2D task (the only one). A DataParallel
-state_dict (every key prefixed `module.`) is stripped of the prefix, with a note. A
-whole pickled module (`torch.save(net)`) is refused unless --trust-pickle is given:
-unpickling runs code from the file, so re-save it as `torch.save(net.state_dict(),
-path)` where it was made, or pass --trust-pickle to load it (its class must be
-importable: the current directory is searched last) and take its state_dict().
+The input is what the public training code saves (model_1e-05_<hidden>.pkl:
+docs/from-pytorch.md), the same under DataParallel (the `module.` prefix is stripped,
+with a note), or a .safetensors file; a whole pickled module (torch.save(net)) only with
+--trust-pickle, as unpickling runs code from the file. The output holds every tensor
+under its own key, converted to --dtype, and the metadata the C++ loader reads, with a
+self-test: synthetic tracks and PyTorch's boxes for them from the weights as stored. The
+box dimension comes from the tensors (4 wide: the 2D task); a contradicting --task is
+refused.
 
 Examples:
   /usr/bin/python3 tools/export_weights.py model_1e-05_512.pkl --task 3D_bounding_box \\
@@ -105,14 +97,12 @@ def parse_image_size(text: Any) -> tuple[float, float]:
 
 def checkpoint_box_dim(tensors: Mapping[str, Any]) -> int | None:
     """4 or 6 from the input width of speed_encoder.weight_ih_l0 (None when absent)."""
-    name = "speed_encoder.weight_ih_l0"
-    if name not in tensors:
+    if "speed_encoder.weight_ih_l0" not in tensors:
         return None
-    shape = tuple(np.shape(tensors[name]))
-    if len(shape) != 2 or shape[1] not in (4, 6):
-        raise ExportError(f"tensor {name!r} has shape {list(shape)}: its input width must be 4 (a 2D model) "
-                          f"or 6 (a 3D model)")
-    return int(shape[1])
+    try:
+        return pvlstm_torch.box_dim_of(tensors)
+    except ValueError as e:
+        raise ExportError(str(e)) from None
 
 
 def check_task_matches(task: str, box_dim: int) -> None:
@@ -263,40 +253,35 @@ def synthetic_tracks_2d(count: int, observe: int, seed: int, fps: float = 30.0,
     return np.round(tracks * 4096) / 4096
 
 
+def selftest(tensors64: dict[str, np.ndarray], tensors32: dict[str, np.ndarray], observed: np.ndarray,
+             predict: int, decoder: str, attribute: bool, clamp: bool, input_frame: str = "absolute",
+             crossing: bool = False, hardtanh_limit: float | None = None,
+             image_size: tuple[float, float] = pvlstm_torch.IMAGE_SIZE) -> dict[str, Any]:
+    """The `selftest` value of docs/weights-format.md for `observed`."""
+    runs = []
+    for tensors, dtype in ((tensors64, torch.float64), (tensors32, torch.float32)):
+        model = pvlstm_torch.model_from_tensors(tensors, dtype, attribute, crossing)
+        boxes, probs = pvlstm_torch.predict_boxes(model, observed, predict, decoder, attribute, clamp, input_frame,
+                                                  crossing, hardtanh_limit, image_size)
+        runs.append((boxes.double().numpy(), None if probs is None else probs.double().numpy()))
+    (boxes64, probs64), (boxes32, probs32) = runs
+    if not np.isfinite(boxes64).all() or (probs64 is not None and not np.isfinite(probs64).all()):
+        raise ExportError("the self-test prediction is not finite: the weights are unusable")
+    head = "crossing" if crossing else "attributes" if attribute else None
+    out: dict[str, Any] = {"observed": observed.tolist(), "predicted": boxes64.tolist()}
+    if head:
+        out[head] = probs64.tolist()
+    out["f32_error"] = float(np.max(np.abs(boxes32 - boxes64)))
+    if head:
+        out["f32_crossing_error" if crossing else "f32_attr_error"] = float(np.max(np.abs(probs32 - probs64)))
+    return out
+
+
 def selftest_2d(tensors64: dict[str, np.ndarray], tensors32: dict[str, np.ndarray], observed: np.ndarray,
                 predict: int, decoder: str, clamp: bool, hardtanh_limit: float,
                 image_size: tuple[float, float]) -> dict[str, Any]:
-    runs = []
-    for tensors, dtype in ((tensors64, torch.float64), (tensors32, torch.float32)):
-        model = pvlstm_torch.model_from_tensors(tensors, dtype, crossing=True)
-        boxes, probs = pvlstm_torch.predict_2d(model, observed, predict, decoder, clamp, hardtanh_limit, image_size)
-        runs.append((boxes.double().numpy(), probs.double().numpy()))
-    (boxes64, probs64), (boxes32, probs32) = runs
-    if not (np.isfinite(boxes64).all() and np.isfinite(probs64).all()):
-        raise ExportError("the self-test prediction is not finite: the weights are unusable")
-    return {"observed": observed.tolist(), "predicted": boxes64.tolist(), "crossing": probs64.tolist(),
-            "f32_error": float(np.max(np.abs(boxes32 - boxes64))),
-            "f32_crossing_error": float(np.max(np.abs(probs32 - probs64)))}
-
-
-def selftest(tensors64: dict[str, np.ndarray], tensors32: dict[str, np.ndarray], observed: np.ndarray,
-              predict: int, decoder: str, attribute: bool, clamp: bool,
-              input_frame: str = "absolute") -> dict[str, Any]:
-    runs = []
-    for tensors, dtype in ((tensors64, torch.float64), (tensors32, torch.float32)):
-        model = pvlstm_torch.model_from_tensors(tensors, dtype, attribute)
-        boxes, attrs = pvlstm_torch.predict_boxes(model, observed, predict, decoder, attribute, clamp, input_frame)
-        runs.append((boxes.double().numpy(), None if attrs is None else attrs.double().numpy()))
-    (boxes64, attrs64), (boxes32, attrs32) = runs
-    if not np.isfinite(boxes64).all() or (attrs64 is not None and not np.isfinite(attrs64).all()):
-        raise ExportError("the self-test prediction is not finite: the weights are unusable")
-    out: dict[str, Any] = {"observed": observed.tolist(), "predicted": boxes64.tolist()}
-    if attribute:
-        out["attributes"] = attrs64.tolist()
-    out["f32_error"] = float(np.max(np.abs(boxes32 - boxes64)))
-    if attribute:
-        out["f32_attr_error"] = float(np.max(np.abs(attrs32 - attrs64)))
-    return out
+    return selftest(tensors64, tensors32, observed, predict, decoder, False, clamp, crossing=True,
+                    hardtanh_limit=hardtanh_limit, image_size=image_size)
 
 
 def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, observe: int, predict: int,
@@ -377,14 +362,10 @@ def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, ob
         metadata[k] = v
     if selftest_count:
         as_f32 = {k: v.astype(np.float32) for k, v in stored.items()}
-        if is_2d:
-            observed = synthetic_tracks_2d(selftest_count, observe, seed, fps, image_size, selftest_speed)
-            test = selftest_2d(stored, as_f32, observed, predict, decoder, clamp == "reference", hardtanh_limit,
-                               image_size)
-        else:
-            observed = synthetic_tracks(selftest_count, observe, seed, fps)
-            test = selftest(stored, as_f32, observed, predict, decoder, attribute, clamp == "reference",
-                            input_frame)
+        observed = (synthetic_tracks_2d(selftest_count, observe, seed, fps, image_size, selftest_speed) if is_2d
+                    else synthetic_tracks(selftest_count, observe, seed, fps))
+        test = selftest(stored, as_f32, observed, predict, decoder, attribute, clamp == "reference", input_frame,
+                        is_2d, hardtanh_limit, image_size or pvlstm_torch.IMAGE_SIZE)
         metadata["selftest"] = json.dumps(test, separators=(",", ":"), allow_nan=False)
 
     try:

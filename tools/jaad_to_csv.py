@@ -1,73 +1,15 @@
 #!/usr/bin/python3
 """JAAD annotations -> 2D box samples with crossing labels, in the public PV-LSTM CSV form.
 
-Reproduces the sample selection of the public code (vita-epfl/bounding-box-prediction,
-2D task '2D_bounding_box-intention'): the JAAD interface's generate_database (parsing of
-annotations/*.xml), preprocess/jaad_preprocessor.py (per-video rows, the split by video
-order) and the dataset class datasets/jaad.py (windows, drops, labels), which writes
-jaad_<split>_<input>_<output>_<stride>.csv.
-
-Input (--data-dir): either a directory holding jaad_annotations.tar.xz (this project's
-archive, read in place: nothing is extracted), or a clone of the JAAD repository
-(ykotseruba/JAAD), i.e. a directory holding annotations/<video>.xml, the directory the
-public preprocessor's --data_path names. When a directory holds both, the archive is
-read (with a note). Only annotations/ is read.
-
-Selection, step by step, as the public code does it:
-- Videos: every annotations/<video>.xml, in sorted name order. The first
-  int(--train-ratio * --num-videos) = int(0.7 * 346) = 242 are train, the next
-  int(--val-ratio * 346) = 69 val, every later one test (346 is the public
-  preprocessor's constant, not the number of files present; its --test_ratio is not
-  used). With the full dataset the test videos are 0312-0346. This project's data
-  withholds them on purpose, so from it only the train and val CSVs come; given
-  annotations that hold test videos, the test split is written too, as
-  jaad_test_<input>_<output>_<stride>.csv, by the same rules (the public dataset class
-  with dtype 'test'; the public test.py itself scores the val split). A split without
-  videos is not written; the tool prints which splits it wrote and why any was not. The
-  split is by position, as there: with videos missing, a video of the full dataset's
-  test range can fall into train or val (a note names it).
-- Tracks: a track's id and old_id are those of its first box; tracks are kept by id, a
-  later track with the same id replacing an earlier one. Behaviour pedestrians are the
-  tracks whose old_id contains 'pedestrian' (in JAAD, the ids ending in 'b'); only they
-  are used. Every box gives a frame, (xtl, ytl, xbr, ybr) and `cross`, mapped
-  not-crossing -> 0, crossing -> 1, irrelevant -> -1. Box attributes `outside` and
-  `occluded` and the occlusion label are ignored, as there.
-- Rows: x, y = the top-left corner (xtl, ytl), w = |xtl - xbr|, h = |ytl - ybr|.
-- Per split, the video files are read in order and each video's old_ids renumbered
-  1, 2, ... in order of first appearance, the counter running on over the files (the
-  public code takes glob order, which is the file system's; here it is the sorted
-  order, so the IDs and the row order may differ from a public run, the samples do
-  not). A track is its rows of one ID, sorted by frame; x, y become the centre
-  (x + w/2, y + h/2).
-- Windows: a track of n >= input + output rows gives the windows starting at
-  k = 0, stride, 2 stride, ... while k + input + output <= n: `input` observed boxes,
-  then `output` future boxes. The frame numbers are not checked: the public dataset
-  class does not test frame continuity, so a window may span a gap in a track (11 of
-  the archive's behaviour tracks have one gap; the tool counts such windows).
-- Drops and labels: a window is dropped when its observed `cross` values contain a 1
-  (the pedestrian crosses during observation); label = 1.0 when its future values
-  contain a 1, else 0.0. The value -1 ('irrelevant') is kept as -1.0, counts as
-  not crossing for the drop and the label, and the public __getitem__ turns it into
-  the one-hot pair (1 - c, c) = (2, -1). (The archive's annotations hold only
-  crossing / not-crossing.)
-- skip does not enter the CSV: the public dataset class applies it when it reads a
-  sample (boxes 0, skip, 2 skip, ...), so --skip only sets the shapes printed.
-
-Columns (pandas to_csv(index=False) of the public dataset class, which its from_file=True
-path reads unchanged): ID (float, '1.0'), bounding_box, future_bounding_box (str() of
-lists of [x, y, w, h] floats), scenefolderpath (the observed frames' '<scene-root>/scene/
-<video number>'), filename ('%04d.png' of the observed frames), crossing_obs,
-crossing_true (lists of floats), label (float). Lists are quoted with '"', lines end
-with '\\n'.
-
-Boxes are in the pixels of each video's frames: 1920 x 1080, except videos 0061-0070
-(1280 x 720), which the public code uses unscaled as well. A box whose corners lie more
-than --box-margin pixels outside its video's frame, or with xbr < xtl or ybr < ytl, is an
-error (JAAD's own boxes overshoot by at most 1 pixel).
-
-Prints, per split, the samples (crossing / not), the pedestrians, the windows spanning a
-frame gap, and the mean per-frame speed of the box centres in pixels; then the splits
-written.
+Reproduces the sample selection of the public code's 2D task (vita-epfl/
+bounding-box-prediction, '2D_bounding_box-intention'): JAAD's generate_database,
+preprocess/jaad_preprocessor.py and datasets/jaad.py, which writes
+jaad_<split>_<input>_<output>_<stride>.csv. --data-dir holds jaad_annotations.tar.xz
+(read in place) or is a JAAD clone (annotations/<video>.xml). Every rule (videos and
+split, tracks, rows, windows, drops and labels, columns, box checks) is listed in
+tools/README.md, "JAAD (the 2D task)". Prints, per split, the samples (crossing / not),
+the pedestrians, the windows spanning a frame gap and the mean centre speed in pixels per
+frame; then the splits written.
 """
 from __future__ import annotations
 
