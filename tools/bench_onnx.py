@@ -1,34 +1,17 @@
 #!/usr/bin/python3
 """Exports the benchmark's PV-LSTM weights to ONNX, for the ONNX Runtime anchor of
-scripts/bench.sh (tools/bench_onnxruntime.mjs times the files).
+scripts/bench.sh (tools/bench_onnxruntime.mjs times the files; docs/benchmarks.md).
 
     /usr/bin/python3 tools/bench_onnx.py --data DIR [--hidden 512] [--no-int8]
 
-For each benchmark shape (bench_torch.SHAPES) of each hidden size, writes
-DIR/onnx_h<H>_<shape>.onnx: PyTorch float32 on `observed` [N, T_obs, 6] (N dynamic)
-to `boxes` [N, T_pred, 6] (velocities integrated from the last observed box, x and y
-clamped as the public code does) and, with the attribute head, `attributes`
-[N, T_pred, 3]: the very computation bench_torch.py times, traced by torch.onnx.export
-(opset 14; the decoder loops are unrolled, the encoders are ONNX LSTM nodes).
-
-The 2D shape (o16p16_cross, only at H = 512: bench_torch.HIDDEN_2D) is the public 2D
-forward on pvlstm2d_h512.safetensors: `observed` [N, 16, 4] in pixels to `boxes`
-[N, 16, 4] and `crossing` [N, 16, 2], the hardtanh velocities fed back, the image
-clamp. The feedback loop traces to a fixed chain of steps, which is exact for the
-fixed horizon.
-
-Beside each, DIR/onnx_h<H>_<shape>_i8.onnx (unless --no-int8): the same model with int8
-recurrent weights in the operators of ONNX Runtime's dynamic quantization: weight_hh
-of every LSTM quantized once (symmetric int8, one scale per gate row as the C++
-LoadOptions::int8Weights has it, where onnxruntime.quantization would default to one
-per tensor), and at each step h quantized by DynamicQuantizeLinear (uint8, one scale
-and zero point per call over the whole batch), multiplied by MatMulInteger (int32)
-and dequantized by a Mul, a chain ONNX Runtime's graph optimisations fuse into
-DynamicQuantizeMatMul nodes. The encoders are unrolled steps rather than LSTM nodes
-(ONNX has no int8 LSTM; ONNX Runtime's DynamicQuantizeLSTM is a contrib operator);
-the input products (6 or 4 wide) and the heads stay float. Written by torch.onnx.export
-alone (a symbolic function emits the int8 nodes): onnxruntime.quantization.quantize_dynamic
-would need Python's onnxruntime and onnx packages, which Debian's torch image lacks.
+For each benchmark shape (bench_torch.SHAPES) of each hidden size, DIR/onnx_h<H>_<shape>.onnx
+is the computation bench_torch.py times, traced by torch.onnx.export (opset 14; decoder
+loops unrolled, encoders as ONNX LSTM nodes): `observed` [N, T_obs, D] (N dynamic) to
+`boxes` and `attributes` or (2D, H = 512 only) `crossing`. Beside each (unless
+--no-int8), _i8.onnx: weight_hh int8 per gate row, h quantized at each step by
+DynamicQuantizeLinear into MatMulInteger, the encoders unrolled (ONNX has no int8
+LSTM); a symbolic function emits these nodes, as Debian's torch image lacks the onnx and
+onnxruntime Python packages that onnxruntime.quantization needs.
 """
 from __future__ import annotations
 

@@ -1,18 +1,11 @@
 #!/usr/bin/python3
 """Times the Python module bboxpred against the NumPy metrics reference, the C++
 program and PyTorch, in one run, and writes the "From Python" section of
-docs/benchmarks.md (between its markers; the rest of the file, scripts/bench.sh's, is
-left as it is).
-
-  - metrics: bboxpred.metrics on 10^6 box pairs (float64) against tools/metrics_ref.py
-    (the public code's formulas in NumPy), pooled and with batch_mean=100;
-  - multimodal: bboxpred.multimodal_metrics on 20 000 tracks x 6 modes x 12 steps with
-    probabilities against its NumPy port tools/multimodal_ref.py (target: 3x);
-  - PVLSTM.predict (float32, H = 512, observe 4, predict 4, attribute head: the paper's
-    nuScenes setting, bench_torch.py's weights) at batches 1 and 64 against
-    `bboxpred bench` on the same weights (each --cli given) and PyTorch
-    (tools/bench_torch.py run). The Python loop repeats predict() on the same input as
-    `bboxpred bench` does, median of ~0.2 s samples.
+docs/benchmarks.md (between its markers): bboxpred.metrics on 10^6 box pairs against
+tools/metrics_ref.py (pooled and batch_mean=100), multimodal_metrics against
+tools/multimodal_ref.py, and PVLSTM.predict (float32, H = 512, o4p4 with attributes,
+bench_torch.py's weights) at batches 1 and 64 against `bboxpred bench` (each --cli) and
+tools/bench_torch.py run, median of ~0.2 s samples of repeated calls.
 
 Run by scripts/bench_python.sh, which builds what it needs. Example:
   /usr/bin/python3 tools/bench_python.py --data build-bench/bench-data --cli build-pybench/cli/bboxpred \\

@@ -101,10 +101,6 @@ INT8_CROSSING_TOLERANCE = 0.05
 QUANTIZED_ENGINES = ("fbgemm", "onednn", "qnnpack")
 
 
-def selftest_tolerance(shape: Shape) -> float:
-    return SELFTEST_TOLERANCE_2D if shape.crossing else SELFTEST_TOLERANCE
-
-
 def reference_tolerance(shape: Shape) -> float:
     per_step = REFERENCE_TOLERANCE_PER_STEP_2D if shape.crossing else REFERENCE_TOLERANCE_PER_STEP
     return per_step * shape.horizon

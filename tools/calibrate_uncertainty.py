@@ -103,12 +103,6 @@ def assign_folds(groups: list[object], folds: int, seed: int = FOLD_SEED) -> np.
 
 # --- the fit ------------------------------------------------------------------
 
-def pinball_loss(y: np.ndarray, fit: np.ndarray, tau: float) -> float:
-    """sum of tau (y - fit)+ + (1 - tau) (fit - y)+."""
-    u = np.asarray(y, dtype=np.float64) - fit
-    return float(np.sum(np.maximum(tau * u, (tau - 1.0) * u)))
-
-
 def quantile_line(y: np.ndarray, speed: np.ndarray, tau: float, floor: float) -> tuple[float, float]:
     """(a, b) minimising the pinball loss of y against a + b speed subject to a >= floor
     and b >= 0: the linear programme min tau 1'u + (1 - tau) 1'v subject to

@@ -1,19 +1,11 @@
 #!/usr/bin/python3
 """Recompute the self-test of bboxpred weights files and compare it with the stored one.
 
-For each file: read it with safetensors_io, rebuild the model with pvlstm_torch
-from the stored tensors, predict the self-test batch in float64 with the
-file's decoder, clamp and horizon (2D task: also its hardtanh_limit and image_size),
-and print the largest absolute difference from the stored boxes (and attribute or
-crossing probabilities). Exit status 1 when any
-difference exceeds --tolerance (default 1e-9), 2 when a file cannot be checked.
-
-It also reruns the forward in float32 and reports its error next to the stored
-f32_error, failing when it exceeds the C++ loader's float tolerance
-(2 x f32_error, floored at 1e-5).
-
-A file without any metadata (a plain save_file(state_dict)) has nothing to check: it
-is listed as skipped and does not change the exit status.
+Each file's model (pvlstm_torch, from the stored tensors) predicts the self-test batch
+with the file's decoder, clamp, horizon (2D: hardtanh_limit, image_size) in float64 and
+float32. Exit status 1 when a float64 difference exceeds --tolerance or the float32 one
+the C++ loader's bound (2 x f32_error, floored at 1e-5), 2 when a file cannot be checked.
+A file without metadata (a plain save_file(state_dict)) is listed as skipped.
 """
 
 from __future__ import annotations

@@ -1,38 +1,22 @@
 #!/usr/bin/python3
 """Turn ETH/UCY ground-plane trajectories into 3D box samples in the PV-LSTM CSV form.
 
-Lifting: a ground-plane point (x, y) becomes the box centre (x, 0, y) with a
-fixed size (w, h, d) = (0.67, 1.77, 0.73) m, so the camera-frame convention of the
-public code holds: x and z span the ground, y is vertical.
+A ground point (x, y) becomes the box centre (x, 0, y) of size (0.67, 1.77, 0.73) m, so
+x and z span the ground and y is vertical, as in the public code's camera frame. Samples
+are windows of observe + predict rows of one pedestrian exactly --frame-step frames
+apart (a gap breaks the track), every --stride rows; a frame is 'moving' when its step
+(t-1 -> t; the first frame: the step to the second) exceeds --moving-threshold m/s, else
+'standing'.
 
-Samples are windows of observe + predict consecutive rows of one pedestrian
-(consecutive = frame numbers exactly --frame-step apart; a gap breaks the track),
-taken at --stride. Attribute labels: 'moving' when the ground speed over a step exceeds
---moving-threshold m/s, else 'standing'; frame t takes the step t-1 -> t, the first
-frame of a window the step to the second.
-
-Two split protocols (--protocol):
-
-temporal (the default): in every file the last --holdout fraction of the frame range
-is held out, its first half for validation and its second half for test; a window
-belongs to the split its frames lie in entirely, windows straddling a boundary are
-dropped. Writes ethucy_{train,val,test}_<observe>_<predict>.csv. The test pedestrians
-walk the scenes seen in training.
-
-loso (leave one scene out): each of the four provided scenes (eth, hotel, univ =
-students001 + students003, zara1) is in turn the test scene: every window of its files
-is test, and the windows of the other scenes are split into train and val by
-WHOLE pedestrians: a pedestrian (file + id) is val when the first 8 bytes of
-sha256("<file stem>_<id>"), read as a big-endian integer, modulo 10000 fall below
---val-fraction * 10000, so no track has windows on both sides and a pedestrian is val
-in every fold that trains on its scene. Writes, per test scene S,
-ethucy_loso_<S>_{train,val,test}_<observe>_<predict>.csv, and the split of all the
-scenes for a model that sees every scene, ethucy_loso_all_{train,val}_<o>_<p>.csv (the
-same pedestrians in val). Windows, lifting and labels are those of the temporal
-protocol; only the assignment to splits differs. (The standard ETH/UCY protocol has a
-fifth scene, ZARA2, which the provided data withholds: four folds here.)
-
-Prints the sample counts per split and scene.
+--protocol temporal (default): the last --holdout of each file's frame range is held
+out, its first half val, its second half test; windows straddling a boundary are
+dropped: ethucy_{train,val,test}_<o>_<p>.csv. --protocol loso: each provided scene
+(eth, hotel, univ = students001 + students003, zara1; ZARA2 is withheld) is in turn the
+test scene, and the other scenes' windows split into train and val by whole pedestrians:
+"<file stem>_<id>" is val when the first 8 bytes of its sha256, big-endian, modulo
+10000 fall below --val-fraction * 10000 (the same pedestrians in every fold):
+ethucy_loso_<scene>_{train,val,test}_<o>_<p>.csv, and ethucy_loso_all_{train,val}_<o>_<p>.csv
+over every scene. Prints the sample counts per split and scene.
 """
 from __future__ import annotations
 

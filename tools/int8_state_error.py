@@ -1,25 +1,15 @@
 #!/usr/bin/python3
-"""Where the int8 path's box error comes from: the shipped scheme beside variants.
+"""Where the int8 path's box error comes from: the shipped scheme beside variants
+(docs/bf16-accuracy.md).
 
     /usr/bin/python3 tools/int8_state_error.py --weights W.safetensors --input test.csv
 
-Runs a 3D weights file's box path (both encoders and the speed decoder) in float64
-PyTorch on the input's observed tracks, once exactly and once per variant of the int8
-scheme of `LoadOptions::int8Weights` (weight_hh rounded to int8 with one scale per gate
-row, the hidden state rounded before each recurrent product):
-
-- weights only: int8 weight_hh, the hidden state exact;
-- per pedestrian: the hidden state to int8 with one scale per pedestrian and step
-  (max |h| / 127): the scheme bboxpred runs;
-- per 32 units: one scale per 32 consecutive units instead;
-- two int8 passes: the state's int8 rounding plus an int8 rounding of its residual,
-  about 16 bits.
-
-and prints a Markdown table of the largest and the 99.9th-percentile absolute
-difference of any predicted box coordinate from the exact run, in metres. The
-variants are emulated in float64, rounding as the C++ quantizer does (to nearest, ties
-to even); bboxpred's own int8 error is measured by scripts/bf16_accuracy.sh, and
-tests/test_python.py checks the per-pedestrian variant against it.
+Runs a 3D weights file's box path in float64 PyTorch on the input's observed tracks,
+exactly and with each variant of LoadOptions::int8Weights' scheme emulated (rounding to
+nearest, ties to even, as the C++ quantizer): int8 weight_hh alone, the hidden state to
+int8 per pedestrian and step (bboxpred's), per 32 units, or in two int8 passes; prints a
+Markdown table of the largest and the 99.9th-percentile box difference from the exact
+run, in metres. tests/test_python.py checks the per-pedestrian variant against bboxpred.
 """
 from __future__ import annotations
 

@@ -35,8 +35,6 @@ import multimodal_ref  # noqa: E402
 
 SINGLE_KEYS = ("ade", "fde", "aiou", "fiou", "size_error", "degenerate", "degenerate_predicted",
                "degenerate_truth")
-MODE_KEYS = ("min_ade", "min_fde", "ade_of_min_fde", "miss_rate", "miss_rate_fde", "brier_min_fde",
-             "modes", "k", "miss_threshold", "multimodal_count")
 
 
 def make_set(rng: np.random.Generator, n: int, observe: int, future: int, modes: int, dim: int,

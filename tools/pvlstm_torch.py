@@ -1,22 +1,12 @@
 #!/usr/bin/python3
 """PyTorch reference of the PV-LSTM box predictor (docs/reference-semantics.md): the 3D
-tasks (box (x, y, z, w, h, d), D = 6) and the 2D one (2D_bounding_box-intention: box
-(x, y, w, h) in pixels, D = 4, with the crossing head).
+tasks (box (x, y, z, w, h, d)) and the 2D one (2D_bounding_box-intention: (x, y, w, h)
+in pixels, hardtanh-bounded velocities fed back, the crossing head, the image clamp).
 
-The module's submodules, and so its state_dict keys, are those of the public
-PV_LSTM module, so a checkpoint saved by the public training code loads as it
-is. Written from the behaviour described in docs/reference-semantics.md, not from
-that code.
-
-2D task: each predicted velocity goes through hardtanh(-L, L) (L = hardtanh_limit,
-default 100 px) and, with decoder `feedback` (the 2D default), is the next decoder
-input; the crossing decoder starts from the last observed box and feeds back
-relu(pos_embedding(h)), its output is softmax(relu(fc_crossing(h))) over (not
-crossing, crossing); predicted x is clamped to [0, W] and y to [0, H] (image size
-W x H, default 1920 x 1080) after the unclamped cumulative sum.
-
-Run as a script to predict the boxes of a few synthetic tracks with random
-weights (a smoke test of the module).
+Its submodules, and so its state_dict keys, are those of the public PV_LSTM module, so a
+checkpoint saved by the public training code loads as it is; written from the behaviour
+docs/reference-semantics.md describes, not from that code. As a script: the boxes of a
+few synthetic tracks with random weights (a smoke test).
 """
 
 from __future__ import annotations

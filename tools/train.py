@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import hashlib
 import json
 import math
 import os
@@ -46,11 +47,9 @@ from torch import nn
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns, table_cell  # noqa: E402
-from export_weights import export  # noqa: E402
 from pvlstm_torch import (DECODERS, HARDTANH_LIMIT, IMAGE_SIZE, INPUT_FRAMES, PVLSTM, TASK_2D, TASKS,  # noqa: E402
                           boxes_to_inputs, frame_origin, speed2pos)
-from export_weights import ExportError, format_number, parse_image_size  # noqa: E402
-from results_report import sha256  # noqa: E402
+from export_weights import ExportError, export, format_number, parse_image_size  # noqa: E402
 
 EVAL_BATCH = 512
 
@@ -463,6 +462,11 @@ def save_atomic(obj: object, path: str) -> None:
     tmp = f"{path}.tmp{os.getpid()}"
     torch.save(obj, tmp)
     os.replace(tmp, path)
+
+
+def sha256(path: str) -> str:
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def fingerprint(args: argparse.Namespace) -> dict[str, object]:
