@@ -93,15 +93,15 @@ def status(met: bool | None) -> str:
     return {True: "met", False: "**not met**", None: "not measured"}[met]
 
 
-def replace_block(text: list[str], block: list[str], begin: str, end: str, at: int | None = None,
-                  gap: bool = True) -> list[str]:
-    """text (lines) with the lines from `begin` to `end` replaced by block, or block
-    inserted at line `at` (default: the end), followed by a blank line when `gap`."""
+def replace_block(text: list[str], block: list[str], begin: str, end: str, at: int | None = None) -> list[str]:
+    """text (lines) with the lines from `begin` to `end` replaced by block; without them,
+    block inserted before line `at` and a blank line, or (no `at`) appended after one."""
     if begin in text and end in text:
         i, j = text.index(begin), text.index(end)
         return text[:i] + block + text[j + 1:]
-    at = len(text) if at is None else at
-    return text[:at] + block + ([""] if gap else []) + text[at:]
+    if at is None:
+        return text + [""] + block
+    return text[:at] + block + [""] + text[at:]
 
 
 def first_line(text: list[str], prefix: str) -> int:

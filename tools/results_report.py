@@ -54,7 +54,6 @@ import csv
 import datetime as dt
 import functools
 import glob
-import hashlib
 import json
 import math
 import os
@@ -65,69 +64,16 @@ from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns  # noqa: E402
-from calibrate_uncertainty import BAND1 as UNC_BAND1, BAND2 as UNC_BAND2  # noqa: E402
+from report_md import (ROOT, ROOT_DEFAULTS, first_line, num as fmt, pct as pct1, read_lines,  # noqa: E402,F401
+                       replace_block, root_dir, save_figure, sha256, shown_command, shown_path, sig, span,
+                       step_ranges, table, under, write_lines_atomic)
+import report_md  # noqa: E402
 from safetensors_io import read_header  # noqa: E402
 
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-# Roots of files kept outside the repository, named by environment variables: the
-# sample CSVs of tools/ethucy_to_csv.py and tools/synth_jta.py, the run directories of
-# tools/train.py, the raw datasets. The tools' defaults when a variable is unset lie in
-# the repository (out/, ignored by git); BBOXPRED_DATA has none.
-ROOT_DEFAULTS: dict[str, str | None] = {
-    "BBOXPRED_SAMPLES": os.path.join(ROOT, "out", "samples"),
-    "BBOXPRED_RUNS": os.path.join(ROOT, "out", "runs"),
-    "BBOXPRED_DATA": None,
-}
-
-
-def root_dir(var: str) -> str | None:
-    """The directory a root variable names now, or its default."""
-    return os.environ.get(var) or ROOT_DEFAULTS[var]
-
-
-# Absolute paths of the operating system, shown as they are (e.g. LD_LIBRARY_PATH).
-SYSTEM_PREFIXES = ("/usr/", "/bin/", "/sbin/", "/lib", "/etc/", "/opt/", "/dev/", "/proc/", "/sys/")
 PATHS_LINE = ("Paths: relative to the repository's root, or `$BBOXPRED_SAMPLES/…` (the sample CSVs of "
               "`tools/ethucy_to_csv.py` and `tools/synth_jta.py`) and `$BBOXPRED_RUNS/…` (the run "
               "directories of `tools/train.py`) for files under the directories those variables "
               "named (tools/README.md).")
-
-
-def _under(path: str, root: str) -> bool:
-    root = os.path.normpath(os.path.abspath(root))
-    return path == root or path.startswith(root.rstrip(os.sep) + os.sep)
-
-
-def shown_path(path: str) -> str:
-    """A path as generated text may show it: never an absolute path of this machine."""
-    if not path or not os.path.isabs(path):
-        return path
-    p = os.path.normpath(path)
-    if _under(p, ROOT):
-        return os.path.relpath(p, ROOT)
-    for var in ROOT_DEFAULTS:
-        root = root_dir(var)
-        if root and _under(p, root):
-            rest = os.path.relpath(p, os.path.abspath(root))
-            return f"${var}" if rest == "." else f"${var}/{rest}"
-    if p.startswith(SYSTEM_PREFIXES):
-        return p
-    return "…/" + os.path.basename(p)
-
-
-def shown_command(command: str) -> str:
-    """A command line with shown_path() applied to every word that is an absolute path
-    (or NAME=absolute path); words are split at single spaces, as they were joined."""
-    words = []
-    for w in command.split(" "):
-        name, eq, value = w.partition("=")
-        if eq and not os.path.isabs(w) and os.path.isabs(value):
-            words.append(f"{name}={shown_path(value)}")
-        else:
-            words.append(shown_path(w))
-    return " ".join(words)
 
 
 @dataclass(frozen=True)
@@ -286,11 +232,6 @@ def read_manifest(path: str) -> dict[str, dict[str, Row]]:
     return sets
 
 
-def sha256(path: str) -> str:
-    with open(path, "rb") as f:
-        return hashlib.file_digest(f, "sha256").hexdigest()
-
-
 def torch_result(weights: str) -> dict[str, Any]:
     """A fold model's figures from train.py's evaluation of its --test CSV (metadata)."""
     t = json.loads(read_header(weights)[1].get("training", "{}"))
@@ -390,8 +331,26 @@ def persistence_accuracy(csv_path: str) -> tuple[float, float] | None:
     return (hits_final / n, hits_all / steps) if n else None
 
 
-def fmt(v: float, digits: int = 4) -> str:
-    return f"{v:.{digits}f}"
+def compare(a: dict[str, Any], b: dict[str, Any], box_digits: int = 4, unit: str = ""
+            ) -> tuple[list[str], list[str], str]:
+    """(metrics a is better on, those it is not, "ADE a vs b (+x %); ...") over METRICS;
+    the centre errors (ADE, FDE) with box_digits and unit."""
+    wins, losses, parts = [], [], []
+    for m, lower in METRICS:
+        x, y = a[m], b[m]
+        (wins if (x < y if lower else x > y) else losses).append(m.upper())
+        rel = (x - y) / y * 100 if y else float("nan")
+        d, u = (box_digits, unit) if m in ("ade", "fde") else (4, "")
+        parts.append(f"{m.upper()} {x:.{d}f}{u} vs {y:.{d}f}{u} ({rel:+.1f} %)")
+    return wins, losses, "; ".join(parts)
+
+
+def beats(subject: str, name: str, wins: list[str], losses: list[str], metric: str = "metric") -> str:
+    if not losses:
+        return f"{subject} beats {name} on all four {metric}s"
+    if not wins:
+        return f"{subject} does not beat {name} on any {metric}"
+    return f"{subject} beats {name} on {', '.join(wins)} but not on {', '.join(losses)}"
 
 
 def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> str:
@@ -400,59 +359,47 @@ def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> st
     if pv is None or pv.status != "ok":
         return "PV-LSTM is not trained yet for this set: no verdict."
 
-    def compare(other: str, subject: str = "pvlstm") -> tuple[list[str], list[str], str]:
-        wins, losses, parts = [], [], []
-        o = rows[other].result
-        for m, lower in METRICS:
-            a, b = rows[subject].result[m], o[m]
-            better = a < b if lower else a > b
-            (wins if better else losses).append(m.upper())
-            rel = (a - b) / b * 100 if b else float("nan")
-            parts.append(f"{m.upper()} {fmt(a)} vs {fmt(b)} ({rel:+.1f} %)")
-        return wins, losses, "; ".join(parts)
+    def compare_(other: str, subject: str = "pvlstm") -> tuple[list[str], list[str], str]:
+        return compare(rows[subject].result, rows[other].result)
 
     def sentence(name: str, wins: list[str], losses: list[str]) -> str:
-        if not losses:
-            return f"PV-LSTM beats {name} on all four metrics"
-        if not wins:
-            return f"PV-LSTM does not beat {name} on any metric"
-        return f"PV-LSTM beats {name} on {', '.join(wins)} but not on {', '.join(losses)}"
+        return beats("PV-LSTM", name, wins, losses)
 
     out = []
-    w, l, detail = compare("constant-velocity")
+    w, l, detail = compare_("constant-velocity")
     out.append(f"**{sentence('constant velocity', w, l)}** ({detail}).")
-    w, l, detail = compare("zero-velocity")
+    w, l, detail = compare_("zero-velocity")
     out.append(f"Against Zero-Vel: {sentence('Zero-Vel', w, l)} ({detail}).")
     pl = rows.get("plstm")
     if pl is not None and pl.status == "ok":
-        w, l, detail = compare("plstm")
+        w, l, detail = compare_("plstm")
         claim = "as in the paper's ablation" if not l else "unlike the paper's ablation, where PV-LSTM wins on all four"
         out.append(f"Against P-LSTM: {sentence('P-LSTM', w, l)}, {claim} ({detail}).")
     else:
         out.append("P-LSTM is not trained yet for this set, so the paper's ablation is not checked here.")
     single = rows.get("pvlstm-single")
     if single is not None and single.status == "ok" and pl is not None and pl.status == "ok":
-        w, l, detail = compare("plstm", "pvlstm-single")
+        w, l, detail = compare_("plstm", "pvlstm-single")
         claim = "as in the paper's ablation" if not l else "unlike the paper's ablation"
         out.append("Without the attribute head (the paper's single-task box prediction, trained on the "
                    f"velocity loss alone like P-LSTM): {sentence('P-LSTM', w, l)}, {claim} ({detail}).")
     for key in AUGMENTED:
         aug = rows.get(key)
         if aug is not None and aug.status == "ok":
-            w, l, detail = compare(key)
+            w, l, detail = compare_(key)
             angle, shift = augmentation(aug) or (float("nan"), float("nan"))
             out.append(f"Against the same network trained on whole tracks randomly rotated by up to "
                        f"±{angle:g}° and shifted by up to ±{shift:g} m (`train.py --augment`): "
                        f"{sentence('that run', w, l)} ({detail}).")
     earlier = rows.get("pvlstm-earlier")
     if earlier is not None and earlier.status == "ok":
-        w, l, detail = compare("pvlstm-earlier")
+        w, l, detail = compare_("pvlstm-earlier")
         out.append(f"Against the file shipped before the longer training ({label(earlier)}): "
                    f"{sentence('it', w, l)} ({detail}).")
     if persistence is not None and "accuracy" in pv.result:
         acc, floor = pv.result["accuracy"], persistence[0]
-        beats = "beats" if acc > floor else "does not beat"
-        out.append(f"PV-LSTM's action accuracy at the last step ({100 * acc:.1f} %) {beats} "
+        does = "beats" if acc > floor else "does not beat"
+        out.append(f"PV-LSTM's action accuracy at the last step ({100 * acc:.1f} %) {does} "
                    f"the last observed action persisting ({100 * floor:.1f} %).")
     out.append("One training run (seed 0) per model and no confidence intervals: "
                "differences of a few per cent may not survive another seed.")
@@ -496,10 +443,7 @@ def drawing(row: Row | None, doc_dir: str) -> list[str]:
     if not os.path.isfile(svg):
         return []
     rel = os.path.relpath(svg, doc_dir)
-    return [f"![{os.path.basename(weights)} on test tracks seen from above]({rel})", "",
-            "Pedestrians of the test set seen at the same time, from above: observed (grey), true future "
-            "(green) and predicted (red, dashed) footprints, each row's ADE / FDE beside it "
-            "(`scripts/plots.sh`, `bboxpred plot`).", ""]
+    return report_md.prose("results_report", "drawing", name=os.path.basename(weights), rel=rel) + [""]
 
 
 def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str, plot_dir: str = ".") -> list[str]:
@@ -542,19 +486,7 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str,
                 cells += ["—", "—"]
         lines.append(f"| {label(row)} | " + " | ".join(cells) + " |")
     lines.append("")
-    if has_labels:
-        lines.append("Action accuracy against `future_label` (`--attribute-target future`): our attribute "
-                     "heads are trained on the future frames' labels, whereas the public loader scores "
-                     "the observed frames' `label`. \"Last step\" is the paper's measure (the class of "
-                     "the final predicted step), \"all steps\" the mean over the horizon. The baselines "
-                     "predict no action (—).")
-        if pers is not None:
-            lines.append(f"Predicting that the last observed action persists gives {100 * pers[0]:.1f} % "
-                         f"at the last step and {100 * pers[1]:.1f} % over all steps (computed from the "
-                         "CSV's `label` / `future_label` by `tools/results_report.py`).")
-        lines.append("")
-    lines += ["Means pooled over all test samples (not the public code's mean of per-batch means "
-              "with the last partial batch dropped; `--batch-mean 100` gives that).", ""]
+    lines += report_md.prose("results_report", "set_notes", has_labels=has_labels, pers=pers) + [""]
     # The IoU depends on the size as well as the centre: this tells whether a model's
     # IoU gap comes from the sizes it predicts (the baselines keep the last one).
     lines += ["Mean absolute size error |Δw|, |Δh|, |Δd| (m): " + "; ".join(
@@ -579,29 +511,9 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str,
     return lines
 
 
-def save_figure(fig: Any, path: str, dpi: int) -> None:
-    """Lays out, writes (as PNG, through a temporary name, its directory made when
-    missing) and closes a figure."""
-    import matplotlib.pyplot as plt
-    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
-    fig.tight_layout()
-    tmp = f"{path}.tmp{os.getpid()}"
-    fig.savefig(tmp, dpi=dpi, format="png")
-    plt.close(fig)
-    os.replace(tmp, path)
-
-
 def missing_weights(row: Row) -> str:
     """Why a model row has no figures: its weights file, or none given."""
     return f"no weights file at `{shown_path(row.path)}`" if row.path else "no weights file given"
-
-
-def write_lines_atomic(path: str, lines: list[str]) -> None:
-    """Writes a markdown file through a temporary name, so no half-written file is seen."""
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "w") as f:
-        f.write("\n".join(lines).rstrip("\n") + "\n")
-    os.replace(tmp, path)
 
 
 def paper_section() -> list[str]:
@@ -705,19 +617,10 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
     if later:
         lines = ["## ETH/UCY, leave one scene out: the later recipes " + " and ".join(
                      r[0].split(":")[0] for r in LOSO_LATER.values()), "",
-                 "The folds, baselines and fold recipe of the section above (H = 128, selected on val ADE, "
-                 "`scripts/loso_train.sh`), for the recipes trained after it: recipe E with the scale augmentation "
-                 "(`train.py --augment-scale`), which scales each training track's ground displacements and box "
-                 f"sizes and so widens the range of speeds the model sees. Test sets: {test_sets}.", ""]
+                 *report_md.prose("results_report", "loso_later_intro", test_sets=test_sets), ""]
     else:
         lines = ["## ETH/UCY, leave one scene out, observe 8 / predict 12 (3.2 s / 4.8 s at 2.5 fps)", "",
-                 "Each provided scene is in turn the test scene of a fold, and the model of that fold never saw it: "
-                 "`tools/ethucy_to_csv.py --protocol loso` puts every window of the test scene's files in the fold's "
-                 "test set and splits the other scenes' pedestrians, whole, into train and val (a hashed 10 % of the "
-                 "pedestrians in val). Windows, lifting and labels are those of the temporal split. The provided data "
-                 "holds four of the five standard ETH/UCY scenes (ZARA2 is withheld), hence four folds; a mean is the "
-                 f"plain mean of the folds' figures (each fold weighs the same, whatever its size). Test sets: {test_sets}.",
-                 ""]
+                 *report_md.prose("results_report", "loso_intro", test_sets=test_sets), ""]
     lines += ["Mean over the folds:", "",
               "| model | ADE (m) | FDE (m) | AIOU | FIOU | ADE vs CV | FDE vs CV |",
               "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
@@ -778,12 +681,8 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
         return (lines + ([agreement, ""] if agreement else [])
                 + loso_later_verdict(folds, complete, present, means, names, ok)
                 + loso_commands(rows_of, folds, present, names))
-    lines.append("Stopped by `early_stop`: the validation ADE had not improved for `--early-stop` epochs (converged "
-                 "on val); `time_budget`: the run's `--max-minutes` ended it first, so that fold could improve with "
-                 "more time. The fold models are the network as the paper defines it; the recipes are compared at "
-                 f"a smaller width than the shipped H = 512 (widths here: H = "
-                 f"{', '.join(sorted((h for h in hidden_sizes if h), key=int))}; rows 'at H = N' are a recipe's folds "
-                 "at a further width), to fit the comparison on two cores (`scripts/loso_train.sh`).")
+    lines.append(report_md.paragraph("results_report", "loso_stopped",
+                                     widths=", ".join(sorted((h for h in hidden_sizes if h), key=int))))
     if agreement:
         lines.append(agreement)
     lines.append("")
@@ -908,11 +807,8 @@ def loso_later_verdict(folds: list[str], complete: list[str], present: list[str]
 def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str, revision: str,
            shipped_ethucy: str | None = None) -> list[str]:
     plot_dir = os.path.dirname(os.path.abspath(md))
-    lines = ["# Results", "",
-             f"Generated by `{shown_command(command)}` on {started} (revision {revision}); regenerate with the "
-             "same command once the missing weights exist. Numbers come from `bboxpred evaluate` "
-             "(`tools/results_report.py` formats them). " + PATHS_LINE, "",
-             LICENCE_LINE + " See the last section.", ""]
+    lines = report_md.prose("results_report", "header", command=shown_command(command), started=started,
+                            revision=revision, paths=PATHS_LINE, licence=LICENCE_LINE) + [""]
     loso = {k: v for k, v in sets.items() if k.startswith("loso_")}
     jaad = {k: v for k, v in sets.items() if k in JAAD_SETS}
     sets = {k: v for k, v in sets.items() if k not in loso and k not in jaad}
@@ -959,11 +855,9 @@ def splice_loso(md: str, sets: dict[str, dict[str, Row]], command: str, started:
     is kept as it was when the run has fold models of the LOSO_LATER recipes only (the
     earlier recipes' are not at hand), and the later block is replaced only when the run
     has theirs."""
-    with open(md) as f:
-        text = f.read().rstrip("\n").split("\n")
+    text = read_lines(md)
     loso = {k: v for k, v in sets.items() if k.startswith("loso_")}
-    note = (f"This section was generated by `{shown_command(command)}` on {started} (revision {revision}), which "
-            "evaluated the leave-one-scene-out folds only; the sections below are of the run the header names.")
+    note = generated_note(command, started, revision, "the leave-one-scene-out folds", "the sections below are")
     if has_loso_recipes(loso, LOSO_RECIPES) or not has_loso_recipes(loso, LOSO_LATER):
         section = loso_section(loso, shipped)
         if not section:
@@ -973,28 +867,18 @@ def splice_loso(md: str, sets: dict[str, dict[str, Row]], command: str, started:
             block[-1] += (f" The ETH/UCY temporal-split section below is the history of the model shipped before "
                           f"this protocol: the file it names, sha256 `{sha256(previous)[:16]}…`, is now "
                           f"`{shown_path(previous)}`.")
-        block += section[1:] + [LOSO_END]
-        if LOSO_BEGIN in text and LOSO_END in text:
-            i, j = text.index(LOSO_BEGIN), text.index(LOSO_END)
-            text = text[:i] + block + text[j + 1:]
-        else:
-            first = next((i for i, line in enumerate(text) if line.startswith("## ")), len(text))
-            text = text[:first] + block + [""] + text[first:]
+        text = replace_block(text, block + section[1:] + [LOSO_END], LOSO_BEGIN, LOSO_END, first_line(text, "## "))
     else:
         print("--splice-loso: no fold model of the recipes " + ", ".join(r[0].split(":")[0] for r in LOSO_RECIPES.values())
               + " in this run; their comparison block is kept as it was", file=sys.stderr)
     later = loso_section(loso, shipped, later=True)
     if later:
         block = [LOSO_LATER_BEGIN, *later[:1], "", note, *later[1:], LOSO_LATER_END]
-        if LOSO_LATER_BEGIN in text and LOSO_LATER_END in text:
-            i, j = text.index(LOSO_LATER_BEGIN), text.index(LOSO_LATER_END)
-            text = text[:i] + block + text[j + 1:]
-        elif LOSO_END in text:
+        if LOSO_END in text and not (LOSO_LATER_BEGIN in text and LOSO_LATER_END in text):
             j = text.index(LOSO_END) + 1
             text = text[:j] + [""] + block + text[j:]
         else:
-            first = next((i for i, line in enumerate(text) if line.startswith("## ")), len(text))
-            text = text[:first] + block + [""] + text[first:]
+            text = replace_block(text, block, LOSO_LATER_BEGIN, LOSO_LATER_END, first_line(text, "## "))
     return text
 
 
@@ -1027,7 +911,7 @@ def jaad_label(row: Row) -> str:
     path = weights_of(row)
     if row.model in LOSO_BASELINES or path is None:
         return JAAD_MODELS[row.model]
-    shipped = _under(os.path.normpath(os.path.abspath(path)), os.path.join(ROOT, "weights"))
+    shipped = under(os.path.normpath(os.path.abspath(path)), os.path.join(ROOT, "weights"))
     return f"PV-LSTM{' (shipped)' if shipped else ''}, recipe: {recipe_of(path)}"
 
 
@@ -1061,44 +945,6 @@ def predicted_crossings(result: dict[str, Any]) -> int | None:
     second column), or None without crossing figures."""
     conf = result.get("crossing_confusion", {}).get("states")
     return None if conf is None else int(conf[0][1] + conf[1][1])
-
-
-def pct1(v: float) -> str:
-    return f"{100 * v:.1f} %"
-
-
-JAAD_METRICS: tuple[tuple[str, str, bool, int], ...] = (
-    ("ade", "ADE", True, 2), ("fde", "FDE", True, 2), ("aiou", "AIOU", False, 4), ("fiou", "FIOU", False, 4))
-
-
-def jaad_compare(a: dict[str, Any], b: dict[str, Any]) -> tuple[list[str], list[str], str]:
-    wins, losses, parts = [], [], []
-    for k, name, lower, digits in JAAD_METRICS:
-        x, y = a[k], b[k]
-        (wins if (x < y if lower else x > y) else losses).append(name)
-        rel = (x - y) / y * 100 if y else float("nan")
-        unit = " px" if k in ("ade", "fde") else ""
-        parts.append(f"{name} {x:.{digits}f}{unit} vs {y:.{digits}f}{unit} ({rel:+.1f} %)")
-    return wins, losses, "; ".join(parts)
-
-
-def jaad_beats(subject: str, name: str, wins: list[str], losses: list[str]) -> str:
-    if not losses:
-        return f"{subject} beats {name} on all four box metrics"
-    if not wins:
-        return f"{subject} does not beat {name} on any box metric"
-    return f"{subject} beats {name} on {', '.join(wins)} but not on {', '.join(losses)}"
-
-
-def step_ranges(steps: list[int]) -> str:
-    """[1, 2, 3, 7] -> '1-3, 7'."""
-    out: list[str] = []
-    for k in steps:
-        if out and int(out[-1].split("-")[-1]) == k - 1:
-            out[-1] = f"{out[-1].split('-')[0]}-{k}"
-        else:
-            out.append(str(k))
-    return ", ".join(out)
 
 
 def jaad_check(rows: dict[str, Row], key: str, first: dict[str, Any]) -> None:
@@ -1181,12 +1027,7 @@ def jaad_intention_table(sets: dict[str, dict[str, Row]]) -> list[str]:
     rows = [r for r in sets.get(pooled, {}).values() if r.status == "ok" and "intention_auc" in r.result]
     if not rows:
         return []
-    out = ["", "The intention as a binary decision from the last step's P(crossing) against `label`, pooled "
-           "(`bboxpred evaluate`'s `intention_*`, `include/bboxpred/binary_metrics.hpp`: scikit-learn's "
-           "`roc_auc_score`, `average_precision_score`, and at P(crossing) above the model's `crossing_threshold` "
-           "`f1_score` and `balanced_accuracy_score`). A file's threshold was chosen on these same validation "
-           "videos (the one that maximises the balanced accuracy; the test videos are withheld), so its "
-           "balanced accuracy is optimistic; the AUC and AP do not depend on it:", "",
+    out = ["", *report_md.prose("results_report", "jaad_intention_intro"), "",
            "| model | crossing threshold | AUC | AP | F1 | balanced accuracy | intention acc. |",
            "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for row in rows:
@@ -1219,19 +1060,8 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
     if maj["count"] != n:
         raise SystemExit(f"{csv_path}: {maj['count']} samples in the CSV, the evaluations have {n}")
     cards = os.path.relpath(os.path.join(ROOT, "weights", "README.md"), plot_dir)
-    lines = [f"## JAAD, observe {observe} / predict {horizon} ({observe / JAAD_FPS:.2f} s / {horizon / JAAD_FPS:.2f} s "
-             f"at {JAAD_FPS:g} fps), the 2D task", "",
-             f"Validation data `{shown_path(csv_path)}`: **{n} samples** ({maj['crossing']} crossing, "
-             f"{n - maj['crossing']} not, by the `label` column). The JAAD validation videos 0243-0311 of the "
-             "public code's split (`tools/jaad_to_csv.py --input 16 --output 16 --stride 16`; videos 0001-0242 "
-             "train, the public test videos 0312-0346 are withheld from the provided data), which is the split "
-             "the public `test.py` evaluates on. Boxes are (centre x, centre y, w, h) in the pixels of each "
-             "video (1920 x 1080; ten videos 1280 x 720, unscaled, as in the public code); task "
-             "`2D_bounding_box-intention` (docs/metrics.md): ADE / FDE of the box centre in pixels, AIOU / FIOU "
-             "of the 2D boxes, the crossing state per future step (accuracy, and recall / precision with "
-             "crossing as the positive class) and the intention (the last step's state against the sample's "
-             "`label`, 1 when a future frame crosses). The baselines predict boxes only (— in the crossing "
-             "columns).", ""]
+    lines = report_md.prose("results_report", "jaad_intro", observe=observe, horizon=horizon, fps=JAAD_FPS,
+                            csv=shown_path(csv_path), n=n, crossing=maj["crossing"]) + [""]
     lines += ["| model | means | ADE (px) | FDE (px) | AIOU | FIOU | state acc. | recall | precision | intention acc. |",
               "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     notes: list[str] = []
@@ -1266,16 +1096,8 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
             lines.append(f"| Majority class: \"not crossing\" everywhere (from the CSV's labels) | {means} | | | | | "
                          f"{pct1(m['state_accuracy'])} | 0.0 % | — (none predicted) | {pct1(m['intention_accuracy'])} |")
     lines += jaad_intention_table(sets)
-    lines += ["", "\"Pooled\": means over all samples (steps); \"batch 100\": the public `test.py`'s aggregation, the mean "
-              f"of per-batch means over batches of {JAAD_BATCH} samples in file order with the last partial batch "
-              f"dropped (`bboxpred evaluate --batch-mean {JAAD_BATCH}`; {maj['batches']} batches here, "
-              f"{maj['dropped']} samples dropped). The majority-class row is computed by `tools/results_report.py` "
-              "from the CSV's `crossing_true` (state) and `label` (intention) columns; a model whose crossing head "
-              "predicts no crossing scores exactly it. Precision with nothing predicted positive is undefined "
-              "(bboxpred and train.py then report 1, as the public `test_2d` calls sklearn's `precision_score` with "
-              "`zero_division=1`). The PV-LSTM files chose their best epoch on these validation videos' loss (as the "
-              "public code does, and the test videos are withheld), so their figures are not of wholly unseen data; "
-              "the baselines have no parameters to choose.", ""]
+    lines += ["", *report_md.prose("results_report", "jaad_notes", batch=JAAD_BATCH, batches=maj["batches"],
+                                  dropped=maj["dropped"]), ""]
 
     # The verdict, from the numbers.
     pooled = sets.get("jaad_16x16", {})
@@ -1298,13 +1120,13 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
         for b, bname in (("constant-velocity", "constant velocity"), ("zero-velocity", "Zero-Vel")):
             if b not in base:
                 continue
-            w, l, detail = jaad_compare(r, base[b])
-            said = jaad_beats(f"**{name}**" if b == "constant-velocity" else "It", bname, w, l)
+            w, l, detail = compare(r, base[b], 2, " px")
+            said = beats(f"**{name}**" if b == "constant-velocity" else "It", bname, w, l, "box metric")
             same = ""
             if m in batched and b in batched and batched[m].status == "ok" and batched[b].status == "ok":
-                bw, bl, _ = jaad_compare(batched[m].result, batched[b].result)
+                bw, bl, _ = compare(batched[m].result, batched[b].result, 2, " px")
                 same = (" (the same with the per-batch means)" if bw == w else
-                        f" (with the per-batch means: {jaad_beats('it', bname, bw, bl).removeprefix('it ')})")
+                        f" (with the per-batch means: {beats('it', bname, bw, bl, 'box metric').removeprefix('it ')})")
             verdict_lines.append(f"{said}, pooled{same}: {detail}.")
             if b == "constant-velocity" and "per_step" in r and "per_step" in base[b]:
                 worse = [k + 1 for k, (x, y) in enumerate(zip(r["per_step"]["displacement"],
@@ -1333,18 +1155,14 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
                     f"precision {pct1(r['state_precision'])}.")
     if len(pvs) > 1:
         a, b = pooled[pvs[0]], pooled[pvs[1]]
-        w, l, detail = jaad_compare(b.result, a.result)
-        verdict_lines.append(f"Between the recipes: {jaad_beats(jaad_label(b), jaad_label(a), w, l)} ({detail}).")
+        w, l, detail = compare(b.result, a.result, 2, " px")
+        verdict_lines.append(f"Between the recipes: {beats(jaad_label(b), jaad_label(a), w, l, 'box metric')} ({detail}).")
     if pvs:
         verdict_lines.append("One training run (seed 0) per recipe and no confidence intervals.")
     lines += [" ".join(verdict_lines), ""]
 
-    lines += ["The 2D paper, " + PAPER_2D + ", reports its JAAD results in a table that was not available here "
-              "(the search tools found only its abstract), so no published number is quoted beside ours. The "
-              f"setting evaluated here is the public code's: observe {observe} / predict {horizon} frames at "
-              f"{JAAD_FPS:g} fps (JAAD's 29.97), stride 16, the validation videos 0243-0311, and the public "
-              "`test.py`'s per-batch means are the \"batch 100\" rows; whether the paper's table uses exactly this "
-              "setting could not be checked.", ""]
+    lines += report_md.prose("results_report", "jaad_paper", paper=PAPER_2D, observe=observe, horizon=horizon,
+                             fps=JAAD_FPS) + [""]
     weights = [(jaad_label(r), p) for r in pooled.values() if r.status == "ok" and (p := weights_of(r))]
     if weights:
         described = []
@@ -1354,10 +1172,8 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
                              f"{trained_on(p)}batch {t.get('batch_size')}, {t.get('epochs')} epochs, best "
                              f"{t.get('best_epoch')} by {t.get('monitor', 'val_loss')}, stopped by "
                              f"`{t.get('stop_reason')}`; sha256 `{sha256(p)[:16]}…`)")
-        lines += ["Weights: " + "; ".join(described) + f"; the shipped files' cards are in [weights/README.md]({cards}), "
-                  "the other recipes' training commands in tools/README.md. The figures of a "
-                  "PV-LSTM file's pooled row agree with train.py's own validation of it (its `training` metadata, "
-                  f"best epoch) to a relative {JAAD_AGREEMENT:g} (`tools/results_report.py` checks).", ""]
+        lines += report_md.prose("results_report", "jaad_weights", described="; ".join(described), cards=cards,
+                                 agreement=JAAD_AGREEMENT) + [""]
     for note in notes:
         lines.append(f"- Note: {note}")
     if notes:
@@ -1374,26 +1190,22 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
     return lines
 
 
-def splice_jaad(md: str, sets: dict[str, dict[str, Row]], command: str, started: str, revision: str) -> list[str]:
-    """The existing report with only its JAAD block replaced (inserted before the
-    paper's section when it has none): for a run that evaluated JAAD alone."""
-    with open(md) as f:
-        text = f.read().rstrip("\n").split("\n")
-    section = jaad_section({k: v for k, v in sets.items() if k in JAAD_SETS}, os.path.dirname(os.path.abspath(md)))
-    if not section:
-        raise SystemExit("--splice-jaad: the manifest has no evaluated jaad_16x16 set")
-    block = [JAAD_BEGIN, *section[:1], "", f"This section was generated by `{shown_command(command)}` on {started} "
-             f"(revision {revision}), which evaluated the JAAD validation set only; the other sections are of the "
-             "run the header names.", *section[1:], JAAD_END]
-    if JAAD_BEGIN in text and JAAD_END in text:
-        i, j = text.index(JAAD_BEGIN), text.index(JAAD_END)
-        return text[:i] + block + text[j + 1:]
-    at = next((i for i, line in enumerate(text) if line.startswith("## The paper's numbers")), len(text))
-    return text[:at] + block + [""] + text[at:]
+def generated_note(command: str, started: str, revision: str, what: str, others: str = "the other sections are") -> str:
+    return (f"This section was generated by `{shown_command(command)}` on {started} (revision {revision}), which "
+            f"evaluated {what} only; {others} of the run the header names.")
+
+
+def splice_section(md: str, section: list[str], begin: str, end: str, note: str) -> list[str]:
+    """The existing report with only the block between begin and end replaced by section
+    (its heading, then note), inserted before the paper's section when it has none: for a
+    run that evaluated that section's sets alone."""
+    text = read_lines(md)
+    return replace_block(text, [begin, *section[:1], "", note, *section[1:], end], begin, end,
+                         first_line(text, "## The paper's numbers"))
 
 
 # --- Calibrated uncertainty (metadata `uncertainty`, tools/calibrate_uncertainty.py) ---
-# The targets are calibrate_uncertainty's (UNC_BAND1, UNC_BAND2): per future step, the
+# The targets are calibrate_uncertainty's (band1(), band2()): per future step, the
 # share of true coordinates within +-1 sigma in BAND1 and within +-2 sigma at least BAND2.
 UNC_BEGIN, UNC_END = "<!-- uncertainty:begin -->", "<!-- uncertainty:end -->"
 # The Results block results_report writes at the end of docs/uncertainty.md (--uncertainty-doc).
@@ -1403,6 +1215,16 @@ LAPLACE_WITHIN = {1: 1 - math.exp(-math.sqrt(2)), 2: 1 - math.exp(-2 * math.sqrt
 UNC_EVERY_STEP = 16  # horizons up to this long are tabulated step by step, longer ones at unc_steps()
 
 
+def band1() -> list[float]:
+    """The share of true coordinates within +-1 sigma a step must hold (targets.toml)."""
+    return report_md.targets("uncertainty")["band1"]
+
+
+def band2() -> float:
+    """The share within +-2 sigma a step must at least hold (targets.toml)."""
+    return report_md.targets("uncertainty")["band2"]
+
+
 def uncertainty_meta(path: str) -> dict[str, Any] | None:
     """A weights file's parsed `uncertainty` metadata, or None without one."""
     raw = read_header(path)[1].get("uncertainty")
@@ -1410,7 +1232,7 @@ def uncertainty_meta(path: str) -> dict[str, Any] | None:
 
 
 def in_bands(s1: float, s2: float) -> bool:
-    return UNC_BAND1[0] <= s1 <= UNC_BAND1[1] and s2 >= UNC_BAND2
+    return band1()[0] <= s1 <= band1()[1] and s2 >= band2()
 
 
 def band_misses(s1: list[float], s2: list[float]) -> list[int]:
@@ -1426,15 +1248,6 @@ def unc_steps(horizon: int) -> list[int]:
     return steps if steps[-1] == horizon else [*steps, horizon]
 
 
-def span(values: list[float], digits: int = 3) -> str:
-    return f"{min(values):.{digits}f}–{max(values):.{digits}f}"
-
-
-def sig(v: float) -> str:
-    """A standard deviation, 4 significant digits."""
-    return f"{v:.4g}"
-
-
 def unc_units(path: str) -> str:
     return "px" if read_header(path)[1].get("task", "").startswith("2D_") else "m"
 
@@ -1446,8 +1259,13 @@ def distribution_text(name: str) -> str:
     return f"the standard deviation of a `{name}` distribution of the residual"
 
 
+def dists_text(dists: list[str], other: str = "the standard deviation of the distribution each file names") -> str:
+    """distribution_text of the files' one distribution, or `other` when they differ."""
+    return distribution_text(dists[0]) if len(dists) == 1 else other
+
+
 def bands_text() -> str:
-    return f"±1σ in {UNC_BAND1[0]:.2f}–{UNC_BAND1[1]:.2f}, ±2σ ≥ {UNC_BAND2:.2f}"
+    return f"±1σ in {band1()[0]:.2f}–{band1()[1]:.2f}, ±2σ ≥ {band2():.2f}"
 
 
 def bands_verdict(s1: list[float], s2: list[float]) -> str:
@@ -1569,8 +1387,8 @@ def uncertainty_plot(entries: list[tuple[str, dict[str, Any], Row | None]], path
         s1, s2, wa, wc = cv_figures(u)
         x = list(range(1, len(s1) + 1))
         ax_c, ax_w = axes[0][i], axes[1][i]
-        ax_c.axhspan(UNC_BAND1[0], UNC_BAND1[1], color="C0", alpha=0.10, label=f"±1σ band {UNC_BAND1[0]}–{UNC_BAND1[1]}")
-        ax_c.axhline(UNC_BAND2, color="C1", ls=":", label=f"±2σ target ≥ {UNC_BAND2}")
+        ax_c.axhspan(band1()[0], band1()[1], color="C0", alpha=0.10, label=f"±1σ band {band1()[0]}–{band1()[1]}")
+        ax_c.axhline(band2(), color="C1", ls=":", label=f"±2σ target ≥ {band2()}")
         if u.get("distribution") == "laplace":
             for k in (1, 2):
                 ax_c.axhline(LAPLACE_WITHIN[k], color="grey", ls="-.", lw=0.8,
@@ -1629,14 +1447,9 @@ def uncertainty_doc_block(sets: dict[str, dict[str, Row]], doc: str, md: str, co
     cards = os.path.relpath(os.path.join(ROOT, "weights", "README.md"), doc_dir)
     dists = sorted({u.get("distribution", "?") for _, u, _ in entries})
     lines = [UNC_DOC_BEGIN, "## Results", "",
-             f"Generated by `{shown_command(command)}` on {started} (revision {revision}) with the section "
-             f"\"Calibrated uncertainty of the shipped models\" of [docs/results.md]({results}), which has the per-step "
-             f"tables and plot; each file's card in [weights/README.md]({cards}) has its cross-validated table. σ is "
-             + (distribution_text(dists[0]) if len(dists) == 1 else "the standard deviation of the distribution each "
-                "file names") + f". Targets per future step: {bands_text()}; sharper than a constant per-step σ "
-             "fitted by the same rule (b = 0) at equal coverage. \"Cross-validated\" is the calibration's measurement "
-             "on the CSV σ was fitted on (folds of its pedestrians, each row's σ from a fit on the others); \"test\" "
-             "is `bboxpred evaluate` of the file on a set neither the network nor σ was fitted on.", ""]
+             *report_md.prose("results_report", "unc_doc_intro", command=shown_command(command), started=started,
+                              revision=revision, results=results, cards=cards, dist=dists_text(dists),
+                              bands=bands_text()), ""]
     for w, u, row in entries:
         s1, s2, wa, wc = cv_figures(u)
         name = os.path.basename(w).removesuffix(".safetensors")
@@ -1656,14 +1469,7 @@ def uncertainty_doc_block(sets: dict[str, dict[str, Row]], doc: str, md: str, co
 
 def splice_doc(doc: str, block: list[str]) -> None:
     """Writes block into doc between its markers, or at its end when it has none."""
-    with open(doc) as f:
-        text = f.read().rstrip("\n").split("\n")
-    if UNC_DOC_BEGIN in text and UNC_DOC_END in text:
-        i, j = text.index(UNC_DOC_BEGIN), text.index(UNC_DOC_END)
-        text = text[:i] + block + text[j + 1:]
-    else:
-        text = text + [""] + block
-    write_lines_atomic(doc, text)
+    write_lines_atomic(doc, replace_block(read_lines(doc), block, UNC_DOC_BEGIN, UNC_DOC_END))
 
 
 def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str,
@@ -1678,22 +1484,8 @@ def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str,
     lines = ["## Calibrated uncertainty of the shipped models", ""]
     doc = os.path.relpath(os.path.join(ROOT, "docs", "uncertainty.md"), plot_dir)
     dists = sorted({u.get("distribution", "?") for _, u, _ in entries})
-    lines += ["Each shipped file carries a per-track standard deviation (metadata `uncertainty`, fitted by "
-              f"`tools/calibrate_uncertainty.py`; [docs/uncertainty.md]({doc})): σ = a + b · observed speed per "
-              "future step and box coordinate, "
-              + (distribution_text(dists[0]) if len(dists) == 1 else "of the distribution each file names")
-              + f". Targets, per future step and on data the fit did not use: {bands_text()} (the share of true "
-              "coordinates within ±1σ / ±2σ of the prediction), and sharper than a constant per-step σ at equal "
-              "coverage: a smaller mean σ than the constant σ that the same rule fits with b = 0 (same quantile "
-              "level, so about the same coverage). Each file is measured twice where it can be:", "",
-              "- **validation, cross-validated**: the file's `coverage` metadata, the calibration's own measurement: "
-              "a k-fold cross-validation over the pedestrians of the CSV σ was fitted on (every row's σ comes from "
-              "the fit on the other folds' pedestrians), so out of sample for σ, within the same scenes;",
-              "- **test**: `bboxpred evaluate --json --per-step` with the stored σ on the set the sections above "
-              "evaluate the file on, held out when neither the network nor σ was fitted on it (each row says).", "",
-              "Shares are over every box coordinate (centre and size) of every sample; mean σ is over the samples "
-              "and coordinates, in the boxes' units; the NLLs are the mean negative log-likelihoods of the residuals "
-              "under a Gaussian and a Laplace of standard deviation σ (lower is better).", ""]
+    lines += report_md.prose("results_report", "unc_intro", doc=doc, bands=bands_text(),
+                             dist=dists_text(dists, "of the distribution each file names")) + [""]
     lines += ["| weights | σ fitted on | measured on | ±1σ per step | ±2σ per step | mean σ | affine / constant σ | "
               "Gaussian NLL | Laplace NLL | bands at every step | sharper than constant |",
               "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
@@ -1729,12 +1521,7 @@ def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str,
     if entries:
         plot_name = "results_uncertainty_per_step.png"
         uncertainty_plot(entries, os.path.join(plot_dir, plot_name))
-        lines += [f"![coverage and width of σ per future step, shipped models]({plot_name})", "",
-                  "Top: the share of true coordinates within ±1σ and ±2σ per future step, cross-validated on the "
-                  "validation CSV (solid) and measured by `bboxpred evaluate` (dashed; in-sample for the JAAD file), "
-                  "with the ±1σ band (shaded), the ±2σ target (dotted) and what a Laplace would give (dash-dotted). "
-                  "Bottom: the cross-validated mean σ of the affine model over that of the constant per-step σ, per "
-                  "step (below 1: sharper).", ""]
+        lines += report_md.prose("results_report", "unc_plot", name=plot_name) + [""]
     commands = [shown_command(row.command) for _, _, row in entries if row is not None and row.command]
     if commands:
         lines += ["Commands:", "", "```sh", *commands, "```", ""]
@@ -1800,25 +1587,6 @@ def uncertainty_model(w: str, u: dict[str, Any], row: Row | None) -> list[str]:
     return lines
 
 
-def splice_uncertainty(md: str, sets: dict[str, dict[str, Row]], command: str, started: str,
-                       revision: str) -> list[str]:
-    """The existing report with only its uncertainty block replaced (inserted before the
-    paper's section when it has none): for a run that evaluated the shipped models alone."""
-    with open(md) as f:
-        text = f.read().rstrip("\n").split("\n")
-    section = uncertainty_section(sets, os.path.dirname(os.path.abspath(md)))
-    if not section:
-        raise SystemExit("--splice-uncertainty: no shipped weights file")
-    block = [UNC_BEGIN, *section[:1], "", f"This section was generated by `{shown_command(command)}` on {started} "
-             f"(revision {revision}), which evaluated the shipped models' uncertainty only; the other sections are of "
-             "the run the header names.", *section[1:], UNC_END]
-    if UNC_BEGIN in text and UNC_END in text:
-        i, j = text.index(UNC_BEGIN), text.index(UNC_END)
-        return text[:i] + block + text[j + 1:]
-    at = next((i for i, line in enumerate(text) if line.startswith("## The paper's numbers")), len(text))
-    return text[:at] + block + [""] + text[at:]
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--manifest", required=True, help="manifest.tsv written by scripts/results.sh")
@@ -1848,10 +1616,19 @@ def main(argv: list[str] | None = None) -> int:
     sets = read_manifest(a.manifest)
     if a.splice_loso + a.splice_jaad + a.splice_uncertainty > 1:
         p.error("--splice-loso, --splice-jaad and --splice-uncertainty replace one section each")
+    plot_dir = os.path.dirname(os.path.abspath(a.md))
     if a.splice_uncertainty:
-        lines = splice_uncertainty(a.md, sets, a.command, a.started, a.revision)
+        section = uncertainty_section(sets, plot_dir)
+        if not section:
+            raise SystemExit("--splice-uncertainty: no shipped weights file")
+        lines = splice_section(a.md, section, UNC_BEGIN, UNC_END, generated_note(
+            a.command, a.started, a.revision, "the shipped models' uncertainty"))
     elif a.splice_jaad:
-        lines = splice_jaad(a.md, sets, a.command, a.started, a.revision)
+        section = jaad_section({k: v for k, v in sets.items() if k in JAAD_SETS}, plot_dir)
+        if not section:
+            raise SystemExit("--splice-jaad: the manifest has no evaluated jaad_16x16 set")
+        lines = splice_section(a.md, section, JAAD_BEGIN, JAAD_END, generated_note(
+            a.command, a.started, a.revision, "the JAAD validation set"))
     elif a.splice_loso:
         lines = splice_loso(a.md, sets, a.command, a.started, a.revision, a.shipped_ethucy, a.previous_ethucy)
     else:
