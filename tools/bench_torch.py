@@ -440,23 +440,18 @@ def run(data: str, threads: int, quick: bool, pattern: str | None,
         obs = torch.from_numpy(tracks[inputs_name(s)][:case.batch * s.observe].reshape(
             case.batch, s.observe, s.box_dim)).to(dtypes[case.dtype]).contiguous()
 
-        if s.crossing:
-            o2d = options_2d(metas[key])
+        # What PVLSTM::predict does; the 2D shape runs the public 2D forward: hardtanh
+        # velocities fed back, the crossing decoder, x and y clamped to the image after
+        # the unclamped sum.
+        opts = options_2d(metas[key]) if s.crossing else {"decoder": "last_velocity", "hardtanh_limit": None,
+                                                          "image_size": pvlstm_torch.IMAGE_SIZE}
 
-            # The public 2D forward: hardtanh velocities fed back, the crossing decoder,
-            # x and y clamped to the image after the unclamped sum.
-            def predict() -> Any:
-                with torch.inference_mode():
-                    speed, pos = pvlstm_torch.boxes_to_inputs(obs)
-                    vel, probs = model(speed, pos, s.horizon, o2d["decoder"], crossing=True,
-                                       hardtanh_limit=o2d["hardtanh_limit"])
-                    return pvlstm_torch.speed2pos(vel, obs[:, -1], True, o2d["image_size"]), probs
-        else:
-            def predict() -> Any:
-                with torch.inference_mode():
-                    speed, pos = pvlstm_torch.boxes_to_inputs(obs)
-                    vel, attrs = model(speed, pos, s.horizon, "last_velocity", s.attribute)
-                    return pvlstm_torch.speed2pos(vel, obs[:, -1], clamp=True), attrs
+        def predict() -> Any:
+            with torch.inference_mode():
+                speed, pos = pvlstm_torch.boxes_to_inputs(obs)
+                vel, probs = model(speed, pos, s.horizon, opts["decoder"], s.attribute, s.crossing,
+                                   opts["hardtanh_limit"])
+                return pvlstm_torch.speed2pos(vel, obs[:, -1], True, opts["image_size"]), probs
 
         # The timed call's own output, at this batch size: BLAS kernels differ by size,
         # and dynamic quantization's input scales by batch.

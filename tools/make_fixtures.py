@@ -192,18 +192,24 @@ def full_2d() -> list[Fixture]:
 
 
 def selftest_seed(fx: Fixture, state: dict[str, torch.Tensor], tries: int = 64) -> int:
-    """The first self-test seed from fx.seed on whose tracks the clamp matters:
-    random weights drift the edge tracks inward as often as outward, so a fixed
-    seed would leave the clamp untested in many files."""
+    """The first self-test seed from fx.seed whose unclamped predictions reach the clamp
+    (3D: x or y beyond +-CLAMP_LIMIT; 2D: outside the image): random weights drift the
+    edge tracks inward as often as outward, so a fixed seed would leave the clamp untested
+    in many files. For a clamp-free fixture, it makes leaving the clamp out visible."""
     stored = {k: safetensors_io.round_trip(v, fx.dtype) for k, v in state.items()}
-    model = pvlstm_torch.model_from_tensors(stored, torch.float64, fx.attribute)
+    model = pvlstm_torch.model_from_tensors(stored, torch.float64, fx.attribute, crossing=fx.two_d)
     for seed in range(fx.seed, fx.seed + tries):
-        observed = export_weights.synthetic_tracks(SELFTEST_COUNT, fx.observe, seed)
-        # The unclamped boxes tell both whether a clamp would bite and, for a
-        # clamp-free fixture, whether leaving it out is visible.
-        boxes, _ = pvlstm_torch.predict_boxes(model, observed, fx.predict, fx.decoder, False, clamp=False)
-        if (boxes[..., :2].abs() > pvlstm_torch.CLAMP_LIMIT).any():
-            return seed
+        if fx.two_d:
+            observed = export_weights.synthetic_tracks_2d(SELFTEST_COUNT, fx.observe, seed,
+                                                          speed_scale=fx.selftest_speed)
+            boxes, _ = pvlstm_torch.predict_2d(model, observed, fx.predict, fx.decoder, False, fx.hardtanh_limit)
+            if image_limits_reached(boxes):
+                return seed
+        else:
+            observed = export_weights.synthetic_tracks(SELFTEST_COUNT, fx.observe, seed)
+            boxes, _ = pvlstm_torch.predict_boxes(model, observed, fx.predict, fx.decoder, False, clamp=False)
+            if (boxes[..., :2].abs() > pvlstm_torch.CLAMP_LIMIT).any():
+                return seed
     return fx.seed
 
 
@@ -232,19 +238,6 @@ def image_limits_reached(boxes: torch.Tensor) -> bool:
     return bool(((x < 0) | (x > w) | (y < 0) | (y > h)).any())
 
 
-def selftest_seed_2d(fx: Fixture, state: dict[str, torch.Tensor], tries: int = 64) -> int:
-    """The first self-test seed from fx.seed whose unclamped predictions leave the image."""
-    stored = {k: safetensors_io.round_trip(v, fx.dtype) for k, v in state.items()}
-    model = pvlstm_torch.model_from_tensors(stored, torch.float64, crossing=True)
-    for seed in range(fx.seed, fx.seed + tries):
-        observed = export_weights.synthetic_tracks_2d(SELFTEST_COUNT, fx.observe, seed,
-                                                      speed_scale=fx.selftest_speed)
-        boxes, _ = pvlstm_torch.predict_2d(model, observed, fx.predict, fx.decoder, False, fx.hardtanh_limit)
-        if image_limits_reached(boxes):
-            return seed
-    return fx.seed
-
-
 def hardtanh_hits(path: str) -> int:
     """Predicted velocity components at exactly +-L on the file's self-test (the
     hardtanh saturated; a raw value of exactly L is not expected otherwise)."""
@@ -259,27 +252,7 @@ def hardtanh_hits(path: str) -> int:
     return int((vel.abs() == limit).sum())
 
 
-def write_2d(fx: Fixture, directory: str) -> dict[str, str]:
-    state = state_2d(fx)
-    path = os.path.join(directory, fx.name)
-    if fx.plain:
-        safetensors_io.save_file(state, path)  # what save_file(net.state_dict()) writes: no metadata
-        return {}
-    test_seed = selftest_seed_2d(fx, state)
-    source = (f"random weights: PyTorch default initialisation of the PV-LSTM module (box size 4) after "
-              f"torch.manual_seed({fx.seed}), torch {torch.__version__}, then {fx.init} "
-              f"(tools/make_fixtures.py); self-test seed {test_seed}, track speed x{fx.selftest_speed:g}")
-    return export_weights.export(
-        state, path, fx.task, fx.observe, fx.predict, decoder=fx.decoder, clamp=fx.clamp, dtype=fx.dtype,
-        selftest_count=SELFTEST_COUNT, seed=test_seed, hardtanh_limit=fx.hardtanh_limit,
-        selftest_speed=fx.selftest_speed,
-        extra_metadata={"producer": "bboxpred tools/make_fixtures.py", "source": source,
-                        "training": "none (test fixture)"})
-
-
-def write(fx: Fixture, directory: str) -> dict[str, str]:
-    if fx.two_d:
-        return write_2d(fx, directory)
+def state_3d(fx: Fixture) -> dict[str, torch.Tensor]:
     torch.manual_seed(fx.seed)
     state = pvlstm_torch.PVLSTM(fx.hidden, plstm=fx.plstm).state_dict()
     drop: tuple[str, ...] = ()
@@ -287,13 +260,27 @@ def write(fx: Fixture, directory: str) -> dict[str, str]:
         drop += UNUSED
     if fx.tensors == "minimal" and not fx.attribute:
         drop += ATTRIBUTE
-    state = {k: v for k, v in state.items() if not k.startswith(drop)}
+    return {k: v for k, v in state.items() if not k.startswith(drop)}
+
+
+def write(fx: Fixture, directory: str) -> dict[str, str]:
+    state = state_2d(fx) if fx.two_d else state_3d(fx)
+    path = os.path.join(directory, fx.name)
+    if fx.plain:
+        safetensors_io.save_file(state, path)  # what save_file(net.state_dict()) writes: no metadata
+        return {}
     test_seed = selftest_seed(fx, state)
-    source = (f"random weights: PyTorch default initialisation of the PV-LSTM module after "
-              f"torch.manual_seed({fx.seed}), torch {torch.__version__}; self-test seed {test_seed}")
+    if fx.two_d:
+        source = (f"random weights: PyTorch default initialisation of the PV-LSTM module (box size 4) after "
+                  f"torch.manual_seed({fx.seed}), torch {torch.__version__}, then {fx.init} "
+                  f"(tools/make_fixtures.py); self-test seed {test_seed}, track speed x{fx.selftest_speed:g}")
+    else:
+        source = (f"random weights: PyTorch default initialisation of the PV-LSTM module after "
+                  f"torch.manual_seed({fx.seed}), torch {torch.__version__}; self-test seed {test_seed}")
     return export_weights.export(
-        state, os.path.join(directory, fx.name), fx.task, fx.observe, fx.predict, decoder=fx.decoder,
-        clamp=fx.clamp, dtype=fx.dtype, selftest_count=SELFTEST_COUNT, seed=test_seed, input_frame=fx.input_frame,
+        state, path, fx.task, fx.observe, fx.predict, decoder=fx.decoder, clamp=fx.clamp, dtype=fx.dtype,
+        selftest_count=SELFTEST_COUNT, seed=test_seed, input_frame=fx.input_frame,
+        hardtanh_limit=fx.hardtanh_limit if fx.two_d else None, selftest_speed=fx.selftest_speed,
         extra_metadata={"producer": "bboxpred tools/make_fixtures.py", "source": source,
                         "training": "none (test fixture)"})
 

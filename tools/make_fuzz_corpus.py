@@ -104,59 +104,6 @@ def tracks_2d(rng: np.random.Generator, n: int, observe: int, image: tuple[float
     return np.round(out * 4096) / 4096
 
 
-def model_file_2d(rng: np.random.Generator, *, h: int = 3, pos_encoder: bool = True, decoder: str = "feedback",
-                  clamp: str = "reference", dtype: str = "F32", observe: int = 3, predict: int = 2,
-                  metadata: str = "full", test: str = "good", count: int = 3, hardtanh: float = 100.0,
-                  image: tuple[float, float] = (1920, 1080), near_edge: bool = True, attribute_head: bool = False,
-                  extra: dict[str, str] | None = None, edit=None) -> bytes:
-    """A 2D (JAAD) weights file. metadata: full, none (a plain save_file). test: none,
-    good, wrong (boxes off), or a garbage kind. edit(tensors) may change the tensors
-    after the self-test is made."""
-    t = tensors_for(rng, h, pos_encoder, attribute_head, crossing=True, box=4)
-    t["fc_speed.weight"] = t["fc_speed.weight"] * 8  # velocities of pixels, some beyond small limits
-    stored = {k: safetensors_io.round_trip(v, dtype) for k, v in t.items()}
-    meta: dict[str, str] | None = None
-    if metadata != "none":
-        meta = {"format": "bboxpred-pvlstm/1", "task": TASK_2D, "box_dim": "4", "hidden_size": str(h),
-                "observe": str(observe), "predict": str(predict), "decoder": decoder, "clamp": clamp,
-                "hardtanh_limit": repr(hardtanh), "image_size": f"{image[0]:g}x{image[1]:g}",
-                "producer": "tools/make_fuzz_corpus.py"}
-    if meta is not None and test != "none":
-        obs = tracks_2d(rng, count, observe, image, near_edge)
-        as_f32 = {k: v.astype(np.float32) for k, v in stored.items()}
-        st = export_weights.selftest_2d(stored, as_f32, obs, predict, decoder, clamp == "reference", hardtanh, image)
-        text = None
-        if test == "wrong":
-            st["predicted"] = (np.asarray(st["predicted"]) + 0.25).tolist()
-        elif test == "crossing-wrong":
-            st["crossing"] = (np.asarray(st["crossing"]) * 0.9).tolist()
-        elif test == "no-crossing":
-            st.pop("crossing")
-            st.pop("f32_crossing_error")
-        elif test == "attributes":
-            st["attributes"] = np.full((count, predict, 3), 1 / 3).tolist()
-            st["f32_attr_error"] = 1e-7
-            st.pop("crossing")
-        elif test == "crossing-three":
-            st["crossing"] = [[p + [0.0] for p in tr] for tr in st["crossing"]]
-        elif test == "crossing-short":
-            st["crossing"] = [tr[:-1] for tr in st["crossing"]]
-        elif test == "six-wide":
-            st["observed"] = [[b + [1.0, 1.0] for b in tr] for tr in st["observed"]]
-        elif test == "crossing-error-string":
-            st["f32_crossing_error"] = "tiny"
-        elif test == "crossing-nan":
-            text = json.dumps(st, separators=(",", ":")).replace(str(st["crossing"][0][0][0]), "NaN", 1)
-        if text is None:
-            text = json.dumps(st, separators=(",", ":"))
-        meta["selftest"] = text
-    if meta is not None and extra:
-        meta.update(extra)
-    if edit is not None:
-        edit(stored)
-    return safetensors_io.serialize(stored, meta, dtype=dtype)
-
-
 def tracks(rng: np.random.Generator, n: int, observe: int, near_clamp: bool = False) -> np.ndarray:
     """[n, observe, 6] walking pedestrians, multiples of 2^-12 (exact in float32)."""
     out = np.empty((n, observe, BOX))
@@ -173,16 +120,24 @@ def tracks(rng: np.random.Generator, n: int, observe: int, near_clamp: bool = Fa
 
 
 def model_file(rng: np.random.Generator, *, h: int = 3, task: str = "3D_bounding_box", pos_encoder: bool = True,
-               decoder: str = "last_velocity", clamp: str = "reference", dtype: str = "F32", observe: int = 3,
-               predict: int = 2, metadata: str = "full", test: str = "good", count: int = 2,
+               decoder: str | None = None, clamp: str = "reference", dtype: str = "F32", observe: int = 3,
+               predict: int = 2, metadata: str = "full", test: str = "good", count: int | None = None,
                attribute_head: bool | None = None, crossing: bool = False, near_clamp: bool = False,
-               extra: dict[str, str] | None = None) -> bytes:
-    """A weights file. metadata: full, none (a plain save_file), task-only.
-    test: none, good, wrong (predicted values off), or a garbage kind (see below)."""
+               hardtanh: float = 100.0, image: tuple[float, float] = (1920, 1080), near_edge: bool = True,
+               extra: dict[str, str] | None = None, edit=None) -> bytes:
+    """A weights file; task TASK_2D: boxes of 4 in pixels, the crossing head, fc_speed x 8
+    (velocities of pixels, some beyond small limits), decoder feedback and 3 self-test
+    tracks by default. metadata: full, none (a plain save_file), task-only. test: none,
+    good, or a garbage kind of garble(). edit(tensors) may change the tensors after the
+    self-test is made."""
+    two_d = task == TASK_2D
     attribute = task == TASKS[1]
-    if attribute_head is None:
-        attribute_head = attribute
-    t = tensors_for(rng, h, pos_encoder, attribute_head, crossing)
+    decoder = decoder or ("feedback" if two_d else "last_velocity")
+    count = count or (3 if two_d else 2)
+    t = tensors_for(rng, h, pos_encoder, attribute if attribute_head is None else attribute_head, crossing or two_d,
+                    box=4 if two_d else BOX)
+    if two_d:
+        t["fc_speed.weight"] = t["fc_speed.weight"] * 8
     stored = {k: safetensors_io.round_trip(v, dtype) for k, v in t.items()}
     meta: dict[str, str] | None
     if metadata == "none":
@@ -190,52 +145,85 @@ def model_file(rng: np.random.Generator, *, h: int = 3, task: str = "3D_bounding
     elif metadata == "task-only":
         meta = {"task": task}
     else:
-        meta = {"format": "bboxpred-pvlstm/1", "task": task, "box_dim": str(BOX), "hidden_size": str(h),
+        meta = {"format": "bboxpred-pvlstm/1", "task": task, "box_dim": str(4 if two_d else BOX), "hidden_size": str(h),
                 "observe": str(observe), "predict": str(predict), "decoder": decoder, "clamp": clamp,
                 "producer": "tools/make_fuzz_corpus.py"}
+        if two_d:
+            meta.update({"hardtanh_limit": repr(hardtanh), "image_size": f"{image[0]:g}x{image[1]:g}"})
     if meta is not None and test != "none":
-        obs = tracks(rng, count, observe, near_clamp)
         as_f32 = {k: v.astype(np.float32) for k, v in stored.items()}
-        st = export_weights.selftest(stored, as_f32, obs, predict, decoder, attribute, clamp == "reference")
-        text = None
-        if test == "wrong":
-            st["predicted"] = (np.asarray(st["predicted"]) + 0.25).tolist()
-        elif test == "attributes-on-box-task":  # attributes although the task has none
-            a = np.full((count, predict, 3), 1 / 3)
-            st["attributes"] = a.tolist()
-            st["f32_attr_error"] = 1e-7
-        elif test == "no-attributes":
-            st.pop("attributes", None)
-            st.pop("f32_attr_error", None)
-        elif test == "f32-error-string":
-            st["f32_error"] = "tiny"
-        elif test == "f32-error-null":
-            st["f32_error"] = None
-        elif test == "short-observed":
-            st["observed"] = [[row[0]] for row in st["observed"]]
-        elif test == "ragged":
-            st["predicted"][0] = st["predicted"][0][:-1] or [[0.0] * 6, [0.0] * 6]
-        elif test == "count-mismatch":
-            st["predicted"] = st["predicted"][:1] + st["predicted"]
-        elif test == "five-wide":
-            st["observed"] = [[b[:5] for b in tr] for tr in st["observed"]]
-        elif test == "strings":
-            st["observed"][0][0][0] = "1.0"
-        elif test == "empty-object":
-            st = {}
-        elif test == "not-json":
-            text = "{observed: [[[1,2,3,4,5,6]]]"
-        elif test == "array":
-            text = "[1, 2, 3]"
-        elif test == "huge-numbers":
-            st["predicted"][0][0][0] = 1e308
-            st["f32_error"] = 1e308
-        if text is None:
-            text = json.dumps(st, separators=(",", ":"))
-        meta["selftest"] = text
+        if two_d:
+            obs = tracks_2d(rng, count, observe, image, near_edge)
+            st = export_weights.selftest_2d(stored, as_f32, obs, predict, decoder, clamp == "reference", hardtanh, image)
+        else:
+            obs = tracks(rng, count, observe, near_clamp)
+            st = export_weights.selftest(stored, as_f32, obs, predict, decoder, attribute, clamp == "reference")
+        meta["selftest"] = garble(st, test, count, predict)
     if meta is not None and extra:
         meta.update(extra)
+    if edit is not None:
+        edit(stored)
     return safetensors_io.serialize(stored, meta, dtype=dtype)
+
+
+def model_file_2d(rng: np.random.Generator, **options) -> bytes:
+    return model_file(rng, task=TASK_2D, **options)
+
+
+def garble(st: dict, test: str, count: int, predict: int) -> str:
+    """The self-test text: good, wrong (boxes off), or one of the garbage kinds below."""
+    if test == "wrong":
+        st["predicted"] = (np.asarray(st["predicted"]) + 0.25).tolist()
+    elif test == "attributes-on-box-task":  # attributes although the task has none
+        st["attributes"] = np.full((count, predict, 3), 1 / 3).tolist()
+        st["f32_attr_error"] = 1e-7
+    elif test == "no-attributes":
+        st.pop("attributes", None)
+        st.pop("f32_attr_error", None)
+    elif test == "f32-error-string":
+        st["f32_error"] = "tiny"
+    elif test == "f32-error-null":
+        st["f32_error"] = None
+    elif test == "short-observed":
+        st["observed"] = [[row[0]] for row in st["observed"]]
+    elif test == "ragged":
+        st["predicted"][0] = st["predicted"][0][:-1] or [[0.0] * 6, [0.0] * 6]
+    elif test == "count-mismatch":
+        st["predicted"] = st["predicted"][:1] + st["predicted"]
+    elif test == "five-wide":
+        st["observed"] = [[b[:5] for b in tr] for tr in st["observed"]]
+    elif test == "strings":
+        st["observed"][0][0][0] = "1.0"
+    elif test == "empty-object":
+        st = {}
+    elif test == "not-json":
+        return "{observed: [[[1,2,3,4,5,6]]]"
+    elif test == "array":
+        return "[1, 2, 3]"
+    elif test == "huge-numbers":
+        st["predicted"][0][0][0] = 1e308
+        st["f32_error"] = 1e308
+    # The 2D task's: its crossing probabilities wrong, absent, misshapen or garbled.
+    elif test == "crossing-wrong":
+        st["crossing"] = (np.asarray(st["crossing"]) * 0.9).tolist()
+    elif test == "no-crossing":
+        st.pop("crossing")
+        st.pop("f32_crossing_error")
+    elif test == "attributes":
+        st["attributes"] = np.full((count, predict, 3), 1 / 3).tolist()
+        st["f32_attr_error"] = 1e-7
+        st.pop("crossing")
+    elif test == "crossing-three":
+        st["crossing"] = [[p + [0.0] for p in tr] for tr in st["crossing"]]
+    elif test == "crossing-short":
+        st["crossing"] = [tr[:-1] for tr in st["crossing"]]
+    elif test == "six-wide":
+        st["observed"] = [[b + [1.0, 1.0] for b in tr] for tr in st["observed"]]
+    elif test == "crossing-error-string":
+        st["f32_crossing_error"] = "tiny"
+    elif test == "crossing-nan":
+        return json.dumps(st, separators=(",", ":")).replace(str(st["crossing"][0][0][0]), "NaN", 1)
+    return json.dumps(st, separators=(",", ":"))
 
 
 def option_bytes(task: int = 0, horizon: int = 0, decoder: int = 0, bf16: bool = False, no_verify: bool = False,

@@ -65,38 +65,15 @@ PELVIS_TO_CHEST, PELVIS_TO_NECK, NECK_TO_HEAD, NECK_TO_TOP = 0.19, 0.34, 0.06, 0
 SHOULDER_BELOW_NECK, UPPER_ARM, FOREARM = 0.052, 0.186, 0.146
 
 
-@dataclass
-class Config:
-    fps: float
-    walk_speed: tuple[float, float]
-    accel: float
-    stop_rate: float
-    stand_seconds: tuple[float, float]
-    sit_prob: float
-    sit_seconds: tuple[float, float]
-    sit_transition: float
-    turn_rate: float
-    max_turn_deg_s: float
-    track_seconds: tuple[float, float]
-    height: tuple[float, float]
-    camera_height: tuple[float, float]
-    hfov_deg: float
-    near: float
-    far: float
-    moving_threshold: float
-    start_standing: float
-    start_sitting: float
-
-
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _visible(x: float, z: float, cfg: Config) -> bool:
+def _visible(x: float, z: float, cfg: argparse.Namespace) -> bool:
     return cfg.near < z < cfg.far and abs(x) < z * math.tan(math.radians(cfg.hfov_deg) / 2.0)
 
 
-def simulate(rng: np.random.Generator, cfg: Config) -> dict[str, np.ndarray]:
+def simulate(rng: np.random.Generator, cfg: argparse.Namespace) -> dict[str, np.ndarray]:
     """Ground motion of one pedestrian until it leaves the view or its time is up.
 
     Returns per-frame arrays: x, z (ground position), psi (heading in the x-z plane),
@@ -177,7 +154,7 @@ def _rot(fwd: np.ndarray, up: np.ndarray, angle: np.ndarray, length: float | np.
     return fwd + length * np.sin(angle), up - length * np.cos(angle)
 
 
-def joints_body(track: dict[str, np.ndarray], height: float, phase0: float, cfg: Config) -> np.ndarray:
+def joints_body(track: dict[str, np.ndarray], height: float, phase0: float, cfg: argparse.Namespace) -> np.ndarray:
     """Joint positions [T, J, 3] in the body frame (forward, up, left), feet on the ground."""
     dt = 1.0 / cfg.fps
     v, sit_lin = track["v"], track["sit"]
@@ -268,7 +245,7 @@ class Track:
     attrs: list[str]
 
 
-def make_split(seed: int, split_index: int, scenes: int, peds: int, seq_frames: int, cfg: Config) -> list[Track]:
+def make_split(seed: int, split_index: int, scenes: int, peds: int, seq_frames: int, cfg: argparse.Namespace) -> list[Track]:
     # One stream per split, spawned from --seed: splits never share pedestrians and the
     # tracks do not depend on the window settings.
     rng = np.random.default_rng([seed, split_index])
@@ -367,19 +344,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return a
 
 
-def config_from(a: argparse.Namespace) -> Config:
-    return Config(
-        fps=a.fps, walk_speed=tuple(a.walk_speed), accel=a.accel, stop_rate=a.stop_rate,
-        stand_seconds=tuple(a.stand_seconds), sit_prob=a.sit_prob, sit_seconds=tuple(a.sit_seconds),
-        sit_transition=a.sit_transition, turn_rate=a.turn_rate, max_turn_deg_s=a.max_turn_deg_s,
-        track_seconds=tuple(a.track_seconds), height=tuple(a.height), camera_height=tuple(a.camera_height),
-        hfov_deg=a.hfov_deg, near=a.near, far=a.far, moving_threshold=a.moving_threshold,
-        start_standing=a.start_standing, start_sitting=a.start_sitting)
-
-
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
-    cfg = config_from(a)
+    cfg = a  # the options are the simulation's configuration
     os.makedirs(a.out_dir, exist_ok=True)
     seq_frames = int(round(a.sequence_seconds * a.fps))
     t0 = time.time()
