@@ -26,7 +26,6 @@ Example:
 from __future__ import annotations
 
 import argparse
-import csv
 import ctypes
 import json
 import os
@@ -173,18 +172,13 @@ def reference_name(kind: str, hidden: int, shape: Shape) -> str:
 
 def write_tracks_csv(path: str, observed: Any, future: Any | None) -> None:
     """observed [N, T, 6] (and future [N, horizon, 6]) as the public repository's list
-    cells; written through a temporary name, as box_csv does."""
-    tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(["ID", "bounding_box"] + ([] if future is None else ["future_bounding_box"]))
-        for i, obs in enumerate(observed):
-            # float(): Python reprs, which round-trip the float32 inputs exactly.
-            row = [str(i), str([[float(v) for v in b] for b in obs])]
-            if future is not None:
-                row.append(str([[float(v) for v in b] for b in future[i]]))
-            w.writerow(row)
-    os.replace(tmp, path)
+    cells (float(): Python reprs, which round-trip the float32 inputs exactly)."""
+    def cell(boxes: Any) -> str:
+        return str([[float(v) for v in b] for b in boxes])
+
+    box_csv.write_csv(path, ["ID", "bounding_box"] + ([] if future is None else ["future_bounding_box"]),
+                      ([str(i), cell(obs)] + ([] if future is None else [cell(future[i])])
+                       for i, obs in enumerate(observed)))
 
 
 def make_data(out: str, seed: int, hidden_sizes: tuple[int, ...], process_tracks: int) -> None:

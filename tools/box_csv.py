@@ -80,18 +80,24 @@ def motion_attributes(step_speeds: Sequence[float], threshold: float) -> list[st
     return ["moving" if s > threshold else "standing" for s in per_frame]
 
 
-def write_samples(path: str, samples: Iterable[Sample]) -> int:
-    """Write samples to path (through a temporary name, so readers never see half a file)."""
+def write_csv(path: str, header: Sequence[str], rows: Iterable[Sequence[object]]) -> int:
+    """Rows under a header with minimal quoting and '\\n' line ends, as pandas' to_csv
+    writes them, through a temporary name so that readers never see half a file; returns
+    the number of rows."""
     tmp = f"{path}.tmp{os.getpid()}"
     n = 0
     with open(tmp, "w", newline="") as f:
-        w = csv.writer(f, quoting=csv.QUOTE_MINIMAL, lineterminator="\n")
-        w.writerow(COLUMNS)
-        for s in samples:
-            w.writerow(s.row())
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(header)
+        for row in rows:
+            w.writerow(row)
             n += 1
     os.replace(tmp, path)
     return n
+
+
+def write_samples(path: str, samples: Iterable[Sample]) -> int:
+    return write_csv(path, COLUMNS, (s.row() for s in samples))
 
 
 def _parse_list(cell: str) -> object:

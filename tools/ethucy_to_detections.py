@@ -11,11 +11,11 @@ id. Writes <out-dir>/ethucy_<file stem>_detections.csv per input file.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from box_csv import write_csv  # noqa: E402
 from ethucy_to_csv import SCENE_OF_FILE, read_tracks  # noqa: E402
 
 
@@ -58,12 +58,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"ethucy_to_detections.py: error: {e}", file=sys.stderr)
             return 1
         out = os.path.join(args.out_dir, f"ethucy_{stem}_detections.csv")
-        tmp = out + ".tmp"
-        with open(tmp, "w", newline="") as f:
-            w = csv.writer(f, lineterminator="\n")
-            w.writerow(["timestamp", "id", "frame", "x", "y", "z", "w", "h", "d"])
-            w.writerows(rows)
-        os.replace(tmp, out)
+        write_csv(out, ["timestamp", "id", "frame", "x", "y", "z", "w", "h", "d"], rows)
         print(f"{out}: {len(rows)} detections")
     return 0
 

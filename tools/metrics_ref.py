@@ -31,6 +31,9 @@ import sys
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from box_csv import write_csv as write_rows  # noqa: E402
+
 
 # ---- utils.py, on numpy arrays: is_3D from the box dimension ------------------------
 
@@ -290,23 +293,14 @@ def random_data_2d(rng: np.random.Generator, n: int, horizon: int, observe: int)
 
 def write_csv(path: str, data: dict[str, np.ndarray]) -> None:
     """The public layout: pandas-style str() of nested lists in quoted cells."""
-    n = data["bounding_box"].shape[0]
-    names = ["ID"] + list(data)
+    def cell(k: str, a: np.ndarray) -> str:
+        if k in ("label", "future_label"):
+            return str([[int(v) for v in r] for r in a.astype(int).tolist()])
+        return str([[float(v) for v in r] for r in a.tolist()])
+
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = path + ".tmp"
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(names)
-        for i in range(n):
-            row = [str(i)]
-            for k in data:
-                a = data[k][i]
-                if k in ("label", "future_label"):
-                    row.append(str([[int(v) for v in r] for r in a.astype(int).tolist()]))
-                else:
-                    row.append(str([[float(v) for v in r] for r in a.tolist()]))
-            w.writerow(row)
-    os.replace(tmp, path)
+    write_rows(path, ["ID"] + list(data),
+              ([str(i)] + [cell(k, data[k][i]) for k in data] for i in range(data["bounding_box"].shape[0])))
 
 
 def write_csv_2d(path: str, data: dict[str, np.ndarray]) -> None:
@@ -316,20 +310,14 @@ def write_csv_2d(path: str, data: dict[str, np.ndarray]) -> None:
     names = ["ID", "bounding_box", "future_bounding_box", "scenefolderpath", "filename", "crossing_obs",
              "crossing_true", "label", "predicted_bounding_box", "predicted_crossing"]
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = path + ".tmp"
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(names)
-        for i in range(n):
-            video = f"video_{1 + i // 7:04d}"
-            row = [str(float(1 + i // 3)),
-                   str(data["bounding_box"][i].tolist()), str(data["future_bounding_box"][i].tolist()),
-                   str([video] * observe), str([f"{10 * i + k:05d}.png" for k in range(observe)]),
-                   str(data["crossing_obs"][i].tolist()), str(data["crossing_true"][i].tolist()),
-                   str(float(data["label"][i])),
-                   str(data["predicted_bounding_box"][i].tolist()), str(data["predicted_crossing"][i].tolist())]
-            w.writerow(row)
-    os.replace(tmp, path)
+    def row(i: int) -> list[str]:
+        return [str(float(1 + i // 3)), str(data["bounding_box"][i].tolist()),
+                str(data["future_bounding_box"][i].tolist()), str([f"video_{1 + i // 7:04d}"] * observe),
+                str([f"{10 * i + k:05d}.png" for k in range(observe)]), str(data["crossing_obs"][i].tolist()),
+                str(data["crossing_true"][i].tolist()), str(float(data["label"][i])),
+                str(data["predicted_bounding_box"][i].tolist()), str(data["predicted_crossing"][i].tolist())]
+
+    write_rows(path, names, (row(i) for i in range(n)))
 
 
 def main(argv: list[str]) -> int:

@@ -29,6 +29,9 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 from scipy.spatial.transform import Rotation
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from box_csv import write_csv  # noqa: E402
+
 HEADER = ["kind", "vertical_axis",
           "ax", "ay", "az", "aw", "ah", "ad", "ayaw",
           "bx", "by", "bz", "bw", "bh", "bd", "byaw",
@@ -173,12 +176,7 @@ def main(argv: list[str]) -> int:
         w.writerows(rows)
         return 0
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    tmp = args.out + ".tmp"
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(HEADER)
-        w.writerows(rows)
-    os.replace(tmp, args.out)
+    write_csv(args.out, HEADER, rows)
     return 0
 
 

@@ -24,6 +24,9 @@ from typing import Iterator
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from box_csv import write_csv  # noqa: E402
+
 BOX_COLUMNS = {6: ("x", "y", "z", "w", "h", "d"), 4: ("x", "y", "w", "h")}
 
 
@@ -98,10 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError, KeyError) as e:
         print(f"stream_reference.py: error: {e}", file=sys.stderr)
         return 1
-    with open(a.out, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(["timestamp", "id", "bounding_box"])
-        w.writerows(rows)
+    write_csv(a.out, ["timestamp", "id", "bounding_box"], rows)
     return 0
 
 
