@@ -697,14 +697,9 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
         verdict_lines.append(f"Chosen by the mean over the {len(folds)} folds (lowest mean ADE, then FDE, among the "
                              f"recipes at the comparison width; no single test scene decides): **{names[best]}**.")
         for m in recipes:
-            wins = [k.upper() for k in ("ade", "fde") if cv and means[m][k] < cv[k]]
-            said = ("beats constant velocity on the mean ADE and FDE" if len(wins) == 2 else
-                    f"beats constant velocity on the mean {wins[0]} but not {'FDE' if wins[0] == 'ADE' else 'ADE'}"
-                    if wins else "does not beat constant velocity on the mean ADE or FDE")
-            verdict_lines.append(f"{names[m].split(':')[0]} {said} (ADE {fmt(means[m]['ade'])} vs {fmt(cv['ade'])}, "
-                                 f"FDE {fmt(means[m]['fde'])} vs {fmt(cv['fde'])}); AIOU {fmt(means[m]['aiou'])} vs "
-                                 f"{fmt(cv['aiou'])}, FIOU {fmt(means[m]['fiou'])} vs {fmt(cv['fiou'])}.")
-            per = [s for s in folds if ok(m, s).result["ade"] < ok("constant-velocity", s).result["ade"]]
+            per = folds_beating_cv(m, folds, ok)
+            verdict_lines.append(f"{names[m].split(':')[0]} {beats_cv_text(means[m], cv)} ({vs_cv(means[m], cv, 'ade', 'fde')}); "
+                                 f"{vs_cv(means[m], cv, 'aiou', 'fiou')}.")
             verdict_lines.append(f"It beats constant velocity's ADE on {len(per)} of {len(folds)} folds"
                                  + (f" ({', '.join(per)})." if per else "."))
         if shipped and os.path.isfile(shipped):
@@ -722,7 +717,7 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
                 # The recipe's folds at the shipped width judge it, once they all converged.
                 wide_note = ""
                 if wide in means:
-                    stops = {training(weights_of(ok(wide, f)) or ok(wide, f).path).get("stop_reason") for f in folds}
+                    stops = {fold_training(ok(wide, f)).get("stop_reason") for f in folds}
                     if stops == {"early_stop"}:
                         m = wide
                     else:
@@ -743,13 +738,38 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
                     f"{fmt(means[m]['ade'])} vs {fmt(cv['ade'])}, FDE {fmt(means[m]['fde'])} vs {fmt(cv['fde'])})"
                     + wide_note + "; the shipped file itself "
                     "has seen every scene, so it has no unseen-scene figure of its own.")
-    seeds = {names[m].split(':')[0]: sorted({training(weights_of(ok(m, s)) or ok(m, s).path).get("seed")
-                                             for s in folds if ok(m, s)}, key=str)
-             for m in present if m not in LOSO_BASELINES}
-    verdict_lines.append("One training run per fold and recipe (seed " + "; ".join(
-        f"{k.removeprefix('PV-LSTM ')} {', '.join(str(x) for x in v)}" for k, v in seeds.items())
-        + ", as `scripts/loso_train.sh` says why), no confidence intervals.")
+    verdict_lines.append(f"One training run per fold and recipe (seed {seeds_text(present, folds, names, ok)}, as "
+                         "`scripts/loso_train.sh` says why), no confidence intervals.")
     return lines + [" ".join(verdict_lines), ""] + loso_commands(rows_of, folds, present, names)
+
+
+def fold_training(r: Row) -> dict[str, Any]:
+    return training(weights_of(r) or r.path)
+
+
+def beats_cv_text(mean: dict[str, float], cv: dict[str, float] | None, both: str = "") -> str:
+    """Whether a recipe's fold means beat constant velocity's on ADE and FDE, in words."""
+    wins = [k.upper() for k in ("ade", "fde") if cv and mean[k] < cv[k]]
+    if len(wins) == 2:
+        return "beats constant velocity on the mean ADE and FDE" + both
+    if wins:
+        return f"beats constant velocity on the mean {wins[0]} but not {'FDE' if wins[0] == 'ADE' else 'ADE'}"
+    return "does not beat constant velocity on the mean ADE or FDE"
+
+
+def vs_cv(mean: dict[str, float], cv: dict[str, float], *keys: str) -> str:
+    return ", ".join(f"{k.upper()} {fmt(mean[k])} vs {fmt(cv[k])}" for k in keys)
+
+
+def folds_beating_cv(m: str, folds: list[str], ok: Any) -> list[str]:
+    return [s for s in folds if ok(m, s).result["ade"] < ok("constant-velocity", s).result["ade"]]
+
+
+def seeds_text(present: list[str], folds: list[str], names: dict[str, str], ok: Any) -> str:
+    """'A 0; B 0, 1': the training seeds of each recipe's fold models."""
+    seeds = {names[m].split(':')[0]: sorted({fold_training(ok(m, s)).get("seed") for s in folds if ok(m, s)}, key=str)
+             for m in present if m not in LOSO_BASELINES}
+    return "; ".join(f"{k.removeprefix('PV-LSTM ')} {', '.join(str(x) for x in v)}" for k, v in seeds.items())
 
 
 def loso_commands(rows_of: dict[str, dict[str, Row]], folds: list[str], present: list[str],
@@ -773,17 +793,12 @@ def loso_later_verdict(folds: list[str], complete: list[str], present: list[str]
     cv = means.get("constant-velocity")
     out = []
     for m in (m for m in complete if m not in LOSO_BASELINES):
-        name = names[m].split(":")[0]
-        wins = [k.upper() for k in ("ade", "fde") if cv and means[m][k] < cv[k]]
-        said = ("beats constant velocity on the mean ADE and FDE: the target is met" if len(wins) == 2 else
-                f"beats constant velocity on the mean {wins[0]} but not {'FDE' if wins[0] == 'ADE' else 'ADE'}"
-                if wins else "does not beat constant velocity on the mean ADE or FDE")
-        per = [s for s in folds if ok(m, s).result["ade"] < ok("constant-velocity", s).result["ade"]]
-        stops = sorted({str(training(weights_of(ok(m, s)) or ok(m, s).path).get("stop_reason")) for s in folds})
-        out.append(f"**{name} {said}** (ADE {fmt(means[m]['ade'])} vs {fmt(cv['ade'])}, FDE {fmt(means[m]['fde'])} vs "
-                   f"{fmt(cv['fde'])}; AIOU {fmt(means[m]['aiou'])} vs {fmt(cv['aiou'])}, FIOU {fmt(means[m]['fiou'])} "
-                   f"vs {fmt(cv['fiou'])}); it beats constant velocity's ADE on {len(per)} of {len(folds)} folds"
-                   + (f" ({', '.join(per)})" if per else "") + f"; its folds stopped by {', '.join(stops)}.")
+        per = folds_beating_cv(m, folds, ok)
+        stops = sorted({str(fold_training(ok(m, s)).get("stop_reason")) for s in folds})
+        out.append(f"**{names[m].split(':')[0]} {beats_cv_text(means[m], cv, ': the target is met')}** "
+                   f"({vs_cv(means[m], cv, 'ade', 'fde')}; {vs_cv(means[m], cv, 'aiou', 'fiou')}); it beats constant "
+                   f"velocity's ADE on {len(per)} of {len(folds)} folds" + (f" ({', '.join(per)})" if per else "")
+                   + f"; its folds stopped by {', '.join(stops)}.")
         e = "loso-last_observed_aug_patient"
         if e in means:
             d = {k: means[m][k] - means[e][k] for k in ("ade", "fde")}
@@ -795,12 +810,8 @@ def loso_later_verdict(folds: list[str], complete: list[str], present: list[str]
     if "loso-last_observed_aug_patient" not in means:
         out.append("Recipe E's folds (the shipped recipe) were not evaluated by this run: compare with its row in "
                    "the section above, which a run that had the earlier recipes' fold models generated.")
-    seeds = {names[m].split(':')[0]: sorted({training(weights_of(ok(m, s)) or ok(m, s).path).get("seed")
-                                             for s in folds if ok(m, s)}, key=str)
-             for m in present if m not in LOSO_BASELINES}
-    out.append("One training run per fold and recipe (seed " + "; ".join(
-        f"{k.removeprefix('PV-LSTM ')} {', '.join(str(x) for x in v)}" for k, v in seeds.items())
-        + "), no confidence intervals.")
+    out.append(f"One training run per fold and recipe (seed {seeds_text(present, folds, names, ok)}), no confidence "
+               "intervals.")
     return [" ".join(out), ""]
 
 
@@ -1528,6 +1539,36 @@ def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str,
     return lines
 
 
+def unc_step_table(cv: tuple[list[float], list[float], list[float], list[float]], unit: str, prefix: str = "",
+                   t: tuple[list[float], list[float], list[float]] | None = None, held: bool = False) -> list[str]:
+    """The per-step table of a file's sigma: the cross-validated coverage and widths
+    (cv_figures) at unc_steps(), against the bands, then a min–max row over every step;
+    with `t` (test_figures), the coverage bboxpred measured, `held` out or in-sample."""
+    s1, s2, wa, wc = cv
+    range_ = lambda v: f"{sig(min(v))}–{sig(max(v))}"  # noqa: E731
+    judged = lambda a, b: "pass" if in_bands(a, b) else "**FAIL**"  # noqa: E731
+    every = lambda m: "pass at every step" if not m else f"**FAIL** at {step_ranges(m)}"  # noqa: E731
+    measured = "test" if held else "in-sample"
+    head = [f"{prefix}±1σ", f"{prefix}±2σ", f"{prefix}mean σ ({unit})", f"constant σ ({unit})", "affine / constant"]
+    rows = []
+    for k in unc_steps(len(s1)):
+        h = k - 1
+        cells = [k, f"{s1[h]:.3f}", f"{s2[h]:.3f}", sig(wa[h]), sig(wc[h]), f"{wa[h] / wc[h]:.3f}"]
+        if t is None:
+            rows.append(cells + [judged(s1[h], s2[h])])
+        else:
+            rows.append(cells + [f"{t[0][h]:.3f}", f"{t[1][h]:.3f}", sig(t[2][h]),
+                                 f"val {judged(s1[h], s2[h])}, {measured} {judged(t[0][h], t[1][h])}"])
+    last = [f"all {len(s1)}, min–max", span(s1), span(s2), range_(wa), range_(wc), span([a / c for a, c in zip(wa, wc)])]
+    if t is None:
+        rows.append(last + [prefix + every(band_misses(s1, s2))])
+    else:
+        head += ["test ±1σ", "test ±2σ", f"test mean σ ({unit})"]
+        rows.append(last + [span(t[0]), span(t[1]), range_(t[2]),
+                            f"{prefix}{every(band_misses(s1, s2))}, {measured} {every(band_misses(t[0], t[1]))}"])
+    return table(["step", *head, "bands"], rows, "r" * (len(head) + 1) + "l")
+
+
 def uncertainty_model(w: str, u: dict[str, Any], row: Row | None) -> list[str]:
     """One shipped file's subsection: its verdicts and per-step table."""
     s1, s2, wa, wc = cv_figures(u)
@@ -1557,29 +1598,8 @@ def uncertainty_model(w: str, u: dict[str, Any], row: Row | None) -> list[str]:
                      f"{un['gaussian_nll']:.3f}, Laplace NLL {un['laplace_nll']:.3f} ({better}){dist}."
                      + ("" if held else " The cross-validated figures above are its out-of-sample measure."))
     lines.append("")
-    head = (f"| step | val ±1σ | val ±2σ | val mean σ ({unit}) | constant σ ({unit}) | affine / constant |"
-            + (f" test ±1σ | test ±2σ | test mean σ ({unit}) |" if t is not None else "") + " bands |")
-    lines += [head, "| ---: |" + " ---: |" * (5 + (3 if t is not None else 0)) + " --- |"]
-    for k in unc_steps(horizon):
-        h = k - 1
-        cells = [f"{s1[h]:.3f}", f"{s2[h]:.3f}", sig(wa[h]), sig(wc[h]), f"{wa[h] / wc[h]:.3f}"]
-        judged = "pass" if in_bands(s1[h], s2[h]) else "**FAIL**"
-        if t is not None:
-            cells += [f"{t[0][h]:.3f}", f"{t[1][h]:.3f}", sig(t[2][h])]
-            judged = f"val {judged}, {'test' if evaluated_on(w, u, row.result)[1] else 'in-sample'} " + (
-                "pass" if in_bands(t[0][h], t[1][h]) else "**FAIL**")
-        lines.append(f"| {k} | " + " | ".join(cells) + f" | {judged} |")
-    ratio = [a / c for a, c in zip(wa, wc)]
-    cells = [span(s1), span(s2), f"{sig(min(wa))}–{sig(max(wa))}", f"{sig(min(wc))}–{sig(max(wc))}", span(ratio)]
-    if t is not None:
-        cells += [span(t[0]), span(t[1]), f"{sig(min(t[2]))}–{sig(max(t[2]))}"]
-    misses = band_misses(s1, s2)
-    judged = "val " + ("pass at every step" if not misses else f"**FAIL** at {step_ranges(misses)}")
-    if t is not None:
-        tm = band_misses(t[0], t[1])
-        judged += (", test " if evaluated_on(w, u, row.result)[1] else ", in-sample ") + (
-            "pass at every step" if not tm else f"**FAIL** at {step_ranges(tm)}")
-    lines.append(f"| all {horizon}, min–max | " + " | ".join(cells) + f" | {judged} |")
+    held = t is not None and evaluated_on(w, u, row.result)[1]
+    lines += unc_step_table(cv_figures(u), unit, "val ", t, held)
     lines.append("")
     if horizon > UNC_EVERY_STEP:
         lines += [f"Steps {', '.join(map(str, unc_steps(horizon)))} of {horizon} are shown; the last row is over "

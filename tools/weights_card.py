@@ -50,12 +50,13 @@ import sys
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from results_report import (ALL_LOSO_RECIPES, LICENCE_LINE, LOSO_SCENES, PATHS_LINE, ROOT,  # noqa: E402
-                            ROOT_DEFAULTS, UNC_BEGIN, UNC_END, UNC_EVERY_STEP, bands_text, bands_verdict,
-                            band_misses, cv_figures, distribution_text, evaluated_on, fitted_text, in_bands,
-                            jaad_majority, loso_recipe_of, no_test_text, paper_section, predicted_crossings,
-                            root_dir, save_figure, sha256, sharpness_verdict, shown_command, shown_path, sig, span,
-                            step_ranges, test_figures, uncertainty_meta, unc_steps, unc_units, write_lines_atomic)
+from report_md import (ROOT, ROOT_DEFAULTS, num, pct, root_dir, save_figure, sha256, shown_command,  # noqa: E402
+                       shown_path, sig, write_lines_atomic)
+from results_report import (ALL_LOSO_RECIPES, LICENCE_LINE, LOSO_SCENES, PATHS_LINE, UNC_BEGIN, UNC_END,  # noqa: E402
+                            UNC_EVERY_STEP, bands_text, bands_verdict, cv_figures, distribution_text, evaluated_on,
+                            fitted_text, jaad_majority, loso_recipe_of, no_test_text, paper_section,
+                            predicted_crossings, sharpness_verdict, test_figures, uncertainty_meta, unc_step_table,
+                            unc_steps, unc_units)
 from safetensors_io import read_header  # noqa: E402
 
 # The files the project means to ship: listed as "not trained yet" until they exist.
@@ -214,22 +215,14 @@ def loso_folds(t: dict[str, Any], bboxpred: str | None) -> list[str]:
                 if isinstance(v, float):
                     sums.setdefault(k, []).append(v)
             lines.append(f"| {scene} | {meta.get('hidden_size')} | {ft.get('epochs')} ({ft.get('best_epoch')}) | "
-                         f"{ft.get('stop_reason')} | " + " | ".join(f4(v) for v in vals.values()) + " |")
+                         f"{ft.get('stop_reason')} | " + " | ".join(num(v) for v in vals.values()) + " |")
         if found == len(LOSO_SCENES):
             lines.append(f"| **mean, H = {hidden}** | | | | " + " | ".join(
-                f4(sum(v) / len(v)) if len(v) == found else "—" for v in
+                num(sum(v) / len(v)) if len(v) == found else "—" for v in
                 (sums.get(k, []) for k in ("ade", "fde", "aiou", "fiou", "cv_ade", "cv_fde"))) + " |")
     lines += ["", "`early_stop`: converged by the early-stop rule on its val split; `time_budget`: stopped by "
               "`--max-minutes` first. The whole comparison of the recipes is in docs/results.md.", ""]
     return lines
-
-
-def f4(v: Any) -> str:
-    return f"{v:.4f}" if isinstance(v, (int, float)) else "—"
-
-
-def pct(v: Any) -> str:
-    return f"{100 * v:.1f} %" if isinstance(v, (int, float)) else "—"
 
 
 def lr_drops(epochs: list[dict[str, Any]]) -> list[int]:
@@ -437,7 +430,7 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
             for k in LOSS_KEYS + (METRIC_KEYS if split == "val" else ()):
                 key = f"{split}_{k}"
                 if key in final or key in best_r:
-                    fmt = pct if k in PCT_KEYS else f4
+                    fmt = pct if k in PCT_KEYS else num
                     lines.append(f"| {key} | {fmt(final.get(key))} | {fmt(best_r.get(key))} |")
         lines.append("")
 
@@ -462,8 +455,8 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
                   "| computed by | ADE (m) | FDE (m) | AIOU | FIOU | action, all steps | action, last step |",
                   "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
         for who, m in test_rows:
-            lines.append(f"| {who} | {f4(m.get('ade'))} | {f4(m.get('fde'))} | {f4(m.get('aiou'))} | "
-                         f"{f4(m.get('fiou'))} | {pct(m.get('attr_acc'))} | {pct(m.get('final_acc'))} |")
+            lines.append(f"| {who} | {num(m.get('ade'))} | {num(m.get('fde'))} | {num(m.get('aiou'))} | "
+                         f"{num(m.get('fiou'))} | {pct(m.get('attr_acc'))} | {pct(m.get('final_acc'))} |")
         lines.append("")
         if cmd and not note:
             lines += ["```sh", cmd, "```", ""]
@@ -497,16 +490,7 @@ def uncertainty_block(path: str, t: dict[str, Any], bboxpred: str | None, out_di
              "σ from the fit on the other folds): the share of true coordinates within ±1σ / ±2σ of the prediction, and "
              f"the mean σ ({unit}, over the rows and the {dims} coordinates) beside that of a constant per-step σ fitted "
              f"by the same rule (b = 0, about the same coverage). Bands per step: {bands_text()}.", "",
-             f"| step | ±1σ | ±2σ | mean σ ({unit}) | constant σ ({unit}) | affine / constant | bands |",
-             "| ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
-    for k in unc_steps(horizon):
-        h = k - 1
-        lines.append(f"| {k} | {s1[h]:.3f} | {s2[h]:.3f} | {sig(wa[h])} | {sig(wc[h])} | {wa[h] / wc[h]:.3f} | "
-                     + ("pass" if in_bands(s1[h], s2[h]) else "**FAIL**") + " |")
-    misses = band_misses(s1, s2)
-    lines.append(f"| all {horizon}, min–max | {span(s1)} | {span(s2)} | {sig(min(wa))}–{sig(max(wa))} | "
-                 f"{sig(min(wc))}–{sig(max(wc))} | {span([a / c for a, c in zip(wa, wc)])} | "
-                 + ("pass at every step" if not misses else f"**FAIL** at {step_ranges(misses)}") + " |")
+             *unc_step_table((s1, s2, wa, wc), unit)]
     lines.append("")
     if horizon > UNC_EVERY_STEP:
         lines += [f"Steps {', '.join(map(str, unc_steps(horizon)))} of {horizon} shown; the last row is over all "
@@ -591,7 +575,7 @@ def validation_2d(path: str, t: dict[str, Any], bboxpred: str | None) -> list[st
                           or (m.get("state_recall") == 0 and m.get("state_precision") == 1))
         prec = "— (none predicted)" if none_predicted else pct(m.get("state_precision"))
         ade, fde = (f"{m[k]:.2f}" if isinstance(m.get(k), float) else "—" for k in ("ade", "fde"))
-        lines.append(f"| {who} | {ade} | {fde} | {f4(m.get('aiou'))} | {f4(m.get('fiou'))} | "
+        lines.append(f"| {who} | {ade} | {fde} | {num(m.get('aiou'))} | {num(m.get('fiou'))} | "
                      f"{pct(m.get('state_accuracy'))} | {pct(m.get('state_recall'))} | {prec} | "
                      f"{pct(m.get('intention_accuracy'))} |")
     lines.append("")
