@@ -104,7 +104,7 @@ def export(data: str, hidden: int, shape: bench_torch.Shape, int8: bool = False)
                     setattr(model, name, lstm(getattr(model, name)))
             for name in ("speed_decoder", "crossing_decoder", "attrib_decoder"):
                 setattr(model, name, cell(getattr(model, name)))
-    o2d = bench_torch.options_2d(meta) if shape.crossing else {}
+    opts = bench_torch.forward_options(meta, shape)
 
     class Predict(torch.nn.Module):
         def __init__(self) -> None:
@@ -112,14 +112,8 @@ def export(data: str, hidden: int, shape: bench_torch.Shape, int8: bool = False)
             self.model = model
 
         def forward(self, observed: torch.Tensor):  # type: ignore[no-untyped-def]
-            speed, pos = pvlstm_torch.boxes_to_inputs(observed)
-            if shape.crossing:
-                vel, probs = self.model(speed, pos, shape.horizon, o2d["decoder"], crossing=True,
-                                        hardtanh_limit=o2d["hardtanh_limit"])
-                return pvlstm_torch.speed2pos(vel, observed[:, -1], True, o2d["image_size"]), probs
-            vel, attrs = self.model(speed, pos, shape.horizon, "last_velocity", shape.attribute)
-            boxes = pvlstm_torch.speed2pos(vel, observed[:, -1], clamp=True)
-            return (boxes, attrs) if shape.attribute else boxes
+            boxes, probs = bench_torch.forward(self.model, observed, shape, opts)
+            return boxes if probs is None else (boxes, probs)
 
     outputs = ["boxes"] + (["attributes"] if shape.attribute else ["crossing"] if shape.crossing else [])
     path = onnx_path(data, hidden, shape, int8)

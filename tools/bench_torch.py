@@ -249,6 +249,27 @@ def make_data(out: str, seed: int, hidden_sizes: tuple[int, ...], process_tracks
     print(f"wrote {process_csv_path(out)}")
 
 
+def forward_options(meta: dict[str, str], shape: Shape) -> dict[str, Any]:
+    """forward()'s decoder, hardtanh limit and image size for a shape's weights file."""
+    import pvlstm_torch
+
+    return options_2d(meta) if shape.crossing else {"decoder": "last_velocity", "hardtanh_limit": None,
+                                                    "image_size": pvlstm_torch.IMAGE_SIZE}
+
+
+def forward(model: Any, obs: Any, shape: Shape, opts: dict[str, Any]) -> tuple[Any, Any]:
+    """What PVLSTM::predict computes, the call the benchmark times and bench_onnx.py
+    exports: integrated, clamped boxes and the class head's probabilities (None without
+    one); the 2D shape runs the public 2D forward: hardtanh velocities fed back, the
+    crossing decoder, x and y clamped to the image after the unclamped sum."""
+    import pvlstm_torch
+
+    speed, pos = pvlstm_torch.boxes_to_inputs(obs)
+    vel, probs = model(speed, pos, shape.horizon, opts["decoder"], shape.attribute, shape.crossing,
+                       opts["hardtanh_limit"])
+    return pvlstm_torch.speed2pos(vel, obs[:, -1], True, opts["image_size"]), probs
+
+
 def options_2d(meta: dict[str, str]) -> dict[str, Any]:
     """predict_2d's decoder, hardtanh limit and image size from a 2D file's metadata."""
     width, height = (float(v) for v in meta["image_size"].split("x"))
@@ -434,18 +455,11 @@ def run(data: str, threads: int, quick: bool, pattern: str | None,
         obs = torch.from_numpy(tracks[inputs_name(s)][:case.batch * s.observe].reshape(
             case.batch, s.observe, s.box_dim)).to(dtypes[case.dtype]).contiguous()
 
-        # What PVLSTM::predict does; the 2D shape runs the public 2D forward: hardtanh
-        # velocities fed back, the crossing decoder, x and y clamped to the image after
-        # the unclamped sum.
-        opts = options_2d(metas[key]) if s.crossing else {"decoder": "last_velocity", "hardtanh_limit": None,
-                                                          "image_size": pvlstm_torch.IMAGE_SIZE}
+        opts = forward_options(metas[key], s)
 
         def predict() -> Any:
             with torch.inference_mode():
-                speed, pos = pvlstm_torch.boxes_to_inputs(obs)
-                vel, probs = model(speed, pos, s.horizon, opts["decoder"], s.attribute, s.crossing,
-                                   opts["hardtanh_limit"])
-                return pvlstm_torch.speed2pos(vel, obs[:, -1], True, opts["image_size"]), probs
+                return forward(model, obs, s, opts)
 
         # The timed call's own output, at this batch size: BLAS kernels differ by size,
         # and dynamic quantization's input scales by batch.
