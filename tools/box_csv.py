@@ -80,20 +80,33 @@ def motion_attributes(step_speeds: Sequence[float], threshold: float) -> list[st
     return ["moving" if s > threshold else "standing" for s in per_frame]
 
 
+def write_csvs(files: dict[str, tuple[Sequence[str], Iterable[Sequence[object]]]]) -> dict[str, int]:
+    """Each path's rows under its header, with minimal quoting and '\\n' line ends as
+    pandas' to_csv writes them; every file under a temporary name first, then all renamed,
+    so that readers never see a half-written file or set. Returns the row counts."""
+    tmps: list[tuple[str, str]] = []
+    counts: dict[str, int] = {}
+    try:
+        for path, (header, rows) in files.items():
+            tmps.append((f"{path}.tmp{os.getpid()}", path))
+            with open(tmps[-1][0], "w", newline="") as f:
+                w = csv.writer(f, lineterminator="\n")
+                w.writerow(header)
+                counts[path] = 0
+                for row in rows:
+                    w.writerow(row)
+                    counts[path] += 1
+        for tmp, path in tmps:
+            os.replace(tmp, path)
+    finally:
+        for tmp, _ in tmps:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+    return counts
+
+
 def write_csv(path: str, header: Sequence[str], rows: Iterable[Sequence[object]]) -> int:
-    """Rows under a header with minimal quoting and '\\n' line ends, as pandas' to_csv
-    writes them, through a temporary name so that readers never see half a file; returns
-    the number of rows."""
-    tmp = f"{path}.tmp{os.getpid()}"
-    n = 0
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(header)
-        for row in rows:
-            w.writerow(row)
-            n += 1
-    os.replace(tmp, path)
-    return n
+    return write_csvs({path: (header, rows)})[path]
 
 
 def write_samples(path: str, samples: Iterable[Sample]) -> int:

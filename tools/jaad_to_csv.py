@@ -14,7 +14,6 @@ frame; then the splits written.
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import os
 import re
@@ -22,6 +21,9 @@ import sys
 import tarfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from box_csv import write_csvs  # noqa: E402
 
 ARCHIVE = "jaad_annotations.tar.xz"
 # The JAAD interface's mapping of the per-frame `cross` behaviour.
@@ -256,25 +258,6 @@ def sample_row(win: Window, observe: int, scene_root: str) -> list[str] | None:
             str(obs), str(fut), repr(1.0 if 1.0 in fut else 0.0)]
 
 
-def write_csvs(paths_rows: dict[str, list[list[str]]]) -> None:
-    """Write every file under a temporary name first, then rename them all: no half-written output."""
-    tmps: list[tuple[str, str]] = []
-    try:
-        for path, rows in paths_rows.items():
-            tmp = f"{path}.tmp{os.getpid()}"
-            tmps.append((tmp, path))
-            with open(tmp, "w", newline="") as f:
-                w = csv.writer(f, quoting=csv.QUOTE_MINIMAL, lineterminator="\n")
-                w.writerow(COLUMNS)
-                w.writerows(rows)
-        for tmp, path in tmps:
-            os.replace(tmp, path)
-    finally:
-        for tmp, _ in tmps:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-
-
 def centre_speed(wins: list[Window]) -> float:
     steps = [math.hypot(b[0] - a[0], b[1] - a[1]) for w in wins for a, b in zip(w.boxes, w.boxes[1:])]
     return sum(steps) / max(len(steps), 1)
@@ -386,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
         for note in notes:
             print(f"{PROG}: note: {note}", file=sys.stderr)
         os.makedirs(args.out_dir, exist_ok=True)
-        write_csvs(out)
+        write_csvs({path: (COLUMNS, rows) for path, rows in out.items()})
     except InputError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 1

@@ -18,13 +18,13 @@ Writes <out-dir>/jaad_<video>_detections.csv per video, each atomically.
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import os
 import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from box_csv import write_csvs  # noqa: E402
 from jaad_to_csv import ARCHIVE, WITHHELD, InputError, check_split_options, read_archive, split_videos  # noqa: E402
 
 PROG = "jaad_to_detections.py"
@@ -111,7 +111,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    tmps: list[tuple[str, str]] = []
     try:
         if os.path.exists(args.out_dir) and not os.path.isdir(args.out_dir):
             raise InputError(f"--out-dir {args.out_dir} exists and is not a directory")
@@ -127,28 +126,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{PROG}: note: {v} has no behaviour pedestrian: no file written", file=sys.stderr)
             del out[v]
         os.makedirs(args.out_dir, exist_ok=True)
-        for video, rows in out.items():  # every file under a temporary name first, then rename them all
-            path = os.path.join(args.out_dir, f"jaad_{video}_detections.csv")
-            tmps.append((f"{path}.tmp{os.getpid()}", path))
-            with open(tmps[-1][0], "w", newline="") as f:
-                w = csv.writer(f, lineterminator="\n")
-                w.writerow(COLUMNS)
-                w.writerows(rows)
-        for tmp, path in tmps:
-            os.replace(tmp, path)
+        paths = {video: os.path.join(args.out_dir, f"jaad_{video}_detections.csv") for video in out}
+        write_csvs({paths[video]: (COLUMNS, rows) for video, rows in out.items()})
     except (InputError, OSError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 1
-    finally:
-        for tmp, _ in tmps:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-    for (_, path), (video, rows) in zip(tmps, out.items()):
+    for video, rows in out.items():
         peds = len({r[1] for r in rows})
-        print(f"{path}: {len(rows)} detections, {peds} pedestrians, "
+        print(f"{paths[video]}: {len(rows)} detections, {peds} pedestrians, "
               f"frames {rows[0][2] if rows else '-'}..{rows[-1][2] if rows else '-'}")
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())
