@@ -1796,3 +1796,56 @@ def test_bench_torch_int8_cases_pair_with_the_cpp_rows(monkeypatch):
     assert got.shape == want.shape and attrs.shape == want_attrs.shape
     assert 0 < float((got - want).abs().max()) < bench_torch.INT8_BOX_TOLERANCE
 
+
+
+# --- the report tools' shared module and targets file (tools/report_md.py, tools/targets.toml) ---
+
+def test_report_md_formats_numbers_and_tables():
+    import report_md
+    assert report_md.table(["a", "b"], [[1, "x"], ["2", ""]]) == ["| a | b |", "|---|---|", "| 1 | x |", "| 2 |  |"]
+    assert report_md.table(["model", "ADE"], [["cv", "0.5000"]], "lr") == [
+        "| model | ADE |", "| --- | ---: |", "| cv | 0.5000 |"]
+    assert (report_md.num(0.123456), report_md.num(None), report_md.num(12345.6, 1, "–", group=True)) == \
+        ("0.1235", "—", "12,346")
+    assert (report_md.pct(0.8291), report_md.times(1.2849), report_md.times(None)) == ("82.9 %", "1.28×", "–")
+    assert report_md.step_ranges([1, 2, 3, 7, 9, 10]) == "1-3, 7, 9-10"
+    # Template prose: an indented line continues the one above; block() lines are kept as they are.
+    assert report_md.unwrap("a b\n  c\n\n- d\n  e\n" + report_md.block(["  - kept", "| t |"])) == \
+        ["a b c", "", "- d e", "  - kept", "| t |"]
+    lines = report_md.replace_block(["x", "<b>", "old", "<e>", "y"], ["<b>", "new", "<e>"], "<b>", "<e>")
+    assert lines == ["x", "<b>", "new", "<e>", "y"]
+    assert report_md.replace_block(["x", "## p"], ["<b>", "<e>"], "<b>", "<e>", 1) == ["x", "<b>", "<e>", "", "## p"]
+
+
+def test_report_targets_come_from_the_targets_file(tmp_path, monkeypatch):
+    import calibrate_uncertainty
+    import report_md
+    import results_report
+    # One source of the sigma bands: calibrate_uncertainty's are targets.toml's.
+    u = report_md.targets("uncertainty")
+    assert tuple(u["band1"]) == tuple(calibrate_uncertainty.BAND1) and u["band2"] == calibrate_uncertainty.BAND2
+    d = str(tmp_path)
+    cpp = _bench_doc(os.path.join(d, "cpp.json"), {"context": {}, "benchmarks": [
+        _gbench_row("pvlstm/f32/H512/o4p4_attr/batch:64", 180.0)]})
+    md = os.path.join(d, "benchmarks.md")
+    argv = ["--cpp", cpp, "--md", md, "--plot", os.path.join(d, "p.png"), "--quick"]
+    _bench_report(argv)
+    assert "| float32, batch 64 ≤ 175 µs | 180.0 µs | **not met** |" in open(md).read()
+    assert results_report.in_bands(0.70, 0.95) and not results_report.in_bands(0.70, 0.89)
+    # A changed goal changes the verdicts, with no change to the report code.
+    with open(report_md.TARGETS) as f:
+        text = f.read()
+    edited = os.path.join(d, "targets.toml")
+    with open(edited, "w") as f:
+        f.write(text.replace("f32_batch64_us = 175.0", "f32_batch64_us = 200.0")
+                .replace("band2 = 0.90", "band2 = 0.85").replace("bookkeeping_p50 = 0.05", "bookkeeping_p50 = 0.5"))
+    monkeypatch.setenv("BBOXPRED_TARGETS", edited)
+    _bench_report(argv)
+    assert "| float32, batch 64 ≤ 200 µs | 180.0 µs | met |" in open(md).read()
+    assert results_report.in_bands(0.70, 0.89) and "±2σ ≥ 0.85" in results_report.bands_text()
+    import replay_report
+    row = {"name": "replay/scene", "frames": 10, "stream_rate_hz": 2.5, "iterations": 3, "update_p50_us": 110.0,
+           "update_p99_us": 130.0, "predict_p50_us": 100.0, "predict_p99_us": 120.0, "bookkeeping_p50": 0.1,
+           "ratio_p99": 1.2, "frames_per_s": 500.0}
+    section = replay_report.section({"benchmarks": [row], "context": {}}, "scene", "cmd", "")
+    assert "10.00 % (target ≤ 50 %: **met**)" in section and "(target ≤ 1.3: **met**)" in section, section

@@ -50,6 +50,7 @@ import sys
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import report_md  # noqa: E402
 from report_md import (ROOT, ROOT_DEFAULTS, num, pct, root_dir, save_figure, sha256, shown_command,  # noqa: E402
                        shown_path, sig, write_lines_atomic)
 from results_report import (ALL_LOSO_RECIPES, LICENCE_LINE, LOSO_SCENES, PATHS_LINE, UNC_BEGIN, UNC_END,  # noqa: E402
@@ -138,22 +139,7 @@ def default_log(command: str) -> str | None:
 
 def stop_text(t: dict[str, Any], resumable: bool) -> str:
     """Why the training stopped, in words, from train.py's stop_reason."""
-    reason = t.get("stop_reason")
-    epochs = t.get("epochs")
-    if reason == "time_budget":
-        return (f"time budget: stopped before epoch {epochs + 1}, which could have overrun "
-                f"`--max-minutes {t.get('max_minutes'):g}` (slowest epoch as the estimate); not converged "
-                f"by the early-stop rule, fewer than the `--max-epochs {t.get('max_epochs')}` allowed "
-                + ("(`--resume` continues it)" if resumable else "(its run directory holds no checkpoint to resume)"))
-    if reason == "early_stop":
-        return (f"early stop: {t.get('monitor')} did not improve for {t.get('early_stop')} epochs "
-                f"after epoch {t.get('best_epoch')}, i.e. converged by that rule after {epochs} of the "
-                f"`--max-epochs {t.get('max_epochs')}` allowed")
-    if reason == "max_epochs":
-        return f"ran all `--max-epochs {t.get('max_epochs')}` epochs"
-    if reason == "non_finite_loss":
-        return f"a non-finite loss at epoch {epochs}"
-    return f"unknown ({reason!r})"
+    return report_md.paragraph("weights_card", "stopped", t=t, reason=t.get("stop_reason"), resumable=resumable)
 
 
 @functools.lru_cache(maxsize=None)
@@ -183,10 +169,8 @@ def loso_folds(t: dict[str, Any], bboxpred: str | None) -> list[str]:
     if recipe is None:
         return []
     runs = root_dir("BBOXPRED_RUNS") or ""
-    lines = [f"Its recipe's leave-one-scene-out folds (recipe {ALL_LOSO_RECIPES[recipe][0]}; fold models "
-             f"`{shown_path(os.path.join(runs, f'loso_{recipe}_<scene>_h<H>.safetensors'))}`, figures from "
-             "train.py's evaluation of each fold's unseen test scene, constant velocity from "
-             "`bboxpred evaluate --baseline constant-velocity` on the same CSV):", "",
+    lines = [*report_md.prose("weights_card", "loso_intro", recipe=ALL_LOSO_RECIPES[recipe][0], pattern=shown_path(
+        os.path.join(runs, f"loso_{recipe}_<scene>_h<H>.safetensors"))), "",
              "| test scene | H | epochs (best) | stopped by | ADE (m) | FDE (m) | AIOU | FIOU | CV ADE | CV FDE |",
              "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     widths = sorted({int(os.path.basename(f).rsplit("_h", 1)[1].split(".")[0])
@@ -295,9 +279,7 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
     lines = [card_heading(path), ""]
     if os.path.basename(os.path.dirname(os.path.abspath(path))) == "previous":
         # weights/previous/: a file once shipped, kept so that its figures can be checked.
-        lines = [card_heading(path), "",
-                 "Shipped before the current file of its data set, kept as history for the figures "
-                 "quoted for it (docs/results.md); not the model to use.", ""]
+        lines = [card_heading(path), "", *report_md.prose("weights_card", "previous"), ""]
     rows: list[tuple[str, str]] = []
     attribute = meta.get("task", "").endswith("-attribute")
     model = t.get("model", "PV-LSTM") + (" with the attribute head" if attribute else "")
@@ -483,13 +465,9 @@ def uncertainty_block(path: str, t: dict[str, Any], bboxpred: str | None, out_di
     horizon = len(s1)
     doc = os.path.relpath(os.path.join(ROOT, "docs", "uncertainty.md"), out_dir)
     dims = len(u["a"][0]) if u.get("a") else "D"
-    lines = [UNC_BEGIN, f"Calibrated uncertainty (metadata `uncertainty`, fitted by `tools/calibrate_uncertainty.py`; "
-             f"[docs/uncertainty.md]({doc})): σ = a + b · observed speed per future step and box coordinate (model "
-             f"`{u.get('model')}`), {distribution_text(u.get('distribution', '?'))}. Fitted on {fitted_text(path, u)}; "
-             f"the figures are cross-validated over {u['coverage'].get('folds')} folds of its pedestrians (every row's "
-             "σ from the fit on the other folds): the share of true coordinates within ±1σ / ±2σ of the prediction, and "
-             f"the mean σ ({unit}, over the rows and the {dims} coordinates) beside that of a constant per-step σ fitted "
-             f"by the same rule (b = 0, about the same coverage). Bands per step: {bands_text()}.", "",
+    lines = [UNC_BEGIN, *report_md.prose("weights_card", "unc_intro", doc=doc, u=u, unit=unit, dims=dims,
+                                         dist=distribution_text(u.get("distribution", "?")),
+                                         fitted=fitted_text(path, u), bands=bands_text()), "",
              *unc_step_table((s1, s2, wa, wc), unit)]
     lines.append("")
     if horizon > UNC_EVERY_STEP:
@@ -582,14 +560,7 @@ def validation_2d(path: str, t: dict[str, Any], bboxpred: str | None) -> list[st
     if cmd and res is not None:
         lines += ["```sh", cmd, "```", ""]
     if res is not None and predicted_crossings(res) == 0:
-        lines += [f"**Warning: the crossing head predicts \"not crossing\" for every future step of every validation "
-                  f"sample** (recall {pct(res.get('state_recall'))}; the precision bboxpred reports, "
-                  f"{pct(res.get('state_precision'))}, is the convention for nothing predicted positive). Its state "
-                  f"accuracy and intention accuracy are therefore the majority-class figures"
-                  + (f" ({pct(maj['pooled']['state_accuracy'])} and {pct(maj['pooled']['intention_accuracy'])}, the "
-                     "shares of non-crossing steps and samples)" if maj else "")
-                  + ": the head learned nothing about crossing, and its crossing output should not be used. The "
-                  "boxes are the model's figures.", ""]
+        lines += report_md.prose("weights_card", "no_crossing", res=res, maj=maj) + [""]
     elif res is None and best.get("state_recall") == 0:
         lines += ["**Warning: train.py's validation found no crossing predicted (recall 0)**: the state and "
                   "intention accuracies are those of always predicting \"not crossing\".", ""]
@@ -655,14 +626,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--plots-dir {a.plots_dir} is not a directory")
 
     results_link = os.path.relpath(os.path.join(ROOT, a.results), out_dir)
-    lines = ["# Weights", "",
-             "Cards generated by `/usr/bin/python3 tools/weights_card.py` from each file's metadata, "
-             "its training log and `bboxpred evaluate`; rerun it after a (re)training. The format is "
-             "described in [docs/weights-format.md]("
-             + os.path.relpath(os.path.join(ROOT, "docs", "weights-format.md"), out_dir) + "); "
-             f"the comparison with the baselines on every test set is in [docs/results.md]({results_link}) "
-             "(`scripts/results.sh`).", "",
-             LICENCE_LINE + " None of these files is trained on them.", "", PATHS_LINE, ""]
+    lines = report_md.prose("weights_card", "header", results=results_link, licence=LICENCE_LINE, paths=PATHS_LINE,
+                            formats=os.path.relpath(os.path.join(ROOT, "docs", "weights-format.md"), out_dir)) + [""]
     if missing:
         lines += ["Not trained yet: " + ", ".join(f"`{m}`" for m in missing) + ".", ""]
     if not files:
