@@ -530,6 +530,23 @@ def test_committed_fixtures_are_consistent():
 
 # --- data tools and training -------------------------------------------------------
 
+def test_write_csvs_renames_the_whole_set_or_nothing(tmp_path):
+    """box_csv.write_csvs, which the data tools write through: pandas' layout, and a
+    failure leaves neither a temporary file nor a half-replaced set."""
+    import box_csv
+    good = str(tmp_path / "a.csv")
+    assert box_csv.write_csv(good, ["ID", "bounding_box"], [["1", "[[1.0, 2.0]]"]]) == 1
+    before = open(good).read()
+    assert before == 'ID,bounding_box\n1,"[[1.0, 2.0]]"\n'
+
+    def rows():
+        yield ["2", "[]"]
+        raise RuntimeError("a row that cannot be made")
+    with pytest.raises(RuntimeError):
+        box_csv.write_csvs({good: (["ID", "bounding_box"], [["3", "[]"]]), str(tmp_path / "b.csv"): (["ID"], rows())})
+    assert os.listdir(tmp_path) == ["a.csv"] and open(good).read() == before
+
+
 def test_ethucy_to_csv_lifts_windows_splits_and_labels(tmp_path):
     import box_csv
     d = str(tmp_path)
