@@ -1819,7 +1819,7 @@ def test_bench_torch_int8_cases_pair_with_the_cpp_rows(monkeypatch):
 
 def test_report_md_formats_numbers_and_tables():
     import report_md
-    assert report_md.table(["a", "b"], [[1, "x"], ["2", ""]]) == ["| a | b |", "|---|---|", "| 1 | x |", "| 2 |  |"]
+    assert report_md.table(["a", "b"], [[1, "x"], ["2", ""]]) == ["| a | b |", "|---|---|", "| 1 | x |", "| 2 | |"]
     assert report_md.table(["model", "ADE"], [["cv", "0.5000"]], "lr") == [
         "| model | ADE |", "| --- | ---: |", "| cv | 0.5000 |"]
     assert (report_md.num(0.123456), report_md.num(None), report_md.num(12345.6, 1, "–", group=True)) == \

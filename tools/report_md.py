@@ -77,7 +77,8 @@ def step_ranges(steps: Iterable[int]) -> str:
 # --- Markdown ---
 
 def row(cells: Iterable[Any]) -> str:
-    return "| " + " | ".join(map(str, cells)) + " |"
+    """A table row; an empty cell is written `| |`."""
+    return "|" + "".join(f" {c} |" if str(c) else " |" for c in cells)
 
 
 def table(head: Sequence[str], rows: Iterable[Sequence[Any]], align: str | None = None) -> list[str]:

@@ -457,35 +457,24 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str,
     pers = persistence_accuracy(first["input"]) if has_labels else None
     lines = [f"## {info.title} ({observe / info.fps:g} s / {horizon / info.fps:g} s at {info.fps:g} fps)", "",
              f"Test data `{shown_path(first['input'])}`: **{first['count']} samples**. {info.about}", ""]
-    head = "| model | ADE (m) | FDE (m) | AIOU | FIOU |"
-    rule = "| --- | ---: | ---: | ---: | ---: |"
-    if has_labels:
-        head += " action, last step | action, all steps |"
-        rule += " ---: | ---: |"
-    lines += [head, rule]
+    head = ["model", "ADE (m)", "FDE (m)", "AIOU", "FIOU"] + (["action, last step", "action, all steps"] if has_labels else [])
+    cells: list[list[str]] = []
     notes: list[str] = []
     for model in MODELS:
         row = rows.get(model)
         if row is None:
             continue
         if row.status != "ok":
-            where = missing_weights(row)
-            cells = ["not trained yet"] + [""] * (5 if has_labels else 3)
-            lines.append(f"| {MODELS[model]} ({where}) | " + " | ".join(cells) + " |")
+            cells.append([f"{MODELS[model]} ({missing_weights(row)})", "not trained yet"] + [""] * (len(head) - 2))
             continue
         r = row.result
         if r["count"] != first["count"] or r["input"] != first["input"]:
             raise SystemExit(f"{row.path}: {r['count']} samples of {r['input']}, the set has "
                              f"{first['count']} of {first['input']}")
         notes += check_weights(row, key)
-        cells = [fmt(r["ade"]), fmt(r["fde"]), fmt(r["aiou"]), fmt(r["fiou"])]
-        if has_labels:
-            if "accuracy" in r:
-                cells += [f"{100 * r['accuracy']:.1f} %", f"{100 * r['accuracy_all_steps']:.1f} %"]
-            else:
-                cells += ["—", "—"]
-        lines.append(f"| {label(row)} | " + " | ".join(cells) + " |")
-    lines.append("")
+        acc = [pct1(r["accuracy"]), pct1(r["accuracy_all_steps"])] if "accuracy" in r else ["—", "—"]
+        cells.append([label(row), *(fmt(r[k]) for k, _ in METRICS), *(acc if has_labels else [])])
+    lines += table(head, cells, "l" + "r" * (len(head) - 1)) + [""]
     lines += report_md.prose("results_report", "set_notes", has_labels=has_labels, pers=pers) + [""]
     # The IoU depends on the size as well as the centre: this tells whether a model's
     # IoU gap comes from the sizes it predicts (the baselines keep the last one).
@@ -518,11 +507,8 @@ def missing_weights(row: Row) -> str:
 
 def paper_section() -> list[str]:
     lines = ["## The paper's numbers (not ours)", "", LICENCE_LINE, "",
-             "| paper's setting | model | ADE (m) | FDE (m) | AIOU | FIOU |",
-             "| --- | --- | ---: | ---: | ---: | ---: |"]
-    for setting, rows in PAPER_TABLES:
-        for model, *values in rows:
-            lines.append(f"| {setting} | {model} | " + " | ".join(values) + " |")
+             *table(["paper's setting", "model", "ADE (m)", "FDE (m)", "AIOU", "FIOU"],
+                    [[setting, *values] for setting, rows in PAPER_TABLES for values in rows], "llrrrr")]
     lines += ["", "Paper, action anticipation on nuScenes (last step): " +
               ", ".join(f"{m} {v}" for m, v in PAPER_ACTION) + ".", ""]
     return lines
@@ -621,60 +607,44 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
     else:
         lines = ["## ETH/UCY, leave one scene out, observe 8 / predict 12 (3.2 s / 4.8 s at 2.5 fps)", "",
                  *report_md.prose("results_report", "loso_intro", test_sets=test_sets), ""]
-    lines += ["Mean over the folds:", "",
-              "| model | ADE (m) | FDE (m) | AIOU | FIOU | ADE vs CV | FDE vs CV |",
-              "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     cv = means.get("constant-velocity")
-    for m in models:
-        if m not in present:
-            continue
+    mean_rows = []
+    for m in (m for m in models if m in present):
         if m not in complete:
-            missing = [s for s in folds if not ok(m, s)]
-            lines.append(f"| {names[m]} | not trained on fold {', '.join(missing)} | | | | | |")
+            mean_rows.append([names[m], f"not trained on fold {', '.join(s for s in folds if not ok(m, s))}"] + [""] * 5)
             continue
-        mm = means[m]
-        rel = [f"{(mm[k] - cv[k]) / cv[k] * 100:+.1f} %" if cv and m != "constant-velocity" else "—"
+        rel = [f"{(means[m][k] - cv[k]) / cv[k] * 100:+.1f} %" if cv and m != "constant-velocity" else "—"
                for k in ("ade", "fde")]
-        lines.append(f"| {names[m]} | " + " | ".join(fmt(mm[k]) for k, _ in METRICS) + " | " + " | ".join(rel) + " |")
-    lines.append("")
+        mean_rows.append([names[m], *(fmt(means[m][k]) for k, _ in METRICS), *rel])
+    lines += ["Mean over the folds:", "", *table(["model", "ADE (m)", "FDE (m)", "AIOU", "FIOU", "ADE vs CV",
+                                                   "FDE vs CV"], mean_rows, "lrrrrrr"), ""]
     for k, lower in METRICS:
-        unit = " (m)" if k in ("ade", "fde") else ""
-        lines += [f"{k.upper()}{unit} per test scene ({'lower' if lower else 'higher'} is better; bold: better "
-                  "than constant velocity on that scene):", "",
-                  "| model | " + " | ".join(folds) + " | mean |", "| --- |" + " ---: |" * (len(folds) + 1)]
-        for m in present:
-            def cell(s: str) -> str:
-                r, c = ok(m, s), ok("constant-velocity", s)
-                if r is None:
-                    return "—"
-                v, b = r.result[k], c.result[k]
-                beats = m not in LOSO_BASELINES and (v < b if lower else v > b)
-                return f"**{fmt(v)}**" if beats else fmt(v)
-            cells = [cell(s) for s in folds]
-            cells.append(fmt(means[m][k]) if m in means else "—")
-            lines.append(f"| {names[m]} | " + " | ".join(cells) + " |")
-        lines.append("")
+        def cell(m: str, s: str) -> str:
+            r, c = ok(m, s), ok("constant-velocity", s)
+            if r is None:
+                return "—"
+            beats = m not in LOSO_BASELINES and (r.result[k] < c.result[k] if lower else r.result[k] > c.result[k])
+            return f"**{fmt(r.result[k])}**" if beats else fmt(r.result[k])
+        lines += [f"{k.upper()}{' (m)' if k in ('ade', 'fde') else ''} per test scene ({'lower' if lower else 'higher'} "
+                  "is better; bold: better than constant velocity on that scene):", "",
+                  *table(["model", *folds, "mean"], [[names[m], *(cell(m, s) for s in folds),
+                                                      fmt(means[m][k]) if m in means else "—"] for m in present],
+                         "l" + "r" * (len(folds) + 1)), ""]
 
     # How each fold model was trained and evaluated (from its metadata).
-    lines += ["Fold models (each file's `training` metadata):", "",
-              "| model | fold | H | train / val samples | epochs (best) | stopped by | minutes | figures from |",
-              "| --- | --- | ---: | ---: | ---: | --- | ---: | --- |"]
     hidden_sizes = set()
-    for m in present:
-        if m in LOSO_BASELINES:
-            continue
-        for s in folds:
-            r = ok(m, s)
-            if r is None:
-                continue
-            path = weights_of(r) or r.path
-            t, meta = training(path), metadata(path)
-            hidden_sizes.add(meta.get("hidden_size"))
-            src = "train.py (PyTorch)" if r.status == "torch" else "bboxpred evaluate"
-            lines.append(f"| {names[m].split(':')[0]} | {s} | {meta.get('hidden_size')} | "
-                         f"{t.get('train_samples')} / {t.get('val_samples')} | {t.get('epochs')} ({t.get('best_epoch')}) | "
-                         f"{t.get('stop_reason')} | {t.get('train_minutes')} | {src} |")
-    lines.append("")
+    fold_rows = []
+    for m, s in ((m, s) for m in present if m not in LOSO_BASELINES for s in folds if ok(m, s)):
+        r = ok(m, s)
+        path = weights_of(r) or r.path
+        t, meta = training(path), metadata(path)
+        hidden_sizes.add(meta.get("hidden_size"))
+        fold_rows.append([names[m].split(':')[0], s, meta.get('hidden_size'), f"{t.get('train_samples')} / "
+                          f"{t.get('val_samples')}", f"{t.get('epochs')} ({t.get('best_epoch')})", t.get('stop_reason'),
+                          t.get('train_minutes'), "train.py (PyTorch)" if r.status == "torch" else "bboxpred evaluate"])
+    lines += ["Fold models (each file's `training` metadata):", "",
+              *table(["model", "fold", "H", "train / val samples", "epochs (best)", "stopped by", "minutes",
+                      "figures from"], fold_rows, "llrrrlrl"), ""]
     agreement = (f"Fold models evaluated by `bboxpred evaluate` agree with train.py's own test evaluation to "
                  f"{worst:.1e} or better ({checked} checked).") if checked else ""
     if later:
@@ -1031,6 +1001,12 @@ def jaad_plot(rows: dict[str, Row], majority: dict[str, Any], title: str, path: 
     save_figure(fig, path, dpi=100)
 
 
+def threshold(row: Row) -> str:
+    """A 2D file's crossing_threshold (metadata), 0.5 without one."""
+    path = weights_of(row)
+    return metadata(path).get("crossing_threshold", "0.5") if path else "0.5"
+
+
 def jaad_intention_table(sets: dict[str, dict[str, Row]]) -> list[str]:
     """The intention as a binary decision from the last step's P(crossing) (bboxpred evaluate's
     intention_* keys, scikit-learn's definitions, pooled over every sample)."""
@@ -1039,15 +1015,10 @@ def jaad_intention_table(sets: dict[str, dict[str, Row]]) -> list[str]:
     if not rows:
         return []
     out = ["", *report_md.prose("results_report", "jaad_intention_intro"), "",
-           "| model | crossing threshold | AUC | AP | F1 | balanced accuracy | intention acc. |",
-           "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
-    for row in rows:
-        r = row.result
-        path = weights_of(row)
-        threshold = metadata(path).get("crossing_threshold", "0.5") if path else "0.5"
-        num = lambda v: "—" if v is None else fmt(v)  # noqa: E731
-        out.append(f"| {jaad_label(row)} | {float(threshold):.3g} | {num(r['intention_auc'])} | {num(r['intention_average_precision'])} | "
-                   f"{fmt(r['intention_f1'])} | {fmt(r['intention_balanced_accuracy'])} | {pct1(r['intention_accuracy'])} |")
+           *table(["model", "crossing threshold", "AUC", "AP", "F1", "balanced accuracy", "intention acc."],
+                  [[jaad_label(row), f"{float(threshold(row)):.3g}", *(fmt(row.result[f"intention_{k}"]) for k in (
+                      "auc", "average_precision", "f1", "balanced_accuracy")), pct1(row.result["intention_accuracy"])]
+                   for row in rows], "lrrrrrr")]
     return out
 
 
@@ -1073,8 +1044,7 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
     cards = os.path.relpath(os.path.join(ROOT, "weights", "README.md"), plot_dir)
     lines = report_md.prose("results_report", "jaad_intro", observe=observe, horizon=horizon, fps=JAAD_FPS,
                             csv=shown_path(csv_path), n=n, crossing=maj["crossing"]) + [""]
-    lines += ["| model | means | ADE (px) | FDE (px) | AIOU | FIOU | state acc. | recall | precision | intention acc. |",
-              "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    cells: list[list[Any]] = []
     notes: list[str] = []
     for k in JAAD_SETS:
         rows = sets.get(k, {})
@@ -1084,28 +1054,23 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
         else:
             ref = firsts.get(k) or {}
             means = f"batch {JAAD_BATCH}" + (f" ({ref.get('dropped')} dropped)" if "dropped" in ref else "")
-        for model in JAAD_MODELS:
-            row = rows.get(model)
-            if row is None:
-                continue
+        for model, row in ((m, rows[m]) for m in JAAD_MODELS if m in rows):
             if row.status != "ok":
-                where = missing_weights(row)
-                lines.append(f"| {JAAD_MODELS[model]} ({where}) | {means} | not trained yet |" + " |" * 7)
+                cells.append([f"{JAAD_MODELS[model]} ({missing_weights(row)})", means, "not trained yet"] + [""] * 7)
                 continue
             r = row.result
-            cells = [f"{r['ade']:.2f}", f"{r['fde']:.2f}", fmt(r["aiou"]), fmt(r["fiou"])]
-            if "state_accuracy" in r:
-                none_predicted = predicted_crossings(r) == 0
-                cells += [pct1(r["state_accuracy"]), pct1(r["state_recall"]),
-                          "— (none predicted)" if none_predicted else pct1(r["state_precision"]),
-                          pct1(r["intention_accuracy"])]
-            else:
-                cells += ["—"] * 4
-            lines.append(f"| {jaad_label(row)} | {means} | " + " | ".join(cells) + " |")
+            crossing = ["—"] * 4 if "state_accuracy" not in r else [
+                pct1(r["state_accuracy"]), pct1(r["state_recall"]),
+                "— (none predicted)" if predicted_crossings(r) == 0 else pct1(r["state_precision"]),
+                pct1(r["intention_accuracy"])]
+            cells.append([jaad_label(row), means, f"{r['ade']:.2f}", f"{r['fde']:.2f}", fmt(r["aiou"]), fmt(r["fiou"]),
+                          *crossing])
         m = maj["pooled"] if agg == "pooled" else maj["batch-mean"]
         if m is not None and (agg == "pooled" or k in sets):
-            lines.append(f"| Majority class: \"not crossing\" everywhere (from the CSV's labels) | {means} | | | | | "
-                         f"{pct1(m['state_accuracy'])} | 0.0 % | — (none predicted) | {pct1(m['intention_accuracy'])} |")
+            cells.append(["Majority class: \"not crossing\" everywhere (from the CSV's labels)", means, "", "", "", "",
+                          pct1(m['state_accuracy']), "0.0 %", "— (none predicted)", pct1(m['intention_accuracy'])])
+    lines += table(["model", "means", "ADE (px)", "FDE (px)", "AIOU", "FIOU", "state acc.", "recall", "precision",
+                    "intention acc."], cells, "llrrrrrrrr")
     lines += jaad_intention_table(sets)
     lines += ["", *report_md.prose("results_report", "jaad_notes", batch=JAAD_BATCH, batches=maj["batches"],
                                   dropped=maj["dropped"]), ""]
@@ -1497,33 +1462,33 @@ def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str,
     dists = sorted({u.get("distribution", "?") for _, u, _ in entries})
     lines += report_md.prose("results_report", "unc_intro", doc=doc, bands=bands_text(),
                              dist=dists_text(dists, "of the distribution each file names")) + [""]
-    lines += ["| weights | σ fitted on | measured on | ±1σ per step | ±2σ per step | mean σ | affine / constant σ | "
-              "Gaussian NLL | Laplace NLL | bands at every step | sharper than constant |",
-              "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
+    met = lambda a, b: "met" if not band_misses(a, b) else "**missed**"  # noqa: E731
+    rows = []
     for w, u, row in entries:
         s1, s2, wa, wc = cv_figures(u)
         unit = unc_units(w)
-        name = f"`{os.path.basename(w).removesuffix('.safetensors')}`"
         f = u.get("fitted_on", {})
         ratio = sum(wa) / sum(wc)
         worse = sum(a >= c for a, c in zip(wa, wc))
-        lines.append(f"| {name} | `{f.get('csv')}` ({f.get('rows')} rows), {u.get('distribution')} | validation, "
-                     f"{u['coverage'].get('folds')}-fold CV | {span(s1)} | {span(s2)} | {sig(sum(wa) / len(wa))} {unit} | "
-                     f"{ratio:.3f} | — | — | {'met' if not band_misses(s1, s2) else '**missed**'} | "
-                     + ("yes, every step" if worse == 0 else f"on average; not at {worse} of {len(wa)} steps"
-                        if ratio < 1 else "**no**") + " |")
+        rows.append([f"`{os.path.basename(w).removesuffix('.safetensors')}`",
+                     f"`{f.get('csv')}` ({f.get('rows')} rows), {u.get('distribution')}",
+                     f"validation, {u['coverage'].get('folds')}-fold CV", span(s1), span(s2),
+                     f"{sig(sum(wa) / len(wa))} {unit}", f"{ratio:.3f}", "—", "—", met(s1, s2),
+                     "yes, every step" if worse == 0 else f"on average; not at {worse} of {len(wa)} steps"
+                     if ratio < 1 else "**no**"])
         t = test_figures(row.result) if row is not None else None
         if row is None or t is None:
-            lines.append(f"| | | test: {no_test_text(w).split(':')[0]} | | | | | | | | |")
+            rows.append(["", "", f"test: {no_test_text(w).split(':')[0]}"] + [""] * 8)
             continue
         r = row.result
-        what, held = evaluated_on(w, u, r)
         un = r["uncertainty"]
-        lines.append(f"| | | {'test' if held else '**not held out**'}: `{os.path.basename(r['input'])}` ({r['count']} "
-                     f"samples) | {span(t[0])} | {span(t[1])} | {sig(un['mean_std'])} {unit} | — | "
-                     f"{un['gaussian_nll']:.3f} | {un['laplace_nll']:.3f} | "
-                     f"{'met' if not band_misses(t[0], t[1]) else '**missed**'} | — |")
-    lines.append("")
+        rows.append(["", "", f"{'test' if evaluated_on(w, u, r)[1] else '**not held out**'}: "
+                     f"`{os.path.basename(r['input'])}` ({r['count']} samples)", span(t[0]), span(t[1]),
+                     f"{sig(un['mean_std'])} {unit}", "—", f"{un['gaussian_nll']:.3f}", f"{un['laplace_nll']:.3f}",
+                     met(t[0], t[1]), "—"])
+    lines += table(["weights", "σ fitted on", "measured on", "±1σ per step", "±2σ per step", "mean σ",
+                    "affine / constant σ", "Gaussian NLL", "Laplace NLL", "bands at every step",
+                    "sharper than constant"], rows, "lllrrrrrrll") + [""]
     for w in without:
         lines += [f"- `{w}` carries no `uncertainty` metadata: it predicts no std.", ""]
 

@@ -52,7 +52,7 @@ from typing import Any
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import report_md  # noqa: E402
 from report_md import (ROOT, ROOT_DEFAULTS, num, pct, root_dir, save_figure, sha256, shown_command,  # noqa: E402
-                       shown_path, sig, write_lines_atomic)
+                       shown_path, sig, table, write_lines_atomic)
 from results_report import (ALL_LOSO_RECIPES, LICENCE_LINE, LOSO_SCENES, PATHS_LINE, UNC_BEGIN, UNC_END,  # noqa: E402
                             UNC_EVERY_STEP, bands_text, bands_verdict, cv_figures, distribution_text, evaluated_on,
                             fitted_text, jaad_majority, loso_recipe_of, no_test_text, paper_section,
@@ -170,9 +170,8 @@ def loso_folds(t: dict[str, Any], bboxpred: str | None) -> list[str]:
         return []
     runs = root_dir("BBOXPRED_RUNS") or ""
     lines = [*report_md.prose("weights_card", "loso_intro", recipe=ALL_LOSO_RECIPES[recipe][0], pattern=shown_path(
-        os.path.join(runs, f"loso_{recipe}_<scene>_h<H>.safetensors"))), "",
-             "| test scene | H | epochs (best) | stopped by | ADE (m) | FDE (m) | AIOU | FIOU | CV ADE | CV FDE |",
-             "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        os.path.join(runs, f"loso_{recipe}_<scene>_h<H>.safetensors"))), ""]
+    rows: list[list[Any]] = []
     widths = sorted({int(os.path.basename(f).rsplit("_h", 1)[1].split(".")[0])
                      for f in glob.glob(os.path.join(runs, f"loso_{recipe}_*_h*.safetensors"))})
     for hidden in widths or [0]:
@@ -181,7 +180,7 @@ def loso_folds(t: dict[str, Any], bboxpred: str | None) -> list[str]:
         for scene in LOSO_SCENES:
             fold = os.path.join(runs, f"loso_{recipe}_{scene}_h{hidden}.safetensors")
             if not os.path.isfile(fold):
-                lines.append(f"| {scene} | {hidden or ''} | fold model not found | | | | | | | |")
+                rows.append([scene, hidden or "", "fold model not found"] + [""] * 7)
                 continue
             header, meta = read_header(fold)
             ft = json.loads(meta.get("training", "{}"))
@@ -198,12 +197,13 @@ def loso_folds(t: dict[str, Any], bboxpred: str | None) -> list[str]:
             for k, v in vals.items():
                 if isinstance(v, float):
                     sums.setdefault(k, []).append(v)
-            lines.append(f"| {scene} | {meta.get('hidden_size')} | {ft.get('epochs')} ({ft.get('best_epoch')}) | "
-                         f"{ft.get('stop_reason')} | " + " | ".join(num(v) for v in vals.values()) + " |")
+            rows.append([scene, meta.get('hidden_size'), f"{ft.get('epochs')} ({ft.get('best_epoch')})",
+                         ft.get('stop_reason'), *(num(v) for v in vals.values())])
         if found == len(LOSO_SCENES):
-            lines.append(f"| **mean, H = {hidden}** | | | | " + " | ".join(
-                num(sum(v) / len(v)) if len(v) == found else "—" for v in
-                (sums.get(k, []) for k in ("ade", "fde", "aiou", "fiou", "cv_ade", "cv_fde"))) + " |")
+            rows.append([f"**mean, H = {hidden}**", "", "", "", *(num(sum(v) / len(v)) if len(v) == found else "—" for v in
+                         (sums.get(k, []) for k in ("ade", "fde", "aiou", "fiou", "cv_ade", "cv_fde")))])
+    lines += table(["test scene", "H", "epochs (best)", "stopped by", "ADE (m)", "FDE (m)", "AIOU", "FIOU", "CV ADE",
+                    "CV FDE"], rows, "lrrlrrrrrr")
     lines += ["", "`early_stop`: converged by the early-stop rule on its val split; `time_budget`: stopped by "
               "`--max-minutes` first. The whole comparison of the recipes is in docs/results.md.", ""]
     return lines
@@ -383,7 +383,7 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         rows.append(("curves", f"[{os.path.basename(png)}]({os.path.relpath(png, out_dir)})"))
     rows.append(("file", f"{size} bytes ({size / 2**20:.1f} MiB)"))
     rows.append(("sha256", f"`{sha256(path)}`"))
-    lines += ["| | |", "| --- | --- |"] + [f"| {k} | {v} |" for k, v in rows] + [""]
+    lines += table(["", ""], rows, "ll") + [""]
 
     if t.get("command"):
         env = " ".join(f"{k}={v}" for k, v in sorted(t.get("environment", {}).items()))
@@ -393,28 +393,21 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
                   *(shown_command((env + " " if env else "") + c) for c in [t["command"], *resumed]), "```", ""]
         runs = invocations(log)
         if len(runs) == 1 + len(resumed) and len(runs) > 1:
-            lines += ["| invocation | epochs it ran (from the log) | how it ended | BLAS GFLOP/s at start |",
-                      "| ---: | --- | --- | ---: |"]
-            for i, (eps, gflops, reason) in enumerate(runs, 1):
-                span = (f"{eps[0]}–{eps[-1]}" if len(eps) > 1 else str(eps[0])) if eps else "none"
-                ended = (f"`{reason}`" if reason else
-                         "interrupted (no `done` record: killed, or its session ended; the next one resumed "
-                         "from its last checkpoint)")
-                lines.append(f"| {i} | {span} | {ended} | {gflops if gflops is not None else '—'} |")
-            lines.append("")
+            ran = lambda eps: (f"{eps[0]}–{eps[-1]}" if len(eps) > 1 else str(eps[0])) if eps else "none"  # noqa: E731
+            lines += table(["invocation", "epochs it ran (from the log)", "how it ended", "BLAS GFLOP/s at start"],
+                           [[i, ran(eps), f"`{reason}`" if reason else "interrupted (no `done` record: killed, or its "
+                             "session ended; the next one resumed from its last checkpoint)",
+                             gflops if gflops is not None else "—"] for i, (eps, gflops, reason) in enumerate(runs, 1)],
+                           "rllr") + [""]
 
     if t.get("final") or t.get("best"):
         final, best_r = t.get("final", {}), t.get("best", {})
         lines += [f"Losses and validation metrics, last epoch ({t.get('epochs')}) and best epoch "
                   f"({t.get('best_epoch')}):", "",
-                  "| quantity | last epoch | best epoch |", "| --- | ---: | ---: |"]
-        for split in ("train", "val"):
-            for k in LOSS_KEYS + (METRIC_KEYS if split == "val" else ()):
-                key = f"{split}_{k}"
-                if key in final or key in best_r:
-                    fmt = pct if k in PCT_KEYS else num
-                    lines.append(f"| {key} | {fmt(final.get(key))} | {fmt(best_r.get(key))} |")
-        lines.append("")
+                  *table(["quantity", "last epoch", "best epoch"], [
+                      [f"{split}_{k}", *((pct if k in PCT_KEYS else num)(x.get(f"{split}_{k}")) for x in (final, best_r))]
+                      for split in ("train", "val") for k in LOSS_KEYS + (METRIC_KEYS if split == "val" else ())
+                      if f"{split}_{k}" in final or f"{split}_{k}" in best_r], "lrr"), ""]
 
     if two_d:
         return lines + validation_2d(path, t, bboxpred) + uncertainty_block(path, t, bboxpred, out_dir)
@@ -434,12 +427,9 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
     if test_rows:
         lines += [f"Test metrics on `{shown_path(t.get('test', ''))}` (pooled means over all samples; action accuracy "
                   f"against the {t.get('attr_target')} labels):", "",
-                  "| computed by | ADE (m) | FDE (m) | AIOU | FIOU | action, all steps | action, last step |",
-                  "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
-        for who, m in test_rows:
-            lines.append(f"| {who} | {num(m.get('ade'))} | {num(m.get('fde'))} | {num(m.get('aiou'))} | "
-                         f"{num(m.get('fiou'))} | {pct(m.get('attr_acc'))} | {pct(m.get('final_acc'))} |")
-        lines.append("")
+                  *table(["computed by", "ADE (m)", "FDE (m)", "AIOU", "FIOU", "action, all steps", "action, last step"],
+                         [[who, *(num(m.get(k)) for k in ("ade", "fde", "aiou", "fiou")), pct(m.get("attr_acc")),
+                           pct(m.get("final_acc"))] for who, m in test_rows], "lrrrrrr"), ""]
         if cmd and not note:
             lines += ["```sh", cmd, "```", ""]
     if os.path.basename(t.get("train", "")).startswith("ethucy_loso_all_"):
@@ -544,19 +534,18 @@ def validation_2d(path: str, t: dict[str, Any], bboxpred: str | None) -> list[st
         rows.append(("majority class: \"not crossing\" everywhere (from the CSV's labels)", {
             "state_accuracy": m["state_accuracy"], "state_recall": 0.0, "intention_accuracy": m["intention_accuracy"]}))
     lines = [f"Validation metrics on `{shown_path(t['val'])}` (pooled means over all samples; the validation videos "
-             "also selected the best epoch, and there is no test set: the public test videos are withheld):", "",
-             "| computed by | ADE (px) | FDE (px) | AIOU | FIOU | state acc. | recall | precision | intention acc. |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "also selected the best epoch, and there is no test set: the public test videos are withheld):", ""]
+    cells = []
     for who, m in rows:
         # Recall 0 with precision 1: no true positive and no false one, nothing predicted crossing.
         none_predicted = (who.startswith("majority") or (m is res and predicted_crossings(m) == 0)
                           or (m.get("state_recall") == 0 and m.get("state_precision") == 1))
-        prec = "— (none predicted)" if none_predicted else pct(m.get("state_precision"))
-        ade, fde = (f"{m[k]:.2f}" if isinstance(m.get(k), float) else "—" for k in ("ade", "fde"))
-        lines.append(f"| {who} | {ade} | {fde} | {num(m.get('aiou'))} | {num(m.get('fiou'))} | "
-                     f"{pct(m.get('state_accuracy'))} | {pct(m.get('state_recall'))} | {prec} | "
-                     f"{pct(m.get('intention_accuracy'))} |")
-    lines.append("")
+        cells.append([who, *(f"{m[k]:.2f}" if isinstance(m.get(k), float) else "—" for k in ("ade", "fde")),
+                      num(m.get("aiou")), num(m.get("fiou")), pct(m.get("state_accuracy")), pct(m.get("state_recall")),
+                      "— (none predicted)" if none_predicted else pct(m.get("state_precision")),
+                      pct(m.get("intention_accuracy"))])
+    lines += table(["computed by", "ADE (px)", "FDE (px)", "AIOU", "FIOU", "state acc.", "recall", "precision",
+                    "intention acc."], cells, "lrrrrrrrr") + [""]
     if cmd and res is not None:
         lines += ["```sh", cmd, "```", ""]
     if res is not None and predicted_crossings(res) == 0:
