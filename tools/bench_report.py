@@ -428,10 +428,7 @@ def kernel_table(runs: list[KernelRun]) -> list[str]:
 
 
 def plot(path: str, cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], caveat: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = report_md.pyplot()
 
     def series(rows: dict[Key, Any], value: Any, **match: Any) -> tuple[list[int], list[float]]:
         pts = sorted((k.batch, value(v)) for k, v in rows.items()

@@ -138,6 +138,14 @@ def splice(path: str, section: str, begin: str, end: str) -> None:
     write_atomic(path, text)
 
 
+def pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend: the reports run without a display."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
 def save_figure(fig: Any, path: str, dpi: int) -> None:
     """Lays out, writes (as PNG, through a temporary name, its directory made when
     missing) and closes a figure."""

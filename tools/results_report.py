@@ -64,9 +64,10 @@ from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns  # noqa: E402
-from report_md import (ROOT, ROOT_DEFAULTS, first_line, num as fmt, pct as pct1, read_lines,  # noqa: E402,F401
-                       replace_block, root_dir, save_figure, sha256, shown_command, shown_path, sig, span,
-                       step_ranges, table, under, write_lines_atomic)
+# sha256 and save_figure are imported from here by train.py and the tests, too.
+from report_md import (ROOT, first_line, num as fmt, pct as pct1, read_lines, replace_block,  # noqa: E402
+                       save_figure, sha256, shown_command, shown_path, sig, span, step_ranges, table, under,
+                       write_lines_atomic)
 import report_md  # noqa: E402
 from safetensors_io import read_header  # noqa: E402
 
@@ -407,9 +408,7 @@ def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> st
 
 
 def plot(key: str, rows: dict[str, Row], path: str) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = report_md.pyplot()
 
     info = SETS[key]
     fig, (ax_d, ax_i) = plt.subplots(1, 2, figsize=(10, 4))
@@ -969,9 +968,7 @@ def jaad_check(rows: dict[str, Row], key: str, first: dict[str, Any]) -> None:
 
 
 def jaad_plot(rows: dict[str, Row], majority: dict[str, Any], title: str, path: str) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = report_md.pyplot()
 
     fig, (ax_d, ax_i, ax_s) = plt.subplots(1, 3, figsize=(14, 4))
     for i, model in enumerate(JAAD_MODELS):
@@ -1353,9 +1350,7 @@ def unc_rows_of(sets: dict[str, dict[str, Row]], path: str) -> list[Row]:
 
 
 def uncertainty_plot(entries: list[tuple[str, dict[str, Any], Row | None]], path: str) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = report_md.pyplot()
 
     n = len(entries)
     fig, axes = plt.subplots(2, n, figsize=(4.2 * n, 7), squeeze=False)
@@ -1448,12 +1443,11 @@ def splice_doc(doc: str, block: list[str]) -> None:
     write_lines_atomic(doc, replace_block(read_lines(doc), block, UNC_DOC_BEGIN, UNC_DOC_END))
 
 
-def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str,
-                        shipped: list[str] | None = None) -> list[str]:
+def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
     """Per shipped file: its sigma's cross-validated validation coverage (metadata) and, when
     this run evaluated the file, the coverage bboxpred measures on that set, judged
     against the bands."""
-    files = shipped if shipped is not None else shipped_weights()
+    files = shipped_weights()
     if not files:
         return []
     entries, without = uncertainty_entries(sets, files)

@@ -234,9 +234,7 @@ def plot_training(epochs: list[dict[str, Any]], monitor: str, best_epoch: int, t
                   unit: str = "m") -> None:
     """Validation ADE and the losses per epoch, with the plateau reductions: shows
     whether a run had converged when it stopped."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = report_md.pyplot()
 
     x = [r["epoch"] for r in epochs]
     fig, (ax_a, ax_l) = plt.subplots(1, 2, figsize=(10, 3.6))
