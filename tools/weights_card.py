@@ -51,8 +51,8 @@ from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import report_md  # noqa: E402
-from report_md import (ROOT, ROOT_DEFAULTS, num, pct, root_dir, save_figure, sha256, shown_command,  # noqa: E402
-                       shown_path, sig, table, write_lines_atomic)
+from report_md import (ROOT, ROOT_DEFAULTS, first_line, num, pct, read_lines, root_dir, save_figure,  # noqa: E402
+                       sha256, shown_command, shown_path, sig, table, write_lines_atomic)
 from results_report import (ALL_LOSO_RECIPES, LICENCE_LINE, LOSO_SCENES, PATHS_LINE, UNC_BEGIN, UNC_END,  # noqa: E402
                             UNC_EVERY_STEP, bands_text, bands_verdict, cv_figures, distribution_text, evaluated_on,
                             fitted_text, jaad_majority, loso_recipe_of, no_test_text, paper_section,
@@ -270,7 +270,6 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
     header, meta = read_header(path)
     t: dict[str, Any] = json.loads(meta.get("training", "{}"))
     name = os.path.basename(path)
-    size = os.path.getsize(path)
     dtypes = sorted({e["dtype"] for e in header.values()})
     observe, predict = int(meta.get("observe", 0)), int(meta.get("predict", 0))
     fps = t.get("fps")
@@ -379,8 +378,7 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
         plot_training(epochs, t.get("monitor", "val_loss"), t.get("best_epoch", 0), f"{name}: training", png,
                       "px" if two_d else "m")
         rows.append(("curves", f"[{os.path.basename(png)}]({os.path.relpath(png, out_dir)})"))
-    rows.append(("file", f"{size} bytes ({size / 2**20:.1f} MiB)"))
-    rows.append(("sha256", f"`{sha256(path)}`"))
+    rows += file_rows(path)
     lines += table(["", ""], rows, "ll") + [""]
 
     if t.get("command"):
@@ -483,19 +481,19 @@ def uncertainty_block(path: str, t: dict[str, Any], bboxpred: str | None, out_di
     return lines + [UNC_END, ""]
 
 
+def file_rows(path: str) -> list[tuple[str, str]]:
+    """The card rows its file's bytes give."""
+    size = os.path.getsize(path)
+    return [("file", f"{size} bytes ({size / 2**20:.1f} MiB)"), ("sha256", f"`{sha256(path)}`")]
+
+
 def refresh_card(lines: list[str], path: str, bboxpred: str | None, out_dir: str) -> list[str]:
     """An existing card (its lines, from its heading to the next card's) with the parts its
     file's own bytes and metadata give regenerated: the `file` and `sha256` rows and the
     uncertainty block (added at the end when it has none, removed when the file has none);
     every other line as it was."""
-    size = os.path.getsize(path)
-    out = []
-    for line in lines:
-        if line.startswith("| file | "):
-            line = f"| file | {size} bytes ({size / 2**20:.1f} MiB) |"
-        elif line.startswith("| sha256 | "):
-            line = f"| sha256 | `{sha256(path)}` |"
-        out.append(line)
+    new = {f"| {k} | ": report_md.row([k, v]) for k, v in file_rows(path)}
+    out = [next((v for k, v in new.items() if line.startswith(k)), line) for line in lines]
     if UNC_BEGIN in out and UNC_END in out:
         i, j = out.index(UNC_BEGIN), out.index(UNC_END)
         del out[i:j + 2 if j + 1 < len(out) and out[j + 1] == "" else j + 1]
@@ -619,39 +617,23 @@ def main(argv: list[str] | None = None) -> int:
         lines += ["Not trained yet: " + ", ".join(f"`{m}`" for m in missing) + ".", ""]
     if not files:
         lines += ["No weights file is shipped yet.", ""]
-    if a.refresh_metadata:
-        with open(a.out) as fh:
-            lines = fh.read().rstrip("\n").split("\n")
+    bboxpred = None if a.no_evaluate else a.bboxpred
+    if a.refresh_metadata or a.splice:
+        lines = read_lines(a.out)
         for f in files:
             head = card_heading(f)
-            if head not in lines:
+            if head not in lines and a.refresh_metadata:
                 p.error(f"--refresh-metadata: {a.out} has no card {head!r}; make it with --splice")
-            i = lines.index(head)
-            j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith("## ")), len(lines))
-            lines[i:j] = refresh_card(lines[i:j], f, None if a.no_evaluate else a.bboxpred, out_dir)
+            # A card runs from its heading to the next card's; a new one goes before the paper's section.
+            i = lines.index(head) if head in lines else first_line(lines, "## The paper")
+            j = first_line(lines[i + 1:], "## ") + i + 1 if head in lines else i
+            lines[i:j] = (refresh_card(lines[i:j], f, bboxpred, out_dir) if a.refresh_metadata
+                          else card(f, logs.get(os.path.realpath(f)), bboxpred, a.plots_dir or None, out_dir))
         write_lines_atomic(a.out, lines)
-        print(f"wrote {a.out} ({len(files)} cards refreshed)")
-        return 0
-    if a.splice:
-        with open(a.out) as fh:
-            lines = fh.read().rstrip("\n").split("\n")
-        for f in files:
-            new = card(f, logs.get(os.path.realpath(f)), None if a.no_evaluate else a.bboxpred,
-                       a.plots_dir or None, out_dir)
-            head = new[0]
-            if head in lines:
-                i = lines.index(head)
-                j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith("## ")), len(lines))
-                lines[i:j] = new
-            else:
-                j = next((k for k, line in enumerate(lines) if line.startswith("## The paper")), len(lines))
-                lines[j:j] = new
-        write_lines_atomic(a.out, lines)
-        print(f"wrote {a.out} ({len(files)} cards replaced)")
+        print(f"wrote {a.out} ({len(files)} cards {'refreshed' if a.refresh_metadata else 'replaced'})")
         return 0
     for f in files:
-        lines += card(f, logs.get(os.path.realpath(f)), None if a.no_evaluate else a.bboxpred, a.plots_dir or None,
-                      out_dir)
+        lines += card(f, logs.get(os.path.realpath(f)), bboxpred, a.plots_dir or None, out_dir)
     lines += paper_section()
     write_lines_atomic(a.out, lines)
     print(f"wrote {a.out} ({len(files)} cards{', missing: ' + ', '.join(missing) if missing else ''})")
