@@ -1642,7 +1642,7 @@ def test_save_figure_makes_its_directory(tmp_path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from results_report import save_figure
+    from report_md import save_figure
     path = os.path.join(tmp_path, "new", "plots", "f.png")  # weights_card.py --plots-dir of a fresh clone
     fig = plt.figure()
     fig.add_subplot(111).plot([0, 1])

@@ -64,7 +64,6 @@ from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns  # noqa: E402
-# sha256 and save_figure are imported from here by train.py and the tests, too.
 from report_md import (ROOT, first_line, num as fmt, pct as pct1, read_lines, replace_block,  # noqa: E402
                        save_figure, sha256, shown_command, shown_path, sig, span, step_ranges, table, under,
                        write_lines_atomic)
