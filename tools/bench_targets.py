@@ -14,6 +14,7 @@ from report_md import ratio, times
 
 
 def goal(name: str) -> Any:
+    """A [bench] target; read at each use so that BBOXPRED_TARGETS can name another file."""
     return report_md.targets("bench")[name]
 
 
@@ -120,7 +121,7 @@ def int8_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]], i8_acc:
 
 
 def vs_ort_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]], context: dict[str, Any]) -> list[Target]:
-    """Float and BF16 weights against ONNX Runtime float32 at each of goal('vs_ort_batches');
+    """Float and BF16 weights against ONNX Runtime float32 at each of targets.toml's vs_ort_batches;
     BF16's batch 64 with its distance from the vdpbf16ps peak."""
     out = []
     for dtype, label, bound in (("f32", "float32", goal('f32_vs_ort')), ("bf16", "BF16 weights", goal('bf16_vs_ort'))):
@@ -160,8 +161,8 @@ def load_int8_accuracy(path: str) -> list[dict[str, str]]:
 
 def int8_accuracy_targets(rows: list[dict[str, str]] | None) -> list[Target]:
     """The issue's int8 accuracy targets over the shipped models' test sets: boxes of the
-    3D models (metres) within goal('i8_box_error_m') of float, and every class head's accuracy
-    (the action; the 2D model's crossing intention) within goal('i8_accuracy_points')."""
+    3D models (metres) within i8_box_error_m of float, and every class head's accuracy
+    (the action; the 2D model's crossing intention) within i8_accuracy_points (targets.toml)."""
     box_what = (f"int8 weights: boxes within {goal('i8_box_error_m') * 100:g} cm of float on every shipped 3D model's "
                 "test set (docs/bf16-accuracy.md)")
     acc_what = (f"int8 weights: action accuracy within {goal('i8_accuracy_points'):g} points of float on every shipped "

@@ -455,7 +455,8 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str,
     pers = persistence_accuracy(first["input"]) if has_labels else None
     lines = [f"## {info.title} ({observe / info.fps:g} s / {horizon / info.fps:g} s at {info.fps:g} fps)", "",
              f"Test data `{shown_path(first['input'])}`: **{first['count']} samples**. {info.about}", ""]
-    head = ["model", "ADE (m)", "FDE (m)", "AIOU", "FIOU"] + (["action, last step", "action, all steps"] if has_labels else [])
+    head = ["model", "ADE (m)", "FDE (m)", "AIOU", "FIOU"]
+    head += ["action, last step", "action, all steps"] if has_labels else []
     cells: list[list[str]] = []
     notes: list[str] = []
     for model in MODELS:
@@ -609,7 +610,8 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
     mean_rows = []
     for m in (m for m in models if m in present):
         if m not in complete:
-            mean_rows.append([names[m], f"not trained on fold {', '.join(s for s in folds if not ok(m, s))}"] + [""] * 5)
+            missing = ", ".join(s for s in folds if not ok(m, s))
+            mean_rows.append([names[m], f"not trained on fold {missing}"] + [""] * 5)
             continue
         rel = [f"{(means[m][k] - cv[k]) / cv[k] * 100:+.1f} %" if cv and m != "constant-velocity" else "—"
                for k in ("ade", "fde")]
@@ -666,8 +668,8 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
                              f"recipes at the comparison width; no single test scene decides): **{names[best]}**.")
         for m in recipes:
             per = folds_beating_cv(m, folds, ok)
-            verdict_lines.append(f"{names[m].split(':')[0]} {beats_cv_text(means[m], cv)} ({vs_cv(means[m], cv, 'ade', 'fde')}); "
-                                 f"{vs_cv(means[m], cv, 'aiou', 'fiou')}.")
+            verdict_lines.append(f"{names[m].split(':')[0]} {beats_cv_text(means[m], cv)} "
+                                 f"({vs_cv(means[m], cv, 'ade', 'fde')}); {vs_cv(means[m], cv, 'aiou', 'fiou')}.")
             verdict_lines.append(f"It beats constant velocity's ADE on {len(per)} of {len(folds)} folds"
                                  + (f" ({', '.join(per)})." if per else "."))
         if shipped and os.path.isfile(shipped):

@@ -200,8 +200,9 @@ def loso_folds(t: dict[str, Any], bboxpred: str | None) -> list[str]:
             rows.append([scene, meta.get('hidden_size'), f"{ft.get('epochs')} ({ft.get('best_epoch')})",
                          ft.get('stop_reason'), *(num(v) for v in vals.values())])
         if found == len(LOSO_SCENES):
-            rows.append([f"**mean, H = {hidden}**", "", "", "", *(num(sum(v) / len(v)) if len(v) == found else "—" for v in
-                         (sums.get(k, []) for k in ("ade", "fde", "aiou", "fiou", "cv_ade", "cv_fde")))])
+            rows.append([f"**mean, H = {hidden}**", "", "", "", *(
+                num(sum(v) / len(v)) if len(v) == found else "—"
+                for v in (sums.get(k, []) for k in ("ade", "fde", "aiou", "fiou", "cv_ade", "cv_fde")))])
     lines += table(["test scene", "H", "epochs (best)", "stopped by", "ADE (m)", "FDE (m)", "AIOU", "FIOU", "CV ADE",
                     "CV FDE"], rows, "lrrlrrrrrr")
     lines += ["", "`early_stop`: converged by the early-stop rule on its val split; `time_budget`: stopped by "
