@@ -15,9 +15,11 @@ endif()
 
 set(BBOXPRED_PYTHON_PACKAGE ${CMAKE_BINARY_DIR}/python/bboxpred)
 find_package(CLI11 2.1 CONFIG REQUIRED)
-# evaluation.cpp compiles the command line's evaluate engine (cli/evaluation.hpp), the
-# distributed evaluation's worker: the same code as `bboxpred evaluate`.
-pybind11_add_module(bboxpred_python MODULE src/module.cpp src/evaluation.cpp)
+# One module in parts, each adding its names with its init function (module.cpp calls
+# them). evaluation.cpp compiles the command line's evaluate engine (cli/evaluation.hpp),
+# the distributed evaluation's worker: the same code as `bboxpred evaluate`.
+pybind11_add_module(bboxpred_python MODULE src/module.cpp src/conversions.cpp src/metrics.cpp src/model.cpp
+                    src/evaluation.cpp)
 target_include_directories(bboxpred_python PRIVATE ${PROJECT_SOURCE_DIR}/cli)
 target_link_libraries(bboxpred_python PRIVATE bboxpred::bboxpred CLI11::CLI11)
 target_compile_definitions(bboxpred_python PRIVATE BBOXPRED_VERSION="${PROJECT_VERSION}")
