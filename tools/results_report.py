@@ -285,18 +285,23 @@ def trained_on(path: str) -> str:
     return f"trained on `{os.path.basename(t['train'])}`, " if "train" in t else ""
 
 
-def check_weights(row: Row, key: str) -> list[str]:
-    """Notes on a weights file evaluated on a set; raises when the lengths disagree,
-    because bboxpred runs any observe length and any horizon without complaint."""
-    path = weights_of(row)
-    if path is None:
-        return []
+def check_lengths(path: str, res: dict[str, Any], key: str) -> None:
+    """Refuses an evaluation whose observe or predict length is not the file's: bboxpred
+    runs any observe length and any horizon without complaint."""
     meta = metadata(path)
-    res = row.result
     for name, got in (("observe", res["observe"]), ("predict", res["horizon"])):
         if name in meta and int(meta[name]) != int(got):
             raise SystemExit(f"{path}: trained with {name} {meta[name]}, evaluated with {got} on "
                              f"{res['input']}: wrong weights for the {key} set")
+
+
+def check_weights(row: Row, key: str) -> list[str]:
+    """Notes on a weights file evaluated on a set (check_lengths refuses wrong lengths)."""
+    path = weights_of(row)
+    if path is None:
+        return []
+    res = row.result
+    check_lengths(path, res, key)
     t = training(path)
     notes = []
     test = t.get("test")
@@ -949,10 +954,7 @@ def jaad_check(rows: dict[str, Row], key: str, first: dict[str, Any]) -> None:
         meta = metadata(path)
         if meta.get("task") != "2D_bounding_box-intention":
             raise SystemExit(f"{path}: task {meta.get('task')!r}, not 2D_bounding_box-intention")
-        for name, got in (("observe", r["observe"]), ("predict", r["horizon"])):
-            if name in meta and int(meta[name]) != int(got):
-                raise SystemExit(f"{path}: trained with {name} {meta[name]}, evaluated with {got} on "
-                                 f"{r['input']}: wrong weights for the {key} set")
+        check_lengths(path, r, key)
         t = training(path)
         best = t.get("best", {})
         if agg == "pooled" and best and os.path.basename(t.get("val", "")) == os.path.basename(r["input"]):
