@@ -16,7 +16,7 @@
 // o4p4_attr and o15p60 are 3D (6-wide boxes in metres), o16p16_cross the public code's
 // 2D task on JAAD (4-wide boxes in pixels, hardtanh velocities fed back, the crossing
 // head). bf16 and i8 are
-// the float model with LoadOptions::bf16Weights or int8Weights; ws2 is one predict() call on a
+// the float model with LoadOptions::weights; ws2 is one predict() call on a
 // workspace with a helper thread (makeWorkspace(batch, 2)); threads:2 is two
 // independent batches at once, one per Google Benchmark thread.
 //
@@ -297,8 +297,9 @@ std::string weightsFile(const std::string& dir, const Shape& shape, Index hidden
   return dir + (is2D(shape) ? "/pvlstm2d_h" : "/pvlstm_h") + std::to_string(hidden) + ".safetensors";
 }
 
-// The weights' form of a float model: as loaded, LoadOptions::bf16Weights or int8Weights.
-enum Form { kFloat, kBf16, kInt8 };
+// The weights' form of a float model (LoadOptions::weights).
+using Form = bboxpred::WeightsForm;
+constexpr Form kFloat = Form::Float, kBf16 = Form::Bf16, kInt8 = Form::Int8;
 
 template <typename Scalar, int Hidden>
 PVLSTM<Scalar, Hidden> makeModel(const Shape& shape, Index hidden, Form form) {
@@ -314,8 +315,7 @@ PVLSTM<Scalar, Hidden> makeModel(const Shape& shape, Index hidden, Form form) {
     c.hiddenSize = hidden;
     c.observe = shape.observe;
     c.horizon = shape.horizon;
-    c.bf16Weights = form == kBf16;
-    c.int8Weights = form == kInt8;
+    c.weights = form;
     return PVLSTM<Scalar, Hidden>::random(c, kRandomSeed);
   }
   // The task and horizon are fixed per model object, so each shape loads its own;
@@ -324,8 +324,7 @@ PVLSTM<Scalar, Hidden> makeModel(const Shape& shape, Index hidden, Form form) {
   bboxpred::LoadOptions o;
   o.task = task;
   o.horizon = shape.horizon;
-  o.bf16Weights = form == kBf16;
-  o.int8Weights = form == kInt8;
+  o.weights = form;
   return PVLSTM<Scalar, Hidden>::load(weightsFile(dir, shape, hidden), o);
 }
 
@@ -533,8 +532,8 @@ const bool registered = [] {
                                                                    : std::string("measured (peak_fma kernel)"));
   // The bound the library documents for BF16 self-tests, against which the report
   // judges the measured BF16 error (taken from here so that it cannot drift).
-  benchmark::AddCustomContext("bboxpred_bf16_box_tolerance", std::to_string(PVLSTM<float>::kBf16BoxTolerance));
-  benchmark::AddCustomContext("bboxpred_int8_box_tolerance", std::to_string(PVLSTM<float>::kInt8BoxTolerance));
+  benchmark::AddCustomContext("bboxpred_bf16_box_tolerance", std::to_string(bboxpred::kBf16BoxTolerance));
+  benchmark::AddCustomContext("bboxpred_int8_box_tolerance", std::to_string(bboxpred::kInt8BoxTolerance));
   benchmark::AddCustomContext("bboxpred_int8_products", defaultKernel().int8Products ? "true" : "false");
   benchmark::AddCustomContext("bboxpred_simd_floats", std::to_string(defaultKernel().floatBits / 32));
   benchmark::AddCustomContext("bboxpred_kernel", defaultKernel().name);

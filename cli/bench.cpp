@@ -112,8 +112,7 @@ int bench(const BenchArgs& a) {
       if (options.hardtanhLimit) c.hardtanhLimit = *options.hardtanhLimit;
       if (options.imageSize) c.imageSize = *options.imageSize;
     }
-    c.bf16Weights = options.bf16Weights;
-    c.int8Weights = options.int8Weights;
+    c.weights = options.weights;
     c.kernel = options.kernel;
     c.inputFrame = options.inputFrame.value_or(InputFrame::Absolute);
     source = "random weights, H = " + std::to_string(c.hiddenSize);
@@ -173,8 +172,8 @@ int bench(const BenchArgs& a) {
   }
   if (a.json)
     std::cout << nlohmann::json{{"model", source}, {"hidden_size", model.config().hiddenSize}, {"observe", observe},
-                                {"horizon", model.config().horizon}, {"task", taskName(model.config().task)}, {"bf16_weights", model.config().bf16Weights},
-                                {"int8_weights", model.config().int8Weights}, {"int8_products", model.kernel().int8Products},
+                                {"horizon", model.config().horizon}, {"task", taskName(model.config().task)}, {"bf16_weights", model.config().weights == WeightsForm::Bf16},
+                                {"int8_weights", model.config().weights == WeightsForm::Int8}, {"int8_products", model.kernel().int8Products},
                                 {"kernel", model.kernel().name}, {"vector_bits", model.kernel().floatBits},
                                 {"flops_per_pedestrian", flops}, {"results", results}}
                      .dump(2, ' ', false, nlohmann::json::error_handler_t::replace)

@@ -258,13 +258,16 @@ inline LoadOptions ModelOptions::load() const {
   } catch (const Error& e) {
     throw UsageError(e.what());
   }
-  o.bf16Weights = bf16;
-  o.int8Weights = int8;
+  try {
+    o.weights = weightsFormOf(bf16, int8, "--bf16 and --int8");
+  } catch (const Error& e) {
+    throw UsageError(e.what());
+  }
   o.verifySelfTest = !noSelfTest;
   o.kernel = kernelOption(kernel);
-  if (bf16 && useDouble) throw UsageError("--bf16 and --double: BF16 weights are for float models");
-  if (int8 && useDouble) throw UsageError("--int8 and --double: int8 weights are for float models");
-  if (bf16 && int8) throw UsageError("--bf16 and --int8: give one reduced precision");
+  if (o.weights != WeightsForm::Float && useDouble)
+    throw UsageError(std::string(bf16 ? "--bf16" : "--int8") + " and --double: " + (bf16 ? "BF16" : "int8") +
+                     " weights are for float models");
   return o;
 }
 
@@ -286,7 +289,7 @@ PVLSTM<Scalar> loadModel(const ModelOptions& m, const LoadOptions& o) {
                        ": applies to the 2D task, and " + path + " is a 3D model");
     return PVLSTM<Scalar>(file, o);
   }();
-  const char* reduced = o.bf16Weights ? "BF16" : o.int8Weights ? "int8" : nullptr;
+  const char* reduced = o.weights == WeightsForm::Bf16 ? "BF16" : o.weights == WeightsForm::Int8 ? "int8" : nullptr;
   if (!o.verifySelfTest)
     note("warning: " + path + ": --no-self-test: " +
          (model.selfTest() ? "its self-test was not run" : "it has no self-test") + ", so this build's " +
@@ -328,8 +331,8 @@ std::string weightsForm(const Model& model) {
   const KernelInfo& k = model.kernel();
   std::string form = "float weights";
   if (sizeof(typename Model::Scalar) == sizeof(double)) form = "double";
-  else if (c.bf16Weights) form = "BF16 weights";
-  else if (c.int8Weights) form = k.int8Products ? "int8 weights (VNNI products)" : "int8 weights (widened)";
+  else if (c.weights == WeightsForm::Bf16) form = "BF16 weights";
+  else if (c.weights == WeightsForm::Int8) form = k.int8Products ? "int8 weights (VNNI products)" : "int8 weights (widened)";
   const std::string kernel = k.kernel == Kernel::baseline ? "baseline (" + std::string(k.name) + ")" : k.name;
   return form + ", kernel " + kernel;
 }

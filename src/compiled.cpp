@@ -9,7 +9,7 @@
 #include <bboxpred/safetensors.hpp>
 #include <bboxpred/weights.hpp>
 
-#include <bboxpred/detail/kernel_impl.hpp>
+#include <bboxpred/detail/kernel_choice.hpp>
 #include <bboxpred/detail/safetensors_impl.hpp>
 #include <bboxpred/detail/uncertainty_impl.hpp>
 #include <bboxpred/detail/weights_impl.hpp>

@@ -507,7 +507,7 @@ TEST_CASE("the C++ API misused as an integrator would: an Error, never a crash")
   const Eigen::Index T = model.selfTest()->observe;
   SUBCASE("a workspace of another layout: float or BF16 on int8, threads, another size") {
     LoadOptions i8;
-    i8.int8Weights = true;
+    i8.weights = WeightsForm::Int8;
     const auto q = PVLSTM<float>::load(t.path, i8);
     Prediction<float> out;
     for (int threads : {1, 2}) {
@@ -515,7 +515,7 @@ TEST_CASE("the C++ API misused as an integrator would: an Error, never a crash")
       CHECK_THROWS_WITH_AS(q.predict(obs, T, -1, ws, out), doctest::Contains("workspace not made by this model"), Error);
     }
     LoadOptions bf;
-    bf.bf16Weights = true;
+    bf.weights = WeightsForm::Bf16;
     auto wsb = PVLSTM<float>::load(t.path, bf).makeWorkspace(8);
     CHECK_THROWS_AS(q.predict(obs, T, -1, wsb, out), Error);
     i8.kernel = Kernel::avx2;
@@ -572,7 +572,7 @@ TEST_CASE("the C++ API misused as an integrator would: an Error, never a crash")
     RawFile f = attributeFixture();
     f.f32("speed_decoder.weight_hh")[3] = std::numeric_limits<float>::max();
     LoadOptions o;
-    o.bf16Weights = true;
+    o.weights = WeightsForm::Bf16;
     o.verifySelfTest = false;
     CHECK(contains(loadError(f.bytes(), o), "tensors 'speed_decoder.weight_*': a weight of"));
     CHECK(contains(loadError(f.bytes(), o), "rounds to infinity in BF16"));

@@ -263,7 +263,7 @@ TEST_CASE("int8 products and widened int8 weights give the same numbers") {
     }
     LSTMCell<float> cell(ref.wih, ref.whh, ref.bih, ref.bhh, k);
     cell.quantizeWeightsToInt8();
-    CHECK(cell.int8Weights());
+    CHECK(cell.weightsForm() == WeightsForm::Int8);
     auto s = cell.makeState(9);
     std::mt19937 rng(3);
     std::normal_distribution<float> nd;
@@ -323,7 +323,7 @@ TEST_CASE("int8 and BF16 weights exclude each other") {
   b.convertWeightsToBf16();
   CHECK_THROWS_AS(b.quantizeWeightsToInt8(), Error);
   a.quantizeWeightsToInt8();  // twice: no change
-  CHECK(a.int8Weights());
+  CHECK(a.weightsForm() == WeightsForm::Int8);
 }
 
 TEST_CASE("packed weight buffers: zeroed, aligned, deep-copied") {

@@ -27,17 +27,16 @@ TEST_CASE("scalar kernels match PyTorch on every committed fixture") {
     const auto f = PVLSTM<float>::load(e.path().string(), o);
     const auto r = f.checkSelfTest();
     CHECK(r.boxError <= 2 * f.selfTest()->f32Error);
-    o.bf16Weights = true;  // the widening BF16 kernel, used where AVX512-BF16 is not
+    o.weights = WeightsForm::Bf16;  // the widening BF16 kernel, used where AVX512-BF16 is not
     const auto b = PVLSTM<float>::load(e.path().string(), o).checkSelfTest();
     CHECK(b.passed());
-    o.bf16Weights = false;
-    o.int8Weights = true;  // the widening int8 kernel, used where AVX512-VNNI is not
+    o.weights = WeightsForm::Int8;  // the widening int8 kernel, used where AVX512-VNNI is not
     const auto q = PVLSTM<float>::load(e.path().string(), o);
     CHECK(!q.kernel().int8Products);
     const auto qr = q.checkSelfTest();
     CHECK(qr.passed());
     CHECK(qr.boxError > r.boxError);
-    o.int8Weights = false;
+    o.weights = WeightsForm::Float;
     CHECK(b.boxError >= r.boxError);  // equal for the files already stored as BF16
     rounded += b.boxError > r.boxError;
     storedBf16 += SafetensorsFile(e.path().string()).entry("speed_decoder.weight_hh").dtype == DType::BF16;

@@ -372,9 +372,9 @@ TEST_CASE("BF16 weights: within the documented bound, and really rounded") {
   for (const auto& f : fixtures()) {
     CAPTURE(f);
     LoadOptions o;
-    o.bf16Weights = true;
+    o.weights = WeightsForm::Bf16;
     const auto model = PVLSTM<float>::load(f, o);
-    CHECK(model.config().bf16Weights);
+    CHECK(model.config().weights == WeightsForm::Bf16);
     const SelfTestResult r = model.checkSelfTest();
     CHECK(r.passed());
     // Random weights keep BF16 well inside the bound the library states for any file
@@ -402,7 +402,7 @@ TEST_CASE("BF16 weights: within the documented bound, and really rounded") {
                     ModelConfig c;
                     c.hiddenSize = 8;
                     c.horizon = 2;
-                    c.bf16Weights = true;
+                    c.weights = WeightsForm::Bf16;
                     return c;
                   }()),
                   Error);
@@ -412,10 +412,9 @@ TEST_CASE("int8 weights: within the documented bound, really quantized, and the 
   for (const auto& f : fixtures()) {
     CAPTURE(f);
     LoadOptions o;
-    o.int8Weights = true;
+    o.weights = WeightsForm::Int8;
     const auto model = PVLSTM<float>::load(f, o);
-    CHECK(model.config().int8Weights);
-    CHECK(!model.config().bf16Weights);
+    CHECK(model.config().weights == WeightsForm::Int8);
     const SelfTestResult r = model.checkSelfTest();
     CHECK(r.passed());
     const bool is2D = model.config().crossing();
@@ -436,19 +435,22 @@ TEST_CASE("int8 weights: within the documented bound, really quantized, and the 
   ModelConfig c;
   c.hiddenSize = 8;
   c.horizon = 2;
-  c.int8Weights = true;
+  c.weights = WeightsForm::Int8;
   CHECK_THROWS_AS(PVLSTM<double>::random(c), Error);
-  CHECK(PVLSTM<float>::random(c).config().int8Weights);
-  c.bf16Weights = true;
-  CHECK_THROWS_AS(PVLSTM<float>::random(c), Error);
-  LoadOptions both;
-  both.int8Weights = both.bf16Weights = true;
-  try {
-    PVLSTM<float>::load(fixtures().front(), both);
-    FAIL("BF16 and int8 together were accepted");
-  } catch (const Error& e) {
-    CHECK(std::string(e.what()).find("exclude each other") != std::string::npos);
-  }
+  CHECK(PVLSTM<float>::random(c).config().weights == WeightsForm::Int8);
+  // The one place two switches make a form (the command line's and Python's).
+  CHECK_THROWS_WITH_AS(weightsFormOf(true, true, "--bf16 and --int8"),
+                       doctest::Contains("--bf16 and --int8: give one reduced precision (BF16 and int8 exclude each other)"),
+                       Error);
+  CHECK(weightsFormOf(false, true, "") == WeightsForm::Int8);
+  CHECK(weightsFormOf(true, false, "") == WeightsForm::Bf16);
+  CHECK(weightsFormOf(false, false, "") == WeightsForm::Float);
+  // A form cast from an integer out of range is refused, by the loader and by random().
+  c.weights = static_cast<WeightsForm>(7);
+  CHECK_THROWS_WITH_AS(PVLSTM<float>::random(c), doctest::Contains("WeightsForm(7): not a WeightsForm value"), Error);
+  LoadOptions bad;
+  bad.weights = static_cast<WeightsForm>(-1);
+  CHECK_THROWS_WITH_AS(PVLSTM<float>::load(fixtures().front(), bad), doctest::Contains("WeightsForm(-1)"), Error);
 }
 
 TEST_CASE("BF16 and int8 models are checked against the self-test at load, within their sanity bounds") {
@@ -470,7 +472,7 @@ TEST_CASE("BF16 and int8 models are checked against the self-test at load, withi
   for (const bool int8 : {false, true}) {
     CAPTURE(int8);
     LoadOptions o;
-    (int8 ? o.int8Weights : o.bf16Weights) = true;
+    o.weights = int8 ? WeightsForm::Int8 : WeightsForm::Bf16;
     CHECK_THROWS_WITH_AS(PVLSTM<float>::load(off.path, o),
                          doctest::Contains((off.path + ": self-test FAILED with " + (int8 ? "int8" : "BF16") +
                                             " weights: the boxes differ from PyTorch's by 0.3").c_str()),
@@ -528,10 +530,10 @@ TEST_CASE("the shipped weights load, pass their PyTorch self-test and say how th
     CHECK(f32.checkSelfTest().passed());
     CHECK(PVLSTM<double>::load(f).checkSelfTest().passed());
     LoadOptions bf16;
-    bf16.bf16Weights = true;
+    bf16.weights = WeightsForm::Bf16;
     CHECK(PVLSTM<float>::load(f, bf16).checkSelfTest().passed());
     LoadOptions int8;
-    int8.int8Weights = true;
+    int8.weights = WeightsForm::Int8;
     CHECK(PVLSTM<float>::load(f, int8).checkSelfTest().passed());
   }
 }

@@ -5,7 +5,9 @@
 #include <bboxpred/detail/mode.hpp>
 #include <bboxpred/detail/packed_buffer.hpp>
 #include <bboxpred/detail/warnings.hpp>
+#include <bboxpred/detail/x86_kernels.hpp>
 #include <bboxpred/error.hpp>
+#include <bboxpred/kernel.hpp>
 
 #include <Eigen/Core>
 
@@ -18,65 +20,6 @@ BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 
-/// The gate and cell-update code an LSTM cell runs, chosen when the cell is built.
-enum class Kernel {
-  automatic,   ///< BBOXPRED_KERNEL from the environment when set, else the fastest here
-  baseline,    ///< what the translation unit was compiled for (its -march), through Eigen
-  avx2,        ///< x86 AVX2 + FMA, compiled with a target attribute and chosen at run time
-  avx512,      ///< x86 AVX-512 (F, BW, DQ, VL), likewise
-  avx512bf16,  ///< AVX-512 with BF16 products for BF16 weights (float weights: as avx512)
-};
-
-/// A kernel as it runs: which one, the instruction set's name, the float vector width,
-/// whether BF16 weights multiply BF16-rounded inputs or are widened to float, and
-/// whether int8 weights multiply in int8 (AVX512-VNNI, with the avx512 kernels on a CPU
-/// that has it) or are widened to float (the same scheme, slower).
-struct KernelInfo {
-  Kernel kernel;
-  const char* name;   ///< "avx512bf16", "avx512", "avx2", "avx", "sse4.2", "sse2", "neon" or "scalar"
-  int floatBits;      ///< bits of a float vector register as used, 32 for scalar code
-  bool bf16Inputs;    ///< BF16 weights: inputs and hidden state rounded to BF16 too
-  bool int8Products;  ///< int8 weights: vpdpbusd products rather than widened weights
-};
-
-inline const char* kernelName(Kernel k) {
-  switch (k) {
-    case Kernel::automatic: return "automatic";
-    case Kernel::baseline: return "baseline";
-    case Kernel::avx2: return "avx2";
-    case Kernel::avx512: return "avx512";
-    case Kernel::avx512bf16: return "avx512bf16";
-  }
-  return "?";
-}
-
-/// The kernel named `name` (as kernelName() spells it); throws Error naming `what`
-/// (an option or a variable) for any other text.
-inline Kernel kernelFromName(const std::string& name, const std::string& what = "kernel") {
-  for (Kernel k : {Kernel::automatic, Kernel::baseline, Kernel::avx2, Kernel::avx512, Kernel::avx512bf16})
-    if (name == kernelName(k)) return k;
-  // The value is echoed printable and short: it may come from anywhere (the environment).
-  std::string shown;
-  for (const char c : name.substr(0, 40)) shown += c >= 0x20 && c < 0x7f ? c : '?';
-  if (name.size() > 40) shown += "...";
-  throw Error(what + " = '" + shown + "': unknown kernel (automatic, baseline, avx2, avx512 or avx512bf16)");
-}
-
-namespace detail {
-/// The compile-time kernel, named by the instruction set Eigen was compiled for, and its
-/// rank among the run-time kernels (avx2 2, avx512 3, avx512bf16 4; 0 below AVX2).
-BBOXPRED_INLINE KernelInfo baselineKernel(int* rank = nullptr);
-}  // namespace detail
-
-/// The kernel a float LSTM cell built with `requested` runs on this CPU. `automatic`
-/// reads BBOXPRED_KERNEL (a kernelName()); unset, empty or "automatic", it takes the
-/// widest run-time kernel the CPU has when that is wider than the baseline, else the
-/// baseline. Throws Error for a kernel this CPU or this build cannot run (run-time
-/// kernels exist on x86 with GCC or Clang, unless BBOXPRED_NO_DISPATCH is defined). In
-/// compiled mode both are the library's (its -march decides the baseline), so that
-/// every translation unit agrees. Double cells always run the baseline.
-BBOXPRED_INLINE KernelInfo kernelInfo(Kernel requested = Kernel::automatic);
-
 /// The recurrent state of an LSTM for up to `capacity()` sequences, one column each.
 /// z holds [x_t; h] per column (the cell's input and its hidden state, padded with
 /// zero units to a multiple of the SIMD width) and is double-buffered because a step
@@ -86,7 +29,7 @@ struct LSTMState {
   using MatrixX = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   MatrixX z[2];
   MatrixX c;
-  /// z[current] rounded to BF16 by pairs of rows, for the AVX512-BF16 kernel.
+  /// z[current] rounded to BF16 by pairs of rows, for the BF16 product kernels.
   Eigen::Matrix<std::uint32_t, Eigen::Dynamic, Eigen::Dynamic> pairs;
   /// With int8 weights: h of z[current] quantized by quads of rows (offset by 128), the
   /// same as floats for the widening kernels, and each sequence's scale
@@ -121,7 +64,8 @@ struct LSTMState {
 ///
 /// The weights are packed at construction (detail::packGateWeights(): blocks of U
 /// hidden units, U = detail::blockUnits()), and the kernel (kernelInfo()) is chosen
-/// then too.
+/// then too; its operations are detail::KernelOps<K>, reached through one
+/// detail::dispatchKernel() per call.
 template <typename Scalar_, int InputSize = Eigen::Dynamic, int HiddenSize = Eigen::Dynamic>
 class LSTMCell {
  public:
@@ -180,8 +124,8 @@ class LSTMCell {
   /// hidden state are rounded to BF16 in the products as well. Float cells only.
   void convertWeightsToBf16() {
     static_assert(std::is_same<Scalar, float>::value, "BF16 weights are for float cells");
-    if (bf16_) return;
-    if (int8_) throw Error("LSTMCell: the weights are int8 already (BF16 and int8 exclude each other)");
+    if (form_ == WeightsForm::Bf16) return;
+    if (form_ == WeightsForm::Int8) throw Error("LSTMCell: the weights are int8 already (BF16 and int8 exclude each other)");
     // BF16 keeps float's exponent but rounds up: a finite weight near FLT_MAX becomes
     // infinite, and every prediction would fail later.
     for (std::size_t i = 0; i < packed_.size(); ++i)
@@ -190,9 +134,8 @@ class LSTMCell {
     packedBf16_.reset(packed_.size());
     detail::packBf16Pairs<U>(packed_.data(), stateRows(), paddedHiddenSize() / U, packedBf16_.data());
     packed_.reset(0);
-    bf16_ = true;
+    form_ = WeightsForm::Bf16;
   }
-  bool bf16Weights() const { return bf16_; }
 
   /// Stores the recurrent weights (weight_hh) as int8, one symmetric scale per gate
   /// row, a quarter of the float bytes; each step quantizes every sequence's hidden
@@ -203,8 +146,8 @@ class LSTMCell {
   /// in float (kernel().int8Products). Float cells only.
   void quantizeWeightsToInt8() {
     static_assert(std::is_same<Scalar, float>::value, "int8 weights are for float cells");
-    if (int8_) return;
-    if (bf16_) throw Error("LSTMCell: the weights are BF16 already (BF16 and int8 exclude each other)");
+    if (form_ == WeightsForm::Int8) return;
+    if (form_ == WeightsForm::Bf16) throw Error("LSTMCell: the weights are BF16 already (BF16 and int8 exclude each other)");
     const Eigen::Index in = hiddenOffset(), kp = stateRows(), hp = paddedHiddenSize(), blocks = hp / U;
     packedInt8_.reset(std::size_t(blocks * quadsPerBlock() * 16 * U));
     int8Scale_.setZero(4 * hp);
@@ -216,13 +159,18 @@ class LSTMCell {
       std::copy(packed_.data() + b * kp * 4 * U, packed_.data() + (b * kp + in) * 4 * U,
                 inputRows.data() + b * in * 4 * U);
     packed_ = std::move(inputRows);
-    int8_ = true;
+    form_ = WeightsForm::Int8;
   }
-  bool int8Weights() const { return int8_; }
+  /// The form the weights are held in: Float until a conversion above.
+  WeightsForm weightsForm() const { return form_; }
   /// The kernel this cell runs.
   const KernelInfo& kernel() const { return kernel_; }
   /// Sequences per register tile of the kernel: the smallest batch that fills it.
-  int tileWidth() const { return tileOf(kernel_.kernel); }
+  int tileWidth() const {
+    int w = 0;
+    detail::dispatchKernel<Scalar>(kernel_.kernel, [&](auto k) { w = detail::KernelOps<decltype(k)::value>::template tile<Scalar>(); });
+    return w;
+  }
   /// A default-constructed cell, without weights.
   bool empty() const { return bias_.size() == 0; }
 
@@ -235,7 +183,7 @@ class LSTMCell {
     for (auto& z : s.z) z.setZero(stateRows(), capacity);
     s.c.setZero(paddedHiddenSize(), capacity);
     s.pairs.setZero(stateRows() / 2, capacity);
-    if (int8_) {
+    if (form_ == WeightsForm::Int8) {
       s.quads.setZero(quadsPerBlock(), capacity);
       if (!kernel_.int8Products) s.quantized.setZero(4 * quadsPerBlock(), capacity);  // the widening kernels' only
       s.hiddenScale.setZero(capacity);
@@ -255,7 +203,7 @@ class LSTMCell {
   /// 4 * paddedHiddenSize() x (>= n), in the packed gate order.
   void projectInput(State& s, Eigen::Index n, MatrixX& pre) const {
     eigen_assert(pre.rows() == 4 * paddedHiddenSize() && pre.cols() >= n);
-    withKernel([&](auto k) {
+    detail::dispatchKernel<Scalar>(kernel_.kernel, [&](auto k) {
       gates<decltype(k)::value>(s, n, bias_.data(), 0, 0, hiddenOffset(),
                                 [&](const Scalar* tile, Eigen::Index b, Eigen::Index j) {
                                   std::copy(tile, tile + 4 * U, pre.data() + j * pre.rows() + b * 4 * U);
@@ -276,92 +224,69 @@ class LSTMCell {
   }
 
   // BF16 weights times BF16-rounded inputs (vdpbf16ps), rather than widened weights.
-  bool bf16Products() const { return bf16_ && kernel_.bf16Inputs; }
+  bool bf16Products() const { return form_ == WeightsForm::Bf16 && kernel_.bf16Inputs; }
   // Quads of h rows in the int8 layout (and in a state's quads).
   Eigen::Index quadsPerBlock() const { return detail::roundUp(paddedHiddenSize(), 4) / 4; }
-
-  // Kernel K's float gate code over rows [k0, k1) of weights packed with w + k * 4U.
-  template <Kernel K, int NB>
-  EIGEN_ALWAYS_INLINE static void floatTile(const Scalar* w, const Scalar* init, Eigen::Index initStride,
-                                            const Scalar* z, Eigen::Index ldz, Eigen::Index k0, Eigen::Index k1,
-                                            Scalar* out) {
-#if BBOXPRED_X86_DISPATCH
-    if constexpr (std::is_same<Scalar, float>::value) {
-      if constexpr (K == Kernel::avx2) return detail::x86::avx2::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
-      if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16)
-        return detail::x86::avx512::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
-    }
-#endif
-    detail::gateTile<Scalar, U, NB>(w, init, initStride, z, ldz, k0, k1, out);
-  }
 
   // tile() with int8 recurrent weights: the input rows in float, then h's in int8.
   template <Kernel K, int NB>
   EIGEN_ALWAYS_INLINE void tileInt8(const float* init, Eigen::Index initStride, const State& s, Eigen::Index b,
                                     Eigen::Index n0, Eigen::Index k0, Eigen::Index k1, float* out) const {
+    using Ops = detail::KernelOps<K>;
     const Eigen::Index in = hiddenOffset(), ldz = s.z[0].rows();
     if (k0 < in) {
-      floatTile<K, NB>(packed_.data() + b * in * 4 * U, init, initStride, s.z[s.current].data() + n0 * ldz, ldz,
-                       k0, std::min(k1, in), out);
+      Ops::template gateTile<float, U, NB>(packed_.data() + b * in * 4 * U, init, initStride,
+                                           s.z[s.current].data() + n0 * ldz, ldz, k0, std::min(k1, in), out);
       init = out;
       initStride = 4 * U;
     }
     if (k1 <= in) return;
-    const Eigen::Index ldq = s.quads.rows(), ldf = s.quantized.rows(), nq = quadsPerBlock();
-    const std::int8_t* w = packedInt8_.data() + b * nq * 16 * U;
-    const std::uint32_t* q = s.quads.data() + n0 * ldq;
-    const float* qf = s.quantized.data() + n0 * ldf;
-    const float* hs = s.hiddenScale.data() + n0;
-    const float* ws = int8Scale_.data() + b * 4 * U;
-    const std::int32_t* neg = int8NegSum_.data() + b * 4 * U;
-#if BBOXPRED_X86_DISPATCH
-    if constexpr (K == Kernel::avx2)
-      return detail::x86::avx2::gateTileInt8Widened<U, NB>(w, init, initStride, qf, ldf, hs, ws, nq, out);
-    if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16) {
-      if (kernel_.int8Products)
-        return detail::x86::avx512::gateTileInt8Products<NB>(w, init, initStride, q, ldq, hs, ws, neg, nq, out);
-      return detail::x86::avx512::gateTileInt8Widened<U, NB>(w, init, initStride, qf, ldf, hs, ws, nq, out);
-    }
-#endif
-    detail::gateTileInt8<U, NB>(w, init, initStride, q, ldq, qf, ldf, hs, ws, neg, nq, out);
+    const bool products = kernel_.int8Products;
+    const detail::Int8Operands x{products, s.quads.data() + n0 * s.quads.rows(), s.quads.rows(),
+                                 products ? nullptr : s.quantized.data() + n0 * s.quantized.rows(), s.quantized.rows(),
+                                 s.hiddenScale.data() + n0, int8Scale_.data() + b * 4 * U,
+                                 int8NegSum_.data() + b * 4 * U, quadsPerBlock()};
+    Ops::template gateTileInt8<U, NB>(packedInt8_.data() + b * quadsPerBlock() * 16 * U, init, initStride, x, out);
   }
 
-  // One tile of NB sequences through kernel K's gate code. Kept out of line: inlined
-  // into gates(), it shares registers with the hoisted constants of the cell update's
-  // tanh and logistic, and its accumulators spill (measured markedly slower at large
-  // hidden sizes and batches). One call per 4U x NB tile is free.
+  // One tile of NB sequences through kernel K's gate code, in the weights' form. Kept out
+  // of line: inlined into gates(), it shares registers with the hoisted constants of the
+  // cell update's tanh and logistic, and its accumulators spill (measured markedly
+  // slower at large hidden sizes and batches). One call per 4U x NB tile is free.
   template <Kernel K, int NB>
   EIGEN_DONT_INLINE void tile(const Scalar* init, Eigen::Index initStride, const State& s, Eigen::Index b,
                               Eigen::Index n0, Eigen::Index k0, Eigen::Index k1, Scalar* out) const {
-    if constexpr (std::is_same<Scalar, float>::value)
-      if (int8_) return tileInt8<K, NB>(init, initStride, s, b, n0, k0, k1, out);
+    using Ops = detail::KernelOps<K>;
     const Eigen::Index ldz = s.z[0].rows(), kp = stateRows();
     const Scalar* z = s.z[s.current].data() + n0 * ldz;
-    // Only the buffer of the weights' form is allocated: the other's data() is null, and
-    // an offset from null is undefined behaviour even unused.
-    const Scalar* w = bf16_ ? nullptr : packed_.data() + b * kp * 4 * U;
     if constexpr (std::is_same<Scalar, float>::value) {
-      const std::uint16_t* w16 = bf16_ ? packedBf16_.data() + b * kp * 4 * U : nullptr;
-      const Eigen::Index ldp = s.pairs.rows();
-      [[maybe_unused]] const std::uint32_t* zPairs = s.pairs.data() + n0 * ldp;
-#if BBOXPRED_X86_DISPATCH
-      if constexpr (K == Kernel::avx2) {
-        if (bf16_) return detail::x86::avx2::gateTileBf16Widened<U, NB>(w16, init, initStride, z, ldz, k0 / 2, k1 / 2, out);
+      if (form_ == WeightsForm::Int8) return tileInt8<K, NB>(init, initStride, s, b, n0, k0, k1, out);
+      if (form_ == WeightsForm::Bf16) {
+        const detail::Bf16Operands x{z, ldz, s.pairs.data() + n0 * s.pairs.rows(), s.pairs.rows()};
+        return Ops::template gateTileBf16<U, NB>(packedBf16_.data() + b * kp * 4 * U, init, initStride, x, k0 / 2,
+                                                 k1 / 2, out);
       }
-      if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16) {
-        if (bf16_ && K == Kernel::avx512bf16)
-          return detail::x86::avx512::gateTileBf16Products<NB>(w16, init, initStride, zPairs, ldp, k0 / 2, k1 / 2, out);
-        if (bf16_) return detail::x86::avx512::gateTileBf16Widened<U, NB>(w16, init, initStride, z, ldz, k0 / 2, k1 / 2, out);
-      }
-#endif
-      if (bf16_) return detail::gateTileBf16<U, NB>(w16, init, initStride, z, ldz, zPairs, ldp, k0 / 2, k1 / 2, out);
     }
-    floatTile<K, NB>(w, init, initStride, z, ldz, k0, k1, out);
+    Ops::template gateTile<Scalar, U, NB>(packed_.data() + b * kp * 4 * U, init, initStride, z, ldz, k0, k1, out);
   }
 
-  // Sequences per register tile of kernel K: as many as 16 or 32 registers hold.
-  static constexpr int tileOf(Kernel k) {
-    return k == Kernel::avx2 ? 3 : k == Kernel::avx512 || k == Kernel::avx512bf16 ? 6 : detail::Simd<Scalar>::tile;
+  // This step's inputs rounded by pairs (for the BF16 products), and its hidden states
+  // quantized (int8 weights), over rows [k0, k1) of the first n sequences.
+  template <Kernel K>
+  void prepareOperands(State& s, Eigen::Index n, Eigen::Index k0, Eigen::Index k1) const {
+    using Ops = detail::KernelOps<K>;
+    const Eigen::Index ldz = s.z[0].rows();
+    if (bf16Products())
+      for (Eigen::Index j = 0; j < n; ++j)
+        Ops::toBf16Pairs(s.z[s.current].data() + j * ldz, s.pairs.data() + j * s.pairs.rows(), k0 / 2, k1 / 2);
+    if (form_ == WeightsForm::Int8 && k1 > hiddenOffset()) {
+      const Eigen::Index ldq = s.quads.rows(), ldf = s.quantized.rows();
+      for (Eigen::Index j = 0; j < n; ++j) {
+        float* qf = kernel_.int8Products ? nullptr : s.quantized.data() + j * ldf;  // for the widening kernels
+        s.hiddenScale[j] = Ops::quantizeHidden(s.z[s.current].data() + j * ldz + hiddenOffset(), paddedHiddenSize(),
+                                               s.quads.data() + j * ldq, ldq, qf);
+      }
+    }
   }
 
   // Gate pre-activations over rows [k0, k1) of [x; h] (both even) with kernel K,
@@ -371,39 +296,8 @@ class LSTMCell {
   void gates(State& s, Eigen::Index n, const Scalar* init, Eigen::Index initStride, Eigen::Index k0,
              Eigen::Index k1, Emit&& emit) const {
     eigen_assert(n <= s.capacity() && s.z[0].rows() == stateRows());
-    if constexpr (std::is_same<Scalar, float>::value)
-      if (bf16Products()) {  // this step's inputs, rounded by pairs
-        const Eigen::Index ldz = s.z[0].rows();
-        for (Eigen::Index j = 0; j < n; ++j) {
-          const float* z = s.z[s.current].data() + j * ldz;
-          std::uint32_t* pairs = s.pairs.data() + j * s.pairs.rows();
-#if BBOXPRED_X86_DISPATCH
-          if constexpr (K == Kernel::avx512bf16) {
-            detail::x86::avx512::toBf16Pairs(z, pairs, k0 / 2, k1 / 2);
-            continue;
-          }
-#endif
-          detail::toBf16Pairs(z, pairs, k0 / 2, k1 / 2);
-        }
-      }
-    if constexpr (std::is_same<Scalar, float>::value)
-      if (int8_ && k1 > hiddenOffset()) {  // this step's hidden states, quantized
-        const Eigen::Index ldz = s.z[0].rows(), ldq = s.quads.rows(), ldf = s.quantized.rows();
-        for (Eigen::Index j = 0; j < n; ++j) {
-          const float* h = s.z[s.current].data() + j * ldz + hiddenOffset();
-          std::uint32_t* q = s.quads.data() + j * ldq;
-          float* qf = kernel_.int8Products ? nullptr : s.quantized.data() + j * ldf;  // for the widening kernels
-#if BBOXPRED_X86_KERNELS
-          // Also the baseline of an AVX-512 build: the portable loop cost a third of a step.
-          if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16 || (K == Kernel::baseline && detail::kAvx512Build)) {
-            s.hiddenScale[j] = detail::x86::avx512::quantizeHidden(h, paddedHiddenSize(), q, ldq, qf);
-            continue;
-          }
-#endif
-          s.hiddenScale[j] = detail::quantizeHidden(h, paddedHiddenSize(), q, ldq, qf);
-        }
-      }
-    constexpr int NB = tileOf(K);
+    if constexpr (std::is_same<Scalar, float>::value) prepareOperands<K>(s, n, k0, k1);
+    constexpr int NB = detail::KernelOps<K>::template tile<Scalar>();
     alignas(64) Scalar out[NB * 4 * U];
     for (Eigen::Index b = 0; b < paddedHiddenSize() / U; ++b) {
       const Scalar* bInit = init + b * 4 * U;
@@ -423,54 +317,29 @@ class LSTMCell {
     }
   }
 
-  // f(kernel constant): the cell's kernel as a compile-time value, for the code paths
-  // that instantiate per kernel (a double cell has the baseline only).
-  template <typename F>
-  void withKernel(F&& f) const {
-#if BBOXPRED_X86_DISPATCH
-    if constexpr (std::is_same<Scalar, float>::value) {
-      switch (kernel_.kernel) {
-        case Kernel::avx2: return f(std::integral_constant<Kernel, Kernel::avx2>());
-        case Kernel::avx512: return f(std::integral_constant<Kernel, Kernel::avx512>());
-        case Kernel::avx512bf16: return f(std::integral_constant<Kernel, Kernel::avx512bf16>());
-        default: break;
-      }
-    }
-#endif
-    f(std::integral_constant<Kernel, Kernel::baseline>());
-  }
-
   void run(State& s, Eigen::Index n, const Scalar* init, Eigen::Index initStride, Eigen::Index k0,
            Eigen::Index k1, bool fromZero) const {
     const Eigen::Index ldz = s.z[0].rows(), ldc = s.c.rows(), in = hiddenOffset();
     Scalar* zNext = s.z[1 - s.current].data();
     Scalar* c = s.c.data();
-    withKernel([&](auto k) {
+    detail::dispatchKernel<Scalar>(kernel_.kernel, [&](auto k) {
       constexpr Kernel K = decltype(k)::value;
       gates<K>(s, n, init, initStride, k0, k1, [&](const Scalar* g, Eigen::Index b, Eigen::Index j) {
-        Scalar* cb = c + j * ldc + b * U;
-        Scalar* hb = zNext + j * ldz + in + b * U;
-#if BBOXPRED_X86_DISPATCH
-        if constexpr (std::is_same<Scalar, float>::value) {  // (Clang checks the calls of a double cell too)
-          if constexpr (K == Kernel::avx2) return detail::x86::avx2::cellUpdate<U>(g, cb, hb, fromZero);
-          if constexpr (K == Kernel::avx512 || K == Kernel::avx512bf16)
-            return detail::x86::avx512::cellUpdate<U>(g, cb, hb, fromZero);
-        }
-#endif
-        detail::cellUpdate<Scalar, U>(g, cb, hb, fromZero);
+        detail::KernelOps<K>::template cellUpdate<Scalar, U>(g, c + j * ldc + b * U, zNext + j * ldz + in + b * U,
+                                                             fromZero);
       });
     });
     s.current = 1 - s.current;
   }
 
+  // Float: packed_. Bf16: packedBf16_ alone. Int8: packed_ keeps the input rows only,
+  // and h's rows are in packedInt8_ (detail::packInt8Quads()).
+  WeightsForm form_ = WeightsForm::Float;
   detail::PackedBuffer<Scalar> packed_;
   detail::PackedBuffer<std::uint16_t> packedBf16_;
-  bool bf16_ = false;
-  // int8: packed_ keeps the input rows only; h's rows are here (detail::packInt8Quads()).
   detail::PackedBuffer<std::int8_t> packedInt8_;
   Eigen::VectorXf int8Scale_;
   Eigen::Matrix<std::int32_t, Eigen::Dynamic, 1> int8NegSum_;
-  bool int8_ = false;
   KernelInfo kernel_ = detail::baselineKernel();
   VectorX bias_;
   Eigen::Index in_ = InputSize == Eigen::Dynamic ? 0 : InputSize;
@@ -481,7 +350,3 @@ class LSTMCell {
 }  // namespace bboxpred
 
 BBOXPRED_WARNINGS_POP
-
-#ifndef BBOXPRED_COMPILED
-#include <bboxpred/detail/kernel_impl.hpp>
-#endif

@@ -2,11 +2,13 @@
 #pragma once
 
 #include <bboxpred/detail/mode.hpp>
+#include <bboxpred/detail/model_loader.hpp>
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/detail/worker.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/limits.hpp>
 #include <bboxpred/lstm.hpp>
+#include <bboxpred/model_config.hpp>
 #include <bboxpred/prediction.hpp>
 #include <bboxpred/safetensors.hpp>
 #include <bboxpred/uncertainty.hpp>
@@ -18,95 +20,13 @@
 #include <algorithm>
 #include <memory>
 #include <cmath>
-#include <cstdio>
 #include <optional>
-#include <random>
 #include <string>
 #include <type_traits>
 
 BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
-
-/// The configuration of a loaded model.
-struct ModelConfig {
-  Task task = Task::Box3D;  ///< also fixes the box dimension: boxDim()
-  Eigen::Index hiddenSize = 0;
-  Eigen::Index observe = 0;  ///< T_obs of training, 0 when the file does not say; any T_obs >= 2 runs
-  Eigen::Index horizon = 0;  ///< default T_pred
-  /// The speed decoder's input; absent from a file's metadata: LastVelocity in 3D,
-  /// Feedback in 2D (each task's branch of the public code).
-  DecoderMode decoder = DecoderMode::LastVelocity;
-  /// Clamp predicted centres as the public code: 3D x, y to [-100, 100] m; 2D x to
-  /// [0, imageSize.width], y to [0, imageSize.height] px.
-  bool clamp = true;
-  /// 2D task: predicted velocities pass hardtanh(-limit, limit), px per frame.
-  double hardtanhLimit = 100;
-  ImageSize imageSize;  ///< 2D task: the frame of the clamp
-  /// The frame the network sees (weights.hpp); the clamp applies in it.
-  InputFrame inputFrame = InputFrame::Absolute;
-  bool positionEncoder = true;  ///< false: P-LSTM, the velocity encoder alone
-  /// The rate of the training data, Hz (metadata "fps"; LoadOptions::fps): the time
-  /// base of a Tracker. 0 when neither says.
-  double fps = 0;
-  /// 2D task: the intention (and each step's crossing state) is "crossing" when
-  /// P(crossing) exceeds it (metadata "crossing_threshold", chosen on validation data;
-  /// LoadOptions::crossingThreshold). 0.5 is the public code's argmax.
-  double crossingThreshold = 0.5;
-  bool bf16Weights = false;     ///< LSTM weights held in BF16 (LoadOptions::bf16Weights)
-  bool int8Weights = false;     ///< recurrent LSTM weights held in int8 (LoadOptions::int8Weights)
-  /// The LSTM kernel: as asked (LoadOptions::kernel, or random()'s config), then as
-  /// resolved by kernelInfo() once the model is built. kernel() has its details.
-  Kernel kernel = Kernel::automatic;
-  bool attribute() const { return task == Task::Box3DAttribute; }
-  bool crossing() const { return task == Task::Box2DIntention; }
-  /// A second decoder (attributes or crossing) beside the speed decoder.
-  bool classHead() const { return attribute() || crossing(); }
-  Eigen::Index boxDim() const { return boxDimension(task); }
-};
-
-/// Overrides of the file's metadata; needed for a plain save_file(state_dict) file.
-struct LoadOptions {
-  std::optional<Task> task;
-  std::optional<Eigen::Index> horizon;
-  std::optional<DecoderMode> decoder;
-  std::optional<bool> clamp;
-  std::optional<InputFrame> inputFrame;
-  std::optional<double> hardtanhLimit;  ///< 2D task, > 0
-  std::optional<ImageSize> imageSize;   ///< 2D task
-  std::optional<double> fps;            ///< Hz, > 0: overrides the file's "fps"
-  std::optional<double> crossingThreshold;  ///< 2D task, in (0, 1): overrides "crossing_threshold"
-  /// Run the file's self-test at load and throw on mismatch: on the float model, then on
-  /// its BF16 or int8 form within that form's sanity bounds.
-  bool verifySelfTest = true;
-  /// Keep the LSTM weights in BF16 (float models only): about half the memory traffic
-  /// per step, at an accuracy cost documented in docs/benchmarks.md. The self-test is
-  /// checked before the conversion and after it (verifySelfTest).
-  bool bf16Weights = false;
-  /// Keep the LSTM cells' recurrent weights (weight_hh) in int8 with a scale per gate
-  /// row, and quantize each hidden state per step and pedestrian
-  /// (LSTMCell::quantizeWeightsToInt8()): a quarter of the float bytes, and int8
-  /// products on CPUs with AVX512-VNNI. Float models only; excludes bf16Weights. The
-  /// accuracy cost is in docs/bf16-accuracy.md. The self-test is checked before the
-  /// conversion and after it (verifySelfTest).
-  bool int8Weights = false;
-  /// The LSTM kernel (lstm.hpp's Kernel): automatic takes BBOXPRED_KERNEL or the fastest
-  /// this CPU runs; another one throws Error when the CPU lacks it. Double models run
-  /// the baseline.
-  Kernel kernel = Kernel::automatic;
-  /// Bounds on the file's sizes (hidden size, horizon, header) and on later
-  /// makeWorkspace() / predict() calls of the loaded model.
-  Limits limits;
-};
-
-/// Max abs differences of this build's output against a file's self-test.
-/// attribute* compares the attribute task's probabilities, or the 2D task's crossing
-/// probabilities.
-struct SelfTestResult {
-  double boxError = 0, attributeError = 0;
-  double boxTolerance = 0, attributeTolerance = 0;
-  bool passed() const { return boxError <= boxTolerance && attributeError <= attributeTolerance; }
-};
 
 /// PV-LSTM: a speed encoder over the T_obs - 1 velocities and a position encoder over
 /// the T_obs boxes (both from zero state), their states summed into a speed decoder (a
@@ -148,9 +68,10 @@ class PVLSTM {
     // use it, any other is refused (its int8 or BF16 buffers are absent or smaller).
     struct Layout {
       Eigen::Index rows = 0, hidden = 0, boxDim = 0;
-      bool bf16 = false, int8 = false, int8Products = false;
+      WeightsForm weights = WeightsForm::Float;
+      bool int8Products = false;
       bool operator!=(const Layout& o) const {
-        return rows != o.rows || hidden != o.hidden || boxDim != o.boxDim || bf16 != o.bf16 || int8 != o.int8 ||
+        return rows != o.rows || hidden != o.hidden || boxDim != o.boxDim || weights != o.weights ||
                int8Products != o.int8Products;
       }
     } layout_;
@@ -177,7 +98,7 @@ class PVLSTM {
   const ModelConfig& config() const { return config_; }
   const Limits& limits() const { return limits_; }
   /// The kernel every LSTM cell of the model runs.
-  const KernelInfo& kernel() const { return speedEncoder_.kernel(); }
+  const KernelInfo& kernel() const { return layers_.speedEncoder.kernel(); }
 
   /// Floating-point operations of the LSTM gate products for one pedestrian, the
   /// bulk of the work: 2 x 4H x (D + H) per LSTM step, D the box dimension, as the
@@ -206,10 +127,10 @@ class PVLSTM {
 
   /// Bytes that makeWorkspace(capacity, threads) allocates.
   double workspaceBytes(Eigen::Index capacity, int threads = 1) const {
-    const double rows = double(speedEncoder_.stateRows()), hp = double(speedEncoder_.paddedHiddenSize());
+    const double rows = double(layers_.speedEncoder.stateRows()), hp = double(layers_.speedEncoder.paddedHiddenSize());
     // int8: the quads and scale, and for the widening kernels the same as floats.
     const double quads = double(detail::roundUp(Eigen::Index(hp), 4));
-    const double int8State = config_.int8Weights ? quads + 4 + (kernel().int8Products ? 0 : 4 * quads) : 0;
+    const double int8State = config_.weights == WeightsForm::Int8 ? quads + 4 + (kernel().int8Products ? 0 : 4 * quads) : 0;
     const double perPedestrian = 2 * (2 * rows * sizeof(Scalar) + rows / 2 * 4 + hp * sizeof(Scalar) + int8State) +
                                  (4 * hp + 21) * sizeof(Scalar);
     return double(threads) * double(capacity) * perPedestrian;
@@ -239,180 +160,29 @@ class PVLSTM {
     return out;
   }
 
-  /// Self-test bounds with BF16 weights: metres, and probability; in 2D the box bound
-  /// is kBf16BoxTolerance2D px. A sanity bound (a broken kernel is off by metres or
-  /// tens of pixels), not a guarantee: the error grows with the weights' scale
-  /// (docs/bf16-accuracy.md measures it on the shipped files). Loading with
-  /// LoadOptions::verifySelfTest checks the float model against the file's self-test,
-  /// then the BF16 or int8 one within its bounds.
-  static constexpr double kBf16BoxTolerance = 5e-2, kBf16AttributeTolerance = 5e-2, kBf16BoxTolerance2D = 2.0;
-  /// The sanity bounds with int8 weights, looser: 8 bits of the recurrent weights and
-  /// of every hidden state move a 60-step horizon by up to 0.1 m on the shipped files'
-  /// self-tests, and a single probability near its decision boundary by up to 0.32 on
-  /// their test sets (docs/bf16-accuracy.md): loading refuses a file past these, so they
-  /// stay clear of that.
-  static constexpr double kInt8BoxTolerance = 0.25, kInt8AttributeTolerance = 0.5, kInt8BoxTolerance2D = 5.0;
-
   /// Runs the file's self-test in Scalar. Tolerances: 1e-9 x max(1, max |predicted|)
   /// in double; twice PyTorch's own float32 error, floored at 1e-5, in float; the
   /// kBf16 bounds with BF16 weights, the kInt8 ones with int8 weights.
   SelfTestResult checkSelfTest() const;
 
  private:
-  // An enum cast from an integer out of its range (Task(42)) is refused, not read as
-  // some default by a switch.
-  static void checkEnums(const std::optional<Task>& task, const std::optional<DecoderMode>& decoder,
-                         const std::optional<InputFrame>& frame, const std::string& where) {
-    const auto out = [](auto v, auto last) { return int(v) < 0 || int(v) > int(last); };
-    if (task && out(*task, Task::Box2DIntention)) throw Error(where + ": task = Task(" + std::to_string(int(*task)) + "): not a Task value");
-    if (decoder && out(*decoder, DecoderMode::Feedback))
-      throw Error(where + ": decoder = DecoderMode(" + std::to_string(int(*decoder)) + "): not a DecoderMode value");
-    if (frame && out(*frame, InputFrame::LastObserved))
-      throw Error(where + ": input frame = InputFrame(" + std::to_string(int(*frame)) + "): not an InputFrame value");
-  }
-
-  // Loading: the tensors' shapes, the file's configuration (its metadata), the cells,
-  // then the options over the file's configuration, each step in that order (the
-  // self-test runs on the file's configuration, fileConfig_).
+  // Loading: the configuration (the file's, then the options'), the layers, then the
+  // self-test on the float model, the reduced weights form, and the self-test again
+  // within that form's bounds: the float check does not reach the BF16 and int8 kernels.
   void init(const SafetensorsFile& file, const LoadOptions& options) {
     const std::string& p = file.path();
     limits_ = options.limits;
-    checkEnums(options.task, options.decoder, options.inputFrame, p);
-    const Eigen::Index dim = readShape(file);
-    readConfig(file, options, dim);
-    readCells(file, options, dim);
-    config_.kernel = speedEncoder_.kernel().kernel;
-    fileConfig_ = config_;
+    detail::ResolvedConfig r = detail::resolveConfig<Scalar>(file, options, Hidden);
+    layers_ = detail::readLayers<Scalar, Hidden>(file, r.file, r.file.classHead() || r.model.classHead());
+    r.file.kernel = r.model.kernel = layers_.speedEncoder.kernel().kernel;
+    config_ = fileConfig_ = r.file;
+    selfTest_ = std::move(r.selfTest);
+    uncertainty_ = std::move(r.uncertainty);
     const bool verify = selfTest_ && options.verifySelfTest;
     if (verify) requireSelfTest(p);
-    applyOptions(file, options, dim == 4);
-    if (options.bf16Weights && options.int8Weights)
-      throw Error(p + ": BF16 and int8 weights were both asked: they exclude each other");
-    if (options.bf16Weights) reducePrecision(Reduced::bf16, p);
-    if (options.int8Weights) reducePrecision(Reduced::int8, p);
-    // Again on the reduced model, within its sanity bounds: the float check above does
-    // not reach the BF16 and int8 kernels.
-    if (verify && (options.bf16Weights || options.int8Weights)) requireSelfTest(p);
-  }
-
-  // The hidden size (into config_) and the box dimension of the tensors.
-  Eigen::Index readShape(const SafetensorsFile& file) {
-    const std::string& p = file.path();
-    const auto& hh = file.entry("speed_encoder.weight_hh_l0");
-    if (hh.shape.size() != 2 || hh.shape[0] != 4 * hh.shape[1] || hh.shape[1] <= 0)
-      throw Error(p + ": tensor 'speed_encoder.weight_hh_l0' has shape " +
-                  SafetensorsFile::shapeString(hh.shape) + ", expected [4H, H]");
-    const Eigen::Index h = hh.shape[1];
-    detail::checkLimit(p + ": hidden size", h, limits_.maxHiddenSize, "maxHiddenSize");
-    // The box dimension is the encoders' input width: 6 in 3D, 4 in 2D.
-    const auto& ih = file.entry("speed_encoder.weight_ih_l0");
-    if (ih.shape.size() != 2 || (ih.shape[1] != 4 && ih.shape[1] != 6))
-      throw Error(p + ": tensor 'speed_encoder.weight_ih_l0' has shape " + SafetensorsFile::shapeString(ih.shape) +
-                  ", expected [4H, 6] (3D task) or [4H, 4] (2D task)");
-    if (Hidden != Eigen::Dynamic && h != Hidden)
-      throw Error(p + ": hidden size " + std::to_string(h) + ", this PVLSTM is compiled for " +
-                  std::to_string(Hidden) + " (use Eigen::Dynamic for any size)");
-    config_.hiddenSize = h;
-    checkMeta(file, "hidden_size", h);
-    return ih.shape[1];
-  }
-
-  // The file's configuration, self-test and uncertainty from its metadata (and, for a
-  // file that does not name its task, options.task).
-  void readConfig(const SafetensorsFile& file, const LoadOptions& options, Eigen::Index dim) {
-    const std::string& p = file.path();
-    const WeightsMetadata meta = readMetadata(file, dim, limits_);
-    if (options.task && boxDimension(*options.task) != dim)
-      throw Error(p + ": task " + taskName(*options.task) + " asked, but the tensors take " + std::to_string(dim) +
-                  "-wide boxes (" + (dim == 4 ? "the 2D task" : "a 3D task") + ")");
-    config_.observe = meta.observe;
-    config_.horizon = meta.predict;
-    // 4-wide boxes have one task; a 3D file must say which of its two it was trained for.
-    if (meta.task) config_.task = *meta.task;
-    else if (dim == 4) config_.task = Task::Box2DIntention;
-    else if (!options.task) throw Error(p + ": no 'task' in the metadata: give the task (--task)");
-    if (options.task && !meta.task) config_.task = *options.task;
-    const bool is2D = dim == 4;
-    config_.decoder = meta.decoder ? *meta.decoder : is2D ? DecoderMode::Feedback : DecoderMode::LastVelocity;
-    config_.clamp = meta.clamp;
-    config_.inputFrame = meta.inputFrame;
-    if (is2D && config_.inputFrame != InputFrame::Absolute)
-      throw Error(p + ": metadata 'input_frame' = " + inputFrameName(config_.inputFrame) +
-                  ": the 2D task takes absolute image coordinates only");
-    if (!is2D && (meta.hardtanhLimit || meta.imageSize))
-      throw Error(p + ": metadata '" + (meta.hardtanhLimit ? "hardtanh_limit" : "image_size") +
-                  "' belongs to the 2D task, but the tensors are of a 3D task");
-    if (meta.hardtanhLimit) config_.hardtanhLimit = checkedHardtanh(*meta.hardtanhLimit, p + ": metadata 'hardtanh_limit'");
-    if (meta.imageSize) config_.imageSize = checkedImage(*meta.imageSize, p + ": metadata 'image_size'");
-    if (meta.fps) config_.fps = *meta.fps;
-    if (meta.crossingThreshold && !is2D)
-      throw Error(p + ": metadata 'crossing_threshold' belongs to the 2D task, but the tensors are of a 3D task");
-    if (meta.crossingThreshold) config_.crossingThreshold = *meta.crossingThreshold;
-    selfTest_ = meta.selfTest;
-    uncertainty_ = meta.uncertainty;
-    // Attribute probabilities in the self-test mean it was made by the attribute task.
-    if (selfTest_ && selfTest_->attributes.size()) config_.task = Task::Box3DAttribute;
-  }
-
-  // The LSTM cells and linear heads, on one kernel.
-  void readCells(const SafetensorsFile& file, const LoadOptions& options, Eigen::Index dim) {
-    const bool hasPos = file.contains("pos_encoder.weight_ih_l0") || file.contains("pos_encoder.weight_hh_l0");
-    config_.positionEncoder = hasPos;
-    // Resolved once, so that every cell runs the same kernel (BBOXPRED_KERNEL is read once).
-    config_.kernel = kernelInfo(options.kernel).kernel;
-    speedEncoder_ = lstm(file, "speed_encoder.", "_l0");
-    if (hasPos) posEncoder_ = lstm(file, "pos_encoder.", "_l0");
-    speedDecoder_ = lstm(file, "speed_decoder.", "");
-    fcSpeedW_ = linear(file, "fc_speed.", dim);
-    fcSpeedB_ = file.matrix<Scalar>("fc_speed.bias", dim);
-    if (dim == 4) {
-      classDecoder_ = lstm(file, "crossing_decoder.", "");
-      fcClassW_ = linear(file, "fc_crossing.0.", 2);
-      fcClassB_ = file.matrix<Scalar>("fc_crossing.0.bias", 2);
-    } else if (config_.attribute() || (options.task && *options.task == Task::Box3DAttribute)) {
-      classDecoder_ = lstm(file, "attrib_decoder.", "");
-      fcClassW_ = linear(file, "fc_attrib.0.", 3);
-      fcClassB_ = file.matrix<Scalar>("fc_attrib.0.bias", 3);
-    }
-    if (!classDecoder_.empty()) {
-      posEmbW_ = linear(file, "pos_embedding.0.", dim);
-      posEmbB_ = file.matrix<Scalar>("pos_embedding.0.bias", dim);
-    }
-  }
-
-  // The options over the file's configuration.
-  void applyOptions(const SafetensorsFile& file, const LoadOptions& options, bool is2D) {
-    const std::string& p = file.path();
-    if (options.task) {
-      if (*options.task == Task::Box3DAttribute && !file.meta("task").empty() && !config_.attribute())
-        throw Error(p + ": task 3D_bounding_box-attribute asked, but the file says '" + file.meta("task") +
-                    "': its attribute head is untrained");
-      config_.task = *options.task;
-    }
-    if (options.horizon) {
-      detail::checkLimit(p + ": horizon", *options.horizon, limits_.maxSteps, "maxSteps");
-      config_.horizon = *options.horizon;
-    }
-    if (config_.horizon == 0) throw Error(p + ": no 'predict' in the metadata: give the horizon (--horizon)");
-    if (options.decoder) config_.decoder = *options.decoder;
-    if (options.clamp) config_.clamp = *options.clamp;
-    if (options.inputFrame) {
-      if (is2D && *options.inputFrame != InputFrame::Absolute)
-        throw Error(p + ": input frame " + inputFrameName(*options.inputFrame) +
-                    " asked: the 2D task takes absolute image coordinates only");
-      config_.inputFrame = *options.inputFrame;
-    }
-    if (!is2D && (options.hardtanhLimit || options.imageSize))
-      throw Error(p + ": a hardtanh limit or image size was given, but these belong to the 2D task and the file is 3D");
-    if (options.hardtanhLimit) config_.hardtanhLimit = checkedHardtanh(*options.hardtanhLimit, p);
-    if (options.imageSize) config_.imageSize = checkedImage(*options.imageSize, p);
-    if (options.fps) config_.fps = checkedFps(*options.fps, p);
-    if (options.crossingThreshold) {
-      if (!is2D) throw Error(p + ": a crossing threshold was given, but it belongs to the 2D task and the file is 3D");
-      if (!(*options.crossingThreshold > 0 && *options.crossingThreshold < 1))
-        throw Error(p + ": the crossing threshold must be in (0, 1): " + shortNumber(*options.crossingThreshold));
-      config_.crossingThreshold = *options.crossingThreshold;
-    }
+    detail::reduceLayers(layers_, r.model.weights, r.model.crossing(), p);
+    config_ = r.model;
+    if (verify && config_.weights != WeightsForm::Float) requireSelfTest(p);
   }
 
   // Throws Error naming the file `p` when this model (float, or its BF16 or int8 form)
@@ -424,115 +194,23 @@ class PVLSTM {
     } catch (const Error& e) {
       throw Error(p + ": metadata 'selftest': " + e.what());
     }
-    if (r.passed()) return;
-    const char* reduced = config_.int8Weights ? "int8" : config_.bf16Weights ? "BF16" : nullptr;
-    const std::string errors = shortNumber(r.boxError) + " (" + (reduced ? "sanity bound " : "tolerance ") +
-                               shortNumber(r.boxTolerance) + "), " + (fileConfig_.crossing() ? "crossing" : "attributes") +
-                               " by " + shortNumber(r.attributeError) + " (" + (reduced ? "bound " : "tolerance ") +
-                               shortNumber(r.attributeTolerance) + ")";
-    if (!reduced) throw Error(p + ": self-test FAILED: this build's boxes differ from PyTorch's by " + errors);
-    throw Error(p + ": self-test FAILED with " + reduced + " weights: the boxes differ from PyTorch's by " + errors +
-                ": this build's reduced-precision kernel is broken, or the file's weights do not survive " +
-                (config_.int8Weights ? "8 bits" : "BF16") + " (docs/bf16-accuracy.md)");
-  }
-
-  // Checked in the model's scalar, where they are used: 1e-46 is a positive double but
-  // 0 in float, 1e39 a finite double but an infinite float.
-  static double checkedHardtanh(double v, const std::string& where) {
-    if (!(std::isfinite(Scalar(v)) && Scalar(v) >= Scalar(1e-3)))
-      throw Error(where + ": the hardtanh limit must be a finite number > 0, at least 1e-3 px per frame and within " +
-                  scalarName() + ": " + shortNumber(v));
-    return v;
-  }
-  static const char* scalarName() { return sizeof(Scalar) == sizeof(float) ? "float" : "double"; }
-  static double checkedFps(double v, const std::string& where) {
-    if (!(std::isfinite(v) && v > 0)) throw Error(where + ": fps = " + shortNumber(v) + ": must be a finite positive rate, Hz");
-    return v;
-  }
-  static ImageSize checkedImage(const ImageSize& v, const std::string& where) {
-    const auto ok = [](double x) { return std::isfinite(Scalar(x)) && Scalar(x) >= Scalar(1); };
-    if (!ok(v.width) || !ok(v.height))
-      throw Error(where + ": the image size must be finite and > 0, at least 1 x 1 px and within " + scalarName() + ": " +
-                  shortNumber(v.width) + "x" + shortNumber(v.height));
-    return v;
+    if (!r.passed()) detail::selfTestFailure(r, config_.weights, fileConfig_.crossing(), p);
   }
 
   static PVLSTM makeRandom(const ModelConfig& config, unsigned seed, const Limits& limits) {
-    if (Hidden != Eigen::Dynamic && config.hiddenSize != Hidden) throw Error("PVLSTM::random: hidden size differs from the compiled one");
-    checkEnums(config.task, config.decoder, config.inputFrame, "PVLSTM::random");
-    if (!(config.crossingThreshold > 0 && config.crossingThreshold < 1) || !(config.fps >= 0 && std::isfinite(config.fps)) ||
-        config.observe < 0)
-      throw Error("PVLSTM::random: crossingThreshold must be in (0, 1), fps finite and >= 0, observe >= 0");
-    std::mt19937 rng(seed);
-    const Eigen::Index h = config.hiddenSize;
-    std::uniform_real_distribution<double> u(-1 / std::sqrt(double(h)), 1 / std::sqrt(double(h)));
-    const auto m = [&](Eigen::Index r, Eigen::Index c) {
-      Eigen::MatrixXd x(r, c);
-      for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = u(rng);
-      return x;
-    };
-    const Kernel kernel = kernelInfo(config.kernel).kernel;  // once for every cell
-    const Eigen::Index dim = config.boxDim();
-    const auto cell = [&] { return Cell(m(4 * h, dim), m(4 * h, h), m(4 * h, 1), m(4 * h, 1), kernel); };
+    const char* where = "PVLSTM::random";
+    detail::validateConfig<Scalar>(config, Hidden, where);
+    ModelConfig c = config;
+    c.kernel = kernelInfo(config.kernel).kernel;  // once for every cell
     PVLSTM p;
     p.limits_ = limits;
-    p.config_ = p.fileConfig_ = config;
-    if (config.crossing() && config.inputFrame != InputFrame::Absolute)
-      throw Error("PVLSTM::random: the 2D task takes absolute image coordinates only");
-    checkedHardtanh(config.hardtanhLimit, "PVLSTM::random");
-    checkedImage(config.imageSize, "PVLSTM::random");
-    p.speedEncoder_ = cell();
-    if (config.positionEncoder) p.posEncoder_ = cell();
-    p.speedDecoder_ = cell();
-    p.classDecoder_ = cell();
-    const Eigen::Index hp = p.speedEncoder_.paddedHiddenSize();
-    const auto lin = [&](Eigen::Index rows, RowMatrixX& w, VectorX& b) {
-      w = RowMatrixX::Zero(rows, hp);
-      w.leftCols(h) = m(rows, h).template cast<Scalar>();
-      b = m(rows, 1).template cast<Scalar>();
-    };
-    lin(dim, p.fcSpeedW_, p.fcSpeedB_);
-    lin(config.crossing() ? 2 : 3, p.fcClassW_, p.fcClassB_);
-    lin(dim, p.posEmbW_, p.posEmbB_);
-    p.config_.bf16Weights = p.config_.int8Weights = false;
-    p.config_.kernel = p.fileConfig_.kernel = p.speedEncoder_.kernel().kernel;
-    if (config.bf16Weights && config.int8Weights)
-      throw Error("PVLSTM::random: BF16 and int8 weights exclude each other");
-    if (config.bf16Weights) p.reducePrecision(Reduced::bf16, "PVLSTM::random");
-    if (config.int8Weights) p.reducePrecision(Reduced::int8, "PVLSTM::random");
+    p.layers_ = detail::randomLayers<Scalar, Hidden>(c, seed);
+    c.kernel = p.layers_.speedEncoder.kernel().kernel;
+    p.fileConfig_ = c;
+    p.fileConfig_.weights = WeightsForm::Float;
+    detail::reduceLayers(p.layers_, config.weights, config.crossing(), where);
+    p.config_ = c;
     return p;
-  }
-
-  static std::string shortNumber(double v) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.3g", v);
-    return buf;
-  }
-
-  static void checkMeta(const SafetensorsFile& f, const char* key, Eigen::Index value) {
-    const std::string v = f.meta(key);
-    if (!v.empty() && v != std::to_string(value))
-      throw Error(f.path() + ": metadata '" + key + "' = " + v + " but the tensors say " + std::to_string(value));
-  }
-
-  Cell lstm(const SafetensorsFile& f, const std::string& prefix, const std::string& suffix) const {
-    const Eigen::Index h = config_.hiddenSize;
-    return f.withMatrix<Scalar>(prefix + "weight_hh" + suffix, 4 * h, h, [&](const auto& whh) {
-      return Cell(f.matrix<Scalar>(prefix + "weight_ih" + suffix, 4 * h, fcInput(f)), whh,
-                  f.matrix<Scalar>(prefix + "bias_ih" + suffix, 4 * h),
-                  f.matrix<Scalar>(prefix + "bias_hh" + suffix, 4 * h), config_.kernel);
-    });
-  }
-
-  // The box dimension of the file's tensors (init() has checked it is 4 or 6).
-  static Eigen::Index fcInput(const SafetensorsFile& f) { return f.entry("speed_encoder.weight_ih_l0").shape[1]; }
-
-  // A Linear(H -> rows) weight, zero-padded to the cell's padded hidden size so that
-  // it applies to the whole state column.
-  RowMatrixX linear(const SafetensorsFile& f, const std::string& prefix, Eigen::Index rows) const {
-    RowMatrixX w = RowMatrixX::Zero(rows, speedEncoder_.paddedHiddenSize());
-    w.leftCols(config_.hiddenSize) = f.matrix<Scalar>(prefix + "weight", rows, config_.hiddenSize);
-    return w;
   }
 
   void check(const Eigen::Ref<const TrackBatch<Scalar>>& obs, Eigen::Index observe, Eigen::Index horizon,
@@ -586,7 +264,7 @@ class PVLSTM {
     // halves; other models split by halves once each half fills a register tile
     // (docs/benchmarks.md has the two-thread figures).
     const bool stages = cfg.positionEncoder && cfg.classHead();
-    const Eigen::Index minSplit = stages ? 128 : 2 * speedEncoder_.tileWidth();
+    const Eigen::Index minSplit = stages ? 128 : 2 * layers_.speedEncoder.tileWidth();
     const Eigen::Index split = ws.worker_ && n >= minSplit ? n / 2 : 0;
     const auto chunks = [&](Workspace& w, Eigen::Index begin, Eigen::Index end, detail::Worker* worker) {
       for (Eigen::Index n0 = begin; n0 < end; n0 += w.capacity())
@@ -618,14 +296,14 @@ class PVLSTM {
       for (Eigen::Index t = 1; t < T; ++t) {
         auto x = S.input(nc);
         for (Eigen::Index j = 0; j < nc; ++j) x.col(j) = box(j, t) - box(j, t - 1);
-        speedEncoder_.step(S, nc, t == 1);
+        layers_.speedEncoder.step(S, nc, t == 1);
       }
     };
     auto posEncoder = [&] {
       for (Eigen::Index t = 0; t < T; ++t) {
         auto x = P.input(nc);
         for (Eigen::Index j = 0; j < nc; ++j) x.col(j) = box(j, t);
-        posEncoder_.step(P, nc, t == 0);
+        layers_.posEncoder.step(P, nc, t == 0);
       }
     };
     if (!cfg.positionEncoder) speedEncoder();
@@ -666,12 +344,12 @@ class PVLSTM {
     const bool is2D = cfg.crossing();
     const Scalar limit = Scalar(cfg.hardtanhLimit);
     const PositionClamp clamp = !cfg.clamp ? PositionClamp::None : is2D ? PositionClamp::Image2D : PositionClamp::Reference3D;
-    if (!feedback) speedDecoder_.projectInput(S, nc, ws.pre_);
+    if (!feedback) layers_.speedDecoder.projectInput(S, nc, ws.pre_);
     for (Eigen::Index s = 0; s < horizon; ++s) {
-      if (feedback) speedDecoder_.step(S, nc);
-      else speedDecoder_.step(S, nc, ws.pre_);
-      v.noalias() = fcSpeedW_.lazyProduct(S.paddedHidden(nc));
-      v.colwise() += fcSpeedB_;
+      if (feedback) layers_.speedDecoder.step(S, nc);
+      else layers_.speedDecoder.step(S, nc, ws.pre_);
+      v.noalias() = layers_.fcSpeedW.lazyProduct(S.paddedHidden(nc));
+      v.colwise() += layers_.fcSpeedB;
       if (is2D) v = v.cwiseMax(-limit).cwiseMin(limit);  // the 2D branch's hardtanh
       pos += v;
       for (Eigen::Index j = 0; j < nc; ++j) {
@@ -690,12 +368,12 @@ class PVLSTM {
   void decodeClasses(const Box& box, Eigen::Index T, Eigen::Index horizon, Eigen::Index n0, Eigen::Index nc,
                      Workspace& ws, Eigen::Ref<TrackBatch<Scalar>> probs) const {
     auto& P = ws.pos_;
-    auto logits = ws.logits_.topLeftCorner(fcClassW_.rows(), nc);
+    auto logits = ws.logits_.topLeftCorner(layers_.fcClassW.rows(), nc);
     for (Eigen::Index j = 0; j < nc; ++j) P.input(nc).col(j) = box(j, T - 1);
     for (Eigen::Index s = 0; s < horizon; ++s) {
-      classDecoder_.step(P, nc);
-      logits.noalias() = fcClassW_.lazyProduct(P.paddedHidden(nc));
-      logits.colwise() += fcClassB_;
+      layers_.classDecoder.step(P, nc);
+      logits.noalias() = layers_.fcClassW.lazyProduct(P.paddedHidden(nc));
+      logits.colwise() += layers_.fcClassB;
       logits = logits.cwiseMax(Scalar(0));
       for (Eigen::Index j = 0; j < nc; ++j) {
         const auto l = logits.col(j).array();
@@ -703,8 +381,8 @@ class PVLSTM {
         probs.col((n0 + j) * horizon + s) = (e / e.sum()).matrix();
       }
       auto x = P.input(nc);
-      x.noalias() = posEmbW_.lazyProduct(P.paddedHidden(nc));
-      x.colwise() += posEmbB_;
+      x.noalias() = layers_.posEmbW.lazyProduct(P.paddedHidden(nc));
+      x.colwise() += layers_.posEmbB;
       x = x.cwiseMax(Scalar(0));
     }
   }
@@ -713,45 +391,18 @@ class PVLSTM {
 
   // A moved-from model has no weights: every entry point refuses it.
   void requireModel(const char* who) const {
-    if (speedEncoder_.empty()) throw Error(std::string(who) + ": an empty model (moved from)");
+    if (layers_.speedEncoder.empty()) throw Error(std::string(who) + ": an empty model (moved from)");
   }
 
   typename Workspace::Layout layout() const {
-    const bool int8 = config_.int8Weights;
-    return {speedEncoder_.stateRows(), speedEncoder_.paddedHiddenSize(), config_.boxDim(), config_.bf16Weights, int8,
+    const bool int8 = config_.weights == WeightsForm::Int8;
+    return {layers_.speedEncoder.stateRows(), layers_.speedEncoder.paddedHiddenSize(), config_.boxDim(), config_.weights,
             int8 && kernel().int8Products};
-  }
-
-  enum class Reduced { bf16, int8 };
-
-  // LoadOptions::bf16Weights or int8Weights, at load only: a loaded model stays immutable.
-  void reducePrecision(Reduced form, const std::string& where) {
-    const bool int8 = form == Reduced::int8;
-    if constexpr (!std::is_same<Scalar, float>::value) {
-      throw Error(where + ": " + (int8 ? "int8" : "BF16") + " weights need a float model (PVLSTM<float>, not double)");
-    } else {
-      const char* const names[] = {"speed_encoder", "pos_encoder", "speed_decoder",
-                                   config_.crossing() ? "crossing_decoder" : "attrib_decoder"};
-      Cell* const cells[] = {&speedEncoder_, &posEncoder_, &speedDecoder_, &classDecoder_};
-      for (int i = 0; i < 4; ++i) {
-        if (cells[i]->empty()) continue;
-        try {
-          int8 ? cells[i]->quantizeWeightsToInt8() : cells[i]->convertWeightsToBf16();
-        } catch (const Error& e) {
-          throw Error(where + ": tensors '" + names[i] + ".weight_*': " + e.what());
-        }
-      }
-      (int8 ? config_.int8Weights : config_.bf16Weights) = true;
-    }
   }
 
   ModelConfig config_, fileConfig_;
   Limits limits_;
-  // classDecoder_ is the attribute decoder (3D) or the crossing decoder (2D), with its
-  // head fcClass (3 or 2 outputs) and the shared pos_embedding feedback.
-  Cell speedEncoder_, posEncoder_, speedDecoder_, classDecoder_;
-  RowMatrixX fcSpeedW_, fcClassW_, posEmbW_;
-  VectorX fcSpeedB_, fcClassB_, posEmbB_;
+  detail::PVLSTMLayers<Scalar, Hidden> layers_;
   std::optional<SelfTest> selfTest_;
   std::optional<Uncertainty> uncertainty_;
 };
@@ -785,9 +436,9 @@ typename PVLSTM<Scalar_, Hidden>::Workspace PVLSTM<Scalar_, Hidden>::makeWorkspa
   return detail::asError("PVLSTM::makeWorkspace", [&] {
     Workspace ws;
     ws.layout_ = layout();
-    ws.speed_ = speedEncoder_.makeState(capacity);
-    ws.pos_ = speedEncoder_.makeState(capacity);
-    ws.pre_.setZero(4 * speedEncoder_.paddedHiddenSize(), capacity);
+    ws.speed_ = layers_.speedEncoder.makeState(capacity);
+    ws.pos_ = layers_.speedEncoder.makeState(capacity);
+    ws.pre_.setZero(4 * layers_.speedEncoder.paddedHiddenSize(), capacity);
     const Eigen::Index dim = config_.boxDim();
     ws.velocity_.setZero(dim, capacity);
     ws.position_.setZero(dim, capacity);
@@ -829,8 +480,8 @@ SelfTestResult PVLSTM<Scalar_, Hidden>::checkSelfTest() const {
   const double work = double(st.count) * flopsPerPedestrian(st.observe, st.horizon);
   if (!(work <= limits_.maxSelfTestFlops))  // a NaN limit refuses, it does not disable the bound
     throw Error("checkSelfTest: the self-test (" + std::to_string(st.count) + " tracks of " + std::to_string(st.observe) +
-                " + " + std::to_string(st.horizon) + " steps) takes " + shortNumber(work) +
-                " floating-point operations, over the limit of " + shortNumber(limits_.maxSelfTestFlops) +
+                " + " + std::to_string(st.horizon) + " steps) takes " + detail::shortNumber(work) +
+                " floating-point operations, over the limit of " + detail::shortNumber(limits_.maxSelfTestFlops) +
                 " (Limits::maxSelfTestFlops)");
   // The self-test is defined with the file's own task and horizon.
   ModelConfig cfg = fileConfig_;
@@ -851,14 +502,14 @@ SelfTestResult PVLSTM<Scalar_, Hidden>::checkSelfTest() const {
   r.boxError = (out.boxes.template cast<double>() - st.predicted).cwiseAbs().maxCoeff();
   r.boxTolerance = isDouble ? 1e-9 * std::max(1.0, st.predicted.cwiseAbs().maxCoeff())
                             : std::max(2 * st.f32Error, 1e-5);
-  if (config_.bf16Weights) r.boxTolerance = cfg.crossing() ? kBf16BoxTolerance2D : kBf16BoxTolerance;
-  if (config_.int8Weights) r.boxTolerance = cfg.crossing() ? kInt8BoxTolerance2D : kInt8BoxTolerance;
+  if (config_.weights == WeightsForm::Bf16) r.boxTolerance = cfg.crossing() ? kBf16BoxTolerance2D : kBf16BoxTolerance;
+  if (config_.weights == WeightsForm::Int8) r.boxTolerance = cfg.crossing() ? kInt8BoxTolerance2D : kInt8BoxTolerance;
   if (probs.size()) {
     const double f32 = cfg.crossing() ? st.f32CrossingError : st.f32AttrError;
     r.attributeError = (got.template cast<double>() - probs).cwiseAbs().maxCoeff();
     r.attributeTolerance = isDouble ? 1e-9 : std::max(2 * f32, 1e-5);
-    if (config_.bf16Weights) r.attributeTolerance = kBf16AttributeTolerance;
-    if (config_.int8Weights) r.attributeTolerance = kInt8AttributeTolerance;
+    if (config_.weights == WeightsForm::Bf16) r.attributeTolerance = kBf16AttributeTolerance;
+    if (config_.weights == WeightsForm::Int8) r.attributeTolerance = kInt8AttributeTolerance;
   }
   return r;
 }

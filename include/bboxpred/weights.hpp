@@ -7,6 +7,7 @@
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/limits.hpp>
+#include <bboxpred/model_config.hpp>
 #include <bboxpred/prediction.hpp>
 #include <bboxpred/safetensors.hpp>
 #include <bboxpred/uncertainty.hpp>
@@ -22,60 +23,6 @@
 BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
-
-/// What the network predicts. Between the two 3D tasks the tensors cannot decide
-/// (every head is in a checkpoint), so the task comes from the file's metadata or the
-/// caller; the 2D task is the only one with 4-wide boxes.
-enum class Task {
-  Box3D,           ///< 3D_bounding_box: (x, y, z, w, h, d) boxes, metres
-  Box3DAttribute,  ///< 3D_bounding_box-attribute: plus standing / moving / sitting_lying_down
-  Box2DIntention,  ///< 2D_bounding_box-intention: (x, y, w, h) boxes, pixels, plus crossing
-};
-
-/// Components of a box of `task`: 6 in 3D, 4 in 2D.
-inline int boxDimension(Task t) { return t == Task::Box2DIntention ? 4 : 6; }
-
-/// How the speed decoder is fed. LastVelocity is the public code's 3D branch (the last
-/// observed velocity at every step) and the default, since trained checkpoints expect
-/// it; Feedback is the paper's text (each predicted velocity is fed back).
-enum class DecoderMode { LastVelocity, Feedback };
-
-inline const char* taskName(Task t) {
-  switch (t) {
-    case Task::Box3D: return "3D_bounding_box";
-    case Task::Box3DAttribute: return "3D_bounding_box-attribute";
-    case Task::Box2DIntention: return "2D_bounding_box-intention";
-  }
-  return "?";
-}
-inline Task parseTask(const std::string& s, const std::string& where) {
-  for (Task t : {Task::Box3D, Task::Box3DAttribute, Task::Box2DIntention})
-    if (s == taskName(t)) return t;
-  std::string shown;  // echoed printable and short: it may come from a hostile file
-  for (const char c : s.substr(0, 40)) shown += c >= 0x20 && c < 0x7f ? c : '?';
-  if (s.size() > 40) shown += "...";
-  throw Error(where + ": unknown task '" + shown +
-              "' (3D_bounding_box, 3D_bounding_box-attribute, 2D_bounding_box-intention)");
-}
-
-/// The frame a model sees its input boxes in (metadata "input_frame"): Absolute, the
-/// public code's, as given; LastObserved, each track translated so that its last
-/// observed centre is the origin, the predictions translated back (a model trained so
-/// transfers between scenes whose world frames differ).
-enum class InputFrame { Absolute, LastObserved };
-inline const char* inputFrameName(InputFrame f) { return f == InputFrame::Absolute ? "absolute" : "last_observed"; }
-inline InputFrame parseInputFrame(const std::string& s, const std::string& where) {
-  if (s == "absolute") return InputFrame::Absolute;
-  if (s == "last_observed") return InputFrame::LastObserved;
-  throw Error(where + ": unknown input frame '" + s + "' (absolute, last_observed)");
-}
-
-inline const char* decoderName(DecoderMode d) { return d == DecoderMode::LastVelocity ? "last_velocity" : "feedback"; }
-inline DecoderMode parseDecoder(const std::string& s, const std::string& where) {
-  if (s == "last_velocity") return DecoderMode::LastVelocity;
-  if (s == "feedback") return DecoderMode::Feedback;
-  throw Error(where + ": unknown decoder mode '" + s + "' (last_velocity, feedback)");
-}
 
 /// The self-test a file may carry: an input and PyTorch's float64 output for it.
 struct SelfTest {

@@ -9,7 +9,7 @@
 //                    int8 weights rather than BF16)
 //           bits 4-5 decoder override (none, last_velocity, feedback, or 3: no decoder
 //                    override but a hardtanh limit of 0.5 px, the 2D task's)
-//           bit 6    bf16Weights, or int8Weights (above) (float model only; the double
+//           bit 6    a reduced weights form, BF16 or int8 (above) (float model only; the double
 //                    model always gets false)
 //           bit 7    verifySelfTest = false (default true)
 //   byte 1: bits 0-1 clamp override (none, true, false, or 3: no clamp override but an
@@ -71,8 +71,7 @@ Choice choose(std::uint8_t a, std::uint8_t b) {
     default: break;
   }
   const bool reduced = (a >> 6) & 1, int8 = ((a >> 2) & 3) == 3;
-  c.options.bf16Weights = reduced && !int8;
-  c.options.int8Weights = reduced && int8;
+  c.options.weights = !reduced ? bboxpred::WeightsForm::Float : int8 ? bboxpred::WeightsForm::Int8 : bboxpred::WeightsForm::Bf16;
   c.options.verifySelfTest = !((a >> 7) & 1);
   switch (b & 3) {
     case 1: c.options.clamp = true; break;
@@ -129,7 +128,7 @@ bboxpred::TrackBatch<Scalar> tracks(Eigen::Index observe, bool nearClamp) {
 template <typename Scalar>
 void run(const std::string& path, const Choice& c) {
   bboxpred::LoadOptions options = c.options;
-  if (!std::is_same<Scalar, float>::value) options.bf16Weights = options.int8Weights = false;
+  if (!std::is_same<Scalar, float>::value) options.weights = bboxpred::WeightsForm::Float;
   try {
     const auto model = bboxpred::PVLSTM<Scalar>::load(path, options);
     const bboxpred::ModelConfig& cfg = model.config();

@@ -1,10 +1,12 @@
-// bboxpred — internals of the LSTM cell: the packed weight layout and the Eigen gate
-// and cell-update kernels that read it (the x86 run-time ones: x86_kernels.hpp).
+// bboxpred — internals of the LSTM cell: the packed weight layout, the portable Eigen
+// gate and cell-update code that reads it, and the kernel-operations table (KernelOps)
+// whose x86 specialisations are in x86_kernels.hpp.
 #pragma once
 
 #include <bboxpred/detail/float16.hpp>
+#include <bboxpred/detail/isa.hpp>
 #include <bboxpred/detail/warnings.hpp>
-#include <bboxpred/detail/x86_kernels.hpp>
+#include <bboxpred/kernel.hpp>
 
 #include <Eigen/Core>
 
@@ -14,34 +16,10 @@
 #include <cstring>
 #include <type_traits>
 
-// The AVX512-BF16 dot-product kernel; elsewhere BF16 weights are widened to float.
-#if defined(__AVX512BF16__) && defined(EIGEN_VECTORIZE_AVX512) && !defined(BBOXPRED_NO_AVX512BF16) && \
-    BBOXPRED_X86_KERNELS
-#define BBOXPRED_AVX512BF16 1
-#else
-#define BBOXPRED_AVX512BF16 0
-#endif
-
-// The AVX512-VNNI int8 product kernel as the baseline; elsewhere int8 weights are widened.
-#if defined(__AVX512VNNI__) && defined(EIGEN_VECTORIZE_AVX512) && !defined(BBOXPRED_NO_AVX512VNNI) && \
-    BBOXPRED_X86_KERNELS
-#define BBOXPRED_AVX512VNNI 1
-#else
-#define BBOXPRED_AVX512VNNI 0
-#endif
-
 BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 namespace detail {
-
-/// This translation unit is compiled for AVX-512 (its baseline kernel can call the
-/// AVX-512 helpers directly).
-#if BBOXPRED_X86_KERNELS && defined(EIGEN_VECTORIZE_AVX512)
-constexpr bool kAvx512Build = true;
-#else
-constexpr bool kAvx512Build = false;
-#endif
 
 template <typename Scalar>
 struct Simd {
@@ -56,7 +34,7 @@ struct Simd {
 /// packet, so that one packing serves every kernel; elsewhere one packet.
 template <typename Scalar>
 constexpr int blockUnits() {
-  return BBOXPRED_X86_DISPATCH && std::is_same<Scalar, float>::value && Simd<Scalar>::size < 16
+  return kRunTimeKernels && std::is_same<Scalar, float>::value && Simd<Scalar>::size < 16
              ? 16
              : Simd<Scalar>::size;
 }
@@ -218,36 +196,22 @@ EIGEN_ALWAYS_INLINE void gateTile(const Scalar* w, const Scalar* init, Eigen::In
 }
 
 /// Rounds z[2p], z[2p + 1] for p in [p0, p1) to BF16 pairs, the low half holding the
-/// even row: the operand the AVX512-BF16 kernel broadcasts.
+/// even row: the operand a BF16 product kernel broadcasts.
 inline void toBf16Pairs(const float* z, std::uint32_t* pairs, Eigen::Index p0, Eigen::Index p1) {
-#if BBOXPRED_AVX512BF16
-  x86::avx512::toBf16Pairs(z, pairs, p0, p1);
-#else
   Eigen::Index p = p0;
   for (const float* zp = z + 2 * p; p < p1; ++p, zp += 2)
     pairs[p] = bf16Pair(zp[0], zp[1]);
-#endif
 }
 
-/// gateTile() with BF16 weights, packed by pairs of input rows: for pair p, gate g and
-/// unit u, the weights of rows 2p and 2p + 1 are adjacent (the operand order of
-/// vdpbf16ps). With AVX512-BF16 the inputs are rounded to BF16 as well (`zPairs`:
-/// sequence n's pair p at zPairs[n * ldp + p]) and every product pair is one
-/// instruction; otherwise the weights are widened and the float inputs `z` are used.
+/// gateTile() with BF16 weights, packed by pairs of input rows (packBf16Pairs(): for
+/// pair p, gate g and unit u, the weights of rows 2p and 2p + 1 are adjacent), widened
+/// to float and multiplied by the float inputs `z`.
 template <int U, int NB>
-EIGEN_ALWAYS_INLINE void gateTileBf16(const std::uint16_t* w, const float* init, Eigen::Index initStride,
-                                      const float* z, Eigen::Index ldz, const std::uint32_t* zPairs,
-                                      Eigen::Index ldp, Eigen::Index pBegin, Eigen::Index pEnd, float* out) {
-  constexpr int P = Simd<float>::size;
-#if BBOXPRED_AVX512BF16
-  static_assert(P == 16 && U == 16, "the AVX512-BF16 kernel works on 16 floats");
-  (void)z;
-  (void)ldz;
-  x86::avx512::gateTileBf16Products<NB>(w, init, initStride, zPairs, ldp, pBegin, pEnd, out);
-#else
-  (void)zPairs;
-  (void)ldp;
+EIGEN_ALWAYS_INLINE void gateTileBf16Widened(const std::uint16_t* w, const float* init, Eigen::Index initStride,
+                                             const float* z, Eigen::Index ldz, Eigen::Index pBegin,
+                                             Eigen::Index pEnd, float* out) {
   using namespace Eigen::internal;
+  constexpr int P = Simd<float>::size;
   for (int s = 0; s < U; s += P) {
     TileAcc<float, NB> acc;
     for (int n = 0; n < NB; ++n)
@@ -266,7 +230,6 @@ EIGEN_ALWAYS_INLINE void gateTileBf16(const std::uint16_t* w, const float* init,
     for (int n = 0; n < NB; ++n)
       for (int g = 0; g < 4; ++g) pstoreu(out + (n * 4 + g) * U + s, acc[n][g]);
   }
-#endif
 }
 
 /// Gate pre-activations from int8 recurrent weights (packInt8Quads()) and quantized
@@ -301,26 +264,6 @@ EIGEN_ALWAYS_INLINE void gateTileInt8Widened(const std::int8_t* w, const float* 
   }
 }
 
-/// gateTileInt8Widened(), with AVX512-VNNI int32 products (vpdpbusd) on the quads where
-/// this translation unit is compiled for them. negSum: packInt8Quads()'s.
-template <int U, int NB>
-EIGEN_ALWAYS_INLINE void gateTileInt8(const std::int8_t* w, const float* init, Eigen::Index initStride,
-                                      const std::uint32_t* quads, Eigen::Index ldq, const float* q,
-                                      Eigen::Index ldf, const float* hScale, const float* wScale,
-                                      const std::int32_t* negSum, Eigen::Index nQuads, float* out) {
-#if BBOXPRED_AVX512VNNI
-  static_assert(U == 16, "the AVX512-VNNI kernel works on 16 units");
-  (void)q;
-  (void)ldf;
-  x86::avx512::gateTileInt8Products<NB>(w, init, initStride, quads, ldq, hScale, wScale, negSum, nQuads, out);
-#else
-  (void)negSum;
-  (void)quads;
-  (void)ldq;
-  gateTileInt8Widened<U, NB>(w, init, initStride, q, ldf, hScale, wScale, nQuads, out);
-#endif
-}
-
 /// tanh of a packet. Eigen 3.4 vectorizes tanh for float only; for double it calls
 /// std::tanh per element, which took a quarter of the float64 inference. So double
 /// goes through the vectorized exp: tanh|x| = (1 - e) / (1 + e), e = exp(-2|x|) <= 1,
@@ -352,6 +295,92 @@ EIGEN_ALWAYS_INLINE void cellUpdate(const Scalar* gates, Scalar* c, Scalar* h, b
     cm = Map(gates + U).logistic() * cm + i * g;
   Eigen::Map<Vec> hm(h);
   hm = o * tanhOf<Vec>(cm);
+}
+
+/// The operands of the int8 gate code for one tile: the hidden states quantized by
+/// quantizeHidden() (as unsigned quads, and as floats for the widening kernels), their
+/// scales, and the weights' scales and negSum (packInt8Quads()). `products`: the
+/// kernel multiplies in int8 (KernelInfo::int8Products), and `floats` is null.
+struct Int8Operands {
+  bool products;
+  const std::uint32_t* quads;
+  Eigen::Index ldq;
+  const float* floats;
+  Eigen::Index ldf;
+  const float* hScale;
+  const float* wScale;
+  const std::int32_t* negSum;
+  Eigen::Index nQuads;
+};
+
+/// The BF16 operands of one tile: the float inputs, and the same rounded to BF16 pairs
+/// (toBf16Pairs()) for the kernels that multiply in BF16.
+struct Bf16Operands {
+  const float* z;
+  Eigen::Index ldz;
+  const std::uint32_t* pairs;
+  Eigen::Index ldp;
+};
+
+/// The portable operations of an LSTM kernel, in Eigen packets of this translation
+/// unit's -march: what the baseline kernel and double cells run.
+struct PortableOps {
+  /// Sequences per register tile.
+  template <typename Scalar>
+  static constexpr int tile() { return Simd<Scalar>::tile; }
+  /// Float gates over rows [k0, k1) of [x; h] (gateTile()).
+  template <typename Scalar, int U, int NB>
+  EIGEN_ALWAYS_INLINE static void gateTile(const Scalar* w, const Scalar* init, Eigen::Index initStride,
+                                           const Scalar* z, Eigen::Index ldz, Eigen::Index k0, Eigen::Index k1,
+                                           Scalar* out) {
+    detail::gateTile<Scalar, U, NB>(w, init, initStride, z, ldz, k0, k1, out);
+  }
+  /// BF16 gates over row pairs [p0, p1).
+  template <int U, int NB>
+  EIGEN_ALWAYS_INLINE static void gateTileBf16(const std::uint16_t* w, const float* init, Eigen::Index initStride,
+                                               const Bf16Operands& x, Eigen::Index p0, Eigen::Index p1, float* out) {
+    gateTileBf16Widened<U, NB>(w, init, initStride, x.z, x.ldz, p0, p1, out);
+  }
+  /// int8 gates over every quad of h's rows.
+  template <int U, int NB>
+  EIGEN_ALWAYS_INLINE static void gateTileInt8(const std::int8_t* w, const float* init, Eigen::Index initStride,
+                                               const Int8Operands& x, float* out) {
+    gateTileInt8Widened<U, NB>(w, init, initStride, x.floats, x.ldf, x.hScale, x.wScale, x.nQuads, out);
+  }
+  template <typename Scalar, int U>
+  EIGEN_ALWAYS_INLINE static void cellUpdate(const Scalar* gates, Scalar* c, Scalar* h, bool zeroState) {
+    detail::cellUpdate<Scalar, U>(gates, c, h, zeroState);
+  }
+  static void toBf16Pairs(const float* z, std::uint32_t* pairs, Eigen::Index p0, Eigen::Index p1) {
+    detail::toBf16Pairs(z, pairs, p0, p1);
+  }
+  static float quantizeHidden(const float* h, Eigen::Index rows, std::uint32_t* quads, Eigen::Index nQuads,
+                              float* floats) {
+    return detail::quantizeHidden(h, rows, quads, nQuads, floats);
+  }
+};
+
+/// The kernel operations of kernel K, one table per instruction set: the primary
+/// template is the portable code, and each x86 kernel specialises it beside its bodies
+/// (x86_kernels.hpp). A new kernel (NEON dot products, AMX) is one specialisation and
+/// one case of dispatchKernel().
+template <Kernel K>
+struct KernelOps : PortableOps {};
+
+/// f(std::integral_constant<Kernel, K>()) for the cell's kernel k: the one place where
+/// the kernel chosen at run time becomes a compile-time table. Double cells, and builds
+/// without run-time kernels, have the baseline only.
+template <typename Scalar, typename F>
+void dispatchKernel(Kernel k, F&& f) {
+  if constexpr (std::is_same<Scalar, float>::value && kRunTimeKernels) {
+    switch (k) {
+      case Kernel::avx2: return f(std::integral_constant<Kernel, Kernel::avx2>());
+      case Kernel::avx512: return f(std::integral_constant<Kernel, Kernel::avx512>());
+      case Kernel::avx512bf16: return f(std::integral_constant<Kernel, Kernel::avx512bf16>());
+      default: break;
+    }
+  }
+  f(std::integral_constant<Kernel, Kernel::baseline>());
 }
 
 }  // namespace detail

@@ -81,7 +81,7 @@ BBOXPRED_X86_TARGET void gateTile(const float* w, const float* init, Eigen::Inde
   }
 }
 
-/// detail::gateTileBf16() for this set without BF16 products: each pair of BF16 weights
+/// detail::gateTileBf16Widened() for this set: each pair of BF16 weights
 /// becomes two floats in registers (the even row is the low half, so a shift and a mask
 /// widen it), which multiply the float inputs z.
 template <int U, int NB>

@@ -1,5 +1,5 @@
 // bboxpred — internals: x86 kernels chosen at run time (AVX2, AVX-512, AVX512-BF16,
-// AVX512-VNNI).
+// AVX512-VNNI), and their kernel-operations tables (KernelOps specialisations).
 //
 // A binary built without -march (a distribution package, a shipped AV binary) is
 // compiled for SSE2. These kernels are compiled with target attributes instead, so the
@@ -7,6 +7,8 @@
 #pragma once
 
 #include <bboxpred/detail/float16.hpp>
+#include <bboxpred/detail/isa.hpp>
+#include <bboxpred/detail/lstm_kernel.hpp>
 #include <bboxpred/detail/warnings.hpp>
 
 #include <Eigen/Core>
@@ -14,24 +16,9 @@
 #include <cstdint>
 #include <limits>
 
-#if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__)) && \
-    !defined(EIGEN_DONT_VECTORIZE)
-#define BBOXPRED_X86_KERNELS 1
-#include <cpuid.h>
-#include <immintrin.h>
-#else
-#define BBOXPRED_X86_KERNELS 0
-#endif
-
-// Run-time dispatch to these kernels, unless BBOXPRED_NO_DISPATCH. A -march=native
-// build with AVX512-BF16 uses the BF16 product kernel below as its baseline either way.
-#if BBOXPRED_X86_KERNELS && !defined(BBOXPRED_NO_DISPATCH)
-#define BBOXPRED_X86_DISPATCH 1
-#else
-#define BBOXPRED_X86_DISPATCH 0
-#endif
-
 #if BBOXPRED_X86_KERNELS
+
+#include <immintrin.h>
 
 BBOXPRED_WARNINGS_PUSH
 
@@ -45,32 +32,6 @@ BBOXPRED_WARNINGS_PUSH
 namespace bboxpred {
 namespace detail {
 namespace x86 {
-
-/// What this CPU and its operating system can run (CPUID and XGETBV).
-struct CpuFeatures {
-  bool avx2 = false;        ///< AVX2 and FMA, with the YMM state enabled
-  bool avx512 = false;      ///< AVX-512 F, BW, DQ and VL, with the ZMM state enabled
-  bool avx512bf16 = false;  ///< and AVX512-BF16
-  bool avx512vnni = false;  ///< AVX-512 and AVX512-VNNI (int8 products)
-};
-
-inline CpuFeatures cpuFeatures() {
-  CpuFeatures f;
-  unsigned a = 0, b = 0, c = 0, d = 0;
-  if (!__get_cpuid(1, &a, &b, &c, &d)) return f;
-  const bool fma = c & (1u << 12), osxsave = c & (1u << 27), avx = c & (1u << 28);
-  if (!osxsave || !avx) return f;
-  unsigned lo = 0, hi = 0;
-  __asm__("xgetbv" : "=a"(lo), "=d"(hi) : "c"(0));
-  const bool ymm = (lo & 0x6u) == 0x6u, zmm = (lo & 0xe6u) == 0xe6u;
-  if (!__get_cpuid_count(7, 0, &a, &b, &c, &d)) return f;
-  f.avx2 = ymm && fma && (b & (1u << 5));
-  const bool avx512 = (b & (1u << 16)) && (b & (1u << 17)) && (b & (1u << 30)) && (b & (1u << 31));
-  f.avx512 = f.avx2 && zmm && avx512;
-  f.avx512vnni = f.avx512 && (c & (1u << 11));
-  if (f.avx512 && __get_cpuid_count(7, 1, &a, &b, &c, &d)) f.avx512bf16 = a & (1u << 5);
-  return f;
-}
 
 struct Avx2Ops {
   using V = __m256;
@@ -186,7 +147,8 @@ BBOXPRED_TARGET_AVX512BF16 inline void toBf16Pairs(const float* z, std::uint32_t
     pairs[p] = bf16Pair(zp[0], zp[1]);
 }
 
-/// detail::gateTileBf16() with AVX512-BF16 products (vdpbf16ps) on blocks of 16 units.
+/// BF16 gates (gateTileBf16Widened()) with AVX512-BF16 products (vdpbf16ps) on the
+/// BF16-rounded inputs, on blocks of 16 units.
 template <int NB>
 BBOXPRED_TARGET_AVX512BF16 void gateTileBf16Products(const std::uint16_t* w, const float* init,
                                                      Eigen::Index initStride, const std::uint32_t* zPairs,
@@ -243,7 +205,8 @@ BBOXPRED_TARGET_AVX512 inline float quantizeHidden(const float* h, Eigen::Index 
   return scale;
 }
 
-/// detail::gateTileInt8() with AVX512-VNNI products (vpdpbusd) on blocks of 16 units.
+/// gateTileInt8Widened()'s numbers with AVX512-VNNI products (vpdpbusd) on blocks of 16
+/// units. negSum: packInt8Quads()'s.
 template <int NB>
 BBOXPRED_TARGET_AVX512VNNI void gateTileInt8Products(const std::int8_t* w, const float* init, Eigen::Index initStride,
                                                      const std::uint32_t* quads, Eigen::Index ldq, const float* hScale,
@@ -287,6 +250,113 @@ BBOXPRED_TARGET_AVX512VNNI void gateTileInt8Products(const std::int8_t* w, const
 }  // namespace avx512
 
 }  // namespace x86
+
+// The kernel-operations tables of the x86 kernels (lstm_kernel.hpp's KernelOps).
+
+template <>
+struct KernelOps<Kernel::avx2> : PortableOps {
+  template <typename Scalar>
+  static constexpr int tile() { return 3; }  // 3 x 4 accumulators and 4 weights of 16 YMM
+  template <typename Scalar, int U, int NB>
+  static void gateTile(const float* w, const float* init, Eigen::Index initStride, const float* z, Eigen::Index ldz,
+                       Eigen::Index k0, Eigen::Index k1, float* out) {
+    x86::avx2::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
+  }
+  template <int U, int NB>
+  static void gateTileBf16(const std::uint16_t* w, const float* init, Eigen::Index initStride, const Bf16Operands& x,
+                           Eigen::Index p0, Eigen::Index p1, float* out) {
+    x86::avx2::gateTileBf16Widened<U, NB>(w, init, initStride, x.z, x.ldz, p0, p1, out);
+  }
+  template <int U, int NB>
+  static void gateTileInt8(const std::int8_t* w, const float* init, Eigen::Index initStride, const Int8Operands& x,
+                           float* out) {
+    x86::avx2::gateTileInt8Widened<U, NB>(w, init, initStride, x.floats, x.ldf, x.hScale, x.wScale, x.nQuads, out);
+  }
+  template <typename Scalar, int U>
+  static void cellUpdate(const float* gates, float* c, float* h, bool zeroState) {
+    x86::avx2::cellUpdate<U>(gates, c, h, zeroState);
+  }
+};
+
+// AVX-512: int8 products with VNNI on a CPU that has it (x.products), else widened.
+template <>
+struct KernelOps<Kernel::avx512> : PortableOps {
+  template <typename Scalar>
+  static constexpr int tile() { return 6; }  // 6 x 4 accumulators and 4 weights of 32 ZMM
+  template <typename Scalar, int U, int NB>
+  static void gateTile(const float* w, const float* init, Eigen::Index initStride, const float* z, Eigen::Index ldz,
+                       Eigen::Index k0, Eigen::Index k1, float* out) {
+    x86::avx512::gateTile<U, NB>(w, init, initStride, z, ldz, k0, k1, out);
+  }
+  template <int U, int NB>
+  static void gateTileBf16(const std::uint16_t* w, const float* init, Eigen::Index initStride, const Bf16Operands& x,
+                           Eigen::Index p0, Eigen::Index p1, float* out) {
+    x86::avx512::gateTileBf16Widened<U, NB>(w, init, initStride, x.z, x.ldz, p0, p1, out);
+  }
+  template <int U, int NB>
+  static void gateTileInt8(const std::int8_t* w, const float* init, Eigen::Index initStride, const Int8Operands& x,
+                           float* out) {
+    if (x.products)
+      return x86::avx512::gateTileInt8Products<NB>(w, init, initStride, x.quads, x.ldq, x.hScale, x.wScale, x.negSum,
+                                                   x.nQuads, out);
+    x86::avx512::gateTileInt8Widened<U, NB>(w, init, initStride, x.floats, x.ldf, x.hScale, x.wScale, x.nQuads, out);
+  }
+  template <typename Scalar, int U>
+  static void cellUpdate(const float* gates, float* c, float* h, bool zeroState) {
+    x86::avx512::cellUpdate<U>(gates, c, h, zeroState);
+  }
+  static float quantizeHidden(const float* h, Eigen::Index rows, std::uint32_t* quads, Eigen::Index nQuads,
+                              float* floats) {
+    return x86::avx512::quantizeHidden(h, rows, quads, nQuads, floats);
+  }
+};
+
+// AVX512-BF16: BF16 weights times BF16-rounded inputs (KernelInfo::bf16Inputs).
+template <>
+struct KernelOps<Kernel::avx512bf16> : KernelOps<Kernel::avx512> {
+  template <int U, int NB>
+  static void gateTileBf16(const std::uint16_t* w, const float* init, Eigen::Index initStride, const Bf16Operands& x,
+                           Eigen::Index p0, Eigen::Index p1, float* out) {
+    static_assert(U == 16, "the AVX512-BF16 kernel works on 16 floats");
+    x86::avx512::gateTileBf16Products<NB>(w, init, initStride, x.pairs, x.ldp, p0, p1, out);
+  }
+  static void toBf16Pairs(const float* z, std::uint32_t* pairs, Eigen::Index p0, Eigen::Index p1) {
+    x86::avx512::toBf16Pairs(z, pairs, p0, p1);
+  }
+};
+
+#if defined(EIGEN_VECTORIZE_AVX512)
+// The baseline of an AVX-512 build: Eigen's packets for the float gates and the cell
+// update, the AVX-512 code for the rest (the portable quantization cost a third of an
+// int8 step), and the BF16 and VNNI products when -march has them.
+template <>
+struct KernelOps<Kernel::baseline> : PortableOps {
+  template <int U, int NB>
+  EIGEN_ALWAYS_INLINE static void gateTileBf16(const std::uint16_t* w, const float* init, Eigen::Index initStride,
+                                               const Bf16Operands& x, Eigen::Index p0, Eigen::Index p1, float* out) {
+    if constexpr (BBOXPRED_AVX512BF16) return KernelOps<Kernel::avx512bf16>::gateTileBf16<U, NB>(w, init, initStride, x, p0, p1, out);
+    PortableOps::gateTileBf16<U, NB>(w, init, initStride, x, p0, p1, out);
+  }
+  template <int U, int NB>
+  EIGEN_ALWAYS_INLINE static void gateTileInt8(const std::int8_t* w, const float* init, Eigen::Index initStride,
+                                               const Int8Operands& x, float* out) {
+    if constexpr (BBOXPRED_AVX512VNNI) {
+      static_assert(U == 16, "the AVX512-VNNI kernel works on 16 units");
+      return x86::avx512::gateTileInt8Products<NB>(w, init, initStride, x.quads, x.ldq, x.hScale, x.wScale, x.negSum,
+                                                   x.nQuads, out);
+    }
+    PortableOps::gateTileInt8<U, NB>(w, init, initStride, x, out);
+  }
+  static void toBf16Pairs(const float* z, std::uint32_t* pairs, Eigen::Index p0, Eigen::Index p1) {
+    if constexpr (BBOXPRED_AVX512BF16) return x86::avx512::toBf16Pairs(z, pairs, p0, p1);
+    PortableOps::toBf16Pairs(z, pairs, p0, p1);
+  }
+  static float quantizeHidden(const float* h, Eigen::Index rows, std::uint32_t* quads, Eigen::Index nQuads,
+                              float* floats) {
+    return x86::avx512::quantizeHidden(h, rows, quads, nQuads, floats);
+  }
+};
+#endif
 }  // namespace detail
 }  // namespace bboxpred
 

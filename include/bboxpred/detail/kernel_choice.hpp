@@ -1,9 +1,12 @@
-// bboxpred — internals: the kernel choice (lstm.hpp's kernelInfo()). Its answer depends
-// on the -march it is compiled with, so in compiled mode (detail/mode.hpp) it is
-// compiled once into bboxpred::compiled; else lstm.hpp includes it.
+// bboxpred — internals: the kernel choice (kernel.hpp's kernelInfo()). Its answer
+// depends on the -march it is compiled with, so in compiled mode (detail/mode.hpp) it
+// is compiled once into bboxpred::compiled; else kernel.hpp includes it.
 #pragma once
 
-#include <bboxpred/lstm.hpp>
+#include <bboxpred/detail/isa.hpp>
+#include <bboxpred/kernel.hpp>
+
+#include <Eigen/Core>
 
 #include <cstdlib>
 #include <string>
@@ -13,7 +16,7 @@ namespace bboxpred {
 namespace detail {
 
 BBOXPRED_INLINE KernelInfo baselineKernel(int* rank) {
-  constexpr int bits = 32 * Simd<float>::size;
+  constexpr int bits = 32 * int(Eigen::internal::packet_traits<float>::size);
   int r = 0;
   KernelInfo k{Kernel::baseline, "scalar", bits, false, BBOXPRED_AVX512VNNI == 1};
 #if BBOXPRED_AVX512BF16
