@@ -104,13 +104,13 @@ struct AccumulatorCodec {
     w.put(std::int64_t(a.next_));
     w.put(std::int64_t(a.added_));
     putSums(w, a.sums_);
-    w.put(std::uint64_t(a.open_.size()));
-    for (const auto& [batch, sums] : a.open_) {
+    w.put(std::uint64_t(a.batches_.open.size()));
+    for (const auto& [batch, sums] : a.batches_.open) {
       w.put(std::int64_t(batch));
       putSums(w, sums);
     }
-    w.put(std::uint64_t(a.ranges_.size()));
-    for (const auto& [b, e] : a.ranges_) {
+    w.put(std::uint64_t(a.batches_.ranges.size()));
+    for (const auto& [b, e] : a.batches_.ranges) {
       w.put(std::int64_t(b));
       w.put(std::int64_t(e));
     }
@@ -331,7 +331,7 @@ struct AccumulatorCodec {
       MetricSums s = getSums(r, a.horizon_, "open batch sums");
       if (s.samples < 1 || s.samples >= a.options_.batchSize)
         r.fail("open batch " + std::to_string(batch) + " holds " + std::to_string(s.samples) + " tracks");
-      a.open_.emplace(batch, std::move(s));
+      a.batches_.open.emplace(batch, std::move(s));
     }
   }
 
@@ -340,13 +340,13 @@ struct AccumulatorCodec {
   static void getRanges(StateReader& r, MetricsAccumulator<Scalar>& a) {
     const std::size_t n = r.count("sample ranges", 16);
     if (n > 0 && a.options_.aggregation != Aggregation::BatchMean) r.fail("sample ranges in a pooled accumulator");
-    a.ranges_.reserve(n);
+    a.batches_.ranges.reserve(n);
     Eigen::Index last = -1;
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Index b = Eigen::Index(r.nonNegative("sample range")), e = Eigen::Index(r.nonNegative("sample range"));
       if (b <= last || e <= b) r.fail("sample ranges not sorted, disjoint and apart");
       last = e;
-      a.ranges_.emplace_back(b, e);
+      a.batches_.ranges.emplace_back(b, e);
     }
   }
 };
