@@ -83,6 +83,10 @@ add_test(NAME commit_msg_hook COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/commit_msg_
 add_test(NAME check_paths COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_paths.sh ${PROJECT_SOURCE_DIR})
 set_tests_properties(check_paths PROPERTIES SKIP_RETURN_CODE 77)
 
+# Every function of include/ fits on a screen (80 lines).
+add_test(NAME function_length COMMAND ${BBOXPRED_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/check_function_length.py
+                                      ${PROJECT_SOURCE_DIR}/include)
+
 # The package as a downstream project sees it: find_package after install, and add_subdirectory.
 add_test(NAME consumer COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_SOURCE_DIR}
                                     ${PROJECT_BINARY_DIR}/consumer)
@@ -138,7 +142,7 @@ function(bboxpred_label label)
 endfunction()
 bboxpred_label(unit test_allocations test_baselines test_binary_metrics test_box_velocity test_csv test_metrics
                test_metrics_state test_multimodal test_oriented_iou test_safetensors test_tracker test_uncertainty
-               commit_msg_hook check_paths)
+               commit_msg_hook check_paths function_length)
 bboxpred_label(parity test_lstm test_portable test_pvlstm test_pvlstm_avx2 test_pvlstm_avx512 test_pvlstm_avx512bf16
                live_fixtures)
 bboxpred_label(cli cli_predict cli_evaluate cli_hostile cli_threads cli_replay cli_uncertainty cli_plot cli_modes)
