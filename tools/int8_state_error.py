@@ -5,7 +5,7 @@
     /usr/bin/python3 tools/int8_state_error.py --weights W.safetensors --input test.csv
 
 Runs a 3D weights file's box path in float64 PyTorch on the input's observed tracks,
-exactly and with each variant of LoadOptions::int8Weights' scheme emulated (rounding to
+exactly and with each variant of LoadOptions::weights = WeightsForm::Int8's scheme emulated (rounding to
 nearest, ties to even, as the C++ quantizer): int8 weight_hh alone, the hidden state to
 int8 per pedestrian and step (bboxpred's), per 32 units, or in two int8 passes; prints a
 Markdown table of the largest and the 99.9th-percentile box difference from the exact
