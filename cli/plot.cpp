@@ -501,7 +501,7 @@ int plot(const PlotArgs& a) {
         const double l = block.labels(0, k);
         if (l != 0 && l != 1)
           throw Error(input.reader().where(block.records[std::size_t(k)],
-                                           std::size_t(input.reader().column("label"))) +
+                                           std::size_t(input.reader().column(tracks_csv::kLabel))) +
                       ": label " + metres(l) + ", expected 0 (not crossing) or 1 (crossing)");
         t.label = int(l);
       }

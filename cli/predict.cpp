@@ -3,6 +3,8 @@
 // on --batch and --threads, not on the input's size.
 #include "cli.hpp"
 
+#include <bboxpred/tracks_csv.hpp>
+
 #include <iostream>
 #include <memory>
 
@@ -96,7 +98,7 @@ int predictAs(const PredictArgs& a) {
   const auto model = loadModel<Scalar>(a.model, options);
   checkWorkspaces(model, batch, long(threads), limits);
   CsvReader in(input, limits);
-  const std::size_t col = in.requireColumn("bounding_box");
+  const std::size_t col = in.requireColumn(tracks_csv::kObserved);
   AtomicFile out(output, {input, weights});
   const TemporaryGuard guard(out);
   const ModelConfig& config = model.config();
@@ -105,10 +107,8 @@ int predictAs(const PredictArgs& a) {
   if (model.uncertainty() && !withStd)
     note("bboxpred predict: no predicted_std: the uncertainty of " + weights + " is fitted for " +
          std::to_string(model.uncertainty()->steps()) + " steps, the horizon is " + std::to_string(config.horizon));
-  out.write(std::string(config.attribute()  ? "row,predicted_bounding_box,predicted_attribute"
-                        : config.crossing() ? "row,predicted_bounding_box,predicted_crossing,predicted_intention"
-                                            : "row,predicted_bounding_box") +
-            (withStd ? ",predicted_std\n" : "\n"));
+  out.write(std::string(tracks_csv::kRow) + "," +
+            tracks_csv::predictionColumns(config.attribute(), config.crossing(), withStd) + "\n");
 
   std::vector<ThreadState<Scalar>> state(threads);
   for (auto& s : state) s.ws = model.makeWorkspace(batch);
@@ -126,12 +126,11 @@ int predictAs(const PredictArgs& a) {
     tracks.clear();
     while (tracks.size() < blockRows && (more = in.next(record))) {
       // A first box of the other task's width is named as such, not as a parse error.
-      const int width = nestedListWidth(record.fields[col]);
-      if (width == 4 || width == 6)
-        if (width != shape.dim)
-          throw Error(in.where(record, col) + ": boxes of " + std::to_string(width) + " numbers (" +
-                      (width == 4 ? "2D" : "3D") + "), but the model's task " + taskName(config.task) + " takes " +
-                      std::to_string(shape.dim));
+      const int width = tracks_csv::boxWidth(record.fields[col]);
+      if (width && width != shape.dim)
+        throw Error(in.where(record, col) + ": boxes of " + std::to_string(width) + " numbers (" +
+                    (width == tracks_csv::kBoxWidth2D ? "2D" : "3D") + "), but the model's task " +
+                    taskName(config.task) + " takes " + std::to_string(shape.dim));
       tracks.push_back(parseListCell<Scalar>(record.fields[col], shape, in.where(record, col)));
       observe(tracks.back().cols(), in.where(record, col));
     }

@@ -4,6 +4,7 @@
 
 #include <bboxpred/detections_csv.hpp>
 #include <bboxpred/tracker.hpp>
+#include <bboxpred/tracks_csv.hpp>
 
 #include <nlohmann/json.hpp>
 
@@ -222,10 +223,7 @@ int replayAs(const ReplayArgs& a) {
   if (model->uncertainty() && !withStd)
     note("bboxpred replay: no predicted_std: the uncertainty of " + a.model.weights + " is fitted for " +
          std::to_string(model->uncertainty()->steps()) + " steps, the horizon is " + std::to_string(tracker.horizon()));
-  out.write(std::string(config.attribute()  ? "timestamp,id,predicted_bounding_box,predicted_attribute"
-                        : config.crossing() ? "timestamp,id,predicted_bounding_box,predicted_crossing,predicted_intention"
-                                            : "timestamp,id,predicted_bounding_box") +
-            (withStd ? ",predicted_std\n" : "\n"));
+  out.write("timestamp,id," + tracks_csv::predictionColumns(config.attribute(), config.crossing(), withStd) + "\n");
   ReplayStats s;
   const auto start = std::chrono::steady_clock::now();
   replayRows(in, tracker, out, s);

@@ -8,6 +8,7 @@
 #include <bboxpred/baselines.hpp>
 #include <bboxpred/multimodal_metrics.hpp>
 #include <bboxpred/prediction.hpp>
+#include <bboxpred/tracks_csv.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -118,109 +119,6 @@ inline void readListCell(const CsvReader& in, const CsvRecord& r, std::size_t co
   out.middleCols(k * keep, keep) = parseListCell<double>(r.fields[col], shape, in.where(r, col)).leftCols(keep);
 }
 
-/// What a predicted_modes cell must hold: `modes` modes (any count from 1 to
-/// `maxModes` when -1; `modesWhy` ends the message of a wrong count), each a list of
-/// boxes as `boxes` states (dim, steps, minSteps, maxSteps, why), every mode of a cell
-/// as many boxes as its mode 0.
-struct ModesShape {
-  Eigen::Index modes = -1;
-  Eigen::Index maxModes = Limits().maxBatch;
-  std::string modesWhy;
-  ListShape boxes;
-};
-
-/// Parses a predicted_modes cell, the Python list literal of a [K][T][D] array,
-/// "[[[x, y, ...], ...], ...]" (K modes of T boxes of D numbers), checked against
-/// `shape`; returns K. With `out` (D x (K * keep), K = shape.modes), the first `keep`
-/// boxes of mode m go to out->middleCols(m * keep, keep) as they are read, the rest
-/// are only checked: nothing is allocated, so a cell is parsed once without `out` to
-/// learn its K before its buffer is sized. Messages begin with `where` and name the
-/// mode and box, and the character of the cell for a syntax error, as parseNestedList's.
-inline Eigen::Index parseModesCell(std::string_view s, const ModesShape& shape, Eigen::Index keep, Batch* out,
-                                   const std::string& where) {
-  std::size_t i = 0;
-  const auto fail = [&](const std::string& what) -> void {
-    throw Error(where + ": " + what + " at character " + std::to_string(i + 1) + " of the cell");
-  };
-  const auto skipSpace = [&] {
-    while (i < s.size() && (s[i] == ' ' || s[i] == '\t' || s[i] == '\n' || s[i] == '\r')) ++i;
-  };
-  const auto expect = [&](char c) {
-    skipSpace();
-    if (i >= s.size() || s[i] != c) fail(std::string("expected '") + c + "'");
-    ++i;
-  };
-  const auto count = [](Eigen::Index n, const char* one, const char* many) {
-    return std::to_string(n) + " " + (n == 1 ? one : many);
-  };
-  const ListShape& b = shape.boxes;
-  const std::string why = b.why.empty() ? "" : " " + b.why;
-  expect('[');
-  skipSpace();
-  if (i < s.size() && s[i] == ']') throw Error(where + ": no modes (an empty list)");
-  Eigen::Index m = 0, steps0 = 0;
-  std::string noun;
-  for (;; ++m) {
-    if (m == shape.modes)
-      fail("more than " + count(shape.modes, "mode", "modes") + (shape.modesWhy.empty() ? "" : " " + shape.modesWhy));
-    if (m == shape.maxModes)
-      fail("more than " + std::to_string(shape.maxModes) + " modes, the limit (Limits::maxBatch)");
-    noun = "mode " + std::to_string(m) + ", box";
-    const std::string mode = "mode " + std::to_string(m);
-    expect('[');
-    skipSpace();
-    Eigen::Index t = 0;
-    if (i < s.size() && s[i] == ']') {
-      ++i;
-    } else {
-      for (;; ++t) {
-        if (t == b.maxSteps) fail(mode + ": more than " + std::to_string(b.maxSteps) + " boxes, the limit (Limits::maxSteps)");
-        expect('[');
-        for (int d = 0; d < b.dim; ++d) {
-          if (d) {
-            skipSpace();
-            if (i < s.size() && s[i] == ']')
-              fail(noun + " " + std::to_string(t) + " has " + std::to_string(d) + " values, not " + std::to_string(b.dim));
-            expect(',');
-          }
-          const double v = detail::parsePythonNumber<double>(s, i, noun.c_str(), std::size_t(t), fail);
-          if (out && t < keep) (*out)(d, m * keep + t) = v;
-        }
-        skipSpace();
-        if (i < s.size() && s[i] == ',') fail(noun + " " + std::to_string(t) + " has more than " + std::to_string(b.dim) + " values");
-        expect(']');
-        skipSpace();
-        if (i < s.size() && s[i] == ',') {
-          ++i;
-          continue;
-        }
-        expect(']');
-        ++t;
-        break;
-      }
-    }
-    const std::string n = mode + ": " + count(t, "box", "boxes");
-    if (b.steps >= 0 && t != b.steps) throw Error(where + ": " + n + ", expected " + std::to_string(b.steps) + why);
-    if (t < b.minSteps) throw Error(where + ": " + n + ", fewer than " + std::to_string(b.minSteps) + why);
-    if (m == 0) steps0 = t;
-    else if (t != steps0) throw Error(where + ": " + n + ", but mode 0 has " + std::to_string(steps0) + " (every mode as many)");
-    skipSpace();
-    if (i < s.size() && s[i] == ',') {
-      ++i;
-      continue;
-    }
-    expect(']');
-    ++m;
-    break;
-  }
-  if (shape.modes >= 0 && m != shape.modes)
-    throw Error(where + ": " + count(m, "mode", "modes") + ", expected " + std::to_string(shape.modes) +
-                (shape.modesWhy.empty() ? "" : " " + shape.modesWhy));
-  skipSpace();
-  if (i != s.size()) fail("unexpected text after the list");
-  return m;
-}
-
 /// What evaluate asks of a predictions file's K-mode columns (predicted_modes,
 /// mode_probabilities): --k, --miss-threshold, and --batch-mean's B (0: pooled).
 struct ModesRequest {
@@ -241,16 +139,15 @@ inline void dropText(CsvRecord& r, const std::vector<std::size_t>& keep) {
 class InputStream {
  public:
   InputStream(const SourceArgs& a, const Limits& limits)
-      : args_(a), in_(a.input, limits), obsCol_(in_.requireColumn("bounding_box")),
-        futCol_(in_.requireColumn("future_bounding_box")) {
-    set_.targetColumn = a.attributeTarget == "future" ? "future_label" : "label";
+      : args_(a), in_(a.input, limits), obsCol_(in_.requireColumn(tracks_csv::kObserved)),
+        futCol_(in_.requireColumn(tracks_csv::kFuture)) {
+    set_.targetColumn = a.attributeTarget == "future" ? tracks_csv::kFutureLabel : tracks_csv::kLabel;
     labelCol_ = in_.column(set_.targetColumn);
     set_.horizonGiven = a.horizon > 0;
     CsvRecord first;
     if (!in_.next(first)) throw Error(a.input + ": no data rows");
     // The box dimension, 6 (3D) or 4 (2D), is row 0's; every row must agree.
-    const int width = nestedListWidth(first.fields[obsCol_]);
-    set_.dim = width == 4 ? 4 : 6;
+    set_.dim = tracks_csv::tracksBoxWidth(first.fields[obsCol_]);
     ListShape firstShape;
     firstShape.dim = int(set_.dim);
     firstShape.minSteps = 1;
@@ -264,12 +161,12 @@ class InputStream {
       if (a.attributeTarget == "future")
         throw Error(a.input + ": 2D boxes: --attribute-target future does not apply (the 2D task's targets are "
                               "crossing_true and label)");
-      crossCol_ = in_.column("crossing_true");
+      crossCol_ = in_.column(tracks_csv::kCrossingTrue);
       if (crossCol_ >= 0 && labelCol_ >= 0) set_.crossingTargets = true;
-      else if (in_.column("future_label") >= 0)
+      else if (in_.column(tracks_csv::kFutureLabel) >= 0)
         throw Error(a.input + ": 2D boxes: the attribute targets do not apply (the 2D task's are crossing_true and label)");
     }
-    for (const char* key : {"ID", "scene", "frame"})
+    for (const char* key : tracks_csv::kIdentity)
       if (in_.column(key) >= 0) keep_.push_back(std::size_t(in_.column(key)));
     set_.horizon = set_.horizonGiven ? a.horizon : set_.future;
     if (set_.horizon > set_.future)
@@ -467,13 +364,13 @@ class BaselineSource : public PredictionSource {
 class FileSource : public PredictionSource {
  public:
   FileSource(const SourceArgs& a, const InputStream& in, const Limits& limits, const ModesRequest* modes = nullptr)
-      : PredictionSource(a.predictions), p_(a.predictions, limits), boxCol_(p_.column("predicted_bounding_box")),
-        attrCol_(p_.column("predicted_attribute")), crossCol_(p_.column("predicted_crossing")),
-        stdCol_(p_.column("predicted_std")), rowCol_(p_.column("row")), toEnd_(a.rows < 0) {
+      : PredictionSource(a.predictions), p_(a.predictions, limits), boxCol_(p_.column(tracks_csv::kPredictedBox)),
+        attrCol_(p_.column(tracks_csv::kPredictedAttribute)), crossCol_(p_.column(tracks_csv::kPredictedCrossing)),
+        stdCol_(p_.column(tracks_csv::kPredictedStd)), rowCol_(p_.column(tracks_csv::kRow)), toEnd_(a.rows < 0) {
     if (modes) {
       request_ = *modes;
-      modesCol_ = p_.column("predicted_modes");
-      probCol_ = p_.column("mode_probabilities");
+      modesCol_ = p_.column(tracks_csv::kPredictedModes);
+      probCol_ = p_.column(tracks_csv::kModeProbabilities);
     }
     const std::string& path = a.predictions;
     if (boxCol_ < 0 && modesCol_ < 0)
@@ -493,7 +390,7 @@ class FileSource : public PredictionSource {
         if (c >= 0)
           throw Error(path + ": a " + p_.header()[std::size_t(c)] +
                       " column is scored beside predicted_bounding_box, and the file has none (only predicted_modes)");
-    for (const char* key : {"ID", "scene", "frame"}) {
+    for (const char* key : tracks_csv::kIdentity) {
       const std::ptrdiff_t ci = in.reader().column(key), cp = p_.column(key);
       if (ci >= 0 && cp >= 0) ids_.emplace_back(std::size_t(ci), std::size_t(cp));
     }
@@ -593,7 +490,7 @@ class FileSource : public PredictionSource {
     const std::size_t mc = std::size_t(modesCol_);
     const std::string where = p_.where(r, mc);
     if (modesShape_.modes < 0) {
-      const Eigen::Index K = parseModesCell(r.fields[mc], modesShape_, s.horizon, nullptr, where);
+      const Eigen::Index K = parseModesCell<double>(r.fields[mc], modesShape_, s.horizon, nullptr, where);
       if (request_.k && *request_.k > K)
         throw Error(where + ": --k " + std::to_string(*request_.k) + " exceeds the " + std::to_string(K) +
                     (K == 1 ? " mode" : " modes") + " of row 0");

@@ -141,8 +141,8 @@ function(bboxpred_label label)
   endforeach()
 endfunction()
 bboxpred_label(unit test_allocations test_baselines test_binary_metrics test_box_velocity test_csv test_metrics
-               test_metrics_state test_multimodal test_oriented_iou test_safetensors test_tracker test_uncertainty
-               commit_msg_hook check_paths function_length)
+               test_metrics_state test_multimodal test_oriented_iou test_safetensors test_tracker test_tracks_csv
+               test_uncertainty commit_msg_hook check_paths function_length)
 bboxpred_label(parity test_lstm test_portable test_pvlstm test_pvlstm_avx2 test_pvlstm_avx512 test_pvlstm_avx512bf16
                live_fixtures)
 bboxpred_label(cli cli_predict cli_evaluate cli_hostile cli_threads cli_replay cli_uncertainty cli_plot cli_modes)

@@ -38,6 +38,46 @@ Scalar parsePythonNumber(std::string_view s, std::size_t& i, const char* noun, s
   i += static_cast<std::size_t>(p - b);
   return static_cast<Scalar>(v);
 }
+
+/// The lexer of a list cell: a position in `s`; every refusal an Error "where: what at
+/// character N of the cell" (N 1-based, the position when it failed).
+struct PythonLexer {
+  std::string_view s;
+  const std::string& where;
+  std::size_t i = 0;
+
+  [[noreturn]] void fail(const std::string& what) const {
+    throw Error(where + ": " + what + " at character " + std::to_string(i + 1) + " of the cell");
+  }
+  void skipSpace() {
+    while (i < s.size() && (s[i] == ' ' || s[i] == '\t' || s[i] == '\n' || s[i] == '\r')) ++i;
+  }
+  /// After spaces, whether `c` comes next (not consumed).
+  bool at(char c) {
+    skipSpace();
+    return i < s.size() && s[i] == c;
+  }
+  /// After spaces, consumes `c` if it comes next.
+  bool accept(char c) {
+    if (!at(c)) return false;
+    ++i;
+    return true;
+  }
+  /// After spaces, consumes `c`, or fails "expected 'c'".
+  void expect(char c) {
+    if (!accept(c)) fail(std::string("expected '") + c + "'");
+  }
+  /// The number that comes next (parsePythonNumber), of `noun` `index`.
+  template <typename Scalar>
+  Scalar number(const char* noun, std::size_t index) {
+    return parsePythonNumber<Scalar>(s, i, noun, index, [this](const std::string& what) { fail(what); });
+  }
+  /// Fails unless only spaces are left.
+  void end() {
+    skipSpace();
+    if (i != s.size()) fail("unexpected text after the list");
+  }
+};
 }  // namespace detail
 
 /// Parses a Python list literal of `dim`-number lists, "[[a, b, ...], [...]]", into a
@@ -49,52 +89,30 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> parseNestedList(std::strin
                                                                       const std::string& where,
                                                                       const char* noun = "box") {
   std::vector<Scalar> values;
-  std::size_t i = 0;
-  const auto fail = [&](const std::string& what) -> void {
-    throw Error(where + ": " + what + " at character " + std::to_string(i + 1) + " of the cell");
-  };
-  const auto skipSpace = [&] {
-    while (i < s.size() && (s[i] == ' ' || s[i] == '\t' || s[i] == '\n' || s[i] == '\r')) ++i;
-  };
-  const auto expect = [&](char c) {
-    skipSpace();
-    if (i >= s.size() || s[i] != c) fail(std::string("expected '") + c + "'");
-    ++i;
-  };
-  expect('[');
-  skipSpace();
+  detail::PythonLexer lex{s, where};
+  lex.expect('[');
   std::size_t count = 0;
-  if (i < s.size() && s[i] == ']') {
-    ++i;
-  } else {
-    for (;;) {
-      expect('[');
+  if (!lex.accept(']')) {
+    do {
+      lex.expect('[');
       for (int k = 0; k < dim; ++k) {
-        if (k) expect(',');
-        values.push_back(detail::parsePythonNumber<Scalar>(s, i, noun, count, fail));
+        if (k) lex.expect(',');
+        values.push_back(lex.number<Scalar>(noun, count));
       }
-      skipSpace();
-      if (i < s.size() && s[i] == ',') {
+      if (lex.at(',')) {
         // A further number means the inner list is longer than `dim`.
-        std::size_t j = i + 1;
+        std::size_t j = lex.i + 1;
         while (j < s.size() && s[j] == ' ') ++j;
         if (j < s.size() && s[j] != '[')
-          fail(std::string(noun) + " " + std::to_string(count) + " has more than " + std::to_string(dim) +
-               " values");
+          lex.fail(std::string(noun) + " " + std::to_string(count) + " has more than " + std::to_string(dim) +
+                   " values");
       }
-      expect(']');
+      lex.expect(']');
       ++count;
-      skipSpace();
-      if (i < s.size() && s[i] == ',') {
-        ++i;
-        continue;
-      }
-      expect(']');
-      break;
-    }
+    } while (lex.accept(','));
+    lex.expect(']');
   }
-  skipSpace();
-  if (i != s.size()) fail("unexpected text after the list");
+  lex.end();
   Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> m(dim, static_cast<Eigen::Index>(count));
   std::copy(values.begin(), values.end(), m.data());
   return m;
@@ -127,34 +145,15 @@ inline int nestedListWidth(std::string_view s) {
 template <typename Scalar>
 Eigen::Matrix<Scalar, 1, Eigen::Dynamic> parseFlatList(std::string_view s, const std::string& where) {
   std::vector<Scalar> values;
-  std::size_t i = 0;
-  const auto fail = [&](const std::string& what) -> void {
-    throw Error(where + ": " + what + " at character " + std::to_string(i + 1) + " of the cell");
-  };
-  const auto skipSpace = [&] {
-    while (i < s.size() && (s[i] == ' ' || s[i] == '\t' || s[i] == '\n' || s[i] == '\r')) ++i;
-  };
-  skipSpace();
-  if (i >= s.size() || s[i] != '[') fail("expected '['");
-  ++i;
-  skipSpace();
-  if (i < s.size() && s[i] == ']') {
-    ++i;
-  } else {
-    for (;;) {
-      values.push_back(detail::parsePythonNumber<Scalar>(s, i, "entry", values.size(), fail));
-      skipSpace();
-      if (i < s.size() && s[i] == ',') {
-        ++i;
-        continue;
-      }
-      if (i >= s.size() || s[i] != ']') fail("expected ',' or ']'");
-      ++i;
-      break;
-    }
+  detail::PythonLexer lex{s, where};
+  lex.expect('[');
+  if (!lex.accept(']')) {
+    do {
+      values.push_back(lex.number<Scalar>("entry", values.size()));
+    } while (lex.accept(','));
+    if (!lex.accept(']')) lex.fail("expected ',' or ']'");
   }
-  skipSpace();
-  if (i != s.size()) fail("unexpected text after the list");
+  lex.end();
   Eigen::Matrix<Scalar, 1, Eigen::Dynamic> m(static_cast<Eigen::Index>(values.size()));
   std::copy(values.begin(), values.end(), m.data());
   return m;
