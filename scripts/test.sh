@@ -5,11 +5,11 @@
 # tool tests), then, each bounded in time:
 #   - the Python module (python/, -DBBOXPRED_BUILD_PYTHON=ON, in build-python/) and its
 #     pytest suite tests/test_python.py (CTest python_module),
-#   - the ISA matrix (scripts/isa_matrix.sh): the LSTM, parity and file-format tests
-#     built for x86-64 (SSE2 baseline, run on the automatic kernel), x86-64-v2, haswell
-#     and skylake-avx512 (each run on its compiled baseline kernel) and aarch64
-#     (cross-compiled, run under qemu-aarch64; installs g++-aarch64-linux-gnu and
-#     qemu-user when missing),
+#   - the ISA matrix (scripts/isa_matrix.sh, over the presets of CMakePresets.json): the
+#     LSTM, parity and file-format tests built for x86-64 (SSE2 baseline, run on the
+#     automatic kernel), x86-64-v2, haswell and skylake-avx512 (each run on its compiled
+#     baseline kernel) and aarch64 (cross-compiled, run under qemu-aarch64; installs
+#     ninja-build, g++-aarch64-linux-gnu and qemu-user when missing),
 #   - the unit tests and the CLI suites under AddressSanitizer + UndefinedBehaviorSanitizer,
 #   - the threaded tests (the model's and the Tracker's) and `predict --threads 2` under ThreadSanitizer,
 #   - the libFuzzer harnesses of tests/fuzz (clang), 20 000 inputs each, after
@@ -58,13 +58,12 @@ BBOXPRED_CLI="$PWD/build/cli/bboxpred" timeout 600 ctest --test-dir build-python
 # exits non-zero when any target fails (its summary lists them, logs in build-isa/).
 if [ $matrix -eq 1 ]; then
   stage "isa matrix"
-  # The file-format test does not depend on the x86 level; on aarch64 it checks another
-  # architecture's loads.
-  isa=0
-  bash scripts/isa_matrix.sh --targets "x86-64 x86-64-v2 haswell skylake-avx512" --tests "test_lstm test_pvlstm" \
-    --jobs "$jobs" || isa=1
-  bash scripts/isa_matrix.sh --targets aarch64 --tests "test_lstm test_pvlstm test_safetensors" --jobs "$jobs" || isa=1
-  [ $isa -eq 0 ] || { echo "test.sh: the ISA matrix failed (build-isa/ has the logs)" >&2; exit 1; }
+  # Each target's tests are its preset's (CMakePresets.json). Only aarch64 runs the
+  # file-format test: it does not depend on the x86 level, and on aarch64 it checks
+  # another architecture's loads. One call, so that aarch64's emulated tests run while
+  # the x86 targets build.
+  bash scripts/isa_matrix.sh --jobs "$jobs" ||
+    { echo "test.sh: the ISA matrix failed (build-isa/ has the logs)" >&2; exit 1; }
 fi
 
 [ $sanitizers -eq 1 ] || exit 0

@@ -149,3 +149,25 @@ bboxpred_label(cli cli_predict cli_evaluate cli_hostile cli_threads cli_replay c
 bboxpred_label(hostile test_hostile cli_hostile)
 bboxpred_label(python live_fixtures python_tools jaad_tools python_module python_distributed)
 bboxpred_label(slow consumer stream_memory replay_memory)
+
+# The ISA matrix (CMakePresets.json, scripts/isa_matrix.sh): kernel_probe fails when this
+# build's -march does not compile the baseline kernel it implies, BBOXPRED_EXPECT_KERNEL,
+# or when the automatic kernel of a float cell, in the test's environment, is not
+# BBOXPRED_EXPECT_RUN_KERNEL (a name, baseline or widest; tests/kernel_probe.cpp). A
+# cross build runs it through CMAKE_CROSSCOMPILING_EMULATOR, as every test.
+set(BBOXPRED_EXPECT_KERNEL "" CACHE STRING
+    "The baseline kernel this build must compile (sse2, sse4.2, avx2, avx512, neon...); empty: no kernel_probe")
+set(BBOXPRED_EXPECT_RUN_KERNEL "" CACHE STRING
+    "The kernel kernel_probe expects Kernel::automatic to run: a name, baseline, widest, or empty (not checked)")
+if(BBOXPRED_EXPECT_KERNEL)
+  add_executable(kernel_probe kernel_probe.cpp)
+  target_link_libraries(kernel_probe PRIVATE bboxpred_programs)
+  add_test(NAME kernel_probe COMMAND kernel_probe ${BBOXPRED_EXPECT_KERNEL} ${BBOXPRED_EXPECT_RUN_KERNEL})
+  set_tests_properties(kernel_probe PROPERTIES LABELS unit)
+endif()
+# test_allocations replaces glibc's malloc and calls __libc_malloc, which libc.a defines
+# in the same object: it cannot link statically, so the static cross build
+# (cmake/aarch64-linux-gnu.cmake) links it dynamically and its emulator passes -L.
+if(TARGET test_allocations)
+  set_property(TARGET test_allocations PROPERTY BBOXPRED_LINK_DYNAMIC ON)
+endif()
