@@ -82,6 +82,60 @@ struct BenchArgs {
   bool json = false;
 };
 
+// The model bench times: --weights', else a random one of the paper's setting;
+// `source` names it.
+PVLSTM<float> benchModel(const BenchArgs& a, const LoadOptions& options, std::string& source) {
+  if (!a.model.weights.empty()) {
+    source = a.model.weights;
+    return loadModel<float>(a.model, options);
+  }
+  // The paper's nuScenes setting, with random weights; with --task
+  // 2D_bounding_box-intention the 2D paper's JAAD setting (observe 16, predict 16,
+  // its branch's feedback decoder, hardtanh 100 and 1920 x 1080 unless overridden).
+  ModelConfig c;
+  c.task = options.task.value_or(Task::Box3DAttribute);
+  const bool is2D = c.task == Task::Box2DIntention;
+  c.hiddenSize = a.hidden;
+  c.observe = a.observe ? a.observe : is2D ? 16 : 4;
+  c.horizon = options.horizon.value_or(is2D ? 16 : 4);
+  if (!is2D && (options.hardtanhLimit || options.imageSize))
+    throw UsageError(std::string(options.hardtanhLimit ? "--hardtanh-limit" : "--image-size") +
+                     ": applies to the 2D task, and the random model is of the task " + taskName(c.task) +
+                     " (--task 2D_bounding_box-intention)");
+  if (is2D) {
+    c.decoder = DecoderMode::Feedback;
+    if (options.hardtanhLimit) c.hardtanhLimit = *options.hardtanhLimit;
+    if (options.imageSize) c.imageSize = *options.imageSize;
+  }
+  c.weights = options.weights;
+  c.kernel = options.kernel;
+  c.inputFrame = options.inputFrame.value_or(InputFrame::Absolute);
+  source = "random weights, H = " + std::to_string(c.hiddenSize);
+  return PVLSTM<float>::random(c, 1);
+}
+
+// The seconds one call of each batch size takes, estimated from the machine's rate; a
+// UsageError for a call over the budget (--seconds).
+std::vector<double> callEstimates(const PVLSTM<float>& model, const std::vector<Eigen::Index>& batches,
+                                  const BenchArgs& a, Eigen::Index observe) {
+  const std::size_t threads = std::size_t(a.threads);
+  const double budget = double(a.seconds), flops = model.flopsPerPedestrian(observe);
+  const Eigen::Index horizon = model.config().horizon;
+  std::vector<double> estimates;
+  const double rate = flopsPerSecond(model, batches.back());
+  for (const Eigen::Index b : batches) {
+    // Threads beyond the cores share them.
+    const double share = std::max(1.0, double(threads) / std::max(1u, std::thread::hardware_concurrency()));
+    estimates.push_back(double(b) * flops / rate * share);
+    if (estimates.back() > budget)
+      throw UsageError("--batch " + std::to_string(b) + ", --observe " + std::to_string(observe) + " and horizon " +
+                       std::to_string(horizon) + ": one call takes about " + fixed(estimates.back(), 1) +
+                       " s on this machine, over --seconds " + std::to_string(a.seconds) +
+                       " (raise --seconds, or lower --batch, --observe or --horizon)");
+  }
+  return estimates;
+}
+
 int bench(const BenchArgs& a) {
   const Limits limits;
   if (a.model.useDouble) throw UsageError("--double: bench times float models (float64 is in bench_pvlstm)");
@@ -89,35 +143,7 @@ int bench(const BenchArgs& a) {
   if (a.model.noSelfTest && a.model.weights.empty()) throw UsageError("--no-self-test applies only to --weights");
   const LoadOptions options = a.model.load();
   std::string source;
-  const PVLSTM<float> model = [&] {
-    if (!a.model.weights.empty()) {
-      source = a.model.weights;
-      return loadModel<float>(a.model, options);
-    }
-    // The paper's nuScenes setting, with random weights; with --task
-    // 2D_bounding_box-intention the 2D paper's JAAD setting (observe 16, predict 16,
-    // its branch's feedback decoder, hardtanh 100 and 1920 x 1080 unless overridden).
-    ModelConfig c;
-    c.task = options.task.value_or(Task::Box3DAttribute);
-    const bool is2D = c.task == Task::Box2DIntention;
-    c.hiddenSize = a.hidden;
-    c.observe = a.observe ? a.observe : is2D ? 16 : 4;
-    c.horizon = options.horizon.value_or(is2D ? 16 : 4);
-    if (!is2D && (options.hardtanhLimit || options.imageSize))
-      throw UsageError(std::string(options.hardtanhLimit ? "--hardtanh-limit" : "--image-size") +
-                       ": applies to the 2D task, and the random model is of the task " + taskName(c.task) +
-                       " (--task 2D_bounding_box-intention)");
-    if (is2D) {
-      c.decoder = DecoderMode::Feedback;
-      if (options.hardtanhLimit) c.hardtanhLimit = *options.hardtanhLimit;
-      if (options.imageSize) c.imageSize = *options.imageSize;
-    }
-    c.weights = options.weights;
-    c.kernel = options.kernel;
-    c.inputFrame = options.inputFrame.value_or(InputFrame::Absolute);
-    source = "random weights, H = " + std::to_string(c.hiddenSize);
-    return PVLSTM<float>::random(c, 1);
-  }();
+  const PVLSTM<float> model = benchModel(a, options, source);
   const Eigen::Index observe = a.observe ? a.observe : model.config().observe ? model.config().observe
                                                       : model.config().crossing() ? 16 : 4;
   // As predict and evaluate: another length than the file's warns, or --strict refuses it.
@@ -138,20 +164,7 @@ int bench(const BenchArgs& a) {
     checkWorkspaces(model, long(b), long(threads), limits, outRows * double(b * horizon) * sizeof(float),
                     double(model.config().boxDim()) * double(b * observe) * sizeof(float),
                     ", --observe " + std::to_string(observe) + " and horizon " + std::to_string(horizon));
-  std::vector<double> estimates;
-  {
-    const double rate = flopsPerSecond(model, batches.back());
-    for (const Eigen::Index b : batches) {
-      // Threads beyond the cores share them.
-      const double share = std::max(1.0, double(threads) / std::max(1u, std::thread::hardware_concurrency()));
-      estimates.push_back(double(b) * flops / rate * share);
-      if (estimates.back() > budget)
-        throw UsageError("--batch " + std::to_string(b) + ", --observe " + std::to_string(observe) + " and horizon " +
-                         std::to_string(horizon) + ": one call takes about " + fixed(estimates.back(), 1) +
-                         " s on this machine, over --seconds " + std::to_string(a.seconds) +
-                         " (raise --seconds, or lower --batch, --observe or --horizon)");
-    }
-  }
+  const std::vector<double> estimates = callEstimates(model, batches, a, observe);
   if (!a.json)
     std::cout << "model: " << shown(source) << ", task " << taskName(model.config().task) << ", observe " << observe
               << ", horizon " << model.config().horizon << ", " << threads << " thread(s), " << weightsForm(model)

@@ -6,6 +6,8 @@
 #include <cstring>
 #include <iostream>
 #include <iterator>
+#include <string>
+#include <vector>
 #include <new>
 
 #include <unistd.h>
@@ -58,13 +60,103 @@ TemporaryGuard::~TemporaryGuard() {
 
 }  // namespace bboxpred::cli
 
+namespace {
+
+namespace cli = bboxpred::cli;
+using cli::shown;  // every line to standard error: control characters as '?'
+
+// The program's name in its messages ("bboxpred COMMAND" once a command is known), and
+// the exits that report through it.
+struct Exit {
+  std::string name = "bboxpred";
+
+  // `status`, or 1 when standard output could not be written.
+  int flushed(int status) const {
+    std::cout.flush();
+    if (std::cout) return status;
+    std::cerr << name << ": error: cannot write to standard output\n";
+    return status ? status : 1;
+  }
+  int usage(const std::string& what) const {
+    std::cerr << name << ": usage error: " << shown(what) << "\n(" << name << " --help shows the options)\n";
+    return 2;
+  }
+};
+
+// The command line's faults CLI11 does not report, before it parses: `--opt=` (CLI11
+// reads it as `--opt` and takes the next argument as its value), and --version after a
+// command. A usage error's status, or -1.
+int preParse(int argc, char** argv, const std::vector<cli::Command>& commands, Exit& report) {
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a.size() > 3 && a.rfind("--", 0) == 0 && a.back() == '=' && a.find('=') == a.size() - 1) {
+      for (const auto& c : commands)
+        if (c.app->get_name() == argv[1]) report.name = "bboxpred " + c.app->get_name();
+      return report.usage(a.substr(0, a.size() - 1) + ": needs a non-empty value");
+    }
+  }
+  // After a command, its own missing options would be reported first.
+  const bool inCommand = argc > 1 && std::any_of(commands.begin(), commands.end(), [&](const cli::Command& c) {
+                           return c.app->get_name() == argv[1];
+                         });
+  if (inCommand && std::any_of(argv + 2, argv + argc, [](const char* a) { return std::string(a) == "--version"; })) {
+    report.name = "bboxpred " + std::string(argv[1]);
+    return report.usage("--version is an option of bboxpred itself (bboxpred --version)");
+  }
+  return -1;
+}
+
+// CLI11's refusal of the command line, as a usage error of the command it names.
+int parseError(const CLI::ParseError& e, const CLI::App& app, int argc, char** argv,
+               const std::vector<cli::Command>& commands, Exit& report) {
+  for (const auto& c : commands)
+    if (c.app->parsed()) report.name = "bboxpred " + c.app->get_name();
+  if (report.name == "bboxpred" && argc < 2) {
+    std::cerr << app.help();
+    return 2;
+  }
+  if (report.name == "bboxpred" && argv[1][0] != '-')
+    return report.usage("unknown command '" + std::string(argv[1]) + "' (predict, evaluate, bench, plot)");
+  // CLI11's words for an option given twice: "--x: At Most 1 required but received 2".
+  std::string what = e.what();
+  const std::string atMost = "At Most 1 required but received ";
+  if (const auto at = what.find(atMost); at != std::string::npos)
+    what = what.substr(0, at) + "given " + what.substr(at + atMost.size()) + " times (once at most)";
+  return report.usage(what);
+}
+
+// Parses the command line and runs the command it names.
+int run(CLI::App& app, int argc, char** argv, const std::vector<cli::Command>& commands, Exit& report) {
+  if (const int status = preParse(argc, argv, commands, report); status >= 0) return status;
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    for (const auto& c : commands)
+      if (c.app->parsed()) return report.flushed((std::cout << c.app->help("bboxpred"), 0));
+    return report.flushed((std::cout << app.help(), 0));
+  } catch (const CLI::CallForAllHelp&) {
+    return report.flushed((std::cout << app.help("", CLI::AppFormatMode::All), 0));
+  } catch (const CLI::CallForVersion& e) {
+    return report.flushed((std::cout << e.what() << "\n", 0));
+  } catch (const CLI::ParseError& e) {
+    return parseError(e, app, argc, argv, commands, report);
+  }
+  for (const auto& c : commands)
+    if (c.app->parsed()) {
+      report.name = "bboxpred " + c.app->get_name();
+      return report.flushed(c.run());
+    }
+  return report.usage("no command");
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
-  namespace cli = bboxpred::cli;
-  using cli::shown;  // every line to standard error: control characters as '?'
   CLI::App app("bboxpred: predict, evaluate, benchmark, plot and replay PV-LSTM pedestrian box forecasts", "bboxpred");
   app.footer(kFooter);
   app.require_subcommand(1);
-  const cli::Command commands[] = {cli::addPredict(app), cli::addEvaluate(app), cli::addBench(app), cli::addPlot(app), cli::addReplay(app)};
+  const std::vector<cli::Command> commands = {cli::addPredict(app), cli::addEvaluate(app), cli::addBench(app),
+                                              cli::addPlot(app), cli::addReplay(app)};
   // A flag given twice is an error, as every other option is (CLI11 takes the last).
   for (const auto& c : commands)
     for (CLI::Option* o : c.app->get_options([](const CLI::Option* o) { return o->get_expected_min() == 0; }))
@@ -75,77 +167,19 @@ int main(int argc, char** argv) {
   std::signal(SIGPIPE, SIG_IGN);
   // Likewise a file-size limit (ulimit -f): the write fails with EFBIG and is reported.
   std::signal(SIGXFSZ, SIG_IGN);
-  std::string name = "bboxpred";
-  const auto flushed = [&](int status) {
-    std::cout.flush();
-    if (std::cout) return status;
-    std::cerr << name << ": error: cannot write to standard output\n";
-    return status ? status : 1;
-  };
-  const auto usage = [&](const std::string& what) {
-    std::cerr << name << ": usage error: " << shown(what) << "\n(" << name << " --help shows the options)\n";
-    return 2;
-  };
+  Exit report;
   try {
-    // CLI11 reads `--opt=` as `--opt` and takes the next argument as its value.
-    for (int i = 1; i < argc; ++i) {
-      const std::string a = argv[i];
-      if (a.size() > 3 && a.rfind("--", 0) == 0 && a.back() == '=' && a.find('=') == a.size() - 1) {
-        for (const auto& c : commands)
-          if (c.app->get_name() == argv[1]) name = "bboxpred " + c.app->get_name();
-        return usage(a.substr(0, a.size() - 1) + ": needs a non-empty value");
-      }
-    }
-    // After a command, its own missing options would be reported first.
-    const bool inCommand = argc > 1 && std::any_of(std::begin(commands), std::end(commands), [&](const cli::Command& c) {
-                             return c.app->get_name() == argv[1];
-                           });
-    if (inCommand && std::any_of(argv + 2, argv + argc, [](const char* a) { return std::string(a) == "--version"; })) {
-      name = "bboxpred " + std::string(argv[1]);
-      return usage("--version is an option of bboxpred itself (bboxpred --version)");
-    }
-    try {
-      app.parse(argc, argv);
-    } catch (const CLI::CallForHelp&) {
-      for (const auto& c : commands)
-        if (c.app->parsed()) return flushed((std::cout << c.app->help("bboxpred"), 0));
-      return flushed((std::cout << app.help(), 0));
-    } catch (const CLI::CallForAllHelp&) {
-      return flushed((std::cout << app.help("", CLI::AppFormatMode::All), 0));
-    } catch (const CLI::CallForVersion& e) {
-      return flushed((std::cout << e.what() << "\n", 0));
-    } catch (const CLI::ParseError& e) {
-      for (const auto& c : commands)
-        if (c.app->parsed()) name = "bboxpred " + c.app->get_name();
-      if (name == "bboxpred" && argc < 2) {
-        std::cerr << app.help();
-        return 2;
-      }
-      if (name == "bboxpred" && argv[1][0] != '-')
-        return usage("unknown command '" + std::string(argv[1]) + "' (predict, evaluate, bench, plot)");
-      // CLI11's words for an option given twice: "--x: At Most 1 required but received 2".
-      std::string what = e.what();
-      const std::string atMost = "At Most 1 required but received ";
-      if (const auto at = what.find(atMost); at != std::string::npos)
-        what = what.substr(0, at) + "given " + what.substr(at + atMost.size()) + " times (once at most)";
-      return usage(what);
-    }
-    for (const auto& c : commands)
-      if (c.app->parsed()) {
-        name = "bboxpred " + c.app->get_name();
-        return flushed(c.run());
-      }
-    return usage("no command");
+    return run(app, argc, argv, commands, report);
   } catch (const cli::UsageError& e) {
-    return usage(e.what());
+    return report.usage(e.what());
   } catch (const bboxpred::Error& e) {
-    std::cerr << name << ": error: " << shown(e.what()) << "\n";
+    std::cerr << report.name << ": error: " << shown(e.what()) << "\n";
     return 1;
   } catch (const std::bad_alloc&) {
-    std::cerr << name << ": error: out of memory\n";
+    std::cerr << report.name << ": error: out of memory\n";
     return 1;
   } catch (const std::exception& e) {  // a bug: the library throws only bboxpred::Error
-    std::cerr << name << ": internal error: " << shown(e.what()) << "\n";
+    std::cerr << report.name << ": internal error: " << shown(e.what()) << "\n";
     return 3;
   }
 }

@@ -168,34 +168,64 @@ Projection imagePlane(const ImageSize& image) {
   return {0, 1, 2, 3, true, "image", "y", "px", "x (px, right)", "y (px, down)", "boxes in the image plane", image};
 }
 
-/// The drawing of the tracks in projection `p`.
-std::string svg(const std::vector<Track>& tracks, const std::string& title, double width, const Projection& p) {
-  double x0 = std::numeric_limits<double>::infinity(), x1 = -x0, z0 = x0, z1 = -x0;  // u and v extents
-  double reach = 0;  // the farthest box edge from the origin, and its box
+/// Where the drawing goes: the data's extents (u: x0 .. x1, v: z0 .. z1, padded), the
+/// plot area (left, top, plotW x plotH page pixels) and the scale (page pixels a unit).
+struct Page {
+  const Projection& p;
+  double width;
+  double x0, x1, z0, z1;
+  double left = 60, top = 40, right = 230, bottom = 50;
+  double plotW = 0, plotH = 0, scale = 0;
+  double height = 0;  // the picture's: the plot area, the axes, and the labels listed under them
+
+  double px(double x) const { return left + (x - x0) * scale; }
+  double py(double z) const { return p.vDown ? top + (z - z0) * scale : top + (z1 - z) * scale; }
+  /// The page y of a box's upper edge: v + size / 2 seen from above, v - size / 2 in an image.
+  double upper(double v, double size) const { return py(p.vDown ? v - size / 2 : v + size / 2); }
+  double plotBottom() const { return top + plotH + bottom; }
+};
+
+/// The u and v extents of every box and 1-std region of `tracks`, and the box edge
+/// farthest from the origin (`reach`, named by `farthest`), before any margin.
+struct Extents {
+  double x0 = std::numeric_limits<double>::infinity(), x1 = -x0, z0 = x0, z1 = -x0;
+  double reach = 0;
   std::string farthest;
+};
+
+Extents boxExtents(const std::vector<Track>& tracks, const Projection& p) {
+  Extents e;
   const char* kinds[] = {"observed", "true future", "predicted"};
   for (const auto& t : tracks)
     for (int k = 0; k < 3; ++k) {
       const Batch* m = k == 0 ? &t.observed : k == 1 ? &t.truth : &t.predicted;
       for (Eigen::Index c = 0; c < m->cols(); ++c) {
         const double hw = std::max(0.0, (*m)(p.su, c)) / 2, hd = std::max(0.0, (*m)(p.sv, c)) / 2;
-        x0 = std::min(x0, (*m)(p.u, c) - hw);
-        x1 = std::max(x1, (*m)(p.u, c) + hw);
-        z0 = std::min(z0, (*m)(p.v, c) - hd);
-        z1 = std::max(z1, (*m)(p.v, c) + hd);
+        e.x0 = std::min(e.x0, (*m)(p.u, c) - hw);
+        e.x1 = std::max(e.x1, (*m)(p.u, c) + hw);
+        e.z0 = std::min(e.z0, (*m)(p.v, c) - hd);
+        e.z1 = std::max(e.z1, (*m)(p.v, c) + hd);
         const double r = std::max(std::abs((*m)(p.u, c)) + hw, std::abs((*m)(p.v, c)) + hd);
-        if (!(r <= reach)) {
-          reach = r;
-          farthest = "row " + std::to_string(t.row) + ", " + kinds[k] + " box " + std::to_string(c);
+        if (!(r <= e.reach)) {
+          e.reach = r;
+          e.farthest = "row " + std::to_string(t.row) + ", " + kinds[k] + " box " + std::to_string(c);
         }
       }
     }
   for (const auto& t : tracks)  // the 1-std region of the last predicted centre
     if (t.lastStd.size() && t.predicted.cols()) {
       const Eigen::Index c = t.predicted.cols() - 1;
-      x0 = std::min(x0, t.predicted(p.u, c) - t.lastStd(p.u)), x1 = std::max(x1, t.predicted(p.u, c) + t.lastStd(p.u));
-      z0 = std::min(z0, t.predicted(p.v, c) - t.lastStd(p.v)), z1 = std::max(z1, t.predicted(p.v, c) + t.lastStd(p.v));
+      e.x0 = std::min(e.x0, t.predicted(p.u, c) - t.lastStd(p.u)), e.x1 = std::max(e.x1, t.predicted(p.u, c) + t.lastStd(p.u));
+      e.z0 = std::min(e.z0, t.predicted(p.v, c) - t.lastStd(p.v)), e.z1 = std::max(e.z1, t.predicted(p.v, c) + t.lastStd(p.v));
     }
+  return e;
+}
+
+/// The page of `tracks` `width` pixels wide: their extents, the image's in 2D, with a
+/// margin; an Error for boxes too far out to draw.
+Page pageOf(const std::vector<Track>& tracks, double width, const Projection& p) {
+  Extents e = boxExtents(tracks, p);
+  double &x0 = e.x0, &x1 = e.x1, &z0 = e.z0, &z1 = e.z1;
   if (p.frame) {  // the whole image, and any box outside it
     x0 = std::min(x0, 0.0), x1 = std::max(x1, p.frame->width);
     z0 = std::min(z0, 0.0), z1 = std::max(z1, p.frame->height);
@@ -204,7 +234,7 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
     // a double cannot resolve.
     const double side = std::max(p.frame->width, p.frame->height), span = std::max(x1 - x0, z1 - z0);
     if (!std::isfinite(span) || span > kMaxImageSpans * side)
-      throw Error("plot: " + farthest + " reaches " + metres(reach) + " px from the image's corner, over " +
+      throw Error("plot: " + e.farthest + " reaches " + metres(e.reach) + " px from the image's corner, over " +
                   metres(kMaxImageSpans) + " times the image's " + metres(side) +
                   " px: too far out to draw (every box would be a point)");
   }
@@ -217,36 +247,40 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
   if (!std::isfinite(far) || far > 1e9 * std::min(x1 - x0, z1 - z0))
     throw Error("plot: the boxes lie " + metres(far) + " " + p.unit + " from the origin, over " +
                 metres(std::min(x1 - x0, z1 - z0)) + " " + p.unit + ": too far out to draw in double precision");
-  const double left = 60, top = 40, right = 230, bottom = 50;
-  const double plotW = width - left - right;
-  const double scale = std::min(plotW / (x1 - x0), 1.2 * plotW / (z1 - z0));
-  if (!(scale > 0) || !std::isfinite(scale) || !std::isfinite(x1 - x0) || !std::isfinite(z1 - z0))
+  Page g{p, width, x0, x1, z0, z1};
+  g.plotW = width - g.left - g.right;
+  g.scale = std::min(g.plotW / (x1 - x0), 1.2 * g.plotW / (z1 - z0));
+  if (!(g.scale > 0) || !std::isfinite(g.scale) || !std::isfinite(x1 - x0) || !std::isfinite(z1 - z0))
     throw Error("plot: the boxes span more than a double can draw");
-  const double plotH = (z1 - z0) * scale;
-  const auto px = [&](double x) { return left + (x - x0) * scale; };
-  const auto py = [&](double z) { return p.vDown ? top + (z - z0) * scale : top + (z1 - z) * scale; };
+  g.plotH = (z1 - z0) * g.scale;
+  return g;
+}
 
-  // Each row's label: below its first observed box (in an image, where a pedestrian's
-  // boxes are tall and overlap, below its lowest box, with a white halo), on the side away
-  // from the nearer edge, moved below any label it would cover (extents estimated at 6.5
-  // px a character of the 12 px font). One that would leave the plot area goes to a list
-  // under the plot, which the picture grows to hold.
-  struct Label {
-    double x, y;  // the text's anchor and the top of its lines
-    bool end, listed;
-  };
+/// A row's label: its text's anchor and the top of its lines, its side, and whether it
+/// is listed under the plot.
+struct Label {
+  double x, y;
+  bool end, listed;
+};
+
+/// Each row's label: below its first observed box (in an image, where a pedestrian's
+/// boxes are tall and overlap, below its lowest box, with a white halo), on the side away
+/// from the nearer edge, moved below any label it would cover (extents estimated at 6.5
+/// px a character of the 12 px font). One that would leave the plot area goes to a list
+/// under the plot, which the picture grows to hold (g.height).
+std::vector<Label> placeLabels(const std::vector<Track>& tracks, Page& g) {
+  const Projection& p = g.p;
   std::vector<Label> labels;
   std::vector<std::array<double, 4>> placed;  // x0, y0, x1, y1
-  const double plotBottom = top + plotH + bottom;
   double listH = 0;
   for (const auto& t : tracks) {
-    const double lx = px(t.observed(p.u, 0));
-    double ly = py(t.observed(p.v, 0)) + std::max(0.0, t.observed(p.sv, 0)) * scale / 2;
+    const double lx = g.px(t.observed(p.u, 0));
+    double ly = g.py(t.observed(p.v, 0)) + std::max(0.0, t.observed(p.sv, 0)) * g.scale / 2;
     if (p.frame)
       for (const Batch* m : {&t.observed, &t.truth, &t.predicted})
         for (Eigen::Index c = 0; c < m->cols(); ++c)
-          ly = std::max(ly, py((*m)(p.v, c)) + std::max(0.0, (*m)(p.sv, c)) * scale / 2);
-    const bool leftSide = lx > left + 0.6 * plotW;
+          ly = std::max(ly, g.py((*m)(p.v, c)) + std::max(0.0, (*m)(p.sv, c)) * g.scale / 2);
+    const bool leftSide = lx > g.left + 0.6 * g.plotW;
     const double chars = std::max<double>(std::to_string(t.row).size() + 26, t.crossing || t.label >= 0 ? 50 : 0);
     const double b0 = leftSide ? lx - 6 - 6.5 * chars : lx + 6, b1 = b0 + 6.5 * chars;
     const double h = t.crossing || t.label >= 0 ? 30 : 16;
@@ -258,35 +292,41 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
           moved = true;
         }
     }
-    if (ly + h > top + plotH) {
-      labels.push_back({left, plotBottom + listH, false, true});
+    if (ly + h > g.top + g.plotH) {
+      labels.push_back({g.left, g.plotBottom() + listH, false, true});
       listH += h;
     } else {
       placed.push_back({b0, ly, b1, ly + h});
       labels.push_back({leftSide ? lx - 6 : lx + 6, ly, leftSide, false});
     }
   }
-  const double height = plotBottom + (listH > 0 ? listH + 10 : 0);
-  // The page y of a box's upper edge: v + size / 2 seen from above, v - size / 2 in an image.
-  const auto upper = [&](double v, double size) { return py(p.vDown ? v - size / 2 : v + size / 2); };
+  g.height = g.plotBottom() + (listH > 0 ? listH + 10 : 0);
+  return labels;
+}
 
-  std::string s;
+/// The root element, which states the mapping, the title and the white background.
+void drawRoot(std::string& s, const Page& g, const std::string& title) {
+  const Projection& p = g.p;
   s += R"(<?xml version="1.0" encoding="UTF-8"?>)" "\n";
-  s += R"(<svg xmlns="http://www.w3.org/2000/svg" width=")" + num(width) + R"(" height=")" + num(height) +
-       R"(" viewBox="0 0 )" + num(width) + " " + num(height) + R"(" font-family="sans-serif" font-size="12")" +
-       R"( data-view=")" + p.view + R"(" data-scale=")" + (p.frame ? precise(scale) : num(scale)) +
-       R"(" data-x0=")" + std::to_string(x0);
+  s += R"(<svg xmlns="http://www.w3.org/2000/svg" width=")" + num(g.width) + R"(" height=")" + num(g.height) +
+       R"(" viewBox="0 0 )" + num(g.width) + " " + num(g.height) + R"(" font-family="sans-serif" font-size="12")" +
+       R"( data-view=")" + p.view + R"(" data-scale=")" + (p.frame ? precise(g.scale) : num(g.scale)) +
+       R"(" data-x0=")" + std::to_string(g.x0);
   if (p.frame)
-    s += R"(" data-y0=")" + std::to_string(z0) + R"(" data-frame="image" data-image-width=")" +
+    s += R"(" data-y0=")" + std::to_string(g.z0) + R"(" data-frame="image" data-image-width=")" +
          metres(p.frame->width) + R"(" data-image-height=")" + metres(p.frame->height);
   else
-    s += R"(" data-z1=")" + std::to_string(z1);
-  s += R"(" data-left=")" + num(left) + R"(" data-top=")" + num(top) + "\">\n";
+    s += R"(" data-z1=")" + std::to_string(g.z1);
+  s += R"(" data-left=")" + num(g.left) + R"(" data-top=")" + num(g.top) + "\">\n";
   s += "<title>" + escape(title) + "</title>\n";
-  s += R"(<rect x="0" y="0" width=")" + num(width) + R"(" height=")" + num(height) + R"(" fill="white"/>)" "\n";
+  s += R"(<rect x="0" y="0" width=")" + num(g.width) + R"(" height=")" + num(g.height) + R"(" fill="white"/>)" "\n";
+}
 
-  // Grid and axes, in the boxes' unit.
-  const double step = niceStep(60 / scale);
+/// Grid and axes, in the boxes' unit; the image's outline in 2D; the axis captions and
+/// the title.
+void drawAxes(std::string& s, const Page& g, const std::string& title) {
+  const Projection& p = g.p;
+  const double step = niceStep(60 / g.scale);
   std::string ticks;
   s += R"(<g class="grid" stroke="#e4e7eb" stroke-width="1">)" "\n";
   // Counted, not stepped: a line every `step` units, about 60 pixels apart.
@@ -294,93 +334,100 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
     const double first = std::ceil(lo / step);
     for (int i = 0; i < 1000 && (first + i) * step <= hi; ++i) draw((first + i) * step);
   };
-  lines(x0, x1, [&](double x) {
-    s += R"(<line x1=")" + num(px(x)) + R"(" y1=")" + num(top) + R"(" x2=")" + num(px(x)) + R"(" y2=")" +
-         num(top + plotH) + "\"/>\n";
-    ticks += R"(<text x=")" + num(px(x)) + R"(" y=")" + num(top + plotH + 15) + R"(" text-anchor="middle">)" +
+  lines(g.x0, g.x1, [&](double x) {
+    s += R"(<line x1=")" + num(g.px(x)) + R"(" y1=")" + num(g.top) + R"(" x2=")" + num(g.px(x)) + R"(" y2=")" +
+         num(g.top + g.plotH) + "\"/>\n";
+    ticks += R"(<text x=")" + num(g.px(x)) + R"(" y=")" + num(g.top + g.plotH + 15) + R"(" text-anchor="middle">)" +
              metres(x) + "</text>\n";
   });
-  lines(z0, z1, [&](double z) {
-    s += R"(<line x1=")" + num(left) + R"(" y1=")" + num(py(z)) + R"(" x2=")" + num(left + plotW) + R"(" y2=")" +
-         num(py(z)) + "\"/>\n";
-    ticks += R"(<text x=")" + num(left - 5) + R"(" y=")" + num(py(z) + 4) + R"(" text-anchor="end">)" + metres(z) +
-             "</text>\n";
+  lines(g.z0, g.z1, [&](double z) {
+    s += R"(<line x1=")" + num(g.left) + R"(" y1=")" + num(g.py(z)) + R"(" x2=")" + num(g.left + g.plotW) +
+         R"(" y2=")" + num(g.py(z)) + "\"/>\n";
+    ticks += R"(<text x=")" + num(g.left - 5) + R"(" y=")" + num(g.py(z) + 4) + R"(" text-anchor="end">)" +
+             metres(z) + "</text>\n";
   });
   s += "</g>\n<g class=\"ticks\" fill=\"#52606d\" font-size=\"10\">\n" + ticks + "</g>\n";
-  s += R"(<rect x=")" + num(left) + R"(" y=")" + num(top) + R"(" width=")" + num(plotW) + R"(" height=")" +
-       num(plotH) + R"(" fill="none" stroke="#7b8794"/>)" "\n";
+  s += R"(<rect x=")" + num(g.left) + R"(" y=")" + num(g.top) + R"(" width=")" + num(g.plotW) + R"(" height=")" +
+       num(g.plotH) + R"(" fill="none" stroke="#7b8794"/>)" "\n";
   if (p.frame)  // the image's outline, (0, 0) at its top left
-    s += R"(<rect class="frame" x=")" + num(px(0)) + R"(" y=")" + num(py(0)) + R"(" width=")" +
-         num(p.frame->width * scale) + R"(" height=")" + num(p.frame->height * scale) +
+    s += R"(<rect class="frame" x=")" + num(g.px(0)) + R"(" y=")" + num(g.py(0)) + R"(" width=")" +
+         num(p.frame->width * g.scale) + R"(" height=")" + num(p.frame->height * g.scale) +
          R"(" fill="#f5f7fa" fill-opacity="0.5" stroke="#323f4b" stroke-width="1.5"/>)" "\n";
-  s += R"(<text x=")" + num(left + plotW / 2) + R"(" y=")" + num(plotBottom - 8) + R"(" text-anchor="middle">)" +
-       p.uAxis + "</text>\n";
-  s += R"(<text x="16" y=")" + num(top + plotH / 2) + R"(" text-anchor="middle" transform="rotate(-90 16 )" +
-       num(top + plotH / 2) + ")\">" + p.vAxis + "</text>\n";
-  s += R"(<text x=")" + num(left) + R"(" y="24" font-size="14">)" + escape(title) + "</text>\n";
+  s += R"(<text x=")" + num(g.left + g.plotW / 2) + R"(" y=")" + num(g.plotBottom() - 8) +
+       R"(" text-anchor="middle">)" + p.uAxis + "</text>\n";
+  s += R"(<text x="16" y=")" + num(g.top + g.plotH / 2) + R"(" text-anchor="middle" transform="rotate(-90 16 )" +
+       num(g.top + g.plotH / 2) + ")\">" + p.vAxis + "</text>\n";
+  s += R"(<text x=")" + num(g.left) + R"(" y="24" font-size="14">)" + escape(title) + "</text>\n";
+}
 
-  // The tracks: one rectangle per box, centre lines, and the row's metrics.
-  std::string texts;
-  const auto state = [](int c) { return c ? "crossing" : "not crossing"; };
-  for (const auto& t : tracks) {
-    s += R"(<g class="track" data-row=")" + std::to_string(t.row) + "\">\n";
-    const Batch* parts[] = {&t.observed, &t.truth, &t.predicted};
-    for (int k = 0; k < 3; ++k) {
-      const Batch& m = *parts[k];
-      std::string line;
-      for (Eigen::Index c = 0; c < m.cols(); ++c) {
-        const double w = std::max(0.0, m(p.su, c)), d = std::max(0.0, m(p.sv, c));
-        s += std::string(R"(<rect class=")") + kStyles[k].kind + R"(" data-step=")" + std::to_string(c) +
-             R"(" x=")" + num(px(m(p.u, c) - w / 2)) + R"(" y=")" + num(upper(m(p.v, c), d)) + R"(" width=")" +
-             num(w * scale) + R"(" height=")" + num(d * scale) + "\" " + kStyles[k].attrs + "/>\n";
-        line += (c ? " " : "") + num(px(m(p.u, c))) + "," + num(py(m(p.v, c)));
-      }
-      // Each future line starts at the last observed centre, so that it reads as a continuation.
-      if (k > 0 && t.observed.cols() > 0) {
-        const Eigen::Index l = t.observed.cols() - 1;
-        line = num(px(t.observed(p.u, l))) + "," + num(py(t.observed(p.v, l))) + " " + line;
-      }
-      s += std::string(R"(<polyline class="centre )") + kStyles[k].kind + R"(" points=")" + line +
-           R"(" fill="none" stroke=")" + (k == 0 ? "#52606d" : k == 1 ? "#2f8132" : "#c62828") +
-           R"(" stroke-width="2"/>)" "\n";
+/// Track t's boxes: a rectangle each, a centre line per kind, and the 1-std region of
+/// its last predicted centre.
+void drawTrack(std::string& s, const Page& g, const Track& t) {
+  const Projection& p = g.p;
+  s += R"(<g class="track" data-row=")" + std::to_string(t.row) + "\">\n";
+  const Batch* parts[] = {&t.observed, &t.truth, &t.predicted};
+  for (int k = 0; k < 3; ++k) {
+    const Batch& m = *parts[k];
+    std::string line;
+    for (Eigen::Index c = 0; c < m.cols(); ++c) {
+      const double w = std::max(0.0, m(p.su, c)), d = std::max(0.0, m(p.sv, c));
+      s += std::string(R"(<rect class=")") + kStyles[k].kind + R"(" data-step=")" + std::to_string(c) +
+           R"(" x=")" + num(g.px(m(p.u, c) - w / 2)) + R"(" y=")" + num(g.upper(m(p.v, c), d)) + R"(" width=")" +
+           num(w * g.scale) + R"(" height=")" + num(d * g.scale) + "\" " + kStyles[k].attrs + "/>\n";
+      line += (c ? " " : "") + num(g.px(m(p.u, c))) + "," + num(g.py(m(p.v, c)));
     }
-    if (t.lastStd.size() && t.predicted.cols()) {
-      const Eigen::Index c = t.predicted.cols() - 1;
-      s += R"(<ellipse class="std" data-std-u=")" + precise(t.lastStd(p.u)) + R"(" data-std-v=")" +
-           precise(t.lastStd(p.v)) + R"(" cx=")" + num(px(t.predicted(p.u, c))) + R"(" cy=")" +
-           num(py(t.predicted(p.v, c))) + R"(" rx=")" + num(t.lastStd(p.u) * scale) + R"(" ry=")" +
-           num(t.lastStd(p.v) * scale) + "\" " + kStdStyle + "/>\n";
+    // Each future line starts at the last observed centre, so that it reads as a continuation.
+    if (k > 0 && t.observed.cols() > 0) {
+      const Eigen::Index l = t.observed.cols() - 1;
+      line = num(g.px(t.observed(p.u, l))) + "," + num(g.py(t.observed(p.v, l))) + " " + line;
     }
-    const Label& l = labels[std::size_t(&t - tracks.data())];
-    const double ly = l.y;
-    const std::string at = R"(" x=")" + num(l.x) + R"(" y=")";
-    const std::string anchor = R"(" text-anchor=")" + std::string(l.end ? "end" : "start") +
-                               (p.frame && !l.listed ? R"(" stroke="white" stroke-width="3" paint-order="stroke)" : "");
-    texts += R"(<text class="metrics)" + at + num(ly + 13) + anchor + R"(" data-ade=")" + std::to_string(t.ade) +
-         R"(" data-fde=")" + std::to_string(t.fde) + "\">row " + std::to_string(t.row) + ": ADE " + fixed(t.ade, 2) +
-         " " + p.unit + ", FDE " + fixed(t.fde, 2) + " " + p.unit + "</text>\n";
-    if (t.crossing || t.label >= 0) {
-      std::string text, data;
-      if (t.crossing) {
-        text = std::string("predicted ") + state(t.intention) + " (p=" + fixed(t.pCrossing, 2) + ")";
-        data = R"(" data-intention=")" + std::to_string(t.intention) + R"(" data-p-crossing=")" +
-               std::to_string(t.pCrossing);
-      }
-      if (t.label >= 0) {
-        text += std::string(t.crossing ? ", " : "") + "label " + state(t.label);
-        data += R"(" data-label=")" + std::to_string(t.label);
-      }
-      texts += R"(<text class="intention)" + at + num(ly + 27) + anchor + data + R"(" fill=")" +
-           (t.crossing && t.label >= 0 && t.intention != t.label ? "#c62828" : "#323f4b") + "\">" + text +
-           "</text>\n";
-    }
-    s += "</g>\n";
+    s += std::string(R"(<polyline class="centre )") + kStyles[k].kind + R"(" points=")" + line +
+         R"(" fill="none" stroke=")" + (k == 0 ? "#52606d" : k == 1 ? "#2f8132" : "#c62828") +
+         R"(" stroke-width="2"/>)" "\n";
   }
-  // Over every track's boxes, so that no later track covers an earlier one's label.
-  s += "<g class=\"labels\">\n" + texts + "</g>\n";
+  if (t.lastStd.size() && t.predicted.cols()) {
+    const Eigen::Index c = t.predicted.cols() - 1;
+    s += R"(<ellipse class="std" data-std-u=")" + precise(t.lastStd(p.u)) + R"(" data-std-v=")" +
+         precise(t.lastStd(p.v)) + R"(" cx=")" + num(g.px(t.predicted(p.u, c))) + R"(" cy=")" +
+         num(g.py(t.predicted(p.v, c))) + R"(" rx=")" + num(t.lastStd(p.u) * g.scale) + R"(" ry=")" +
+         num(t.lastStd(p.v) * g.scale) + "\" " + kStdStyle + "/>\n";
+  }
+  s += "</g>\n";
+}
 
-  // Legend and scale bar, right of the plot area.
-  const double lx = left + plotW + 20;
+/// Track t's label `l`: its metrics, and with crossing probabilities or a label, its
+/// intention.
+std::string labelText(const Page& g, const Track& t, const Label& l) {
+  const auto state = [](int c) { return c ? "crossing" : "not crossing"; };
+  const std::string at = R"(" x=")" + num(l.x) + R"(" y=")";
+  const std::string anchor = R"(" text-anchor=")" + std::string(l.end ? "end" : "start") +
+                             (g.p.frame && !l.listed ? R"(" stroke="white" stroke-width="3" paint-order="stroke)" : "");
+  std::string texts = R"(<text class="metrics)" + at + num(l.y + 13) + anchor + R"(" data-ade=")" +
+                      std::to_string(t.ade) + R"(" data-fde=")" + std::to_string(t.fde) + "\">row " +
+                      std::to_string(t.row) + ": ADE " + fixed(t.ade, 2) + " " + g.p.unit + ", FDE " +
+                      fixed(t.fde, 2) + " " + g.p.unit + "</text>\n";
+  if (t.crossing || t.label >= 0) {
+    std::string text, data;
+    if (t.crossing) {
+      text = std::string("predicted ") + state(t.intention) + " (p=" + fixed(t.pCrossing, 2) + ")";
+      data = R"(" data-intention=")" + std::to_string(t.intention) + R"(" data-p-crossing=")" +
+             std::to_string(t.pCrossing);
+    }
+    if (t.label >= 0) {
+      text += std::string(t.crossing ? ", " : "") + "label " + state(t.label);
+      data += R"(" data-label=")" + std::to_string(t.label);
+    }
+    texts += R"(<text class="intention)" + at + num(l.y + 27) + anchor + data + R"(" fill=")" +
+             (t.crossing && t.label >= 0 && t.intention != t.label ? "#c62828" : "#323f4b") + "\">" + text +
+             "</text>\n";
+  }
+  return texts;
+}
+
+/// Legend and scale bar, right of the plot area.
+void drawLegend(std::string& s, const Page& g, const std::vector<Track>& tracks) {
+  const Projection& p = g.p;
+  const double lx = g.left + g.plotW + 20, top = g.top;
   s += R"(<g class="legend">)" "\n";
   for (int k = 0; k < 3; ++k) {
     const double y = top + 10 + 24 * k;
@@ -398,18 +445,36 @@ std::string svg(const std::vector<Track>& tracks, const std::string& title, doub
   const double shift = withStd ? 24 : 0;  // the lines below move down by the std's key
   s += R"(<text x=")" + num(lx) + R"(" y=")" + num(top + 94 + shift) + "\">" + p.caption + "</text>\n";
   if (p.frame)
-    s += R"(<text x=")" + num(lx) + R"(" y=")" + num(top + 110 + shift) + "\">frame " + metres(p.frame->width) + " x " +
-         metres(p.frame->height) + " px</text>\n";
+    s += R"(<text x=")" + num(lx) + R"(" y=")" + num(top + 110 + shift) + "\">frame " + metres(p.frame->width) +
+         " x " + metres(p.frame->height) + " px</text>\n";
   s += "</g>\n";
-  const double bar = niceStep(100 / scale);
+  const double bar = niceStep(100 / g.scale);
   const double by = top + 130 + (p.frame ? 16 : 0) + shift;
-  s += R"(<g class="scale"><line x1=")" + num(lx) + R"(" y1=")" + num(by) + R"(" x2=")" + num(lx + bar * scale) +
+  s += R"(<g class="scale"><line x1=")" + num(lx) + R"(" y1=")" + num(by) + R"(" x2=")" + num(lx + bar * g.scale) +
        R"(" y2=")" + num(by) + R"(" stroke="black" stroke-width="2" data-)" + (p.frame ? "px" : "metres") +
        R"(=")" + num(bar) + R"("/>)" + R"(<text x=")" + num(lx) + R"(" y=")" + num(by + 16) + "\">" + metres(bar) +
        " " + p.unit + "</text></g>\n";
   if (std::any_of(tracks.begin(), tracks.end(), [](const Track& t) { return t.crossing; }))
     s += R"(<text x=")" + num(lx) + R"(" y=")" + num(by + 40) +
          R"(" font-size="10" fill="#52606d">p: P(crossing) at the last step</text>)" "\n";
+}
+
+/// The drawing of the tracks in projection `p`.
+std::string svg(const std::vector<Track>& tracks, const std::string& title, double width, const Projection& p) {
+  Page g = pageOf(tracks, width, p);
+  const std::vector<Label> labels = placeLabels(tracks, g);
+  std::string s;
+  drawRoot(s, g, title);
+  drawAxes(s, g, title);
+  // The tracks, then their labels over every track's boxes, so that no later track
+  // covers an earlier one's label.
+  std::string texts;
+  for (std::size_t i = 0; i < tracks.size(); ++i) {
+    drawTrack(s, g, tracks[i]);
+    texts += labelText(g, tracks[i], labels[i]);
+  }
+  s += "<g class=\"labels\">\n" + texts + "</g>\n";
+  drawLegend(s, g, tracks);
   s += "</svg>\n";
   return s;
 }
@@ -442,6 +507,61 @@ void warnDegenerate(const InputStream& in, const Block& b, Eigen::Index k, const
                                       names[part] + " box (a size <= 0), drawn without area");
 }
 
+/// Row `row` of block b as drawn, its predictions `pred` checked as evaluate checks them;
+/// its degenerate boxes into `warnings`.
+Track trackOf(const InputStream& input, const Block& block, const Prediction<double>& pred, Eigen::Index row,
+              const PredictionSource& source, double threshold, Warnings& warnings) {
+  const EvaluationSet& s = input.set();
+  const Eigen::Index k = row - block.first;
+  Track t;
+  t.row = row;
+  t.observed = block.observed.middleCols(k * s.observe, s.observe);
+  t.truth = block.truth.middleCols(k * s.horizon, s.horizon);
+  t.predicted = pred.boxes.middleCols(k * s.horizon, s.horizon);
+  if (pred.std.cols() == block.n * s.horizon) {
+    t.lastStd = pred.std.col(k * s.horizon + s.horizon - 1);
+    if (!(t.lastStd.allFinite() && t.lastStd.minCoeff() > 0))
+      throw Error(source.where(input, block, k, PredictionSource::Part::std) + ", step " +
+                  std::to_string(s.horizon - 1) + ": predicted std is not a finite number > 0");
+  }
+  if (!t.predicted.allFinite()) throw Error(source.where(input, block, k) + ": non-finite predicted box");
+  // Every step's probabilities, as evaluate reads them (attributes are not drawn).
+  const auto checkSteps = [&](const Batch& p, PredictionSource::Part part, const char* what) {
+    for (Eigen::Index step = 0; step < s.horizon; ++step)
+      checkProbabilities(
+          p, k * s.horizon + step,
+          [&] { return source.where(input, block, k, part) + ", step " + std::to_string(step); }, what);
+  };
+  if (pred.attributes.cols() == block.n * s.horizon)
+    checkSteps(pred.attributes, PredictionSource::Part::attribute, "attribute");
+  if (pred.crossing.cols() == block.n * s.horizon && pred.crossing.rows() == 2) {
+    const auto c = pred.crossing.col(k * s.horizon + s.horizon - 1);
+    checkSteps(pred.crossing, PredictionSource::Part::crossing, "crossing");
+    t.crossing = true;
+    t.pCrossing = c(1);
+    t.intention = pred.intention(k, s.horizon, threshold);
+  }
+  if (block.labels.cols() == block.n) {
+    const double l = block.labels(0, k);
+    if (l != 0 && l != 1)
+      throw Error(input.reader().where(block.records[std::size_t(k)],
+                                       std::size_t(input.reader().column(tracks_csv::kLabel))) +
+                  ": label " + metres(l) + ", expected 0 (not crossing) or 1 (crossing)");
+    t.label = int(l);
+  }
+  const Metrics m = [&] {
+    try {
+      return evaluate(t.predicted, t.truth, s.horizon);
+    } catch (const Error& e) {
+      throw Error(source.where(input, block, k) + ": " + e.what());
+    }
+  }();
+  t.ade = m.ade;
+  t.fde = m.fde;
+  warnDegenerate(input, block, k, source, t, warnings);
+  return t;
+}
+
 int plot(const PlotArgs& a) {
   const Limits limits;
   const bool defaultRows = a.rows.empty();
@@ -465,58 +585,9 @@ int plot(const PlotArgs& a) {
       continue;
     }
     const Prediction<double> pred = source->predict(input, block);
-    const EvaluationSet& s = input.set();
     const double threshold = source->crossingThreshold(a.model.load());
-    for (auto it = first; it != wanted.end() && *it < block.first + block.n; ++it) {
-      const Eigen::Index k = *it - block.first;
-      Track t;
-      t.row = *it;
-      t.observed = block.observed.middleCols(k * s.observe, s.observe);
-      t.truth = block.truth.middleCols(k * s.horizon, s.horizon);
-      t.predicted = pred.boxes.middleCols(k * s.horizon, s.horizon);
-      if (pred.std.cols() == block.n * s.horizon) {
-        t.lastStd = pred.std.col(k * s.horizon + s.horizon - 1);
-        if (!(t.lastStd.allFinite() && t.lastStd.minCoeff() > 0))
-          throw Error(source->where(input, block, k, PredictionSource::Part::std) + ", step " +
-                      std::to_string(s.horizon - 1) + ": predicted std is not a finite number > 0");
-      }
-      if (!t.predicted.allFinite()) throw Error(source->where(input, block, k) + ": non-finite predicted box");
-      // Every step's probabilities, as evaluate reads them (attributes are not drawn).
-      const auto checkSteps = [&](const Batch& p, PredictionSource::Part part, const char* what) {
-        for (Eigen::Index step = 0; step < s.horizon; ++step)
-          checkProbabilities(
-              p, k * s.horizon + step,
-              [&] { return source->where(input, block, k, part) + ", step " + std::to_string(step); }, what);
-      };
-      if (pred.attributes.cols() == block.n * s.horizon)
-        checkSteps(pred.attributes, PredictionSource::Part::attribute, "attribute");
-      if (pred.crossing.cols() == block.n * s.horizon && pred.crossing.rows() == 2) {
-        const auto c = pred.crossing.col(k * s.horizon + s.horizon - 1);
-        checkSteps(pred.crossing, PredictionSource::Part::crossing, "crossing");
-        t.crossing = true;
-        t.pCrossing = c(1);
-        t.intention = pred.intention(k, s.horizon, threshold);
-      }
-      if (block.labels.cols() == block.n) {
-        const double l = block.labels(0, k);
-        if (l != 0 && l != 1)
-          throw Error(input.reader().where(block.records[std::size_t(k)],
-                                           std::size_t(input.reader().column(tracks_csv::kLabel))) +
-                      ": label " + metres(l) + ", expected 0 (not crossing) or 1 (crossing)");
-        t.label = int(l);
-      }
-      const Metrics m = [&] {
-        try {
-          return evaluate(t.predicted, t.truth, s.horizon);
-        } catch (const Error& e) {
-          throw Error(source->where(input, block, k) + ": " + e.what());
-        }
-      }();
-      t.ade = m.ade;
-      t.fde = m.fde;
-      warnDegenerate(input, block, k, *source, t, warnings);
-      tracks.push_back(std::move(t));
-    }
+    for (auto it = first; it != wanted.end() && *it < block.first + block.n; ++it)
+      tracks.push_back(trackOf(input, block, pred, *it, *source, threshold, warnings));
     if (block.first + block.n > last) break;
   }
   warnings.print(std::cerr);

@@ -19,7 +19,8 @@ find_package(CLI11 2.1 CONFIG REQUIRED)
 # them). evaluation.cpp compiles the command line's evaluate engine (cli/evaluation.hpp),
 # the distributed evaluation's worker: the same code as `bboxpred evaluate`.
 pybind11_add_module(bboxpred_python MODULE src/module.cpp src/conversions.cpp src/metrics.cpp src/model.cpp
-                    src/evaluation.cpp)
+                    src/evaluation.cpp ${PROJECT_SOURCE_DIR}/cli/cli.cpp ${PROJECT_SOURCE_DIR}/cli/sources.cpp
+                    ${PROJECT_SOURCE_DIR}/cli/evaluation.cpp ${PROJECT_SOURCE_DIR}/cli/evaluation_report.cpp)
 target_include_directories(bboxpred_python PRIVATE ${PROJECT_SOURCE_DIR}/cli)
 target_link_libraries(bboxpred_python PRIVATE bboxpred::bboxpred CLI11::CLI11)
 target_compile_definitions(bboxpred_python PRIVATE BBOXPRED_VERSION="${PROJECT_VERSION}")
