@@ -26,6 +26,14 @@ def version() -> str:
     return match.group(1)
 
 
+def module_sources() -> list[str]:
+    """The extension's sources as python/CMakeLists.txt lists them: one list for both builds."""
+    with open(os.path.join(ROOT, "python", "CMakeLists.txt")) as f:
+        match = re.search(r"pybind11_add_module\(bboxpred_python MODULE([^)]*)\)", f.read())
+    assert match, "no pybind11_add_module(bboxpred_python ...) in python/CMakeLists.txt"
+    return [t.replace("${PROJECT_SOURCE_DIR}/", "") if t.startswith("${") else f"python/{t}" for t in match.group(1).split()]
+
+
 def eigen_include() -> list[str]:
     """Eigen's include directory, from pkg-config when it is there."""
     try:
@@ -40,8 +48,8 @@ os.makedirs(os.path.join(ROOT, "build-pip"), exist_ok=True)
 
 extension = Pybind11Extension(
     "bboxpred._core",
-    ["python/src/module.cpp"],
-    include_dirs=["include", *eigen_include()],
+    module_sources(),
+    include_dirs=["include", "cli", *eigen_include()],
     define_macros=[("BBOXPRED_VERSION", f'"{version()}"')],
     extra_compile_args=["-O3", "-g0", "-pthread"],
     extra_link_args=["-pthread"],

@@ -24,6 +24,7 @@
 #include <bboxpred/python_literal.hpp>
 #include <bboxpred/safetensors.hpp>
 #include <bboxpred/tracker.hpp>
+#include <bboxpred/tracks_csv.hpp>
 #include <bboxpred/uncertainty.hpp>
 #include <bboxpred/uncertainty_metrics.hpp>
 #include <bboxpred/velocity.hpp>
