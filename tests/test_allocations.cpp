@@ -54,10 +54,13 @@ void free(void* p) { __libc_free(p); }
 using namespace bboxpred;
 
 template <typename Scalar, int H = Eigen::Dynamic>
-long allocationsDuringPredict(const std::string& file, Eigen::Index batch, Eigen::Index capacity, int threads = 1) {
-  const auto model = PVLSTM<Scalar, H>::load(file);
+long allocationsDuringPredict(const std::string& file, Eigen::Index batch, Eigen::Index capacity, int threads = 1,
+                              WeightsForm form = WeightsForm::Float) {
+  LoadOptions o;
+  o.weights = form;
+  const auto model = PVLSTM<Scalar, H>::load(file, o);
   const SelfTest& st = *model.selfTest();
-  TrackBatch<Scalar> obs(6, batch * st.observe);
+  TrackBatch<Scalar> obs(st.observed.rows(), batch * st.observe);
   for (Eigen::Index n = 0; n < batch; ++n)
     obs.middleCols(n * st.observe, st.observe) =
         st.observed.middleCols((n % st.count) * st.observe, st.observe).template cast<Scalar>();
@@ -85,6 +88,15 @@ TEST_CASE("predict allocates nothing once workspace and result exist" * doctest:
   CHECK(allocationsDuringPredict<float>(dir + "/h96_o15p60_attr_feedback_f64_used.safetensors", 20, 6) == 0);
   CHECK(allocationsDuringPredict<float>(dir + "/h96_o4p4_attr_last.safetensors", 1, 4, 2) == 0);
   CHECK(allocationsDuringPredict<float>(dir + "/h96_o4p4_attr_last.safetensors", 40, 16, 2) == 0);
+  // Every weights form, on whatever kernel this CPU runs, and the 2D task.
+  for (const WeightsForm form : {WeightsForm::Bf16, WeightsForm::Int8}) {
+    CAPTURE(weightsFormName(form));
+    CHECK(allocationsDuringPredict<float>(dir + "/h96_o4p4_attr_last.safetensors", 37, 8, 1, form) == 0);
+    CHECK(allocationsDuringPredict<float>(dir + "/h96_o4p4_attr_last.safetensors", 40, 16, 2, form) == 0);
+    CHECK(allocationsDuringPredict<float>(dir + "/h21_o16p16_2d_feedback.safetensors", 9, 8, 1, form) == 0);
+  }
+  CHECK(allocationsDuringPredict<float>(dir + "/h21_o16p16_2d_feedback.safetensors", 9, 8) == 0);
+  CHECK(allocationsDuringPredict<double>(dir + "/h21_o16p16_2d_feedback.safetensors", 3, 2, 2) == 0);
 }
 
 TEST_CASE("a Tracker's update allocates nothing once its capacity is reached" * doctest::skip(!BBOXPRED_COUNT_ALLOCATIONS)) {
