@@ -167,7 +167,7 @@ int bench(const BenchArgs& a) {
   const std::vector<double> estimates = callEstimates(model, batches, a, observe);
   if (!a.json)
     std::cout << "model: " << shown(source) << ", task " << taskName(model.config().task) << ", observe " << observe
-              << ", horizon " << model.config().horizon << ", " << threads << " thread(s), " << weightsForm(model)
+              << ", horizon " << model.config().horizon << ", " << threads << " thread(s), " << describeWeights(model)
               << ", " << model.kernel().floatBits << "-bit vectors\n"
               << "batch  us/pedestrian  pedestrians/s  GFLOP/s\n";
   for (std::size_t i = 0; i < batches.size(); ++i) {

@@ -154,7 +154,7 @@ class ObserveCheck {
 /// what a summary line says ran. The baseline names its instruction set too, as an
 /// intrinsics kernel of the same set does not give its numbers.
 template <typename Model>
-std::string weightsForm(const Model& model) {
+std::string describeWeights(const Model& model) {
   const auto& c = model.config();
   const KernelInfo& k = model.kernel();
   std::string form = "float weights";

@@ -147,7 +147,7 @@ int predictAs(const PredictArgs& a) {
   out.commit();
   note("bboxpred predict: " + std::to_string(total) + " tracks, horizon " + std::to_string(model.config().horizon) +
        ", task " + taskName(model.config().task) + ", input frame " + inputFrameName(model.config().inputFrame) +
-       ", " + weightsForm(model) + (withStd ? ", with predicted_std (" + model.uncertainty()->distribution + ")" : "") +
+       ", " + describeWeights(model) + (withStd ? ", with predicted_std (" + model.uncertainty()->distribution + ")" : "") +
        " -> " + output);
   return 0;
 }

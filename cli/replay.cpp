@@ -235,7 +235,7 @@ int replayAs(const ReplayArgs& a) {
   {
     std::ostringstream line;
     line << "bboxpred replay: " << s.rows << " detections, " << s.frames << " frames, " << s.predictions
-         << " predictions at " << tracker.fps() << " fps (horizon " << tracker.horizon() << "), " << weightsForm(*model)
+         << " predictions at " << tracker.fps() << " fps (horizon " << tracker.horizon() << "), " << describeWeights(*model)
          << " -> " << a.output;
     note(line.str());
   }

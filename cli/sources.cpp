@@ -452,7 +452,7 @@ class ModelSource : public PredictionSource {
     ObserveCheck(model_.config().observe, a.model.strict)(in.set().observe, a.input + ": row 0");
     ws_ = model_.makeWorkspace(64);
   }
-  std::string form() const override { return weightsForm(model_); }
+  std::string form() const override { return describeWeights(model_); }
   std::string distribution() const override { return model_.uncertainty() ? model_.uncertainty()->distribution : ""; }
   double crossingThreshold(const LoadOptions&) const override { return model_.config().crossingThreshold; }
   Prediction<double> predict(InputStream& in, const Block& b) override {

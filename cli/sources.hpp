@@ -142,7 +142,7 @@ class PredictionSource {
   /// The law a model's calibrated std belongs to (its file's 'uncertainty'); empty for
   /// the other sources, and a model without it.
   virtual std::string distribution() const { return {}; }
-  /// A model's weights form and kernel (weightsForm()); empty for the other sources.
+  /// A model's weights form and kernel (describeWeights()); empty for the other sources.
   virtual std::string form() const { return {}; }
   /// The P(crossing) above which a step and the intention are "crossing": a model's
   /// (its file's or --crossing-threshold), else --crossing-threshold, else 0.5.

@@ -54,7 +54,7 @@ const char* widestRunTime() {
   return nullptr;
 }
 
-// A baseline's place in the ranking of lstm.hpp: avx2 < avx512 < avx512bf16, every
+// A baseline's place in the ranking of kernelInfo() (detail/kernel_choice.hpp): avx2 < avx512 < avx512bf16, every
 // narrower baseline below all three.
 int rank(const std::string& name) {
   if (name == "avx512bf16") return 4;

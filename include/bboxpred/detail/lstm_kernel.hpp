@@ -1,6 +1,7 @@
 // bboxpred — internals of the LSTM cell: the packed weight layout, the portable Eigen
 // gate and cell-update code that reads it, and the kernel-operations table (KernelOps)
-// whose x86 specialisations are in x86_kernels.hpp.
+// whose x86 specialisations are in x86_kernels.hpp. Include it through lstm.hpp, which
+// adds those tables: without them an AVX-512 build's baseline would take the portable row.
 #pragma once
 
 #include <bboxpred/detail/float16.hpp>

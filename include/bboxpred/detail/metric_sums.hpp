@@ -4,6 +4,7 @@
 #pragma once
 
 #include <bboxpred/box.hpp>
+#include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/iou.hpp>
 
@@ -16,6 +17,8 @@
 #include <string>
 #include <utility>
 #include <vector>
+
+BBOXPRED_WARNINGS_PUSH
 
 namespace bboxpred {
 namespace detail {
@@ -232,3 +235,5 @@ double meanOverPairs(const Eigen::MatrixBase<DP>& pred, const Eigen::MatrixBase<
 
 }  // namespace detail
 }  // namespace bboxpred
+
+BBOXPRED_WARNINGS_POP

@@ -2,7 +2,9 @@
 // shapes and the metadata and applies the options; readLayers() builds the cells and
 // heads from the exporter's tensor names (which stay here, out of the model);
 // reduceLayers() converts the cells to a reduced weights form; selfTestFailure() words
-// a failed self-test. pvlstm.hpp calls them in that order, then verifies.
+// a failed self-test. PVLSTM::init() resolves, reads the layers, runs the self-test on
+// the float model, reduces, and runs it again within the reduced form's bounds. Every
+// option is checked before the tensors are read and before any self-test runs.
 #pragma once
 
 #include <bboxpred/detail/warnings.hpp>
@@ -206,7 +208,9 @@ ResolvedConfig resolveConfig(const SafetensorsFile& file, const LoadOptions& opt
   return r;
 }
 
-/// The checks resolveConfig() makes, on a configuration given whole (PVLSTM::random()).
+/// The checks of a configuration given whole (PVLSTM::random()): the compiled hidden
+/// size, the enums, and the values resolveConfig() would refuse from a file or options.
+/// A random model has no file, so neither its horizon nor fps needs to be set.
 template <typename Scalar>
 void validateConfig(const ModelConfig& c, int compiledHidden, const std::string& where) {
   if (compiledHidden != Eigen::Dynamic && c.hiddenSize != compiledHidden)
@@ -302,7 +306,7 @@ PVLSTMLayers<Scalar, Hidden> randomLayers(const ModelConfig& c, unsigned seed) {
 }
 
 /// Converts every cell of `l` to weights form `form` (Bf16 or Int8; Float leaves them):
-/// at load only, so that a loaded model stays immutable. Errors name the cell's tensors
+/// when a model is made (loaded or random), so that the model stays immutable after. Errors name the cell's tensors
 /// (`crossing`: the class decoder is the crossing one).
 template <typename Scalar, int Hidden>
 void reduceLayers(PVLSTMLayers<Scalar, Hidden>& l, WeightsForm form, bool crossing, const std::string& where) {
