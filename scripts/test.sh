@@ -72,12 +72,14 @@ fi
 # (and a sanitizer's shadow memory would fail the memory bound).
 stage "asan+ubsan"
 # -O1 -g1 (line tables only): the sanitizers' recommended level, and half the compile time
-# of -O2 -g, which decides this stage's length.
+# of -O2 -g, which decides this stage's length. A unity build compiles the command line's
+# ten sources as two translation units (82 s against 183 s here); every other target
+# has one source, so it changes nothing else.
 san="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
 sanopt="-O1 -g1 -DNDEBUG"
 cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$sanopt" \
   -DBBOXPRED_BUILD_CLI=ON -DBBOXPRED_BUILD_EXAMPLES=OFF -DBBOXPRED_BUILD_BENCHMARKS=OFF -DBBOXPRED_COMPILED_LIBRARY=OFF \
-  -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" >/dev/null
+  -DCMAKE_UNITY_BUILD=ON -DCMAKE_CXX_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="$san" >/dev/null
 cmake --build build-asan -j "$jobs"
 ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 BBOXPRED_SANITIZED=1 \
   ctest --test-dir build-asan --output-on-failure -j "$jobs" -LE 'python|slow' -FS live
@@ -86,7 +88,7 @@ stage "tsan"
 tsan="-fsanitize=thread -fno-omit-frame-pointer"
 cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$sanopt" \
   -DBBOXPRED_BUILD_CLI=ON -DBBOXPRED_BUILD_EXAMPLES=OFF \
-  -DBBOXPRED_BUILD_BENCHMARKS=OFF -DCMAKE_CXX_FLAGS="$tsan" -DCMAKE_EXE_LINKER_FLAGS="$tsan" >/dev/null
+  -DBBOXPRED_BUILD_BENCHMARKS=OFF -DCMAKE_UNITY_BUILD=ON -DCMAKE_CXX_FLAGS="$tsan" -DCMAKE_EXE_LINKER_FLAGS="$tsan" >/dev/null
 cmake --build build-tsan -j "$jobs" --target test_pvlstm test_tracker bboxpred
 export TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1"
 (cd tests && ../build-tsan/tests/test_pvlstm -tc='*thread*' && ../build-tsan/tests/test_tracker -tc='*thread*')
