@@ -2,7 +2,6 @@
 #pragma once
 
 #include <bboxpred/detail/lstm_kernel.hpp>
-#include <bboxpred/detail/mode.hpp>
 #include <bboxpred/detail/packed_buffer.hpp>
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/detail/x86_kernels.hpp>
@@ -12,7 +11,6 @@
 #include <Eigen/Core>
 
 #include <cstdint>
-#include <cstdlib>
 #include <string>
 #include <type_traits>
 

@@ -349,7 +349,7 @@ class MetricsAccumulator {
   // validated whole, then accumulated track by track into the sums of each track's
   // group (all tracks, or its batch), so that a throw leaves the accumulator unchanged.
   template <typename DP, typename DT, typename... Parts>
-  void addImpl(detail::BoxPart<DP, DT> boxes, Eigen::Index firstSample, const Parts&... parts) {
+  void addImpl(const detail::BoxPart<DP, DT>& boxes, Eigen::Index firstSample, const Parts&... parts) {
     static_assert(std::is_same<typename DP::Scalar, Scalar>::value &&
                       std::is_same<typename DT::Scalar, Scalar>::value,
                   "boxes must have the accumulator's scalar type");

@@ -24,12 +24,11 @@ template <typename DP, typename DT>
 struct BoxPart {
   const Eigen::MatrixBase<DP>& pred;
   const Eigen::MatrixBase<DT>& truth;
-  int dim = 0;  // set by check()
-
   Eigen::Index cols() const { return pred.cols(); }
-  /// The shapes (checkBoxPair()); `open` is the accumulator's dimension, 0 while open.
-  int check(Eigen::Index T, int open) {
-    dim = checkBoxPair(pred, truth, T);
+  /// The shapes (checkBoxPair()); returns the box dimension, 4 or 6. `open` is the
+  /// accumulator's dimension, 0 while open.
+  int check(Eigen::Index T, int open) const {
+    const int dim = checkBoxPair(pred, truth, T);
     if (open != 0 && dim != open)
       throw Error("boxes of dimension " + boxDimName(dim) + " in an accumulator of dimension " + boxDimName(open));
     return dim;
@@ -39,12 +38,12 @@ struct BoxPart {
       const auto where = [&] { return trackStep(first + c / T, c % T); };
       if (firstNonFinite(pred.col(c)) >= 0) throw Error("non-finite value in the predicted box of " + where());
       if (firstNonFinite(truth.col(c)) >= 0) throw Error("non-finite value in the ground-truth box of " + where());
-      if (!(dim == 4 ? finitePair<4>(pred.col(c), truth.col(c)) : finitePair<6>(pred.col(c), truth.col(c))))
+      if (!(pred.rows() == 4 ? finitePair<4>(pred.col(c), truth.col(c)) : finitePair<6>(pred.col(c), truth.col(c))))
         throw Error("the distance or size error of " + where() + " overflows: coordinates too large");
     }
   }
   void accumulate(MetricSums& s, Eigen::Index T, Eigen::Index k) const {
-    if (dim == 4) accumulateBoxes<4>(s, T, k);
+    if (pred.rows() == 4) accumulateBoxes<4>(s, T, k);
     else accumulateBoxes<6>(s, T, k);
     ++s.samples;
   }
