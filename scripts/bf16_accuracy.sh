@@ -1,18 +1,12 @@
 #!/usr/bin/env bash
-# The accuracy cost of BF16 weights and of int8 recurrent weights (--bf16, --int8) on
-# the shipped models and their test data: the largest box difference from the float
-# model, and ADE / FDE / AIOU / FIOU of both (and the action accuracy, or for the 2D task
-# the crossing intention accuracy). Writes docs/bf16-accuracy.md, one table per form, and
-# the int8 error's sources on the 2 s synthetic model (tools/int8_state_error.py, minutes).
+# Writes docs/bf16-accuracy.md: the accuracy cost of BF16 and int8 weights (--bf16,
+# --int8) on the shipped models and their test data, and where the int8 error of the 2 s
+# synthetic model comes from (tools/int8_state_error.py, minutes).
 # usage: scripts/bf16_accuracy.sh [build dir]
-# Test sets (made by tools/ethucy_to_csv.py, tools/synth_jta.py and tools/jaad_to_csv.py,
-# see tools/README.md): ETHUCY_TEST, SYNTH_TEST, SYNTH60_TEST, JAAD_VAL, by default
-# <samples>/ethucy/ethucy_test_8_12.csv, <samples>/synth/synth_jta_test_15_15_5.csv,
-# <samples>/synth/synth_jta_test_15_60_10.csv and <samples>/jaad/jaad_val_16_16_16.csv,
-# where <samples> is $BBOXPRED_SAMPLES, else out/samples in the repository. The ETH/UCY
-# temporal test set is scored with the model it was held out from (weights/previous/);
-# the shipped ETH/UCY model saw every provided scene, those windows too, so its row
-# measures the BF16 cost only.
+# Test sets (tools/README.md makes them): ETHUCY_TEST, SYNTH_TEST, SYNTH60_TEST, JAAD_VAL,
+# by default under $BBOXPRED_SAMPLES (else out/samples): ethucy/ethucy_test_8_12.csv,
+# synth/synth_jta_test_15_15_5.csv, synth/synth_jta_test_15_60_10.csv and
+# jaad/jaad_val_16_16_16.csv.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build}
@@ -66,32 +60,29 @@ for form in bf16 int8; do
     if [ ! -f "$w" ] || [ ! -f "$data" ]; then echo "skipping $w: weights or $data missing" >&2; continue; fi
     target=(--attribute-target future)
     [ "$(head -c 4096 "$data" | head -1 | grep -c crossing_true)" = 1 ] && target=()  # 2D: crossing columns
-    if [ $form = bf16 ]; then  # the float run, once per model
-      "$bin" predict --weights "$w" --input "$data" --output "$work/f.csv" 2>/dev/null
-      "$bin" evaluate --input "$data" --predictions "$work/f.csv" "${target[@]}" --json > "$work/f.json"
-      cp "$work/f.csv" "$work/f_$(basename "$w").csv" && cp "$work/f.json" "$work/f_$(basename "$w").json"
+    ref=$work/f_$(basename "$w")  # the float run, once per model
+    if [ $form = bf16 ]; then
+      "$bin" predict --weights "$w" --input "$data" --output "$ref.csv" 2>/dev/null
+      "$bin" evaluate --input "$data" --predictions "$ref.csv" "${target[@]}" --json > "$ref.json"
     fi
     "$bin" predict --weights "$w" --input "$data" --output "$work/b.csv" --$form 2>/dev/null
     "$bin" evaluate --input "$data" --predictions "$work/b.csv" "${target[@]}" --json > "$work/b.json"
-    "$py" - "$w" "$data" "$work" "$work/f_$(basename "$w")" >> "$out" <<'PY'
+    "$py" - "$w" "$data" "$ref" "$work/b" >> "$out" <<'PY'
 import ast, csv, json, sys
-w, data, work, ref = sys.argv[1:]
+w, data, ref, low = sys.argv[1:]
 f = list(csv.DictReader(open(f"{ref}.csv", newline="")))
-b = list(csv.DictReader(open(f"{work}/b.csv", newline="")))
-diff = max(abs(x - y) for r, s in zip(f, b)
-           for p, q in zip(ast.literal_eval(r["predicted_bounding_box"]), ast.literal_eval(s["predicted_bounding_box"]))
-           for x, y in zip(p, q))
+b = list(csv.DictReader(open(f"{low}.csv", newline="")))
+def maxdiff(col):
+    rows = ((ast.literal_eval(r[col]), ast.literal_eval(s[col])) for r, s in zip(f, b))
+    return max(abs(x - y) for fr, br in rows for p, q in zip(fr, br) for x, y in zip(p, q))
 two_d = "predicted_crossing" in f[0]
-attr = "—"
-for col in ("predicted_attribute", "predicted_crossing"):
-    if col in f[0]:
-        attr = f"{max(abs(x - y) for r, s in zip(f, b) for p, q in zip(ast.literal_eval(r[col]), ast.literal_eval(s[col])) for x, y in zip(p, q)):.2e}"
-mf, mb = json.load(open(f"{ref}.json")), json.load(open(f"{work}/b.json"))
+attr = next((f"{maxdiff(c):.2e}" for c in ("predicted_attribute", "predicted_crossing") if c in f[0]), "—")
+mf, mb = json.load(open(f"{ref}.json")), json.load(open(f"{low}.json"))
 cells = " | ".join(f"{mf[k]:.4f} | {mb[k]:.4f}" for k in ("ade", "fde", "aiou", "fiou"))
 key = "intention_accuracy" if two_d else "accuracy"
 acc = " | ".join(f"{100 * m[key]:.2f} %" if key in m else "—" for m in (mf, mb))
-unit = "px" if two_d else "m"
-print(f"| `{w}` | `{data.split('/')[-1]}` | {mf['count']} | {diff:.2e} {unit} | {cells} | {attr} | {acc} |")
+print(f"| `{w}` | `{data.split('/')[-1]}` | {mf['count']} | {maxdiff('predicted_bounding_box'):.2e} "
+      f"{'px' if two_d else 'm'} | {cells} | {attr} | {acc} |")
 PY
   done
 done

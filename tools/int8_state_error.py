@@ -1,15 +1,10 @@
 #!/usr/bin/python3
-"""Where the int8 path's box error comes from: the shipped scheme beside variants
-(docs/bf16-accuracy.md).
-
-    /usr/bin/python3 tools/int8_state_error.py --weights W.safetensors --input test.csv
-
-Runs a 3D weights file's box path in float64 PyTorch on the input's observed tracks,
-exactly and with each variant of LoadOptions::weights = WeightsForm::Int8's scheme emulated (rounding to
-nearest, ties to even, as the C++ quantizer): int8 weight_hh alone, the hidden state to
-int8 per pedestrian and step (bboxpred's), per 32 units, or in two int8 passes; prints a
-Markdown table of the largest and the 99.9th-percentile box difference from the exact
-run, in metres. tests/test_python.py checks the per-pedestrian variant against bboxpred.
+"""Where the int8 path's box error comes from (docs/bf16-accuracy.md): a 3D weights
+file's box path in float64 PyTorch on the input's observed tracks, exact and with
+WeightsForm::Int8's rounding emulated (to nearest, ties to even, as the C++ quantizer):
+int8 weight_hh alone, and the hidden state to int8 per pedestrian and step (bboxpred's),
+per 32 units, or in two int8 passes. Prints a Markdown table of the largest and the
+99.9th-percentile box difference from the exact run, in metres.
 """
 from __future__ import annotations
 
@@ -51,11 +46,11 @@ def two_passes(h: torch.Tensor) -> torch.Tensor:
     return q + grouped(None)(h - q)
 
 
-VARIANTS: tuple[tuple[str, Quantizer | None, bool], ...] = (
-    ("weights only (hidden state exact)", None, True),
-    ("per pedestrian (bboxpred's scheme)", grouped(None), True),
-    ("per 32 units", grouped(32), True),
-    ("two int8 passes (state and residual)", two_passes, True),
+VARIANTS: tuple[tuple[str, Quantizer | None], ...] = (  # each with weight_hh in int8
+    ("weights only (hidden state exact)", None),
+    ("per pedestrian (bboxpred's scheme)", grouped(None)),
+    ("per 32 units", grouped(32)),
+    ("two int8 passes (state and residual)", two_passes),
 )
 
 
@@ -98,9 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--weights", required=True, help="a 3D weights file whose decoder is last_velocity")
     p.add_argument("--input", required=True, help="CSV with a bounding_box column")
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     a = p.parse_args(argv)
-    torch.set_num_threads(a.threads)
+    torch.set_num_threads(1)
     tensors, meta = safetensors_io.load_file(a.weights)
     if meta.get("decoder", "last_velocity") != "last_velocity" or pvlstm_torch.box_dim_of(tensors) != 6:
         p.error(f"{a.weights}: not a 3D model with the last_velocity decoder")
@@ -114,8 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         print()
         print("| hidden-state rounding (weight_hh int8 per row) | max box difference (m) | 99.9th percentile (m) |")
         print("| --- | ---: | ---: |")
-        for name, state, int8_weights in VARIANTS:
-            d = (predict(t, obs, horizon, frame, state, int8_weights) - exact).abs().flatten().numpy()
+        for name, state in VARIANTS:
+            d = (predict(t, obs, horizon, frame, state, True) - exact).abs().flatten().numpy()
             print(f"| {name} | {d.max():.4f} | {np.quantile(d, 0.999):.4f} |")
     return 0
 

@@ -1,16 +1,11 @@
 #!/usr/bin/python3
-"""Write the golden weights files of the C++ parity tests.
+"""Write the golden weights files of the C++ parity tests: PV-LSTMs with PyTorch's
+default initialisation under a seed derived from the name, exported with a self-test of
+5 tracks (tests/fixtures/README.md tells the rest). Two sets:
 
-Each fixture is a PV-LSTM with PyTorch's default initialisation under a seed
-derived from its name, written by export_weights.export() with a self-test of
-5 tracks. 2D fixtures (task 2D_bounding_box-intention, name part `2d`) may have some
-tensors scaled after the initialisation (see Fixture), and one is a plain
-save_file(state_dict) without metadata. Two sets:
-
-  --set committed   a small covering set, written to tests/fixtures/ (with its
-                    README.md); keep it under about 6 MB
-  --set full        the product of the configurations, hidden size 512
-                    included, for the live tests of a build directory (--out)
+  --set committed   a small covering set, written to tests/fixtures/ with its README.md
+  --set full        every configuration, hidden size 512 included, for the live tests of
+                    a build directory (--out)
 """
 
 from __future__ import annotations
@@ -27,6 +22,7 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import export_weights  # noqa: E402
+import report_md  # noqa: E402
 import pvlstm_torch  # noqa: E402
 import safetensors_io  # noqa: E402
 
@@ -50,49 +46,24 @@ class Fixture:
     dtype: str = "F32"
     clamp: str = "reference"
     input_frame: str = "absolute"
-    # "all": every tensor of the public module; "used": without crossing_* (3D) or
-    # attrib_* (2D); "minimal": only what the task reads.
-    tensors: str = "all"
-    # The 2D task (box size 4) and its options.
+    tensors: str = "all"  # "used": without crossing_* (3D) or attrib_* (2D); "minimal": what the task reads
+    # The 2D task (box size 4); state_2d() applies the gains.
     two_d: bool = False
     hardtanh_limit: float = 100.0
-    # 2D only. fc_speed's weight and bias are multiplied by speed_gain, so that random
-    # velocities reach pixel scale (and the hardtanh), fc_crossing's by CROSSING_GAIN, so
-    # that the crossing probabilities are far from ties; with scaled_inputs the input
-    # weights are divided by the magnitude of their inputs (boxes ~1000 px for the
-    # position encoder and the crossing decoder, velocities ~10 px for the others) so
-    # that the gates work in their unsaturated range, and pos_embedding (the crossing
-    # decoder's fed-back input) is multiplied by 1000 to stay visible through them.
     speed_gain: float = 1.0
     scaled_inputs: bool = False
-    # Walking speed factor of the 2D self-test tracks ("fast tracks" beyond 1).
-    selftest_speed: float = 1.0
-    # No metadata: the tensors of the same file without `_plain`, as
-    # save_file(net.state_dict()) writes them.
-    plain: bool = False
+    selftest_speed: float = 1.0  # walking speed factor of the self-test tracks
+    plain: bool = False  # no metadata: the tensors of the file without `_plain`
 
     @property
     def name(self) -> str:
-        parts = [f"h{self.hidden}", f"o{self.observe}p{self.predict}"]
-        if self.two_d:
-            parts.append("2d")
-        if self.attribute:
-            parts.append("attr")
-        parts.append({"last_velocity": "last", "feedback": "feedback"}[self.decoder])
-        if self.hardtanh_limit != 100.0:
-            parts.append(f"ht{export_weights.format_number(self.hardtanh_limit)}")
-        if self.plstm:
-            parts.append("plstm")
-        if self.dtype != "F32":
-            parts.append(self.dtype.lower())
-        if self.clamp != "reference":
-            parts.append("noclamp")
-        if self.input_frame != "absolute":
-            parts.append("relative")
-        if self.tensors != "all":
-            parts.append(self.tensors)
-        if self.plain:
-            parts.append("plain")
+        optional = [(self.two_d, "2d"), (self.attribute, "attr"),
+                    (True, self.decoder.replace("_velocity", "")),
+                    (self.hardtanh_limit != 100.0, f"ht{export_weights.format_number(self.hardtanh_limit)}"),
+                    (self.plstm, "plstm"), (self.dtype != "F32", self.dtype.lower()),
+                    (self.clamp != "reference", "noclamp"), (self.input_frame != "absolute", "relative"),
+                    (self.tensors != "all", self.tensors), (self.plain, "plain")]
+        parts = [f"h{self.hidden}", f"o{self.observe}p{self.predict}"] + [part for on, part in optional if on]
         return "_".join(parts) + ".safetensors"
 
     @property
@@ -203,17 +174,19 @@ def selftest_seed(fx: Fixture, state: dict[str, torch.Tensor], tries: int = 64) 
             observed = export_weights.synthetic_tracks_2d(SELFTEST_COUNT, fx.observe, seed,
                                                           speed_scale=fx.selftest_speed)
             boxes, _ = pvlstm_torch.predict_2d(model, observed, fx.predict, fx.decoder, False, fx.hardtanh_limit)
-            if image_limits_reached(boxes):
-                return seed
+            (x, y), (w, h) = (boxes[..., 0], boxes[..., 1]), pvlstm_torch.IMAGE_SIZE
+            reached = (x < 0) | (x > w) | (y < 0) | (y > h)
         else:
             observed = export_weights.synthetic_tracks(SELFTEST_COUNT, fx.observe, seed)
             boxes, _ = pvlstm_torch.predict_boxes(model, observed, fx.predict, fx.decoder, False, clamp=False)
-            if (boxes[..., :2].abs() > pvlstm_torch.CLAMP_LIMIT).any():
-                return seed
+            reached = boxes[..., :2].abs() > pvlstm_torch.CLAMP_LIMIT
+        if reached.any():
+            return seed
     return fx.seed
 
 
 def state_2d(fx: Fixture) -> dict[str, torch.Tensor]:
+    """The default initialisation, then the gains and input scaling that readme_2d() explains."""
     torch.manual_seed(fx.seed)
     state = pvlstm_torch.PVLSTM(fx.hidden, box_dim=4).state_dict()
     if fx.scaled_inputs:
@@ -228,14 +201,8 @@ def state_2d(fx: Fixture) -> dict[str, torch.Tensor]:
         state[k] = state[k] * fx.speed_gain
     for k in ("fc_crossing.0.weight", "fc_crossing.0.bias"):
         state[k] = state[k] * CROSSING_GAIN
-    drop = {"used": ("attrib_decoder.", "fc_attrib."), "minimal": ("attrib_decoder.", "fc_attrib.")}.get(fx.tensors, ())
+    drop = ("attrib_decoder.", "fc_attrib.") if fx.tensors != "all" else ()
     return {k: v for k, v in state.items() if not k.startswith(drop)}
-
-
-def image_limits_reached(boxes: torch.Tensor) -> bool:
-    w, h = pvlstm_torch.IMAGE_SIZE
-    x, y = boxes[..., 0], boxes[..., 1]
-    return bool(((x < 0) | (x > w) | (y < 0) | (y > h)).any())
 
 
 def hardtanh_hits(path: str) -> int:
@@ -255,9 +222,7 @@ def hardtanh_hits(path: str) -> int:
 def state_3d(fx: Fixture) -> dict[str, torch.Tensor]:
     torch.manual_seed(fx.seed)
     state = pvlstm_torch.PVLSTM(fx.hidden, plstm=fx.plstm).state_dict()
-    drop: tuple[str, ...] = ()
-    if fx.tensors in ("used", "minimal"):
-        drop += UNUSED
+    drop = UNUSED if fx.tensors != "all" else ()
     if fx.tensors == "minimal" and not fx.attribute:
         drop += ATTRIBUTE
     return {k: v for k, v in state.items() if not k.startswith(drop)}
@@ -295,7 +260,7 @@ def clamp_hits(metadata: dict[str, str]) -> int:
                for track in test["predicted"] for box in track for v in box[:2])
 
 
-def readme(rows: list[tuple[Fixture, dict[str, str], int]]) -> str:
+def readme(rows: list[tuple[Fixture, dict[str, str], int, int]]) -> str:
     lines = [
         "# Parity-test fixtures",
         "",
@@ -327,21 +292,21 @@ def readme(rows: list[tuple[Fixture, dict[str, str], int]]) -> str:
         "last observed centre (metadata `input_frame`), so its clamp, applied in that frame,",
         "does not bite.",
         "",
-        "| file | hidden | observe/predict | task | decoder | P-LSTM | dtype | clamp | input frame | tensors "
-        "| bytes | f32_error | f32_attr_error | clamp hits |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    rows_2d = [r for r in rows if r[0].two_d]
-    rows = [r for r in rows if not r[0].two_d]
-    for fx, meta, size in rows:
+    rows_3d = [(fx, meta, size) for fx, meta, size, _ in rows if not fx.two_d]
+    cells = []
+    for fx, meta, size in rows_3d:
         test = json.loads(meta["selftest"])
-        attr_err = f"{test['f32_attr_error']:.3g}" if "f32_attr_error" in test else "-"
-        lines.append(f"| `{fx.name}` | {fx.hidden} | {fx.observe}/{fx.predict} | {fx.task} | {fx.decoder} "
-                     f"| {'yes' if fx.plstm else 'no'} | {fx.dtype} | {fx.clamp} | {fx.input_frame} | {fx.tensors} | {size} "
-                     f"| {test['f32_error']:.3g} | {attr_err} | {clamp_hits(meta)} |")
+        attr_error = f"{test['f32_attr_error']:.3g}" if "f32_attr_error" in test else "-"
+        cells.append([f"`{fx.name}`", fx.hidden, f"{fx.observe}/{fx.predict}", fx.task, fx.decoder,
+                      "yes" if fx.plstm else "no", fx.dtype, fx.clamp, fx.input_frame, fx.tensors, size,
+                      f"{test['f32_error']:.3g}", attr_error, clamp_hits(meta)])
+    lines += report_md.table(["file", "hidden", "observe/predict", "task", "decoder", "P-LSTM", "dtype",
+                              "clamp", "input frame", "tensors", "bytes", "f32_error", "f32_attr_error",
+                              "clamp hits"], cells, "l" * 14)
+    rows_2d = [r for r in rows if r[0].two_d]
     lines += readme_2d(rows_2d)
-    total = sum(r[2] for r in rows + rows_2d)
-    lines += ["", f"Total: {total} bytes ({sum(r[2] for r in rows_2d)} of them 2D).", ""]
+    lines += ["", f"Total: {sum(r[2] for r in rows)} bytes ({sum(r[2] for r in rows_2d)} of them 2D).", ""]
     return "\n".join(lines)
 
 
@@ -374,58 +339,51 @@ def readme_2d(rows: list[tuple[Fixture, dict[str, str], int, int]]) -> list[str]
         "loader needs `--task 2D_bounding_box-intention` and a horizon for it, and then predicts",
         "its twin's self-test (decoder feedback, hardtanh 100, 1920x1080 by default).",
         "",
-        "| file | hidden | observe/predict | decoder | hardtanh L | init | track speed | dtype | clamp | tensors "
-        "| bytes | f32_error | f32_crossing_error | clamp hits | hardtanh hits |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
+    cells = []
     for fx, meta, size, hits in rows:
         if fx.plain:
-            lines.append(f"| `{fx.name}` | {fx.hidden} | - | - | - | {fx.init} | - | F32 | - | all (no metadata) "
-                         f"| {size} | - | - | - | - |")
+            cells.append([f"`{fx.name}`", fx.hidden, "-", "-", "-", fx.init, "-", "F32", "-",
+                          "all (no metadata)", size, "-", "-", "-", "-"])
             continue
         test = json.loads(meta["selftest"])
-        lines.append(f"| `{fx.name}` | {fx.hidden} | {fx.observe}/{fx.predict} | {fx.decoder} "
-                     f"| {export_weights.format_number(fx.hardtanh_limit)} | {fx.init} | {fx.selftest_speed:g} "
-                     f"| {fx.dtype} | {fx.clamp} | {fx.tensors} | {size} | {test['f32_error']:.3g} "
-                     f"| {test['f32_crossing_error']:.3g} | {clamp_hits(meta)} | {hits} |")
-    return lines
+        cells.append([f"`{fx.name}`", fx.hidden, f"{fx.observe}/{fx.predict}", fx.decoder,
+                      export_weights.format_number(fx.hardtanh_limit), fx.init, f"{fx.selftest_speed:g}",
+                      fx.dtype, fx.clamp, fx.tensors, size, f"{test['f32_error']:.3g}",
+                      f"{test['f32_crossing_error']:.3g}", clamp_hits(meta), hits])
+    return lines + report_md.table(["file", "hidden", "observe/predict", "decoder", "hardtanh L", "init",
+                                    "track speed", "dtype", "clamp", "tensors", "bytes", "f32_error",
+                                    "f32_crossing_error", "clamp hits", "hardtanh hits"], cells, "l" * 15)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--set", choices=("committed", "full"), required=True, dest="which")
-    p.add_argument("--out", help=f"output directory (default for --set committed: {COMMITTED_DIR})")
-    p.add_argument("--list", action="store_true", help="print the file names and exit")
+    p.add_argument("--out", help="output directory (default for --set committed: tests/fixtures)")
     args = p.parse_args(argv)
-    torch.set_num_threads(1)
-    fixtures = committed_set() if args.which == "committed" else full_set()
-    if args.list:
-        print("\n".join(fx.name for fx in fixtures))
-        return 0
     if args.which == "full" and not args.out:
         p.error("--set full needs --out DIR")
+    torch.set_num_threads(1)
     out = args.out or COMMITTED_DIR
     os.makedirs(out, exist_ok=True)
     rows = []
-    for fx in fixtures:
+    for fx in committed_set() if args.which == "committed" else full_set():
         meta = write(fx, out)
         path = os.path.join(out, fx.name)
         size = os.path.getsize(path)
+        hits = hardtanh_hits(path) if fx.two_d and not fx.plain else 0
+        rows.append((fx, meta, size, hits))
         if fx.plain:
-            rows.append((fx, meta, size, 0))
             print(f"{fx.name}: {size} bytes, no metadata")
             continue
-        hits = hardtanh_hits(path) if fx.two_d else 0
         if fx.two_d and fx.hardtanh_limit < 100 and hits == 0:
             print(f"make_fixtures.py: warning: {fx.name}: the hardtanh never saturates (raise its speed_gain)",
                   file=sys.stderr)
-        rows.append((fx, meta, size, hits) if fx.two_d else (fx, meta, size))
         test = json.loads(meta["selftest"])
         print(f"{fx.name}: {size} bytes, f32_error {test['f32_error']:.3g}"
               + "".join(f", {k} {test[k]:.3g}" for k in ("f32_attr_error", "f32_crossing_error") if k in test)
               + f", clamp hits {clamp_hits(meta)}" + (f", hardtanh hits {hits}" if fx.two_d else ""))
-    total = sum(r[2] for r in rows)
-    print(f"{len(rows)} files, {total} bytes in {out}")
+    print(f"{len(rows)} files, {sum(r[2] for r in rows)} bytes in {out}")
     if args.which == "committed":
         with open(os.path.join(out, "README.md"), "w", encoding="utf-8") as f:
             f.write(readme(rows))

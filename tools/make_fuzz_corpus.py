@@ -1,52 +1,39 @@
 #!/usr/bin/python3
-"""Seed corpora for the libFuzzer harnesses of tests/fuzz (scripts/fuzz.sh).
+"""Seed corpora for the libFuzzer harnesses of tests/fuzz (scripts/fuzz.sh), the same
+files on every run, under --out (default build-fuzz/corpus):
 
-Writes, under the output directory (default build-fuzz/corpus):
+  safetensors/  weights files and odd safetensors files (0-element, 3-D and scalar tensors,
+                unaligned data, values beyond float range, bad headers)
+  model/        weights files behind the 2 option bytes fuzz_model.cpp reads first: tiny
+                PV-LSTMs of the 3D and 2D tasks in every decoder, clamp and dtype, with and
+                without metadata, with right, wrong and garbled self-tests (the right ones
+                PyTorch's, through tools/export_weights.py), contradicting metadata, missing
+                or misshapen tensors, and the committed fixture h21_o16p16_2d_feedback
+  csv/          the public and the JAAD (tools/jaad_to_csv.py) CSV layouts and their edge cases
+  replay/       detections CSVs behind the option byte fuzz_replay.cpp reads first
 
-  safetensors/  weights files and odd safetensors files (0-element, 3-D and scalar
-                tensors, unaligned data, values beyond float range, bad headers)
-  model/        weights files behind the 2 option bytes fuzz_model.cpp reads first:
-                tiny PV-LSTMs (hidden size 2..4) of both 3D tasks, with and without the
-                position encoder (P-LSTM), decoders last_velocity and feedback, clamp
-                reference and none, dtypes F32, F64, F16 and BF16, with and without
-                metadata, with a correct self-test (PyTorch's, through
-                tools/export_weights.py), a wrong one and garbage ones; and of the 2D
-                task (boxes of 4 in pixels, the crossing head): hardtanh limits that
-                saturate or not, other image sizes, plain files, crossing self-tests
-                right, wrong and garbled, contradicting metadata, missing or misshapen
-                crossing tensors, and the committed fixture h21_o16p16_2d_feedback
-  csv/          the public CSV layout and its edge cases: quoted multi-line cells,
-                CRLF, empty, header only, 3-, 4- and 6-wide inner lists, nan, inf, 1e300;
-                the JAAD layout (tools/jaad_to_csv.py): 4-wide boxes, crossing_obs /
-                crossing_true flat lists and label number cells, and their edge cases
-  replay/       detections CSVs behind the option byte fuzz_replay.cpp reads first:
-                steady, jittered and gapped streams of 3D and 2D boxes, ids that come
-                back, duplicates, decreasing timestamps, more tracks than the capacity
-
-Deterministic: the same files on every run. Needs NumPy and PyTorch (Debian's
-python3-numpy, python3-torch); it uses tools/safetensors_io.py to write the files.
-
-usage: /usr/bin/python3 tools/make_fuzz_corpus.py [--out DIR]
+Needs NumPy and PyTorch (Debian's python3-numpy, python3-torch).
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
-import os
 import shutil
 import struct
 import sys
+from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 import export_weights  # noqa: E402  (PyTorch computes the valid self-tests)
 import safetensors_io  # noqa: E402
 
 TASKS = ("3D_bounding_box", "3D_bounding_box-attribute")
 TASK_2D = "2D_bounding_box-intention"
-FIXTURES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "tests", "fixtures")
+FIXTURES = Path(__file__).resolve().parent.parent / "tests" / "fixtures"
 DECODERS = ("last_velocity", "feedback")
 CLAMPS = ("reference", "none")
 DTYPES = ("F32", "F64", "F16", "BF16")
@@ -59,29 +46,25 @@ def tensors_for(rng: np.random.Generator, h: int, pos_encoder: bool, attribute_h
                 crossing: bool = False, box: int = BOX) -> dict[str, np.ndarray]:
     """PyTorch-like default initialisation, U(-1/sqrt(H), 1/sqrt(H)); box 6 (3D) or 4
     (2D, whose crossing head needs pos_embedding)."""
-    BOX = box  # noqa: N806 (shadows the module's 6)
     k = 1 / np.sqrt(h)
 
     def u(*shape: int) -> np.ndarray:
         return rng.uniform(-k, k, shape)
 
+    lstms = ([("speed_encoder", "_l0")] + [("pos_encoder", "_l0")] * pos_encoder + [("speed_decoder", "")]
+             + [("attrib_decoder", "")] * attribute_head + [("crossing_decoder", "")] * crossing)
     t: dict[str, np.ndarray] = {}
-    encoders = ["speed_encoder"] + (["pos_encoder"] if pos_encoder else [])
-    for m in encoders:
-        t.update({f"{m}.weight_ih_l0": u(4 * h, BOX), f"{m}.weight_hh_l0": u(4 * h, h),
-                  f"{m}.bias_ih_l0": u(4 * h), f"{m}.bias_hh_l0": u(4 * h)})
-    cells = ["speed_decoder"] + (["attrib_decoder"] if attribute_head else []) + (["crossing_decoder"] if crossing else [])
-    for m in cells:
-        t.update({f"{m}.weight_ih": u(4 * h, BOX), f"{m}.weight_hh": u(4 * h, h),
-                  f"{m}.bias_ih": u(4 * h), f"{m}.bias_hh": u(4 * h)})
-    t.update({"fc_speed.weight": u(BOX, h), "fc_speed.bias": u(BOX)})
+    for m, sfx in lstms:
+        t.update({f"{m}.weight_ih{sfx}": u(4 * h, box), f"{m}.weight_hh{sfx}": u(4 * h, h),
+                  f"{m}.bias_ih{sfx}": u(4 * h), f"{m}.bias_hh{sfx}": u(4 * h)})
+    t.update({"fc_speed.weight": u(box, h), "fc_speed.bias": u(box)})
     if attribute_head:
         t.update({"fc_attrib.0.weight": u(3, h), "fc_attrib.0.bias": u(3),
-                  "pos_embedding.0.weight": u(BOX, h), "pos_embedding.0.bias": u(BOX)})
+                  "pos_embedding.0.weight": u(box, h), "pos_embedding.0.bias": u(box)})
     if crossing:
         t.update({"fc_crossing.0.weight": u(2, h), "fc_crossing.0.bias": u(2)})
         if box == 4 and not attribute_head:
-            t.update({"pos_embedding.0.weight": u(BOX, h), "pos_embedding.0.bias": u(BOX)})
+            t.update({"pos_embedding.0.weight": u(box, h), "pos_embedding.0.bias": u(box)})
     return t
 
 
@@ -171,19 +154,19 @@ def model_file_2d(rng: np.random.Generator, **options) -> bytes:
 
 
 def garble(st: dict, test: str, count: int, predict: int) -> str:
-    """The self-test text: good, wrong (boxes off), or one of the garbage kinds below."""
+    """The self-test text: good, wrong (boxes off), or a garbage kind; no-crossing,
+    attributes, six-wide and crossing-* are the 2D task's."""
+    if test in ("attributes-on-box-task", "attributes"):  # attributes although the task has none
+        st.update({"attributes": np.full((count, predict, 3), 1 / 3).tolist(), "f32_attr_error": 1e-7})
+    drop = {"no-attributes": ("attributes", "f32_attr_error"), "attributes": ("crossing",),
+            "no-crossing": ("crossing", "f32_crossing_error")}
+    for key in drop.get(test, ()):
+        st.pop(key, None)
+    st.update({"f32-error-string": {"f32_error": "tiny"}, "f32-error-null": {"f32_error": None},
+               "crossing-error-string": {"f32_crossing_error": "tiny"},
+               "huge-numbers": {"f32_error": 1e308}}.get(test, {}))
     if test == "wrong":
         st["predicted"] = (np.asarray(st["predicted"]) + 0.25).tolist()
-    elif test == "attributes-on-box-task":  # attributes although the task has none
-        st["attributes"] = np.full((count, predict, 3), 1 / 3).tolist()
-        st["f32_attr_error"] = 1e-7
-    elif test == "no-attributes":
-        st.pop("attributes", None)
-        st.pop("f32_attr_error", None)
-    elif test == "f32-error-string":
-        st["f32_error"] = "tiny"
-    elif test == "f32-error-null":
-        st["f32_error"] = None
     elif test == "short-observed":
         st["observed"] = [[row[0]] for row in st["observed"]]
     elif test == "ragged":
@@ -192,38 +175,23 @@ def garble(st: dict, test: str, count: int, predict: int) -> str:
         st["predicted"] = st["predicted"][:1] + st["predicted"]
     elif test == "five-wide":
         st["observed"] = [[b[:5] for b in tr] for tr in st["observed"]]
+    elif test == "six-wide":
+        st["observed"] = [[b + [1.0, 1.0] for b in tr] for tr in st["observed"]]
     elif test == "strings":
         st["observed"][0][0][0] = "1.0"
-    elif test == "empty-object":
-        st = {}
-    elif test == "not-json":
-        return "{observed: [[[1,2,3,4,5,6]]]"
-    elif test == "array":
-        return "[1, 2, 3]"
     elif test == "huge-numbers":
         st["predicted"][0][0][0] = 1e308
-        st["f32_error"] = 1e308
-    # The 2D task's: its crossing probabilities wrong, absent, misshapen or garbled.
     elif test == "crossing-wrong":
         st["crossing"] = (np.asarray(st["crossing"]) * 0.9).tolist()
-    elif test == "no-crossing":
-        st.pop("crossing")
-        st.pop("f32_crossing_error")
-    elif test == "attributes":
-        st["attributes"] = np.full((count, predict, 3), 1 / 3).tolist()
-        st["f32_attr_error"] = 1e-7
-        st.pop("crossing")
     elif test == "crossing-three":
         st["crossing"] = [[p + [0.0] for p in tr] for tr in st["crossing"]]
     elif test == "crossing-short":
         st["crossing"] = [tr[:-1] for tr in st["crossing"]]
-    elif test == "six-wide":
-        st["observed"] = [[b + [1.0, 1.0] for b in tr] for tr in st["observed"]]
-    elif test == "crossing-error-string":
-        st["f32_crossing_error"] = "tiny"
-    elif test == "crossing-nan":
-        return json.dumps(st, separators=(",", ":")).replace(str(st["crossing"][0][0][0]), "NaN", 1)
-    return json.dumps(st, separators=(",", ":"))
+    fixed = {"empty-object": "{}", "not-json": "{observed: [[[1,2,3,4,5,6]]]", "array": "[1, 2, 3]"}
+    text = fixed.get(test) or json.dumps(st, separators=(",", ":"))
+    if test == "crossing-nan":
+        return text.replace(str(st["crossing"][0][0][0]), "NaN", 1)
+    return text
 
 
 def option_bytes(task: int = 0, horizon: int = 0, decoder: int = 0, bf16: bool = False, no_verify: bool = False,
@@ -238,6 +206,10 @@ def option_bytes(task: int = 0, horizon: int = 0, decoder: int = 0, bf16: bool =
     return bytes([a, b])
 
 
+DEFAULT = [option_bytes()]
+BOTH_CHECKS = DEFAULT + [option_bytes(no_verify=True, check=True)]  # the self-test checked, then not
+
+
 # --- hand-made safetensors files ------------------------------------------------
 
 def raw_safetensors(header: dict | str, data: bytes = b"", pad: bool = True) -> bytes:
@@ -248,41 +220,44 @@ def raw_safetensors(header: dict | str, data: bytes = b"", pad: bool = True) -> 
     return struct.pack("<Q", len(raw)) + raw + data
 
 
+def entry(dtype: str, shape: list, offsets: list) -> dict:
+    return {"dtype": dtype, "shape": shape, "data_offsets": offsets}
+
+
+def one(dtype: str, shape: list, offsets: list, data: bytes = b"", name: str = "a", pad: bool = True
+        ) -> bytes:
+    """A file of a single tensor entry."""
+    return raw_safetensors({name: entry(dtype, shape, offsets)}, data, pad)
+
+
 def odd_safetensors() -> dict[str, bytes]:
     f32 = np.arange(6, dtype="<f4").tobytes()
-    out = {
+    return {
         "empty_object": raw_safetensors({}),
         "metadata_only": raw_safetensors({"__metadata__": {"task": "3D_bounding_box", "predict": "4"}}),
-        "zero_elements_1d": raw_safetensors({"a": {"dtype": "F32", "shape": [0], "data_offsets": [0, 0]}}),
-        "zero_elements_2d": raw_safetensors({"a": {"dtype": "F64", "shape": [0, 3], "data_offsets": [0, 0]},
-                                             "b": {"dtype": "F32", "shape": [2, 0], "data_offsets": [0, 0]}}),
-        "zero_with_data": raw_safetensors({"z": {"dtype": "F16", "shape": [0], "data_offsets": [0, 0]},
-                                           "a": {"dtype": "F32", "shape": [2, 3], "data_offsets": [0, 24]}}, f32),
-        "scalar": raw_safetensors({"s": {"dtype": "F32", "shape": [], "data_offsets": [0, 4]}}, f32[:4]),
-        "three_d": raw_safetensors({"t": {"dtype": "F32", "shape": [1, 2, 3], "data_offsets": [0, 24]}}, f32),
-        "unaligned": raw_safetensors({"a": {"dtype": "F32", "shape": [2, 3], "data_offsets": [0, 24]}}, f32,
-                                     pad=False),
+        "zero_elements_1d": one("F32", [0], [0, 0]),
+        "zero_elements_2d": raw_safetensors({"a": entry("F64", [0, 3], [0, 0]),
+                                             "b": entry("F32", [2, 0], [0, 0])}),
+        "zero_with_data": raw_safetensors({"z": entry("F16", [0], [0, 0]),
+                                           "a": entry("F32", [2, 3], [0, 24])}, f32),
+        "scalar": one("F32", [], [0, 4], f32[:4], name="s"),
+        "three_d": one("F32", [1, 2, 3], [0, 24], f32, name="t"),
+        "unaligned": one("F32", [2, 3], [0, 24], f32, pad=False),
         "unaligned_f64": raw_safetensors('{"a":{"dtype":"F64","shape":[1,3],"data_offsets":[0,24]}} ',
                                          np.array([1.0, -2.5, 1e300]).astype("<f8").tobytes(), pad=False),
-        "f64_beyond_float": raw_safetensors({"a": {"dtype": "F64", "shape": [2], "data_offsets": [0, 16]}},
-                                            np.array([1.0, 1e300]).astype("<f8").tobytes()),
-        "f16_inf_nan": raw_safetensors({"a": {"dtype": "F16", "shape": [4], "data_offsets": [0, 8]}},
-                                       struct.pack("<4H", 0x3C00, 0x0001, 0x7C00, 0x7E00)),
-        "bf16_subnormal_nan": raw_safetensors({"a": {"dtype": "BF16", "shape": [2, 2], "data_offsets": [0, 8]}},
-                                              struct.pack("<4H", 0x3F80, 0x0001, 0x8000, 0x7FC1)),
-        "f32_nan": raw_safetensors({"a": {"dtype": "F32", "shape": [2], "data_offsets": [0, 8]}},
-                                   struct.pack("<2f", 1.0, float("nan"))),
-        "overlap": raw_safetensors({"a": {"dtype": "F32", "shape": [2], "data_offsets": [0, 8]},
-                                    "b": {"dtype": "F32", "shape": [2], "data_offsets": [4, 12]}}, f32[:12]),
-        "gap": raw_safetensors({"a": {"dtype": "F32", "shape": [1], "data_offsets": [4, 8]}}, f32[:8]),
-        "trailing": raw_safetensors({"a": {"dtype": "F32", "shape": [1], "data_offsets": [0, 4]}}, f32[:8]),
-        "bad_dtype": raw_safetensors({"a": {"dtype": "I32", "shape": [1], "data_offsets": [0, 4]}}, f32[:4]),
-        "negative_shape": raw_safetensors({"a": {"dtype": "F32", "shape": [-1], "data_offsets": [0, 4]}}, f32[:4]),
-        "huge_shape": raw_safetensors({"a": {"dtype": "F32", "shape": [0, 9223372036854775807],
-                                             "data_offsets": [0, 0]}}),
-        "huge_shape_product": raw_safetensors({"a": {"dtype": "BF16", "shape": [4294967296, 4294967296],
-                                                     "data_offsets": [0, 0]}}),
-        "float_shape": raw_safetensors({"a": {"dtype": "F32", "shape": [1.0], "data_offsets": [0, 4]}}, f32[:4]),
+        "f64_beyond_float": one("F64", [2], [0, 16], np.array([1.0, 1e300]).astype("<f8").tobytes()),
+        "f16_inf_nan": one("F16", [4], [0, 8], struct.pack("<4H", 0x3C00, 0x0001, 0x7C00, 0x7E00)),
+        "bf16_subnormal_nan": one("BF16", [2, 2], [0, 8], struct.pack("<4H", 0x3F80, 0x0001, 0x8000, 0x7FC1)),
+        "f32_nan": one("F32", [2], [0, 8], struct.pack("<2f", 1.0, float("nan"))),
+        "overlap": raw_safetensors({"a": entry("F32", [2], [0, 8]), "b": entry("F32", [2], [4, 12])},
+                                   f32[:12]),
+        "gap": one("F32", [1], [4, 8], f32[:8]),
+        "trailing": one("F32", [1], [0, 4], f32[:8]),
+        "bad_dtype": one("I32", [1], [0, 4], f32[:4]),
+        "negative_shape": one("F32", [-1], [0, 4], f32[:4]),
+        "huge_shape": one("F32", [0, 9223372036854775807], [0, 0]),
+        "huge_shape_product": one("BF16", [4294967296, 4294967296], [0, 0]),
+        "float_shape": one("F32", [1.0], [0, 4], f32[:4]),
         "metadata_number": raw_safetensors({"__metadata__": {"predict": 4}}),
         "metadata_array": raw_safetensors({"__metadata__": ["task"]}),
         "duplicate_keys": raw_safetensors('{"a":{"dtype":"F32","shape":[1],"data_offsets":[0,4]},'
@@ -292,19 +267,17 @@ def odd_safetensors() -> dict[str, bytes]:
         "short": b"\x02\x00\x00",
         "not_json": raw_safetensors("{dtype: F32}"),
         "json_array": raw_safetensors("[]"),
-        "utf8_names": raw_safetensors({"\u00e9t\u00e9": {"dtype": "F32", "shape": [1], "data_offsets": [0, 4]}},
-                                      f32[:4]),
+        "utf8_names": one("F32", [1], [0, 4], f32[:4], name="\u00e9t\u00e9"),
         "nul_in_json": raw_safetensors('{"a\\u0000b":{"dtype":"F32","shape":[1],"data_offsets":[0,4]}}', f32[:4]),
-        "offsets_reversed": raw_safetensors({"a": {"dtype": "F32", "shape": [0], "data_offsets": [4, 0]}}, f32[:4]),
-        "offsets_strings": raw_safetensors({"a": {"dtype": "F32", "shape": [1], "data_offsets": ["0", "4"]}}, f32[:4]),
+        "offsets_reversed": one("F32", [0], [4, 0], f32[:4]),
+        "offsets_strings": one("F32", [1], ["0", "4"], f32[:4]),
     }
-    return out
 
 
 # --- CSV ------------------------------------------------------------------------
 
-def nested(rows: list[list[float]], sep: str = ", ") -> str:
-    return "[" + sep.join("[" + ", ".join(repr(float(v)) for v in r) + "]" for r in rows) + "]"
+def nested(rows: list[list[float]]) -> str:
+    return "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in r) + "]" for r in rows) + "]"
 
 
 def pandas_array(rows: list[list[float]]) -> str:
@@ -399,24 +372,20 @@ def csv_files_2d(rng: np.random.Generator) -> dict[str, str]:
 
 def models(rng: np.random.Generator) -> list[tuple[str, bytes, list[bytes]]]:
     """(name, file, option byte prefixes for the model corpus)."""
-    default = [option_bytes()]
     out: list[tuple[str, bytes, list[bytes]]] = []
-    i = 0
-    for task in TASKS:
-        for pos in (True, False):
-            for decoder in DECODERS:
-                for clamp in CLAMPS:
-                    dtype = DTYPES[i % len(DTYPES)]
-                    h = 2 + i % 3
-                    name = f"h{h}_{'attr' if task == TASKS[1] else 'box'}_{'pv' if pos else 'plstm'}_{decoder}_{clamp}_{dtype}"
-                    data = model_file(rng, h=h, task=task, pos_encoder=pos, decoder=decoder, clamp=clamp, dtype=dtype,
-                                      observe=2 + i % 3, predict=1 + i % 4, count=1 + i % 3, near_clamp=i % 5 == 0,
-                                      crossing=i % 4 == 1)
-                    opts = [option_bytes(tight=i % 3 == 0), option_bytes(bf16=True, observe=2, threads2=True, check=True),
-                            option_bytes(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True),
-                            option_bytes(int8=True, observe=1, threads2=i % 4 == 0, check=True)]
-                    out.append((name, data, opts[: 1 + i % 3] if i % 2 else opts))
-                    i += 1
+    grid = itertools.product(TASKS, (True, False), DECODERS, CLAMPS)
+    for i, (task, pos, decoder, clamp) in enumerate(grid):
+        dtype = DTYPES[i % len(DTYPES)]
+        h = 2 + i % 3
+        kind = f"{'attr' if task == TASKS[1] else 'box'}_{'pv' if pos else 'plstm'}"
+        name = f"h{h}_{kind}_{decoder}_{clamp}_{dtype}"
+        data = model_file(rng, h=h, task=task, pos_encoder=pos, decoder=decoder, clamp=clamp, dtype=dtype,
+                          observe=2 + i % 3, predict=1 + i % 4, count=1 + i % 3, near_clamp=i % 5 == 0,
+                          crossing=i % 4 == 1)
+        opts = [option_bytes(tight=i % 3 == 0), option_bytes(bf16=True, observe=2, threads2=True, check=True),
+                option_bytes(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True),
+                option_bytes(int8=True, observe=1, threads2=i % 4 == 0, check=True)]
+        out.append((name, data, opts[: 1 + i % 3] if i % 2 else opts))
     for dtype in DTYPES:  # every dtype with the attribute task and no metadata
         out.append((f"h4_attr_nometa_{dtype}", model_file(rng, h=4, task=TASKS[1], dtype=dtype, metadata="none"),
                     [option_bytes(task=2, horizon=2), option_bytes(task=1, horizon=1, bf16=True),
@@ -425,54 +394,47 @@ def models(rng: np.random.Generator) -> list[tuple[str, bytes, list[bytes]]]:
                 [option_bytes(task=1, horizon=1), option_bytes(task=2, horizon=2)]))
     out.append(("h3_box_taskonly", model_file(rng, h=3, metadata="task-only"),
                 [option_bytes(horizon=2), option_bytes()]))
-    out.append(("h3_box_notest", model_file(rng, h=3, test="none"), default))
-    out.append(("h3_attr_notest_bf16", model_file(rng, h=3, task=TASKS[1], test="none", dtype="BF16"), default))
-    out.append(("h2_box_wrongtest", model_file(rng, h=2, test="wrong"),
-                [option_bytes(), option_bytes(no_verify=True, check=True)]))
-    out.append(("h2_attr_wrongtest", model_file(rng, h=2, task=TASKS[1], test="wrong"),
-                [option_bytes(), option_bytes(no_verify=True, check=True)]))
+    out.append(("h3_box_notest", model_file(rng, h=3, test="none"), DEFAULT))
+    out.append(("h3_attr_notest_bf16", model_file(rng, h=3, task=TASKS[1], test="none", dtype="BF16"),
+                DEFAULT))
+    out.append(("h2_box_wrongtest", model_file(rng, h=2, test="wrong"), BOTH_CHECKS))
+    out.append(("h2_attr_wrongtest", model_file(rng, h=2, task=TASKS[1], test="wrong"), BOTH_CHECKS))
     out.append(("h3_box_attrhead_box_task", model_file(rng, h=3, attribute_head=True),
                 [option_bytes(), option_bytes(task=2)]))
     garbage = ("attributes-on-box-task", "no-attributes", "f32-error-string", "f32-error-null", "short-observed",
                "ragged", "count-mismatch", "five-wide", "strings", "empty-object", "not-json", "array",
                "huge-numbers")
     for j, g in enumerate(garbage):
-        task = TASKS[j % 2] if g not in ("attributes-on-box-task", "no-attributes") else \
-            (TASKS[0] if g == "attributes-on-box-task" else TASKS[1])
-        out.append((f"h2_garbage_{g}", model_file(rng, h=2, task=task, test=g),
-                    [option_bytes(), option_bytes(no_verify=True, check=True)]))
+        task = {"attributes-on-box-task": TASKS[0], "no-attributes": TASKS[1]}.get(g, TASKS[j % 2])
+        out.append((f"h2_garbage_{g}", model_file(rng, h=2, task=task, test=g), BOTH_CHECKS))
     bad_meta = {
-        "meta_hidden_mismatch": {"hidden_size": "5"},
-        "meta_box_dim_4": {"box_dim": "4"},
-        "meta_task_2d": {"task": "2D_bounding_box-intention"},
-        "meta_task_unknown": {"task": "3D"},
-        "meta_decoder_unknown": {"decoder": "teacher_forcing"},
-        "meta_clamp_unknown": {"clamp": "yes"},
-        "meta_predict_zero": {"predict": "0"},
-        "meta_predict_text": {"predict": "4 steps"},
-        "meta_predict_large": {"predict": "200"},
-        "meta_observe_negative": {"observe": "-3"},
+        "meta_hidden_mismatch": {"hidden_size": "5"}, "meta_box_dim_4": {"box_dim": "4"},
+        "meta_task_2d": {"task": "2D_bounding_box-intention"}, "meta_task_unknown": {"task": "3D"},
+        "meta_decoder_unknown": {"decoder": "teacher_forcing"}, "meta_clamp_unknown": {"clamp": "yes"},
+        "meta_predict_zero": {"predict": "0"}, "meta_predict_text": {"predict": "4 steps"},
+        "meta_predict_large": {"predict": "200"}, "meta_observe_negative": {"observe": "-3"},
         "meta_format_pt": {"format": "pt"},
     }
     for name, extra in bad_meta.items():
-        out.append((name, model_file(rng, h=2, test="none", extra=extra), default))
-    # Wrong shapes: a box-dimension-4 (2D) model and a non-square recurrent weight.
+        out.append((name, model_file(rng, h=2, test="none", extra=extra), DEFAULT))
+    # Plain files: wrong shapes (a box-dimension-4 model, a non-square recurrent weight),
+    # an empty bias, a missing tensor, huge weights.
+    def plain(name: str, t: dict, predict: str = "2", **options) -> None:
+        meta = {"task": TASKS[0], "predict": predict}
+        out.append((name, safetensors_io.serialize(t, meta, **options), DEFAULT))
+
     t = tensors_for(rng, 2, True, False)
-    t["speed_encoder.weight_ih_l0"] = t["speed_encoder.weight_ih_l0"][:, :4]
-    out.append(("shape_2d_model", safetensors_io.serialize(t, {"task": TASKS[0], "predict": "2"}), default))
+    plain("shape_2d_model", {**t, "speed_encoder.weight_ih_l0": t["speed_encoder.weight_ih_l0"][:, :4]})
     t = tensors_for(rng, 2, True, False)
-    t["speed_decoder.weight_hh"] = t["speed_decoder.weight_hh"][:, :1]
-    out.append(("shape_decoder_hh", safetensors_io.serialize(t, {"task": TASKS[0], "predict": "2"}), default))
+    plain("shape_decoder_hh", {**t, "speed_decoder.weight_hh": t["speed_decoder.weight_hh"][:, :1]})
     t = tensors_for(rng, 2, False, False)
-    t["fc_speed.bias"] = t["fc_speed.bias"][:0]
-    out.append(("shape_empty_bias", safetensors_io.serialize(t, {"task": TASKS[0], "predict": "2"}), default))
+    plain("shape_empty_bias", {**t, "fc_speed.bias": t["fc_speed.bias"][:0]})
     t = tensors_for(rng, 2, True, False)
     del t["pos_encoder.bias_hh_l0"]
-    out.append(("missing_pos_bias", safetensors_io.serialize(t, {"task": TASKS[0], "predict": "2"}), default))
+    plain("missing_pos_bias", t)
     t = tensors_for(rng, 2, True, False)
-    t["fc_speed.weight"] = t["fc_speed.weight"] * 1e30
-    out.append(("huge_weights_f32", safetensors_io.serialize(t, {"task": TASKS[0], "predict": "3"}, dtype="F32"),
-                [option_bytes(), option_bytes(bf16=True, clamp=2)]))
+    plain("huge_weights_f32", {**t, "fc_speed.weight": t["fc_speed.weight"] * 1e30}, "3", dtype="F32")
+    out[-1] = out[-1][:2] + ([option_bytes(), option_bytes(bf16=True, clamp=2)],)
     return out + models_2d(np.random.default_rng(20261216))
 
 
@@ -480,59 +442,51 @@ def models_2d(rng: np.random.Generator) -> list[tuple[str, bytes, list[bytes]]]:
     """The 2D task's seeds (their own random stream: the 3D seeds stay as they were).
     Option bytes: task override 3 (2D_bounding_box-intention), decoder value 3 (a
     hardtanh limit of 0.5 px), clamp value 3 (an image of 64 x 48 px)."""
-    default = [option_bytes()]
     out: list[tuple[str, bytes, list[bytes]]] = []
-    i = 0
-    for pos in (True, False):
-        for decoder in DECODERS:
-            for clamp in CLAMPS:
-                dtype = DTYPES[i % len(DTYPES)]
-                h = 2 + i % 3
-                hardtanh = (100.0, 0.25, 2.0)[i % 3]
-                image = ((1920, 1080), (640, 360), (64, 48))[i % 3]
-                name = f"h{h}_2d_{'pv' if pos else 'plstm'}_{decoder}_{clamp}_{dtype}_ht{hardtanh:g}"
-                data = model_file_2d(rng, h=h, pos_encoder=pos, decoder=decoder, clamp=clamp, dtype=dtype,
-                                     observe=2 + i % 3, predict=1 + i % 4, count=1 + i % 3, hardtanh=hardtanh,
-                                     image=image, near_edge=i % 2 == 0, attribute_head=i % 4 == 3)
-                opts = [option_bytes(), option_bytes(task=3, decoder=3, clamp=3, near_clamp=True, check=True),
-                        option_bytes(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True,
-                                     threads2=True, bf16=True),
-                        option_bytes(tight=True, observe=2)]
-                out.append((name, data, opts if i % 2 else opts[:2]))
-                i += 1
+    for i, (pos, decoder, clamp) in enumerate(itertools.product((True, False), DECODERS, CLAMPS)):
+        dtype = DTYPES[i % len(DTYPES)]
+        h = 2 + i % 3
+        hardtanh = (100.0, 0.25, 2.0)[i % 3]
+        name = f"h{h}_2d_{'pv' if pos else 'plstm'}_{decoder}_{clamp}_{dtype}_ht{hardtanh:g}"
+        data = model_file_2d(rng, h=h, pos_encoder=pos, decoder=decoder, clamp=clamp, dtype=dtype,
+                             observe=2 + i % 3, predict=1 + i % 4, count=1 + i % 3, hardtanh=hardtanh,
+                             image=((1920, 1080), (640, 360), (64, 48))[i % 3], near_edge=i % 2 == 0,
+                             attribute_head=i % 4 == 3)
+        opts = [option_bytes(), option_bytes(task=3, decoder=3, clamp=3, near_clamp=True, check=True),
+                option_bytes(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True,
+                             threads2=True, bf16=True),
+                option_bytes(tight=True, observe=2)]
+        out.append((name, data, opts if i % 2 else opts[:2]))
     for dtype in ("F32", "BF16"):
         out.append((f"h3_2d_plain_{dtype}", model_file_2d(rng, h=3, dtype=dtype, metadata="none"),
                     [option_bytes(horizon=2), option_bytes(task=3, horizon=1, decoder=3), option_bytes(),
                      option_bytes(task=1, horizon=1)]))
-    out.append(("h3_2d_notest", model_file_2d(rng, h=3, test="none"), default + [option_bytes(task=2)]))
+    out.append(("h3_2d_notest", model_file_2d(rng, h=3, test="none"), DEFAULT + [option_bytes(task=2)]))
     for g in ("wrong", "crossing-wrong", "no-crossing", "attributes", "crossing-three", "crossing-short",
               "six-wide", "crossing-error-string", "crossing-nan"):
-        out.append((f"h2_2d_garbage_{g}", model_file_2d(rng, h=2, test=g),
-                    [option_bytes(), option_bytes(no_verify=True, check=True)]))
+        out.append((f"h2_2d_garbage_{g}", model_file_2d(rng, h=2, test=g), BOTH_CHECKS))
     # 'attributes' without a task in the metadata: the task comes from the tensors alone.
     out.append(("h2_2d_attributes_no_task", model_file_2d(rng, h=2, test="attributes", extra={"task": ""}),
-                [option_bytes(), option_bytes(no_verify=True, check=True)]))
+                BOTH_CHECKS))
     bad_meta = {
-        "meta_2d_task_3d": {"task": TASKS[0]},
-        "meta_2d_task_attr": {"task": TASKS[1]},
-        "meta_2d_box_dim_6": {"box_dim": "6"},
-        "meta_2d_hardtanh_0": {"hardtanh_limit": "0"},
+        "meta_2d_task_3d": {"task": TASKS[0]}, "meta_2d_task_attr": {"task": TASKS[1]},
+        "meta_2d_box_dim_6": {"box_dim": "6"}, "meta_2d_hardtanh_0": {"hardtanh_limit": "0"},
         "meta_2d_hardtanh_nan": {"hardtanh_limit": "nan"},
         "meta_2d_hardtanh_1e999": {"hardtanh_limit": "1e999"},
         "meta_2d_hardtanh_tiny": {"hardtanh_limit": "1e-300"},
         "meta_2d_hardtanh_huge": {"hardtanh_limit": "1e300"},
-        "meta_2d_image_0x0": {"image_size": "0x0"},
-        "meta_2d_image_x": {"image_size": "x"},
+        "meta_2d_image_0x0": {"image_size": "0x0"}, "meta_2d_image_x": {"image_size": "x"},
         "meta_2d_image_1e999": {"image_size": "1e999x1080"},
         "meta_2d_image_tiny": {"image_size": "1e-300x1e-300"},
         "meta_2d_image_huge": {"image_size": "1e300x1e300"},
-        "meta_2d_input_frame": {"input_frame": "last_observed"},
-        "meta_2d_observe_other": {"observe": "7"},
+        "meta_2d_input_frame": {"input_frame": "last_observed"}, "meta_2d_observe_other": {"observe": "7"},
     }
     for name, extra in bad_meta.items():
-        out.append((name, model_file_2d(rng, h=2, test="none", extra=extra), default + [option_bytes(task=3)]))
-    out.append(("meta_3d_hardtanh", model_file(rng, h=2, test="none", extra={"hardtanh_limit": "100"}), default))
-    out.append(("meta_3d_image", model_file(rng, h=2, test="none", extra={"image_size": "1920x1080"}), default))
+        data = model_file_2d(rng, h=2, test="none", extra=extra)
+        out.append((name, data, DEFAULT + [option_bytes(task=3)]))
+    for name, extra in {"meta_3d_hardtanh": {"hardtanh_limit": "100"},
+                        "meta_3d_image": {"image_size": "1920x1080"}}.items():
+        out.append((name, model_file(rng, h=2, test="none", extra=extra), DEFAULT))
 
     def drop(*names: str):
         return lambda t: [t.pop(n) for n in names]
@@ -553,13 +507,13 @@ def models_2d(rng: np.random.Generator) -> list[tuple[str, bytes, list[bytes]]]:
         "shape_2d_encoder_5": reshape("speed_encoder.weight_ih_l0", (8, 5)),
     }
     for name, edit in shapes.items():
-        out.append((name, model_file_2d(rng, h=2, test="none", edit=edit), default + [option_bytes(task=3, horizon=1)]))
+        data = model_file_2d(rng, h=2, test="none", edit=edit)
+        out.append((name, data, DEFAULT + [option_bytes(task=3, horizon=1)]))
     # The committed fixture (F32, H 21, a 16-box self-test that reaches the image edges).
-    path = os.path.join(FIXTURES, "h21_o16p16_2d_feedback.safetensors")
-    if os.path.exists(path):
-        with open(path, "rb") as f:
-            out.append(("fixture_h21_o16p16_2d_feedback", f.read(),
-                        [option_bytes(), option_bytes(check=True, observe=2, decoder=3, clamp=3, near_clamp=True)]))
+    path = FIXTURES / "h21_o16p16_2d_feedback.safetensors"
+    if path.exists():
+        opts = [option_bytes(), option_bytes(check=True, observe=2, decoder=3, clamp=3, near_clamp=True)]
+        out.append(("fixture_h21_o16p16_2d_feedback", path.read_bytes(), opts))
     return out
 
 
@@ -598,41 +552,28 @@ def detections(rng: np.random.Generator) -> dict[str, bytes]:
     return out
 
 
-def write(path: str, data: bytes) -> None:
-    with open(path, "wb") as f:
-        f.write(data)
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default=os.path.join("build-fuzz", "corpus"),
-                   help="output directory (default build-fuzz/corpus); its safetensors/, model/, csv/ and replay/ "
-                        "are replaced")
-    args = p.parse_args(argv)
+    p.add_argument("--out", type=Path, default=Path("build-fuzz", "corpus"),
+                   help="output directory; its safetensors/, model/, csv/ and replay/ are replaced")
+    out = p.parse_args(argv).out
+    dirs = ("safetensors", "model", "csv", "replay")
+    for d in dirs:
+        shutil.rmtree(out / d, ignore_errors=True)
+        (out / d).mkdir(parents=True)
     rng = np.random.default_rng(20240611)
-    dirs = {k: os.path.join(args.out, k) for k in ("safetensors", "model", "csv", "replay")}
-    for d in dirs.values():
-        shutil.rmtree(d, ignore_errors=True)
-        os.makedirs(d)
-    counts = dict.fromkeys(dirs, 0)
     for name, data, prefixes in models(rng):
-        write(os.path.join(dirs["safetensors"], name + ".safetensors"), data)
-        counts["safetensors"] += 1
+        (out / "safetensors" / f"{name}.safetensors").write_bytes(data)
         for prefix in prefixes:
-            write(os.path.join(dirs["model"], f"{name}.{prefix.hex()}.bin"), prefix + data)
-            counts["model"] += 1
+            (out / "model" / f"{name}.{prefix.hex()}.bin").write_bytes(prefix + data)
     for name, data in odd_safetensors().items():
-        write(os.path.join(dirs["safetensors"], name + ".safetensors"), data)
-        write(os.path.join(dirs["model"], f"{name}.0000.bin"), option_bytes() + data)
-        counts["safetensors"] += 1
-        counts["model"] += 1
+        (out / "safetensors" / f"{name}.safetensors").write_bytes(data)
+        (out / "model" / f"{name}.0000.bin").write_bytes(option_bytes() + data)
     for name, data in csv_files(rng).items():
-        write(os.path.join(dirs["csv"], name + ".csv"), data)
-        counts["csv"] += 1
+        (out / "csv" / f"{name}.csv").write_bytes(data)
     for name, data in detections(np.random.default_rng(20261223)).items():
-        write(os.path.join(dirs["replay"], name + ".bin"), data)
-        counts["replay"] += 1
-    print(f"wrote {args.out}: " + ", ".join(f"{counts[k]} {k}" for k in dirs))
+        (out / "replay" / f"{name}.bin").write_bytes(data)
+    print(f"wrote {out}: " + ", ".join(f"{len(list((out / d).iterdir()))} {d}" for d in dirs))
     return 0
 
 

@@ -1,23 +1,14 @@
 #!/usr/bin/python3
-"""Writes K-mode predictions for `bboxpred evaluate --predictions` and the metrics
-expected of them, from the NumPy ports tools/multimodal_ref.py (the multimodal keys)
-and tools/metrics_ref.py (the single-mode keys beside them).
-
-usage: tools/make_modes_fixture.py --out DIR [--seed S]
-
-DIR gets tracks CSVs in the public layout (ID, bounding_box, future_bounding_box) and,
-for each, predictions CSVs with one row per track: modes_*.csv (predicted_bounding_box,
-predicted_modes, mode_probabilities), modes_*_only.csv (predicted_modes,
-mode_probabilities), modes_*_noprob.csv (predicted_modes alone); for 3D (metres, K 4)
-and 2D (pixels, K 3), and a 3D set of 1500 tracks that spans blocks of rows. The data
-has the cases the rules are about: modes that tie exactly (a tie goes to the more
-probable mode, or the lower index), equal probabilities (a stable ranking),
-probabilities that do not sum to 1 (0 and 1 among them), and modes exactly at the miss
-threshold (not a miss: a miss is strictly beyond). cases.json lists the runs:
-{"name", "args" (evaluate's arguments, the files relative to DIR), "expected"
-{key: value, per_step: {...}}, "absent" [keys the output must not have]}. The numbers
-come from the ports, never from bboxpred; tests/cli_modes.py runs each case and
-compares to 1e-9 relative.
+"""Writes K-mode predictions for `bboxpred evaluate --predictions` into --out DIR, and
+the metrics expected of them from the NumPy ports tools/multimodal_ref.py and
+tools/metrics_ref.py (never from bboxpred): tracks CSVs (ID, bounding_box,
+future_bounding_box) of 3D (metres, K 4), 2D (pixels, K 3) and 1500 3D tracks, each with
+modes_*.csv (predicted_bounding_box, predicted_modes, mode_probabilities),
+modes_*_only.csv (no predicted_bounding_box) and modes_*_noprob.csv (predicted_modes
+alone). The data has exact ties, equal probabilities, probabilities that do not sum to 1
+and modes exactly at the miss threshold. cases.json lists the runs tests/cli_modes.py
+makes: {"name", "args" (evaluate's, files relative to DIR), "expected" {key: value,
+per_step: {...}}, "absent" [keys the output must not have]}.
 """
 from __future__ import annotations
 
@@ -85,26 +76,19 @@ def make_set(rng: np.random.Generator, n: int, observe: int, future: int, modes:
 
 
 def write_sets(out: Path, tag: str, s: dict) -> None:
-    n = s["true"].shape[0]
-
-    def lit(a: np.ndarray) -> str:
-        return repr(a.tolist())
-
-    with open(out / f"tracks_{tag}.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["ID", "bounding_box", "future_bounding_box"])
-        for i in range(n):
-            w.writerow([f"t{i}", lit(s["obs"][i]), lit(s["true"][i])])
-    layouts = {"": ["predicted_bounding_box", "predicted_modes", "mode_probabilities"],
-               "_only": ["predicted_modes", "mode_probabilities"], "_noprob": ["predicted_modes"]}
-    for suffix, columns in layouts.items():
-        with open(out / f"modes_{tag}{suffix}.csv", "w", newline="") as f:
+    """tracks_TAG.csv and the three layouts of modes_TAG*.csv."""
+    values = {"bounding_box": s["obs"], "future_bounding_box": s["true"], "predicted_bounding_box": single(s),
+              "predicted_modes": s["pred"], "mode_probabilities": s["probs"]}
+    files = {f"tracks_{tag}": ["bounding_box", "future_bounding_box"],
+             f"modes_{tag}": ["predicted_bounding_box", "predicted_modes", "mode_probabilities"],
+             f"modes_{tag}_only": ["predicted_modes", "mode_probabilities"],
+             f"modes_{tag}_noprob": ["predicted_modes"]}
+    for name, columns in files.items():
+        with open(out / f"{name}.csv", "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["ID", *columns])
-            for i in range(n):
-                cells = {"predicted_bounding_box": lit(single(s)[i]), "predicted_modes": lit(s["pred"][i]),
-                         "mode_probabilities": lit(s["probs"][i])}
-                w.writerow([f"t{i}", *(cells[c] for c in columns)])
+            for i in range(len(s["true"])):
+                w.writerow([f"t{i}", *(repr(values[c][i].tolist()) for c in columns)])
 
 
 def single(s: dict) -> np.ndarray:
@@ -123,16 +107,11 @@ def case(name: str, tag: str, s: dict, file: str, *, probabilities: bool, k=None
     thr = 2.0 if threshold is None else threshold
     mm = multimodal_ref.multimodal_metrics(pred, true, probs, k=k, miss_threshold=thr)
     args = ["--input", f"tracks_{tag}.csv", "--predictions", file, "--json"]
-    if k is not None:
-        args += ["--k", str(k)]
-    if threshold is not None:
-        args += ["--miss-threshold", repr(threshold)]
-    if horizon is not None:
-        args += ["--horizon", str(horizon)]
-    if batch is not None:
-        args += ["--batch-mean", str(batch)]
-    if per_step:
-        args += ["--per-step"]
+    options = {"--k": k, "--miss-threshold": threshold, "--horizon": horizon, "--batch-mean": batch}
+    for flag, value in options.items():
+        if value is not None:
+            args += [flag, repr(value)]
+    args += ["--per-step"] * per_step
     exp = {key: float(mm[key]) for key in ("min_ade", "min_fde", "ade_of_min_fde", "miss_rate", "miss_rate_fde")}
     if probabilities:
         exp["brier_min_fde"] = float(mm["brier_min_fde"])
@@ -175,10 +154,9 @@ def check_ties(s: dict) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, type=Path)
-    ap.add_argument("--seed", type=int, default=20240601)
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(a.seed)
+    rng = np.random.default_rng(20240601)
     s3 = make_set(rng, 37, 3, 6, 4, 6, 2.0)
     s2 = make_set(rng, 23, 4, 5, 3, 4, 20.0)
     many = make_set(rng, 1500, 2, 4, 3, 6, 2.0)

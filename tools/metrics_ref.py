@@ -1,24 +1,16 @@
 #!/usr/bin/env python3
 """NumPy port of the public PV-LSTM code's metrics (vita-epfl/bounding-box-prediction):
-utils.py ADE / FDE / AIOU / FIOU with is_3D=True (3D boxes, test.py's test_3d) and
-is_3D=False (2D image boxes, test_2d, with its crossing state and intention figures),
-aggregated as test.py does; used to check bboxpred's C++ metrics
-(include/bboxpred/metrics.hpp) and its Python module (docs/metrics.md).
+utils.py's ADE / FDE / AIOU / FIOU, element for element in float64, for 3D boxes
+(x, y, z, w, h, d; test_3d) and 2D image boxes (x, y, w, h; test_2d, with its crossing
+state and intention figures: argmax states, sklearn's accuracy, binary recall and
+precision with zero_division=1, written out), aggregated pooled or as test.py's loop
+(--batch-size B: full batches in input order, the mean of the per-batch means). The
+reference of bboxpred's C++ and Python metrics (docs/metrics.md).
 
-Arrays are (N, T, D): boxes (x, y, z, w, h, d) in metres (D = 6) or (x, y, w, h) in
-pixels (D = 4); the formulas are utils.py's, element for element, in float64 (no guard
-for degenerate boxes). 2D: a step's state is the argmax of its (not crossing, crossing)
-probabilities, the intention that of the last step; accuracy, and sklearn's binary
-recall and precision with zero_division=1 (written out, no sklearn). Aggregation:
-pooled, the mean over all tracks; --batch-size B, test.py's loop: batches of B in input
-order, the last partial one dropped, the mean of the per-batch means (the crossing
-figures over the lists of the kept tracks).
-
---csv reads the public CSV layout (`future_bounding_box` the truth,
-`predicted_bounding_box` or a --baseline from `bounding_box` the prediction, with
-`predicted_attribute` and `label` / `future_label`, or 2D `predicted_crossing` with
-`crossing_true` and `label`); --random makes a reproducible data set (--write-csv
-writes it in that layout). Prints one JSON object.
+--csv reads the public CSV layout (the truth `future_bounding_box`, the prediction
+`predicted_bounding_box` or a --baseline, `predicted_attribute` against `label` (the
+observed labels, as test.py), 2D `predicted_crossing` against `crossing_true` and `label`); --random
+makes a reproducible data set (--write-csv writes it in that layout). Prints JSON.
 """
 from __future__ import annotations
 
@@ -63,13 +55,8 @@ def iou(pred: np.ndarray, true: np.ndarray) -> np.ndarray:
     c = 3 if is_3d(pred) else 2
     lo = np.maximum(pred[..., :c] - pred[..., c:] / 2, true[..., :c] - true[..., c:] / 2)
     hi = np.minimum(pred[..., :c] + pred[..., c:] / 2, true[..., :c] + true[..., c:] / 2)
-    side = np.maximum(0.0, hi - lo)
-
-    def volume(v: np.ndarray) -> np.ndarray:
-        return v[..., 0] * v[..., 1] * v[..., 2] if c == 3 else v[..., 0] * v[..., 1]
-
-    inter = volume(side)
-    return inter / (volume(pred[..., c:]) + volume(true[..., c:]) - inter)
+    inter = np.prod(np.maximum(0.0, hi - lo), axis=-1)  # w * h (* d), left to right
+    return inter / (np.prod(pred[..., c:], axis=-1) + np.prod(true[..., c:], axis=-1) - inter)
 
 
 iou_2d = iou_3d = iou  # the names tests/test_python.py and bench_metrics_numpy.py use
@@ -96,15 +83,13 @@ def _binary_counts(y_true: np.ndarray, y_pred: np.ndarray) -> tuple[int, int, in
 
 
 def recall_score(y_true: np.ndarray, y_pred: np.ndarray) -> float:
-    """sklearn recall_score(average='binary', zero_division=1): tp / (tp + fn), 1 without
-    positive targets."""
+    """sklearn's recall_score(average='binary', zero_division=1)."""
     tp, _, fn = _binary_counts(y_true, y_pred)
     return 1.0 if tp + fn == 0 else tp / (tp + fn)
 
 
 def precision_score(y_true: np.ndarray, y_pred: np.ndarray) -> float:
-    """sklearn precision_score(average='binary', zero_division=1): tp / (tp + fp), 1 when
-    nothing is predicted positive."""
+    """sklearn's precision_score(average='binary', zero_division=1)."""
     tp, fp, _ = _binary_counts(y_true, y_pred)
     return 1.0 if tp + fp == 0 else tp / (tp + fp)
 
@@ -176,9 +161,8 @@ def batch_mean(pred, true, batch_size: int, pred_attr=None, target=None, crossin
 def pooled(pred, true, pred_attr=None, target=None, crossing=None) -> dict:
     out = metrics(pred, true, pred_attr, target)
     centre = 3 if is_3d(pred) else 2
-    disp = np.sqrt(np.sum((pred[..., :centre] - true[..., :centre]) ** 2, axis=-1))
     out["count"] = int(pred.shape[0])
-    out["per_step"] = {"displacement": np.mean(disp, axis=0).tolist(),
+    out["per_step"] = {"displacement": np.mean(displacement(pred, true), axis=0).tolist(),
                        "iou": np.mean(iou(pred, true), axis=0).tolist()}
     if pred_attr is not None and target is not None:
         out["per_step"]["accuracy"] = np.mean(
@@ -335,7 +319,6 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--horizon", type=int, help="use the first N future steps")
     ap.add_argument("--batch-size", type=int, action="append", default=[],
                     help="also report test.py's batch-mean aggregation with this batch size")
-    ap.add_argument("--attribute-target", choices=["observed", "future"], default="observed")
     args = ap.parse_args(argv)
 
     if args.random:
@@ -360,19 +343,16 @@ def main(argv: list[str]) -> int:
     two_d = not is_3d(true)
     if two_d and "predicted_crossing" in data and args.baseline is None:
         crossing = (data["predicted_crossing"][:, :horizon], data["crossing_true"][:, :horizon], data["label"])
-    if "predicted_attribute" in data and args.baseline is None and not two_d:
-        key = "label" if args.attribute_target == "observed" else "future_label"
-        if key in data:
-            if data[key].shape[1] < horizon:  # the public loader would raise IndexError
-                raise SystemExit(f"{key} has {data[key].shape[1]} entries per row, fewer than the "
-                                 f"horizon {horizon}")
-            pred_attr = data["predicted_attribute"][:, :horizon]
-            target = data[key][:, :horizon]  # the public loader: label[i], i < T_pred
+    if "predicted_attribute" in data and "label" in data and args.baseline is None and not two_d:
+        if data["label"].shape[1] < horizon:  # the public loader would raise IndexError
+            raise SystemExit(f"label has {data['label'].shape[1]} entries per row, fewer than the "
+                             f"horizon {horizon}")
+        pred_attr = data["predicted_attribute"][:, :horizon]
+        target = data["label"][:, :horizon]  # the public loader: label[i], i < T_pred
 
     out = {"horizon": horizon, "box_dim": int(true.shape[-1]), "pooled": pooled(pred, true, pred_attr, target, crossing),
            "batch_mean": {str(b): batch_mean(pred, true, b, pred_attr, target, crossing) for b in args.batch_size}}
-    json.dump(out, sys.stdout, indent=1)
-    sys.stdout.write("\n")
+    print(json.dumps(out, indent=1))
     return 0
 
 

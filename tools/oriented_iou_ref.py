@@ -9,17 +9,13 @@ Chebyshev centre from scipy.optimize.linprog as interior point); its volume is t
 volume of its convex hull (scipy.spatial.ConvexHull). No footprint polygons are used,
 so this shares no code path with the C++ implementation.
 
-    oriented_iou_ref.py --seed 1 --count 400 --out cases.csv
-
-writes one case per row: kind, vertical_axis, the boxes a and b as
-(x, y, z, w, h, d, yaw), the intersection volume and the IoU. Degenerate boxes (a size
-<= 0) get IoU 0 by the library's rule. Floats are written with repr(), so they
-round-trip exactly.
+--out gets one case per row: kind, vertical_axis, the boxes a and b as (x, y, z, w, h,
+d, yaw), the intersection volume and the IoU (0 for a box with a size <= 0, the
+library's rule), floats in repr() so that they round-trip exactly.
 """
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import os
 import sys
@@ -162,19 +158,11 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=20220101)
     ap.add_argument("--count", type=int, default=170)
-    ap.add_argument("--out", required=True, help="CSV file to write ('-' for stdout)")
+    ap.add_argument("--out", required=True, help="CSV file to write")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
-    rows = []
-    for kind, axis, a, b in make_cases(rng, args.count):
-        v, q = iou(a, b, axis)
-        rows.append([kind, axis] + [repr(float(x)) for x in a] + [repr(float(x)) for x in b] +
-                    [repr(v), repr(q)])
-    if args.out == "-":
-        w = csv.writer(sys.stdout, lineterminator="\n")
-        w.writerow(HEADER)
-        w.writerows(rows)
-        return 0
+    rows = [[kind, axis, *(repr(float(x)) for x in np.concatenate([a, b])), *map(repr, iou(a, b, axis))]
+            for kind, axis, a, b in make_cases(rng, args.count)]
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     write_csv(args.out, HEADER, rows)
     return 0

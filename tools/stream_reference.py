@@ -8,10 +8,8 @@ the linear interpolation of the two observations that bracket it; an observation
 (+ that tolerance) apart cut its track, which restarts at the later one. Eviction does
 not change the windows: a track unseen for longer than max_gap restarts anyway.
 
-    /usr/bin/python3 tools/stream_reference.py --detections D.csv --fps 2.5 --observe 8 --out windows.csv
-
-writes timestamp,id,bounding_box: one row per (frame, id) with a complete history, the
-window as a list literal, which `bboxpred predict --input windows.csv` reads.
+--out gets timestamp,id,bounding_box: one row per (frame, id) with a complete history,
+the window as a list literal, which `bboxpred predict --input` reads.
 """
 from __future__ import annotations
 

@@ -1,35 +1,23 @@
 #!/usr/bin/python3
-"""Synthetic JTA-like pedestrian 3D box tracks, written in the PV-LSTM CSV form.
+"""Synthetic JTA-like pedestrian 3D box tracks in the PV-LSTM CSV form: JTA, the paper's
+main data set, is licence-gated, so this makes data of the same geometry and statistics
+for development and for the shipped demo weights.
 
-JTA (the paper's main data set) is licence-gated, so this makes data with the same
-geometry and statistics for development and for the shipped demo weights:
+A static, level camera (x right, y down, z forward, metres; MODEL below holds the fixed
+parameters) sees pedestrians in its frustum, out to --far, at --fps; a track ends when
+its pelvis leaves it. Each walks at a preferred speed (--walk-speed) with
+acceleration-limited starts and stops, turns smoothly towards a heading that jumps at
+random, stops at random (--stop-rate) and then may sit down (--sit-prob) and stand up
+again; some start standing or seated. A 19-joint stick figure scaled by the pedestrian's
+height swings legs and arms with the gait, stands with its lowest joint on the ground and
+flexes hips and knees when sitting. Box: the joints' min/max padded like the JTA
+preprocessor (10 % width, 15 % height, 10 % depth), rounded to 4 decimals. Attribute per
+frame: 'sitting_lying_down' past half the sitting posture, else 'moving' above
+moving_threshold, else 'standing'.
 
-* Camera: static and level, camera frame x right, y down, z forward (metres); each
-  scene's camera stands --camera-height above the ground, so feet are at y = that
-  height. Pedestrians live in the view frustum (--hfov-deg, --near, --far); a track
-  ends when its pelvis leaves it.
-* Motion, 30 fps (--fps): each pedestrian walks at a preferred speed drawn from
-  --walk-speed (1.0 .. 1.6 m/s by default) with acceleration-limited starts and stops,
-  turns smoothly towards a desired heading that jumps at random times, stops at random
-  (--stop-rate per second) for a while, and after a stop sits down with probability
-  --sit-prob (sits, then stands up and walks on). Some tracks start standing or seated.
-* Body: a 19-joint stick figure scaled by the pedestrian's height (head top, head,
-  neck, chest, pelvis; shoulders, elbows, wrists, hips, knees, ankles, toes per side).
-  Gait swings legs and arms in antiphase with a cadence that follows the speed; the
-  figure is always placed with its lowest joint on the ground, so the pelvis bobs with
-  the stance leg; sitting flexes hips and knees by up to 90 degrees (which lowers the
-  pelvis to knee height) and leans the trunk.
-* Box: min/max of the joints in the camera frame, padded like the JTA preprocessor
-  (10 % width, 15 % height, 10 % depth, half on each side), rounded to 4 decimals, so
-  its size changes with gait, heading and posture.
-* Attribute per frame: 'sitting_lying_down' while the sitting posture is more than half
-  way, else 'moving' when the walking speed exceeds --moving-threshold m/s, else
-  'standing'.
-
-Splits are drawn from independent streams of --seed, so train/val/test pedestrians
-differ and a run is reproducible; the same --seed gives the same tracks whatever the
-window lengths, so 15x15 and 15x60 files share pedestrians. Windows of observe +
-predict consecutive frames are taken every --stride frames. Output:
+Splits come from independent streams of --seed: train/val/test pedestrians differ, and
+the tracks do not depend on the window lengths (15x15 and 15x60 files share pedestrians).
+Windows of observe + predict frames every --stride frames are written to
 <out-dir>/synth_jta_<split>_<observe>_<predict>_<stride>.csv.
 """
 from __future__ import annotations
@@ -48,10 +36,21 @@ from box_csv import Sample, write_samples  # noqa: E402
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 
+# The model's fixed parameters (m, s, m/s, degrees): speed change limit (m/s^2), the
+# durations of a stop, of sitting and of sitting down or getting up, deliberate turns per
+# second of walking, the fastest heading change (deg/s), the simulated time before a
+# pedestrian leaves, heights of pedestrians and camera, the camera's field of view and
+# nearest depth, the speed of 'moving', and the shares of tracks that start at rest or
+# seated.
+MODEL = {"accel": 1.0, "stand_seconds": (1.0, 4.0), "sit_seconds": (2.0, 8.0), "sit_transition": 1.2,
+         "turn_rate": 0.15, "max_turn_deg_s": 90.0, "track_seconds": (6.0, 20.0), "height": (1.5, 1.95),
+         "camera_height": (1.6, 1.9), "hfov_deg": 80.0, "near": 2.0, "moving_threshold": 0.2,
+         "start_standing": 0.15, "start_sitting": 0.08}
+
 # Modes of the motion state machine.
 WALK, STAND, SIT_DOWN, SIT, STAND_UP = range(5)
 
-# Joint order of the stick figure (documentation of the array layout below).
+# Joint order of the stick figure's arrays.
 JOINTS: tuple[str, ...] = (
     "head_top", "head", "neck", "chest", "pelvis",
     "l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow", "r_wrist",
@@ -74,11 +73,9 @@ def _visible(x: float, z: float, cfg: argparse.Namespace) -> bool:
 
 
 def simulate(rng: np.random.Generator, cfg: argparse.Namespace) -> dict[str, np.ndarray]:
-    """Ground motion of one pedestrian until it leaves the view or its time is up.
-
-    Returns per-frame arrays: x, z (ground position), psi (heading in the x-z plane),
-    v (speed), sit (sitting posture 0..1), stride_amp (gait amplitude 0..~1.2).
-    """
+    """Ground motion of one pedestrian until it leaves the view or its time is up, per
+    frame: x, z (ground position), psi (heading in the x-z plane), v (speed), sit
+    (sitting posture 0..1)."""
     dt = 1.0 / cfg.fps
     tan_half = math.tan(math.radians(cfg.hfov_deg) / 2.0)
     z = rng.uniform(cfg.near + 1.0, cfg.far - 3.0)
@@ -275,49 +272,34 @@ def windows(tracks: list[Track], observe: int, predict: int, stride: int) -> lis
     return out
 
 
-def _pair(p: argparse.ArgumentParser, name: str, default: tuple[float, float], help_: str) -> None:
-    p.add_argument(name, type=float, nargs=2, default=list(default), metavar=("MIN", "MAX"), help=help_)
+class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    pass
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="Example: /usr/bin/python3 tools/synth_jta.py --out-dir \"$BBOXPRED_SAMPLES/synth\" "
-               "--observe 15 --predict 15 --stride 5 --seed 0")
-    # $BBOXPRED_SAMPLES/synth, else out/samples/synth in the repository.
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=_Formatter)
+
+    def pair(name: str, default: tuple[float, float], help_: str) -> None:
+        p.add_argument(name, type=float, nargs=2, default=list(default), metavar=("MIN", "MAX"), help=help_)
+
     samples = os.environ.get("BBOXPRED_SAMPLES") or os.path.join(
         os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "out", "samples")
     p.add_argument("--out-dir", default=os.path.join(samples, "synth"),
-                   help="where to write the CSV files ($BBOXPRED_SAMPLES/synth, else out/samples/synth in the "
-                        "repository; default %(default)s)")
-    p.add_argument("--observe", type=int, default=15, help="observed frames T_obs (default %(default)s)")
-    p.add_argument("--predict", type=int, default=15, help="predicted frames T_pred (default %(default)s)")
-    p.add_argument("--stride", type=int, default=5, help="frames between window starts (default %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default %(default)s)")
+                   help="where to write the CSV files ($BBOXPRED_SAMPLES/synth, else out/samples/synth)")
+    p.add_argument("--observe", type=int, default=15, help="observed frames T_obs")
+    p.add_argument("--predict", type=int, default=15, help="predicted frames T_pred")
+    p.add_argument("--stride", type=int, default=5, help="frames between window starts")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--scenes", type=int, nargs=3, default=[30, 8, 8], metavar=("TRAIN", "VAL", "TEST"),
-                   help="scenes (camera placements) per split (default %(default)s)")
-    p.add_argument("--peds-per-scene", type=int, default=10, help="pedestrians per scene (default %(default)s)")
+                   help="scenes (camera placements) per split")
+    p.add_argument("--peds-per-scene", type=int, default=10, help="pedestrians per scene")
     p.add_argument("--sequence-seconds", type=float, default=30.0,
-                   help="length of a scene's video; track start frames are drawn in it (default %(default)s)")
-    p.add_argument("--fps", type=float, default=30.0, help="frame rate (default %(default)s)")
-    _pair(p, "--walk-speed", (1.0, 1.6), "preferred walking speed range, m/s (default %(default)s)")
-    p.add_argument("--accel", type=float, default=1.0, help="speed change limit, m/s^2 (default %(default)s)")
-    p.add_argument("--stop-rate", type=float, default=0.06, help="stops per second of walking (default %(default)s)")
-    _pair(p, "--stand-seconds", (1.0, 4.0), "duration of a stop, s (default %(default)s)")
-    p.add_argument("--sit-prob", type=float, default=0.3, help="probability that a stop ends sitting down (default %(default)s)")
-    _pair(p, "--sit-seconds", (2.0, 8.0), "time seated, s (default %(default)s)")
-    p.add_argument("--sit-transition", type=float, default=1.2, help="time to sit down or get up, s (default %(default)s)")
-    p.add_argument("--turn-rate", type=float, default=0.15, help="deliberate turns per second of walking (default %(default)s)")
-    p.add_argument("--max-turn-deg-s", type=float, default=90.0, help="fastest heading change, deg/s (default %(default)s)")
-    _pair(p, "--track-seconds", (6.0, 20.0), "simulated time per pedestrian before leaving, s (default %(default)s)")
-    _pair(p, "--height", (1.5, 1.95), "pedestrian standing height range, m (default %(default)s)")
-    _pair(p, "--camera-height", (1.6, 1.9), "camera height above the ground, m (default %(default)s)")
-    p.add_argument("--hfov-deg", type=float, default=80.0, help="horizontal field of view (default %(default)s)")
-    p.add_argument("--near", type=float, default=2.0, help="nearest visible depth, m (default %(default)s)")
-    p.add_argument("--far", type=float, default=30.0, help="farthest visible depth, m (default %(default)s)")
-    p.add_argument("--moving-threshold", type=float, default=0.2, help="speed above which a frame is 'moving', m/s (default %(default)s)")
-    p.add_argument("--start-standing", type=float, default=0.15, help="share of tracks starting at rest (default %(default)s)")
-    p.add_argument("--start-sitting", type=float, default=0.08, help="share of tracks starting seated (default %(default)s)")
+                   help="length of a scene's video, in which track start frames are drawn")
+    p.add_argument("--fps", type=float, default=30.0, help="frame rate")
+    pair("--walk-speed", (1.0, 1.6), "preferred walking speed range, m/s")
+    p.add_argument("--stop-rate", type=float, default=0.06, help="stops per second of walking")
+    p.add_argument("--sit-prob", type=float, default=0.3, help="probability that a stop ends sitting down")
+    p.add_argument("--far", type=float, default=30.0, help="farthest visible depth, m")
     a = p.parse_args(argv)
     if a.observe < 2 or a.predict < 1 or a.stride < 1:
         p.error("need --observe >= 2, --predict >= 1, --stride >= 1")
@@ -325,33 +307,26 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     infinite = [k for k, v in values.items() if not all(math.isfinite(x) for x in v)]
     if infinite:
         p.error("out of range: " + ", ".join("--" + k.replace("_", "-") for k in infinite) + " (not finite)")
-    if a.far <= a.near + 4.0:
-        p.error("--far must exceed --near by more than 4 m (spawn margin)")
-    positive = ("fps", "peds_per_scene", "sequence_seconds", "accel", "sit_transition", "max_turn_deg_s", "near")
-    bad = [n for n in positive if not getattr(a, n) > 0]
-    bad += [f"scenes {s}" for s, n in zip(SPLITS, a.scenes) if n < 1]
-    bad += [n for n in ("stop_rate", "turn_rate", "moving_threshold") if not getattr(a, n) >= 0]
-    bad += [n for n in ("sit_prob", "start_standing", "start_sitting") if not 0 <= getattr(a, n) <= 1]
-    bad += [n for n in ("walk_speed", "stand_seconds", "sit_seconds", "track_seconds", "height", "camera_height")
-            if not 0 < getattr(a, n)[0] <= getattr(a, n)[1]]
-    if a.start_standing + a.start_sitting > 1:
-        bad.append("start_standing + start_sitting")
-    if not 0 < a.hfov_deg < 180:
-        bad.append("hfov_deg")
+    if a.far <= MODEL["near"] + 4.0:
+        p.error(f"--far must exceed the nearest depth, {MODEL['near']:g} m, by more than 4 m (spawn margin)")
+    checks = {"fps": a.fps > 0, "peds_per_scene": a.peds_per_scene > 0,
+              "sequence_seconds": a.sequence_seconds > 0,
+              **{f"scenes {s}": n >= 1 for s, n in zip(SPLITS, a.scenes)}, "stop_rate": a.stop_rate >= 0,
+              "sit_prob": 0 <= a.sit_prob <= 1, "walk_speed": 0 < a.walk_speed[0] <= a.walk_speed[1]}
+    bad = [n for n, ok in checks.items() if not ok]
     if bad:
         p.error("out of range: " + ", ".join("--" + b.replace("_", "-") for b in bad)
                 + " (rates >= 0, shares in [0, 1], ranges 0 < MIN <= MAX, at least one scene per split)")
-    return a
+    return argparse.Namespace(**MODEL, **vars(a))
 
 
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
-    cfg = a  # the options are the simulation's configuration
     os.makedirs(a.out_dir, exist_ok=True)
     seq_frames = int(round(a.sequence_seconds * a.fps))
     t0 = time.time()
     for i, split in enumerate(SPLITS):
-        tracks = make_split(a.seed, i, a.scenes[i], a.peds_per_scene, seq_frames, cfg)
+        tracks = make_split(a.seed, i, a.scenes[i], a.peds_per_scene, seq_frames, a)
         samples = windows(tracks, a.observe, a.predict, a.stride)
         path = os.path.join(a.out_dir, f"synth_jta_{split}_{a.observe}_{a.predict}_{a.stride}.csv")
         write_samples(path, samples)
