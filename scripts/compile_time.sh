@@ -39,28 +39,22 @@ trap 'rm -rf "$tmp"' EXIT
 printf '#include <Eigen/Core>\nint main() {}\n' >"$tmp/eigen.cpp"
 includes="-Iinclude $(pkg-config --cflags eigen3)"
 
-# measure NAME FILE EXTRA...: "median_seconds max_kb" over $runs compilations.
+# measure FILE EXTRA...: "median_seconds max_kb" over $runs compilations.
 measure() {
-  local name=$1 file=$2
-  shift 2
-  local i times=() kbs=()
+  local file=$1 i
+  shift
   for ((i = 0; i < runs; i++)); do
     # shellcheck disable=SC2086
     /usr/bin/time -f "%e %M" -o "$tmp/time" $cxx $flags $includes "$@" -c "$file" -o "$tmp/out.o"
-    read -r s kb <"$tmp/time"
-    times+=("$s")
-    kbs+=("$kb")
-  done
-  local median max
-  median=$(printf '%s\n' "${times[@]}" | sort -g | awk '{ a[NR] = $1 } END { print (NR % 2) ? a[(NR + 1) / 2] : (a[NR / 2] + a[NR / 2 + 1]) / 2 }')
-  max=$(printf '%s\n' "${kbs[@]}" | sort -g | tail -1)
-  echo "$median $max"
+    cat "$tmp/time"
+  done | sort -g | awk '{ s[NR] = $1; if ($2 > kb) kb = $2 }
+    END { print (NR % 2 ? s[(NR + 1) / 2] : (s[NR / 2] + s[NR / 2 + 1]) / 2), kb }'
 }
 
 echo "compiling each translation unit $runs times with $cxx $flags ..."
-read -r eigen_s eigen_kb < <(measure eigen "$tmp/eigen.cpp")
-read -r header_s header_kb < <(measure header-only tests/consumer/main.cpp)
-read -r compiled_s compiled_kb < <(measure compiled tests/consumer/main.cpp -DBBOXPRED_COMPILED -DEIGEN_MAX_ALIGN_BYTES=64)
+read -r eigen_s eigen_kb < <(measure "$tmp/eigen.cpp")
+read -r header_s header_kb < <(measure tests/consumer/main.cpp)
+read -r compiled_s compiled_kb < <(measure tests/consumer/main.cpp -DBBOXPRED_COMPILED -DEIGEN_MAX_ALIGN_BYTES=64)
 
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; }
 compiled_ratio=$(ratio "$compiled_s" "$eigen_s")

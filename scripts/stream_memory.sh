@@ -2,12 +2,12 @@
 # Peak memory and time of `bboxpred predict` over a large synthetic tracks CSV: the
 # streaming check of docs/errors.md. Fails when the peak resident set exceeds the bound.
 # usage: scripts/stream_memory.sh BBOXPRED [--weights W] [--tracks N] [--threads K]
-#                                 [--max-rss-mb M] [--compare OTHER_BBOXPRED] [--double]
+#                                 [--max-rss-mb M] [--compare OTHER_BBOXPRED]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin=$(realpath "$1")
 shift
-weights=tests/fixtures/h96_o4p4_attr_last.safetensors tracks=200000 threads=1 max=128 other="" extra=()
+weights=tests/fixtures/h96_o4p4_attr_last.safetensors tracks=200000 threads=1 max=128 other=""
 while [ $# -gt 0 ]; do
   case $1 in
     --weights) weights=$2; shift 2 ;;
@@ -15,7 +15,6 @@ while [ $# -gt 0 ]; do
     --threads) threads=$2; shift 2 ;;
     --max-rss-mb) max=$2; shift 2 ;;
     --compare) other=$(realpath "$2"); shift 2 ;;
-    --double) extra+=(--double); shift ;;
     *) echo "stream_memory.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -31,7 +30,7 @@ print(json.loads(f.read(n)).get('__metadata__', {}).get('observe', 4))" "$weight
 mb=$(( $(stat -c %s "$tmp/tracks.csv") / 1048576 ))
 run() {  # run <binary> -> "peak_kB seconds"
   /usr/bin/time -f '%M %e' -o "$tmp/time" "$1" predict --weights "$weights" --input "$tmp/tracks.csv" \
-    --output "$tmp/out.csv" --threads "$threads" "${extra[@]}" 2>/dev/null
+    --output "$tmp/out.csv" --threads "$threads" 2>/dev/null
   cat "$tmp/time"
 }
 read -r rss secs < <(run "$bin")

@@ -1,17 +1,16 @@
 #!/usr/bin/python3
-"""Exports the benchmark's PV-LSTM weights to ONNX, for the ONNX Runtime anchor of
-scripts/bench.sh (tools/bench_onnxruntime.mjs times the files; docs/benchmarks.md).
+"""Exports the benchmark's H = 512 PV-LSTM weights to ONNX, for the ONNX Runtime anchor
+of scripts/bench.sh (tools/bench_onnxruntime.mjs times the files).
 
-    /usr/bin/python3 tools/bench_onnx.py --data DIR [--hidden 512] [--no-int8]
+    /usr/bin/python3 tools/bench_onnx.py --data DIR [--no-int8]
 
-For each benchmark shape (bench_torch.SHAPES) of each hidden size, DIR/onnx_h<H>_<shape>.onnx
-is the computation bench_torch.py times, traced by torch.onnx.export (opset 14; decoder
-loops unrolled, encoders as ONNX LSTM nodes): `observed` [N, T_obs, D] (N dynamic) to
-`boxes` and `attributes` or (2D, H = 512 only) `crossing`. Beside each (unless
---no-int8), _i8.onnx: weight_hh int8 per gate row, h quantized at each step by
-DynamicQuantizeLinear into MatMulInteger, the encoders unrolled (ONNX has no int8
-LSTM); a symbolic function emits these nodes, as Debian's torch image lacks the onnx and
-onnxruntime Python packages that onnxruntime.quantization needs.
+For each benchmark shape (bench_torch.SHAPES), DIR/onnx_h512_<shape>.onnx is the
+computation bench_torch.py times, traced by torch.onnx.export (opset 14; decoder loops
+unrolled, encoders as ONNX LSTM nodes): `observed` [N, T_obs, D] (N dynamic) to `boxes`
+and `attributes` or `crossing`. Beside each (unless --no-int8), _i8.onnx: weight_hh int8
+per gate row, h quantized at each step by DynamicQuantizeLinear into MatMulInteger, the
+encoders unrolled (ONNX has no int8 LSTM); a symbolic function emits these nodes, as
+Debian's torch image lacks the onnx packages that onnxruntime.quantization needs.
 """
 from __future__ import annotations
 
@@ -26,10 +25,7 @@ import bench_torch  # noqa: E402
 import safetensors_io  # noqa: E402
 
 OPSET = 14
-
-
-def onnx_path(data: str, hidden: int, shape: bench_torch.Shape, int8: bool = False) -> str:
-    return os.path.join(data, f"onnx_h{hidden}_{shape.name}{'_i8' if int8 else ''}.onnx")
+HIDDEN = bench_torch.HIDDEN_2D  # make-data writes the 2D weights at this hidden size only
 
 
 def int8_modules() -> tuple[type, type]:
@@ -88,12 +84,12 @@ def int8_modules() -> tuple[type, type]:
     return LSTM, LSTMCell
 
 
-def export(data: str, hidden: int, shape: bench_torch.Shape, int8: bool = False) -> str:
+def export(data: str, shape: bench_torch.Shape, int8: bool = False) -> str:
     import torch
 
     import pvlstm_torch
 
-    tensors, meta = safetensors_io.load_file(bench_torch.weights_path(data, hidden, shape))
+    tensors, meta = safetensors_io.load_file(bench_torch.weights_path(data, HIDDEN, shape))
     model = pvlstm_torch.model_from_tensors(tensors, torch.float32, attribute=not shape.crossing,
                                             crossing=shape.crossing)
     if int8:
@@ -116,7 +112,7 @@ def export(data: str, hidden: int, shape: bench_torch.Shape, int8: bool = False)
             return boxes if probs is None else (boxes, probs)
 
     outputs = ["boxes"] + (["attributes"] if shape.attribute else ["crossing"] if shape.crossing else [])
-    path = onnx_path(data, hidden, shape, int8)
+    path = os.path.join(data, f"onnx_h{HIDDEN}_{shape.name}{'_i8' if int8 else ''}.onnx")
     example = torch.zeros(2, shape.observe, shape.box_dim)
     with warnings.catch_warnings():
         # The tracer's notes on the shape checks (constant for a given T_obs) and on
@@ -130,19 +126,15 @@ def export(data: str, hidden: int, shape: bench_torch.Shape, int8: bool = False)
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", required=True, help="bench_torch.py make-data directory")
-    p.add_argument("--hidden", type=int, nargs="+", default=[512], help="hidden sizes (default 512)")
     p.add_argument("--no-int8", action="store_true", help="skip the int8 (_i8.onnx) models")
     args = p.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
-    for h in args.hidden:
-        for shape in bench_torch.SHAPES:
-            if shape.crossing and h != bench_torch.HIDDEN_2D:
-                continue  # make-data writes the 2D weights at HIDDEN_2D only
-            print(f"wrote {export(args.data, h, shape)}")
-            if not args.no_int8:
-                print(f"wrote {export(args.data, h, shape, int8=True)}")
+    for shape in bench_torch.SHAPES:
+        print(f"wrote {export(args.data, shape)}")
+        if not args.no_int8:
+            print(f"wrote {export(args.data, shape, int8=True)}")
     return 0
 
 

@@ -4,31 +4,23 @@
 //
 //   node tools/bench_onnxruntime.mjs --data DIR --ort DIR [--quick] [-o out.json]
 //
-// --ort: the directory holding node_modules/onnxruntime-node (npm install --prefix DIR
-// --ignore-scripts onnxruntime-node@VERSION). Before timing a case, its boxes must
-// match PyTorch float64 (reference.safetensors) within 1e-4 m per predicted step, and
-// the weights file's self-test (observe 4, predict 4) within 1e-4 m, the bounds
-// bench_torch.py holds PyTorch to; the 2D shape (o16p16_cross, pvlstm2d_h512) within
-// bench_torch.py's pixel bounds (1e-2 px per step, its self-test 1e-2 px) and its
-// crossing probabilities within 1e-4. The int8 models (onnx_h512_<shape>_i8.onnx, rows
-// pvlstm/i8/...), when exported, are checked against float64 with bench_torch.py's
-// INT8_* sanity bounds instead (0.1 m, 0.5 px, crossing 0.05 over the horizon).
+// --ort: the directory holding node_modules/onnxruntime-node. Before timing, each case's
+// boxes (and crossing probabilities) must match PyTorch float64 (reference.safetensors)
+// and the weights file's self-test within bench_torch.py's bounds, the float ones for
+// the float models and its INT8_* sanity bounds for the int8 ones (_i8.onnx, pvlstm/i8/...).
 import fs from 'node:fs';
 import path from 'node:path';
 import { createRequire } from 'node:module';
 
 const args = process.argv.slice(2);
-const opt = (name, fallback) => {
-  const i = args.indexOf(name);
-  return i >= 0 ? args[i + 1] : fallback;
+const opt = (name) => (args.includes(name) ? args[args.indexOf(name) + 1] : undefined);
+const [data, ortDir, output, quick] = [opt('--data'), opt('--ort'), opt('-o'), args.includes('--quick')];
+const fail = (message) => {
+  console.error(message);
+  process.exit(message.startsWith('usage') ? 2 : 1);
 };
-const data = opt('--data');
-const ortDir = opt('--ort');
-const output = opt('-o');
-const quick = args.includes('--quick');
 if (!data || !ortDir) {
-  console.error('usage: node tools/bench_onnxruntime.mjs --data DIR --ort DIR [--quick] [-o out.json]');
-  process.exit(2);
+  fail('usage: node tools/bench_onnxruntime.mjs --data DIR --ort DIR [--quick] [-o out.json]');
 }
 const require = createRequire(path.join(path.resolve(ortDir), 'package.json'));
 const ort = require('onnxruntime-node');
@@ -39,11 +31,10 @@ function readSafetensors(file) {
   const b = fs.readFileSync(file);
   const n = Number(b.readBigUInt64LE(0));
   const header = JSON.parse(b.subarray(8, 8 + n).toString('utf8'));
-  const body = b.subarray(8 + n);
   const get = (name) => {
     const e = header[name];
     if (!e) throw new Error(`${file}: no tensor '${name}'`);
-    const raw = body.subarray(e.data_offsets[0], e.data_offsets[1]);
+    const raw = b.subarray(8 + n + e.data_offsets[0], 8 + n + e.data_offsets[1]);
     const copy = raw.buffer.slice(raw.byteOffset, raw.byteOffset + raw.length);
     if (e.dtype === 'F32') return new Float32Array(copy);
     if (e.dtype === 'F64') return new Float64Array(copy);
@@ -52,34 +43,26 @@ function readSafetensors(file) {
   return { metadata: header.__metadata__ || {}, get };
 }
 
-// bench_torch.py's SHAPES. dim: the box dimension; 2D boxes are in pixels.
+// bench_torch.py's SHAPES (dim: the box dimension; 2D boxes are in pixels) and bounds:
+// float32 per predicted step and on the self-test, then the int8 ones over the horizon.
 const SHAPES = [
   { name: 'o4p4_attr', observe: 4, horizon: 4, attribute: true, crossing: false, dim: 6 },
   { name: 'o15p60', observe: 15, horizon: 60, attribute: false, crossing: false, dim: 6 },
   { name: 'o16p16_cross', observe: 16, horizon: 16, attribute: false, crossing: true, dim: 4 },
 ];
-const BATCHES = { o4p4_attr: [1, 8, 32, 64, 256], o15p60: [1, 8, 32, 64, 256], o16p16_cross: [1, 8, 32, 64, 256] };
+const BATCHES = [1, 8, 32, 64, 256];
 const HIDDEN = 512;
-const SELFTEST_TOLERANCE = 1e-4;
-const REFERENCE_TOLERANCE_PER_STEP = 1e-4;
-const SELFTEST_TOLERANCE_2D = 1e-2;
-const REFERENCE_TOLERANCE_PER_STEP_2D = 1e-2;
-const CROSSING_TOLERANCE = 1e-4;
-// bench_torch.py's INT8_BOX_TOLERANCE, INT8_BOX_TOLERANCE_2D, INT8_CROSSING_TOLERANCE.
-const INT8_BOX_TOLERANCE = 0.1;
-const INT8_BOX_TOLERANCE_2D = 0.5;
-const INT8_CROSSING_TOLERANCE = 0.05;
+const [SELFTEST_TOLERANCE, REFERENCE_TOLERANCE_PER_STEP] = [1e-4, 1e-4];
+const [SELFTEST_TOLERANCE_2D, REFERENCE_TOLERANCE_PER_STEP_2D, CROSSING_TOLERANCE] = [1e-2, 1e-2, 1e-4];
+const [INT8_BOX_TOLERANCE, INT8_BOX_TOLERANCE_2D, INT8_CROSSING_TOLERANCE] = [0.1, 0.5, 0.05];
 // The float model, then its int8 copy (tools/bench_onnx.py's _i8 files).
 const VARIANTS = [{ dtype: 'f32', suffix: '' }, { dtype: 'i8', suffix: '_i8' }];
 
 const inputs = readSafetensors(path.join(data, 'inputs.safetensors'));
 const reference = readSafetensors(path.join(data, 'reference.safetensors'));
-const weights = readSafetensors(path.join(data, `pvlstm_h${HIDDEN}.safetensors`));
-// Read only when the 2D shape is timed, so that a data directory without it still runs the 3D shapes.
-let weights2d = null;
 const options = { intraOpNumThreads: 1, interOpNumThreads: 1, executionMode: 'sequential', graphOptimizationLevel: 'all' };
 
-const maxAbs = (a, b, n) => {
+const maxAbs = (a, b, n = a.length) => {
   let e = 0;
   for (let i = 0; i < n; ++i) e = Math.max(e, Math.abs(a[i] - b[i]));
   return e;
@@ -89,8 +72,9 @@ const median = (xs) => {
   return s.length % 2 ? s[(s.length - 1) / 2] : (s[s.length / 2 - 1] + s[s.length / 2]) / 2;
 };
 const now = () => Number(process.hrtime.bigint()) / 1e9;
+const feed = (values, dims) => ({ observed: new ort.Tensor('float32', Float32Array.from(values), dims) });
 
-// bench_torch.py's time_call: a warm-up, then samples of enough calls for sample_s each.
+// bench_torch.py's time_call: a warm-up, then samples of enough calls for sampleS each.
 async function timeCall(fn, warmupS, sampleS, samples, budgetS) {
   let t0 = now();
   await fn();
@@ -120,28 +104,24 @@ for (const s of SHAPES) for (const v of VARIANTS) {
     continue;
   }
   const session = await ort.InferenceSession.create(file, options);
-  // The self-tests' bounds are float32's: the int8 copy is held to float64 below only.
-  if (!int8 && s.crossing) {
-    weights2d = readSafetensors(path.join(data, `pvlstm2d_h${HIDDEN}.safetensors`));
-    const test = JSON.parse(weights2d.metadata.selftest);
-    const obs = Float32Array.from(test.observed.flat(2));
-    const out = await session.run({ observed: new ort.Tensor('float32', obs, [test.observed.length, s.observe, 4]) });
-    selftestError2d = maxAbs(out.boxes.data, test.predicted.flat(2), out.boxes.data.length);
-    const crossingError = maxAbs(out.crossing.data, test.crossing.flat(2), out.crossing.data.length);
-    if (!(selftestError2d < SELFTEST_TOLERANCE_2D) || !(crossingError < CROSSING_TOLERANCE)) {
-      console.error(`${file}: boxes differ from the weights file's self-test by ${selftestError2d} px (bound ` +
-                    `${SELFTEST_TOLERANCE_2D}), crossing probabilities by ${crossingError} (bound ${CROSSING_TOLERANCE})`);
-      process.exit(1);
+  // The weights file's self-test (observe 4 / predict 4 in 3D), with float32's bounds:
+  // the int8 copy is held to float64 below only. The 2D file is read only when its shape
+  // is timed, so that a data directory without it still runs the 3D shapes.
+  const weights = `pvlstm${s.crossing ? '2d' : ''}_h${HIDDEN}.safetensors`;
+  const selftest = int8 || s.name === 'o15p60' ? null
+    : readSafetensors(path.join(data, weights)).metadata.selftest;
+  if (selftest) {
+    const test = JSON.parse(selftest);
+    const out = await session.run(feed(test.observed.flat(2), [test.observed.length, s.observe, s.dim]));
+    const error = maxAbs(out.boxes.data, test.predicted.flat(2));
+    const crossingError = s.crossing ? maxAbs(out.crossing.data, test.crossing.flat(2)) : 0;
+    const bound = s.crossing ? SELFTEST_TOLERANCE_2D : SELFTEST_TOLERANCE;
+    if (!(error < bound) || !(crossingError < CROSSING_TOLERANCE)) {
+      fail(`${file}: boxes differ from the weights file's self-test by ${error} (bound ${bound}), crossing ` +
+           `probabilities by ${crossingError} (bound ${CROSSING_TOLERANCE})`);
     }
-  } else if (!int8 && s.observe === 4 && s.horizon === 4 && weights.metadata.selftest) {
-    const test = JSON.parse(weights.metadata.selftest);
-    const obs = Float32Array.from(test.observed.flat(2));
-    const out = await session.run({ observed: new ort.Tensor('float32', obs, [test.observed.length, 4, 6]) });
-    selftestError = maxAbs(out.boxes.data, test.predicted.flat(2), out.boxes.data.length);
-    if (!(selftestError < SELFTEST_TOLERANCE)) {
-      console.error(`${file}: boxes differ from the weights file's self-test by ${selftestError} (> ${SELFTEST_TOLERANCE})`);
-      process.exit(1);
-    }
+    if (s.crossing) selftestError2d = error;
+    else selftestError = error;
   }
   const all = inputs.get(`observed${s.crossing ? '2d' : ''}_o${s.observe}`);
   const want = reference.get(`boxes_h${HIDDEN}_${s.name}`);
@@ -149,19 +129,19 @@ for (const s of SHAPES) for (const v of VARIANTS) {
   const perStep = s.crossing ? REFERENCE_TOLERANCE_PER_STEP_2D : REFERENCE_TOLERANCE_PER_STEP;
   const boxBound = int8 ? (s.crossing ? INT8_BOX_TOLERANCE_2D : INT8_BOX_TOLERANCE) : perStep * s.horizon;
   const crossingBound = int8 ? INT8_CROSSING_TOLERANCE : CROSSING_TOLERANCE;
-  for (const batch of BATCHES[s.name]) {
-    const feeds = { observed: new ort.Tensor('float32', Float32Array.from(all.subarray(0, batch * s.observe * s.dim)), [batch, s.observe, s.dim]) };
+  for (const batch of BATCHES) {
+    const feeds = feed(all.subarray(0, batch * s.observe * s.dim), [batch, s.observe, s.dim]);
     const out = await session.run(feeds);
     const error = maxAbs(out.boxes.data, want, batch * s.horizon * s.dim);
     const name = `pvlstm/${v.dtype}/H${HIDDEN}/${s.name}/batch:${batch}`;
     if (!(error < boxBound)) {
-      console.error(`${name}: boxes differ from PyTorch float64's by ${error} (> ${boxBound} over ${s.horizon} steps); not timing it`);
-      process.exit(1);
+      fail(`${name}: boxes differ from PyTorch float64's by ${error} (> ${boxBound} over ${s.horizon} ` +
+           'steps); not timing it');
     }
     const crossingError = s.crossing ? maxAbs(out.crossing.data, wantCrossing, batch * s.horizon * 2) : null;
     if (s.crossing && !(crossingError < crossingBound)) {
-      console.error(`${name}: crossing probabilities differ from PyTorch float64's by ${crossingError} (> ${crossingBound}); not timing it`);
-      process.exit(1);
+      fail(`${name}: crossing probabilities differ from PyTorch float64's by ${crossingError} ` +
+           `(> ${crossingBound}); not timing it`);
     }
     const t = await timeCall(() => session.run(feeds), warmupS, sampleS, samples, budgetS);
     const steps = (s.observe - 1) + s.observe + s.horizon * (s.attribute || s.crossing ? 2 : 1);

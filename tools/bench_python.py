@@ -5,11 +5,8 @@ docs/benchmarks.md (between its markers): bboxpred.metrics on 10^6 box pairs aga
 tools/metrics_ref.py (pooled and batch_mean=100), multimodal_metrics against
 tools/multimodal_ref.py, and PVLSTM.predict (float32, H = 512, o4p4 with attributes,
 bench_torch.py's weights) at batches 1 and 64 against `bboxpred bench` (each --cli) and
-tools/bench_torch.py run, median of ~0.2 s samples of repeated calls.
-
-Run by scripts/bench_python.sh, which builds what it needs. Example:
-  /usr/bin/python3 tools/bench_python.py --data build-bench/bench-data --cli build-pybench/cli/bboxpred \\
-      --md docs/benchmarks.md
+tools/bench_torch.py run, median of ~0.2 s samples of repeated calls. Run by
+scripts/bench_python.sh, which builds what it needs.
 """
 from __future__ import annotations
 
@@ -32,12 +29,14 @@ sys.path.insert(0, HERE)
 import metrics_ref  # noqa: E402
 import multimodal_ref  # noqa: E402
 import report_md  # noqa: E402
+from report_md import table  # noqa: E402
 
 import bboxpred  # noqa: E402
 
 BEGIN, END = "<!-- bench_python.py: begin -->", "<!-- bench_python.py: end -->"
 OPENBLAS = "/usr/lib/x86_64-linux-gnu/openblas-pthread"
 TORCH_FILTER = "^pvlstm/f32/H512/o4p4_attr/batch:(1|64)$"
+ROUNDS = 3  # alternations of Python and --cli (medians)
 
 
 def loadavg() -> str:
@@ -61,22 +60,27 @@ def median_time(f: Callable[[], Any], seconds: float, sample: float = 0.2) -> fl
     return statistics.median(samples)
 
 
+def compare(what: str, ours: Callable[[], Any], ref: Callable[[], Any], keys: tuple[str, ...], bound: float,
+            seconds: float) -> dict[str, Any]:
+    """Both timed, once their `keys` agree within `bound` relative."""
+    a, b = ours(), ref()
+    worst = max(abs(a[k] - b[k]) / abs(b[k]) for k in keys)
+    if not worst <= bound:
+        raise SystemExit(f"{what}: bboxpred and the reference differ by {worst:.3g} relative")
+    return {"bboxpred_s": median_time(ours, seconds), "numpy_s": median_time(ref, seconds),
+            "max_rel_difference": worst}
+
+
 def bench_metrics(pairs: int, horizon: int, seconds: float) -> dict[str, Any]:
     data = metrics_ref.random_data(np.random.default_rng(0), pairs // horizon, horizon, 4)
     pred, true = data["predicted_bounding_box"], data["future_bounding_box"]
-    out: dict[str, Any] = {"pairs": pred.shape[0] * horizon, "tracks": pred.shape[0], "horizon": horizon}
-    for name, ours, ref in [
-        ("pooled", lambda: bboxpred.metrics(pred, true), lambda: metrics_ref.metrics(pred, true)),
-        ("batch_mean=100", lambda: bboxpred.metrics(pred, true, batch_mean=100),
-         lambda: metrics_ref.batch_mean(pred, true, 100)),
-    ]:
-        a, b = ours(), ref()
-        worst = max(abs(a[k] - b[k]) / abs(b[k]) for k in ("ade", "fde", "aiou", "fiou"))
-        if not worst <= 1e-12:
-            raise SystemExit(f"metrics {name}: bboxpred and the reference differ by {worst:.3g} relative")
-        out[name] = {"bboxpred_s": median_time(ours, seconds), "numpy_s": median_time(ref, seconds),
-                     "max_rel_difference": worst}
-    return out
+    keys = ("ade", "fde", "aiou", "fiou")
+    return {"pairs": pred.shape[0] * horizon, "tracks": pred.shape[0], "horizon": horizon,
+            "pooled": compare("metrics pooled", lambda: bboxpred.metrics(pred, true),
+                              lambda: metrics_ref.metrics(pred, true), keys, 1e-12, seconds),
+            "batch_mean=100": compare("metrics batch_mean=100",
+                                      lambda: bboxpred.metrics(pred, true, batch_mean=100),
+                                      lambda: metrics_ref.batch_mean(pred, true, 100), keys, 1e-12, seconds)}
 
 
 def bench_multimodal(seconds: float, tracks: int = 20000, modes: int = 6, horizon: int = 12) -> dict[str, Any]:
@@ -85,14 +89,10 @@ def bench_multimodal(seconds: float, tracks: int = 20000, modes: int = 6, horizo
     true = rng.normal(0, 3, (tracks, horizon, 6))
     pred = true[:, None] + rng.normal(0, 1, (tracks, modes, horizon, 6))
     probs = rng.dirichlet(np.ones(modes), tracks)
-    ours = lambda: bboxpred.multimodal_metrics(pred, true, probs)  # noqa: E731
-    ref = lambda: multimodal_ref.multimodal_metrics(pred, true, probs)  # noqa: E731
-    a, b = ours(), ref()
-    worst = max(abs(a[k] - b[k]) / abs(b[k]) for k in ("min_ade", "min_fde", "ade_of_min_fde", "brier_min_fde"))
-    if not worst <= 1e-9:
-        raise SystemExit(f"multimodal: bboxpred and the reference differ by {worst:.3g} relative")
-    return {"tracks": tracks, "modes": modes, "horizon": horizon, "bboxpred_s": median_time(ours, seconds),
-            "numpy_s": median_time(ref, seconds), "max_rel_difference": worst}
+    return {"tracks": tracks, "modes": modes, "horizon": horizon,
+            **compare("multimodal", lambda: bboxpred.multimodal_metrics(pred, true, probs),
+                      lambda: multimodal_ref.multimodal_metrics(pred, true, probs),
+                      ("min_ade", "min_fde", "ade_of_min_fde", "brier_min_fde"), 1e-9, seconds)}
 
 
 def bench_inputs(batch: int, observe: int) -> np.ndarray:
@@ -154,10 +154,8 @@ def median_of(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def by_batch(d: dict[str, Any] | None, b: int) -> float | None:
-    if not d:
-        return None
-    return next((r["us_per_pedestrian"] for r in d["results"] if r["batch"] == b), None)
+def by_batch(d: dict[str, Any] | None, b: int, key: str = "us_per_pedestrian") -> float | None:
+    return next((r[key] for r in d["results"] if r["batch"] == b), None) if d else None
 
 
 def fmt(x: float | None, spec: str = ".1f") -> str:
@@ -166,7 +164,8 @@ def fmt(x: float | None, spec: str = ".1f") -> str:
 
 def markdown(r: dict[str, Any]) -> str:
     busy = float(r["load_before"].split()[0]) > 0.5 or float(r["load_after"].split()[0]) > 0.5
-    m, p = r["metrics"], r["predict"]
+    m, p, mm = r["metrics"], r["predict"], r.get("multimodal")
+    ms = lambda s: f"{1e3 * s:.1f} ms"  # noqa: E731
     lines = [BEGIN, "", "## From Python", "",
              "Generated by `scripts/bench_python.sh` through `tools/bench_python.py`: do not edit by hand, "
              "rerun the script. The Python module is built without `-march` (as `pip install .` builds it); "
@@ -183,42 +182,45 @@ def markdown(r: dict[str, Any]) -> str:
               "AIOU, FIOU. `bboxpred.metrics` also computes the per-step curves, size errors and degenerate "
               "counts; the reference the four means only. Both agree to "
               f"{max(m['pooled']['max_rel_difference'], m['batch_mean=100']['max_rel_difference']):.1e} relative.",
-              "", "| aggregation | bboxpred.metrics | tools/metrics_ref.py (NumPy) | NumPy / bboxpred |",
-              "|---|---|---|---|"]
-    for k in ("pooled", "batch_mean=100"):
-        lines.append(f"| {k} | {1e3 * m[k]['bboxpred_s']:.1f} ms | {1e3 * m[k]['numpy_s']:.1f} ms | "
-                     f"{m[k]['numpy_s'] / m[k]['bboxpred_s']:.2f}× |")
-    mm = r.get("multimodal")
+              ""]
+    lines += table(["aggregation", "bboxpred.metrics", "tools/metrics_ref.py (NumPy)", "NumPy / bboxpred"],
+                   [[k, ms(m[k]["bboxpred_s"]), ms(m[k]["numpy_s"]),
+                     f"{m[k]['numpy_s'] / m[k]['bboxpred_s']:.2f}×"] for k in ("pooled", "batch_mean=100")])
     if mm:
         ratio = mm["numpy_s"] / mm["bboxpred_s"]
         lines += ["", "### Multimodal metrics", "",
                   f"{mm['tracks']:,} tracks × {mm['modes']} modes × {mm['horizon']} steps with probabilities "
                   "(float64): `bboxpred.multimodal_metrics` against its NumPy port `tools/multimodal_ref.py`, "
-                  f"agreeing to {mm['max_rel_difference']:.1e} relative.", "",
-                  "| bboxpred.multimodal_metrics | tools/multimodal_ref.py (NumPy) | NumPy / bboxpred |", "|---|---|---|",
-                  f"| {1e3 * mm['bboxpred_s']:.1f} ms | {1e3 * mm['numpy_s']:.1f} ms | {ratio:.2f}× |", "",
-                  f"Target: at least 3× the NumPy reference: {ratio:.2f}×, **{'met' if ratio >= 3 else 'not met'}**."]
+                  f"agreeing to {mm['max_rel_difference']:.1e} relative.", ""]
+        lines += table(["bboxpred.multimodal_metrics", "tools/multimodal_ref.py (NumPy)", "NumPy / bboxpred"],
+                       [[ms(mm["bboxpred_s"]), ms(mm["numpy_s"]), f"{ratio:.2f}×"]])
+        lines += ["", f"Target: at least 3× the NumPy reference: {ratio:.2f}×, **{status(ratio >= 3)}**."]
     lines += ["", "### PVLSTM.predict", "",
               f"float32, H = {p['hidden_size']}, observe {p['observe']}, predict {p['horizon']}, attribute head, "
               f"one thread, kernel `{p['kernel']}`; µs per pedestrian. Python: `predict(obs, workspace=ws)` with "
               "a workspace of the batch's capacity (as `bboxpred bench`), and without one (the model's pool, "
               "capacity 64); each call converts nothing (C-ordered float32 input) and returns new arrays. "
-              f"Python and the generic program ran alternately, {p.get('rounds', 1)} rounds, medians.", "",
-              "| batch | PVLSTM.predict | without workspace | bboxpred bench (generic) | binding overhead "
-              "| bboxpred bench (native) | PyTorch | PyTorch / PVLSTM.predict |", "|---|---|---|---|---|---|---|---|"]
+              f"Python and the generic program ran alternately, {p.get('rounds', 1)} rounds, medians.", ""]
+    rows = []
     for b in r["batches"]:
-        py, pooled = by_batch(p, b), next(x["us_per_pedestrian_pooled_workspace"] for x in p["results"] if x["batch"] == b)
-        gen, nat, tor = by_batch(r.get("cli_generic"), b), by_batch(r.get("cli_native"), b), by_batch(r.get("torch"), b)
+        py, gen, tor = by_batch(p, b), by_batch(r.get("cli_generic"), b), by_batch(r.get("torch"), b)
         over = None if gen is None or py is None else 100 * (py / gen - 1)
-        lines.append(f"| {b} | {fmt(py)} | {fmt(pooled)} | {fmt(gen)} | {fmt(over, '+.1f')} % | {fmt(nat)} | "
-                     f"{fmt(tor)} | {'–' if tor is None else format(tor / py, '.2f') + '×'} |")
-    b64 = [x for x in r["batches"] if x == 64]
-    if b64 and r.get("cli_generic"):
+        rows.append([b, fmt(py), fmt(by_batch(p, b, "us_per_pedestrian_pooled_workspace")), fmt(gen),
+                     f"{fmt(over, '+.1f')} %", fmt(by_batch(r.get("cli_native"), b)), fmt(tor),
+                     "–" if tor is None else format(tor / py, ".2f") + "×"])
+    lines += table(["batch", "PVLSTM.predict", "without workspace", "bboxpred bench (generic)",
+                    "binding overhead", "bboxpred bench (native)", "PyTorch", "PyTorch / PVLSTM.predict"],
+                   rows)
+    if 64 in r["batches"] and r.get("cli_generic"):
         over = 100 * (by_batch(p, 64) / by_batch(r["cli_generic"], 64) - 1)
         lines += ["", f"Target: the binding adds at most 5 % to the C++ time at batch 64: "
-                      f"{over:+.1f} %, **{'met' if over <= 5 else 'not met'}**."]
+                      f"{over:+.1f} %, **{status(over <= 5)}**."]
     lines += ["", "Commands:", ""] + [f"- `{c}`" for c in r["commands"]] + ["", END]
     return "\n".join(lines) + "\n"
+
+
+def status(met: bool) -> str:
+    return "met" if met else "not met"
 
 
 def main(argv: list[str]) -> int:
@@ -226,10 +228,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--data", required=True, help="bench_torch.py make-data's directory (pvlstm_h512.safetensors)")
     ap.add_argument("--cli", help="bboxpred built with BBOXPRED_NATIVE=OFF (the generic build)")
     ap.add_argument("--cli-native", help="bboxpred built with -march=native")
-    ap.add_argument("--no-torch", action="store_true", help="skip PyTorch")
-    ap.add_argument("--pairs", type=int, default=1_000_000, help="box pairs of the metrics timing")
     ap.add_argument("--seconds", type=float, default=2.0, help="budget of each predict timing")
-    ap.add_argument("--rounds", type=int, default=3, help="alternations of Python and --cli (medians)")
     ap.add_argument("--md", help="splice the section into this Markdown file")
     ap.add_argument("--command", default="tools/bench_python.py", help="the command line to record")
     ap.add_argument("-o", "--output", help="write the JSON results here")
@@ -243,11 +242,11 @@ def main(argv: list[str]) -> int:
         "python": platform.python_version(), "numpy": np.__version__, "batches": batches,
         "load_before": loadavg(), "commands": [args.command],
     }
-    r["metrics"] = bench_metrics(args.pairs, 10, max(1.0, args.seconds / 2))
+    r["metrics"] = bench_metrics(1_000_000, 10, max(1.0, args.seconds / 2))
     r["multimodal"] = bench_multimodal(max(1.0, args.seconds / 2))
     # Python and the generic program alternate, so that a load change hits both alike.
     rounds: dict[str, list[dict[str, Any]]] = {"predict": [], "cli_generic": []}
-    for _ in range(args.rounds):
+    for _ in range(ROUNDS):
         rounds["predict"].append(bench_predict(weights, batches, args.seconds))
         if args.cli:
             rounds["cli_generic"].append(bench_cli(args.cli, weights, batches, args.seconds))
@@ -258,9 +257,8 @@ def main(argv: list[str]) -> int:
     if args.cli_native:
         r["cli_native"] = bench_cli(args.cli_native, weights, batches, args.seconds)
         r["commands"] += r["cli_native"]["commands"]
-    if not args.no_torch:
-        r["torch"] = bench_torch(args.data)
-        r["commands"].append(r["torch"]["command"])
+    r["torch"] = bench_torch(args.data)
+    r["commands"].append(r["torch"]["command"])
     r["load_after"] = loadavg()
     if args.output:
         with open(args.output, "w") as f:

@@ -1,16 +1,10 @@
 #!/usr/bin/python3
 """Merge bench/bench_pvlstm.cpp's Google Benchmark JSON (the full run, and the target
-rows on each build and kernel), tools/bench_torch.py's JSON (timings and BF16
-accuracy) and hyperfine's JSON (the whole `bboxpred predict` process) into
-docs/benchmarks.md and its latency plot, with a table of the performance targets
-judged on this run. Run by scripts/bench.sh, which passes the machine-load readings
-and the commands it ran.
-
-Example:
-  /usr/bin/python3 tools/bench_report.py --cpp cpp.json --torch torch1.json --torch torch2.json \\
-      --accuracy accuracy.json --process process.json --process-input process_tracks.csv \\
-      --kernel-run native automatic kernel_native.json --kernel-run generic avx2 kernel_avx2.json \\
-      --command "scripts/bench.sh" --md docs/benchmarks.md --plot docs/benchmarks_latency.png
+rows on each build and kernel), tools/bench_torch.py's and tools/bench_onnxruntime.mjs's
+JSON (timings and BF16 accuracy) and hyperfine's (the whole `bboxpred predict` process)
+into docs/benchmarks.md and its latency plot, with the performance targets judged on
+this run (bench_targets.py). Run by scripts/bench.sh, which passes the machine-load
+readings and the commands it ran.
 """
 
 from __future__ import annotations
@@ -25,7 +19,7 @@ import statistics
 import subprocess
 import sys
 from dataclasses import dataclass, replace
-from typing import Any, Callable
+from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import report_md  # noqa: E402
@@ -41,15 +35,20 @@ NAME = re.compile(r"^pvlstm/(?P<dtype>f32|f64|bf16|i8)/H(?P<hidden>\d+)(?P<dyn>d
                   r"(?:/ws(?P<ws>\d+))?/batch:(?P<batch>\d+)")
 SHAPES = {"o4p4_attr": "observe 4, predict 4, attribute head (the paper's nuScenes setting)",
           "o15p60": "observe 15, predict 60, no attribute head"}
-# The 2D task's shape: its rows have their own section (boxes in pixels, another
-# weights file), so the 3D tables, targets and plot see the 3D rows only.
+# The 2D task's rows have their own section (boxes in pixels, another weights file), so
+# the 3D tables, targets and plot see the 3D rows only.
 SHAPE_2D = JAAD.name
-
-
-def split_2d(rows: dict[Key, Any]) -> tuple[dict[Key, Any], dict[Key, Any]]:
-    """(3D rows, 2D rows) of a bboxpred, PyTorch or ONNX Runtime result set."""
-    return ({k: v for k, v in rows.items() if k.shape != SHAPE_2D},
-            {k: v for k, v in rows.items() if k.shape == SHAPE_2D})
+DTYPES = ("f32", "f64", "bf16", "i8")
+# The target rows (targets.toml [bench]): one thread, H = 512, observe 4 / predict 4
+# with the attribute head.
+TARGET_SHAPE = report_md.targets("bench")["shape"]
+TARGET_HIDDEN = report_md.targets("bench")["hidden"]
+# Builds of --kernel-run, as the kernels table names them: bench.sh's build directory
+# (-march=native) and DIR-generic, configured with -DBBOXPRED_NATIVE=OFF.
+BUILDS = {"native": "native (`-march=native`)", "generic": "`BBOXPRED_NATIVE=OFF`"}
+# Sections other scripts generate into the same file, each between its markers: carried
+# over as they are, so that one run does not erase another's.
+KEPT_SECTIONS = ("bench_python.py", "replay_report.py")
 
 
 @dataclass(frozen=True)
@@ -65,17 +64,17 @@ class Key:
     @property
     def torch_key(self) -> Key:
         """PyTorch has no compile-time sizes: the run-time-size row compares with the same model."""
-        return Key(self.dtype, self.hidden, False, self.shape, self.batch, self.threads)
+        return replace(self, dynamic=False, ws=1)
 
 
-# The target rows (targets.toml [bench]): one thread, H = 512, observe 4 / predict 4
-# with the attribute head.
-TARGET_SHAPE = report_md.targets("bench")["shape"]
-TARGET_HIDDEN = report_md.targets("bench")["hidden"]
+def target_key(dtype: str, batch: int, ws: int = 1, dynamic: bool = False) -> Key:
+    return Key(dtype, TARGET_HIDDEN, dynamic, TARGET_SHAPE, batch, 1, ws)
 
 
-def target_key(dtype: str, batch: int, ws: int = 1, threads: int = 1, dynamic: bool = False) -> Key:
-    return Key(dtype, TARGET_HIDDEN, dynamic, TARGET_SHAPE, batch, threads, ws)
+def split_2d(rows: dict[Key, Any]) -> tuple[dict[Key, Any], dict[Key, Any]]:
+    """(3D rows, 2D rows) of a bboxpred, PyTorch or ONNX Runtime result set."""
+    return ({k: v for k, v in rows.items() if k.shape != SHAPE_2D},
+            {k: v for k, v in rows.items() if k.shape == SHAPE_2D})
 
 
 @dataclass
@@ -93,54 +92,49 @@ def load_cpp(path: str) -> tuple[dict[Key, CppRow], dict[tuple[str, int], float]
     them, else the single run."""
     with open(path) as f:
         doc = json.load(f)
+    context = dict(doc.get("context", {}), errors={},
+                   repetitions=max((int(b.get("repetitions", 1)) for b in doc["benchmarks"]), default=1))
     entries: dict[str, dict[str, dict[str, Any]]] = {}
-    errors: dict[str, str] = {}
     for b in doc["benchmarks"]:
         if b.get("error_occurred"):
-            errors[b["run_name"]] = str(b.get("error_message"))
-            continue
-        kind = b.get("aggregate_name", "") if b.get("run_type") == "aggregate" else "single"
-        entries.setdefault(b["run_name"], {})[kind] = b
+            context["errors"][b["run_name"]] = str(b.get("error_message"))
+        else:
+            kind = b.get("aggregate_name", "") if b.get("run_type") == "aggregate" else "single"
+            entries.setdefault(b["run_name"], {})[kind] = b
     rows: dict[Key, CppRow] = {}
     peaks: dict[tuple[str, int], float] = {}
-    context = dict(doc.get("context", {}))
-    context["repetitions"] = max((int(b.get("repetitions", 1)) for b in doc["benchmarks"]), default=1)
-    context["errors"] = errors
     for run_name, kinds in entries.items():
         b = kinds.get("median") or kinds.get("single")
         if b is None:
             continue
-        cv = kinds.get("cv", {}).get("real_time")
         stream = re.match(r"^stream_read/f32/MiB:(\d+)", run_name)
+        dot = re.match(r"^peak_(vnni/i8|dpbf16/bf16)/", run_name)
+        peak = re.match(r"^peak_fma/(f32|f64)/", run_name)
+        m = NAME.match(run_name)
         if stream:
             context.setdefault("stream_read_gbs", {})[int(stream.group(1))] = float(b["GB/s"])
-            continue
-        dot = re.match(r"^peak_(vnni/i8|dpbf16/bf16)/", run_name)
-        if dot and int(b["threads"]) == 1:
-            context.setdefault("dot_peaks", {})[dot.group(1).split("/")[1]] = float(b["GOP/s"])
-            continue
-        peak = re.match(r"^peak_fma/(f32|f64)/", run_name)
-        if peak:
+        elif dot:
+            if int(b["threads"]) == 1:
+                context.setdefault("dot_peaks", {})[dot.group(1).split("/")[1]] = float(b["GOP/s"])
+        elif peak:
             peaks[(peak.group(1), int(b["threads"]))] = float(b["GFLOP/s"])
-            continue
-        m = NAME.match(run_name)
-        if not m:
-            continue
-        key = Key(m["dtype"], int(m["hidden"]), bool(m["dyn"]), m["shape"], int(m["batch"]), int(b["threads"]),
-                  int(m["ws"] or 1))
-        rows[key] = CppRow(float(b["us_per_ped"]), float(b["GFLOP/s"]), float(b["pct_peak"]),
-                           float(b["peak_GFLOPs"]), None if cv is None else 100 * float(cv))
+        elif m:
+            cv = kinds.get("cv", {}).get("real_time")
+            key = Key(m["dtype"], int(m["hidden"]), bool(m["dyn"]), m["shape"], int(m["batch"]),
+                      int(b["threads"]), int(m["ws"] or 1))
+            rows[key] = CppRow(float(b["us_per_ped"]), float(b["GFLOP/s"]), float(b["pct_peak"]),
+                               float(b["peak_GFLOPs"]), None if cv is None else 100 * float(cv))
     return rows, peaks, context
 
 
 def load_torch(paths: list[str]) -> tuple[dict[Key, dict[str, Any]], list[dict[str, Any]]]:
+    """The rows and documents of bench_torch.py run (or bench_onnxruntime.mjs) outputs."""
     rows: dict[Key, dict[str, Any]] = {}
     docs = []
     for path in paths:
         with open(path) as f:
-            doc = json.load(f)
-        docs.append(doc)
-        for r in doc["results"]:
+            docs.append(json.load(f))
+        for r in docs[-1]["results"]:
             rows[Key(r["dtype"], r["hidden"], False, r["shape"], r["batch"], r["threads"])] = r
     return rows, docs
 
@@ -157,7 +151,20 @@ def fmt(x: float | None, digits: int = 1) -> str:
     return report_md.num(x, digits, "–", group=True)
 
 
-DTYPES = ("f32", "f64", "bf16", "i8")
+def field(rows: dict[Key, Any], key: Key, name: str = "us_per_ped") -> float | None:
+    """A field of a bboxpred (CppRow) or PyTorch / ONNX Runtime (dict) row, None if absent."""
+    r = rows.get(key)
+    v = None if r is None else getattr(r, name) if isinstance(r, CppRow) else r.get(name)
+    return None if v is None else float(v)
+
+
+def us(rows: dict[Key, Any], key: Key) -> float | None:
+    """µs per pedestrian of a row, None if absent."""
+    return field(rows, key)
+
+
+def of_type(k: Key, dtype: str) -> Key:
+    return replace(k, dtype=dtype)
 
 
 def sort_key(k: Key) -> tuple[Any, ...]:
@@ -173,15 +180,17 @@ def describe(k: Key) -> str:
     return f"{k.dtype} H {h_label(k)} {k.shape} batch {k.batch}"
 
 
+def error(row: dict[str, Any] | None, unit: str = "") -> str:
+    """A PyTorch or ONNX Runtime row's max box error against float64."""
+    return "–" if row is None or row.get("max_abs_error") is None else f"{row['max_abs_error']:.2g}{unit}"
+
+
 def latency_table(keys: list[Key], cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list[str]:
-    show_cv = any(cpp[k].cv_pct is not None for k in keys if k in cpp)
-    rows = []
-    for k in keys:
-        c, t = cpp.get(k), torch.get(k.torch_key)
-        rows.append([k.shape, h_label(k), k.dtype, str(k.batch), fmt(us(torch, k.torch_key)), fmt(us(cpp, k)),
-                     times(ratio(us(torch, k.torch_key), us(cpp, k))), fmt(c.gflops if c else None),
-                     fmt(c.pct_peak if c else None), fmt(t["gflops"] if t else None)]
-                    + ([fmt(c.cv_pct if c else None)] if show_cv else []))
+    show_cv = any(field(cpp, k, "cv_pct") is not None for k in keys)
+    rows = [[k.shape, h_label(k), k.dtype, str(k.batch), fmt(us(torch, k.torch_key)), fmt(us(cpp, k)),
+             times(ratio(us(torch, k.torch_key), us(cpp, k))), fmt(field(cpp, k, "gflops")),
+             fmt(field(cpp, k, "pct_peak")), fmt(field(torch, k.torch_key, "gflops"))]
+            + ([fmt(field(cpp, k, "cv_pct"))] if show_cv else []) for k in keys]
     return table(["shape", "H", "type", "batch", "PyTorch µs/ped", "bboxpred µs/ped", "PyTorch / bboxpred",
                   "bboxpred GFLOP/s", "% of peak", "PyTorch GFLOP/s"] + (["bboxpred cv %"] if show_cv else []), rows)
 
@@ -190,32 +199,22 @@ def ort_table(ort: dict[Key, dict[str, Any]], cpp: dict[Key, CppRow], torch: dic
     """ONNX Runtime beside PyTorch and bboxpred (PVLSTM<float, 512>) on the same rows."""
     rows = []
     for k in sorted((k for k in ort if k.dtype == "f32"), key=sort_key):
-        o, t, c = float(ort[k]["us_per_ped"]), us(torch, k), us(cpp, k)
+        o, t, c = us(ort, k), us(torch, k), us(cpp, k)
         rows.append([k.shape, str(k.hidden), str(k.batch), fmt(o), fmt(t), fmt(c), times(ratio(o, c)),
-                     times(ratio(t, c)), f"{ort[k]['max_abs_error']:.2g}"])
+                     times(ratio(t, c)), error(ort[k])])
     return table(["shape", "H", "batch", "ONNX Runtime µs/ped", "PyTorch µs/ped", "bboxpred µs/ped",
-                           "ONNX Runtime / bboxpred", "PyTorch / bboxpred", "ONNX Runtime max box error (m)"], rows)
-
-
-def us(rows: dict[Key, Any], key: Key) -> float | None:
-    """µs per pedestrian of a bboxpred (CppRow) or PyTorch (dict) row, None if absent."""
-    r = rows.get(key)
-    if r is None:
-        return None
-    return r.us_per_ped if isinstance(r, CppRow) else float(r["us_per_ped"])
+                  "ONNX Runtime / bboxpred", "PyTorch / bboxpred", "ONNX Runtime max box error (m)"], rows)
 
 
 def bf16_table(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list[str]:
-    keys = sorted((k for k in cpp if k.dtype == "bf16" and k.threads == 1 and k.ws == 1), key=sort_key)
     rows = []
-    for k in keys:
-        f32 = replace(k, dtype="f32")
-        b, c, t = cpp[k].us_per_ped, us(cpp, f32), us(torch, f32.torch_key)
+    for k in sorted((k for k in cpp if k.dtype == "bf16" and k.threads == 1 and k.ws == 1), key=sort_key):
+        b, c, t = us(cpp, k), us(cpp, of_type(k, "f32")), us(torch, of_type(k, "f32").torch_key)
         rows.append([k.shape, h_label(k), str(k.batch), fmt(t), fmt(c), fmt(b), times(ratio(t, b)),
                      times(ratio(c, b)), fmt(cpp[k].gflops), fmt(cpp[k].cv_pct)])
     return table(["shape", "H", "batch", "PyTorch f32 µs/ped", "bboxpred f32 µs/ped",
-                           "bboxpred BF16 µs/ped", "PyTorch f32 / BF16", "bboxpred f32 / BF16",
-                           "BF16 GFLOP/s", "BF16 cv %"], rows)
+                  "bboxpred BF16 µs/ped", "PyTorch f32 / BF16", "bboxpred f32 / BF16", "BF16 GFLOP/s",
+                  "BF16 cv %"], rows)
 
 
 # The shapes of bench_pvlstm.cpp's int8 rows, in table order.
@@ -230,39 +229,27 @@ def int8_keys(*sets: dict[Key, Any]) -> list[Key]:
                   key=lambda k: (INT8_SHAPES.index(k.shape), k.batch))
 
 
-def box_error(row: dict[str, Any] | None, shape: str) -> str:
-    """A PyTorch or ONNX Runtime row's max box error against float64, with its unit."""
-    if row is None or row.get("max_abs_error") is None:
-        return "–"
-    return f"{row['max_abs_error']:.2g} {'px' if shape == SHAPE_2D else 'm'}"
-
-
 def int8_table(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], ort: dict[Key, dict[str, Any]]) -> list[str]:
     """bboxpred's int8 rows (3D and 2D: give the unsplit row sets) beside bboxpred float
     and BF16, PyTorch dynamic quantization and ONNX Runtime float (and int8 where it
     was exported); "–" where a side lacks the row. Ratios: the other / bboxpred i8."""
-    show_ort8 = any(k.dtype == "i8" for k in ort)
+    ort8 = any(k.dtype == "i8" for k in ort)
     rows = []
     for k in int8_keys(cpp, torch, ort):
-        i8, f32, bf16 = us(cpp, k), us(cpp, replace(k, dtype="f32")), us(cpp, replace(k, dtype="bf16"))
-        t8, o32, o8 = us(torch, k), us(ort, replace(k, dtype="f32")), us(ort, k)
-        row = [k.shape, str(k.batch), fmt(i8), fmt(f32), times(ratio(f32, i8)), times(ratio(bf16, i8)), fmt(t8),
-               times(ratio(t8, i8)), fmt(o32), times(ratio(o32, i8))]
-        if show_ort8:
-            row += [fmt(o8), times(ratio(o8, i8))]
-        row += [fmt(cpp[k].cv_pct if k in cpp else None), box_error(torch.get(k), k.shape)]
-        if show_ort8:
-            row.append(box_error(ort.get(k), k.shape))
-        rows.append(row)
-    head = ["shape", "batch", "bboxpred i8 µs/ped", "bboxpred f32 µs/ped", "speed-up over f32",
-            "speed-up over BF16", "PyTorch int8 µs/ped", "PyTorch int8 / bboxpred i8", "ONNX Runtime f32 µs/ped",
-            "ONNX Runtime f32 / bboxpred i8"]
-    if show_ort8:
-        head += ["ONNX Runtime int8 µs/ped", "ONNX Runtime int8 / bboxpred i8"]
-    head += ["bboxpred i8 cv %", "PyTorch int8 max box error"]
-    if show_ort8:
-        head.append("ONNX Runtime int8 max box error")
-    return table(head, rows)
+        i8, f32, bf16 = us(cpp, k), us(cpp, of_type(k, "f32")), us(cpp, of_type(k, "bf16"))
+        t8, o32, o8 = us(torch, k), us(ort, of_type(k, "f32")), us(ort, k)
+        unit = " px" if k.shape == SHAPE_2D else " m"
+        rows.append([k.shape, str(k.batch), fmt(i8), fmt(f32), times(ratio(f32, i8)), times(ratio(bf16, i8)),
+                     fmt(t8), times(ratio(t8, i8)), fmt(o32), times(ratio(o32, i8))]
+                    + ([fmt(o8), times(ratio(o8, i8))] if ort8 else [])
+                    + [fmt(field(cpp, k, "cv_pct")), error(torch.get(k), unit)]
+                    + ([error(ort.get(k), unit)] if ort8 else []))
+    return table(["shape", "batch", "bboxpred i8 µs/ped", "bboxpred f32 µs/ped", "speed-up over f32",
+                  "speed-up over BF16", "PyTorch int8 µs/ped", "PyTorch int8 / bboxpred i8",
+                  "ONNX Runtime f32 µs/ped", "ONNX Runtime f32 / bboxpred i8"]
+                 + (["ONNX Runtime int8 µs/ped", "ONNX Runtime int8 / bboxpred i8"] if ort8 else [])
+                 + ["bboxpred i8 cv %", "PyTorch int8 max box error"]
+                 + (["ONNX Runtime int8 max box error"] if ort8 else []), rows)
 
 
 def int8_products(context: dict[str, Any]) -> str:
@@ -275,16 +262,14 @@ def int8_products(context: dict[str, Any]) -> str:
 
 
 def ws2_table(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]]) -> list[str]:
-    keys = sorted((k for k in cpp if k.ws == 2 and k.threads == 1), key=sort_key)
     rows = []
-    for k in keys:
-        one = us(cpp, replace(k, ws=1))
-        t2 = us(torch, replace(k, dtype="f32", ws=1, threads=2).torch_key)
-        w = cpp[k].us_per_ped
+    for k in sorted((k for k in cpp if k.ws == 2 and k.threads == 1), key=sort_key):
+        one, w = us(cpp, replace(k, ws=1)), us(cpp, k)
         rows.append([k.shape, h_label(k), k.dtype, str(k.batch), fmt(one), fmt(w), times(ratio(w, one)),
-                     times(ratio(one, w)), fmt(t2), fmt(cpp[k].cv_pct)])
-    return table(["shape", "H", "type", "batch", "1 thread µs/ped", "ws2 µs/ped",
-                           "latency ws2 / 1 thread", "speed-up", "PyTorch f32 2 threads µs/ped", "ws2 cv %"], rows)
+                     times(ratio(one, w)), fmt(us(torch, replace(k, dtype="f32", ws=1, threads=2).torch_key)),
+                     fmt(cpp[k].cv_pct)])
+    return table(["shape", "H", "type", "batch", "1 thread µs/ped", "ws2 µs/ped", "latency ws2 / 1 thread",
+                  "speed-up", "PyTorch f32 2 threads µs/ped", "ws2 cv %"], rows)
 
 
 def scaling_rows(cpp: dict[Key, CppRow]) -> list[tuple[Key, float | None, float | None]]:
@@ -300,38 +285,25 @@ def scaling_table(cpp: dict[Key, CppRow]) -> list[str]:
     rows = [[b.shape, h_label(b), b.dtype, str(b.batch), fmt(us(cpp, b)), fmt(us(cpp, replace(b, threads=2))),
              times(two), fmt(us(cpp, replace(b, ws=2))), times(ws2)] for b, two, ws2 in scaling_rows(cpp)]
     return table(["shape", "H", "type", "batch", "1 thread µs/ped", "2 batches on 2 threads µs/ped",
-                           "scaling", "one call on ws2 µs/ped", "scaling"], rows)
+                  "scaling", "one call on ws2 µs/ped", "scaling"], rows)
 
 
 def table_2d(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], ort: dict[Key, dict[str, Any]]) -> list[str]:
     """The 2D shape, one thread: bboxpred float and BF16 weights, PyTorch float32 and
     ONNX Runtime, per batch, with the ratios against bboxpred float (and BF16)."""
-    keys = sorted({replace(k, dtype="f32") for k in cpp if k.threads == 1 and k.ws == 1}
+    keys = sorted({of_type(k, "f32") for k in cpp if k.threads == 1 and k.ws == 1}
                   | {k for k in torch if k.threads == 1 and k.dtype == "f32"}, key=sort_key)
-    show_ort = bool(ort)
     rows = []
     for k in keys:
-        c, b, t = us(cpp, k), us(cpp, replace(k, dtype="bf16")), us(torch, k.torch_key)
-        o = us(ort, k.torch_key) if show_ort else None
-        row = [str(k.hidden), str(k.batch), fmt(t), fmt(c), times(ratio(t, c)), fmt(b), times(ratio(t, b)),
-               times(ratio(c, b))]
-        if show_ort:
-            row += [fmt(o), times(ratio(o, c))]
-        terr = torch.get(k.torch_key, {}).get("max_abs_error")
-        row += [fmt(cpp[k].gflops if k in cpp else None), fmt(cpp[k].pct_peak if k in cpp else None),
-                fmt(cpp[k].cv_pct if k in cpp else None), "–" if terr is None else f"{terr:.2g}"]
-        rows.append(row)
-    head = ["H", "batch", "PyTorch f32 µs/ped", "bboxpred f32 µs/ped", "PyTorch / bboxpred",
-            "bboxpred BF16 µs/ped", "PyTorch / BF16", "bboxpred f32 / BF16"]
-    if show_ort:
-        head += ["ONNX Runtime µs/ped", "ONNX Runtime / bboxpred"]
-    head += ["bboxpred GFLOP/s", "% of peak", "bboxpred cv %", "PyTorch f32 max box error (px)"]
-    return table(head, rows)
-
-
-# Keys of bench_torch.py accuracy's results, in the table's column order.
-ACCURACY_BOX_COLUMNS = ("box_bf16_vs_f32", "box_f32_vs_torch64", "box_bf16_vs_torch64")
-ACCURACY_ATTR_COLUMNS = ("attr_bf16_vs_f32", "attr_f32_vs_torch64")
+        c, b, t, o = us(cpp, k), us(cpp, of_type(k, "bf16")), us(torch, k.torch_key), us(ort, k.torch_key)
+        rows.append([str(k.hidden), str(k.batch), fmt(t), fmt(c), times(ratio(t, c)), fmt(b),
+                     times(ratio(t, b)), times(ratio(c, b))] + ([fmt(o), times(ratio(o, c))] if ort else [])
+                    + [fmt(field(cpp, k, name)) for name in ("gflops", "pct_peak", "cv_pct")]
+                    + [error(torch.get(k.torch_key))])
+    return table(["H", "batch", "PyTorch f32 µs/ped", "bboxpred f32 µs/ped", "PyTorch / bboxpred",
+                  "bboxpred BF16 µs/ped", "PyTorch / BF16", "bboxpred f32 / BF16"]
+                 + (["ONNX Runtime µs/ped", "ONNX Runtime / bboxpred"] if ort else [])
+                 + ["bboxpred GFLOP/s", "% of peak", "bboxpred cv %", "PyTorch f32 max box error (px)"], rows)
 
 
 def accuracy_table(acc: list[dict[str, Any]], torch: dict[Key, dict[str, Any]]) -> list[str]:
@@ -339,33 +311,24 @@ def accuracy_table(acc: list[dict[str, Any]], torch: dict[Key, dict[str, Any]]) 
     for r in acc:
         # The timed PyTorch float32 case holding every track (the largest batch) was
         # checked against the same float64 boxes.
-        t32 = [v for k, v in torch.items() if k.dtype == "f32" and k.hidden == r["hidden"] and k.shape == r["shape"]
-               and k.threads == 1 and k.batch == r["tracks"]]
-        torch32 = t32[0].get("max_abs_error") if t32 else None
-        rows.append([r["shape"], str(r["hidden"]), str(r["tracks"]), str(r["horizon"])]
-                    + [f"{r[c]:.2g}" if c in r else "–" for c in ACCURACY_BOX_COLUMNS]
-                    + ["–" if torch32 is None else f"{torch32:.2g}"]
-                    + [f"{r[c]:.2g}" if c in r else "–" for c in ACCURACY_ATTR_COLUMNS])
+        t32 = next((v for k, v in torch.items() if k.dtype == "f32" and k.hidden == r["hidden"]
+                    and k.shape == r["shape"] and k.threads == 1 and k.batch == r["tracks"]), None)
+        cells = [f"{r[c]:.2g}" if c in r else "–" for c in ("box_bf16_vs_f32", "box_f32_vs_torch64",
+                                                             "box_bf16_vs_torch64", "attr_bf16_vs_f32",
+                                                             "attr_f32_vs_torch64")]
+        rows.append([r["shape"], str(r["hidden"]), str(r["tracks"]), str(r["horizon"])] + cells[:3]
+                    + [error(t32)] + cells[3:])
     return table(["shape", "H", "tracks", "horizon", "boxes BF16 − float (m)",
-                           "boxes float − PyTorch f64 (m)", "boxes BF16 − PyTorch f64 (m)",
-                           "boxes PyTorch f32 − f64 (m)", "attributes BF16 − float",
-                           "attributes float − PyTorch f64"], rows)
+                  "boxes float − PyTorch f64 (m)", "boxes BF16 − PyTorch f64 (m)",
+                  "boxes PyTorch f32 − f64 (m)", "attributes BF16 − float",
+                  "attributes float − PyTorch f64"], rows)
 
 
 @dataclass
 class Process:
     tracks: int
-    median_s: float
-    min_s: float
-    max_s: float
-    runs: int
-    user_s: float
-    system_s: float
-    inference_s: float | None  # tracks x the batch-64 us/ped of the model the CLI runs
-
-    @property
-    def overhead(self) -> float | None:
-        return ratio(self.median_s, self.inference_s)
+    overhead: float | None  # whole process over inference time
+    row: list[str]  # of the whole-process table
 
 
 def load_process(path: str, tracks_csv: str, cpp: dict[Key, CppRow]) -> Process:
@@ -375,103 +338,84 @@ def load_process(path: str, tracks_csv: str, cpp: dict[Key, CppRow]) -> Process:
         tracks = sum(1 for _ in csv.reader(f)) - 1
     # The CLI runs PVLSTM<float> (hidden size known at run time), one thread, batch 64.
     inference = us(cpp, target_key("f32", 64, dynamic=True))
+    inference_s = None if inference is None else tracks * inference * 1e-6
     t = result["times"]
-    return Process(tracks, float(result.get("median", statistics.median(t))), min(t), max(t), len(t),
-                   float(result["user"]), float(result["system"]),
-                   None if inference is None else tracks * inference * 1e-6)
-
-
-# Builds of --kernel-run, as the kernels table names them: bench.sh's build directory
-# (-march=native) and DIR-generic, configured with -DBBOXPRED_NATIVE=OFF.
-BUILDS = {"native": "native (`-march=native`)", "generic": "`BBOXPRED_NATIVE=OFF`"}
-KERNEL_COLUMNS = (("f32", 1), ("f32", 64), ("bf16", 1), ("bf16", 64), ("i8", 1), ("i8", 64))
-DTYPE_LABELS = {"f32": "float", "bf16": "BF16", "i8": "int8"}
+    median = float(result.get("median", statistics.median(t)))
+    overhead = ratio(median, inference_s)
+    return Process(tracks, overhead, [str(tracks), str(len(t))] + [
+        f"{v:.3f}" for v in (median, min(t), max(t), float(result["user"]), float(result["system"]))]
+        + ["–" if inference_s is None else f"{inference_s:.3f}", times(overhead)])
 
 
 @dataclass
 class KernelRun:
     build: str  # a key of BUILDS
     requested: str  # BBOXPRED_KERNEL of the run
-    kernel: str  # the kernel float models ran (the `bboxpred_kernel` context)
     rows: dict[Key, CppRow]
     context: dict[str, Any]
 
 
-def load_kernel_runs(specs: list[list[str]]) -> list[KernelRun]:
-    runs = []
-    for build, requested, path in specs:
-        rows, _, context = load_cpp(path)
-        runs.append(KernelRun(build, requested, str(context.get("bboxpred_kernel", "?")), rows, context))
-    return runs
-
-
-def kernel_run(runs: list[KernelRun], build: str, requested: str = "automatic") -> KernelRun | None:
-    return next((r for r in runs if r.build == build and r.requested == requested), None)
+def kernel_rows(runs: list[KernelRun], build: str) -> dict[Key, CppRow]:
+    """The rows of `build` on its automatic kernel ({} if it did not run)."""
+    return next((r.rows for r in runs if r.build == build and r.requested == "automatic"), {})
 
 
 def kernel_table(runs: list[KernelRun]) -> list[str]:
-    native = kernel_run(runs, "native")
+    native = kernel_rows(runs, "native")
+    columns = [(dtype, batch) for dtype in ("f32", "bf16", "i8") for batch in (1, 64)]
     rows = []
     for r in runs:
-        cells = [BUILDS.get(r.build, r.build), f"`{r.requested}`", f"`{r.kernel}`"]
-        for dtype, batch in KERNEL_COLUMNS:
+        kernel = r.context.get("bboxpred_kernel", "?")
+        cells = [BUILDS.get(r.build, r.build), f"`{r.requested}`", f"`{kernel}`"]
+        for dtype, batch in columns:
             v = us(r.rows, target_key(dtype, batch))
-            cells += [fmt(v), times(ratio(v, us(native.rows, target_key(dtype, batch)) if native else None))]
+            cells += [fmt(v), times(ratio(v, us(native, target_key(dtype, batch))))]
         cvs = [c.cv_pct for c in r.rows.values() if c.cv_pct is not None]
         vnni = {"true": "yes", "false": "no"}.get(str(r.context.get("bboxpred_int8_products")), "–")
         rows.append(cells + [vnni, fmt(max(cvs) if cvs else None)])
+    labels = {"f32": "float", "bf16": "BF16", "i8": "int8"}
     head = ["build", "`BBOXPRED_KERNEL`", "kernel"]
-    for dtype, batch in KERNEL_COLUMNS:
-        head += [f"{DTYPE_LABELS[dtype]} batch {batch} µs/ped", "/ native"]
+    for dtype, batch in columns:
+        head += [f"{labels[dtype]} batch {batch} µs/ped", "/ native"]
     return table(head + ["int8 VNNI products", "max cv %"], rows)
-
 
 
 def plot(path: str, cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], caveat: str) -> None:
     plt = report_md.pyplot()
 
-    def series(rows: dict[Key, Any], value: Any, **match: Any) -> tuple[list[int], list[float]]:
-        pts = sorted((k.batch, value(v)) for k, v in rows.items()
+    def curve(ax: Any, rows: dict[Key, Any], label: str, style: str, marker: str, color: str,
+              **match: Any) -> None:
+        pts = sorted((k.batch, us(rows, k)) for k in rows
                      if all(getattr(k, a) == b for a, b in match.items()))
-        return [p[0] for p in pts], [p[1] for p in pts]
+        if pts:
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], style, marker=marker, color=color, label=label)
 
-    cpp_us = lambda r: r.us_per_ped  # noqa: E731
-    torch_us = lambda r: r["us_per_ped"]  # noqa: E731
     fig, axes = plt.subplots(1, 3, figsize=(17, 7.5))
-    # (label, rows, value, match, line style, marker, colour)
-    curves: list[tuple[str, dict[Key, Any], Callable[[Any], float], dict[str, Any], str, str, str]] = [
-        ("bboxpred f32", cpp, cpp_us, dict(dtype="f32", dynamic=False, threads=1, ws=1), "-", "o", "C0"),
-        ("bboxpred f32, run-time H", cpp, cpp_us, dict(dtype="f32", dynamic=True, threads=1, ws=1), "-", "o", "C2"),
-        ("bboxpred f64", cpp, cpp_us, dict(dtype="f64", dynamic=False, threads=1, ws=1), "-", "s", "C0"),
-        ("bboxpred BF16 weights", cpp, cpp_us, dict(dtype="bf16", dynamic=False, threads=1, ws=1), "-", "^", "C1"),
-        ("bboxpred int8 weights", cpp, cpp_us, dict(dtype="i8", dynamic=False, threads=1, ws=1), "-", "v", "C5"),
-        ("bboxpred f32, one call on 2 threads (ws2)", cpp, cpp_us, dict(dtype="f32", dynamic=False, threads=1, ws=2),
-         "-.", "o", "C4"),
-        ("bboxpred BF16, one call on 2 threads (ws2)", cpp, cpp_us,
-         dict(dtype="bf16", dynamic=False, threads=1, ws=2), "-.", "^", "C1"),
-        ("bboxpred f32, 2 batches on 2 threads", cpp, cpp_us, dict(dtype="f32", dynamic=False, threads=2, ws=1),
-         ":", "o", "C0"),
-        ("PyTorch f32, 1 thread", torch, torch_us, dict(dtype="f32", threads=1), "--", "o", "C3"),
-        ("PyTorch f64, 1 thread", torch, torch_us, dict(dtype="f64", threads=1), "--", "s", "C3"),
-        ("PyTorch dynamic int8, 1 thread", torch, torch_us, dict(dtype="i8", threads=1), "--", "v", "C5"),
-        ("PyTorch f32, 2 threads", torch, torch_us, dict(dtype="f32", threads=2), ":", "o", "C3")]
+    # (label, bboxpred's rows or PyTorch's, dtype, run-time H, threads, ws, line style, marker, colour)
+    curves = [("bboxpred f32", cpp, "f32", False, 1, 1, "-", "o", "C0"),
+              ("bboxpred f32, run-time H", cpp, "f32", True, 1, 1, "-", "o", "C2"),
+              ("bboxpred f64", cpp, "f64", False, 1, 1, "-", "s", "C0"),
+              ("bboxpred BF16 weights", cpp, "bf16", False, 1, 1, "-", "^", "C1"),
+              ("bboxpred int8 weights", cpp, "i8", False, 1, 1, "-", "v", "C5"),
+              ("bboxpred f32, one call on 2 threads (ws2)", cpp, "f32", False, 1, 2, "-.", "o", "C4"),
+              ("bboxpred BF16, one call on 2 threads (ws2)", cpp, "bf16", False, 1, 2, "-.", "^", "C1"),
+              ("bboxpred f32, 2 batches on 2 threads", cpp, "f32", False, 2, 1, ":", "o", "C0"),
+              ("PyTorch f32, 1 thread", torch, "f32", False, 1, 1, "--", "o", "C3"),
+              ("PyTorch f64, 1 thread", torch, "f64", False, 1, 1, "--", "s", "C3"),
+              ("PyTorch dynamic int8, 1 thread", torch, "i8", False, 1, 1, "--", "v", "C5"),
+              ("PyTorch f32, 2 threads", torch, "f32", False, 2, 1, ":", "o", "C3")]
     for ax, shape, title in ((axes[0], "o4p4_attr", "H = 512, observe 4 / predict 4 + attributes"),
                              (axes[1], "o15p60", "H = 512, observe 15 / predict 60")):
-        for label, rows, value, match, style, marker, color in curves:
-            x, y = series(rows, value, shape=shape, hidden=512, **match)
-            if x:
-                ax.plot(x, y, style, marker=marker, color=color, label=label)
+        for label, rows, dtype, dynamic, threads, ws, style, marker, color in curves:
+            curve(ax, rows, label, style, marker, color, shape=shape, hidden=512, dtype=dtype,
+                  dynamic=dynamic, threads=threads, ws=ws)
         ax.set_title(title)
-    ax = axes[2]
     for i, h in enumerate(sorted({k.hidden for k in cpp} | {k.hidden for k in torch})):
-        for label, rows, value, style, extra in (
-                ("bboxpred", cpp, cpp_us, "-", {"dynamic": False, "ws": 1, "dtype": "f32"}),
-                ("bboxpred BF16", cpp, cpp_us, "-.", {"dynamic": False, "ws": 1, "dtype": "bf16"}),
-                ("PyTorch", torch, torch_us, "--", {"dtype": "f32"})):
-            x, y = series(rows, value, shape="o4p4_attr", hidden=h, threads=1, **extra)
-            if x:
-                ax.plot(x, y, style, marker="o", color=f"C{i}", label=f"{label} H = {h}")
-    ax.set_title("1 thread, observe 4 / predict 4 + attributes")
+        for label, rows, style, dtype in (("bboxpred", cpp, "-", "f32"), ("bboxpred BF16", cpp, "-.", "bf16"),
+                                          ("PyTorch", torch, "--", "f32")):
+            curve(axes[2], rows, f"{label} H = {h}", style, "o", f"C{i}", shape="o4p4_attr", hidden=h,
+                  threads=1, dynamic=False, ws=1, dtype=dtype)
+    axes[2].set_title("1 thread, observe 4 / predict 4 + attributes")
     batches = sorted({k.batch for k in cpp} | {k.batch for k in torch})
     for ax in axes:
         ax.set_xscale("log", base=2)
@@ -483,14 +427,7 @@ def plot(path: str, cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], ca
         # Below the axes: inside, the legends hide the batch-1 points.
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
     fig.suptitle("PV-LSTM latency per pedestrian" + (f" — {caveat}" if caveat else ""))
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-# Sections other scripts generate into the same file (scripts/bench_python.sh), each
-# between its markers: carried over as they are, so that one run does not erase another's.
-KEPT_SECTIONS = ("bench_python.py", "replay_report.py")
+    report_md.save_figure(fig, path, 110)
 
 
 def kept_sections(path: str) -> str:
@@ -498,12 +435,42 @@ def kept_sections(path: str) -> str:
         return ""
     with open(path) as f:
         text = f.read()
-    out = []
-    for name in KEPT_SECTIONS:
-        m = re.search(rf"<!-- {re.escape(name)}: begin -->.*?<!-- {re.escape(name)}: end -->\n?", text, re.S)
-        if m:
-            out.append(m.group(0).rstrip("\n") + "\n")
-    return "\n".join(out)
+    found = (re.search(rf"<!-- {re.escape(n)}: begin -->.*?<!-- {re.escape(n)}: end -->\n?", text, re.S)
+             for n in KEPT_SECTIONS)
+    return "\n".join(m.group(0).rstrip("\n") + "\n" for m in found if m)
+
+
+def machine_lines(cpu: dict[str, str], context: dict[str, Any], build: str,
+                  torch_docs: list[dict[str, Any]]) -> list[str]:
+    flags = set(cpu.get("Flags", "").split())
+    machine = [f"- CPU: {cpu.get('Model name', '?')}, {cpu.get('CPU(s)', '?')} logical CPUs "
+               f"({cpu.get('Socket(s)', '?')} socket × {cpu.get('Core(s) per socket', '?')} cores × "
+               f"{cpu.get('Thread(s) per core', '?')} threads), {context.get('mhz_per_cpu', '?')} MHz "
+               "nominal",
+               "- flags: " + ", ".join(f"{f} {'yes' if f in flags else 'no'}" for f in FLAGS_OF_INTEREST)]
+    machine += [f"- C++ build: {build}"] if build else []
+    machine += [f"- Google Benchmark library build type: {context.get('library_build_type', '?')} (Debian's "
+                "package; it affects the harness only, not the timed code)",
+                f"- bboxpred weights: `{context.get('bboxpred_weights', '?')}`, inputs: "
+                f"`{context.get('bboxpred_inputs', '?')}`, peak: {context.get('bboxpred_peak', '?')}"]
+    for doc in torch_docs[:1]:
+        conf = doc["torch_config"]
+        blas = re.search(r"BLAS_INFO=([^,\s]+)", conf)
+        capability = re.search(r"CPU capability usage: (\S+)", conf)
+        env = ", ".join(f"`{k}={v}`" for k, v in doc["env"].items() if not k.endswith("NUM_THREADS"))
+        unset = [v for v in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE") if v not in doc["env"]]
+        core = doc.get("openblas_core")
+        machine.append(f"- PyTorch {doc['torch_version']}: `BLAS_INFO={blas.group(1) if blas else '?'}` in "
+                       f"`torch.__config__.show()`, BLAS library loaded: `{doc['blas_loaded']}`; "
+                       f"CPU capability {capability.group(1) if capability else '?'}; "
+                       f"environment {env or '(none)'}"
+                       + (f" ({', '.join(f'`{v}`' for v in unset)} unset)" if unset else ""))
+        machine.append("- OpenBLAS kernels (`openblas_get_corename`): "
+                       + (f"`{core}`" if core else "no OpenBLAS loaded") + "; "
+                       "PyTorch's boxes matched each weights file's float64 self-test (max abs error "
+                       + ", ".join(f"{k} {v:.2g}" for k, v in doc.get("selftest_max_abs_error", {}).items())
+                       + " m) and every timed case matched PyTorch float64 before being timed")
+    return machine
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -522,8 +489,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="the run used short repetitions")
     p.add_argument("--accuracy", help="bench_torch.py accuracy output (BF16 and float errors)")
     p.add_argument("--ort", help="tools/bench_onnxruntime.mjs output (the ONNX Runtime anchor)")
-    p.add_argument("--int8-accuracy", help="scripts/bf16_accuracy.sh's report (docs/bf16-accuracy.md): "
-                                           "the int8 accuracy targets")
+    p.add_argument("--int8-accuracy", help="scripts/bf16_accuracy.sh's report (docs/bf16-accuracy.md)")
     p.add_argument("--process", help="hyperfine --export-json output of the whole-process run")
     p.add_argument("--process-input", help="the tracks CSV that run predicted (for its track count)")
     p.add_argument("--kernel-run", nargs=3, action="append", default=[], metavar=("BUILD", "KERNEL", "JSON"),
@@ -533,68 +499,35 @@ def main(argv: list[str] | None = None) -> int:
     import bench_targets  # it reads this module's rows: imported once this module is complete
 
     cpp_all, peaks, context = load_cpp(args.cpp)
-    torch_all, torch_docs = load_torch(args.torch)
     if not cpp_all:
         p.error(f"{args.cpp}: no pvlstm results")
-    cpp, cpp2d = split_2d(cpp_all)
-    torch, torch2d = split_2d(torch_all)
+    if args.process and not args.process_input:
+        p.error("--process needs --process-input")
+    torch_all, torch_docs = load_torch(args.torch)
+    ort_all, ort_docs = load_torch([args.ort] if args.ort and os.path.exists(args.ort) else [])
+    ort_doc = ort_docs[0] if ort_docs else None
+    (cpp, cpp2d), (torch, torch2d), (ort, ort2d) = split_2d(cpp_all), split_2d(torch_all), split_2d(ort_all)
     acc: list[dict[str, Any]] | None = None
     if args.accuracy and os.path.exists(args.accuracy):
         with open(args.accuracy) as f:
             acc = json.load(f)["results"]
-    process = None
-    if args.process:
-        if not args.process_input:
-            p.error("--process needs --process-input")
-        process = load_process(args.process, args.process_input, cpp)
-    kernels = load_kernel_runs(args.kernel_run)
-    ort_all: dict[Key, dict[str, Any]] = {}
-    ort_doc: dict[str, Any] | None = None
-    if args.ort and os.path.exists(args.ort):
-        ort_all, ort_docs = load_torch([args.ort])
-        ort_doc = ort_docs[0]
-    ort, ort2d = split_2d(ort_all)
-    i8_acc = bench_targets.load_int8_accuracy(args.int8_accuracy) if args.int8_accuracy and os.path.exists(args.int8_accuracy) else None
+    process = load_process(args.process, args.process_input, cpp) if args.process else None
+    kernels = []
+    for build, requested, path in args.kernel_run:
+        rows, _, kernel_context = load_cpp(path)
+        kernels.append(KernelRun(build, requested, rows, kernel_context))
+    i8_acc = None
+    if args.int8_accuracy and os.path.exists(args.int8_accuracy):
+        i8_acc = bench_targets.load_int8_accuracy(args.int8_accuracy)
     load1 = float(args.loadavg_start.split()[0]) if args.loadavg_start else 0.0
     busy = load1 > BUSY_LOADAVG or (args.foreign_cores or 0.0) > BUSY_FOREIGN_CORES
-    cpu = lscpu()
-    flags = set(cpu.get("Flags", "").split())
 
     run = [f"- date: {args.started or dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}",
-           f"- command: `{args.command or '(not given)'}`"]
-    run += [f"  - `{d}`" for d in args.detail]
-    if args.revision:
-        run.append(f"- source: {args.revision}")
+           f"- command: `{args.command or '(not given)'}`"] + [f"  - `{d}`" for d in args.detail]
+    run += [f"- source: {args.revision}"] if args.revision else []
     run.append(f"- load: `/proc/loadavg` before the run `{args.loadavg_start or '?'}`; other processes' CPU "
                f"during the run {fmt(args.foreign_cores, 2)} cores (flagged busy above load {BUSY_LOADAVG} "
                f"or {BUSY_FOREIGN_CORES} cores)")
-    machine = [f"- CPU: {cpu.get('Model name', '?')}, {cpu.get('CPU(s)', '?')} logical CPUs "
-               f"({cpu.get('Socket(s)', '?')} socket × {cpu.get('Core(s) per socket', '?')} cores × "
-               f"{cpu.get('Thread(s) per core', '?')} threads), {context.get('mhz_per_cpu', '?')} MHz nominal",
-               "- flags: " + ", ".join(f"{f} {'yes' if f in flags else 'no'}" for f in FLAGS_OF_INTEREST)]
-    if args.build:
-        machine.append(f"- C++ build: {args.build}")
-    machine += [f"- Google Benchmark library build type: {context.get('library_build_type', '?')} (Debian's "
-                "package; it affects the harness only, not the timed code)",
-                f"- bboxpred weights: `{context.get('bboxpred_weights', '?')}`, inputs: "
-                f"`{context.get('bboxpred_inputs', '?')}`, peak: {context.get('bboxpred_peak', '?')}"]
-    for doc in torch_docs[:1]:
-        conf = doc["torch_config"]
-        blas = re.search(r"BLAS_INFO=([^,\s]+)", conf)
-        capability = re.search(r"CPU capability usage: (\S+)", conf)
-        env = ", ".join(f"`{k}={v}`" for k, v in doc["env"].items() if not k.endswith("NUM_THREADS"))
-        unset = [v for v in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE") if v not in doc["env"]]
-        core = doc.get("openblas_core")
-        machine.append(f"- PyTorch {doc['torch_version']}: `BLAS_INFO={blas.group(1) if blas else '?'}` in "
-                       f"`torch.__config__.show()`, BLAS library loaded: `{doc['blas_loaded']}`; CPU capability "
-                       f"{capability.group(1) if capability else '?'}; environment {env or '(none)'}"
-                       + (f" ({', '.join(f'`{v}`' for v in unset)} unset)" if unset else ""))
-        machine.append("- OpenBLAS kernels (`openblas_get_corename`): "
-                       + (f"`{core}`" if core else "no OpenBLAS loaded") + "; "
-                       "PyTorch's boxes matched each weights file's float64 self-test (max abs error "
-                       + ", ".join(f"{k} {v:.2g}" for k, v in doc.get("selftest_max_abs_error", {}).items())
-                       + " m) and every timed case matched PyTorch float64 before being timed")
-    used = {k.dtype: v.peak for k, v in cpp.items()}
     # PyTorch's GFLOP/s uses bench_torch.py's copy of the FLOP count: check it still
     # agrees with the C++ counters (GFLOP/s x us/ped = FLOP per pedestrian x 1e-3, for
     # one run: an odd number of repetitions, whose median is one of them).
@@ -602,8 +535,9 @@ def main(argv: list[str] | None = None) -> int:
     for k, c in cpp_all.items() if context["repetitions"] % 2 else ():
         want = Case(k.dtype, k.hidden, SHAPES_BY_NAME[k.shape], k.batch).flops_per_pedestrian()
         if abs(c.gflops * c.us_per_ped * 1e3 - want) > 1e-4 * want:
-            warnings.append(f"**FLOP counts differ**: {k} has {c.gflops * c.us_per_ped * 1e3:.4g} FLOP per pedestrian "
-                            f"in C++, {want:.4g} in tools/bench_torch.py; the PyTorch GFLOP/s column is off.")
+            warnings.append(f"**FLOP counts differ**: {k} has {c.gflops * c.us_per_ped * 1e3:.4g} FLOP per "
+                            f"pedestrian in C++, {want:.4g} in tools/bench_torch.py; the PyTorch GFLOP/s "
+                            "column is off.")
             break
     warnings += [f"**{name} failed**: {message}" for name, message in context["errors"].items()]
     keys = sorted(set(cpp) | set(torch), key=sort_key)
@@ -613,18 +547,20 @@ def main(argv: list[str] | None = None) -> int:
                  + " px) and its crossing probabilities within 1e-4" if doc2d else "")
     if ort_doc is not None and ort_doc.get("selftest_max_abs_error_2d_px") is not None:
         checks_2d += f"; ONNX Runtime's self-test boxes to {ort_doc['selftest_max_abs_error_2d_px']:.2g} px"
-    bf16_bound = context.get("bboxpred_bf16_box_tolerance")
-    i8_bound = context.get("bboxpred_int8_box_tolerance")
+    bound = {k: f"{float(context[k]):g}" if context.get(k) else ""
+             for k in ("bboxpred_bf16_box_tolerance", "bboxpred_int8_box_tolerance")}
+    tdoc = next((x for x in torch_docs if x.get("quantized_engine")), None)
     d = {"busy": busy, "load1": load1, "foreign": fmt(args.foreign_cores, 2), "quick": args.quick,
-         "hidden": TARGET_HIDDEN, "shape": TARGET_SHAPE, "run": run, "machine": machine,
+         "hidden": TARGET_HIDDEN, "shape": TARGET_SHAPE, "run": run,
+         "machine": machine_lines(lscpu(), context, args.build, torch_docs),
          "dots": ", ".join(f"`{bench_targets.DOT_INSTRUCTIONS[d]}` {fmt(v)} GOP/s"
                            for d, v in sorted(context.get("dot_peaks", {}).items())),
-         "stream": ", ".join(f"{mib} MiB {fmt(v)} GB/s" for mib, v in sorted(context.get("stream_read_gbs", {}).items())),
+         "stream": ", ".join(f"{mib} MiB {fmt(v)} GB/s"
+                             for mib, v in sorted(context.get("stream_read_gbs", {}).items())),
          "mflop": Case("f32", 512, NUSCENES, 1).flops_per_pedestrian() * 1e-6, "repetitions": context["repetitions"],
          "warnings": warnings, "shapes": "; ".join(f"`{k}` {v}" for k, v in SHAPES.items()),
-         "int8": {"products": int8_products(context), "bound": f"{float(i8_bound):g}" if i8_bound else "",
-                  "torch": (tdoc := next((x for x in torch_docs if x.get("quantized_engine")), None)),
-                  "tol": (tdoc or {}).get("int8_tolerance", {}), "ort": bool(ort_all),
+         "int8": {"products": int8_products(context), "bound": bound["bboxpred_int8_box_tolerance"],
+                  "torch": tdoc, "tol": (tdoc or {}).get("int8_tolerance", {}), "ort": bool(ort_all),
                   "ort8": any(k.dtype == "i8" for k in ort_all)},
          "scaling_min_batch": report_md.targets("bench")["scaling_min_batch"], "ort": ort_doc, "shape_2d": SHAPE_2D,
          "mflop_2d": Case("f32", 512, JAAD, 1).flops_per_pedestrian() * 1e-6,
@@ -632,37 +568,34 @@ def main(argv: list[str] | None = None) -> int:
          "kernel_reps": max((r.context["repetitions"] for r in kernels), default=1),
          "kernel_warnings": [f"**{name} failed** ({r.build}, `BBOXPRED_KERNEL={r.requested}`): {message}"
                              for r in kernels for name, message in r.context["errors"].items()],
-         "bf16_bound": f"{float(bf16_bound):g}" if bf16_bound else "",
+         "bf16_bound": bound["bboxpred_bf16_box_tolerance"],
          "accuracy_commands": [c for r in acc or [] for c in r["commands"]],
          "tracks": process.tracks if process else 0, "plot": os.path.basename(args.plot)}
+    used = {k.dtype: v.peak for k, v in cpp.items()}
+    two = [k for k in keys if k.threads == 2]
     t = {"targets": table(["target", "measured", "status"],
                           ([x.what, x.measured, report_md.status(x.met)]
                            for x in bench_targets.targets(cpp, torch, context, acc, process, kernels, ort, i8_acc))),
          "peak": table(["kernel", "1 thread GFLOP/s", "2 threads GFLOP/s", "peak used (per core)"],
-                       [[dt_, fmt(peaks.get((dt_, 1))), fmt(peaks.get((dt_, 2))), fmt(used.get(dt_))]
-                        for dt_ in ("f32", "f64")]),
+                       [[x, fmt(peaks.get((x, 1))), fmt(peaks.get((x, 2))), fmt(used.get(x))]
+                        for x in ("f32", "f64")]),
          "one": latency_table([k for k in keys if k.threads == 1 and k.ws == 1 and k.dtype not in ("bf16", "i8")],
                               cpp, torch),
          "bf16": bf16_table(cpp, torch) if any(k.dtype == "bf16" for k in cpp) else [],
          "int8": int8_table(cpp_all, torch_all, ort_all) if int8_keys(cpp_all, torch_all, ort_all) else [],
          "ws2": ws2_table(cpp, torch) if any(k.ws == 2 for k in cpp) else [],
-         "two": latency_table(two, cpp, torch) if (two := [k for k in keys if k.threads == 2]) else [],
+         "two": latency_table(two, cpp, torch) if two else [],
          "scaling": scaling_table(cpp) if scaling_rows(cpp) else [],
          "ort": ort_table(ort, cpp, torch) if ort_doc is not None else [],
          "two_d": table_2d(cpp2d, torch2d, ort2d) if cpp2d or torch2d else [],
          "kernels": kernel_table(kernels) if kernels else [],
          "accuracy": accuracy_table(acc, torch) if acc else [],
          "process": table(["tracks", "runs", "median s", "min s", "max s", "user s", "system s", "inference s",
-                           "whole / inference"],
-                          [[str(process.tracks), str(process.runs), f"{process.median_s:.3f}", f"{process.min_s:.3f}",
-                            f"{process.max_s:.3f}", f"{process.user_s:.3f}", f"{process.system_s:.3f}",
-                            "–" if process.inference_s is None else f"{process.inference_s:.3f}",
-                            times(process.overhead)]]) if process else []}
+                           "whole / inference"], [process.row]) if process else []}
     md = report_md.prose("bench_report", "document", d=d, t=t) + [""]
     os.makedirs(os.path.dirname(os.path.abspath(args.md)), exist_ok=True)
     kept = kept_sections(args.md)
-    with open(args.md, "w") as f:
-        f.write("\n".join(md) + "\n" + ("\n" + kept if kept else ""))
+    report_md.write_atomic(args.md, "\n".join(md) + "\n" + ("\n" + kept if kept else ""))
     caveats = (["measured on a BUSY machine, noisy"] if busy else []) + (["quick run"] if args.quick else [])
     plot(args.plot, cpp, torch, ", ".join(caveats))
     print(f"wrote {args.md} and {args.plot}")

@@ -7,8 +7,8 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import report_md
-from bench_report import (TARGET_HIDDEN, CppRow, Key, KernelRun, Process, describe, fmt, kernel_run, scaling_rows,
-                          target_key, us)
+from bench_report import (TARGET_HIDDEN, CppRow, Key, KernelRun, Process, describe, fmt, kernel_rows,
+                          scaling_rows, target_key, us)
 from bench_torch import NUSCENES, Case
 from report_md import ratio, times
 
@@ -30,6 +30,12 @@ def at_most(what: str, value: float | None, bound: float, unit: str = " µs") ->
                   None if value is None else value <= bound)
 
 
+def faster(what: str, than: str, r: float | None, bound: float, roof: str = "") -> Target:
+    """Speed-up r of at least bound over `than`."""
+    return Target(f"{what}: ≥ {bound:g}× faster than {than}", times(r) + roof,
+                  None if r is None else r >= bound)
+
+
 def batch1_target(us_per_ped: float | None, context: dict[str, Any]) -> Target:
     """The batch-1 float target, with the bandwidth it implies: at batch 1 each weight
     is read once per use (2 FLOP), so the call streams flops / 2 floats."""
@@ -49,13 +55,12 @@ def batch1_target(us_per_ped: float | None, context: dict[str, Any]) -> Target:
 def native_off_targets(runs: list[KernelRun]) -> list[Target]:
     """The BBOXPRED_NATIVE=OFF build against the native one, both on their automatic
     kernel, run next to each other: float and BF16 at batches 1 and 64."""
-    native, generic = kernel_run(runs, "native"), kernel_run(runs, "generic")
+    native, generic = kernel_rows(runs, "native"), kernel_rows(runs, "generic")
     out = []
     for dtype, label in (("f32", "float32"), ("bf16", "BF16 weights")):
         what = (f"{label}: `BBOXPRED_NATIVE=OFF` within {100 * (goal('native_off_slowdown') - 1):.0f} % of native at "
                 "batches 1 and 64")
-        pairs = [(b, us(generic.rows, target_key(dtype, b)) if generic else None,
-                  us(native.rows, target_key(dtype, b)) if native else None) for b in (1, 64)]
+        pairs = [(b, us(generic, target_key(dtype, b)), us(native, target_key(dtype, b))) for b in (1, 64)]
         if any(g is None or n is None for _, g, n in pairs):
             out.append(Target(what, "–", None))
             continue
@@ -113,11 +118,10 @@ def int8_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]], i8_acc:
     bound = at_most("int8 weights, batch 64", i8_64, goal('i8_batch64_us'))
     bound.measured += roofline("i8", i8_64, goal('i8_batch64_us'), context)
     return [bound,
-            Target(f"int8 weights, batch 64: ≥ {goal('i8_batch64_vs_ort'):g}× faster than ONNX Runtime float32",
-                   times(vs_ort) + roofline("i8", i8_64, None if ort_64 is None else ort_64 / goal('i8_batch64_vs_ort'),
-                                            context),
-                   None if vs_ort is None else vs_ort >= goal('i8_batch64_vs_ort')),
-            at_most("int8 weights, batch 1", us(cpp, target_key("i8", 1)), goal('i8_batch1_us'))] + int8_accuracy_targets(i8_acc)
+            faster("int8 weights, batch 64", "ONNX Runtime float32", vs_ort, goal('i8_batch64_vs_ort'),
+                   roofline("i8", i8_64, ratio(ort_64, goal('i8_batch64_vs_ort')), context)),
+            at_most("int8 weights, batch 1", us(cpp, target_key("i8", 1)), goal('i8_batch1_us'))
+            ] + int8_accuracy_targets(i8_acc)
 
 
 def vs_ort_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]], context: dict[str, Any]) -> list[Target]:
@@ -129,9 +133,8 @@ def vs_ort_targets(cpp: dict[Key, CppRow], ort: dict[Key, dict[str, Any]], conte
         ratios = [r for _, r in got if r is not None]
         measured = "; ".join(f"batch {b} {times(r)}" for b, r in got) if ratios else "–"
         if dtype == "bf16" and ratios:
-            ort_64 = us(ort, target_key("f32", 64))
-            measured += roofline("bf16", us(cpp, target_key("bf16", 64)), None if ort_64 is None else ort_64 / bound,
-                                 context)
+            measured += roofline("bf16", us(cpp, target_key("bf16", 64)),
+                                 ratio(us(ort, target_key("f32", 64)), bound), context)
         out.append(Target(f"{label}: ≥ {bound:g}× faster than ONNX Runtime float32 at batches "
                           + ", ".join(map(str, goal('vs_ort_batches'))), measured,
                           all(r >= bound for r in ratios) if len(ratios) == len(got) else None))
@@ -191,8 +194,7 @@ def targets(cpp: dict[Key, CppRow], torch: dict[Key, dict[str, Any]], context: d
     f32_64, f32_1 = us(cpp, target_key("f32", 64)), us(cpp, target_key("f32", 1))
     vs_torch = ratio(us(torch, target_key("f32", 64)), f32_64)
     out = [at_most("float32, batch 64", f32_64, goal('f32_batch64_us')),
-           Target(f"float32, batch 64: ≥ {goal('f32_batch64_vs_torch'):g}× faster than PyTorch float32", times(vs_torch),
-                  None if vs_torch is None else vs_torch >= goal('f32_batch64_vs_torch')),
+           faster("float32, batch 64", "PyTorch float32", vs_torch, goal('f32_batch64_vs_torch')),
            batch1_target(f32_1, context),
            at_most("BF16 weights, batch 1", us(cpp, target_key("bf16", 1)), goal('bf16_batch1_us')),
            at_most("BF16 weights, batch 64", us(cpp, target_key("bf16", 64)), goal('bf16_batch64_us'))]

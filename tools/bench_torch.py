@@ -4,7 +4,7 @@
 
   make-data --out DIR   the benchmark's seeded weights files (with self-tests), inputs,
                         PyTorch float64 reference outputs and tracks CSVs for
-                        `bboxpred predict` (file names: make_data below)
+                        `bboxpred predict`
   run --data DIR        times the module on them (JSON); the i8 cases time a copy
                         quantized by torch.quantization.quantize_dynamic
   accuracy --data DIR --cli BIN
@@ -13,14 +13,8 @@
 Each case is named as its Google Benchmark counterpart (pvlstm/f32/H512/o4p4_attr/
 batch:64) and times what PVLSTM::predict does, under inference_mode. Before timing,
 every model must reproduce its file's self-test and every case the float64 reference
-(the i8 ones within the INT8_* bounds), so a misbehaving BLAS fails the run instead of
-being timed; the JSON names the BLAS loaded (Debian's python3-torch takes whatever
-libblas.so.3 is first: put OpenBLAS first with
-LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-pthread).
-
-Example:
-  /usr/bin/python3 tools/bench_torch.py make-data --out build-bench/bench-data
-  /usr/bin/python3 tools/bench_torch.py run --data build-bench/bench-data --threads 1
+(the i8 ones within the INT8_* bounds), so that a misbehaving BLAS fails the run instead
+of being timed; the JSON names the BLAS loaded (scripts/bench.sh puts OpenBLAS first).
 """
 
 from __future__ import annotations
@@ -34,7 +28,7 @@ import statistics
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any, Callable
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -47,6 +41,7 @@ MAX_BATCH = max(BATCHES)
 OBSERVES = (4, 15)
 TASK_2D = "2D_bounding_box-intention"
 HIDDEN_2D = 512  # the 2D shape is benchmarked at this hidden size only
+PRODUCER = "tools/bench_torch.py make-data"
 
 
 @dataclass(frozen=True)
@@ -61,54 +56,33 @@ class Shape:
     def box_dim(self) -> int:
         return 4 if self.crossing else 6
 
-    @property
-    def class_head(self) -> bool:
-        return self.attribute or self.crossing
 
-
-# The same shapes as bench/bench_pvlstm.cpp's kShapes.
+# The same shapes as bench/bench_pvlstm.cpp's kShapes; JAAD's is the 2D paper's setting
+# (that of the shipped weights/pvlstm_jaad_16x16.safetensors).
 NUSCENES = Shape("o4p4_attr", 4, 4, True)
 LONG = Shape("o15p60", 15, 60, False)
-# The 2D paper's JAAD setting (that of the shipped weights/pvlstm_jaad_16x16.safetensors).
 JAAD = Shape("o16p16_cross", 16, 16, False, crossing=True)
 SHAPES = (NUSCENES, LONG, JAAD)
 SHAPES_BY_NAME = {s.name: s for s in SHAPES}
 
-# Float32 against the file's float64 self-test: PyTorch's own float32 error there is
-# about 1e-5, a wrong GEMM is off by far more.
+# Float32 against float64: PyTorch's own float32 error on the self-test is about 1e-5, a
+# wrong GEMM is off by far more. The timed cases' bound is per predicted step, as
+# positions integrate the per-step velocity errors. The 2D task's pixels are about 1e3
+# times the 3D metres, and float32 rounds them (and their sums) at 1e-4 px.
 SELFTEST_TOLERANCE = 1e-4
-# Per predicted step for the timed cases' whole outputs: positions integrate the
-# per-step velocity errors, so the bound grows with the horizon.
 REFERENCE_TOLERANCE_PER_STEP = 1e-4
-# The same two bounds for the 2D task, in pixels: its inputs are about 1e3 times
-# larger than the 3D ones in metres, and float32 rounds them (and the sums
-# integrating them) at 1e-4 px, while a wrong GEMM is off by pixels.
 SELFTEST_TOLERANCE_2D = 1e-2
 REFERENCE_TOLERANCE_PER_STEP_2D = 1e-2
-# Crossing probabilities, float32 against float64 (they are in [0, 1]).
-CROSSING_TOLERANCE = 1e-4
-# Sanity bounds of the dynamically quantized (i8) cases against float64, over the
-# whole horizon: quantization noise is orders above float32 rounding, so the float
-# bounds do not apply. They sit well below the motion the benchmark's random-weight
-# model predicts from the last observed box, so that a broken int8 kernel (or a model
-# predicting no motion at all) fails rather than being timed.
+CROSSING_TOLERANCE = 1e-4  # crossing probabilities, in [0, 1]
+# The dynamically quantized (i8) cases against float64, over the whole horizon: far above
+# quantization noise, well below the motion the random-weight model predicts from the last
+# observed box, so that a broken int8 kernel (or a model predicting no motion) fails.
 INT8_BOX_TOLERANCE = 0.1  # metres
 INT8_BOX_TOLERANCE_2D = 0.5  # pixels
 INT8_CROSSING_TOLERANCE = 0.05
-# Quantized engines in order of preference: fbgemm and onednn are the x86 ones
-# (VNNI where the CPU has it); qnnpack, written for ARM, runs on x86 too but slowly.
+# In order of preference: fbgemm and onednn are the x86 engines (VNNI where the CPU has
+# it); qnnpack, written for ARM, runs on x86 too but slowly.
 QUANTIZED_ENGINES = ("fbgemm", "onednn", "qnnpack")
-
-
-def reference_tolerance(shape: Shape) -> float:
-    per_step = REFERENCE_TOLERANCE_PER_STEP_2D if shape.crossing else REFERENCE_TOLERANCE_PER_STEP
-    return per_step * shape.horizon
-
-
-def int8_tolerance(shape: Shape) -> float:
-    return INT8_BOX_TOLERANCE_2D if shape.crossing else INT8_BOX_TOLERANCE
-
-
 # (hidden, shape) of the BF16 benchmark rows, whose accuracy cost `accuracy` measures.
 ACCURACY_CASES = ((512, NUSCENES), (512, LONG), (256, NUSCENES))
 
@@ -127,24 +101,16 @@ class Case:
     def flops_per_pedestrian(self) -> float:
         """PVLSTM::flopsPerPedestrian: 2 x 4H x (D + H) per LSTM step, D the box dimension."""
         s = self.shape
-        steps = (s.observe - 1) + s.observe + s.horizon * (2 if s.class_head else 1)
+        steps = (s.observe - 1) + s.observe + s.horizon * (2 if s.attribute or s.crossing else 1)
         return steps * 2.0 * 4 * self.hidden * (s.box_dim + self.hidden)
 
 
 def all_cases() -> list[Case]:
-    """The C++ benchmark's cases, H = 512 dyn aside (the same PyTorch model)."""
+    """The C++ benchmark's cases, H = 512 dyn and ws2 aside (PyTorch has no such models)."""
     cases = [Case("f32", h, NUSCENES, b) for h in HIDDEN_SIZES for b in BATCHES]
     cases += [Case("f64", 512, NUSCENES, b) for b in (1, 64)]
-    cases += [Case("f32", 512, LONG, b) for b in BATCHES]
-    cases += [Case("f32", HIDDEN_2D, JAAD, b) for b in BATCHES]
-    # bench_pvlstm.cpp's int8-weights rows (ws2 aside: PyTorch has no such call).
-    cases += [Case("i8", 512, s, b) for s in SHAPES for b in BATCHES]
-    return cases
-
-
-def reference_cases() -> list[tuple[int, Shape]]:
-    """(hidden, shape) of every PyTorch case, each needing a float64 reference."""
-    return sorted({(c.hidden, c.shape) for c in all_cases()}, key=lambda k: (k[0], k[1].name))
+    cases += [Case("f32", 512, s, b) for s in (LONG, JAAD) for b in BATCHES]
+    return cases + [Case("i8", 512, s, b) for s in SHAPES for b in BATCHES]
 
 
 def weights_path(data: str, hidden: int, shape: Shape | None = None) -> str:
@@ -162,10 +128,6 @@ def tracks_csv_path(data: str, hidden: int, shape: Shape) -> str:
     return os.path.join(data, f"tracks_h{hidden}_{shape.name}.csv")
 
 
-def process_csv_path(data: str) -> str:
-    return os.path.join(data, "process_tracks.csv")
-
-
 def reference_name(kind: str, hidden: int, shape: Shape) -> str:
     return f"{kind}_h{hidden}_{shape.name}"
 
@@ -179,9 +141,10 @@ def write_tracks_csv(path: str, observed: Any, future: Any | None) -> None:
     box_csv.write_csv(path, ["ID", "bounding_box"] + ([] if future is None else ["future_bounding_box"]),
                       ([str(i), cell(obs)] + ([] if future is None else [cell(future[i])])
                        for i, obs in enumerate(observed)))
+    print(f"wrote {path}")
 
 
-def make_data(out: str, seed: int, hidden_sizes: tuple[int, ...], process_tracks: int) -> None:
+def make_data(out: str, hidden_sizes: tuple[int, ...], seed: int = 0, process_tracks: int = 4096) -> None:
     import torch
 
     import export_weights
@@ -189,29 +152,23 @@ def make_data(out: str, seed: int, hidden_sizes: tuple[int, ...], process_tracks
 
     os.makedirs(out, exist_ok=True)
     torch.set_num_threads(1)
-    for h in hidden_sizes:
+    # 3D: the nuScenes observe/predict (the benchmarks override the horizon); 2D: the
+    # public 2D branch's defaults (feedback decoder, hardtanh 100, 1920 x 1080).
+    models = [(h, NUSCENES, "3D_bounding_box-attribute") for h in hidden_sizes]
+    models += [(HIDDEN_2D, JAAD, TASK_2D)] if HIDDEN_2D in hidden_sizes else []
+    for h, s, task in models:
         torch.manual_seed(seed)
-        state = pvlstm_torch.PVLSTM(h).state_dict()
-        # observe/predict are the nuScenes defaults; the benchmarks override the horizon.
-        export_weights.export(state, weights_path(out, h), "3D_bounding_box-attribute", observe=4, predict=4,
+        state = pvlstm_torch.PVLSTM(h, box_dim=s.box_dim).state_dict()
+        export_weights.export(state, weights_path(out, h, s), task, observe=s.observe, predict=s.horizon,
                               seed=seed, extra_metadata={"source": f"torch.manual_seed({seed}) default init",
-                                                         "producer": "tools/bench_torch.py make-data"})
-        print(f"wrote {weights_path(out, h)}")
-    if HIDDEN_2D in hidden_sizes:
-        torch.manual_seed(seed)
-        state = pvlstm_torch.PVLSTM(HIDDEN_2D, box_dim=JAAD.box_dim).state_dict()
-        # The public 2D branch's defaults: feedback decoder, hardtanh 100, 1920 x 1080.
-        export_weights.export(state, weights_path(out, HIDDEN_2D, JAAD), TASK_2D, observe=JAAD.observe,
-                              predict=JAAD.horizon, seed=seed,
-                              extra_metadata={"source": f"torch.manual_seed({seed}) default init",
-                                              "producer": "tools/bench_torch.py make-data"})
-        print(f"wrote {weights_path(out, HIDDEN_2D, JAAD)}")
+                                                         "producer": PRODUCER})
+        print(f"wrote {weights_path(out, h, s)}")
     tracks = {f"observed_o{t}": export_weights.synthetic_tracks(MAX_BATCH, t, seed + t).reshape(MAX_BATCH * t, 6)
               for t in OBSERVES}
     tracks[inputs_name(JAAD)] = export_weights.synthetic_tracks_2d(MAX_BATCH, JAAD.observe, seed + JAAD.observe
                                                                    ).reshape(MAX_BATCH * JAAD.observe, 4)
     path = os.path.join(out, "inputs.safetensors")
-    safetensors_io.save_file(tracks, path, {"producer": "tools/bench_torch.py make-data", "seed": str(seed),
+    safetensors_io.save_file(tracks, path, {"producer": PRODUCER, "seed": str(seed),
                                             "layout": "[N * T, 6] (3D, metres) or [N * T, 4] (observed2d_*, "
                                                       "pixels), row n * T + t = pedestrian n, step t"},
                              dtype="F32")
@@ -220,33 +177,38 @@ def make_data(out: str, seed: int, hidden_sizes: tuple[int, ...], process_tracks
     # Tracks are independent in the model, so the reference for all MAX_BATCH tracks
     # holds every batch's (its first rows).
     reference: dict[str, Any] = {}
-    for h, s in reference_cases():
+    for h, s in sorted({(c.hidden, c.shape) for c in all_cases()}, key=lambda k: (k[0], k[1].name)):
         if h not in hidden_sizes:
             continue
         observed = tracks[inputs_name(s)].reshape(MAX_BATCH, s.observe, s.box_dim).astype("float64")
         tensors, meta = safetensors_io.load_file(weights_path(out, h, s))
+        model = pvlstm_torch.model_from_tensors(tensors, torch.float64, attribute=not s.crossing,
+                                                crossing=s.crossing)
         if s.crossing:
-            model = pvlstm_torch.model_from_tensors(tensors, torch.float64, crossing=True)
             boxes, probs = pvlstm_torch.predict_2d(model, observed, s.horizon, **options_2d(meta))
             reference[reference_name("crossing", h, s)] = probs.numpy().reshape(-1, 2)
         else:
-            model = pvlstm_torch.model_from_tensors(tensors, torch.float64, attribute=True)
             boxes, attrs = pvlstm_torch.predict_boxes(model, observed, s.horizon, attribute=s.attribute)
             if attrs is not None:
                 reference[reference_name("attributes", h, s)] = attrs.numpy().reshape(-1, 3)
         reference[reference_name("boxes", h, s)] = boxes.numpy().reshape(-1, s.box_dim)
         if (h, s) in ACCURACY_CASES:
             write_tracks_csv(tracks_csv_path(out, h, s), observed, boxes.numpy())
-            print(f"wrote {tracks_csv_path(out, h, s)}")
     path = os.path.join(out, "reference.safetensors")
-    safetensors_io.save_file(reference, path, {"producer": "tools/bench_torch.py make-data",
+    safetensors_io.save_file(reference, path, {"producer": PRODUCER,
                                                "source": "PyTorch float64 on inputs.safetensors",
                                                "layout": "[N * horizon, 6, 4, 3 or 2], pedestrian-major"},
-                            dtype="F64")
+                             dtype="F64")
     print(f"wrote {path}")
     process = export_weights.synthetic_tracks(process_tracks, NUSCENES.observe, seed + process_tracks)
-    write_tracks_csv(process_csv_path(out), process, None)
-    print(f"wrote {process_csv_path(out)}")
+    write_tracks_csv(os.path.join(out, "process_tracks.csv"), process, None)
+
+
+def options_2d(meta: dict[str, str]) -> dict[str, Any]:
+    """predict_2d's decoder, hardtanh limit and image size from a 2D file's metadata."""
+    width, height = (float(v) for v in meta["image_size"].split("x"))
+    return {"decoder": meta.get("decoder", "feedback"), "hardtanh_limit": float(meta["hardtanh_limit"]),
+            "image_size": (width, height)}
 
 
 def forward_options(meta: dict[str, str], shape: Shape) -> dict[str, Any]:
@@ -270,54 +232,25 @@ def forward(model: Any, obs: Any, shape: Shape, opts: dict[str, Any]) -> tuple[A
     return pvlstm_torch.speed2pos(vel, obs[:, -1], True, opts["image_size"]), probs
 
 
-def options_2d(meta: dict[str, str]) -> dict[str, Any]:
-    """predict_2d's decoder, hardtanh limit and image size from a 2D file's metadata."""
-    width, height = (float(v) for v in meta["image_size"].split("x"))
-    return {"decoder": meta.get("decoder", "feedback"), "hardtanh_limit": float(meta["hardtanh_limit"]),
-            "image_size": (width, height)}
+def mapped_libraries(pattern: str) -> list[str]:
+    """Paths of the libraries mapped into this process whose path matches pattern."""
+    with open("/proc/self/maps") as f:
+        return sorted({line.split()[-1] for line in f if re.search(pattern, line.split()[-1])})
 
 
 def loaded_blas() -> str:
-    """Paths of the BLAS/LAPACK libraries mapped into this process."""
-    with open("/proc/self/maps") as f:
-        libs = {line.split()[-1] for line in f if re.search(r"blas|lapack|mkl", line.split()[-1], re.I)}
-    return ", ".join(sorted(libs)) or "none found"
+    return ", ".join(mapped_libraries(r"(?i)blas|lapack|mkl")) or "none found"
 
 
 def openblas_core() -> str | None:
-    """The kernel set a DYNAMIC_ARCH OpenBLAS chose (openblas_get_corename) and its
-    build configuration, or None when no OpenBLAS is loaded. OPENBLAS_CORETYPE
-    overrides the choice, which is why it is recorded."""
-    with open("/proc/self/maps") as f:
-        paths = sorted({line.split()[-1] for line in f if re.search(r"/libopenblas[^/]*\.so", line)})
-    for path in paths:
+    """The kernel set a DYNAMIC_ARCH OpenBLAS chose (openblas_get_corename, which
+    OPENBLAS_CORETYPE overrides) and its build configuration; None without OpenBLAS."""
+    for path in mapped_libraries(r"/libopenblas[^/]*\.so"):
         lib = ctypes.CDLL(path)
         lib.openblas_get_corename.restype = ctypes.c_char_p
         lib.openblas_get_config.restype = ctypes.c_char_p
         return f"{lib.openblas_get_corename().decode()} ({lib.openblas_get_config().decode().strip()})"
     return None
-
-
-@dataclass
-class Timing:
-    name: str
-    dtype: str
-    hidden: int
-    shape: str
-    observe: int
-    horizon: int
-    attribute: bool
-    batch: int
-    threads: int
-    median_s: float
-    min_s: float
-    samples: int
-    calls_per_sample: int
-    us_per_ped: float
-    gflops: float
-    max_abs_error: float  # boxes against PyTorch float64 (reference.safetensors)
-    crossing: bool = False  # the 2D task (boxes in pixels, crossing probabilities)
-    crossing_max_abs_error: float | None = None  # crossing probabilities against float64
 
 
 def time_call(fn: Callable[[], Any], warmup_s: float, sample_s: float, samples: int,
@@ -346,58 +279,62 @@ class WrongResults(RuntimeError):
     pass
 
 
+def max_abs(a: Any, b: Any) -> float:
+    import numpy as np
+
+    return float(np.max(np.abs(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64))))
+
+
+def check(what: str, error: float, bound: float, culprit: str) -> float:
+    """error, or WrongResults when it is not below bound."""
+    if not error < bound:
+        raise WrongResults(f"{what} by {error:.3g} (> {bound:g}): {culprit} computes wrong results; "
+                           "not timing it")
+    return error
+
+
 def check_selftest(model: Any, meta: dict[str, str], where: str) -> float:
-    """Max abs box error of `model` (as configured for timing: dtype, threads, BLAS)
-    on the weights file's self-test; raises WrongResults above SELFTEST_TOLERANCE (in
-    metres; for a 2D file SELFTEST_TOLERANCE_2D in pixels, and its crossing
-    probabilities within CROSSING_TOLERANCE)."""
+    """Max abs box error of `model` (as configured for timing: dtype, threads, BLAS) on
+    the weights file's self-test, below SELFTEST_TOLERANCE (metres), or for a 2D file
+    SELFTEST_TOLERANCE_2D (pixels) with its crossing probabilities within CROSSING_TOLERANCE."""
     import numpy as np
 
     import pvlstm_torch
 
     test = json.loads(meta["selftest"])
-    is_2d = meta.get("task") == TASK_2D
-    if is_2d:
-        boxes, probs = pvlstm_torch.predict_2d(model, np.asarray(test["observed"]), int(meta["predict"]),
-                                               **options_2d(meta))
-        crossing_error = float(np.max(np.abs(probs.double().numpy() - np.asarray(test["crossing"]))))
-        if not crossing_error < CROSSING_TOLERANCE:
-            raise WrongResults(f"{where}: PyTorch's crossing probabilities differ from the file's self-test by "
-                               f"{crossing_error:.3g} (> {CROSSING_TOLERANCE}): the BLAS ({loaded_blas()}, core "
-                               f"{openblas_core()}) computes wrong results; not timing it")
+    observed, horizon = np.asarray(test["observed"]), int(meta["predict"])
+    blas = f"the BLAS ({loaded_blas()}, core {openblas_core()})"
+    if meta.get("task") != TASK_2D:
+        boxes, _ = pvlstm_torch.predict_boxes(model, observed, horizon, attribute=False)
+        tolerance = SELFTEST_TOLERANCE
     else:
-        boxes, _ = pvlstm_torch.predict_boxes(model, np.asarray(test["observed"]), int(meta["predict"]),
-                                              attribute=False)
-    tolerance = SELFTEST_TOLERANCE_2D if is_2d else SELFTEST_TOLERANCE
-    error = float(np.max(np.abs(boxes.double().numpy() - np.asarray(test["predicted"]))))
-    if not error < tolerance:
-        raise WrongResults(f"{where}: PyTorch's boxes differ from the file's self-test by {error:.3g} "
-                           f"(> {tolerance}): the BLAS ({loaded_blas()}, core {openblas_core()}) "
-                           "computes wrong results; not timing it")
-    return error
+        boxes, probs = pvlstm_torch.predict_2d(model, observed, horizon, **options_2d(meta))
+        check(f"{where}: PyTorch's crossing probabilities differ from the file's self-test",
+              max_abs(probs, test["crossing"]), CROSSING_TOLERANCE, blas)
+        tolerance = SELFTEST_TOLERANCE_2D
+    return check(f"{where}: PyTorch's boxes differ from the file's self-test",
+                 max_abs(boxes, test["predicted"]), tolerance, blas)
 
 
 def choose_quantized_engine(requested: str | None) -> str:
-    """The quantized engine to time the i8 cases on: `requested`, or the first of
-    QUANTIZED_ENGINES this torch build supports. ValueError when there is none."""
+    """`requested`, or the first of QUANTIZED_ENGINES this torch build supports;
+    ValueError when there is none."""
     import torch
 
     supported = torch.backends.quantized.supported_engines
-    if requested is not None:
-        if requested not in supported:
-            raise ValueError(f"quantized engine {requested!r} is not in this torch's {supported}")
-        return requested
-    for engine in QUANTIZED_ENGINES:
-        if engine in supported:
-            return engine
-    raise ValueError(f"this torch supports no quantized engine of {QUANTIZED_ENGINES} (it has {supported})")
+    if requested is not None and requested not in supported:
+        raise ValueError(f"quantized engine {requested!r} is not in this torch's {supported}")
+    engine = requested or next((e for e in QUANTIZED_ENGINES if e in supported), None)
+    if engine is None:
+        raise ValueError(f"this torch supports no quantized engine of {QUANTIZED_ENGINES} "
+                         f"(it has {supported})")
+    return engine
 
 
 def quantize(model: Any) -> Any:
-    """A dynamically quantized copy of a float32 PVLSTM, on the engine already set.
-    quantize_dynamic handles every layer with weights (nn.LSTM, nn.LSTMCell, nn.Linear,
-    the latter inside the nn.Sequential heads); what stays float is elementwise: the
-    ReLUs, hardtanh, softmax and the box sums."""
+    """A dynamically quantized copy of a float32 PVLSTM, on the engine already set: every
+    layer with weights (nn.LSTM, nn.LSTMCell, nn.Linear, also inside the nn.Sequential
+    heads); the ReLUs, hardtanh, softmax and box sums stay float."""
     import torch
     from torch import nn
 
@@ -423,81 +360,74 @@ def run(data: str, threads: int, quick: bool, pattern: str | None,
             engine = choose_quantized_engine(engine_request)
         except ValueError as e:
             raise WrongResults(f"the i8 cases: {e}") from None
-        # Before quantizing: the weights are packed for this engine.
-        torch.backends.quantized.engine = engine
-    models: dict[tuple[int, str, bool], Any] = {}
-    metas: dict[tuple[int, str, bool], dict[str, str]] = {}
+        torch.backends.quantized.engine = engine  # before quantizing: the weights are packed for it
+    models: dict[tuple[int, str, bool], tuple[Any, dict[str, str]]] = {}
     selftest_errors: dict[str, float] = {}
     selftest_errors_2d: dict[str, float] = {}
     # i8: the float32 module, quantized; its inputs and outputs stay float32.
     dtypes = {"f32": torch.float32, "f64": torch.float64, "i8": torch.float32}
     warmup_s, sample_s, samples, budget_s = (0.05, 0.01, 5, 0.5) if quick else (0.3, 0.05, 15, 4.0)
-    results: list[Timing] = []
+    results = []
     for case in cases:
-        s = case.shape
+        s, quantized = case.shape, case.dtype == "i8"
         key = (case.hidden, case.dtype, s.crossing)
-        quantized = case.dtype == "i8"
         if key not in models:
             path = weights_path(data, case.hidden, s)
             tensors, meta = safetensors_io.load_file(path)
             model = pvlstm_torch.model_from_tensors(tensors, dtypes[case.dtype], attribute=not s.crossing,
                                                     crossing=s.crossing)
-            metas[key] = meta
-            # Metres and pixels apart: the 2D file's error (px) has its own entry. An
-            # i8 model's self-test is that of the float32 module it is quantized from:
-            # the file's bound is float32's, the quantized copy is checked below.
-            errors = selftest_errors_2d if s.crossing else selftest_errors
+            # Metres and pixels apart. An i8 model's self-test is that of the float32
+            # module it is quantized from (the file's bound is float32's); the quantized
+            # copy is checked below.
             float_dtype = "f32" if quantized else case.dtype
+            errors = selftest_errors_2d if s.crossing else selftest_errors
             errors[f"{float_dtype}/H{case.hidden}"] = check_selftest(
                 model, meta, f"{path} in {float_dtype}, {threads} thread(s)")
-            models[key] = quantize(model) if quantized else model
-        model = models[key]
+            models[key] = (quantize(model) if quantized else model), meta
+        model, meta = models[key]
         obs = torch.from_numpy(tracks[inputs_name(s)][:case.batch * s.observe].reshape(
             case.batch, s.observe, s.box_dim)).to(dtypes[case.dtype]).contiguous()
-
-        opts = forward_options(metas[key], s)
+        opts = forward_options(meta, s)
 
         def predict() -> Any:
             with torch.inference_mode():
                 return forward(model, obs, s, opts)
 
+        if quantized:
+            bound = INT8_BOX_TOLERANCE_2D if s.crossing else INT8_BOX_TOLERANCE
+            crossing_bound, culprit = INT8_CROSSING_TOLERANCE, f"the quantized engine ({engine})"
+        else:
+            per_step = REFERENCE_TOLERANCE_PER_STEP_2D if s.crossing else REFERENCE_TOLERANCE_PER_STEP
+            bound, crossing_bound = per_step * s.horizon, CROSSING_TOLERANCE
+            culprit = f"the BLAS ({loaded_blas()}, core {openblas_core()})"
         # The timed call's own output, at this batch size: BLAS kernels differ by size,
         # and dynamic quantization's input scales by batch.
-        want = reference[reference_name("boxes", case.hidden, s)][:case.batch * s.horizon]
         got = predict()
-        error = float(abs(got[0].double().numpy().reshape(-1, s.box_dim) - want).max())
-        if quantized:
-            bound, crossing_bound = int8_tolerance(s), INT8_CROSSING_TOLERANCE
-            culprit = f"the quantized engine ({engine})"
-        else:
-            bound, crossing_bound = reference_tolerance(s), CROSSING_TOLERANCE
-            culprit = f"the BLAS ({loaded_blas()}, core {openblas_core()})"
-        if not error < bound:
-            raise WrongResults(f"{case.name}, {threads} thread(s): boxes differ from PyTorch float64's by "
-                               f"{error:.3g} (> {bound:g} over {s.horizon} steps): {culprit} computes wrong "
-                               "results; not timing it")
+        where = f"{case.name}, {threads} thread(s):"
+        error = check(f"{where} boxes differ from PyTorch float64's over {s.horizon} steps",
+                      max_abs(got[0].reshape(-1, s.box_dim),
+                              reference[reference_name("boxes", case.hidden, s)][:case.batch * s.horizon]),
+                      bound, culprit)
         crossing_error = None
         if s.crossing:
-            want_p = reference[reference_name("crossing", case.hidden, s)][:case.batch * s.horizon]
-            crossing_error = float(abs(got[1].double().numpy().reshape(-1, 2) - want_p).max())
-            if not crossing_error < crossing_bound:
-                raise WrongResults(f"{case.name}, {threads} thread(s): crossing probabilities differ from PyTorch "
-                                   f"float64's by {crossing_error:.3g} (> {crossing_bound}); not timing it")
+            want = reference[reference_name("crossing", case.hidden, s)][:case.batch * s.horizon]
+            crossing_error = check(f"{where} crossing probabilities differ from PyTorch float64's",
+                                   max_abs(got[1].reshape(-1, 2), want), crossing_bound, culprit)
         med, best, n, calls = time_call(predict, warmup_s, sample_s, samples, budget_s)
-        t = Timing(case.name, case.dtype, case.hidden, s.name, s.observe, s.horizon, s.attribute, case.batch,
-                   threads, med, best, n, calls, 1e6 * med / case.batch,
-                   case.flops_per_pedestrian() * case.batch / med * 1e-9, error, s.crossing, crossing_error)
+        t = {"name": case.name, "dtype": case.dtype, "hidden": case.hidden, "shape": s.name,
+             "observe": s.observe, "horizon": s.horizon, "attribute": s.attribute, "batch": case.batch,
+             "threads": threads, "median_s": med, "min_s": best, "samples": n, "calls_per_sample": calls,
+             "us_per_ped": 1e6 * med / case.batch,
+             "gflops": case.flops_per_pedestrian() * case.batch / med * 1e-9, "max_abs_error": error,
+             "crossing": s.crossing, "crossing_max_abs_error": crossing_error}
         results.append(t)
-        print(f"{t.name}  threads {threads}  {t.us_per_ped:10.1f} us/ped  {t.gflops:6.1f} GFLOP/s", file=sys.stderr)
+        print(f"{case.name}  threads {threads}  {t['us_per_ped']:10.1f} us/ped  {t['gflops']:6.1f} GFLOP/s",
+              file=sys.stderr)
     return {
-        "implementation": "pytorch",
-        "torch_version": torch.__version__,
-        "torch_config": torch.__config__.show(),
-        "torch_parallel_info": torch.__config__.parallel_info(),
-        "blas_loaded": loaded_blas(),
-        "openblas_core": openblas_core(),
-        "selftest_max_abs_error": selftest_errors,
-        "selftest_max_abs_error_2d_px": selftest_errors_2d,
+        "implementation": "pytorch", "torch_version": torch.__version__,
+        "torch_config": torch.__config__.show(), "torch_parallel_info": torch.__config__.parallel_info(),
+        "blas_loaded": loaded_blas(), "openblas_core": openblas_core(),
+        "selftest_max_abs_error": selftest_errors, "selftest_max_abs_error_2d_px": selftest_errors_2d,
         # The i8 cases' quantization (None: no i8 case ran).
         "quantized_engine": engine,
         "quantized_engines_supported": list(torch.backends.quantized.supported_engines),
@@ -508,16 +438,7 @@ def run(data: str, threads: int, quick: bool, pattern: str | None,
         "int8_tolerance": {"box_m": INT8_BOX_TOLERANCE, "box_2d_px": INT8_BOX_TOLERANCE_2D,
                            "crossing": INT8_CROSSING_TOLERANCE},
         "env": {k: os.environ[k] for k in sorted(os.environ) if re.match(r"(OPENBLAS|OMP|MKL)_|LD_LIBRARY_PATH$", k)},
-        "threads": threads,
-        "quick": quick,
-        "results": [asdict(r) for r in results],
-    }
-
-
-def max_abs(a: Any, b: Any) -> float:
-    import numpy as np
-
-    return float(np.max(np.abs(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64))))
+        "threads": threads, "quick": quick, "results": results}
 
 
 def accuracy(data: str, cli: str, out: str) -> dict[str, Any]:
@@ -565,9 +486,7 @@ def main(argv: list[str] | None = None) -> int:
     sub = p.add_subparsers(dest="command", required=True)
     m = sub.add_parser("make-data", help="write the weights and inputs files")
     m.add_argument("--out", required=True, help="directory (BBOXPRED_BENCH_DATA of the C++ benchmark)")
-    m.add_argument("--seed", type=int, default=0)
     m.add_argument("--hidden", type=int, nargs="+", default=list(HIDDEN_SIZES), help="hidden sizes")
-    m.add_argument("--process-tracks", type=int, default=4096, help="tracks of process_tracks.csv (default 4096)")
     r = sub.add_parser("run", help="time PyTorch; JSON on stdout or -o")
     r.add_argument("--data", required=True, help="directory written by make-data")
     r.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
@@ -575,32 +494,24 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--filter", help="regex over case names, as --benchmark_filter")
     r.add_argument("--quantized-engine", help="torch.backends.quantized.engine of the i8 cases (default: the "
                                               f"first supported of {', '.join(QUANTIZED_ENGINES)})")
-    r.add_argument("-o", "--output", help="write the JSON here instead of stdout")
     a = sub.add_parser("accuracy", help="BF16 and float errors of `bboxpred predict`; JSON on stdout or -o")
     a.add_argument("--data", required=True, help="directory written by make-data")
     a.add_argument("--cli", required=True, help="the bboxpred program")
     a.add_argument("--out", help="directory for the predictions (default: --data)")
-    a.add_argument("-o", "--output", help="write the JSON here instead of stdout")
+    for q in (r, a):
+        q.add_argument("-o", "--output", help="write the JSON here instead of stdout")
     args = p.parse_args(argv)
     if args.command == "make-data":
-        if args.process_tracks < 1:
-            p.error("--process-tracks must be positive")
-        make_data(args.out, args.seed, tuple(args.hidden), args.process_tracks)
+        make_data(args.out, tuple(args.hidden))
         return 0
-    if args.command == "accuracy":
-        try:
-            report = accuracy(args.data, args.cli, args.out or args.data)
-        except RuntimeError as e:
-            print(f"bench_torch.py: {e}", file=sys.stderr)
-            return 1
-    else:
-        if args.threads < 1:
-            p.error("--threads must be positive")
-        try:
-            report = run(args.data, args.threads, args.quick, args.filter, args.quantized_engine)
-        except WrongResults as e:
-            print(f"bench_torch.py: {e}", file=sys.stderr)
-            return 1
+    if args.command == "run" and args.threads < 1:
+        p.error("--threads must be positive")
+    try:
+        report = (accuracy(args.data, args.cli, args.out or args.data) if args.command == "accuracy"
+                  else run(args.data, args.threads, args.quick, args.filter, args.quantized_engine))
+    except RuntimeError as e:  # WrongResults too
+        print(f"bench_torch.py: {e}", file=sys.stderr)
+        return 1
     text = json.dumps(report, indent=2)
     if args.output:
         with open(args.output, "w") as f:
