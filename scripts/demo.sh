@@ -1,10 +1,8 @@
 #!/usr/bin/env bash
 # The main job of bboxpred, end to end on a fresh Debian 12 machine: installs what is
-# missing, builds the command line, makes sample pedestrian tracks with the synthetic
-# JTA-like generator, predicts their future 3D boxes with the shipped weights, and
-# prints a few predictions, the metrics against the true future (beside the Zero-Vel
-# and constant-velocity baselines), draws three of them (build/demo_plot.svg) and
-# prints the per-pedestrian latency.
+# missing, builds the command line, predicts synthetic JTA-like tracks with the shipped
+# weights, prints a few predictions and the metrics beside the Zero-Vel and
+# constant-velocity baselines, draws three (build/demo_plot.svg) and times the model.
 # usage: scripts/demo.sh [weights.safetensors]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,35 +14,24 @@ py=$BBOXPRED_PYTHON
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DBBOXPRED_BUILD_CLI=ON >/dev/null
 cmake --build build -j "$(nproc)" --target bboxpred
 bin=build/cli/bboxpred
-
 weights=${1:-weights/pvlstm_synthetic_jta_15x15.safetensors}
-if [ ! -f "$weights" ]; then
-  # Before trained weights exist: random weights from the fixture exporter, UNTRAINED.
-  weights=build/demo_untrained_h512.safetensors
-  if [ ! -f "$weights" ]; then
-    PYTHONPATH=tools "$py" -c "import sys, torch; from pvlstm_torch import PVLSTM; torch.manual_seed(0);
-torch.save(PVLSTM(512).state_dict(), sys.argv[1])" build/demo_untrained.pkl
-    "$py" tools/export_weights.py build/demo_untrained.pkl --task 3D_bounding_box-attribute --observe 15 \
-        --predict 15 --fps 30 --training "UNTRAINED: random initialisation, a demo placeholder" -o "$weights" >/dev/null
-  fi
-  echo "NOTE: no trained weights found; using UNTRAINED random weights ($weights)"
-fi
 
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 "$py" tools/synth_jta.py --out-dir "$work" --observe 15 --predict 15 --stride 15 --seed 7 \
     --scenes 1 1 2 --peds-per-scene 6 >/dev/null
 tracks=$work/synth_jta_test_15_15_15.csv
+n=$(($(wc -l < "$tracks") - 1))
+rows="0,$((n / 3)),$((2 * n / 3))"  # different pedestrians
 
-echo "== predict: $weights on $(($(wc -l < "$tracks") - 1)) synthetic tracks (30 fps, observe 0.5 s, predict 0.5 s)"
+echo "== predict: $weights on $n synthetic tracks (30 fps, observe 0.5 s, predict 0.5 s)"
 "$bin" predict --weights "$weights" --input "$tracks" --output "$work/predicted.csv"
-"$py" - "$tracks" "$work/predicted.csv" <<'PY'
+"$py" - "$tracks" "$work/predicted.csv" "$rows" <<'PY'
 import ast, csv, sys
 obs = list(csv.DictReader(open(sys.argv[1], newline="")))
 pred = list(csv.DictReader(open(sys.argv[2], newline="")))
 names = ("standing", "moving", "sitting_lying_down")
-rows = list(zip(obs, pred))
-for o, p in (rows[0], rows[len(rows) // 3], rows[2 * len(rows) // 3]):  # different pedestrians
+for o, p in ((obs[i], pred[i]) for i in map(int, sys.argv[3].split(","))):
     last = ast.literal_eval(o["bounding_box"])[-1]
     fut = ast.literal_eval(p["predicted_bounding_box"])
     true = ast.literal_eval(o["future_bounding_box"])
@@ -54,7 +41,7 @@ for o, p in (rows[0], rows[len(rows) // 3], rows[2 * len(rows) // 3]):  # differ
     print(f"  true,      +{k / 30:.2f} s: {[round(v, 3) for v in true[k - 1]]}")
     if "predicted_attribute" in p:
         a = ast.literal_eval(p["predicted_attribute"])[k - 1]
-        truth = ast.literal_eval(o["future_attribute"])[k - 1] if "future_attribute" in o else "?"
+        truth = ast.literal_eval(o["future_attribute"])[k - 1]
         print(f"  attribute: {names[a.index(max(a))]} (p = {max(a):.2f}), true: {truth}")
 PY
 
@@ -64,8 +51,7 @@ echo "== evaluate (metres; IoU of 3D boxes)"
 "$bin" evaluate --input "$tracks" --baseline constant-velocity
 
 echo "== plot: three pedestrians seen from above -> build/demo_plot.svg (open it in a browser)"
-"$bin" plot --input "$tracks" --weights "$weights" --rows 0,$(( ($(wc -l < "$tracks") - 1) / 3 )),$(( 2 * ($(wc -l < "$tracks") - 1) / 3 )) \
-    --output build/demo_plot.svg
+"$bin" plot --input "$tracks" --weights "$weights" --rows "$rows" --output build/demo_plot.svg
 
 echo "== latency on this machine"
 "$bin" bench --weights "$weights" --batch 1 --seconds 1

@@ -1,60 +1,42 @@
 #!/usr/bin/env bash
-# The ISA matrix: the LSTM and parity tests built and run for CPU targets other than this
-# machine's. Each target is a preset of CMakePresets.json, which holds its -march (or the
-# aarch64 toolchain file), the kernels it must report, its tests and their BBOXPRED_KERNEL;
-# this script runs, in build-isa/<target>,
-#   cmake --preset T && cmake --build --preset T && ctest --preset T
-# for each target and sums up. A preset's kernel_probe test (tests/kernel_probe.cpp) fails
-# the target when its -march does not compile the baseline kernel it implies, or when the
-# tests' models would run another kernel than they should. docs/platforms.md has the
-# targets, why each runs the kernel it does, and the results.
-#
+# The ISA matrix (docs/platforms.md): for each target, a preset of CMakePresets.json,
+# cmake --preset T && cmake --build --preset T && ctest --preset T in build-isa/T; a summary.
 # usage: scripts/isa_matrix.sh [--targets "x86-64 x86-64-v2 haswell skylake-avx512 aarch64"]
-#                              [--tests "test_lstm test_pvlstm ..." | --all] [--jobs N]
-#                              [--timeout SECONDS] [--live] [--clean]
-#   --targets  configure presets (cmake --list-presets); TARGET@clang is TARGET-clang.
-#              Default: the list above
-#   --tests    the test executables to build and run on every target instead of the
-#              presets' own (test_lstm and test_pvlstm, with test_safetensors on aarch64);
-#              kernel_probe runs whatever the list
-#   --all      every tests/test_*.cpp
+#                              [--tests "test_lstm test_pvlstm ..." | --all] [--jobs N] [--live]
+#   --targets  configure presets (default: the list above); TARGET@clang is TARGET-clang
+#   --tests    the test executables to run on every target instead of the presets' own
+#              (kernel_probe always runs); --all: every tests/test_*.cpp
 #   --jobs     parallel build jobs, and tests run at once (default: nproc). From 2, a
 #              target's tests run while the next target builds (emulated targets first)
-#   --timeout  seconds allowed to each test (default 900)
-#   --live     also regenerate the full fixture set from PyTorch (python3-torch) once,
-#              into build-isa/live_fixtures, which test_pvlstm of every target then reads
-#   --clean    remove each target's build directory first
-# Exit status 0 when every target built and passed its tests, kernel_probe included. The
-# last line reads "N passed, M failed", counting targets. Logs: build-isa/<target>/logs/.
+#   --live     also regenerate the full PyTorch fixtures once, for every target's test_pvlstm
+# Exits 0 when every target built and passed its tests, kernel_probe included; the last
+# line reads "N passed, M failed", counting targets. Logs: build-isa/<target>/logs/.
 set -uo pipefail
 cd "$(dirname "$0")/.." || exit 2
+fail() { echo "isa_matrix.sh: $*" >&2; exit 2; }
 
 targets="x86-64 x86-64-v2 haswell skylake-avx512 aarch64"
 tests=""
 jobs=$(nproc)
-timeout_s=900
-clean=0
 live=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --targets) targets=$2; shift 2 ;;
     --tests) tests=$2; shift 2 ;;
-    --all) tests=$(ls tests/test_*.cpp | sed 's|^tests/||; s|\.cpp$||'); shift ;;
+    --all) tests=$(cd tests && printf '%s\n' test_*.cpp | sed 's/\.cpp$//'); shift ;;
     --jobs) jobs=$2; shift 2 ;;
-    --timeout) timeout_s=$2; shift 2 ;;
-    --clean) clean=1; shift ;;
     --live) live=1; shift ;;
     -h|--help) awk 'NR > 1 && !/^#/ { exit } NR > 1 { sub(/^# ?/, ""); print }' "$0"; exit 0 ;;
-    *) echo "isa_matrix.sh: unknown argument: $1 (see --help)" >&2; exit 2 ;;
+    *) fail "unknown argument: $1 (see --help)" ;;
   esac
 done
 
-presets=$(cmake --list-presets 2>&1) || { echo "isa_matrix.sh: cmake --list-presets failed: $presets" >&2; exit 2; }
+presets=$(cmake --list-presets 2>&1) || fail "cmake --list-presets failed: $presets"
 given=()
 need=(ninja-build)
 for t in $targets; do
   t=${t/@/-}
-  grep -q "^ *\"$t\"" <<<"$presets" || { echo "isa_matrix.sh: no configure preset '$t' (cmake --list-presets)" >&2; exit 2; }
+  grep -q "^ *\"$t\"" <<<"$presets" || fail "no configure preset '$t' (cmake --list-presets)"
   given+=("$t")
   case "$t" in aarch64*) need+=(g++-aarch64-linux-gnu qemu-user) ;; *clang*) need+=(clang) ;; esac
 done
@@ -67,13 +49,13 @@ if [ -n "$tests" ]; then
   for t in $tests; do
     if [ -f "tests/$t.cpp" ]; then present+=("$t"); else echo "note: tests/$t.cpp does not exist, skipped"; fi
   done
-  [ ${#present[@]} -gt 0 ] || { echo "isa_matrix.sh: no test to run" >&2; exit 2; }
+  [ ${#present[@]} -gt 0 ] || fail "no test to run"
   build_args=(--target "${present[@]}" kernel_probe)
   test_args=(-R "^($(IFS='|'; echo "${present[*]}")|kernel_probe)\$")
 fi
 
 source scripts/deps.sh
-ensure_deps && ensure_packages "${need[@]}" || { echo "isa_matrix.sh: the packages it needs did not install" >&2; exit 2; }
+{ ensure_deps && ensure_packages "${need[@]}"; } || fail "the packages it needs did not install"
 
 root=build-isa
 progress() { echo "[$(date +%H:%M:%S)] $*"; }
@@ -81,7 +63,6 @@ progress() { echo "[$(date +%H:%M:%S)] $*"; }
 # Configure and build, in the foreground; false when there is nothing to test.
 build_target() {
   local t=$1 dir=$root/$1 logs=$root/$1/logs fresh=()
-  [ $clean -eq 1 ] && rm -rf "$dir"
   mkdir -p "$logs"
   rm -f "$logs"/*
   # A directory the Makefile-based isa_matrix.sh configured: CMake refuses another generator.
@@ -105,12 +86,15 @@ build_target() {
 
 # CTest, then the target's report (logs/report.txt) and summary line (logs/summary.txt).
 test_target() {
-  local t=$1 build_s=$2 dir=$root/$1 logs=$root/$1/logs start=$SECONDS rc probe count failed ran want nfailed ntests why=()
-  ctest --preset "$t" -j "$jobs" --timeout "$timeout_s" "${test_args[@]}" >"$logs/test.log" 2>&1
+  local t=$1 build_s=$2 logs=$root/$1/logs last=$root/$1/Testing/Temporary/LastTest.log start=$SECONDS
+  local rc probe count failed ran want nfailed ntests passed desc why=()
+  ctest --preset "$t" -j "$jobs" --timeout 900 "${test_args[@]}" >"$logs/test.log" 2>&1
   rc=$?
-  probe=$(sed -n 's/^kernel_probe: //p' "$dir/Testing/Temporary/LastTest.log" 2>/dev/null | head -1)
-  count=$(sed -n 's/^[0-9]*% tests passed, \([0-9]*\) tests* failed out of \([0-9]*\)$/\1 \2/p' "$logs/test.log")
-  failed=$(sed -n '/^The following tests FAILED:/,$ s/^[[:space:]]*[0-9]* - \([^ ]*\) .*/\1/p' "$logs/test.log" | xargs)
+  probe=$(sed -n 's/^kernel_probe: //p' "$last" 2>/dev/null | head -1)
+  count=$(sed -n 's/^[0-9]*% tests passed, \([0-9]*\) tests* failed out of \([0-9]*\)$/\1 \2/p' \
+    "$logs/test.log")
+  failed=$(sed -n '/^The following tests FAILED:/,$ s/^[[:space:]]*[0-9]* - \([^ ]*\) .*/\1/p' \
+    "$logs/test.log" | xargs)
   {
     [ -f "$logs/build.failed" ] && grep -E "error|FAILED:" "$logs/build.log" | head -30 | sed 's/^/  /'
     if [ $rc -eq 0 ]; then grep -E "Test +#" "$logs/test.log"; else head -200 "$logs/test.log"; fi
@@ -120,14 +104,17 @@ test_target() {
   [ $rc -ne 0 ] && [ -z "$failed" ] && why+=("ctest exit $rc ($logs/test.log)")
   [ -z "$probe" ] && why+=("no kernel_probe output")
   # kernel_probe resolved the kernel as test_pvlstm does; test_pvlstm prints what it ran.
-  ran=$(sed -n 's/^kernel: \([^ ]*\) .*/\1/p' "$dir/Testing/Temporary/LastTest.log" 2>/dev/null | head -1)
+  ran=$(sed -n 's/^kernel: \([^ ]*\) .*/\1/p' "$last" 2>/dev/null | head -1)
   want=$(sed -n 's/.*, automatic \([^ ]*\) .*/\1/p' <<<"$probe")
-  [ -n "$ran" ] && [ "$ran" != "$want" ] && why+=("test_pvlstm ran kernel $ran, kernel_probe's automatic is ${want:-?}")
+  [ -n "$ran" ] && [ "$ran" != "$want" ] &&
+    why+=("test_pvlstm ran kernel $ran, kernel_probe's automatic is ${want:-?}")
   read -r nfailed ntests <<<"${count:-? ?}"
-  local desc="$t: ${probe:-kernels unknown}; tests $([ "$ntests" = "?" ] && echo "?" || echo $((ntests - nfailed)))/$ntests"
-  desc="$desc passed, build ${build_s}s, run $((SECONDS - start))s"
-  if [ ${#why[@]} -eq 0 ]; then echo "PASS $desc"; else echo "FAIL $desc: $(IFS=';'; echo "${why[*]}")"; fi >"$logs/summary.txt"
-  progress "$(cat "$logs/summary.txt")"
+  passed=$([ "$ntests" = "?" ] && echo "?" || echo $((ntests - nfailed)))
+  desc="$t: ${probe:-kernels unknown}; tests $passed/$ntests passed"
+  desc+=", build ${build_s}s, run $((SECONDS - start))s"
+  if [ ${#why[@]} -eq 0 ]; then desc="PASS $desc"; else desc="FAIL $desc: $(IFS=';'; echo "${why[*]}")"; fi
+  echo "$desc" >"$logs/summary.txt"
+  progress "$desc"
 }
 
 start=$SECONDS
@@ -135,8 +122,12 @@ if [ $live -eq 1 ]; then
   . scripts/python.sh
   progress "live fixtures: tools/make_fixtures.py --set full --out $root/live_fixtures"
   mkdir -p "$root" && rm -rf "$root/live_fixtures"
-  "$BBOXPRED_PYTHON" tools/make_fixtures.py --set full --out "$root/live_fixtures" >"$root/live_fixtures.log" 2>&1 ||
-    { tail -5 "$root/live_fixtures.log"; echo "isa_matrix.sh: live fixtures failed ($root/live_fixtures.log)" >&2; exit 1; }
+  if ! "$BBOXPRED_PYTHON" tools/make_fixtures.py --set full --out "$root/live_fixtures" \
+      >"$root/live_fixtures.log" 2>&1; then
+    tail -5 "$root/live_fixtures.log"
+    echo "isa_matrix.sh: live fixtures failed ($root/live_fixtures.log)" >&2
+    exit 1
+  fi
 fi
 # Emulated targets first: their slow tests then run while the next targets build.
 schedule=()
@@ -151,19 +142,15 @@ for t in "${schedule[@]}"; do
 done
 wait
 
-npass=0
 nfail=0
 summary=()
 for t in "${given[@]}"; do
-  echo
-  echo "=== $t ==="
+  printf '\n=== %s ===\n' "$t"
   cat "$root/$t/logs/report.txt" 2>/dev/null
-  s=$(cat "$root/$t/logs/summary.txt" 2>/dev/null || echo "FAIL $t: no result")
-  summary+=("$s")
-  case "$s" in PASS*) npass=$((npass + 1)) ;; *) nfail=$((nfail + 1)) ;; esac
+  summary+=("$(cat "$root/$t/logs/summary.txt" 2>/dev/null || echo "FAIL $t: no result")")
+  [[ ${summary[-1]} == PASS* ]] || nfail=$((nfail + 1))
 done
-echo
-echo "=== summary (${#given[@]} targets, $((SECONDS - start))s, --jobs $jobs) ==="
+printf '\n=== summary (%s targets, %ss, --jobs %s) ===\n' "${#given[@]}" $((SECONDS - start)) "$jobs"
 printf '%s\n' "${summary[@]}"
-echo "$npass passed, $nfail failed"
+echo "$(( ${#given[@]} - nfail )) passed, $nfail failed"
 [ $nfail -eq 0 ]

@@ -1,22 +1,15 @@
-"""Read and write pedestrian 3D box samples in the public PV-LSTM repository's CSV form.
+"""Read and write pedestrian box samples in the public PV-LSTM repository's CSV form.
 
-The public code (vita-epfl/bounding-box-prediction) stores one sample per row, written
-by pandas `to_csv(index=False)`: list-valued cells hold the Python `str()` of the list,
-in double quotes because they contain commas. Python's `csv` module with minimal quoting
-and '\\n' line ends writes exactly that, so the tools here need no pandas, and a file
-written here loads with the public loaders (`ast.literal_eval` on every column).
-
-Columns: ID, scene, frame (all T_obs + T_pred frame numbers), bounding_box (T_obs boxes
-[x, y, z, w, h, d]), future_bounding_box (T_pred boxes), label / future_label (one-hot
-[standing, moving, sitting_lying_down] per frame), attribute / future_attribute (the
-same as strings).
+The public code (vita-epfl/bounding-box-prediction) writes one sample per row with pandas
+`to_csv(index=False)`: list cells hold the Python `str()` of the list, quoted. The csv module
+with minimal quoting and '\\n' line ends writes the same bytes, so no pandas is needed.
 """
 from __future__ import annotations
 
+import argparse
 import ast
 import csv
 import json
-import math
 import os
 import re
 from dataclasses import dataclass
@@ -27,13 +20,9 @@ if TYPE_CHECKING:
 
 # Order of the one-hot vectors: the public nuScenes preprocessor's attribute_mapping.
 ATTRIBUTES: tuple[str, ...] = ("standing", "moving", "sitting_lying_down")
-
-COLUMNS: tuple[str, ...] = (
-    "ID", "scene", "frame", "bounding_box", "future_bounding_box",
-    "label", "future_label", "attribute", "future_attribute",
-)
-
-Box = list[float]
+COLUMNS: tuple[str, ...] = ("ID", "scene", "frame", "bounding_box", "future_bounding_box",
+                            "label", "future_label", "attribute", "future_attribute")
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 @dataclass
@@ -43,47 +32,39 @@ class Sample:
     ped_id: str
     scene: str
     frames: list[int]
-    boxes: list[Box]          # T_obs + T_pred boxes
+    boxes: list[list[float]]  # T_obs + T_pred boxes [x, y, z, w, h, d]
     attributes: list[str]     # one per box
     observe: int
 
     def row(self) -> list[str]:
         if not (len(self.frames) == len(self.boxes) == len(self.attributes)):
             raise ValueError(f"sample {self.ped_id}: frames, boxes and attributes differ in length")
+        if unknown := set(self.attributes) - set(ATTRIBUTES):
+            raise ValueError(f"unknown attribute {unknown.pop()!r}, expected one of {ATTRIBUTES}")
         t = self.observe
         # float() so that numpy scalars print as plain Python reprs, which round-trip.
         boxes = [[float(v) for v in b] for b in self.boxes]
-        labels = [one_hot(a) for a in self.attributes]
-        return [
-            self.ped_id, self.scene, str([int(f) for f in self.frames]),
-            str(boxes[:t]), str(boxes[t:]),
-            str(labels[:t]), str(labels[t:]),
-            str(self.attributes[:t]), str(self.attributes[t:]),
-        ]
+        labels = [[int(a == b) for b in ATTRIBUTES] for a in self.attributes]
+        return [self.ped_id, self.scene, str([int(f) for f in self.frames]), str(boxes[:t]), str(boxes[t:]),
+                str(labels[:t]), str(labels[t:]), str(self.attributes[:t]), str(self.attributes[t:])]
 
 
-def one_hot(attribute: str) -> list[int]:
-    if attribute not in ATTRIBUTES:
-        raise ValueError(f"unknown attribute {attribute!r}, expected one of {ATTRIBUTES}")
-    return [int(a == attribute) for a in ATTRIBUTES]
+def data_dir_option(p: argparse.ArgumentParser, name: str, what: str) -> None:
+    """--data-dir for a data tool: $BBOXPRED_DATA/<name>, required when that is unset."""
+    data = os.environ.get("BBOXPRED_DATA")
+    p.add_argument("--data-dir", default=os.path.join(data, name) if data else None, required=not data,
+                   help=f"{what} (default $BBOXPRED_DATA/{name}: %(default)s)")
 
 
-def motion_attributes(step_speeds: Sequence[float], threshold: float) -> list[str]:
-    """Per-frame 'moving'/'standing' from the speeds of the len-1 steps between frames.
-
-    Frame t takes the step (t-1 -> t); frame 0 has no previous step, so it takes the
-    step to frame 1.
-    """
-    if not step_speeds:
-        raise ValueError("need at least two frames to label motion")
-    per_frame = [step_speeds[0], *step_speeds]
-    return ["moving" if s > threshold else "standing" for s in per_frame]
+def samples_dir(name: str) -> str:
+    """Where the data tools write by default: $BBOXPRED_SAMPLES/<name>, else out/samples/<name>."""
+    return os.path.join(os.environ.get("BBOXPRED_SAMPLES") or os.path.join(ROOT, "out", "samples"), name)
 
 
 def write_csvs(files: dict[str, tuple[Sequence[str], Iterable[Sequence[object]]]]) -> dict[str, int]:
-    """Each path's rows under its header, with minimal quoting and '\\n' line ends as
-    pandas' to_csv writes them; every file under a temporary name first, then all renamed,
-    so that readers never see a half-written file or set. Returns the row counts."""
+    """Each path's rows under its header, as pandas' to_csv writes them; every file under a
+    temporary name first, then all renamed, so that readers never see a half-written file
+    or set. Returns the row counts."""
     tmps: list[tuple[str, str]] = []
     counts: dict[str, int] = {}
     try:
@@ -125,14 +106,12 @@ def _parse_list(cell: str) -> object:
     except (ValueError, SyntaxError):
         # Python prints non-finite floats as nan / inf, which neither parser takes; read
         # them, so that the caller can say which value is non-finite.
-        return json.loads(re.sub(r"\b(nan|inf)\b", lambda m: {"nan": "NaN", "inf": "Infinity"}[m.group(1)], cell))
+        return json.loads(re.sub(r"\bnan\b", "NaN", re.sub(r"\binf\b", "Infinity", cell)))
 
 
 def read_columns(path: str, columns: Sequence[str], with_lines: bool = False) -> dict[str, list[object]]:
-    """Read the named columns of a sample CSV; list-valued cells are parsed.
-
-    with_lines adds "line": the file line each row ends on, for error messages.
-    """
+    """The named columns of a sample CSV, list cells parsed; with_lines adds "line", the
+    file line each row ends on, for error messages."""
     csv.field_size_limit(1 << 30)
     out: dict[str, list[object]] = {c: [] for c in columns}
     lines: list[int] = []
@@ -176,8 +155,3 @@ def table_cell(path: str, line: int, col: str, cell: object, shape: tuple[int, i
     if label and ((a < 0) | (a > 1)).any():
         raise ValueError(f"{path}:{line}: column {col} holds values outside [0, 1]")
     return a
-
-
-def step_speeds_xz(boxes: Sequence[Box], dt: float) -> list[float]:
-    """Ground-plane speeds (x, z of the centres, y is vertical) of successive steps."""
-    return [math.hypot(b[0] - a[0], b[2] - a[2]) / dt for a, b in zip(boxes, boxes[1:])]

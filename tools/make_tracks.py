@@ -1,15 +1,12 @@
 #!/usr/bin/env python3
 """Writes a synthetic tracks CSV in the public repository's layout (bounding_box and
-future_bounding_box as Python list literals), for streaming and memory checks.
-
-usage: tools/make_tracks.py OUT.csv [--tracks N] [--observe T] [--future F] [--seed S]
-"""
+future_bounding_box as Python list literals), for streaming and memory checks."""
 import argparse
 import random
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("out")
     p.add_argument("--tracks", type=int, default=200_000)
     p.add_argument("--observe", type=int, default=8)
