@@ -791,9 +791,6 @@ def test_results_report_loso_means_and_refuses_a_disagreeing_evaluation(tmp_path
                 safetensors_io.save_file({"x": np.zeros(1, np.float32)}, w,
                                          {"hidden_size": "8", "training": json.dumps(training)})
                 res["model"] = w
-                if scene == "hotel":  # train.py's own figures only: no bboxpred JSON
-                    lines.append(f"loso_{scene}\t{model}\ttorch\t{w}\t")
-                    continue
             js = os.path.join(d, f"{scene}_{model}.json")
             with open(js, "w") as f:
                 json.dump(res, f)

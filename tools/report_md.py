@@ -1,11 +1,7 @@
-"""What the report tools (results_report, bench_report, weights_card, replay_report,
-bench_python, bench_distributed) share: number formats, Markdown tables, sections
-between markers, atomic writes, paths as generated text may show them, the project's
-targets (targets.toml) and the Jinja2 prose of templates/.
-
-Templates keep their prose wrapped for reading: a line that starts with white space
-continues the line above (joined with one space), so a rendered paragraph is one line
-of Markdown, as the generated docs have always had it.
+"""What the report tools share: number formats, Markdown tables, sections between
+markers, atomic writes, paths as generated text may show them, the project's targets
+(targets.toml) and the Jinja2 prose of templates/, whose wrapped lines (a line starting
+with white space continues the one above) render as one Markdown line per paragraph.
 """
 from __future__ import annotations
 
@@ -42,7 +38,6 @@ def num(v: Any, digits: int = 4, none: str = "—", group: bool = False) -> str:
 
 
 def pct(v: Any, digits: int = 1, none: str = "—") -> str:
-    """A share as a percentage."""
     return f"{100 * v:.{digits}f} %" if isinstance(v, (int, float)) else none
 
 
@@ -50,8 +45,7 @@ def times(x: float | None) -> str:
     return f"{x:.2f}×" if x is not None else "–"
 
 
-def sig(v: float) -> str:
-    """A standard deviation, 4 significant digits."""
+def sig(v: float) -> str:  # a standard deviation
     return f"{v:.4g}"
 
 
@@ -116,11 +110,11 @@ def read_lines(path: str) -> list[str]:
 
 
 def write_lines_atomic(path: str, lines: list[str]) -> None:
-    """Writes a markdown file through a temporary name, so no half-written file is seen."""
     write_atomic(path, "\n".join(lines).rstrip("\n") + "\n")
 
 
 def write_atomic(path: str, text: str) -> None:
+    """Writes through a temporary name, so no half-written file is seen."""
     tmp = f"{path}.tmp{os.getpid()}"
     with open(tmp, "w") as f:
         f.write(text)
@@ -147,8 +141,7 @@ def pyplot() -> Any:
 
 
 def save_figure(fig: Any, path: str, dpi: int) -> None:
-    """Lays out, writes (as PNG, through a temporary name, its directory made when
-    missing) and closes a figure."""
+    """Lays out, writes (PNG, through a temporary name, its directory made) and closes a figure."""
     import matplotlib.pyplot as plt
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     fig.tight_layout()
@@ -166,7 +159,6 @@ def sha256(path: str) -> str:
 # --- paths as generated text shows them: never an absolute path of this machine ---
 
 def root_dir(var: str) -> str | None:
-    """The directory a root variable names now, or its default."""
     return os.environ.get(var) or ROOT_DEFAULTS[var]
 
 
@@ -259,7 +251,7 @@ def prose(template: str, block: str, **values: Any) -> list[str]:
 
 
 def paragraph(template: str, block: str, **values: Any) -> str:
-    """One paragraph (a macro that renders to a single line)."""
+    """One paragraph: a macro that renders to a single line."""
     lines = prose(template, block, **values)
     if len(lines) != 1:
         raise ValueError(f"{template}.{block}: {len(lines)} lines, one paragraph expected")

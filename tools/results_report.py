@@ -1,47 +1,17 @@
 #!/usr/bin/python3
-"""Write docs/results.md and the per-step plots from the `bboxpred evaluate --json
---per-step` outputs that scripts/results.sh lists in its manifest.
+"""Write docs/results.md and its plots from the `bboxpred evaluate --json --per-step`
+outputs that scripts/results.sh lists in its manifest: one tab-separated line per set and
+model, with its status (ok | missing | skipped), JSON file (ok) or weights path, and
+command. Every number comes from those JSON files, the weights files' metadata or the
+test CSVs' label columns; only the paper's numbers (PAPER_*) are quoted.
 
-Manifest (tab-separated, one line per model and test set): set, model, status
-(ok | missing | skipped | torch), JSON file (ok) or weights path (missing / skipped /
-torch), command. Every number in the report comes from those JSON files, the weights
-files' metadata or the test CSV's label columns; only the paper's numbers (PAPER_*) are
-quoted.
-
-Leave-one-scene-out sets are named loso_<scene>: the fold whose test scene is
-<scene>, with models loso-<recipe> (LOSO_RECIPES) beside the two baselines. Status
-torch: the model's input frame is not applied by the bboxpred that ran, so its figures
-are train.py's own PyTorch evaluation of the fold's test CSV, read from the weights
-file's `training` metadata (test_metrics). A bboxpred evaluation of a fold model is
-checked against those same figures, and the report refuses a disagreement.
-
-JAAD, the 2D task: set jaad_16x16 holds the pooled evaluations of the
-validation CSV, jaad_16x16_batch_mean those with --batch-mean 100 (the public test.py's
-mean of per-batch means); models zero-velocity, constant-velocity, pvlstm (the shipped
-file) and pvlstm-lr1e-3 (the second recipe, when trained). Its section sits between
-JAAD_BEGIN / JAAD_END; --splice-jaad replaces only it (scripts/results.sh --jaad-only).
-The majority-class figures come from the CSV's crossing_true / label columns; a
-PV-LSTM's pooled figures are checked against train.py's own validation of the same
-file (its `training` metadata, best epoch), and a disagreement is refused.
-
-The leave-one-scene-out recipes trained after the comparison (LOSO_LATER: F and G of
-scripts/loso_train.sh) have a block of their own after it (LOSO_LATER_BEGIN / END), so
-that --splice-loso with their fold models alone (the earlier recipes' not at hand)
-replaces that block and keeps the comparison as it was.
-
-The shipped models' calibrated uncertainty (metadata `uncertainty`, written by
-tools/calibrate_uncertainty.py) has the last section before the paper's (UNC_BEGIN /
-UNC_END; --splice-uncertainty replaces only it, scripts/results.sh --uncertainty-only):
-per weights/*.safetensors file, the cross-validated validation coverage and widths its
-metadata holds, and the per-step within_1sigma / within_2sigma / mean_std and the NLLs of
-the manifest's pooled evaluation of that file, judged against calibrate_uncertainty's
-bands (BAND1, BAND2) and said to be held out or not (the CSV sigma was fitted on, the
-network's own splits).
-
-Paths in the report never name the machine that ran it (shown_path): a path
-in the repository is shown relative to its root, one under the directory an
-environment variable of ROOT_DEFAULTS names (scripts/results.sh sets BBOXPRED_SAMPLES
-and BBOXPRED_RUNS) as `$VARIABLE/rest`, any other absolute path as `…/<file name>`.
+Sets: SETS; loso_<scene>, the leave-one-scene-out fold testing on <scene>, models
+loso-<recipe>[-h<H>] beside the baselines (their figures must agree with train.py's test
+evaluation, in their metadata); JAAD_SETS, the JAAD validation CSV pooled and as the public test.py's
+per-batch means. The later recipes (LOSO_LATER), JAAD and the shipped models' calibrated
+uncertainty (metadata `uncertainty`, judged against targets.toml's bands) have sections
+between markers that --splice-loso, --splice-jaad and --splice-uncertainty replace alone.
+Paths are shown as report_md.shown_path does, never as this machine's absolute paths.
 
 Example:
   /usr/bin/python3 tools/results_report.py --manifest build/results/manifest.tsv \\
@@ -110,13 +80,11 @@ MODELS: dict[str, str] = {
     "constant-velocity": "Constant velocity",
     "plstm": "P-LSTM",
     "pvlstm": "PV-LSTM",
-    # Ablation rows. Without the attribute head: the paper's single-task setting, beside
-    # P-LSTM. With --augment: the experiment the issue asks for when PV-LSTM does not
-    # beat constant velocity (label() adds the ranges).
+    # Ablations: the paper's single-task setting (beside P-LSTM), train.py --augment runs
+    # (label() adds the ranges), the file shipped before a longer (re)training.
     "pvlstm-single": "PV-LSTM, no attribute head",
     "pvlstm-augmented": "PV-LSTM, augmented",
     "pvlstm-augmented-light": "PV-LSTM, lightly augmented",
-    # The file shipped before a longer (re)training, to show what the longer run changed.
     "pvlstm-earlier": "PV-LSTM, earlier run",
 }
 AUGMENTED = ("pvlstm-augmented", "pvlstm-augmented-light")
@@ -137,10 +105,8 @@ LOSO_RECIPES: dict[str, tuple[str, dict[str, Any]]] = {
                                   {"input_frame": "last_observed", "augment": True, "early_stop": 15,
                                    "augment_scale": False}),
 }
-# Recipes trained after the comparison above was generated (scripts/loso_train.sh
-# options F and G): their own block (LOSO_LATER_BEGIN / END) after the comparison's, so a
-# run that has their fold models but not the earlier recipes' (scripts/results.sh
-# --loso-only on another machine) adds them without dropping the earlier rows.
+# Recipes trained after the comparison (scripts/loso_train.sh F and G): their own block, so
+# that a run with their fold models alone adds them without dropping the earlier rows.
 LOSO_LATER: dict[str, tuple[str, dict[str, Any]]] = {
     "last_observed_aug_scale": ("F: E + scale augmentation (`--augment-scale 0.2`: each track's ground "
                                 "displacements and box sizes scaled by a factor in [0.8, 1.2])",
@@ -157,9 +123,8 @@ LOSO_AGREEMENT = 1e-3
 # (name, True when lower is better)
 METRICS: tuple[tuple[str, bool], ...] = (("ade", True), ("fde", True), ("aiou", False), ("fiou", False))
 
-# The paper's tables (its Tables "JTA" and "NuScenes"; docs/reference-semantics.md
-# describes the code behind them), quoted as printed: NOT our numbers, and not reproducible
-# here because JTA and nuScenes are licence-gated.
+# The paper's tables "JTA" and "NuScenes" (docs/reference-semantics.md), quoted as printed:
+# NOT our numbers, and not reproducible here (JTA and nuScenes are licence-gated).
 PAPER_TABLES: tuple[tuple[str, tuple[tuple[str, str, str, str, str], ...]], ...] = (
     ("JTA, observe 0.5 s, predict 0.5 s", (
         ("Zero-Vel", "0.6168", "1.1327", "0.3306", "0.1792"),
@@ -186,8 +151,7 @@ JAAD_MODELS: dict[str, str] = {
     "zero-velocity": "Zero-Vel",
     "constant-velocity": "Constant velocity",
     "pvlstm": "PV-LSTM",
-    # The second recipe (lr 1e-3 with the plateau schedule), a row once it is trained.
-    "pvlstm-lr1e-3": "PV-LSTM",
+    "pvlstm-lr1e-3": "PV-LSTM",  # the second recipe, lr 1e-3 with the plateau schedule
 }
 JAAD_FPS = 30.0  # JAAD's 29.97 frames a second, as the public code and train.py take it
 JAAD_BEGIN, JAAD_END = "<!-- jaad:begin -->", "<!-- jaad:end -->"
@@ -220,26 +184,23 @@ def read_manifest(path: str) -> dict[str, dict[str, Row]]:
             jaad = key in JAAD_SETS
             known = ((model in LOSO_BASELINES or loso_model(model) is not None) if loso else
                      model in JAAD_MODELS if jaad else model in MODELS)
-            if (key not in SETS and not loso and not jaad) or not known or status not in ("ok", "missing", "skipped", "torch"):
+            known_set = key in SETS or loso or jaad
+            if not known_set or not known or status not in ("ok", "missing", "skipped"):
                 raise SystemExit(f"{path}:{lineno}: unknown set, model or status: {parts[:3]}")
             row = Row(model, status, p, command)
             if status == "ok":
                 with open(p) as jf:
                     row.result = json.load(jf)
-            elif status == "torch":
-                row.result = torch_result(p)
             sets.setdefault(key, {})[model] = row
     return sets
 
 
 def torch_result(weights: str) -> dict[str, Any]:
     """A fold model's figures from train.py's evaluation of its --test CSV (metadata)."""
-    t = json.loads(read_header(weights)[1].get("training", "{}"))
-    m = t.get("test_metrics")
+    m = training(weights).get("test_metrics")
     if not m:
         raise SystemExit(f"{weights}: no test_metrics in its training metadata (was train.py run with --test?)")
-    return {"ade": m["test_ade"], "fde": m["test_fde"], "aiou": m["test_aiou"], "fiou": m["test_fiou"],
-            "input": t.get("test", ""), "model": weights, "source": "train.py (PyTorch)"}
+    return {k: m[f"test_{k}"] for k, _ in METRICS}
 
 
 def weights_of(row: Row) -> str | None:
@@ -249,7 +210,6 @@ def weights_of(row: Row) -> str | None:
 
 @functools.lru_cache(maxsize=None)
 def metadata(path: str) -> dict[str, str]:
-    """A weights file's metadata (labels and notes ask for it several times per file)."""
     return read_header(path)[1]
 
 
@@ -360,52 +320,45 @@ def beats(subject: str, name: str, wins: list[str], losses: list[str], metric: s
 
 def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> str:
     """The paragraph that says whether PV-LSTM beats the baselines, from the numbers."""
-    pv = rows.get("pvlstm")
-    if pv is None or pv.status != "ok":
+    ok = {m: r.result for m, r in rows.items() if r.status == "ok"}
+    if "pvlstm" not in ok:
         return "PV-LSTM is not trained yet for this set: no verdict."
 
-    def compare_(other: str, subject: str = "pvlstm") -> tuple[list[str], list[str], str]:
-        return compare(rows[subject].result, rows[other].result)
+    def vs(other: str, name: str, subject: str = "pvlstm") -> tuple[str, str, bool]:
+        """('PV-LSTM beats <name> on ...', the figures, whether it wins on all four)."""
+        w, l, detail = compare(ok[subject], ok[other])
+        return beats("PV-LSTM", name, w, l), detail, not l
 
-    def sentence(name: str, wins: list[str], losses: list[str]) -> str:
-        return beats("PV-LSTM", name, wins, losses)
-
-    out = []
-    w, l, detail = compare_("constant-velocity")
-    out.append(f"**{sentence('constant velocity', w, l)}** ({detail}).")
-    w, l, detail = compare_("zero-velocity")
-    out.append(f"Against Zero-Vel: {sentence('Zero-Vel', w, l)} ({detail}).")
-    pl = rows.get("plstm")
-    if pl is not None and pl.status == "ok":
-        w, l, detail = compare_("plstm")
-        claim = "as in the paper's ablation" if not l else "unlike the paper's ablation, where PV-LSTM wins on all four"
-        out.append(f"Against P-LSTM: {sentence('P-LSTM', w, l)}, {claim} ({detail}).")
+    said, detail, _ = vs("constant-velocity", "constant velocity")
+    out = [f"**{said}** ({detail})."]
+    said, detail, _ = vs("zero-velocity", "Zero-Vel")
+    out.append(f"Against Zero-Vel: {said} ({detail}).")
+    if "plstm" in ok:
+        said, detail, all4 = vs("plstm", "P-LSTM")
+        claim = "as in" if all4 else "unlike"
+        out.append(f"Against P-LSTM: {said}, {claim} the paper's ablation"
+                   f"{'' if all4 else ', where PV-LSTM wins on all four'} ({detail}).")
     else:
         out.append("P-LSTM is not trained yet for this set, so the paper's ablation is not checked here.")
-    single = rows.get("pvlstm-single")
-    if single is not None and single.status == "ok" and pl is not None and pl.status == "ok":
-        w, l, detail = compare_("plstm", "pvlstm-single")
-        claim = "as in the paper's ablation" if not l else "unlike the paper's ablation"
+    if "pvlstm-single" in ok and "plstm" in ok:
+        said, detail, all4 = vs("plstm", "P-LSTM", "pvlstm-single")
         out.append("Without the attribute head (the paper's single-task box prediction, trained on the "
-                   f"velocity loss alone like P-LSTM): {sentence('P-LSTM', w, l)}, {claim} ({detail}).")
-    for key in AUGMENTED:
-        aug = rows.get(key)
-        if aug is not None and aug.status == "ok":
-            w, l, detail = compare_(key)
-            angle, shift = augmentation(aug) or (float("nan"), float("nan"))
-            out.append(f"Against the same network trained on whole tracks randomly rotated by up to "
-                       f"±{angle:g}° and shifted by up to ±{shift:g} m (`train.py --augment`): "
-                       f"{sentence('that run', w, l)} ({detail}).")
-    earlier = rows.get("pvlstm-earlier")
-    if earlier is not None and earlier.status == "ok":
-        w, l, detail = compare_("pvlstm-earlier")
-        out.append(f"Against the file shipped before the longer training ({label(earlier)}): "
-                   f"{sentence('it', w, l)} ({detail}).")
-    if persistence is not None and "accuracy" in pv.result:
-        acc, floor = pv.result["accuracy"], persistence[0]
-        does = "beats" if acc > floor else "does not beat"
-        out.append(f"PV-LSTM's action accuracy at the last step ({100 * acc:.1f} %) {does} "
-                   f"the last observed action persisting ({100 * floor:.1f} %).")
+                   f"velocity loss alone like P-LSTM): {said}, {'as in' if all4 else 'unlike'} the paper's "
+                   f"ablation ({detail}).")
+    for key in (k for k in AUGMENTED if k in ok):
+        said, detail, _ = vs(key, "that run")
+        angle, shift = augmentation(rows[key]) or (float("nan"), float("nan"))
+        out.append(f"Against the same network trained on whole tracks randomly rotated by up to ±{angle:g}° "
+                   f"and shifted by up to ±{shift:g} m (`train.py --augment`): {said} ({detail}).")
+    if "pvlstm-earlier" in ok:
+        said, detail, _ = vs("pvlstm-earlier", "it")
+        out.append(f"Against the file shipped before the longer training ({label(rows['pvlstm-earlier'])}): "
+                   f"{said} ({detail}).")
+    if persistence is not None and "accuracy" in ok["pvlstm"]:
+        acc, floor = ok["pvlstm"]["accuracy"], persistence[0]
+        out.append(f"PV-LSTM's action accuracy at the last step ({100 * acc:.1f} %) "
+                   f"{'beats' if acc > floor else 'does not beat'} the last observed action persisting "
+                   f"({100 * floor:.1f} %).")
     out.append("One training run (seed 0) per model and no confidence intervals: "
                "differences of a few per cent may not survive another seed.")
     return " ".join(out)
@@ -440,16 +393,17 @@ def plot(key: str, rows: dict[str, Row], path: str) -> None:
 def drawing(row: Row | None, doc_dir: str) -> list[str]:
     """The shipped model's `bboxpred plot` (scripts/plots.sh), when it has been drawn."""
     weights = weights_of(row) if row is not None and row.status == "ok" else None
-    if weights is None:
+    name = os.path.basename(weights or "")
+    svg = os.path.join(doc_dir, "plots", name.removesuffix(".safetensors") + ".svg")
+    if weights is None or not os.path.isfile(svg):
         return []
-    svg = os.path.join(doc_dir, "plots", os.path.splitext(os.path.basename(weights))[0] + ".svg")
-    if not os.path.isfile(svg):
-        return []
-    rel = os.path.relpath(svg, doc_dir)
-    return report_md.prose("results_report", "drawing", name=os.path.basename(weights), rel=rel) + [""]
+    return report_md.prose("results_report", "drawing", name=name, rel=os.path.relpath(svg, doc_dir)) + [""]
 
 
-def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str, plot_dir: str = ".") -> list[str]:
+def set_section(key: str, rows: dict[str, Row], plot_dir: str) -> list[str]:
+    """A test set's table, notes, verdict and per-step plot (results_<set>_per_step.png beside the report)."""
+    plot_name = f"results_{key}_per_step.png"
+    plot(key, rows, os.path.join(plot_dir, plot_name))
     info = SETS[key]
     ok = [r for r in rows.values() if r.status == "ok"]
     first = ok[0].result
@@ -488,20 +442,19 @@ def set_section(key: str, rows: dict[str, Row], plot_name: str, cards_link: str,
               "the last observed size (`bboxpred evaluate --baseline constant-velocity`, window 1).", ""]
     weights = [(label(r), p) for r in ok if (p := weights_of(r))]
     if weights:
-        lines.append("Weights: " + "; ".join(
+        cards = os.path.relpath(os.path.join(ROOT, "weights", "README.md"), plot_dir)
+        lines += ["Weights: " + "; ".join(
             f"{name} `{shown_path(p)}` ({trained_on(p)}sha256 `{sha256(p)[:16]}…`)" for name, p in weights)
-            + f"; cards in [weights/README.md]({cards_link}).")
-        lines.append("")
-    for n in notes:
-        lines.append(f"- Note: {n}")
-    if notes:
-        lines.append("")
+            + f"; cards in [weights/README.md]({cards}).", ""]
+    lines += [f"- Note: {n}" for n in notes] + ([""] if notes else [])
     lines += [verdict(rows, pers), "", f"![per-step errors, {info.title}]({plot_name})", ""]
-    lines += drawing(rows.get("pvlstm"), plot_dir)
-    lines += ["Commands:", "", "```sh"]
-    lines += [shown_command(r.command) for r in ok]
-    lines += ["```", ""]
-    return lines
+    commands = commands_block([shown_command(r.command) for r in ok])
+    return lines + drawing(rows.get("pvlstm"), plot_dir) + commands
+
+
+def commands_block(commands: list[str]) -> list[str]:
+    """The commands that made a section's figures, as the report quotes them."""
+    return ["Commands:", "", "```sh", *commands, "```", ""] if commands else []
 
 
 def missing_weights(row: Row) -> str:
@@ -519,8 +472,8 @@ def paper_section() -> list[str]:
 
 
 def loso_model(model: str) -> tuple[str, int | None] | None:
-    """'loso-<recipe>' (the fold models of scripts/results.sh --loso-hidden's first width)
-    or 'loso-<recipe>-h<H>' (another width) -> (recipe, H or None)."""
+    """'loso-<recipe>' (a fold model at the first --loso-hidden width) or 'loso-<recipe>-h<H>'
+    (another width) -> (recipe, H or None)."""
     if not model.startswith("loso-"):
         return None
     rest = model[5:]
@@ -531,79 +484,112 @@ def loso_model(model: str) -> tuple[str, int | None] | None:
 
 
 def loso_recipe_of(t: dict[str, Any]) -> str | None:
-    """The LOSO_RECIPES (or LOSO_LATER) name of a training summary (train.py metadata), if any."""
+    """The ALL_LOSO_RECIPES name of a training summary (train.py metadata), if any."""
     for name, (_, opts) in ALL_LOSO_RECIPES.items():
         if all(t.get(k, "absolute" if k == "input_frame" else False) == v for k, v in opts.items()):
             return name
     return None
 
 
-def mean(values: list[float]) -> float:
-    return sum(values) / len(values)
-
-
 def has_loso_recipes(sets: dict[str, dict[str, Row]], recipes: dict[str, Any]) -> bool:
     """Whether the loso_<scene> sets hold a fold model of one of these recipes."""
-    return any((lm := loso_model(m)) and lm[0] in recipes and r.status in ("ok", "torch")
+    return any((lm := loso_model(m)) and lm[0] in recipes and r.status == "ok"
                for k, rows in sets.items() if k.startswith("loso_") for m, r in rows.items())
+
+
+class Folds:
+    """The loso_<scene> sets as a section of some recipes reads them: the baselines, each
+    recipe at the comparison width and the further widths found, their names and fold means."""
+
+    def __init__(self, sets: dict[str, dict[str, Row]], recipes: dict[str, Any]) -> None:
+        self.folds = [s for s in LOSO_SCENES if f"loso_{s}" in sets]
+        self.rows_of = {s: sets[f"loso_{s}"] for s in self.folds}
+        extra = sorted({m for rows in self.rows_of.values() for m in rows
+                        if (lm := loso_model(m)) and lm[1] and lm[0] in recipes},
+                       key=lambda m: (list(recipes).index(loso_model(m)[0]), loso_model(m)[1]))
+        self.names = {"zero-velocity": "Zero-Vel", "constant-velocity": "Constant velocity",
+                      **{f"loso-{r}": f"PV-LSTM {text}" for r, (text, _) in ALL_LOSO_RECIPES.items()}}
+        for m in extra:
+            recipe, width = loso_model(m)
+            head, _, tail = recipes[recipe][0].partition(":")
+            self.names[m] = f"PV-LSTM {head} at H = {width}:{tail}"
+        models = [*LOSO_BASELINES, *(f"loso-{r}" for r in recipes), *extra]
+        self.complete = [m for m in models if all(self.ok(m, s) for s in self.folds)]
+        self.present = [m for m in models if any(self.ok(m, s) for s in self.folds)]
+        self.means = {m: {k: sum(self.ok(m, s).result[k] for s in self.folds) / len(self.folds)
+                          for k, _ in METRICS} for m in self.complete}
+        self.cv = self.means.get("constant-velocity")
+
+    def ok(self, model: str, scene: str) -> Row | None:
+        r = self.rows_of[scene].get(model)
+        return r if r is not None and r.status == "ok" else None
+
+    def short(self, model: str) -> str:
+        """'PV-LSTM E at H = 512' of 'PV-LSTM E at H = 512: C with ...'."""
+        return self.names[model].split(":")[0]
+
+    def training(self, model: str, scene: str) -> dict[str, Any]:
+        r = self.ok(model, scene)
+        return training(weights_of(r) or r.path)
+
+    def beating_cv(self, model: str) -> list[str]:
+        return [s for s in self.folds
+                if self.ok(model, s).result["ade"] < self.ok("constant-velocity", s).result["ade"]]
+
+    def vs_cv(self, model: str, *keys: str) -> str:
+        return ", ".join(f"{k.upper()} {fmt(self.means[model][k])} vs {fmt(self.cv[k])}" for k in keys)
+
+    def beats_cv(self, model: str, both: str = "") -> str:
+        """Whether a recipe's fold means beat constant velocity's on ADE and FDE, in words."""
+        wins = [k.upper() for k in ("ade", "fde") if self.cv and self.means[model][k] < self.cv[k]]
+        if len(wins) == 2:
+            return "beats constant velocity on the mean ADE and FDE" + both
+        if wins:
+            other = "FDE" if wins[0] == "ADE" else "ADE"
+            return f"beats constant velocity on the mean {wins[0]} but not {other}"
+        return "does not beat constant velocity on the mean ADE or FDE"
+
+    def seeds(self) -> str:
+        """'A 0; B 0, 1': the training seeds of each recipe's fold models."""
+        return "; ".join(f"{self.short(m).removeprefix('PV-LSTM ')} " + ", ".join(str(x) for x in sorted(
+            {self.training(m, s).get("seed") for s in self.folds if self.ok(m, s)}, key=str))
+            for m in self.present if m not in LOSO_BASELINES)
+
+    def commands(self) -> list[str]:
+        return commands_block([shown_command(r.command) for s in self.folds for m in self.present
+                               if (r := self.ok(m, s))])
 
 
 def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bool = False) -> list[str]:
     """The leave-one-scene-out tables: per fold and mean, every recipe beside the baselines.
-    later: those of the LOSO_LATER recipes alone (the block after the comparison's), with
-    their verdict against constant velocity and, when its folds are in the sets too, recipe E."""
-    recipe_set = LOSO_LATER if later else LOSO_RECIPES
-    folds = [s for s in LOSO_SCENES if f"loso_{s}" in sets]
-    if not folds or (later and not has_loso_recipes(sets, LOSO_LATER)):
+    later: those of the LOSO_LATER recipes alone (the block after the comparison's)."""
+    if later and not has_loso_recipes(sets, LOSO_LATER):
         return []
-    rows_of = {s: sets[f"loso_{s}"] for s in folds}
-    extra = sorted({m for rows in rows_of.values() for m in rows
-                    if (lm := loso_model(m)) and lm[1] and lm[0] in recipe_set},
-                   key=lambda m: (list(recipe_set).index(loso_model(m)[0]), loso_model(m)[1]))
-    models = [*LOSO_BASELINES, *(f"loso-{r}" for r in recipe_set), *extra]
-    names = {"zero-velocity": "Zero-Vel", "constant-velocity": "Constant velocity",
-             **{f"loso-{r}": f"PV-LSTM {label_}" for r, (label_, _) in ALL_LOSO_RECIPES.items()}}
-    for m in extra:
-        recipe, width = loso_model(m)
-        label_ = recipe_set[recipe][0]
-        head, _, tail = label_.partition(":")
-        names[m] = f"PV-LSTM {head} at H = {width}:{tail}"
-
-    def ok(model: str, scene: str) -> Row | None:
-        r = rows_of[scene].get(model)
-        return r if r is not None and r.status in ("ok", "torch") else None
-
-    complete = [m for m in models if all(ok(m, s) for s in folds)]
-    present = [m for m in models if any(ok(m, s) for s in folds)]
-    means = {m: {k: mean([ok(m, s).result[k] for s in folds]) for k, _ in METRICS} for m in complete}
+    f = Folds(sets, LOSO_LATER if later else LOSO_RECIPES)
+    if not f.folds:
+        return []
     counts = {}
-    for s in folds:
-        base = ok("constant-velocity", s)
+    for s in f.folds:
+        base = f.ok("constant-velocity", s)
         if base is None:
             raise SystemExit(f"loso_{s}: no constant-velocity evaluation")
         counts[s] = (base.result["count"], base.result["input"])
     # A bboxpred figure of a fold model must be the one train.py measured (the same
     # float32 network on the same CSV): otherwise the binary did not apply the model's
     # input frame (or evaluated another file).
-    checked = 0
-    worst = 0.0
-    for s in folds:
-        for m in present:
-            r = ok(m, s)
-            if r is None or m in LOSO_BASELINES:
-                continue
-            if os.path.basename(r.result["input"]) != os.path.basename(counts[s][1]):
-                raise SystemExit(f"{r.path}: evaluated on {r.result['input']}, the fold's test set is {counts[s][1]}")
-            if r.status == "ok":
-                ref = torch_result(weights_of(r) or r.path)
-                diff = max(abs(r.result[k] - ref[k]) for k, _ in METRICS)
-                if diff > LOSO_AGREEMENT:
-                    raise SystemExit(f"{r.path}: bboxpred's figures differ from train.py's test evaluation by "
-                                     f"{diff:.3g} (does this bboxpred apply the file's input_frame?)")
-                checked += 1
-                worst = max(worst, diff)
+    diffs = []
+    for s, m in ((s, m) for s in f.folds for m in f.present if m not in LOSO_BASELINES and f.ok(m, s)):
+        r = f.ok(m, s)
+        if os.path.basename(r.result["input"]) != os.path.basename(counts[s][1]):
+            raise SystemExit(f"{r.path}: evaluated on {r.result['input']}, "
+                             f"the fold's test set is {counts[s][1]}")
+        ref = torch_result(weights_of(r) or r.path)
+        diffs.append(max(abs(r.result[k] - ref[k]) for k, _ in METRICS))
+        if diffs[-1] > LOSO_AGREEMENT:
+            raise SystemExit(f"{r.path}: bboxpred's figures differ from train.py's test evaluation by "
+                             f"{diffs[-1]:.3g} (does this bboxpred apply the file's input_frame?)")
 
-    test_sets = ", ".join(f"{s} `{shown_path(counts[s][1])}` ({counts[s][0]} samples)" for s in folds)
+    test_sets = ", ".join(f"{s} `{shown_path(counts[s][1])}` ({counts[s][0]} samples)" for s in f.folds)
     if later:
         lines = ["## ETH/UCY, leave one scene out: the later recipes " + " and ".join(
                      r[0].split(":")[0] for r in LOSO_LATER.values()), "",
@@ -611,182 +597,125 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
     else:
         lines = ["## ETH/UCY, leave one scene out, observe 8 / predict 12 (3.2 s / 4.8 s at 2.5 fps)", "",
                  *report_md.prose("results_report", "loso_intro", test_sets=test_sets), ""]
-    cv = means.get("constant-velocity")
+    cv, means = f.cv, f.means
     mean_rows = []
-    for m in (m for m in models if m in present):
-        if m not in complete:
-            missing = ", ".join(s for s in folds if not ok(m, s))
-            mean_rows.append([names[m], f"not trained on fold {missing}"] + [""] * 5)
+    for m in f.present:
+        if m not in f.complete:
+            missing = ", ".join(s for s in f.folds if not f.ok(m, s))
+            mean_rows.append([f.names[m], f"not trained on fold {missing}"] + [""] * 5)
             continue
         rel = [f"{(means[m][k] - cv[k]) / cv[k] * 100:+.1f} %" if cv and m != "constant-velocity" else "—"
                for k in ("ade", "fde")]
-        mean_rows.append([names[m], *(fmt(means[m][k]) for k, _ in METRICS), *rel])
+        mean_rows.append([f.names[m], *(fmt(means[m][k]) for k, _ in METRICS), *rel])
     lines += ["Mean over the folds:", "", *table(["model", "ADE (m)", "FDE (m)", "AIOU", "FIOU", "ADE vs CV",
                                                    "FDE vs CV"], mean_rows, "lrrrrrr"), ""]
     for k, lower in METRICS:
         def cell(m: str, s: str) -> str:
-            r, c = ok(m, s), ok("constant-velocity", s)
+            r, c = f.ok(m, s), f.ok("constant-velocity", s)
             if r is None:
                 return "—"
             beats = m not in LOSO_BASELINES and (r.result[k] < c.result[k] if lower else r.result[k] > c.result[k])
             return f"**{fmt(r.result[k])}**" if beats else fmt(r.result[k])
-        lines += [f"{k.upper()}{' (m)' if k in ('ade', 'fde') else ''} per test scene ({'lower' if lower else 'higher'} "
-                  "is better; bold: better than constant velocity on that scene):", "",
-                  *table(["model", *folds, "mean"], [[names[m], *(cell(m, s) for s in folds),
-                                                      fmt(means[m][k]) if m in means else "—"] for m in present],
-                         "l" + "r" * (len(folds) + 1)), ""]
+        cells = [[f.names[m], *(cell(m, s) for s in f.folds), fmt(means[m][k]) if m in means else "—"]
+                 for m in f.present]
+        lines += [f"{k.upper()}{' (m)' if k in ('ade', 'fde') else ''} per test scene "
+                  f"({'lower' if lower else 'higher'} is better; bold: better than constant velocity on that "
+                  "scene):", "", *table(["model", *f.folds, "mean"], cells, "l" + "r" * (len(f.folds) + 1)),
+                  ""]
 
     # How each fold model was trained and evaluated (from its metadata).
     hidden_sizes = set()
     fold_rows = []
-    for m, s in ((m, s) for m in present if m not in LOSO_BASELINES for s in folds if ok(m, s)):
-        r = ok(m, s)
-        path = weights_of(r) or r.path
-        t, meta = training(path), metadata(path)
+    for m, s in ((m, s) for m in f.present if m not in LOSO_BASELINES for s in f.folds if f.ok(m, s)):
+        r = f.ok(m, s)
+        t, meta = f.training(m, s), metadata(weights_of(r) or r.path)
         hidden_sizes.add(meta.get("hidden_size"))
-        fold_rows.append([names[m].split(':')[0], s, meta.get('hidden_size'), f"{t.get('train_samples')} / "
-                          f"{t.get('val_samples')}", f"{t.get('epochs')} ({t.get('best_epoch')})", t.get('stop_reason'),
-                          t.get('train_minutes'), "train.py (PyTorch)" if r.status == "torch" else "bboxpred evaluate"])
+        fold_rows.append([f.short(m), s, meta.get('hidden_size'),
+                          f"{t.get('train_samples')} / {t.get('val_samples')}",
+                          f"{t.get('epochs')} ({t.get('best_epoch')})", t.get('stop_reason'),
+                          t.get('train_minutes'), "bboxpred evaluate"])
     lines += ["Fold models (each file's `training` metadata):", "",
               *table(["model", "fold", "H", "train / val samples", "epochs (best)", "stopped by", "minutes",
                       "figures from"], fold_rows, "llrrrlrl"), ""]
-    agreement = (f"Fold models evaluated by `bboxpred evaluate` agree with train.py's own test evaluation to "
-                 f"{worst:.1e} or better ({checked} checked).") if checked else ""
+    agreement = [f"Fold models evaluated by `bboxpred evaluate` agree with train.py's own test evaluation to "
+                 f"{max(diffs):.1e} or better ({len(diffs)} checked)."] if diffs else []
     if later:
-        return (lines + ([agreement, ""] if agreement else [])
-                + loso_later_verdict(folds, complete, present, means, names, ok)
-                + loso_commands(rows_of, folds, present, names))
-    lines.append(report_md.paragraph("results_report", "loso_stopped",
-                                     widths=", ".join(sorted((h for h in hidden_sizes if h), key=int))))
-    if agreement:
-        lines.append(agreement)
-    lines.append("")
-
-    # The choice: by the mean over the folds, never by one test scene.
-    recipes = [m for m in complete if m not in LOSO_BASELINES]
-    # The choice is among the recipes at the comparison width; further widths inform.
-    candidates = [m for m in recipes if loso_model(m)[1] is None]
-    verdict_lines = []
-    if recipes:
-        best = min(candidates or recipes, key=lambda m: (means[m]["ade"], means[m]["fde"]))
-        verdict_lines.append(f"Chosen by the mean over the {len(folds)} folds (lowest mean ADE, then FDE, among the "
-                             f"recipes at the comparison width; no single test scene decides): **{names[best]}**.")
-        for m in recipes:
-            per = folds_beating_cv(m, folds, ok)
-            verdict_lines.append(f"{names[m].split(':')[0]} {beats_cv_text(means[m], cv)} "
-                                 f"({vs_cv(means[m], cv, 'ade', 'fde')}); {vs_cv(means[m], cv, 'aiou', 'fiou')}.")
-            verdict_lines.append(f"It beats constant velocity's ADE on {len(per)} of {len(folds)} folds"
-                                 + (f" ({', '.join(per)})." if per else "."))
-        if shipped and os.path.isfile(shipped):
-            t = training(shipped)
-            rec = loso_recipe_of(t)
-            shown = shown_path(shipped)
-            if not os.path.basename(t.get("train", "")).startswith("ethucy_loso_all_"):
-                verdict_lines.append(f"The shipped `{shown}` was not trained on the all-scenes split "
-                                     f"(its training data: `{os.path.basename(t.get('train', '?'))}`).")
-            elif rec is None:
-                verdict_lines.append(f"The shipped `{shown}` was trained with none of these recipes.")
-            else:
-                m = f"loso-{rec}"
-                wide = f"loso-{rec}-h{metadata(shipped).get('hidden_size')}"
-                # The recipe's folds at the shipped width judge it, once they all converged.
-                wide_note = ""
-                if wide in means:
-                    stops = {fold_training(ok(wide, f)).get("stop_reason") for f in folds}
-                    if stops == {"early_stop"}:
-                        m = wide
-                    else:
-                        wide_note = (f" ({names[wide].split(':')[0]}: not every fold reached its early stop, "
-                                     "so they do not judge it)")
-                target = m in means and cv and means[m]["ade"] < cv["ade"] and means[m]["fde"] < cv["fde"]
-                verdict_lines.append(
-                    f"The shipped `{shown}` is recipe {names[f'loso-{rec}'].split(':')[0][-1]} "
-                    f"({'the chosen one' if loso_model(best)[0] == rec else 'NOT the chosen one'}), trained on all "
-                    "the provided scenes "
-                    f"(`{os.path.basename(t.get('train', ''))}`), at H = {metadata(shipped).get('hidden_size')}, "
-                    f"{t.get('epochs')} epochs (best {t.get('best_epoch')}), stopped by `{t.get('stop_reason')}`"
-                    + (" (its time budget: not converged by the early-stop rule)" if t.get("stop_reason") == "time_budget"
-                       else "") + ". "
-                    f"Target (on the mean over the folds, the shipped recipe beats constant velocity on ADE and FDE): "
-                    f"**{'met' if target else 'not met'}**, judged on the {names[m].split(':')[0]} fold models "
-                    f"(H = {metadata(weights_of(ok(m, folds[0])) or ok(m, folds[0]).path).get('hidden_size')}; mean ADE "
-                    f"{fmt(means[m]['ade'])} vs {fmt(cv['ade'])}, FDE {fmt(means[m]['fde'])} vs {fmt(cv['fde'])})"
-                    + wide_note + "; the shipped file itself "
-                    "has seen every scene, so it has no unseen-scene figure of its own.")
-    verdict_lines.append(f"One training run per fold and recipe (seed {seeds_text(present, folds, names, ok)}, as "
-                         "`scripts/loso_train.sh` says why), no confidence intervals.")
-    return lines + [" ".join(verdict_lines), ""] + loso_commands(rows_of, folds, present, names)
+        return lines + (agreement + [""] if agreement else []) + loso_later_verdict(f) + f.commands()
+    widths = ", ".join(sorted((h for h in hidden_sizes if h), key=int))
+    lines += [report_md.paragraph("results_report", "loso_stopped", widths=widths), *agreement, ""]
+    return lines + [" ".join(loso_verdict(f, shipped)), ""] + f.commands()
 
 
-def fold_training(r: Row) -> dict[str, Any]:
-    return training(weights_of(r) or r.path)
-
-
-def beats_cv_text(mean: dict[str, float], cv: dict[str, float] | None, both: str = "") -> str:
-    """Whether a recipe's fold means beat constant velocity's on ADE and FDE, in words."""
-    wins = [k.upper() for k in ("ade", "fde") if cv and mean[k] < cv[k]]
-    if len(wins) == 2:
-        return "beats constant velocity on the mean ADE and FDE" + both
-    if wins:
-        return f"beats constant velocity on the mean {wins[0]} but not {'FDE' if wins[0] == 'ADE' else 'ADE'}"
-    return "does not beat constant velocity on the mean ADE or FDE"
-
-
-def vs_cv(mean: dict[str, float], cv: dict[str, float], *keys: str) -> str:
-    return ", ".join(f"{k.upper()} {fmt(mean[k])} vs {fmt(cv[k])}" for k in keys)
-
-
-def folds_beating_cv(m: str, folds: list[str], ok: Any) -> list[str]:
-    return [s for s in folds if ok(m, s).result["ade"] < ok("constant-velocity", s).result["ade"]]
-
-
-def seeds_text(present: list[str], folds: list[str], names: dict[str, str], ok: Any) -> str:
-    """'A 0; B 0, 1': the training seeds of each recipe's fold models."""
-    seeds = {names[m].split(':')[0]: sorted({fold_training(ok(m, s)).get("seed") for s in folds if ok(m, s)}, key=str)
-             for m in present if m not in LOSO_BASELINES}
-    return "; ".join(f"{k.removeprefix('PV-LSTM ')} {', '.join(str(x) for x in v)}" for k, v in seeds.items())
-
-
-def loso_commands(rows_of: dict[str, dict[str, Row]], folds: list[str], present: list[str],
-                  names: dict[str, str]) -> list[str]:
-    lines = ["Commands:", "", "```sh"]
-    for s in folds:
-        for m in present:
-            r = rows_of[s].get(m)
-            if r is not None and r.status == "ok":
-                lines.append(shown_command(r.command))
-            elif r is not None and r.status == "torch":
-                lines.append(f"# {names[m].split(':')[0]}, {s}: train.py's test evaluation, from "
-                             f"{shown_path(r.path)}'s metadata (this bboxpred does not apply its input_frame)")
-    return lines + ["```", ""]
-
-
-def loso_later_verdict(folds: list[str], complete: list[str], present: list[str], means: dict[str, dict[str, float]],
-                       names: dict[str, str], ok: Any) -> list[str]:
-    """The later recipes against constant velocity (the issue's target) and, when its folds
-    were evaluated by the same run, against recipe E (the shipped recipe)."""
-    cv = means.get("constant-velocity")
+def loso_verdict(f: Folds, shipped: str | None) -> list[str]:
+    """The recipe chosen by the mean over the folds (never by one test scene), each recipe
+    against constant velocity, and the shipped file's recipe judged on its fold models."""
+    recipes = [m for m in f.complete if m not in LOSO_BASELINES]
     out = []
-    for m in (m for m in complete if m not in LOSO_BASELINES):
-        per = folds_beating_cv(m, folds, ok)
-        stops = sorted({str(fold_training(ok(m, s)).get("stop_reason")) for s in folds})
-        out.append(f"**{names[m].split(':')[0]} {beats_cv_text(means[m], cv, ': the target is met')}** "
-                   f"({vs_cv(means[m], cv, 'ade', 'fde')}; {vs_cv(means[m], cv, 'aiou', 'fiou')}); it beats constant "
-                   f"velocity's ADE on {len(per)} of {len(folds)} folds" + (f" ({', '.join(per)})" if per else "")
+    if recipes:
+        # The choice is among the recipes at the comparison width; further widths inform.
+        best = min([m for m in recipes if loso_model(m)[1] is None] or recipes,
+                   key=lambda m: (f.means[m]["ade"], f.means[m]["fde"]))
+        out.append(f"Chosen by the mean over the {len(f.folds)} folds (lowest mean ADE, then FDE, among the "
+                   f"recipes at the comparison width; no single test scene decides): **{f.names[best]}**.")
+        for m in recipes:
+            per = f.beating_cv(m)
+            out.append(f"{f.short(m)} {f.beats_cv(m)} ({f.vs_cv(m, 'ade', 'fde')}); "
+                       f"{f.vs_cv(m, 'aiou', 'fiou')}.")
+            out.append(f"It beats constant velocity's ADE on {len(per)} of {len(f.folds)} folds"
+                       + (f" ({', '.join(per)})." if per else "."))
+        if shipped and os.path.isfile(shipped):
+            out.append(shipped_verdict(f, shipped, loso_model(best)[0]))
+    out.append(f"One training run per fold and recipe (seed {f.seeds()}, as `scripts/loso_train.sh` says "
+               "why), no confidence intervals.")
+    return out
+
+
+def shipped_verdict(f: Folds, shipped: str, best: str) -> str:
+    """Whether the shipped file's recipe meets the target on the mean over the folds, judged
+    on its fold models at the shipped width once they all converged, else at the comparison's."""
+    t = training(shipped)
+    rec, train = loso_recipe_of(t), os.path.basename(t.get("train", ""))
+    hidden = metadata(shipped).get("hidden_size")
+    if rec is None or not train.startswith("ethucy_loso_all_"):
+        return (f"The shipped `{shown_path(shipped)}` was trained with none of these recipes on the "
+                f"all-scenes split (its training data: `{train or '?'}`).")
+    m = f"loso-{rec}"
+    wide = f"loso-{rec}-h{hidden}"
+    if wide in f.means and {f.training(wide, s).get("stop_reason") for s in f.folds} == {"early_stop"}:
+        m = wide
+    cv, means = f.cv, f.means
+    target = m in means and cv and means[m]["ade"] < cv["ade"] and means[m]["fde"] < cv["fde"]
+    judged = f.ok(m, f.folds[0])
+    judged_h = metadata(weights_of(judged) or judged.path).get("hidden_size")
+    budget = (" (its time budget: not converged by the early-stop rule)"
+              if t.get("stop_reason") == "time_budget" else "")
+    return (f"The shipped `{shown_path(shipped)}` is recipe {f.short(f'loso-{rec}')[-1]} "
+            f"({'the chosen one' if best == rec else 'NOT the chosen one'}), trained on all the provided "
+            f"scenes (`{train}`), at H = {hidden}, {t.get('epochs')} epochs (best {t.get('best_epoch')}), "
+            f"stopped by `{t.get('stop_reason')}`{budget}. Target (on the mean over the folds, the shipped "
+            f"recipe beats constant velocity on ADE and FDE): **{'met' if target else 'not met'}**, judged "
+            f"on the {f.short(m)} fold models (H = {judged_h}; mean ADE {fmt(means[m]['ade'])} vs "
+            f"{fmt(cv['ade'])}, FDE {fmt(means[m]['fde'])} vs {fmt(cv['fde'])}); the shipped file itself has "
+            "seen every scene, so it has no unseen-scene figure of its own.")
+
+
+def loso_later_verdict(f: Folds) -> list[str]:
+    """The later recipes against constant velocity (the issue's target)."""
+    out = []
+    for m in (m for m in f.complete if m not in LOSO_BASELINES):
+        per = f.beating_cv(m)
+        stops = sorted({str(f.training(m, s).get("stop_reason")) for s in f.folds})
+        out.append(f"**{f.short(m)} {f.beats_cv(m, ': the target is met')}** ({f.vs_cv(m, 'ade', 'fde')}; "
+                   f"{f.vs_cv(m, 'aiou', 'fiou')}); it beats constant velocity's ADE on {len(per)} of "
+                   f"{len(f.folds)} folds" + (f" ({', '.join(per)})" if per else "")
                    + f"; its folds stopped by {', '.join(stops)}.")
-        e = "loso-last_observed_aug_patient"
-        if e in means:
-            d = {k: means[m][k] - means[e][k] for k in ("ade", "fde")}
-            out.append(f"Against recipe E (same run): mean ADE {fmt(means[m]['ade'])} vs {fmt(means[e]['ade'])} "
-                       f"({d['ade']:+.4f}), FDE {fmt(means[m]['fde'])} vs {fmt(means[e]['fde'])} ({d['fde']:+.4f}).")
-    for m in (m for m in present if m not in complete and m not in LOSO_BASELINES):
-        out.append(f"{names[m].split(':')[0]} has no fold model for "
-                   f"{', '.join(s for s in folds if not ok(m, s))}: no mean, no verdict.")
-    if "loso-last_observed_aug_patient" not in means:
-        out.append("Recipe E's folds (the shipped recipe) were not evaluated by this run: compare with its row in "
-                   "the section above, which a run that had the earlier recipes' fold models generated.")
-    out.append(f"One training run per fold and recipe (seed {seeds_text(present, folds, names, ok)}), no confidence "
-               "intervals.")
+    for m in (m for m in f.present if m not in f.complete and m not in LOSO_BASELINES):
+        out.append(f"{f.short(m)} has no fold model for {', '.join(s for s in f.folds if not f.ok(m, s))}: "
+                   "no mean, no verdict.")
+    # This section's models are the later recipes', never E's (the shipped recipe).
+    out.append("Recipe E's folds (the shipped recipe) were not evaluated by this run: compare with its row "
+               "in the section above, which a run that had the earlier recipes' fold models generated.")
+    out.append(f"One training run per fold and recipe (seed {f.seeds()}), no confidence intervals.")
     return [" ".join(out), ""]
 
 
@@ -798,28 +727,21 @@ def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str,
     loso = {k: v for k, v in sets.items() if k.startswith("loso_")}
     jaad = {k: v for k, v in sets.items() if k in JAAD_SETS}
     sets = {k: v for k, v in sets.items() if k not in loso and k not in jaad}
-    skipped = [(k, r) for k, rows in sets.items() for r in rows.values() if r.status == "skipped"]
-    missing = [(k, r) for k, rows in sets.items() for r in rows.values() if r.status == "missing"]
-    if skipped or missing:
-        lines.append("Not trained yet:")
-        for k, r in missing:
-            lines.append(f"- {SETS[k].title}: {MODELS[r.model]}"
-                         + (f" (`{shown_path(r.path)}`)" if r.path else " (no weights given)"))
-        for k, r in skipped:
-            lines.append(f"- {SETS[k].title}: the whole set is left out, no PV-LSTM weights at `{shown_path(r.path)}`")
-        lines.append("")
+    absent = [f"- {SETS[k].title}: {MODELS[r.model]}"
+              + (f" (`{shown_path(r.path)}`)" if r.path else " (no weights given)")
+              for k, rows in sets.items() for r in rows.values() if r.status == "missing"]
+    absent += [f"- {SETS[k].title}: the whole set is left out, no PV-LSTM weights at `{shown_path(r.path)}`"
+               for k, rows in sets.items() for r in rows.values() if r.status == "skipped"]
+    if absent:
+        lines += ["Not trained yet:", *absent, ""]
     if loso:
         lines += [LOSO_BEGIN, *loso_section(loso, shipped_ethucy), LOSO_END, ""]
         later = loso_section(loso, shipped_ethucy, later=True)
         if later:
             lines += [LOSO_LATER_BEGIN, *later, LOSO_LATER_END, ""]
     for key, rows in sets.items():
-        if not any(r.status == "ok" for r in rows.values()):
-            continue
-        plot_name = f"results_{key}_per_step.png"
-        plot(key, rows, os.path.join(plot_dir, plot_name))
-        lines += set_section(key, rows, plot_name, os.path.relpath(os.path.join(ROOT, "weights", "README.md"), plot_dir),
-                             plot_dir)
+        if any(r.status == "ok" for r in rows.values()):
+            lines += set_section(key, rows, plot_dir)
     if jaad:
         lines += [JAAD_BEGIN, *jaad_section(jaad, plot_dir), JAAD_END, ""]
     uncertainty = uncertainty_section({**sets, **jaad}, plot_dir)
@@ -1001,25 +923,20 @@ def jaad_plot(rows: dict[str, Row], majority: dict[str, Any], title: str, path: 
     save_figure(fig, path, dpi=100)
 
 
-def threshold(row: Row) -> str:
-    """A 2D file's crossing_threshold (metadata), 0.5 without one."""
-    path = weights_of(row)
-    return metadata(path).get("crossing_threshold", "0.5") if path else "0.5"
-
-
 def jaad_intention_table(sets: dict[str, dict[str, Row]]) -> list[str]:
     """The intention as a binary decision from the last step's P(crossing) (bboxpred evaluate's
     intention_* keys, scikit-learn's definitions, pooled over every sample)."""
-    pooled = next((k for k, agg in JAAD_SETS.items() if agg == "pooled"), None)
-    rows = [r for r in sets.get(pooled, {}).values() if r.status == "ok" and "intention_auc" in r.result]
+    rows = [r for r in sets.get("jaad_16x16", {}).values()
+            if r.status == "ok" and "intention_auc" in r.result]
     if not rows:
         return []
-    out = ["", *report_md.prose("results_report", "jaad_intention_intro"), "",
-           *table(["model", "crossing threshold", "AUC", "AP", "F1", "balanced accuracy", "intention acc."],
-                  [[jaad_label(row), f"{float(threshold(row)):.3g}", *(fmt(row.result[f"intention_{k}"]) for k in (
-                      "auc", "average_precision", "f1", "balanced_accuracy")), pct1(row.result["intention_accuracy"])]
-                   for row in rows], "lrrrrrr")]
-    return out
+    keys = ("auc", "average_precision", "f1", "balanced_accuracy")
+    cells = [[jaad_label(r), f"{float(metadata(weights_of(r)).get('crossing_threshold', 0.5)):.3g}",
+              *(fmt(r.result[f"intention_{k}"]) for k in keys), pct1(r.result["intention_accuracy"])]
+             for r in rows]
+    head = ["model", "crossing threshold", "AUC", "AP", "F1", "balanced accuracy", "intention acc."]
+    intro = report_md.prose("results_report", "jaad_intention_intro")
+    return ["", *intro, "", *table(head, cells, "lrrrrrr")]
 
 
 def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
@@ -1049,11 +966,9 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
     for k in JAAD_SETS:
         rows = sets.get(k, {})
         agg = JAAD_SETS[k]
-        if agg == "pooled":
-            means = "pooled"
-        else:
-            ref = firsts.get(k) or {}
-            means = f"batch {JAAD_BATCH}" + (f" ({ref.get('dropped')} dropped)" if "dropped" in ref else "")
+        ref = firsts.get(k) or {}
+        means = "pooled" if agg == "pooled" else f"batch {JAAD_BATCH}" + (
+            f" ({ref.get('dropped')} dropped)" if "dropped" in ref else "")
         for model, row in ((m, rows[m]) for m in JAAD_MODELS if m in rows):
             if row.status != "ok":
                 cells.append([f"{JAAD_MODELS[model]} ({missing_weights(row)})", means, "not trained yet"] + [""] * 7)
@@ -1075,95 +990,90 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
     lines += ["", *report_md.prose("results_report", "jaad_notes", batch=JAAD_BATCH, batches=maj["batches"],
                                   dropped=maj["dropped"]), ""]
 
-    # The verdict, from the numbers.
+    lines += [jaad_verdict(sets, maj, csv_path, notes), ""]
     pooled = sets.get("jaad_16x16", {})
-    batched = sets.get("jaad_16x16_batch_mean", {})
-    verdict_lines: list[str] = []
-    pvs = [m for m in JAAD_MODELS if m.startswith("pvlstm") and m in pooled and pooled[m].status == "ok"]
-    base = {b: pooled[b].result for b in LOSO_BASELINES if b in pooled and pooled[b].status == "ok"}
-    if not pvs:
-        verdict_lines.append("PV-LSTM is not trained yet for this set: no verdict.")
-    for m in pvs:
-        row = pooled[m]
-        r = row.result
-        name = jaad_label(row)
-        path = weights_of(row)
-        t = training(path) if path else {}
-        if t.get("stop_reason") == "time_budget":
-            verdict_lines.append(f"{name} stopped on its time budget after {t.get('epochs')} of "
-                                 f"{t.get('max_epochs')} epochs (best {t.get('best_epoch')}), not converged by the "
-                                 "early-stop rule.")
-        for b, bname in (("constant-velocity", "constant velocity"), ("zero-velocity", "Zero-Vel")):
-            if b not in base:
-                continue
-            w, l, detail = compare(r, base[b], 2, " px")
-            said = beats(f"**{name}**" if b == "constant-velocity" else "It", bname, w, l, "box metric")
-            same = ""
-            if m in batched and b in batched and batched[m].status == "ok" and batched[b].status == "ok":
-                bw, bl, _ = compare(batched[m].result, batched[b].result, 2, " px")
-                same = (" (the same with the per-batch means)" if bw == w else
-                        f" (with the per-batch means: {beats('it', bname, bw, bl, 'box metric').removeprefix('it ')})")
-            verdict_lines.append(f"{said}, pooled{same}: {detail}.")
-            if b == "constant-velocity" and "per_step" in r and "per_step" in base[b]:
-                worse = [k + 1 for k, (x, y) in enumerate(zip(r["per_step"]["displacement"],
-                                                                base[b]["per_step"]["displacement"])) if x > y]
-                if worse:
-                    verdict_lines.append(f"Per future step, constant velocity's centre error is the lower one at "
-                                         f"step{'s' if len(worse) > 1 else ''} {step_ranges(worse)} of {len(r['per_step']['displacement'])} "
-                                         "(the plot below).")
-        if "intention_accuracy" in r:
-            mi, ms = maj["pooled"]["intention_accuracy"], maj["pooled"]["state_accuracy"]
-            if predicted_crossings(r) == 0:
-                verdict_lines.append(
-                    f"**Its crossing head learned nothing: it predicts \"not crossing\" for every future step of every "
-                    f"sample (recall {pct1(r['state_recall'])}), so its state accuracy ({pct1(r['state_accuracy'])}) "
-                    f"and intention accuracy ({pct1(r['intention_accuracy'])}) are the majority-class figures "
-                    f"({pct1(ms)}, {pct1(mi)}: the shares of non-crossing steps and samples), not a skill.**")
-                notes.append(f"{name}: no crossing predicted on `{shown_path(csv_path)}`; do not use its crossing "
-                             "output (weights/README.md says so on its card).")
-            else:
-                rel = "beats" if r["intention_accuracy"] > mi else "does not beat"
-                margin = round((r["intention_accuracy"] - mi) * r["crossing_count"]) if "crossing_count" in r else None
-                by = (f" by {abs(margin)} of {r['crossing_count']} samples" if margin else "")
-                verdict_lines.append(
-                    f"Its intention accuracy ({pct1(r['intention_accuracy'])}) {rel} the majority class ({pct1(mi)}){by}; "
-                    f"state accuracy {pct1(r['state_accuracy'])} vs {pct1(ms)}, recall {pct1(r['state_recall'])}, "
-                    f"precision {pct1(r['state_precision'])}.")
-    if len(pvs) > 1:
-        a, b = pooled[pvs[0]], pooled[pvs[1]]
-        w, l, detail = compare(b.result, a.result, 2, " px")
-        verdict_lines.append(f"Between the recipes: {beats(jaad_label(b), jaad_label(a), w, l, 'box metric')} ({detail}).")
-    if pvs:
-        verdict_lines.append("One training run (seed 0) per recipe and no confidence intervals.")
-    lines += [" ".join(verdict_lines), ""]
 
     lines += report_md.prose("results_report", "jaad_paper", paper=PAPER_2D, observe=observe, horizon=horizon,
                              fps=JAAD_FPS) + [""]
-    weights = [(jaad_label(r), p) for r in pooled.values() if r.status == "ok" and (p := weights_of(r))]
-    if weights:
-        described = []
-        for name, p in weights:
-            t = training(p)
-            described.append(f"{name} `{shown_path(p)}` (H = {metadata(p).get('hidden_size')}, "
-                             f"{trained_on(p)}batch {t.get('batch_size')}, {t.get('epochs')} epochs, best "
-                             f"{t.get('best_epoch')} by {t.get('monitor', 'val_loss')}, stopped by "
-                             f"`{t.get('stop_reason')}`; sha256 `{sha256(p)[:16]}…`)")
+    described = [f"{jaad_label(r)} `{shown_path(p)}` (H = {metadata(p).get('hidden_size')}, "
+                 f"{trained_on(p)}batch {(t := training(p)).get('batch_size')}, {t.get('epochs')} epochs, "
+                 f"best {t.get('best_epoch')} by {t.get('monitor', 'val_loss')}, stopped by "
+                 f"`{t.get('stop_reason')}`; sha256 `{sha256(p)[:16]}…`)"
+                 for r in pooled.values() if r.status == "ok" and (p := weights_of(r))]
+    if described:
         lines += report_md.prose("results_report", "jaad_weights", described="; ".join(described), cards=cards,
                                  agreement=JAAD_AGREEMENT) + [""]
-    for note in notes:
-        lines.append(f"- Note: {note}")
-    if notes:
-        lines.append("")
+    lines += [f"- Note: {n}" for n in notes] + ([""] if notes else [])
     if any(r.status == "ok" for r in pooled.values()):
         plot_name = "results_jaad_16x16_per_step.png"
         jaad_plot(pooled, maj, f"JAAD validation, observe {observe} / predict {horizon} — {n} samples (pooled)",
                   os.path.join(plot_dir, plot_name))
         lines += [f"![per-step errors and crossing state accuracy, JAAD validation]({plot_name})", ""]
-    lines += ["Commands:", "", "```sh"]
-    for k in JAAD_SETS:
-        lines += [shown_command(r.command) for r in sets.get(k, {}).values() if r.status == "ok"]
-    lines += ["```", ""]
-    return lines
+    return lines + commands_block([shown_command(r.command) for k in JAAD_SETS
+                                   for r in sets.get(k, {}).values() if r.status == "ok"])
+
+
+def jaad_verdict(sets: dict[str, dict[str, Row]], maj: dict[str, Any], csv_path: str,
+                 notes: list[str]) -> str:
+    """Whether each PV-LSTM file beats the baselines (pooled, and said again for the per-batch
+    means) and the majority class, from the numbers; a note for a head that predicts no crossing."""
+    pooled, batched = ({m: r.result for m, r in sets.get(k, {}).items() if r.status == "ok"}
+                       for k in ("jaad_16x16", "jaad_16x16_batch_mean"))
+    pvs = [m for m in JAAD_MODELS if m.startswith("pvlstm") and m in pooled]
+    labels = {m: jaad_label(r) for m, r in sets.get("jaad_16x16", {}).items() if m in pvs}
+    out = [] if pvs else ["PV-LSTM is not trained yet for this set: no verdict."]
+    for m in pvs:
+        r, name = pooled[m], labels[m]
+        path = weights_of(sets["jaad_16x16"][m])
+        t = training(path) if path else {}
+        if t.get("stop_reason") == "time_budget":
+            out.append(f"{name} stopped on its time budget after {t.get('epochs')} of "
+                       f"{t.get('max_epochs')} epochs (best {t.get('best_epoch')}), not converged by the "
+                       "early-stop rule.")
+        for b, bname in (("constant-velocity", "constant velocity"), ("zero-velocity", "Zero-Vel")):
+            if b not in pooled:
+                continue
+            w, l, detail = compare(r, pooled[b], 2, " px")
+            said = beats(f"**{name}**" if b == "constant-velocity" else "It", bname, w, l, "box metric")
+            same = ""
+            if m in batched and b in batched:
+                bw, bl, _ = compare(batched[m], batched[b], 2, " px")
+                same = (" (the same with the per-batch means)" if bw == w else " (with the per-batch means: "
+                        f"{beats('it', bname, bw, bl, 'box metric').removeprefix('it ')})")
+            out.append(f"{said}, pooled{same}: {detail}.")
+            if b == "constant-velocity" and "per_step" in r and "per_step" in pooled[b]:
+                steps, cv_steps = r["per_step"]["displacement"], pooled[b]["per_step"]["displacement"]
+                worse = [k + 1 for k, (x, y) in enumerate(zip(steps, cv_steps)) if x > y]
+                if worse:
+                    out.append(f"Per future step, constant velocity's centre error is the lower one at "
+                               f"step{'s' if len(worse) > 1 else ''} {step_ranges(worse)} of {len(steps)} "
+                               "(the plot below).")
+        if "intention_accuracy" not in r:
+            continue
+        mi, ms = maj["pooled"]["intention_accuracy"], maj["pooled"]["state_accuracy"]
+        if predicted_crossings(r) == 0:
+            out.append(f"**Its crossing head learned nothing: it predicts \"not crossing\" for every future "
+                       f"step of every sample (recall {pct1(r['state_recall'])}), so its state accuracy "
+                       f"({pct1(r['state_accuracy'])}) and intention accuracy "
+                       f"({pct1(r['intention_accuracy'])}) are the majority-class figures ({pct1(ms)}, "
+                       f"{pct1(mi)}: the shares of non-crossing steps and samples), not a skill.**")
+            notes.append(f"{name}: no crossing predicted on `{shown_path(csv_path)}`; do not use its "
+                         "crossing output (weights/README.md says so on its card).")
+            continue
+        margin = (round((r["intention_accuracy"] - mi) * r["crossing_count"])
+                  if "crossing_count" in r else None)
+        by = f" by {abs(margin)} of {r['crossing_count']} samples" if margin else ""
+        out.append(f"Its intention accuracy ({pct1(r['intention_accuracy'])}) "
+                   f"{'beats' if r['intention_accuracy'] > mi else 'does not beat'} the majority class "
+                   f"({pct1(mi)}){by}; state accuracy {pct1(r['state_accuracy'])} vs {pct1(ms)}, recall "
+                   f"{pct1(r['state_recall'])}, precision {pct1(r['state_precision'])}.")
+    if len(pvs) > 1:
+        w, l, detail = compare(pooled[pvs[1]], pooled[pvs[0]], 2, " px")
+        said = beats(labels[pvs[1]], labels[pvs[0]], w, l, "box metric")
+        out.append(f"Between the recipes: {said} ({detail}).")
+    if pvs:
+        out.append("One training run (seed 0) per recipe and no confidence intervals.")
+    return " ".join(out)
 
 
 def generated_note(command: str, started: str, revision: str, what: str, others: str = "the other sections are") -> str:
@@ -1181,8 +1091,6 @@ def splice_section(md: str, section: list[str], begin: str, end: str, note: str)
 
 
 # --- Calibrated uncertainty (metadata `uncertainty`, tools/calibrate_uncertainty.py) ---
-# The targets are calibrate_uncertainty's (band1(), band2()): per future step, the
-# share of true coordinates within +-1 sigma in BAND1 and within +-2 sigma at least BAND2.
 UNC_BEGIN, UNC_END = "<!-- uncertainty:begin -->", "<!-- uncertainty:end -->"
 # The Results block results_report writes at the end of docs/uncertainty.md (--uncertainty-doc).
 UNC_DOC_BEGIN, UNC_DOC_END = "<!-- results:begin -->", "<!-- results:end -->"
@@ -1191,24 +1099,21 @@ LAPLACE_WITHIN = {1: 1 - math.exp(-math.sqrt(2)), 2: 1 - math.exp(-2 * math.sqrt
 UNC_EVERY_STEP = 16  # horizons up to this long are tabulated step by step, longer ones at unc_steps()
 
 
-def band1() -> list[float]:
-    """The share of true coordinates within +-1 sigma a step must hold (targets.toml)."""
-    return report_md.targets("uncertainty")["band1"]
-
-
-def band2() -> float:
-    """The share within +-2 sigma a step must at least hold (targets.toml)."""
-    return report_md.targets("uncertainty")["band2"]
+def bands() -> tuple[list[float], float]:
+    """targets.toml's bands: the share of true coordinates within +-1 sigma a step must
+    hold, and the share within +-2 sigma it must at least hold."""
+    u = report_md.targets("uncertainty")
+    return u["band1"], u["band2"]
 
 
 def uncertainty_meta(path: str) -> dict[str, Any] | None:
-    """A weights file's parsed `uncertainty` metadata, or None without one."""
-    raw = read_header(path)[1].get("uncertainty")
+    raw = metadata(path).get("uncertainty")
     return json.loads(raw) if raw else None
 
 
 def in_bands(s1: float, s2: float) -> bool:
-    return band1()[0] <= s1 <= band1()[1] and s2 >= band2()
+    (low, high), least = bands()
+    return low <= s1 <= high and s2 >= least
 
 
 def band_misses(s1: list[float], s2: list[float]) -> list[int]:
@@ -1225,7 +1130,7 @@ def unc_steps(horizon: int) -> list[int]:
 
 
 def unc_units(path: str) -> str:
-    return "px" if read_header(path)[1].get("task", "").startswith("2D_") else "m"
+    return "px" if metadata(path).get("task", "").startswith("2D_") else "m"
 
 
 def distribution_text(name: str) -> str:
@@ -1235,13 +1140,16 @@ def distribution_text(name: str) -> str:
     return f"the standard deviation of a `{name}` distribution of the residual"
 
 
-def dists_text(dists: list[str], other: str = "the standard deviation of the distribution each file names") -> str:
+def dists_text(entries: list[Entry],
+               other: str = "the standard deviation of the distribution each file names") -> str:
     """distribution_text of the files' one distribution, or `other` when they differ."""
+    dists = sorted({e.u.get("distribution", "?") for e in entries})
     return distribution_text(dists[0]) if len(dists) == 1 else other
 
 
 def bands_text() -> str:
-    return f"±1σ in {band1()[0]:.2f}–{band1()[1]:.2f}, ±2σ ≥ {band2():.2f}"
+    (low, high), least = bands()
+    return f"±1σ in {low:.2f}–{high:.2f}, ±2σ ≥ {least:.2f}"
 
 
 def bands_verdict(s1: list[float], s2: list[float]) -> str:
@@ -1274,13 +1182,11 @@ def cv_figures(u: dict[str, Any]) -> tuple[list[float], list[float], list[float]
     return c["sigma1"], c["sigma2"], c["width_affine"], c["width_constant"]
 
 
-def test_figures(res: dict[str, Any]) -> tuple[list[float], list[float], list[float]] | None:
-    """(within 1 sigma, within 2 sigma, mean sigma) per step of a `bboxpred evaluate --json
-    --per-step` result, or None without them."""
+def test_figures(res: dict[str, Any]) -> tuple[list[float], ...] | None:
+    """(within 1 sigma, within 2 sigma, mean sigma) per step of an evaluation, or None without them."""
     ps = res.get("per_step", {})
-    if not all(k in ps for k in ("within_1sigma", "within_2sigma", "mean_std")):
-        return None
-    return ps["within_1sigma"], ps["within_2sigma"], ps["mean_std"]
+    keys = ("within_1sigma", "within_2sigma", "mean_std")
+    return tuple(ps[k] for k in keys) if all(k in ps for k in keys) else None
 
 
 def evaluated_on(path: str, u: dict[str, Any], res: dict[str, Any]) -> tuple[str, bool]:
@@ -1289,8 +1195,7 @@ def evaluated_on(path: str, u: dict[str, Any], res: dict[str, Any]) -> tuple[str
     t = training(path)
     name = os.path.basename(res["input"])
     fitted = u.get("fitted_on", {})
-    n = res["count"] + res.get("dropped", 0)
-    if name == fitted.get("csv") and n == fitted.get("rows"):
+    if name == fitted.get("csv") and res["count"] + res.get("dropped", 0) == fitted.get("rows"):
         also = ", which also chose the network's best epoch" if name == os.path.basename(t.get("val", "")) else ""
         return f"the CSV σ was fitted on (in-sample for σ){also}", False
     if t.get("test") and name == os.path.basename(t["test"]):
@@ -1306,14 +1211,13 @@ def fitted_text(path: str, u: dict[str, Any]) -> str:
     t = training(path)
     f = u.get("fitted_on", {})
     csv_name, rows = f.get("csv", "?"), f.get("rows")
-    val = os.path.basename(t.get("val", ""))
     out = f"`{csv_name}` ({rows} rows)"
-    if csv_name == val and rows == t.get("val_samples"):
+    if csv_name != os.path.basename(t.get("val", "")):
+        return out
+    if rows == t.get("val_samples"):
         return out + ", the network's validation CSV (it also chose the best epoch)"
-    if csv_name == val:
-        return (out + f": not the network's validation CSV of that name ({t.get('val_samples')} samples) but other "
-                "tracks of that split's shape (tools/README.md's calibration commands say which)")
-    return out
+    return (out + f": not the network's validation CSV of that name ({t.get('val_samples')} samples) but "
+            "other tracks of that split's shape (tools/README.md's calibration commands say which)")
 
 
 def no_test_text(path: str) -> str:
@@ -1341,29 +1245,49 @@ def shipped_weights() -> list[str]:
     return [os.path.relpath(f, ROOT) for f in sorted(glob.glob(os.path.join(ROOT, "weights", "*.safetensors")))]
 
 
-def unc_rows_of(sets: dict[str, dict[str, Row]], path: str) -> list[Row]:
-    """The pooled evaluations of a weights file that score its sigma."""
-    out = []
-    for key, rows in sets.items():
-        if key.startswith("loso_") or JAAD_SETS.get(key, "pooled") != "pooled":
+@dataclass
+class Entry:
+    """A shipped file with `uncertainty` metadata, and the pooled evaluation that scores its
+    sigma (a held-out one preferred) with its test_figures and evaluated_on, when there is one."""
+    w: str
+    u: dict[str, Any]
+    row: Row | None
+    t: tuple[list[float], ...] | None = None
+    what: str = ""
+    held: bool = False
+
+
+def uncertainty_entries(sets: dict[str, dict[str, Row]], files: list[str]) -> tuple[list[Entry], list[str]]:
+    """(the Entry of each file with `uncertainty` metadata, the files without it)."""
+    entries, without = [], []
+    for w in files:
+        u = uncertainty_meta(w)
+        if u is None:
+            without.append(w)
             continue
-        out += [r for r in rows.values() if r.status == "ok" and "uncertainty" in r.result
-                and (w := weights_of(r)) and same_file(w, path)]
-    return out
+        rows = [r for key, rows in sets.items() if not key.startswith("loso_")
+                and JAAD_SETS.get(key, "pooled") == "pooled" for r in rows.values() if r.status == "ok"
+                and "uncertainty" in r.result and (p := weights_of(r)) and same_file(p, w)]
+        rows.sort(key=lambda r: not evaluated_on(w, u, r.result)[1])
+        e = Entry(w, u, rows[0] if rows else None)
+        e.t = test_figures(e.row.result) if e.row is not None else None
+        if e.t is not None:
+            e.what, e.held = evaluated_on(w, u, e.row.result)
+        entries.append(e)
+    return entries, without
 
 
-def uncertainty_plot(entries: list[tuple[str, dict[str, Any], Row | None]], path: str) -> None:
+def uncertainty_plot(entries: list[Entry], path: str) -> None:
     plt = report_md.pyplot()
-
-    n = len(entries)
-    fig, axes = plt.subplots(2, n, figsize=(4.2 * n, 7), squeeze=False)
-    for i, (w, u, row) in enumerate(entries):
-        s1, s2, wa, wc = cv_figures(u)
+    (low, high), least = bands()
+    fig, axes = plt.subplots(2, len(entries), figsize=(4.2 * len(entries), 7), squeeze=False)
+    for i, e in enumerate(entries):
+        s1, s2, wa, wc = cv_figures(e.u)
         x = list(range(1, len(s1) + 1))
         ax_c, ax_w = axes[0][i], axes[1][i]
-        ax_c.axhspan(band1()[0], band1()[1], color="C0", alpha=0.10, label=f"±1σ band {band1()[0]}–{band1()[1]}")
-        ax_c.axhline(band2(), color="C1", ls=":", label=f"±2σ target ≥ {band2()}")
-        if u.get("distribution") == "laplace":
+        ax_c.axhspan(low, high, color="C0", alpha=0.10, label=f"±1σ band {low}–{high}")
+        ax_c.axhline(least, color="C1", ls=":", label=f"±2σ target ≥ {least}")
+        if e.u.get("distribution") == "laplace":
             for k in (1, 2):
                 ax_c.axhline(LAPLACE_WITHIN[k], color="grey", ls="-.", lw=0.8,
                              label="Laplace ±1σ, ±2σ" if k == 1 else None)
@@ -1371,14 +1295,12 @@ def uncertainty_plot(entries: list[tuple[str, dict[str, Any], Row | None]], path
         ax_c.plot(x, s2, "C1-", marker=".", label="±2σ, validation (CV)")
         ax_w.axhline(1.0, color="grey", ls="--", label="constant per-step σ")
         ax_w.plot(x, [a / c for a, c in zip(wa, wc)], "C2-", marker=".", label="affine σ, validation (CV)")
-        t = test_figures(row.result) if row is not None else None
-        if t is not None:
-            held = evaluated_on(w, u, row.result)[1]
-            what = "test" if held else "val, in-sample"
-            ax_c.plot(x, t[0], "C0--", marker="x", ms=4, label=f"±1σ, {what}")
-            ax_c.plot(x, t[1], "C1--", marker="x", ms=4, label=f"±2σ, {what}")
+        if e.t is not None:
+            what = "test" if e.held else "val, in-sample"
+            ax_c.plot(x, e.t[0], "C0--", marker="x", ms=4, label=f"±1σ, {what}")
+            ax_c.plot(x, e.t[1], "C1--", marker="x", ms=4, label=f"±2σ, {what}")
         ax_c.set_ylim(0.4, 1.0)
-        ax_c.set_title(os.path.basename(w).removesuffix(".safetensors"), fontsize=10)
+        ax_c.set_title(os.path.basename(e.w).removesuffix(".safetensors"), fontsize=10)
         ax_c.set_ylabel("share of true coordinates within")
         ax_w.set_ylabel("mean σ, affine / constant")
         ax_c.legend(fontsize=7, loc="lower right", ncol=2)
@@ -1392,58 +1314,30 @@ def uncertainty_plot(entries: list[tuple[str, dict[str, Any], Row | None]], path
     save_figure(fig, path, dpi=90)
 
 
-def uncertainty_entries(sets: dict[str, dict[str, Row]], files: list[str]
-                        ) -> tuple[list[tuple[str, dict[str, Any], Row | None]], list[str]]:
-    """([(file, its uncertainty metadata, the evaluation that scores it or None)], the
-    files without the key); a held-out evaluation is preferred to an in-sample one."""
-    entries: list[tuple[str, dict[str, Any], Row | None]] = []
-    without = []
-    for w in files:
-        u = uncertainty_meta(w)
-        if u is None:
-            without.append(w)
-            continue
-        rows = unc_rows_of(sets, w)
-        rows.sort(key=lambda r: not evaluated_on(w, u, r.result)[1])
-        entries.append((w, u, rows[0] if rows else None))
-    return entries, without
-
-
 def uncertainty_doc_block(sets: dict[str, dict[str, Row]], doc: str, md: str, command: str, started: str,
                           revision: str) -> list[str]:
-    """docs/uncertainty.md's Results block (UNC_DOC_BEGIN / END): one verdict line per shipped
-    file, from the same figures as the report's section."""
+    """docs/uncertainty.md's Results block: one verdict line per shipped file, from the
+    same figures as the report's section."""
     entries, without = uncertainty_entries(sets, shipped_weights())
     if not entries:
         return []
     doc_dir = os.path.dirname(os.path.abspath(doc))
-    results = os.path.relpath(os.path.abspath(md), doc_dir)
-    cards = os.path.relpath(os.path.join(ROOT, "weights", "README.md"), doc_dir)
-    dists = sorted({u.get("distribution", "?") for _, u, _ in entries})
-    lines = [UNC_DOC_BEGIN, "## Results", "",
-             *report_md.prose("results_report", "unc_doc_intro", command=shown_command(command), started=started,
-                              revision=revision, results=results, cards=cards, dist=dists_text(dists),
-                              bands=bands_text()), ""]
-    for w, u, row in entries:
-        s1, s2, wa, wc = cv_figures(u)
-        name = os.path.basename(w).removesuffix(".safetensors")
-        t = test_figures(row.result) if row is not None else None
-        if t is None:
-            held = f"test: {no_test_text(w).split(':')[0]}"
+    lines = [UNC_DOC_BEGIN, "## Results", "", *report_md.prose(
+        "results_report", "unc_doc_intro", command=shown_command(command), started=started, revision=revision,
+        results=os.path.relpath(os.path.abspath(md), doc_dir), dist=dists_text(entries), bands=bands_text(),
+        cards=os.path.relpath(os.path.join(ROOT, "weights", "README.md"), doc_dir)), ""]
+    for e in entries:
+        s1, s2, wa, wc = cv_figures(e.u)
+        if e.t is None:
+            held = f"test: {no_test_text(e.w).split(':')[0]}"
         else:
-            what, is_held = evaluated_on(w, u, row.result)
-            held = (("test" if is_held else "not held out") + f" on `{os.path.basename(row.result['input'])}`"
-                    + ("" if is_held else f", {what}") + ": " + bands_verdict(t[0], t[1]))
-        lines.append(f"- `{name}` ({u.get('distribution')}): cross-validated, {bands_verdict(s1, s2)}; "
-                     f"{sharpness_verdict(wa, wc)}; {held}.")
-    for w in without:
-        lines.append(f"- `{os.path.basename(w)}`: no `uncertainty` metadata.")
+            held = (("test" if e.held else "not held out")
+                    + f" on `{os.path.basename(e.row.result['input'])}`"
+                    + ("" if e.held else f", {e.what}") + ": " + bands_verdict(e.t[0], e.t[1]))
+        lines.append(f"- `{os.path.basename(e.w).removesuffix('.safetensors')}` ({e.u.get('distribution')}): "
+                     f"cross-validated, {bands_verdict(s1, s2)}; {sharpness_verdict(wa, wc)}; {held}.")
+    lines += [f"- `{os.path.basename(w)}`: no `uncertainty` metadata." for w in without]
     return lines + ["", UNC_DOC_END]
-
-
-def splice_doc(doc: str, block: list[str]) -> None:
-    """Writes block into doc between its markers, or at its end when it has none."""
-    write_lines_atomic(doc, replace_block(read_lines(doc), block, UNC_DOC_BEGIN, UNC_DOC_END))
 
 
 def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
@@ -1454,55 +1348,48 @@ def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[
     if not files:
         return []
     entries, without = uncertainty_entries(sets, files)
-    lines = ["## Calibrated uncertainty of the shipped models", ""]
     doc = os.path.relpath(os.path.join(ROOT, "docs", "uncertainty.md"), plot_dir)
-    dists = sorted({u.get("distribution", "?") for _, u, _ in entries})
-    lines += report_md.prose("results_report", "unc_intro", doc=doc, bands=bands_text(),
-                             dist=dists_text(dists, "of the distribution each file names")) + [""]
+    lines = ["## Calibrated uncertainty of the shipped models", "", *report_md.prose(
+        "results_report", "unc_intro", doc=doc, bands=bands_text(),
+        dist=dists_text(entries, "of the distribution each file names")), ""]
     met = lambda a, b: "met" if not band_misses(a, b) else "**missed**"  # noqa: E731
     rows = []
-    for w, u, row in entries:
-        s1, s2, wa, wc = cv_figures(u)
-        unit = unc_units(w)
-        f = u.get("fitted_on", {})
+    for e in entries:
+        s1, s2, wa, wc = cv_figures(e.u)
+        unit = unc_units(e.w)
+        f = e.u.get("fitted_on", {})
         ratio = sum(wa) / sum(wc)
         worse = sum(a >= c for a, c in zip(wa, wc))
-        rows.append([f"`{os.path.basename(w).removesuffix('.safetensors')}`",
-                     f"`{f.get('csv')}` ({f.get('rows')} rows), {u.get('distribution')}",
-                     f"validation, {u['coverage'].get('folds')}-fold CV", span(s1), span(s2),
+        rows.append([f"`{os.path.basename(e.w).removesuffix('.safetensors')}`",
+                     f"`{f.get('csv')}` ({f.get('rows')} rows), {e.u.get('distribution')}",
+                     f"validation, {e.u['coverage'].get('folds')}-fold CV", span(s1), span(s2),
                      f"{sig(sum(wa) / len(wa))} {unit}", f"{ratio:.3f}", "—", "—", met(s1, s2),
                      "yes, every step" if worse == 0 else f"on average; not at {worse} of {len(wa)} steps"
                      if ratio < 1 else "**no**"])
-        t = test_figures(row.result) if row is not None else None
-        if row is None or t is None:
-            rows.append(["", "", f"test: {no_test_text(w).split(':')[0]}"] + [""] * 8)
+        if e.t is None:
+            rows.append(["", "", f"test: {no_test_text(e.w).split(':')[0]}"] + [""] * 8)
             continue
-        r = row.result
+        r = e.row.result
         un = r["uncertainty"]
-        rows.append(["", "", f"{'test' if evaluated_on(w, u, r)[1] else '**not held out**'}: "
-                     f"`{os.path.basename(r['input'])}` ({r['count']} samples)", span(t[0]), span(t[1]),
-                     f"{sig(un['mean_std'])} {unit}", "—", f"{un['gaussian_nll']:.3f}", f"{un['laplace_nll']:.3f}",
-                     met(t[0], t[1]), "—"])
+        rows.append(["", "", f"{'test' if e.held else '**not held out**'}: `{os.path.basename(r['input'])}` "
+                     f"({r['count']} samples)", span(e.t[0]), span(e.t[1]), f"{sig(un['mean_std'])} {unit}",
+                     "—", f"{un['gaussian_nll']:.3f}", f"{un['laplace_nll']:.3f}", met(e.t[0], e.t[1]), "—"])
     lines += table(["weights", "σ fitted on", "measured on", "±1σ per step", "±2σ per step", "mean σ",
                     "affine / constant σ", "Gaussian NLL", "Laplace NLL", "bands at every step",
                     "sharper than constant"], rows, "lllrrrrrrll") + [""]
     for w in without:
         lines += [f"- `{w}` carries no `uncertainty` metadata: it predicts no std.", ""]
-
-    for w, u, row in entries:
-        lines += uncertainty_model(w, u, row)
+    for e in entries:
+        lines += uncertainty_model(e)
     if entries:
-        plot_name = "results_uncertainty_per_step.png"
-        uncertainty_plot(entries, os.path.join(plot_dir, plot_name))
-        lines += report_md.prose("results_report", "unc_plot", name=plot_name) + [""]
-    commands = [shown_command(row.command) for _, _, row in entries if row is not None and row.command]
-    if commands:
-        lines += ["Commands:", "", "```sh", *commands, "```", ""]
-    return lines
+        uncertainty_plot(entries, os.path.join(plot_dir, "results_uncertainty_per_step.png"))
+        lines += report_md.prose("results_report", "unc_plot", name="results_uncertainty_per_step.png") + [""]
+    return lines + commands_block([shown_command(e.row.command) for e in entries
+                                   if e.row is not None and e.row.command])
 
 
-def unc_step_table(cv: tuple[list[float], list[float], list[float], list[float]], unit: str, prefix: str = "",
-                   t: tuple[list[float], list[float], list[float]] | None = None, held: bool = False) -> list[str]:
+def unc_step_table(cv: tuple[list[float], ...], unit: str, prefix: str = "",
+                   t: tuple[list[float], ...] | None = None, held: bool = False) -> list[str]:
     """The per-step table of a file's sigma: the cross-validated coverage and widths
     (cv_figures) at unc_steps(), against the bands, then a min–max row over every step;
     with `t` (test_figures), the coverage bboxpred measured, `held` out or in-sample."""
@@ -1531,38 +1418,31 @@ def unc_step_table(cv: tuple[list[float], list[float], list[float], list[float]]
     return table(["step", *head, "bands"], rows, "r" * (len(head) + 1) + "l")
 
 
-def uncertainty_model(w: str, u: dict[str, Any], row: Row | None) -> list[str]:
+def uncertainty_model(e: Entry) -> list[str]:
     """One shipped file's subsection: its verdicts and per-step table."""
-    s1, s2, wa, wc = cv_figures(u)
-    meta = read_header(w)[1]
-    unit = unc_units(w)
-    horizon = len(s1)
-    lines = [f"### `{os.path.basename(w)}`", "",
+    s1, s2, wa, wc = cv_figures(e.u)
+    meta, unit, horizon = metadata(e.w), unc_units(e.w), len(s1)
+    lines = [f"### `{os.path.basename(e.w)}`", "",
              f"Observe {meta.get('observe')} / predict {meta.get('predict')}, task `{meta.get('task')}`, sha256 "
-             f"`{sha256(w)[:16]}…` (the file as shipped now, its metadata with `uncertainty`); σ "
-             f"({u.get('distribution')}, model `{u.get('model')}`) fitted on {fitted_text(w, u)}.", "",
-             f"- Validation, cross-validated over {u['coverage'].get('folds')} folds of its pedestrians: "
+             f"`{sha256(e.w)[:16]}…` (the file as shipped now, its metadata with `uncertainty`); σ "
+             f"({e.u.get('distribution')}, model `{e.u.get('model')}`) fitted on {fitted_text(e.w, e.u)}.",
+             "",
+             f"- Validation, cross-validated over {e.u['coverage'].get('folds')} folds of its pedestrians: "
              f"**{bands_verdict(s1, s2)}**; **{sharpness_verdict(wa, wc)}**."]
-    t = test_figures(row.result) if row is not None else None
-    if row is None or t is None:
-        lines.append(f"- Test: {no_test_text(w)}.")
+    if e.t is None:
+        lines.append(f"- Test: {no_test_text(e.w)}.")
     else:
-        r = row.result
-        what, held = evaluated_on(w, u, r)
+        r = e.row.result
         un = r["uncertainty"]
-        better = ("the Laplace describes the residuals better" if un["laplace_nll"] < un["gaussian_nll"]
-                  else "the Gaussian describes the residuals better")
-        dist = "" if un.get("distribution") == u.get("distribution") else \
-            f" (bboxpred reports distribution `{un.get('distribution')}`, the metadata `{u.get('distribution')}`)"
-        lines.append(f"- {'Test' if held else 'Not held out'}, on `{shown_path(r['input'])}` ({r['count']} samples), "
-                     f"{what}: **{bands_verdict(t[0], t[1])}**; over all steps ±1σ {un['within_1sigma']:.3f}, ±2σ "
-                     f"{un['within_2sigma']:.3f}, mean σ {sig(un['mean_std'])} {unit}; Gaussian NLL "
-                     f"{un['gaussian_nll']:.3f}, Laplace NLL {un['laplace_nll']:.3f} ({better}){dist}."
-                     + ("" if held else " The cross-validated figures above are its out-of-sample measure."))
-    lines.append("")
-    held = t is not None and evaluated_on(w, u, row.result)[1]
-    lines += unc_step_table(cv_figures(u), unit, "val ", t, held)
-    lines.append("")
+        better = "Laplace" if un["laplace_nll"] < un["gaussian_nll"] else "Gaussian"
+        lines.append(f"- {'Test' if e.held else 'Not held out'}, on `{shown_path(r['input'])}` "
+                     f"({r['count']} samples), {e.what}: **{bands_verdict(e.t[0], e.t[1])}**; over all "
+                     f"steps ±1σ {un['within_1sigma']:.3f}, ±2σ {un['within_2sigma']:.3f}, mean σ "
+                     f"{sig(un['mean_std'])} {unit}; Gaussian NLL {un['gaussian_nll']:.3f}, Laplace NLL "
+                     f"{un['laplace_nll']:.3f} (the {better} describes the residuals better)."
+                     + ("" if e.held else " The cross-validated figures above are its out-of-sample "
+                        "measure."))
+    lines += ["", *unc_step_table(cv_figures(e.u), unit, "val ", e.t, e.held), ""]
     if horizon > UNC_EVERY_STEP:
         lines += [f"Steps {', '.join(map(str, unc_steps(horizon)))} of {horizon} are shown; the last row is over "
                   "all of them.", ""]
@@ -1578,39 +1458,29 @@ def main(argv: list[str] | None = None) -> int:
                    help="UTC time of the run (default now)")
     p.add_argument("--revision", default="unknown", help="git revision of the code that ran")
     p.add_argument("--shipped-ethucy", default=os.path.join(ROOT, "weights", "pvlstm_ethucy_8x12.safetensors"),
-                   help="the shipped ETH/UCY file, whose recipe the leave-one-scene-out verdict judges "
-                        "(default %(default)s)")
-    p.add_argument("--splice-loso", action="store_true",
-                   help="replace only the leave-one-scene-out section of the existing --md (scripts/results.sh "
-                        "--loso-only)")
-    p.add_argument("--splice-jaad", action="store_true",
-                   help="replace only the JAAD section of the existing --md (scripts/results.sh --jaad-only)")
-    p.add_argument("--splice-uncertainty", action="store_true",
-                   help="replace only the shipped models' uncertainty section of the existing --md "
-                        "(scripts/results.sh --uncertainty-only)")
+                   help="the shipped ETH/UCY file whose recipe the folds judge (default %(default)s)")
+    splice = p.add_mutually_exclusive_group()
+    for name in ("loso", "jaad", "uncertainty"):
+        splice.add_argument(f"--splice-{name}", action="store_true",
+                            help=f"replace only the {name} section of the existing --md")
     p.add_argument("--uncertainty-doc", default="", metavar="MD",
-                   help="also write the shipped models' one-line uncertainty verdicts as the Results block at the "
-                        "end of MD (scripts/results.sh: docs/uncertainty.md), when this run has the section")
+                   help="also write the shipped models' uncertainty verdicts as the Results block of MD")
     p.add_argument("--previous-ethucy", default=os.path.join(ROOT, "weights", "previous",
                                                              "pvlstm_ethucy_8x12_temporal.safetensors"),
                    help="with --splice-loso: the earlier shipped ETH/UCY file the kept sections name")
     a = p.parse_args(argv)
     sets = read_manifest(a.manifest)
-    if a.splice_loso + a.splice_jaad + a.splice_uncertainty > 1:
-        p.error("--splice-loso, --splice-jaad and --splice-uncertainty replace one section each")
     plot_dir = os.path.dirname(os.path.abspath(a.md))
-    if a.splice_uncertainty:
-        section = uncertainty_section(sets, plot_dir)
+    if a.splice_uncertainty or a.splice_jaad:
+        what, begin, end = (("the shipped models' uncertainty", UNC_BEGIN, UNC_END) if a.splice_uncertainty
+                            else ("the JAAD validation set", JAAD_BEGIN, JAAD_END))
+        section = (uncertainty_section(sets, plot_dir) if a.splice_uncertainty
+                   else jaad_section({k: v for k, v in sets.items() if k in JAAD_SETS}, plot_dir))
         if not section:
-            raise SystemExit("--splice-uncertainty: no shipped weights file")
-        lines = splice_section(a.md, section, UNC_BEGIN, UNC_END, generated_note(
-            a.command, a.started, a.revision, "the shipped models' uncertainty"))
-    elif a.splice_jaad:
-        section = jaad_section({k: v for k, v in sets.items() if k in JAAD_SETS}, plot_dir)
-        if not section:
-            raise SystemExit("--splice-jaad: the manifest has no evaluated jaad_16x16 set")
-        lines = splice_section(a.md, section, JAAD_BEGIN, JAAD_END, generated_note(
-            a.command, a.started, a.revision, "the JAAD validation set"))
+            raise SystemExit("--splice-uncertainty: no shipped weights file" if a.splice_uncertainty
+                             else "--splice-jaad: the manifest has no evaluated jaad_16x16 set")
+        note = generated_note(a.command, a.started, a.revision, what)
+        lines = splice_section(a.md, section, begin, end, note)
     elif a.splice_loso:
         lines = splice_loso(a.md, sets, a.command, a.started, a.revision, a.shipped_ethucy, a.previous_ethucy)
     else:
@@ -1618,10 +1488,11 @@ def main(argv: list[str] | None = None) -> int:
     write_lines_atomic(a.md, lines)
     print(f"wrote {a.md}")
     if a.uncertainty_doc and not (a.splice_loso or a.splice_jaad):
-        block = uncertainty_doc_block({k: v for k, v in sets.items() if not k.startswith("loso_")}, a.uncertainty_doc,
-                                      a.md, a.command, a.started, a.revision)
+        block = uncertainty_doc_block({k: v for k, v in sets.items() if not k.startswith("loso_")},
+                                      a.uncertainty_doc, a.md, a.command, a.started, a.revision)
         if block:
-            splice_doc(a.uncertainty_doc, block)
+            doc = replace_block(read_lines(a.uncertainty_doc), block, UNC_DOC_BEGIN, UNC_DOC_END)
+            write_lines_atomic(a.uncertainty_doc, doc)
             print(f"wrote its Results block into {a.uncertainty_doc}")
     return 0
 

@@ -1,34 +1,12 @@
 #!/usr/bin/python3
-"""Write weights/README.md: one card per shipped weights file, generated from the
-file's metadata (the `training` summary that tools/train.py stores), the run's
-log.jsonl when it is still around, and a `bboxpred evaluate` run on the test set the
-training names. Nothing is typed in, so rerun this whenever a file is (re)trained.
-
-The log is looked up in the training command's --run-dir (train.py's default,
-$BBOXPRED_RUNS/<name>, else out/runs/<name> in the repository, when the command has
-none); --log overrides that. A log whose command differs from the file's is of another
-run and is not used, except that a command whose paths the file's metadata shows
-relocated (`$BBOXPRED_SAMPLES/...`, `$BBOXPRED_RUNS/...` where the log has the path
-the run used) is the same command when the file names agree.
-
-A 2D file (task 2D_bounding_box-intention, JAAD) has no test set, since the public test
-videos are withheld from the provided data: its card evaluates the validation CSV the
-training names, with the crossing figures beside the majority class (from the CSV's
-labels), and warns when the crossing head predicts no crossing.
-
-A file with `uncertainty` metadata (tools/calibrate_uncertainty.py) gets, at its card's end,
-a block between <!-- uncertainty:begin --> / <!-- uncertainty:end -->: what its sigma is
-the standard deviation of, the CSV it was fitted on, the cross-validated coverage and
-widths per step (every step up to 16, a selection beyond) against the bands, and the
-coverage on the set the card evaluates (held out or not, as results_report.evaluated_on
-says). --refresh-metadata regenerates only that block and the file / sha256 rows of an
-existing card, for a file whose metadata was edited when the rest of its card's inputs
-(log, fold models) are not at hand.
-
-Paths in the cards are shown as results_report.shown_path does: relative to
-the repository, `$BBOXPRED_SAMPLES/...` / `$BBOXPRED_RUNS/...` under the directories
-those environment variables name when this runs, never as this machine's absolute path.
-Set them to the directories the training used.
+"""Write weights/README.md: one card per weights file, generated from its metadata (the
+`training` summary tools/train.py stores, the `uncertainty` of tools/calibrate_uncertainty.py),
+its run's log.jsonl when it is still around (the training command's --run-dir, else
+train.py's default; a log of another command is not used, but for paths the metadata shows
+relocated under $BBOXPRED_SAMPLES / $BBOXPRED_RUNS) and `bboxpred evaluate` on the test set
+the training names (a 2D JAAD file: its validation CSV, beside the majority class). Nothing
+is typed in: rerun it whenever a file is (re)trained, with the root variables naming the
+directories the training used. Paths are shown as report_md.shown_path does.
 
 Example:
   BBOXPRED_SAMPLES=<sample CSVs> BBOXPRED_RUNS=<run directories> \\
@@ -55,9 +33,9 @@ from report_md import (ROOT, ROOT_DEFAULTS, first_line, num, pct, read_lines, ro
                        sha256, shown_command, shown_path, sig, table, write_lines_atomic)
 from results_report import (ALL_LOSO_RECIPES, LICENCE_LINE, LOSO_SCENES, PATHS_LINE, UNC_BEGIN, UNC_END,  # noqa: E402
                             UNC_EVERY_STEP, bands_text, bands_verdict, cv_figures, distribution_text, evaluated_on,
-                            fitted_text, jaad_majority, loso_recipe_of, no_test_text, paper_section,
-                            predicted_crossings, sharpness_verdict, test_figures, uncertainty_meta, unc_step_table,
-                            unc_steps, unc_units)
+                            fitted_text, jaad_majority, loso_recipe_of, metadata, no_test_text, paper_section,
+                            predicted_crossings, sharpness_verdict, test_figures, training, uncertainty_meta,
+                            unc_step_table, unc_steps, unc_units)
 from safetensors_io import read_header  # noqa: E402
 
 # The files the project means to ship: listed as "not trained yet" until they exist.
@@ -175,34 +153,26 @@ def loso_folds(t: dict[str, Any], bboxpred: str | None) -> list[str]:
     widths = sorted({int(os.path.basename(f).rsplit("_h", 1)[1].split(".")[0])
                      for f in glob.glob(os.path.join(runs, f"loso_{recipe}_*_h*.safetensors"))})
     for hidden in widths or [0]:
-        sums: dict[str, list[float]] = {}
-        found = 0
+        found = []  # per fold: ADE, FDE, AIOU, FIOU, then constant velocity's ADE, FDE
         for scene in LOSO_SCENES:
             fold = os.path.join(runs, f"loso_{recipe}_{scene}_h{hidden}.safetensors")
             if not os.path.isfile(fold):
                 rows.append([scene, hidden or "", "fold model not found"] + [""] * 7)
                 continue
-            header, meta = read_header(fold)
-            ft = json.loads(meta.get("training", "{}"))
+            meta, ft = metadata(fold), training(fold)
             m = {k.removeprefix("test_"): v for k, v in ft.get("test_metrics", {}).items()}
             cv: dict[str, Any] = {}
-            if bboxpred and ft.get("test") and os.path.isfile(ft["test"]) and os.access(bboxpred, os.X_OK):
+            if bboxpred and os.path.isfile(ft.get("test", "")) and os.access(bboxpred, os.X_OK):
                 r = subprocess.run([bboxpred, "evaluate", "--input", ft["test"], "--baseline", "constant-velocity",
                                     "--json"], capture_output=True, text=True)
-                if r.returncode == 0:
-                    cv = json.loads(r.stdout)
-            found += 1
-            vals = {"ade": m.get("ade"), "fde": m.get("fde"), "aiou": m.get("aiou"), "fiou": m.get("fiou"),
-                    "cv_ade": cv.get("ade"), "cv_fde": cv.get("fde")}
-            for k, v in vals.items():
-                if isinstance(v, float):
-                    sums.setdefault(k, []).append(v)
+                cv = json.loads(r.stdout) if r.returncode == 0 else {}
+            found.append([*(m.get(k) for k in ("ade", "fde", "aiou", "fiou")), cv.get("ade"), cv.get("fde")])
             rows.append([scene, meta.get('hidden_size'), f"{ft.get('epochs')} ({ft.get('best_epoch')})",
-                         ft.get('stop_reason'), *(num(v) for v in vals.values())])
-        if found == len(LOSO_SCENES):
+                         ft.get('stop_reason'), *(num(v) for v in found[-1])])
+        if len(found) == len(LOSO_SCENES):
+            columns = [[v for v in column if isinstance(v, float)] for column in zip(*found)]
             rows.append([f"**mean, H = {hidden}**", "", "", "", *(
-                num(sum(v) / len(v)) if len(v) == found else "—"
-                for v in (sums.get(k, []) for k in ("ade", "fde", "aiou", "fiou", "cv_ade", "cv_fde")))])
+                num(sum(c) / len(c)) if len(c) == len(found) else "—" for c in columns)])
     lines += table(["test scene", "H", "epochs (best)", "stopped by", "ADE (m)", "FDE (m)", "AIOU", "FIOU", "CV ADE",
                     "CV FDE"], rows, "lrrlrrrrrr")
     lines += ["", "`early_stop`: converged by the early-stop rule on its val split; `time_budget`: stopped by "
@@ -275,17 +245,15 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
     observe, predict = int(meta.get("observe", 0)), int(meta.get("predict", 0))
     fps = t.get("fps")
     lines = [card_heading(path), ""]
-    if os.path.basename(os.path.dirname(os.path.abspath(path))) == "previous":
-        # weights/previous/: a file once shipped, kept so that its figures can be checked.
-        lines = [card_heading(path), "", *report_md.prose("weights_card", "previous"), ""]
-    rows: list[tuple[str, str]] = []
-    attribute = meta.get("task", "").endswith("-attribute")
-    model = t.get("model", "PV-LSTM") + (" with the attribute head" if attribute else "")
+    if lines[0].startswith("## `previous/"):  # a file once shipped, kept so that its figures can be checked
+        lines += [*report_md.prose("weights_card", "previous"), ""]
     two_d = meta.get("task", "").startswith("2D_")
-    if two_d:
-        model = t.get("model", "PV-LSTM") + " with the crossing head"
-    rows.append(("model", f"{model}; task `{meta.get('task')}`, H = {meta.get('hidden_size')}, decoder "
-                          f"`{meta.get('decoder')}`, clamp `{meta.get('clamp')}`, {', '.join(dtypes)}"
+    head = (" with the crossing head" if two_d else " with the attribute head"
+            if meta.get("task", "").endswith("-attribute") else "")
+    rows: list[tuple[str, str]] = []
+    rows.append(("model", f"{t.get('model', 'PV-LSTM')}{head}; task `{meta.get('task')}`, H = "
+                          f"{meta.get('hidden_size')}, decoder `{meta.get('decoder')}`, clamp "
+                          f"`{meta.get('clamp')}`, {', '.join(dtypes)}"
                  + (f"; velocities bounded by hardtanh ±{meta.get('hardtanh_limit')} px per frame, positions "
                     f"clamped to the image size {meta.get('image_size')} (metadata `hardtanh_limit`, `image_size`)"
                     if two_d else "")))
@@ -319,11 +287,8 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
     if t:
         counts = {"train": t.get("train_samples"), "val": t.get("val_samples"),
                   "test": last_start.get("test_samples")}
-        crossing = {}
-        if two_d:
-            for k in ("train", "val"):
-                if t.get(k) and os.path.isfile(resolve(t[k])):
-                    crossing[k] = jaad_majority(resolve(t[k]))["crossing"]
+        crossing = {k: jaad_majority(resolve(t[k]))["crossing"] for k in ("train", "val")
+                    if two_d and t.get(k) and os.path.isfile(resolve(t[k]))}
         data = [f"{k} `{shown_path(t[k])}`" + (f" ({counts[k]} samples" + (f", {crossing[k]} crossing" if k in crossing
                                                                           else "") + ")" if counts.get(k) else "")
                 for k in ("train", "val", "test") if t.get(k)]
@@ -448,20 +413,17 @@ def uncertainty_block(path: str, t: dict[str, Any], bboxpred: str | None, out_di
     if u is None:
         return []
     s1, s2, wa, wc = cv_figures(u)
-    unit = unc_units(path)
-    horizon = len(s1)
+    unit, horizon = unc_units(path), len(s1)
     doc = os.path.relpath(os.path.join(ROOT, "docs", "uncertainty.md"), out_dir)
-    dims = len(u["a"][0]) if u.get("a") else "D"
-    lines = [UNC_BEGIN, *report_md.prose("weights_card", "unc_intro", doc=doc, u=u, unit=unit, dims=dims,
-                                         dist=distribution_text(u.get("distribution", "?")),
-                                         fitted=fitted_text(path, u), bands=bands_text()), "",
-             *unc_step_table((s1, s2, wa, wc), unit)]
-    lines.append("")
+    lines = [UNC_BEGIN, *report_md.prose(
+        "weights_card", "unc_intro", doc=doc, u=u, unit=unit, dims=len(u["a"][0]) if u.get("a") else "D",
+        dist=distribution_text(u.get("distribution", "?")), fitted=fitted_text(path, u), bands=bands_text()),
+        "", *unc_step_table((s1, s2, wa, wc), unit), ""]
     if horizon > UNC_EVERY_STEP:
         lines += [f"Steps {', '.join(map(str, unc_steps(horizon)))} of {horizon} shown; the last row is over all "
                   "of them.", ""]
     lines += [f"Cross-validated: **{bands_verdict(s1, s2)}**; **{sharpness_verdict(wa, wc)}**.", ""]
-    two_d = read_header(path)[1].get("task", "").startswith("2D_")
+    two_d = unit == "px"
     data = t.get("val") if two_d else t.get("test")
     if not data:
         lines += [f"Test: {no_test_text(path)}.", ""]
@@ -500,8 +462,7 @@ def refresh_card(lines: list[str], path: str, bboxpred: str | None, out_dir: str
         del out[i:j + 2 if j + 1 < len(out) and out[j + 1] == "" else j + 1]
     while out and out[-1] == "":
         out.pop()
-    t = json.loads(read_header(path)[1].get("training", "{}"))
-    return out + [""] + uncertainty_block(path, t, bboxpred, out_dir)
+    return out + [""] + uncertainty_block(path, training(path), bboxpred, out_dir)
 
 
 def validation_2d(path: str, t: dict[str, Any], bboxpred: str | None) -> list[str]:
@@ -557,36 +518,29 @@ def validation_2d(path: str, t: dict[str, Any], bboxpred: str | None) -> list[st
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("weights", nargs="*", help="weights files (default: weights/*.safetensors)")
+    p.add_argument("weights", nargs="*",
+                   help="weights files (default: weights/*.safetensors, weights/previous/)")
     p.add_argument("--log", action="append", default=[], metavar="WEIGHTS=LOG",
                    help="log.jsonl of the run that made WEIGHTS (default: from its training command)")
-    p.add_argument("--expect", action="append", metavar="PATH",
-                   help="a file meant to be shipped, listed as not trained yet while missing "
-                        f"(default: {', '.join(EXPECTED)})")
     p.add_argument("--bboxpred", default=os.path.relpath(os.path.join(ROOT, "build", "cli", "bboxpred")),
                    help="binary for the test-set evaluation (default %(default)s)")
     p.add_argument("--no-evaluate", action="store_true", help="do not run bboxpred evaluate")
     p.add_argument("--plots-dir", default=os.path.join(ROOT, "docs"),
                    help="where the training-curve plots go, '' for none (default %(default)s)")
-    p.add_argument("--results", default="docs/results.md", help="the results report to link (default %(default)s)")
     p.add_argument("-o", "--out", default=os.path.join(ROOT, "weights", "README.md"),
                    help="card file to write (default %(default)s)")
-    p.add_argument("--refresh-metadata", action="store_true",
-                   help="in the existing --out, regenerate only what the given files' own bytes and metadata give: "
-                        "their cards' `file` and `sha256` rows and calibrated-uncertainty block, every other line "
-                        "kept as it was generated: for a file whose metadata was edited (tools/calibrate_uncertainty.py, "
-                        "tools/weights_metadata.py) when its log, test data or fold models are not at hand for --splice")
-    p.add_argument("--splice", action="store_true",
-                   help="replace only the cards of the given weights files in the existing --out (a card "
-                        "whose file is new goes before the paper's section), keeping the other cards as they "
-                        "were generated: for when the other files' logs and test data are not at hand")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--refresh-metadata", action="store_true",
+                      help="in the existing --out, regenerate only the given files' `file` and `sha256` "
+                           "rows and uncertainty block (their metadata was edited; their other inputs are "
+                           "not at hand)")
+    mode.add_argument("--splice", action="store_true",
+                      help="replace only the given files' cards in the existing --out (a new card goes "
+                           "before the paper's section)")
     a = p.parse_args(argv)
     if (a.splice or a.refresh_metadata) and not a.weights:
         p.error("--splice and --refresh-metadata need the weights files whose cards to replace")
-    if a.splice and a.refresh_metadata:
-        p.error("--splice replaces whole cards, --refresh-metadata parts of them: one at a time")
     # Relative paths: the cards quote them in commands that should run from the checkout.
-    # The shipped files, then those once shipped (weights/previous/, each card says so).
     files = a.weights or [os.path.relpath(f) for d in ("weights", os.path.join("weights", "previous"))
                           for f in sorted(glob.glob(os.path.join(ROOT, d, "*.safetensors")))]
     logs: dict[str, str] = {}
@@ -596,7 +550,7 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--log takes WEIGHTS=LOG, got {item!r}")
         logs[os.path.realpath(w)] = log
     shipped = {os.path.realpath(f) for f in files}
-    missing = [e for e in (a.expect or EXPECTED)
+    missing = [e for e in EXPECTED
                if os.path.realpath(os.path.join(ROOT, e)) not in shipped and not os.path.exists(os.path.join(ROOT, e))]
 
     # The cards are written whole or not at all, and never over what they read.
@@ -611,13 +565,6 @@ def main(argv: list[str] | None = None) -> int:
     if a.plots_dir and os.path.exists(a.plots_dir) and not os.path.isdir(a.plots_dir):
         p.error(f"--plots-dir {a.plots_dir} is not a directory")
 
-    results_link = os.path.relpath(os.path.join(ROOT, a.results), out_dir)
-    lines = report_md.prose("weights_card", "header", results=results_link, licence=LICENCE_LINE, paths=PATHS_LINE,
-                            formats=os.path.relpath(os.path.join(ROOT, "docs", "weights-format.md"), out_dir)) + [""]
-    if missing:
-        lines += ["Not trained yet: " + ", ".join(f"`{m}`" for m in missing) + ".", ""]
-    if not files:
-        lines += ["No weights file is shipped yet.", ""]
     bboxpred = None if a.no_evaluate else a.bboxpred
     if a.refresh_metadata or a.splice:
         lines = read_lines(a.out)
@@ -633,10 +580,16 @@ def main(argv: list[str] | None = None) -> int:
         write_lines_atomic(a.out, lines)
         print(f"wrote {a.out} ({len(files)} cards {'refreshed' if a.refresh_metadata else 'replaced'})")
         return 0
+    lines = report_md.prose("weights_card", "header", licence=LICENCE_LINE, paths=PATHS_LINE,
+                            results=os.path.relpath(os.path.join(ROOT, "docs", "results.md"), out_dir),
+                            formats=os.path.relpath(os.path.join(ROOT, "docs", "weights-format.md"), out_dir)) + [""]
+    if missing:
+        lines += ["Not trained yet: " + ", ".join(f"`{m}`" for m in missing) + ".", ""]
+    if not files:
+        lines += ["No weights file is shipped yet.", ""]
     for f in files:
         lines += card(f, logs.get(os.path.realpath(f)), bboxpred, a.plots_dir or None, out_dir)
-    lines += paper_section()
-    write_lines_atomic(a.out, lines)
+    write_lines_atomic(a.out, lines + paper_section())
     print(f"wrote {a.out} ({len(files)} cards{', missing: ' + ', '.join(missing) if missing else ''})")
     return 0
 
