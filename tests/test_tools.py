@@ -1863,3 +1863,11 @@ def test_report_targets_come_from_the_targets_file(tmp_path, monkeypatch):
            "ratio_p99": 1.2, "frames_per_s": 500.0}
     section = replay_report.section({"benchmarks": [row], "context": {}}, "scene", "cmd", "")
     assert "10.00 % (target ≤ 50 %: **met**)" in section and "(target ≤ 1.3: **met**)" in section, section
+
+
+def test_results_report_reads_shipped_files_from_any_directory(tmp_path, monkeypatch):
+    import results_report
+    monkeypatch.chdir(tmp_path)
+    files = results_report.shipped_weights()
+    assert files and all(not os.path.isabs(f) for f in files)
+    assert all(results_report.uncertainty_meta(f) is not None for f in files)

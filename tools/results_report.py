@@ -210,7 +210,8 @@ def weights_of(row: Row) -> str | None:
 
 @functools.lru_cache(maxsize=None)
 def metadata(path: str) -> dict[str, str]:
-    return read_header(path)[1]
+    # The shipped files are named relative to the repository, whatever the working directory.
+    return read_header(path if os.path.exists(path) else os.path.join(ROOT, path))[1]
 
 
 def training(path: str) -> dict[str, Any]:
