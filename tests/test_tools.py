@@ -481,8 +481,8 @@ def test_command_line_tools(tmp_path):
     assert r.returncode == 1 and "speed_encoder.bias_hh_l0" in r.stderr, r.stderr
 
 
-@pytest.mark.parametrize("tool", ["export_weights.py", "check_selftest.py", "make_fixtures.py", "safetensors_io.py",
-                                  "pvlstm_torch.py"])
+@pytest.mark.parametrize("tool", ["export_weights.py", "check_selftest.py", "make_fixtures.py",
+                                  "safetensors_io.py"])
 def test_command_line_tool_help(tool):
     r = run_tool(f"tools/{tool}", "--help")
     assert r.returncode == 0 and "usage" in r.stdout
@@ -1311,12 +1311,12 @@ def test_train_2d_crossing_pos_weight_and_threshold_metadata(tmp_path, monkeypat
               "--monitor", "intent_auc"]
     # Training weighs the crossing steps by auto (not-crossing / crossing future steps of
     # the training set), validation does not.
-    seen, losses_2d = [], train_py.Trainer.losses_2d
+    seen, losses = [], train_py.Trainer.losses
 
     def spy(self, boxes, crossing, pos_weight=1.0):
         seen.append((self.model.training, pos_weight))
-        return losses_2d(self, boxes, crossing, pos_weight)
-    monkeypatch.setattr(train_py.Trainer, "losses_2d", spy)
+        return losses(self, boxes, crossing, pos_weight)
+    monkeypatch.setattr(train_py.Trainer, "losses", spy)
     assert train_py.run(train_py.parse_args(common)) == 0
     split = train_py.load_split_2d(tr, 5, 4)
     pos = float(split.labels[..., 1].sum())
@@ -1337,11 +1337,10 @@ def test_train_2d_crossing_pos_weight_and_threshold_metadata(tmp_path, monkeypat
     trainer = train_py.Trainer(train_py.parse_args(common))
     trainer.model = pvlstm_torch.model_from_tensors(tensors, torch.float32, crossing=True)
     val = train_py.load_split_2d(va, 5, 4)
-    p = train_py.last_crossing_probs(trainer, val)
-    assert train_py.best_threshold(p, val.intent.numpy()) == t["crossing_threshold"]
+    assert trainer.evaluate(val)["intent_threshold"] == t["crossing_threshold"]
     # The weighted BCE: weight W on the crossing steps' terms, the mean over all elements.
-    _, plain, _, probs = losses_2d(trainer, split.boxes, split.labels)
-    _, weighted, _, _ = losses_2d(trainer, split.boxes, split.labels, 5.0)
+    _, plain, _, probs = losses(trainer, split.boxes, split.labels)
+    _, weighted, _, _ = losses(trainer, split.boxes, split.labels, 5.0)
     c = split.labels
     ref = -((1 + 4.0 * c[..., 1:2]) * (c * probs.log() + (1 - c) * (1 - probs).log())).mean()
     assert torch.allclose(weighted, ref) and not torch.allclose(weighted, plain), (weighted, ref, plain)

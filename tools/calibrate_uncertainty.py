@@ -26,15 +26,11 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns, table_cell  # noqa: E402
+from report_md import table as md_table  # noqa: E402
 from weights_metadata import edit  # noqa: E402
 
 KEY = "uncertainty"
-MODEL = "affine_speed"
-DISTRIBUTION = "laplace"
-VERSION = 1
 DEFAULT_LEVEL = 0.93
-DEFAULT_FOLDS = 5
-FOLD_SEED = 0
 FLOOR = 1e-6          # a >= FLOOR x the mean |residual| of its (h, d)
 BAND1 = (0.63, 0.78)  # share within +-1 sigma
 BAND2 = 0.90          # share within +-2 sigma, at least
@@ -44,21 +40,12 @@ class InputError(ValueError):
     """A bad argument or input file, reported without a traceback."""
 
 
-# --- data ---------------------------------------------------------------------
-
 def observed_speed(obs: np.ndarray) -> np.ndarray:
     """[N]: the norm of the last observed step of the box centres (x, y, z for D = 6,
     x, y for D = 4), in the boxes' units per frame."""
     obs = np.asarray(obs, dtype=np.float64)
-    if obs.ndim != 3 or obs.shape[1] < 2 or obs.shape[2] not in (4, 6):
-        raise InputError(f"observed boxes of shape {obs.shape}: expected [N, T_obs >= 2, 6 or 4]")
-    centre = 3 if obs.shape[2] == 6 else 2
+    centre = obs.shape[2] // 2
     return np.linalg.norm(obs[:, -1, :centre] - obs[:, -2, :centre], axis=1)
-
-
-def _header(path: str) -> list[str]:
-    with open(path, newline="") as f:
-        return next(csv.reader(f), [])
 
 
 def read_tracks(path: str, observe: int, horizon: int, box_dim: int
@@ -67,28 +54,24 @@ def read_tracks(path: str, observe: int, horizon: int, box_dim: int
     (scene, ID) when the CSV has those columns, ID alone, else the row number (a
     pedestrian's windows stay in one cross-validation fold)."""
     try:
-        header = _header(path)
+        with open(path, newline="") as f:
+            header = next(csv.reader(f), [])
+        keys = [c for c in ("scene", "ID") if c in header]
+        data = read_columns(path, ["bounding_box", "future_bounding_box", *keys], with_lines=True)
+        if not data["line"]:
+            raise InputError(f"{path}: no rows")
+        obs, future = (np.stack([table_cell(path, line, col, cell, (steps, box_dim), " for this weights file")
+                                 for line, cell in zip(data["line"], data[col])])
+                       for col, steps in (("bounding_box", observe), ("future_bounding_box", horizon)))
     except OSError as e:
         raise InputError(f"{path}: cannot read ({e.strerror or e})") from None
-    keys = [c for c in ("scene", "ID") if c in header]
-    try:
-        data = read_columns(path, ["bounding_box", "future_bounding_box", *keys], with_lines=True)
     except ValueError as e:
         raise InputError(str(e)) from None
-    lines = data["line"]
-    if not lines:
-        raise InputError(f"{path}: no rows")
-    try:
-        obs, future = (np.stack([table_cell(path, line, col, cell, (steps, box_dim), " for this weights file")
-                                 for line, cell in zip(lines, data[col])])
-                       for col, steps in (("bounding_box", observe), ("future_bounding_box", horizon)))
-    except ValueError as e:
-        raise InputError(str(e)) from None
-    groups = list(zip(*(data[k] for k in keys))) if keys else list(range(len(lines)))
+    groups = list(zip(*(data[k] for k in keys))) if keys else list(range(len(data["line"])))
     return obs, future, groups
 
 
-def assign_folds(groups: list[object], folds: int, seed: int = FOLD_SEED) -> np.ndarray:
+def assign_folds(groups: list[object], folds: int, seed: int = 0) -> np.ndarray:
     """[N] fold of each row: the sorted distinct groups, shuffled by `seed`, dealt out in
     turn, so that every fold holds whole groups and a rerun gives the same folds."""
     distinct = sorted(set(groups), key=repr)
@@ -100,8 +83,6 @@ def assign_folds(groups: list[object], folds: int, seed: int = FOLD_SEED) -> np.
     fold_of = {distinct[i]: j % folds for j, i in enumerate(order)}
     return np.array([fold_of[g] for g in groups], dtype=np.int64)
 
-
-# --- the fit ------------------------------------------------------------------
 
 def quantile_line(y: np.ndarray, speed: np.ndarray, tau: float, floor: float) -> tuple[float, float]:
     """(a, b) minimising the pinball loss of y against a + b speed subject to a >= floor
@@ -130,9 +111,7 @@ def quantile_line(y: np.ndarray, speed: np.ndarray, tau: float, floor: float) ->
     res = linprog(cost, A_eq=a_eq, b_eq=yn, bounds=bounds, method="highs")
     if res.status != 0:
         raise RuntimeError(f"quantile regression: HiGHS did not solve it ({res.message})")
-    a = max(float(res.x[0]) * ys, floor)
-    b = max(float(res.x[1]) * ys / ss, 0.0)
-    return a, b
+    return max(float(res.x[0]) * ys, floor), max(float(res.x[1]) * ys / ss, 0.0)
 
 
 def quantile_constant(y: np.ndarray, tau: float, floor: float) -> float:
@@ -142,23 +121,15 @@ def quantile_constant(y: np.ndarray, tau: float, floor: float) -> float:
     return max(float(np.quantile(np.asarray(y, dtype=np.float64), tau, method="inverted_cdf")), floor)
 
 
-def floors(absr: np.ndarray) -> np.ndarray:
-    """[H, D]: FLOOR x the mean |residual| of each (h, d); where that is 0, of all of
-    them; where all are 0, FLOOR."""
-    scale = absr.mean(axis=0)
-    overall = float(absr.mean())
-    scale = np.where(scale > 0, scale, overall if overall > 0 else 1.0)
-    return FLOOR * scale
-
-
 def fit_sigma(absr: np.ndarray, speed: np.ndarray, tau: float, affine: bool = True
               ) -> tuple[np.ndarray, np.ndarray]:
     """a, b [H, D] of sigma = a + b speed = the tau quantile of |residual| / 2 (b = 0
-    with affine=False: the constant per-step baseline). absr: [N, H, D]."""
+    with affine=False: the constant per-step baseline). absr: [N, H, D]. The floor of a is
+    FLOOR x the mean |residual| of its (h, d); where that is 0, of all; where all are, FLOOR."""
     _, horizon, dim = absr.shape
-    lo = floors(absr)
-    a = np.zeros((horizon, dim))
-    b = np.zeros((horizon, dim))
+    scale, overall = absr.mean(axis=0), float(absr.mean())
+    lo = FLOOR * np.where(scale > 0, scale, overall if overall > 0 else 1.0)
+    a, b = np.zeros((horizon, dim)), np.zeros((horizon, dim))
     for h in range(horizon):
         for d in range(dim):
             y = absr[:, h, d]
@@ -186,11 +157,8 @@ def cross_validate(absr: np.ndarray, speed: np.ndarray, fold: np.ndarray, tau: f
             sig[name][test] = sigma_of(a, b, speed[test])
     out = {"folds": int(np.unique(fold).size)}
     for name, s in sig.items():
-        out[name] = {
-            "sigma1": (absr <= s).mean(axis=(0, 2)),
-            "sigma2": (absr <= 2.0 * s).mean(axis=(0, 2)),
-            "width": s.mean(axis=(0, 2)),
-        }
+        out[name] = {"sigma1": (absr <= s).mean(axis=(0, 2)), "sigma2": (absr <= 2.0 * s).mean(axis=(0, 2)),
+                     "width": s.mean(axis=(0, 2))}
     return out
 
 
@@ -202,24 +170,15 @@ def _finite_list(x: np.ndarray) -> list:
 
 
 def uncertainty_value(a: np.ndarray, b: np.ndarray, rows: int, csv_path: str, cv: dict) -> str:
-    """The metadata value (compact JSON) of the format in this module's docstring."""
+    """The metadata value (compact JSON) of the format docs/uncertainty.md describes."""
     if not ((a > 0).all() and (b >= 0).all()):
         raise RuntimeError("fit out of its constraints (a > 0, b >= 0)")
-    value = {
-        "version": VERSION,
-        "model": MODEL,
-        "distribution": DISTRIBUTION,
-        "a": _finite_list(a),
-        "b": _finite_list(b),
-        "fitted_on": {"rows": int(rows), "csv": os.path.basename(csv_path)},
-        "coverage": {
-            "folds": cv["folds"],
-            "sigma1": _finite_list(cv["affine"]["sigma1"]),
-            "sigma2": _finite_list(cv["affine"]["sigma2"]),
-            "width_affine": _finite_list(cv["affine"]["width"]),
-            "width_constant": _finite_list(cv["constant"]["width"]),
-        },
-    }
+    af, co = cv["affine"], cv["constant"]
+    value = {"version": 1, "model": "affine_speed", "distribution": "laplace", "a": _finite_list(a),
+             "b": _finite_list(b), "fitted_on": {"rows": int(rows), "csv": os.path.basename(csv_path)},
+             "coverage": {"folds": cv["folds"], "sigma1": _finite_list(af["sigma1"]),
+                          "sigma2": _finite_list(af["sigma2"]), "width_affine": _finite_list(af["width"]),
+                          "width_constant": _finite_list(co["width"])}}
     return json.dumps(value, separators=(",", ":"), allow_nan=False)
 
 
@@ -236,36 +195,27 @@ def band_misses(cv: dict) -> list[str]:
 
 def table(cv: dict) -> str:
     af, co = cv["affine"], cv["constant"]
-    lines = [
-        f"cross-validated over {cv['folds']} folds of tracks; mean sigma over the tracks and coordinates",
-        "| step | +-1s | +-2s | const +-1s | const +-2s | mean s affine | mean s const | affine/const | bands |",
-        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
-    ]
-    for h in range(af["sigma1"].size):
-        ok = BAND1[0] <= af["sigma1"][h] <= BAND1[1] and af["sigma2"][h] >= BAND2
-        ratio = af["width"][h] / co["width"][h] if co["width"][h] > 0 else math.nan
-        lines.append(f"| {h + 1} | {af['sigma1'][h]:.3f} | {af['sigma2'][h]:.3f} | {co['sigma1'][h]:.3f} | "
-                     f"{co['sigma2'][h]:.3f} | {af['width'][h]:.6g} | {co['width'][h]:.6g} | {ratio:.3f} | "
-                     f"{'pass' if ok else 'FAIL'} |")
-    lines.append(f"| all | {af['sigma1'].mean():.3f} | {af['sigma2'].mean():.3f} | {co['sigma1'].mean():.3f} | "
-                 f"{co['sigma2'].mean():.3f} | {af['width'].mean():.6g} | {co['width'].mean():.6g} | "
-                 f"{af['width'].mean() / co['width'].mean() if co['width'].mean() > 0 else math.nan:.3f} | |")
-    return "\n".join(lines)
+    columns = (af["sigma1"], af["sigma2"], co["sigma1"], co["sigma2"], af["width"], co["width"])
 
-
-# --- the output file ----------------------------------------------------------
-
-def _same_file(a: str, b: str) -> bool:
-    if os.path.realpath(a) == os.path.realpath(b):
-        return True
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return False
+    def cells(step: object, s1: float, s2: float, c1: float, c2: float, wa: float, wc: float) -> list:
+        return [step, *(f"{v:.3f}" for v in (s1, s2, c1, c2)), f"{wa:.6g}", f"{wc:.6g}",
+                f"{wa / wc if wc > 0 else math.nan:.3f}"]
+    rows = [cells(h + 1, *(c[h] for c in columns))
+            + ["pass" if BAND1[0] <= af["sigma1"][h] <= BAND1[1] and af["sigma2"][h] >= BAND2 else "FAIL"]
+            for h in range(af["sigma1"].size)]
+    rows.append(cells("all", *(c.mean() for c in columns)) + [""])
+    head = ["step", "+-1s", "+-2s", "const +-1s", "const +-2s", "mean s affine", "mean s const",
+            "affine/const", "bands"]
+    return "\n".join([f"cross-validated over {cv['folds']} folds of tracks; mean sigma over the tracks and "
+                      "coordinates"] + md_table(head, rows, "r" * 8 + "l"))
 
 
 def check_paths(weights: str, out: str, force: bool) -> None:
-    if _same_file(weights, out):
+    try:
+        same = os.path.samefile(weights, out)
+    except OSError:  # no OUT yet
+        same = False
+    if same:
         raise InputError(f"-o {out} is the input weights file: write the copy to another path")
     if os.path.lexists(out) and not force:
         raise InputError(f"{out} exists: give --force to replace it")
@@ -279,31 +229,23 @@ def write_copy(weights: str, out: str, value: str, force: bool) -> None:
     fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(out)), prefix=".calibrate-")
     os.close(fd)
     try:
-        shutil.copyfile(weights, tmp)
-        os.chmod(tmp, os.stat(weights).st_mode & 0o777)
+        shutil.copy(weights, tmp)  # the bytes and the mode
         edit(tmp, lambda meta: {**meta, KEY: value})
         if force:
             os.replace(tmp, out)
         else:
             os.link(tmp, out)  # fails if OUT appeared meanwhile: never clobbered
-            os.unlink(tmp)
     except FileExistsError:
-        os.unlink(tmp)
         raise InputError(f"{out} exists: give --force to replace it") from None
-    except BaseException:
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
 
-
-# --- main ---------------------------------------------------------------------
 
 def residuals(model, obs: np.ndarray, future: np.ndarray, batch: int = 4096) -> np.ndarray:
     """true - predicted, [N, H, D] float64; predictions from float32 observed boxes."""
-    preds = []
-    for i in range(0, obs.shape[0], batch):
-        boxes, _ = model.predict(obs[i:i + batch].astype(np.float32))
-        preds.append(np.asarray(boxes, dtype=np.float64))
+    preds = [np.asarray(model.predict(obs[i:i + batch].astype(np.float32))[0], dtype=np.float64)
+             for i in range(0, obs.shape[0], batch)]
     return future - np.concatenate(preds)
 
 
@@ -312,8 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("weights", help="bboxpred weights file (read only)")
     p.add_argument("csv", help="validation tracks CSV (bounding_box, future_bounding_box)")
     p.add_argument("-o", "--out", required=True, help="the copy with the uncertainty metadata")
-    p.add_argument("--folds", type=int, default=DEFAULT_FOLDS,
-                   help="cross-validation folds over tracks (default %(default)s)")
+    p.add_argument("--folds", type=int, default=5, help="cross-validation folds (default %(default)s)")
     p.add_argument("--level", type=float, default=DEFAULT_LEVEL,
                    help="quantile level tau of |residual| that 2 sigma is fitted to (default %(default)s)")
     p.add_argument("--force", action="store_true", help="replace an existing OUT")
@@ -342,15 +283,13 @@ def main(argv: list[str] | None = None) -> int:
         value = uncertainty_value(a, b, obs.shape[0], args.csv, cv)
         print(table(cv))
         misses = band_misses(cv)
-        sharper = cv["affine"]["width"].mean() < cv["constant"]["width"].mean()
-        print(f"affine sigma {'sharper' if sharper else 'NOT sharper'} than the constant one on average "
-              f"({cv['affine']['width'].mean():.6g} vs {cv['constant']['width'].mean():.6g})")
-        if misses:
-            print(f"bands MISSED ({len(misses)}): +-1 sigma in [{BAND1[0]}, {BAND1[1]}], +-2 sigma >= {BAND2}")
-            for m in misses:
-                print(f"  {m}")
-        else:
-            print(f"bands met at every step: +-1 sigma in [{BAND1[0]}, {BAND1[1]}], +-2 sigma >= {BAND2}")
+        wa, wc = cv["affine"]["width"].mean(), cv["constant"]["width"].mean()
+        print(f"affine sigma {'sharper' if wa < wc else 'NOT sharper'} than the constant one on average "
+              f"({wa:.6g} vs {wc:.6g})")
+        bands = f"+-1 sigma in [{BAND1[0]}, {BAND1[1]}], +-2 sigma >= {BAND2}"
+        print(f"bands MISSED ({len(misses)}): {bands}" if misses else f"bands met at every step: {bands}")
+        for m in misses:
+            print(f"  {m}")
         write_copy(args.weights, args.out, value, args.force)
         print(f"wrote {args.out} (metadata '{KEY}', {len(value)} characters)")
     except (InputError, OSError) as e:

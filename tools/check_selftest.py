@@ -3,7 +3,7 @@
 
 Each file's model (pvlstm_torch, from the stored tensors) predicts the self-test batch
 with the file's decoder, clamp, horizon (2D: hardtanh_limit, image_size) in float64 and
-float32. Exit status 1 when a float64 difference exceeds --tolerance or the float32 one
+float32. Exit status 1 when a float64 difference exceeds 1e-9 or the float32 one
 the C++ loader's bound (2 x f32_error, floored at 1e-5), 2 when a file cannot be checked.
 A file without metadata (a plain save_file(state_dict)) is listed as skipped.
 """
@@ -21,6 +21,12 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import pvlstm_torch  # noqa: E402
 import safetensors_io  # noqa: E402
+from pvlstm_torch import BOX_DIMS  # noqa: E402
+from export_weights import ExportError, parse_hardtanh_limit, parse_image_size  # noqa: E402
+
+TOLERANCE = 1e-9  # of the float64 differences
+# Each output of the self-test and the key of its stored float32 error.
+STORED_F32 = {"boxes": "f32_error", "attributes": "f32_attr_error", "crossing": "f32_crossing_error"}
 
 
 class CheckError(ValueError):
@@ -41,37 +47,31 @@ def _array(test: dict, key: str, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def check(path: str) -> dict[str, float]:
-    """Differences between the stored and the recomputed self-test."""
+    """Differences between the stored and the recomputed self-test (f64_<output>,
+    f32_<output>) and the stored float32 errors (stored_<key of STORED_F32>)."""
     tensors, meta = safetensors_io.load_file(path)
     if not meta:
         raise NoMetadata()
-    if "selftest" not in meta:
-        raise CheckError("no self-test in the metadata")
-    for key in ("task", "predict"):
+    for key in ("selftest", "task", "predict"):
         if key not in meta:
             raise CheckError(f"no {key!r} in the metadata")
-    if meta["task"] not in pvlstm_torch.TASKS:
-        raise CheckError(f"unknown task {meta['task']!r}")
-    attribute = meta["task"] == "3D_bounding_box-attribute"
-    two_d = meta["task"] == pvlstm_torch.TASK_2D
-    box_dim = pvlstm_torch.BOX_DIMS[meta["task"]]
+    task = meta["task"]
+    if task not in pvlstm_torch.TASKS:
+        raise CheckError(f"unknown task {task!r}")
+    attribute, two_d, box_dim = task.endswith("attribute"), task == pvlstm_torch.TASK_2D, BOX_DIMS[task]
     head, head_width = ("crossing", 2) if two_d else ("attributes", 3)
     limit, image_size = None, pvlstm_torch.IMAGE_SIZE
     if two_d:
         try:
-            limit = float(meta.get("hardtanh_limit", pvlstm_torch.HARDTANH_LIMIT))
-            w, h = (float(v) for v in meta.get("image_size", "1920x1080").lower().split("x"))
-        except ValueError:
-            raise CheckError(f"bad hardtanh_limit {meta.get('hardtanh_limit')!r} or image_size "
-                             f"{meta.get('image_size')!r}") from None
-        image_size = (w, h)
+            limit = parse_hardtanh_limit(meta.get("hardtanh_limit", pvlstm_torch.HARDTANH_LIMIT))
+            image_size = parse_image_size(meta.get("image_size", image_size))
+        except ExportError as e:
+            raise CheckError(f"metadata: {e}") from None
     decoder = meta.get("decoder", "feedback" if two_d else "last_velocity")
     clamp = meta.get("clamp", "reference")
     input_frame = meta.get("input_frame", "absolute")
-    if decoder not in pvlstm_torch.DECODERS or clamp not in ("reference", "none"):
-        raise CheckError(f"unknown decoder {decoder!r} or clamp {clamp!r}")
-    if input_frame not in pvlstm_torch.INPUT_FRAMES:
-        raise CheckError(f"unknown input_frame {input_frame!r}")
+    if clamp not in ("reference", "none"):  # predict_boxes refuses another decoder or input frame
+        raise CheckError(f"unknown clamp {clamp!r}")
     horizon = int(meta["predict"])
     test = json.loads(meta["selftest"])
     observed = np.asarray(test["observed"], dtype=np.float64)
@@ -82,8 +82,9 @@ def check(path: str) -> dict[str, float]:
     if "hidden_size" in meta and int(meta["hidden_size"]) != tensors["speed_encoder.weight_hh_l0"].shape[1]:
         raise CheckError(f"metadata hidden_size {meta['hidden_size']} disagrees with the tensors")
     n = observed.shape[0]
-    predicted = _array(test, "predicted", (n, horizon, box_dim))
-    probs_stored = _array(test, head, (n, horizon, head_width)) if attribute or two_d else None
+    stored = {"boxes": _array(test, "predicted", (n, horizon, box_dim))}
+    if attribute or two_d:
+        stored[head] = _array(test, head, (n, horizon, head_width))
 
     result: dict[str, float] = {}
     for dtype, tag in ((torch.float64, "f64"), (torch.float32, "f32")):
@@ -92,25 +93,20 @@ def check(path: str) -> dict[str, float]:
         except KeyError as e:
             raise CheckError(str(e).strip("\"'")) from None
         if model.box_dim != box_dim:
-            raise CheckError(f"the tensors are {model.box_dim} wide, task {meta['task']} needs {box_dim}")
-        boxes, probs = pvlstm_torch.predict_boxes(model, observed, horizon, decoder, attribute,
-                                                  clamp == "reference", input_frame, crossing=two_d,
-                                                  hardtanh_limit=limit, image_size=image_size)
-        result[f"{tag}_boxes"] = float(np.max(np.abs(boxes.double().numpy() - predicted)))
-        if probs_stored is not None:
-            result[f"{tag}_{head}"] = float(np.max(np.abs(probs.double().numpy() - probs_stored)))
-    result["stored_f32_error"] = float(test.get("f32_error", float("nan")))
-    if attribute:
-        result["stored_f32_attr_error"] = float(test.get("f32_attr_error", float("nan")))
-    if two_d:
-        result["stored_f32_crossing_error"] = float(test.get("f32_crossing_error", float("nan")))
+            raise CheckError(f"the tensors are {model.box_dim} wide, task {task} needs {box_dim}")
+        outputs = pvlstm_torch.predict_boxes(model, observed, horizon, decoder, attribute,
+                                             clamp == "reference", input_frame, crossing=two_d,
+                                             hardtanh_limit=limit, image_size=image_size)
+        for (name, want), got in zip(stored.items(), outputs):
+            result[f"{tag}_{name}"] = float(np.max(np.abs(got.double().numpy() - want)))
+    for name in stored:
+        result[f"stored_{STORED_F32[name]}"] = float(test.get(STORED_F32[name], float("nan")))
     return result
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="+", help="bboxpred .safetensors files")
-    p.add_argument("--tolerance", type=float, default=1e-9, help="float64 tolerance (default 1e-9)")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
     status = 0
@@ -124,27 +120,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{path}: cannot check: {e}", file=sys.stderr)
             status = max(status, 2)
             continue
-        failures = []
-        if r["f64_boxes"] > args.tolerance:
-            failures.append("boxes")
-        for head in ("attributes", "crossing"):
-            if r.get(f"f64_{head}", 0.0) > args.tolerance:
-                failures.append(head)
-        for key, stored in (("f32_boxes", "stored_f32_error"), ("f32_attributes", "stored_f32_attr_error"),
-                            ("f32_crossing", "stored_f32_crossing_error")):
-            if key in r and not r[key] <= max(2 * r[stored], 1e-5):
-                failures.append(f"{key} beyond 2 x {stored}")
-        line = f"{path}: float64 max abs diff boxes {r['f64_boxes']:.3g}"
-        for head in ("attributes", "crossing"):
-            if f"f64_{head}" in r:
-                line += f", {head} {r[f'f64_{head}']:.3g}"
-        line += f"; float32 error {r['f32_boxes']:.3g} (stored {r['stored_f32_error']:.3g})"
-        if "f32_attributes" in r:
-            line += f", attributes {r['f32_attributes']:.3g} (stored {r['stored_f32_attr_error']:.3g})"
-        if "f32_crossing" in r:
-            line += f", crossing {r['f32_crossing']:.3g} (stored {r['stored_f32_crossing_error']:.3g})"
-        line += " FAIL: " + ", ".join(failures) if failures else " ok"
-        print(line)
+        names = [name for name in STORED_F32 if f"f64_{name}" in r]
+        failures = [name for name in names if r[f"f64_{name}"] > TOLERANCE]
+        failures += [f"f32_{name} beyond 2 x stored_{STORED_F32[name]}" for name in names
+                     if not r[f"f32_{name}"] <= max(2 * r[f"stored_{STORED_F32[name]}"], 1e-5)]
+        shown = [f"{'' if name == 'boxes' else name + ' '}{r[f'f32_{name}']:.3g} "
+                 f"(stored {r[f'stored_{STORED_F32[name]}']:.3g})" for name in names]
+        line = (f"{path}: float64 max abs diff " + ", ".join(f"{name} {r[f'f64_{name}']:.3g}"
+                                                             for name in names)
+                + "; float32 error " + ", ".join(shown))
+        print(line + (" FAIL: " + ", ".join(failures) if failures else " ok"))
         if failures:
             status = max(status, 1)
     return status

@@ -1,18 +1,12 @@
-#!/usr/bin/python3
-"""PyTorch reference of the PV-LSTM box predictor (docs/reference-semantics.md): the 3D
-tasks (box (x, y, z, w, h, d)) and the 2D one (2D_bounding_box-intention: (x, y, w, h)
-in pixels, hardtanh-bounded velocities fed back, the crossing head, the image clamp).
-
-Its submodules, and so its state_dict keys, are those of the public PV_LSTM module, so a
-checkpoint saved by the public training code loads as it is; written from the behaviour
-docs/reference-semantics.md describes, not from that code. As a script: the boxes of a
-few synthetic tracks with random weights (a smoke test).
+"""PyTorch reference of the PV-LSTM box predictor, written from docs/reference-semantics.md
+(not from the public code): the 3D tasks (boxes (x, y, z, w, h, d)) and the 2D one
+(2D_bounding_box-intention: (x, y, w, h) in pixels, hardtanh-bounded velocities fed back,
+the crossing head, the image clamp). Its state_dict keys are the public PV_LSTM module's,
+so a public checkpoint loads as it is.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 from typing import Any
 
 import numpy as np
@@ -70,10 +64,9 @@ class PVLSTM(nn.Module):
     def forward(self, speed: torch.Tensor, pos: torch.Tensor, horizon: int,
                 decoder: str = "last_velocity", attribute: bool = False, crossing: bool = False,
                 hardtanh_limit: float | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """speed [N, T_obs-1, D], pos [N, T_obs, D] -> (velocities [N, horizon, D],
-        attribute probabilities [N, horizon, 3], crossing probabilities [N, horizon, 2]
-        or None). hardtanh_limit L bounds every predicted velocity to [-L, L] before it is
-        output or fed back (the 2D task; None: no bound, the 3D task)."""
+        """speed [N, T_obs-1, D], pos [N, T_obs, D] -> (velocities [N, horizon, D], attribute
+        [N, horizon, 3] or crossing [N, horizon, 2] probabilities or None). hardtanh_limit L
+        bounds every velocity to [-L, L] before it is output or fed back (2D; None: 3D)."""
         if attribute and crossing:
             raise ValueError("a model has one classification head: attribute (3D) or crossing (2D)")
         if hardtanh_limit is not None and not hardtanh_limit > 0:
@@ -88,7 +81,6 @@ class PVLSTM(nn.Module):
             raise ValueError(f"expected speed [N, T-1, {self.box_dim}] and pos [N, T, {self.box_dim}] "
                              f"with T >= 2, got {list(speed.shape)} and {list(pos.shape)}")
         h0, c0 = self.encode(speed, pos)
-
         h, c = h0, c0
         x = speed[:, -1]
         velocities = []
@@ -106,7 +98,8 @@ class PVLSTM(nn.Module):
             return out, None
         # Both heads: an LSTMCell from the encoders' state, starting from the last
         # observed box, fed back relu(pos_embedding(h)); softmax of relu(fc(h)).
-        cell, fc = (self.attrib_decoder, self.fc_attrib) if attribute else (self.crossing_decoder, self.fc_crossing)
+        cell, fc = ((self.attrib_decoder, self.fc_attrib) if attribute
+                    else (self.crossing_decoder, self.fc_crossing))
         h, c = h0, c0
         x = pos[:, -1]
         probs = []
@@ -119,10 +112,9 @@ class PVLSTM(nn.Module):
 
 def speed2pos(vel: torch.Tensor, last_obs_box: torch.Tensor, clamp: bool,
               image_size: tuple[float, float] = IMAGE_SIZE) -> torch.Tensor:
-    """Absolute boxes [N, T, D] from predicted velocities [N, T, D] and the last
-    observed box [N, D]. With `clamp`: for 3D boxes (D = 6) x and y (never z) are
-    clamped to +-CLAMP_LIMIT; for 2D boxes (D = 4) x to [0, W] and y to [0, H] of
-    image_size (W, H); sizes never. The sum itself runs unclamped."""
+    """Absolute boxes [N, T, D] from predicted velocities [N, T, D] and the last observed
+    box [N, D]. `clamp`: 3D (D = 6) x and y (never z) to +-CLAMP_LIMIT, 2D (D = 4) x to
+    [0, W] and y to [0, H] of image_size; never the sizes, nor the running sum."""
     # A step-by-step sum, as in the public code: torch.cumsum accumulates float32
     # in double on the CPU and would round differently.
     current = last_obs_box
@@ -146,10 +138,9 @@ def boxes_to_inputs(obs_boxes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor
 
 
 def frame_origin(obs_boxes: torch.Tensor, input_frame: str) -> torch.Tensor:
-    """The origin [N, 1, D] of the frame a model sees its boxes in, subtracted from the
-    observed boxes [N, T, D] and added back to the predicted ones: zero for `absolute`
-    (the public code), the last observed centre for `last_observed`; the size part is
-    always zero."""
+    """The origin [N, 1, D] of the frame a model sees its boxes [N, T, D] in (subtracted from
+    the observed, added to the predicted ones): zero for `absolute` (the public code), the
+    last observed centre for `last_observed`; the size part is always zero."""
     if input_frame not in INPUT_FRAMES:
         raise ValueError(f"input_frame must be one of {INPUT_FRAMES}, got {input_frame!r}")
     origin = torch.zeros_like(obs_boxes[:, -1:])
@@ -163,16 +154,15 @@ def predict_boxes(model: PVLSTM, obs_boxes: Any, horizon: int, decoder: str = "l
                   attribute: bool = False, clamp: bool = True, input_frame: str = "absolute",
                   crossing: bool = False, hardtanh_limit: float | None = None,
                   image_size: tuple[float, float] = IMAGE_SIZE) -> tuple[torch.Tensor, torch.Tensor | None]:
-    """Absolute future boxes [N, horizon, D] (and attribute or crossing probabilities)
-    in the model's floating-point type. With `input_frame` last_observed the model sees
-    each track relative to its last observed centre, and the clamp applies in that frame
-    (3D only: the 2D task refuses it). For a 2D model (D = 4) pass crossing=True and
-    hardtanh_limit (see predict_2d)."""
+    """Absolute future boxes [N, horizon, D] (and attribute or crossing probabilities) in the
+    model's floating-point type. With `input_frame` last_observed (3D only) the model sees
+    each track relative to its last observed centre, and the clamp applies in that frame.
+    A 2D model (D = 4) needs crossing=True and hardtanh_limit (see predict_2d)."""
     if model.box_dim == 4 and input_frame != "absolute":
         raise ValueError(f"the 2D task has no input frame {input_frame!r} (absolute only)")
     dtype = next(model.parameters()).dtype
-    obs = torch.as_tensor(np.asarray(obs_boxes) if not isinstance(obs_boxes, torch.Tensor)
-                          else obs_boxes).to(dtype)
+    obs = obs_boxes if isinstance(obs_boxes, torch.Tensor) else torch.as_tensor(np.asarray(obs_boxes))
+    obs = obs.to(dtype)
     with torch.no_grad():
         origin = frame_origin(obs, input_frame)
         seen = obs - origin
@@ -232,10 +222,9 @@ def box_dim_of(tensors: dict[str, Any]) -> int:
 
 def model_from_tensors(tensors: dict[str, Any], dtype: torch.dtype = torch.float64,
                        attribute: bool = False, crossing: bool = False) -> PVLSTM:
-    """A model holding `tensors` (a state_dict, possibly without the tensors its
-    task does not use) converted to `dtype`. The hidden size and the box dimension
-    are read from the tensors; a file without pos_encoder tensors is a P-LSTM.
-    crossing: the crossing head (2D task) must be present."""
+    """A model holding `tensors` (a state_dict, perhaps without those its task does not use)
+    converted to `dtype`, its hidden size and box dimension read from them; without
+    pos_encoder tensors, a P-LSTM. crossing: the crossing head (2D task) must be present."""
     if "speed_encoder.weight_hh_l0" not in tensors:
         raise KeyError("missing tensor 'speed_encoder.weight_hh_l0'")
     hidden = int(np.shape(tensors["speed_encoder.weight_hh_l0"])[1])
@@ -250,52 +239,11 @@ def model_from_tensors(tensors: dict[str, Any], dtype: torch.dtype = torch.float
     missing, unexpected = model.load_state_dict(state, strict=False)
     if unexpected:
         raise KeyError(f"unexpected tensor {unexpected[0]!r}")
-    optional: tuple[str, ...] = ()
-    if not crossing:
-        optional += ("crossing_decoder.", "fc_crossing.")
-    if not attribute:
-        optional += ("attrib_decoder.", "fc_attrib.")
-    if not (attribute or crossing):
-        optional += ("pos_embedding.",)
+    optional = ((() if crossing else ("crossing_decoder.", "fc_crossing."))
+                + (() if attribute else ("attrib_decoder.", "fc_attrib."))
+                + (() if attribute or crossing else ("pos_embedding.",)))
     needed = [k for k in missing if not k.startswith(optional)]
     if needed:
         raise KeyError(f"missing tensor {needed[0]!r}")
     return model.to(dtype).eval()
 
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description="Smoke test: predict synthetic tracks with a randomly "
-                                            "initialised PV-LSTM and print the boxes.")
-    p.add_argument("--hidden-size", type=int, default=16)
-    p.add_argument("--observe", type=int, default=4)
-    p.add_argument("--predict", type=int, default=4)
-    p.add_argument("--decoder", choices=DECODERS, help="last_velocity (3D default) or feedback (2D default)")
-    p.add_argument("--plstm", action="store_true", help="velocity encoder only")
-    p.add_argument("--task", choices=TASKS, default="3D_bounding_box-attribute")
-    p.add_argument("--seed", type=int, default=0)
-    args = p.parse_args(argv)
-    torch.set_num_threads(1)
-    torch.manual_seed(args.seed)
-    model = PVLSTM(args.hidden_size, box_dim=BOX_DIMS[args.task], plstm=args.plstm).double().eval()
-    t = np.arange(args.observe, dtype=np.float64)[None, :, None]
-    np.set_printoptions(precision=4, suppress=True)
-    if args.task == TASK_2D:
-        start = np.array([[900.0, 600.0, 40.0, 100.0], [1900.0, 500.0, 30.0, 80.0]])[:, None]
-        step = np.array([[3.0, 0.5, 0, 0], [8.0, 0.0, 0, 0]])[:, None]
-        boxes, probs = predict_2d(model, start + t * step, args.predict, args.decoder or "feedback")
-        print("boxes:\n", boxes.numpy())
-        print("crossing:\n", probs.numpy())
-        print("intention:", intention(probs).tolist())
-        return 0
-    start = np.array([[1.0, 1.5, 10.0, 0.6, 1.7, 0.7], [-3.0, 1.0, 20.0, 0.6, 1.7, 0.7]])[:, None]
-    step = np.array([[0.6, 0.0, 0.1, 0, 0, 0], [0.0, 0.0, -0.6, 0, 0, 0]])[:, None]
-    boxes, attrs = predict_boxes(model, start + t * step, args.predict, args.decoder or "last_velocity",
-                                 args.task == "3D_bounding_box-attribute")
-    print("boxes:\n", boxes.numpy())
-    if attrs is not None:
-        print("attributes:\n", attrs.numpy())
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -14,6 +14,7 @@ Run as a script to print the header of a file.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import struct
@@ -65,11 +66,6 @@ def _bf16_bits(a: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(f), quiet_nan, rounded).astype("<u2").reshape(shape)
 
 
-def _bf16_to_f32(bits: np.ndarray) -> np.ndarray:
-    b = np.asarray(bits, dtype=np.uint16)
-    return (b.reshape(-1).astype(np.uint32) << 16).view(np.float32).reshape(b.shape)
-
-
 def _as_numpy(t: Any) -> tuple[np.ndarray, str | None]:
     """Array and the dtype name it naturally maps to (None if unsupported)."""
     if type(t).__module__.split(".")[0] == "torch":
@@ -105,7 +101,7 @@ def decode(data: bytes, dtype: str, shape: list[int] | tuple[int, ...]) -> np.nd
     store = _DTYPES[dtype][0]
     a = np.frombuffer(data, dtype=store).reshape(shape)
     if dtype == "BF16":
-        return _bf16_to_f32(a)
+        return (a.reshape(-1).astype(np.uint32) << 16).view(np.float32).reshape(a.shape)
     return a.astype(store.newbyteorder("="))
 
 
@@ -171,10 +167,8 @@ def save_file(tensors: Mapping[str, Any], path: str | os.PathLike,
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
-        except FileNotFoundError:
-            pass
         raise
 
 
@@ -263,9 +257,9 @@ def load_file(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str,
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description="Print the header (dtypes, shapes, metadata) of safetensors files.")
+    p = argparse.ArgumentParser(description="Print the header (dtypes, shapes, metadata) of safetensors "
+                                            "files (metadata values cut at 100 characters).")
     p.add_argument("files", nargs="+", help="safetensors files")
-    p.add_argument("--full-metadata", action="store_true", help="do not shorten long metadata values")
     args = p.parse_args(argv)
     status = 0
     for path in args.files:
@@ -279,8 +273,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, info in sorted(header.items(), key=lambda kv: kv[1]["data_offsets"]):
             print(f"  {name}: {info['dtype']} {info['shape']}")
         for k, v in metadata.items():
-            shown = v if args.full_metadata or len(v) <= 100 else v[:97] + "..."
-            print(f"  [{k}] {shown}")
+            print(f"  [{k}] {v if len(v) <= 100 else v[:97] + '...'}")
     return status
 
 

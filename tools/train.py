@@ -1,38 +1,21 @@
 #!/usr/bin/python3
 """Train PV-LSTM (or P-LSTM) on PV-LSTM CSV samples and export a bboxpred weights file.
 
-The paper's recipe (docs/reference-semantics.md): Adam, ReduceLROnPlateau on the
-monitored validation quantity, loss = MSE on the future velocities plus, with
---attribute, the per-step BCE of the attribute head (the 2D task: MSE / 100 plus the
-crossing head's BCE, as the public train_2d; tools/README.md, "Training and exporting
-2D models"); training batches drop the last partial one, as the public loader does.
-Attribute targets are the future frames' labels (--attr-target observed: the public
-loader's). --input-frame last_observed shows the model each track relative to its last
-observed centre and records it in the metadata, so that inference does the same.
-
-Runs stop at --max-epochs, after --early-stop epochs without a better monitored value,
-or before an epoch that would overrun --max-minutes. The best state is exported
-(tools/export_weights.py: metadata with the commands and losses, a self-test) through a
-temporary file in --run-dir, so --out is never half written. Validation metrics are means
-over all samples (not the public mean of batch means), one JSON line per epoch in
-<run-dir>/log.jsonl; --test evaluates the best state once.
-
---resume continues from <run-dir>/checkpoint.pt (written every epoch) and gives the
-uninterrupted run's weights bit for bit on the same machine and --threads; the options
-that shape training and the sha256 of --train / --val must match (a different torch or
-BLAS only warns), while --max-epochs, --max-minutes, --early-stop, --test and --out may
-change. Without --resume a run directory holding a checkpoint is refused.
+The paper's recipe (docs/reference-semantics.md; tools/README.md): Adam, ReduceLROnPlateau on
+--monitor, loss = MSE of the future velocities plus the BCE of the attribute (--attribute) or
+crossing (2D task) head. Training batches drop the last partial one, as the public loader
+does; validation metrics are means over all samples. One JSON line per epoch goes to
+<run-dir>/log.jsonl, and the best state is exported with a self-test. --resume continues
+<run-dir>/checkpoint.pt and gives the uninterrupted run's weights bit for bit.
 """
 from __future__ import annotations
 
 import argparse
 import copy
-import hashlib
 import json
 import math
 import os
 import shlex
-import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -47,16 +30,18 @@ from torch import nn
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns, table_cell  # noqa: E402
-from pvlstm_torch import (DECODERS, HARDTANH_LIMIT, IMAGE_SIZE, INPUT_FRAMES, PVLSTM, TASK_2D, TASKS,  # noqa: E402
-                          boxes_to_inputs, frame_origin, speed2pos)
-from export_weights import ExportError, export, format_number, parse_image_size  # noqa: E402
+from export_weights import (ExportError, export, format_number, parse_hardtanh_limit,  # noqa: E402
+                            parse_image_size)
+from metrics_ref import precision_score, recall_score  # noqa: E402
+from pvlstm_torch import (DECODERS, HARDTANH_LIMIT, IMAGE_SIZE, INPUT_FRAMES, PVLSTM,  # noqa: E402
+                          TASK_2D, TASKS, boxes_to_inputs, frame_origin, speed2pos)
+from report_md import root_dir, sha256  # noqa: E402
 
 EVAL_BATCH = 512
 
 
 @dataclass
 class Split:
-    path: str
     boxes: torch.Tensor            # [N, T_obs + T_pred, D]
     labels: torch.Tensor | None    # [N, T_pred, 3] attribute targets; 2D: [N, T_pred, 2] one-hot crossing
     intent: torch.Tensor | None = None  # 2D: [N] the per-sample label (1 = crosses in the future)
@@ -84,8 +69,8 @@ def load_split(path: str, observe: int, predict: int, attr_target: str | None) -
                              for line, cell in zip(data["line"], data[col])])
               for col, steps, label in wanted}
     labels = torch.from_numpy(arrays[label_col]).float() if label_col else None
-    boxes = torch.from_numpy(np.concatenate([arrays["bounding_box"], arrays["future_bounding_box"]], axis=1)).float()
-    return Split(path, boxes, labels)
+    boxes = np.concatenate([arrays["bounding_box"], arrays["future_bounding_box"]], axis=1)
+    return Split(torch.from_numpy(boxes).float(), labels)
 
 
 def load_split_2d(path: str, observe: int, predict: int) -> Split:
@@ -94,57 +79,42 @@ def load_split_2d(path: str, observe: int, predict: int) -> Split:
     hint = "; check --observe / --predict (and that this is a 2D CSV)"
     boxes, crossing, intent = [], [], []
     for i, line in enumerate(data["line"]):
-        boxes.append(np.concatenate([table_cell(path, line, col, data[col][i], (steps, 4), hint) for col, steps in
-                                     (("bounding_box", observe), ("future_bounding_box", predict))]))
-        try:
-            c = np.asarray(data["crossing_true"][i], dtype=np.float64)
-        except (ValueError, TypeError):
-            c = None
-        if c is None or c.shape != (predict,):
-            got = "not a numeric list" if c is None else f"of shape {c.shape}"
-            raise ValueError(f"{path}:{line}: column crossing_true is {got}, expected {predict} values")
+        obs_fut = (("bounding_box", observe), ("future_bounding_box", predict))
+        boxes.append(np.concatenate([table_cell(path, line, col, data[col][i], (steps, 4), hint)
+                                     for col, steps in obs_fut]))
+        c = table_cell(path, line, "crossing_true", [data["crossing_true"][i]], (1, predict), hint)[0]
         if not np.isin(c, (0.0, 1.0)).all():
             raise ValueError(f"{path}:{line}: column crossing_true holds values other than 0 and 1")
-        try:
-            lab = float(data["label"][i])
-        except (ValueError, TypeError):
-            lab = math.nan
-        if lab not in (0.0, 1.0):
-            raise ValueError(f"{path}:{line}: column label is {data['label'][i]!r}, expected 0 or 1")
         crossing.append(np.stack([1.0 - c, c], axis=1))
-        intent.append(lab)
-    return Split(path, torch.from_numpy(np.stack(boxes)).float(), torch.from_numpy(np.stack(crossing)).float(),
+        try:
+            intent.append(float(data["label"][i]))
+        except (ValueError, TypeError):
+            intent.append(math.nan)
+        if intent[-1] not in (0.0, 1.0):
+            raise ValueError(f"{path}:{line}: column label is {data['label'][i]!r}, expected 0 or 1")
+    return Split(torch.from_numpy(np.stack(boxes)).float(), torch.from_numpy(np.stack(crossing)).float(),
                  torch.tensor(intent, dtype=torch.float32))
 
 
-def split_batch(boxes: torch.Tensor, observe: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Window boxes -> (observed velocities, observed boxes, target velocities, future boxes)."""
+def split_batch(boxes: torch.Tensor, observe: int) -> tuple[torch.Tensor, ...]:
+    """Window boxes -> (observed velocities, observed boxes, target velocities)."""
     obs, fut = boxes[:, :observe], boxes[:, observe:]
     speed, pos = boxes_to_inputs(obs)
-    target = torch.cat([fut[:, :1] - obs[:, -1:], fut[:, 1:] - fut[:, :-1]], dim=1)
-    return speed, pos, target, fut
+    return speed, pos, torch.cat([fut[:, :1] - obs[:, -1:], fut[:, 1:] - fut[:, :-1]], dim=1)
 
 
 def to_input_frame(boxes: torch.Tensor, observe: int, input_frame: str) -> torch.Tensor:
-    """Whole windows [N, T_obs + T_pred, 6] translated into the frame the model sees:
-    minus the origin of their observed part (zero for absolute)."""
-    if input_frame == "absolute":
-        return boxes
+    """Whole windows translated into the frame the model sees (absolute: minus zero)."""
     return boxes - frame_origin(boxes[:, :observe], input_frame)
 
 
 def augment(boxes: torch.Tensor, observe: int, max_angle: float, max_shift: float,
             gen: torch.Generator, reflect: bool = False, scale: float = 0.0) -> torch.Tensor:
-    """Rotate each whole track about the vertical axis and shift it on the ground;
-    with reflect, mirror half of them (x -> -x about the pivot) first; with scale S > 0,
-    multiply the track's ground displacements from the pivot and its box sizes (w, h, d)
-    by one factor drawn uniformly in [1 - S, 1 + S] (speeds and sizes scale together).
-
-    Only the x/z of the centres move (and, with scale, the sizes); the height stays, so
-    the model and data format are unchanged. The pivot is the last observed centre, which
-    keeps absolute positions (seen by the position encoder, and clamped at +-100 m) where
-    the data is.
-    """
+    """Rotate each whole track about the vertical axis through its last observed centre
+    (which keeps absolute positions, clamped at +-100 m, where the data is) and shift it
+    on the ground; with reflect, mirror half of them (x -> -x about that pivot) first;
+    with scale S > 0, multiply the ground displacements from the pivot and the box sizes
+    by one factor uniform in [1 - S, 1 + S]. Heights stay."""
     n = boxes.shape[0]
     angle = (torch.rand(n, generator=gen) * 2.0 - 1.0) * max_angle
     shift = (torch.rand(n, 2, generator=gen) * 2.0 - 1.0) * max_shift
@@ -165,8 +135,7 @@ def augment(boxes: torch.Tensor, observe: int, max_angle: float, max_shift: floa
 
 
 def hflip_2d(boxes: torch.Tensor, width: float, gen: torch.Generator) -> torch.Tensor:
-    """2D: mirror half of the windows left-right in the image, x -> width - x (centre x of
-    every box; sizes stay). A crossing stays a crossing in the mirror image."""
+    """2D: mirror half of the windows left-right, x -> width - x (a crossing stays one)."""
     flip = torch.rand(boxes.shape[0], generator=gen) < 0.5
     out = boxes.clone()
     out[flip, :, 0] = width - boxes[flip, :, 0]
@@ -186,27 +155,22 @@ def add_box_sums(sums: dict[str, float], pred: torch.Tensor, fut: torch.Tensor) 
     """Adds a batch's per-sample ADE, FDE, AIOU and FIOU (centre: the first half of a box)."""
     dist = torch.linalg.norm(pred[..., :fut.shape[-1] // 2] - fut[..., :fut.shape[-1] // 2], dim=-1)
     ious = iou(pred, fut)
-    for key, v in (("ade", dist.mean(dim=1)), ("fde", dist[:, -1]), ("aiou", ious.mean(dim=1)), ("fiou", ious[:, -1])):
+    for key, v in zip(("ade", "fde", "aiou", "fiou"),
+                      (dist.mean(dim=1), dist[:, -1], ious.mean(dim=1), ious[:, -1])):
         sums[key] += float(v.sum())
 
 
-def state_counts(state: torch.Tensor, truth: torch.Tensor) -> list[int]:
-    """(tp, fp, fn) of 0/1 crossing states, crossing positive."""
-    return [int(((state == s) & (truth == t)).sum()) for s, t in ((1, 1), (1, 0), (0, 1))]
-
-
-def recall_precision(tp: int, fp: int, fn: int) -> tuple[float, float]:
-    # sklearn's zero_division=1: 1 when nothing is positive (target / prediction).
-    return (tp / (tp + fn) if tp + fn else 1.0), (tp / (tp + fp) if tp + fp else 1.0)
+def recall_precision(state: torch.Tensor, truth: torch.Tensor) -> tuple[float, float]:
+    """Of 0/1 crossing states, crossing positive; sklearn's zero_division=1."""
+    s, t = state.numpy().ravel(), truth.numpy().ravel()
+    return recall_score(t, s), precision_score(t, s)
 
 
 def best_threshold(p: np.ndarray, y: np.ndarray) -> float:
-    """The decision threshold t (crossing when P(crossing) > t) that maximises the
-    balanced accuracy of the 0/1 labels y, ties going to the higher F1, then to the
-    threshold nearest 0.5. Candidates are the midpoints between consecutive distinct
-    probabilities, so that no sample lies on the threshold and a rounding difference
-    between implementations (PyTorch and bboxpred) does not move a sample across it;
-    0.5 when one class is absent (the public argmax)."""
+    """The threshold t (crossing when P(crossing) > t) maximising the balanced accuracy of
+    the 0/1 labels y, ties going to the higher F1, then to the one nearest 0.5. Candidates
+    are midpoints between consecutive distinct probabilities, so that a rounding difference
+    between PyTorch and bboxpred moves no sample across it; 0.5 when one class is absent."""
     y = np.asarray(y) > 0.5
     n_pos, n_neg = int(y.sum()), int((~y).sum())
     u = np.unique(np.asarray(p, dtype=np.float64))
@@ -214,10 +178,8 @@ def best_threshold(p: np.ndarray, y: np.ndarray) -> float:
         return 0.5
     cuts = (u[:-1] + u[1:]) / 2.0
     # Positives / negatives strictly above each cut.
-    pos_sorted = np.sort(np.asarray(p)[y])
-    neg_sorted = np.sort(np.asarray(p)[~y])
-    tp = n_pos - np.searchsorted(pos_sorted, cuts, side="right")
-    fp = n_neg - np.searchsorted(neg_sorted, cuts, side="right")
+    tp = n_pos - np.searchsorted(np.sort(np.asarray(p)[y]), cuts, side="right")
+    fp = n_neg - np.searchsorted(np.sort(np.asarray(p)[~y]), cuts, side="right")
     bacc = 0.5 * (tp / n_pos + 1.0 - fp / n_neg)
     f1 = np.where(tp > 0, 2 * tp / np.maximum(2 * tp + fp + (n_pos - tp), 1), 0.0)
     best = np.lexsort((-np.abs(cuts - 0.5), f1, np.round(bacc, 12)))[-1]
@@ -225,11 +187,9 @@ def best_threshold(p: np.ndarray, y: np.ndarray) -> float:
 
 
 def intent_metrics(p: np.ndarray, y: np.ndarray, threshold: float | None = None) -> dict[str, float]:
-    """The intention (the last step's P(crossing) against the sample's label) as a binary
-    classifier: threshold-free AUC and average precision (sklearn), and at `threshold`
-    (default: the one best_threshold chooses on these samples) balanced accuracy, F1,
-    recall and precision; intent_bacc_05 is the balanced accuracy at 0.5, the public
-    argmax. AUC and AP are NaN when one class is absent."""
+    """The intention (last step's P(crossing) against the label) as a binary classifier: AUC
+    and average precision, and at `threshold` (default: best_threshold's) balanced accuracy,
+    F1, recall and precision; intent_bacc_05 at 0.5, the public argmax. NaN for one class."""
     from sklearn import metrics as skm  # only the 2D task needs sklearn
     y = (np.asarray(y) > 0.5).astype(int)
     both = 0 < y.sum() < len(y)
@@ -237,19 +197,18 @@ def intent_metrics(p: np.ndarray, y: np.ndarray, threshold: float | None = None)
     out = {"intent_auc": float(skm.roc_auc_score(y, p)) if both else math.nan,
            "intent_ap": float(skm.average_precision_score(y, p)) if both else math.nan,
            "intent_threshold": t}
-    for tag, cut in (("", t), ("_05", 0.5)):
-        pred = (p > cut).astype(int)
-        out[f"intent_bacc{tag}"] = float(skm.balanced_accuracy_score(y, pred)) if both else math.nan
-        if not tag:
-            out["intent_f1"] = float(skm.f1_score(y, pred, zero_division=0))
-            out["intent_recall"] = float(skm.recall_score(y, pred, zero_division=1))
-            out["intent_precision"] = float(skm.precision_score(y, pred, zero_division=1))
+    pred = (p > t).astype(int)
+    out["intent_bacc"] = float(skm.balanced_accuracy_score(y, pred)) if both else math.nan
+    out["intent_f1"] = float(skm.f1_score(y, pred, zero_division=0))
+    out["intent_recall"] = float(skm.recall_score(y, pred, zero_division=1))
+    out["intent_precision"] = float(skm.precision_score(y, pred, zero_division=1))
+    out["intent_bacc_05"] = float(skm.balanced_accuracy_score(y, (p > 0.5).astype(int))) if both else math.nan
     return out
 
 
 def constant_velocity(boxes: torch.Tensor, observe: int, two_d: bool) -> dict[str, float]:
-    """ADE / FDE of the constant-velocity baseline (bboxpred's default: the centre moves
-    on with the last observed velocity, the size is kept, no clamp) on whole windows."""
+    """ADE / FDE of the constant-velocity baseline (the centre moves on with the last
+    observed velocity, the size is kept, no clamp) on whole windows."""
     obs, fut = boxes[:, :observe].double(), boxes[:, observe:].double()
     dim = 2 if two_d else 3
     v = obs[:, -1, :dim] - obs[:, -2, :dim]
@@ -264,97 +223,64 @@ class Trainer:
         self.args = args
         self.attribute = args.attribute
         self.two_d = args.task == TASK_2D
+        self.head = "crossing" if self.two_d else "attr"
         self.model = PVLSTM(args.hidden_size, box_dim=4 if self.two_d else 6, plstm=args.plstm)
-        self.mse = nn.MSELoss()
-        self.bce = nn.BCELoss()
-        # 2D: the weight of the crossing targets in the training BCE (resolved by run();
-        # 1 = the public loss). Validation losses stay unweighted.
-        self.pos_weight = 1.0
+        self.pos_weight = 1.0  # 2D: --crossing-pos-weight (set by run()) of the training BCE
 
-    def losses_2d(self, boxes: torch.Tensor, crossing: torch.Tensor, pos_weight: float = 1.0,
-                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """The public train_2d loss: MSE(velocities) / 100 + per-step BCE averaged over the
-        steps (one mean over all of them: every step has as many elements). pos_weight
-        (--crossing-pos-weight) multiplies the BCE terms of the crossing steps, as
-        BCEWithLogitsLoss's pos_weight does for the crossing column (both columns of a
-        step: with a softmax over two they are the same term), still divided by the
-        number of elements."""
-        a = self.args
-        speed, pos, target, _ = split_batch(boxes, a.observe)
-        vel, probs = self.model(speed, pos, a.predict, decoder=a.decoder, crossing=True,
-                                hardtanh_limit=a.hardtanh_limit)
-        if pos_weight == 1.0:
-            bce = self.bce(probs, crossing)
-        else:
-            weight = 1.0 + (pos_weight - 1.0) * crossing[..., 1:2].expand_as(crossing)
-            bce = nn.functional.binary_cross_entropy(probs, crossing, weight=weight)
-        return self.mse(vel, target) / 100.0, bce, vel, probs
-
-    def evaluate_2d(self, split: Split) -> dict[str, float]:
-        a = self.args
-        self.model.eval()
-        keys = ("speed_loss", "crossing_loss", "ade", "fde", "aiou", "fiou", "state_acc", "intent_acc")
-        sums = dict.fromkeys(keys, 0.0)
-        counts = [0, 0, 0]
-        last_p = []
-        with torch.no_grad():
-            for i in range(0, len(split), EVAL_BATCH):
-                boxes = split.boxes[i:i + EVAL_BATCH]
-                crossing = split.labels[i:i + EVAL_BATCH]
-                intent = split.intent[i:i + EVAL_BATCH]
-                n = boxes.shape[0]
-                sl, cl, vel, probs = self.losses_2d(boxes, crossing)
-                pred = speed2pos(vel, boxes[:, a.observe - 1], a.clamp == "reference", a.image_wh)
-                add_box_sums(sums, pred, boxes[:, a.observe:])
-                state = (probs[..., 1] > probs[..., 0]).float()  # argmax, a tie giving 0
-                truth = crossing[..., 1]
-                sums["speed_loss"] += float(sl) * n
-                sums["crossing_loss"] += float(cl) * n
-                sums["state_acc"] += float((state == truth).float().mean(dim=1).sum())
-                sums["intent_acc"] += float((state[:, -1] == intent).float().sum())
-                counts = [c + d for c, d in zip(counts, state_counts(state, truth))]
-                last_p.append(probs[:, -1, 1].double())
-        out = {k: v / len(split) for k, v in sums.items()}
-        out["state_recall"], out["state_precision"] = recall_precision(*counts)
-        out["loss"] = out["speed_loss"] + out["crossing_loss"]
-        out.update(intent_metrics(torch.cat(last_p).numpy(), split.intent.double().numpy()))
-        return out
-
-    def losses(self, boxes: torch.Tensor, labels: torch.Tensor | None,
+    def losses(self, boxes: torch.Tensor, labels: torch.Tensor | None, pos_weight: float = 1.0,
                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """(velocity loss, head loss, velocities, head probabilities) of whole windows: the
+        velocity MSE (2D: / 100, the public train_2d) and the head's per-step BCE averaged
+        over the steps, i.e. one mean over all of them. pos_weight multiplies the BCE terms
+        of the crossing steps, as BCEWithLogitsLoss's pos_weight does for the crossing
+        column (with a softmax over two, both columns of a step are the same term)."""
         a = self.args
-        speed, pos, target, _ = split_batch(to_input_frame(boxes, a.observe, a.input_frame), a.observe)
-        vel, attrs = self.model(speed, pos, a.predict, decoder=a.decoder, attribute=self.attribute)
-        speed_loss = self.mse(vel, target)
-        if attrs is None:
-            return speed_loss, torch.zeros(()), vel, None
-        # The public per-step BCE averaged over steps equals one mean over all steps,
-        # as every step has the same number of elements.
-        return speed_loss, self.bce(attrs, labels), vel, attrs
-
-    def evaluate(self, split: Split) -> dict[str, float]:
-        a = self.args
+        speed, pos, target = split_batch(to_input_frame(boxes, a.observe, a.input_frame), a.observe)
+        vel, probs = self.model(speed, pos, a.predict, decoder=a.decoder, attribute=self.attribute,
+                                crossing=self.two_d, hardtanh_limit=a.hardtanh_limit)
+        speed_loss = nn.functional.mse_loss(vel, target)
         if self.two_d:
-            return self.evaluate_2d(split)
+            speed_loss = speed_loss / 100.0
+        if probs is None:
+            return speed_loss, torch.zeros(()), vel, None
+        weight = None if pos_weight == 1.0 else 1.0 + (pos_weight - 1.0) * labels[..., 1:2].expand_as(labels)
+        return speed_loss, nn.functional.binary_cross_entropy(probs, labels, weight=weight), vel, probs
+
+    def evaluate(self, split: Split, threshold: float | None = None) -> dict[str, float]:
+        """Means over the samples; 2D: the intention's metrics at `threshold` (intent_metrics)."""
+        a, head = self.args, self.head
+        keys = ["speed_loss", f"{head}_loss", "ade", "fde", "aiou", "fiou"]
+        sums = dict.fromkeys(keys + (["state_acc", "intent_acc"] if self.two_d else ["attr_acc"]), 0.0)
+        states, last_p = [], []
         self.model.eval()
-        sums = dict.fromkeys(("speed_loss", "attr_loss", "ade", "fde", "aiou", "fiou", "attr_acc"), 0.0)
         with torch.no_grad():
             for i in range(0, len(split), EVAL_BATCH):
                 # In the model's frame: distances and IoUs are those of the absolute frame.
                 boxes = to_input_frame(split.boxes[i:i + EVAL_BATCH], a.observe, a.input_frame)
                 labels = None if split.labels is None else split.labels[i:i + EVAL_BATCH]
-                n = boxes.shape[0]
-                sl, al, vel, attrs = self.losses(boxes, labels)
-                add_box_sums(sums, speed2pos(vel, boxes[:, a.observe - 1], a.clamp == "reference"),
-                             boxes[:, a.observe:])
-                sums["speed_loss"] += float(sl) * n
-                sums["attr_loss"] += float(al) * n
-                if attrs is not None:
-                    hit = (attrs.argmax(-1) == labels.argmax(-1)).float()
+                intent = None if split.intent is None else split.intent[i:i + EVAL_BATCH]
+                sl, hl, vel, probs = self.losses(boxes, labels)
+                pred = speed2pos(vel, boxes[:, a.observe - 1], a.clamp == "reference", a.image_wh)
+                add_box_sums(sums, pred, boxes[:, a.observe:])
+                sums["speed_loss"] += float(sl) * boxes.shape[0]
+                sums[f"{head}_loss"] += float(hl) * boxes.shape[0]
+                if self.two_d:
+                    state = (probs[..., 1] > probs[..., 0]).float()  # argmax, a tie giving 0
+                    sums["state_acc"] += float((state == labels[..., 1]).float().mean(dim=1).sum())
+                    sums["intent_acc"] += float((state[:, -1] == intent).float().sum())
+                    states.append(state)
+                    last_p.append(probs[:, -1, 1].double())
+                elif probs is not None:
+                    hit = (probs.argmax(-1) == labels.argmax(-1)).float()
                     sums["attr_acc"] += float(hit.mean(dim=1).sum())
         out = {k: v / len(split) for k, v in sums.items()}
-        out["loss"] = out["speed_loss"] + out["attr_loss"]
-        if not self.attribute:
+        if self.two_d:
+            recall_prec = recall_precision(torch.cat(states), split.labels[..., 1])
+            out["state_recall"], out["state_precision"] = recall_prec
+        out["loss"] = out["speed_loss"] + out[f"{head}_loss"]
+        if self.two_d:
+            out.update(intent_metrics(torch.cat(last_p).numpy(), split.intent.double().numpy(), threshold))
+        elif not self.attribute:
             del out["attr_loss"], out["attr_acc"]
         return out
 
@@ -362,7 +288,7 @@ class Trainer:
         a = self.args
         self.model.train()
         batches = len(train) // a.batch_size
-        if getattr(a, "balanced_sampling", False):
+        if a.balanced_sampling:
             # As many samples as an epoch without it, drawn with replacement so that
             # crossing and not-crossing samples (label) are equally likely.
             y = train.intent > 0.5
@@ -370,51 +296,34 @@ class Trainer:
             order = torch.multinomial(w, batches * a.batch_size, replacement=True, generator=gen)
         else:
             order = torch.randperm(len(train), generator=gen)
-        total = {"loss": 0.0, "speed_loss": 0.0, "attr_loss": 0.0}
+        total = dict.fromkeys(("loss", "speed_loss", f"{self.head}_loss"), 0.0)
         for b in range(batches):
             idx = order[b * a.batch_size:(b + 1) * a.batch_size]
             boxes = train.boxes[idx]
             if a.augment:
                 boxes = augment(boxes, a.observe, math.radians(a.augment_angle_deg), a.augment_shift, gen,
-                                a.augment_reflect, getattr(a, "augment_scale", 0.0))
-            if self.two_d and getattr(a, "augment_hflip", False):
+                                a.augment_reflect, a.augment_scale)
+            if a.augment_hflip:
                 boxes = hflip_2d(boxes, a.image_wh[0], gen)
             labels = None if train.labels is None else train.labels[idx]
             opt.zero_grad(set_to_none=True)
-            sl, al, _, _ = (self.losses_2d(boxes, labels, self.pos_weight) if self.two_d
-                            else self.losses(boxes, labels))
-            loss = sl + al
+            sl, hl, _, _ = self.losses(boxes, labels, self.pos_weight)
+            loss = sl + hl
             loss.backward()
             if a.grad_clip > 0:
                 nn.utils.clip_grad_norm_(self.model.parameters(), a.grad_clip)
             opt.step()
-            total["loss"] += float(loss)
-            total["speed_loss"] += float(sl)
-            total["attr_loss"] += float(al)
+            for key, v in zip(total, (loss, sl, hl)):
+                total[key] += float(v)
         out = {k: v / max(batches, 1) for k, v in total.items()}
-        if self.two_d:
-            out["crossing_loss"] = out.pop("attr_loss")
-        elif not self.attribute:
+        if not (self.two_d or self.attribute):
             del out["attr_loss"]
         return out
 
 
-def move_into_place(tmp: str, dest: str) -> None:
-    """Atomic rename; across file systems, copy next to dest first, then rename."""
-    os.makedirs(os.path.dirname(os.path.abspath(dest)), exist_ok=True)
-    try:
-        os.replace(tmp, dest)
-    except OSError:
-        near = os.path.join(os.path.dirname(os.path.abspath(dest)), f".{os.path.basename(dest)}.part{os.getpid()}")
-        shutil.copyfile(tmp, near)
-        os.replace(near, dest)
-        os.remove(tmp)
-
-
 def blas_gflops() -> float:
-    """Speed of one decoder-sized matmul: torch on Debian links the reference BLAS
-    unless an optimised libblas.so.3 is found first, which is ~15x slower; the log
-    should show which one a run had."""
+    """Speed of one decoder-sized matmul: torch on Debian links the reference BLAS unless an
+    optimised libblas.so.3 is found first, ~15x slower; the log shows which a run had."""
     a, w = torch.randn(64, 512), torch.randn(2048, 512)
     a @ w.t()
     t = time.perf_counter()
@@ -435,8 +344,7 @@ RECIPE = ("observe", "predict", "fps", "attribute", "attr_target", "plstm", "hid
           "grad_clip", "augment", "augment_angle_deg", "augment_shift", "augment_reflect", "input_frame",
           "seed", "threads", "task", "hardtanh_limit", "image_size", "lr_scheduler", "augment_scale",
           "crossing_pos_weight", "balanced_sampling", "augment_hflip")
-# Options added after checkpoints were written: a checkpoint without one had the default
-# (task: see check_resumable).
+# Options added after checkpoints were written: a checkpoint without one had the default.
 RECIPE_DEFAULTS = {"augment_reflect": False, "input_frame": "absolute", "hardtanh_limit": None,
                    "image_size": None, "lr_scheduler": "plateau", "augment_scale": 0.0,
                    "crossing_pos_weight": None, "balanced_sampling": False, "augment_hflip": False}
@@ -445,10 +353,9 @@ MAXIMISED = ("intent_auc", "intent_bacc")
 
 
 def monitor_score(ev: dict[str, float], monitor: str, cv: dict[str, float]) -> float:
-    """The quantity the scheduler, early stop and best state minimise. The loss-like
-    monitors as they are. intent_auc / intent_bacc: -value, for an epoch whose validation
-    ADE and FDE are both below constant velocity's (cv); any other epoch scores
-    max(ADE / CV ADE, FDE / CV FDE) >= 1 > -value, so it is never preferred to an
+    """What the scheduler, early stop and best state minimise. intent_auc / intent_bacc:
+    -value for an epoch whose validation ADE and FDE both beat constant velocity's (cv);
+    any other scores max(ADE / CV ADE, FDE / CV FDE) >= 1, so it is never preferred to an
     eligible one, and while none is eligible the box error drives the early stop."""
     if monitor not in MAXIMISED:
         return ev[monitor]
@@ -464,11 +371,6 @@ def save_atomic(obj: object, path: str) -> None:
     os.replace(tmp, path)
 
 
-def sha256(path: str) -> str:
-    with open(path, "rb") as f:
-        return hashlib.file_digest(f, "sha256").hexdigest()
-
-
 def fingerprint(args: argparse.Namespace) -> dict[str, object]:
     """What else decides the trajectory: the data's bytes and the numeric stack."""
     return {"data": {k: sha256(getattr(args, k)) for k in ("train", "val")},
@@ -481,77 +383,55 @@ def load_checkpoint(path: str) -> dict:
         # weights_only=False: the checkpoint holds Python records beside the tensors
         # (torch 1.13 defaults to it; later versions do not).
         ckpt = torch.load(path, weights_only=False)
-        missing = [k for k in ("recipe", "epoch", "model", "optimizer", "scheduler", "generator", "torch_rng",
-                               "stop_reason", "best_state", "commands") if k not in ckpt]
+        missing = [k for k in ("recipe", "data", "environment", "epoch", "model", "optimizer", "scheduler",
+                               "generator", "torch_rng", "stop_reason", "best_state", "commands")
+                   if k not in ckpt]
         if missing:
             raise KeyError(f"no {', '.join(missing)}")
     except FileNotFoundError:
-        raise SystemExit(f"train.py: error: --resume: no checkpoint {path} (is --run-dir that of the run?)") from None
+        raise SystemExit(f"train.py: error: --resume: no checkpoint {path} (is it --run-dir's?)") from None
     except Exception as e:  # truncated, foreign or older files: torch raises many types
-        raise SystemExit(f"train.py: error: {path}: not a train.py checkpoint ({type(e).__name__}: {e})") from None
+        raise SystemExit(f"train.py: error: {path}: not a train.py checkpoint ({type(e).__name__}: {e})") \
+            from None
     return ckpt
 
 
 def check_resumable(ckpt: dict, path: str, args: argparse.Namespace, recipe: dict, prints: dict) -> None:
     old = {**RECIPE_DEFAULTS, **ckpt["recipe"]}
-    if "task" not in old:  # checkpoints from before --task: a 3D task, told by --attribute
-        old["task"] = "3D_bounding_box-attribute" if old.get("attribute") else "3D_bounding_box"
-    changed = [f"--{k.replace('_', '-')} {old.get(k)!r} -> {v!r}" for k, v in recipe.items() if old.get(k) != v]
-    if "data" in ckpt:
-        changed += [f"--{k} {getattr(args, k)}: its contents changed (sha256)"
-                    for k, h in ckpt["data"].items() if prints["data"][k] != h]
-    else:  # checkpoints of the first version of --resume recorded the paths only
-        changed += [f"--{k} {ckpt['recipe'][k]!r} -> {getattr(args, k)!r}" for k in ("train", "val")
-                    if os.path.abspath(ckpt["recipe"][k]) != os.path.abspath(getattr(args, k))]
-        print(f"train.py: warning: {path} records no data checksums; assuming the CSVs are unchanged",
-              file=sys.stderr)
+    changed = [f"--{k.replace('_', '-')} {old.get(k)!r} -> {v!r}"
+               for k, v in recipe.items() if old.get(k) != v]
+    changed += [f"--{k} {getattr(args, k)}: its contents changed (sha256)"
+                for k, h in ckpt["data"].items() if prints["data"][k] != h]
     if changed:
         raise SystemExit(f"train.py: error: --resume: {path} was trained with other options or data: "
                          + "; ".join(changed))
-    if ckpt.get("environment", prints["environment"]) != prints["environment"]:
+    if ckpt["environment"] != prints["environment"]:
         print(f"train.py: warning: {path} was written under {ckpt['environment']}, this is "
               f"{prints['environment']}: the result will not equal an uninterrupted run bit for bit",
               file=sys.stderr)
-    reason, epoch = ckpt["stop_reason"], ckpt["epoch"]
+    reason, epoch, error = ckpt["stop_reason"], ckpt["epoch"], f"train.py: error: --resume: {path}"
     if reason == "non_finite_loss":
-        raise SystemExit(f"train.py: error: --resume: {path} stopped on a non-finite loss at epoch {epoch + 1}")
+        raise SystemExit(f"{error} stopped on a non-finite loss at epoch {epoch + 1}")
     if reason == "early_stop" and epoch - ckpt["best_epoch"] >= args.early_stop:
-        raise SystemExit(f"train.py: error: --resume: {path} stopped early after epoch {epoch} (best "
-                         f"{ckpt['best_epoch']}); a larger --early-stop would let it go on")
+        raise SystemExit(f"{error} stopped early after epoch {epoch} (best {ckpt['best_epoch']}); a larger "
+                         "--early-stop would let it go on")
     if epoch >= args.max_epochs:
-        raise SystemExit(f"train.py: error: --resume: {path} has run {epoch} epochs; raise --max-epochs to go on")
-
-
-def crossing_probs(trainer: Trainer, split: Split) -> torch.Tensor:
-    """[N, T_pred] P(crossing) of every sample and future step (2D), in float64."""
-    a = trainer.args
-    trainer.model.eval()
-    out = []
-    with torch.no_grad():
-        for i in range(0, len(split), EVAL_BATCH):
-            speed, pos, _, _ = split_batch(split.boxes[i:i + EVAL_BATCH], a.observe)
-            _, probs = trainer.model(speed, pos, a.predict, decoder=a.decoder, crossing=True,
-                                     hardtanh_limit=a.hardtanh_limit)
-            out.append(probs[..., 1].double())
-    return torch.cat(out)
-
-
-def last_crossing_probs(trainer: Trainer, split: Split) -> np.ndarray:
-    """[N] the last future step's P(crossing) of every sample (2D)."""
-    return crossing_probs(trainer, split)[:, -1].numpy()
+        raise SystemExit(f"{error} has run {epoch} epochs; raise --max-epochs to go on")
 
 
 def state_at_threshold(trainer: Trainer, split: Split, threshold: float) -> dict[str, float]:
     """The per-step crossing state (P(crossing) > threshold) against crossing_true and the
-    intention against label, at the exported threshold (the argmax figures are
-    state_acc / intent_acc)."""
-    state = (crossing_probs(trainer, split) > threshold).double()
+    intention against label, at the exported threshold (the argmax's are state_acc / intent_acc)."""
+    trainer.model.eval()
+    with torch.no_grad():
+        probs = torch.cat([trainer.losses(split.boxes[i:i + EVAL_BATCH], split.labels[i:i + EVAL_BATCH])[3]
+                           for i in range(0, len(split), EVAL_BATCH)])
+    state = (probs[..., 1].double() > threshold).double()
     truth = split.labels[..., 1].double()
-    recall, precision = recall_precision(*state_counts(state, truth))
-    intent = split.intent.double()
+    recall, precision = recall_precision(state, truth)
     return {"state_acc_thr": float((state == truth).double().mean()),
             "state_recall_thr": recall, "state_precision_thr": precision,
-            "intent_acc_thr": float((state[:, -1] == intent).double().mean())}
+            "intent_acc_thr": float((state[:, -1] == split.intent.double()).double().mean())}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -560,48 +440,39 @@ def run(args: argparse.Namespace) -> int:
     np.random.seed(args.seed)
     gen = torch.Generator().manual_seed(args.seed)
     os.makedirs(args.run_dir, exist_ok=True)
-    log_path = os.path.join(args.run_dir, "log.jsonl")
-    ckpt_path = os.path.join(args.run_dir, "checkpoint.pt")
-    best_path = os.path.join(args.run_dir, "best.pt")
+    log_path, ckpt_path, best_path = (os.path.join(args.run_dir, f)
+                                      for f in ("log.jsonl", "checkpoint.pt", "best.pt"))
     command = shlex.join([sys.executable, *sys.argv])
     attr_target = args.attr_target if args.attribute else None
     two_d = args.task == TASK_2D
     recipe = {k: getattr(args, k) for k in RECIPE}
-
-    ckpt = None
-    if args.resume:
-        ckpt = load_checkpoint(ckpt_path)
-    elif os.path.exists(ckpt_path):
+    if not args.resume and os.path.exists(ckpt_path):
         # Never overwrite a run (perhaps hours of it) because --resume was forgotten.
-        raise SystemExit(f"train.py: error: {args.run_dir} holds a run ({ckpt_path}); add --resume to continue "
-                         "it, or give another --run-dir (or delete that one) to start afresh")
+        raise SystemExit(f"train.py: error: {args.run_dir} holds a run ({ckpt_path}); add --resume to "
+                         "continue it, or give another --run-dir (or delete that one) to start afresh")
+    ckpt = load_checkpoint(ckpt_path) if args.resume else None
 
+    def load(path: str) -> Split:
+        return (load_split_2d(path, args.observe, args.predict) if two_d
+                else load_split(path, args.observe, args.predict, attr_target))
     t_load = time.time()
     try:
         prints = fingerprint(args)
-        if two_d:
-            train = load_split_2d(args.train, args.observe, args.predict)
-            val = load_split_2d(args.val, args.observe, args.predict)
-            test = load_split_2d(args.test, args.observe, args.predict) if args.test else None
-        else:
-            train = load_split(args.train, args.observe, args.predict, attr_target)
-            val = load_split(args.val, args.observe, args.predict, attr_target)
-            test = load_split(args.test, args.observe, args.predict, attr_target) if args.test else None
+        train, val, test = (load(p) if p else None for p in (args.train, args.val, args.test))
     except (OSError, ValueError) as e:
         raise SystemExit(f"train.py: error: {e}") from None
     if len(train) < args.batch_size:
         raise SystemExit(f"{args.train}: {len(train)} samples, fewer than one batch of {args.batch_size}")
     cv = constant_velocity(val.boxes, args.observe, two_d)
     pos_weight = 1.0
-    if two_d and args.crossing_pos_weight is not None:
-        if args.crossing_pos_weight == "auto":
-            # Of the elements the BCE weighs: the future steps of the training samples.
-            pos = float(train.labels[..., 1].sum())
-            if pos == 0:
-                raise SystemExit(f"train.py: error: --crossing-pos-weight auto: {args.train} has no crossing step")
-            pos_weight = (train.labels[..., 1].numel() - pos) / pos
-        else:
-            pos_weight = float(args.crossing_pos_weight)
+    if args.crossing_pos_weight == "auto":
+        # Of the elements the BCE weighs: the future steps of the training samples.
+        pos = float(train.labels[..., 1].sum())
+        if pos == 0:
+            raise SystemExit(f"train.py: error: --crossing-pos-weight auto: {args.train} has no crossing")
+        pos_weight = (train.labels[..., 1].numel() - pos) / pos
+    elif args.crossing_pos_weight is not None:
+        pos_weight = float(args.crossing_pos_weight)
     if ckpt is not None:
         check_resumable(ckpt, ckpt_path, args, recipe, prints)
     else:
@@ -611,7 +482,8 @@ def run(args: argparse.Namespace) -> int:
     log_line(log_path, {"event": "resume" if ckpt else "start", "command": command, "task": args.task,
                         "input_frame": args.input_frame, "train_samples": len(train),
                         "val_samples": len(val), "test_samples": len(test) if test else 0,
-                        "load_seconds": round(time.time() - t_load, 2), "blas_gflops": round(blas_gflops(), 1),
+                        "load_seconds": round(time.time() - t_load, 2),
+                        "blas_gflops": round(blas_gflops(), 1),
                         **{f"val_{k}": v for k, v in cv.items()},
                         **({"crossing_pos_weight": pos_weight} if two_d else {})})
 
@@ -623,12 +495,8 @@ def run(args: argparse.Namespace) -> int:
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
         opt, mode="min", factor=args.lr_factor, threshold=args.lr_threshold,
         patience=args.lr_patience if args.lr_scheduler == "plateau" else 10**9)
-    best_val, best_epoch, best_state = math.inf, -1, None
-    best_record: dict = {}
-    last_record: dict = {}
-    first_epoch, stop_reason = 1, "max_epochs"
-    epoch_times: list[float] = []
-    commands, prior_seconds = [command], 0.0
+    best_val, best_epoch, best_state, best_record, last_record = math.inf, -1, None, {}, {}
+    first_epoch, stop_reason, epoch_times, commands, prior_seconds = 1, "max_epochs", [], [command], 0.0
     if ckpt:
         # Every piece of state the next epoch reads, so that a resumed run is the
         # uninterrupted one, bit for bit (tests/test_tools.py checks it).
@@ -670,8 +538,8 @@ def run(args: argparse.Namespace) -> int:
             log_line(log_path, record)
             stop_reason = "non_finite_loss"
             # Only the reason: the checkpoint keeps the last finite state.
-            c = load_checkpoint(ckpt_path) if os.path.exists(ckpt_path) else None
-            if c is not None:
+            if os.path.exists(ckpt_path):
+                c = load_checkpoint(ckpt_path)
                 c["stop_reason"] = stop_reason
                 save_atomic(c, ckpt_path)
             break
@@ -698,9 +566,10 @@ def run(args: argparse.Namespace) -> int:
 
     trainer.model.load_state_dict(best_state)
     summary = {
-        "command": commands[0], "resumed_by": commands[1:], "seed": args.seed, "epochs": epochs_run, "best_epoch": best_epoch,
-        "stop_reason": stop_reason, "monitor": f"val_{args.monitor}", "max_epochs": args.max_epochs, "early_stop": args.early_stop,
-        "max_minutes": args.max_minutes, "mean_epoch_seconds": round(sum(epoch_times) / len(epoch_times), 2),
+        "command": commands[0], "resumed_by": commands[1:], "seed": args.seed, "epochs": epochs_run,
+        "best_epoch": best_epoch, "stop_reason": stop_reason, "monitor": f"val_{args.monitor}",
+        "max_epochs": args.max_epochs, "early_stop": args.early_stop, "max_minutes": args.max_minutes,
+        "mean_epoch_seconds": round(sum(epoch_times) / len(epoch_times), 2),
         "train_minutes": round((prior_seconds + time.time() - t0) / 60.0, 2),
         "train": args.train, "val": args.val, "train_samples": len(train), "val_samples": len(val),
         "batch_size": args.batch_size, "lr": args.lr, "augment": args.augment, "fps": args.fps,
@@ -712,130 +581,108 @@ def run(args: argparse.Namespace) -> int:
         "attr_target": attr_target, "model": "P-LSTM" if args.plstm else "PV-LSTM",
         **({"task": args.task, "hardtanh_limit": args.hardtanh_limit, "image_size": args.image_size,
             "lr_scheduler": args.lr_scheduler, "crossing_pos_weight": pos_weight,
-            "crossing_pos_weight_option": args.crossing_pos_weight, "balanced_sampling": args.balanced_sampling,
-            "augment_hflip": args.augment_hflip}
+            "crossing_pos_weight_option": args.crossing_pos_weight,
+            "balanced_sampling": args.balanced_sampling, "augment_hflip": args.augment_hflip}
            if two_d else {}),
-        "environment": {k: os.environ[k] for k in ("LD_LIBRARY_PATH", "OPENBLAS_NUM_THREADS") if k in os.environ},
+        "environment": {k: v for k, v in prints["environment"].items() if k != "torch" and v is not None},
         "final": {k: v for k, v in last_record.items() if k.startswith(("train_", "val_"))},
         "best": {k: v for k, v in best_record.items() if k.startswith(("train_", "val_"))},
     }
-    crossing_threshold = None
+    threshold = None
     if two_d:
         # The decision threshold of the exported file, chosen on the validation samples
         # with the best state (best_threshold); the per-step crossing state at it too.
-        crossing_threshold = best_record["val_intent_threshold"]
-        summary["crossing_threshold"] = crossing_threshold
+        threshold = summary["crossing_threshold"] = best_record["val_intent_threshold"]
         summary["crossing_threshold_rule"] = ("maximises the validation balanced accuracy of the intention "
                                               "(last step's P(crossing) > threshold against label)")
-        summary["best_at_threshold"] = {f"val_{k}": v for k, v in
-                                        state_at_threshold(trainer, val, crossing_threshold).items()}
+        at = state_at_threshold(trainer, val, threshold)
+        summary["best_at_threshold"] = {f"val_{k}": v for k, v in at.items()}
     if test is not None:
         summary["test"] = args.test
-        summary["test_metrics"] = {f"test_{k}": v for k, v in trainer.evaluate(test).items()}
+        # 2D: the intention at the exported threshold.
+        summary["test_metrics"] = {f"test_{k}": v for k, v in trainer.evaluate(test, threshold).items()}
         summary["test_constant_velocity"] = {f"test_{k}": v for k, v in
                                              constant_velocity(test.boxes, args.observe, two_d).items()}
-        if two_d:
-            summary["test_metrics"].update({f"test_{k}": v for k, v in intent_metrics(
-                last_crossing_probs(trainer, test), test.intent.double().numpy(), crossing_threshold).items()})
     log_line(log_path, {"event": "done", **summary})
 
-    task = args.task
-    state = {k: v.detach().cpu() for k, v in best_state.items()}
-    # A temporary name that still ends in .safetensors, in the run directory: the
-    # destination only ever sees the finished file.
-    tmp = os.path.join(args.run_dir, f"partial-{os.getpid()}-{os.path.basename(args.out)}")
-    export(state, tmp, task=task, observe=args.observe, predict=args.predict, decoder=args.decoder,
-           clamp=args.clamp, dtype=args.export_dtype, selftest_count=args.selftest_count, seed=args.seed,
-           fps=args.fps, input_frame=args.input_frame, hardtanh_limit=args.hardtanh_limit,
-           image_size=args.image_wh if two_d else None,
-           extra_metadata={"training": json.dumps(summary, sort_keys=True),
-                           "producer": "bboxpred tools/train.py",
-                           "source": f"trained on {os.path.basename(args.train)}",
-                           **({"crossing_threshold": format_number(crossing_threshold)} if two_d else {})})
-    move_into_place(tmp, args.out)
+    # save_file writes atomically: --out is never half written.
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    extra = {"training": json.dumps(summary, sort_keys=True), "producer": "bboxpred tools/train.py",
+             "source": f"trained on {os.path.basename(args.train)}",
+             **({"crossing_threshold": format_number(threshold)} if two_d else {})}
+    export({k: v.detach().cpu() for k, v in best_state.items()}, args.out, task=args.task,
+           observe=args.observe, predict=args.predict, decoder=args.decoder, clamp=args.clamp,
+           dtype=args.export_dtype, selftest_count=args.selftest_count, seed=args.seed, fps=args.fps,
+           input_frame=args.input_frame, hardtanh_limit=args.hardtanh_limit, image_size=args.image_wh,
+           extra_metadata=extra)
     print(f"wrote {args.out} (best epoch {best_epoch} of {epochs_run}, {stop_reason})", flush=True)
     return 0
 
 
+class _Help(argparse.RawDescriptionHelpFormatter):
+    def _get_help_string(self, action: argparse.Action) -> str:
+        """The help, and the default of an option that has one."""
+        if action.default in (None, argparse.SUPPRESS) or action.default is False:
+            return action.help
+        return f"{action.help} (default %(default)s)"
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="Example: nice -n 10 /usr/bin/python3 tools/train.py "
-               "--train \"$BBOXPRED_SAMPLES/ethucy/ethucy_train_8_12.csv\" "
-               "--val \"$BBOXPRED_SAMPLES/ethucy/ethucy_val_8_12.csv\" --observe 8 --predict 12 --fps 2.5 --attribute "
-               "--out \"$BBOXPRED_RUNS/my_ethucy_8x12.safetensors\" --run-dir \"$BBOXPRED_RUNS/my_ethucy_8x12\"")
-    d = " (default %(default)s)"
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=_Help)
     p.add_argument("--train", required=True, help="training CSV")
     p.add_argument("--val", required=True, help="validation CSV (scheduler, early stop, best state)")
-    p.add_argument("--test", help="optional test CSV, evaluated once with the best state")
+    p.add_argument("--test", help="test CSV, evaluated once with the best state")
     p.add_argument("--out", required=True, help="weights file to write (.safetensors)")
-    p.add_argument("--run-dir", help="directory for log.jsonl and best.pt (default $BBOXPRED_RUNS/<out name>, "
-                                     "else out/runs/<out name> in the repository)")
+    p.add_argument("--run-dir", help="for log.jsonl, checkpoint.pt, best.pt ($BBOXPRED_RUNS/<out name>)")
     p.add_argument("--observe", type=int, required=True, help="observed steps T_obs of the CSV")
     p.add_argument("--predict", type=int, required=True, help="predicted steps T_pred of the CSV")
-    p.add_argument("--fps", type=float,
-                   help="frame rate of the CSV's boxes (2.5 for ETH/UCY, 30 for JTA-like; required for 3D, default 30 "
-                        "for 2D); the self-test tracks use it")
-    p.add_argument("--task", choices=TASKS,
-                   help="3D_bounding_box (default), 3D_bounding_box-attribute (= --attribute) or "
-                        f"{TASK_2D} (JAAD CSV: 2D boxes and crossing)")
-    p.add_argument("--attribute", action="store_true", help="train the attribute head too (task 3D_bounding_box-attribute)")
+    p.add_argument("--fps", type=float, help="frame rate of the CSV (required for 3D; 2D default 30)")
+    p.add_argument("--task", choices=TASKS, help="default 3D_bounding_box (-attribute with --attribute)")
+    p.add_argument("--attribute", action="store_true", help="train the attribute head too")
     p.add_argument("--hardtanh-limit", type=float,
-                   help=f"2D task: bound of the predicted velocities, px (default {format_number(HARDTANH_LIMIT)})")
-    p.add_argument("--image-size", help="2D task: WxH frame of the position clamp, px (default "
-                                        f"{format_number(IMAGE_SIZE[0])}x{format_number(IMAGE_SIZE[1])})")
+                   help="2D: bound of the predicted velocities, px (default 100)")
+    p.add_argument("--image-size", help="2D: WxH frame of the position clamp, px (default 1920x1080)")
     p.add_argument("--lr-scheduler", choices=("plateau", "none"), default="plateau",
-                   help="ReduceLROnPlateau on the monitored quantity, or a constant rate (the public code's "
-                        "default)" + d)
+                   help="ReduceLROnPlateau, or the public code's constant rate")
     p.add_argument("--attr-target", choices=("future", "observed"), default="future",
-                   help="attribute labels: future frames, or the public loader's observed ones" + d)
+                   help="attribute labels: the future frames', or the public loader's observed ones")
     p.add_argument("--plstm", action="store_true", help="P-LSTM: velocity encoder only")
-    p.add_argument("--hidden-size", type=int, default=512, help="LSTM hidden size H" + d)
-    p.add_argument("--decoder", choices=DECODERS,
-                   help="velocity decoder input (default last_velocity for 3D, feedback for 2D: the public code's)")
+    p.add_argument("--hidden-size", type=int, default=512, help="LSTM hidden size H")
+    p.add_argument("--decoder", choices=DECODERS, help="default last_velocity for 3D, feedback for 2D")
     p.add_argument("--clamp", choices=("reference", "none"), default="reference",
-                   help="clamp of predicted x, y in metrics and the self-test" + d)
+                   help="clamp of predicted positions in metrics and the self-test")
     p.add_argument("--monitor", choices=("loss", "speed_loss", "ade") + MAXIMISED, default="loss",
-                   help="validation quantity driving the scheduler, early stop and best state "
-                        "(loss = speed MSE + attribute BCE, the training objective; 2D task: intent_auc / "
-                        "intent_bacc, the intention's AUC / balanced accuracy at its best threshold, maximised "
-                        "over the epochs whose validation ADE and FDE are below constant velocity's)" + d)
-    p.add_argument("--max-epochs", type=int, default=100, help="epoch limit" + d)
-    p.add_argument("--early-stop", type=int, default=15, help="stop after this many epochs without a better val loss" + d)
-    p.add_argument("--max-minutes", type=float, default=0.0,
-                   help="time budget; stops before an epoch that would exceed it, 0 = none" + d)
-    p.add_argument("--batch-size", type=int, default=64, help=d.strip())
-    p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate" + d)
-    p.add_argument("--lr-factor", type=float, default=0.1, help="ReduceLROnPlateau factor" + d)
-    p.add_argument("--lr-patience", type=int, default=10, help="ReduceLROnPlateau patience" + d)
-    p.add_argument("--lr-threshold", type=float, default=1e-8, help="ReduceLROnPlateau threshold" + d)
-    p.add_argument("--grad-clip", type=float, default=0.0, help="gradient norm clip, 0 = off as in the paper" + d)
-    p.add_argument("--augment", action="store_true", help="random rotation about the vertical axis and ground shift of whole tracks")
-    p.add_argument("--augment-angle-deg", type=float, default=180.0, help="largest rotation" + d)
-    p.add_argument("--augment-shift", type=float, default=2.0, help="largest shift per ground axis, m" + d)
-    p.add_argument("--augment-reflect", action="store_true",
-                   help="with --augment, also mirror half the tracks (x -> -x about the last observed centre)")
+                   help="validation quantity of the scheduler, early stop and best state (2D intent_*: "
+                        "maximised over the epochs whose ADE and FDE beat constant velocity's)")
+    p.add_argument("--max-epochs", type=int, default=100, help="epoch limit")
+    p.add_argument("--early-stop", type=int, default=15, help="stop after N epochs without a better one")
+    p.add_argument("--max-minutes", type=float, default=0.0, help="stop before an epoch exceeds it; 0: none")
+    p.add_argument("--batch-size", type=int, default=64, help="training batch")
+    p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
+    p.add_argument("--lr-factor", type=float, default=0.1, help="ReduceLROnPlateau factor")
+    p.add_argument("--lr-patience", type=int, default=10, help="ReduceLROnPlateau patience")
+    p.add_argument("--lr-threshold", type=float, default=1e-8, help="ReduceLROnPlateau threshold")
+    p.add_argument("--grad-clip", type=float, default=0.0, help="gradient norm clip, 0: off as in the paper")
+    p.add_argument("--augment", action="store_true", help="3D: rotate whole tracks about the vertical, shift")
+    p.add_argument("--augment-angle-deg", type=float, default=180.0, help="largest rotation")
+    p.add_argument("--augment-shift", type=float, default=2.0, help="largest shift per ground axis, m")
+    p.add_argument("--augment-reflect", action="store_true", help="with --augment, mirror half the tracks")
     p.add_argument("--augment-scale", type=float, default=0.0,
-                   help="with --augment, also scale each track's ground displacements from its last observed "
-                        "centre and its box sizes by a factor uniform in [1 - S, 1 + S], 0 = off" + d)
+                   help="with --augment, also scale ground displacements and sizes by U[1 - S, 1 + S]")
     p.add_argument("--crossing-pos-weight", metavar="W",
-                   help="2D task: weight of the crossing steps in the training BCE (pos_weight; a number > 0, or "
-                        "auto = not-crossing / crossing future steps of --train); default 1, the public loss")
+                   help="2D: weight (> 0, or auto: not-crossing / crossing steps of --train) of the crossing "
+                        "steps in the training BCE; default 1, the public loss")
     p.add_argument("--balanced-sampling", action="store_true",
-                   help="2D task: draw training batches with replacement, crossing and not-crossing samples "
-                        "(label) equally likely")
-    p.add_argument("--augment-hflip", action="store_true",
-                   help="2D task: mirror half of the training windows left-right (x -> image width - x)")
+                   help="2D: draw batches with replacement, crossing and not-crossing equally likely")
+    p.add_argument("--augment-hflip", action="store_true", help="2D: mirror half the windows left-right")
     p.add_argument("--input-frame", choices=INPUT_FRAMES, default="absolute",
-                   help="frame of the boxes the model sees: absolute (the public code) or last_observed (each "
-                        "track relative to its last observed centre; written to the weights metadata)" + d)
+                   help="3D: the frame of the boxes the model sees (written to the metadata)")
     p.add_argument("--resume", action="store_true",
-                   help="continue the run in --run-dir from its checkpoint.pt (written after every epoch) with "
-                        "the same options; --max-minutes then budgets this invocation")
-    p.add_argument("--seed", type=int, default=0, help="torch, numpy and shuffling seed" + d)
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads" + d)
-    p.add_argument("--export-dtype", default="F32", help="tensor dtype of the weights file" + d)
-    p.add_argument("--selftest-count", type=int, default=4, help="self-test samples in the weights file" + d)
+                   help="continue the run in --run-dir (same options; --max-minutes budgets this invocation)")
+    p.add_argument("--seed", type=int, default=0, help="torch, numpy and shuffling seed")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--export-dtype", default="F32", help="tensor dtype of the weights file")
+    p.add_argument("--selftest-count", type=int, default=4, help="self-test samples in the weights file")
     a = p.parse_args(argv)
     if a.task is None:
         a.task = "3D_bounding_box-attribute" if a.attribute else "3D_bounding_box"
@@ -844,27 +691,23 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     elif a.attribute:
         p.error(f"--attribute contradicts --task {a.task}")
     if a.task == TASK_2D:
-        if a.plstm:
-            p.error("--plstm is for the 3D tasks")
-        if a.augment:
-            p.error("--augment (rotation about the vertical axis, ground shift) is for the 3D tasks")
-        if a.input_frame != "absolute":
-            p.error("the 2D task has no --input-frame other than absolute")
-        if a.crossing_pos_weight is not None and a.crossing_pos_weight != "auto":
+        if a.plstm or a.augment or a.input_frame != "absolute":
+            p.error("--plstm, --augment and --input-frame are for the 3D tasks")
+        if a.crossing_pos_weight not in (None, "auto"):
             try:
                 w = float(a.crossing_pos_weight)
             except ValueError:
                 w = math.nan
             if not (math.isfinite(w) and w > 0):
-                p.error(f"--crossing-pos-weight must be a finite number > 0 or auto, got {a.crossing_pos_weight!r}")
+                p.error(f"--crossing-pos-weight must be a finite number > 0 or auto, "
+                        f"got {a.crossing_pos_weight!r}")
             a.crossing_pos_weight = format_number(w)
-        a.hardtanh_limit = HARDTANH_LIMIT if a.hardtanh_limit is None else a.hardtanh_limit
-        if not (math.isfinite(a.hardtanh_limit) and a.hardtanh_limit > 0):
-            p.error(f"--hardtanh-limit must be a finite number > 0, got {a.hardtanh_limit}")
         try:
-            a.image_wh = parse_image_size(a.image_size or f"{IMAGE_SIZE[0]}x{IMAGE_SIZE[1]}")
+            limit = a.hardtanh_limit
+            a.hardtanh_limit = parse_hardtanh_limit(HARDTANH_LIMIT if limit is None else limit)
+            a.image_wh = parse_image_size(a.image_size or IMAGE_SIZE)
         except ExportError as e:
-            p.error(f"--image-size: {e}")
+            p.error(str(e))
         a.image_size = f"{format_number(a.image_wh[0])}x{format_number(a.image_wh[1])}"
         a.fps = 30.0 if a.fps is None else a.fps
         a.decoder = a.decoder or "feedback"
@@ -883,16 +726,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("need --observe >= 2 and --predict >= 1")
     if a.max_epochs < 1 or a.early_stop < 1 or a.batch_size < 1:
         p.error("--max-epochs, --early-stop and --batch-size must be positive")
-    if a.augment_reflect and not a.augment:
-        p.error("--augment-reflect needs --augment")
-    if a.augment_scale != 0.0 and not a.augment:
-        p.error("--augment-scale needs --augment")
+    if (a.augment_reflect or a.augment_scale != 0.0) and not a.augment:
+        p.error("--augment-reflect and --augment-scale need --augment")
     if not (0.0 <= a.augment_scale < 1.0):
         p.error(f"--augment-scale must be in [0, 1), got {a.augment_scale}")
     if a.run_dir is None:  # no machine path; out/ is ignored by git
-        runs = os.environ.get("BBOXPRED_RUNS") or os.path.join(
-            os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "out", "runs")
-        a.run_dir = os.path.join(runs, os.path.splitext(os.path.basename(a.out))[0])
+        a.run_dir = os.path.join(root_dir("BBOXPRED_RUNS"), os.path.splitext(os.path.basename(a.out))[0])
     return a
 
 

@@ -1,28 +1,23 @@
 #!/usr/bin/python3
 """Edits the metadata of bboxpred weights files in place: sets keys, or replaces a
-directory prefix in every value.
+directory prefix in every value (a committed file must not name the machine's
+directories: tests/check_paths.sh). The header is rewritten, the tensors' bytes copied,
+the file replaced atomically; prints each file's old and new sha256.
 
     /usr/bin/python3 tools/weights_metadata.py --set fps=2.5 FILE...
     /usr/bin/python3 tools/weights_metadata.py --from DIR --to '$BBOXPRED_SAMPLES' FILE...
-
---set adds a key a file was made without (the shipped files' "fps", the time base of
-bboxpred's Tracker) without exporting it again, so its weights and self-test stay
-byte-identical. --from/--to: free-text metadata (`training`, `source`) may quote the
-command a file was trained with, data paths included; a file committed to the
-repository must not name the directories of the machine it was made on
-(tests/check_paths.sh). The tensors' bytes are unchanged (the header is rewritten, the
-data section copied), and the file is replaced atomically. Prints each file's old and
-new sha256.
 """
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import struct
 import sys
 import tempfile
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from report_md import sha256  # noqa: E402
 
 
 def edit(path: str, change) -> bool:
@@ -77,13 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     if bool(args.pairs) == (args.old is not None) or (args.old is None) != (args.new is None):
         p.error("give --set KEY=VALUE, or --from DIR with --to TO")
     for path in args.files:
-        before = hashlib.sha256(open(path, "rb").read()).hexdigest()
+        before = sha256(path)
         done = set_keys(path, dict(args.pairs)) if args.pairs else relocate(path, args.old, args.new)
-        if done:
-            after = hashlib.sha256(open(path, "rb").read()).hexdigest()
-            print(f"{path}: sha256 {before} -> {after}")
-        else:
-            print(f"{path}: unchanged")
+        print(f"{path}: sha256 {before} -> {sha256(path)}" if done else f"{path}: unchanged")
     return 0
 
 
