@@ -22,12 +22,15 @@
 #   --jaad-only          likewise for the JAAD section alone
 #   --uncertainty-only   likewise for the uncertainty section alone (the shipped PV-LSTM files)
 #   --bboxpred BIN       default build/cli/bboxpred (not rebuilt here)
+#   --module DIR         the bboxpred Python module's directory, for tools/calibrate_uncertainty.py
+#                        (σ on an unseen scene); default build-python/python, rows left out without it
 #   --out-dir DIR        evaluate's JSON outputs, default build/results
 #   --md FILE            default docs/results.md (plots go beside it)
 #
 # The weights files are named below. A missing shipped or P-LSTM file gives a "not trained
 # yet" row, a missing ablation, second JAAD recipe or fold model no row; the 15 x 60 set is
-# left out without its PV-LSTM.
+# left out without its PV-LSTM. Every other <runs>/pvlstm_jaad_16x16_*.safetensors adds a row to
+# the JAAD intention table (recipes and seeds tried).
 # The report shows paths under the roots as $BBOXPRED_SAMPLES/... and $BBOXPRED_RUNS/...
 #
 # Environment: PYTHON or BBOXPRED_PYTHON (scripts/python.sh); BBOXPRED_SAMPLES, BBOXPRED_RUNS
@@ -40,7 +43,7 @@ COMMAND="scripts/results.sh${*:+ $*}"
 SAMPLES=${BBOXPRED_SAMPLES:-out/samples}
 RUNS=${BBOXPRED_RUNS:-out/runs}
 LOSO_HIDDEN="128 512" ONLY=
-BBOXPRED=build/cli/bboxpred
+BBOXPRED=build/cli/bboxpred MODULE=build-python/python
 OUT=build/results
 MD=docs/results.md
 while [ $# -gt 0 ]; do
@@ -59,6 +62,7 @@ while [ $# -gt 0 ]; do
       shift
       continue ;;
     --bboxpred) BBOXPRED=${2:?$1 needs a file} ;;
+    --module) MODULE=${2:?$1 needs a directory} ;;
     --out-dir) OUT=${2:?$1 needs a directory} ;;
     --md) MD=${2:?$1 needs a file} ;;
     -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
@@ -80,6 +84,8 @@ PVLSTM_SYNTH60=weights/pvlstm_synthetic_jta_15x60.safetensors
 PVLSTM_JAAD=weights/pvlstm_jaad_16x16.safetensors
 # The second JAAD recipe (lr 1e-3 with the plateau schedule): a row once it is trained.
 PVLSTM_JAAD_LR1E3=$RUNS/pvlstm_jaad_16x16_lr1e-3.safetensors
+# The run the shipped JAAD file was exported from (<runs>/pvlstm_jaad_16x16_<this>.safetensors).
+JAAD_SHIPPED_RUN=posw_auc_lr1e-3_hflip
 . scripts/python.sh
 PYTHON=$BBOXPRED_PYTHON
 export LC_ALL=C
@@ -114,7 +120,7 @@ ethucy_data() { # file, the names it writes[, --protocol loso]
 }
 # One section alone needs only its own data.
 [ -n "$ONLY" ] || ethucy_data "$ETHUCY_TEST" "ethucy_{train,val,test}_8_12.csv"
-if [ -z "$ONLY" ] || [ "$ONLY" = loso ]; then
+if [ "$ONLY" != jaad ]; then
   for scene in eth hotel univ zara1; do
     ethucy_data "$LOSO_DIR/ethucy_loso_${scene}_test_8_12.csv" \
       "ethucy_loso_<scene>_{train,val,test}_8_12.csv" "--protocol loso"
@@ -184,6 +190,37 @@ jaad_section() {
     missing jaad_16x16 pvlstm "$PVLSTM_JAAD"
   fi
   [ ! -f "$PVLSTM_JAAD_LR1E3" ] || evaluate_2d pvlstm-lr1e-3 "--weights $PVLSTM_JAAD_LR1E3"
+  # Every other JAAD run in --runs: its intention figures, pooled. The shipped file's own run
+  # (the same network) is its row above.
+  for w in "$RUNS"/pvlstm_jaad_16x16_*.safetensors; do
+    name=${w##*/pvlstm_jaad_16x16_}
+    name=${name%.safetensors}
+    case $name in '*'|lr1e-3|"$JAAD_SHIPPED_RUN") continue ;; esac
+    run_evaluate jaad_16x16_tried "pvlstm-$name" "$BBOXPRED evaluate --input $JAAD_VAL --weights $w --json"
+  done
+}
+# sigma on a scene neither the network nor the fit saw: each fold model of the first recipe with
+# all four folds at H = 128, calibrated on its fold's validation CSV, evaluated on its test scene.
+unseen_sigma() {
+  if ! PYTHONPATH=$MODULE "$PYTHON" -c 'import bboxpred' 2>/dev/null; then
+    echo "== sigma_*: no bboxpred Python module in $MODULE (--module): no unseen-scene rows"
+    return 0
+  fi
+  for recipe in last_observed_aug_patient last_observed_aug_scale ''; do
+    [ -n "$recipe" ] || { echo "== sigma_*: no recipe with all four fold models at H = 128"; return 0; }
+    found=0
+    for scene in eth hotel univ zara1; do
+      [ ! -f "$RUNS/loso_${recipe}_${scene}_h128.safetensors" ] || found=$((found + 1))
+    done
+    [ "$found" -lt 4 ] || break
+  done
+  mkdir -p "$OUT/sigma"
+  for scene in eth hotel univ zara1; do
+    fold=loso_${recipe}_${scene}_h128.safetensors
+    run_evaluate "sigma_$scene" "loso-$recipe" "PYTHONPATH=$MODULE $PYTHON tools/calibrate_uncertainty.py \
+$RUNS/$fold $LOSO_DIR/ethucy_loso_${scene}_val_8_12.csv -o $OUT/sigma/$fold --force >&2 && $BBOXPRED evaluate \
+--input $LOSO_DIR/ethucy_loso_${scene}_test_8_12.csv --weights $OUT/sigma/$fold --json --per-step --attribute-target future"
+  done
 }
 # The shipped files alone, with the commands a whole run gives them: their sigma's coverage.
 if [ "$ONLY" = uncertainty ]; then
@@ -195,6 +232,7 @@ if [ "$ONLY" = uncertainty ]; then
   if [ -f "$PVLSTM_JAAD" ]; then
     run_evaluate jaad_16x16 pvlstm "$BBOXPRED evaluate --input $JAAD_VAL --weights $PVLSTM_JAAD --json --per-step"
   fi
+  unseen_sigma
   report --splice-uncertainty $UNCERTAINTY_DOC
   exit 0
 fi
@@ -248,6 +286,7 @@ else
   missing synth_15x60 pvlstm "$PVLSTM_SYNTH60" skipped
 fi
 jaad_section
+unseen_sigma
 
 # The shipped models drawn on their test sets (docs/plots/, linked from the report).
 BBOXPRED_SAMPLES=$SAMPLES scripts/plots.sh --bboxpred "$BBOXPRED"

@@ -1870,3 +1870,23 @@ def test_results_report_reads_shipped_files_from_any_directory(tmp_path, monkeyp
     files = results_report.shipped_weights()
     assert files and all(not os.path.isabs(f) for f in files)
     assert all(results_report.uncertainty_meta(f) is not None for f in files)
+
+
+def test_results_report_jaad_recipes_by_seed(monkeypatch):
+    import results_report
+    base = {"lr": 1e-3, "lr_scheduler": "plateau", "monitor": "val_intent_auc", "batch_size": 100,
+            "train": "x/jaad_train_16_16_16.csv"}
+    runs = {"a.safetensors": {**base, "seed": 0}, "b.safetensors": {**base, "seed": 2},
+            "c.safetensors": {**base, "seed": 1, "command": "train.py --grad-clip 1.0"},
+            "d.safetensors": {**base, "train": "x/jaad_train_16_16_4.csv", "batch_size": 32}}
+    monkeypatch.setattr(results_report, "training", lambda p: runs[p])
+    monkeypatch.setattr(results_report, "metadata", lambda p: {"hidden_size": "256" if p == "d.safetensors" else "512"})
+    assert results_report.recipe_of("c.safetensors").endswith("gradient norm clipped at 1.0, seed 1")
+    assert results_report.shape_of("d.safetensors") == ", H 256, batch 32, trained on `jaad_train_16_16_4.csv`"
+    assert results_report.shape_of("a.safetensors") == ""
+    rows = [results_report.Row("pvlstm-" + p[0], "ok", "", "", {"model": p, "intention_auc": auc})
+            for p, auc in (("b.safetensors", 0.6), ("a.safetensors", 0.7), ("c.safetensors", 0.5),
+                           ("d.safetensors", 0.65))]
+    lines = results_report.jaad_seed_lines(rows)
+    assert len([x for x in lines if x.startswith("- ")]) == 1
+    assert "AUC 0: 0.7000, 2: 0.6000; mean 0.6500, range 0.1000" in lines[-1]

@@ -146,6 +146,10 @@ LICENCE_LINE = ("The paper's own data, JTA and nuScenes, is licence-gated and no
 
 # JAAD, the 2D task. The sets are the aggregations of one validation CSV.
 JAAD_SETS: dict[str, str] = {"jaad_16x16": "pooled", "jaad_16x16_batch_mean": "batch-mean"}
+# Other JAAD recipes and seeds tried: their intention figures only, pooled.
+JAAD_TRIED = "jaad_16x16_tried"
+# sigma on an unseen scene: a fold model calibrated on its fold's val CSV, evaluated on its test scene.
+SIGMA_SETS: dict[str, str] = {f"sigma_{s}": s for s in LOSO_SCENES}
 JAAD_BATCH = 100  # scripts/results.sh's --batch-mean: the public test.py's batch size
 JAAD_MODELS: dict[str, str] = {
     "zero-velocity": "Zero-Vel",
@@ -180,11 +184,12 @@ def read_manifest(path: str) -> dict[str, dict[str, Row]]:
             if len(parts) != 5:
                 raise SystemExit(f"{path}:{lineno}: expected 5 tab-separated fields, got {len(parts)}")
             key, model, status, p, command = parts
-            loso = key.startswith("loso_") and key[5:] in LOSO_SCENES
+            loso = key.startswith("loso_") and key[5:] in LOSO_SCENES or key in SIGMA_SETS
             jaad = key in JAAD_SETS
-            known = ((model in LOSO_BASELINES or loso_model(model) is not None) if loso else
+            tried = key == JAAD_TRIED and model.startswith("pvlstm-")
+            known = tried or ((model in LOSO_BASELINES or loso_model(model) is not None) if loso else
                      model in JAAD_MODELS if jaad else model in MODELS)
-            known_set = key in SETS or loso or jaad
+            known_set = key in SETS or loso or jaad or tried
             if not known_set or not known or status not in ("ok", "missing", "skipped"):
                 raise SystemExit(f"{path}:{lineno}: unknown set, model or status: {parts[:3]}")
             row = Row(model, status, p, command)
@@ -813,7 +818,25 @@ def recipe_of(path: str) -> str:
         parts.append("mirrored windows")
     if t.get("monitor") not in (None, "loss", "val_loss"):
         parts.append(f"chosen by {t['monitor']}")
+    # Older files do not record --grad-clip in their own key; their command does.
+    if (clip := re.search(r"--grad-clip (\S+)", t.get("command", ""))) and float(clip.group(1)) > 0:
+        parts.append(f"gradient norm clipped at {clip.group(1)}")
+    if t.get("seed"):
+        parts.append(f"seed {t['seed']}")
     return ", ".join(parts)
+
+
+def shape_of(path: str) -> str:
+    """', H 256, batch 32, trained on `x.csv`': what a tried JAAD file changed of the shipped
+    recipe's width, batch and training windows (empty when nothing)."""
+    t, parts = training(path), []
+    if str(metadata(path).get("hidden_size", 512)) != "512":
+        parts.append(f"H {metadata(path)['hidden_size']}")
+    if t.get("batch_size", JAAD_BATCH) != JAAD_BATCH:
+        parts.append(f"batch {t['batch_size']}")
+    if os.path.basename(t.get("train", "")) not in ("", "jaad_train_16_16_16.csv"):
+        parts.append(f"trained on `{os.path.basename(t['train'])}`")
+    return "".join(", " + x for x in parts)
 
 
 def jaad_label(row: Row) -> str:
@@ -927,17 +950,43 @@ def jaad_plot(rows: dict[str, Row], majority: dict[str, Any], title: str, path: 
 def jaad_intention_table(sets: dict[str, dict[str, Row]]) -> list[str]:
     """The intention as a binary decision from the last step's P(crossing) (bboxpred evaluate's
     intention_* keys, scikit-learn's definitions, pooled over every sample)."""
-    rows = [r for r in sets.get("jaad_16x16", {}).values()
-            if r.status == "ok" and "intention_auc" in r.result]
+    rows, labels = [], []
+    for k in ("jaad_16x16", JAAD_TRIED):
+        for r in sets.get(k, {}).values():
+            if r.status != "ok" or "intention_auc" not in r.result:
+                continue
+            label = jaad_label(r) + (shape_of(weights_of(r)) if k == JAAD_TRIED else "")
+            # A run repeated with the same recipe and seed gives the same network: one row.
+            if (label, r.result["intention_auc"]) not in zip(labels, (x.result["intention_auc"] for x in rows)):
+                rows.append(r)
+                labels.append(label)
     if not rows:
         return []
     keys = ("auc", "average_precision", "f1", "balanced_accuracy")
-    cells = [[jaad_label(r), f"{float(metadata(weights_of(r)).get('crossing_threshold', 0.5)):.3g}",
+    cells = [[label, f"{float(metadata(weights_of(r)).get('crossing_threshold', 0.5)):.3g}",
               *(fmt(r.result[f"intention_{k}"]) for k in keys), pct1(r.result["intention_accuracy"])]
-             for r in rows]
+             for r, label in zip(rows, labels)]
     head = ["model", "crossing threshold", "AUC", "AP", "F1", "balanced accuracy", "intention acc."]
     intro = report_md.prose("results_report", "jaad_intention_intro")
-    return ["", *intro, "", *table(head, cells, "lrrrrrr")]
+    return ["", *intro, "", *table(head, cells, "lrrrrrr"), *jaad_seed_lines(rows)]
+
+
+def jaad_seed_lines(rows: list[Row]) -> list[str]:
+    """One line per recipe trained at several seeds: its AUC at each, their mean and range."""
+    groups: dict[str, list[Row]] = {}
+    for r in rows:
+        if (p := weights_of(r)) is not None:
+            groups.setdefault(re.sub(r", seed \d+$", "", recipe_of(p)) + shape_of(p), []).append(r)
+    out = []
+    for recipe, rs in groups.items():
+        if len(rs) < 2:
+            continue
+        rs.sort(key=lambda r: training(weights_of(r)).get("seed", 0))
+        aucs = [r.result["intention_auc"] for r in rs]
+        seeds = ", ".join(f"{training(weights_of(r)).get('seed', 0)}: {fmt(a)}" for r, a in zip(rs, aucs))
+        out.append(f"- Recipe {recipe}, by seed: AUC {seeds}; mean {fmt(sum(aucs) / len(aucs))}, "
+                   f"range {fmt(max(aucs) - min(aucs))}.")
+    return ["", "The same recipe at other seeds (one training run each):", "", *out] if out else []
 
 
 def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
@@ -1073,7 +1122,8 @@ def jaad_verdict(sets: dict[str, dict[str, Row]], maj: dict[str, Any], csv_path:
         said = beats(labels[pvs[1]], labels[pvs[0]], w, l, "box metric")
         out.append(f"Between the recipes: {said} ({detail}).")
     if pvs:
-        out.append("One training run (seed 0) per recipe and no confidence intervals.")
+        others = " (other recipes and seeds: the intention table)" if sets.get(JAAD_TRIED) else ""
+        out.append(f"The rows above are one training run each (seed 0){others}; no confidence intervals.")
     return " ".join(out)
 
 
@@ -1227,7 +1277,8 @@ def no_test_text(path: str) -> str:
         return ("no held-out set: the file trained on every provided ETH/UCY scene (`"
                 + os.path.basename(t["train"]) + "`), and its validation pedestrians chose its best epoch and "
                 "calibrated σ, so every provided window is in its training or calibration data; the cross-validated "
-                "figures (over pedestrians, within the same scenes) are its only out-of-sample measure")
+                "figures (over pedestrians, within the same scenes) are this file's only out-of-sample measure (σ on an "
+                "unseen scene, of the same calibration on fold models, is in its own table)")
     return "no held-out set evaluated: " + ("the training names no test set" if not t.get("test") else
                                             f"its test set `{shown_path(t['test'])}` was not evaluated by this run")
 
@@ -1338,6 +1389,9 @@ def uncertainty_doc_block(sets: dict[str, dict[str, Row]], doc: str, md: str, co
         lines.append(f"- `{os.path.basename(e.w).removesuffix('.safetensors')}` ({e.u.get('distribution')}): "
                      f"cross-validated, {bands_verdict(s1, s2)}; {sharpness_verdict(wa, wc)}; {held}.")
     lines += [f"- `{os.path.basename(w)}`: no `uncertainty` metadata." for w in without]
+    if unseen := unseen_rows(sets):
+        lines.append(f"- σ on an unseen scene (the ETH/UCY fold models, each calibrated on its fold's validation "
+                     f"CSV and evaluated on the scene it left out): {Unseen(unseen).verdict()}.")
     return lines + ["", UNC_DOC_END]
 
 
@@ -1382,11 +1436,83 @@ def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[
         lines += [f"- `{w}` carries no `uncertainty` metadata: it predicts no std.", ""]
     for e in entries:
         lines += uncertainty_model(e)
+    lines += unseen_scene_lines(unseen_rows(sets))
     if entries:
         uncertainty_plot(entries, os.path.join(plot_dir, "results_uncertainty_per_step.png"))
         lines += report_md.prose("results_report", "unc_plot", name="results_uncertainty_per_step.png") + [""]
     return lines + commands_block([shown_command(e.row.command) for e in entries
                                    if e.row is not None and e.row.command])
+
+
+@dataclass
+class Unseen:
+    """The unseen-scene rows of a run, judged against the bands."""
+    rows: list[Row]
+    missed: list[str] = field(default_factory=list)
+    narrow: list[str] = field(default_factory=list)
+    wide: list[str] = field(default_factory=list)
+    means: tuple[float, float] = (math.nan, math.nan)
+
+    def __post_init__(self) -> None:
+        (low, high), least = bands()
+        for r in self.rows:
+            t, scene = test_figures(r.result), unseen_scene(r)
+            if band_misses(t[0], t[1]):
+                self.missed.append(scene)
+            if any(a < low for a in t[0]) or any(b < least for b in t[1]):
+                self.narrow.append(scene)
+            if any(a > high for a in t[0]):
+                self.wide.append(scene)
+        n = len(self.rows)
+        self.means = tuple(sum(r.result["uncertainty"][k] for r in self.rows) / n
+                           for k in ("within_1sigma", "within_2sigma"))
+
+    def verdict(self) -> str:
+        n = len(self.rows)
+        out = f"the bands ({bands_text()}) are met at every step on {n - len(self.missed)} of {n} scenes"
+        if self.narrow:
+            out += f"; σ is too narrow at some steps on {', '.join(self.narrow)}"
+        if self.wide:
+            out += f"; too wide (±1σ above {bands()[0][1]:.2f}) at some steps on {', '.join(self.wide)}"
+        return out + f"; over the scenes' means ±1σ {self.means[0]:.3f}, ±2σ {self.means[1]:.3f}"
+
+
+def unseen_scene(r: Row) -> str:
+    return os.path.basename(r.result["input"]).split("_")[2]
+
+
+def unseen_rows(sets: dict[str, dict[str, Row]]) -> list[Row]:
+    return [r for k in SIGMA_SETS for r in sets.get(k, {}).values() if r.status == "ok"]
+
+
+def unseen_scene_lines(rows: list[Row]) -> list[str]:
+    """sigma on scenes neither the network nor the fit saw: each leave-one-scene-out fold model,
+    calibrated on its fold's validation CSV and evaluated on its test scene (results.sh)."""
+    if not rows:
+        return []
+    judged = Unseen(rows)
+    cells = []
+    for r in rows:
+        t, un = test_figures(r.result), r.result["uncertainty"]
+        u = uncertainty_meta(r.result["model"]) or {}
+        f = u.get("fitted_on", {})
+        cells.append([unseen_scene(r), f"`{f.get('csv')}` ({f.get('rows')} rows)",
+                      "met" if u and not band_misses(*cv_figures(u)[:2]) else "**missed**", f"{r.result['count']}",
+                      span(t[0]), span(t[1]), f"{un['within_1sigma']:.3f}", f"{un['within_2sigma']:.3f}",
+                      f"{sig(un['mean_std'])} m", f"{un['gaussian_nll']:.3f}", f"{un['laplace_nll']:.3f}",
+                      "**missed**" if unseen_scene(r) in judged.missed else "met"])
+    n = len(rows)
+    cells.append([f"mean of {n}", "", "", "", "", "", f"{judged.means[0]:.3f}", f"{judged.means[1]:.3f}", "", "", "",
+                  f"met on {n - len(judged.missed)} of {n}"])
+    recipe = (loso_model(rows[0].model) or (rows[0].model,))[0]
+    lines = ["### σ on an unseen scene (ETH/UCY folds)", "", *report_md.prose(
+        "results_report", "unc_unseen", recipe=ALL_LOSO_RECIPES.get(recipe, (recipe,))[0].split(":")[0],
+        hidden=metadata(rows[0].result["model"]).get("hidden_size", "?")), ""]
+    lines += table(["test scene", "σ fitted on", "cross-validated bands", "samples", "±1σ per step",
+                    "±2σ per step", "±1σ, all steps", "±2σ, all steps", "mean σ", "Gaussian NLL", "Laplace NLL",
+                    "bands at every step"], cells, "lllrrrrrrrrl") + [""]
+    lines += [f"Out of scene, {judged.verdict()}. " + report_md.paragraph("results_report", "unc_unseen_after"), ""]
+    return lines + commands_block([shown_command(r.command) for r in rows if r.command])
 
 
 def unc_step_table(cv: tuple[list[float], ...], unit: str, prefix: str = "",
