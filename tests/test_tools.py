@@ -1890,3 +1890,10 @@ def test_results_report_jaad_recipes_by_seed(monkeypatch):
     lines = results_report.jaad_seed_lines(rows)
     assert len([x for x in lines if x.startswith("- ")]) == 1
     assert "AUC 0: 0.7000, 2: 0.6000; mean 0.6500, range 0.1000" in lines[-1]
+
+
+def test_results_report_partitions_the_manifest_sets():
+    import results_report
+    keys = ["loso_eth", "jaad_16x16", "jaad_16x16_batch_mean", results_report.JAAD_TRIED, "sigma_hotel", "ethucy_8x12"]
+    groups = results_report.partition({k: {} for k in keys})
+    assert [sorted(g) for g in groups] == [["loso_eth"], sorted(keys[1:4]), ["sigma_hotel"], ["ethucy_8x12"]]

@@ -725,14 +725,21 @@ def loso_later_verdict(f: Folds) -> list[str]:
     return [" ".join(out), ""]
 
 
+def partition(sets: dict[str, dict[str, Row]]) -> tuple[dict[str, dict[str, Row]], ...]:
+    """(the leave-one-scene-out folds, the JAAD sets, the unseen-scene σ sets, the test sets)."""
+    groups: tuple[dict[str, dict[str, Row]], ...] = ({}, {}, {}, {})
+    for k, v in sets.items():
+        i = 0 if k.startswith("loso_") else 1 if k in JAAD_SETS or k == JAAD_TRIED else 2 if k in SIGMA_SETS else 3
+        groups[i][k] = v
+    return groups
+
+
 def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str, revision: str,
            shipped_ethucy: str | None = None) -> list[str]:
     plot_dir = os.path.dirname(os.path.abspath(md))
     lines = report_md.prose("results_report", "header", command=shown_command(command), started=started,
                             revision=revision, paths=PATHS_LINE, licence=LICENCE_LINE) + [""]
-    loso = {k: v for k, v in sets.items() if k.startswith("loso_")}
-    jaad = {k: v for k, v in sets.items() if k in JAAD_SETS}
-    sets = {k: v for k, v in sets.items() if k not in loso and k not in jaad}
+    loso, jaad, sigma, sets = partition(sets)
     absent = [f"- {SETS[k].title}: {MODELS[r.model]}"
               + (f" (`{shown_path(r.path)}`)" if r.path else " (no weights given)")
               for k, rows in sets.items() for r in rows.values() if r.status == "missing"]
@@ -750,7 +757,7 @@ def report(sets: dict[str, dict[str, Row]], md: str, command: str, started: str,
             lines += set_section(key, rows, plot_dir)
     if jaad:
         lines += [JAAD_BEGIN, *jaad_section(jaad, plot_dir), JAAD_END, ""]
-    uncertainty = uncertainty_section({**sets, **jaad}, plot_dir)
+    uncertainty = uncertainty_section({**sets, **jaad, **sigma}, plot_dir)
     if uncertainty:
         lines += [UNC_BEGIN, *uncertainty, UNC_END, ""]
     lines += paper_section()
@@ -1602,7 +1609,7 @@ def main(argv: list[str] | None = None) -> int:
         what, begin, end = (("the shipped models' uncertainty", UNC_BEGIN, UNC_END) if a.splice_uncertainty
                             else ("the JAAD validation set", JAAD_BEGIN, JAAD_END))
         section = (uncertainty_section(sets, plot_dir) if a.splice_uncertainty
-                   else jaad_section({k: v for k, v in sets.items() if k in JAAD_SETS}, plot_dir))
+                   else jaad_section(partition(sets)[1], plot_dir))
         if not section:
             raise SystemExit("--splice-uncertainty: no shipped weights file" if a.splice_uncertainty
                              else "--splice-jaad: the manifest has no evaluated jaad_16x16 set")
