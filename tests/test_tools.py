@@ -1897,3 +1897,27 @@ def test_results_report_partitions_the_manifest_sets():
     keys = ["loso_eth", "jaad_16x16", "jaad_16x16_batch_mean", results_report.JAAD_TRIED, "sigma_hotel", "ethucy_8x12"]
     groups = results_report.partition({k: {} for k in keys})
     assert [sorted(g) for g in groups] == [["loso_eth"], sorted(keys[1:4]), ["sigma_hotel"], ["ethucy_8x12"]]
+
+
+def test_results_report_judges_sigma_on_unseen_scenes():
+    import results_report
+    w = os.path.join(ROOT, "weights", "pvlstm_ethucy_8x12.safetensors")
+
+    def row(scene, s1, s2):
+        per_step = {"within_1sigma": s1, "within_2sigma": s2, "mean_std": [0.1] * len(s1)}
+        un = {"within_1sigma": sum(s1) / len(s1), "within_2sigma": sum(s2) / len(s2), "mean_std": 0.1,
+              "gaussian_nll": 1.0, "laplace_nll": 0.9}
+        result = {"model": w, "input": f"x/{scene}.csv", "count": 10, "per_step": per_step, "uncertainty": un}
+        return scene, results_report.Row("loso-last_observed_aug_scale", "ok", "", f"evaluate {scene}", result)
+
+    rows = [row("eth", [0.5, 0.7], [0.8, 0.95]), row("hotel", [0.7, 0.79], [0.95, 0.97]),
+            row("zara1", [0.7, 0.7], [0.93, 0.93])]
+    judged = results_report.Unseen(rows)
+    assert (judged.missed, judged.narrow, judged.wide) == (["eth", "hotel"], ["eth"], ["hotel"])
+    assert judged.means == pytest.approx(((0.5 + 0.7 + 0.7 + 0.79 + 0.7 + 0.7) / 6,
+                                          (0.8 + 0.95 * 2 + 0.97 + 0.93 * 2) / 6))
+    text = "\n".join(results_report.unseen_scene_lines(rows))
+    assert "met at every step on 1 of 3 scenes" in text and "recipe F" in text and "evaluate zara1" in text
+    assert results_report.unseen_scene_lines([]) == []
+    sets = {"sigma_hotel": {"loso-last_observed_aug_scale": rows[1][1]}}
+    assert [s for s, _ in results_report.unseen_rows(sets)] == ["hotel"]

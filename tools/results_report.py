@@ -825,7 +825,7 @@ def recipe_of(path: str) -> str:
         parts.append("mirrored windows")
     if t.get("monitor") not in (None, "loss", "val_loss"):
         parts.append(f"chosen by {t['monitor']}")
-    # Older files do not record --grad-clip in their own key; their command does.
+    # train.py's training metadata has no grad-clip key; the command it records has the flag.
     if (clip := re.search(r"--grad-clip (\S+)", t.get("command", ""))) and float(clip.group(1)) > 0:
         parts.append(f"gradient norm clipped at {clip.group(1)}")
     if t.get("seed"):
@@ -957,14 +957,15 @@ def jaad_plot(rows: dict[str, Row], majority: dict[str, Any], title: str, path: 
 def jaad_intention_table(sets: dict[str, dict[str, Row]]) -> list[str]:
     """The intention as a binary decision from the last step's P(crossing) (bboxpred evaluate's
     intention_* keys, scikit-learn's definitions, pooled over every sample)."""
-    rows, labels = [], []
+    rows, labels, seen = [], [], set()
     for k in ("jaad_16x16", JAAD_TRIED):
         for r in sets.get(k, {}).values():
             if r.status != "ok" or "intention_auc" not in r.result:
                 continue
             label = jaad_label(r) + (shape_of(weights_of(r)) if k == JAAD_TRIED else "")
             # A run repeated with the same recipe and seed gives the same network: one row.
-            if (label, r.result["intention_auc"]) not in zip(labels, (x.result["intention_auc"] for x in rows)):
+            if (label, r.result["intention_auc"]) not in seen:
+                seen.add((label, r.result["intention_auc"]))
                 rows.append(r)
                 labels.append(label)
     if not rows:
@@ -1453,8 +1454,8 @@ def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[
 
 @dataclass
 class Unseen:
-    """The unseen-scene rows of a run, judged against the bands."""
-    rows: list[Row]
+    """The unseen-scene rows of a run, (scene, row), judged against the bands."""
+    rows: list[tuple[str, Row]]
     missed: list[str] = field(default_factory=list)
     narrow: list[str] = field(default_factory=list)
     wide: list[str] = field(default_factory=list)
@@ -1462,8 +1463,8 @@ class Unseen:
 
     def __post_init__(self) -> None:
         (low, high), least = bands()
-        for r in self.rows:
-            t, scene = test_figures(r.result), unseen_scene(r)
+        for scene, r in self.rows:
+            t = test_figures(r.result)
             if band_misses(t[0], t[1]):
                 self.missed.append(scene)
             if any(a < low for a in t[0]) or any(b < least for b in t[1]):
@@ -1471,7 +1472,7 @@ class Unseen:
             if any(a > high for a in t[0]):
                 self.wide.append(scene)
         n = len(self.rows)
-        self.means = tuple(sum(r.result["uncertainty"][k] for r in self.rows) / n
+        self.means = tuple(sum(r.result["uncertainty"][k] for _, r in self.rows) / n
                            for k in ("within_1sigma", "within_2sigma"))
 
     def verdict(self) -> str:
@@ -1484,42 +1485,40 @@ class Unseen:
         return out + f"; over the scenes' means ±1σ {self.means[0]:.3f}, ±2σ {self.means[1]:.3f}"
 
 
-def unseen_scene(r: Row) -> str:
-    return os.path.basename(r.result["input"]).split("_")[2]
+def unseen_rows(sets: dict[str, dict[str, Row]]) -> list[tuple[str, Row]]:
+    """(scene, row) of each unseen-scene evaluation, the scene from its set's key."""
+    return [(scene, r) for k, scene in SIGMA_SETS.items() for r in sets.get(k, {}).values() if r.status == "ok"]
 
 
-def unseen_rows(sets: dict[str, dict[str, Row]]) -> list[Row]:
-    return [r for k in SIGMA_SETS for r in sets.get(k, {}).values() if r.status == "ok"]
-
-
-def unseen_scene_lines(rows: list[Row]) -> list[str]:
+def unseen_scene_lines(rows: list[tuple[str, Row]]) -> list[str]:
     """sigma on scenes neither the network nor the fit saw: each leave-one-scene-out fold model,
     calibrated on its fold's validation CSV and evaluated on its test scene (results.sh)."""
     if not rows:
         return []
     judged = Unseen(rows)
     cells = []
-    for r in rows:
+    for scene, r in rows:
         t, un = test_figures(r.result), r.result["uncertainty"]
         u = uncertainty_meta(r.result["model"]) or {}
         f = u.get("fitted_on", {})
-        cells.append([unseen_scene(r), f"`{f.get('csv')}` ({f.get('rows')} rows)",
+        cells.append([scene, f"`{f.get('csv')}` ({f.get('rows')} rows)",
                       "met" if u and not band_misses(*cv_figures(u)[:2]) else "**missed**", f"{r.result['count']}",
                       span(t[0]), span(t[1]), f"{un['within_1sigma']:.3f}", f"{un['within_2sigma']:.3f}",
                       f"{sig(un['mean_std'])} m", f"{un['gaussian_nll']:.3f}", f"{un['laplace_nll']:.3f}",
-                      "**missed**" if unseen_scene(r) in judged.missed else "met"])
+                      "**missed**" if scene in judged.missed else "met"])
     n = len(rows)
     cells.append([f"mean of {n}", "", "", "", "", "", f"{judged.means[0]:.3f}", f"{judged.means[1]:.3f}", "", "", "",
                   f"met on {n - len(judged.missed)} of {n}"])
-    recipe = (loso_model(rows[0].model) or (rows[0].model,))[0]
+    first = rows[0][1]
+    recipe = (loso_model(first.model) or (first.model,))[0]
     lines = ["### σ on an unseen scene (ETH/UCY folds)", "", *report_md.prose(
         "results_report", "unc_unseen", recipe=ALL_LOSO_RECIPES.get(recipe, (recipe,))[0].split(":")[0],
-        hidden=metadata(rows[0].result["model"]).get("hidden_size", "?")), ""]
+        hidden=metadata(first.result["model"]).get("hidden_size", "?")), ""]
     lines += table(["test scene", "σ fitted on", "cross-validated bands", "samples", "±1σ per step",
                     "±2σ per step", "±1σ, all steps", "±2σ, all steps", "mean σ", "Gaussian NLL", "Laplace NLL",
                     "bands at every step"], cells, "lllrrrrrrrrl") + [""]
     lines += [f"Out of scene, {judged.verdict()}. " + report_md.paragraph("results_report", "unc_unseen_after"), ""]
-    return lines + commands_block([shown_command(r.command) for r in rows if r.command])
+    return lines + commands_block([shown_command(r.command) for _, r in rows if r.command])
 
 
 def unc_step_table(cv: tuple[list[float], ...], unit: str, prefix: str = "",
