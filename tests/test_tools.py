@@ -1921,3 +1921,15 @@ def test_results_report_judges_sigma_on_unseen_scenes():
     assert results_report.unseen_scene_lines([]) == []
     sets = {"sigma_hotel": {"loso-last_observed_aug_scale": rows[1][1]}}
     assert [s for s, _ in results_report.unseen_rows(sets)] == ["hotel"]
+
+
+def test_train_resumes_a_checkpoint_from_before_task():
+    import argparse
+    import train
+    ckpt = {"recipe": {"attribute": True, "lr": 0.1}, "data": {}}
+    with pytest.raises(SystemExit) as e:  # only lr differs: the 3D attribute task is taken as recorded
+        train.check_resumable(ckpt, "c.pt", argparse.Namespace(), {"task": "3D_bounding_box-attribute", "lr": 1.0},
+                              {"data": {}})
+    assert "--lr 0.1 -> 1.0" in str(e.value) and "--task" not in str(e.value)
+    with pytest.raises(SystemExit, match="--task '3D_bounding_box-attribute' -> '3D_bounding_box'"):
+        train.check_resumable(ckpt, "c.pt", argparse.Namespace(), {"task": "3D_bounding_box"}, {"data": {}})

@@ -398,6 +398,8 @@ def load_checkpoint(path: str) -> dict:
 
 def check_resumable(ckpt: dict, path: str, args: argparse.Namespace, recipe: dict, prints: dict) -> None:
     old = {**RECIPE_DEFAULTS, **ckpt["recipe"]}
+    # Checkpoints from before --task (the ones RECIPE_DEFAULTS serves) are of a 3D task, told by --attribute.
+    old.setdefault("task", "3D_bounding_box-attribute" if old.get("attribute") else "3D_bounding_box")
     changed = [f"--{k.replace('_', '-')} {old.get(k)!r} -> {v!r}"
                for k, v in recipe.items() if old.get(k) != v]
     changed += [f"--{k} {getattr(args, k)}: its contents changed (sha256)"
