@@ -419,9 +419,9 @@ def models(rng: np.random.Generator) -> list[tuple[str, bytes, list[bytes]]]:
         out.append((name, model_file(rng, h=2, test="none", extra=extra), DEFAULT))
     # Plain files: wrong shapes (a box-dimension-4 model, a non-square recurrent weight),
     # an empty bias, a missing tensor, huge weights.
-    def plain(name: str, t: dict, predict: str = "2", **options) -> None:
+    def plain(name: str, t: dict, predict: str = "2", opts: list = DEFAULT, **options) -> None:
         meta = {"task": TASKS[0], "predict": predict}
-        out.append((name, safetensors_io.serialize(t, meta, **options), DEFAULT))
+        out.append((name, safetensors_io.serialize(t, meta, **options), opts))
 
     t = tensors_for(rng, 2, True, False)
     plain("shape_2d_model", {**t, "speed_encoder.weight_ih_l0": t["speed_encoder.weight_ih_l0"][:, :4]})
@@ -433,8 +433,8 @@ def models(rng: np.random.Generator) -> list[tuple[str, bytes, list[bytes]]]:
     del t["pos_encoder.bias_hh_l0"]
     plain("missing_pos_bias", t)
     t = tensors_for(rng, 2, True, False)
-    plain("huge_weights_f32", {**t, "fc_speed.weight": t["fc_speed.weight"] * 1e30}, "3", dtype="F32")
-    out[-1] = out[-1][:2] + ([option_bytes(), option_bytes(bf16=True, clamp=2)],)
+    plain("huge_weights_f32", {**t, "fc_speed.weight": t["fc_speed.weight"] * 1e30}, "3",
+          [option_bytes(), option_bytes(bf16=True, clamp=2)], dtype="F32")
     return out + models_2d(np.random.default_rng(20261216))
 
 
