@@ -285,10 +285,14 @@ def max_abs(a: Any, b: Any) -> float:
     return float(np.max(np.abs(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64))))
 
 
-def check(what: str, error: float, bound: float, culprit: str) -> float:
-    """error, or WrongResults when it is not below bound."""
+def blas_culprit() -> str:
+    return f"the BLAS ({loaded_blas()}, core {openblas_core()})"
+
+
+def check(what: str, error: float, bound: float, culprit: Callable[[], str]) -> float:
+    """error, or WrongResults naming culprit() (asked only then) when it is not below bound."""
     if not error < bound:
-        raise WrongResults(f"{what} by {error:.3g} (> {bound:g}): {culprit} computes wrong results; "
+        raise WrongResults(f"{what} by {error:.3g} (> {bound:g}): {culprit()} computes wrong results; "
                            "not timing it")
     return error
 
@@ -303,17 +307,16 @@ def check_selftest(model: Any, meta: dict[str, str], where: str) -> float:
 
     test = json.loads(meta["selftest"])
     observed, horizon = np.asarray(test["observed"]), int(meta["predict"])
-    blas = f"the BLAS ({loaded_blas()}, core {openblas_core()})"
     if meta.get("task") != TASK_2D:
         boxes, _ = pvlstm_torch.predict_boxes(model, observed, horizon, attribute=False)
         tolerance = SELFTEST_TOLERANCE
     else:
         boxes, probs = pvlstm_torch.predict_2d(model, observed, horizon, **options_2d(meta))
         check(f"{where}: PyTorch's crossing probabilities differ from the file's self-test",
-              max_abs(probs, test["crossing"]), CROSSING_TOLERANCE, blas)
+              max_abs(probs, test["crossing"]), CROSSING_TOLERANCE, blas_culprit)
         tolerance = SELFTEST_TOLERANCE_2D
     return check(f"{where}: PyTorch's boxes differ from the file's self-test",
-                 max_abs(boxes, test["predicted"]), tolerance, blas)
+                 max_abs(boxes, test["predicted"]), tolerance, blas_culprit)
 
 
 def choose_quantized_engine(requested: str | None) -> str:
@@ -395,11 +398,11 @@ def run(data: str, threads: int, quick: bool, pattern: str | None,
 
         if quantized:
             bound = INT8_BOX_TOLERANCE_2D if s.crossing else INT8_BOX_TOLERANCE
-            crossing_bound, culprit = INT8_CROSSING_TOLERANCE, f"the quantized engine ({engine})"
+            crossing_bound, culprit = INT8_CROSSING_TOLERANCE, lambda: f"the quantized engine ({engine})"
         else:
             per_step = REFERENCE_TOLERANCE_PER_STEP_2D if s.crossing else REFERENCE_TOLERANCE_PER_STEP
             bound, crossing_bound = per_step * s.horizon, CROSSING_TOLERANCE
-            culprit = f"the BLAS ({loaded_blas()}, core {openblas_core()})"
+            culprit = blas_culprit
         # The timed call's own output, at this batch size: BLAS kernels differ by size,
         # and dynamic quantization's input scales by batch.
         got = predict()
