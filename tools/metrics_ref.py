@@ -205,7 +205,7 @@ def read_csv(path: str) -> dict[str, list]:
     cols: dict[str, list] = {}
     for name in rows[0]:
         if name in ("bounding_box", "future_bounding_box", "predicted_bounding_box", "label",
-                    "future_label", "predicted_attribute", "crossing_true", "predicted_crossing"):
+                    "predicted_attribute", "crossing_true", "predicted_crossing"):
             cols[name] = [ast.literal_eval(r[name]) for r in rows]
     return cols
 
