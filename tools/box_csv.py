@@ -6,7 +6,6 @@ with minimal quoting and '\\n' line ends writes the same bytes, so no pandas is 
 """
 from __future__ import annotations
 
-import argparse
 import ast
 import csv
 import json
@@ -15,14 +14,17 @@ import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Iterable, Sequence
 
+from report_md import root_dir
+
 if TYPE_CHECKING:
+    import argparse
+
     import numpy as np
 
 # Order of the one-hot vectors: the public nuScenes preprocessor's attribute_mapping.
 ATTRIBUTES: tuple[str, ...] = ("standing", "moving", "sitting_lying_down")
 COLUMNS: tuple[str, ...] = ("ID", "scene", "frame", "bounding_box", "future_bounding_box",
                             "label", "future_label", "attribute", "future_attribute")
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 @dataclass
@@ -51,14 +53,14 @@ class Sample:
 
 def data_dir_option(p: argparse.ArgumentParser, name: str, what: str) -> None:
     """--data-dir for a data tool: $BBOXPRED_DATA/<name>, required when that is unset."""
-    data = os.environ.get("BBOXPRED_DATA")
+    data = root_dir("BBOXPRED_DATA")
     p.add_argument("--data-dir", default=os.path.join(data, name) if data else None, required=not data,
                    help=f"{what} (default $BBOXPRED_DATA/{name}: %(default)s)")
 
 
 def samples_dir(name: str) -> str:
     """Where the data tools write by default: $BBOXPRED_SAMPLES/<name>, else out/samples/<name>."""
-    return os.path.join(os.environ.get("BBOXPRED_SAMPLES") or os.path.join(ROOT, "out", "samples"), name)
+    return os.path.join(root_dir("BBOXPRED_SAMPLES"), name)
 
 
 def write_csvs(files: dict[str, tuple[Sequence[str], Iterable[Sequence[object]]]]) -> dict[str, int]:
