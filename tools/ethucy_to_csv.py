@@ -82,6 +82,8 @@ def convert_file(path: str, args: argparse.Namespace) -> dict[str, list[Sample]]
         ped = f"{stem}_{pid}"  # ids restart in every file
         frames = [r[0] for r in rows]
         if args.protocol == "loso":
+            # Whole pedestrians, the same in every fold: val when the first 8 bytes of the
+            # sha256 of "<file stem>_<id>", big-endian, modulo 10000 fall below --val-fraction * 10000.
             h = int.from_bytes(hashlib.sha256(ped.encode()).digest()[:8], "big")
             ped_split = "val" if h % 10000 < round(args.val_fraction * 10000) else "train"
         for s in windows(frames, length):
