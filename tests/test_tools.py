@@ -748,6 +748,39 @@ def test_augment_reflection_keeps_speeds_and_mirrors_half():
     assert torch.all(mirrored | kept) and 150 < int(mirrored.sum()) < 250, int(mirrored.sum())
 
 
+@pytest.mark.parametrize("box_dim,kw", [
+    (4, {"decoder": "feedback", "crossing": True, "hardtanh_limit": 100.0}),
+    (6, {"attribute": True}),
+])
+def test_standardized_inputs_fold_into_the_plain_model(box_dim, kw):
+    import input_norm
+    torch.manual_seed(1)
+    boxes = torch.rand(6, 12, box_dim, dtype=torch.float64) * 800.0 + 100.0
+    speed, pos = pvlstm_torch.boxes_to_inputs(boxes[:, :8])
+    stats = input_norm.input_stats(speed, pos)
+    assert torch.allclose(stats["position"][0], pos.reshape(-1, box_dim).mean(0))
+    model = pvlstm_torch.PVLSTM(16, box_dim=box_dim).double()
+    raw = model(speed, pos, 4, **kw)
+    before = [id(p) for p in model.parameters()]
+    input_norm.standardize(model, stats)
+    assert [id(p) for p in model.parameters()] == before  # the optimiser's parameters, in order
+    model.double()
+    with torch.no_grad():  # a head that is not dead, so that the comparison has something to compare
+        model.fc_crossing[0].bias += 3.0
+        model.fc_attrib[0].bias += 3.0
+    wrapped = model(speed, pos, 4, **kw)
+    assert not torch.allclose(wrapped[0], raw[0])
+    plain = pvlstm_torch.PVLSTM(16, box_dim=box_dim).double()
+    plain.load_state_dict(input_norm.fold(model.state_dict()))  # strict: exactly the public keys
+    folded = plain(speed, pos, 4, **kw)
+    for a, b in zip(wrapped, folded):
+        assert torch.allclose(a, b, rtol=0, atol=1e-12)
+    assert float(wrapped[1].std()) > 1e-3
+    # A constant coordinate is shifted, never divided by zero.
+    const = input_norm.input_stats(torch.zeros(2, 3, box_dim), torch.ones(2, 4, box_dim))
+    assert torch.equal(const["position"][1], torch.ones(box_dim, dtype=torch.float64))
+
+
 def test_augment_scale_scales_speeds_and_sizes_together():
     import train as train_py
     torch.manual_seed(0)
@@ -1254,6 +1287,40 @@ def test_train_2d_on_a_tiny_jaad_csv(tmp_path):
 
     a = train_py.parse_args(common[1:])
     assert (a.decoder, a.hardtanh_limit, a.image_wh, a.fps) == ("feedback", 100.0, (1920.0, 1080.0), 30.0)
+
+
+def test_train_standardize_inputs_exports_what_it_validated(tmp_path):
+    pytest.importorskip("sklearn")
+    import train as train_py  # noqa: E402  (tools/train.py)
+    d = str(tmp_path)
+    tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
+    _jaad_csv(tr, 60, 5, 4, 0)
+    _jaad_csv(va, 25, 5, 4, 1)
+    out, run = os.path.join(d, "std.safetensors"), os.path.join(d, "run")
+    args = ["--task", "2D_bounding_box-intention", "--train", tr, "--val", va, "--observe", "5", "--predict", "4",
+            "--hidden-size", "6", "--batch-size", "20", "--out", out, "--run-dir", run, "--selftest-count", "2",
+            "--max-epochs", "2", "--standardize-inputs"]
+    assert train_py.run(train_py.parse_args(args)) == 0
+    log = [json.loads(line) for line in open(os.path.join(run, "log.jsonl"))]
+    best = next(e for e in log if e.get("epoch") == log[-1]["best_epoch"])
+    assert log[-1]["standardize_inputs"]["position"]["std"][0] > 1.0, log[-1]["standardize_inputs"]
+    # The exported plain weights give the validation figures of the standardized model.
+    tensors, _ = safetensors_io.load_file(out)
+    assert not any(".inner." in k or k.endswith((".shift", ".scale")) for k in tensors), sorted(tensors)
+    split = train_py.load_split_2d(va, 5, 4)
+    allb = split.boxes.double().numpy()
+    boxes, probs, _ = np_predict_2d({k: v.astype(np.float64) for k, v in tensors.items()}, allb[:, :5], 4,
+                                    "feedback", 100.0, True)
+    ade = np.linalg.norm(boxes[..., :2] - allb[:, 5:, :2], axis=-1).mean()
+    assert abs(ade - best["val_ade"]) < 1e-3 * max(1, ade), (ade, best["val_ade"])
+    onehot = split.labels.numpy()
+    bce = -(onehot * np.log(np.clip(probs, 1e-12, 1)) + (1 - onehot) * np.log(np.clip(1 - probs, 1e-12, 1))).mean()
+    assert abs(bce - best["val_crossing_loss"]) < 1e-4, (bce, best["val_crossing_loss"])
+    # A resume without the option is another trajectory, and is refused.
+    a = train_py.parse_args([x for x in args if x != "--standardize-inputs"] + ["--resume"])
+    with pytest.raises(SystemExit, match=re.escape("--standardize-inputs True -> False")):
+        train_py.check_resumable(train_py.load_checkpoint(os.path.join(run, "checkpoint.pt")), "checkpoint.pt", a,
+                                 {k: getattr(a, k) for k in train_py.RECIPE}, train_py.fingerprint(a))
 
 
 def test_best_threshold_maximises_balanced_accuracy_between_samples():

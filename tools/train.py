@@ -32,6 +32,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns, table_cell  # noqa: E402
 from export_weights import (ExportError, export, format_number, parse_hardtanh_limit,  # noqa: E402
                             parse_image_size)
+from input_norm import fold, input_stats, standardize  # noqa: E402
 from metrics_ref import precision_score, recall_score  # noqa: E402
 from pvlstm_torch import (DECODERS, HARDTANH_LIMIT, IMAGE_SIZE, INPUT_FRAMES, PVLSTM,  # noqa: E402
                           TASK_2D, TASKS, boxes_to_inputs, frame_origin, speed2pos)
@@ -343,11 +344,12 @@ RECIPE = ("observe", "predict", "fps", "attribute", "attr_target", "plstm", "hid
           "decoder", "clamp", "monitor", "batch_size", "lr", "lr_factor", "lr_patience", "lr_threshold",
           "grad_clip", "augment", "augment_angle_deg", "augment_shift", "augment_reflect", "input_frame",
           "seed", "threads", "task", "hardtanh_limit", "image_size", "lr_scheduler", "augment_scale",
-          "crossing_pos_weight", "balanced_sampling", "augment_hflip")
+          "crossing_pos_weight", "balanced_sampling", "augment_hflip", "standardize_inputs")
 # Options added after checkpoints were written: a checkpoint without one had the default.
 RECIPE_DEFAULTS = {"augment_reflect": False, "input_frame": "absolute", "hardtanh_limit": None,
                    "image_size": None, "lr_scheduler": "plateau", "augment_scale": 0.0,
-                   "crossing_pos_weight": None, "balanced_sampling": False, "augment_hflip": False}
+                   "crossing_pos_weight": None, "balanced_sampling": False, "augment_hflip": False,
+                   "standardize_inputs": False}
 # Monitors that are maximised (2D intention): see monitor_score.
 MAXIMISED = ("intent_auc", "intent_bacc")
 
@@ -491,6 +493,11 @@ def run(args: argparse.Namespace) -> int:
 
     trainer = Trainer(args)
     trainer.pos_weight = pos_weight
+    stats = None
+    if args.standardize_inputs:  # of the unaugmented training windows, in the model's frame
+        speed, pos, _ = split_batch(to_input_frame(train.boxes, args.observe, args.input_frame), args.observe)
+        stats = input_stats(speed, pos)
+        standardize(trainer.model, stats)
     opt = torch.optim.Adam(trainer.model.parameters(), lr=args.lr)
     # --lr-scheduler none (the public code's default): a plateau scheduler that never fires,
     # so that checkpoints keep one layout.
@@ -586,6 +593,8 @@ def run(args: argparse.Namespace) -> int:
             "crossing_pos_weight_option": args.crossing_pos_weight,
             "balanced_sampling": args.balanced_sampling, "augment_hflip": args.augment_hflip}
            if two_d else {}),
+        **({"standardize_inputs": {k: {"mean": m.tolist(), "std": sd.tolist()} for k, (m, sd) in stats.items()}}
+           if stats else {}),
         "environment": {k: v for k, v in prints["environment"].items() if k != "torch" and v is not None},
         "final": {k: v for k, v in last_record.items() if k.startswith(("train_", "val_"))},
         "best": {k: v for k, v in best_record.items() if k.startswith(("train_", "val_"))},
@@ -612,7 +621,8 @@ def run(args: argparse.Namespace) -> int:
     extra = {"training": json.dumps(summary, sort_keys=True), "producer": "bboxpred tools/train.py",
              "source": f"trained on {os.path.basename(args.train)}",
              **({"crossing_threshold": format_number(threshold)} if two_d else {})}
-    export({k: v.detach().cpu() for k, v in best_state.items()}, args.out, task=args.task,
+    state = fold(best_state) if stats else best_state
+    export({k: v.detach().cpu() for k, v in state.items()}, args.out, task=args.task,
            observe=args.observe, predict=args.predict, decoder=args.decoder, clamp=args.clamp,
            dtype=args.export_dtype, selftest_count=args.selftest_count, seed=args.seed, fps=args.fps,
            input_frame=args.input_frame, hardtanh_limit=args.hardtanh_limit, image_size=args.image_wh,
@@ -677,6 +687,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--balanced-sampling", action="store_true",
                    help="2D: draw batches with replacement, crossing and not-crossing equally likely")
     p.add_argument("--augment-hflip", action="store_true", help="2D: mirror half the windows left-right")
+    p.add_argument("--standardize-inputs", action="store_true",
+                   help="train on inputs standardised by the training windows' mean and std, folded "
+                        "into the exported input weights (tools/input_norm.py)")
     p.add_argument("--input-frame", choices=INPUT_FRAMES, default="absolute",
                    help="3D: the frame of the boxes the model sees (written to the metadata)")
     p.add_argument("--resume", action="store_true",
