@@ -823,6 +823,8 @@ def recipe_of(path: str) -> str:
         parts.append("balanced sampling")
     if t.get("augment_hflip"):
         parts.append("mirrored windows")
+    if t.get("standardize_inputs"):
+        parts.append("standardised inputs")
     if t.get("monitor") not in (None, "loss", "val_loss"):
         parts.append(f"chosen by {t['monitor']}")
     # train.py's training metadata has no grad-clip key; the command it records has the flag.
