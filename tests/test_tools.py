@@ -1323,6 +1323,47 @@ def test_train_standardize_inputs_exports_what_it_validated(tmp_path):
                                  {k: getattr(a, k) for k in train_py.RECIPE}, train_py.fingerprint(a))
 
 
+def test_train_ema_averages_the_steps_and_resumes_bit_for_bit(tmp_path):
+    pytest.importorskip("sklearn")
+    import train as train_py  # noqa: E402  (tools/train.py)
+    d = str(tmp_path)
+    tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
+    _jaad_csv(tr, 60, 5, 4, 0)
+    _jaad_csv(va, 25, 5, 4, 1)
+
+    def train(name, epochs, *extra):
+        out = os.path.join(d, f"{name}.safetensors")
+        assert train_py.run(train_py.parse_args(
+            ["--task", "2D_bounding_box-intention", "--train", tr, "--val", va, "--observe", "5", "--predict", "4",
+             "--hidden-size", "6", "--batch-size", "20", "--lr-scheduler", "none", "--out", out,
+             "--run-dir", os.path.join(d, name), "--selftest-count", "2", "--max-epochs", str(epochs),
+             "--early-stop", "9", *extra])) == 0
+        return safetensors_io.load_file(out)[0]
+    once = train("once", 2, "--ema-decay", "0.5")
+    train("twice", 1, "--ema-decay", "0.5")
+    resumed = train("twice", 2, "--ema-decay", "0.5", "--resume")
+    assert all(np.array_equal(once[k], resumed[k]) for k in once), "resume lost the average"
+    plain = train("plain", 2)
+    assert any(not np.array_equal(once[k], plain[k]) for k in once), "the average changed nothing"
+    # One update: d * average + (1 - d) * weights, for every parameter.
+    t = train_py.Trainer(train_py.parse_args(["--task", "2D_bounding_box-intention", "--train", tr, "--val", va,
+                                              "--observe", "5", "--predict", "4", "--hidden-size", "3",
+                                              "--out", "x.safetensors", "--ema-decay", "0.75"]))
+    t.start_ema()
+    before = {k: v.clone() for k, v in t.model.state_dict().items()}
+    with torch.no_grad():
+        for p in t.model.parameters():
+            p.add_(1.0)
+    t.update_ema()
+    assert all(torch.allclose(t.ema[k], before[k] + 0.25, atol=1e-6) for k in before)
+    with t.averaged():
+        assert torch.equal(t.model.fc_speed.bias, t.ema["fc_speed.bias"])
+    assert torch.allclose(t.model.fc_speed.bias, before["fc_speed.bias"] + 1.0)
+    with pytest.raises(SystemExit):
+        train_py.parse_args(["--train", tr, "--val", va, "--observe", "5", "--predict", "4", "--fps", "30",
+                             "--out", "x.safetensors", "--ema-decay", "1"])
+
+
 def test_best_threshold_maximises_balanced_accuracy_between_samples():
     skm = pytest.importorskip("sklearn.metrics")
     import train as train_py

@@ -11,6 +11,7 @@ does; validation metrics are means over all samples. One JSON line per epoch goe
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import json
 import math
@@ -19,6 +20,7 @@ import shlex
 import sys
 import time
 from dataclasses import dataclass
+from typing import Iterator
 
 # A pthread BLAS (OpenBLAS) would otherwise start one thread per core on a machine
 # shared with others; it reads this when loaded, i.e. before numpy/torch import.
@@ -227,6 +229,29 @@ class Trainer:
         self.head = "crossing" if self.two_d else "attr"
         self.model = PVLSTM(args.hidden_size, box_dim=4 if self.two_d else 6, plstm=args.plstm)
         self.pos_weight = 1.0  # 2D: --crossing-pos-weight (set by run()) of the training BCE
+        self.ema: dict[str, torch.Tensor] | None = None  # --ema-decay: the averaged state
+
+    def start_ema(self) -> None:
+        self.ema = copy.deepcopy(self.model.state_dict()) if self.args.ema_decay > 0 else None
+
+    def update_ema(self) -> None:
+        d = self.args.ema_decay
+        with torch.no_grad():
+            for k, v in self.model.named_parameters():  # buffers (input_norm's) are constants
+                self.ema[k].mul_(d).add_(v, alpha=1.0 - d)
+
+    @contextlib.contextmanager
+    def averaged(self) -> Iterator[None]:
+        """The model holds the averaged weights (if any) inside, its own ones after."""
+        if self.ema is None:
+            yield
+            return
+        own = copy.deepcopy(self.model.state_dict())
+        self.model.load_state_dict(self.ema)
+        try:
+            yield
+        finally:
+            self.model.load_state_dict(own)
 
     def losses(self, boxes: torch.Tensor, labels: torch.Tensor | None, pos_weight: float = 1.0,
                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
@@ -314,6 +339,8 @@ class Trainer:
             if a.grad_clip > 0:
                 nn.utils.clip_grad_norm_(self.model.parameters(), a.grad_clip)
             opt.step()
+            if self.ema is not None:
+                self.update_ema()
             for key, v in zip(total, (loss, sl, hl)):
                 total[key] += float(v)
         out = {k: v / max(batches, 1) for k, v in total.items()}
@@ -344,12 +371,13 @@ RECIPE = ("observe", "predict", "fps", "attribute", "attr_target", "plstm", "hid
           "decoder", "clamp", "monitor", "batch_size", "lr", "lr_factor", "lr_patience", "lr_threshold",
           "grad_clip", "augment", "augment_angle_deg", "augment_shift", "augment_reflect", "input_frame",
           "seed", "threads", "task", "hardtanh_limit", "image_size", "lr_scheduler", "augment_scale",
-          "crossing_pos_weight", "balanced_sampling", "augment_hflip", "standardize_inputs")
+          "crossing_pos_weight", "balanced_sampling", "augment_hflip", "standardize_inputs",
+          "ema_decay")
 # Options added after checkpoints were written: a checkpoint without one had the default.
 RECIPE_DEFAULTS = {"augment_reflect": False, "input_frame": "absolute", "hardtanh_limit": None,
                    "image_size": None, "lr_scheduler": "plateau", "augment_scale": 0.0,
                    "crossing_pos_weight": None, "balanced_sampling": False, "augment_hflip": False,
-                   "standardize_inputs": False}
+                   "standardize_inputs": False, "ema_decay": 0.0}
 # Monitors that are maximised (2D intention): see monitor_score.
 MAXIMISED = ("intent_auc", "intent_bacc")
 
@@ -499,6 +527,7 @@ def run(args: argparse.Namespace) -> int:
         stats = input_stats(speed, pos)
         standardize(trainer.model, stats)
     opt = torch.optim.Adam(trainer.model.parameters(), lr=args.lr)
+    trainer.start_ema()
     # --lr-scheduler none (the public code's default): a plateau scheduler that never fires,
     # so that checkpoints keep one layout.
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
@@ -513,6 +542,7 @@ def run(args: argparse.Namespace) -> int:
         opt.load_state_dict(ckpt["optimizer"])
         sched.load_state_dict(ckpt["scheduler"])
         gen.set_state(ckpt["generator"])
+        trainer.ema = ckpt.get("ema")
         torch.set_rng_state(ckpt["torch_rng"])
         best_val, best_epoch, best_state = ckpt["best_val"], ckpt["best_epoch"], ckpt["best_state"]
         best_record, last_record = ckpt["best_record"], ckpt["last_record"]
@@ -534,7 +564,9 @@ def run(args: argparse.Namespace) -> int:
                 break
         te = time.time()
         tr = trainer.train_epoch(train, opt, gen)
-        ev = trainer.evaluate(val)
+        with trainer.averaged():
+            ev = trainer.evaluate(val)
+            state = copy.deepcopy(trainer.model.state_dict())
         score = monitor_score(ev, args.monitor, cv)
         sched.step(score)
         epoch_times.append(time.time() - te)
@@ -554,7 +586,7 @@ def run(args: argparse.Namespace) -> int:
             break
         if score < best_val:
             best_val, best_epoch, best_record = score, epoch, record
-            best_state = copy.deepcopy(trainer.model.state_dict())
+            best_state = state
             save_atomic(best_state, best_path)
         record["best_epoch"] = best_epoch
         log_line(log_path, record)
@@ -563,7 +595,7 @@ def run(args: argparse.Namespace) -> int:
         save_atomic({"recipe": recipe, **prints, "epoch": epoch, "stop_reason": finished,
                      "model": trainer.model.state_dict(), "optimizer": opt.state_dict(),
                      "scheduler": sched.state_dict(), "generator": gen.get_state(),
-                     "torch_rng": torch.get_rng_state(), "best_val": best_val, "best_epoch": best_epoch,
+                     "torch_rng": torch.get_rng_state(), "ema": trainer.ema, "best_val": best_val, "best_epoch": best_epoch,
                      "best_state": best_state, "best_record": best_record, "last_record": last_record,
                      "epoch_times": epoch_times, "commands": commands,
                      "train_seconds": prior_seconds + time.time() - t0}, ckpt_path)
@@ -582,6 +614,7 @@ def run(args: argparse.Namespace) -> int:
         "train_minutes": round((prior_seconds + time.time() - t0) / 60.0, 2),
         "train": args.train, "val": args.val, "train_samples": len(train), "val_samples": len(val),
         "batch_size": args.batch_size, "lr": args.lr, "augment": args.augment, "fps": args.fps,
+        **({"ema_decay": args.ema_decay} if args.ema_decay else {}),
         "input_frame": args.input_frame,
         **({"augment_angle_deg": args.augment_angle_deg, "augment_shift": args.augment_shift,
             "augment_reflect": args.augment_reflect} if args.augment else {}),
@@ -687,6 +720,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--balanced-sampling", action="store_true",
                    help="2D: draw batches with replacement, crossing and not-crossing equally likely")
     p.add_argument("--augment-hflip", action="store_true", help="2D: mirror half the windows left-right")
+    p.add_argument("--ema-decay", type=float, default=0.0,
+                   help="validate and export an exponential moving average of the weights, updated "
+                        "every step with this decay (0: off, the last step's weights)")
     p.add_argument("--standardize-inputs", action="store_true",
                    help="train on inputs standardised by the training windows' mean and std, folded "
                         "into the exported input weights (tools/input_norm.py)")
@@ -743,6 +779,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--max-epochs, --early-stop and --batch-size must be positive")
     if (a.augment_reflect or a.augment_scale != 0.0) and not a.augment:
         p.error("--augment-reflect and --augment-scale need --augment")
+    if not (0.0 <= a.ema_decay < 1.0):
+        p.error(f"--ema-decay must be in [0, 1), got {a.ema_decay}")
     if not (0.0 <= a.augment_scale < 1.0):
         p.error(f"--augment-scale must be in [0, 1), got {a.augment_scale}")
     if a.run_dir is None:  # no machine path; out/ is ignored by git
