@@ -825,6 +825,8 @@ def recipe_of(path: str) -> str:
         parts.append("mirrored windows")
     if t.get("standardize_inputs"):
         parts.append("standardised inputs")
+    if t.get("ema_decay"):
+        parts.append(f"weights averaged (EMA {t['ema_decay']})")
     if t.get("monitor") not in (None, "loss", "val_loss"):
         parts.append(f"chosen by {t['monitor']}")
     # train.py's training metadata has no grad-clip key; the command it records has the flag.
