@@ -57,14 +57,12 @@ def tensors_for(rng: np.random.Generator, h: int, pos_encoder: bool, attribute_h
     for m, sfx in lstms:
         t.update({f"{m}.weight_ih{sfx}": u(4 * h, box), f"{m}.weight_hh{sfx}": u(4 * h, h),
                   f"{m}.bias_ih{sfx}": u(4 * h), f"{m}.bias_hh{sfx}": u(4 * h)})
-    t.update({"fc_speed.weight": u(box, h), "fc_speed.bias": u(box)})
-    if attribute_head:
-        t.update({"fc_attrib.0.weight": u(3, h), "fc_attrib.0.bias": u(3),
-                  "pos_embedding.0.weight": u(box, h), "pos_embedding.0.bias": u(box)})
-    if crossing:
-        t.update({"fc_crossing.0.weight": u(2, h), "fc_crossing.0.bias": u(2)})
-        if box == 4 and not attribute_head:
-            t.update({"pos_embedding.0.weight": u(box, h), "pos_embedding.0.bias": u(box)})
+    linears = [("fc_speed", box)] + [("fc_attrib.0", 3), ("pos_embedding.0", box)] * attribute_head
+    linears += [("fc_crossing.0", 2)] * crossing
+    if crossing and box == 4 and not attribute_head:
+        linears.append(("pos_embedding.0", box))
+    for m, rows in linears:
+        t.update({f"{m}.weight": u(rows, h), f"{m}.bias": u(rows)})
     return t
 
 
@@ -122,15 +120,11 @@ def model_file(rng: np.random.Generator, *, h: int = 3, task: str = "3D_bounding
     if two_d:
         t["fc_speed.weight"] = t["fc_speed.weight"] * 8
     stored = {k: safetensors_io.round_trip(v, dtype) for k, v in t.items()}
-    meta: dict[str, str] | None
-    if metadata == "none":
-        meta = None
-    elif metadata == "task-only":
-        meta = {"task": task}
-    else:
-        meta = {"format": "bboxpred-pvlstm/1", "task": task, "box_dim": str(4 if two_d else BOX), "hidden_size": str(h),
-                "observe": str(observe), "predict": str(predict), "decoder": decoder, "clamp": clamp,
-                "producer": "tools/make_fuzz_corpus.py"}
+    meta = None if metadata == "none" else {"task": task}
+    if metadata == "full":
+        meta.update({"format": "bboxpred-pvlstm/1", "box_dim": str(4 if two_d else BOX), "hidden_size": str(h),
+                     "observe": str(observe), "predict": str(predict), "decoder": decoder, "clamp": clamp,
+                     "producer": "tools/make_fuzz_corpus.py"})
         if two_d:
             meta.update({"hardtanh_limit": repr(hardtanh), "image_size": f"{image[0]:g}x{image[1]:g}"})
     if meta is not None and test != "none":
@@ -149,8 +143,25 @@ def model_file(rng: np.random.Generator, *, h: int = 3, task: str = "3D_bounding
     return safetensors_io.serialize(stored, meta, dtype=dtype)
 
 
-def model_file_2d(rng: np.random.Generator, **options) -> bytes:
-    return model_file(rng, task=TASK_2D, **options)
+def _first(v: list, x) -> list:
+    v[0][0][0] = x
+    return v
+
+
+# test: (the self-test key it garbles, how)
+GARBLED = {
+    "wrong": ("predicted", lambda v: (np.asarray(v) + 0.25).tolist()),
+    "short-observed": ("observed", lambda v: [[row[0]] for row in v]),
+    "ragged": ("predicted", lambda v: [v[0][:-1] or [[0.0] * 6, [0.0] * 6]] + v[1:]),
+    "count-mismatch": ("predicted", lambda v: v[:1] + v),
+    "five-wide": ("observed", lambda v: [[b[:5] for b in tr] for tr in v]),
+    "six-wide": ("observed", lambda v: [[b + [1.0, 1.0] for b in tr] for tr in v]),
+    "strings": ("observed", lambda v: _first(v, "1.0")),
+    "huge-numbers": ("predicted", lambda v: _first(v, 1e308)),
+    "crossing-wrong": ("crossing", lambda v: (np.asarray(v) * 0.9).tolist()),
+    "crossing-three": ("crossing", lambda v: [[p + [0.0] for p in tr] for tr in v]),
+    "crossing-short": ("crossing", lambda v: [tr[:-1] for tr in v]),
+}
 
 
 def garble(st: dict, test: str, count: int, predict: int) -> str:
@@ -165,28 +176,9 @@ def garble(st: dict, test: str, count: int, predict: int) -> str:
     st.update({"f32-error-string": {"f32_error": "tiny"}, "f32-error-null": {"f32_error": None},
                "crossing-error-string": {"f32_crossing_error": "tiny"},
                "huge-numbers": {"f32_error": 1e308}}.get(test, {}))
-    if test == "wrong":
-        st["predicted"] = (np.asarray(st["predicted"]) + 0.25).tolist()
-    elif test == "short-observed":
-        st["observed"] = [[row[0]] for row in st["observed"]]
-    elif test == "ragged":
-        st["predicted"][0] = st["predicted"][0][:-1] or [[0.0] * 6, [0.0] * 6]
-    elif test == "count-mismatch":
-        st["predicted"] = st["predicted"][:1] + st["predicted"]
-    elif test == "five-wide":
-        st["observed"] = [[b[:5] for b in tr] for tr in st["observed"]]
-    elif test == "six-wide":
-        st["observed"] = [[b + [1.0, 1.0] for b in tr] for tr in st["observed"]]
-    elif test == "strings":
-        st["observed"][0][0][0] = "1.0"
-    elif test == "huge-numbers":
-        st["predicted"][0][0][0] = 1e308
-    elif test == "crossing-wrong":
-        st["crossing"] = (np.asarray(st["crossing"]) * 0.9).tolist()
-    elif test == "crossing-three":
-        st["crossing"] = [[p + [0.0] for p in tr] for tr in st["crossing"]]
-    elif test == "crossing-short":
-        st["crossing"] = [tr[:-1] for tr in st["crossing"]]
+    if test in GARBLED:
+        key, change = GARBLED[test]
+        st[key] = change(st[key])
     fixed = {"empty-object": "{}", "not-json": "{observed: [[[1,2,3,4,5,6]]]", "array": "[1, 2, 3]"}
     text = fixed.get(test) or json.dumps(st, separators=(",", ":"))
     if test == "crossing-nan":
@@ -351,18 +343,20 @@ def csv_files_2d(rng: np.random.Generator) -> dict[str, str]:
         return (f'{i + 1}.0,"{boxes(obs)}","{boxes(pred)}","{["scene/0001"] * obs}","{[f"{k:04d}.png" for k in range(obs)]}",'
                 f'"{[0.0] * obs}","{c}",{lab}')
 
+    def table(*rows: str) -> str:
+        return "\n".join([header, *rows]) + "\n"
+
     return {
-        "jaad_4x4": "\n".join([header] + [row(i, 4, 4) for i in range(3)]) + "\n",
-        "jaad_16x16": "\n".join([header, row(0, 16, 16)]) + "\n",
-        "jaad_crossing_values": "\n".join([header, row(0, 2, 3, "[2.0, -1.0, 0.5]"), row(1, 2, 3, "[1e300, nan, inf]"),
-                                           row(2, 2, 3, "[0, 1, True]")]) + "\n",
-        "jaad_crossing_counts": "\n".join([header, row(0, 2, 3, "[0.0]"), row(1, 2, 3, "[0.0, 0.0, 0.0, 1.0]"),
-                                           row(2, 2, 3, "[]"), row(3, 2, 3, "0.0")]) + "\n",
-        "jaad_labels": "\n".join([header, row(0, 2, 2, label="yes"), row(1, 2, 2, label='"[1.0]"'),
-                                   row(2, 2, 2, label="2.0"), row(3, 2, 2, label=""), row(4, 2, 2, label=" 1.0 "),
-                                   row(5, 2, 2, label="1e999"), row(6, 2, 2, label="-0")]) + "\n",
-        "jaad_mixed_widths": header + "\n" + '1.0,"[[1.0, 2.0, 3.0, 4.0], [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]]",'
-                             '"[[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]]","[]","[]","[0.0, 0.0]","[0.0]",0.0' + "\n",
+        "jaad_4x4": table(*(row(i, 4, 4) for i in range(3))),
+        "jaad_16x16": table(row(0, 16, 16)),
+        "jaad_crossing_values": table(*(row(i, 2, 3, c) for i, c in enumerate(
+            ["[2.0, -1.0, 0.5]", "[1e300, nan, inf]", "[0, 1, True]"]))),
+        "jaad_crossing_counts": table(*(row(i, 2, 3, c) for i, c in enumerate(
+            ["[0.0]", "[0.0, 0.0, 0.0, 1.0]", "[]", "0.0"]))),
+        "jaad_labels": table(*(row(i, 2, 2, label=v) for i, v in enumerate(
+            ["yes", '"[1.0]"', "2.0", "", " 1.0 ", "1e999", "-0"]))),
+        "jaad_mixed_widths": table('1.0,"[[1.0, 2.0, 3.0, 4.0], [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]]",'
+                                   '"[[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]]","[]","[]","[0.0, 0.0]","[0.0]",0.0'),
         "flat_lists": "a,b,c,d\n\"[]\",\"[ 1 , 2 ]\",\"[1,]\",\"[[1]]\"\n\"[1e-320, -0.0, .5]\",\"[0x10]\",\"[1 2]\",\"[\"\n",
         "number_cells": "a,b,c,d,e\n1.0,\" 2 \",3e38,4e38,-1e-46\n.5,5.,+1,nan,1,2\n",
     }
@@ -370,149 +364,143 @@ def csv_files_2d(rng: np.random.Generator) -> dict[str, str]:
 
 # --- the corpus -------------------------------------------------------------------
 
-def models(rng: np.random.Generator) -> list[tuple[str, bytes, list[bytes]]]:
-    """(name, file, option byte prefixes for the model corpus)."""
-    out: list[tuple[str, bytes, list[bytes]]] = []
-    grid = itertools.product(TASKS, (True, False), DECODERS, CLAMPS)
-    for i, (task, pos, decoder, clamp) in enumerate(grid):
-        dtype = DTYPES[i % len(DTYPES)]
-        h = 2 + i % 3
-        kind = f"{'attr' if task == TASKS[1] else 'box'}_{'pv' if pos else 'plstm'}"
-        name = f"h{h}_{kind}_{decoder}_{clamp}_{dtype}"
-        data = model_file(rng, h=h, task=task, pos_encoder=pos, decoder=decoder, clamp=clamp, dtype=dtype,
-                          observe=2 + i % 3, predict=1 + i % 4, count=1 + i % 3, near_clamp=i % 5 == 0,
-                          crossing=i % 4 == 1)
-        opts = [option_bytes(tight=i % 3 == 0), option_bytes(bf16=True, observe=2, threads2=True, check=True),
-                option_bytes(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True),
-                option_bytes(int8=True, observe=1, threads2=i % 4 == 0, check=True)]
-        out.append((name, data, opts[: 1 + i % 3] if i % 2 else opts))
-    for dtype in DTYPES:  # every dtype with the attribute task and no metadata
-        out.append((f"h4_attr_nometa_{dtype}", model_file(rng, h=4, task=TASKS[1], dtype=dtype, metadata="none"),
-                    [option_bytes(task=2, horizon=2), option_bytes(task=1, horizon=1, bf16=True),
-                     option_bytes()]))
-    out.append(("h2_box_nometa_minimal", model_file(rng, h=2, metadata="none", attribute_head=False),
-                [option_bytes(task=1, horizon=1), option_bytes(task=2, horizon=2)]))
-    out.append(("h3_box_taskonly", model_file(rng, h=3, metadata="task-only"),
-                [option_bytes(horizon=2), option_bytes()]))
-    out.append(("h3_box_notest", model_file(rng, h=3, test="none"), DEFAULT))
-    out.append(("h3_attr_notest_bf16", model_file(rng, h=3, task=TASKS[1], test="none", dtype="BF16"),
-                DEFAULT))
-    out.append(("h2_box_wrongtest", model_file(rng, h=2, test="wrong"), BOTH_CHECKS))
-    out.append(("h2_attr_wrongtest", model_file(rng, h=2, task=TASKS[1], test="wrong"), BOTH_CHECKS))
-    out.append(("h3_box_attrhead_box_task", model_file(rng, h=3, attribute_head=True),
-                [option_bytes(), option_bytes(task=2)]))
-    garbage = ("attributes-on-box-task", "no-attributes", "f32-error-string", "f32-error-null", "short-observed",
-               "ragged", "count-mismatch", "five-wide", "strings", "empty-object", "not-json", "array",
-               "huge-numbers")
-    for j, g in enumerate(garbage):
-        task = {"attributes-on-box-task": TASKS[0], "no-attributes": TASKS[1]}.get(g, TASKS[j % 2])
-        out.append((f"h2_garbage_{g}", model_file(rng, h=2, task=task, test=g), BOTH_CHECKS))
-    bad_meta = {
-        "meta_hidden_mismatch": {"hidden_size": "5"}, "meta_box_dim_4": {"box_dim": "4"},
-        "meta_task_2d": {"task": "2D_bounding_box-intention"}, "meta_task_unknown": {"task": "3D"},
-        "meta_decoder_unknown": {"decoder": "teacher_forcing"}, "meta_clamp_unknown": {"clamp": "yes"},
-        "meta_predict_zero": {"predict": "0"}, "meta_predict_text": {"predict": "4 steps"},
-        "meta_predict_large": {"predict": "200"}, "meta_observe_negative": {"observe": "-3"},
-        "meta_format_pt": {"format": "pt"},
-    }
-    for name, extra in bad_meta.items():
-        out.append((name, model_file(rng, h=2, test="none", extra=extra), DEFAULT))
-    # Plain files: wrong shapes (a box-dimension-4 model, a non-square recurrent weight),
-    # an empty bias, a missing tensor, huge weights.
-    def plain(name: str, t: dict, predict: str = "2", opts: list = DEFAULT, **options) -> None:
-        meta = {"task": TASKS[0], "predict": predict}
-        out.append((name, safetensors_io.serialize(t, meta, **options), opts))
+Seed = tuple[str, bytes, list[bytes]]  # name, file, option byte prefixes for the model corpus
+# Self-test garbage (garble()) and metadata merged into a valid file's, 3D then 2D.
+GARBAGE = ("attributes-on-box-task", "no-attributes", "f32-error-string", "f32-error-null", "short-observed",
+           "ragged", "count-mismatch", "five-wide", "strings", "empty-object", "not-json", "array", "huge-numbers")
+GARBAGE_2D = ("wrong", "crossing-wrong", "no-crossing", "attributes", "crossing-three", "crossing-short",
+              "six-wide", "crossing-error-string", "crossing-nan")
+BAD_META = {
+    "meta_hidden_mismatch": {"hidden_size": "5"}, "meta_box_dim_4": {"box_dim": "4"},
+    "meta_task_2d": {"task": "2D_bounding_box-intention"}, "meta_task_unknown": {"task": "3D"},
+    "meta_decoder_unknown": {"decoder": "teacher_forcing"}, "meta_clamp_unknown": {"clamp": "yes"},
+    "meta_predict_zero": {"predict": "0"}, "meta_predict_text": {"predict": "4 steps"},
+    "meta_predict_large": {"predict": "200"}, "meta_observe_negative": {"observe": "-3"},
+    "meta_format_pt": {"format": "pt"},
+}
+BAD_META_2D = {
+    "meta_2d_task_3d": {"task": TASKS[0]}, "meta_2d_task_attr": {"task": TASKS[1]},
+    "meta_2d_box_dim_6": {"box_dim": "6"}, "meta_2d_hardtanh_0": {"hardtanh_limit": "0"},
+    "meta_2d_hardtanh_nan": {"hardtanh_limit": "nan"}, "meta_2d_hardtanh_1e999": {"hardtanh_limit": "1e999"},
+    "meta_2d_hardtanh_tiny": {"hardtanh_limit": "1e-300"}, "meta_2d_hardtanh_huge": {"hardtanh_limit": "1e300"},
+    "meta_2d_image_0x0": {"image_size": "0x0"}, "meta_2d_image_x": {"image_size": "x"},
+    "meta_2d_image_1e999": {"image_size": "1e999x1080"}, "meta_2d_image_tiny": {"image_size": "1e-300x1e-300"},
+    "meta_2d_image_huge": {"image_size": "1e300x1e300"},
+    "meta_2d_input_frame": {"input_frame": "last_observed"}, "meta_2d_observe_other": {"observe": "7"},
+}
 
-    t = tensors_for(rng, 2, True, False)
-    plain("shape_2d_model", {**t, "speed_encoder.weight_ih_l0": t["speed_encoder.weight_ih_l0"][:, :4]})
-    t = tensors_for(rng, 2, True, False)
-    plain("shape_decoder_hh", {**t, "speed_decoder.weight_hh": t["speed_decoder.weight_hh"][:, :1]})
-    t = tensors_for(rng, 2, False, False)
-    plain("shape_empty_bias", {**t, "fc_speed.bias": t["fc_speed.bias"][:0]})
-    t = tensors_for(rng, 2, True, False)
-    del t["pos_encoder.bias_hh_l0"]
-    plain("missing_pos_bias", t)
-    t = tensors_for(rng, 2, True, False)
-    plain("huge_weights_f32", {**t, "fc_speed.weight": t["fc_speed.weight"] * 1e30}, "3",
-          [option_bytes(), option_bytes(bf16=True, clamp=2)], dtype="F32")
+
+def _drop(*names: str):
+    return lambda t: [t.pop(n) for n in names]
+
+
+def _reshape(name: str, shape: tuple[int, ...]):
+    def edit(t):
+        t[name] = np.resize(t[name], shape)
+    return edit
+
+
+SHAPES_2D = {  # model_file(edit=...) of the 2D task's misshapen or missing tensors
+    "shape_2d_no_crossing_decoder": _drop("crossing_decoder.weight_ih"),
+    "shape_2d_no_fc_crossing": _drop("fc_crossing.0.weight", "fc_crossing.0.bias"),
+    "shape_2d_no_pos_embedding": _drop("pos_embedding.0.bias"),
+    "shape_2d_fc_crossing_3": _reshape("fc_crossing.0.weight", (3, 2)),
+    "shape_2d_pos_embedding_6": _reshape("pos_embedding.0.weight", (6, 2)),
+    "shape_2d_crossing_decoder_6": _reshape("crossing_decoder.weight_ih", (8, 6)),
+    "shape_2d_fc_speed_6": _reshape("fc_speed.weight", (6, 2)),
+    "shape_2d_encoder_5": _reshape("speed_encoder.weight_ih_l0", (8, 5)),
+}
+
+
+def _adder(out: list[Seed], rng: np.random.Generator, **fixed):
+    """add(name, option bytes, **model_file options) appends a seed; the random draws go in call order."""
+    def add(name: str, opts: list[bytes], **options) -> None:
+        out.append((name, model_file(rng, **{**fixed, **options}), opts))
+    return add
+
+
+def models(rng: np.random.Generator) -> list[Seed]:
+    O = option_bytes
+    out: list[Seed] = []
+    add = _adder(out, rng)
+    for i, (task, pos, decoder, clamp) in enumerate(itertools.product(TASKS, (True, False), DECODERS, CLAMPS)):
+        dtype, h = DTYPES[i % len(DTYPES)], 2 + i % 3
+        opts = [O(tight=i % 3 == 0), O(bf16=True, observe=2, threads2=True, check=True),
+                O(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True),
+                O(int8=True, observe=1, threads2=i % 4 == 0, check=True)]
+        add(f"h{h}_{'attr' if task == TASKS[1] else 'box'}_{'pv' if pos else 'plstm'}_{decoder}_{clamp}_{dtype}",
+            opts[: 1 + i % 3] if i % 2 else opts, h=h, task=task, pos_encoder=pos, decoder=decoder, clamp=clamp,
+            dtype=dtype, observe=2 + i % 3, predict=1 + i % 4, count=1 + i % 3, near_clamp=i % 5 == 0,
+            crossing=i % 4 == 1)
+    for dtype in DTYPES:  # every dtype with the attribute task and no metadata
+        add(f"h4_attr_nometa_{dtype}", [O(task=2, horizon=2), O(task=1, horizon=1, bf16=True), O()],
+            h=4, task=TASKS[1], dtype=dtype, metadata="none")
+    add("h2_box_nometa_minimal", [O(task=1, horizon=1), O(task=2, horizon=2)], h=2, metadata="none",
+        attribute_head=False)
+    add("h3_box_taskonly", [O(horizon=2), O()], h=3, metadata="task-only")
+    add("h3_box_notest", DEFAULT, h=3, test="none")
+    add("h3_attr_notest_bf16", DEFAULT, h=3, task=TASKS[1], test="none", dtype="BF16")
+    add("h2_box_wrongtest", BOTH_CHECKS, h=2, test="wrong")
+    add("h2_attr_wrongtest", BOTH_CHECKS, h=2, task=TASKS[1], test="wrong")
+    add("h3_box_attrhead_box_task", [O(), O(task=2)], h=3, attribute_head=True)
+    for j, g in enumerate(GARBAGE):
+        task = {"attributes-on-box-task": TASKS[0], "no-attributes": TASKS[1]}.get(g, TASKS[j % 2])
+        add(f"h2_garbage_{g}", BOTH_CHECKS, h=2, task=task, test=g)
+    for name, extra in BAD_META.items():
+        add(name, DEFAULT, h=2, test="none", extra=extra)
+    # Plain files: wrong shapes (a box-dimension-4 model, a non-square recurrent weight),
+    # an empty bias, a missing tensor (change None), huge weights.
+    for name, pos, key, change, predict, opts, dtype in [
+            ("shape_2d_model", True, "speed_encoder.weight_ih_l0", lambda w: w[:, :4], "2", DEFAULT, None),
+            ("shape_decoder_hh", True, "speed_decoder.weight_hh", lambda w: w[:, :1], "2", DEFAULT, None),
+            ("shape_empty_bias", False, "fc_speed.bias", lambda b: b[:0], "2", DEFAULT, None),
+            ("missing_pos_bias", True, "pos_encoder.bias_hh_l0", None, "2", DEFAULT, None),
+            ("huge_weights_f32", True, "fc_speed.weight", lambda w: w * 1e30, "3", [O(), O(bf16=True, clamp=2)],
+             "F32")]:
+        t = tensors_for(rng, 2, pos, False)
+        if change is None:
+            del t[key]
+        else:
+            t[key] = change(t[key])
+        out.append((name, safetensors_io.serialize(t, {"task": TASKS[0], "predict": predict}, dtype=dtype), opts))
     return out + models_2d(np.random.default_rng(20261216))
 
 
-def models_2d(rng: np.random.Generator) -> list[tuple[str, bytes, list[bytes]]]:
+def models_2d(rng: np.random.Generator) -> list[Seed]:
     """The 2D task's seeds (their own random stream: the 3D seeds stay as they were).
     Option bytes: task override 3 (2D_bounding_box-intention), decoder value 3 (a
     hardtanh limit of 0.5 px), clamp value 3 (an image of 64 x 48 px)."""
-    out: list[tuple[str, bytes, list[bytes]]] = []
+    O = option_bytes
+    out: list[Seed] = []
+    add = _adder(out, rng, task=TASK_2D)
     for i, (pos, decoder, clamp) in enumerate(itertools.product((True, False), DECODERS, CLAMPS)):
-        dtype = DTYPES[i % len(DTYPES)]
-        h = 2 + i % 3
-        hardtanh = (100.0, 0.25, 2.0)[i % 3]
-        name = f"h{h}_2d_{'pv' if pos else 'plstm'}_{decoder}_{clamp}_{dtype}_ht{hardtanh:g}"
-        data = model_file_2d(rng, h=h, pos_encoder=pos, decoder=decoder, clamp=clamp, dtype=dtype,
-                             observe=2 + i % 3, predict=1 + i % 4, count=1 + i % 3, hardtanh=hardtanh,
-                             image=((1920, 1080), (640, 360), (64, 48))[i % 3], near_edge=i % 2 == 0,
-                             attribute_head=i % 4 == 3)
-        opts = [option_bytes(), option_bytes(task=3, decoder=3, clamp=3, near_clamp=True, check=True),
-                option_bytes(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True,
-                             threads2=True, bf16=True),
-                option_bytes(tight=True, observe=2)]
-        out.append((name, data, opts if i % 2 else opts[:2]))
+        dtype, h, hardtanh = DTYPES[i % len(DTYPES)], 2 + i % 3, (100.0, 0.25, 2.0)[i % 3]
+        opts = [O(), O(task=3, decoder=3, clamp=3, near_clamp=True, check=True),
+                O(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True, threads2=True,
+                  bf16=True),
+                O(tight=True, observe=2)]
+        add(f"h{h}_2d_{'pv' if pos else 'plstm'}_{decoder}_{clamp}_{dtype}_ht{hardtanh:g}", opts if i % 2 else opts[:2],
+            h=h, pos_encoder=pos, decoder=decoder, clamp=clamp, dtype=dtype, observe=2 + i % 3, predict=1 + i % 4,
+            count=1 + i % 3, hardtanh=hardtanh, image=((1920, 1080), (640, 360), (64, 48))[i % 3],
+            near_edge=i % 2 == 0, attribute_head=i % 4 == 3)
     for dtype in ("F32", "BF16"):
-        out.append((f"h3_2d_plain_{dtype}", model_file_2d(rng, h=3, dtype=dtype, metadata="none"),
-                    [option_bytes(horizon=2), option_bytes(task=3, horizon=1, decoder=3), option_bytes(),
-                     option_bytes(task=1, horizon=1)]))
-    out.append(("h3_2d_notest", model_file_2d(rng, h=3, test="none"), DEFAULT + [option_bytes(task=2)]))
-    for g in ("wrong", "crossing-wrong", "no-crossing", "attributes", "crossing-three", "crossing-short",
-              "six-wide", "crossing-error-string", "crossing-nan"):
-        out.append((f"h2_2d_garbage_{g}", model_file_2d(rng, h=2, test=g), BOTH_CHECKS))
+        add(f"h3_2d_plain_{dtype}", [O(horizon=2), O(task=3, horizon=1, decoder=3), O(), O(task=1, horizon=1)],
+            h=3, dtype=dtype, metadata="none")
+    add("h3_2d_notest", DEFAULT + [O(task=2)], h=3, test="none")
+    for g in GARBAGE_2D:
+        add(f"h2_2d_garbage_{g}", BOTH_CHECKS, h=2, test=g)
     # 'attributes' without a task in the metadata: the task comes from the tensors alone.
-    out.append(("h2_2d_attributes_no_task", model_file_2d(rng, h=2, test="attributes", extra={"task": ""}),
-                BOTH_CHECKS))
-    bad_meta = {
-        "meta_2d_task_3d": {"task": TASKS[0]}, "meta_2d_task_attr": {"task": TASKS[1]},
-        "meta_2d_box_dim_6": {"box_dim": "6"}, "meta_2d_hardtanh_0": {"hardtanh_limit": "0"},
-        "meta_2d_hardtanh_nan": {"hardtanh_limit": "nan"},
-        "meta_2d_hardtanh_1e999": {"hardtanh_limit": "1e999"},
-        "meta_2d_hardtanh_tiny": {"hardtanh_limit": "1e-300"},
-        "meta_2d_hardtanh_huge": {"hardtanh_limit": "1e300"},
-        "meta_2d_image_0x0": {"image_size": "0x0"}, "meta_2d_image_x": {"image_size": "x"},
-        "meta_2d_image_1e999": {"image_size": "1e999x1080"},
-        "meta_2d_image_tiny": {"image_size": "1e-300x1e-300"},
-        "meta_2d_image_huge": {"image_size": "1e300x1e300"},
-        "meta_2d_input_frame": {"input_frame": "last_observed"}, "meta_2d_observe_other": {"observe": "7"},
-    }
-    for name, extra in bad_meta.items():
-        data = model_file_2d(rng, h=2, test="none", extra=extra)
-        out.append((name, data, DEFAULT + [option_bytes(task=3)]))
-    for name, extra in {"meta_3d_hardtanh": {"hardtanh_limit": "100"},
-                        "meta_3d_image": {"image_size": "1920x1080"}}.items():
-        out.append((name, model_file(rng, h=2, test="none", extra=extra), DEFAULT))
-
-    def drop(*names: str):
-        return lambda t: [t.pop(n) for n in names]
-
-    def reshape(name: str, shape: tuple[int, ...]):
-        def edit(t):
-            t[name] = np.resize(t[name], shape)
-        return edit
-
-    shapes = {
-        "shape_2d_no_crossing_decoder": drop("crossing_decoder.weight_ih"),
-        "shape_2d_no_fc_crossing": drop("fc_crossing.0.weight", "fc_crossing.0.bias"),
-        "shape_2d_no_pos_embedding": drop("pos_embedding.0.bias"),
-        "shape_2d_fc_crossing_3": reshape("fc_crossing.0.weight", (3, 2)),
-        "shape_2d_pos_embedding_6": reshape("pos_embedding.0.weight", (6, 2)),
-        "shape_2d_crossing_decoder_6": reshape("crossing_decoder.weight_ih", (8, 6)),
-        "shape_2d_fc_speed_6": reshape("fc_speed.weight", (6, 2)),
-        "shape_2d_encoder_5": reshape("speed_encoder.weight_ih_l0", (8, 5)),
-    }
-    for name, edit in shapes.items():
-        data = model_file_2d(rng, h=2, test="none", edit=edit)
-        out.append((name, data, DEFAULT + [option_bytes(task=3, horizon=1)]))
+    add("h2_2d_attributes_no_task", BOTH_CHECKS, h=2, test="attributes", extra={"task": ""})
+    for name, extra in BAD_META_2D.items():
+        add(name, DEFAULT + [O(task=3)], h=2, test="none", extra=extra)
+    add("meta_3d_hardtanh", DEFAULT, task=TASKS[0], h=2, test="none", extra={"hardtanh_limit": "100"})
+    add("meta_3d_image", DEFAULT, task=TASKS[0], h=2, test="none", extra={"image_size": "1920x1080"})
+    for name, edit in SHAPES_2D.items():
+        add(name, DEFAULT + [O(task=3, horizon=1)], h=2, test="none", edit=edit)
     # The committed fixture (F32, H 21, a 16-box self-test that reaches the image edges).
     path = FIXTURES / "h21_o16p16_2d_feedback.safetensors"
     if path.exists():
-        opts = [option_bytes(), option_bytes(check=True, observe=2, decoder=3, clamp=3, near_clamp=True)]
+        opts = [O(), O(check=True, observe=2, decoder=3, clamp=3, near_clamp=True)]
         out.append(("fixture_h21_o16p16_2d_feedback", path.read_bytes(), opts))
     return out
 
@@ -540,13 +528,12 @@ def detections(rng: np.random.Generator) -> dict[str, bytes]:
         "quoted": 'timestamp,id,x,y,z,w,h,d,extra\n0,"a,b",0,0,0,1,1,1,"x\ny"\n0.4,"a,b",1,0,0,1,1,1,\n',
     }
     out = {}
-    for opt, (name, text) in enumerate([
+    for name, text in [
             ("steady3d", stream(6, 14, 3, 0.4, 0.0, 0.0)), ("jitter3d", stream(6, 20, 4, 0.4, 0.2, 0.2)),
             ("fast3d", stream(6, 40, 2, 0.05, 0.1, 0.0)), ("steady2d", stream(4, 20, 3, 1 / 30, 0.0, 0.0)),
-            ("churn2d", stream(4, 30, 6, 1 / 30, 0.1, 0.5))]):
-        is2d = b"2d" in name.encode()
+            ("churn2d", stream(4, 30, 6, 1 / 30, 0.1, 0.5))]:
         for o in (0, 0x06, 0x08 | 0x02, 0x40, 0x80, 0x10, 0x30):
-            out[f"{name}.{o:02x}"] = bytes([o | (1 if is2d else 0)]) + text.encode()
+            out[f"{name}.{o:02x}"] = bytes([o | ("2d" in name)]) + text.encode()
     for name, text in odd.items():
         out[name] = bytes([0x06]) + text.encode()
     return out
