@@ -260,100 +260,91 @@ def clamp_hits(metadata: dict[str, str]) -> int:
                for track in test["predicted"] for box in track for v in box[:2])
 
 
+# The README's text (tests/fixtures/README.md), each part before its table.
+README_3D = """# Parity-test fixtures
+
+Golden bboxpred weights files (docs/weights-format.md) for the C++ parity tests. Each
+holds a PV-LSTM with **random weights** (PyTorch's default initialisation, seeded from
+the file name; no training, no data) and a self-test: 5 synthetic pedestrian tracks
+(the last walking outward near x = 99.5 m, the one before near x = -99.5 m, to reach
+the [-100, 100] clamp) with the boxes, and attribute probabilities, that PyTorch predicts
+for them in float64 from the weights as stored. `f32_error` is the largest absolute
+difference of PyTorch's float32 forward from that run.
+
+They were written by tools/export_weights.py (through tools/make_fixtures.py) and
+checked by tools/check_selftest.py. Regenerate them from the repository root with:
+
+    /usr/bin/python3 tools/make_fixtures.py --set committed
+
+and check them with:
+
+    /usr/bin/python3 tools/check_selftest.py tests/fixtures/*.safetensors
+
+Tensors: `all` is every tensor of the public module (crossing head included, as in a
+public checkpoint); `used` leaves out `crossing_decoder.*` and `fc_crossing.*`;
+`minimal` also leaves out the attribute head of a non-attribute model. P-LSTM files
+have no `pos_encoder.*` tensors. Clamp hits: predicted x or y values at +-100 or beyond
+(beyond only with clamp `none`). Random weights drift the edge tracks inward as often as
+outward, so the self-test seed of each file is the first from the file's seed whose
+tracks reach the limit; 0 hits means none of the 64 seeds tried did. Input frame
+`last_observed` (name part `relative`): the network sees each track relative to its
+last observed centre (metadata `input_frame`), so its clamp, applied in that frame,
+does not bite.
+"""
+README_2D = """
+## 2D task (`2d`: 2D_bounding_box-intention)
+
+Boxes (x, y, w, h) in pixels of a 1920 x 1080 frame (metadata `image_size`), velocities
+bounded by hardtanh(+-L) (`hardtanh_limit`, name part `ht<L>` when not 100) and the
+crossing head. Self-test: 5 synthetic tracks at 30 fps, the last walking out of the
+right edge, the one before out of the left edge, the one before that out of the bottom,
+with the boxes and crossing probabilities PyTorch predicts in float64 from the stored
+weights (`f32_crossing_error`: PyTorch float32's largest crossing difference). Init:
+PyTorch's default initialisation seeded from the file name, then `fc_X x G` multiplies
+that layer's weight and bias by G (fc_speed: random velocities of a few pixels per
+frame, to reach the hardtanh and the image edges; fc_crossing: probabilities far from
+a tie), and `inputs scaled` divides pos_encoder's and crossing_decoder's weight_ih by
+1000 and speed_encoder's and speed_decoder's by 10 (the size of their inputs), so that
+the gates are not saturated, and multiplies pos_embedding by 1000 (the crossing
+decoder's fed-back input); without it the gates saturate, as in an untrained public
+model on pixel inputs. Track speed: the self-test
+tracks' walking speed factor. Tensors `used` / `minimal`: without `attrib_decoder.*`
+and `fc_attrib.*`. Clamp hits: predicted x or y on or beyond an image edge; the
+self-test seed is the first from the file's seed whose unclamped predictions leave the
+image. Hardtanh hits: predicted velocity components at exactly +-L (saturated).
+
+The `_plain` file is the tensors of the file without `_plain` (same seed), written by
+`save_file(state_dict)` without any metadata, as a user's own conversion would be: a
+loader needs `--task 2D_bounding_box-intention` and a horizon for it, and then predicts
+its twin's self-test (decoder feedback, hardtanh 100, 1920x1080 by default).
+"""
+HEAD_3D = ["file", "hidden", "observe/predict", "task", "decoder", "P-LSTM", "dtype", "clamp", "input frame",
+           "tensors", "bytes", "f32_error", "f32_attr_error", "clamp hits"]
+HEAD_2D = ["file", "hidden", "observe/predict", "decoder", "hardtanh L", "init", "track speed", "dtype", "clamp",
+           "tensors", "bytes", "f32_error", "f32_crossing_error", "clamp hits", "hardtanh hits"]
+
+
+def readme_row(fx: Fixture, meta: dict[str, str], size: int, hits: int) -> list:
+    if fx.plain:
+        return [f"`{fx.name}`", fx.hidden, "-", "-", "-", fx.init, "-", "F32", "-", "all (no metadata)", size,
+                "-", "-", "-", "-"]
+    test = json.loads(meta["selftest"])
+    head, error = [f"`{fx.name}`", fx.hidden, f"{fx.observe}/{fx.predict}"], f"{test['f32_error']:.3g}"
+    if fx.two_d:
+        return head + [fx.decoder, export_weights.format_number(fx.hardtanh_limit), fx.init, f"{fx.selftest_speed:g}",
+                       fx.dtype, fx.clamp, fx.tensors, size, error, f"{test['f32_crossing_error']:.3g}",
+                       clamp_hits(meta), hits]
+    attr_error = f"{test['f32_attr_error']:.3g}" if "f32_attr_error" in test else "-"
+    return head + [fx.task, fx.decoder, "yes" if fx.plstm else "no", fx.dtype, fx.clamp, fx.input_frame, fx.tensors,
+                   size, error, attr_error, clamp_hits(meta)]
+
+
 def readme(rows: list[tuple[Fixture, dict[str, str], int, int]]) -> str:
-    lines = [
-        "# Parity-test fixtures",
-        "",
-        "Golden bboxpred weights files (docs/weights-format.md) for the C++ parity tests. Each",
-        "holds a PV-LSTM with **random weights** (PyTorch's default initialisation, seeded from",
-        "the file name; no training, no data) and a self-test: 5 synthetic pedestrian tracks",
-        "(the last walking outward near x = 99.5 m, the one before near x = -99.5 m, to reach",
-        "the [-100, 100] clamp) with the boxes, and attribute probabilities, that PyTorch predicts",
-        "for them in float64 from the weights as stored. `f32_error` is the largest absolute",
-        "difference of PyTorch's float32 forward from that run.",
-        "",
-        "They were written by tools/export_weights.py (through tools/make_fixtures.py) and",
-        "checked by tools/check_selftest.py. Regenerate them from the repository root with:",
-        "",
-        "    /usr/bin/python3 tools/make_fixtures.py --set committed",
-        "",
-        "and check them with:",
-        "",
-        "    /usr/bin/python3 tools/check_selftest.py tests/fixtures/*.safetensors",
-        "",
-        "Tensors: `all` is every tensor of the public module (crossing head included, as in a",
-        "public checkpoint); `used` leaves out `crossing_decoder.*` and `fc_crossing.*`;",
-        "`minimal` also leaves out the attribute head of a non-attribute model. P-LSTM files",
-        "have no `pos_encoder.*` tensors. Clamp hits: predicted x or y values at +-100 or beyond",
-        "(beyond only with clamp `none`). Random weights drift the edge tracks inward as often as",
-        "outward, so the self-test seed of each file is the first from the file's seed whose",
-        "tracks reach the limit; 0 hits means none of the 64 seeds tried did. Input frame",
-        "`last_observed` (name part `relative`): the network sees each track relative to its",
-        "last observed centre (metadata `input_frame`), so its clamp, applied in that frame,",
-        "does not bite.",
-        "",
-    ]
-    rows_3d = [(fx, meta, size) for fx, meta, size, _ in rows if not fx.two_d]
-    cells = []
-    for fx, meta, size in rows_3d:
-        test = json.loads(meta["selftest"])
-        attr_error = f"{test['f32_attr_error']:.3g}" if "f32_attr_error" in test else "-"
-        cells.append([f"`{fx.name}`", fx.hidden, f"{fx.observe}/{fx.predict}", fx.task, fx.decoder,
-                      "yes" if fx.plstm else "no", fx.dtype, fx.clamp, fx.input_frame, fx.tensors, size,
-                      f"{test['f32_error']:.3g}", attr_error, clamp_hits(meta)])
-    lines += report_md.table(["file", "hidden", "observe/predict", "task", "decoder", "P-LSTM", "dtype",
-                              "clamp", "input frame", "tensors", "bytes", "f32_error", "f32_attr_error",
-                              "clamp hits"], cells, "l" * 14)
-    rows_2d = [r for r in rows if r[0].two_d]
-    lines += readme_2d(rows_2d)
+    rows_3d, rows_2d = [r for r in rows if not r[0].two_d], [r for r in rows if r[0].two_d]
+    lines = (README_3D.split("\n") + report_md.table(HEAD_3D, [readme_row(*r) for r in rows_3d], "l" * 14)
+             + README_2D.split("\n") + report_md.table(HEAD_2D, [readme_row(*r) for r in rows_2d], "l" * 15))
     lines += ["", f"Total: {sum(r[2] for r in rows)} bytes ({sum(r[2] for r in rows_2d)} of them 2D).", ""]
     return "\n".join(lines)
-
-
-def readme_2d(rows: list[tuple[Fixture, dict[str, str], int, int]]) -> list[str]:
-    lines = [
-        "",
-        "## 2D task (`2d`: 2D_bounding_box-intention)",
-        "",
-        "Boxes (x, y, w, h) in pixels of a 1920 x 1080 frame (metadata `image_size`), velocities",
-        "bounded by hardtanh(+-L) (`hardtanh_limit`, name part `ht<L>` when not 100) and the",
-        "crossing head. Self-test: 5 synthetic tracks at 30 fps, the last walking out of the",
-        "right edge, the one before out of the left edge, the one before that out of the bottom,",
-        "with the boxes and crossing probabilities PyTorch predicts in float64 from the stored",
-        "weights (`f32_crossing_error`: PyTorch float32's largest crossing difference). Init:",
-        "PyTorch's default initialisation seeded from the file name, then `fc_X x G` multiplies",
-        "that layer's weight and bias by G (fc_speed: random velocities of a few pixels per",
-        "frame, to reach the hardtanh and the image edges; fc_crossing: probabilities far from",
-        "a tie), and `inputs scaled` divides pos_encoder's and crossing_decoder's weight_ih by",
-        "1000 and speed_encoder's and speed_decoder's by 10 (the size of their inputs), so that",
-        "the gates are not saturated, and multiplies pos_embedding by 1000 (the crossing",
-        "decoder's fed-back input); without it the gates saturate, as in an untrained public",
-        "model on pixel inputs. Track speed: the self-test",
-        "tracks' walking speed factor. Tensors `used` / `minimal`: without `attrib_decoder.*`",
-        "and `fc_attrib.*`. Clamp hits: predicted x or y on or beyond an image edge; the",
-        "self-test seed is the first from the file's seed whose unclamped predictions leave the",
-        "image. Hardtanh hits: predicted velocity components at exactly +-L (saturated).",
-        "",
-        "The `_plain` file is the tensors of the file without `_plain` (same seed), written by",
-        "`save_file(state_dict)` without any metadata, as a user's own conversion would be: a",
-        "loader needs `--task 2D_bounding_box-intention` and a horizon for it, and then predicts",
-        "its twin's self-test (decoder feedback, hardtanh 100, 1920x1080 by default).",
-        "",
-    ]
-    cells = []
-    for fx, meta, size, hits in rows:
-        if fx.plain:
-            cells.append([f"`{fx.name}`", fx.hidden, "-", "-", "-", fx.init, "-", "F32", "-",
-                          "all (no metadata)", size, "-", "-", "-", "-"])
-            continue
-        test = json.loads(meta["selftest"])
-        cells.append([f"`{fx.name}`", fx.hidden, f"{fx.observe}/{fx.predict}", fx.decoder,
-                      export_weights.format_number(fx.hardtanh_limit), fx.init, f"{fx.selftest_speed:g}",
-                      fx.dtype, fx.clamp, fx.tensors, size, f"{test['f32_error']:.3g}",
-                      f"{test['f32_crossing_error']:.3g}", clamp_hits(meta), hits])
-    return lines + report_md.table(["file", "hidden", "observe/predict", "decoder", "hardtanh L", "init",
-                                    "track speed", "dtype", "clamp", "tensors", "bytes", "f32_error",
-                                    "f32_crossing_error", "clamp hits", "hardtanh hits"], cells, "l" * 15)
 
 
 def main(argv: list[str] | None = None) -> int:
