@@ -113,21 +113,16 @@ def crossing_scores(state_preds, state_targets, intent_preds, intent_targets) ->
             "state_counts": {"tp": tp, "fp": fp, "fn": fn, "tn": int(len(state_targets)) - tp - fp - fn}}
 
 
-# ---- attribute accuracy (argmax, first on ties) ---------------------------------------
-
-def accuracy_final(pred_attr: np.ndarray, target: np.ndarray) -> float:
-    return float(np.mean(np.argmax(pred_attr[:, -1], axis=-1) == np.argmax(target[:, -1], axis=-1)))
-
-
-def accuracy_all(pred_attr: np.ndarray, target: np.ndarray) -> float:
-    return float(np.mean(np.argmax(pred_attr, axis=-1) == np.argmax(target, axis=-1)))
+def attribute_hits(pred_attr: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """[n, T] attribute argmax matches (the first on ties)."""
+    return np.argmax(pred_attr, axis=-1) == np.argmax(target, axis=-1)
 
 
 def metrics(pred, true, pred_attr=None, target=None) -> dict:
     out = {"ade": ADE(pred, true), "fde": FDE(pred, true), "aiou": AIOU(pred, true), "fiou": FIOU(pred, true)}
     if pred_attr is not None and target is not None:
-        out["accuracy"] = accuracy_final(pred_attr, target)
-        out["accuracy_all_steps"] = accuracy_all(pred_attr, target)
+        hits = attribute_hits(pred_attr, target)
+        out.update(accuracy=float(np.mean(hits[:, -1])), accuracy_all_steps=float(np.mean(hits)))
     return out
 
 
@@ -149,12 +144,10 @@ def batch_mean(pred, true, batch_size: int, pred_attr=None, target=None, crossin
         if crossing is not None:
             for acc, part in zip(lists, crossing_lists(*(c[sl] for c in crossing))):
                 acc.append(part)
-    out = {k: v / counter for k, v in totals.items()} if counter else {}
+    out = {k: v / counter for k, v in totals.items()}
     if crossing is not None and counter:
         out.update(crossing_scores(*(np.concatenate(x) for x in lists)))
-    out["count"] = counter * batch_size
-    out["dropped"] = n - counter * batch_size
-    out["batches"] = counter
+    out.update(count=counter * batch_size, dropped=n - counter * batch_size, batches=counter)
     return out
 
 
@@ -165,14 +158,12 @@ def pooled(pred, true, pred_attr=None, target=None, crossing=None) -> dict:
     out["per_step"] = {"displacement": np.mean(displacement(pred, true), axis=0).tolist(),
                        "iou": np.mean(iou(pred, true), axis=0).tolist()}
     if pred_attr is not None and target is not None:
-        out["per_step"]["accuracy"] = np.mean(
-            np.argmax(pred_attr, axis=-1) == np.argmax(target, axis=-1), axis=0).tolist()
+        out["per_step"]["accuracy"] = np.mean(attribute_hits(pred_attr, target), axis=0).tolist()
     if crossing is not None:
         state_preds, state_targets, intent_preds, intent_targets = crossing_lists(*crossing)
         out.update(crossing_scores(state_preds, state_targets, intent_preds, intent_targets))
-        steps = pred.shape[1]
         out["per_step"]["state_accuracy"] = np.mean(
-            (state_preds == state_targets).reshape(-1, steps), axis=0).tolist()
+            (state_preds == state_targets).reshape(-1, pred.shape[1]), axis=0).tolist()
         out["intention_counts"] = {f"label{a}_pred{b}": int(np.sum((intent_targets == a) & (intent_preds == b)))
                                    for a in (0, 1) for b in (0, 1)}
     out["size_error"] = np.mean(np.abs(pred[..., centre:] - true[..., centre:]), axis=(0, 1)).tolist()
@@ -330,9 +321,8 @@ def main(argv: list[str]) -> int:
     else:
         data = {k: np.array(v, dtype=np.float64) for k, v in read_csv(args.csv).items()}
 
-    true = data["future_bounding_box"]
-    horizon = args.horizon or true.shape[1]
-    true = true[:, :horizon]
+    horizon = args.horizon or data["future_bounding_box"].shape[1]
+    true = data["future_bounding_box"][:, :horizon]
     if args.baseline == "zero-velocity":
         pred = zero_velocity(data["bounding_box"], horizon)
     elif args.baseline == "constant-velocity":
@@ -343,7 +333,7 @@ def main(argv: list[str]) -> int:
     two_d = not is_3d(true)
     if two_d and "predicted_crossing" in data and args.baseline is None:
         crossing = (data["predicted_crossing"][:, :horizon], data["crossing_true"][:, :horizon], data["label"])
-    if "predicted_attribute" in data and "label" in data and args.baseline is None and not two_d:
+    elif "predicted_attribute" in data and "label" in data and args.baseline is None and not two_d:
         if data["label"].shape[1] < horizon:  # the public loader would raise IndexError
             raise SystemExit(f"label has {data['label'].shape[1]} entries per row, fewer than the "
                              f"horizon {horizon}")
