@@ -28,9 +28,7 @@ from scipy.spatial.transform import Rotation
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import write_csv  # noqa: E402
 
-HEADER = ["kind", "vertical_axis",
-          "ax", "ay", "az", "aw", "ah", "ad", "ayaw",
-          "bx", "by", "bz", "bw", "bh", "bd", "byaw",
+HEADER = ["kind", "vertical_axis", *(box + k for box in "ab" for k in ("x", "y", "z", "w", "h", "d", "yaw")),
           "intersection", "iou"]
 
 
@@ -79,79 +77,80 @@ def iou(a: np.ndarray, b: np.ndarray, axis: int) -> tuple[float, float]:
     return v, v / union
 
 
+KINDS = ["random", "random", "random", "close", "identical", "nested", "nested_rotated", "rot90", "rot90_swapped",
+         "touching_face", "touching_vertical", "half_shift", "disjoint", "axis_aligned", "far_from_origin", "thin",
+         "degenerate"]
+
+
 def make_cases(rng: np.random.Generator, count: int) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
     """Random boxes of every kind the C++ implementation must get right."""
-    kinds = ["random", "random", "random", "close", "identical", "nested", "nested_rotated",
-             "rot90", "rot90_swapped", "touching_face", "touching_vertical", "half_shift",
-             "disjoint", "axis_aligned", "far_from_origin", "thin", "degenerate"]
     cases = []
     for i in range(count):
-        kind = kinds[i % len(kinds)]
+        kind = KINDS[i % len(KINDS)]
         axis = 1 if rng.random() < 0.6 else int(rng.integers(0, 3))
         a = np.concatenate([rng.uniform(-2, 2, 3), rng.uniform(0.2, 2.0, 3), [rng.uniform(-math.pi, math.pi)]])
         b = np.concatenate([a[:3] + rng.normal(0, 0.7, 3), rng.uniform(0.2, 2.0, 3),
                             [rng.uniform(-math.pi, math.pi)]])
-        u, v = (axis + 1) % 3, (axis + 2) % 3
-        r = rotation(a[6], axis)
-        if kind == "close":
-            b[:3] = a[:3] + rng.normal(0, 0.1, 3)
-            b[3:6] = a[3:6] * rng.uniform(0.8, 1.2, 3)
-            b[6] = a[6] + rng.normal(0, 0.2)
-        elif kind == "identical":
-            b = a.copy()
-        elif kind == "nested":  # b inside a, same yaw, offset within the margins
-            b[3:6] = a[3:6] * rng.uniform(0.2, 0.9, 3)
-            margin = (a[3:6] - b[3:6]) / 2
-            b[:3] = a[:3] + r @ (rng.uniform(-1, 1, 3) * margin)
-            b[6] = a[6]
-        elif kind == "nested_rotated":  # b's footprint fits in a's inscribed circle
-            inner = min(a[u], a[v]) / 2
-            radius = inner * rng.uniform(0.3, 0.9)
-            ang = rng.uniform(0, math.pi / 2)
-            b[u], b[v] = 2 * radius * math.cos(ang), 2 * radius * math.sin(ang)
-            b[axis] = a[axis] * rng.uniform(0.3, 0.9)
-            b[:3] = a[:3].copy()
-            b[axis] += rng.uniform(-1, 1) * (a[3 + axis] - b[3 + axis]) / 2
-            b[6] = rng.uniform(-math.pi, math.pi)
-        elif kind == "rot90":
-            b = a.copy()
-            b[6] = a[6] + math.pi / 2
-        elif kind == "rot90_swapped":  # the same box described the other way: IoU 1
-            b = a.copy()
-            b[6] = a[6] + math.pi / 2
-            b[3 + u], b[3 + v] = a[3 + v], a[3 + u]
-        elif kind == "touching_face":  # b beside a along one of a's footprint axes
-            b[6] = a[6]
-            j = u if rng.random() < 0.5 else v
-            side = 1 if rng.random() < 0.5 else -1
-            offset = np.zeros(3)
-            offset[j] = side * (a[3 + j] + b[3 + j]) / 2
-            offset[axis] = rng.uniform(-0.3, 0.3)
-            b[:3] = a[:3] + r @ offset
-        elif kind == "touching_vertical":  # b on top of a
-            b[axis] = a[axis] + (a[3 + axis] + b[3 + axis]) / 2
-        elif kind == "half_shift":  # b = a moved by half a width along a local axis
-            b = a.copy()
-            j = u if rng.random() < 0.5 else v
-            offset = np.zeros(3)
-            offset[j] = a[3 + j] / 2
-            b[:3] = a[:3] + r @ offset
-        elif kind == "disjoint":
-            b[:3] = a[:3] + rng.choice([-1, 1], 3) * 5.0
-        elif kind == "axis_aligned":
-            a[6] = 0.0
-            b[6] = 0.0
-        elif kind == "far_from_origin":
-            shift = rng.uniform(-1000, 1000, 3)
-            a[:3] += shift
-            b[:3] += shift
-        elif kind == "thin":
-            a[3 + int(rng.integers(0, 3))] = rng.uniform(0.001, 0.01)
-            b[:3] = a[:3] + rng.normal(0, 0.2, 3)
-        elif kind == "degenerate":
-            b[3 + int(rng.integers(0, 3))] = 0.0 if rng.random() < 0.5 else -0.3
-        cases.append((kind, axis, a, b))
+        cases.append((kind, axis, *arrange(kind, rng, a, b, axis)))
     return cases
+
+
+def arrange(kind: str, rng: np.random.Generator, a: np.ndarray, b: np.ndarray, axis: int
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes a and b (random at first) placed as the case kind says."""
+    u, v = (axis + 1) % 3, (axis + 2) % 3
+    r = rotation(a[6], axis)
+    if kind == "close":
+        b[:3] = a[:3] + rng.normal(0, 0.1, 3)
+        b[3:6] = a[3:6] * rng.uniform(0.8, 1.2, 3)
+        b[6] = a[6] + rng.normal(0, 0.2)
+    elif kind in ("identical", "rot90", "rot90_swapped"):
+        b = a.copy()
+        if kind != "identical":
+            b[6] = a[6] + math.pi / 2
+        if kind == "rot90_swapped":  # the same box described the other way: IoU 1
+            b[3 + u], b[3 + v] = a[3 + v], a[3 + u]
+    elif kind == "nested":  # b inside a, same yaw, offset within the margins
+        b[3:6] = a[3:6] * rng.uniform(0.2, 0.9, 3)
+        b[:3] = a[:3] + r @ (rng.uniform(-1, 1, 3) * (a[3:6] - b[3:6]) / 2)
+        b[6] = a[6]
+    elif kind == "nested_rotated":  # b's footprint fits in a's inscribed circle
+        radius = min(a[u], a[v]) / 2 * rng.uniform(0.3, 0.9)
+        ang = rng.uniform(0, math.pi / 2)
+        b[u], b[v] = 2 * radius * math.cos(ang), 2 * radius * math.sin(ang)
+        b[axis] = a[axis] * rng.uniform(0.3, 0.9)
+        b[:3] = a[:3].copy()
+        b[axis] += rng.uniform(-1, 1) * (a[3 + axis] - b[3 + axis]) / 2
+        b[6] = rng.uniform(-math.pi, math.pi)
+    elif kind == "touching_face":  # b beside a along one of a's footprint axes
+        b[6] = a[6]
+        j = u if rng.random() < 0.5 else v
+        offset = np.zeros(3)
+        offset[j] = (1 if rng.random() < 0.5 else -1) * (a[3 + j] + b[3 + j]) / 2
+        offset[axis] = rng.uniform(-0.3, 0.3)
+        b[:3] = a[:3] + r @ offset
+    elif kind == "half_shift":  # b = a moved by half a width along a local axis
+        b = a.copy()
+        j = u if rng.random() < 0.5 else v
+        offset = np.zeros(3)
+        offset[j] = a[3 + j] / 2
+        b[:3] = a[:3] + r @ offset
+    elif kind == "touching_vertical":  # b on top of a
+        b[axis] = a[axis] + (a[3 + axis] + b[3 + axis]) / 2
+    elif kind == "disjoint":
+        b[:3] = a[:3] + rng.choice([-1, 1], 3) * 5.0
+    elif kind == "axis_aligned":
+        a[6] = b[6] = 0.0
+    elif kind == "far_from_origin":
+        shift = rng.uniform(-1000, 1000, 3)
+        a[:3] += shift
+        b[:3] += shift
+    elif kind == "thin":
+        a[3 + int(rng.integers(0, 3))] = rng.uniform(0.001, 0.01)
+        b[:3] = a[:3] + rng.normal(0, 0.2, 3)
+    elif kind == "degenerate":
+        b[3 + int(rng.integers(0, 3))] = 0.0 if rng.random() < 0.5 else -0.3
+    return a, b
 
 
 def main(argv: list[str]) -> int:
