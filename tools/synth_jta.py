@@ -28,6 +28,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -68,10 +69,6 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _visible(x: float, z: float, cfg: argparse.Namespace) -> bool:
-    return cfg.near < z < cfg.far and abs(x) < z * math.tan(math.radians(cfg.hfov_deg) / 2.0)
-
-
 def simulate(rng: np.random.Generator, cfg: argparse.Namespace) -> dict[str, np.ndarray]:
     """Ground motion of one pedestrian until it leaves the view or its time is up, per
     frame: x, z (ground position), psi (heading in the x-z plane), v (speed), sit
@@ -79,70 +76,70 @@ def simulate(rng: np.random.Generator, cfg: argparse.Namespace) -> dict[str, np.
     dt = 1.0 / cfg.fps
     tan_half = math.tan(math.radians(cfg.hfov_deg) / 2.0)
     z = rng.uniform(cfg.near + 1.0, cfg.far - 3.0)
-    x = rng.uniform(-1.0, 1.0) * max(z * tan_half - 1.0, 0.5)
-    psi = rng.uniform(-math.pi, math.pi)
-    psi_goal = psi
-    v_pref = rng.uniform(*cfg.walk_speed)
+    w = SimpleNamespace(z=z, x=rng.uniform(-1.0, 1.0) * max(z * tan_half - 1.0, 0.5))
+    w.psi = w.psi_goal = rng.uniform(-math.pi, math.pi)
+    w.v_pref = rng.uniform(*cfg.walk_speed)
     n = int(round(rng.uniform(*cfg.track_seconds) * cfg.fps))
     u = rng.random()
     if u < cfg.start_sitting:
-        mode, sit, timer, v = SIT, 1.0, rng.uniform(*cfg.sit_seconds), 0.0
+        w.mode, w.sit, w.timer, w.v = SIT, 1.0, rng.uniform(*cfg.sit_seconds), 0.0
     elif u < cfg.start_sitting + cfg.start_standing:
-        mode, sit, timer, v = STAND, 0.0, rng.uniform(*cfg.stand_seconds), 0.0
+        w.mode, w.sit, w.timer, w.v = STAND, 0.0, rng.uniform(*cfg.stand_seconds), 0.0
     else:
-        mode, sit, timer, v = WALK, 0.0, 0.0, v_pref
-    may_sit = True
-    wobble = 0.0  # slow heading noise (an Ornstein-Uhlenbeck turn rate), rad/s
-    speed_noise = 0.0
+        w.mode, w.sit, w.timer, w.v = WALK, 0.0, 0.0, w.v_pref
+    w.may_sit = True
+    w.wobble = 0.0  # slow heading noise (an Ornstein-Uhlenbeck turn rate), rad/s
+    w.speed_noise = 0.0
     max_turn = math.radians(cfg.max_turn_deg_s)
-    out = {k: np.empty(n) for k in ("x", "z", "psi", "v", "sit")}
-    count = 0
-    for i in range(n):
-        if not _visible(x, z, cfg):
+    rows = []
+    for _ in range(n):
+        if not (cfg.near < w.z < cfg.far and abs(w.x) < w.z * tan_half):
             break
-        out["x"][i], out["z"][i], out["psi"][i], out["v"][i], out["sit"][i] = x, z, psi, v, sit
-        count = i + 1
-        # State machine: walking people stop at random; stopped people walk on or sit.
-        if mode == WALK:
-            if rng.random() < cfg.stop_rate * dt:
-                mode, timer = STAND, rng.uniform(*cfg.stand_seconds)
-            elif rng.random() < cfg.turn_rate * dt:
-                psi_goal = psi + rng.choice((-1.0, 1.0)) * rng.uniform(math.radians(20), math.radians(120))
-        elif mode == STAND:
-            if v < 0.02:
-                timer -= dt
-            if timer <= 0.0:
-                if may_sit and rng.random() < cfg.sit_prob:
-                    mode = SIT_DOWN
-                else:
-                    mode, may_sit = WALK, True
-                    psi_goal = psi + rng.uniform(-math.pi, math.pi)
-        elif mode == SIT_DOWN:
-            sit = min(1.0, sit + dt / cfg.sit_transition)
-            if sit >= 1.0:
-                mode, timer = SIT, rng.uniform(*cfg.sit_seconds)
-        elif mode == SIT:
-            timer -= dt
-            if timer <= 0.0:
-                mode = STAND_UP
-        elif mode == STAND_UP:
-            sit = max(0.0, sit - dt / cfg.sit_transition)
-            if sit <= 0.0:
-                # A short pause after getting up, then walk away (no second sit-down).
-                mode, timer, may_sit = STAND, rng.uniform(0.3, 1.0), False
+        rows.append((w.x, w.z, w.psi, w.v, w.sit))
+        _next_mode(w, rng, cfg, dt)
         # Speed: acceleration-limited approach to the target, so starts and stops are smooth.
-        speed_noise += -speed_noise * dt / 2.0 + 0.03 * math.sqrt(dt) * rng.standard_normal()
-        target = v_pref * (1.0 + speed_noise) if mode == WALK else 0.0
-        v += float(np.clip(target - v, -cfg.accel * dt, cfg.accel * dt))
-        v = max(v, 0.0)
+        w.speed_noise += -w.speed_noise * dt / 2.0 + 0.03 * math.sqrt(dt) * rng.standard_normal()
+        target = w.v_pref * (1.0 + w.speed_noise) if w.mode == WALK else 0.0
+        w.v = max(w.v + float(np.clip(target - w.v, -cfg.accel * dt, cfg.accel * dt)), 0.0)
         # Heading: rate-limited turn towards the goal plus a small wobble; none when seated.
-        if mode in (WALK, STAND):
-            wobble += -wobble * dt + math.radians(8.0) * math.sqrt(2.0 * dt) * rng.standard_normal()
-            rate = float(np.clip(2.0 * _wrap(psi_goal - psi), -max_turn, max_turn))
-            psi += (rate + wobble * min(1.0, v / 0.5)) * dt
-        x += v * math.cos(psi) * dt
-        z += v * math.sin(psi) * dt
-    return {k: a[:count] for k, a in out.items()}
+        if w.mode in (WALK, STAND):
+            w.wobble += -w.wobble * dt + math.radians(8.0) * math.sqrt(2.0 * dt) * rng.standard_normal()
+            rate = float(np.clip(2.0 * _wrap(w.psi_goal - w.psi), -max_turn, max_turn))
+            w.psi += (rate + w.wobble * min(1.0, w.v / 0.5)) * dt
+        w.x += w.v * math.cos(w.psi) * dt
+        w.z += w.v * math.sin(w.psi) * dt
+    return dict(zip(("x", "z", "psi", "v", "sit"), np.array(rows, dtype=float).reshape(-1, 5).T.copy()))
+
+
+def _next_mode(w: SimpleNamespace, rng: np.random.Generator, cfg: argparse.Namespace, dt: float) -> None:
+    """The motion state machine: walking people stop at random; stopped people walk on or sit."""
+    if w.mode == WALK:
+        if rng.random() < cfg.stop_rate * dt:
+            w.mode, w.timer = STAND, rng.uniform(*cfg.stand_seconds)
+        elif rng.random() < cfg.turn_rate * dt:
+            w.psi_goal = w.psi + rng.choice((-1.0, 1.0)) * rng.uniform(math.radians(20), math.radians(120))
+    elif w.mode == STAND:
+        if w.v < 0.02:
+            w.timer -= dt
+        if w.timer <= 0.0:
+            if w.may_sit and rng.random() < cfg.sit_prob:
+                w.mode = SIT_DOWN
+            else:
+                w.mode, w.may_sit = WALK, True
+                w.psi_goal = w.psi + rng.uniform(-math.pi, math.pi)
+    elif w.mode == SIT_DOWN:
+        w.sit = min(1.0, w.sit + dt / cfg.sit_transition)
+        if w.sit >= 1.0:
+            w.mode, w.timer = SIT, rng.uniform(*cfg.sit_seconds)
+    elif w.mode == SIT:
+        w.timer -= dt
+        if w.timer <= 0.0:
+            w.mode = STAND_UP
+    elif w.mode == STAND_UP:
+        w.sit = max(0.0, w.sit - dt / cfg.sit_transition)
+        if w.sit <= 0.0:
+            # A short pause after getting up, then walk away (no second sit-down).
+            w.mode, w.timer, w.may_sit = STAND, rng.uniform(0.3, 1.0), False
 
 
 def _rot(fwd: np.ndarray, up: np.ndarray, angle: np.ndarray, length: float | np.ndarray,
@@ -278,10 +275,6 @@ class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaults
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=_Formatter)
-
-    def pair(name: str, default: tuple[float, float], help_: str) -> None:
-        p.add_argument(name, type=float, nargs=2, default=list(default), metavar=("MIN", "MAX"), help=help_)
-
     samples = os.environ.get("BBOXPRED_SAMPLES") or os.path.join(
         os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "out", "samples")
     p.add_argument("--out-dir", default=os.path.join(samples, "synth"),
@@ -296,7 +289,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--sequence-seconds", type=float, default=30.0,
                    help="length of a scene's video, in which track start frames are drawn")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate")
-    pair("--walk-speed", (1.0, 1.6), "preferred walking speed range, m/s")
+    p.add_argument("--walk-speed", type=float, nargs=2, default=[1.0, 1.6], metavar=("MIN", "MAX"),
+                   help="preferred walking speed range, m/s")
     p.add_argument("--stop-rate", type=float, default=0.06, help="stops per second of walking")
     p.add_argument("--sit-prob", type=float, default=0.3, help="probability that a stop ends sitting down")
     p.add_argument("--far", type=float, default=30.0, help="farthest visible depth, m")
