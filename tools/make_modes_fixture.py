@@ -97,8 +97,10 @@ def single(s: dict) -> np.ndarray:
     return s["pred"][np.arange(len(best)), best]
 
 
-def case(name: str, tag: str, s: dict, file: str, *, probabilities: bool, k=None, threshold=None,
-         horizon=None, batch=None, per_step=False) -> dict:
+def case(name: str, tag: str, s: dict, file: str, *, k=None, threshold=None, horizon=None, batch=None,
+         per_step=False) -> dict:
+    """One evaluate run on modes file `file` of the set `s` (tracks_TAG.csv), and what it must print."""
+    probabilities = "_noprob" not in file
     n, modes, future = s["pred"].shape[:3]
     h = horizon or future
     used = n if not batch else n // batch * batch
@@ -164,19 +166,18 @@ def main() -> int:
     for tag, s in (("3d", s3), ("2d", s2), ("3d_many", many)):
         write_sets(a.out, tag, s)
     cases = [
-        case("3d_both", "3d", s3, "modes_3d.csv", probabilities=True, per_step=True),
-        case("3d_only_k2", "3d", s3, "modes_3d_only.csv", probabilities=True, k=2, threshold=1.5, per_step=True),
-        case("3d_only_k1", "3d", s3, "modes_3d_only.csv", probabilities=True, k=1, threshold=2.0),
-        case("3d_only_k4", "3d", s3, "modes_3d_only.csv", probabilities=True, k=4),
-        case("3d_noprob", "3d", s3, "modes_3d_noprob.csv", probabilities=False, threshold=1.5, per_step=True),
-        case("3d_both_h3_b10", "3d", s3, "modes_3d.csv", probabilities=True, k=3, horizon=3, batch=10),
-        case("3d_noprob_h4_b8", "3d", s3, "modes_3d_noprob.csv", probabilities=False, horizon=4, batch=8,
-             per_step=True),
-        case("2d_both", "2d", s2, "modes_2d.csv", probabilities=True, threshold=20.0, per_step=True),
-        case("2d_noprob_b5", "2d", s2, "modes_2d_noprob.csv", probabilities=False, batch=5),
-        case("2d_only_k2_h3", "2d", s2, "modes_2d_only.csv", probabilities=True, k=2, horizon=3, threshold=20.0),
-        case("3d_many", "3d_many", many, "modes_3d_many_only.csv", probabilities=True, k=2, per_step=True),
-        case("3d_many_b96", "3d_many", many, "modes_3d_many.csv", probabilities=True, batch=96),
+        case("3d_both", "3d", s3, "modes_3d.csv", per_step=True),
+        case("3d_only_k2", "3d", s3, "modes_3d_only.csv", k=2, threshold=1.5, per_step=True),
+        case("3d_only_k1", "3d", s3, "modes_3d_only.csv", k=1, threshold=2.0),
+        case("3d_only_k4", "3d", s3, "modes_3d_only.csv", k=4),
+        case("3d_noprob", "3d", s3, "modes_3d_noprob.csv", threshold=1.5, per_step=True),
+        case("3d_both_h3_b10", "3d", s3, "modes_3d.csv", k=3, horizon=3, batch=10),
+        case("3d_noprob_h4_b8", "3d", s3, "modes_3d_noprob.csv", horizon=4, batch=8, per_step=True),
+        case("2d_both", "2d", s2, "modes_2d.csv", threshold=20.0, per_step=True),
+        case("2d_noprob_b5", "2d", s2, "modes_2d_noprob.csv", batch=5),
+        case("2d_only_k2_h3", "2d", s2, "modes_2d_only.csv", k=2, horizon=3, threshold=20.0),
+        case("3d_many", "3d_many", many, "modes_3d_many_only.csv", k=2, per_step=True),
+        case("3d_many_b96", "3d_many", many, "modes_3d_many.csv", batch=96),
     ]
     (a.out / "cases.json").write_text(json.dumps(cases, indent=1) + "\n")
     return 0
