@@ -105,6 +105,10 @@ def committed_set() -> list[Fixture]:
     ] + committed_2d()
 
 
+def fixture_2d(hidden: int, decoder: str, observe: int = 16, predict: int = 16, **options) -> Fixture:
+    return Fixture(hidden, observe, predict, False, decoder, two_d=True, **options)
+
+
 def committed_2d() -> list[Fixture]:
     """The 2D task: the compiled hidden sizes 96 and 100 stored at half width (F16 and
     BF16 keep the set small), an odd size (21 = 16 + 5: a full 16-lane and 8-lane pass and
@@ -112,53 +116,45 @@ def committed_2d() -> list[Fixture]:
     image clamp reached in every file, the last_velocity override, and a plain file
     without metadata (the exported twin's tensors)."""
     return [
-        Fixture(96, 16, 16, False, "feedback", two_d=True, hardtanh_limit=2.0, speed_gain=20.0, scaled_inputs=True,
-                selftest_speed=4.0, dtype="F16", tensors="used"),
-        Fixture(100, 16, 16, False, "last_velocity", two_d=True, speed_gain=4.0, dtype="BF16", tensors="used"),
-        Fixture(21, 16, 16, False, "feedback", two_d=True, speed_gain=4.0, scaled_inputs=True),
-        Fixture(21, 16, 16, False, "feedback", two_d=True, speed_gain=4.0, scaled_inputs=True, plain=True),
+        fixture_2d(96, "feedback", hardtanh_limit=2.0, speed_gain=20.0, scaled_inputs=True, selftest_speed=4.0,
+                   dtype="F16", tensors="used"),
+        fixture_2d(100, "last_velocity", speed_gain=4.0, dtype="BF16", tensors="used"),
+        fixture_2d(21, "feedback", speed_gain=4.0, scaled_inputs=True),
+        fixture_2d(21, "feedback", speed_gain=4.0, scaled_inputs=True, plain=True),
     ]
 
 
 def full_set() -> list[Fixture]:
-    out = []
-    horizons = ((4, 4), (15, 60))
-    for hidden, (o, p), attr, dec, plstm in itertools.product(
-            (96, 100), horizons, (False, True), pvlstm_torch.DECODERS, (False, True)):
-        out.append(Fixture(hidden, o, p, attr, dec, plstm))
-    for hidden, (o, p), attr, dtype in itertools.product((96, 100), horizons, (False, True),
-                                                         ("F64", "F16", "BF16")):
-        out.append(Fixture(hidden, o, p, attr, "last_velocity", dtype=dtype))
-    for hidden, (o, p), attr in itertools.product((96, 100), horizons, (False, True)):
-        out.append(Fixture(hidden, o, p, attr, "feedback", clamp="none"))
-        out.append(Fixture(hidden, o, p, attr, "last_velocity", tensors="minimal"))
-        out.append(Fixture(hidden, o, p, attr, "feedback", input_frame="last_observed"))
+    sizes, horizons, bools = (96, 100), ((4, 4), (15, 60)), (False, True)
+    out = [Fixture(hidden, o, p, attr, dec, plstm) for hidden, (o, p), attr, dec, plstm
+           in itertools.product(sizes, horizons, bools, pvlstm_torch.DECODERS, bools)]
+    out += [Fixture(hidden, o, p, attr, "last_velocity", dtype=dtype) for hidden, (o, p), attr, dtype
+            in itertools.product(sizes, horizons, bools, ("F64", "F16", "BF16"))]
+    for hidden, (o, p), attr in itertools.product(sizes, horizons, bools):
+        out += [Fixture(hidden, o, p, attr, "feedback", clamp="none"),
+                Fixture(hidden, o, p, attr, "last_velocity", tensors="minimal"),
+                Fixture(hidden, o, p, attr, "feedback", input_frame="last_observed")]
     for dec in pvlstm_torch.DECODERS:
-        out.append(Fixture(512, 4, 4, True, dec))
-        out.append(Fixture(512, 15, 60, False, dec))
-    out.append(Fixture(512, 15, 60, True, "last_velocity"))
-    return out + full_2d()
+        out += [Fixture(512, 4, 4, True, dec), Fixture(512, 15, 60, False, dec)]
+    return out + [Fixture(512, 15, 60, True, "last_velocity")] + full_2d()
 
 
 def full_2d() -> list[Fixture]:
-    out = []
-    horizons = ((16, 16), (8, 12))
-    for hidden, (o, p), dec, limit in itertools.product((96, 100), horizons, pvlstm_torch.DECODERS, (100.0, 2.0)):
-        out.append(Fixture(hidden, o, p, False, dec, two_d=True, hardtanh_limit=limit,
-                           speed_gain=20.0 if limit < 100 else 4.0, scaled_inputs=True,
-                           selftest_speed=4.0 if limit < 100 else 1.0))
-    for hidden, dtype in itertools.product((96, 100), ("F64", "F16", "BF16")):
-        out.append(Fixture(hidden, 16, 16, False, "feedback", two_d=True, speed_gain=4.0, dtype=dtype))
+    out = [fixture_2d(hidden, dec, o, p, hardtanh_limit=limit, speed_gain=20.0 if limit < 100 else 4.0,
+                      scaled_inputs=True, selftest_speed=4.0 if limit < 100 else 1.0)
+           for hidden, (o, p), dec, limit
+           in itertools.product((96, 100), ((16, 16), (8, 12)), pvlstm_torch.DECODERS, (100.0, 2.0))]
+    out += [fixture_2d(hidden, "feedback", speed_gain=4.0, dtype=dtype)
+            for hidden, dtype in itertools.product((96, 100), ("F64", "F16", "BF16"))]
     for hidden in (96, 100):
-        out.append(Fixture(hidden, 16, 16, False, "feedback", two_d=True, speed_gain=4.0, clamp="none"))
-        out.append(Fixture(hidden, 16, 16, False, "last_velocity", two_d=True, tensors="minimal"))
+        out += [fixture_2d(hidden, "feedback", speed_gain=4.0, clamp="none"),
+                fixture_2d(hidden, "last_velocity", tensors="minimal")]
     # The plain twin of h100_o16p16_2d_feedback (same tensors, no metadata).
-    out.append(Fixture(100, 16, 16, False, "feedback", two_d=True, speed_gain=4.0, scaled_inputs=True, plain=True))
-    for dec in pvlstm_torch.DECODERS:
-        out.append(Fixture(512, 16, 16, False, dec, two_d=True, speed_gain=4.0, scaled_inputs=True))
+    out.append(fixture_2d(100, "feedback", speed_gain=4.0, scaled_inputs=True, plain=True))
+    out += [fixture_2d(512, dec, speed_gain=4.0, scaled_inputs=True) for dec in pvlstm_torch.DECODERS]
     # H 512 needs a larger gain for its velocities to reach 2 px (100 of 320 components do).
-    out.append(Fixture(512, 16, 16, False, "feedback", two_d=True, hardtanh_limit=2.0, speed_gain=60.0,
-                       scaled_inputs=True, selftest_speed=4.0))
+    out.append(fixture_2d(512, "feedback", hardtanh_limit=2.0, speed_gain=60.0, scaled_inputs=True,
+                          selftest_speed=4.0))
     return out
 
 
@@ -186,7 +182,7 @@ def selftest_seed(fx: Fixture, state: dict[str, torch.Tensor], tries: int = 64) 
 
 
 def state_2d(fx: Fixture) -> dict[str, torch.Tensor]:
-    """The default initialisation, then the gains and input scaling that readme_2d() explains."""
+    """The default initialisation, then the gains and input scaling that README_2D explains."""
     torch.manual_seed(fx.seed)
     state = pvlstm_torch.PVLSTM(fx.hidden, box_dim=4).state_dict()
     if fx.scaled_inputs:
