@@ -273,7 +273,6 @@ def write_csv(path: str, data: dict[str, np.ndarray]) -> None:
             return str([[int(v) for v in r] for r in a.astype(int).tolist()])
         return str([[float(v) for v in r] for r in a.tolist()])
 
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     write_rows(path, ["ID"] + list(data),
               ([str(i)] + [cell(k, data[k][i]) for k in data] for i in range(data["bounding_box"].shape[0])))
 
@@ -284,13 +283,12 @@ def write_csv_2d(path: str, data: dict[str, np.ndarray]) -> None:
     n, observe = data["bounding_box"].shape[:2]
     names = ["ID", "bounding_box", "future_bounding_box", "scenefolderpath", "filename", "crossing_obs",
              "crossing_true", "label", "predicted_bounding_box", "predicted_crossing"]
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+
     def row(i: int) -> list[str]:
-        return [str(float(1 + i // 3)), str(data["bounding_box"][i].tolist()),
-                str(data["future_bounding_box"][i].tolist()), str([f"video_{1 + i // 7:04d}"] * observe),
-                str([f"{10 * i + k:05d}.png" for k in range(observe)]), str(data["crossing_obs"][i].tolist()),
-                str(data["crossing_true"][i].tolist()), str(float(data["label"][i])),
-                str(data["predicted_bounding_box"][i].tolist()), str(data["predicted_crossing"][i].tolist())]
+        made = {"ID": str(float(1 + i // 3)), "scenefolderpath": str([f"video_{1 + i // 7:04d}"] * observe),
+                "filename": str([f"{10 * i + k:05d}.png" for k in range(observe)]),
+                "label": str(float(data["label"][i]))}  # the cells that are not str(data[k][i].tolist())
+        return [made[k] if k in made else str(data[k][i].tolist()) for k in names]
 
     write_rows(path, names, (row(i) for i in range(n)))
 
@@ -317,6 +315,7 @@ def main(argv: list[str]) -> int:
         make = random_data if args.box_dim == 6 else random_data_2d
         data = make(np.random.default_rng(args.seed), n, horizon, args.observe)
         if args.write_csv:
+            os.makedirs(os.path.dirname(os.path.abspath(args.write_csv)), exist_ok=True)
             (write_csv if args.box_dim == 6 else write_csv_2d)(args.write_csv, data)
     else:
         data = {k: np.array(v, dtype=np.float64) for k, v in read_csv(args.csv).items()}
