@@ -40,14 +40,10 @@ need=(cmake libeigen3-dev nlohmann-json3-dev python3-numpy python3-torch)
 command -v clang++ >/dev/null || need+=(clang)
 can_link || need+=(libclang-rt-14-dev)
 ensure_packages "${need[@]}" || true
-if ! command -v clang++ >/dev/null; then
-  echo "fuzz.sh: skipped: clang++ not found (install clang and libclang-rt-14-dev)"
-  exit 0
-fi
-if ! can_link; then
-  echo "fuzz.sh: clang++ cannot link -fsanitize=fuzzer,address,undefined: install libclang-rt-14-dev" >&2
-  exit 1
-fi
+command -v clang++ >/dev/null ||
+  { echo "fuzz.sh: skipped: clang++ not found (install clang and libclang-rt-14-dev)"; exit 0; }
+can_link ||
+  { echo "fuzz.sh: clang++ cannot link -fsanitize=fuzzer,address,undefined: install libclang-rt-14-dev" >&2; exit 1; }
 
 cmake -S tests/fuzz -B "$build" -DCMAKE_CXX_COMPILER=clang++ >/dev/null
 cmake --build "$build" -j "${JOBS:-$(nproc)}"
