@@ -59,9 +59,8 @@ def windows(frames, fps: float, observe: int, max_gap: float | None = None
         if np.spacing(abs(t)) > tol:  # the tracker's rule: t - k delta would round to t
             raise ValueError(f"timestamp {t!r} cannot resolve a step of {delta!r} s")
         for i, pid in enumerate(ids):
-            if times[pid] and t - times[pid][-1] > gap + tol:
-                times[pid].clear()
-                boxes[pid].clear()
+            if times[pid] and t - times[pid][-1] > gap + tol:  # a cut: the track restarts here
+                times[pid], boxes[pid] = [], []
             times[pid].append(t)
             boxes[pid].append(b[i])
             w = history(np.asarray(times[pid]), np.asarray(boxes[pid]), t, delta, observe, tol)
