@@ -2041,3 +2041,19 @@ def test_train_resumes_a_checkpoint_from_before_task():
     assert "--lr 0.1 -> 1.0" in str(e.value) and "--task" not in str(e.value)
     with pytest.raises(SystemExit, match="--task '3D_bounding_box-attribute' -> '3D_bounding_box'"):
         train.check_resumable(ckpt, "c.pt", argparse.Namespace(), {"task": "3D_bounding_box"}, {"data": {}})
+
+
+def test_reference_tools_refuse_a_zero_batch_and_make_the_out_directory(tmp_path):
+    r = run_tool("tools/metrics_ref.py", "--random", "5", "3", "--batch-size", "0")
+    assert r.returncode == 2 and "--batch-size must be at least 1, got 0" in r.stderr, r.stderr
+    det = tmp_path / "det.csv"
+    det.write_text("timestamp,id,bounding_box\n1.0,7,[]\n")
+    r = run_tool("tools/stream_reference.py", "--detections", str(det), "--fps", "10", "--observe", "3",
+                 "--out", str(tmp_path / "w.csv"))
+    assert r.returncode == 1 and f"{det}: no column x, y, z, w, h, d" in r.stderr, r.stderr
+    det.write_text("timestamp,id,x,y,z,w,h,d\n" + "".join(f"{t / 10},7,{t}.0,0,1,0.5,1.7,0.5\n" for t in range(4)))
+    out = tmp_path / "new" / "dir" / "windows.csv"
+    r = run_tool("tools/stream_reference.py", "--detections", str(det), "--fps", "10", "--observe", "3",
+                 "--out", str(out))
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    assert len(out.read_text().splitlines()) == 3  # the header and the windows ending at t = 0.2, 0.3

@@ -309,6 +309,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--batch-size", type=int, action="append", default=[],
                     help="also report test.py's batch-mean aggregation with this batch size")
     args = ap.parse_args(argv)
+    if any(b < 1 for b in args.batch_size):
+        ap.error(f"--batch-size must be at least 1, got {min(args.batch_size)}")
 
     if args.random:
         n, horizon = args.random

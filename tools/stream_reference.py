@@ -32,7 +32,11 @@ def read_detections(path: str, dim: int) -> list[tuple[float, list[str], np.ndar
     """The frames of a detections CSV: (timestamp, ids, boxes [n, dim]) in file order."""
     frames: list[tuple[float, list[str], list[list[float]]]] = []
     with open(path, newline="", encoding="utf-8-sig") as f:  # a spreadsheet's BOM, as replay takes it
-        for n, row in enumerate(csv.DictReader(f)):
+        reader = csv.DictReader(f)
+        missing = [c for c in ("timestamp", "id", *BOX_COLUMNS[dim]) if c not in (reader.fieldnames or ())]
+        if missing:
+            raise ValueError(f"{path}: no column {', '.join(missing)} (header {reader.fieldnames})")
+        for n, row in enumerate(reader):
             t = float(row["timestamp"])
             if frames and t < frames[-1][0]:
                 raise ValueError(f"{path}: row {n}: timestamp {t!r} before the previous row's")
@@ -98,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError, KeyError) as e:
         print(f"stream_reference.py: error: {e}", file=sys.stderr)
         return 1
+    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     write_csv(a.out, ["timestamp", "id", "bounding_box"], rows)
     return 0
 
