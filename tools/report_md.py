@@ -151,6 +151,22 @@ def save_figure(fig: Any, path: str, dpi: int) -> None:
     os.replace(tmp, path)
 
 
+def finish_figure(fig: Any, axes: Sequence[Any], xlabel: str, title: str, path: str, dpi: int,
+                  labels: Iterable[tuple[str | None, str]] = (), **legend: Any) -> None:
+    """Gives the axes their (title, y label) pairs, every one the x label, a grid and a
+    legend, then titles and saves the figure (save_figure)."""
+    for ax, (ax_title, ylabel) in zip(axes, labels):
+        if ax_title is not None:
+            ax.set_title(ax_title)
+        ax.set_ylabel(ylabel)
+    for ax in axes:
+        ax.set_xlabel(xlabel)
+        ax.grid(alpha=0.3)
+        ax.legend(**legend)
+    fig.suptitle(title)
+    save_figure(fig, path, dpi=dpi)
+
+
 def sha256(path: str) -> str:
     with open(path, "rb") as f:
         return hashlib.file_digest(f, "sha256").hexdigest()

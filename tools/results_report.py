@@ -34,8 +34,8 @@ from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns  # noqa: E402
-from report_md import (ROOT, first_line, num as fmt, pct as pct1, read_lines, replace_block,  # noqa: E402
-                       save_figure, sha256, shown_command, shown_path, sig, span, step_ranges, table, under,
+from report_md import (ROOT, finish_figure, first_line, num as fmt, pct as pct1, read_lines,  # noqa: E402
+                       replace_block, save_figure, sha256, shown_command, shown_path, sig, span, step_ranges, table, under,
                        write_lines_atomic)
 import report_md  # noqa: E402
 from safetensors_io import read_header  # noqa: E402
@@ -185,18 +185,15 @@ def read_manifest(path: str) -> dict[str, dict[str, Row]]:
                 raise SystemExit(f"{path}:{lineno}: expected 5 tab-separated fields, got {len(parts)}")
             key, model, status, p, command = parts
             loso = key.startswith("loso_") and key[5:] in LOSO_SCENES or key in SIGMA_SETS
-            jaad = key in JAAD_SETS
-            tried = key == JAAD_TRIED and model.startswith("pvlstm-")
-            known = tried or ((model in LOSO_BASELINES or loso_model(model) is not None) if loso else
-                     model in JAAD_MODELS if jaad else model in MODELS)
-            known_set = key in SETS or loso or jaad or tried
-            if not known_set or not known or status not in ("ok", "missing", "skipped"):
+            known = (model.startswith("pvlstm-") if key == JAAD_TRIED else model in LOSO_BASELINES
+                     or loso_model(model) is not None if loso else model in JAAD_MODELS if key in JAAD_SETS
+                     else key in SETS and model in MODELS)
+            if not known or status not in ("ok", "missing", "skipped"):
                 raise SystemExit(f"{path}:{lineno}: unknown set, model or status: {parts[:3]}")
-            row = Row(model, status, p, command)
+            sets.setdefault(key, {})[model] = row = Row(model, status, p, command)
             if status == "ok":
                 with open(p) as jf:
                     row.result = json.load(jf)
-            sets.setdefault(key, {})[model] = row
     return sets
 
 
@@ -224,15 +221,13 @@ def training(path: str) -> dict[str, Any]:
 
 
 def augmentation(row: Row) -> tuple[float, float] | None:
-    """(largest rotation in degrees, largest shift in m) of an augmented run, read from
-    the training command in its weights file (train.py's defaults: 180, 2)."""
+    """(largest rotation in degrees, largest shift in m) from the training command (defaults 180, 2)."""
     path = weights_of(row)
     if row.model not in AUGMENTED or path is None:
         return None
     command = training(path).get("command", "")
-    angle = re.search(r"--augment-angle-deg[ =](\S+)", command)
-    shift = re.search(r"--augment-shift[ =](\S+)", command)
-    return float(angle.group(1)) if angle else 180.0, float(shift.group(1)) if shift else 2.0
+    return tuple(float(m.group(1)) if (m := re.search(rf"--augment-{flag}[ =](\S+)", command)) else default
+                 for flag, default in (("angle-deg", 180.0), ("shift", 2.0)))  # type: ignore[return-value]
 
 
 def label(row: Row) -> str:
@@ -252,8 +247,7 @@ def trained_on(path: str) -> str:
 
 
 def check_lengths(path: str, res: dict[str, Any], key: str) -> None:
-    """Refuses an evaluation whose observe or predict length is not the file's: bboxpred
-    runs any observe length and any horizon without complaint."""
+    """Refuses wrong observe / predict lengths: bboxpred runs any without complaint."""
     meta = metadata(path)
     for name, got in (("observe", res["observe"]), ("predict", res["horizon"])):
         if name in meta and int(meta[name]) != int(got):
@@ -263,20 +257,15 @@ def check_lengths(path: str, res: dict[str, Any], key: str) -> None:
 
 def check_weights(row: Row, key: str) -> list[str]:
     """Notes on a weights file evaluated on a set (check_lengths refuses wrong lengths)."""
-    path = weights_of(row)
+    path, res = weights_of(row), row.result
     if path is None:
         return []
-    res = row.result
     check_lengths(path, res, key)
-    t = training(path)
-    notes = []
+    t, name = training(path), MODELS[row.model]
     test = t.get("test")
-    if test and os.path.basename(test) != os.path.basename(res["input"]):
-        notes.append(f"{MODELS[row.model]}: trained with test set `{shown_path(test)}`, evaluated here on "
-                     f"`{shown_path(res['input'])}`")
-    if not t:
-        notes.append(f"{MODELS[row.model]}: `{shown_path(path)}` has no `training` metadata")
-    return notes
+    return ([f"{name}: trained with test set `{shown_path(test)}`, evaluated here on `{shown_path(res['input'])}`"]
+            if test and os.path.basename(test) != os.path.basename(res["input"]) else []) + (
+        [] if t else [f"{name}: `{shown_path(path)}` has no `training` metadata"])
 
 
 def csv_has_column(csv_path: str, column: str) -> bool:
@@ -285,8 +274,7 @@ def csv_has_column(csv_path: str, column: str) -> bool:
 
 
 def persistence_accuracy(csv_path: str) -> tuple[float, float] | None:
-    """(last step, all steps) accuracy of predicting the last observed action for the
-    whole future, against future_label: the floor an attribute head must beat."""
+    """(last step, all steps) accuracy of the last observed action persisting: the floor to beat."""
     try:
         cols = read_columns(csv_path, ["label", "future_label"])
     except ValueError:
@@ -304,8 +292,7 @@ def persistence_accuracy(csv_path: str) -> tuple[float, float] | None:
 
 def compare(a: dict[str, Any], b: dict[str, Any], box_digits: int = 4, unit: str = ""
             ) -> tuple[list[str], list[str], str]:
-    """(metrics a is better on, those it is not, "ADE a vs b (+x %); ...") over METRICS;
-    the centre errors (ADE, FDE) with box_digits and unit."""
+    """(metrics a is better on, those it is not, 'ADE a vs b (+x %); ...') over METRICS."""
     wins, losses, parts = [], [], []
     for m, lower in METRICS:
         x, y = a[m], b[m]
@@ -371,29 +358,18 @@ def verdict(rows: dict[str, Row], persistence: tuple[float, float] | None) -> st
 
 
 def plot(key: str, rows: dict[str, Row], path: str) -> None:
-    plt = report_md.pyplot()
-
     info = SETS[key]
-    fig, (ax_d, ax_i) = plt.subplots(1, 2, figsize=(10, 4))
-    for model in MODELS:
-        row = rows.get(model)
-        if row is None or row.status != "ok":
-            continue
+    fig, axes = report_md.pyplot().subplots(1, 2, figsize=(10, 4))
+    for row in (rows[m] for m in MODELS if m in rows and rows[m].status == "ok"):
         ps = row.result["per_step"]
         t = [(i + 1) / info.fps for i in range(len(ps["displacement"]))]
-        ax_d.plot(t, ps["displacement"], marker=".", label=label(row))
-        ax_i.plot(t, ps["iou"], marker=".", label=label(row))
-    ax_d.set_title("centre error per future step (ADE curve)")
-    ax_d.set_ylabel("mean centre distance (m)")
-    ax_i.set_title("3D IoU per future step (AIOU curve)")
-    ax_i.set_ylabel("mean axis-aligned 3D IoU")
-    for ax in (ax_d, ax_i):
-        ax.set_xlabel(f"time after the last observed frame (s, {info.fps:g} fps)")
-        ax.grid(alpha=0.3)
-        ax.legend()
+        for ax, k in zip(axes, ("displacement", "iou")):
+            ax.plot(t, ps[k], marker=".", label=label(row))
     n = next(r.result["count"] for r in rows.values() if r.status == "ok")
-    fig.suptitle(f"{info.title} — {n} test samples")
-    save_figure(fig, path, dpi=100)
+    finish_figure(fig, axes, f"time after the last observed frame (s, {info.fps:g} fps)",
+                  f"{info.title} — {n} test samples", path, 100, (
+                      ("centre error per future step (ADE curve)", "mean centre distance (m)"),
+                      ("3D IoU per future step (AIOU curve)", "mean axis-aligned 3D IoU")))
 
 
 def drawing(row: Row | None, doc_dir: str) -> list[str]:
@@ -478,8 +454,7 @@ def paper_section() -> list[str]:
 
 
 def loso_model(model: str) -> tuple[str, int | None] | None:
-    """'loso-<recipe>' (a fold model at the first --loso-hidden width) or 'loso-<recipe>-h<H>'
-    (another width) -> (recipe, H or None)."""
+    """'loso-<recipe>' (first --loso-hidden width) or 'loso-<recipe>-h<H>' -> (recipe, H or None)."""
     if not model.startswith("loso-"):
         return None
     rest = model[5:]
@@ -504,8 +479,7 @@ def has_loso_recipes(sets: dict[str, dict[str, Row]], recipes: dict[str, Any]) -
 
 
 class Folds:
-    """The loso_<scene> sets as a section of some recipes reads them: the baselines, each
-    recipe at the comparison width and the further widths found, their names and fold means."""
+    """The loso_<scene> sets as a section of some recipes reads them, with names and fold means."""
 
     def __init__(self, sets: dict[str, dict[str, Row]], recipes: dict[str, Any]) -> None:
         self.folds = [s for s in LOSO_SCENES if f"loso_{s}" in sets]
@@ -567,8 +541,7 @@ class Folds:
 
 
 def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bool = False) -> list[str]:
-    """The leave-one-scene-out tables: per fold and mean, every recipe beside the baselines.
-    later: those of the LOSO_LATER recipes alone (the block after the comparison's)."""
+    """The leave-one-scene-out tables; later: the LOSO_LATER recipes' block alone."""
     if later and not has_loso_recipes(sets, LOSO_LATER):
         return []
     f = Folds(sets, LOSO_LATER if later else LOSO_RECIPES)
@@ -653,8 +626,7 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
 
 
 def loso_verdict(f: Folds, shipped: str | None) -> list[str]:
-    """The recipe chosen by the mean over the folds (never by one test scene), each recipe
-    against constant velocity, and the shipped file's recipe judged on its fold models."""
+    """The recipe the fold means choose (never one test scene), each against CV, the shipped one's."""
     recipes = [m for m in f.complete if m not in LOSO_BASELINES]
     out = []
     if recipes:
@@ -677,8 +649,7 @@ def loso_verdict(f: Folds, shipped: str | None) -> list[str]:
 
 
 def shipped_verdict(f: Folds, shipped: str, best: str) -> str:
-    """Whether the shipped file's recipe meets the target on the mean over the folds, judged
-    on its fold models at the shipped width once they all converged, else at the comparison's."""
+    """The shipped recipe's target, on its fold models at its width once all converged."""
     t = training(shipped)
     rec, train = loso_recipe_of(t), os.path.basename(t.get("train", ""))
     hidden = metadata(shipped).get("hidden_size")
@@ -770,12 +741,8 @@ LOSO_LATER_BEGIN, LOSO_LATER_END = "<!-- loso-later:begin -->", "<!-- loso-later
 
 def splice_loso(md: str, sets: dict[str, dict[str, Row]], command: str, started: str, revision: str,
                 shipped: str | None, previous: str | None) -> list[str]:
-    """The existing report with only its leave-one-scene-out blocks replaced (inserted
-    before the first section when it has none): for a run that evaluated the folds
-    alone, whose other sections' inputs are not at hand. The comparison block (LOSO_RECIPES)
-    is kept as it was when the run has fold models of the LOSO_LATER recipes only (the
-    earlier recipes' are not at hand), and the later block is replaced only when the run
-    has theirs."""
+    """The report with only its leave-one-scene-out blocks replaced (a run of the folds alone);
+    the comparison block is kept when the run has fold models of LOSO_LATER only."""
     text = read_lines(md)
     loso = {k: v for k, v in sets.items() if k.startswith("loso_")}
     note = generated_note(command, started, revision, "the leave-one-scene-out folds", "the sections below are")
@@ -838,8 +805,7 @@ def recipe_of(path: str) -> str:
 
 
 def shape_of(path: str) -> str:
-    """', H 256, batch 32, trained on `x.csv`': what a tried JAAD file changed of the shipped
-    recipe's width, batch and training windows (empty when nothing)."""
+    """', H 256, batch 32, trained on `x.csv`': what a tried JAAD file changed of the shipped recipe."""
     t, parts = training(path), []
     if str(metadata(path).get("hidden_size", 512)) != "512":
         parts.append(f"H {metadata(path)['hidden_size']}")
@@ -859,10 +825,8 @@ def jaad_label(row: Row) -> str:
 
 
 def jaad_majority(csv_path: str, batch: int = JAAD_BATCH) -> dict[str, Any]:
-    """The figures of predicting "not crossing" everywhere, from the CSV's labels: the
-    state accuracy (share of non-crossing future steps) and the intention accuracy
-    (share of non-crossing samples), pooled and over the complete batches of `batch`
-    samples (equal batches: their mean of means is the pooled mean over those samples)."""
+    """Predicting "not crossing" everywhere, from the CSV's labels: pooled and over complete
+    batches of `batch` (equal batches: their mean of means is the pooled mean)."""
     cols = read_columns(csv_path, ["crossing_true", "label"])
     states = [[float(v) for v in row] for row in cols["crossing_true"]]  # type: ignore[union-attr]
     labels = [float(v) for v in cols["label"]]  # type: ignore[arg-type]
@@ -884,15 +848,13 @@ def jaad_majority(csv_path: str, batch: int = JAAD_BATCH) -> dict[str, Any]:
 
 
 def predicted_crossings(result: dict[str, Any]) -> int | None:
-    """How many future steps the model predicted as crossing (the state confusion's
-    second column), or None without crossing figures."""
+    """Future steps predicted crossing (the state confusion's 2nd column), None without."""
     conf = result.get("crossing_confusion", {}).get("states")
     return None if conf is None else int(conf[0][1] + conf[1][1])
 
 
 def jaad_check(rows: dict[str, Row], key: str, first: dict[str, Any]) -> None:
-    """Refuses a row that is not of this set: another CSV or sample count, another
-    aggregation, a weights file of another task or length, or (pooled PV-LSTM rows)
+    """Refuses a row of another CSV, count, aggregation, task or length, or (pooled PV-LSTM)
     figures that disagree with train.py's validation of the same file."""
     agg = JAAD_SETS[key]
     for row in rows.values():
@@ -928,39 +890,23 @@ def jaad_check(rows: dict[str, Row], key: str, first: dict[str, Any]) -> None:
 
 
 def jaad_plot(rows: dict[str, Row], majority: dict[str, Any], title: str, path: str) -> None:
-    plt = report_md.pyplot()
-
-    fig, (ax_d, ax_i, ax_s) = plt.subplots(1, 3, figsize=(14, 4))
-    for i, model in enumerate(JAAD_MODELS):
-        row = rows.get(model)
-        if row is None or row.status != "ok":
-            continue
+    fig, axes = report_md.pyplot().subplots(1, 3, figsize=(14, 4))
+    for i, row in ((i, rows[m]) for i, m in enumerate(JAAD_MODELS) if m in rows and rows[m].status == "ok"):
         ps = row.result["per_step"]
         t = [(k + 1) / JAAD_FPS for k in range(len(ps["displacement"]))]
-        style = {"marker": ".", "label": jaad_label(row), "color": f"C{i}"}  # one colour per model in every panel
-        ax_d.plot(t, ps["displacement"], **style)
-        ax_i.plot(t, ps["iou"], **style)
-        if "state_accuracy" in ps:
-            ax_s.plot(t, ps["state_accuracy"], **style)
+        for ax, k in zip(axes, ("displacement", "iou", "state_accuracy")):
+            if k in ps:  # one colour per model in every panel
+                ax.plot(t, ps[k], marker=".", label=jaad_label(row), color=f"C{i}")
     t = [(i + 1) / JAAD_FPS for i in range(len(majority["per_step"]))]
-    ax_s.plot(t, majority["per_step"], "k--", label="majority class (not crossing)")
-    ax_d.set_title("centre error per future step (ADE curve)")
-    ax_d.set_ylabel("mean centre distance (px)")
-    ax_i.set_title("2D IoU per future step (AIOU curve)")
-    ax_i.set_ylabel("mean IoU")
-    ax_s.set_title("crossing state accuracy per future step")
-    ax_s.set_ylabel("accuracy")
-    for ax in (ax_d, ax_i, ax_s):
-        ax.set_xlabel(f"time after the last observed frame (s, {JAAD_FPS:g} fps)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle(title)
-    save_figure(fig, path, dpi=100)
+    axes[2].plot(t, majority["per_step"], "k--", label="majority class (not crossing)")
+    finish_figure(fig, axes, f"time after the last observed frame (s, {JAAD_FPS:g} fps)", title, path, 100, (
+        ("centre error per future step (ADE curve)", "mean centre distance (px)"),
+        ("2D IoU per future step (AIOU curve)", "mean IoU"),
+        ("crossing state accuracy per future step", "accuracy")), fontsize=8)
 
 
 def jaad_intention_table(sets: dict[str, dict[str, Row]]) -> list[str]:
-    """The intention as a binary decision from the last step's P(crossing) (bboxpred evaluate's
-    intention_* keys, scikit-learn's definitions, pooled over every sample)."""
+    """The intention as a decision from the last step's P(crossing), pooled (scikit-learn's)."""
     rows, labels, seen = [], [], set()
     for k in ("jaad_16x16", JAAD_TRIED):
         for r in sets.get(k, {}).values():
@@ -1002,8 +948,7 @@ def jaad_seed_lines(rows: list[Row]) -> list[str]:
 
 
 def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
-    """The JAAD validation section: baselines and PV-LSTM file(s), pooled and as the
-    public test.py's per-batch means, beside the majority-class crossing figures."""
+    """The JAAD validation section, pooled and as test.py's per-batch means, beside the majority class."""
     keys = [k for k in JAAD_SETS if k in sets]
     firsts = {k: next((r.result for r in sets[k].values() if r.status == "ok"), None) for k in keys}
     keys = [k for k in keys if firsts[k] is not None]
@@ -1077,8 +1022,7 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
 
 def jaad_verdict(sets: dict[str, dict[str, Row]], maj: dict[str, Any], csv_path: str,
                  notes: list[str]) -> str:
-    """Whether each PV-LSTM file beats the baselines (pooled, and said again for the per-batch
-    means) and the majority class, from the numbers; a note for a head that predicts no crossing."""
+    """Whether each PV-LSTM file beats the baselines and the majority class, from the numbers."""
     pooled, batched = ({m: r.result for m, r in sets.get(k, {}).items() if r.status == "ok"}
                        for k in ("jaad_16x16", "jaad_16x16_batch_mean"))
     pvs = [m for m in JAAD_MODELS if m.startswith("pvlstm") and m in pooled]
@@ -1163,8 +1107,7 @@ UNC_EVERY_STEP = 16  # horizons up to this long are tabulated step by step, long
 
 
 def bands() -> tuple[list[float], float]:
-    """targets.toml's bands: the share of true coordinates within +-1 sigma a step must
-    hold, and the share within +-2 sigma it must at least hold."""
+    """targets.toml's bands: ±1σ coverage (low, high) a step must hold, and ±2σ's least."""
     u = report_md.targets("uncertainty")
     return u["band1"], u["band2"]
 
@@ -1253,8 +1196,7 @@ def test_figures(res: dict[str, Any]) -> tuple[list[float], ...] | None:
 
 
 def evaluated_on(path: str, u: dict[str, Any], res: dict[str, Any]) -> tuple[str, bool]:
-    """(what the evaluated CSV is to this file, whether it is held out from both the
-    network's training and sigma's fit), from the training metadata and `fitted_on`."""
+    """(what the CSV is to this file, whether held out from the network's training and σ's fit)."""
     t = training(path)
     name = os.path.basename(res["input"])
     fitted = u.get("fitted_on", {})
@@ -1311,8 +1253,7 @@ def shipped_weights() -> list[str]:
 
 @dataclass
 class Entry:
-    """A shipped file with `uncertainty` metadata, and the pooled evaluation that scores its
-    sigma (a held-out one preferred) with its test_figures and evaluated_on, when there is one."""
+    """A shipped file with `uncertainty` metadata and the evaluation scoring its σ (held out preferred)."""
     w: str
     u: dict[str, Any]
     row: Row | None
@@ -1380,8 +1321,7 @@ def uncertainty_plot(entries: list[Entry], path: str) -> None:
 
 def uncertainty_doc_block(sets: dict[str, dict[str, Row]], doc: str, md: str, command: str, started: str,
                           revision: str) -> list[str]:
-    """docs/uncertainty.md's Results block: one verdict line per shipped file, from the
-    same figures as the report's section."""
+    """docs/uncertainty.md's Results block: one verdict line per shipped file."""
     entries, without = uncertainty_entries(sets, shipped_weights())
     if not entries:
         return []
@@ -1408,9 +1348,7 @@ def uncertainty_doc_block(sets: dict[str, dict[str, Row]], doc: str, md: str, co
 
 
 def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
-    """Per shipped file: its sigma's cross-validated validation coverage (metadata) and, when
-    this run evaluated the file, the coverage bboxpred measures on that set, judged
-    against the bands."""
+    """Per shipped file: its σ's cross-validated coverage, and the one bboxpred measured."""
     files = shipped_weights()
     if not files:
         return []
@@ -1495,8 +1433,7 @@ def unseen_rows(sets: dict[str, dict[str, Row]]) -> list[tuple[str, Row]]:
 
 
 def unseen_scene_lines(rows: list[tuple[str, Row]]) -> list[str]:
-    """sigma on scenes neither the network nor the fit saw: each leave-one-scene-out fold model,
-    calibrated on its fold's validation CSV and evaluated on its test scene (results.sh)."""
+    """σ on scenes neither network nor fit saw: the fold models, calibrated on their val CSVs."""
     if not rows:
         return []
     judged = Unseen(rows)
@@ -1527,8 +1464,7 @@ def unseen_scene_lines(rows: list[tuple[str, Row]]) -> list[str]:
 
 def unc_step_table(cv: tuple[list[float], ...], unit: str, prefix: str = "",
                    t: tuple[list[float], ...] | None = None, held: bool = False) -> list[str]:
-    """The per-step table of a file's sigma: the cross-validated coverage and widths
-    (cv_figures) at unc_steps(), against the bands, then a min–max row over every step;
+    """The per-step table of a file's σ (cross-validated, at unc_steps(), a min–max row last);
     with `t` (test_figures), the coverage bboxpred measured, `held` out or in-sample."""
     s1, s2, wa, wc = cv
     range_ = lambda v: f"{sig(min(v))}–{sig(max(v))}"  # noqa: E731

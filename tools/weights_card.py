@@ -29,7 +29,7 @@ from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import report_md  # noqa: E402
-from report_md import (ROOT, ROOT_DEFAULTS, first_line, num, pct, read_lines, root_dir, save_figure,  # noqa: E402
+from report_md import (ROOT, ROOT_DEFAULTS, finish_figure, first_line, num, pct, read_lines, root_dir,  # noqa: E402
                        sha256, shown_command, shown_path, sig, table, write_lines_atomic)
 from results_report import (ALL_LOSO_RECIPES, LICENCE_LINE, LOSO_SCENES, PATHS_LINE, UNC_BEGIN, UNC_END,  # noqa: E402
                             UNC_EVERY_STEP, bands_text, bands_verdict, cv_figures, distribution_text, evaluated_on,
@@ -63,8 +63,7 @@ PCT_KEYS = ("attr_acc", "state_acc", "state_recall", "state_precision", "intent_
 
 
 def resolve(path: str) -> str:
-    """A path as the metadata shows it ($BBOXPRED_SAMPLES/rest) -> the file under the
-    directory that variable names now (or its default)."""
+    """'$BBOXPRED_SAMPLES/rest' (as the metadata shows it) -> the file under that root now."""
     for var in ROOT_DEFAULTS:
         if path == f"${var}" or path.startswith(f"${var}/"):
             root = root_dir(var)
@@ -73,8 +72,7 @@ def resolve(path: str) -> str:
 
 
 def same_command(meta: Any, logged: Any) -> bool:
-    """The file's training command and a log's: equal, or equal but for paths the
-    metadata shows relocated under a root variable with the same file name."""
+    """Equal commands, or equal but for paths the metadata shows relocated under a root variable."""
     if meta == logged:
         return True
     if not isinstance(meta, str) or not isinstance(logged, str):
@@ -98,8 +96,7 @@ def read_log(path: str) -> list[dict[str, Any]]:
 
 
 def default_log(command: str) -> str | None:
-    """<--run-dir>/log.jsonl of a train.py command, or train.py's default run dir
-    ($BBOXPRED_RUNS/<out name>, else out/runs/<out name> in the repository)."""
+    """<--run-dir>/log.jsonl of a train.py command, else of its default run dir."""
     try:
         argv = shlex.split(command)
     except ValueError:
@@ -122,8 +119,7 @@ def stop_text(t: dict[str, Any], resumable: bool) -> str:
 
 @functools.lru_cache(maxsize=None)
 def evaluate(bboxpred: str, weights: str, test: str, attr_target: str | None) -> tuple[str, dict[str, Any] | None, str]:
-    """(command, JSON result or None, why not) of bboxpred evaluate on the test CSV (per
-    step too: the uncertainty block reads its per-step coverage). Run once per arguments."""
+    """(command, JSON result or None, why not) of bboxpred evaluate, run once per arguments."""
     cmd = [bboxpred, "evaluate", "--input", test, "--weights", weights, "--json", "--per-step"]
     if attr_target:
         cmd += ["--attribute-target", attr_target]
@@ -139,10 +135,8 @@ def evaluate(bboxpred: str, weights: str, test: str, attr_target: str | None) ->
 
 
 def loso_folds(t: dict[str, Any], bboxpred: str | None) -> list[str]:
-    """For a model trained on all the scenes: its recipe's leave-one-scene-out fold models
-    ($BBOXPRED_RUNS/loso_<recipe>_<scene>_h<H>.safetensors, scripts/loso_train.sh), their
-    figures (train.py's evaluation of the fold's test scene, in their metadata) beside
-    constant velocity on the same scene (bboxpred evaluate --baseline)."""
+    """A model trained on all the scenes: its recipe's fold models (train.py's figures, from
+    their metadata) beside constant velocity on the same scene."""
     recipe = loso_recipe_of(t)
     if recipe is None:
         return []
@@ -186,10 +180,8 @@ def lr_drops(epochs: list[dict[str, Any]]) -> list[int]:
 
 
 def invocations(log: list[dict[str, Any]]) -> list[tuple[list[int], float | None, str | None]]:
-    """Per start/resume record of a log, in order: the epochs that invocation logged, the
-    BLAS speed it measured and its `done` record's stop reason (None: it has none, so it
-    was interrupted). An invocation that was stopped before its first epoch still counts:
-    its command is in the file's metadata, so the card must say it ran none."""
+    """Per start/resume record: (epochs it logged, BLAS speed, stop reason or None: interrupted);
+    one stopped before its first epoch counts, as its command is in the metadata."""
     runs: list[tuple[list[int], float | None, str | None]] = []
     for r in log:
         if r.get("event") in ("start", "resume"):
@@ -203,29 +195,20 @@ def invocations(log: list[dict[str, Any]]) -> list[tuple[list[int], float | None
 
 def plot_training(epochs: list[dict[str, Any]], monitor: str, best_epoch: int, title: str, path: str,
                   unit: str = "m") -> None:
-    """Validation ADE and the losses per epoch, with the plateau reductions: shows
-    whether a run had converged when it stopped."""
-    plt = report_md.pyplot()
-
+    """Validation ADE, losses and plateau reductions per epoch: had the run converged?"""
     x = [r["epoch"] for r in epochs]
-    fig, (ax_a, ax_l) = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, (ax_a, ax_l) = report_md.pyplot().subplots(1, 2, figsize=(10, 3.6))
     ax_a.plot(x, [r["val_ade"] for r in epochs], marker=".", label="val ADE")
-    ax_a.set_ylabel(f"validation ADE ({unit})")
-    for key, style in (("train_loss", "-"), ("val_loss", "-"), ("train_speed_loss", "--"), ("val_speed_loss", "--"),
-                       ("train_crossing_loss", ":"), ("val_crossing_loss", ":")):
-        if all(key in r for r in epochs):
-            ax_l.semilogy(x, [r[key] for r in epochs], style, label=key)
-    ax_l.set_ylabel("loss (log scale)")
-    drops = lr_drops(epochs)
+    for split, style in ((s, style) for style, k in (("-", ""), ("--", "speed_"), (":", "crossing_"))
+                         for s in (f"train_{k}loss", f"val_{k}loss")):
+        if all(split in r for r in epochs):
+            ax_l.semilogy(x, [r[split] for r in epochs], style, label=split)
     for ax in (ax_a, ax_l):
         ax.axvline(best_epoch, color="green", alpha=0.5, label=f"best by {monitor} ({best_epoch})")
-        for i, d in enumerate(drops):
+        for i, d in enumerate(lr_drops(epochs)):
             ax.axvline(d + 0.5, color="red", ls=":", label="lr reduced" if i == 0 else None)
-        ax.set_xlabel("epoch")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle(title)
-    save_figure(fig, path, dpi=90)
+    finish_figure(fig, (ax_a, ax_l), "epoch", title, path, 90,
+                  ((None, f"validation ADE ({unit})"), (None, "loss (log scale)")), fontsize=8)
 
 
 def card_heading(path: str) -> str:
@@ -240,175 +223,180 @@ def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: s
          out_dir: str = ".") -> list[str]:
     header, meta = read_header(path)
     t: dict[str, Any] = json.loads(meta.get("training", "{}"))
-    name = os.path.basename(path)
-    dtypes = sorted({e["dtype"] for e in header.values()})
-    observe, predict = int(meta.get("observe", 0)), int(meta.get("predict", 0))
-    fps = t.get("fps")
+    name, two_d = os.path.basename(path), meta.get("task", "").startswith("2D_")
     lines = [card_heading(path), ""]
     if lines[0].startswith("## `previous/"):  # a file once shipped, kept so that its figures can be checked
         lines += [*report_md.prose("weights_card", "previous"), ""]
-    two_d = meta.get("task", "").startswith("2D_")
-    head = (" with the crossing head" if two_d else " with the attribute head"
-            if meta.get("task", "").endswith("-attribute") else "")
-    rows: list[tuple[str, str]] = []
-    rows.append(("model", f"{t.get('model', 'PV-LSTM')}{head}; task `{meta.get('task')}`, H = "
-                          f"{meta.get('hidden_size')}, decoder `{meta.get('decoder')}`, clamp "
-                          f"`{meta.get('clamp')}`, {', '.join(dtypes)}"
-                 + (f"; velocities bounded by hardtanh ±{meta.get('hardtanh_limit')} px per frame, positions "
-                    f"clamped to the image size {meta.get('image_size')} (metadata `hardtanh_limit`, `image_size`)"
-                    if two_d else "")))
-    if not t:
-        rows.append(("training", "no `training` metadata: not made by tools/train.py"))
-    log_path = log_override or default_log(t.get("command", ""))
-    log: list[dict[str, Any]] = []
-    log_note = ""
-    if log_path and os.path.isfile(log_path):
-        log = read_log(log_path)
-        # A resumed run appends to its log; the exported file is described by the "done"
-        # record with its commands and by what precedes it.
-        resumed = t.get("resumed_by", [])
-        end = next((i for i in range(len(log) - 1, -1, -1) if log[i].get("event") == "done"
-                    and same_command(t.get("command"), log[i].get("command"))
-                    and len(log[i].get("resumed_by", [])) == len(resumed)
-                    and all(same_command(x, y) for x, y in zip(resumed, log[i].get("resumed_by", [])))), None)
-        if end is None:
-            log_note = f"`{shown_path(log_path)}` is of another (or an unfinished) run, not used"
-            log = []
-        else:
-            log = log[:end + 1]
-    elif log_path:
-        log_note = f"`{shown_path(log_path)}` not found (the run directory is not kept with the file)"
-    start = next((r for r in log if r.get("event") == "start"), {})
-    last_start = next((r for r in reversed(log) if r.get("event") in ("start", "resume")), {})
+    log_path, log, log_note = card_log(t, log_override)
     # An epoch logged twice (a run killed between its log line and its checkpoint, then
     # resumed) counts once, with its last record.
     epochs = sorted({r["epoch"]: r for r in log if "epoch" in r}.values(), key=lambda r: r["epoch"])
-
-    if t:
-        counts = {"train": t.get("train_samples"), "val": t.get("val_samples"),
-                  "test": last_start.get("test_samples")}
-        crossing = {k: jaad_majority(resolve(t[k]))["crossing"] for k in ("train", "val")
-                    if two_d and t.get(k) and os.path.isfile(resolve(t[k]))}
-        data = [f"{k} `{shown_path(t[k])}`" + (f" ({counts[k]} samples" + (f", {crossing[k]} crossing" if k in crossing
-                                                                          else "") + ")" if counts.get(k) else "")
-                for k in ("train", "val", "test") if t.get(k)]
-        rows.append(("data", "; ".join(data)))
-        split = next((v for k, v in SPLITS.items() if os.path.basename(t.get("train", "")).startswith(k)),
-                     "unknown data family")
-        timing = f" at {fps:g} fps ({observe / fps:g} s / {predict / fps:g} s)" if fps else ""
-        if fps and two_d:
-            timing = f" at {fps:g} fps ({observe / fps:.2f} s / {predict / fps:.2f} s; JAAD's clips run at 29.97)"
-        if t.get("augment"):
-            aug = (f"on (whole tracks rotated by up to ±{t.get('augment_angle_deg', 180):g}°, shifted by up to "
-                   f"±{t.get('augment_shift', 2):g} m" + (", mirrored half the time" if t.get("augment_reflect") else "")
-                   + ")")
-            if meta.get("input_frame") == "last_observed":
-                aug += "; the shift is undone by the last observed frame, so only rotation and mirroring act"
-        else:
-            aug = "off"
-        frame = meta.get("input_frame", "absolute")
-        frame_text = ("input frame `last_observed` (the model sees each track relative to its last observed "
-                      "centre; metadata `input_frame`)" if frame == "last_observed" else f"input frame `{frame}`")
-        if two_d:
-            sched = t.get("lr_scheduler", "plateau")
-            rows.append(("protocol", f"observe {observe} / predict {predict} frames{timing}; {split}; {frame_text}; "
-                                     "loss MSE(velocities) / 100 + the per-step BCE of the crossing probabilities "
-                                     f"(the public `train_2d`); batch {t.get('batch_size')}, Adam lr {t.get('lr')} "
-                                     + ("constant (`--lr-scheduler none`, the public recipe)" if sched == "none"
-                                        else f"with the `{sched}` schedule") + f", seed {t.get('seed')}"))
-        else:
-            rows.append(("protocol", f"observe {observe} / predict {predict} frames{timing}; {split}; "
-                                     f"{frame_text}; attribute targets `{t.get('attr_target')}`; augmentation "
-                                     f"{aug}; batch {t.get('batch_size')}, "
-                                     f"Adam lr {t.get('lr')}, seed {t.get('seed')}"))
-        best = f"best epoch {t.get('best_epoch')} by {t.get('monitor', 'val_loss')} (the exported state)"
-        rows.append(("epochs", f"{t.get('epochs')} run, {best}; {t.get('train_minutes')} min, "
-                               f"{t.get('mean_epoch_seconds')} s per epoch"))
-        resumable = bool(log_path) and os.path.isfile(os.path.join(os.path.dirname(log_path), "checkpoint.pt"))
-        rows.append(("stopped", stop_text(t, resumable)))
-        best_val = t.get("best", {})
-        if two_d and best_val.get("val_state_recall") == 0 and best_val.get("val_state_precision") == 1:
-            rows.append(("crossing head", "**learned nothing**: it predicts \"not crossing\" for every step of every "
-                                          "validation sample (recall 0), so its crossing accuracies are the majority "
-                                          "class's; see the warning below"))
-        if epochs:
-            drops = [str(e) for e in lr_drops(epochs)]
-            rows.append(("learning rate", f"{epochs[0]['lr']:g} at the start, reduced on plateau after epoch"
-                                          f"{'s' if len(drops) > 1 else ''} {', '.join(drops)}" if drops
-                         else f"{epochs[0]['lr']:g} throughout (no plateau reduction)"))
-        if start.get("blas_gflops"):
-            rows.append(("BLAS", f"{start['blas_gflops']} GFLOP/s measured at start"))
+    rows = [model_row(t, meta, header, two_d), *(training_rows(t, meta, two_d, log, log_path, epochs) if t else
+                                                 [("training", "no `training` metadata: not made by tools/train.py")])]
     rows.append(("log", f"`{shown_path(log_path)}`" if log else (log_note or "none")))
     if plots_dir and epochs and all("val_ade" in r for r in epochs):
         png = os.path.join(plots_dir, f"training_{os.path.splitext(name)[0]}.png")
         plot_training(epochs, t.get("monitor", "val_loss"), t.get("best_epoch", 0), f"{name}: training", png,
                       "px" if two_d else "m")
         rows.append(("curves", f"[{os.path.basename(png)}]({os.path.relpath(png, out_dir)})"))
-    rows += file_rows(path)
-    lines += table(["", ""], rows, "ll") + [""]
+    lines += [*table(["", ""], rows + file_rows(path), "ll"), "", *command_lines(t, log), *epoch_table(t)]
+    lines += validation_2d(path, t, bboxpred) if two_d else test_lines(path, t, bboxpred)
+    return lines + uncertainty_block(path, t, bboxpred, out_dir)
 
-    if t.get("command"):
-        env = " ".join(f"{k}={v}" for k, v in sorted(t.get("environment", {}).items()))
-        resumed = t.get("resumed_by", [])
-        lines += ["Training command" + (f" and the {len(resumed)} that resumed it" if resumed else "")
-                  + " (from the file's `training` metadata):", "", "```sh",
-                  *(shown_command((env + " " if env else "") + c) for c in [t["command"], *resumed]), "```", ""]
-        runs = invocations(log)
-        if len(runs) == 1 + len(resumed) and len(runs) > 1:
-            ran = lambda eps: (f"{eps[0]}–{eps[-1]}" if len(eps) > 1 else str(eps[0])) if eps else "none"  # noqa: E731
-            lines += table(["invocation", "epochs it ran (from the log)", "how it ended", "BLAS GFLOP/s at start"],
-                           [[i, ran(eps), f"`{reason}`" if reason else "interrupted (no `done` record: killed, or its "
-                             "session ended; the next one resumed from its last checkpoint)",
-                             gflops if gflops is not None else "—"] for i, (eps, gflops, reason) in enumerate(runs, 1)],
-                           "rllr") + [""]
 
-    if t.get("final") or t.get("best"):
-        final, best_r = t.get("final", {}), t.get("best", {})
-        lines += [f"Losses and validation metrics, last epoch ({t.get('epochs')}) and best epoch "
-                  f"({t.get('best_epoch')}):", "",
-                  *table(["quantity", "last epoch", "best epoch"], [
-                      [f"{split}_{k}", *((pct if k in PCT_KEYS else num)(x.get(f"{split}_{k}")) for x in (final, best_r))]
-                      for split in ("train", "val") for k in LOSS_KEYS + (METRIC_KEYS if split == "val" else ())
-                      if f"{split}_{k}" in final or f"{split}_{k}" in best_r], "lrr"), ""]
+def card_log(t: dict[str, Any], log_override: str | None) -> tuple[str | None, list[dict[str, Any]], str]:
+    """(the log's path, its records up to the exported file's `done` record, why it is not used)."""
+    log_path = log_override or default_log(t.get("command", ""))
+    if not log_path:
+        return log_path, [], ""
+    if not os.path.isfile(log_path):
+        return log_path, [], f"`{shown_path(log_path)}` not found (the run directory is not kept with the file)"
+    log = read_log(log_path)
+    # A resumed run appends to its log; the exported file is described by the "done"
+    # record with its commands and by what precedes it.
+    resumed = t.get("resumed_by", [])
+    end = next((i for i in range(len(log) - 1, -1, -1) if log[i].get("event") == "done"
+                and same_command(t.get("command"), log[i].get("command"))
+                and len(log[i].get("resumed_by", [])) == len(resumed)
+                and all(same_command(x, y) for x, y in zip(resumed, log[i].get("resumed_by", [])))), None)
+    if end is None:
+        return log_path, [], f"`{shown_path(log_path)}` is of another (or an unfinished) run, not used"
+    return log_path, log[:end + 1], ""
 
+
+def model_row(t: dict[str, Any], meta: dict[str, str], header: dict[str, Any], two_d: bool) -> tuple[str, str]:
+    head = (" with the crossing head" if two_d else " with the attribute head"
+            if meta.get("task", "").endswith("-attribute") else "")
+    return ("model", f"{t.get('model', 'PV-LSTM')}{head}; task `{meta.get('task')}`, H = {meta.get('hidden_size')}, "
+                     f"decoder `{meta.get('decoder')}`, clamp `{meta.get('clamp')}`, "
+                     + ", ".join(sorted({e["dtype"] for e in header.values()}))
+            + (f"; velocities bounded by hardtanh ±{meta.get('hardtanh_limit')} px per frame, positions clamped "
+               f"to the image size {meta.get('image_size')} (metadata `hardtanh_limit`, `image_size`)" if two_d else ""))
+
+
+def training_rows(t: dict[str, Any], meta: dict[str, str], two_d: bool, log: list[dict[str, Any]],
+                  log_path: str | None, epochs: list[dict[str, Any]]) -> list[tuple[str, str]]:
+    """The card rows of the `training` summary and the run's log."""
+    start = next((r for r in log if r.get("event") == "start"), {})
+    last_start = next((r for r in reversed(log) if r.get("event") in ("start", "resume")), {})
+    counts = {"train": t.get("train_samples"), "val": t.get("val_samples"), "test": last_start.get("test_samples")}
+    crossing = {k: jaad_majority(resolve(t[k]))["crossing"] for k in ("train", "val")
+                if two_d and t.get(k) and os.path.isfile(resolve(t[k]))}
+    data = [f"{k} `{shown_path(t[k])}`" + (f" ({counts[k]} samples" + (f", {crossing[k]} crossing" if k in crossing
+                                                                      else "") + ")" if counts.get(k) else "")
+            for k in ("train", "val", "test") if t.get(k)]
+    resumable = bool(log_path) and os.path.isfile(os.path.join(os.path.dirname(log_path), "checkpoint.pt"))
+    rows = [("data", "; ".join(data)), ("protocol", protocol_text(t, meta, two_d)),
+            ("epochs", f"{t.get('epochs')} run, best epoch {t.get('best_epoch')} by {t.get('monitor', 'val_loss')} "
+                       f"(the exported state); {t.get('train_minutes')} min, {t.get('mean_epoch_seconds')} s per epoch"),
+            ("stopped", stop_text(t, resumable))]
+    best = t.get("best", {})
+    if two_d and best.get("val_state_recall") == 0 and best.get("val_state_precision") == 1:
+        rows.append(("crossing head", "**learned nothing**: it predicts \"not crossing\" for every step of every "
+                                      "validation sample (recall 0), so its crossing accuracies are the majority "
+                                      "class's; see the warning below"))
+    if epochs:
+        drops = [str(e) for e in lr_drops(epochs)]
+        rows.append(("learning rate", f"{epochs[0]['lr']:g} at the start, reduced on plateau after epoch"
+                                      f"{'s' if len(drops) > 1 else ''} {', '.join(drops)}" if drops
+                     else f"{epochs[0]['lr']:g} throughout (no plateau reduction)"))
+    if start.get("blas_gflops"):
+        rows.append(("BLAS", f"{start['blas_gflops']} GFLOP/s measured at start"))
+    return rows
+
+
+def protocol_text(t: dict[str, Any], meta: dict[str, str], two_d: bool) -> str:
+    observe, predict, fps = int(meta.get("observe", 0)), int(meta.get("predict", 0)), t.get("fps")
+    split = next((v for k, v in SPLITS.items() if os.path.basename(t.get("train", "")).startswith(k)),
+                 "unknown data family")
+    timing = "" if not fps else (
+        f" at {fps:g} fps ({observe / fps:.2f} s / {predict / fps:.2f} s; JAAD's clips run at 29.97)" if two_d
+        else f" at {fps:g} fps ({observe / fps:g} s / {predict / fps:g} s)")
+    frame = meta.get("input_frame", "absolute")
+    head = f"observe {observe} / predict {predict} frames{timing}; {split}; " + (
+        "input frame `last_observed` (the model sees each track relative to its last observed centre; metadata "
+        "`input_frame`)" if frame == "last_observed" else f"input frame `{frame}`")
     if two_d:
-        return lines + validation_2d(path, t, bboxpred) + uncertainty_block(path, t, bboxpred, out_dir)
-    test_rows: list[tuple[str, dict[str, Any]]] = []
+        sched = t.get("lr_scheduler", "plateau")
+        return (head + "; loss MSE(velocities) / 100 + the per-step BCE of the crossing probabilities (the public "
+                f"`train_2d`); batch {t.get('batch_size')}, Adam lr {t.get('lr')} "
+                + ("constant (`--lr-scheduler none`, the public recipe)" if sched == "none"
+                   else f"with the `{sched}` schedule") + f", seed {t.get('seed')}")
+    aug = "off"
+    if t.get("augment"):
+        aug = (f"on (whole tracks rotated by up to ±{t.get('augment_angle_deg', 180):g}°, shifted by up to "
+               f"±{t.get('augment_shift', 2):g} m" + (", mirrored half the time" if t.get("augment_reflect") else "")
+               + ")")
+        if frame == "last_observed":
+            aug += "; the shift is undone by the last observed frame, so only rotation and mirroring act"
+    return (head + f"; attribute targets `{t.get('attr_target')}`; augmentation {aug}; batch {t.get('batch_size')}, "
+            f"Adam lr {t.get('lr')}, seed {t.get('seed')}")
+
+
+def command_lines(t: dict[str, Any], log: list[dict[str, Any]]) -> list[str]:
+    """The training command and those that resumed it; per invocation, what the log says it ran."""
+    if not t.get("command"):
+        return []
+    env = " ".join(f"{k}={v}" for k, v in sorted(t.get("environment", {}).items()))
+    resumed = t.get("resumed_by", [])
+    lines = ["Training command" + (f" and the {len(resumed)} that resumed it" if resumed else "")
+             + " (from the file's `training` metadata):", "", "```sh",
+             *(shown_command((env + " " if env else "") + c) for c in [t["command"], *resumed]), "```", ""]
+    runs = invocations(log)
+    if len(runs) == 1 + len(resumed) and len(runs) > 1:
+        ran = lambda eps: (f"{eps[0]}–{eps[-1]}" if len(eps) > 1 else str(eps[0])) if eps else "none"  # noqa: E731
+        lines += table(["invocation", "epochs it ran (from the log)", "how it ended", "BLAS GFLOP/s at start"],
+                       [[i, ran(eps), f"`{reason}`" if reason else "interrupted (no `done` record: killed, or its "
+                         "session ended; the next one resumed from its last checkpoint)",
+                         gflops if gflops is not None else "—"] for i, (eps, gflops, reason) in enumerate(runs, 1)],
+                       "rllr") + [""]
+    return lines
+
+
+def epoch_table(t: dict[str, Any]) -> list[str]:
+    if not (t.get("final") or t.get("best")):
+        return []
+    final, best = t.get("final", {}), t.get("best", {})
+    return [f"Losses and validation metrics, last epoch ({t.get('epochs')}) and best epoch ({t.get('best_epoch')}):",
+            "", *table(["quantity", "last epoch", "best epoch"], [
+                [f"{split}_{k}", *((pct if k in PCT_KEYS else num)(x.get(f"{split}_{k}")) for x in (final, best))]
+                for split in ("train", "val") for k in LOSS_KEYS + (METRIC_KEYS if split == "val" else ())
+                if f"{split}_{k}" in final or f"{split}_{k}" in best], "lrr"), ""]
+
+
+def test_lines(path: str, t: dict[str, Any], bboxpred: str | None) -> list[str]:
+    """A 3D file's test figures: train.py's at export and `bboxpred evaluate`'s on the same CSV."""
+    rows: list[tuple[str, dict[str, Any]]] = []
     if t.get("test_metrics"):
-        m = {k.removeprefix("test_"): v for k, v in t["test_metrics"].items()}
-        test_rows.append(("PyTorch, `train.py` at export", m))
+        rows.append(("PyTorch, `train.py` at export", {k.removeprefix("test_"): v for k, v in t["test_metrics"].items()}))
     note = cmd = ""
     if t.get("test") and bboxpred:
         cmd, res, why = evaluate(bboxpred, path, resolve(t["test"]), t.get("attr_target"))
         if res is not None:
-            test_rows.append(("bboxpred evaluate (C++, float)", {
-                "ade": res["ade"], "fde": res["fde"], "aiou": res["aiou"], "fiou": res["fiou"],
-                "attr_acc": res.get("accuracy_all_steps"), "final_acc": res.get("accuracy"), "count": res["count"]}))
+            rows.append(("bboxpred evaluate (C++, float)", {
+                **{k: res[k] for k in ("ade", "fde", "aiou", "fiou")}, "attr_acc": res.get("accuracy_all_steps"),
+                "final_acc": res.get("accuracy")}))
         else:
             note = f"bboxpred evaluate not run: {why}"
-    if test_rows:
+    lines = []
+    if rows:
         lines += [f"Test metrics on `{shown_path(t.get('test', ''))}` (pooled means over all samples; action accuracy "
                   f"against the {t.get('attr_target')} labels):", "",
                   *table(["computed by", "ADE (m)", "FDE (m)", "AIOU", "FIOU", "action, all steps", "action, last step"],
                          [[who, *(num(m.get(k)) for k in ("ade", "fde", "aiou", "fiou")), pct(m.get("attr_acc")),
-                           pct(m.get("final_acc"))] for who, m in test_rows], "lrrrrrr"), ""]
+                           pct(m.get("final_acc"))] for who, m in rows], "lrrrrrr"), ""]
         if cmd and not note:
             lines += ["```sh", cmd, "```", ""]
     if os.path.basename(t.get("train", "")).startswith("ethucy_loso_all_"):
         lines += loso_folds(t, bboxpred)
     if not t.get("test"):
         note = "The training named no test set (`--test`): see docs/results.md for test metrics"
-    if note:
-        lines += [note + ".", ""]
-    return lines + uncertainty_block(path, t, bboxpred, out_dir)
+    return lines + ([note + ".", ""] if note else [])
 
 
 def uncertainty_block(path: str, t: dict[str, Any], bboxpred: str | None, out_dir: str = ".") -> list[str]:
-    """The card's calibrated-uncertainty block (between UNC_BEGIN / UNC_END), from the file's
-    `uncertainty` metadata: what sigma is, what it was fitted on, its cross-validated
-    coverage and width per step against the bands, and its coverage on the set the card
-    evaluates (the test set; a 2D file's validation CSV, which is in-sample for sigma).
-    Nothing for a file without the key."""
+    """The card's calibrated-uncertainty block (UNC_BEGIN / UNC_END), nothing without
+    `uncertainty` metadata; a 2D file's coverage is on its val CSV (in-sample for σ)."""
     u = uncertainty_meta(path)
     if u is None:
         return []
@@ -451,9 +439,7 @@ def file_rows(path: str) -> list[tuple[str, str]]:
 
 
 def refresh_card(lines: list[str], path: str, bboxpred: str | None, out_dir: str) -> list[str]:
-    """An existing card (its lines, from its heading to the next card's) with the parts its
-    file's own bytes and metadata give regenerated: the `file` and `sha256` rows and the
-    uncertainty block (added at the end when it has none, removed when the file has none);
+    """An existing card with its `file` and `sha256` rows and uncertainty block regenerated,
     every other line as it was."""
     new = {f"| {k} | ": report_md.row([k, v]) for k, v in file_rows(path)}
     out = [next((v for k, v in new.items() if line.startswith(k)), line) for line in lines]
@@ -466,8 +452,7 @@ def refresh_card(lines: list[str], path: str, bboxpred: str | None, out_dir: str
 
 
 def validation_2d(path: str, t: dict[str, Any], bboxpred: str | None) -> list[str]:
-    """A 2D file's validation figures: train.py's at the best epoch, `bboxpred evaluate` on
-    the val CSV, and the majority class ("not crossing" everywhere) from its labels."""
+    """A 2D file's validation figures: train.py's, bboxpred's, the majority class's."""
     if not t.get("val"):
         return ["The training named no validation set: see docs/results.md.", ""]
     val = resolve(t["val"])
