@@ -92,29 +92,25 @@ AUGMENTED = ("pvlstm-augmented", "pvlstm-augmented-light")
 # Leave one scene out: the test scenes of tools/ethucy_to_csv.py --protocol loso, and the
 # recipes scripts/loso_train.sh trains on each fold (with the train.py options that make them).
 LOSO_SCENES: tuple[str, ...] = ("eth", "hotel", "univ", "zara1")
+LO, AUG = {"input_frame": "last_observed"}, {"input_frame": "last_observed", "augment": True, "early_stop": 15}
 LOSO_RECIPES: dict[str, tuple[str, dict[str, Any]]] = {
-    "absolute": ("A: absolute input frame (the earlier recipe)",
-                 {"input_frame": "absolute", "augment": False}),
-    "last_observed": ("B: last observed frame (`--input-frame last_observed`)",
-                      {"input_frame": "last_observed", "augment": False}),
+    "absolute": ("A: absolute input frame (the earlier recipe)", {"input_frame": "absolute", "augment": False}),
+    "last_observed": ("B: last observed frame (`--input-frame last_observed`)", {**LO, "augment": False}),
     "last_observed_aug": ("C: last observed frame + rotation / reflection (`--augment --augment-reflect`)",
-                          {"input_frame": "last_observed", "augment": True, "early_stop": 4}),
+                          {**LO, "augment": True, "early_stop": 4}),
     "absolute_aug": ("D: absolute frame + rotation / reflection / shift (`--augment --augment-reflect`)",
                      {"input_frame": "absolute", "augment": True}),
     "last_observed_aug_patient": ("E: C with `--early-stop 15` (train.py's default patience)",
-                                  {"input_frame": "last_observed", "augment": True, "early_stop": 15,
-                                   "augment_scale": False}),
+                                  {**AUG, "augment_scale": False}),
 }
 # Recipes trained after the comparison (scripts/loso_train.sh F and G): their own block, so
 # that a run with their fold models alone adds them without dropping the earlier rows.
 LOSO_LATER: dict[str, tuple[str, dict[str, Any]]] = {
     "last_observed_aug_scale": ("F: E + scale augmentation (`--augment-scale 0.2`: each track's ground "
                                 "displacements and box sizes scaled by a factor in [0.8, 1.2])",
-                                {"input_frame": "last_observed", "augment": True, "early_stop": 15,
-                                 "augment_scale": 0.2}),
+                                {**AUG, "augment_scale": 0.2}),
     "last_observed_aug_scale_wide": ("G: F with `--augment-scale 0.5` (factors in [0.5, 1.5])",
-                                     {"input_frame": "last_observed", "augment": True, "early_stop": 15,
-                                      "augment_scale": 0.5}),
+                                     {**AUG, "augment_scale": 0.5}),
 }
 ALL_LOSO_RECIPES = {**LOSO_RECIPES, **LOSO_LATER}
 LOSO_BASELINES = ("zero-velocity", "constant-velocity")
@@ -125,19 +121,14 @@ METRICS: tuple[tuple[str, bool], ...] = (("ade", True), ("fde", True), ("aiou", 
 
 # The paper's tables "JTA" and "NuScenes" (docs/reference-semantics.md), quoted as printed:
 # NOT our numbers, and not reproducible here (JTA and nuScenes are licence-gated).
-PAPER_TABLES: tuple[tuple[str, tuple[tuple[str, str, str, str, str], ...]], ...] = (
-    ("JTA, observe 0.5 s, predict 0.5 s", (
-        ("Zero-Vel", "0.6168", "1.1327", "0.3306", "0.1792"),
-        ("P-LSTM", "0.2436", "0.4440", "0.5762", "0.4063"),
-        ("PV-LSTM", "0.2187", "0.4015", "0.6410", "0.4809"))),
-    ("JTA, observe 0.5 s, predict 2 s", (
-        ("Zero-Vel", "1.8364", "3.5263", "0.2268", "0.1778"),
-        ("P-LSTM", "0.6409", "1.2468", "0.3281", "0.1431"),
-        ("PV-LSTM", "0.5942", "1.1705", "0.3804", "0.1843"))),
-    ("nuScenes, observe 2 s, predict 2 s", (
-        ("Zero-Vel", "4.3645", "6.9420", "0.0843", "0.0652"),
-        ("P-LSTM", "1.0944", "1.9851", "0.2515", "0.1100"),
-        ("PV-LSTM", "0.9945", "1.8116", "0.3059", "0.1588"))),
+# One string per row: model, ADE, FDE, AIOU, FIOU.
+PAPER_TABLES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("JTA, observe 0.5 s, predict 0.5 s", ("Zero-Vel 0.6168 1.1327 0.3306 0.1792", "P-LSTM 0.2436 0.4440 0.5762 0.4063",
+                                           "PV-LSTM 0.2187 0.4015 0.6410 0.4809")),
+    ("JTA, observe 0.5 s, predict 2 s", ("Zero-Vel 1.8364 3.5263 0.2268 0.1778", "P-LSTM 0.6409 1.2468 0.3281 0.1431",
+                                         "PV-LSTM 0.5942 1.1705 0.3804 0.1843")),
+    ("nuScenes, observe 2 s, predict 2 s", ("Zero-Vel 4.3645 6.9420 0.0843 0.0652",
+                                            "P-LSTM 1.0944 1.9851 0.2515 0.1100", "PV-LSTM 0.9945 1.8116 0.3059 0.1588")),
 )
 PAPER_ACTION: tuple[tuple[str, str], ...] = (("single-task PV-LSTM", "80.8 %"), ("multi-task PV-LSTM", "82.9 %"))
 LICENCE_LINE = ("The paper's own data, JTA and nuScenes, is licence-gated and not available here, "
@@ -151,12 +142,9 @@ JAAD_TRIED = "jaad_16x16_tried"
 # sigma on an unseen scene: a fold model calibrated on its fold's val CSV, evaluated on its test scene.
 SIGMA_SETS: dict[str, str] = {f"sigma_{s}": s for s in LOSO_SCENES}
 JAAD_BATCH = 100  # scripts/results.sh's --batch-mean: the public test.py's batch size
-JAAD_MODELS: dict[str, str] = {
-    "zero-velocity": "Zero-Vel",
-    "constant-velocity": "Constant velocity",
-    "pvlstm": "PV-LSTM",
-    "pvlstm-lr1e-3": "PV-LSTM",  # the second recipe, lr 1e-3 with the plateau schedule
-}
+# pvlstm-lr1e-3: the second recipe, lr 1e-3 with the plateau schedule
+JAAD_MODELS: dict[str, str] = {"zero-velocity": "Zero-Vel", "constant-velocity": "Constant velocity",
+                               "pvlstm": "PV-LSTM", "pvlstm-lr1e-3": "PV-LSTM"}
 JAAD_FPS = 30.0  # JAAD's 29.97 frames a second, as the public code and train.py take it
 JAAD_BEGIN, JAAD_END = "<!-- jaad:begin -->", "<!-- jaad:end -->"
 # bboxpred (float) and train.py (float32) evaluate the same network on the same CSV.
@@ -447,7 +435,7 @@ def missing_weights(row: Row) -> str:
 def paper_section() -> list[str]:
     lines = ["## The paper's numbers (not ours)", "", LICENCE_LINE, "",
              *table(["paper's setting", "model", "ADE (m)", "FDE (m)", "AIOU", "FIOU"],
-                    [[setting, *values] for setting, rows in PAPER_TABLES for values in rows], "llrrrr")]
+                    [[setting, *values.split()] for setting, rows in PAPER_TABLES for values in rows], "llrrrr")]
     lines += ["", "Paper, action anticipation on nuScenes (last step): " +
               ", ".join(f"{m} {v}" for m, v in PAPER_ACTION) + ".", ""]
     return lines
@@ -770,11 +758,11 @@ def splice_loso(md: str, sets: dict[str, dict[str, Row]], command: str, started:
     return text
 
 
-def short_float(v: float) -> str:
-    """1e-05 -> 1e-5, 0.001 -> 1e-3 (a learning rate as the issue writes it)."""
-    mantissa, _, exponent = f"{v:e}".partition("e")
-    mantissa = mantissa.rstrip("0").rstrip(".")
-    return f"{mantissa}e{int(exponent)}" if abs(v) < 0.01 else f"{v:g}"
+# The options of a 2D recipe that recipe_of names when they are set: (training key, words).
+RECIPE_OPTIONS: tuple[tuple[str, Any], ...] = (
+    ("crossing_pos_weight", lambda v: f"crossing pos_weight {float(v):.1f}"),
+    ("balanced_sampling", lambda v: "balanced sampling"), ("augment_hflip", lambda v: "mirrored windows"),
+    ("standardize_inputs", lambda v: "standardised inputs"), ("ema_decay", lambda v: f"weights averaged (EMA {v})"))
 
 
 def recipe_of(path: str) -> str:
@@ -782,18 +770,11 @@ def recipe_of(path: str) -> str:
     t = training(path)
     if "lr" not in t:
         return "no training metadata"
+    # A learning rate as 1e-5 or 1e-3, not 1e-05 or 0.001.
+    mantissa, _, exponent = f"{float(t['lr']):e}".partition("e")
+    lr = f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}" if abs(float(t["lr"])) < 0.01 else f"{float(t['lr']):g}"
     sched = t.get("lr_scheduler", "plateau")
-    parts = [f"lr {short_float(float(t['lr']))}", "constant" if sched == "none" else sched]
-    if t.get("crossing_pos_weight"):
-        parts.append(f"crossing pos_weight {float(t['crossing_pos_weight']):.1f}")
-    if t.get("balanced_sampling"):
-        parts.append("balanced sampling")
-    if t.get("augment_hflip"):
-        parts.append("mirrored windows")
-    if t.get("standardize_inputs"):
-        parts.append("standardised inputs")
-    if t.get("ema_decay"):
-        parts.append(f"weights averaged (EMA {t['ema_decay']})")
+    parts = [f"lr {lr}", "constant" if sched == "none" else sched, *(text(t[k]) for k, text in RECIPE_OPTIONS if t.get(k))]
     if t.get("monitor") not in (None, "loss", "val_loss"):
         parts.append(f"chosen by {t['monitor']}")
     # train.py's training metadata has no grad-clip key; the command it records has the flag.
@@ -1086,15 +1067,6 @@ def jaad_verdict(sets: dict[str, dict[str, Row]], maj: dict[str, Any], csv_path:
 def generated_note(command: str, started: str, revision: str, what: str, others: str = "the other sections are") -> str:
     return (f"This section was generated by `{shown_command(command)}` on {started} (revision {revision}), which "
             f"evaluated {what} only; {others} of the run the header names.")
-
-
-def splice_section(md: str, section: list[str], begin: str, end: str, note: str) -> list[str]:
-    """The existing report with only the block between begin and end replaced by section
-    (its heading, then note), inserted before the paper's section when it has none: for a
-    run that evaluated that section's sets alone."""
-    text = read_lines(md)
-    return replace_block(text, [begin, *section[:1], "", note, *section[1:], end], begin, end,
-                         first_line(text, "## The paper's numbers"))
 
 
 # --- Calibrated uncertainty (metadata `uncertainty`, tools/calibrate_uncertainty.py) ---
@@ -1545,15 +1517,17 @@ def main(argv: list[str] | None = None) -> int:
     sets = read_manifest(a.manifest)
     plot_dir = os.path.dirname(os.path.abspath(a.md))
     if a.splice_uncertainty or a.splice_jaad:
-        what, begin, end = (("the shipped models' uncertainty", UNC_BEGIN, UNC_END) if a.splice_uncertainty
-                            else ("the JAAD validation set", JAAD_BEGIN, JAAD_END))
-        section = (uncertainty_section(sets, plot_dir) if a.splice_uncertainty
-                   else jaad_section(partition(sets)[1], plot_dir))
+        what, begin, end, section, empty = (
+            ("the shipped models' uncertainty", UNC_BEGIN, UNC_END, uncertainty_section(sets, plot_dir),
+             "--splice-uncertainty: no shipped weights file") if a.splice_uncertainty else
+            ("the JAAD validation set", JAAD_BEGIN, JAAD_END, jaad_section(partition(sets)[1], plot_dir),
+             "--splice-jaad: the manifest has no evaluated jaad_16x16 set"))
         if not section:
-            raise SystemExit("--splice-uncertainty: no shipped weights file" if a.splice_uncertainty
-                             else "--splice-jaad: the manifest has no evaluated jaad_16x16 set")
-        note = generated_note(a.command, a.started, a.revision, what)
-        lines = splice_section(a.md, section, begin, end, note)
+            raise SystemExit(empty)
+        # Only this block is replaced (its heading, then the note), or put before the paper's section.
+        text, note = read_lines(a.md), generated_note(a.command, a.started, a.revision, what)
+        lines = replace_block(text, [begin, *section[:1], "", note, *section[1:], end], begin, end,
+                              first_line(text, "## The paper's numbers"))
     elif a.splice_loso:
         lines = splice_loso(a.md, sets, a.command, a.started, a.revision, a.shipped_ethucy, a.previous_ethucy)
     else:

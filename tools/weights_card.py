@@ -501,6 +501,23 @@ def validation_2d(path: str, t: dict[str, Any], bboxpred: str | None) -> list[st
     return lines
 
 
+def edit_cards(p: argparse.ArgumentParser, out: str, files: list[str], make: Any, bboxpred: str | None,
+               out_dir: str) -> int:
+    """--splice (make: the card maker) or --refresh-metadata (make None) of the given files' cards in out."""
+    lines = read_lines(out)
+    for f in files:
+        head = card_heading(f)
+        if head not in lines and make is None:
+            p.error(f"--refresh-metadata: {out} has no card {head!r}; make it with --splice")
+        # A card runs from its heading to the next card's; a new one goes before the paper's section.
+        i = lines.index(head) if head in lines else first_line(lines, "## The paper")
+        j = first_line(lines[i + 1:], "## ") + i + 1 if head in lines else i
+        lines[i:j] = refresh_card(lines[i:j], f, bboxpred, out_dir) if make is None else make(f)
+    write_lines_atomic(out, lines)
+    print(f"wrote {out} ({len(files)} cards {'refreshed' if make is None else 'replaced'})")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("weights", nargs="*",
@@ -523,7 +540,8 @@ def main(argv: list[str] | None = None) -> int:
                       help="replace only the given files' cards in the existing --out (a new card goes "
                            "before the paper's section)")
     a = p.parse_args(argv)
-    if (a.splice or a.refresh_metadata) and not a.weights:
+    edit = a.splice or a.refresh_metadata
+    if edit and not a.weights:
         p.error("--splice and --refresh-metadata need the weights files whose cards to replace")
     # Relative paths: the cards quote them in commands that should run from the checkout.
     files = a.weights or [os.path.relpath(f) for d in ("weights", os.path.join("weights", "previous"))
@@ -534,47 +552,30 @@ def main(argv: list[str] | None = None) -> int:
         if not sep:
             p.error(f"--log takes WEIGHTS=LOG, got {item!r}")
         logs[os.path.realpath(w)] = log
-    shipped = {os.path.realpath(f) for f in files}
-    missing = [e for e in EXPECTED
-               if os.path.realpath(os.path.join(ROOT, e)) not in shipped and not os.path.exists(os.path.join(ROOT, e))]
-
     # The cards are written whole or not at all, and never over what they read.
-    inputs = [*files, *logs.values()]
-    if os.path.exists(a.out) and any(os.path.exists(f) and os.path.samefile(a.out, f) for f in inputs):
-        p.error(f"--out {a.out} is one of the files the cards are made from")
     out_dir = os.path.dirname(os.path.abspath(a.out))
-    if not os.path.isdir(out_dir):
-        p.error(f"--out {a.out}: no directory {out_dir}")
-    if (a.splice or a.refresh_metadata) and not os.path.isfile(a.out):
-        p.error(f"--splice replaces cards in an existing --out; {a.out} is not a file")
-    if a.plots_dir and os.path.exists(a.plots_dir) and not os.path.isdir(a.plots_dir):
-        p.error(f"--plots-dir {a.plots_dir} is not a directory")
-
+    for wrong, why in (
+            (os.path.exists(a.out) and any(os.path.exists(f) and os.path.samefile(a.out, f)
+                                           for f in [*files, *logs.values()]),
+             f"--out {a.out} is one of the files the cards are made from"),
+            (not os.path.isdir(out_dir), f"--out {a.out}: no directory {out_dir}"),
+            (edit and not os.path.isfile(a.out), f"--splice replaces cards in an existing --out; {a.out} is not a file"),
+            (a.plots_dir and os.path.exists(a.plots_dir) and not os.path.isdir(a.plots_dir),
+             f"--plots-dir {a.plots_dir} is not a directory")):
+        if wrong:
+            p.error(why)
     bboxpred = None if a.no_evaluate else a.bboxpred
-    if a.refresh_metadata or a.splice:
-        lines = read_lines(a.out)
-        for f in files:
-            head = card_heading(f)
-            if head not in lines and a.refresh_metadata:
-                p.error(f"--refresh-metadata: {a.out} has no card {head!r}; make it with --splice")
-            # A card runs from its heading to the next card's; a new one goes before the paper's section.
-            i = lines.index(head) if head in lines else first_line(lines, "## The paper")
-            j = first_line(lines[i + 1:], "## ") + i + 1 if head in lines else i
-            lines[i:j] = (refresh_card(lines[i:j], f, bboxpred, out_dir) if a.refresh_metadata
-                          else card(f, logs.get(os.path.realpath(f)), bboxpred, a.plots_dir or None, out_dir))
-        write_lines_atomic(a.out, lines)
-        print(f"wrote {a.out} ({len(files)} cards {'refreshed' if a.refresh_metadata else 'replaced'})")
-        return 0
+    make = lambda f: card(f, logs.get(os.path.realpath(f)), bboxpred, a.plots_dir or None, out_dir)  # noqa: E731
+    if edit:
+        return edit_cards(p, a.out, files, make if a.splice else None, bboxpred, out_dir)
+    missing = [e for e in EXPECTED if os.path.realpath(os.path.join(ROOT, e)) not in {os.path.realpath(f) for f in files}
+               and not os.path.exists(os.path.join(ROOT, e))]
     lines = report_md.prose("weights_card", "header", licence=LICENCE_LINE, paths=PATHS_LINE,
                             results=os.path.relpath(os.path.join(ROOT, "docs", "results.md"), out_dir),
                             formats=os.path.relpath(os.path.join(ROOT, "docs", "weights-format.md"), out_dir)) + [""]
-    if missing:
-        lines += ["Not trained yet: " + ", ".join(f"`{m}`" for m in missing) + ".", ""]
-    if not files:
-        lines += ["No weights file is shipped yet.", ""]
-    for f in files:
-        lines += card(f, logs.get(os.path.realpath(f)), bboxpred, a.plots_dir or None, out_dir)
-    write_lines_atomic(a.out, lines + paper_section())
+    lines += ["Not trained yet: " + ", ".join(f"`{m}`" for m in missing) + ".", ""] if missing else []
+    lines += [] if files else ["No weights file is shipped yet.", ""]
+    write_lines_atomic(a.out, lines + [x for f in files for x in make(f)] + paper_section())
     print(f"wrote {a.out} ({len(files)} cards{', missing: ' + ', '.join(missing) if missing else ''})")
     return 0
 
