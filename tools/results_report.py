@@ -528,19 +528,8 @@ class Folds:
                                if (r := self.ok(m, s))])
 
 
-def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bool = False) -> list[str]:
-    """The leave-one-scene-out tables; later: the LOSO_LATER recipes' block alone."""
-    if later and not has_loso_recipes(sets, LOSO_LATER):
-        return []
-    f = Folds(sets, LOSO_LATER if later else LOSO_RECIPES)
-    if not f.folds:
-        return []
-    counts = {}
-    for s in f.folds:
-        base = f.ok("constant-velocity", s)
-        if base is None:
-            raise SystemExit(f"loso_{s}: no constant-velocity evaluation")
-        counts[s] = (base.result["count"], base.result["input"])
+def loso_agreement(f: Folds, counts: dict[str, tuple[int, str]]) -> list[float]:
+    """Each fold model's largest difference from train.py's test figures, refused above LOSO_AGREEMENT."""
     # A bboxpred figure of a fold model must be the one train.py measured (the same
     # float32 network on the same CSV): otherwise the binary did not apply the model's
     # input frame (or evaluated another file).
@@ -555,6 +544,38 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
         if diffs[-1] > LOSO_AGREEMENT:
             raise SystemExit(f"{r.path}: bboxpred's figures differ from train.py's test evaluation by "
                              f"{diffs[-1]:.3g} (does this bboxpred apply the file's input_frame?)")
+    return diffs
+
+
+def loso_metric_table(f: Folds, k: str, lower: bool) -> list[str]:
+    """One metric per model and test scene, bold where a model beats constant velocity there."""
+    def cell(m: str, s: str) -> str:
+        r, c = f.ok(m, s), f.ok("constant-velocity", s)
+        if r is None:
+            return "—"
+        beats = m not in LOSO_BASELINES and (r.result[k] < c.result[k] if lower else r.result[k] > c.result[k])
+        return f"**{fmt(r.result[k])}**" if beats else fmt(r.result[k])
+    cells = [[f.names[m], *(cell(m, s) for s in f.folds), fmt(f.means[m][k]) if m in f.means else "—"]
+             for m in f.present]
+    return [f"{k.upper()}{' (m)' if k in ('ade', 'fde') else ''} per test scene "
+            f"({'lower' if lower else 'higher'} is better; bold: better than constant velocity on that "
+            "scene):", "", *table(["model", *f.folds, "mean"], cells, "l" + "r" * (len(f.folds) + 1)), ""]
+
+
+def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bool = False) -> list[str]:
+    """The leave-one-scene-out tables; later: the LOSO_LATER recipes' block alone."""
+    if later and not has_loso_recipes(sets, LOSO_LATER):
+        return []
+    f = Folds(sets, LOSO_LATER if later else LOSO_RECIPES)
+    if not f.folds:
+        return []
+    counts = {}
+    for s in f.folds:
+        base = f.ok("constant-velocity", s)
+        if base is None:
+            raise SystemExit(f"loso_{s}: no constant-velocity evaluation")
+        counts[s] = (base.result["count"], base.result["input"])
+    diffs = loso_agreement(f, counts)
 
     test_sets = ", ".join(f"{s} `{shown_path(counts[s][1])}` ({counts[s][0]} samples)" for s in f.folds)
     if later:
@@ -576,19 +597,7 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
         mean_rows.append([f.names[m], *(fmt(means[m][k]) for k, _ in METRICS), *rel])
     lines += ["Mean over the folds:", "", *table(["model", "ADE (m)", "FDE (m)", "AIOU", "FIOU", "ADE vs CV",
                                                    "FDE vs CV"], mean_rows, "lrrrrrr"), ""]
-    for k, lower in METRICS:
-        def cell(m: str, s: str) -> str:
-            r, c = f.ok(m, s), f.ok("constant-velocity", s)
-            if r is None:
-                return "—"
-            beats = m not in LOSO_BASELINES and (r.result[k] < c.result[k] if lower else r.result[k] > c.result[k])
-            return f"**{fmt(r.result[k])}**" if beats else fmt(r.result[k])
-        cells = [[f.names[m], *(cell(m, s) for s in f.folds), fmt(means[m][k]) if m in means else "—"]
-                 for m in f.present]
-        lines += [f"{k.upper()}{' (m)' if k in ('ade', 'fde') else ''} per test scene "
-                  f"({'lower' if lower else 'higher'} is better; bold: better than constant velocity on that "
-                  "scene):", "", *table(["model", *f.folds, "mean"], cells, "l" + "r" * (len(f.folds) + 1)),
-                  ""]
+    lines += [x for k, lower in METRICS for x in loso_metric_table(f, k, lower)]
 
     # How each fold model was trained and evaluated (from its metadata).
     hidden_sizes = set()
@@ -928,6 +937,32 @@ def jaad_seed_lines(rows: list[Row]) -> list[str]:
     return ["", "The same recipe at other seeds (one training run each):", "", *out] if out else []
 
 
+def jaad_table(sets: dict[str, dict[str, Row]], firsts: dict[str, Any], maj: dict[str, Any]) -> list[str]:
+    """Every row's box and crossing figures per aggregation, each beside the majority class's."""
+    cells: list[list[Any]] = []
+    for k, agg in JAAD_SETS.items():
+        rows, ref = sets.get(k, {}), firsts.get(k) or {}
+        means = "pooled" if agg == "pooled" else f"batch {JAAD_BATCH}" + (
+            f" ({ref.get('dropped')} dropped)" if "dropped" in ref else "")
+        for model, row in ((m, rows[m]) for m in JAAD_MODELS if m in rows):
+            if row.status != "ok":
+                cells.append([f"{JAAD_MODELS[model]} ({missing_weights(row)})", means, "not trained yet"] + [""] * 7)
+                continue
+            r = row.result
+            crossing = ["—"] * 4 if "state_accuracy" not in r else [
+                pct1(r["state_accuracy"]), pct1(r["state_recall"]),
+                "— (none predicted)" if predicted_crossings(r) == 0 else pct1(r["state_precision"]),
+                pct1(r["intention_accuracy"])]
+            cells.append([jaad_label(row), means, f"{r['ade']:.2f}", f"{r['fde']:.2f}", fmt(r["aiou"]), fmt(r["fiou"]),
+                          *crossing])
+        m = maj["pooled"] if agg == "pooled" else maj["batch-mean"]
+        if m is not None and (agg == "pooled" or k in sets):
+            cells.append(["Majority class: \"not crossing\" everywhere (from the CSV's labels)", means, "", "", "", "",
+                          pct1(m['state_accuracy']), "0.0 %", "— (none predicted)", pct1(m['intention_accuracy'])])
+    return table(["model", "means", "ADE (px)", "FDE (px)", "AIOU", "FIOU", "state acc.", "recall", "precision",
+                  "intention acc."], cells, "llrrrrrrrr")
+
+
 def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
     """The JAAD validation section, pooled and as test.py's per-batch means, beside the majority class."""
     keys = [k for k in JAAD_SETS if k in sets]
@@ -946,41 +981,13 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
     observe, horizon, n = first["observe"], first["horizon"], first["count"] + first.get("dropped", 0)
     if maj["count"] != n:
         raise SystemExit(f"{csv_path}: {maj['count']} samples in the CSV, the evaluations have {n}")
-    cards = os.path.relpath(os.path.join(ROOT, "weights", "README.md"), plot_dir)
     lines = report_md.prose("results_report", "jaad_intro", observe=observe, horizon=horizon, fps=JAAD_FPS,
                             csv=shown_path(csv_path), n=n, crossing=maj["crossing"]) + [""]
-    cells: list[list[Any]] = []
+    lines += [*jaad_table(sets, firsts, maj), *jaad_intention_table(sets), "", *report_md.prose(
+        "results_report", "jaad_notes", batch=JAAD_BATCH, batches=maj["batches"], dropped=maj["dropped"]), ""]
     notes: list[str] = []
-    for k in JAAD_SETS:
-        rows = sets.get(k, {})
-        agg = JAAD_SETS[k]
-        ref = firsts.get(k) or {}
-        means = "pooled" if agg == "pooled" else f"batch {JAAD_BATCH}" + (
-            f" ({ref.get('dropped')} dropped)" if "dropped" in ref else "")
-        for model, row in ((m, rows[m]) for m in JAAD_MODELS if m in rows):
-            if row.status != "ok":
-                cells.append([f"{JAAD_MODELS[model]} ({missing_weights(row)})", means, "not trained yet"] + [""] * 7)
-                continue
-            r = row.result
-            crossing = ["—"] * 4 if "state_accuracy" not in r else [
-                pct1(r["state_accuracy"]), pct1(r["state_recall"]),
-                "— (none predicted)" if predicted_crossings(r) == 0 else pct1(r["state_precision"]),
-                pct1(r["intention_accuracy"])]
-            cells.append([jaad_label(row), means, f"{r['ade']:.2f}", f"{r['fde']:.2f}", fmt(r["aiou"]), fmt(r["fiou"]),
-                          *crossing])
-        m = maj["pooled"] if agg == "pooled" else maj["batch-mean"]
-        if m is not None and (agg == "pooled" or k in sets):
-            cells.append(["Majority class: \"not crossing\" everywhere (from the CSV's labels)", means, "", "", "", "",
-                          pct1(m['state_accuracy']), "0.0 %", "— (none predicted)", pct1(m['intention_accuracy'])])
-    lines += table(["model", "means", "ADE (px)", "FDE (px)", "AIOU", "FIOU", "state acc.", "recall", "precision",
-                    "intention acc."], cells, "llrrrrrrrr")
-    lines += jaad_intention_table(sets)
-    lines += ["", *report_md.prose("results_report", "jaad_notes", batch=JAAD_BATCH, batches=maj["batches"],
-                                  dropped=maj["dropped"]), ""]
-
     lines += [jaad_verdict(sets, maj, csv_path, notes), ""]
     pooled = sets.get("jaad_16x16", {})
-
     lines += report_md.prose("results_report", "jaad_paper", paper=PAPER_2D, observe=observe, horizon=horizon,
                              fps=JAAD_FPS) + [""]
     described = [f"{jaad_label(r)} `{shown_path(p)}` (H = {metadata(p).get('hidden_size')}, "
@@ -989,6 +996,7 @@ def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
                  f"`{t.get('stop_reason')}`; sha256 `{sha256(p)[:16]}…`)"
                  for r in pooled.values() if r.status == "ok" and (p := weights_of(r))]
     if described:
+        cards = os.path.relpath(os.path.join(ROOT, "weights", "README.md"), plot_dir)
         lines += report_md.prose("results_report", "jaad_weights", described="; ".join(described), cards=cards,
                                  agreement=JAAD_AGREEMENT) + [""]
     lines += [f"- Note: {n}" for n in notes] + ([""] if notes else [])
@@ -1035,25 +1043,8 @@ def jaad_verdict(sets: dict[str, dict[str, Row]], maj: dict[str, Any], csv_path:
                     out.append(f"Per future step, constant velocity's centre error is the lower one at "
                                f"step{'s' if len(worse) > 1 else ''} {step_ranges(worse)} of {len(steps)} "
                                "(the plot below).")
-        if "intention_accuracy" not in r:
-            continue
-        mi, ms = maj["pooled"]["intention_accuracy"], maj["pooled"]["state_accuracy"]
-        if predicted_crossings(r) == 0:
-            out.append(f"**Its crossing head learned nothing: it predicts \"not crossing\" for every future "
-                       f"step of every sample (recall {pct1(r['state_recall'])}), so its state accuracy "
-                       f"({pct1(r['state_accuracy'])}) and intention accuracy "
-                       f"({pct1(r['intention_accuracy'])}) are the majority-class figures ({pct1(ms)}, "
-                       f"{pct1(mi)}: the shares of non-crossing steps and samples), not a skill.**")
-            notes.append(f"{name}: no crossing predicted on `{shown_path(csv_path)}`; do not use its "
-                         "crossing output (weights/README.md says so on its card).")
-            continue
-        margin = (round((r["intention_accuracy"] - mi) * r["crossing_count"])
-                  if "crossing_count" in r else None)
-        by = f" by {abs(margin)} of {r['crossing_count']} samples" if margin else ""
-        out.append(f"Its intention accuracy ({pct1(r['intention_accuracy'])}) "
-                   f"{'beats' if r['intention_accuracy'] > mi else 'does not beat'} the majority class "
-                   f"({pct1(mi)}){by}; state accuracy {pct1(r['state_accuracy'])} vs {pct1(ms)}, recall "
-                   f"{pct1(r['state_recall'])}, precision {pct1(r['state_precision'])}.")
+        if "intention_accuracy" in r:
+            out.append(crossing_verdict(name, r, maj, csv_path, notes))
     if len(pvs) > 1:
         w, l, detail = compare(pooled[pvs[1]], pooled[pvs[0]], 2, " px")
         said = beats(labels[pvs[1]], labels[pvs[0]], w, l, "box metric")
@@ -1062,6 +1053,25 @@ def jaad_verdict(sets: dict[str, dict[str, Row]], maj: dict[str, Any], csv_path:
         others = " (other recipes and seeds: the intention table)" if sets.get(JAAD_TRIED) else ""
         out.append(f"The rows above are one training run each (seed 0){others}; no confidence intervals.")
     return " ".join(out)
+
+
+def crossing_verdict(name: str, r: dict[str, Any], maj: dict[str, Any], csv_path: str, notes: list[str]) -> str:
+    """A PV-LSTM file's crossing figures against the majority class; a note when it predicts no crossing."""
+    mi, ms = maj["pooled"]["intention_accuracy"], maj["pooled"]["state_accuracy"]
+    if predicted_crossings(r) == 0:
+        notes.append(f"{name}: no crossing predicted on `{shown_path(csv_path)}`; do not use its "
+                     "crossing output (weights/README.md says so on its card).")
+        return (f"**Its crossing head learned nothing: it predicts \"not crossing\" for every future "
+                f"step of every sample (recall {pct1(r['state_recall'])}), so its state accuracy "
+                f"({pct1(r['state_accuracy'])}) and intention accuracy "
+                f"({pct1(r['intention_accuracy'])}) are the majority-class figures ({pct1(ms)}, "
+                f"{pct1(mi)}: the shares of non-crossing steps and samples), not a skill.**")
+    margin = round((r["intention_accuracy"] - mi) * r["crossing_count"]) if "crossing_count" in r else None
+    by = f" by {abs(margin)} of {r['crossing_count']} samples" if margin else ""
+    return (f"Its intention accuracy ({pct1(r['intention_accuracy'])}) "
+            f"{'beats' if r['intention_accuracy'] > mi else 'does not beat'} the majority class "
+            f"({pct1(mi)}){by}; state accuracy {pct1(r['state_accuracy'])} vs {pct1(ms)}, recall "
+            f"{pct1(r['state_recall'])}, precision {pct1(r['state_precision'])}.")
 
 
 def generated_note(command: str, started: str, revision: str, what: str, others: str = "the other sections are") -> str:
