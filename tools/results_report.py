@@ -185,14 +185,6 @@ def read_manifest(path: str) -> dict[str, dict[str, Row]]:
     return sets
 
 
-def torch_result(weights: str) -> dict[str, Any]:
-    """A fold model's figures from train.py's evaluation of its --test CSV (metadata)."""
-    m = training(weights).get("test_metrics")
-    if not m:
-        raise SystemExit(f"{weights}: no test_metrics in its training metadata (was train.py run with --test?)")
-    return {k: m[f"test_{k}"] for k, _ in METRICS}
-
-
 def weights_of(row: Row) -> str | None:
     r = row.result.get("model")
     return r if isinstance(r, str) and r.endswith(".safetensors") else None
@@ -254,11 +246,6 @@ def check_weights(row: Row, key: str) -> list[str]:
     return ([f"{name}: trained with test set `{shown_path(test)}`, evaluated here on `{shown_path(res['input'])}`"]
             if test and os.path.basename(test) != os.path.basename(res["input"]) else []) + (
         [] if t else [f"{name}: `{shown_path(path)}` has no `training` metadata"])
-
-
-def csv_has_column(csv_path: str, column: str) -> bool:
-    with open(csv_path, newline="") as f:
-        return column in next(csv.reader(f), [])
 
 
 def persistence_accuracy(csv_path: str) -> tuple[float, float] | None:
@@ -380,7 +367,8 @@ def set_section(key: str, rows: dict[str, Row], plot_dir: str) -> list[str]:
     horizon, observe = first["horizon"], first["observe"]
     # From the CSV, not the results: with only baselines run there is no accuracy to
     # look at, yet the columns (and the not-trained rows) belong in the table.
-    has_labels = csv_has_column(first["input"], "future_label")
+    with open(first["input"], newline="") as f:
+        has_labels = "future_label" in next(csv.reader(f), [])
     pers = persistence_accuracy(first["input"]) if has_labels else None
     lines = [f"## {info.title} ({observe / info.fps:g} s / {horizon / info.fps:g} s at {info.fps:g} fps)", "",
              f"Test data `{shown_path(first['input'])}`: **{first['count']} samples**. {info.about}", ""]
@@ -539,8 +527,10 @@ def loso_agreement(f: Folds, counts: dict[str, tuple[int, str]]) -> list[float]:
         if os.path.basename(r.result["input"]) != os.path.basename(counts[s][1]):
             raise SystemExit(f"{r.path}: evaluated on {r.result['input']}, "
                              f"the fold's test set is {counts[s][1]}")
-        ref = torch_result(weights_of(r) or r.path)
-        diffs.append(max(abs(r.result[k] - ref[k]) for k, _ in METRICS))
+        # train.py's evaluation of the fold's --test CSV, in the file's metadata
+        if not (ref := training(weights := weights_of(r) or r.path).get("test_metrics")):
+            raise SystemExit(f"{weights}: no test_metrics in its training metadata (was train.py run with --test?)")
+        diffs.append(max(abs(r.result[k] - ref[f"test_{k}"]) for k, _ in METRICS))
         if diffs[-1] > LOSO_AGREEMENT:
             raise SystemExit(f"{r.path}: bboxpred's figures differ from train.py's test evaluation by "
                              f"{diffs[-1]:.3g} (does this bboxpred apply the file's input_frame?)")

@@ -460,11 +460,8 @@ def validation_2d(path: str, t: dict[str, Any], bboxpred: str | None) -> list[st
     best = {k.removeprefix("val_"): v for k, v in t.get("best", {}).items() if k.startswith("val_")}
     if best:
         rows.append((f"PyTorch, `train.py` at the best epoch ({t.get('best_epoch')})", {
-            "ade": best.get("ade"), "fde": best.get("fde"), "aiou": best.get("aiou"), "fiou": best.get("fiou"),
-            "state_accuracy": best.get("state_acc"), "state_recall": best.get("state_recall"),
-            "state_precision": best.get("state_precision"), "intention_accuracy": best.get("intent_acc")}))
-    res = None
-    cmd = note = ""
+            **best, "state_accuracy": best.get("state_acc"), "intention_accuracy": best.get("intent_acc")}))
+    res, cmd, note = None, "", ""
     if bboxpred:
         cmd, res, why = evaluate(bboxpred, path, val, None)
         if res is not None:
