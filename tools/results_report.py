@@ -1264,18 +1264,15 @@ def uncertainty_plot(entries: list[Entry], path: str) -> None:
         ax_c, ax_w = axes[0][i], axes[1][i]
         ax_c.axhspan(low, high, color="C0", alpha=0.10, label=f"±1σ band {low}–{high}")
         ax_c.axhline(least, color="C1", ls=":", label=f"±2σ target ≥ {least}")
-        if e.u.get("distribution") == "laplace":
-            for k in (1, 2):
-                ax_c.axhline(LAPLACE_WITHIN[k], color="grey", ls="-.", lw=0.8,
-                             label="Laplace ±1σ, ±2σ" if k == 1 else None)
-        ax_c.plot(x, s1, "C0-", marker=".", label="±1σ, validation (CV)")
-        ax_c.plot(x, s2, "C1-", marker=".", label="±2σ, validation (CV)")
+        for k in (1, 2) if e.u.get("distribution") == "laplace" else ():
+            ax_c.axhline(LAPLACE_WITHIN[k], color="grey", ls="-.", lw=0.8, label="Laplace ±1σ, ±2σ" if k == 1 else None)
+        for k, cv in ((1, s1), (2, s2)):
+            ax_c.plot(x, cv, f"C{k - 1}-", marker=".", label=f"±{k}σ, validation (CV)")
         ax_w.axhline(1.0, color="grey", ls="--", label="constant per-step σ")
         ax_w.plot(x, [a / c for a, c in zip(wa, wc)], "C2-", marker=".", label="affine σ, validation (CV)")
-        if e.t is not None:
+        for k in (1, 2) if e.t is not None else ():
             what = "test" if e.held else "val, in-sample"
-            ax_c.plot(x, e.t[0], "C0--", marker="x", ms=4, label=f"±1σ, {what}")
-            ax_c.plot(x, e.t[1], "C1--", marker="x", ms=4, label=f"±2σ, {what}")
+            ax_c.plot(x, e.t[k - 1], f"C{k - 1}--", marker="x", ms=4, label=f"±{k}σ, {what}")
         ax_c.set_ylim(0.4, 1.0)
         ax_c.set_title(os.path.basename(e.w).removesuffix(".safetensors"), fontsize=10)
         ax_c.set_ylabel("share of true coordinates within")
@@ -1366,27 +1363,17 @@ def uncertainty_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[
                                    if e.row is not None and e.row.command])
 
 
-@dataclass
 class Unseen:
     """The unseen-scene rows of a run, (scene, row), judged against the bands."""
-    rows: list[tuple[str, Row]]
-    missed: list[str] = field(default_factory=list)
-    narrow: list[str] = field(default_factory=list)
-    wide: list[str] = field(default_factory=list)
-    means: tuple[float, float] = (math.nan, math.nan)
 
-    def __post_init__(self) -> None:
+    def __init__(self, rows: list[tuple[str, Row]]) -> None:
         (low, high), least = bands()
-        for scene, r in self.rows:
-            t = test_figures(r.result)
-            if band_misses(t[0], t[1]):
-                self.missed.append(scene)
-            if any(a < low for a in t[0]) or any(b < least for b in t[1]):
-                self.narrow.append(scene)
-            if any(a > high for a in t[0]):
-                self.wide.append(scene)
-        n = len(self.rows)
-        self.means = tuple(sum(r.result["uncertainty"][k] for _, r in self.rows) / n
+        figures = [(scene, test_figures(r.result)) for scene, r in rows]
+        self.rows = rows
+        self.missed = [s for s, t in figures if band_misses(t[0], t[1])]
+        self.narrow = [s for s, t in figures if any(a < low for a in t[0]) or any(b < least for b in t[1])]
+        self.wide = [s for s, t in figures if any(a > high for a in t[0])]
+        self.means = tuple(sum(r.result["uncertainty"][k] for _, r in rows) / len(rows)
                            for k in ("within_1sigma", "within_2sigma"))
 
     def verdict(self) -> str:

@@ -101,13 +101,9 @@ def default_log(command: str) -> str | None:
         argv = shlex.split(command)
     except ValueError:
         return None
-    run_dir = out = None
-    for i, a in enumerate(argv[:-1]):
-        if a == "--run-dir":
-            run_dir = argv[i + 1]
-        elif a == "--out":
-            out = argv[i + 1]
-    if run_dir is None and out is not None:
+    opts = dict(zip(argv, argv[1:]))  # each word -> the next; the last --run-dir / --out wins
+    run_dir = opts.get("--run-dir")
+    if run_dir is None and (out := opts.get("--out")) is not None:
         run_dir = os.path.join(root_dir("BBOXPRED_RUNS") or "", os.path.splitext(os.path.basename(out))[0])
     return os.path.join(run_dir, "log.jsonl") if run_dir else None
 
