@@ -35,8 +35,8 @@ from typing import Any
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns  # noqa: E402
 from report_md import (ROOT, finish_figure, first_line, num as fmt, pct as pct1, read_lines,  # noqa: E402
-                       replace_block, save_figure, sha256, shown_command, shown_path, sig, span, step_ranges, table, under,
-                       write_lines_atomic)
+                       replace_block, save_figure, sha256, shown_command, shown_path, sig, span, step_ranges, table,
+                       under, write_lines_atomic)
 import report_md  # noqa: E402
 from safetensors_io import read_header  # noqa: E402
 
@@ -127,8 +127,8 @@ PAPER_TABLES: tuple[tuple[str, tuple[str, ...]], ...] = (
                                            "PV-LSTM 0.2187 0.4015 0.6410 0.4809")),
     ("JTA, observe 0.5 s, predict 2 s", ("Zero-Vel 1.8364 3.5263 0.2268 0.1778", "P-LSTM 0.6409 1.2468 0.3281 0.1431",
                                          "PV-LSTM 0.5942 1.1705 0.3804 0.1843")),
-    ("nuScenes, observe 2 s, predict 2 s", ("Zero-Vel 4.3645 6.9420 0.0843 0.0652",
-                                            "P-LSTM 1.0944 1.9851 0.2515 0.1100", "PV-LSTM 0.9945 1.8116 0.3059 0.1588")),
+    ("nuScenes, observe 2 s, predict 2 s", ("Zero-Vel 4.3645 6.9420 0.0843 0.0652", "P-LSTM 1.0944 1.9851 0.2515 0.1100",
+                                            "PV-LSTM 0.9945 1.8116 0.3059 0.1588")),
 )
 PAPER_ACTION: tuple[tuple[str, str], ...] = (("single-task PV-LSTM", "80.8 %"), ("multi-task PV-LSTM", "82.9 %"))
 LICENCE_LINE = ("The paper's own data, JTA and nuScenes, is licence-gated and not available here, "
@@ -773,7 +773,8 @@ def recipe_of(path: str) -> str:
     mantissa, _, exponent = f"{float(t['lr']):e}".partition("e")
     lr = f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}" if abs(float(t["lr"])) < 0.01 else f"{float(t['lr']):g}"
     sched = t.get("lr_scheduler", "plateau")
-    parts = [f"lr {lr}", "constant" if sched == "none" else sched, *(text(t[k]) for k, text in RECIPE_OPTIONS if t.get(k))]
+    parts = [f"lr {lr}", "constant" if sched == "none" else sched,
+             *(text(t[k]) for k, text in RECIPE_OPTIONS if t.get(k))]
     if t.get("monitor") not in (None, "loss", "val_loss"):
         parts.append(f"chosen by {t['monitor']}")
     # train.py's training metadata has no grad-clip key; the command it records has the flag.
@@ -1265,7 +1266,8 @@ def uncertainty_plot(entries: list[Entry], path: str) -> None:
         ax_c.axhspan(low, high, color="C0", alpha=0.10, label=f"±1σ band {low}–{high}")
         ax_c.axhline(least, color="C1", ls=":", label=f"±2σ target ≥ {least}")
         for k in (1, 2) if e.u.get("distribution") == "laplace" else ():
-            ax_c.axhline(LAPLACE_WITHIN[k], color="grey", ls="-.", lw=0.8, label="Laplace ±1σ, ±2σ" if k == 1 else None)
+            ax_c.axhline(LAPLACE_WITHIN[k], color="grey", ls="-.", lw=0.8,
+                         label="Laplace ±1σ, ±2σ" if k == 1 else None)
         for k, cv in ((1, s1), (2, s2)):
             ax_c.plot(x, cv, f"C{k - 1}-", marker=".", label=f"±{k}σ, validation (CV)")
         ax_w.axhline(1.0, color="grey", ls="--", label="constant per-step σ")

@@ -267,7 +267,8 @@ def model_row(t: dict[str, Any], meta: dict[str, str], header: dict[str, Any], t
                      f"decoder `{meta.get('decoder')}`, clamp `{meta.get('clamp')}`, "
                      + ", ".join(sorted({e["dtype"] for e in header.values()}))
             + (f"; velocities bounded by hardtanh ±{meta.get('hardtanh_limit')} px per frame, positions clamped "
-               f"to the image size {meta.get('image_size')} (metadata `hardtanh_limit`, `image_size`)" if two_d else ""))
+               f"to the image size {meta.get('image_size')} (metadata `hardtanh_limit`, `image_size`)"
+               if two_d else ""))
 
 
 def training_rows(t: dict[str, Any], meta: dict[str, str], two_d: bool, log: list[dict[str, Any]],
@@ -284,7 +285,8 @@ def training_rows(t: dict[str, Any], meta: dict[str, str], two_d: bool, log: lis
     resumable = bool(log_path) and os.path.isfile(os.path.join(os.path.dirname(log_path), "checkpoint.pt"))
     rows = [("data", "; ".join(data)), ("protocol", protocol_text(t, meta, two_d)),
             ("epochs", f"{t.get('epochs')} run, best epoch {t.get('best_epoch')} by {t.get('monitor', 'val_loss')} "
-                       f"(the exported state); {t.get('train_minutes')} min, {t.get('mean_epoch_seconds')} s per epoch"),
+                       f"(the exported state); {t.get('train_minutes')} min, "
+                       f"{t.get('mean_epoch_seconds')} s per epoch"),
             ("stopped", stop_text(t, resumable))]
     best = t.get("best", {})
     if two_d and best.get("val_state_recall") == 0 and best.get("val_state_precision") == 1:
@@ -364,7 +366,8 @@ def test_lines(path: str, t: dict[str, Any], bboxpred: str | None) -> list[str]:
     """A 3D file's test figures: train.py's at export and `bboxpred evaluate`'s on the same CSV."""
     rows: list[tuple[str, dict[str, Any]]] = []
     if t.get("test_metrics"):
-        rows.append(("PyTorch, `train.py` at export", {k.removeprefix("test_"): v for k, v in t["test_metrics"].items()}))
+        rows.append(("PyTorch, `train.py` at export",
+                     {k.removeprefix("test_"): v for k, v in t["test_metrics"].items()}))
     note = cmd = ""
     if t.get("test") and bboxpred:
         cmd, res, why = evaluate(bboxpred, path, resolve(t["test"]), t.get("attr_target"))
@@ -552,7 +555,8 @@ def main(argv: list[str] | None = None) -> int:
                                            for f in [*files, *logs.values()]),
              f"--out {a.out} is one of the files the cards are made from"),
             (not os.path.isdir(out_dir), f"--out {a.out}: no directory {out_dir}"),
-            (edit and not os.path.isfile(a.out), f"--splice replaces cards in an existing --out; {a.out} is not a file"),
+            (edit and not os.path.isfile(a.out),
+             f"--splice replaces cards in an existing --out; {a.out} is not a file"),
             (a.plots_dir and os.path.exists(a.plots_dir) and not os.path.isdir(a.plots_dir),
              f"--plots-dir {a.plots_dir} is not a directory")):
         if wrong:
@@ -561,7 +565,8 @@ def main(argv: list[str] | None = None) -> int:
     make = lambda f: card(f, logs.get(os.path.realpath(f)), bboxpred, a.plots_dir or None, out_dir)  # noqa: E731
     if edit:
         return edit_cards(p, a.out, files, make if a.splice else None, bboxpred, out_dir)
-    missing = [e for e in EXPECTED if os.path.realpath(os.path.join(ROOT, e)) not in {os.path.realpath(f) for f in files}
+    shipped = {os.path.realpath(f) for f in files}
+    missing = [e for e in EXPECTED if os.path.realpath(os.path.join(ROOT, e)) not in shipped
                and not os.path.exists(os.path.join(ROOT, e))]
     lines = report_md.prose("weights_card", "header", licence=LICENCE_LINE, paths=PATHS_LINE,
                             results=os.path.relpath(os.path.join(ROOT, "docs", "results.md"), out_dir),
