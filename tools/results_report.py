@@ -127,8 +127,8 @@ PAPER_TABLES: tuple[tuple[str, tuple[str, ...]], ...] = (
                                            "PV-LSTM 0.2187 0.4015 0.6410 0.4809")),
     ("JTA, observe 0.5 s, predict 2 s", ("Zero-Vel 1.8364 3.5263 0.2268 0.1778", "P-LSTM 0.6409 1.2468 0.3281 0.1431",
                                          "PV-LSTM 0.5942 1.1705 0.3804 0.1843")),
-    ("nuScenes, observe 2 s, predict 2 s", ("Zero-Vel 4.3645 6.9420 0.0843 0.0652", "P-LSTM 1.0944 1.9851 0.2515 0.1100",
-                                            "PV-LSTM 0.9945 1.8116 0.3059 0.1588")),
+    ("nuScenes, observe 2 s, predict 2 s", ("Zero-Vel 4.3645 6.9420 0.0843 0.0652",
+                                            "P-LSTM 1.0944 1.9851 0.2515 0.1100", "PV-LSTM 0.9945 1.8116 0.3059 0.1588")),
 )
 PAPER_ACTION: tuple[tuple[str, str], ...] = (("single-task PV-LSTM", "80.8 %"), ("multi-task PV-LSTM", "82.9 %"))
 LICENCE_LINE = ("The paper's own data, JTA and nuScenes, is licence-gated and not available here, "
@@ -376,12 +376,9 @@ def set_section(key: str, rows: dict[str, Row], plot_dir: str) -> list[str]:
     head += ["action, last step", "action, all steps"] if has_labels else []
     cells: list[list[str]] = []
     notes: list[str] = []
-    for model in MODELS:
-        row = rows.get(model)
-        if row is None:
-            continue
+    for row in (rows[m] for m in MODELS if m in rows):
         if row.status != "ok":
-            cells.append([f"{MODELS[model]} ({missing_weights(row)})", "not trained yet"] + [""] * (len(head) - 2))
+            cells.append([f"{MODELS[row.model]} ({missing_weights(row)})", "not trained yet"] + [""] * (len(head) - 2))
             continue
         r = row.result
         if r["count"] != first["count"] or r["input"] != first["input"]:
@@ -579,11 +576,11 @@ def loso_section(sets: dict[str, dict[str, Row]], shipped: str | None, later: bo
     mean_rows = []
     for m in f.present:
         if m not in f.complete:
-            missing = ", ".join(s for s in f.folds if not f.ok(m, s))
-            mean_rows.append([f.names[m], f"not trained on fold {missing}"] + [""] * 5)
+            mean_rows.append([f.names[m], "not trained on fold " + ", ".join(s for s in f.folds if not f.ok(m, s))]
+                             + [""] * 5)
             continue
-        rel = [f"{(means[m][k] - cv[k]) / cv[k] * 100:+.1f} %" if cv and m != "constant-velocity" else "—"
-               for k in ("ade", "fde")]
+        rel = (f"{(means[m][k] - cv[k]) / cv[k] * 100:+.1f} %" if cv and m != "constant-velocity" else "—"
+               for k in ("ade", "fde"))
         mean_rows.append([f.names[m], *(fmt(means[m][k]) for k, _ in METRICS), *rel])
     lines += ["Mean over the folds:", "", *table(["model", "ADE (m)", "FDE (m)", "AIOU", "FIOU", "ADE vs CV",
                                                    "FDE vs CV"], mean_rows, "lrrrrrr"), ""]
@@ -888,26 +885,21 @@ def jaad_plot(rows: dict[str, Row], majority: dict[str, Any], title: str, path: 
 
 def jaad_intention_table(sets: dict[str, dict[str, Row]]) -> list[str]:
     """The intention as a decision from the last step's P(crossing), pooled (scikit-learn's)."""
-    rows, labels, seen = [], [], set()
+    chosen: dict[tuple[str, float], Row] = {}
     for k in ("jaad_16x16", JAAD_TRIED):
-        for r in sets.get(k, {}).values():
-            if r.status != "ok" or "intention_auc" not in r.result:
-                continue
+        for r in (r for r in sets.get(k, {}).values() if r.status == "ok" and "intention_auc" in r.result):
             label = jaad_label(r) + (shape_of(weights_of(r)) if k == JAAD_TRIED else "")
             # A run repeated with the same recipe and seed gives the same network: one row.
-            if (label, r.result["intention_auc"]) not in seen:
-                seen.add((label, r.result["intention_auc"]))
-                rows.append(r)
-                labels.append(label)
-    if not rows:
+            chosen.setdefault((label, r.result["intention_auc"]), r)
+    if not chosen:
         return []
     keys = ("auc", "average_precision", "f1", "balanced_accuracy")
     cells = [[label, f"{float(metadata(weights_of(r)).get('crossing_threshold', 0.5)):.3g}",
               *(fmt(r.result[f"intention_{k}"]) for k in keys), pct1(r.result["intention_accuracy"])]
-             for r, label in zip(rows, labels)]
+             for (label, _), r in chosen.items()]
     head = ["model", "crossing threshold", "AUC", "AP", "F1", "balanced accuracy", "intention acc."]
-    intro = report_md.prose("results_report", "jaad_intention_intro")
-    return ["", *intro, "", *table(head, cells, "lrrrrrr"), *jaad_seed_lines(rows)]
+    return ["", *report_md.prose("results_report", "jaad_intention_intro"), "", *table(head, cells, "lrrrrrr"),
+            *jaad_seed_lines(list(chosen.values()))]
 
 
 def jaad_seed_lines(rows: list[Row]) -> list[str]:
@@ -956,9 +948,9 @@ def jaad_table(sets: dict[str, dict[str, Row]], firsts: dict[str, Any], maj: dic
 
 def jaad_section(sets: dict[str, dict[str, Row]], plot_dir: str) -> list[str]:
     """The JAAD validation section, pooled and as test.py's per-batch means, beside the majority class."""
-    keys = [k for k in JAAD_SETS if k in sets]
-    firsts = {k: next((r.result for r in sets[k].values() if r.status == "ok"), None) for k in keys}
-    keys = [k for k in keys if firsts[k] is not None]
+    firsts = {k: first for k in JAAD_SETS if k in sets
+              and (first := next((r.result for r in sets[k].values() if r.status == "ok"), None)) is not None}
+    keys = list(firsts)
     if not keys:
         return []
     first = firsts[keys[0]]
@@ -1077,6 +1069,8 @@ UNC_DOC_BEGIN, UNC_DOC_END = "<!-- results:begin -->", "<!-- results:end -->"
 # Under a Laplace of standard deviation sigma (scale sigma / sqrt 2): P(|r| <= k sigma) = 1 - exp(-k sqrt 2).
 LAPLACE_WITHIN = {1: 1 - math.exp(-math.sqrt(2)), 2: 1 - math.exp(-2 * math.sqrt(2))}
 UNC_EVERY_STEP = 16  # horizons up to this long are tabulated step by step, longer ones at unc_steps()
+# After a coverage measured in-sample for σ.
+OUT_OF_SAMPLE = " The cross-validated figures above are its out-of-sample measure."
 
 
 def bands() -> tuple[list[float], float]:
@@ -1247,11 +1241,9 @@ def uncertainty_entries(sets: dict[str, dict[str, Row]], files: list[str]) -> tu
                 and JAAD_SETS.get(key, "pooled") == "pooled" for r in rows.values() if r.status == "ok"
                 and "uncertainty" in r.result and (p := weights_of(r)) and same_file(p, w)]
         rows.sort(key=lambda r: not evaluated_on(w, u, r.result)[1])
-        e = Entry(w, u, rows[0] if rows else None)
-        e.t = test_figures(e.row.result) if e.row is not None else None
-        if e.t is not None:
-            e.what, e.held = evaluated_on(w, u, e.row.result)
-        entries.append(e)
+        row = rows[0] if rows else None
+        t = test_figures(row.result) if row is not None else None
+        entries.append(Entry(w, u, row, t, *(evaluated_on(w, u, row.result) if t is not None else ("", False))))
     return entries, without
 
 
@@ -1470,17 +1462,25 @@ def uncertainty_model(e: Entry) -> list[str]:
         un = r["uncertainty"]
         better = "Laplace" if un["laplace_nll"] < un["gaussian_nll"] else "Gaussian"
         lines.append(f"- {'Test' if e.held else 'Not held out'}, on `{shown_path(r['input'])}` "
-                     f"({r['count']} samples), {e.what}: **{bands_verdict(e.t[0], e.t[1])}**; over all "
-                     f"steps ±1σ {un['within_1sigma']:.3f}, ±2σ {un['within_2sigma']:.3f}, mean σ "
-                     f"{sig(un['mean_std'])} {unit}; Gaussian NLL {un['gaussian_nll']:.3f}, Laplace NLL "
-                     f"{un['laplace_nll']:.3f} (the {better} describes the residuals better)."
-                     + ("" if e.held else " The cross-validated figures above are its out-of-sample "
-                        "measure."))
-    lines += ["", *unc_step_table(cv_figures(e.u), unit, "val ", e.t, e.held), ""]
-    if horizon > UNC_EVERY_STEP:
-        lines += [f"Steps {', '.join(map(str, unc_steps(horizon)))} of {horizon} are shown; the last row is over "
-                  "all of them.", ""]
-    return lines
+                     f"({r['count']} samples), {e.what}: **{bands_verdict(e.t[0], e.t[1])}**; "
+                     f"{coverage_text(un, unit, '; ')} (the {better} describes the residuals better)."
+                     + ("" if e.held else OUT_OF_SAMPLE))
+    return lines + ["", *unc_step_table(cv_figures(e.u), unit, "val ", e.t, e.held), "", *steps_note(horizon)]
+
+
+def coverage_text(un: dict[str, Any], unit: str, sep: str) -> str:
+    """An evaluation's σ over all steps: its coverage, mean and the two likelihoods."""
+    return (f"over all steps ±1σ {un['within_1sigma']:.3f}, ±2σ {un['within_2sigma']:.3f}, mean σ "
+            f"{sig(un['mean_std'])} {unit}{sep}Gaussian NLL {un['gaussian_nll']:.3f}, Laplace NLL "
+            f"{un['laplace_nll']:.3f}")
+
+
+def steps_note(horizon: int, shown: str = "are shown") -> list[str]:
+    """Under a per-step table that leaves steps out (unc_steps): which it shows."""
+    if horizon <= UNC_EVERY_STEP:
+        return []
+    return [f"Steps {', '.join(map(str, unc_steps(horizon)))} of {horizon} {shown}; the last row is over all of them.",
+            ""]
 
 
 def main(argv: list[str] | None = None) -> int:

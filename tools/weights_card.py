@@ -30,12 +30,12 @@ from typing import Any
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import report_md  # noqa: E402
 from report_md import (ROOT, ROOT_DEFAULTS, finish_figure, first_line, num, pct, read_lines, root_dir,  # noqa: E402
-                       sha256, shown_command, shown_path, sig, table, write_lines_atomic)
-from results_report import (ALL_LOSO_RECIPES, LICENCE_LINE, LOSO_SCENES, PATHS_LINE, UNC_BEGIN, UNC_END,  # noqa: E402
-                            UNC_EVERY_STEP, bands_text, bands_verdict, cv_figures, distribution_text, evaluated_on,
-                            fitted_text, jaad_majority, loso_recipe_of, metadata, no_test_text, paper_section,
-                            predicted_crossings, sharpness_verdict, test_figures, training, uncertainty_meta,
-                            unc_step_table, unc_steps, unc_units)
+                       sha256, shown_command, shown_path, table, write_lines_atomic)
+from results_report import (ALL_LOSO_RECIPES, LICENCE_LINE, LOSO_SCENES, OUT_OF_SAMPLE, PATHS_LINE,  # noqa: E402
+                            UNC_BEGIN, UNC_END, bands_text, bands_verdict, coverage_text, cv_figures,
+                            distribution_text, evaluated_on, fitted_text, jaad_majority, loso_recipe_of, metadata,
+                            no_test_text, paper_section, predicted_crossings, sharpness_verdict, steps_note,
+                            test_figures, training, uncertainty_meta, unc_step_table, unc_units)
 from safetensors_io import read_header  # noqa: E402
 
 # The files the project means to ship: listed as "not trained yet" until they exist.
@@ -406,10 +406,8 @@ def uncertainty_block(path: str, t: dict[str, Any], bboxpred: str | None, out_di
         "weights_card", "unc_intro", doc=doc, u=u, unit=unit, dims=len(u["a"][0]) if u.get("a") else "D",
         dist=distribution_text(u.get("distribution", "?")), fitted=fitted_text(path, u), bands=bands_text()),
         "", *unc_step_table((s1, s2, wa, wc), unit), ""]
-    if horizon > UNC_EVERY_STEP:
-        lines += [f"Steps {', '.join(map(str, unc_steps(horizon)))} of {horizon} shown; the last row is over all "
-                  "of them.", ""]
-    lines += [f"Cross-validated: **{bands_verdict(s1, s2)}**; **{sharpness_verdict(wa, wc)}**.", ""]
+    lines += [*steps_note(horizon, "shown"),
+              f"Cross-validated: **{bands_verdict(s1, s2)}**; **{sharpness_verdict(wa, wc)}**.", ""]
     two_d = unit == "px"
     data = t.get("val") if two_d else t.get("test")
     if not data:
@@ -422,12 +420,10 @@ def uncertainty_block(path: str, t: dict[str, Any], bboxpred: str | None, out_di
                       + (why or "this bboxpred reports no per-step uncertainty figures") + ".", ""]
         else:
             what, held = evaluated_on(path, u, res)
-            un = res["uncertainty"]
             lines += [f"{'Test' if held else 'Not held out'}, `bboxpred evaluate` above on `{shown_path(data)}` "
-                      f"({res['count']} samples), {what}: **{bands_verdict(fig[0], fig[1])}**; over all steps ±1σ "
-                      f"{un['within_1sigma']:.3f}, ±2σ {un['within_2sigma']:.3f}, mean σ {sig(un['mean_std'])} {unit}, "
-                      f"Gaussian NLL {un['gaussian_nll']:.3f}, Laplace NLL {un['laplace_nll']:.3f}."
-                      + ("" if held else " The cross-validated figures above are its out-of-sample measure."), ""]
+                      f"({res['count']} samples), {what}: **{bands_verdict(fig[0], fig[1])}**; "
+                      f"{coverage_text(res['uncertainty'], unit, ', ')}." + ("" if held else OUT_OF_SAMPLE),
+                      ""]
     return lines + [UNC_END, ""]
 
 
