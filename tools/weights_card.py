@@ -108,11 +108,6 @@ def default_log(command: str) -> str | None:
     return os.path.join(run_dir, "log.jsonl") if run_dir else None
 
 
-def stop_text(t: dict[str, Any], resumable: bool) -> str:
-    """Why the training stopped, in words, from train.py's stop_reason."""
-    return report_md.paragraph("weights_card", "stopped", t=t, reason=t.get("stop_reason"), resumable=resumable)
-
-
 @functools.lru_cache(maxsize=None)
 def evaluate(bboxpred: str, weights: str, test: str, attr_target: str | None) -> tuple[str, dict[str, Any] | None, str]:
     """(command, JSON result or None, why not) of bboxpred evaluate, run once per arguments."""
@@ -209,10 +204,8 @@ def plot_training(epochs: list[dict[str, Any]], monitor: str, best_epoch: int, t
 
 def card_heading(path: str) -> str:
     """A card's first line: the file's name (under previous/ for a file once shipped)."""
-    name = os.path.basename(path)
-    if os.path.basename(os.path.dirname(os.path.abspath(path))) == "previous":
-        return f"## `previous/{name}`"
-    return f"## `{name}`"
+    previous = os.path.basename(os.path.dirname(os.path.abspath(path))) == "previous"
+    return f"## `{'previous/' if previous else ''}{os.path.basename(path)}`"
 
 
 def card(path: str, log_override: str | None, bboxpred: str | None, plots_dir: str | None = None,
@@ -287,7 +280,9 @@ def training_rows(t: dict[str, Any], meta: dict[str, str], two_d: bool, log: lis
             ("epochs", f"{t.get('epochs')} run, best epoch {t.get('best_epoch')} by {t.get('monitor', 'val_loss')} "
                        f"(the exported state); {t.get('train_minutes')} min, "
                        f"{t.get('mean_epoch_seconds')} s per epoch"),
-            ("stopped", stop_text(t, resumable))]
+            # Why the training stopped, in words, from train.py's stop_reason.
+            ("stopped", report_md.paragraph("weights_card", "stopped", t=t, reason=t.get("stop_reason"),
+                                            resumable=resumable))]
     best = t.get("best", {})
     if two_d and best.get("val_state_recall") == 0 and best.get("val_state_precision") == 1:
         rows.append(("crossing head", "**learned nothing**: it predicts \"not crossing\" for every step of every "
