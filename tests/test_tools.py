@@ -850,6 +850,10 @@ def test_results_report_loso_means_and_refuses_a_disagreeing_evaluation(tmp_path
     with open(os.path.join(d, "eth_loso-last_observed.json"), "w") as f:
         json.dump(res, f)
     _report_refuses(args, "input_frame")  # a disagreeing bboxpred evaluation
+    # A manifest without any fold is refused by name, not by a division by zero.
+    with open(manifest, "w") as f:
+        f.write(f"jaad_16x16\tconstant-velocity\tok\t{js}\tbboxpred evaluate\n")
+    _report_refuses(args, "the manifest has no loso_<scene> set")
 
 
 def test_results_report_tells_the_loso_recipes_apart():
@@ -2057,3 +2061,11 @@ def test_reference_tools_refuse_a_zero_batch_and_make_the_out_directory(tmp_path
                  "--out", str(out))
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
     assert len(out.read_text().splitlines()) == 3  # the header and the windows ending at t = 0.2, 0.3
+
+
+def test_weights_card_finds_the_log_of_a_relocated_run_dir(tmp_path, monkeypatch):
+    import weights_card
+    monkeypatch.setenv("BBOXPRED_RUNS", str(tmp_path))
+    cmd = "/usr/bin/python3 tools/train.py --out x.safetensors --run-dir '$BBOXPRED_RUNS/jaad_run'"
+    assert weights_card.default_log(cmd) == os.path.join(str(tmp_path), "jaad_run", "log.jsonl")
+    assert weights_card.default_log("train.py --run-dir /elsewhere/r") == "/elsewhere/r/log.jsonl"

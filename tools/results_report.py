@@ -467,7 +467,7 @@ class Folds:
             head, _, tail = recipes[recipe][0].partition(":")
             self.names[m] = f"PV-LSTM {head} at H = {width}:{tail}"
         models = [*LOSO_BASELINES, *(f"loso-{r}" for r in recipes), *extra]
-        self.complete = [m for m in models if all(self.ok(m, s) for s in self.folds)]
+        self.complete = [m for m in models if self.folds and all(self.ok(m, s) for s in self.folds)]
         self.present = [m for m in models if any(self.ok(m, s) for s in self.folds)]
         self.means = {m: {k: sum(self.ok(m, s).result[k] for s in self.folds) / len(self.folds)
                           for k, _ in METRICS} for m in self.complete}

@@ -103,6 +103,8 @@ def default_log(command: str) -> str | None:
         return None
     opts = dict(zip(argv, argv[1:]))  # each word -> the next; the last --run-dir / --out wins
     run_dir = opts.get("--run-dir")
+    if run_dir is not None and run_dir.startswith("$BBOXPRED_RUNS/"):  # a shipped file's relocated path
+        run_dir = os.path.join(root_dir("BBOXPRED_RUNS") or "", run_dir[len("$BBOXPRED_RUNS/"):])
     if run_dir is None and (out := opts.get("--out")) is not None:
         run_dir = os.path.join(root_dir("BBOXPRED_RUNS") or "", os.path.splitext(os.path.basename(out))[0])
     return os.path.join(run_dir, "log.jsonl") if run_dir else None
