@@ -1368,6 +1368,31 @@ def test_train_ema_averages_the_steps_and_resumes_bit_for_bit(tmp_path):
                              "--out", "x.safetensors", "--ema-decay", "1"])
 
 
+def test_train_ema_resume_refuses_a_checkpoint_without_the_average(tmp_path):
+    pytest.importorskip("sklearn")
+    import train as train_py  # noqa: E402  (tools/train.py)
+    d = str(tmp_path)
+    tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
+    _jaad_csv(tr, 40, 5, 4, 0)
+    _jaad_csv(va, 20, 5, 4, 1)
+    run = os.path.join(d, "run")
+    args = ["--task", "2D_bounding_box-intention", "--train", tr, "--val", va, "--observe", "5", "--predict", "4",
+            "--hidden-size", "4", "--batch-size", "20", "--out", os.path.join(d, "ema.safetensors"),
+            "--run-dir", run, "--selftest-count", "2", "--ema-decay", "0.5"]
+    assert train_py.run(train_py.parse_args(args + ["--max-epochs", "1"])) == 0
+    path = os.path.join(run, "checkpoint.pt")
+    ckpt = torch.load(path, weights_only=False)
+    # Without the average (lost, or a hand-edited file), or with one of another model, a
+    # resume would validate and export the raw weights while the file says --ema-decay.
+    for ema in (None, {k: v for k, v in ckpt["ema"].items() if k != "fc_speed.bias"}):
+        torch.save({**ckpt, "ema": ema}, path)
+        with pytest.raises(SystemExit, match=re.escape("holds no average of its model's weights")) as e:
+            train_py.run(train_py.parse_args(args + ["--max-epochs", "2", "--resume"]))
+        assert "--ema-decay 0.5" in str(e.value), e.value
+    log = [json.loads(line) for line in open(os.path.join(run, "log.jsonl"))]
+    assert [e.get("event") for e in log if "event" in e] == ["start", "done"], "a refused resume wrote its log"
+
+
 def test_best_threshold_maximises_balanced_accuracy_between_samples():
     skm = pytest.importorskip("sklearn.metrics")
     import train as train_py

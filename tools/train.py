@@ -437,6 +437,11 @@ def check_resumable(ckpt: dict, path: str, args: argparse.Namespace, recipe: dic
     if changed:
         raise SystemExit(f"train.py: error: --resume: {path} was trained with other options or data: "
                          + "; ".join(changed))
+    ema = ckpt.get("ema")  # --ema-decay's average: a checkpoint without it cannot go on averaging
+    if args.ema_decay > 0 and not (isinstance(ema, dict) and ema.keys() == ckpt["model"].keys()):
+        raise SystemExit(f"train.py: error: --resume: {path} holds no average of its model's weights (or one "
+                         f"missing tensors) for --ema-decay {args.ema_decay} to continue; start afresh in "
+                         "another --run-dir")
     if ckpt["environment"] != prints["environment"]:
         print(f"train.py: warning: {path} was written under {ckpt['environment']}, this is "
               f"{prints['environment']}: the result will not equal an uninterrupted run bit for bit",
@@ -542,7 +547,7 @@ def run(args: argparse.Namespace) -> int:
         opt.load_state_dict(ckpt["optimizer"])
         sched.load_state_dict(ckpt["scheduler"])
         gen.set_state(ckpt["generator"])
-        trainer.ema = ckpt.get("ema")
+        trainer.ema = ckpt["ema"] if args.ema_decay > 0 else None  # check_resumable checked it
         torch.set_rng_state(ckpt["torch_rng"])
         best_val, best_epoch, best_state = ckpt["best_val"], ckpt["best_epoch"], ckpt["best_state"]
         best_record, last_record = ckpt["best_record"], ckpt["last_record"]
@@ -595,7 +600,8 @@ def run(args: argparse.Namespace) -> int:
         save_atomic({"recipe": recipe, **prints, "epoch": epoch, "stop_reason": finished,
                      "model": trainer.model.state_dict(), "optimizer": opt.state_dict(),
                      "scheduler": sched.state_dict(), "generator": gen.get_state(),
-                     "torch_rng": torch.get_rng_state(), "ema": trainer.ema, "best_val": best_val, "best_epoch": best_epoch,
+                     "torch_rng": torch.get_rng_state(), "ema": trainer.ema, "best_val": best_val,
+                     "best_epoch": best_epoch,
                      "best_state": best_state, "best_record": best_record, "last_record": last_record,
                      "epoch_times": epoch_times, "commands": commands,
                      "train_seconds": prior_seconds + time.time() - t0}, ckpt_path)
