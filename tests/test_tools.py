@@ -1393,6 +1393,36 @@ def test_train_ema_resume_refuses_a_checkpoint_without_the_average(tmp_path):
     assert [e.get("event") for e in log if "event" in e] == ["start", "done"], "a refused resume wrote its log"
 
 
+def test_train_refuses_box_values_beyond_float32(tmp_path):
+    import train as train_py  # noqa: E402  (tools/train.py)
+    d = str(tmp_path)
+    tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
+    _jaad_csv(tr, 40, 5, 4, 0)
+    _jaad_csv(va, 20, 5, 4, 1)
+    # Finite as float64 (the CSV check passes it), inf as the float32 that training uses:
+    # the crossing BCE then ended in a RuntimeError traceback.
+    with open(tr) as f:
+        rows = f.read().splitlines()
+    rows[3] = re.sub(r"\[\[[0-9.]+,", "[[1e39,", rows[3], count=1)
+    with open(tr, "w") as f:
+        f.write("\n".join(rows) + "\n")
+    with pytest.raises(ValueError, match=re.escape(f"{tr}:4: column bounding_box holds a value beyond float32")):
+        train_py.load_split_2d(tr, 5, 4)
+    r = run_tool("tools/train.py", "--task", "2D_bounding_box-intention", "--train", tr, "--val", va,
+                 "--observe", "5", "--predict", "4", "--hidden-size", "4", "--batch-size", "20",
+                 "--max-epochs", "1", "--out", os.path.join(d, "x.safetensors"), "--run-dir", os.path.join(d, "run"))
+    assert r.returncode != 0 and "Traceback" not in r.stderr and f"{tr}:4:" in r.stderr, r.stderr
+    three_d = os.path.join(d, "ethucy.csv")
+    box = [0.0, 0.0, 1.0, 0.5, 1.7, 0.5]
+    with open(three_d, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["bounding_box", "future_bounding_box"])
+        w.writerow([str([box] * 3), str([box] * 2)])
+        w.writerow([str([box] * 3), str([box, [-1e39, *box[1:]]])])
+    with pytest.raises(ValueError, match=re.escape(f"{three_d}:3: column future_bounding_box holds a value")):
+        train_py.load_split(three_d, 3, 2, None)
+
+
 def test_best_threshold_maximises_balanced_accuracy_between_samples():
     skm = pytest.importorskip("sklearn.metrics")
     import train as train_py

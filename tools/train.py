@@ -60,6 +60,18 @@ def _read(path: str, cols: list[str]) -> dict[str, list[object]]:
     return data
 
 
+def float32_boxes(path: str, lines: list[int], boxes: np.ndarray, observe: int) -> torch.Tensor:
+    """Observed and future boxes [N, T, D] as the float32 tensor training uses; a finite
+    float64 value past float32's range would be inf there, so a ValueError names its cell."""
+    out = torch.from_numpy(boxes).float()
+    bad = (~torch.isfinite(out)).any(dim=2).nonzero()
+    if len(bad):
+        n, t = (int(i) for i in bad[0])
+        col = "bounding_box" if t < observe else "future_bounding_box"
+        raise ValueError(f"{path}:{lines[n]}: column {col} holds a value beyond float32's range (about 3.4e38)")
+    return out
+
+
 def load_split(path: str, observe: int, predict: int, attr_target: str | None) -> Split:
     label_col = {"future": "future_label", "observed": "label", None: None}[attr_target]
     data = _read(path, ["bounding_box", "future_bounding_box"] + ([label_col] if label_col else []))
@@ -73,7 +85,7 @@ def load_split(path: str, observe: int, predict: int, attr_target: str | None) -
               for col, steps, label in wanted}
     labels = torch.from_numpy(arrays[label_col]).float() if label_col else None
     boxes = np.concatenate([arrays["bounding_box"], arrays["future_bounding_box"]], axis=1)
-    return Split(torch.from_numpy(boxes).float(), labels)
+    return Split(float32_boxes(path, data["line"], boxes, observe), labels)
 
 
 def load_split_2d(path: str, observe: int, predict: int) -> Split:
@@ -95,8 +107,8 @@ def load_split_2d(path: str, observe: int, predict: int) -> Split:
             intent.append(math.nan)
         if intent[-1] not in (0.0, 1.0):
             raise ValueError(f"{path}:{line}: column label is {data['label'][i]!r}, expected 0 or 1")
-    return Split(torch.from_numpy(np.stack(boxes)).float(), torch.from_numpy(np.stack(crossing)).float(),
-                 torch.tensor(intent, dtype=torch.float32))
+    return Split(float32_boxes(path, data["line"], np.stack(boxes), observe),
+                 torch.from_numpy(np.stack(crossing)).float(), torch.tensor(intent, dtype=torch.float32))
 
 
 def split_batch(boxes: torch.Tensor, observe: int) -> tuple[torch.Tensor, ...]:
