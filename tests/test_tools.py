@@ -2117,6 +2117,13 @@ def test_reference_tools_refuse_a_zero_batch_and_make_the_out_directory(tmp_path
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
     assert len(out.read_text().splitlines()) == 3  # the header and the windows ending at t = 0.2, 0.3
 
+    # An --out that cannot be written (a directory, a path under a file): a message, no traceback.
+    for bad in (tmp_path, det / "windows.csv"):
+        r = run_tool("tools/stream_reference.py", "--detections", str(det), "--fps", "10", "--observe", "3",
+                     "--out", str(bad))
+        assert r.returncode == 1 and "Traceback" not in r.stderr and f"--out {bad}: " in r.stderr, r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["det.csv", "new"]  # no temporary file left
+
 
 def test_weights_card_finds_the_log_of_a_relocated_run_dir(tmp_path, monkeypatch):
     import weights_card

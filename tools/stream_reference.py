@@ -102,8 +102,12 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError, KeyError) as e:
         print(f"stream_reference.py: error: {e}", file=sys.stderr)
         return 1
-    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
-    write_csv(a.out, ["timestamp", "id", "bounding_box"], rows)
+    try:
+        os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
+        write_csv(a.out, ["timestamp", "id", "bounding_box"], rows)
+    except OSError as e:  # a directory, or a path under a file
+        print(f"stream_reference.py: error: --out {a.out}: {e}", file=sys.stderr)
+        return 1
     return 0
 
 
