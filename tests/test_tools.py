@@ -1320,6 +1320,10 @@ def test_train_standardize_inputs_exports_what_it_validated(tmp_path):
     onehot = split.labels.numpy()
     bce = -(onehot * np.log(np.clip(probs, 1e-12, 1)) + (1 - onehot) * np.log(np.clip(1 - probs, 1e-12, 1))).mean()
     assert abs(bce - best["val_crossing_loss"]) < 1e-4, (bce, best["val_crossing_loss"])
+    # best.pt is the public module's state_dict too (what export_weights.py converts).
+    plain = pvlstm_torch.PVLSTM(6, box_dim=4)
+    plain.load_state_dict(torch.load(os.path.join(run, "best.pt")))  # strict
+    assert all(np.array_equal(v.numpy(), tensors[k]) for k, v in plain.state_dict().items())
     # A resume without the option is another trajectory, and is refused.
     a = train_py.parse_args([x for x in args if x != "--standardize-inputs"] + ["--resume"])
     with pytest.raises(SystemExit, match=re.escape("--standardize-inputs True -> False")):

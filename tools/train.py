@@ -604,7 +604,7 @@ def run(args: argparse.Namespace) -> int:
         if score < best_val:
             best_val, best_epoch, best_record = score, epoch, record
             best_state = state
-            save_atomic(best_state, best_path)
+            save_atomic(fold(best_state) if stats else best_state, best_path)  # the public module's keys
         record["best_epoch"] = best_epoch
         log_line(log_path, record)
         finished = ("early_stop" if epoch - best_epoch >= args.early_stop
