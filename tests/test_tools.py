@@ -1017,7 +1017,7 @@ def test_train_names_the_bad_row(tmp_path, synth_rows, line, column, value, mess
     r = run_tool("tools/train.py", "--train", path, "--val", path, "--observe", "4", "--predict", "3", "--fps", "30",
                  "--attribute", "--hidden-size", "4", "--out", out, "--run-dir", tmp_path / "run")
     assert r.returncode != 0 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
-    assert not out.exists()
+    assert not out.exists() and not (tmp_path / "run").exists()
 
 
 # --- the 2D task ----------------------------------------------------------

@@ -488,7 +488,6 @@ def run(args: argparse.Namespace) -> int:
     torch.manual_seed(args.seed)
     np.random.seed(args.seed)
     gen = torch.Generator().manual_seed(args.seed)
-    os.makedirs(args.run_dir, exist_ok=True)
     log_path, ckpt_path, best_path = (os.path.join(args.run_dir, f)
                                       for f in ("log.jsonl", "checkpoint.pt", "best.pt"))
     command = shlex.join([sys.executable, *sys.argv])
@@ -522,6 +521,7 @@ def run(args: argparse.Namespace) -> int:
         pos_weight = (train.labels[..., 1].numel() - pos) / pos
     elif args.crossing_pos_weight is not None:
         pos_weight = float(args.crossing_pos_weight)
+    os.makedirs(args.run_dir, exist_ok=True)  # only for data that loaded: a refusal leaves nothing
     if ckpt is not None:
         check_resumable(ckpt, ckpt_path, args, recipe, prints)
     else:
