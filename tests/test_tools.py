@@ -2135,3 +2135,5 @@ def test_weights_card_finds_the_log_of_a_relocated_run_dir(tmp_path, monkeypatch
     cmd = "/usr/bin/python3 tools/train.py --out x.safetensors --run-dir '$BBOXPRED_RUNS/jaad_run'"
     assert weights_card.default_log(cmd) == os.path.join(str(tmp_path), "jaad_run", "log.jsonl")
     assert weights_card.default_log("train.py --run-dir /elsewhere/r") == "/elsewhere/r/log.jsonl"
+    assert weights_card.default_log("train.py --run-dir=$BBOXPRED_RUNS/r") == os.path.join(str(tmp_path), "r",
+                                                                                          "log.jsonl")

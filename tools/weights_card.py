@@ -101,6 +101,7 @@ def default_log(command: str) -> str | None:
         argv = shlex.split(command)
     except ValueError:
         return None
+    argv = [w for word in argv for w in (word.split("=", 1) if word.startswith("--") else [word])]
     opts = dict(zip(argv, argv[1:]))  # each word -> the next; the last --run-dir / --out wins
     run_dir = opts.get("--run-dir")
     if run_dir is not None and run_dir.startswith("$BBOXPRED_RUNS/"):  # a shipped file's relocated path
