@@ -54,7 +54,7 @@ def standardize(model: nn.Module, stats: dict[str, tuple[torch.Tensor, torch.Ten
 
 def fold(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """A standardized model's state_dict -> the plain module's, with the map folded into
-    each wrapped layer's input weights and input bias."""
+    each wrapped layer's input weights and input bias; a plain state_dict passes through."""
     out = {k: v for k, v in state.items() if ".inner." not in k and not k.endswith((".shift", ".scale"))}
     for key in state:
         if not key.endswith(".shift"):

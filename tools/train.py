@@ -252,6 +252,10 @@ class Trainer:
             for k, v in self.model.named_parameters():  # buffers (input_norm's) are constants
                 self.ema[k].mul_(d).add_(v, alpha=1.0 - d)
 
+    def evaluated_state(self) -> dict[str, torch.Tensor]:
+        """The state validation sees: the average with --ema-decay, else the model's own."""
+        return self.ema if self.ema is not None else self.model.state_dict()
+
     @contextlib.contextmanager
     def averaged(self) -> Iterator[None]:
         """The model holds the averaged weights (if any) inside, its own ones after."""
@@ -583,7 +587,6 @@ def run(args: argparse.Namespace) -> int:
         tr = trainer.train_epoch(train, opt, gen)
         with trainer.averaged():
             ev = trainer.evaluate(val)
-            state = copy.deepcopy(trainer.model.state_dict())
         score = monitor_score(ev, args.monitor, cv)
         sched.step(score)
         epoch_times.append(time.time() - te)
@@ -603,8 +606,8 @@ def run(args: argparse.Namespace) -> int:
             break
         if score < best_val:
             best_val, best_epoch, best_record = score, epoch, record
-            best_state = state
-            save_atomic(fold(best_state) if stats else best_state, best_path)  # the public module's keys
+            best_state = copy.deepcopy(trainer.evaluated_state())  # copied only when it is kept
+            save_atomic(fold(best_state), best_path)  # the public module's keys
         record["best_epoch"] = best_epoch
         log_line(log_path, record)
         finished = ("early_stop" if epoch - best_epoch >= args.early_stop
@@ -672,7 +675,7 @@ def run(args: argparse.Namespace) -> int:
     extra = {"training": json.dumps(summary, sort_keys=True), "producer": "bboxpred tools/train.py",
              "source": f"trained on {os.path.basename(args.train)}",
              **({"crossing_threshold": format_number(threshold)} if two_d else {})}
-    state = fold(best_state) if stats else best_state
+    state = fold(best_state)
     export({k: v.detach().cpu() for k, v in state.items()}, args.out, task=args.task,
            observe=args.observe, predict=args.predict, decoder=args.decoder, clamp=args.clamp,
            dtype=args.export_dtype, selftest_count=args.selftest_count, seed=args.seed, fps=args.fps,
