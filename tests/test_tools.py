@@ -772,6 +772,9 @@ def test_standardized_inputs_fold_into_the_plain_model(box_dim, kw):
     assert not torch.allclose(wrapped[0], raw[0])
     plain = pvlstm_torch.PVLSTM(16, box_dim=box_dim).double()
     plain.load_state_dict(input_norm.fold(model.state_dict()))  # strict: exactly the public keys
+    passed = input_norm.fold(plain.state_dict())  # a plain state passes through
+    assert list(passed) == list(plain.state_dict()) and all(torch.equal(passed[k], v) for k, v in
+                                                            plain.state_dict().items())
     folded = plain(speed, pos, 4, **kw)
     for a, b in zip(wrapped, folded):
         assert torch.allclose(a, b, rtol=0, atol=1e-12)
@@ -1185,6 +1188,15 @@ def test_export_checkpoint_forms_dataparallel_and_pickled_modules(tmp_path, monk
     assert "netmod" in str(e.value) and "PYTHONPATH" in str(e.value), e.value
 
 
+def _tiny_jaad(d: str) -> tuple[str, str]:
+    """The training and validation CSVs (60 and 25 samples, observe 5 / predict 4) of the
+    2D training tests, written into d."""
+    tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
+    _jaad_csv(tr, 60, 5, 4, 0)
+    _jaad_csv(va, 25, 5, 4, 1)
+    return tr, va
+
+
 def _jaad_csv(path: str, n: int, observe: int, predict: int, seed: int) -> None:
     """A tiny CSV in the public JAAD dataset class's columns: pedestrians that walk
     faster than 3 px/frame cross from the middle of the future on."""
@@ -1206,9 +1218,7 @@ def test_train_2d_on_a_tiny_jaad_csv(tmp_path):
     pytest.importorskip("sklearn")  # the intention metrics of every 2D epoch
     import train as train_py  # noqa: E402  (tools/train.py)
     d = str(tmp_path)
-    tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
-    _jaad_csv(tr, 60, 5, 4, 0)
-    _jaad_csv(va, 25, 5, 4, 1)
+    tr, va = _tiny_jaad(d)
     out, run = os.path.join(d, "jaad.safetensors"), os.path.join(d, "run")
     common = ["tools/train.py", "--task", "2D_bounding_box-intention", "--train", tr, "--val", va,
               "--observe", "5", "--predict", "4", "--hidden-size", "6", "--batch-size", "20", "--lr", "1e-3",
@@ -1297,9 +1307,7 @@ def test_train_standardize_inputs_exports_what_it_validated(tmp_path):
     pytest.importorskip("sklearn")
     import train as train_py  # noqa: E402  (tools/train.py)
     d = str(tmp_path)
-    tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
-    _jaad_csv(tr, 60, 5, 4, 0)
-    _jaad_csv(va, 25, 5, 4, 1)
+    tr, va = _tiny_jaad(d)
     out, run = os.path.join(d, "std.safetensors"), os.path.join(d, "run")
     args = ["--task", "2D_bounding_box-intention", "--train", tr, "--val", va, "--observe", "5", "--predict", "4",
             "--hidden-size", "6", "--batch-size", "20", "--out", out, "--run-dir", run, "--selftest-count", "2",
@@ -1335,9 +1343,7 @@ def test_train_ema_averages_the_steps_and_resumes_bit_for_bit(tmp_path):
     pytest.importorskip("sklearn")
     import train as train_py  # noqa: E402  (tools/train.py)
     d = str(tmp_path)
-    tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
-    _jaad_csv(tr, 60, 5, 4, 0)
-    _jaad_csv(va, 25, 5, 4, 1)
+    tr, va = _tiny_jaad(d)
 
     def train(name, epochs, *extra):
         out = os.path.join(d, f"{name}.safetensors")
@@ -1472,9 +1478,7 @@ def test_train_2d_crossing_pos_weight_and_threshold_metadata(tmp_path, monkeypat
     pytest.importorskip("sklearn")
     import train as train_py
     d = str(tmp_path)
-    tr, va = os.path.join(d, "jaad_train.csv"), os.path.join(d, "jaad_val.csv")
-    _jaad_csv(tr, 60, 5, 4, 0)
-    _jaad_csv(va, 25, 5, 4, 1)
+    tr, va = _tiny_jaad(d)
     out, run = os.path.join(d, "jaad.safetensors"), os.path.join(d, "run")
     common = ["--task", "2D_bounding_box-intention", "--train", tr, "--val", va, "--observe", "5", "--predict", "4",
               "--hidden-size", "6", "--batch-size", "20", "--lr", "1e-3", "--lr-scheduler", "none", "--out", out,
