@@ -1533,6 +1533,36 @@ def test_train_2d_crossing_pos_weight_and_threshold_metadata(tmp_path, monkeypat
                                  {k: getattr(a, k) for k in train_py.RECIPE}, train_py.fingerprint(a))
 
 
+def test_train_2d_focal_bce_matches_numpy(tmp_path, capsys):
+    import train as train_py
+    tr, va = _tiny_jaad(str(tmp_path))
+    common = ["--task", "2D_bounding_box-intention", "--train", tr, "--val", va, "--observe", "5", "--predict", "4",
+              "--hidden-size", "6", "--out", "x.safetensors"]
+    split = train_py.load_split_2d(tr, 5, 4)
+    torch.manual_seed(0)
+    plain = train_py.Trainer(train_py.parse_args(common))
+    focal = train_py.Trainer(train_py.parse_args(common + ["--crossing-focal-gamma", "2"]))
+    focal.model.load_state_dict(plain.model.state_dict())
+    _, bce, _, probs = plain.losses(split.boxes, split.labels)
+    for w in (1.0, 3.0):
+        _, loss, _, _ = focal.losses(split.boxes, split.labels, w)
+        # Per element: -w_c (1 - p_true)^2 (y log p + (1 - y) log(1 - p)), one mean.
+        p, y = probs.detach().double().numpy(), split.labels.double().numpy()
+        p_true = (p * y).sum(-1, keepdims=True)
+        weight = 1.0 + (w - 1.0) * y[..., 1:2]
+        ref = -(weight * (1 - p_true) ** 2 * (y * np.log(p) + (1 - y) * np.log(1 - p))).mean()
+        assert abs(float(loss) - ref) < 1e-6 * abs(ref), (float(loss), ref)
+        assert w != 1.0 or float(loss) < float(bce)
+    for bad in ("-1", "nan", "inf"):
+        with pytest.raises(SystemExit):
+            train_py.parse_args(common + ["--crossing-focal-gamma", bad])
+        assert "--crossing-focal-gamma must be" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train_py.parse_args(["--train", tr, "--val", va, "--observe", "5", "--predict", "4", "--fps", "30",
+                             "--out", "x.safetensors", "--crossing-focal-gamma", "2"])
+    assert "are for the 2D task" in capsys.readouterr().err
+
+
 def test_hflip_2d_mirrors_half_the_windows():
     import train as train_py
     b = torch.rand(400, 6, 4, generator=torch.Generator().manual_seed(1)) * 1000

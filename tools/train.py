@@ -286,7 +286,14 @@ class Trainer:
         if probs is None:
             return speed_loss, torch.zeros(()), vel, None
         weight = None if pos_weight == 1.0 else 1.0 + (pos_weight - 1.0) * labels[..., 1:2].expand_as(labels)
-        return speed_loss, nn.functional.binary_cross_entropy(probs, labels, weight=weight), vel, probs
+        gamma = a.crossing_focal_gamma
+        if not gamma:
+            return speed_loss, nn.functional.binary_cross_entropy(probs, labels, weight=weight), vel, probs
+        # Focal BCE (Lin et al. 2017): each step's term times (1 - p_true)^gamma, which
+        # down-weights the many easy not-crossing steps.
+        terms = nn.functional.binary_cross_entropy(probs, labels, reduction="none")
+        terms = terms * (1.0 - (probs * labels).sum(-1, keepdim=True)).pow(gamma)
+        return speed_loss, (terms if weight is None else terms * weight).mean(), vel, probs
 
     def evaluate(self, split: Split, threshold: float | None = None) -> dict[str, float]:
         """Means over the samples; 2D: the intention's metrics at `threshold` (intent_metrics)."""
@@ -388,12 +395,12 @@ RECIPE = ("observe", "predict", "fps", "attribute", "attr_target", "plstm", "hid
           "grad_clip", "augment", "augment_angle_deg", "augment_shift", "augment_reflect", "input_frame",
           "seed", "threads", "task", "hardtanh_limit", "image_size", "lr_scheduler", "augment_scale",
           "crossing_pos_weight", "balanced_sampling", "augment_hflip", "standardize_inputs",
-          "ema_decay")
+          "ema_decay", "crossing_focal_gamma")
 # Options added after checkpoints were written: a checkpoint without one had the default.
 RECIPE_DEFAULTS = {"augment_reflect": False, "input_frame": "absolute", "hardtanh_limit": None,
                    "image_size": None, "lr_scheduler": "plateau", "augment_scale": 0.0,
                    "crossing_pos_weight": None, "balanced_sampling": False, "augment_hflip": False,
-                   "standardize_inputs": False, "ema_decay": 0.0}
+                   "standardize_inputs": False, "ema_decay": 0.0, "crossing_focal_gamma": 0.0}
 # Monitors that are maximised (2D intention): see monitor_score.
 MAXIMISED = ("intent_auc", "intent_bacc")
 
@@ -645,7 +652,8 @@ def run(args: argparse.Namespace) -> int:
         **({"task": args.task, "hardtanh_limit": args.hardtanh_limit, "image_size": args.image_size,
             "lr_scheduler": args.lr_scheduler, "crossing_pos_weight": pos_weight,
             "crossing_pos_weight_option": args.crossing_pos_weight,
-            "balanced_sampling": args.balanced_sampling, "augment_hflip": args.augment_hflip}
+            "balanced_sampling": args.balanced_sampling, "augment_hflip": args.augment_hflip,
+            **({"crossing_focal_gamma": args.crossing_focal_gamma} if args.crossing_focal_gamma else {})}
            if two_d else {}),
         **({"standardize_inputs": {k: {"mean": m.tolist(), "std": sd.tolist()} for k, (m, sd) in stats.items()}}
            if stats else {}),
@@ -741,6 +749,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--balanced-sampling", action="store_true",
                    help="2D: draw batches with replacement, crossing and not-crossing equally likely")
     p.add_argument("--augment-hflip", action="store_true", help="2D: mirror half the windows left-right")
+    p.add_argument("--crossing-focal-gamma", type=float, default=0.0, metavar="G",
+                   help="2D: focal BCE, each step's term times (1 - P(true state))^G (0: the plain BCE)")
     p.add_argument("--ema-decay", type=float, default=0.0,
                    help="validate and export an exponential moving average of the weights, updated "
                         "every step with this decay (0: off, the last step's weights)")
@@ -774,6 +784,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                 p.error(f"--crossing-pos-weight must be a finite number > 0 or auto, "
                         f"got {a.crossing_pos_weight!r}")
             a.crossing_pos_weight = format_number(w)
+        if not (math.isfinite(a.crossing_focal_gamma) and a.crossing_focal_gamma >= 0):
+            p.error(f"--crossing-focal-gamma must be a finite number >= 0, got {a.crossing_focal_gamma}")
         try:
             limit = a.hardtanh_limit
             a.hardtanh_limit = parse_hardtanh_limit(HARDTANH_LIMIT if limit is None else limit)
@@ -788,8 +800,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
             p.error("--hardtanh-limit and --image-size are for the 2D task")
         if a.fps is None:
             p.error("the following arguments are required: --fps")
-        if a.crossing_pos_weight is not None or a.balanced_sampling or a.augment_hflip:
-            p.error("--crossing-pos-weight, --balanced-sampling and --augment-hflip are for the 2D task")
+        if a.crossing_pos_weight is not None or a.balanced_sampling or a.augment_hflip or a.crossing_focal_gamma:
+            p.error("--crossing-pos-weight, --crossing-focal-gamma, --balanced-sampling and --augment-hflip "
+                    "are for the 2D task")
         if a.monitor in MAXIMISED:
             p.error(f"--monitor {a.monitor} is for the 2D task")
         a.decoder = a.decoder or "last_velocity"
