@@ -19,8 +19,8 @@ import os
 import shlex
 import sys
 import time
-from dataclasses import dataclass
-from typing import Iterator
+from dataclasses import dataclass, field
+from typing import Iterator, NamedTuple
 
 # A pthread BLAS (OpenBLAS) would otherwise start one thread per core on a machine
 # shared with others; it reads this when loaded, i.e. before numpy/torch import.
@@ -234,13 +234,13 @@ def constant_velocity(boxes: torch.Tensor, observe: int, two_d: bool) -> dict[st
 
 
 class Trainer:
-    def __init__(self, args: argparse.Namespace) -> None:
+    def __init__(self, args: argparse.Namespace, pos_weight: float = 1.0) -> None:
         self.args = args
         self.attribute = args.attribute
         self.two_d = args.task == TASK_2D
         self.head = "crossing" if self.two_d else "attr"
         self.model = PVLSTM(args.hidden_size, box_dim=4 if self.two_d else 6, plstm=args.plstm)
-        self.pos_weight = 1.0  # 2D: --crossing-pos-weight (set by run()) of the training BCE
+        self.pos_weight = pos_weight  # 2D: --crossing-pos-weight's, of the training BCE
         self.ema: dict[str, torch.Tensor] | None = None  # --ema-decay: the averaged state
 
     def start_ema(self) -> None:
@@ -494,202 +494,315 @@ def state_at_threshold(trainer: Trainer, split: Split, threshold: float) -> dict
             "intent_acc_thr": float((state[:, -1] == split.intent.double()).double().mean())}
 
 
-def run(args: argparse.Namespace) -> int:
-    torch.set_num_threads(args.threads)
-    torch.manual_seed(args.seed)
-    np.random.seed(args.seed)
-    gen = torch.Generator().manual_seed(args.seed)
-    log_path, ckpt_path, best_path = (os.path.join(args.run_dir, f)
-                                      for f in ("log.jsonl", "checkpoint.pt", "best.pt"))
-    command = shlex.join([sys.executable, *sys.argv])
-    attr_target = args.attr_target if args.attribute else None
-    two_d = args.task == TASK_2D
-    recipe = {k: getattr(args, k) for k in RECIPE}
-    if not args.resume and os.path.exists(ckpt_path):
-        # Never overwrite a run (perhaps hours of it) because --resume was forgotten.
-        raise SystemExit(f"train.py: error: {args.run_dir} holds a run ({ckpt_path}); add --resume to "
-                         "continue it, or give another --run-dir (or delete that one) to start afresh")
-    ckpt = load_checkpoint(ckpt_path) if args.resume else None
+class RunPaths(NamedTuple):
+    """The files of --run-dir."""
+    log: str
+    checkpoint: str
+    best: str
 
-    def load(path: str) -> Split:
-        return (load_split_2d(path, args.observe, args.predict) if two_d
-                else load_split(path, args.observe, args.predict, attr_target))
-    t_load = time.time()
+
+@dataclass
+class Progress:
+    """The epochs' bookkeeping that a checkpoint carries across a resume."""
+    commands: list[str]  # the first invocation's, then each resume's
+    epochs_run: int = 0
+    best_val: float = math.inf
+    best_epoch: int = -1
+    best_state: dict[str, torch.Tensor] | None = None
+    best_record: dict = field(default_factory=dict)
+    last_record: dict = field(default_factory=dict)
+    epoch_times: list[float] = field(default_factory=list)
+    prior_seconds: float = 0.0  # the training time of the invocations before this one
+    stop_reason: str = "max_epochs"
+
+
+class Session:
+    """One invocation's training: the optimisation state beside the trainer's model (Adam,
+    the scheduler, the shuffling generator), the Progress, and the checkpoint of each epoch."""
+
+    def __init__(self, args: argparse.Namespace, trainer: Trainer, paths: RunPaths, recipe: dict,
+                 prints: dict, command: str) -> None:
+        self.args = args
+        self.trainer = trainer
+        self.paths = paths
+        self.recipe = recipe
+        self.prints = prints
+        self.opt = torch.optim.Adam(trainer.model.parameters(), lr=args.lr)
+        # --lr-scheduler none (the public code's default): a plateau scheduler that never fires,
+        # so that checkpoints keep one layout.
+        self.sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
+            self.opt, mode="min", factor=args.lr_factor, threshold=args.lr_threshold,
+            patience=args.lr_patience if args.lr_scheduler == "plateau" else 10**9)
+        self.gen = torch.Generator().manual_seed(args.seed)
+        self.progress = Progress([command])
+        self.t0 = math.nan  # run_epochs() starts the clock: --max-minutes budgets its epochs
+
+    def resume(self, ckpt: dict, command: str) -> None:
+        """Every piece of state the next epoch reads, so that a resumed run is the
+        uninterrupted one, bit for bit (tests/test_tools.py checks it)."""
+        self.trainer.model.load_state_dict(ckpt["model"])
+        self.opt.load_state_dict(ckpt["optimizer"])
+        self.sched.load_state_dict(ckpt["scheduler"])
+        self.gen.set_state(ckpt["generator"])
+        self.trainer.ema = ckpt["ema"] if self.args.ema_decay > 0 else None  # check_resumable checked it
+        torch.set_rng_state(ckpt["torch_rng"])
+        self.progress = Progress(
+            commands=ckpt["commands"] + [command], epochs_run=ckpt["epoch"],
+            best_val=ckpt["best_val"], best_epoch=ckpt["best_epoch"], best_state=ckpt["best_state"],
+            best_record=ckpt["best_record"], last_record=ckpt["last_record"],
+            epoch_times=ckpt["epoch_times"], prior_seconds=ckpt["train_seconds"])
+        # So that the next resume lists this one even if it runs no epoch.
+        ckpt["commands"] = self.progress.commands
+        save_atomic(ckpt, self.paths.checkpoint)
+
+    def seconds(self) -> float:
+        """The training time of the run so far, over all its invocations."""
+        return self.progress.prior_seconds + time.time() - self.t0
+
+    def run_epochs(self, train: Split, val: Split, cv: dict[str, float]) -> None:
+        """The epochs up to --max-epochs, an early stop, the time budget or a non-finite loss."""
+        a, p = self.args, self.progress
+        self.t0 = time.time()
+        prior_epochs = len(p.epoch_times)
+        for epoch in range(p.epochs_run + 1, a.max_epochs + 1):
+            if a.max_minutes > 0 and p.epoch_times:
+                # Stop before an epoch that would overrun the budget (the slowest one of this
+                # invocation, or before its first one of the resumed run, is the estimate:
+                # the machine is shared and epoch times wander).
+                slowest = max(p.epoch_times[prior_epochs:] or p.epoch_times)
+                if time.time() - self.t0 + slowest > a.max_minutes * 60.0:
+                    p.stop_reason = "time_budget"
+                    return
+            record, score = self.run_epoch(epoch, train, val, cv)
+            if not math.isfinite(record["train_loss"]) or not math.isfinite(record["val_loss"]):
+                log_line(self.paths.log, record)
+                self.stop_on_non_finite_loss()
+                return
+            if score < p.best_val:
+                p.best_val, p.best_epoch, p.best_record = score, epoch, record
+                p.best_state = copy.deepcopy(self.trainer.evaluated_state())  # copied only when it is kept
+                save_atomic(fold(p.best_state), self.paths.best)  # the public module's keys
+            record["best_epoch"] = p.best_epoch
+            log_line(self.paths.log, record)
+            finished = ("early_stop" if epoch - p.best_epoch >= a.early_stop
+                        else "max_epochs" if epoch == a.max_epochs else None)
+            self.save_checkpoint(epoch, finished)
+            if finished == "early_stop":
+                p.stop_reason = finished
+                return
+
+    def run_epoch(self, epoch: int, train: Split, val: Split, cv: dict[str, float]) -> tuple[dict, float]:
+        """Trains an epoch, validates and steps the scheduler: (the epoch's record, its monitor score)."""
+        p = self.progress
+        te = time.time()
+        tr = self.trainer.train_epoch(train, self.opt, self.gen)
+        with self.trainer.averaged():
+            ev = self.trainer.evaluate(val)
+        score = monitor_score(ev, self.args.monitor, cv)
+        self.sched.step(score)
+        p.epoch_times.append(time.time() - te)
+        p.epochs_run = epoch
+        p.last_record = {"epoch": epoch, **{f"train_{k}": v for k, v in tr.items()},
+                         **{f"val_{k}": v for k, v in ev.items()},
+                         "lr": self.opt.param_groups[0]["lr"], "seconds": round(p.epoch_times[-1], 2)}
+        return p.last_record, score
+
+    def stop_on_non_finite_loss(self) -> None:
+        self.progress.stop_reason = "non_finite_loss"
+        # Only the reason: the checkpoint keeps the last finite state.
+        if os.path.exists(self.paths.checkpoint):
+            c = load_checkpoint(self.paths.checkpoint)
+            c["stop_reason"] = self.progress.stop_reason
+            save_atomic(c, self.paths.checkpoint)
+
+    def save_checkpoint(self, epoch: int, finished: str | None) -> None:
+        p = self.progress
+        save_atomic({"recipe": self.recipe, **self.prints, "epoch": epoch, "stop_reason": finished,
+                     "model": self.trainer.model.state_dict(), "optimizer": self.opt.state_dict(),
+                     "scheduler": self.sched.state_dict(), "generator": self.gen.get_state(),
+                     "torch_rng": torch.get_rng_state(), "ema": self.trainer.ema, "best_val": p.best_val,
+                     "best_epoch": p.best_epoch,
+                     "best_state": p.best_state, "best_record": p.best_record, "last_record": p.last_record,
+                     "epoch_times": p.epoch_times, "commands": p.commands,
+                     "train_seconds": self.seconds()}, self.paths.checkpoint)
+
+    def summary(self, train: Split, val: Split, cv: dict[str, float], stats: dict | None) -> dict[str, object]:
+        """The run's description and results: log.jsonl's done record, the exported file's `training`."""
+        args, p = self.args, self.progress
+        return {
+            "command": p.commands[0], "resumed_by": p.commands[1:], "seed": args.seed, "epochs": p.epochs_run,
+            "best_epoch": p.best_epoch, "stop_reason": p.stop_reason, "monitor": f"val_{args.monitor}",
+            "max_epochs": args.max_epochs, "early_stop": args.early_stop, "max_minutes": args.max_minutes,
+            "mean_epoch_seconds": round(sum(p.epoch_times) / len(p.epoch_times), 2),
+            "train_minutes": round(self.seconds() / 60.0, 2),
+            "train": args.train, "val": args.val, "train_samples": len(train), "val_samples": len(val),
+            "batch_size": args.batch_size, "lr": args.lr, "augment": args.augment, "fps": args.fps,
+            **({"ema_decay": args.ema_decay} if args.ema_decay else {}),
+            "input_frame": args.input_frame,
+            **({"augment_angle_deg": args.augment_angle_deg, "augment_shift": args.augment_shift,
+                "augment_reflect": args.augment_reflect} if args.augment else {}),
+            **({"augment_scale": args.augment_scale} if args.augment and args.augment_scale > 0 else {}),
+            **{f"val_{k}": v for k, v in cv.items()},
+            "attr_target": attr_target(args), "model": "P-LSTM" if args.plstm else "PV-LSTM",
+            **({"task": args.task, "hardtanh_limit": args.hardtanh_limit, "image_size": args.image_size,
+                "lr_scheduler": args.lr_scheduler, "crossing_pos_weight": self.trainer.pos_weight,
+                "crossing_pos_weight_option": args.crossing_pos_weight,
+                "balanced_sampling": args.balanced_sampling, "augment_hflip": args.augment_hflip,
+                **({"crossing_focal_gamma": args.crossing_focal_gamma} if args.crossing_focal_gamma else {})}
+               if self.trainer.two_d else {}),
+            **({"standardize_inputs": {k: {"mean": m.tolist(), "std": sd.tolist()}
+                                       for k, (m, sd) in stats.items()}} if stats else {}),
+            "environment": {k: v for k, v in self.prints["environment"].items()
+                            if k != "torch" and v is not None},
+            "final": {k: v for k, v in p.last_record.items() if k.startswith(("train_", "val_"))},
+            "best": {k: v for k, v in p.best_record.items() if k.startswith(("train_", "val_"))},
+        }
+
+    def best_results(self, val: Split, test: Split | None) -> tuple[dict[str, object], float | None]:
+        """The best state's figures that the summary adds, and the exported crossing threshold (2D)."""
+        out, threshold = {}, None
+        if self.trainer.two_d:
+            # The decision threshold of the exported file, chosen on the validation samples
+            # with the best state (best_threshold); the per-step crossing state at it too.
+            threshold = out["crossing_threshold"] = self.progress.best_record["val_intent_threshold"]
+            out["crossing_threshold_rule"] = ("maximises the validation balanced accuracy of the intention "
+                                              "(last step's P(crossing) > threshold against label)")
+            at = state_at_threshold(self.trainer, val, threshold)
+            out["best_at_threshold"] = {f"val_{k}": v for k, v in at.items()}
+        if test is not None:
+            out["test"] = self.args.test
+            # 2D: the intention at the exported threshold.
+            out["test_metrics"] = {f"test_{k}": v for k, v in self.trainer.evaluate(test, threshold).items()}
+            test_cv = constant_velocity(test.boxes, self.args.observe, self.trainer.two_d)
+            out["test_constant_velocity"] = {f"test_{k}": v for k, v in test_cv.items()}
+        return out, threshold
+
+
+def attr_target(args: argparse.Namespace) -> str | None:
+    """The attribute labels trained on: --attr-target's, none without the attribute head."""
+    return args.attr_target if args.attribute else None
+
+
+def load_task_split(path: str, args: argparse.Namespace) -> Split:
+    if args.task == TASK_2D:
+        return load_split_2d(path, args.observe, args.predict)
+    return load_split(path, args.observe, args.predict, attr_target(args))
+
+
+def load_data(args: argparse.Namespace) -> tuple[dict[str, object], Split, Split, Split | None]:
+    """(fingerprint, --train, --val and --test samples); a SystemExit names what cannot be
+    read or is too small to train on."""
     try:
         prints = fingerprint(args)
-        train, val, test = (load(p) if p else None for p in (args.train, args.val, args.test))
+        train, val, test = (load_task_split(p, args) if p else None for p in (args.train, args.val, args.test))
     except (OSError, ValueError) as e:
         raise SystemExit(f"train.py: error: {e}") from None
     if len(train) < args.batch_size:
         raise SystemExit(f"{args.train}: {len(train)} samples, fewer than one batch of {args.batch_size}")
-    cv = constant_velocity(val.boxes, args.observe, two_d)
-    pos_weight = 1.0
-    if args.crossing_pos_weight == "auto":
-        # Of the elements the BCE weighs: the future steps of the training samples.
-        pos = float(train.labels[..., 1].sum())
-        if pos == 0:
-            raise SystemExit(f"train.py: error: --crossing-pos-weight auto: {args.train} has no crossing")
-        pos_weight = (train.labels[..., 1].numel() - pos) / pos
-    elif args.crossing_pos_weight is not None:
-        pos_weight = float(args.crossing_pos_weight)
+    return prints, train, val, test
+
+
+def checkpoint_to_resume(args: argparse.Namespace, path: str) -> dict | None:
+    """--resume's checkpoint, or None for a fresh run, which a run already in --run-dir refuses."""
+    if args.resume:
+        return load_checkpoint(path)
+    if os.path.exists(path):
+        # Never overwrite a run (perhaps hours of it) because --resume was forgotten.
+        raise SystemExit(f"train.py: error: {args.run_dir} holds a run ({path}); add --resume to "
+                         "continue it, or give another --run-dir (or delete that one) to start afresh")
+    return None
+
+
+def crossing_pos_weight(args: argparse.Namespace, train: Split) -> float:
+    """--crossing-pos-weight as a number (1 without it, the public loss)."""
+    if args.crossing_pos_weight is None:
+        return 1.0
+    if args.crossing_pos_weight != "auto":
+        return float(args.crossing_pos_weight)
+    # Of the elements the BCE weighs: the future steps of the training samples.
+    pos = float(train.labels[..., 1].sum())
+    if pos == 0:
+        raise SystemExit(f"train.py: error: --crossing-pos-weight auto: {args.train} has no crossing")
+    return (train.labels[..., 1].numel() - pos) / pos
+
+
+def prepare_run_dir(args: argparse.Namespace, paths: RunPaths, ckpt: dict | None, recipe: dict,
+                    prints: dict) -> None:
+    """Checks that a resumed run may go on; a fresh one removes what an earlier run left."""
     os.makedirs(args.run_dir, exist_ok=True)  # only for data that loaded: a refusal leaves nothing
     if ckpt is not None:
-        check_resumable(ckpt, ckpt_path, args, recipe, prints)
-    else:
-        for stale in (log_path, best_path):  # a run directory describes one run
-            if os.path.exists(stale):
-                os.remove(stale)
-    log_line(log_path, {"event": "resume" if ckpt else "start", "command": command, "task": args.task,
-                        "input_frame": args.input_frame, "train_samples": len(train),
-                        "val_samples": len(val), "test_samples": len(test) if test else 0,
-                        "load_seconds": round(time.time() - t_load, 2),
-                        "blas_gflops": round(blas_gflops(), 1),
-                        **{f"val_{k}": v for k, v in cv.items()},
-                        **({"crossing_pos_weight": pos_weight} if two_d else {})})
+        check_resumable(ckpt, paths.checkpoint, args, recipe, prints)
+        return
+    for stale in (paths.log, paths.best):  # a run directory describes one run
+        if os.path.exists(stale):
+            os.remove(stale)
 
-    trainer = Trainer(args)
-    trainer.pos_weight = pos_weight
+
+def new_trainer(args: argparse.Namespace, train: Split, pos_weight: float) -> tuple[Trainer, dict | None]:
+    """The untrained model, and with --standardize-inputs the statistics its inputs are
+    standardised by (of the unaugmented training windows, in the model's frame)."""
+    trainer = Trainer(args, pos_weight)
     stats = None
-    if args.standardize_inputs:  # of the unaugmented training windows, in the model's frame
+    if args.standardize_inputs:
         speed, pos, _ = split_batch(to_input_frame(train.boxes, args.observe, args.input_frame), args.observe)
         stats = input_stats(speed, pos)
         standardize(trainer.model, stats)
-    opt = torch.optim.Adam(trainer.model.parameters(), lr=args.lr)
     trainer.start_ema()
-    # --lr-scheduler none (the public code's default): a plateau scheduler that never fires,
-    # so that checkpoints keep one layout.
-    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
-        opt, mode="min", factor=args.lr_factor, threshold=args.lr_threshold,
-        patience=args.lr_patience if args.lr_scheduler == "plateau" else 10**9)
-    best_val, best_epoch, best_state, best_record, last_record = math.inf, -1, None, {}, {}
-    first_epoch, stop_reason, epoch_times, commands, prior_seconds = 1, "max_epochs", [], [command], 0.0
-    if ckpt:
-        # Every piece of state the next epoch reads, so that a resumed run is the
-        # uninterrupted one, bit for bit (tests/test_tools.py checks it).
-        trainer.model.load_state_dict(ckpt["model"])
-        opt.load_state_dict(ckpt["optimizer"])
-        sched.load_state_dict(ckpt["scheduler"])
-        gen.set_state(ckpt["generator"])
-        trainer.ema = ckpt["ema"] if args.ema_decay > 0 else None  # check_resumable checked it
-        torch.set_rng_state(ckpt["torch_rng"])
-        best_val, best_epoch, best_state = ckpt["best_val"], ckpt["best_epoch"], ckpt["best_state"]
-        best_record, last_record = ckpt["best_record"], ckpt["last_record"]
-        first_epoch, epoch_times = ckpt["epoch"] + 1, ckpt["epoch_times"]
-        commands, prior_seconds = ckpt["commands"] + [command], ckpt["train_seconds"]
-        ckpt["commands"] = commands  # so that the next resume lists this one even if it runs no epoch
-        save_atomic(ckpt, ckpt_path)
-    epochs_run = first_epoch - 1
-    t0 = time.time()
-    prior_epochs = len(epoch_times)
-    for epoch in range(first_epoch, args.max_epochs + 1):
-        if args.max_minutes > 0 and epoch_times:
-            # Stop before an epoch that would overrun the budget (the slowest one of this
-            # invocation, or before its first one of the resumed run, is the estimate:
-            # the machine is shared and epoch times wander).
-            slowest = max(epoch_times[prior_epochs:] or epoch_times)
-            if time.time() - t0 + slowest > args.max_minutes * 60.0:
-                stop_reason = "time_budget"
-                break
-        te = time.time()
-        tr = trainer.train_epoch(train, opt, gen)
-        with trainer.averaged():
-            ev = trainer.evaluate(val)
-        score = monitor_score(ev, args.monitor, cv)
-        sched.step(score)
-        epoch_times.append(time.time() - te)
-        epochs_run = epoch
-        record = {"epoch": epoch, **{f"train_{k}": v for k, v in tr.items()},
-                  **{f"val_{k}": v for k, v in ev.items()},
-                  "lr": opt.param_groups[0]["lr"], "seconds": round(epoch_times[-1], 2)}
-        last_record = record
-        if not math.isfinite(tr["loss"]) or not math.isfinite(ev["loss"]):
-            log_line(log_path, record)
-            stop_reason = "non_finite_loss"
-            # Only the reason: the checkpoint keeps the last finite state.
-            if os.path.exists(ckpt_path):
-                c = load_checkpoint(ckpt_path)
-                c["stop_reason"] = stop_reason
-                save_atomic(c, ckpt_path)
-            break
-        if score < best_val:
-            best_val, best_epoch, best_record = score, epoch, record
-            best_state = copy.deepcopy(trainer.evaluated_state())  # copied only when it is kept
-            save_atomic(fold(best_state), best_path)  # the public module's keys
-        record["best_epoch"] = best_epoch
-        log_line(log_path, record)
-        finished = ("early_stop" if epoch - best_epoch >= args.early_stop
-                    else "max_epochs" if epoch == args.max_epochs else None)
-        save_atomic({"recipe": recipe, **prints, "epoch": epoch, "stop_reason": finished,
-                     "model": trainer.model.state_dict(), "optimizer": opt.state_dict(),
-                     "scheduler": sched.state_dict(), "generator": gen.get_state(),
-                     "torch_rng": torch.get_rng_state(), "ema": trainer.ema, "best_val": best_val,
-                     "best_epoch": best_epoch,
-                     "best_state": best_state, "best_record": best_record, "last_record": last_record,
-                     "epoch_times": epoch_times, "commands": commands,
-                     "train_seconds": prior_seconds + time.time() - t0}, ckpt_path)
-        if finished == "early_stop":
-            stop_reason = finished
-            break
-    if best_state is None:
-        raise SystemExit("no epoch finished with a finite validation loss; nothing exported")
+    return trainer, stats
 
-    trainer.model.load_state_dict(best_state)
-    summary = {
-        "command": commands[0], "resumed_by": commands[1:], "seed": args.seed, "epochs": epochs_run,
-        "best_epoch": best_epoch, "stop_reason": stop_reason, "monitor": f"val_{args.monitor}",
-        "max_epochs": args.max_epochs, "early_stop": args.early_stop, "max_minutes": args.max_minutes,
-        "mean_epoch_seconds": round(sum(epoch_times) / len(epoch_times), 2),
-        "train_minutes": round((prior_seconds + time.time() - t0) / 60.0, 2),
-        "train": args.train, "val": args.val, "train_samples": len(train), "val_samples": len(val),
-        "batch_size": args.batch_size, "lr": args.lr, "augment": args.augment, "fps": args.fps,
-        **({"ema_decay": args.ema_decay} if args.ema_decay else {}),
-        "input_frame": args.input_frame,
-        **({"augment_angle_deg": args.augment_angle_deg, "augment_shift": args.augment_shift,
-            "augment_reflect": args.augment_reflect} if args.augment else {}),
-        **({"augment_scale": args.augment_scale} if args.augment and args.augment_scale > 0 else {}),
-        **{f"val_{k}": v for k, v in cv.items()},
-        "attr_target": attr_target, "model": "P-LSTM" if args.plstm else "PV-LSTM",
-        **({"task": args.task, "hardtanh_limit": args.hardtanh_limit, "image_size": args.image_size,
-            "lr_scheduler": args.lr_scheduler, "crossing_pos_weight": pos_weight,
-            "crossing_pos_weight_option": args.crossing_pos_weight,
-            "balanced_sampling": args.balanced_sampling, "augment_hflip": args.augment_hflip,
-            **({"crossing_focal_gamma": args.crossing_focal_gamma} if args.crossing_focal_gamma else {})}
-           if two_d else {}),
-        **({"standardize_inputs": {k: {"mean": m.tolist(), "std": sd.tolist()} for k, (m, sd) in stats.items()}}
-           if stats else {}),
-        "environment": {k: v for k, v in prints["environment"].items() if k != "torch" and v is not None},
-        "final": {k: v for k, v in last_record.items() if k.startswith(("train_", "val_"))},
-        "best": {k: v for k, v in best_record.items() if k.startswith(("train_", "val_"))},
-    }
-    threshold = None
-    if two_d:
-        # The decision threshold of the exported file, chosen on the validation samples
-        # with the best state (best_threshold); the per-step crossing state at it too.
-        threshold = summary["crossing_threshold"] = best_record["val_intent_threshold"]
-        summary["crossing_threshold_rule"] = ("maximises the validation balanced accuracy of the intention "
-                                              "(last step's P(crossing) > threshold against label)")
-        at = state_at_threshold(trainer, val, threshold)
-        summary["best_at_threshold"] = {f"val_{k}": v for k, v in at.items()}
-    if test is not None:
-        summary["test"] = args.test
-        # 2D: the intention at the exported threshold.
-        summary["test_metrics"] = {f"test_{k}": v for k, v in trainer.evaluate(test, threshold).items()}
-        summary["test_constant_velocity"] = {f"test_{k}": v for k, v in
-                                             constant_velocity(test.boxes, args.observe, two_d).items()}
-    log_line(log_path, {"event": "done", **summary})
 
-    # save_file writes atomically: --out is never half written.
+def export_best(args: argparse.Namespace, best_state: dict[str, torch.Tensor], summary: dict,
+                threshold: float | None) -> None:
+    """--out from the best state; save_file writes atomically, so it is never half written."""
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     extra = {"training": json.dumps(summary, sort_keys=True), "producer": "bboxpred tools/train.py",
              "source": f"trained on {os.path.basename(args.train)}",
-             **({"crossing_threshold": format_number(threshold)} if two_d else {})}
-    state = fold(best_state)
-    export({k: v.detach().cpu() for k, v in state.items()}, args.out, task=args.task,
+             **({"crossing_threshold": format_number(threshold)} if args.task == TASK_2D else {})}
+    export({k: v.detach().cpu() for k, v in fold(best_state).items()}, args.out, task=args.task,
            observe=args.observe, predict=args.predict, decoder=args.decoder, clamp=args.clamp,
            dtype=args.export_dtype, selftest_count=args.selftest_count, seed=args.seed, fps=args.fps,
            input_frame=args.input_frame, hardtanh_limit=args.hardtanh_limit, image_size=args.image_wh,
            extra_metadata=extra)
-    print(f"wrote {args.out} (best epoch {best_epoch} of {epochs_run}, {stop_reason})", flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    np.random.seed(args.seed)
+    paths = RunPaths(*(os.path.join(args.run_dir, f) for f in ("log.jsonl", "checkpoint.pt", "best.pt")))
+    command = shlex.join([sys.executable, *sys.argv])
+    two_d = args.task == TASK_2D
+    recipe = {k: getattr(args, k) for k in RECIPE}
+    ckpt = checkpoint_to_resume(args, paths.checkpoint)
+    t_load = time.time()
+    prints, train, val, test = load_data(args)
+    cv = constant_velocity(val.boxes, args.observe, two_d)
+    pos_weight = crossing_pos_weight(args, train)
+    prepare_run_dir(args, paths, ckpt, recipe, prints)
+    log_line(paths.log, {"event": "resume" if ckpt else "start", "command": command, "task": args.task,
+                         "input_frame": args.input_frame, "train_samples": len(train),
+                         "val_samples": len(val), "test_samples": len(test) if test else 0,
+                         "load_seconds": round(time.time() - t_load, 2),
+                         "blas_gflops": round(blas_gflops(), 1),
+                         **{f"val_{k}": v for k, v in cv.items()},
+                         **({"crossing_pos_weight": pos_weight} if two_d else {})})
+    # After blas_gflops: both draw from torch's generator, the model's initialisation second.
+    trainer, stats = new_trainer(args, train, pos_weight)
+    session = Session(args, trainer, paths, recipe, prints, command)
+    if ckpt:
+        session.resume(ckpt, command)
+    session.run_epochs(train, val, cv)
+    p = session.progress
+    if p.best_state is None:
+        raise SystemExit("no epoch finished with a finite validation loss; nothing exported")
+
+    trainer.model.load_state_dict(p.best_state)
+    summary = session.summary(train, val, cv, stats)
+    results, threshold = session.best_results(val, test)
+    summary.update(results)
+    log_line(paths.log, {"event": "done", **summary})
+    export_best(args, p.best_state, summary, threshold)
+    print(f"wrote {args.out} (best epoch {p.best_epoch} of {p.epochs_run}, {p.stop_reason})", flush=True)
     return 0
 
 
