@@ -814,8 +814,8 @@ class _Help(argparse.RawDescriptionHelpFormatter):
         return f"{action.help} (default %(default)s)"
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=_Help)
+def add_data_options(p: argparse.ArgumentParser) -> None:
+    """The files, the windows and the task."""
     p.add_argument("--train", required=True, help="training CSV")
     p.add_argument("--val", required=True, help="validation CSV (scheduler, early stop, best state)")
     p.add_argument("--test", help="test CSV, evaluated once with the best state")
@@ -829,6 +829,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--hardtanh-limit", type=float,
                    help="2D: bound of the predicted velocities, px (default 100)")
     p.add_argument("--image-size", help="2D: WxH frame of the position clamp, px (default 1920x1080)")
+
+
+def add_training_options(p: argparse.ArgumentParser) -> None:
+    """The model, its evaluation and its optimisation."""
     p.add_argument("--lr-scheduler", choices=("plateau", "none"), default="plateau",
                    help="ReduceLROnPlateau, or the public code's constant rate")
     p.add_argument("--attr-target", choices=("future", "observed"), default="future",
@@ -850,6 +854,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--lr-patience", type=int, default=10, help="ReduceLROnPlateau patience")
     p.add_argument("--lr-threshold", type=float, default=1e-8, help="ReduceLROnPlateau threshold")
     p.add_argument("--grad-clip", type=float, default=0.0, help="gradient norm clip, 0: off as in the paper")
+
+
+def add_variant_options(p: argparse.ArgumentParser) -> None:
+    """Departures from the paper's recipe, each off by default."""
     p.add_argument("--augment", action="store_true", help="3D: rotate whole tracks about the vertical, shift")
     p.add_argument("--augment-angle-deg", type=float, default=180.0, help="largest rotation")
     p.add_argument("--augment-shift", type=float, default=2.0, help="largest shift per ground axis, m")
@@ -872,12 +880,70 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "into the exported input weights (tools/input_norm.py)")
     p.add_argument("--input-frame", choices=INPUT_FRAMES, default="absolute",
                    help="3D: the frame of the boxes the model sees (written to the metadata)")
+
+
+def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --run-dir (same options; --max-minutes budgets this invocation)")
     p.add_argument("--seed", type=int, default=0, help="torch, numpy and shuffling seed")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--export-dtype", default="F32", help="tensor dtype of the weights file")
     p.add_argument("--selftest-count", type=int, default=4, help="self-test samples in the weights file")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=_Help)
+    # --help lists the options in this order.
+    add_data_options(p)
+    add_training_options(p)
+    add_variant_options(p)
+    add_run_options(p)
+    return p
+
+
+def check_2d_options(p: argparse.ArgumentParser, a: argparse.Namespace) -> None:
+    """Refuses the 3D options and fills in the 2D defaults; --crossing-pos-weight and
+    --image-size become the text of their numbers, as the recipe records them."""
+    if a.plstm or a.augment or a.input_frame != "absolute":
+        p.error("--plstm, --augment and --input-frame are for the 3D tasks")
+    if a.crossing_pos_weight not in (None, "auto"):
+        try:
+            w = float(a.crossing_pos_weight)
+        except ValueError:
+            w = math.nan
+        if not (math.isfinite(w) and w > 0):
+            p.error(f"--crossing-pos-weight must be a finite number > 0 or auto, got {a.crossing_pos_weight!r}")
+        a.crossing_pos_weight = format_number(w)
+    if not (math.isfinite(a.crossing_focal_gamma) and a.crossing_focal_gamma >= 0):
+        p.error(f"--crossing-focal-gamma must be a finite number >= 0, got {a.crossing_focal_gamma}")
+    try:
+        limit = a.hardtanh_limit
+        a.hardtanh_limit = parse_hardtanh_limit(HARDTANH_LIMIT if limit is None else limit)
+        a.image_wh = parse_image_size(a.image_size or IMAGE_SIZE)
+    except ExportError as e:
+        p.error(str(e))
+    a.image_size = f"{format_number(a.image_wh[0])}x{format_number(a.image_wh[1])}"
+    a.fps = 30.0 if a.fps is None else a.fps
+    a.decoder = a.decoder or "feedback"
+
+
+def check_3d_options(p: argparse.ArgumentParser, a: argparse.Namespace) -> None:
+    """Refuses the 2D options and fills in the 3D defaults."""
+    if a.hardtanh_limit is not None or a.image_size is not None:
+        p.error("--hardtanh-limit and --image-size are for the 2D task")
+    if a.fps is None:
+        p.error("the following arguments are required: --fps")
+    if a.crossing_pos_weight is not None or a.balanced_sampling or a.augment_hflip or a.crossing_focal_gamma:
+        p.error("--crossing-pos-weight, --crossing-focal-gamma, --balanced-sampling and --augment-hflip "
+                "are for the 2D task")
+    if a.monitor in MAXIMISED:
+        p.error(f"--monitor {a.monitor} is for the 2D task")
+    a.decoder = a.decoder or "last_velocity"
+    a.image_wh = None
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = build_parser()
     a = p.parse_args(argv)
     if a.task is None:
         a.task = "3D_bounding_box-attribute" if a.attribute else "3D_bounding_box"
@@ -886,40 +952,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     elif a.attribute:
         p.error(f"--attribute contradicts --task {a.task}")
     if a.task == TASK_2D:
-        if a.plstm or a.augment or a.input_frame != "absolute":
-            p.error("--plstm, --augment and --input-frame are for the 3D tasks")
-        if a.crossing_pos_weight not in (None, "auto"):
-            try:
-                w = float(a.crossing_pos_weight)
-            except ValueError:
-                w = math.nan
-            if not (math.isfinite(w) and w > 0):
-                p.error(f"--crossing-pos-weight must be a finite number > 0 or auto, "
-                        f"got {a.crossing_pos_weight!r}")
-            a.crossing_pos_weight = format_number(w)
-        if not (math.isfinite(a.crossing_focal_gamma) and a.crossing_focal_gamma >= 0):
-            p.error(f"--crossing-focal-gamma must be a finite number >= 0, got {a.crossing_focal_gamma}")
-        try:
-            limit = a.hardtanh_limit
-            a.hardtanh_limit = parse_hardtanh_limit(HARDTANH_LIMIT if limit is None else limit)
-            a.image_wh = parse_image_size(a.image_size or IMAGE_SIZE)
-        except ExportError as e:
-            p.error(str(e))
-        a.image_size = f"{format_number(a.image_wh[0])}x{format_number(a.image_wh[1])}"
-        a.fps = 30.0 if a.fps is None else a.fps
-        a.decoder = a.decoder or "feedback"
+        check_2d_options(p, a)
     else:
-        if a.hardtanh_limit is not None or a.image_size is not None:
-            p.error("--hardtanh-limit and --image-size are for the 2D task")
-        if a.fps is None:
-            p.error("the following arguments are required: --fps")
-        if a.crossing_pos_weight is not None or a.balanced_sampling or a.augment_hflip or a.crossing_focal_gamma:
-            p.error("--crossing-pos-weight, --crossing-focal-gamma, --balanced-sampling and --augment-hflip "
-                    "are for the 2D task")
-        if a.monitor in MAXIMISED:
-            p.error(f"--monitor {a.monitor} is for the 2D task")
-        a.decoder = a.decoder or "last_velocity"
-        a.image_wh = None
+        check_3d_options(p, a)
     if a.observe < 2 or a.predict < 1:
         p.error("need --observe >= 2 and --predict >= 1")
     if a.max_epochs < 1 or a.early_stop < 1 or a.batch_size < 1:
