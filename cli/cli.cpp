@@ -125,8 +125,9 @@ void ModelOptions::declare(CLI::App& app, bool weightsRequired, bool withHorizon
                            "weights file (safetensors, docs/weights-format.md)");
   if (weightsRequired) w->required();
   addText(app, "--task", task,
-          "3D_bounding_box, 3D_bounding_box-attribute or 2D_bounding_box-intention; only for files without task "
-          "metadata (a file of 4-wide boxes is the 2D task)",
+          "3D_bounding_box, 3D_bounding_box-attribute or 2D_bounding_box-intention: needed for a 3D file without "
+          "task metadata (a file of 4-wide boxes is the 2D task); over a file's task, 3D_bounding_box runs an "
+          "attribute model without its head",
           "TASK");
   if (withHorizon)
     addCount(app, "--horizon", horizon, "future steps to predict (default: the file's 'predict' metadata)",

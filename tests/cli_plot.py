@@ -400,6 +400,15 @@ for cmd, option in (("predict", "--output"), ("evaluate", "--batch-mean"), ("ben
     p = run(cmd, "--help")
     check(p.returncode == 0 and option in p.stdout and f"bboxpred {cmd}" in p.stdout,
           f"{cmd} --help: exit {p.returncode}, {p.stdout[:200]!r}")
+# docs/cli.md's synopsis names every option of every command (plot: beside evaluate's).
+import re  # noqa: E402
+synopsis = (ROOT / "docs/cli.md").read_text().split("```sh\n", 1)[1].split("```", 1)[0]
+usage = dict(re.findall(r"^bboxpred (\w+)(.*?)(?=^bboxpred |\Z)", synopsis, re.M | re.S))
+for cmd in ("predict", "evaluate", "bench", "plot", "replay"):
+    listed = usage.get(cmd, "") + (usage.get("evaluate", "") if cmd == "plot" else "")
+    for option in re.findall(r"^\s+(?:-\w,)?(--[a-z0-9-]+)", run(cmd, "--help").stdout, re.M):
+        check(option == "--help" or re.search(re.escape(option) + r"\b", listed) is not None,
+              f"docs/cli.md's synopsis of {cmd} does not name {option}")
 p = run("--help")
 check(p.returncode == 0 and all(c in p.stdout for c in ("predict", "evaluate", "bench", "plot")), "top-level --help")
 p = run()
