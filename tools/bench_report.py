@@ -473,7 +473,7 @@ def machine_lines(cpu: dict[str, str], context: dict[str, Any], build: str,
     return machine
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cpp", required=True, help="bench_pvlstm --benchmark_format=json output")
     p.add_argument("--torch", action="append", default=[], help="bench_torch.py run output (repeatable)")
@@ -495,7 +495,35 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--kernel-run", nargs=3, action="append", default=[], metavar=("BUILD", "KERNEL", "JSON"),
                    help=f"bench_pvlstm JSON of the target rows on build BUILD ({', '.join(BUILDS)}) with "
                         "BBOXPRED_KERNEL=KERNEL (repeatable; ratios against native automatic)")
-    args = p.parse_args(argv)
+    return p
+
+
+@dataclass
+class Results:
+    """The run's inputs, loaded. cpp, torch and ort are the 3D rows of the *_all sets,
+    cpp2d, torch2d and ort2d their 2D task's (split_2d)."""
+    cpp_all: dict[Key, CppRow]
+    peaks: dict[tuple[str, int], float]
+    context: dict[str, Any]
+    torch_all: dict[Key, dict[str, Any]]
+    torch_docs: list[dict[str, Any]]
+    ort_all: dict[Key, dict[str, Any]]
+    ort_doc: dict[str, Any] | None
+    acc: list[dict[str, Any]] | None  # bench_torch.py accuracy's rows
+    process: Process | None
+    kernels: list[KernelRun]
+    i8_acc: list[dict[str, str]] | None  # scripts/bf16_accuracy.sh's int8 rows
+
+    def __post_init__(self) -> None:
+        self.cpp, self.cpp2d = split_2d(self.cpp_all)
+        self.torch, self.torch2d = split_2d(self.torch_all)
+        self.ort, self.ort2d = split_2d(self.ort_all)
+
+
+def load_results(p: argparse.ArgumentParser, args: argparse.Namespace) -> Results:
+    """The files of `args`, p.error on an unusable run. --accuracy, --ort and
+    --int8-accuracy may name files that do not exist (bench.sh passes --accuracy
+    whether or not that run wrote it): they count as not given."""
     import bench_targets  # it reads this module's rows: imported once this module is complete
 
     cpp_all, peaks, context = load_cpp(args.cpp)
@@ -505,13 +533,11 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--process needs --process-input")
     torch_all, torch_docs = load_torch(args.torch)
     ort_all, ort_docs = load_torch([args.ort] if args.ort and os.path.exists(args.ort) else [])
-    ort_doc = ort_docs[0] if ort_docs else None
-    (cpp, cpp2d), (torch, torch2d), (ort, ort2d) = split_2d(cpp_all), split_2d(torch_all), split_2d(ort_all)
     acc: list[dict[str, Any]] | None = None
     if args.accuracy and os.path.exists(args.accuracy):
         with open(args.accuracy) as f:
             acc = json.load(f)["results"]
-    process = load_process(args.process, args.process_input, cpp) if args.process else None
+    process = load_process(args.process, args.process_input, split_2d(cpp_all)[0]) if args.process else None
     kernels = []
     for build, requested, path in args.kernel_run:
         rows, _, kernel_context = load_cpp(path)
@@ -519,85 +545,122 @@ def main(argv: list[str] | None = None) -> int:
     i8_acc = None
     if args.int8_accuracy and os.path.exists(args.int8_accuracy):
         i8_acc = bench_targets.load_int8_accuracy(args.int8_accuracy)
-    load1 = float(args.loadavg_start.split()[0]) if args.loadavg_start else 0.0
-    busy = load1 > BUSY_LOADAVG or (args.foreign_cores or 0.0) > BUSY_FOREIGN_CORES
+    return Results(cpp_all, peaks, context, torch_all, torch_docs, ort_all, ort_docs[0] if ort_docs else None,
+                   acc, process, kernels, i8_acc)
 
+
+def run_lines(args: argparse.Namespace) -> list[str]:
+    """The report's record of the run: when, what ran, on which source, how loaded."""
     run = [f"- date: {args.started or dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}",
            f"- command: `{args.command or '(not given)'}`"] + [f"  - `{d}`" for d in args.detail]
     run += [f"- source: {args.revision}"] if args.revision else []
     run.append(f"- load: `/proc/loadavg` before the run `{args.loadavg_start or '?'}`; other processes' CPU "
                f"during the run {fmt(args.foreign_cores, 2)} cores (flagged busy above load {BUSY_LOADAVG} "
                f"or {BUSY_FOREIGN_CORES} cores)")
-    # PyTorch's GFLOP/s uses bench_torch.py's copy of the FLOP count: check it still
-    # agrees with the C++ counters (GFLOP/s x us/ped = FLOP per pedestrian x 1e-3, for
-    # one run: an odd number of repetitions, whose median is one of them).
-    warnings = []
-    for k, c in cpp_all.items() if context["repetitions"] % 2 else ():
+    return run
+
+
+def flop_warnings(r: Results) -> list[str]:
+    """PyTorch's GFLOP/s uses bench_torch.py's copy of the FLOP count: a warning if it no
+    longer agrees with the C++ counters (GFLOP/s x us/ped = FLOP per pedestrian x 1e-3,
+    for one run: an odd number of repetitions, whose median is one of them)."""
+    for k, c in r.cpp_all.items() if r.context["repetitions"] % 2 else ():
         want = Case(k.dtype, k.hidden, SHAPES_BY_NAME[k.shape], k.batch).flops_per_pedestrian()
         if abs(c.gflops * c.us_per_ped * 1e3 - want) > 1e-4 * want:
-            warnings.append(f"**FLOP counts differ**: {k} has {c.gflops * c.us_per_ped * 1e3:.4g} FLOP per "
-                            f"pedestrian in C++, {want:.4g} in tools/bench_torch.py; the PyTorch GFLOP/s "
-                            "column is off.")
-            break
-    warnings += [f"**{name} failed**: {message}" for name, message in context["errors"].items()]
-    keys = sorted(set(cpp) | set(torch), key=sort_key)
-    doc2d = next((d for d in torch_docs if d.get("selftest_max_abs_error_2d_px")), None)
-    checks_2d = ("; PyTorch's boxes matched the file's float64 self-test (max abs error "
-                 + ", ".join(f"{k} {v:.2g}" for k, v in doc2d["selftest_max_abs_error_2d_px"].items())
-                 + " px) and its crossing probabilities within 1e-4" if doc2d else "")
-    if ort_doc is not None and ort_doc.get("selftest_max_abs_error_2d_px") is not None:
-        checks_2d += f"; ONNX Runtime's self-test boxes to {ort_doc['selftest_max_abs_error_2d_px']:.2g} px"
+            return [f"**FLOP counts differ**: {k} has {c.gflops * c.us_per_ped * 1e3:.4g} FLOP per "
+                    f"pedestrian in C++, {want:.4g} in tools/bench_torch.py; the PyTorch GFLOP/s "
+                    "column is off."]
+    return []
+
+
+def checks_2d(r: Results) -> str:
+    """The self-tests the 2D rows' PyTorch and ONNX Runtime timings passed, "" if none ran."""
+    doc2d = next((d for d in r.torch_docs if d.get("selftest_max_abs_error_2d_px")), None)
+    checks = ("; PyTorch's boxes matched the file's float64 self-test (max abs error "
+              + ", ".join(f"{k} {v:.2g}" for k, v in doc2d["selftest_max_abs_error_2d_px"].items())
+              + " px) and its crossing probabilities within 1e-4" if doc2d else "")
+    if r.ort_doc is not None and r.ort_doc.get("selftest_max_abs_error_2d_px") is not None:
+        checks += f"; ONNX Runtime's self-test boxes to {r.ort_doc['selftest_max_abs_error_2d_px']:.2g} px"
+    return checks
+
+
+def prose_values(args: argparse.Namespace, r: Results, load1: float, busy: bool) -> dict[str, Any]:
+    """The values the template's prose quotes (its `d`)."""
+    import bench_targets  # see load_results
+
+    context = r.context
     bound = {k: f"{float(context[k]):g}" if context.get(k) else ""
              for k in ("bboxpred_bf16_box_tolerance", "bboxpred_int8_box_tolerance")}
-    tdoc = next((x for x in torch_docs if x.get("quantized_engine")), None)
-    d = {"busy": busy, "load1": load1, "foreign": fmt(args.foreign_cores, 2), "quick": args.quick,
-         "hidden": TARGET_HIDDEN, "shape": TARGET_SHAPE, "run": run,
-         "machine": machine_lines(lscpu(), context, args.build, torch_docs),
-         "dots": ", ".join(f"`{bench_targets.DOT_INSTRUCTIONS[d]}` {fmt(v)} GOP/s"
-                           for d, v in sorted(context.get("dot_peaks", {}).items())),
-         "stream": ", ".join(f"{mib} MiB {fmt(v)} GB/s"
-                             for mib, v in sorted(context.get("stream_read_gbs", {}).items())),
-         "mflop": Case("f32", 512, NUSCENES, 1).flops_per_pedestrian() * 1e-6, "repetitions": context["repetitions"],
-         "warnings": warnings, "shapes": "; ".join(f"`{k}` {v}" for k, v in SHAPES.items()),
-         "int8": {"products": int8_products(context), "bound": bound["bboxpred_int8_box_tolerance"],
-                  "torch": tdoc, "tol": (tdoc or {}).get("int8_tolerance", {}), "ort": bool(ort_all),
-                  "ort8": any(k.dtype == "i8" for k in ort_all)},
-         "scaling_min_batch": report_md.targets("bench")["scaling_min_batch"], "ort": ort_doc, "shape_2d": SHAPE_2D,
-         "mflop_2d": Case("f32", 512, JAAD, 1).flops_per_pedestrian() * 1e-6,
-         "weights_2d": context.get("bboxpred_weights_2d", "?"), "checks_2d": checks_2d,
-         "kernel_reps": max((r.context["repetitions"] for r in kernels), default=1),
-         "kernel_warnings": [f"**{name} failed** ({r.build}, `BBOXPRED_KERNEL={r.requested}`): {message}"
-                             for r in kernels for name, message in r.context["errors"].items()],
-         "bf16_bound": bound["bboxpred_bf16_box_tolerance"],
-         "accuracy_commands": [c for r in acc or [] for c in r["commands"]],
-         "tracks": process.tracks if process else 0, "plot": os.path.basename(args.plot)}
+    tdoc = next((x for x in r.torch_docs if x.get("quantized_engine")), None)
+    return {"busy": busy, "load1": load1, "foreign": fmt(args.foreign_cores, 2), "quick": args.quick,
+            "hidden": TARGET_HIDDEN, "shape": TARGET_SHAPE, "run": run_lines(args),
+            "machine": machine_lines(lscpu(), context, args.build, r.torch_docs),
+            "dots": ", ".join(f"`{bench_targets.DOT_INSTRUCTIONS[d]}` {fmt(v)} GOP/s"
+                              for d, v in sorted(context.get("dot_peaks", {}).items())),
+            "stream": ", ".join(f"{mib} MiB {fmt(v)} GB/s"
+                                for mib, v in sorted(context.get("stream_read_gbs", {}).items())),
+            "mflop": Case("f32", 512, NUSCENES, 1).flops_per_pedestrian() * 1e-6,
+            "repetitions": context["repetitions"],
+            "warnings": flop_warnings(r) + [f"**{name} failed**: {message}"
+                                           for name, message in context["errors"].items()],
+            "shapes": "; ".join(f"`{k}` {v}" for k, v in SHAPES.items()),
+            "int8": {"products": int8_products(context), "bound": bound["bboxpred_int8_box_tolerance"],
+                     "torch": tdoc, "tol": (tdoc or {}).get("int8_tolerance", {}), "ort": bool(r.ort_all),
+                     "ort8": any(k.dtype == "i8" for k in r.ort_all)},
+            "scaling_min_batch": report_md.targets("bench")["scaling_min_batch"], "ort": r.ort_doc,
+            "shape_2d": SHAPE_2D, "mflop_2d": Case("f32", 512, JAAD, 1).flops_per_pedestrian() * 1e-6,
+            "weights_2d": context.get("bboxpred_weights_2d", "?"), "checks_2d": checks_2d(r),
+            "kernel_reps": max((k.context["repetitions"] for k in r.kernels), default=1),
+            "kernel_warnings": [f"**{name} failed** ({k.build}, `BBOXPRED_KERNEL={k.requested}`): {message}"
+                                for k in r.kernels for name, message in k.context["errors"].items()],
+            "bf16_bound": bound["bboxpred_bf16_box_tolerance"],
+            "accuracy_commands": [c for row in r.acc or [] for c in row["commands"]],
+            "tracks": r.process.tracks if r.process else 0, "plot": os.path.basename(args.plot)}
+
+
+def tables(r: Results) -> dict[str, list[str]]:
+    """The template's tables (its `t`), [] for a section the run has no rows for."""
+    import bench_targets  # see load_results
+
+    cpp, torch = r.cpp, r.torch
+    keys = sorted(set(cpp) | set(torch), key=sort_key)
     used = {k.dtype: v.peak for k, v in cpp.items()}
     two = [k for k in keys if k.threads == 2]
-    t = {"targets": table(["target", "measured", "status"],
-                          ([x.what, x.measured, report_md.status(x.met)]
-                           for x in bench_targets.targets(cpp, torch, context, acc, process, kernels, ort, i8_acc))),
-         "peak": table(["kernel", "1 thread GFLOP/s", "2 threads GFLOP/s", "peak used (per core)"],
-                       [[x, fmt(peaks.get((x, 1))), fmt(peaks.get((x, 2))), fmt(used.get(x))]
-                        for x in ("f32", "f64")]),
-         "one": latency_table([k for k in keys if k.threads == 1 and k.ws == 1 and k.dtype not in ("bf16", "i8")],
-                              cpp, torch),
-         "bf16": bf16_table(cpp, torch) if any(k.dtype == "bf16" for k in cpp) else [],
-         "int8": int8_table(cpp_all, torch_all, ort_all) if int8_keys(cpp_all, torch_all, ort_all) else [],
-         "ws2": ws2_table(cpp, torch) if any(k.ws == 2 for k in cpp) else [],
-         "two": latency_table(two, cpp, torch) if two else [],
-         "scaling": scaling_table(cpp) if scaling_rows(cpp) else [],
-         "ort": ort_table(ort, cpp, torch) if ort_doc is not None else [],
-         "two_d": table_2d(cpp2d, torch2d, ort2d) if cpp2d or torch2d else [],
-         "kernels": kernel_table(kernels) if kernels else [],
-         "accuracy": accuracy_table(acc, torch) if acc else [],
-         "process": table(["tracks", "runs", "median s", "min s", "max s", "user s", "system s", "inference s",
-                           "whole / inference"], [process.row]) if process else []}
-    md = report_md.prose("bench_report", "document", d=d, t=t) + [""]
+    targets = bench_targets.targets(cpp, torch, r.context, r.acc, r.process, r.kernels, r.ort, r.i8_acc)
+    return {"targets": table(["target", "measured", "status"],
+                             ([x.what, x.measured, report_md.status(x.met)] for x in targets)),
+            "peak": table(["kernel", "1 thread GFLOP/s", "2 threads GFLOP/s", "peak used (per core)"],
+                          [[x, fmt(r.peaks.get((x, 1))), fmt(r.peaks.get((x, 2))), fmt(used.get(x))]
+                           for x in ("f32", "f64")]),
+            "one": latency_table([k for k in keys if k.threads == 1 and k.ws == 1 and k.dtype not in ("bf16", "i8")],
+                                 cpp, torch),
+            "bf16": bf16_table(cpp, torch) if any(k.dtype == "bf16" for k in cpp) else [],
+            "int8": (int8_table(r.cpp_all, r.torch_all, r.ort_all)
+                     if int8_keys(r.cpp_all, r.torch_all, r.ort_all) else []),
+            "ws2": ws2_table(cpp, torch) if any(k.ws == 2 for k in cpp) else [],
+            "two": latency_table(two, cpp, torch) if two else [],
+            "scaling": scaling_table(cpp) if scaling_rows(cpp) else [],
+            "ort": ort_table(r.ort, cpp, torch) if r.ort_doc is not None else [],
+            "two_d": table_2d(r.cpp2d, r.torch2d, r.ort2d) if r.cpp2d or r.torch2d else [],
+            "kernels": kernel_table(r.kernels) if r.kernels else [],
+            "accuracy": accuracy_table(r.acc, torch) if r.acc else [],
+            "process": table(["tracks", "runs", "median s", "min s", "max s", "user s", "system s",
+                              "inference s", "whole / inference"], [r.process.row]) if r.process else []}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    r = load_results(p, args)
+    load1 = float(args.loadavg_start.split()[0]) if args.loadavg_start else 0.0
+    busy = load1 > BUSY_LOADAVG or (args.foreign_cores or 0.0) > BUSY_FOREIGN_CORES
+    d = prose_values(args, r, load1, busy)
+    md = report_md.prose("bench_report", "document", d=d, t=tables(r)) + [""]
     os.makedirs(os.path.dirname(os.path.abspath(args.md)), exist_ok=True)
     kept = kept_sections(args.md)
     report_md.write_atomic(args.md, "\n".join(md) + "\n" + ("\n" + kept if kept else ""))
     caveats = (["measured on a BUSY machine, noisy"] if busy else []) + (["quick run"] if args.quick else [])
-    plot(args.plot, cpp, torch, ", ".join(caveats))
+    plot(args.plot, r.cpp, r.torch, ", ".join(caveats))
     print(f"wrote {args.md} and {args.plot}")
     return 0
 
