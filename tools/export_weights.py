@@ -246,6 +246,70 @@ def selftest_2d(tensors64: dict[str, np.ndarray], tensors32: dict[str, np.ndarra
                     hardtanh_limit=hardtanh_limit, image_size=image_size)
 
 
+def task_options(task: str, decoder: str | None, input_frame: str, hardtanh_limit: float | None,
+                 image_size: Any) -> tuple[str, float | None, tuple[float, float] | None]:
+    """(decoder, hardtanh limit, image size) of `task`, the defaults filled in and the 2D
+    ones parsed; refuses the 2D options on a 3D task and the 3D input frames on the 2D one."""
+    is_2d = task == TASK_2D
+    if decoder is None:
+        decoder = "feedback" if is_2d else "last_velocity"
+    if is_2d:
+        hardtanh_limit = parse_hardtanh_limit(HARDTANH_LIMIT if hardtanh_limit is None else hardtanh_limit)
+        image_size = parse_image_size(IMAGE_SIZE if image_size is None else image_size)
+        if input_frame != "absolute":
+            raise ExportError(f"the 2D task has no input frame {input_frame!r} (absolute only)")
+    elif hardtanh_limit is not None or image_size is not None:
+        raise ExportError(f"--hardtanh-limit and --image-size apply to the 2D task only, not {task}")
+    return decoder, hardtanh_limit, image_size
+
+
+def check_options(observe: int, predict: int, decoder: str, clamp: str, dtype: str, input_frame: str,
+                  selftest_count: int) -> None:
+    """Refuses short lengths and unknown choices (export()'s callers have no argparse choices)."""
+    if observe < 2:
+        raise ExportError(f"--observe must be at least 2 (one velocity), got {observe}")
+    if predict < 1:
+        raise ExportError(f"--predict must be at least 1, got {predict}")
+    for name, value, allowed in (("decoder", decoder, DECODERS), ("clamp", clamp, CLAMPS), ("dtype", dtype,
+                                  safetensors_io.DTYPES), ("input_frame", input_frame, INPUT_FRAMES)):
+        if value not in allowed:
+            raise ExportError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
+    if selftest_count < 0:
+        raise ExportError(f"the self-test count cannot be negative, got {selftest_count}")
+
+
+def stored_tensors(tensors: dict[str, np.ndarray], dtype: str) -> dict[str, np.ndarray]:
+    """The tensors as `dtype` will store them, as float64; refuses one that overflows."""
+    stored = {k: safetensors_io.round_trip(v, dtype) for k, v in tensors.items()}
+    for name, value in stored.items():
+        if not np.isfinite(value).all():
+            raise ExportError(f"tensor {name!r} does not fit in {dtype} (it overflows to infinity)")
+    return stored
+
+
+def file_metadata(task: str, hidden: int, observe: int, predict: int, decoder: str, clamp: str,
+                  input_frame: str, fps: float | None, hardtanh_limit: float | None,
+                  image_size: tuple[float, float] | None, extra: Mapping[str, str] | None) -> dict[str, str]:
+    """The metadata of docs/weights-format.md but the self-test, with the free-text `extra`."""
+    metadata = {"format": FORMAT, "task": task, "box_dim": str(BOX_DIMS[task]),
+                "hidden_size": str(hidden), "observe": str(observe), "predict": str(predict),
+                "decoder": decoder, "clamp": clamp, "producer": PRODUCER}
+    if task == TASK_2D:
+        metadata["hardtanh_limit"] = format_number(hardtanh_limit)
+        metadata["image_size"] = f"{format_number(image_size[0])}x{format_number(image_size[1])}"
+    if input_frame != "absolute":
+        metadata["input_frame"] = input_frame
+    if fps is not None:
+        metadata["fps"] = format_number(fps)
+    for k, v in (extra or {}).items():
+        if k in _COMPUTED:
+            raise ExportError(f"metadata key {k!r} is computed by the exporter and cannot be given")
+        if not isinstance(v, str):
+            raise ExportError(f"metadata value of {k!r} must be a string")
+        metadata[k] = v
+    return metadata
+
+
 def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, observe: int, predict: int,
            decoder: str | None = None, clamp: str = "reference", dtype: str = "F32",
            selftest_count: int = 4, seed: int = 0, extra_metadata: Mapping[str, str] | None = None,
@@ -262,52 +326,16 @@ def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, ob
     """
     attribute = check_task(task)
     is_2d = task == TASK_2D
-    if decoder is None:
-        decoder = "feedback" if is_2d else "last_velocity"
-    if is_2d:
-        hardtanh_limit = parse_hardtanh_limit(HARDTANH_LIMIT if hardtanh_limit is None else hardtanh_limit)
-        image_size = parse_image_size(IMAGE_SIZE if image_size is None else image_size)
-        if input_frame != "absolute":
-            raise ExportError(f"the 2D task has no input frame {input_frame!r} (absolute only)")
-    elif hardtanh_limit is not None or image_size is not None:
-        raise ExportError(f"--hardtanh-limit and --image-size apply to the 2D task only, not {task}")
-    if observe < 2:
-        raise ExportError(f"--observe must be at least 2 (one velocity), got {observe}")
-    if predict < 1:
-        raise ExportError(f"--predict must be at least 1, got {predict}")
-    for name, value, allowed in (("decoder", decoder, DECODERS), ("clamp", clamp, CLAMPS), ("dtype", dtype,
-                                  safetensors_io.DTYPES), ("input_frame", input_frame, INPUT_FRAMES)):
-        if value not in allowed:
-            raise ExportError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
-    if selftest_count < 0:
-        raise ExportError(f"the self-test count cannot be negative, got {selftest_count}")
+    decoder, hardtanh_limit, image_size = task_options(task, decoder, input_frame, hardtanh_limit, image_size)
+    check_options(observe, predict, decoder, clamp, dtype, input_frame, selftest_count)
     rate = DEFAULT_FPS[BOX_DIMS[task]] if fps is None else fps  # of the self-test tracks
     if not rate > 0:
         raise ExportError(f"fps must be positive, got {fps}")
-    hidden, plstm, tensors = validate_checkpoint(state_dict, task)
-
+    hidden, _, tensors = validate_checkpoint(state_dict, task)
     # The self-test must describe the file, so it runs on the weights as stored.
-    stored = {k: safetensors_io.round_trip(v, dtype) for k, v in tensors.items()}
-    for name, value in stored.items():
-        if not np.isfinite(value).all():
-            raise ExportError(f"tensor {name!r} does not fit in {dtype} (it overflows to infinity)")
-
-    metadata = {"format": FORMAT, "task": task, "box_dim": str(BOX_DIMS[task]),
-                "hidden_size": str(hidden), "observe": str(observe), "predict": str(predict),
-                "decoder": decoder, "clamp": clamp, "producer": PRODUCER}
-    if is_2d:
-        metadata["hardtanh_limit"] = format_number(hardtanh_limit)
-        metadata["image_size"] = f"{format_number(image_size[0])}x{format_number(image_size[1])}"
-    if input_frame != "absolute":
-        metadata["input_frame"] = input_frame
-    if fps is not None:
-        metadata["fps"] = format_number(fps)
-    for k, v in (extra_metadata or {}).items():
-        if k in _COMPUTED:
-            raise ExportError(f"metadata key {k!r} is computed by the exporter and cannot be given")
-        if not isinstance(v, str):
-            raise ExportError(f"metadata value of {k!r} must be a string")
-        metadata[k] = v
+    stored = stored_tensors(tensors, dtype)
+    metadata = file_metadata(task, hidden, observe, predict, decoder, clamp, input_frame, fps, hardtanh_limit,
+                             image_size, extra_metadata)
     if selftest_count:
         observed = (synthetic_tracks_2d(selftest_count, observe, seed, rate, image_size, selftest_speed)
                     if is_2d else synthetic_tracks(selftest_count, observe, seed, rate))
@@ -394,7 +422,7 @@ def _load_input(path: str, trust_pickle: bool = False) -> tuple[Mapping[str, Any
     return state, meta
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("checkpoint", help="model_<lr>_<hidden>.pkl saved by the public code, or a .safetensors")
     p.add_argument("-o", "--output", required=True, help="output .safetensors file")
@@ -412,42 +440,62 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0, help="seed of the self-test tracks (default 0)")
     p.add_argument("--fps", type=float, help="the training data's frame rate, written as 'fps'")
     p.add_argument("--training", help="free text for the 'training' metadata key")
-    args = p.parse_args(argv)
+    return p
+
+
+def required_options(task: str | None, observe: Any, predict: Any, state: Mapping[str, Any], checkpoint: str,
+                     prog: str) -> tuple[str, int, int]:
+    """(task, observe, predict), each given or recorded by the input; refuses a missing one."""
+    if task is None and checkpoint_box_dim(state) == 4:
+        task = TASK_2D  # the only task of 4-wide boxes
+        print(f"{prog}: note: {checkpoint}: 4-wide inputs: task {TASK_2D}", file=sys.stderr)
+    for name, value in (("--task", task), ("--observe", observe), ("--predict", predict)):
+        if value is None:
+            raise ExportError(f"{name} is required (the checkpoint does not record it)")
+    check_task(task)
+    try:
+        return task, int(observe), int(predict)
+    except ValueError:
+        raise ExportError(f"observe and predict must be integers, got {observe!r} and {predict!r}") from None
+
+
+def source_metadata(args: argparse.Namespace, meta: Mapping[str, str]) -> dict[str, str]:
+    """The free-text keys: the input's name (or the source a bboxpred input records) and
+    the training, --training replacing the recorded one."""
+    extra = {"source": os.path.basename(args.checkpoint)}
+    extra.update({k: meta[k] for k in ("source", "training") if k in meta})
+    if args.training is not None:
+        extra["training"] = args.training
+    return extra
+
+
+def convert(args: argparse.Namespace, prog: str) -> dict[str, str]:
+    """export() of args.checkpoint, the options not given taken from its metadata; returns
+    the metadata written."""
+    if args.task is not None:
+        check_task(args.task)  # refuse an unknown task before reading anything
+    state, meta = _load_input(args.checkpoint, args.trust_pickle)
+
+    def option(name: str, default: str | None = None) -> Any:  # given, else the input's metadata
+        return meta.get(name, default) if getattr(args, name) is None else getattr(args, name)
+    task, observe, predict = required_options(option("task"), option("observe"), option("predict"), state,
+                                              args.checkpoint, prog)
+    # A 3D file's stale 2D keys are dropped; given ones are refused by export().
+    limit, size = ((option("hardtanh_limit"), option("image_size")) if task == TASK_2D
+                   else (args.hardtanh_limit, args.image_size))
+    return export(state, args.output, task, observe, predict, decoder=option("decoder"),
+                  clamp=option("clamp", "reference"), dtype=args.dtype,
+                  input_frame=option("input_frame", "absolute"), selftest_count=args.selftest_count,
+                  seed=args.seed, extra_metadata=source_metadata(args, meta), fps=args.fps, hardtanh_limit=limit,
+                  image_size=size)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     torch.set_num_threads(1)
     prog = os.path.basename(sys.argv[0])
     try:
-        if args.task is not None:
-            check_task(args.task)  # refuse an unknown task before reading anything
-        state, meta = _load_input(args.checkpoint, args.trust_pickle)
-
-        def option(name: str, default: str | None = None) -> Any:  # given, else the input's metadata
-            return meta.get(name, default) if getattr(args, name) is None else getattr(args, name)
-        task, observe, predict = option("task"), option("observe"), option("predict")
-        if task is None and checkpoint_box_dim(state) == 4:
-            task = TASK_2D  # the only task of 4-wide boxes
-            print(f"{prog}: note: {args.checkpoint}: 4-wide inputs: task {TASK_2D}", file=sys.stderr)
-        for name, value in (("--task", task), ("--observe", observe), ("--predict", predict)):
-            if value is None:
-                raise ExportError(f"{name} is required (the checkpoint does not record it)")
-        check_task(task)
-        is_2d = task == TASK_2D
-        extra = {"source": os.path.basename(args.checkpoint)}
-        extra.update({k: meta[k] for k in ("source", "training") if k in meta})
-        if args.training is not None:
-            extra["training"] = args.training
-        try:
-            observe, predict = int(observe), int(predict)
-        except ValueError:
-            raise ExportError(f"observe and predict must be integers, got {observe!r} and {predict!r}") \
-                from None
-        # A 3D file's stale 2D keys are dropped; given ones are refused by export().
-        limit, size = ((option("hardtanh_limit"), option("image_size")) if is_2d
-                       else (args.hardtanh_limit, args.image_size))
-        written = export(state, args.output, task, observe, predict, decoder=option("decoder"),
-                         clamp=option("clamp", "reference"), dtype=args.dtype,
-                         input_frame=option("input_frame", "absolute"), selftest_count=args.selftest_count,
-                         seed=args.seed, extra_metadata=extra, fps=args.fps, hardtanh_limit=limit,
-                         image_size=size)
+        written = convert(args, prog)
     except (ExportError, safetensors_io.SafetensorsError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 1
@@ -455,7 +503,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{prog}: error: {e.filename or args.output}: {e.strerror or e}", file=sys.stderr)
         return 1
     test = json.loads(written.get("selftest", "{}"))
-    print(f"wrote {args.output}: hidden size {written['hidden_size']}, {task}, {args.dtype}"
+    print(f"wrote {args.output}: hidden size {written['hidden_size']}, {written['task']}, {args.dtype}"
           + "".join(f", {k} {test[k]:.3g}" for k in ("f32_error", "f32_attr_error", "f32_crossing_error")
                     if k in test))
     return 0
