@@ -508,7 +508,7 @@ def edit_cards(p: argparse.ArgumentParser, out: str, files: list[str], make: Any
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("weights", nargs="*",
                    help="weights files (default: weights/*.safetensors, weights/previous/)")
@@ -529,24 +529,26 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--splice", action="store_true",
                       help="replace only the given files' cards in the existing --out (a new card goes "
                            "before the paper's section)")
-    a = p.parse_args(argv)
-    edit = a.splice or a.refresh_metadata
-    if edit and not a.weights:
-        p.error("--splice and --refresh-metadata need the weights files whose cards to replace")
-    # Relative paths: the cards quote them in commands that should run from the checkout.
-    files = a.weights or [os.path.relpath(f) for d in ("weights", os.path.join("weights", "previous"))
-                          for f in sorted(glob.glob(os.path.join(ROOT, d, "*.safetensors")))]
+    return p
+
+
+def parse_logs(p: argparse.ArgumentParser, items: list[str]) -> dict[str, str]:
+    """--log's WEIGHTS=LOG items, the logs keyed by their weights' real path."""
     logs: dict[str, str] = {}
-    for item in a.log:
+    for item in items:
         w, sep, log = item.partition("=")
         if not sep:
             p.error(f"--log takes WEIGHTS=LOG, got {item!r}")
         logs[os.path.realpath(w)] = log
-    # The cards are written whole or not at all, and never over what they read.
-    out_dir = os.path.dirname(os.path.abspath(a.out))
+    return logs
+
+
+def check_paths(p: argparse.ArgumentParser, a: argparse.Namespace, edit: bool, inputs: list[str],
+                out_dir: str) -> None:
+    """Refuses an --out or --plots-dir the cards cannot go to: the cards are written whole
+    or not at all, and never over what they read (`inputs`)."""
     for wrong, why in (
-            (os.path.exists(a.out) and any(os.path.exists(f) and os.path.samefile(a.out, f)
-                                           for f in [*files, *logs.values()]),
+            (os.path.exists(a.out) and any(os.path.exists(f) and os.path.samefile(a.out, f) for f in inputs),
              f"--out {a.out} is one of the files the cards are made from"),
             (not os.path.isdir(out_dir), f"--out {a.out}: no directory {out_dir}"),
             (edit and not os.path.isfile(a.out),
@@ -555,10 +557,11 @@ def main(argv: list[str] | None = None) -> int:
              f"--plots-dir {a.plots_dir} is not a directory")):
         if wrong:
             p.error(why)
-    bboxpred = None if a.no_evaluate else a.bboxpred
-    make = lambda f: card(f, logs.get(os.path.realpath(f)), bboxpred, a.plots_dir or None, out_dir)  # noqa: E731
-    if edit:
-        return edit_cards(p, a.out, files, make if a.splice else None, bboxpred, out_dir)
+
+
+def write_cards(out: str, files: list[str], make: Any, out_dir: str) -> int:
+    """The whole card file: the header, the expected files not trained yet, a card per file
+    (make: the card maker) and the paper's section."""
     shipped = {os.path.realpath(f) for f in files}
     missing = [e for e in EXPECTED if os.path.realpath(os.path.join(ROOT, e)) not in shipped
                and not os.path.exists(os.path.join(ROOT, e))]
@@ -567,9 +570,28 @@ def main(argv: list[str] | None = None) -> int:
                             formats=os.path.relpath(os.path.join(ROOT, "docs", "weights-format.md"), out_dir)) + [""]
     lines += ["Not trained yet: " + ", ".join(f"`{m}`" for m in missing) + ".", ""] if missing else []
     lines += [] if files else ["No weights file is shipped yet.", ""]
-    write_lines_atomic(a.out, lines + [x for f in files for x in make(f)] + paper_section())
-    print(f"wrote {a.out} ({len(files)} cards{', missing: ' + ', '.join(missing) if missing else ''})")
+    write_lines_atomic(out, lines + [x for f in files for x in make(f)] + paper_section())
+    print(f"wrote {out} ({len(files)} cards{', missing: ' + ', '.join(missing) if missing else ''})")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
+    a = p.parse_args(argv)
+    edit = a.splice or a.refresh_metadata
+    if edit and not a.weights:
+        p.error("--splice and --refresh-metadata need the weights files whose cards to replace")
+    # Relative paths: the cards quote them in commands that should run from the checkout.
+    files = a.weights or [os.path.relpath(f) for d in ("weights", os.path.join("weights", "previous"))
+                          for f in sorted(glob.glob(os.path.join(ROOT, d, "*.safetensors")))]
+    logs = parse_logs(p, a.log)
+    out_dir = os.path.dirname(os.path.abspath(a.out))
+    check_paths(p, a, edit, [*files, *logs.values()], out_dir)
+    bboxpred = None if a.no_evaluate else a.bboxpred
+    make = lambda f: card(f, logs.get(os.path.realpath(f)), bboxpred, a.plots_dir or None, out_dir)  # noqa: E731
+    if edit:
+        return edit_cards(p, a.out, files, make if a.splice else None, bboxpred, out_dir)
+    return write_cards(a.out, files, make, out_dir)
 
 
 if __name__ == "__main__":
