@@ -14,6 +14,7 @@ import json
 import math
 import os
 import re
+import shutil
 import struct
 import subprocess
 import sys
@@ -443,6 +444,53 @@ def test_selftest_tracks_exercise_the_clamp():
     model.load_state_dict(state)
     boxes, _ = pvlstm_torch.predict_boxes(model.double(), tracks, 4, clamp=True)
     assert boxes[-1, -1, 0].item() == 100.0
+
+
+def test_export_reexport_keeps_fitted_keys_and_never_replaces_its_input(tmp_path):
+    d = str(tmp_path)
+    shipped = os.path.join(d, "w.safetensors")
+    shutil.copyfile(os.path.join(ROOT, "weights/pvlstm_jaad_16x16.safetensors"), shipped)
+    before = open(shipped, "rb").read()
+    _, meta = safetensors_io.load_file(shipped)
+    # -o naming the input, directly or through a link, is refused and leaves it whole.
+    os.symlink(shipped, os.path.join(d, "link.safetensors"))
+    for out in (shipped, os.path.join(d, "link.safetensors"), os.path.join(d, ".", "w.safetensors")):
+        r = run_tool("tools/export_weights.py", shipped, "-o", out)
+        assert r.returncode == 1 and "is the input" in r.stderr, r.stderr
+    assert open(shipped, "rb").read() == before
+    # A plain re-export keeps fps and the keys fitted to the network.
+    again = os.path.join(d, "again.safetensors")
+    r = run_tool("tools/export_weights.py", shipped, "-o", again, "--selftest-count", "1")
+    assert r.returncode == 0, r.stderr
+    kept = safetensors_io.load_file(again)[1]
+    assert all(kept[k] == meta[k] for k in ("fps", "crossing_threshold", "uncertainty")), sorted(kept)
+    # Another horizon drops them, saying so.
+    r = run_tool("tools/export_weights.py", shipped, "-o", os.path.join(d, "p8.safetensors"), "--predict", "8",
+                 "--selftest-count", "1")
+    assert r.returncode == 0 and "'uncertainty' dropped" in r.stderr and "predict" in r.stderr, r.stderr
+    short = safetensors_io.load_file(os.path.join(d, "p8.safetensors"))[1]
+    assert "uncertainty" not in short and "crossing_threshold" not in short and short["fps"] == meta["fps"]
+
+
+def test_export_refuses_what_the_loader_would_refuse(tmp_path):
+    d = str(tmp_path)
+    ckpt = os.path.join(d, "m.pkl")
+    torch.save(random_state(7, 1), ckpt)
+    common = ["tools/export_weights.py", ckpt, "--task", "3D_bounding_box-attribute", "-o",
+              os.path.join(d, "x.safetensors")]
+    for extra, words in ((["--observe", "1001", "--predict", "4"], "at most 1000 steps"),
+                         (["--observe", "4", "--predict", "100000000"], "at most 1000 steps"),
+                         (["--observe", "4", "--predict", "4", "--selftest-count", "100000000"],
+                          "Limits::maxSelfTestFlops"),
+                         (["--observe", "4", "--predict", "4", "--fps", "inf"], "finite number > 0")):
+        r = run_tool(*common, *extra)
+        assert r.returncode == 1 and words in r.stderr and "Traceback" not in r.stderr, (extra, r.stderr)
+        assert not os.path.exists(os.path.join(d, "x.safetensors"))
+    # Finite weights whose float32 self-test overflows.
+    huge = {**random_state(7, 1), "fc_speed.weight": torch.full((6, 7), 3e38)}
+    torch.save(huge, ckpt)
+    r = run_tool(*common, "--observe", "4", "--predict", "4")
+    assert r.returncode == 1 and "overflows float32" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def test_command_line_tools(tmp_path):

@@ -3,12 +3,15 @@
 
 The input is what the public training code saves (model_1e-05_<hidden>.pkl:
 docs/from-pytorch.md), the same under DataParallel (the `module.` prefix is stripped,
-with a note), or a .safetensors file, whose metadata supplies the options not given; a
-whole pickled module (torch.save(net)) only with --trust-pickle, as unpickling runs code
-from the file. The output holds every tensor converted to --dtype, the metadata the C++
-loader reads and a self-test: synthetic tracks and PyTorch's boxes for them from the
-weights as stored. The box dimension comes from the tensors (4 wide: the 2D task); a
-contradicting --task is refused.
+with a note), or a .safetensors file, whose metadata supplies the options not given
+(fps included) and whose crossing_threshold and uncertainty are kept unless an option
+changes the model they were fitted to (a note says they were dropped); a whole pickled
+module (torch.save(net)) only with --trust-pickle, as unpickling runs code from the file.
+The output holds every tensor converted to --dtype, the metadata the C++ loader reads and
+a self-test: synthetic tracks and PyTorch's boxes for them from the weights as stored.
+The box dimension comes from the tensors (4 wide: the 2D task); a contradicting --task is
+refused, and so is what the loader's default limits would refuse (steps, hidden size,
+self-test size) and an output naming the input.
 """
 
 from __future__ import annotations
@@ -35,6 +38,13 @@ PRODUCER = "bboxpred tools/export_weights.py"
 # Keys computed here; extra metadata may not contradict them.
 _COMPUTED = ("format", "task", "box_dim", "hidden_size", "observe", "predict", "decoder", "clamp",
              "input_frame", "hardtanh_limit", "image_size", "fps", "selftest")
+# The loader's defaults (include/bboxpred/limits.hpp): a file past them would be refused.
+MAX_STEPS = 1000            # Limits::maxSteps, observe and predict
+MAX_HIDDEN = 4096           # Limits::maxHiddenSize
+MAX_SELFTEST_FLOPS = 2e10   # Limits::maxSelfTestFlops, tracks x PVLSTM::flopsPerPedestrian
+# Free-text keys a .safetensors input carries over when the model's shape is unchanged:
+# they were fitted to its network (tools/train.py, tools/calibrate_uncertainty.py).
+CARRIED = ("crossing_threshold", "uncertainty")
 # Default frame rate of the self-test tracks per box dimension (3D: nuScenes-like, 2D: JAAD).
 DEFAULT_FPS = {6: 2.0, 4: 30.0}
 # Tensor name prefixes every model needs, and those of its encoder and head.
@@ -229,6 +239,8 @@ def selftest(tensors64: dict[str, np.ndarray], tensors32: dict[str, np.ndarray],
     (boxes64, probs64), (boxes32, probs32) = runs
     if not np.isfinite(boxes64).all() or (probs64 is not None and not np.isfinite(probs64).all()):
         raise ExportError("the self-test prediction is not finite: the weights are unusable")
+    if not np.isfinite(boxes32).all() or (probs32 is not None and not np.isfinite(probs32).all()):
+        raise ExportError("the self-test prediction overflows float32: the weights are unusable")
     head = "crossing" if crossing else "attributes" if attribute else None
     out: dict[str, Any] = {"observed": observed.tolist(), "predicted": boxes64.tolist()}
     if head:
@@ -270,12 +282,29 @@ def check_options(observe: int, predict: int, decoder: str, clamp: str, dtype: s
         raise ExportError(f"--observe must be at least 2 (one velocity), got {observe}")
     if predict < 1:
         raise ExportError(f"--predict must be at least 1, got {predict}")
+    if max(observe, predict) > MAX_STEPS:
+        raise ExportError(f"--observe {observe} / --predict {predict}: at most {MAX_STEPS} steps each, "
+                          "the loader's limit (Limits::maxSteps)")
     for name, value, allowed in (("decoder", decoder, DECODERS), ("clamp", clamp, CLAMPS), ("dtype", dtype,
                                   safetensors_io.DTYPES), ("input_frame", input_frame, INPUT_FRAMES)):
         if value not in allowed:
             raise ExportError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
     if selftest_count < 0:
         raise ExportError(f"the self-test count cannot be negative, got {selftest_count}")
+
+
+def check_selftest_size(hidden: int, plstm: bool, task: str, observe: int, predict: int, count: int) -> None:
+    """Refuses, before the tracks are made, a model or self-test the loader would refuse."""
+    if hidden > MAX_HIDDEN:
+        raise ExportError(f"hidden size {hidden}: at most {MAX_HIDDEN}, the loader's limit (Limits::maxHiddenSize)")
+    # As PVLSTM::flopsPerPedestrian: the gate products of every encoder and decoder step.
+    head = task != TASKS[0]  # the attribute or crossing decoder runs beside the speed decoder
+    steps = observe - 1 + (0 if plstm else observe) + predict * (2 if head else 1)
+    flops = count * steps * 2 * 4 * hidden * (BOX_DIMS[task] + hidden)
+    if flops > MAX_SELFTEST_FLOPS:
+        raise ExportError(f"--selftest-count {count}: the self-test would take {flops:.3g} floating-point "
+                          f"operations, over the loader's limit of {MAX_SELFTEST_FLOPS:.3g} "
+                          "(Limits::maxSelfTestFlops)")
 
 
 def stored_tensors(tensors: dict[str, np.ndarray], dtype: str) -> dict[str, np.ndarray]:
@@ -329,9 +358,10 @@ def export(state_dict: Mapping[str, Any], path: str | os.PathLike, task: str, ob
     decoder, hardtanh_limit, image_size = task_options(task, decoder, input_frame, hardtanh_limit, image_size)
     check_options(observe, predict, decoder, clamp, dtype, input_frame, selftest_count)
     rate = DEFAULT_FPS[BOX_DIMS[task]] if fps is None else fps  # of the self-test tracks
-    if not rate > 0:
-        raise ExportError(f"fps must be positive, got {fps}")
-    hidden, _, tensors = validate_checkpoint(state_dict, task)
+    if not (rate > 0 and np.isfinite(rate)):
+        raise ExportError(f"fps must be a finite number > 0, got {fps}")
+    hidden, plstm, tensors = validate_checkpoint(state_dict, task)
+    check_selftest_size(hidden, plstm, task, observe, predict, selftest_count)
     # The self-test must describe the file, so it runs on the weights as stored.
     stored = stored_tensors(tensors, dtype)
     metadata = file_metadata(task, hidden, observe, predict, decoder, clamp, input_frame, fps, hardtanh_limit,
@@ -459,14 +489,33 @@ def required_options(task: str | None, observe: Any, predict: Any, state: Mappin
         raise ExportError(f"observe and predict must be integers, got {observe!r} and {predict!r}") from None
 
 
-def source_metadata(args: argparse.Namespace, meta: Mapping[str, str]) -> dict[str, str]:
-    """The free-text keys: the input's name (or the source a bboxpred input records) and
-    the training, --training replacing the recorded one."""
+def source_metadata(args: argparse.Namespace, meta: Mapping[str, str], prog: str) -> dict[str, str]:
+    """The free-text keys: the input's name (or the source a bboxpred input records), the
+    training (--training replacing the recorded one), and CARRIED while no option changes
+    the model the input describes."""
     extra = {"source": os.path.basename(args.checkpoint)}
     extra.update({k: meta[k] for k in ("source", "training") if k in meta})
     if args.training is not None:
         extra["training"] = args.training
+    changed = [n for n in ("task", "observe", "predict", "decoder", "clamp", "input_frame", "hardtanh_limit",
+                           "image_size") if getattr(args, n) is not None and str(getattr(args, n)) != meta.get(n)]
+    for key in (k for k in CARRIED if k in meta):
+        if changed:
+            print(f"{prog}: note: {args.checkpoint}: '{key}' dropped: it was fitted to the input's "
+                  f"{', '.join(changed)}", file=sys.stderr)
+        else:
+            extra[key] = meta[key]
     return extra
+
+
+def check_output(args: argparse.Namespace) -> None:
+    """Refuses -o naming the input (a link to it included): the input would be lost."""
+    try:
+        same = os.path.samefile(args.checkpoint, args.output)
+    except OSError:  # one of them does not exist
+        same = False
+    if same:
+        raise ExportError(f"-o {args.output} is the input {args.checkpoint}: write to another path")
 
 
 def convert(args: argparse.Namespace, prog: str) -> dict[str, str]:
@@ -474,6 +523,7 @@ def convert(args: argparse.Namespace, prog: str) -> dict[str, str]:
     the metadata written."""
     if args.task is not None:
         check_task(args.task)  # refuse an unknown task before reading anything
+    check_output(args)
     state, meta = _load_input(args.checkpoint, args.trust_pickle)
 
     def option(name: str, default: str | None = None) -> Any:  # given, else the input's metadata
@@ -486,8 +536,16 @@ def convert(args: argparse.Namespace, prog: str) -> dict[str, str]:
     return export(state, args.output, task, observe, predict, decoder=option("decoder"),
                   clamp=option("clamp", "reference"), dtype=args.dtype,
                   input_frame=option("input_frame", "absolute"), selftest_count=args.selftest_count,
-                  seed=args.seed, extra_metadata=source_metadata(args, meta), fps=args.fps, hardtanh_limit=limit,
-                  image_size=size)
+                  seed=args.seed, extra_metadata=source_metadata(args, meta, prog),
+                  fps=recorded_fps(option("fps"), args), hardtanh_limit=limit, image_size=size)
+
+
+def recorded_fps(fps: Any, args: argparse.Namespace) -> float | None:
+    """--fps, else the input's 'fps' metadata (a string), as a number."""
+    try:
+        return None if fps is None else float(fps)
+    except ValueError:
+        raise ExportError(f"{args.checkpoint}: metadata 'fps' = {fps!r} is not a number") from None
 
 
 def main(argv: list[str] | None = None) -> int:
