@@ -144,16 +144,15 @@ def write_tracks_csv(path: str, observed: Any, future: Any | None) -> None:
     print(f"wrote {path}")
 
 
-def make_data(out: str, hidden_sizes: tuple[int, ...], seed: int = 0, process_tracks: int = 4096) -> None:
+def write_weights(out: str, hidden_sizes: tuple[int, ...], seed: int) -> None:
+    """The seeded weights files: 3D at each hidden size, with the nuScenes observe/predict
+    (the benchmarks override the horizon), and 2D at HIDDEN_2D, with the public 2D
+    branch's defaults (feedback decoder, hardtanh 100, 1920 x 1080)."""
     import torch
 
     import export_weights
     import pvlstm_torch
 
-    os.makedirs(out, exist_ok=True)
-    torch.set_num_threads(1)
-    # 3D: the nuScenes observe/predict (the benchmarks override the horizon); 2D: the
-    # public 2D branch's defaults (feedback decoder, hardtanh 100, 1920 x 1080).
     models = [(h, NUSCENES, "3D_bounding_box-attribute") for h in hidden_sizes]
     models += [(HIDDEN_2D, JAAD, TASK_2D)] if HIDDEN_2D in hidden_sizes else []
     for h, s, task in models:
@@ -163,6 +162,12 @@ def make_data(out: str, hidden_sizes: tuple[int, ...], seed: int = 0, process_tr
                               seed=seed, extra_metadata={"source": f"torch.manual_seed({seed}) default init",
                                                          "producer": PRODUCER})
         print(f"wrote {weights_path(out, h, s)}")
+
+
+def write_inputs(out: str, seed: int) -> dict[str, Any]:
+    """inputs.safetensors: MAX_BATCH tracks of each observe length; returns its tensors."""
+    import export_weights
+
     tracks = {f"observed_o{t}": export_weights.synthetic_tracks(MAX_BATCH, t, seed + t).reshape(MAX_BATCH * t, 6)
               for t in OBSERVES}
     tracks[inputs_name(JAAD)] = export_weights.synthetic_tracks_2d(MAX_BATCH, JAAD.observe, seed + JAAD.observe
@@ -173,6 +178,15 @@ def make_data(out: str, hidden_sizes: tuple[int, ...], seed: int = 0, process_tr
                                                       "pixels), row n * T + t = pedestrian n, step t"},
                              dtype="F32")
     print(f"wrote {path}")
+    return tracks
+
+
+def write_reference(out: str, hidden_sizes: tuple[int, ...], tracks: dict[str, Any]) -> None:
+    """reference.safetensors: PyTorch float64's outputs for every case's model and shape
+    on all of `tracks`, and the tracks CSVs of the ACCURACY_CASES with them."""
+    import torch
+
+    import pvlstm_torch
 
     # Tracks are independent in the model, so the reference for all MAX_BATCH tracks
     # holds every batch's (its first rows).
@@ -200,6 +214,17 @@ def make_data(out: str, hidden_sizes: tuple[int, ...], seed: int = 0, process_tr
                                                "layout": "[N * horizon, 6, 4, 3 or 2], pedestrian-major"},
                              dtype="F64")
     print(f"wrote {path}")
+
+
+def make_data(out: str, hidden_sizes: tuple[int, ...], seed: int = 0, process_tracks: int = 4096) -> None:
+    import torch
+
+    import export_weights
+
+    os.makedirs(out, exist_ok=True)
+    torch.set_num_threads(1)
+    write_weights(out, hidden_sizes, seed)
+    write_reference(out, hidden_sizes, write_inputs(out, seed))
     process = export_weights.synthetic_tracks(process_tracks, NUSCENES.observe, seed + process_tracks)
     write_tracks_csv(os.path.join(out, "process_tracks.csv"), process, None)
 
@@ -344,88 +369,91 @@ def quantize(model: Any) -> Any:
     return torch.quantization.quantize_dynamic(model, {nn.LSTM, nn.LSTMCell, nn.Linear}, dtype=torch.qint8)
 
 
-def run(data: str, threads: int, quick: bool, pattern: str | None,
-        engine_request: str | None = None) -> dict[str, Any]:
-    # Before torch (and its BLAS) starts any thread pool.
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = str(threads)
+def set_quantized_engine(cases: list[Case], requested: str | None) -> str | None:
+    """The quantized engine of the i8 cases, set in torch; None when no case is i8."""
     import torch
 
+    if not any(c.dtype == "i8" for c in cases):
+        return None
+    try:
+        engine = choose_quantized_engine(requested)
+    except ValueError as e:
+        raise WrongResults(f"the i8 cases: {e}") from None
+    torch.backends.quantized.engine = engine  # before quantizing: the weights are packed for it
+    return engine
+
+
+def module_dtype(dtype: str) -> Any:
+    """The torch dtype of a case's module: i8 is the float32 module, quantized, whose
+    inputs and outputs stay float32."""
+    import torch
+
+    return torch.float64 if dtype == "f64" else torch.float32
+
+
+def load_model(data: str, case: Case, threads: int, selftest_errors: dict[str, float],
+               selftest_errors_2d: dict[str, float]) -> tuple[Any, dict[str, str]]:
+    """(model, metadata) of the case's weights file, once the model reproduced the file's
+    self-test, whose error goes into selftest_errors (metres) or selftest_errors_2d (pixels)."""
     import pvlstm_torch
 
-    torch.set_num_threads(threads)
-    tracks, _ = safetensors_io.load_file(os.path.join(data, "inputs.safetensors"))
-    reference, _ = safetensors_io.load_file(os.path.join(data, "reference.safetensors"))
-    cases = [c for c in all_cases() if pattern is None or re.search(pattern, c.name)]
-    engine = None
-    if any(c.dtype == "i8" for c in cases):
-        try:
-            engine = choose_quantized_engine(engine_request)
-        except ValueError as e:
-            raise WrongResults(f"the i8 cases: {e}") from None
-        torch.backends.quantized.engine = engine  # before quantizing: the weights are packed for it
-    models: dict[tuple[int, str, bool], tuple[Any, dict[str, str]]] = {}
-    selftest_errors: dict[str, float] = {}
-    selftest_errors_2d: dict[str, float] = {}
-    # i8: the float32 module, quantized; its inputs and outputs stay float32.
-    dtypes = {"f32": torch.float32, "f64": torch.float64, "i8": torch.float32}
-    warmup_s, sample_s, samples, budget_s = (0.05, 0.01, 5, 0.5) if quick else (0.3, 0.05, 15, 4.0)
-    results = []
-    for case in cases:
-        s, quantized = case.shape, case.dtype == "i8"
-        key = (case.hidden, case.dtype, s.crossing)
-        if key not in models:
-            path = weights_path(data, case.hidden, s)
-            tensors, meta = safetensors_io.load_file(path)
-            model = pvlstm_torch.model_from_tensors(tensors, dtypes[case.dtype], attribute=not s.crossing,
-                                                    crossing=s.crossing)
-            # Metres and pixels apart. An i8 model's self-test is that of the float32
-            # module it is quantized from (the file's bound is float32's); the quantized
-            # copy is checked below.
-            float_dtype = "f32" if quantized else case.dtype
-            errors = selftest_errors_2d if s.crossing else selftest_errors
-            errors[f"{float_dtype}/H{case.hidden}"] = check_selftest(
-                model, meta, f"{path} in {float_dtype}, {threads} thread(s)")
-            models[key] = (quantize(model) if quantized else model), meta
-        model, meta = models[key]
-        obs = torch.from_numpy(tracks[inputs_name(s)][:case.batch * s.observe].reshape(
-            case.batch, s.observe, s.box_dim)).to(dtypes[case.dtype]).contiguous()
-        opts = forward_options(meta, s)
+    s, quantized = case.shape, case.dtype == "i8"
+    path = weights_path(data, case.hidden, s)
+    tensors, meta = safetensors_io.load_file(path)
+    model = pvlstm_torch.model_from_tensors(tensors, module_dtype(case.dtype), attribute=not s.crossing,
+                                            crossing=s.crossing)
+    # An i8 model's self-test is that of the float32 module it is quantized from (the
+    # file's bound is float32's); the quantized copy is checked by check_case.
+    float_dtype = "f32" if quantized else case.dtype
+    errors = selftest_errors_2d if s.crossing else selftest_errors
+    errors[f"{float_dtype}/H{case.hidden}"] = check_selftest(
+        model, meta, f"{path} in {float_dtype}, {threads} thread(s)")
+    return (quantize(model) if quantized else model), meta
 
-        def predict() -> Any:
-            with torch.inference_mode():
-                return forward(model, obs, s, opts)
 
-        if quantized:
-            bound = INT8_BOX_TOLERANCE_2D if s.crossing else INT8_BOX_TOLERANCE
-            crossing_bound, culprit = INT8_CROSSING_TOLERANCE, lambda: f"the quantized engine ({engine})"
-        else:
-            per_step = REFERENCE_TOLERANCE_PER_STEP_2D if s.crossing else REFERENCE_TOLERANCE_PER_STEP
-            bound, crossing_bound = per_step * s.horizon, CROSSING_TOLERANCE
-            culprit = blas_culprit
-        # The timed call's own output, at this batch size: BLAS kernels differ by size,
-        # and dynamic quantization's input scales by batch.
-        got = predict()
-        where = f"{case.name}, {threads} thread(s):"
-        error = check(f"{where} boxes differ from PyTorch float64's over {s.horizon} steps",
-                      max_abs(got[0].reshape(-1, s.box_dim),
-                              reference[reference_name("boxes", case.hidden, s)][:case.batch * s.horizon]),
-                      bound, culprit)
-        crossing_error = None
-        if s.crossing:
-            want = reference[reference_name("crossing", case.hidden, s)][:case.batch * s.horizon]
-            crossing_error = check(f"{where} crossing probabilities differ from PyTorch float64's",
-                                   max_abs(got[1].reshape(-1, 2), want), crossing_bound, culprit)
-        med, best, n, calls = time_call(predict, warmup_s, sample_s, samples, budget_s)
-        t = {"name": case.name, "dtype": case.dtype, "hidden": case.hidden, "shape": s.name,
-             "observe": s.observe, "horizon": s.horizon, "attribute": s.attribute, "batch": case.batch,
-             "threads": threads, "median_s": med, "min_s": best, "samples": n, "calls_per_sample": calls,
-             "us_per_ped": 1e6 * med / case.batch,
-             "gflops": case.flops_per_pedestrian() * case.batch / med * 1e-9, "max_abs_error": error,
-             "crossing": s.crossing, "crossing_max_abs_error": crossing_error}
-        results.append(t)
-        print(f"{case.name}  threads {threads}  {t['us_per_ped']:10.1f} us/ped  {t['gflops']:6.1f} GFLOP/s",
-              file=sys.stderr)
+def check_case(case: Case, got: tuple[Any, Any], reference: dict[str, Any], threads: int,
+               engine: str | None) -> tuple[float, float | None]:
+    """(max box error, max crossing probability error or None) of a case's output against
+    PyTorch float64's; WrongResults past the case's bounds."""
+    s = case.shape
+    if case.dtype == "i8":
+        bound = INT8_BOX_TOLERANCE_2D if s.crossing else INT8_BOX_TOLERANCE
+        crossing_bound, culprit = INT8_CROSSING_TOLERANCE, lambda: f"the quantized engine ({engine})"
+    else:
+        per_step = REFERENCE_TOLERANCE_PER_STEP_2D if s.crossing else REFERENCE_TOLERANCE_PER_STEP
+        bound, crossing_bound = per_step * s.horizon, CROSSING_TOLERANCE
+        culprit = blas_culprit
+    where = f"{case.name}, {threads} thread(s):"
+    error = check(f"{where} boxes differ from PyTorch float64's over {s.horizon} steps",
+                  max_abs(got[0].reshape(-1, s.box_dim),
+                          reference[reference_name("boxes", case.hidden, s)][:case.batch * s.horizon]),
+                  bound, culprit)
+    crossing_error = None
+    if s.crossing:
+        want = reference[reference_name("crossing", case.hidden, s)][:case.batch * s.horizon]
+        crossing_error = check(f"{where} crossing probabilities differ from PyTorch float64's",
+                               max_abs(got[1].reshape(-1, 2), want), crossing_bound, culprit)
+    return error, crossing_error
+
+
+def result_row(case: Case, threads: int, timing: tuple[float, float, int, int], error: float,
+               crossing_error: float | None) -> dict[str, Any]:
+    """A case's entry in the JSON's results; timing as time_call returns it."""
+    med, best, n, calls = timing
+    s = case.shape
+    return {"name": case.name, "dtype": case.dtype, "hidden": case.hidden, "shape": s.name,
+            "observe": s.observe, "horizon": s.horizon, "attribute": s.attribute, "batch": case.batch,
+            "threads": threads, "median_s": med, "min_s": best, "samples": n, "calls_per_sample": calls,
+            "us_per_ped": 1e6 * med / case.batch,
+            "gflops": case.flops_per_pedestrian() * case.batch / med * 1e-9, "max_abs_error": error,
+            "crossing": s.crossing, "crossing_max_abs_error": crossing_error}
+
+
+def run_document(results: list[dict[str, Any]], threads: int, quick: bool, engine: str | None,
+                 selftest_errors: dict[str, float], selftest_errors_2d: dict[str, float]) -> dict[str, Any]:
+    """The run's JSON: the results with the library, BLAS and environment they ran on."""
+    import torch
+
     return {
         "implementation": "pytorch", "torch_version": torch.__version__,
         "torch_config": torch.__config__.show(), "torch_parallel_info": torch.__config__.parallel_info(),
@@ -442,6 +470,49 @@ def run(data: str, threads: int, quick: bool, pattern: str | None,
                            "crossing": INT8_CROSSING_TOLERANCE},
         "env": {k: os.environ[k] for k in sorted(os.environ) if re.match(r"(OPENBLAS|OMP|MKL)_|LD_LIBRARY_PATH$", k)},
         "threads": threads, "quick": quick, "results": results}
+
+
+def run(data: str, threads: int, quick: bool, pattern: str | None,
+        engine_request: str | None = None) -> dict[str, Any]:
+    # Before torch (and its BLAS) starts any thread pool.
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(threads)
+    import torch
+
+    torch.set_num_threads(threads)
+    tracks, _ = safetensors_io.load_file(os.path.join(data, "inputs.safetensors"))
+    reference, _ = safetensors_io.load_file(os.path.join(data, "reference.safetensors"))
+    cases = [c for c in all_cases() if pattern is None or re.search(pattern, c.name)]
+    engine = set_quantized_engine(cases, engine_request)
+    # Metres and pixels apart.
+    selftest_errors: dict[str, float] = {}
+    selftest_errors_2d: dict[str, float] = {}
+    models: dict[tuple[int, str, bool], tuple[Any, dict[str, str]]] = {}
+    warmup_s, sample_s, samples, budget_s = (0.05, 0.01, 5, 0.5) if quick else (0.3, 0.05, 15, 4.0)
+    results = []
+    for case in cases:
+        s = case.shape
+        key = (case.hidden, case.dtype, s.crossing)
+        if key not in models:
+            models[key] = load_model(data, case, threads, selftest_errors, selftest_errors_2d)
+        model, meta = models[key]
+        obs = torch.from_numpy(tracks[inputs_name(s)][:case.batch * s.observe].reshape(
+            case.batch, s.observe, s.box_dim)).to(module_dtype(case.dtype)).contiguous()
+        opts = forward_options(meta, s)
+
+        def predict() -> Any:
+            with torch.inference_mode():
+                return forward(model, obs, s, opts)
+
+        # The timed call's own output, at this batch size: BLAS kernels differ by size,
+        # and dynamic quantization's input scales by batch.
+        error, crossing_error = check_case(case, predict(), reference, threads, engine)
+        t = result_row(case, threads, time_call(predict, warmup_s, sample_s, samples, budget_s), error,
+                       crossing_error)
+        results.append(t)
+        print(f"{case.name}  threads {threads}  {t['us_per_ped']:10.1f} us/ped  {t['gflops']:6.1f} GFLOP/s",
+              file=sys.stderr)
+    return run_document(results, threads, quick, engine, selftest_errors, selftest_errors_2d)
 
 
 def accuracy(data: str, cli: str, out: str) -> dict[str, Any]:
