@@ -255,6 +255,21 @@ def test_refuses_the_input_as_output(tracks_csv, weights):
     assert sha256(weights) == before
 
 
+def test_refuses_the_csv_as_output(tracks_csv, weights, tmp_path):
+    # OUT naming the validation CSV, directly or through a link, would replace the data
+    # with a weights file: refused like the weights file, --force or not
+    csv_copy = str(tmp_path / "val.csv")
+    shutil.copyfile(tracks_csv, csv_copy)
+    before = sha256(csv_copy)
+    os.link(csv_copy, csv_copy + ".hard")
+    os.symlink(csv_copy, csv_copy + ".sym")
+    for out in (csv_copy, os.path.join(str(tmp_path), ".", "val.csv"), csv_copy + ".hard", csv_copy + ".sym"):
+        for force in ((), ("--force",)):
+            r = run_tool(weights, csv_copy, "-o", out, *force)
+            assert r.returncode == 2 and "input validation CSV" in r.stderr, (out, r.stderr)
+    assert sha256(csv_copy) == before
+
+
 def test_existing_output_needs_force(tracks_csv, weights, tmp_path):
     out = str(tmp_path / "exists.safetensors")
     with open(out, "wb") as f:

@@ -9,7 +9,8 @@ writes a copy of the file with it in the metadata key `uncertainty`.
 The model, the fit (quantile regression of |residual| at --level, sigma = quantile / 2),
 the metadata format and the targets --check tests: tools/README.md, "Calibrated
 uncertainty", and docs/uncertainty.md. OUT is a byte-identical copy of WEIGHTS but for
-that key, written atomically; it must not be WEIGHTS, and an existing OUT needs --force.
+that key, written atomically; it must not be WEIGHTS or VALIDATION_CSV (links included),
+and an existing OUT needs --force.
 """
 from __future__ import annotations
 
@@ -210,22 +211,30 @@ def table(cv: dict) -> str:
                       "coordinates"] + md_table(head, rows, "r" * 8 + "l"))
 
 
-def check_paths(weights: str, out: str, force: bool) -> None:
-    try:
-        same = os.path.samefile(weights, out)
-    except OSError:  # no OUT yet
-        same = False
-    if same:
-        raise InputError(f"-o {out} is the input weights file: write the copy to another path")
+def input_files(weights: str, csv_path: str) -> dict[str, str]:
+    return {"weights file": weights, "validation CSV": csv_path}
+
+
+def check_paths(inputs: dict[str, str], out: str, force: bool) -> None:
+    """Refuses an OUT that is one of `inputs` ({what: path}), --force or not: replacing
+    it would destroy the data the copy is made from. samefile compares device and
+    inode, so a symlink or a hard link to an input is caught too."""
+    for what, path in inputs.items():
+        try:
+            same = os.path.samefile(path, out)
+        except OSError:  # no OUT (or no input) yet: nothing to clobber
+            same = False
+        if same:
+            raise InputError(f"-o {out} is the input {what}: write the copy to another path")
     if os.path.lexists(out) and not force:
         raise InputError(f"{out} exists: give --force to replace it")
     if os.path.isdir(out):
         raise InputError(f"{out} is a directory")
 
 
-def write_copy(weights: str, out: str, value: str, force: bool) -> None:
-    """OUT = WEIGHTS with metadata `uncertainty` = value; atomic, WEIGHTS untouched."""
-    check_paths(weights, out, force)
+def write_copy(weights: str, out: str, value: str, force: bool, csv_path: str) -> None:
+    """OUT = WEIGHTS with metadata `uncertainty` = value; atomic, the inputs untouched."""
+    check_paths(input_files(weights, csv_path), out, force)
     fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(out)), prefix=".calibrate-")
     os.close(fd)
     try:
@@ -263,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not 0.5 < args.level < 1.0:
             raise InputError(f"--level {args.level}: between 0.5 and 1")
-        check_paths(args.weights, args.out, args.force)
+        check_paths(input_files(args.weights, args.csv), args.out, args.force)
         import bboxpred
 
         try:
@@ -290,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bands MISSED ({len(misses)}): {bands}" if misses else f"bands met at every step: {bands}")
         for m in misses:
             print(f"  {m}")
-        write_copy(args.weights, args.out, value, args.force)
+        write_copy(args.weights, args.out, value, args.force, args.csv)
         print(f"wrote {args.out} (metadata '{KEY}', {len(value)} characters)")
     except (InputError, OSError) as e:
         print(f"calibrate_uncertainty: {e}", file=sys.stderr)
