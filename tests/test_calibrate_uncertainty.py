@@ -228,7 +228,7 @@ def test_writes_the_copy(tracks_csv, weights, tmp_path):
     np.testing.assert_array_equal(m_in.predict(obs)[0], m_out.predict(obs)[0])
 
     # the stored fit is the one the module computes from the same residuals
-    obs_all, fut, groups = cu.read_tracks(tracks_csv, 4, 4, 6)
+    obs_all, fut, groups, _ = cu.read_tracks(tracks_csv, 4, 4, 6)
     absr = np.abs(cu.residuals(m_in, obs_all, fut))
     a_ref, b_ref = cu.fit_sigma(absr, cu.observed_speed(obs_all), cu.DEFAULT_LEVEL)
     np.testing.assert_allclose(a, a_ref, rtol=1e-12)
@@ -296,3 +296,69 @@ def test_wrong_csv_shape_is_refused(weights, tmp_path):
     r = run_tool(weights, path, "-o", str(tmp_path / "o.safetensors"))
     assert r.returncode == 2 and "expected (4, 6)" in r.stderr
     assert not os.path.exists(tmp_path / "o.safetensors")
+
+
+def hostile_csv(src: str, dst: str, column: str, change, rows: int = 1) -> None:
+    """dst = src with change(cell) -> new cell applied to `column` of the first `rows`
+    rows (the first on file line 2)."""
+    import csv
+
+    with open(src, newline="") as f:
+        table = list(csv.reader(f))
+    col = table[0].index(column)
+    for row in table[1:1 + rows]:
+        row[col] = change(row[col])
+    with open(dst, "w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows(table)
+
+
+def first_value(value: float):
+    def change(cell: str) -> str:
+        boxes = json.loads(cell)
+        boxes[0][0] = value
+        return json.dumps(boxes)
+    return change
+
+
+@pytest.mark.parametrize("column, change, rows, message", [
+    # beyond float32: the model (float32) refused it with a bboxpred.Error traceback
+    ("bounding_box", first_value(1e39), 1, "tracks.csv:2: column bounding_box holds a value beyond float32"),
+    # the list parser recursed once per '[': a RecursionError traceback
+    ("bounding_box", lambda cell: "[" * 5000 + "]" * 5000, 1,
+     "tracks.csv:2: column bounding_box: lists nested too deep"),
+    ("future_bounding_box", lambda cell: "[" * 5000, 1, "tracks.csv:2: column future_bounding_box: lists nested"),
+    # a fit beyond the loader's 1e12: rc 0 and a file `bboxpred predict` refused
+    ("future_bounding_box", first_value(1e300), 1, "tracks.csv: the fit gives a file bboxpred's loader refuses"),
+    # residuals whose sum overflows float64: a RuntimeWarning and a RuntimeError traceback
+    ("future_bounding_box", first_value(1.7e308), 2, "tracks.csv: the |true - predicted| residuals add up"),
+])
+def test_hostile_csv_is_one_clean_error(tracks_csv, weights, tmp_path, column, change, rows, message):
+    pytest.importorskip("bboxpred")
+    path = str(tmp_path / "tracks.csv")
+    hostile_csv(tracks_csv, path, column, change, rows)
+    out = str(tmp_path / "out.safetensors")
+    r = run_tool(weights, path, "-o", out)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.startswith("calibrate_uncertainty.py: error: ") and message in r.stderr, r.stderr
+    assert len(r.stderr.splitlines()) == 1, r.stderr  # no traceback, no warning
+    assert not os.path.exists(out)
+    assert not [f for f in os.listdir(tmp_path) if f.startswith(".")]  # no temporary left
+
+
+def test_a_row_the_model_refuses_is_named_by_line():
+    # residuals() let the module's bboxpred.Error escape as a traceback; the row at
+    # fault is found and named by its label (the CSV's file:line)
+    bboxpred = pytest.importorskip("bboxpred")
+
+    class Refusing:
+        def predict(self, obs):
+            if (obs == 7.0).any():
+                raise bboxpred.Error("PVLSTM.predict: non-finite box for pedestrian 0, step 0")
+            return (obs[:, -1:, :].repeat(2, axis=1),)
+
+    obs = np.zeros((5, 3, 4))
+    obs[3, 1, 2] = 7.0
+    labels = [f"t.csv:{i + 2}" for i in range(5)]
+    with pytest.raises(cu.InputError, match="^t.csv:5: the model refuses this row: PVLSTM.predict"):
+        cu.residuals(Refusing(), obs, np.zeros((5, 2, 4)), labels, batch=2)
+    np.testing.assert_array_equal(cu.residuals(Refusing(), obs[:3], np.ones((3, 2, 4))), np.ones((3, 2, 4)))

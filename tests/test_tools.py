@@ -595,6 +595,26 @@ def test_write_csvs_renames_the_whole_set_or_nothing(tmp_path):
     assert os.listdir(tmp_path) == ["a.csv"] and open(good).read() == before
 
 
+def test_read_columns_refuses_deep_nesting_naming_the_line(tmp_path):
+    """box_csv.read_columns, which every tool reading sample CSVs goes through: a cell
+    of thousands of '[' made json raise RecursionError, a traceback
+    in every caller; it is a ValueError naming the file, line and column."""
+    import box_csv
+    path = str(tmp_path / "deep.csv")
+    with open(path, "w") as f:
+        f.write('ID,bounding_box\n1,"[[1.0, 2.0]]"\n2,"' + "[" * 5000 + "]" * 5000 + '"\n'
+                '3,"' + "[" * 5000 + 'nan"\n')
+    with pytest.raises(ValueError, match=re.escape(f"{path}:3: column bounding_box: lists nested too deep")):
+        box_csv.read_columns(path, ["bounding_box"])
+    with open(path, "w") as f:  # a nan first: json fails at once, then the nan-reading retry recurses
+        f.write('ID,bounding_box\n3,"[nan, ' + "[" * 5000 + "]" * 5000 + ']"\n')
+    with pytest.raises(ValueError, match=re.escape(f"{path}:2: column bounding_box: lists nested too deep")):
+        box_csv.read_columns(path, ["bounding_box"])
+    # a depth the data never needs but the parsers take stays a parse (the caller's
+    # shape check then refuses it)
+    assert box_csv._parse_list("[" * 100 + "]" * 100) is not None
+
+
 def test_ethucy_to_csv_lifts_windows_splits_and_labels(tmp_path):
     import box_csv
     d = str(tmp_path)

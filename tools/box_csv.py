@@ -96,7 +96,21 @@ def write_samples(path: str, samples: Iterable[Sample]) -> int:
     return write_csv(path, COLUMNS, (s.row() for s in samples))
 
 
+class NestingError(ValueError):
+    """A list cell nested deeper than the parsers' recursion allows."""
+
+
 def _parse_list(cell: str) -> object:
+    # The parsers recurse once per '[': a hostile cell of thousands of them raises
+    # RecursionError, which is no ValueError; catching it (rather than scanning every
+    # cell's depth first) keeps the common case as fast as json.loads alone.
+    try:
+        return _parse_list_unguarded(cell)
+    except RecursionError:
+        raise NestingError("lists nested too deep") from None
+
+
+def _parse_list_unguarded(cell: str) -> object:
     # Numeric lists printed by Python are JSON except for inf/nan; json is ~10x faster
     # than literal_eval on large files.
     try:
@@ -129,6 +143,8 @@ def read_columns(path: str, columns: Sequence[str], with_lines: bool = False) ->
                     raise ValueError(f"{path}:{r.line_num}: row has fewer cells than the header")
                 try:
                     out[c].append(_parse_list(cell) if cell[:1] == "[" else cell)
+                except NestingError as e:
+                    raise ValueError(f"{path}:{r.line_num}: column {c}: {e}") from None
                 except (ValueError, SyntaxError):
                     raise ValueError(f"{path}:{r.line_num}: column {c}: cannot parse {cell[:40]!r}") from None
             lines.append(r.line_num)

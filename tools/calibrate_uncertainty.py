@@ -50,10 +50,11 @@ def observed_speed(obs: np.ndarray) -> np.ndarray:
 
 
 def read_tracks(path: str, observe: int, horizon: int, box_dim: int
-                ) -> tuple[np.ndarray, np.ndarray, list[object]]:
-    """obs [N, observe, D], future [N, horizon, D] (float64) and one group key per row:
+                ) -> tuple[np.ndarray, np.ndarray, list[object], list[str]]:
+    """obs [N, observe, D], future [N, horizon, D] (float64), one group key per row:
     (scene, ID) when the CSV has those columns, ID alone, else the row number (a
-    pedestrian's windows stay in one cross-validation fold)."""
+    pedestrian's windows stay in one cross-validation fold), and each row's "path:line"
+    for error messages."""
     try:
         with open(path, newline="") as f:
             header = next(csv.reader(f), [])
@@ -68,8 +69,13 @@ def read_tracks(path: str, observe: int, horizon: int, box_dim: int
         raise InputError(f"{path}: cannot read ({e.strerror or e})") from None
     except ValueError as e:
         raise InputError(str(e)) from None
+    # The model reads float32: a finite float64 beyond its range would reach it as inf.
+    big = np.flatnonzero((np.abs(obs) > np.finfo(np.float32).max).any(axis=(1, 2)))
+    if big.size:
+        raise InputError(f"{path}:{data['line'][big[0]]}: column bounding_box holds a value beyond "
+                         "float32's range, which the model reads")
     groups = list(zip(*(data[k] for k in keys))) if keys else list(range(len(data["line"])))
-    return obs, future, groups
+    return obs, future, groups, [f"{path}:{line}" for line in data["line"]]
 
 
 def assign_folds(groups: list[object], folds: int, seed: int = 0) -> np.ndarray:
@@ -240,6 +246,7 @@ def write_copy(weights: str, out: str, value: str, force: bool, csv_path: str) -
     try:
         shutil.copy(weights, tmp)  # the bytes and the mode
         edit(tmp, lambda meta: {**meta, KEY: value})
+        check_loads(tmp, out, csv_path)
         if force:
             os.replace(tmp, out)
         else:
@@ -251,11 +258,76 @@ def write_copy(weights: str, out: str, value: str, force: bool, csv_path: str) -
             os.unlink(tmp)
 
 
-def residuals(model, obs: np.ndarray, future: np.ndarray, batch: int = 4096) -> np.ndarray:
-    """true - predicted, [N, H, D] float64; predictions from float32 observed boxes."""
-    preds = [np.asarray(model.predict(obs[i:i + batch].astype(np.float32))[0], dtype=np.float64)
-             for i in range(0, obs.shape[0], batch)]
+def check_loads(tmp: str, out: str, csv_path: str) -> None:
+    """Loads the candidate OUT with bboxpred's own loader, which validates the
+    uncertainty (finite, a > 0, b >= 0, at most 1e12, H steps of D) and the rest: the
+    tool then never writes a file that `bboxpred predict` refuses, whatever the CSV."""
+    import bboxpred
+
+    try:
+        bboxpred.PVLSTM.load(tmp)
+    except bboxpred.Error as e:
+        raise InputError(f"{csv_path}: the fit gives a file bboxpred's loader refuses, {out} not written: "
+                         f"{str(e).replace(tmp, out)} (boxes far off their tracks in the CSV?)") from None
+
+
+def predict_batch(model, obs: np.ndarray, labels: list[str]) -> np.ndarray:
+    """The predicted boxes of float32 `obs`; a row the model refuses (say a velocity
+    that overflows float32) is an InputError naming its label."""
+    import bboxpred
+
+    obs32 = obs.astype(np.float32)
+    try:
+        return np.asarray(model.predict(obs32)[0], dtype=np.float64)
+    except bboxpred.Error as e:
+        first = str(e)
+    # Only on this error path: the rows one at a time, to name the line at fault.
+    for k in range(obs32.shape[0]):
+        try:
+            model.predict(obs32[k:k + 1])
+        except bboxpred.Error as e:
+            raise InputError(f"{labels[k]}: the model refuses this row: {e}") from None
+    raise InputError(f"{labels[0]}...: the model refuses these rows: {first}")
+
+
+def residuals(model, obs: np.ndarray, future: np.ndarray, labels: list[str] | None = None,
+              batch: int = 4096) -> np.ndarray:
+    """true - predicted, [N, H, D] float64; predictions from float32 observed boxes.
+    labels[i]: row i in error messages ("file:line"), else "row i"."""
+    labels = labels or [f"row {i}" for i in range(obs.shape[0])]
+    preds = [predict_batch(model, obs[i:i + batch], labels[i:i + batch]) for i in range(0, obs.shape[0], batch)]
     return future - np.concatenate(preds)
+
+
+def load_model(weights: str):
+    """WEIGHTS' PVLSTM; bboxpred is imported here, so that --help and the argument
+    checks run without a build, and a missing module is one clear line."""
+    try:
+        import bboxpred
+    except ImportError as e:
+        raise InputError(f"cannot import the bboxpred module ({e}): set PYTHONPATH=<build>/python") from None
+    try:
+        return bboxpred.PVLSTM.load(weights)
+    except bboxpred.Error as e:
+        raise InputError(f"{weights}: {e}") from None
+
+
+def fit(absr: np.ndarray, speed: np.ndarray, fold: np.ndarray, level: float, csv_path: str
+        ) -> tuple[dict, str]:
+    """The cross-validated coverage and the metadata value of the fit on every row. A
+    fit that fails (HiGHS, a non-finite value from residuals near float64's range) is
+    the CSV's fault: an InputError naming it."""
+    with np.errstate(over="ignore"):  # the overflow is the finding, reported below
+        total = absr.sum(axis=0)
+    if not np.isfinite(total).all():
+        raise InputError(f"{csv_path}: the |true - predicted| residuals add up beyond float64's range "
+                         "(boxes far off their tracks?)")
+    try:
+        cv = cross_validate(absr, speed, fold, level)
+        a, b = fit_sigma(absr, speed, level, affine=True)
+        return cv, uncertainty_value(a, b, absr.shape[0], csv_path, cv)
+    except RuntimeError as e:
+        raise InputError(f"{csv_path}: {e}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -273,23 +345,16 @@ def main(argv: list[str] | None = None) -> int:
         if not 0.5 < args.level < 1.0:
             raise InputError(f"--level {args.level}: between 0.5 and 1")
         check_paths(input_files(args.weights, args.csv), args.out, args.force)
-        import bboxpred
-
-        try:
-            model = bboxpred.PVLSTM.load(args.weights)
-        except bboxpred.Error as e:
-            raise InputError(f"{args.weights}: {e}") from None
+        model = load_model(args.weights)
         cfg = model.config
-        obs, future, groups = read_tracks(args.csv, cfg["observe"], cfg["horizon"], cfg["box_dim"])
+        obs, future, groups, labels = read_tracks(args.csv, cfg["observe"], cfg["horizon"], cfg["box_dim"])
         fold = assign_folds(groups, args.folds)
-        absr = np.abs(residuals(model, obs, future))
+        absr = np.abs(residuals(model, obs, future, labels))
         speed = observed_speed(obs)
         print(f"{args.weights}: {obs.shape[0]} rows of {args.csv} ({len(set(groups))} tracks), "
               f"H = {cfg['horizon']}, D = {cfg['box_dim']}, level {args.level}; "
               f"observed speed mean {speed.mean():.4g}, max {speed.max():.4g} per frame")
-        cv = cross_validate(absr, speed, fold, args.level)
-        a, b = fit_sigma(absr, speed, args.level, affine=True)
-        value = uncertainty_value(a, b, obs.shape[0], args.csv, cv)
+        cv, value = fit(absr, speed, fold, args.level, args.csv)
         print(table(cv))
         misses = band_misses(cv)
         wa, wc = cv["affine"]["width"].mean(), cv["constant"]["width"].mean()
@@ -302,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
         write_copy(args.weights, args.out, value, args.force, args.csv)
         print(f"wrote {args.out} (metadata '{KEY}', {len(value)} characters)")
     except (InputError, OSError) as e:
-        print(f"calibrate_uncertainty: {e}", file=sys.stderr)
+        print(f"calibrate_uncertainty.py: error: {e}", file=sys.stderr)
         return 2
     return 1 if args.check and misses else 0
 
