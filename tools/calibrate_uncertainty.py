@@ -28,7 +28,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns, table_cell  # noqa: E402
 from report_md import table as md_table  # noqa: E402
-from weights_metadata import edit  # noqa: E402
+from weights_metadata import EditError, edit  # noqa: E402
 
 KEY = "uncertainty"
 DEFAULT_LEVEL = 0.93
@@ -253,6 +253,8 @@ def write_copy(weights: str, out: str, value: str, force: bool, csv_path: str) -
             os.link(tmp, out)  # fails if OUT appeared meanwhile: never clobbered
     except FileExistsError:
         raise InputError(f"{out} exists: give --force to replace it") from None
+    except EditError as e:  # WEIGHTS loaded, yet its header fails the reference reader's checks
+        raise InputError(str(e).replace(tmp, weights)) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
