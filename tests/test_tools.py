@@ -279,6 +279,38 @@ def test_save_file_is_atomic(tmp_path):
     assert np.array_equal(safetensors_io.load_file(path)[0]["a"], np.ones(2))
 
 
+def test_deep_json_is_refused_as_the_cpp_loader_does(tmp_path):
+    # A header or self-test of thousands of '[' raised RecursionError (a traceback in
+    # check_selftest and every header reader); deeper than 16 levels is refused, as
+    # the C++ loader refuses it ("nested deeper than 16 levels").
+    deep = "[" * 5000 + "]" * 5000
+    for text in ('{"x":' + deep + "}", '{"x":' + "[" * 17 + "]" * 17 + "}"):
+        with pytest.raises(safetensors_io.SafetensorsError, match="^header: JSON nested deeper than 16 levels$"):
+            safetensors_io.parse_header(struct.pack("<Q", len(text)) + text.encode())
+    sixteen = "[" * 16 + "]" * 16
+    assert safetensors_io.loads_json('{"x":' + sixteen + "}", "t") == {"x": json.loads(sixteen)}
+    with pytest.raises(safetensors_io.SafetensorsError, match="^t is not valid JSON"):
+        safetensors_io.loads_json("{", "t")
+
+    header = '{"__metadata__":{},"x":' + deep + "}"
+    bad_header = tmp_path / "header.safetensors"
+    bad_header.write_bytes(struct.pack("<Q", len(header)) + header.encode())
+    src = os.path.join(ROOT, "tests", "fixtures", "h96_o4p4_last_minimal.safetensors")
+    tensors, meta = safetensors_io.load_file(src)
+    bad_selftest, not_object = tmp_path / "selftest.safetensors", tmp_path / "list.safetensors"
+    safetensors_io.save_file(tensors, bad_selftest, {**meta, "selftest": '{"observed":' + deep + "}"})
+    safetensors_io.save_file(tensors, not_object, {**meta, "selftest": "[1]"})
+    r = run_tool("tools/check_selftest.py", str(bad_header), str(bad_selftest), str(not_object), src)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.splitlines() == [
+        f"{bad_header}: cannot check: header: JSON nested deeper than 16 levels",
+        f"{bad_selftest}: cannot check: metadata 'selftest': JSON nested deeper than 16 levels",
+        f"{not_object}: cannot check: metadata 'selftest' is not a JSON object"], r.stderr
+    assert r.stdout.strip().endswith(" ok")  # the good file after them is still checked
+    r = run_tool("tools/safetensors_io.py", str(bad_header))
+    assert r.returncode == 1 and r.stderr == f"{bad_header}: error: header: JSON nested deeper than 16 levels\n"
+
+
 # --- weights_metadata -------------------------------------------------------------
 
 FIXTURE_3D = os.path.join(ROOT, "tests", "fixtures", "h96_o4p4_last_minimal.safetensors")

@@ -11,7 +11,6 @@ A file without metadata (a plain save_file(state_dict)) is listed as skipped.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
@@ -73,7 +72,9 @@ def check(path: str) -> dict[str, float]:
     if clamp not in ("reference", "none"):  # predict_boxes refuses another decoder or input frame
         raise CheckError(f"unknown clamp {clamp!r}")
     horizon = int(meta["predict"])
-    test = json.loads(meta["selftest"])
+    test = safetensors_io.loads_json(meta["selftest"], "metadata 'selftest'")
+    if not isinstance(test, dict):
+        raise CheckError("metadata 'selftest' is not a JSON object")
     observed = np.asarray(test["observed"], dtype=np.float64)
     if observed.ndim != 3 or observed.shape[2] != box_dim:
         raise CheckError(f"self-test 'observed' has shape {list(observed.shape)}")

@@ -35,6 +35,8 @@ DTYPES = tuple(_DTYPES)
 
 # The reference reader refuses larger headers.
 MAX_HEADER_SIZE = 100_000_000
+# The C++ loader refuses JSON (the header, the self-test, ...) nested deeper.
+MAX_JSON_DEPTH = 16
 
 
 class SafetensorsError(ValueError):
@@ -181,6 +183,29 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def loads_json(text: str, where: str, **kwargs: Any) -> Any:
+    """json.loads(text), refusing nesting deeper than MAX_JSON_DEPTH as the C++ loader
+    does, with its message: a hostile file of thousands of '[' otherwise escapes as
+    Python's RecursionError, and a shallower one the parser takes would pass here but
+    fail there. `where` ("header", "metadata 'selftest'") starts the messages."""
+    deep = SafetensorsError(f"{where}: JSON nested deeper than {MAX_JSON_DEPTH} levels")
+    try:
+        value = json.loads(text, **kwargs)
+    except RecursionError:
+        raise deep from None
+    except json.JSONDecodeError as e:
+        raise SafetensorsError(f"{where} is not valid JSON: {e}") from None
+    # Iterative, so that the check itself cannot recurse; the root is level 0.
+    stack = [(value, 0)]
+    while stack:
+        v, depth = stack.pop()
+        if depth > MAX_JSON_DEPTH:
+            raise deep
+        children = v.values() if isinstance(v, dict) else v if isinstance(v, list) else ()
+        stack.extend((c, depth + 1) for c in children if isinstance(c, (dict, list)))
+    return value
+
+
 def parse_header(buf: bytes) -> tuple[dict[str, dict[str, Any]], dict[str, str], int]:
     """(tensor entries, metadata, start of the data area), validated the way the
     reference reader does."""
@@ -197,10 +222,7 @@ def parse_header(buf: bytes) -> tuple[dict[str, dict[str, Any]], dict[str, str],
         raise SafetensorsError(f"header is not UTF-8: {e}") from None
     if not text.startswith("{"):
         raise SafetensorsError("header does not start with '{'")
-    try:
-        header = json.loads(text, object_pairs_hook=_no_duplicates)
-    except json.JSONDecodeError as e:
-        raise SafetensorsError(f"header is not valid JSON: {e}") from None
+    header = loads_json(text, "header", object_pairs_hook=_no_duplicates)
     if not isinstance(header, dict):
         raise SafetensorsError("header is not a JSON object")
     metadata = header.pop("__metadata__", None) or {}
