@@ -114,7 +114,7 @@ endif()
 if(BBOXPRED_BUILD_PYTHON)
   if(TARGET bboxpred_python)
     add_test(NAME python_module
-      COMMAND sh -c "${BBOXPRED_PYTHON_INTERPRETER} -c 'import pytest, numpy' 2>/dev/null || exit 77; PYTHONPATH='${BBOXPRED_PYTHON_PATH}' exec ${BBOXPRED_PYTHON_INTERPRETER} -m pytest -q -p no:cacheprovider tests/test_python.py tests/test_streaming.py tests/test_calibrate_uncertainty.py"
+      COMMAND sh -c "${BBOXPRED_PYTHON_INTERPRETER} -c 'import pytest, numpy' 2>/dev/null || exit 77; PYTHONPATH='${BBOXPRED_PYTHON_PATH}' exec ${BBOXPRED_PYTHON_INTERPRETER} -m pytest -q -p no:cacheprovider tests/test_python.py tests/test_streaming.py tests/test_calibrate_uncertainty.py tests/test_weights_metadata.py"
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   else()
     add_test(NAME python_module COMMAND sh -c "echo 'pybind11 not found: the Python module was not built'; exit 77")

@@ -314,79 +314,26 @@ def test_deep_json_is_refused_as_the_cpp_loader_does(tmp_path):
 # --- weights_metadata -------------------------------------------------------------
 
 FIXTURE_3D = os.path.join(ROOT, "tests", "fixtures", "h96_o4p4_last_minimal.safetensors")
-FIXTURE_2D = os.path.join(ROOT, "tests", "fixtures", "h21_o16p16_2d_feedback.safetensors")
 
 
-def test_weights_metadata_refuses_what_is_not_a_weights_file(tmp_path):
-    # a CSV gave a JSONDecodeError traceback, a missing file a FileNotFoundError one;
-    # one error line each, exit 1, and the next file is still edited
+def test_weights_metadata_refuses_what_is_not_a_weights_file(tmp_path, monkeypatch, capsys):
+    # a CSV gave a JSONDecodeError traceback, a missing file a FileNotFoundError one:
+    # one error line each, exit 1. tests/test_weights_metadata.py checks the edits
+    # themselves with the module's loader.
+    import weights_metadata
     text = tmp_path / "x.csv"
     text.write_text("ID,bounding_box\n1,[[1.0]]\n")
     good = tmp_path / "w.safetensors"
     good.write_bytes(open(FIXTURE_3D, "rb").read())
-    r = run_tool("tools/weights_metadata.py", "--set", "fps=2", str(text), str(tmp_path / "missing"), str(good))
-    assert r.returncode == 1, r.stderr
-    lines = r.stderr.splitlines()
-    assert len(lines) == 2 and all(line.startswith("weights_metadata.py: error: ") for line in lines), r.stderr
+    monkeypatch.setitem(sys.modules, "bboxpred", None)  # not importable: the edit cannot be checked
+    assert weights_metadata.main(["--set", "fps=2", str(text), str(tmp_path / "missing"), str(good)]) == 1
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 3 and all(line.startswith("weights_metadata.py: error: ") for line in lines), lines
     assert f"{text}: not a safetensors file" in lines[0] and f"{tmp_path / 'missing'}: No such file" in lines[1]
+    assert f"{good}: left unchanged: the bboxpred module checks the edited file" in lines[2]
     assert text.read_text() == "ID,bounding_box\n1,[[1.0]]\n"
-    assert safetensors_io.read_header(good)[1]["fps"] == "2"
+    assert good.read_bytes() == open(FIXTURE_3D, "rb").read()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["w.safetensors", "x.csv"]  # no temporary left
-
-
-BAD_KEYS = [("fps", "nan"), ("fps", "-1"), ("fps", "inf"), ("observe", "5000"), ("predict", "0"),
-            ("crossing_threshold", "2"), ("crossing_threshold", "0.5"),  # 2D only: the fixture is 3D
-            ("hardtanh_limit", "5"), ("box_dim", "4"), ("task", "2D_bounding_box-intention"),
-            ("clamp", "yes"), ("decoder", "x"), ("input_frame", "")]
-
-
-@pytest.mark.parametrize("key, value", BAD_KEYS)
-def test_weights_metadata_refuses_a_result_the_loader_refuses(tmp_path, key, value):
-    # rc 0 and a rewritten file that bboxpred's loader then refused. The CLI loads the
-    # candidate with the module when importable; key_check is the fallback without it.
-    import weights_metadata
-    path = tmp_path / "w.safetensors"
-    path.write_bytes(open(FIXTURE_3D, "rb").read())
-    before = path.read_bytes()
-    if value:  # the CLI refuses an empty value itself (not KEY=VALUE)
-        r = run_tool("tools/weights_metadata.py", "--set", f"{key}={value}", str(path))
-        assert r.returncode == 1 and len(r.stderr.splitlines()) == 1, r.stderr
-        assert f"{path}: the edited file would not load, left unchanged: metadata" in r.stderr or (
-            f"{path}: left unchanged: a change of metadata '{key}' needs the bboxpred module" in r.stderr), r.stderr
-        assert key in r.stderr, r.stderr
-    with pytest.raises(weights_metadata.EditError, match=f"left unchanged: (a change of )?metadata '{key}'"):
-        weights_metadata.set_keys(str(path), {key: value}, weights_metadata.key_check(str(path)))
-    assert path.read_bytes() == before
-    assert [p.name for p in tmp_path.iterdir()] == ["w.safetensors"]
-    bboxpred = pytest.importorskip("bboxpred")
-    weights_metadata.set_keys(str(path), {key: value})  # unchecked: the loader does refuse it
-    with pytest.raises(bboxpred.Error):
-        bboxpred.PVLSTM.load(str(path))
-
-
-def test_weights_metadata_key_check_takes_what_the_loader_takes(tmp_path):
-    import weights_metadata
-    for fixture, pairs in ((FIXTURE_3D, {"fps": "2.5", "observe": "8", "producer": "x"}),
-                           (FIXTURE_2D, {"fps": "30", "crossing_threshold": "0.35"})):
-        path = str(tmp_path / os.path.basename(fixture))
-        with open(fixture, "rb") as f, open(path, "wb") as g:
-            g.write(f.read())
-        assert weights_metadata.set_keys(path, pairs, weights_metadata.key_check(path))
-        assert weights_metadata.set_keys(path, {"fps": "1"}, weights_metadata.candidate_check(path))
-        assert safetensors_io.read_header(path)[1]["fps"] == "1"
-    # a key the self-test depends on: only the loader can tell (here the self-test fails)
-    needs = "left unchanged: a change of metadata 'input_frame' needs the bboxpred"
-    with pytest.raises(weights_metadata.EditError, match=needs):
-        weights_metadata.set_keys(path, {"input_frame": "last_observed"}, weights_metadata.key_check(path))
-    # a value set and set back gives the very bytes
-    path = str(tmp_path / "w.safetensors")
-    with open(FIXTURE_3D, "rb") as f, open(path, "wb") as g:
-        g.write(f.read())
-    assert run_tool("tools/weights_metadata.py", "--set", "fps=3", path).returncode == 0
-    meta = dict(safetensors_io.read_header(path)[1])
-    del meta["fps"]
-    assert weights_metadata.edit(path, lambda m: meta)
-    assert open(path, "rb").read() == open(FIXTURE_3D, "rb").read()
 
 
 # --- pvlstm_torch ----------------------------------------------------------------

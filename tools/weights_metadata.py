@@ -7,18 +7,16 @@ the file replaced atomically; prints each file's old and new sha256.
     [PYTHONPATH=<build>/python] /usr/bin/python3 tools/weights_metadata.py --set fps=2.5 FILE...
     /usr/bin/python3 tools/weights_metadata.py --from DIR --to '$BBOXPRED_SAMPLES' FILE...
 
-The edited file is checked before it replaces FILE: loaded with the bboxpred module's
-own loader when the module is importable, else by the rules of docs/weights-format.md
-for the keys this tool knows (KEY_RULES). A file that is not safetensors, a missing
-file and a result the check refuses are one error line each; FILE is then unchanged.
+The edited file is checked before it replaces FILE: it must load with the bboxpred
+module's own loader, so the module must be importable. A file that is not safetensors, a
+missing file and a result the loader refuses are one error line each; FILE is then
+unchanged.
 """
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
-import re
 import struct
 import sys
 import tempfile
@@ -26,10 +24,6 @@ import tempfile
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from report_md import sha256  # noqa: E402
 from safetensors_io import SafetensorsError, parse_header  # noqa: E402
-
-MAX_STEPS = 1000  # the loader's Limits::maxSteps, of observe and predict
-TASK_DIMS = {"3D_bounding_box": 6, "3D_bounding_box-attribute": 6, "2D_bounding_box-intention": 4}
-
 
 class EditError(ValueError):
     """A file that cannot be edited, or an edit whose result would not load."""
@@ -82,96 +76,21 @@ def set_keys(path: str, pairs: dict[str, str], check=None) -> bool:
 
 
 def loader_check(path: str):
-    """check() for edit: the candidate loads with bboxpred.PVLSTM.load (every key, the
-    self-test recomputed), its messages naming `path` rather than the temporary."""
-    import bboxpred
-
+    """check() for edit: the candidate must load with bboxpred.PVLSTM.load (every key, the
+    self-test recomputed). The loader alone decides, so this tool keeps no copy of its
+    rules; messages name `path` rather than the temporary."""
     def check(candidate: str) -> None:
+        try:
+            import bboxpred
+        except ImportError:
+            raise EditError(f"{path}: left unchanged: the bboxpred module checks the edited file, and it is "
+                            "not importable (PYTHONPATH=<build>/python)") from None
         try:
             bboxpred.PVLSTM.load(candidate)
         except bboxpred.Error as e:
             why = str(e).replace(candidate, path)
             raise refused(path, why[len(path) + 2:] if why.startswith(path + ": ") else why) from None
     return check
-
-
-def _positive(v: str) -> bool:
-    # What the loader's std::stod takes, stricter (no spaces, sign, hex, inf or nan):
-    # refusing a value the loader would take is safe, the reverse is not.
-    return bool(re.fullmatch(r"(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?", v)) and 0 < float(v) < math.inf
-
-
-def _steps(v: str) -> bool:
-    return bool(re.fullmatch(r"\d+", v)) and 0 < int(v) <= MAX_STEPS
-
-
-# docs/weights-format.md, per key: (the rule, what the loader wants, 2D only).
-KEY_RULES = {
-    "observe": (_steps, f"an integer in [1, {MAX_STEPS}]", False),
-    "predict": (_steps, f"an integer in [1, {MAX_STEPS}]", False),
-    "fps": (_positive, "a finite decimal > 0", False),
-    "hardtanh_limit": (_positive, "a finite decimal > 0", True),
-    "crossing_threshold": (lambda v: _positive(v) and float(v) < 1, "a decimal in (0, 1)", True),
-    "image_size": (lambda v: len(v.split("x")) == 2 and all(map(_positive, v.split("x"))), "<W>x<H>", True),
-    "clamp": (lambda v: v in ("reference", "none"), "reference or none", False),
-    "decoder": (lambda v: v in ("last_velocity", "feedback"), "last_velocity or feedback", False),
-    "input_frame": (lambda v: v in ("absolute", "last_observed"), "absolute or last_observed", False),
-    "task": (lambda v: v in TASK_DIMS, " or ".join(TASK_DIMS), False),
-    "box_dim": (lambda v: v in ("4", "6"), "4 or 6", False),
-}
-
-
-# Keys whose change the rules above cannot judge without the module: the self-test's
-# prediction depends on the first six (a changed value fails the loader's self-test),
-# and the last two are JSON documents only the loader validates.
-NEEDS_LOADER = ("decoder", "clamp", "input_frame", "hardtanh_limit", "image_size", "predict",
-                "selftest", "uncertainty")
-
-
-def key_problem(meta: dict[str, str], dim: int | None) -> str | None:
-    """What the loader would refuse in `meta` by KEY_RULES and the tensors' box
-    dimension `dim` (None: unknown), or None."""
-    for key, (ok, want, two_d) in KEY_RULES.items():
-        if key not in meta:
-            continue
-        if not ok(meta[key]):
-            return f"metadata '{key}' = {meta[key][:40]!r} is not {want}"
-        if two_d and dim == 6:
-            return f"metadata '{key}' belongs to the 2D task, but the tensors are 3D"
-    stated = {"box_dim": meta.get("box_dim"), "task": str(TASK_DIMS.get(meta.get("task", "")))}
-    for key, stated_dim in stated.items():  # the box dimension each key implies
-        if key in meta and dim is not None and stated_dim != str(dim):
-            return f"metadata '{key}' = {meta[key][:40]!r} disagrees with the {dim}-wide tensors"
-    if meta.get("input_frame") == "last_observed" and dim == 4:
-        return "metadata 'input_frame' = 'last_observed' is 3D only"
-    return None
-
-
-def key_check(path: str):
-    """check() for edit without the module: key_problem on the candidate, and no change
-    to a key of NEEDS_LOADER (stricter than the loader, never laxer)."""
-    def check(candidate: str) -> None:
-        with open(path, "rb") as f:  # still the original: the candidate has not replaced it
-            original = parse_header(f.read())[1]
-        with open(candidate, "rb") as f:
-            header, meta, _ = parse_header(f.read())
-        changed = [k for k in NEEDS_LOADER if meta.get(k) != original.get(k)]
-        if changed:
-            raise EditError(f"{path}: left unchanged: a change of metadata '{changed[0]}' needs the bboxpred "
-                            "module's loader to check it (PYTHONPATH=<build>/python)")
-        problem = key_problem(meta, header.get("fc_speed.weight", {}).get("shape", [None])[0])
-        if problem:
-            raise refused(path, problem)
-    return check
-
-
-def candidate_check(path: str):
-    """The loader's check when the module is importable, else key_check."""
-    try:
-        import bboxpred  # noqa: F401
-    except ImportError:
-        return key_check(path)
-    return loader_check(path)
 
 
 def parse_pair(text: str) -> tuple[str, str]:
@@ -186,9 +105,9 @@ def parse_pair(text: str) -> tuple[str, str]:
 
 
 def edit_file(path: str, args: argparse.Namespace) -> str:
-    """One file's edit, checked (candidate_check); the line to print."""
+    """One file's edit, checked by the loader (loader_check); the line to print."""
     before = sha256(path)
-    check = candidate_check(path)
+    check = loader_check(path)
     if args.pairs:
         done = set_keys(path, dict(args.pairs), check)
     else:
