@@ -164,7 +164,9 @@ void FrameRunner<Scalar>::append(std::string& text, const TrackerFrame<Scalar>& 
 // Reads the detections a frame at a time into the tracker, writing as it goes.
 template <typename Scalar>
 void replayRows(CsvReader& in, Tracker<Scalar>& tracker, AtomicFile& out, ReplayStats& s) {
-  DetectionsReader<Scalar> reader(in, tracker.model().config().boxDim(), tracker.capacity());
+  const ModelConfig& config = tracker.model().config();
+  DetectionsReader<Scalar> reader(in, config.boxDim(), tracker.capacity(),
+                                  std::string("the model's task ") + taskName(config.task));
   FrameRunner<Scalar> runner(tracker, in.path());
   DetectionFrame<Scalar> frame;
   std::string text;

@@ -825,6 +825,9 @@ det nantime 'nan,a,0,0,1,1,1,1\n'
 check "replay: a non-finite timestamp names the cell" 1 'nantime\.csv:2: row 0, column .timestamp.: non-finite' -- $(replay nantime)
 printf 'timestamp,id,x,y,w,h\n0,a,0,0,1,1\n' > "$tmp/twod.csv"
 check "replay: 2D columns for a 3D model name the missing column" 1 "twod\.csv.*'z'" -- $(replay twod)
+check "replay: 2D columns for a 3D model name the task" 1 "twod\.csv: the header has the 2D box columns x,y,w,h and no column 'z', but the model's task 3D_bounding_box-attribute takes 3D boxes, x,y,z,w,h,d" -- $(replay twod)
+check "replay: 3D columns for a 2D model are refused, not read as x,y,w,h" 1 "good\.csv: the header has the 3D box columns x,y,z,w,h,d, but the model's task 2D_bounding_box-intention takes 2D boxes" -- \
+  replay --weights "$here/weights/pvlstm_jaad_16x16.safetensors" --detections "$tmp/good.csv" --output "$tmp/out.csv"
 det ovf '0,a,0,1,10,0.6,1.7,0.7\n0.4,a,0.1,1,10,0.6,1.7,0.7\n0.8,a,0.2,1,10,0.6,1.7,0.7\n1.2,a,0.3,1,10,0.6,1.7,0.7\n'
 check "replay: an overflowing prediction names the row and id" 1 "ovf\.csv: row 3 \(id 'a', timestamp 1\.2\): the prediction overflows" -- \
   replay --weights "$tmp/overflow.safetensors" --detections "$tmp/ovf.csv" --output "$tmp/out.csv" --fps 2.5

@@ -4,6 +4,7 @@
 // back to the same bits.
 #define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
 #include <bboxpred/csv.hpp>
+#include <bboxpred/detections_csv.hpp>
 #include <bboxpred/python_literal.hpp>
 
 #include <doctest/doctest.h>
@@ -129,4 +130,39 @@ TEST_CASE("parseListCell checks the count of entries and names the cell") {
   s.dim = 3;
   CHECK_THROWS_AS(parseListCell<double>(two, s, "f.csv:5"), Error);  // six numbers where three belong
   CHECK(parseListCell<double>("[[0, 1, 0]]", s, "f.csv:6").rows() == 3);
+}
+
+namespace {
+
+// The message of a DetectionsReader's refusal of `text` for boxes of `dim` numbers, or "".
+std::string detectionsRefusal(const std::string& text, Eigen::Index dim) {
+  CsvReader in(text, "d.csv");
+  try {
+    DetectionsReader<float> reader(in, dim, 8, "the model's task T");
+    DetectionFrame<float> f;
+    while (reader.next(f)) {
+    }
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST_CASE("a detections header of the other dimension's box columns is refused, naming them") {
+  const std::string d3 = "timestamp,id,x,y,z,w,h,d\n0,a,0,0,8,1,1,1\n", d2 = "timestamp,id,x,y,w,h\n0,a,0,0,1,1\n";
+  CHECK(detectionsRefusal(d3, 6).empty());
+  CHECK(detectionsRefusal(d2, 4).empty());
+  // A 2D reader would read x,y,w,h of a 3D file and ignore z and d.
+  CHECK(detectionsRefusal(d3, 4) ==
+        "d.csv: the header has the 3D box columns x,y,z,w,h,d, but the model's task T takes 2D boxes, x,y,w,h "
+        "(a 3D detections file)");
+  CHECK(detectionsRefusal(d2, 6) ==
+        "d.csv: the header has the 2D box columns x,y,w,h and no column 'z', but the model's task T takes 3D "
+        "boxes, x,y,z,w,h,d (a 2D detections file)");
+  CHECK(detectionsRefusal("timestamp,id,x,y,z,w,h\n0,a,0,0,8,1,1\n", 6).find("no column 'd'") != std::string::npos);
+  // Other columns are ignored: a 2D file with a 'z' of its own, or without 'h', is not taken for the other task's.
+  CHECK(detectionsRefusal("timestamp,id,x,y,w,h,z\n0,a,0,0,1,1,5\n", 4).empty());
+  CHECK(detectionsRefusal("timestamp,id,x,y,w\n0,a,0,0,1\n", 6) == "d.csv: no column 'z' in the header");
 }

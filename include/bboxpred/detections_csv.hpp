@@ -35,10 +35,33 @@ struct DetectionFrame {
   Eigen::Index size() const { return Eigen::Index(ids.size()); }
 };
 
+namespace detail {
+
+// A header with the box columns of the other dimension than `dim` is the other task's
+// file: an Error naming its columns and `reader` (what takes boxes of `dim` numbers).
+// A 2D reader would otherwise read x,y,w,h of a 3D file and ignore z and d.
+inline void checkDetectionsDimension(const CsvReader& in, Eigen::Index dim, const std::string& reader) {
+  const auto has = [&](const char* c) { return csvColumn(in.header(), c) >= 0; };
+  const bool planar = has("x") && has("y") && has("w") && has("h");
+  if (!planar) return;
+  if (dim == 4 && has("z") && has("d"))
+    throw Error(in.path() + ": the header has the 3D box columns x,y,z,w,h,d, but " + reader +
+                " takes 2D boxes, x,y,w,h (a 3D detections file)");
+  for (const char* c : {"z", "d"})
+    if (dim == 6 && !has(c))
+      throw Error(in.path() + ": the header has the 2D box columns x,y,w,h and no column '" + c + "', but " + reader +
+                  " takes 3D boxes, x,y,z,w,h,d (a 2D detections file)");
+}
+
+}  // namespace detail
+
 /// Reads a detections CSV a frame at a time. Every refusal is an Error naming the file,
-/// line, row and column: a missing column, a bad or non-finite number, a timestamp
-/// before the previous row's, an id twice in a frame, an id over kMaxIdBytes, a frame
-/// of more than `maxFrame` rows. Memory: the current frame.
+/// line, row and column: a missing column, a header of the other dimension's box
+/// columns (x,y,z,w,h,d for 2D boxes; x,y,w,h without z or d for 3D), a bad or
+/// non-finite number, a timestamp before the previous row's, an id twice in a frame,
+/// an id over kMaxIdBytes, a frame of more than `maxFrame` rows. `reader` names, in
+/// the dimension's refusal, what takes the boxes (say "the model's task ..."). Memory:
+/// the current frame.
 template <typename Scalar>
 class DetectionsReader {
  public:
@@ -46,8 +69,9 @@ class DetectionsReader {
   /// bound the memory.
   static constexpr std::size_t kMaxIdBytes = 256;
 
-  DetectionsReader(CsvReader& in, Eigen::Index dim, Eigen::Index maxFrame)
+  DetectionsReader(CsvReader& in, Eigen::Index dim, Eigen::Index maxFrame, const std::string& reader = "the reader")
       : in_(in), dim_(dim), maxFrame_(maxFrame), timestamp_(column("timestamp")), id_(column("id")) {
+    detail::checkDetectionsDimension(in, dim, reader);
     for (const char* c : detectionBoxColumns(dim)) box_.push_back(column(c));
   }
 
