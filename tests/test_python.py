@@ -871,9 +871,9 @@ def test_bad_values_and_sizes():
     assert empty[0].shape == (0, 4, 6) and empty[1].shape == (0, 4, 3)
     # Huge N through a broadcast view (no memory behind it): refused, never a crash.
     huge = np.broadcast_to(np.ones(6), (10**13, 4, 6))
-    with pytest.raises(bboxpred.Error, match="out of memory"):
+    with pytest.raises(bboxpred.Error, match="out of memory|over the limit of 1024 MiB on a converted copy"):
         m.predict(huge)
-    with pytest.raises(bboxpred.Error, match="out of memory"):
+    with pytest.raises(bboxpred.Error, match="out of memory|over the limit of 1024 MiB on a converted copy"):
         bboxpred.metrics(huge, huge)
     with pytest.raises(bboxpred.Error, match="out of memory|too large"):
         bboxpred.iou3d(huge, huge)
@@ -1199,6 +1199,41 @@ def test_paths_that_are_not_utf8_load(tmp_path):
             bboxpred.PVLSTM.load(bad)
     with pytest.raises(ValueError, match="embedded null byte"):
         bboxpred.PVLSTM.load(raw + b"\0junk")
+
+
+def test_copies_of_views_are_bounded_before_they_are_made():
+    # A broadcast (or strided, or other-dtype) array is copied in full to convert it: a
+    # 38 GB copy of a 384-byte view would get the process killed. Refused beforehand, by
+    # argument; an array already in the needed form is not copied, whatever its size.
+    ok = np.ones((1, 8, 6))
+    big = np.broadcast_to(ok[:1], (10**8, 8, 6))
+    big4 = np.broadcast_to(np.ones((1, 8, 4)), (10**8, 8, 4))
+    flat = np.broadcast_to(np.ones(1), (10**9,))
+    states = np.broadcast_to(np.ones((1, 8), dtype=bool), (10**8, 8))
+    model = bboxpred.PVLSTM.load(os.path.join(FIXTURES, "h96_o4p4_attr_last.safetensors"))
+    acc, modes = bboxpred.MetricsAccumulator(), bboxpred.MultimodalAccumulator(2, 8)
+    cases = [
+        (lambda: bboxpred.metrics(big, big), "pred"),
+        (lambda: acc.add(big, big), "pred"),
+        (lambda: bboxpred.metrics(big4, big4, crossing=big4[..., :2], crossing_true=states, label=flat[:10**8]),
+         "crossing_true"),
+        (lambda: bboxpred.multimodal_metrics(np.broadcast_to(ok[:, None], (10**8, 2, 8, 6)), big), "pred"),
+        (lambda: modes.add(np.broadcast_to(ok[:, None], (10**8, 2, 8, 6)), big), "pred"),
+        (lambda: bboxpred.binary_metrics(flat, flat), "scores"),
+        (lambda: bboxpred.action_accuracy(big[..., :3], big[..., :3]), "labels|probs"),
+        (lambda: bboxpred.zero_velocity(big, 3), "obs"),
+        (lambda: bboxpred.constant_velocity(big, 3), "obs"),
+        (lambda: model.predict(big[:, :4]), "obs"),
+        (lambda: bboxpred.iou3d(np.broadcast_to(np.ones(6, np.int64), (10**9, 6)), ok[0, 0]), "iou3d: a"),
+    ]
+    for call, what in cases:
+        with pytest.raises(bboxpred.Error, match=rf"^({what}): an array of shape \([0-9, ]+\) would be copied into .* "
+                                                 r"over the limit of 1024 MiB on a converted copy"):
+            call()
+    assert acc.samples == 0 and modes.count == 0
+    # Under the bound, a view is converted as before; a contiguous array is not copied.
+    small = np.broadcast_to(ok[:1], (1000, 8, 6))
+    assert bboxpred.metrics(small, small)["ade"] == 0.0
 
 
 def test_probabilities_outside_0_1_are_refused_as_the_cli_does():

@@ -45,6 +45,20 @@ py::array_t<double> tracksOut(const Batch<double>& m, py::ssize_t perTrack) {
   return out;
 }
 
+std::uint64_t maxCopyBytes() { return Limits().maxWorkspaceBytes; }
+
+void checkCopy(const py::array& a, std::size_t itemsize, const std::string& target, const std::string& what) {
+  const auto values = static_cast<std::uint64_t>(a.size());  // numpy keeps it within intp
+  if (values <= maxCopyBytes() / itemsize) return;
+  const bool view = !(a.flags() & py::array::c_style);
+  throw Error(what + ": an array of shape " + shapeString(a) + " would be copied into " + target + " of " +
+              std::to_string(values) + " values of " + std::to_string(itemsize) + " bytes, over the limit of " +
+              std::to_string(maxCopyBytes() >> 20) + " MiB on a converted copy" +
+              (view ? " (a broadcast or strided view is copied in full)" : "") +
+              "; pass it already as " + target + " (numpy.ascontiguousarray), which is not copied, or in smaller "
+              "batches");
+}
+
 std::string pathBytes(const py::object& path) {
   std::string s = py::module_::import("os").attr("fsencode")(path).cast<std::string>();
   if (s.find('\0') != std::string::npos) throw py::value_error("path: embedded null byte");

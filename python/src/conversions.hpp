@@ -6,6 +6,7 @@
 #pragma once
 
 #include <bboxpred/error.hpp>
+#include <bboxpred/limits.hpp>
 #include <bboxpred/prediction.hpp>
 
 #include <pybind11/numpy.h>
@@ -95,17 +96,40 @@ bool isFloat32(const py::array& a);
 /// Checks a box array [N, T, D]: D = `dim`, or, when dim is 0, 6 (3D) or 4 (2D).
 void checkTracks(const py::array& a, const std::string& what, py::ssize_t dim = 0);
 
-/// a as a C-contiguous array of S: itself when it already is one, else a copy (a
-/// MemoryError on the copy becomes bboxpred.Error).
-template <typename S>
-CArray<S> contiguous(const py::array& a, const std::string& what) {
+/// The most bytes a conversion copies an argument into: the library's bound on a
+/// workspace (Limits::maxWorkspaceBytes, 1 GiB). An array already of the dtype (and
+/// layout) needed is not copied, whatever its size; a broadcast or strided view, or one
+/// of another dtype, is copied in full, so its copy is bounded before it is made.
+std::uint64_t maxCopyBytes();
+
+/// Refuses, naming the argument `what`, a copy of a's values as `itemsize`-byte
+/// `target` ("a C-contiguous float64 array") beyond maxCopyBytes().
+void checkCopy(const py::array& a, std::size_t itemsize, const std::string& target, const std::string& what);
+
+/// a as an array of S with the layout of `Flags`: itself when it already is one, else
+/// a copy, refused beyond maxCopyBytes() before it is made (a MemoryError on the copy
+/// becomes bboxpred.Error too).
+template <typename S, int Flags>
+py::array_t<S, Flags> converted(const py::array& a, const std::string& what) {
+  using Target = py::array_t<S, Flags>;
+  if (!Target::check_(a)) {
+    const std::string dtype = py::str(static_cast<py::object>(py::dtype::of<S>())).cast<std::string>();
+    checkCopy(a, sizeof(S), ((Flags & py::array::c_style) ? "a C-contiguous " : "an array of ") + dtype, what);
+  }
   try {
-    return CArray<S>(a);
+    return Target(a);
   } catch (py::error_already_set& e) {
     if (e.matches(PyExc_MemoryError))
       throw Error(what + ": out of memory converting an array of shape " + shapeString(a));
     throw;
   }
+}
+
+/// a as a C-contiguous array of S: itself when it already is one, else a bounded copy
+/// (converted()).
+template <typename S>
+CArray<S> contiguous(const py::array& a, const std::string& what) {
+  return converted<S, py::array::c_style | py::array::forcecast>(a, what);
 }
 
 /// A new C-ordered array of S with `shape`; MemoryError and sizes beyond the address

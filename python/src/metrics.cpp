@@ -45,7 +45,7 @@ void checkMetricTracks(const py::array& a, const std::string& what) {
 /// bool (converted to float64; the library checks the values).
 py::array binary(const py::object& obj, const std::string& what) {
   py::array a = py::array::ensure(obj);
-  if (a && a.dtype().kind() == 'b') return py::array_t<double, py::array::forcecast>(a);
+  if (a && a.dtype().kind() == 'b') return converted<double, py::array::forcecast>(a, what);
   return numeric(obj, what);
 }
 
@@ -628,7 +628,7 @@ py::dict actionAccuracy(const py::object& probs, const py::object& labels) {
 template <int D, typename S, typename F>
 py::object pairwiseAs(const py::array& a0, const py::array& b0, const std::string& name, F f) {
   const py::module_ np = py::module_::import("numpy");
-  py::array a = py::array_t<S, py::array::forcecast>(a0), b = py::array_t<S, py::array::forcecast>(b0);
+  py::array a = converted<S, py::array::forcecast>(a0, name + ": a"), b = converted<S, py::array::forcecast>(b0, name + ": b");
   py::tuple lead;
   try {
     lead = np.attr("broadcast_shapes")(py::tuple(a.attr("shape"))[py::slice(0, a.ndim() - 1, 1)],
