@@ -948,7 +948,7 @@ def test_review_fixes(big):
     pred, true = big["predicted_bounding_box"], big["future_bounding_box"]
     f = os.path.join(FIXTURES, "h96_o4p4_attr_last.safetensors")
     # A NUL byte would truncate the path to another file.
-    with pytest.raises(ValueError, match="embedded null byte"):
+    with pytest.raises(bboxpred.Error, match="^PVLSTM.load: path: a path with an embedded NUL byte$"):
         bboxpred.PVLSTM.load(f + "\0junk")
     # A workspace keeps its model alive: a new model cannot take over its address.
     a = bboxpred.PVLSTM.load(f)
@@ -1197,8 +1197,28 @@ def test_paths_that_are_not_utf8_load(tmp_path):
     for bad in (42, None, [raw]):
         with pytest.raises(TypeError, match="str, bytes or os.PathLike"):
             bboxpred.PVLSTM.load(bad)
-    with pytest.raises(ValueError, match="embedded null byte"):
+    with pytest.raises(bboxpred.Error, match="^PVLSTM.load: path: a path with an embedded NUL byte$"):
         bboxpred.PVLSTM.load(raw + b"\0junk")
+
+
+def test_a_path_with_a_nul_byte_is_the_modules_error_naming_the_argument(tmp_path):
+    # pybind11's and os.fsencode's conversions pass a NUL byte; it must not become a
+    # builtin ValueError (or a path cut short at it).
+    f = os.path.join(FIXTURES, "h96_o4p4_attr_last.safetensors")
+    for path in (f + "\0x", os.fsencode(f) + b"\0x"):
+        with pytest.raises(bboxpred.Error, match="^PVLSTM.load: path: a path with an embedded NUL byte$"):
+            bboxpred.PVLSTM.load(path)
+    from bboxpred import _core
+    tracks = tmp_path / "t.csv"
+    tracks.write_text(',bounding_box,future_bounding_box\n0,"[[0, 0, 10, 1, 1, 1], [0, 0, 10, 1, 1, 1]]",'
+                      '"[[0, 0, 10, 1, 1, 1]]"\n')
+    cases = [(lambda: _core._evaluate_rows(str(tracks) + "\0x", 0, 1, baseline="zero-velocity"), "evaluate: input"),
+             (lambda: _core._evaluate_rows(str(tracks), 0, 1, weights=f + "\0x"), "evaluate: weights"),
+             (lambda: _core._evaluate_rows(str(tracks), 0, 1, predictions=str(tracks) + "\0x"), "evaluate: predictions"),
+             (lambda: _core._count_rows(str(tracks) + "\0x"), "_count_rows: path")]
+    for call, what in cases:
+        with pytest.raises(bboxpred.Error, match=f"^{what}: a path with an embedded NUL byte$"):
+            call()
 
 
 def test_copies_of_views_are_bounded_before_they_are_made():

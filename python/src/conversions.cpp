@@ -59,9 +59,9 @@ void checkCopy(const py::array& a, std::size_t itemsize, const std::string& targ
               "batches");
 }
 
-std::string pathBytes(const py::object& path) {
+std::string pathBytes(const py::object& path, const std::string& what) {
   std::string s = py::module_::import("os").attr("fsencode")(path).cast<std::string>();
-  if (s.find('\0') != std::string::npos) throw py::value_error("path: embedded null byte");
+  if (s.find('\0') != std::string::npos) throw Error(what + ": a path with an embedded NUL byte");
   return s;
 }
 

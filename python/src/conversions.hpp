@@ -169,8 +169,9 @@ py::array_t<double> tracksOut(const Batch<double>& m, py::ssize_t perTrack);
 
 /// A path's bytes, as the CLI gets them from argv: os.fsencode of a str (whose
 /// surrogate escapes name the bytes of a name that is not UTF-8, as os.listdir returns
-/// it), bytes, or an os.PathLike of either.
-std::string pathBytes(const py::object& path);
+/// it), bytes, or an os.PathLike of either. A NUL byte, which no path can hold, is a
+/// bboxpred.Error naming the argument `what` ("PVLSTM.load: path").
+std::string pathBytes(const py::object& path, const std::string& what);
 
 /// A path's bytes back as the str os.fsdecode makes of them (what os.listdir returns).
 py::str pathText(const std::string& bytes);

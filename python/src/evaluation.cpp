@@ -15,9 +15,10 @@ using bboxpred::Error;
 
 namespace {
 
-std::string pathBytes(const py::object& path) {
+// A path's bytes (os.fsencode); a NUL byte is an Error naming the argument `what`.
+std::string pathBytes(const py::object& path, const std::string& what) {
   std::string s = py::module_::import("os").attr("fsencode")(path).cast<std::string>();
-  if (s.find('\0') != std::string::npos) throw Error("a path with a NUL byte");
+  if (s.find('\0') != std::string::npos) throw Error(what + ": a path with an embedded NUL byte");
   return s;
 }
 
@@ -33,7 +34,7 @@ std::string text(const py::handle& v) {
 /// command line.
 bboxpred::cli::EvaluateArgs evaluateArgs(const py::object& input, const py::kwargs& kw) {
   bboxpred::cli::EvaluateArgs a;
-  a.input = pathBytes(input);
+  a.input = pathBytes(input, "evaluate: input");
   std::vector<std::string> given;
   for (const auto& [key, value] : kw) {
     const std::string k = key.cast<std::string>();
@@ -41,9 +42,9 @@ bboxpred::cli::EvaluateArgs evaluateArgs(const py::object& input, const py::kwar
     given.push_back(k);
     auto& m = a.model;
     try {
-      if (k == "weights") m.weights = pathBytes(py::reinterpret_borrow<py::object>(value));
+      if (k == "weights") m.weights = pathBytes(py::reinterpret_borrow<py::object>(value), "evaluate: weights");
       else if (k == "baseline") a.baseline = value.cast<std::string>();
-      else if (k == "predictions") a.predictions = pathBytes(py::reinterpret_borrow<py::object>(value));
+      else if (k == "predictions") a.predictions = pathBytes(py::reinterpret_borrow<py::object>(value), "evaluate: predictions");
       else if (k == "horizon") a.horizon = value.cast<long>();
       else if (k == "window") a.window = value.cast<long>();
       else if (k == "attribute_target") a.attributeTarget = value.cast<std::string>();
@@ -126,7 +127,7 @@ std::string evaluationReport(const py::object& input, const std::vector<py::byte
 
 /// The data rows of a CSV, read as the command line reads it.
 py::ssize_t countRows(const py::object& path) {
-  const std::string p = pathBytes(path);
+  const std::string p = pathBytes(path, "_count_rows: path");
   py::gil_scoped_release release;
   bboxpred::CsvReader in(p, bboxpred::Limits());
   bboxpred::CsvRecord r;

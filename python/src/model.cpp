@@ -137,7 +137,7 @@ class Model {
                     std::optional<bool> clamp, std::optional<std::string> inputFrame, std::optional<std::string> kernel,
                     bool verifySelfTest, std::optional<double> hardtanhLimit,
                     std::optional<std::pair<double, double>> imageSize, bool int8) {
-    const std::string p = pathBytes(path);
+    const std::string p = pathBytes(path, "PVLSTM.load: path");
     const py::dtype dt = py::dtype::from_args(dtype);
     if (dt.kind() != 'f' || (dt.itemsize() != 4 && dt.itemsize() != 8))
       throw py::type_error("PVLSTM.load: dtype must be float32 or float64, got " + py::str(static_cast<const py::object&>(dt)).cast<std::string>());
