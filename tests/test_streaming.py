@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
+import warnings
 
 import numpy as np
 import pytest
@@ -139,6 +140,36 @@ def test_refused_frames_change_nothing(ethucy):
     with pytest.raises(bboxpred.Error, match="before the previous frame's"):
         a.update(0.0, ["p"], box[:1])
     assert a.live_tracks == 2  # "new" was refused, and forgotten
+
+
+def test_a_float64_box_beyond_float32_is_named_without_a_warning(ethucy):
+    # As PVLSTM.predict: refused as out of float32's range before numpy's cast could warn
+    # (RuntimeWarning: overflow encountered in cast) and turn it into inf.
+    a, b = bboxpred.Tracker(ethucy), bboxpred.Tracker(ethucy)
+    box = np.array([[0.0, 0.0, 10.0, 0.6, 1.7, 0.6], [1.0, 0.0, 10.0, 0.6, 1.7, 0.6]])
+    a.update(0.0, ["p", "z"], box), b.update(0.0, ["p", "z"], box)
+    for value in (1e39, -3.5e38):
+        bad = box + 0.1
+        bad[1, 3] = value
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a leaked RuntimeWarning fails the test
+            with pytest.raises(bboxpred.Error, match=r"^Tracker.update: boxes: value -?[0-9.e+]+ for id 'z' "
+                                                     r"\(box 1, coordinate 3\) is out of range of float32"):
+                a.update(0.4, ["p", "z"], bad)
+    assert a.live_tracks == 2
+    ra, rb = a.update(0.4, ["p", "z"], box + 0.1), b.update(0.4, ["p", "z"], box + 0.1)
+    assert ra[0] == rb[0] and np.array_equal(ra[1], rb[1])  # the refused frames changed nothing
+    # float32's largest is taken; the double model takes 1e39.
+    edge = box + 0.2
+    edge[1, 3] = float(np.finfo(np.float32).max)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a.update(0.8, ["p", "z"], edge)
+    wide = bboxpred.Tracker(bboxpred.PVLSTM.load(ETHUCY, dtype=np.float64))
+    far = box.copy()
+    far[1, 3] = 1e39
+    wide.update(0.0, ["p", "z"], far)
+    assert wide.live_tracks == 2
 
 
 def test_time_base_required_and_checked():
