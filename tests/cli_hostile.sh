@@ -136,6 +136,20 @@ printf ',bounding_box,future_bounding_box\n0,"[[0, 0, 10, 1, 1, 1], [0, 0, 10, 1
 check "evaluate: a constant-velocity extrapolation beyond double: the row named" 1 "fast\.csv: row 1: constant-velocity: the extrapolation overflows" -- evaluate --input "$tmp/fast.csv" --baseline constant-velocity
 check "evaluate: header only" 1 "header\.csv.*no data rows|no column" -- evaluate --input "$tmp/header.csv" --baseline zero-velocity
 check "evaluate: a directory" 1 "is a directory" -- evaluate --input "$tmp" --baseline zero-velocity
+# A column a command reads, named twice, is refused: the first would be read, the other ignored.
+printf ',bounding_box,future_bounding_box,bounding_box\n0,%s,%s,%s\n' "$good" "$good" "$good" > "$tmp/twobox.csv"
+check "predict: a header naming bounding_box twice" 1 "twobox\.csv: the header names column 'bounding_box' more than once" -- \
+  $(predict "$tmp/w.safetensors" "$tmp/twobox.csv" "$tmp/out.csv")
+check "evaluate: a header naming bounding_box twice" 1 "twobox\.csv: the header names column 'bounding_box' more than once" -- \
+  evaluate --input "$tmp/twobox.csv" --baseline zero-velocity
+printf ',bounding_box,future_bounding_box,future_bounding_box\n0,%s,%s,%s\n' "$good" "$good" "$good" > "$tmp/twofut.csv"
+check "evaluate: a header naming future_bounding_box twice" 1 "twofut\.csv: the header names column 'future_bounding_box' more than once" -- \
+  evaluate --input "$tmp/twofut.csv" --baseline zero-velocity
+printf 'row,predicted_bounding_box,predicted_bounding_box\n0,%s,%s\n' "$good" "$good" > "$tmp/twopred.csv"
+printf ',bounding_box,future_bounding_box\n0,%s,%s\n' "$good" "$good" > "$tmp/onetrack.csv"
+check "evaluate: predictions naming predicted_bounding_box twice" 1 "twopred\.csv: the header names column 'predicted_bounding_box' more than once" -- \
+  evaluate --input "$tmp/onetrack.csv" --predictions "$tmp/twopred.csv"
+rm -f "$tmp/twobox.csv" "$tmp/twofut.csv" "$tmp/twopred.csv" "$tmp/onetrack.csv"
 
 printf '\xef\xbb\xbf' > "$tmp/bom.csv"; cat "$tmp/tracks.csv" >> "$tmp/bom.csv"
 if "$bin" $(predict "$tmp/w.safetensors" "$tmp/bom.csv" "$tmp/bom_out.csv") 2>/dev/null; then ok "csv: a UTF-8 byte-order mark is ignored"; else bad "csv: BOM"; fi

@@ -166,3 +166,22 @@ TEST_CASE("a detections header of the other dimension's box columns is refused, 
   CHECK(detectionsRefusal("timestamp,id,x,y,w,h,z\n0,a,0,0,1,1,5\n", 4).empty());
   CHECK(detectionsRefusal("timestamp,id,x,y,w\n0,a,0,0,1\n", 6) == "d.csv: no column 'z' in the header");
 }
+
+TEST_CASE("a column looked up by name and named twice in the header is refused, naming it") {
+  // A reader would take the first and ignore the second: bounding_box twice in predict's input.
+  const std::string text = ",bounding_box,other,bounding_box\n0,a,b,c\n";
+  CsvReader in(text, "t.csv");
+  CHECK_THROWS_WITH_AS(in.requireColumn("bounding_box"), "t.csv: the header names column 'bounding_box' more than once",
+                       Error);
+  CHECK_THROWS_WITH_AS(in.column("bounding_box"), "t.csv: the header names column 'bounding_box' more than once", Error);
+  CHECK(in.requireColumn("other") == 2);
+  CHECK(in.column("future_bounding_box") == -1);
+  CsvReader again(text, "t.csv");
+  const CsvTable table = detail::readTable(again);
+  CHECK_THROWS_WITH_AS(table.column("bounding_box"), "t.csv: the header names column 'bounding_box' more than once",
+                       Error);
+  CHECK(table.requireColumn("other") == 2);
+  // Columns nobody asks for may repeat (pandas' unnamed index column, say).
+  CsvReader unnamed(",,bounding_box\n0,1,a\n", "u.csv");
+  CHECK(unnamed.requireColumn("bounding_box") == 2);
+}

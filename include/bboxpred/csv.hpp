@@ -8,6 +8,7 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <charconv>
 #include <cerrno>
 #include <cmath>
@@ -164,9 +165,19 @@ inline std::ptrdiff_t csvColumn(const std::vector<std::string>& header, std::str
   return -1;
 }
 
+// The column named `name`, or -1; an Error when the header names it more than once (a
+// reader would take the first and silently ignore the others).
+inline std::ptrdiff_t csvUniqueColumn(const std::string& path, const std::vector<std::string>& header,
+                                      std::string_view name) {
+  const std::ptrdiff_t c = csvColumn(header, name);
+  if (c >= 0 && std::find(header.begin() + c + 1, header.end(), name) != header.end())
+    throw Error(path + ": the header names column '" + std::string(name) + "' more than once");
+  return c;
+}
+
 inline std::size_t csvRequireColumn(const std::string& path, const std::vector<std::string>& header,
                                     std::string_view name) {
-  const std::ptrdiff_t c = csvColumn(header, name);
+  const std::ptrdiff_t c = csvUniqueColumn(path, header, name);
   if (c < 0) throw Error(path + ": no column '" + std::string(name) + "' in the header");
   return static_cast<std::size_t>(c);
 }
@@ -185,9 +196,11 @@ struct CsvTable {
   std::vector<std::vector<std::string>> rows;
   std::vector<std::vector<std::size_t>> lines;  ///< start line of each field of each row
 
-  /// Index of the column named `name`, or -1.
-  std::ptrdiff_t column(std::string_view name) const { return detail::csvColumn(header, name); }
-  /// Index of the column named `name`; throws naming the file when it is absent.
+  /// Index of the column named `name`, or -1; throws naming the file and the column
+  /// when the header names it more than once.
+  std::ptrdiff_t column(std::string_view name) const { return detail::csvUniqueColumn(path, header, name); }
+  /// Index of the column named `name`; throws naming the file when it is absent or
+  /// named more than once.
   std::size_t requireColumn(std::string_view name) const { return detail::csvRequireColumn(path, header, name); }
   /// "path:line: row R, column 'name'" for data row `row` (0-based) and column `col`.
   std::string where(std::size_t row, std::size_t col) const {
@@ -235,9 +248,11 @@ class CsvReader {
   /// Data rows read so far.
   std::size_t rows() const { return rows_; }
 
-  /// Index of the column named `name`, or -1.
-  std::ptrdiff_t column(std::string_view name) const { return detail::csvColumn(header_, name); }
-  /// Index of the column named `name`; throws naming the file when it is absent.
+  /// Index of the column named `name`, or -1; throws naming the file and the column
+  /// when the header names it more than once.
+  std::ptrdiff_t column(std::string_view name) const { return detail::csvUniqueColumn(path_, header_, name); }
+  /// Index of the column named `name`; throws naming the file when it is absent or
+  /// named more than once.
   std::size_t requireColumn(std::string_view name) const { return detail::csvRequireColumn(path_, header_, name); }
 
   /// Reads the next data record into `r` (its buffers are reused); false at the end.

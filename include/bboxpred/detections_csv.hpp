@@ -121,13 +121,8 @@ class DetectionsReader {
     f.rows.push_back(record_.row);
   }
 
-  // A column the reader uses, which must be named once: a second one would be ignored.
-  std::size_t column(const char* name) const {
-    const std::size_t c = in_.requireColumn(name);
-    if (std::count(in_.header().begin(), in_.header().end(), name) > 1)
-      throw Error(in_.path() + ": the header names column '" + name + "' more than once");
-    return c;
-  }
+  // A column the reader uses, which must be named once (requireColumn refuses a second).
+  std::size_t column(const char* name) const { return in_.requireColumn(name); }
 
   // The id as one inert line: control bytes shown as '?'.
   static std::string shownId(std::string id) {
