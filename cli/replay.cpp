@@ -22,6 +22,7 @@ struct ReplayArgs {
   ModelOptions model;
   std::string detections, output, fps, maxGap, evictAfter;
   long capacity = 256, history = 256;
+  bool capacityGiven = false, historyGiven = false;  // on the command line, not the defaults
   bool latency = false, json = false;
 };
 
@@ -73,6 +74,20 @@ TrackerOptions trackerOptions(const ReplayArgs& a) {
   o.capacity = a.capacity;
   o.history = a.history;
   return o;
+}
+
+// The tracker's refusal `what` of its capacity or history (--max-tracks and --history
+// here) as a UsageError naming the option behind it, both for the workspace's bound; a
+// value the command line did not give is said to be the default.
+UsageError trackerOptionError(const ReplayArgs& a, const std::string& what) {
+  const auto option = [](const char* name, long v, bool given) {
+    return std::string(name) + " " + std::to_string(v) + (given ? "" : " (the default)");
+  };
+  const std::string capacity = option("--max-tracks", a.capacity, a.capacityGiven);
+  const std::string history = option("--history", a.history, a.historyGiven);
+  if (what.rfind("Tracker: history", 0) == 0) return UsageError(history + ": " + what);
+  if (what.find(" with history ") != std::string::npos) return UsageError(capacity + " with " + history + ": " + what);
+  return UsageError(capacity + ": " + what);
 }
 
 // The command-line option behind a tracker's refusal, for its message.
@@ -209,11 +224,10 @@ int replayAs(const ReplayArgs& a) {
   Tracker<Scalar> tracker = [&] {
     try {
       return Tracker<Scalar>(model, trackerOptions(a));
-    } catch (const Error& e) {  // the tracker's capacity and history are --max-tracks and --history here
+    } catch (const Error& e) {
       const std::string what = e.what();
       if (what.rfind("Tracker: capacity", 0) != 0 && what.rfind("Tracker: history", 0) != 0) throw;
-      throw UsageError("--max-tracks " + std::to_string(a.capacity) + " with --history " + std::to_string(a.history) +
-                       ": " + what);
+      throw trackerOptionError(a, what);
     }
   }();
   CsvReader in(a.detections, limits);
@@ -276,7 +290,11 @@ Command addReplay(CLI::App& top) {
       ->capture_default_str();
   app->add_flag("--latency", a->latency, "print the per-frame latency percentiles and the active tracks per frame");
   app->add_flag("--json", a->json, "print the summary as JSON on standard output");
-  return {app, [a] { return a->model.useDouble ? replayAs<double>(*a) : replayAs<float>(*a); }};
+  return {app, [a, app] {
+            a->capacityGiven = app->count("--max-tracks") > 0;
+            a->historyGiven = app->count("--history") > 0;
+            return a->model.useDouble ? replayAs<double>(*a) : replayAs<float>(*a);
+          }};
 }
 
 }  // namespace bboxpred::cli

@@ -855,13 +855,16 @@ det nanos '1.7e18,a,0,0,1,1,1,1\n1.7000000000333e18,a,0,0,1,1,1,1\n'
 check "replay: nanoseconds given as seconds cannot resolve the step" 1 "nanos\.csv: rows 0-0 \(the frame at timestamp 1\.7e\+18\): a timestamp this large cannot resolve" -- $(replay nanos)
 printf 'timestamp,id,x,y,z,w,h,d,id\n0,a,0,0,1,1,1,1,b\n' > "$tmp/twoid.csv"
 check "replay: a header naming id twice" 1 "twoid\.csv: the header names column 'id' more than once" -- $(replay twoid)
-check "replay: --max-tracks beyond the workspace limit names the options" 2 "--max-tracks 65536 with --history 256: .*Limits::maxWorkspaceBytes" -- $(replay good) --max-tracks 65536
+check "replay: --max-tracks beyond the workspace limit names the options" 2 "--max-tracks 65536 with --history 256 \(the default\): .*Limits::maxWorkspaceBytes" -- $(replay good) --max-tracks 65536
+check "replay: both options beyond the workspace limit, both named as given" 2 "replay: usage error: --max-tracks 65536 with --history 300: .*Limits::maxWorkspaceBytes" -- $(replay good) --max-tracks 65536 --history 300
 det header ''
 check "replay: a header alone" 1 'header\.csv: no data rows' -- $(replay header)
 check "replay: --fps 0 is a usage error" 2 '--fps = .0. is not a finite positive number' -- $(replay good) --fps 0
 check "replay: --max-gap nan is a usage error" 2 '--max-gap' -- $(replay good) --max-gap nan
 check "replay: --evict-after -1 is a usage error" 2 '--evict-after' -- $(replay good) --evict-after -1
-check "replay: --history below observe" 2 'history = 4 observations cannot hold a history of observe = 8' -- $(replay good) --history 4
+check "replay: --history below observe" 2 'replay: usage error: --history 4: Tracker: history = 4 observations cannot hold a history of observe = 8' -- $(replay good) --history 4
+check "replay: --history 1 names --history, not --max-tracks" 2 'replay: usage error: --history 1: Tracker: history = 1 ' -- $(replay good) --history 1
+if grep -q -- --max-tracks "$tmp/stderr.err"; then bad "replay: --history 1 blames --max-tracks: $(cat "$tmp/stderr.err")"; else ok "replay: --history 1 does not name --max-tracks"; fi
 check "replay: a model without fps and no --fps" 1 "no 'fps' metadata" -- replay --weights "$tmp/w.safetensors" --detections "$tmp/good.csv" --output "$tmp/out.csv"
 check "replay: the output is an input" 1 'good\.csv' -- replay --weights "$eth" --detections "$tmp/good.csv" --output "$tmp/good.csv"
 check "replay: a missing detections file" 1 'nope\.csv: cannot open' -- replay --weights "$eth" --detections "$tmp/nope.csv" --output "$tmp/out.csv"
