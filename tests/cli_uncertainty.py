@@ -205,6 +205,30 @@ def test_evaluate_refuses_bad_predicted_std(cli, tmp_path, value, message):
         assert message in r.stderr and "step 2" in r.stderr and "coordinate 1" in r.stderr, r.stderr
 
 
+@pytest.mark.parametrize("name,value", [("predicted_bounding_box", 1e308), ("predicted_std", 1e-308)])
+def test_evaluate_names_the_overflowing_standardized_residual(cli, tmp_path, name, value):
+    # A finite residual and σ whose (residual / σ)² overflows: that is what the message says,
+    # not that the residual is not finite.
+    weights, _, _ = calibrated(tmp_path, FIXTURE_3D, 4, 6)
+    tracks = str(tmp_path / "tracks.csv")
+    tracks_csv(tracks, 5, 4, 4, 6)
+    pred = str(tmp_path / "pred.csv")
+    assert run(cli, "predict", "--weights", weights, "--input", tracks, "--output", pred).returncode == 0
+    with open(pred, newline="") as f:
+        rows = list(csv.reader(f))
+    col = rows[0].index(name)
+    cell = ast.literal_eval(rows[3][col])
+    cell[2][1] = value
+    rows[3][col] = str(cell)
+    with open(pred, "w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows(rows)
+    r = run(cli, "evaluate", "--input", tracks, "--predictions", pred)
+    assert r.returncode == 1, r.stderr
+    assert "track 2, step 2, coordinate 1" in r.stderr, r.stderr
+    assert "the squared standardized residual, (residual / σ)², overflows" in r.stderr, r.stderr
+    assert "residual is not finite" not in r.stderr, r.stderr
+
+
 @pytest.mark.parametrize("fixture,dim", [(FIXTURE_3D, 6), (FIXTURE_2D, 4)])
 def test_plot_draws_the_last_steps_1_std_region(cli, tmp_path, fixture, dim):
     import xml.etree.ElementTree as ET

@@ -231,6 +231,24 @@ TEST_CASE("uncertainty metrics: coverage, sharpness and Gaussian NLL, mergeable"
                        doctest::Contains("track 8, step 1, coordinate 3: σ is not finite and > 0"), Error);
   bad(3, T + 1) = std::nan("");
   CHECK_THROWS_AS(c.add(pred.leftCols(2 * T), bad, truth.leftCols(2 * T)), Error);
+  // A finite residual whose standardized square overflows is named as that, not as a
+  // non-finite residual: a 1e308 box, or a 1e-308 σ.
+  TrackBatch<double> far = truth.leftCols(T), tiny = sd.leftCols(T);
+  far(0, 1) = pred(0, 1) + 1e308;
+  CHECK_THROWS_WITH_AS(c.add(pred.leftCols(T), sd.leftCols(T), far),
+                       doctest::Contains("step 1, coordinate 0: the squared standardized residual, (residual / σ)², "
+                                         "overflows (residual 1e+308"), Error);
+  tiny(2, 0) = 1e-308;
+  far = truth.leftCols(T);
+  far(2, 0) = pred(2, 0) + 1;
+  CHECK_THROWS_WITH_AS(c.add(pred.leftCols(T), tiny, far),
+                       doctest::Contains("step 0, coordinate 2: the squared standardized residual, (residual / σ)², "
+                                         "overflows (residual 1, σ 1e-308)"), Error);
+  far(2, 0) = -1e308, far(1, 0) = 1e308;
+  TrackBatch<double> opposite = pred.leftCols(T);
+  opposite(1, 0) = -1e308;
+  CHECK_THROWS_WITH_AS(c.add(opposite, sd.leftCols(T), far),
+                       doctest::Contains("step 0, coordinate 1: the residual (true - predicted) is not finite"), Error);
   CHECK_THROWS_WITH_AS(c.finalize(), doctest::Contains("no tracks"), Error);
   CHECK_THROWS_AS(c.add(pred.leftCols(2 * T), sd.leftCols(T), truth.leftCols(2 * T)), Error);
   CHECK_THROWS_AS(UncertaintyAccumulator(3).merge(c), Error);

@@ -6,6 +6,7 @@
 // x, y, w, h in 2D, pixels).
 #pragma once
 
+#include <bboxpred/detail/shortest.hpp>
 #include <bboxpred/detail/warnings.hpp>
 #include <bboxpred/error.hpp>
 #include <bboxpred/limits.hpp>
@@ -62,8 +63,7 @@ class UncertaintyAccumulator {
         const double s = double(std(d, c)), r = double(truth(d, c)) - double(pred(d, c));
         if (!(std::isfinite(s) && s > 0) || !std::isfinite(r) || !std::isfinite(r * r / (s * s)))
           throw Error("uncertainty metrics: track " + std::to_string(firstTrack + c / T_) + ", step " +
-                      std::to_string(c % T_) + ", coordinate " + std::to_string(d) +
-                      (std::isfinite(s) && s > 0 ? ": the residual is not finite" : ": σ is not finite and > 0"));
+                      std::to_string(c % T_) + ", coordinate " + std::to_string(d) + ": " + whatOverflows(r, s));
       }
     for (Eigen::Index c = 0; c < truth.cols(); ++c) {
       Step& st = steps_[std::size_t(c % T_)];
@@ -112,6 +112,17 @@ class UncertaintyAccumulator {
 
  private:
   friend struct detail::AccumulatorCodec;
+
+  // Why a residual r = true − predicted and its σ = s cannot be scored: σ, r itself, or
+  // the squared standardized residual (r / σ)² of the likelihoods (r = 1e308, or σ =
+  // 1e-308, with both finite).
+  static std::string whatOverflows(double r, double s) {
+    if (!(std::isfinite(s) && s > 0)) return "σ is not finite and > 0";
+    if (!std::isfinite(r)) return "the residual (true - predicted) is not finite";
+    return "the squared standardized residual, (residual / σ)², overflows (residual " + detail::shortest(r) + ", σ " +
+           detail::shortest(s) + ")";
+  }
+
   struct Step {
     std::int64_t count = 0, within1 = 0, within2 = 0;
     double std = 0, nll = 0, laplace = 0;
