@@ -325,8 +325,8 @@ def first_value(value: float):
     ("bounding_box", first_value(1e39), 1, "tracks.csv:2: column bounding_box holds a value beyond float32"),
     # the list parser recursed once per '[': a RecursionError traceback
     ("bounding_box", lambda cell: "[" * 5000 + "]" * 5000, 1,
-     "tracks.csv:2: column bounding_box: lists nested too deep"),
-    ("future_bounding_box", lambda cell: "[" * 5000, 1, "tracks.csv:2: column future_bounding_box: lists nested"),
+     "tracks.csv:2: column bounding_box: lists or expressions nested too deep"),
+    ("future_bounding_box", lambda cell: "[" * 5000, 1, "tracks.csv:2: column future_bounding_box: lists or expressions nested"),
     # a fit beyond the loader's 1e12: rc 0 and a file `bboxpred predict` refused
     ("future_bounding_box", first_value(1e300), 1, "tracks.csv: the fit gives a file bboxpred's loader refuses"),
     # residuals whose sum overflows float64: a RuntimeWarning and a RuntimeError traceback

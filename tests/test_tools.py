@@ -284,11 +284,14 @@ def test_deep_json_is_refused_as_the_cpp_loader_does(tmp_path):
     # check_selftest and every header reader); deeper than 16 levels is refused, as
     # the C++ loader refuses it ("nested deeper than 16 levels").
     deep = "[" * 5000 + "]" * 5000
-    for text in ('{"x":' + deep + "}", '{"x":' + "[" * 17 + "]" * 17 + "}"):
+    # nlohmann's depth, which the C++ loader checks: a scalar is one level below its
+    # container, so 16 arrays may hold arrays but not numbers.
+    for text in ('{"x":' + deep + "}", '{"x":' + "[" * 17 + "]" * 17 + "}", '{"x":' + "[" * 16 + "1" + "]" * 16 + "}"):
         with pytest.raises(safetensors_io.SafetensorsError, match="^header: JSON nested deeper than 16 levels$"):
             safetensors_io.parse_header(struct.pack("<Q", len(text)) + text.encode())
     sixteen = "[" * 16 + "]" * 16
     assert safetensors_io.loads_json('{"x":' + sixteen + "}", "t") == {"x": json.loads(sixteen)}
+    assert safetensors_io.loads_json('{"x":' + "[" * 15 + "1" + "]" * 15 + "}", "t")
     with pytest.raises(safetensors_io.SafetensorsError, match="^t is not valid JSON"):
         safetensors_io.loads_json("{", "t")
 
@@ -661,11 +664,19 @@ def test_read_columns_refuses_deep_nesting_naming_the_line(tmp_path):
     with open(path, "w") as f:
         f.write('ID,bounding_box\n1,"[[1.0, 2.0]]"\n2,"' + "[" * 5000 + "]" * 5000 + '"\n'
                 '3,"' + "[" * 5000 + 'nan"\n')
-    with pytest.raises(ValueError, match=re.escape(f"{path}:3: column bounding_box: lists nested too deep")):
+    with pytest.raises(ValueError, match=re.escape(f"{path}:3: column bounding_box: lists or expressions nested")):
         box_csv.read_columns(path, ["bounding_box"])
     with open(path, "w") as f:  # a nan first: json fails at once, then the nan-reading retry recurses
         f.write('ID,bounding_box\n3,"[nan, ' + "[" * 5000 + "]" * 5000 + ']"\n')
-    with pytest.raises(ValueError, match=re.escape(f"{path}:2: column bounding_box: lists nested too deep")):
+    with pytest.raises(ValueError, match=re.escape(f"{path}:2: column bounding_box: lists or expressions nested")):
+        box_csv.read_columns(path, ["bounding_box"])
+    with open(path, "w") as f:  # literal_eval's parser stack overflows: a MemoryError
+        f.write('ID,bounding_box\n1,"[' + "-" * 100000 + '1]"\n')
+    with pytest.raises(ValueError, match=re.escape(f"{path}:2: column bounding_box: lists or expressions nested")):
+        box_csv.read_columns(path, ["bounding_box"])
+    with open(path, "w") as f:  # csv.DictReader would keep the second copy silently
+        f.write('ID,bounding_box,bounding_box\n1,"[[1.0]]","[[2.0]]"\n')
+    with pytest.raises(ValueError, match="names column 'bounding_box' more than once"):
         box_csv.read_columns(path, ["bounding_box"])
     # a depth the data never needs but the parsers take stays a parse (the caller's
     # shape check then refuses it)
@@ -1678,6 +1689,14 @@ def test_train_2d_focal_bce_matches_numpy(tmp_path, capsys):
         ref = -(weight * (1 - p_true) ** 2 * (y * np.log(p) + (1 - y) * np.log(1 - p))).mean()
         assert abs(float(loss) - ref) < 1e-6 * abs(ref), (float(loss), ref)
         assert w != 1.0 or float(loss) < float(bce)
+    # gamma < 1: (1 - p)^gamma has an infinite slope where P(true) rounds to 1.
+    sharp = train_py.Trainer(train_py.parse_args(common + ["--crossing-focal-gamma", "0.5"]))
+    sharp.model.load_state_dict(plain.model.state_dict())
+    with torch.no_grad():
+        sharp.model.fc_crossing[0].bias.copy_(torch.tensor([200.0, 0.0]))  # P(not crossing) = 1.0
+    _, loss, _, _ = sharp.losses(split.boxes, split.labels)
+    loss.backward()
+    assert all(torch.isfinite(p.grad).all() for p in sharp.model.parameters() if p.grad is not None)
     for bad in ("-1", "nan", "inf"):
         with pytest.raises(SystemExit):
             train_py.parse_args(common + ["--crossing-focal-gamma", bad])

@@ -97,17 +97,18 @@ def write_samples(path: str, samples: Iterable[Sample]) -> int:
 
 
 class NestingError(ValueError):
-    """A list cell nested deeper than the parsers' recursion allows."""
+    """A list cell nested deeper than the parsers' recursion or stack allows."""
 
 
 def _parse_list(cell: str) -> object:
-    # The parsers recurse once per '[': a hostile cell of thousands of them raises
-    # RecursionError, which is no ValueError; catching it (rather than scanning every
-    # cell's depth first) keeps the common case as fast as json.loads alone.
+    # The parsers recurse once per '[' (and literal_eval's once per unary operator): a
+    # hostile cell of thousands raises RecursionError, or MemoryError when the parser's
+    # stack overflows, neither of them a ValueError. Catching them (rather than scanning
+    # every cell first) keeps the common case as fast as json.loads alone.
     try:
         return _parse_list_unguarded(cell)
-    except RecursionError:
-        raise NestingError("lists nested too deep") from None
+    except (RecursionError, MemoryError):
+        raise NestingError("lists or expressions nested too deep") from None
 
 
 def _parse_list_unguarded(cell: str) -> object:
@@ -136,6 +137,9 @@ def read_columns(path: str, columns: Sequence[str], with_lines: bool = False) ->
         missing = [c for c in columns if c not in (r.fieldnames or [])]
         if missing:
             raise ValueError(f"{path}: missing columns {missing}")
+        twice = [c for c in columns if r.fieldnames.count(c) > 1]
+        if twice:  # DictReader would keep the last silently; bboxpred's readers refuse it too
+            raise ValueError(f"{path}: the header names column {twice[0]!r} more than once")
         for row in r:
             for c in columns:
                 cell = row[c]

@@ -5,7 +5,9 @@ The input is what the public training code saves (model_1e-05_<hidden>.pkl:
 docs/from-pytorch.md), the same under DataParallel (the `module.` prefix is stripped,
 with a note), or a .safetensors file, whose metadata supplies the options not given
 (fps included) and whose crossing_threshold and uncertainty are kept unless an option
-changes the model they were fitted to (a note says they were dropped); a whole pickled
+changes the model they were fitted to (a note says they were dropped; --dtype does not
+count: rounding the weights moves predictions far less than the residuals they describe,
+and the self-test bounds it); a whole pickled
 module (torch.save(net)) only with --trust-pickle, as unpickling runs code from the file.
 The output holds every tensor converted to --dtype, the metadata the C++ loader reads and
 a self-test: synthetic tracks and PyTorch's boxes for them from the weights as stored.

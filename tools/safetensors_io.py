@@ -195,14 +195,16 @@ def loads_json(text: str, where: str, **kwargs: Any) -> Any:
         raise deep from None
     except json.JSONDecodeError as e:
         raise SafetensorsError(f"{where} is not valid JSON: {e}") from None
-    # Iterative, so that the check itself cannot recurse; the root is level 0.
+    # Iterative, so that the check itself cannot recurse. As nlohmann's parser counts
+    # for the C++ loader: the root is level 0, and every value (a scalar too) one level
+    # below its container.
     stack = [(value, 0)]
     while stack:
         v, depth = stack.pop()
         if depth > MAX_JSON_DEPTH:
             raise deep
         children = v.values() if isinstance(v, dict) else v if isinstance(v, list) else ()
-        stack.extend((c, depth + 1) for c in children if isinstance(c, (dict, list)))
+        stack.extend((c, depth + 1) for c in children)
     return value
 
 

@@ -292,7 +292,8 @@ class Trainer:
         # Focal BCE (Lin et al. 2017): each step's term times (1 - p_true)^gamma, which
         # down-weights the many easy not-crossing steps.
         terms = nn.functional.binary_cross_entropy(probs, labels, reduction="none")
-        terms = terms * (1.0 - (probs * labels).sum(-1, keepdim=True)).pow(gamma)
+        # The floor keeps the gradient finite where P(true) rounds to 1 and gamma < 1.
+        terms = terms * (1.0 - (probs * labels).sum(-1, keepdim=True)).clamp_min(1e-12).pow(gamma)
         return speed_loss, (terms if weight is None else terms * weight).mean(), vel, probs
 
     def evaluate(self, split: Split, threshold: float | None = None) -> dict[str, float]:
