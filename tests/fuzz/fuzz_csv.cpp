@@ -171,7 +171,16 @@ std::optional<bboxpred::CsvTable> stream(bboxpred::CsvReader&& in) {
     t.lines.push_back(r.lines);
   }
   if (in.rows() != t.rows.size()) fail("CsvReader: rows() differs from the records read");
-  (void)in.column("bounding_box");
+  // A column named twice is refused by the lookup, not by the reading: both lookups agree.
+  const auto lookup = [](auto&& find) {
+    try {
+      return find();
+    } catch (const bboxpred::Error&) {
+      return std::ptrdiff_t(-2);
+    }
+  };
+  if (lookup([&] { return in.column("bounding_box"); }) != lookup([&] { return t.column("bounding_box"); }))
+    fail("CsvReader: column() differs from CsvTable's");
   return t;
 }
 
@@ -246,11 +255,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
   }
   for (const std::string& h : t.header) cell<double>(h, 6, "header", true);
-  (void)t.column("bounding_box");
-  try {
-    (void)t.requireColumn("future_bounding_box");
-  } catch (const bboxpred::Error& e) {
-    bboxpred_fuzz::note("requireColumn", e);
+  for (const char* name : {"bounding_box", "future_bounding_box"}) {
+    try {  // absent, or named twice: an Error
+      (void)t.requireColumn(name);
+      (void)t.column(name);
+    } catch (const bboxpred::Error& e) {
+      bboxpred_fuzz::note("requireColumn", e);
+    }
   }
   csvRoundTrip(t);
   return 0;
