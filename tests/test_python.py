@@ -1057,6 +1057,22 @@ def test_float64_beyond_float32_names_the_value(recwarn):
             assert "out of range" not in str(e) and "overflows" in str(e)
 
 
+def test_float32_accumulator_names_a_float64_value_beyond_float32(recwarn):
+    # numpy's cast warned, then the value read as a non-finite box.
+    acc = bboxpred.MetricsAccumulator(dtype="float32")
+    boxes = np.ones((2, 3, 6))
+    pred = boxes.copy()
+    pred[1, 2, 4] = -1e39
+    with pytest.raises(bboxpred.Error, match=r"^pred: value -9\.9+\d*e\+38 for track 1, step 2 \(0-based\), coordinate 4 "
+                                             r"is out of range of float32, the accumulator's precision"):
+        acc.add(pred, boxes)
+    with pytest.raises(bboxpred.Error, match=r"^true: value 9\.9+\d*e\+38 .* out of range of float32"):
+        acc.add(boxes, np.abs(pred))
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    acc.add(boxes, boxes)  # refused batches left nothing behind
+    assert acc.result()["count"] == 2
+
+
 def test_messages_name_python_functions():
     m = bboxpred.PVLSTM.load(ATTR_FIXTURE)
     with pytest.raises(bboxpred.Error) as e:

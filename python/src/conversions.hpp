@@ -5,6 +5,7 @@
 // self of a bound method. conversions.cpp defines the functions declared here.
 #pragma once
 
+#include <bboxpred/detail/metric_sums.hpp>  // detail::numberText
 #include <bboxpred/error.hpp>
 #include <bboxpred/limits.hpp>
 #include <bboxpred/prediction.hpp>
@@ -14,8 +15,10 @@
 
 #include <Eigen/Core>
 
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <typeinfo>
 #include <utility>
@@ -123,6 +126,23 @@ py::array_t<S, Flags> converted(const py::array& a, const std::string& what) {
       throw Error(what + ": out of memory converting an array of shape " + shapeString(a));
     throw;
   }
+}
+
+/// A float32 computation's input given as float64 (or wider): a finite value beyond
+/// float32's range would become inf in the conversion (and NumPy's overflow warning),
+/// then read as a non-finite box; it is named as what it is, at where(i) for its flat
+/// index i, before any cast. Other dtypes cannot overflow float32 and are not read.
+template <typename Where>
+void checkFitsFloat(const py::array& a, const std::string& what, const Where& where,
+                    const char* precision = "the model's precision") {
+  if (a.dtype().kind() != 'f' || a.dtype().itemsize() <= 4) return;
+  const py::array_t<double, py::array::c_style | py::array::forcecast> c = converted<double,
+      py::array::c_style | py::array::forcecast>(a, what);
+  const double* d = c.data();
+  for (py::ssize_t i = 0; i < c.size(); ++i)
+    if (std::isfinite(d[i]) && std::abs(d[i]) > double(std::numeric_limits<float>::max()))
+      throw Error(what + ": value " + bboxpred::detail::numberText(d[i]) + " for " + where(i) +
+                  " is out of range of float32, " + precision);
 }
 
 /// a as a C-contiguous array of S: itself when it already is one, else a bounded copy

@@ -354,8 +354,20 @@ struct Converted {
   bool attributes = false, hasCrossing = false;
 };
 
+/// checkFitsFloat of a box batch [N, T, D], naming the track, step and coordinate.
+void checkBoxesFitFloat(const py::array& a, const char* arg) {
+  const py::ssize_t t = a.shape(1), dim = a.shape(2);
+  checkFitsFloat(a, arg, [&](py::ssize_t i) {
+    return bboxpred::detail::trackStep(i / dim / t, i / dim % t) + ", coordinate " + std::to_string(i % dim);
+  }, "the accumulator's precision");
+}
+
 template <typename S>
 Converted<S> convert(const MetricsInput& in) {
+  if constexpr (std::is_same<S, float>::value) {
+    checkBoxesFitFloat(in.pred, "pred");
+    checkBoxesFitFloat(in.truth, "true");
+  }
   Converted<S> c;
   c.pred = contiguous<S>(in.pred, "pred");
   c.truth = contiguous<S>(in.truth, "true");

@@ -36,19 +36,6 @@ namespace {
 
 // ---- baselines ----------------------------------------------------------------------
 
-/// A float model's input given in another dtype: a finite value beyond float32's
-/// range would become inf in the conversion (and numpy's overflow warning), then read
-/// as a non-finite box; it is named as what it is, at where(i) for its flat index i.
-template <typename Where>
-void checkFitsFloat(const py::array& a, const std::string& what, const Where& where) {
-  const CArray<double> c = contiguous<double>(a, what);
-  const double* d = c.data();
-  for (py::ssize_t i = 0; i < c.size(); ++i)
-    if (std::isfinite(d[i]) && std::abs(d[i]) > double(std::numeric_limits<float>::max()))
-      throw Error(what + ": value " + bboxpred::detail::numberText(d[i]) + " for " + where(i) +
-                  " is out of range of float32, the model's precision");
-}
-
 /// checkFitsFloat of obs [N, T, D], naming the pedestrian and step.
 void checkObservedFitsFloat(const py::array& obs, const std::string& what) {
   const py::ssize_t t = obs.shape(1), dim = obs.shape(2);
@@ -314,9 +301,7 @@ class Model {
     checkLengths(model, n, t, h, withStd);
     if (given && given->owner.get() != owner().get())
       throw Error("PVLSTM.predict: the workspace was made by another model");
-    // Only a float wider than float32 can hold a finite value beyond it.
-    if constexpr (std::is_same<S, float>::value)
-      if (a.dtype().kind() == 'f' && a.dtype().itemsize() > 4) checkObservedFitsFloat(a, "obs");
+    if constexpr (std::is_same<S, float>::value) checkObservedFitsFloat(a, "obs");
     const CArray<S> in = contiguous<S>(a, "obs");
     // The second output: the attribute task's 3 probabilities, or the 2D task's 2
     // crossing probabilities, per step.
@@ -446,11 +431,10 @@ class PyTracker {
                   std::to_string(dim) + "] (one box per id)");
     // As PVLSTM.predict: checked before numpy's cast to float32 could warn and make it inf.
     if constexpr (std::is_same<S, float>::value)
-      if (a.dtype().kind() == 'f' && a.dtype().itemsize() > 4)
-        checkFitsFloat(a, "Tracker.update: boxes", [&](py::ssize_t i) {
-          return "id " + py::repr(idList[std::size_t(i / dim)]).cast<std::string>() + " (box " +
-                 std::to_string(i / dim) + ", coordinate " + std::to_string(i % dim) + ")";
-        });
+      checkFitsFloat(a, "Tracker.update: boxes", [&](py::ssize_t i) {
+        return "id " + py::repr(idList[std::size_t(i / dim)]).cast<std::string>() + " (box " +
+               std::to_string(i / dim) + ", coordinate " + std::to_string(i % dim) + ")";
+      });
     const CArray<S> in = contiguous<S>(a, "Tracker.update: boxes");
     std::vector<std::int64_t> numbers(static_cast<std::size_t>(n));
     py::list added;
