@@ -1,6 +1,7 @@
 // bboxpred._core's part of the distributed evaluation (python/bboxpred/distributed.py):
 // bboxpred evaluate's own engine (cli/evaluation.hpp) over a range of rows, its parts as
 // bytes, and their report, the JSON or table of the command line.
+#include "conversions.hpp"
 #include "evaluation_report.hpp"
 
 #include <pybind11/pybind11.h>
@@ -12,15 +13,9 @@
 
 namespace py = pybind11;
 using bboxpred::Error;
+using bboxpred::python::pathBytes;
 
 namespace {
-
-// A path's bytes (os.fsencode); a NUL byte is an Error naming the argument `what`.
-std::string pathBytes(const py::object& path, const std::string& what) {
-  std::string s = py::module_::import("os").attr("fsencode")(path).cast<std::string>();
-  if (s.find('\0') != std::string::npos) throw Error(what + ": a path with an embedded NUL byte");
-  return s;
-}
 
 // A keyword's value as the command line's text, for options kept as text.
 std::string text(const py::handle& v) {
