@@ -1475,6 +1475,47 @@ def test_train_standardize_inputs_exports_what_it_validated(tmp_path):
                                  {k: getattr(a, k) for k in train_py.RECIPE}, train_py.fingerprint(a))
 
 
+def test_train_weight_decay_is_adamw_and_resumes_bit_for_bit(tmp_path, capsys):
+    pytest.importorskip("sklearn")
+    import train as train_py  # noqa: E402  (tools/train.py)
+    d = str(tmp_path)
+    tr, va = _tiny_jaad(d)
+
+    def train(name, epochs, *extra):
+        out = os.path.join(d, f"{name}.safetensors")
+        assert train_py.run(train_py.parse_args(
+            ["--task", "2D_bounding_box-intention", "--train", tr, "--val", va, "--observe", "5", "--predict", "4",
+             "--hidden-size", "6", "--batch-size", "20", "--lr-scheduler", "none", "--out", out,
+             "--run-dir", os.path.join(d, name), "--selftest-count", "2", "--max-epochs", str(epochs),
+             "--early-stop", "9", *extra])) == 0
+        tensors, meta = safetensors_io.load_file(out)
+        return tensors, json.loads(meta["training"])
+    once, t_once = train("once", 2, "--weight-decay", "0.5")
+    train("twice", 1, "--weight-decay", "0.5")
+    resumed, _ = train("twice", 2, "--weight-decay", "0.5", "--resume")
+    assert all(np.array_equal(once[k], resumed[k]) for k in once), "resume lost the decay"
+    plain, t_plain = train("plain", 2)
+    assert any(not np.array_equal(once[k], plain[k]) for k in once), "the decay changed nothing"
+    assert t_once["weight_decay"] == 0.5 and "weight_decay" not in t_plain
+    ckpt = torch.load(os.path.join(d, "once", "checkpoint.pt"), weights_only=False)
+    assert [g["weight_decay"] for g in ckpt["optimizer"]["param_groups"]] == [0.5]
+    # One step from zero gradients: AdamW only shrinks, w <- w (1 - lr wd).
+    a = train_py.parse_args(["--train", tr, "--val", va, "--observe", "5", "--predict", "4", "--fps", "30",
+                             "--out", "x.safetensors", "--weight-decay", "0.5", "--lr", "0.1"])
+    trainer = train_py.Trainer(a)
+    session = train_py.Session(a, trainer, train_py.RunPaths("log", "ckpt", "best"), {}, {}, "cmd")
+    before = [p.detach().clone() for p in trainer.model.parameters()]
+    for p in trainer.model.parameters():
+        p.grad = torch.zeros_like(p)
+    session.opt.step()
+    assert all(torch.allclose(p, b * 0.95) for p, b in zip(trainer.model.parameters(), before))
+    for bad in ("-1", "nan", "inf"):
+        with pytest.raises(SystemExit):
+            train_py.parse_args(["--train", tr, "--val", va, "--observe", "5", "--predict", "4", "--fps", "30",
+                                 "--out", "x.safetensors", "--weight-decay", bad])
+        assert "--weight-decay must be" in capsys.readouterr().err
+
+
 def test_train_ema_averages_the_steps_and_resumes_bit_for_bit(tmp_path):
     pytest.importorskip("sklearn")
     import train as train_py  # noqa: E402  (tools/train.py)
@@ -2227,10 +2268,12 @@ def test_results_report_jaad_recipes_by_seed(monkeypatch):
             "train": "x/jaad_train_16_16_16.csv"}
     runs = {"a.safetensors": {**base, "seed": 0}, "b.safetensors": {**base, "seed": 2},
             "c.safetensors": {**base, "seed": 1, "command": "train.py --grad-clip 1.0"},
-            "d.safetensors": {**base, "train": "x/jaad_train_16_16_4.csv", "batch_size": 32}}
+            "d.safetensors": {**base, "train": "x/jaad_train_16_16_4.csv", "batch_size": 32},
+            "e.safetensors": {**base, "seed": 0, "weight_decay": 0.5, "augment_hflip": True}}
     monkeypatch.setattr(results_report, "training", lambda p: runs[p])
     monkeypatch.setattr(results_report, "metadata", lambda p: {"hidden_size": "256" if p == "d.safetensors" else "512"})
     assert results_report.recipe_of("c.safetensors").endswith("gradient norm clipped at 1.0, seed 1")
+    assert results_report.recipe_of("e.safetensors").endswith("mirrored windows, weight decay 0.5, chosen by val_intent_auc")
     assert results_report.shape_of("d.safetensors") == ", H 256, batch 32, trained on `jaad_train_16_16_4.csv`"
     assert results_report.shape_of("a.safetensors") == ""
     rows = [results_report.Row("pvlstm-" + p[0], "ok", "", "", {"model": p, "intention_auc": auc})

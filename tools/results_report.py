@@ -759,7 +759,8 @@ RECIPE_OPTIONS: tuple[tuple[str, Any], ...] = (
     ("crossing_pos_weight", lambda v: f"crossing pos_weight {float(v):.1f}"),
     ("balanced_sampling", lambda v: "balanced sampling"), ("augment_hflip", lambda v: "mirrored windows"),
     ("crossing_focal_gamma", lambda v: f"focal BCE (gamma {v:g})"),
-    ("standardize_inputs", lambda v: "standardised inputs"), ("ema_decay", lambda v: f"weights averaged (EMA {v})"))
+    ("standardize_inputs", lambda v: "standardised inputs"), ("ema_decay", lambda v: f"weights averaged (EMA {v})"),
+    ("weight_decay", lambda v: f"weight decay {v:g}"))
 
 
 def recipe_of(path: str) -> str:

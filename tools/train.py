@@ -396,12 +396,13 @@ RECIPE = ("observe", "predict", "fps", "attribute", "attr_target", "plstm", "hid
           "grad_clip", "augment", "augment_angle_deg", "augment_shift", "augment_reflect", "input_frame",
           "seed", "threads", "task", "hardtanh_limit", "image_size", "lr_scheduler", "augment_scale",
           "crossing_pos_weight", "balanced_sampling", "augment_hflip", "standardize_inputs",
-          "ema_decay", "crossing_focal_gamma")
+          "ema_decay", "crossing_focal_gamma", "weight_decay")
 # Options added after checkpoints were written: a checkpoint without one had the default.
 RECIPE_DEFAULTS = {"augment_reflect": False, "input_frame": "absolute", "hardtanh_limit": None,
                    "image_size": None, "lr_scheduler": "plateau", "augment_scale": 0.0,
                    "crossing_pos_weight": None, "balanced_sampling": False, "augment_hflip": False,
-                   "standardize_inputs": False, "ema_decay": 0.0, "crossing_focal_gamma": 0.0}
+                   "standardize_inputs": False, "ema_decay": 0.0, "crossing_focal_gamma": 0.0,
+                   "weight_decay": 0.0}
 # Monitors that are maximised (2D intention): see monitor_score.
 MAXIMISED = ("intent_auc", "intent_bacc")
 
@@ -528,7 +529,9 @@ class Session:
         self.paths = paths
         self.recipe = recipe
         self.prints = prints
-        self.opt = torch.optim.Adam(trainer.model.parameters(), lr=args.lr)
+        wd = args.weight_decay
+        self.opt = (torch.optim.AdamW(trainer.model.parameters(), lr=args.lr, weight_decay=wd) if wd
+                    else torch.optim.Adam(trainer.model.parameters(), lr=args.lr))
         # --lr-scheduler none (the public code's default): a plateau scheduler that never fires,
         # so that checkpoints keep one layout.
         self.sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
@@ -639,6 +642,7 @@ class Session:
             "train": args.train, "val": args.val, "train_samples": len(train), "val_samples": len(val),
             "batch_size": args.batch_size, "lr": args.lr, "augment": args.augment, "fps": args.fps,
             **({"ema_decay": args.ema_decay} if args.ema_decay else {}),
+            **({"weight_decay": args.weight_decay} if args.weight_decay else {}),
             "input_frame": args.input_frame,
             **({"augment_angle_deg": args.augment_angle_deg, "augment_shift": args.augment_shift,
                 "augment_reflect": args.augment_reflect} if args.augment else {}),
@@ -851,6 +855,8 @@ def add_training_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-minutes", type=float, default=0.0, help="stop before an epoch exceeds it; 0: none")
     p.add_argument("--batch-size", type=int, default=64, help="training batch")
     p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
+    p.add_argument("--weight-decay", type=float, default=0.0,
+                   help="AdamW's decoupled weight decay; 0: Adam, as in the paper")
     p.add_argument("--lr-factor", type=float, default=0.1, help="ReduceLROnPlateau factor")
     p.add_argument("--lr-patience", type=int, default=10, help="ReduceLROnPlateau patience")
     p.add_argument("--lr-threshold", type=float, default=1e-8, help="ReduceLROnPlateau threshold")
@@ -962,6 +968,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--max-epochs, --early-stop and --batch-size must be positive")
     if (a.augment_reflect or a.augment_scale != 0.0) and not a.augment:
         p.error("--augment-reflect and --augment-scale need --augment")
+    if not (math.isfinite(a.weight_decay) and a.weight_decay >= 0):
+        p.error(f"--weight-decay must be a finite number >= 0, got {a.weight_decay}")
     if not (0.0 <= a.ema_decay < 1.0):
         p.error(f"--ema-decay must be in [0, 1), got {a.ema_decay}")
     if not (0.0 <= a.augment_scale < 1.0):
