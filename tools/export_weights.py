@@ -253,13 +253,6 @@ def selftest(tensors64: dict[str, np.ndarray], tensors32: dict[str, np.ndarray],
     return out
 
 
-def selftest_2d(tensors64: dict[str, np.ndarray], tensors32: dict[str, np.ndarray], observed: np.ndarray,
-                predict: int, decoder: str, clamp: bool, hardtanh_limit: float,
-                image_size: tuple[float, float]) -> dict[str, Any]:
-    return selftest(tensors64, tensors32, observed, predict, decoder, False, clamp, crossing=True,
-                    hardtanh_limit=hardtanh_limit, image_size=image_size)
-
-
 def task_options(task: str, decoder: str | None, input_frame: str, hardtanh_limit: float | None,
                  image_size: Any) -> tuple[str, float | None, tuple[float, float] | None]:
     """(decoder, hardtanh limit, image size) of `task`, the defaults filled in and the 2D

@@ -30,12 +30,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import export_weights  # noqa: E402  (PyTorch computes the valid self-tests)
 import safetensors_io  # noqa: E402
+from export_weights import CLAMPS  # noqa: E402
+from pvlstm_torch import DECODERS, TASK_2D, TASKS_3D  # noqa: E402
 
-TASKS = ("3D_bounding_box", "3D_bounding_box-attribute")
-TASK_2D = "2D_bounding_box-intention"
 FIXTURES = Path(__file__).resolve().parent.parent / "tests" / "fixtures"
-DECODERS = ("last_velocity", "feedback")
-CLAMPS = ("reference", "none")
 DTYPES = ("F32", "F64", "F16", "BF16")
 BOX = 6
 
@@ -112,7 +110,7 @@ def model_file(rng: np.random.Generator, *, h: int = 3, task: str = "3D_bounding
     good, or a garbage kind of garble(). edit(tensors) may change the tensors after the
     self-test is made."""
     two_d = task == TASK_2D
-    attribute = task == TASKS[1]
+    attribute = task == TASKS_3D[1]
     decoder = decoder or ("feedback" if two_d else "last_velocity")
     count = count or (3 if two_d else 2)
     t = tensors_for(rng, h, pos_encoder, attribute if attribute_head is None else attribute_head, crossing or two_d,
@@ -129,12 +127,9 @@ def model_file(rng: np.random.Generator, *, h: int = 3, task: str = "3D_bounding
             meta.update({"hardtanh_limit": repr(hardtanh), "image_size": f"{image[0]:g}x{image[1]:g}"})
     if meta is not None and test != "none":
         as_f32 = {k: v.astype(np.float32) for k, v in stored.items()}
-        if two_d:
-            obs = tracks_2d(rng, count, observe, image, near_edge)
-            st = export_weights.selftest_2d(stored, as_f32, obs, predict, decoder, clamp == "reference", hardtanh, image)
-        else:
-            obs = tracks(rng, count, observe, near_clamp)
-            st = export_weights.selftest(stored, as_f32, obs, predict, decoder, attribute, clamp == "reference")
+        obs = tracks_2d(rng, count, observe, image, near_edge) if two_d else tracks(rng, count, observe, near_clamp)
+        st = export_weights.selftest(stored, as_f32, obs, predict, decoder, attribute, clamp == "reference",
+                                     crossing=two_d, hardtanh_limit=hardtanh if two_d else None, image_size=image)
         meta["selftest"] = garble(st, test, count, predict)
     if meta is not None and extra:
         meta.update(extra)
@@ -379,7 +374,7 @@ BAD_META = {
     "meta_format_pt": {"format": "pt"},
 }
 BAD_META_2D = {
-    "meta_2d_task_3d": {"task": TASKS[0]}, "meta_2d_task_attr": {"task": TASKS[1]},
+    "meta_2d_task_3d": {"task": TASKS_3D[0]}, "meta_2d_task_attr": {"task": TASKS_3D[1]},
     "meta_2d_box_dim_6": {"box_dim": "6"}, "meta_2d_hardtanh_0": {"hardtanh_limit": "0"},
     "meta_2d_hardtanh_nan": {"hardtanh_limit": "nan"}, "meta_2d_hardtanh_1e999": {"hardtanh_limit": "1e999"},
     "meta_2d_hardtanh_tiny": {"hardtanh_limit": "1e-300"}, "meta_2d_hardtanh_huge": {"hardtanh_limit": "1e300"},
@@ -423,28 +418,28 @@ def models(rng: np.random.Generator) -> list[Seed]:
     O = option_bytes
     out: list[Seed] = []
     add = _adder(out, rng)
-    for i, (task, pos, decoder, clamp) in enumerate(itertools.product(TASKS, (True, False), DECODERS, CLAMPS)):
+    for i, (task, pos, decoder, clamp) in enumerate(itertools.product(TASKS_3D, (True, False), DECODERS, CLAMPS)):
         dtype, h = DTYPES[i % len(DTYPES)], 2 + i % 3
         opts = [O(tight=i % 3 == 0), O(bf16=True, observe=2, threads2=True, check=True),
                 O(no_verify=True, horizon=2, decoder=1 + i % 2, clamp=1 + i % 2, near_clamp=True),
                 O(int8=True, observe=1, threads2=i % 4 == 0, check=True)]
-        add(f"h{h}_{'attr' if task == TASKS[1] else 'box'}_{'pv' if pos else 'plstm'}_{decoder}_{clamp}_{dtype}",
+        add(f"h{h}_{'attr' if task == TASKS_3D[1] else 'box'}_{'pv' if pos else 'plstm'}_{decoder}_{clamp}_{dtype}",
             opts[: 1 + i % 3] if i % 2 else opts, h=h, task=task, pos_encoder=pos, decoder=decoder, clamp=clamp,
             dtype=dtype, observe=2 + i % 3, predict=1 + i % 4, count=1 + i % 3, near_clamp=i % 5 == 0,
             crossing=i % 4 == 1)
     for dtype in DTYPES:  # every dtype with the attribute task and no metadata
         add(f"h4_attr_nometa_{dtype}", [O(task=2, horizon=2), O(task=1, horizon=1, bf16=True), O()],
-            h=4, task=TASKS[1], dtype=dtype, metadata="none")
+            h=4, task=TASKS_3D[1], dtype=dtype, metadata="none")
     add("h2_box_nometa_minimal", [O(task=1, horizon=1), O(task=2, horizon=2)], h=2, metadata="none",
         attribute_head=False)
     add("h3_box_taskonly", [O(horizon=2), O()], h=3, metadata="task-only")
     add("h3_box_notest", DEFAULT, h=3, test="none")
-    add("h3_attr_notest_bf16", DEFAULT, h=3, task=TASKS[1], test="none", dtype="BF16")
+    add("h3_attr_notest_bf16", DEFAULT, h=3, task=TASKS_3D[1], test="none", dtype="BF16")
     add("h2_box_wrongtest", BOTH_CHECKS, h=2, test="wrong")
-    add("h2_attr_wrongtest", BOTH_CHECKS, h=2, task=TASKS[1], test="wrong")
+    add("h2_attr_wrongtest", BOTH_CHECKS, h=2, task=TASKS_3D[1], test="wrong")
     add("h3_box_attrhead_box_task", [O(), O(task=2)], h=3, attribute_head=True)
     for j, g in enumerate(GARBAGE):
-        task = {"attributes-on-box-task": TASKS[0], "no-attributes": TASKS[1]}.get(g, TASKS[j % 2])
+        task = {"attributes-on-box-task": TASKS_3D[0], "no-attributes": TASKS_3D[1]}.get(g, TASKS_3D[j % 2])
         add(f"h2_garbage_{g}", BOTH_CHECKS, h=2, task=task, test=g)
     for name, extra in BAD_META.items():
         add(name, DEFAULT, h=2, test="none", extra=extra)
@@ -462,7 +457,7 @@ def models(rng: np.random.Generator) -> list[Seed]:
             del t[key]
         else:
             t[key] = change(t[key])
-        out.append((name, safetensors_io.serialize(t, {"task": TASKS[0], "predict": predict}, dtype=dtype), opts))
+        out.append((name, safetensors_io.serialize(t, {"task": TASKS_3D[0], "predict": predict}, dtype=dtype), opts))
     return out + models_2d(np.random.default_rng(20261216))
 
 
@@ -493,8 +488,8 @@ def models_2d(rng: np.random.Generator) -> list[Seed]:
     add("h2_2d_attributes_no_task", BOTH_CHECKS, h=2, test="attributes", extra={"task": ""})
     for name, extra in BAD_META_2D.items():
         add(name, DEFAULT + [O(task=3)], h=2, test="none", extra=extra)
-    add("meta_3d_hardtanh", DEFAULT, task=TASKS[0], h=2, test="none", extra={"hardtanh_limit": "100"})
-    add("meta_3d_image", DEFAULT, task=TASKS[0], h=2, test="none", extra={"image_size": "1920x1080"})
+    add("meta_3d_hardtanh", DEFAULT, task=TASKS_3D[0], h=2, test="none", extra={"hardtanh_limit": "100"})
+    add("meta_3d_image", DEFAULT, task=TASKS_3D[0], h=2, test="none", extra={"image_size": "1920x1080"})
     for name, edit in SHAPES_2D.items():
         add(name, DEFAULT + [O(task=3, horizon=1)], h=2, test="none", edit=edit)
     # The committed fixture (F32, H 21, a 16-box self-test that reaches the image edges).
