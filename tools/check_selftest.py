@@ -21,7 +21,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import pvlstm_torch  # noqa: E402
 import safetensors_io  # noqa: E402
 from pvlstm_torch import BOX_DIMS  # noqa: E402
-from export_weights import ExportError, parse_hardtanh_limit, parse_image_size  # noqa: E402
+from export_weights import ExportError, task_options  # noqa: E402
 
 TOLERANCE = 1e-9  # of the float64 differences
 # Each output of the self-test and the key of its stored float32 error.
@@ -59,14 +59,12 @@ def check(path: str) -> dict[str, float]:
         raise CheckError(f"unknown task {task!r}")
     attribute, two_d, box_dim = task.endswith("attribute"), task == pvlstm_torch.TASK_2D, BOX_DIMS[task]
     head, head_width = ("crossing", 2) if two_d else ("attributes", 3)
-    limit, image_size = None, pvlstm_torch.IMAGE_SIZE
-    if two_d:
-        try:
-            limit = parse_hardtanh_limit(meta.get("hardtanh_limit", pvlstm_torch.HARDTANH_LIMIT))
-            image_size = parse_image_size(meta.get("image_size", image_size))
-        except ExportError as e:
-            raise CheckError(f"metadata: {e}") from None
-    decoder = meta.get("decoder", "feedback" if two_d else "last_velocity")
+    try:  # the exporter's defaults and parsing; 3D ignores the 2D keys, predict_boxes checks the frame
+        decoder, limit, image_size = task_options(task, meta.get("decoder"), "absolute",
+                                                  meta.get("hardtanh_limit") if two_d else None,
+                                                  meta.get("image_size") if two_d else None)
+    except ExportError as e:
+        raise CheckError(f"metadata: {e}") from None
     clamp = meta.get("clamp", "reference")
     input_frame = meta.get("input_frame", "absolute")
     if clamp not in ("reference", "none"):  # predict_boxes refuses another decoder or input frame
