@@ -428,13 +428,8 @@ def paper_section() -> list[str]:
 
 def loso_model(model: str) -> tuple[str, int | None] | None:
     """'loso-<recipe>' (first --loso-hidden width) or 'loso-<recipe>-h<H>' -> (recipe, H or None)."""
-    if not model.startswith("loso-"):
-        return None
-    rest = model[5:]
-    recipe, sep, width = rest.rpartition("-h")
-    if sep and width.isdigit() and recipe in ALL_LOSO_RECIPES:
-        return recipe, int(width)
-    return (rest, None) if rest in ALL_LOSO_RECIPES else None
+    m = re.fullmatch(r"loso-(.+?)(?:-h(\d+))?", model)
+    return (m[1], int(m[2]) if m[2] else None) if m and m[1] in ALL_LOSO_RECIPES else None
 
 
 def loso_recipe_of(t: dict[str, Any]) -> str | None:
