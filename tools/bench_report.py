@@ -158,9 +158,7 @@ def field(rows: dict[Key, Any], key: Key, name: str = "us_per_ped") -> float | N
     return None if v is None else float(v)
 
 
-def us(rows: dict[Key, Any], key: Key) -> float | None:
-    """µs per pedestrian of a row, None if absent."""
-    return field(rows, key)
+us = field  # µs per pedestrian of a row, None if absent: field's default
 
 
 def of_type(k: Key, dtype: str) -> Key:
