@@ -33,7 +33,7 @@ from types import SimpleNamespace
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from box_csv import Sample, write_samples  # noqa: E402
+from box_csv import Sample, samples_dir, write_samples  # noqa: E402
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 
@@ -275,9 +275,7 @@ class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaults
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=_Formatter)
-    samples = os.environ.get("BBOXPRED_SAMPLES") or os.path.join(
-        os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "out", "samples")
-    p.add_argument("--out-dir", default=os.path.join(samples, "synth"),
+    p.add_argument("--out-dir", default=samples_dir("synth"),
                    help="where to write the CSV files ($BBOXPRED_SAMPLES/synth, else out/samples/synth)")
     p.add_argument("--observe", type=int, default=15, help="observed frames T_obs")
     p.add_argument("--predict", type=int, default=15, help="predicted frames T_pred")
