@@ -283,7 +283,6 @@ def training_rows(t: dict[str, Any], meta: dict[str, str], two_d: bool, log: lis
             ("epochs", f"{t.get('epochs')} run, best epoch {t.get('best_epoch')} by {t.get('monitor', 'val_loss')} "
                        f"(the exported state); {t.get('train_minutes')} min, "
                        f"{t.get('mean_epoch_seconds')} s per epoch"),
-            # Why the training stopped, in words, from train.py's stop_reason.
             ("stopped", report_md.paragraph("weights_card", "stopped", t=t, reason=t.get("stop_reason"),
                                             resumable=resumable))]
     best = t.get("best", {})
