@@ -1509,11 +1509,14 @@ def test_train_weight_decay_is_adamw_and_resumes_bit_for_bit(tmp_path, capsys):
         p.grad = torch.zeros_like(p)
     session.opt.step()
     assert all(torch.allclose(p, b * 0.95) for p, b in zip(trainer.model.parameters(), before))
-    for bad in ("-1", "nan", "inf"):
+    for bad, words in (("-1", "--weight-decay must be"), ("nan", "--weight-decay must be"),
+                       ("inf", "--weight-decay must be"), ("1000", "--lr times --weight-decay must be below 1")):
         with pytest.raises(SystemExit):
             train_py.parse_args(["--train", tr, "--val", va, "--observe", "5", "--predict", "4", "--fps", "30",
                                  "--out", "x.safetensors", "--weight-decay", bad])
-        assert "--weight-decay must be" in capsys.readouterr().err
+        assert words in capsys.readouterr().err, bad
+    with pytest.raises(SystemExit, match=re.escape("--weight-decay 0.5 -> 0.25")):
+        train("twice", 3, "--weight-decay", "0.25", "--resume")
 
 
 def test_train_ema_averages_the_steps_and_resumes_bit_for_bit(tmp_path):

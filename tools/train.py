@@ -970,6 +970,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error("--augment-reflect and --augment-scale need --augment")
     if not (math.isfinite(a.weight_decay) and a.weight_decay >= 0):
         p.error(f"--weight-decay must be a finite number >= 0, got {a.weight_decay}")
+    if a.lr * a.weight_decay >= 1.0:  # each step multiplies the weights by 1 - lr * W
+        p.error(f"--lr times --weight-decay must be below 1, got {a.lr:g} * {a.weight_decay:g}")
     if not (0.0 <= a.ema_decay < 1.0):
         p.error(f"--ema-decay must be in [0, 1), got {a.ema_decay}")
     if not (0.0 <= a.augment_scale < 1.0):
