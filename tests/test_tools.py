@@ -1475,10 +1475,10 @@ def test_train_standardize_inputs_exports_what_it_validated(tmp_path):
                                  {k: getattr(a, k) for k in train_py.RECIPE}, train_py.fingerprint(a))
 
 
-def test_train_weight_decay_is_adamw_and_resumes_bit_for_bit(tmp_path, capsys):
-    pytest.importorskip("sklearn")
+def _tiny_2d_trainer(d: str):
+    """train(name, epochs, *options) -> (tensors, training metadata): a run of tools/train.py
+    on _tiny_jaad's CSVs in d, its run directory d/name."""
     import train as train_py  # noqa: E402  (tools/train.py)
-    d = str(tmp_path)
     tr, va = _tiny_jaad(d)
 
     def train(name, epochs, *extra):
@@ -1490,12 +1490,27 @@ def test_train_weight_decay_is_adamw_and_resumes_bit_for_bit(tmp_path, capsys):
              "--early-stop", "9", *extra])) == 0
         tensors, meta = safetensors_io.load_file(out)
         return tensors, json.loads(meta["training"])
-    once, t_once = train("once", 2, "--weight-decay", "0.5")
-    train("twice", 1, "--weight-decay", "0.5")
-    resumed, _ = train("twice", 2, "--weight-decay", "0.5", "--resume")
-    assert all(np.array_equal(once[k], resumed[k]) for k in once), "resume lost the decay"
-    plain, t_plain = train("plain", 2)
-    assert any(not np.array_equal(once[k], plain[k]) for k in once), "the decay changed nothing"
+    return train, tr, va
+
+
+def _resumes_bit_for_bit_and_matters(train, *options):
+    """Two epochs with `options` in one run equal one epoch and a resume, and differ from
+    two epochs without them: the runs' (tensors, training metadata), with and without."""
+    once = train("once", 2, *options)
+    train("twice", 1, *options)
+    resumed = train("twice", 2, *options, "--resume")
+    assert all(np.array_equal(once[0][k], resumed[0][k]) for k in once[0]), f"resume lost {options}"
+    plain = train("plain", 2)
+    assert any(not np.array_equal(once[0][k], plain[0][k]) for k in once[0]), f"{options} changed nothing"
+    return once, plain
+
+
+def test_train_weight_decay_is_adamw_and_resumes_bit_for_bit(tmp_path, capsys):
+    pytest.importorskip("sklearn")
+    import train as train_py  # noqa: E402  (tools/train.py)
+    d = str(tmp_path)
+    train, tr, va = _tiny_2d_trainer(d)
+    (_, t_once), (_, t_plain) = _resumes_bit_for_bit_and_matters(train, "--weight-decay", "0.5")
     assert t_once["weight_decay"] == 0.5 and "weight_decay" not in t_plain
     ckpt = torch.load(os.path.join(d, "once", "checkpoint.pt"), weights_only=False)
     assert [g["weight_decay"] for g in ckpt["optimizer"]["param_groups"]] == [0.5]
@@ -1523,22 +1538,8 @@ def test_train_ema_averages_the_steps_and_resumes_bit_for_bit(tmp_path):
     pytest.importorskip("sklearn")
     import train as train_py  # noqa: E402  (tools/train.py)
     d = str(tmp_path)
-    tr, va = _tiny_jaad(d)
-
-    def train(name, epochs, *extra):
-        out = os.path.join(d, f"{name}.safetensors")
-        assert train_py.run(train_py.parse_args(
-            ["--task", "2D_bounding_box-intention", "--train", tr, "--val", va, "--observe", "5", "--predict", "4",
-             "--hidden-size", "6", "--batch-size", "20", "--lr-scheduler", "none", "--out", out,
-             "--run-dir", os.path.join(d, name), "--selftest-count", "2", "--max-epochs", str(epochs),
-             "--early-stop", "9", *extra])) == 0
-        return safetensors_io.load_file(out)[0]
-    once = train("once", 2, "--ema-decay", "0.5")
-    train("twice", 1, "--ema-decay", "0.5")
-    resumed = train("twice", 2, "--ema-decay", "0.5", "--resume")
-    assert all(np.array_equal(once[k], resumed[k]) for k in once), "resume lost the average"
-    plain = train("plain", 2)
-    assert any(not np.array_equal(once[k], plain[k]) for k in once), "the average changed nothing"
+    train, tr, va = _tiny_2d_trainer(d)
+    _resumes_bit_for_bit_and_matters(train, "--ema-decay", "0.5")
     # One update: d * average + (1 - d) * weights, for every parameter.
     t = train_py.Trainer(train_py.parse_args(["--task", "2D_bounding_box-intention", "--train", tr, "--val", va,
                                               "--observe", "5", "--predict", "4", "--hidden-size", "3",
