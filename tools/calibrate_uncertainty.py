@@ -27,7 +27,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import read_columns, table_cell  # noqa: E402
-from report_md import table as md_table  # noqa: E402
+from report_md import same_file, table as md_table  # noqa: E402
 from weights_metadata import EditError, edit  # noqa: E402
 
 KEY = "uncertainty"
@@ -226,11 +226,7 @@ def check_paths(inputs: dict[str, str], out: str, force: bool) -> None:
     it would destroy the data the copy is made from. samefile compares device and
     inode, so a symlink or a hard link to an input is caught too."""
     for what, path in inputs.items():
-        try:
-            same = os.path.samefile(path, out)
-        except OSError:  # no OUT (or no input) yet: nothing to clobber
-            same = False
-        if same:
+        if same_file(path, out):
             raise InputError(f"-o {out} is the input {what}: write the copy to another path")
     if os.path.lexists(out) and not force:
         raise InputError(f"{out} exists: give --force to replace it")

@@ -31,6 +31,7 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import pvlstm_torch  # noqa: E402
 import safetensors_io  # noqa: E402
+from report_md import same_file  # noqa: E402
 from pvlstm_torch import (BOX_DIMS, DECODERS, HARDTANH_LIMIT, IMAGE_SIZE, INPUT_FRAMES, TASK_2D,  # noqa: E402
                           TASKS, TASKS_3D)
 
@@ -505,11 +506,7 @@ def source_metadata(args: argparse.Namespace, meta: Mapping[str, str], prog: str
 
 def check_output(args: argparse.Namespace) -> None:
     """Refuses -o naming the input (a link to it included): the input would be lost."""
-    try:
-        same = os.path.samefile(args.checkpoint, args.output)
-    except OSError:  # one of them does not exist
-        same = False
-    if same:
+    if same_file(args.checkpoint, args.output):
         raise ExportError(f"-o {args.output} is the input {args.checkpoint}: write to another path")
 
 

@@ -167,6 +167,15 @@ def finish_figure(fig: Any, axes: Sequence[Any], xlabel: str, title: str, path: 
     save_figure(fig, path, dpi=dpi)
 
 
+def same_file(a: str, b: str) -> bool:
+    """Whether a and b are one file (device and inode: a symlink or hard link too);
+    False when either does not exist, as nothing can then be overwritten."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
 def sha256(path: str) -> str:
     with open(path, "rb") as f:
         return hashlib.file_digest(f, "sha256").hexdigest()

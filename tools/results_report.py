@@ -1204,10 +1204,7 @@ def no_test_text(path: str) -> str:
 def same_file(a: str, b: str) -> bool:
     def where(p: str) -> str:
         return p if os.path.isabs(p) or os.path.exists(p) else os.path.join(ROOT, p)
-    try:
-        return os.path.samefile(where(a), where(b))
-    except OSError:
-        return False
+    return report_md.same_file(where(a), where(b))
 
 
 def shipped_weights() -> list[str]:

@@ -24,6 +24,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from box_csv import write_csv  # noqa: E402
+from report_md import same_file  # noqa: E402
 
 BOX_COLUMNS = {6: ("x", "y", "z", "w", "h", "d"), 4: ("x", "y", "w", "h")}
 
@@ -94,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dim", type=int, choices=(4, 6), default=6)
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
-    if os.path.exists(a.out) and os.path.samefile(a.out, a.detections):
+    if same_file(a.out, a.detections):
         p.error("--out is the --detections file")
     try:
         rows = [[repr(t), pid, repr([[float(x) for x in box] for box in win])]

@@ -547,7 +547,7 @@ def check_paths(p: argparse.ArgumentParser, a: argparse.Namespace, edit: bool, i
     """Refuses an --out or --plots-dir the cards cannot go to: the cards are written whole
     or not at all, and never over what they read (`inputs`)."""
     for wrong, why in (
-            (os.path.exists(a.out) and any(os.path.exists(f) and os.path.samefile(a.out, f) for f in inputs),
+            (any(report_md.same_file(a.out, f) for f in inputs),
              f"--out {a.out} is one of the files the cards are made from"),
             (not os.path.isdir(out_dir), f"--out {a.out}: no directory {out_dir}"),
             (edit and not os.path.isfile(a.out),
