@@ -128,6 +128,13 @@ py::array_t<S, Flags> converted(const py::array& a, const std::string& what) {
   }
 }
 
+/// a as a C-contiguous array of S: itself when it already is one, else a bounded copy
+/// (converted()).
+template <typename S>
+CArray<S> contiguous(const py::array& a, const std::string& what) {
+  return converted<S, py::array::c_style | py::array::forcecast>(a, what);
+}
+
 /// A float32 computation's input given as float64 (or wider): a finite value beyond
 /// float32's range would become inf in the conversion (and NumPy's overflow warning),
 /// then read as a non-finite box; it is named as what it is, at where(i) for its flat
@@ -136,20 +143,12 @@ template <typename Where>
 void checkFitsFloat(const py::array& a, const std::string& what, const Where& where,
                     const char* precision = "the model's precision") {
   if (a.dtype().kind() != 'f' || a.dtype().itemsize() <= 4) return;
-  const py::array_t<double, py::array::c_style | py::array::forcecast> c = converted<double,
-      py::array::c_style | py::array::forcecast>(a, what);
+  const CArray<double> c = contiguous<double>(a, what);
   const double* d = c.data();
   for (py::ssize_t i = 0; i < c.size(); ++i)
     if (std::isfinite(d[i]) && std::abs(d[i]) > double(std::numeric_limits<float>::max()))
       throw Error(what + ": value " + bboxpred::detail::numberText(d[i]) + " for " + where(i) +
                   " is out of range of float32, " + precision);
-}
-
-/// a as a C-contiguous array of S: itself when it already is one, else a bounded copy
-/// (converted()).
-template <typename S>
-CArray<S> contiguous(const py::array& a, const std::string& what) {
-  return converted<S, py::array::c_style | py::array::forcecast>(a, what);
 }
 
 /// A new C-ordered array of S with `shape`; MemoryError and sizes beyond the address
